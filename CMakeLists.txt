@@ -1,0 +1,54 @@
+cmake_minimum_required(VERSION 3.25)
+project(gestyle VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(GESTYLE_WERROR "Treat warnings as errors (CI builds)" OFF)
+option(GESTYLE_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+option(GESTYLE_FUZZ "Build libFuzzer targets (needs clang)" OFF)
+option(GESTYLE_BUILD_TESTS "Build tests and benchmarks" ON)
+set(GESTYLE_DATA_DIR "${CMAKE_SOURCE_DIR}/../shared/data" CACHE PATH
+    "Directory holding the full motion data sets (bandai-namco-1/...)")
+# x86-64-v3 (AVX2 + FMA) is the baseline of every machine we deploy on; the
+# model's GEMMs are FMA-bound, so this is worth ~2x over the SSE2 default.
+set(GESTYLE_ARCH_FLAGS "-march=x86-64-v3" CACHE STRING "Target ISA flags")
+
+get_filename_component(GESTYLE_DATA_DIR "${GESTYLE_DATA_DIR}" ABSOLUTE)
+set(GESTYLE_BUNDLED_DIR "${CMAKE_SOURCE_DIR}/data")
+
+add_compile_options(-Wall -Wextra -Wpedantic ${GESTYLE_ARCH_FLAGS})
+if(GESTYLE_WERROR)
+  add_compile_options(-Werror)
+endif()
+if(CMAKE_BUILD_TYPE STREQUAL "Release")
+  # -O3 for auto-vectorised inner loops; NDEBUG keeps asserts out of the
+  # per-frame path (input validation never relies on assert).
+  string(REPLACE "-O2" "-O3" CMAKE_CXX_FLAGS_RELEASE "${CMAKE_CXX_FLAGS_RELEASE}")
+endif()
+if(GESTYLE_FUZZ)
+  # Coverage instrumentation everywhere; the fuzz targets add the driver.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -g)
+  add_link_options(-fsanitize=address,undefined)
+elseif(GESTYLE_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer
+                      -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(absl REQUIRED)
+
+add_subdirectory(core)
+add_subdirectory(cli)
+
+if(GESTYLE_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_subdirectory(tests)
+endif()

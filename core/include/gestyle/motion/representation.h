@@ -1,0 +1,128 @@
+// The model representation of DESIGN.md ("Data and skeleton").
+//
+// Per frame, the 13 upper joints (Hips first) and 8 lower joints are each
+// encoded as the rotation vector r_j = log(q_ref_j^-1 q_j) of the joint's
+// local rotation relative to a per-joint reference rotation, with the
+// quaternion hemisphere chosen against the previous frame so that r_j is
+// continuous in time. For Hips, the yaw about world up is split off first
+// (swing-twist of its global rotation relative to its reference) and kept
+// aside: r_hips = log(swing). Decoding is the exact inverse.
+#ifndef GESTYLE_MOTION_REPRESENTATION_H_
+#define GESTYLE_MOTION_REPRESENTATION_H_
+
+#include <array>
+#include <string_view>
+#include <vector>
+
+#include "Eigen/Core"
+#include "Eigen/Geometry"
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+#include "gestyle/motion/motion.h"
+#include "gestyle/motion/skeleton.h"
+
+namespace gestyle::motion {
+
+inline constexpr int kUpperJoints = 13;
+inline constexpr int kLowerJoints = 8;
+inline constexpr int kUpperChannels = 3 * kUpperJoints;  // 39
+inline constexpr int kLowerChannels = 3 * kLowerJoints;  // 24
+inline constexpr int kFootJoints = 4;
+
+// Joint names of a skeleton family, in the model's channel order.
+struct SkeletonProfile {
+  std::string_view name;
+  std::array<std::string_view, kUpperJoints> upper;  // upper[0] is the hips
+  std::array<std::string_view, kLowerJoints> lower;
+  std::array<std::string_view, kFootJoints> feet;  // floor contact joints
+  std::string_view hand_left;
+  std::string_view hand_right;
+};
+
+// Bandai Namco Research Motion Dataset 1: Hips, Spine, Chest, Neck, Head,
+// Shoulder/UpperArm/LowerArm/Hand _L then _R; UpperLeg/LowerLeg/Foot/Toes _L
+// then _R.
+const SkeletonProfile& BandaiProfile();
+
+// The profile's joints located in a concrete skeleton.
+struct ProfileBinding {
+  std::array<int, kUpperJoints> upper{};
+  std::array<int, kLowerJoints> lower{};
+  std::array<int, kFootJoints> feet{};
+  int hips = -1;
+  int hand_left = -1;
+  int hand_right = -1;
+
+  // NotFound naming the first missing joint when `skeleton` lacks one.
+  static absl::StatusOr<ProfileBinding> Bind(
+      const Skeleton& skeleton, const SkeletonProfile& profile = BandaiProfile());
+};
+
+// Per-joint reference rotations q_ref (stored in the model file).
+struct ReferencePose {
+  std::array<Eigen::Quaterniond, kUpperJoints> upper;
+  std::array<Eigen::Quaterniond, kLowerJoints> lower;
+  static ReferencePose Identity();
+};
+
+// The mean local rotation of each profile joint over `motions` (sign-aligned
+// quaternion average), the reference the trainer stores in the model.
+ReferencePose MeanReferencePose(absl::Span<const Motion* const> motions,
+                                const ProfileBinding& binding);
+
+// Frame-by-frame encoder; holds the previous frame's quaternions for
+// hemisphere continuity, so it is per clip / per stream. Move-only state.
+class RepresentationEncoder {
+ public:
+  RepresentationEncoder(const Skeleton& skeleton, const ProfileBinding& binding,
+                        const ReferencePose& reference);
+
+  // local_rotations: one per skeleton joint. Writes kUpperChannels floats to
+  // `upper`, kLowerChannels to `lower`; returns the Hips yaw (radians).
+  double EncodeFrame(absl::Span<const Eigen::Quaterniond> local_rotations,
+                     absl::Span<float> upper, absl::Span<float> lower);
+  void Reset();
+
+ private:
+  const Skeleton* skeleton_;
+  ProfileBinding binding_;
+  ReferencePose reference_;
+  std::array<Eigen::Quaterniond, kUpperJoints + kLowerJoints> previous_;
+  bool has_previous_ = false;
+};
+
+// Inverse of EncodeFrame: writes the local rotations of the 21 profile joints
+// into `local_rotations` (one per skeleton joint; other joints untouched).
+// The Hips' parent chain must already be set in `local_rotations`.
+void DecodeFrame(const Skeleton& skeleton, const ProfileBinding& binding,
+                 const ReferencePose& reference, absl::Span<const float> upper,
+                 absl::Span<const float> lower, double hips_yaw,
+                 absl::Span<Eigen::Quaterniond> local_rotations);
+
+// A whole clip in the representation: column t is frame t.
+struct ModelClip {
+  Eigen::MatrixXf upper;         // kUpperChannels x frames
+  Eigen::MatrixXf lower;         // kLowerChannels x frames
+  std::vector<double> hips_yaw;  // per frame, radians
+  int num_frames() const { return static_cast<int>(upper.cols()); }
+};
+
+// Encodes every frame of `motion` (at its own rate; resample first).
+absl::StatusOr<ModelClip> EncodeClip(const Motion& motion,
+                                     const ReferencePose& reference);
+
+// Decodes `clip` onto a copy of `base` (same skeleton, same frame count):
+// profile joint rotations come from the clip, everything else (root
+// translation, non-profile joints) from `base`.
+absl::StatusOr<Motion> DecodeClip(const ModelClip& clip, const Motion& base,
+                                  const ReferencePose& reference);
+
+// Both hands' positions per frame, in metres, in the root's ground frame:
+// global positions minus the Hips' ground projection, rotated by the
+// inverse Hips yaw. Row t = (left xyz, right xyz).
+absl::StatusOr<Eigen::Matrix<double, Eigen::Dynamic, 6>> HandTrajectories(
+    const Motion& motion);
+
+}  // namespace gestyle::motion
+
+#endif  // GESTYLE_MOTION_REPRESENTATION_H_

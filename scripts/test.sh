@@ -1,0 +1,63 @@
+#!/usr/bin/env bash
+# The README's test command: installs dependencies, builds with warnings as
+# errors, runs the whole suite, then again under ASan+UBSan, then each fuzz
+# target for a bounded time. Exits non-zero on the first failure.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$(pwd)
+JOBS=${JOBS:-$(nproc)}
+FUZZ_SECONDS=${FUZZ_SECONDS:-60}
+DATA_ARGS=()
+if [ -n "${GESTYLE_DATA_DIR:-}" ]; then DATA_ARGS=(-DGESTYLE_DATA_DIR="$GESTYLE_DATA_DIR"); fi
+
+stage() { echo; echo "=== $1 ($(date +%T))"; STAGE_START=$(date +%s); }
+done_stage() { echo "=== $1 took $(( $(date +%s) - STAGE_START ))s"; }
+
+stage "dependencies"
+bash scripts/install-deps.sh
+done_stage "dependencies"
+
+stage "release build"
+cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DGESTYLE_WERROR=ON "${DATA_ARGS[@]}" >/dev/null
+cmake --build build -j "$JOBS"
+done_stage "release build"
+
+stage "test suite"
+ctest --test-dir build --output-on-failure -j "$JOBS"
+done_stage "test suite"
+
+stage "ASan+UBSan build"
+cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DGESTYLE_SANITIZE=ON -DGESTYLE_WERROR=ON "${DATA_ARGS[@]}" >/dev/null
+cmake --build build-asan -j "$JOBS"
+done_stage "ASan+UBSan build"
+
+stage "test suite under ASan+UBSan"
+ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
+  ctest --test-dir build-asan --output-on-failure -j "$JOBS" -LE no-sanitize
+done_stage "test suite under ASan+UBSan"
+
+stage "fuzz build"
+CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DGESTYLE_FUZZ=ON -DGESTYLE_BUILD_TESTS=ON -DGESTYLE_WERROR=ON "${DATA_ARGS[@]}" >/dev/null
+FUZZERS=$(cmake --build build-fuzz --target help | sed -n 's/^\([a-z_]*_fuzz\):.*/\1/p')
+cmake --build build-fuzz -j "$JOBS" --target $FUZZERS
+done_stage "fuzz build"
+
+for f in $FUZZERS; do
+  stage "fuzz $f for ${FUZZ_SECONDS}s"
+  corpus=$(mktemp -d)
+  seeds="$ROOT/tests/fuzz/seeds/${f%_fuzz}"
+  [ -d "$seeds" ] && cp "$seeds"/* "$corpus"/ 2>/dev/null || true
+  cp "$ROOT"/data/bandai-namco-1/*.bvh "$corpus"/
+  log="build-fuzz/$f.log"
+  if ! "build-fuzz/tests/fuzz/$f" -max_total_time="$FUZZ_SECONDS" -max_len=65536 \
+      -print_final_stats=1 -artifact_prefix="build-fuzz/$f-" "$corpus" >"$log" 2>&1; then
+    echo "fuzzer $f failed:"; tail -60 "$log"; exit 1
+  fi
+  grep -E 'stat::number_of_executed_units|stat::new_units_added' "$log"
+  rm -rf "$corpus"
+  done_stage "fuzz $f"
+done
+
+echo; echo "all checks passed"

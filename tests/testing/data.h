@@ -1,0 +1,52 @@
+// Where test data lives. Paths are compile definitions (see
+// tests/CMakeLists.txt), never relative to the working directory.
+#ifndef GESTYLE_TESTS_TESTING_DATA_H_
+#define GESTYLE_TESTS_TESTING_DATA_H_
+
+#include <algorithm>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace gestyle::testing {
+
+// The clips the repository itself carries (data/bandai-namco-1/).
+inline std::filesystem::path BundledDir() {
+  return std::filesystem::path(GESTYLE_BUNDLED_DIR) / "bandai-namco-1";
+}
+inline std::filesystem::path BundledClip(const std::string& name) {
+  return BundledDir() / ("dataset-1_" + name + ".bvh");
+}
+
+// The full Bandai Namco set (GESTYLE_DATA_DIR/bandai-namco-1/data), which a
+// clone may lack; empty when absent.
+inline std::filesystem::path FullDataDir() {
+  std::filesystem::path p =
+      std::filesystem::path(GESTYLE_DATA_DIR) / "bandai-namco-1" / "data";
+  return std::filesystem::is_directory(p) ? p : std::filesystem::path();
+}
+
+// Every .bvh under FullDataDir(), sorted; empty when the set is absent.
+inline std::vector<std::filesystem::path> FullDataClips() {
+  std::vector<std::filesystem::path> out;
+  const std::filesystem::path dir = FullDataDir();
+  if (dir.empty()) return out;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) {
+    if (e.path().extension() == ".bvh") out.push_back(e.path());
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+}  // namespace gestyle::testing
+
+// Skips the current test, with the reason, when the full data set is absent.
+#define GESTYLE_REQUIRE_FULL_DATA()                                        \
+  do {                                                                     \
+    if (::gestyle::testing::FullDataDir().empty()) {                       \
+      GTEST_SKIP() << "full data set not found under " GESTYLE_DATA_DIR    \
+                      "/bandai-namco-1/data (configure -DGESTYLE_DATA_DIR)"; \
+    }                                                                      \
+  } while (0)
+
+#endif  // GESTYLE_TESTS_TESTING_DATA_H_
