@@ -43,12 +43,24 @@ endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(absl REQUIRED)
+# The API, server and client (core never links these).
+find_package(Protobuf REQUIRED)
+find_package(gRPC REQUIRED)
 
 add_subdirectory(core)
+add_subdirectory(proto)
+add_subdirectory(server)
 add_subdirectory(cli)
+add_subdirectory(client)
+add_subdirectory(viewer)  # browser viewer; skipped without Node.js/npm
+find_package(Torch QUIET)  # optional: the trainer only
+if(Torch_FOUND)
+  add_subdirectory(train)
+endif()
 
 if(GESTYLE_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
+  add_subdirectory(bench)
 endif()

@@ -1,2 +1,18 @@
-add_executable(gestyle main.cc)
-target_link_libraries(gestyle PRIVATE gestyle_core absl::flags absl::flags_parse)
+# The `gestyle` command-line tool over core (no gRPC here: the service
+# client is client/gestyle-client).
+find_package(nlohmann_json 3 REQUIRED)
+add_executable(gestyle
+  args.cc
+  eval_commands.cc
+  main.cc
+  motion_commands.cc
+  stylize_commands.cc
+  view_commands.cc
+)
+# Where `gestyle view` finds the built viewer page (viewer/CMakeLists.txt).
+target_compile_definitions(gestyle PRIVATE
+  GESTYLE_VIEWER_BUILD_DIR="${CMAKE_BINARY_DIR}/viewer"
+  GESTYLE_VIEWER_INSTALL_DIR="${CMAKE_INSTALL_PREFIX}/share/gestyle/viewer")
+target_link_libraries(gestyle PRIVATE gestyle_core nlohmann_json::nlohmann_json
+                      absl::strings absl::str_format)
+install(TARGETS gestyle)

@@ -3,10 +3,25 @@ add_library(gestyle_core
   src/motion/bvh.cc
   src/motion/kinematics.cc
   src/motion/motion.cc
+  src/motion/pose_distance.cc
+  src/motion/reference_skeleton.cc
   src/motion/representation.cc
   src/motion/resample.cc
   src/motion/rotation.cc
   src/motion/skeleton.cc
+  src/model/autoencoder.cc
+  src/model/layers.cc
+  src/model/model.cc
+  src/model/safetensors.cc
+  src/model/tokens.cc
+  src/model/transformer.cc
+  src/stylize/pipeline.cc
+  src/stylize/stream_session.cc
+  src/stylize/style.cc
+  src/stylize/transfer.cc
+  src/eval/dtw.cc
+  src/eval/metrics.cc
+  src/eval/protocol.cc
 )
 target_include_directories(gestyle_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(gestyle_core PUBLIC

@@ -49,7 +49,7 @@ for f in $FUZZERS; do
   corpus=$(mktemp -d)
   seeds="$ROOT/tests/fuzz/seeds/${f%_fuzz}"
   [ -d "$seeds" ] && cp "$seeds"/* "$corpus"/ 2>/dev/null || true
-  cp "$ROOT"/data/bandai-namco-1/*.bvh "$corpus"/
+  cp "$ROOT"/data/bandai-namco-1/*/*.bvh "$corpus"/
   log="build-fuzz/$f.log"
   if ! "build-fuzz/tests/fuzz/$f" -max_total_time="$FUZZ_SECONDS" -max_len=65536 \
       -print_final_stats=1 -artifact_prefix="build-fuzz/$f-" "$corpus" >"$log" 2>&1; then

@@ -19,14 +19,76 @@ function(gestyle_test name)
                        PROPERTIES LABELS core)
 endfunction()
 
-gestyle_test(motion_test
+gestyle_test(gestyle_motion_test
   core/motion/bvh_test.cc
   core/motion/kinematics_test.cc
+  core/motion/pose_distance_test.cc
   core/motion/representation_test.cc
   core/motion/resample_test.cc
   core/motion/rotation_test.cc
   core/motion/skeleton_test.cc
 )
+
+gestyle_test(gestyle_model_test
+  core/model/autoencoder_test.cc
+  core/model/layers_test.cc
+  core/model/model_test.cc
+  core/model/safetensors_test.cc
+  core/model/tokens_test.cc
+  core/model/transformer_test.cc
+)
+
+gestyle_test(gestyle_stylize_test
+  core/stylize/pipeline_test.cc
+  core/stylize/stream_session_test.cc
+  core/stylize/style_test.cc
+  core/stylize/transfer_test.cc
+)
+
+# Runs the built `gestyle` tool as a user would.
+find_package(nlohmann_json 3 REQUIRED)
+gestyle_test(gestyle_cli_test
+  cli/cli_test.cc
+)
+target_link_libraries(gestyle_cli_test PRIVATE nlohmann_json::nlohmann_json)
+target_compile_definitions(gestyle_cli_test PRIVATE
+  GESTYLE_CLI="$<TARGET_FILE:gestyle>")
+add_dependencies(gestyle_cli_test gestyle)
+
+# Metrics, protocol and the `gestyle eval` / `gestyle metrics` commands.
+gestyle_test(gestyle_eval_test
+  core/eval/dtw_test.cc
+  core/eval/metrics_test.cc
+  core/eval/protocol_test.cc
+)
+target_link_libraries(gestyle_eval_test PRIVATE nlohmann_json::nlohmann_json)
+target_compile_definitions(gestyle_eval_test PRIVATE
+  GESTYLE_CLI="$<TARGET_FILE:gestyle>")
+add_dependencies(gestyle_eval_test gestyle)
+
+# Service tests: an in-process server on a loopback port.
+add_executable(gestyle_server_test
+  server/service_test.cc
+  server/style_registry_test.cc
+)
+target_link_libraries(gestyle_server_test PRIVATE gestyle_server_lib
+                      gestyle_testing GTest::gtest_main GTest::gmock)
+gtest_discover_tests(gestyle_server_test DISCOVERY_TIMEOUT 120
+                     PROPERTIES LABELS server)
+
+add_subdirectory(client)
+
+# The viewer in headless Chromium (Debian's chromium, driven by
+# playwright-core from viewer/node_modules): needs the viewer build (npm)
+# and /usr/bin/chromium.
+if(TARGET gestyle_viewer AND EXISTS /usr/bin/chromium)
+  add_test(NAME viewer_browser_test
+           COMMAND ${GESTYLE_NODE} --test --test-reporter=spec
+                   ${CMAKE_CURRENT_SOURCE_DIR}/viewer/viewer.test.mjs)
+  set_tests_properties(viewer_browser_test PROPERTIES
+    LABELS viewer TIMEOUT 120
+    ENVIRONMENT "GESTYLE_CLI=$<TARGET_FILE:gestyle>;GESTYLE_SOURCE_DIR=${CMAKE_SOURCE_DIR};GESTYLE_VIEWER_DIR=${CMAKE_BINARY_DIR}/viewer;GESTYLE_TEST_OUT=${CMAKE_CURRENT_BINARY_DIR}/viewer")
+endif()
 
 if(GESTYLE_FUZZ)
   add_subdirectory(fuzz)

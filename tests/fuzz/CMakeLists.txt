@@ -8,3 +8,4 @@ function(gestyle_fuzzer name)
 endfunction()
 
 gestyle_fuzzer(bvh_fuzz bvh_fuzz.cc)
+gestyle_fuzzer(safetensors_fuzz safetensors_fuzz.cc)

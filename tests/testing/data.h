@@ -14,8 +14,25 @@ namespace gestyle::testing {
 inline std::filesystem::path BundledDir() {
   return std::filesystem::path(GESTYLE_BUNDLED_DIR) / "bandai-namco-1";
 }
+// A bundled clip by its name without prefix, e.g. "bye_normal_001"; content
+// clips live in content/, style clips in styles/.
 inline std::filesystem::path BundledClip(const std::string& name) {
-  return BundledDir() / ("dataset-1_" + name + ".bvh");
+  const std::string file = "dataset-1_" + name + ".bvh";
+  std::filesystem::path content = BundledDir() / "content" / file;
+  return std::filesystem::exists(content) ? content
+                                          : BundledDir() / "styles" / file;
+}
+// Every bundled .bvh (content and styles), sorted.
+inline std::vector<std::filesystem::path> BundledClips() {
+  std::vector<std::filesystem::path> out;
+  for (const char* sub : {"content", "styles"}) {
+    for (const auto& e :
+         std::filesystem::directory_iterator(BundledDir() / sub)) {
+      if (e.path().extension() == ".bvh") out.push_back(e.path());
+    }
+  }
+  std::sort(out.begin(), out.end());
+  return out;
 }
 
 // The full Bandai Namco set (GESTYLE_DATA_DIR/bandai-namco-1/data), which a

@@ -23,7 +23,8 @@ std::optional<int> Skeleton::Find(std::string_view name) const {
 }
 
 absl::Status Skeleton::Validate() const {
-  if (joints_.empty()) return absl::InvalidArgumentError("skeleton has no joints");
+  if (joints_.empty())
+    return absl::InvalidArgumentError("skeleton has no joints");
   absl::flat_hash_set<std::string_view> names;
   for (int i = 0; i < num_joints(); ++i) {
     const Joint& j = joints_[i];

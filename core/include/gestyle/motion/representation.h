@@ -55,7 +55,8 @@ struct ProfileBinding {
 
   // NotFound naming the first missing joint when `skeleton` lacks one.
   static absl::StatusOr<ProfileBinding> Bind(
-      const Skeleton& skeleton, const SkeletonProfile& profile = BandaiProfile());
+      const Skeleton& skeleton,
+      const SkeletonProfile& profile = BandaiProfile());
 };
 
 // Per-joint reference rotations q_ref (stored in the model file).
@@ -67,18 +68,34 @@ struct ReferencePose {
 
 // The mean local rotation of each profile joint over `motions` (sign-aligned
 // quaternion average), the reference the trainer stores in the model.
+// Every motion must have the skeleton `binding` was made for; motions whose
+// arrays are too small for it are skipped. Joints without samples get the
+// identity.
 ReferencePose MeanReferencePose(absl::Span<const Motion* const> motions,
                                 const ProfileBinding& binding);
 
 // Frame-by-frame encoder; holds the previous frame's quaternions for
 // hemisphere continuity, so it is per clip / per stream. Move-only state.
+// `skeleton` must outlive the encoder and `binding` must come from
+// ProfileBinding::Bind(skeleton). The first frame (and the first after
+// Reset) takes the hemisphere nearest the reference (angles <= pi); later
+// frames follow the quaternion path, so |r_j| may exceed pi and the curve
+// stays continuous until a joint has turned a full turn away (|r_j| -> 2 pi).
 class RepresentationEncoder {
  public:
   RepresentationEncoder(const Skeleton& skeleton, const ProfileBinding& binding,
                         const ReferencePose& reference);
+  RepresentationEncoder(const RepresentationEncoder&) = delete;
+  RepresentationEncoder& operator=(const RepresentationEncoder&) = delete;
+  RepresentationEncoder(RepresentationEncoder&&) = default;
+  RepresentationEncoder& operator=(RepresentationEncoder&&) = default;
 
   // local_rotations: one per skeleton joint. Writes kUpperChannels floats to
-  // `upper`, kLowerChannels to `lower`; returns the Hips yaw (radians).
+  // `upper`, kLowerChannels to `lower` (joint i of each list in channels
+  // 3i..3i+2 = x, y, z of its rotation vector); returns the Hips yaw
+  // (radians, in (-pi, pi]): the twist about world up of
+  // G_parent q_hips q_ref_hips^-1. No allocation. Spans of the wrong size
+  // are refused: nothing is written and NaN is returned.
   double EncodeFrame(absl::Span<const Eigen::Quaterniond> local_rotations,
                      absl::Span<float> upper, absl::Span<float> lower);
   void Reset();
@@ -87,13 +104,17 @@ class RepresentationEncoder {
   const Skeleton* skeleton_;
   ProfileBinding binding_;
   ReferencePose reference_;
+  // Previous frame's relative quaternions (swing for the Hips), identity
+  // before the first frame.
   std::array<Eigen::Quaterniond, kUpperJoints + kLowerJoints> previous_;
-  bool has_previous_ = false;
 };
 
 // Inverse of EncodeFrame: writes the local rotations of the 21 profile joints
 // into `local_rotations` (one per skeleton joint; other joints untouched).
-// The Hips' parent chain must already be set in `local_rotations`.
+// The Hips' parent chain must already be set in `local_rotations`:
+// q_hips = G_parent^-1 twist(yaw) exp(r_hips) q_ref_hips and
+// q_j = q_ref_j exp(r_j). No allocation; spans of the wrong size are refused
+// (nothing is written).
 void DecodeFrame(const Skeleton& skeleton, const ProfileBinding& binding,
                  const ReferencePose& reference, absl::Span<const float> upper,
                  absl::Span<const float> lower, double hips_yaw,
@@ -108,18 +129,25 @@ struct ModelClip {
 };
 
 // Encodes every frame of `motion` (at its own rate; resample first).
+// NotFound naming the joint when the skeleton lacks a profile joint;
+// InvalidArgument when the frame arrays do not match num_frames.
 absl::StatusOr<ModelClip> EncodeClip(const Motion& motion,
                                      const ReferencePose& reference);
 
 // Decodes `clip` onto a copy of `base` (same skeleton, same frame count):
 // profile joint rotations come from the clip, everything else (root
-// translation, non-profile joints) from `base`.
+// translation, non-profile joints) from `base`. NotFound naming the joint
+// when `base` lacks a profile joint; InvalidArgument when the channel counts
+// or frame counts (upper, lower, hips_yaw, base) disagree.
 absl::StatusOr<Motion> DecodeClip(const ModelClip& clip, const Motion& base,
                                   const ReferencePose& reference);
 
 // Both hands' positions per frame, in metres, in the root's ground frame:
 // global positions minus the Hips' ground projection, rotated by the
-// inverse Hips yaw. Row t = (left xyz, right xyz).
+// inverse Hips yaw (the twist about world up of the Hips' global rotation).
+// Row t = (left xyz, right xyz). Invariant to any rotation about world up
+// and horizontal translation applied to the whole motion. Errors as
+// EncodeClip.
 absl::StatusOr<Eigen::Matrix<double, Eigen::Dynamic, 6>> HandTrajectories(
     const Motion& motion);
 

@@ -20,10 +20,12 @@ Eigen::Quaterniond EulerToQuaternion(const Eigen::Vector3d& angles,
 // Inverse of EulerToQuaternion. Of the equivalent angle triples (the two
 // branches and their 2*pi wraps) returns the one nearest `hint` (radians,
 // same order), so consecutive frames stay continuous. Exact at and near
-// gimbal lock: the result always reproduces `q` as a rotation.
-Eigen::Vector3d QuaternionToEuler(const Eigen::Quaterniond& q,
-                                  const std::array<Axis, 3>& order,
-                                  const Eigen::Vector3d& hint = Eigen::Vector3d::Zero());
+// gimbal lock: the result always reproduces `q` as a rotation. At lock
+// (|cos| of the middle angle below 1e-11, where only the sum or difference
+// of the outer angles is defined) the first angle is taken from `hint`.
+Eigen::Vector3d QuaternionToEuler(
+    const Eigen::Quaterniond& q, const std::array<Axis, 3>& order,
+    const Eigen::Vector3d& hint = Eigen::Vector3d::Zero());
 
 // Log map: rotation vector (axis * angle). The quaternion's sign is kept,
 // so angles run over [0, 2*pi): pass quaternions made continuous by
@@ -46,8 +48,9 @@ struct SwingTwist {
   Eigen::Quaterniond twist;
   double twist_angle;  // signed, radians, in (-pi, pi]
 };
-SwingTwist SplitSwingTwist(const Eigen::Quaterniond& q,
-                           const Eigen::Vector3d& axis = Eigen::Vector3d::UnitY());
+SwingTwist SplitSwingTwist(
+    const Eigen::Quaterniond& q,
+    const Eigen::Vector3d& axis = Eigen::Vector3d::UnitY());
 
 // Geodesic angle between two rotations, in [0, pi] radians.
 double GeodesicAngle(const Eigen::Quaterniond& a, const Eigen::Quaterniond& b);

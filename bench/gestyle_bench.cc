@@ -1,0 +1,596 @@
+// Speed of the gestyle runtime: end to end (offline pipeline), per stage and
+// per layer. A benchmark reports, it does not assert; correctness lives in
+// the tests.
+//
+// Workload: an 1800-frame content clip at the model rate (30 s at 60 fps)
+// and an 1800-frame style clip, both made from bundled clips by playing
+// them forwards and backwards (so that poses stay continuous), with the
+// style bank built beforehand, as a server holds it.
+//
+// Counters: frames/s and x_realtime (60 fps seconds of motion per second),
+// us_per_pose (wall time per model frame, microseconds) and FLOP (the
+// analytic floating-point operation count below, per second).
+#include <benchmark/benchmark.h>
+
+#include <chrono>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <memory>
+#include <string>
+#include <utility>
+
+#include "gestyle/model/autoencoder.h"
+#include "gestyle/model/config.h"
+#include "gestyle/model/layers.h"
+#include "gestyle/model/model.h"
+#include "gestyle/model/tokens.h"
+#include "gestyle/model/transformer.h"
+#include "gestyle/motion/bvh.h"
+#include "gestyle/motion/representation.h"
+#include "gestyle/motion/resample.h"
+#include "gestyle/stylize/pipeline.h"
+#include "gestyle/stylize/style.h"
+#include "gestyle/stylize/transfer.h"
+
+namespace gestyle {
+namespace {
+
+using model::kTokenDim;
+using model::Mat;
+
+constexpr int kFrames = 1800;  // 30 s at 60 fps
+
+// ---- Analytic FLOP count (multiply-add = 2 FLOP; biases, activations,
+// layer norms, softmax exponentials and merges are not counted: they are
+// O(channels) per column against O(channels^2) for the products).
+
+constexpr double ConvFlops(int in, int out, int kernel, int64_t out_frames) {
+  return 2.0 * in * out * kernel * static_cast<double>(out_frames);
+}
+
+double EncoderFlops(int64_t t) {
+  const int64_t half = (t + 1) / 2;
+  const int64_t l = model::LatentLength(t);
+  return ConvFlops(model::kInputChannels, 64, 1, t) +
+         ConvFlops(64, 32, 3, half) + ConvFlops(32, model::kLatentDim, 3, l);
+}
+
+// Decoder with hidden widths h0, h1: conv k3 at 2L, conv k3 at 4L, conv k1
+// on the T frames kept.
+double DecoderFlops(int h0, int h1, int out, int64_t t) {
+  const int64_t l = model::LatentLength(t);
+  return ConvFlops(model::kLatentDim, h0, 3, 2 * l) +
+         ConvFlops(h0, h1, 3, 4 * l) + ConvFlops(h1, out, 1, t);
+}
+
+// Attended content tokens of token n (band clamped to the clip).
+int64_t BandSize(int64_t n, int64_t tokens, int f) {
+  const int64_t lo = std::max<int64_t>(0, n - model::kOmega);
+  const int64_t hi = std::min<int64_t>(tokens - 1, n + f);
+  return hi - lo + 1;
+}
+
+// Per content token: TE's q, k, v, out, mlp0, mlp2 (6 64x64 products),
+// band attention (scores and context, 2 x 64 per attended token), TD's q,
+// out, mlp0, mlp2 (4 products; the style's keys and values are in the bank),
+// cross-attention over the M style tokens (2 x 64 per style token) and the
+// swap (similarity and blend, 2 x 64 per style token).
+double TransformerFlops(int64_t tokens, int64_t style_tokens, int f) {
+  const double d2 = 2.0 * kTokenDim * kTokenDim;
+  double attended = 0;
+  for (int64_t n = 0; n < tokens; ++n) attended += BandSize(n, tokens, f);
+  return tokens * (6 * d2 + 4 * d2) + attended * 2 * (2.0 * kTokenDim) +
+         static_cast<double>(tokens) * style_tokens * 4 * (2.0 * kTokenDim);
+}
+
+double PipelineFlops(int64_t t, int64_t style_tokens, int f) {
+  const int64_t tokens = model::TokenCount(model::LatentLength(t));
+  return EncoderFlops(t) + TransformerFlops(tokens, style_tokens, f) +
+         DecoderFlops(model::kUpperDecoderChannels[0],
+                      model::kUpperDecoderChannels[1], model::kUpperChannels,
+                      t) +
+         DecoderFlops(model::kLowerDecoderChannels[0],
+                      model::kLowerDecoderChannels[1], model::kLowerChannels,
+                      t);
+}
+
+// ---- Workload.
+
+motion::Motion LoadAt60(const std::string& name) {
+  const std::string path =
+      std::string(GESTYLE_BUNDLED_DIR) + "/bandai-namco-1/" + name;
+  absl::StatusOr<motion::Motion> m = motion::ReadBvhFile(path);
+  if (!m.ok()) {
+    std::fprintf(stderr, "gestyle_bench: %s\n",
+                 std::string(m.status().message()).c_str());
+    std::exit(1);
+  }
+  absl::StatusOr<motion::Motion> r = motion::Resample(*m, model::kModelFps);
+  if (!r.ok()) std::exit(1);
+  return *std::move(r);
+}
+
+// `frames` frames of `m` played forwards, backwards, forwards, ...
+motion::Motion PingPong(const motion::Motion& m, int frames) {
+  motion::Motion out;
+  out.skeleton = m.skeleton;
+  out.fps = model::kModelFps;
+  out.Resize(frames);
+  const int period = 2 * (m.num_frames - 1);
+  for (int f = 0; f < frames; ++f) {
+    const int p = f % period;
+    const int src = p < m.num_frames ? p : period - p;
+    for (int j = 0; j < m.num_joints(); ++j) {
+      out.rotation(f, j) = m.rotation(src, j);
+      out.translation(f, j) = m.translation(src, j);
+    }
+  }
+  return out;
+}
+
+struct Workload {
+  model::Model model = model::Model::RandomInit(1);
+  motion::Motion content =
+      PingPong(LoadAt60("content/dataset-1_bye_normal_001.bvh"), kFrames);
+  motion::Motion style_clip =
+      PingPong(LoadAt60("styles/dataset-1_bye_happy_001.bvh"), kFrames);
+  std::shared_ptr<const stylize::Style> style;
+  Mat upper;    // content representation, 39 x T
+  Mat latents;  // 16 x L
+  Mat tokens;   // 64 x N
+  motion::ModelClip clip;
+
+  Workload() {
+    absl::StatusOr<std::shared_ptr<const stylize::Style>> s =
+        stylize::BuildStyle(model, style_clip);
+    if (!s.ok()) std::exit(1);
+    style = *std::move(s);
+    absl::StatusOr<motion::ModelClip> c =
+        motion::EncodeClip(content, model.reference());
+    if (!c.ok()) std::exit(1);
+    clip = *std::move(c);
+    upper = clip.upper;
+    latents = model.encoder().Forward(upper);
+    tokens = model::Tokenize(latents);
+  }
+};
+
+const Workload& W() {
+  static const Workload* w = new Workload();
+  return *w;
+}
+
+// Wall-clock accumulator for us_per_pose (the library's own rate counters
+// can only invert into seconds per frame, printed with a "/s" unit).
+class Timer {
+ public:
+  void Start() { t0_ = std::chrono::steady_clock::now(); }
+  void Stop() {
+    total_ += std::chrono::duration<double, std::micro>(
+                  std::chrono::steady_clock::now() - t0_)
+                  .count();
+  }
+  double micros() const { return total_; }
+
+ private:
+  std::chrono::steady_clock::time_point t0_;
+  double total_ = 0;
+};
+
+void SetCounters(benchmark::State& state, const Timer& timer, int64_t frames,
+                 double flops) {
+  using benchmark::Counter;
+  const double iterations = static_cast<double>(state.iterations());
+  state.counters["frames/s"] =
+      Counter(static_cast<double>(frames), Counter::kIsIterationInvariantRate);
+  state.counters["x_realtime"] =
+      Counter(static_cast<double>(frames) / model::kModelFps,
+              Counter::kIsIterationInvariantRate);
+  state.counters["us_per_pose"] =
+      Counter(timer.micros() / (iterations * static_cast<double>(frames)));
+  if (flops > 0) {
+    state.counters["FLOP"] = Counter(flops, Counter::kIsIterationInvariantRate);
+    state.counters["kFLOP_per_pose"] =
+        Counter(flops / static_cast<double>(frames) / 1e3);
+  }
+}
+
+// ---- End to end.
+
+void BM_Pipeline(benchmark::State& state) {
+  const Workload& w = W();
+  const auto method = static_cast<stylize::Method>(state.range(0));
+  const int f = static_cast<int>(state.range(1));
+  const stylize::StylizeOptions options{.method = method,
+                                        .lookahead_tokens = f};
+  Timer timer;
+  for (auto _ : state) {
+    timer.Start();
+    absl::StatusOr<motion::Motion> out =
+        stylize::StylizeOffline(w.model, *w.style, w.content, options);
+    benchmark::DoNotOptimize(out);
+    timer.Stop();
+    if (!out.ok()) {
+      state.SkipWithError(std::string(out.status().message()).c_str());
+      break;
+    }
+  }
+  const bool transformer =
+      method == stylize::Method::kSoft || method == stylize::Method::kHard;
+  SetCounters(
+      state, timer, kFrames,
+      transformer ? PipelineFlops(kFrames, w.style->num_tokens(), f) : 0.0);
+  state.SetLabel(std::string(stylize::MethodName(method)));
+}
+BENCHMARK(BM_Pipeline)
+    ->ArgNames({"method", "f"})
+    ->Args({static_cast<int>(stylize::Method::kSoft), model::kOmega})
+    ->Args({static_cast<int>(stylize::Method::kSoft), 0})
+    ->Args({static_cast<int>(stylize::Method::kHard), model::kOmega})
+    ->Args({static_cast<int>(stylize::Method::kAvatarNet), model::kOmega})
+    ->Args({static_cast<int>(stylize::Method::kAdaIN), model::kOmega})
+    ->Unit(benchmark::kMillisecond);
+
+void BM_BuildStyle(benchmark::State& state) {
+  const Workload& w = W();
+  Timer timer;
+  for (auto _ : state) {
+    timer.Start();
+    auto style = stylize::BuildStyle(w.model, w.style_clip);
+    benchmark::DoNotOptimize(style);
+    timer.Stop();
+  }
+  SetCounters(state, timer, kFrames, 0.0);
+}
+BENCHMARK(BM_BuildStyle)->Unit(benchmark::kMillisecond);
+
+// ---- Stages.
+
+void BM_EncodeClip(benchmark::State& state) {
+  const Workload& w = W();
+  Timer timer;
+  for (auto _ : state) {
+    timer.Start();
+    auto clip = motion::EncodeClip(w.content, w.model.reference());
+    benchmark::DoNotOptimize(clip);
+    timer.Stop();
+  }
+  SetCounters(state, timer, kFrames, 0.0);
+}
+BENCHMARK(BM_EncodeClip)->Unit(benchmark::kMicrosecond);
+
+void BM_DecodeClip(benchmark::State& state) {
+  const Workload& w = W();
+  Timer timer;
+  for (auto _ : state) {
+    timer.Start();
+    auto out = motion::DecodeClip(w.clip, w.content, w.model.reference());
+    benchmark::DoNotOptimize(out);
+    timer.Stop();
+  }
+  SetCounters(state, timer, kFrames, 0.0);
+}
+BENCHMARK(BM_DecodeClip)->Unit(benchmark::kMicrosecond);
+
+void BM_Encoder(benchmark::State& state) {
+  const Workload& w = W();
+  model::EncoderWorkspace ws(kFrames);
+  Mat latents(model::kLatentDim, model::LatentLength(kFrames));
+  Timer timer;
+  for (auto _ : state) {
+    timer.Start();
+    w.model.encoder().Forward(w.upper, latents, &ws);
+    benchmark::DoNotOptimize(latents.data());
+    timer.Stop();
+  }
+  SetCounters(state, timer, kFrames, EncoderFlops(kFrames));
+}
+BENCHMARK(BM_Encoder)->Unit(benchmark::kMicrosecond);
+
+void BM_Tokenize(benchmark::State& state) {
+  const Workload& w = W();
+  Mat tokens(kTokenDim, w.tokens.cols());
+  Timer timer;
+  for (auto _ : state) {
+    timer.Start();
+    model::Tokenize(w.latents, tokens);
+    benchmark::DoNotOptimize(tokens.data());
+    timer.Stop();
+  }
+  SetCounters(state, timer, kFrames, 0.0);
+}
+BENCHMARK(BM_Tokenize)->Unit(benchmark::kMicrosecond);
+
+void BM_Transformer(benchmark::State& state) {
+  const Workload& w = W();
+  const int f = static_cast<int>(state.range(0));
+  const model::Swap swap =
+      state.range(1) == 0 ? model::Swap::kSoft : model::Swap::kHard;
+  Mat out(kTokenDim, w.tokens.cols());
+  Timer timer;
+  for (auto _ : state) {
+    timer.Start();
+    absl::Status s = w.model.transformer().Transfer(w.tokens, 0, f,
+                                                    *w.style->bank, swap, out);
+    benchmark::DoNotOptimize(out.data());
+    timer.Stop();
+    if (!s.ok()) state.SkipWithError(std::string(s.message()).c_str());
+  }
+  SetCounters(state, timer, kFrames,
+              TransformerFlops(w.tokens.cols(), w.style->num_tokens(), f));
+}
+BENCHMARK(BM_Transformer)
+    ->ArgNames({"f", "hard"})
+    ->Args({model::kOmega, 0})
+    ->Args({0, 0})
+    ->Args({model::kOmega, 1})
+    ->Unit(benchmark::kMicrosecond);
+
+// The per-token path the stream session runs (TokenTransfer), every token of
+// the clip in order.
+void BM_TokenTransfer(benchmark::State& state) {
+  const Workload& w = W();
+  const auto method = static_cast<stylize::Method>(state.range(0));
+  auto model = std::shared_ptr<const model::Model>(
+      std::shared_ptr<const void>(), &w.model);
+  absl::StatusOr<stylize::TokenTransfer> t =
+      stylize::TokenTransfer::Create(model, w.style, method, model::kOmega);
+  if (!t.ok()) {
+    state.SkipWithError(std::string(t.status().message()).c_str());
+    return;
+  }
+  model::Vec out(kTokenDim);
+  Timer timer;
+  for (auto _ : state) {
+    timer.Start();
+    for (Eigen::Index n = 0; n < w.tokens.cols(); ++n) {
+      absl::Status s = t->Transfer(w.tokens, 0, n, out);
+      benchmark::DoNotOptimize(s);
+      benchmark::DoNotOptimize(out.data());
+    }
+    timer.Stop();
+  }
+  const bool transformer =
+      method == stylize::Method::kSoft || method == stylize::Method::kHard;
+  SetCounters(state, timer, kFrames,
+              transformer
+                  ? TransformerFlops(w.tokens.cols(), w.style->num_tokens(),
+                                     model::kOmega)
+                  : 0.0);
+  state.SetLabel(std::string(stylize::MethodName(method)));
+}
+BENCHMARK(BM_TokenTransfer)
+    ->ArgName("method")
+    ->Arg(static_cast<int>(stylize::Method::kSoft))
+    ->Arg(static_cast<int>(stylize::Method::kAvatarNet))
+    ->Arg(static_cast<int>(stylize::Method::kAdaIN))
+    ->Unit(benchmark::kMicrosecond);
+
+void BM_Merge(benchmark::State& state) {
+  const Workload& w = W();
+  Mat latents(model::kLatentDim, w.latents.cols());
+  Timer timer;
+  for (auto _ : state) {
+    timer.Start();
+    model::Merge(w.tokens, latents);
+    benchmark::DoNotOptimize(latents.data());
+    timer.Stop();
+  }
+  SetCounters(state, timer, kFrames, 0.0);
+}
+BENCHMARK(BM_Merge)->Unit(benchmark::kMicrosecond);
+
+void DecoderBench(benchmark::State& state, const model::Decoder& decoder,
+                  int h0, int h1) {
+  const Workload& w = W();
+  model::DecoderWorkspace ws(decoder, w.latents.cols());
+  Mat out(decoder.out_channels(), kFrames);
+  Timer timer;
+  for (auto _ : state) {
+    timer.Start();
+    decoder.Forward(w.latents, out, &ws);
+    benchmark::DoNotOptimize(out.data());
+    timer.Stop();
+  }
+  SetCounters(state, timer, kFrames,
+              DecoderFlops(h0, h1, decoder.out_channels(), kFrames));
+}
+
+void BM_UpperDecoder(benchmark::State& state) {
+  DecoderBench(state, W().model.upper_decoder(),
+               model::kUpperDecoderChannels[0],
+               model::kUpperDecoderChannels[1]);
+}
+BENCHMARK(BM_UpperDecoder)->Unit(benchmark::kMicrosecond);
+
+void BM_LowerDecoder(benchmark::State& state) {
+  DecoderBench(state, W().model.lower_decoder(),
+               model::kLowerDecoderChannels[0],
+               model::kLowerDecoderChannels[1]);
+}
+BENCHMARK(BM_LowerDecoder)->Unit(benchmark::kMicrosecond);
+
+// ---- Layers, on the shapes the 1800-frame clip gives them.
+
+// Conv1d layer `layer` of the encoder (part 0), upper (1) or lower (2)
+// decoder, on an input of the length it sees in the pipeline.
+void BM_Conv1d(benchmark::State& state) {
+  const Workload& w = W();
+  const int part = static_cast<int>(state.range(0));
+  const int layer = static_cast<int>(state.range(1));
+  const model::Conv1d& conv = part == 0 ? w.model.encoder().layer(layer)
+                              : part == 1
+                                  ? w.model.upper_decoder().layer(layer)
+                                  : w.model.lower_decoder().layer(layer);
+  const int64_t l = model::LatentLength(kFrames);
+  const int64_t enc_in[3] = {kFrames, kFrames, (kFrames + 1) / 2};
+  const int64_t dec_in[3] = {2 * l, 4 * l, kFrames};
+  const int64_t in_len = part == 0 ? enc_in[layer] : dec_in[layer];
+  Mat in = Mat::Random(conv.in_channels(), in_len);
+  Mat out(conv.out_channels(), conv.OutputLength(in_len));
+  Timer timer;
+  for (auto _ : state) {
+    timer.Start();
+    conv.Forward(in, out);
+    benchmark::DoNotOptimize(out.data());
+    timer.Stop();
+  }
+  SetCounters(state, timer, kFrames,
+              ConvFlops(conv.in_channels(), conv.out_channels(), conv.kernel(),
+                        out.cols()));
+  state.SetLabel(std::to_string(conv.in_channels()) + "->" +
+                 std::to_string(conv.out_channels()) + " k" +
+                 std::to_string(conv.kernel()) + " x" +
+                 std::to_string(out.cols()));
+}
+BENCHMARK(BM_Conv1d)
+    ->ArgNames({"part", "layer"})
+    ->ArgsProduct({{0, 1, 2}, {0, 1, 2}})
+    ->Unit(benchmark::kMicrosecond);
+
+void BM_Upsample2x(benchmark::State& state) {
+  const int channels = static_cast<int>(state.range(0));
+  const int64_t l = state.range(1);
+  Mat in = Mat::Random(channels, l);
+  Mat out(channels, 2 * l);
+  Timer timer;
+  for (auto _ : state) {
+    timer.Start();
+    model::Upsample2x(in, out);
+    benchmark::DoNotOptimize(out.data());
+    timer.Stop();
+  }
+  SetCounters(state, timer, kFrames, 0.0);
+}
+BENCHMARK(BM_Upsample2x)
+    ->ArgNames({"channels", "length"})
+    ->Args({model::kLatentDim, model::LatentLength(kFrames)})
+    ->Args({model::kUpperDecoderChannels[0], 2 * model::LatentLength(kFrames)})
+    ->Unit(benchmark::kMicrosecond);
+
+void BM_Gelu(benchmark::State& state) {
+  Mat x = Mat::Random(64, kFrames);
+  const Mat x0 = x;
+  Timer timer;
+  for (auto _ : state) {
+    timer.Start();
+    model::GeluInPlace(x);
+    benchmark::DoNotOptimize(x.data());
+    timer.Stop();
+    state.PauseTiming();
+    x = x0;
+    state.ResumeTiming();
+  }
+  SetCounters(state, timer, kFrames, 0.0);
+  state.SetLabel("64 x 1800");
+}
+BENCHMARK(BM_Gelu)->Unit(benchmark::kMicrosecond);
+
+void BM_Linear64(benchmark::State& state) {
+  const Workload& w = W();
+  const model::Linear& lin = w.model.transformer().encoder().block().q;
+  Mat out(kTokenDim, w.tokens.cols());
+  Timer timer;
+  for (auto _ : state) {
+    timer.Start();
+    lin.Forward(w.tokens, out);
+    benchmark::DoNotOptimize(out.data());
+    timer.Stop();
+  }
+  SetCounters(state, timer, kFrames,
+              2.0 * kTokenDim * kTokenDim * w.tokens.cols());
+}
+BENCHMARK(BM_Linear64)->Unit(benchmark::kMicrosecond);
+
+void BM_LayerNorm(benchmark::State& state) {
+  const Workload& w = W();
+  const model::LayerNorm& ln = w.model.transformer().encoder().block().norm;
+  Mat out(kTokenDim, w.tokens.cols());
+  Timer timer;
+  for (auto _ : state) {
+    timer.Start();
+    ln.Forward(w.tokens, out);
+    benchmark::DoNotOptimize(out.data());
+    timer.Stop();
+  }
+  SetCounters(state, timer, kFrames, 0.0);
+}
+BENCHMARK(BM_LayerNorm)->Unit(benchmark::kMicrosecond);
+
+void BM_StyleEncoder(benchmark::State& state) {
+  const Workload& w = W();
+  const int f = static_cast<int>(state.range(0));
+  Mat out(kTokenDim, w.tokens.cols());
+  Timer timer;
+  for (auto _ : state) {
+    timer.Start();
+    w.model.transformer().encoder().Forward(w.tokens, 0, f, out, nullptr);
+    benchmark::DoNotOptimize(out.data());
+    timer.Stop();
+  }
+  double attended = 0;
+  for (int64_t n = 0; n < w.tokens.cols(); ++n) {
+    attended += BandSize(n, w.tokens.cols(), f);
+  }
+  SetCounters(state, timer, kFrames,
+              w.tokens.cols() * 6 * 2.0 * kTokenDim * kTokenDim +
+                  attended * 4.0 * kTokenDim);
+}
+BENCHMARK(BM_StyleEncoder)
+    ->ArgName("f")
+    ->Arg(model::kOmega)
+    ->Arg(0)
+    ->Unit(benchmark::kMicrosecond);
+
+void BM_StyleDecoder(benchmark::State& state) {
+  const Workload& w = W();
+  const model::StyleBank& bank = *w.style->bank;
+  const Mat encoded =
+      w.model.transformer().encoder().Forward(w.tokens, 0, model::kOmega);
+  Mat out(kTokenDim, w.tokens.cols());
+  Timer timer;
+  for (auto _ : state) {
+    timer.Start();
+    w.model.transformer().decoder().Forward(encoded, bank.keys(), bank.values(),
+                                            out);
+    benchmark::DoNotOptimize(out.data());
+    timer.Stop();
+  }
+  SetCounters(state, timer, kFrames,
+              w.tokens.cols() * (4 * 2.0 * kTokenDim * kTokenDim +
+                                 bank.size() * 4.0 * kTokenDim));
+}
+BENCHMARK(BM_StyleDecoder)->Unit(benchmark::kMicrosecond);
+
+void BM_SwapTokens(benchmark::State& state) {
+  const Workload& w = W();
+  const model::StyleBank& bank = *w.style->bank;
+  const model::Swap swap =
+      state.range(0) == 0 ? model::Swap::kSoft : model::Swap::kHard;
+  const Mat encoded =
+      w.model.transformer().encoder().Forward(w.tokens, 0, model::kOmega);
+  Mat decoded(kTokenDim, w.tokens.cols()), out(kTokenDim, w.tokens.cols());
+  w.model.transformer().decoder().Forward(encoded, bank.keys(), bank.values(),
+                                          decoded);
+  Timer timer;
+  for (auto _ : state) {
+    timer.Start();
+    model::StyleTransformer::SwapTokens(decoded, bank, swap, out, nullptr);
+    benchmark::DoNotOptimize(out.data());
+    timer.Stop();
+  }
+  SetCounters(state, timer, kFrames,
+              w.tokens.cols() * bank.size() *
+                  (swap == model::Swap::kSoft ? 4.0 : 2.0) * kTokenDim);
+}
+BENCHMARK(BM_SwapTokens)
+    ->ArgName("hard")
+    ->Arg(0)
+    ->Arg(1)
+    ->Unit(benchmark::kMicrosecond);
+
+}  // namespace
+}  // namespace gestyle
+
+BENCHMARK_MAIN();

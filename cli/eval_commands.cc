@@ -1,0 +1,758 @@
+// `gestyle metrics` and `gestyle eval`: the paper's content and style errors
+// for one triple of clips, and the evaluation protocol over a data
+// directory (Tables 1-3 and the reference errors), as JSON, Markdown and an
+// SVG bar chart.
+#include <algorithm>
+#include <cstdint>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <optional>
+#include <set>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "args.h"
+#include "commands.h"
+#include "gestyle/eval/metrics.h"
+#include "gestyle/eval/protocol.h"
+#include "gestyle/model/model.h"
+#include "gestyle/motion/bvh.h"
+#include "gestyle/stylize/style.h"
+#include "nlohmann/json.hpp"
+
+namespace gestyle::cli {
+namespace {
+
+using nlohmann::json;
+
+int Fail(const absl::Status& status) {
+  std::fprintf(stderr, "gestyle: %s\n", std::string(status.message()).c_str());
+  return 1;
+}
+
+int UsageError(const absl::Status& status, const std::string& usage) {
+  std::fprintf(stderr, "gestyle: %s\n%s", std::string(status.message()).c_str(),
+               usage.c_str());
+  return 2;
+}
+
+std::string Str(std::string_view s) { return std::string(s); }
+
+const OptionSpec kDefinitionOption = {
+    "definition", true,
+    "metric definition: reference (default; the paper's tables) or "
+    "paper-text (eqs. 13-16 as written)"};
+const OptionSpec kTrimOption = {
+    "trim", true,
+    absl::StrCat("frames (at ", eval::kMetricFps,
+                 " fps) dropped at each end (default ", eval::kDefaultTrim,
+                 " for reference, 0 for paper-text)")};
+
+// --definition and --trim into metric options.
+absl::StatusOr<eval::MetricOptions> MetricOptionsFrom(const Args& args) {
+  eval::MetricOptions options;
+  absl::StatusOr<eval::Definition> definition =
+      eval::ParseDefinition(args.GetOr("definition", "reference"));
+  if (!definition.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("option --definition: ", definition.status().message()));
+  }
+  options.definition = *definition;
+  if (args.Has("trim")) {
+    absl::StatusOr<int> trim = args.GetInt("trim", 0);
+    if (!trim.ok()) return trim.status();
+    if (*trim < 0 || *trim > eval::kMaxTrim) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "option --trim: ", *trim, " is outside 0..", eval::kMaxTrim));
+    }
+    options.trim = *trim;
+  }
+  return options;
+}
+
+json Optional(const std::optional<double>& v) {
+  return v ? json(*v) : json(nullptr);
+}
+
+json SummaryJson(const eval::Summary& s) {
+  return {{"mean", Optional(s.mean)},
+          {"worst", Optional(s.worst)},
+          {"w25", Optional(s.w25)},
+          {"count", s.count}};
+}
+
+json AggregateJson(const eval::Aggregate& a) {
+  return {{"mean", Optional(a.mean)}, {"worst", Optional(a.worst)},
+          {"w25", Optional(a.w25)},   {"pairs", a.pairs},
+          {"pairs_w25", a.pairs_w25}, {"errors", a.errors}};
+}
+
+json ScoresJson(const eval::Scores& s) {
+  json j;
+  j["content"] = SummaryJson(s.content);
+  j["style"] = SummaryJson(s.style);
+  j["style"]["result_windows"] = s.result_windows;
+  j["style"]["style_windows"] = s.style_windows;
+  return j;
+}
+
+// Three significant digits, as the paper prints its tables.
+std::string Figure(const std::optional<double>& v) {
+  return v ? absl::StrFormat("%.3g", *v) : "n/a";
+}
+
+// ---------------------------------------------------------------- metrics
+
+void PrintSummaryLine(const char* name, const eval::Summary& s,
+                      const std::string& counts) {
+  std::printf("  %-14s mean %-8s worst %-8s w25 %-8s (%s)\n", name,
+              Figure(s.mean).c_str(), Figure(s.worst).c_str(),
+              Figure(s.w25).c_str(), counts.c_str());
+}
+
+}  // namespace
+
+int RunMetrics(int argc, char** argv) {
+  const std::vector<OptionSpec> specs = {
+      {"content", true, "content BVH (any frame rate)"},
+      {"style", true, "style BVH"},
+      {"result", true, "stylized result BVH"},
+      kDefinitionOption,
+      kTrimOption,
+      {"json", false, "print a JSON object instead of text"},
+      {"help", false, "show this help"},
+  };
+  const std::string usage = Usage(
+      "gestyle metrics --content C.bvh --style S.bvh --result R.bvh "
+      "[--definition reference|paper-text] [--trim N] [--json]",
+      specs);
+  absl::StatusOr<Args> args = Args::Parse(argc, argv, 1, specs);
+  if (!args.ok()) return UsageError(args.status(), usage);
+  if (args->Has("help")) return std::printf("%s", usage.c_str()), 0;
+  if (!args->positional().empty() || !args->Has("content") ||
+      !args->Has("style") || !args->Has("result")) {
+    return UsageError(
+        absl::InvalidArgumentError(
+            "expected --content, --style and --result, and no positional "
+            "arguments"),
+        usage);
+  }
+  absl::StatusOr<eval::MetricOptions> options = MetricOptionsFrom(*args);
+  if (!options.ok()) return UsageError(options.status(), usage);
+
+  motion::Motion clips[3];
+  const char* roles[] = {"content", "style", "result"};
+  for (int k = 0; k < 3; ++k) {
+    absl::StatusOr<motion::Motion> m =
+        motion::ReadBvhFile(*args->Get(roles[k]));
+    if (!m.ok()) return Fail(m.status());
+    clips[k] = *std::move(m);
+  }
+  absl::StatusOr<eval::Metrics> metrics =
+      eval::ComputeMetrics(clips[0], clips[1], clips[2], *options);
+  if (!metrics.ok()) return Fail(metrics.status());
+
+  if (args->Has("json")) {
+    json j;
+    j["definition"] = Str(eval::DefinitionName(metrics->definition));
+    j["trim"] = metrics->trim;
+    j["fps"] = eval::kMetricFps;
+    j["files"] = {{"content", *args->Get("content")},
+                  {"style", *args->Get("style")},
+                  {"result", *args->Get("result")}};
+    j["content"] = SummaryJson(metrics->content);
+    j["content"]["frames"] = metrics->content_frames;
+    j["style"] = SummaryJson(metrics->style);
+    j["style"]["result_windows"] = metrics->result_windows;
+    j["style"]["style_windows"] = metrics->style_windows;
+    j["style"]["result_frames"] = metrics->result_frames;
+    j["style"]["style_frames"] = metrics->style_frames;
+    std::cout << j.dump(2) << "\n";
+    return 0;
+  }
+  std::printf("definition %s, trim %d frames at %d fps\n",
+              Str(eval::DefinitionName(metrics->definition)).c_str(),
+              metrics->trim, eval::kMetricFps);
+  PrintSummaryLine("content error", metrics->content,
+                   absl::StrCat(metrics->content.count, " aligned pairs over ",
+                                metrics->content_frames, " content frames"));
+  PrintSummaryLine(
+      "style error", metrics->style,
+      absl::StrCat(metrics->result_windows, " result windows against ",
+                   metrics->style_windows, " style windows of ",
+                   eval::kStyleWindow, " frames"));
+  if (!metrics->style.mean) {
+    std::printf(
+        "  (no style error: each side needs more than %d frames after the "
+        "trims; result %d, style %d)\n",
+        eval::kStyleWindow, metrics->result_frames, metrics->style_frames);
+  }
+  return 0;
+}
+
+namespace {
+
+// ------------------------------------------------------------------- eval
+
+const OptionSpec kModelOption = {"model", true, "model file (.safetensors)"};
+const OptionSpec kRandomInitOption = {
+    "random-init", true,
+    "use a model with pseudo-random weights from this seed instead"};
+
+absl::StatusOr<model::Model> LoadModel(const Args& args, bool* usage_error) {
+  *usage_error = true;
+  if (args.Has("model") == args.Has("random-init")) {
+    return absl::InvalidArgumentError(
+        "give exactly one of --model FILE and --random-init SEED");
+  }
+  if (args.Has("random-init")) {
+    const std::string seed = *args.Get("random-init");
+    uint64_t value = 0;
+    if (!absl::SimpleAtoi(seed, &value)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "option --random-init: '", seed, "' is not a non-negative integer"));
+    }
+    *usage_error = false;
+    return model::Model::RandomInit(value);
+  }
+  *usage_error = false;
+  return model::Model::Load(*args.Get("model"));
+}
+
+std::vector<std::string> SplitList(const std::string& s) {
+  return absl::StrSplit(s, ',', absl::SkipWhitespace());
+}
+
+// Target styles present in the pairs, sorted.
+std::vector<std::string> TargetStyles(const eval::ProtocolReport& p) {
+  std::set<std::string> styles;
+  for (const eval::PairReport& pair : p.pairs) styles.insert(pair.target_style);
+  return {styles.begin(), styles.end()};
+}
+
+std::vector<eval::PairReport> PairsOfStyle(const eval::ProtocolReport& p,
+                                           const std::string& style) {
+  std::vector<eval::PairReport> out;
+  for (const eval::PairReport& pair : p.pairs) {
+    if (pair.target_style == style) out.push_back(pair);
+  }
+  return out;
+}
+
+struct Source {
+  std::string model;  // file or "random-init:SEED"
+  std::string data;
+  std::string manifest;
+  std::vector<std::string> unrecognised;
+};
+
+json ReportJson(const eval::EvalReport& report, const model::Model& model,
+                const Source& source,
+                const std::vector<stylize::Method>& methods,
+                const std::vector<std::string>& styles) {
+  json j;
+  j["definition"] = Str(eval::DefinitionName(report.definition));
+  j["trim"] = report.trim;
+  j["fps"] = eval::kMetricFps;
+  j["dtw_radius"] = report.dtw_radius;
+  j["style_window"] = eval::kStyleWindow;
+  j["style_hop"] = eval::kStyleHop;
+  j["join"] = report.join;
+  j["model"] = {{"source", source.model},
+                {"id", report.model_id},
+                {"provenance", model.metadata().provenance},
+                {"holdout_styles", model.metadata().holdout_styles}};
+  j["data"] = {{"dir", source.data},
+               {"manifest", source.manifest},
+               {"clips", report.clips},
+               {"groups", report.groups},
+               {"unrecognised", source.unrecognised}};
+  json method_names = json::array();
+  for (stylize::Method m : methods) method_names.push_back(Str(MethodName(m)));
+  j["methods"] = method_names;
+  j["styles"] = styles;
+  json protocols = json::object();
+  for (const eval::ProtocolReport& p : report.protocols) {
+    json pj;
+    pj["pairs"] = p.pairs.size();
+    json mj = json::object();
+    for (const eval::MethodTable& t : p.methods) {
+      json tj;
+      tj["pairs"] = t.pairs;
+      tj["content"] = AggregateJson(t.content);
+      tj["style"] = AggregateJson(t.style);
+      tj["style"]["result_windows"] = t.result_windows;
+      tj["style"]["style_windows"] = t.style_windows;
+      tj["reference"] = AggregateJson(t.reference);
+      mj[Str(MethodName(t.method))] = tj;
+    }
+    pj["methods"] = mj;
+    pj["table1"] = {
+        {"pairs", p.table1.pairs},
+        {"content",
+         {{"content", AggregateJson(p.table1.content.content)},
+          {"style", AggregateJson(p.table1.content.style)}}},
+        {"style",
+         {{"content", AggregateJson(p.table1.style.content)},
+          {"style", AggregateJson(p.table1.style.style)}}},
+    };
+    json by_style = json::object();
+    for (const std::string& style : TargetStyles(p)) {
+      const std::vector<eval::PairReport> pairs = PairsOfStyle(p, style);
+      json sj = json::object();
+      for (const eval::MethodTable& t :
+           eval::AggregateMethods(pairs, methods)) {
+        sj[Str(MethodName(t.method))] = {{"pairs", t.pairs},
+                                         {"content", AggregateJson(t.content)},
+                                         {"style", AggregateJson(t.style)}};
+      }
+      by_style[style] = sj;
+    }
+    pj["by_style"] = by_style;
+    json pairs = json::array();
+    for (const eval::PairReport& pair : p.pairs) {
+      json one;
+      one["content"] = pair.content;
+      one["style"] = pair.style;
+      one["target_style"] = pair.target_style;
+      one["reference"] =
+          pair.reference.empty() ? json(nullptr) : json(pair.reference);
+      json per_method = json::object();
+      for (const eval::MethodPairScore& m : pair.methods) {
+        json s = ScoresJson(m.scores);
+        s["reference"] =
+            m.reference ? SummaryJson(*m.reference) : json(nullptr);
+        per_method[Str(MethodName(m.method))] = s;
+      }
+      one["methods"] = per_method;
+      if (pair.table1_content && pair.table1_style) {
+        one["table1"] = {{"content", ScoresJson(*pair.table1_content)},
+                         {"style", ScoresJson(*pair.table1_style)}};
+      } else {
+        one["table1"] = nullptr;
+      }
+      pairs.push_back(one);
+    }
+    pj["pair_results"] = pairs;
+    protocols[Str(eval::ProtocolName(p.protocol))] = pj;
+  }
+  j["protocols"] = protocols;
+  return j;
+}
+
+std::string MethodLabel(stylize::Method m) {
+  switch (m) {
+    case stylize::Method::kAdaIN:
+      return "AdaIN (17)";
+    case stylize::Method::kAvatarNet:
+      return "Avatar-net (18)";
+    case stylize::Method::kHard:
+      return "Hard swap (19)";
+    case stylize::Method::kSoft:
+      return "Soft swap (ours)";
+  }
+  return "?";
+}
+
+std::string Counts(const eval::Aggregate& a) {
+  return absl::StrCat(a.pairs, "/", a.pairs_w25);
+}
+
+std::string SixFigures(const eval::Aggregate& content,
+                       const eval::Aggregate& style) {
+  return absl::StrCat(Figure(content.mean), " | ", Figure(content.worst), " | ",
+                      Figure(content.w25), " | ", Figure(style.mean), " | ",
+                      Figure(style.worst), " | ", Figure(style.w25));
+}
+
+std::string ReportMarkdown(const eval::EvalReport& report, const Source& source,
+                           const std::vector<stylize::Method>& methods) {
+  std::string md;
+  absl::StrAppend(&md, "Definition `",
+                  Str(eval::DefinitionName(report.definition)), "`, trim ",
+                  report.trim, " frames at ", eval::kMetricFps,
+                  " fps, FastDTW radius ", report.dtw_radius,
+                  ", style windows of ", eval::kStyleWindow, " frames (hop ",
+                  eval::kStyleHop, "); model `", source.model, "` (id ",
+                  report.model_id.substr(0, 16), "); ", report.clips, " clips",
+                  report.join ? ", joined per content and style" : "",
+                  ".\n\nCounts: *pairs* = pairs evaluated; *n* = pairs that "
+                  "define mean and worst / pairs that define w25 (four or "
+                  "more errors); *windows* = result windows scored.\n");
+  for (const eval::ProtocolReport& p : report.protocols) {
+    const std::string name = Str(eval::ProtocolName(p.protocol));
+    absl::StrAppend(&md, "\n## ", name, "-scenario transfer (", p.pairs.size(),
+                    " pairs)\n\n");
+    absl::StrAppend(&md,
+                    "| Method | E_content mean | worst | w25% | E_style mean | "
+                    "worst | w25% | pairs | n content | n style | windows |\n"
+                    "|---|---|---|---|---|---|---|---|---|---|---|\n");
+    for (const eval::MethodTable& t : p.methods) {
+      absl::StrAppend(&md, "| ", MethodLabel(t.method), " | ",
+                      SixFigures(t.content, t.style), " | ", t.pairs, " | ",
+                      Counts(t.content), " | ", Counts(t.style), " | ",
+                      t.result_windows, " |\n");
+    }
+    absl::StrAppend(
+        &md, "\nTable 1 (", name, "; ", p.table1.pairs,
+        " pairs with a reference): the real clip of the content in "
+        "the target style scored as a result against the content "
+        "clip and against the style clip.\n\n"
+        "| Samples | E_content mean | worst | w25% | E_style mean | "
+        "worst | w25% | n content | n style |\n"
+        "|---|---|---|---|---|---|---|---|---|\n");
+    absl::StrAppend(
+        &md, "| Content | ",
+        SixFigures(p.table1.content.content, p.table1.content.style), " | ",
+        Counts(p.table1.content.content), " | ", Counts(p.table1.content.style),
+        " |\n", "| Style | ",
+        SixFigures(p.table1.style.content, p.table1.style.style), " | ",
+        Counts(p.table1.style.content), " | ", Counts(p.table1.style.style),
+        " |\n");
+    absl::StrAppend(&md, "\nReference errors (", name,
+                    "): hand trajectories of each result against the real "
+                    "clip of the content in the target style, DTW-aligned.\n\n"
+                    "| Method | mean | worst | w25% | n | aligned pairs |\n"
+                    "|---|---|---|---|---|---|\n");
+    for (const eval::MethodTable& t : p.methods) {
+      absl::StrAppend(
+          &md, "| ", MethodLabel(t.method), " | ", Figure(t.reference.mean),
+          " | ", Figure(t.reference.worst), " | ", Figure(t.reference.w25),
+          " | ", Counts(t.reference), " | ", t.reference.errors, " |\n");
+    }
+    const std::vector<std::string> styles = TargetStyles(p);
+    if (!styles.empty()) {
+      absl::StrAppend(&md, "\nMean style error per target style (", name,
+                      "; pairs defining it in brackets).\n\n| Style |");
+      for (stylize::Method m : methods) {
+        absl::StrAppend(&md, " ", Str(MethodName(m)), " |");
+      }
+      absl::StrAppend(&md, "\n|---|");
+      for (size_t k = 0; k < methods.size(); ++k) absl::StrAppend(&md, "---|");
+      absl::StrAppend(&md, "\n");
+      for (const std::string& style : styles) {
+        absl::StrAppend(&md, "| ", style, " |");
+        for (const eval::MethodTable& t :
+             eval::AggregateMethods(PairsOfStyle(p, style), methods)) {
+          absl::StrAppend(&md, " ", Figure(t.style.mean), " (", t.style.pairs,
+                          ") |");
+        }
+        absl::StrAppend(&md, "\n");
+      }
+    }
+  }
+  return md;
+}
+
+std::string XmlEscape(std::string_view s) {
+  std::string out;
+  for (char c : s) {
+    switch (c) {
+      case '&':
+        out += "&amp;";
+        break;
+      case '<':
+        out += "&lt;";
+        break;
+      case '>':
+        out += "&gt;";
+        break;
+      case '"':
+        out += "&quot;";
+        break;
+      default:
+        out += c;
+    }
+  }
+  return out;
+}
+
+// Grouped bars: one panel per protocol, one group per target style, one bar
+// per method, height = mean style error over that style's pairs. Styles
+// without a defined error show "n/a" instead of a bar.
+std::string ReportSvg(const eval::EvalReport& report,
+                      const std::vector<stylize::Method>& methods) {
+  static constexpr const char* kColors[] = {"#d62728", "#1f77b4", "#2ca02c",
+                                            "#ff7f0e"};
+  constexpr double kBar = 14, kGap = 12, kLeft = 70, kRight = 20,
+                   kPanelHeight = 260, kPlotTop = 50, kPlotHeight = 160;
+  size_t max_styles = 1;
+  for (const eval::ProtocolReport& p : report.protocols) {
+    max_styles = std::max(max_styles, TargetStyles(p).size());
+  }
+  const double group = methods.size() * kBar + kGap;
+  const double width =
+      std::max(480.0, kLeft + kRight + max_styles * group + kGap);
+  const double height = 40 + report.protocols.size() * kPanelHeight;
+  std::string svg = absl::StrFormat(
+      "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"%.0f\" "
+      "height=\"%.0f\" viewBox=\"0 0 %.0f %.0f\" font-family=\"sans-serif\" "
+      "font-size=\"11\">\n<rect width=\"100%%\" height=\"100%%\" "
+      "fill=\"white\"/>\n",
+      width, height, width, height);
+  absl::StrAppend(
+      &svg,
+      absl::StrFormat("<text x=\"%.0f\" y=\"22\" font-size=\"14\">Style error "
+                      "(mean) per target style and method - definition %s, "
+                      "trim %d</text>\n",
+                      kLeft, Str(eval::DefinitionName(report.definition)),
+                      report.trim));
+  for (size_t k = 0; k < methods.size(); ++k) {
+    const double x = kLeft + k * 110;
+    absl::StrAppend(
+        &svg,
+        absl::StrFormat("<rect x=\"%.0f\" y=\"30\" width=\"10\" height=\"10\" "
+                        "fill=\"%s\"/><text x=\"%.0f\" y=\"39\">%s</text>\n",
+                        x, kColors[k % 4], x + 14,
+                        XmlEscape(MethodLabel(methods[k]))));
+  }
+  for (size_t pi = 0; pi < report.protocols.size(); ++pi) {
+    const eval::ProtocolReport& p = report.protocols[pi];
+    const double top = 40 + pi * kPanelHeight + kPlotTop;
+    const std::vector<std::string> styles = TargetStyles(p);
+    std::vector<std::vector<std::optional<double>>> values;
+    double max_value = 0;
+    for (const std::string& style : styles) {
+      std::vector<std::optional<double>> row;
+      for (const eval::MethodTable& t :
+           eval::AggregateMethods(PairsOfStyle(p, style), methods)) {
+        row.push_back(t.style.mean);
+        if (t.style.mean) max_value = std::max(max_value, *t.style.mean);
+      }
+      values.push_back(row);
+    }
+    const double scale_max = max_value > 0 ? max_value * 1.1 : 1.0;
+    absl::StrAppend(
+        &svg, absl::StrFormat(
+                  "<text x=\"%.0f\" y=\"%.0f\" font-size=\"13\">%s-scenario "
+                  "(%d pairs)</text>\n",
+                  kLeft, top - 14, Str(eval::ProtocolName(p.protocol)),
+                  static_cast<int>(p.pairs.size())));
+    const double bottom = top + kPlotHeight;
+    const double right = width - kRight;
+    for (int tick = 0; tick <= 4; ++tick) {
+      const double v = scale_max * tick / 4;
+      const double y = bottom - kPlotHeight * tick / 4;
+      absl::StrAppend(
+          &svg, absl::StrFormat(
+                    "<line x1=\"%.0f\" y1=\"%.1f\" x2=\"%.0f\" y2=\"%.1f\" "
+                    "stroke=\"#ddd\"/><text x=\"%.0f\" y=\"%.1f\" "
+                    "text-anchor=\"end\">%.3g</text>\n",
+                    kLeft, y, right, y, kLeft - 6, y + 4, v));
+    }
+    absl::StrAppend(&svg,
+                    absl::StrFormat("<line x1=\"%.0f\" y1=\"%.0f\" x2=\"%.0f\" "
+                                    "y2=\"%.0f\" stroke=\"black\"/>\n",
+                                    kLeft, bottom, right, bottom));
+    for (size_t si = 0; si < styles.size(); ++si) {
+      const double x0 = kLeft + kGap + si * group;
+      for (size_t k = 0; k < methods.size(); ++k) {
+        const double x = x0 + k * kBar;
+        if (!values[si][k]) {
+          absl::StrAppend(
+              &svg, absl::StrFormat("<text x=\"%.1f\" y=\"%.0f\" "
+                                    "font-size=\"8\" transform=\"rotate(-90 "
+                                    "%.1f %.0f)\">n/a</text>\n",
+                                    x + 10, bottom - 4, x + 10, bottom - 4));
+          continue;
+        }
+        const double h = kPlotHeight * *values[si][k] / scale_max;
+        absl::StrAppend(
+            &svg,
+            absl::StrFormat(
+                "<rect x=\"%.1f\" y=\"%.1f\" width=\"%.0f\" height=\"%.1f\" "
+                "fill=\"%s\"><title>%s %s: %.4g</title></rect>\n",
+                x, bottom - h, kBar - 2, h, kColors[k % 4],
+                XmlEscape(styles[si]), Str(MethodName(methods[k])),
+                *values[si][k]));
+      }
+      const double cx = x0 + methods.size() * kBar / 2;
+      absl::StrAppend(
+          &svg, absl::StrFormat("<text x=\"%.1f\" y=\"%.0f\" "
+                                "text-anchor=\"end\" transform=\"rotate(-40 "
+                                "%.1f %.0f)\">%s</text>\n",
+                                cx, bottom + 14, cx, bottom + 14,
+                                XmlEscape(styles[si])));
+    }
+    if (styles.empty()) {
+      absl::StrAppend(&svg, absl::StrFormat("<text x=\"%.0f\" y=\"%.0f\">no "
+                                            "pairs</text>\n",
+                                            kLeft + 10, top + kPlotHeight / 2));
+    }
+  }
+  absl::StrAppend(&svg, "</svg>\n");
+  return svg;
+}
+
+absl::Status WriteText(const std::string& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary);
+  out << text;
+  out.close();
+  if (!out)
+    return absl::InvalidArgumentError(absl::StrCat(path, ": cannot write"));
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int RunEval(int argc, char** argv) {
+  const std::vector<OptionSpec> specs = {
+      kModelOption,
+      kRandomInitOption,
+      {"data", true, "directory of clips named *_{content}_{style}_{id}.bvh"},
+      {"manifest", true,
+       "CSV (path,content,style) listing the clips instead; relative paths "
+       "are under --data"},
+      {"protocol", true, "intra, inter or both"},
+      {"methods", true,
+       "comma-separated: soft,hard,avatarnet,adain (default all)"},
+      {"styles", true, "comma-separated target styles (default all)"},
+      {"join", false, "concatenate the clips that share content and style"},
+      kDefinitionOption,
+      kTrimOption,
+      {"limit", true, "evaluate at most N pairs per protocol"},
+      {"json", true, "write the full report as JSON to this file"},
+      {"markdown", true, "write the tables as Markdown to this file"},
+      {"svg", true, "write a bar chart of style error per style and method"},
+      {"quiet", false, "do not print progress"},
+      {"help", false, "show this help"},
+  };
+  const std::string usage = Usage(
+      "gestyle eval (--model M | --random-init SEED) --data DIR "
+      "[--manifest CSV] --protocol intra|inter|both "
+      "[--methods soft,hard,avatarnet,adain] [--styles a,b,c] [--join] "
+      "[--definition reference|paper-text] [--trim N] [--limit N] "
+      "[--json OUT.json] [--markdown OUT.md] [--svg OUT.svg]",
+      specs);
+  absl::StatusOr<Args> args = Args::Parse(argc, argv, 1, specs);
+  if (!args.ok()) return UsageError(args.status(), usage);
+  if (args->Has("help")) return std::printf("%s", usage.c_str()), 0;
+  if (!args->positional().empty() || !args->Has("data") ||
+      !args->Has("protocol")) {
+    return UsageError(absl::InvalidArgumentError(
+                          "expected --data and --protocol, and no positional "
+                          "arguments"),
+                      usage);
+  }
+  eval::EvalOptions options;
+  const std::string protocol = *args->Get("protocol");
+  if (protocol == "both") {
+    options.protocols = {eval::Protocol::kIntra, eval::Protocol::kInter};
+  } else {
+    absl::StatusOr<eval::Protocol> p = eval::ParseProtocol(protocol);
+    if (!p.ok()) {
+      return UsageError(absl::InvalidArgumentError(
+                            absl::StrCat("option --protocol: '", protocol,
+                                         "' is not intra, inter or both")),
+                        usage);
+    }
+    options.protocols = {*p};
+  }
+  if (args->Has("methods")) {
+    options.methods.clear();
+    for (const std::string& name : SplitList(*args->Get("methods"))) {
+      absl::StatusOr<stylize::Method> m = stylize::ParseMethod(name);
+      if (!m.ok()) return UsageError(m.status(), usage);
+      if (std::find(options.methods.begin(), options.methods.end(), *m) ==
+          options.methods.end()) {
+        options.methods.push_back(*m);
+      }
+    }
+    if (options.methods.empty()) {
+      return UsageError(
+          absl::InvalidArgumentError("option --methods: no method given"),
+          usage);
+    }
+  }
+  if (args->Has("styles")) {
+    options.styles = SplitList(*args->Get("styles"));
+    if (options.styles.empty()) {
+      return UsageError(
+          absl::InvalidArgumentError("option --styles: no style given"), usage);
+    }
+  }
+  options.join = args->Has("join");
+  absl::StatusOr<eval::MetricOptions> metric_options = MetricOptionsFrom(*args);
+  if (!metric_options.ok()) return UsageError(metric_options.status(), usage);
+  options.metrics = *metric_options;
+  absl::StatusOr<int> limit = args->GetInt("limit", 0);
+  if (!limit.ok()) return UsageError(limit.status(), usage);
+  if (*limit < 0) {
+    return UsageError(
+        absl::InvalidArgumentError("option --limit: must not be negative"),
+        usage);
+  }
+  options.limit = *limit;
+
+  bool usage_error = false;
+  absl::StatusOr<model::Model> model = LoadModel(*args, &usage_error);
+  if (!model.ok()) {
+    return usage_error ? UsageError(model.status(), usage)
+                       : Fail(model.status());
+  }
+  Source source;
+  source.model = args->Has("model")
+                     ? *args->Get("model")
+                     : absl::StrCat("random-init:", *args->Get("random-init"));
+  source.data = *args->Get("data");
+  std::vector<eval::ClipEntry> clips;
+  if (args->Has("manifest")) {
+    source.manifest = *args->Get("manifest");
+    absl::StatusOr<std::vector<eval::ClipEntry>> m =
+        eval::ReadManifest(source.manifest, source.data);
+    if (!m.ok()) return Fail(m.status());
+    clips = *std::move(m);
+  } else {
+    absl::StatusOr<eval::DataSet> data = eval::ScanDataDir(source.data);
+    if (!data.ok()) return Fail(data.status());
+    clips = std::move(data->clips);
+    source.unrecognised = std::move(data->unrecognised);
+    if (!source.unrecognised.empty() && !args->Has("quiet")) {
+      std::fprintf(stderr,
+                   "gestyle: skipped %zu .bvh file(s) not named "
+                   "*_{content}_{style}_{id}.bvh, e.g. %s\n",
+                   source.unrecognised.size(),
+                   source.unrecognised.front().c_str());
+    }
+  }
+  const bool quiet = args->Has("quiet");
+  absl::StatusOr<eval::EvalReport> report = eval::RunEvaluation(
+      *model, clips, options, [quiet](std::string_view line) {
+        if (!quiet) std::fprintf(stderr, "  %s\n", Str(line).c_str());
+      });
+  if (!report.ok()) return Fail(report.status());
+
+  const std::string markdown = ReportMarkdown(*report, source, options.methods);
+  if (args->Has("json")) {
+    const json j =
+        ReportJson(*report, *model, source, options.methods, options.styles);
+    if (absl::Status s = WriteText(*args->Get("json"), j.dump(2) + "\n");
+        !s.ok()) {
+      return Fail(s);
+    }
+  }
+  if (args->Has("markdown")) {
+    if (absl::Status s = WriteText(*args->Get("markdown"), markdown); !s.ok()) {
+      return Fail(s);
+    }
+  }
+  if (args->Has("svg")) {
+    if (absl::Status s =
+            WriteText(*args->Get("svg"), ReportSvg(*report, options.methods));
+        !s.ok()) {
+      return Fail(s);
+    }
+  }
+  std::printf("%s", markdown.c_str());
+  return 0;
+}
+
+}  // namespace gestyle::cli

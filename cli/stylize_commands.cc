@@ -1,0 +1,262 @@
+// `gestyle stylize` and `gestyle model-info`.
+#include <chrono>
+#include <cstdint>
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "args.h"
+#include "commands.h"
+#include "gestyle/model/config.h"
+#include "gestyle/model/model.h"
+#include "gestyle/motion/bvh.h"
+#include "gestyle/motion/resample.h"
+#include "gestyle/stylize/pipeline.h"
+#include "gestyle/stylize/style.h"
+#include "nlohmann/json.hpp"
+
+namespace gestyle::cli {
+namespace {
+
+int Fail(const absl::Status& status) {
+  std::fprintf(stderr, "gestyle: %s\n", std::string(status.message()).c_str());
+  return 1;
+}
+
+int UsageError(const absl::Status& status, const std::string& usage) {
+  std::fprintf(stderr, "gestyle: %s\n%s", std::string(status.message()).c_str(),
+               usage.c_str());
+  return 2;
+}
+
+// Options shared by the commands that need a model.
+const OptionSpec kModelOption = {"model", true, "model file (.safetensors)"};
+const OptionSpec kRandomInitOption = {
+    "random-init", true,
+    "use a model with pseudo-random weights from this seed instead"};
+
+// Exactly one of --model / --random-init. The status is a usage error when
+// the options are wrong and a load error (exit 1) otherwise; `usage_error`
+// tells which.
+absl::StatusOr<model::Model> LoadModel(const Args& args, bool* usage_error) {
+  *usage_error = true;
+  if (args.Has("model") == args.Has("random-init")) {
+    return absl::InvalidArgumentError(
+        "give exactly one of --model FILE and --random-init SEED");
+  }
+  if (args.Has("random-init")) {
+    const std::string seed = *args.Get("random-init");
+    uint64_t value = 0;
+    if (!absl::SimpleAtoi(seed, &value)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "option --random-init: '", seed, "' is not a non-negative integer"));
+    }
+    *usage_error = false;
+    return model::Model::RandomInit(value);
+  }
+  *usage_error = false;
+  return model::Model::Load(*args.Get("model"));
+}
+
+double Seconds(std::chrono::steady_clock::duration d) {
+  return std::chrono::duration<double>(d).count();
+}
+
+}  // namespace
+
+int RunStylize(int argc, char** argv) {
+  const std::vector<OptionSpec> specs = {
+      kModelOption,
+      kRandomInitOption,
+      {"content", true, "content BVH (any frame rate)"},
+      {"style", true, "style BVH"},
+      {"o", true, "output BVH path (same as --out)"},
+      {"out", true, "output BVH path"},
+      {"method", true, "soft (default), hard, avatarnet or adain"},
+      {"lookahead", true,
+       absl::StrCat("lookahead tokens 0..", model::kMaxLookahead, " (default ",
+                    model::kMaxLookahead, "; ", model::kFramesPerTokenStride,
+                    " model frames each)")},
+      {"help", false, "show this help"},
+  };
+  const std::string usage = Usage(
+      "gestyle stylize (--model M | --random-init SEED) --content C.bvh "
+      "--style S.bvh -o OUT.bvh [--method soft|hard|avatarnet|adain] "
+      "[--lookahead F]",
+      specs);
+  absl::StatusOr<Args> args = Args::Parse(argc, argv, 1, specs);
+  if (!args.ok()) return UsageError(args.status(), usage);
+  if (args->Has("help")) return std::printf("%s", usage.c_str()), 0;
+  std::optional<std::string> out = args->Get("o");
+  if (!out) out = args->Get("out");
+  if (!args->positional().empty() || !args->Has("content") ||
+      !args->Has("style") || !out) {
+    return UsageError(
+        absl::InvalidArgumentError("expected --content, --style and -o, and no "
+                                   "positional arguments"),
+        usage);
+  }
+  absl::StatusOr<stylize::Method> method =
+      stylize::ParseMethod(args->GetOr("method", "soft"));
+  if (!method.ok()) return UsageError(method.status(), usage);
+  absl::StatusOr<int> lookahead =
+      args->GetInt("lookahead", model::kMaxLookahead);
+  if (!lookahead.ok()) return UsageError(lookahead.status(), usage);
+  if (*lookahead < 0 || *lookahead > model::kMaxLookahead) {
+    return UsageError(absl::InvalidArgumentError(absl::StrCat(
+                          "option --lookahead: ", *lookahead, " is outside 0..",
+                          model::kMaxLookahead)),
+                      usage);
+  }
+
+  bool usage_error = false;
+  absl::StatusOr<model::Model> model = LoadModel(*args, &usage_error);
+  if (!model.ok()) {
+    return usage_error ? UsageError(model.status(), usage)
+                       : Fail(model.status());
+  }
+  absl::StatusOr<motion::Motion> content =
+      motion::ReadBvhFile(*args->Get("content"));
+  if (!content.ok()) return Fail(content.status());
+  absl::StatusOr<motion::Motion> style_clip =
+      motion::ReadBvhFile(*args->Get("style"));
+  if (!style_clip.ok()) return Fail(style_clip.status());
+
+  const auto t0 = std::chrono::steady_clock::now();
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+      stylize::BuildStyle(*model, *style_clip);
+  if (!style.ok()) {
+    return Fail(absl::InvalidArgumentError(
+        absl::StrCat(*args->Get("style"), ": ", style.status().message())));
+  }
+  const auto t1 = std::chrono::steady_clock::now();
+  absl::StatusOr<motion::Motion> result = stylize::StylizeOffline(
+      *model, **style, *content,
+      stylize::StylizeOptions{.method = *method,
+                              .lookahead_tokens = *lookahead});
+  if (!result.ok()) {
+    return Fail(absl::Status(
+        result.status().code(),
+        absl::StrCat(*args->Get("content"), ": ", result.status().message())));
+  }
+  const auto t2 = std::chrono::steady_clock::now();
+  if (absl::Status s = motion::WriteBvhFile(*result, *out); !s.ok()) {
+    return Fail(s);
+  }
+
+  const int model_frames =
+      stylize::IsModelRate(content->fps)
+          ? content->num_frames
+          : motion::ResampledFrameCount(content->num_frames, content->fps,
+                                        model::kModelFps);
+  const double stylize_s = Seconds(t2 - t1);
+  std::printf("wrote %s: %d frames at %.6g fps (%.3f s)\n", out->c_str(),
+              result->num_frames, result->fps, result->duration_seconds());
+  std::printf("  method    %s, lookahead %d tokens (%d model frames)\n",
+              std::string(stylize::MethodName(*method)).c_str(), *lookahead,
+              *lookahead * model::kFramesPerTokenStride);
+  std::printf("  style     %d tokens, built in %.3f ms\n",
+              (*style)->num_tokens(), 1e3 * Seconds(t1 - t0));
+  std::printf(
+      "  stylized  in %.3f ms: %.3f us/pose over %d model frames at %d fps "
+      "(%.0fx real time)\n",
+      1e3 * stylize_s, 1e6 * stylize_s / model_frames, model_frames,
+      model::kModelFps,
+      stylize_s > 0 ? content->duration_seconds() / stylize_s : 0.0);
+  return 0;
+}
+
+int RunModelInfo(int argc, char** argv) {
+  const std::vector<OptionSpec> specs = {
+      kModelOption,
+      kRandomInitOption,
+      {"json", false, "print a JSON object instead of text"},
+      {"help", false, "show this help"},
+  };
+  const std::string usage = Usage(
+      "gestyle model-info (--model M | --random-init SEED) [--json]", specs);
+  absl::StatusOr<Args> args = Args::Parse(argc, argv, 1, specs);
+  if (!args.ok()) return UsageError(args.status(), usage);
+  if (args->Has("help")) return std::printf("%s", usage.c_str()), 0;
+  if (!args->positional().empty()) {
+    return UsageError(
+        absl::InvalidArgumentError("model-info takes no positional arguments"),
+        usage);
+  }
+  bool usage_error = false;
+  absl::StatusOr<model::Model> model = LoadModel(*args, &usage_error);
+  if (!model.ok()) {
+    return usage_error ? UsageError(model.status(), usage)
+                       : Fail(model.status());
+  }
+  const model::TensorFile file = model->ToTensorFile();
+  const model::ModelMetadata& meta = model->metadata();
+  const int64_t te = model->transformer().encoder().ParameterCount();
+  const int64_t td = model->transformer().decoder().ParameterCount();
+  const std::string source =
+      args->Has("model")
+          ? *args->Get("model")
+          : absl::StrCat("random-init:", *args->Get("random-init"));
+
+  if (args->Has("json")) {
+    nlohmann::json j;
+    j["source"] = source;
+    j["id"] = model->id();
+    j["fps"] = meta.fps;
+    j["omega"] = meta.omega;
+    j["skeleton"] = meta.skeleton;
+    j["joints"] = {{"upper", meta.joints_upper}, {"lower", meta.joints_lower}};
+    j["parameters"] = {
+        {"autoencoder", model->AutoencoderParameterCount()},
+        {"encoder", model->encoder().ParameterCount()},
+        {"upper_decoder", model->upper_decoder().ParameterCount()},
+        {"lower_decoder", model->lower_decoder().ParameterCount()},
+        {"transformer_encoder", te},
+        {"transformer_decoder", td},
+        {"total", model->ParameterCount()},
+    };
+    nlohmann::json tensors = nlohmann::json::array();
+    for (const auto& [name, tensor] : file.tensors) {
+      tensors.push_back({{"name", name}, {"shape", tensor.shape}});
+    }
+    j["tensors"] = tensors;
+    j["metadata"] = file.metadata;
+    std::cout << j.dump(2) << "\n";
+    return 0;
+  }
+  std::printf("%s\n", source.c_str());
+  std::printf("  id          %s\n", model->id().c_str());
+  std::printf("  skeleton    %s at %d fps, omega %d tokens\n",
+              meta.skeleton.c_str(), meta.fps, meta.omega);
+  std::printf("  upper       %s\n",
+              absl::StrJoin(meta.joints_upper, " ").c_str());
+  std::printf("  lower       %s\n",
+              absl::StrJoin(meta.joints_lower, " ").c_str());
+  std::printf("  parameters  %lld total\n",
+              static_cast<long long>(model->ParameterCount()));
+  std::printf("    auto-encoder  %lld (encoder %lld, upper %lld, lower %lld)\n",
+              static_cast<long long>(model->AutoencoderParameterCount()),
+              static_cast<long long>(model->encoder().ParameterCount()),
+              static_cast<long long>(model->upper_decoder().ParameterCount()),
+              static_cast<long long>(model->lower_decoder().ParameterCount()));
+  std::printf("    TE            %lld\n", static_cast<long long>(te));
+  std::printf("    TD            %lld\n", static_cast<long long>(td));
+  std::printf("  tensors     %zu\n", file.tensors.size());
+  for (const auto& [name, tensor] : file.tensors) {
+    std::printf("    %-24s [%s]\n", name.c_str(),
+                absl::StrJoin(tensor.shape, ", ").c_str());
+  }
+  std::printf("  metadata\n");
+  for (const auto& [key, value] : file.metadata) {
+    std::printf("    %-16s %s\n", key.c_str(), value.c_str());
+  }
+  return 0;
+}
+
+}  // namespace gestyle::cli

@@ -1,0 +1,527 @@
+// `gestyle view`: one self-contained HTML page that plays BVH motions side
+// by side (the browser viewer built from viewer/, with the motions inlined),
+// and an SVG plot of each clip's pose distance from its first pose (the
+// paper's Figure 1).
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <numbers>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <string_view>
+#include <system_error>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "args.h"
+#include "commands.h"
+#include "gestyle/motion/bvh.h"
+#include "gestyle/motion/pose_distance.h"
+#include "nlohmann/json.hpp"
+
+#ifndef GESTYLE_VIEWER_BUILD_DIR
+#define GESTYLE_VIEWER_BUILD_DIR ""
+#endif
+#ifndef GESTYLE_VIEWER_INSTALL_DIR
+#define GESTYLE_VIEWER_INSTALL_DIR ""
+#endif
+
+namespace gestyle::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr char kBundleName[] = "gestyle-viewer.html";
+constexpr char kMarker[] = "<!--gestyle:motions-->";
+constexpr int kMaxMotions = 16;
+constexpr std::int64_t kMaxBundleBytes = std::int64_t{64} << 20;
+// A page much larger than this is more than a browser tab loads comfortably.
+constexpr std::size_t kMaxPageBytes = std::size_t{256} << 20;
+
+// The plot's and the viewer's colours, in the same order (viewer.js PALETTE).
+constexpr const char* kPalette[] = {
+    "#4e79a7", "#e15759", "#59a14f", "#f28e2b", "#b07aa1",
+    "#76b7b2", "#edc948", "#ff9da7", "#9c755f", "#bab0ac",
+};
+
+int Fail(const absl::Status& status) {
+  std::fprintf(stderr, "gestyle view: %s\n",
+               std::string(status.message()).c_str());
+  return 1;
+}
+
+int UsageError(const absl::Status& status, const std::string& usage) {
+  std::fprintf(stderr, "gestyle view: %s\n%s",
+               std::string(status.message()).c_str(), usage.c_str());
+  return 2;
+}
+
+absl::StatusOr<std::string> ReadTextFile(const fs::path& path,
+                                         std::int64_t max_bytes) {
+  std::error_code ec;
+  const std::uintmax_t size = fs::file_size(path, ec);
+  if (ec) {
+    return absl::NotFoundError(
+        absl::StrCat("cannot read ", path.string(), ": ", ec.message()));
+  }
+  if (size > static_cast<std::uintmax_t>(max_bytes)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        path.string(), " is ", size, " bytes, over the limit of ", max_bytes));
+  }
+  std::ifstream in(path, std::ios::binary);
+  std::string text(static_cast<std::size_t>(size), '\0');
+  if (!in || !in.read(text.data(), static_cast<std::streamsize>(size))) {
+    return absl::NotFoundError(absl::StrCat("cannot read ", path.string()));
+  }
+  return text;
+}
+
+// Writes beside `path` and renames, so a reader never sees half a file.
+absl::Status WriteTextFile(const fs::path& path, std::string_view text) {
+  const fs::path tmp = fs::path(path.string() + ".tmp");
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out ||
+        !out.write(text.data(), static_cast<std::streamsize>(text.size()))) {
+      return absl::PermissionDeniedError(
+          absl::StrCat("cannot write ", tmp.string()));
+    }
+  }
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) {
+    fs::remove(tmp, ec);
+    return absl::PermissionDeniedError(
+        absl::StrCat("cannot write ", path.string()));
+  }
+  return absl::OkStatus();
+}
+
+// Where the built viewer may be: --viewer-dir or $GESTYLE_VIEWER_DIR alone
+// when given; otherwise this build's output, the configured install
+// location, and share/gestyle/viewer beside a relocated installation.
+std::vector<fs::path> BundleCandidates(const Args& args, std::string* origin) {
+  if (std::optional<std::string> dir = args.Get("viewer-dir")) {
+    *origin = "--viewer-dir";
+    return {fs::path(*dir) / kBundleName};
+  }
+  if (const char* env = std::getenv("GESTYLE_VIEWER_DIR");
+      env != nullptr && *env != '\0') {
+    *origin = "GESTYLE_VIEWER_DIR";
+    return {fs::path(env) / kBundleName};
+  }
+  origin->clear();
+  std::vector<fs::path> out;
+  for (const char* dir :
+       {GESTYLE_VIEWER_BUILD_DIR, GESTYLE_VIEWER_INSTALL_DIR}) {
+    if (*dir != '\0') out.push_back(fs::path(dir) / kBundleName);
+  }
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    out.push_back(exe.parent_path().parent_path() / "share" / "gestyle" /
+                  "viewer" / kBundleName);
+  }
+  return out;
+}
+
+absl::StatusOr<std::string> LoadBundle(const Args& args, fs::path* found) {
+  std::string origin;
+  const std::vector<fs::path> candidates = BundleCandidates(args, &origin);
+  for (const fs::path& p : candidates) {
+    std::error_code ec;
+    if (!fs::is_regular_file(p, ec)) continue;
+    absl::StatusOr<std::string> text = ReadTextFile(p, kMaxBundleBytes);
+    if (!text.ok()) return text.status();
+    std::size_t first = text->find(kMarker);
+    if (first == std::string::npos ||
+        text->find(kMarker, first + 1) != std::string::npos) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          p.string(), " is not a gestyle viewer build: it must contain ",
+          kMarker,
+          " exactly once; rebuild it with: cmake --build BUILD_DIR "
+          "--target gestyle_viewer"));
+    }
+    *found = p;
+    return text;
+  }
+  std::vector<std::string> looked;
+  for (const fs::path& p : candidates) looked.push_back(p.string());
+  return absl::FailedPreconditionError(absl::StrCat(
+      "the viewer bundle ", kBundleName, " is missing: looked for ",
+      absl::StrJoin(looked, ", "),
+      origin.empty() ? "" : absl::StrCat(" (from ", origin, ")"),
+      ". It is built by the CMake target gestyle_viewer, which exists when "
+      "Node.js and npm are installed (Debian: apt-get install nodejs npm) and "
+      "fetches its packages from the npm registry: install them, re-run cmake, "
+      "then `cmake --build BUILD_DIR --target gestyle_viewer`; or point "
+      "--viewer-dir or GESTYLE_VIEWER_DIR at a directory holding ",
+      kBundleName, ". (--plot works without the viewer.)"));
+}
+
+// JSON that is safe inside <script type="application/json">: no "</script",
+// "<!--" or "<script" can appear once '<' is escaped; '>' and '&' are
+// escaped as well for parsers that look for "-->" or entities. These
+// characters only occur inside JSON strings, where \uXXXX means the same.
+std::string JsonForScript(const nlohmann::json& value) {
+  const std::string raw =
+      value.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+  std::string out;
+  out.reserve(raw.size() + raw.size() / 16);
+  for (std::size_t i = 0; i < raw.size(); ++i) {
+    const char c = raw[i];
+    if (c == '<') {
+      out += "\\u003c";
+    } else if (c == '>') {
+      out += "\\u003e";
+    } else if (c == '&') {
+      out += "\\u0026";
+    } else if (c == '\xe2' && i + 2 < raw.size() && raw[i + 1] == '\x80' &&
+               (raw[i + 2] == '\xa8' || raw[i + 2] == '\xa9')) {
+      // U+2028 / U+2029: line terminators in older JavaScript.
+      out += raw[i + 2] == '\xa8' ? "\\u2028" : "\\u2029";
+      i += 2;
+    } else {
+      out += c;
+    }
+  }
+  return out;
+}
+
+std::string XmlEscape(std::string_view s) {
+  std::string out;
+  for (char c : s) {
+    switch (c) {
+      case '&':
+        out += "&amp;";
+        break;
+      case '<':
+        out += "&lt;";
+        break;
+      case '>':
+        out += "&gt;";
+        break;
+      case '"':
+        out += "&quot;";
+        break;
+      case '\'':
+        out += "&#39;";
+        break;
+      default:
+        // Control characters are not allowed in XML 1.0 text.
+        if (static_cast<unsigned char>(c) >= 0x20 || c == '\t') out += c;
+    }
+  }
+  return out;
+}
+
+// 1, 2 or 5 times a power of ten, at least `x` (x > 0).
+double NiceStep(double x) {
+  const double p = std::pow(10.0, std::floor(std::log10(x)));
+  const double m = x / p;
+  return (m <= 1.0 ? 1.0 : m <= 2.0 ? 2.0 : m <= 5.0 ? 5.0 : 10.0) * p;
+}
+
+struct Series {
+  std::string label;
+  double fps;
+  std::vector<double> values;
+};
+
+std::string Number(double v) {
+  // Ticks are multiples of a nice step; %g drops the float noise.
+  if (std::abs(v) < 1e-12) v = 0.0;
+  return absl::StrFormat("%g", v);
+}
+
+// Long labels are cut to fit the legend column; the full label stays in
+// the polyline's tooltip.
+std::string LegendText(const Series& s) {
+  constexpr std::size_t kMaxBytes = 30;
+  std::string text = s.label;
+  if (text.size() > kMaxBytes) {
+    std::size_t cut = kMaxBytes - 3;
+    // Never split a UTF-8 sequence.
+    while (cut > 0 && (static_cast<unsigned char>(text[cut]) & 0xC0) == 0x80) {
+      --cut;
+    }
+    text = absl::StrCat(text.substr(0, cut), "...");
+  }
+  return s.values.empty() ? absl::StrCat(text, " (no frames)") : text;
+}
+
+std::string PlotSvg(const std::vector<Series>& series, bool rotation,
+                    int joint_count_min, int joint_count_max) {
+  constexpr double kW = 900, kH = 470, kLeft = 76, kRight = 220, kTop = 62,
+                   kBottom = 56;
+  const double pw = kW - kLeft - kRight, ph = kH - kTop - kBottom;
+  double tmax = 0, vmax = 0;
+  for (const Series& s : series) {
+    if (s.values.empty()) continue;
+    tmax = std::max(tmax, (s.values.size() - 1) / s.fps);
+    for (double v : s.values) vmax = std::max(vmax, v);
+  }
+  const double xstep = NiceStep(tmax > 0 ? tmax / 8 : 0.125);
+  const double xend = std::max(xstep, std::ceil(tmax / xstep - 1e-9) * xstep);
+  const double ystep = NiceStep(vmax > 0 ? vmax / 5 : 0.2);
+  const double yend = std::max(ystep, std::ceil(vmax / ystep - 1e-9) * ystep);
+  auto X = [&](double t) { return kLeft + pw * t / xend; };
+  auto Y = [&](double v) { return kTop + ph * (1.0 - v / yend); };
+
+  const std::string joints =
+      joint_count_min == joint_count_max
+          ? absl::StrCat(joint_count_min)
+          : absl::StrCat(joint_count_min, "-", joint_count_max);
+  const std::string definition =
+      rotation
+          ? absl::StrCat("mean over the ", joints,
+                         " BVH joints of the geodesic angle between the local "
+                         "rotations at t and at frame 0")
+          : absl::StrCat("mean over the ", joints,
+                         " BVH joints of |p(t) - p(0)|, global positions by "
+                         "forward kinematics, BVH cm / 100");
+  std::ostringstream o;
+  o << absl::StrFormat(
+      "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"%g\" height=\"%g\" "
+      "viewBox=\"0 0 %g %g\" font-family=\"sans-serif\" font-size=\"12\">\n",
+      kW, kH, kW, kH);
+  o << "<title>Pose distance from the first pose</title>\n";
+  o << "<rect width=\"100%\" height=\"100%\" fill=\"#ffffff\"/>\n";
+  o << absl::StrFormat(
+      "<text x=\"%g\" y=\"24\" font-size=\"16\" font-weight=\"bold\">Pose "
+      "distance from the first pose</text>\n",
+      kLeft);
+  o << absl::StrFormat("<text x=\"%g\" y=\"44\" fill=\"#555555\">%s</text>\n",
+                       kLeft, XmlEscape(definition));
+  // Grid and ticks.
+  o << "<g stroke=\"#e3e6ea\" stroke-width=\"1\">\n";
+  for (double t = 0; t <= xend + 1e-9 * xend; t += xstep) {
+    o << absl::StrFormat(
+        "<line x1=\"%.2f\" y1=\"%.2f\" x2=\"%.2f\" y2=\"%.2f\"/>\n", X(t), Y(0),
+        X(t), Y(yend));
+  }
+  for (double v = 0; v <= yend + 1e-9 * yend; v += ystep) {
+    o << absl::StrFormat(
+        "<line x1=\"%.2f\" y1=\"%.2f\" x2=\"%.2f\" y2=\"%.2f\"/>\n", X(0), Y(v),
+        X(xend), Y(v));
+  }
+  o << "</g>\n<g fill=\"#333333\">\n";
+  for (double t = 0; t <= xend + 1e-9 * xend; t += xstep) {
+    o << absl::StrFormat(
+        "<text x=\"%.2f\" y=\"%.2f\" text-anchor=\"middle\">%s</text>\n", X(t),
+        Y(0) + 18, Number(t));
+  }
+  for (double v = 0; v <= yend + 1e-9 * yend; v += ystep) {
+    o << absl::StrFormat(
+        "<text x=\"%.2f\" y=\"%.2f\" text-anchor=\"end\">%s</text>\n", X(0) - 8,
+        Y(v) + 4, Number(v));
+  }
+  o << "</g>\n";
+  o << absl::StrFormat(
+      "<g stroke=\"#333333\" stroke-width=\"1\"><line x1=\"%.2f\" y1=\"%.2f\" "
+      "x2=\"%.2f\" y2=\"%.2f\"/><line x1=\"%.2f\" y1=\"%.2f\" x2=\"%.2f\" "
+      "y2=\"%.2f\"/></g>\n",
+      X(0), Y(0), X(xend), Y(0), X(0), Y(0), X(0), Y(yend));
+  o << absl::StrFormat(
+      "<text x=\"%.2f\" y=\"%.2f\" text-anchor=\"middle\">time (s)</text>\n",
+      kLeft + pw / 2, kH - 14);
+  o << absl::StrFormat(
+      "<text transform=\"translate(18 %.2f) rotate(-90)\" "
+      "text-anchor=\"middle\">%s</text>\n",
+      kTop + ph / 2,
+      rotation ? "mean joint angle (degrees)" : "mean joint distance (m)");
+  // One polyline per clip.
+  for (std::size_t i = 0; i < series.size(); ++i) {
+    const Series& s = series[i];
+    const char* color = kPalette[i % std::size(kPalette)];
+    if (!s.values.empty()) {
+      std::string points;
+      for (std::size_t f = 0; f < s.values.size(); ++f) {
+        absl::StrAppendFormat(&points, "%s%.2f,%.2f", f == 0 ? "" : " ",
+                              X(f / s.fps), Y(s.values[f]));
+      }
+      o << absl::StrFormat(
+          "<polyline fill=\"none\" stroke=\"%s\" stroke-width=\"2\" "
+          "stroke-linejoin=\"round\" points=\"%s\"><title>%s</title>"
+          "</polyline>\n",
+          color, points, XmlEscape(s.label));
+    }
+    const double ly = kTop + 8 + 22.0 * i;
+    const double lx = kW - kRight + 20;
+    o << absl::StrFormat(
+        "<line x1=\"%.2f\" y1=\"%.2f\" x2=\"%.2f\" y2=\"%.2f\" stroke=\"%s\" "
+        "stroke-width=\"3\"/>\n<text x=\"%.2f\" y=\"%.2f\">%s</text>\n",
+        lx, ly, lx + 24, ly, color, lx + 32, ly + 4, XmlEscape(LegendText(s)));
+  }
+  o << "</svg>\n";
+  return o.str();
+}
+
+}  // namespace
+
+int RunView(int argc, char** argv) {
+  const std::vector<OptionSpec> specs = {
+      {"o", true, "output HTML page (same as --out)"},
+      {"out", true, "output HTML page"},
+      {"labels", true,
+       "comma-separated label per motion (default: file names)"},
+      {"plot", true,
+       "also write an SVG plot of pose distance from the first pose"},
+      {"plot-metric", true,
+       "position (mean joint distance, the paper's Figure 1; default) or "
+       "rotation (mean joint angle)"},
+      {"viewer-dir", true,
+       "directory holding the built gestyle-viewer.html (default: this "
+       "build's, then the installed one)"},
+      {"help", false, "show this help"},
+  };
+  const std::string usage = Usage(
+      "gestyle view A.bvh B.bvh [C.bvh ...] -o view.html [--labels a,b,c] "
+      "[--plot plot.svg]",
+      specs);
+  absl::StatusOr<Args> args = Args::Parse(argc, argv, 1, specs);
+  if (!args.ok()) return UsageError(args.status(), usage);
+  if (args->Has("help")) return std::printf("%s", usage.c_str()), 0;
+  std::optional<std::string> out = args->Get("o");
+  if (!out) out = args->Get("out");
+  const std::optional<std::string> plot = args->Get("plot");
+  const std::vector<std::string>& files = args->positional();
+  if (files.empty()) {
+    return UsageError(absl::InvalidArgumentError("expected BVH files to show"),
+                      usage);
+  }
+  if (static_cast<int>(files.size()) > kMaxMotions) {
+    return UsageError(absl::InvalidArgumentError(
+                          absl::StrCat(files.size(), " motions given; at most ",
+                                       kMaxMotions, " fit side by side")),
+                      usage);
+  }
+  if (!out && !plot) {
+    return UsageError(absl::InvalidArgumentError(
+                          "expected -o OUT.html and/or --plot OUT.svg"),
+                      usage);
+  }
+  const std::string metric = args->GetOr("plot-metric", "position");
+  if (metric != "position" && metric != "rotation") {
+    return UsageError(absl::InvalidArgumentError(
+                          absl::StrCat("option --plot-metric: '", metric,
+                                       "' is neither position nor rotation")),
+                      usage);
+  }
+  std::vector<std::string> labels;
+  if (std::optional<std::string> l = args->Get("labels")) {
+    labels = absl::StrSplit(*l, ',');
+    if (labels.size() != files.size()) {
+      return UsageError(absl::InvalidArgumentError(absl::StrCat(
+                            "--labels has ", labels.size(), " labels for ",
+                            files.size(), " motions")),
+                        usage);
+    }
+  }
+  for (std::size_t i = 0; i < files.size(); ++i) {
+    if (labels.size() <= i) labels.emplace_back();
+    if (labels[i].empty()) labels[i] = fs::path(files[i]).stem().string();
+  }
+
+  // Every motion must be one core reads before anything is written.
+  std::vector<motion::Motion> motions;
+  for (const std::string& file : files) {
+    absl::StatusOr<motion::Motion> m = motion::ReadBvhFile(file);
+    if (!m.ok()) {
+      const std::string msg(m.status().message());
+      return Fail(absl::Status(
+          m.status().code(),
+          absl::StrContains(msg, file) ? msg : absl::StrCat(file, ": ", msg)));
+    }
+    motions.push_back(*std::move(m));
+  }
+
+  if (out) {
+    fs::path bundle_path;
+    absl::StatusOr<std::string> bundle = LoadBundle(*args, &bundle_path);
+    if (!bundle.ok()) return Fail(bundle.status());
+    // The page carries the motions as core wrote them back from what it
+    // read: canonical text (upper-case keywords, one frame per line) that
+    // three.js's BVHLoader reads the same way core did.
+    nlohmann::json list = nlohmann::json::array();
+    std::size_t total = bundle->size();
+    for (std::size_t i = 0; i < motions.size(); ++i) {
+      if (absl::Status s = motion::CheckWritable(motions[i]); !s.ok()) {
+        return Fail(absl::InvalidArgumentError(
+            absl::StrCat(files[i], ": cannot be shown: ", s.message())));
+      }
+      std::string text = motion::WriteBvh(motions[i]);
+      total += text.size();
+      if (total > kMaxPageBytes) {
+        return Fail(absl::ResourceExhaustedError(
+            absl::StrCat("the page would exceed ", kMaxPageBytes >> 20,
+                         " MiB of motion text at ", files[i],
+                         "; view fewer or shorter clips")));
+      }
+      list.push_back({{"name", labels[i]},
+                      {"file", fs::path(files[i]).filename().string()},
+                      {"bvh", std::move(text)}});
+    }
+    const nlohmann::json data = {{"generator", "gestyle view"},
+                                 {"motions", std::move(list)}};
+    std::string page = *std::move(bundle);
+    page.replace(page.find(kMarker), std::strlen(kMarker),
+                 absl::StrCat("<script type=\"application/json\" "
+                              "id=\"gestyle-motions\">",
+                              JsonForScript(data), "</script>"));
+    if (absl::Status s = WriteTextFile(*out, page); !s.ok()) return Fail(s);
+    std::printf("wrote %s: %zu motions (%s), %.1f MiB, viewer from %s\n",
+                out->c_str(), motions.size(),
+                absl::StrJoin(labels, ", ").c_str(), page.size() / 1048576.0,
+                bundle_path.string().c_str());
+  }
+
+  if (plot) {
+    const bool rotation = metric == "rotation";
+    std::vector<Series> series;
+    int jmin = motions[0].num_joints(), jmax = jmin;
+    for (std::size_t i = 0; i < motions.size(); ++i) {
+      absl::StatusOr<std::vector<double>> d = motion::DistanceFromFirstPose(
+          motions[i], rotation ? motion::PoseDistanceKind::kJointRotation
+                               : motion::PoseDistanceKind::kJointPosition);
+      if (!d.ok()) {
+        return Fail(
+            absl::Status(d.status().code(),
+                         absl::StrCat(files[i], ": ", d.status().message())));
+      }
+      // Degrees for angles; metres for the data's centimetres.
+      const double scale = rotation ? 180.0 / std::numbers::pi : 0.01;
+      for (double& v : *d) v *= scale;
+      series.push_back({labels[i], motions[i].fps, *std::move(d)});
+      jmin = std::min(jmin, motions[i].num_joints());
+      jmax = std::max(jmax, motions[i].num_joints());
+    }
+    if (absl::Status s =
+            WriteTextFile(*plot, PlotSvg(series, rotation, jmin, jmax));
+        !s.ok()) {
+      return Fail(s);
+    }
+    std::printf(
+        "wrote %s: pose distance from the first pose (%s) of %zu "
+        "clips\n",
+        plot->c_str(),
+        rotation ? "mean joint angle" : "mean joint position distance",
+        series.size());
+  }
+  return 0;
+}
+
+}  // namespace gestyle::cli

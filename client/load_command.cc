@@ -1,0 +1,371 @@
+// `gestyle-client load`: many concurrent paced streams, ghz-style report
+// per frame.
+#include <unistd.h>
+
+#include <cstdio>
+#include <fstream>
+#include <string>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "commands.h"
+#include "flags.h"
+#include "gestyle/motion/bvh.h"
+#include "load.h"
+#include "nlohmann/json.hpp"
+#include "rpc.h"
+#include "wire.h"
+
+namespace gestyle::client {
+namespace {
+
+constexpr char kSynopsis[] =
+    "gestyle-client load --server ADDR --streams N --duration SECONDS "
+    "[--fps 60] [--chunk K] [--style ID | --style-bvh F] [--lookahead F] "
+    "[--json OUT.json] [--clip F.bvh]";
+
+const FlagSpec kSpecs[] = {
+    {"server", "ADDR", "server address (default 127.0.0.1:50051)"},
+    {"streams", "N", "concurrent streams, 1..10000 (default 1)"},
+    {"duration", "SECONDS",
+     "how long each stream sends, up to 3600 (default 10)"},
+    {"fps", "RATE",
+     "frames per second per stream, also its input_fps (default 60)"},
+    {"chunk", "K", "frames per message, 1..4096 (default 1)"},
+    {"style", "ID", "a registered style (default: the server's first)"},
+    {"style-bvh", "FILE", "a style clip, registered first (idempotent)"},
+    {"lookahead", "F", "lookahead tokens 0..20 (default 0)"},
+    {"method", "NAME", "soft (default), hard, avatarnet or adain"},
+    {"clip", "FILE",
+     "content clip each stream loops (default: bundled bye_normal_001)"},
+    {"channels", "C", "TCP connections to spread the streams on (default 1)"},
+    {"grace", "SECONDS",
+     "drain time after the last frame before cancelling (default 10)"},
+    {"json", "FILE", "also write every figure as JSON to FILE"},
+    {"quiet", "", "no progress line"},
+    {"help", "", "show this help"},
+};
+
+double Ms(int64_t micros) { return micros / 1e3; }
+
+nlohmann::json LatencyJson(const HistogramSnapshot& h) {
+  return {{"count", h.count()},
+          {"mean", h.mean_micros() / 1e3},
+          {"p50", Ms(h.Percentile(0.50))},
+          {"p90", Ms(h.Percentile(0.90))},
+          {"p99", Ms(h.Percentile(0.99))},
+          {"p999", Ms(h.Percentile(0.999))},
+          {"max", Ms(h.max_micros())}};
+}
+
+nlohmann::json ReportJson(const LoadReport& r) {
+  const LoadOptions& o = r.options;
+  nlohmann::json errors = nlohmann::json::object();
+  for (const auto& [code, count] : r.errors) errors[code] = count;
+  nlohmann::json messages = nlohmann::json::object();
+  for (const auto& [code, message] : r.error_messages) messages[code] = message;
+  int64_t error_total = 0;
+  for (const auto& [code, count] : r.errors) error_total += count;
+  return {
+      {"config",
+       {{"server", o.server},
+        {"streams", o.streams},
+        {"duration_seconds", o.duration_seconds},
+        {"fps", o.fps},
+        {"chunk", o.chunk},
+        {"channels", o.channels},
+        {"style_id", o.style_id},
+        {"method", MethodName(o.method)},
+        {"lookahead_tokens", o.lookahead},
+        {"grace_seconds", o.grace_seconds}}},
+      {"frames",
+       {{"per_stream", r.frames_per_stream},
+        {"offered_per_second", r.offered_frames_per_second},
+        {"sent", r.frames_sent},
+        {"received", r.frames_received},
+        {"sent_per_second", r.frames_sent / r.sent_window_seconds},
+        {"received_per_second", r.frames_received / r.received_window_seconds},
+        {"sent_window_seconds", r.sent_window_seconds},
+        {"received_window_seconds", r.received_window_seconds},
+        {"delivered_ratio",
+         r.frames_sent > 0
+             ? static_cast<double>(r.frames_received) / r.frames_sent
+             : 0.0},
+        {"queued_behind_write", r.frames_queued_behind_write}}},
+      {"streams",
+       {{"started", r.streams_started},
+        {"ready", r.streams_ready},
+        {"held", r.streams_held},
+        {"ok", r.streams_ok},
+        {"peak_open", r.peak_open_streams},
+        {"cancelled_after_grace", r.streams_cancelled_after_grace},
+        {"leaked", r.leaked_streams}}},
+      {"server_latency",
+       {{"frames", r.latency_frames}, {"seconds", r.latency_seconds}}},
+      {"latency_ms", LatencyJson(r.latency)},
+      {"late_frames", r.late_frames},
+      {"late_share",
+       r.latency.count() > 0
+           ? static_cast<double>(r.late_frames) / r.latency.count()
+           : 0.0},
+      {"late_threshold_ms", 1e3 / o.fps},
+      {"early_frames", r.early_frames},
+      {"max_early_ms", r.max_early_ms},
+      {"errors", errors},
+      {"error_total", error_total},
+      {"error_messages", messages},
+      {"protocol_errors", r.protocol_errors},
+      {"first_protocol_error", r.first_protocol_error},
+      {"pacing",
+       {{"tick_ms", 1},
+        {"ticks", r.ticks},
+        {"stalls", r.stalls},
+        {"stall_threshold_ms", 20},
+        {"max_tick_lateness_ms", r.max_tick_lateness_ms}}},
+      {"wall_seconds", r.wall_seconds},
+  };
+}
+
+void PrintReport(const LoadReport& r) {
+  const LoadOptions& o = r.options;
+  const HistogramSnapshot& h = r.latency;
+  std::printf(
+      "load: %d streams x %g s at %g fps, chunk %d, style %s, method %s, "
+      "lookahead %u, server %s\n",
+      o.streams, o.duration_seconds, o.fps, o.chunk, o.style_id.c_str(),
+      MethodName(o.method).c_str(), o.lookahead, o.server.c_str());
+  std::printf(
+      "frames:    offered %.0f/s, sent %lld (%.0f/s), received %lld (%.0f/s), "
+      "%.2f%% delivered\n",
+      r.offered_frames_per_second, static_cast<long long>(r.frames_sent),
+      r.frames_sent / r.sent_window_seconds,
+      static_cast<long long>(r.frames_received),
+      r.frames_received / r.received_window_seconds,
+      r.frames_sent > 0 ? 100.0 * r.frames_received / r.frames_sent : 0.0);
+  std::printf(
+      "streams:   %lld started, %lld ready, %lld held to the end, %lld ok, "
+      "%lld cancelled after the grace\n",
+      static_cast<long long>(r.streams_started),
+      static_cast<long long>(r.streams_ready),
+      static_cast<long long>(r.streams_held),
+      static_cast<long long>(r.streams_ok),
+      static_cast<long long>(r.streams_cancelled_after_grace));
+  if (r.latency_frames >= 0) {
+    std::printf("server:    algorithmic latency %lld frames (%.1f ms)\n",
+                static_cast<long long>(r.latency_frames),
+                r.latency_seconds * 1e3);
+  }
+  std::printf(
+      "latency per frame beyond the algorithmic one (%lld frames): p50 %.2f, "
+      "p90 %.2f, p99 %.2f, p99.9 %.2f, max %.2f ms\n",
+      static_cast<long long>(h.count()), Ms(h.Percentile(0.5)),
+      Ms(h.Percentile(0.9)), Ms(h.Percentile(0.99)), Ms(h.Percentile(0.999)),
+      Ms(h.max_micros()));
+  std::printf(
+      "late:      %lld frames (%.3f%%) later than one frame (%.1f ms)\n",
+      static_cast<long long>(r.late_frames),
+      h.count() > 0 ? 100.0 * r.late_frames / h.count() : 0.0, 1e3 / o.fps);
+  if (r.early_frames > 0) {
+    std::printf(
+        "early:     %lld frames (%.1f%%) arrived before input n+%lld was due, "
+        "up to %.1f ms (the stated latency bounds them; counted as 0)\n",
+        static_cast<long long>(r.early_frames),
+        h.count() > 0 ? 100.0 * r.early_frames / h.count() : 0.0,
+        static_cast<long long>(r.latency_frames), r.max_early_ms);
+  }
+  if (r.frames_queued_behind_write > 0) {
+    std::printf(
+        "queued:    %lld frames waited for the stream's previous write "
+        "(flow control)\n",
+        static_cast<long long>(r.frames_queued_behind_write));
+  }
+  std::printf(
+      "pacing:    %lld ticks, %lld stalls (> 20 ms late), worst %.1f ms\n",
+      static_cast<long long>(r.ticks), static_cast<long long>(r.stalls),
+      r.max_tick_lateness_ms);
+  if (r.errors.empty() && r.protocol_errors == 0) {
+    std::printf("errors:    none%s\n",
+                r.streams_cancelled_after_grace > 0
+                    ? " (but streams were cancelled after the grace)"
+                    : "");
+  }
+  for (const auto& [code, count] : r.errors) {
+    std::printf("errors:    %s x %lld: %s\n", code.c_str(),
+                static_cast<long long>(count),
+                r.error_messages.at(code).c_str());
+  }
+  if (r.protocol_errors > 0) {
+    std::printf("errors:    protocol x %lld: %s\n",
+                static_cast<long long>(r.protocol_errors),
+                r.first_protocol_error.c_str());
+  }
+  if (r.leaked_streams) {
+    std::printf("warning:   some streams never finished after cancellation\n");
+  }
+}
+
+// Once a second on stderr; the latency figures cover the last second.
+class ProgressLine {
+ public:
+  ProgressLine(double duration, bool enabled)
+      : duration_(duration), enabled_(enabled), tty_(isatty(2) == 1) {}
+  // Ends the line on a terminal; nothing is printed afterwards.
+  void End() {
+    if (enabled_ && tty_ && printed_) std::fputc('\n', stderr);
+    enabled_ = false;
+  }
+
+  void operator()(const LoadProgress& p) {
+    if (!enabled_) return;
+    const HistogramSnapshot last = p.latency.Since(previous_latency_);
+    const double dt = p.elapsed_seconds - previous_elapsed_;
+    const double sent = dt > 0 ? (p.frames_sent - previous_sent_) / dt : 0;
+    const double received =
+        dt > 0 ? (p.frames_received - previous_received_) / dt : 0;
+    std::fprintf(stderr,
+                 "%s[%5.1f/%g s] open %lld, failed %lld | sent %.0f/s, "
+                 "received %.0f/s | last 1 s: p50 %.2f ms, p99 %.2f ms | "
+                 "stalls %lld%s",
+                 tty_ ? "\r" : "", p.elapsed_seconds, duration_,
+                 static_cast<long long>(p.open_streams),
+                 static_cast<long long>(p.failed_streams), sent, received,
+                 Ms(last.Percentile(0.5)), Ms(last.Percentile(0.99)),
+                 static_cast<long long>(p.stalls), tty_ ? "   " : "\n");
+    std::fflush(stderr);
+    printed_ = true;
+    previous_latency_ = p.latency;
+    previous_elapsed_ = p.elapsed_seconds;
+    previous_sent_ = p.frames_sent;
+    previous_received_ = p.frames_received;
+  }
+
+ private:
+  const double duration_;
+  bool enabled_;
+  const bool tty_;
+  bool printed_ = false;
+  HistogramSnapshot previous_latency_;
+  double previous_elapsed_ = 0;
+  int64_t previous_sent_ = 0;
+  int64_t previous_received_ = 0;
+};
+
+absl::StatusOr<std::string> FirstStyle(v1::GestyleService::Stub& stub) {
+  grpc::ClientContext context;
+  SetTimeout(&context, 30);
+  v1::ListStylesResponse response;
+  if (absl::Status s = FromGrpc(
+          "ListStyles",
+          stub.ListStyles(&context, v1::ListStylesRequest(), &response));
+      !s.ok()) {
+    return s;
+  }
+  if (response.styles_size() == 0) {
+    return absl::FailedPreconditionError(
+        "the server has no styles registered: give --style-bvh FILE");
+  }
+  return response.styles(0).style_id();
+}
+
+}  // namespace
+
+int RunLoad(absl::Span<char* const> args) {
+  absl::StatusOr<Flags> flags = Flags::Parse(args, kSpecs);
+  if (!flags.ok()) {
+    return UsageError(flags.status().message(), kSynopsis, kSpecs);
+  }
+  if (flags->Has("help")) return PrintUsage(kSynopsis, kSpecs);
+  if (!flags->positional().empty()) {
+    return UsageError(
+        absl::StrCat("unexpected argument '", flags->positional()[0], "'"),
+        kSynopsis, kSpecs);
+  }
+  if (flags->Has("style") && flags->Has("style-bvh")) {
+    return UsageError("give at most one of --style and --style-bvh", kSynopsis,
+                      kSpecs);
+  }
+  LoadOptions options;
+  options.server = flags->GetOr("server", kDefaultServer);
+  absl::StatusOr<int64_t> streams =
+      flags->GetInt("streams", 1, 1, kMaxLoadStreams);
+  absl::StatusOr<double> duration =
+      flags->GetDouble("duration", 10, 1e-3, kMaxLoadSeconds);
+  absl::StatusOr<double> fps = flags->GetDouble("fps", 60, 1, 1000);
+  absl::StatusOr<int64_t> chunk = flags->GetInt("chunk", 1, 1, kMaxChunkFrames);
+  absl::StatusOr<int64_t> lookahead = flags->GetInt("lookahead", 0, 0, 1000);
+  absl::StatusOr<int64_t> channels = flags->GetInt("channels", 1, 1, 64);
+  absl::StatusOr<double> grace = flags->GetDouble("grace", 10, 0, 600);
+  absl::StatusOr<v1::Method> method =
+      ParseMethod(flags->GetOr("method", "soft"));
+  for (const absl::Status& s :
+       {streams.status(), duration.status(), fps.status(), chunk.status(),
+        lookahead.status(), channels.status(), grace.status(),
+        method.status()}) {
+    if (!s.ok()) return UsageError(s.message(), kSynopsis, kSpecs);
+  }
+  options.streams = static_cast<int>(*streams);
+  options.duration_seconds = *duration;
+  options.fps = *fps;
+  options.chunk = static_cast<int>(*chunk);
+  options.lookahead = static_cast<uint32_t>(*lookahead);
+  options.channels = static_cast<int>(std::min(*channels, *streams));
+  options.grace_seconds = *grace;
+  options.method = *method;
+
+  const std::string clip_path = flags->GetOr("clip", GESTYLE_DEFAULT_CLIP);
+  absl::StatusOr<std::string> text =
+      ReadFileText(clip_path, motion::BvhLimits().max_file_bytes);
+  if (!text.ok()) return Failure(text.status());
+  absl::StatusOr<motion::Motion> clip = motion::ParseBvh(*text, clip_path);
+  if (!clip.ok()) return Failure(clip.status());
+  absl::StatusOr<std::string> header = SkeletonHeader(*text, clip_path);
+  if (!header.ok()) return Failure(header.status());
+  absl::StatusOr<WireClip> wire = ToWire(*clip);
+  if (!wire.ok()) {
+    return Failure(absl::InvalidArgumentError(
+        absl::StrCat(clip_path, ": ", wire.status().message())));
+  }
+  options.skeleton_bvh = *std::move(header);
+
+  {
+    std::unique_ptr<v1::GestyleService::Stub> stub =
+        v1::GestyleService::NewStub(MakeChannel(options.server));
+    absl::StatusOr<std::string> style_id;
+    if (const std::optional<std::string> path = flags->Get("style-bvh")) {
+      absl::StatusOr<v1::StyleInfo> info =
+          RegisterStyleFile(*stub, *path, "", 60);
+      style_id = info.ok() ? absl::StatusOr<std::string>(info->style_id())
+                           : info.status();
+    } else if (const std::optional<std::string> id = flags->Get("style")) {
+      style_id = *id;
+    } else {
+      style_id = FirstStyle(*stub);
+    }
+    if (!style_id.ok()) return Failure(style_id.status());
+    options.style_id = *style_id;
+  }
+
+  ProgressLine progress(options.duration_seconds, !flags->Has("quiet"));
+  absl::StatusOr<LoadReport> report =
+      RunLoadTest(options, *wire, [&](const LoadProgress& p) { progress(p); });
+  progress.End();
+  if (!report.ok()) {
+    return UsageError(report.status().message(), kSynopsis, kSpecs);
+  }
+  PrintReport(*report);
+  if (const std::optional<std::string> json_path = flags->Get("json")) {
+    std::ofstream out(*json_path);
+    out << ReportJson(*report).dump(2) << "\n";
+    out.close();
+    if (!out) {
+      return Failure(absl::PermissionDeniedError(
+          absl::StrCat(*json_path, ": cannot write the report")));
+    }
+  }
+  const bool failed = !report->errors.empty() || report->protocol_errors > 0 ||
+                      report->streams_cancelled_after_grace > 0 ||
+                      report->leaked_streams || report->frames_received == 0;
+  return failed ? 1 : 0;
+}
+
+}  // namespace gestyle::client

@@ -1,0 +1,99 @@
+#!/usr/bin/env python3
+"""Streams a BVH clip through a gestyle server frame by frame, the way a
+speech-driven gesture generator would feed it live, and writes the
+stylized clip.
+
+    example_stream.py --server 127.0.0.1:50051 --in content.bvh \\
+        --style-bvh happy.bvh -o out.bvh [--realtime] [--lookahead F]
+
+The producer is a generator handing over one pose at a time (paced at the
+clip's rate with --realtime); stylized poses are consumed as they arrive.
+The output keeps the content's skeleton and every channel but the joint
+rotations and the Hips position, which come from the server.
+"""
+
+import argparse
+import os
+import sys
+import time
+
+import gestyle_bvh
+import gestyle_client as gc
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--server", default=gc.DEFAULT_SERVER)
+    parser.add_argument("--in", dest="content", required=True, help="content BVH")
+    style = parser.add_mutually_exclusive_group(required=True)
+    style.add_argument("--style", help="a registered style id")
+    style.add_argument("--style-bvh", help="a style clip, registered first")
+    parser.add_argument("-o", "--out", required=True, help="output BVH")
+    parser.add_argument("--lookahead", type=int, default=0,
+                        help="lookahead tokens 0..20 (default 0)")
+    parser.add_argument("--method", default="soft", choices=sorted(gc.METHODS))
+    parser.add_argument("--realtime", action="store_true",
+                        help="hand frames over at the clip's rate")
+    args = parser.parse_args()
+
+    content = gestyle_bvh.read(args.content)
+    with gc.Client(args.server) as client:
+        style_id = args.style
+        if args.style_bvh:
+            with open(args.style_bvh, encoding="utf-8-sig") as f:
+                info = client.register_style(
+                    f.read(),
+                    name=os.path.splitext(os.path.basename(args.style_bvh))[0])
+            style_id = info.style_id
+            print(f"style {style_id} ({'new' if info.newly_created else 'known'})")
+
+        sent_at = []
+        ready = {}
+
+        def live_poses():
+            start = time.monotonic()
+            for f in range(len(content.frames)):
+                if args.realtime:
+                    delay = start + f / content.fps - time.monotonic()
+                    if delay > 0:
+                        time.sleep(delay)
+                rotations, hips = content.pose(f)
+                sent_at.append(time.monotonic())
+                yield gc.Frame(rotations, hips)
+
+        poses = []
+        latencies = []
+        for out in client.stylize_stream(
+                live_poses(), style_id, input_fps=content.fps,
+                method=args.method, lookahead=args.lookahead,
+                skeleton_bvh=content.skeleton_header(),
+                on_ready=lambda r: ready.update(latency=r.latency_frames,
+                                                names=list(r.joint_names))):
+            now = time.monotonic()
+            trigger = min(out.index + ready["latency"], len(sent_at) - 1)
+            latencies.append((now - sent_at[trigger]) * 1e3)
+            poses.append((out.rotations, out.hips_translation))
+
+    if ready.get("names") != [j.name for j in content.joints]:
+        print("example_stream: the server's joint order differs from the clip's",
+              file=sys.stderr)
+        return 1
+    if len(poses) != len(content.frames):
+        print(f"example_stream: {len(poses)} output frames for "
+              f"{len(content.frames)} sent", file=sys.stderr)
+        return 1
+    with open(args.out, "w") as f:
+        f.write(content.with_poses(poses).text())
+    latencies.sort()
+    print(f"stylized {len(poses)} frames -> {args.out}; server latency "
+          f"{ready['latency']} frames; measured p50 "
+          f"{latencies[len(latencies) // 2]:.2f} ms, max {latencies[-1]:.2f} ms")
+    return 0
+
+
+if __name__ == "__main__":
+    try:
+        sys.exit(main())
+    except gc.GestyleError as e:
+        print(f"example_stream: {e}", file=sys.stderr)
+        sys.exit(1)

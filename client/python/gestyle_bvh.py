@@ -1,0 +1,224 @@
+"""A tiny BVH reader and writer for the Python client's examples.
+
+Keeps the file's HIERARCHY text verbatim and its frames as channel values;
+converts each joint's rotation channels to and from local unit quaternions
+(w, x, y, z) the way the wire carries them: the rotation channels apply
+intrinsically in file order, R = R_a0 * R_a1 * R_a2 (degrees in the file).
+"""
+
+import math
+import re
+from typing import List, Optional, Sequence, Tuple
+
+_AXES = {"X": 0, "Y": 1, "Z": 2}
+
+
+class Joint:
+    def __init__(self, name: str, parent: int):
+        self.name = name
+        self.parent = parent
+        self.offset = (0.0, 0.0, 0.0)
+        self.channels: List[str] = []
+        self.first_channel = 0
+
+    def rotation_order(self) -> List[int]:
+        return [_AXES[c[0].upper()] for c in self.channels
+                if c.lower().endswith("rotation")]
+
+    def position_channels(self) -> List[Tuple[int, int]]:
+        """(channel index within the joint, axis) of its position channels."""
+        return [(i, _AXES[c[0].upper()]) for i, c in enumerate(self.channels)
+                if c.lower().endswith("position")]
+
+    def rotation_channels(self) -> List[int]:
+        return [i for i, c in enumerate(self.channels)
+                if c.lower().endswith("rotation")]
+
+
+class Clip:
+    def __init__(self, header: str, joints: List[Joint], frame_time_line: str,
+                 frame_time: float, frames: List[List[float]]):
+        self.header = header            # text through the MOTION line
+        self.joints = joints
+        self.frame_time_line = frame_time_line
+        self.frame_time = frame_time
+        self.frames = frames            # channel values per frame
+
+    @property
+    def fps(self) -> float:
+        return 1.0 / self.frame_time
+
+    @property
+    def num_channels(self) -> int:
+        return sum(len(j.channels) for j in self.joints)
+
+    def joint_index(self, name: str) -> int:
+        for i, j in enumerate(self.joints):
+            if j.name == name:
+                return i
+        raise KeyError(f"no joint named {name}")
+
+    def skeleton_header(self) -> str:
+        """StreamConfig.skeleton_bvh: the hierarchy with no frames."""
+        return f"{self.header}Frames: 0\n{self.frame_time_line}\n"
+
+    def pose(self, f: int) -> Tuple[List[float], List[float]]:
+        """Local rotations (w, x, y, z per joint) and the Hips translation
+        of frame f."""
+        values = self.frames[f]
+        rotations: List[float] = []
+        for j in self.joints:
+            angles = [values[j.first_channel + i] for i in j.rotation_channels()]
+            rotations.extend(euler_to_quat(angles, j.rotation_order()))
+        hips = self.joints[self.joint_index("Hips")]
+        translation = list(hips.offset)
+        for i, axis in hips.position_channels():
+            translation[axis] = values[hips.first_channel + i]
+        return rotations, translation
+
+    def with_poses(self, poses: Sequence[Tuple[Sequence[float], Sequence[float]]]
+                   ) -> "Clip":
+        """A copy whose frame f takes its rotations and Hips translation from
+        poses[f] and every other channel from this clip's frame f."""
+        if len(poses) != len(self.frames):
+            raise ValueError(f"{len(poses)} poses for {len(self.frames)} frames")
+        hips_index = self.joint_index("Hips")
+        frames = []
+        for f, (rotations, translation) in enumerate(poses):
+            values = list(self.frames[f])
+            for k, j in enumerate(self.joints):
+                angles = quat_to_euler(rotations[4 * k:4 * k + 4],
+                                       j.rotation_order())
+                for i, a in zip(j.rotation_channels(), angles):
+                    values[j.first_channel + i] = a
+                if k == hips_index:
+                    for i, axis in j.position_channels():
+                        values[j.first_channel + i] = translation[axis]
+            frames.append(values)
+        return Clip(self.header, self.joints, self.frame_time_line,
+                    self.frame_time, frames)
+
+    def text(self) -> str:
+        lines = [self.header.rstrip("\n"), f"Frames: {len(self.frames)}",
+                 self.frame_time_line]
+        lines += [" ".join(f"{v:.6f}" for v in values) for values in self.frames]
+        return "\n".join(lines) + "\n"
+
+
+def parse(text: str, source: str = "<bvh>") -> Clip:
+    motion = re.search(r"^[ \t]*MOTION[ \t]*\r?$", text, re.MULTILINE | re.IGNORECASE)
+    if motion is None:
+        raise ValueError(f"{source}: no MOTION line")
+    header_end = text.find("\n", motion.end())
+    header_end = len(text) if header_end < 0 else header_end + 1
+    header = text[:header_end]
+    if not header.endswith("\n"):
+        header += "\n"
+    joints: List[Joint] = []
+    stack: List[int] = []
+    tokens = header[:motion.start()].split()
+    i = 0
+    channel = 0
+    pending: Optional[Joint] = None
+    in_end_site = 0
+    while i < len(tokens):
+        t = tokens[i]
+        u = t.upper()
+        if u in ("ROOT", "JOINT"):
+            pending = Joint(tokens[i + 1], stack[-1] if stack else -1)
+            i += 2
+        elif u == "END":
+            in_end_site += 1
+            pending = None
+            i += 2
+        elif t == "{":
+            if pending is not None:
+                joints.append(pending)
+                stack.append(len(joints) - 1)
+                pending = None
+            elif in_end_site:
+                stack.append(-2)
+            i += 1
+        elif t == "}":
+            if stack and stack.pop() == -2:
+                in_end_site -= 1
+            i += 1
+        elif u == "OFFSET":
+            if stack and stack[-1] >= 0:
+                joints[stack[-1]].offset = tuple(float(v) for v in tokens[i + 1:i + 4])
+            i += 4
+        elif u == "CHANNELS":
+            n = int(tokens[i + 1])
+            j = joints[stack[-1]]
+            j.channels = tokens[i + 2:i + 2 + n]
+            j.first_channel = channel
+            channel += n
+            i += 2 + n
+        else:
+            i += 1
+    rest = text[header_end:].splitlines()
+    lines = [line.strip() for line in rest if line.strip()]
+    if len(lines) < 2 or not lines[0].lower().startswith("frames"):
+        raise ValueError(f"{source}: no Frames line after MOTION")
+    if not re.match(r"frame\s+time", lines[1], re.IGNORECASE):
+        raise ValueError(f"{source}: no Frame Time line after Frames")
+    count = int(lines[0].split(":", 1)[1])
+    frame_time = float(lines[1].split(":", 1)[1])
+    frames = [[float(v) for v in line.split()] for line in lines[2:2 + count]]
+    if len(frames) != count or any(len(f) != channel for f in frames):
+        raise ValueError(f"{source}: expected {count} frames of {channel} channels")
+    return Clip(header, joints, lines[1], frame_time, frames)
+
+
+def read(path: str) -> Clip:
+    with open(path, encoding="utf-8-sig") as f:
+        return parse(f.read(), path)
+
+
+def _axis_quat(axis: int, degrees: float) -> List[float]:
+    half = math.radians(degrees) / 2
+    q = [math.cos(half), 0.0, 0.0, 0.0]
+    q[1 + axis] = math.sin(half)
+    return q
+
+
+def _mul(a: Sequence[float], b: Sequence[float]) -> List[float]:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return [aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw]
+
+
+def euler_to_quat(angles: Sequence[float], order: Sequence[int]) -> List[float]:
+    q = [1.0, 0.0, 0.0, 0.0]
+    for axis, a in zip(order, angles):
+        q = _mul(q, _axis_quat(axis, a))
+    return q
+
+
+def _matrix(q: Sequence[float]) -> List[List[float]]:
+    n = math.sqrt(sum(v * v for v in q))
+    if not n > 1e-12 or not math.isfinite(n):
+        raise ValueError("rotation is not a finite non-zero quaternion")
+    w, x, y, z = (v / n for v in q)
+    return [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
+
+
+def quat_to_euler(q: Sequence[float], order: Sequence[int]) -> List[float]:
+    """Degrees (a, b, c) with R = R_i(a) R_j(b) R_k(c) for order (i, j, k),
+    the middle angle in [-90, 90]."""
+    i, j, k = order
+    m = _matrix(q)
+    s = 1.0 if (j - i) % 3 == 1 else -1.0  # +1 for XYZ, YZX, ZXY
+    b = math.asin(max(-1.0, min(1.0, s * m[i][k])))
+    if abs(m[i][k]) < 1 - 1e-9:
+        a = math.atan2(-s * m[j][k], m[k][k])
+        c = math.atan2(-s * m[i][j], m[i][i])
+    else:  # gimbal lock: only a + c (or a - c) is defined; put it all in a
+        a = math.atan2(s * m[k][j], m[j][j])
+        c = 0.0
+    return [math.degrees(a), math.degrees(b), math.degrees(c)]

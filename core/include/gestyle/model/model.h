@@ -1,0 +1,141 @@
+// The gestyle model: auto-encoder, style transformer, per-joint reference
+// pose and metadata, loaded from (and saved to) one safetensors file
+// (DESIGN.md "Model file").
+//
+// Tensor names are the trainer's PyTorch module paths, float32:
+//   ae.encoder.{0,1,2}.{weight,bias}   Conv1d [out, in, k], [out]
+//   ae.upper.{0,1,2}.{weight,bias}     (0 after the first upsample, 1 after
+//   ae.lower.{0,1,2}.{weight,bias}      the second, 2 the final k1 conv)
+//   te.cls [64]
+//   te.norm.{weight,bias} [64]         (one LayerNorm per block)
+//   te.attn.{q,k,v,out}.{weight,bias}  Linear [64, 64], [64]
+//   te.mlp.{0,2}.{weight,bias}
+//   td.norm.*, td.attn.{q,k,v,out}.*, td.mlp.{0,2}.*
+//   reference.upper [13, 4], reference.lower [8, 4]   quaternions (w, x, y, z)
+// Metadata (__metadata__, all strings): format = "gestyle-model",
+// version = "1", skeleton = "bandai-namco-1", joints_upper / joints_lower
+// (comma-separated joint names in channel order), fps = "60", omega = "20",
+// dz = "16", w = "4", h = "2", dg = "64", provenance (free text, e.g. the
+// training run), holdout_styles (comma-separated styles held out of
+// training; may be empty).
+//
+// The loader refuses, with InvalidArgument naming the tensor or key: a
+// missing or unexpected tensor, a shape other than the expected one (both
+// shapes in the message), a non-finite value, a reference quaternion that is
+// not unit length, and any format / version / skeleton / joint list /
+// hyper-parameter other than the ones above.
+//
+// A Model is immutable after construction and move-only; share it by
+// const reference or shared_ptr<const Model>.
+#ifndef GESTYLE_MODEL_MODEL_H_
+#define GESTYLE_MODEL_MODEL_H_
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "gestyle/model/autoencoder.h"
+#include "gestyle/model/config.h"
+#include "gestyle/model/layers.h"
+#include "gestyle/model/safetensors.h"
+#include "gestyle/model/transformer.h"
+#include "gestyle/motion/representation.h"
+
+namespace gestyle::model {
+
+inline constexpr char kModelFormat[] = "gestyle-model";
+inline constexpr char kModelVersion[] = "1";
+inline constexpr char kSkeletonName[] = "bandai-namco-1";
+
+struct ModelMetadata {
+  std::string version = kModelVersion;
+  std::string skeleton = kSkeletonName;
+  std::vector<std::string> joints_upper;  // kUpperJoints names, Hips first
+  std::vector<std::string> joints_lower;  // kLowerJoints names
+  int fps = kModelFps;
+  int omega = kOmega;
+  std::string provenance;
+  std::string holdout_styles;  // comma-separated, may be empty
+};
+
+struct TransferOptions {
+  Swap swap = Swap::kSoft;
+  int future_limit = kOmega;  // lookahead tokens f in [0, kOmega]
+};
+
+// Output of Model::Transfer for a clip of T frames.
+struct TransferResult {
+  Mat upper;    // kUpperChannels x T
+  Mat lower;    // kLowerChannels x T
+  Mat weights;  // M x N blend weights (one-hot for kHard)
+};
+
+class Model {
+ public:
+  // Reads, validates and loads a model file; id() = ContentHash of its bytes.
+  // NotFound when the file does not exist.
+  static absl::StatusOr<Model> Load(const std::string& path);
+  // Validates and loads a parsed model file; `id` becomes id().
+  static absl::StatusOr<Model> FromTensorFile(const TensorFile& file,
+                                              std::string id);
+  // A model with deterministic pseudo-random weights (identical for a seed on
+  // every platform and run; different seeds differ): PyTorch-style uniform
+  // +-1/sqrt(fan_in) for weights and biases, LayerNorm 1 / 0, CLS uniform
+  // +-1, identity reference pose. id() = ContentHash of the serialized file.
+  static Model RandomInit(uint64_t seed);
+
+  TensorFile ToTensorFile() const;
+  absl::Status Save(const std::string& path) const;
+
+  Model(Model&&) = default;
+  Model& operator=(Model&&) = default;
+  Model(const Model&) = delete;
+  Model& operator=(const Model&) = delete;
+
+  const std::string& id() const { return id_; }
+  const ModelMetadata& metadata() const { return metadata_; }
+  const Encoder& encoder() const { return *encoder_; }
+  const Decoder& upper_decoder() const { return *upper_; }
+  const Decoder& lower_decoder() const { return *lower_; }
+  const StyleTransformer& transformer() const { return *transformer_; }
+  const motion::ReferencePose& reference() const { return *reference_; }
+
+  int64_t AutoencoderParameterCount() const;
+  int64_t ParameterCount() const;  // kModelParams
+
+  // Style bank of a style clip in the model representation (upper body,
+  // kUpperChannels x T at kModelFps). InvalidArgument when the clip has the
+  // wrong height, fewer than kMinFrames frames or non-finite values.
+  absl::StatusOr<std::shared_ptr<const StyleBank>> BuildStyleBank(
+      const ConstMatRef& style_upper) const;
+
+  // Offline style transfer of a whole content clip (kUpperChannels x T,
+  // T >= kMinFrames) against `bank`: encode, tokenize, TE (positions from 0,
+  // options.future_limit), TD, swap, merge, decode both bodies, crop to T.
+  // FailedPrecondition when the bank was built by another model;
+  // InvalidArgument on a bad clip or option.
+  absl::StatusOr<TransferResult> Transfer(
+      const ConstMatRef& content_upper, const StyleBank& bank,
+      const TransferOptions& options = {}) const;
+
+ private:
+  Model() = default;
+  friend struct ModelBuilder;
+
+  std::string id_;
+  ModelMetadata metadata_;
+  // Behind pointers so that moving a Model never moves the layers (views and
+  // workspaces made from them stay valid).
+  std::unique_ptr<Encoder> encoder_;
+  std::unique_ptr<Decoder> upper_;
+  std::unique_ptr<Decoder> lower_;
+  std::unique_ptr<StyleTransformer> transformer_;
+  std::unique_ptr<motion::ReferencePose> reference_;
+};
+
+}  // namespace gestyle::model
+
+#endif  // GESTYLE_MODEL_MODEL_H_

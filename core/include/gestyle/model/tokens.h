@@ -1,0 +1,44 @@
+// Gesture tokens (paper §3.3, eq. 1): windows of kTokenLatents = 4 latent
+// frames taken with stride kTokenStride = 2 and flattened to kTokenDim = 64.
+//
+// Token n (n = 0 .. N-1, N = TokenCount(L) = floor(L/2)) is the concatenation
+// of latent frames 2n .. 2n+3: latent frame 2n+k' fills elements
+// [16k', 16k'+16). Frames past the end (only the last token, when L is even or
+// L = 2N+1 leaves it short) replicate the last latent frame.
+//
+// Merge is the inverse: each latent frame k is the weighted average of the
+// tokens covering it, with weight kMergeWeights[k - 2n] by its position in
+// token n — a linear cross-fade over the overlap. Replicated frames past the
+// end are dropped. Merge(Tokenize(z)) == z.
+//
+// Locality (the streaming engine relies on it): token n reads latents
+// [2n, 2n+3]; merged latent k reads tokens [ceil((k-3)/2), floor(k/2)].
+// Merging a window of tokens [n0, n1) (as if it were a whole sequence of
+// n1-n0 tokens) gives latents 2n0 .., of which 2n0+2 .. 2n1-1 are exactly the
+// full sequence's (from 2n0 when n0 = 0).
+#ifndef GESTYLE_MODEL_TOKENS_H_
+#define GESTYLE_MODEL_TOKENS_H_
+
+#include <array>
+
+#include "gestyle/model/config.h"
+#include "gestyle/model/layers.h"
+
+namespace gestyle::model {
+
+inline constexpr std::array<float, kTokenLatents> kMergeWeights = {1.f, 2.f,
+                                                                   2.f, 1.f};
+
+// latents: kLatentDim x L with L >= kTokenStride. tokens: kTokenDim x
+// TokenCount(L).
+void Tokenize(const ConstMatRef& latents, MatRef tokens);
+Mat Tokenize(const ConstMatRef& latents);
+
+// tokens: kTokenDim x N with N >= 1. latents: kLatentDim x L with
+// TokenCount(L) == N (L = 2N or 2N+1); `latents` must not alias `tokens`.
+void Merge(const ConstMatRef& tokens, MatRef latents);
+Mat Merge(const ConstMatRef& tokens, int64_t latent_length);
+
+}  // namespace gestyle::model
+
+#endif  // GESTYLE_MODEL_TOKENS_H_

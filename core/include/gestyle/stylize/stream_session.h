@@ -1,0 +1,123 @@
+// Per-stream stylization state: the streaming counterpart of StylizeOffline.
+//
+// Frames go in one at a time at the stream's rate; stylized frames come out
+// in order, each as soon as every value it depends on exists. Memory is
+// O(omega + latency): rings of input frames, content frames, encoder
+// activations, latents, tokens, decoder activations and ready output frames,
+// sized at creation, independent of the stream's length; no allocation per
+// frame. With lookahead f the output equals StylizeOffline of the same clip
+// with the same method and f (to float rounding: <= 1e-4 rad).
+//
+// The steps are StylizeOffline's, one item at a time: input frames resampled
+// to 60 fps with Resample's arithmetic; representation (one encoder per
+// stream, so hemisphere continuity runs across the whole stream); encoder
+// convolutions column by column (zero padding at the start, and at the end
+// on Finish, as the whole-clip convolution has); tokens; TokenTransfer of
+// token n once tokens up to n + f exist; cross-fade merge; both decoders
+// column by column; DecodeFrame onto the content frame with its yaw;
+// resampling back to the input rate; then each output frame anchored to its
+// input frame (translations and non-profile rotations from it, Hips yaw
+// turned to its yaw, Hips height so that the lowest foot joint is as high as
+// the input's). Token positions are absolute from the start of the stream.
+#ifndef GESTYLE_STYLIZE_STREAM_SESSION_H_
+#define GESTYLE_STYLIZE_STREAM_SESSION_H_
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "Eigen/Core"
+#include "Eigen/Geometry"
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+#include "gestyle/model/model.h"
+#include "gestyle/motion/skeleton.h"
+#include "gestyle/stylize/style.h"
+
+namespace gestyle::stylize {
+
+struct StreamOptions {
+  Method method = Method::kSoft;
+  int lookahead_tokens = model::kMaxLookahead;
+  double input_fps = model::kModelFps;
+};
+
+// Exact algorithmic latency in model frames for lookahead f (clamped to
+// 0..omega): model output frame t is complete once model input frame
+// t + ModelLatencyFrames(f) has been seen, and for t = 2 mod 8 not before.
+// Equals 21 + 8 f (derived from the receptive fields in stream_session.cc).
+int ModelLatencyFrames(int lookahead_tokens);
+
+struct OutputFrame {
+  int64_t index = 0;  // input frame index
+  // Local rotation of every skeleton joint, and the Hips local translation.
+  absl::Span<const Eigen::Quaterniond> rotations;
+  Eigen::Vector3d hips_translation;
+};
+
+class StreamSession {
+ public:
+  // `skeleton` is the stream's skeleton (it must contain the model joints);
+  // the session keeps a copy, and its joint offsets are the local
+  // translations of every joint but the Hips. Errors: NotFound naming the
+  // joint when the skeleton lacks a profile joint; FailedPrecondition when
+  // `style` was built with another model; InvalidArgument for a null model
+  // or style, an invalid skeleton, a lookahead outside 0..omega, or an
+  // input_fps that is not finite or outside [1, 1000].
+  static absl::StatusOr<StreamSession> Create(
+      std::shared_ptr<const model::Model> model,
+      std::shared_ptr<const Style> style, const motion::Skeleton& skeleton,
+      const StreamOptions& options);
+
+  StreamSession(StreamSession&&) noexcept;
+  StreamSession& operator=(StreamSession&&) noexcept;
+  StreamSession(const StreamSession&) = delete;
+  StreamSession& operator=(const StreamSession&) = delete;
+  ~StreamSession();
+
+  // Latency in input frames: output frame n is available once input frame
+  // n + latency_frames() has been pushed (or after Finish()). Tight at 60
+  // fps and at rates whose resampling steps are exact in double (30, 120,
+  // 15 fps...); otherwise the supremum over a long stream, which can exceed
+  // the need by one frame at rates whose samples hit input frames exactly.
+  int latency_frames() const;
+
+  // One input frame: a local rotation per skeleton joint (unit quaternion,
+  // normalised here) and the Hips local translation. A refused frame leaves
+  // the session unchanged. InvalidArgument for a span whose size is not the
+  // skeleton's joint count, a non-finite translation, or naming the joint for
+  // a non-finite quaternion or one with |norm - 1| >= 1e-3;
+  // FailedPrecondition after Finish(); ResourceExhausted when
+  // latency_frames() + 128 input frames are already waiting for their output
+  // to be popped (pop after every push and this never happens).
+  absl::Status Push(absl::Span<const Eigen::Quaterniond> local_rotations,
+                    const Eigen::Vector3d& hips_translation);
+
+  // Ends the input: the remaining frames become available (as many output
+  // frames as input frames in all). InvalidArgument, and no output at all,
+  // when the stream is shorter than model::kMinFrames at the model rate;
+  // FailedPrecondition on a second call.
+  absl::Status Finish();
+
+  // The next output frame, if one is ready. The spans stay valid until the
+  // next call on the session.
+  bool Pop(OutputFrame* frame);
+
+  int64_t frames_in() const;   // frames accepted by Push
+  int64_t frames_out() const;  // frames returned by Pop
+
+  // Back to the state after Create (same model, style and options).
+  void Reset();
+
+ private:
+  struct State;
+  friend class StreamSessionTestPeer;
+  explicit StreamSession(std::unique_ptr<State> state);
+  // Sizes of every buffer the session holds, for the bounded-memory test.
+  std::vector<int64_t> BufferCapacities() const;
+  std::unique_ptr<State> state_;
+};
+
+}  // namespace gestyle::stylize
+
+#endif  // GESTYLE_STYLIZE_STREAM_SESSION_H_

@@ -1,0 +1,68 @@
+// Per-token style transfer: the one definition of every method, shared by
+// the offline pipeline and the stream session so that both compute the
+// same thing.
+//
+// Content token n (absolute index from the start of the clip / stream) is
+// transferred from the raw auto-encoder content tokens of its band
+// model::AttentionBand(n, f) clamped to the tokens that exist:
+//   soft / hard: TE of token n over the band (positions absolute, CLS when
+//     model::AttendsCls(n)), TD against the style bank, soft or hard swap of
+//     the raw style tokens (eq. 3-4, 19);
+//   adain: every latent frame of token n is re-normalised
+//     sigma_s * (z - mu_c) / sigma_c + mu_s, with mu_c / sigma_c the
+//     per-channel mean / population std of the band's latent frames (the
+//     first two latent frames of each band token plus the last two of the
+//     band's last token) and mu_s / sigma_s the style clip's (eq. 17);
+//   avatarnet: token n whitened per latent frame with the band statistics
+//     above, normalised to unit length, matched by cosine to the style's
+//     whitened unit tokens; the raw style token of the best match (eq. 18).
+// With f = omega and a clip of at most omega+1 tokens every band is the
+// whole clip, which is eq. 17 / 18 as the paper writes them (token 0's band
+// ends at token omega, so longer clips see band-limited statistics).
+#ifndef GESTYLE_STYLIZE_TRANSFER_H_
+#define GESTYLE_STYLIZE_TRANSFER_H_
+
+#include <cstdint>
+#include <memory>
+
+#include "absl/status/status.h"
+#include "gestyle/model/layers.h"
+#include "gestyle/model/model.h"
+#include "gestyle/model/transformer.h"
+#include "gestyle/stylize/style.h"
+
+namespace gestyle::stylize {
+
+// Holds the scratch for one caller (one stream, or one offline run); never
+// allocates in Transfer. Not thread-safe; cheap to create.
+class TokenTransfer {
+ public:
+  // FailedPrecondition when `style` was built by another model;
+  // InvalidArgument for a lookahead outside 0..omega.
+  static absl::StatusOr<TokenTransfer> Create(
+      std::shared_ptr<const model::Model> model,
+      std::shared_ptr<const Style> style, Method method, int lookahead_tokens);
+
+  // window: raw content tokens, kTokenDim x K, column i = token
+  // window_first + i; it must hold the clamped band of `token` (and may hold
+  // more). out: kTokenDim, the transferred token. InvalidArgument when the
+  // window does not cover the band.
+  absl::Status Transfer(const model::ConstMatRef& window, int64_t window_first,
+                        int64_t token, model::VecRef out);
+
+  Method method() const;
+  int lookahead_tokens() const;
+
+  TokenTransfer(TokenTransfer&&) noexcept;
+  TokenTransfer& operator=(TokenTransfer&&) noexcept;
+  ~TokenTransfer();
+
+ private:
+  struct State;
+  explicit TokenTransfer(std::unique_ptr<State> state);
+  std::unique_ptr<State> state_;
+};
+
+}  // namespace gestyle::stylize
+
+#endif  // GESTYLE_STYLIZE_TRANSFER_H_

@@ -1,0 +1,679 @@
+#include "gestyle/eval/protocol.h"
+
+#include <algorithm>
+#include <cctype>
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <string_view>
+#include <system_error>
+#include <utility>
+#include <vector>
+
+#include "absl/container/flat_hash_map.h"
+#include "absl/status/status.h"
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "gestyle/model/config.h"
+#include "gestyle/motion/bvh.h"
+#include "gestyle/motion/kinematics.h"
+#include "gestyle/motion/representation.h"
+#include "gestyle/motion/resample.h"
+#include "gestyle/motion/rotation.h"
+#include "gestyle/stylize/pipeline.h"
+
+namespace gestyle::eval {
+namespace {
+
+namespace fs = std::filesystem;
+
+bool AllDigits(absl::string_view s) {
+  return !s.empty() && std::all_of(s.begin(), s.end(), [](unsigned char c) {
+    return std::isdigit(c) != 0;
+  });
+}
+
+// Splits one CSV line into fields. Quoted fields keep everything between the
+// quotes ("" is a quote); unquoted fields are trimmed of spaces and tabs.
+absl::StatusOr<std::vector<std::string>> SplitCsvLine(absl::string_view line) {
+  std::vector<std::string> fields;
+  size_t i = 0;
+  while (true) {
+    while (i < line.size() && (line[i] == ' ' || line[i] == '\t')) ++i;
+    std::string field;
+    if (i < line.size() && line[i] == '"') {
+      ++i;
+      bool closed = false;
+      while (i < line.size()) {
+        if (line[i] == '"') {
+          if (i + 1 < line.size() && line[i + 1] == '"') {
+            field += '"';
+            i += 2;
+            continue;
+          }
+          closed = true;
+          ++i;
+          break;
+        }
+        field += line[i++];
+      }
+      if (!closed) return absl::InvalidArgumentError("unterminated quote");
+      while (i < line.size() && (line[i] == ' ' || line[i] == '\t')) ++i;
+      if (i < line.size() && line[i] != ',') {
+        return absl::InvalidArgumentError("text after a closing quote");
+      }
+    } else {
+      const size_t end = std::min(line.find(',', i), line.size());
+      field = std::string(absl::StripAsciiWhitespace(line.substr(i, end - i)));
+      i = end;
+    }
+    fields.push_back(std::move(field));
+    if (i >= line.size()) break;
+    ++i;  // the comma
+  }
+  return fields;
+}
+
+bool IsHeader(const std::vector<std::string>& fields) {
+  return fields.size() == 3 && absl::EqualsIgnoreCase(fields[0], "path") &&
+         absl::EqualsIgnoreCase(fields[1], "content") &&
+         absl::EqualsIgnoreCase(fields[2], "style");
+}
+
+absl::Status CheckArrays(const motion::Motion& m) {
+  const size_t samples =
+      static_cast<size_t>(std::max(m.num_frames, 0)) * m.num_joints();
+  if (m.num_frames <= 0 || m.rotations.size() != samples ||
+      m.translations.size() != samples) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "clip of ", m.num_frames, " frames holds ", m.rotations.size(),
+        " rotations and ", m.translations.size(), " translations for ",
+        m.num_joints(), " joints"));
+  }
+  return absl::OkStatus();
+}
+
+bool SameRate(double a, double b) {
+  return std::abs(a - b) <= 1e-5 * std::max(std::abs(a), std::abs(b));
+}
+
+// Hips yaw about world up and Hips position of frame `f`.
+std::pair<double, Eigen::Vector3d> HipsPlacement(const motion::Motion& m, int f,
+                                                 int hips) {
+  const auto r = motion::FrameRotations(m, f);
+  const auto t = motion::FrameTranslations(m, f);
+  const double yaw =
+      motion::SplitSwingTwist(motion::GlobalRotation(m.skeleton, r, hips))
+          .twist_angle;
+  return {yaw, motion::GlobalPosition(m.skeleton, r, t, hips)};
+}
+
+std::string PairName(const ClipGroup& content, const ClipGroup& style) {
+  return absl::StrCat(content.Name(), " x ", style.Name());
+}
+
+}  // namespace
+
+bool IsGestureContent(std::string_view content) {
+  return std::find(kGestureContents.begin(), kGestureContents.end(), content) !=
+         kGestureContents.end();
+}
+
+std::optional<ClipEntry> ParseClipName(std::string_view path) {
+  const size_t slash = path.find_last_of('/');
+  absl::string_view name(path.data(), path.size());
+  if (slash != std::string_view::npos) name.remove_prefix(slash + 1);
+  if (name.size() < 4 ||
+      !absl::EqualsIgnoreCase(name.substr(name.size() - 4), ".bvh")) {
+    return std::nullopt;
+  }
+  name.remove_suffix(4);
+  const std::vector<absl::string_view> parts = absl::StrSplit(name, '_');
+  if (parts.size() < 3) return std::nullopt;
+  const absl::string_view id = parts[parts.size() - 1];
+  const absl::string_view style = parts[parts.size() - 2];
+  const absl::string_view content = parts[parts.size() - 3];
+  if (!AllDigits(id) || style.empty() || content.empty()) return std::nullopt;
+  return ClipEntry{std::string(path), std::string(content), std::string(style),
+                   std::string(id)};
+}
+
+absl::StatusOr<DataSet> ScanDataDir(const std::string& dir) {
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) {
+    return absl::NotFoundError(absl::StrCat(dir, ": not a directory"));
+  }
+  std::vector<std::string> files;
+  fs::recursive_directory_iterator it(
+      dir, fs::directory_options::skip_permission_denied, ec);
+  for (; !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
+    const fs::path& p = it->path();
+    if (!absl::EqualsIgnoreCase(p.extension().string(), ".bvh")) continue;
+    if (!it->is_regular_file(ec)) continue;
+    if (files.size() >= static_cast<size_t>(kMaxClips)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(dir, ": more than ", kMaxClips, " .bvh files"));
+    }
+    files.push_back(p.string());
+  }
+  if (ec) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(dir, ": cannot list: ", ec.message()));
+  }
+  std::sort(files.begin(), files.end());
+  DataSet out;
+  for (std::string& f : files) {
+    if (std::optional<ClipEntry> e = ParseClipName(f)) {
+      out.clips.push_back(*std::move(e));
+    } else {
+      out.unrecognised.push_back(std::move(f));
+    }
+  }
+  return out;
+}
+
+absl::StatusOr<std::vector<ClipEntry>> ParseManifest(
+    std::string_view text, std::string_view source,
+    const std::string& base_dir) {
+  std::vector<ClipEntry> out;
+  bool first_row = true;
+  int line_number = 0;
+  const std::string source_name(source);
+  for (absl::string_view line :
+       absl::StrSplit(absl::string_view(text.data(), text.size()), '\n')) {
+    ++line_number;
+    if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
+    if (line_number == 1 && absl::StartsWith(line, "\xEF\xBB\xBF")) {
+      line.remove_prefix(3);
+    }
+    const absl::string_view stripped = absl::StripAsciiWhitespace(line);
+    if (stripped.empty() || stripped.front() == '#') continue;
+    auto fail = [&](absl::string_view what) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(source_name, ":", line_number, ": ", what));
+    };
+    absl::StatusOr<std::vector<std::string>> fields = SplitCsvLine(line);
+    if (!fields.ok()) return fail(fields.status().message());
+    if (first_row && IsHeader(*fields)) {
+      first_row = false;
+      continue;
+    }
+    first_row = false;
+    if (fields->size() != 3) {
+      return fail(absl::StrCat("expected 3 fields (path,content,style), got ",
+                               fields->size()));
+    }
+    static constexpr const char* kNames[] = {"path", "content", "style"};
+    for (int k = 0; k < 3; ++k) {
+      if ((*fields)[k].empty()) return fail(absl::StrCat("empty ", kNames[k]));
+    }
+    if (out.size() >= static_cast<size_t>(kMaxClips)) {
+      return fail(absl::StrCat("more than ", kMaxClips, " rows"));
+    }
+    fs::path path((*fields)[0]);
+    if (path.is_relative() && !base_dir.empty())
+      path = fs::path(base_dir) / path;
+    ClipEntry entry{path.string(), (*fields)[1], (*fields)[2],
+                    absl::StrCat("line ", line_number)};
+    if (std::optional<ClipEntry> named = ParseClipName(entry.path)) {
+      entry.id = named->id;
+    }
+    out.push_back(std::move(entry));
+  }
+  return out;
+}
+
+absl::StatusOr<std::vector<ClipEntry>> ReadManifest(
+    const std::string& path, const std::string& base_dir) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) {
+    return absl::NotFoundError(absl::StrCat(path, ": no such file"));
+  }
+  const uintmax_t size = fs::file_size(path, ec);
+  if (ec) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": cannot read: ", ec.message()));
+  }
+  if (size > static_cast<uintmax_t>(kMaxManifestBytes)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        path, ": ", size, " bytes, more than ", kMaxManifestBytes));
+  }
+  std::ifstream in(path, std::ios::binary);
+  if (!in)
+    return absl::InvalidArgumentError(absl::StrCat(path, ": cannot open"));
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ParseManifest(ss.str(), path, base_dir);
+}
+
+std::string ClipGroup::Name() const {
+  if (clips.size() == 1) {
+    const ClipEntry& c = clips.front();
+    if (AllDigits(c.id)) return absl::StrCat(content, "_", style, "_", c.id);
+    return fs::path(c.path).stem().string();
+  }
+  return absl::StrCat(content, "_", style);
+}
+
+std::vector<ClipGroup> GroupClips(absl::Span<const ClipEntry> clips,
+                                  bool join) {
+  std::vector<ClipGroup> groups;
+  absl::flat_hash_map<std::pair<std::string, std::string>, size_t> index;
+  for (const ClipEntry& c : clips) {
+    if (join) {
+      auto [it, inserted] =
+          index.try_emplace(std::make_pair(c.content, c.style), groups.size());
+      if (!inserted) {
+        groups[it->second].clips.push_back(c);
+        continue;
+      }
+    }
+    groups.push_back(ClipGroup{c.content, c.style, {c}});
+  }
+  return groups;
+}
+
+absl::StatusOr<Protocol> ParseProtocol(std::string_view name) {
+  if (name == "intra") return Protocol::kIntra;
+  if (name == "inter") return Protocol::kInter;
+  return absl::InvalidArgumentError(absl::StrCat(
+      "unknown protocol '", std::string(name), "' (intra, inter)"));
+}
+
+std::string_view ProtocolName(Protocol protocol) {
+  return protocol == Protocol::kIntra ? "intra" : "inter";
+}
+
+std::vector<EvalPair> BuildPairs(absl::Span<const ClipGroup> groups,
+                                 Protocol protocol,
+                                 absl::Span<const std::string> styles) {
+  std::vector<int> contents, style_groups;
+  for (int g = 0; g < static_cast<int>(groups.size()); ++g) {
+    const ClipGroup& group = groups[g];
+    if (!IsGestureContent(group.content)) continue;
+    if (group.style == kNeutralStyle) {
+      contents.push_back(g);
+    } else if (styles.empty() || std::find(styles.begin(), styles.end(),
+                                           group.style) != styles.end()) {
+      style_groups.push_back(g);
+    }
+  }
+  std::vector<EvalPair> pairs;
+  for (int c : contents) {
+    for (int s : style_groups) {
+      const bool same = groups[s].content == groups[c].content;
+      if (same != (protocol == Protocol::kIntra)) continue;
+      EvalPair pair{c, s, -1};
+      for (int r = 0; r < static_cast<int>(groups.size()); ++r) {
+        if (groups[r].content == groups[c].content &&
+            groups[r].style == groups[s].style) {
+          pair.reference = r;
+          break;
+        }
+      }
+      pairs.push_back(pair);
+    }
+  }
+  return pairs;
+}
+
+absl::StatusOr<motion::Motion> JoinClips(absl::Span<const motion::Motion> clips,
+                                         int transition_frames) {
+  if (clips.empty()) return absl::InvalidArgumentError("join: no clips");
+  if (transition_frames < 0 || transition_frames > 10000) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("join: transition of ", transition_frames,
+                     " frames is outside 0..10000"));
+  }
+  const motion::Motion& first = clips.front();
+  int64_t frames = 0;
+  for (size_t c = 0; c < clips.size(); ++c) {
+    if (absl::Status s = CheckArrays(clips[c]); !s.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("join: clip ", c, ": ", s.message()));
+    }
+    if (!clips[c].skeleton.SameStructure(first.skeleton)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("join: clip ", c, " has another skeleton than clip 0"));
+    }
+    if (!SameRate(clips[c].fps, first.fps)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("join: clip ", c, " is at ", clips[c].fps,
+                       " fps, clip 0 at ", first.fps));
+    }
+    frames += clips[c].num_frames + (c > 0 ? transition_frames : 0);
+  }
+  const int joints = first.num_joints();
+  if (frames * joints > (int64_t{1} << 26)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "join: ", frames, " frames x ", joints, " joints exceed 2^26 samples"));
+  }
+  const std::string_view hips_name = motion::BandaiProfile().upper[0];
+  const std::optional<int> hips = first.skeleton.Find(hips_name);
+  if (!hips) {
+    return absl::NotFoundError(absl::StrCat("join: skeleton has no joint '",
+                                            std::string(hips_name), "'"));
+  }
+
+  motion::Motion out = first;
+  out.rotations.reserve(frames * joints);
+  out.translations.reserve(frames * joints);
+  for (size_t c = 1; c < clips.size(); ++c) {
+    motion::Motion next = clips[c];
+    const int last = out.num_frames - 1;
+    const auto [yaw_a, hips_a] = HipsPlacement(out, last, *hips);
+    const auto [yaw_b, hips_b] = HipsPlacement(next, 0, *hips);
+    // Joint 0 is the root (depth-first order), so turning and shifting it
+    // moves every joint: P' = R P + d.
+    const Eigen::Quaterniond turn(
+        Eigen::AngleAxisd(yaw_a - yaw_b, Eigen::Vector3d::UnitY()));
+    Eigen::Vector3d shift = hips_a - turn * hips_b;
+    shift.y() = 0.0;
+    for (int f = 0; f < next.num_frames; ++f) {
+      next.rotation(f, 0) = (turn * next.rotation(f, 0)).normalized();
+      next.translation(f, 0) = turn * next.translation(f, 0) + shift;
+    }
+    for (int k = 1; k <= transition_frames; ++k) {
+      const double alpha = static_cast<double>(k) / (transition_frames + 1);
+      for (int j = 0; j < joints; ++j) {
+        out.rotations.push_back(motion::ResampleSlerp(
+            out.rotation(last, j), next.rotation(0, j), alpha));
+        out.translations.push_back(motion::ResampleLerp(
+            out.translation(last, j), next.translation(0, j), alpha));
+      }
+    }
+    out.rotations.insert(out.rotations.end(), next.rotations.begin(),
+                         next.rotations.end());
+    out.translations.insert(out.translations.end(), next.translations.begin(),
+                            next.translations.end());
+    out.num_frames += transition_frames + next.num_frames;
+  }
+  return out;
+}
+
+Aggregate AggregateSummaries(absl::Span<const Summary> summaries) {
+  Aggregate a;
+  double mean = 0, worst = 0, w25 = 0;
+  for (const Summary& s : summaries) {
+    a.errors += s.count;
+    if (s.mean && s.worst) {
+      mean += *s.mean;
+      worst += *s.worst;
+      ++a.pairs;
+    }
+    if (s.w25) {
+      w25 += *s.w25;
+      ++a.pairs_w25;
+    }
+  }
+  if (a.pairs > 0) {
+    a.mean = mean / a.pairs;
+    a.worst = worst / a.pairs;
+  }
+  if (a.pairs_w25 > 0) a.w25 = w25 / a.pairs_w25;
+  return a;
+}
+
+Scores ToScores(const Metrics& metrics) {
+  return Scores{metrics.content, metrics.style, metrics.result_windows,
+                metrics.style_windows};
+}
+
+std::vector<MethodTable> AggregateMethods(
+    absl::Span<const PairReport> pairs,
+    absl::Span<const stylize::Method> methods) {
+  std::vector<MethodTable> tables;
+  for (stylize::Method method : methods) {
+    MethodTable t;
+    t.method = method;
+    std::vector<Summary> content, style, reference;
+    for (const PairReport& p : pairs) {
+      for (const MethodPairScore& m : p.methods) {
+        if (m.method != method) continue;
+        ++t.pairs;
+        content.push_back(m.scores.content);
+        style.push_back(m.scores.style);
+        t.result_windows += m.scores.result_windows;
+        t.style_windows += m.scores.style_windows;
+        if (m.reference) reference.push_back(*m.reference);
+      }
+    }
+    t.content = AggregateSummaries(content);
+    t.style = AggregateSummaries(style);
+    t.reference = AggregateSummaries(reference);
+    tables.push_back(std::move(t));
+  }
+  return tables;
+}
+
+Table1 AggregateTable1(absl::Span<const PairReport> pairs) {
+  Table1 t;
+  std::vector<Summary> cc, cs, sc, ss;
+  for (const PairReport& p : pairs) {
+    if (!p.table1_content || !p.table1_style) continue;
+    ++t.pairs;
+    cc.push_back(p.table1_content->content);
+    cs.push_back(p.table1_content->style);
+    sc.push_back(p.table1_style->content);
+    ss.push_back(p.table1_style->style);
+  }
+  t.content = Table1Row{AggregateSummaries(cc), AggregateSummaries(cs)};
+  t.style = Table1Row{AggregateSummaries(sc), AggregateSummaries(ss)};
+  return t;
+}
+
+namespace {
+
+// A group loaded once: the motion at the model rate (joined when it has
+// several clips), its metric signals and, once used as a style, its style.
+struct LoadedGroup {
+  motion::Motion motion;
+  Signals signals;
+  std::shared_ptr<const stylize::Style> style;
+};
+
+absl::StatusOr<motion::Motion> LoadAtModelRate(const std::string& path) {
+  absl::StatusOr<motion::Motion> m = motion::ReadBvhFile(path);
+  if (!m.ok()) return m.status();
+  if (stylize::IsModelRate(m->fps)) return m;
+  absl::StatusOr<motion::Motion> r = motion::Resample(*m, model::kModelFps);
+  if (!r.ok()) {
+    return absl::Status(r.status().code(),
+                        absl::StrCat(path, ": ", r.status().message()));
+  }
+  return r;
+}
+
+class GroupCache {
+ public:
+  GroupCache(const std::vector<ClipGroup>& groups, Definition definition)
+      : groups_(groups), definition_(definition) {}
+
+  absl::StatusOr<LoadedGroup*> Get(int g) {
+    if (auto it = loaded_.find(g); it != loaded_.end()) return it->second.get();
+    const ClipGroup& group = groups_[g];
+    std::vector<motion::Motion> motions;
+    for (const ClipEntry& c : group.clips) {
+      absl::StatusOr<motion::Motion> m = LoadAtModelRate(c.path);
+      if (!m.ok()) return m.status();
+      motions.push_back(*std::move(m));
+    }
+    auto loaded = std::make_unique<LoadedGroup>();
+    if (motions.size() == 1) {
+      loaded->motion = std::move(motions.front());
+    } else {
+      absl::StatusOr<motion::Motion> joined = JoinClips(motions);
+      if (!joined.ok()) {
+        return absl::Status(
+            joined.status().code(),
+            absl::StrCat(group.Name(), ": ", joined.status().message()));
+      }
+      loaded->motion = *std::move(joined);
+    }
+    absl::StatusOr<Signals> signals =
+        ExtractSignals(loaded->motion, definition_);
+    if (!signals.ok()) {
+      return absl::Status(signals.status().code(),
+                          absl::StrCat(group.clips.front().path, ": ",
+                                       signals.status().message()));
+    }
+    loaded->signals = *std::move(signals);
+    LoadedGroup* raw = loaded.get();
+    loaded_.emplace(g, std::move(loaded));
+    return raw;
+  }
+
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> Style(
+      const model::Model& model, int g) {
+    absl::StatusOr<LoadedGroup*> loaded = Get(g);
+    if (!loaded.ok()) return loaded.status();
+    if (!(*loaded)->style) {
+      absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+          stylize::BuildStyle(model, (*loaded)->motion);
+      if (!style.ok()) {
+        return absl::Status(
+            style.status().code(),
+            absl::StrCat(groups_[g].Name(), ": ", style.status().message()));
+      }
+      (*loaded)->style = *std::move(style);
+    }
+    return (*loaded)->style;
+  }
+
+ private:
+  const std::vector<ClipGroup>& groups_;
+  Definition definition_;
+  std::map<int, std::unique_ptr<LoadedGroup>> loaded_;
+};
+
+absl::StatusOr<PairReport> EvaluatePair(const model::Model& model,
+                                        const std::vector<ClipGroup>& groups,
+                                        const EvalPair& pair,
+                                        const EvalOptions& options,
+                                        GroupCache& cache) {
+  PairReport report;
+  report.pair = pair;
+  report.content = groups[pair.content].Name();
+  report.style = groups[pair.style].Name();
+  report.target_style = groups[pair.style].style;
+  absl::StatusOr<LoadedGroup*> content = cache.Get(pair.content);
+  if (!content.ok()) return content.status();
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+      cache.Style(model, pair.style);
+  if (!style.ok()) return style.status();
+  absl::StatusOr<LoadedGroup*> style_group = cache.Get(pair.style);
+  if (!style_group.ok()) return style_group.status();
+  const Signals* reference = nullptr;
+  if (pair.reference >= 0) {
+    absl::StatusOr<LoadedGroup*> r = cache.Get(pair.reference);
+    if (!r.ok()) return r.status();
+    reference = &(*r)->signals;
+    report.reference = groups[pair.reference].Name();
+  }
+  const std::string name = PairName(groups[pair.content], groups[pair.style]);
+  auto fail = [&](const absl::Status& s) {
+    return absl::Status(s.code(), absl::StrCat(name, ": ", s.message()));
+  };
+
+  for (stylize::Method method : options.methods) {
+    absl::StatusOr<motion::Motion> result = stylize::StylizeOffline(
+        model, **style, (*content)->motion,
+        stylize::StylizeOptions{.method = method,
+                                .lookahead_tokens = model::kMaxLookahead});
+    if (!result.ok()) return fail(result.status());
+    absl::StatusOr<Signals> signals =
+        ExtractSignals(*result, options.metrics.definition);
+    if (!signals.ok()) return fail(signals.status());
+    absl::StatusOr<Metrics> metrics =
+        ScoreSignals((*content)->signals, (*style_group)->signals, *signals,
+                     options.metrics);
+    if (!metrics.ok()) return fail(metrics.status());
+    MethodPairScore score{method, ToScores(*metrics), std::nullopt};
+    if (reference != nullptr) {
+      absl::StatusOr<std::vector<double>> errors =
+          ReferenceErrors(*signals, *reference, options.metrics);
+      if (!errors.ok()) return fail(errors.status());
+      score.reference = Summarize(*errors);
+    }
+    report.methods.push_back(std::move(score));
+  }
+  if (reference != nullptr) {
+    absl::StatusOr<Metrics> c = ScoreSignals(
+        (*content)->signals, (*content)->signals, *reference, options.metrics);
+    if (!c.ok()) return fail(c.status());
+    absl::StatusOr<Metrics> s =
+        ScoreSignals((*style_group)->signals, (*style_group)->signals,
+                     *reference, options.metrics);
+    if (!s.ok()) return fail(s.status());
+    report.table1_content = ToScores(*c);
+    report.table1_style = ToScores(*s);
+  }
+  return report;
+}
+
+}  // namespace
+
+absl::StatusOr<EvalReport> RunEvaluation(const model::Model& model,
+                                         absl::Span<const ClipEntry> clips,
+                                         const EvalOptions& options,
+                                         const ProgressFn& progress) {
+  if (options.methods.empty()) {
+    return absl::InvalidArgumentError("evaluation: no methods");
+  }
+  if (options.protocols.empty()) {
+    return absl::InvalidArgumentError("evaluation: no protocols");
+  }
+  if (options.limit < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("evaluation: limit ", options.limit, " is negative"));
+  }
+  const int trim = EffectiveTrim(options.metrics);
+  if (trim < 0 || trim > kMaxTrim) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("evaluation: trim ", trim, " is outside 0..", kMaxTrim));
+  }
+  EvalReport report;
+  report.definition = options.metrics.definition;
+  report.trim = trim;
+  report.dtw_radius = options.metrics.dtw_radius;
+  report.join = options.join;
+  report.model_id = model.id();
+  report.clips = static_cast<int>(clips.size());
+  const std::vector<ClipGroup> groups = GroupClips(clips, options.join);
+  report.groups = static_cast<int>(groups.size());
+  GroupCache cache(groups, options.metrics.definition);
+
+  for (Protocol protocol : options.protocols) {
+    ProtocolReport pr;
+    pr.protocol = protocol;
+    std::vector<EvalPair> pairs = BuildPairs(groups, protocol, options.styles);
+    if (options.limit > 0 &&
+        pairs.size() > static_cast<size_t>(options.limit)) {
+      pairs.resize(options.limit);
+    }
+    for (size_t k = 0; k < pairs.size(); ++k) {
+      if (progress) {
+        progress(absl::StrCat(
+            std::string(ProtocolName(protocol)), " ", k + 1, "/", pairs.size(),
+            ": ", PairName(groups[pairs[k].content], groups[pairs[k].style])));
+      }
+      absl::StatusOr<PairReport> pair =
+          EvaluatePair(model, groups, pairs[k], options, cache);
+      if (!pair.ok()) return pair.status();
+      pr.pairs.push_back(*std::move(pair));
+    }
+    pr.methods = AggregateMethods(pr.pairs, options.methods);
+    pr.table1 = AggregateTable1(pr.pairs);
+    report.protocols.push_back(std::move(pr));
+  }
+  return report;
+}
+
+}  // namespace gestyle::eval

@@ -1,0 +1,466 @@
+#include "gestyle/model/transformer.h"
+
+#include <algorithm>
+#include <array>
+#include <cassert>
+#include <cmath>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+
+namespace gestyle::model {
+namespace {
+
+// Columns per batch in the whole-sequence decoder and swapper: bounds the
+// M x batch score matrices whatever the clip length, and keeps them in cache.
+constexpr Eigen::Index kBatch = 256;
+
+// 10000^(2i/64) for i = 0..31, in double.
+const std::array<double, kTokenDim / 2>& PositionDivisors() {
+  static const std::array<double, kTokenDim / 2> divisors = [] {
+    std::array<double, kTokenDim / 2> d{};
+    for (int i = 0; i < kTokenDim / 2; ++i) {
+      d[i] = std::pow(10000.0, (2.0 * i) / static_cast<double>(kTokenDim));
+    }
+    return d;
+  }();
+  return divisors;
+}
+
+// Softmax over the first n entries of `s`, in place.
+void SoftmaxInPlace(VecRef s) {
+  auto a = s.array();
+  const float m = a.maxCoeff();
+  a = (a - m).exp();
+  a *= 1.f / a.sum();
+}
+
+Eigen::Index ArgMax(const ConstVecRef& s) {
+  Eigen::Index best = 0;
+  s.maxCoeff(&best);  // first maximum
+  return best;
+}
+
+bool AllFinite(const ConstMatRef& m) { return m.allFinite(); }
+
+}  // namespace
+
+namespace {
+
+void ComputePositionEncoding(int64_t position, VecRef out) {
+  const auto& div = PositionDivisors();
+  const double p = static_cast<double>(position);
+  for (int i = 0; i < kTokenDim / 2; ++i) {
+    const double angle = p / div[i];
+    out[2 * i] = static_cast<float>(std::sin(angle));
+    out[2 * i + 1] = static_cast<float>(std::cos(angle));
+  }
+}
+
+// The encodings of the first positions (about 9 minutes of motion at 60
+// fps), computed once per process: 64 double sin/cos per token would
+// otherwise cost about as much as the token's attention.
+constexpr int64_t kTablePositions = 4096;
+
+const Mat& PositionTable() {
+  static const Mat table = [] {
+    Mat t(kTokenDim, kTablePositions);
+    for (int64_t p = 0; p < kTablePositions; ++p) {
+      ComputePositionEncoding(p, t.col(p));
+    }
+    return t;
+  }();
+  return table;
+}
+
+}  // namespace
+
+void PositionEncoding(int64_t position, VecRef out) {
+  assert(out.size() == kTokenDim && position >= 0 && "PositionEncoding");
+  if (position < kTablePositions) {
+    out = PositionTable().col(position);
+  } else {
+    ComputePositionEncoding(position, out);
+  }
+}
+
+int64_t BlockParams::ParameterCount() const {
+  return norm.ParameterCount() + q.ParameterCount() + k.ParameterCount() +
+         v.ParameterCount() + out.ParameterCount() + mlp0.ParameterCount() +
+         mlp2.ParameterCount();
+}
+
+TokenWorkspace::TokenWorkspace(int64_t max_style_tokens)
+    : h_(kTokenDim),
+      q_(kTokenDim),
+      ctx_(kTokenDim),
+      y_(kTokenDim),
+      m_(kTokenDim),
+      decoded_(kTokenDim),
+      scores_(kMaxBandTokens + 1),
+      x_band_(kTokenDim, kMaxBandTokens),
+      k_band_(kTokenDim, kMaxBandTokens),
+      v_band_(kTokenDim, kMaxBandTokens),
+      style_scores_(std::max<int64_t>(max_style_tokens, 0)),
+      similarity_(std::max<int64_t>(max_style_tokens, 0)) {}
+
+// ------------------------------------------------------------ StyleEncoder
+
+StyleEncoder::StyleEncoder()
+    : StyleEncoder(BlockParams{}, Vec::Zero(kTokenDim)) {}
+
+StyleEncoder::StyleEncoder(BlockParams block, Vec cls)
+    : block_(std::move(block)), cls_(std::move(cls)) {
+  assert(cls_.size() == kTokenDim && "CLS token size");
+  cls_x_.resize(kTokenDim);
+  PositionEncoding(0, cls_x_);
+  cls_x_ += cls_;
+  Vec h(kTokenDim);
+  block_.norm.Forward(cls_x_, h);
+  cls_query_.resize(kTokenDim);
+  cls_key_.resize(kTokenDim);
+  cls_value_.resize(kTokenDim);
+  block_.q.Forward(h, cls_query_);
+  block_.k.Forward(h, cls_key_);
+  block_.v.Forward(h, cls_value_);
+}
+
+void StyleEncoder::AttentionContext(const ConstVecRef& q,
+                                    const ConstMatRef& keys,
+                                    const ConstMatRef& values, bool include_cls,
+                                    VecRef scores, VecRef ctx) const {
+  const Eigen::Index n = keys.cols();
+  const Eigen::Index total = n + (include_cls ? 1 : 0);
+  assert(total >= 1 && scores.size() >= total && "attention scores buffer");
+  auto s = scores.head(total);
+  s.head(n).noalias() = keys.transpose() * q;
+  if (include_cls) s[n] = cls_key_.dot(q);
+  s *= kAttentionScale;
+  SoftmaxInPlace(s);
+  ctx.noalias() = values * s.head(n);
+  if (include_cls) ctx += s[n] * cls_value_;
+}
+
+void StyleEncoder::Forward(const ConstMatRef& tokens, int64_t first_index,
+                           int future_limit, MatRef out, Vec* cls_out) const {
+  const Eigen::Index n = tokens.cols();
+  assert(tokens.rows() == kTokenDim && n >= 1 && "StyleEncoder input shape");
+  assert(out.rows() == kTokenDim && out.cols() == n &&
+         "StyleEncoder output shape");
+  assert(first_index >= 0 && future_limit >= 0 && future_limit <= kOmega &&
+         "StyleEncoder positions");
+  Mat x(kTokenDim, n), h(kTokenDim, n), q(kTokenDim, n), k(kTokenDim, n),
+      v(kTokenDim, n), ctx(kTokenDim, n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    PositionEncoding(TokenPosition(first_index + i), x.col(i));
+  }
+  x += tokens;
+  block_.norm.Forward(x, h);
+  block_.q.Forward(h, q);
+  block_.k.Forward(h, k);
+  block_.v.Forward(h, v);
+
+  Vec scores(kMaxBandTokens + 1);
+  const int64_t last_index = first_index + n - 1;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const int64_t index = first_index + i;
+    const TokenBand band = AttentionBand(index, future_limit);
+    const Eigen::Index lo = std::max(band.first, first_index) - first_index;
+    const Eigen::Index hi = std::min(band.last, last_index) - first_index;
+    AttentionContext(q.col(i), k.middleCols(lo, hi - lo + 1),
+                     v.middleCols(lo, hi - lo + 1), AttendsCls(index), scores,
+                     ctx.col(i));
+  }
+  out = x;
+  block_.out.ForwardAccumulate(ctx, out);
+  block_.norm.Forward(out, h);
+  block_.mlp0.Forward(h, q);  // q reused as the MLP hidden layer
+  GeluInPlace(q);
+  block_.mlp2.ForwardAccumulate(q, out);
+
+  if (cls_out != nullptr) {
+    // The CLS row attends CLS and every token.
+    Vec all_scores(n + 1), cls_ctx(kTokenDim), y(kTokenDim), hy(kTokenDim),
+        m(kTokenDim);
+    AttentionContext(cls_query_, k, v, /*include_cls=*/true, all_scores,
+                     cls_ctx);
+    y = cls_x_;
+    block_.out.ForwardAccumulate(cls_ctx, y);
+    block_.norm.Forward(y, hy);
+    block_.mlp0.Forward(hy, m);
+    GeluInPlace(m);
+    block_.mlp2.ForwardAccumulate(m, y);
+    *cls_out = std::move(y);
+  }
+}
+
+Mat StyleEncoder::Forward(const ConstMatRef& tokens, int64_t first_index,
+                          int future_limit) const {
+  Mat out(kTokenDim, tokens.cols());
+  Forward(tokens, first_index, future_limit, out, nullptr);
+  return out;
+}
+
+void StyleEncoder::ProjectToken(const ConstVecRef& token, int64_t token_index,
+                                VecRef x, VecRef key, VecRef value,
+                                TokenWorkspace* ws) const {
+  assert(token.size() == kTokenDim && x.size() == kTokenDim &&
+         key.size() == kTokenDim && value.size() == kTokenDim &&
+         "ProjectToken sizes");
+  PositionEncoding(TokenPosition(token_index), x);
+  x += token;
+  block_.norm.Forward(x, ws->h_);
+  block_.k.Forward(ws->h_, key);
+  block_.v.Forward(ws->h_, value);
+}
+
+absl::Status StyleEncoder::AttendToken(const ConstVecRef& x,
+                                       const ConstMatRef& keys,
+                                       const ConstMatRef& values,
+                                       bool include_cls, VecRef out,
+                                       TokenWorkspace* ws) const {
+  if (x.size() != kTokenDim || out.size() != kTokenDim ||
+      keys.rows() != kTokenDim || values.rows() != kTokenDim) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "AttendToken: token vectors must have ", kTokenDim, " elements"));
+  }
+  if (keys.cols() != values.cols() || keys.cols() < 1 ||
+      keys.cols() > kMaxBandTokens) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "AttendToken: ", keys.cols(), " keys and ", values.cols(),
+        " values; need the same count in [1, ", kMaxBandTokens, "]"));
+  }
+  block_.norm.Forward(x, ws->h_);
+  block_.q.Forward(ws->h_, ws->q_);
+  AttentionContext(ws->q_, keys, values, include_cls, ws->scores_, ws->ctx_);
+  ws->y_ = x;
+  block_.out.ForwardAccumulate(ws->ctx_, ws->y_);
+  block_.norm.Forward(ws->y_, ws->h_);
+  block_.mlp0.Forward(ws->h_, ws->m_);
+  GeluInPlace(ws->m_);
+  block_.mlp2.ForwardAccumulate(ws->m_, ws->y_);
+  out = ws->y_;
+  return absl::OkStatus();
+}
+
+absl::Status StyleEncoder::EncodeToken(const ConstMatRef& window,
+                                       int64_t window_first,
+                                       int64_t query_index, int future_limit,
+                                       VecRef out, TokenWorkspace* ws) const {
+  if (window.rows() != kTokenDim || out.size() != kTokenDim) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("EncodeToken: tokens must have ", kTokenDim, " elements"));
+  }
+  if (future_limit < 0 || future_limit > kOmega) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("EncodeToken: future limit ", future_limit,
+                     " outside [0, ", kOmega, "]"));
+  }
+  const int64_t window_last = window_first + window.cols() - 1;
+  if (window_first < 0 || query_index < window_first ||
+      query_index > window_last) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "EncodeToken: query token ", query_index, " is not in the window [",
+        window_first, ", ", window_last, "]"));
+  }
+  const TokenBand band = AttentionBand(query_index, future_limit);
+  const int64_t lo = std::max(band.first, window_first);
+  const int64_t hi = std::min(band.last, window_last);
+  const Eigen::Index count = hi - lo + 1;
+  for (int64_t t = lo; t <= hi; ++t) {
+    const Eigen::Index j = t - lo;
+    ProjectToken(window.col(t - window_first), t, ws->x_band_.col(j),
+                 ws->k_band_.col(j), ws->v_band_.col(j), ws);
+  }
+  return AttendToken(ws->x_band_.col(query_index - lo),
+                     ws->k_band_.leftCols(count), ws->v_band_.leftCols(count),
+                     AttendsCls(query_index), out, ws);
+}
+
+// ------------------------------------------------------------ StyleDecoder
+
+StyleDecoder::StyleDecoder() = default;
+
+StyleDecoder::StyleDecoder(BlockParams block) : block_(std::move(block)) {}
+
+void StyleDecoder::StyleKeysValues(const ConstMatRef& style_encoded,
+                                   MatRef keys, MatRef values) const {
+  Mat h(kTokenDim, style_encoded.cols());
+  block_.norm.Forward(style_encoded, h);
+  block_.k.Forward(h, keys);
+  block_.v.Forward(h, values);
+}
+
+void StyleDecoder::Forward(const ConstMatRef& content_encoded,
+                           const ConstMatRef& keys, const ConstMatRef& values,
+                           MatRef out) const {
+  const Eigen::Index n = content_encoded.cols();
+  const Eigen::Index m = keys.cols();
+  assert(content_encoded.rows() == kTokenDim && out.rows() == kTokenDim &&
+         out.cols() == n && keys.rows() == kTokenDim &&
+         values.rows() == kTokenDim && values.cols() == m && m >= 1 &&
+         "StyleDecoder shapes");
+  const Eigen::Index batch = std::min(n, kBatch);
+  Mat h(kTokenDim, batch), q(kTokenDim, batch), ctx(kTokenDim, batch),
+      s(m, batch);
+  for (Eigen::Index c0 = 0; c0 < n; c0 += batch) {
+    const Eigen::Index b = std::min(batch, n - c0);
+    const auto c = content_encoded.middleCols(c0, b);
+    auto hb = h.leftCols(b);
+    auto qb = q.leftCols(b);
+    auto sb = s.leftCols(b);
+    auto yb = out.middleCols(c0, b);
+    block_.norm.Forward(c, hb);
+    block_.q.Forward(hb, qb);
+    sb.noalias() = keys.transpose() * qb;
+    sb *= kAttentionScale;
+    SoftmaxColumnsInPlace(sb);
+    ctx.leftCols(b).noalias() = values * sb;
+    yb = c;
+    block_.out.ForwardAccumulate(ctx.leftCols(b), yb);
+    block_.norm.Forward(yb, hb);
+    block_.mlp0.Forward(hb, qb);
+    GeluInPlace(qb);
+    block_.mlp2.ForwardAccumulate(qb, yb);
+  }
+}
+
+void StyleDecoder::DecodeToken(const ConstVecRef& content_encoded,
+                               const ConstMatRef& keys,
+                               const ConstMatRef& values, VecRef out,
+                               TokenWorkspace* ws) const {
+  const Eigen::Index m = keys.cols();
+  auto s = ws->style_scores_.head(m);
+  block_.norm.Forward(content_encoded, ws->h_);
+  block_.q.Forward(ws->h_, ws->q_);
+  s.noalias() = keys.transpose() * ws->q_;
+  s *= kAttentionScale;
+  SoftmaxInPlace(s);
+  ws->ctx_.noalias() = values * s;
+  out = content_encoded;
+  block_.out.ForwardAccumulate(ws->ctx_, out);
+  block_.norm.Forward(out, ws->h_);
+  block_.mlp0.Forward(ws->h_, ws->m_);
+  GeluInPlace(ws->m_);
+  block_.mlp2.ForwardAccumulate(ws->m_, out);
+}
+
+// -------------------------------------------------------- StyleTransformer
+
+StyleTransformer::StyleTransformer(StyleEncoder encoder, StyleDecoder decoder)
+    : encoder_(std::move(encoder)), decoder_(std::move(decoder)) {}
+
+void StyleTransformer::SwapTokens(const ConstMatRef& decoded,
+                                  const StyleBank& bank, Swap swap, MatRef out,
+                                  Mat* weights) {
+  const Eigen::Index n = decoded.cols();
+  const Eigen::Index m = bank.size();
+  assert(decoded.rows() == kTokenDim && out.rows() == kTokenDim &&
+         out.cols() == n && "SwapTokens shapes");
+  if (weights != nullptr) weights->setZero(m, n);
+  const Eigen::Index batch = std::min(n, kBatch);
+  Mat s(m, batch);
+  for (Eigen::Index c0 = 0; c0 < n; c0 += batch) {
+    const Eigen::Index b = std::min(batch, n - c0);
+    auto sb = s.leftCols(b);
+    sb.noalias() = bank.encoded().transpose() * decoded.middleCols(c0, b);
+    if (swap == Swap::kSoft) {
+      SoftmaxColumnsInPlace(sb);
+      out.middleCols(c0, b).noalias() = bank.tokens() * sb;
+      if (weights != nullptr) weights->middleCols(c0, b) = sb;
+    } else {
+      for (Eigen::Index j = 0; j < b; ++j) {
+        const Eigen::Index best = ArgMax(sb.col(j));
+        out.col(c0 + j) = bank.tokens().col(best);
+        if (weights != nullptr) (*weights)(best, c0 + j) = 1.f;
+      }
+    }
+  }
+}
+
+absl::Status StyleTransformer::Transfer(const ConstMatRef& content_tokens,
+                                        int64_t first_index, int future_limit,
+                                        const StyleBank& bank, Swap swap,
+                                        MatRef out, Mat* weights) const {
+  const Eigen::Index n = content_tokens.cols();
+  if (content_tokens.rows() != kTokenDim || n < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("Transfer: content tokens are ", content_tokens.rows(),
+                     " x ", n, "; need ", kTokenDim, " x N with N >= 1"));
+  }
+  if (out.rows() != kTokenDim || out.cols() != n) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("Transfer: output is ", out.rows(), " x ", out.cols(),
+                     "; need ", kTokenDim, " x ", n));
+  }
+  if (first_index < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("Transfer: negative first token index ", first_index));
+  }
+  if (future_limit < 0 || future_limit > kOmega) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "Transfer: future limit ", future_limit, " outside [0, ", kOmega, "]"));
+  }
+  Mat encoded(kTokenDim, n), decoded(kTokenDim, n);
+  encoder_.Forward(content_tokens, first_index, future_limit, encoded, nullptr);
+  decoder_.Forward(encoded, bank.keys(), bank.values(), decoded);
+  SwapTokens(decoded, bank, swap, out, weights);
+  return absl::OkStatus();
+}
+
+absl::Status StyleTransformer::TransferToken(const ConstVecRef& content_encoded,
+                                             const StyleBank& bank, Swap swap,
+                                             VecRef out,
+                                             TokenWorkspace* ws) const {
+  const Eigen::Index m = bank.size();
+  if (m > ws->max_style_tokens()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "TransferToken: the style bank has ", m,
+        " tokens but the workspace was sized for ", ws->max_style_tokens()));
+  }
+  if (content_encoded.size() != kTokenDim || out.size() != kTokenDim) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "TransferToken: token vectors must have ", kTokenDim, " elements"));
+  }
+  decoder_.DecodeToken(content_encoded, bank.keys(), bank.values(),
+                       ws->decoded_, ws);
+  auto sim = ws->similarity_.head(m);
+  sim.noalias() = bank.encoded().transpose() * ws->decoded_;
+  if (swap == Swap::kSoft) {
+    SoftmaxInPlace(sim);
+    out.noalias() = bank.tokens() * sim;
+  } else {
+    out = bank.tokens().col(ArgMax(sim));
+  }
+  return absl::OkStatus();
+}
+
+// --------------------------------------------------------------- StyleBank
+
+absl::StatusOr<std::shared_ptr<const StyleBank>> StyleBank::Build(
+    const StyleTransformer& transformer, const ConstMatRef& style_tokens,
+    std::string model_id) {
+  const Eigen::Index m = style_tokens.cols();
+  if (style_tokens.rows() != kTokenDim || m < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("style bank: style tokens are ", style_tokens.rows(),
+                     " x ", m, "; need ", kTokenDim, " x M with M >= 1"));
+  }
+  if (!AllFinite(style_tokens)) {
+    return absl::InvalidArgumentError(
+        "style bank: style tokens contain NaN or infinity");
+  }
+  std::shared_ptr<StyleBank> bank(new StyleBank());
+  bank->model_id_ = std::move(model_id);
+  bank->tokens_ = style_tokens;
+  bank->encoded_.resize(kTokenDim, m);
+  transformer.encoder().Forward(style_tokens, 0, kOmega, bank->encoded_,
+                                &bank->cls_);
+  bank->keys_.resize(kTokenDim, m);
+  bank->values_.resize(kTokenDim, m);
+  transformer.decoder().StyleKeysValues(bank->encoded_, bank->keys_,
+                                        bank->values_);
+  return std::shared_ptr<const StyleBank>(std::move(bank));
+}
+
+}  // namespace gestyle::model

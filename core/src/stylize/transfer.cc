@@ -1,0 +1,245 @@
+#include "gestyle/stylize/transfer.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstring>
+#include <string>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "gestyle/model/config.h"
+
+namespace gestyle::stylize {
+namespace {
+
+using model::kLatentDim;
+using model::kMaxBandTokens;
+using model::kOmega;
+using model::kTokenDim;
+using model::kTokenLatents;
+
+// Per-token TE state (ProjectToken) of one content token, kept between calls:
+// consecutive tokens share all but one band member, so each token is
+// projected once instead of once per query that attends it.
+struct CachedToken {
+  int64_t index = -1;
+  model::Vec raw = model::Vec(kTokenDim);  // the token the state was made from
+  model::Vec x = model::Vec(kTokenDim);
+  model::Vec key = model::Vec(kTokenDim);
+  model::Vec value = model::Vec(kTokenDim);
+};
+
+// One slot per token of a band plus the token that enters next, so that a
+// stream moving forward one token at a time never evicts a band member.
+constexpr int kCacheSlots = kMaxBandTokens + 1;
+
+using LatentArrayD = Eigen::Array<double, kLatentDim, 1>;
+using LatentArrayF = Eigen::Array<float, kLatentDim, 1>;
+
+bool SameBits(const model::ConstVecRef& a, const model::Vec& b) {
+  return std::memcmp(a.data(), b.data(), kTokenDim * sizeof(float)) == 0;
+}
+
+}  // namespace
+
+struct TokenTransfer::State {
+  std::shared_ptr<const model::Model> model;
+  std::shared_ptr<const Style> style;
+  Method method = Method::kSoft;
+  int lookahead = kOmega;
+
+  model::TokenWorkspace ws;
+  std::array<CachedToken, kCacheSlots> cache;
+  model::Mat keys{kTokenDim, kMaxBandTokens};
+  model::Mat values{kTokenDim, kMaxBandTokens};
+  model::Vec encoded{kTokenDim};
+
+  // Baselines: band statistics, fixed-size so that nothing allocates.
+  LatentArrayD sum;
+  LatentArrayD mu;
+  LatentArrayD sum_sq;
+  LatentArrayF mean;
+  LatentArrayF inv_std;
+  model::Vec whitened{kTokenDim};
+  model::Vec similarity;
+
+  explicit State(int64_t style_tokens)
+      : ws(style_tokens), similarity(style_tokens) {}
+
+  // Calls f(frame) for the latent frames the band statistics are taken over:
+  // the first two frames of each token of `band` and the last two of its last
+  // token.
+  template <typename F>
+  static void ForBandFrames(const model::ConstMatRef& band, F&& f) {
+    const Eigen::Index tokens = band.cols();
+    for (Eigen::Index i = 0; i < tokens; ++i) {
+      for (int k = 0; k < model::kTokenStride; ++k) {
+        f(band.col(i).segment<kLatentDim>(k * kLatentDim));
+      }
+    }
+    for (int k = model::kTokenStride; k < kTokenLatents; ++k) {
+      f(band.col(tokens - 1).segment<kLatentDim>(k * kLatentDim));
+    }
+  }
+
+  // Per-channel mean and 1 / sqrt(population variance + kStatEpsilon) of the
+  // band's latent frames; two passes in double.
+  void BandStats(const model::ConstMatRef& band) {
+    const double count =
+        static_cast<double>(model::kTokenStride * band.cols() + kTokenLatents -
+                            model::kTokenStride);
+    sum.setZero();
+    ForBandFrames(
+        band, [&](const auto& z) { sum += z.template cast<double>().array(); });
+    mu = sum / count;
+    sum_sq.setZero();
+    ForBandFrames(band, [&](const auto& z) {
+      sum_sq += (z.template cast<double>().array() - mu).square();
+    });
+    mean = mu.cast<float>();
+    inv_std = (sum_sq / count + kStatEpsilon).sqrt().inverse().cast<float>();
+  }
+
+  absl::Status TransformerToken(const model::ConstMatRef& window,
+                                int64_t window_first, int64_t token, int64_t lo,
+                                int64_t hi, model::VecRef out) {
+    const model::StyleEncoder& te = model->transformer().encoder();
+    const Eigen::Index count = hi - lo + 1;
+    for (int64_t t = lo; t <= hi; ++t) {
+      CachedToken& slot = cache[static_cast<size_t>(t % kCacheSlots)];
+      const auto raw = window.col(t - window_first);
+      if (slot.index != t || !SameBits(raw, slot.raw)) {
+        slot.index = t;
+        slot.raw = raw;
+        te.ProjectToken(raw, t, slot.x, slot.key, slot.value, &ws);
+      }
+      keys.col(t - lo) = slot.key;
+      values.col(t - lo) = slot.value;
+    }
+    const CachedToken& query = cache[static_cast<size_t>(token % kCacheSlots)];
+    absl::Status s =
+        te.AttendToken(query.x, keys.leftCols(count), values.leftCols(count),
+                       model::AttendsCls(token), encoded, &ws);
+    if (!s.ok()) return s;
+    return model->transformer().TransferToken(
+        encoded, *style->bank,
+        method == Method::kHard ? model::Swap::kHard : model::Swap::kSoft, out,
+        &ws);
+  }
+
+  // sigma_s (z - mu_c) / sigma_c + mu_s per latent frame (eq. 17).
+  void AdaINToken(const model::ConstVecRef& token, model::VecRef out) const {
+    const LatentArrayF scale =
+        style->latent_std.array().head<kLatentDim>() * inv_std;
+    for (int k = 0; k < kTokenLatents; ++k) {
+      out.segment<kLatentDim>(k * kLatentDim).array() =
+          (token.segment<kLatentDim>(k * kLatentDim).array() - mean) * scale +
+          style->latent_mean.array().head<kLatentDim>();
+    }
+  }
+
+  void AvatarNetToken(const model::ConstVecRef& token, model::VecRef out) {
+    for (int k = 0; k < kTokenLatents; ++k) {
+      whitened.segment<kLatentDim>(k * kLatentDim).array() =
+          (token.segment<kLatentDim>(k * kLatentDim).array() - mean) * inv_std;
+    }
+    const float norm = whitened.norm();
+    if (norm > 0.f) whitened /= norm;
+    similarity.noalias() = style->whitened_unit_tokens.transpose() * whitened;
+    Eigen::Index best = 0;
+    similarity.maxCoeff(&best);  // the first maximum: ties take the lowest
+    out = style->bank->tokens().col(best);
+  }
+};
+
+TokenTransfer::TokenTransfer(std::unique_ptr<State> state)
+    : state_(std::move(state)) {}
+TokenTransfer::TokenTransfer(TokenTransfer&&) noexcept = default;
+TokenTransfer& TokenTransfer::operator=(TokenTransfer&&) noexcept = default;
+TokenTransfer::~TokenTransfer() = default;
+
+absl::StatusOr<TokenTransfer> TokenTransfer::Create(
+    std::shared_ptr<const model::Model> model,
+    std::shared_ptr<const Style> style, Method method, int lookahead_tokens) {
+  if (model == nullptr) {
+    return absl::InvalidArgumentError("token transfer: no model");
+  }
+  if (style == nullptr || style->bank == nullptr) {
+    return absl::InvalidArgumentError("token transfer: no style bank");
+  }
+  if (style->model_id != model->id() ||
+      style->bank->model_id() != model->id()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("token transfer: the style was built with model '",
+                     style->model_id, "', this model is '", model->id(), "'"));
+  }
+  if (lookahead_tokens < 0 || lookahead_tokens > model::kMaxLookahead) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("token transfer: lookahead ", lookahead_tokens,
+                     " tokens outside [0, ", model::kMaxLookahead, "]"));
+  }
+  const int64_t m = style->bank->size();
+  if (method == Method::kAdaIN || method == Method::kAvatarNet) {
+    if (style->latent_mean.size() != kLatentDim ||
+        style->latent_std.size() != kLatentDim ||
+        style->whitened_unit_tokens.rows() != kTokenDim ||
+        style->whitened_unit_tokens.cols() != m) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "token transfer: the style lacks the statistics of method ",
+          std::string(MethodName(method)), " (latent_mean ",
+          style->latent_mean.size(), ", latent_std ", style->latent_std.size(),
+          ", whitened tokens ", style->whitened_unit_tokens.rows(), " x ",
+          style->whitened_unit_tokens.cols(), "; expected ", kLatentDim, ", ",
+          kLatentDim, ", ", kTokenDim, " x ", m, ")"));
+    }
+  }
+  auto state = std::make_unique<State>(m);
+  state->model = std::move(model);
+  state->style = std::move(style);
+  state->method = method;
+  state->lookahead = lookahead_tokens;
+  return TokenTransfer(std::move(state));
+}
+
+Method TokenTransfer::method() const { return state_->method; }
+int TokenTransfer::lookahead_tokens() const { return state_->lookahead; }
+
+absl::Status TokenTransfer::Transfer(const model::ConstMatRef& window,
+                                     int64_t window_first, int64_t token,
+                                     model::VecRef out) {
+  if (window.rows() != kTokenDim || window.cols() < 1 ||
+      out.size() != kTokenDim) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("token transfer: window is ", window.rows(), " x ",
+                     window.cols(), " and output ", out.size(), "; need ",
+                     kTokenDim, " x K (K >= 1) and ", kTokenDim));
+  }
+  const int64_t window_last = window_first + window.cols() - 1;
+  const model::TokenBand band = model::AttentionBand(token, state_->lookahead);
+  const int64_t lo = std::max<int64_t>(band.first, 0);
+  if (window_first < 0 || token < window_first || token > window_last ||
+      window_first > lo) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "token transfer: window of tokens [", window_first, ", ", window_last,
+        "] does not cover token ", token, " and its band from ", lo));
+  }
+  const int64_t hi = std::min(band.last, window_last);
+  State& st = *state_;
+  switch (st.method) {
+    case Method::kSoft:
+    case Method::kHard:
+      return st.TransformerToken(window, window_first, token, lo, hi, out);
+    case Method::kAdaIN:
+      st.BandStats(window.middleCols(lo - window_first, hi - lo + 1));
+      st.AdaINToken(window.col(token - window_first), out);
+      return absl::OkStatus();
+    case Method::kAvatarNet:
+      st.BandStats(window.middleCols(lo - window_first, hi - lo + 1));
+      st.AvatarNetToken(window.col(token - window_first), out);
+      return absl::OkStatus();
+  }
+  return absl::InvalidArgumentError("token transfer: unknown method");
+}
+
+}  // namespace gestyle::stylize

@@ -1,0 +1,20 @@
+# gRPC adapter over core: service, style-bank cache, stream reactors, main.
+add_library(gestyle_server_lib
+  model_info.cc
+  service.cc
+  style_registry.cc
+  stylize_reactor.cc
+  worker_pool.cc
+)
+target_include_directories(gestyle_server_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(gestyle_server_lib PUBLIC
+  gestyle_core gestyle_proto
+  absl::synchronization absl::time absl::any_invocable absl::flat_hash_set)
+
+add_executable(gestyle-server main.cc)
+target_compile_definitions(gestyle-server PRIVATE
+  GESTYLE_DEFAULT_MODEL="${CMAKE_SOURCE_DIR}/models/default.safetensors"
+  GESTYLE_DEFAULT_STYLES="${GESTYLE_BUNDLED_DIR}/bandai-namco-1/styles")
+target_link_libraries(gestyle-server PRIVATE gestyle_server_lib
+  gRPC::grpc++_reflection absl::flags absl::flags_parse absl::flags_usage)
+install(TARGETS gestyle-server)

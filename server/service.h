@@ -1,0 +1,103 @@
+// The gRPC adapter: converts between the wire and core types, owns the
+// reactors; no model maths here.
+#ifndef GESTYLE_SERVER_SERVICE_H_
+#define GESTYLE_SERVER_SERVICE_H_
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/container/flat_hash_set.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "gestyle/model/model.h"
+#include "gestyle/motion/skeleton.h"
+#include "gestyle/v1/gestyle.grpc.pb.h"
+#include "style_registry.h"
+#include "worker_pool.h"
+
+namespace gestyle::server {
+
+struct ServiceOptions {
+  int max_streams = 4096;
+  absl::Duration idle_timeout = absl::Seconds(60);
+  int max_frames_per_block = 4096;
+  int workers = 2;
+};
+
+// Counters a metrics exporter or test can read.
+struct ServiceCounters {
+  std::atomic<int64_t> active_streams{0};
+  std::atomic<int64_t> streams_total{0};
+  std::atomic<int64_t> frames_in{0};
+  std::atomic<int64_t> frames_out{0};
+  std::atomic<int64_t> errors[17] = {};  // by grpc::StatusCode
+};
+
+class StylizeReactor;
+
+class GestyleServiceImpl final : public gestyle::v1::GestyleService::CallbackService {
+ public:
+  GestyleServiceImpl(std::shared_ptr<const model::Model> model,
+                     motion::Skeleton default_skeleton, StyleRegistry* registry,
+                     ServiceOptions options);
+  ~GestyleServiceImpl() override;
+
+  grpc::ServerReadReactor<v1::RegisterStyleRequest>* RegisterStyle(
+      grpc::CallbackServerContext* context, v1::StyleInfo* response) override;
+  grpc::ServerUnaryReactor* ListStyles(grpc::CallbackServerContext* context,
+                                       const v1::ListStylesRequest* request,
+                                       v1::ListStylesResponse* response) override;
+  grpc::ServerUnaryReactor* GetStyle(grpc::CallbackServerContext* context,
+                                     const v1::GetStyleRequest* request,
+                                     v1::StyleInfo* response) override;
+  grpc::ServerUnaryReactor* DeleteStyle(grpc::CallbackServerContext* context,
+                                        const v1::DeleteStyleRequest* request,
+                                        v1::DeleteStyleResponse* response) override;
+  grpc::ServerBidiReactor<v1::StylizeRequest, v1::StylizeResponse>* Stylize(
+      grpc::CallbackServerContext* context) override;
+  grpc::ServerUnaryReactor* StylizeClip(grpc::CallbackServerContext* context,
+                                        const v1::StylizeClipRequest* request,
+                                        v1::StylizeClipResponse* response) override;
+  grpc::ServerUnaryReactor* GetModelInfo(grpc::CallbackServerContext* context,
+                                         const v1::GetModelInfoRequest* request,
+                                         v1::ModelInfo* response) override;
+
+  const ServiceCounters& counters() const { return counters_; }
+  StyleRegistry& registry() { return *registry_; }
+
+  // Shared with the reactors.
+  const std::shared_ptr<const model::Model>& model() const { return model_; }
+  const motion::Skeleton& default_skeleton() const { return default_skeleton_; }
+  const ServiceOptions& options() const { return options_; }
+  WorkerPool& pool() { return pool_; }
+  ServiceCounters& mutable_counters() { return counters_; }
+  void CountError(grpc::StatusCode code);
+  void Track(StylizeReactor* reactor);
+  void Untrack(StylizeReactor* reactor);
+
+ private:
+  void ReapIdleStreams();
+
+  const std::shared_ptr<const model::Model> model_;
+  const motion::Skeleton default_skeleton_;
+  StyleRegistry* const registry_;
+  const ServiceOptions options_;
+  ServiceCounters counters_;
+
+  absl::Mutex streams_mu_;
+  absl::flat_hash_set<StylizeReactor*> streams_ ABSL_GUARDED_BY(streams_mu_);
+  bool stopping_ ABSL_GUARDED_BY(streams_mu_) = false;
+  std::thread reaper_;
+  // Last member: destroyed (drained and joined) first.
+  WorkerPool pool_;
+};
+
+// Maps a core status to the gRPC status of the same meaning.
+grpc::Status ToGrpc(const absl::Status& status);
+
+}  // namespace gestyle::server
+
+#endif  // GESTYLE_SERVER_SERVICE_H_

@@ -1,0 +1,417 @@
+#include "stylize_reactor.h"
+
+#include <cmath>
+#include <string>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "gestyle/model/config.h"
+#include "gestyle/motion/bvh.h"
+#include "service.h"
+
+namespace gestyle::server {
+namespace {
+
+// Output blocks grow by coalescing while a write is in flight; past this
+// many frames a new message is started so no single message gets large.
+constexpr int kMaxCoalescedFrames = 512;
+
+absl::StatusOr<stylize::Method> FromWire(v1::Method method) {
+  switch (method) {
+    case v1::METHOD_UNSPECIFIED:
+    case v1::METHOD_SOFT_SWAP:
+      return stylize::Method::kSoft;
+    case v1::METHOD_HARD_SWAP:
+      return stylize::Method::kHard;
+    case v1::METHOD_AVATAR_NET:
+      return stylize::Method::kAvatarNet;
+    case v1::METHOD_ADAIN:
+      return stylize::Method::kAdaIN;
+    default:
+      return absl::InvalidArgumentError(
+          absl::StrCat("config.method: unknown value ", static_cast<int>(method)));
+  }
+}
+
+}  // namespace
+
+StylizeReactor::StylizeReactor(GestyleServiceImpl* service,
+                               grpc::CallbackServerContext* context)
+    : service_(service), context_(context) {
+  absl::MutexLock lock(&mu_);
+  last_activity_ = absl::Now();
+}
+
+void StylizeReactor::Start() {
+  service_->Track(this);
+  StartRead(&request_);
+}
+
+void StylizeReactor::Reject(const grpc::Status& why) {
+  service_->CountError(why.error_code());
+  {
+    absl::MutexLock lock(&mu_);
+    finished_ = true;
+  }
+  Finish(why);
+}
+
+void StylizeReactor::ReadNext() {
+  bool finish = false;
+  grpc::Status status;
+  {
+    absl::MutexLock lock(&mu_);
+    task_running_ = false;
+    last_activity_ = absl::Now();
+    if (finished_) return;
+    if (finish_pending_) {
+      // Cancelled or expired while the task ran: finish now unless a write
+      // is still in flight (OnWriteDone finishes then).
+      if (write_in_flight_) return;
+      finished_ = true;
+      finish = true;
+      status = final_status_;
+    }
+  }
+  if (finish) {
+    Finish(status);
+    return;
+  }
+  StartRead(&request_);
+}
+
+void StylizeReactor::OnReadDone(bool ok) {
+  {
+    absl::MutexLock lock(&mu_);
+    if (finish_pending_ || finished_) return;
+    last_activity_ = absl::Now();
+    task_running_ = true;
+  }
+  if (!ok) {
+    // Half-close (or cancellation, which OnCancel reports separately).
+    if (!configured_) {
+      {
+        absl::MutexLock lock(&mu_);
+        task_running_ = false;
+      }
+      RequestFinish(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                                 "stream closed before a config message"));
+      return;
+    }
+    service_->pool().Submit([this] { FlushTail(); });
+    return;
+  }
+  if (!configured_) {
+    service_->pool().Submit([this] { Configure(); });
+  } else {
+    service_->pool().Submit([this] { ProcessBlock(); });
+  }
+}
+
+void StylizeReactor::Configure() {
+  auto fail = [this](grpc::StatusCode code, std::string message) {
+    {
+      absl::MutexLock lock(&mu_);
+      task_running_ = false;
+    }
+    RequestFinish(grpc::Status(code, message));
+  };
+  if (request_.kind_case() != v1::StylizeRequest::kConfig) {
+    return fail(grpc::StatusCode::INVALID_ARGUMENT,
+                "the first message of a stream must be a config");
+  }
+  const v1::StreamConfig& config = request_.config();
+  absl::StatusOr<stylize::Method> method = FromWire(config.method());
+  if (!method.ok()) {
+    return fail(grpc::StatusCode::INVALID_ARGUMENT,
+                std::string(method.status().message()));
+  }
+  if (config.lookahead_tokens() > static_cast<uint32_t>(model::kMaxLookahead)) {
+    return fail(grpc::StatusCode::INVALID_ARGUMENT,
+                absl::StrCat("config.lookahead_tokens: ", config.lookahead_tokens(),
+                             " is outside 0..", model::kMaxLookahead));
+  }
+  const double fps =
+      config.input_fps() == 0 ? model::kModelFps : config.input_fps();
+  if (!std::isfinite(fps) || fps < 1 || fps > 1000) {
+    return fail(grpc::StatusCode::INVALID_ARGUMENT,
+                absl::StrCat("config.input_fps: ", fps, " is outside 1..1000"));
+  }
+  if (config.style_id().empty()) {
+    return fail(grpc::StatusCode::INVALID_ARGUMENT, "config.style_id is empty");
+  }
+
+  motion::Skeleton skeleton = service_->default_skeleton();
+  if (!config.skeleton_bvh().empty()) {
+    absl::StatusOr<motion::Motion> parsed =
+        motion::ParseBvh(config.skeleton_bvh(), "config.skeleton_bvh");
+    if (!parsed.ok()) {
+      return fail(grpc::StatusCode::INVALID_ARGUMENT,
+                  std::string(parsed.status().message()));
+    }
+    skeleton = parsed->skeleton;
+  }
+  num_joints_ = skeleton.num_joints();
+  wire_to_joint_.resize(num_joints_);
+  if (config.joint_names_size() == 0) {
+    for (int j = 0; j < num_joints_; ++j) wire_to_joint_[j] = j;
+  } else {
+    if (config.joint_names_size() != num_joints_) {
+      std::vector<std::string> names;
+      for (const motion::Joint& j : skeleton.joints()) names.push_back(j.name);
+      return fail(grpc::StatusCode::INVALID_ARGUMENT,
+                  absl::StrCat("config.joint_names: ", config.joint_names_size(),
+                               " names given, the skeleton has ", num_joints_,
+                               ": ", absl::StrJoin(names, ",")));
+    }
+    std::vector<bool> seen(num_joints_, false);
+    for (int i = 0; i < num_joints_; ++i) {
+      std::optional<int> j = skeleton.Find(config.joint_names(i));
+      if (!j || seen[*j]) {
+        return fail(grpc::StatusCode::INVALID_ARGUMENT,
+                    absl::StrCat("config.joint_names[", i, "]: '",
+                                 config.joint_names(i),
+                                 j ? "' is repeated" : "' is not in the skeleton"));
+      }
+      seen[*j] = true;
+      wire_to_joint_[i] = *j;
+    }
+  }
+
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+      service_->registry().Get(config.style_id());
+  if (!style.ok()) {
+    return fail(ToGrpc(style.status()).error_code(),
+                std::string(style.status().message()));
+  }
+  stylize::StreamOptions options;
+  options.method = *method;
+  options.lookahead_tokens = static_cast<int>(config.lookahead_tokens());
+  options.input_fps = fps;
+  absl::StatusOr<stylize::StreamSession> session = stylize::StreamSession::Create(
+      service_->model(), *std::move(style), skeleton, options);
+  if (!session.ok()) {
+    return fail(ToGrpc(session.status()).error_code(),
+                std::string(session.status().message()));
+  }
+  session_.emplace(*std::move(session));
+  frame_rotations_.assign(num_joints_, Eigen::Quaterniond::Identity());
+  configured_ = true;
+
+  v1::StylizeResponse response;
+  v1::StreamReady* ready = response.mutable_ready();
+  ready->set_model_id(service_->model()->id());
+  for (int i = 0; i < num_joints_; ++i) {
+    ready->add_joint_names(skeleton.joint(wire_to_joint_[i]).name);
+  }
+  ready->set_model_fps(model::kModelFps);
+  ready->set_input_fps(fps);
+  ready->set_latency_frames(session_->latency_frames());
+  ready->set_latency_seconds(session_->latency_frames() / fps);
+  ready->set_lookahead_tokens(options.lookahead_tokens);
+  ready->set_method(config.method() == v1::METHOD_UNSPECIFIED
+                        ? v1::METHOD_SOFT_SWAP
+                        : config.method());
+  Enqueue(std::move(response));
+  ReadNext();
+}
+
+void StylizeReactor::ProcessBlock() {
+  auto fail = [this](std::string message) {
+    {
+      absl::MutexLock lock(&mu_);
+      task_running_ = false;
+    }
+    RequestFinish(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, message));
+  };
+  if (request_.kind_case() != v1::StylizeRequest::kPoses) {
+    return fail("only the first message of a stream may be a config");
+  }
+  const v1::PoseBlock& block = request_.poses();
+  const int64_t count = block.frame_count();
+  if (count == 0 ||
+      count > service_->options().max_frames_per_block) {
+    return fail(absl::StrCat("poses.frame_count: ", count, " is outside 1..",
+                             service_->options().max_frames_per_block));
+  }
+  if (static_cast<int64_t>(block.first_frame()) != next_input_frame_) {
+    return fail(absl::StrCat("poses.first_frame: ", block.first_frame(),
+                             ", expected ", next_input_frame_,
+                             " (blocks must be contiguous)"));
+  }
+  if (block.rotations_size() != count * num_joints_ * 4) {
+    return fail(absl::StrCat("poses.rotations: ", block.rotations_size(),
+                             " floats for ", count, " frames of ", num_joints_,
+                             " joints, expected ", count * num_joints_ * 4));
+  }
+  if (block.hips_translations_size() != count * 3) {
+    return fail(absl::StrCat("poses.hips_translations: ",
+                             block.hips_translations_size(), " floats for ",
+                             count, " frames, expected ", count * 3));
+  }
+  v1::StylizeResponse response;
+  v1::PoseBlock* out = response.mutable_frames();
+  absl::Status status;
+  for (int64_t k = 0; k < count && status.ok(); ++k) {
+    const float* r = block.rotations().data() + k * num_joints_ * 4;
+    for (int i = 0; i < num_joints_; ++i) {
+      frame_rotations_[wire_to_joint_[i]] =
+          Eigen::Quaterniond(r[4 * i], r[4 * i + 1], r[4 * i + 2], r[4 * i + 3]);
+    }
+    const float* t = block.hips_translations().data() + k * 3;
+    status = session_->Push(frame_rotations_, Eigen::Vector3d(t[0], t[1], t[2]));
+    if (!status.ok()) {
+      status = absl::InvalidArgumentError(
+          absl::StrCat("poses frame ", next_input_frame_, ": ", status.message()));
+      break;
+    }
+    ++next_input_frame_;
+    DrainSession(out);
+  }
+  service_->mutable_counters().frames_in += count;
+  if (out->frame_count() > 0) Enqueue(std::move(response));
+  if (!status.ok()) return fail(std::string(status.message()));
+  ReadNext();
+}
+
+void StylizeReactor::FlushTail() {
+  absl::Status status = session_->Finish();
+  v1::StylizeResponse response;
+  DrainSession(response.mutable_frames());
+  if (response.frames().frame_count() > 0) Enqueue(std::move(response));
+  {
+    absl::MutexLock lock(&mu_);
+    task_running_ = false;
+  }
+  RequestFinish(status.ok() ? grpc::Status::OK : ToGrpc(status));
+}
+
+void StylizeReactor::DrainSession(v1::PoseBlock* out) {
+  stylize::OutputFrame frame;
+  while (session_->Pop(&frame)) {
+    if (out->frame_count() == 0) out->set_first_frame(frame.index);
+    out->set_frame_count(out->frame_count() + 1);
+    for (int i = 0; i < num_joints_; ++i) {
+      const Eigen::Quaterniond& q = frame.rotations[wire_to_joint_[i]];
+      out->add_rotations(static_cast<float>(q.w()));
+      out->add_rotations(static_cast<float>(q.x()));
+      out->add_rotations(static_cast<float>(q.y()));
+      out->add_rotations(static_cast<float>(q.z()));
+    }
+    for (int a = 0; a < 3; ++a) {
+      out->add_hips_translations(static_cast<float>(frame.hips_translation[a]));
+    }
+  }
+}
+
+void StylizeReactor::Enqueue(v1::StylizeResponse response) {
+  const v1::StylizeResponse* to_start = nullptr;
+  {
+    absl::MutexLock lock(&mu_);
+    if (finished_ || cancelled_) return;
+    if (response.has_frames()) {
+      service_->mutable_counters().frames_out += response.frames().frame_count();
+    }
+    // Coalesce into the last queued (not yet started) frames message.
+    if (response.has_frames() && writes_.size() > 1 &&
+        writes_.back().has_frames() &&
+        static_cast<int>(writes_.back().frames().frame_count()) <
+            kMaxCoalescedFrames) {
+      v1::PoseBlock* back = writes_.back().mutable_frames();
+      const v1::PoseBlock& add = response.frames();
+      back->set_frame_count(back->frame_count() + add.frame_count());
+      back->mutable_rotations()->Add(add.rotations().begin(),
+                                     add.rotations().end());
+      back->mutable_hips_translations()->Add(add.hips_translations().begin(),
+                                             add.hips_translations().end());
+      return;
+    }
+    writes_.push_back(std::move(response));
+    if (write_in_flight_) return;
+    write_in_flight_ = true;
+    to_start = &writes_.front();
+  }
+  StartWrite(to_start);
+}
+
+void StylizeReactor::OnWriteDone(bool ok) {
+  const v1::StylizeResponse* to_start = nullptr;
+  bool finish = false;
+  grpc::Status status;
+  {
+    absl::MutexLock lock(&mu_);
+    writes_.pop_front();
+    if (!ok) {
+      // The client went away; nothing more can be delivered.
+      writes_.clear();
+      cancelled_ = true;
+      if (!finish_pending_) {
+        finish_pending_ = true;
+        final_status_ = grpc::Status(grpc::StatusCode::CANCELLED,
+                                     "the client stopped receiving");
+      }
+    }
+    if (!writes_.empty()) {
+      to_start = &writes_.front();
+    } else {
+      write_in_flight_ = false;
+      if (finish_pending_ && !finished_ && !task_running_) {
+        finished_ = true;
+        finish = true;
+        status = final_status_;
+      }
+    }
+  }
+  if (to_start != nullptr) StartWrite(to_start);
+  if (finish) Finish(status);
+}
+
+void StylizeReactor::RequestFinish(const grpc::Status& status) {
+  bool finish_now = false;
+  grpc::Status final_status;
+  {
+    absl::MutexLock lock(&mu_);
+    if (finished_) return;
+    if (!finish_pending_) {
+      finish_pending_ = true;
+      final_status_ = status;
+      if (!status.ok()) service_->CountError(status.error_code());
+    }
+    if (!write_in_flight_ && !task_running_) {
+      finished_ = true;
+      finish_now = true;
+      final_status = final_status_;
+    }
+  }
+  if (finish_now) Finish(final_status);
+}
+
+void StylizeReactor::ExpireIfIdle(absl::Time now, absl::Duration timeout) {
+  {
+    absl::MutexLock lock(&mu_);
+    if (finished_ || finish_pending_ || task_running_ ||
+        now - last_activity_ < timeout) {
+      return;
+    }
+  }
+  RequestFinish(grpc::Status(
+      grpc::StatusCode::DEADLINE_EXCEEDED,
+      absl::StrCat("no message for ", absl::FormatDuration(timeout),
+                   " (--idle-timeout)")));
+}
+
+void StylizeReactor::OnCancel() {
+  {
+    absl::MutexLock lock(&mu_);
+    cancelled_ = true;
+  }
+  RequestFinish(grpc::Status::CANCELLED);
+}
+
+void StylizeReactor::OnDone() {
+  service_->Untrack(this);
+  delete this;
+}
+
+}  // namespace gestyle::server

@@ -1,0 +1,80 @@
+// One bidirectional Stylize stream: read -> infer (on the worker pool) ->
+// write, with one write in flight, outputs coalesced while a write is
+// pending, Finish exactly once after the last write, deleted in OnDone.
+#ifndef GESTYLE_SERVER_STYLIZE_REACTOR_H_
+#define GESTYLE_SERVER_STYLIZE_REACTOR_H_
+
+#include <cstdint>
+#include <deque>
+#include <optional>
+#include <vector>
+
+#include "Eigen/Geometry"
+#include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "gestyle/stylize/stream_session.h"
+#include "gestyle/v1/gestyle.grpc.pb.h"
+
+namespace gestyle::server {
+
+class GestyleServiceImpl;
+
+class StylizeReactor final
+    : public grpc::ServerBidiReactor<v1::StylizeRequest, v1::StylizeResponse> {
+ public:
+  StylizeReactor(GestyleServiceImpl* service,
+                 grpc::CallbackServerContext* context);
+
+  void Start();                         // begins reading the config
+  void Reject(const grpc::Status& why);  // finishes at once (e.g. too many streams)
+  // Finishes the stream with DEADLINE_EXCEEDED if it has been idle longer
+  // than `timeout` (called by the service's reaper).
+  void ExpireIfIdle(absl::Time now, absl::Duration timeout);
+
+  void OnReadDone(bool ok) override;
+  void OnWriteDone(bool ok) override;
+  void OnCancel() override;
+  void OnDone() override;
+
+ private:
+  // Run on the worker pool; each ends by reading the next message or
+  // finishing. At most one of {a read, a task} is outstanding, so request_
+  // and session_ are never touched concurrently.
+  void Configure();
+  void ProcessBlock();
+  void FlushTail();
+
+  // Appends output frames to the write queue; `block` must be contiguous
+  // with anything already queued.
+  void Enqueue(v1::StylizeResponse response);
+  void RequestFinish(const grpc::Status& status);
+  void ReadNext();
+  // Copies every ready frame of the session into `out` (wire joint order).
+  void DrainSession(v1::PoseBlock* out);
+
+  GestyleServiceImpl* const service_;
+  grpc::CallbackServerContext* const context_;
+
+  v1::StylizeRequest request_;
+  std::optional<stylize::StreamSession> session_;
+  std::vector<int> wire_to_joint_;  // wire joint i -> skeleton joint
+  std::vector<Eigen::Quaterniond> frame_rotations_;
+  int num_joints_ = 0;
+  int64_t next_input_frame_ = 0;
+  bool configured_ = false;
+
+  absl::Mutex mu_;
+  std::deque<v1::StylizeResponse> writes_ ABSL_GUARDED_BY(mu_);
+  bool write_in_flight_ ABSL_GUARDED_BY(mu_) = false;
+  bool task_running_ ABSL_GUARDED_BY(mu_) = false;
+  bool cancelled_ ABSL_GUARDED_BY(mu_) = false;
+  bool finish_pending_ ABSL_GUARDED_BY(mu_) = false;
+  bool finished_ ABSL_GUARDED_BY(mu_) = false;
+  grpc::Status final_status_ ABSL_GUARDED_BY(mu_);
+  absl::Time last_activity_ ABSL_GUARDED_BY(mu_);
+};
+
+}  // namespace gestyle::server
+
+#endif  // GESTYLE_SERVER_STYLIZE_REACTOR_H_

@@ -1,0 +1,252 @@
+// Runs the built `gestyle` tool (GESTYLE_CLI) as a user would and checks
+// its exit status, its output files and what it prints.
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "gestyle/model/config.h"
+#include "gestyle/model/model.h"
+#include "gestyle/motion/bvh.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "nlohmann/json.hpp"
+#include "testing/data.h"
+
+namespace gestyle {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::AllOf;
+using ::testing::HasSubstr;
+using ::testing::MatchesRegex;
+
+struct Result {
+  int exit_code = -1;
+  std::string out;
+  std::string err;
+};
+
+std::string ReadAll(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// Single-quoted for the shell.
+std::string Quote(const std::string& s) {
+  std::string q(1, '\'');
+  for (char c : s) {
+    if (c == '\'') {
+      q.append("'\\''");
+    } else {
+      q.push_back(c);
+    }
+  }
+  q.push_back('\'');
+  return q;
+}
+
+class CliTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+    dir_ =
+        fs::temp_directory_path() /
+        ("gestyle_cli_test_" + std::to_string(::getpid()) + "_" + info->name());
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  fs::path Temp(const std::string& name) const { return dir_ / name; }
+
+  Result Gestyle(const std::vector<std::string>& args) const {
+    std::string cmd = Quote(GESTYLE_CLI);
+    for (const std::string& a : args) cmd.append(" ").append(Quote(a));
+    const fs::path out = Temp("stdout.txt"), err = Temp("stderr.txt");
+    cmd.append(" >").append(Quote(out.string()));
+    cmd.append(" 2>").append(Quote(err.string()));
+    const int status = std::system(cmd.c_str());
+    Result r;
+    r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    r.out = ReadAll(out);
+    r.err = ReadAll(err);
+    return r;
+  }
+
+  static std::string Clip(const std::string& name) {
+    return testing::BundledClip(name).string();
+  }
+
+ private:
+  fs::path dir_;
+};
+
+TEST_F(CliTest, StylizeWritesAParsableClip) {
+  const std::string out = Temp("out.bvh").string();
+  const Result r = Gestyle({"stylize", "--random-init", "3", "--content",
+                            Clip("bye_normal_001"), "--style",
+                            Clip("bye_happy_001"), "-o", out});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, AllOf(HasSubstr("111 frames"), HasSubstr("us/pose"),
+                           HasSubstr("soft")));
+  absl::StatusOr<motion::Motion> m = motion::ReadBvhFile(out);
+  ASSERT_TRUE(m.ok()) << m.status();
+  EXPECT_EQ(m->num_frames, 111);
+  EXPECT_NEAR(m->fps, 30.0, 1e-3);
+}
+
+TEST_F(CliTest, StylizeTakesMethodLookaheadAndAModelFile) {
+  const fs::path model_path = Temp("model.safetensors");
+  ASSERT_TRUE(model::Model::RandomInit(3).Save(model_path.string()).ok());
+  const std::string out = Temp("out.bvh").string();
+  const Result r =
+      Gestyle({"stylize", "--model", model_path.string(), "--content",
+               Clip("guide_normal_001"), "--style", Clip("guide_tired_001"),
+               "--out", out, "--method", "adain", "--lookahead", "4"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, AllOf(HasSubstr("adain"), HasSubstr("lookahead 4")));
+  absl::StatusOr<motion::Motion> m = motion::ReadBvhFile(out);
+  ASSERT_TRUE(m.ok()) << m.status();
+  EXPECT_EQ(m->num_frames, 86);
+}
+
+TEST_F(CliTest, StylizeNamesABadInputFile) {
+  const std::string missing = Temp("no_such_clip.bvh").string();
+  const std::string out = Temp("out.bvh").string();
+  Result r = Gestyle({"stylize", "--random-init", "3", "--content", missing,
+                      "--style", Clip("bye_happy_001"), "-o", out});
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_THAT(r.err, HasSubstr(missing));
+  EXPECT_FALSE(fs::exists(out));
+
+  // A style clip too short for one token.
+  const fs::path short_clip = Temp("short.bvh");
+  absl::StatusOr<motion::Motion> m = motion::ReadBvhFile(Clip("bye_old_001"));
+  ASSERT_TRUE(m.ok());
+  m->num_frames = 3;
+  m->rotations.resize(3 * m->num_joints());
+  m->translations.resize(3 * m->num_joints());
+  ASSERT_TRUE(motion::WriteBvhFile(*m, short_clip.string()).ok());
+  r = Gestyle({"stylize", "--random-init", "3", "--content",
+               Clip("bye_normal_001"), "--style", short_clip.string(), "-o",
+               out});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err,
+              AllOf(HasSubstr(short_clip.string()), HasSubstr("at least 16")));
+}
+
+TEST_F(CliTest, StylizeUsageErrors) {
+  const std::string out = Temp("out.bvh").string();
+  const std::vector<std::vector<std::string>> bad = {
+      {"stylize", "--content", Clip("bye_normal_001"), "--style",
+       Clip("bye_happy_001"), "-o", out},  // no model
+      {"stylize", "--random-init", "3", "--model", "m.safetensors", "--content",
+       Clip("bye_normal_001"), "--style", Clip("bye_happy_001"), "-o", out},
+      {"stylize", "--random-init", "3", "--content", Clip("bye_normal_001"),
+       "--style", Clip("bye_happy_001"), "-o", out, "--method", "fancy"},
+      {"stylize", "--random-init", "3", "--content", Clip("bye_normal_001"),
+       "--style", Clip("bye_happy_001"), "-o", out, "--lookahead", "21"},
+      {"stylize", "--random-init", "x", "--content", Clip("bye_normal_001"),
+       "--style", Clip("bye_happy_001"), "-o", out},
+      {"stylize", "--random-init", "3", "--content", Clip("bye_normal_001"),
+       "-o", out},
+  };
+  for (const auto& args : bad) {
+    const Result r = Gestyle(args);
+    EXPECT_EQ(r.exit_code, 2) << args[3] << ": " << r.err;
+    EXPECT_THAT(r.err, HasSubstr("usage: gestyle stylize"));
+  }
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST_F(CliTest, ModelInfoJsonReportsTheParameterCounts) {
+  const Result r = Gestyle({"model-info", "--random-init", "3", "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(r.out, nullptr, false);
+  ASSERT_FALSE(j.is_discarded()) << r.out;
+  EXPECT_EQ(j["parameters"]["total"].get<int64_t>(), 73983);
+  EXPECT_EQ(j["parameters"]["autoencoder"].get<int64_t>(), 23743);
+  EXPECT_EQ(j["parameters"]["transformer_encoder"].get<int64_t>(), 25152);
+  EXPECT_EQ(j["parameters"]["transformer_decoder"].get<int64_t>(), 25088);
+  EXPECT_EQ(j["fps"].get<int>(), model::kModelFps);
+  EXPECT_EQ(j["omega"].get<int>(), model::kOmega);
+  EXPECT_EQ(j["id"].get<std::string>(), model::Model::RandomInit(3).id());
+  EXPECT_EQ(j["joints"]["upper"].size(), 13u);
+  EXPECT_EQ(j["joints"]["lower"].size(), 8u);
+  EXPECT_EQ(j["metadata"]["format"].get<std::string>(), "gestyle-model");
+
+  // The tensors' element counts add up to the model (plus the reference
+  // quaternions).
+  int64_t total = 0;
+  for (const auto& t : j["tensors"]) {
+    int64_t n = 1;
+    for (const auto& d : t["shape"]) n *= d.get<int64_t>();
+    if (t["name"].get<std::string>().rfind("reference.", 0) != 0) total += n;
+  }
+  EXPECT_EQ(total, 73983);
+}
+
+TEST_F(CliTest, ModelInfoTextAndModelFile) {
+  const fs::path model_path = Temp("model.safetensors");
+  const model::Model m = model::Model::RandomInit(5);
+  ASSERT_TRUE(m.Save(model_path.string()).ok());
+  absl::StatusOr<model::Model> loaded = model::Model::Load(model_path.string());
+  ASSERT_TRUE(loaded.ok());
+  const Result r = Gestyle({"model-info", "--model", model_path.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, AllOf(HasSubstr(loaded->id()), HasSubstr("73983"),
+                           HasSubstr("te.attn.q.weight"), HasSubstr("Hips")));
+
+  const Result missing =
+      Gestyle({"model-info", "--model", Temp("nope.safetensors").string()});
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_THAT(missing.err, HasSubstr("nope.safetensors"));
+}
+
+TEST_F(CliTest, InspectJsonDescribesABundledClip) {
+  const Result r = Gestyle({"inspect", Clip("bye_normal_001"), "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(r.out, nullptr, false);
+  ASSERT_FALSE(j.is_discarded()) << r.out;
+  EXPECT_EQ(j["joints"].size(), 22u);
+  EXPECT_EQ(j["frames"].get<int>(), 111);
+  EXPECT_NEAR(j["fps"].get<double>(), 30.0, 1e-3);
+  EXPECT_TRUE(j["model_profile"]["matches"].get<bool>());
+  EXPECT_EQ(j["joints"][0]["name"].get<std::string>(), "joint_Root");
+  EXPECT_EQ(j["joints"][1]["name"].get<std::string>(), "Hips");
+}
+
+TEST_F(CliTest, ConvertResamplesTo60Fps) {
+  const std::string out = Temp("60.bvh").string();
+  const Result r =
+      Gestyle({"convert", Clip("guide_normal_001"), "--fps", "60", "-o", out});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  absl::StatusOr<motion::Motion> m = motion::ReadBvhFile(out);
+  ASSERT_TRUE(m.ok()) << m.status();
+  EXPECT_EQ(m->num_frames, 2 * 86 - 1);
+  EXPECT_NEAR(m->fps, 60.0, 1e-3);
+}
+
+TEST_F(CliTest, ConvertOfATruncatedFileNamesFileAndLine) {
+  const std::string text = ReadAll(Clip("bye_normal_001"));
+  const fs::path truncated = Temp("truncated.bvh");
+  {
+    std::ofstream f(truncated, std::ios::binary);
+    f << text.substr(0, text.size() * 2 / 3);  // ends inside a frame
+  }
+  const Result r =
+      Gestyle({"convert", truncated.string(), "-o", Temp("out.bvh").string()});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, MatchesRegex(".*" + truncated.string() + ":[0-9]+: .*"));
+  EXPECT_FALSE(fs::exists(Temp("out.bvh")));
+}
+
+}  // namespace
+}  // namespace gestyle

@@ -1,0 +1,40 @@
+# Client tests: unit tests of the client library (no server), and
+# integration tests that run gestyle-client and the Python client against a
+# live gestyle-server.
+find_package(nlohmann_json 3 REQUIRED)
+
+add_executable(gestyle_client_test
+  flags_test.cc
+  latency_test.cc
+  wire_test.cc
+)
+target_link_libraries(gestyle_client_test PRIVATE gestyle_client_lib
+  gestyle_testing GTest::gtest_main GTest::gmock)
+gtest_discover_tests(gestyle_client_test DISCOVERY_TIMEOUT 120
+                     PROPERTIES LABELS client)
+
+if(TARGET gestyle-server)
+  add_executable(gestyle_client_integration_test
+    client_integration_test.cc
+    process.cc
+  )
+  target_include_directories(gestyle_client_integration_test PRIVATE
+    ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(gestyle_client_integration_test PRIVATE
+    GESTYLE_SERVER_BIN="$<TARGET_FILE:gestyle-server>"
+    GESTYLE_CLIENT_BIN="$<TARGET_FILE:gestyle-client>"
+    GESTYLE_PYTHON="${GESTYLE_PYTHON}"
+    GESTYLE_PYTHON_CLIENT_DIR="${GESTYLE_PYTHON_CLIENT_DIR}")
+  target_link_libraries(gestyle_client_integration_test PRIVATE gestyle_core
+    gestyle_testing nlohmann_json::nlohmann_json absl::status absl::statusor
+    absl::strings GTest::gtest_main GTest::gmock)
+  # The test runs these; building it builds them.
+  add_dependencies(gestyle_client_integration_test gestyle-server gestyle-client)
+  if(TARGET gestyle_python_client)
+    add_dependencies(gestyle_client_integration_test gestyle_python_client)
+  endif()
+  gtest_discover_tests(gestyle_client_integration_test DISCOVERY_TIMEOUT 120
+                       PROPERTIES LABELS integration TIMEOUT 60)
+else()
+  message(STATUS "Client integration tests skipped: no gestyle-server target")
+endif()

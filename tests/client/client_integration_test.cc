@@ -1,0 +1,326 @@
+// End-to-end tests of gestyle-client (and the Python client) against a live
+// gestyle-server serving a random model with the bundled styles.
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "gestyle/motion/bvh.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "nlohmann/json.hpp"
+#include "process.h"
+#include "testing/data.h"
+
+namespace gestyle::testing {
+namespace {
+
+using ::testing::HasSubstr;
+using ::testing::Not;
+using namespace std::chrono_literals;
+
+constexpr auto kCommandTimeout = 25s;
+
+class ClientIntegrationTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = std::filesystem::temp_directory_path() /
+           ("gestyle-client-test-" + std::to_string(getpid()));
+    std::filesystem::create_directories(dir_);
+    absl::StatusOr<std::unique_ptr<ServerProcess>> server =
+        ServerProcess::Start(
+            {GESTYLE_SERVER_BIN, "--listen", "127.0.0.1:0", "--random_init",
+             "7", "--styles_dir", (BundledDir() / "styles").string()},
+            15s);
+    ASSERT_TRUE(server.ok()) << server.status();
+    server_ = *std::move(server);
+  }
+
+  void TearDown() override {
+    server_.reset();  // stops the server even when the test failed
+    std::error_code ignored;
+    std::filesystem::remove_all(dir_, ignored);
+  }
+
+  ProcessResult Client(std::vector<std::string> args) {
+    args.insert(args.begin(), GESTYLE_CLIENT_BIN);
+    args.push_back("--server");
+    args.push_back(server_->address());
+    return RunProcess(args, kCommandTimeout);
+  }
+
+  std::string Path(const std::string& name) const {
+    return (dir_ / name).string();
+  }
+
+  std::filesystem::path dir_;
+  std::unique_ptr<ServerProcess> server_;
+};
+
+std::string Describe(const ProcessResult& r) {
+  return "exit " + std::to_string(r.exit_code) +
+         (r.timed_out ? " (timed out)" : "") + "\nstdout:\n" + r.out +
+         "\nstderr:\n" + r.err;
+}
+
+motion::Motion ReadClip(const std::string& path) {
+  absl::StatusOr<motion::Motion> m = motion::ReadBvhFile(path);
+  EXPECT_TRUE(m.ok()) << m.status();
+  return m.ok() ? *std::move(m) : motion::Motion();
+}
+
+// Largest rotation angle (radians) between the same joint in two clips.
+double MaxRotationDifference(const motion::Motion& a, const motion::Motion& b) {
+  double worst = 0;
+  for (size_t i = 0; i < a.rotations.size() && i < b.rotations.size(); ++i) {
+    worst = std::max(worst, a.rotations[i].angularDistance(b.rotations[i]));
+  }
+  return worst;
+}
+
+TEST_F(ClientIntegrationTest, StylizeWritesContentSkeletonWithStreamedPoses) {
+  const std::string content_path = BundledClip("bye_normal_001").string();
+  const motion::Motion content = ReadClip(content_path);
+  ASSERT_GT(content.num_frames, 0);
+
+  const ProcessResult r =
+      Client({"stylize", "--in", content_path, "--style-bvh",
+              BundledClip("bye_happy_001").string(), "-o", Path("out.bvh")});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  EXPECT_THAT(r.out, HasSubstr("already registered"));  // from --styles-dir
+  EXPECT_THAT(r.out, HasSubstr("stylized " +
+                               std::to_string(content.num_frames) + " frames"));
+  EXPECT_THAT(r.out, HasSubstr("server latency:"));
+  EXPECT_THAT(r.out, HasSubstr("p99"));
+
+  const motion::Motion out = ReadClip(Path("out.bvh"));
+  EXPECT_EQ(out.num_frames, content.num_frames);
+  EXPECT_NEAR(out.fps, content.fps, 1e-3);
+  EXPECT_TRUE(out.skeleton.SameStructure(content.skeleton));
+  const int hips = *content.skeleton.Find("Hips");
+  for (int f = 0; f < out.num_frames; ++f) {
+    for (int j = 0; j < out.num_joints(); ++j) {
+      if (j == hips) continue;
+      ASSERT_TRUE(
+          out.translation(f, j).isApprox(content.translation(f, j), 1e-5))
+          << "frame " << f << " joint " << content.skeleton.joint(j).name;
+    }
+    ASSERT_TRUE(out.translation(f, hips).allFinite());
+  }
+  // The server's poses, not the content's, went into the file.
+  EXPECT_GT(MaxRotationDifference(out, content), 1e-3);
+}
+
+TEST_F(ClientIntegrationTest, StylizeOutputDoesNotDependOnChunking) {
+  const std::string content_path = BundledClip("bye_normal_001").string();
+  const std::string style = BundledClip("bye_old_001").string();
+  const ProcessResult one =
+      Client({"stylize", "--in", content_path, "--style-bvh", style,
+              "--lookahead", "2", "-o", Path("one.bvh")});
+  ASSERT_EQ(one.exit_code, 0) << Describe(one);
+  const ProcessResult many =
+      Client({"stylize", "--in", content_path, "--style-bvh", style,
+              "--lookahead", "2", "--chunk", "7", "-o", Path("many.bvh")});
+  ASSERT_EQ(many.exit_code, 0) << Describe(many);
+  const motion::Motion a = ReadClip(Path("one.bvh"));
+  const motion::Motion b = ReadClip(Path("many.bvh"));
+  ASSERT_EQ(a.num_frames, b.num_frames);
+  EXPECT_LT(MaxRotationDifference(a, b), 1e-4);
+}
+
+TEST_F(ClientIntegrationTest, RealtimeStylizeIsPacedAtTheClipRate) {
+  const std::string content_path = BundledClip("bye_normal_001").string();
+  const motion::Motion content = ReadClip(content_path);
+  const ProcessResult r =
+      Client({"stylize", "--in", content_path, "--style-bvh",
+              BundledClip("bye_happy_001").string(), "--realtime", "--chunk",
+              "6", "-o", Path("live.bvh")});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  // The last frame cannot leave before (frames - 1) / fps.
+  EXPECT_GE(r.seconds, (content.num_frames - 1) / content.fps - 0.05);
+  EXPECT_EQ(ReadClip(Path("live.bvh")).num_frames, content.num_frames);
+}
+
+TEST_F(ClientIntegrationTest, StylesRegisterListGetDelete) {
+  // A clip the server does not know yet: the first 80 frames of a style.
+  motion::Motion clip = ReadClip(BundledClip("bye_old_001").string());
+  ASSERT_GT(clip.num_frames, 80);
+  clip.num_frames = 80;
+  clip.rotations.resize(80 * clip.num_joints());
+  clip.translations.resize(80 * clip.num_joints());
+  ASSERT_TRUE(motion::WriteBvhFile(clip, Path("short.bvh")).ok());
+
+  const ProcessResult first = Client(
+      {"styles", "register", Path("short.bvh"), "--name", "short", "--json"});
+  ASSERT_EQ(first.exit_code, 0) << Describe(first);
+  const nlohmann::json info = nlohmann::json::parse(first.out);
+  const std::string id = info.at("style_id");
+  EXPECT_FALSE(id.empty());
+  EXPECT_EQ(info.at("name"), "short");
+  EXPECT_EQ(info.at("frames"), 80);
+  EXPECT_TRUE(info.at("newly_created").get<bool>());
+
+  const ProcessResult again =
+      Client({"styles", "register", Path("short.bvh"), "--json"});
+  ASSERT_EQ(again.exit_code, 0) << Describe(again);
+  const nlohmann::json info2 = nlohmann::json::parse(again.out);
+  EXPECT_EQ(info2.at("style_id"), id);
+  EXPECT_FALSE(info2.at("newly_created").get<bool>());
+
+  const ProcessResult list = Client({"styles", "list", "--json"});
+  ASSERT_EQ(list.exit_code, 0) << Describe(list);
+  std::vector<std::string> ids;
+  const nlohmann::json listed = nlohmann::json::parse(list.out);
+  for (const nlohmann::json& s : listed.at("styles")) {
+    ids.push_back(s.at("style_id"));
+  }
+  EXPECT_THAT(ids, ::testing::Contains(id));
+  EXPECT_EQ(ids.size(), 4u);  // the three bundled styles and this one
+
+  const ProcessResult text_list = Client({"styles", "list"});
+  ASSERT_EQ(text_list.exit_code, 0) << Describe(text_list);
+  EXPECT_THAT(text_list.out, HasSubstr(id));
+  EXPECT_THAT(text_list.out, HasSubstr("4 styles"));
+
+  const ProcessResult get = Client({"styles", "get", id, "--json"});
+  ASSERT_EQ(get.exit_code, 0) << Describe(get);
+  EXPECT_EQ(nlohmann::json::parse(get.out).at("frames"), 80);
+
+  const ProcessResult del = Client({"styles", "delete", id});
+  ASSERT_EQ(del.exit_code, 0) << Describe(del);
+
+  const ProcessResult gone = Client({"styles", "get", id});
+  EXPECT_EQ(gone.exit_code, 1) << Describe(gone);
+  EXPECT_THAT(gone.err, HasSubstr("GetStyle: NOT_FOUND"));
+  const ProcessResult twice = Client({"styles", "delete", id});
+  EXPECT_EQ(twice.exit_code, 1) << Describe(twice);
+  EXPECT_THAT(twice.err, HasSubstr("DeleteStyle: NOT_FOUND"));
+
+  const ProcessResult after = Client({"styles", "list"});
+  ASSERT_EQ(after.exit_code, 0) << Describe(after);
+  EXPECT_THAT(after.out, Not(HasSubstr(id)));
+}
+
+TEST_F(ClientIntegrationTest, ModelInfoDescribesLatencyPerLookahead) {
+  const ProcessResult r = Client({"model-info", "--json"});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  const nlohmann::json info = nlohmann::json::parse(r.out);
+  EXPECT_EQ(info.at("joint_names").size(), 22u);
+  const auto& latency = info.at("latency_frames_by_lookahead");
+  ASSERT_EQ(latency.size(), info.at("max_lookahead_tokens").get<size_t>() + 1);
+  for (size_t f = 1; f < latency.size(); ++f) {
+    EXPECT_GT(latency[f].get<int>(), latency[f - 1].get<int>()) << "f=" << f;
+  }
+  const ProcessResult text = Client({"model-info"});
+  ASSERT_EQ(text.exit_code, 0) << Describe(text);
+  EXPECT_THAT(text.out, HasSubstr("latency by lookahead"));
+}
+
+TEST_F(ClientIntegrationTest, ShortLoadRunDeliversEveryFrameWithoutErrors) {
+  const ProcessResult r = Client({"load", "--streams", "4", "--duration", "2",
+                                  "--json", Path("load.json")});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  std::ifstream in(Path("load.json"));
+  const nlohmann::json report = nlohmann::json::parse(in);
+  const int64_t expected = 4 * 120;  // 4 streams x 2 s x 60 fps
+  EXPECT_EQ(report.at("frames").at("sent"), expected);
+  EXPECT_EQ(report.at("frames").at("received"), expected);
+  EXPECT_EQ(report.at("streams").at("ok"), 4);
+  EXPECT_EQ(report.at("streams").at("held"), 4);
+  EXPECT_TRUE(report.at("errors").empty()) << report.at("errors");
+  EXPECT_EQ(report.at("protocol_errors"), 0)
+      << report.at("first_protocol_error");
+  const nlohmann::json& latency = report.at("latency_ms");
+  EXPECT_EQ(latency.at("count"), expected);
+  EXPECT_LE(latency.at("p50").get<double>(), latency.at("p99").get<double>());
+  EXPECT_LE(latency.at("p99").get<double>(), latency.at("max").get<double>());
+  EXPECT_GE(report.at("server_latency").at("frames").get<int>(), 0);
+  EXPECT_THAT(r.out, HasSubstr("p99.9"));
+}
+
+TEST_F(ClientIntegrationTest, LoadWithChunksThatDoNotDivideTheRun) {
+  // 60 frames per stream in blocks of 7: the last block holds 4.
+  const ProcessResult r =
+      Client({"load", "--streams", "3", "--duration", "1", "--chunk", "7",
+              "--lookahead", "1", "--quiet", "--json", Path("load.json")});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  std::ifstream in(Path("load.json"));
+  const nlohmann::json report = nlohmann::json::parse(in);
+  EXPECT_EQ(report.at("frames").at("received"), 3 * 60);
+  EXPECT_EQ(report.at("streams").at("ok"), 3);
+}
+
+TEST_F(ClientIntegrationTest, FailuresNameTheStatusCode) {
+  const ProcessResult unknown =
+      Client({"stylize", "--in", BundledClip("bye_normal_001").string(),
+              "--style", "no-such-style", "-o", Path("x.bvh")});
+  EXPECT_EQ(unknown.exit_code, 1) << Describe(unknown);
+  EXPECT_THAT(unknown.err, HasSubstr("Stylize: NOT_FOUND"));
+  EXPECT_FALSE(std::filesystem::exists(Path("x.bvh")));
+
+  const ProcessResult load =
+      Client({"load", "--streams", "2", "--duration", "0.5", "--style",
+              "no-such-style", "--quiet", "--json", Path("bad.json")});
+  EXPECT_EQ(load.exit_code, 1) << Describe(load);
+  std::ifstream in(Path("bad.json"));
+  const nlohmann::json report = nlohmann::json::parse(in);
+  EXPECT_EQ(report.at("errors").at("NOT_FOUND"), 2);
+
+  // A port nobody listens on: the one the server had, once it is stopped.
+  const std::string address = server_->address();
+  server_.reset();
+  const ProcessResult down = RunProcess(
+      {GESTYLE_CLIENT_BIN, "model-info", "--server", address, "--timeout", "5"},
+      kCommandTimeout);
+  EXPECT_EQ(down.exit_code, 1) << Describe(down);
+  EXPECT_THAT(down.err, HasSubstr("GetModelInfo: UNAVAILABLE"));
+
+  const ProcessResult usage = RunProcess(
+      {GESTYLE_CLIENT_BIN, "load", "--streams", "10001"}, kCommandTimeout);
+  EXPECT_EQ(usage.exit_code, 2) << Describe(usage);
+  EXPECT_THAT(usage.err, HasSubstr("--streams"));
+}
+
+TEST_F(ClientIntegrationTest, PythonExampleMatchesTheCppClient) {
+  if (std::string(GESTYLE_PYTHON).empty()) {
+    GTEST_SKIP() << "no python3 with grpcio and protobuf was found at "
+                    "configure time (see GESTYLE_PYTHON)";
+  }
+  const std::string content_path = BundledClip("bye_normal_001").string();
+  const std::string style = BundledClip("bye_old_001").string();
+  const ProcessResult py = RunProcess(
+      {GESTYLE_PYTHON, GESTYLE_PYTHON_CLIENT_DIR "/example_stream.py",
+       "--server", server_->address(), "--in", content_path, "--style-bvh",
+       style, "--lookahead", "1", "-o", Path("py.bvh")},
+      kCommandTimeout);
+  ASSERT_EQ(py.exit_code, 0) << Describe(py);
+  EXPECT_THAT(py.out, HasSubstr("stylized 111 frames"));
+
+  const ProcessResult cpp =
+      Client({"stylize", "--in", content_path, "--style-bvh", style,
+              "--lookahead", "1", "-o", Path("cpp.bvh")});
+  ASSERT_EQ(cpp.exit_code, 0) << Describe(cpp);
+
+  const motion::Motion content = ReadClip(content_path);
+  const motion::Motion a = ReadClip(Path("py.bvh"));
+  const motion::Motion b = ReadClip(Path("cpp.bvh"));
+  EXPECT_EQ(a.num_frames, content.num_frames);
+  EXPECT_TRUE(a.skeleton.SameStructure(content.skeleton));
+  ASSERT_EQ(a.num_frames, b.num_frames);
+  // Both clients send the same poses and write the same channels; the
+  // Python writer's 6 decimals bound the difference.
+  EXPECT_LT(MaxRotationDifference(a, b), 1e-4);
+  const int hips = *content.skeleton.Find("Hips");
+  for (int f = 0; f < a.num_frames; ++f) {
+    ASSERT_TRUE(a.translation(f, hips).isApprox(b.translation(f, hips), 1e-4))
+        << "frame " << f;
+  }
+}
+
+}  // namespace
+}  // namespace gestyle::testing

@@ -1,0 +1,357 @@
+#include "gestyle/eval/metrics.h"
+
+#include <cmath>
+#include <functional>
+#include <numbers>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "gestyle/motion/bvh.h"
+#include "gestyle/motion/reference_skeleton.h"
+#include "gestyle/motion/resample.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "testing/data.h"
+
+namespace gestyle::eval {
+namespace {
+
+using ::testing::DoubleNear;
+using ::testing::Each;
+using ::testing::ElementsAre;
+using ::testing::HasSubstr;
+using ::testing::Optional;
+using ::testing::Pointwise;
+using ::testing::SizeIs;
+using ::testing::StartsWith;
+
+// A clip of the Bandai skeleton at 60 fps with identity rotations: every
+// joint sits at the sum of its chain's offsets, so moving a joint's local
+// translation (in cm) moves it and its descendants by exactly that.
+motion::Motion Still(int frames) {
+  motion::Motion m;
+  m.skeleton = motion::BandaiReferenceSkeleton();
+  m.fps = 60;
+  m.Resize(frames);
+  return m;
+}
+
+void Move(motion::Motion& m, const char* joint,
+          const std::function<Eigen::Vector3d(int)>& cm) {
+  const int j = *m.skeleton.Find(joint);
+  for (int f = 0; f < m.num_frames; ++f) m.translation(f, j) += cm(f);
+}
+
+// The left arm sweeps along x at 1 cm per frame.
+motion::Motion Sweep(int frames) {
+  motion::Motion m = Still(frames);
+  Move(m, "Shoulder_L", [](int f) { return Eigen::Vector3d(f, 0, 0); });
+  return m;
+}
+
+// Sweep with the left arm (and so the left hand) 10 cm higher.
+motion::Motion RaisedSweep(int frames) {
+  motion::Motion m = Sweep(frames);
+  Move(m, "Shoulder_L", [](int) { return Eigen::Vector3d(0, 10, 0); });
+  return m;
+}
+
+Metrics Score(const motion::Motion& content, const motion::Motion& style,
+              const motion::Motion& result, MetricOptions options = {}) {
+  absl::StatusOr<Metrics> m = ComputeMetrics(content, style, result, options);
+  EXPECT_TRUE(m.ok()) << m.status();
+  return m.ok() ? *m : Metrics{};
+}
+
+MetricOptions PaperText() {
+  return MetricOptions{.definition = Definition::kPaperText};
+}
+
+TEST(SummarizeTest, MeanWorstAndWorstQuarter) {
+  const std::vector<double> errors = {3, 8, 1, 6, 2, 7, 4, 5};
+  const Summary s = Summarize(errors);
+  EXPECT_EQ(s.count, 8);
+  EXPECT_THAT(s.mean, Optional(4.5));
+  EXPECT_THAT(s.worst, Optional(8.0));
+  EXPECT_THAT(s.w25, Optional(7.5));  // mean of the 2 largest: 8 and 7
+}
+
+TEST(SummarizeTest, WorstQuarterRoundsDown) {
+  const std::vector<double> errors = {5, 1, 4, 2, 3, 0.5, 9};  // floor(7/4)=1
+  const Summary s = Summarize(errors);
+  EXPECT_THAT(s.w25, Optional(9.0));
+  EXPECT_THAT(s.mean, Optional(DoubleNear(24.5 / 7, 1e-12)));
+}
+
+TEST(SummarizeTest, WorstQuarterIsUndefinedUnderFourErrors) {
+  const std::vector<double> errors = {3, 1, 2};
+  const Summary s = Summarize(errors);
+  EXPECT_EQ(s.count, 3);
+  EXPECT_THAT(s.mean, Optional(2.0));
+  EXPECT_THAT(s.worst, Optional(3.0));
+  EXPECT_EQ(s.w25, std::nullopt);
+}
+
+TEST(SummarizeTest, NoErrorsDefineNothing) {
+  const Summary s = Summarize({});
+  EXPECT_EQ(s.count, 0);
+  EXPECT_EQ(s.mean, std::nullopt);
+  EXPECT_EQ(s.worst, std::nullopt);
+  EXPECT_EQ(s.w25, std::nullopt);
+}
+
+TEST(WindowStartsTest, StartsBelowTheLastFullWindowExclusive) {
+  EXPECT_THAT(WindowStarts(0), ElementsAre());
+  EXPECT_THAT(WindowStarts(128), ElementsAre());
+  EXPECT_THAT(WindowStarts(129), ElementsAre(0));
+  EXPECT_THAT(WindowStarts(192), ElementsAre(0));
+  EXPECT_THAT(WindowStarts(193), ElementsAre(0, 64));
+  EXPECT_THAT(WindowStarts(400), ElementsAre(0, 64, 128, 192));
+}
+
+TEST(ReferenceMetricsTest, ContentErrorIsTheHandOffsetPerAlignedPair) {
+  // The hands differ by 0.1 m in y in every frame and move 1 cm per frame in
+  // x, so the diagonal is the only optimal alignment: frames 60..239 of
+  // each, 180 pairs of 0.1.
+  const Metrics m = Score(Sweep(300), Still(300), RaisedSweep(300));
+  EXPECT_EQ(m.definition, Definition::kReference);
+  EXPECT_EQ(m.trim, 60);
+  EXPECT_EQ(m.content_frames, 180);
+  EXPECT_THAT(m.content_errors, SizeIs(180));
+  EXPECT_THAT(m.content_errors, Each(DoubleNear(0.1, 1e-12)));
+  EXPECT_THAT(m.content.mean, Optional(DoubleNear(0.1, 1e-12)));
+  EXPECT_THAT(m.content.worst, Optional(DoubleNear(0.1, 1e-12)));
+  EXPECT_THAT(m.content.w25, Optional(DoubleNear(0.1, 1e-12)));
+}
+
+TEST(ReferenceMetricsTest, CutsContentAndResultToTheSameLength) {
+  // Result 250 frames -> 130 after the trims; the content's frames 60..189.
+  const Metrics m = Score(Sweep(300), Still(300), RaisedSweep(250));
+  EXPECT_EQ(m.content_frames, 130);
+  EXPECT_EQ(m.result_frames, 130);
+  EXPECT_THAT(m.content_errors, SizeIs(130));
+  EXPECT_THAT(m.content_errors, Each(DoubleNear(0.1, 1e-12)));
+}
+
+TEST(ReferenceMetricsTest, TrimIsAnOption) {
+  const Metrics m =
+      Score(Sweep(300), Still(300), RaisedSweep(300), MetricOptions{.trim = 0});
+  EXPECT_EQ(m.trim, 0);
+  EXPECT_THAT(m.content_errors, SizeIs(300));
+}
+
+TEST(ReferenceMetricsTest, IgnoresHipsAndRootMotion) {
+  motion::Motion moved = RaisedSweep(300);
+  const int hips = *moved.skeleton.Find("Hips");
+  for (int f = 0; f < moved.num_frames; ++f) {
+    moved.rotation(f, 0) =
+        Eigen::AngleAxisd(0.01 * f, Eigen::Vector3d::UnitY());
+    moved.translation(f, 0) = Eigen::Vector3d(3.0 * f, 0, -2.0 * f);
+    moved.rotation(f, hips) =
+        Eigen::AngleAxisd(0.5, Eigen::Vector3d(1, 0.3, 0).normalized());
+    moved.translation(f, hips) +=
+        Eigen::Vector3d(0, 5.0 * std::sin(0.1 * f), 0);
+  }
+  const Metrics still = Score(Sweep(300), Still(300), RaisedSweep(300));
+  const Metrics m = Score(Sweep(300), Still(300), moved);
+  EXPECT_THAT(m.content_errors,
+              Pointwise(DoubleNear(1e-12), still.content_errors));
+}
+
+TEST(ReferenceMetricsTest, StyleErrorComparesMeanArmVelocities) {
+  // Style: left arm at 1 cm/frame = 0.6 m/s; result: 2 cm/frame = 1.2 m/s;
+  // the right arm is still. Each of the 4 left-arm joints differs by 0.6 m/s
+  // in its window mean and not at all in its std: 2.4 per window.
+  motion::Motion style = Still(300);
+  Move(style, "Shoulder_L", [](int f) { return Eigen::Vector3d(f, 0, 0); });
+  motion::Motion result = Still(400);
+  Move(result, "Shoulder_L",
+       [](int f) { return Eigen::Vector3d(2 * f, 0, 0); });
+  const Metrics m = Score(result, style, result);
+  // Result: 400 - 120 = 280 positions, 279 velocities: starts 0, 64, 128.
+  // Style: 180 positions, 179 velocities: start 0.
+  EXPECT_EQ(m.result_windows, 3);
+  EXPECT_EQ(m.style_windows, 1);
+  EXPECT_THAT(m.style_errors,
+              ElementsAre(DoubleNear(2.4, 1e-9), DoubleNear(2.4, 1e-9),
+                          DoubleNear(2.4, 1e-9)));
+  EXPECT_THAT(m.style.mean, Optional(DoubleNear(2.4, 1e-9)));
+  EXPECT_EQ(m.style.w25, std::nullopt);  // 3 windows
+}
+
+TEST(ReferenceMetricsTest, StyleErrorComparesArmVelocitySpread) {
+  // The left arm jitters by 1 cm every other frame: velocities +-0.6 m/s in
+  // x, window mean 0 and population std 0.6; against a still style that is
+  // 4 joints x 0.6 = 2.4.
+  motion::Motion result = Still(400);
+  Move(result, "Shoulder_L",
+       [](int f) { return Eigen::Vector3d(f % 2, 0, 0); });
+  const Metrics m = Score(result, Still(300), result);
+  EXPECT_THAT(m.style_errors, SizeIs(3));
+  EXPECT_THAT(m.style_errors, Each(DoubleNear(2.4, 1e-9)));
+}
+
+TEST(ReferenceMetricsTest, StyleErrorTakesTheBestMatchingStyleWindow) {
+  // The style has a still half and a moving half; a still result matches the
+  // still windows exactly.
+  motion::Motion style = Still(500);
+  Move(style, "Shoulder_L", [](int f) {
+    return Eigen::Vector3d(f < 250 ? 0.0 : 2.0 * (f - 250), 0, 0);
+  });
+  const Metrics m = Score(Still(400), style, Still(400));
+  EXPECT_EQ(m.style_windows, 4);
+  EXPECT_THAT(m.style_errors, SizeIs(3));
+  EXPECT_THAT(m.style_errors, Each(DoubleNear(0.0, 1e-12)));
+}
+
+TEST(ReferenceMetricsTest, ShortClipsHaveNoStyleError) {
+  // 200 frames -> 80 after the trims: no 128-frame window.
+  const Metrics m = Score(Sweep(200), Sweep(400), Sweep(200));
+  EXPECT_EQ(m.result_windows, 0);
+  EXPECT_GT(m.style_windows, 0);
+  EXPECT_TRUE(m.style_errors.empty());
+  EXPECT_EQ(m.style.count, 0);
+  EXPECT_EQ(m.style.mean, std::nullopt);
+  EXPECT_EQ(m.style.worst, std::nullopt);
+  // Content errors still exist.
+  EXPECT_THAT(m.content.mean, Optional(DoubleNear(0.0, 1e-12)));
+}
+
+TEST(PaperTextMetricsTest, ContentErrorUsesEveryFrame) {
+  const Metrics m =
+      Score(Sweep(300), Still(300), RaisedSweep(300), PaperText());
+  EXPECT_EQ(m.definition, Definition::kPaperText);
+  EXPECT_EQ(m.trim, 0);
+  EXPECT_THAT(m.content_errors, SizeIs(300));
+  EXPECT_THAT(m.content_errors, Each(DoubleNear(0.1, 1e-12)));
+}
+
+TEST(PaperTextMetricsTest, InvariantToYawAndGroundPositionOnly) {
+  motion::Motion turned = RaisedSweep(300);
+  for (int f = 0; f < turned.num_frames; ++f) {
+    turned.rotation(f, 0) =
+        Eigen::AngleAxisd(0.02 * f, Eigen::Vector3d::UnitY());
+    turned.translation(f, 0) = Eigen::Vector3d(4.0 * f, 0, 1.0 * f);
+  }
+  const Metrics m = Score(Sweep(300), Still(300), turned, PaperText());
+  EXPECT_THAT(m.content_errors, Each(DoubleNear(0.1, 1e-9)));
+
+  // A pitched Hips tilts the whole upper body: the paper-text positions see
+  // it, the root-local ones of the reference definition do not.
+  motion::Motion pitched = RaisedSweep(300);
+  const int hips = *pitched.skeleton.Find("Hips");
+  for (int f = 0; f < pitched.num_frames; ++f) {
+    pitched.rotation(f, hips) =
+        Eigen::AngleAxisd(0.6, Eigen::Vector3d::UnitX());
+  }
+  EXPECT_GT(*Score(Sweep(300), Still(300), pitched, PaperText()).content.mean,
+            0.2);
+  EXPECT_THAT(*Score(Sweep(300), Still(300), pitched).content.mean,
+              DoubleNear(0.1, 1e-9));
+}
+
+TEST(PaperTextMetricsTest, StyleErrorComparesHandPositionMeans) {
+  // The left hand sits 3 cm + 4 cm away: 0.05 m per window; 200 frames give
+  // windows at 0 and 64.
+  motion::Motion style = Still(200);
+  Move(style, "Hand_L", [](int) { return Eigen::Vector3d(3, 4, 0); });
+  const Metrics m = Score(Still(200), style, Still(200), PaperText());
+  EXPECT_EQ(m.result_windows, 2);
+  EXPECT_EQ(m.style_windows, 2);
+  EXPECT_THAT(m.style_errors,
+              ElementsAre(DoubleNear(0.05, 1e-12), DoubleNear(0.05, 1e-12)));
+}
+
+TEST(PaperTextMetricsTest, StyleErrorComparesHandPositionSpread) {
+  // The left hand alternates between x = 0 and x = 2 cm: window mean 1 cm,
+  // population std 1 cm; against a still style 0.01 + 0.01 m.
+  motion::Motion result = Still(200);
+  Move(result, "Hand_L",
+       [](int f) { return Eigen::Vector3d(2.0 * (f % 2), 0, 0); });
+  const Metrics m = Score(result, Still(200), result, PaperText());
+  EXPECT_THAT(m.style_errors, SizeIs(2));
+  EXPECT_THAT(m.style_errors, Each(DoubleNear(0.02, 1e-12)));
+}
+
+TEST(MetricsTest, AClipAgainstItselfScoresZero) {
+  absl::StatusOr<motion::Motion> clip =
+      motion::ReadBvhFile(testing::BundledClip("bye_happy_001").string());
+  ASSERT_TRUE(clip.ok()) << clip.status();
+  for (Definition d : {Definition::kReference, Definition::kPaperText}) {
+    const Metrics m =
+        Score(*clip, *clip, *clip, MetricOptions{.definition = d});
+    SCOPED_TRACE(std::string(DefinitionName(d)));
+    EXPECT_GT(m.content.count, 0);
+    EXPECT_THAT(m.content.mean, Optional(0.0));
+    EXPECT_THAT(m.content.worst, Optional(0.0));
+    EXPECT_GT(m.style.count, 0);
+    EXPECT_THAT(m.style.worst, Optional(DoubleNear(0.0, 1e-12)));
+  }
+}
+
+TEST(MetricsTest, ResamplesToSixtyFramesPerSecondFirst) {
+  absl::StatusOr<motion::Motion> content =
+      motion::ReadBvhFile(testing::BundledClip("bye_normal_001").string());
+  absl::StatusOr<motion::Motion> style =
+      motion::ReadBvhFile(testing::BundledClip("bye_happy_001").string());
+  ASSERT_TRUE(content.ok() && style.ok());
+  ASSERT_NEAR(content->fps, 30, 1e-3);
+  absl::StatusOr<motion::Motion> content60 = motion::Resample(*content, 60);
+  absl::StatusOr<motion::Motion> style60 = motion::Resample(*style, 60);
+  ASSERT_TRUE(content60.ok() && style60.ok());
+  const Metrics a = Score(*content, *style, *style);
+  const Metrics b = Score(*content60, *style60, *style60);
+  EXPECT_EQ(a.content_errors, b.content_errors);
+  EXPECT_EQ(a.style_errors, b.style_errors);
+  // 445 frames at 60 fps: 325 after the trims.
+  EXPECT_EQ(a.result_frames, style60->num_frames - 120);
+  EXPECT_GT(a.content.mean.value_or(0), 0.0);
+}
+
+TEST(MetricsTest, RefusesBadInput) {
+  const motion::Motion ok = Still(200);
+  absl::StatusOr<Metrics> m =
+      ComputeMetrics(ok, ok, ok, MetricOptions{.trim = -1});
+  ASSERT_FALSE(m.ok());
+  EXPECT_EQ(m.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(m.status().message(), HasSubstr("trim"));
+
+  // A skeleton without the profile's hands.
+  motion::Motion handless;
+  handless.skeleton = motion::Skeleton({motion::Joint{.name = "Hips"}});
+  handless.fps = 60;
+  handless.Resize(10);
+  m = ComputeMetrics(ok, ok, handless);
+  ASSERT_FALSE(m.ok());
+  EXPECT_EQ(m.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_THAT(m.status().message(), StartsWith("result: "));
+
+  motion::Motion empty = Still(0);
+  m = ComputeMetrics(empty, ok, ok);
+  ASSERT_FALSE(m.ok());
+  EXPECT_THAT(m.status().message(), StartsWith("content: "));
+
+  motion::Motion broken = Still(200);
+  broken.translations.pop_back();
+  EXPECT_FALSE(ComputeMetrics(ok, broken, ok).ok());
+
+  // Signals of the other definition.
+  absl::StatusOr<Signals> paper = ExtractSignals(ok, Definition::kPaperText);
+  ASSERT_TRUE(paper.ok());
+  absl::StatusOr<Metrics> mixed = ScoreSignals(*paper, *paper, *paper, {});
+  ASSERT_FALSE(mixed.ok());
+  EXPECT_THAT(mixed.status().message(), HasSubstr("'reference'"));
+}
+
+TEST(MetricsTest, DefinitionNamesRoundTrip) {
+  for (Definition d : {Definition::kReference, Definition::kPaperText}) {
+    absl::StatusOr<Definition> parsed = ParseDefinition(DefinitionName(d));
+    ASSERT_TRUE(parsed.ok());
+    EXPECT_EQ(*parsed, d);
+  }
+  EXPECT_FALSE(ParseDefinition("paper").ok());
+}
+
+}  // namespace
+}  // namespace gestyle::eval

@@ -1,0 +1,452 @@
+#include "gestyle/eval/protocol.h"
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "gestyle/model/model.h"
+#include "gestyle/motion/kinematics.h"
+#include "gestyle/motion/reference_skeleton.h"
+#include "gestyle/motion/rotation.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "nlohmann/json.hpp"
+#include "testing/data.h"
+
+namespace gestyle::eval {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::ElementsAre;
+using ::testing::Field;
+using ::testing::HasSubstr;
+using ::testing::Optional;
+using ::testing::SizeIs;
+using ::testing::StartsWith;
+
+ClipEntry Entry(const std::string& content, const std::string& style,
+                const std::string& id = "001") {
+  return ClipEntry{absl::StrCat("/d/x_", content, "_", style, "_", id, ".bvh"),
+                   content, style, id};
+}
+
+TEST(ParseClipNameTest, RecognisesContentStyleAndId) {
+  struct Case {
+    const char* path;
+    const char* content;
+    const char* style;
+    const char* id;
+  };
+  const Case good[] = {
+      {"data/dataset-1_bye_happy_001.bvh", "bye", "happy", "001"},
+      {"/a/b/dataset-1_walk-back_not-confident_002.bvh", "walk-back",
+       "not-confident", "002"},
+      {"bow_normal_7.BVH", "bow", "normal", "7"},
+      {"my_take_guide_old_010.bvh", "guide", "old", "010"},
+  };
+  for (const Case& c : good) {
+    std::optional<ClipEntry> e = ParseClipName(c.path);
+    ASSERT_TRUE(e.has_value()) << c.path;
+    EXPECT_EQ(e->path, c.path);
+    EXPECT_EQ(e->content, c.content) << c.path;
+    EXPECT_EQ(e->style, c.style) << c.path;
+    EXPECT_EQ(e->id, c.id) << c.path;
+  }
+  for (const char* bad :
+       {"bye_happy.bvh", "dataset-1_bye_happy_01a.bvh",
+        "dataset-1_bye_happy_.bvh", "dataset-1__happy_001.bvh",
+        "dataset-1_bye_happy_001.json", "dataset-1_bye_happy_001",
+        "_bye_001.bvh", ".bvh"}) {
+    EXPECT_EQ(ParseClipName(bad), std::nullopt) << bad;
+  }
+}
+
+TEST(ScanDataDirTest, FindsTheBundledClipsRecursively) {
+  absl::StatusOr<DataSet> data = ScanDataDir(testing::BundledDir().string());
+  ASSERT_TRUE(data.ok()) << data.status();
+  std::vector<std::string> names;
+  for (const ClipEntry& c : data->clips) {
+    names.push_back(absl::StrCat(c.content, "_", c.style, "_", c.id));
+  }
+  // Sorted by path: content/ before styles/.
+  EXPECT_THAT(names,
+              ElementsAre("bye_normal_001", "guide_normal_001", "bye_happy_001",
+                          "bye_old_001", "guide_tired_001"));
+  EXPECT_TRUE(data->unrecognised.empty());
+  EXPECT_EQ(ScanDataDir("/nonexistent/gestyle").status().code(),
+            absl::StatusCode::kNotFound);
+}
+
+TEST(ManifestTest, ParsesRowsHeaderCommentsAndQuotes) {
+  const std::string text =
+      "\xEF\xBB\xBFpath,content,style\r\n"
+      "# a comment\n"
+      "\n"
+      "clips/dataset-1_bye_normal_001.bvh, bye , normal\r\n"
+      "\"/abs/with, comma.bvh\",guide,\"old \"\"one\"\"\"\n";
+  absl::StatusOr<std::vector<ClipEntry>> rows =
+      ParseManifest(text, "m.csv", "/base");
+  ASSERT_TRUE(rows.ok()) << rows.status();
+  ASSERT_THAT(*rows, SizeIs(2));
+  EXPECT_EQ((*rows)[0].path, "/base/clips/dataset-1_bye_normal_001.bvh");
+  EXPECT_EQ((*rows)[0].content, "bye");
+  EXPECT_EQ((*rows)[0].style, "normal");
+  EXPECT_EQ((*rows)[0].id, "001");  // from the file name
+  EXPECT_EQ((*rows)[1].path, "/abs/with, comma.bvh");
+  EXPECT_EQ((*rows)[1].content, "guide");
+  EXPECT_EQ((*rows)[1].style, "old \"one\"");
+  EXPECT_EQ((*rows)[1].id, "line 5");
+}
+
+TEST(ManifestTest, BadRowsNameTheLine) {
+  struct Case {
+    const char* text;
+    const char* message;
+  };
+  const Case cases[] = {
+      {"path,content,style\na.bvh,bye\n", "m.csv:2: expected 3 fields"},
+      {"a.bvh,bye,normal\nb.bvh,bye,happy,extra\n",
+       "m.csv:2: expected 3 fields (path,content,style), got 4"},
+      {"a.bvh,bye,normal\n\n# c\nb.bvh,,happy\n", "m.csv:4: empty content"},
+      {",bye,happy\n", "m.csv:1: empty path"},
+      {"a.bvh,bye, \n", "m.csv:1: empty style"},
+      {"\"a.bvh,bye,happy\n", "m.csv:1: unterminated quote"},
+      {"\"a.bvh\"x,bye,happy\n", "m.csv:1: text after a closing quote"},
+  };
+  for (const Case& c : cases) {
+    absl::StatusOr<std::vector<ClipEntry>> rows =
+        ParseManifest(c.text, "m.csv", "");
+    ASSERT_FALSE(rows.ok()) << c.text;
+    EXPECT_EQ(rows.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(rows.status().message(), StartsWith(c.message)) << c.text;
+  }
+  EXPECT_EQ(ReadManifest("/nonexistent/m.csv", "").status().code(),
+            absl::StatusCode::kNotFound);
+}
+
+TEST(GroupClipsTest, JoinsClipsOfOneContentAndStyleInOrder) {
+  const std::vector<ClipEntry> clips = {Entry("call", "normal", "001"),
+                                        Entry("bye", "happy"),
+                                        Entry("call", "normal", "002")};
+  const std::vector<ClipGroup> separate = GroupClips(clips, false);
+  ASSERT_THAT(separate, SizeIs(3));
+  EXPECT_EQ(separate[0].Name(), "call_normal_001");
+  EXPECT_EQ(separate[2].Name(), "call_normal_002");
+  const std::vector<ClipGroup> joined = GroupClips(clips, true);
+  ASSERT_THAT(joined, SizeIs(2));
+  EXPECT_EQ(joined[0].Name(), "call_normal");
+  EXPECT_THAT(joined[0].clips, ElementsAre(Field(&ClipEntry::id, "001"),
+                                           Field(&ClipEntry::id, "002")));
+  EXPECT_EQ(joined[1].Name(), "bye_happy_001");
+}
+
+TEST(BuildPairsTest, IntraAndInterPairsWithReferences) {
+  const std::vector<ClipEntry> clips = {
+      Entry("bye", "normal"),    Entry("guide", "normal"),
+      Entry("walk", "normal"),  // not a gesture content
+      Entry("bye", "happy"),     Entry("bye", "old"),
+      Entry("guide", "old"),     Entry("walk", "old"),
+      Entry("respond", "normal")};
+  const std::vector<ClipGroup> groups = GroupClips(clips, false);
+  auto names = [&](const std::vector<EvalPair>& pairs) {
+    std::vector<std::string> out;
+    for (const EvalPair& p : pairs) {
+      out.push_back(
+          absl::StrCat(groups[p.content].content, ">", groups[p.style].content,
+                       "_", groups[p.style].style, "=",
+                       p.reference < 0 ? "none" : groups[p.reference].Name()));
+    }
+    return out;
+  };
+  EXPECT_THAT(
+      names(BuildPairs(groups, Protocol::kIntra)),
+      ElementsAre("bye>bye_happy=bye_happy_001", "bye>bye_old=bye_old_001",
+                  "guide>guide_old=guide_old_001"));
+  EXPECT_THAT(
+      names(BuildPairs(groups, Protocol::kInter)),
+      ElementsAre("bye>guide_old=bye_old_001", "guide>bye_happy=none",
+                  "guide>bye_old=guide_old_001", "respond>bye_happy=none",
+                  "respond>bye_old=none", "respond>guide_old=none"));
+  const std::vector<std::string> old = {"old"};
+  EXPECT_THAT(
+      names(BuildPairs(groups, Protocol::kIntra, old)),
+      ElementsAre("bye>bye_old=bye_old_001", "guide>guide_old=guide_old_001"));
+}
+
+motion::Motion Walk(int frames, double yaw, const Eigen::Vector3d& start) {
+  motion::Motion m;
+  m.skeleton = motion::BandaiReferenceSkeleton();
+  m.fps = 60;
+  m.Resize(frames);
+  const int elbow = *m.skeleton.Find("LowerArm_L");
+  for (int f = 0; f < frames; ++f) {
+    m.rotation(f, 0) = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY());
+    m.translation(f, 0) =
+        start + Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY()) *
+                    Eigen::Vector3d(0, 0, 2.0 * f);
+    m.rotation(f, elbow) =
+        Eigen::AngleAxisd(0.02 * f, Eigen::Vector3d::UnitZ());
+  }
+  return m;
+}
+
+TEST(JoinClipsTest, RealignsEachClipOntoThePreviousOne) {
+  const motion::Motion a = Walk(30, 0.3, Eigen::Vector3d(10, 0, 5));
+  const motion::Motion b = Walk(20, -1.2, Eigen::Vector3d(-300, 0, 80));
+  const std::vector<motion::Motion> clips = {a, b};
+  absl::StatusOr<motion::Motion> joined = JoinClips(clips, 4);
+  ASSERT_TRUE(joined.ok()) << joined.status();
+  EXPECT_EQ(joined->num_frames, 30 + 4 + 20);
+  ASSERT_EQ(joined->rotations.size(),
+            static_cast<size_t>(joined->num_frames * joined->num_joints()));
+  const int hips = *joined->skeleton.Find("Hips");
+  auto yaw = [&](const motion::Motion& m, int f) {
+    return motion::SplitSwingTwist(
+               motion::GlobalRotation(m.skeleton, motion::FrameRotations(m, f),
+                                      hips))
+        .twist_angle;
+  };
+  auto hips_at = [&](const motion::Motion& m, int f) {
+    return motion::GlobalPosition(m.skeleton, motion::FrameRotations(m, f),
+                                  motion::FrameTranslations(m, f), hips);
+  };
+  // b's first frame lands on a's last frame (ground position and yaw); the
+  // transition holds that pose apart from the local joint slerp.
+  EXPECT_NEAR(yaw(*joined, 34), yaw(a, 29), 1e-9);
+  EXPECT_TRUE(hips_at(*joined, 34).isApprox(hips_at(a, 29), 1e-9));
+  // b's own motion is kept, turned by the yaw difference: its Hips advance
+  // by 2 cm per frame along the new heading.
+  const Eigen::Vector3d step = hips_at(*joined, 35) - hips_at(*joined, 34);
+  EXPECT_NEAR(step.norm(), 2.0, 1e-9);
+  EXPECT_TRUE(step.isApprox(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitY()) *
+                                Eigen::Vector3d(0, 0, 2.0),
+                            1e-9));
+  // Local joint rotations below the root are untouched.
+  const int elbow = *joined->skeleton.Find("LowerArm_L");
+  EXPECT_TRUE(
+      joined->rotation(40, elbow).isApprox(b.rotation(6, elbow), 1e-12));
+  // The transition slerps halfway between a's last and b's first pose.
+  const Eigen::Quaterniond mid =
+      a.rotation(29, elbow).slerp(0.6, b.rotation(0, elbow));
+  EXPECT_NEAR(motion::GeodesicAngle(joined->rotation(32, elbow), mid), 0.0,
+              1e-9);
+
+  EXPECT_FALSE(JoinClips({}, 4).ok());
+  motion::Motion other = b;
+  other.fps = 30;
+  const std::vector<motion::Motion> rates = {a, other};
+  EXPECT_THAT(JoinClips(rates).status().message(), HasSubstr("fps"));
+}
+
+TEST(AggregateTest, AveragesPerPairFiguresOverThePairsThatDefineThem) {
+  const std::vector<double> a = {1, 2, 3, 4}, b = {5}, c = {};
+  const Aggregate agg =
+      AggregateSummaries({Summarize(a), Summarize(b), Summarize(c)});
+  EXPECT_EQ(agg.pairs, 2);
+  EXPECT_EQ(agg.pairs_w25, 1);
+  EXPECT_EQ(agg.errors, 5);
+  EXPECT_THAT(agg.mean, Optional((2.5 + 5) / 2));
+  EXPECT_THAT(agg.worst, Optional((4.0 + 5) / 2));
+  EXPECT_THAT(agg.w25, Optional(4.0));
+  const Aggregate none = AggregateSummaries({Summarize(c)});
+  EXPECT_EQ(none.mean, std::nullopt);
+  EXPECT_EQ(none.w25, std::nullopt);
+}
+
+TEST(RunEvaluationTest, ScoresTheBundledPairs) {
+  absl::StatusOr<DataSet> data = ScanDataDir(testing::BundledDir().string());
+  ASSERT_TRUE(data.ok()) << data.status();
+  const model::Model model = model::Model::RandomInit(3);
+  EvalOptions options;
+  options.methods = {stylize::Method::kSoft, stylize::Method::kAdaIN};
+  options.metrics.definition = Definition::kPaperText;
+  absl::StatusOr<EvalReport> report =
+      RunEvaluation(model, data->clips, options);
+  ASSERT_TRUE(report.ok()) << report.status();
+  EXPECT_EQ(report->model_id, model.id());
+  ASSERT_THAT(report->protocols, SizeIs(2));
+  const ProtocolReport& intra = report->protocols[0];
+  EXPECT_EQ(intra.protocol, Protocol::kIntra);
+  ASSERT_THAT(intra.pairs, SizeIs(3));
+  ASSERT_THAT(intra.methods, SizeIs(2));
+  for (const PairReport& p : intra.pairs) {
+    ASSERT_THAT(p.methods, SizeIs(2));
+    EXPECT_EQ(p.reference, p.style);  // intra: the style clip is the reference
+    ASSERT_TRUE(p.table1_style.has_value());
+    // The reference scored against itself.
+    EXPECT_THAT(p.table1_style->content.mean, Optional(0.0));
+    for (const MethodPairScore& m : p.methods) {
+      EXPECT_GT(m.scores.content.count, 0);
+      ASSERT_TRUE(m.reference.has_value());
+      EXPECT_GT(m.reference->count, 0);
+    }
+  }
+  EXPECT_EQ(intra.methods[0].pairs, 3);
+  EXPECT_EQ(intra.methods[0].content.pairs, 3);
+  EXPECT_EQ(intra.table1.pairs, 3);
+  const ProtocolReport& inter = report->protocols[1];
+  ASSERT_THAT(inter.pairs, SizeIs(3));
+  EXPECT_EQ(inter.table1.pairs, 0);  // no bundled clip is its own reference
+  EXPECT_EQ(inter.methods[0].reference.pairs, 0);
+  EXPECT_EQ(inter.methods[0].reference.mean, std::nullopt);
+
+  options.limit = 1;
+  options.protocols = {Protocol::kInter};
+  absl::StatusOr<EvalReport> limited =
+      RunEvaluation(model, data->clips, options);
+  ASSERT_TRUE(limited.ok());
+  EXPECT_THAT(limited->protocols[0].pairs, SizeIs(1));
+
+  std::vector<ClipEntry> missing = data->clips;
+  missing[0].path = "/nonexistent/dataset-1_bye_normal_001.bvh";
+  absl::StatusOr<EvalReport> failed = RunEvaluation(model, missing, options);
+  ASSERT_FALSE(failed.ok());
+  EXPECT_THAT(failed.status().message(), HasSubstr("/nonexistent/"));
+}
+
+// ---------------------------------------------------------- the CLI
+
+std::string ReadAll(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+std::string Quote(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+class EvalCliTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("gestyle_eval_test_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  int Gestyle(const std::vector<std::string>& args, std::string* err) {
+    std::string cmd = Quote(GESTYLE_CLI);
+    for (const std::string& a : args) cmd += " " + Quote(a);
+    cmd += " >" + Quote((dir_ / "out.txt").string()) + " 2>" +
+           Quote((dir_ / "err.txt").string());
+    const int status = std::system(cmd.c_str());
+    *err = ReadAll(dir_ / "err.txt");
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  }
+
+  fs::path dir_;
+};
+
+TEST_F(EvalCliTest, EvalOnASmallManifestWritesTheTables) {
+  const fs::path manifest = dir_ / "clips.csv";
+  std::ofstream(manifest)
+      << "path,content,style\n"
+         "content/dataset-1_bye_normal_001.bvh,bye,normal\n"
+         "styles/dataset-1_bye_happy_001.bvh,bye,happy\n"
+         "styles/dataset-1_guide_tired_001.bvh,guide,tired\n";
+  const fs::path json_path = dir_ / "eval.json", md = dir_ / "eval.md",
+                 svg = dir_ / "eval.svg";
+  std::string err;
+  ASSERT_EQ(Gestyle({"eval", "--random-init", "1", "--data",
+                     testing::BundledDir().string(), "--manifest",
+                     manifest.string(), "--protocol", "both", "--methods",
+                     "soft,hard", "--json", json_path.string(), "--markdown",
+                     md.string(), "--svg", svg.string(), "--quiet"},
+                    &err),
+            0)
+      << err;
+  const nlohmann::json j = nlohmann::json::parse(ReadAll(json_path));
+  EXPECT_EQ(j["definition"], "reference");
+  EXPECT_EQ(j["trim"], 60);
+  EXPECT_EQ(j["model"]["source"], "random-init:1");
+  EXPECT_EQ(j["data"]["clips"], 3);
+  for (const char* protocol : {"intra", "inter"}) {
+    SCOPED_TRACE(protocol);
+    const nlohmann::json& p = j["protocols"][protocol];
+    EXPECT_EQ(p["pairs"], 1);
+    ASSERT_TRUE(p["methods"].contains("soft"));
+    ASSERT_TRUE(p["methods"].contains("hard"));
+    EXPECT_FALSE(p["methods"].contains("adain"));
+    for (const char* error : {"content", "style"}) {
+      const nlohmann::json& e = p["methods"]["soft"][error];
+      for (const char* key :
+           {"mean", "worst", "w25", "pairs", "pairs_w25", "errors"}) {
+        EXPECT_TRUE(e.contains(key)) << error << "." << key;
+      }
+    }
+    EXPECT_TRUE(p["methods"]["soft"]["content"]["mean"].is_number());
+    EXPECT_TRUE(p["methods"]["soft"]["style"].contains("result_windows"));
+    EXPECT_TRUE(p["table1"].contains("content"));
+    EXPECT_TRUE(p["table1"].contains("style"));
+    EXPECT_TRUE(p["methods"]["soft"].contains("reference"));
+    ASSERT_EQ(p["pair_results"].size(), 1u);
+  }
+  // bye_normal (111 frames at 30 fps) is 101 frames after the 60-frame
+  // trims: no style window, so no style error (null, not a number).
+  EXPECT_TRUE(
+      j["protocols"]["intra"]["methods"]["soft"]["style"]["mean"].is_null());
+  EXPECT_EQ(j["protocols"]["intra"]["table1"]["pairs"], 1);
+  EXPECT_EQ(j["protocols"]["intra"]["pair_results"][0]["reference"],
+            "bye_happy_001");
+  EXPECT_THAT(ReadAll(md), HasSubstr("## intra-scenario transfer (1 pairs)"));
+  const std::string plot = ReadAll(svg);
+  EXPECT_THAT(plot, StartsWith("<svg xmlns=\"http://www.w3.org/2000/svg\""));
+  EXPECT_THAT(plot, HasSubstr("</svg>"));
+}
+
+TEST_F(EvalCliTest, MetricsPrintsTheSixFigures) {
+  const std::string clip = testing::BundledClip("bye_happy_001").string();
+  std::string err;
+  ASSERT_EQ(Gestyle({"metrics", "--content", clip, "--style", clip, "--result",
+                     clip, "--definition", "paper-text", "--json"},
+                    &err),
+            0)
+      << err;
+  const nlohmann::json j = nlohmann::json::parse(ReadAll(dir_ / "out.txt"));
+  EXPECT_EQ(j["definition"], "paper-text");
+  EXPECT_EQ(j["trim"], 0);
+  for (const char* error : {"content", "style"}) {
+    for (const char* key : {"mean", "worst", "w25", "count"}) {
+      EXPECT_TRUE(j[error].contains(key)) << error << "." << key;
+    }
+  }
+  EXPECT_EQ(j["content"]["mean"], 0.0);
+  EXPECT_GT(j["style"]["result_windows"], 0);
+}
+
+TEST_F(EvalCliTest, BadManifestAndOptionsFail) {
+  const fs::path manifest = dir_ / "bad.csv";
+  std::ofstream(manifest) << "a.bvh,bye,normal\nb.bvh,bye\n";
+  std::string err;
+  EXPECT_EQ(Gestyle({"eval", "--random-init", "1", "--data", dir_.string(),
+                     "--manifest", manifest.string(), "--protocol", "intra"},
+                    &err),
+            1);
+  EXPECT_THAT(err, HasSubstr("bad.csv:2: expected 3 fields"));
+  EXPECT_EQ(Gestyle({"eval", "--random-init", "1", "--data", dir_.string(),
+                     "--protocol", "sideways"},
+                    &err),
+            2);
+  EXPECT_THAT(err, HasSubstr("--protocol"));
+  EXPECT_EQ(Gestyle({"metrics", "--content", "x.bvh", "--style", "y.bvh",
+                     "--result", "z.bvh", "--definition", "paper"},
+                    &err),
+            2);
+  EXPECT_THAT(err, HasSubstr("paper"));
+}
+
+}  // namespace
+}  // namespace gestyle::eval

@@ -1,0 +1,712 @@
+#include "gestyle/stylize/stream_session.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <memory>
+#include <new>
+#include <string>
+#include <tuple>
+#include <utility>
+#include <vector>
+
+#include "absl/strings/str_format.h"
+#include "gestyle/model/config.h"
+#include "gestyle/model/model.h"
+#include "gestyle/motion/bvh.h"
+#include "gestyle/motion/kinematics.h"
+#include "gestyle/motion/representation.h"
+#include "gestyle/motion/resample.h"
+#include "gestyle/motion/rotation.h"
+#include "gestyle/stylize/pipeline.h"
+#include "gestyle/stylize/style.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "testing/data.h"
+
+// Counts operator new calls made by this thread while counting is on, so the
+// steady-state test can assert that Push and Pop do not allocate. Everything
+// else in the binary allocates through it unchanged.
+namespace {
+thread_local bool g_count_allocations = false;
+thread_local int64_t g_allocations = 0;
+
+void* CountedAlloc(std::size_t size) {
+  if (g_count_allocations) ++g_allocations;
+  void* p = std::malloc(size == 0 ? 1 : size);
+  if (p == nullptr) throw std::bad_alloc();
+  return p;
+}
+}  // namespace
+
+void* operator new(std::size_t size) { return CountedAlloc(size); }
+void* operator new[](std::size_t size) { return CountedAlloc(size); }
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+
+namespace gestyle::stylize {
+
+class StreamSessionTestPeer {
+ public:
+  static std::vector<int64_t> Capacities(const StreamSession& s) {
+    return s.BufferCapacities();
+  }
+};
+
+namespace {
+
+using ::testing::HasSubstr;
+
+constexpr double kMaxAngle = 1e-4;        // rad
+constexpr double kMaxTranslation = 1e-3;  // cm
+
+motion::Motion LoadClip(const std::string& name) {
+  absl::StatusOr<motion::Motion> m =
+      motion::ReadBvhFile(gestyle::testing::BundledClip(name).string());
+  EXPECT_TRUE(m.ok()) << m.status();
+  return m.ok() ? *std::move(m) : motion::Motion();
+}
+
+// `clip` repeated (frames appended as they are) up to `frames` frames.
+motion::Motion Loop(const motion::Motion& clip, int frames) {
+  motion::Motion out = clip;
+  out.Resize(frames);
+  const size_t n = static_cast<size_t>(clip.num_joints());
+  for (int f = 0; f < frames; ++f) {
+    const size_t src = static_cast<size_t>(f % clip.num_frames) * n;
+    std::copy_n(clip.rotations.begin() + src, n, out.rotations.begin() + f * n);
+    std::copy_n(clip.translations.begin() + src, n,
+                out.translations.begin() + f * n);
+  }
+  return out;
+}
+
+// `a` followed by `b` (same joints), on a's skeleton: b's bone lengths
+// differ slightly (LowerLeg_R), so its translations other than the Hips' are
+// replaced by a's offsets, which is the pose a stream of them describes.
+motion::Motion Concat(const motion::Motion& a, const motion::Motion& b) {
+  motion::Motion out = a;
+  out.num_frames = a.num_frames + b.num_frames;
+  out.rotations.insert(out.rotations.end(), b.rotations.begin(),
+                       b.rotations.end());
+  out.translations.insert(out.translations.end(), b.translations.begin(),
+                          b.translations.end());
+  const int hips = *a.skeleton.Find("Hips");
+  for (int f = a.num_frames; f < out.num_frames; ++f) {
+    for (int j = 0; j < out.num_joints(); ++j) {
+      if (j != hips) out.translation(f, j) = a.skeleton.joint(j).offset;
+    }
+  }
+  return out;
+}
+
+motion::Motion AtRate(const motion::Motion& clip, double fps) {
+  absl::StatusOr<motion::Motion> r = motion::Resample(clip, fps);
+  EXPECT_TRUE(r.ok()) << r.status();
+  return r.ok() ? *std::move(r) : motion::Motion();
+}
+
+struct Frame {
+  int64_t index = 0;
+  std::vector<Eigen::Quaterniond> rotations;
+  Eigen::Vector3d hips;
+};
+
+void PopAll(StreamSession& s, std::vector<Frame>* out) {
+  OutputFrame f;
+  while (s.Pop(&f)) {
+    out->push_back({f.index,
+                    {f.rotations.begin(), f.rotations.end()},
+                    f.hips_translation});
+  }
+}
+
+// Pushes every frame of `clip`, popping after each push; available[p] is the
+// number of output frames popped once input frame p has been pushed.
+struct StreamResult {
+  std::vector<Frame> frames;
+  std::vector<int64_t> available;
+  absl::Status finish;
+};
+StreamResult Stream(StreamSession& s, const motion::Motion& clip) {
+  StreamResult r;
+  const int hips = *clip.skeleton.Find("Hips");
+  for (int f = 0; f < clip.num_frames; ++f) {
+    absl::Status st =
+        s.Push(motion::FrameRotations(clip, f), clip.translation(f, hips));
+    EXPECT_TRUE(st.ok()) << "frame " << f << ": " << st;
+    PopAll(s, &r.frames);
+    r.available.push_back(static_cast<int64_t>(r.frames.size()));
+  }
+  r.finish = s.Finish();
+  PopAll(s, &r.frames);
+  return r;
+}
+
+// Last model input frame model output frame t needs, from the receptive
+// fields (encoder latent l: frames <= 4l+3; token n: latents <= 2n+3;
+// transfer of n: tokens <= n+f; merged latent m: tokens <= m/2; decoder frame
+// t: latents <= (t/2+1)/2+1).
+int64_t ModelNeed(int64_t t, int f) {
+  const int64_t latent = (t / 2 + 1) / 2 + 1;
+  const int64_t token = latent / 2 + f;
+  return 4 * (2 * token + 3) + 3;
+}
+
+// The input frame output frame n needs at `fps`, through Resample's index
+// arithmetic on both sides.
+int64_t InputNeed(int64_t n, int f, double fps) {
+  if (IsModelRate(fps)) return ModelNeed(n, f);
+  const motion::ResampleTap out = motion::ResampleTapAt(
+      n, model::kModelFps / fps, std::numeric_limits<int64_t>::max());
+  const int64_t t = out.first + (out.alpha > 0 ? 1 : 0);
+  const motion::ResampleTap in =
+      motion::ResampleTapAt(ModelNeed(t, f), fps / model::kModelFps,
+                            std::numeric_limits<int64_t>::max());
+  return in.first + (in.alpha > 0 ? 1 : 0);
+}
+
+class StreamSessionTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    model_ = new std::shared_ptr<const model::Model>(
+        std::make_shared<const model::Model>(model::Model::RandomInit(1)));
+    absl::StatusOr<std::shared_ptr<const Style>> style =
+        BuildStyle(**model_, LoadClip("bye_happy_001"));
+    ASSERT_TRUE(style.ok()) << style.status();
+    style_ = new std::shared_ptr<const Style>(*std::move(style));
+    content_ = new motion::Motion(LoadClip("bye_normal_001"));
+    // 2 x (111 + 150) frames at 30 fps: ~130 tokens, so that bands are
+    // windows of the stream rather than the whole clip.
+    const motion::Motion both = Concat(*content_, LoadClip("guide_normal_001"));
+    long_content_ = new motion::Motion(Concat(both, both));
+  }
+  static void TearDownTestSuite() {
+    delete model_;
+    delete style_;
+    delete content_;
+    delete long_content_;
+  }
+  static const std::shared_ptr<const model::Model>& model() { return *model_; }
+  static const std::shared_ptr<const Style>& style() { return *style_; }
+  static const motion::Motion& content() { return *content_; }
+  static const motion::Motion& long_content() { return *long_content_; }
+
+  static StreamSession MakeSession(Method method, int f, double fps) {
+    StreamOptions options;
+    options.method = method;
+    options.lookahead_tokens = f;
+    options.input_fps = fps;
+    absl::StatusOr<StreamSession> s =
+        StreamSession::Create(model(), style(), content().skeleton, options);
+    EXPECT_TRUE(s.ok()) << s.status();
+    return *std::move(s);
+  }
+
+  // Streams `clip` and compares every frame with StylizeOffline.
+  static void ExpectMatchesOffline(const motion::Motion& clip, Method method,
+                                   int f) {
+    StylizeOptions options;
+    options.method = method;
+    options.lookahead_tokens = f;
+    absl::StatusOr<motion::Motion> offline =
+        StylizeOffline(*model(), *style(), clip, options);
+    ASSERT_TRUE(offline.ok()) << offline.status();
+    StreamSession s = MakeSession(method, f, clip.fps);
+    const StreamResult r = Stream(s, clip);
+    ASSERT_TRUE(r.finish.ok()) << r.finish;
+    ASSERT_EQ(r.frames.size(), static_cast<size_t>(offline->num_frames));
+    ASSERT_EQ(offline->num_frames, clip.num_frames);
+    const int hips = *clip.skeleton.Find("Hips");
+    double worst_angle = 0, worst_translation = 0;
+    for (int n = 0; n < offline->num_frames; ++n) {
+      const Frame& fr = r.frames[static_cast<size_t>(n)];
+      ASSERT_EQ(fr.index, n);
+      ASSERT_EQ(fr.rotations.size(), static_cast<size_t>(clip.num_joints()));
+      for (int j = 0; j < clip.num_joints(); ++j) {
+        worst_angle =
+            std::max(worst_angle,
+                     motion::GeodesicAngle(fr.rotations[static_cast<size_t>(j)],
+                                           offline->rotation(n, j)));
+      }
+      worst_translation = std::max(
+          worst_translation,
+          (fr.hips - offline->translation(n, hips)).cwiseAbs().maxCoeff());
+    }
+    EXPECT_LE(worst_angle, kMaxAngle);
+    EXPECT_LE(worst_translation, kMaxTranslation);
+    const std::string key =
+        absl::StrFormat("%s_f%d_%gfps_%dframes", MethodName(method), f,
+                        clip.fps, clip.num_frames);
+    RecordProperty("worst_angle_rad_" + key,
+                   absl::StrFormat("%.3g", worst_angle));
+    RecordProperty("worst_hips_cm_" + key,
+                   absl::StrFormat("%.3g", worst_translation));
+  }
+
+ private:
+  static std::shared_ptr<const model::Model>* model_;
+  static std::shared_ptr<const Style>* style_;
+  static motion::Motion* content_;
+  static motion::Motion* long_content_;
+};
+
+std::shared_ptr<const model::Model>* StreamSessionTest::model_ = nullptr;
+std::shared_ptr<const Style>* StreamSessionTest::style_ = nullptr;
+motion::Motion* StreamSessionTest::content_ = nullptr;
+motion::Motion* StreamSessionTest::long_content_ = nullptr;
+
+// ---------------------------------------------------------------- latency
+
+TEST(ModelLatencyTest, TwentyOneFramesPlusEightPerLookaheadToken) {
+  for (int f = 0; f <= model::kMaxLookahead; ++f) {
+    EXPECT_EQ(ModelLatencyFrames(f), 21 + 8 * f) << "f = " << f;
+    // The worst frame of the receptive-field chain, independently.
+    int64_t worst = 0;
+    for (int64_t t = 0; t < 64; ++t)
+      worst = std::max(worst, ModelNeed(t, f) - t);
+    EXPECT_EQ(ModelLatencyFrames(f), worst);
+  }
+}
+
+// latency_frames() against the supremum of InputNeed(n) - n over a long
+// stream, for rates of every kind. Where both resampling steps are exact in
+// double (and at the model rate) the bound is attained; elsewhere it may
+// exceed the observed worst by one frame (see latency_frames()).
+TEST_F(StreamSessionTest, InputLatencyBoundsTheNeedAtEveryRate) {
+  struct Case {
+    double fps;
+    bool tight;
+    int64_t scan;
+  };
+  const Case cases[] = {
+      {60.0, true, 4000},
+      {30.0, true, 4000},
+      {120.0, true, 4000},
+      {15.0, true, 4000},
+      {240.0, true, 4000},
+      {45.0, false, 4000},
+      {24.0, false, 4000},
+      {25.0, false, 4000},
+      {50.0, false, 4000},
+      {29.97, false, 20000},
+      {59.94, false, 20000},
+      {1.0, true, 400},
+      {1000.0, false, 40000},
+      // The bundled clips' rate (1 / 0.0333333 s): its worst phase comes
+      // ~5e5 frames (4.6 hours) into the stream.
+      {1.0 / 0.0333333, true, 600000},
+  };
+  for (const Case& c : cases) {
+    for (int f : {0, 7, 20}) {
+      StreamSession s = MakeSession(Method::kSoft, f, c.fps);
+      int64_t worst = 0;
+      for (int64_t n = 0; n < c.scan; ++n) {
+        worst = std::max(worst, InputNeed(n, f, c.fps) - n);
+      }
+      EXPECT_GE(s.latency_frames(), worst) << c.fps << " fps, f = " << f;
+      if (c.tight) {
+        EXPECT_EQ(s.latency_frames(), worst) << c.fps << " fps, f = " << f;
+      } else {
+        EXPECT_LE(s.latency_frames(), worst + 1) << c.fps << " fps, f = " << f;
+      }
+    }
+  }
+}
+
+// At the model rate every output frame appears exactly when its receptive
+// field is complete: never later than latency_frames() after it, and the
+// frames t = 2 mod 8 not one frame earlier.
+TEST_F(StreamSessionTest, LatencyAt60IsExactAndTight) {
+  const motion::Motion clip = Loop(AtRate(content(), 60.0), 700);
+  for (int f : {0, 7, 20}) {
+    StreamSession s = MakeSession(Method::kSoft, f, 60.0);
+    const int latency = s.latency_frames();
+    EXPECT_EQ(latency, ModelLatencyFrames(f));
+    const StreamResult r = Stream(s, clip);
+    ASSERT_TRUE(r.finish.ok()) << r.finish;
+    ASSERT_EQ(r.frames.size(), static_cast<size_t>(clip.num_frames));
+    const int64_t pushed = clip.num_frames;
+    int tight_checks = 0;
+    for (int64_t n = 0; n < pushed; ++n) {
+      ASSERT_EQ(r.frames[static_cast<size_t>(n)].index, n);
+      if (n + latency < pushed) {
+        EXPECT_GT(r.available[static_cast<size_t>(n + latency)], n)
+            << "f = " << f << ", frame " << n;
+      }
+      if (n % 8 == 2 && n + latency - 1 < pushed) {
+        EXPECT_LE(r.available[static_cast<size_t>(n + latency - 1)], n)
+            << "f = " << f << ", frame " << n << " came early";
+        ++tight_checks;
+      }
+    }
+    EXPECT_GT(tight_checks, 10);
+    // Every frame as soon as its last input exists, not later.
+    for (int64_t p = 0; p < pushed; ++p) {
+      int64_t expected = 0;
+      while (expected < pushed && ModelNeed(expected, f) <= p) ++expected;
+      EXPECT_EQ(r.available[static_cast<size_t>(p)], expected)
+          << "f = " << f << ", after input " << p;
+    }
+  }
+}
+
+// The same at 30 fps (exact), where the latency is ceil((21 + 8f) / 2) input
+// frames and the worst frames are n = 1 mod 4; and at the bundled clips' own
+// rate, which is not quite 30.
+TEST_F(StreamSessionTest, LatencyAt30Fps) {
+  motion::Motion exact30 = Loop(content(), 400);
+  exact30.fps = 30.0;
+  motion::Motion native = Loop(content(), 400);
+  for (const motion::Motion* clip : {&exact30, &native}) {
+    for (int f : {0, 20}) {
+      StreamSession s = MakeSession(Method::kSoft, f, clip->fps);
+      const int latency = s.latency_frames();
+      if (clip == &exact30) {
+        EXPECT_EQ(latency, (ModelLatencyFrames(f) + 1) / 2);
+      }
+      const StreamResult r = Stream(s, *clip);
+      ASSERT_TRUE(r.finish.ok()) << r.finish;
+      ASSERT_EQ(r.frames.size(), static_cast<size_t>(clip->num_frames));
+      const int64_t pushed = clip->num_frames;
+      for (int64_t n = 0; n + latency < pushed; ++n) {
+        EXPECT_GT(r.available[static_cast<size_t>(n + latency)], n)
+            << clip->fps << " fps, f = " << f << ", frame " << n;
+      }
+      for (int64_t p = 0; p < pushed; ++p) {
+        int64_t expected = 0;
+        while (expected < pushed && InputNeed(expected, f, clip->fps) <= p) {
+          ++expected;
+        }
+        EXPECT_EQ(r.available[static_cast<size_t>(p)], expected)
+            << clip->fps << " fps, f = " << f << ", after input " << p;
+      }
+      if (clip == &exact30) {
+        for (int64_t n = 1; n + latency - 1 < pushed; n += 4) {
+          EXPECT_LE(r.available[static_cast<size_t>(n + latency - 1)], n)
+              << "f = " << f << ", frame " << n << " came early";
+        }
+      }
+    }
+  }
+}
+
+// ------------------------------------------------------------- exactness
+
+TEST_F(StreamSessionTest, MatchesOfflineAt30FpsWithFullLookahead) {
+  ExpectMatchesOffline(content(), Method::kSoft, model::kMaxLookahead);
+  ExpectMatchesOffline(long_content(), Method::kSoft, model::kMaxLookahead);
+}
+
+TEST_F(StreamSessionTest, MatchesOfflineWithShortLookahead) {
+  for (int f : {0, 7}) {
+    SCOPED_TRACE(::testing::Message() << "f = " << f);
+    ExpectMatchesOffline(long_content(), Method::kSoft, f);
+  }
+}
+
+TEST_F(StreamSessionTest, MatchesOfflineAt60Fps) {
+  const motion::Motion clip60 = AtRate(long_content(), 60.0);
+  for (int f : {0, 20}) {
+    SCOPED_TRACE(::testing::Message() << "f = " << f);
+    ExpectMatchesOffline(clip60, Method::kSoft, f);
+  }
+}
+
+TEST_F(StreamSessionTest, MatchesOfflineAtOtherRates) {
+  for (double fps : {24.0, 100.0}) {
+    SCOPED_TRACE(::testing::Message() << fps << " fps");
+    ExpectMatchesOffline(AtRate(long_content(), fps), Method::kSoft, 7);
+  }
+}
+
+TEST_F(StreamSessionTest, MatchesOfflineForEveryMethod) {
+  for (Method method : {Method::kHard, Method::kAvatarNet, Method::kAdaIN}) {
+    for (int f : {3, 20}) {
+      SCOPED_TRACE(::testing::Message() << MethodName(method) << ", f = " << f);
+      ExpectMatchesOffline(long_content(), method, f);
+    }
+  }
+}
+
+TEST_F(StreamSessionTest, ShortestStreamIsStylized) {
+  const motion::Motion clip60 = AtRate(content(), 60.0);
+  motion::Motion shortest = clip60;
+  shortest.Resize(model::kMinFrames);
+  std::copy_n(clip60.rotations.begin(), shortest.rotations.size(),
+              shortest.rotations.begin());
+  std::copy_n(clip60.translations.begin(), shortest.translations.size(),
+              shortest.translations.begin());
+  ExpectMatchesOffline(shortest, Method::kSoft, 20);
+  ExpectMatchesOffline(shortest, Method::kAdaIN, 0);
+}
+
+// ---------------------------------------------------------------- memory
+
+TEST_F(StreamSessionTest, LongStreamKeepsItsBuffersAndDoesNotAllocate) {
+  const motion::Motion clip60 = AtRate(content(), 60.0);
+  constexpr int kFrames = 20000;
+  StreamSession s = MakeSession(Method::kSoft, 20, 60.0);
+  const std::vector<int64_t> before = StreamSessionTestPeer::Capacities(s);
+  const int hips = *clip60.skeleton.Find("Hips");
+  OutputFrame out;
+  int64_t popped = 0, bad_index = 0, bad_status = 0, allocations = 0;
+  for (int i = 0; i < kFrames; ++i) {
+    const int f = i % clip60.num_frames;
+    const auto rotations = motion::FrameRotations(clip60, f);
+    const Eigen::Vector3d& hips_translation = clip60.translation(f, hips);
+    const bool steady = i >= 1000;
+    g_allocations = 0;
+    g_count_allocations = steady;
+    if (!s.Push(rotations, hips_translation).ok()) ++bad_status;
+    while (s.Pop(&out)) {
+      if (out.index != popped) ++bad_index;
+      ++popped;
+    }
+    g_count_allocations = false;
+    allocations += g_allocations;
+  }
+  EXPECT_EQ(bad_status, 0);
+  EXPECT_EQ(allocations, 0) << "Push / Pop allocated in steady state";
+  int64_t expected = 0;
+  while (ModelNeed(expected, 20) < kFrames) ++expected;
+  EXPECT_EQ(popped, expected);
+  EXPECT_GE(popped, kFrames - s.latency_frames());
+  ASSERT_TRUE(s.Finish().ok());
+  while (s.Pop(&out)) {
+    if (out.index != popped) ++bad_index;
+    ++popped;
+  }
+  EXPECT_EQ(bad_index, 0);
+  EXPECT_EQ(popped, kFrames);
+  EXPECT_EQ(s.frames_in(), kFrames);
+  EXPECT_EQ(s.frames_out(), kFrames);
+  EXPECT_EQ(StreamSessionTestPeer::Capacities(s), before);
+}
+
+TEST_F(StreamSessionTest, ResetStartsAFreshStream) {
+  StreamSession s = MakeSession(Method::kSoft, 5, content().fps);
+  const std::vector<int64_t> before = StreamSessionTestPeer::Capacities(s);
+  const StreamResult first = Stream(s, content());
+  ASSERT_TRUE(first.finish.ok());
+  s.Reset();
+  EXPECT_EQ(s.frames_in(), 0);
+  EXPECT_EQ(s.frames_out(), 0);
+  const StreamResult second = Stream(s, content());
+  ASSERT_TRUE(second.finish.ok());
+  ASSERT_EQ(first.frames.size(), second.frames.size());
+  EXPECT_EQ(first.available, second.available);
+  for (size_t n = 0; n < first.frames.size(); ++n) {
+    EXPECT_EQ(first.frames[n].index, second.frames[n].index);
+    EXPECT_EQ(first.frames[n].hips, second.frames[n].hips) << n;
+    for (size_t j = 0; j < first.frames[n].rotations.size(); ++j) {
+      EXPECT_EQ(first.frames[n].rotations[j].coeffs(),
+                second.frames[n].rotations[j].coeffs())
+          << n << ", " << j;
+    }
+  }
+  EXPECT_EQ(StreamSessionTestPeer::Capacities(s), before);
+  // A reset in mid-stream, too.
+  s.Reset();
+  const int hips = *content().skeleton.Find("Hips");
+  for (int f = 0; f < 50; ++f) {
+    ASSERT_TRUE(s.Push(motion::FrameRotations(content(), f),
+                       content().translation(f, hips))
+                    .ok());
+  }
+  s.Reset();
+  const StreamResult third = Stream(s, content());
+  ASSERT_TRUE(third.finish.ok());
+  ASSERT_EQ(third.frames.size(), first.frames.size());
+  for (size_t n = 0; n < first.frames.size(); ++n) {
+    EXPECT_EQ(first.frames[n].hips, third.frames[n].hips) << n;
+  }
+}
+
+// --------------------------------------------------------------- refusals
+
+class StreamSessionRefusalTest : public StreamSessionTest {
+ protected:
+  std::vector<Eigen::Quaterniond> Pose(int f = 0) const {
+    const auto r = motion::FrameRotations(content(), f);
+    return {r.begin(), r.end()};
+  }
+  Eigen::Vector3d HipsAt(int f = 0) const {
+    return content().translation(f, *content().skeleton.Find("Hips"));
+  }
+};
+
+TEST_F(StreamSessionRefusalTest, WrongSpanSize) {
+  StreamSession s = MakeSession(Method::kSoft, 20, 30.0);
+  std::vector<Eigen::Quaterniond> pose = Pose();
+  pose.pop_back();
+  absl::Status st = s.Push(pose, HipsAt());
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(st.message(), HasSubstr("21 rotations"));
+  EXPECT_THAT(st.message(), HasSubstr("22 joints"));
+  pose = Pose();
+  pose.push_back(Eigen::Quaterniond::Identity());
+  EXPECT_EQ(s.Push(pose, HipsAt()).code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(s.frames_in(), 0);
+}
+
+TEST_F(StreamSessionRefusalTest, NonUnitOrNonFiniteQuaternionNamesTheJoint) {
+  StreamSession s = MakeSession(Method::kSoft, 20, 30.0);
+  ASSERT_TRUE(s.Push(Pose(0), HipsAt(0)).ok());
+  const int hand = *content().skeleton.Find("Hand_L");
+  std::vector<Eigen::Quaterniond> pose = Pose(1);
+  pose[static_cast<size_t>(hand)].coeffs() *= 0.5;
+  absl::Status st = s.Push(pose, HipsAt(1));
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(st.message(),
+              HasSubstr("joint 'Hand_L': quaternion norm 0.5 is not unit"));
+  EXPECT_THAT(st.message(), HasSubstr("input frame 1"));
+
+  pose = Pose(1);
+  const int spine = *content().skeleton.Find("Spine");
+  pose[static_cast<size_t>(spine)].x() = std::nan("");
+  st = s.Push(pose, HipsAt(1));
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(st.message(), HasSubstr("joint 'Spine'"));
+  EXPECT_THAT(st.message(), HasSubstr("not finite"));
+
+  Eigen::Vector3d bad = HipsAt(1);
+  bad.y() = std::numeric_limits<double>::infinity();
+  st = s.Push(Pose(1), bad);
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(st.message(), HasSubstr("translation"));
+  // Refused frames are not counted.
+  EXPECT_EQ(s.frames_in(), 1);
+}
+
+// A quaternion within the tolerance is normalised: the output is the one of
+// the exactly normalised input.
+TEST_F(StreamSessionRefusalTest, NearlyUnitQuaternionIsNormalised) {
+  motion::Motion scaled = content();
+  const int hand = *content().skeleton.Find("Hand_L");
+  for (int f = 0; f < scaled.num_frames; ++f) {
+    scaled.rotation(f, hand).coeffs() *= 1.0 + 5e-4;
+  }
+  StreamSession a = MakeSession(Method::kSoft, 20, content().fps);
+  StreamSession b = MakeSession(Method::kSoft, 20, content().fps);
+  const StreamResult ra = Stream(a, content());
+  const StreamResult rb = Stream(b, scaled);
+  ASSERT_TRUE(ra.finish.ok());
+  ASSERT_TRUE(rb.finish.ok());
+  ASSERT_EQ(ra.frames.size(), rb.frames.size());
+  for (size_t n = 0; n < ra.frames.size(); ++n) {
+    for (size_t j = 0; j < ra.frames[n].rotations.size(); ++j) {
+      EXPECT_LE(motion::GeodesicAngle(ra.frames[n].rotations[j],
+                                      rb.frames[n].rotations[j]),
+                1e-9);
+    }
+  }
+}
+
+TEST_F(StreamSessionRefusalTest, PushAfterFinishAndFinishTwice) {
+  StreamSession s = MakeSession(Method::kSoft, 20, content().fps);
+  const StreamResult r = Stream(s, content());
+  ASSERT_TRUE(r.finish.ok());
+  EXPECT_EQ(s.Push(Pose(), HipsAt()).code(),
+            absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(s.Finish().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(s.frames_in(), content().num_frames);
+}
+
+TEST_F(StreamSessionRefusalTest, TooShortStreamOutputsNothing) {
+  // 7 frames at 30 fps are 13 model frames, 8 at 30 fps are 15: both short.
+  for (int frames : {0, 1, 7, 8}) {
+    StreamSession s = MakeSession(Method::kSoft, 0, 30.0);
+    for (int f = 0; f < frames; ++f)
+      ASSERT_TRUE(s.Push(Pose(f), HipsAt(f)).ok());
+    absl::Status st = s.Finish();
+    EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << frames;
+    EXPECT_THAT(st.message(), HasSubstr("at least 16")) << frames;
+    OutputFrame out;
+    EXPECT_FALSE(s.Pop(&out)) << frames;
+    EXPECT_EQ(s.Push(Pose(), HipsAt()).code(),
+              absl::StatusCode::kFailedPrecondition);
+  }
+  // 15 frames at 60 fps: one short of the minimum.
+  StreamSession s = MakeSession(Method::kSoft, 0, 60.0);
+  for (int f = 0; f < model::kMinFrames - 1; ++f) {
+    ASSERT_TRUE(s.Push(Pose(f), HipsAt(f)).ok());
+  }
+  EXPECT_EQ(s.Finish().code(), absl::StatusCode::kInvalidArgument);
+}
+
+TEST_F(StreamSessionRefusalTest, UnpoppedOutputIsBounded) {
+  StreamSession s = MakeSession(Method::kSoft, 0, 60.0);
+  const int limit = s.latency_frames() + 128;
+  const motion::Motion clip = Loop(content(), limit + 1);
+  const int hips = *clip.skeleton.Find("Hips");
+  for (int f = 0; f < limit; ++f) {
+    ASSERT_TRUE(
+        s.Push(motion::FrameRotations(clip, f), clip.translation(f, hips)).ok())
+        << f;
+  }
+  absl::Status st = s.Push(motion::FrameRotations(clip, limit),
+                           clip.translation(limit, hips));
+  EXPECT_EQ(st.code(), absl::StatusCode::kResourceExhausted);
+  OutputFrame out;
+  ASSERT_TRUE(s.Pop(&out));
+  EXPECT_EQ(out.index, 0);
+  EXPECT_TRUE(
+      s.Push(motion::FrameRotations(clip, limit), clip.translation(limit, hips))
+          .ok());
+}
+
+TEST_F(StreamSessionRefusalTest, CreateRefusesBadArguments) {
+  StreamOptions ok;
+  ok.input_fps = 30.0;
+  // Skeleton without Hand_L.
+  std::vector<motion::Joint> joints = content().skeleton.joints();
+  for (motion::Joint& j : joints) {
+    if (j.name == "Hand_L") j.name = "Hand_X";
+  }
+  absl::StatusOr<StreamSession> s =
+      StreamSession::Create(model(), style(), motion::Skeleton(joints), ok);
+  EXPECT_EQ(s.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_THAT(s.status().message(), HasSubstr("Hand_L"));
+
+  // A style of another model.
+  auto other =
+      std::make_shared<const model::Model>(model::Model::RandomInit(2));
+  s = StreamSession::Create(other, style(), content().skeleton, ok);
+  EXPECT_EQ(s.status().code(), absl::StatusCode::kFailedPrecondition);
+
+  s = StreamSession::Create(nullptr, style(), content().skeleton, ok);
+  EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument);
+  s = StreamSession::Create(model(), nullptr, content().skeleton, ok);
+  EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument);
+
+  for (int f : {-1, model::kMaxLookahead + 1}) {
+    StreamOptions o = ok;
+    o.lookahead_tokens = f;
+    s = StreamSession::Create(model(), style(), content().skeleton, o);
+    EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument) << f;
+    EXPECT_THAT(s.status().message(), HasSubstr("lookahead")) << f;
+  }
+  for (double fps : {0.0, 0.5, 1000.5, -30.0, std::nan(""),
+                     std::numeric_limits<double>::infinity()}) {
+    StreamOptions o = ok;
+    o.input_fps = fps;
+    s = StreamSession::Create(model(), style(), content().skeleton, o);
+    EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument) << fps;
+    EXPECT_THAT(s.status().message(), HasSubstr("fps")) << fps;
+  }
+  for (double fps : {1.0, 1000.0}) {
+    StreamOptions o = ok;
+    o.input_fps = fps;
+    EXPECT_TRUE(
+        StreamSession::Create(model(), style(), content().skeleton, o).ok())
+        << fps;
+  }
+}
+
+}  // namespace
+}  // namespace gestyle::stylize

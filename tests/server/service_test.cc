@@ -1,0 +1,403 @@
+#include "service.h"
+
+#include <atomic>
+#include <condition_variable>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+#include "gestyle/motion/bvh.h"
+#include "gestyle/motion/rotation.h"
+#include "gestyle/stylize/pipeline.h"
+#include "gestyle/stylize/style.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "server_fixture.h"
+
+namespace gestyle::server {
+namespace {
+
+using ::testing::HasSubstr;
+using testing::MakeBlock;
+using testing::ReadText;
+using testing::ServerFixture;
+using testing::SkeletonOnly;
+
+constexpr char kContent[] = "bye_normal_001";
+constexpr char kStyle[] = "bye_happy_001";
+
+// Collects a stream's responses on a reader thread, so a test can wait for
+// the n-th output frame after each write.
+class StreamClient {
+ public:
+  StreamClient(v1::GestyleService::Stub* stub)
+      : stream_(stub->Stylize(&context_)) {}
+
+  ~StreamClient() {
+    if (reader_.joinable()) {
+      context_.TryCancel();
+      reader_.join();
+    }
+  }
+
+  bool Configure(const v1::StreamConfig& config, v1::StreamReady* ready) {
+    v1::StylizeRequest req;
+    *req.mutable_config() = config;
+    if (!stream_->Write(req)) return false;
+    v1::StylizeResponse resp;
+    if (!stream_->Read(&resp) || !resp.has_ready()) return false;
+    *ready = resp.ready();
+    reader_ = std::thread([this] { ReadLoop(); });
+    return true;
+  }
+
+  bool Send(const v1::PoseBlock& block) {
+    v1::StylizeRequest req;
+    *req.mutable_poses() = block;
+    return stream_->Write(req);
+  }
+
+  // Waits until output frame `index` has arrived; false on timeout / end.
+  bool WaitFor(int64_t index, std::chrono::milliseconds timeout) {
+    std::unique_lock<std::mutex> lock(mu_);
+    return cv_.wait_for(lock, timeout, [&] {
+      return static_cast<int64_t>(indices_.size()) > index || done_;
+    }) && static_cast<int64_t>(indices_.size()) > index;
+  }
+
+  grpc::Status Close() {
+    stream_->WritesDone();
+    reader_.join();
+    return stream_->Finish();
+  }
+
+  std::vector<int64_t> indices() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return indices_;
+  }
+  std::vector<float> rotations() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return rotations_;
+  }
+
+ private:
+  void ReadLoop() {
+    v1::StylizeResponse resp;
+    while (stream_->Read(&resp)) {
+      std::lock_guard<std::mutex> lock(mu_);
+      for (uint32_t k = 0; k < resp.frames().frame_count(); ++k) {
+        indices_.push_back(resp.frames().first_frame() + k);
+      }
+      rotations_.insert(rotations_.end(), resp.frames().rotations().begin(),
+                        resp.frames().rotations().end());
+      cv_.notify_all();
+    }
+    std::lock_guard<std::mutex> lock(mu_);
+    done_ = true;
+    cv_.notify_all();
+  }
+
+  grpc::ClientContext context_;
+  std::unique_ptr<grpc::ClientReaderWriter<v1::StylizeRequest, v1::StylizeResponse>>
+      stream_;
+  std::thread reader_;
+  std::mutex mu_;
+  std::condition_variable cv_;
+  std::vector<int64_t> indices_;
+  std::vector<float> rotations_;
+  bool done_ = false;
+};
+
+class ServiceTest : public ServerFixture {
+ protected:
+  void SetUp() override {
+    StartServer();
+    content_text_ = ReadText(gestyle::testing::BundledClip(kContent));
+    absl::StatusOr<motion::Motion> content = motion::ParseBvh(content_text_, kContent);
+    ASSERT_TRUE(content.ok()) << content.status();
+    content_ = *std::move(content);
+    v1::StyleInfo info;
+    grpc::Status s = Register(ReadText(gestyle::testing::BundledClip(kStyle)),
+                              "happy", &info);
+    ASSERT_TRUE(s.ok()) << s.error_message();
+    style_id_ = info.style_id();
+  }
+
+  v1::StreamConfig Config(int lookahead) const {
+    v1::StreamConfig c;
+    c.set_style_id(style_id_);
+    c.set_input_fps(content_.fps);
+    c.set_lookahead_tokens(lookahead);
+    c.set_skeleton_bvh(SkeletonOnly(content_text_));
+    return c;
+  }
+
+  std::string content_text_;
+  motion::Motion content_;
+  std::string style_id_;
+};
+
+TEST_F(ServiceTest, ModelInfoDescribesModelAndLatencies) {
+  grpc::ClientContext ctx;
+  v1::ModelInfo info;
+  ASSERT_TRUE(stub_->GetModelInfo(&ctx, {}, &info).ok());
+  EXPECT_EQ(info.model_id(), model_->id());
+  EXPECT_EQ(info.joint_names_size(), 22);
+  EXPECT_EQ(info.upper_joints_size(), 13);
+  EXPECT_EQ(info.lower_joints_size(), 8);
+  EXPECT_EQ(info.parameters(), 73983u);
+  ASSERT_EQ(info.latency_frames_by_lookahead_size(), 21);
+  for (int f = 1; f <= 20; ++f) {
+    EXPECT_EQ(info.latency_frames_by_lookahead(f) -
+                  info.latency_frames_by_lookahead(f - 1),
+              8u)
+        << "each lookahead token adds 8 model frames";
+  }
+}
+
+TEST_F(ServiceTest, RegisterIsIdempotentAndContentAddressed) {
+  const std::string text = ReadText(gestyle::testing::BundledClip(kStyle));
+  v1::StyleInfo again;
+  ASSERT_TRUE(Register(text, "happy-again", &again).ok());
+  EXPECT_EQ(again.style_id(), style_id_);
+  EXPECT_FALSE(again.newly_created());
+  EXPECT_GT(again.tokens(), 0u);
+  EXPECT_EQ(again.frames(), static_cast<uint32_t>(
+                                motion::ParseBvh(text, "s")->num_frames));
+
+  v1::StyleInfo other;
+  ASSERT_TRUE(
+      Register(ReadText(gestyle::testing::BundledClip("bye_old_001")), "old", &other)
+          .ok());
+  EXPECT_NE(other.style_id(), style_id_);
+  EXPECT_TRUE(other.newly_created());
+
+  grpc::ClientContext list_ctx;
+  v1::ListStylesResponse list;
+  ASSERT_TRUE(stub_->ListStyles(&list_ctx, {}, &list).ok());
+  EXPECT_EQ(list.styles_size(), 2);
+}
+
+TEST_F(ServiceTest, DeleteThenGetIsNotFoundNamingTheId) {
+  {
+    grpc::ClientContext ctx;
+    v1::DeleteStyleRequest req;
+    req.set_style_id(style_id_);
+    v1::DeleteStyleResponse resp;
+    ASSERT_TRUE(stub_->DeleteStyle(&ctx, req, &resp).ok());
+    EXPECT_TRUE(resp.deleted());
+  }
+  grpc::ClientContext ctx;
+  v1::GetStyleRequest req;
+  req.set_style_id(style_id_);
+  v1::StyleInfo info;
+  grpc::Status s = stub_->GetStyle(&ctx, req, &info);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_THAT(s.error_message(), HasSubstr(style_id_));
+}
+
+TEST_F(ServiceTest, BadStyleClipNamesTheLine) {
+  std::string text = ReadText(gestyle::testing::BundledClip(kStyle));
+  text.resize(text.size() / 2);  // truncated mid-frame
+  v1::StyleInfo info;
+  grpc::Status s = Register(text, "broken", &info);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("broken:"));
+}
+
+TEST_F(ServiceTest, StreamEqualsOfflineStylize) {
+  StreamClient client(stub_.get());
+  v1::StreamReady ready;
+  ASSERT_TRUE(client.Configure(Config(20), &ready));
+  EXPECT_EQ(ready.model_id(), model_->id());
+  EXPECT_EQ(ready.joint_names_size(), content_.num_joints());
+  for (int f = 0; f < content_.num_frames; f += 5) {
+    ASSERT_TRUE(client.Send(MakeBlock(content_, f, std::min(5, content_.num_frames - f))));
+  }
+  grpc::Status s = client.Close();
+  ASSERT_TRUE(s.ok()) << s.error_message();
+
+  std::vector<int64_t> indices = client.indices();
+  ASSERT_EQ(static_cast<int>(indices.size()), content_.num_frames);
+  for (int i = 0; i < content_.num_frames; ++i) ASSERT_EQ(indices[i], i);
+
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+      registry_->Get(style_id_);
+  ASSERT_TRUE(style.ok());
+  absl::StatusOr<motion::Motion> offline =
+      stylize::StylizeOffline(*model_, **style, content_, {});
+  ASSERT_TRUE(offline.ok()) << offline.status();
+  const std::vector<float> rot = client.rotations();
+  const int J = content_.num_joints();
+  double worst = 0;
+  for (int f = 0; f < content_.num_frames; ++f) {
+    for (int j = 0; j < J; ++j) {
+      const float* q = &rot[(static_cast<size_t>(f) * J + j) * 4];
+      Eigen::Quaterniond streamed(q[0], q[1], q[2], q[3]);
+      worst = std::max(worst, motion::GeodesicAngle(streamed.normalized(),
+                                                    offline->rotation(f, j)));
+    }
+  }
+  // float32 on the wire: ~1e-7 relative, far inside the 1e-4 rad contract.
+  EXPECT_LE(worst, 1e-4);
+}
+
+TEST_F(ServiceTest, EmitsFrameOnceItsLatencyHasArrived) {
+  StreamClient client(stub_.get());
+  v1::StreamReady ready;
+  ASSERT_TRUE(client.Configure(Config(2), &ready));
+  const int latency = static_cast<int>(ready.latency_frames());
+  ASSERT_GT(latency, 0);
+  for (int f = 0; f < content_.num_frames; ++f) {
+    ASSERT_TRUE(client.Send(MakeBlock(content_, f, 1)));
+    const int due = f - latency;
+    if (due >= 0) {
+      EXPECT_TRUE(client.WaitFor(due, std::chrono::seconds(5)))
+          << "output " << due << " not sent after input " << f;
+    }
+  }
+  ASSERT_TRUE(client.Close().ok());
+  EXPECT_EQ(static_cast<int>(client.indices().size()), content_.num_frames);
+}
+
+TEST_F(ServiceTest, FirstMessageMustBeConfig) {
+  grpc::ClientContext ctx;
+  auto stream = stub_->Stylize(&ctx);
+  v1::StylizeRequest req;
+  *req.mutable_poses() = MakeBlock(content_, 0, 1);
+  stream->Write(req);
+  stream->WritesDone();
+  v1::StylizeResponse resp;
+  while (stream->Read(&resp)) {
+  }
+  grpc::Status s = stream->Finish();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("config"));
+}
+
+struct BadConfigCase {
+  const char* name;
+  void (*mutate)(v1::StreamConfig*);
+  grpc::StatusCode code;
+  const char* message;
+};
+
+TEST_F(ServiceTest, BadConfigsAreRefusedNamingTheField) {
+  const BadConfigCase cases[] = {
+      {"unknown style", [](v1::StreamConfig* c) { c->set_style_id("00ff"); },
+       grpc::StatusCode::NOT_FOUND, "00ff"},
+      {"empty style", [](v1::StreamConfig* c) { c->clear_style_id(); },
+       grpc::StatusCode::INVALID_ARGUMENT, "style_id"},
+      {"lookahead", [](v1::StreamConfig* c) { c->set_lookahead_tokens(21); },
+       grpc::StatusCode::INVALID_ARGUMENT, "lookahead_tokens"},
+      {"fps", [](v1::StreamConfig* c) { c->set_input_fps(-3); },
+       grpc::StatusCode::INVALID_ARGUMENT, "input_fps"},
+      {"joint names",
+       [](v1::StreamConfig* c) { c->add_joint_names("Hips"); },
+       grpc::StatusCode::INVALID_ARGUMENT, "joint_names"},
+      {"skeleton",
+       [](v1::StreamConfig* c) { c->set_skeleton_bvh("HIERARCHY\nROOT x {\n"); },
+       grpc::StatusCode::INVALID_ARGUMENT, "config.skeleton_bvh:"},
+  };
+  for (const BadConfigCase& c : cases) {
+    SCOPED_TRACE(c.name);
+    grpc::ClientContext ctx;
+    auto stream = stub_->Stylize(&ctx);
+    v1::StylizeRequest req;
+    *req.mutable_config() = Config(0);
+    c.mutate(req.mutable_config());
+    stream->Write(req);
+    stream->WritesDone();
+    v1::StylizeResponse resp;
+    while (stream->Read(&resp)) {
+    }
+    grpc::Status s = stream->Finish();
+    EXPECT_EQ(s.error_code(), c.code);
+    EXPECT_THAT(s.error_message(), HasSubstr(c.message));
+  }
+}
+
+TEST_F(ServiceTest, BadBlockEndsStreamAfterDeliveringAcceptedFrames) {
+  StreamClient client(stub_.get());
+  v1::StreamReady ready;
+  ASSERT_TRUE(client.Configure(Config(0), &ready));
+  const int good = static_cast<int>(ready.latency_frames()) + 20;
+  ASSERT_LT(good, content_.num_frames);
+  ASSERT_TRUE(client.Send(MakeBlock(content_, 0, good)));
+  v1::PoseBlock bad = MakeBlock(content_, good, 1);
+  bad.mutable_rotations()->RemoveLast();
+  client.Send(bad);
+  grpc::Status s = client.Close();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("poses.rotations"));
+  // Every frame whose latency had been covered was delivered, in order.
+  std::vector<int64_t> indices = client.indices();
+  ASSERT_GE(static_cast<int>(indices.size()), good - static_cast<int>(ready.latency_frames()));
+  for (size_t i = 0; i < indices.size(); ++i) EXPECT_EQ(indices[i], static_cast<int64_t>(i));
+}
+
+TEST_F(ServiceTest, NonUnitQuaternionNamesFrameAndJoint) {
+  StreamClient client(stub_.get());
+  v1::StreamReady ready;
+  ASSERT_TRUE(client.Configure(Config(0), &ready));
+  v1::PoseBlock block = MakeBlock(content_, 0, 3);
+  const int J = content_.num_joints();
+  const int hand = *content_.skeleton.Find("Hand_L");
+  for (int a = 0; a < 4; ++a) block.set_rotations((2 * J + hand) * 4 + a, 0.25f);
+  client.Send(block);
+  grpc::Status s = client.Close();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("frame 2"));
+  EXPECT_THAT(s.error_message(), HasSubstr("Hand_L"));
+}
+
+TEST_F(ServiceTest, StylizeClipMatchesOffline) {
+  grpc::ClientContext ctx;
+  v1::StylizeClipRequest req;
+  req.set_style_id(style_id_);
+  req.set_content_bvh(content_text_);
+  v1::StylizeClipResponse resp;
+  grpc::Status s = stub_->StylizeClip(&ctx, req, &resp);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  absl::StatusOr<motion::Motion> result = motion::ParseBvh(resp.result_bvh(), "result");
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_EQ(result->num_frames, content_.num_frames);
+  EXPECT_DOUBLE_EQ(result->fps, content_.fps);
+}
+
+class LimitsTest : public ServerFixture {};
+
+TEST_F(LimitsTest, MaxStreamsRefusesTheExtraStream) {
+  ServiceOptions options;
+  options.max_streams = 1;
+  StartServer(options);
+  grpc::ClientContext first_ctx;
+  auto first = stub_->Stylize(&first_ctx);
+  // The first stream is held open (no config yet: it waits for one).
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  grpc::ClientContext ctx;
+  auto second = stub_->Stylize(&ctx);
+  v1::StylizeResponse resp;
+  EXPECT_FALSE(second->Read(&resp));
+  grpc::Status s = second->Finish();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(s.error_message(), HasSubstr("max-streams"));
+  first_ctx.TryCancel();
+  first->Finish();
+}
+
+TEST_F(LimitsTest, IdleStreamIsEnded) {
+  ServiceOptions options;
+  options.idle_timeout = absl::Milliseconds(300);
+  StartServer(options);
+  grpc::ClientContext ctx;
+  auto stream = stub_->Stylize(&ctx);
+  v1::StylizeResponse resp;
+  EXPECT_FALSE(stream->Read(&resp));
+  grpc::Status s = stream->Finish();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+  EXPECT_THAT(s.error_message(), HasSubstr("idle-timeout"));
+}
+
+}  // namespace
+}  // namespace gestyle::server

@@ -1,0 +1,300 @@
+// Browser test of `gestyle view`: writes a page for two bundled clips, opens
+// it from disk in headless Chromium (Debian's /usr/bin/chromium, driven by
+// playwright-core from viewer/node_modules) and checks what a user would
+// see: each skeleton with its BVH's joint and frame counts, playback that
+// advances, a rendered (not blank) picture, and nothing fetched from
+// anywhere but the file itself.
+//
+// Environment (set by tests/CMakeLists.txt):
+//   GESTYLE_CLI         the built `gestyle` tool
+//   GESTYLE_SOURCE_DIR  the source tree (bundled data, viewer/node_modules)
+//   GESTYLE_VIEWER_DIR  the built viewer (gestyle-viewer.html)
+//   GESTYLE_TEST_OUT    where pages, the plot and screenshots are written
+import assert from 'node:assert/strict';
+import { spawnSync } from 'node:child_process';
+import fs from 'node:fs';
+import { createRequire } from 'node:module';
+import os from 'node:os';
+import path from 'node:path';
+import { after, before, test } from 'node:test';
+import { fileURLToPath, pathToFileURL } from 'node:url';
+import zlib from 'node:zlib';
+
+const here = path.dirname(fileURLToPath(import.meta.url));
+const SOURCE = process.env.GESTYLE_SOURCE_DIR || path.resolve(here, '../..');
+const CLI = process.env.GESTYLE_CLI || path.join(SOURCE, 'build/cli/gestyle');
+const VIEWER_DIR = process.env.GESTYLE_VIEWER_DIR || path.join(SOURCE, 'build/viewer');
+const OUT = process.env.GESTYLE_TEST_OUT || fs.mkdtempSync(path.join(os.tmpdir(), 'gestyle-viewer-'));
+const CHROMIUM = '/usr/bin/chromium';
+const CLIPS = [
+  { label: 'bye normal', file: 'data/bandai-namco-1/content/dataset-1_bye_normal_001.bvh' },
+  { label: 'bye happy', file: 'data/bandai-namco-1/styles/dataset-1_bye_happy_001.bvh' },
+].map((c) => ({ ...c, file: path.join(SOURCE, c.file) }));
+// The viewer's first two colours (viewer/src/viewer.js PALETTE).
+const COLORS = [[0x4e, 0x79, 0xa7], [0xe1, 0x57, 0x59]];
+
+const { chromium } = createRequire(path.join(SOURCE, 'viewer/package.json'))('playwright-core');
+
+// Joint and frame counts straight from the BVH text, independent of any
+// parser under test.
+function bvhCounts(text) {
+  const joints = (text.match(/^\s*(ROOT|JOINT)\s+\S+/gm) || []).length;
+  const m = /^\s*Frames:\s*(\d+)/m.exec(text);
+  return { joints, frames: m ? Number(m[1]) : NaN };
+}
+
+function gestyle(args) {
+  const r = spawnSync(CLI, ['view', ...args], { encoding: 'utf8', env: { ...process.env, GESTYLE_VIEWER_DIR: VIEWER_DIR } });
+  if (r.error) throw r.error;
+  return r;
+}
+
+// A minimal PNG reader (8-bit greyscale/RGB/RGBA, not interlaced), enough
+// for Chromium's screenshots.
+function decodePng(buf) {
+  assert.equal(buf.subarray(0, 8).toString('hex'), '89504e470d0a1a0a', 'PNG signature');
+  let off = 8;
+  let width = 0, height = 0, colorType = 0;
+  const idat = [];
+  while (off < buf.length) {
+    const len = buf.readUInt32BE(off);
+    const type = buf.toString('ascii', off + 4, off + 8);
+    const data = buf.subarray(off + 8, off + 8 + len);
+    if (type === 'IHDR') {
+      width = data.readUInt32BE(0);
+      height = data.readUInt32BE(4);
+      assert.equal(data[8], 8, 'bit depth 8');
+      colorType = data[9];
+      assert.equal(data[12], 0, 'not interlaced');
+    } else if (type === 'IDAT') {
+      idat.push(data);
+    } else if (type === 'IEND') {
+      break;
+    }
+    off += 12 + len;
+  }
+  const channels = { 0: 1, 2: 3, 4: 2, 6: 4 }[colorType];
+  assert.ok(channels, `PNG colour type ${colorType}`);
+  const raw = zlib.inflateSync(Buffer.concat(idat));
+  const stride = width * channels;
+  const px = Buffer.alloc(height * stride);
+  for (let y = 0; y < height; ++y) {
+    const filter = raw[y * (stride + 1)];
+    const line = raw.subarray(y * (stride + 1) + 1, (y + 1) * (stride + 1));
+    for (let x = 0; x < stride; ++x) {
+      const a = x >= channels ? px[y * stride + x - channels] : 0;
+      const b = y > 0 ? px[(y - 1) * stride + x] : 0;
+      const c = x >= channels && y > 0 ? px[(y - 1) * stride + x - channels] : 0;
+      let pred = 0;
+      if (filter === 1) pred = a;
+      else if (filter === 2) pred = b;
+      else if (filter === 3) pred = (a + b) >> 1;
+      else if (filter === 4) {
+        const p = a + b - c;
+        const pa = Math.abs(p - a), pb = Math.abs(p - b), pc = Math.abs(p - c);
+        pred = pa <= pb && pa <= pc ? a : pb <= pc ? b : c;
+      }
+      px[y * stride + x] = (line[x] + pred) & 0xff;
+    }
+  }
+  return { width, height, channels, px };
+}
+
+let context;
+let userDataDir;
+let page;
+let pageErrors = [];
+let requests = [];
+const counts = CLIPS.map((c) => bvhCounts(fs.readFileSync(c.file, 'utf8')));
+const viewHtml = path.join(OUT, 'view.html');
+const plotSvg = path.join(OUT, 'pose-distance.svg');
+
+before(async () => {
+  fs.mkdirSync(OUT, { recursive: true });
+  assert.ok(fs.existsSync(CHROMIUM), `${CHROMIUM} is missing (apt-get install chromium)`);
+  userDataDir = fs.mkdtempSync(path.join(os.tmpdir(), 'gestyle-chromium-'));
+  context = await chromium.launchPersistentContext(userDataDir, {
+    executablePath: CHROMIUM,
+    headless: true,
+    viewport: { width: 1280, height: 720 },
+    args: [
+      '--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
+      '--disable-background-networking', '--disable-component-update', '--disable-sync',
+    ],
+  });
+  page = context.pages()[0] || (await context.newPage());
+  page.on('pageerror', (e) => pageErrors.push(e.message));
+  page.on('request', (r) => requests.push(r.url()));
+});
+
+after(async () => {
+  if (context) await context.close();
+  if (userDataDir) fs.rmSync(userDataDir, { recursive: true, force: true });
+});
+
+async function openPage(file) {
+  pageErrors = [];
+  requests = [];
+  await page.goto(pathToFileURL(file).href);
+  await page.waitForFunction(
+    () => window.gestyleViewer && (window.gestyleViewer.ready || window.gestyleViewer.error),
+    null, { timeout: 30000 });
+  const error = await page.evaluate(() => window.gestyleViewer.error);
+  assert.equal(error, null, `viewer error: ${error}`);
+}
+
+test('gestyle view writes one self-contained page and a plot', () => {
+  const r = gestyle([
+    ...CLIPS.map((c) => c.file), '-o', viewHtml,
+    '--labels', CLIPS.map((c) => c.label).join(','), '--plot', plotSvg,
+  ]);
+  assert.equal(r.status, 0, r.stderr);
+  const html = fs.readFileSync(viewHtml, 'utf8');
+  assert.doesNotMatch(html, /<script[^>]*\bsrc\s*=/i, 'no external scripts');
+  assert.doesNotMatch(html, /<link[^>]*\bhref\s*=/i, 'no external stylesheets');
+  assert.match(html, /<script type="application\/json" id="gestyle-motions">/);
+
+  // One polyline per clip, one point per frame, in the clips' order.
+  const svg = fs.readFileSync(plotSvg, 'utf8');
+  const lines = [...svg.matchAll(/<polyline[^>]*points="([^"]*)"/g)].map((m) => m[1].split(' '));
+  assert.deepEqual(lines.map((l) => l.length), counts.map((c) => c.frames));
+  for (const label of CLIPS.map((c) => c.label)) assert.ok(svg.includes(`>${label}</text>`), label);
+  assert.match(svg, /time \(s\)/);
+  // Frame 0 is the reference pose: it sits on the zero line of the y axis.
+  const y0 = lines.map((l) => Number(l[0].split(',')[1]));
+  assert.equal(y0[0], y0[1]);
+  assert.ok(lines.some((l) => l.some((p) => Number(p.split(',')[1]) < y0[0] - 50)),
+    'some pose moves well away from the first one');
+});
+
+test('each skeleton has its BVH joint and frame count', async () => {
+  await openPage(viewHtml);
+  const motions = await page.evaluate(() => window.gestyleViewer.motions);
+  assert.equal(motions.length, CLIPS.length);
+  motions.forEach((m, i) => {
+    assert.equal(m.name, CLIPS[i].label);
+    assert.equal(m.joints, counts[i].joints, `${m.name} joints`);
+    assert.equal(m.frames, counts[i].frames, `${m.name} frames`);
+    assert.deepEqual(m.hands, ['Hand_L', 'Hand_R']);
+  });
+  // Nothing but the page itself is loaded.
+  assert.deepEqual(requests.filter((u) => !u.startsWith('file:') && !u.startsWith('data:')), []);
+  assert.deepEqual(pageErrors, []);
+});
+
+test('playing advances the frame, pausing holds it, clips stay in sync', async () => {
+  const start = await page.evaluate(() => ({ f: gestyleViewer.frame, p: gestyleViewer.isPlaying }));
+  assert.deepEqual(start, { f: 0, p: false });
+  await page.evaluate(() => gestyleViewer.play());
+  await page.waitForFunction(() => window.gestyleViewer.frame >= 10, null, { timeout: 15000 });
+  assert.equal(await page.evaluate(() => gestyleViewer.isPlaying), true);
+  await page.evaluate(() => gestyleViewer.pause());
+  const held = await page.evaluate(() => gestyleViewer.frame);
+  await page.waitForTimeout(300);
+  assert.equal(await page.evaluate(() => gestyleViewer.frame), held);
+  assert.equal(await page.evaluate(() => gestyleViewer.isPlaying), false);
+
+  // Past the end of the shorter clip it holds its last frame while the
+  // longer one goes on.
+  const longer = Math.max(...counts.map((c) => c.frames));
+  const target = longer - 5;
+  await page.evaluate((f) => gestyleViewer.seek(f), target);
+  assert.deepEqual(await page.evaluate(() => gestyleViewer.motionFrames()),
+    counts.map((c) => Math.min(target, c.frames - 1)));
+  await page.evaluate(() => gestyleViewer.seek(60));
+  assert.deepEqual(pageErrors, []);
+});
+
+test('the rendered picture is not blank and shows both skeletons', async () => {
+  const shot = path.join(OUT, 'viewer.png');
+  await page.waitForTimeout(200);
+  await page.screenshot({ path: shot });
+  const png = decodePng(fs.readFileSync(shot));
+  const { width, height, channels, px } = png;
+  assert.equal(width, 1280);
+  let sum = 0, sum2 = 0;
+  const colors = new Set();
+  const near = COLORS.map(() => 0);
+  for (let i = 0; i < width * height; ++i) {
+    const r = px[i * channels], g = px[i * channels + 1], b = px[i * channels + 2];
+    const lum = 0.299 * r + 0.587 * g + 0.114 * b;
+    sum += lum;
+    sum2 += lum * lum;
+    colors.add((r << 16) | (g << 8) | b);
+    // Only the 3-D view (below the legend, above the control bar).
+    const y = Math.floor(i / width);
+    if (y > 130 && y < height - 60) {
+      COLORS.forEach((c, k) => {
+        if (Math.abs(r - c[0]) + Math.abs(g - c[1]) + Math.abs(b - c[2]) < 90) near[k] += 1;
+      });
+    }
+  }
+  const n = width * height;
+  const variance = sum2 / n - (sum / n) ** 2;
+  assert.ok(variance > 20, `luminance variance ${variance.toFixed(1)}`);
+  assert.ok(colors.size > 200, `${colors.size} distinct colours`);
+  near.forEach((count, k) => assert.ok(count > 300, `skeleton ${k}: ${count} pixels of its colour`));
+
+  // The WebGL canvas itself holds a drawn scene, not just the clear colour.
+  const canvas = await page.evaluate(() => {
+    const src = document.querySelector('.gv-stage canvas');
+    const c = document.createElement('canvas');
+    c.width = src.width;
+    c.height = src.height;
+    const g = c.getContext('2d');
+    g.drawImage(src, 0, 0);
+    const d = g.getImageData(0, 0, c.width, c.height).data;
+    const seen = new Set();
+    for (let i = 0; i < d.length; i += 4) seen.add((d[i] << 16) | (d[i + 1] << 8) | d[i + 2]);
+    return { distinct: seen.size };
+  });
+  assert.ok(canvas.distinct > 100, `${canvas.distinct} distinct colours on the canvas`);
+});
+
+test('labels cannot break out of the page', async () => {
+  const evil = '</script><script>window.__pwned=1</script><!--';
+  const file = path.join(OUT, 'view-escaped.html');
+  const r = gestyle([CLIPS[0].file, CLIPS[1].file, '-o', file, '--labels', `${evil},b&amp;`]);
+  assert.equal(r.status, 0, r.stderr);
+  await openPage(file);
+  const names = await page.evaluate(() => window.gestyleViewer.motions.map((m) => m.name));
+  assert.deepEqual(names, [evil, 'b&amp;']);
+  assert.equal(await page.evaluate(() => window.__pwned), undefined);
+  assert.deepEqual(pageErrors, []);
+});
+
+test('the built viewer alone opens local BVH files', async () => {
+  await page.goto(pathToFileURL(path.join(VIEWER_DIR, 'gestyle-viewer.html')).href);
+  await page.setInputFiles('input[type=file]', CLIPS.map((c) => c.file));
+  await page.waitForFunction(() => window.gestyleViewer.ready, null, { timeout: 30000 });
+  const motions = await page.evaluate(() => window.gestyleViewer.motions);
+  assert.deepEqual(motions.map((m) => [m.name, m.joints, m.frames]),
+    CLIPS.map((c, i) => [path.basename(c.file, '.bvh'), counts[i].joints, counts[i].frames]));
+});
+
+test('gestyle view explains what is missing or wrong', () => {
+  const empty = fs.mkdtempSync(path.join(os.tmpdir(), 'gestyle-noviewer-'));
+  try {
+    const missing = gestyle([CLIPS[0].file, '-o', path.join(OUT, 'x.html'), '--viewer-dir', empty]);
+    assert.equal(missing.status, 1);
+    assert.match(missing.stderr, /gestyle-viewer\.html is missing/);
+    assert.match(missing.stderr, /gestyle_viewer/);
+    assert.ok(missing.stderr.includes(empty), missing.stderr);
+    // The plot needs no viewer.
+    const plotOnly = gestyle([CLIPS[0].file, '--plot', path.join(empty, 'p.svg'), '--viewer-dir', empty]);
+    assert.equal(plotOnly.status, 0, plotOnly.stderr);
+
+    const bad = path.join(empty, 'broken.bvh');
+    fs.writeFileSync(bad, 'HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n');
+    const invalid = gestyle([CLIPS[0].file, bad, '-o', path.join(OUT, 'x.html')]);
+    assert.equal(invalid.status, 1);
+    assert.ok(invalid.stderr.includes(bad), invalid.stderr);
+    assert.equal(fs.existsSync(path.join(OUT, 'x.html')), false);
+
+    const labels = gestyle([CLIPS[0].file, CLIPS[1].file, '-o', path.join(OUT, 'x.html'), '--labels', 'one']);
+    assert.equal(labels.status, 2);
+    assert.match(labels.stderr, /1 labels for 2 motions/);
+  } finally {
+    fs.rmSync(empty, { recursive: true, force: true });
+  }
+});

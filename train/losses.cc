@@ -1,0 +1,147 @@
+#include "train/losses.h"
+
+#include <optional>
+
+namespace gestyle::train {
+namespace {
+
+namespace F = torch::nn::functional;
+
+// Rows of the joints of a [B, 3J, T] tensor as [B, J, T, 3].
+torch::Tensor JointVectors(const torch::Tensor& x) {
+  TORCH_CHECK(x.dim() == 3 && x.size(1) % 3 == 0,
+              "GeodesicAngles: input must be [B, 3J, T]");
+  return x.reshape({x.size(0), x.size(1) / 3, 3, x.size(2)})
+      .permute({0, 1, 3, 2});
+}
+
+}  // namespace
+
+torch::Tensor RotationVectorToQuaternion(const torch::Tensor& r) {
+  const torch::Tensor theta2 = (r * r).sum(-1, /*keepdim=*/true);
+  const torch::Tensor small = theta2 < 1e-8;
+  // Both branches of torch::where are differentiated; keep the unused one
+  // finite (sqrt at 0 has an infinite derivative).
+  const torch::Tensor theta =
+      torch::sqrt(torch::where(small, torch::ones_like(theta2), theta2));
+  const torch::Tensor half = 0.5 * theta;
+  const torch::Tensor w =
+      torch::where(small, 1.0 - theta2 / 8.0, torch::cos(half));
+  const torch::Tensor s =
+      torch::where(small, 0.5 - theta2 / 48.0, torch::sin(half) / theta);
+  return torch::cat({w, s * r}, -1);
+}
+
+torch::Tensor GeodesicAngles(const torch::Tensor& a, const torch::Tensor& b) {
+  TORCH_CHECK(a.sizes() == b.sizes(), "GeodesicAngles: shapes differ");
+  const torch::Tensor qa = RotationVectorToQuaternion(JointVectors(a));
+  const torch::Tensor qb = RotationVectorToQuaternion(JointVectors(b));
+  const torch::Tensor wa = qa.narrow(-1, 0, 1);
+  const torch::Tensor va = qa.narrow(-1, 1, 3);
+  const torch::Tensor wb = qb.narrow(-1, 0, 1);
+  const torch::Tensor vb = qb.narrow(-1, 1, 3);
+  // q_a^-1 q_b = (wa wb + va.vb, wa vb - wb va - va x vb).
+  const torch::Tensor w = (wa * wb + (va * vb).sum(-1, true)).squeeze(-1);
+  const torch::Tensor v = wa * vb - wb * va - torch::cross(va, vb, -1);
+  const torch::Tensor v_norm = torch::sqrt((v * v).sum(-1) + 1e-12);
+  return 2.0 * torch::atan2(v_norm, torch::abs(w));
+}
+
+AngleSums AutoencoderAngles(Autoencoder& ae, const torch::Tensor& upper,
+                            const torch::Tensor& lower) {
+  TORCH_CHECK(upper.dim() == 3 && lower.dim() == 3 &&
+                  upper.size(2) == lower.size(2) &&
+                  upper.size(0) == lower.size(0),
+              "AutoencoderAngles: upper and lower windows differ in shape");
+  const int64_t frames = upper.size(2);
+  const torch::Tensor latents = ae->encoder(upper);
+  const torch::Tensor upper_angles =
+      GeodesicAngles(upper, ae->upper(latents, frames));
+  const torch::Tensor lower_angles =
+      GeodesicAngles(lower, ae->lower(latents, frames));
+  return {upper_angles.square().sum(), lower_angles.square().sum(),
+          upper_angles.numel(), lower_angles.numel()};
+}
+
+torch::Tensor TokenDistance(const torch::Tensor& a, const torch::Tensor& b) {
+  TORCH_CHECK(a.sizes() == b.sizes() && a.dim() == 3,
+              "TokenDistance: operands must be [B, N, 64] of equal shape");
+  return (a - b).norm(2, -1).mean(-1).mean();
+}
+
+torch::Tensor SelfSimilarity(const torch::Tensor& keys) {
+  const torch::Tensor unit =
+      F::normalize(keys, F::NormalizeFuncOptions().p(2).dim(-1).eps(1e-12));
+  return MatMul(unit, unit, /*transpose_b=*/true);
+}
+
+torch::Tensor StructureLoss(const torch::Tensor& keys_a,
+                            const torch::Tensor& keys_b) {
+  TORCH_CHECK(keys_a.sizes() == keys_b.sizes() && keys_a.dim() == 3,
+              "StructureLoss: keys must be [B, N, 64] of equal shape");
+  const torch::Tensor diff = SelfSimilarity(keys_a) - SelfSimilarity(keys_b);
+  return diff.flatten(1).norm(2, -1).mean();
+}
+
+torch::Tensor AppearanceLoss(const torch::Tensor& cls_a,
+                             const torch::Tensor& cls_b) {
+  TORCH_CHECK(cls_a.sizes() == cls_b.sizes() && cls_a.dim() == 2,
+              "AppearanceLoss: CLS outputs must be [B, 64] of equal shape");
+  return (cls_a - cls_b).norm(2, -1).mean();
+}
+
+TransformerLosses ComputeTransformerLosses(GestyleNet& net,
+                                           const torch::Tensor& gc,
+                                           const torch::Tensor& gs,
+                                           int64_t content_first_index,
+                                           int future_limit,
+                                           const LossSwitches& switches) {
+  TransformerLosses out;
+  const StyleSide style = net->EncodeStyle(gs);
+  const EncoderOutput content = net->te(gc, content_first_index, future_limit);
+  std::optional<StyleSide> content_as_style;
+  auto ContentAsStyle = [&]() -> const StyleSide& {
+    if (!content_as_style.has_value()) content_as_style = net->EncodeStyle(gc);
+    return *content_as_style;
+  };
+  // swap(x | s): x's TE output decoded against style s, blended from s.
+  auto Swap = [&](const torch::Tensor& encoded, const StyleSide& s) {
+    return SoftSwap(net->td(encoded, s.encoded), s.encoded, s.tokens);
+  };
+
+  std::vector<torch::Tensor> terms;
+  if (switches.identity) {
+    const torch::Tensor gcc = Swap(content.tokens, ContentAsStyle());
+    const torch::Tensor gs_content =
+        net->te(gs, content_first_index, future_limit).tokens;
+    const torch::Tensor gss = Swap(gs_content, style);
+    out.identity = TokenDistance(gcc, gc) + TokenDistance(gss, gs);
+    terms.push_back(out.identity);
+  }
+  if (switches.cyclic || switches.structure || switches.appearance) {
+    const torch::Tensor gsc = Swap(content.tokens, style);
+    if (switches.cyclic || switches.structure) {
+      const EncoderOutput transferred =
+          net->te(gsc, content_first_index, future_limit);
+      if (switches.cyclic) {
+        const torch::Tensor gcsc = Swap(transferred.tokens, ContentAsStyle());
+        out.cyclic = TokenDistance(gcsc, gc);
+        terms.push_back(out.cyclic);
+      }
+      if (switches.structure) {
+        out.structure = StructureLoss(content.keys, transferred.keys);
+        terms.push_back(out.structure);
+      }
+    }
+    if (switches.appearance) {
+      out.appearance = AppearanceLoss(style.cls, net->EncodeStyle(gsc).cls);
+      terms.push_back(out.appearance);
+    }
+  }
+  TORCH_CHECK(!terms.empty(), "every transformer loss is switched off");
+  out.total = terms[0];
+  for (size_t i = 1; i < terms.size(); ++i) out.total = out.total + terms[i];
+  return out;
+}
+
+}  // namespace gestyle::train

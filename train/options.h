@@ -1,0 +1,91 @@
+// Command line of gestyle-train: two subcommands, each with its own option
+// set, so that a misspelt or misplaced option is an error.
+//
+//   gestyle-train autoencoder --data DIR --out AE.safetensors [options]
+//   gestyle-train transformer --ae AE.safetensors --data DIR
+//                             --out MODEL.safetensors [options]
+#ifndef GESTYLE_TRAIN_OPTIONS_H_
+#define GESTYLE_TRAIN_OPTIONS_H_
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "gestyle/model/config.h"
+
+namespace gestyle::train {
+
+struct CommonOptions {
+  // Clips: `data_files` when given (tests), else every *.bvh under data_dir.
+  std::string data_dir;
+  std::vector<std::string> data_files;
+  std::string out;
+  int64_t steps = 0;    // 0: from `epochs`, else the stage's default
+  double epochs = 0.0;  // 0: unused
+  int batch = 0;        // 0: the stage's default
+  double lr = 1e-4;
+  uint64_t seed = 1;
+  // Styles excluded from training (sorted); nullopt = not given (the
+  // transformer then inherits the auto-encoder's).
+  std::optional<std::vector<std::string>> holdout_styles;
+  std::string log_path;         // JSON lines; empty = none
+  std::string checkpoint_path;  // empty = out + ".ckpt"
+  int64_t checkpoint_every = 500;
+  bool resume = false;
+  int64_t log_every = 50;
+  int threads = 2;
+  bool quiet = false;        // no terminal progress (tests)
+  std::string command_line;  // recorded in the model's provenance
+};
+
+struct AutoencoderOptions {
+  CommonOptions common;
+  int64_t window = 256;  // frames at the model rate
+  bool mirror = false;
+};
+
+struct TransformerOptions {
+  CommonOptions common;
+  std::string ae_path;
+  int lookahead = model::kOmega;  // future limit f of the content encoder
+  bool identity = true;
+  bool cyclic = true;
+  bool structure = true;
+  bool appearance = true;
+  int64_t min_crop = 64;    // frames
+  int64_t max_crop = 1280;  // frames (paper: 1280-frame content clips)
+  // Content positions start at absolute token index 0 with this
+  // probability (offline clips), else uniformly in [0, max_offset]
+  // (streams hours in; DESIGN.md "Positions").
+  double zero_offset_probability = 0.25;
+  int64_t max_offset = 1'000'000;
+};
+
+inline constexpr int64_t kDefaultSteps = 2000;
+inline constexpr int kDefaultAutoencoderBatch = 32;
+inline constexpr int kDefaultTransformerBatch = 8;
+
+enum class Command { kHelp, kAutoencoder, kTransformer };
+
+struct ParsedCommandLine {
+  Command command = Command::kHelp;
+  AutoencoderOptions autoencoder;
+  TransformerOptions transformer;
+};
+
+// InvalidArgument naming the option on an unknown option, a missing or
+// malformed value, or a missing required option. "--help" / "-h" (or no
+// arguments) give Command::kHelp.
+absl::StatusOr<ParsedCommandLine> ParseCommandLine(int argc,
+                                                   const char* const* argv);
+
+std::string Usage();
+
+// argv joined with spaces, arguments holding shell metacharacters quoted.
+std::string JoinCommandLine(int argc, const char* const* argv);
+
+}  // namespace gestyle::train
+
+#endif  // GESTYLE_TRAIN_OPTIONS_H_

@@ -1,0 +1,715 @@
+#include "train/trainer.h"
+
+#include <signal.h>
+#include <torch/torch.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <exception>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <iostream>
+#include <utility>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "gestyle/model/config.h"
+#include "gestyle/model/model.h"
+#include "gestyle/model/safetensors.h"
+#include "gestyle/motion/representation.h"
+#include "train/data.h"
+#include "train/export.h"
+#include "train/losses.h"
+#include "train/mirror.h"
+#include "train/modules.h"
+
+namespace gestyle::train {
+namespace {
+
+std::atomic<bool> g_interrupt{false};
+static_assert(std::atomic<bool>::is_always_lock_free);
+
+extern "C" void OnInterruptSignal(int) { g_interrupt.store(true); }
+
+constexpr int64_t kSummarySteps = 100;
+constexpr double kPi = 3.14159265358979323846;
+
+// The representation of one clip as [channels, T] tensors.
+struct ClipTensors {
+  torch::Tensor upper;  // [39, T]
+  torch::Tensor lower;  // [24, T]
+};
+
+torch::Tensor FromEigen(const Eigen::MatrixXf& m) {
+  // Column-major channels x T is row-major T x channels.
+  return torch::from_blob(const_cast<float*>(m.data()), {m.cols(), m.rows()},
+                          torch::kFloat32)
+      .t()
+      .contiguous();
+}
+
+absl::StatusOr<ClipTensors> EncodeTensors(const motion::Motion& motion,
+                                          const motion::ReferencePose& ref,
+                                          const std::string& path) {
+  absl::StatusOr<motion::ModelClip> clip = motion::EncodeClip(motion, ref);
+  if (!clip.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": ", clip.status().message()));
+  }
+  return ClipTensors{FromEigen(clip->upper), FromEigen(clip->lower)};
+}
+
+// Same joint names and parents in the same order (the clips' root offsets
+// and End Sites differ; the pose statistics only need the joint indices).
+bool SameJoints(const motion::Skeleton& a, const motion::Skeleton& b) {
+  if (a.num_joints() != b.num_joints()) return false;
+  for (int j = 0; j < a.num_joints(); ++j) {
+    if (a.joint(j).name != b.joint(j).name || a.parent(j) != b.parent(j)) {
+      return false;
+    }
+  }
+  return true;
+}
+
+absl::StatusOr<std::vector<std::string>> DataFiles(const CommonOptions& c) {
+  if (!c.data_files.empty()) return c.data_files;
+  return ListBvhFiles(c.data_dir);
+}
+
+std::string FormatDuration(double seconds) {
+  if (!std::isfinite(seconds) || seconds < 0) return "?";
+  const int64_t s = static_cast<int64_t>(std::llround(seconds));
+  if (s >= 3600) return absl::StrFormat("%dh%02dm", s / 3600, (s / 60) % 60);
+  if (s >= 60) return absl::StrFormat("%dm%02ds", s / 60, s % 60);
+  return absl::StrFormat("%ds", s);
+}
+
+std::vector<double> MeanRows(const std::vector<std::vector<double>>& rows,
+                             size_t begin, size_t end, size_t width) {
+  std::vector<double> mean(width, 0.0);
+  if (end <= begin) return mean;
+  for (size_t r = begin; r < end; ++r) {
+    for (size_t k = 0; k < width; ++k) mean[k] += rows[r][k];
+  }
+  for (double& m : mean) m /= static_cast<double>(end - begin);
+  return mean;
+}
+
+std::map<std::string, double> Named(const std::vector<std::string>& names,
+                                    const std::vector<double>& values) {
+  std::map<std::string, double> out;
+  for (size_t k = 0; k < names.size(); ++k) out[names[k]] = values[k];
+  return out;
+}
+
+std::string LossText(const std::vector<std::string>& names,
+                     const std::vector<double>& values) {
+  std::vector<std::string> parts;
+  for (size_t k = 0; k < names.size(); ++k) {
+    parts.push_back(absl::StrFormat("%s %.5g", names[k], values[k]));
+  }
+  return absl::StrJoin(parts, " ");
+}
+
+// The state a checkpoint carries besides the network and optimiser.
+struct LoopState {
+  int64_t step = 0;
+  uint64_t rng = 0;
+  double elapsed = 0.0;
+  std::vector<std::vector<double>> history;  // per-step losses
+};
+
+struct LoopSpec {
+  std::string stage;
+  std::vector<std::string> loss_names;
+  int64_t total_steps = 0;
+  double steps_per_epoch = 1.0;
+  // Everything that must match for a checkpoint to continue this run.
+  std::string fingerprint;
+};
+
+std::string CheckpointPath(const CommonOptions& c) {
+  return c.checkpoint_path.empty() ? c.out + ".ckpt" : c.checkpoint_path;
+}
+
+absl::Status SaveCheckpoint(const std::string& path, const LoopSpec& spec,
+                            const LoopState& state, GestyleNet& net,
+                            torch::optim::Adam& optimizer) {
+  try {
+    torch::serialize::OutputArchive archive;
+    archive.write("stage", c10::IValue(spec.stage));
+    archive.write("fingerprint", c10::IValue(spec.fingerprint));
+    archive.write("step", c10::IValue(state.step));
+    archive.write("rng", c10::IValue(static_cast<int64_t>(state.rng)));
+    archive.write("elapsed", c10::IValue(state.elapsed));
+    const int64_t width = static_cast<int64_t>(spec.loss_names.size());
+    torch::Tensor history = torch::zeros(
+        {static_cast<int64_t>(state.history.size()), width}, torch::kFloat64);
+    auto h = history.accessor<double, 2>();
+    for (size_t r = 0; r < state.history.size(); ++r) {
+      for (int64_t k = 0; k < width; ++k) h[r][k] = state.history[r][k];
+    }
+    archive.write("history", history);
+    torch::serialize::OutputArchive net_archive;
+    net->save(net_archive);
+    archive.write("net", net_archive);
+    torch::serialize::OutputArchive optimizer_archive;
+    optimizer.save(optimizer_archive);
+    archive.write("optimizer", optimizer_archive);
+    const std::string tmp = path + ".tmp";
+    archive.save_to(tmp);
+    std::error_code ec;
+    std::filesystem::rename(tmp, path, ec);
+    if (ec) {
+      return absl::InternalError(absl::StrCat("cannot move checkpoint to '",
+                                              path, "': ", ec.message()));
+    }
+  } catch (const std::exception& e) {
+    return absl::InternalError(
+        absl::StrCat("cannot write checkpoint '", path, "': ", e.what()));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status LoadCheckpoint(const std::string& path, const LoopSpec& spec,
+                            LoopState* state, GestyleNet& net,
+                            torch::optim::Adam& optimizer) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) {
+    return absl::NotFoundError(
+        absl::StrCat("--resume: no checkpoint at '", path, "'"));
+  }
+  try {
+    torch::serialize::InputArchive archive;
+    archive.load_from(path);
+    c10::IValue v;
+    archive.read("stage", v);
+    if (v.toStringRef() != spec.stage) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("checkpoint '", path, "' is from the ", v.toStringRef(),
+                       " stage, not ", spec.stage));
+    }
+    archive.read("fingerprint", v);
+    if (v.toStringRef() != spec.fingerprint) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "checkpoint '", path, "' is from another run:\n  checkpoint: ",
+          v.toStringRef(), "\n  this run:   ", spec.fingerprint));
+    }
+    archive.read("step", v);
+    state->step = v.toInt();
+    archive.read("rng", v);
+    state->rng = static_cast<uint64_t>(v.toInt());
+    archive.read("elapsed", v);
+    state->elapsed = v.toDouble();
+    torch::Tensor history;
+    archive.read("history", history);
+    const int64_t width = static_cast<int64_t>(spec.loss_names.size());
+    if (history.dim() != 2 || history.size(1) != width ||
+        history.size(0) != state->step) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "checkpoint '", path, "' has a loss history of the wrong shape"));
+    }
+    history = history.to(torch::kFloat64).contiguous();
+    auto h = history.accessor<double, 2>();
+    state->history.assign(history.size(0), std::vector<double>(width));
+    for (int64_t r = 0; r < history.size(0); ++r) {
+      for (int64_t k = 0; k < width; ++k) state->history[r][k] = h[r][k];
+    }
+    torch::serialize::InputArchive net_archive;
+    archive.read("net", net_archive);
+    net->load(net_archive);
+    torch::serialize::InputArchive optimizer_archive;
+    archive.read("optimizer", optimizer_archive);
+    optimizer.load(optimizer_archive);
+  } catch (const std::exception& e) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("cannot read checkpoint '", path, "': ", e.what()));
+  }
+  return absl::OkStatus();
+}
+
+// Runs `step` until spec.total_steps with progress, log and checkpoints.
+// `state` holds the result (and, with --resume, starts from the checkpoint).
+absl::Status RunLoop(const CommonOptions& c, const LoopSpec& spec,
+                     GestyleNet& net, torch::optim::Adam& optimizer, Rng& rng,
+                     const std::function<std::vector<double>()>& step,
+                     LoopState* state) {
+  const std::string checkpoint = CheckpointPath(c);
+  if (c.resume) {
+    if (absl::Status s =
+            LoadCheckpoint(checkpoint, spec, state, net, optimizer);
+        !s.ok()) {
+      return s;
+    }
+    rng.set_state(state->rng);
+    if (!c.quiet) {
+      std::cout << "[" << spec.stage << "] resumed from " << checkpoint
+                << " at step " << state->step << "\n";
+    }
+  }
+  std::ofstream log;
+  if (!c.log_path.empty()) {
+    log.open(c.log_path, c.resume ? std::ios::app : std::ios::trunc);
+    if (!log) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("cannot open log '", c.log_path, "'"));
+    }
+  }
+  auto save = [&]() {
+    state->rng = rng.state();
+    return SaveCheckpoint(checkpoint, spec, *state, net, optimizer);
+  };
+
+  const size_t width = spec.loss_names.size();
+  const int64_t start_step = state->step;
+  const double start_elapsed = state->elapsed;
+  const auto t0 = std::chrono::steady_clock::now();
+  auto last_report = t0;
+  int64_t last_report_step = start_step;
+  while (state->step < spec.total_steps) {
+    std::vector<double> losses = step();
+    for (double x : losses) {
+      if (!std::isfinite(x)) {
+        return absl::InternalError(absl::StrCat(
+            spec.stage, ": the loss is not finite at step ", state->step + 1,
+            "; the last checkpoint is '", checkpoint, "'"));
+      }
+    }
+    state->history.push_back(std::move(losses));
+    ++state->step;
+    const auto now = std::chrono::steady_clock::now();
+    state->elapsed =
+        start_elapsed + std::chrono::duration<double>(now - t0).count();
+
+    const bool interrupted = g_interrupt.load();
+    if (state->step % c.log_every == 0 || state->step == spec.total_steps ||
+        state->step == start_step + 1 || interrupted) {
+      const std::vector<double> mean =
+          MeanRows(state->history, static_cast<size_t>(last_report_step),
+                   state->history.size(), width);
+      const double interval =
+          std::chrono::duration<double>(now - last_report).count();
+      const double rate =
+          interval > 0 ? (state->step - last_report_step) / interval : 0.0;
+      const double overall =
+          (state->step - start_step) /
+          std::max(1e-9, std::chrono::duration<double>(now - t0).count());
+      const double epoch = state->step / spec.steps_per_epoch;
+      if (!c.quiet) {
+        std::cout << absl::StrFormat(
+                         "[%s] step %d/%d epoch %.1f | %s | %.1f steps/s | "
+                         "ETA %s",
+                         spec.stage, state->step, spec.total_steps, epoch,
+                         LossText(spec.loss_names, mean), rate,
+                         FormatDuration((spec.total_steps - state->step) /
+                                        overall))
+                  << std::endl;
+      }
+      if (log.is_open()) {
+        std::string line =
+            absl::StrFormat("{\"stage\":\"%s\",\"step\":%d,\"epoch\":%.4f",
+                            spec.stage, state->step, epoch);
+        for (size_t k = 0; k < width; ++k) {
+          absl::StrAppendFormat(&line, ",\"%s\":%.8g", spec.loss_names[k],
+                                mean[k]);
+        }
+        absl::StrAppendFormat(&line,
+                              ",\"steps\":%d,\"steps_per_s\":%.3f,"
+                              "\"elapsed_s\":%.3f}",
+                              state->step - last_report_step, rate,
+                              state->elapsed);
+        log << line << "\n" << std::flush;
+      }
+      last_report = now;
+      last_report_step = state->step;
+    }
+    if (interrupted) {
+      if (absl::Status s = save(); !s.ok()) return s;
+      if (!c.quiet) {
+        std::cout << "[" << spec.stage << "] interrupted at step "
+                  << state->step << "; checkpoint written to " << checkpoint
+                  << " (continue with --resume)" << std::endl;
+      }
+      return absl::CancelledError(
+          absl::StrCat(spec.stage, " interrupted at step ", state->step,
+                       "; checkpoint '", checkpoint, "'"));
+    }
+    if (state->step % c.checkpoint_every == 0 &&
+        state->step < spec.total_steps) {
+      if (absl::Status s = save(); !s.ok()) return s;
+    }
+  }
+  return save();
+}
+
+TrainSummary Summarise(const LoopSpec& spec, const LoopState& state) {
+  TrainSummary s;
+  s.steps = state.step;
+  s.wall_seconds = state.elapsed;
+  const size_t n = state.history.size();
+  const size_t k = std::min<size_t>(n, kSummarySteps);
+  const size_t width = spec.loss_names.size();
+  s.first_losses = Named(spec.loss_names, MeanRows(state.history, 0, k, width));
+  s.final_losses =
+      Named(spec.loss_names, MeanRows(state.history, n - k, n, width));
+  return s;
+}
+
+std::string JoinStyles(const std::vector<std::string>& styles) {
+  return absl::StrJoin(styles, ",");
+}
+
+void PrintDataSummary(const CommonOptions& c, const std::string& stage,
+                      const DataSet& data) {
+  if (c.quiet) return;
+  int64_t frames = 0;
+  for (const Clip& clip : data.clips) frames += clip.motion.num_frames;
+  std::cout << absl::StrFormat(
+                   "[%s] %d clips (%d frames at %d fps), %d files skipped; "
+                   "data hash %s",
+                   stage, data.clips.size(), frames, model::kModelFps,
+                   data.skipped.size(), data.hash)
+            << std::endl;
+}
+
+// ---------------------------------------------------------- Auto-encoder
+
+absl::StatusOr<TrainSummary> RunAutoencoder(const AutoencoderOptions& o) {
+  const CommonOptions& c = o.common;
+  torch::set_num_threads(c.threads);
+  const std::vector<std::string> holdout =
+      c.holdout_styles.value_or(std::vector<std::string>{});
+  absl::StatusOr<std::vector<std::string>> files = DataFiles(c);
+  if (!files.ok()) return files.status();
+  absl::StatusOr<DataSet> data = LoadDataSet(*files, {holdout, false});
+  if (!data.ok()) return data.status();
+  PrintDataSummary(c, "autoencoder", *data);
+
+  const motion::Skeleton& skeleton = data->clips[0].motion.skeleton;
+  std::vector<const motion::Motion*> motions;
+  for (const Clip& clip : data->clips) {
+    if (!SameJoints(clip.motion.skeleton, skeleton)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          clip.path, ": skeleton differs from that of ", data->clips[0].path));
+    }
+    motions.push_back(&clip.motion);
+  }
+  absl::StatusOr<motion::ProfileBinding> binding =
+      motion::ProfileBinding::Bind(skeleton);
+  if (!binding.ok()) return binding.status();
+  const motion::ReferencePose reference =
+      motion::MeanReferencePose(motions, *binding);
+
+  std::vector<ClipTensors> clips, mirrored;
+  std::vector<int64_t> frames;
+  for (const Clip& clip : data->clips) {
+    absl::StatusOr<ClipTensors> t =
+        EncodeTensors(clip.motion, reference, clip.path);
+    if (!t.ok()) return t.status();
+    clips.push_back(*std::move(t));
+    frames.push_back(clip.motion.num_frames);
+  }
+  if (o.mirror) {
+    absl::StatusOr<Mirror> mirror =
+        Mirror::Build(skeleton, MeanLocalRotations(motions));
+    if (!mirror.ok()) return mirror.status();
+    for (const Clip& clip : data->clips) {
+      absl::StatusOr<ClipTensors> t =
+          EncodeTensors(mirror->Apply(clip.motion), reference, clip.path);
+      if (!t.ok()) return t.status();
+      mirrored.push_back(*std::move(t));
+    }
+  }
+  const WindowSampler sampler(frames, o.window);
+  const int batch = c.batch > 0 ? c.batch : kDefaultAutoencoderBatch;
+
+  LoopSpec spec;
+  spec.stage = "autoencoder";
+  spec.loss_names = {"loss", "upper", "lower"};
+  spec.steps_per_epoch =
+      std::max(1e-9, static_cast<double>(sampler.total_frames()) /
+                         (static_cast<double>(batch) * o.window));
+  spec.total_steps =
+      c.steps > 0 ? c.steps
+      : c.epochs > 0
+          ? std::max<int64_t>(1, static_cast<int64_t>(std::ceil(
+                                     c.epochs * spec.steps_per_epoch)))
+          : kDefaultSteps;
+  spec.fingerprint = absl::StrFormat(
+      "autoencoder data=%s batch=%d window=%d mirror=%d lr=%.9g seed=%d "
+      "holdout=%s",
+      data->hash, batch, o.window, o.mirror ? 1 : 0, c.lr, c.seed,
+      JoinStyles(holdout));
+
+  torch::manual_seed(c.seed);
+  GestyleNet net;
+  torch::optim::Adam optimizer(net->ae->parameters(),
+                               torch::optim::AdamOptions(c.lr));
+  Rng rng(c.seed);
+
+  auto step = [&]() -> std::vector<double> {
+    std::vector<Window> windows(batch);
+    std::vector<bool> flip(batch, false);
+    for (int b = 0; b < batch; ++b) {
+      windows[b] = sampler.Sample(rng);
+      if (o.mirror) flip[b] = rng.Uniform() < 0.5;
+    }
+    std::map<int64_t, std::vector<int>> by_length;
+    for (int b = 0; b < batch; ++b) by_length[windows[b].length].push_back(b);
+
+    optimizer.zero_grad();
+    torch::Tensor upper_sum = torch::zeros({});
+    torch::Tensor lower_sum = torch::zeros({});
+    int64_t upper_count = 0, lower_count = 0;
+    for (const auto& [length, members] : by_length) {
+      std::vector<torch::Tensor> upper, lower;
+      for (int b : members) {
+        const Window& w = windows[b];
+        const ClipTensors& t = flip[b] ? mirrored[w.clip] : clips[w.clip];
+        upper.push_back(t.upper.narrow(1, w.start, length));
+        lower.push_back(t.lower.narrow(1, w.start, length));
+      }
+      const AngleSums sums =
+          AutoencoderAngles(net->ae, torch::stack(upper), torch::stack(lower));
+      upper_sum = upper_sum + sums.upper_sum;
+      lower_sum = lower_sum + sums.lower_sum;
+      upper_count += sums.upper_count;
+      lower_count += sums.lower_count;
+    }
+    const torch::Tensor loss = (upper_sum + lower_sum) /
+                               static_cast<double>(upper_count + lower_count);
+    loss.backward();
+    optimizer.step();
+    return {loss.item<double>(), upper_sum.item<double>() / upper_count,
+            lower_sum.item<double>() / lower_count};
+  };
+
+  LoopState state;
+  if (absl::Status s = RunLoop(c, spec, net, optimizer, rng, step, &state);
+      !s.ok()) {
+    return s;
+  }
+  TrainSummary summary = Summarise(spec, state);
+  const double loss = summary.final_losses["loss"];
+  summary.provenance = absl::StrFormat(
+      "gestyle-train autoencoder: `%s`; data %s (%d clips%s); %d steps of "
+      "%d x %d frames; final loss %.5g (upper %.5g, lower %.5g; rms angle "
+      "%.2f deg); %.0f s",
+      c.command_line, data->hash, data->clips.size(),
+      o.mirror ? ", mirrored" : "", summary.steps, batch, o.window, loss,
+      summary.final_losses["upper"], summary.final_losses["lower"],
+      std::sqrt(loss) * 180.0 / kPi, summary.wall_seconds);
+  absl::StatusOr<model::Model> written = ExportModel(
+      net, reference, {summary.provenance, JoinStyles(holdout)}, c.out);
+  if (!written.ok()) return written.status();
+  if (!c.quiet) {
+    std::cout << "[autoencoder] wrote " << c.out << " (model " << written->id()
+              << "); final losses: "
+              << LossText(spec.loss_names, {loss, summary.final_losses["upper"],
+                                            summary.final_losses["lower"]})
+              << std::endl;
+  }
+  return summary;
+}
+
+// ------------------------------------------------------------ Transformer
+
+std::vector<std::string> Intersection(const std::vector<std::string>& a,
+                                      const std::vector<std::string>& b) {
+  std::vector<std::string> out;
+  std::set_intersection(a.begin(), a.end(), b.begin(), b.end(),
+                        std::back_inserter(out));
+  return out;
+}
+
+absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
+  const CommonOptions& c = o.common;
+  torch::set_num_threads(c.threads);
+  absl::StatusOr<model::Model> ae_model = model::Model::Load(o.ae_path);
+  if (!ae_model.ok()) return ae_model.status();
+  absl::StatusOr<model::TensorFile> ae_file =
+      model::ReadSafetensorsFile(o.ae_path);
+  if (!ae_file.ok()) return ae_file.status();
+  const motion::ReferencePose reference = ae_model->reference();
+  const std::vector<std::string> ae_holdout =
+      ParseStyleList(ae_model->metadata().holdout_styles);
+  const std::vector<std::string> holdout =
+      c.holdout_styles.value_or(ae_holdout);
+  // Held out of the model = seen by neither network.
+  const std::vector<std::string> model_holdout =
+      Intersection(holdout, ae_holdout);
+  if (model_holdout != holdout && !c.quiet) {
+    std::cout << "[transformer] warning: the auto-encoder was trained on "
+                 "styles held out here; the model records holdout_styles="
+              << JoinStyles(model_holdout) << std::endl;
+  }
+
+  absl::StatusOr<std::vector<std::string>> files = DataFiles(c);
+  if (!files.ok()) return files.status();
+  absl::StatusOr<DataSet> data = LoadDataSet(*files, {holdout, true});
+  if (!data.ok()) return data.status();
+  PrintDataSummary(c, "transformer", *data);
+
+  std::vector<torch::Tensor> uppers;
+  std::vector<int64_t> frames;
+  std::vector<int> content_ids, style_ids;
+  for (size_t i = 0; i < data->clips.size(); ++i) {
+    const Clip& clip = data->clips[i];
+    absl::StatusOr<ClipTensors> t =
+        EncodeTensors(clip.motion, reference, clip.path);
+    if (!t.ok()) return t.status();
+    uppers.push_back(t->upper);
+    frames.push_back(clip.motion.num_frames);
+    (clip.name.style == kNormalStyle ? content_ids : style_ids)
+        .push_back(static_cast<int>(i));
+  }
+  if (content_ids.empty() || style_ids.empty()) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "transformer: need gesture clips of style 'normal' (content) and of "
+        "other styles; found ",
+        content_ids.size(), " and ", style_ids.size()));
+  }
+  if (!c.quiet) {
+    std::cout << "[transformer] " << content_ids.size() << " content and "
+              << style_ids.size() << " style clips" << std::endl;
+  }
+  const int batch = c.batch > 0 ? c.batch : kDefaultTransformerBatch;
+  const LossSwitches switches{o.identity, o.cyclic, o.structure, o.appearance};
+
+  LoopSpec spec;
+  spec.stage = "transformer";
+  spec.loss_names = {"loss"};
+  if (o.identity) spec.loss_names.push_back("identity");
+  if (o.cyclic) spec.loss_names.push_back("cyclic");
+  if (o.structure) spec.loss_names.push_back("structure");
+  if (o.appearance) spec.loss_names.push_back("appearance");
+  spec.steps_per_epoch =
+      static_cast<double>(content_ids.size()) / static_cast<double>(batch);
+  spec.total_steps =
+      c.steps > 0 ? c.steps
+      : c.epochs > 0
+          ? std::max<int64_t>(1, static_cast<int64_t>(std::ceil(
+                                     c.epochs * spec.steps_per_epoch)))
+          : kDefaultSteps;
+  spec.fingerprint = absl::StrFormat(
+      "transformer data=%s ae=%s batch=%d lr=%.9g seed=%d lookahead=%d "
+      "losses=%d%d%d%d crop=%d-%d offset=%d p0=%.9g holdout=%s",
+      data->hash, ae_model->id(), batch, c.lr, c.seed, o.lookahead,
+      o.identity ? 1 : 0, o.cyclic ? 1 : 0, o.structure ? 1 : 0,
+      o.appearance ? 1 : 0, o.min_crop, o.max_crop, o.max_offset,
+      o.zero_offset_probability, JoinStyles(holdout));
+
+  torch::manual_seed(c.seed);
+  GestyleNet net;
+  if (absl::Status s = LoadParameters(*ae_file, "ae.", net); !s.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(o.ae_path, ": ", s.message()));
+  }
+  for (torch::Tensor& p : net->ae->parameters()) p.set_requires_grad(false);
+  std::vector<torch::Tensor> params = net->te->parameters();
+  for (const torch::Tensor& p : net->td->parameters()) params.push_back(p);
+  torch::optim::Adam optimizer(params, torch::optim::AdamOptions(c.lr));
+  Rng rng(c.seed);
+
+  auto step = [&]() -> std::vector<double> {
+    optimizer.zero_grad();
+    std::vector<double> sums(spec.loss_names.size(), 0.0);
+    for (int b = 0; b < batch; ++b) {
+      const Window cw =
+          SampleCrop(frames, content_ids, o.min_crop, o.max_crop, rng);
+      const Window sw =
+          SampleCrop(frames, style_ids, o.min_crop, o.max_crop, rng);
+      const int64_t offset = rng.Uniform() < o.zero_offset_probability
+                                 ? 0
+                                 : rng.UniformInt(0, o.max_offset);
+      torch::Tensor gc, gs;
+      {
+        torch::NoGradGuard no_grad;
+        gc = net->EncodeTokens(
+            uppers[cw.clip].narrow(1, cw.start, cw.length).unsqueeze(0));
+        gs = net->EncodeTokens(
+            uppers[sw.clip].narrow(1, sw.start, sw.length).unsqueeze(0));
+      }
+      const TransformerLosses l =
+          ComputeTransformerLosses(net, gc, gs, offset, o.lookahead, switches);
+      (l.total / static_cast<double>(batch)).backward();
+      size_t k = 0;
+      sums[k++] += l.total.item<double>();
+      for (const torch::Tensor* t :
+           {&l.identity, &l.cyclic, &l.structure, &l.appearance}) {
+        if (t->defined()) sums[k++] += t->item<double>();
+      }
+    }
+    optimizer.step();
+    for (double& s : sums) s /= batch;
+    return sums;
+  };
+
+  LoopState state;
+  if (absl::Status s = RunLoop(c, spec, net, optimizer, rng, step, &state);
+      !s.ok()) {
+    return s;
+  }
+  TrainSummary summary = Summarise(spec, state);
+  std::vector<std::string> finals;
+  for (const std::string& name : spec.loss_names) {
+    finals.push_back(
+        absl::StrFormat("%s %.5g", name, summary.final_losses[name]));
+  }
+  summary.provenance = absl::StrFormat(
+      "gestyle-train transformer: `%s`; data %s (%d content + %d style "
+      "clips); %d steps of %d pairs, lookahead %d; final %s; %.0f s | "
+      "auto-encoder %s: %s",
+      c.command_line, data->hash, content_ids.size(), style_ids.size(),
+      summary.steps, batch, o.lookahead, absl::StrJoin(finals, ", "),
+      summary.wall_seconds, ae_model->id(), ae_model->metadata().provenance);
+  absl::StatusOr<model::Model> written = ExportModel(
+      net, reference, {summary.provenance, JoinStyles(model_holdout)}, c.out);
+  if (!written.ok()) return written.status();
+  if (!c.quiet) {
+    std::cout << "[transformer] wrote " << c.out << " (model " << written->id()
+              << "); final losses: " << absl::StrJoin(finals, " ") << std::endl;
+  }
+  return summary;
+}
+
+template <typename Options, typename Run>
+absl::StatusOr<TrainSummary> Guarded(const Options& options, Run run) {
+  try {
+    return run(options);
+  } catch (const std::exception& e) {
+    return absl::InternalError(absl::StrCat("training failed: ", e.what()));
+  }
+}
+
+}  // namespace
+
+absl::StatusOr<TrainSummary> TrainAutoencoder(
+    const AutoencoderOptions& options) {
+  return Guarded(options, RunAutoencoder);
+}
+
+absl::StatusOr<TrainSummary> TrainTransformer(
+    const TransformerOptions& options) {
+  return Guarded(options, RunTransformer);
+}
+
+void InstallInterruptHandler() {
+  struct sigaction action {};
+  action.sa_handler = OnInterruptSignal;
+  sigemptyset(&action.sa_mask);
+  action.sa_flags = SA_RESETHAND;
+  sigaction(SIGINT, &action, nullptr);
+  sigaction(SIGTERM, &action, nullptr);
+}
+
+void RequestInterrupt() { g_interrupt.store(true); }
+void ClearInterrupt() { g_interrupt.store(false); }
+
+}  // namespace gestyle::train

@@ -1,0 +1,119 @@
+// Entry point. A page written by `gestyle view` carries its motions in
+// <script type="application/json" id="gestyle-motions">
+//   {"motions": [{"name": "...", "bvh": "HIERARCHY..."}, ...]}
+// </script>
+// Without that element the page offers a file picker for local BVH files.
+//
+// window.gestyleViewer is a read-only handle for scripts and tests.
+import { Motion } from './motion.js';
+import { Viewer } from './viewer.js';
+
+let viewer = null;
+let described = Object.freeze([]);
+let status = { ready: false, error: null };
+
+function describe(m) {
+  return Object.freeze({
+    name: m.name,
+    joints: m.joints.length,
+    frames: m.frames,
+    fps: m.fps,
+    hands: Object.freeze(m.hands.map((b) => b.name)),
+  });
+}
+
+const api = {
+  get ready() { return status.ready; },
+  get error() { return status.error; },
+  get motions() { return described; },
+  // Timeline frame (0-based) at the highest frame rate among the motions.
+  get frame() { return viewer ? viewer.frame : 0; },
+  get frameCount() { return viewer ? viewer.frameCount : 0; },
+  get fps() { return viewer ? viewer.fps : 0; },
+  get time() { return viewer ? viewer.time : 0; },
+  get isPlaying() { return viewer ? viewer.playing : false; },
+  // Each motion's own frame index at the current time.
+  motionFrames() { return viewer ? viewer.motions.map((m) => viewer.motionFrame(m)) : []; },
+  play() { if (viewer) viewer.play(); },
+  pause() { if (viewer) viewer.pause(); },
+  seek(frame) { if (viewer) viewer.seekFrame(Number(frame)); },
+};
+Object.defineProperty(window, 'gestyleViewer', { value: Object.freeze(api), enumerable: true });
+
+function showMessage(app, text) {
+  const box = document.createElement('div');
+  box.className = 'gv-message';
+  box.textContent = text;
+  app.append(box);
+  return box;
+}
+
+function start(app, entries) {
+  if (viewer) { viewer.dispose(); viewer = null; }
+  described = Object.freeze([]);
+  status = { ready: false, error: null };
+  try {
+    if (entries.length === 0) throw new Error('no motions to show');
+    const motions = entries.map((e) => new Motion(String(e.name), String(e.bvh)));
+    viewer = new Viewer(app, motions);
+    described = Object.freeze(motions.map(describe));
+    document.title = `gestyle view: ${motions.map((m) => m.name).join(' | ')}`;
+    status = { ready: true, error: null };
+  } catch (err) {
+    const text = err && err.message ? err.message : String(err);
+    const webgl = /WebGL/i.test(text);
+    status = { ready: false, error: text };
+    showMessage(app, webgl
+      ? `This browser could not start WebGL, which the viewer needs:\n${text}`
+      : `Could not show the motions:\n${text}`);
+  }
+}
+
+function filePicker(app) {
+  const input = document.createElement('input');
+  input.type = 'file';
+  input.multiple = true;
+  input.accept = '.bvh';
+  const open = document.createElement('div');
+  open.className = 'gv-open';
+  const p = document.createElement('p');
+  p.textContent = 'Choose two or more BVH files to play them side by side.';
+  open.append(p, input);
+  app.append(open);
+  input.addEventListener('change', async () => {
+    const files = [...input.files];
+    const entries = await Promise.all(files.map(async (f) => ({
+      name: f.name.replace(/\.bvh$/i, ''), bvh: await f.text(),
+    })));
+    open.classList.remove('gv-open');
+    open.classList.add('gv-open-again');
+    p.remove();
+    app.querySelectorAll('.gv-message').forEach((n) => n.remove());
+    start(app, entries);
+  });
+}
+
+function main() {
+  const app = document.getElementById('gestyle-app') || document.body;
+  const data = document.getElementById('gestyle-motions');
+  if (!data) {
+    filePicker(app);
+    return;
+  }
+  let entries;
+  try {
+    const parsed = JSON.parse(data.textContent);
+    entries = Array.isArray(parsed.motions) ? parsed.motions : [];
+  } catch (err) {
+    status = { ready: false, error: `embedded motions are not valid JSON: ${err.message}` };
+    showMessage(app, status.error);
+    return;
+  }
+  start(app, entries);
+}
+
+if (document.readyState === 'loading') {
+  document.addEventListener('DOMContentLoaded', main);
+} else {
+  main();
+}

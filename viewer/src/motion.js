@@ -1,0 +1,176 @@
+// One BVH motion as the viewer uses it: three.js bones from BVHLoader, the
+// per-frame channels of its clip, and a sampler that poses the bones at any
+// (fractional) frame. Poses are applied directly from the keyframe arrays
+// rather than through an AnimationMixer, so joint names that three.js's
+// PropertyBinding cannot parse (':' or '.' in Mixamo-style names) still
+// animate.
+import { Quaternion, Vector3 } from 'three';
+import { BVHLoader } from 'three/examples/jsm/loaders/BVHLoader.js';
+
+// BVHLoader turns every "End Site" into a leaf bone called ENDSITE; these
+// carry no channels and are not joints of the BVH skeleton.
+export function isEndSite(bone) {
+  return bone.name === 'ENDSITE' && bone.children.length === 0;
+}
+
+function frameTimeOf(text) {
+  const m = /Frame\s+Time\s*:\s*([-+0-9.eE]+)/i.exec(text);
+  const t = m ? Number(m[1]) : NaN;
+  return Number.isFinite(t) && t > 0 ? t : 1 / 30;
+}
+
+// Scans BVHLoader's console.error complaints: it reports malformed input
+// there instead of throwing.
+function parseQuietly(text) {
+  const errors = [];
+  const original = console.error;
+  console.error = (...args) => errors.push(args.join(' '));
+  try {
+    return { result: new BVHLoader().parse(text), errors };
+  } finally {
+    console.error = original;
+  }
+}
+
+const LEFT = /(^|[^a-z])(l|left)([^a-z]|$)|^left|left$/i;
+const RIGHT = /(^|[^a-z])(r|right)([^a-z]|$)|^right|right$/i;
+
+function sideOf(name) {
+  const spaced = name.replace(/([a-z])([A-Z])/g, '$1 $2');
+  const l = LEFT.test(spaced);
+  const r = RIGHT.test(spaced);
+  if (l === r) return null;
+  return l ? 'L' : 'R';
+}
+
+// The left and right joints whose names contain `part` (case-insensitive)
+// and a side marker (Hand_L, LeftHand, l_hand...). Where several match, the
+// shortest name wins (Hand_L over HandThumb1_L).
+export function findPair(joints, part) {
+  const pick = { L: null, R: null };
+  const needle = part.toLowerCase();
+  for (const bone of joints) {
+    const lower = bone.name.toLowerCase();
+    if (!lower.includes(needle)) continue;
+    const side = sideOf(bone.name);
+    if (!side) continue;
+    if (!pick[side] || bone.name.length < pick[side].name.length) {
+      pick[side] = bone;
+    }
+  }
+  return pick.L && pick.R ? pick : null;
+}
+
+export class Motion {
+  // Throws an Error naming `name` when the text is not a BVH that BVHLoader
+  // reads consistently.
+  constructor(name, text) {
+    this.name = name;
+    const { result, errors } = parseQuietly(text);
+    if (errors.length > 0) {
+      throw new Error(`${name}: ${errors[0]}`);
+    }
+    this.bones = result.skeleton.bones;
+    this.root = this.bones[0];
+    this.joints = this.bones.filter((b) => !isEndSite(b));
+    const tracks = result.clip.tracks;
+    if (tracks.length !== 2 * this.joints.length) {
+      throw new Error(
+        `${name}: ${tracks.length} animation tracks for ${this.joints.length} joints`);
+    }
+    // BVHLoader emits, per joint in depth-first order, a position track
+    // then a quaternion track. It adds the OFFSET to the position channels;
+    // gestyle (like most exporters that write 6 channels per joint) reads
+    // position channels as the joint's local translation, replacing the
+    // OFFSET, so the OFFSET is taken back out where a joint has them.
+    const channelLines = [...text.matchAll(/^\s*CHANNELS\s+\d+([^\r\n]*)/gim)];
+    if (channelLines.length !== this.joints.length) {
+      throw new Error(
+        `${name}: ${channelLines.length} CHANNELS lines for ${this.joints.length} joints`);
+    }
+    this.positions = [];
+    this.quaternions = [];
+    for (let j = 0; j < this.joints.length; ++j) {
+      const values = Float32Array.from(tracks[2 * j].values);
+      if (/position/i.test(channelLines[j][1])) {
+        const o = this.joints[j].position;
+        for (let k = 0; k < values.length; k += 3) {
+          values[k] -= o.x;
+          values[k + 1] -= o.y;
+          values[k + 2] -= o.z;
+        }
+      }
+      this.positions.push(values);
+      this.quaternions.push(tracks[2 * j + 1].values);
+    }
+    this.frames = tracks.length > 0 ? tracks[0].times.length : 0;
+    this.frameTime = frameTimeOf(text);
+    this.fps = 1 / this.frameTime;
+    this.duration = this.frames * this.frameTime;
+
+    const hands = findPair(this.joints, 'hand') || findPair(this.joints, 'wrist');
+    this.hands = hands ? [hands.L, hands.R] : [];
+    this.shoulders = null;
+    for (const part of ['upperarm', 'shoulder', 'arm', 'upperleg', 'upleg', 'thigh']) {
+      this.shoulders = findPair(this.joints, part);
+      if (this.shoulders) break;
+    }
+    this._q0 = new Quaternion();
+  }
+
+  // Poses the bones at frame `f` (fractional frames interpolate: lerp for
+  // positions, slerp for rotations). Does not update world matrices.
+  setFrame(f) {
+    if (this.frames === 0) return;
+    const clamped = Math.min(Math.max(f, 0), this.frames - 1);
+    const i0 = Math.floor(clamped);
+    const i1 = Math.min(i0 + 1, this.frames - 1);
+    const a = clamped - i0;
+    for (let j = 0; j < this.joints.length; ++j) {
+      const bone = this.joints[j];
+      const p = this.positions[j];
+      bone.position.set(
+        p[3 * i0] + a * (p[3 * i1] - p[3 * i0]),
+        p[3 * i0 + 1] + a * (p[3 * i1 + 1] - p[3 * i0 + 1]),
+        p[3 * i0 + 2] + a * (p[3 * i1 + 2] - p[3 * i0 + 2]));
+      const q = this.quaternions[j];
+      if (a === 0) {
+        bone.quaternion.fromArray(q, 4 * i0);
+      } else {
+        Quaternion.slerpFlat(this._q0, 0, q, 4 * i0, q, 4 * i1, a);
+        bone.quaternion.copy(this._q0);
+      }
+    }
+  }
+
+  // Per-frame world positions of the hands and the bounds of every joint
+  // over the clip, with the motion's root parented to `holder` (whose
+  // transform must be the identity while this runs).
+  precompute() {
+    const v = new Vector3();
+    const n = Math.max(this.frames, 1);
+    this.handPaths = this.hands.map(() => new Float32Array(3 * n));
+    this.samples = [];  // every joint at every frame, for the layout
+    const stride = Math.max(1, Math.floor(this.frames / 600));
+    for (let f = 0; f < n; ++f) {
+      this.setFrame(f);
+      this.root.updateMatrixWorld(true);
+      this.hands.forEach((bone, k) => {
+        bone.getWorldPosition(v);
+        v.toArray(this.handPaths[k], 3 * f);
+      });
+      if (f % stride === 0 || f === n - 1) {
+        for (const bone of this.bones) {
+          this.samples.push(bone.getWorldPosition(new Vector3()));
+        }
+      }
+    }
+    this.setFrame(0);
+    this.root.updateMatrixWorld(true);
+    this.pose0 = this.bones.map((b) => b.getWorldPosition(new Vector3()));
+    this.shoulders0 = this.shoulders
+      ? [this.shoulders.L.getWorldPosition(new Vector3()),
+         this.shoulders.R.getWorldPosition(new Vector3())]
+      : null;
+  }
+}

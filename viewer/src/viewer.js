@@ -1,0 +1,347 @@
+// The scene: motions side by side on a floor grid, played on one clock.
+import {
+  AmbientLight, BufferAttribute, BufferGeometry, Color, DirectionalLight,
+  Group, HemisphereLight, InstancedMesh, Line, LineBasicMaterial, Matrix4,
+  MeshStandardMaterial, PerspectiveCamera, Scene, SkeletonHelper,
+  SphereGeometry, Vector3, WebGLRenderer, GridHelper,
+} from 'three';
+import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
+import { CSS2DObject, CSS2DRenderer } from 'three/examples/jsm/renderers/CSS2DRenderer.js';
+
+// Same order as the SVG plot of `gestyle view --plot`, so a clip has one
+// colour in both.
+export const PALETTE = [
+  '#4e79a7', '#e15759', '#59a14f', '#f28e2b', '#b07aa1', '#76b7b2',
+  '#edc948', '#ff9da7', '#9c755f', '#bab0ac',
+];
+
+// Trail length: the last second of each hand's path.
+const TRAIL_SECONDS = 1.0;
+
+function niceStep(x) {
+  const p = Math.pow(10, Math.floor(Math.log10(x)));
+  const m = x / p;
+  return (m < 1.5 ? 1 : m < 3.5 ? 2 : m < 7.5 ? 5 : 10) * p;
+}
+
+function el(tag, props = {}, children = []) {
+  const e = document.createElement(tag);
+  Object.assign(e, props);
+  for (const c of children) e.append(c);
+  return e;
+}
+
+export class Viewer {
+  // `motions`: Motion objects (see motion.js), already parsed.
+  constructor(container, motions) {
+    this.container = container;
+    this.motions = motions;
+    this.time = 0;
+    this.playing = false;
+    this.speed = 1;
+    this.loop = true;
+    this.fps = Math.max(...motions.map((m) => m.fps));
+    this.duration = Math.max(...motions.map((m) => m.duration));
+    this.frameCount = Math.max(1, Math.round(this.duration * this.fps));
+
+    this.stage = el('div', { className: 'gv-stage' });
+    container.append(this.stage);
+    // preserveDrawingBuffer keeps the last frame readable (screenshots,
+    // canvas.toDataURL) at a small cost.
+    this.renderer = new WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+    this.renderer.setPixelRatio(window.devicePixelRatio || 1);
+    this.renderer.setClearColor(0xf4f5f7);
+    this.stage.append(this.renderer.domElement);
+    this.labelRenderer = new CSS2DRenderer();
+    this.labelRenderer.domElement.className = 'gv-labels';
+    this.stage.append(this.labelRenderer.domElement);
+
+    this.scene = new Scene();
+    this.scene.add(new HemisphereLight(0xffffff, 0x8a8f98, 1.6));
+    this.scene.add(new AmbientLight(0xffffff, 0.4));
+    const sun = new DirectionalLight(0xffffff, 1.5);
+    sun.position.set(1, 2, 1.5);
+    this.scene.add(sun);
+
+    this._layout();
+    this._buildControls();
+    this._resize = () => this.resize();
+    window.addEventListener('resize', this._resize);
+    this._keys = (e) => this._onKey(e);
+    window.addEventListener('keydown', this._keys);
+    this.resize();
+    this.resetCamera();
+    this.seekTime(0);
+    this._last = performance.now();
+    this.renderer.setAnimationLoop((now) => this._tick(now));
+  }
+
+  _layout() {
+    const up = new Vector3(0, 1, 0);
+    for (const m of this.motions) {
+      m.outer = new Group();
+      m.inner = new Group();
+      m.outer.add(m.inner);
+      m.inner.add(m.root);
+      m.precompute();
+      // Face every motion towards +z (the camera) as it stands at frame 0:
+      // forward = (left - right) x up for its shoulders (or hips).
+      let yaw = 0;
+      if (m.shoulders0) {
+        const across = m.shoulders0[0].clone().sub(m.shoulders0[1]);
+        const fwd = across.cross(up);
+        fwd.y = 0;
+        if (fwd.lengthSq() > 1e-12) yaw = -Math.atan2(fwd.x, fwd.z);
+      }
+      // Centre on the frame-0 centroid of the joints, on the ground plane.
+      const c = new Vector3();
+      for (const p of m.pose0) c.add(p);
+      c.divideScalar(m.pose0.length);
+      m.inner.position.set(-c.x, 0, -c.z);
+      m.outer.rotation.y = yaw;
+      m.outer.updateMatrixWorld(true);
+      let xMin = Infinity, xMax = -Infinity, yMin = Infinity, yMax = -Infinity;
+      const w = new Vector3();
+      for (const p of m.samples) {
+        w.copy(p).applyMatrix4(m.inner.matrixWorld);
+        xMin = Math.min(xMin, w.x); xMax = Math.max(xMax, w.x);
+        yMin = Math.min(yMin, w.y); yMax = Math.max(yMax, w.y);
+      }
+      m.bounds = { xMin, xMax, yMin, yMax };
+      delete m.samples;
+    }
+    const floor = Math.min(...this.motions.map((m) => m.bounds.yMin));
+    const height = Math.max(...this.motions.map((m) => m.bounds.yMax)) - floor || 1;
+    const width = Math.max(...this.motions.map((m) => m.bounds.xMax - m.bounds.xMin)) || height;
+    const spacing = width + 0.35 * height;
+    this.height = height;
+    this.floor = floor;
+    const n = this.motions.length;
+    const radius = 0.012 * height;
+    const sphere = new SphereGeometry(radius, 12, 8);
+    this.motions.forEach((m, i) => {
+      m.color = new Color(PALETTE[i % PALETTE.length]);
+      m.outer.position.x = (i - (n - 1) / 2) * spacing;
+      this.scene.add(m.outer);
+      m.helper = new SkeletonHelper(m.root);
+      m.helper.setColors(m.color, m.color);
+      this.scene.add(m.helper);
+      m.spheres = new InstancedMesh(sphere,
+        new MeshStandardMaterial({ color: m.color, roughness: 0.6 }), m.joints.length);
+      m.spheres.frustumCulled = false;
+      this.scene.add(m.spheres);
+      m.trails = m.handPaths.map((path, k) => {
+        const geometry = new BufferGeometry();
+        geometry.setAttribute('position', new BufferAttribute(path, 3));
+        const shade = m.color.clone().offsetHSL(0, 0, k === 0 ? 0.18 : -0.12);
+        const full = new Line(geometry,
+          new LineBasicMaterial({ color: shade, transparent: true, opacity: 0.35 }));
+        const recent = new Line(geometry, new LineBasicMaterial({ color: shade }));
+        full.frustumCulled = false;
+        recent.frustumCulled = false;
+        m.inner.add(full, recent);
+        return { full, recent };
+      });
+      const tag = el('div', { className: 'gv-label', textContent: m.name });
+      tag.style.setProperty('--gv-color', PALETTE[i % PALETTE.length]);
+      m.label = new CSS2DObject(tag);
+      m.label.position.set(0, m.bounds.yMax + 0.08 * height, 0);
+      m.outer.add(m.label);
+    });
+    const extent = n * spacing + height;
+    const cell = niceStep(height / 4);
+    const divisions = Math.max(2, Math.ceil(extent / cell / 2) * 2);
+    const grid = new GridHelper(divisions * cell, divisions, 0x9aa0a6, 0xd0d4da);
+    grid.position.y = floor;
+    this.scene.add(grid);
+
+    this.camera = new PerspectiveCamera(35, 1, height / 200, height * 200);
+    this.controls = new OrbitControls(this.camera, this.renderer.domElement);
+    this.controls.enableDamping = true;
+    this._home = { extent: n * spacing, target: new Vector3(0, floor + 0.62 * height, 0) };
+    this.resetCamera();
+  }
+
+  resetCamera() {
+    const { extent, target } = this._home;
+    const aspect = this.camera.aspect || 1;
+    const vfov = (this.camera.fov * Math.PI) / 180;
+    const hfov = 2 * Math.atan(Math.tan(vfov / 2) * aspect);
+    // Room for the labels above the heads and the legend in the corner.
+    const d = Math.max(1.25 * extent / (2 * Math.tan(hfov / 2)),
+                       1.6 * this.height / (2 * Math.tan(vfov / 2)));
+    this.camera.position.set(0, target.y + 0.2 * this.height, target.z + d);
+    this.controls.target.copy(target);
+    this.controls.update();
+  }
+
+  _buildControls() {
+    const bar = el('div', { className: 'gv-bar' });
+    this.playButton = el('button', { className: 'gv-play', type: 'button' });
+    this.playButton.addEventListener('click', () => (this.playing ? this.pause() : this.play()));
+    this.scrub = el('input', { type: 'range', min: 0, max: this.frameCount - 1, step: 1, value: 0 });
+    this.scrub.setAttribute('aria-label', 'frame');
+    this.scrub.addEventListener('input', () => this.seekFrame(Number(this.scrub.value)));
+    this.timeText = el('span', { className: 'gv-time' });
+    const speed = el('select');
+    for (const s of [0.1, 0.25, 0.5, 1, 1.5, 2, 4]) {
+      speed.append(el('option', { value: String(s), textContent: `${s}x`, selected: s === 1 }));
+    }
+    speed.addEventListener('change', () => { this.speed = Number(speed.value); });
+    const loop = el('input', { type: 'checkbox', checked: true });
+    loop.addEventListener('change', () => { this.loop = loop.checked; });
+    const trails = el('input', { type: 'checkbox', checked: true });
+    trails.addEventListener('change', () => this.setTrailsVisible(trails.checked));
+    const reset = el('button', { type: 'button', textContent: 'Reset view' });
+    reset.addEventListener('click', () => this.resetCamera());
+    bar.append(
+      this.playButton, this.scrub, this.timeText,
+      el('label', {}, ['speed ', speed]),
+      el('label', {}, [loop, ' loop']),
+      el('label', {}, [trails, ' hand trails']),
+      reset);
+    this.container.append(bar);
+    this.bar = bar;
+
+    const legend = el('div', { className: 'gv-legend' });
+    this.motions.forEach((m, i) => {
+      const sw = el('span', { className: 'gv-swatch' });
+      sw.style.background = PALETTE[i % PALETTE.length];
+      legend.append(el('div', { className: 'gv-legend-row' }, [
+        sw, el('span', { textContent: m.name }),
+        el('span', {
+          className: 'gv-legend-meta',
+          textContent: `${m.joints.length} joints, ${m.frames} frames at ${+m.fps.toFixed(3)} fps` +
+            (m.hands.length ? '' : ', no hand joints found'),
+        }),
+      ]));
+    });
+    legend.append(el('div', {
+      className: 'gv-legend-note',
+      textContent: `Trails: both hands over the last ${TRAIL_SECONDS} s (faint: whole clip). ` +
+        'Drag to orbit, wheel to zoom, space to play, arrows to step.',
+    }));
+    this.container.append(legend);
+    this.legend = legend;
+    this._updatePlayButton();
+  }
+
+  setTrailsVisible(on) {
+    for (const m of this.motions) {
+      for (const t of m.trails) { t.full.visible = on; t.recent.visible = on; }
+    }
+  }
+
+  _onKey(e) {
+    if (e.target && (e.target.tagName === 'INPUT' || e.target.tagName === 'SELECT') &&
+        e.target.type !== 'range' && e.target.type !== 'checkbox') return;
+    if (e.code === 'Space') {
+      e.preventDefault();
+      this.playing ? this.pause() : this.play();
+    } else if (e.code === 'ArrowRight' || e.code === 'ArrowLeft') {
+      e.preventDefault();
+      this.pause();
+      this.seekFrame(this.frame + (e.code === 'ArrowRight' ? 1 : -1));
+    }
+  }
+
+  get frame() {
+    return Math.min(this.frameCount - 1, Math.max(0, Math.floor(this.time * this.fps + 1e-6)));
+  }
+
+  motionFrame(m) {
+    return m.frames === 0 ? 0 : Math.min(m.frames - 1, Math.floor(this.time * m.fps + 1e-6));
+  }
+
+  play() {
+    if (!this.loop && this.frame >= this.frameCount - 1) this.time = 0;
+    this.playing = true;
+    this._last = performance.now();
+    this._updatePlayButton();
+  }
+
+  pause() {
+    this.playing = false;
+    this._updatePlayButton();
+  }
+
+  _updatePlayButton() {
+    this.playButton.textContent = this.playing ? 'Pause' : 'Play';
+  }
+
+  seekFrame(frame) {
+    const f = Math.min(this.frameCount - 1, Math.max(0, Math.round(frame)));
+    this.seekTime(f / this.fps);
+  }
+
+  seekTime(t) {
+    this.time = Math.min(Math.max(t, 0), this.duration);
+    this._apply();
+  }
+
+  _apply() {
+    const m4 = new Matrix4();
+    const v = new Vector3();
+    for (const m of this.motions) {
+      const f = Math.min(this.time * m.fps, Math.max(m.frames - 1, 0));
+      m.setFrame(f);
+      m.outer.updateMatrixWorld(true);
+      m.joints.forEach((bone, j) => {
+        bone.getWorldPosition(v);
+        m.spheres.setMatrixAt(j, m4.makeTranslation(v.x, v.y, v.z));
+      });
+      m.spheres.instanceMatrix.needsUpdate = true;
+      const end = Math.floor(f + 1e-6);
+      const start = Math.max(0, end - Math.round(TRAIL_SECONDS * m.fps));
+      for (const t of m.trails) t.recent.geometry.setDrawRange(start, end - start + 1);
+    }
+    const frame = this.frame;
+    if (Number(this.scrub.value) !== frame) this.scrub.value = String(frame);
+    this.timeText.textContent =
+      `frame ${frame} / ${this.frameCount - 1}  ${this.time.toFixed(2)} s`;
+  }
+
+  _tick(now) {
+    const dt = Math.min(0.1, Math.max(0, (now - this._last) / 1000));
+    this._last = now;
+    if (this.playing) {
+      let t = this.time + dt * this.speed;
+      if (t >= this.duration) {
+        if (this.loop && this.duration > 0) {
+          t %= this.duration;
+        } else {
+          t = (this.frameCount - 1) / this.fps;
+          this.pause();
+        }
+      }
+      this.seekTime(t);
+    }
+    this.controls.update();
+    this.renderer.render(this.scene, this.camera);
+    this.labelRenderer.render(this.scene, this.camera);
+  }
+
+  resize() {
+    const w = this.stage.clientWidth || 1;
+    const h = this.stage.clientHeight || 1;
+    this.renderer.setSize(w, h);
+    this.labelRenderer.setSize(w, h);
+    this.camera.aspect = w / h;
+    this.camera.updateProjectionMatrix();
+  }
+
+  dispose() {
+    this.renderer.setAnimationLoop(null);
+    window.removeEventListener('resize', this._resize);
+    window.removeEventListener('keydown', this._keys);
+    this.controls.dispose();
+    this.scene.traverse((o) => {
+      if (o.geometry) o.geometry.dispose();
+      if (o.material) o.material.dispose();
+    });
+    this.renderer.dispose();
+    this.stage.remove();
+    this.bar.remove();
+    this.legend.remove();
+  }
+}
