@@ -8,11 +8,12 @@
 // style bank built beforehand, as a server holds it.
 //
 // Counters: frames/s and x_realtime (60 fps seconds of motion per second),
-// us_per_pose (wall time per model frame, microseconds) and FLOP (the
+// us_per_pose (CPU time per model frame, microseconds) and FLOP (the
 // analytic floating-point operation count below, per second).
 #include <benchmark/benchmark.h>
+#include <time.h>
 
-#include <chrono>
+#include <algorithm>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
@@ -161,20 +162,23 @@ const Workload& W() {
   return *w;
 }
 
-// Wall-clock accumulator for us_per_pose (the library's own rate counters
-// can only invert into seconds per frame, printed with a "/s" unit).
+// CPU-time accumulator for us_per_pose: the library's own rate counters can
+// only invert into seconds per frame (printed with a "/s" unit), and thread
+// CPU time, like the library's CPU column, does not count the time the
+// shared machine gives to other processes.
 class Timer {
  public:
-  void Start() { t0_ = std::chrono::steady_clock::now(); }
-  void Stop() {
-    total_ += std::chrono::duration<double, std::micro>(
-                  std::chrono::steady_clock::now() - t0_)
-                  .count();
-  }
+  void Start() { t0_ = Now(); }
+  void Stop() { total_ += Now() - t0_; }
   double micros() const { return total_; }
 
  private:
-  std::chrono::steady_clock::time_point t0_;
+  static double Now() {
+    timespec ts{};
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return 1e6 * static_cast<double>(ts.tv_sec) + 1e-3 * ts.tv_nsec;
+  }
+  double t0_ = 0;
   double total_ = 0;
 };
 

@@ -1,5 +1,6 @@
 # gRPC adapter over core: service, style-bank cache, stream reactors, main.
 add_library(gestyle_server_lib
+  log.cc
   model_info.cc
   service.cc
   style_registry.cc

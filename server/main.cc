@@ -11,11 +11,13 @@
 #include "absl/flags/usage.h"
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/notification.h"
+#include "absl/time/clock.h"
 #include "absl/time/time.h"
 #include "gestyle/model/model.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
+#include "log.h"
 #include "model_info.h"
 #include "service.h"
 #include "style_registry.h"
@@ -38,6 +40,9 @@ ABSL_FLAG(absl::Duration, idle_timeout, absl::Seconds(60),
 ABSL_FLAG(int, max_message_bytes, 16 << 20, "largest message received");
 ABSL_FLAG(int64_t, max_style_bytes, 64ll << 20, "largest style clip accepted");
 ABSL_FLAG(int, workers, 2, "threads for model work");
+ABSL_FLAG(absl::Duration, drain_timeout, absl::Seconds(20),
+          "on SIGTERM, how long open streams may take to finish before "
+          "they are cancelled");
 
 namespace {
 
@@ -70,8 +75,8 @@ int main(int argc, char** argv) {
 
   std::shared_ptr<const Model> model;
   if (absl::GetFlag(FLAGS_random_init) >= 0) {
-    model = std::make_shared<const Model>(
-        Model::RandomInit(static_cast<uint64_t>(absl::GetFlag(FLAGS_random_init))));
+    model = std::make_shared<const Model>(Model::RandomInit(
+        static_cast<uint64_t>(absl::GetFlag(FLAGS_random_init))));
   } else {
     absl::StatusOr<Model> loaded = Model::Load(absl::GetFlag(FLAGS_model));
     if (!loaded.ok()) {
@@ -94,6 +99,18 @@ int main(int argc, char** argv) {
   registry_options.max_bytes = absl::GetFlag(FLAGS_bank_cache_bytes);
   registry_options.max_clip_bytes = absl::GetFlag(FLAGS_max_style_bytes);
   gestyle::server::StyleRegistry registry(model, registry_options);
+  {
+    std::vector<std::string> skipped;
+    const int loaded = registry.LoadBankDirectory(&skipped);
+    for (const std::string& why : skipped) {
+      gestyle::server::LogEvent("bank_skipped", {{"reason", why}});
+    }
+    if (loaded > 0) {
+      gestyle::server::LogEvent("banks_loaded",
+                                {{"dir", registry_options.bank_dir},
+                                 {"styles", static_cast<int64_t>(loaded)}});
+    }
+  }
   if (const std::string dir = absl::GetFlag(FLAGS_styles_dir); !dir.empty()) {
     if (absl::Status s = registry.RegisterDirectory(dir); !s.ok()) {
       std::fprintf(stderr, "gestyle-server: --styles-dir: %s\n",
@@ -134,10 +151,22 @@ int main(int argc, char** argv) {
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
   shutdown.WaitForNotification();
-  std::printf("gestyle-server: draining\n");
-  std::fflush(stdout);
-  // Streams get a grace period to finish, then are cancelled.
-  server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(10));
+  // Drain: new streams are refused with UNAVAILABLE (clients retry
+  // elsewhere) and readiness fails so load balancers stop sending; open
+  // streams finish until the deadline, then whatever is left is cancelled.
+  service.BeginDrain();
+  server->GetHealthCheckService()->SetServingStatus(false);
+  const absl::Time deadline = absl::Now() + absl::GetFlag(FLAGS_drain_timeout);
+  gestyle::server::LogEvent(
+      "draining",
+      {{"active_streams", service.counters().active_streams.load()}});
+  while (service.counters().active_streams.load() > 0 &&
+         absl::Now() < deadline) {
+    absl::SleepFor(absl::Milliseconds(20));
+  }
+  const int64_t cancelled = service.counters().active_streams.load();
+  server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));
   server->Wait();
+  gestyle::server::LogEvent("stopped", {{"cancelled_streams", cancelled}});
   return 0;
 }

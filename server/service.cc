@@ -42,16 +42,19 @@ class RegisterStyleReactor final
     }
     if (request_.has_header()) {
       if (received_any_) {
-        return Fail(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                                 "header: only the first message may carry it"));
+        return Fail(
+            grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                         "header: only the first message may carry it"));
       }
       name_ = request_.header().name();
-      if (request_.header().total_bytes() > service_->registry().max_clip_bytes()) {
+      if (request_.header().total_bytes() >
+          service_->registry().max_clip_bytes()) {
         return Fail(grpc::Status(
             grpc::StatusCode::RESOURCE_EXHAUSTED,
-            absl::StrCat("header.total_bytes: ", request_.header().total_bytes(),
-                         " exceeds the limit of ",
-                         service_->registry().max_clip_bytes())));
+            absl::StrCat(
+                "header.total_bytes: ", request_.header().total_bytes(),
+                " exceeds the limit of ",
+                service_->registry().max_clip_bytes())));
       }
     }
     received_any_ = true;
@@ -103,10 +106,10 @@ grpc::Status ToGrpc(const absl::Status& status) {
                       std::string(status.message()));
 }
 
-GestyleServiceImpl::GestyleServiceImpl(std::shared_ptr<const model::Model> model,
-                                       motion::Skeleton default_skeleton,
-                                       StyleRegistry* registry,
-                                       ServiceOptions options)
+GestyleServiceImpl::GestyleServiceImpl(
+    std::shared_ptr<const model::Model> model,
+    motion::Skeleton default_skeleton, StyleRegistry* registry,
+    ServiceOptions options)
     : model_(std::move(model)),
       default_skeleton_(std::move(default_skeleton)),
       registry_(registry),
@@ -131,7 +134,8 @@ void GestyleServiceImpl::ReapIdleStreams() {
     streams_mu_.AwaitWithTimeout(absl::Condition(&stopping_), period);
     if (stopping_) break;
     const absl::Time now = absl::Now();
-    for (StylizeReactor* r : streams_) r->ExpireIfIdle(now, options_.idle_timeout);
+    for (StylizeReactor* r : streams_)
+      r->ExpireIfIdle(now, options_.idle_timeout);
   }
 }
 
@@ -161,7 +165,8 @@ GestyleServiceImpl::RegisterStyle(grpc::CallbackServerContext* /*context*/,
 }
 
 grpc::ServerUnaryReactor* GestyleServiceImpl::ListStyles(
-    grpc::CallbackServerContext* context, const v1::ListStylesRequest* /*request*/,
+    grpc::CallbackServerContext* context,
+    const v1::ListStylesRequest* /*request*/,
     v1::ListStylesResponse* response) {
   for (const StyleRecord& r : registry_->List()) {
     FillStyleInfo(r, model_->id(), response->add_styles());
@@ -209,7 +214,11 @@ grpc::ServerBidiReactor<v1::StylizeRequest, v1::StylizeResponse>*
 GestyleServiceImpl::Stylize(grpc::CallbackServerContext* context) {
   auto* reactor = new StylizeReactor(this, context);
   ++counters_.streams_total;
-  if (++counters_.active_streams > options_.max_streams) {
+  if (draining_) {
+    reactor->Reject(grpc::Status(grpc::StatusCode::UNAVAILABLE,
+                                 "the server is shutting down; retry on "
+                                 "another replica"));
+  } else if (++counters_.active_streams > options_.max_streams) {
     --counters_.active_streams;
     reactor->Reject(grpc::Status(
         grpc::StatusCode::RESOURCE_EXHAUSTED,
@@ -266,7 +275,8 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
             absl::StrCat("method: unknown value ", request->method())));
     }
     if (request->has_lookahead_tokens()) {
-      if (request->lookahead_tokens() > static_cast<uint32_t>(model::kMaxLookahead)) {
+      if (request->lookahead_tokens() >
+          static_cast<uint32_t>(model::kMaxLookahead)) {
         return fail(absl::InvalidArgumentError(
             absl::StrCat("lookahead_tokens: ", request->lookahead_tokens(),
                          " is outside 0..", model::kMaxLookahead)));
@@ -286,8 +296,8 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
 }
 
 grpc::ServerUnaryReactor* GestyleServiceImpl::GetModelInfo(
-    grpc::CallbackServerContext* context, const v1::GetModelInfoRequest* /*request*/,
-    v1::ModelInfo* response) {
+    grpc::CallbackServerContext* context,
+    const v1::GetModelInfoRequest* /*request*/, v1::ModelInfo* response) {
   FillModelInfo(*model_, default_skeleton_, response);
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   reactor->Finish(grpc::Status::OK);

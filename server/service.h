@@ -38,7 +38,8 @@ struct ServiceCounters {
 
 class StylizeReactor;
 
-class GestyleServiceImpl final : public gestyle::v1::GestyleService::CallbackService {
+class GestyleServiceImpl final
+    : public gestyle::v1::GestyleService::CallbackService {
  public:
   GestyleServiceImpl(std::shared_ptr<const model::Model> model,
                      motion::Skeleton default_skeleton, StyleRegistry* registry,
@@ -47,20 +48,23 @@ class GestyleServiceImpl final : public gestyle::v1::GestyleService::CallbackSer
 
   grpc::ServerReadReactor<v1::RegisterStyleRequest>* RegisterStyle(
       grpc::CallbackServerContext* context, v1::StyleInfo* response) override;
-  grpc::ServerUnaryReactor* ListStyles(grpc::CallbackServerContext* context,
-                                       const v1::ListStylesRequest* request,
-                                       v1::ListStylesResponse* response) override;
+  grpc::ServerUnaryReactor* ListStyles(
+      grpc::CallbackServerContext* context,
+      const v1::ListStylesRequest* request,
+      v1::ListStylesResponse* response) override;
   grpc::ServerUnaryReactor* GetStyle(grpc::CallbackServerContext* context,
                                      const v1::GetStyleRequest* request,
                                      v1::StyleInfo* response) override;
-  grpc::ServerUnaryReactor* DeleteStyle(grpc::CallbackServerContext* context,
-                                        const v1::DeleteStyleRequest* request,
-                                        v1::DeleteStyleResponse* response) override;
+  grpc::ServerUnaryReactor* DeleteStyle(
+      grpc::CallbackServerContext* context,
+      const v1::DeleteStyleRequest* request,
+      v1::DeleteStyleResponse* response) override;
   grpc::ServerBidiReactor<v1::StylizeRequest, v1::StylizeResponse>* Stylize(
       grpc::CallbackServerContext* context) override;
-  grpc::ServerUnaryReactor* StylizeClip(grpc::CallbackServerContext* context,
-                                        const v1::StylizeClipRequest* request,
-                                        v1::StylizeClipResponse* response) override;
+  grpc::ServerUnaryReactor* StylizeClip(
+      grpc::CallbackServerContext* context,
+      const v1::StylizeClipRequest* request,
+      v1::StylizeClipResponse* response) override;
   grpc::ServerUnaryReactor* GetModelInfo(grpc::CallbackServerContext* context,
                                          const v1::GetModelInfoRequest* request,
                                          v1::ModelInfo* response) override;
@@ -75,6 +79,9 @@ class GestyleServiceImpl final : public gestyle::v1::GestyleService::CallbackSer
   WorkerPool& pool() { return pool_; }
   ServiceCounters& mutable_counters() { return counters_; }
   void CountError(grpc::StatusCode code);
+  int64_t NextStreamId() { return ++next_stream_id_; }
+  // Refuses new streams (UNAVAILABLE) from now on; open ones continue.
+  void BeginDrain() { draining_ = true; }
   void Track(StylizeReactor* reactor);
   void Untrack(StylizeReactor* reactor);
 
@@ -86,6 +93,8 @@ class GestyleServiceImpl final : public gestyle::v1::GestyleService::CallbackSer
   StyleRegistry* const registry_;
   const ServiceOptions options_;
   ServiceCounters counters_;
+  std::atomic<int64_t> next_stream_id_{0};
+  std::atomic<bool> draining_{false};
 
   absl::Mutex streams_mu_;
   absl::flat_hash_set<StylizeReactor*> streams_ ABSL_GUARDED_BY(streams_mu_);

@@ -19,7 +19,8 @@ absl::StatusOr<std::string> ReadSmallFile(const fs::path& path,
                                           uint64_t max_bytes) {
   std::error_code ec;
   const uintmax_t size = fs::file_size(path, ec);
-  if (ec) return absl::NotFoundError(absl::StrCat(path.string(), ": ", ec.message()));
+  if (ec)
+    return absl::NotFoundError(absl::StrCat(path.string(), ": ", ec.message()));
   if (size > max_bytes) {
     return absl::ResourceExhaustedError(absl::StrCat(
         path.string(), ": ", size, " bytes exceeds the limit of ", max_bytes));
@@ -106,11 +107,48 @@ absl::Status StyleRegistry::RegisterDirectory(const std::string& dir) {
     if (!text.ok()) return text.status();
     absl::StatusOr<Registered> r = Register(file.stem().string(), *text);
     if (!r.ok()) {
-      return absl::Status(r.status().code(),
-                          absl::StrCat(file.string(), ": ", r.status().message()));
+      return absl::Status(
+          r.status().code(),
+          absl::StrCat(file.string(), ": ", r.status().message()));
     }
   }
   return absl::OkStatus();
+}
+
+int StyleRegistry::LoadBankDirectory(std::vector<std::string>* skipped) {
+  if (options_.bank_dir.empty()) return 0;
+  std::error_code ec;
+  std::vector<fs::path> files;
+  for (const auto& e : fs::directory_iterator(options_.bank_dir, ec)) {
+    if (e.path().extension() == ".bvh") files.push_back(e.path());
+  }
+  std::sort(files.begin(), files.end());
+  int loaded = 0;
+  for (const fs::path& file : files) {
+    const std::string id = file.stem().string();
+    std::string text;
+    absl::StatusOr<StyleRecord> record = LoadPersisted(id, &text);
+    if (!record.ok()) {
+      skipped->push_back(
+          absl::StrCat(file.string(), ": ", record.status().message()));
+      continue;
+    }
+    if (model::ContentHash(absl::StrCat(model_->id(), "\n", text)) != id) {
+      skipped->push_back(absl::StrCat(
+          file.string(), ": registered under another model (or modified)"));
+      continue;
+    }
+    absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+        Build(text, file.string(), &*record);
+    if (!style.ok()) {
+      skipped->push_back(std::string(style.status().message()));
+      continue;
+    }
+    absl::MutexLock lock(&mu_);
+    Insert(*std::move(record), *std::move(style));
+    ++loaded;
+  }
+  return loaded;
 }
 
 absl::StatusOr<std::shared_ptr<const stylize::Style>> StyleRegistry::Get(
@@ -225,8 +263,7 @@ absl::StatusOr<StyleRecord> StyleRegistry::LoadPersisted(
       std::all_of(id.begin(), id.end(), [](char c) {
         return (c >= '0' && c <= '9') || (c >= 'a' && c <= 'f');
       });
-  if (options_.bank_dir.empty() || !well_formed ||
-      !fs::exists(ClipPath(id))) {
+  if (options_.bank_dir.empty() || !well_formed || !fs::exists(ClipPath(id))) {
     return absl::NotFoundError(
         absl::StrCat("style '", id, "' is not registered on this server"));
   }

@@ -40,8 +40,8 @@ struct RegistryStats {
 class StyleRegistry {
  public:
   struct Options {
-    std::string bank_dir;                 // empty: no persistence
-    uint64_t max_bytes = 256ull << 20;    // banks held in memory
+    std::string bank_dir;               // empty: no persistence
+    uint64_t max_bytes = 256ull << 20;  // banks held in memory
     uint64_t max_clip_bytes = 64ull << 20;
   };
 
@@ -59,6 +59,12 @@ class StyleRegistry {
 
   // Registers every *.bvh in `dir` (name = file stem); errors name the file.
   absl::Status RegisterDirectory(const std::string& dir);
+
+  // Rebuilds every style persisted in the bank directory (a restart, or a
+  // directory shared by replicas). A corrupt clip, or one registered under
+  // another model, is skipped and reported in `skipped` ("path: reason").
+  // Returns the number loaded.
+  int LoadBankDirectory(std::vector<std::string>* skipped);
 
   // The built style; rebuilt from the bank directory after eviction or a
   // restart. NotFound naming the id when this server has never seen it.

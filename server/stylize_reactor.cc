@@ -8,6 +8,7 @@
 #include "absl/strings/str_join.h"
 #include "gestyle/model/config.h"
 #include "gestyle/motion/bvh.h"
+#include "log.h"
 #include "service.h"
 
 namespace gestyle::server {
@@ -29,8 +30,8 @@ absl::StatusOr<stylize::Method> FromWire(v1::Method method) {
     case v1::METHOD_ADAIN:
       return stylize::Method::kAdaIN;
     default:
-      return absl::InvalidArgumentError(
-          absl::StrCat("config.method: unknown value ", static_cast<int>(method)));
+      return absl::InvalidArgumentError(absl::StrCat(
+          "config.method: unknown value ", static_cast<int>(method)));
   }
 }
 
@@ -38,7 +39,10 @@ absl::StatusOr<stylize::Method> FromWire(v1::Method method) {
 
 StylizeReactor::StylizeReactor(GestyleServiceImpl* service,
                                grpc::CallbackServerContext* context)
-    : service_(service), context_(context) {
+    : service_(service),
+      context_(context),
+      stream_id_(service->NextStreamId()),
+      started_(absl::Now()) {
   absl::MutexLock lock(&mu_);
   last_activity_ = absl::Now();
 }
@@ -53,6 +57,7 @@ void StylizeReactor::Reject(const grpc::Status& why) {
   {
     absl::MutexLock lock(&mu_);
     finished_ = true;
+    sent_status_ = why;
   }
   Finish(why);
 }
@@ -72,6 +77,7 @@ void StylizeReactor::ReadNext() {
       finished_ = true;
       finish = true;
       status = final_status_;
+      sent_status_ = status;
     }
   }
   if (finish) {
@@ -128,9 +134,10 @@ void StylizeReactor::Configure() {
                 std::string(method.status().message()));
   }
   if (config.lookahead_tokens() > static_cast<uint32_t>(model::kMaxLookahead)) {
-    return fail(grpc::StatusCode::INVALID_ARGUMENT,
-                absl::StrCat("config.lookahead_tokens: ", config.lookahead_tokens(),
-                             " is outside 0..", model::kMaxLookahead));
+    return fail(
+        grpc::StatusCode::INVALID_ARGUMENT,
+        absl::StrCat("config.lookahead_tokens: ", config.lookahead_tokens(),
+                     " is outside 0..", model::kMaxLookahead));
   }
   const double fps =
       config.input_fps() == 0 ? model::kModelFps : config.input_fps();
@@ -160,19 +167,20 @@ void StylizeReactor::Configure() {
     if (config.joint_names_size() != num_joints_) {
       std::vector<std::string> names;
       for (const motion::Joint& j : skeleton.joints()) names.push_back(j.name);
-      return fail(grpc::StatusCode::INVALID_ARGUMENT,
-                  absl::StrCat("config.joint_names: ", config.joint_names_size(),
-                               " names given, the skeleton has ", num_joints_,
-                               ": ", absl::StrJoin(names, ",")));
+      return fail(
+          grpc::StatusCode::INVALID_ARGUMENT,
+          absl::StrCat("config.joint_names: ", config.joint_names_size(),
+                       " names given, the skeleton has ", num_joints_, ": ",
+                       absl::StrJoin(names, ",")));
     }
     std::vector<bool> seen(num_joints_, false);
     for (int i = 0; i < num_joints_; ++i) {
       std::optional<int> j = skeleton.Find(config.joint_names(i));
       if (!j || seen[*j]) {
         return fail(grpc::StatusCode::INVALID_ARGUMENT,
-                    absl::StrCat("config.joint_names[", i, "]: '",
-                                 config.joint_names(i),
-                                 j ? "' is repeated" : "' is not in the skeleton"));
+                    absl::StrCat(
+                        "config.joint_names[", i, "]: '", config.joint_names(i),
+                        j ? "' is repeated" : "' is not in the skeleton"));
       }
       seen[*j] = true;
       wire_to_joint_[i] = *j;
@@ -189,13 +197,24 @@ void StylizeReactor::Configure() {
   options.method = *method;
   options.lookahead_tokens = static_cast<int>(config.lookahead_tokens());
   options.input_fps = fps;
-  absl::StatusOr<stylize::StreamSession> session = stylize::StreamSession::Create(
-      service_->model(), *std::move(style), skeleton, options);
+  absl::StatusOr<stylize::StreamSession> session =
+      stylize::StreamSession::Create(service_->model(), *std::move(style),
+                                     skeleton, options);
   if (!session.ok()) {
     return fail(ToGrpc(session.status()).error_code(),
                 std::string(session.status().message()));
   }
   session_.emplace(*std::move(session));
+  style_id_ = config.style_id();
+  LogEvent(
+      "stream_start",
+      {{"stream", stream_id_},
+       {"style", style_id_},
+       {"peer", context_->peer()},
+       {"fps", fps},
+       {"method", std::string(stylize::MethodName(*method))},
+       {"lookahead", static_cast<int64_t>(options.lookahead_tokens)},
+       {"latency_frames", static_cast<int64_t>(session_->latency_frames())}});
   frame_rotations_.assign(num_joints_, Eigen::Quaterniond::Identity());
   configured_ = true;
 
@@ -230,8 +249,7 @@ void StylizeReactor::ProcessBlock() {
   }
   const v1::PoseBlock& block = request_.poses();
   const int64_t count = block.frame_count();
-  if (count == 0 ||
-      count > service_->options().max_frames_per_block) {
+  if (count == 0 || count > service_->options().max_frames_per_block) {
     return fail(absl::StrCat("poses.frame_count: ", count, " is outside 1..",
                              service_->options().max_frames_per_block));
   }
@@ -246,9 +264,9 @@ void StylizeReactor::ProcessBlock() {
                              " joints, expected ", count * num_joints_ * 4));
   }
   if (block.hips_translations_size() != count * 3) {
-    return fail(absl::StrCat("poses.hips_translations: ",
-                             block.hips_translations_size(), " floats for ",
-                             count, " frames, expected ", count * 3));
+    return fail(absl::StrCat(
+        "poses.hips_translations: ", block.hips_translations_size(),
+        " floats for ", count, " frames, expected ", count * 3));
   }
   v1::StylizeResponse response;
   v1::PoseBlock* out = response.mutable_frames();
@@ -256,14 +274,15 @@ void StylizeReactor::ProcessBlock() {
   for (int64_t k = 0; k < count && status.ok(); ++k) {
     const float* r = block.rotations().data() + k * num_joints_ * 4;
     for (int i = 0; i < num_joints_; ++i) {
-      frame_rotations_[wire_to_joint_[i]] =
-          Eigen::Quaterniond(r[4 * i], r[4 * i + 1], r[4 * i + 2], r[4 * i + 3]);
+      frame_rotations_[wire_to_joint_[i]] = Eigen::Quaterniond(
+          r[4 * i], r[4 * i + 1], r[4 * i + 2], r[4 * i + 3]);
     }
     const float* t = block.hips_translations().data() + k * 3;
-    status = session_->Push(frame_rotations_, Eigen::Vector3d(t[0], t[1], t[2]));
+    status =
+        session_->Push(frame_rotations_, Eigen::Vector3d(t[0], t[1], t[2]));
     if (!status.ok()) {
-      status = absl::InvalidArgumentError(
-          absl::StrCat("poses frame ", next_input_frame_, ": ", status.message()));
+      status = absl::InvalidArgumentError(absl::StrCat(
+          "poses frame ", next_input_frame_, ": ", status.message()));
       break;
     }
     ++next_input_frame_;
@@ -311,7 +330,8 @@ void StylizeReactor::Enqueue(v1::StylizeResponse response) {
     absl::MutexLock lock(&mu_);
     if (finished_ || cancelled_) return;
     if (response.has_frames()) {
-      service_->mutable_counters().frames_out += response.frames().frame_count();
+      service_->mutable_counters().frames_out +=
+          response.frames().frame_count();
     }
     // Coalesce into the last queued (not yet started) frames message.
     if (response.has_frames() && writes_.size() > 1 &&
@@ -360,6 +380,7 @@ void StylizeReactor::OnWriteDone(bool ok) {
         finished_ = true;
         finish = true;
         status = final_status_;
+        sent_status_ = status;
       }
     }
   }
@@ -382,6 +403,7 @@ void StylizeReactor::RequestFinish(const grpc::Status& status) {
       finished_ = true;
       finish_now = true;
       final_status = final_status_;
+      sent_status_ = final_status;
     }
   }
   if (finish_now) Finish(final_status);
@@ -410,6 +432,20 @@ void StylizeReactor::OnCancel() {
 }
 
 void StylizeReactor::OnDone() {
+  grpc::Status status;
+  {
+    absl::MutexLock lock(&mu_);
+    status = sent_status_;
+  }
+  LogEvent("stream_end",
+           {{"stream", stream_id_},
+            {"style", style_id_},
+            {"peer", context_->peer()},
+            {"frames_in", session_ ? session_->frames_in() : int64_t{0}},
+            {"frames_out", session_ ? session_->frames_out() : int64_t{0}},
+            {"seconds", absl::ToDoubleSeconds(absl::Now() - started_)},
+            {"code", static_cast<int64_t>(status.error_code())},
+            {"message", status.error_message()}});
   service_->Untrack(this);
   delete this;
 }

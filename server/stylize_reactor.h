@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <deque>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "Eigen/Geometry"
@@ -26,8 +27,9 @@ class StylizeReactor final
   StylizeReactor(GestyleServiceImpl* service,
                  grpc::CallbackServerContext* context);
 
-  void Start();                         // begins reading the config
-  void Reject(const grpc::Status& why);  // finishes at once (e.g. too many streams)
+  void Start();  // begins reading the config
+  void Reject(
+      const grpc::Status& why);  // finishes at once (e.g. too many streams)
   // Finishes the stream with DEADLINE_EXCEEDED if it has been idle longer
   // than `timeout` (called by the service's reaper).
   void ExpireIfIdle(absl::Time now, absl::Duration timeout);
@@ -55,6 +57,9 @@ class StylizeReactor final
 
   GestyleServiceImpl* const service_;
   grpc::CallbackServerContext* const context_;
+  const int64_t stream_id_;
+  const absl::Time started_;
+  std::string style_id_;  // set by Configure
 
   v1::StylizeRequest request_;
   std::optional<stylize::StreamSession> session_;
@@ -72,6 +77,7 @@ class StylizeReactor final
   bool finish_pending_ ABSL_GUARDED_BY(mu_) = false;
   bool finished_ ABSL_GUARDED_BY(mu_) = false;
   grpc::Status final_status_ ABSL_GUARDED_BY(mu_);
+  grpc::Status sent_status_ ABSL_GUARDED_BY(mu_);  // what Finish was given
   absl::Time last_activity_ ABSL_GUARDED_BY(mu_);
 };
 

@@ -10,6 +10,11 @@ target_compile_definitions(gestyle_testing INTERFACE
   GESTYLE_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   GESTYLE_BINARY_DIR="${CMAKE_BINARY_DIR}")
 
+# Child processes (servers, CLIs) for integration tests.
+add_library(gestyle_testing_process STATIC testing/process.cc)
+target_link_libraries(gestyle_testing_process PUBLIC gestyle_testing
+                      absl::status absl::statusor absl::strings)
+
 # One test binary per area keeps link time low on a 2-core machine.
 function(gestyle_test name)
   add_executable(${name} ${ARGN})
@@ -76,6 +81,16 @@ target_link_libraries(gestyle_server_test PRIVATE gestyle_server_lib
 gtest_discover_tests(gestyle_server_test DISCOVERY_TIMEOUT 120
                      PROPERTIES LABELS server)
 
+# The server binary as a process: signals, restarts.
+add_executable(gestyle_server_process_test server/server_process_test.cc)
+target_compile_definitions(gestyle_server_process_test PRIVATE
+  GESTYLE_SERVER_BIN="$<TARGET_FILE:gestyle-server>")
+target_link_libraries(gestyle_server_process_test PRIVATE gestyle_server_lib
+  gestyle_testing_process GTest::gtest_main GTest::gmock)
+add_dependencies(gestyle_server_process_test gestyle-server)
+gtest_discover_tests(gestyle_server_process_test DISCOVERY_TIMEOUT 120
+                     PROPERTIES LABELS integration TIMEOUT 60)
+
 add_subdirectory(client)
 
 # The viewer in headless Chromium (Debian's chromium, driven by
@@ -88,6 +103,17 @@ if(TARGET gestyle_viewer AND EXISTS /usr/bin/chromium)
   set_tests_properties(viewer_browser_test PROPERTIES
     LABELS viewer TIMEOUT 120
     ENVIRONMENT "GESTYLE_CLI=$<TARGET_FILE:gestyle>;GESTYLE_SOURCE_DIR=${CMAKE_SOURCE_DIR};GESTYLE_VIEWER_DIR=${CMAKE_BINARY_DIR}/viewer;GESTYLE_TEST_OUT=${CMAKE_CURRENT_BINARY_DIR}/viewer")
+endif()
+
+# The libtorch trainer: parity with the runtime, losses, training runs.
+if(Torch_FOUND)
+  add_executable(gestyle_train_test
+    train/data_test.cc train/losses_test.cc train/mirror_test.cc
+    train/modules_test.cc train/trainer_test.cc)
+  target_link_libraries(gestyle_train_test PRIVATE gestyle_train_lib
+                        gestyle_testing GTest::gtest_main GTest::gmock)
+  gtest_discover_tests(gestyle_train_test DISCOVERY_TIMEOUT 120
+                       PROPERTIES LABELS train)
 endif()
 
 if(GESTYLE_FUZZ)

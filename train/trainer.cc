@@ -37,7 +37,9 @@ static_assert(std::atomic<bool>::is_always_lock_free);
 
 extern "C" void OnInterruptSignal(int) { g_interrupt.store(true); }
 
-constexpr int64_t kSummarySteps = 100;
+// First and final losses are means over a quarter of the run, at most this
+// many steps.
+constexpr size_t kSummarySteps = 100;
 constexpr double kPi = 3.14159265358979323846;
 
 // The representation of one clip as [channels, T] tensors.
@@ -353,7 +355,8 @@ TrainSummary Summarise(const LoopSpec& spec, const LoopState& state) {
   s.steps = state.step;
   s.wall_seconds = state.elapsed;
   const size_t n = state.history.size();
-  const size_t k = std::min<size_t>(n, kSummarySteps);
+  const size_t k =
+      std::clamp<size_t>(n / 4, std::min<size_t>(n, 1), kSummarySteps);
   const size_t width = spec.loss_names.size();
   s.first_losses = Named(spec.loss_names, MeanRows(state.history, 0, k, width));
   s.final_losses =

@@ -38,7 +38,8 @@ namespace gestyle::train {
 struct TrainSummary {
   int64_t steps = 0;          // steps done in total (across resumes)
   double wall_seconds = 0.0;  // training time in total (across resumes)
-  // Mean losses over the first and the last (up to) 100 steps, by name
+  // Mean losses over the first and the last quarter of the steps (at most
+  // 100 steps each), by name
   // ("loss", "upper", "lower" / "loss", "identity", "cyclic", "structure",
   // "appearance"; switched-off terms are absent).
   std::map<std::string, double> first_losses;

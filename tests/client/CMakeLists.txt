@@ -16,7 +16,6 @@ gtest_discover_tests(gestyle_client_test DISCOVERY_TIMEOUT 120
 if(TARGET gestyle-server)
   add_executable(gestyle_client_integration_test
     client_integration_test.cc
-    process.cc
   )
   target_include_directories(gestyle_client_integration_test PRIVATE
     ${CMAKE_CURRENT_SOURCE_DIR})
@@ -26,7 +25,7 @@ if(TARGET gestyle-server)
     GESTYLE_PYTHON="${GESTYLE_PYTHON}"
     GESTYLE_PYTHON_CLIENT_DIR="${GESTYLE_PYTHON_CLIENT_DIR}")
   target_link_libraries(gestyle_client_integration_test PRIVATE gestyle_core
-    gestyle_testing nlohmann_json::nlohmann_json absl::status absl::statusor
+    gestyle_testing gestyle_testing_process nlohmann_json::nlohmann_json absl::status absl::statusor
     absl::strings GTest::gtest_main GTest::gmock)
   # The test runs these; building it builds them.
   add_dependencies(gestyle_client_integration_test gestyle-server gestyle-client)

@@ -14,7 +14,7 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
-#include "process.h"
+#include "testing/process.h"
 #include "testing/data.h"
 
 namespace gestyle::testing {

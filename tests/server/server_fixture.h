@@ -48,7 +48,8 @@ inline v1::PoseBlock MakeBlock(const motion::Motion& m, int first, int count) {
       block.add_rotations(q.y());
       block.add_rotations(q.z());
     }
-    for (int a = 0; a < 3; ++a) block.add_hips_translations(m.translation(f, hips)[a]);
+    for (int a = 0; a < 3; ++a)
+      block.add_hips_translations(m.translation(f, hips)[a]);
   }
   return block;
 }

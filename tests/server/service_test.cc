@@ -98,7 +98,8 @@ class StreamClient {
   }
 
   grpc::ClientContext context_;
-  std::unique_ptr<grpc::ClientReaderWriter<v1::StylizeRequest, v1::StylizeResponse>>
+  std::unique_ptr<
+      grpc::ClientReaderWriter<v1::StylizeRequest, v1::StylizeResponse>>
       stream_;
   std::thread reader_;
   std::mutex mu_;
@@ -113,7 +114,8 @@ class ServiceTest : public ServerFixture {
   void SetUp() override {
     StartServer();
     content_text_ = ReadText(gestyle::testing::BundledClip(kContent));
-    absl::StatusOr<motion::Motion> content = motion::ParseBvh(content_text_, kContent);
+    absl::StatusOr<motion::Motion> content =
+        motion::ParseBvh(content_text_, kContent);
     ASSERT_TRUE(content.ok()) << content.status();
     content_ = *std::move(content);
     v1::StyleInfo info;
@@ -162,13 +164,13 @@ TEST_F(ServiceTest, RegisterIsIdempotentAndContentAddressed) {
   EXPECT_EQ(again.style_id(), style_id_);
   EXPECT_FALSE(again.newly_created());
   EXPECT_GT(again.tokens(), 0u);
-  EXPECT_EQ(again.frames(), static_cast<uint32_t>(
-                                motion::ParseBvh(text, "s")->num_frames));
+  EXPECT_EQ(again.frames(),
+            static_cast<uint32_t>(motion::ParseBvh(text, "s")->num_frames));
 
   v1::StyleInfo other;
-  ASSERT_TRUE(
-      Register(ReadText(gestyle::testing::BundledClip("bye_old_001")), "old", &other)
-          .ok());
+  ASSERT_TRUE(Register(ReadText(gestyle::testing::BundledClip("bye_old_001")),
+                       "old", &other)
+                  .ok());
   EXPECT_NE(other.style_id(), style_id_);
   EXPECT_TRUE(other.newly_created());
 
@@ -212,7 +214,8 @@ TEST_F(ServiceTest, StreamEqualsOfflineStylize) {
   EXPECT_EQ(ready.model_id(), model_->id());
   EXPECT_EQ(ready.joint_names_size(), content_.num_joints());
   for (int f = 0; f < content_.num_frames; f += 5) {
-    ASSERT_TRUE(client.Send(MakeBlock(content_, f, std::min(5, content_.num_frames - f))));
+    ASSERT_TRUE(client.Send(
+        MakeBlock(content_, f, std::min(5, content_.num_frames - f))));
   }
   grpc::Status s = client.Close();
   ASSERT_TRUE(s.ok()) << s.error_message();
@@ -292,11 +295,12 @@ TEST_F(ServiceTest, BadConfigsAreRefusedNamingTheField) {
        grpc::StatusCode::INVALID_ARGUMENT, "lookahead_tokens"},
       {"fps", [](v1::StreamConfig* c) { c->set_input_fps(-3); },
        grpc::StatusCode::INVALID_ARGUMENT, "input_fps"},
-      {"joint names",
-       [](v1::StreamConfig* c) { c->add_joint_names("Hips"); },
+      {"joint names", [](v1::StreamConfig* c) { c->add_joint_names("Hips"); },
        grpc::StatusCode::INVALID_ARGUMENT, "joint_names"},
       {"skeleton",
-       [](v1::StreamConfig* c) { c->set_skeleton_bvh("HIERARCHY\nROOT x {\n"); },
+       [](v1::StreamConfig* c) {
+         c->set_skeleton_bvh("HIERARCHY\nROOT x {\n");
+       },
        grpc::StatusCode::INVALID_ARGUMENT, "config.skeleton_bvh:"},
   };
   for (const BadConfigCase& c : cases) {
@@ -332,8 +336,10 @@ TEST_F(ServiceTest, BadBlockEndsStreamAfterDeliveringAcceptedFrames) {
   EXPECT_THAT(s.error_message(), HasSubstr("poses.rotations"));
   // Every frame whose latency had been covered was delivered, in order.
   std::vector<int64_t> indices = client.indices();
-  ASSERT_GE(static_cast<int>(indices.size()), good - static_cast<int>(ready.latency_frames()));
-  for (size_t i = 0; i < indices.size(); ++i) EXPECT_EQ(indices[i], static_cast<int64_t>(i));
+  ASSERT_GE(static_cast<int>(indices.size()),
+            good - static_cast<int>(ready.latency_frames()));
+  for (size_t i = 0; i < indices.size(); ++i)
+    EXPECT_EQ(indices[i], static_cast<int64_t>(i));
 }
 
 TEST_F(ServiceTest, NonUnitQuaternionNamesFrameAndJoint) {
@@ -343,7 +349,8 @@ TEST_F(ServiceTest, NonUnitQuaternionNamesFrameAndJoint) {
   v1::PoseBlock block = MakeBlock(content_, 0, 3);
   const int J = content_.num_joints();
   const int hand = *content_.skeleton.Find("Hand_L");
-  for (int a = 0; a < 4; ++a) block.set_rotations((2 * J + hand) * 4 + a, 0.25f);
+  for (int a = 0; a < 4; ++a)
+    block.set_rotations((2 * J + hand) * 4 + a, 0.25f);
   client.Send(block);
   grpc::Status s = client.Close();
   EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
@@ -359,7 +366,8 @@ TEST_F(ServiceTest, StylizeClipMatchesOffline) {
   v1::StylizeClipResponse resp;
   grpc::Status s = stub_->StylizeClip(&ctx, req, &resp);
   ASSERT_TRUE(s.ok()) << s.error_message();
-  absl::StatusOr<motion::Motion> result = motion::ParseBvh(resp.result_bvh(), "result");
+  absl::StatusOr<motion::Motion> result =
+      motion::ParseBvh(resp.result_bvh(), "result");
   ASSERT_TRUE(result.ok()) << result.status();
   EXPECT_EQ(result->num_frames, content_.num_frames);
   EXPECT_DOUBLE_EQ(result->fps, content_.fps);

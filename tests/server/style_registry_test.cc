@@ -60,7 +60,8 @@ TEST_F(StyleRegistryTest, PersistedStylesSurviveARestart) {
   std::string id;
   {
     StyleRegistry first(model_, Opts(true));
-    absl::StatusOr<StyleRegistry::Registered> r = first.Register("happy", happy_);
+    absl::StatusOr<StyleRegistry::Registered> r =
+        first.Register("happy", happy_);
     ASSERT_TRUE(r.ok()) << r.status();
     id = r->record.id;
   }
@@ -84,7 +85,8 @@ TEST_F(StyleRegistryTest, EvictsLeastRecentlyUsedAndRebuilds) {
   EXPECT_LE(registry.stats().bytes, one + 1);
   // Still listed, and rebuilt from the bank directory on use.
   EXPECT_EQ(registry.List().size(), 2u);
-  absl::StatusOr<std::shared_ptr<const stylize::Style>> back = registry.Get(happy_id);
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> back =
+      registry.Get(happy_id);
   ASSERT_TRUE(back.ok()) << back.status();
   EXPECT_EQ(registry.stats().evictions, 2u);  // old made room for happy
   EXPECT_TRUE(registry.Get(old_id).ok());
@@ -96,14 +98,16 @@ TEST_F(StyleRegistryTest, WithoutBankDirAnEvictedStyleIsForgotten) {
   StyleRegistry registry(model_, Opts(false, one + 1));
   std::string happy_id = registry.Register("happy", happy_)->record.id;
   ASSERT_TRUE(registry.Register("old", old_).ok());
-  absl::StatusOr<std::shared_ptr<const stylize::Style>> gone = registry.Get(happy_id);
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> gone =
+      registry.Get(happy_id);
   EXPECT_EQ(gone.status().code(), absl::StatusCode::kNotFound);
   EXPECT_THAT(std::string(gone.status().message()), HasSubstr(happy_id));
 }
 
 TEST_F(StyleRegistryTest, RefusesBadAndOversizedClips) {
   StyleRegistry registry(model_, Opts(false, 256ull << 20, 1000));
-  absl::StatusOr<StyleRegistry::Registered> big = registry.Register("big", happy_);
+  absl::StatusOr<StyleRegistry::Registered> big =
+      registry.Register("big", happy_);
   EXPECT_EQ(big.status().code(), absl::StatusCode::kResourceExhausted);
   absl::StatusOr<StyleRegistry::Registered> bad =
       registry.Register("bad", "HIERARCHY\nROOT a\n{\n  OFFSET 0 0\n");

@@ -58,12 +58,12 @@ inline std::vector<std::filesystem::path> FullDataClips() {
 }  // namespace gestyle::testing
 
 // Skips the current test, with the reason, when the full data set is absent.
-#define GESTYLE_REQUIRE_FULL_DATA()                                        \
-  do {                                                                     \
-    if (::gestyle::testing::FullDataDir().empty()) {                       \
-      GTEST_SKIP() << "full data set not found under " GESTYLE_DATA_DIR    \
+#define GESTYLE_REQUIRE_FULL_DATA()                                          \
+  do {                                                                       \
+    if (::gestyle::testing::FullDataDir().empty()) {                         \
+      GTEST_SKIP() << "full data set not found under " GESTYLE_DATA_DIR      \
                       "/bandai-namco-1/data (configure -DGESTYLE_DATA_DIR)"; \
-    }                                                                      \
+    }                                                                        \
   } while (0)
 
 #endif  // GESTYLE_TESTS_TESTING_DATA_H_

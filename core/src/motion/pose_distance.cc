@@ -45,13 +45,14 @@ absl::StatusOr<std::vector<double>> DistanceFromFirstPose(
     }
   }
 
+  // Frame 0 is the reference itself: exactly 0, free of rounding.
   std::vector<double> out(motion.num_frames, 0.0);
-  if (motion.num_frames == 0) return out;
+  if (motion.num_frames <= 1) return out;
   const double scale = 1.0 / static_cast<double>(joints.size());
   if (kind == PoseDistanceKind::kJointRotation) {
     const absl::Span<const Eigen::Quaterniond> first =
         FrameRotations(motion, 0);
-    for (int f = 0; f < motion.num_frames; ++f) {
+    for (int f = 1; f < motion.num_frames; ++f) {
       const absl::Span<const Eigen::Quaterniond> pose =
           FrameRotations(motion, f);
       double sum = 0.0;
@@ -63,7 +64,7 @@ absl::StatusOr<std::vector<double>> DistanceFromFirstPose(
   std::vector<Eigen::Vector3d> first(num_joints), pose(num_joints);
   ForwardKinematics(motion.skeleton, FrameRotations(motion, 0),
                     FrameTranslations(motion, 0), absl::MakeSpan(first));
-  for (int f = 0; f < motion.num_frames; ++f) {
+  for (int f = 1; f < motion.num_frames; ++f) {
     ForwardKinematics(motion.skeleton, FrameRotations(motion, f),
                       FrameTranslations(motion, f), absl::MakeSpan(pose));
     double sum = 0.0;

@@ -1,6 +1,7 @@
 #include "gestyle/stylize/pipeline.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <memory>
@@ -26,11 +27,12 @@ absl::Status ContentError(const absl::Status& status) {
       absl::StrCat("content clip: ", status.message()));
 }
 
-// Twist about world up of G_parent q_hips q_ref_hips^-1: the Hips yaw of the
-// representation (representation.h).
-double HipsYaw(const motion::Skeleton& skeleton,
-               absl::Span<const Eigen::Quaterniond> rotations, int hips,
-               const Eigen::Quaterniond& hips_reference) {
+// Twist about world up of G_parent q_hips q_ref_hips^-1, whose angle is the
+// Hips yaw of the representation (representation.h).
+Eigen::Quaterniond HipsTwist(const motion::Skeleton& skeleton,
+                             absl::Span<const Eigen::Quaterniond> rotations,
+                             int hips,
+                             const Eigen::Quaterniond& hips_reference) {
   const int parent = skeleton.parent(hips);
   const Eigen::Quaterniond g_parent =
       parent < 0 ? Eigen::Quaterniond::Identity()
@@ -38,7 +40,7 @@ double HipsYaw(const motion::Skeleton& skeleton,
   return motion::SplitSwingTwist(
              g_parent * rotations[hips] * hips_reference.conjugate(),
              Eigen::Vector3d::UnitY())
-      .twist_angle;
+      .twist;
 }
 
 // Transferred tokens of the whole clip by `method`. Soft and hard swaps run
@@ -69,15 +71,80 @@ absl::Status TransferTokens(const model::Model& model, const Style& style,
   return absl::OkStatus();
 }
 
+// Forward kinematics of just the joints between the root and the feet (the
+// feet and their ancestors, in skeleton order), so that per-frame floor
+// contact computes each shared ancestor once instead of walking every foot's
+// chain to the root (4x fewer quaternion products on the Bandai skeleton).
+class FootChain {
+ public:
+  FootChain(const motion::Skeleton& skeleton,
+            const motion::ProfileBinding& binding)
+      : skeleton_(&skeleton),
+        feet_(binding.feet),
+        slot_(static_cast<size_t>(skeleton.num_joints()), -1) {
+    std::vector<bool> on(static_cast<size_t>(skeleton.num_joints()), false);
+    for (int foot : feet_) {
+      for (int k = foot; k >= 0 && !on[k]; k = skeleton.parent(k)) on[k] = true;
+    }
+    for (int j = 0; j < skeleton.num_joints(); ++j) {
+      if (!on[j]) continue;
+      slot_[j] = static_cast<int>(chain_.size());
+      chain_.push_back(j);
+    }
+    rotations_.resize(chain_.size());
+    positions_.resize(chain_.size());
+  }
+
+  // World height of the lowest foot joint in frame `f` of `m`.
+  double LowestFoot(const motion::Motion& m, int f) {
+    const auto q = motion::FrameRotations(m, f);
+    const auto t = motion::FrameTranslations(m, f);
+    for (size_t i = 0; i < chain_.size(); ++i) {
+      const int j = chain_[i];
+      const int p = skeleton_->parent(j);
+      if (p < 0) {
+        rotations_[i] = q[j];
+        positions_[i] = t[j];
+      } else {
+        const size_t s = static_cast<size_t>(slot_[p]);
+        positions_[i] = positions_[s] + rotations_[s] * t[j];
+        rotations_[i] = rotations_[s] * q[j];
+      }
+    }
+    double lowest = std::numeric_limits<double>::infinity();
+    for (int foot : feet_) {
+      lowest =
+          std::min(lowest, positions_[static_cast<size_t>(slot_[foot])].y());
+    }
+    return lowest;
+  }
+
+  // Global rotation of `joint` (a foot or an ancestor of one) in the frame of
+  // the last LowestFoot call.
+  const Eigen::Quaterniond& GlobalRotation(int joint) const {
+    return rotations_[static_cast<size_t>(slot_[joint])];
+  }
+
+ private:
+  const motion::Skeleton* skeleton_;
+  std::array<int, motion::kFootJoints> feet_;
+  std::vector<int> slot_;   // joint -> index in chain_, or -1
+  std::vector<int> chain_;  // ascending joint indices
+  std::vector<Eigen::Quaterniond> rotations_;
+  std::vector<Eigen::Vector3d> positions_;
+};
+
 // Makes `out` (the stylized clip at the content's rate and frame count) agree
 // with `content` wherever the model does not speak, frame by frame: every
 // translation and every non-profile rotation from the content, the Hips yaw
 // (rotated about world up in the Hips' parent frame) equal to the content's,
 // and the Hips height such that the lowest foot joint is as high as the
-// content's. The decoded Hips swing may hold a twist of its own, so the yaw
-// needs setting even where DecodeClip put the content's; the translations and
-// other rotations need copying only after resampling, which interpolates them
-// between the content's frames (`decoded_on_content` is false).
+// content's (motion::PlaceOnFloor's rule: a vertical world shift, applied to
+// the Hips' local translation through its parent's rotation). The decoded
+// Hips swing may hold a twist of its own, so the yaw needs setting even where
+// DecodeClip put the content's; the translations and other rotations need
+// copying only after resampling, which interpolates them between the
+// content's frames (`decoded_on_content` is false).
 void AnchorToContent(const motion::Motion& content,
                      const motion::ProfileBinding& binding,
                      const Eigen::Quaterniond& hips_reference,
@@ -89,39 +156,37 @@ void AnchorToContent(const motion::Motion& content,
   for (int j : binding.lower) profile[j] = true;
   const int hips = binding.hips;
   const int hips_parent = skeleton.parent(hips);
+  FootChain chain(skeleton, binding);
   for (int f = 0; f < content.num_frames; ++f) {
-    const auto content_rotations = motion::FrameRotations(content, f);
-    const auto content_translations = motion::FrameTranslations(content, f);
     if (!decoded_on_content) {
       for (int j = 0; j < joints; ++j) {
         out.translation(f, j) = content.translation(f, j);
         if (!profile[j]) out.rotation(f, j) = content.rotation(f, j);
       }
     }
-    const double content_yaw =
-        HipsYaw(skeleton, content_rotations, hips, hips_reference);
-    const double out_yaw =
-        HipsYaw(skeleton, motion::FrameRotations(out, f), hips, hips_reference);
+    const auto out_rotations = motion::FrameRotations(out, f);
+    const Eigen::Quaterniond content_twist = HipsTwist(
+        skeleton, motion::FrameRotations(content, f), hips, hips_reference);
+    const Eigen::Quaterniond out_twist =
+        HipsTwist(skeleton, out_rotations, hips, hips_reference);
     const Eigen::Quaterniond g_parent =
         hips_parent < 0
             ? Eigen::Quaterniond::Identity()
-            : motion::GlobalRotation(skeleton, motion::FrameRotations(out, f),
-                                     hips_parent);
+            : motion::GlobalRotation(skeleton, out_rotations, hips_parent);
     // Left-multiplying the Hips' global rotation by a rotation about world
     // up adds to its twist and keeps its swing.
-    const Eigen::Quaterniond turn(
-        Eigen::AngleAxisd(content_yaw - out_yaw, Eigen::Vector3d::UnitY()));
+    const Eigen::Quaterniond turn = content_twist * out_twist.conjugate();
     out.rotation(f, hips) =
         (g_parent.conjugate() * turn * g_parent * out.rotation(f, hips))
             .normalized();
-    double floor = std::numeric_limits<double>::infinity();
-    for (int foot : binding.feet) {
-      floor =
-          std::min(floor, motion::GlobalPosition(skeleton, content_rotations,
-                                                 content_translations, foot)
-                              .y());
-    }
-    motion::PlaceOnFloor(out, f, hips, binding.feet, floor);
+
+    const double floor = chain.LowestFoot(content, f);
+    const Eigen::Vector3d world_shift(0.0, floor - chain.LowestFoot(out, f),
+                                      0.0);
+    out.translation(f, hips) +=
+        hips_parent < 0
+            ? world_shift
+            : chain.GlobalRotation(hips_parent).conjugate() * world_shift;
   }
 }
 
@@ -145,9 +210,23 @@ absl::StatusOr<motion::Motion> StylizeOffline(const model::Model& model,
         absl::StrCat("stylize: the style was built with model '",
                      style.model_id, "', this model is '", model.id(), "'"));
   }
+  if (absl::Status s = content.skeleton.Validate(); !s.ok()) {
+    return ContentError(s);
+  }
   absl::StatusOr<motion::ProfileBinding> binding =
       motion::ProfileBinding::Bind(content.skeleton);
   if (!binding.ok()) return ContentError(binding.status());
+  // Floor contact moves the Hips to place the feet.
+  for (int foot : binding->feet) {
+    int k = foot;
+    while (k >= 0 && k != binding->hips) k = content.skeleton.parent(k);
+    if (k < 0) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "content clip: foot joint \"", content.skeleton.joint(foot).name,
+          "\" does not descend from \"",
+          content.skeleton.joint(binding->hips).name, "\""));
+    }
+  }
   if (content.num_frames <= 0) {
     return absl::InvalidArgumentError("content clip: the clip has no frames");
   }

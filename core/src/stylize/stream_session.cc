@@ -103,6 +103,9 @@ bool SmallRational(double x, int64_t max_den, int64_t* num, int64_t* den) {
   for (int iter = 0; iter < 64; ++iter) {
     const double a = std::floor(r);
     if (!(a < 1e15)) return false;
+    // Past the first term, a term above max_den makes the denominator exceed
+    // it (and could overflow the products below).
+    if (k1 > 0 && a > static_cast<double>(max_den)) return false;
     const auto ai = static_cast<int64_t>(a);
     const int64_t h2 = ai * h1 + h0;
     const int64_t k2 = ai * k1 + k0;
@@ -364,8 +367,8 @@ struct StreamSession::State {
   std::vector<Quaterniond> content_rotations;
   std::vector<double> content_yaw;
   int64_t content_capacity = 0;
-  Vec frame_upper{motion::kUpperChannels};
-  Vec frame_lower{motion::kLowerChannels};
+  Vec frame_upper = Vec::Zero(motion::kUpperChannels);
+  Vec frame_lower = Vec::Zero(motion::kLowerChannels);
   // Encoder activations, latents, tokens (mirrored: token i at columns
   // i % kTokenRing and i % kTokenRing + kTokenRing, so that any band is one
   // contiguous block), transferred tokens, merged latents.
@@ -385,8 +388,8 @@ struct StreamSession::State {
   Mat up_in_upper, up_out_upper;
   Mat up_in_lower, up_out_lower;
   Vec upper_h2, lower_h2;
-  Vec upper_out{model::kUpperChannels};
-  Vec lower_out{model::kLowerChannels};
+  Vec upper_out = Vec::Zero(model::kUpperChannels);
+  Vec lower_out = Vec::Zero(model::kLowerChannels);
   // Stylized model frames (ring) before resampling back.
   std::vector<Quaterniond> decoded_rotations;
   int64_t decoded_capacity = kStageRing;
@@ -645,7 +648,7 @@ bool StreamSession::State::Transfer() {
   const int64_t m = transferred.count;
   if (m >= transferred.final) return false;
   const model::TokenBand band =
-      model::AttentionBand(m, options.lookahead_tokens + 1);
+      model::AttentionBand(m, options.lookahead_tokens);
   const int64_t lo = std::max<int64_t>(band.first, 0);
   const int64_t hi = std::min(band.last, tokens.final - 1);
   if (hi >= tokens.count) return false;
@@ -761,7 +764,7 @@ bool StreamSession::State::Decode() {
 // (Resample's arithmetic), anchored to input frame n.
 bool StreamSession::State::Emit() {
   const int64_t n = out.count;
-  if (n >= out.final) return false;
+  if (n >= out.final || n >= in.count) return false;
   if (!resample) {
     if (n >= decoded.count) return false;
     std::copy_n(DecodedRotations(n), joints, resampled.data());
@@ -781,7 +784,7 @@ bool StreamSession::State::Emit() {
       }
     }
   }
-  if (n < in.count - in_capacity || n >= in.count) {
+  if (n < in.count - in_capacity) {
     Fail(absl::InternalError(absl::StrCat("stream session: input frame ", n,
                                           " is not in the ring")));
     return false;

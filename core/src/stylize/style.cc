@@ -83,6 +83,9 @@ size_t Style::bytes() const {
 
 absl::StatusOr<std::shared_ptr<const Style>> BuildStyle(
     const model::Model& model, const motion::Motion& clip) {
+  if (absl::Status s = clip.skeleton.Validate(); !s.ok()) {
+    return StyleError(s);
+  }
   absl::StatusOr<motion::ProfileBinding> binding =
       motion::ProfileBinding::Bind(clip.skeleton);
   if (!binding.ok()) return StyleError(binding.status());

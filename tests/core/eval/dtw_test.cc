@@ -191,7 +191,9 @@ TEST(DtwTest, RefusesBadInput) {
     ASSERT_FALSE(r.ok()) << c.name;
     EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument) << c.name;
     EXPECT_THAT(r.status().message(), HasSubstr(c.message)) << c.name;
-    if (c.radius >= 0) EXPECT_FALSE(Dtw(c.x, c.y).ok()) << c.name;
+    if (c.radius >= 0) {
+      EXPECT_FALSE(Dtw(c.x, c.y).ok()) << c.name;
+    }
   }
 }
 

@@ -64,9 +64,15 @@ Metrics Score(const motion::Motion& content, const motion::Motion& style,
   return m.ok() ? *m : Metrics{};
 }
 
-MetricOptions PaperText() {
-  return MetricOptions{.definition = Definition::kPaperText};
+MetricOptions Options(Definition definition,
+                      std::optional<int> trim = std::nullopt) {
+  MetricOptions options;
+  options.definition = definition;
+  options.trim = trim;
+  return options;
 }
+
+MetricOptions PaperText() { return Options(Definition::kPaperText); }
 
 TEST(SummarizeTest, MeanWorstAndWorstQuarter) {
   const std::vector<double> errors = {3, 8, 1, 6, 2, 7, 4, 5};
@@ -107,7 +113,7 @@ TEST(WindowStartsTest, StartsBelowTheLastFullWindowExclusive) {
   EXPECT_THAT(WindowStarts(129), ElementsAre(0));
   EXPECT_THAT(WindowStarts(192), ElementsAre(0));
   EXPECT_THAT(WindowStarts(193), ElementsAre(0, 64));
-  EXPECT_THAT(WindowStarts(400), ElementsAre(0, 64, 128, 192));
+  EXPECT_THAT(WindowStarts(400), ElementsAre(0, 64, 128, 192, 256));
 }
 
 TEST(ReferenceMetricsTest, ContentErrorIsTheHandOffsetPerAlignedPair) {
@@ -135,8 +141,8 @@ TEST(ReferenceMetricsTest, CutsContentAndResultToTheSameLength) {
 }
 
 TEST(ReferenceMetricsTest, TrimIsAnOption) {
-  const Metrics m =
-      Score(Sweep(300), Still(300), RaisedSweep(300), MetricOptions{.trim = 0});
+  const Metrics m = Score(Sweep(300), Still(300), RaisedSweep(300),
+                          Options(Definition::kReference, 0));
   EXPECT_EQ(m.trim, 0);
   EXPECT_THAT(m.content_errors, SizeIs(300));
 }
@@ -237,17 +243,18 @@ TEST(PaperTextMetricsTest, InvariantToYawAndGroundPositionOnly) {
   const Metrics m = Score(Sweep(300), Still(300), turned, PaperText());
   EXPECT_THAT(m.content_errors, Each(DoubleNear(0.1, 1e-9)));
 
-  // A pitched Hips tilts the whole upper body: the paper-text positions see
-  // it, the root-local ones of the reference definition do not.
-  motion::Motion pitched = RaisedSweep(300);
-  const int hips = *pitched.skeleton.Find("Hips");
-  for (int f = 0; f < pitched.num_frames; ++f) {
-    pitched.rotation(f, hips) =
-        Eigen::AngleAxisd(0.6, Eigen::Vector3d::UnitX());
+  // A tilted Hips (1 rad about z, no yaw) swings the whole upper body, here
+  // lying along the Hips' x axis, and both hands with it (the still right
+  // hand, 0.4 m or more from the Hips, by 2 sin(0.5) x that): the paper-text
+  // positions see it, the root-local ones of the reference definition do not.
+  motion::Motion tilted = RaisedSweep(300);
+  const int hips = *tilted.skeleton.Find("Hips");
+  for (int f = 0; f < tilted.num_frames; ++f) {
+    tilted.rotation(f, hips) = Eigen::AngleAxisd(1.0, Eigen::Vector3d::UnitZ());
   }
-  EXPECT_GT(*Score(Sweep(300), Still(300), pitched, PaperText()).content.mean,
-            0.2);
-  EXPECT_THAT(*Score(Sweep(300), Still(300), pitched).content.mean,
+  EXPECT_GT(*Score(Sweep(300), Still(300), tilted, PaperText()).content.mean,
+            0.3);
+  EXPECT_THAT(*Score(Sweep(300), Still(300), tilted).content.mean,
               DoubleNear(0.1, 1e-9));
 }
 
@@ -279,8 +286,7 @@ TEST(MetricsTest, AClipAgainstItselfScoresZero) {
       motion::ReadBvhFile(testing::BundledClip("bye_happy_001").string());
   ASSERT_TRUE(clip.ok()) << clip.status();
   for (Definition d : {Definition::kReference, Definition::kPaperText}) {
-    const Metrics m =
-        Score(*clip, *clip, *clip, MetricOptions{.definition = d});
+    const Metrics m = Score(*clip, *clip, *clip, Options(d));
     SCOPED_TRACE(std::string(DefinitionName(d)));
     EXPECT_GT(m.content.count, 0);
     EXPECT_THAT(m.content.mean, Optional(0.0));
@@ -312,25 +318,27 @@ TEST(MetricsTest, ResamplesToSixtyFramesPerSecondFirst) {
 TEST(MetricsTest, RefusesBadInput) {
   const motion::Motion ok = Still(200);
   absl::StatusOr<Metrics> m =
-      ComputeMetrics(ok, ok, ok, MetricOptions{.trim = -1});
+      ComputeMetrics(ok, ok, ok, Options(Definition::kReference, -1));
   ASSERT_FALSE(m.ok());
   EXPECT_EQ(m.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(m.status().message(), HasSubstr("trim"));
 
   // A skeleton without the profile's hands.
   motion::Motion handless;
-  handless.skeleton = motion::Skeleton({motion::Joint{.name = "Hips"}});
+  motion::Joint hips;
+  hips.name = "Hips";
+  handless.skeleton = motion::Skeleton({hips});
   handless.fps = 60;
   handless.Resize(10);
   m = ComputeMetrics(ok, ok, handless);
   ASSERT_FALSE(m.ok());
   EXPECT_EQ(m.status().code(), absl::StatusCode::kNotFound);
-  EXPECT_THAT(m.status().message(), StartsWith("result: "));
+  EXPECT_THAT(std::string(m.status().message()), StartsWith("result: "));
 
   motion::Motion empty = Still(0);
   m = ComputeMetrics(empty, ok, ok);
   ASSERT_FALSE(m.ok());
-  EXPECT_THAT(m.status().message(), StartsWith("content: "));
+  EXPECT_THAT(std::string(m.status().message()), StartsWith("content: "));
 
   motion::Motion broken = Still(200);
   broken.translations.pop_back();

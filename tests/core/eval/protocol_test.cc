@@ -126,7 +126,8 @@ TEST(ManifestTest, BadRowsNameTheLine) {
         ParseManifest(c.text, "m.csv", "");
     ASSERT_FALSE(rows.ok()) << c.text;
     EXPECT_EQ(rows.status().code(), absl::StatusCode::kInvalidArgument);
-    EXPECT_THAT(rows.status().message(), StartsWith(c.message)) << c.text;
+    EXPECT_THAT(std::string(rows.status().message()), StartsWith(c.message))
+        << c.text;
   }
   EXPECT_EQ(ReadManifest("/nonexistent/m.csv", "").status().code(),
             absl::StatusCode::kNotFound);
@@ -243,7 +244,8 @@ TEST(JoinClipsTest, RealignsEachClipOntoThePreviousOne) {
   motion::Motion other = b;
   other.fps = 30;
   const std::vector<motion::Motion> rates = {a, other};
-  EXPECT_THAT(JoinClips(rates).status().message(), HasSubstr("fps"));
+  EXPECT_THAT(std::string(JoinClips(rates).status().message()),
+              HasSubstr("fps"));
 }
 
 TEST(AggregateTest, AveragesPerPairFiguresOverThePairsThatDefineThem) {
@@ -309,7 +311,8 @@ TEST(RunEvaluationTest, ScoresTheBundledPairs) {
   missing[0].path = "/nonexistent/dataset-1_bye_normal_001.bvh";
   absl::StatusOr<EvalReport> failed = RunEvaluation(model, missing, options);
   ASSERT_FALSE(failed.ok());
-  EXPECT_THAT(failed.status().message(), HasSubstr("/nonexistent/"));
+  EXPECT_THAT(std::string(failed.status().message()),
+              HasSubstr("/nonexistent/"));
 }
 
 // ---------------------------------------------------------- the CLI
@@ -323,8 +326,15 @@ std::string ReadAll(const fs::path& p) {
 
 std::string Quote(const std::string& s) {
   std::string q = "'";
-  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return q + "'";
+  for (char c : s) {
+    if (c == '\'') {
+      q.append("'\\''");
+    } else {
+      q.push_back(c);
+    }
+  }
+  q.push_back('\'');
+  return q;
 }
 
 class EvalCliTest : public ::testing::Test {
@@ -339,9 +349,9 @@ class EvalCliTest : public ::testing::Test {
 
   int Gestyle(const std::vector<std::string>& args, std::string* err) {
     std::string cmd = Quote(GESTYLE_CLI);
-    for (const std::string& a : args) cmd += " " + Quote(a);
-    cmd += " >" + Quote((dir_ / "out.txt").string()) + " 2>" +
-           Quote((dir_ / "err.txt").string());
+    for (const std::string& a : args) absl::StrAppend(&cmd, " ", Quote(a));
+    absl::StrAppend(&cmd, " >", Quote((dir_ / "out.txt").string()), " 2>",
+                    Quote((dir_ / "err.txt").string()));
     const int status = std::system(cmd.c_str());
     *err = ReadAll(dir_ / "err.txt");
     return WIFEXITED(status) ? WEXITSTATUS(status) : -1;

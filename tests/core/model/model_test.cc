@@ -125,6 +125,13 @@ TEST(ModelTest, SaveLoadRoundTripGivesIdenticalOutputs) {
   EXPECT_EQ(loaded->id(), ContentHash(bytes));
   EXPECT_EQ(loaded->id(), m.id());
   EXPECT_EQ(loaded->metadata().provenance, "RandomInit(seed=7)");
+  // The counts hold for the tensors as read back from disk.
+  absl::StatusOr<TensorFile> read = ReadSafetensorsFile(path.string());
+  ASSERT_TRUE(read.ok()) << read.status();
+  EXPECT_EQ(CountParams(*read, "ae."), kAutoencoderParams);
+  EXPECT_EQ(CountParams(*read, "te."), kTransformerEncoderParams);
+  EXPECT_EQ(CountParams(*read, "td."), kTransformerDecoderParams);
+  EXPECT_EQ(loaded->ParameterCount(), kModelParams);
   std::filesystem::remove(path);
 
   const Mat style = RandomClip(kUpperChannels, 200, 1);

@@ -76,8 +76,9 @@ TEST(PoseDistanceTest, RootRotationSwingsTheChildAlongAChord) {
 
 TEST(PoseDistanceTest, RotationDistanceIsTheGeodesicAngleNotTheQuaternionSign) {
   Motion m = TwoJointMotion(2);
-  // -q is the same rotation as q: a half-turn written with either sign
-  // is pi away from the identity.
+  // -q is the same rotation as q: the negated identity is no turn at all,
+  // and a half-turn is pi away from the identity whatever its sign.
+  m.rotation(1, 0) = Quaterniond(-1, 0, 0, 0);
   m.rotation(1, 1) = Quaterniond(0, 0, 0, -1);
   auto rot = DistanceFromFirstPose(m, PoseDistanceKind::kJointRotation);
   ASSERT_TRUE(rot.ok()) << rot.status();

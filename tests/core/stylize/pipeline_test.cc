@@ -277,6 +277,23 @@ TEST_F(PipelineTest, RefusesAContentSkeletonWithoutTheModelJoints) {
               AllOf(HasSubstr("content clip"), HasSubstr("\"UpperArm_L\"")));
 }
 
+TEST_F(PipelineTest, RefusesFeetThatDoNotHangFromTheHips) {
+  std::vector<motion::Joint> joints = content().skeleton.joints();
+  const int root = *content().skeleton.Find("joint_Root");
+  for (motion::Joint& j : joints) {
+    if (j.name == "UpperLeg_R") j.parent = root;
+  }
+  motion::Motion moved = content();
+  moved.skeleton = motion::Skeleton(std::move(joints));
+  ASSERT_TRUE(moved.skeleton.Validate().ok());
+  absl::StatusOr<motion::Motion> out =
+      StylizeOffline(model(), style(), moved, {});
+  ASSERT_FALSE(out.ok());
+  EXPECT_EQ(out.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(out.status().message(),
+              AllOf(HasSubstr("\"Foot_R\""), HasSubstr("\"Hips\"")));
+}
+
 TEST_F(PipelineTest, RefusesContentShorterThanOneToken) {
   for (int frames : {1, 8}) {
     absl::StatusOr<motion::Motion> out =

@@ -1,4 +1,4 @@
-#include "process.h"
+#include "testing/process.h"
 
 #include <fcntl.h>
 #include <poll.h>
@@ -171,6 +171,20 @@ bool ServerProcess::Alive() {
   int status = 0;
   if (waitpid(pid_, &status, WNOHANG) == pid_) reaped_ = true;
   return !reaped_;
+}
+
+void ServerProcess::Signal(int signal) {
+  if (!reaped_) kill(pid_, signal);
+}
+
+absl::StatusOr<int> ServerProcess::WaitExit(std::chrono::milliseconds timeout) {
+  if (reaped_) return absl::FailedPreconditionError("already reaped");
+  int status = 0;
+  if (!WaitUntil(pid_, Clock::now() + timeout, &status)) {
+    return absl::DeadlineExceededError("the server did not exit in time");
+  }
+  reaped_ = true;
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
 ServerProcess::~ServerProcess() {

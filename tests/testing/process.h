@@ -1,9 +1,9 @@
-// Child processes for the client integration tests: run a command to
+// Child processes for integration tests: run a command to
 // completion with a timeout, or keep a gestyle-server running for a test.
 // Every child gets SIGKILL if the test process dies, so a crashed test never
 // leaves a server behind.
-#ifndef GESTYLE_TESTS_CLIENT_PROCESS_H_
-#define GESTYLE_TESTS_CLIENT_PROCESS_H_
+#ifndef GESTYLE_TESTS_TESTING_PROCESS_H_
+#define GESTYLE_TESTS_TESTING_PROCESS_H_
 
 #include <sys/types.h>
 
@@ -45,6 +45,10 @@ class ServerProcess {
   std::string address() const;
   // Whether the process is still running.
   bool Alive();
+  void Signal(int signal);
+  // Waits for the process to exit; its exit code (-1 if killed by a
+  // signal), or DeadlineExceeded.
+  absl::StatusOr<int> WaitExit(std::chrono::milliseconds timeout);
 
  private:
   ServerProcess(pid_t pid, int stdout_fd, int port)
@@ -57,4 +61,4 @@ class ServerProcess {
 
 }  // namespace gestyle::testing
 
-#endif  // GESTYLE_TESTS_CLIENT_PROCESS_H_
+#endif  // GESTYLE_TESTS_TESTING_PROCESS_H_

@@ -1,0 +1,186 @@
+// gestyle-server as a process: SIGTERM drains, --bank-dir survives a
+// restart, a corrupt persisted bank is skipped.
+#include <signal.h>
+
+#include <filesystem>
+#include <fstream>
+#include <future>
+
+#include "gestyle/motion/bvh.h"
+#include "gmock/gmock.h"
+#include "grpcpp/generic/generic_stub.h"
+#include "grpcpp/grpcpp.h"
+#include "grpcpp/health_check_service_interface.h"
+#include "gtest/gtest.h"
+#include "server_fixture.h"
+#include "testing/process.h"
+
+namespace gestyle::server {
+namespace {
+
+using gestyle::testing::ServerProcess;
+using ::testing::HasSubstr;
+using testing::MakeBlock;
+using testing::ReadText;
+using testing::SkeletonOnly;
+
+std::unique_ptr<ServerProcess> StartServer(std::vector<std::string> extra) {
+  std::vector<std::string> argv = {GESTYLE_SERVER_BIN, "--listen=127.0.0.1:0",
+                                   "--random-init=3", "--styles-dir="};
+  argv.insert(argv.end(), extra.begin(), extra.end());
+  absl::StatusOr<std::unique_ptr<ServerProcess>> server =
+      ServerProcess::Start(argv, std::chrono::seconds(30));
+  EXPECT_TRUE(server.ok()) << server.status();
+  return server.ok() ? *std::move(server) : nullptr;
+}
+
+std::string RegisterClip(v1::GestyleService::Stub* stub,
+                         const std::string& text) {
+  grpc::ClientContext ctx;
+  v1::StyleInfo info;
+  auto writer = stub->RegisterStyle(&ctx, &info);
+  v1::RegisterStyleRequest req;
+  req.mutable_header()->set_name("happy");
+  req.set_bvh_chunk(text);
+  writer->Write(req);
+  writer->WritesDone();
+  grpc::Status s = writer->Finish();
+  EXPECT_TRUE(s.ok()) << s.error_message();
+  return info.style_id();
+}
+
+// grpc.health.v1.Health/Check with the empty service name, by hand (the
+// health proto is not shipped with Debian's gRPC): 1 SERVING, 2 NOT_SERVING,
+// -1 on an RPC error.
+int HealthStatus(const std::shared_ptr<grpc::Channel>& channel) {
+  grpc::GenericStub stub(channel);
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  grpc::Slice empty;
+  grpc::ByteBuffer request(&empty, 1);
+  grpc::ByteBuffer response;
+  std::promise<grpc::Status> done;
+  stub.UnaryCall(&ctx, "/grpc.health.v1.Health/Check", grpc::StubOptions(),
+                 &request, &response,
+                 [&done](grpc::Status s) { done.set_value(std::move(s)); });
+  if (!done.get_future().get().ok()) return -1;
+  std::vector<grpc::Slice> slices;
+  if (!response.Dump(&slices).ok()) return -1;
+  std::string bytes;
+  for (const grpc::Slice& slice : slices) {
+    bytes.append(reinterpret_cast<const char*>(slice.begin()), slice.size());
+  }
+  // HealthCheckResponse { ServingStatus status = 1; }: tag 0x08, varint.
+  if (bytes.empty()) return 0;  // status UNKNOWN (default, not encoded)
+  return bytes.size() == 2 && bytes[0] == 0x08 ? bytes[1] : -1;
+}
+
+TEST(ServerProcessTest, SigtermDrainsOpenStreamsAndRefusesNewOnes) {
+  std::unique_ptr<ServerProcess> server = StartServer({"--drain-timeout=20s"});
+  ASSERT_NE(server, nullptr);
+  auto channel = grpc::CreateChannel(server->address(),
+                                     grpc::InsecureChannelCredentials());
+  auto stub = v1::GestyleService::NewStub(channel);
+  const std::string content_text =
+      ReadText(gestyle::testing::BundledClip("bye_normal_001"));
+  motion::Motion content = *motion::ParseBvh(content_text, "content");
+  const std::string id = RegisterClip(
+      stub.get(), ReadText(gestyle::testing::BundledClip("bye_happy_001")));
+
+  grpc::ClientContext ctx;
+  auto stream = stub->Stylize(&ctx);
+  v1::StylizeRequest req;
+  req.mutable_config()->set_style_id(id);
+  req.mutable_config()->set_input_fps(content.fps);
+  req.mutable_config()->set_skeleton_bvh(SkeletonOnly(content_text));
+  ASSERT_TRUE(stream->Write(req));
+  v1::StylizeResponse resp;
+  ASSERT_TRUE(stream->Read(&resp));
+  ASSERT_TRUE(resp.has_ready());
+  const int half = content.num_frames / 2;
+  *req.mutable_poses() = MakeBlock(content, 0, half);
+  ASSERT_TRUE(stream->Write(req));
+
+  EXPECT_EQ(HealthStatus(channel), 1);
+  server->Signal(SIGTERM);
+  // Health turns NOT_SERVING, then new streams are refused while draining.
+  int health = 1;
+  for (int attempt = 0; attempt < 200 && health == 1; ++attempt) {
+    health = HealthStatus(channel);
+    if (health == 1) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_EQ(health, 2);
+  {
+    grpc::ClientContext c;
+    auto refused = stub->Stylize(&c);
+    refused->WritesDone();
+    v1::StylizeResponse r;
+    while (refused->Read(&r)) {
+    }
+    grpc::Status st = refused->Finish();
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::UNAVAILABLE)
+        << st.error_message();
+  }
+
+  // The open stream completes with every frame.
+  *req.mutable_poses() = MakeBlock(content, half, content.num_frames - half);
+  ASSERT_TRUE(stream->Write(req));
+  stream->WritesDone();
+  int frames = 0;
+  int64_t next = 0;
+  while (stream->Read(&resp)) {
+    if (!resp.has_frames()) continue;
+    EXPECT_EQ(static_cast<int64_t>(resp.frames().first_frame()), next);
+    next += resp.frames().frame_count();
+    frames += resp.frames().frame_count();
+  }
+  grpc::Status s = stream->Finish();
+  EXPECT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(frames, content.num_frames);
+  absl::StatusOr<int> code = server->WaitExit(std::chrono::seconds(15));
+  ASSERT_TRUE(code.ok()) << code.status();
+  EXPECT_EQ(*code, 0);
+}
+
+TEST(ServerProcessTest, BankDirSurvivesRestartAndSkipsCorruptFiles) {
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() /
+      ("gestyle_bankdir_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  const std::string bank_flag = "--bank-dir=" + dir.string();
+  std::string id;
+  {
+    std::unique_ptr<ServerProcess> server = StartServer({bank_flag});
+    ASSERT_NE(server, nullptr);
+    auto stub = v1::GestyleService::NewStub(grpc::CreateChannel(
+        server->address(), grpc::InsecureChannelCredentials()));
+    id = RegisterClip(stub.get(),
+                      ReadText(gestyle::testing::BundledClip("bye_happy_001")));
+    ASSERT_FALSE(id.empty());
+  }
+  {
+    std::ofstream corrupt(dir / "0123456789abcdef.bvh");
+    corrupt << "HIERARCHY\nROOT broken\n{\n";
+  }
+  std::unique_ptr<ServerProcess> server = StartServer({bank_flag});
+  ASSERT_NE(server, nullptr);
+  auto stub = v1::GestyleService::NewStub(grpc::CreateChannel(
+      server->address(), grpc::InsecureChannelCredentials()));
+  grpc::ClientContext ctx;
+  v1::GetStyleRequest req;
+  req.set_style_id(id);
+  v1::StyleInfo info;
+  grpc::Status s = stub->GetStyle(&ctx, req, &info);
+  EXPECT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(info.name(), "happy");
+  grpc::ClientContext list_ctx;
+  v1::ListStylesResponse list;
+  ASSERT_TRUE(stub->ListStyles(&list_ctx, {}, &list).ok());
+  EXPECT_EQ(list.styles_size(), 1) << "the corrupt file is skipped";
+  EXPECT_TRUE(server->Alive());
+  server.reset();
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace gestyle::server

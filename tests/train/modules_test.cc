@@ -1,0 +1,283 @@
+#include "train/modules.h"
+
+#include <cstdint>
+#include <iostream>
+#include <map>
+#include <string>
+#include <utility>
+
+#include "absl/strings/match.h"
+#include "gestyle/model/config.h"
+#include "gestyle/model/model.h"
+#include "gestyle/model/tokens.h"
+#include "gestyle/motion/representation.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "tests/train/train_testing.h"
+#include "train/export.h"
+
+namespace gestyle::train {
+namespace {
+
+using testing::ChannelsToEigen;
+using testing::EigenToChannels;
+using testing::EigenToRows;
+using testing::MaxAbsDiff;
+using testing::RowsToEigen;
+
+// Parity tolerance between libtorch and the core runtime (DESIGN.md).
+constexpr float kParity = 1e-4f;
+
+void Report(const std::string& what, float diff) {
+  std::cout << "[parity] " << what << ": max |torch - core| = " << diff
+            << std::endl;
+  ::testing::Test::RecordProperty("parity." + what, std::to_string(diff));
+}
+
+class ParityTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    torch::set_num_threads(2);
+    torch::manual_seed(7);
+    net_ = new GestyleNet();
+    // Larger than initial CLS and LayerNorm values, so that their paths
+    // matter in the comparison.
+    {
+      torch::NoGradGuard no_grad;
+      (*net_)->te->cls.uniform_(-1.0, 1.0);
+      (*net_)->te->norm->weight.uniform_(0.5, 1.5);
+      (*net_)->te->norm->bias.uniform_(-0.3, 0.3);
+      (*net_)->td->norm->weight.uniform_(0.5, 1.5);
+      (*net_)->td->norm->bias.uniform_(-0.3, 0.3);
+    }
+    const motion::Motion content = testing::BundledMotion("bye_normal_001");
+    const motion::Motion style = testing::BundledMotion("bye_happy_001");
+    const motion::Motion* motions[] = {&content, &style};
+    const motion::ReferencePose reference = motion::MeanReferencePose(
+        motions, *motion::ProfileBinding::Bind(content.skeleton));
+    content_ =
+        new Eigen::MatrixXf(motion::EncodeClip(content, reference)->upper);
+    style_ = new Eigen::MatrixXf(motion::EncodeClip(style, reference)->upper);
+    absl::StatusOr<model::Model> m = model::Model::FromTensorFile(
+        ToTensorFile(*net_, reference, {"parity", ""}), "parity");
+    ASSERT_TRUE(m.ok()) << m.status();
+    model_ = new model::Model(*std::move(m));
+  }
+  static void TearDownTestSuite() {
+    delete net_;
+    delete model_;
+    delete content_;
+    delete style_;
+  }
+
+  static torch::Tensor Batch(const Eigen::MatrixXf& channels) {
+    return EigenToChannels(channels).unsqueeze(0);
+  }
+  static Eigen::MatrixXf RandomTokens(int64_t n, uint64_t seed) {
+    torch::manual_seed(seed);
+    return RowsToEigen(torch::rand({n, model::kTokenDim}) * 2.0 - 1.0);
+  }
+
+  static GestyleNet* net_;
+  static model::Model* model_;
+  static Eigen::MatrixXf* content_;
+  static Eigen::MatrixXf* style_;
+};
+GestyleNet* ParityTest::net_ = nullptr;
+model::Model* ParityTest::model_ = nullptr;
+Eigen::MatrixXf* ParityTest::content_ = nullptr;
+Eigen::MatrixXf* ParityTest::style_ = nullptr;
+
+TEST(ModulesTest, ParameterNamesAndCountsAreTheRuntimes) {
+  GestyleNet net;
+  std::map<std::string, int64_t> counts;
+  for (const auto& p : net->named_parameters()) {
+    for (const char* prefix : {"ae.", "te.", "td."}) {
+      if (absl::StartsWith(p.key(), prefix))
+        counts[prefix] += p.value().numel();
+    }
+  }
+  EXPECT_EQ(counts["ae."], model::kAutoencoderParams);
+  EXPECT_EQ(counts["te."], model::kTransformerEncoderParams);
+  EXPECT_EQ(counts["td."], model::kTransformerDecoderParams);
+  const model::TensorFile reference =
+      model::Model::RandomInit(1).ToTensorFile();
+  const model::TensorFile exported =
+      ToTensorFile(net, motion::ReferencePose::Identity(), {});
+  ASSERT_EQ(exported.tensors.size(), reference.tensors.size());
+  for (const auto& [name, tensor] : reference.tensors) {
+    const auto it = exported.tensors.find(name);
+    ASSERT_NE(it, exported.tensors.end()) << name;
+    EXPECT_EQ(it->second.shape, tensor.shape) << name;
+  }
+}
+
+TEST(ModulesTest, MatMulMatchesTorchInValueAndGradient) {
+  torch::manual_seed(3);
+  for (bool transpose_b : {false, true}) {
+    for (int rank : {2, 3}) {
+      std::vector<int64_t> sa = {5, 7}, sb = transpose_b
+                                                 ? std::vector<int64_t>{4, 7}
+                                                 : std::vector<int64_t>{7, 4};
+      if (rank == 3) {
+        sa.insert(sa.begin(), 3);
+        sb.insert(sb.begin(), 3);
+      }
+      const torch::Tensor a = torch::randn(sa).requires_grad_(true);
+      const torch::Tensor b = torch::randn(sb).requires_grad_(true);
+      const torch::Tensor w =
+          torch::randn(rank == 3 ? std::vector<int64_t>{3, 5, 4}
+                                 : std::vector<int64_t>{5, 4});
+      const torch::Tensor ours = MatMul(a, b, transpose_b);
+      (ours * w).sum().backward();
+      const torch::Tensor ga = a.grad().clone(), gb = b.grad().clone();
+      a.grad().zero_();
+      b.grad().zero_();
+      const torch::Tensor theirs =
+          torch::matmul(a, transpose_b ? b.transpose(-1, -2) : b);
+      (theirs * w).sum().backward();
+      EXPECT_TRUE(torch::allclose(ours, theirs, 1e-5, 1e-5));
+      EXPECT_TRUE(torch::allclose(ga, a.grad(), 1e-5, 1e-5));
+      EXPECT_TRUE(torch::allclose(gb, b.grad(), 1e-5, 1e-5));
+    }
+  }
+}
+
+TEST(ModulesTest, EncoderMaskFollowsTheBandAndClsRules) {
+  // Token i (absolute index first + i) is row i + 1; CLS is row/column 0.
+  const int64_t first = 15, n = 30;
+  const int f = 3;
+  const torch::Tensor mask = EncoderMask(first, n, f);
+  auto m = mask.accessor<bool, 2>();
+  for (int64_t j = 0; j <= n; ++j) EXPECT_TRUE(m[0][j]);
+  for (int64_t i = 0; i < n; ++i) {
+    EXPECT_EQ(m[i + 1][0], first + i + 1 <= model::kOmega) << i;
+    for (int64_t j = 0; j < n; ++j) {
+      EXPECT_EQ(m[i + 1][j + 1], j - i >= -model::kOmega && j - i <= f)
+          << i << " " << j;
+    }
+  }
+}
+
+TEST_F(ParityTest, Autoencoder) {
+  const torch::Tensor frames = Batch(*content_);
+  const torch::Tensor latents = (*net_)->ae->encoder(frames);
+  const model::Mat core_latents = model_->encoder().Forward(*content_);
+  const float enc = MaxAbsDiff(ChannelsToEigen(latents[0]), core_latents);
+  Report("ae.encoder", enc);
+  EXPECT_LT(enc, kParity);
+  const int64_t t = content_->cols();
+  // Decode the core latents in both, so that each layer is compared alone.
+  const torch::Tensor z = EigenToChannels(core_latents).unsqueeze(0);
+  const float upper =
+      MaxAbsDiff(ChannelsToEigen((*net_)->ae->upper(z, t)[0]),
+                 model_->upper_decoder().Decode(core_latents, t));
+  const float lower =
+      MaxAbsDiff(ChannelsToEigen((*net_)->ae->lower(z, t)[0]),
+                 model_->lower_decoder().Decode(core_latents, t));
+  Report("ae.upper", upper);
+  Report("ae.lower", lower);
+  EXPECT_LT(upper, kParity);
+  EXPECT_LT(lower, kParity);
+}
+
+TEST_F(ParityTest, TokenizeAndMergeAreExact) {
+  for (int64_t length : {2, 3, 9, 10, 57}) {
+    torch::manual_seed(length);
+    const torch::Tensor z = torch::randn({1, model::kLatentDim, length});
+    const model::Mat core_z = ChannelsToEigen(z[0]);
+    const model::Mat core_tokens = model::Tokenize(core_z);
+    const torch::Tensor tokens = Tokenize(z);
+    EXPECT_EQ(MaxAbsDiff(RowsToEigen(tokens[0]), core_tokens), 0.f) << length;
+    // Merge of distinct tokens exercises the cross-fade weights.
+    const torch::Tensor other = torch::randn_like(tokens);
+    const float merge = MaxAbsDiff(ChannelsToEigen(Merge(other, length)[0]),
+                                   model::Merge(RowsToEigen(other[0]), length));
+    EXPECT_LT(merge, 1e-6f) << length;
+  }
+}
+
+TEST_F(ParityTest, StyleEncoderOverPositionsAndFutureLimits) {
+  const model::Mat tokens = RandomTokens(50, 11);
+  const torch::Tensor t = EigenToRows(tokens).unsqueeze(0);
+  float worst = 0.f, worst_cls = 0.f;
+  for (const auto& [first, f] :
+       std::vector<std::pair<int64_t, int>>{{0, model::kOmega},
+                                            {0, 0},
+                                            {3, 7},
+                                            {17, 5},
+                                            {1'000'003, model::kOmega}}) {
+    const EncoderOutput ours = (*net_)->te(t, first, f);
+    model::Mat out(model::kTokenDim, tokens.cols());
+    model::Vec cls;
+    model_->transformer().encoder().Forward(tokens, first, f, out, &cls);
+    const float d = MaxAbsDiff(RowsToEigen(ours.tokens[0]), out);
+    const float dc = MaxAbsDiff(ChannelsToEigen(ours.cls), cls.transpose());
+    EXPECT_LT(d, kParity) << "first " << first << " f " << f;
+    EXPECT_LT(dc, kParity) << "first " << first << " f " << f;
+    worst = std::max(worst, d);
+    worst_cls = std::max(worst_cls, dc);
+  }
+  Report("te", worst);
+  Report("te.cls_output", worst_cls);
+}
+
+TEST_F(ParityTest, StyleDecoderAndSoftSwap) {
+  const model::Mat content = RandomTokens(37, 12);
+  const model::Mat style = RandomTokens(23, 13);
+  const model::StyleDecoder& td = model_->transformer().decoder();
+  model::Mat keys(model::kTokenDim, style.cols()),
+      values(model::kTokenDim, style.cols()),
+      decoded(model::kTokenDim, content.cols());
+  td.StyleKeysValues(style, keys, values);
+  td.Forward(content, keys, values, decoded);
+  const torch::Tensor ours = (*net_)->td(EigenToRows(content).unsqueeze(0),
+                                         EigenToRows(style).unsqueeze(0));
+  const float d = MaxAbsDiff(RowsToEigen(ours[0]), decoded);
+  Report("td", d);
+  EXPECT_LT(d, kParity);
+
+  // Whole token path with a style bank: TE, TD and the soft swap.
+  absl::StatusOr<std::shared_ptr<const model::StyleBank>> bank =
+      model::StyleBank::Build(model_->transformer(), style, model_->id());
+  ASSERT_TRUE(bank.ok()) << bank.status();
+  float worst = 0.f;
+  for (const auto& [first, f] : std::vector<std::pair<int64_t, int>>{
+           {0, model::kOmega}, {0, 2}, {999'999, model::kOmega}}) {
+    model::Mat swapped(model::kTokenDim, content.cols());
+    ASSERT_TRUE(
+        model_->transformer()
+            .Transfer(content, first, f, **bank, model::Swap::kSoft, swapped)
+            .ok());
+    const StyleSide side =
+        (*net_)->EncodeStyle(EigenToRows(style).unsqueeze(0));
+    const torch::Tensor tokens = (*net_)->TransferTokens(
+        EigenToRows(content).unsqueeze(0), first, f, side);
+    worst = std::max(worst, MaxAbsDiff(RowsToEigen(tokens[0]), swapped));
+  }
+  Report("soft_swap", worst);
+  EXPECT_LT(worst, kParity);
+}
+
+TEST_F(ParityTest, WholeModelTransfer) {
+  absl::StatusOr<std::shared_ptr<const model::StyleBank>> bank =
+      model_->BuildStyleBank(*style_);
+  ASSERT_TRUE(bank.ok()) << bank.status();
+  float worst = 0.f;
+  for (int f : {model::kOmega, 4}) {
+    absl::StatusOr<model::TransferResult> core =
+        model_->Transfer(*content_, **bank, {model::Swap::kSoft, f});
+    ASSERT_TRUE(core.ok()) << core.status();
+    const TransferOutput ours =
+        Transfer(*net_, Batch(*content_), Batch(*style_), f);
+    worst = std::max(worst,
+                     MaxAbsDiff(ChannelsToEigen(ours.upper[0]), core->upper));
+    worst = std::max(worst,
+                     MaxAbsDiff(ChannelsToEigen(ours.lower[0]), core->lower));
+  }
+  Report("model.transfer", worst);
+  EXPECT_LT(worst, kParity);
+}
+
+}  // namespace
+}  // namespace gestyle::train
