@@ -247,6 +247,31 @@ std::vector<eval::PairReport> PairsOfStyle(const eval::ProtocolReport& p,
   return out;
 }
 
+json MethodsJson(const std::vector<eval::MethodTable>& tables) {
+  json mj = json::object();
+  for (const eval::MethodTable& t : tables) {
+    json tj;
+    tj["pairs"] = t.pairs;
+    tj["content"] = AggregateJson(t.content);
+    tj["style"] = AggregateJson(t.style);
+    tj["style"]["result_windows"] = t.result_windows;
+    tj["style"]["style_windows"] = t.style_windows;
+    tj["reference"] = AggregateJson(t.reference);
+    mj[Str(MethodName(t.method))] = tj;
+  }
+  return mj;
+}
+
+// Every protocol's pairs together (the paper's Table 4 pools intra and
+// inter).
+std::vector<eval::PairReport> AllPairs(const eval::EvalReport& report) {
+  std::vector<eval::PairReport> out;
+  for (const eval::ProtocolReport& p : report.protocols) {
+    out.insert(out.end(), p.pairs.begin(), p.pairs.end());
+  }
+  return out;
+}
+
 struct Source {
   std::string model;  // file or "random-init:SEED"
   std::string data;
@@ -283,18 +308,7 @@ json ReportJson(const eval::EvalReport& report, const model::Model& model,
   for (const eval::ProtocolReport& p : report.protocols) {
     json pj;
     pj["pairs"] = p.pairs.size();
-    json mj = json::object();
-    for (const eval::MethodTable& t : p.methods) {
-      json tj;
-      tj["pairs"] = t.pairs;
-      tj["content"] = AggregateJson(t.content);
-      tj["style"] = AggregateJson(t.style);
-      tj["style"]["result_windows"] = t.result_windows;
-      tj["style"]["style_windows"] = t.style_windows;
-      tj["reference"] = AggregateJson(t.reference);
-      mj[Str(MethodName(t.method))] = tj;
-    }
-    pj["methods"] = mj;
+    pj["methods"] = MethodsJson(p.methods);
     pj["table1"] = {
         {"pairs", p.table1.pairs},
         {"content",
@@ -345,6 +359,17 @@ json ReportJson(const eval::EvalReport& report, const model::Model& model,
     protocols[Str(eval::ProtocolName(p.protocol))] = pj;
   }
   j["protocols"] = protocols;
+  if (report.protocols.size() > 1) {
+    const std::vector<eval::PairReport> all = AllPairs(report);
+    json names = json::array();
+    for (const eval::ProtocolReport& p : report.protocols) {
+      names.push_back(Str(eval::ProtocolName(p.protocol)));
+    }
+    j["combined"] = {
+        {"protocols", names},
+        {"pairs", all.size()},
+        {"methods", MethodsJson(eval::AggregateMethods(all, methods))}};
+  }
   return j;
 }
 
@@ -373,6 +398,21 @@ std::string SixFigures(const eval::Aggregate& content,
                       Figure(style.worst), " | ", Figure(style.w25));
 }
 
+// Tables 2/3: the six figures per method, with the counts behind them.
+std::string MethodRows(const std::vector<eval::MethodTable>& tables) {
+  std::string md =
+      "| Method | E_content mean | worst | w25% | E_style mean | worst | "
+      "w25% | pairs | n content | n style | windows |\n"
+      "|---|---|---|---|---|---|---|---|---|---|---|\n";
+  for (const eval::MethodTable& t : tables) {
+    absl::StrAppend(&md, "| ", MethodLabel(t.method), " | ",
+                    SixFigures(t.content, t.style), " | ", t.pairs, " | ",
+                    Counts(t.content), " | ", Counts(t.style), " | ",
+                    t.result_windows, " |\n");
+  }
+  return md;
+}
+
 std::string ReportMarkdown(const eval::EvalReport& report, const Source& source,
                            const std::vector<stylize::Method>& methods) {
   std::string md;
@@ -391,16 +431,7 @@ std::string ReportMarkdown(const eval::EvalReport& report, const Source& source,
     const std::string name = Str(eval::ProtocolName(p.protocol));
     absl::StrAppend(&md, "\n## ", name, "-scenario transfer (", p.pairs.size(),
                     " pairs)\n\n");
-    absl::StrAppend(&md,
-                    "| Method | E_content mean | worst | w25% | E_style mean | "
-                    "worst | w25% | pairs | n content | n style | windows |\n"
-                    "|---|---|---|---|---|---|---|---|---|---|---|\n");
-    for (const eval::MethodTable& t : p.methods) {
-      absl::StrAppend(&md, "| ", MethodLabel(t.method), " | ",
-                      SixFigures(t.content, t.style), " | ", t.pairs, " | ",
-                      Counts(t.content), " | ", Counts(t.style), " | ",
-                      t.result_windows, " |\n");
-    }
+    absl::StrAppend(&md, MethodRows(p.methods));
     absl::StrAppend(
         &md, "\nTable 1 (", name, "; ", p.table1.pairs,
         " pairs with a reference): the real clip of the content in "
@@ -449,6 +480,12 @@ std::string ReportMarkdown(const eval::EvalReport& report, const Source& source,
       }
     }
   }
+  if (report.protocols.size() > 1) {
+    const std::vector<eval::PairReport> all = AllPairs(report);
+    absl::StrAppend(&md, "\n## All protocols pooled (", all.size(),
+                    " pairs; the shape of Table 4)\n\n",
+                    MethodRows(eval::AggregateMethods(all, methods)));
+  }
   return md;
 }
 
@@ -490,8 +527,8 @@ std::string ReportSvg(const eval::EvalReport& report,
   }
   const double group = methods.size() * kBar + kGap;
   const double width =
-      std::max(480.0, kLeft + kRight + max_styles * group + kGap);
-  const double height = 40 + report.protocols.size() * kPanelHeight;
+      std::max(600.0, kLeft + kRight + max_styles * group + kGap);
+  const double height = 80 + report.protocols.size() * kPanelHeight;
   std::string svg = absl::StrFormat(
       "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"%.0f\" "
       "height=\"%.0f\" viewBox=\"0 0 %.0f %.0f\" font-family=\"sans-serif\" "

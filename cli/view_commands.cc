@@ -250,7 +250,7 @@ std::string Number(double v) {
 // Long labels are cut to fit the legend column; the full label stays in
 // the polyline's tooltip.
 std::string LegendText(const Series& s) {
-  constexpr std::size_t kMaxBytes = 30;
+  constexpr std::size_t kMaxBytes = 26;
   std::string text = s.label;
   if (text.size() > kMaxBytes) {
     std::size_t cut = kMaxBytes - 3;

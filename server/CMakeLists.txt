@@ -1,6 +1,7 @@
 # gRPC adapter over core: service, style-bank cache, stream reactors, main.
 add_library(gestyle_server_lib
   log.cc
+  metrics.cc
   model_info.cc
   service.cc
   style_registry.cc
@@ -8,8 +9,9 @@ add_library(gestyle_server_lib
   worker_pool.cc
 )
 target_include_directories(gestyle_server_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+find_package(prometheus-cpp REQUIRED)
 target_link_libraries(gestyle_server_lib PUBLIC
-  gestyle_core gestyle_proto
+  gestyle_core gestyle_proto prometheus-cpp::pull
   absl::synchronization absl::time absl::any_invocable absl::flat_hash_set)
 
 add_executable(gestyle-server main.cc)

@@ -2,13 +2,16 @@
 #include <algorithm>
 #include <csignal>
 #include <cstdio>
+#include <fstream>
 #include <memory>
+#include <sstream>
 #include <string>
 #include <vector>
 
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/notification.h"
 #include "absl/time/clock.h"
@@ -18,6 +21,7 @@
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
 #include "log.h"
+#include "metrics.h"
 #include "model_info.h"
 #include "service.h"
 #include "style_registry.h"
@@ -40,6 +44,18 @@ ABSL_FLAG(absl::Duration, idle_timeout, absl::Seconds(60),
 ABSL_FLAG(int, max_message_bytes, 16 << 20, "largest message received");
 ABSL_FLAG(int64_t, max_style_bytes, 64ll << 20, "largest style clip accepted");
 ABSL_FLAG(int, workers, 2, "threads for model work");
+ABSL_FLAG(std::string, metrics_listen, "127.0.0.1:9464",
+          "HTTP address for Prometheus /metrics ('' to disable; port 0 "
+          "picks a free port)");
+ABSL_FLAG(std::string, tls_cert, "", "PEM server certificate (enables TLS)");
+ABSL_FLAG(std::string, tls_key, "", "PEM private key of --tls-cert");
+ABSL_FLAG(std::string, tls_client_ca, "",
+          "PEM CA bundle: require and verify client certificates (mTLS)");
+ABSL_FLAG(std::string, auth_token_file, "",
+          "file holding a bearer token every RPC must present");
+ABSL_FLAG(std::string, health_listen, "",
+          "extra plaintext address serving only gRPC health checks (for "
+          "probes when --tls-cert is set)");
 ABSL_FLAG(absl::Duration, drain_timeout, absl::Seconds(20),
           "on SIGTERM, how long open streams may take to finish before "
           "they are cancelled");
@@ -47,6 +63,51 @@ ABSL_FLAG(absl::Duration, drain_timeout, absl::Seconds(20),
 namespace {
 
 absl::Notification* g_shutdown = nullptr;
+
+absl::StatusOr<std::string> ReadFile(const std::string& flag,
+                                     const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in)
+    return absl::NotFoundError(
+        absl::StrCat("--", flag, ": cannot read ", path));
+  std::ostringstream text;
+  text << in.rdbuf();
+  return std::move(text).str();
+}
+
+// Insecure on loopback by default; TLS (and mTLS) when certificates are
+// given.
+absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> Credentials() {
+  const std::string cert = absl::GetFlag(FLAGS_tls_cert);
+  const std::string key = absl::GetFlag(FLAGS_tls_key);
+  const std::string ca = absl::GetFlag(FLAGS_tls_client_ca);
+  if (cert.empty() != key.empty()) {
+    return absl::InvalidArgumentError("--tls-cert and --tls-key go together");
+  }
+  if (cert.empty()) {
+    if (!ca.empty()) {
+      return absl::InvalidArgumentError("--tls-client-ca needs --tls-cert");
+    }
+    return grpc::InsecureServerCredentials();
+  }
+  grpc::SslServerCredentialsOptions options;
+  grpc::SslServerCredentialsOptions::PemKeyCertPair pair;
+  absl::StatusOr<std::string> cert_pem = ReadFile("tls-cert", cert);
+  if (!cert_pem.ok()) return cert_pem.status();
+  absl::StatusOr<std::string> key_pem = ReadFile("tls-key", key);
+  if (!key_pem.ok()) return key_pem.status();
+  pair.cert_chain = *cert_pem;
+  pair.private_key = *key_pem;
+  options.pem_key_cert_pairs.push_back(pair);
+  if (!ca.empty()) {
+    absl::StatusOr<std::string> ca_pem = ReadFile("tls-client-ca", ca);
+    if (!ca_pem.ok()) return ca_pem.status();
+    options.pem_root_certs = *ca_pem;
+    options.client_certificate_request =
+        GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY;
+  }
+  return grpc::SslServerCredentials(options);
+}
 
 void OnSignal(int) {
   if (g_shutdown != nullptr && !g_shutdown->HasBeenNotified()) {
@@ -123,6 +184,28 @@ int main(int argc, char** argv) {
   options.max_streams = absl::GetFlag(FLAGS_max_streams);
   options.idle_timeout = absl::GetFlag(FLAGS_idle_timeout);
   options.workers = std::max(1, absl::GetFlag(FLAGS_workers));
+  if (const std::string file = absl::GetFlag(FLAGS_auth_token_file);
+      !file.empty()) {
+    absl::StatusOr<std::string> token = ReadFile("auth-token-file", file);
+    if (!token.ok()) {
+      std::fprintf(stderr, "gestyle-server: %s\n",
+                   std::string(token.status().message()).c_str());
+      return 1;
+    }
+    options.auth_token = std::string(absl::StripAsciiWhitespace(*token));
+    if (options.auth_token.empty()) {
+      std::fprintf(stderr, "gestyle-server: --auth-token-file: %s is empty\n",
+                   file.c_str());
+      return 1;
+    }
+  }
+  absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> credentials =
+      Credentials();
+  if (!credentials.ok()) {
+    std::fprintf(stderr, "gestyle-server: %s\n",
+                 std::string(credentials.status().message()).c_str());
+    return 1;
+  }
   gestyle::server::GestyleServiceImpl service(model, *skeleton, &registry,
                                               options);
 
@@ -130,8 +213,7 @@ int main(int argc, char** argv) {
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   int port = 0;
-  builder.AddListeningPort(absl::GetFlag(FLAGS_listen),
-                           grpc::InsecureServerCredentials(), &port);
+  builder.AddListeningPort(absl::GetFlag(FLAGS_listen), *credentials, &port);
   builder.SetMaxReceiveMessageSize(absl::GetFlag(FLAGS_max_message_bytes));
   builder.RegisterService(&service);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
@@ -139,6 +221,37 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "gestyle-server: cannot listen on %s\n",
                  absl::GetFlag(FLAGS_listen).c_str());
     return 1;
+  }
+  // Probes cannot present client certificates: a second, plaintext server
+  // answering only health checks (its own default health service).
+  std::unique_ptr<grpc::Server> health_server;
+  if (const std::string addr = absl::GetFlag(FLAGS_health_listen);
+      !addr.empty()) {
+    grpc::ServerBuilder health_builder;
+    int health_port = 0;
+    health_builder.AddListeningPort(addr, grpc::InsecureServerCredentials(),
+                                    &health_port);
+    health_server = health_builder.BuildAndStart();
+    if (health_server == nullptr || health_port == 0) {
+      std::fprintf(stderr,
+                   "gestyle-server: cannot listen on --health-listen %s\n",
+                   addr.c_str());
+      return 1;
+    }
+    std::printf("gestyle-server health on port %d\n", health_port);
+  }
+  std::unique_ptr<gestyle::server::MetricsServer> metrics;
+  if (const std::string addr = absl::GetFlag(FLAGS_metrics_listen);
+      !addr.empty()) {
+    absl::StatusOr<std::unique_ptr<gestyle::server::MetricsServer>> started =
+        gestyle::server::MetricsServer::Start(addr, &service);
+    if (!started.ok()) {
+      std::fprintf(stderr, "gestyle-server: --metrics-listen: %s\n",
+                   std::string(started.status().message()).c_str());
+      return 1;
+    }
+    metrics = *std::move(started);
+    std::printf("gestyle-server metrics on port %d\n", metrics->port());
   }
   // Tests and scripts parse this line to learn the bound port (":0" binds
   // any free port).
@@ -156,6 +269,8 @@ int main(int argc, char** argv) {
   // streams finish until the deadline, then whatever is left is cancelled.
   service.BeginDrain();
   server->GetHealthCheckService()->SetServingStatus(false);
+  if (health_server)
+    health_server->GetHealthCheckService()->SetServingStatus(false);
   const absl::Time deadline = absl::Now() + absl::GetFlag(FLAGS_drain_timeout);
   gestyle::server::LogEvent(
       "draining",
@@ -167,6 +282,7 @@ int main(int argc, char** argv) {
   const int64_t cancelled = service.counters().active_streams.load();
   server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));
   server->Wait();
+  if (health_server) health_server->Shutdown();
   gestyle::server::LogEvent("stopped", {{"cancelled_streams", cancelled}});
   return 0;
 }

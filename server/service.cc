@@ -30,8 +30,14 @@ void FillStyleInfo(const StyleRecord& r, const std::string& model_id,
 class RegisterStyleReactor final
     : public grpc::ServerReadReactor<v1::RegisterStyleRequest> {
  public:
-  RegisterStyleReactor(GestyleServiceImpl* service, v1::StyleInfo* response)
+  RegisterStyleReactor(GestyleServiceImpl* service, v1::StyleInfo* response,
+                       const grpc::Status& authorized)
       : service_(service), response_(response) {
+    if (!authorized.ok()) {
+      service_->CountError(authorized.error_code());
+      Finish(authorized);
+      return;
+    }
     StartRead(&request_);
   }
 
@@ -139,6 +145,27 @@ void GestyleServiceImpl::ReapIdleStreams() {
   }
 }
 
+grpc::Status GestyleServiceImpl::Authorize(
+    const grpc::CallbackServerContext* context) {
+  if (options_.auth_token.empty()) return grpc::Status::OK;
+  const std::string expected = "Bearer " + options_.auth_token;
+  const auto [begin, end] =
+      context->client_metadata().equal_range("authorization");
+  for (auto it = begin; it != end; ++it) {
+    const grpc::string_ref& got = it->second;
+    if (got.size() != expected.size()) continue;
+    // Constant time in the token's content.
+    unsigned char diff = 0;
+    for (size_t i = 0; i < expected.size(); ++i) {
+      diff |= static_cast<unsigned char>(got.data()[i] ^ expected[i]);
+    }
+    if (diff == 0) return grpc::Status::OK;
+  }
+  return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
+                      "missing or invalid bearer token (send metadata "
+                      "'authorization: Bearer <token>')");
+}
+
 void GestyleServiceImpl::CountError(grpc::StatusCode code) {
   const int i = static_cast<int>(code);
   if (i >= 0 && i < 17) ++counters_.errors[i];
@@ -159,15 +186,21 @@ void GestyleServiceImpl::Untrack(StylizeReactor* reactor) {
 }
 
 grpc::ServerReadReactor<v1::RegisterStyleRequest>*
-GestyleServiceImpl::RegisterStyle(grpc::CallbackServerContext* /*context*/,
+GestyleServiceImpl::RegisterStyle(grpc::CallbackServerContext* context,
                                   v1::StyleInfo* response) {
-  return new RegisterStyleReactor(this, response);
+  return new RegisterStyleReactor(this, response, Authorize(context));
 }
 
 grpc::ServerUnaryReactor* GestyleServiceImpl::ListStyles(
     grpc::CallbackServerContext* context,
     const v1::ListStylesRequest* /*request*/,
     v1::ListStylesResponse* response) {
+  if (grpc::Status auth = Authorize(context); !auth.ok()) {
+    CountError(auth.error_code());
+    grpc::ServerUnaryReactor* rejected = context->DefaultReactor();
+    rejected->Finish(auth);
+    return rejected;
+  }
   for (const StyleRecord& r : registry_->List()) {
     FillStyleInfo(r, model_->id(), response->add_styles());
   }
@@ -179,6 +212,12 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::ListStyles(
 grpc::ServerUnaryReactor* GestyleServiceImpl::GetStyle(
     grpc::CallbackServerContext* context, const v1::GetStyleRequest* request,
     v1::StyleInfo* response) {
+  if (grpc::Status auth = Authorize(context); !auth.ok()) {
+    CountError(auth.error_code());
+    grpc::ServerUnaryReactor* rejected = context->DefaultReactor();
+    rejected->Finish(auth);
+    return rejected;
+  }
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   // Describe may rebuild an evicted bank: not on a polling thread.
   pool_.Submit([this, reactor, request, response] {
@@ -196,6 +235,12 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::GetStyle(
 grpc::ServerUnaryReactor* GestyleServiceImpl::DeleteStyle(
     grpc::CallbackServerContext* context, const v1::DeleteStyleRequest* request,
     v1::DeleteStyleResponse* response) {
+  if (grpc::Status auth = Authorize(context); !auth.ok()) {
+    CountError(auth.error_code());
+    grpc::ServerUnaryReactor* rejected = context->DefaultReactor();
+    rejected->Finish(auth);
+    return rejected;
+  }
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   const bool deleted = registry_->Delete(request->style_id());
   response->set_deleted(deleted);
@@ -214,7 +259,9 @@ grpc::ServerBidiReactor<v1::StylizeRequest, v1::StylizeResponse>*
 GestyleServiceImpl::Stylize(grpc::CallbackServerContext* context) {
   auto* reactor = new StylizeReactor(this, context);
   ++counters_.streams_total;
-  if (draining_) {
+  if (grpc::Status auth = Authorize(context); !auth.ok()) {
+    reactor->Reject(auth);
+  } else if (draining_) {
     reactor->Reject(grpc::Status(grpc::StatusCode::UNAVAILABLE,
                                  "the server is shutting down; retry on "
                                  "another replica"));
@@ -232,6 +279,12 @@ GestyleServiceImpl::Stylize(grpc::CallbackServerContext* context) {
 grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
     grpc::CallbackServerContext* context, const v1::StylizeClipRequest* request,
     v1::StylizeClipResponse* response) {
+  if (grpc::Status auth = Authorize(context); !auth.ok()) {
+    CountError(auth.error_code());
+    grpc::ServerUnaryReactor* rejected = context->DefaultReactor();
+    rejected->Finish(auth);
+    return rejected;
+  }
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   pool_.Submit([this, reactor, request, response] {
     auto fail = [&](const absl::Status& s) {
@@ -298,6 +351,12 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
 grpc::ServerUnaryReactor* GestyleServiceImpl::GetModelInfo(
     grpc::CallbackServerContext* context,
     const v1::GetModelInfoRequest* /*request*/, v1::ModelInfo* response) {
+  if (grpc::Status auth = Authorize(context); !auth.ok()) {
+    CountError(auth.error_code());
+    grpc::ServerUnaryReactor* rejected = context->DefaultReactor();
+    rejected->Finish(auth);
+    return rejected;
+  }
   FillModelInfo(*model_, default_skeleton_, response);
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   reactor->Finish(grpc::Status::OK);

@@ -15,6 +15,7 @@
 #include "gestyle/model/model.h"
 #include "gestyle/motion/skeleton.h"
 #include "gestyle/v1/gestyle.grpc.pb.h"
+#include "metrics.h"
 #include "style_registry.h"
 #include "worker_pool.h"
 
@@ -25,6 +26,9 @@ struct ServiceOptions {
   absl::Duration idle_timeout = absl::Seconds(60);
   int max_frames_per_block = 4096;
   int workers = 2;
+  // When non-empty, every RPC but health must carry the metadata
+  // "authorization: Bearer <auth_token>" (UNAUTHENTICATED otherwise).
+  std::string auth_token;
 };
 
 // Counters a metrics exporter or test can read.
@@ -34,6 +38,7 @@ struct ServiceCounters {
   std::atomic<int64_t> frames_in{0};
   std::atomic<int64_t> frames_out{0};
   std::atomic<int64_t> errors[17] = {};  // by grpc::StatusCode
+  LatencyHistogram frame_latency;
 };
 
 class StylizeReactor;
@@ -79,6 +84,8 @@ class GestyleServiceImpl final
   WorkerPool& pool() { return pool_; }
   ServiceCounters& mutable_counters() { return counters_; }
   void CountError(grpc::StatusCode code);
+  // OK, or UNAUTHENTICATED when a token is required and not presented.
+  grpc::Status Authorize(const grpc::CallbackServerContext* context);
   int64_t NextStreamId() { return ++next_stream_id_; }
   // Refuses new streams (UNAVAILABLE) from now on; open ones continue.
   void BeginDrain() { draining_ = true; }

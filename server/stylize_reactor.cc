@@ -88,6 +88,7 @@ void StylizeReactor::ReadNext() {
 }
 
 void StylizeReactor::OnReadDone(bool ok) {
+  block_received_ = absl::Now();
   {
     absl::MutexLock lock(&mu_);
     if (finish_pending_ || finished_) return;
@@ -309,6 +310,8 @@ void StylizeReactor::FlushTail() {
 void StylizeReactor::DrainSession(v1::PoseBlock* out) {
   stylize::OutputFrame frame;
   while (session_->Pop(&frame)) {
+    service_->mutable_counters().frame_latency.Observe(
+        absl::ToDoubleSeconds(absl::Now() - block_received_));
     if (out->frame_count() == 0) out->set_first_frame(frame.index);
     out->set_frame_count(out->frame_count() + 1);
     for (int i = 0; i < num_joints_; ++i) {

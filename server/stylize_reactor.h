@@ -67,6 +67,7 @@ class StylizeReactor final
   std::vector<Eigen::Quaterniond> frame_rotations_;
   int num_joints_ = 0;
   int64_t next_input_frame_ = 0;
+  absl::Time block_received_;  // of the message being processed
   bool configured_ = false;
 
   absl::Mutex mu_;

@@ -73,6 +73,7 @@ add_dependencies(gestyle_eval_test gestyle)
 
 # Service tests: an in-process server on a loopback port.
 add_executable(gestyle_server_test
+  server/metrics_auth_test.cc
   server/service_test.cc
   server/style_registry_test.cc
 )

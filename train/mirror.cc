@@ -140,10 +140,12 @@ absl::StatusOr<Mirror> Mirror::Build(
   out.world_ =
       Eigen::Matrix3d::Identity() - 2.0 * lateral * lateral.transpose();
 
-  // S_j: of the axis reflections that carry j's child offsets (and End
-  // Site) onto its counterpart's, the nearest to G_{j'}^-1 M G_j of the pose;
-  // S_{j'} = S_j^-1, and a joint that is its own counterpart needs an
-  // involution (S = S^T), so that mirroring twice is the identity.
+  // S_j: among the axis reflections that carry j's child offsets (and End
+  // Site) onto its counterpart's, the parent's when it qualifies (a rig
+  // keeps its left/right frame convention along a limb), else the nearest
+  // to G_{j'}^-1 M G_j of the pose. S_{j'} = S_j^-1, and a joint that is its
+  // own counterpart needs an involution (S = S^T), so that mirroring twice
+  // is the identity.
   const std::vector<Eigen::Matrix3d> candidates = AxisReflections();
   out.frame_.assign(n, Eigen::Matrix3d::Zero());
   std::vector<bool> done(n, false);
@@ -159,21 +161,33 @@ absl::StatusOr<Mirror> Mirror::Build(
           absl::StrCat("mirror: only one of ", joint.name, " and ", mirror.name,
                        " has an End Site"));
     }
-    const Eigen::Matrix3d* best = nullptr;
-    double best_score = -1e9;
-    for (const Eigen::Matrix3d& s : candidates) {
-      if (c == j && !s.isApprox(s.transpose())) continue;
-      bool fits = !joint.end_site.has_value() ||
-                  CloseOffsets(*mirror.end_site, s * *joint.end_site);
-      for (int k = j + 1; k < n && fits; ++k) {
-        if (skeleton.parent(k) != j) continue;
-        fits = CloseOffsets(skeleton.joint(out.counterpart_[k]).offset,
-                            s * skeleton.joint(k).offset);
+    auto fits = [&](const Eigen::Matrix3d& s) {
+      if (c == j && !s.isApprox(s.transpose())) return false;
+      if (joint.end_site.has_value() &&
+          !CloseOffsets(*mirror.end_site, s * *joint.end_site)) {
+        return false;
       }
-      const double score = (s.array() * estimate.array()).sum();
-      if (fits && score > best_score) {
-        best = &s;
-        best_score = score;
+      for (int k = j + 1; k < n; ++k) {
+        if (skeleton.parent(k) == j &&
+            !CloseOffsets(skeleton.joint(out.counterpart_[k]).offset,
+                          s * skeleton.joint(k).offset)) {
+          return false;
+        }
+      }
+      return true;
+    };
+    const int parent = skeleton.parent(j);
+    const Eigen::Matrix3d* best = nullptr;
+    if (parent >= 0 && fits(out.frame_[parent])) {
+      best = &out.frame_[parent];
+    } else {
+      double best_score = -1e9;
+      for (const Eigen::Matrix3d& s : candidates) {
+        const double score = (s.array() * estimate.array()).sum();
+        if (fits(s) && score > best_score) {
+          best = &s;
+          best_score = score;
+        }
       }
     }
     if (best == nullptr) {
@@ -181,8 +195,9 @@ absl::StatusOr<Mirror> Mirror::Build(
           "mirror: no axis reflection carries the child offsets of ",
           joint.name, " onto those of ", mirror.name));
     }
-    out.frame_[j] = *best;
-    out.frame_[c] = best->transpose();
+    const Eigen::Matrix3d chosen = *best;
+    out.frame_[j] = chosen;
+    out.frame_[c] = chosen.transpose();
     done[j] = done[c] = true;
   }
   return out;

@@ -8,11 +8,15 @@
 //   - world reflection M across the vertical plane whose normal is P's
 //     lateral direction (mean of _L minus _R joint positions, horizontal);
 //   - per joint j with counterpart j' (the _L/_R name swap, else itself) a
-//     frame map S_j: the axis reflection (signed permutation, det -1) that
-//     carries j's child offsets and End Site onto those of j', nearest to
-//     G_{j'}^-1 M G_j of P's global rotations. The offsets fix S_j up to a
-//     turn about the bone; P picks the turn, so it need only be symmetric to
-//     within ~45 degrees per joint.
+//     frame map S_j: an axis reflection (signed permutation, det -1) that
+//     carries j's child offsets and End Site onto those of j'. The offsets
+//     fix S_j up to a turn about the bone; the parent's map is kept where it
+//     qualifies (a rig keeps its left/right convention along a limb: on
+//     Bandai's arms and legs S = -I, so mirrored limbs keep their local
+//     rotations), and elsewhere (where the convention changes: Hips, Spine,
+//     Shoulders, UpperLegs) the one nearest G_{j'}^-1 M G_j of P's global
+//     rotations, so that P need only be symmetric to within ~45 degrees at
+//     those joints.
 // Mirroring a pose then is local: L'_{j'} = S_p L_j S_j^-1 and
 // t'_{j'} = S_p t_j with p = parent(j) (S_p = M for the root), which puts
 // every mirrored joint j' exactly at M times the position of j, given the

@@ -145,9 +145,10 @@ TEST_F(ExactTransferTest, IdentityLossVanishesWhenSelfTransferIsExact) {
   const TransformerLosses l =
       ComputeTransformerLosses(net_, gc, gs, 0, model::kOmega, {});
   EXPECT_EQ(l.identity.item<float>(), 0.f);
-  // Content and style differ, so the cross terms do not vanish.
+  // Content and style differ, so the structure term does not vanish (the
+  // CLS output of this reduced TE is cls + p whatever the tokens, so the
+  // appearance term does).
   EXPECT_GT(l.structure.item<float>(), 0.1f);
-  EXPECT_GT(l.appearance.item<float>(), 0.1f);
 }
 
 TEST_F(ExactTransferTest, CyclicLossVanishesForAClipAgainstItself) {
@@ -170,8 +171,10 @@ TEST_F(ExactTransferTest, CyclicLossVanishesForAClipAgainstItself) {
 TEST(TransformerLossesTest, RandomNetworkHasPositiveLossesAndSwitchesWork) {
   torch::manual_seed(4);
   GestyleNet net;
-  const torch::Tensor gc = torch::randn({1, 15, model::kTokenDim});
-  const torch::Tensor gs = torch::randn({1, 11, model::kTokenDim});
+  // Small tokens: with unit-variance ones (norm 8) every self-swap is
+  // already one-hot and the identity term exactly 0.
+  const torch::Tensor gc = 0.2 * torch::randn({1, 15, model::kTokenDim});
+  const torch::Tensor gs = 0.2 * torch::randn({1, 11, model::kTokenDim});
   const TransformerLosses all =
       ComputeTransformerLosses(net, gc, gs, 123456, 5, {});
   for (const torch::Tensor* t :

@@ -83,18 +83,29 @@ TEST_F(MirrorTest, MirroringTwiceIsTheIdentity) {
   }
 }
 
-TEST_F(MirrorTest, TheMeanPoseIsNearlyItsOwnMirrorImage) {
-  // Picks the right turn about each bone: a wrong one (90 or 180 degrees)
-  // would turn the mirrored mean pose far from the mean pose.
+TEST_F(MirrorTest, ANeutralStandingPoseIsNearlyItsOwnMirrorImage) {
+  // The content clips start standing at rest, nearly symmetric. A wrong turn
+  // about a bone (90 or 180 degrees) would put the mirrored joint far from
+  // the original one. joint_Root and Hips carry the heading, which the
+  // reflection reverses, so they are left out.
   const Mirror mirror = *Mirror::Build(clip().skeleton, mean_);
-  motion::Motion pose = clip();
-  pose.Resize(1);
-  for (int j = 0; j < pose.num_joints(); ++j) pose.rotation(0, j) = mean_[j];
-  const motion::Motion mirrored = mirror.Apply(pose);
-  for (int j = 0; j < pose.num_joints(); ++j) {
-    const double angle =
-        motion::GeodesicAngle(mirrored.rotation(0, j), pose.rotation(0, j));
-    EXPECT_LT(angle, 0.5) << pose.skeleton.joint(j).name;  // ~29 degrees
+  for (const char* name : {"bye_normal_001", "guide_normal_001"}) {
+    const motion::Motion m =
+        *motion::ReadBvhFile(gestyle::testing::BundledClip(name).string());
+    motion::Motion pose = m;
+    pose.Resize(1);
+    for (int j = 0; j < m.num_joints(); ++j) {
+      pose.rotation(0, j) = m.rotation(0, j);
+    }
+    const motion::Motion mirrored = mirror.Apply(pose);
+    for (int j = 0; j < m.num_joints(); ++j) {
+      const std::string& joint = m.skeleton.joint(j).name;
+      if (joint == "joint_Root" || joint == "Hips") continue;
+      EXPECT_LT(
+          motion::GeodesicAngle(mirrored.rotation(0, j), pose.rotation(0, j)),
+          0.6)  // 34 degrees
+          << name << " " << joint;
+    }
   }
   // And the mirrored clip still encodes.
   EXPECT_TRUE(motion::EncodeClip(mirror.Apply(clip()),

@@ -16,7 +16,6 @@
 #include "gestyle/motion/kinematics.h"
 #include "gestyle/motion/representation.h"
 #include "gestyle/motion/resample.h"
-#include "gestyle/motion/rotation.h"
 #include "gestyle/stylize/transfer.h"
 
 namespace gestyle::stylize {
@@ -28,19 +27,26 @@ absl::Status ContentError(const absl::Status& status) {
 }
 
 // Twist about world up of G_parent q_hips q_ref_hips^-1, whose angle is the
-// Hips yaw of the representation (representation.h).
-Eigen::Quaterniond HipsTwist(const motion::Skeleton& skeleton,
-                             absl::Span<const Eigen::Quaterniond> rotations,
-                             int hips,
+// Hips yaw of the representation (representation.h): the twist quaternion of
+// motion::SplitSwingTwist about Y, without the angle, which turning the Hips
+// does not need (its atan2 cost as much as the rest of the yaw step).
+Eigen::Quaterniond HipsTwist(const Eigen::Quaterniond& g_parent,
+                             const Eigen::Quaterniond& hips,
                              const Eigen::Quaterniond& hips_reference) {
-  const int parent = skeleton.parent(hips);
-  const Eigen::Quaterniond g_parent =
-      parent < 0 ? Eigen::Quaterniond::Identity()
-                 : motion::GlobalRotation(skeleton, rotations, parent);
-  return motion::SplitSwingTwist(
-             g_parent * rotations[hips] * hips_reference.conjugate(),
-             Eigen::Vector3d::UnitY())
-      .twist;
+  const Eigen::Quaterniond h = g_parent * hips * hips_reference.conjugate();
+  const double norm = std::sqrt(h.w() * h.w() + h.y() * h.y());
+  if (norm < 1e-12) return Eigen::Quaterniond::Identity();
+  const double sign = h.w() < 0.0 ? -1.0 : 1.0;  // SplitSwingTwist's hemisphere
+  return Eigen::Quaterniond(sign * h.w() / norm, 0.0, sign * h.y() / norm, 0.0);
+}
+
+// World rotation of joint `joint`'s parent (identity for a root).
+Eigen::Quaterniond ParentRotation(
+    const motion::Skeleton& skeleton,
+    absl::Span<const Eigen::Quaterniond> rotations, int joint) {
+  const int parent = skeleton.parent(joint);
+  return parent < 0 ? Eigen::Quaterniond::Identity()
+                    : motion::GlobalRotation(skeleton, rotations, parent);
 }
 
 // Transferred tokens of the whole clip by `method`. Soft and hard swaps run
@@ -69,6 +75,15 @@ absl::Status TransferTokens(const model::Model& model, const Style& style,
     if (!s.ok()) return s;
   }
   return absl::OkStatus();
+}
+
+// q v q^-1 for a unit quaternion, v + 2w (u x v) + 2 u x (u x v); inlined,
+// where Eigen's out-of-line _transformVector dominated the floor contact.
+inline Eigen::Vector3d Rotate(const Eigen::Quaterniond& q,
+                              const Eigen::Vector3d& v) {
+  const Eigen::Vector3d u = q.vec();
+  const Eigen::Vector3d c = 2.0 * u.cross(v);
+  return v + q.w() * c + u.cross(c);
 }
 
 // Forward kinematics of just the joints between the root and the feet (the
@@ -107,7 +122,7 @@ class FootChain {
         positions_[i] = t[j];
       } else {
         const size_t s = static_cast<size_t>(slot_[p]);
-        positions_[i] = positions_[s] + rotations_[s] * t[j];
+        positions_[i] = positions_[s] + Rotate(rotations_[s], t[j]);
         rotations_[i] = rotations_[s] * q[j];
       }
     }
@@ -164,15 +179,14 @@ void AnchorToContent(const motion::Motion& content,
         if (!profile[j]) out.rotation(f, j) = content.rotation(f, j);
       }
     }
-    const auto out_rotations = motion::FrameRotations(out, f);
-    const Eigen::Quaterniond content_twist = HipsTwist(
-        skeleton, motion::FrameRotations(content, f), hips, hips_reference);
-    const Eigen::Quaterniond out_twist =
-        HipsTwist(skeleton, out_rotations, hips, hips_reference);
+    const auto content_rotations = motion::FrameRotations(content, f);
+    const Eigen::Quaterniond content_twist =
+        HipsTwist(ParentRotation(skeleton, content_rotations, hips),
+                  content_rotations[hips], hips_reference);
     const Eigen::Quaterniond g_parent =
-        hips_parent < 0
-            ? Eigen::Quaterniond::Identity()
-            : motion::GlobalRotation(skeleton, out_rotations, hips_parent);
+        ParentRotation(skeleton, motion::FrameRotations(out, f), hips);
+    const Eigen::Quaterniond out_twist =
+        HipsTwist(g_parent, out.rotation(f, hips), hips_reference);
     // Left-multiplying the Hips' global rotation by a rotation about world
     // up adds to its twist and keeps its swing.
     const Eigen::Quaterniond turn = content_twist * out_twist.conjugate();

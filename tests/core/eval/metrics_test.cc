@@ -243,10 +243,12 @@ TEST(PaperTextMetricsTest, InvariantToYawAndGroundPositionOnly) {
   const Metrics m = Score(Sweep(300), Still(300), turned, PaperText());
   EXPECT_THAT(m.content_errors, Each(DoubleNear(0.1, 1e-9)));
 
-  // A tilted Hips (1 rad about z, no yaw) swings the whole upper body, here
-  // lying along the Hips' x axis, and both hands with it (the still right
-  // hand, 0.4 m or more from the Hips, by 2 sin(0.5) x that): the paper-text
-  // positions see it, the root-local ones of the reference definition do not.
+  // A tilted Hips (1 rad about z, no yaw) swings the upper body, which lies
+  // along the Hips' x axis here: the left hand, 0.9 m or more out, rises by
+  // at least 0.9 sin(1) = 0.75 m, which no alignment along the x sweep
+  // undoes. The
+  // paper-text positions see it; the root-local ones of the reference
+  // definition do not.
   motion::Motion tilted = RaisedSweep(300);
   const int hips = *tilted.skeleton.Find("Hips");
   for (int f = 0; f < tilted.num_frames; ++f) {
