@@ -515,7 +515,7 @@ std::string XmlEscape(std::string_view s) {
 // Grouped bars: one panel per protocol, one group per target style, one bar
 // per method, height = mean style error over that style's pairs. Styles
 // without a defined error show "n/a" instead of a bar.
-std::string ReportSvg(const eval::EvalReport& report,
+std::string ReportSvg(const eval::EvalReport& report, const Source& source,
                       const std::vector<stylize::Method>& methods) {
   static constexpr const char* kColors[] = {"#d62728", "#1f77b4", "#2ca02c",
                                             "#ff7f0e"};
@@ -527,7 +527,7 @@ std::string ReportSvg(const eval::EvalReport& report,
   }
   const double group = methods.size() * kBar + kGap;
   const double width =
-      std::max(600.0, kLeft + kRight + max_styles * group + kGap);
+      std::max(720.0, kLeft + kRight + max_styles * group + kGap);
   const double height = 80 + report.protocols.size() * kPanelHeight;
   std::string svg = absl::StrFormat(
       "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"%.0f\" "
@@ -536,12 +536,12 @@ std::string ReportSvg(const eval::EvalReport& report,
       "fill=\"white\"/>\n",
       width, height, width, height);
   absl::StrAppend(
-      &svg,
-      absl::StrFormat("<text x=\"%.0f\" y=\"22\" font-size=\"14\">Style error "
-                      "(mean) per target style and method - definition %s, "
-                      "trim %d</text>\n",
-                      kLeft, Str(eval::DefinitionName(report.definition)),
-                      report.trim));
+      &svg, absl::StrFormat(
+                "<text x=\"%.0f\" y=\"22\" font-size=\"14\">Style error "
+                "(mean) per target style and method - model %s, "
+                "definition %s, trim %d</text>\n",
+                kLeft, XmlEscape(source.model),
+                Str(eval::DefinitionName(report.definition)), report.trim));
   for (size_t k = 0; k < methods.size(); ++k) {
     const double x = kLeft + k * 110;
     absl::StrAppend(
@@ -782,8 +782,8 @@ int RunEval(int argc, char** argv) {
     }
   }
   if (args->Has("svg")) {
-    if (absl::Status s =
-            WriteText(*args->Get("svg"), ReportSvg(*report, options.methods));
+    if (absl::Status s = WriteText(*args->Get("svg"),
+                                   ReportSvg(*report, source, options.methods));
         !s.ok()) {
       return Fail(s);
     }

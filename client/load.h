@@ -2,6 +2,13 @@
 // by one thread with a 1 ms tick (no thread or timer per stream), each
 // looping a clip at a fixed frame rate for a fixed time, then half-closing
 // and draining. Reports per-frame latency beyond the algorithmic one.
+//
+// Streams spread over the endpoints (several replicas, or one round_robin
+// target). A stream whose call breaks (replica killed or drained) resumes
+// on another endpoint, resending the input its band needs (see resume.h);
+// one that meets a replica without its style re-registers the style clip
+// there and retries. The report says, per stream, whether every output
+// frame arrived once and in order.
 #ifndef GESTYLE_CLIENT_LOAD_H_
 #define GESTYLE_CLIENT_LOAD_H_
 
@@ -9,10 +16,13 @@
 #include <functional>
 #include <map>
 #include <string>
+#include <vector>
 
 #include "absl/status/statusor.h"
+#include "endpoints.h"
 #include "gestyle/v1/gestyle.pb.h"
 #include "latency.h"
+#include "resume.h"
 #include "wire.h"
 
 namespace gestyle::client {
@@ -22,19 +32,47 @@ inline constexpr double kMaxLoadSeconds = 3600;
 inline constexpr int kMaxChunkFrames = 4096;  // the server's block limit
 
 struct LoadOptions {
-  std::string server;
+  ConnectOptions connect;        // --server and its TLS and token
   int streams = 1;               // 1..kMaxLoadStreams
   double duration_seconds = 10;  // (0, kMaxLoadSeconds]
   double fps = 60;               // send rate and the streams' input_fps
   int chunk = 1;                 // frames per message
-  int channels = 1;              // TCP connections the streams are spread on
+  int channels = 1;  // TCP connections per address the streams spread on
   std::string style_id;
+  // The style clip (BVH text) and its label, registered again on a replica
+  // that answers NOT_FOUND; empty: such a stream fails.
+  std::string style_bvh;
+  std::string style_name;
   v1::Method method = v1::METHOD_SOFT_SWAP;
   uint32_t lookahead = 0;
   // After the last frame is sent, streams get this long to drain before
   // whatever is still open is cancelled.
   double grace_seconds = 10;
   std::string skeleton_bvh;  // StreamConfig.skeleton_bvh of every stream
+  // Resume window in input frames, and the served model's band half-width
+  // and rate (ModelInfo.omega, .model_fps), which size the resent context.
+  int64_t resume_window = kDefaultResumeWindowFrames;
+  int omega = 20;
+  double model_fps = 60;
+};
+
+// One stream's delivery, as the application would see it.
+struct StreamReport {
+  int64_t frames_expected = 0;
+  int64_t frames_received = 0;  // distinct output frames delivered in order
+  int64_t duplicates_dropped = 0;  // repeated by a resumed call, not delivered
+  // Blocks that would have left a hole (gaps) or went backwards within a
+  // call (out_of_order); either ends the stream as a protocol error.
+  int64_t gaps = 0;
+  int64_t out_of_order = 0;
+  int calls = 0;            // calls made: 1 + retries + resumes
+  int resumes = 0;          // new calls after a call broke mid-stream
+  int retries = 0;          // new calls after a call failed before its ready
+  int reregistrations = 0;  // of them, after re-registering the style
+  std::string status;       // "OK", a status code name, "PROTOCOL" or
+                            // "CANCELLED_AFTER_GRACE"
+  std::string message;
+  std::vector<std::string> replicas;  // the address of each call, in order
 };
 
 // Figures as of one moment of a run (the progress callback's argument).
@@ -100,9 +138,33 @@ struct LoadReport {
   // True when some reactor never reported OnDone even after cancellation;
   // its memory is then deliberately not freed.
   bool leaked_streams = false;
+
+  // Recovery: calls that broke mid-stream and were resumed, calls that
+  // failed before their ready and were retried, style registrations made
+  // for replicas that lacked the style, and the codes of the call failures
+  // that were recovered from.
+  int64_t resumes = 0;
+  int64_t retries = 0;
+  int64_t reregistrations = 0;
+  std::map<std::string, int64_t> recovered_errors;
+  // Input frames written again by resumed calls; output frames they
+  // repeated, dropped by the client.
+  int64_t frames_resent = 0;
+  int64_t duplicates_dropped = 0;
+  // Streams that received every frame exactly once and in order.
+  int64_t streams_complete = 0;
+  int64_t gaps = 0;
+  int64_t out_of_order = 0;
+  // Per resume, microseconds: from the broken call's end to the first new
+  // output frame (resume), and from the last output frame before the break
+  // to that frame (the stall the application saw).
+  HistogramSnapshot resume_latency;
+  HistogramSnapshot resume_stall;
+  ResumePolicy resume_policy;  // at the streams' rate
+  std::vector<StreamReport> per_stream;
 };
 
-// Runs the load test against options.server with `clip` (looped). Calls
+// Runs the load test against options.connect with `clip` (looped). Calls
 // `progress` about once a second from the calling thread. InvalidArgument
 // for out-of-range options; otherwise the report, whatever the streams did.
 absl::StatusOr<LoadReport> RunLoadTest(

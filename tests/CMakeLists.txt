@@ -83,7 +83,10 @@ gtest_discover_tests(gestyle_server_test DISCOVERY_TIMEOUT 120
                      PROPERTIES LABELS server)
 
 # The server binary as a process: signals, restarts.
-add_executable(gestyle_server_process_test server/server_process_test.cc)
+add_executable(gestyle_server_process_test
+  server/server_process_test.cc
+  server/tls_test.cc
+)
 target_compile_definitions(gestyle_server_process_test PRIVATE
   GESTYLE_SERVER_BIN="$<TARGET_FILE:gestyle-server>")
 target_link_libraries(gestyle_server_process_test PRIVATE gestyle_server_lib
