@@ -53,7 +53,12 @@ add_subdirectory(server)
 add_subdirectory(cli)
 add_subdirectory(client)
 add_subdirectory(viewer)  # browser viewer; skipped without Node.js/npm
-find_package(Torch QUIET)  # optional: the trainer only
+# The libtorch trainer is optional and offline; sanitizer and fuzz builds
+# leave it out (it is slow to build and not what they check).
+option(GESTYLE_TRAIN "Build the libtorch trainer when Torch is found" ON)
+if(GESTYLE_TRAIN)
+  find_package(Torch QUIET)
+endif()
 if(Torch_FOUND)
   add_subdirectory(train)
 endif()

@@ -527,7 +527,7 @@ std::string ReportSvg(const eval::EvalReport& report, const Source& source,
   }
   const double group = methods.size() * kBar + kGap;
   const double width =
-      std::max(720.0, kLeft + kRight + max_styles * group + kGap);
+      std::max(760.0, kLeft + kRight + max_styles * group + kGap);
   const double height = 80 + report.protocols.size() * kPanelHeight;
   std::string svg = absl::StrFormat(
       "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"%.0f\" "
@@ -537,7 +537,7 @@ std::string ReportSvg(const eval::EvalReport& report, const Source& source,
       width, height, width, height);
   absl::StrAppend(
       &svg, absl::StrFormat(
-                "<text x=\"%.0f\" y=\"22\" font-size=\"14\">Style error "
+                "<text x=\"%.0f\" y=\"22\" font-size=\"12\">Style error "
                 "(mean) per target style and method - model %s, "
                 "definition %s, trim %d</text>\n",
                 kLeft, XmlEscape(source.model),

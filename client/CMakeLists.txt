@@ -3,9 +3,11 @@
 find_package(nlohmann_json 3 REQUIRED)
 
 add_library(gestyle_client_lib
+  endpoints.cc
   flags.cc
   latency.cc
   load.cc
+  resume.cc
   rpc.cc
   wire.cc
 )

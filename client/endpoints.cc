@@ -35,8 +35,8 @@ absl::StatusOr<std::string> ReadCredential(const std::string& path,
 // gRPC's target schemes: such a --server value is one channel target (a
 // comma inside it belongs to the scheme, as in "ipv4:a:1,b:2").
 bool IsTargetUri(absl::string_view spec) {
-  for (absl::string_view scheme :
-       {"dns:", "ipv4:", "ipv6:", "unix:", "unix-abstract:", "vsock:", "xds:"}) {
+  for (absl::string_view scheme : {"dns:", "ipv4:", "ipv6:", "unix:",
+                                   "unix-abstract:", "vsock:", "xds:"}) {
     if (absl::StartsWith(spec, scheme)) return true;
   }
   return false;
@@ -122,13 +122,14 @@ absl::StatusOr<std::vector<std::string>> SplitServerSpec(
   if (trimmed.empty()) {
     return absl::InvalidArgumentError("--server: no address given");
   }
-  if (IsTargetUri(trimmed)) return std::vector<std::string>{std::string(trimmed)};
+  if (IsTargetUri(trimmed))
+    return std::vector<std::string>{std::string(trimmed)};
   std::vector<std::string> out;
   for (absl::string_view item : absl::StrSplit(trimmed, ',')) {
     item = absl::StripAsciiWhitespace(item);
     if (item.empty()) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "--server: empty address in '", trimmed, "'"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("--server: empty address in '", trimmed, "'"));
     }
     out.emplace_back(item);
   }
@@ -200,7 +201,8 @@ int Endpoints::After(int failed) const {
   const int n = size();
   for (int step = 1; step <= n; ++step) {
     const int e = (failed + step) % n;
-    if (entries_[e].channel->GetState(false) != GRPC_CHANNEL_TRANSIENT_FAILURE) {
+    if (entries_[e].channel->GetState(false) !=
+        GRPC_CHANNEL_TRANSIENT_FAILURE) {
       return e;
     }
   }

@@ -52,7 +52,8 @@ absl::StatusOr<ConnectOptions> ConnectOptionsFromFlags(const Flags& flags);
 // (spaces trimmed, empty items refused); a target URI (it has a scheme such
 // as dns:, ipv4:, ipv6:, unix:) stays one target. InvalidArgument for an
 // empty value or item.
-absl::StatusOr<std::vector<std::string>> SplitServerSpec(absl::string_view spec);
+absl::StatusOr<std::vector<std::string>> SplitServerSpec(
+    absl::string_view spec);
 
 // A set of channels to the service. Endpoint e is channel (e / addresses)
 // of address (e % addresses), so consecutive endpoints are different

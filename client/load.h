@@ -59,7 +59,7 @@ struct LoadOptions {
 // One stream's delivery, as the application would see it.
 struct StreamReport {
   int64_t frames_expected = 0;
-  int64_t frames_received = 0;  // distinct output frames delivered in order
+  int64_t frames_received = 0;     // distinct output frames delivered in order
   int64_t duplicates_dropped = 0;  // repeated by a resumed call, not delivered
   // Blocks that would have left a hole (gaps) or went backwards within a
   // call (out_of_order); either ends the stream as a protocol error.

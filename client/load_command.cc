@@ -20,31 +20,43 @@ namespace gestyle::client {
 namespace {
 
 constexpr char kSynopsis[] =
-    "gestyle-client load --server ADDR --streams N --duration SECONDS "
-    "[--fps 60] [--chunk K] [--style ID | --style-bvh F] [--lookahead F] "
-    "[--json OUT.json] [--clip F.bvh]";
+    "gestyle-client load --server ADDR[,ADDR...] --streams N --duration "
+    "SECONDS [--fps 60] [--chunk K] [--style ID | --style-bvh F] "
+    "[--lookahead F] [--json OUT.json] [--clip F.bvh]";
 
-const FlagSpec kSpecs[] = {
-    {"server", "ADDR", "server address (default 127.0.0.1:50051)"},
-    {"streams", "N", "concurrent streams, 1..10000 (default 1)"},
-    {"duration", "SECONDS",
-     "how long each stream sends, up to 3600 (default 10)"},
-    {"fps", "RATE",
-     "frames per second per stream, also its input_fps (default 60)"},
-    {"chunk", "K", "frames per message, 1..4096 (default 1)"},
-    {"style", "ID", "a registered style (default: the server's first)"},
-    {"style-bvh", "FILE", "a style clip, registered first (idempotent)"},
-    {"lookahead", "F", "lookahead tokens 0..20 (default 0)"},
-    {"method", "NAME", "soft (default), hard, avatarnet or adain"},
-    {"clip", "FILE",
-     "content clip each stream loops (default: bundled bye_normal_001)"},
-    {"channels", "C", "TCP connections to spread the streams on (default 1)"},
-    {"grace", "SECONDS",
-     "drain time after the last frame before cancelling (default 10)"},
-    {"json", "FILE", "also write every figure as JSON to FILE"},
-    {"quiet", "", "no progress line"},
-    {"help", "", "show this help"},
-};
+const std::vector<FlagSpec>& Specs() {
+  static const std::vector<FlagSpec>* const specs =
+      new std::vector<FlagSpec>(WithConnectionFlags({
+          {"streams", "N", "concurrent streams, 1..10000 (default 1)"},
+          {"duration", "SECONDS",
+           "how long each stream sends, up to 3600 (default 10)"},
+          {"fps", "RATE",
+           "frames per second per stream, also its input_fps (default 60)"},
+          {"chunk", "K", "frames per message, 1..4096 (default 1)"},
+          {"style", "ID", "a registered style (default: the server's first)"},
+          {"style-bvh", "FILE",
+           "a style clip, registered first (idempotent) and again on a "
+           "replica that lacks it"},
+          {"lookahead", "F", "lookahead tokens 0..20 (default 0)"},
+          {"method", "NAME", "soft (default), hard, avatarnet or adain"},
+          {"clip", "FILE",
+           "content clip each stream loops (default: bundled "
+           "bye_normal_001)"},
+          {"channels", "C",
+           "TCP connections per address to spread the streams on (default "
+           "1)"},
+          {"grace", "SECONDS",
+           "drain time after the last frame before cancelling (default 10)"},
+          {"resume-window", "FRAMES",
+           "input frames kept per stream for a resume; streams no longer "
+           "than this resume exactly (default 3600)"},
+          {"json", "FILE",
+           "also write every figure, and each stream's delivery, as JSON"},
+          {"quiet", "", "no progress line"},
+          {"help", "", "show this help"},
+      }));
+  return *specs;
+}
 
 double Ms(int64_t micros) { return micros / 1e3; }
 
@@ -58,8 +70,32 @@ nlohmann::json LatencyJson(const HistogramSnapshot& h) {
           {"max", Ms(h.max_micros())}};
 }
 
+nlohmann::json StreamJson(int index, const StreamReport& s) {
+  return {{"stream", index},
+          {"status", s.status},
+          {"message", s.message},
+          {"frames_expected", s.frames_expected},
+          {"frames_received", s.frames_received},
+          {"complete", s.frames_received == s.frames_expected && s.gaps == 0 &&
+                           s.out_of_order == 0},
+          {"gaps", s.gaps},
+          {"out_of_order", s.out_of_order},
+          {"duplicates_dropped", s.duplicates_dropped},
+          {"calls", s.calls},
+          {"resumes", s.resumes},
+          {"retries", s.retries},
+          {"reregistrations", s.reregistrations},
+          {"replicas", s.replicas}};
+}
+
 nlohmann::json ReportJson(const LoadReport& r) {
   const LoadOptions& o = r.options;
+  nlohmann::json recovered = nlohmann::json::object();
+  for (const auto& [code, count] : r.recovered_errors) recovered[code] = count;
+  nlohmann::json per_stream = nlohmann::json::array();
+  for (size_t i = 0; i < r.per_stream.size(); ++i) {
+    per_stream.push_back(StreamJson(static_cast<int>(i), r.per_stream[i]));
+  }
   nlohmann::json errors = nlohmann::json::object();
   for (const auto& [code, count] : r.errors) errors[code] = count;
   nlohmann::json messages = nlohmann::json::object();
@@ -68,7 +104,9 @@ nlohmann::json ReportJson(const LoadReport& r) {
   for (const auto& [code, count] : r.errors) error_total += count;
   return {
       {"config",
-       {{"server", o.server},
+       {{"server", o.connect.server},
+        {"tls", !o.connect.tls_ca.empty()},
+        {"resume_window_frames", o.resume_window},
         {"streams", o.streams},
         {"duration_seconds", o.duration_seconds},
         {"fps", o.fps},
@@ -122,6 +160,22 @@ nlohmann::json ReportJson(const LoadReport& r) {
         {"stalls", r.stalls},
         {"stall_threshold_ms", 20},
         {"max_tick_lateness_ms", r.max_tick_lateness_ms}}},
+      {"recovery",
+       {{"resumes", r.resumes},
+        {"retries", r.retries},
+        {"reregistrations", r.reregistrations},
+        {"recovered_errors", recovered},
+        {"frames_resent", r.frames_resent},
+        {"duplicates_dropped", r.duplicates_dropped},
+        {"context_frames", r.resume_policy.context_frames},
+        {"grid_frames", r.resume_policy.grid_frames},
+        {"resume_ms", LatencyJson(r.resume_latency)},
+        {"stall_ms", LatencyJson(r.resume_stall)}}},
+      {"completeness",
+       {{"streams_complete", r.streams_complete},
+        {"gaps", r.gaps},
+        {"out_of_order", r.out_of_order}}},
+      {"per_stream", per_stream},
       {"wall_seconds", r.wall_seconds},
   };
 }
@@ -133,7 +187,7 @@ void PrintReport(const LoadReport& r) {
       "load: %d streams x %g s at %g fps, chunk %d, style %s, method %s, "
       "lookahead %u, server %s\n",
       o.streams, o.duration_seconds, o.fps, o.chunk, o.style_id.c_str(),
-      MethodName(o.method).c_str(), o.lookahead, o.server.c_str());
+      MethodName(o.method).c_str(), o.lookahead, o.connect.server.c_str());
   std::printf(
       "frames:    offered %.0f/s, sent %lld (%.0f/s), received %lld (%.0f/s), "
       "%.2f%% delivered\n",
@@ -178,6 +232,24 @@ void PrintReport(const LoadReport& r) {
         "queued:    %lld frames waited for the stream's previous write "
         "(flow control)\n",
         static_cast<long long>(r.frames_queued_behind_write));
+  }
+  std::printf(
+      "delivery:  %lld of %lld streams got every frame once and in order "
+      "(%lld gaps, %lld out of order)\n",
+      static_cast<long long>(r.streams_complete),
+      static_cast<long long>(r.streams_started), static_cast<long long>(r.gaps),
+      static_cast<long long>(r.out_of_order));
+  if (r.resumes + r.retries + r.reregistrations > 0) {
+    std::printf(
+        "recovery:  %lld resumes, %lld retries, %lld re-registrations; "
+        "%lld frames resent, %lld repeated outputs dropped; resume p50 "
+        "%.1f ms, max %.1f ms (stall max %.1f ms)\n",
+        static_cast<long long>(r.resumes), static_cast<long long>(r.retries),
+        static_cast<long long>(r.reregistrations),
+        static_cast<long long>(r.frames_resent),
+        static_cast<long long>(r.duplicates_dropped),
+        Ms(r.resume_latency.Percentile(0.5)), Ms(r.resume_latency.max_micros()),
+        Ms(r.resume_stall.max_micros()));
   }
   std::printf(
       "pacing:    %lld ticks, %lld stalls (> 20 ms late), worst %.1f ms\n",
@@ -250,42 +322,52 @@ class ProgressLine {
   int64_t previous_received_ = 0;
 };
 
-absl::StatusOr<std::string> FirstStyle(v1::GestyleService::Stub& stub) {
-  grpc::ClientContext context;
-  SetTimeout(&context, 30);
-  v1::ListStylesResponse response;
-  if (absl::Status s = FromGrpc(
-          "ListStyles",
-          stub.ListStyles(&context, v1::ListStylesRequest(), &response));
-      !s.ok()) {
-    return s;
-  }
-  if (response.styles_size() == 0) {
-    return absl::FailedPreconditionError(
-        "the server has no styles registered: give --style-bvh FILE");
-  }
-  return response.styles(0).style_id();
+absl::StatusOr<std::string> FirstStyle(const Endpoints& endpoints) {
+  return OnAnyAddress<std::string>(
+      endpoints, [&](int e) -> absl::StatusOr<std::string> {
+        grpc::ClientContext context;
+        SetTimeout(&context, 30);
+        endpoints.Prepare(&context);
+        v1::ListStylesResponse response;
+        if (absl::Status s =
+                FromGrpc("ListStyles",
+                         endpoints.stub(e).ListStyles(
+                             &context, v1::ListStylesRequest(), &response));
+            !s.ok()) {
+          return s;
+        }
+        if (response.styles_size() == 0) {
+          return absl::FailedPreconditionError(
+              "the server has no styles registered: give --style-bvh FILE");
+        }
+        return response.styles(0).style_id();
+      });
 }
 
 }  // namespace
 
 int RunLoad(absl::Span<char* const> args) {
-  absl::StatusOr<Flags> flags = Flags::Parse(args, kSpecs);
+  const std::vector<FlagSpec>& specs = Specs();
+  absl::StatusOr<Flags> flags = Flags::Parse(args, specs);
   if (!flags.ok()) {
-    return UsageError(flags.status().message(), kSynopsis, kSpecs);
+    return UsageError(flags.status().message(), kSynopsis, specs);
   }
-  if (flags->Has("help")) return PrintUsage(kSynopsis, kSpecs);
+  if (flags->Has("help")) return PrintUsage(kSynopsis, specs);
   if (!flags->positional().empty()) {
     return UsageError(
         absl::StrCat("unexpected argument '", flags->positional()[0], "'"),
-        kSynopsis, kSpecs);
+        kSynopsis, specs);
   }
   if (flags->Has("style") && flags->Has("style-bvh")) {
     return UsageError("give at most one of --style and --style-bvh", kSynopsis,
-                      kSpecs);
+                      specs);
   }
   LoadOptions options;
-  options.server = flags->GetOr("server", kDefaultServer);
+  absl::StatusOr<ConnectOptions> connect = ConnectOptionsFromFlags(*flags);
+  if (!connect.ok()) {
+    return UsageError(connect.status().message(), kSynopsis, specs);
+  }
+  options.connect = *std::move(connect);
   absl::StatusOr<int64_t> streams =
       flags->GetInt("streams", 1, 1, kMaxLoadStreams);
   absl::StatusOr<double> duration =
@@ -295,13 +377,15 @@ int RunLoad(absl::Span<char* const> args) {
   absl::StatusOr<int64_t> lookahead = flags->GetInt("lookahead", 0, 0, 1000);
   absl::StatusOr<int64_t> channels = flags->GetInt("channels", 1, 1, 64);
   absl::StatusOr<double> grace = flags->GetDouble("grace", 10, 0, 600);
+  absl::StatusOr<int64_t> window = flags->GetInt(
+      "resume-window", kDefaultResumeWindowFrames, 0, int64_t{1} << 40);
   absl::StatusOr<v1::Method> method =
       ParseMethod(flags->GetOr("method", "soft"));
   for (const absl::Status& s :
        {streams.status(), duration.status(), fps.status(), chunk.status(),
-        lookahead.status(), channels.status(), grace.status(),
+        lookahead.status(), channels.status(), grace.status(), window.status(),
         method.status()}) {
-    if (!s.ok()) return UsageError(s.message(), kSynopsis, kSpecs);
+    if (!s.ok()) return UsageError(s.message(), kSynopsis, specs);
   }
   options.streams = static_cast<int>(*streams);
   options.duration_seconds = *duration;
@@ -310,6 +394,7 @@ int RunLoad(absl::Span<char* const> args) {
   options.lookahead = static_cast<uint32_t>(*lookahead);
   options.channels = static_cast<int>(std::min(*channels, *streams));
   options.grace_seconds = *grace;
+  options.resume_window = *window;
   options.method = *method;
 
   const std::string clip_path = flags->GetOr("clip", GESTYLE_DEFAULT_CLIP);
@@ -328,18 +413,33 @@ int RunLoad(absl::Span<char* const> args) {
   options.skeleton_bvh = *std::move(header);
 
   {
-    std::unique_ptr<v1::GestyleService::Stub> stub =
-        v1::GestyleService::NewStub(MakeChannel(options.server));
+    absl::StatusOr<std::unique_ptr<Endpoints>> endpoints =
+        Endpoints::Create(options.connect);
+    if (!endpoints.ok()) {
+      return UsageError(endpoints.status().message(), kSynopsis, specs);
+    }
+    // The model's band and rate size what a resumed stream resends.
+    absl::StatusOr<v1::ModelInfo> model = FetchModelInfo(**endpoints, 30);
+    if (!model.ok()) return Failure(model.status());
+    options.omega = static_cast<int>(model->omega());
+    if (model->model_fps() > 0) options.model_fps = model->model_fps();
     absl::StatusOr<std::string> style_id;
     if (const std::optional<std::string> path = flags->Get("style-bvh")) {
+      absl::StatusOr<StyleClip> style = ReadStyleClip(*path, "");
+      if (!style.ok()) return Failure(style.status());
       absl::StatusOr<v1::StyleInfo> info =
-          RegisterStyleFile(*stub, *path, "", 60);
+          OnAnyAddress<v1::StyleInfo>(**endpoints, [&](int e) {
+            return RegisterStyle(**endpoints, e, style->name, style->bvh_text,
+                                 60);
+          });
       style_id = info.ok() ? absl::StatusOr<std::string>(info->style_id())
                            : info.status();
+      options.style_name = style->name;
+      options.style_bvh = std::move(style->bvh_text);
     } else if (const std::optional<std::string> id = flags->Get("style")) {
       style_id = *id;
     } else {
-      style_id = FirstStyle(*stub);
+      style_id = FirstStyle(**endpoints);
     }
     if (!style_id.ok()) return Failure(style_id.status());
     options.style_id = *style_id;
@@ -350,7 +450,7 @@ int RunLoad(absl::Span<char* const> args) {
       RunLoadTest(options, *wire, [&](const LoadProgress& p) { progress(p); });
   progress.End();
   if (!report.ok()) {
-    return UsageError(report.status().message(), kSynopsis, kSpecs);
+    return UsageError(report.status().message(), kSynopsis, specs);
   }
   PrintReport(*report);
   if (const std::optional<std::string> json_path = flags->Get("json")) {
@@ -364,7 +464,8 @@ int RunLoad(absl::Span<char* const> args) {
   }
   const bool failed = !report->errors.empty() || report->protocol_errors > 0 ||
                       report->streams_cancelled_after_grace > 0 ||
-                      report->leaked_streams || report->frames_received == 0;
+                      report->leaked_streams || report->frames_received == 0 ||
+                      report->streams_complete != report->streams_started;
   return failed ? 1 : 0;
 }
 

@@ -40,7 +40,8 @@ ResumePolicy MakeResumePolicy(double input_fps, double model_fps, int omega,
       kFramesPerToken * std::max(0, omega) + kReceptiveMarginFrames;
   const int64_t frames =
       static_cast<int64_t>(std::ceil(model_context / ratio - 1e-9));
-  p.context_frames = (frames + p.grid_frames - 1) / p.grid_frames * p.grid_frames;
+  p.context_frames =
+      (frames + p.grid_frames - 1) / p.grid_frames * p.grid_frames;
   return p;
 }
 
@@ -58,9 +59,8 @@ absl::StatusOr<int64_t> ResumeStart(const ResumePolicy& policy,
   start -= start % policy.grid_frames;
   if (start < oldest_kept) {
     // The window cuts the context short: keep the grid if that still fits.
-    const int64_t aligned =
-        (oldest_kept + policy.grid_frames - 1) / policy.grid_frames *
-        policy.grid_frames;
+    const int64_t aligned = (oldest_kept + policy.grid_frames - 1) /
+                            policy.grid_frames * policy.grid_frames;
     start = aligned <= next_output ? aligned : oldest_kept;
   }
   return start;
@@ -106,26 +106,26 @@ absl::StatusOr<OutputSequencer::Accepted> OutputSequencer::Add(
     } else {
       ++gaps_;
     }
-    return absl::InternalError(absl::StrCat(
-        "output block of ", count, " frames at frame ", first_frame,
-        " of this call, expected frame ", next_local_,
-        " (output must be contiguous)"));
+    return absl::InternalError(
+        absl::StrCat("output block of ", count, " frames at frame ",
+                     first_frame, " of this call, expected frame ", next_local_,
+                     " (output must be contiguous)"));
   }
   const int64_t first = offset_ + first_frame;
   if (first > next_output_) {
     ++gaps_;
-    return absl::InternalError(
-        absl::StrCat("output resumes at frame ", first, " but frame ",
-                     next_output_, " was never received"));
+    return absl::InternalError(absl::StrCat("output resumes at frame ", first,
+                                            " but frame ", next_output_,
+                                            " was never received"));
   }
   Accepted a;
   a.skip = std::min(count, next_output_ - first);
   a.count = count - a.skip;
   a.first = first + a.skip;
   if (expected_ >= 0 && a.count > expected_ - next_output_) {
-    return absl::InternalError(absl::StrCat(
-        "output block of ", count, " frames at frame ", first,
-        " goes past the ", expected_, " frames of the stream"));
+    return absl::InternalError(
+        absl::StrCat("output block of ", count, " frames at frame ", first,
+                     " goes past the ", expected_, " frames of the stream"));
   }
   next_local_ += count;
   duplicates_ += a.skip;
@@ -141,8 +141,9 @@ v1::PoseBlock SliceBlock(const v1::PoseBlock& block, int64_t skip,
   const int64_t per = int64_t{num_joints} * 4;
   if ((skip + count) * per <= block.rotations_size() &&
       (skip + count) * 3 <= block.hips_translations_size()) {
-    out.mutable_rotations()->Add(block.rotations().begin() + skip * per,
-                                 block.rotations().begin() + (skip + count) * per);
+    out.mutable_rotations()->Add(
+        block.rotations().begin() + skip * per,
+        block.rotations().begin() + (skip + count) * per);
     out.mutable_hips_translations()->Add(
         block.hips_translations().begin() + skip * 3,
         block.hips_translations().begin() + (skip + count) * 3);

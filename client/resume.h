@@ -105,9 +105,7 @@ class OutputSequencer {
   absl::StatusOr<Accepted> Add(int64_t first_frame, int64_t count);
 
   int64_t next_output() const { return next_output_; }
-  bool complete() const {
-    return expected_ >= 0 && next_output_ == expected_;
-  }
+  bool complete() const { return expected_ >= 0 && next_output_ == expected_; }
   int calls() const { return calls_; }
   int64_t duplicates() const { return duplicates_; }
   int64_t gaps() const { return gaps_; }

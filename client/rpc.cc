@@ -9,20 +9,6 @@
 
 namespace gestyle::client {
 
-std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address,
-                                           int index) {
-  grpc::ChannelArguments args;
-  // Output blocks coalesce up to 512 frames on the server; style listings
-  // and model info are small. 64 MiB leaves room for skeletons of any size.
-  args.SetMaxReceiveMessageSize(64 << 20);
-  if (index != 0) {
-    args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
-    args.SetInt("gestyle.channel_index", index);
-  }
-  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(),
-                                   args);
-}
-
 std::string StatusCodeName(grpc::StatusCode code) {
   switch (code) {
     case grpc::StatusCode::OK:
@@ -108,7 +94,8 @@ std::string MethodName(v1::Method method) {
   }
 }
 
-absl::StatusOr<v1::StyleInfo> RegisterStyle(v1::GestyleService::Stub& stub,
+absl::StatusOr<v1::StyleInfo> RegisterStyle(const Endpoints& endpoints,
+                                            int endpoint,
                                             absl::string_view name,
                                             absl::string_view bvh_text,
                                             double timeout_seconds) {
@@ -117,9 +104,10 @@ absl::StatusOr<v1::StyleInfo> RegisterStyle(v1::GestyleService::Stub& stub,
   }
   grpc::ClientContext context;
   SetTimeout(&context, timeout_seconds);
+  endpoints.Prepare(&context);
   v1::StyleInfo info;
   std::unique_ptr<grpc::ClientWriter<v1::RegisterStyleRequest>> writer =
-      stub.RegisterStyle(&context, &info);
+      endpoints.stub(endpoint).RegisterStyle(&context, &info);
   v1::RegisterStyleRequest request;
   request.mutable_header()->set_name(std::string(name));
   request.mutable_header()->set_total_bytes(bvh_text.size());
@@ -138,16 +126,34 @@ absl::StatusOr<v1::StyleInfo> RegisterStyle(v1::GestyleService::Stub& stub,
   return info;
 }
 
-absl::StatusOr<v1::StyleInfo> RegisterStyleFile(v1::GestyleService::Stub& stub,
-                                                const std::string& path,
-                                                absl::string_view name,
-                                                double timeout_seconds) {
+absl::StatusOr<StyleClip> ReadStyleClip(const std::string& path,
+                                        absl::string_view name) {
   absl::StatusOr<std::string> text = ReadFileText(path, kMaxStyleFileBytes);
   if (!text.ok()) return text.status();
-  const std::string label = name.empty()
-                                ? std::filesystem::path(path).stem().string()
-                                : std::string(name);
-  return RegisterStyle(stub, label, *text, timeout_seconds);
+  StyleClip clip;
+  clip.name = name.empty() ? std::filesystem::path(path).stem().string()
+                           : std::string(name);
+  clip.bvh_text = *std::move(text);
+  return clip;
+}
+
+absl::StatusOr<v1::ModelInfo> FetchModelInfo(const Endpoints& endpoints,
+                                             double timeout_seconds) {
+  return OnAnyAddress<v1::ModelInfo>(
+      endpoints, [&](int e) -> absl::StatusOr<v1::ModelInfo> {
+        grpc::ClientContext context;
+        SetTimeout(&context, timeout_seconds);
+        endpoints.Prepare(&context);
+        v1::ModelInfo info;
+        if (absl::Status s =
+                FromGrpc("GetModelInfo",
+                         endpoints.stub(e).GetModelInfo(
+                             &context, v1::GetModelInfoRequest(), &info));
+            !s.ok()) {
+          return s;
+        }
+        return info;
+      });
 }
 
 }  // namespace gestyle::client

@@ -9,21 +9,16 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
+#include "endpoints.h"
 #include "gestyle/v1/gestyle.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
 
 namespace gestyle::client {
 
-inline constexpr char kDefaultServer[] = "127.0.0.1:50051";
 // RegisterStyle sends the clip in chunks of this size.
 inline constexpr size_t kStyleChunkBytes = 64 * 1024;
 // Style clips larger than this are refused before anything is sent.
 inline constexpr int64_t kMaxStyleFileBytes = int64_t{256} << 20;
-
-// An insecure channel to `address`. Channels with distinct `index` values
-// get their own TCP connection (identical channels share one).
-std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address,
-                                           int index = 0);
 
 // "NOT_FOUND", "UNAVAILABLE", ...
 std::string StatusCodeName(grpc::StatusCode code);
@@ -39,20 +34,39 @@ void SetTimeout(grpc::ClientContext* context, double seconds);
 absl::StatusOr<v1::Method> ParseMethod(absl::string_view name);
 std::string MethodName(v1::Method method);
 
-// Registers BVH text as a style (RegisterStyle, 64 KiB chunks, header with
-// the name and total size). Idempotent on the server: the same clip returns
-// the same id with newly_created = false.
-absl::StatusOr<v1::StyleInfo> RegisterStyle(v1::GestyleService::Stub& stub,
+// Registers BVH text as a style on `endpoint` (RegisterStyle, 64 KiB
+// chunks, header with the name and total size). Idempotent on the server:
+// the same clip returns the same id with newly_created = false.
+absl::StatusOr<v1::StyleInfo> RegisterStyle(const Endpoints& endpoints,
+                                            int endpoint,
                                             absl::string_view name,
                                             absl::string_view bvh_text,
                                             double timeout_seconds);
 
-// Reads a BVH file and registers it, named by `name` or else the file's
-// stem.
-absl::StatusOr<v1::StyleInfo> RegisterStyleFile(v1::GestyleService::Stub& stub,
-                                                const std::string& path,
-                                                absl::string_view name,
-                                                double timeout_seconds);
+// The file's text and the style's label: `name`, or else the file's stem.
+struct StyleClip {
+  std::string name;
+  std::string bvh_text;
+};
+absl::StatusOr<StyleClip> ReadStyleClip(const std::string& path,
+                                        absl::string_view name);
+
+// Runs `call(endpoint)` on each address in turn until one does not answer
+// UNAVAILABLE (a replica that is down or draining); that answer, or the
+// last UNAVAILABLE.
+template <typename T, typename Call>
+absl::StatusOr<T> OnAnyAddress(const Endpoints& endpoints, Call call) {
+  absl::StatusOr<T> result = call(0);
+  for (int e = 1;
+       e < endpoints.addresses() && absl::IsUnavailable(result.status()); ++e) {
+    result = call(e);
+  }
+  return result;
+}
+
+// GetModelInfo from any address (see OnAnyAddress).
+absl::StatusOr<v1::ModelInfo> FetchModelInfo(const Endpoints& endpoints,
+                                             double timeout_seconds);
 
 }  // namespace gestyle::client
 

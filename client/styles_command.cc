@@ -1,11 +1,14 @@
 // `gestyle-client styles ...` and `gestyle-client model-info`.
 #include <cstdio>
+#include <optional>
 #include <string>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "commands.h"
+#include "endpoints.h"
 #include "flags.h"
 #include "google/protobuf/util/json_util.h"
 #include "rpc.h"
@@ -19,19 +22,26 @@ constexpr char kStylesSynopsis[] =
 constexpr char kModelInfoSynopsis[] =
     "gestyle-client model-info --server ADDR [--json]";
 
-const FlagSpec kStylesSpecs[] = {
-    {"server", "ADDR", "server address (default 127.0.0.1:50051)"},
-    {"name", "N", "register: label of the style (default: the file's stem)"},
-    {"json", "", "print the response as JSON (proto3 mapping)"},
-    {"timeout", "SECONDS", "deadline of the call (default 60)"},
-    {"help", "", "show this help"},
-};
-const FlagSpec kModelInfoSpecs[] = {
-    {"server", "ADDR", "server address (default 127.0.0.1:50051)"},
-    {"json", "", "print the response as JSON (proto3 mapping)"},
-    {"timeout", "SECONDS", "deadline of the call (default 60)"},
-    {"help", "", "show this help"},
-};
+const std::vector<FlagSpec>& StylesSpecs() {
+  static const std::vector<FlagSpec>* const specs =
+      new std::vector<FlagSpec>(WithConnectionFlags({
+          {"name", "N",
+           "register: label of the style (default: the file's stem)"},
+          {"json", "", "print the response as JSON (proto3 mapping)"},
+          {"timeout", "SECONDS", "deadline of the call (default 60)"},
+          {"help", "", "show this help"},
+      }));
+  return *specs;
+}
+const std::vector<FlagSpec>& ModelInfoSpecs() {
+  static const std::vector<FlagSpec>* const specs =
+      new std::vector<FlagSpec>(WithConnectionFlags({
+          {"json", "", "print the response as JSON (proto3 mapping)"},
+          {"timeout", "SECONDS", "deadline of the call (default 60)"},
+          {"help", "", "show this help"},
+      }));
+  return *specs;
+}
 
 void PrintJson(const google::protobuf::Message& message) {
   google::protobuf::util::JsonPrintOptions options;
@@ -56,7 +66,7 @@ void PrintStyle(const v1::StyleInfo& s) {
 }
 
 struct Common {
-  std::unique_ptr<v1::GestyleService::Stub> stub;
+  std::unique_ptr<Endpoints> endpoints;
   bool json = false;
   double timeout = 60;
 };
@@ -64,39 +74,68 @@ struct Common {
 absl::StatusOr<Common> Connect(const Flags& flags) {
   absl::StatusOr<double> timeout = flags.GetDouble("timeout", 60, 0.1, 1e6);
   if (!timeout.ok()) return timeout.status();
+  absl::StatusOr<ConnectOptions> options = ConnectOptionsFromFlags(flags);
+  if (!options.ok()) return options.status();
+  absl::StatusOr<std::unique_ptr<Endpoints>> endpoints =
+      Endpoints::Create(*options);
+  if (!endpoints.ok()) return endpoints.status();
   Common c;
-  c.stub = v1::GestyleService::NewStub(
-      MakeChannel(flags.GetOr("server", kDefaultServer)));
+  c.endpoints = *std::move(endpoints);
   c.json = flags.Has("json");
   c.timeout = *timeout;
   return c;
 }
 
+// Registers on every address given (replicas that do not share a bank
+// directory each need the clip; a round_robin target reaches one of its
+// backends, and streams register again where the style is missing).
 int Register(Common& c, const std::string& path, const std::string& name) {
-  absl::StatusOr<v1::StyleInfo> info =
-      RegisterStyleFile(*c.stub, path, name, c.timeout);
-  if (!info.ok()) return Failure(info.status());
+  absl::StatusOr<StyleClip> clip = ReadStyleClip(path, name);
+  if (!clip.ok()) return Failure(clip.status());
+  std::optional<v1::StyleInfo> first;
+  for (int e = 0; e < c.endpoints->addresses(); ++e) {
+    absl::StatusOr<v1::StyleInfo> info =
+        RegisterStyle(*c.endpoints, e, clip->name, clip->bvh_text, c.timeout);
+    if (!info.ok()) {
+      return Failure(absl::Status(info.status().code(),
+                                  absl::StrCat(c.endpoints->address(e), ": ",
+                                               info.status().message())));
+    }
+    if (!first) first = *std::move(info);
+  }
   if (c.json) {
-    PrintJson(*info);
+    PrintJson(*first);
   } else {
     std::printf("%s style %s\n",
-                info->newly_created() ? "registered" : "already registered:",
-                info->style_id().c_str());
-    PrintStyle(*info);
+                first->newly_created() ? "registered" : "already registered:",
+                first->style_id().c_str());
+    PrintStyle(*first);
+    if (c.endpoints->addresses() > 1) {
+      std::printf("on %d replicas\n", c.endpoints->addresses());
+    }
   }
   return 0;
 }
 
 int List(Common& c) {
-  grpc::ClientContext context;
-  SetTimeout(&context, c.timeout);
-  v1::ListStylesResponse response;
-  if (absl::Status s = FromGrpc(
-          "ListStyles",
-          c.stub->ListStyles(&context, v1::ListStylesRequest(), &response));
-      !s.ok()) {
-    return Failure(s);
-  }
+  absl::StatusOr<v1::ListStylesResponse> listed =
+      OnAnyAddress<v1::ListStylesResponse>(
+          *c.endpoints, [&](int e) -> absl::StatusOr<v1::ListStylesResponse> {
+            grpc::ClientContext context;
+            SetTimeout(&context, c.timeout);
+            c.endpoints->Prepare(&context);
+            v1::ListStylesResponse response;
+            if (absl::Status s =
+                    FromGrpc("ListStyles",
+                             c.endpoints->stub(e).ListStyles(
+                                 &context, v1::ListStylesRequest(), &response));
+                !s.ok()) {
+              return s;
+            }
+            return response;
+          });
+  if (!listed.ok()) return Failure(listed.status());
+  const v1::ListStylesResponse& response = *listed;
   if (c.json) {
     PrintJson(response);
     return 0;
@@ -120,16 +159,24 @@ int List(Common& c) {
 }
 
 int Get(Common& c, const std::string& id) {
-  grpc::ClientContext context;
-  SetTimeout(&context, c.timeout);
   v1::GetStyleRequest request;
   request.set_style_id(id);
-  v1::StyleInfo info;
-  if (absl::Status s =
-          FromGrpc("GetStyle", c.stub->GetStyle(&context, request, &info));
-      !s.ok()) {
-    return Failure(s);
-  }
+  absl::StatusOr<v1::StyleInfo> got = OnAnyAddress<v1::StyleInfo>(
+      *c.endpoints, [&](int e) -> absl::StatusOr<v1::StyleInfo> {
+        grpc::ClientContext context;
+        SetTimeout(&context, c.timeout);
+        c.endpoints->Prepare(&context);
+        v1::StyleInfo info;
+        if (absl::Status s = FromGrpc(
+                "GetStyle",
+                c.endpoints->stub(e).GetStyle(&context, request, &info));
+            !s.ok()) {
+          return s;
+        }
+        return info;
+      });
+  if (!got.ok()) return Failure(got.status());
+  const v1::StyleInfo& info = *got;
   if (c.json) {
     PrintJson(info);
   } else {
@@ -138,17 +185,29 @@ int Get(Common& c, const std::string& id) {
   return 0;
 }
 
+// Deletes on every address given; NOT_FOUND only when no replica had it.
 int Delete(Common& c, const std::string& id) {
-  grpc::ClientContext context;
-  SetTimeout(&context, c.timeout);
   v1::DeleteStyleRequest request;
   request.set_style_id(id);
   v1::DeleteStyleResponse response;
-  if (absl::Status s = FromGrpc(
-          "DeleteStyle", c.stub->DeleteStyle(&context, request, &response));
-      !s.ok()) {
-    return Failure(s);
+  absl::Status missing;
+  int deleted = 0;
+  for (int e = 0; e < c.endpoints->addresses(); ++e) {
+    grpc::ClientContext context;
+    SetTimeout(&context, c.timeout);
+    c.endpoints->Prepare(&context);
+    absl::Status s = FromGrpc("DeleteStyle", c.endpoints->stub(e).DeleteStyle(
+                                                 &context, request, &response));
+    if (absl::IsNotFound(s)) {
+      missing = s;
+    } else if (!s.ok()) {
+      return Failure(s);
+    } else {
+      ++deleted;
+    }
   }
+  if (deleted == 0) return Failure(missing);
+  response.set_deleted(true);
   if (c.json) {
     PrintJson(response);
   } else {
@@ -160,37 +219,38 @@ int Delete(Common& c, const std::string& id) {
 }  // namespace
 
 int RunStyles(absl::Span<char* const> args) {
-  absl::StatusOr<Flags> flags = Flags::Parse(args, kStylesSpecs);
+  const std::vector<FlagSpec>& styles_specs = StylesSpecs();
+  absl::StatusOr<Flags> flags = Flags::Parse(args, styles_specs);
   if (!flags.ok()) {
-    return UsageError(flags.status().message(), kStylesSynopsis, kStylesSpecs);
+    return UsageError(flags.status().message(), kStylesSynopsis, styles_specs);
   }
-  if (flags->Has("help")) return PrintUsage(kStylesSynopsis, kStylesSpecs);
+  if (flags->Has("help")) return PrintUsage(kStylesSynopsis, styles_specs);
   const std::vector<std::string>& words = flags->positional();
   if (words.empty()) {
     return UsageError("give an action: register, list, get or delete",
-                      kStylesSynopsis, kStylesSpecs);
+                      kStylesSynopsis, styles_specs);
   }
   const std::string& action = words[0];
   const size_t operands = action == "list" ? 1 : 2;
   if (action != "register" && action != "list" && action != "get" &&
       action != "delete") {
     return UsageError(absl::StrCat("unknown action '", action, "'"),
-                      kStylesSynopsis, kStylesSpecs);
+                      kStylesSynopsis, styles_specs);
   }
   if (words.size() != operands) {
     return UsageError(absl::StrCat("styles ", action, " takes ",
                                    operands == 1          ? "no operand"
                                    : action == "register" ? "one FILE.bvh"
                                                           : "one style ID"),
-                      kStylesSynopsis, kStylesSpecs);
+                      kStylesSynopsis, styles_specs);
   }
   if (flags->Has("name") && action != "register") {
     return UsageError("--name only applies to register", kStylesSynopsis,
-                      kStylesSpecs);
+                      styles_specs);
   }
   absl::StatusOr<Common> c = Connect(*flags);
   if (!c.ok()) {
-    return UsageError(c.status().message(), kStylesSynopsis, kStylesSpecs);
+    return UsageError(c.status().message(), kStylesSynopsis, styles_specs);
   }
   if (action == "register")
     return Register(*c, words[1], flags->GetOr("name", ""));
@@ -200,32 +260,28 @@ int RunStyles(absl::Span<char* const> args) {
 }
 
 int RunModelInfo(absl::Span<char* const> args) {
-  absl::StatusOr<Flags> flags = Flags::Parse(args, kModelInfoSpecs);
+  const std::vector<FlagSpec>& model_info_specs = ModelInfoSpecs();
+  absl::StatusOr<Flags> flags = Flags::Parse(args, model_info_specs);
   if (!flags.ok()) {
     return UsageError(flags.status().message(), kModelInfoSynopsis,
-                      kModelInfoSpecs);
+                      model_info_specs);
   }
   if (flags->Has("help"))
-    return PrintUsage(kModelInfoSynopsis, kModelInfoSpecs);
+    return PrintUsage(kModelInfoSynopsis, model_info_specs);
   if (!flags->positional().empty()) {
     return UsageError(
         absl::StrCat("unexpected argument '", flags->positional()[0], "'"),
-        kModelInfoSynopsis, kModelInfoSpecs);
+        kModelInfoSynopsis, model_info_specs);
   }
   absl::StatusOr<Common> c = Connect(*flags);
   if (!c.ok()) {
     return UsageError(c.status().message(), kModelInfoSynopsis,
-                      kModelInfoSpecs);
+                      model_info_specs);
   }
-  grpc::ClientContext context;
-  SetTimeout(&context, c->timeout);
-  v1::ModelInfo info;
-  if (absl::Status s = FromGrpc(
-          "GetModelInfo",
-          c->stub->GetModelInfo(&context, v1::GetModelInfoRequest(), &info));
-      !s.ok()) {
-    return Failure(s);
-  }
+  absl::StatusOr<v1::ModelInfo> fetched =
+      FetchModelInfo(*c->endpoints, c->timeout);
+  if (!fetched.ok()) return Failure(fetched.status());
+  const v1::ModelInfo& info = *fetched;
   if (c->json) {
     PrintJson(info);
     return 0;

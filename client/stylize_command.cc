@@ -1,6 +1,9 @@
 // `gestyle-client stylize`: streams a BVH clip through a Stylize stream and
 // writes the stylized clip, reporting the per-frame latency it measured.
+// When the call breaks (replica killed or drained) the stream resumes on
+// another address; a replica without the style gets it registered again.
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -13,8 +16,10 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "commands.h"
+#include "endpoints.h"
 #include "flags.h"
 #include "gestyle/motion/bvh.h"
+#include "resume.h"
 #include "rpc.h"
 #include "wire.h"
 
@@ -24,26 +29,34 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 constexpr char kSynopsis[] =
-    "gestyle-client stylize --server ADDR --in CONTENT.bvh "
+    "gestyle-client stylize --server ADDR[,ADDR...] --in CONTENT.bvh "
     "(--style ID | --style-bvh STYLE.bvh) -o OUT.bvh [--lookahead F] "
     "[--method soft|hard|avatarnet|adain] [--realtime] [--chunk K]";
 
-const FlagSpec kSpecs[] = {
-    {"server", "ADDR", "server address (default 127.0.0.1:50051)"},
-    {"in", "FILE", "content clip (BVH)"},
-    {"style", "ID", "a registered style id"},
-    {"style-bvh", "FILE", "a style clip, registered first (idempotent)"},
-    {"out", "FILE", "where to write the stylized clip (also -o)"},
-    {"lookahead", "F",
-     "lookahead tokens 0..20 (default 0: lowest latency; "
-     "20 gives the offline result)"},
-    {"method", "NAME", "soft (default), hard, avatarnet or adain"},
-    {"realtime", "", "send frames at the clip's rate instead of at once"},
-    {"chunk", "K", "frames per message, 1..4096 (default 1)"},
-    {"timeout", "SECONDS",
-     "give up this long after the clip's duration (default 60)"},
-    {"help", "", "show this help"},
-};
+const std::vector<FlagSpec>& Specs() {
+  static const std::vector<FlagSpec>* const specs =
+      new std::vector<FlagSpec>(WithConnectionFlags({
+          {"in", "FILE", "content clip (BVH)"},
+          {"style", "ID", "a registered style id"},
+          {"style-bvh", "FILE",
+           "a style clip, registered first (idempotent) and again on a "
+           "replica that lacks it"},
+          {"out", "FILE", "where to write the stylized clip (also -o)"},
+          {"lookahead", "F",
+           "lookahead tokens 0..20 (default 0: lowest latency; "
+           "20 gives the offline result)"},
+          {"method", "NAME", "soft (default), hard, avatarnet or adain"},
+          {"realtime", "", "send frames at the clip's rate instead of at once"},
+          {"chunk", "K", "frames per message, 1..4096 (default 1)"},
+          {"resume-window", "FRAMES",
+           "input frames kept for a resume; a clip no longer than this "
+           "resumes exactly (default 3600)"},
+          {"timeout", "SECONDS",
+           "give up this long after the clip's duration (default 60)"},
+          {"help", "", "show this help"},
+      }));
+  return *specs;
+}
 
 double Millis(Clock::duration d) {
   return std::chrono::duration<double, std::milli>(d).count();
@@ -58,174 +71,354 @@ double Quantile(const std::vector<double>& sorted, double q) {
 }
 
 struct StreamPlan {
-  std::string server;
   std::string style_id;
+  std::string style_name;  // with style_bvh: registered again on NOT_FOUND
+  std::string style_bvh;
   v1::Method method = v1::METHOD_SOFT_SWAP;
   uint32_t lookahead = 0;
   bool realtime = false;
   int chunk = 1;
   double timeout_seconds = 60;
+  int64_t resume_window = kDefaultResumeWindowFrames;
+  int omega = 20;
+  double model_fps = 60;
+};
+
+struct Resume {
+  std::string from;  // address of the broken call
+  std::string to;
+  int64_t at_output = 0;    // first output frame the new call had to give
+  int64_t resent_from = 0;  // input frame the new call started at
+  double ms = 0;            // from the break to the next new output frame
 };
 
 struct StreamResult {
   motion::Motion output;
   v1::StreamReady ready;
   std::vector<double> latency_ms;  // per output frame, in order
+  std::vector<Resume> resumes;
+  int retries = 0;
+  int reregistrations = 0;
 };
 
-absl::StatusOr<StreamResult> Stream(v1::GestyleService::Stub& stub,
-                                    const StreamPlan& plan,
-                                    const motion::Motion& content,
-                                    const std::string& skeleton_header) {
-  absl::StatusOr<WireClip> wire = ToWire(content);
-  if (!wire.ok()) return wire.status();
-  const int num_frames = content.num_frames;
-
-  grpc::ClientContext context;
-  SetTimeout(&context, plan.timeout_seconds + content.duration_seconds());
-  std::unique_ptr<
-      grpc::ClientReaderWriter<v1::StylizeRequest, v1::StylizeResponse>>
-      stream = stub.Stylize(&context);
-
-  // Written by the sender thread only, read after it is joined.
-  std::vector<Clock::time_point> sent(num_frames);
-  Clock::time_point half_closed;
-  std::thread sender([&] {
-    v1::StylizeRequest request;
-    v1::StreamConfig* config = request.mutable_config();
-    config->set_style_id(plan.style_id);
-    config->set_input_fps(content.fps);
-    config->set_method(plan.method);
-    config->set_lookahead_tokens(plan.lookahead);
-    config->set_skeleton_bvh(skeleton_header);
-    bool open = stream->Write(request);
-    const Clock::time_point start = Clock::now();
-    for (int first = 0; open && first < num_frames; first += plan.chunk) {
-      const int count = std::min(plan.chunk, num_frames - first);
-      if (plan.realtime) {
-        // A live source has frame k at start + k / fps; a block leaves once
-        // its last frame exists.
-        std::this_thread::sleep_until(
-            start + std::chrono::duration_cast<Clock::duration>(
-                        std::chrono::duration<double>((first + count - 1) /
-                                                      content.fps)));
-      }
-      request.Clear();
-      v1::PoseBlock* block = request.mutable_poses();
-      block->set_first_frame(first);
-      AppendFrames(*wire, first, count, block);
-      const Clock::time_point now = Clock::now();
-      std::fill(sent.begin() + first, sent.begin() + first + count, now);
-      // A failed write means the call is over; Finish says why.
-      open = stream->Write(request);
-    }
-    half_closed = Clock::now();
-    if (open) stream->WritesDone();
-  });
-
-  StreamResult result;
+// One call of the stream: resends from `offset`, delivers what is new.
+struct CallOutcome {
+  grpc::Status status;
   absl::Status protocol;
-  std::vector<Clock::time_point> received;
-  received.reserve(num_frames);
-  std::optional<OutputCollector> collector;
-  std::vector<int> wire_to_joint;
-  v1::StylizeResponse response;
-  while (protocol.ok() && stream->Read(&response)) {
-    const Clock::time_point now = Clock::now();
-    if (response.has_ready()) {
-      if (collector) {
-        protocol =
-            absl::InternalError("the server sent a second ready message");
-        break;
-      }
-      result.ready = response.ready();
-      absl::StatusOr<std::vector<int>> map =
-          MapJoints(result.ready.joint_names(), content.skeleton);
-      if (!map.ok()) {
-        protocol = map.status();
-        break;
-      }
-      wire_to_joint = *std::move(map);
-      collector.emplace(content.num_joints(), num_frames);
-    } else if (response.has_frames()) {
-      if (!collector) {
-        protocol = absl::InternalError("the server sent frames before ready");
-        break;
-      }
-      protocol = collector->Add(response.frames());
-      received.insert(received.end(), response.frames().frame_count(), now);
-    }
-  }
-  if (!protocol.ok()) context.TryCancel();
-  sender.join();
-  const grpc::Status status = stream->Finish();
-  if (!protocol.ok()) {
-    return absl::Status(protocol.code(),
-                        absl::StrCat("Stylize: ", protocol.message()));
-  }
-  if (absl::Status s = FromGrpc("Stylize", status); !s.ok()) return s;
-  if (!collector) {
-    return absl::InternalError("Stylize: the stream ended without ready");
-  }
-  absl::StatusOr<motion::Motion> output =
-      collector->Assemble(content, wire_to_joint);
-  if (!output.ok()) {
-    return absl::Status(output.status().code(),
-                        absl::StrCat("Stylize: ", output.status().message()));
-  }
-  result.output = *std::move(output);
+  bool had_ready = false;
+  bool delivered = false;
+};
 
-  // Output n is due once input n + latency has arrived, or at half-close for
-  // the tail.
-  const int64_t latency = result.ready.latency_frames();
-  result.latency_ms.reserve(received.size());
-  for (size_t n = 0; n < received.size(); ++n) {
-    const int64_t trigger = static_cast<int64_t>(n) + latency;
-    const Clock::time_point from =
-        trigger < num_frames ? sent[trigger] : half_closed;
-    result.latency_ms.push_back(Millis(received[n] - from));
+class ResumableStream {
+ public:
+  ResumableStream(const Endpoints& endpoints, const StreamPlan& plan,
+                  const motion::Motion& content, const WireClip& wire,
+                  const std::string& skeleton_header)
+      : endpoints_(endpoints),
+        plan_(plan),
+        content_(content),
+        wire_(wire),
+        header_(skeleton_header),
+        policy_(MakeResumePolicy(content.fps, plan.model_fps, plan.omega,
+                                 plan.resume_window)),
+        sequencer_(content.num_frames),
+        first_sent_(content.num_frames),
+        received_(content.num_frames) {}
+
+  absl::StatusOr<StreamResult> Run() {
+    const int num_frames = content_.num_frames;
+    start_ = Clock::now();
+    deadline_ = std::chrono::system_clock::now() +
+                std::chrono::duration_cast<std::chrono::system_clock::duration>(
+                    std::chrono::duration<double>(plan_.timeout_seconds +
+                                                  content_.duration_seconds()));
+    int endpoint = 0;
+    int failures_without_progress = 0;
+    std::optional<Clock::time_point> broken_at;
+    size_t pending_resume = 0;
+    for (;;) {
+      absl::StatusOr<int64_t> offset =
+          ResumeStart(policy_, sequencer_.next_output(), written_.load());
+      if (!offset.ok()) return offset.status();
+      if (broken_at) {
+        result_.resumes.back().to = endpoints_.address(endpoint);
+        result_.resumes.back().resent_from = *offset;
+      }
+      sequencer_.BeginCall(*offset);
+      const int64_t before = sequencer_.next_output();
+      const CallOutcome out = Call(endpoint, *offset);
+      if (broken_at && sequencer_.next_output() > before) {
+        result_.resumes[pending_resume].ms = Millis(first_new_ - *broken_at);
+        broken_at.reset();
+      }
+      if (!out.protocol.ok()) {
+        return absl::Status(out.protocol.code(),
+                            absl::StrCat("Stylize: ", out.protocol.message()));
+      }
+      if (out.status.ok()) {
+        if (!sequencer_.complete()) {
+          return absl::InternalError(absl::StrCat(
+              "Stylize: the stream ended OK after ", sequencer_.next_output(),
+              " of ", num_frames, " output frames"));
+        }
+        break;
+      }
+      failures_without_progress =
+          out.delivered ? 0 : failures_without_progress + 1;
+      const Recovery recovery =
+          Classify(out.status.error_code(), out.had_ready, false);
+      const bool budget =
+          sequencer_.calls() < kMaxStreamAttempts &&
+          failures_without_progress <= kMaxFailuresWithoutProgress;
+      if (recovery == Recovery::kFail || !budget ||
+          (recovery == Recovery::kRegisterAndRetry &&
+           plan_.style_bvh.empty())) {
+        return FromGrpc(
+            absl::StrCat("Stylize (", endpoints_.address(endpoint), ")"),
+            out.status);
+      }
+      if (out.had_ready) {
+        if (!broken_at) {
+          broken_at = Clock::now();
+          result_.resumes.push_back({endpoints_.address(endpoint), "",
+                                     sequencer_.next_output(), 0, 0});
+          pending_resume = result_.resumes.size() - 1;
+        }
+      } else {
+        ++result_.retries;
+      }
+      if (recovery == Recovery::kRegisterAndRetry) {
+        ++result_.reregistrations;
+        absl::StatusOr<v1::StyleInfo> info =
+            RegisterStyle(endpoints_, endpoint, plan_.style_name,
+                          plan_.style_bvh, plan_.timeout_seconds);
+        if (!info.ok() || info->style_id() != plan_.style_id) {
+          endpoint = endpoints_.After(endpoint);
+        }
+      } else {
+        endpoint = endpoints_.After(endpoint);
+        std::this_thread::sleep_for(RetryDelay(failures_without_progress));
+      }
+    }
+
+    absl::StatusOr<motion::Motion> output =
+        collector_->Assemble(content_, wire_to_joint_);
+    if (!output.ok()) {
+      return absl::Status(output.status().code(),
+                          absl::StrCat("Stylize: ", output.status().message()));
+    }
+    result_.output = *std::move(output);
+    // Output n is due once input n + latency has arrived, or once the
+    // input ended for the tail.
+    const int64_t latency = result_.ready.latency_frames();
+    result_.latency_ms.reserve(num_frames);
+    for (int n = 0; n < num_frames; ++n) {
+      const int64_t trigger = n + latency;
+      const Clock::time_point from =
+          trigger < num_frames ? first_sent_[trigger] : input_ended_;
+      result_.latency_ms.push_back(Millis(received_[n] - from));
+    }
+    return std::move(result_);
   }
-  return result;
-}
+
+ private:
+  CallOutcome Call(int endpoint, int64_t offset) {
+    const int num_frames = content_.num_frames;
+    CallOutcome out;
+    grpc::ClientContext context;
+    context.set_deadline(deadline_);
+    endpoints_.Prepare(&context);
+    std::unique_ptr<
+        grpc::ClientReaderWriter<v1::StylizeRequest, v1::StylizeResponse>>
+        stream = endpoints_.stub(endpoint).Stylize(&context);
+
+    std::atomic<bool> stop{false};
+    std::thread sender([&] {
+      v1::StylizeRequest request;
+      v1::StreamConfig* config = request.mutable_config();
+      config->set_style_id(plan_.style_id);
+      config->set_input_fps(content_.fps);
+      config->set_method(plan_.method);
+      config->set_lookahead_tokens(plan_.lookahead);
+      config->set_skeleton_bvh(header_);
+      bool open = stream->Write(request);
+      for (int64_t first = offset; open && first < num_frames;
+           first += plan_.chunk) {
+        const int count = static_cast<int>(
+            std::min<int64_t>(plan_.chunk, num_frames - first));
+        if (plan_.realtime) {
+          // A live source has frame k at start + k / fps; a block leaves
+          // once its last frame exists (resent frames exist already).
+          std::this_thread::sleep_until(
+              start_ + std::chrono::duration_cast<Clock::duration>(
+                           std::chrono::duration<double>((first + count - 1) /
+                                                         content_.fps)));
+        }
+        if (stop.load()) break;
+        request.Clear();
+        v1::PoseBlock* block = request.mutable_poses();
+        block->set_first_frame(static_cast<uint64_t>(first - offset));
+        AppendFrames(wire_, first, count, block);
+        const Clock::time_point now = Clock::now();
+        for (int64_t f = first; f < first + count; ++f) {
+          if (f >= written_.load()) first_sent_[f] = now;
+        }
+        // A failed write means the call is over; Finish says why.
+        open = stream->Write(request);
+        if (open && first + count > written_.load()) {
+          written_.store(first + count);
+        }
+      }
+      if (open && !stop.load()) {
+        if (!input_ended_set_) {
+          input_ended_ = Clock::now();
+          input_ended_set_ = true;
+        }
+        stream->WritesDone();
+      }
+    });
+
+    v1::StylizeResponse response;
+    while (out.protocol.ok() && stream->Read(&response)) {
+      const Clock::time_point now = Clock::now();
+      if (response.has_ready()) {
+        if (out.had_ready) {
+          out.protocol =
+              absl::InternalError("the server sent a second ready message");
+          break;
+        }
+        out.had_ready = true;
+        out.protocol = OnReady(response.ready(), endpoint);
+      } else if (response.has_frames()) {
+        if (!out.had_ready) {
+          out.protocol =
+              absl::InternalError("the server sent frames before ready");
+          break;
+        }
+        const v1::PoseBlock& block = response.frames();
+        absl::StatusOr<OutputSequencer::Accepted> a =
+            sequencer_.Add(block.first_frame(), block.frame_count());
+        if (!a.ok()) {
+          out.protocol = a.status();
+          break;
+        }
+        if (a->count == 0) continue;
+        if (a->skip == 0 &&
+            a->first == static_cast<int64_t>(block.first_frame())) {
+          out.protocol = collector_->Add(block);
+        } else {
+          out.protocol = collector_->Add(SliceBlock(
+              block, a->skip, a->count, a->first, content_.num_joints()));
+        }
+        if (!out.had_ready || !out.protocol.ok()) break;
+        if (!out.delivered) first_new_ = now;
+        out.delivered = true;
+        std::fill(received_.begin() + a->first,
+                  received_.begin() + a->first + a->count, now);
+      }
+    }
+    stop.store(true);
+    if (!out.protocol.ok()) context.TryCancel();
+    sender.join();
+    out.status = stream->Finish();
+    return out;
+  }
+
+  absl::Status OnReady(const v1::StreamReady& ready, int endpoint) {
+    if (!collector_) {
+      result_.ready = ready;
+      absl::StatusOr<std::vector<int>> map =
+          MapJoints(ready.joint_names(), content_.skeleton);
+      if (!map.ok()) return map.status();
+      wire_to_joint_ = *std::move(map);
+      collector_.emplace(content_.num_joints(), content_.num_frames);
+      return absl::OkStatus();
+    }
+    // A resumed call must continue the same computation.
+    const v1::StreamReady& first = result_.ready;
+    if (ready.model_id() != first.model_id() ||
+        ready.latency_frames() != first.latency_frames() ||
+        ready.joint_names_size() != first.joint_names_size() ||
+        !std::equal(ready.joint_names().begin(), ready.joint_names().end(),
+                    first.joint_names().begin())) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "cannot resume on ", endpoints_.address(endpoint),
+          ": it serves model ", ready.model_id(), " with latency ",
+          ready.latency_frames(), ", the stream started on model ",
+          first.model_id(), " with latency ", first.latency_frames()));
+    }
+    return absl::OkStatus();
+  }
+
+  const Endpoints& endpoints_;
+  const StreamPlan& plan_;
+  const motion::Motion& content_;
+  const WireClip& wire_;
+  const std::string& header_;
+  const ResumePolicy policy_;
+
+  Clock::time_point start_;
+  std::chrono::system_clock::time_point deadline_;
+  OutputSequencer sequencer_;
+  std::optional<OutputCollector> collector_;
+  std::vector<int> wire_to_joint_;
+  StreamResult result_;
+  // Written by the sender thread of the current call, read after it is
+  // joined (written_ also by the next call's resume point).
+  std::vector<Clock::time_point> first_sent_;
+  std::atomic<int64_t> written_{0};
+  Clock::time_point input_ended_;
+  bool input_ended_set_ = false;
+  std::vector<Clock::time_point> received_;
+  Clock::time_point first_new_;
+};
 
 }  // namespace
 
 int RunStylize(absl::Span<char* const> args) {
-  absl::StatusOr<Flags> flags = Flags::Parse(args, kSpecs);
+  const std::vector<FlagSpec>& specs = Specs();
+  absl::StatusOr<Flags> flags = Flags::Parse(args, specs);
   if (!flags.ok()) {
-    return UsageError(flags.status().message(), kSynopsis, kSpecs);
+    return UsageError(flags.status().message(), kSynopsis, specs);
   }
-  if (flags->Has("help")) return PrintUsage(kSynopsis, kSpecs);
+  if (flags->Has("help")) return PrintUsage(kSynopsis, specs);
   if (!flags->positional().empty()) {
     return UsageError(
         absl::StrCat("unexpected argument '", flags->positional()[0], "'"),
-        kSynopsis, kSpecs);
+        kSynopsis, specs);
   }
   const std::optional<std::string> in = flags->Get("in");
   const std::optional<std::string> out = flags->Get("out");
   if (!in || !out) {
     return UsageError(in ? "--out is required" : "--in is required", kSynopsis,
-                      kSpecs);
+                      specs);
   }
   if (flags->Has("style") == flags->Has("style-bvh")) {
     return UsageError("give exactly one of --style and --style-bvh", kSynopsis,
-                      kSpecs);
+                      specs);
+  }
+  absl::StatusOr<ConnectOptions> connect = ConnectOptionsFromFlags(*flags);
+  if (!connect.ok()) {
+    return UsageError(connect.status().message(), kSynopsis, specs);
   }
   StreamPlan plan;
-  plan.server = flags->GetOr("server", kDefaultServer);
   plan.realtime = flags->Has("realtime");
   absl::StatusOr<int64_t> lookahead = flags->GetInt("lookahead", 0, 0, 1000);
   absl::StatusOr<int64_t> chunk = flags->GetInt("chunk", 1, 1, 4096);
   absl::StatusOr<double> timeout = flags->GetDouble("timeout", 60, 0.1, 1e6);
+  absl::StatusOr<int64_t> window = flags->GetInt(
+      "resume-window", kDefaultResumeWindowFrames, 0, int64_t{1} << 40);
   absl::StatusOr<v1::Method> method =
       ParseMethod(flags->GetOr("method", "soft"));
-  for (const absl::Status& s : {lookahead.status(), chunk.status(),
-                                timeout.status(), method.status()}) {
-    if (!s.ok()) return UsageError(s.message(), kSynopsis, kSpecs);
+  for (const absl::Status& s :
+       {lookahead.status(), chunk.status(), timeout.status(), window.status(),
+        method.status()}) {
+    if (!s.ok()) return UsageError(s.message(), kSynopsis, specs);
   }
   plan.lookahead = static_cast<uint32_t>(*lookahead);
   plan.chunk = static_cast<int>(*chunk);
   plan.timeout_seconds = *timeout;
+  plan.resume_window = *window;
   plan.method = *method;
 
   absl::StatusOr<std::string> text =
@@ -237,15 +430,35 @@ int RunStylize(absl::Span<char* const> args) {
   if (!header.ok()) return Failure(header.status());
   text->clear();
   text->shrink_to_fit();
+  absl::StatusOr<WireClip> wire = ToWire(*content);
+  if (!wire.ok()) {
+    return Failure(absl::InvalidArgumentError(
+        absl::StrCat(*in, ": ", wire.status().message())));
+  }
 
-  std::shared_ptr<grpc::Channel> channel = MakeChannel(plan.server);
-  std::unique_ptr<v1::GestyleService::Stub> stub =
-      v1::GestyleService::NewStub(channel);
+  absl::StatusOr<std::unique_ptr<Endpoints>> endpoints =
+      Endpoints::Create(*connect);
+  if (!endpoints.ok()) {
+    return UsageError(endpoints.status().message(), kSynopsis, specs);
+  }
+  // The model's band and rate size what a resumed stream resends.
+  absl::StatusOr<v1::ModelInfo> model =
+      FetchModelInfo(**endpoints, plan.timeout_seconds);
+  if (!model.ok()) return Failure(model.status());
+  plan.omega = static_cast<int>(model->omega());
+  if (model->model_fps() > 0) plan.model_fps = model->model_fps();
   if (const std::optional<std::string> style_bvh = flags->Get("style-bvh")) {
+    absl::StatusOr<StyleClip> clip = ReadStyleClip(*style_bvh, "");
+    if (!clip.ok()) return Failure(clip.status());
     absl::StatusOr<v1::StyleInfo> info =
-        RegisterStyleFile(*stub, *style_bvh, "", plan.timeout_seconds);
+        OnAnyAddress<v1::StyleInfo>(**endpoints, [&](int e) {
+          return RegisterStyle(**endpoints, e, clip->name, clip->bvh_text,
+                               plan.timeout_seconds);
+        });
     if (!info.ok()) return Failure(info.status());
     plan.style_id = info->style_id();
+    plan.style_name = clip->name;
+    plan.style_bvh = std::move(clip->bvh_text);
     std::printf("style %s (%s, %s)\n", info->style_id().c_str(),
                 info->name().c_str(),
                 info->newly_created() ? "registered" : "already registered");
@@ -253,7 +466,8 @@ int RunStylize(absl::Span<char* const> args) {
     plan.style_id = *flags->Get("style");
   }
 
-  absl::StatusOr<StreamResult> result = Stream(*stub, plan, *content, *header);
+  ResumableStream stream(**endpoints, plan, *content, *wire, *header);
+  absl::StatusOr<StreamResult> result = stream.Run();
   if (!result.ok()) return Failure(result.status());
   if (absl::Status s = motion::WriteBvhFile(result->output, *out); !s.ok()) {
     return Failure(s);
@@ -279,6 +493,17 @@ int RunStylize(absl::Span<char* const> args) {
         "  (negative: output n arrived before input n+%u was sent; the "
         "stated latency is an upper bound)\n",
         ready.latency_frames());
+  }
+  for (const Resume& r : result->resumes) {
+    std::printf(
+        "resumed: %s broke before output frame %lld; %s resent from input "
+        "frame %lld; next new frame %.1f ms after the break\n",
+        r.from.c_str(), static_cast<long long>(r.at_output), r.to.c_str(),
+        static_cast<long long>(r.resent_from), r.ms);
+  }
+  if (result->retries > 0 || result->reregistrations > 0) {
+    std::printf("retries: %d (%d after registering the style again)\n",
+                result->retries, result->reregistrations);
   }
   return 0;
 }

@@ -28,18 +28,20 @@ done_stage "test suite"
 
 stage "ASan+UBSan build"
 cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DGESTYLE_SANITIZE=ON -DGESTYLE_WERROR=ON "${DATA_ARGS[@]}" >/dev/null
+  -DGESTYLE_SANITIZE=ON -DGESTYLE_WERROR=ON -DGESTYLE_TRAIN=OFF "${DATA_ARGS[@]}" >/dev/null
 cmake --build build-asan -j "$JOBS"
 done_stage "ASan+UBSan build"
 
 stage "test suite under ASan+UBSan"
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
+  LSAN_OPTIONS=suppressions="$ROOT/tests/sanitizers/lsan.supp" \
   ctest --test-dir build-asan --output-on-failure -j "$JOBS" -LE no-sanitize
 done_stage "test suite under ASan+UBSan"
 
 stage "fuzz build"
 CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DGESTYLE_FUZZ=ON -DGESTYLE_BUILD_TESTS=ON -DGESTYLE_WERROR=ON "${DATA_ARGS[@]}" >/dev/null
+  -DGESTYLE_FUZZ=ON -DGESTYLE_BUILD_TESTS=ON -DGESTYLE_WERROR=ON -DGESTYLE_TRAIN=OFF \
+  -DGESTYLE_VIEWER=OFF "${DATA_ARGS[@]}" >/dev/null
 FUZZERS=$(cmake --build build-fuzz --target help | sed -n 's/^\([a-z_]*_fuzz\):.*/\1/p')
 cmake --build build-fuzz -j "$JOBS" --target $FUZZERS
 done_stage "fuzz build"

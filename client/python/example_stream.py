@@ -4,7 +4,12 @@ speech-driven gesture generator would feed it live, and writes the
 stylized clip.
 
     example_stream.py --server 127.0.0.1:50051 --in content.bvh \\
-        --style-bvh happy.bvh -o out.bvh [--realtime] [--lookahead F]
+        --style-bvh happy.bvh -o out.bvh [--realtime] [--lookahead F] \\
+        [--tls-ca ca.pem [--tls-cert c.pem --tls-key c.key]] \\
+        [--auth-token-file token]
+
+--server takes several addresses (a:1,b:2) or a target such as
+dns:///gestyle:50051; a stream that breaks resumes on another replica.
 
 The producer is a generator handing over one pose at a time (paced at the
 clip's rate with --realtime); stylized poses are consumed as they arrive.
@@ -34,10 +39,34 @@ def main() -> int:
     parser.add_argument("--method", default="soft", choices=sorted(gc.METHODS))
     parser.add_argument("--realtime", action="store_true",
                         help="hand frames over at the clip's rate")
+    parser.add_argument("--resume-window", type=int, default=gc.DEFAULT_RESUME_WINDOW,
+                        help="input frames kept for a resume (default %(default)s)")
+    parser.add_argument("--tls-ca", help="use TLS, verifying the server with these roots")
+    parser.add_argument("--tls-cert", help="client certificate (mTLS)")
+    parser.add_argument("--tls-key", help="client private key (mTLS)")
+    parser.add_argument("--tls-server-name", help="name to check in the certificate")
+    token = parser.add_mutually_exclusive_group()
+    token.add_argument("--auth-token", help="bearer token")
+    token.add_argument("--auth-token-file", help="file holding the bearer token")
     args = parser.parse_args()
 
+    def read(path):
+        if path is None:
+            return None
+        with open(path, "rb") as f:
+            return f.read()
+
+    auth_token = args.auth_token
+    if args.auth_token_file:
+        auth_token = read(args.auth_token_file).decode().strip()
+
     content = gestyle_bvh.read(args.content)
-    with gc.Client(args.server) as client:
+    resumes = []
+    with gc.Client(args.server, root_certificates=read(args.tls_ca),
+                   certificate_chain=read(args.tls_cert),
+                   private_key=read(args.tls_key),
+                   tls_server_name=args.tls_server_name, auth_token=auth_token,
+                   resume_window=args.resume_window) as client:
         style_id = args.style
         if args.style_bvh:
             with open(args.style_bvh, encoding="utf-8-sig") as f:
@@ -68,7 +97,8 @@ def main() -> int:
                 method=args.method, lookahead=args.lookahead,
                 skeleton_bvh=content.skeleton_header(),
                 on_ready=lambda r: ready.update(latency=r.latency_frames,
-                                                names=list(r.joint_names))):
+                                                names=list(r.joint_names)),
+                on_resume=resumes.append):
             now = time.monotonic()
             trigger = min(out.index + ready["latency"], len(sent_at) - 1)
             latencies.append((now - sent_at[trigger]) * 1e3)
@@ -84,6 +114,10 @@ def main() -> int:
         return 1
     with open(args.out, "w") as f:
         f.write(content.with_poses(poses).text())
+    for r in resumes:
+        print(f"resumed: {r.from_server} broke ({r.code}) before output frame "
+              f"{r.next_output}; {r.to_server} resent from input frame "
+              f"{r.resent_from}")
     latencies.sort()
     print(f"stylized {len(poses)} frames -> {args.out}; server latency "
           f"{ready['latency']} frames; measured p50 "

@@ -16,14 +16,35 @@ Output frame n arrives once input frame n + latency_frames has been sent
 (the server states latency_frames in its ready message), the tail after the
 input ends.
 
+Several replicas: `Client("a:50051,b:50051,c:50051")` keeps a channel per
+address and fails over between them; a gRPC target such as
+"dns:///gestyle.default.svc:50051" is one channel balancing round_robin over
+what it resolves to. A stream whose call breaks (UNAVAILABLE: a replica
+died or drains) resumes on another replica: the client resends the input
+the model's band needs and drops the outputs it already yielded, so the
+caller sees every frame once and in order. Streams up to `resume_window`
+input frames resume exactly; longer ones resend a bounded context and may
+differ slightly right after the seam (deploy/README.md has the numbers). A
+replica that lacks the style (NOT_FOUND) gets it registered again from the
+clip this client registered.
+
+TLS: `Client(server, root_certificates=pem, certificate_chain=..,
+private_key=..)` (bytes, as grpc.ssl_channel_credentials takes them);
+`auth_token` is sent as "authorization: Bearer <token>" on every call.
+
 The generated stubs (gestyle/v1/gestyle_pb2.py, gestyle_pb2_grpc.py) are
 built by the CMake target gestyle_python_client next to a copy of this
 module; elsewhere, point GESTYLE_PYTHON_STUBS at their directory.
 """
 
+import collections
+import math
 import os
 import sys
-from typing import Callable, Iterable, Iterator, List, NamedTuple, Optional, Sequence
+import threading
+import time
+from typing import (Callable, Dict, Iterable, Iterator, List, NamedTuple,
+                    Optional, Sequence, Tuple)
 
 import grpc
 
@@ -44,6 +65,12 @@ except ImportError:  # stubs elsewhere: GESTYLE_PYTHON_STUBS
 DEFAULT_SERVER = "127.0.0.1:50051"
 STYLE_CHUNK_BYTES = 64 * 1024
 MAX_FRAMES_PER_BLOCK = 4096
+# Streams up to this many input frames resume exactly (one minute at 60 fps).
+DEFAULT_RESUME_WINDOW = 3600
+# Calls one stream may make in all, and calls in a row that may fail without
+# delivering a new output frame.
+MAX_STREAM_ATTEMPTS = 16
+MAX_FAILURES_WITHOUT_PROGRESS = 8
 
 METHODS = {
     "soft": pb.METHOD_SOFT_SWAP,
@@ -51,6 +78,16 @@ METHODS = {
     "avatarnet": pb.METHOD_AVATAR_NET,
     "adain": pb.METHOD_ADAIN,
 }
+
+_TARGET_SCHEMES = ("dns:", "ipv4:", "ipv6:", "unix:", "unix-abstract:",
+                   "vsock:", "xds:")
+# round_robin over every resolved address, and client-side health checking
+# of the server's overall status, which it sets to NOT_SERVING while
+# draining.
+_SERVICE_CONFIG = ('{"loadBalancingConfig":[{"round_robin":{}}],'
+                   '"healthCheckConfig":{"serviceName":""}}')
+_FRAMES_PER_TOKEN = 8          # model frames per token stride
+_RECEPTIVE_MARGIN_FRAMES = 32  # encoder, token window and decoders
 
 
 class Frame(NamedTuple):
@@ -64,6 +101,15 @@ class OutputFrame(NamedTuple):
     index: int
     rotations: List[float]
     hips_translation: List[float]
+
+
+class Resumed(NamedTuple):
+    """Passed to stylize_stream's on_resume when a broken stream resumes."""
+    from_server: str
+    to_server: str
+    code: str              # status code of the broken call
+    next_output: int       # first output frame the new call must give
+    resent_from: int       # input frame the new call starts at
 
 
 class GestyleError(Exception):
@@ -92,20 +138,216 @@ def method_value(method) -> int:
         raise ValueError(f"method '{method}' is not one of {', '.join(METHODS)}") from None
 
 
-class Client:
-    """A channel to one server and the calls of gestyle.v1.GestyleService."""
+def split_server_spec(spec: str) -> List[str]:
+    """'a:1,b:2' -> ['a:1', 'b:2']; a target URI (dns:///..., ipv4:...)
+    stays one target."""
+    spec = spec.strip()
+    if not spec:
+        raise ValueError("server: no address given")
+    if spec.startswith(_TARGET_SCHEMES):
+        return [spec]
+    items = [s.strip() for s in spec.split(",")]
+    if any(not s for s in items):
+        raise ValueError(f"server: empty address in '{spec}'")
+    return items
 
-    def __init__(self, server: str = DEFAULT_SERVER, *, timeout: float = 60.0,
-                 channel: Optional[grpc.Channel] = None):
-        self._own_channel = channel is None
-        self._channel = channel or grpc.insecure_channel(
-            server, options=[("grpc.max_receive_message_length", 64 << 20)])
-        self._stub = pb_grpc.GestyleServiceStub(self._channel)
-        self.timeout = timeout
+
+class ResumePolicy(NamedTuple):
+    context_frames: int  # input frames resent before the first missing output
+    grid_frames: int     # resume points are multiples of this (whole tokens)
+    window_frames: int   # most recent input frames kept for a resume
+
+
+def resume_policy(input_fps: float, model_fps: float, omega: int,
+                  window_frames: int) -> ResumePolicy:
+    """The same policy as the C++ client (client/resume.h)."""
+    ratio = model_fps / input_fps
+    grid = 1
+    for l in range(1, 100001):
+        tokens = l * ratio / _FRAMES_PER_TOKEN
+        if abs(tokens - round(tokens)) < 1e-6 and tokens >= 0.5:
+            grid = l
+            break
+    context = math.ceil((_FRAMES_PER_TOKEN * max(0, omega) +
+                         _RECEPTIVE_MARGIN_FRAMES) / ratio - 1e-9)
+    context = -(-context // grid) * grid
+    return ResumePolicy(context, grid, max(0, window_frames))
+
+
+def resume_start(policy: ResumePolicy, next_output: int, frames_sent: int) -> int:
+    """Input frame a new call resumes from: 0 while the whole stream so far
+    fits the window (exact), else the band's left context before
+    next_output on the grid, no earlier than the oldest frame kept."""
+    if frames_sent <= policy.window_frames:
+        return 0
+    oldest = frames_sent - policy.window_frames
+    if next_output < oldest:
+        raise RuntimeError(
+            f"cannot resume: output frame {next_output} is missing but the "
+            f"resume window ({policy.window_frames} frames) starts at input "
+            f"frame {oldest}")
+    start = max(0, next_output - policy.context_frames)
+    start -= start % policy.grid_frames
+    if start < oldest:
+        aligned = -(-oldest // policy.grid_frames) * policy.grid_frames
+        start = aligned if aligned <= next_output else oldest
+    return start
+
+
+def _recovery(code: grpc.StatusCode, had_ready: bool) -> str:
+    """'retry', 'register' or 'fail' (see client/resume.h Classify)."""
+    if code in (grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.CANCELLED):
+        return "retry"
+    if code == grpc.StatusCode.RESOURCE_EXHAUSTED and not had_ready:
+        return "retry"
+    if code == grpc.StatusCode.NOT_FOUND and not had_ready:
+        return "register"
+    return "fail"
+
+
+def _retry_delay(failures: int) -> float:
+    if failures <= 0:
+        return 0.0
+    return min(1.0, 0.025 * (2 ** min(failures - 1, 6)))
+
+
+class _Source:
+    """Pulls the caller's frames on a thread of its own into a bounded
+    window, so that calls can come and go (a resumed call resends from the
+    window) while the iterable is consumed exactly once. Never runs more
+    than `max_ahead` frames ahead of the output."""
+
+    def __init__(self, frames: Iterable[Frame], window: int, max_ahead: int):
+        self._frames = iter(frames)
+        self.window = window
+        self.max_ahead = max_ahead
+        self.cond = threading.Condition()
+        self.buffer: collections.deque = collections.deque()
+        self.frames_in = 0      # frames pulled from the iterable
+        self.done = False       # the iterable is exhausted
+        self.error: Optional[Exception] = None
+        self.next_output = 0    # the consumer's progress (backpressure)
+        self.closed = False
+        self.joints: Optional[int] = None
+        self._thread = threading.Thread(target=self._pump, daemon=True)
+        self._thread.start()
+
+    def oldest(self) -> int:
+        return self.frames_in - len(self.buffer)
+
+    def _pump(self) -> None:
+        try:
+            while True:
+                with self.cond:
+                    while (not self.closed and
+                           self.frames_in - self.next_output >= self.max_ahead):
+                        self.cond.wait()
+                    if self.closed:
+                        return
+                try:
+                    frame = next(self._frames)
+                except StopIteration:
+                    with self.cond:
+                        self.done = True
+                        self.cond.notify_all()
+                    return
+                rotations = list(frame.rotations)
+                hips = list(frame.hips_translation)
+                if len(hips) != 3 or len(rotations) % 4 or not rotations:
+                    raise ValueError(
+                        f"frame {self.frames_in}: {len(rotations)} rotation and "
+                        f"{len(hips)} translation values")
+                with self.cond:
+                    if self.joints is None:
+                        self.joints = len(rotations) // 4
+                    elif len(rotations) != 4 * self.joints:
+                        raise ValueError(
+                            f"frame {self.frames_in}: {len(rotations) // 4} joints, "
+                            f"earlier frames had {self.joints}")
+                    self.buffer.append((rotations, hips))
+                    self.frames_in += 1
+                    while len(self.buffer) > self.window:
+                        self.buffer.popleft()
+                    self.cond.notify_all()
+        except Exception as e:  # reported by the consuming side
+            with self.cond:
+                self.error = e
+                self.cond.notify_all()
+
+    def advance_output(self, next_output: int) -> None:
+        with self.cond:
+            self.next_output = next_output
+            self.cond.notify_all()
 
     def close(self) -> None:
-        if self._own_channel:
-            self._channel.close()
+        with self.cond:
+            self.closed = True
+            self.cond.notify_all()
+
+
+class _CallState:
+    def __init__(self, offset: int):
+        self.offset = offset
+        self.dead = False
+        self.call = None
+        self.lost: Optional[str] = None
+
+
+class Client:
+    """Channels to one or several servers and the calls of
+    gestyle.v1.GestyleService."""
+
+    def __init__(self, server: str = DEFAULT_SERVER, *, timeout: float = 60.0,
+                 channel: Optional[grpc.Channel] = None,
+                 root_certificates: Optional[bytes] = None,
+                 certificate_chain: Optional[bytes] = None,
+                 private_key: Optional[bytes] = None,
+                 tls_server_name: Optional[str] = None,
+                 auth_token: Optional[str] = None,
+                 resume_window: int = DEFAULT_RESUME_WINDOW):
+        if (certificate_chain is None) != (private_key is None):
+            raise ValueError("certificate_chain and private_key go together")
+        if root_certificates is None and (certificate_chain or tls_server_name):
+            raise ValueError("client certificates and tls_server_name need "
+                             "root_certificates (TLS)")
+        self.timeout = timeout
+        self.resume_window = resume_window
+        self._metadata: Tuple[Tuple[str, str], ...] = ()
+        if auth_token:
+            self._metadata = (("authorization", f"Bearer {auth_token.strip()}"),)
+        self._own_channels = channel is None
+        self._clips: Dict[str, Tuple[str, bytes]] = {}
+        self._model: Optional["pb.ModelInfo"] = None
+        if channel is not None:
+            self._addresses = [server]
+            self._channels = [channel]
+        else:
+            self._addresses = split_server_spec(server)
+            options = [("grpc.max_receive_message_length", 64 << 20),
+                       ("grpc.service_config", _SERVICE_CONFIG),
+                       ("grpc.initial_reconnect_backoff_ms", 200),
+                       ("grpc.max_reconnect_backoff_ms", 2000)]
+            if tls_server_name:
+                options.append(("grpc.ssl_target_name_override", tls_server_name))
+            if root_certificates is not None:
+                credentials = grpc.ssl_channel_credentials(
+                    root_certificates=root_certificates,
+                    private_key=private_key, certificate_chain=certificate_chain)
+                self._channels = [grpc.secure_channel(a, credentials, options=options)
+                                  for a in self._addresses]
+            else:
+                self._channels = [grpc.insecure_channel(a, options=options)
+                                  for a in self._addresses]
+        self._stubs = [pb_grpc.GestyleServiceStub(c) for c in self._channels]
+
+    @property
+    def addresses(self) -> List[str]:
+        return list(self._addresses)
+
+    def close(self) -> None:
+        if self._own_channels:
+            for c in self._channels:
+                c.close()
 
     def __enter__(self) -> "Client":
         return self
@@ -113,14 +355,20 @@ class Client:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def register_style(self, bvh_text, name: str = "") -> "pb.StyleInfo":
-        """Registers BVH text (str or bytes) as a style; idempotent (the id
-        is a hash of the model and the clip; newly_created says whether it
-        was new)."""
-        data = bvh_text.encode() if isinstance(bvh_text, str) else bytes(bvh_text)
-        if not data:
-            raise ValueError("register_style: the clip is empty")
+    def _on_any(self, rpc: str, call: Callable):
+        """call(stub) on each address in turn until one does not answer
+        UNAVAILABLE."""
+        last = None
+        for stub in self._stubs:
+            try:
+                return call(stub)
+            except grpc.RpcError as e:
+                if e.code() != grpc.StatusCode.UNAVAILABLE:
+                    raise _error(rpc, e) from None
+                last = e
+        raise _error(rpc, last) from None
 
+    def _register_on(self, stub, name: str, data: bytes) -> "pb.StyleInfo":
         def chunks():
             header = pb.RegisterStyleRequest.Header(name=name, total_bytes=len(data))
             for offset in range(0, len(data), STYLE_CHUNK_BYTES):
@@ -129,136 +377,263 @@ class Client:
                 if offset == 0:
                     request.header.CopyFrom(header)
                 yield request
+        return stub.RegisterStyle(chunks(), timeout=self.timeout,
+                                  metadata=self._metadata)
 
-        try:
-            return self._stub.RegisterStyle(chunks(), timeout=self.timeout)
-        except grpc.RpcError as e:
-            raise _error("RegisterStyle", e) from None
+    def register_style(self, bvh_text, name: str = "") -> "pb.StyleInfo":
+        """Registers BVH text (str or bytes) as a style on the first replica
+        that answers; idempotent (the id is a hash of the model and the
+        clip; newly_created says whether it was new). The client keeps the
+        clip to register it again on a replica that lacks it."""
+        data = bvh_text.encode() if isinstance(bvh_text, str) else bytes(bvh_text)
+        if not data:
+            raise ValueError("register_style: the clip is empty")
+        info = self._on_any("RegisterStyle",
+                            lambda stub: self._register_on(stub, name, data))
+        self._clips[info.style_id] = (name, data)
+        return info
 
     def list_styles(self) -> List["pb.StyleInfo"]:
-        try:
-            return list(self._stub.ListStyles(pb.ListStylesRequest(),
-                                              timeout=self.timeout).styles)
-        except grpc.RpcError as e:
-            raise _error("ListStyles", e) from None
+        return list(self._on_any("ListStyles", lambda stub: stub.ListStyles(
+            pb.ListStylesRequest(), timeout=self.timeout,
+            metadata=self._metadata)).styles)
 
     def get_style(self, style_id: str) -> "pb.StyleInfo":
-        try:
-            return self._stub.GetStyle(pb.GetStyleRequest(style_id=style_id),
-                                       timeout=self.timeout)
-        except grpc.RpcError as e:
-            raise _error("GetStyle", e) from None
+        return self._on_any("GetStyle", lambda stub: stub.GetStyle(
+            pb.GetStyleRequest(style_id=style_id), timeout=self.timeout,
+            metadata=self._metadata))
 
     def delete_style(self, style_id: str) -> bool:
-        try:
-            return self._stub.DeleteStyle(pb.DeleteStyleRequest(style_id=style_id),
-                                          timeout=self.timeout).deleted
-        except grpc.RpcError as e:
-            raise _error("DeleteStyle", e) from None
+        """Deletes on every replica; True when any had it."""
+        deleted = False
+        for stub in self._stubs:
+            try:
+                deleted |= stub.DeleteStyle(pb.DeleteStyleRequest(style_id=style_id),
+                                            timeout=self.timeout,
+                                            metadata=self._metadata).deleted
+            except grpc.RpcError as e:
+                if e.code() != grpc.StatusCode.NOT_FOUND:
+                    raise _error("DeleteStyle", e) from None
+        if not deleted:
+            raise GestyleError("DeleteStyle", "NOT_FOUND",
+                               f"style '{style_id}' is not registered")
+        self._clips.pop(style_id, None)
+        return deleted
 
     def model_info(self) -> "pb.ModelInfo":
-        try:
-            return self._stub.GetModelInfo(pb.GetModelInfoRequest(),
-                                           timeout=self.timeout)
-        except grpc.RpcError as e:
-            raise _error("GetModelInfo", e) from None
+        return self._on_any("GetModelInfo", lambda stub: stub.GetModelInfo(
+            pb.GetModelInfoRequest(), timeout=self.timeout,
+            metadata=self._metadata))
 
     def stylize_stream(self, frames: Iterable[Frame], style_id: str, *,
                        input_fps: float = 60.0, method="soft", lookahead: int = 0,
                        skeleton_bvh: str = "", joint_names: Sequence[str] = (),
                        chunk: int = 1,
                        on_ready: Optional[Callable[["pb.StreamReady"], None]] = None,
+                       on_resume: Optional[Callable[[Resumed], None]] = None,
                        ) -> Iterator[OutputFrame]:
-        """Streams `frames` (any iterable, consumed lazily on gRPC's sending
-        thread, so a live producer can feed it) and yields the stylized
-        frames in order as they arrive. `skeleton_bvh`: BVH text whose
+        """Streams `frames` (any iterable, consumed lazily on a thread of the
+        client's, so a live producer can feed it) and yields the stylized
+        frames in order as they arrive, each exactly once even when the
+        stream resumes on another replica. `skeleton_bvh`: BVH text whose
         HIERARCHY is the stream's skeleton (empty: the model's); `chunk`
         frames go in one message. `on_ready` receives the server's
-        StreamReady (latency, joint order) before the first frame. Raises
-        GestyleError when the call fails, ValueError for a malformed frame
-        or bad arguments, RuntimeError when the server breaks the order."""
+        StreamReady (latency, joint order) before the first frame;
+        `on_resume` a Resumed record whenever a broken call is resumed.
+        Raises GestyleError when the call fails for good, ValueError for a
+        malformed frame or bad arguments, RuntimeError when the server
+        breaks the order."""
         if not 1 <= chunk <= MAX_FRAMES_PER_BLOCK:
             raise ValueError(f"chunk {chunk} is outside 1..{MAX_FRAMES_PER_BLOCK}")
+        if not input_fps > 0:
+            raise ValueError(f"input_fps {input_fps} must be > 0")
         config = pb.StreamConfig(style_id=style_id, input_fps=input_fps,
                                  method=method_value(method),
                                  lookahead_tokens=lookahead,
                                  joint_names=list(joint_names),
                                  skeleton_bvh=skeleton_bvh)
-        problems: List[Exception] = []
-
-        def requests():
-            yield pb.StylizeRequest(config=config)
-            block = pb.PoseBlock(first_frame=0)
-            sent = 0
-            try:
-                for frame in frames:
-                    if len(frame.hips_translation) != 3 or len(frame.rotations) % 4:
-                        raise ValueError(
-                            f"frame {sent}: {len(frame.rotations)} rotation and "
-                            f"{len(frame.hips_translation)} translation values")
-                    block.rotations.extend(frame.rotations)
-                    block.hips_translations.extend(frame.hips_translation)
-                    block.frame_count += 1
-                    sent += 1
-                    if block.frame_count == chunk:
-                        yield pb.StylizeRequest(poses=block)
-                        block = pb.PoseBlock(first_frame=sent)
-            except Exception as e:  # reported by the reading side
-                problems.append(e)
-                call.cancel()
-                return
-            if block.frame_count:
-                yield pb.StylizeRequest(poses=block)
-
-        call = self._stub.Stylize(requests())
-        expected = 0
-        joints = None
+        if self._model is None:
+            self._model = self.model_info()
+        model = self._model
+        model_fps = model.model_fps or 60.0
+        policy = resume_policy(input_fps, model_fps, model.omega, self.resume_window)
+        by_f = list(model.latency_frames_by_lookahead)
+        latency = by_f[min(lookahead, len(by_f) - 1)] if by_f else 200
+        # Enough input ahead of the output for the server to emit the next
+        # frame, with room for a chunk and the messages in flight.
+        max_ahead = math.ceil(latency * input_fps / model_fps) + 2 * chunk + 64
+        source = _Source(frames, max(policy.window_frames,
+                                     policy.context_frames + max_ahead), max_ahead)
         try:
-            for response in call:
-                kind = response.WhichOneof("kind")
-                if kind == "ready":
-                    joints = len(response.ready.joint_names)
-                    if on_ready is not None:
-                        on_ready(response.ready)
-                elif kind == "frames":
-                    block = response.frames
-                    if joints is None:
-                        raise RuntimeError("Stylize: frames before ready")
-                    if block.first_frame != expected:
-                        raise RuntimeError(
-                            f"Stylize: output block at {block.first_frame}, "
-                            f"expected {expected}")
-                    per = joints * 4
-                    if (len(block.rotations) != block.frame_count * per or
-                            len(block.hips_translations) != block.frame_count * 3):
-                        raise RuntimeError(
-                            f"Stylize: output block at {expected} is mis-sized")
-                    for k in range(block.frame_count):
-                        yield OutputFrame(
-                            expected + k,
-                            list(block.rotations[k * per:(k + 1) * per]),
-                            list(block.hips_translations[3 * k:3 * k + 3]))
-                    expected += block.frame_count
-        except grpc.RpcError as e:
-            if problems:
-                raise problems[0] from None
-            raise _error("Stylize", e) from None
+            yield from self._stream(source, config, policy, chunk, on_ready,
+                                    on_resume)
         finally:
-            call.cancel()  # no-op once the call has ended
-        if problems:
-            raise problems[0]
+            source.close()
+
+    def _requests(self, source: _Source, config, state: _CallState,
+                  chunk: int, written: List[int]):
+        yield pb.StylizeRequest(config=config)
+        index = state.offset
+        while True:
+            with source.cond:
+                while (not state.dead and source.error is None and
+                       not source.done and source.frames_in - index < chunk):
+                    source.cond.wait(0.1)
+                if state.dead:
+                    return
+                if source.error is not None:
+                    if state.call is not None:
+                        state.call.cancel()
+                    return
+                available = source.frames_in - index
+                if available <= 0:
+                    return  # the input ended: half-close flushes the tail
+                if index < source.oldest():
+                    state.lost = (f"input frame {index} is no longer in the "
+                                  f"resume window")
+                    if state.call is not None:
+                        state.call.cancel()
+                    return
+                catching_up = index < written[0]
+                count = min(available, max(chunk, 256) if catching_up else chunk)
+                base = source.oldest()
+                taken = [source.buffer[index - base + k] for k in range(count)]
+            block = pb.PoseBlock(first_frame=index - state.offset, frame_count=count)
+            for rotations, hips in taken:
+                block.rotations.extend(rotations)
+                block.hips_translations.extend(hips)
+            index += count
+            written[0] = max(written[0], index)
+            yield pb.StylizeRequest(poses=block)
+
+    def _stream(self, source: _Source, config, policy: ResumePolicy, chunk: int,
+                on_ready, on_resume) -> Iterator[OutputFrame]:
+        endpoint = 0
+        next_output = 0
+        calls = 0
+        failures = 0
+        written = [0]
+        first_ready = None
+        broken: Optional[Tuple[str, str]] = None  # (address, code) to report
+        while True:
+            with source.cond:
+                frames_in = source.frames_in
+            offset = resume_start(policy, next_output, frames_in)
+            if broken is not None and on_resume is not None:
+                on_resume(Resumed(broken[0], self._addresses[endpoint], broken[1],
+                                  next_output, offset))
+            broken = None
+            state = _CallState(offset)
+            calls += 1
+            call = self._stubs[endpoint].Stylize(
+                self._requests(source, config, state, chunk, written),
+                metadata=self._metadata)
+            state.call = call
+            had_ready = False
+            delivered = False
+            local = 0
+            joints = None
+            try:
+                for response in call:
+                    kind = response.WhichOneof("kind")
+                    if kind == "ready":
+                        if had_ready:
+                            raise RuntimeError("Stylize: a second ready message")
+                        had_ready = True
+                        ready = response.ready
+                        joints = len(ready.joint_names)
+                        if first_ready is None:
+                            first_ready = ready
+                            if on_ready is not None:
+                                on_ready(ready)
+                        elif (ready.model_id != first_ready.model_id or
+                              ready.latency_frames != first_ready.latency_frames or
+                              list(ready.joint_names) != list(first_ready.joint_names)):
+                            raise RuntimeError(
+                                f"Stylize: cannot resume on {self._addresses[endpoint]}: "
+                                f"it serves model {ready.model_id}, the stream "
+                                f"started on {first_ready.model_id}")
+                    elif kind == "frames":
+                        block = response.frames
+                        if joints is None:
+                            raise RuntimeError("Stylize: frames before ready")
+                        if block.first_frame != local:
+                            raise RuntimeError(
+                                f"Stylize: output block at {block.first_frame} of "
+                                f"this call, expected {local}")
+                        per = joints * 4
+                        if (len(block.rotations) != block.frame_count * per or
+                                len(block.hips_translations) != block.frame_count * 3):
+                            raise RuntimeError(
+                                f"Stylize: output block at {local} is mis-sized")
+                        first = offset + local
+                        if first > next_output:
+                            raise RuntimeError(
+                                f"Stylize: output resumes at frame {first} but "
+                                f"frame {next_output} was never received")
+                        local += block.frame_count
+                        for k in range(next_output - first, block.frame_count):
+                            yield OutputFrame(
+                                first + k,
+                                list(block.rotations[k * per:(k + 1) * per]),
+                                list(block.hips_translations[3 * k:3 * k + 3]))
+                            next_output = first + k + 1
+                            delivered = True
+                        source.advance_output(next_output)
+                if source.error is not None:
+                    raise source.error
+                with source.cond:
+                    expected = source.frames_in
+                if next_output != expected:
+                    raise RuntimeError(f"Stylize: the stream ended after "
+                                       f"{next_output} of {expected} output frames")
+                return
+            except grpc.RpcError as e:
+                state.dead = True
+                with source.cond:
+                    source.cond.notify_all()
+                if source.error is not None:
+                    raise source.error from None
+                if state.lost is not None:
+                    raise RuntimeError(f"Stylize: {state.lost}") from None
+                failures = 0 if delivered else failures + 1
+                action = _recovery(e.code(), had_ready)
+                if (action == "fail" or calls >= MAX_STREAM_ATTEMPTS or
+                        failures > MAX_FAILURES_WITHOUT_PROGRESS or
+                        (action == "register" and config.style_id not in self._clips)):
+                    raise _error("Stylize", e) from None
+                if had_ready:
+                    broken = (self._addresses[endpoint], e.code().name)
+                if action == "register":
+                    name, data = self._clips[config.style_id]
+                    try:
+                        info = self._register_on(self._stubs[endpoint], name, data)
+                        if info.style_id != config.style_id:
+                            endpoint = (endpoint + 1) % len(self._stubs)
+                    except grpc.RpcError:
+                        endpoint = (endpoint + 1) % len(self._stubs)
+                else:
+                    endpoint = (endpoint + 1) % len(self._stubs)
+                    time.sleep(_retry_delay(failures))
+            finally:
+                state.dead = True
+                call.cancel()  # no-op once the call has ended
 
 
 def register_style(bvh_text, name: str = "", *, server: str = DEFAULT_SERVER,
-                   timeout: float = 60.0) -> "pb.StyleInfo":
+                   timeout: float = 60.0, **options) -> "pb.StyleInfo":
     """Registers a style on `server` (see Client.register_style)."""
-    with Client(server, timeout=timeout) as client:
+    with Client(server, timeout=timeout, **options) as client:
         return client.register_style(bvh_text, name)
 
 
 def stylize_stream(frames: Iterable[Frame], style_id: str, *,
                    server: str = DEFAULT_SERVER, **options) -> Iterator[OutputFrame]:
-    """Client.stylize_stream on a channel of its own, closed when the
+    """Client.stylize_stream on channels of its own, closed when the
     generator ends."""
-    with Client(server) as client:
+    client_options = {k: options.pop(k) for k in list(options)
+                      if k in ("timeout", "root_certificates", "certificate_chain",
+                               "private_key", "tls_server_name", "auth_token",
+                               "resume_window")}
+    with Client(server, **client_options) as client:
         yield from client.stylize_stream(frames, style_id, **options)

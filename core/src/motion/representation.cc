@@ -2,9 +2,12 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cassert>
 #include <cmath>
+#include <cstdint>
 #include <limits>
+#include <numbers>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -53,15 +56,221 @@ Eigen::Quaterniond HipsParentRotation(
   return GlobalRotation(skeleton, local_rotations, parent);
 }
 
-void WriteVector(const Eigen::Vector3d& v, absl::Span<float> out, int joint) {
-  out[3 * joint + 0] = static_cast<float>(v.x());
-  out[3 * joint + 1] = static_cast<float>(v.y());
-  out[3 * joint + 2] = static_cast<float>(v.z());
+// ---- Batched per-frame maths on RepresentationLanes.
+//
+// The loops below are written so that GCC vectorises them at -O3 without
+// -ffast-math: every conditional is a bit-pattern select (with the default
+// -ftrapping-math, GCC if-converts no floating-point `?:`), and square roots
+// go through Eigen's packet sqrt (a libm call may set errno, which keeps the
+// loop scalar). Accuracy is that of libm (a few ulp): the log map's atan and
+// the exp map's sin and cos are the Cephes double-precision kernels.
+
+using Lanes = RepresentationLanes;
+constexpr int kLanes = Lanes::kCount;
+constexpr int kTwistLane = kProfileJoints;
+static_assert(kTwistLane < kLanes && kLanes % 4 == 0);
+using LaneArray = Eigen::Array<double, kLanes, 1>;
+using LaneMap = Eigen::Map<LaneArray, Eigen::Aligned32>;
+using ConstLaneMap = Eigen::Map<const LaneArray, Eigen::Aligned32>;
+
+constexpr double kPi = std::numbers::pi;
+constexpr double kTwoPi = 2.0 * std::numbers::pi;
+constexpr uint64_t kSignBit = uint64_t{1} << 63;
+
+// c ? a : b.
+inline double Select(bool c, double a, double b) {
+  const uint64_t mask = -static_cast<uint64_t>(c);
+  return std::bit_cast<double>((std::bit_cast<uint64_t>(a) & mask) |
+                               (std::bit_cast<uint64_t>(b) & ~mask));
 }
 
-Eigen::Vector3d ReadVector(absl::Span<const float> in, int joint) {
-  return Eigen::Vector3d(in[3 * joint + 0], in[3 * joint + 1],
-                         in[3 * joint + 2]);
+// x with its sign bit xor-ed with `sign` (0 or kSignBit).
+inline double XorSign(double x, uint64_t sign) {
+  return std::bit_cast<double>(std::bit_cast<uint64_t>(x) ^ sign);
+}
+
+void SetIdentity(Lanes& q, int lane) {
+  q.x[lane] = 0.0;
+  q.y[lane] = 0.0;
+  q.z[lane] = 0.0;
+  q.w[lane] = 1.0;
+}
+
+void SetLane(Lanes& q, int lane, const Eigen::Quaterniond& v) {
+  q.x[lane] = v.x();
+  q.y[lane] = v.y();
+  q.z[lane] = v.z();
+  q.w[lane] = v.w();
+}
+
+Eigen::Quaterniond GetLane(const Lanes& q, int lane) {
+  return Eigen::Quaterniond(q.w[lane], q.x[lane], q.y[lane], q.z[lane]);
+}
+
+// out = a b per lane (Hamilton product, as Eigen's operator*).
+void Multiply(const Lanes& a, const Lanes& b, Lanes& out) {
+  for (int i = 0; i < kLanes; ++i) {
+    const double w =
+        a.w[i] * b.w[i] - a.x[i] * b.x[i] - a.y[i] * b.y[i] - a.z[i] * b.z[i];
+    const double x =
+        a.w[i] * b.x[i] + a.x[i] * b.w[i] + a.y[i] * b.z[i] - a.z[i] * b.y[i];
+    const double y =
+        a.w[i] * b.y[i] + a.y[i] * b.w[i] + a.z[i] * b.x[i] - a.x[i] * b.z[i];
+    const double z =
+        a.w[i] * b.z[i] + a.z[i] * b.w[i] + a.x[i] * b.y[i] - a.y[i] * b.x[i];
+    out.w[i] = w;
+    out.x[i] = x;
+    out.y[i] = y;
+    out.z[i] = z;
+  }
+}
+
+// q or -q per lane, whichever is nearer `previous` (NearestHemisphere), and
+// `previous` updated to the result.
+void FollowHemisphere(Lanes& q, Lanes& previous) {
+  for (int i = 0; i < kLanes; ++i) {
+    const double dot = q.x[i] * previous.x[i] + q.y[i] * previous.y[i] +
+                       q.z[i] * previous.z[i] + q.w[i] * previous.w[i];
+    const uint64_t flip = -static_cast<uint64_t>(dot < 0.0) & kSignBit;
+    previous.x[i] = q.x[i] = XorSign(q.x[i], flip);
+    previous.y[i] = q.y[i] = XorSign(q.y[i], flip);
+    previous.z[i] = q.z[i] = XorSign(q.z[i], flip);
+    previous.w[i] = q.w[i] = XorSign(q.w[i], flip);
+  }
+}
+
+// Cephes atan: atan(t) = t + t z P(z) / Q(z), z = t^2, for |t| <= 0.66.
+constexpr std::array<double, 5> kAtanP = {
+    -8.750608600031904122785e-1, -1.615753718733365076637e1,
+    -7.500855792314704667340e1, -1.228866684490136173410e2,
+    -6.485021904942025371773e1};
+constexpr std::array<double, 5> kAtanQ = {
+    2.485846490142306297962e1, 1.650270098316988542046e2,
+    4.328810604912902668951e2, 4.853903996359136964868e2,
+    1.945506571482613964425e2};  // Q is monic: z^5 + kAtanQ[0] z^4 + ...
+
+// Log map per lane (QuaternionToRotationVector, sign kept, angle in
+// [0, 2 pi]) into (rx, ry, rz). With n = |v| and a = |w|,
+// atan2(n, a) = 2 atan(min / (|q| + max)) or pi/2 minus that, whose argument
+// lies in [0, tan(pi/8)]; atan2(n, w) = pi - atan2(n, a) for w < 0.
+void LogMap(const Lanes& q, Lanes& r) {
+  alignas(32) std::array<double, kLanes> vnorm;
+  alignas(32) std::array<double, kLanes> qnorm;
+  {
+    const ConstLaneMap x(q.x.data()), y(q.y.data()), z(q.z.data()),
+        w(q.w.data());
+    const LaneArray n2 = x.square() + y.square() + z.square();
+    LaneMap(vnorm.data()) = n2.sqrt();
+    LaneMap(qnorm.data()) = (n2 + w.square()).sqrt();
+  }
+  for (int i = 0; i < kLanes; ++i) {
+    const double n = vnorm[i];
+    const double a = std::abs(q.w[i]);
+    const double lo = std::min(n, a);
+    const double hi = std::max(n, a);
+    const double den = qnorm[i] + hi;  // 0 only for a zero quaternion
+    const double t = lo / Select(den > 0.0, den, 1.0);
+    const double z = t * t;
+    const double p =
+        (((kAtanP[0] * z + kAtanP[1]) * z + kAtanP[2]) * z + kAtanP[3]) * z +
+        kAtanP[4];
+    const double d =
+        ((((z + kAtanQ[0]) * z + kAtanQ[1]) * z + kAtanQ[2]) * z + kAtanQ[3]) *
+            z +
+        kAtanQ[4];
+    const double atan_t = t + t * (z * p / d);
+    const double half_a =
+        Select(n <= a, 2.0 * atan_t, 0.5 * kPi - 2.0 * atan_t);
+    const double half = Select(q.w[i] >= 0.0, half_a, kPi - half_a);
+    // angle / n, well conditioned down to n = 0 exclusive: for w > 0 the
+    // angle is ~2n / w; at n = 0 the vector is zero (w > 0) or, for q = -1, a
+    // full turn about x.
+    const double scale = 2.0 * half / Select(n > 0.0, n, 1.0);
+    const bool full_turn = (n == 0.0) & !(q.w[i] > 0.0);
+    r.x[i] = Select(full_turn, kTwoPi, q.x[i] * scale);
+    r.y[i] = Select(full_turn, 0.0, q.y[i] * scale);
+    r.z[i] = Select(full_turn, 0.0, q.z[i] * scale);
+  }
+}
+
+// Cephes sin and cos on [-pi/4, pi/4]; the reduction subtracts j pi/2 in
+// three parts (pi/2 = kPio2[0] + kPio2[1] + kPio2[2], the first two short
+// enough that j kPio2[k] is exact for j < 2^29).
+constexpr std::array<double, 6> kSin = {
+    1.58962301576546568060e-10, -2.50507477628578072866e-8,
+    2.75573136213857245213e-6,  -1.98412698295895385996e-4,
+    8.33333333332211858878e-3,  -1.66666666666666307295e-1};
+constexpr std::array<double, 6> kCos = {
+    -1.13585365213876817300e-11, 2.08757008419747316778e-9,
+    -2.75573141792967388112e-7,  2.48015872888517045348e-5,
+    -1.38888888888730564116e-3,  4.16666666666665929218e-2};
+constexpr std::array<double, 3> kPio2 = {1.57079625129699707031e+0,
+                                         7.54978941586159635336e-8,
+                                         5.39030285815811905290e-15};
+// Adding 1.5 * 2^52 rounds to an integer, which the low mantissa bits hold.
+constexpr double kRoundingShift = 6755399441055744.0;
+// Half angles up to here take the reduction above; larger ones (or NaN)
+// take libm.
+constexpr double kMaxReducedHalfAngle = 1e8;
+
+// Exp map per lane (RotationVectorToQuaternion) of (v.x, v.y, v.z); v.w is
+// ignored.
+void ExpMap(const Lanes& v, Lanes& q) {
+  alignas(32) std::array<double, kLanes> theta;
+  {
+    const ConstLaneMap x(v.x.data()), y(v.y.data()), z(v.z.data());
+    LaneMap(theta.data()) = (x.square() + y.square() + z.square()).sqrt();
+  }
+  uint64_t unreduced = 0;  // an integer: a bool reduction stays scalar
+  for (int i = 0; i < kLanes; ++i) {
+    const double h = 0.5 * theta[i];
+    unreduced |= static_cast<uint64_t>(!(h <= kMaxReducedHalfAngle));
+    const double shifted = h * (2.0 / kPi) + kRoundingShift;
+    const uint64_t quadrant = std::bit_cast<uint64_t>(shifted);
+    const double j = shifted - kRoundingShift;
+    const double rr = ((h - j * kPio2[0]) - j * kPio2[1]) - j * kPio2[2];
+    const double z = rr * rr;
+    const double s =
+        rr + rr * z *
+                 (((((kSin[0] * z + kSin[1]) * z + kSin[2]) * z + kSin[3]) * z +
+                   kSin[4]) *
+                      z +
+                  kSin[5]);
+    const double c =
+        1.0 - 0.5 * z +
+        z * z *
+            (((((kCos[0] * z + kCos[1]) * z + kCos[2]) * z + kCos[3]) * z +
+              kCos[4]) *
+                 z +
+             kCos[5]);
+    // sin(h), cos(h) for h = j pi/2 + rr by the quadrant j mod 4.
+    const bool odd = (quadrant & 1) != 0;
+    const double sin_h = XorSign(Select(odd, c, s), (quadrant & 2) << 62);
+    const double cos_h = XorSign(Select(odd, s, c), ((quadrant + 1) & 2) << 62);
+    // sin(theta / 2) / theta, -> 1/2 at theta = 0.
+    const double sinc_half = Select(
+        theta[i] > 0.0, sin_h / Select(theta[i] > 0.0, theta[i], 1.0), 0.5);
+    q.w[i] = cos_h;
+    q.x[i] = v.x[i] * sinc_half;
+    q.y[i] = v.y[i] * sinc_half;
+    q.z[i] = v.z[i] * sinc_half;
+  }
+  if (unreduced == 0) return;
+  for (int i = 0; i < kLanes; ++i) {
+    const double h = 0.5 * theta[i];
+    if (h <= kMaxReducedHalfAngle) continue;
+    const double sinc_half = std::sin(h) / theta[i];
+    q.w[i] = std::cos(h);
+    q.x[i] = v.x[i] * sinc_half;
+    q.y[i] = v.y[i] * sinc_half;
+    q.z[i] = v.z[i] * sinc_half;
+  }
+}
+
+// Profile joint i of the lanes in the skeleton.
+int LaneJoint(const ProfileBinding& binding, int lane) {
+  return lane < kUpperJoints ? binding.upper[lane]
+                             : binding.lower[lane - kUpperJoints];
 }
 
 }  // namespace
@@ -161,12 +370,22 @@ ReferencePose MeanReferencePose(absl::Span<const Motion* const> motions,
 RepresentationEncoder::RepresentationEncoder(const Skeleton& skeleton,
                                              const ProfileBinding& binding,
                                              const ReferencePose& reference)
-    : skeleton_(&skeleton), binding_(binding), reference_(reference) {
-  previous_.fill(Eigen::Quaterniond::Identity());
+    : skeleton_(&skeleton),
+      binding_(binding),
+      hips_reference_inverse_(reference.upper[0].conjugate()) {
+  for (int i = 0; i < kLanes; ++i) SetIdentity(reference_inverse_, i);
+  for (int i = 1; i < kUpperJoints; ++i) {
+    SetLane(reference_inverse_, i, reference.upper[i].conjugate());
+  }
+  for (int i = 0; i < kLowerJoints; ++i) {
+    SetLane(reference_inverse_, kUpperJoints + i,
+            reference.lower[i].conjugate());
+  }
+  Reset();
 }
 
 void RepresentationEncoder::Reset() {
-  previous_.fill(Eigen::Quaterniond::Identity());
+  for (int i = 0; i < kLanes; ++i) SetIdentity(previous_, i);
 }
 
 double RepresentationEncoder::EncodeFrame(
@@ -179,58 +398,127 @@ double RepresentationEncoder::EncodeFrame(
   assert(sizes_ok && "EncodeFrame: span sizes do not match");
   if (!sizes_ok) return std::numeric_limits<double>::quiet_NaN();
 
-  const Eigen::Quaterniond parent =
-      HipsParentRotation(*skeleton_, binding_.hips, local_rotations);
+  // The Hips: SplitSwingTwist of h about world up, with the twist angle left
+  // to the log map of the twist lane (2 atan2(s, w) for w >= 0).
   const Eigen::Quaterniond h =
-      parent * local_rotations[binding_.hips] * reference_.upper[0].conjugate();
-  const SwingTwist st = SplitSwingTwist(h, Eigen::Vector3d::UnitY());
-  previous_[0] = NearestHemisphere(st.swing, previous_[0]);
-  WriteVector(QuaternionToRotationVector(previous_[0]), upper, 0);
+      HipsParentRotation(*skeleton_, binding_.hips, local_rotations) *
+      local_rotations[binding_.hips] * hips_reference_inverse_;
+  double tw = h.w();
+  double ts = h.y();
+  const double norm = std::sqrt(tw * tw + ts * ts);
+  Lanes q;
+  if (norm < 1e-12) {
+    // A half turn about a horizontal axis: no twist, all swing.
+    tw = 1.0;
+    ts = 0.0;
+    SetLane(q, 0, h);
+  } else {
+    tw /= norm;
+    ts /= norm;
+    if (tw < 0.0 || (tw == 0.0 && ts < 0.0)) {
+      tw = -tw;
+      ts = -ts;
+    }
+    SetLane(q, 0, Eigen::Quaterniond(tw, 0.0, -ts, 0.0) * h);
+  }
+  for (int i = 1; i < kProfileJoints; ++i) {
+    SetLane(q, i, local_rotations[LaneJoint(binding_, i)]);
+  }
+  q.x[kTwistLane] = ts;
+  q.y[kTwistLane] = 0.0;
+  q.z[kTwistLane] = 0.0;
+  q.w[kTwistLane] = tw;
+  for (int i = kTwistLane + 1; i < kLanes; ++i) SetIdentity(q, i);
 
-  for (int i = 1; i < kUpperJoints; ++i) {
-    const Eigen::Quaterniond rel =
-        reference_.upper[i].conjugate() * local_rotations[binding_.upper[i]];
-    previous_[i] = NearestHemisphere(rel, previous_[i]);
-    WriteVector(QuaternionToRotationVector(previous_[i]), upper, i);
+  Lanes rel;
+  Multiply(reference_inverse_, q, rel);
+  FollowHemisphere(rel, previous_);
+  // The twist is canonical (w >= 0) frame by frame, never continued.
+  for (int i = kTwistLane; i < kLanes; ++i) SetIdentity(previous_, i);
+  Lanes r;
+  LogMap(rel, r);
+  for (int i = 0; i < kUpperJoints; ++i) {
+    upper[3 * i + 0] = static_cast<float>(r.x[i]);
+    upper[3 * i + 1] = static_cast<float>(r.y[i]);
+    upper[3 * i + 2] = static_cast<float>(r.z[i]);
   }
   for (int i = 0; i < kLowerJoints; ++i) {
-    Eigen::Quaterniond& prev = previous_[kUpperJoints + i];
-    const Eigen::Quaterniond rel =
-        reference_.lower[i].conjugate() * local_rotations[binding_.lower[i]];
-    prev = NearestHemisphere(rel, prev);
-    WriteVector(QuaternionToRotationVector(prev), lower, i);
+    lower[3 * i + 0] = static_cast<float>(r.x[kUpperJoints + i]);
+    lower[3 * i + 1] = static_cast<float>(r.y[kUpperJoints + i]);
+    lower[3 * i + 2] = static_cast<float>(r.z[kUpperJoints + i]);
   }
-  return st.twist_angle;
+  return r.x[kTwistLane];
+}
+
+RepresentationDecoder::RepresentationDecoder(const Skeleton& skeleton,
+                                             const ProfileBinding& binding,
+                                             const ReferencePose& reference)
+    : skeleton_(&skeleton),
+      binding_(binding),
+      hips_reference_(reference.upper[0]) {
+  for (int i = 0; i < kLanes; ++i) SetIdentity(reference_, i);
+  for (int i = 1; i < kUpperJoints; ++i) {
+    SetLane(reference_, i, reference.upper[i]);
+  }
+  for (int i = 0; i < kLowerJoints; ++i) {
+    SetLane(reference_, kUpperJoints + i, reference.lower[i]);
+  }
+}
+
+void RepresentationDecoder::DecodeFrame(
+    absl::Span<const float> upper, absl::Span<const float> lower,
+    double hips_yaw, absl::Span<Eigen::Quaterniond> local_rotations) const {
+  const bool sizes_ok =
+      local_rotations.size() == static_cast<size_t>(skeleton_->num_joints()) &&
+      upper.size() == static_cast<size_t>(kUpperChannels) &&
+      lower.size() == static_cast<size_t>(kLowerChannels);
+  assert(sizes_ok && "DecodeFrame: span sizes do not match");
+  if (!sizes_ok) return;
+
+  Lanes v;
+  for (int i = 0; i < kUpperJoints; ++i) {
+    v.x[i] = upper[3 * i + 0];
+    v.y[i] = upper[3 * i + 1];
+    v.z[i] = upper[3 * i + 2];
+  }
+  for (int i = 0; i < kLowerJoints; ++i) {
+    v.x[kUpperJoints + i] = lower[3 * i + 0];
+    v.y[kUpperJoints + i] = lower[3 * i + 1];
+    v.z[kUpperJoints + i] = lower[3 * i + 2];
+  }
+  // exp((yaw, 0, 0)) = (cos(yaw / 2), sin(yaw / 2), 0, 0): the twist's
+  // components about its own axis.
+  v.x[kTwistLane] = hips_yaw;
+  v.y[kTwistLane] = 0.0;
+  v.z[kTwistLane] = 0.0;
+  for (int i = kTwistLane + 1; i < kLanes; ++i) {
+    v.x[i] = 0.0;
+    v.y[i] = 0.0;
+    v.z[i] = 0.0;
+  }
+  Lanes e;
+  ExpMap(v, e);
+  Lanes q;
+  Multiply(reference_, e, q);
+
+  // The Hips last, so that G_parent is read after every profile joint is
+  // final even on a skeleton where one of them is an ancestor of the Hips.
+  for (int i = 1; i < kProfileJoints; ++i) {
+    local_rotations[LaneJoint(binding_, i)] = GetLane(q, i);
+  }
+  const Eigen::Quaterniond parent = HipsParentRotation(
+      *skeleton_, binding_.hips, absl::MakeConstSpan(local_rotations));
+  const Eigen::Quaterniond twist(e.w[kTwistLane], 0.0, e.x[kTwistLane], 0.0);
+  local_rotations[binding_.hips] =
+      parent.conjugate() * twist * GetLane(e, 0) * hips_reference_;
 }
 
 void DecodeFrame(const Skeleton& skeleton, const ProfileBinding& binding,
                  const ReferencePose& reference, absl::Span<const float> upper,
                  absl::Span<const float> lower, double hips_yaw,
                  absl::Span<Eigen::Quaterniond> local_rotations) {
-  const bool sizes_ok =
-      local_rotations.size() == static_cast<size_t>(skeleton.num_joints()) &&
-      upper.size() == static_cast<size_t>(kUpperChannels) &&
-      lower.size() == static_cast<size_t>(kLowerChannels);
-  assert(sizes_ok && "DecodeFrame: span sizes do not match");
-  if (!sizes_ok) return;
-
-  // The Hips last, so that G_parent is read after every profile joint is
-  // final even on a skeleton where one of them is an ancestor of the Hips.
-  for (int i = 1; i < kUpperJoints; ++i) {
-    local_rotations[binding.upper[i]] =
-        reference.upper[i] * RotationVectorToQuaternion(ReadVector(upper, i));
-  }
-  for (int i = 0; i < kLowerJoints; ++i) {
-    local_rotations[binding.lower[i]] =
-        reference.lower[i] * RotationVectorToQuaternion(ReadVector(lower, i));
-  }
-  const Eigen::Quaterniond parent = HipsParentRotation(
-      skeleton, binding.hips, absl::MakeConstSpan(local_rotations));
-  const Eigen::Quaterniond twist(
-      Eigen::AngleAxisd(hips_yaw, Eigen::Vector3d::UnitY()));
-  local_rotations[binding.hips] =
-      parent.conjugate() * twist *
-      RotationVectorToQuaternion(ReadVector(upper, 0)) * reference.upper[0];
+  RepresentationDecoder(skeleton, binding, reference)
+      .DecodeFrame(upper, lower, hips_yaw, local_rotations);
 }
 
 absl::StatusOr<ModelClip> EncodeClip(const Motion& motion,
@@ -275,14 +563,24 @@ absl::StatusOr<Motion> DecodeClip(const ModelClip& clip, const Motion& base,
         "base motion %d",
         frames, clip.lower.cols(), clip.hips_yaw.size(), base.num_frames));
   }
-  Motion out = base;
+  // Frame by frame, copy then decode, so that each frame is written once
+  // while it is in cache.
+  Motion out;
+  out.skeleton = base.skeleton;
+  out.fps = base.fps;
+  out.num_frames = frames;
+  out.translations = base.translations;
+  out.rotations.resize(base.rotations.size());
   const size_t n = static_cast<size_t>(out.num_joints());
+  const RepresentationDecoder decoder(out.skeleton, *binding, reference);
   for (int f = 0; f < frames; ++f) {
-    DecodeFrame(out.skeleton, *binding, reference,
-                absl::MakeConstSpan(clip.upper.col(f).data(), kUpperChannels),
-                absl::MakeConstSpan(clip.lower.col(f).data(), kLowerChannels),
-                clip.hips_yaw[f],
-                absl::MakeSpan(out.rotations.data() + f * n, n));
+    const size_t first = static_cast<size_t>(f) * n;
+    std::copy_n(base.rotations.begin() + first, n,
+                out.rotations.begin() + first);
+    decoder.DecodeFrame(
+        absl::MakeConstSpan(clip.upper.col(f).data(), kUpperChannels),
+        absl::MakeConstSpan(clip.lower.col(f).data(), kLowerChannels),
+        clip.hips_yaw[f], absl::MakeSpan(out.rotations.data() + first, n));
   }
   return out;
 }

@@ -409,6 +409,9 @@ TEST_F(EvalCliTest, EvalOnASmallManifestWritesTheTables) {
   EXPECT_TRUE(
       j["protocols"]["intra"]["methods"]["soft"]["style"]["mean"].is_null());
   EXPECT_EQ(j["protocols"]["intra"]["table1"]["pairs"], 1);
+  // Both protocols pooled, as Table 4 reports them.
+  EXPECT_EQ(j["combined"]["pairs"], 2);
+  EXPECT_TRUE(j["combined"]["methods"]["soft"]["content"]["mean"].is_number());
   EXPECT_EQ(j["protocols"]["intra"]["pair_results"][0]["reference"],
             "bye_happy_001");
   EXPECT_THAT(ReadAll(md), HasSubstr("## intra-scenario transfer (1 pairs)"));

@@ -198,7 +198,9 @@ TEST(GeluTest, InPlaceOnBlocksMatchesScalar) {
   }
 }
 
-TEST(GeluTest, ContiguousBuffersMatchScalarBitForBit) {
+// The SIMD and scalar paths agree to float rounding; whether they agree bit
+// for bit depends on the optimiser (it does at -O3, not at -O2).
+TEST(GeluTest, ContiguousBuffersMatchScalar) {
   // Long enough for the SIMD chunks and a scalar tail.
   Mat m = RandomMat(64, 5, 15, 6.f);
   m(3, 1) = 1e-30f;
@@ -207,11 +209,11 @@ TEST(GeluTest, ContiguousBuffersMatchScalarBitForBit) {
   const Mat original = m;
   GeluInPlace(m.leftCols(5));
   for (Eigen::Index i = 0; i < m.size(); ++i) {
-    EXPECT_EQ(m.data()[i], Gelu(original.data()[i])) << original.data()[i];
+    EXPECT_NEAR(m.data()[i], Gelu(original.data()[i]), 1e-6f) << original.data()[i];
   }
   Mat tail = original.topRows(7);
   GeluInPlace(tail);
-  EXPECT_EQ(tail, m.topRows(7));
+  EXPECT_LE((tail - m.topRows(7)).cwiseAbs().maxCoeff(), 1e-6f);
 }
 
 TEST(LinearTest, MatchesNaiveAndUsesTorchRowMajorWeights) {

@@ -74,6 +74,18 @@ struct ReferencePose {
 ReferencePose MeanReferencePose(absl::Span<const Motion* const> motions,
                                 const ProfileBinding& binding);
 
+// The per-frame maths of the encoder and the decoder runs on every profile
+// joint at once: quaternions as structure-of-arrays lanes, lane i < 21 for
+// profile joint i (upper then lower), lane 21 for the Hips twist, padded to a
+// multiple of the SIMD width so that the loops over lanes vectorise.
+struct RepresentationLanes {
+  static constexpr int kCount = 24;
+  alignas(32) std::array<double, kCount> x;
+  alignas(32) std::array<double, kCount> y;
+  alignas(32) std::array<double, kCount> z;
+  alignas(32) std::array<double, kCount> w;
+};
+
 // Frame-by-frame encoder; holds the previous frame's quaternions for
 // hemisphere continuity, so it is per clip / per stream. Move-only state.
 // `skeleton` must outlive the encoder and `binding` must come from
@@ -103,18 +115,42 @@ class RepresentationEncoder {
  private:
   const Skeleton* skeleton_;
   ProfileBinding binding_;
-  ReferencePose reference_;
+  Eigen::Quaterniond hips_reference_inverse_;
+  // q_ref^-1 per lane; identity in the Hips lane (its swing is taken
+  // relative to the reference before the lanes), the twist lane and padding.
+  RepresentationLanes reference_inverse_;
   // Previous frame's relative quaternions (swing for the Hips), identity
-  // before the first frame.
-  std::array<Eigen::Quaterniond, kUpperJoints + kLowerJoints> previous_;
+  // before the first frame and always in the twist lane and padding.
+  RepresentationLanes previous_;
 };
 
-// Inverse of EncodeFrame: writes the local rotations of the 21 profile joints
-// into `local_rotations` (one per skeleton joint; other joints untouched).
-// The Hips' parent chain must already be set in `local_rotations`:
-// q_hips = G_parent^-1 twist(yaw) exp(r_hips) q_ref_hips and
-// q_j = q_ref_j exp(r_j). No allocation; spans of the wrong size are refused
-// (nothing is written).
+// Inverse of RepresentationEncoder::EncodeFrame: writes the local rotations
+// of the 21 profile joints into `local_rotations` (one per skeleton joint;
+// other joints untouched). The Hips' parent chain must already be set in
+// `local_rotations`: q_hips = G_parent^-1 twist(yaw) exp(r_hips) q_ref_hips
+// and q_j = q_ref_j exp(r_j). No allocation; spans of the wrong size are
+// refused (nothing is written). Holds the references in the layout of the
+// per-frame maths; `skeleton` must outlive it and `binding` must come from
+// ProfileBinding::Bind(skeleton).
+class RepresentationDecoder {
+ public:
+  RepresentationDecoder(const Skeleton& skeleton, const ProfileBinding& binding,
+                        const ReferencePose& reference);
+
+  void DecodeFrame(absl::Span<const float> upper, absl::Span<const float> lower,
+                   double hips_yaw,
+                   absl::Span<Eigen::Quaterniond> local_rotations) const;
+
+ private:
+  const Skeleton* skeleton_;
+  ProfileBinding binding_;
+  Eigen::Quaterniond hips_reference_;
+  // q_ref per lane; identity in the Hips lane, the twist lane and padding.
+  RepresentationLanes reference_;
+};
+
+// RepresentationDecoder(skeleton, binding, reference).DecodeFrame(...), for
+// a single frame; a loop over frames should hold a RepresentationDecoder.
 void DecodeFrame(const Skeleton& skeleton, const ProfileBinding& binding,
                  const ReferencePose& reference, absl::Span<const float> upper,
                  absl::Span<const float> lower, double hips_yaw,
