@@ -3,6 +3,7 @@
 find_package(nlohmann_json 3 REQUIRED)
 add_executable(gestyle
   args.cc
+  common.cc
   eval_commands.cc
   main.cc
   motion_commands.cc

@@ -21,6 +21,7 @@
 #include "absl/strings/str_split.h"
 #include "args.h"
 #include "commands.h"
+#include "common.h"
 #include "gestyle/eval/metrics.h"
 #include "gestyle/eval/protocol.h"
 #include "gestyle/model/model.h"
@@ -32,17 +33,6 @@ namespace gestyle::cli {
 namespace {
 
 using nlohmann::json;
-
-int Fail(const absl::Status& status) {
-  std::fprintf(stderr, "gestyle: %s\n", std::string(status.message()).c_str());
-  return 1;
-}
-
-int UsageError(const absl::Status& status, const std::string& usage) {
-  std::fprintf(stderr, "gestyle: %s\n%s", std::string(status.message()).c_str(),
-               usage.c_str());
-  return 2;
-}
 
 std::string Str(std::string_view s) { return std::string(s); }
 
@@ -201,31 +191,6 @@ int RunMetrics(int argc, char** argv) {
 namespace {
 
 // ------------------------------------------------------------------- eval
-
-const OptionSpec kModelOption = {"model", true, "model file (.safetensors)"};
-const OptionSpec kRandomInitOption = {
-    "random-init", true,
-    "use a model with pseudo-random weights from this seed instead"};
-
-absl::StatusOr<model::Model> LoadModel(const Args& args, bool* usage_error) {
-  *usage_error = true;
-  if (args.Has("model") == args.Has("random-init")) {
-    return absl::InvalidArgumentError(
-        "give exactly one of --model FILE and --random-init SEED");
-  }
-  if (args.Has("random-init")) {
-    const std::string seed = *args.Get("random-init");
-    uint64_t value = 0;
-    if (!absl::SimpleAtoi(seed, &value)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "option --random-init: '", seed, "' is not a non-negative integer"));
-    }
-    *usage_error = false;
-    return model::Model::RandomInit(value);
-  }
-  *usage_error = false;
-  return model::Model::Load(*args.Get("model"));
-}
 
 std::vector<std::string> SplitList(const std::string& s) {
   return absl::StrSplit(s, ',', absl::SkipWhitespace());
@@ -489,29 +454,6 @@ std::string ReportMarkdown(const eval::EvalReport& report, const Source& source,
   return md;
 }
 
-std::string XmlEscape(std::string_view s) {
-  std::string out;
-  for (char c : s) {
-    switch (c) {
-      case '&':
-        out += "&amp;";
-        break;
-      case '<':
-        out += "&lt;";
-        break;
-      case '>':
-        out += "&gt;";
-        break;
-      case '"':
-        out += "&quot;";
-        break;
-      default:
-        out += c;
-    }
-  }
-  return out;
-}
-
 // Grouped bars: one panel per protocol, one group per target style, one bar
 // per method, height = mean style error over that style's pairs. Styles
 // without a defined error show "n/a" instead of a bar.
@@ -761,6 +703,15 @@ int RunEval(int argc, char** argv) {
     }
   }
   const bool quiet = args->Has("quiet");
+  for (const std::string& style : options.styles) {
+    const bool found =
+        std::any_of(clips.begin(), clips.end(),
+                    [&](const eval::ClipEntry& c) { return c.style == style; });
+    if (!found) {
+      std::fprintf(stderr, "gestyle: warning: no clip in style '%s'\n",
+                   style.c_str());
+    }
+  }
   absl::StatusOr<eval::EvalReport> report = eval::RunEvaluation(
       *model, clips, options, [quiet](std::string_view line) {
         if (!quiet) std::fprintf(stderr, "  %s\n", Str(line).c_str());

@@ -7,6 +7,7 @@
 #include "absl/strings/str_format.h"
 #include "args.h"
 #include "commands.h"
+#include "common.h"
 #include "gestyle/motion/bvh.h"
 #include "gestyle/motion/representation.h"
 #include "gestyle/motion/resample.h"
@@ -38,17 +39,6 @@ std::string ChannelList(const motion::JointChannels& c) {
   if (!c.has_position) return rot;
   return c.position_first ? absl::StrCat(pos, " ", rot)
                           : absl::StrCat(rot, " ", pos);
-}
-
-int Fail(const absl::Status& status) {
-  std::fprintf(stderr, "gestyle: %s\n", std::string(status.message()).c_str());
-  return 1;
-}
-
-int UsageError(const absl::Status& status, const std::string& usage) {
-  std::fprintf(stderr, "gestyle: %s\n%s", std::string(status.message()).c_str(),
-               usage.c_str());
-  return 2;
 }
 
 }  // namespace
@@ -130,8 +120,7 @@ int RunConvert(int argc, char** argv) {
   absl::StatusOr<Args> args = Args::Parse(argc, argv, 1, specs);
   if (!args.ok()) return UsageError(args.status(), usage);
   if (args->Has("help")) return std::printf("%s", usage.c_str()), 0;
-  std::optional<std::string> out = args->Get("o");
-  if (!out) out = args->Get("out");
+  std::optional<std::string> out = OutputPath(*args);
   if (args->positional().size() != 1 || !out) {
     return UsageError(
         absl::InvalidArgumentError("expected one input file and -o OUT.bvh"),

@@ -13,6 +13,7 @@
 #include "absl/strings/str_join.h"
 #include "args.h"
 #include "commands.h"
+#include "common.h"
 #include "gestyle/model/config.h"
 #include "gestyle/model/model.h"
 #include "gestyle/motion/bvh.h"
@@ -23,46 +24,6 @@
 
 namespace gestyle::cli {
 namespace {
-
-int Fail(const absl::Status& status) {
-  std::fprintf(stderr, "gestyle: %s\n", std::string(status.message()).c_str());
-  return 1;
-}
-
-int UsageError(const absl::Status& status, const std::string& usage) {
-  std::fprintf(stderr, "gestyle: %s\n%s", std::string(status.message()).c_str(),
-               usage.c_str());
-  return 2;
-}
-
-// Options shared by the commands that need a model.
-const OptionSpec kModelOption = {"model", true, "model file (.safetensors)"};
-const OptionSpec kRandomInitOption = {
-    "random-init", true,
-    "use a model with pseudo-random weights from this seed instead"};
-
-// Exactly one of --model / --random-init. The status is a usage error when
-// the options are wrong and a load error (exit 1) otherwise; `usage_error`
-// tells which.
-absl::StatusOr<model::Model> LoadModel(const Args& args, bool* usage_error) {
-  *usage_error = true;
-  if (args.Has("model") == args.Has("random-init")) {
-    return absl::InvalidArgumentError(
-        "give exactly one of --model FILE and --random-init SEED");
-  }
-  if (args.Has("random-init")) {
-    const std::string seed = *args.Get("random-init");
-    uint64_t value = 0;
-    if (!absl::SimpleAtoi(seed, &value)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "option --random-init: '", seed, "' is not a non-negative integer"));
-    }
-    *usage_error = false;
-    return model::Model::RandomInit(value);
-  }
-  *usage_error = false;
-  return model::Model::Load(*args.Get("model"));
-}
 
 double Seconds(std::chrono::steady_clock::duration d) {
   return std::chrono::duration<double>(d).count();
@@ -93,8 +54,7 @@ int RunStylize(int argc, char** argv) {
   absl::StatusOr<Args> args = Args::Parse(argc, argv, 1, specs);
   if (!args.ok()) return UsageError(args.status(), usage);
   if (args->Has("help")) return std::printf("%s", usage.c_str()), 0;
-  std::optional<std::string> out = args->Get("o");
-  if (!out) out = args->Get("out");
+  std::optional<std::string> out = OutputPath(*args);
   if (!args->positional().empty() || !args->Has("content") ||
       !args->Has("style") || !out) {
     return UsageError(

@@ -28,6 +28,7 @@
 #include "absl/strings/str_split.h"
 #include "args.h"
 #include "commands.h"
+#include "common.h"
 #include "gestyle/motion/bvh.h"
 #include "gestyle/motion/pose_distance.h"
 #include "nlohmann/json.hpp"
@@ -56,18 +57,6 @@ constexpr const char* kPalette[] = {
     "#4e79a7", "#e15759", "#59a14f", "#f28e2b", "#b07aa1",
     "#76b7b2", "#edc948", "#ff9da7", "#9c755f", "#bab0ac",
 };
-
-int Fail(const absl::Status& status) {
-  std::fprintf(stderr, "gestyle view: %s\n",
-               std::string(status.message()).c_str());
-  return 1;
-}
-
-int UsageError(const absl::Status& status, const std::string& usage) {
-  std::fprintf(stderr, "gestyle view: %s\n%s",
-               std::string(status.message()).c_str(), usage.c_str());
-  return 2;
-}
 
 absl::StatusOr<std::string> ReadTextFile(const fs::path& path,
                                          std::int64_t max_bytes) {
@@ -196,33 +185,6 @@ std::string JsonForScript(const nlohmann::json& value) {
       i += 2;
     } else {
       out += c;
-    }
-  }
-  return out;
-}
-
-std::string XmlEscape(std::string_view s) {
-  std::string out;
-  for (char c : s) {
-    switch (c) {
-      case '&':
-        out += "&amp;";
-        break;
-      case '<':
-        out += "&lt;";
-        break;
-      case '>':
-        out += "&gt;";
-        break;
-      case '"':
-        out += "&quot;";
-        break;
-      case '\'':
-        out += "&#39;";
-        break;
-      default:
-        // Control characters are not allowed in XML 1.0 text.
-        if (static_cast<unsigned char>(c) >= 0x20 || c == '\t') out += c;
     }
   }
   return out;
@@ -395,8 +357,7 @@ int RunView(int argc, char** argv) {
   absl::StatusOr<Args> args = Args::Parse(argc, argv, 1, specs);
   if (!args.ok()) return UsageError(args.status(), usage);
   if (args->Has("help")) return std::printf("%s", usage.c_str()), 0;
-  std::optional<std::string> out = args->Get("o");
-  if (!out) out = args->Get("out");
+  std::optional<std::string> out = OutputPath(*args);
   const std::optional<std::string> plot = args->Get("plot");
   const std::vector<std::string>& files = args->positional();
   if (files.empty()) {

@@ -78,7 +78,9 @@ struct RunState {
         clip(c),
         frames_per_stream(frames),
         late_threshold_us(static_cast<int64_t>(std::llround(1e6 / o.fps))),
-        policy(MakeResumePolicy(o.fps, o.model_fps, o.omega, o.resume_window)),
+        policy(MakeResumePolicy(o.fps, o.model_fps, o.omega,
+                                o.model_latency_frames, o.chunk,
+                                o.resume_window)),
         endpoints(std::move(e)) {}
 
   // Copies: reactors that outlive a run (see LoadReport::leaked_streams)

@@ -49,11 +49,12 @@ struct LoadOptions {
   // whatever is still open is cancelled.
   double grace_seconds = 10;
   std::string skeleton_bvh;  // StreamConfig.skeleton_bvh of every stream
-  // Resume window in input frames, and the served model's band half-width
-  // and rate (ModelInfo.omega, .model_fps), which size the resent context.
+  // Resume window in input frames, and the served model's band half-width,
+  // rate and latency at `lookahead`, which size the resent context.
   int64_t resume_window = kDefaultResumeWindowFrames;
   int omega = 20;
   double model_fps = 60;
+  int model_latency_frames = 21;  // ModelInfo.latency_frames_by_lookahead[f]
 };
 
 // One stream's delivery, as the application would see it.

@@ -423,6 +423,11 @@ int RunLoad(absl::Span<char* const> args) {
     if (!model.ok()) return Failure(model.status());
     options.omega = static_cast<int>(model->omega());
     if (model->model_fps() > 0) options.model_fps = model->model_fps();
+    if (options.lookahead <
+        static_cast<uint32_t>(model->latency_frames_by_lookahead_size())) {
+      options.model_latency_frames = static_cast<int>(
+          model->latency_frames_by_lookahead(options.lookahead));
+    }
     absl::StatusOr<std::string> style_id;
     if (const std::optional<std::string> path = flags->Get("style-bvh")) {
       absl::StatusOr<StyleClip> style = ReadStyleClip(*path, "");

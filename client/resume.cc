@@ -17,10 +17,14 @@ constexpr int kReceptiveMarginFrames = 32;
 // Grids longer than this (rates that are no simple fraction of the model
 // rate) are not worth aligning to.
 constexpr int64_t kMaxGridFrames = 100'000;
+// Input frames that may be written but not yet answered beyond the latency
+// and two messages.
+constexpr int64_t kInFlightFrames = 64;
 
 }  // namespace
 
 ResumePolicy MakeResumePolicy(double input_fps, double model_fps, int omega,
+                              int model_latency_frames, int chunk,
                               int64_t window_frames) {
   ResumePolicy p;
   p.window_frames = std::max<int64_t>(0, window_frames);
@@ -42,6 +46,10 @@ ResumePolicy MakeResumePolicy(double input_fps, double model_fps, int omega,
       static_cast<int64_t>(std::ceil(model_context / ratio - 1e-9));
   p.context_frames =
       (frames + p.grid_frames - 1) / p.grid_frames * p.grid_frames;
+  const int64_t ahead = static_cast<int64_t>(std::ceil(
+                            std::max(0, model_latency_frames) / ratio)) +
+                        2 * int64_t{std::max(1, chunk)} + kInFlightFrames;
+  p.window_frames = std::max(p.window_frames, p.context_frames + ahead);
   return p;
 }
 

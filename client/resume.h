@@ -45,9 +45,14 @@ struct ResumePolicy {
   int64_t window_frames = kDefaultResumeWindowFrames;
 };
 
-// For a stream at `input_fps` against a model at `model_fps` with band
-// half-width `omega` (ModelInfo.model_fps and .omega); window_frames >= 0.
+// For a stream at `input_fps` sent `chunk` frames per message against a
+// model at `model_fps` with band half-width `omega` and algorithmic latency
+// `model_latency_frames` at the model rate (ModelInfo.model_fps, .omega,
+// .latency_frames_by_lookahead[f]). The window is at least the context plus
+// the input a stream holds ahead of its output (the latency, two chunks and
+// 64 frames in flight), since less could not resume at all.
 ResumePolicy MakeResumePolicy(double input_fps, double model_fps, int omega,
+                              int model_latency_frames, int chunk,
                               int64_t window_frames);
 
 // The input frame a new call resumes from, once `frames_sent` input frames

@@ -82,6 +82,7 @@ struct StreamPlan {
   int64_t resume_window = kDefaultResumeWindowFrames;
   int omega = 20;
   double model_fps = 60;
+  int model_latency_frames = 21;
 };
 
 struct Resume {
@@ -120,6 +121,7 @@ class ResumableStream {
         wire_(wire),
         header_(skeleton_header),
         policy_(MakeResumePolicy(content.fps, plan.model_fps, plan.omega,
+                                 plan.model_latency_frames, plan.chunk,
                                  plan.resume_window)),
         sequencer_(content.num_frames),
         first_sent_(content.num_frames),
@@ -134,22 +136,23 @@ class ResumableStream {
                                                   content_.duration_seconds()));
     int endpoint = 0;
     int failures_without_progress = 0;
-    std::optional<Clock::time_point> broken_at;
+    bool resuming = false;
+    Clock::time_point broken_at;
     size_t pending_resume = 0;
     for (;;) {
       absl::StatusOr<int64_t> offset =
           ResumeStart(policy_, sequencer_.next_output(), written_.load());
       if (!offset.ok()) return offset.status();
-      if (broken_at) {
+      if (resuming) {
         result_.resumes.back().to = endpoints_.address(endpoint);
         result_.resumes.back().resent_from = *offset;
       }
       sequencer_.BeginCall(*offset);
       const int64_t before = sequencer_.next_output();
       const CallOutcome out = Call(endpoint, *offset);
-      if (broken_at && sequencer_.next_output() > before) {
-        result_.resumes[pending_resume].ms = Millis(first_new_ - *broken_at);
-        broken_at.reset();
+      if (resuming && sequencer_.next_output() > before) {
+        result_.resumes[pending_resume].ms = Millis(first_new_ - broken_at);
+        resuming = false;
       }
       if (!out.protocol.ok()) {
         return absl::Status(out.protocol.code(),
@@ -178,7 +181,8 @@ class ResumableStream {
             out.status);
       }
       if (out.had_ready) {
-        if (!broken_at) {
+        if (!resuming) {
+          resuming = true;
           broken_at = Clock::now();
           result_.resumes.push_back({endpoints_.address(endpoint), "",
                                      sequencer_.next_output(), 0, 0});
@@ -447,6 +451,11 @@ int RunStylize(absl::Span<char* const> args) {
   if (!model.ok()) return Failure(model.status());
   plan.omega = static_cast<int>(model->omega());
   if (model->model_fps() > 0) plan.model_fps = model->model_fps();
+  if (plan.lookahead <
+      static_cast<uint32_t>(model->latency_frames_by_lookahead_size())) {
+    plan.model_latency_frames =
+        static_cast<int>(model->latency_frames_by_lookahead(plan.lookahead));
+  }
   if (const std::optional<std::string> style_bvh = flags->Get("style-bvh")) {
     absl::StatusOr<StyleClip> clip = ReadStyleClip(*style_bvh, "");
     if (!clip.ok()) return Failure(clip.status());

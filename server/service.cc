@@ -106,6 +106,24 @@ class RegisterStyleReactor final
 
 }  // namespace
 
+absl::StatusOr<stylize::Method> MethodFromWire(v1::Method method,
+                                               std::string_view field) {
+  switch (method) {
+    case v1::METHOD_UNSPECIFIED:
+    case v1::METHOD_SOFT_SWAP:
+      return stylize::Method::kSoft;
+    case v1::METHOD_HARD_SWAP:
+      return stylize::Method::kHard;
+    case v1::METHOD_AVATAR_NET:
+      return stylize::Method::kAvatarNet;
+    case v1::METHOD_ADAIN:
+      return stylize::Method::kAdaIN;
+    default:
+      return absl::InvalidArgumentError(absl::StrCat(
+          std::string(field), ": unknown value ", static_cast<int>(method)));
+  }
+}
+
 grpc::Status ToGrpc(const absl::Status& status) {
   // absl and gRPC share the canonical code numbering.
   return grpc::Status(static_cast<grpc::StatusCode>(status.code()),
@@ -309,24 +327,10 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
         motion::ParseBvh(request->content_bvh(), "content_bvh");
     if (!content.ok()) return fail(content.status());
     stylize::StylizeOptions options;
-    switch (request->method()) {
-      case v1::METHOD_UNSPECIFIED:
-      case v1::METHOD_SOFT_SWAP:
-        options.method = stylize::Method::kSoft;
-        break;
-      case v1::METHOD_HARD_SWAP:
-        options.method = stylize::Method::kHard;
-        break;
-      case v1::METHOD_AVATAR_NET:
-        options.method = stylize::Method::kAvatarNet;
-        break;
-      case v1::METHOD_ADAIN:
-        options.method = stylize::Method::kAdaIN;
-        break;
-      default:
-        return fail(absl::InvalidArgumentError(
-            absl::StrCat("method: unknown value ", request->method())));
-    }
+    absl::StatusOr<stylize::Method> method =
+        MethodFromWire(request->method(), "method");
+    if (!method.ok()) return fail(method.status());
+    options.method = *method;
     if (request->has_lookahead_tokens()) {
       if (request->lookahead_tokens() >
           static_cast<uint32_t>(model::kMaxLookahead)) {

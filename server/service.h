@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <string_view>
 
 #include "absl/base/thread_annotations.h"
 #include "absl/container/flat_hash_set.h"
@@ -14,6 +15,7 @@
 #include "absl/time/time.h"
 #include "gestyle/model/model.h"
 #include "gestyle/motion/skeleton.h"
+#include "gestyle/stylize/style.h"
 #include "gestyle/v1/gestyle.grpc.pb.h"
 #include "metrics.h"
 #include "style_registry.h"
@@ -110,6 +112,11 @@ class GestyleServiceImpl final
   // Last member: destroyed (drained and joined) first.
   WorkerPool pool_;
 };
+
+// The wire method (UNSPECIFIED = soft swap); InvalidArgument naming `field`
+// for a value this server does not know.
+absl::StatusOr<stylize::Method> MethodFromWire(v1::Method method,
+                                               std::string_view field);
 
 // Maps a core status to the gRPC status of the same meaning.
 grpc::Status ToGrpc(const absl::Status& status);

@@ -18,23 +18,6 @@ namespace {
 // many frames a new message is started so no single message gets large.
 constexpr int kMaxCoalescedFrames = 512;
 
-absl::StatusOr<stylize::Method> FromWire(v1::Method method) {
-  switch (method) {
-    case v1::METHOD_UNSPECIFIED:
-    case v1::METHOD_SOFT_SWAP:
-      return stylize::Method::kSoft;
-    case v1::METHOD_HARD_SWAP:
-      return stylize::Method::kHard;
-    case v1::METHOD_AVATAR_NET:
-      return stylize::Method::kAvatarNet;
-    case v1::METHOD_ADAIN:
-      return stylize::Method::kAdaIN;
-    default:
-      return absl::InvalidArgumentError(absl::StrCat(
-          "config.method: unknown value ", static_cast<int>(method)));
-  }
-}
-
 }  // namespace
 
 StylizeReactor::StylizeReactor(GestyleServiceImpl* service,
@@ -129,7 +112,8 @@ void StylizeReactor::Configure() {
                 "the first message of a stream must be a config");
   }
   const v1::StreamConfig& config = request_.config();
-  absl::StatusOr<stylize::Method> method = FromWire(config.method());
+  absl::StatusOr<stylize::Method> method =
+      MethodFromWire(config.method(), "config.method");
   if (!method.ok()) {
     return fail(grpc::StatusCode::INVALID_ARGUMENT,
                 std::string(method.status().message()));

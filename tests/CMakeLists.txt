@@ -44,6 +44,7 @@ gestyle_test(gestyle_model_test
 )
 
 gestyle_test(gestyle_stylize_test
+  core/stylize/anchor_test.cc
   core/stylize/pipeline_test.cc
   core/stylize/stream_session_test.cc
   core/stylize/style_test.cc

@@ -134,13 +134,12 @@ absl::StatusOr<DataSet> LoadDataSet(const std::vector<std::string>& files,
     const std::string base = std::filesystem::path(path).filename().string();
     std::optional<ClipName> name = ParseClipName(base);
     if (!name.has_value()) {
-      out.skipped.push_back(absl::StrCat(
-          base, ": not named dataset-1_{content}_{style}_{id}.bvh"));
+      out.skipped.push_back({base, kSkipUnnamed});
     } else if (std::binary_search(filter.holdout_styles.begin(),
                                   filter.holdout_styles.end(), name->style)) {
-      out.skipped.push_back(absl::StrCat(base, ": held-out style"));
+      out.skipped.push_back({base, kSkipHeldOut});
     } else if (filter.gestures_only && !IsGestureContent(name->content)) {
-      out.skipped.push_back(absl::StrCat(base, ": not a gesture"));
+      out.skipped.push_back({base, kSkipNotGesture});
     } else {
       entries.push_back({base, path, *std::move(name)});
     }
@@ -168,9 +167,7 @@ absl::StatusOr<DataSet> LoadDataSet(const std::vector<std::string>& files,
           absl::StrCat(e.path, ": ", resampled.status().message()));
     }
     if (resampled->num_frames < model::kMinFrames) {
-      out.skipped.push_back(absl::StrCat(
-          e.base, ": ", resampled->num_frames, " frames at ", model::kModelFps,
-          " fps, fewer than ", model::kMinFrames));
+      out.skipped.push_back({e.base, kSkipShort});
       continue;
     }
     absl::StrAppend(&manifest, e.base, " ", text->size(), " ",

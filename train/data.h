@@ -46,11 +46,20 @@ struct Clip {
   motion::Motion motion;  // resampled to kModelFps
 };
 
+// A file left out of a data set.
+struct SkippedFile {
+  std::string name;    // file name
+  std::string reason;  // one of kSkip* below
+};
+inline constexpr char kSkipUnnamed[] =
+    "not named dataset-1_{content}_{style}_{id}.bvh";
+inline constexpr char kSkipHeldOut[] = "held-out style";
+inline constexpr char kSkipNotGesture[] = "not a gesture";
+inline constexpr char kSkipShort[] = "too short for the model";
+
 struct DataSet {
   std::vector<Clip> clips;  // used clips, in file-name order
-  // Files left out, as "name: reason" (unrecognised name, held-out style,
-  // not a gesture, shorter than kMinFrames at the model rate).
-  std::vector<std::string> skipped;
+  std::vector<SkippedFile> skipped;
   // ContentHash over "name size content-hash" lines of the used clips.
   std::string hash;
 };

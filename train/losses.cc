@@ -1,24 +1,26 @@
 #include "train/losses.h"
 
 #include <optional>
+#include <utility>
 
 namespace gestyle::train {
 namespace {
 
 namespace F = torch::nn::functional;
 
-// Rows of the joints of a [B, 3J, T] tensor as [B, J, T, 3].
+// A [B, 3J, T] tensor as [B, J, 3, T]: the vector components of a joint
+// on dimension 2, time innermost (contiguous, so elementwise ops vectorise).
 torch::Tensor JointVectors(const torch::Tensor& x) {
   TORCH_CHECK(x.dim() == 3 && x.size(1) % 3 == 0,
               "GeodesicAngles: input must be [B, 3J, T]");
-  return x.reshape({x.size(0), x.size(1) / 3, 3, x.size(2)})
-      .permute({0, 1, 3, 2});
+  return x.reshape({x.size(0), x.size(1) / 3, 3, x.size(2)});
 }
 
-}  // namespace
-
-torch::Tensor RotationVectorToQuaternion(const torch::Tensor& r) {
-  const torch::Tensor theta2 = (r * r).sum(-1, /*keepdim=*/true);
+// Exp map on dimension `dim` (size 3) of `r`: w with that dimension of size
+// 1, and the vector part.
+std::pair<torch::Tensor, torch::Tensor> ExpMap(const torch::Tensor& r,
+                                               int64_t dim) {
+  const torch::Tensor theta2 = (r * r).sum(dim, /*keepdim=*/true);
   const torch::Tensor small = theta2 < 1e-8;
   // Both branches of torch::where are differentiated; keep the unused one
   // finite (sqrt at 0 has an infinite derivative).
@@ -29,21 +31,24 @@ torch::Tensor RotationVectorToQuaternion(const torch::Tensor& r) {
       torch::where(small, 1.0 - theta2 / 8.0, torch::cos(half));
   const torch::Tensor s =
       torch::where(small, 0.5 - theta2 / 48.0, torch::sin(half) / theta);
-  return torch::cat({w, s * r}, -1);
+  return {w, s * r};
+}
+
+}  // namespace
+
+torch::Tensor RotationVectorToQuaternion(const torch::Tensor& r) {
+  const auto [w, v] = ExpMap(r, -1);
+  return torch::cat({w, v}, -1);
 }
 
 torch::Tensor GeodesicAngles(const torch::Tensor& a, const torch::Tensor& b) {
   TORCH_CHECK(a.sizes() == b.sizes(), "GeodesicAngles: shapes differ");
-  const torch::Tensor qa = RotationVectorToQuaternion(JointVectors(a));
-  const torch::Tensor qb = RotationVectorToQuaternion(JointVectors(b));
-  const torch::Tensor wa = qa.narrow(-1, 0, 1);
-  const torch::Tensor va = qa.narrow(-1, 1, 3);
-  const torch::Tensor wb = qb.narrow(-1, 0, 1);
-  const torch::Tensor vb = qb.narrow(-1, 1, 3);
+  const auto [wa, va] = ExpMap(JointVectors(a), 2);
+  const auto [wb, vb] = ExpMap(JointVectors(b), 2);
   // q_a^-1 q_b = (wa wb + va.vb, wa vb - wb va - va x vb).
-  const torch::Tensor w = (wa * wb + (va * vb).sum(-1, true)).squeeze(-1);
-  const torch::Tensor v = wa * vb - wb * va - torch::cross(va, vb, -1);
-  const torch::Tensor v_norm = torch::sqrt((v * v).sum(-1) + 1e-12);
+  const torch::Tensor w = (wa * wb).squeeze(2) + (va * vb).sum(2);
+  const torch::Tensor v = wa * vb - wb * va - torch::cross(va, vb, 2);
+  const torch::Tensor v_norm = torch::sqrt((v * v).sum(2) + 1e-12);
   return 2.0 * torch::atan2(v_norm, torch::abs(w));
 }
 

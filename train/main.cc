@@ -1,5 +1,8 @@
 // gestyle-train: trains the auto-encoder and the style transformer and
 // writes gestyle model files (see train/trainer.h and `gestyle-train help`).
+#include <unistd.h>
+
+#include <cstdlib>
 #include <iostream>
 
 #include "absl/status/status.h"
@@ -7,6 +10,15 @@
 #include "train/trainer.h"
 
 int main(int argc, char** argv) {
+  // libtorch's OpenMP runtime (libgomp) busy-waits between parallel
+  // regions by default; on a machine shared with other jobs that slows
+  // training by an order of magnitude. libgomp reads its wait policy when it
+  // loads, so the policy is set by re-executing once (an explicit setting
+  // is kept; a failed exec runs on as is).
+  if (std::getenv("OMP_WAIT_POLICY") == nullptr) {
+    setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
+    execv("/proc/self/exe", argv);
+  }
   using gestyle::train::Command;
   const absl::StatusOr<gestyle::train::ParsedCommandLine> parsed =
       gestyle::train::ParseCommandLine(argc, argv);

@@ -373,11 +373,18 @@ void PrintDataSummary(const CommonOptions& c, const std::string& stage,
   if (c.quiet) return;
   int64_t frames = 0;
   for (const Clip& clip : data.clips) frames += clip.motion.num_frames;
+  std::map<std::string, int> reasons;
+  for (const SkippedFile& s : data.skipped) ++reasons[s.reason];
+  std::vector<std::string> parts;
+  for (const auto& [reason, count] : reasons) {
+    parts.push_back(absl::StrCat(count, " ", reason));
+  }
   std::cout << absl::StrFormat(
-                   "[%s] %d clips (%d frames at %d fps), %d files skipped; "
-                   "data hash %s",
+                   "[%s] %d clips (%d frames at %d fps), data hash %s; "
+                   "skipped: %s",
                    stage, data.clips.size(), frames, model::kModelFps,
-                   data.skipped.size(), data.hash)
+                   data.hash,
+                   parts.empty() ? "none" : absl::StrJoin(parts, ", "))
             << std::endl;
 }
 

@@ -88,6 +88,7 @@ _SERVICE_CONFIG = ('{"loadBalancingConfig":[{"round_robin":{}}],'
                    '"healthCheckConfig":{"serviceName":""}}')
 _FRAMES_PER_TOKEN = 8          # model frames per token stride
 _RECEPTIVE_MARGIN_FRAMES = 32  # encoder, token window and decoders
+_IN_FLIGHT_FRAMES = 64
 
 
 class Frame(NamedTuple):
@@ -159,8 +160,10 @@ class ResumePolicy(NamedTuple):
 
 
 def resume_policy(input_fps: float, model_fps: float, omega: int,
+                  model_latency_frames: int, chunk: int,
                   window_frames: int) -> ResumePolicy:
-    """The same policy as the C++ client (client/resume.h)."""
+    """The same policy as the C++ client (client/resume.h): the window is
+    at least the context plus what a stream holds ahead of its output."""
     ratio = model_fps / input_fps
     grid = 1
     for l in range(1, 100001):
@@ -171,7 +174,17 @@ def resume_policy(input_fps: float, model_fps: float, omega: int,
     context = math.ceil((_FRAMES_PER_TOKEN * max(0, omega) +
                          _RECEPTIVE_MARGIN_FRAMES) / ratio - 1e-9)
     context = -(-context // grid) * grid
-    return ResumePolicy(context, grid, max(0, window_frames))
+    window = max(window_frames, context + _frames_ahead(
+        input_fps, model_fps, model_latency_frames, chunk))
+    return ResumePolicy(context, grid, window)
+
+
+def _frames_ahead(input_fps: float, model_fps: float, model_latency_frames: int,
+                  chunk: int) -> int:
+    """Input a stream holds ahead of its output: the latency, two messages
+    and frames in flight."""
+    return (math.ceil(max(0, model_latency_frames) * input_fps / model_fps) +
+            2 * max(1, chunk) + _IN_FLIGHT_FRAMES)
 
 
 def resume_start(policy: ResumePolicy, next_output: int, frames_sent: int) -> int:
@@ -456,14 +469,14 @@ class Client:
             self._model = self.model_info()
         model = self._model
         model_fps = model.model_fps or 60.0
-        policy = resume_policy(input_fps, model_fps, model.omega, self.resume_window)
         by_f = list(model.latency_frames_by_lookahead)
-        latency = by_f[min(lookahead, len(by_f) - 1)] if by_f else 200
+        latency = by_f[min(lookahead, len(by_f) - 1)] if by_f else 21 + 8 * lookahead
+        policy = resume_policy(input_fps, model_fps, model.omega, latency, chunk,
+                               self.resume_window)
         # Enough input ahead of the output for the server to emit the next
-        # frame, with room for a chunk and the messages in flight.
-        max_ahead = math.ceil(latency * input_fps / model_fps) + 2 * chunk + 64
-        source = _Source(frames, max(policy.window_frames,
-                                     policy.context_frames + max_ahead), max_ahead)
+        # frame; never more, so the window always holds what a resume needs.
+        source = _Source(frames, policy.window_frames,
+                         _frames_ahead(input_fps, model_fps, latency, chunk))
         try:
             yield from self._stream(source, config, policy, chunk, on_ready,
                                     on_resume)

@@ -4,8 +4,10 @@
 find_package(nlohmann_json 3 REQUIRED)
 
 add_executable(gestyle_client_test
+  endpoints_test.cc
   flags_test.cc
   latency_test.cc
+  resume_test.cc
   wire_test.cc
 )
 target_link_libraries(gestyle_client_test PRIVATE gestyle_client_lib

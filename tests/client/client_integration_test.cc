@@ -14,8 +14,8 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
-#include "testing/process.h"
 #include "testing/data.h"
+#include "testing/process.h"
 
 namespace gestyle::testing {
 namespace {

@@ -88,9 +88,11 @@ TEST_F(DataSetTest, ListsRecursivelyAndSkipsByNameAndHoldout) {
   EXPECT_EQ(data->clips[0].name.style, "happy");  // file-name order
   EXPECT_EQ(data->clips[1].name.style, "normal");
   EXPECT_EQ(data->clips[0].motion.fps, model::kModelFps);
-  EXPECT_THAT(data->skipped, ::testing::UnorderedElementsAre(
-                                 HasSubstr("bye_old_001.bvh: held-out style"),
-                                 HasSubstr("unnamed.bvh: not named")));
+  ASSERT_EQ(data->skipped.size(), 2u);
+  std::map<std::string, std::string> skipped;
+  for (const SkippedFile& s : data->skipped) skipped[s.name] = s.reason;
+  EXPECT_EQ(skipped["dataset-1_bye_old_001.bvh"], kSkipHeldOut);
+  EXPECT_EQ(skipped["unnamed.bvh"], kSkipUnnamed);
 }
 
 TEST_F(DataSetTest, HashDependsOnTheUsedClipsNotOnTheirOrder) {

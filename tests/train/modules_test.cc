@@ -37,7 +37,7 @@ void Report(const std::string& what, float diff) {
 class ParityTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    torch::set_num_threads(2);
+    torch::set_num_threads(1);
     torch::manual_seed(7);
     net_ = new GestyleNet();
     // Larger than initial CLS and LayerNorm values, so that their paths

@@ -199,6 +199,7 @@ class TrainingTest : public ::testing::Test {
     o.common.lr = 3e-3;
     o.common.holdout_styles = std::vector<std::string>{"old"};
     o.common.quiet = true;
+    o.common.threads = 1;  // the machine is shared; one thread is fastest
     o.common.command_line = "test autoencoder";
     o.window = 64;
     return o;
@@ -211,6 +212,7 @@ class TrainingTest : public ::testing::Test {
     o.common.batch = 2;
     o.common.lr = 1e-3;
     o.common.quiet = true;
+    o.common.threads = 1;
     o.common.command_line = "test transformer";
     o.ae_path = Path("ae.safetensors");
     // Whole clips at offset 0: the same pair every step, so the loss must

@@ -156,7 +156,8 @@ absl::StatusOr<DataSet> ScanDataDir(const std::string& dir) {
   for (; !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
     const fs::path& p = it->path();
     if (!absl::EqualsIgnoreCase(p.extension().string(), ".bvh")) continue;
-    if (!it->is_regular_file(ec)) continue;
+    std::error_code file_ec;  // an unreadable entry is skipped, not fatal
+    if (!it->is_regular_file(file_ec)) continue;
     if (files.size() >= static_cast<size_t>(kMaxClips)) {
       return absl::InvalidArgumentError(
           absl::StrCat(dir, ": more than ", kMaxClips, " .bvh files"));

@@ -149,27 +149,35 @@ constexpr std::array<double, 5> kAtanQ = {
     4.328810604912902668951e2, 4.853903996359136964868e2,
     1.945506571482613964425e2};  // Q is monic: z^5 + kAtanQ[0] z^4 + ...
 
+constexpr double kTanPiOver8 = 0.41421356237309504880;
+
 // Log map per lane (QuaternionToRotationVector, sign kept, angle in
-// [0, 2 pi]) into (rx, ry, rz). With n = |v| and a = |w|,
-// atan2(n, a) = 2 atan(min / (|q| + max)) or pi/2 minus that, whose argument
-// lies in [0, tan(pi/8)]; atan2(n, w) = pi - atan2(n, a) for w < 0.
+// [0, 2 pi]) into (r.x, r.y, r.z). With n = |v|, a = |w|, lo = min(n, a)
+// and hi = max(n, a): atan2(lo, hi) = atan(lo / hi), or pi/4 +
+// atan((lo - hi) / (lo + hi)) above tan(pi/8), so that the atan argument t
+// has |t| <= tan(pi/8); then atan2(n, a) is that or pi/2 minus it, and
+// atan2(n, w) = pi - atan2(n, a) for w < 0. The half angle is therefore
+// c0 + s (base + atan(t)) with c0 in {0, pi/2, pi} and s = +-1, and with
+// atan(t) = t (Q + z P) / Q the rotation vector's scale 2 half / n needs
+// one division, as t does: the divider (shared with sqrt) is what bounds
+// this loop.
 void LogMap(const Lanes& q, Lanes& r) {
   alignas(32) std::array<double, kLanes> vnorm;
-  alignas(32) std::array<double, kLanes> qnorm;
   {
-    const ConstLaneMap x(q.x.data()), y(q.y.data()), z(q.z.data()),
-        w(q.w.data());
-    const LaneArray n2 = x.square() + y.square() + z.square();
-    LaneMap(vnorm.data()) = n2.sqrt();
-    LaneMap(qnorm.data()) = (n2 + w.square()).sqrt();
+    const ConstLaneMap x(q.x.data()), y(q.y.data()), z(q.z.data());
+    LaneMap(vnorm.data()) = (x.square() + y.square() + z.square()).sqrt();
   }
   for (int i = 0; i < kLanes; ++i) {
     const double n = vnorm[i];
-    const double a = std::abs(q.w[i]);
+    const double w = q.w[i];
+    const double a = std::abs(w);
     const double lo = std::min(n, a);
     const double hi = std::max(n, a);
-    const double den = qnorm[i] + hi;  // 0 only for a zero quaternion
-    const double t = lo / Select(den > 0.0, den, 1.0);
+    const bool reduce = lo > kTanPiOver8 * hi;
+    const double num = Select(reduce, lo - hi, lo);
+    const double den = Select(reduce, lo + hi, hi);  // 0 for a zero quaternion
+    const double t = num / Select(den > 0.0, den, 1.0);
+    const double base = Select(reduce, 0.25 * kPi, 0.0);
     const double z = t * t;
     const double p =
         (((kAtanP[0] * z + kAtanP[1]) * z + kAtanP[2]) * z + kAtanP[3]) * z +
@@ -178,15 +186,20 @@ void LogMap(const Lanes& q, Lanes& r) {
         ((((z + kAtanQ[0]) * z + kAtanQ[1]) * z + kAtanQ[2]) * z + kAtanQ[3]) *
             z +
         kAtanQ[4];
-    const double atan_t = t + t * (z * p / d);
-    const double half_a =
-        Select(n <= a, 2.0 * atan_t, 0.5 * kPi - 2.0 * atan_t);
-    const double half = Select(q.w[i] >= 0.0, half_a, kPi - half_a);
-    // angle / n, well conditioned down to n = 0 exclusive: for w > 0 the
-    // angle is ~2n / w; at n = 0 the vector is zero (w > 0) or, for q = -1, a
-    // full turn about x.
-    const double scale = 2.0 * half / Select(n > 0.0, n, 1.0);
-    const bool full_turn = (n == 0.0) & !(q.w[i] > 0.0);
+    // (c0, s) by the case: n <= a, w >= 0: (0, +); n > a, w >= 0: (pi/2, -);
+    // n <= a, w < 0: (pi, -); n > a, w < 0: (pi/2, +).
+    const bool small = n <= a;
+    const bool positive = w >= 0.0;
+    const double c0 = Select(small, Select(positive, 0.0, kPi), 0.5 * kPi);
+    const uint64_t negative =
+        -static_cast<uint64_t>(small != positive) & kSignBit;
+    // half = (c0 + s base) + s t (d + z p) / d.
+    const double numerator =
+        (c0 + XorSign(base, negative)) * d + XorSign(t, negative) * (d + z * p);
+    // At n = 0 the vector is zero (w > 0) or, for q = -1, a full turn about
+    // x; below, well conditioned down to the smallest n (~2 n / w).
+    const double scale = 2.0 * numerator / (d * Select(n > 0.0, n, 1.0));
+    const bool full_turn = (n == 0.0) & !(w > 0.0);
     r.x[i] = Select(full_turn, kTwoPi, q.x[i] * scale);
     r.y[i] = Select(full_turn, 0.0, q.y[i] * scale);
     r.z[i] = Select(full_turn, 0.0, q.z[i] * scale);
@@ -267,10 +280,13 @@ void ExpMap(const Lanes& v, Lanes& q) {
   }
 }
 
-// Profile joint i of the lanes in the skeleton.
-int LaneJoint(const ProfileBinding& binding, int lane) {
-  return lane < kUpperJoints ? binding.upper[lane]
-                             : binding.lower[lane - kUpperJoints];
+// The skeleton joint of each profile lane.
+std::array<int, kProfileJoints> LaneJoints(const ProfileBinding& binding) {
+  std::array<int, kProfileJoints> joints;
+  std::copy(binding.upper.begin(), binding.upper.end(), joints.begin());
+  std::copy(binding.lower.begin(), binding.lower.end(),
+            joints.begin() + kUpperJoints);
+  return joints;
 }
 
 }  // namespace
@@ -372,6 +388,7 @@ RepresentationEncoder::RepresentationEncoder(const Skeleton& skeleton,
                                              const ReferencePose& reference)
     : skeleton_(&skeleton),
       binding_(binding),
+      lane_joints_(LaneJoints(binding)),
       hips_reference_inverse_(reference.upper[0].conjugate()) {
   for (int i = 0; i < kLanes; ++i) SetIdentity(reference_inverse_, i);
   for (int i = 1; i < kUpperJoints; ++i) {
@@ -422,7 +439,7 @@ double RepresentationEncoder::EncodeFrame(
     SetLane(q, 0, Eigen::Quaterniond(tw, 0.0, -ts, 0.0) * h);
   }
   for (int i = 1; i < kProfileJoints; ++i) {
-    SetLane(q, i, local_rotations[LaneJoint(binding_, i)]);
+    SetLane(q, i, local_rotations[lane_joints_[i]]);
   }
   q.x[kTwistLane] = ts;
   q.y[kTwistLane] = 0.0;
@@ -455,6 +472,7 @@ RepresentationDecoder::RepresentationDecoder(const Skeleton& skeleton,
                                              const ReferencePose& reference)
     : skeleton_(&skeleton),
       binding_(binding),
+      lane_joints_(LaneJoints(binding)),
       hips_reference_(reference.upper[0]) {
   for (int i = 0; i < kLanes; ++i) SetIdentity(reference_, i);
   for (int i = 1; i < kUpperJoints; ++i) {
@@ -504,7 +522,7 @@ void RepresentationDecoder::DecodeFrame(
   // The Hips last, so that G_parent is read after every profile joint is
   // final even on a skeleton where one of them is an ancestor of the Hips.
   for (int i = 1; i < kProfileJoints; ++i) {
-    local_rotations[LaneJoint(binding_, i)] = GetLane(q, i);
+    local_rotations[lane_joints_[i]] = GetLane(q, i);
   }
   const Eigen::Quaterniond parent = HipsParentRotation(
       *skeleton_, binding_.hips, absl::MakeConstSpan(local_rotations));

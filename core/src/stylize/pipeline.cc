@@ -2,8 +2,9 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cmath>
-#include <limits>
+#include <cstdint>
 #include <memory>
 #include <utility>
 #include <vector>
@@ -16,6 +17,7 @@
 #include "gestyle/motion/kinematics.h"
 #include "gestyle/motion/representation.h"
 #include "gestyle/motion/resample.h"
+#include "gestyle/stylize/anchor.h"
 #include "gestyle/stylize/transfer.h"
 
 namespace gestyle::stylize {
@@ -26,27 +28,27 @@ absl::Status ContentError(const absl::Status& status) {
       absl::StrCat("content clip: ", status.message()));
 }
 
-// Twist about world up of G_parent q_hips q_ref_hips^-1, whose angle is the
-// Hips yaw of the representation (representation.h): the twist quaternion of
-// motion::SplitSwingTwist about Y, without the angle, which turning the Hips
-// does not need (its atan2 cost as much as the rest of the yaw step).
-Eigen::Quaterniond HipsTwist(const Eigen::Quaterniond& g_parent,
-                             const Eigen::Quaterniond& hips,
-                             const Eigen::Quaterniond& hips_reference) {
-  const Eigen::Quaterniond h = g_parent * hips * hips_reference.conjugate();
-  const double norm = std::sqrt(h.w() * h.w() + h.y() * h.y());
-  if (norm < 1e-12) return Eigen::Quaterniond::Identity();
-  const double sign = h.w() < 0.0 ? -1.0 : 1.0;  // SplitSwingTwist's hemisphere
-  return Eigen::Quaterniond(sign * h.w() / norm, 0.0, sign * h.y() / norm, 0.0);
+constexpr uint64_t kExponentBits = 0x7ff0000000000000;
+
+// 1 when x is an infinity or a NaN (exponent bits all ones), else 0.
+inline uint64_t NonFinite(double x) {
+  return static_cast<uint64_t>((std::bit_cast<uint64_t>(x) & kExponentBits) ==
+                               kExponentBits);
 }
 
-// World rotation of joint `joint`'s parent (identity for a root).
-Eigen::Quaterniond ParentRotation(
-    const motion::Skeleton& skeleton,
-    absl::Span<const Eigen::Quaterniond> rotations, int joint) {
-  const int parent = skeleton.parent(joint);
-  return parent < 0 ? Eigen::Quaterniond::Identity()
-                    : motion::GlobalRotation(skeleton, rotations, parent);
+// Whether every rotation and translation of `m` is finite: a branch-free
+// pass that vectorises, so that the common case costs a fraction of the
+// per-sample checks that name the culprit.
+bool AllFinite(const motion::Motion& m) {
+  uint64_t bad = 0;
+  for (const Eigen::Quaterniond& q : m.rotations) {
+    bad |= NonFinite(q.x()) | NonFinite(q.y()) | NonFinite(q.z()) |
+           NonFinite(q.w());
+  }
+  for (const Eigen::Vector3d& t : m.translations) {
+    bad |= NonFinite(t.x()) | NonFinite(t.y()) | NonFinite(t.z());
+  }
+  return bad == 0;
 }
 
 // Transferred tokens of the whole clip by `method`. Soft and hard swaps run
@@ -77,133 +79,6 @@ absl::Status TransferTokens(const model::Model& model, const Style& style,
   return absl::OkStatus();
 }
 
-// q v q^-1 for a unit quaternion, v + 2w (u x v) + 2 u x (u x v); inlined,
-// where Eigen's out-of-line _transformVector dominated the floor contact.
-inline Eigen::Vector3d Rotate(const Eigen::Quaterniond& q,
-                              const Eigen::Vector3d& v) {
-  const Eigen::Vector3d u = q.vec();
-  const Eigen::Vector3d c = 2.0 * u.cross(v);
-  return v + q.w() * c + u.cross(c);
-}
-
-// Forward kinematics of just the joints between the root and the feet (the
-// feet and their ancestors, in skeleton order), so that per-frame floor
-// contact computes each shared ancestor once instead of walking every foot's
-// chain to the root (4x fewer quaternion products on the Bandai skeleton).
-class FootChain {
- public:
-  FootChain(const motion::Skeleton& skeleton,
-            const motion::ProfileBinding& binding)
-      : skeleton_(&skeleton),
-        feet_(binding.feet),
-        slot_(static_cast<size_t>(skeleton.num_joints()), -1) {
-    std::vector<bool> on(static_cast<size_t>(skeleton.num_joints()), false);
-    for (int foot : feet_) {
-      for (int k = foot; k >= 0 && !on[k]; k = skeleton.parent(k)) on[k] = true;
-    }
-    for (int j = 0; j < skeleton.num_joints(); ++j) {
-      if (!on[j]) continue;
-      slot_[j] = static_cast<int>(chain_.size());
-      chain_.push_back(j);
-    }
-    rotations_.resize(chain_.size());
-    positions_.resize(chain_.size());
-  }
-
-  // World height of the lowest foot joint in frame `f` of `m`.
-  double LowestFoot(const motion::Motion& m, int f) {
-    const auto q = motion::FrameRotations(m, f);
-    const auto t = motion::FrameTranslations(m, f);
-    for (size_t i = 0; i < chain_.size(); ++i) {
-      const int j = chain_[i];
-      const int p = skeleton_->parent(j);
-      if (p < 0) {
-        rotations_[i] = q[j];
-        positions_[i] = t[j];
-      } else {
-        const size_t s = static_cast<size_t>(slot_[p]);
-        positions_[i] = positions_[s] + Rotate(rotations_[s], t[j]);
-        rotations_[i] = rotations_[s] * q[j];
-      }
-    }
-    double lowest = std::numeric_limits<double>::infinity();
-    for (int foot : feet_) {
-      lowest =
-          std::min(lowest, positions_[static_cast<size_t>(slot_[foot])].y());
-    }
-    return lowest;
-  }
-
-  // Global rotation of `joint` (a foot or an ancestor of one) in the frame of
-  // the last LowestFoot call.
-  const Eigen::Quaterniond& GlobalRotation(int joint) const {
-    return rotations_[static_cast<size_t>(slot_[joint])];
-  }
-
- private:
-  const motion::Skeleton* skeleton_;
-  std::array<int, motion::kFootJoints> feet_;
-  std::vector<int> slot_;   // joint -> index in chain_, or -1
-  std::vector<int> chain_;  // ascending joint indices
-  std::vector<Eigen::Quaterniond> rotations_;
-  std::vector<Eigen::Vector3d> positions_;
-};
-
-// Makes `out` (the stylized clip at the content's rate and frame count) agree
-// with `content` wherever the model does not speak, frame by frame: every
-// translation and every non-profile rotation from the content, the Hips yaw
-// (rotated about world up in the Hips' parent frame) equal to the content's,
-// and the Hips height such that the lowest foot joint is as high as the
-// content's (motion::PlaceOnFloor's rule: a vertical world shift, applied to
-// the Hips' local translation through its parent's rotation). The decoded
-// Hips swing may hold a twist of its own, so the yaw needs setting even where
-// DecodeClip put the content's; the translations and other rotations need
-// copying only after resampling, which interpolates them between the
-// content's frames (`decoded_on_content` is false).
-void AnchorToContent(const motion::Motion& content,
-                     const motion::ProfileBinding& binding,
-                     const Eigen::Quaterniond& hips_reference,
-                     bool decoded_on_content, motion::Motion& out) {
-  const motion::Skeleton& skeleton = content.skeleton;
-  const int joints = skeleton.num_joints();
-  std::vector<bool> profile(static_cast<size_t>(joints), false);
-  for (int j : binding.upper) profile[j] = true;
-  for (int j : binding.lower) profile[j] = true;
-  const int hips = binding.hips;
-  const int hips_parent = skeleton.parent(hips);
-  FootChain chain(skeleton, binding);
-  for (int f = 0; f < content.num_frames; ++f) {
-    if (!decoded_on_content) {
-      for (int j = 0; j < joints; ++j) {
-        out.translation(f, j) = content.translation(f, j);
-        if (!profile[j]) out.rotation(f, j) = content.rotation(f, j);
-      }
-    }
-    const auto content_rotations = motion::FrameRotations(content, f);
-    const Eigen::Quaterniond content_twist =
-        HipsTwist(ParentRotation(skeleton, content_rotations, hips),
-                  content_rotations[hips], hips_reference);
-    const Eigen::Quaterniond g_parent =
-        ParentRotation(skeleton, motion::FrameRotations(out, f), hips);
-    const Eigen::Quaterniond out_twist =
-        HipsTwist(g_parent, out.rotation(f, hips), hips_reference);
-    // Left-multiplying the Hips' global rotation by a rotation about world
-    // up adds to its twist and keeps its swing.
-    const Eigen::Quaterniond turn = content_twist * out_twist.conjugate();
-    out.rotation(f, hips) =
-        (g_parent.conjugate() * turn * g_parent * out.rotation(f, hips))
-            .normalized();
-
-    const double floor = chain.LowestFoot(content, f);
-    const Eigen::Vector3d world_shift(0.0, floor - chain.LowestFoot(out, f),
-                                      0.0);
-    out.translation(f, hips) +=
-        hips_parent < 0
-            ? world_shift
-            : chain.GlobalRotation(hips_parent).conjugate() * world_shift;
-  }
-}
-
 }  // namespace
 
 absl::StatusOr<motion::Motion> StylizeOffline(const model::Model& model,
@@ -230,16 +105,9 @@ absl::StatusOr<motion::Motion> StylizeOffline(const model::Model& model,
   absl::StatusOr<motion::ProfileBinding> binding =
       motion::ProfileBinding::Bind(content.skeleton);
   if (!binding.ok()) return ContentError(binding.status());
-  // Floor contact moves the Hips to place the feet.
-  for (int foot : binding->feet) {
-    int k = foot;
-    while (k >= 0 && k != binding->hips) k = content.skeleton.parent(k);
-    if (k < 0) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "content clip: foot joint \"", content.skeleton.joint(foot).name,
-          "\" does not descend from \"",
-          content.skeleton.joint(binding->hips).name, "\""));
-    }
+  if (absl::Status s = ContentAnchor::CheckSkeleton(content.skeleton, *binding);
+      !s.ok()) {
+    return ContentError(s);
   }
   if (content.num_frames <= 0) {
     return absl::InvalidArgumentError("content clip: the clip has no frames");
@@ -257,13 +125,15 @@ absl::StatusOr<motion::Motion> StylizeOffline(const model::Model& model,
     return absl::InvalidArgumentError(absl::StrCat(
         "content clip: frame rate ", content.fps, " is not a positive number"));
   }
-  for (int f = 0; f < content.num_frames; ++f) {
-    for (int j = 0; j < content.num_joints(); ++j) {
-      if (!content.rotation(f, j).coeffs().allFinite() ||
-          !content.translation(f, j).allFinite()) {
-        return absl::InvalidArgumentError(
-            absl::StrCat("content clip: frame ", f, ", joint \"",
-                         content.skeleton.joint(j).name, "\" is not finite"));
+  if (!AllFinite(content)) {
+    for (int f = 0; f < content.num_frames; ++f) {
+      for (int j = 0; j < content.num_joints(); ++j) {
+        if (!content.rotation(f, j).coeffs().allFinite() ||
+            !content.translation(f, j).allFinite()) {
+          return absl::InvalidArgumentError(
+              absl::StrCat("content clip: frame ", f, ", joint \"",
+                           content.skeleton.joint(j).name, "\" is not finite"));
+        }
       }
     }
   }
@@ -287,12 +157,24 @@ absl::StatusOr<motion::Motion> StylizeOffline(const model::Model& model,
     content60 = *std::move(r);
   }
   const motion::Motion& base = resample ? content60 : content;
+  const int frames = base.num_frames;
 
-  absl::StatusOr<motion::ModelClip> clip =
-      motion::EncodeClip(base, model.reference());
-  if (!clip.ok()) return ContentError(clip.status());
-  const int frames = clip->num_frames();
-  const model::Mat latents = model.encoder().Forward(clip->upper);
+  // The representation of the content at the model rate: the upper body,
+  // which is all the model reads, and the Hips yaw for decoding.
+  Eigen::MatrixXf upper(motion::kUpperChannels, frames);
+  std::vector<double> yaw(static_cast<size_t>(frames));
+  {
+    motion::RepresentationEncoder encoder(content.skeleton, *binding,
+                                          model.reference());
+    std::array<float, motion::kLowerChannels> lower;
+    for (int f = 0; f < frames; ++f) {
+      yaw[static_cast<size_t>(f)] = encoder.EncodeFrame(
+          motion::FrameRotations(base, f),
+          absl::MakeSpan(upper.col(f).data(), motion::kUpperChannels),
+          absl::MakeSpan(lower));
+    }
+  }
+  const model::Mat latents = model.encoder().Forward(upper);
   const model::Mat tokens = model::Tokenize(latents);
   model::Mat transferred;
   if (absl::Status s =
@@ -301,37 +183,82 @@ absl::StatusOr<motion::Motion> StylizeOffline(const model::Model& model,
     return s;
   }
   const model::Mat merged = model::Merge(transferred, latents.cols());
-  clip->upper = model.upper_decoder().Decode(merged, frames);
-  clip->lower = model.lower_decoder().Decode(merged, frames);
+  const model::Mat stylized_upper =
+      model.upper_decoder().Decode(merged, frames);
+  const model::Mat stylized_lower =
+      model.lower_decoder().Decode(merged, frames);
 
-  absl::StatusOr<motion::Motion> stylized =
-      motion::DecodeClip(*clip, base, model.reference());
-  if (!stylized.ok()) return stylized.status();
+  const motion::RepresentationDecoder decoder(content.skeleton, *binding,
+                                              model.reference());
+  ContentAnchor anchor(content.skeleton, *binding, model.reference().upper[0]);
+  const size_t n = static_cast<size_t>(content.num_joints());
+  auto decode = [&](int f, absl::Span<Eigen::Quaterniond> rotations) {
+    decoder.DecodeFrame(absl::MakeConstSpan(stylized_upper.col(f).data(),
+                                            motion::kUpperChannels),
+                        absl::MakeConstSpan(stylized_lower.col(f).data(),
+                                            motion::kLowerChannels),
+                        yaw[static_cast<size_t>(f)], rotations);
+  };
 
   motion::Motion out;
-  if (resample) {
-    absl::StatusOr<motion::Motion> back =
-        motion::Resample(*stylized, content.fps);
-    if (!back.ok()) return back.status();
-    out = *std::move(back);
-    // The model-rate clip can end up to one model frame before the input's
-    // last frame; the missing frames hold the last pose, as resampling does
-    // at a clip's end.
-    const size_t n = static_cast<size_t>(out.num_joints());
-    const int have = out.num_frames;
+  if (!resample) {
+    // Frame by frame: the content frame, the model's joints decoded onto it
+    // (their parents are the content's), anchored; each output frame is
+    // written once, while it is in cache.
+    out.skeleton = content.skeleton;
+    out.fps = content.fps;
+    out.num_frames = content.num_frames;
     out.rotations.resize(samples);
     out.translations.resize(samples);
-    for (int f = have; f < content.num_frames; ++f) {
-      std::copy_n(out.rotations.begin() + (have - 1) * n, n,
-                  out.rotations.begin() + f * n);
+    for (int f = 0; f < content.num_frames; ++f) {
+      const size_t first = static_cast<size_t>(f) * n;
+      const auto rotations = absl::MakeSpan(out.rotations.data() + first, n);
+      const auto translations =
+          absl::MakeSpan(out.translations.data() + first, n);
+      std::copy_n(content.rotations.begin() + first, n, rotations.begin());
+      std::copy_n(content.translations.begin() + first, n,
+                  translations.begin());
+      decode(f, rotations);
+      anchor.Anchor(motion::FrameRotations(content, f),
+                    motion::FrameTranslations(content, f), rotations,
+                    translations);
     }
-    out.num_frames = content.num_frames;
-    out.fps = content.fps;
-  } else {
-    out = *std::move(stylized);
+    return out;
   }
-  AnchorToContent(content, *binding, model.reference().upper[0],
-                  /*decoded_on_content=*/!resample, out);
+
+  // Decoded onto the resampled content in place, resampled back, then
+  // anchored to the input frames: resampling interpolates the translations
+  // and other joints between the content's frames, so they are copied back.
+  for (int f = 0; f < frames; ++f) {
+    decode(f, absl::MakeSpan(content60.rotations.data() + f * n, n));
+  }
+  absl::StatusOr<motion::Motion> back =
+      motion::Resample(content60, content.fps);
+  if (!back.ok()) return back.status();
+  out = *std::move(back);
+  // The model-rate clip can end up to one model frame before the input's
+  // last frame; the missing frames hold the last pose, as resampling does
+  // at a clip's end.
+  const int have = out.num_frames;
+  out.rotations.resize(samples);
+  out.translations.resize(samples);
+  for (int f = have; f < content.num_frames; ++f) {
+    std::copy_n(out.rotations.begin() + (have - 1) * n, n,
+                out.rotations.begin() + f * n);
+  }
+  out.num_frames = content.num_frames;
+  out.fps = content.fps;
+  for (int f = 0; f < content.num_frames; ++f) {
+    const auto rotations = absl::MakeSpan(out.rotations.data() + f * n, n);
+    const auto translations =
+        absl::MakeSpan(out.translations.data() + f * n, n);
+    anchor.CopyContent(motion::FrameRotations(content, f),
+                       motion::FrameTranslations(content, f), rotations,
+                       translations);
+    anchor.Anchor(motion::FrameRotations(content, f),
+                  motion::FrameTranslations(content, f), rotations,
+                  translations);
+  }
   return out;
 }
 

@@ -17,11 +17,9 @@
 #include "gestyle/model/layers.h"
 #include "gestyle/model/tokens.h"
 #include "gestyle/model/transformer.h"
-#include "gestyle/motion/kinematics.h"
-#include "gestyle/motion/motion.h"
 #include "gestyle/motion/representation.h"
 #include "gestyle/motion/resample.h"
-#include "gestyle/motion/rotation.h"
+#include "gestyle/stylize/anchor.h"
 #include "gestyle/stylize/transfer.h"
 
 namespace gestyle::stylize {
@@ -279,21 +277,6 @@ void UpsampleColumn(const Mat& ring, const Stage& in, int64_t s, Mat& win_in,
   Eigen::Map<Vec>(out, rows) = win_out.col(take);
 }
 
-// Twist about world up of G_parent q_hips q_ref_hips^-1 (the representation's
-// Hips yaw), as the offline pipeline computes it.
-double HipsYaw(const motion::Skeleton& skeleton,
-               absl::Span<const Quaterniond> rotations, int hips,
-               const Quaterniond& hips_reference) {
-  const int parent = skeleton.parent(hips);
-  const Quaterniond g_parent =
-      parent < 0 ? Quaterniond::Identity()
-                 : motion::GlobalRotation(skeleton, rotations, parent);
-  return motion::SplitSwingTwist(
-             g_parent * rotations[hips] * hips_reference.conjugate(),
-             Vector3d::UnitY())
-      .twist_angle;
-}
-
 }  // namespace
 
 int ModelLatencyFrames(int lookahead_tokens) {
@@ -318,26 +301,29 @@ struct StreamSession::State {
         skeleton(skel),
         binding(bind),
         transfer(std::move(transfer_in)),
-        encoder(skeleton, binding, model->reference()) {}
+        encoder(skeleton, binding, model->reference()),
+        decoder(skeleton, binding, model->reference()),
+        anchor(skeleton, binding, model->reference().upper[0]) {}
 
   // --- Configuration, fixed at Create.
   std::shared_ptr<const model::Model> model;
   std::shared_ptr<const Style> style;
   StreamOptions options;
-  motion::Skeleton skeleton;  // `encoder` points at it: State never moves
+  // `encoder`, `decoder` and `anchor` point at it: State never moves.
+  motion::Skeleton skeleton;
   motion::ProfileBinding binding;
   int joints = 0;
   int hips = 0;
-  int hips_parent = -1;
-  std::vector<char> profile;  // per joint: one of the model's 21
-  bool resample = false;      // input_fps is not the model rate
-  double step_in = 1.0;       // input frames per model frame
-  double step_out = 1.0;      // model frames per input frame
-  int latency = 0;            // input frames
+  bool resample = false;  // input_fps is not the model rate
+  double step_in = 1.0;   // input frames per model frame
+  double step_out = 1.0;  // model frames per input frame
+  int latency = 0;        // input frames
   int64_t max_pending = 0;
 
   TokenTransfer transfer;
   motion::RepresentationEncoder encoder;
+  motion::RepresentationDecoder decoder;
+  ContentAnchor anchor;
 
   // --- Stream position.
   bool finished = false;
@@ -396,9 +382,10 @@ struct StreamSession::State {
   // The last output frame before anchoring (the tail past the resampled
   // frames holds it, as the offline pipeline does).
   std::vector<Quaterniond> resampled;
-  // One-frame motion for floor contact, and the content's translations.
-  motion::Motion anchor;
+  // The input frame's translations (the skeleton's offsets, the Hips' from
+  // the input) and the output frame's while it is anchored.
   std::vector<Vector3d> content_translations;
+  std::vector<Vector3d> pose_translations;
   // Output frames ready to pop (ring).
   std::vector<Quaterniond> ready_rotations;
   std::vector<Vector3d> ready_hips;
@@ -443,10 +430,6 @@ void StreamSession::State::Allocate() {
   const model::Model& m = *model;
   joints = skeleton.num_joints();
   hips = binding.hips;
-  hips_parent = skeleton.parent(hips);
-  profile.assign(static_cast<size_t>(joints), 0);
-  for (int j : binding.upper) profile[static_cast<size_t>(j)] = 1;
-  for (int j : binding.lower) profile[static_cast<size_t>(j)] = 1;
 
   resample = !IsModelRate(options.input_fps);
   step_in = options.input_fps / model::kModelFps;
@@ -497,10 +480,8 @@ void StreamSession::State::Allocate() {
   decoded_rotations.assign(static_cast<size_t>(decoded_capacity) * nj,
                            Quaterniond::Identity());
   resampled.assign(nj, Quaterniond::Identity());
-  anchor.skeleton = skeleton;
-  anchor.fps = options.input_fps;
-  anchor.Resize(1);
   content_translations.resize(nj);
+  pose_translations.resize(nj);
   for (int j = 0; j < joints; ++j) {
     content_translations[static_cast<size_t>(j)] = skeleton.joint(j).offset;
   }
@@ -532,12 +513,10 @@ std::vector<int64_t> StreamSession::State::Capacities() const {
       static_cast<int64_t>(content_yaw.capacity()),
       static_cast<int64_t>(decoded_rotations.capacity()),
       static_cast<int64_t>(resampled.capacity()),
-      static_cast<int64_t>(anchor.rotations.capacity()),
-      static_cast<int64_t>(anchor.translations.capacity()),
+      static_cast<int64_t>(pose_translations.capacity()),
       static_cast<int64_t>(content_translations.capacity()),
       static_cast<int64_t>(ready_rotations.capacity()),
       static_cast<int64_t>(ready_hips.capacity()),
-      static_cast<int64_t>(profile.capacity()),
   };
   for (const Mat* m :
        {&enc0_ring, &enc1_ring, &latent_ring, &token_ring, &transferred_ring,
@@ -728,7 +707,7 @@ bool StreamSession::State::Upsample2() {
 }
 
 // Model output frame t: both decoders' last two layers, then the stylized
-// body decoded onto the content frame with its yaw (motion::DecodeClip).
+// body decoded onto the content frame with its yaw (as motion::DecodeClip).
 bool StreamSession::State::Decode() {
   const int64_t t = decoded.count;
   const model::Decoder& upper = model->upper_decoder();
@@ -750,8 +729,7 @@ bool StreamSession::State::Decode() {
 
   Quaterniond* pose = DecodedRotations(t);
   std::copy_n(ContentRotations(t), joints, pose);
-  motion::DecodeFrame(
-      skeleton, binding, model->reference(),
+  decoder.DecodeFrame(
       absl::MakeConstSpan(upper_out.data(), motion::kUpperChannels),
       absl::MakeConstSpan(lower_out.data(), motion::kLowerChannels),
       content_yaw[static_cast<size_t>(t % content_capacity)],
@@ -798,51 +776,21 @@ bool StreamSession::State::Emit() {
   return true;
 }
 
-// The offline pipeline's per-frame anchoring: translations and non-profile
-// rotations from input frame n, the Hips turned about world up to the input's
-// yaw, and the Hips height such that the lowest foot joint is as high as the
-// input's.
+// The offline pipeline's per-frame anchoring (anchor.h) to input frame n,
+// in place in the output ring.
 void StreamSession::State::Anchor(int64_t n) {
-  const Quaterniond* input = InRotations(n);
-  const auto input_span =
-      absl::MakeConstSpan(input, static_cast<size_t>(joints));
-  std::vector<Quaterniond>& pose = anchor.rotations;
-  for (int j = 0; j < joints; ++j) {
-    const size_t jj = static_cast<size_t>(j);
-    pose[jj] = profile[jj] ? resampled[jj] : input[j];
-    anchor.translations[jj] = content_translations[jj];
-  }
-  const Vector3d& hips_translation =
+  const size_t nj = static_cast<size_t>(joints);
+  const auto input = absl::MakeConstSpan(InRotations(n), nj);
+  const auto pose = absl::MakeSpan(ReadyRotations(n), nj);
+  std::copy(resampled.begin(), resampled.end(), pose.begin());
+  content_translations[static_cast<size_t>(hips)] =
       in_hips[static_cast<size_t>(n % in_capacity)];
-  anchor.translations[static_cast<size_t>(hips)] = hips_translation;
-  content_translations[static_cast<size_t>(hips)] = hips_translation;
-
-  const Quaterniond& hips_reference = model->reference().upper[0];
-  const double content_yaw_n =
-      HipsYaw(skeleton, input_span, hips, hips_reference);
-  const double out_yaw =
-      HipsYaw(skeleton, absl::MakeConstSpan(pose), hips, hips_reference);
-  const Quaterniond g_parent =
-      hips_parent < 0 ? Quaterniond::Identity()
-                      : motion::GlobalRotation(
-                            skeleton, absl::MakeConstSpan(pose), hips_parent);
-  const Quaterniond turn(
-      Eigen::AngleAxisd(content_yaw_n - out_yaw, Vector3d::UnitY()));
-  pose[static_cast<size_t>(hips)] =
-      (g_parent.conjugate() * turn * g_parent * pose[static_cast<size_t>(hips)])
-          .normalized();
-  double floor = std::numeric_limits<double>::infinity();
-  for (int foot : binding.feet) {
-    floor = std::min(floor, motion::GlobalPosition(
-                                skeleton, input_span,
-                                absl::MakeConstSpan(content_translations), foot)
-                                .y());
-  }
-  motion::PlaceOnFloor(anchor, 0, hips, binding.feet, floor);
-
-  std::copy(pose.begin(), pose.end(), ReadyRotations(n));
+  const auto translations = absl::MakeConstSpan(content_translations);
+  anchor.CopyContent(input, translations, pose,
+                     absl::MakeSpan(pose_translations));
+  anchor.Anchor(input, translations, pose, absl::MakeSpan(pose_translations));
   ready_hips[static_cast<size_t>(n % ready_capacity)] =
-      anchor.translations[static_cast<size_t>(hips)];
+      pose_translations[static_cast<size_t>(hips)];
 }
 
 // ----------------------------------------------------------------- session
@@ -891,6 +839,11 @@ absl::StatusOr<StreamSession> StreamSession::Create(
     return absl::Status(
         binding.status().code(),
         absl::StrCat("stream session: skeleton: ", binding.status().message()));
+  }
+  if (absl::Status s = ContentAnchor::CheckSkeleton(skeleton, *binding);
+      !s.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("stream session: skeleton: ", s.message()));
   }
   absl::StatusOr<TokenTransfer> transfer = TokenTransfer::Create(
       model, style, options.method, options.lookahead_tokens);

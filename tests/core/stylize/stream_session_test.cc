@@ -673,6 +673,16 @@ TEST_F(StreamSessionRefusalTest, CreateRefusesBadArguments) {
   EXPECT_EQ(s.status().code(), absl::StatusCode::kNotFound);
   EXPECT_THAT(s.status().message(), HasSubstr("Hand_L"));
 
+  // Feet that do not hang from the Hips (floor contact moves the Hips).
+  joints = content().skeleton.joints();
+  const int root = *content().skeleton.Find("joint_Root");
+  for (motion::Joint& j : joints) {
+    if (j.name == "UpperLeg_R") j.parent = root;
+  }
+  s = StreamSession::Create(model(), style(), motion::Skeleton(joints), ok);
+  EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.status().message(), HasSubstr("\"Foot_R\""));
+
   // A style of another model.
   auto other =
       std::make_shared<const model::Model>(model::Model::RandomInit(2));

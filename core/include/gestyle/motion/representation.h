@@ -115,6 +115,7 @@ class RepresentationEncoder {
  private:
   const Skeleton* skeleton_;
   ProfileBinding binding_;
+  std::array<int, kUpperJoints + kLowerJoints> lane_joints_;
   Eigen::Quaterniond hips_reference_inverse_;
   // q_ref^-1 per lane; identity in the Hips lane (its swing is taken
   // relative to the reference before the lanes), the twist lane and padding.
@@ -144,6 +145,7 @@ class RepresentationDecoder {
  private:
   const Skeleton* skeleton_;
   ProfileBinding binding_;
+  std::array<int, kUpperJoints + kLowerJoints> lane_joints_;
   Eigen::Quaterniond hips_reference_;
   // q_ref per lane; identity in the Hips lane, the twist lane and padding.
   RepresentationLanes reference_;

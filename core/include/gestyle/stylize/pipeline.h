@@ -4,14 +4,14 @@
 // representation (Hips yaw kept aside); encoder; tokens; per-token transfer
 // by the chosen method with the band mask and future limit (transfer.h);
 // cross-fade merge; upper and lower decoders; back to a full skeleton
-// (DecodeClip onto the resampled content); resample to the input rate, the
-// last pose held where the model-rate clip ends before the input's last
-// frame. Then, per frame at the input rate, against the input frame itself:
-// every translation and non-profile rotation from the content; the Hips
-// turned about world up (in its parent's frame) to the content's yaw, which
-// also removes any twist the decoded swing holds; the Hips height set by
-// motion::PlaceOnFloor so that the lowest profile foot joint is exactly as
-// high as the content's.
+// (motion::RepresentationDecoder onto the resampled content); resample to
+// the input rate, the last pose held where the model-rate clip ends before
+// the input's last frame. Then, per frame at the input rate, against the
+// input frame itself, the anchoring of anchor.h: every translation and
+// non-profile rotation from the content; the Hips turned about world up (in
+// its parent's frame) to the content's yaw, which also removes any twist the
+// decoded swing holds; the Hips height set so that the lowest profile foot
+// joint is exactly as high as the content's.
 //
 // The output has the content's skeleton, frame count and fps.
 //

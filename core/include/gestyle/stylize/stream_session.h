@@ -16,9 +16,10 @@
 // token n once tokens up to n + f exist; cross-fade merge; both decoders
 // column by column; DecodeFrame onto the content frame with its yaw;
 // resampling back to the input rate; then each output frame anchored to its
-// input frame (translations and non-profile rotations from it, Hips yaw
-// turned to its yaw, Hips height so that the lowest foot joint is as high as
-// the input's). Token positions are absolute from the start of the stream.
+// input frame by the pipeline's own step (anchor.h: translations and
+// non-profile rotations from it, Hips yaw turned to its yaw, Hips height so
+// that the lowest foot joint is as high as the input's). Token positions are
+// absolute from the start of the stream.
 #ifndef GESTYLE_STYLIZE_STREAM_SESSION_H_
 #define GESTYLE_STYLIZE_STREAM_SESSION_H_
 
@@ -62,7 +63,8 @@ class StreamSession {
   // translations of every joint but the Hips. Errors: NotFound naming the
   // joint when the skeleton lacks a profile joint; FailedPrecondition when
   // `style` was built with another model; InvalidArgument for a null model
-  // or style, an invalid skeleton, a lookahead outside 0..omega, or an
+  // or style, an invalid skeleton or one whose foot joints do not descend
+  // from the Hips (naming the foot), a lookahead outside 0..omega, or an
   // input_fps that is not finite or outside [1, 1000].
   static absl::StatusOr<StreamSession> Create(
       std::shared_ptr<const model::Model> model,
