@@ -8,8 +8,11 @@
 // style bank built beforehand, as a server holds it.
 //
 // Counters: frames/s and x_realtime (60 fps seconds of motion per second),
-// us_per_pose (CPU time per model frame, microseconds) and FLOP (the
-// analytic floating-point operation count below, per second).
+// us_per_pose (CPU time per model frame, microseconds; us_per_frame for the
+// stream session) and FLOP (the analytic floating-point operation count
+// below, per second). With --benchmark_repetitions the end-to-end and
+// representation benchmarks also report the minimum over repetitions, the
+// figure least disturbed by other work on a shared machine.
 #include <benchmark/benchmark.h>
 #include <time.h>
 
@@ -20,6 +23,7 @@
 #include <memory>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include "gestyle/model/autoencoder.h"
 #include "gestyle/model/config.h"
@@ -28,9 +32,11 @@
 #include "gestyle/model/tokens.h"
 #include "gestyle/model/transformer.h"
 #include "gestyle/motion/bvh.h"
+#include "gestyle/motion/kinematics.h"
 #include "gestyle/motion/representation.h"
 #include "gestyle/motion/resample.h"
 #include "gestyle/stylize/pipeline.h"
+#include "gestyle/stylize/stream_session.h"
 #include "gestyle/stylize/style.h"
 #include "gestyle/stylize/transfer.h"
 
@@ -200,6 +206,11 @@ void SetCounters(benchmark::State& state, const Timer& timer, int64_t frames,
   }
 }
 
+// Minimum over repetitions (an aggregate next to mean, median, stddev).
+double Min(const std::vector<double>& v) {
+  return v.empty() ? 0.0 : *std::min_element(v.begin(), v.end());
+}
+
 // ---- End to end.
 
 void BM_Pipeline(benchmark::State& state) {
@@ -234,7 +245,70 @@ BENCHMARK(BM_Pipeline)
     ->Args({static_cast<int>(stylize::Method::kHard), model::kOmega})
     ->Args({static_cast<int>(stylize::Method::kAvatarNet), model::kOmega})
     ->Args({static_cast<int>(stylize::Method::kAdaIN), model::kOmega})
+    ->ComputeStatistics("min", Min)
     ->Unit(benchmark::kMillisecond);
+
+// A stream in steady state at 60 fps: per iteration one input frame pushed
+// and every ready output frame popped (one, past the latency), as a server
+// reactor does per message. The session is created and filled beyond its
+// latency first; the content loops, so the stream never ends.
+void BM_StreamSession(benchmark::State& state) {
+  const Workload& w = W();
+  const int f = static_cast<int>(state.range(0));
+  auto model = std::shared_ptr<const model::Model>(
+      std::shared_ptr<const void>(), &w.model);
+  stylize::StreamOptions options;
+  options.method = stylize::Method::kSoft;
+  options.lookahead_tokens = f;
+  options.input_fps = model::kModelFps;
+  absl::StatusOr<stylize::StreamSession> session =
+      stylize::StreamSession::Create(model, w.style, w.content.skeleton,
+                                     options);
+  if (!session.ok()) {
+    state.SkipWithError(std::string(session.status().message()).c_str());
+    return;
+  }
+  const int hips = *w.content.skeleton.Find("Hips");
+  int64_t next = 0;
+  stylize::OutputFrame out;
+  auto push_pop = [&]() {
+    const int frame = static_cast<int>(next++ % kFrames);
+    absl::Status s = session->Push(motion::FrameRotations(w.content, frame),
+                                   w.content.translation(frame, hips));
+    while (session->Pop(&out)) benchmark::DoNotOptimize(out.rotations.data());
+    return s;
+  };
+  for (int i = 0; i < 2 * session->latency_frames(); ++i) {
+    if (!push_pop().ok()) {
+      state.SkipWithError("stream session: warm-up push failed");
+      return;
+    }
+  }
+  Timer timer;
+  timer.Start();
+  for (auto _ : state) {
+    absl::Status s = push_pop();
+    if (!s.ok()) {
+      state.SkipWithError(std::string(s.message()).c_str());
+      break;
+    }
+  }
+  timer.Stop();
+  using benchmark::Counter;
+  state.counters["frames/s"] = Counter(1.0, Counter::kIsIterationInvariantRate);
+  state.counters["x_realtime"] =
+      Counter(1.0 / model::kModelFps, Counter::kIsIterationInvariantRate);
+  state.counters["us_per_frame"] =
+      Counter(timer.micros() / static_cast<double>(state.iterations()));
+  state.counters["latency_frames"] = session->latency_frames();
+  state.SetLabel("soft");
+}
+BENCHMARK(BM_StreamSession)
+    ->ArgName("f")
+    ->Arg(model::kOmega)
+    ->Arg(0)
+    ->ComputeStatistics("min", Min)
+    ->Unit(benchmark::kMicrosecond);
 
 void BM_BuildStyle(benchmark::State& state) {
   const Workload& w = W();
@@ -262,7 +336,9 @@ void BM_EncodeClip(benchmark::State& state) {
   }
   SetCounters(state, timer, kFrames, 0.0);
 }
-BENCHMARK(BM_EncodeClip)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_EncodeClip)
+    ->ComputeStatistics("min", Min)
+    ->Unit(benchmark::kMicrosecond);
 
 void BM_DecodeClip(benchmark::State& state) {
   const Workload& w = W();
@@ -275,7 +351,9 @@ void BM_DecodeClip(benchmark::State& state) {
   }
   SetCounters(state, timer, kFrames, 0.0);
 }
-BENCHMARK(BM_DecodeClip)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_DecodeClip)
+    ->ComputeStatistics("min", Min)
+    ->Unit(benchmark::kMicrosecond);
 
 void BM_Encoder(benchmark::State& state) {
   const Workload& w = W();

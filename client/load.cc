@@ -272,6 +272,7 @@ class LoadCall final
   // The hold keeps OnDone away until the last write.
   void Start() {
     run_->endpoints->Prepare(&context_);
+    context_.AddMetadata(kStyleIdHeader, run_->options.style_id);
     run_->endpoints->stub(endpoint_).async()->Stylize(&context_, this);
     const LoadOptions& o = run_->options;
     v1::StreamConfig* config = request_.mutable_config();
@@ -774,9 +775,9 @@ void RegistrationLoop(RunState& run,
       endpoint = run.register_queue.front();
       run.register_queue.pop_front();
     }
-    absl::StatusOr<v1::StyleInfo> info =
-        RegisterStyle(*run.endpoints, endpoint, run.options.style_name,
-                      run.options.style_bvh, kRegisterTimeoutSeconds);
+    absl::StatusOr<v1::StyleInfo> info = RegisterStyle(
+        *run.endpoints, endpoint, run.options.style_name, run.options.style_bvh,
+        kRegisterTimeoutSeconds, run.options.style_id);
     const bool ok = info.ok() && info->style_id() == run.options.style_id;
     if (ok) run.reregistrations.fetch_add(1, std::memory_order_relaxed);
     std::vector<int> waiting;

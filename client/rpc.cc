@@ -98,13 +98,17 @@ absl::StatusOr<v1::StyleInfo> RegisterStyle(const Endpoints& endpoints,
                                             int endpoint,
                                             absl::string_view name,
                                             absl::string_view bvh_text,
-                                            double timeout_seconds) {
+                                            double timeout_seconds,
+                                            absl::string_view style_id) {
   if (bvh_text.empty()) {
     return absl::InvalidArgumentError("style clip is empty");
   }
   grpc::ClientContext context;
   SetTimeout(&context, timeout_seconds);
   endpoints.Prepare(&context);
+  if (!style_id.empty()) {
+    context.AddMetadata(kStyleIdHeader, std::string(style_id));
+  }
   v1::StyleInfo info;
   std::unique_ptr<grpc::ClientWriter<v1::RegisterStyleRequest>> writer =
       endpoints.stub(endpoint).RegisterStyle(&context, &info);

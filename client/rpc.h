@@ -34,14 +34,22 @@ void SetTimeout(grpc::ClientContext* context, double seconds);
 absl::StatusOr<v1::Method> ParseMethod(absl::string_view name);
 std::string MethodName(v1::Method method);
 
+// Metadata naming a call's style, on which a proxy in front of the
+// replicas can hash (deploy/k8s/envoy: ring_hash) so that a style's
+// streams and registrations meet the replica that holds its bank.
+inline constexpr char kStyleIdHeader[] = "x-gestyle-style-id";
+
 // Registers BVH text as a style on `endpoint` (RegisterStyle, 64 KiB
 // chunks, header with the name and total size). Idempotent on the server:
-// the same clip returns the same id with newly_created = false.
+// the same clip returns the same id with newly_created = false. When the
+// id is known already (registering again where it is missing), pass it as
+// `style_id` so the call is routed like the style's streams.
 absl::StatusOr<v1::StyleInfo> RegisterStyle(const Endpoints& endpoints,
                                             int endpoint,
                                             absl::string_view name,
                                             absl::string_view bvh_text,
-                                            double timeout_seconds);
+                                            double timeout_seconds,
+                                            absl::string_view style_id = "");
 
 // The file's text and the style's label: `name`, or else the file's stem.
 struct StyleClip {

@@ -176,9 +176,13 @@ class ResumableStream {
       if (recovery == Recovery::kFail || !budget ||
           (recovery == Recovery::kRegisterAndRetry &&
            plan_.style_bvh.empty())) {
-        return FromGrpc(
-            absl::StrCat("Stylize (", endpoints_.address(endpoint), ")"),
-            out.status);
+        absl::Status failed = FromGrpc("Stylize", out.status);
+        if (endpoints_.size() > 1) {
+          failed = absl::Status(
+              failed.code(), absl::StrCat(failed.message(), " (replica ",
+                                          endpoints_.address(endpoint), ")"));
+        }
+        return failed;
       }
       if (out.had_ready) {
         if (!resuming) {
@@ -193,9 +197,9 @@ class ResumableStream {
       }
       if (recovery == Recovery::kRegisterAndRetry) {
         ++result_.reregistrations;
-        absl::StatusOr<v1::StyleInfo> info =
-            RegisterStyle(endpoints_, endpoint, plan_.style_name,
-                          plan_.style_bvh, plan_.timeout_seconds);
+        absl::StatusOr<v1::StyleInfo> info = RegisterStyle(
+            endpoints_, endpoint, plan_.style_name, plan_.style_bvh,
+            plan_.timeout_seconds, plan_.style_id);
         if (!info.ok() || info->style_id() != plan_.style_id) {
           endpoint = endpoints_.After(endpoint);
         }
@@ -232,6 +236,7 @@ class ResumableStream {
     grpc::ClientContext context;
     context.set_deadline(deadline_);
     endpoints_.Prepare(&context);
+    context.AddMetadata(kStyleIdHeader, plan_.style_id);
     std::unique_ptr<
         grpc::ClientReaderWriter<v1::StylizeRequest, v1::StylizeResponse>>
         stream = endpoints_.stub(endpoint).Stylize(&context);

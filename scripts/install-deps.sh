@@ -11,7 +11,7 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev prometheus-cpp-dev
   libtorch-dev
-  python3 python3-grpcio python3-protobuf
+  python3 python3-grpcio python3-protobuf python3-yaml
   openssl
   chromium  # headless browser test of the viewer (tests/viewer)
 )

@@ -56,6 +56,9 @@ ABSL_FLAG(std::string, auth_token_file, "",
 ABSL_FLAG(std::string, health_listen, "",
           "extra plaintext address serving only gRPC health checks (for "
           "probes when --tls-cert is set)");
+ABSL_FLAG(bool, echo, false,
+          "benchmarking only: Stylize streams return their poses unchanged, "
+          "with no model work (the transport ceiling)");
 ABSL_FLAG(absl::Duration, drain_timeout, absl::Seconds(20),
           "on SIGTERM, how long open streams may take to finish before "
           "they are cancelled");
@@ -184,6 +187,7 @@ int main(int argc, char** argv) {
   options.max_streams = absl::GetFlag(FLAGS_max_streams);
   options.idle_timeout = absl::GetFlag(FLAGS_idle_timeout);
   options.workers = std::max(1, absl::GetFlag(FLAGS_workers));
+  options.echo = absl::GetFlag(FLAGS_echo);
   if (const std::string file = absl::GetFlag(FLAGS_auth_token_file);
       !file.empty()) {
     absl::StatusOr<std::string> token = ReadFile("auth-token-file", file);

@@ -31,6 +31,9 @@ struct ServiceOptions {
   // When non-empty, every RPC but health must carry the metadata
   // "authorization: Bearer <auth_token>" (UNAUTHENTICATED otherwise).
   std::string auth_token;
+  // Streams echo their poses without model work (measures the transport
+  // ceiling beside a real run; see gestyle-client load).
+  bool echo = false;
 };
 
 // Counters a metrics exporter or test can read.

@@ -172,6 +172,24 @@ void StylizeReactor::Configure() {
     }
   }
 
+  if (service_->options().echo) {
+    // Transport-only mode for measuring the serving ceiling: poses come back
+    // unchanged, with no model work and no latency.
+    configured_ = true;
+    style_id_ = "(echo)";
+    v1::StylizeResponse response;
+    v1::StreamReady* ready = response.mutable_ready();
+    ready->set_model_id("echo");
+    for (int i = 0; i < num_joints_; ++i) {
+      ready->add_joint_names(skeleton.joint(wire_to_joint_[i]).name);
+    }
+    ready->set_model_fps(model::kModelFps);
+    ready->set_input_fps(fps);
+    ready->set_method(config.method());
+    Enqueue(std::move(response));
+    ReadNext();
+    return;
+  }
   absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
       service_->registry().Get(config.style_id());
   if (!style.ok()) {
@@ -255,6 +273,14 @@ void StylizeReactor::ProcessBlock() {
   }
   v1::StylizeResponse response;
   v1::PoseBlock* out = response.mutable_frames();
+  if (!session_) {  // echo mode
+    *out = block;
+    next_input_frame_ += count;
+    service_->mutable_counters().frames_in += count;
+    Enqueue(std::move(response));
+    ReadNext();
+    return;
+  }
   absl::Status status;
   for (int64_t k = 0; k < count && status.ok(); ++k) {
     const float* r = block.rotations().data() + k * num_joints_ * 4;
@@ -280,9 +306,12 @@ void StylizeReactor::ProcessBlock() {
 }
 
 void StylizeReactor::FlushTail() {
-  absl::Status status = session_->Finish();
+  absl::Status status;
   v1::StylizeResponse response;
-  DrainSession(response.mutable_frames());
+  if (session_) {
+    status = session_->Finish();
+    DrainSession(response.mutable_frames());
+  }
   if (response.frames().frame_count() > 0) Enqueue(std::move(response));
   {
     absl::MutexLock lock(&mu_);

@@ -140,6 +140,21 @@ std::string CheckpointPath(const CommonOptions& c) {
   return c.checkpoint_path.empty() ? c.out + ".ckpt" : c.checkpoint_path;
 }
 
+// Refuses before any work is done when an output cannot be written where
+// asked (a training run should not fail at its end).
+absl::Status CheckOutputDirectories(const CommonOptions& c) {
+  for (const std::string& path : {c.out, CheckpointPath(c), c.log_path}) {
+    if (path.empty()) continue;
+    const std::filesystem::path dir = std::filesystem::path(path).parent_path();
+    std::error_code ec;
+    if (!dir.empty() && !std::filesystem::is_directory(dir, ec)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("the directory of '", path, "' does not exist"));
+    }
+  }
+  return absl::OkStatus();
+}
+
 absl::Status SaveCheckpoint(const std::string& path, const LoopSpec& spec,
                             const LoopState& state, GestyleNet& net,
                             torch::optim::Adam& optimizer) {
@@ -252,7 +267,12 @@ absl::Status RunLoop(const CommonOptions& c, const LoopSpec& spec,
     rng.set_state(state->rng);
     if (!c.quiet) {
       std::cout << "[" << spec.stage << "] resumed from " << checkpoint
-                << " at step " << state->step << "\n";
+                << " at step " << state->step
+                << (state->step >= spec.total_steps
+                        ? absl::StrCat(", at or past --steps ",
+                                       spec.total_steps, ": nothing to train")
+                        : std::string())
+                << std::endl;
     }
   }
   std::ofstream log;
@@ -392,6 +412,7 @@ void PrintDataSummary(const CommonOptions& c, const std::string& stage,
 
 absl::StatusOr<TrainSummary> RunAutoencoder(const AutoencoderOptions& o) {
   const CommonOptions& c = o.common;
+  if (absl::Status s = CheckOutputDirectories(c); !s.ok()) return s;
   torch::set_num_threads(c.threads);
   const std::vector<std::string> holdout =
       c.holdout_styles.value_or(std::vector<std::string>{});
@@ -540,6 +561,7 @@ std::vector<std::string> Intersection(const std::vector<std::string>& a,
 
 absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
   const CommonOptions& c = o.common;
+  if (absl::Status s = CheckOutputDirectories(c); !s.ok()) return s;
   torch::set_num_threads(c.threads);
   absl::StatusOr<model::Model> ae_model = model::Model::Load(o.ae_path);
   if (!ae_model.ok()) return ae_model.status();

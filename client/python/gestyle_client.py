@@ -63,6 +63,9 @@ except ImportError:  # stubs elsewhere: GESTYLE_PYTHON_STUBS
     from gestyle.v1 import gestyle_pb2_grpc as pb_grpc
 
 DEFAULT_SERVER = "127.0.0.1:50051"
+# Metadata naming a call's style, for a proxy hashing on it (ring_hash in
+# deploy/k8s/envoy) so a style's calls meet the replica holding its bank.
+STYLE_ID_HEADER = "x-gestyle-style-id"
 STYLE_CHUNK_BYTES = 64 * 1024
 MAX_FRAMES_PER_BLOCK = 4096
 # Streams up to this many input frames resume exactly (one minute at 60 fps).
@@ -381,7 +384,8 @@ class Client:
                 last = e
         raise _error(rpc, last) from None
 
-    def _register_on(self, stub, name: str, data: bytes) -> "pb.StyleInfo":
+    def _register_on(self, stub, name: str, data: bytes,
+                     style_id: str = "") -> "pb.StyleInfo":
         def chunks():
             header = pb.RegisterStyleRequest.Header(name=name, total_bytes=len(data))
             for offset in range(0, len(data), STYLE_CHUNK_BYTES):
@@ -390,8 +394,11 @@ class Client:
                 if offset == 0:
                     request.header.CopyFrom(header)
                 yield request
+        metadata = self._metadata
+        if style_id:  # known already: routed like the style's streams
+            metadata = metadata + ((STYLE_ID_HEADER, style_id),)
         return stub.RegisterStyle(chunks(), timeout=self.timeout,
-                                  metadata=self._metadata)
+                                  metadata=metadata)
 
     def register_style(self, bvh_text, name: str = "") -> "pb.StyleInfo":
         """Registers BVH text (str or bytes) as a style on the first replica
@@ -540,7 +547,7 @@ class Client:
             calls += 1
             call = self._stubs[endpoint].Stylize(
                 self._requests(source, config, state, chunk, written),
-                metadata=self._metadata)
+                metadata=self._metadata + ((STYLE_ID_HEADER, config.style_id),))
             state.call = call
             had_ready = False
             delivered = False
@@ -620,7 +627,8 @@ class Client:
                 if action == "register":
                     name, data = self._clips[config.style_id]
                     try:
-                        info = self._register_on(self._stubs[endpoint], name, data)
+                        info = self._register_on(self._stubs[endpoint], name, data,
+                                                 config.style_id)
                         if info.style_id != config.style_id:
                             endpoint = (endpoint + 1) % len(self._stubs)
                     except grpc.RpcError:

@@ -36,6 +36,25 @@ if(TARGET gestyle-server)
   endif()
   gtest_discover_tests(gestyle_client_integration_test DISCOVERY_TIMEOUT 120
                        PROPERTIES LABELS integration TIMEOUT 60)
+
+  # Several servers on loopback: shared and separate style banks, replicas
+  # killed or drained mid-stream, TLS and tokens (openssl makes the
+  # certificates).
+  add_executable(gestyle_replicas_test replicas_test.cc)
+  target_compile_definitions(gestyle_replicas_test PRIVATE
+    GESTYLE_SERVER_BIN="$<TARGET_FILE:gestyle-server>"
+    GESTYLE_CLIENT_BIN="$<TARGET_FILE:gestyle-client>"
+    GESTYLE_PYTHON="${GESTYLE_PYTHON}"
+    GESTYLE_PYTHON_CLIENT_DIR="${GESTYLE_PYTHON_CLIENT_DIR}")
+  target_link_libraries(gestyle_replicas_test PRIVATE gestyle_core
+    gestyle_testing gestyle_testing_process nlohmann_json::nlohmann_json
+    absl::status absl::statusor absl::strings GTest::gtest_main GTest::gmock)
+  add_dependencies(gestyle_replicas_test gestyle-server gestyle-client)
+  if(TARGET gestyle_python_client)
+    add_dependencies(gestyle_replicas_test gestyle_python_client)
+  endif()
+  gtest_discover_tests(gestyle_replicas_test DISCOVERY_TIMEOUT 120
+                       PROPERTIES LABELS integration TIMEOUT 60)
 else()
   message(STATUS "Client integration tests skipped: no gestyle-server target")
 endif()

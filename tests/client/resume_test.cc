@@ -245,9 +245,9 @@ class ResumeSeamTest : public ::testing::Test {
         stylize::BuildStyle(**model_, *style);
     ASSERT_TRUE(built.ok()) << built.status();
     style_ = new std::shared_ptr<const stylize::Style>(*std::move(built));
-    // bye, guide, bye, guide (30 fps): 522 frames, ~130 tokens.
+    // bye, guide, ... four times each (30 fps): 788 frames, ~190 tokens.
     content_ = new motion::Motion();
-    for (int i = 0; i < 4; ++i) {
+    for (int i = 0; i < 8; ++i) {
       absl::StatusOr<motion::Motion> part = motion::ReadBvhFile(
           gestyle::testing::BundledClip(i % 2 == 0 ? "bye_normal_001"
                                                    : "guide_normal_001")
@@ -358,7 +358,9 @@ TEST_F(ResumeSeamTest, BoundedContextKeepsTheSeamSmall) {
       MakeResumePolicy(content_->fps, kModelFps, kOmega, kLatencyF0, 1, 0);
   const int64_t end = content_->num_frames;
   double worst_seam = 0, worst_after = 0, worst_bare = 0;
-  for (int64_t next : {250, 301, 390}) {
+  // Grid points (the new call's first output frame is the missing one
+  // when nothing is resent) and points between them.
+  for (int64_t next : {250, 300, 351, 400, 480}) {
     SCOPED_TRACE(next);
     absl::StatusOr<int64_t> start = ResumeStart(p, next, next + 20);
     ASSERT_TRUE(start.ok()) << start.status();
@@ -368,18 +370,20 @@ TEST_F(ResumeSeamTest, BoundedContextKeepsTheSeamSmall) {
     const double seam = SeamError(full, resumed, *start, next, next + 30);
     const double after = SeamError(full, resumed, *start, next + 30, end);
     // Resending nothing before the missing frame (the grid point at or
-    // before it) is what the context is for.
+    // before it): what the context is for.
     const int64_t bare_start = next - next % p.grid_frames;
     const auto bare = Stream(bare_start);
+    ASSERT_EQ(static_cast<int64_t>(bare.size()), end - bare_start);
     const double bare_seam = SeamError(full, bare, bare_start, next, next + 30);
-    EXPECT_LT(seam, bare_seam);
     worst_seam = std::max(worst_seam, seam);
     worst_after = std::max(worst_after, after);
     worst_bare = std::max(worst_bare, bare_seam);
   }
   // Token positions restart at the resume point, so the output is not
-  // bit-exact; with the band's context resent it stays within 0.6 degrees.
+  // bit-exact; with the band's context resent it stays within 0.6 degrees,
+  // and well below what a resume without context gives at its worst.
   EXPECT_LT(worst_seam, 0.01);
+  EXPECT_LT(worst_seam, 0.5 * worst_bare);
   EXPECT_LT(worst_after, 0.01);
   std::printf(
       "seam error (random model, 30 fps, f=0, %lld frames of context): first "

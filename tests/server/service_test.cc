@@ -409,3 +409,36 @@ TEST_F(LimitsTest, IdleStreamIsEnded) {
 
 }  // namespace
 }  // namespace gestyle::server
+
+namespace gestyle::server {
+namespace {
+
+TEST_F(LimitsTest, EchoModeReturnsPosesUnchanged) {
+  ServiceOptions options;
+  options.echo = true;
+  StartServer(options);
+  const std::string text = ReadText(gestyle::testing::BundledClip(kContent));
+  motion::Motion clip = *motion::ParseBvh(text, "c");
+  grpc::ClientContext ctx;
+  auto stream = stub_->Stylize(&ctx);
+  v1::StylizeRequest req;
+  req.mutable_config()->set_style_id("any");
+  req.mutable_config()->set_input_fps(clip.fps);
+  req.mutable_config()->set_skeleton_bvh(SkeletonOnly(text));
+  ASSERT_TRUE(stream->Write(req));
+  const v1::PoseBlock block = MakeBlock(clip, 0, 10);
+  *req.mutable_poses() = block;
+  ASSERT_TRUE(stream->Write(req));
+  stream->WritesDone();
+  v1::StylizeResponse resp;
+  ASSERT_TRUE(stream->Read(&resp));
+  EXPECT_EQ(resp.ready().latency_frames(), 0u);
+  ASSERT_TRUE(stream->Read(&resp));
+  EXPECT_EQ(resp.frames().SerializeAsString(), block.SerializeAsString());
+  while (stream->Read(&resp)) {
+  }
+  EXPECT_TRUE(stream->Finish().ok());
+}
+
+}  // namespace
+}  // namespace gestyle::server

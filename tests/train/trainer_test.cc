@@ -335,6 +335,10 @@ TEST_F(TrainingTest, ReportsMissingDataAndBadAutoencoderFiles) {
   EXPECT_EQ(TrainAutoencoder(ae).status().code(), absl::StatusCode::kNotFound);
   TransformerOptions tr = Transformer(1);
   EXPECT_EQ(TrainTransformer(tr).status().code(), absl::StatusCode::kNotFound);
+  TransformerOptions nowhere = Transformer(1);
+  nowhere.common.out = Path("no/such/dir/model.safetensors");
+  EXPECT_EQ(TrainTransformer(nowhere).status().code(),
+            absl::StatusCode::kInvalidArgument);
   std::ofstream(tr.ae_path) << "not a model";
   EXPECT_EQ(TrainTransformer(tr).status().code(),
             absl::StatusCode::kInvalidArgument);

@@ -64,18 +64,28 @@ Eigen::Quaterniond HipsParentRotation(
 // go through Eigen's packet sqrt (a libm call may set errno, which keeps the
 // loop scalar). Accuracy is that of libm (a few ulp): the log map's atan and
 // the exp map's sin and cos are the Cephes double-precision kernels.
+//
+// Lanes: 0..12 the upper joints (0 the Hips, whose lane holds its swing),
+// 13 the Hips twist, 14..21 the lower joints, 22..23 padding. The first
+// kUpperLanes lanes are what the model's encoder reads (plus two lower
+// joints, to fill the vectors).
 
 using Lanes = RepresentationLanes;
 constexpr int kLanes = Lanes::kCount;
-constexpr int kTwistLane = kProfileJoints;
-static_assert(kTwistLane < kLanes && kLanes % 4 == 0);
-using LaneArray = Eigen::Array<double, kLanes, 1>;
-using LaneMap = Eigen::Map<LaneArray, Eigen::Aligned32>;
-using ConstLaneMap = Eigen::Map<const LaneArray, Eigen::Aligned32>;
+constexpr int kTwistLane = kUpperJoints;
+constexpr int kFirstLowerLane = kUpperJoints + 1;
+constexpr int kEndLowerLane = kFirstLowerLane + kLowerJoints;
+constexpr int kUpperLanes = 16;
+static_assert(kEndLowerLane <= kLanes && kLanes % 4 == 0 &&
+              kUpperLanes % 4 == 0 && kUpperLanes > kTwistLane);
 
 constexpr double kPi = std::numbers::pi;
 constexpr double kTwoPi = 2.0 * std::numbers::pi;
 constexpr uint64_t kSignBit = uint64_t{1} << 63;
+
+// The lanes of the profile joints, in channel order.
+constexpr int UpperLane(int i) { return i; }
+constexpr int LowerLane(int i) { return kFirstLowerLane + i; }
 
 // c ? a : b.
 inline double Select(bool c, double a, double b) {
@@ -107,9 +117,22 @@ Eigen::Quaterniond GetLane(const Lanes& q, int lane) {
   return Eigen::Quaterniond(q.w[lane], q.x[lane], q.y[lane], q.z[lane]);
 }
 
-// out = a b per lane (Hamilton product, as Eigen's operator*).
-void Multiply(const Lanes& a, const Lanes& b, Lanes& out) {
-  for (int i = 0; i < kLanes; ++i) {
+// |(x, y, z)| of the first N lanes.
+template <int N>
+void VectorNorms(const Lanes& v, std::array<double, kLanes>& norm) {
+  using Array = Eigen::Array<double, N, 1>;
+  using ConstMap = Eigen::Map<const Array, Eigen::Aligned32>;
+  const ConstMap x(v.x.data()), y(v.y.data()), z(v.z.data());
+  Eigen::Map<Array, Eigen::Aligned32>(norm.data()) =
+      (x.square() + y.square() + z.square()).sqrt();
+}
+
+// rel = a b (Hamilton product, as Eigen's operator*) per lane, sign-flipped
+// where it is nearer -previous (NearestHemisphere); previous = rel.
+template <int N>
+void RelativeFollowingHemisphere(const Lanes& a, const Lanes& b, Lanes& rel,
+                                 Lanes& previous) {
+  for (int i = 0; i < N; ++i) {
     const double w =
         a.w[i] * b.w[i] - a.x[i] * b.x[i] - a.y[i] * b.y[i] - a.z[i] * b.z[i];
     const double x =
@@ -118,24 +141,13 @@ void Multiply(const Lanes& a, const Lanes& b, Lanes& out) {
         a.w[i] * b.y[i] + a.y[i] * b.w[i] + a.z[i] * b.x[i] - a.x[i] * b.z[i];
     const double z =
         a.w[i] * b.z[i] + a.z[i] * b.w[i] + a.x[i] * b.y[i] - a.y[i] * b.x[i];
-    out.w[i] = w;
-    out.x[i] = x;
-    out.y[i] = y;
-    out.z[i] = z;
-  }
-}
-
-// q or -q per lane, whichever is nearer `previous` (NearestHemisphere), and
-// `previous` updated to the result.
-void FollowHemisphere(Lanes& q, Lanes& previous) {
-  for (int i = 0; i < kLanes; ++i) {
-    const double dot = q.x[i] * previous.x[i] + q.y[i] * previous.y[i] +
-                       q.z[i] * previous.z[i] + q.w[i] * previous.w[i];
+    const double dot = x * previous.x[i] + y * previous.y[i] +
+                       z * previous.z[i] + w * previous.w[i];
     const uint64_t flip = -static_cast<uint64_t>(dot < 0.0) & kSignBit;
-    previous.x[i] = q.x[i] = XorSign(q.x[i], flip);
-    previous.y[i] = q.y[i] = XorSign(q.y[i], flip);
-    previous.z[i] = q.z[i] = XorSign(q.z[i], flip);
-    previous.w[i] = q.w[i] = XorSign(q.w[i], flip);
+    previous.x[i] = rel.x[i] = XorSign(x, flip);
+    previous.y[i] = rel.y[i] = XorSign(y, flip);
+    previous.z[i] = rel.z[i] = XorSign(z, flip);
+    previous.w[i] = rel.w[i] = XorSign(w, flip);
   }
 }
 
@@ -151,8 +163,8 @@ constexpr std::array<double, 5> kAtanQ = {
 
 constexpr double kTanPiOver8 = 0.41421356237309504880;
 
-// Log map per lane (QuaternionToRotationVector, sign kept, angle in
-// [0, 2 pi]) into (r.x, r.y, r.z). With n = |v|, a = |w|, lo = min(n, a)
+// Log map of the first N lanes (QuaternionToRotationVector, sign kept, angle
+// in [0, 2 pi]) into (r.x, r.y, r.z). With n = |v|, a = |w|, lo = min(n, a)
 // and hi = max(n, a): atan2(lo, hi) = atan(lo / hi), or pi/4 +
 // atan((lo - hi) / (lo + hi)) above tan(pi/8), so that the atan argument t
 // has |t| <= tan(pi/8); then atan2(n, a) is that or pi/2 minus it, and
@@ -161,13 +173,11 @@ constexpr double kTanPiOver8 = 0.41421356237309504880;
 // atan(t) = t (Q + z P) / Q the rotation vector's scale 2 half / n needs
 // one division, as t does: the divider (shared with sqrt) is what bounds
 // this loop.
+template <int N>
 void LogMap(const Lanes& q, Lanes& r) {
   alignas(32) std::array<double, kLanes> vnorm;
-  {
-    const ConstLaneMap x(q.x.data()), y(q.y.data()), z(q.z.data());
-    LaneMap(vnorm.data()) = (x.square() + y.square() + z.square()).sqrt();
-  }
-  for (int i = 0; i < kLanes; ++i) {
+  VectorNorms<N>(q, vnorm);
+  for (int i = 0; i < N; ++i) {
     const double n = vnorm[i];
     const double w = q.w[i];
     const double a = std::abs(w);
@@ -226,14 +236,11 @@ constexpr double kRoundingShift = 6755399441055744.0;
 // take libm.
 constexpr double kMaxReducedHalfAngle = 1e8;
 
-// Exp map per lane (RotationVectorToQuaternion) of (v.x, v.y, v.z); v.w is
-// ignored.
-void ExpMap(const Lanes& v, Lanes& q) {
+// out = a exp(v) per lane (RotationVectorToQuaternion of (v.x, v.y, v.z);
+// v.w is ignored).
+void ExpMapTimes(const Lanes& a, const Lanes& v, Lanes& out) {
   alignas(32) std::array<double, kLanes> theta;
-  {
-    const ConstLaneMap x(v.x.data()), y(v.y.data()), z(v.z.data());
-    LaneMap(theta.data()) = (x.square() + y.square() + z.square()).sqrt();
-  }
+  VectorNorms<kLanes>(v, theta);
   uint64_t unreduced = 0;  // an integer: a bool reduction stays scalar
   for (int i = 0; i < kLanes; ++i) {
     const double h = 0.5 * theta[i];
@@ -263,30 +270,67 @@ void ExpMap(const Lanes& v, Lanes& q) {
     // sin(theta / 2) / theta, -> 1/2 at theta = 0.
     const double sinc_half = Select(
         theta[i] > 0.0, sin_h / Select(theta[i] > 0.0, theta[i], 1.0), 0.5);
-    q.w[i] = cos_h;
-    q.x[i] = v.x[i] * sinc_half;
-    q.y[i] = v.y[i] * sinc_half;
-    q.z[i] = v.z[i] * sinc_half;
+    const double bw = cos_h;
+    const double bx = v.x[i] * sinc_half;
+    const double by = v.y[i] * sinc_half;
+    const double bz = v.z[i] * sinc_half;
+    out.w[i] = a.w[i] * bw - a.x[i] * bx - a.y[i] * by - a.z[i] * bz;
+    out.x[i] = a.w[i] * bx + a.x[i] * bw + a.y[i] * bz - a.z[i] * by;
+    out.y[i] = a.w[i] * by + a.y[i] * bw + a.z[i] * bx - a.x[i] * bz;
+    out.z[i] = a.w[i] * bz + a.z[i] * bw + a.x[i] * by - a.y[i] * bx;
   }
   if (unreduced == 0) return;
   for (int i = 0; i < kLanes; ++i) {
     const double h = 0.5 * theta[i];
     if (h <= kMaxReducedHalfAngle) continue;
     const double sinc_half = std::sin(h) / theta[i];
-    q.w[i] = std::cos(h);
-    q.x[i] = v.x[i] * sinc_half;
-    q.y[i] = v.y[i] * sinc_half;
-    q.z[i] = v.z[i] * sinc_half;
+    const Eigen::Quaterniond e(std::cos(h), v.x[i] * sinc_half,
+                               v.y[i] * sinc_half, v.z[i] * sinc_half);
+    SetLane(out, i, GetLane(a, i) * e);
   }
 }
 
-// The skeleton joint of each profile lane.
-std::array<int, kProfileJoints> LaneJoints(const ProfileBinding& binding) {
-  std::array<int, kProfileJoints> joints;
-  std::copy(binding.upper.begin(), binding.upper.end(), joints.begin());
-  std::copy(binding.lower.begin(), binding.lower.end(),
-            joints.begin() + kUpperJoints);
+// The skeleton joint of each lane, -1 for the twist lane and padding.
+std::array<int, kLanes> LaneJoints(const ProfileBinding& binding) {
+  std::array<int, kLanes> joints;
+  joints.fill(-1);
+  for (int i = 0; i < kUpperJoints; ++i)
+    joints[UpperLane(i)] = binding.upper[i];
+  for (int i = 0; i < kLowerJoints; ++i)
+    joints[LowerLane(i)] = binding.lower[i];
   return joints;
+}
+
+// Channels 3i..3i+2 of `channels` are lane first_lane + i of (x, y, z),
+// for i < joints.
+void WriteChannels(const Lanes& r, int first_lane, int joints,
+                   absl::Span<float> channels) {
+  for (int i = 0; i < joints; ++i) {
+    channels[3 * i + 0] = static_cast<float>(r.x[first_lane + i]);
+    channels[3 * i + 1] = static_cast<float>(r.y[first_lane + i]);
+    channels[3 * i + 2] = static_cast<float>(r.z[first_lane + i]);
+  }
+}
+void ReadChannels(absl::Span<const float> channels, int first_lane, int joints,
+                  Lanes& v) {
+  for (int i = 0; i < joints; ++i) {
+    v.x[first_lane + i] = channels[3 * i + 0];
+    v.y[first_lane + i] = channels[3 * i + 1];
+    v.z[first_lane + i] = channels[3 * i + 2];
+  }
+}
+
+// `reference` (or its inverse) in lanes, identity in the Hips lane, the
+// twist lane and padding.
+Lanes ReferenceLanes(const ReferencePose& reference, bool inverse) {
+  Lanes out;
+  for (int i = 0; i < kLanes; ++i) SetIdentity(out, i);
+  auto set = [&](int lane, const Eigen::Quaterniond& q) {
+    SetLane(out, lane, inverse ? q.conjugate() : q);
+  };
+  for (int i = 1; i < kUpperJoints; ++i) set(UpperLane(i), reference.upper[i]);
+  for (int i = 0; i < kLowerJoints; ++i) set(LowerLane(i), reference.lower[i]);
+  return out;
 }
 
 }  // namespace
@@ -389,15 +433,8 @@ RepresentationEncoder::RepresentationEncoder(const Skeleton& skeleton,
     : skeleton_(&skeleton),
       binding_(binding),
       lane_joints_(LaneJoints(binding)),
-      hips_reference_inverse_(reference.upper[0].conjugate()) {
-  for (int i = 0; i < kLanes; ++i) SetIdentity(reference_inverse_, i);
-  for (int i = 1; i < kUpperJoints; ++i) {
-    SetLane(reference_inverse_, i, reference.upper[i].conjugate());
-  }
-  for (int i = 0; i < kLowerJoints; ++i) {
-    SetLane(reference_inverse_, kUpperJoints + i,
-            reference.lower[i].conjugate());
-  }
+      hips_reference_inverse_(reference.upper[0].conjugate()),
+      reference_inverse_(ReferenceLanes(reference, /*inverse=*/true)) {
   Reset();
 }
 
@@ -405,16 +442,9 @@ void RepresentationEncoder::Reset() {
   for (int i = 0; i < kLanes; ++i) SetIdentity(previous_, i);
 }
 
-double RepresentationEncoder::EncodeFrame(
-    absl::Span<const Eigen::Quaterniond> local_rotations,
-    absl::Span<float> upper, absl::Span<float> lower) {
-  const bool sizes_ok =
-      local_rotations.size() == static_cast<size_t>(skeleton_->num_joints()) &&
-      upper.size() == static_cast<size_t>(kUpperChannels) &&
-      lower.size() == static_cast<size_t>(kLowerChannels);
-  assert(sizes_ok && "EncodeFrame: span sizes do not match");
-  if (!sizes_ok) return std::numeric_limits<double>::quiet_NaN();
-
+template <int N>
+double RepresentationEncoder::EncodeLanes(
+    absl::Span<const Eigen::Quaterniond> local_rotations, Lanes& r) {
   // The Hips: SplitSwingTwist of h about world up, with the twist angle left
   // to the log map of the twist lane (2 atan2(s, w) for w >= 0).
   const Eigen::Quaterniond h =
@@ -438,33 +468,55 @@ double RepresentationEncoder::EncodeFrame(
     }
     SetLane(q, 0, Eigen::Quaterniond(tw, 0.0, -ts, 0.0) * h);
   }
-  for (int i = 1; i < kProfileJoints; ++i) {
-    SetLane(q, i, local_rotations[lane_joints_[i]]);
+  for (int i = 1; i < N; ++i) {
+    const int joint = lane_joints_[i];
+    if (joint >= 0) {
+      SetLane(q, i, local_rotations[joint]);
+    } else {
+      SetIdentity(q, i);
+    }
   }
   q.x[kTwistLane] = ts;
   q.y[kTwistLane] = 0.0;
   q.z[kTwistLane] = 0.0;
   q.w[kTwistLane] = tw;
-  for (int i = kTwistLane + 1; i < kLanes; ++i) SetIdentity(q, i);
 
   Lanes rel;
-  Multiply(reference_inverse_, q, rel);
-  FollowHemisphere(rel, previous_);
+  RelativeFollowingHemisphere<N>(reference_inverse_, q, rel, previous_);
   // The twist is canonical (w >= 0) frame by frame, never continued.
-  for (int i = kTwistLane; i < kLanes; ++i) SetIdentity(previous_, i);
-  Lanes r;
-  LogMap(rel, r);
-  for (int i = 0; i < kUpperJoints; ++i) {
-    upper[3 * i + 0] = static_cast<float>(r.x[i]);
-    upper[3 * i + 1] = static_cast<float>(r.y[i]);
-    upper[3 * i + 2] = static_cast<float>(r.z[i]);
-  }
-  for (int i = 0; i < kLowerJoints; ++i) {
-    lower[3 * i + 0] = static_cast<float>(r.x[kUpperJoints + i]);
-    lower[3 * i + 1] = static_cast<float>(r.y[kUpperJoints + i]);
-    lower[3 * i + 2] = static_cast<float>(r.z[kUpperJoints + i]);
-  }
+  SetIdentity(previous_, kTwistLane);
+  LogMap<N>(rel, r);
   return r.x[kTwistLane];
+}
+
+double RepresentationEncoder::EncodeFrame(
+    absl::Span<const Eigen::Quaterniond> local_rotations,
+    absl::Span<float> upper, absl::Span<float> lower) {
+  const bool sizes_ok =
+      local_rotations.size() == static_cast<size_t>(skeleton_->num_joints()) &&
+      upper.size() == static_cast<size_t>(kUpperChannels) &&
+      lower.size() == static_cast<size_t>(kLowerChannels);
+  assert(sizes_ok && "EncodeFrame: span sizes do not match");
+  if (!sizes_ok) return std::numeric_limits<double>::quiet_NaN();
+  Lanes r;
+  const double yaw = EncodeLanes<kLanes>(local_rotations, r);
+  WriteChannels(r, UpperLane(0), kUpperJoints, upper);
+  WriteChannels(r, LowerLane(0), kLowerJoints, lower);
+  return yaw;
+}
+
+double RepresentationEncoder::EncodeUpperFrame(
+    absl::Span<const Eigen::Quaterniond> local_rotations,
+    absl::Span<float> upper) {
+  const bool sizes_ok =
+      local_rotations.size() == static_cast<size_t>(skeleton_->num_joints()) &&
+      upper.size() == static_cast<size_t>(kUpperChannels);
+  assert(sizes_ok && "EncodeUpperFrame: span sizes do not match");
+  if (!sizes_ok) return std::numeric_limits<double>::quiet_NaN();
+  Lanes r;
+  const double yaw = EncodeLanes<kUpperLanes>(local_rotations, r);
+  WriteChannels(r, UpperLane(0), kUpperJoints, upper);
+  return yaw;
 }
 
 RepresentationDecoder::RepresentationDecoder(const Skeleton& skeleton,
@@ -473,15 +525,8 @@ RepresentationDecoder::RepresentationDecoder(const Skeleton& skeleton,
     : skeleton_(&skeleton),
       binding_(binding),
       lane_joints_(LaneJoints(binding)),
-      hips_reference_(reference.upper[0]) {
-  for (int i = 0; i < kLanes; ++i) SetIdentity(reference_, i);
-  for (int i = 1; i < kUpperJoints; ++i) {
-    SetLane(reference_, i, reference.upper[i]);
-  }
-  for (int i = 0; i < kLowerJoints; ++i) {
-    SetLane(reference_, kUpperJoints + i, reference.lower[i]);
-  }
-}
+      hips_reference_(reference.upper[0]),
+      reference_(ReferenceLanes(reference, /*inverse=*/false)) {}
 
 void RepresentationDecoder::DecodeFrame(
     absl::Span<const float> upper, absl::Span<const float> lower,
@@ -494,41 +539,34 @@ void RepresentationDecoder::DecodeFrame(
   if (!sizes_ok) return;
 
   Lanes v;
-  for (int i = 0; i < kUpperJoints; ++i) {
-    v.x[i] = upper[3 * i + 0];
-    v.y[i] = upper[3 * i + 1];
-    v.z[i] = upper[3 * i + 2];
-  }
-  for (int i = 0; i < kLowerJoints; ++i) {
-    v.x[kUpperJoints + i] = lower[3 * i + 0];
-    v.y[kUpperJoints + i] = lower[3 * i + 1];
-    v.z[kUpperJoints + i] = lower[3 * i + 2];
-  }
+  ReadChannels(upper, UpperLane(0), kUpperJoints, v);
+  ReadChannels(lower, LowerLane(0), kLowerJoints, v);
   // exp((yaw, 0, 0)) = (cos(yaw / 2), sin(yaw / 2), 0, 0): the twist's
   // components about its own axis.
   v.x[kTwistLane] = hips_yaw;
   v.y[kTwistLane] = 0.0;
   v.z[kTwistLane] = 0.0;
-  for (int i = kTwistLane + 1; i < kLanes; ++i) {
+  for (int i = kEndLowerLane; i < kLanes; ++i) {
     v.x[i] = 0.0;
     v.y[i] = 0.0;
     v.z[i] = 0.0;
   }
-  Lanes e;
-  ExpMap(v, e);
+  // q_ref exp(r) per lane; the Hips and twist lanes have an identity
+  // reference, so they hold exp(r_hips) and the twist.
   Lanes q;
-  Multiply(reference_, e, q);
+  ExpMapTimes(reference_, v, q);
 
   // The Hips last, so that G_parent is read after every profile joint is
   // final even on a skeleton where one of them is an ancestor of the Hips.
-  for (int i = 1; i < kProfileJoints; ++i) {
-    local_rotations[lane_joints_[i]] = GetLane(q, i);
+  for (int i = 1; i < kLanes; ++i) {
+    const int joint = lane_joints_[i];
+    if (joint >= 0) local_rotations[joint] = GetLane(q, i);
   }
   const Eigen::Quaterniond parent = HipsParentRotation(
       *skeleton_, binding_.hips, absl::MakeConstSpan(local_rotations));
-  const Eigen::Quaterniond twist(e.w[kTwistLane], 0.0, e.x[kTwistLane], 0.0);
+  const Eigen::Quaterniond twist(q.w[kTwistLane], 0.0, q.x[kTwistLane], 0.0);
   local_rotations[binding_.hips] =
-      parent.conjugate() * twist * GetLane(e, 0) * hips_reference_;
+      parent.conjugate() * twist * GetLane(q, 0) * hips_reference_;
 }
 
 void DecodeFrame(const Skeleton& skeleton, const ProfileBinding& binding,

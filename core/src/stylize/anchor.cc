@@ -13,25 +13,25 @@ namespace {
 using Eigen::Quaterniond;
 using Eigen::Vector3d;
 
-// Twist about world up of G_parent q_hips q_ref_hips^-1, whose angle is the
-// Hips yaw of the representation: the twist quaternion of
-// motion::SplitSwingTwist about Y without its angle, which turning the Hips
-// does not need (its atan2 cost as much as the rest of the yaw step).
-Quaterniond HipsTwist(const Quaterniond& g_parent, const Quaterniond& hips,
+// Twist about world up of G_hips q_ref_hips^-1, whose angle is the Hips yaw
+// of the representation: the twist quaternion of motion::SplitSwingTwist
+// about Y without its angle, which turning the Hips does not need (its atan2
+// cost as much as the rest of the yaw step).
+Quaterniond HipsTwist(const Quaterniond& g_hips,
                       const Quaterniond& hips_reference) {
-  const Quaterniond h = g_parent * hips * hips_reference.conjugate();
+  const Quaterniond h = g_hips * hips_reference.conjugate();
   const double norm = std::sqrt(h.w() * h.w() + h.y() * h.y());
   if (norm < 1e-12) return Quaterniond::Identity();
   const double sign = h.w() < 0.0 ? -1.0 : 1.0;  // SplitSwingTwist's hemisphere
   return Quaterniond(sign * h.w() / norm, 0.0, sign * h.y() / norm, 0.0);
 }
 
-// q v q^-1 for a unit quaternion, v + 2w (u x v) + 2 u x (u x v); inlined,
-// where Eigen's out-of-line _transformVector dominated the floor contact.
-inline Vector3d Rotate(const Quaterniond& q, const Vector3d& v) {
-  const Vector3d u = q.vec();
-  const Vector3d c = 2.0 * u.cross(v);
-  return v + q.w() * c + u.cross(c);
+// The world height (y) of G t: the second row of G's rotation matrix
+// applied to t, without the rest of the rotated vector.
+inline double RotatedHeight(const Quaterniond& g, const Vector3d& t) {
+  const double x = g.x(), y = g.y(), z = g.z(), w = g.w();
+  return 2.0 * (x * y + w * z) * t.x() + (1.0 - 2.0 * (x * x + z * z)) * t.y() +
+         2.0 * (y * z - w * x) * t.z();
 }
 
 }  // namespace
@@ -85,11 +85,20 @@ ContentAnchor::ContentAnchor(const motion::Skeleton& skeleton,
   for (int i = 0; i < motion::kFootJoints; ++i) {
     foot_slots_[i] = slot[static_cast<size_t>(binding.feet[i])];
   }
+  hips_slot_ = slot[static_cast<size_t>(hips_)];
   if (hips_parent_ >= 0) {
     hips_parent_slot_ = slot[static_cast<size_t>(hips_parent_)];
   }
+  // Global rotations are needed for the joints with a child on the chain and
+  // for the Hips (its yaw is read from it); the other leaves need heights
+  // only.
+  chain_rotated_.assign(chain_.size(), 0);
+  chain_rotated_[static_cast<size_t>(hips_slot_)] = 1;
+  for (int p : chain_parent_) {
+    if (p >= 0) chain_rotated_[static_cast<size_t>(p)] = 1;
+  }
   chain_rotations_.resize(chain_.size());
-  chain_positions_.resize(chain_.size());
+  chain_heights_.resize(chain_.size());
 }
 
 bool ContentAnchor::SizesOk(size_t a, size_t b, size_t c, size_t d) const {
@@ -120,17 +129,19 @@ double ContentAnchor::LowestFoot(absl::Span<const Quaterniond> rotations,
     const int p = chain_parent_[i];
     if (p < 0) {
       chain_rotations_[i] = rotations[j];
-      chain_positions_[i] = translations[j];
-    } else {
-      const size_t s = static_cast<size_t>(p);
-      chain_positions_[i] =
-          chain_positions_[s] + Rotate(chain_rotations_[s], translations[j]);
+      chain_heights_[i] = translations[j].y();
+      continue;
+    }
+    const size_t s = static_cast<size_t>(p);
+    chain_heights_[i] =
+        chain_heights_[s] + RotatedHeight(chain_rotations_[s], translations[j]);
+    if (chain_rotated_[i]) {
       chain_rotations_[i] = chain_rotations_[s] * rotations[j];
     }
   }
   double lowest = std::numeric_limits<double>::infinity();
   for (int s : foot_slots_) {
-    lowest = std::min(lowest, chain_positions_[static_cast<size_t>(s)].y());
+    lowest = std::min(lowest, chain_heights_[static_cast<size_t>(s)]);
   }
   return lowest;
 }
@@ -139,6 +150,10 @@ Quaterniond ContentAnchor::HipsParentRotation() const {
   return hips_parent_slot_ < 0
              ? Quaterniond::Identity()
              : chain_rotations_[static_cast<size_t>(hips_parent_slot_)];
+}
+
+const Quaterniond& ContentAnchor::HipsRotation() const {
+  return chain_rotations_[static_cast<size_t>(hips_slot_)];
 }
 
 void ContentAnchor::Anchor(absl::Span<const Quaterniond> content_rotations,
@@ -153,21 +168,19 @@ void ContentAnchor::Anchor(absl::Span<const Quaterniond> content_rotations,
   const size_t hips = static_cast<size_t>(hips_);
 
   const double floor = LowestFoot(content_rotations, content_translations);
-  const Quaterniond content_twist =
-      HipsTwist(HipsParentRotation(), content_rotations[hips], hips_reference_);
+  const Quaterniond content_twist = HipsTwist(HipsRotation(), hips_reference_);
   // Turning the Hips about world up moves the feet about the vertical line
   // through the Hips, which keeps their heights: the pose's lowest foot can
   // be measured before the turn.
   const double lowest = LowestFoot(absl::MakeConstSpan(rotations),
                                    absl::MakeConstSpan(translations));
   const Quaterniond g_parent = HipsParentRotation();
-  const Quaterniond pose_twist =
-      HipsTwist(g_parent, rotations[hips], hips_reference_);
+  const Quaterniond g_hips = HipsRotation();
   // Left-multiplying the Hips' global rotation by a rotation about world up
   // adds to its twist and keeps its swing.
-  const Quaterniond turn = content_twist * pose_twist.conjugate();
-  rotations[hips] =
-      (g_parent.conjugate() * turn * g_parent * rotations[hips]).normalized();
+  const Quaterniond turn =
+      content_twist * HipsTwist(g_hips, hips_reference_).conjugate();
+  rotations[hips] = (g_parent.conjugate() * (turn * g_hips)).normalized();
   const Vector3d world_shift(0.0, floor - lowest, 0.0);
   translations[hips] +=
       hips_parent_ < 0 ? world_shift : g_parent.conjugate() * world_shift;

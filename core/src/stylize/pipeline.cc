@@ -37,18 +37,21 @@ inline uint64_t NonFinite(double x) {
 }
 
 // Whether every rotation and translation of `m` is finite: a branch-free
-// pass that vectorises, so that the common case costs a fraction of the
-// per-sample checks that name the culprit.
+// pass over the coefficients (Eigen's quaternions and vectors are plain
+// arrays of doubles) that vectorises, so that the common case costs a
+// fraction of the per-sample checks that name the culprit.
 bool AllFinite(const motion::Motion& m) {
-  uint64_t bad = 0;
-  for (const Eigen::Quaterniond& q : m.rotations) {
-    bad |= NonFinite(q.x()) | NonFinite(q.y()) | NonFinite(q.z()) |
-           NonFinite(q.w());
-  }
-  for (const Eigen::Vector3d& t : m.translations) {
-    bad |= NonFinite(t.x()) | NonFinite(t.y()) | NonFinite(t.z());
-  }
-  return bad == 0;
+  static_assert(sizeof(Eigen::Quaterniond) == 4 * sizeof(double) &&
+                sizeof(Eigen::Vector3d) == 3 * sizeof(double));
+  auto none_bad = [](const double* p, size_t n) {
+    uint64_t bad = 0;
+    for (size_t i = 0; i < n; ++i) bad |= NonFinite(p[i]);
+    return bad == 0;
+  };
+  return (m.rotations.empty() || none_bad(m.rotations.front().coeffs().data(),
+                                          4 * m.rotations.size())) &&
+         (m.translations.empty() ||
+          none_bad(m.translations.front().data(), 3 * m.translations.size()));
 }
 
 // Transferred tokens of the whole clip by `method`. Soft and hard swaps run
@@ -85,19 +88,10 @@ absl::StatusOr<motion::Motion> StylizeOffline(const model::Model& model,
                                               const Style& style,
                                               const motion::Motion& content,
                                               const StylizeOptions& options) {
-  if (options.lookahead_tokens < 0 ||
-      options.lookahead_tokens > model::kMaxLookahead) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("stylize: lookahead ", options.lookahead_tokens,
-                     " tokens outside [0, ", model::kMaxLookahead, "]"));
-  }
-  if (style.bank == nullptr) {
-    return absl::InvalidArgumentError("stylize: the style has no bank");
-  }
-  if (style.model_id != model.id() || style.bank->model_id() != model.id()) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("stylize: the style was built with model '",
-                     style.model_id, "', this model is '", model.id(), "'"));
+  if (absl::Status s = CheckTransferArguments(
+          &model, &style, options.lookahead_tokens, "stylize");
+      !s.ok()) {
+    return s;
   }
   if (absl::Status s = content.skeleton.Validate(); !s.ok()) {
     return ContentError(s);
@@ -159,34 +153,33 @@ absl::StatusOr<motion::Motion> StylizeOffline(const model::Model& model,
   const motion::Motion& base = resample ? content60 : content;
   const int frames = base.num_frames;
 
-  // The representation of the content at the model rate: the upper body,
-  // which is all the model reads, and the Hips yaw for decoding.
-  Eigen::MatrixXf upper(motion::kUpperChannels, frames);
+  // The model, from the content's representation at the model rate (the
+  // upper body, all the model reads) to the stylized channels; the Hips yaw
+  // is kept for decoding. Its temporaries are freed before the output is
+  // made.
   std::vector<double> yaw(static_cast<size_t>(frames));
+  model::Mat stylized_upper, stylized_lower;
   {
+    Eigen::MatrixXf upper(motion::kUpperChannels, frames);
     motion::RepresentationEncoder encoder(content.skeleton, *binding,
                                           model.reference());
-    std::array<float, motion::kLowerChannels> lower;
     for (int f = 0; f < frames; ++f) {
-      yaw[static_cast<size_t>(f)] = encoder.EncodeFrame(
+      yaw[static_cast<size_t>(f)] = encoder.EncodeUpperFrame(
           motion::FrameRotations(base, f),
-          absl::MakeSpan(upper.col(f).data(), motion::kUpperChannels),
-          absl::MakeSpan(lower));
+          absl::MakeSpan(upper.col(f).data(), motion::kUpperChannels));
     }
+    const model::Mat latents = model.encoder().Forward(upper);
+    const model::Mat tokens = model::Tokenize(latents);
+    model::Mat transferred;
+    if (absl::Status s =
+            TransferTokens(model, style, tokens, options, &transferred);
+        !s.ok()) {
+      return s;
+    }
+    const model::Mat merged = model::Merge(transferred, latents.cols());
+    stylized_upper = model.upper_decoder().Decode(merged, frames);
+    stylized_lower = model.lower_decoder().Decode(merged, frames);
   }
-  const model::Mat latents = model.encoder().Forward(upper);
-  const model::Mat tokens = model::Tokenize(latents);
-  model::Mat transferred;
-  if (absl::Status s =
-          TransferTokens(model, style, tokens, options, &transferred);
-      !s.ok()) {
-    return s;
-  }
-  const model::Mat merged = model::Merge(transferred, latents.cols());
-  const model::Mat stylized_upper =
-      model.upper_decoder().Decode(merged, frames);
-  const model::Mat stylized_lower =
-      model.lower_decoder().Decode(merged, frames);
 
   const motion::RepresentationDecoder decoder(content.skeleton, *binding,
                                               model.reference());

@@ -240,6 +240,17 @@ void ConvColumn(const Conv1d& conv, const Mat& ring, const Stage& in, int64_t i,
   }
 }
 
+// The next column of `out` (ring `out_ring`): `conv` with GeLU over `in`
+// (ring `in_ring`), once its taps exist.
+bool ConvStage(const Conv1d& conv, const Stage& in, const Mat& in_ring,
+               Stage& out, Mat& out_ring) {
+  const int64_t i = out.count;
+  if (i >= out.final || !ConvReady(conv, in, i)) return false;
+  ConvColumn(conv, in_ring, in, i, true, RingCol(out_ring, i));
+  ++out.count;
+  return true;
+}
+
 // Column s of Upsample2x over the stage `in` held in `ring`.
 bool UpsampleReady(const Stage& in, int64_t s) {
   const int64_t j = s / 2;
@@ -348,13 +359,13 @@ struct StreamSession::State {
   // Input frames (ring): rotations per joint and the Hips translation.
   std::vector<Quaterniond> in_rotations;
   std::vector<Vector3d> in_hips;
+  std::vector<double> in_norms;  // per joint, of the frame being pushed
   int64_t in_capacity = 0;
   // Content at the model rate (ring): rotations per joint and Hips yaw.
   std::vector<Quaterniond> content_rotations;
   std::vector<double> content_yaw;
   int64_t content_capacity = 0;
   Vec frame_upper = Vec::Zero(motion::kUpperChannels);
-  Vec frame_lower = Vec::Zero(motion::kLowerChannels);
   // Encoder activations, latents, tokens (mirrored: token i at columns
   // i % kTokenRing and i % kTokenRing + kTokenRing, so that any band is one
   // contiguous block), transferred tokens, merged latents.
@@ -444,6 +455,7 @@ void StreamSession::State::Allocate() {
   in_rotations.assign(static_cast<size_t>(in_capacity) * nj,
                       Quaterniond::Identity());
   in_hips.assign(static_cast<size_t>(in_capacity), Vector3d::Zero());
+  in_norms.assign(nj, 1.0);
   // A model frame is decoded at most ModelLatencyFrames after it came in.
   content_capacity = ModelLatencyFrames(options.lookahead_tokens) + 4;
   content_rotations.assign(static_cast<size_t>(content_capacity) * nj,
@@ -509,6 +521,7 @@ std::vector<int64_t> StreamSession::State::Capacities() const {
   std::vector<int64_t> c = {
       static_cast<int64_t>(in_rotations.capacity()),
       static_cast<int64_t>(in_hips.capacity()),
+      static_cast<int64_t>(in_norms.capacity()),
       static_cast<int64_t>(content_rotations.capacity()),
       static_cast<int64_t>(content_yaw.capacity()),
       static_cast<int64_t>(decoded_rotations.capacity()),
@@ -525,8 +538,8 @@ std::vector<int64_t> StreamSession::State::Capacities() const {
         &up_in_upper, &up_out_upper, &up_in_lower, &up_out_lower}) {
     c.push_back(m->size());
   }
-  for (const Vec* v : {&frame_upper, &frame_lower, &upper_h2, &lower_h2,
-                       &upper_out, &lower_out}) {
+  for (const Vec* v :
+       {&frame_upper, &upper_h2, &lower_h2, &upper_out, &lower_out}) {
     c.push_back(v->size());
   }
   return c;
@@ -568,10 +581,10 @@ bool StreamSession::State::ModelFrame() {
       content[j] = motion::ResampleSlerp(a[j], b[j], tap.alpha);
     }
   }
-  content_yaw[static_cast<size_t>(k % content_capacity)] = encoder.EncodeFrame(
-      absl::MakeConstSpan(content, static_cast<size_t>(joints)),
-      absl::MakeSpan(frame_upper.data(), motion::kUpperChannels),
-      absl::MakeSpan(frame_lower.data(), motion::kLowerChannels));
+  content_yaw[static_cast<size_t>(k % content_capacity)] =
+      encoder.EncodeUpperFrame(
+          absl::MakeConstSpan(content, static_cast<size_t>(joints)),
+          absl::MakeSpan(frame_upper.data(), motion::kUpperChannels));
   const Conv1d& conv = model->encoder().layer(0);
   Eigen::Map<Vec> h0(RingCol(enc0_ring, k), conv.out_channels());
   h0 = conv.bias();
@@ -583,21 +596,13 @@ bool StreamSession::State::ModelFrame() {
 }
 
 bool StreamSession::State::Encoder1() {
-  const int64_t i = enc1.count;
-  const Conv1d& conv = model->encoder().layer(1);
-  if (i >= enc1.final || !ConvReady(conv, frames, i)) return false;
-  ConvColumn(conv, enc0_ring, frames, i, true, RingCol(enc1_ring, i));
-  ++enc1.count;
-  return true;
+  return ConvStage(model->encoder().layer(1), frames, enc0_ring, enc1,
+                   enc1_ring);
 }
 
 bool StreamSession::State::Latent() {
-  const int64_t l = latents.count;
-  const Conv1d& conv = model->encoder().layer(2);
-  if (l >= latents.final || !ConvReady(conv, enc1, l)) return false;
-  ConvColumn(conv, enc1_ring, enc1, l, true, RingCol(latent_ring, l));
-  ++latents.count;
-  return true;
+  return ConvStage(model->encoder().layer(2), enc1, enc1_ring, latents,
+                   latent_ring);
 }
 
 // Raw token n: latents 2n .. 2n+3, the last latent repeated past the end
@@ -805,23 +810,10 @@ absl::StatusOr<StreamSession> StreamSession::Create(
     std::shared_ptr<const model::Model> model,
     std::shared_ptr<const Style> style, const motion::Skeleton& skeleton,
     const StreamOptions& options) {
-  if (model == nullptr) {
-    return absl::InvalidArgumentError("stream session: no model");
-  }
-  if (style == nullptr || style->bank == nullptr) {
-    return absl::InvalidArgumentError("stream session: no style bank");
-  }
-  if (style->model_id != model->id() ||
-      style->bank->model_id() != model->id()) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("stream session: the style was built with model '",
-                     style->model_id, "', this model is '", model->id(), "'"));
-  }
-  if (options.lookahead_tokens < 0 ||
-      options.lookahead_tokens > model::kMaxLookahead) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("stream session: lookahead ", options.lookahead_tokens,
-                     " tokens outside [0, ", model::kMaxLookahead, "]"));
+  if (absl::Status s = CheckTransferArguments(
+          model.get(), style.get(), options.lookahead_tokens, "stream session");
+      !s.ok()) {
+    return s;
   }
   if (!std::isfinite(options.input_fps) || options.input_fps < kMinFps ||
       options.input_fps > kMaxFps) {
@@ -882,6 +874,7 @@ absl::Status StreamSession::Push(
           index, st.skeleton.joint(j).name));
     }
     const double norm = q.norm();
+    st.in_norms[static_cast<size_t>(j)] = norm;
     if (!(std::abs(norm - 1.0) < kUnitTolerance)) {
       return absl::InvalidArgumentError(absl::StrFormat(
           "stream session: input frame %d: joint '%s': quaternion norm %g is "
@@ -900,9 +893,11 @@ absl::Status StreamSession::Push(
         "popped (at most %d); Pop before pushing more",
         index - st.popped, st.max_pending));
   }
+  // q / |q|, as Quaterniond::normalized() computes it, with the norm above.
   Quaterniond* slot = st.InRotations(index);
   for (int j = 0; j < st.joints; ++j) {
-    slot[j] = local_rotations[static_cast<size_t>(j)].normalized();
+    slot[j].coeffs() = local_rotations[static_cast<size_t>(j)].coeffs() /
+                       st.in_norms[static_cast<size_t>(j)];
   }
   st.in_hips[static_cast<size_t>(index % st.in_capacity)] = hips_translation;
   ++st.in.count;

@@ -159,25 +159,36 @@ TokenTransfer::TokenTransfer(TokenTransfer&&) noexcept = default;
 TokenTransfer& TokenTransfer::operator=(TokenTransfer&&) noexcept = default;
 TokenTransfer::~TokenTransfer() = default;
 
-absl::StatusOr<TokenTransfer> TokenTransfer::Create(
-    std::shared_ptr<const model::Model> model,
-    std::shared_ptr<const Style> style, Method method, int lookahead_tokens) {
+absl::Status CheckTransferArguments(const model::Model* model,
+                                    const Style* style, int lookahead_tokens,
+                                    absl::string_view who) {
   if (model == nullptr) {
-    return absl::InvalidArgumentError("token transfer: no model");
+    return absl::InvalidArgumentError(absl::StrCat(who, ": no model"));
   }
   if (style == nullptr || style->bank == nullptr) {
-    return absl::InvalidArgumentError("token transfer: no style bank");
+    return absl::InvalidArgumentError(absl::StrCat(who, ": no style bank"));
   }
   if (style->model_id != model->id() ||
       style->bank->model_id() != model->id()) {
     return absl::FailedPreconditionError(
-        absl::StrCat("token transfer: the style was built with model '",
-                     style->model_id, "', this model is '", model->id(), "'"));
+        absl::StrCat(who, ": the style was built with model '", style->model_id,
+                     "', this model is '", model->id(), "'"));
   }
   if (lookahead_tokens < 0 || lookahead_tokens > model::kMaxLookahead) {
     return absl::InvalidArgumentError(
-        absl::StrCat("token transfer: lookahead ", lookahead_tokens,
+        absl::StrCat(who, ": lookahead ", lookahead_tokens,
                      " tokens outside [0, ", model::kMaxLookahead, "]"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<TokenTransfer> TokenTransfer::Create(
+    std::shared_ptr<const model::Model> model,
+    std::shared_ptr<const Style> style, Method method, int lookahead_tokens) {
+  if (absl::Status s = CheckTransferArguments(
+          model.get(), style.get(), lookahead_tokens, "token transfer");
+      !s.ok()) {
+    return s;
   }
   const int64_t m = style->bank->size();
   if (method == Method::kAdaIN || method == Method::kAvatarNet) {

@@ -513,6 +513,174 @@ TEST(RepresentationEncoderTest, ResetForgetsThePreviousFrame) {
   }
 }
 
+// The batched log map against the scalar QuaternionToRotationVector, joint
+// by joint, over a sweep of relative angles that crosses every branch of
+// its atan reduction (pi/4, pi/2, 3pi/4) and follows the quaternion path
+// past a half turn (w < 0) to 1.95 pi; the yaw against SplitSwingTwist over
+// a full turn. The channels are floats: agreement to their rounding. (At a
+// full turn the axis is rounding noise, so the sweep stops short of it.)
+TEST(RepresentationEncoderTest, MatchesTheScalarLogMapOverEveryAngle) {
+  const Skeleton s = BandaiLikeSkeleton();
+  const ProfileBinding b = *ProfileBinding::Bind(s);
+  const ReferencePose ref = RandomReference(131);
+  std::mt19937_64 rng(132);
+  std::normal_distribution<double> n(0.0, 1.0);
+  std::vector<Vector3d> axes(kUpperJoints + kLowerJoints);
+  for (Vector3d& a : axes) a = Vector3d(n(rng), n(rng), n(rng)).normalized();
+  axes[3] = Vector3d(0.0, 0.0, 1.0);  // components that are exactly zero
+  const Quaterniond root = Turn(0.4, Vector3d(1, 0, -1));
+  RepresentationEncoder encoder(s, b, ref);
+  std::vector<Quaterniond> previous(kUpperJoints + kLowerJoints,
+                                    Quaterniond::Identity());
+  std::vector<float> upper(kUpperChannels), lower(kLowerChannels);
+  const int frames = 400;
+  int past_half_turn = 0;
+  for (int f = 0; f < frames; ++f) {
+    const double angle = 1.95 * kPi * f / frames;
+    std::vector<Quaterniond> local(s.num_joints(), Quaterniond::Identity());
+    local[0] = root;
+    // Each joint runs its own phase of the sweep.
+    auto relative = [&](int k) {
+      return Turn(std::fmod(angle + 0.01 * k, 1.95 * kPi), axes[k]);
+    };
+    for (int i = 1; i < kUpperJoints; ++i) {
+      local[b.upper[i]] = ref.upper[i] * relative(i);
+    }
+    for (int i = 0; i < kLowerJoints; ++i) {
+      local[b.lower[i]] = ref.lower[i] * relative(kUpperJoints + i);
+    }
+    const double yaw_in = 2.0 * kPi * f / frames - kPi;
+    local[b.hips] = root.conjugate() * Turn(yaw_in, Vector3d::UnitY()) *
+                    Turn(0.5 * angle, axes[0]) * ref.upper[0];
+    const double yaw = encoder.EncodeFrame(local, absl::MakeSpan(upper),
+                                           absl::MakeSpan(lower));
+
+    const SwingTwist st = SplitSwingTwist(
+        root * local[b.hips] * ref.upper[0].conjugate(), Vector3d::UnitY());
+    EXPECT_NEAR(yaw, st.twist_angle, 1e-14) << f;
+    auto expect = [&](int k, const Quaterniond& rel, const float* got) {
+      previous[k] = NearestHemisphere(rel, previous[k]);
+      if (previous[k].w() < 0.0) ++past_half_turn;
+      const Vector3d r = QuaternionToRotationVector(previous[k]);
+      for (int c = 0; c < 3; ++c) {
+        EXPECT_NEAR(got[c], r[c], 2.5e-7 * r.norm() + 1e-30)
+            << "frame " << f << ", joint " << k << ", channel " << c;
+      }
+    };
+    expect(0, st.swing, upper.data());
+    for (int i = 1; i < kUpperJoints; ++i) {
+      expect(i, ref.upper[i].conjugate() * local[b.upper[i]],
+             upper.data() + 3 * i);
+    }
+    for (int i = 0; i < kLowerJoints; ++i) {
+      expect(kUpperJoints + i, ref.lower[i].conjugate() * local[b.lower[i]],
+             lower.data() + 3 * i);
+    }
+  }
+  EXPECT_GT(past_half_turn, 1000);
+}
+
+// The log map's exact corners: no rotation is a zero vector, and the
+// identity reached from past a half turn (q = -1 on the quaternion path) is
+// a full turn about x, as QuaternionToRotationVector has it.
+TEST(RepresentationEncoderTest, ExactZeroAndFullTurn) {
+  const Skeleton s = BandaiLikeSkeleton();
+  const ProfileBinding b = *ProfileBinding::Bind(s);
+  RepresentationEncoder encoder(s, b, ReferencePose::Identity());
+  std::vector<float> upper(kUpperChannels), lower(kLowerChannels);
+  std::vector<Quaterniond> local(s.num_joints(), Quaterniond::Identity());
+  EXPECT_EQ(
+      encoder.EncodeFrame(local, absl::MakeSpan(upper), absl::MakeSpan(lower)),
+      0.0);
+  EXPECT_THAT(upper, ::testing::Each(0.0f));
+  EXPECT_THAT(lower, ::testing::Each(0.0f));
+  const int chest = 2;
+  for (double angle : {2.0, 3.0, 3.5, 4.5}) {
+    local[b.upper[chest]] = Turn(angle, Vector3d::UnitZ());
+    encoder.EncodeFrame(local, absl::MakeSpan(upper), absl::MakeSpan(lower));
+    EXPECT_NEAR(upper[3 * chest + 2], angle, 1e-6);
+  }
+  local[b.upper[chest]] = Quaterniond::Identity();
+  encoder.EncodeFrame(local, absl::MakeSpan(upper), absl::MakeSpan(lower));
+  EXPECT_EQ(upper[3 * chest + 0], static_cast<float>(2.0 * kPi));
+  EXPECT_EQ(upper[3 * chest + 1], 0.0f);
+  EXPECT_EQ(upper[3 * chest + 2], 0.0f);
+}
+
+// The batched exp map against the scalar RotationVectorToQuaternion, for
+// channel magnitudes from 0 through the series range and the reduced range
+// of its sin and cos to past the reduction's limit (libm takes over), and
+// yaws likewise.
+TEST(RepresentationDecoderTest, MatchesTheScalarExpMap) {
+  const Skeleton s = BandaiLikeSkeleton();
+  const ProfileBinding b = *ProfileBinding::Bind(s);
+  const ReferencePose ref = RandomReference(141);
+  const RepresentationDecoder decoder(s, b, ref);
+  std::mt19937_64 rng(142);
+  std::normal_distribution<double> n(0.0, 1.0);
+  const double magnitudes[] = {0.0, 1e-30, 1e-10, 1e-5, 0.3, 1.5, 3.1,  kPi,
+                               4.0, 6.2,   30.,   1e3,  1e7, 3e8, 1e12, 1e30};
+  const double yaws[] = {0.0, 1e-9, 0.5, -3.0, kPi, -kPi, 100.0, 1e9};
+  const Quaterniond root = Turn(-0.6, Vector3d(0.2, 1, 0.5));
+  int frame = 0;
+  for (double magnitude : magnitudes) {
+    for (double yaw : yaws) {
+      std::vector<float> upper(kUpperChannels), lower(kLowerChannels);
+      for (float& c : upper) c = static_cast<float>(magnitude * n(rng));
+      for (float& c : lower) c = static_cast<float>(magnitude * n(rng));
+      std::vector<Quaterniond> local(s.num_joints(), Quaterniond::Identity());
+      local[0] = root;
+      decoder.DecodeFrame(upper, lower, yaw, absl::MakeSpan(local));
+      auto channel = [](const std::vector<float>& v, int i) {
+        return Vector3d(v[3 * i], v[3 * i + 1], v[3 * i + 2]);
+      };
+      auto expect = [&](const Quaterniond& got, const Quaterniond& want,
+                        int joint) {
+        EXPECT_LT((got.coeffs() - want.coeffs()).cwiseAbs().maxCoeff(), 1e-14)
+            << "|r| ~ " << magnitude << ", yaw " << yaw << ", joint " << joint;
+      };
+      for (int i = 1; i < kUpperJoints; ++i) {
+        expect(local[b.upper[i]],
+               ref.upper[i] * RotationVectorToQuaternion(channel(upper, i)),
+               b.upper[i]);
+      }
+      for (int i = 0; i < kLowerJoints; ++i) {
+        expect(local[b.lower[i]],
+               ref.lower[i] * RotationVectorToQuaternion(channel(lower, i)),
+               b.lower[i]);
+      }
+      expect(local[b.hips],
+             root.conjugate() *
+                 Quaterniond(Eigen::AngleAxisd(yaw, Vector3d::UnitY())) *
+                 RotationVectorToQuaternion(channel(upper, 0)) * ref.upper[0],
+             b.hips);
+      ++frame;
+    }
+  }
+  EXPECT_EQ(frame, 16 * 8);
+}
+
+// EncodeUpperFrame is EncodeFrame's upper half, to the bit, frame after
+// frame (hemisphere continuity included).
+TEST(RepresentationEncoderTest, EncodeUpperFrameIsEncodeFramesUpperHalf) {
+  const Skeleton s = BandaiLikeSkeleton();
+  const ProfileBinding b = *ProfileBinding::Bind(s);
+  const ReferencePose ref = RandomReference(151);
+  const Motion m = SyntheticMotion(s, 120, 152);
+  RepresentationEncoder full(s, b, ref);
+  RepresentationEncoder upper_only(s, b, ref);
+  std::vector<float> u1(kUpperChannels), l1(kLowerChannels);
+  std::vector<float> u2(kUpperChannels);
+  for (int f = 0; f < m.num_frames; ++f) {
+    const double y1 = full.EncodeFrame(FrameRotations(m, f), absl::MakeSpan(u1),
+                                       absl::MakeSpan(l1));
+    const double y2 =
+        upper_only.EncodeUpperFrame(FrameRotations(m, f), absl::MakeSpan(u2));
+    EXPECT_EQ(u1, u2) << f;
+    EXPECT_EQ(y1, y2) << f;
+  }
+}
+
 TEST(RepresentationEncoderTest, EncodeAndDecodeFrameDoNotAllocate) {
   const Skeleton s = BandaiLikeSkeleton();
   const ProfileBinding b = *ProfileBinding::Bind(s);

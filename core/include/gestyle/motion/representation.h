@@ -75,9 +75,9 @@ ReferencePose MeanReferencePose(absl::Span<const Motion* const> motions,
                                 const ProfileBinding& binding);
 
 // The per-frame maths of the encoder and the decoder runs on every profile
-// joint at once: quaternions as structure-of-arrays lanes, lane i < 21 for
-// profile joint i (upper then lower), lane 21 for the Hips twist, padded to a
-// multiple of the SIMD width so that the loops over lanes vectorise.
+// joint at once: quaternions as structure-of-arrays lanes, one per profile
+// joint plus one for the Hips twist, padded to a multiple of the SIMD width
+// so that the loops over lanes vectorise (the layout is representation.cc's).
 struct RepresentationLanes {
   static constexpr int kCount = 24;
   alignas(32) std::array<double, kCount> x;
@@ -110,12 +110,23 @@ class RepresentationEncoder {
   // are refused: nothing is written and NaN is returned.
   double EncodeFrame(absl::Span<const Eigen::Quaterniond> local_rotations,
                      absl::Span<float> upper, absl::Span<float> lower);
+  // EncodeFrame without the lower joints, which the model's encoder does not
+  // read (a third less work). It leaves the lower joints' hemisphere state
+  // behind, so an encoder should serve one of the two calls per Reset.
+  double EncodeUpperFrame(absl::Span<const Eigen::Quaterniond> local_rotations,
+                          absl::Span<float> upper);
   void Reset();
 
  private:
+  // The Hips split, then the relative quaternions, hemisphere continuity and
+  // log maps of the first N lanes into `r`; returns the yaw.
+  template <int N>
+  double EncodeLanes(absl::Span<const Eigen::Quaterniond> local_rotations,
+                     RepresentationLanes& r);
+
   const Skeleton* skeleton_;
   ProfileBinding binding_;
-  std::array<int, kUpperJoints + kLowerJoints> lane_joints_;
+  std::array<int, RepresentationLanes::kCount> lane_joints_;  // -1: none
   Eigen::Quaterniond hips_reference_inverse_;
   // q_ref^-1 per lane; identity in the Hips lane (its swing is taken
   // relative to the reference before the lanes), the twist lane and padding.
@@ -145,7 +156,7 @@ class RepresentationDecoder {
  private:
   const Skeleton* skeleton_;
   ProfileBinding binding_;
-  std::array<int, kUpperJoints + kLowerJoints> lane_joints_;
+  std::array<int, RepresentationLanes::kCount> lane_joints_;  // -1: none
   Eigen::Quaterniond hips_reference_;
   // q_ref per lane; identity in the Hips lane, the twist lane and padding.
   RepresentationLanes reference_;

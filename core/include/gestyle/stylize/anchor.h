@@ -61,27 +61,33 @@ class ContentAnchor {
               absl::Span<Eigen::Vector3d> translations);
 
  private:
-  // Forward kinematics of just the feet and their ancestors, in skeleton
-  // order, so that each shared ancestor is computed once; fills
-  // chain_rotations_ / chain_positions_ and returns the lowest foot height.
+  // Forward kinematics of just the feet, the Hips and their ancestors, in
+  // skeleton order, so that each shared ancestor is computed once, and of
+  // heights only where no child needs the rotation; returns the lowest foot
+  // height.
   double LowestFoot(absl::Span<const Eigen::Quaterniond> rotations,
                     absl::Span<const Eigen::Vector3d> translations);
-  // World rotation of the Hips' parent after LowestFoot (identity for a
-  // root Hips).
+  // World rotations of the Hips' parent (identity for a root Hips) and of the
+  // Hips in the pose of the last LowestFoot.
   Eigen::Quaterniond HipsParentRotation() const;
+  const Eigen::Quaterniond& HipsRotation() const;
   bool SizesOk(size_t a, size_t b, size_t c, size_t d) const;
 
   const motion::Skeleton* skeleton_;
   int hips_;
   int hips_parent_;
   Eigen::Quaterniond hips_reference_;
-  std::array<int, motion::kFootJoints> foot_slots_;  // slots in the chain
+  std::vector<char> profile_;  // per joint: one of the 21 model joints
+  // The chain: joints in ascending order, each with its parent's slot (-1
+  // for the root) and whether its global rotation is needed.
+  std::vector<int> chain_;
+  std::vector<int> chain_parent_;
+  std::vector<char> chain_rotated_;
+  std::array<int, motion::kFootJoints> foot_slots_{};
+  int hips_slot_ = -1;
   int hips_parent_slot_ = -1;
-  std::vector<char> profile_;      // per joint: one of the 21 model joints
-  std::vector<int> chain_;         // ascending joint indices
-  std::vector<int> chain_parent_;  // slot of each chain joint's parent, -1
   std::vector<Eigen::Quaterniond> chain_rotations_;
-  std::vector<Eigen::Vector3d> chain_positions_;
+  std::vector<double> chain_heights_;
 };
 
 }  // namespace gestyle::stylize

@@ -26,6 +26,7 @@
 #include <memory>
 
 #include "absl/status/status.h"
+#include "absl/strings/string_view.h"
 #include "gestyle/model/layers.h"
 #include "gestyle/model/model.h"
 #include "gestyle/model/transformer.h"
@@ -33,12 +34,21 @@
 
 namespace gestyle::stylize {
 
+// The checks every stylizer (TokenTransfer, StylizeOffline, StreamSession)
+// makes of its model, style and lookahead, in this order: InvalidArgument
+// for a null model, a null style or one without a bank; FailedPrecondition
+// when the style was built with another model (naming both); InvalidArgument
+// for a lookahead outside 0..omega. Messages start with "<who>: ".
+absl::Status CheckTransferArguments(const model::Model* model,
+                                    const Style* style, int lookahead_tokens,
+                                    absl::string_view who);
+
 // Holds the scratch for one caller (one stream, or one offline run); never
 // allocates in Transfer. Not thread-safe; cheap to create.
 class TokenTransfer {
  public:
-  // FailedPrecondition when `style` was built by another model;
-  // InvalidArgument for a lookahead outside 0..omega.
+  // CheckTransferArguments' errors; InvalidArgument when a baseline's style
+  // lacks its statistics.
   static absl::StatusOr<TokenTransfer> Create(
       std::shared_ptr<const model::Model> model,
       std::shared_ptr<const Style> style, Method method, int lookahead_tokens);
