@@ -21,7 +21,8 @@ HOLDOUT=angry,old,musical
 mkdir -p "$WORK"
 
 # One libtorch thread: on this shared 2-core machine it ran 1.9x faster than
-# two (13.5 vs 7.1 steps/s with another job running), with the same losses.
+# two (13.5 vs 7.1 steps/s with another job running), with the same losses
+# to 5 digits.
 time nice -n 10 "$TRAIN" autoencoder --data "$DATA" \
   --out "$WORK/autoencoder.safetensors" --holdout-styles "$HOLDOUT" \
   --steps 3000 --batch 32 --window 256 --lr 2e-3 --mirror --seed 1 \

@@ -97,6 +97,7 @@ gtest_discover_tests(gestyle_server_process_test DISCOVERY_TIMEOUT 120
                      PROPERTIES LABELS integration TIMEOUT 60)
 
 add_subdirectory(client)
+add_subdirectory(deploy)
 
 # The viewer in headless Chromium (Debian's chromium, driven by
 # playwright-core from viewer/node_modules): needs the viewer build (npm)

@@ -75,7 +75,9 @@ struct TransformerLosses {
 // from absolute token index `content_first_index` with `future_limit`.
 //   identity   = ||gc|c - gc||_tau + ||gs|s - gs||_tau            (eq. 5)
 //   cyclic     = ||gc|s|c - gc||_tau, gc|s|c = swap of gs|c by gc  (eqs. 6-8)
-//   structure  = ||m(gc) - m(gs|c)||_F on TE's keys (CLS excluded) (eq. 10)
+//   structure  = ||m(gc) - m(gs|c)||_F on TE's keys (CLS excluded) (eq. 10):
+//                k_i = Wk LN(g_i + p_i) + bk, the keys TE attends with (the
+//                paper's k_i = m_k g_i inside the pre-norm block)
 //   appearance = ||CLS(gs) - CLS(gs|c)||_2, both as styles        (eq. 11)
 // content_tokens: [B, N, 64], style_tokens: [B, M, 64] (raw auto-encoder
 // tokens; no gradient needed through them).

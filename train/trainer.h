@@ -4,7 +4,7 @@
 // from train::Rng), print progress (step, epoch, losses, steps/s, ETA),
 // append the mean losses of every --log-every steps to a JSON-lines log,
 // checkpoint every --checkpoint-every steps, at the end and on SIGINT /
-// SIGTERM (network, Adam state, step, sampler state, loss window), and
+// SIGTERM (network, Adam state, step, sampler state, loss history), and
 // resume from a checkpoint bit for bit: a run interrupted and resumed gives
 // the same model as an uninterrupted one. A checkpoint resumes only the run
 // that wrote it (same stage, data, and sampling and optimisation options);
@@ -22,7 +22,9 @@
 // `normal` clips of the gesture contents, style = the other gesture clips,
 // both without held-out styles; per step --batch random unaligned pairs of
 // random crops, each pair's content at a random absolute token offset;
-// loss = eq. 12 over the enabled terms; Adam on te and td.
+// loss = eq. 12 over the enabled terms; Adam on te and td. --holdout-styles
+// defaults to the auto-encoder's; the model's holdout_styles are those held
+// out of both runs.
 #ifndef GESTYLE_TRAIN_TRAINER_H_
 #define GESTYLE_TRAIN_TRAINER_H_
 

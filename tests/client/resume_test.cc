@@ -283,12 +283,16 @@ class ResumeSeamTest : public ::testing::Test {
   }
 
   // Output rotations of a session fed content frames [start, end).
-  static std::vector<std::vector<Eigen::Quaterniond>> Stream(int64_t start) {
+  static std::vector<std::vector<Eigen::Quaterniond>> Stream(
+      int64_t start, const std::shared_ptr<const model::Model>* model = nullptr,
+      const std::shared_ptr<const stylize::Style>* style = nullptr) {
+    if (model == nullptr) model = model_;
+    if (style == nullptr) style = style_;
     stylize::StreamOptions options;
     options.lookahead_tokens = 0;
     options.input_fps = content_->fps;
     absl::StatusOr<stylize::StreamSession> session =
-        stylize::StreamSession::Create(*model_, *style_, content_->skeleton,
+        stylize::StreamSession::Create(*model, *style, content_->skeleton,
                                        options);
     EXPECT_TRUE(session.ok()) << session.status();
     std::vector<std::vector<Eigen::Quaterniond>> out;
@@ -394,6 +398,42 @@ TEST_F(ResumeSeamTest, BoundedContextKeepsTheSeamSmall) {
   RecordProperty("seam_error_rad", std::to_string(worst_seam));
   RecordProperty("after_seam_error_rad", std::to_string(worst_after));
   RecordProperty("no_context_seam_error_rad", std::to_string(worst_bare));
+}
+
+TEST_F(ResumeSeamTest, TrainedModelResumesExactlyOnlyFromTheStart) {
+  const std::string path = GESTYLE_SOURCE_DIR "/models/default.safetensors";
+  absl::StatusOr<model::Model> loaded = model::Model::Load(path);
+  if (!loaded.ok()) GTEST_SKIP() << "no trained model: " << loaded.status();
+  const auto trained = std::make_shared<const model::Model>(*std::move(loaded));
+  absl::StatusOr<motion::Motion> clip = motion::ReadBvhFile(
+      gestyle::testing::BundledClip("bye_happy_001").string());
+  ASSERT_TRUE(clip.ok()) << clip.status();
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+      stylize::BuildStyle(*trained, *clip);
+  ASSERT_TRUE(style.ok()) << style.status();
+  const auto full = Stream(0, &trained, &*style);
+  const int64_t end = content_->num_frames;
+  ASSERT_EQ(static_cast<int64_t>(full.size()), end);
+  EXPECT_LT(SeamError(full, Stream(0, &trained, &*style), 0, 300, end), 1e-9);
+  // Past the window the call restarts token positions, and the trained
+  // swapper (cross-attention between content and style positions) then
+  // picks other style tokens: a different, not a continued, stylization.
+  // Measured, not bounded: deploy/README.md reports it.
+  const ResumePolicy p =
+      MakeResumePolicy(content_->fps, kModelFps, kOmega, kLatencyF0, 1, 0);
+  absl::StatusOr<int64_t> start = ResumeStart(p, 300, 320);
+  ASSERT_TRUE(start.ok()) << start.status();
+  const auto resumed = Stream(*start, &trained, &*style);
+  ASSERT_EQ(static_cast<int64_t>(resumed.size()), end - *start);
+  const double seam = SeamError(full, resumed, *start, 300, 310);
+  const double after = SeamError(full, resumed, *start, 310, end);
+  EXPECT_TRUE(std::isfinite(seam) && std::isfinite(after));
+  std::printf(
+      "trained model, bounded-context resume: first 10 frames %.2e rad, "
+      "afterwards up to %.2e rad\n",
+      seam, after);
+  RecordProperty("trained_seam_error_rad", std::to_string(seam));
+  RecordProperty("trained_after_seam_error_rad", std::to_string(after));
 }
 
 }  // namespace

@@ -312,7 +312,7 @@ TEST(DockerfileTest, CmdFlagsPortsAndUser) {
   for (const char* flag : {"model", "styles_dir", "bank_dir"}) {
     std::string path = FlagValue(d.cmd, flag);
     ASSERT_FALSE(path.empty()) << flag;
-    EXPECT_THAT(text, HasSubstr(" " + path)) << flag;
+    EXPECT_THAT(text, HasSubstr(absl::StrCat(" ", path))) << flag;
   }
 }
 
@@ -320,36 +320,63 @@ TEST(DockerfileTest, CmdFlagsStartTheServer) {
   ExpectServerStartsWith(ReadDockerfile().cmd);
 }
 
-// dpkg's name for the package holding a shared library, "" if none.
-std::string PackageOf(const std::string& library_path) {
-  const std::string base = fs::path(library_path).filename().string();
-  for (const std::string& candidate :
-       {library_path, "/usr/lib/x86_64-linux-gnu/" + base,
-        "/lib/x86_64-linux-gnu/" + base, "/usr/lib64/" + base,
-        "/lib64/" + base}) {
-    const ProcessResult r = RunProcess({"/usr/bin/dpkg", "-S", candidate}, 20s);
-    if (r.exit_code == 0) return r.out.substr(0, r.out.find(':'));
+// For each library path, dpkg's name for the package holding it (under
+// its own path or the multiarch /usr/lib one: /lib is merged into /usr).
+std::map<std::string, std::string> PackagesOf(
+    const std::vector<std::string>& paths) {
+  std::vector<std::string> argv = {"/usr/bin/dpkg", "-S"};
+  std::map<std::string, std::string> alias;  // candidate -> library path
+  for (const std::string& p : paths) {
+    const std::string base = fs::path(p).filename().string();
+    for (const std::string& c :
+         {p, "/usr/lib/x86_64-linux-gnu/" + base,
+          "/lib/x86_64-linux-gnu/" + base, "/lib64/" + base}) {
+      if (alias.emplace(c, p).second) argv.push_back(c);
+    }
   }
-  return "";
+  // Exits 1 when some candidate is unknown; the others are still listed.
+  const ProcessResult r = RunProcess(argv, 30s);
+  std::map<std::string, std::string> out;
+  for (absl::string_view line : absl::StrSplit(r.out, '\n')) {
+    const size_t sep = line.find(": ");
+    if (sep == absl::string_view::npos) continue;
+    const std::string package(line.substr(0, line.find(':')));
+    for (absl::string_view path : absl::StrSplit(line.substr(sep + 2), ", ")) {
+      const auto it = alias.find(std::string(path));
+      if (it != alias.end()) out.emplace(it->second, package);
+    }
+  }
+  return out;
 }
 
 // The packages `roots` depend on, recursively (Depends and Pre-Depends of
 // what is installed here), the roots included.
 std::set<std::string> DependencyClosure(const std::vector<std::string>& roots) {
   std::set<std::string> seen;
-  std::vector<std::string> todo = roots;
-  while (!todo.empty()) {
-    const std::string p = todo.back();
-    todo.pop_back();
-    if (!seen.insert(p).second) continue;
-    const ProcessResult r = RunProcess(
-        {"/usr/bin/dpkg-query", "-W", "-f=${Depends}, ${Pre-Depends}", p}, 20s);
-    if (r.exit_code != 0) continue;  // virtual, or not installed here
-    for (absl::string_view group : absl::StrSplit(r.out, ',')) {
-      for (absl::string_view alt : absl::StrSplit(group, '|')) {
-        alt = absl::StripAsciiWhitespace(alt);
-        alt = alt.substr(0, alt.find_first_of(" (:"));
-        if (!alt.empty()) todo.emplace_back(alt);
+  std::vector<std::string> level = roots;
+  while (!level.empty()) {
+    std::vector<std::string> argv = {
+        "/usr/bin/dpkg-query", "-W",
+        "-f=${Package}\t${Depends}, ${Pre-Depends}\n"};
+    for (const std::string& p : level) {
+      if (seen.insert(p).second) argv.push_back(p);
+    }
+    level.clear();
+    if (argv.size() == 3) break;
+    // Exits 1 for virtual or absent names; the installed ones are listed.
+    const ProcessResult r = RunProcess(argv, 30s);
+    for (absl::string_view line : absl::StrSplit(r.out, '\n')) {
+      const size_t tab = line.find('\t');
+      if (tab == absl::string_view::npos) continue;
+      for (absl::string_view group :
+           absl::StrSplit(line.substr(tab + 1), ',')) {
+        for (absl::string_view alt : absl::StrSplit(group, '|')) {
+          alt = absl::StripAsciiWhitespace(alt);
+          alt = alt.substr(0, alt.find_first_of(" (:"));
+          if (!alt.empty() && !seen.count(std::string(alt))) {
+            level.emplace_back(alt);
+          }
+        }
       }
     }
   }
@@ -378,16 +405,22 @@ TEST(DockerfileTest, RuntimePackagesCoverEveryLinkedLibrary) {
   const ProcessResult ldd =
       RunProcess({"/usr/bin/ldd", GESTYLE_SERVER_BIN}, 20s);
   ASSERT_EQ(ldd.exit_code, 0) << ldd.err;
-  int libraries = 0;
+  std::vector<std::string> paths;
   for (absl::string_view line : absl::StrSplit(ldd.out, '\n')) {
     std::vector<std::string> w = Words(line);
-    std::string path;
-    if (w.size() >= 3 && w[1] == "=>") path = w[2];
-    if (w.size() == 2 && absl::StartsWith(w[0], "/")) path = w[0];
-    if (path.empty()) continue;  // linux-vdso
-    ASSERT_NE(path, "not") << "unresolved library: " << line;
-    const std::string package = PackageOf(path);
-    ASSERT_FALSE(package.empty()) << "no package holds " << path;
+    if (w.size() >= 3 && w[1] == "=>") {
+      ASSERT_NE(w[2], "not") << "unresolved library: " << line;
+      paths.push_back(w[2]);
+    } else if (w.size() == 2 && absl::StartsWith(w[0], "/")) {
+      paths.push_back(w[0]);  // the dynamic loader
+    }                         // else linux-vdso
+  }
+  const std::map<std::string, std::string> packages = PackagesOf(paths);
+  int libraries = 0;
+  for (const std::string& path : paths) {
+    const auto found = packages.find(path);
+    ASSERT_NE(found, packages.end()) << "no package holds " << path;
+    const std::string& package = found->second;
     // Sanitizer runtimes belong to instrumented test builds only.
     if (absl::StartsWith(package, "libasan") ||
         absl::StartsWith(package, "libubsan") ||
@@ -586,7 +619,8 @@ TEST_F(ManifestTest, PortsProbesAndDrainAgree) {
                 .at("spec")
                 .at("template")
                 .at("metadata")
-                .at("annotations")["prometheus.io/port"],
+                .at("annotations")
+                .at("prometheus.io/port"),
             std::to_string(metrics));
   for (const char* r : {"requests", "limits"}) {
     EXPECT_TRUE(Container().at("resources").at(r).contains("cpu")) << r;
@@ -595,7 +629,8 @@ TEST_F(ManifestTest, PortsProbesAndDrainAgree) {
   // Paths the args name exist in the image.
   const std::string dockerfile = ReadText(Source("deploy/Dockerfile"));
   for (const char* flag : {"model", "styles_dir", "bank_dir"}) {
-    EXPECT_THAT(dockerfile, HasSubstr(" " + FlagValue(args, flag))) << flag;
+    EXPECT_THAT(dockerfile, HasSubstr(absl::StrCat(" ", FlagValue(args, flag))))
+        << flag;
   }
 }
 
@@ -688,7 +723,8 @@ TEST_F(ManifestTest, EnvoyHashesTheStyleHeaderOntoTheHeadlessService) {
   const json& hcm = envoy.at(0)
                         .at("static_resources")
                         .at("listeners")
-                        .at(0)["filter_chains"]
+                        .at(0)
+                        .at("filter_chains")
                         .at(0)
                         .at("filters")
                         .at(0)
@@ -714,13 +750,15 @@ TEST_F(ManifestTest, EnvoyHashesTheStyleHeaderOntoTheHeadlessService) {
                 .at("spec")
                 .at("volumes")
                 .at(0)
-                .at("configMap")["name"],
+                .at("configMap")
+                .at("name"),
             "gestyle-envoy-config");
   EXPECT_EQ(envoy.at(0)
                 .at("static_resources")
                 .at("listeners")
                 .at(0)
-                .at("address")["socket_address"]
+                .at("address")
+                .at("socket_address")
                 .at("port_value"),
             deployment.at("spec")
                 .at("template")
@@ -728,7 +766,8 @@ TEST_F(ManifestTest, EnvoyHashesTheStyleHeaderOntoTheHeadlessService) {
                 .at("containers")
                 .at(0)
                 .at("ports")
-                .at(0)["containerPort"]);
+                .at(0)
+                .at("containerPort"));
 }
 
 TEST_F(ManifestTest, KustomizeRendersBothDirectories) {

@@ -279,5 +279,44 @@ TEST_F(ParityTest, WholeModelTransfer) {
   EXPECT_LT(worst, kParity);
 }
 
+// The shipped, trained model: sharper attention than random weights, and
+// the whole file through LoadParameters.
+TEST(ShippedModelParityTest, TransferMatchesTheRuntime) {
+  const std::string path =
+      std::string(GESTYLE_SOURCE_DIR) + "/models/default.safetensors";
+  absl::StatusOr<model::Model> m = model::Model::Load(path);
+  ASSERT_TRUE(m.ok()) << m.status();
+  absl::StatusOr<model::TensorFile> file = model::ReadSafetensorsFile(path);
+  ASSERT_TRUE(file.ok()) << file.status();
+  torch::set_num_threads(1);
+  GestyleNet net;
+  ASSERT_TRUE(LoadParameters(*file, "", net).ok());
+  const Eigen::MatrixXf content =
+      motion::EncodeClip(testing::BundledMotion("guide_normal_001"),
+                         m->reference())
+          ->upper;
+  const Eigen::MatrixXf style =
+      motion::EncodeClip(testing::BundledMotion("bye_old_001"), m->reference())
+          ->upper;
+  absl::StatusOr<std::shared_ptr<const model::StyleBank>> bank =
+      m->BuildStyleBank(style);
+  ASSERT_TRUE(bank.ok()) << bank.status();
+  float worst = 0.f;
+  for (int f : {model::kOmega, 3}) {
+    absl::StatusOr<model::TransferResult> core =
+        m->Transfer(content, **bank, {model::Swap::kSoft, f});
+    ASSERT_TRUE(core.ok()) << core.status();
+    const TransferOutput ours =
+        Transfer(net, EigenToChannels(content).unsqueeze(0),
+                 EigenToChannels(style).unsqueeze(0), f);
+    worst = std::max(worst,
+                     MaxAbsDiff(ChannelsToEigen(ours.upper[0]), core->upper));
+    worst = std::max(worst,
+                     MaxAbsDiff(ChannelsToEigen(ours.lower[0]), core->lower));
+  }
+  Report("default_model.transfer", worst);
+  EXPECT_LT(worst, kParity);
+}
+
 }  // namespace
 }  // namespace gestyle::train

@@ -4,11 +4,11 @@
 
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <string>
 #include <vector>
 
-#include "absl/strings/str_split.h"
 #include "gestyle/model/model.h"
 #include "gestyle/model/safetensors.h"
 #include "gestyle/motion/representation.h"

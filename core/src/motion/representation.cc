@@ -117,14 +117,19 @@ Eigen::Quaterniond GetLane(const Lanes& q, int lane) {
   return Eigen::Quaterniond(q.w[lane], q.x[lane], q.y[lane], q.z[lane]);
 }
 
-// |(x, y, z)| of the first N lanes.
+// |(x, y, z)| of the first N lanes, in blocks of 4: at that width Eigen's
+// packet sqrt is the exact instruction on every ISA (its 8-wide AVX-512 one
+// is a fast-math approximation that flushes denormals).
 template <int N>
 void VectorNorms(const Lanes& v, std::array<double, kLanes>& norm) {
-  using Array = Eigen::Array<double, N, 1>;
-  using ConstMap = Eigen::Map<const Array, Eigen::Aligned32>;
-  const ConstMap x(v.x.data()), y(v.y.data()), z(v.z.data());
-  Eigen::Map<Array, Eigen::Aligned32>(norm.data()) =
-      (x.square() + y.square() + z.square()).sqrt();
+  static_assert(N % 4 == 0 && N <= kLanes);
+  using Block = Eigen::Array<double, 4, 1>;
+  using ConstMap = Eigen::Map<const Block, Eigen::Aligned32>;
+  for (int i = 0; i < N; i += 4) {
+    const ConstMap x(v.x.data() + i), y(v.y.data() + i), z(v.z.data() + i);
+    Eigen::Map<Block, Eigen::Aligned32>(norm.data() + i) =
+        (x.square() + y.square() + z.square()).sqrt();
+  }
 }
 
 // rel = a b (Hamilton product, as Eigen's operator*) per lane, sign-flipped
