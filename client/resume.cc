@@ -43,7 +43,7 @@ ResumePolicy MakeResumePolicy(double input_fps, double model_fps, int omega,
   const double model_context =
       kFramesPerToken * std::max(0, omega) + kReceptiveMarginFrames;
   const int64_t frames =
-      static_cast<int64_t>(std::ceil(model_context / ratio - 1e-9));
+      static_cast<int64_t>(std::ceil(model_context / ratio - 1e-6));
   p.context_frames =
       (frames + p.grid_frames - 1) / p.grid_frames * p.grid_frames;
   const int64_t ahead = static_cast<int64_t>(std::ceil(

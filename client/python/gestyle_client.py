@@ -37,6 +37,7 @@ built by the CMake target gestyle_python_client next to a copy of this
 module; elsewhere, point GESTYLE_PYTHON_STUBS at their directory.
 """
 
+import array
 import collections
 import math
 import os
@@ -175,7 +176,7 @@ def resume_policy(input_fps: float, model_fps: float, omega: int,
             grid = l
             break
     context = math.ceil((_FRAMES_PER_TOKEN * max(0, omega) +
-                         _RECEPTIVE_MARGIN_FRAMES) / ratio - 1e-9)
+                         _RECEPTIVE_MARGIN_FRAMES) / ratio - 1e-6)
     context = -(-context // grid) * grid
     window = max(window_frames, context + _frames_ahead(
         input_fps, model_fps, model_latency_frames, chunk))
@@ -273,6 +274,9 @@ class _Source:
                     raise ValueError(
                         f"frame {self.frames_in}: {len(rotations)} rotation and "
                         f"{len(hips)} translation values")
+                # Compact copies: the window holds thousands of frames.
+                rotations = array.array("f", rotations)
+                hips = array.array("f", hips)
                 with self.cond:
                     if self.joints is None:
                         self.joints = len(rotations) // 4

@@ -28,6 +28,7 @@ namespace gestyle::testing {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 using namespace std::chrono_literals;
 
 constexpr auto kCommandTimeout = 40s;
@@ -358,6 +359,64 @@ TEST_F(StylizeResumeTest, PythonClientResumesOnTheOtherReplica) {
   EXPECT_THAT(r.out, HasSubstr("resumed: " + killed + " broke"));
   EXPECT_THAT(r.out, HasSubstr("stylized 111 frames"));
   ExpectSameAsReference(Path("py.bvh"));
+}
+
+TEST_F(ReplicasTest, BothClientsResumeLongStreamsFromTheBandsContext) {
+  ASSERT_TRUE(StartServers(2, Path("bank")));
+  // 10 s of content at 30 fps: past the smallest resume window (173 frames
+  // at 30 fps), so resumed calls resend only the band's context.
+  const motion::Motion clip = ReadClip(BundledClip("bye_normal_001").string());
+  motion::Motion looped = clip;
+  looped.Resize(300);
+  for (int f = 0; f < 300; ++f) {
+    for (int j = 0; j < clip.num_joints(); ++j) {
+      looped.rotation(f, j) = clip.rotation(f % clip.num_frames, j);
+      looped.translation(f, j) = clip.translation(f % clip.num_frames, j);
+    }
+  }
+  const std::string content = Path("long.bvh");
+  ASSERT_TRUE(motion::WriteBvhFile(looped, content).ok());
+  const std::string style = BundledClip("bye_old_001").string();
+  const ProcessResult ref =
+      Client({"stylize", "--server", servers_[1]->address(), "--in", content,
+              "--style-bvh", style, "-o", Path("ref.bvh")});
+  ASSERT_EQ(ref.exit_code, 0) << Describe(ref);
+
+  const std::string killed = servers_[0]->address();
+  Background cpp(ClientArgv({"stylize", "--server", Spec(), "--in", content,
+                             "--style-bvh", style, "--realtime",
+                             "--resume-window", "0", "-o", Path("cpp.bvh")}));
+  std::unique_ptr<Background> py;
+  if (!std::string(GESTYLE_PYTHON).empty()) {
+    py = std::make_unique<Background>(std::vector<std::string>{
+        GESTYLE_PYTHON, GESTYLE_PYTHON_CLIENT_DIR "/example_stream.py",
+        "--server", Spec(), "--in", content, "--style-bvh", style, "--realtime",
+        "--resume-window", "0", "-o", Path("py.bvh")});
+  }
+  std::this_thread::sleep_for(7500ms);
+  servers_[0]->Signal(SIGKILL);
+  std::vector<std::pair<std::string, ProcessResult>> runs;
+  runs.emplace_back("cpp.bvh", cpp.Wait());
+  if (py) runs.emplace_back("py.bvh", py->Wait());
+  const motion::Motion reference = ReadClip(Path("ref.bvh"));
+  for (const auto& [file, r] : runs) {
+    SCOPED_TRACE(file);
+    ASSERT_EQ(r.exit_code, 0) << Describe(r);
+    EXPECT_THAT(r.out, HasSubstr("resumed: " + killed + " broke"));
+    // Resent from the context before the missing frame, not from 0.
+    EXPECT_THAT(r.out, Not(HasSubstr("resent from input frame 0;")));
+    EXPECT_THAT(r.out, Not(HasSubstr("resent from input frame 0\n")));
+    const motion::Motion out = ReadClip(Path(file));
+    ASSERT_EQ(out.num_frames, 300);
+    // Every frame is in its place: before the break identical, after it
+    // within the seam error of the random model (see resume_test.cc).
+    const double difference = MaxRotationDifference(out, reference);
+    EXPECT_LT(difference, 0.02);
+    std::printf(
+        "%s: resumed from the band's context, max rotation "
+        "difference to the uninterrupted stream %.2e rad\n%s",
+        file.c_str(), difference, r.out.c_str());
+  }
 }
 
 // Certificates and a token for the TLS tests, made with openssl.

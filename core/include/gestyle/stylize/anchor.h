@@ -36,8 +36,8 @@ class ContentAnchor {
 
   // `skeleton` must outlive the anchor; `binding` must come from
   // motion::ProfileBinding::Bind(skeleton), and every foot joint must descend
-  // from the Hips (CheckSkeleton). Allocates its
-  // scratch here, never per frame.
+  // from the Hips (CheckSkeleton). Allocates its scratch here, never per
+  // frame.
   ContentAnchor(const motion::Skeleton& skeleton,
                 const motion::ProfileBinding& binding,
                 const Eigen::Quaterniond& hips_reference);
