@@ -35,7 +35,8 @@ class ClientIntegrationTest : public ::testing::Test {
     absl::StatusOr<std::unique_ptr<ServerProcess>> server =
         ServerProcess::Start(
             {GESTYLE_SERVER_BIN, "--listen", "127.0.0.1:0", "--random_init",
-             "7", "--styles_dir", (BundledDir() / "styles").string()},
+             "7", "--styles_dir", (BundledDir() / "styles").string(),
+             "--metrics-listen", "127.0.0.1:0"},
             15s);
     ASSERT_TRUE(server.ok()) << server.status();
     server_ = *std::move(server);

@@ -26,7 +26,8 @@ using testing::SkeletonOnly;
 
 std::unique_ptr<ServerProcess> StartServer(std::vector<std::string> extra) {
   std::vector<std::string> argv = {GESTYLE_SERVER_BIN, "--listen=127.0.0.1:0",
-                                   "--random-init=3", "--styles-dir="};
+                                   "--random-init=3",
+                                   "--styles-dir=", "--metrics-listen="};
   argv.insert(argv.end(), extra.begin(), extra.end());
   absl::StatusOr<std::unique_ptr<ServerProcess>> server =
       ServerProcess::Start(argv, std::chrono::seconds(30));
