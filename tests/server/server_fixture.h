@@ -57,7 +57,8 @@ inline v1::PoseBlock MakeBlock(const motion::Motion& m, int first, int count) {
 class ServerFixture : public ::testing::Test {
  protected:
   void StartServer(ServiceOptions options = {},
-                   StyleRegistry::Options registry_options = {}) {
+                   StyleRegistry::Options registry_options = {},
+                   int max_message_bytes = 16 << 20) {
     model_ = std::make_shared<const model::Model>(model::Model::RandomInit(11));
     registry_ = std::make_unique<StyleRegistry>(model_, registry_options);
     absl::StatusOr<motion::Skeleton> skeleton = ModelSkeleton(*model_);
@@ -68,6 +69,7 @@ class ServerFixture : public ::testing::Test {
     int port = 0;
     builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(),
                              &port);
+    builder.SetMaxReceiveMessageSize(max_message_bytes);
     builder.RegisterService(service_.get());
     server_ = builder.BuildAndStart();
     ASSERT_NE(server_, nullptr);

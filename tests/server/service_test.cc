@@ -1,6 +1,7 @@
 #include "service.h"
 
 #include <atomic>
+#include <cmath>
 #include <condition_variable>
 #include <mutex>
 #include <thread>
@@ -56,6 +57,7 @@ class StreamClient {
     *req.mutable_poses() = block;
     return stream_->Write(req);
   }
+  bool SendRaw(const v1::StylizeRequest& req) { return stream_->Write(req); }
 
   // Waits until output frame `index` has arrived; false on timeout / end.
   bool WaitFor(int64_t index, std::chrono::milliseconds timeout) {
@@ -438,6 +440,177 @@ TEST_F(LimitsTest, EchoModeReturnsPosesUnchanged) {
   while (stream->Read(&resp)) {
   }
   EXPECT_TRUE(stream->Finish().ok());
+}
+
+}  // namespace
+}  // namespace gestyle::server
+
+namespace gestyle::server {
+namespace {
+
+class StreamHygieneTest : public ServiceTest {
+ protected:
+  // A short healthy stream: every frame back, in order, status OK.
+  void ExpectHealthyStream() {
+    StreamClient client(stub_.get());
+    v1::StreamReady ready;
+    ASSERT_TRUE(client.Configure(Config(0), &ready));
+    ASSERT_TRUE(client.Send(MakeBlock(content_, 0, content_.num_frames)));
+    grpc::Status s = client.Close();
+    EXPECT_TRUE(s.ok()) << s.error_message();
+    EXPECT_EQ(static_cast<int>(client.indices().size()), content_.num_frames);
+  }
+
+  void WaitForNoActiveStreams() {
+    for (int i = 0; i < 250 && service_->counters().active_streams.load() > 0;
+         ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    EXPECT_EQ(service_->counters().active_streams.load(), 0);
+  }
+};
+
+TEST_F(StreamHygieneTest, ClientCancelMidStreamFreesTheSession) {
+  {
+    grpc::ClientContext ctx;
+    auto stream = stub_->Stylize(&ctx);
+    v1::StylizeRequest req;
+    *req.mutable_config() = Config(0);
+    ASSERT_TRUE(stream->Write(req));
+    v1::StylizeResponse resp;
+    ASSERT_TRUE(stream->Read(&resp));
+    *req.mutable_poses() = MakeBlock(content_, 0, 40);
+    ASSERT_TRUE(stream->Write(req));
+    EXPECT_EQ(service_->counters().active_streams.load(), 1);
+    ctx.TryCancel();
+    while (stream->Read(&resp)) {
+    }
+    EXPECT_EQ(stream->Finish().error_code(), grpc::StatusCode::CANCELLED);
+  }
+  WaitForNoActiveStreams();
+  ExpectHealthyStream();
+}
+
+TEST_F(StreamHygieneTest, DeletedStyleStaysAliveForAnOpenStream) {
+  StreamClient client(stub_.get());
+  v1::StreamReady ready;
+  ASSERT_TRUE(client.Configure(Config(0), &ready));
+  ASSERT_TRUE(client.Send(MakeBlock(content_, 0, 30)));
+  {
+    grpc::ClientContext ctx;
+    v1::DeleteStyleRequest req;
+    req.set_style_id(style_id_);
+    v1::DeleteStyleResponse resp;
+    ASSERT_TRUE(stub_->DeleteStyle(&ctx, req, &resp).ok());
+  }
+  ASSERT_TRUE(client.Send(MakeBlock(content_, 30, content_.num_frames - 30)));
+  grpc::Status s = client.Close();
+  EXPECT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(static_cast<int>(client.indices().size()), content_.num_frames);
+}
+
+struct BadStreamCase {
+  const char* name;
+  // Builds the message sent after a valid config and 5 valid frames.
+  void (*make)(const motion::Motion& content, v1::StylizeRequest* req);
+  grpc::StatusCode code;
+  const char* message;
+};
+
+TEST_F(StreamHygieneTest,
+       EachBadMessageGetsAPreciseStatusAndLeavesTheServerHealthy) {
+  const BadStreamCase cases[] = {
+      {"second config",
+       [](const motion::Motion&, v1::StylizeRequest* r) {
+         r->mutable_config()->set_style_id("x");
+       },
+       grpc::StatusCode::INVALID_ARGUMENT, "config"},
+      {"frames out of order",
+       [](const motion::Motion& c, v1::StylizeRequest* r) {
+         *r->mutable_poses() = MakeBlock(c, 7, 1);
+       },
+       grpc::StatusCode::INVALID_ARGUMENT, "poses.first_frame: 7, expected 5"},
+      {"wrong joint count",
+       [](const motion::Motion& c, v1::StylizeRequest* r) {
+         *r->mutable_poses() = MakeBlock(c, 5, 1);
+         for (int i = 0; i < 4; ++i)
+           r->mutable_poses()->mutable_rotations()->RemoveLast();
+       },
+       grpc::StatusCode::INVALID_ARGUMENT, "poses.rotations"},
+      {"NaN rotation",
+       [](const motion::Motion& c, v1::StylizeRequest* r) {
+         *r->mutable_poses() = MakeBlock(c, 5, 1);
+         r->mutable_poses()->set_rotations(9, std::nanf(""));
+       },
+       grpc::StatusCode::INVALID_ARGUMENT, "poses frame 5"},
+      {"infinite translation",
+       [](const motion::Motion& c, v1::StylizeRequest* r) {
+         *r->mutable_poses() = MakeBlock(c, 5, 1);
+         r->mutable_poses()->set_hips_translations(1, INFINITY);
+       },
+       grpc::StatusCode::INVALID_ARGUMENT, "poses frame 5"},
+      {"zero quaternion",
+       [](const motion::Motion& c, v1::StylizeRequest* r) {
+         *r->mutable_poses() = MakeBlock(c, 5, 1);
+         for (int a = 4; a < 8; ++a) r->mutable_poses()->set_rotations(a, 0.f);
+       },
+       grpc::StatusCode::INVALID_ARGUMENT, "quaternion"},
+      {"empty block",
+       [](const motion::Motion&, v1::StylizeRequest* r) {
+         r->mutable_poses()->set_first_frame(5);
+       },
+       grpc::StatusCode::INVALID_ARGUMENT, "poses.frame_count"},
+  };
+  for (const BadStreamCase& c : cases) {
+    SCOPED_TRACE(c.name);
+    StreamClient client(stub_.get());
+    v1::StreamReady ready;
+    ASSERT_TRUE(client.Configure(Config(0), &ready));
+    ASSERT_TRUE(client.Send(MakeBlock(content_, 0, 5)));
+    v1::StylizeRequest bad;
+    c.make(content_, &bad);
+    if (bad.has_config()) {
+      client.SendRaw(bad);
+    } else {
+      client.Send(bad.poses());
+    }
+    grpc::Status s = client.Close();
+    EXPECT_EQ(s.error_code(), c.code) << s.error_message();
+    EXPECT_THAT(s.error_message(), HasSubstr(c.message));
+    ExpectHealthyStream();
+  }
+  WaitForNoActiveStreams();
+}
+
+TEST_F(LimitsTest, OversizeMessageIsRefusedAndOthersContinue) {
+  StartServer({}, {}, /*max_message_bytes=*/64 << 10);
+  const std::string text = ReadText(gestyle::testing::BundledClip(kContent));
+  motion::Motion clip = *motion::ParseBvh(text, "c");
+  v1::StyleInfo info;
+  ASSERT_TRUE(
+      Register(ReadText(gestyle::testing::BundledClip("guide_tired_001")), "t",
+               &info)
+          .ok());
+  grpc::ClientContext ctx;
+  auto stream = stub_->Stylize(&ctx);
+  v1::StylizeRequest req;
+  req.mutable_config()->set_style_id(info.style_id());
+  req.mutable_config()->set_input_fps(clip.fps);
+  req.mutable_config()->set_skeleton_bvh(SkeletonOnly(text));
+  ASSERT_TRUE(stream->Write(req));
+  // 111 frames x 22 joints x 4 floats is ~39 KB; twice that exceeds 64 KiB.
+  *req.mutable_poses() = MakeBlock(clip, 0, clip.num_frames);
+  req.mutable_poses()->mutable_rotations()->MergeFrom(req.poses().rotations());
+  stream->Write(req);
+  stream->WritesDone();
+  v1::StylizeResponse resp;
+  while (stream->Read(&resp)) {
+  }
+  EXPECT_EQ(stream->Finish().error_code(),
+            grpc::StatusCode::RESOURCE_EXHAUSTED);
+  grpc::ClientContext info_ctx;
+  v1::ModelInfo model_info;
+  EXPECT_TRUE(stub_->GetModelInfo(&info_ctx, {}, &model_info).ok());
 }
 
 }  // namespace
