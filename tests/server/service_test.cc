@@ -600,7 +600,8 @@ TEST_F(LimitsTest, OversizeMessageIsRefusedAndOthersContinue) {
   ASSERT_TRUE(stream->Write(req));
   // 111 frames x 22 joints x 4 floats is ~39 KB; twice that exceeds 64 KiB.
   *req.mutable_poses() = MakeBlock(clip, 0, clip.num_frames);
-  req.mutable_poses()->mutable_rotations()->MergeFrom(req.poses().rotations());
+  const google::protobuf::RepeatedField<float> once = req.poses().rotations();
+  req.mutable_poses()->mutable_rotations()->MergeFrom(once);
   stream->Write(req);
   stream->WritesDone();
   v1::StylizeResponse resp;
