@@ -3,8 +3,8 @@
 // skeleton of streams that do not send their own.
 #include "gestyle/motion/reference_skeleton.h"
 
-#include <cstdlib>
 #include <cstdio>
+#include <cstdlib>
 
 #include "gestyle/motion/bvh.h"
 

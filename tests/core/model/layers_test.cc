@@ -209,7 +209,8 @@ TEST(GeluTest, ContiguousBuffersMatchScalar) {
   const Mat original = m;
   GeluInPlace(m.leftCols(5));
   for (Eigen::Index i = 0; i < m.size(); ++i) {
-    EXPECT_NEAR(m.data()[i], Gelu(original.data()[i]), 1e-6f) << original.data()[i];
+    EXPECT_NEAR(m.data()[i], Gelu(original.data()[i]), 1e-6f)
+        << original.data()[i];
   }
   Mat tail = original.topRows(7);
   GeluInPlace(tail);
