@@ -184,6 +184,16 @@ grpc::Status GestyleServiceImpl::Authorize(
                       "'authorization: Bearer <token>')");
 }
 
+grpc::ServerUnaryReactor* GestyleServiceImpl::RejectUnauthorized(
+    grpc::CallbackServerContext* context) {
+  grpc::Status auth = Authorize(context);
+  if (auth.ok()) return nullptr;
+  CountError(auth.error_code());
+  grpc::ServerUnaryReactor* rejected = context->DefaultReactor();
+  rejected->Finish(auth);
+  return rejected;
+}
+
 void GestyleServiceImpl::CountError(grpc::StatusCode code) {
   const int i = static_cast<int>(code);
   if (i >= 0 && i < 17) ++counters_.errors[i];
@@ -213,12 +223,7 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::ListStyles(
     grpc::CallbackServerContext* context,
     const v1::ListStylesRequest* /*request*/,
     v1::ListStylesResponse* response) {
-  if (grpc::Status auth = Authorize(context); !auth.ok()) {
-    CountError(auth.error_code());
-    grpc::ServerUnaryReactor* rejected = context->DefaultReactor();
-    rejected->Finish(auth);
-    return rejected;
-  }
+  if (grpc::ServerUnaryReactor* r = RejectUnauthorized(context)) return r;
   for (const StyleRecord& r : registry_->List()) {
     FillStyleInfo(r, model_->id(), response->add_styles());
   }
@@ -230,12 +235,7 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::ListStyles(
 grpc::ServerUnaryReactor* GestyleServiceImpl::GetStyle(
     grpc::CallbackServerContext* context, const v1::GetStyleRequest* request,
     v1::StyleInfo* response) {
-  if (grpc::Status auth = Authorize(context); !auth.ok()) {
-    CountError(auth.error_code());
-    grpc::ServerUnaryReactor* rejected = context->DefaultReactor();
-    rejected->Finish(auth);
-    return rejected;
-  }
+  if (grpc::ServerUnaryReactor* r = RejectUnauthorized(context)) return r;
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   // Describe may rebuild an evicted bank: not on a polling thread.
   pool_.Submit([this, reactor, request, response] {
@@ -253,12 +253,7 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::GetStyle(
 grpc::ServerUnaryReactor* GestyleServiceImpl::DeleteStyle(
     grpc::CallbackServerContext* context, const v1::DeleteStyleRequest* request,
     v1::DeleteStyleResponse* response) {
-  if (grpc::Status auth = Authorize(context); !auth.ok()) {
-    CountError(auth.error_code());
-    grpc::ServerUnaryReactor* rejected = context->DefaultReactor();
-    rejected->Finish(auth);
-    return rejected;
-  }
+  if (grpc::ServerUnaryReactor* r = RejectUnauthorized(context)) return r;
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   const bool deleted = registry_->Delete(request->style_id());
   response->set_deleted(deleted);
@@ -297,12 +292,7 @@ GestyleServiceImpl::Stylize(grpc::CallbackServerContext* context) {
 grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
     grpc::CallbackServerContext* context, const v1::StylizeClipRequest* request,
     v1::StylizeClipResponse* response) {
-  if (grpc::Status auth = Authorize(context); !auth.ok()) {
-    CountError(auth.error_code());
-    grpc::ServerUnaryReactor* rejected = context->DefaultReactor();
-    rejected->Finish(auth);
-    return rejected;
-  }
+  if (grpc::ServerUnaryReactor* r = RejectUnauthorized(context)) return r;
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   pool_.Submit([this, reactor, request, response] {
     auto fail = [&](const absl::Status& s) {
@@ -355,12 +345,7 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
 grpc::ServerUnaryReactor* GestyleServiceImpl::GetModelInfo(
     grpc::CallbackServerContext* context,
     const v1::GetModelInfoRequest* /*request*/, v1::ModelInfo* response) {
-  if (grpc::Status auth = Authorize(context); !auth.ok()) {
-    CountError(auth.error_code());
-    grpc::ServerUnaryReactor* rejected = context->DefaultReactor();
-    rejected->Finish(auth);
-    return rejected;
-  }
+  if (grpc::ServerUnaryReactor* r = RejectUnauthorized(context)) return r;
   FillModelInfo(*model_, default_skeleton_, response);
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   reactor->Finish(grpc::Status::OK);

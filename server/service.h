@@ -91,6 +91,10 @@ class GestyleServiceImpl final
   void CountError(grpc::StatusCode code);
   // OK, or UNAUTHENTICATED when a token is required and not presented.
   grpc::Status Authorize(const grpc::CallbackServerContext* context);
+  // For unary RPCs: a reactor already finished with UNAUTHENTICATED, or
+  // null when the call may proceed.
+  grpc::ServerUnaryReactor* RejectUnauthorized(
+      grpc::CallbackServerContext* context);
   int64_t NextStreamId() { return ++next_stream_id_; }
   // Refuses new streams (UNAVAILABLE) from now on; open ones continue.
   void BeginDrain() { draining_ = true; }
