@@ -36,8 +36,10 @@ if(GESTYLE_FUZZ)
   add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -g)
   add_link_options(-fsanitize=address,undefined)
 elseif(GESTYLE_SANITIZE)
+  # GCC's -Wmaybe-uninitialized misfires under the sanitizers' instrumentation
+  # (in std::function, c10); the release build keeps the warning.
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer
-                      -fno-sanitize-recover=undefined)
+                      -fno-sanitize-recover=undefined -Wno-maybe-uninitialized)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
