@@ -1,4 +1,7 @@
 // gestyle-server: serves a model over gRPC (see proto/gestyle/v1).
+#include <pthread.h>
+#include <signal.h>
+
 #include <algorithm>
 #include <csignal>
 #include <cstdio>
@@ -13,7 +16,6 @@
 #include "absl/flags/usage.h"
 #include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
-#include "absl/synchronization/notification.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
 #include "gestyle/model/model.h"
@@ -65,8 +67,6 @@ ABSL_FLAG(absl::Duration, drain_timeout, absl::Seconds(20),
 
 namespace {
 
-absl::Notification* g_shutdown = nullptr;
-
 absl::StatusOr<std::string> ReadFile(const std::string& flag,
                                      const std::string& path) {
   std::ifstream in(path, std::ios::binary);
@@ -112,15 +112,19 @@ absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> Credentials() {
   return grpc::SslServerCredentials(options);
 }
 
-void OnSignal(int) {
-  if (g_shutdown != nullptr && !g_shutdown->HasBeenNotified()) {
-    g_shutdown->Notify();
-  }
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
+  // SIGINT/SIGTERM are blocked before any thread starts (every thread
+  // inherits the mask) and taken synchronously by sigwait below: no signal
+  // can arrive before the server is ready to drain, and no handler runs in
+  // signal context.
+  sigset_t stop_signals;
+  sigemptyset(&stop_signals);
+  sigaddset(&stop_signals, SIGINT);
+  sigaddset(&stop_signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
+
   absl::SetProgramUsageMessage(
       "gestyle-server [--listen ADDR] [--model M | --random-init SEED] ...");
   // Flags are documented with dashes (--styles-dir); absl spells them with
@@ -263,11 +267,8 @@ int main(int argc, char** argv) {
               port, model->id().c_str(), registry.List().size());
   std::fflush(stdout);
 
-  absl::Notification shutdown;
-  g_shutdown = &shutdown;
-  std::signal(SIGINT, OnSignal);
-  std::signal(SIGTERM, OnSignal);
-  shutdown.WaitForNotification();
+  int signal_number = 0;
+  sigwait(&stop_signals, &signal_number);
   // Drain: new streams are refused with UNAVAILABLE (clients retry
   // elsewhere) and readiness fails so load balancers stop sending; open
   // streams finish until the deadline, then whatever is left is cancelled.
