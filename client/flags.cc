@@ -121,6 +121,22 @@ int PrintUsage(absl::string_view synopsis, absl::Span<const FlagSpec> specs) {
   return 0;
 }
 
+std::optional<int> ParseOptionsOnly(absl::Span<char* const> args,
+                                    absl::Span<const FlagSpec> specs,
+                                    absl::string_view synopsis, Flags* flags) {
+  absl::StatusOr<Flags> parsed = Flags::Parse(args, specs);
+  if (!parsed.ok())
+    return UsageError(parsed.status().message(), synopsis, specs);
+  if (parsed->Has("help")) return PrintUsage(synopsis, specs);
+  if (!parsed->positional().empty()) {
+    return UsageError(
+        absl::StrCat("unexpected argument '", parsed->positional()[0], "'"),
+        synopsis, specs);
+  }
+  *flags = *std::move(parsed);
+  return std::nullopt;
+}
+
 int UsageError(absl::string_view problem, absl::string_view synopsis,
                absl::Span<const FlagSpec> specs) {
   std::fprintf(stderr, "gestyle-client: %.*s\nusage: %.*s\n\n%s",

@@ -59,6 +59,13 @@ int UsageError(absl::string_view problem, absl::string_view synopsis,
                absl::Span<const FlagSpec> specs);
 int Failure(const absl::Status& status);
 
+// The start of a subcommand that takes options only: parses `args` into
+// `flags`; returns the exit code when the command should stop there (--help
+// printed, or a usage error for a bad option or a positional argument).
+std::optional<int> ParseOptionsOnly(absl::Span<char* const> args,
+                                    absl::Span<const FlagSpec> specs,
+                                    absl::string_view synopsis, Flags* flags);
+
 }  // namespace gestyle::client
 
 #endif  // GESTYLE_CLIENT_FLAGS_H_

@@ -348,15 +348,10 @@ absl::StatusOr<std::string> FirstStyle(const Endpoints& endpoints) {
 
 int RunLoad(absl::Span<char* const> args) {
   const std::vector<FlagSpec>& specs = Specs();
-  absl::StatusOr<Flags> flags = Flags::Parse(args, specs);
-  if (!flags.ok()) {
-    return UsageError(flags.status().message(), kSynopsis, specs);
-  }
-  if (flags->Has("help")) return PrintUsage(kSynopsis, specs);
-  if (!flags->positional().empty()) {
-    return UsageError(
-        absl::StrCat("unexpected argument '", flags->positional()[0], "'"),
-        kSynopsis, specs);
+  std::optional<Flags> flags(std::in_place);
+  if (std::optional<int> done =
+          ParseOptionsOnly(args, specs, kSynopsis, &*flags)) {
+    return *done;
   }
   if (flags->Has("style") && flags->Has("style-bvh")) {
     return UsageError("give at most one of --style and --style-bvh", kSynopsis,

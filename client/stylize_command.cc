@@ -386,15 +386,10 @@ class ResumableStream {
 
 int RunStylize(absl::Span<char* const> args) {
   const std::vector<FlagSpec>& specs = Specs();
-  absl::StatusOr<Flags> flags = Flags::Parse(args, specs);
-  if (!flags.ok()) {
-    return UsageError(flags.status().message(), kSynopsis, specs);
-  }
-  if (flags->Has("help")) return PrintUsage(kSynopsis, specs);
-  if (!flags->positional().empty()) {
-    return UsageError(
-        absl::StrCat("unexpected argument '", flags->positional()[0], "'"),
-        kSynopsis, specs);
+  std::optional<Flags> flags(std::in_place);
+  if (std::optional<int> done =
+          ParseOptionsOnly(args, specs, kSynopsis, &*flags)) {
+    return *done;
   }
   const std::optional<std::string> in = flags->Get("in");
   const std::optional<std::string> out = flags->Get("out");
