@@ -12,7 +12,7 @@ PACKAGES=(
   nlohmann-json3-dev prometheus-cpp-dev
   libtorch-dev
   python3 python3-grpcio python3-protobuf python3-yaml
-  openssl
+  openssl libssl-dev
   chromium  # headless browser test of the viewer (tests/viewer)
 )
 

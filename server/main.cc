@@ -35,16 +35,20 @@ ABSL_FLAG(int64_t, random_init, -1,
           "serve a deterministic random model with this seed instead of "
           "--model (tests and benchmarks)");
 ABSL_FLAG(std::string, styles_dir, GESTYLE_DEFAULT_STYLES,
-          "BVH clips registered as styles at start ('' for none)");
+          "styles registered at start ('' for none): each *.bvh in it is a "
+          "style named by its stem, each subfolder one style library (named "
+          "by the folder) of the *.bvh in it");
 ABSL_FLAG(std::string, bank_dir, "",
-          "directory persisting registered style clips (shared by replicas)");
+          "directory persisting registered styles (shared by replicas; "
+          "verified against their ids on every load)");
 ABSL_FLAG(int, max_streams, 4096, "concurrent Stylize streams");
 ABSL_FLAG(int64_t, bank_cache_bytes, 256ll << 20,
           "memory for cached style banks (LRU)");
 ABSL_FLAG(absl::Duration, idle_timeout, absl::Seconds(60),
           "end a stream that sends nothing for this long");
 ABSL_FLAG(int, max_message_bytes, 16 << 20, "largest message received");
-ABSL_FLAG(int64_t, max_style_bytes, 64ll << 20, "largest style clip accepted");
+ABSL_FLAG(int64_t, max_style_bytes, 64ll << 20,
+          "largest style accepted: the bytes of all its clips");
 ABSL_FLAG(int, workers, 2, "threads for model work");
 ABSL_FLAG(std::string, metrics_listen, "127.0.0.1:9464",
           "HTTP address for Prometheus /metrics ('' to disable; port 0 "

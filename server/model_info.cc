@@ -5,6 +5,7 @@
 #include "gestyle/model/config.h"
 #include "gestyle/motion/reference_skeleton.h"
 #include "gestyle/stylize/stream_session.h"
+#include "gestyle/stylize/transfer.h"
 
 namespace gestyle::server {
 
@@ -38,6 +39,7 @@ void FillModelInfo(const model::Model& model, const motion::Skeleton& skeleton,
   for (int f = 0; f <= model::kMaxLookahead; ++f) {
     out->add_latency_frames_by_lookahead(stylize::ModelLatencyFrames(f));
   }
+  out->set_default_strength(stylize::kDefaultStrength);
 }
 
 }  // namespace gestyle::server

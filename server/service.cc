@@ -2,17 +2,25 @@
 
 #include <string>
 #include <utility>
+#include <vector>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "gestyle/model/config.h"
 #include "gestyle/motion/bvh.h"
 #include "gestyle/stylize/pipeline.h"
 #include "gestyle/stylize/stream_session.h"
+#include "gestyle/stylize/transfer.h"
+#include "google/protobuf/unknown_field_set.h"
 #include "model_info.h"
+#include "style_id.h"
 #include "stylize_reactor.h"
 
 namespace gestyle::server {
 namespace {
+
+// The largest field number protobuf allows: no gestyle message uses it.
+constexpr int kUnreadMarkerField = 536870911;
 
 void FillStyleInfo(const StyleRecord& r, const std::string& model_id,
                    v1::StyleInfo* out) {
@@ -20,13 +28,15 @@ void FillStyleInfo(const StyleRecord& r, const std::string& model_id,
   out->set_name(r.name);
   out->set_frames(r.frames);
   out->set_fps(r.fps);
-  out->set_duration_seconds(r.fps > 0 ? r.frames / r.fps : 0);
+  out->set_duration_seconds(r.duration_seconds);
   out->set_tokens(r.tokens);
   out->set_bank_bytes(r.bank_bytes);
   out->set_model_id(model_id);
+  out->set_clips(r.clips);
 }
 
-// Accumulates a client-streamed style clip, then builds it on the pool.
+// Accumulates a client-streamed style (one or more clips, and styles to
+// compose), then builds it on the pool.
 class RegisterStyleReactor final
     : public grpc::ServerReadReactor<v1::RegisterStyleRequest> {
  public:
@@ -38,54 +48,115 @@ class RegisterStyleReactor final
       Finish(authorized);
       return;
     }
-    StartRead(&request_);
+    Read();
   }
 
   void OnReadDone(bool ok) override {
     if (!ok) {
+      if (ReadFailedToParse(request_)) {
+        return Fail(
+            grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                         absl::StrCat("message ", messages_,
+                                      ": not a valid RegisterStyleRequest")));
+      }
       service_->pool().Submit([this] { Build(); });
       return;
     }
+    const uint64_t limit = service_->registry().max_clip_bytes();
     if (request_.has_header()) {
-      if (received_any_) {
+      if (messages_ > 0) {
         return Fail(
             grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                          "header: only the first message may carry it"));
       }
-      name_ = request_.header().name();
-      if (request_.header().total_bytes() >
-          service_->registry().max_clip_bytes()) {
+      const v1::RegisterStyleRequest::Header& header = request_.header();
+      if (absl::Status s = CheckStyleName(header.name(), "header.name");
+          !s.ok()) {
+        return Fail(ToGrpc(s));
+      }
+      name_ = header.name();
+      if (header.total_bytes() > limit) {
         return Fail(grpc::Status(
             grpc::StatusCode::RESOURCE_EXHAUSTED,
+            absl::StrCat("header.total_bytes: ", header.total_bytes(),
+                         " exceeds the limit of ", limit)));
+      }
+      if (header.compose_style_ids_size() > stylize::kMaxStyleClips) {
+        return Fail(grpc::Status(
+            grpc::StatusCode::INVALID_ARGUMENT,
             absl::StrCat(
-                "header.total_bytes: ", request_.header().total_bytes(),
-                " exceeds the limit of ",
-                service_->registry().max_clip_bytes())));
+                "header.compose_style_ids: ", header.compose_style_ids_size(),
+                " ids, at most ", stylize::kMaxStyleClips)));
+      }
+      for (int i = 0; i < header.compose_style_ids_size(); ++i) {
+        if (absl::Status s =
+                CheckStyleId(header.compose_style_ids(i),
+                             absl::StrCat("header.compose_style_ids[", i, "]"));
+            !s.ok()) {
+          return Fail(ToGrpc(s));
+        }
+        compose_.push_back(header.compose_style_ids(i));
       }
     }
-    received_any_ = true;
-    if (text_.size() + request_.bvh_chunk().size() >
-        service_->registry().max_clip_bytes()) {
+    ++messages_;
+    // clip_start begins a new clip unless the current one is still empty
+    // (so marking the first clip, or marking twice, adds no empty clip).
+    const bool starts_clip =
+        clips_.empty() ? request_.clip_start() || !request_.bvh_chunk().empty()
+                       : request_.clip_start() && !clips_.back().empty();
+    if (starts_clip) {
+      if (clips_.size() >= static_cast<size_t>(stylize::kMaxStyleClips)) {
+        return Fail(grpc::Status(
+            grpc::StatusCode::INVALID_ARGUMENT,
+            absl::StrCat("clip_start: a style library holds at most ",
+                         stylize::kMaxStyleClips, " clips")));
+      }
+      clips_.emplace_back();
+    }
+    if (total_bytes_ + request_.bvh_chunk().size() > limit) {
       return Fail(grpc::Status(
           grpc::StatusCode::RESOURCE_EXHAUSTED,
-          absl::StrCat("style clip exceeds the limit of ",
-                       service_->registry().max_clip_bytes(), " bytes")));
+          absl::StrCat("style clips exceed the limit of ", limit, " bytes")));
     }
-    text_ += request_.bvh_chunk();
-    StartRead(&request_);
+    total_bytes_ += request_.bvh_chunk().size();
+    if (!request_.bvh_chunk().empty()) clips_.back() += request_.bvh_chunk();
+    Read();
   }
 
   void OnDone() override { delete this; }
   void OnCancel() override {}
 
  private:
+  void Read() {
+    MarkUnread(&request_);
+    StartRead(&request_);
+  }
+
   void Build() {
-    if (text_.empty()) {
+    if (clips_.size() == 1 && clips_[0].empty()) clips_.clear();
+    if (clips_.empty() && compose_.empty()) {
       return Fail(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                                "bvh_chunk: no clip data received"));
     }
+    std::vector<std::string> sources;
+    for (size_t k = 0; k < clips_.size(); ++k) {
+      if (clips_[k].empty()) {
+        return Fail(grpc::Status(
+            grpc::StatusCode::INVALID_ARGUMENT,
+            absl::StrCat("clip ", k, ": no bvh_chunk data after clip_start")));
+      }
+      // A single clip is named as it always was (by the style's name); in a
+      // library the index tells the client which one.
+      sources.push_back(clips_.size() == 1 && compose_.empty()
+                            ? (name_.empty() ? "<request>" : name_)
+                            : absl::StrCat("clip ", k));
+    }
+    std::vector<ClipView> clips;
+    for (size_t k = 0; k < clips_.size(); ++k) {
+      clips.push_back({clips_[k], sources[k]});
+    }
     absl::StatusOr<StyleRegistry::Registered> r =
-        service_->registry().Register(name_, text_);
+        service_->registry().Register(name_, clips, compose_);
     if (!r.ok()) return Fail(ToGrpc(r.status()));
     FillStyleInfo(r->record, service_->model()->id(), response_);
     response_->set_newly_created(r->newly_created);
@@ -100,14 +171,16 @@ class RegisterStyleReactor final
   v1::StyleInfo* const response_;
   v1::RegisterStyleRequest request_;
   std::string name_;
-  std::string text_;
-  bool received_any_ = false;
+  std::vector<std::string> compose_;
+  std::vector<std::string> clips_;
+  uint64_t total_bytes_ = 0;
+  int messages_ = 0;
 };
 
 }  // namespace
 
 absl::StatusOr<stylize::Method> MethodFromWire(v1::Method method,
-                                               std::string_view field) {
+                                               absl::string_view field) {
   switch (method) {
     case v1::METHOD_UNSPECIFIED:
     case v1::METHOD_SOFT_SWAP:
@@ -122,6 +195,27 @@ absl::StatusOr<stylize::Method> MethodFromWire(v1::Method method,
       return absl::InvalidArgumentError(absl::StrCat(
           std::string(field), ": unknown value ", static_cast<int>(method)));
   }
+}
+
+void MarkUnread(google::protobuf::Message* message) {
+  message->Clear();
+  message->GetReflection()->MutableUnknownFields(message)->AddVarint(
+      kUnreadMarkerField, 1);
+}
+
+bool ReadFailedToParse(const google::protobuf::Message& message) {
+  const google::protobuf::UnknownFieldSet& unknown =
+      message.GetReflection()->GetUnknownFields(message);
+  return !(unknown.field_count() == 1 &&
+           unknown.field(0).number() == kUnreadMarkerField);
+}
+
+absl::Status CheckWireStrength(float strength, absl::string_view field) {
+  // One definition of the valid range (core's); the message names the
+  // request field.
+  if (stylize::CheckStrength(strength, field).ok()) return absl::OkStatus();
+  return absl::InvalidArgumentError(
+      absl::StrCat(field, ": ", strength, " is outside [0, 1]"));
 }
 
 grpc::Status ToGrpc(const absl::Status& status) {
@@ -166,16 +260,22 @@ void GestyleServiceImpl::ReapIdleStreams() {
 grpc::Status GestyleServiceImpl::Authorize(
     const grpc::CallbackServerContext* context) {
   if (options_.auth_token.empty()) return grpc::Status::OK;
-  const std::string expected = "Bearer " + options_.auth_token;
+  // RFC 7235: the scheme is case-insensitive ("bearer", "BEARER"); the
+  // token is compared exactly.
+  constexpr absl::string_view kScheme = "bearer ";
+  const std::string& expected = options_.auth_token;
   const auto [begin, end] =
       context->client_metadata().equal_range("authorization");
   for (auto it = begin; it != end; ++it) {
-    const grpc::string_ref& got = it->second;
-    if (got.size() != expected.size()) continue;
+    const absl::string_view got(it->second.data(), it->second.size());
+    if (got.size() != kScheme.size() + expected.size() ||
+        !absl::EqualsIgnoreCase(got.substr(0, kScheme.size()), kScheme)) {
+      continue;
+    }
     // Constant time in the token's content.
     unsigned char diff = 0;
     for (size_t i = 0; i < expected.size(); ++i) {
-      diff |= static_cast<unsigned char>(got.data()[i] ^ expected[i]);
+      diff |= static_cast<unsigned char>(got[kScheme.size() + i] ^ expected[i]);
     }
     if (diff == 0) return grpc::Status::OK;
   }
@@ -255,13 +355,19 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::DeleteStyle(
     v1::DeleteStyleResponse* response) {
   if (grpc::ServerUnaryReactor* r = RejectUnauthorized(context)) return r;
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
-  const bool deleted = registry_->Delete(request->style_id());
-  response->set_deleted(deleted);
-  if (!deleted) {
+  const absl::StatusOr<bool> deleted = registry_->Delete(request->style_id());
+  if (!deleted.ok()) {
+    CountError(static_cast<grpc::StatusCode>(deleted.status().code()));
+    reactor->Finish(ToGrpc(deleted.status()));
+    return reactor;
+  }
+  response->set_deleted(*deleted);
+  if (!*deleted) {
     CountError(grpc::StatusCode::NOT_FOUND);
-    reactor->Finish(grpc::Status(
-        grpc::StatusCode::NOT_FOUND,
-        absl::StrCat("style '", request->style_id(), "' is not registered")));
+    reactor->Finish(
+        grpc::Status(grpc::StatusCode::NOT_FOUND,
+                     absl::StrCat("style '", QuoteId(request->style_id()),
+                                  "' is not registered")));
   } else {
     reactor->Finish(grpc::Status::OK);
   }
@@ -300,15 +406,31 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
       reactor->Finish(ToGrpc(s));
     };
     std::string style_id = request->style_id();
-    if (style_id.empty() == request->style_bvh().empty()) {
+    const bool inline_style =
+        !request->style_bvh().empty() || request->style_library_bvh_size() > 0;
+    if (style_id.empty() == !inline_style) {
       return fail(absl::InvalidArgumentError(
-          "give exactly one of style_id and style_bvh"));
+          "give exactly one of style_id and inline style clips (style_bvh "
+          "and/or style_library_bvh)"));
     }
-    if (!request->style_bvh().empty()) {
+    if (inline_style) {
+      std::vector<std::string> sources;
+      std::vector<ClipView> clips;
+      if (!request->style_bvh().empty()) {
+        clips.push_back({request->style_bvh(), "style_bvh"});
+      }
+      for (int i = 0; i < request->style_library_bvh_size(); ++i) {
+        sources.push_back(absl::StrCat("style_library_bvh[", i, "]"));
+      }
+      for (int i = 0; i < request->style_library_bvh_size(); ++i) {
+        clips.push_back({request->style_library_bvh(i), sources[i]});
+      }
       absl::StatusOr<StyleRegistry::Registered> r =
-          registry_->Register("", request->style_bvh());
+          registry_->Register("", clips);
       if (!r.ok()) return fail(r.status());
       style_id = r->record.id;
+    } else if (absl::Status s = CheckStyleId(style_id, "style_id"); !s.ok()) {
+      return fail(s);
     }
     absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
         registry_->Get(style_id);
@@ -330,9 +452,23 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
       }
       options.lookahead_tokens = static_cast<int>(request->lookahead_tokens());
     }
+    if (request->has_strength()) {
+      if (absl::Status s = CheckWireStrength(request->strength(), "strength");
+          !s.ok()) {
+        return fail(s);
+      }
+      options.strength = request->strength();
+    }
     absl::StatusOr<motion::Motion> result =
         stylize::StylizeOffline(*model_, **style, *content, options);
-    if (!result.ok()) return fail(result.status());
+    if (!result.ok()) {
+      // The style was found above: a missing joint is the content's.
+      if (result.status().code() == absl::StatusCode::kNotFound) {
+        return fail(absl::InvalidArgumentError(
+            absl::StrCat("content_bvh: ", result.status().message())));
+      }
+      return fail(result.status());
+    }
     response->set_result_bvh(motion::WriteBvh(*result));
     response->set_style_id(style_id);
     response->set_frames(result->num_frames);

@@ -7,10 +7,10 @@
 #include <cstdint>
 #include <memory>
 #include <string>
-#include <string_view>
 
 #include "absl/base/thread_annotations.h"
 #include "absl/container/flat_hash_set.h"
+#include "absl/strings/string_view.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "gestyle/model/model.h"
@@ -123,7 +123,19 @@ class GestyleServiceImpl final
 // The wire method (UNSPECIFIED = soft swap); InvalidArgument naming `field`
 // for a value this server does not know.
 absl::StatusOr<stylize::Method> MethodFromWire(v1::Method method,
-                                               std::string_view field);
+                                               absl::string_view field);
+
+// OK for a strength in [0, 1]; else InvalidArgument "<field>: S is outside
+// [0, 1]" (NaN included).
+absl::Status CheckWireStrength(float strength, absl::string_view field);
+
+// gRPC's callback API reports a message that fails to parse exactly as the
+// end of the stream (OnReadDone(false)). A reactor calls MarkUnread on its
+// message before each StartRead; after OnReadDone(false),
+// ReadFailedToParse tells a parse failure (parsing clears the message,
+// marker included) from a clean end (the message is untouched).
+void MarkUnread(google::protobuf::Message* message);
+bool ReadFailedToParse(const google::protobuf::Message& message);
 
 // Maps a core status to the gRPC status of the same meaning.
 grpc::Status ToGrpc(const absl::Status& status);

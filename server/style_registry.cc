@@ -1,19 +1,41 @@
 #include "style_registry.h"
 
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <system_error>
 #include <utility>
 
+#include "absl/container/flat_hash_set.h"
+#include "absl/strings/escaping.h"
+#include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
-#include "gestyle/model/safetensors.h"
+#include "absl/strings/str_split.h"
+#include "absl/strings/strip.h"
 #include "gestyle/motion/bvh.h"
+#include "log.h"
+#include "style_id.h"
 
 namespace gestyle::server {
 namespace fs = std::filesystem;
 
 namespace {
+
+// Bank directory layout (DESIGN.md "Style bank"):
+//   clips/<digest>.bvh  each clip once, named by the SHA-256 of its bytes;
+//   <id>.style          a manifest: kManifestMagic, then "model <id>",
+//                       "name <C-escaped name>" and one "clip <digest>" line
+//                       per clip.
+// Everything a style needs is content-addressed, so a restart or another
+// replica rebuilds it, and every load recomputes the id from the clips read.
+constexpr char kClipsDir[] = "clips";
+constexpr char kManifestMagic[] = "gestyle-style 1";
+constexpr uint64_t kMaxManifestBytes = 64 << 10;
 
 absl::StatusOr<std::string> ReadSmallFile(const fs::path& path,
                                           uint64_t max_bytes) {
@@ -34,44 +56,239 @@ absl::StatusOr<std::string> ReadSmallFile(const fs::path& path,
   return std::move(text).str();
 }
 
+// Writes through a temporary name unique to this process and call, then
+// renames: a replica sharing the directory never reads a half-written
+// file, and two writers of the same content-addressed file do not clash.
+absl::Status WriteFileAtomically(const fs::path& path, absl::string_view data) {
+  static std::atomic<uint64_t> counter{0};
+  const fs::path tmp =
+      path.string() + absl::StrCat(".tmp.", ::getpid(), ".", ++counter);
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    out.write(data.data(), static_cast<std::streamsize>(data.size()));
+    out.close();
+    if (!out) {
+      std::error_code ignored;
+      fs::remove(tmp, ignored);
+      return absl::UnavailableError(
+          absl::StrCat(tmp.string(), ": write failed"));
+    }
+  }
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) {
+    std::error_code ignored;
+    fs::remove(tmp, ignored);
+    return absl::UnavailableError(
+        absl::StrCat(path.string(), ": ", ec.message()));
+  }
+  return absl::OkStatus();
+}
+
+// The entries of `dir`, sorted; errors name the directory.
+absl::StatusOr<std::vector<fs::directory_entry>> ListDirectory(
+    const fs::path& dir) {
+  std::error_code ec;
+  std::vector<fs::directory_entry> out;
+  fs::directory_iterator it(dir, ec);
+  for (; !ec && it != fs::directory_iterator(); it.increment(ec)) {
+    out.push_back(*it);
+  }
+  if (ec)
+    return absl::NotFoundError(absl::StrCat(dir.string(), ": ", ec.message()));
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+bool IsRegularFile(const fs::directory_entry& e) {
+  std::error_code ec;
+  return e.is_regular_file(ec);
+}
+
+bool IsValidUtf8(absl::string_view s) {
+  size_t i = 0;
+  while (i < s.size()) {
+    const auto c = static_cast<unsigned char>(s[i]);
+    int more;
+    uint32_t cp;
+    if (c < 0x80) {
+      ++i;
+      continue;
+    } else if ((c & 0xe0) == 0xc0) {
+      more = 1;
+      cp = c & 0x1f;
+    } else if ((c & 0xf0) == 0xe0) {
+      more = 2;
+      cp = c & 0x0f;
+    } else if ((c & 0xf8) == 0xf0) {
+      more = 3;
+      cp = c & 0x07;
+    } else {
+      return false;
+    }
+    if (i + more >= s.size()) return false;  // truncated sequence
+    for (int k = 1; k <= more; ++k) {
+      const auto b = static_cast<unsigned char>(s[i + k]);
+      if ((b & 0xc0) != 0x80) return false;
+      cp = (cp << 6) | (b & 0x3f);
+    }
+    // Overlong forms, UTF-16 surrogates and values past U+10FFFF are not
+    // UTF-8 (RFC 3629).
+    static constexpr uint32_t kMin[] = {0, 0x80, 0x800, 0x10000};
+    if (cp < kMin[more] || (cp >= 0xd800 && cp <= 0xdfff) || cp > 0x10ffff) {
+      return false;
+    }
+    i += more + 1;
+  }
+  return true;
+}
+
 }  // namespace
+
+absl::Status CheckStyleName(absl::string_view name, absl::string_view field) {
+  if (name.size() > kMaxStyleNameBytes) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, ": ", name.size(), " bytes exceeds the limit of ",
+                     kMaxStyleNameBytes));
+  }
+  if (!IsValidUtf8(name)) {
+    return absl::InvalidArgumentError(absl::StrCat(field, ": not valid UTF-8"));
+  }
+  return absl::OkStatus();
+}
+
+struct StyleRegistry::Candidate {
+  ClipText text;
+  std::string digest;
+  std::string source;  // names the clip in errors
+};
 
 StyleRegistry::StyleRegistry(std::shared_ptr<const model::Model> model,
                              Options options)
     : model_(std::move(model)), options_(std::move(options)) {
   if (!options_.bank_dir.empty()) {
     std::error_code ec;
-    fs::create_directories(options_.bank_dir, ec);
+    fs::create_directories(fs::path(options_.bank_dir) / kClipsDir, ec);
   }
 }
 
 absl::StatusOr<std::shared_ptr<const stylize::Style>> StyleRegistry::Build(
-    const std::string& bvh_text, const std::string& source,
-    StyleRecord* record) const {
-  absl::StatusOr<motion::Motion> clip = motion::ParseBvh(bvh_text, source);
-  if (!clip.ok()) return clip.status();
-  absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
-      stylize::BuildStyle(*model_, *clip);
-  if (!style.ok()) {
-    return absl::Status(style.status().code(),
-                        absl::StrCat(source, ": ", style.status().message()));
+    const std::vector<Candidate>& candidates, StyleRecord* record) const {
+  std::vector<motion::Motion> clips;
+  clips.reserve(candidates.size());
+  uint64_t text_bytes = 0;
+  for (const Candidate& c : candidates) {
+    absl::StatusOr<motion::Motion> clip = motion::ParseBvh(*c.text, c.source);
+    if (!clip.ok()) return clip.status();
+    clips.push_back(*std::move(clip));
+    text_bytes += c.text->size();
   }
-  record->frames = clip->num_frames;
-  record->fps = clip->fps;
-  record->tokens = (*style)->num_tokens();
-  record->bank_bytes = (*style)->bytes();
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+      stylize::BuildStyle(*model_, absl::MakeConstSpan(clips));
+  if (!style.ok()) {
+    // Name the clip as the caller knows it: core numbers the clips of a
+    // library by their index in the span ("style clip K: ").
+    absl::string_view message = style.status().message();
+    absl::string_view rest = message;
+    std::string source = candidates.size() == 1 ? candidates[0].source : "";
+    if (absl::ConsumePrefix(&rest, "style clip ")) {
+      const size_t colon = rest.find(": ");
+      int k = -1;
+      if (colon != absl::string_view::npos &&
+          absl::SimpleAtoi(rest.substr(0, colon), &k) && k >= 0 &&
+          k < static_cast<int>(candidates.size())) {
+        source = candidates[k].source;
+        message = rest.substr(colon + 2);
+      }
+    }
+    if (source.empty()) return style.status();
+    return absl::Status(style.status().code(),
+                        absl::StrCat(source, ": ", message));
+  }
+  const stylize::Style& s = **style;
+  record->frames = s.frames;
+  record->fps = s.fps;
+  record->duration_seconds = s.duration_seconds;
+  record->clips = s.num_clips();
+  record->tokens = s.num_tokens();
+  // The clip text stays in memory with the bank (composition needs it), so
+  // it counts against the cache budget too.
+  record->bank_bytes = s.bytes() + text_bytes;
+  record->clip_digests.clear();
+  for (const Candidate& c : candidates)
+    record->clip_digests.push_back(c.digest);
   return style;
 }
 
 absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
     const std::string& name, const std::string& bvh_text) {
-  if (bvh_text.size() > options_.max_clip_bytes) {
-    return absl::ResourceExhaustedError(
-        absl::StrCat("style clip of ", bvh_text.size(),
-                     " bytes exceeds the limit of ", options_.max_clip_bytes));
+  const ClipView clip{bvh_text, name.empty() ? "<request>" : name};
+  return Register(name, absl::MakeConstSpan(&clip, 1));
+}
+
+absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
+    const std::string& name, absl::Span<const ClipView> clips,
+    absl::Span<const std::string> compose_style_ids) {
+  if (absl::Status s = CheckStyleName(name, "name"); !s.ok()) return s;
+  if (clips.empty() && compose_style_ids.empty()) {
+    return absl::InvalidArgumentError("a style needs at least one clip");
   }
-  const std::string id =
-      model::ContentHash(absl::StrCat(model_->id(), "\n", bvh_text));
+  const uint64_t limit = options_.max_clip_bytes;
+  uint64_t total = 0;
+  for (const ClipView& c : clips) total += c.text.size();
+  if (total > limit) {
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "style clips of ", total, " bytes in all exceed the limit of ", limit));
+  }
+  // A clip given twice (or shared by composed styles) counts once: the
+  // style is the set of its clips, as its id is.
+  std::vector<Candidate> candidates;
+  absl::flat_hash_set<std::string> seen;
+  const bool single = clips.size() == 1 && compose_style_ids.empty();
+  for (size_t k = 0; k < clips.size(); ++k) {
+    std::string source =
+        !clips[k].source.empty()
+            ? std::string(clips[k].source)
+            : (single && !name.empty() ? name : absl::StrCat("clip ", k));
+    if (clips[k].text.empty()) {
+      return absl::InvalidArgumentError(absl::StrCat(source, ": empty clip"));
+    }
+    std::string digest = ClipDigest(clips[k].text);
+    if (!seen.insert(digest).second) continue;
+    candidates.push_back({std::make_shared<const std::string>(clips[k].text),
+                          std::move(digest), std::move(source)});
+  }
+  for (size_t i = 0; i < compose_style_ids.size(); ++i) {
+    const std::string& id = compose_style_ids[i];
+    const std::string field = absl::StrCat("compose_style_ids[", i, "]");
+    if (absl::Status s = CheckStyleId(id, field); !s.ok()) return s;
+    absl::StatusOr<ClipTexts> texts = ClipsOf(id, field);
+    if (!texts.ok()) return texts.status();
+    for (size_t j = 0; j < texts->size(); ++j) {
+      std::string digest = ClipDigest(*(*texts)[j]);
+      if (!seen.insert(digest).second) continue;
+      total += (*texts)[j]->size();
+      candidates.push_back({(*texts)[j], std::move(digest),
+                            absl::StrCat(field, " ('", id, "') clip ", j)});
+    }
+  }
+  if (total > limit) {
+    return absl::ResourceExhaustedError(
+        absl::StrCat("the composed style's clips of ", total,
+                     " bytes in all exceed the limit of ", limit));
+  }
+  if (candidates.size() > static_cast<size_t>(stylize::kMaxStyleClips)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("a style library holds at most ", stylize::kMaxStyleClips,
+                     " clips; this one has ", candidates.size()));
+  }
+  std::sort(candidates.begin(), candidates.end(),
+            [](const Candidate& a, const Candidate& b) {
+              return a.digest < b.digest;
+            });
+  std::vector<std::string> digests;
+  for (const Candidate& c : candidates) digests.push_back(c.digest);
+  const std::string id = StyleIdOf(model_->id(), digests);
   {
     absl::MutexLock lock(&mu_);
     auto it = entries_.find(id);
@@ -81,35 +298,76 @@ absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
     }
   }
   StyleRecord record;
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+      Build(candidates, &record);
+  if (!style.ok()) return style.status();
   record.id = id;
   record.name = name;
-  absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
-      Build(bvh_text, name.empty() ? "<request>" : name, &record);
-  if (!style.ok()) return style.status();
-  Persist(record, bvh_text);
+  ClipTexts texts;
+  for (Candidate& c : candidates) texts.push_back(std::move(c.text));
+  Persist(record, texts);
   absl::MutexLock lock(&mu_);
   const bool existed = entries_.contains(id);
-  Insert(record, *std::move(style));
-  return Registered{record, !existed};
+  Insert(record, *std::move(style), std::move(texts));
+  return Registered{entries_.at(id).record, !existed};
 }
 
 absl::Status StyleRegistry::RegisterDirectory(const std::string& dir) {
-  std::error_code ec;
-  std::vector<fs::path> files;
-  for (const auto& e : fs::directory_iterator(dir, ec)) {
-    if (e.path().extension() == ".bvh") files.push_back(e.path());
-  }
-  if (ec) return absl::NotFoundError(absl::StrCat(dir, ": ", ec.message()));
-  std::sort(files.begin(), files.end());
-  for (const fs::path& file : files) {
-    absl::StatusOr<std::string> text =
-        ReadSmallFile(file, options_.max_clip_bytes);
-    if (!text.ok()) return text.status();
-    absl::StatusOr<Registered> r = Register(file.stem().string(), *text);
-    if (!r.ok()) {
-      return absl::Status(
-          r.status().code(),
-          absl::StrCat(file.string(), ": ", r.status().message()));
+  absl::StatusOr<std::vector<fs::directory_entry>> entries = ListDirectory(dir);
+  if (!entries.ok()) return entries.status();
+  // Reads the *.bvh files of `files` (a library when more than one) and
+  // registers them as style `name`.
+  auto register_files = [this](const std::string& name,
+                               const std::vector<fs::path>& files) {
+    if (absl::Status s = CheckStyleName(name, files.front().string());
+        !s.ok()) {
+      return s;
+    }
+    std::vector<std::string> texts;
+    uint64_t total = 0;
+    for (const fs::path& file : files) {
+      absl::StatusOr<std::string> text =
+          ReadSmallFile(file, options_.max_clip_bytes - total);
+      if (!text.ok()) return text.status();
+      total += text->size();
+      texts.push_back(*std::move(text));
+    }
+    std::vector<std::string> sources;
+    std::vector<ClipView> clips;
+    for (size_t k = 0; k < files.size(); ++k)
+      sources.push_back(files[k].string());
+    for (size_t k = 0; k < files.size(); ++k)
+      clips.push_back({texts[k], sources[k]});
+    absl::StatusOr<Registered> r = Register(name, clips);
+    return r.ok() ? absl::OkStatus() : r.status();
+  };
+  for (const fs::directory_entry& e : *entries) {
+    const fs::path& path = e.path();
+    std::error_code ec;
+    if (IsRegularFile(e) && path.extension() == ".bvh") {
+      if (absl::Status s = register_files(path.stem().string(), {path});
+          !s.ok()) {
+        return s;
+      }
+    } else if (e.is_directory(ec) &&
+               !absl::StartsWith(path.filename().string(), ".")) {
+      absl::StatusOr<std::vector<fs::directory_entry>> inner =
+          ListDirectory(path);
+      if (!inner.ok()) return inner.status();
+      std::vector<fs::path> files;
+      for (const fs::directory_entry& f : *inner) {
+        if (IsRegularFile(f) && f.path().extension() == ".bvh") {
+          files.push_back(f.path());
+        }
+      }
+      if (files.empty()) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            path.string(), ": a style library folder with no .bvh files"));
+      }
+      if (absl::Status s = register_files(path.filename().string(), files);
+          !s.ok()) {
+        return s;
+      }
     }
   }
   return absl::OkStatus();
@@ -117,35 +375,52 @@ absl::Status StyleRegistry::RegisterDirectory(const std::string& dir) {
 
 int StyleRegistry::LoadBankDirectory(std::vector<std::string>* skipped) {
   if (options_.bank_dir.empty()) return 0;
-  std::error_code ec;
-  std::vector<fs::path> files;
-  for (const auto& e : fs::directory_iterator(options_.bank_dir, ec)) {
-    if (e.path().extension() == ".bvh") files.push_back(e.path());
+  absl::StatusOr<std::vector<fs::directory_entry>> entries =
+      ListDirectory(options_.bank_dir);
+  if (!entries.ok()) {
+    skipped->push_back(std::string(entries.status().message()));
+    return 0;
   }
-  std::sort(files.begin(), files.end());
   int loaded = 0;
-  for (const fs::path& file : files) {
-    const std::string id = file.stem().string();
-    std::string text;
-    absl::StatusOr<StyleRecord> record = LoadPersisted(id, &text);
-    if (!record.ok()) {
+  for (const fs::directory_entry& e : *entries) {
+    if (!IsRegularFile(e)) continue;
+    const fs::path& file = e.path();
+    const std::string stem = file.stem().string();
+    if (file.extension() == ".bvh") {
+      // Clips live under clips/; one here is from the layout of 16-digit
+      // ids, or dropped in by hand, and is served under no id.
       skipped->push_back(
-          absl::StrCat(file.string(), ": ", record.status().message()));
+          absl::StrCat(file.string(),
+                       ": not a style manifest (a clip from an older "
+                       "release? register it again)"));
       continue;
     }
-    if (model::ContentHash(absl::StrCat(model_->id(), "\n", text)) != id) {
-      skipped->push_back(absl::StrCat(
-          file.string(), ": registered under another model (or modified)"));
+    if (file.extension() != ".style") continue;
+    if (!IsStyleId(stem)) {
+      skipped->push_back(
+          absl::StrCat(file.string(), ": the name is not a style id"));
       continue;
+    }
+    absl::StatusOr<Stored> stored = ReadStored(stem);
+    if (!stored.ok()) {
+      skipped->push_back(std::string(stored.status().message()));
+      continue;
+    }
+    std::vector<Candidate> candidates;
+    for (size_t k = 0; k < stored->clips.size(); ++k) {
+      const std::string& digest = stored->record.clip_digests[k];
+      candidates.push_back({stored->clips[k], digest, ClipPath(digest)});
     }
     absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
-        Build(text, file.string(), &*record);
+        Build(candidates, &stored->record);
     if (!style.ok()) {
-      skipped->push_back(std::string(style.status().message()));
+      skipped->push_back(
+          absl::StrCat(file.string(), ": ", style.status().message()));
       continue;
     }
     absl::MutexLock lock(&mu_);
-    Insert(*std::move(record), *std::move(style));
+    Insert(std::move(stored->record), *std::move(style),
+           std::move(stored->clips));
     ++loaded;
   }
   return loaded;
@@ -153,6 +428,7 @@ int StyleRegistry::LoadBankDirectory(std::vector<std::string>* skipped) {
 
 absl::StatusOr<std::shared_ptr<const stylize::Style>> StyleRegistry::Get(
     const std::string& id) {
+  if (absl::Status s = CheckStyleId(id, "style_id"); !s.ok()) return s;
   {
     absl::MutexLock lock(&mu_);
     auto it = entries_.find(id);
@@ -164,19 +440,90 @@ absl::StatusOr<std::shared_ptr<const stylize::Style>> StyleRegistry::Get(
     ++stats_.misses;
   }
   // Evicted, or registered by an earlier run / another replica sharing the
-  // bank directory: rebuild from the persisted clip (outside the lock).
-  std::string text;
-  absl::StatusOr<StyleRecord> record = LoadPersisted(id, &text);
-  if (!record.ok()) return record.status();
+  // bank directory: rebuild from the stored clips (outside the lock).
+  StyleRecord record;
+  ClipTexts clips;
   absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
-      Build(text, ClipPath(id), &*record);
+      Rebuild(id, &record, &clips);
   if (!style.ok()) return style.status();
   absl::MutexLock lock(&mu_);
-  Insert(*record, *style);
+  Insert(std::move(record), *style, std::move(clips));
   return *style;
 }
 
+absl::StatusOr<std::shared_ptr<const stylize::Style>> StyleRegistry::Rebuild(
+    const std::string& id, StyleRecord* record, ClipTexts* clips) {
+  // What went wrong on disk goes to the server's log; the caller learns
+  // only what it may know: not registered, or stored but unusable.
+  auto refuse = [&id](const absl::Status& why) {
+    LogEvent("stored_style_refused",
+             {{"style", id}, {"reason", std::string(why.message())}});
+    if (why.code() == absl::StatusCode::kFailedPrecondition) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "stored style '", QuoteId(id), "' was built with another model"));
+    }
+    return absl::DataLossError(
+        absl::StrCat("stored style '", QuoteId(id),
+                     "' is corrupt (it does not match its id); register "
+                     "its clips again"));
+  };
+  absl::StatusOr<Stored> stored = ReadStored(id);
+  if (!stored.ok()) {
+    if (stored.status().code() == absl::StatusCode::kNotFound) {
+      return absl::NotFoundError(absl::StrCat(
+          "style '", QuoteId(id), "' is not registered on this server"));
+    }
+    return refuse(stored.status());
+  }
+  std::vector<Candidate> candidates;
+  for (size_t k = 0; k < stored->clips.size(); ++k) {
+    const std::string& digest = stored->record.clip_digests[k];
+    candidates.push_back({stored->clips[k], digest,
+                          absl::StrCat("stored clip ", digest.substr(0, 16))});
+  }
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+      Build(candidates, &stored->record);
+  if (!style.ok()) {
+    LogEvent("stored_style_refused",
+             {{"style", id},
+              {"path", ManifestPath(id)},
+              {"reason", std::string(style.status().message())}});
+    return absl::Status(style.status().code(),
+                        absl::StrCat("stored style '", QuoteId(id),
+                                     "': ", style.status().message()));
+  }
+  *record = std::move(stored->record);
+  *clips = std::move(stored->clips);
+  return style;
+}
+
+absl::StatusOr<StyleRegistry::ClipTexts> StyleRegistry::ClipsOf(
+    const std::string& id, const std::string& field) {
+  {
+    absl::MutexLock lock(&mu_);
+    auto it = entries_.find(id);
+    if (it != entries_.end() && !it->second.clips.empty()) {
+      return it->second.clips;
+    }
+  }
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> style = Get(id);
+  if (!style.ok()) {
+    return absl::Status(style.status().code(),
+                        absl::StrCat(field, ": ", style.status().message()));
+  }
+  absl::MutexLock lock(&mu_);
+  auto it = entries_.find(id);
+  if (it == entries_.end() || it->second.clips.empty()) {
+    // Evicted again at once by a concurrent registration: rare; the caller
+    // retries.
+    return absl::UnavailableError(
+        absl::StrCat(field, ": style '", QuoteId(id), "' was evicted; retry"));
+  }
+  return it->second.clips;
+}
+
 absl::StatusOr<StyleRecord> StyleRegistry::Describe(const std::string& id) {
+  if (absl::Status s = CheckStyleId(id, "style_id"); !s.ok()) return s;
   {
     absl::MutexLock lock(&mu_);
     auto it = entries_.find(id);
@@ -200,7 +547,9 @@ std::vector<StyleRecord> StyleRegistry::List() {
   return out;
 }
 
-bool StyleRegistry::Delete(const std::string& id) {
+absl::StatusOr<bool> StyleRegistry::Delete(const std::string& id) {
+  // The id becomes a file name below: nothing but a well-formed id may pass.
+  if (absl::Status s = CheckStyleId(id, "style_id"); !s.ok()) return s;
   bool found = false;
   {
     absl::MutexLock lock(&mu_);
@@ -214,10 +563,41 @@ bool StyleRegistry::Delete(const std::string& id) {
       found = true;
     }
   }
-  if (!options_.bank_dir.empty()) {
-    std::error_code ec;
-    found |= fs::remove(ClipPath(id), ec);
-    fs::remove(NamePath(id), ec);
+  if (options_.bank_dir.empty()) return found;
+  // The style's clips go too, unless another stored style uses them. Within
+  // this process files_mu_ orders this against Persist; replicas sharing the
+  // directory are not coordinated, so one registering a style that shares
+  // a clip while another deletes may need to register it again.
+  absl::MutexLock lock(&files_mu_);
+  auto clip_lines = [](const std::string& manifest) {
+    std::vector<std::string> digests;
+    for (absl::string_view line : absl::StrSplit(manifest, '\n')) {
+      if (absl::ConsumePrefix(&line, "clip ") && IsClipDigest(line)) {
+        digests.emplace_back(line);
+      }
+    }
+    return digests;
+  };
+  absl::StatusOr<std::string> manifest =
+      ReadSmallFile(ManifestPath(id), kMaxManifestBytes);
+  std::error_code ec;
+  found |= fs::remove(ManifestPath(id), ec);
+  if (!manifest.ok()) return found;
+  const std::vector<std::string> own = clip_lines(*manifest);
+  if (own.empty()) return found;
+  absl::flat_hash_set<std::string> used;
+  absl::StatusOr<std::vector<fs::directory_entry>> entries =
+      ListDirectory(options_.bank_dir);
+  if (!entries.ok()) return found;  // keep the clips when unsure
+  for (const fs::directory_entry& e : *entries) {
+    if (e.path().extension() != ".style") continue;
+    absl::StatusOr<std::string> other =
+        ReadSmallFile(e.path(), kMaxManifestBytes);
+    if (!other.ok()) continue;
+    for (std::string& d : clip_lines(*other)) used.insert(std::move(d));
+  }
+  for (const std::string& d : own) {
+    if (!used.contains(d)) fs::remove(ClipPath(d), ec);
   }
   return found;
 }
@@ -229,57 +609,129 @@ RegistryStats StyleRegistry::stats() {
   return s;
 }
 
-std::string StyleRegistry::ClipPath(const std::string& id) const {
-  return (fs::path(options_.bank_dir) / (id + ".bvh")).string();
+// Only ever called with ids that passed IsStyleId and digests that passed
+// IsClipDigest (or were computed here).
+std::string StyleRegistry::ManifestPath(const std::string& id) const {
+  return (fs::path(options_.bank_dir) / (id + ".style")).string();
 }
-std::string StyleRegistry::NamePath(const std::string& id) const {
-  return (fs::path(options_.bank_dir) / (id + ".name")).string();
+std::string StyleRegistry::ClipPath(const std::string& digest) const {
+  return (fs::path(options_.bank_dir) / kClipsDir / (digest + ".bvh")).string();
 }
 
-void StyleRegistry::Persist(const StyleRecord& record,
-                            const std::string& bvh_text) {
+void StyleRegistry::Persist(const StyleRecord& record, const ClipTexts& clips) {
   if (options_.bank_dir.empty()) return;
-  // Write to a temporary name and rename, so that a replica sharing the
-  // directory never reads a half-written clip.
-  for (const auto& [path, data] :
-       {std::pair{ClipPath(record.id), &bvh_text},
-        std::pair{NamePath(record.id), &record.name}}) {
-    const std::string tmp = path + ".tmp";
-    {
-      std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-      out << *data;
-      if (!out) continue;
+  auto failed = [](const absl::Status& s) {
+    LogEvent("bank_write_failed", {{"reason", std::string(s.message())}});
+  };
+  absl::MutexLock lock(&files_mu_);
+  std::error_code ec;
+  fs::create_directories(fs::path(options_.bank_dir) / kClipsDir, ec);
+  // Clips before the manifest: whoever sees the manifest finds its clips.
+  for (size_t k = 0; k < clips.size(); ++k) {
+    if (absl::Status s =
+            WriteFileAtomically(ClipPath(record.clip_digests[k]), *clips[k]);
+        !s.ok()) {
+      return failed(s);
     }
-    std::error_code ec;
-    fs::rename(tmp, path, ec);
+  }
+  std::string manifest =
+      absl::StrCat(kManifestMagic, "\nmodel ", model_->id(), "\nname ",
+                   absl::CEscape(record.name), "\n");
+  for (const std::string& d : record.clip_digests) {
+    absl::StrAppend(&manifest, "clip ", d, "\n");
+  }
+  if (absl::Status s = WriteFileAtomically(ManifestPath(record.id), manifest);
+      !s.ok()) {
+    failed(s);
   }
 }
 
-absl::StatusOr<StyleRecord> StyleRegistry::LoadPersisted(
-    const std::string& id, std::string* bvh_text) const {
-  // Ids are hex hashes; anything else must not become a path.
-  const bool well_formed =
-      !id.empty() && id.size() <= 64 &&
-      std::all_of(id.begin(), id.end(), [](char c) {
-        return (c >= '0' && c <= '9') || (c >= 'a' && c <= 'f');
-      });
-  if (options_.bank_dir.empty() || !well_formed || !fs::exists(ClipPath(id))) {
-    return absl::NotFoundError(
-        absl::StrCat("style '", id, "' is not registered on this server"));
+absl::StatusOr<StyleRegistry::Stored> StyleRegistry::ReadStored(
+    const std::string& id) const {
+  if (options_.bank_dir.empty() || !IsStyleId(id)) {
+    return absl::NotFoundError(absl::StrCat("style '", QuoteId(id), "'"));
   }
-  absl::StatusOr<std::string> text =
-      ReadSmallFile(ClipPath(id), options_.max_clip_bytes);
-  if (!text.ok()) return text.status();
-  *bvh_text = *std::move(text);
-  StyleRecord record;
-  record.id = id;
-  absl::StatusOr<std::string> name = ReadSmallFile(NamePath(id), 4096);
-  if (name.ok()) record.name = *name;
-  return record;
+  const std::string path = ManifestPath(id);
+  std::error_code ec;
+  if (!fs::exists(path, ec)) {
+    return absl::NotFoundError(absl::StrCat(path, ": no such file"));
+  }
+  absl::StatusOr<std::string> manifest = ReadSmallFile(path, kMaxManifestBytes);
+  if (!manifest.ok()) {
+    return absl::DataLossError(std::string(manifest.status().message()));
+  }
+  auto corrupt = [&path](int line, absl::string_view why) {
+    return absl::DataLossError(absl::StrCat(path, ":", line, ": ", why));
+  };
+  Stored out;
+  out.record.id = id;
+  std::vector<absl::string_view> lines = absl::StrSplit(*manifest, '\n');
+  if (lines.empty() || lines[0] != kManifestMagic) {
+    return corrupt(1, absl::StrCat("expected '", kManifestMagic, "'"));
+  }
+  std::string model_id;
+  absl::flat_hash_set<absl::string_view> seen;
+  for (size_t n = 1; n < lines.size(); ++n) {
+    absl::string_view line = lines[n];
+    const int at = static_cast<int>(n) + 1;
+    if (line.empty() && n + 1 == lines.size()) break;  // final newline
+    if (absl::ConsumePrefix(&line, "model ")) {
+      model_id = std::string(line);
+    } else if (absl::ConsumePrefix(&line, "name ")) {
+      std::string error;
+      if (!absl::CUnescape(line, &out.record.name, &error)) {
+        return corrupt(at, absl::StrCat("name: ", error));
+      }
+    } else if (absl::ConsumePrefix(&line, "clip ")) {
+      if (!IsClipDigest(line)) return corrupt(at, "not a clip digest");
+      if (!seen.insert(line).second) return corrupt(at, "clip listed twice");
+      out.record.clip_digests.emplace_back(line);
+    } else {
+      return corrupt(at, "unknown line");
+    }
+  }
+  if (model_id != model_->id()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(path, ": built with model '", model_id,
+                     "', this server runs '", model_->id(), "'"));
+  }
+  if (out.record.clip_digests.empty() ||
+      out.record.clip_digests.size() >
+          static_cast<size_t>(stylize::kMaxStyleClips)) {
+    return corrupt(
+        static_cast<int>(lines.size()),
+        absl::StrCat(out.record.clip_digests.size(), " clips, expected 1..",
+                     stylize::kMaxStyleClips));
+  }
+  std::sort(out.record.clip_digests.begin(), out.record.clip_digests.end());
+  // The id is recomputed from the bytes read, never taken from the file
+  // name: an edited clip or a hand-made manifest does not pass.
+  uint64_t total = 0;
+  for (const std::string& digest : out.record.clip_digests) {
+    const std::string clip_path = ClipPath(digest);
+    absl::StatusOr<std::string> text =
+        ReadSmallFile(clip_path, options_.max_clip_bytes - total);
+    if (!text.ok()) {
+      return absl::DataLossError(std::string(text.status().message()));
+    }
+    if (ClipDigest(*text) != digest) {
+      return absl::DataLossError(absl::StrCat(
+          clip_path, ": the content does not match its name (modified)"));
+    }
+    total += text->size();
+    out.clips.push_back(std::make_shared<const std::string>(*std::move(text)));
+  }
+  const std::string actual = StyleIdOf(model_->id(), out.record.clip_digests);
+  if (actual != id) {
+    return absl::DataLossError(absl::StrCat(path, ": its clips make style ",
+                                            actual, ", not the file's name"));
+  }
+  return out;
 }
 
 void StyleRegistry::Insert(StyleRecord record,
-                           std::shared_ptr<const stylize::Style> style) {
+                           std::shared_ptr<const stylize::Style> style,
+                           ClipTexts clips) {
   auto [it, inserted] = entries_.try_emplace(record.id);
   Entry& e = it->second;
   if (e.style != nullptr) {  // built twice concurrently: keep the first
@@ -289,6 +741,7 @@ void StyleRegistry::Insert(StyleRecord record,
   if (!inserted && record.name.empty()) record.name = e.record.name;
   e.record = std::move(record);
   e.style = std::move(style);
+  e.clips = std::move(clips);
   lru_.push_front(e.record.id);
   e.lru = lru_.begin();
   stats_.bytes += e.record.bank_bytes;
@@ -306,6 +759,7 @@ void StyleRegistry::EvictOverBudget(const std::string& keep) {
     Entry& e = entries_.at(victim);
     stats_.bytes -= e.record.bank_bytes;
     e.style.reset();
+    e.clips.clear();
     ++stats_.evictions;
     if (options_.bank_dir.empty()) entries_.erase(victim);
   }

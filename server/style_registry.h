@@ -1,7 +1,8 @@
-// The server's style-bank cache: content-addressed styles, built once,
-// shared read-only by every stream, bounded in memory (LRU by bytes) and
-// optionally persisted in a directory so that a restart or another replica
-// sharing the directory can rebuild them.
+// The server's style-bank cache: content-addressed styles (one clip, or a
+// style library of several), built once, shared read-only by every stream,
+// bounded in memory (LRU by bytes) and optionally persisted in a directory
+// so that a restart or another replica sharing the directory can rebuild
+// them; every rebuild is verified against the style's id.
 #ifndef GESTYLE_SERVER_STYLE_REGISTRY_H_
 #define GESTYLE_SERVER_STYLE_REGISTRY_H_
 
@@ -14,7 +15,9 @@
 #include "absl/base/thread_annotations.h"
 #include "absl/container/flat_hash_map.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "absl/synchronization/mutex.h"
+#include "absl/types/span.h"
 #include "gestyle/model/model.h"
 #include "gestyle/stylize/style.h"
 
@@ -23,11 +26,29 @@ namespace gestyle::server {
 struct StyleRecord {
   std::string id;
   std::string name;
-  int frames = 0;
-  double fps = 0;
+  int frames = 0;  // stylize::Style::frames: summed over the clips
+  double fps = 0;  // the clips' rate when they share one, else 0
+  double duration_seconds = 0;
+  int clips = 0;
   int tokens = 0;
+  // The cached bank and the clip text kept with it (for composition).
   uint64_t bank_bytes = 0;
+  std::vector<std::string> clip_digests;  // sorted, unique (style_id.h)
 };
+
+// One clip handed to Register: its BVH text, and what to call it in error
+// messages (a path, "clip 2", a request field; empty: a default).
+struct ClipView {
+  absl::string_view text;
+  absl::string_view source;
+};
+
+// Longest style name, in bytes.
+inline constexpr size_t kMaxStyleNameBytes = 256;
+
+// OK for a name of at most kMaxStyleNameBytes bytes of valid UTF-8 (names
+// go on the wire as proto strings); else InvalidArgument naming `field`.
+absl::Status CheckStyleName(absl::string_view name, absl::string_view field);
 
 struct RegistryStats {
   uint64_t hits = 0;
@@ -51,55 +72,98 @@ class StyleRegistry {
     StyleRecord record;
     bool newly_created = false;
   };
-  // Parses and builds the style (outside the lock); idempotent: the id is a
-  // hash of the model id and the clip bytes. InvalidArgument for a bad clip
-  // (message names the line), ResourceExhausted for an oversized one.
+  // Parses and builds a style library of `clips` plus the clips of the
+  // registered styles `compose_style_ids` (outside the lock). The clips are
+  // a set (a clip given twice counts once) and the id is StyleIdOf the model
+  // id and their digests, so registration is idempotent whatever the order.
+  // Errors: InvalidArgument for a bad clip (naming its source and line), a
+  // bad name or id, no clips, or more than stylize::kMaxStyleClips;
+  // ResourceExhausted when the clips exceed max_clip_bytes in all; NotFound
+  // naming a composed id that is not registered.
+  absl::StatusOr<Registered> Register(
+      const std::string& name, absl::Span<const ClipView> clips,
+      absl::Span<const std::string> compose_style_ids = {});
+  // One clip, named `name` (or "<request>") in errors.
   absl::StatusOr<Registered> Register(const std::string& name,
                                       const std::string& bvh_text);
 
-  // Registers every *.bvh in `dir` (name = file stem); errors name the file.
+  // Registers every *.bvh directly in `dir` as a one-clip style named by
+  // its stem, and every subfolder (but hidden ones) as one style library,
+  // named by the folder, of all the *.bvh directly in it. Errors name the
+  // file (or the folder, for one without clips).
   absl::Status RegisterDirectory(const std::string& dir);
 
   // Rebuilds every style persisted in the bank directory (a restart, or a
-  // directory shared by replicas). A corrupt clip, or one registered under
-  // another model, is skipped and reported in `skipped` ("path: reason").
+  // directory shared by replicas), verifying each against its id. A corrupt
+  // or foreign file, or a style registered under another model, is skipped
+  // and reported in `skipped` ("path: reason", for the server's log).
   // Returns the number loaded.
   int LoadBankDirectory(std::vector<std::string>* skipped);
 
-  // The built style; rebuilt from the bank directory after eviction or a
-  // restart. NotFound naming the id when this server has never seen it.
+  // The built style; rebuilt (and verified against its id) from the bank
+  // directory after eviction or a restart. NotFound naming the id when this
+  // server has never seen it; InvalidArgument for a malformed id (Describe
+  // too); DataLoss when the stored style does not match its id (the
+  // details, with paths, go to the server's log, never to the caller).
   absl::StatusOr<std::shared_ptr<const stylize::Style>> Get(
       const std::string& id);
   absl::StatusOr<StyleRecord> Describe(const std::string& id);
   std::vector<StyleRecord> List();
-  // Removes the style from memory and the bank directory.
-  bool Delete(const std::string& id);
+  // Removes the style from memory and the bank directory (its manifest, and
+  // the clips no other stored style uses); false when it was not registered.
+  // InvalidArgument for anything but a well-formed id (style_id.h), before any
+  // file is touched.
+  absl::StatusOr<bool> Delete(const std::string& id);
 
   RegistryStats stats();
   uint64_t max_clip_bytes() const { return options_.max_clip_bytes; }
 
  private:
+  using ClipText = std::shared_ptr<const std::string>;
+  // A style's clips, in record.clip_digests order.
+  using ClipTexts = std::vector<ClipText>;
+
   struct Entry {
     StyleRecord record;
     std::shared_ptr<const stylize::Style> style;  // null when evicted
+    ClipTexts clips;                              // empty when evicted
     std::list<std::string>::iterator lru;         // valid when style != null
   };
 
+  struct Candidate;  // a clip on its way into a style (style_registry.cc)
+  struct Stored {    // a style read back from the bank directory
+    StyleRecord record;
+    ClipTexts clips;
+  };
+
+  // Parses `candidates` and builds their style into `record` (every field
+  // but id and name).
   absl::StatusOr<std::shared_ptr<const stylize::Style>> Build(
-      const std::string& bvh_text, const std::string& source,
-      StyleRecord* record) const;
-  std::string ClipPath(const std::string& id) const;
-  std::string NamePath(const std::string& id) const;
-  void Persist(const StyleRecord& record, const std::string& bvh_text);
-  absl::StatusOr<StyleRecord> LoadPersisted(const std::string& id,
-                                            std::string* bvh_text) const;
-  void Insert(StyleRecord record, std::shared_ptr<const stylize::Style> style)
-      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+      const std::vector<Candidate>& candidates, StyleRecord* record) const;
+  // The clips of a registered style: from memory, else the bank directory.
+  absl::StatusOr<ClipTexts> ClipsOf(const std::string& id,
+                                    const std::string& field);
+  std::string ManifestPath(const std::string& id) const;
+  std::string ClipPath(const std::string& digest) const;
+  void Persist(const StyleRecord& record, const ClipTexts& clips);
+  // Reads `id`'s manifest and clips and checks them against the id.
+  // NotFound when there is no manifest; other errors name paths and are
+  // for the server's log only.
+  absl::StatusOr<Stored> ReadStored(const std::string& id) const;
+  // ReadStored and Build with errors fit for a client (paths logged).
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> Rebuild(
+      const std::string& id, StyleRecord* record, ClipTexts* clips);
+  void Insert(StyleRecord record, std::shared_ptr<const stylize::Style> style,
+              ClipTexts clips) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void EvictOverBudget(const std::string& keep)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const std::shared_ptr<const model::Model> model_;
   const Options options_;
+
+  // Serializes this process's writes and deletions in the bank directory
+  // (a clip file may be shared by several styles); held without mu_.
+  absl::Mutex files_mu_;
 
   absl::Mutex mu_;
   absl::flat_hash_map<std::string, Entry> entries_ ABSL_GUARDED_BY(mu_);

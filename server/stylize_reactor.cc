@@ -8,8 +8,10 @@
 #include "absl/strings/str_join.h"
 #include "gestyle/model/config.h"
 #include "gestyle/motion/bvh.h"
+#include "gestyle/stylize/transfer.h"
 #include "log.h"
 #include "service.h"
+#include "style_id.h"
 
 namespace gestyle::server {
 namespace {
@@ -32,6 +34,7 @@ StylizeReactor::StylizeReactor(GestyleServiceImpl* service,
 
 void StylizeReactor::Start() {
   service_->Track(this);
+  MarkUnread(&request_);
   StartRead(&request_);
 }
 
@@ -67,6 +70,7 @@ void StylizeReactor::ReadNext() {
     Finish(status);
     return;
   }
+  MarkUnread(&request_);
   StartRead(&request_);
 }
 
@@ -79,6 +83,18 @@ void StylizeReactor::OnReadDone(bool ok) {
     task_running_ = true;
   }
   if (!ok) {
+    if (ReadFailedToParse(request_)) {
+      {
+        absl::MutexLock lock(&mu_);
+        task_running_ = false;
+      }
+      RequestFinish(
+          grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                       absl::StrCat(configured_ ? "message after the config"
+                                                : "the first message",
+                                    ": not a valid StylizeRequest")));
+      return;
+    }
     // Half-close (or cancellation, which OnCancel reports separately).
     if (!configured_) {
       {
@@ -133,6 +149,15 @@ void StylizeReactor::Configure() {
   if (config.style_id().empty()) {
     return fail(grpc::StatusCode::INVALID_ARGUMENT, "config.style_id is empty");
   }
+  float strength = stylize::kDefaultStrength;
+  if (config.has_strength()) {
+    if (absl::Status s =
+            CheckWireStrength(config.strength(), "config.strength");
+        !s.ok()) {
+      return fail(grpc::StatusCode::INVALID_ARGUMENT, std::string(s.message()));
+    }
+    strength = config.strength();
+  }
 
   motion::Skeleton skeleton = service_->default_skeleton();
   if (!config.skeleton_bvh().empty()) {
@@ -186,9 +211,14 @@ void StylizeReactor::Configure() {
     ready->set_model_fps(model::kModelFps);
     ready->set_input_fps(fps);
     ready->set_method(config.method());
+    ready->set_strength(strength);
     Enqueue(std::move(response));
     ReadNext();
     return;
+  }
+  if (absl::Status s = CheckStyleId(config.style_id(), "config.style_id");
+      !s.ok()) {
+    return fail(grpc::StatusCode::INVALID_ARGUMENT, std::string(s.message()));
   }
   absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
       service_->registry().Get(config.style_id());
@@ -200,12 +230,21 @@ void StylizeReactor::Configure() {
   options.method = *method;
   options.lookahead_tokens = static_cast<int>(config.lookahead_tokens());
   options.input_fps = fps;
+  options.strength = strength;
   absl::StatusOr<stylize::StreamSession> session =
       stylize::StreamSession::Create(service_->model(), *std::move(style),
                                      skeleton, options);
   if (!session.ok()) {
-    return fail(ToGrpc(session.status()).error_code(),
-                std::string(session.status().message()));
+    // The style was found above, so NotFound names a model joint the
+    // client's skeleton lacks: the client's argument, not a missing entity.
+    const grpc::StatusCode code =
+        session.status().code() == absl::StatusCode::kNotFound
+            ? grpc::StatusCode::INVALID_ARGUMENT
+            : ToGrpc(session.status()).error_code();
+    return fail(code, absl::StrCat(config.skeleton_bvh().empty()
+                                       ? "config: "
+                                       : "config.skeleton_bvh: ",
+                                   session.status().message()));
   }
   session_.emplace(*std::move(session));
   style_id_ = config.style_id();
@@ -217,6 +256,7 @@ void StylizeReactor::Configure() {
        {"fps", fps},
        {"method", std::string(stylize::MethodName(*method))},
        {"lookahead", static_cast<int64_t>(options.lookahead_tokens)},
+       {"strength", static_cast<double>(strength)},
        {"latency_frames", static_cast<int64_t>(session_->latency_frames())}});
   frame_rotations_.assign(num_joints_, Eigen::Quaterniond::Identity());
   configured_ = true;
@@ -232,6 +272,7 @@ void StylizeReactor::Configure() {
   ready->set_latency_frames(session_->latency_frames());
   ready->set_latency_seconds(session_->latency_frames() / fps);
   ready->set_lookahead_tokens(options.lookahead_tokens);
+  ready->set_strength(options.strength);
   ready->set_method(config.method() == v1::METHOD_UNSPECIFIED
                         ? v1::METHOD_SOFT_SWAP
                         : config.method());

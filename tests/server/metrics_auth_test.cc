@@ -98,7 +98,7 @@ TEST_F(ServerFixture, MetricsEndpointCountsStreamsFramesAndErrors) {
   {
     grpc::ClientContext ctx;
     v1::GetStyleRequest req;
-    req.set_style_id("ffff");
+    req.set_style_id("0000000000000000000000000000ffff");
     v1::StyleInfo ignored;
     EXPECT_FALSE(stub_->GetStyle(&ctx, req, &ignored).ok());
   }
@@ -149,12 +149,25 @@ TEST_F(ServerFixture, BearerTokenIsRequiredWhenConfigured) {
     EXPECT_EQ(Register("x", "x", &info).error_code(),
               grpc::StatusCode::UNAUTHENTICATED);
   }
-  grpc::ClientContext ctx;
-  ctx.AddMetadata("authorization", "Bearer s3cret");
-  v1::ModelInfo info;
-  grpc::Status s = stub_->GetModelInfo(&ctx, {}, &info);
-  EXPECT_TRUE(s.ok()) << s.error_message();
-  EXPECT_EQ(info.model_id(), model_->id());
+  // The scheme is case-insensitive (RFC 7235); the token is not.
+  for (const char* token :
+       {"Bearer s3cret", "bearer s3cret", "BEARER s3cret"}) {
+    SCOPED_TRACE(token);
+    grpc::ClientContext ctx;
+    ctx.AddMetadata("authorization", token);
+    v1::ModelInfo info;
+    grpc::Status s = stub_->GetModelInfo(&ctx, {}, &info);
+    EXPECT_TRUE(s.ok()) << s.error_message();
+    EXPECT_EQ(info.model_id(), model_->id());
+  }
+  for (const char* token : {"Bearer S3CRET", "Bearers3cret", "Basic s3cret"}) {
+    SCOPED_TRACE(token);
+    grpc::ClientContext ctx;
+    ctx.AddMetadata("authorization", token);
+    v1::ModelInfo info;
+    EXPECT_EQ(stub_->GetModelInfo(&ctx, {}, &info).error_code(),
+              grpc::StatusCode::UNAUTHENTICATED);
+  }
 }
 
 }  // namespace

@@ -160,8 +160,8 @@ TEST(ServerProcessTest, BankDirSurvivesRestartAndSkipsCorruptFiles) {
     ASSERT_FALSE(id.empty());
   }
   {
-    std::ofstream corrupt(dir / "0123456789abcdef.bvh");
-    corrupt << "HIERARCHY\nROOT broken\n{\n";
+    std::ofstream corrupt(dir / "0123456789abcdef0123456789abcdef.style");
+    corrupt << "gestyle-style 1\nclip ../../etc/passwd\n";
   }
   std::unique_ptr<ServerProcess> server = StartServer({bank_flag});
   ASSERT_NE(server, nullptr);

@@ -3,17 +3,22 @@
 #include <atomic>
 #include <cmath>
 #include <condition_variable>
+#include <filesystem>
 #include <mutex>
+#include <optional>
 #include <thread>
 #include <vector>
 
+#include "absl/strings/str_replace.h"
 #include "gestyle/motion/bvh.h"
 #include "gestyle/motion/rotation.h"
 #include "gestyle/stylize/pipeline.h"
 #include "gestyle/stylize/style.h"
+#include "gestyle/stylize/transfer.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "server_fixture.h"
+#include "style_id.h"
 
 namespace gestyle::server {
 namespace {
@@ -136,6 +141,67 @@ class ServiceTest : public ServerFixture {
     return c;
   }
 
+  // Registers a style library over the RPC: each clip in 16 KiB chunks,
+  // clip_start on the first chunk of every clip (of the first too when
+  // `mark_first`).
+  grpc::Status RegisterClips(const std::vector<std::string>& clips,
+                             const std::string& name,
+                             const std::vector<std::string>& compose,
+                             v1::StyleInfo* info, bool mark_first = false) {
+    grpc::ClientContext ctx;
+    auto writer = stub_->RegisterStyle(&ctx, info);
+    v1::RegisterStyleRequest req;
+    req.mutable_header()->set_name(name);
+    for (const std::string& id : compose) {
+      req.mutable_header()->add_compose_style_ids(id);
+    }
+    if (clips.empty()) writer->Write(req);
+    for (size_t k = 0; k < clips.size(); ++k) {
+      for (size_t at = 0; at < clips[k].size(); at += 16384) {
+        req.set_clip_start(at == 0 && (k > 0 || mark_first));
+        req.set_bvh_chunk(clips[k].substr(at, 16384));
+        if (!writer->Write(req)) break;
+        req.clear_header();
+      }
+    }
+    writer->WritesDone();
+    return writer->Finish();
+  }
+
+  // Output rotations of a whole stream of content_ at `strength` (unset:
+  // the server's default); the StreamReady in `ready`.
+  std::vector<float> StreamAll(std::optional<float> strength,
+                               v1::StreamReady* ready) {
+    StreamClient client(stub_.get());
+    v1::StreamConfig config = Config(20);
+    if (strength) config.set_strength(*strength);
+    EXPECT_TRUE(client.Configure(config, ready));
+    for (int f = 0; f < content_.num_frames; f += 5) {
+      EXPECT_TRUE(client.Send(
+          MakeBlock(content_, f, std::min(5, content_.num_frames - f))));
+    }
+    grpc::Status s = client.Close();
+    EXPECT_TRUE(s.ok()) << s.error_message();
+    EXPECT_EQ(static_cast<int>(client.indices().size()), content_.num_frames);
+    return client.rotations();
+  }
+
+  // Largest angle between streamed rotations and `expected`'s.
+  double WorstAngle(const std::vector<float>& rot,
+                    const motion::Motion& expected) const {
+    const int J = content_.num_joints();
+    double worst = 0;
+    for (int f = 0; f < expected.num_frames; ++f) {
+      for (int j = 0; j < J; ++j) {
+        const float* q = &rot[(static_cast<size_t>(f) * J + j) * 4];
+        Eigen::Quaterniond streamed(q[0], q[1], q[2], q[3]);
+        worst = std::max(worst, motion::GeodesicAngle(streamed.normalized(),
+                                                      expected.rotation(f, j)));
+      }
+    }
+    return worst;
+  }
+
   std::string content_text_;
   motion::Motion content_;
   std::string style_id_;
@@ -200,6 +266,49 @@ TEST_F(ServiceTest, DeleteThenGetIsNotFoundNamingTheId) {
   EXPECT_THAT(s.error_message(), HasSubstr(style_id_));
 }
 
+// DeleteStyle, GetStyle and StylizeClip refuse ids that are not style ids
+// (the path traversal of issue 13) and leave the files they name alone.
+TEST_F(ServiceTest, PathLikeStyleIdsAreRefusedEverywhere) {
+  const std::string ids[] = {"../victim/v1", "/etc/hostname",
+                             std::string("secret.txt\0", 11)};
+  for (const std::string& id : ids) {
+    SCOPED_TRACE(id);
+    {
+      grpc::ClientContext ctx;
+      v1::DeleteStyleRequest req;
+      req.set_style_id(id);
+      v1::DeleteStyleResponse resp;
+      grpc::Status s = stub_->DeleteStyle(&ctx, req, &resp);
+      EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+      EXPECT_THAT(s.error_message(), HasSubstr("is not a style id"));
+    }
+    {
+      grpc::ClientContext ctx;
+      v1::GetStyleRequest req;
+      req.set_style_id(id);
+      v1::StyleInfo info;
+      grpc::Status s = stub_->GetStyle(&ctx, req, &info);
+      EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    }
+    {
+      grpc::ClientContext ctx;
+      v1::StylizeClipRequest req;
+      req.set_style_id(id);
+      req.set_content_bvh(content_text_);
+      v1::StylizeClipResponse resp;
+      grpc::Status s = stub_->StylizeClip(&ctx, req, &resp);
+      EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    }
+  }
+  EXPECT_TRUE(std::filesystem::exists("/etc/hostname"));
+  // The server is still healthy: the registered style still streams.
+  grpc::ClientContext ctx;
+  v1::GetStyleRequest req;
+  req.set_style_id(style_id_);
+  v1::StyleInfo info;
+  EXPECT_TRUE(stub_->GetStyle(&ctx, req, &info).ok());
+}
+
 TEST_F(ServiceTest, BadStyleClipNamesTheLine) {
   std::string text = ReadText(gestyle::testing::BundledClip(kStyle));
   text.resize(text.size() / 2);  // truncated mid-frame
@@ -209,42 +318,48 @@ TEST_F(ServiceTest, BadStyleClipNamesTheLine) {
   EXPECT_THAT(s.error_message(), HasSubstr("broken:"));
 }
 
+// At every strength, a stream equals the offline result (and StylizeClip's)
+// at that strength; unset means stylize::kDefaultStrength.
 TEST_F(ServiceTest, StreamEqualsOfflineStylize) {
-  StreamClient client(stub_.get());
-  v1::StreamReady ready;
-  ASSERT_TRUE(client.Configure(Config(20), &ready));
-  EXPECT_EQ(ready.model_id(), model_->id());
-  EXPECT_EQ(ready.joint_names_size(), content_.num_joints());
-  for (int f = 0; f < content_.num_frames; f += 5) {
-    ASSERT_TRUE(client.Send(
-        MakeBlock(content_, f, std::min(5, content_.num_frames - f))));
-  }
-  grpc::Status s = client.Close();
-  ASSERT_TRUE(s.ok()) << s.error_message();
-
-  std::vector<int64_t> indices = client.indices();
-  ASSERT_EQ(static_cast<int>(indices.size()), content_.num_frames);
-  for (int i = 0; i < content_.num_frames; ++i) ASSERT_EQ(indices[i], i);
-
   absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
       registry_->Get(style_id_);
   ASSERT_TRUE(style.ok());
-  absl::StatusOr<motion::Motion> offline =
-      stylize::StylizeOffline(*model_, **style, content_, {});
-  ASSERT_TRUE(offline.ok()) << offline.status();
-  const std::vector<float> rot = client.rotations();
-  const int J = content_.num_joints();
-  double worst = 0;
-  for (int f = 0; f < content_.num_frames; ++f) {
-    for (int j = 0; j < J; ++j) {
-      const float* q = &rot[(static_cast<size_t>(f) * J + j) * 4];
-      Eigen::Quaterniond streamed(q[0], q[1], q[2], q[3]);
-      worst = std::max(worst, motion::GeodesicAngle(streamed.normalized(),
-                                                    offline->rotation(f, j)));
-    }
+  const std::optional<float> strengths[] = {std::nullopt, 0.0f, 0.3f, 1.0f};
+  std::vector<std::vector<float>> streamed;
+  for (const std::optional<float>& strength : strengths) {
+    SCOPED_TRACE(strength ? *strength : -1.0f);
+    v1::StreamReady ready;
+    streamed.push_back(StreamAll(strength, &ready));
+    EXPECT_EQ(ready.model_id(), model_->id());
+    EXPECT_EQ(ready.joint_names_size(), content_.num_joints());
+    EXPECT_FLOAT_EQ(ready.strength(),
+                    strength.value_or(stylize::kDefaultStrength));
+
+    stylize::StylizeOptions options;
+    if (strength) options.strength = *strength;
+    absl::StatusOr<motion::Motion> offline =
+        stylize::StylizeOffline(*model_, **style, content_, options);
+    ASSERT_TRUE(offline.ok()) << offline.status();
+    // float32 on the wire: ~1e-7 relative, far inside the 1e-4 rad contract.
+    EXPECT_LE(WorstAngle(streamed.back(), *offline), 1e-4);
+
+    grpc::ClientContext ctx;
+    v1::StylizeClipRequest req;
+    req.set_style_id(style_id_);
+    req.set_content_bvh(content_text_);
+    if (strength) req.set_strength(*strength);
+    v1::StylizeClipResponse resp;
+    grpc::Status s = stub_->StylizeClip(&ctx, req, &resp);
+    ASSERT_TRUE(s.ok()) << s.error_message();
+    EXPECT_EQ(resp.result_bvh(), motion::WriteBvh(*offline));
   }
-  // float32 on the wire: ~1e-7 relative, far inside the 1e-4 rad contract.
-  EXPECT_LE(worst, 1e-4);
+  // The strength reaches the model: none and full differ.
+  stylize::StylizeOptions none;
+  none.strength = 0.0f;
+  absl::StatusOr<motion::Motion> none_offline =
+      stylize::StylizeOffline(*model_, **style, content_, none);
+  ASSERT_TRUE(none_offline.ok());
+  EXPECT_GT(WorstAngle(streamed[3], *none_offline), 1e-3);
 }
 
 TEST_F(ServiceTest, EmitsFrameOnceItsLatencyHasArrived) {
@@ -289,8 +404,14 @@ struct BadConfigCase {
 
 TEST_F(ServiceTest, BadConfigsAreRefusedNamingTheField) {
   const BadConfigCase cases[] = {
-      {"unknown style", [](v1::StreamConfig* c) { c->set_style_id("00ff"); },
-       grpc::StatusCode::NOT_FOUND, "00ff"},
+      {"unknown style",
+       [](v1::StreamConfig* c) {
+         c->set_style_id("000000000000000000000000000000ff");
+       },
+       grpc::StatusCode::NOT_FOUND, "000000000000000000000000000000ff"},
+      {"path-like style",
+       [](v1::StreamConfig* c) { c->set_style_id("../victim/v1"); },
+       grpc::StatusCode::INVALID_ARGUMENT, "is not a style id"},
       {"empty style", [](v1::StreamConfig* c) { c->clear_style_id(); },
        grpc::StatusCode::INVALID_ARGUMENT, "style_id"},
       {"lookahead", [](v1::StreamConfig* c) { c->set_lookahead_tokens(21); },
@@ -304,6 +425,22 @@ TEST_F(ServiceTest, BadConfigsAreRefusedNamingTheField) {
          c->set_skeleton_bvh("HIERARCHY\nROOT x {\n");
        },
        grpc::StatusCode::INVALID_ARGUMENT, "config.skeleton_bvh:"},
+      {"skeleton lacking a model joint",
+       [](v1::StreamConfig* c) {
+         c->set_skeleton_bvh(
+             absl::StrReplaceAll(c->skeleton_bvh(), {{"Hand_L", "Hand_Q"}}));
+       },
+       grpc::StatusCode::INVALID_ARGUMENT, "config.skeleton_bvh: "},
+      {"strength above 1", [](v1::StreamConfig* c) { c->set_strength(1.5f); },
+       grpc::StatusCode::INVALID_ARGUMENT, "config.strength"},
+      {"strength below 0", [](v1::StreamConfig* c) { c->set_strength(-0.1f); },
+       grpc::StatusCode::INVALID_ARGUMENT, "config.strength"},
+      {"NaN strength",
+       [](v1::StreamConfig* c) { c->set_strength(std::nanf("")); },
+       grpc::StatusCode::INVALID_ARGUMENT, "config.strength"},
+      {"style id of 16 digits",
+       [](v1::StreamConfig* c) { c->set_style_id("00000000000000ff"); },
+       grpc::StatusCode::INVALID_ARGUMENT, "config.style_id"},
   };
   for (const BadConfigCase& c : cases) {
     SCOPED_TRACE(c.name);
@@ -373,6 +510,248 @@ TEST_F(ServiceTest, StylizeClipMatchesOffline) {
   ASSERT_TRUE(result.ok()) << result.status();
   EXPECT_EQ(result->num_frames, content_.num_frames);
   EXPECT_DOUBLE_EQ(result->fps, content_.fps);
+}
+
+TEST_F(ServiceTest, ModelInfoAndStyleInfoDescribeStrengthAndClips) {
+  grpc::ClientContext ctx;
+  v1::ModelInfo model_info;
+  ASSERT_TRUE(stub_->GetModelInfo(&ctx, {}, &model_info).ok());
+  EXPECT_FLOAT_EQ(model_info.default_strength(), stylize::kDefaultStrength);
+
+  grpc::ClientContext get_ctx;
+  v1::GetStyleRequest req;
+  req.set_style_id(style_id_);
+  v1::StyleInfo info;
+  ASSERT_TRUE(stub_->GetStyle(&get_ctx, req, &info).ok());
+  EXPECT_EQ(info.clips(), 1u);
+  EXPECT_EQ(info.style_id().size(), kStyleIdDigits);
+  EXPECT_NEAR(info.duration_seconds(),
+              content_.num_frames > 0 ? info.frames() / info.fps() : 0, 1e-9);
+}
+
+TEST_F(ServiceTest, RegisterStyleLibraryWithClipStart) {
+  const std::string happy = ReadText(gestyle::testing::BundledClip(kStyle));
+  const std::string old =
+      ReadText(gestyle::testing::BundledClip("bye_old_001"));
+  v1::StyleInfo library;
+  grpc::Status s = RegisterClips({happy, old}, "pair", {}, &library);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_TRUE(library.newly_created());
+  EXPECT_EQ(library.clips(), 2u);
+  EXPECT_NE(library.style_id(), style_id_);
+
+  // The other order, with the first clip marked too: the same style.
+  v1::StyleInfo again;
+  s = RegisterClips({old, happy}, "pair again", {}, &again, true);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(again.style_id(), library.style_id());
+  EXPECT_FALSE(again.newly_created());
+
+  // The same as the registry's own library of the two.
+  absl::StatusOr<StyleRegistry::Registered> direct =
+      registry_->Register("", std::vector<ClipView>{{happy, ""}, {old, ""}});
+  ASSERT_TRUE(direct.ok());
+  EXPECT_EQ(direct->record.id, library.style_id());
+  EXPECT_EQ(library.tokens(), static_cast<uint32_t>(direct->record.tokens));
+
+  // Composing the two registered one-clip styles gives it again.
+  v1::StyleInfo old_info;
+  ASSERT_TRUE(Register(old, "old", &old_info).ok());
+  v1::StyleInfo composed;
+  s = RegisterClips({}, "composed", {style_id_, old_info.style_id()},
+                    &composed);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(composed.style_id(), library.style_id());
+
+  // The library streams.
+  StreamClient client(stub_.get());
+  v1::StreamConfig config = Config(0);
+  config.set_style_id(library.style_id());
+  v1::StreamReady ready;
+  ASSERT_TRUE(client.Configure(config, &ready));
+  ASSERT_TRUE(client.Send(MakeBlock(content_, 0, content_.num_frames)));
+  EXPECT_TRUE(client.Close().ok());
+  EXPECT_EQ(static_cast<int>(client.indices().size()), content_.num_frames);
+}
+
+TEST_F(ServiceTest, BadLibraryRegistrationsNameTheField) {
+  const std::string happy = ReadText(gestyle::testing::BundledClip(kStyle));
+  const std::string unknown(kStyleIdDigits, 'e');
+  struct Case {
+    const char* name;
+    std::vector<std::string> clips;
+    std::string style_name;
+    std::vector<std::string> compose;
+    grpc::StatusCode code;
+    const char* message;
+  } cases[] = {
+      {"bad second clip",
+       {happy, happy.substr(0, happy.size() / 2)},
+       "lib",
+       {},
+       grpc::StatusCode::INVALID_ARGUMENT,
+       "clip 1"},
+      {"unknown composed style",
+       {},
+       "c",
+       {style_id_, unknown},
+       grpc::StatusCode::NOT_FOUND,
+       "compose_style_ids[1]"},
+      {"malformed composed id",
+       {happy},
+       "c",
+       {"../x"},
+       grpc::StatusCode::INVALID_ARGUMENT,
+       "header.compose_style_ids[0]"},
+      {"long name",
+       {happy},
+       std::string(257, 'n'),
+       {},
+       grpc::StatusCode::INVALID_ARGUMENT,
+       "header.name"},
+      {"nothing",
+       {},
+       "empty",
+       {},
+       grpc::StatusCode::INVALID_ARGUMENT,
+       "no clip data"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    v1::StyleInfo info;
+    grpc::Status s = RegisterClips(c.clips, c.style_name, c.compose, &info);
+    EXPECT_EQ(s.error_code(), c.code) << s.error_message();
+    EXPECT_THAT(s.error_message(), HasSubstr(c.message));
+  }
+}
+
+// A message the server cannot parse fails the call; before, it read as the
+// end of the stream and the clips received so far were registered.
+TEST_F(ServiceTest, UnparsableMessageIsInvalidArgumentNotTheEnd) {
+  const std::string old =
+      ReadText(gestyle::testing::BundledClip("bye_old_001"));
+  {
+    grpc::ClientContext ctx;
+    v1::StyleInfo info;
+    auto writer = stub_->RegisterStyle(&ctx, &info);
+    v1::RegisterStyleRequest req;
+    req.set_bvh_chunk(old);
+    ASSERT_TRUE(writer->Write(req));
+    // proto3 strings must be UTF-8: the server's parse of this fails (the
+    // client's protobuf only logs).
+    req.clear_bvh_chunk();
+    req.mutable_header()->set_name("\xff\xfe");
+    writer->Write(req);
+    writer->WritesDone();
+    grpc::Status s = writer->Finish();
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT)
+        << s.error_message();
+    EXPECT_THAT(s.error_message(),
+                HasSubstr("message 1: not a valid RegisterStyleRequest"));
+  }
+  grpc::ClientContext list_ctx;
+  v1::ListStylesResponse list;
+  ASSERT_TRUE(stub_->ListStyles(&list_ctx, {}, &list).ok());
+  EXPECT_EQ(list.styles_size(), 1) << "nothing was registered";
+
+  // The same for a stream's config.
+  grpc::ClientContext ctx;
+  auto stream = stub_->Stylize(&ctx);
+  v1::StylizeRequest req;
+  *req.mutable_config() = Config(0);
+  req.mutable_config()->add_joint_names("\xff");
+  stream->Write(req);
+  stream->WritesDone();
+  v1::StylizeResponse resp;
+  while (stream->Read(&resp)) {
+  }
+  grpc::Status s = stream->Finish();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("not a valid StylizeRequest"));
+}
+
+TEST_F(ServiceTest, StylizeClipWithAnInlineLibrary) {
+  const std::string happy = ReadText(gestyle::testing::BundledClip(kStyle));
+  const std::string old =
+      ReadText(gestyle::testing::BundledClip("bye_old_001"));
+  absl::StatusOr<StyleRegistry::Registered> pair =
+      registry_->Register("", std::vector<ClipView>{{happy, ""}, {old, ""}});
+  ASSERT_TRUE(pair.ok());
+  {
+    grpc::ClientContext ctx;
+    v1::StylizeClipRequest req;
+    req.set_style_bvh(happy);
+    req.add_style_library_bvh(old);
+    req.set_content_bvh(content_text_);
+    req.set_strength(0.75f);
+    v1::StylizeClipResponse resp;
+    grpc::Status s = stub_->StylizeClip(&ctx, req, &resp);
+    ASSERT_TRUE(s.ok()) << s.error_message();
+    EXPECT_EQ(resp.style_id(), pair->record.id);
+    absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+        registry_->Get(pair->record.id);
+    ASSERT_TRUE(style.ok());
+    stylize::StylizeOptions options;
+    options.strength = 0.75f;
+    absl::StatusOr<motion::Motion> offline =
+        stylize::StylizeOffline(*model_, **style, content_, options);
+    ASSERT_TRUE(offline.ok());
+    EXPECT_EQ(resp.result_bvh(), motion::WriteBvh(*offline));
+  }
+  {
+    // The library alone, in the other order.
+    grpc::ClientContext ctx;
+    v1::StylizeClipRequest req;
+    req.add_style_library_bvh(old);
+    req.add_style_library_bvh(happy);
+    req.set_content_bvh(content_text_);
+    v1::StylizeClipResponse resp;
+    grpc::Status s = stub_->StylizeClip(&ctx, req, &resp);
+    ASSERT_TRUE(s.ok()) << s.error_message();
+    EXPECT_EQ(resp.style_id(), pair->record.id);
+  }
+  struct Case {
+    const char* name;
+    void (*mutate)(v1::StylizeClipRequest*, const std::string& id);
+    const char* message;
+  } cases[] = {
+      {"id and library",
+       [](v1::StylizeClipRequest* r, const std::string& id) {
+         r->set_style_id(id);
+         r->add_style_library_bvh("x");
+       },
+       "exactly one"},
+      {"neither", [](v1::StylizeClipRequest*, const std::string&) {},
+       "exactly one"},
+      {"bad library clip",
+       [](v1::StylizeClipRequest* r, const std::string&) {
+         r->add_style_library_bvh("HIERARCHY\nROOT a\n{\n");
+       },
+       "style_library_bvh[0]"},
+      {"strength above 1",
+       [](v1::StylizeClipRequest* r, const std::string& id) {
+         r->set_style_id(id);
+         r->set_strength(1.5f);
+       },
+       "strength: 1.5"},
+      {"NaN strength",
+       [](v1::StylizeClipRequest* r, const std::string& id) {
+         r->set_style_id(id);
+         r->set_strength(std::nanf(""));
+       },
+       "strength"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    grpc::ClientContext ctx;
+    v1::StylizeClipRequest req;
+    req.set_content_bvh(content_text_);
+    c.mutate(&req, style_id_);
+    v1::StylizeClipResponse resp;
+    grpc::Status s = stub_->StylizeClip(&ctx, req, &resp);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_THAT(s.error_message(), HasSubstr(c.message));
+  }
 }
 
 class LimitsTest : public ServerFixture {};

@@ -1,10 +1,14 @@
 #include "style_registry.h"
 
+#include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <vector>
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "server_fixture.h"
+#include "style_id.h"
 
 namespace gestyle::server {
 namespace {
@@ -119,11 +123,399 @@ TEST_F(StyleRegistryTest, RefusesBadAndOversizedClips) {
 TEST_F(StyleRegistryTest, DeleteRemovesFromMemoryAndDisk) {
   StyleRegistry registry(model_, Opts(true));
   std::string id = registry.Register("happy", happy_)->record.id;
-  EXPECT_TRUE(registry.Delete(id));
-  EXPECT_FALSE(registry.Delete(id));
+  EXPECT_TRUE(*registry.Delete(id));
+  EXPECT_FALSE(*registry.Delete(id));
   EXPECT_EQ(registry.Get(id).status().code(), absl::StatusCode::kNotFound);
   StyleRegistry restarted(model_, Opts(true));
   EXPECT_EQ(restarted.Get(id).status().code(), absl::StatusCode::kNotFound);
+}
+
+// Ids that name files outside the bank directory must never reach the file
+// system: not through Delete, Get or Describe.
+TEST_F(StyleRegistryTest, PathLikeIdsTouchNoFile) {
+  const std::filesystem::path victim_dir = dir_ / "victim";
+  std::filesystem::create_directories(victim_dir);
+  const std::filesystem::path secret = dir_ / "bank" / "secret.txt";
+  StyleRegistry::Options o = Opts(true);
+  o.bank_dir = (dir_ / "bank").string();
+  StyleRegistry registry(model_, o);
+  for (const std::filesystem::path& p :
+       {victim_dir / "v1.bvh", victim_dir / "v2.bvh", secret}) {
+    std::ofstream(p) << "keep me";
+  }
+  const std::string ids[] = {
+      "../victim/v1",
+      (victim_dir / "v2").string(),
+      std::string("secret.txt\0", 11),
+      std::string("0123456789abcdef0123456789abcdef\0", 33),
+      "0123456789ABCDEF0123456789ABCDEF",
+      "0123456789abcdef0123456789abcde",
+      "0123456789abcdef",  // the 16-digit ids of before
+      "",
+  };
+  for (const std::string& id : ids) {
+    SCOPED_TRACE(id);
+    absl::StatusOr<bool> deleted = registry.Delete(id);
+    EXPECT_EQ(deleted.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(std::string(deleted.status().message()),
+                HasSubstr("is not a style id"));
+    EXPECT_EQ(registry.Get(id).status().code(),
+              absl::StatusCode::kInvalidArgument);
+    EXPECT_EQ(registry.Describe(id).status().code(),
+              absl::StatusCode::kInvalidArgument);
+  }
+  EXPECT_TRUE(std::filesystem::exists(victim_dir / "v1.bvh"));
+  EXPECT_TRUE(std::filesystem::exists(victim_dir / "v2.bvh"));
+  EXPECT_TRUE(std::filesystem::exists(secret));
+}
+
+TEST_F(StyleRegistryTest, QuotedIdsAreBoundedAndPrintable) {
+  StyleRegistry registry(model_, {});
+  const std::string huge(100'000, 'z');
+  const absl::Status s = registry.Get(huge).status();
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_LT(s.message().size(), 300u);
+  EXPECT_THAT(std::string(s.message()), HasSubstr("(100000 bytes)"));
+  const absl::Status nul = registry.Get(std::string("a\0b", 3)).status();
+  EXPECT_THAT(std::string(nul.message()), HasSubstr("a\\x00b"));
+}
+
+// Library tests: three bundled style clips.
+class StyleLibraryTest : public StyleRegistryTest {
+ protected:
+  void SetUp() override {
+    StyleRegistryTest::SetUp();
+    tired_ = ReadText(gestyle::testing::BundledClip("guide_tired_001"));
+  }
+  // The tokens core's BuildStyle gives the clip on its own.
+  int TokensOf(const std::string& text) const {
+    absl::StatusOr<motion::Motion> clip = motion::ParseBvh(text, "clip");
+    EXPECT_TRUE(clip.ok()) << clip.status();
+    absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+        stylize::BuildStyle(*model_, *clip);
+    EXPECT_TRUE(style.ok()) << style.status();
+    return style.ok() ? (*style)->num_tokens() : -1;
+  }
+  std::vector<std::filesystem::path> StoredClips() const {
+    std::vector<std::filesystem::path> out;
+    for (const auto& e : std::filesystem::directory_iterator(dir_ / "clips")) {
+      if (e.path().extension() == ".bvh") out.push_back(e.path());
+    }
+    return out;
+  }
+  std::string tired_;
+};
+
+TEST_F(StyleLibraryTest, IdIsTheSetOfClipsWhateverTheOrder) {
+  StyleRegistry registry(model_, {});
+  absl::StatusOr<StyleRegistry::Registered> ab =
+      registry.Register("lib", std::vector<ClipView>{{happy_, ""}, {old_, ""}});
+  ASSERT_TRUE(ab.ok()) << ab.status();
+  EXPECT_TRUE(ab->newly_created);
+  EXPECT_TRUE(IsStyleId(ab->record.id)) << ab->record.id;
+  EXPECT_EQ(ab->record.clips, 2);
+  EXPECT_EQ(ab->record.tokens, TokensOf(happy_) + TokensOf(old_));
+  EXPECT_EQ(ab->record.clip_digests.size(), 2u);
+
+  absl::StatusOr<StyleRegistry::Registered> ba = registry.Register(
+      "lib-again", std::vector<ClipView>{{old_, ""}, {happy_, ""}});
+  ASSERT_TRUE(ba.ok()) << ba.status();
+  EXPECT_EQ(ba->record.id, ab->record.id);
+  EXPECT_FALSE(ba->newly_created);
+  EXPECT_EQ(ba->record.name, "lib") << "the first registration names it";
+
+  // A clip given twice is one clip of the set.
+  absl::StatusOr<StyleRegistry::Registered> twice = registry.Register(
+      "", std::vector<ClipView>{{old_, ""}, {happy_, ""}, {old_, ""}});
+  ASSERT_TRUE(twice.ok()) << twice.status();
+  EXPECT_EQ(twice->record.id, ab->record.id);
+
+  absl::StatusOr<StyleRegistry::Registered> other =
+      registry.Register("", std::vector<ClipView>{{happy_, ""}, {tired_, ""}});
+  ASSERT_TRUE(other.ok()) << other.status();
+  EXPECT_NE(other->record.id, ab->record.id);
+  EXPECT_EQ(registry.List().size(), 2u);
+}
+
+TEST_F(StyleLibraryTest, OneClipLibraryIsTheClipAlone) {
+  StyleRegistry a(model_, {});
+  StyleRegistry b(model_, {});
+  absl::StatusOr<StyleRegistry::Registered> alone = a.Register("h", happy_);
+  absl::StatusOr<StyleRegistry::Registered> library =
+      b.Register("h", std::vector<ClipView>{{happy_, "happy.bvh"}});
+  ASSERT_TRUE(alone.ok() && library.ok());
+  EXPECT_EQ(alone->record.id, library->record.id);
+  EXPECT_EQ(alone->record.clips, 1);
+  EXPECT_EQ(alone->record.tokens, TokensOf(happy_));
+  const motion::Motion clip = *motion::ParseBvh(happy_, "h");
+  EXPECT_EQ(alone->record.frames, clip.num_frames);
+  EXPECT_NEAR(alone->record.duration_seconds, clip.num_frames / clip.fps, 1e-9);
+}
+
+TEST_F(StyleLibraryTest, ErrorsNameTheClipAndLimitsHoldForTheWhole) {
+  StyleRegistry registry(
+      model_, Opts(false, 256ull << 20, happy_.size() + old_.size() - 1));
+  absl::StatusOr<StyleRegistry::Registered> big =
+      registry.Register("big", std::vector<ClipView>{{happy_, ""}, {old_, ""}});
+  EXPECT_EQ(big.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_TRUE(registry.Register("h", happy_).ok()) << "each fits alone";
+
+  std::string truncated = old_.substr(0, old_.size() / 2);
+  absl::StatusOr<StyleRegistry::Registered> bad = registry.Register(
+      "lib", std::vector<ClipView>{{tired_, ""}, {truncated, ""}});
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(bad.status().message()), HasSubstr("clip 1"));
+
+  absl::StatusOr<StyleRegistry::Registered> empty =
+      registry.Register("lib", std::vector<ClipView>{{tired_, ""}, {"", ""}});
+  EXPECT_EQ(empty.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(empty.status().message()), HasSubstr("clip 1"));
+
+  EXPECT_EQ(registry.Register("none", std::vector<ClipView>{}).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+TEST_F(StyleLibraryTest, ComposedStyleEqualsItsClipsRegisteredTogether) {
+  StyleRegistry registry(model_, {});
+  const std::string h = registry.Register("h", happy_)->record.id;
+  const std::string o = registry.Register("o", old_)->record.id;
+  absl::StatusOr<StyleRegistry::Registered> composed =
+      registry.Register("ho", {}, std::vector<std::string>{h, o});
+  ASSERT_TRUE(composed.ok()) << composed.status();
+  EXPECT_EQ(composed->record.clips, 2);
+
+  StyleRegistry fresh(model_, {});
+  absl::StatusOr<StyleRegistry::Registered> together =
+      fresh.Register("ho", std::vector<ClipView>{{happy_, ""}, {old_, ""}});
+  ASSERT_TRUE(together.ok());
+  EXPECT_EQ(composed->record.id, together->record.id);
+
+  // New clips and a composed style together; the composed style's clips
+  // already in the set count once.
+  absl::StatusOr<StyleRegistry::Registered> three = registry.Register(
+      "hot", std::vector<ClipView>{{tired_, ""}, {happy_, ""}},
+      std::vector<std::string>{composed->record.id});
+  ASSERT_TRUE(three.ok()) << three.status();
+  EXPECT_EQ(three->record.clips, 3);
+
+  const std::string unknown(kStyleIdDigits, 'e');
+  absl::StatusOr<StyleRegistry::Registered> missing =
+      registry.Register("x", {}, std::vector<std::string>{h, unknown});
+  EXPECT_EQ(missing.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_THAT(std::string(missing.status().message()),
+              HasSubstr("compose_style_ids[1]"));
+  absl::StatusOr<StyleRegistry::Registered> malformed =
+      registry.Register("x", {}, std::vector<std::string>{"../h"});
+  EXPECT_EQ(malformed.status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+TEST_F(StyleLibraryTest, LibrarySurvivesARestart) {
+  std::string id;
+  {
+    StyleRegistry first(model_, Opts(true));
+    absl::StatusOr<StyleRegistry::Registered> r =
+        first.Register("pair", std::vector<ClipView>{{happy_, ""}, {old_, ""}});
+    ASSERT_TRUE(r.ok()) << r.status();
+    id = r->record.id;
+  }
+  EXPECT_EQ(StoredClips().size(), 2u);
+  StyleRegistry scanned(model_, Opts(true));
+  std::vector<std::string> skipped;
+  EXPECT_EQ(scanned.LoadBankDirectory(&skipped), 1);
+  EXPECT_THAT(skipped, ::testing::IsEmpty());
+  absl::StatusOr<StyleRecord> record = scanned.Describe(id);
+  ASSERT_TRUE(record.ok()) << record.status();
+  EXPECT_EQ(record->name, "pair");
+  EXPECT_EQ(record->clips, 2);
+  EXPECT_EQ(record->tokens, TokensOf(happy_) + TokensOf(old_));
+
+  // Another replica that never scanned rebuilds it on demand.
+  StyleRegistry replica(model_, Opts(true));
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> style = replica.Get(id);
+  ASSERT_TRUE(style.ok()) << style.status();
+  EXPECT_EQ((*style)->num_clips(), 2);
+}
+
+TEST_F(StyleLibraryTest, EditedStoredClipIsRefusedOnLoadAndGet) {
+  std::string id;
+  {
+    StyleRegistry first(model_, Opts(true));
+    id =
+        first.Register("pair", std::vector<ClipView>{{happy_, ""}, {old_, ""}})
+            ->record.id;
+  }
+  // One changed digit in one stored clip: still a valid BVH.
+  const std::filesystem::path clip = StoredClips().front();
+  std::string text = ReadText(clip);
+  const size_t digit = text.find_last_of("123456789");
+  ASSERT_NE(digit, std::string::npos);
+  text[digit] = text[digit] == '1' ? '2' : '1';
+  std::ofstream(clip, std::ios::binary | std::ios::trunc) << text;
+
+  StyleRegistry scanned(model_, Opts(true));
+  std::vector<std::string> skipped;
+  EXPECT_EQ(scanned.LoadBankDirectory(&skipped), 0);
+  ASSERT_EQ(skipped.size(), 1u);
+  EXPECT_THAT(skipped[0], HasSubstr(clip.string())) << "the log names it";
+  EXPECT_TRUE(scanned.List().empty());
+
+  for (StyleRegistry* registry : {&scanned}) {
+    absl::StatusOr<std::shared_ptr<const stylize::Style>> got =
+        registry->Get(id);
+    EXPECT_EQ(got.status().code(), absl::StatusCode::kDataLoss);
+    const std::string message(got.status().message());
+    EXPECT_THAT(message, HasSubstr(id));
+    EXPECT_THAT(message, HasSubstr("corrupt"));
+    EXPECT_THAT(message, ::testing::Not(HasSubstr(dir_.string())));
+  }
+}
+
+TEST_F(StyleLibraryTest, HandMadeFilesInTheBankAreRefused) {
+  std::string real;
+  std::string digest;
+  {
+    StyleRegistry first(model_, Opts(true));
+    absl::StatusOr<StyleRegistry::Registered> r = first.Register("h", happy_);
+    real = r->record.id;
+    digest = r->record.clip_digests.at(0);
+  }
+  // A well-formed manifest under an id its clips do not make, one that
+  // points outside the bank, and a clip dropped where 16-digit ids kept
+  // theirs.
+  const std::string forged(kStyleIdDigits, 'a');
+  const std::string escaping(kStyleIdDigits, 'b');
+  const std::string dropped(kStyleIdDigits, 'c');
+  std::ofstream(dir_ / (forged + ".style"))
+      << "gestyle-style 1\nmodel " << model_->id() << "\nname fake\nclip "
+      << digest << "\n";
+  std::ofstream(dir_ / (escaping + ".style"))
+      << "gestyle-style 1\nmodel " << model_->id()
+      << "\nname x\nclip ../../etc/passwd\n";
+  std::ofstream(dir_ / (dropped + ".bvh")) << happy_;
+
+  StyleRegistry scanned(model_, Opts(true));
+  std::vector<std::string> skipped;
+  EXPECT_EQ(scanned.LoadBankDirectory(&skipped), 1);
+  EXPECT_EQ(skipped.size(), 3u) << ::testing::PrintToString(skipped);
+  ASSERT_EQ(scanned.List().size(), 1u);
+  EXPECT_EQ(scanned.List()[0].id, real);
+
+  StyleRegistry replica(model_, Opts(true));
+  for (const std::string& id : {forged, escaping}) {
+    SCOPED_TRACE(id);
+    const absl::Status s = replica.Get(id).status();
+    EXPECT_EQ(s.code(), absl::StatusCode::kDataLoss);
+    EXPECT_THAT(std::string(s.message()), HasSubstr("corrupt"));
+    EXPECT_THAT(std::string(s.message()),
+                ::testing::Not(HasSubstr(dir_.string())));
+  }
+  EXPECT_EQ(replica.Get(dropped).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_TRUE(replica.Get(real).ok());
+}
+
+TEST_F(StyleLibraryTest, ManifestOfAnotherModelIsRefused) {
+  std::string id;
+  {
+    StyleRegistry first(model_, Opts(true));
+    id = first.Register("h", happy_)->record.id;
+  }
+  auto other =
+      std::make_shared<const model::Model>(model::Model::RandomInit(6));
+  StyleRegistry registry(other, Opts(true));
+  std::vector<std::string> skipped;
+  EXPECT_EQ(registry.LoadBankDirectory(&skipped), 0);
+  ASSERT_EQ(skipped.size(), 1u);
+  EXPECT_THAT(skipped[0], HasSubstr(model_->id()));
+  EXPECT_EQ(registry.Get(id).status().code(),
+            absl::StatusCode::kFailedPrecondition);
+}
+
+TEST_F(StyleLibraryTest, DeleteKeepsClipsAnotherStyleUses) {
+  StyleRegistry registry(model_, Opts(true));
+  const std::string pair =
+      registry
+          .Register("pair", std::vector<ClipView>{{happy_, ""}, {old_, ""}})
+          ->record.id;
+  const std::string h = registry.Register("h", happy_)->record.id;
+  ASSERT_EQ(StoredClips().size(), 2u);
+  EXPECT_TRUE(*registry.Delete(pair));
+  EXPECT_EQ(StoredClips().size(), 1u) << "old's clip went, happy's stayed";
+  StyleRegistry restarted(model_, Opts(true));
+  EXPECT_TRUE(restarted.Get(h).ok());
+  EXPECT_EQ(restarted.Get(pair).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_TRUE(*restarted.Delete(h));
+  EXPECT_TRUE(StoredClips().empty());
+}
+
+TEST_F(StyleLibraryTest, StylesDirSubfolderIsOneLibrary) {
+  const std::filesystem::path styles = dir_ / "styles";
+  std::filesystem::create_directories(styles / "calm");
+  std::filesystem::create_directories(styles / ".hidden");
+  std::ofstream(styles / "happy.bvh") << happy_;
+  std::ofstream(styles / "calm" / "a.bvh") << old_;
+  std::ofstream(styles / "calm" / "b.bvh") << tired_;
+  std::ofstream(styles / "calm" / "notes.txt") << "not a clip";
+  std::ofstream(styles / ".hidden" / "x.bvh") << "not even BVH";
+  StyleRegistry registry(model_, {});
+  ASSERT_TRUE(registry.RegisterDirectory(styles.string()).ok());
+  const std::vector<StyleRecord> list = registry.List();
+  ASSERT_EQ(list.size(), 2u);
+  EXPECT_EQ(list[0].name, "calm");
+  EXPECT_EQ(list[0].clips, 2);
+  EXPECT_EQ(list[0].tokens, TokensOf(old_) + TokensOf(tired_));
+  EXPECT_EQ(list[1].name, "happy");
+  EXPECT_EQ(list[1].clips, 1);
+
+  // A bad clip in a library, and a library folder without clips, are
+  // named in the error.
+  std::ofstream(styles / "calm" / "c.bvh") << "HIERARCHY\nROOT a\n{\n";
+  const absl::Status bad = registry.RegisterDirectory(styles.string());
+  EXPECT_EQ(bad.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(bad.message()),
+              HasSubstr((styles / "calm" / "c.bvh").string()));
+  std::filesystem::remove(styles / "calm" / "c.bvh");
+  std::filesystem::create_directories(styles / "empty");
+  const absl::Status empty = registry.RegisterDirectory(styles.string());
+  EXPECT_EQ(empty.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(empty.message()),
+              HasSubstr((styles / "empty").string()));
+}
+
+TEST(StyleNameTest, AtMost256BytesOfUtf8) {
+  EXPECT_TRUE(CheckStyleName("", "name").ok());
+  EXPECT_TRUE(
+      CheckStyleName("h\xc3\xa9llo \xe2\x9c\x93 \xf0\x9f\x98\x80", "name")
+          .ok());
+  EXPECT_TRUE(CheckStyleName(std::string(256, 'x'), "name").ok());
+  const std::string bad[] = {
+      std::string(257, 'x'),
+      "\xff",
+      "\xc0\xaf",          // overlong '/'
+      "\xed\xa0\x80",      // a UTF-16 surrogate
+      "\xf4\x90\x80\x80",  // past U+10FFFF
+      "ab\xe2\x9c",        // truncated
+  };
+  for (const std::string& name : bad) {
+    SCOPED_TRACE(name);
+    const absl::Status s = CheckStyleName(name, "header.name");
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(std::string(s.message()), HasSubstr("header.name"));
+  }
+}
+
+TEST(StyleIdTest, IdsAre32HexDigitsOverTheSetOfDigests) {
+  const std::string a = ClipDigest("clip a");
+  const std::string b = ClipDigest("clip b");
+  EXPECT_TRUE(IsClipDigest(a));
+  // SHA-256("abc"), FIPS 180-2 appendix B.1.
+  EXPECT_EQ(ClipDigest("abc"),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+  const std::string ab = StyleIdOf("m", std::vector<std::string>{a, b});
+  EXPECT_TRUE(IsStyleId(ab));
+  EXPECT_EQ(ab, StyleIdOf("m", std::vector<std::string>{b, a}));
+  EXPECT_EQ(ab, StyleIdOf("m", std::vector<std::string>{b, a, b}));
+  EXPECT_NE(ab, StyleIdOf("n", std::vector<std::string>{a, b}));
+  EXPECT_NE(ab, StyleIdOf("m", std::vector<std::string>{a}));
 }
 
 }  // namespace
