@@ -440,22 +440,52 @@ absl::Status StyleTransformer::TransferToken(const ConstVecRef& content_encoded,
 absl::StatusOr<std::shared_ptr<const StyleBank>> StyleBank::Build(
     const StyleTransformer& transformer, const ConstMatRef& style_tokens,
     std::string model_id) {
-  const Eigen::Index m = style_tokens.cols();
-  if (style_tokens.rows() != kTokenDim || m < 1) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("style bank: style tokens are ", style_tokens.rows(),
-                     " x ", m, "; need ", kTokenDim, " x M with M >= 1"));
+  return Build(transformer, std::vector<Mat>{Mat(style_tokens)},
+               std::move(model_id));
+}
+
+absl::StatusOr<std::shared_ptr<const StyleBank>> StyleBank::Build(
+    const StyleTransformer& transformer, const std::vector<Mat>& clip_tokens,
+    std::string model_id) {
+  if (clip_tokens.empty()) {
+    return absl::InvalidArgumentError("style bank: no style clips");
   }
-  if (!AllFinite(style_tokens)) {
-    return absl::InvalidArgumentError(
-        "style bank: style tokens contain NaN or infinity");
+  Eigen::Index m = 0;
+  for (size_t c = 0; c < clip_tokens.size(); ++c) {
+    const Mat& tokens = clip_tokens[c];
+    const std::string which =
+        clip_tokens.size() == 1 ? "" : absl::StrCat(" of clip ", c);
+    if (tokens.rows() != kTokenDim || tokens.cols() < 1) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "style bank: style tokens", which, " are ", tokens.rows(), " x ",
+          tokens.cols(), "; need ", kTokenDim, " x M with M >= 1"));
+    }
+    if (!AllFinite(tokens)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "style bank: style tokens", which, " contain NaN or infinity"));
+    }
+    m += tokens.cols();
   }
   std::shared_ptr<StyleBank> bank(new StyleBank());
   bank->model_id_ = std::move(model_id);
-  bank->tokens_ = style_tokens;
+  bank->tokens_.resize(kTokenDim, m);
   bank->encoded_.resize(kTokenDim, m);
-  transformer.encoder().Forward(style_tokens, 0, kOmega, bank->encoded_,
-                                &bank->cls_);
+  bank->cls_ = Vec::Zero(kTokenDim);
+  Eigen::Index first = 0;
+  Vec cls(kTokenDim);
+  for (const Mat& tokens : clip_tokens) {
+    const Eigen::Index n = tokens.cols();
+    bank->tokens_.middleCols(first, n) = tokens;
+    // Each clip on its own: its own positions from 0 and its own band, as
+    // if it were the only style clip (DESIGN.md "Style bank").
+    transformer.encoder().Forward(tokens, 0, kOmega,
+                                  bank->encoded_.middleCols(first, n), &cls);
+    bank->cls_ += cls;
+    first += n;
+  }
+  if (clip_tokens.size() > 1) {
+    bank->cls_ /= static_cast<float>(clip_tokens.size());
+  }
   bank->keys_.resize(kTokenDim, m);
   bank->values_.resize(kTokenDim, m);
   transformer.decoder().StyleKeysValues(bank->encoded_, bank->keys_,

@@ -61,19 +61,33 @@ absl::Status TransferTokens(const model::Model& model, const Style& style,
                             const model::Mat& tokens,
                             const StylizeOptions& options, model::Mat* out) {
   out->resize(model::kTokenDim, tokens.cols());
+  if (absl::Status s = CheckStrength(options.strength, "stylize"); !s.ok()) {
+    return s;
+  }
+  if (options.strength == 0.f) {  // as TokenTransfer: no method runs
+    *out = tokens;
+    return absl::OkStatus();
+  }
   if (options.method == Method::kSoft || options.method == Method::kHard) {
-    return model.transformer().Transfer(
+    absl::Status s = model.transformer().Transfer(
         tokens, 0, options.lookahead_tokens, *style.bank,
         options.method == Method::kHard ? model::Swap::kHard
                                         : model::Swap::kSoft,
         *out);
+    if (!s.ok() || options.strength == 1.f) return s;
+    // The blend of TokenTransfer::Transfer, in the same float operations.
+    for (Eigen::Index n = 0; n < tokens.cols(); ++n) {
+      out->col(n) = options.strength * out->col(n) +
+                    (1.f - options.strength) * tokens.col(n);
+    }
+    return absl::OkStatus();
   }
   // Non-owning handles: `transfer` does not outlive this call.
   absl::StatusOr<TokenTransfer> transfer = TokenTransfer::Create(
       std::shared_ptr<const model::Model>(std::shared_ptr<const void>(),
                                           &model),
       std::shared_ptr<const Style>(std::shared_ptr<const void>(), &style),
-      options.method, options.lookahead_tokens);
+      options.method, options.lookahead_tokens, options.strength);
   if (!transfer.ok()) return transfer.status();
   for (Eigen::Index n = 0; n < tokens.cols(); ++n) {
     absl::Status s = transfer->Transfer(tokens, 0, n, out->col(n));

@@ -838,7 +838,7 @@ absl::StatusOr<StreamSession> StreamSession::Create(
         absl::StrCat("stream session: skeleton: ", s.message()));
   }
   absl::StatusOr<TokenTransfer> transfer = TokenTransfer::Create(
-      model, style, options.method, options.lookahead_tokens);
+      model, style, options.method, options.lookahead_tokens, options.strength);
   if (!transfer.ok()) return transfer.status();
   auto state =
       std::make_unique<State>(std::move(model), std::move(style), skeleton,

@@ -3,9 +3,12 @@
 #include <cmath>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/strip.h"
 #include "gestyle/model/config.h"
+#include "gestyle/model/safetensors.h"
 #include "gestyle/model/tokens.h"
 #include "gestyle/motion/representation.h"
 #include "gestyle/motion/resample.h"
@@ -81,8 +84,19 @@ size_t Style::bytes() const {
   return total + floats * sizeof(float);
 }
 
-absl::StatusOr<std::shared_ptr<const Style>> BuildStyle(
-    const model::Model& model, const motion::Motion& clip) {
+namespace {
+
+// One clip checked and encoded: its latents and tokens at the model rate.
+struct EncodedClip {
+  model::Mat latents;
+  model::Mat tokens;
+  std::string key;  // canonical order of a library
+  int frames = 0;
+  double fps = 0;
+};
+
+absl::StatusOr<EncodedClip> EncodeStyleClip(const model::Model& model,
+                                            const motion::Motion& clip) {
   if (absl::Status s = clip.skeleton.Validate(); !s.ok()) {
     return StyleError(s);
   }
@@ -135,27 +149,104 @@ absl::StatusOr<std::shared_ptr<const Style>> BuildStyle(
                        " fps) holds a NaN or infinite rotation"));
     }
   }
+  EncodedClip out;
+  out.latents = model.encoder().Forward(encoded->upper);
+  out.tokens = model::Tokenize(out.latents);
+  out.key = model::ContentHash(std::string_view(
+      reinterpret_cast<const char*>(encoded->upper.data()),
+      static_cast<size_t>(encoded->upper.size()) * sizeof(float)));
+  out.frames = clip.num_frames;
+  out.fps = clip.fps;
+  return out;
+}
 
-  const model::Mat latents = model.encoder().Forward(encoded->upper);
-  const model::Mat tokens = model::Tokenize(latents);
+absl::Status ClipError(const absl::Status& status, size_t index, size_t clips) {
+  if (clips == 1) return status;
+  return absl::Status(
+      status.code(),
+      absl::StrCat("style clip ", index, ": ",
+                   absl::StripPrefix(status.message(), "style clip: ")));
+}
+
+}  // namespace
+
+absl::StatusOr<std::shared_ptr<const Style>> BuildStyle(
+    const model::Model& model, const motion::Motion& clip) {
+  return BuildStyle(model, absl::MakeConstSpan(&clip, 1));
+}
+
+absl::StatusOr<std::shared_ptr<const Style>> BuildStyle(
+    const model::Model& model, absl::Span<const motion::Motion> clips) {
+  if (clips.empty()) {
+    return absl::InvalidArgumentError("style clip: a style needs a clip");
+  }
+  if (clips.size() > static_cast<size_t>(kMaxStyleClips)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "style clip: ", clips.size(),
+        " clips in one style, more than the limit of ", kMaxStyleClips));
+  }
+  std::vector<EncodedClip> encoded;
+  encoded.reserve(clips.size());
+  int64_t total_frames = 0;
+  for (size_t c = 0; c < clips.size(); ++c) {
+    absl::StatusOr<EncodedClip> e = EncodeStyleClip(model, clips[c]);
+    if (!e.ok()) return ClipError(e.status(), c, clips.size());
+    total_frames += e->latents.cols() * model::kFramesPerLatent;
+    if (total_frames > kMaxStyleFrames) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "style clip ", c, ": the library's clips hold more than ",
+          kMaxStyleFrames, " frames at the model's ", model::kModelFps,
+          " fps in all"));
+    }
+    encoded.push_back(*std::move(e));
+  }
+  // A canonical order, so that the bank (and every float sum over it) is
+  // the same whatever order a client lists the clips in.
+  std::stable_sort(
+      encoded.begin(), encoded.end(),
+      [](const EncodedClip& a, const EncodedClip& b) { return a.key < b.key; });
+
+  std::vector<model::Mat> tokens;
+  tokens.reserve(encoded.size());
+  Eigen::Index latent_frames = 0, token_count = 0;
+  for (const EncodedClip& e : encoded) {
+    tokens.push_back(e.tokens);
+    latent_frames += e.latents.cols();
+    token_count += e.tokens.cols();
+  }
   absl::StatusOr<std::shared_ptr<const model::StyleBank>> bank =
       model::StyleBank::Build(model.transformer(), tokens, model.id());
   if (!bank.ok()) return StyleError(bank.status());
 
   auto style = std::make_shared<Style>();
   style->model_id = model.id();
-  style->frames = clip.num_frames;
-  style->fps = clip.fps;
+  style->fps = encoded.front().fps;
+  for (const EncodedClip& e : encoded) {
+    style->frames += e.frames;
+    style->duration_seconds += e.frames / e.fps;
+    style->clip_tokens.push_back(static_cast<int>(e.tokens.cols()));
+    if (e.fps != style->fps) style->fps = 0;
+  }
   style->bank = *std::move(bank);
+
+  model::Mat latents(model::kLatentDim, latent_frames);
+  model::Mat all_tokens(model::kTokenDim, token_count);
+  Eigen::Index lf = 0, tf = 0;
+  for (const EncodedClip& e : encoded) {
+    latents.middleCols(lf, e.latents.cols()) = e.latents;
+    all_tokens.middleCols(tf, e.tokens.cols()) = e.tokens;
+    lf += e.latents.cols();
+    tf += e.tokens.cols();
+  }
   LatentStats(latents, &style->latent_mean, &style->latent_std);
 
-  style->whitened_unit_tokens.resize(model::kTokenDim, tokens.cols());
+  style->whitened_unit_tokens.resize(model::kTokenDim, all_tokens.cols());
   const Eigen::ArrayXf inv_std = style->latent_std.array().inverse();
-  for (Eigen::Index n = 0; n < tokens.cols(); ++n) {
+  for (Eigen::Index n = 0; n < all_tokens.cols(); ++n) {
     auto w = style->whitened_unit_tokens.col(n);
     for (int k = 0; k < model::kTokenLatents; ++k) {
       w.segment(k * model::kLatentDim, model::kLatentDim).array() =
-          (tokens.col(n)
+          (all_tokens.col(n)
                .segment(k * model::kLatentDim, model::kLatentDim)
                .array() -
            style->latent_mean.array()) *

@@ -48,6 +48,7 @@ struct TokenTransfer::State {
   std::shared_ptr<const Style> style;
   Method method = Method::kSoft;
   int lookahead = kOmega;
+  float strength = 1.0f;
 
   model::TokenWorkspace ws;
   std::array<CachedToken, kCacheSlots> cache;
@@ -182,12 +183,24 @@ absl::Status CheckTransferArguments(const model::Model* model,
   return absl::OkStatus();
 }
 
+absl::Status CheckStrength(float strength, absl::string_view who) {
+  if (std::isfinite(strength) && strength >= 0.f && strength <= 1.f) {
+    return absl::OkStatus();
+  }
+  return absl::InvalidArgumentError(
+      absl::StrCat(who, ": strength ", strength, " is outside [0, 1]"));
+}
+
 absl::StatusOr<TokenTransfer> TokenTransfer::Create(
     std::shared_ptr<const model::Model> model,
-    std::shared_ptr<const Style> style, Method method, int lookahead_tokens) {
+    std::shared_ptr<const Style> style, Method method, int lookahead_tokens,
+    float strength) {
   if (absl::Status s = CheckTransferArguments(
           model.get(), style.get(), lookahead_tokens, "token transfer");
       !s.ok()) {
+    return s;
+  }
+  if (absl::Status s = CheckStrength(strength, "token transfer"); !s.ok()) {
     return s;
   }
   const int64_t m = style->bank->size();
@@ -210,11 +223,13 @@ absl::StatusOr<TokenTransfer> TokenTransfer::Create(
   state->style = std::move(style);
   state->method = method;
   state->lookahead = lookahead_tokens;
+  state->strength = strength;
   return TokenTransfer(std::move(state));
 }
 
 Method TokenTransfer::method() const { return state_->method; }
 int TokenTransfer::lookahead_tokens() const { return state_->lookahead; }
+float TokenTransfer::strength() const { return state_->strength; }
 
 absl::Status TokenTransfer::Transfer(const model::ConstMatRef& window,
                                      int64_t window_first, int64_t token,
@@ -237,20 +252,33 @@ absl::Status TokenTransfer::Transfer(const model::ConstMatRef& window,
   }
   const int64_t hi = std::min(band.last, window_last);
   State& st = *state_;
+  const auto content = window.col(token - window_first);
+  if (st.strength == 0.f) {  // the content's own latent; no method runs
+    out = content;
+    return absl::OkStatus();
+  }
   switch (st.method) {
     case Method::kSoft:
     case Method::kHard:
-      return st.TransformerToken(window, window_first, token, lo, hi, out);
+      if (absl::Status s =
+              st.TransformerToken(window, window_first, token, lo, hi, out);
+          !s.ok()) {
+        return s;
+      }
+      break;
     case Method::kAdaIN:
       st.BandStats(window.middleCols(lo - window_first, hi - lo + 1));
-      st.AdaINToken(window.col(token - window_first), out);
-      return absl::OkStatus();
+      st.AdaINToken(content, out);
+      break;
     case Method::kAvatarNet:
       st.BandStats(window.middleCols(lo - window_first, hi - lo + 1));
-      st.AvatarNetToken(window.col(token - window_first), out);
-      return absl::OkStatus();
+      st.AvatarNetToken(content, out);
+      break;
   }
-  return absl::InvalidArgumentError("token transfer: unknown method");
+  if (st.strength != 1.f) {
+    out = st.strength * out + (1.f - st.strength) * content;
+  }
+  return absl::OkStatus();
 }
 
 }  // namespace gestyle::stylize

@@ -1,6 +1,7 @@
 #include "gestyle/stylize/pipeline.h"
 
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <string>
 #include <tuple>
@@ -206,15 +207,85 @@ TEST_F(PipelineTest, MethodsAndLookaheadsGiveDifferentResults) {
   }
 }
 
+// Strength 0 is the content's own latent: the auto-encoder reconstruction,
+// whatever the style and the method.
+TEST_F(PipelineTest, StrengthZeroIsTheAutoencoderReconstruction) {
+  absl::StatusOr<motion::Motion> at60 =
+      motion::Resample(content(), model::kModelFps);
+  ASSERT_TRUE(at60.ok());
+  absl::StatusOr<motion::ModelClip> clip =
+      motion::EncodeClip(*at60, model().reference());
+  ASSERT_TRUE(clip.ok());
+  const model::Mat latents = model().encoder().Forward(clip->upper);
+  const model::Mat upper =
+      model().upper_decoder().Decode(latents, clip->num_frames());
+  const model::Mat lower =
+      model().lower_decoder().Decode(latents, clip->num_frames());
+  const motion::ProfileBinding binding =
+      *motion::ProfileBinding::Bind(at60->skeleton);
+  const motion::ReferencePose& ref = model().reference();
+  for (Method method : {Method::kSoft, Method::kHard, Method::kAdaIN}) {
+    SCOPED_TRACE(MethodName(method));
+    absl::StatusOr<motion::Motion> out = StylizeOffline(
+        model(), style(), *at60,
+        {.method = method, .lookahead_tokens = 3, .strength = 0.f});
+    ASSERT_TRUE(out.ok()) << out.status();
+    double worst = 0;
+    for (int f = 0; f < at60->num_frames; ++f) {
+      for (int i = 1; i < motion::kUpperJoints; ++i) {
+        const Eigen::Quaterniond q =
+            ref.upper[i] * motion::RotationVectorToQuaternion(
+                               upper.col(f).segment<3>(3 * i).cast<double>());
+        worst = std::max(worst, motion::GeodesicAngle(
+                                    q, out->rotation(f, binding.upper[i])));
+      }
+      for (int i = 0; i < motion::kLowerJoints; ++i) {
+        const Eigen::Quaterniond q =
+            ref.lower[i] * motion::RotationVectorToQuaternion(
+                               lower.col(f).segment<3>(3 * i).cast<double>());
+        worst = std::max(worst, motion::GeodesicAngle(
+                                    q, out->rotation(f, binding.lower[i])));
+      }
+    }
+    EXPECT_LT(worst, 1e-6);
+  }
+  // Strength 1 is not the reconstruction: the blend really moves.
+  absl::StatusOr<motion::Motion> full = StylizeOffline(
+      model(), style(), *at60,
+      {.method = Method::kSoft, .lookahead_tokens = 3, .strength = 1.f});
+  ASSERT_TRUE(full.ok());
+  const int j = binding.upper[5];
+  double moved = 0;
+  for (int f = 0; f < at60->num_frames; ++f) {
+    const Eigen::Quaterniond q =
+        ref.upper[5] * motion::RotationVectorToQuaternion(
+                           upper.col(f).segment<3>(15).cast<double>());
+    moved = std::max(moved, motion::GeodesicAngle(q, full->rotation(f, j)));
+  }
+  EXPECT_GT(moved, 1e-3);
+}
+
+TEST_F(PipelineTest, StrengthOutsideZeroToOneIsRefused) {
+  for (float bad : {-0.01f, 1.01f, std::numeric_limits<float>::quiet_NaN(),
+                    std::numeric_limits<float>::infinity()}) {
+    absl::StatusOr<motion::Motion> out =
+        StylizeOffline(model(), style(), content(),
+                       {.method = Method::kSoft, .strength = bad});
+    ASSERT_FALSE(out.ok()) << bad;
+    EXPECT_EQ(out.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(out.status().message(), HasSubstr("strength"));
+  }
+}
+
 TEST_F(PipelineTest, AtTheModelRateMatchesModelTransfer) {
   // A 60 fps clip goes through without resampling, so the output's profile
   // joints are exactly the decoded representation of Model::Transfer.
   absl::StatusOr<motion::Motion> at60 =
       motion::Resample(content(), model::kModelFps);
   ASSERT_TRUE(at60.ok());
-  absl::StatusOr<motion::Motion> out =
-      StylizeOffline(model(), style(), *at60,
-                     {.method = Method::kSoft, .lookahead_tokens = 6});
+  absl::StatusOr<motion::Motion> out = StylizeOffline(
+      model(), style(), *at60,
+      {.method = Method::kSoft, .lookahead_tokens = 6, .strength = 1.f});
   ASSERT_TRUE(out.ok()) << out.status();
   ExpectAnchoredToContent(*out, *at60);
 

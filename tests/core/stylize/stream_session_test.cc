@@ -196,27 +196,37 @@ class StreamSessionTest : public ::testing::Test {
   static const motion::Motion& content() { return *content_; }
   static const motion::Motion& long_content() { return *long_content_; }
 
-  static StreamSession MakeSession(Method method, int f, double fps) {
+  static StreamSession MakeSession(
+      Method method, int f, double fps,
+      const std::shared_ptr<const Style>& with_style = nullptr,
+      float strength = kDefaultStrength) {
     StreamOptions options;
     options.method = method;
     options.lookahead_tokens = f;
     options.input_fps = fps;
-    absl::StatusOr<StreamSession> s =
-        StreamSession::Create(model(), style(), content().skeleton, options);
+    options.strength = strength;
+    absl::StatusOr<StreamSession> s = StreamSession::Create(
+        model(), with_style != nullptr ? with_style : style(),
+        content().skeleton, options);
     EXPECT_TRUE(s.ok()) << s.status();
     return *std::move(s);
   }
 
   // Streams `clip` and compares every frame with StylizeOffline.
-  static void ExpectMatchesOffline(const motion::Motion& clip, Method method,
-                                   int f) {
+  static void ExpectMatchesOffline(
+      const motion::Motion& clip, Method method, int f,
+      const std::shared_ptr<const Style>& with_style = nullptr,
+      float strength = kDefaultStrength) {
+    const std::shared_ptr<const Style>& st =
+        with_style != nullptr ? with_style : style();
     StylizeOptions options;
     options.method = method;
     options.lookahead_tokens = f;
+    options.strength = strength;
     absl::StatusOr<motion::Motion> offline =
-        StylizeOffline(*model(), *style(), clip, options);
+        StylizeOffline(*model(), *st, clip, options);
     ASSERT_TRUE(offline.ok()) << offline.status();
-    StreamSession s = MakeSession(method, f, clip.fps);
+    StreamSession s = MakeSession(method, f, clip.fps, st, strength);
     const StreamResult r = Stream(s, clip);
     ASSERT_TRUE(r.finish.ok()) << r.finish;
     ASSERT_EQ(r.frames.size(), static_cast<size_t>(offline->num_frames));
@@ -239,9 +249,9 @@ class StreamSessionTest : public ::testing::Test {
     }
     EXPECT_LE(worst_angle, kMaxAngle);
     EXPECT_LE(worst_translation, kMaxTranslation);
-    const std::string key =
-        absl::StrFormat("%s_f%d_%gfps_%dframes", MethodName(method), f,
-                        clip.fps, clip.num_frames);
+    const std::string key = absl::StrFormat(
+        "%s_f%d_%gfps_%dframes_%dclips_s%g", MethodName(method), f, clip.fps,
+        clip.num_frames, st->num_clips(), strength);
     RecordProperty("worst_angle_rad_" + key,
                    absl::StrFormat("%.3g", worst_angle));
     RecordProperty("worst_hips_cm_" + key,
@@ -431,6 +441,25 @@ TEST_F(StreamSessionTest, MatchesOfflineForEveryMethod) {
       ExpectMatchesOffline(long_content(), method, f);
     }
   }
+}
+
+// Streaming is exact for style libraries and every strength as well: both
+// paths share TokenTransfer's blend.
+TEST_F(StreamSessionTest, MatchesOfflineForLibrariesAndStrengths) {
+  const motion::Motion clips[] = {LoadClip("bye_happy_001"),
+                                  LoadClip("bye_old_001"),
+                                  LoadClip("guide_tired_001")};
+  absl::StatusOr<std::shared_ptr<const Style>> library =
+      BuildStyle(*model(), absl::MakeConstSpan(clips));
+  ASSERT_TRUE(library.ok()) << library.status();
+  ASSERT_EQ((*library)->num_clips(), 3);
+  for (float strength : {0.f, 0.3f, 1.f}) {
+    SCOPED_TRACE(strength);
+    ExpectMatchesOffline(long_content(), Method::kSoft, 4, *library, strength);
+    ExpectMatchesOffline(long_content(), Method::kAdaIN, 0, *library, strength);
+  }
+  ExpectMatchesOffline(content(), Method::kHard, model::kMaxLookahead, *library,
+                       0.75f);
 }
 
 TEST_F(StreamSessionTest, ShortestStreamIsStylized) {

@@ -1,6 +1,7 @@
 #include "gestyle/stylize/style.h"
 
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <memory>
 #include <string>
@@ -281,6 +282,89 @@ TEST_F(StyleTest, RefusesAnInvalidFrameRate) {
     ASSERT_FALSE(style.ok()) << fps;
     EXPECT_THAT(style.status().message(), HasSubstr("frame rate"));
   }
+}
+
+// A library of one clip is today's single-clip style, bit for bit.
+TEST_F(StyleTest, LibraryOfOneClipIsTheSingleClipStyle) {
+  const motion::Motion clip = LoadClip("bye_happy_001");
+  absl::StatusOr<std::shared_ptr<const Style>> single =
+      BuildStyle(model(), clip);
+  absl::StatusOr<std::shared_ptr<const Style>> library =
+      BuildStyle(model(), absl::MakeConstSpan(&clip, 1));
+  ASSERT_TRUE(single.ok() && library.ok());
+  const model::StyleBank& a = *(*single)->bank;
+  const model::StyleBank& b = *(*library)->bank;
+  auto same_bits = [](const auto& x, const auto& y) {
+    return x.size() == y.size() &&
+           std::memcmp(x.data(), y.data(), x.size() * sizeof(float)) == 0;
+  };
+  EXPECT_TRUE(same_bits(a.tokens(), b.tokens()));
+  EXPECT_TRUE(same_bits(a.encoded(), b.encoded()));
+  EXPECT_TRUE(same_bits(a.keys(), b.keys()));
+  EXPECT_TRUE(same_bits(a.values(), b.values()));
+  EXPECT_TRUE(same_bits(a.cls(), b.cls()));
+  EXPECT_TRUE(same_bits((*single)->latent_mean, (*library)->latent_mean));
+  EXPECT_TRUE(same_bits((*single)->latent_std, (*library)->latent_std));
+  EXPECT_TRUE(same_bits((*single)->whitened_unit_tokens,
+                        (*library)->whitened_unit_tokens));
+  EXPECT_EQ((*library)->num_clips(), 1);
+  EXPECT_EQ((*library)->frames, clip.num_frames);
+}
+
+// The bank is the union of the clips' own banks (each clip encoded on its
+// own) and does not depend on the order the clips are given in.
+TEST_F(StyleTest, LibraryIsTheUnionOfItsClipsWhateverTheOrder) {
+  const motion::Motion a = LoadClip("bye_happy_001");
+  const motion::Motion b = LoadClip("bye_old_001");
+  const motion::Motion c = LoadClip("guide_tired_001");
+  const std::vector<motion::Motion> abc = {a, b, c}, cab = {c, a, b};
+  absl::StatusOr<std::shared_ptr<const Style>> l1 = BuildStyle(model(), abc);
+  absl::StatusOr<std::shared_ptr<const Style>> l2 = BuildStyle(model(), cab);
+  ASSERT_TRUE(l1.ok() && l2.ok()) << l1.status() << l2.status();
+  EXPECT_EQ((*l1)->bank->tokens(), (*l2)->bank->tokens());
+  EXPECT_EQ((*l1)->bank->encoded(), (*l2)->bank->encoded());
+  EXPECT_EQ((*l1)->bank->keys(), (*l2)->bank->keys());
+  EXPECT_EQ((*l1)->latent_mean, (*l2)->latent_mean);
+  EXPECT_EQ((*l1)->clip_tokens, (*l2)->clip_tokens);
+  EXPECT_EQ((*l1)->num_clips(), 3);
+  EXPECT_EQ((*l1)->frames, a.num_frames + b.num_frames + c.num_frames);
+
+  // Every clip's columns are that clip's own single-clip bank.
+  int total = 0;
+  for (const motion::Motion* m : {&a, &b, &c}) {
+    absl::StatusOr<std::shared_ptr<const Style>> one = BuildStyle(model(), *m);
+    ASSERT_TRUE(one.ok());
+    const model::StyleBank& s = *(*one)->bank;
+    total += static_cast<int>(s.size());
+    bool found = false;
+    Eigen::Index first = 0;
+    for (int n : (*l1)->clip_tokens) {
+      if (n == s.size() &&
+          (*l1)->bank->encoded().middleCols(first, n) == s.encoded() &&
+          (*l1)->bank->tokens().middleCols(first, n) == s.tokens()) {
+        found = true;
+      }
+      first += n;
+    }
+    EXPECT_TRUE(found);
+  }
+  EXPECT_EQ((*l1)->num_tokens(), total);
+}
+
+TEST_F(StyleTest, LibraryErrorsNameTheClip) {
+  const motion::Motion good = LoadClip("bye_happy_001");
+  const std::vector<motion::Motion> with_short = {good, FirstFrames(good, 3)};
+  absl::StatusOr<std::shared_ptr<const Style>> s =
+      BuildStyle(model(), with_short);
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.status().message(), HasSubstr("style clip 1: "));
+  EXPECT_FALSE(BuildStyle(model(), absl::Span<const motion::Motion>()).ok());
+  const std::vector<motion::Motion> too_many(kMaxStyleClips + 1, good);
+  absl::StatusOr<std::shared_ptr<const Style>> many =
+      BuildStyle(model(), too_many);
+  ASSERT_FALSE(many.ok());
+  EXPECT_THAT(many.status().message(), HasSubstr("limit"));
 }
 
 }  // namespace

@@ -32,6 +32,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -252,6 +253,14 @@ class StyleBank {
   // InvalidArgument when empty, of the wrong height or not finite.
   static absl::StatusOr<std::shared_ptr<const StyleBank>> Build(
       const StyleTransformer& transformer, const ConstMatRef& style_tokens,
+      std::string model_id);
+  // A style library: each clip's tokens are encoded by TE on their own
+  // (positions from 0, full band) and the bank is their union, columns in
+  // the order given; the CLS output is the mean of the clips' CLS outputs.
+  // One clip is Build(transformer, clip, model_id) exactly.
+  // InvalidArgument for no clips or as above for any clip (naming it).
+  static absl::StatusOr<std::shared_ptr<const StyleBank>> Build(
+      const StyleTransformer& transformer, const std::vector<Mat>& clip_tokens,
       std::string model_id);
 
   const std::string& model_id() const { return model_id_; }

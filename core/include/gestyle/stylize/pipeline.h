@@ -28,12 +28,14 @@
 #include "gestyle/model/model.h"
 #include "gestyle/motion/motion.h"
 #include "gestyle/stylize/style.h"
+#include "gestyle/stylize/transfer.h"
 
 namespace gestyle::stylize {
 
 struct StylizeOptions {
   Method method = Method::kSoft;
   int lookahead_tokens = model::kMaxLookahead;  // f in 0..omega
+  float strength = kDefaultStrength;            // 0..1, transfer.h
 };
 
 // Errors: InvalidArgument (messages start "content clip: ") when the content

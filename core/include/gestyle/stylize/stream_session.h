@@ -34,12 +34,14 @@
 #include "gestyle/model/model.h"
 #include "gestyle/motion/skeleton.h"
 #include "gestyle/stylize/style.h"
+#include "gestyle/stylize/transfer.h"
 
 namespace gestyle::stylize {
 
 struct StreamOptions {
   Method method = Method::kSoft;
   int lookahead_tokens = model::kMaxLookahead;
+  float strength = kDefaultStrength;  // 0..1, transfer.h
   double input_fps = model::kModelFps;
 };
 

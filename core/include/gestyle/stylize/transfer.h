@@ -16,6 +16,10 @@
 //   avatarnet: token n whitened per latent frame with the band statistics
 //     above, normalised to unit length, matched by cosine to the style's
 //     whitened unit tokens; the raw style token of the best match (eq. 18).
+// Strength s in [0, 1] blends the result with the content token itself:
+//   out = s * transferred + (1 - s) * content token n,
+// so s = 0 gives the content's own latent (the auto-encoder reconstruction
+// once decoded) and s = 1 the method as the paper defines it.
 // With f = omega and a clip of at most omega+1 tokens every band is the
 // whole clip, which is eq. 17 / 18 as the paper writes them (token 0's band
 // ends at token omega, so longer clips see band-limited statistics).
@@ -43,15 +47,24 @@ absl::Status CheckTransferArguments(const model::Model* model,
                                     const Style* style, int lookahead_tokens,
                                     absl::string_view who);
 
+// The service's default strength, chosen by the ground-truth evaluation
+// (docs/RESULTS.md).
+inline constexpr float kDefaultStrength = 0.5f;
+
+// InvalidArgument "<who>: strength S is outside [0, 1]" for a value outside
+// [0, 1] or not finite.
+absl::Status CheckStrength(float strength, absl::string_view who);
+
 // Holds the scratch for one caller (one stream, or one offline run); never
 // allocates in Transfer. Not thread-safe; cheap to create.
 class TokenTransfer {
  public:
-  // CheckTransferArguments' errors; InvalidArgument when a baseline's style
-  // lacks its statistics.
+  // CheckTransferArguments' and CheckStrength's errors; InvalidArgument when
+  // a baseline's style lacks its statistics.
   static absl::StatusOr<TokenTransfer> Create(
       std::shared_ptr<const model::Model> model,
-      std::shared_ptr<const Style> style, Method method, int lookahead_tokens);
+      std::shared_ptr<const Style> style, Method method, int lookahead_tokens,
+      float strength = 1.0f);
 
   // window: raw content tokens, kTokenDim x K, column i = token
   // window_first + i; it must hold the clamped band of `token` (and may hold
@@ -62,6 +75,7 @@ class TokenTransfer {
 
   Method method() const;
   int lookahead_tokens() const;
+  float strength() const;
 
   TokenTransfer(TokenTransfer&&) noexcept;
   TokenTransfer& operator=(TokenTransfer&&) noexcept;
