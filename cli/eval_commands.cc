@@ -3,10 +3,12 @@
 // directory (Tables 1-3 and the reference errors), as JSON, Markdown and an
 // SVG bar chart.
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <optional>
 #include <set>
@@ -24,9 +26,11 @@
 #include "common.h"
 #include "gestyle/eval/metrics.h"
 #include "gestyle/eval/protocol.h"
+#include "gestyle/eval/quality.h"
 #include "gestyle/model/model.h"
 #include "gestyle/motion/bvh.h"
 #include "gestyle/stylize/style.h"
+#include "gestyle/stylize/transfer.h"
 #include "nlohmann/json.hpp"
 
 namespace gestyle::cli {
@@ -244,6 +248,11 @@ struct Source {
   std::vector<std::string> unrecognised;
 };
 
+json LibraryJson(const eval::LibraryReport& library);
+std::string LibraryMarkdown(const eval::LibraryReport& library,
+                            const std::vector<stylize::Method>& methods,
+                            const std::vector<float>& strengths);
+
 json ReportJson(const eval::EvalReport& report, const model::Model& model,
                 const Source& source,
                 const std::vector<stylize::Method>& methods,
@@ -256,6 +265,9 @@ json ReportJson(const eval::EvalReport& report, const model::Model& model,
   j["style_window"] = eval::kStyleWindow;
   j["style_hop"] = eval::kStyleHop;
   j["join"] = report.join;
+  j["style_library"] = Str(eval::StyleLibraryName(report.style_library));
+  j["contents"] = report.contents;
+  j["strengths"] = report.strengths;
   j["model"] = {{"source", source.model},
                 {"id", report.model_id},
                 {"provenance", model.metadata().provenance},
@@ -324,6 +336,7 @@ json ReportJson(const eval::EvalReport& report, const model::Model& model,
     protocols[Str(eval::ProtocolName(p.protocol))] = pj;
   }
   j["protocols"] = protocols;
+  if (report.library) j["leave_one_content_out"] = LibraryJson(*report.library);
   if (report.protocols.size() > 1) {
     const std::vector<eval::PairReport> all = AllPairs(report);
     json names = json::array();
@@ -381,17 +394,21 @@ std::string MethodRows(const std::vector<eval::MethodTable>& tables) {
 std::string ReportMarkdown(const eval::EvalReport& report, const Source& source,
                            const std::vector<stylize::Method>& methods) {
   std::string md;
-  absl::StrAppend(&md, "Definition `",
-                  Str(eval::DefinitionName(report.definition)), "`, trim ",
-                  report.trim, " frames at ", eval::kMetricFps,
-                  " fps, FastDTW radius ", report.dtw_radius,
-                  ", style windows of ", eval::kStyleWindow, " frames (hop ",
-                  eval::kStyleHop, "); model `", source.model, "` (id ",
-                  report.model_id.substr(0, 16), "); ", report.clips, " clips",
-                  report.join ? ", joined per content and style" : "",
-                  ".\n\nCounts: *pairs* = pairs evaluated; *n* = pairs that "
-                  "define mean and worst / pairs that define w25 (four or "
-                  "more errors); *windows* = result windows scored.\n");
+  absl::StrAppend(
+      &md, "Definition `", Str(eval::DefinitionName(report.definition)),
+      "`, trim ", report.trim, " frames at ", eval::kMetricFps,
+      " fps, FastDTW radius ", report.dtw_radius, ", style windows of ",
+      eval::kStyleWindow, " frames (hop ", eval::kStyleHop, "); model `",
+      source.model, "` (id ", report.model_id.substr(0, 16), "); ",
+      report.clips, " clips",
+      report.join ? ", joined per content and style" : "", "; contents ",
+      absl::StrJoin(report.contents, ", "),
+      report.library
+          ? ""
+          : absl::StrFormat("; strength %g", report.strengths.front()),
+      ".\n\nCounts: *pairs* = pairs evaluated; *n* = pairs that "
+      "define mean and worst / pairs that define w25 (four or "
+      "more errors); *windows* = result windows scored.\n");
   for (const eval::ProtocolReport& p : report.protocols) {
     const std::string name = Str(eval::ProtocolName(p.protocol));
     absl::StrAppend(&md, "\n## ", name, "-scenario transfer (", p.pairs.size(),
@@ -444,6 +461,10 @@ std::string ReportMarkdown(const eval::EvalReport& report, const Source& source,
         absl::StrAppend(&md, "\n");
       }
     }
+  }
+  if (report.library) {
+    absl::StrAppend(
+        &md, LibraryMarkdown(*report.library, methods, report.strengths));
   }
   if (report.protocols.size() > 1) {
     const std::vector<eval::PairReport> all = AllPairs(report);
@@ -571,6 +592,329 @@ std::string ReportSvg(const eval::EvalReport& report, const Source& source,
   return svg;
 }
 
+// ------------------------------------------- leave-one-content-out output
+
+json QualityJson(const eval::MotionQuality& q) {
+  return {{"frames", q.frames},
+          {"rotation_step_p99_deg", Optional(q.rotation_step_p99_deg)},
+          {"foot_skate_cm_per_s", Optional(q.foot_skate_cm_per_s)},
+          {"contact_steps", q.contact_steps}};
+}
+
+json RowIdJson(const eval::RowId& row) {
+  json j;
+  j["name"] = eval::RowName(row);
+  switch (row.kind) {
+    case eval::RowKind::kContent:
+      j["kind"] = "content";
+      break;
+    case eval::RowKind::kReconstruction:
+      j["kind"] = "reconstruction";
+      j["strength"] = 0.0;
+      break;
+    case eval::RowKind::kMethod:
+      j["kind"] = "method";
+      j["method"] = Str(MethodName(row.method));
+      j["strength"] = row.strength;
+      break;
+  }
+  return j;
+}
+
+json RowTableJson(const eval::RowTable& t) {
+  json j = RowIdJson(t.row);
+  j["pairs"] = t.pairs;
+  j["reference"] = AggregateJson(t.reference);
+  j["style_vs_real"] = AggregateJson(t.style);
+  j["leak"] = {{"content_error", AggregateJson(t.content)},
+               {"nearest_library_error", Optional(t.nearest_library)},
+               {"pairs", t.leak_pairs},
+               {"nearer_library", t.nearer_library}};
+  j["quality"] = {{"rotation_step_p99_deg", Optional(t.rotation_step_p99_deg)},
+                  {"foot_skate_cm_per_s", Optional(t.foot_skate_cm_per_s)}};
+  return j;
+}
+
+json LibraryJson(const eval::LibraryReport& library) {
+  json j;
+  j["pairs"] = library.pairs.size();
+  json rows = json::array();
+  for (const eval::RowTable& t : library.rows) rows.push_back(RowTableJson(t));
+  j["rows"] = rows;
+  j["real"] = {
+      {"clips", library.real.clips},
+      {"rotation_step_p99_deg", Optional(library.real.rotation_step_p99_deg)},
+      {"foot_skate_cm_per_s", Optional(library.real.foot_skate_cm_per_s)}};
+  json pairs = json::array();
+  for (const eval::LibraryPairReport& p : library.pairs) {
+    json pj;
+    pj["content"] = p.content;
+    pj["target_style"] = p.target_style;
+    pj["library"] = p.library;
+    pj["library_tokens"] = p.library_tokens;
+    pj["references"] = p.references;
+    json rq = json::array();
+    for (const eval::MotionQuality& q : p.reference_quality) {
+      rq.push_back(QualityJson(q));
+    }
+    pj["reference_quality"] = rq;
+    json scores = json::array();
+    for (const eval::GroundTruthScore& s : p.rows) {
+      json sj = RowIdJson(s.row);
+      json reference = json::array(), style = json::array();
+      for (const eval::Summary& r : s.reference) {
+        reference.push_back(SummaryJson(r));
+      }
+      for (const eval::Summary& r : s.style) style.push_back(SummaryJson(r));
+      sj["reference"] = reference;
+      sj["style_vs_real"] = style;
+      sj["content_error"] = SummaryJson(s.content);
+      sj["nearest_library_error"] = Optional(s.nearest_library);
+      sj["nearest_library_clip"] = s.nearest_library_clip.empty()
+                                       ? json(nullptr)
+                                       : json(s.nearest_library_clip);
+      const std::optional<bool> nearer = eval::NearerLibrary(s);
+      sj["nearer_library"] = nearer ? json(*nearer) : json(nullptr);
+      sj["quality"] = QualityJson(s.quality);
+      scores.push_back(sj);
+    }
+    pj["rows"] = scores;
+    pairs.push_back(pj);
+  }
+  j["pair_results"] = pairs;
+  return j;
+}
+
+std::string LibraryMarkdown(const eval::LibraryReport& library,
+                            const std::vector<stylize::Method>& methods,
+                            const std::vector<float>& strengths) {
+  std::string md;
+  size_t library_clips = 0, references = 0;
+  for (const eval::LibraryPairReport& p : library.pairs) {
+    library_clips += p.library.size();
+    references += p.references.size();
+  }
+  absl::StrAppend(
+      &md, "\n## Ground truth, leave-one-content-out style library (",
+      library.pairs.size(),
+      " pairs)\n\nEach pair is a `normal` content clip and a target style; "
+      "the style is the library of every clip of that style of another "
+      "content (",
+      Figure(library.pairs.empty()
+                 ? std::optional<double>()
+                 : std::optional<double>(static_cast<double>(library_clips) /
+                                         library.pairs.size())),
+      " clips on average), and the judge is the real performance of the "
+      "content in that style (",
+      references,
+      " (pair, take) combinations). *Reference*: the hands' DTW error against "
+      "the real performance (m); *style vs real*: the style error with the "
+      "real performance in the style role; *n* = (pair, take) combinations "
+      "that define mean and worst / w25.\n\n"
+      "| Row | reference mean | worst | w25% | style vs real mean | worst | "
+      "w25% | n reference | n style |\n"
+      "|---|---|---|---|---|---|---|---|---|\n");
+  for (const eval::RowTable& t : library.rows) {
+    absl::StrAppend(&md, "| ", eval::RowName(t.row), " | ",
+                    SixFigures(t.reference, t.style), " | ",
+                    Counts(t.reference), " | ", Counts(t.style), " |\n");
+  }
+  absl::StrAppend(
+      &md,
+      "\nLeak: the result's content error (m) against its content clip and "
+      "against the nearest library clip (the smallest mean over the "
+      "library's clips); *nearer library* = pairs whose result is nearer a "
+      "library clip than its own content.\n\n"
+      "| Row | vs content | vs nearest library | nearer library |\n"
+      "|---|---|---|---|\n");
+  for (const eval::RowTable& t : library.rows) {
+    absl::StrAppend(&md, "| ", eval::RowName(t.row), " | ",
+                    Figure(t.content.mean), " | ", Figure(t.nearest_library),
+                    " | ", t.nearer_library, "/", t.leak_pairs, " |\n");
+  }
+  absl::StrAppend(
+      &md, "\nMotion quality (means over pairs), at ", eval::kMetricFps,
+      " fps: *rotation step* = p99 over frames of the largest local-rotation "
+      "change of a model joint between consecutive frames (degrees); *foot "
+      "skate* = mean horizontal speed of the foot joints while within ",
+      absl::StrFormat("%g", eval::kContactHeightCm),
+      " cm of the clip's floor (cm/s).\n\n"
+      "| Row | rotation step p99 (deg) | foot skate (cm/s) |\n"
+      "|---|---|---|\n");
+  absl::StrAppend(&md, "| real performance (", library.real.clips,
+                  " clip-pairs) | ", Figure(library.real.rotation_step_p99_deg),
+                  " | ", Figure(library.real.foot_skate_cm_per_s), " |\n");
+  for (const eval::RowTable& t : library.rows) {
+    absl::StrAppend(&md, "| ", eval::RowName(t.row), " | ",
+                    Figure(t.rotation_step_p99_deg), " | ",
+                    Figure(t.foot_skate_cm_per_s), " |\n");
+  }
+  if (strengths.size() > 1) {
+    absl::StrAppend(&md,
+                    "\nStrength sweep: mean reference error / mean style "
+                    "error vs real / pairs nearer the library, per method "
+                    "and strength.\n\n| Method |");
+    for (float s : strengths)
+      absl::StrAppend(&md, absl::StrFormat(" s=%g |", s));
+    absl::StrAppend(&md, "\n|---|");
+    for (size_t k = 0; k < strengths.size(); ++k) absl::StrAppend(&md, "---|");
+    absl::StrAppend(&md, "\n");
+    for (stylize::Method m : methods) {
+      absl::StrAppend(&md, "| ", MethodLabel(m), " |");
+      for (float s : strengths) {
+        for (const eval::RowTable& t : library.rows) {
+          if (!(t.row == eval::RowId{eval::RowKind::kMethod, m, s})) continue;
+          absl::StrAppend(&md, " ", Figure(t.reference.mean), " / ",
+                          Figure(t.style.mean), " / ", t.nearer_library, "/",
+                          t.leak_pairs, " |");
+        }
+      }
+      absl::StrAppend(&md, "\n");
+    }
+  }
+  return md;
+}
+
+// Mean reference error against strength, one line per method, with the
+// unchanged content and the auto-encoder reconstruction as horizontal
+// lines: where a method's line runs below the content's, stylizing brought
+// the result nearer the real performance than not stylizing.
+std::string SweepSvg(const eval::EvalReport& report, const Source& source,
+                     const std::vector<stylize::Method>& methods) {
+  static constexpr const char* kColors[] = {"#d62728", "#1f77b4", "#2ca02c",
+                                            "#ff7f0e"};
+  constexpr double kWidth = 760, kHeight = 420, kLeft = 70, kRight = 180,
+                   kTop = 50, kBottom = 50;
+  const eval::LibraryReport& library = *report.library;
+  const double plot_w = kWidth - kLeft - kRight,
+               plot_h = kHeight - kTop - kBottom;
+  std::optional<double> content, reconstruction;
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  auto extend = [&](const std::optional<double>& v) {
+    if (!v) return;
+    lo = std::min(lo, *v);
+    hi = std::max(hi, *v);
+  };
+  for (const eval::RowTable& t : library.rows) {
+    if (t.row.kind == eval::RowKind::kContent) content = t.reference.mean;
+    if (t.row.kind == eval::RowKind::kReconstruction) {
+      reconstruction = t.reference.mean;
+    }
+    extend(t.reference.mean);
+  }
+  if (!std::isfinite(lo)) lo = 0, hi = 1;
+  const double pad = std::max(1e-6, 0.1 * (hi - lo));
+  lo = std::max(0.0, lo - pad);
+  hi += pad;
+  double s_lo = 0, s_hi = 1;
+  if (!report.strengths.empty()) {
+    s_lo = std::min<double>(0.0, *std::min_element(report.strengths.begin(),
+                                                   report.strengths.end()));
+    s_hi =
+        std::max(1.0, static_cast<double>(*std::max_element(
+                          report.strengths.begin(), report.strengths.end())));
+  }
+  auto x = [&](double s) {
+    return kLeft + plot_w * (s - s_lo) / (s_hi - s_lo);
+  };
+  auto y = [&](double v) { return kTop + plot_h * (hi - v) / (hi - lo); };
+
+  std::string svg = absl::StrFormat(
+      "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"%.0f\" "
+      "height=\"%.0f\" viewBox=\"0 0 %.0f %.0f\" font-family=\"sans-serif\" "
+      "font-size=\"11\">\n<rect width=\"100%%\" height=\"100%%\" "
+      "fill=\"white\"/>\n",
+      kWidth, kHeight, kWidth, kHeight);
+  absl::StrAppend(
+      &svg,
+      absl::StrFormat(
+          "<text x=\"%.0f\" y=\"22\" font-size=\"12\">Reference error (mean, "
+          "m) vs strength - leave-one-content-out, %d pairs, model %s, "
+          "definition %s</text>\n",
+          kLeft, static_cast<int>(library.pairs.size()),
+          XmlEscape(source.model),
+          Str(eval::DefinitionName(report.definition))));
+  for (int tick = 0; tick <= 4; ++tick) {
+    const double v = lo + (hi - lo) * tick / 4;
+    absl::StrAppend(
+        &svg, absl::StrFormat(
+                  "<line x1=\"%.0f\" y1=\"%.1f\" x2=\"%.0f\" y2=\"%.1f\" "
+                  "stroke=\"#ddd\"/><text x=\"%.0f\" y=\"%.1f\" "
+                  "text-anchor=\"end\">%.3g</text>\n",
+                  kLeft, y(v), kLeft + plot_w, y(v), kLeft - 6, y(v) + 4, v));
+  }
+  for (int tick = 0; tick <= 4; ++tick) {
+    const double s = s_lo + (s_hi - s_lo) * tick / 4;
+    absl::StrAppend(&svg,
+                    absl::StrFormat("<text x=\"%.1f\" y=\"%.0f\" "
+                                    "text-anchor=\"middle\">%.2g</text>\n",
+                                    x(s), kTop + plot_h + 16, s));
+  }
+  absl::StrAppend(
+      &svg, absl::StrFormat(
+                "<rect x=\"%.0f\" y=\"%.0f\" width=\"%.0f\" height=\"%.0f\" "
+                "fill=\"none\" stroke=\"black\"/>\n<text x=\"%.0f\" y=\"%.0f\" "
+                "text-anchor=\"middle\">strength</text>\n",
+                kLeft, kTop, plot_w, plot_h, kLeft + plot_w / 2, kHeight - 12));
+  double legend_y = kTop + 10;
+  auto legend = [&](const std::string& color, const std::string& dash,
+                    const std::string& label) {
+    absl::StrAppend(
+        &svg,
+        absl::StrFormat(
+            "<line x1=\"%.0f\" y1=\"%.0f\" x2=\"%.0f\" y2=\"%.0f\" "
+            "stroke=\"%s\" stroke-width=\"2\" stroke-dasharray=\"%s\"/>"
+            "<text x=\"%.0f\" y=\"%.0f\">%s</text>\n",
+            kLeft + plot_w + 10, legend_y, kLeft + plot_w + 34, legend_y, color,
+            dash, kLeft + plot_w + 40, legend_y + 4, XmlEscape(label)));
+    legend_y += 18;
+  };
+  auto hline = [&](const std::optional<double>& v, const char* color,
+                   const char* dash, const std::string& label) {
+    if (!v) return;
+    absl::StrAppend(
+        &svg, absl::StrFormat(
+                  "<line x1=\"%.0f\" y1=\"%.1f\" x2=\"%.0f\" y2=\"%.1f\" "
+                  "stroke=\"%s\" stroke-width=\"1.5\" "
+                  "stroke-dasharray=\"%s\"><title>%s: %.4g</title></line>\n",
+                  kLeft, y(*v), kLeft + plot_w, y(*v), color, dash,
+                  XmlEscape(label), *v));
+    legend(color, dash, label);
+  };
+  hline(content, "black", "6 4", "content (unchanged)");
+  hline(reconstruction, "#888", "2 3", "auto-encoder reconstruction");
+  for (size_t k = 0; k < methods.size(); ++k) {
+    std::string points;
+    std::string dots;
+    for (float s : report.strengths) {
+      for (const eval::RowTable& t : library.rows) {
+        if (!(t.row == eval::RowId{eval::RowKind::kMethod, methods[k], s}) ||
+            !t.reference.mean) {
+          continue;
+        }
+        absl::StrAppend(
+            &points, absl::StrFormat("%.1f,%.1f ", x(s), y(*t.reference.mean)));
+        absl::StrAppend(
+            &dots, absl::StrFormat(
+                       "<circle cx=\"%.1f\" cy=\"%.1f\" r=\"3\" fill=\"%s\">"
+                       "<title>%s s=%g: %.4g</title></circle>\n",
+                       x(s), y(*t.reference.mean), kColors[k % 4],
+                       Str(MethodName(methods[k])), s, *t.reference.mean));
+      }
+    }
+    if (!points.empty()) {
+      absl::StrAppend(&svg,
+                      absl::StrFormat("<polyline points=\"%s\" fill=\"none\" "
+                                      "stroke=\"%s\" stroke-width=\"2\"/>\n",
+                                      points, kColors[k % 4]),
+                      dots);
+    }
+    legend(kColors[k % 4], "none", MethodLabel(methods[k]));
+  }
+  absl::StrAppend(&svg, "</svg>\n");
+  return svg;
+}
+
 absl::Status WriteText(const std::string& path, const std::string& text) {
   std::ofstream out(path, std::ios::binary);
   out << text;
@@ -595,12 +939,32 @@ int RunEval(int argc, char** argv) {
        "comma-separated: soft,hard,avatarnet,adain (default all)"},
       {"styles", true, "comma-separated target styles (default all)"},
       {"join", false, "concatenate the clips that share content and style"},
+      {"style-library", true,
+       "single (default: one style clip per pair, the paper's protocol) or "
+       "leave-one-content-out (the style is every clip of the target style "
+       "of another content; results are judged against the real "
+       "performance; --protocol inter)"},
+      {"contents", true,
+       "comma-separated gesture contents (default: every content with a "
+       "normal clip and a clip in another style, except dataset-1's "
+       "locomotion: walk, walk-back, walk-left, walk-right, run, dash)"},
+      {"strength", true,
+       absl::StrFormat("transfer strength in [0, 1] (default %g; 0 = the "
+                       "content's own latent, 1 = the paper's full swap)",
+                       stylize::kDefaultStrength)},
+      {"strengths", true,
+       "comma-separated strengths to sweep (leave-one-content-out only)"},
       kDefinitionOption,
       kTrimOption,
       {"limit", true, "evaluate at most N pairs per protocol"},
       {"json", true, "write the full report as JSON to this file"},
       {"markdown", true, "write the tables as Markdown to this file"},
-      {"svg", true, "write a bar chart of style error per style and method"},
+      {"svg", true,
+       "write a bar chart of style error per style and method (single) or "
+       "the strength sweep plot (leave-one-content-out)"},
+      {"sweep-svg", true,
+       "write reference error against strength, with the unchanged content "
+       "(leave-one-content-out only)"},
       {"quiet", false, "do not print progress"},
       {"help", false, "show this help"},
   };
@@ -608,6 +972,8 @@ int RunEval(int argc, char** argv) {
       "gestyle eval (--model M | --random-init SEED) --data DIR "
       "[--manifest CSV] --protocol intra|inter|both "
       "[--methods soft,hard,avatarnet,adain] [--styles a,b,c] [--join] "
+      "[--style-library single|leave-one-content-out] [--contents a,b] "
+      "[--strength S | --strengths S1,S2,...] [--sweep-svg OUT.svg] "
       "[--definition reference|paper-text] [--trim N] [--limit N] "
       "[--json OUT.json] [--markdown OUT.md] [--svg OUT.svg]",
       specs);
@@ -659,6 +1025,91 @@ int RunEval(int argc, char** argv) {
     }
   }
   options.join = args->Has("join");
+  if (args->Has("style-library")) {
+    absl::StatusOr<eval::StyleLibrary> library =
+        eval::ParseStyleLibrary(*args->Get("style-library"));
+    if (!library.ok()) {
+      return UsageError(
+          absl::InvalidArgumentError(absl::StrCat("option --style-library: ",
+                                                  library.status().message())),
+          usage);
+    }
+    options.style_library = *library;
+  }
+  const bool by_library =
+      options.style_library == eval::StyleLibrary::kLeaveOneContentOut;
+  if (by_library && protocol != "inter") {
+    return UsageError(
+        absl::InvalidArgumentError(
+            "option --style-library leave-one-content-out: the library holds "
+            "other contents, so it takes --protocol inter"),
+        usage);
+  }
+  if (args->Has("contents")) {
+    options.contents = SplitList(*args->Get("contents"));
+    if (options.contents.empty()) {
+      return UsageError(
+          absl::InvalidArgumentError("option --contents: no content given"),
+          usage);
+    }
+  }
+  if (args->Has("strength") && args->Has("strengths")) {
+    return UsageError(absl::InvalidArgumentError(
+                          "options --strength and --strengths exclude each "
+                          "other"),
+                      usage);
+  }
+  if (args->Has("strengths") && !by_library) {
+    return UsageError(absl::InvalidArgumentError(
+                          "option --strengths: a sweep needs --style-library "
+                          "leave-one-content-out"),
+                      usage);
+  }
+  if ((args->Has("sweep-svg")) && !by_library) {
+    return UsageError(
+        absl::InvalidArgumentError(
+            "option --sweep-svg needs --style-library leave-one-content-out"),
+        usage);
+  }
+  {
+    const std::string option =
+        args->Has("strengths") ? "strengths" : "strength";
+    const std::vector<std::string> values = args->Has(option)
+                                                ? SplitList(*args->Get(option))
+                                                : std::vector<std::string>{};
+    if (args->Has(option)) {
+      if (values.empty()) {
+        return UsageError(absl::InvalidArgumentError(absl::StrCat(
+                              "option --", option, ": no strength given")),
+                          usage);
+      }
+      options.strengths.clear();
+    }
+    for (const std::string& v : values) {
+      float strength = 0;
+      if (!absl::SimpleAtof(v, &strength)) {
+        return UsageError(
+            absl::InvalidArgumentError(absl::StrCat("option --", option, ": '",
+                                                    v, "' is not a number")),
+            usage);
+      }
+      if (absl::Status st = stylize::CheckStrength(
+              strength, absl::StrCat("option --", option));
+          !st.ok()) {
+        return UsageError(st, usage);
+      }
+      if (std::find(options.strengths.begin(), options.strengths.end(),
+                    strength) == options.strengths.end()) {
+        options.strengths.push_back(strength);
+      }
+    }
+    if (values.size() > 1 && option == "strength") {
+      return UsageError(absl::InvalidArgumentError(
+                            "option --strength takes one value; sweep with "
+                            "--strengths"),
+                        usage);
+    }
+  }
   absl::StatusOr<eval::MetricOptions> metric_options = MetricOptionsFrom(*args);
   if (!metric_options.ok()) return UsageError(metric_options.status(), usage);
   options.metrics = *metric_options;
@@ -712,6 +1163,15 @@ int RunEval(int argc, char** argv) {
                    style.c_str());
     }
   }
+  for (const std::string& content : options.contents) {
+    const bool found = std::any_of(
+        clips.begin(), clips.end(),
+        [&](const eval::ClipEntry& c) { return c.content == content; });
+    if (!found) {
+      std::fprintf(stderr, "gestyle: warning: no clip of content '%s'\n",
+                   content.c_str());
+    }
+  }
   absl::StatusOr<eval::EvalReport> report = eval::RunEvaluation(
       *model, clips, options, [quiet](std::string_view line) {
         if (!quiet) std::fprintf(stderr, "  %s\n", Str(line).c_str());
@@ -733,8 +1193,16 @@ int RunEval(int argc, char** argv) {
     }
   }
   if (args->Has("svg")) {
-    if (absl::Status s = WriteText(*args->Get("svg"),
-                                   ReportSvg(*report, source, options.methods));
+    const std::string svg = report->library
+                                ? SweepSvg(*report, source, options.methods)
+                                : ReportSvg(*report, source, options.methods);
+    if (absl::Status s = WriteText(*args->Get("svg"), svg); !s.ok()) {
+      return Fail(s);
+    }
+  }
+  if (args->Has("sweep-svg")) {
+    if (absl::Status s = WriteText(*args->Get("sweep-svg"),
+                                   SweepSvg(*report, source, options.methods));
         !s.ok()) {
       return Fail(s);
     }

@@ -23,6 +23,7 @@ add_library(gestyle_core
   src/eval/dtw.cc
   src/eval/metrics.cc
   src/eval/protocol.cc
+  src/eval/quality.cc
 )
 target_include_directories(gestyle_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(gestyle_core PUBLIC

@@ -98,6 +98,26 @@ absl::Status CheckTrim(int trim) {
   return absl::OkStatus();
 }
 
+// Result frames scored: under kReference a result longer than the content
+// is cut to the content's length before the trims.
+int ResultFrames(const Signals& content, const Signals& result,
+                 Definition definition) {
+  return definition == Definition::kReference
+             ? std::min(result.frames(), content.frames())
+             : result.frames();
+}
+
+// First content frame and frame count the content error reads, for the
+// content's and the (cut) result's frame counts.
+std::pair<int, int> ContentSpan(int content_frames, int result_frames, int trim,
+                                Definition definition) {
+  if (definition == Definition::kReference) {
+    const int result_scored = std::max(0, result_frames - 2 * trim);
+    return {trim, std::min(result_scored, std::max(0, content_frames - trim))};
+  }
+  return {trim, std::max(0, content_frames - 2 * trim)};
+}
+
 }  // namespace
 
 absl::StatusOr<Definition> ParseDefinition(std::string_view name) {
@@ -324,23 +344,14 @@ absl::StatusOr<Metrics> ScoreSignals(const Signals& content,
   Metrics m;
   m.definition = options.definition;
   m.trim = trim;
-  const int tc = content.frames(), ts = style.frames(), tr = result.frames();
+  const int tc = content.frames(), ts = style.frames();
+  const int tr = ResultFrames(content, result, options.definition);
   const int result_end = tr - trim;
   m.result_frames = std::max(0, result_end - trim);
   m.style_frames = std::max(0, ts - 2 * trim);
-
-  Eigen::MatrixXd content_hands, result_hands;
-  if (reference) {
-    const int aligned = std::min(m.result_frames, std::max(0, tc - trim));
-    content_hands = Rows(content.hands, trim, trim + aligned);
-    result_hands = Rows(result.hands, trim, trim + aligned);
-  } else {
-    content_hands = Rows(content.hands, trim, tc - trim);
-    result_hands = Rows(result.hands, trim, result_end);
-  }
-  m.content_frames = static_cast<int>(content_hands.rows());
+  m.content_frames = ContentSpan(tc, tr, trim, options.definition).second;
   absl::StatusOr<std::vector<double>> content_errors =
-      AlignedErrors(content_hands, result_hands, options.dtw_radius);
+      ContentErrors(content, result, options);
   if (!content_errors.ok()) return content_errors.status();
   m.content_errors = *std::move(content_errors);
 
@@ -376,6 +387,27 @@ absl::StatusOr<Metrics> ComputeMetrics(const motion::Motion& content,
     signals[k] = *std::move(s);
   }
   return ScoreSignals(signals[0], signals[1], signals[2], options);
+}
+
+absl::StatusOr<std::vector<double>> ContentErrors(
+    const Signals& content, const Signals& result,
+    const MetricOptions& options) {
+  const int trim = EffectiveTrim(options);
+  if (absl::Status s = CheckTrim(trim); !s.ok()) return s;
+  if (content.hands.cols() != kHandDims || result.hands.cols() != kHandDims) {
+    return absl::InvalidArgumentError(
+        "content errors: hand signals must have 6 columns");
+  }
+  const int tr = ResultFrames(content, result, options.definition);
+  const auto [first, count] =
+      ContentSpan(content.frames(), tr, trim, options.definition);
+  const Eigen::MatrixXd content_hands =
+      Rows(content.hands, first, first + count);
+  const Eigen::MatrixXd result_hands =
+      options.definition == Definition::kReference
+          ? Rows(result.hands, trim, trim + count)
+          : Rows(result.hands, trim, tr - trim);
+  return AlignedErrors(content_hands, result_hands, options.dtw_radius);
 }
 
 absl::StatusOr<std::vector<double>> ReferenceErrors(

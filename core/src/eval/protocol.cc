@@ -5,9 +5,11 @@
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <memory>
 #include <optional>
+#include <set>
 #include <sstream>
 #include <string>
 #include <string_view>
@@ -20,6 +22,8 @@
 #include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "gestyle/model/config.h"
 #include "gestyle/motion/bvh.h"
@@ -115,15 +119,19 @@ std::pair<double, Eigen::Vector3d> HipsPlacement(const motion::Motion& m, int f,
   return {yaw, motion::GlobalPosition(m.skeleton, r, t, hips)};
 }
 
+bool Contains(absl::Span<const std::string> list, std::string_view name) {
+  return std::find(list.begin(), list.end(), name) != list.end();
+}
+
 std::string PairName(const ClipGroup& content, const ClipGroup& style) {
   return absl::StrCat(content.Name(), " x ", style.Name());
 }
 
 }  // namespace
 
-bool IsGestureContent(std::string_view content) {
-  return std::find(kGestureContents.begin(), kGestureContents.end(), content) !=
-         kGestureContents.end();
+bool IsLocomotionContent(std::string_view content) {
+  return std::find(kLocomotionContents.begin(), kLocomotionContents.end(),
+                   content) != kLocomotionContents.end();
 }
 
 std::optional<ClipEntry> ParseClipName(std::string_view path) {
@@ -281,6 +289,18 @@ std::vector<ClipGroup> GroupClips(absl::Span<const ClipEntry> clips,
   return groups;
 }
 
+std::vector<std::string> GestureContents(absl::Span<const ClipEntry> clips) {
+  std::set<std::string> neutral, styled;
+  for (const ClipEntry& c : clips) {
+    if (IsLocomotionContent(c.content)) continue;
+    (c.style == kNeutralStyle ? neutral : styled).insert(c.content);
+  }
+  std::vector<std::string> out;
+  std::set_intersection(neutral.begin(), neutral.end(), styled.begin(),
+                        styled.end(), std::back_inserter(out));
+  return out;
+}
+
 absl::StatusOr<Protocol> ParseProtocol(std::string_view name) {
   if (name == "intra") return Protocol::kIntra;
   if (name == "inter") return Protocol::kInter;
@@ -294,15 +314,15 @@ std::string_view ProtocolName(Protocol protocol) {
 
 std::vector<EvalPair> BuildPairs(absl::Span<const ClipGroup> groups,
                                  Protocol protocol,
+                                 absl::Span<const std::string> gestures,
                                  absl::Span<const std::string> styles) {
   std::vector<int> contents, style_groups;
   for (int g = 0; g < static_cast<int>(groups.size()); ++g) {
     const ClipGroup& group = groups[g];
-    if (!IsGestureContent(group.content)) continue;
+    if (!Contains(gestures, group.content)) continue;
     if (group.style == kNeutralStyle) {
       contents.push_back(g);
-    } else if (styles.empty() || std::find(styles.begin(), styles.end(),
-                                           group.style) != styles.end()) {
+    } else if (styles.empty() || Contains(styles, group.style)) {
       style_groups.push_back(g);
     }
   }
@@ -323,6 +343,145 @@ std::vector<EvalPair> BuildPairs(absl::Span<const ClipGroup> groups,
     }
   }
   return pairs;
+}
+
+absl::StatusOr<StyleLibrary> ParseStyleLibrary(std::string_view name) {
+  if (name == "single") return StyleLibrary::kSingle;
+  if (name == "leave-one-content-out") return StyleLibrary::kLeaveOneContentOut;
+  return absl::InvalidArgumentError(
+      absl::StrCat("unknown style library '", std::string(name),
+                   "' (single, leave-one-content-out)"));
+}
+
+std::string_view StyleLibraryName(StyleLibrary library) {
+  return library == StyleLibrary::kSingle ? "single" : "leave-one-content-out";
+}
+
+std::vector<LibraryPair> BuildLibraryPairs(
+    absl::Span<const ClipGroup> groups, absl::Span<const std::string> contents,
+    absl::Span<const std::string> styles) {
+  std::set<std::string> targets;
+  for (const ClipGroup& g : groups) {
+    if (g.style == kNeutralStyle || !Contains(contents, g.content)) continue;
+    if (styles.empty() || Contains(styles, g.style)) targets.insert(g.style);
+  }
+  std::vector<LibraryPair> pairs;
+  for (int c = 0; c < static_cast<int>(groups.size()); ++c) {
+    const ClipGroup& content = groups[c];
+    if (content.style != kNeutralStyle || !Contains(contents, content.content))
+      continue;
+    for (const std::string& style : targets) {
+      LibraryPair pair{c, style, {}, {}};
+      for (int g = 0; g < static_cast<int>(groups.size()); ++g) {
+        if (groups[g].style != style || !Contains(contents, groups[g].content))
+          continue;
+        (groups[g].content == content.content ? pair.references : pair.library)
+            .push_back(g);
+      }
+      if (!pair.references.empty() && !pair.library.empty()) {
+        pairs.push_back(std::move(pair));
+      }
+    }
+  }
+  return pairs;
+}
+
+std::string RowName(const RowId& row) {
+  switch (row.kind) {
+    case RowKind::kContent:
+      return "content (unchanged)";
+    case RowKind::kReconstruction:
+      return "auto-encoder reconstruction";
+    case RowKind::kMethod:
+      break;
+  }
+  return absl::StrFormat(
+      "%s s=%g", std::string(stylize::MethodName(row.method)), row.strength);
+}
+
+std::optional<bool> NearerLibrary(const GroundTruthScore& score) {
+  if (!score.content.mean || !score.nearest_library) return std::nullopt;
+  return *score.nearest_library < *score.content.mean;
+}
+
+namespace {
+
+// Mean of the defined values, absent when none is.
+class OptionalMean {
+ public:
+  void Add(const std::optional<double>& v) {
+    if (!v) return;
+    sum_ += *v;
+    ++n_;
+  }
+  std::optional<double> Get() const {
+    return n_ > 0 ? std::optional<double>(sum_ / n_) : std::nullopt;
+  }
+
+ private:
+  double sum_ = 0;
+  int n_ = 0;
+};
+
+}  // namespace
+
+std::vector<RowTable> AggregateRows(absl::Span<const LibraryPairReport> pairs) {
+  std::vector<RowId> ids;
+  for (const LibraryPairReport& p : pairs) {
+    for (const GroundTruthScore& r : p.rows) {
+      if (std::find(ids.begin(), ids.end(), r.row) == ids.end()) {
+        ids.push_back(r.row);
+      }
+    }
+  }
+  std::vector<RowTable> tables;
+  for (const RowId& id : ids) {
+    RowTable t;
+    t.row = id;
+    std::vector<Summary> reference, style, content;
+    OptionalMean nearest, rotation, skate;
+    for (const LibraryPairReport& p : pairs) {
+      for (const GroundTruthScore& r : p.rows) {
+        if (!(r.row == id)) continue;
+        ++t.pairs;
+        reference.insert(reference.end(), r.reference.begin(),
+                         r.reference.end());
+        style.insert(style.end(), r.style.begin(), r.style.end());
+        content.push_back(r.content);
+        nearest.Add(r.nearest_library);
+        if (std::optional<bool> nearer = NearerLibrary(r)) {
+          ++t.leak_pairs;
+          if (*nearer) ++t.nearer_library;
+        }
+        rotation.Add(r.quality.rotation_step_p99_deg);
+        skate.Add(r.quality.foot_skate_cm_per_s);
+      }
+    }
+    t.reference = AggregateSummaries(reference);
+    t.style = AggregateSummaries(style);
+    t.content = AggregateSummaries(content);
+    t.nearest_library = nearest.Get();
+    t.rotation_step_p99_deg = rotation.Get();
+    t.foot_skate_cm_per_s = skate.Get();
+    tables.push_back(std::move(t));
+  }
+  return tables;
+}
+
+QualityTable AggregateReferenceQuality(
+    absl::Span<const LibraryPairReport> pairs) {
+  QualityTable t;
+  OptionalMean rotation, skate;
+  for (const LibraryPairReport& p : pairs) {
+    for (const MotionQuality& q : p.reference_quality) {
+      ++t.clips;
+      rotation.Add(q.rotation_step_p99_deg);
+      skate.Add(q.foot_skate_cm_per_s);
+    }
+  }
+  t.rotation_step_p99_deg = rotation.Get();
+  t.foot_skate_cm_per_s = skate.Get();
+  return t;
 }
 
 absl::StatusOr<motion::Motion> JoinClips(absl::Span<const motion::Motion> clips,
@@ -473,11 +632,13 @@ Table1 AggregateTable1(absl::Span<const PairReport> pairs) {
 namespace {
 
 // A group loaded once: the motion at the model rate (joined when it has
-// several clips), its metric signals and, once used as a style, its style.
+// several clips), its metric signals and, once used as a style, its style;
+// once measured, its quality.
 struct LoadedGroup {
   motion::Motion motion;
   Signals signals;
   std::shared_ptr<const stylize::Style> style;
+  std::optional<MotionQuality> quality;
 };
 
 absl::StatusOr<motion::Motion> LoadAtModelRate(const std::string& path) {
@@ -490,6 +651,10 @@ absl::StatusOr<motion::Motion> LoadAtModelRate(const std::string& path) {
                         absl::StrCat(path, ": ", r.status().message()));
   }
   return r;
+}
+
+absl::Status Prefixed(const absl::Status& s, const std::string& prefix) {
+  return absl::Status(s.code(), absl::StrCat(prefix, ": ", s.message()));
 }
 
 class GroupCache {
@@ -511,19 +676,13 @@ class GroupCache {
       loaded->motion = std::move(motions.front());
     } else {
       absl::StatusOr<motion::Motion> joined = JoinClips(motions);
-      if (!joined.ok()) {
-        return absl::Status(
-            joined.status().code(),
-            absl::StrCat(group.Name(), ": ", joined.status().message()));
-      }
+      if (!joined.ok()) return Prefixed(joined.status(), group.Name());
       loaded->motion = *std::move(joined);
     }
     absl::StatusOr<Signals> signals =
         ExtractSignals(loaded->motion, definition_);
     if (!signals.ok()) {
-      return absl::Status(signals.status().code(),
-                          absl::StrCat(group.clips.front().path, ": ",
-                                       signals.status().message()));
+      return Prefixed(signals.status(), group.clips.front().path);
     }
     loaded->signals = *std::move(signals);
     LoadedGroup* raw = loaded.get();
@@ -538,20 +697,53 @@ class GroupCache {
     if (!(*loaded)->style) {
       absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
           stylize::BuildStyle(model, (*loaded)->motion);
-      if (!style.ok()) {
-        return absl::Status(
-            style.status().code(),
-            absl::StrCat(groups_[g].Name(), ": ", style.status().message()));
-      }
+      if (!style.ok()) return Prefixed(style.status(), groups_[g].Name());
       (*loaded)->style = *std::move(style);
     }
     return (*loaded)->style;
+  }
+
+  // The style library of these groups, built once per set of groups.
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> Library(
+      const model::Model& model, const std::vector<int>& members) {
+    if (auto it = libraries_.find(members); it != libraries_.end()) {
+      return it->second;
+    }
+    std::vector<motion::Motion> motions;
+    std::vector<std::string> names;
+    for (int g : members) {
+      absl::StatusOr<LoadedGroup*> loaded = Get(g);
+      if (!loaded.ok()) return loaded.status();
+      motions.push_back((*loaded)->motion);
+      names.push_back(groups_[g].Name());
+    }
+    absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+        stylize::BuildStyle(model, motions);
+    if (!style.ok()) {
+      return Prefixed(
+          style.status(),
+          absl::StrCat("style library [", absl::StrJoin(names, ", "), "]"));
+    }
+    libraries_.emplace(members, *style);
+    return *style;
+  }
+
+  absl::StatusOr<MotionQuality> Quality(int g) {
+    absl::StatusOr<LoadedGroup*> loaded = Get(g);
+    if (!loaded.ok()) return loaded.status();
+    if (!(*loaded)->quality) {
+      absl::StatusOr<MotionQuality> q = MeasureQuality((*loaded)->motion);
+      if (!q.ok()) return Prefixed(q.status(), groups_[g].Name());
+      (*loaded)->quality = *q;
+    }
+    return *(*loaded)->quality;
   }
 
  private:
   const std::vector<ClipGroup>& groups_;
   Definition definition_;
   std::map<int, std::unique_ptr<LoadedGroup>> loaded_;
+  std::map<std::vector<int>, std::shared_ptr<const stylize::Style>> libraries_;
 };
 
 absl::StatusOr<PairReport> EvaluatePair(const model::Model& model,
@@ -579,15 +771,14 @@ absl::StatusOr<PairReport> EvaluatePair(const model::Model& model,
     report.reference = groups[pair.reference].Name();
   }
   const std::string name = PairName(groups[pair.content], groups[pair.style]);
-  auto fail = [&](const absl::Status& s) {
-    return absl::Status(s.code(), absl::StrCat(name, ": ", s.message()));
-  };
+  auto fail = [&](const absl::Status& s) { return Prefixed(s, name); };
 
   for (stylize::Method method : options.methods) {
     absl::StatusOr<motion::Motion> result = stylize::StylizeOffline(
         model, **style, (*content)->motion,
         stylize::StylizeOptions{.method = method,
-                                .lookahead_tokens = model::kMaxLookahead});
+                                .lookahead_tokens = model::kMaxLookahead,
+                                .strength = options.strengths.front()});
     if (!result.ok()) return fail(result.status());
     absl::StatusOr<Signals> signals =
         ExtractSignals(*result, options.metrics.definition);
@@ -619,12 +810,165 @@ absl::StatusOr<PairReport> EvaluatePair(const model::Model& model,
   return report;
 }
 
-}  // namespace
+// The groups a library pair reads, loaded.
+struct LibraryInputs {
+  LoadedGroup* content = nullptr;
+  std::vector<LoadedGroup*> references;
+  std::vector<LoadedGroup*> library;
+  std::vector<std::string> library_names;
+};
 
-absl::StatusOr<EvalReport> RunEvaluation(const model::Model& model,
-                                         absl::Span<const ClipEntry> clips,
-                                         const EvalOptions& options,
-                                         const ProgressFn& progress) {
+absl::StatusOr<GroundTruthScore> ScoreAgainstTruth(
+    const RowId& row, const motion::Motion& motion, const LibraryInputs& inputs,
+    const MetricOptions& options) {
+  GroundTruthScore score;
+  score.row = row;
+  absl::StatusOr<Signals> signals = ExtractSignals(motion, options.definition);
+  if (!signals.ok()) return signals.status();
+  for (const LoadedGroup* reference : inputs.references) {
+    absl::StatusOr<std::vector<double>> errors =
+        ReferenceErrors(*signals, reference->signals, options);
+    if (!errors.ok()) return errors.status();
+    score.reference.push_back(Summarize(*errors));
+    absl::StatusOr<Metrics> metrics = ScoreSignals(
+        inputs.content->signals, reference->signals, *signals, options);
+    if (!metrics.ok()) return metrics.status();
+    score.style.push_back(metrics->style);
+  }
+  absl::StatusOr<std::vector<double>> content =
+      ContentErrors(inputs.content->signals, *signals, options);
+  if (!content.ok()) return content.status();
+  score.content = Summarize(*content);
+  for (size_t k = 0; k < inputs.library.size(); ++k) {
+    absl::StatusOr<std::vector<double>> errors =
+        ContentErrors(inputs.library[k]->signals, *signals, options);
+    if (!errors.ok()) return errors.status();
+    const std::optional<double> mean = Summarize(*errors).mean;
+    if (mean && (!score.nearest_library || *mean < *score.nearest_library)) {
+      score.nearest_library = mean;
+      score.nearest_library_clip = inputs.library_names[k];
+    }
+  }
+  absl::StatusOr<MotionQuality> quality = MeasureQuality(motion);
+  if (!quality.ok()) return quality.status();
+  score.quality = *quality;
+  return score;
+}
+
+absl::StatusOr<LibraryPairReport> EvaluateLibraryPair(
+    const model::Model& model, const std::vector<ClipGroup>& groups,
+    const LibraryPair& pair, const EvalOptions& options, GroupCache& cache) {
+  LibraryPairReport report;
+  report.pair = pair;
+  report.content = groups[pair.content].Name();
+  report.target_style = pair.target_style;
+  LibraryInputs inputs;
+  absl::StatusOr<LoadedGroup*> content = cache.Get(pair.content);
+  if (!content.ok()) return content.status();
+  inputs.content = *content;
+  for (int r : pair.references) {
+    absl::StatusOr<LoadedGroup*> loaded = cache.Get(r);
+    if (!loaded.ok()) return loaded.status();
+    inputs.references.push_back(*loaded);
+    report.references.push_back(groups[r].Name());
+    absl::StatusOr<MotionQuality> quality = cache.Quality(r);
+    if (!quality.ok()) return quality.status();
+    report.reference_quality.push_back(*quality);
+  }
+  for (int l : pair.library) {
+    absl::StatusOr<LoadedGroup*> loaded = cache.Get(l);
+    if (!loaded.ok()) return loaded.status();
+    inputs.library.push_back(*loaded);
+    inputs.library_names.push_back(groups[l].Name());
+  }
+  report.library = inputs.library_names;
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+      cache.Library(model, pair.library);
+  if (!style.ok()) return style.status();
+  report.library_tokens = (*style)->num_tokens();
+
+  const std::string name =
+      absl::StrCat(report.content, " in ", pair.target_style);
+  auto score = [&](const RowId& row,
+                   const motion::Motion& motion) -> absl::Status {
+    absl::StatusOr<GroundTruthScore> s =
+        ScoreAgainstTruth(row, motion, inputs, options.metrics);
+    if (!s.ok())
+      return Prefixed(s.status(), absl::StrCat(name, ", ", RowName(row)));
+    report.rows.push_back(*std::move(s));
+    return absl::OkStatus();
+  };
+  auto stylize = [&](stylize::Method method,
+                     float strength) -> absl::StatusOr<motion::Motion> {
+    absl::StatusOr<motion::Motion> result = stylize::StylizeOffline(
+        model, **style, inputs.content->motion,
+        stylize::StylizeOptions{.method = method,
+                                .lookahead_tokens = model::kMaxLookahead,
+                                .strength = strength});
+    if (!result.ok()) return Prefixed(result.status(), name);
+    return result;
+  };
+
+  if (absl::Status s = score({RowKind::kContent}, inputs.content->motion);
+      !s.ok()) {
+    return s;
+  }
+  absl::StatusOr<motion::Motion> reconstruction =
+      stylize(stylize::Method::kSoft, 0.0f);
+  if (!reconstruction.ok()) return reconstruction.status();
+  if (absl::Status s = score({RowKind::kReconstruction}, *reconstruction);
+      !s.ok()) {
+    return s;
+  }
+  for (stylize::Method method : options.methods) {
+    for (float strength : options.strengths) {
+      absl::StatusOr<motion::Motion> result = stylize(method, strength);
+      if (!result.ok()) return result.status();
+      if (absl::Status s = score({RowKind::kMethod, method, strength}, *result);
+          !s.ok()) {
+        return s;
+      }
+    }
+  }
+  return report;
+}
+
+// Why a protocol found no pairs, from what the data offered.
+std::string NoPairsReason(const std::vector<ClipGroup>& groups,
+                          absl::Span<const std::string> contents,
+                          absl::Span<const std::string> styles) {
+  if (contents.empty()) {
+    std::set<std::string> all;
+    for (const ClipGroup& g : groups) all.insert(g.content);
+    return absl::StrCat(
+        "no gesture content: none of the ", groups.size(),
+        " clip groups' contents (", absl::StrJoin(all, ", "), ") has a '",
+        std::string(kNeutralStyle),
+        "' clip and a clip in another style (locomotion contents are left "
+        "out unless named with --contents)");
+  }
+  int neutral = 0, styled = 0;
+  std::set<std::string> offered;
+  for (const ClipGroup& g : groups) {
+    if (!Contains(contents, g.content)) continue;
+    if (g.style == kNeutralStyle) {
+      ++neutral;
+    } else {
+      offered.insert(g.style);
+      if (styles.empty() || Contains(styles, g.style)) ++styled;
+    }
+  }
+  return absl::StrCat(
+      "contents [", absl::StrJoin(contents, ", "), "] have ", neutral, " '",
+      std::string(kNeutralStyle), "' clip groups and ", styled,
+      " clip groups in ",
+      styles.empty()
+          ? std::string("any other style")
+          : absl::StrCat("the styles [", absl::StrJoin(styles, ", "), "]"),
+      " (styles offered: ", absl::StrJoin(offered, ", "), ")");
+}
+
+absl::Status CheckOptions(const EvalOptions& options) {
   if (options.methods.empty()) {
     return absl::InvalidArgumentError("evaluation: no methods");
   }
@@ -640,21 +984,95 @@ absl::StatusOr<EvalReport> RunEvaluation(const model::Model& model,
     return absl::InvalidArgumentError(
         absl::StrCat("evaluation: trim ", trim, " is outside 0..", kMaxTrim));
   }
+  if (options.strengths.empty()) {
+    return absl::InvalidArgumentError("evaluation: no strengths");
+  }
+  for (float s : options.strengths) {
+    if (absl::Status st = stylize::CheckStrength(s, "evaluation"); !st.ok()) {
+      return st;
+    }
+  }
+  if (options.style_library == StyleLibrary::kSingle) {
+    if (options.strengths.size() != 1) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "evaluation: the single-clip protocol takes one strength, got ",
+          options.strengths.size(),
+          " (sweeps are for the leave-one-content-out library)"));
+    }
+  } else if (options.protocols.size() != 1 ||
+             options.protocols.front() != Protocol::kInter) {
+    return absl::InvalidArgumentError(
+        "evaluation: the leave-one-content-out library is an inter protocol "
+        "(the library holds other contents); give the inter protocol only");
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<EvalReport> RunEvaluation(const model::Model& model,
+                                         absl::Span<const ClipEntry> clips,
+                                         const EvalOptions& options,
+                                         const ProgressFn& progress) {
+  if (absl::Status s = CheckOptions(options); !s.ok()) return s;
   EvalReport report;
   report.definition = options.metrics.definition;
-  report.trim = trim;
+  report.trim = EffectiveTrim(options.metrics);
   report.dtw_radius = options.metrics.dtw_radius;
   report.join = options.join;
+  report.style_library = options.style_library;
+  report.contents =
+      options.contents.empty() ? GestureContents(clips) : options.contents;
+  report.strengths = options.strengths;
   report.model_id = model.id();
   report.clips = static_cast<int>(clips.size());
   const std::vector<ClipGroup> groups = GroupClips(clips, options.join);
   report.groups = static_cast<int>(groups.size());
   GroupCache cache(groups, options.metrics.definition);
 
+  if (options.style_library == StyleLibrary::kLeaveOneContentOut) {
+    std::vector<LibraryPair> pairs =
+        BuildLibraryPairs(groups, report.contents, options.styles);
+    if (pairs.empty()) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "evaluation: no leave-one-content-out pairs (each needs a content "
+          "clip, a real performance of its content in the target style and "
+          "a clip of that style of another content): ",
+          NoPairsReason(groups, report.contents, options.styles)));
+    }
+    if (options.limit > 0 &&
+        pairs.size() > static_cast<size_t>(options.limit)) {
+      pairs.resize(options.limit);
+    }
+    LibraryReport library;
+    for (size_t k = 0; k < pairs.size(); ++k) {
+      if (progress) {
+        progress(absl::StrCat("library ", k + 1, "/", pairs.size(), ": ",
+                              groups[pairs[k].content].Name(), " in ",
+                              pairs[k].target_style));
+      }
+      absl::StatusOr<LibraryPairReport> pair =
+          EvaluateLibraryPair(model, groups, pairs[k], options, cache);
+      if (!pair.ok()) return pair.status();
+      library.pairs.push_back(*std::move(pair));
+    }
+    library.rows = AggregateRows(library.pairs);
+    library.real = AggregateReferenceQuality(library.pairs);
+    report.library = std::move(library);
+    return report;
+  }
+
   for (Protocol protocol : options.protocols) {
     ProtocolReport pr;
     pr.protocol = protocol;
-    std::vector<EvalPair> pairs = BuildPairs(groups, protocol, options.styles);
+    std::vector<EvalPair> pairs =
+        BuildPairs(groups, protocol, report.contents, options.styles);
+    if (pairs.empty()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("evaluation: the ", std::string(ProtocolName(protocol)),
+                       " protocol has no pairs: ",
+                       NoPairsReason(groups, report.contents, options.styles)));
+    }
     if (options.limit > 0 &&
         pairs.size() > static_cast<size_t>(options.limit)) {
       pairs.resize(options.limit);

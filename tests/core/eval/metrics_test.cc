@@ -140,6 +140,49 @@ TEST(ReferenceMetricsTest, CutsContentAndResultToTheSameLength) {
   EXPECT_THAT(m.content_errors, Each(DoubleNear(0.1, 1e-12)));
 }
 
+TEST(ReferenceMetricsTest, ALongerResultIsCutToTheContentLength) {
+  // Content 221 frames (bye_normal's 111 at 30 fps), result 281: the result
+  // is cut to 221 before the trims, so both sides score 101 frames (not
+  // 281 - 120 = 161), and its style windows come from those frames only.
+  struct Case {
+    int content, result, scored;
+  };
+  for (const Case& c :
+       {Case{221, 281, 101}, Case{221, 221, 101}, Case{300, 250, 130}}) {
+    SCOPED_TRACE(c.result);
+    const Metrics m =
+        Score(Sweep(c.content), Still(400), RaisedSweep(c.result));
+    EXPECT_EQ(m.result_frames, c.scored);
+    EXPECT_EQ(m.content_frames, c.scored);
+    EXPECT_THAT(m.content_errors, SizeIs(c.scored));
+    EXPECT_THAT(m.content_errors, Each(DoubleNear(0.1, 1e-12)));
+  }
+  // 400-frame content and result: 280 frames, windows at 0, 64, 128; cut to
+  // a 300-frame content the result keeps 180 frames, one window.
+  EXPECT_EQ(Score(Sweep(400), Still(400), RaisedSweep(400)).result_windows, 3);
+  EXPECT_EQ(Score(Sweep(300), Still(400), RaisedSweep(400)).result_windows, 1);
+  // paper-text has no cut.
+  const Metrics paper =
+      Score(Sweep(221), Still(400), RaisedSweep(281), PaperText());
+  EXPECT_EQ(paper.result_frames, 281);
+}
+
+TEST(ContentErrorsTest, AreTheContentErrorsOfScoreSignals) {
+  for (const Definition d : {Definition::kReference, Definition::kPaperText}) {
+    absl::StatusOr<Signals> content = ExtractSignals(Sweep(300), d);
+    absl::StatusOr<Signals> result = ExtractSignals(RaisedSweep(350), d);
+    ASSERT_TRUE(content.ok() && result.ok());
+    MetricOptions options;
+    options.definition = d;
+    absl::StatusOr<Metrics> m =
+        ScoreSignals(*content, *content, *result, options);
+    absl::StatusOr<std::vector<double>> errors =
+        ContentErrors(*content, *result, options);
+    ASSERT_TRUE(m.ok() && errors.ok());
+    EXPECT_EQ(*errors, m->content_errors);
+  }
+}
+
 TEST(ReferenceMetricsTest, TrimIsAnOption) {
   const Metrics m = Score(Sweep(300), Still(300), RaisedSweep(300),
                           Options(Definition::kReference, 0));
@@ -312,8 +355,10 @@ TEST(MetricsTest, ResamplesToSixtyFramesPerSecondFirst) {
   const Metrics b = Score(*content60, *style60, *style60);
   EXPECT_EQ(a.content_errors, b.content_errors);
   EXPECT_EQ(a.style_errors, b.style_errors);
-  // 445 frames at 60 fps: 325 after the trims.
-  EXPECT_EQ(a.result_frames, style60->num_frames - 120);
+  // The result (445 frames at 60 fps) is cut to the content's 221 frames,
+  // 101 after the trims.
+  EXPECT_EQ(content60->num_frames, 221);
+  EXPECT_EQ(a.result_frames, content60->num_frames - 120);
   EXPECT_GT(a.content.mean.value_or(0), 0.0);
 }
 

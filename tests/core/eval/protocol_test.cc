@@ -6,13 +6,17 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "gestyle/eval/quality.h"
 #include "gestyle/model/model.h"
+#include "gestyle/motion/bvh.h"
 #include "gestyle/motion/kinematics.h"
 #include "gestyle/motion/reference_skeleton.h"
 #include "gestyle/motion/rotation.h"
@@ -25,6 +29,7 @@ namespace gestyle::eval {
 namespace {
 
 namespace fs = std::filesystem;
+using ::testing::AllOf;
 using ::testing::ElementsAre;
 using ::testing::Field;
 using ::testing::HasSubstr;
@@ -149,6 +154,20 @@ TEST(GroupClipsTest, JoinsClipsOfOneContentAndStyleInOrder) {
   EXPECT_EQ(joined[1].Name(), "bye_happy_001");
 }
 
+TEST(GestureContentsTest, ContentsWithANeutralAndAnotherStyleButNoWalking) {
+  const std::vector<ClipEntry> clips = {
+      Entry("wave-both-hands", "normal"),
+      Entry("wave-both-hands", "happy"),
+      Entry("bye", "happy"),       // no normal clip
+      Entry("respond", "normal"),  // no other style
+      Entry("walk", "normal"),
+      Entry("walk", "old"),  // locomotion
+      Entry("clap", "old"),
+      Entry("clap", "normal")};
+  EXPECT_THAT(GestureContents(clips), ElementsAre("clap", "wave-both-hands"));
+  EXPECT_THAT(GestureContents({}), SizeIs(0));
+}
+
 TEST(BuildPairsTest, IntraAndInterPairsWithReferences) {
   const std::vector<ClipEntry> clips = {
       Entry("bye", "normal"),    Entry("guide", "normal"),
@@ -157,6 +176,8 @@ TEST(BuildPairsTest, IntraAndInterPairsWithReferences) {
       Entry("guide", "old"),     Entry("walk", "old"),
       Entry("respond", "normal")};
   const std::vector<ClipGroup> groups = GroupClips(clips, false);
+  const std::vector<std::string> contents = GestureContents(clips);
+  ASSERT_THAT(contents, ElementsAre("bye", "guide"));
   auto names = [&](const std::vector<EvalPair>& pairs) {
     std::vector<std::string> out;
     for (const EvalPair& p : pairs) {
@@ -168,18 +189,74 @@ TEST(BuildPairsTest, IntraAndInterPairsWithReferences) {
     return out;
   };
   EXPECT_THAT(
-      names(BuildPairs(groups, Protocol::kIntra)),
+      names(BuildPairs(groups, Protocol::kIntra, contents)),
       ElementsAre("bye>bye_happy=bye_happy_001", "bye>bye_old=bye_old_001",
                   "guide>guide_old=guide_old_001"));
-  EXPECT_THAT(
-      names(BuildPairs(groups, Protocol::kInter)),
-      ElementsAre("bye>guide_old=bye_old_001", "guide>bye_happy=none",
-                  "guide>bye_old=guide_old_001", "respond>bye_happy=none",
-                  "respond>bye_old=none", "respond>guide_old=none"));
+  EXPECT_THAT(names(BuildPairs(groups, Protocol::kInter, contents)),
+              ElementsAre("bye>guide_old=bye_old_001", "guide>bye_happy=none",
+                          "guide>bye_old=guide_old_001"));
   const std::vector<std::string> old = {"old"};
   EXPECT_THAT(
-      names(BuildPairs(groups, Protocol::kIntra, old)),
+      names(BuildPairs(groups, Protocol::kIntra, contents, old)),
       ElementsAre("bye>bye_old=bye_old_001", "guide>guide_old=guide_old_001"));
+  // Named contents override the data's: walking joins, respond (no styled
+  // clip) adds content groups but no intra pair.
+  const std::vector<std::string> named = {"walk", "respond"};
+  EXPECT_THAT(names(BuildPairs(groups, Protocol::kIntra, named)),
+              ElementsAre("walk>walk_old=walk_old_001"));
+}
+
+TEST(BuildLibraryPairsTest, TheLibraryLeavesTheContentOut) {
+  const std::vector<ClipEntry> clips = {
+      Entry("bye", "normal"),     Entry("guide", "normal"),
+      Entry("bow", "normal"),     Entry("bye", "old", "001"),
+      Entry("bye", "old", "002"), Entry("guide", "old"),
+      Entry("bow", "happy"),      Entry("guide", "happy"),
+      Entry("walk", "old"),  // locomotion: never in a gesture library
+      Entry("bye", "sad")};  // no other content in sad: no library
+  for (const bool join : {false, true}) {
+    SCOPED_TRACE(join ? "joined" : "separate");
+    const std::vector<ClipGroup> groups = GroupClips(clips, join);
+    const std::vector<std::string> contents = GestureContents(clips);
+    const std::vector<LibraryPair> pairs = BuildLibraryPairs(groups, contents);
+    std::vector<std::string> names;
+    for (const LibraryPair& p : pairs) {
+      const ClipGroup& content = groups[p.content];
+      EXPECT_EQ(content.style, kNeutralStyle);
+      std::vector<std::string> library, references;
+      for (int l : p.library) {
+        EXPECT_NE(groups[l].content, content.content);
+        EXPECT_EQ(groups[l].style, p.target_style);
+        library.push_back(groups[l].Name());
+      }
+      for (int r : p.references) {
+        EXPECT_EQ(groups[r].content, content.content);
+        EXPECT_EQ(groups[r].style, p.target_style);
+        references.push_back(groups[r].Name());
+      }
+      names.push_back(absl::StrCat(content.content, ">", p.target_style, " [",
+                                   absl::StrJoin(library, " "), "] = [",
+                                   absl::StrJoin(references, " "), "]"));
+    }
+    if (join) {
+      EXPECT_THAT(names,
+                  ElementsAre("bye>old [guide_old_001] = [bye_old]",
+                              "guide>happy [bow_happy_001] = [guide_happy_001]",
+                              "guide>old [bye_old] = [guide_old_001]",
+                              "bow>happy [guide_happy_001] = [bow_happy_001]"));
+    } else {
+      EXPECT_THAT(
+          names,
+          ElementsAre("bye>old [guide_old_001] = [bye_old_001 bye_old_002]",
+                      "guide>happy [bow_happy_001] = [guide_happy_001]",
+                      "guide>old [bye_old_001 bye_old_002] = [guide_old_001]",
+                      "bow>happy [guide_happy_001] = [bow_happy_001]"));
+    }
+  }
+  const std::vector<ClipGroup> groups = GroupClips(clips, false);
+  const std::vector<std::string> happy = {"happy"};
+  EXPECT_THAT(BuildLibraryPairs(groups, GestureContents(clips), happy),
+              SizeIs(2));
 }
 
 motion::Motion Walk(int frames, double yaw, const Eigen::Vector3d& start) {
@@ -315,6 +392,223 @@ TEST(RunEvaluationTest, ScoresTheBundledPairs) {
               HasSubstr("/nonexistent/"));
 }
 
+// A data set of bundled clips under names the code has never seen, so
+// nothing can depend on a list of known contents.
+class RenamedDataTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("gestyle_renamed_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  void Add(const std::string& bundled, const std::string& name) {
+    const fs::path to = dir_ / ("x_" + name + ".bvh");
+    if (!fs::exists(to)) fs::copy_file(testing::BundledClip(bundled), to);
+  }
+  void AddGestures() {
+    Add("bye_normal_001", "wave-both-hands_normal_001");
+    Add("bye_happy_001", "wave-both-hands_happy_001");
+    Add("bye_old_001", "wave-both-hands_old_001");
+    Add("guide_normal_001", "point_normal_001");
+    Add("guide_tired_001", "point_happy_001");
+    // Locomotion: its old clip would give wave-both-hands an old library.
+    Add("guide_normal_001", "walk_normal_001");
+    Add("guide_tired_001", "walk_old_001");
+  }
+  std::vector<ClipEntry> Clips() {
+    absl::StatusOr<DataSet> data = ScanDataDir(dir_.string());
+    EXPECT_TRUE(data.ok()) << data.status();
+    return data.ok() ? data->clips : std::vector<ClipEntry>{};
+  }
+  static EvalOptions LibraryOptions() {
+    EvalOptions options;
+    options.style_library = StyleLibrary::kLeaveOneContentOut;
+    options.protocols = {Protocol::kInter};
+    options.methods = {stylize::Method::kSoft, stylize::Method::kAdaIN};
+    options.strengths = {0.0f, 1.0f};
+    return options;
+  }
+
+  fs::path dir_;
+  const model::Model model_ = model::Model::RandomInit(3);
+};
+
+std::string ContentOfGroupName(const std::string& name) {
+  return name.substr(0, name.find('_'));
+}
+
+TEST_F(RenamedDataTest, UnknownContentNamesEvaluate) {
+  AddGestures();
+  const std::vector<ClipEntry> clips = Clips();
+  EvalOptions single;
+  single.protocols = {Protocol::kIntra, Protocol::kInter};
+  single.methods = {stylize::Method::kSoft};
+  absl::StatusOr<EvalReport> report = RunEvaluation(model_, clips, single);
+  ASSERT_TRUE(report.ok()) << report.status();
+  EXPECT_THAT(report->contents, ElementsAre("point", "wave-both-hands"));
+  ASSERT_THAT(report->protocols, SizeIs(2));
+  EXPECT_THAT(report->protocols[0].pairs, SizeIs(3));  // intra
+  EXPECT_THAT(report->protocols[1].pairs, SizeIs(3));  // inter
+
+  absl::StatusOr<EvalReport> library =
+      RunEvaluation(model_, clips, LibraryOptions());
+  ASSERT_TRUE(library.ok()) << library.status();
+  EXPECT_TRUE(library->protocols.empty());
+  ASSERT_TRUE(library->library.has_value());
+  std::vector<std::string> pairs;
+  for (const LibraryPairReport& p : library->library->pairs) {
+    pairs.push_back(absl::StrCat(p.content, " in ", p.target_style, ": [",
+                                 absl::StrJoin(p.library, " "), "]"));
+    for (const std::string& l : p.library) {
+      EXPECT_NE(ContentOfGroupName(l), ContentOfGroupName(p.content));
+    }
+    EXPECT_GT(p.library_tokens, 0);
+    // content, reconstruction, 2 methods x 2 strengths.
+    EXPECT_THAT(p.rows, SizeIs(6));
+  }
+  // walk is locomotion: it neither is evaluated nor lends wave-both-hands
+  // an old library.
+  EXPECT_THAT(pairs, ElementsAre("point_normal_001 in happy: "
+                                 "[wave-both-hands_happy_001]",
+                                 "wave-both-hands_normal_001 in happy: "
+                                 "[point_happy_001]"));
+
+  EvalOptions with_walk = LibraryOptions();
+  with_walk.contents = {"wave-both-hands", "point", "walk"};
+  absl::StatusOr<EvalReport> walking = RunEvaluation(model_, clips, with_walk);
+  ASSERT_TRUE(walking.ok()) << walking.status();
+  EXPECT_THAT(walking->library->pairs, SizeIs(4));  // + walk, wave in old
+}
+
+TEST_F(RenamedDataTest, NoPairsIsAnError) {
+  Add("bye_normal_001", "wave-both-hands_normal_001");
+  Add("guide_normal_001", "point_normal_001");
+  Add("guide_tired_001", "walk_old_001");
+  const std::vector<ClipEntry> clips = Clips();
+  EvalOptions single;
+  single.methods = {stylize::Method::kSoft};
+  for (const EvalOptions& options : {single, LibraryOptions()}) {
+    absl::StatusOr<EvalReport> report = RunEvaluation(model_, clips, options);
+    ASSERT_FALSE(report.ok());
+    EXPECT_EQ(report.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(std::string(report.status().message()),
+                HasSubstr("no gesture content"));
+  }
+  AddGestures();
+  EvalOptions unknown_style = LibraryOptions();
+  unknown_style.styles = {"sleepy"};
+  absl::StatusOr<EvalReport> report =
+      RunEvaluation(model_, Clips(), unknown_style);
+  ASSERT_FALSE(report.ok());
+  EXPECT_EQ(report.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(report.status().message()),
+              AllOf(HasSubstr("no leave-one-content-out pairs"),
+                    HasSubstr("sleepy"), HasSubstr("styles offered: happy")));
+}
+
+TEST_F(RenamedDataTest, ContentAndReconstructionRowsAreWhatTheySay) {
+  AddGestures();
+  absl::StatusOr<EvalReport> report =
+      RunEvaluation(model_, Clips(), LibraryOptions());
+  ASSERT_TRUE(report.ok()) << report.status();
+  const MetricOptions metrics;
+  for (const LibraryPairReport& p : report->library->pairs) {
+    SCOPED_TRACE(p.content);
+    ASSERT_THAT(p.rows, SizeIs(6));
+    ASSERT_EQ(p.rows[0].row.kind, RowKind::kContent);
+    ASSERT_EQ(p.rows[1].row.kind, RowKind::kReconstruction);
+    // The content row is the content clip scored directly.
+    const fs::path content = dir_ / ("x_" + p.content + ".bvh");
+    ASSERT_THAT(p.references, SizeIs(1));
+    const fs::path reference = dir_ / ("x_" + p.references[0] + ".bvh");
+    absl::StatusOr<motion::Motion> c = motion::ReadBvhFile(content.string());
+    absl::StatusOr<motion::Motion> r = motion::ReadBvhFile(reference.string());
+    ASSERT_TRUE(c.ok() && r.ok());
+    absl::StatusOr<Signals> cs = ExtractSignals(*c, Definition::kReference);
+    absl::StatusOr<Signals> rs = ExtractSignals(*r, Definition::kReference);
+    ASSERT_TRUE(cs.ok() && rs.ok());
+    absl::StatusOr<std::vector<double>> direct =
+        ReferenceErrors(*cs, *rs, metrics);
+    ASSERT_TRUE(direct.ok());
+    ASSERT_THAT(p.rows[0].reference, SizeIs(1));
+    EXPECT_EQ(p.rows[0].reference[0].count, static_cast<int>(direct->size()));
+    EXPECT_THAT(p.rows[0].reference[0].mean, Optional(Summarize(*direct).mean));
+    EXPECT_THAT(p.rows[0].content.mean, Optional(0.0));
+    absl::StatusOr<MotionQuality> quality = MeasureQuality(*c);
+    ASSERT_TRUE(quality.ok());
+    EXPECT_EQ(p.rows[0].quality.rotation_step_p99_deg,
+              quality->rotation_step_p99_deg);
+    // Every method at strength 0 is the reconstruction; at 1 it is not.
+    const GroundTruthScore& ae = p.rows[1];
+    for (size_t k = 2; k < p.rows.size(); ++k) {
+      const GroundTruthScore& row = p.rows[k];
+      SCOPED_TRACE(RowName(row.row));
+      ASSERT_EQ(row.row.kind, RowKind::kMethod);
+      if (row.row.strength == 0.0f) {
+        EXPECT_EQ(row.reference[0].mean, ae.reference[0].mean);
+        EXPECT_EQ(row.content.mean, ae.content.mean);
+        EXPECT_EQ(row.nearest_library, ae.nearest_library);
+        EXPECT_EQ(row.quality.foot_skate_cm_per_s,
+                  ae.quality.foot_skate_cm_per_s);
+      } else {
+        EXPECT_NE(row.content.mean, ae.content.mean);
+      }
+    }
+  }
+  const std::vector<RowTable>& rows = report->library->rows;
+  ASSERT_THAT(rows, SizeIs(6));
+  EXPECT_EQ(RowName(rows[0].row), "content (unchanged)");
+  EXPECT_EQ(RowName(rows[1].row), "auto-encoder reconstruction");
+  EXPECT_EQ(RowName(rows[2].row), "soft s=0");
+  EXPECT_EQ(RowName(rows[5].row), "adain s=1");
+  for (const RowTable& t : rows) {
+    EXPECT_EQ(t.pairs, 2);
+    EXPECT_EQ(t.leak_pairs, 2);
+    EXPECT_LE(t.nearer_library, t.leak_pairs);
+  }
+  // The content is at distance 0 from itself, so never nearer the library.
+  EXPECT_EQ(rows[0].nearer_library, 0);
+  EXPECT_EQ(report->library->real.clips, 2);
+}
+
+TEST_F(RenamedDataTest, RefusesBadLibraryOptions) {
+  AddGestures();
+  const std::vector<ClipEntry> clips = Clips();
+  struct Case {
+    const char* what;
+    std::function<void(EvalOptions&)> change;
+    const char* message;
+  };
+  const Case cases[] = {
+      {"intra", [](EvalOptions& o) { o.protocols = {Protocol::kIntra}; },
+       "inter protocol"},
+      {"strength", [](EvalOptions& o) { o.strengths = {1.5f}; }, "1.5"},
+      {"no strength", [](EvalOptions& o) { o.strengths.clear(); },
+       "no strengths"},
+      {"single sweep",
+       [](EvalOptions& o) {
+         o.style_library = StyleLibrary::kSingle;
+         o.protocols = {Protocol::kInter};
+       },
+       "one strength"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.what);
+    EvalOptions options = LibraryOptions();
+    c.change(options);
+    absl::StatusOr<EvalReport> report = RunEvaluation(model_, clips, options);
+    ASSERT_FALSE(report.ok());
+    EXPECT_EQ(report.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(std::string(report.status().message()), HasSubstr(c.message));
+  }
+  EXPECT_THAT(ParseStyleLibrary("leave-one-content-out"),
+              absl::StatusOr<StyleLibrary>(StyleLibrary::kLeaveOneContentOut));
+  EXPECT_FALSE(ParseStyleLibrary("loo").ok());
+}
+
 // ---------------------------------------------------------- the CLI
 
 std::string ReadAll(const fs::path& p) {
@@ -370,11 +664,26 @@ TEST_F(EvalCliTest, EvalOnASmallManifestWritesTheTables) {
   const fs::path json_path = dir_ / "eval.json", md = dir_ / "eval.md",
                  svg = dir_ / "eval.svg";
   std::string err;
-  ASSERT_EQ(Gestyle({"eval", "--random-init", "1", "--data",
-                     testing::BundledDir().string(), "--manifest",
-                     manifest.string(), "--protocol", "both", "--methods",
-                     "soft,hard", "--json", json_path.string(), "--markdown",
-                     md.string(), "--svg", svg.string(), "--quiet"},
+  ASSERT_EQ(Gestyle({"eval",
+                     "--random-init",
+                     "1",
+                     "--data",
+                     testing::BundledDir().string(),
+                     "--manifest",
+                     manifest.string(),
+                     "--protocol",
+                     "both",
+                     "--contents",
+                     "bye,guide",
+                     "--methods",
+                     "soft,hard",
+                     "--json",
+                     json_path.string(),
+                     "--markdown",
+                     md.string(),
+                     "--svg",
+                     svg.string(),
+                     "--quiet"},
                     &err),
             0)
       << err;

@@ -5,6 +5,9 @@
 // - positions: forward kinematics with the Hips' local rotation set to the
 //   identity and its translation (and those of its ancestors) to zero, so
 //   the frame is the Hips' own, without its motion; metres;
+// - a result longer than its content is first cut to the content's length
+//   (as the authors' evaluator does, so a result never scores frames the
+//   content does not have);
 // - trims: the first and last `trim` frames of the result and of the style
 //   are dropped; the content's frames from `trim` on are used, and content
 //   and result are cut to the shorter of the two;
@@ -160,6 +163,13 @@ absl::StatusOr<Metrics> ComputeMetrics(const motion::Motion& content,
                                        const motion::Motion& style,
                                        const motion::Motion& result,
                                        const MetricOptions& options = {});
+
+// The content errors of ScoreSignals alone (cut, trims and FastDTW as the
+// definition says). InvalidArgument on a bad trim or hand signals without 6
+// columns.
+absl::StatusOr<std::vector<double>> ContentErrors(const Signals& content,
+                                                  const Signals& result,
+                                                  const MetricOptions& options);
 
 // Hand-trajectory errors of `result` against a real performance
 // (`reference`): both trimmed at both ends like a result, then

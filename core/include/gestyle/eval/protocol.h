@@ -5,12 +5,19 @@
 // Clips are recognised by their file names, `[prefix_]content_style_id.bvh`
 // (e.g. dataset-1_bye_happy_001.bvh: content "bye", style "happy", id
 // "001"; names may contain '-' but not '_'), or listed in a CSV manifest
-// (path,content,style). Content clips are the `normal` clips of the gesture
-// contents; style clips are the other clips of the gesture contents; the
-// reference of a pair is the clip of the content clip's content in the style
-// clip's style, when there is one.
+// (path,content,style). The gesture contents are read from the data (see
+// GestureContents) or given. Content clips are the `normal` clips of the
+// gesture contents; style clips are their other clips; the reference of a
+// pair is the clip of the content clip's content in the style clip's style,
+// when there is one.
+// Style given as one clip (StyleLibrary::kSingle, the paper's protocol):
 // - intra: every content clip x every style clip of the same content;
 // - inter: every content clip x every style clip of another content.
+// Style given as a library (kLeaveOneContentOut, DESIGN.md "Beyond the
+// paper": the judge is ground truth): every content clip x every target
+// style with a reference; the style is every clip of that style whose
+// content is another gesture content, and each result is judged against
+// the real performance of its content in the target style.
 #ifndef GESTYLE_EVAL_PROTOCOL_H_
 #define GESTYLE_EVAL_PROTOCOL_H_
 
@@ -25,16 +32,20 @@
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
 #include "gestyle/eval/metrics.h"
+#include "gestyle/eval/quality.h"
 #include "gestyle/model/model.h"
 #include "gestyle/motion/motion.h"
 #include "gestyle/stylize/style.h"
+#include "gestyle/stylize/transfer.h"
 
 namespace gestyle::eval {
 
 inline constexpr std::string_view kNeutralStyle = "normal";
-inline constexpr std::array<std::string_view, 5> kGestureContents = {
-    "bow", "bye", "guide", "byebye", "respond"};
-bool IsGestureContent(std::string_view content);
+// Dataset-1's locomotion contents: they carry the styles too, but are not
+// gestures, so GestureContents leaves them out.
+inline constexpr std::array<std::string_view, 6> kLocomotionContents = {
+    "walk", "walk-back", "walk-left", "walk-right", "run", "dash"};
+bool IsLocomotionContent(std::string_view content);
 
 struct ClipEntry {
   std::string path;
@@ -86,6 +97,11 @@ struct ClipGroup {
 };
 std::vector<ClipGroup> GroupClips(absl::Span<const ClipEntry> clips, bool join);
 
+// The gesture contents of a data set, sorted: every content with a
+// kNeutralStyle clip and a clip in at least one other style, except the
+// kLocomotionContents.
+std::vector<std::string> GestureContents(absl::Span<const ClipEntry> clips);
+
 enum class Protocol { kIntra, kInter };
 // "intra", "inter".
 absl::StatusOr<Protocol> ParseProtocol(std::string_view name);
@@ -98,11 +114,37 @@ struct EvalPair {
   int style = -1;
   int reference = -1;
 };
-// The protocol's pairs, content groups in order, then style groups in
-// order. `styles` restricts the style clips to those styles (empty: all).
+// The protocol's pairs over the groups of `contents`, content groups in
+// order, then style groups in order. `styles` restricts the style clips to
+// those styles (empty: all).
 std::vector<EvalPair> BuildPairs(absl::Span<const ClipGroup> groups,
                                  Protocol protocol,
+                                 absl::Span<const std::string> contents,
                                  absl::Span<const std::string> styles = {});
+
+enum class StyleLibrary { kSingle, kLeaveOneContentOut };
+// "single", "leave-one-content-out".
+absl::StatusOr<StyleLibrary> ParseStyleLibrary(std::string_view name);
+std::string_view StyleLibraryName(StyleLibrary library);
+
+// One leave-one-content-out pair: indices into the groups.
+struct LibraryPair {
+  int content = -1;
+  std::string target_style;
+  // Every group in the target style whose content is another of the
+  // protocol's contents; never the content's own.
+  std::vector<int> library;
+  // Every group of the content in the target style (the real performance:
+  // each take, or one joined group).
+  std::vector<int> references;
+};
+// Content groups (kNeutralStyle groups of `contents`) in order, then target
+// styles sorted; a (content, style) pair is formed when the style has a
+// reference and a non-empty library. `styles` restricts the target styles
+// (empty: every style but kNeutralStyle).
+std::vector<LibraryPair> BuildLibraryPairs(
+    absl::Span<const ClipGroup> groups, absl::Span<const std::string> contents,
+    absl::Span<const std::string> styles = {});
 
 // Frames of the slerp between two joined clips, at the clips' rate.
 inline constexpr int kJoinTransitionFrames = 12;
@@ -191,12 +233,101 @@ struct ProtocolReport {
   Table1 table1;
 };
 
+// ------------------------------------------- leave-one-content-out report
+
+// One scored motion on a library pair: a row of the ground-truth table.
+enum class RowKind {
+  kContent,         // the content clip itself, unchanged
+  kReconstruction,  // the auto-encoder reconstruction (strength 0)
+  kMethod,          // a method at a strength
+};
+struct RowId {
+  RowKind kind = RowKind::kMethod;
+  stylize::Method method = stylize::Method::kSoft;  // kMethod only
+  float strength = 0;                               // kMethod only
+  bool operator==(const RowId&) const = default;
+};
+// "content (unchanged)", "auto-encoder reconstruction", "soft s=0.5".
+std::string RowName(const RowId& row);
+
+struct GroundTruthScore {
+  RowId row;
+  // One per reference take, in LibraryPair::references order: the hands'
+  // DTW error against the real performance (ReferenceErrors), and the style
+  // error with the real performance in the style role.
+  std::vector<Summary> reference;
+  std::vector<Summary> style;
+  // Leak: the content error against the content clip, and the smallest
+  // mean content error against any one library clip (which one, by name).
+  Summary content;
+  std::optional<double> nearest_library;
+  std::string nearest_library_clip;
+  MotionQuality quality;
+};
+
+struct LibraryPairReport {
+  LibraryPair pair;
+  std::string content;  // group names
+  std::string target_style;
+  std::vector<std::string> library;
+  std::vector<std::string> references;
+  std::vector<MotionQuality> reference_quality;  // per reference
+  int library_tokens = 0;                        // the library's bank size
+  // kContent, kReconstruction, then the methods x strengths in
+  // EvalOptions order (method-major).
+  std::vector<GroundTruthScore> rows;
+};
+
+// Whether the result came nearer a library clip than its content, or
+// absent when either error is undefined.
+std::optional<bool> NearerLibrary(const GroundTruthScore& score);
+
+struct RowTable {
+  RowId row;
+  int pairs = 0;
+  Aggregate reference;                    // over (pair, reference take)
+  Aggregate style;                        // over (pair, reference take)
+  Aggregate content;                      // over pairs
+  std::optional<double> nearest_library;  // mean over pairs defining it
+  int leak_pairs = 0;      // pairs defining both content and library errors
+  int nearer_library = 0;  // of those, pairs nearer a library clip
+  // Means over the pairs that define them.
+  std::optional<double> rotation_step_p99_deg;
+  std::optional<double> foot_skate_cm_per_s;
+};
+// One table per row id that occurs, in first-occurrence order.
+std::vector<RowTable> AggregateRows(absl::Span<const LibraryPairReport> pairs);
+
+// Quality of the real performances (every reference of every pair, each
+// counted once per pair), for the quality table.
+struct QualityTable {
+  int clips = 0;
+  std::optional<double> rotation_step_p99_deg;
+  std::optional<double> foot_skate_cm_per_s;
+};
+QualityTable AggregateReferenceQuality(
+    absl::Span<const LibraryPairReport> pairs);
+
+struct LibraryReport {
+  std::vector<LibraryPairReport> pairs;
+  std::vector<RowTable> rows;
+  QualityTable real;
+};
+
 struct EvalOptions {
+  StyleLibrary style_library = StyleLibrary::kSingle;
+  // kSingle only; kLeaveOneContentOut is inter by construction and takes
+  // {kInter}.
   std::vector<Protocol> protocols = {Protocol::kIntra, Protocol::kInter};
   std::vector<stylize::Method> methods = {
       stylize::Method::kSoft, stylize::Method::kHard,
       stylize::Method::kAvatarNet, stylize::Method::kAdaIN};
   std::vector<std::string> styles;  // target styles; empty: all
+  // Gesture contents; empty: GestureContents(clips).
+  std::vector<std::string> contents;
+  // Every method runs at each strength (0..1): kSingle takes exactly one,
+  // kLeaveOneContentOut sweeps them.
+  std::vector<float> strengths = {stylize::kDefaultStrength};
   bool join = false;
   int limit = 0;  // pairs per protocol, the first ones; 0: all
   MetricOptions metrics;
@@ -207,21 +338,29 @@ struct EvalReport {
   int trim = 0;
   int dtw_radius = kDefaultDtwRadius;
   bool join = false;
+  StyleLibrary style_library = StyleLibrary::kSingle;
+  std::vector<std::string> contents;  // the gesture contents evaluated
+  std::vector<float> strengths;
   std::string model_id;
   int clips = 0;
   int groups = 0;
-  std::vector<ProtocolReport> protocols;  // in EvalOptions::protocols order
+  // kSingle: in EvalOptions::protocols order. kLeaveOneContentOut: empty.
+  std::vector<ProtocolReport> protocols;
+  std::optional<LibraryReport> library;  // kLeaveOneContentOut only
 };
 
 // Called with a one-line description of each pair as it starts.
 using ProgressFn = std::function<void(std::string_view)>;
 
 // Loads each needed clip once (resampled to the model rate, joined when
-// options.join), builds each style once, stylizes every pair's content with
-// every method offline (full lookahead) and scores it. Errors name the clip
-// or pair: a clip that does not load or is too short for the model,
-// InvalidArgument for empty methods or protocols, a negative limit or a bad
-// trim.
+// options.join), builds each style (clip or library) once, stylizes every
+// pair's content with every method at every strength offline (full
+// lookahead) and scores it. Errors name the clip or pair: a clip that does
+// not load or is too short for the model; InvalidArgument for empty methods
+// or protocols, a negative limit, a bad trim, no strength or one outside
+// [0, 1], more than one strength or no protocol under kSingle, protocols
+// other than {kInter} under kLeaveOneContentOut, and a protocol with no
+// pairs (saying which contents and styles the data offered).
 absl::StatusOr<EvalReport> RunEvaluation(const model::Model& model,
                                          absl::Span<const ClipEntry> clips,
                                          const EvalOptions& options,

@@ -1,0 +1,53 @@
+// Motion quality of one clip on its own, beside the content's and the real
+// performance's (DESIGN.md "Beyond the paper"): a style transfer should not
+// add pops or sliding feet the performer did not have.
+//
+// Both figures are taken at kMetricFps (the clip is resampled first), so
+// clips of different rates compare:
+// - rotation step: per pair of consecutive frames, the largest geodesic
+//   angle over the model's joints (the profile's upper and lower joints,
+//   the ones the model rewrites) between the two frames' local rotations;
+//   the figure is the p99 of those per-step maxima (nearest rank), degrees;
+// - foot skate: the floor is the lowest height any profile foot joint
+//   (Foot, Toes, left and right) reaches in the clip; a foot joint is in
+//   contact over a step when it is within kContactHeightCm of the floor at
+//   both frames; the figure is the mean horizontal (x, z) speed of the foot
+//   joints over their contact steps, cm/s.
+#ifndef GESTYLE_EVAL_QUALITY_H_
+#define GESTYLE_EVAL_QUALITY_H_
+
+#include <optional>
+
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+#include "gestyle/motion/motion.h"
+
+namespace gestyle::eval {
+
+inline constexpr double kRotationStepPercentile = 0.99;
+// Contact band above the floor, cm (skeleton units): about the height the
+// toes rise while the foot rolls over them.
+inline constexpr double kContactHeightCm = 3.0;
+
+struct MotionQuality {
+  int frames = 0;  // at kMetricFps
+  // Absent for fewer than two frames.
+  std::optional<double> rotation_step_p99_deg;
+  // Absent when no foot joint is in contact over any step.
+  std::optional<double> foot_skate_cm_per_s;
+  int contact_steps = 0;  // (foot joint, step) samples in contact
+};
+
+// The p-th quantile (0 < p <= 1) of `values` by nearest rank: the
+// ceil(p n)-th smallest; absent for no values.
+std::optional<double> NearestRankPercentile(absl::Span<const double> values,
+                                            double p);
+
+// Errors: the skeleton lacks a profile joint (NotFound naming it); an
+// invalid fps, no frames or frame arrays that do not match num_frames
+// (InvalidArgument).
+absl::StatusOr<MotionQuality> MeasureQuality(const motion::Motion& clip);
+
+}  // namespace gestyle::eval
+
+#endif  // GESTYLE_EVAL_QUALITY_H_

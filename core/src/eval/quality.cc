@@ -1,0 +1,104 @@
+#include "gestyle/eval/quality.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/strings/str_cat.h"
+#include "gestyle/eval/metrics.h"
+#include "gestyle/motion/kinematics.h"
+#include "gestyle/motion/representation.h"
+#include "gestyle/motion/resample.h"
+#include "gestyle/motion/rotation.h"
+
+namespace gestyle::eval {
+
+std::optional<double> NearestRankPercentile(absl::Span<const double> values,
+                                            double p) {
+  if (values.empty() || !(p > 0.0) || p > 1.0) return std::nullopt;
+  std::vector<double> sorted(values.begin(), values.end());
+  const size_t rank = static_cast<size_t>(
+      std::ceil(p * static_cast<double>(sorted.size()) - 1e-9));
+  const size_t k = std::clamp<size_t>(rank, 1, sorted.size()) - 1;
+  std::nth_element(sorted.begin(), sorted.begin() + k, sorted.end());
+  return sorted[k];
+}
+
+absl::StatusOr<MotionQuality> MeasureQuality(const motion::Motion& clip) {
+  if (!std::isfinite(clip.fps) || clip.fps <= 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("quality: invalid frame rate ", clip.fps));
+  }
+  const size_t samples =
+      static_cast<size_t>(std::max(clip.num_frames, 0)) * clip.num_joints();
+  if (clip.num_frames <= 0 || clip.rotations.size() != samples ||
+      clip.translations.size() != samples) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "quality: clip of ", clip.num_frames, " frames holds ",
+        clip.rotations.size(), " rotations and ", clip.translations.size(),
+        " translations for ", clip.num_joints(), " joints"));
+  }
+  absl::StatusOr<motion::ProfileBinding> binding =
+      motion::ProfileBinding::Bind(clip.skeleton);
+  if (!binding.ok()) return binding.status();
+
+  motion::Motion resampled;
+  const motion::Motion* m = &clip;
+  if (std::abs(clip.fps - kMetricFps) > 1e-5 * kMetricFps) {
+    absl::StatusOr<motion::Motion> r = motion::Resample(clip, kMetricFps);
+    if (!r.ok()) return r.status();
+    resampled = *std::move(r);
+    m = &resampled;
+  }
+  const double fps = m->fps;
+
+  MotionQuality out;
+  out.frames = m->num_frames;
+  std::vector<int> joints(binding->upper.begin(), binding->upper.end());
+  joints.insert(joints.end(), binding->lower.begin(), binding->lower.end());
+  std::vector<double> steps;
+  steps.reserve(std::max(m->num_frames - 1, 0));
+  for (int f = 0; f + 1 < m->num_frames; ++f) {
+    double largest = 0.0;
+    for (int j : joints) {
+      largest = std::max(largest, motion::GeodesicAngle(m->rotation(f, j),
+                                                        m->rotation(f + 1, j)));
+    }
+    steps.push_back(largest * 180.0 / std::numbers::pi);
+  }
+  out.rotation_step_p99_deg =
+      NearestRankPercentile(steps, kRotationStepPercentile);
+
+  const std::vector<Eigen::Vector3d> positions = motion::GlobalPositions(*m);
+  const int n = m->num_joints();
+  auto at = [&](int f, int j) -> const Eigen::Vector3d& {
+    return positions[static_cast<size_t>(f) * n + j];
+  };
+  double floor = std::numeric_limits<double>::infinity();
+  for (int f = 0; f < m->num_frames; ++f) {
+    for (int j : binding->feet) floor = std::min(floor, at(f, j).y());
+  }
+  if (!std::isfinite(floor)) {
+    return absl::InvalidArgumentError("quality: foot positions are not finite");
+  }
+  const double contact = floor + kContactHeightCm;
+  double speed_sum = 0.0;
+  for (int f = 0; f + 1 < m->num_frames; ++f) {
+    for (int j : binding->feet) {
+      const Eigen::Vector3d& a = at(f, j);
+      const Eigen::Vector3d& b = at(f + 1, j);
+      if (a.y() > contact || b.y() > contact) continue;
+      speed_sum += fps * std::hypot(b.x() - a.x(), b.z() - a.z());
+      ++out.contact_steps;
+    }
+  }
+  if (out.contact_steps > 0) {
+    out.foot_skate_cm_per_s = speed_sum / out.contact_steps;
+  }
+  return out;
+}
+
+}  // namespace gestyle::eval

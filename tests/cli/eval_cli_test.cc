@@ -1,0 +1,197 @@
+// `gestyle eval --style-library leave-one-content-out` run as a user would:
+// a data set of renamed bundled clips, the report files, and the usage
+// errors of the new options.
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "nlohmann/json.hpp"
+#include "testing/data.h"
+
+namespace gestyle {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::HasSubstr;
+using ::testing::StartsWith;
+
+std::string ReadFile(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+std::string ShellQuote(const std::string& s) {
+  std::string q(1, '\'');
+  for (char c : s) {
+    if (c == '\'') {
+      q.append("'\\''");
+    } else {
+      q.push_back(c);
+    }
+  }
+  q.push_back('\'');
+  return q;
+}
+
+class EvalLibraryCliTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+    dir_ = fs::temp_directory_path() /
+           ("gestyle_eval_cli_test_" + std::to_string(::getpid()) + "_" +
+            info->name());
+    fs::create_directories(dir_ / "data");
+    // Contents no list in the code knows.
+    for (const auto& [bundled, name] :
+         std::vector<std::pair<std::string, std::string>>{
+             {"bye_normal_001", "wave-both-hands_normal_001"},
+             {"bye_happy_001", "wave-both-hands_happy_001"},
+             {"guide_normal_001", "point_normal_001"},
+             {"guide_tired_001", "point_happy_001"}}) {
+      fs::copy_file(testing::BundledClip(bundled),
+                    dir_ / "data" / ("x_" + name + ".bvh"));
+    }
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  // Exit status; stderr in *err.
+  int Gestyle(const std::vector<std::string>& args, std::string* err) const {
+    std::string cmd = ShellQuote(GESTYLE_CLI);
+    for (const std::string& a : args) cmd.append(" ").append(ShellQuote(a));
+    cmd.append(" >").append(ShellQuote((dir_ / "out.txt").string()));
+    cmd.append(" 2>").append(ShellQuote((dir_ / "err.txt").string()));
+    const int status = std::system(cmd.c_str());
+    *err = ReadFile(dir_ / "err.txt");
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  }
+  std::vector<std::string> Base() const {
+    return {"eval",
+            "--random-init",
+            "1",
+            "--data",
+            (dir_ / "data").string(),
+            "--protocol",
+            "inter",
+            "--style-library",
+            "leave-one-content-out",
+            "--methods",
+            "soft,adain",
+            "--quiet"};
+  }
+
+  fs::path dir_;
+};
+
+TEST_F(EvalLibraryCliTest, SweepWritesTheGroundTruthTables) {
+  const fs::path json_path = dir_ / "eval.json", md = dir_ / "eval.md",
+                 sweep = dir_ / "sweep.svg";
+  std::vector<std::string> args = Base();
+  args.insert(args.end(),
+              {"--strengths", "0,0.5,1", "--json", json_path.string(),
+               "--markdown", md.string(), "--sweep-svg", sweep.string()});
+  std::string err;
+  ASSERT_EQ(Gestyle(args, &err), 0) << err;
+  const nlohmann::json j = nlohmann::json::parse(ReadFile(json_path));
+  EXPECT_EQ(j["style_library"], "leave-one-content-out");
+  EXPECT_EQ(j["contents"], nlohmann::json::array({"point", "wave-both-hands"}));
+  EXPECT_EQ(j["strengths"].size(), 3u);
+  const nlohmann::json& lib = j["leave_one_content_out"];
+  EXPECT_EQ(lib["pairs"], 2);
+  // content, reconstruction, 2 methods x 3 strengths.
+  ASSERT_EQ(lib["rows"].size(), 8u);
+  EXPECT_EQ(lib["rows"][0]["name"], "content (unchanged)");
+  EXPECT_EQ(lib["rows"][1]["name"], "auto-encoder reconstruction");
+  for (const nlohmann::json& row : lib["rows"]) {
+    SCOPED_TRACE(row["name"].get<std::string>());
+    EXPECT_TRUE(row["reference"]["mean"].is_number());
+    EXPECT_TRUE(row["style_vs_real"].contains("mean"));
+    EXPECT_EQ(row["leak"]["pairs"], 2);
+    EXPECT_TRUE(row["leak"]["nearest_library_error"].is_number());
+    EXPECT_TRUE(row["quality"]["rotation_step_p99_deg"].is_number());
+    EXPECT_TRUE(row["quality"].contains("foot_skate_cm_per_s"));
+  }
+  for (const nlohmann::json& p : lib["pair_results"]) {
+    ASSERT_EQ(p["library"].size(), 1u);
+    const std::string content = p["content"];
+    const std::string library = p["library"][0];
+    EXPECT_NE(library.substr(0, library.find('_')),
+              content.substr(0, content.find('_')));
+    EXPECT_EQ(p["references"].size(), 1u);
+  }
+  const std::string text = ReadFile(md);
+  for (const char* heading :
+       {"Ground truth, leave-one-content-out style library (2 pairs)",
+        "| content (unchanged) |", "| auto-encoder reconstruction |",
+        "| soft s=0.5 |", "Leak:", "Motion quality", "| real performance",
+        "Strength sweep"}) {
+    EXPECT_THAT(text, HasSubstr(heading));
+  }
+  const std::string svg = ReadFile(sweep);
+  EXPECT_THAT(svg, StartsWith("<svg xmlns=\"http://www.w3.org/2000/svg\""));
+  EXPECT_THAT(svg, HasSubstr("<polyline"));
+  EXPECT_THAT(svg, HasSubstr("content (unchanged)"));
+}
+
+TEST_F(EvalLibraryCliTest, NoPairsFailsSayingWhy) {
+  std::vector<std::string> args = Base();
+  args.insert(args.end(), {"--styles", "sleepy"});
+  std::string err;
+  EXPECT_EQ(Gestyle(args, &err), 1);
+  EXPECT_THAT(err, HasSubstr("no leave-one-content-out pairs"));
+  EXPECT_THAT(err, HasSubstr("sleepy"));
+  args = Base();
+  args.insert(args.end(), {"--contents", "bow"});
+  EXPECT_EQ(Gestyle(args, &err), 1);
+  EXPECT_THAT(err, HasSubstr("no clip of content 'bow'"));
+}
+
+TEST_F(EvalLibraryCliTest, UsageErrorsNameTheOption) {
+  struct Case {
+    std::vector<std::string> change;
+    const char* message;
+  };
+  const Case cases[] = {
+      {{"--strengths", "0,2"}, "--strengths: strength 2"},
+      {{"--strength", "x"}, "--strength: 'x' is not a number"},
+      {{"--strength", "0.5", "--strengths", "1"}, "exclude each other"},
+      {{"--style-library", "loo"}, "--style-library"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.message);
+    std::vector<std::string> args = Base();
+    args.insert(args.end(), c.change.begin(), c.change.end());
+    std::string err;
+    EXPECT_EQ(Gestyle(args, &err), 2);
+    EXPECT_THAT(err, HasSubstr(c.message));
+  }
+  std::string err;
+  const std::vector<std::string> single = {"eval",
+                                           "--random-init",
+                                           "1",
+                                           "--data",
+                                           (dir_ / "data").string(),
+                                           "--protocol",
+                                           "inter",
+                                           "--strengths",
+                                           "0,1"};
+  EXPECT_EQ(Gestyle(single, &err), 2);
+  EXPECT_THAT(err, HasSubstr("leave-one-content-out"));
+  std::vector<std::string> intra = Base();
+  intra[6] = "intra";
+  ASSERT_EQ(Base()[5], "--protocol");
+  EXPECT_EQ(Gestyle(intra, &err), 2);
+  EXPECT_THAT(err, HasSubstr("--protocol inter"));
+}
+
+}  // namespace
+}  // namespace gestyle
