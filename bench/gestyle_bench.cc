@@ -7,6 +7,13 @@
 // them forwards and backwards (so that poses stay continuous), with the
 // style bank built beforehand, as a server holds it.
 //
+// Style libraries (BM_PipelineLibrary, BM_StreamSessionLibrary): K clips of
+// 240 frames (4 s, 30 tokens) each, cut from the bundled clips in turn (a
+// different phase each time round, so no two are the same clip), encoded
+// into one bank of about 30 K tokens. Every content token attends every
+// style token, so the transfer's cost grows with the bank; they report the
+// bank's tokens and bytes next to the speed.
+//
 // Counters: frames/s and x_realtime (60 fps seconds of motion per second),
 // us_per_pose (CPU time per model frame, microseconds; us_per_frame for the
 // stream session) and FLOP (the analytic floating-point operation count
@@ -118,15 +125,16 @@ motion::Motion LoadAt60(const std::string& name) {
   return *std::move(r);
 }
 
-// `frames` frames of `m` played forwards, backwards, forwards, ...
-motion::Motion PingPong(const motion::Motion& m, int frames) {
+// `frames` frames of `m` played forwards, backwards, forwards, ...,
+// starting `phase` frames in.
+motion::Motion PingPong(const motion::Motion& m, int frames, int phase = 0) {
   motion::Motion out;
   out.skeleton = m.skeleton;
   out.fps = model::kModelFps;
   out.Resize(frames);
   const int period = 2 * (m.num_frames - 1);
   for (int f = 0; f < frames; ++f) {
-    const int p = f % period;
+    const int p = (f + phase) % period;
     const int src = p < m.num_frames ? p : period - p;
     for (int j = 0; j < m.num_joints(); ++j) {
       out.rotation(f, j) = m.rotation(src, j);
@@ -166,6 +174,55 @@ struct Workload {
 const Workload& W() {
   static const Workload* w = new Workload();
   return *w;
+}
+
+constexpr int kLibraryClipFrames = 240;
+constexpr const char* kBundledClips[] = {
+    "styles/dataset-1_bye_happy_001.bvh",
+    "styles/dataset-1_bye_old_001.bvh",
+    "styles/dataset-1_guide_tired_001.bvh",
+    "content/dataset-1_bye_normal_001.bvh",
+    "content/dataset-1_guide_normal_001.bvh",
+};
+constexpr int kNumBundledClips =
+    static_cast<int>(sizeof(kBundledClips) / sizeof(kBundledClips[0]));
+
+// A style library of `clips` clips (see the top of the file), built once
+// per size and kept, as a server's bank cache does.
+std::shared_ptr<const stylize::Style> Library(int clips) {
+  static auto* cache =
+      new std::vector<std::pair<int, std::shared_ptr<const stylize::Style>>>();
+  for (const auto& [n, style] : *cache) {
+    if (n == clips) return style;
+  }
+  static const auto* sources = [] {
+    auto* v = new std::vector<motion::Motion>();
+    for (const char* name : kBundledClips) v->push_back(LoadAt60(name));
+    return v;
+  }();
+  std::vector<motion::Motion> library;
+  for (int k = 0; k < clips; ++k) {
+    const motion::Motion& m = (*sources)[k % kNumBundledClips];
+    // Round r starts r * 17 frames into the ping-pong.
+    motion::Motion clip =
+        PingPong(m, kLibraryClipFrames, 17 * (k / kNumBundledClips));
+    library.push_back(std::move(clip));
+  }
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+      stylize::BuildStyle(W().model, library);
+  if (!style.ok()) {
+    std::fprintf(stderr, "gestyle_bench: library of %d clips: %s\n", clips,
+                 std::string(style.status().message()).c_str());
+    std::exit(1);
+  }
+  cache->emplace_back(clips, *style);
+  return *style;
+}
+
+void SetBankCounters(benchmark::State& state, const stylize::Style& style) {
+  state.counters["clips"] = style.num_clips();
+  state.counters["bank_tokens"] = style.num_tokens();
+  state.counters["bank_bytes"] = static_cast<double>(style.bytes());
 }
 
 // CPU-time accumulator for us_per_pose: the library's own rate counters can
@@ -248,13 +305,45 @@ BENCHMARK(BM_Pipeline)
     ->ComputeStatistics("min", Min)
     ->Unit(benchmark::kMillisecond);
 
+// The paper's soft swap, offline, against a style library of range(0) clips.
+void BM_PipelineLibrary(benchmark::State& state) {
+  const Workload& w = W();
+  const std::shared_ptr<const stylize::Style> style =
+      Library(static_cast<int>(state.range(0)));
+  const stylize::StylizeOptions options{.method = stylize::Method::kSoft,
+                                        .lookahead_tokens = model::kOmega};
+  Timer timer;
+  for (auto _ : state) {
+    timer.Start();
+    absl::StatusOr<motion::Motion> out =
+        stylize::StylizeOffline(w.model, *style, w.content, options);
+    benchmark::DoNotOptimize(out);
+    timer.Stop();
+    if (!out.ok()) {
+      state.SkipWithError(std::string(out.status().message()).c_str());
+      break;
+    }
+  }
+  SetCounters(state, timer, kFrames,
+              PipelineFlops(kFrames, style->num_tokens(), model::kOmega));
+  SetBankCounters(state, *style);
+  state.SetLabel("soft");
+}
+BENCHMARK(BM_PipelineLibrary)
+    ->ArgName("clips")
+    ->Arg(1)
+    ->Arg(8)
+    ->Arg(32)
+    ->ComputeStatistics("min", Min)
+    ->Unit(benchmark::kMillisecond);
+
 // A stream in steady state at 60 fps: per iteration one input frame pushed
 // and every ready output frame popped (one, past the latency), as a server
 // reactor does per message. The session is created and filled beyond its
 // latency first; the content loops, so the stream never ends.
-void BM_StreamSession(benchmark::State& state) {
+void RunStreamSession(benchmark::State& state,
+                      std::shared_ptr<const stylize::Style> style, int f) {
   const Workload& w = W();
-  const int f = static_cast<int>(state.range(0));
   auto model = std::shared_ptr<const model::Model>(
       std::shared_ptr<const void>(), &w.model);
   stylize::StreamOptions options;
@@ -262,8 +351,8 @@ void BM_StreamSession(benchmark::State& state) {
   options.lookahead_tokens = f;
   options.input_fps = model::kModelFps;
   absl::StatusOr<stylize::StreamSession> session =
-      stylize::StreamSession::Create(model, w.style, w.content.skeleton,
-                                     options);
+      stylize::StreamSession::Create(model, std::move(style),
+                                     w.content.skeleton, options);
   if (!session.ok()) {
     state.SkipWithError(std::string(session.status().message()).c_str());
     return;
@@ -303,10 +392,27 @@ void BM_StreamSession(benchmark::State& state) {
   state.counters["latency_frames"] = session->latency_frames();
   state.SetLabel("soft");
 }
+void BM_StreamSession(benchmark::State& state) {
+  RunStreamSession(state, W().style, static_cast<int>(state.range(0)));
+}
 BENCHMARK(BM_StreamSession)
     ->ArgName("f")
     ->Arg(model::kOmega)
     ->Arg(0)
+    ->ComputeStatistics("min", Min)
+    ->Unit(benchmark::kMicrosecond);
+
+// The same stream against a style library of range(0) clips.
+void BM_StreamSessionLibrary(benchmark::State& state) {
+  const std::shared_ptr<const stylize::Style> style =
+      Library(static_cast<int>(state.range(0)));
+  RunStreamSession(state, style, static_cast<int>(state.range(1)));
+  SetBankCounters(state, *style);
+}
+BENCHMARK(BM_StreamSessionLibrary)
+    ->ArgNames({"clips", "f"})
+    ->Args({8, model::kOmega})
+    ->Args({8, 0})
     ->ComputeStatistics("min", Min)
     ->Unit(benchmark::kMicrosecond);
 

@@ -46,6 +46,7 @@ absl::StatusOr<Args> Args::Parse(int argc, char** argv, int first,
       return absl::InvalidArgumentError(
           absl::StrCat("option --", name, " needs a value"));
     }
+    args.all_values_[name].push_back(args.values_[name]);
   }
   return args;
 }
@@ -59,6 +60,11 @@ std::optional<std::string> Args::Get(const std::string& name) const {
 std::string Args::GetOr(const std::string& name,
                         const std::string& fallback) const {
   return Get(name).value_or(fallback);
+}
+
+std::vector<std::string> Args::GetAll(const std::string& name) const {
+  auto it = all_values_.find(name);
+  return it == all_values_.end() ? std::vector<std::string>() : it->second;
 }
 
 absl::StatusOr<double> Args::GetDouble(const std::string& name,

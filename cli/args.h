@@ -30,6 +30,9 @@ class Args {
   bool Has(const std::string& name) const { return values_.count(name) > 0; }
   std::optional<std::string> Get(const std::string& name) const;
   std::string GetOr(const std::string& name, const std::string& fallback) const;
+  // Every value the option was given, in command-line order (Get returns
+  // the last), for options that may be repeated.
+  std::vector<std::string> GetAll(const std::string& name) const;
   // Parses the option as a number; InvalidArgument naming the option if not.
   absl::StatusOr<double> GetDouble(const std::string& name,
                                    double fallback) const;
@@ -38,6 +41,7 @@ class Args {
  private:
   std::vector<std::string> positional_;
   std::map<std::string, std::string> values_;
+  std::map<std::string, std::vector<std::string>> all_values_;
 };
 
 std::string Usage(const std::string& synopsis,

@@ -1,16 +1,20 @@
 // `gestyle stylize` and `gestyle model-info`.
+#include <algorithm>
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
+#include <filesystem>
 #include <iostream>
 #include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "absl/strings/strip.h"
 #include "args.h"
 #include "commands.h"
 #include "common.h"
@@ -20,6 +24,7 @@
 #include "gestyle/motion/resample.h"
 #include "gestyle/stylize/pipeline.h"
 #include "gestyle/stylize/style.h"
+#include "gestyle/stylize/transfer.h"
 #include "nlohmann/json.hpp"
 
 namespace gestyle::cli {
@@ -29,6 +34,58 @@ double Seconds(std::chrono::steady_clock::duration d) {
   return std::chrono::duration<double>(d).count();
 }
 
+// The style library's clips: every --style in order, then each --style-dir's
+// *.bvh files sorted by name. InvalidArgument naming the option and the
+// directory when a directory cannot be listed or holds no .bvh file.
+absl::StatusOr<std::vector<std::string>> StylePaths(const Args& args) {
+  std::vector<std::string> paths = args.GetAll("style");
+  for (const std::string& dir : args.GetAll("style-dir")) {
+    std::error_code ec;
+    std::filesystem::directory_iterator it(dir, ec);
+    if (ec) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "option --style-dir: cannot list ", dir, ": ", ec.message()));
+    }
+    std::vector<std::string> found;
+    for (const std::filesystem::directory_entry& e : it) {
+      // Case-insensitive: exporters write both .bvh and .BVH.
+      if (absl::AsciiStrToLower(e.path().extension().string()) == ".bvh" &&
+          e.is_regular_file(ec)) {
+        found.push_back(e.path().string());
+      }
+    }
+    if (found.empty()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("option --style-dir: ", dir, " holds no .bvh file"));
+    }
+    std::sort(found.begin(), found.end());
+    paths.insert(paths.end(), found.begin(), found.end());
+  }
+  return paths;
+}
+
+// BuildStyle names a library's bad clip by its index ("style clip K: ...");
+// the user knows it by its file.
+absl::Status NameStyleClip(const absl::Status& status,
+                           const std::vector<std::string>& paths) {
+  absl::string_view message = status.message();
+  if (paths.size() > 1 && absl::ConsumePrefix(&message, "style clip ")) {
+    const size_t colon = message.find(": ");
+    size_t index = 0;
+    if (colon != absl::string_view::npos &&
+        absl::SimpleAtoi(message.substr(0, colon), &index) &&
+        index < paths.size()) {
+      return absl::Status(status.code(),
+                          absl::StrCat(paths[index], ": style clip: ",
+                                       message.substr(colon + 2)));
+    }
+  }
+  return absl::Status(
+      status.code(),
+      absl::StrCat(paths.size() == 1 ? paths[0] : "style library", ": ",
+                   status.message()));
+}
+
 }  // namespace
 
 int RunStylize(int argc, char** argv) {
@@ -36,7 +93,10 @@ int RunStylize(int argc, char** argv) {
       kModelOption,
       kRandomInitOption,
       {"content", true, "content BVH (any frame rate)"},
-      {"style", true, "style BVH"},
+      {"style", true,
+       "style BVH; repeat to build a style library of several clips"},
+      {"style-dir", true,
+       "add every .bvh file in this directory to the style library"},
       {"o", true, "output BVH path (same as --out)"},
       {"out", true, "output BVH path"},
       {"method", true, "soft (default), hard, avatarnet or adain"},
@@ -44,22 +104,27 @@ int RunStylize(int argc, char** argv) {
        absl::StrCat("lookahead tokens 0..", model::kMaxLookahead, " (default ",
                     model::kMaxLookahead, "; ", model::kFramesPerTokenStride,
                     " model frames each)")},
+      {"strength", true,
+       absl::StrCat("style strength 0..1: 0 keeps the content's motion, 1 is "
+                    "the full swap (default ",
+                    stylize::kDefaultStrength, ")")},
       {"help", false, "show this help"},
   };
   const std::string usage = Usage(
       "gestyle stylize (--model M | --random-init SEED) --content C.bvh "
-      "--style S.bvh -o OUT.bvh [--method soft|hard|avatarnet|adain] "
-      "[--lookahead F]",
+      "(--style S.bvh ... | --style-dir DIR ...) -o OUT.bvh "
+      "[--method soft|hard|avatarnet|adain] [--lookahead F] [--strength S]",
       specs);
   absl::StatusOr<Args> args = Args::Parse(argc, argv, 1, specs);
   if (!args.ok()) return UsageError(args.status(), usage);
   if (args->Has("help")) return std::printf("%s", usage.c_str()), 0;
   std::optional<std::string> out = OutputPath(*args);
   if (!args->positional().empty() || !args->Has("content") ||
-      !args->Has("style") || !out) {
+      !(args->Has("style") || args->Has("style-dir")) || !out) {
     return UsageError(
-        absl::InvalidArgumentError("expected --content, --style and -o, and no "
-                                   "positional arguments"),
+        absl::InvalidArgumentError("expected --content, --style (or "
+                                   "--style-dir) and -o, and no positional "
+                                   "arguments"),
         usage);
   }
   absl::StatusOr<stylize::Method> method =
@@ -74,6 +139,23 @@ int RunStylize(int argc, char** argv) {
                           model::kMaxLookahead)),
                       usage);
   }
+  absl::StatusOr<double> strength =
+      args->GetDouble("strength", stylize::kDefaultStrength);
+  if (!strength.ok()) return UsageError(strength.status(), usage);
+  if (absl::Status s = stylize::CheckStrength(static_cast<float>(*strength),
+                                              "option --strength");
+      !s.ok()) {
+    return UsageError(s, usage);
+  }
+  absl::StatusOr<std::vector<std::string>> style_paths = StylePaths(*args);
+  if (!style_paths.ok()) return Fail(style_paths.status());
+  if (style_paths->size() > static_cast<size_t>(stylize::kMaxStyleClips)) {
+    return Fail(absl::InvalidArgumentError(
+        absl::StrCat(style_paths->size(),
+                     " style clips, more than the limit "
+                     "of ",
+                     stylize::kMaxStyleClips, " in one library")));
+  }
 
   bool usage_error = false;
   absl::StatusOr<model::Model> model = LoadModel(*args, &usage_error);
@@ -84,22 +166,24 @@ int RunStylize(int argc, char** argv) {
   absl::StatusOr<motion::Motion> content =
       motion::ReadBvhFile(*args->Get("content"));
   if (!content.ok()) return Fail(content.status());
-  absl::StatusOr<motion::Motion> style_clip =
-      motion::ReadBvhFile(*args->Get("style"));
-  if (!style_clip.ok()) return Fail(style_clip.status());
+  std::vector<motion::Motion> style_clips;
+  style_clips.reserve(style_paths->size());
+  for (const std::string& path : *style_paths) {
+    absl::StatusOr<motion::Motion> clip = motion::ReadBvhFile(path);
+    if (!clip.ok()) return Fail(clip.status());
+    style_clips.push_back(*std::move(clip));
+  }
 
   const auto t0 = std::chrono::steady_clock::now();
   absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
-      stylize::BuildStyle(*model, *style_clip);
-  if (!style.ok()) {
-    return Fail(absl::InvalidArgumentError(
-        absl::StrCat(*args->Get("style"), ": ", style.status().message())));
-  }
+      stylize::BuildStyle(*model, style_clips);
+  if (!style.ok()) return Fail(NameStyleClip(style.status(), *style_paths));
   const auto t1 = std::chrono::steady_clock::now();
   absl::StatusOr<motion::Motion> result = stylize::StylizeOffline(
       *model, **style, *content,
       stylize::StylizeOptions{.method = *method,
-                              .lookahead_tokens = *lookahead});
+                              .lookahead_tokens = *lookahead,
+                              .strength = static_cast<float>(*strength)});
   if (!result.ok()) {
     return Fail(absl::Status(
         result.status().code(),
@@ -118,10 +202,12 @@ int RunStylize(int argc, char** argv) {
   const double stylize_s = Seconds(t2 - t1);
   std::printf("wrote %s: %d frames at %.6g fps (%.3f s)\n", out->c_str(),
               result->num_frames, result->fps, result->duration_seconds());
-  std::printf("  method    %s, lookahead %d tokens (%d model frames)\n",
-              std::string(stylize::MethodName(*method)).c_str(), *lookahead,
-              *lookahead * model::kFramesPerTokenStride);
-  std::printf("  style     %d tokens, built in %.3f ms\n",
+  std::printf(
+      "  method    %s, lookahead %d tokens (%d model frames), strength %g\n",
+      std::string(stylize::MethodName(*method)).c_str(), *lookahead,
+      *lookahead * model::kFramesPerTokenStride, *strength);
+  std::printf("  style     %d clip%s, %d tokens, built in %.3f ms\n",
+              (*style)->num_clips(), (*style)->num_clips() == 1 ? "" : "s",
               (*style)->num_tokens(), 1e3 * Seconds(t1 - t0));
   std::printf(
       "  stylized  in %.3f ms: %.3f us/pose over %d model frames at %d fps "

@@ -9,12 +9,13 @@ add_library(gestyle_client_lib
   load.cc
   resume.cc
   rpc.cc
+  style_library.cc
   wire.cc
 )
 target_include_directories(gestyle_client_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(gestyle_client_lib PUBLIC
   gestyle_core gestyle_proto absl::status absl::statusor absl::strings
-  absl::str_format absl::span)
+  absl::str_format absl::span absl::function_ref)
 
 add_executable(gestyle-client
   load_command.cc

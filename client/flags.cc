@@ -52,6 +52,7 @@ absl::StatusOr<Flags> Flags::Parse(absl::Span<char* const> args,
       return absl::InvalidArgumentError(absl::StrCat(
           "option --", name, " needs a value (", spec->value_name, ")"));
     }
+    flags.all_values_[name].push_back(flags.values_[name]);
   }
   return flags;
 }
@@ -70,6 +71,11 @@ std::string Flags::GetOr(absl::string_view name,
                          absl::string_view fallback) const {
   std::optional<std::string> v = Get(name);
   return v ? *v : std::string(fallback);
+}
+
+std::vector<std::string> Flags::GetAll(absl::string_view name) const {
+  auto it = all_values_.find(name);
+  return it == all_values_.end() ? std::vector<std::string>() : it->second;
 }
 
 absl::StatusOr<double> Flags::GetDouble(absl::string_view name, double fallback,

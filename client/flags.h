@@ -35,6 +35,9 @@ class Flags {
   bool Has(absl::string_view name) const;
   std::optional<std::string> Get(absl::string_view name) const;
   std::string GetOr(absl::string_view name, absl::string_view fallback) const;
+  // Every value the option was given, in order (Get returns the last), for
+  // options that may be repeated; empty when absent.
+  std::vector<std::string> GetAll(absl::string_view name) const;
   // The option as a number within [min, max], or `fallback` when absent;
   // InvalidArgument naming the option when malformed or out of range.
   absl::StatusOr<double> GetDouble(absl::string_view name, double fallback,
@@ -45,6 +48,7 @@ class Flags {
  private:
   std::vector<std::string> positional_;
   std::map<std::string, std::string, std::less<>> values_;
+  std::map<std::string, std::vector<std::string>, std::less<>> all_values_;
 };
 
 // One line per option, for --help and usage errors.

@@ -280,6 +280,7 @@ class LoadCall final
     config->set_input_fps(o.fps);
     config->set_method(o.method);
     config->set_lookahead_tokens(o.lookahead);
+    if (o.strength) config->set_strength(*o.strength);
     config->set_skeleton_bvh(o.skeleton_bvh);
     AddHold();
     StartWrite(&request_);
@@ -638,7 +639,7 @@ void LoadStream::CallDone(LoadCall* call, const grpc::Status& status) {
     } else {
       const Recovery recovery = Classify(status.error_code(), call->had_ready_,
                                          call->cancelled_by_client_);
-      const bool can_register = !run_->options.style_bvh.empty();
+      const bool can_register = !run_->options.style_library.empty();
       const bool budget =
           sequencer_.calls() < kMaxStreamAttempts &&
           failures_without_progress_ <= kMaxFailuresWithoutProgress;
@@ -775,9 +776,9 @@ void RegistrationLoop(RunState& run,
       endpoint = run.register_queue.front();
       run.register_queue.pop_front();
     }
-    absl::StatusOr<v1::StyleInfo> info = RegisterStyle(
-        *run.endpoints, endpoint, run.options.style_name, run.options.style_bvh,
-        kRegisterTimeoutSeconds, run.options.style_id);
+    absl::StatusOr<v1::StyleInfo> info =
+        RegisterStyle(*run.endpoints, endpoint, run.options.style_library,
+                      kRegisterTimeoutSeconds, run.options.style_id);
     const bool ok = info.ok() && info->style_id() == run.options.style_id;
     if (ok) run.reregistrations.fetch_add(1, std::memory_order_relaxed);
     std::vector<int> waiting;
@@ -928,7 +929,7 @@ absl::StatusOr<LoadReport> RunLoadTest(
   LoadReport report;
   report.options = options;
   report.options.skeleton_bvh.clear();
-  report.options.style_bvh.clear();
+  report.options.style_library.clips.clear();
   report.options.connect.tls_key.clear();
   report.options.connect.auth_token.clear();
   report.frames_per_stream = frames_per_stream;

@@ -15,6 +15,7 @@
 #include <cstdint>
 #include <functional>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -23,6 +24,7 @@
 #include "gestyle/v1/gestyle.pb.h"
 #include "latency.h"
 #include "resume.h"
+#include "style_library.h"
 #include "wire.h"
 
 namespace gestyle::client {
@@ -39,11 +41,11 @@ struct LoadOptions {
   int chunk = 1;                 // frames per message
   int channels = 1;  // TCP connections per address the streams spread on
   std::string style_id;
-  // The style clip (BVH text) and its label, registered again on a replica
+  // The style's clips (and composed styles), registered again on a replica
   // that answers NOT_FOUND; empty: such a stream fails.
-  std::string style_bvh;
-  std::string style_name;
+  StyleLibrary style_library;
   v1::Method method = v1::METHOD_SOFT_SWAP;
+  std::optional<float> strength;  // StreamConfig.strength; unset: default
   uint32_t lookahead = 0;
   // After the last frame is sent, streams get this long to drain before
   // whatever is still open is cancelled.

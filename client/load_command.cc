@@ -14,6 +14,7 @@
 #include "load.h"
 #include "nlohmann/json.hpp"
 #include "rpc.h"
+#include "style_library.h"
 #include "wire.h"
 
 namespace gestyle::client {
@@ -21,40 +22,44 @@ namespace {
 
 constexpr char kSynopsis[] =
     "gestyle-client load --server ADDR[,ADDR...] --streams N --duration "
-    "SECONDS [--fps 60] [--chunk K] [--style ID | --style-bvh F] "
-    "[--lookahead F] [--json OUT.json] [--clip F.bvh]";
+    "SECONDS [--fps 60] [--chunk K] [--style ID | --style F.bvh ... | "
+    "--style-dir DIR ...] [--compose ID ...] [--strength S] [--lookahead F] "
+    "[--json OUT.json] [--clip F.bvh]";
 
 const std::vector<FlagSpec>& Specs() {
-  static const std::vector<FlagSpec>* const specs =
-      new std::vector<FlagSpec>(WithConnectionFlags({
-          {"streams", "N", "concurrent streams, 1..10000 (default 1)"},
-          {"duration", "SECONDS",
-           "how long each stream sends, up to 3600 (default 10)"},
-          {"fps", "RATE",
-           "frames per second per stream, also its input_fps (default 60)"},
-          {"chunk", "K", "frames per message, 1..4096 (default 1)"},
-          {"style", "ID", "a registered style (default: the server's first)"},
-          {"style-bvh", "FILE",
-           "a style clip, registered first (idempotent) and again on a "
-           "replica that lacks it"},
-          {"lookahead", "F", "lookahead tokens 0..20 (default 0)"},
-          {"method", "NAME", "soft (default), hard, avatarnet or adain"},
-          {"clip", "FILE",
-           "content clip each stream loops (default: bundled "
-           "bye_normal_001)"},
-          {"channels", "C",
-           "TCP connections per address to spread the streams on (default "
-           "1)"},
-          {"grace", "SECONDS",
-           "drain time after the last frame before cancelling (default 10)"},
-          {"resume-window", "FRAMES",
-           "input frames kept per stream for a resume; streams no longer "
-           "than this resume exactly (default 3600)"},
-          {"json", "FILE",
-           "also write every figure, and each stream's delivery, as JSON"},
-          {"quiet", "", "no progress line"},
-          {"help", "", "show this help"},
-      }));
+  static const std::vector<FlagSpec>* const specs = [] {
+    // Without a style option the streams use the server's first style;
+    // clips are registered first and again on a replica that lacks them.
+    std::vector<FlagSpec> own = StyleFlagSpecs();
+    own.insert(
+        own.end(),
+        {
+            {"streams", "N", "concurrent streams, 1..10000 (default 1)"},
+            {"duration", "SECONDS",
+             "how long each stream sends, up to 3600 (default 10)"},
+            {"fps", "RATE",
+             "frames per second per stream, also its input_fps (default 60)"},
+            {"chunk", "K", "frames per message, 1..4096 (default 1)"},
+            {"lookahead", "F", "lookahead tokens 0..20 (default 0)"},
+            {"method", "NAME", "soft (default), hard, avatarnet or adain"},
+            {"clip", "FILE",
+             "content clip each stream loops (default: bundled "
+             "bye_normal_001)"},
+            {"channels", "C",
+             "TCP connections per address to spread the streams on (default "
+             "1)"},
+            {"grace", "SECONDS",
+             "drain time after the last frame before cancelling (default 10)"},
+            {"resume-window", "FRAMES",
+             "input frames kept per stream for a resume; streams no longer "
+             "than this resume exactly (default 3600)"},
+            {"json", "FILE",
+             "also write every figure, and each stream's delivery, as JSON"},
+            {"quiet", "", "no progress line"},
+            {"help", "", "show this help"},
+        });
+    return new std::vector<FlagSpec>(WithConnectionFlags(std::move(own)));
+  }();
   return *specs;
 }
 
@@ -115,6 +120,8 @@ nlohmann::json ReportJson(const LoadReport& r) {
         {"style_id", o.style_id},
         {"method", MethodName(o.method)},
         {"lookahead_tokens", o.lookahead},
+        {"strength",
+         o.strength ? nlohmann::json(*o.strength) : nlohmann::json(nullptr)},
         {"grace_seconds", o.grace_seconds}}},
       {"frames",
        {{"per_stream", r.frames_per_stream},
@@ -185,9 +192,11 @@ void PrintReport(const LoadReport& r) {
   const HistogramSnapshot& h = r.latency;
   std::printf(
       "load: %d streams x %g s at %g fps, chunk %d, style %s, method %s, "
-      "lookahead %u, server %s\n",
+      "lookahead %u, strength %s, server %s\n",
       o.streams, o.duration_seconds, o.fps, o.chunk, o.style_id.c_str(),
-      MethodName(o.method).c_str(), o.lookahead, o.connect.server.c_str());
+      MethodName(o.method).c_str(), o.lookahead,
+      o.strength ? absl::StrFormat("%g", *o.strength).c_str() : "default",
+      o.connect.server.c_str());
   std::printf(
       "frames:    offered %.0f/s, sent %lld (%.0f/s), received %lld (%.0f/s), "
       "%.2f%% delivered\n",
@@ -338,7 +347,7 @@ absl::StatusOr<std::string> FirstStyle(const Endpoints& endpoints) {
         }
         if (response.styles_size() == 0) {
           return absl::FailedPreconditionError(
-              "the server has no styles registered: give --style-bvh FILE");
+              "the server has no styles registered: give --style FILE.bvh");
         }
         return response.styles(0).style_id();
       });
@@ -353,11 +362,12 @@ int RunLoad(absl::Span<char* const> args) {
           ParseOptionsOnly(args, specs, kSynopsis, &*flags)) {
     return *done;
   }
-  if (flags->Has("style") && flags->Has("style-bvh")) {
-    return UsageError("give at most one of --style and --style-bvh", kSynopsis,
-                      specs);
-  }
   LoadOptions options;
+  absl::StatusOr<std::optional<float>> strength = StrengthFromFlags(*flags);
+  if (!strength.ok()) {
+    return UsageError(strength.status().message(), kSynopsis, specs);
+  }
+  options.strength = *strength;
   absl::StatusOr<ConnectOptions> connect = ConnectOptionsFromFlags(*flags);
   if (!connect.ok()) {
     return UsageError(connect.status().message(), kSynopsis, specs);
@@ -423,21 +433,20 @@ int RunLoad(absl::Span<char* const> args) {
       options.model_latency_frames = static_cast<int>(
           model->latency_frames_by_lookahead(options.lookahead));
     }
+    absl::StatusOr<StyleSelection> selection =
+        StyleSelectionFromFlags(*flags, {}, /*required=*/false);
+    if (!selection.ok()) return Failure(selection.status());
     absl::StatusOr<std::string> style_id;
-    if (const std::optional<std::string> path = flags->Get("style-bvh")) {
-      absl::StatusOr<StyleClip> style = ReadStyleClip(*path, "");
-      if (!style.ok()) return Failure(style.status());
+    if (!selection->library.empty()) {
       absl::StatusOr<v1::StyleInfo> info =
           OnAnyAddress<v1::StyleInfo>(**endpoints, [&](int e) {
-            return RegisterStyle(**endpoints, e, style->name, style->bvh_text,
-                                 60);
+            return RegisterStyle(**endpoints, e, selection->library, 60);
           });
       style_id = info.ok() ? absl::StatusOr<std::string>(info->style_id())
                            : info.status();
-      options.style_name = style->name;
-      options.style_bvh = std::move(style->bvh_text);
-    } else if (const std::optional<std::string> id = flags->Get("style")) {
-      style_id = *id;
+      options.style_library = std::move(selection->library);
+    } else if (!selection->style_id.empty()) {
+      style_id = selection->style_id;
     } else {
       style_id = FirstStyle(**endpoints);
     }

@@ -1,6 +1,8 @@
 #include "rpc.h"
 
+#include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <filesystem>
 
 #include "absl/strings/ascii.h"
@@ -100,8 +102,53 @@ absl::StatusOr<v1::StyleInfo> RegisterStyle(const Endpoints& endpoints,
                                             absl::string_view bvh_text,
                                             double timeout_seconds,
                                             absl::string_view style_id) {
-  if (bvh_text.empty()) {
-    return absl::InvalidArgumentError("style clip is empty");
+  StyleLibrary library;
+  library.name = std::string(name);
+  library.clips.emplace_back(bvh_text);
+  return RegisterStyle(endpoints, endpoint, library, timeout_seconds, style_id);
+}
+
+void ForEachRegisterStyleRequest(
+    const StyleLibrary& library,
+    absl::FunctionRef<bool(const v1::RegisterStyleRequest&)> send) {
+  v1::RegisterStyleRequest request;
+  v1::RegisterStyleRequest::Header* header = request.mutable_header();
+  header->set_name(library.name);
+  header->set_total_bytes(library.total_bytes());
+  for (const std::string& id : library.compose_style_ids) {
+    header->add_compose_style_ids(id);
+  }
+  bool sent = false;
+  for (size_t c = 0; c < library.clips.size(); ++c) {
+    const absl::string_view text = library.clips[c];
+    for (size_t offset = 0; offset < text.size(); offset += kStyleChunkBytes) {
+      request.set_bvh_chunk(std::string(text.substr(offset, kStyleChunkBytes)));
+      request.set_clip_start(c > 0 && offset == 0);
+      sent = true;
+      if (!send(request)) return;
+      request.clear_header();
+    }
+  }
+  // Composed styles only: the header alone.
+  if (!sent) send(request);
+}
+
+absl::StatusOr<v1::StyleInfo> RegisterStyle(const Endpoints& endpoints,
+                                            int endpoint,
+                                            const StyleLibrary& library,
+                                            double timeout_seconds,
+                                            absl::string_view style_id) {
+  if (library.empty()) {
+    return absl::InvalidArgumentError(
+        "a style needs a clip or a style to compose");
+  }
+  for (size_t c = 0; c < library.clips.size(); ++c) {
+    if (library.clips[c].empty()) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          c < library.clip_paths.size() ? library.clip_paths[c]
+                                        : absl::StrCat("style clip ", c),
+          ": the style clip is empty"));
+    }
   }
   grpc::ClientContext context;
   SetTimeout(&context, timeout_seconds);
@@ -112,22 +159,24 @@ absl::StatusOr<v1::StyleInfo> RegisterStyle(const Endpoints& endpoints,
   v1::StyleInfo info;
   std::unique_ptr<grpc::ClientWriter<v1::RegisterStyleRequest>> writer =
       endpoints.stub(endpoint).RegisterStyle(&context, &info);
-  v1::RegisterStyleRequest request;
-  request.mutable_header()->set_name(std::string(name));
-  request.mutable_header()->set_total_bytes(bvh_text.size());
-  for (size_t offset = 0; offset < bvh_text.size();
-       offset += kStyleChunkBytes) {
-    request.set_bvh_chunk(
-        std::string(bvh_text.substr(offset, kStyleChunkBytes)));
-    // A failed write means the call is over; Finish says why.
-    if (!writer->Write(request)) break;
-    request.clear_header();
-  }
+  // A failed write means the call is over; Finish says why.
+  ForEachRegisterStyleRequest(library,
+                              [&](const v1::RegisterStyleRequest& request) {
+                                return writer->Write(request);
+                              });
   writer->WritesDone();
   if (absl::Status s = FromGrpc("RegisterStyle", writer->Finish()); !s.ok()) {
     return s;
   }
   return info;
+}
+
+void PrintRegisteredStyle(const v1::StyleInfo& info) {
+  const uint32_t clips = std::max<uint32_t>(1, info.clips());
+  std::printf("style %s (%s, %s): %u clip%s, %u tokens\n",
+              info.style_id().c_str(), info.name().c_str(),
+              info.newly_created() ? "registered" : "already registered", clips,
+              clips == 1 ? "" : "s", info.tokens());
 }
 
 absl::StatusOr<StyleClip> ReadStyleClip(const std::string& path,

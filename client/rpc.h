@@ -5,13 +5,16 @@
 
 #include <memory>
 #include <string>
+#include <vector>
 
+#include "absl/functional/function_ref.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
 #include "endpoints.h"
 #include "gestyle/v1/gestyle.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
+#include "style_library.h"
 
 namespace gestyle::client {
 
@@ -50,6 +53,30 @@ absl::StatusOr<v1::StyleInfo> RegisterStyle(const Endpoints& endpoints,
                                             absl::string_view bvh_text,
                                             double timeout_seconds,
                                             absl::string_view style_id = "");
+
+// Registers a style library in one call: the header (name, total size,
+// compose_style_ids), then each clip in 64 KiB chunks, clip_start set on
+// the first chunk of every clip after the first. A library of one clip and
+// no composed styles is exactly the single-clip call above.
+// InvalidArgument, before anything is sent, for a library without clips or
+// composed styles or with an empty clip.
+absl::StatusOr<v1::StyleInfo> RegisterStyle(const Endpoints& endpoints,
+                                            int endpoint,
+                                            const StyleLibrary& library,
+                                            double timeout_seconds,
+                                            absl::string_view style_id = "");
+
+// Calls `send` with each RegisterStyle message for `library` in order, one
+// chunk at a time (a library may hold hundreds of megabytes), until it
+// returns false (exposed for tests).
+void ForEachRegisterStyleRequest(
+    const StyleLibrary& library,
+    absl::FunctionRef<bool(const v1::RegisterStyleRequest&)> send);
+
+// "style ID (NAME, registered|already registered): C clips, T tokens" and a
+// newline, on stdout. A server that predates libraries leaves
+// StyleInfo.clips 0; that is one clip.
+void PrintRegisteredStyle(const v1::StyleInfo& info);
 
 // The file's text and the style's label: `name`, or else the file's stem.
 struct StyleClip {

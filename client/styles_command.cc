@@ -1,4 +1,5 @@
 // `gestyle-client styles ...` and `gestyle-client model-info`.
+#include <algorithm>
 #include <cstdio>
 #include <optional>
 #include <string>
@@ -12,25 +13,33 @@
 #include "flags.h"
 #include "google/protobuf/util/json_util.h"
 #include "rpc.h"
+#include "style_library.h"
 
 namespace gestyle::client {
 namespace {
 
 constexpr char kStylesSynopsis[] =
-    "gestyle-client styles (register FILE.bvh [--name N] | list | get ID | "
+    "gestyle-client styles (register [FILE.bvh ...] [--style FILE|ID ...] "
+    "[--style-dir DIR ...] [--compose ID ...] [--name N] | list | get ID | "
     "delete ID) --server ADDR [--json]";
 constexpr char kModelInfoSynopsis[] =
     "gestyle-client model-info --server ADDR [--json]";
 
 const std::vector<FlagSpec>& StylesSpecs() {
-  static const std::vector<FlagSpec>* const specs =
-      new std::vector<FlagSpec>(WithConnectionFlags({
-          {"name", "N",
-           "register: label of the style (default: the file's stem)"},
-          {"json", "", "print the response as JSON (proto3 mapping)"},
-          {"timeout", "SECONDS", "deadline of the call (default 60)"},
-          {"help", "", "show this help"},
-      }));
+  static const std::vector<FlagSpec>* const specs = [] {
+    // register: every clip given makes one style library.
+    std::vector<FlagSpec> own;
+    for (FlagSpec& f : StyleFlagSpecs()) {
+      if (f.name != "strength") own.push_back(std::move(f));
+    }
+    own.insert(own.end(),
+               {
+                   {"json", "", "print the response as JSON (proto3 mapping)"},
+                   {"timeout", "SECONDS", "deadline of the call (default 60)"},
+                   {"help", "", "show this help"},
+               });
+    return new std::vector<FlagSpec>(WithConnectionFlags(std::move(own)));
+  }();
   return *specs;
 }
 const std::vector<FlagSpec>& ModelInfoSpecs() {
@@ -58,10 +67,11 @@ void PrintJson(const google::protobuf::Message& message) {
 
 void PrintStyle(const v1::StyleInfo& s) {
   std::printf(
-      "style_id  %s\nname      %s\nframes    %u at %g fps (%.2f s)\n"
-      "tokens    %u\nbank      %llu bytes\nmodel     %s\n",
-      s.style_id().c_str(), s.name().c_str(), s.frames(), s.fps(),
-      s.duration_seconds(), s.tokens(),
+      "style_id  %s\nname      %s\nclips     %u\n"
+      "frames    %u at %g fps (%.2f s)\ntokens    %u\nbank      %llu "
+      "bytes\nmodel     %s\n",
+      s.style_id().c_str(), s.name().c_str(), std::max<uint32_t>(1, s.clips()),
+      s.frames(), s.fps(), s.duration_seconds(), s.tokens(),
       static_cast<unsigned long long>(s.bank_bytes()), s.model_id().c_str());
 }
 
@@ -89,13 +99,11 @@ absl::StatusOr<Common> Connect(const Flags& flags) {
 // Registers on every address given (replicas that do not share a bank
 // directory each need the clip; a round_robin target reaches one of its
 // backends, and streams register again where the style is missing).
-int Register(Common& c, const std::string& path, const std::string& name) {
-  absl::StatusOr<StyleClip> clip = ReadStyleClip(path, name);
-  if (!clip.ok()) return Failure(clip.status());
+int Register(Common& c, const StyleLibrary& library) {
   std::optional<v1::StyleInfo> first;
   for (int e = 0; e < c.endpoints->addresses(); ++e) {
     absl::StatusOr<v1::StyleInfo> info =
-        RegisterStyle(*c.endpoints, e, clip->name, clip->bvh_text, c.timeout);
+        RegisterStyle(*c.endpoints, e, library, c.timeout);
     if (!info.ok()) {
       return Failure(absl::Status(info.status().code(),
                                   absl::StrCat(c.endpoints->address(e), ": ",
@@ -237,23 +245,44 @@ int RunStyles(absl::Span<char* const> args) {
     return UsageError(absl::StrCat("unknown action '", action, "'"),
                       kStylesSynopsis, styles_specs);
   }
-  if (words.size() != operands) {
+  if (action != "register" && words.size() != operands) {
     return UsageError(absl::StrCat("styles ", action, " takes ",
                                    operands == 1          ? "no operand"
                                    : action == "register" ? "one FILE.bvh"
                                                           : "one style ID"),
                       kStylesSynopsis, styles_specs);
   }
-  if (flags->Has("name") && action != "register") {
-    return UsageError("--name only applies to register", kStylesSynopsis,
-                      styles_specs);
+  for (const char* only :
+       {"name", "style", "style-bvh", "style-dir", "compose"}) {
+    if (flags->Has(only) && action != "register") {
+      return UsageError(absl::StrCat("--", only, " only applies to register"),
+                        kStylesSynopsis, styles_specs);
+    }
+  }
+  std::optional<StyleLibrary> library;
+  if (action == "register") {
+    const std::vector<std::string> files(words.begin() + 1, words.end());
+    absl::StatusOr<StyleSelection> selection =
+        StyleSelectionFromFlags(*flags, files, /*required=*/false);
+    if (!selection.ok()) return Failure(selection.status());
+    if (!selection->style_id.empty()) {
+      // One registered style alone: a library of it is the style itself.
+      selection->library.compose_style_ids.push_back(selection->style_id);
+      selection->library.name = flags->GetOr("name", "composed");
+    }
+    if (selection->library.empty()) {
+      return UsageError(
+          "styles register takes FILE.bvh operands, --style, --style-dir or "
+          "--compose",
+          kStylesSynopsis, styles_specs);
+    }
+    library = std::move(selection->library);
   }
   absl::StatusOr<Common> c = Connect(*flags);
   if (!c.ok()) {
     return UsageError(c.status().message(), kStylesSynopsis, styles_specs);
   }
-  if (action == "register")
-    return Register(*c, words[1], flags->GetOr("name", ""));
+  if (action == "register") return Register(*c, *library);
   if (action == "list") return List(*c);
   if (action == "get") return Get(*c, words[1]);
   return Delete(*c, words[1]);

@@ -21,6 +21,7 @@
 #include "gestyle/motion/bvh.h"
 #include "resume.h"
 #include "rpc.h"
+#include "style_library.h"
 #include "wire.h"
 
 namespace gestyle::client {
@@ -30,31 +31,36 @@ using Clock = std::chrono::steady_clock;
 
 constexpr char kSynopsis[] =
     "gestyle-client stylize --server ADDR[,ADDR...] --in CONTENT.bvh "
-    "(--style ID | --style-bvh STYLE.bvh) -o OUT.bvh [--lookahead F] "
+    "(--style ID | --style STYLE.bvh ... | --style-dir DIR ...) "
+    "[--compose ID ...] -o OUT.bvh [--strength S] [--lookahead F] "
     "[--method soft|hard|avatarnet|adain] [--realtime] [--chunk K]";
 
 const std::vector<FlagSpec>& Specs() {
-  static const std::vector<FlagSpec>* const specs =
-      new std::vector<FlagSpec>(WithConnectionFlags({
-          {"in", "FILE", "content clip (BVH)"},
-          {"style", "ID", "a registered style id"},
-          {"style-bvh", "FILE",
-           "a style clip, registered first (idempotent) and again on a "
-           "replica that lacks it"},
-          {"out", "FILE", "where to write the stylized clip (also -o)"},
-          {"lookahead", "F",
-           "lookahead tokens 0..20 (default 0: lowest latency; "
-           "20 gives the offline result)"},
-          {"method", "NAME", "soft (default), hard, avatarnet or adain"},
-          {"realtime", "", "send frames at the clip's rate instead of at once"},
-          {"chunk", "K", "frames per message, 1..4096 (default 1)"},
-          {"resume-window", "FRAMES",
-           "input frames kept for a resume; a clip no longer than this "
-           "resumes exactly (default 3600)"},
-          {"timeout", "SECONDS",
-           "give up this long after the clip's duration (default 60)"},
-          {"help", "", "show this help"},
-      }));
+  static const std::vector<FlagSpec>* const specs = [] {
+    std::vector<FlagSpec> own = {{"in", "FILE", "content clip (BVH)"}};
+    // Clips are registered first (idempotent) and again on a replica that
+    // lacks the style.
+    for (FlagSpec& f : StyleFlagSpecs()) own.push_back(std::move(f));
+    own.insert(
+        own.end(),
+        {
+            {"out", "FILE", "where to write the stylized clip (also -o)"},
+            {"lookahead", "F",
+             "lookahead tokens 0..20 (default 0: lowest latency; "
+             "20 gives the offline result)"},
+            {"method", "NAME", "soft (default), hard, avatarnet or adain"},
+            {"realtime", "",
+             "send frames at the clip's rate instead of at once"},
+            {"chunk", "K", "frames per message, 1..4096 (default 1)"},
+            {"resume-window", "FRAMES",
+             "input frames kept for a resume; a clip no longer than this "
+             "resumes exactly (default 3600)"},
+            {"timeout", "SECONDS",
+             "give up this long after the clip's duration (default 60)"},
+            {"help", "", "show this help"},
+        });
+    return new std::vector<FlagSpec>(WithConnectionFlags(std::move(own)));
+  }();
   return *specs;
 }
 
@@ -72,9 +78,10 @@ double Quantile(const std::vector<double>& sorted, double q) {
 
 struct StreamPlan {
   std::string style_id;
-  std::string style_name;  // with style_bvh: registered again on NOT_FOUND
-  std::string style_bvh;
+  // When not empty: registered again (all of its clips) on NOT_FOUND.
+  StyleLibrary library;
   v1::Method method = v1::METHOD_SOFT_SWAP;
+  std::optional<float> strength;  // unset: the server's default
   uint32_t lookahead = 0;
   bool realtime = false;
   int chunk = 1;
@@ -174,8 +181,7 @@ class ResumableStream {
           sequencer_.calls() < kMaxStreamAttempts &&
           failures_without_progress <= kMaxFailuresWithoutProgress;
       if (recovery == Recovery::kFail || !budget ||
-          (recovery == Recovery::kRegisterAndRetry &&
-           plan_.style_bvh.empty())) {
+          (recovery == Recovery::kRegisterAndRetry && plan_.library.empty())) {
         absl::Status failed = FromGrpc("Stylize", out.status);
         if (endpoints_.size() > 1) {
           failed = absl::Status(
@@ -197,9 +203,9 @@ class ResumableStream {
       }
       if (recovery == Recovery::kRegisterAndRetry) {
         ++result_.reregistrations;
-        absl::StatusOr<v1::StyleInfo> info = RegisterStyle(
-            endpoints_, endpoint, plan_.style_name, plan_.style_bvh,
-            plan_.timeout_seconds, plan_.style_id);
+        absl::StatusOr<v1::StyleInfo> info =
+            RegisterStyle(endpoints_, endpoint, plan_.library,
+                          plan_.timeout_seconds, plan_.style_id);
         if (!info.ok() || info->style_id() != plan_.style_id) {
           endpoint = endpoints_.After(endpoint);
         }
@@ -249,6 +255,7 @@ class ResumableStream {
       config->set_input_fps(content_.fps);
       config->set_method(plan_.method);
       config->set_lookahead_tokens(plan_.lookahead);
+      if (plan_.strength) config->set_strength(*plan_.strength);
       config->set_skeleton_bvh(header_);
       bool open = stream->Write(request);
       for (int64_t first = offset; open && first < num_frames;
@@ -347,14 +354,16 @@ class ResumableStream {
     const v1::StreamReady& first = result_.ready;
     if (ready.model_id() != first.model_id() ||
         ready.latency_frames() != first.latency_frames() ||
+        ready.strength() != first.strength() ||
         ready.joint_names_size() != first.joint_names_size() ||
         !std::equal(ready.joint_names().begin(), ready.joint_names().end(),
                     first.joint_names().begin())) {
       return absl::FailedPreconditionError(absl::StrCat(
           "cannot resume on ", endpoints_.address(endpoint),
           ": it serves model ", ready.model_id(), " with latency ",
-          ready.latency_frames(), ", the stream started on model ",
-          first.model_id(), " with latency ", first.latency_frames()));
+          ready.latency_frames(), " and strength ", ready.strength(),
+          ", the stream started on model ", first.model_id(), " with latency ",
+          first.latency_frames(), " and strength ", first.strength()));
     }
     return absl::OkStatus();
   }
@@ -397,9 +406,16 @@ int RunStylize(absl::Span<char* const> args) {
     return UsageError(in ? "--out is required" : "--in is required", kSynopsis,
                       specs);
   }
-  if (flags->Has("style") == flags->Has("style-bvh")) {
-    return UsageError("give exactly one of --style and --style-bvh", kSynopsis,
-                      specs);
+  absl::StatusOr<std::optional<float>> strength = StrengthFromFlags(*flags);
+  if (!strength.ok()) {
+    return UsageError(strength.status().message(), kSynopsis, specs);
+  }
+  if (!flags->Has("style") && !flags->Has("style-bvh") &&
+      !flags->Has("style-dir") && !flags->Has("compose")) {
+    return UsageError(
+        "give a style: --style FILE|ID, --style-bvh FILE, --style-dir DIR or "
+        "--compose ID",
+        kSynopsis, specs);
   }
   absl::StatusOr<ConnectOptions> connect = ConnectOptionsFromFlags(*flags);
   if (!connect.ok()) {
@@ -424,6 +440,7 @@ int RunStylize(absl::Span<char* const> args) {
   plan.timeout_seconds = *timeout;
   plan.resume_window = *window;
   plan.method = *method;
+  plan.strength = *strength;
 
   absl::StatusOr<std::string> text =
       ReadFileText(*in, motion::BvhLimits().max_file_bytes);
@@ -456,23 +473,21 @@ int RunStylize(absl::Span<char* const> args) {
     plan.model_latency_frames =
         static_cast<int>(model->latency_frames_by_lookahead(plan.lookahead));
   }
-  if (const std::optional<std::string> style_bvh = flags->Get("style-bvh")) {
-    absl::StatusOr<StyleClip> clip = ReadStyleClip(*style_bvh, "");
-    if (!clip.ok()) return Failure(clip.status());
+  // Read before anything is streamed: a bad style file is the user's error.
+  absl::StatusOr<StyleSelection> selection = StyleSelectionFromFlags(*flags);
+  if (!selection.ok()) return Failure(selection.status());
+  if (!selection->library.empty()) {
     absl::StatusOr<v1::StyleInfo> info =
         OnAnyAddress<v1::StyleInfo>(**endpoints, [&](int e) {
-          return RegisterStyle(**endpoints, e, clip->name, clip->bvh_text,
+          return RegisterStyle(**endpoints, e, selection->library,
                                plan.timeout_seconds);
         });
     if (!info.ok()) return Failure(info.status());
     plan.style_id = info->style_id();
-    plan.style_name = clip->name;
-    plan.style_bvh = std::move(clip->bvh_text);
-    std::printf("style %s (%s, %s)\n", info->style_id().c_str(),
-                info->name().c_str(),
-                info->newly_created() ? "registered" : "already registered");
+    plan.library = std::move(selection->library);
+    PrintRegisteredStyle(*info);
   } else {
-    plan.style_id = *flags->Get("style");
+    plan.style_id = selection->style_id;
   }
 
   ResumableStream stream(**endpoints, plan, *content, *wire, *header);
@@ -485,10 +500,12 @@ int RunStylize(absl::Span<char* const> args) {
   std::vector<double> sorted = result->latency_ms;
   std::sort(sorted.begin(), sorted.end());
   const v1::StreamReady& ready = result->ready;
-  std::printf("stylized %d frames at %g fps (method %s, lookahead %u) -> %s\n",
-              result->output.num_frames, content->fps,
-              MethodName(ready.method()).c_str(), ready.lookahead_tokens(),
-              out->c_str());
+  std::printf(
+      "stylized %d frames at %g fps (method %s, lookahead %u, strength %g) -> "
+      "%s\n",
+      result->output.num_frames, content->fps,
+      MethodName(ready.method()).c_str(), ready.lookahead_tokens(),
+      ready.strength(), out->c_str());
   std::printf("server latency: %u frames (%.1f ms)\n", ready.latency_frames(),
               ready.latency_seconds() * 1e3);
   std::printf(

@@ -55,6 +55,7 @@ gestyle_test(gestyle_stylize_test
 find_package(nlohmann_json 3 REQUIRED)
 gestyle_test(gestyle_cli_test
   cli/cli_test.cc
+  cli/eval_cli_test.cc
 )
 target_link_libraries(gestyle_cli_test PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(gestyle_cli_test PRIVATE
@@ -66,6 +67,7 @@ gestyle_test(gestyle_eval_test
   core/eval/dtw_test.cc
   core/eval/metrics_test.cc
   core/eval/protocol_test.cc
+  core/eval/quality_test.cc
 )
 target_link_libraries(gestyle_eval_test PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(gestyle_eval_test PRIVATE

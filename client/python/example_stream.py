@@ -4,12 +4,18 @@ speech-driven gesture generator would feed it live, and writes the
 stylized clip.
 
     example_stream.py --server 127.0.0.1:50051 --in content.bvh \\
-        --style-bvh happy.bvh -o out.bvh [--realtime] [--lookahead F] \\
+        --style happy.bvh [--style more.bvh ...] [--style-dir DIR] \\
+        [--compose ID] [--strength S] -o out.bvh [--realtime] [--lookahead F] \\
         [--tls-ca ca.pem [--tls-cert c.pem --tls-key c.key]] \\
         [--auth-token-file token]
 
 --server takes several addresses (a:1,b:2) or a target such as
 dns:///gestyle:50051; a stream that breaks resumes on another replica.
+
+The style options mirror gestyle-client's: --style takes a BVH file or a
+registered style id and may be repeated; every clip given (--style FILE,
+--style-bvh, --style-dir) and every --compose ID make one style library,
+registered in one call. One --style ID alone is used as it is.
 
 The producer is a generator handing over one pose at a time (paced at the
 clip's rate with --realtime); stylized poses are consumed as they arrive.
@@ -30,9 +36,18 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--server", default=gc.DEFAULT_SERVER)
     parser.add_argument("--in", dest="content", required=True, help="content BVH")
-    style = parser.add_mutually_exclusive_group(required=True)
-    style.add_argument("--style", help="a registered style id")
-    style.add_argument("--style-bvh", help="a style clip, registered first")
+    parser.add_argument("--style", action="append", default=[],
+                        help="a style clip (BVH) or a registered style id; "
+                        "repeat to build a style library")
+    parser.add_argument("--style-bvh", action="append", default=[],
+                        help="a style clip (BVH), registered first")
+    parser.add_argument("--style-dir", action="append", default=[],
+                        help="add every .bvh in this directory to the library")
+    parser.add_argument("--compose", action="append", default=[],
+                        help="a registered style whose clips join the library")
+    parser.add_argument("--name", default="", help="label of the library")
+    parser.add_argument("--strength", type=float, default=None,
+                        help="style strength 0..1 (default: the server's)")
     parser.add_argument("-o", "--out", required=True, help="output BVH")
     parser.add_argument("--lookahead", type=int, default=0,
                         help="lookahead tokens 0..20 (default 0)")
@@ -49,6 +64,25 @@ def main() -> int:
     token.add_argument("--auth-token", help="bearer token")
     token.add_argument("--auth-token-file", help="file holding the bearer token")
     args = parser.parse_args()
+    if args.strength is not None:
+        try:
+            gc.check_strength(args.strength)
+        except ValueError as e:
+            parser.error(f"--strength: {e}")
+    files = list(args.style_bvh)
+    ids = []
+    for value in args.style:
+        is_file = (value.lower().endswith(".bvh") or "/" in value or
+                   os.path.isfile(value))
+        (files if is_file else ids).append(value)
+    for directory in args.style_dir:
+        try:
+            files.extend(gc.style_dir_clips(directory))
+        except ValueError as e:
+            parser.error(f"--style-dir: {e}")
+    if not files and not ids and not args.compose:
+        parser.error("give a style: --style FILE|ID, --style-bvh FILE, "
+                     "--style-dir DIR or --compose ID")
 
     def read(path):
         if path is None:
@@ -67,14 +101,24 @@ def main() -> int:
                    private_key=read(args.tls_key),
                    tls_server_name=args.tls_server_name, auth_token=auth_token,
                    resume_window=args.resume_window) as client:
-        style_id = args.style
-        if args.style_bvh:
-            with open(args.style_bvh, encoding="utf-8-sig") as f:
-                info = client.register_style(
-                    f.read(),
-                    name=os.path.splitext(os.path.basename(args.style_bvh))[0])
+        if not files and not args.compose and len(ids) == 1:
+            style_id = ids[0]
+        else:
+            clips = []
+            for path in files:
+                # utf-8-sig: a byte-order mark is not part of the clip.
+                with open(path, encoding="utf-8-sig") as f:
+                    clips.append(f.read())
+            name = args.name or "+".join(
+                os.path.splitext(os.path.basename(p))[0] for p in files[:3]) \
+                or "composed"
+            info = client.register_style(clips=clips, name=name,
+                                         compose=ids + args.compose)
             style_id = info.style_id
-            print(f"style {style_id} ({'new' if info.newly_created else 'known'})")
+            clip_count = max(1, info.clips)
+            print(f"style {style_id} ({'new' if info.newly_created else 'known'}): "
+                  f"{clip_count} clip{'' if clip_count == 1 else 's'}, "
+                  f"{info.tokens} tokens")
 
         sent_at = []
         ready = {}
@@ -95,9 +139,11 @@ def main() -> int:
         for out in client.stylize_stream(
                 live_poses(), style_id, input_fps=content.fps,
                 method=args.method, lookahead=args.lookahead,
+                strength=args.strength,
                 skeleton_bvh=content.skeleton_header(),
                 on_ready=lambda r: ready.update(latency=r.latency_frames,
-                                                names=list(r.joint_names)),
+                                                names=list(r.joint_names),
+                                                strength=r.strength),
                 on_resume=resumes.append):
             now = time.monotonic()
             trigger = min(out.index + ready["latency"], len(sent_at) - 1)
@@ -120,7 +166,8 @@ def main() -> int:
               f"{r.resent_from}")
     latencies.sort()
     print(f"stylized {len(poses)} frames -> {args.out}; server latency "
-          f"{ready['latency']} frames; measured p50 "
+          f"{ready['latency']} frames, strength {ready['strength']:g}; "
+          f"measured p50 "
           f"{latencies[len(latencies) // 2]:.2f} ms, max {latencies[-1]:.2f} ms")
     return 0
 

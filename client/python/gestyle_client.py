@@ -6,8 +6,16 @@ poses back, frame by frame:
     import gestyle_client as gc
     with gc.Client("127.0.0.1:50051") as client:
         style = client.register_style(open("happy.bvh").read(), name="happy")
-        for out in client.stylize_stream(frames, style.style_id, input_fps=30):
+        for out in client.stylize_stream(frames, style.style_id, input_fps=30,
+                                         strength=0.8):
             ...  # out.index, out.rotations, out.hips_translation
+
+A style library is several clips registered as one style (the swap attends
+over all of their tokens), optionally composed with registered styles:
+`client.register_style(clips=[a_text, b_text], compose=[other_id])`.
+`strength` in [0, 1] blends the result with the content's own motion
+(0: unchanged, 1: the full swap; None: the server's
+ModelInfo.default_strength).
 
 A pose is `Frame(rotations, hips_translation)`: `rotations` holds 4 floats
 (w, x, y, z) per joint, local rotations as unit quaternions in the stream's
@@ -141,6 +149,32 @@ def method_value(method) -> int:
         return METHODS[method.lower()]
     except KeyError:
         raise ValueError(f"method '{method}' is not one of {', '.join(METHODS)}") from None
+
+
+def check_strength(strength) -> float:
+    """The strength as a float; ValueError unless it is in [0, 1]."""
+    try:
+        value = float(strength)
+    except (TypeError, ValueError):
+        raise ValueError(f"strength {strength!r} is not a number") from None
+    if not 0.0 <= value <= 1.0:  # also refuses NaN
+        raise ValueError(f"strength {strength!r} is outside [0, 1]")
+    return value
+
+
+def style_dir_clips(directory: str) -> List[str]:
+    """The .bvh files (either case) of `directory`, sorted by name, as a
+    style library takes them; ValueError naming it when it holds none."""
+    try:
+        names = os.listdir(directory)
+    except OSError as e:
+        raise ValueError(f"style dir {directory}: {e.strerror}") from None
+    found = sorted(os.path.join(directory, n) for n in names
+                   if n.lower().endswith(".bvh") and
+                   os.path.isfile(os.path.join(directory, n)))
+    if not found:
+        raise ValueError(f"style dir {directory} holds no .bvh file")
+    return found
 
 
 def split_server_spec(spec: str) -> List[str]:
@@ -336,7 +370,8 @@ class Client:
         if auth_token:
             self._metadata = (("authorization", f"Bearer {auth_token.strip()}"),)
         self._own_channels = channel is None
-        self._clips: Dict[str, Tuple[str, bytes]] = {}
+        # style id -> (name, clips, composed ids), to register it again.
+        self._clips: Dict[str, Tuple[str, List[bytes], Tuple[str, ...]]] = {}
         self._model: Optional["pb.ModelInfo"] = None
         if channel is not None:
             self._addresses = [server]
@@ -388,33 +423,57 @@ class Client:
                 last = e
         raise _error(rpc, last) from None
 
-    def _register_on(self, stub, name: str, data: bytes,
+    def _register_on(self, stub, name: str, clips: Sequence[bytes],
+                     compose: Sequence[str] = (),
                      style_id: str = "") -> "pb.StyleInfo":
-        def chunks():
-            header = pb.RegisterStyleRequest.Header(name=name, total_bytes=len(data))
-            for offset in range(0, len(data), STYLE_CHUNK_BYTES):
-                request = pb.RegisterStyleRequest(
-                    bvh_chunk=data[offset:offset + STYLE_CHUNK_BYTES])
-                if offset == 0:
-                    request.header.CopyFrom(header)
-                yield request
+        def requests():
+            header = pb.RegisterStyleRequest.Header(
+                name=name, total_bytes=sum(len(c) for c in clips),
+                compose_style_ids=list(compose))
+            first = True
+            for k, data in enumerate(clips):
+                for offset in range(0, len(data), STYLE_CHUNK_BYTES):
+                    request = pb.RegisterStyleRequest(
+                        bvh_chunk=data[offset:offset + STYLE_CHUNK_BYTES],
+                        clip_start=k > 0 and offset == 0)
+                    if first:
+                        request.header.CopyFrom(header)
+                        first = False
+                    yield request
+            if first:  # composed styles only: the header alone
+                yield pb.RegisterStyleRequest(header=header)
         metadata = self._metadata
         if style_id:  # known already: routed like the style's streams
             metadata = metadata + ((STYLE_ID_HEADER, style_id),)
-        return stub.RegisterStyle(chunks(), timeout=self.timeout,
+        return stub.RegisterStyle(requests(), timeout=self.timeout,
                                   metadata=metadata)
 
-    def register_style(self, bvh_text, name: str = "") -> "pb.StyleInfo":
-        """Registers BVH text (str or bytes) as a style on the first replica
-        that answers; idempotent (the id is a hash of the model and the
-        clip; newly_created says whether it was new). The client keeps the
-        clip to register it again on a replica that lacks it."""
-        data = bvh_text.encode() if isinstance(bvh_text, str) else bytes(bvh_text)
-        if not data:
-            raise ValueError("register_style: the clip is empty")
+    def register_style(self, bvh_text=None, name: str = "", *,
+                       clips: Optional[Iterable] = None,
+                       compose: Sequence[str] = ()) -> "pb.StyleInfo":
+        """Registers a style on the first replica that answers: one clip
+        (`bvh_text`, str or bytes), or a style library of several (`clips`;
+        `bvh_text`, if also given, comes first) composed with the
+        registered styles in `compose`, all in one call. Idempotent: the id
+        is a hash of the model and the set of clips, whatever their order
+        (newly_created says whether it was new); StyleInfo.clips and
+        .tokens describe the bank. The client keeps the clips to register
+        them again on a replica that lacks the style. ValueError for no
+        clip and nothing to compose, or an empty clip."""
+        texts = [] if bvh_text is None else [bvh_text]
+        texts.extend(clips or ())
+        data = [t.encode() if isinstance(t, str) else bytes(t) for t in texts]
+        compose = tuple(compose)
+        if not data and not compose:
+            raise ValueError("register_style: give a clip, clips or styles "
+                             "to compose")
+        for k, d in enumerate(data):
+            if not d:
+                raise ValueError(f"register_style: clip {k} is empty")
         info = self._on_any("RegisterStyle",
-                            lambda stub: self._register_on(stub, name, data))
-        self._clips[info.style_id] = (name, data)
+                            lambda stub: self._register_on(stub, name, data,
+                                                           compose))
+        self._clips[info.style_id] = (name, data, compose)
         return info
 
     def list_styles(self) -> List["pb.StyleInfo"]:
@@ -449,10 +508,39 @@ class Client:
             pb.GetModelInfoRequest(), timeout=self.timeout,
             metadata=self._metadata))
 
+    def stylize_clip(self, content_bvh, style_id: str = "", *,
+                     style_clips: Iterable = (), method="soft",
+                     lookahead: Optional[int] = None,
+                     strength: Optional[float] = None) -> "pb.StylizeClipResponse":
+        """Stylizes a whole clip (StylizeClip): content BVH text in, the
+        stylized BVH text in .result_bvh out. The style is `style_id`, or
+        inline clips `style_clips` (one, or several forming a library,
+        registered on the fly). `lookahead` None means the offline result;
+        `strength` as in stylize_stream."""
+        texts = [t.encode() if isinstance(t, str) else bytes(t)
+                 for t in style_clips]
+        if bool(style_id) == bool(texts):
+            raise ValueError("stylize_clip: give exactly one of style_id and "
+                             "style_clips")
+        request = pb.StylizeClipRequest(
+            style_id=style_id,
+            content_bvh=(content_bvh.encode() if isinstance(content_bvh, str)
+                         else bytes(content_bvh)),
+            method=method_value(method), style_library_bvh=texts)
+        if lookahead is not None:
+            request.lookahead_tokens = lookahead
+        if strength is not None:
+            request.strength = check_strength(strength)
+        metadata = self._metadata
+        if style_id:
+            metadata = metadata + ((STYLE_ID_HEADER, style_id),)
+        return self._on_any("StylizeClip", lambda stub: stub.StylizeClip(
+            request, timeout=self.timeout, metadata=metadata))
+
     def stylize_stream(self, frames: Iterable[Frame], style_id: str, *,
                        input_fps: float = 60.0, method="soft", lookahead: int = 0,
                        skeleton_bvh: str = "", joint_names: Sequence[str] = (),
-                       chunk: int = 1,
+                       chunk: int = 1, strength: Optional[float] = None,
                        on_ready: Optional[Callable[["pb.StreamReady"], None]] = None,
                        on_resume: Optional[Callable[[Resumed], None]] = None,
                        ) -> Iterator[OutputFrame]:
@@ -461,7 +549,9 @@ class Client:
         frames in order as they arrive, each exactly once even when the
         stream resumes on another replica. `skeleton_bvh`: BVH text whose
         HIERARCHY is the stream's skeleton (empty: the model's); `chunk`
-        frames go in one message. `on_ready` receives the server's
+        frames go in one message. `strength` in [0, 1] blends the result
+        with the content's own motion (None: the server's default; the
+        ready message states the strength in effect). `on_ready` receives the server's
         StreamReady (latency, joint order) before the first frame;
         `on_resume` a Resumed record whenever a broken call is resumed.
         Raises GestyleError when the call fails for good, ValueError for a
@@ -476,6 +566,8 @@ class Client:
                                  lookahead_tokens=lookahead,
                                  joint_names=list(joint_names),
                                  skeleton_bvh=skeleton_bvh)
+        if strength is not None:
+            config.strength = check_strength(strength)
         if self._model is None:
             self._model = self.model_info()
         model = self._model
@@ -572,6 +664,7 @@ class Client:
                                 on_ready(ready)
                         elif (ready.model_id != first_ready.model_id or
                               ready.latency_frames != first_ready.latency_frames or
+                              ready.strength != first_ready.strength or
                               list(ready.joint_names) != list(first_ready.joint_names)):
                             raise RuntimeError(
                                 f"Stylize: cannot resume on {self._addresses[endpoint]}: "
@@ -629,10 +722,11 @@ class Client:
                 if had_ready:
                     broken = (self._addresses[endpoint], e.code().name)
                 if action == "register":
-                    name, data = self._clips[config.style_id]
+                    # Every clip of a library goes again.
+                    name, data, compose = self._clips[config.style_id]
                     try:
                         info = self._register_on(self._stubs[endpoint], name, data,
-                                                 config.style_id)
+                                                 compose, config.style_id)
                         if info.style_id != config.style_id:
                             endpoint = (endpoint + 1) % len(self._stubs)
                     except grpc.RpcError:
@@ -645,11 +739,15 @@ class Client:
                 call.cancel()  # no-op once the call has ended
 
 
-def register_style(bvh_text, name: str = "", *, server: str = DEFAULT_SERVER,
-                   timeout: float = 60.0, **options) -> "pb.StyleInfo":
-    """Registers a style on `server` (see Client.register_style)."""
+def register_style(bvh_text=None, name: str = "", *,
+                   clips: Optional[Iterable] = None, compose: Sequence[str] = (),
+                   server: str = DEFAULT_SERVER, timeout: float = 60.0,
+                   **options) -> "pb.StyleInfo":
+    """Registers a style or style library on `server` (see
+    Client.register_style)."""
     with Client(server, timeout=timeout, **options) as client:
-        return client.register_style(bvh_text, name)
+        return client.register_style(bvh_text, name, clips=clips,
+                                     compose=compose)
 
 
 def stylize_stream(frames: Iterable[Frame], style_id: str, *,

@@ -25,6 +25,7 @@ namespace fs = std::filesystem;
 using ::testing::AllOf;
 using ::testing::HasSubstr;
 using ::testing::MatchesRegex;
+using ::testing::Not;
 
 struct Result {
   int exit_code = -1;
@@ -164,6 +165,147 @@ TEST_F(CliTest, StylizeUsageErrors) {
     EXPECT_THAT(r.err, HasSubstr("usage: gestyle stylize"));
   }
   EXPECT_FALSE(fs::exists(out));
+}
+
+// The bank's token count from the "style  N clips, T tokens" line.
+int StyleTokens(const std::string& out) {
+  const size_t at = out.find(" tokens, built");
+  if (at == std::string::npos) return -1;
+  const size_t start = out.rfind(' ', at - 1) + 1;
+  return std::stoi(out.substr(start, at - start));
+}
+
+TEST_F(CliTest, RepeatedStyleBuildsOneLibraryWhateverTheOrder) {
+  const std::string happy = Clip("bye_happy_001"), old = Clip("bye_old_001");
+  const auto run = [&](const std::vector<std::string>& styles,
+                       const std::string& out) {
+    std::vector<std::string> args = {"stylize",   "--random-init",        "3",
+                                     "--content", Clip("bye_normal_001"), "-o",
+                                     out};
+    for (const std::string& s : styles) {
+      args.push_back("--style");
+      args.push_back(s);
+    }
+    return Gestyle(args);
+  };
+  const Result a = run({happy}, Temp("a.bvh").string());
+  const Result b = run({old}, Temp("b.bvh").string());
+  const Result ab = run({happy, old}, Temp("ab.bvh").string());
+  const Result ba = run({old, happy}, Temp("ba.bvh").string());
+  for (const Result* r : {&a, &b, &ab, &ba}) {
+    ASSERT_EQ(r->exit_code, 0) << r->err;
+  }
+  EXPECT_THAT(a.out, HasSubstr("1 clip,"));
+  EXPECT_THAT(ab.out, HasSubstr("2 clips,"));
+  // The bank is the union of each clip's own tokens.
+  EXPECT_GT(StyleTokens(a.out), 0);
+  EXPECT_GT(StyleTokens(b.out), 0);
+  EXPECT_EQ(StyleTokens(ab.out), StyleTokens(a.out) + StyleTokens(b.out));
+  // The swap attends over both clips, so the result is neither clip's alone,
+  // and the clips' order on the command line does not matter.
+  const std::string out_ab = ReadAll(Temp("ab.bvh"));
+  EXPECT_NE(out_ab, ReadAll(Temp("a.bvh")));
+  EXPECT_NE(out_ab, ReadAll(Temp("b.bvh")));
+  EXPECT_EQ(out_ab, ReadAll(Temp("ba.bvh")));
+}
+
+TEST_F(CliTest, StyleDirAddsItsBvhFilesAndRefusesAnEmptyDirectory) {
+  const fs::path dir = Temp("styles");
+  fs::create_directories(dir);
+  fs::copy_file(Clip("bye_happy_001"), dir / "b.bvh");
+  fs::copy_file(Clip("guide_tired_001"), dir / "a.BVH");
+  std::ofstream(dir / "notes.txt") << "not a clip";
+  const Result from_dir = Gestyle(
+      {"stylize", "--random-init", "3", "--content", Clip("bye_normal_001"),
+       "--style-dir", dir.string(), "-o", Temp("dir.bvh").string()});
+  ASSERT_EQ(from_dir.exit_code, 0) << from_dir.err;
+  EXPECT_THAT(from_dir.out, HasSubstr("2 clips,"));
+  const Result listed = Gestyle(
+      {"stylize", "--random-init", "3", "--content", Clip("bye_normal_001"),
+       "--style", Clip("bye_happy_001"), "--style", Clip("guide_tired_001"),
+       "-o", Temp("listed.bvh").string()});
+  ASSERT_EQ(listed.exit_code, 0) << listed.err;
+  EXPECT_EQ(ReadAll(Temp("dir.bvh")), ReadAll(Temp("listed.bvh")));
+
+  // --style and --style-dir together make one library.
+  const Result both =
+      Gestyle({"stylize", "--random-init", "3", "--content",
+               Clip("bye_normal_001"), "--style", Clip("bye_old_001"),
+               "--style-dir", dir.string(), "-o", Temp("both.bvh").string()});
+  ASSERT_EQ(both.exit_code, 0) << both.err;
+  EXPECT_THAT(both.out, HasSubstr("3 clips,"));
+
+  const fs::path empty = Temp("empty");
+  fs::create_directories(empty);
+  std::ofstream(empty / "readme.txt") << "no clips here";
+  const std::string out = Temp("none.bvh").string();
+  for (const fs::path& bad : {empty, Temp("missing")}) {
+    const Result r = Gestyle({"stylize", "--random-init", "3", "--content",
+                              Clip("bye_normal_001"), "--style-dir",
+                              bad.string(), "-o", out});
+    EXPECT_EQ(r.exit_code, 1) << bad;
+    EXPECT_THAT(r.err,
+                AllOf(HasSubstr("--style-dir"), HasSubstr(bad.string())));
+  }
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST_F(CliTest, LibraryErrorNamesTheBadClipsFile) {
+  const fs::path short_clip = Temp("short.bvh");
+  absl::StatusOr<motion::Motion> m = motion::ReadBvhFile(Clip("bye_old_001"));
+  ASSERT_TRUE(m.ok());
+  m->num_frames = 3;
+  m->rotations.resize(3 * m->num_joints());
+  m->translations.resize(3 * m->num_joints());
+  ASSERT_TRUE(motion::WriteBvhFile(*m, short_clip.string()).ok());
+  const Result r =
+      Gestyle({"stylize", "--random-init", "3", "--content",
+               Clip("bye_normal_001"), "--style", Clip("bye_happy_001"),
+               "--style", short_clip.string(), "-o", Temp("out.bvh").string()});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err,
+              AllOf(HasSubstr(short_clip.string()), HasSubstr("at least 16"),
+                    Not(HasSubstr(Clip("bye_happy_001")))));
+}
+
+TEST_F(CliTest, StrengthBlendsTowardsTheContentAndIsChecked) {
+  const auto run = [&](const std::string& style, const std::string& strength,
+                       const std::string& out) {
+    return Gestyle({"stylize", "--random-init", "3", "--content",
+                    Clip("bye_normal_001"), "--style", Clip(style),
+                    "--strength", strength, "-o", Temp(out).string()});
+  };
+  const Result zero_happy = run("bye_happy_001", "0", "zh.bvh");
+  const Result zero_old = run("bye_old_001", "0", "zo.bvh");
+  const Result one_happy = run("bye_happy_001", "1", "oh.bvh");
+  const Result one_old = run("bye_old_001", "1", "oo.bvh");
+  for (const Result* r : {&zero_happy, &zero_old, &one_happy, &one_old}) {
+    ASSERT_EQ(r->exit_code, 0) << r->err;
+  }
+  EXPECT_THAT(zero_happy.out, HasSubstr("strength 0"));
+  EXPECT_THAT(one_happy.out, HasSubstr("strength 1"));
+  // Strength 0 is the content's own latent: the style makes no difference.
+  EXPECT_EQ(ReadAll(Temp("zh.bvh")), ReadAll(Temp("zo.bvh")));
+  EXPECT_NE(ReadAll(Temp("oh.bvh")), ReadAll(Temp("oo.bvh")));
+  EXPECT_NE(ReadAll(Temp("zh.bvh")), ReadAll(Temp("oh.bvh")));
+
+  // The default is the service's default strength.
+  const Result by_default = Gestyle(
+      {"stylize", "--random-init", "3", "--content", Clip("bye_normal_001"),
+       "--style", Clip("bye_happy_001"), "-o", Temp("default.bvh").string()});
+  ASSERT_EQ(by_default.exit_code, 0) << by_default.err;
+  const Result half = run("bye_happy_001", "0.5", "half.bvh");
+  ASSERT_EQ(half.exit_code, 0) << half.err;
+  EXPECT_EQ(ReadAll(Temp("default.bvh")), ReadAll(Temp("half.bvh")));
+
+  for (const std::string bad : {"1.5", "-0.1", "nan", "inf", "strong"}) {
+    const Result r = run("bye_happy_001", bad, "bad.bvh");
+    EXPECT_EQ(r.exit_code, 2) << bad << ": " << r.err;
+    EXPECT_THAT(r.err, AllOf(HasSubstr("--strength"),
+                             HasSubstr("usage: gestyle stylize")))
+        << bad;
+  }
+  EXPECT_FALSE(fs::exists(Temp("bad.bvh")));
 }
 
 TEST_F(CliTest, ModelInfoJsonReportsTheParameterCounts) {

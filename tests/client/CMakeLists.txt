@@ -8,6 +8,7 @@ add_executable(gestyle_client_test
   flags_test.cc
   latency_test.cc
   resume_test.cc
+  style_library_test.cc
   wire_test.cc
 )
 target_link_libraries(gestyle_client_test PRIVATE gestyle_client_lib

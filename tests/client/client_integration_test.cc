@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <memory>
@@ -257,16 +258,17 @@ TEST_F(ClientIntegrationTest, LoadWithChunksThatDoNotDivideTheRun) {
 }
 
 TEST_F(ClientIntegrationTest, FailuresNameTheStatusCode) {
-  const ProcessResult unknown =
-      Client({"stylize", "--in", BundledClip("bye_normal_001").string(),
-              "--style", "no-such-style", "-o", Path("x.bvh")});
+  const ProcessResult unknown = Client(
+      {"stylize", "--in", BundledClip("bye_normal_001").string(), "--style",
+       "000000000000000000000000000000ad", "-o", Path("x.bvh")});
   EXPECT_EQ(unknown.exit_code, 1) << Describe(unknown);
   EXPECT_THAT(unknown.err, HasSubstr("Stylize: NOT_FOUND"));
   EXPECT_FALSE(std::filesystem::exists(Path("x.bvh")));
 
   const ProcessResult load =
       Client({"load", "--streams", "2", "--duration", "0.5", "--style",
-              "no-such-style", "--quiet", "--json", Path("bad.json")});
+              "000000000000000000000000000000ad", "--quiet", "--json",
+              Path("bad.json")});
   EXPECT_EQ(load.exit_code, 1) << Describe(load);
   std::ifstream in(Path("bad.json"));
   const nlohmann::json report = nlohmann::json::parse(in);
@@ -285,6 +287,157 @@ TEST_F(ClientIntegrationTest, FailuresNameTheStatusCode) {
       {GESTYLE_CLIENT_BIN, "load", "--streams", "10001"}, kCommandTimeout);
   EXPECT_EQ(usage.exit_code, 2) << Describe(usage);
   EXPECT_THAT(usage.err, HasSubstr("--streams"));
+}
+
+// StyleInfo as `styles register ... --json` prints it.
+nlohmann::json RegisterJson(const ProcessResult& r) {
+  EXPECT_EQ(r.exit_code, 0) << Describe(r);
+  return r.exit_code == 0 ? nlohmann::json::parse(r.out) : nlohmann::json();
+}
+
+TEST_F(ClientIntegrationTest, StylesRegisterBuildsALibraryInOneCall) {
+  const std::string happy = BundledClip("bye_happy_001").string();
+  const std::string tired = BundledClip("guide_tired_001").string();
+  // Both are bundled styles the server registered at start.
+  const nlohmann::json a =
+      RegisterJson(Client({"styles", "register", happy, "--json"}));
+  const nlohmann::json b =
+      RegisterJson(Client({"styles", "register", "--style", tired, "--json"}));
+  ASSERT_FALSE(a.is_null());
+  ASSERT_FALSE(b.is_null());
+
+  const nlohmann::json ab =
+      RegisterJson(Client({"styles", "register", "--style", happy, "--style",
+                           tired, "--name", "happy-tired", "--json"}));
+  ASSERT_FALSE(ab.is_null());
+  EXPECT_EQ(ab.at("clips"), 2);
+  EXPECT_EQ(ab.at("name"), "happy-tired");
+  EXPECT_TRUE(ab.at("newly_created").get<bool>());
+  // The bank is the union of the clips' own tokens and frames.
+  EXPECT_EQ(ab.at("tokens").get<int>(),
+            a.at("tokens").get<int>() + b.at("tokens").get<int>());
+  EXPECT_EQ(ab.at("frames").get<int>(),
+            a.at("frames").get<int>() + b.at("frames").get<int>());
+  const std::string id = ab.at("style_id");
+  EXPECT_NE(id, a.at("style_id"));
+  EXPECT_NE(id, b.at("style_id"));
+
+  // The same set of clips, in another order and from a directory: the
+  // same style.
+  std::filesystem::create_directories(Path("lib"));
+  std::filesystem::copy_file(tired, Path("lib/1.bvh"));
+  std::filesystem::copy_file(happy, Path("lib/2.bvh"));
+  const nlohmann::json dir = RegisterJson(
+      Client({"styles", "register", "--style-dir", Path("lib"), "--json"}));
+  ASSERT_FALSE(dir.is_null());
+  EXPECT_EQ(dir.at("style_id"), id);
+  EXPECT_FALSE(dir.at("newly_created").get<bool>());
+
+  // Composing the registered styles gives the same set of clips.
+  const nlohmann::json composed = RegisterJson(Client(
+      {"styles", "register", "--compose", a.at("style_id").get<std::string>(),
+       "--compose", b.at("style_id").get<std::string>(), "--json"}));
+  ASSERT_FALSE(composed.is_null());
+  EXPECT_EQ(composed.at("style_id"), id);
+  EXPECT_EQ(composed.at("clips"), 2);
+
+  const ProcessResult text = Client({"styles", "get", id});
+  ASSERT_EQ(text.exit_code, 0) << Describe(text);
+  EXPECT_THAT(text.out, HasSubstr("clips     2"));
+
+  // An empty directory is the user's error, before anything is sent.
+  std::filesystem::create_directories(Path("empty"));
+  const ProcessResult empty =
+      Client({"styles", "register", "--style-dir", Path("empty")});
+  EXPECT_EQ(empty.exit_code, 1) << Describe(empty);
+  EXPECT_THAT(empty.err, HasSubstr("--style-dir"));
+  EXPECT_THAT(empty.err, HasSubstr(Path("empty")));
+}
+
+TEST_F(ClientIntegrationTest, StylizeWithALibraryAndAStrength) {
+  const std::string content = BundledClip("bye_normal_001").string();
+  const std::string happy = BundledClip("bye_happy_001").string();
+  const std::string old = BundledClip("bye_old_001").string();
+  const auto stylize = [&](std::vector<std::string> styles,
+                           const std::string& strength,
+                           const std::string& out) {
+    std::vector<std::string> args = {"stylize", "--in", content, "-o",
+                                     Path(out)};
+    for (std::string& s : styles) {
+      args.push_back("--style");
+      args.push_back(std::move(s));
+    }
+    if (!strength.empty()) {
+      args.push_back("--strength");
+      args.push_back(strength);
+    }
+    return Client(args);
+  };
+  const ProcessResult lib1 = stylize({happy, old}, "1", "lib1.bvh");
+  ASSERT_EQ(lib1.exit_code, 0) << Describe(lib1);
+  EXPECT_THAT(lib1.out, HasSubstr("2 clips"));
+  EXPECT_THAT(lib1.out, HasSubstr("strength 1"));
+  const ProcessResult one1 = stylize({happy}, "1", "one1.bvh");
+  ASSERT_EQ(one1.exit_code, 0) << Describe(one1);
+  EXPECT_THAT(one1.out, HasSubstr("1 clip,"));
+  // The swap attends over both clips' tokens.
+  EXPECT_GT(MaxRotationDifference(ReadClip(Path("lib1.bvh")),
+                                  ReadClip(Path("one1.bvh"))),
+            1e-4);
+
+  // Strength 0 is the content's own motion, whatever the style.
+  const ProcessResult lib0 = stylize({happy, old}, "0", "lib0.bvh");
+  const ProcessResult one0 = stylize({happy}, "0", "one0.bvh");
+  ASSERT_EQ(lib0.exit_code, 0) << Describe(lib0);
+  ASSERT_EQ(one0.exit_code, 0) << Describe(one0);
+  EXPECT_THAT(lib0.out, HasSubstr("strength 0"));
+  EXPECT_LT(MaxRotationDifference(ReadClip(Path("lib0.bvh")),
+                                  ReadClip(Path("one0.bvh"))),
+            1e-5);
+  EXPECT_GT(MaxRotationDifference(ReadClip(Path("lib0.bvh")),
+                                  ReadClip(Path("lib1.bvh"))),
+            1e-4);
+
+  // Unset: the server's default, which ModelInfo states.
+  const ProcessResult info = Client({"model-info", "--json"});
+  ASSERT_EQ(info.exit_code, 0) << Describe(info);
+  const double default_strength =
+      nlohmann::json::parse(info.out).at("default_strength").get<double>();
+  const ProcessResult unset = stylize({happy, old}, "", "unset.bvh");
+  ASSERT_EQ(unset.exit_code, 0) << Describe(unset);
+  char expected[64];
+  std::snprintf(expected, sizeof expected, "strength %g", default_strength);
+  EXPECT_THAT(unset.out, HasSubstr(expected));
+
+  for (const std::string bad : {"1.5", "-1", "nan", "much"}) {
+    const ProcessResult r = stylize({happy}, bad, "bad.bvh");
+    EXPECT_EQ(r.exit_code, 2) << bad << ": " << Describe(r);
+    EXPECT_THAT(r.err, HasSubstr("--strength")) << bad;
+  }
+  EXPECT_FALSE(std::filesystem::exists(Path("bad.bvh")));
+}
+
+TEST_F(ClientIntegrationTest, LoadStreamsALibraryAtAStrength) {
+  const ProcessResult r =
+      Client({"load", "--streams", "2", "--duration", "1", "--style",
+              BundledClip("bye_happy_001").string(), "--style",
+              BundledClip("bye_old_001").string(), "--strength", "0.25",
+              "--quiet", "--json", Path("load.json")});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  std::ifstream in(Path("load.json"));
+  const nlohmann::json report = nlohmann::json::parse(in);
+  EXPECT_EQ(report.at("streams").at("ok"), 2);
+  EXPECT_EQ(report.at("frames").at("received"), 2 * 60);
+  EXPECT_DOUBLE_EQ(report.at("config").at("strength").get<double>(), 0.25);
+  const std::string id = report.at("config").at("style_id");
+  const ProcessResult get = Client({"styles", "get", id, "--json"});
+  ASSERT_EQ(get.exit_code, 0) << Describe(get);
+  EXPECT_EQ(nlohmann::json::parse(get.out).at("clips"), 2);
+
+  const ProcessResult bad =
+      Client({"load", "--streams", "1", "--strength", "2"});
+  EXPECT_EQ(bad.exit_code, 2) << Describe(bad);
+  EXPECT_THAT(bad.err, HasSubstr("--strength"));
 }
 
 TEST_F(ClientIntegrationTest, PythonExampleMatchesTheCppClient) {
@@ -321,6 +474,51 @@ TEST_F(ClientIntegrationTest, PythonExampleMatchesTheCppClient) {
     ASSERT_TRUE(a.translation(f, hips).isApprox(b.translation(f, hips), 1e-4))
         << "frame " << f;
   }
+}
+
+TEST_F(ClientIntegrationTest, PythonLibraryAndStrengthMatchTheCppClient) {
+  if (std::string(GESTYLE_PYTHON).empty()) {
+    GTEST_SKIP() << "no python3 with grpcio and protobuf was found at "
+                    "configure time (see GESTYLE_PYTHON)";
+  }
+  const std::string content_path = BundledClip("bye_normal_001").string();
+  const std::string happy = BundledClip("bye_happy_001").string();
+  std::filesystem::create_directories(Path("lib"));
+  std::filesystem::copy_file(BundledClip("bye_old_001"), Path("lib/old.bvh"));
+  const ProcessResult py = RunProcess(
+      {GESTYLE_PYTHON, GESTYLE_PYTHON_CLIENT_DIR "/example_stream.py",
+       "--server", server_->address(), "--in", content_path, "--style", happy,
+       "--style-dir", Path("lib"), "--strength", "0.75", "-o", Path("py.bvh")},
+      kCommandTimeout);
+  ASSERT_EQ(py.exit_code, 0) << Describe(py);
+  EXPECT_THAT(py.out, HasSubstr("2 clips"));
+  EXPECT_THAT(py.out, HasSubstr("strength 0.75"));
+
+  const ProcessResult cpp =
+      Client({"stylize", "--in", content_path, "--style", happy, "--style-dir",
+              Path("lib"), "--strength", "0.75", "-o", Path("cpp.bvh")});
+  ASSERT_EQ(cpp.exit_code, 0) << Describe(cpp);
+  // Both registered the same library: the same id.
+  const auto id_of = [](const std::string& out) {
+    const size_t at = out.find("style ");
+    return at == std::string::npos
+               ? std::string()
+               : out.substr(at + 6, out.find(' ', at + 6) - at - 6);
+  };
+  EXPECT_FALSE(id_of(cpp.out).empty());
+  EXPECT_EQ(id_of(py.out), id_of(cpp.out));
+  EXPECT_LT(MaxRotationDifference(ReadClip(Path("py.bvh")),
+                                  ReadClip(Path("cpp.bvh"))),
+            1e-4);
+
+  const ProcessResult bad = RunProcess(
+      {GESTYLE_PYTHON, GESTYLE_PYTHON_CLIENT_DIR "/example_stream.py",
+       "--server", server_->address(), "--in", content_path, "--style", happy,
+       "--strength", "1.5", "-o", Path("bad.bvh")},
+      kCommandTimeout);
+  EXPECT_EQ(bad.exit_code, 2) << Describe(bad);
+  EXPECT_THAT(bad.err, HasSubstr("--strength"));
+  EXPECT_FALSE(std::filesystem::exists(Path("bad.bvh")));
 }
 
 }  // namespace

@@ -40,6 +40,16 @@ TEST(FlagsTest, ParsesValuesSwitchesAliasesAndPositionals) {
   EXPECT_TRUE(Parse({"-h"})->Has("help"));
 }
 
+TEST(FlagsTest, RepeatedOptionsKeepEveryValueInOrder) {
+  absl::StatusOr<Flags> f =
+      Parse({"--out", "a.bvh", "--server=h:1", "-o", "b.bvh", "--out=c.bvh"});
+  ASSERT_TRUE(f.ok()) << f.status();
+  EXPECT_THAT(f->GetAll("out"), ElementsAre("a.bvh", "b.bvh", "c.bvh"));
+  EXPECT_EQ(f->GetOr("out", ""), "c.bvh");  // the last one wins for Get
+  EXPECT_THAT(f->GetAll("server"), ElementsAre("h:1"));
+  EXPECT_TRUE(f->GetAll("streams").empty());
+}
+
 TEST(FlagsTest, RefusesUnknownMissingAndMisusedOptions) {
   EXPECT_THAT(Parse({"--sever", "x"}).status().message(),
               HasSubstr("unknown option --sever"));

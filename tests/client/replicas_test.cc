@@ -235,6 +235,32 @@ TEST_F(ReplicasTest, WithoutSharedBanksStreamsRegisterTheStyleWhereMissing) {
   EXPECT_THAT(no_clip.out, HasSubstr("NOT_FOUND"));
 }
 
+TEST_F(ReplicasTest, AReplicaMissingALibraryGetsAllOfItsClips) {
+  ASSERT_TRUE(StartServers(2, ""));
+  const std::string fresh_clip = NewStyleClip();
+  // A library of a bundled clip and one no replica knows; streams on the
+  // second replica meet NOT_FOUND and register the whole library there.
+  const ProcessResult load =
+      Client({"load", "--server", Spec(), "--streams", "2", "--duration", "1",
+              "--style", BundledClip("bye_happy_001").string(), "--style",
+              fresh_clip, "--quiet", "--json", Path("load.json")});
+  ASSERT_EQ(load.exit_code, 0) << Describe(load);
+  const nlohmann::json report = ReadJson(Path("load.json"));
+  EXPECT_EQ(report.at("completeness").at("streams_complete"), 2);
+  EXPECT_EQ(report.at("per_stream")[1].at("reregistrations"), 1);
+  const std::string id = report.at("config").at("style_id");
+  for (int i = 0; i < 2; ++i) {
+    const ProcessResult get = Client(
+        {"styles", "get", id, "--server", servers_[i]->address(), "--json"});
+    ASSERT_EQ(get.exit_code, 0) << "replica " << i << ": " << Describe(get);
+    const nlohmann::json info = nlohmann::json::parse(get.out);
+    EXPECT_EQ(info.at("clips"), 2) << "replica " << i;
+    EXPECT_EQ(info.at("frames").get<int>(),
+              80 + ReadClip(BundledClip("bye_happy_001").string()).num_frames)
+        << "replica " << i;
+  }
+}
+
 TEST_F(ReplicasTest, KillingAReplicaMidRunResumesEveryStreamOnTheSurvivors) {
   ASSERT_TRUE(StartServers(3, Path("bank")));
   const std::string killed = servers_[1]->address();
