@@ -2,6 +2,7 @@
 
 #include <optional>
 #include <utility>
+#include <vector>
 
 namespace gestyle::train {
 namespace {
@@ -95,14 +96,19 @@ torch::Tensor AppearanceLoss(const torch::Tensor& cls_a,
   return (cls_a - cls_b).norm(2, -1).mean();
 }
 
-TransformerLosses ComputeTransformerLosses(GestyleNet& net,
-                                           const torch::Tensor& gc,
-                                           const torch::Tensor& gs,
-                                           int64_t content_first_index,
-                                           int future_limit,
-                                           const LossSwitches& switches) {
+namespace {
+
+// The terms of both recipes against an encoded style side. `style_tokens`
+// (the paper's recipe) adds the style half of the identity term; `target`
+// (the content recipe) the supervised term.
+TransformerLosses LossesAgainst(GestyleNet& net, const torch::Tensor& gc,
+                                const StyleSide& style,
+                                const torch::Tensor* style_tokens,
+                                const torch::Tensor* target,
+                                double supervised_weight,
+                                int64_t content_first_index, int future_limit,
+                                const LossSwitches& switches) {
   TransformerLosses out;
-  const StyleSide style = net->EncodeStyle(gs);
   const EncoderOutput content = net->te(gc, content_first_index, future_limit);
   std::optional<StyleSide> content_as_style;
   auto ContentAsStyle = [&]() -> const StyleSide& {
@@ -117,13 +123,18 @@ TransformerLosses ComputeTransformerLosses(GestyleNet& net,
   std::vector<torch::Tensor> terms;
   if (switches.identity) {
     const torch::Tensor gcc = Swap(content.tokens, ContentAsStyle());
-    const torch::Tensor gs_content =
-        net->te(gs, content_first_index, future_limit).tokens;
-    const torch::Tensor gss = Swap(gs_content, style);
-    out.identity = TokenDistance(gcc, gc) + TokenDistance(gss, gs);
+    out.identity = TokenDistance(gcc, gc);
+    if (style_tokens != nullptr) {
+      const torch::Tensor gs_content =
+          net->te(*style_tokens, content_first_index, future_limit).tokens;
+      const torch::Tensor gss = Swap(gs_content, style);
+      out.identity = out.identity + TokenDistance(gss, *style_tokens);
+    }
     terms.push_back(out.identity);
   }
-  if (switches.cyclic || switches.structure || switches.appearance) {
+  const bool need_gsc = switches.cyclic || switches.structure ||
+                        switches.appearance || target != nullptr;
+  if (need_gsc) {
     const torch::Tensor gsc = Swap(content.tokens, style);
     if (switches.cyclic || switches.structure) {
       const EncoderOutput transferred =
@@ -142,11 +153,40 @@ TransformerLosses ComputeTransformerLosses(GestyleNet& net,
       out.appearance = AppearanceLoss(style.cls, net->EncodeStyle(gsc).cls);
       terms.push_back(out.appearance);
     }
+    if (target != nullptr) {
+      out.supervised = TokenDistance(gsc, *target);
+      terms.push_back(supervised_weight * out.supervised);
+    }
   }
   TORCH_CHECK(!terms.empty(), "every transformer loss is switched off");
   out.total = terms[0];
   for (size_t i = 1; i < terms.size(); ++i) out.total = out.total + terms[i];
   return out;
+}
+
+}  // namespace
+
+TransformerLosses ComputeTransformerLosses(GestyleNet& net,
+                                           const torch::Tensor& gc,
+                                           const torch::Tensor& gs,
+                                           int64_t content_first_index,
+                                           int future_limit,
+                                           const LossSwitches& switches) {
+  return LossesAgainst(net, gc, net->EncodeStyle(gs), &gs, nullptr, 0.0,
+                       content_first_index, future_limit, switches);
+}
+
+TransformerLosses ComputeContentRecipeLosses(
+    GestyleNet& net, const torch::Tensor& content_tokens,
+    const StyleSide& library, const torch::Tensor& target,
+    int64_t content_first_index, int future_limit, const LossSwitches& switches,
+    double supervised_weight) {
+  TORCH_CHECK(target.sizes() == content_tokens.sizes(),
+              "ComputeContentRecipeLosses: target and content tokens differ "
+              "in shape");
+  return LossesAgainst(net, content_tokens, library, nullptr, &target,
+                       supervised_weight, content_first_index, future_limit,
+                       switches);
 }
 
 }  // namespace gestyle::train

@@ -66,6 +66,7 @@ struct LossSwitches {
 // tensor and does not enter `total`.
 struct TransformerLosses {
   torch::Tensor identity, cyclic, structure, appearance;
+  torch::Tensor supervised;  // the content recipe only
   torch::Tensor total;
 };
 
@@ -87,6 +88,21 @@ TransformerLosses ComputeTransformerLosses(GestyleNet& net,
                                            int64_t content_first_index,
                                            int future_limit,
                                            const LossSwitches& switches);
+
+// The content recipe (TransformerOptions::Recipe::kContent): content tokens
+// gc [1, N, 64] against a style library (GestyleNet::EncodeLibrary) that
+// holds none of the content's gesture, with `target` [1, N, 64] the raw
+// tokens of the real performance of the content in the library's style, row
+// n aligned to content token n (DTW).
+//   identity   = ||gc|c - gc||_tau (the content half of eq. 5: the style
+//                half asks a library to reproduce itself, i.e. to copy)
+//   cyclic, structure, appearance as above, with the library as the style;
+//   supervised = ||gc|L - target||_tau, weighted by `supervised_weight`.
+TransformerLosses ComputeContentRecipeLosses(
+    GestyleNet& net, const torch::Tensor& content_tokens,
+    const StyleSide& library, const torch::Tensor& target,
+    int64_t content_first_index, int future_limit, const LossSwitches& switches,
+    double supervised_weight);
 
 }  // namespace gestyle::train
 

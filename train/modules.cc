@@ -393,6 +393,20 @@ StyleSide GestyleNetImpl::EncodeStyle(const torch::Tensor& style_tokens) {
   return {style_tokens, e.tokens, e.cls};
 }
 
+StyleSide GestyleNetImpl::EncodeLibrary(
+    const std::vector<torch::Tensor>& clip_tokens) {
+  TORCH_CHECK(!clip_tokens.empty(), "EncodeLibrary: no clips");
+  if (clip_tokens.size() == 1) return EncodeStyle(clip_tokens[0]);
+  std::vector<torch::Tensor> encoded, cls;
+  for (const torch::Tensor& t : clip_tokens) {
+    EncoderOutput e = te(t, 0, model::kOmega);
+    encoded.push_back(e.tokens);
+    cls.push_back(e.cls);
+  }
+  return {torch::cat(clip_tokens, 1), torch::cat(encoded, 1),
+          torch::stack(cls, 0).mean(0)};
+}
+
 torch::Tensor GestyleNetImpl::TransferTokens(
     const torch::Tensor& content_tokens, int64_t first_index, int future_limit,
     const StyleSide& style) {

@@ -19,6 +19,7 @@
 #include <torch/torch.h>
 
 #include <cstdint>
+#include <vector>
 
 namespace gestyle::train {
 
@@ -161,6 +162,10 @@ class GestyleNetImpl : public torch::nn::Module {
   // Upper-body frames [B, 39, T] -> tokens [B, N, 64].
   torch::Tensor EncodeTokens(const torch::Tensor& frames);
   StyleSide EncodeStyle(const torch::Tensor& style_tokens);
+  // A style library as model::StyleBank::Build(clips) holds it: each clip
+  // [1, M_i, 64] through TE on its own (positions from 0, full band), the
+  // clips' tokens concatenated in the order given, CLS = the mean of theirs.
+  StyleSide EncodeLibrary(const std::vector<torch::Tensor>& clip_tokens);
   // Swapped tokens of content tokens [B, N, 64] (absolute first index,
   // future limit) against a style.
   torch::Tensor TransferTokens(const torch::Tensor& content_tokens,

@@ -198,6 +198,29 @@ absl::StatusOr<ParsedCommandLine> ParseCommandLine(int argc,
     specs["zero-offset-probability"] = {
         true, DoubleOption("zero-offset-probability",
                            &o.zero_offset_probability, 0.0, 1.0)};
+    specs["recipe"] = {true, [&o](absl::string_view v) -> absl::Status {
+                         if (v == "paper") {
+                           o.recipe = TransformerOptions::Recipe::kPaper;
+                         } else if (v == "content") {
+                           o.recipe = TransformerOptions::Recipe::kContent;
+                         } else {
+                           return Bad("recipe", v, "paper or content");
+                         }
+                         return absl::OkStatus();
+                       }};
+    specs["supervised-weight"] = {
+        true,
+        DoubleOption("supervised-weight", &o.supervised_weight, 0.0, 1e6)};
+    specs["library-clips"] = {
+        true, IntOption<int>("library-clips", &o.library_clips, 1, 256)};
+    specs["lr-schedule"] = {true, [&o](absl::string_view v) -> absl::Status {
+                              if (v != "constant" && v != "cosine") {
+                                return Bad("lr-schedule", v,
+                                           "constant or cosine");
+                              }
+                              o.cosine_lr = v == "cosine";
+                              return absl::OkStatus();
+                            }};
     if (absl::Status s = Parse(argc, argv, specs, command); !s.ok()) return s;
     if (absl::Status s = CheckCommon(o.common, command); !s.ok()) return s;
     if (o.ae_path.empty()) {
@@ -261,7 +284,14 @@ std::string Usage() {
       "                            switch a loss off\n"
       "  --min-crop N --max-crop N crop lengths in frames (64, 1280)\n"
       "  --max-offset N            largest random token offset (1000000)\n"
-      "  --zero-offset-probability P  share of samples at offset 0 (0.25)\n");
+      "  --zero-offset-probability P  share of samples at offset 0 (0.25)\n"
+      "  --recipe paper|content    paper: eq. 12 on random pairs (default);\n"
+      "                            content: style libraries without the\n"
+      "                            content's gesture plus a supervised term\n"
+      "                            toward the real styled performance\n"
+      "  --supervised-weight W     weight of that term (1)\n"
+      "  --library-clips K         clips per style library (8)\n"
+      "  --lr-schedule constant|cosine  (constant)\n");
 }
 
 std::string JoinCommandLine(int argc, const char* const* argv) {

@@ -61,6 +61,19 @@ struct TransformerOptions {
   // (streams hours in; DESIGN.md "Positions").
   double zero_offset_probability = 0.25;
   int64_t max_offset = 1'000'000;
+  // kPaper: eq. 12 on random content/style clip pairs (the paper's recipe).
+  // kContent (DESIGN.md "Beyond the paper"): the style side is a library of
+  // clips of one style none of which has the content's content, and a
+  // supervised term pulls swap(content | library) toward the real
+  // performance of the content in that style, aligned by DTW; the style's
+  // own identity term (which rewards copying a clip) is dropped.
+  enum class Recipe { kPaper, kContent };
+  Recipe recipe = Recipe::kPaper;
+  double supervised_weight = 1.0;  // kContent
+  int library_clips = 8;           // kContent: clips per style library
+  // Learning rate: constant, or cosine decay from --lr to 5% of it over the
+  // run (after a 2% linear warm-up).
+  bool cosine_lr = false;
 };
 
 inline constexpr int64_t kDefaultSteps = 2000;

@@ -12,12 +12,15 @@
 #include <fstream>
 #include <functional>
 #include <iostream>
+#include <map>
 #include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "gestyle/eval/dtw.h"
+#include "gestyle/eval/metrics.h"
 #include "gestyle/model/config.h"
 #include "gestyle/model/model.h"
 #include "gestyle/model/safetensors.h"
@@ -558,6 +561,56 @@ std::vector<std::string> Intersection(const std::vector<std::string>& a,
   return out;
 }
 
+// For each token of `content`, the token of `target` that DTW aligns with
+// it: both clips' root-local hand positions at the tokens' centre frames,
+// exact DTW, and for each content token the mean of the target tokens on
+// its part of the path (rounded).
+absl::StatusOr<std::vector<int64_t>> AlignTokens(const motion::Motion& content,
+                                                 int64_t content_tokens,
+                                                 const motion::Motion& target,
+                                                 int64_t target_tokens) {
+  auto centres = [](const motion::Motion& clip,
+                    int64_t tokens) -> absl::StatusOr<Eigen::MatrixXd> {
+    absl::StatusOr<eval::Signals> s =
+        eval::ExtractSignals(clip, eval::Definition::kReference);
+    if (!s.ok()) return s.status();
+    Eigen::MatrixXd out(tokens, s->hands.cols());
+    for (int64_t n = 0; n < tokens; ++n) {
+      const int64_t frame = std::min<int64_t>(
+          n * model::kFramesPerTokenStride + model::kFramesPerToken / 2,
+          s->hands.rows() - 1);
+      out.row(n) = s->hands.row(frame);
+    }
+    return out;
+  };
+  absl::StatusOr<Eigen::MatrixXd> x = centres(content, content_tokens);
+  if (!x.ok()) return x.status();
+  absl::StatusOr<Eigen::MatrixXd> y = centres(target, target_tokens);
+  if (!y.ok()) return y.status();
+  absl::StatusOr<eval::DtwResult> dtw = eval::Dtw(*x, *y);
+  if (!dtw.ok()) return dtw.status();
+  std::vector<double> sum(content_tokens, 0.0);
+  std::vector<int> count(content_tokens, 0);
+  for (const auto& [i, j] : dtw->path) {
+    sum[i] += j;
+    ++count[i];
+  }
+  std::vector<int64_t> out(content_tokens);
+  for (int64_t n = 0; n < content_tokens; ++n) {
+    out[n] = static_cast<int64_t>(std::lround(sum[n] / std::max(1, count[n])));
+  }
+  return out;
+}
+
+// Cosine decay from `lr` to 5% of it after a 2% linear warm-up.
+double CosineRate(double lr, int64_t step, int64_t total) {
+  const double t = static_cast<double>(step) / std::max<int64_t>(1, total);
+  constexpr double kWarmup = 0.02, kFloor = 0.05;
+  if (t < kWarmup) return lr * (0.1 + 0.9 * t / kWarmup);
+  const double u = (t - kWarmup) / (1.0 - kWarmup);
+  return lr * (kFloor + (1.0 - kFloor) * 0.5 * (1.0 + std::cos(kPi * u)));
+}
+
 absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
   const CommonOptions& c = o.common;
   if (absl::Status s = CheckOutputDirectories(c); !s.ok()) return s;
@@ -583,7 +636,12 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
 
   absl::StatusOr<std::vector<std::string>> files = DataFiles(c);
   if (!files.ok()) return files.status();
-  absl::StatusOr<DataSet> data = LoadDataSet(*files, {holdout, true});
+  const bool content_recipe = o.recipe == TransformerOptions::Recipe::kContent;
+  // The content recipe also reads the locomotion clips: they carry the same
+  // styles in the upper body, so they widen the style libraries and the
+  // parallel data (DESIGN.md "Beyond the paper").
+  absl::StatusOr<DataSet> data =
+      LoadDataSet(*files, {holdout, !content_recipe});
   if (!data.ok()) return data.status();
   PrintDataSummary(c, "transformer", *data);
 
@@ -599,6 +657,41 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
     frames.push_back(clip.motion.num_frames);
     (clip.name.style == kNormalStyle ? content_ids : style_ids)
         .push_back(static_cast<int>(i));
+  }
+  // Content recipe: clips by (content, style), the contents that have both a
+  // normal clip and styled ones, and for each style its clips.
+  std::map<std::pair<std::string, std::string>, std::vector<int>> by_pair;
+  std::map<std::string, std::vector<int>> by_style;
+  for (size_t i = 0; i < data->clips.size(); ++i) {
+    const ClipName& n = data->clips[i].name;
+    by_pair[{n.content, n.style}].push_back(static_cast<int>(i));
+    if (n.style != kNormalStyle) {
+      by_style[n.style].push_back(static_cast<int>(i));
+    }
+  }
+  struct ContentTask {
+    int clip;                         // a normal clip
+    std::vector<std::string> styles;  // styles with a real performance of it
+  };
+  std::vector<ContentTask> tasks;
+  if (content_recipe) {
+    content_ids.clear();
+    for (size_t i = 0; i < data->clips.size(); ++i) {
+      const ClipName& n = data->clips[i].name;
+      if (n.style != kNormalStyle) continue;
+      ContentTask task{static_cast<int>(i), {}};
+      for (const auto& [style, clips] : by_style) {
+        const bool has_target = by_pair.contains({n.content, style});
+        const bool has_library = std::any_of(
+            clips.begin(), clips.end(),
+            [&](int c) { return data->clips[c].name.content != n.content; });
+        if (has_target && has_library) task.styles.push_back(style);
+      }
+      if (!task.styles.empty()) {
+        tasks.push_back(std::move(task));
+        content_ids.push_back(static_cast<int>(i));
+      }
+    }
   }
   if (content_ids.empty() || style_ids.empty()) {
     return absl::FailedPreconditionError(absl::StrCat(
@@ -620,6 +713,7 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
   if (o.cyclic) spec.loss_names.push_back("cyclic");
   if (o.structure) spec.loss_names.push_back("structure");
   if (o.appearance) spec.loss_names.push_back("appearance");
+  if (content_recipe) spec.loss_names.push_back("supervised");
   spec.steps_per_epoch =
       static_cast<double>(content_ids.size()) / static_cast<double>(batch);
   spec.total_steps =
@@ -635,6 +729,12 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
       o.identity ? 1 : 0, o.cyclic ? 1 : 0, o.structure ? 1 : 0,
       o.appearance ? 1 : 0, o.min_crop, o.max_crop, o.max_offset,
       o.zero_offset_probability, JoinStyles(holdout));
+  if (content_recipe || o.cosine_lr) {
+    absl::StrAppendFormat(
+        &spec.fingerprint, " recipe=%s supervised=%.9g library=%d cosine=%d",
+        content_recipe ? "content" : "paper", o.supervised_weight,
+        o.library_clips, o.cosine_lr ? 1 : 0);
+  }
 
   torch::manual_seed(c.seed);
   GestyleNet net;
@@ -648,32 +748,122 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
   torch::optim::Adam optimizer(params, torch::optim::AdamOptions(c.lr));
   Rng rng(c.seed);
 
+  // The frozen auto-encoder's tokens of every clip, once (content recipe).
+  std::vector<torch::Tensor> clip_tokens;
+  std::map<std::pair<int, int>, std::vector<int64_t>> alignments;
+  if (content_recipe) {
+    torch::NoGradGuard no_grad;
+    for (const torch::Tensor& u : uppers) {
+      clip_tokens.push_back(net->EncodeTokens(u.unsqueeze(0)));
+    }
+  }
+  auto aligned =
+      [&](int content,
+          int target) -> absl::StatusOr<const std::vector<int64_t>*> {
+    auto it = alignments.find({content, target});
+    if (it == alignments.end()) {
+      absl::StatusOr<std::vector<int64_t>> a =
+          AlignTokens(data->clips[content].motion, clip_tokens[content].size(1),
+                      data->clips[target].motion, clip_tokens[target].size(1));
+      if (!a.ok()) {
+        return absl::Status(
+            a.status().code(),
+            absl::StrCat(data->clips[content].path, " vs ",
+                         data->clips[target].path, ": ", a.status().message()));
+      }
+      it = alignments.emplace(std::pair{content, target}, *std::move(a)).first;
+    }
+    return &it->second;
+  };
+  auto pick = [&rng](const auto& v) -> const auto& {
+    return v[static_cast<size_t>(
+        rng.UniformInt(0, static_cast<int64_t>(v.size()) - 1))];
+  };
+  LoopState state;
+  absl::Status step_error;
+
   auto step = [&]() -> std::vector<double> {
+    if (o.cosine_lr) {
+      const double lr = CosineRate(c.lr, state.step, spec.total_steps);
+      for (auto& group : optimizer.param_groups()) {
+        static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
+      }
+    }
     optimizer.zero_grad();
     std::vector<double> sums(spec.loss_names.size(), 0.0);
+    // Content positions start at 0 (offline clips) or hours into a stream.
+    auto draw_offset = [&]() -> int64_t {
+      return rng.Uniform() < o.zero_offset_probability
+                 ? 0
+                 : rng.UniformInt(0, o.max_offset);
+    };
     for (int b = 0; b < batch; ++b) {
-      const Window cw =
-          SampleCrop(frames, content_ids, o.min_crop, o.max_crop, rng);
-      const Window sw =
-          SampleCrop(frames, style_ids, o.min_crop, o.max_crop, rng);
-      const int64_t offset = rng.Uniform() < o.zero_offset_probability
-                                 ? 0
-                                 : rng.UniformInt(0, o.max_offset);
-      torch::Tensor gc, gs;
-      {
-        torch::NoGradGuard no_grad;
-        gc = net->EncodeTokens(
-            uppers[cw.clip].narrow(1, cw.start, cw.length).unsqueeze(0));
-        gs = net->EncodeTokens(
-            uppers[sw.clip].narrow(1, sw.start, sw.length).unsqueeze(0));
+      TransformerLosses l;
+      if (content_recipe) {
+        const ContentTask& task = pick(tasks);
+        const std::string& style = pick(task.styles);
+        const std::string& content = data->clips[task.clip].name.content;
+        const int target = pick(by_pair.at({content, style}));
+        std::vector<int> candidates;
+        for (int clip : by_style.at(style)) {
+          if (data->clips[clip].name.content != content) {
+            candidates.push_back(clip);
+          }
+        }
+        // A random subset of the style's other-content clips, each a random
+        // crop, so that libraries vary in size and make-up.
+        const int64_t k = rng.UniformInt(
+            1, std::min<int64_t>(o.library_clips, candidates.size()));
+        for (int64_t i = 0; i < k; ++i) {
+          const int64_t j =
+              rng.UniformInt(i, static_cast<int64_t>(candidates.size()) - 1);
+          std::swap(candidates[i], candidates[j]);
+        }
+        std::vector<torch::Tensor> library;
+        const int64_t max_tokens =
+            std::max<int64_t>(1, o.max_crop / model::kFramesPerTokenStride);
+        for (int64_t i = 0; i < k; ++i) {
+          const torch::Tensor& t = clip_tokens[candidates[i]];
+          const int64_t len = std::min<int64_t>(t.size(1), max_tokens);
+          const int64_t start = rng.UniformInt(0, t.size(1) - len);
+          library.push_back(t.narrow(1, start, len));
+        }
+        absl::StatusOr<const std::vector<int64_t>*> map =
+            aligned(task.clip, target);
+        if (!map.ok()) {
+          step_error = map.status();
+          return std::vector<double>(spec.loss_names.size(), NAN);
+        }
+        const torch::Tensor index = torch::tensor(**map, torch::kInt64);
+        const torch::Tensor target_tokens =
+            clip_tokens[target].index_select(1, index);
+        const StyleSide lib = net->EncodeLibrary(library);
+        l = ComputeContentRecipeLosses(
+            net, clip_tokens[task.clip], lib, target_tokens, draw_offset(),
+            o.lookahead, switches, o.supervised_weight);
+      } else {
+        const Window cw =
+            SampleCrop(frames, content_ids, o.min_crop, o.max_crop, rng);
+        const Window sw =
+            SampleCrop(frames, style_ids, o.min_crop, o.max_crop, rng);
+        torch::Tensor gc, gs;
+        {
+          torch::NoGradGuard no_grad;
+          gc = net->EncodeTokens(
+              uppers[cw.clip].narrow(1, cw.start, cw.length).unsqueeze(0));
+          gs = net->EncodeTokens(
+              uppers[sw.clip].narrow(1, sw.start, sw.length).unsqueeze(0));
+        }
+        // Drawn after the crops, as the paper recipe always did, so that a
+        // seed still reproduces the shipped paper-recipe runs.
+        l = ComputeTransformerLosses(net, gc, gs, draw_offset(), o.lookahead,
+                                     switches);
       }
-      const TransformerLosses l =
-          ComputeTransformerLosses(net, gc, gs, offset, o.lookahead, switches);
       (l.total / static_cast<double>(batch)).backward();
       size_t k = 0;
       sums[k++] += l.total.item<double>();
-      for (const torch::Tensor* t :
-           {&l.identity, &l.cyclic, &l.structure, &l.appearance}) {
+      for (const torch::Tensor* t : {&l.identity, &l.cyclic, &l.structure,
+                                     &l.appearance, &l.supervised}) {
         if (t->defined()) sums[k++] += t->item<double>();
       }
     }
@@ -682,10 +872,9 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
     return sums;
   };
 
-  LoopState state;
   if (absl::Status s = RunLoop(c, spec, net, optimizer, rng, step, &state);
       !s.ok()) {
-    return s;
+    return step_error.ok() ? s : step_error;
   }
   TrainSummary summary = Summarise(spec, state);
   std::vector<std::string> finals;
@@ -695,11 +884,13 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
   }
   summary.provenance = absl::StrFormat(
       "gestyle-train transformer: `%s`; data %s (%d content + %d style "
-      "clips); %d steps of %d pairs, lookahead %d; final %s; %.0f s | "
+      "clips); recipe %s; %d steps of %d pairs, lookahead %d; final %s; "
+      "%.0f s | "
       "auto-encoder %s: %s",
       c.command_line, data->hash, content_ids.size(), style_ids.size(),
-      summary.steps, batch, o.lookahead, absl::StrJoin(finals, ", "),
-      summary.wall_seconds, ae_model->id(), ae_model->metadata().provenance);
+      content_recipe ? "content" : "paper", summary.steps, batch, o.lookahead,
+      absl::StrJoin(finals, ", "), summary.wall_seconds, ae_model->id(),
+      ae_model->metadata().provenance);
   absl::StatusOr<model::Model> written = ExportModel(
       net, reference, {summary.provenance, JoinStyles(model_holdout)}, c.out);
   if (!written.ok()) return written.status();

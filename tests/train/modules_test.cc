@@ -15,6 +15,7 @@
 #include "gtest/gtest.h"
 #include "tests/train/train_testing.h"
 #include "train/export.h"
+#include "train/losses.h"
 
 namespace gestyle::train {
 namespace {
@@ -257,6 +258,55 @@ TEST_F(ParityTest, StyleDecoderAndSoftSwap) {
   }
   Report("soft_swap", worst);
   EXPECT_LT(worst, kParity);
+}
+
+// The content recipe's style side and supervised term: a library encoded by
+// GestyleNet::EncodeLibrary swaps like the core's StyleBank::Build(clips),
+// and the supervised distance to a target computed on the core's swap
+// equals the torch term.
+TEST_F(ParityTest, StyleLibraryAndSupervisedTerm) {
+  const model::Mat content = RandomTokens(31, 21);
+  const std::vector<model::Mat> clips = {
+      RandomTokens(17, 22), RandomTokens(9, 23), RandomTokens(26, 24)};
+  const model::Mat target = RandomTokens(31, 25);
+  absl::StatusOr<std::shared_ptr<const model::StyleBank>> bank =
+      model::StyleBank::Build(model_->transformer(), clips, model_->id());
+  ASSERT_TRUE(bank.ok()) << bank.status();
+  std::vector<torch::Tensor> torch_clips;
+  for (const model::Mat& c : clips) {
+    torch_clips.push_back(EigenToRows(c).unsqueeze(0));
+  }
+  const StyleSide side = (*net_)->EncodeLibrary(torch_clips);
+  EXPECT_LT(MaxAbsDiff(RowsToEigen(side.encoded[0]), (*bank)->encoded()),
+            kParity);
+  EXPECT_LT(MaxAbsDiff(RowsToEigen(side.cls), (*bank)->cls()), kParity);
+
+  const int64_t first = 12'345;
+  model::Mat swapped(model::kTokenDim, content.cols());
+  ASSERT_TRUE(model_->transformer()
+                  .Transfer(content, first, model::kOmega, **bank,
+                            model::Swap::kSoft, swapped)
+                  .ok());
+  const torch::Tensor tokens = (*net_)->TransferTokens(
+      EigenToRows(content).unsqueeze(0), first, model::kOmega, side);
+  const float d = MaxAbsDiff(RowsToEigen(tokens[0]), swapped);
+  Report("library_soft_swap", d);
+  EXPECT_LT(d, kParity);
+
+  const TransformerLosses l = ComputeContentRecipeLosses(
+      *net_, EigenToRows(content).unsqueeze(0), side,
+      EigenToRows(target).unsqueeze(0), first, model::kOmega,
+      {false, false, false, false}, 1.0);
+  const double core_term =
+      (swapped - target).colwise().norm().cast<double>().mean();
+  EXPECT_NEAR(l.supervised.item<double>(), core_term, 1e-4);
+  EXPECT_NEAR(l.total.item<double>(), core_term, 1e-4);
+  // The weight scales the term in the total only.
+  const TransformerLosses w = ComputeContentRecipeLosses(
+      *net_, EigenToRows(content).unsqueeze(0), side,
+      EigenToRows(target).unsqueeze(0), first, model::kOmega,
+      {false, false, false, false}, 3.0);
+  EXPECT_NEAR(w.total.item<double>(), 3.0 * core_term, 3e-4);
 }
 
 TEST_F(ParityTest, WholeModelTransfer) {
