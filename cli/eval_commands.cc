@@ -216,6 +216,32 @@ std::vector<eval::PairReport> PairsOfStyle(const eval::ProtocolReport& p,
   return out;
 }
 
+json DiagnosticsJson(const eval::SwapDiagnostics& d) {
+  return {{"bank_tokens", d.bank_tokens},
+          {"content_tokens", d.content_tokens},
+          {"same_position_mass", d.same_position_mass},
+          {"same_position_chance", d.same_position_chance},
+          {"effective_bank_size", d.effective_bank_size},
+          {"top_clip", d.top_clip},
+          {"top_clip_share", d.top_clip_share},
+          {"top_clip_chance", d.top_clip_chance}};
+}
+
+json CopyingJson(const std::vector<eval::CopyingTable>& tables) {
+  json j = json::object();
+  for (const eval::CopyingTable& t : tables) {
+    j[Str(MethodName(t.method))] = {
+        {"pairs", t.pairs},
+        {"bank_tokens", t.bank_tokens},
+        {"same_position_mass", t.same_position_mass},
+        {"same_position_chance", t.same_position_chance},
+        {"effective_bank_size", t.effective_bank_size},
+        {"top_clip_share", t.top_clip_share},
+        {"top_clip_chance", t.top_clip_chance}};
+  }
+  return j;
+}
+
 json MethodsJson(const std::vector<eval::MethodTable>& tables) {
   json mj = json::object();
   for (const eval::MethodTable& t : tables) {
@@ -286,6 +312,7 @@ json ReportJson(const eval::EvalReport& report, const model::Model& model,
     json pj;
     pj["pairs"] = p.pairs.size();
     pj["methods"] = MethodsJson(p.methods);
+    pj["copying"] = CopyingJson(p.copying);
     pj["table1"] = {
         {"pairs", p.table1.pairs},
         {"content",
@@ -314,6 +341,7 @@ json ReportJson(const eval::EvalReport& report, const model::Model& model,
       one["content"] = pair.content;
       one["style"] = pair.style;
       one["target_style"] = pair.target_style;
+      one["style_tokens"] = pair.style_tokens;
       one["reference"] =
           pair.reference.empty() ? json(nullptr) : json(pair.reference);
       json per_method = json::object();
@@ -321,6 +349,7 @@ json ReportJson(const eval::EvalReport& report, const model::Model& model,
         json s = ScoresJson(m.scores);
         s["reference"] =
             m.reference ? SummaryJson(*m.reference) : json(nullptr);
+        if (m.copying) s["copying"] = DiagnosticsJson(*m.copying);
         per_method[Str(MethodName(m.method))] = s;
       }
       one["methods"] = per_method;
@@ -391,6 +420,38 @@ std::string MethodRows(const std::vector<eval::MethodTable>& tables) {
   return md;
 }
 
+// Issue 12: what the swap attends, to tell copying by position from
+// style matching. Empty without a soft or hard swap.
+std::string CopyingMarkdown(const std::vector<eval::CopyingTable>& tables,
+                            const std::string& scope) {
+  if (tables.empty()) return "";
+  std::string md = absl::StrCat(
+      "\nCopying diagnostics (", scope,
+      "; means over pairs, swap weights at full lookahead, whatever the "
+      "strength): *same-position mass* = weight on bank tokens whose "
+      "position in their own clip is within +-1 of the content token's, "
+      "against *chance* (uniform weights); *effective bank* = exp(entropy) "
+      "of a content token's weights, against the *bank* size (tokens); "
+      "*top clip* = share of all weight on the most-attended clip, against "
+      "its share of the bank.\n\n"
+      "| Method | pairs | bank (tokens) | same-position mass | chance | x "
+      "chance | effective bank | top clip | chance |\n"
+      "|---|---|---|---|---|---|---|---|---|\n");
+  for (const eval::CopyingTable& t : tables) {
+    absl::StrAppend(&md, "| ", MethodLabel(t.method), " | ", t.pairs, " | ",
+                    Figure(t.bank_tokens), " | ", Figure(t.same_position_mass),
+                    " | ", Figure(t.same_position_chance), " | ",
+                    Figure(t.same_position_chance > 0
+                               ? std::optional<double>(t.same_position_mass /
+                                                       t.same_position_chance)
+                               : std::nullopt),
+                    " | ", Figure(t.effective_bank_size), " | ",
+                    Figure(t.top_clip_share), " | ", Figure(t.top_clip_chance),
+                    " |\n");
+  }
+  return md;
+}
+
 std::string ReportMarkdown(const eval::EvalReport& report, const Source& source,
                            const std::vector<stylize::Method>& methods) {
   std::string md;
@@ -441,6 +502,7 @@ std::string ReportMarkdown(const eval::EvalReport& report, const Source& source,
           " | ", Figure(t.reference.worst), " | ", Figure(t.reference.w25),
           " | ", Counts(t.reference), " | ", t.reference.errors, " |\n");
     }
+    absl::StrAppend(&md, CopyingMarkdown(p.copying, name));
     const std::vector<std::string> styles = TargetStyles(p);
     if (!styles.empty()) {
       absl::StrAppend(&md, "\nMean style error per target style (", name,
@@ -641,6 +703,7 @@ json LibraryJson(const eval::LibraryReport& library) {
   json rows = json::array();
   for (const eval::RowTable& t : library.rows) rows.push_back(RowTableJson(t));
   j["rows"] = rows;
+  j["copying"] = CopyingJson(library.copying);
   j["real"] = {
       {"clips", library.real.clips},
       {"rotation_step_p99_deg", Optional(library.real.rotation_step_p99_deg)},
@@ -652,6 +715,11 @@ json LibraryJson(const eval::LibraryReport& library) {
     pj["target_style"] = p.target_style;
     pj["library"] = p.library;
     pj["library_tokens"] = p.library_tokens;
+    json copying = json::object();
+    for (const eval::MethodCopying& c : p.copying) {
+      copying[Str(MethodName(c.method))] = DiagnosticsJson(c.diagnostics);
+    }
+    pj["copying"] = copying;
     pj["references"] = p.references;
     json rq = json::array();
     for (const eval::MotionQuality& q : p.reference_quality) {
@@ -749,6 +817,8 @@ std::string LibraryMarkdown(const eval::LibraryReport& library,
                     Figure(t.rotation_step_p99_deg), " | ",
                     Figure(t.foot_skate_cm_per_s), " |\n");
   }
+  absl::StrAppend(
+      &md, CopyingMarkdown(library.copying, "leave-one-content-out library"));
   if (strengths.size() > 1) {
     absl::StrAppend(&md,
                     "\nStrength sweep: mean reference error / mean style "

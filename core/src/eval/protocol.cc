@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cmath>
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
@@ -26,6 +27,8 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "gestyle/model/config.h"
+#include "gestyle/model/tokens.h"
+#include "gestyle/model/transformer.h"
 #include "gestyle/motion/bvh.h"
 #include "gestyle/motion/kinematics.h"
 #include "gestyle/motion/representation.h"
@@ -629,6 +632,160 @@ Table1 AggregateTable1(absl::Span<const PairReport> pairs) {
   return t;
 }
 
+bool HasSwapWeights(stylize::Method method) {
+  return method == stylize::Method::kSoft || method == stylize::Method::kHard;
+}
+
+absl::StatusOr<SwapDiagnostics> DiagnoseSwap(
+    const model::ConstMatRef& weights, absl::Span<const int> clip_tokens) {
+  const int64_t m = weights.rows(), n = weights.cols();
+  if (m == 0 || n == 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("copying diagnostics: empty weights (", m, " x ", n, ")"));
+  }
+  if (clip_tokens.empty()) {
+    return absl::InvalidArgumentError("copying diagnostics: no clips");
+  }
+  int64_t total = 0;
+  for (size_t k = 0; k < clip_tokens.size(); ++k) {
+    if (clip_tokens[k] <= 0) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "copying diagnostics: clip ", k, " has ", clip_tokens[k], " tokens"));
+    }
+    total += clip_tokens[k];
+  }
+  if (total != m) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("copying diagnostics: the clips hold ", total,
+                     " tokens, the weights ", m, " rows"));
+  }
+  if (!weights.allFinite() || (weights.array() < 0.f).any()) {
+    return absl::InvalidArgumentError(
+        "copying diagnostics: a weight is negative or not finite");
+  }
+  // Each bank column's clip and position within that clip.
+  std::vector<int> clip_of(static_cast<size_t>(m));
+  std::vector<int64_t> position(static_cast<size_t>(m));
+  for (int64_t c = 0, k = 0, first = 0; c < m; ++c) {
+    if (c - first == clip_tokens[k]) {
+      first = c;
+      ++k;
+    }
+    clip_of[c] = static_cast<int>(k);
+    position[c] = c - first;
+  }
+  std::vector<double> clip_total(clip_tokens.size(), 0.0);
+  double same = 0, chance = 0, effective = 0;
+  for (int64_t t = 0; t < n; ++t) {
+    // A swap's columns sum to 1 up to float rounding; normalising makes
+    // the figures those of a distribution whatever the rounding.
+    const double sum = weights.col(t).cast<double>().sum();
+    if (sum <= 0) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "copying diagnostics: the weights of content token ", t, " are 0"));
+    }
+    double near_mass = 0, entropy = 0;
+    int64_t near_tokens = 0;
+    for (int64_t c = 0; c < m; ++c) {
+      const double p = weights(c, t) / sum;
+      if (std::abs(position[c] - t) <= 1) {
+        near_mass += p;
+        ++near_tokens;
+      }
+      if (p > 0) entropy -= p * std::log(p);
+      clip_total[clip_of[c]] += p;
+    }
+    same += near_mass;
+    chance += static_cast<double>(near_tokens) / m;
+    effective += std::exp(entropy);
+  }
+  SwapDiagnostics d;
+  d.bank_tokens = static_cast<int>(m);
+  d.content_tokens = static_cast<int>(n);
+  d.same_position_mass = same / n;
+  d.same_position_chance = chance / n;
+  d.effective_bank_size = effective / n;
+  d.top_clip =
+      static_cast<int>(std::max_element(clip_total.begin(), clip_total.end()) -
+                       clip_total.begin());
+  d.top_clip_share = clip_total[d.top_clip] / n;
+  d.top_clip_chance = static_cast<double>(*std::max_element(
+                          clip_tokens.begin(), clip_tokens.end())) /
+                      m;
+  return d;
+}
+
+absl::StatusOr<SwapDiagnostics> DiagnoseCopying(const model::Model& model,
+                                                const stylize::Style& style,
+                                                const motion::Motion& content,
+                                                stylize::Method method) {
+  if (!HasSwapWeights(method)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "copying diagnostics: ", std::string(stylize::MethodName(method)),
+        " has no swap weights (soft and hard swaps only)"));
+  }
+  if (absl::Status s = stylize::CheckTransferArguments(
+          &model, &style, model::kMaxLookahead, "copying diagnostics");
+      !s.ok()) {
+    return s;
+  }
+  motion::Motion resampled;
+  const motion::Motion* at_rate = &content;
+  if (!stylize::IsModelRate(content.fps)) {
+    absl::StatusOr<motion::Motion> r =
+        motion::Resample(content, model::kModelFps);
+    if (!r.ok()) return r.status();
+    resampled = *std::move(r);
+    at_rate = &resampled;
+  }
+  // The content tokens as StylizeOffline makes them (encoder, then tokens).
+  absl::StatusOr<motion::ModelClip> encoded =
+      motion::EncodeClip(*at_rate, model.reference());
+  if (!encoded.ok()) return encoded.status();
+  const model::Mat tokens =
+      model::Tokenize(model.encoder().Forward(encoded->upper));
+  model::Mat out(model::kTokenDim, tokens.cols());
+  model::Mat weights;
+  if (absl::Status s = model.transformer().Transfer(
+          tokens, 0, model::kMaxLookahead, *style.bank,
+          method == stylize::Method::kHard ? model::Swap::kHard
+                                           : model::Swap::kSoft,
+          out, &weights);
+      !s.ok()) {
+    return s;
+  }
+  return DiagnoseSwap(weights, style.clip_tokens);
+}
+
+std::vector<CopyingTable> AggregateCopying(
+    absl::Span<const MethodCopying> rows,
+    absl::Span<const stylize::Method> methods) {
+  std::vector<CopyingTable> tables;
+  for (stylize::Method method : methods) {
+    CopyingTable t;
+    t.method = method;
+    for (const MethodCopying& r : rows) {
+      if (r.method != method) continue;
+      const SwapDiagnostics& d = r.diagnostics;
+      ++t.pairs;
+      t.bank_tokens += d.bank_tokens;
+      t.same_position_mass += d.same_position_mass;
+      t.same_position_chance += d.same_position_chance;
+      t.effective_bank_size += d.effective_bank_size;
+      t.top_clip_share += d.top_clip_share;
+      t.top_clip_chance += d.top_clip_chance;
+    }
+    if (t.pairs == 0) continue;
+    for (double* v :
+         {&t.bank_tokens, &t.same_position_mass, &t.same_position_chance,
+          &t.effective_bank_size, &t.top_clip_share, &t.top_clip_chance}) {
+      *v /= t.pairs;
+    }
+    tables.push_back(t);
+  }
+  return tables;
+}
+
 namespace {
 
 // A group loaded once: the motion at the model rate (joined when it has
@@ -761,6 +918,7 @@ absl::StatusOr<PairReport> EvaluatePair(const model::Model& model,
   absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
       cache.Style(model, pair.style);
   if (!style.ok()) return style.status();
+  report.style_tokens = (*style)->num_tokens();
   absl::StatusOr<LoadedGroup*> style_group = cache.Get(pair.style);
   if (!style_group.ok()) return style_group.status();
   const Signals* reference = nullptr;
@@ -787,12 +945,19 @@ absl::StatusOr<PairReport> EvaluatePair(const model::Model& model,
         ScoreSignals((*content)->signals, (*style_group)->signals, *signals,
                      options.metrics);
     if (!metrics.ok()) return fail(metrics.status());
-    MethodPairScore score{method, ToScores(*metrics), std::nullopt};
+    MethodPairScore score{method, ToScores(*metrics), std::nullopt,
+                          std::nullopt};
     if (reference != nullptr) {
       absl::StatusOr<std::vector<double>> errors =
           ReferenceErrors(*signals, *reference, options.metrics);
       if (!errors.ok()) return fail(errors.status());
       score.reference = Summarize(*errors);
+    }
+    if (HasSwapWeights(method)) {
+      absl::StatusOr<SwapDiagnostics> copying =
+          DiagnoseCopying(model, **style, (*content)->motion, method);
+      if (!copying.ok()) return fail(copying.status());
+      score.copying = *copying;
     }
     report.methods.push_back(std::move(score));
   }
@@ -909,6 +1074,13 @@ absl::StatusOr<LibraryPairReport> EvaluateLibraryPair(
     return result;
   };
 
+  for (stylize::Method method : options.methods) {
+    if (!HasSwapWeights(method)) continue;
+    absl::StatusOr<SwapDiagnostics> copying =
+        DiagnoseCopying(model, **style, inputs.content->motion, method);
+    if (!copying.ok()) return Prefixed(copying.status(), name);
+    report.copying.push_back(MethodCopying{method, *copying});
+  }
   if (absl::Status s = score({RowKind::kContent}, inputs.content->motion);
       !s.ok()) {
     return s;
@@ -1058,6 +1230,11 @@ absl::StatusOr<EvalReport> RunEvaluation(const model::Model& model,
     }
     library.rows = AggregateRows(library.pairs);
     library.real = AggregateReferenceQuality(library.pairs);
+    std::vector<MethodCopying> copying;
+    for (const LibraryPairReport& p : library.pairs) {
+      copying.insert(copying.end(), p.copying.begin(), p.copying.end());
+    }
+    library.copying = AggregateCopying(copying, options.methods);
     report.library = std::move(library);
     return report;
   }
@@ -1090,6 +1267,13 @@ absl::StatusOr<EvalReport> RunEvaluation(const model::Model& model,
     }
     pr.methods = AggregateMethods(pr.pairs, options.methods);
     pr.table1 = AggregateTable1(pr.pairs);
+    std::vector<MethodCopying> copying;
+    for (const PairReport& p : pr.pairs) {
+      for (const MethodPairScore& m : p.methods) {
+        if (m.copying) copying.push_back(MethodCopying{m.method, *m.copying});
+      }
+    }
+    pr.copying = AggregateCopying(copying, options.methods);
     report.protocols.push_back(std::move(pr));
   }
   return report;

@@ -3,6 +3,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -20,6 +21,7 @@
 #include "gestyle/motion/kinematics.h"
 #include "gestyle/motion/reference_skeleton.h"
 #include "gestyle/motion/rotation.h"
+#include "gestyle/stylize/style.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
@@ -609,6 +611,183 @@ TEST_F(RenamedDataTest, RefusesBadLibraryOptions) {
   EXPECT_FALSE(ParseStyleLibrary("loo").ok());
 }
 
+// ------------------------------------------------- copying diagnostics
+
+// A library of two clips, 3 and 2 tokens: columns 0 1 2 | 3 4 hold the
+// positions 0 1 2 | 0 1. Each content token's weights are chosen so that
+// every figure is known by hand; token 3 puts all its weight on column 3,
+// which is position 0 of clip 1, so a count by bank column instead of
+// position within the clip would call it same-position.
+TEST(DiagnoseSwapTest, HandMadeWeightsOnATwoClipLibrary) {
+  model::Mat w = model::Mat::Zero(5, 4);
+  w(3, 0) = 1.0f;              // clip 1 position 0: near n = 0
+  w.col(1).setConstant(0.2f);  // uniform: every position is within 0..2
+  w(0, 2) = 0.5f;              // position 0: not near n = 2
+  w(2, 2) = 0.5f;              // position 2: near
+  w(3, 3) = 1.0f;              // clip 1 position 0: not near n = 3
+  const std::vector<int> clips = {3, 2};
+  absl::StatusOr<SwapDiagnostics> d = DiagnoseSwap(w, clips);
+  ASSERT_TRUE(d.ok()) << d.status();
+  EXPECT_EQ(d->bank_tokens, 5);
+  EXPECT_EQ(d->content_tokens, 4);
+  EXPECT_NEAR(d->same_position_mass, (1 + 1 + 0.5 + 0) / 4, 1e-6);
+  // Bank tokens within +-1: n = 0: 0 1 | 0 1; n = 1: all five; n = 2:
+  // 1 2 | 1; n = 3: 2.
+  EXPECT_NEAR(d->same_position_chance, (4 + 5 + 3 + 1) / 5.0 / 4, 1e-6);
+  // exp(entropy): one-hot 1, uniform over five 5, two halves 2, one-hot 1.
+  EXPECT_NEAR(d->effective_bank_size, (1 + 5 + 2 + 1) / 4.0, 1e-5);
+  // Clip totals: clip 0 0.6 + 1.0, clip 1 1 + 0.4 + 1.
+  EXPECT_EQ(d->top_clip, 1);
+  EXPECT_NEAR(d->top_clip_share, 2.4 / 4, 1e-6);
+  EXPECT_NEAR(d->top_clip_chance, 3.0 / 5, 1e-9);
+}
+
+// The pattern the issue suspects: content token n takes style token n.
+// It reaches the full same-position mass with a one-token effective bank,
+// while a shift by three positions takes none of it.
+TEST(DiagnoseSwapTest, PositionCopyingAgainstAShiftOnOneClip) {
+  constexpr int kN = 5;
+  const std::vector<int> clip = {kN};
+  absl::StatusOr<SwapDiagnostics> copy =
+      DiagnoseSwap(model::Mat::Identity(kN, kN), clip);
+  ASSERT_TRUE(copy.ok()) << copy.status();
+  EXPECT_NEAR(copy->same_position_mass, 1.0, 1e-9);
+  // 2, 3, 3, 3, 2 tokens within +-1 of n = 0..4, out of 5.
+  EXPECT_NEAR(copy->same_position_chance, 13.0 / 25, 1e-9);
+  EXPECT_NEAR(copy->effective_bank_size, 1.0, 1e-9);
+  EXPECT_NEAR(copy->top_clip_share, 1.0, 1e-9);
+  EXPECT_NEAR(copy->top_clip_chance, 1.0, 1e-9);
+
+  model::Mat shifted = model::Mat::Zero(kN, kN);
+  for (int n = 0; n < kN; ++n) shifted((n + 3) % kN, n) = 1.0f;
+  absl::StatusOr<SwapDiagnostics> shift = DiagnoseSwap(shifted, clip);
+  ASSERT_TRUE(shift.ok()) << shift.status();
+  EXPECT_NEAR(shift->same_position_mass, 0.0, 1e-9);
+  EXPECT_NEAR(shift->same_position_chance, 13.0 / 25, 1e-9);
+
+  // Uniform weights sit exactly at chance and use the whole bank.
+  absl::StatusOr<SwapDiagnostics> uniform =
+      DiagnoseSwap(model::Mat::Constant(kN, kN, 1.0f / kN), clip);
+  ASSERT_TRUE(uniform.ok()) << uniform.status();
+  EXPECT_NEAR(uniform->same_position_mass, uniform->same_position_chance, 1e-6);
+  EXPECT_NEAR(uniform->effective_bank_size, kN, 1e-4);
+}
+
+TEST(DiagnoseSwapTest, RefusesBadInput) {
+  const model::Mat good = model::Mat::Identity(3, 3);
+  model::Mat negative = good;
+  negative(0, 1) = -0.5f;
+  model::Mat nan = good;
+  nan(1, 1) = std::nanf("");
+  model::Mat zero_column = good;
+  zero_column.col(2).setZero();
+  struct Case {
+    const char* what;
+    model::Mat weights;
+    std::vector<int> clips;
+    const char* message;
+  };
+  const Case cases[] = {
+      {"no rows", model::Mat(0, 3), {3}, "empty weights"},
+      {"no columns", model::Mat(3, 0), {3}, "empty weights"},
+      {"no clips", good, {}, "no clips"},
+      {"empty clip", good, {3, 0}, "clip 1 has 0 tokens"},
+      {"clips short", good, {1, 1}, "hold 2 tokens"},
+      {"negative", negative, {3}, "negative"},
+      {"nan", nan, {3}, "not finite"},
+      {"zero column", zero_column, {3}, "content token 2"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.what);
+    absl::StatusOr<SwapDiagnostics> d = DiagnoseSwap(c.weights, c.clips);
+    ASSERT_FALSE(d.ok());
+    EXPECT_EQ(d.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(std::string(d.status().message()), HasSubstr(c.message));
+  }
+}
+
+TEST(AggregateCopyingTest, MeansPerMethodInTheGivenOrder) {
+  SwapDiagnostics a, b, c;
+  a.bank_tokens = 10;
+  a.same_position_mass = 0.8;
+  b.bank_tokens = 20;
+  b.same_position_mass = 0.4;
+  c.bank_tokens = 7;
+  c.effective_bank_size = 3;
+  const std::vector<MethodCopying> rows = {{stylize::Method::kSoft, a},
+                                           {stylize::Method::kHard, c},
+                                           {stylize::Method::kSoft, b}};
+  const std::vector<CopyingTable> tables =
+      AggregateCopying(rows, {stylize::Method::kHard, stylize::Method::kAdaIN,
+                              stylize::Method::kSoft});
+  ASSERT_THAT(tables, SizeIs(2));  // AdaIN has no rows
+  EXPECT_EQ(tables[0].method, stylize::Method::kHard);
+  EXPECT_EQ(tables[0].pairs, 1);
+  EXPECT_DOUBLE_EQ(tables[0].effective_bank_size, 3);
+  EXPECT_EQ(tables[1].method, stylize::Method::kSoft);
+  EXPECT_EQ(tables[1].pairs, 2);
+  EXPECT_DOUBLE_EQ(tables[1].bank_tokens, 15);
+  EXPECT_DOUBLE_EQ(tables[1].same_position_mass, 0.6);
+}
+
+// On real clips: every soft and hard result carries its diagnostics, over
+// the bank the pair was built with, and the baselines none.
+TEST_F(RenamedDataTest, SwapRowsCarryCopyingDiagnostics) {
+  AddGestures();
+  const std::vector<ClipEntry> clips = Clips();
+  EvalOptions single;
+  single.protocols = {Protocol::kInter};
+  single.methods = {stylize::Method::kSoft, stylize::Method::kHard,
+                    stylize::Method::kAdaIN};
+  absl::StatusOr<EvalReport> report = RunEvaluation(model_, clips, single);
+  ASSERT_TRUE(report.ok()) << report.status();
+  const ProtocolReport& inter = report->protocols[0];
+  for (const PairReport& p : inter.pairs) {
+    SCOPED_TRACE(p.content + " x " + p.style);
+    ASSERT_THAT(p.methods, SizeIs(3));
+    EXPECT_GT(p.style_tokens, 0);
+    for (const MethodPairScore& m : p.methods) {
+      if (m.method == stylize::Method::kAdaIN) {
+        EXPECT_FALSE(m.copying.has_value());
+        continue;
+      }
+      ASSERT_TRUE(m.copying.has_value());
+      EXPECT_EQ(m.copying->bank_tokens, p.style_tokens);
+      EXPECT_GT(m.copying->content_tokens, 0);
+      EXPECT_NEAR(m.copying->top_clip_share, 1.0, 1e-5);  // one clip
+      EXPECT_GE(m.copying->effective_bank_size, 1.0 - 1e-5);
+      EXPECT_LE(m.copying->effective_bank_size, p.style_tokens + 1e-3);
+      if (m.method == stylize::Method::kHard) {
+        EXPECT_NEAR(m.copying->effective_bank_size, 1.0, 1e-9);  // one-hot
+      }
+    }
+  }
+  ASSERT_THAT(inter.copying, SizeIs(2));
+  EXPECT_EQ(inter.copying[0].method, stylize::Method::kSoft);
+  EXPECT_EQ(inter.copying[1].method, stylize::Method::kHard);
+  EXPECT_EQ(inter.copying[0].pairs, static_cast<int>(inter.pairs.size()));
+
+  EvalOptions library = LibraryOptions();  // soft and AdaIN
+  absl::StatusOr<EvalReport> loo = RunEvaluation(model_, clips, library);
+  ASSERT_TRUE(loo.ok()) << loo.status();
+  for (const LibraryPairReport& p : loo->library->pairs) {
+    ASSERT_THAT(p.copying, SizeIs(1));
+    EXPECT_EQ(p.copying[0].method, stylize::Method::kSoft);
+    EXPECT_EQ(p.copying[0].diagnostics.bank_tokens, p.library_tokens);
+  }
+  ASSERT_THAT(loo->library->copying, SizeIs(1));
+  EXPECT_EQ(loo->library->copying[0].pairs,
+            static_cast<int>(loo->library->pairs.size()));
+
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+      stylize::BuildStyle(model_, *motion::ReadBvhFile(clips[0].path));
+  ASSERT_TRUE(style.ok()) << style.status();
+  absl::StatusOr<SwapDiagnostics> adain =
+      DiagnoseCopying(model_, **style, *motion::ReadBvhFile(clips[0].path),
+                      stylize::Method::kAdaIN);
+  EXPECT_EQ(adain.status().code(), absl::StatusCode::kInvalidArgument);
+}
+
 // ---------------------------------------------------------- the CLI
 
 std::string ReadAll(const fs::path& p) {
@@ -712,6 +891,14 @@ TEST_F(EvalCliTest, EvalOnASmallManifestWritesTheTables) {
     EXPECT_TRUE(p["table1"].contains("style"));
     EXPECT_TRUE(p["methods"]["soft"].contains("reference"));
     ASSERT_EQ(p["pair_results"].size(), 1u);
+    // Copying diagnostics: per method, and per pair with its bank size.
+    EXPECT_EQ(p["copying"]["soft"]["pairs"], 1);
+    EXPECT_TRUE(p["copying"]["hard"]["same_position_chance"].is_number());
+    const nlohmann::json& pair = p["pair_results"][0];
+    EXPECT_GT(pair["style_tokens"].get<int>(), 0);
+    EXPECT_EQ(pair["methods"]["hard"]["copying"]["bank_tokens"],
+              pair["style_tokens"]);
+    EXPECT_EQ(pair["methods"]["hard"]["copying"]["effective_bank_size"], 1.0);
   }
   // bye_normal (111 frames at 30 fps) is 101 frames after the 60-frame
   // trims: no style window, so no style error (null, not a number).
@@ -723,7 +910,10 @@ TEST_F(EvalCliTest, EvalOnASmallManifestWritesTheTables) {
   EXPECT_TRUE(j["combined"]["methods"]["soft"]["content"]["mean"].is_number());
   EXPECT_EQ(j["protocols"]["intra"]["pair_results"][0]["reference"],
             "bye_happy_001");
-  EXPECT_THAT(ReadAll(md), HasSubstr("## intra-scenario transfer (1 pairs)"));
+  EXPECT_THAT(ReadAll(md),
+              AllOf(HasSubstr("## intra-scenario transfer (1 pairs)"),
+                    HasSubstr("Copying diagnostics (inter;"),
+                    HasSubstr("| Hard swap (19) | 1 | ")));
   const std::string plot = ReadAll(svg);
   EXPECT_THAT(plot, StartsWith("<svg xmlns=\"http://www.w3.org/2000/svg\""));
   EXPECT_THAT(plot, HasSubstr("</svg>"));

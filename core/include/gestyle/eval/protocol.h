@@ -33,6 +33,7 @@
 #include "absl/types/span.h"
 #include "gestyle/eval/metrics.h"
 #include "gestyle/eval/quality.h"
+#include "gestyle/model/layers.h"
 #include "gestyle/model/model.h"
 #include "gestyle/motion/motion.h"
 #include "gestyle/stylize/style.h"
@@ -182,10 +183,81 @@ struct Scores {
 };
 Scores ToScores(const Metrics& metrics);
 
+// ------------------------------------------------- copying diagnostics
+//
+// What a soft or hard swap attends, from its swap weights (issue 12): the
+// swap was seen returning the style clip's gesture, and the suspicion is
+// that identity training teaches content token n to take style token n
+// (positions, not style), the more so the smaller the bank.
+struct SwapDiagnostics {
+  int bank_tokens = 0;     // M
+  int content_tokens = 0;  // N
+  // Mean over content tokens n of the total weight on bank tokens whose
+  // position within their own clip (column minus the clip's first column)
+  // is within +-1 of n; `chance` is the same for uniform weights 1/M, the
+  // level a swap blind to position would reach.
+  double same_position_mass = 0;
+  double same_position_chance = 0;
+  // Mean over content tokens of exp(entropy) of their weights (0 log 0 =
+  // 0): 1 for a one-hot swap, M for uniform weights.
+  double effective_bank_size = 0;
+  // The clip with the largest total weight over all content tokens, and
+  // its share of that total (1 for a single clip); `chance` is the share of
+  // the largest clip under uniform weights (its tokens / M).
+  int top_clip = 0;
+  double top_clip_share = 0;
+  double top_clip_chance = 0;
+};
+
+// weights: M x N, column n the swap weights of content token n, positions
+// 0..N-1 (StyleTransformer::Transfer with first_index 0). clip_tokens: the
+// bank's clips in column order (stylize::Style::clip_tokens). Each column
+// is normalised to sum 1 first (a swap's do, to float rounding).
+// InvalidArgument when M or N is 0, there are no clips, a clip is empty,
+// the clips do not sum to M, a weight is negative or not finite, or a
+// column sums to 0.
+absl::StatusOr<SwapDiagnostics> DiagnoseSwap(const model::ConstMatRef& weights,
+                                             absl::Span<const int> clip_tokens);
+
+// The swap weights of `content` against `style` at full lookahead
+// (strength plays no part in them), diagnosed; the content is resampled to
+// the model rate and tokenised as StylizeOffline does. Method kSoft or
+// kHard: InvalidArgument for the baselines; CheckTransferArguments' errors,
+// and those of encoding the content and of the transformer.
+absl::StatusOr<SwapDiagnostics> DiagnoseCopying(const model::Model& model,
+                                                const stylize::Style& style,
+                                                const motion::Motion& content,
+                                                stylize::Method method);
+
+// Whether the method has swap weights to diagnose (soft and hard swaps).
+bool HasSwapWeights(stylize::Method method);
+
+struct MethodCopying {
+  stylize::Method method = stylize::Method::kSoft;
+  SwapDiagnostics diagnostics;
+};
+
+// Means over pairs of each figure: one table per method of `methods`, in
+// that order, leaving out methods without rows.
+struct CopyingTable {
+  stylize::Method method = stylize::Method::kSoft;
+  int pairs = 0;
+  double bank_tokens = 0;
+  double same_position_mass = 0;
+  double same_position_chance = 0;
+  double effective_bank_size = 0;
+  double top_clip_share = 0;
+  double top_clip_chance = 0;
+};
+std::vector<CopyingTable> AggregateCopying(
+    absl::Span<const MethodCopying> rows,
+    absl::Span<const stylize::Method> methods);
+
 struct MethodPairScore {
   stylize::Method method = stylize::Method::kSoft;
   Scores scores;
   std::optional<Summary> reference;  // result vs the reference clip's hands
+  std::optional<SwapDiagnostics> copying;  // soft and hard swaps
 };
 
 struct PairReport {
@@ -194,6 +266,7 @@ struct PairReport {
   std::string style;
   std::string reference;  // empty without a reference
   std::string target_style;
+  int style_tokens = 0;                  // the style clip's bank size
   std::vector<MethodPairScore> methods;  // in EvalOptions::methods order
   // Table 1, with a reference: the reference scored as a result against the
   // content clip (as content and style) and against the style clip.
@@ -231,6 +304,7 @@ struct ProtocolReport {
   std::vector<PairReport> pairs;
   std::vector<MethodTable> methods;
   Table1 table1;
+  std::vector<CopyingTable> copying;  // soft and hard swaps
 };
 
 // ------------------------------------------- leave-one-content-out report
@@ -273,6 +347,9 @@ struct LibraryPairReport {
   std::vector<std::string> references;
   std::vector<MotionQuality> reference_quality;  // per reference
   int library_tokens = 0;                        // the library's bank size
+  // Per soft / hard method in EvalOptions order; strength plays no part in
+  // the weights, so once per method.
+  std::vector<MethodCopying> copying;
   // kContent, kReconstruction, then the methods x strengths in
   // EvalOptions order (method-major).
   std::vector<GroundTruthScore> rows;
@@ -312,6 +389,7 @@ struct LibraryReport {
   std::vector<LibraryPairReport> pairs;
   std::vector<RowTable> rows;
   QualityTable real;
+  std::vector<CopyingTable> copying;
 };
 
 struct EvalOptions {
