@@ -171,28 +171,47 @@ absl::StatusOr<motion::Motion> StylizeOffline(const model::Model& model,
   // upper body, all the model reads) to the stylized channels; the Hips yaw
   // is kept for decoding. Its temporaries are freed before the output is
   // made.
+  // The auto-encoder runs on the clip edge-padded (kEdgePaddingFrames copies
+  // of its first frame before it, as many of its last after it) and the
+  // padding is cropped from its output, so that the zero padding of the
+  // convolutions and the short end tokens distort only the padding; the
+  // transfer sees the content tokens alone (pipeline.h).
   std::vector<double> yaw(static_cast<size_t>(frames));
   model::Mat stylized_upper, stylized_lower;
   {
-    Eigen::MatrixXf upper(motion::kUpperChannels, frames);
+    constexpr int kPad = kEdgePaddingFrames;
+    const int padded = frames + 2 * kPad;
+    Eigen::MatrixXf upper(motion::kUpperChannels, padded);
     motion::RepresentationEncoder encoder(content.skeleton, *binding,
                                           model.reference());
     for (int f = 0; f < frames; ++f) {
       yaw[static_cast<size_t>(f)] = encoder.EncodeUpperFrame(
           motion::FrameRotations(base, f),
-          absl::MakeSpan(upper.col(f).data(), motion::kUpperChannels));
+          absl::MakeSpan(upper.col(kPad + f).data(), motion::kUpperChannels));
     }
+    upper.leftCols(kPad).colwise() = upper.col(kPad);
+    upper.rightCols(kPad).colwise() = upper.col(kPad + frames - 1);
     const model::Mat latents = model.encoder().Forward(upper);
     const model::Mat tokens = model::Tokenize(latents);
-    model::Mat transferred;
-    if (absl::Status s =
-            TransferTokens(model, style, tokens, options, &transferred);
+    const int64_t last = LastContentToken(frames);
+    const model::Mat content_tokens =
+        tokens.middleCols(kFirstContentToken, last - kFirstContentToken + 1);
+    model::Mat content_transferred;
+    if (absl::Status s = TransferTokens(model, style, content_tokens, options,
+                                        &content_transferred);
         !s.ok()) {
       return s;
     }
+    model::Mat transferred(model::kTokenDim, tokens.cols());
+    for (Eigen::Index n = 0; n < tokens.cols(); ++n) {
+      transferred.col(n) = content_transferred.col(static_cast<Eigen::Index>(
+          EdgeTokenSource(n, last) - kFirstContentToken));
+    }
     const model::Mat merged = model::Merge(transferred, latents.cols());
-    stylized_upper = model.upper_decoder().Decode(merged, frames);
-    stylized_lower = model.lower_decoder().Decode(merged, frames);
+    stylized_upper =
+        model.upper_decoder().Decode(merged, padded).middleCols(kPad, frames);
+    stylized_lower =
+        model.lower_decoder().Decode(merged, padded).middleCols(kPad, frames);
   }
 
   const motion::RepresentationDecoder decoder(content.skeleton, *binding,

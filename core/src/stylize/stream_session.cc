@@ -20,6 +20,7 @@
 #include "gestyle/motion/representation.h"
 #include "gestyle/motion/resample.h"
 #include "gestyle/stylize/anchor.h"
+#include "gestyle/stylize/pipeline.h"
 #include "gestyle/stylize/transfer.h"
 
 namespace gestyle::stylize {
@@ -49,6 +50,11 @@ constexpr int kStageRing = 8;
 // Raw content tokens: one band (2 omega + 1) plus the token that enters.
 constexpr int kTokenRing = model::kMaxBandTokens + 1;
 
+// Model frames of edge padding before and after the content (pipeline.h).
+constexpr int64_t kEdgePadding = kEdgePaddingFrames;
+static_assert(kEdgePadding > 0 &&
+              kEdgePadding % model::kFramesPerTokenStride == 0);
+
 // ---------------------------------------------------------------- latency
 //
 // Receptive fields, as the last item of the previous stage that an item
@@ -59,6 +65,10 @@ constexpr int kTokenRing = model::kMaxBandTokens + 1;
 // - merged latent m reads transferred tokens <= floor(m / 2);
 // - decoded frame t reads merged latents <= floor((floor(t / 2) + 1) / 2) + 1
 //   (conv k3 after each upsampling: t -> h1 floor(t/2) + 1 -> latent).
+// These are frames of the edge-padded stream. The start padding shifts
+// output and input alike by kEdgePadding, a multiple of the token stride, so
+// the lag of every content frame is the unpadded one; the padding frames
+// themselves are copies of the first content frame, which arrives first.
 constexpr int64_t FrameForLatent(int64_t latent) { return 4 * latent + 3; }
 constexpr int64_t LatentForToken(int64_t token) { return 2 * token + 3; }
 constexpr int64_t TokenForTransfer(int64_t token, int f) { return token + f; }
@@ -339,7 +349,9 @@ struct StreamSession::State {
   // --- Stream position.
   bool finished = false;
   absl::Status error;
-  Stage in;      // input frames
+  Stage in;  // input frames
+  // From `frames` to `up2` the stages index the edge-padded stream (item 0
+  // is the first padding frame); `decoded` and `out` the content.
   Stage frames;  // model frames (content at 60 fps, encoder layer 0)
   Stage enc1;    // encoder layer 1
   Stage latents;
@@ -351,6 +363,9 @@ struct StreamSession::State {
   Stage up2;          // second upsampling, both decoders
   Stage decoded;      // model output frames
   Stage out;          // output frames at the input rate
+  // Last token of the padded stream that starts on a content frame
+  // (EdgeTokenSource), known at Finish.
+  int64_t last_content_token = kUnknown;
   int64_t resampled_final = kUnknown;  // output frames resampled, the rest
                                        // hold the last one
   int64_t popped = 0;
@@ -512,6 +527,7 @@ void StreamSession::State::Reset() {
                    &merged, &up1, &dec1, &up2, &decoded, &out}) {
     *s = Stage();
   }
+  last_content_token = kUnknown;
   resampled_final = kUnknown;
   popped = 0;
   encoder.Reset();
@@ -559,19 +575,34 @@ void StreamSession::State::Drain() {
   }
 }
 
-// Model frame k: the content resampled to 60 fps (Resample's arithmetic),
-// its representation and encoder layer 0.
+// Model frame k of the edge-padded stream (kEdgePaddingFrames copies of the
+// first content frame, the content, as many copies of the last): the
+// content resampled to 60 fps (Resample's arithmetic), its representation
+// and encoder layer 0. Encoder layer 0 is pointwise, so a copied frame is a
+// copied column. The first content frame is encoded for k = 0, as soon as
+// it arrives: the start padding costs no latency. The end padding follows
+// once Finish has fixed the content's length.
 bool StreamSession::State::ModelFrame() {
   const int64_t k = frames.count;
   if (k >= frames.final) return false;
-  motion::ResampleTap tap{k, 0.0};
+  const int64_t content_frames =
+      frames.final == kUnknown ? kUnknown : frames.final - 2 * kEdgePadding;
+  if (k > 0 && (k <= kEdgePadding || k - kEdgePadding >= content_frames)) {
+    Eigen::Map<Vec>(RingCol(enc0_ring, k), enc0_ring.rows()) =
+        Eigen::Map<const Vec>(RingCol(enc0_ring, k - 1), enc0_ring.rows());
+    ++frames.count;
+    return true;
+  }
+  // Content frame r, in the content's own indices (as the content ring).
+  const int64_t r = k == 0 ? 0 : k - kEdgePadding;
+  motion::ResampleTap tap{r, 0.0};
   if (resample) {
-    tap = motion::ResampleTapAt(k, step_in,
+    tap = motion::ResampleTapAt(r, step_in,
                                 in.final == kUnknown ? kUnknown : in.final - 1);
   }
   const int64_t need = tap.first + (tap.alpha > 0.0 ? 1 : 0);
   if (need >= in.count) return false;
-  Quaterniond* content = ContentRotations(k);
+  Quaterniond* content = ContentRotations(r);
   const Quaterniond* a = InRotations(tap.first);
   if (tap.alpha == 0.0) {
     std::copy_n(a, joints, content);
@@ -581,7 +612,7 @@ bool StreamSession::State::ModelFrame() {
       content[j] = motion::ResampleSlerp(a[j], b[j], tap.alpha);
     }
   }
-  content_yaw[static_cast<size_t>(k % content_capacity)] =
+  content_yaw[static_cast<size_t>(r % content_capacity)] =
       encoder.EncodeUpperFrame(
           absl::MakeConstSpan(content, static_cast<size_t>(joints)),
           absl::MakeSpan(frame_upper.data(), motion::kUpperChannels));
@@ -626,21 +657,31 @@ bool StreamSession::State::Token() {
   return true;
 }
 
-// Transferred token m once its band AttentionBand(m, f), clamped to the
-// stream, is complete.
+// Transferred token m: the transfer of its source m' = EdgeTokenSource(m)
+// over the content tokens only (pipeline.h), once the band
+// AttentionBand(m', f) in content-token indices, clamped to the content
+// tokens, is complete. For the start padding that is the band of the first
+// content token, which output frame 0 needs in any case; the end padding
+// follows Finish.
 bool StreamSession::State::Transfer() {
   const int64_t m = transferred.count;
   if (m >= transferred.final) return false;
+  const int64_t source =
+      EdgeTokenSource(m, last_content_token) - kFirstContentToken;
   const model::TokenBand band =
-      model::AttentionBand(m, options.lookahead_tokens);
+      model::AttentionBand(source, options.lookahead_tokens);
   const int64_t lo = std::max<int64_t>(band.first, 0);
-  const int64_t hi = std::min(band.last, tokens.final - 1);
-  if (hi >= tokens.count) return false;
-  const Eigen::Index start = static_cast<Eigen::Index>(lo % kTokenRing);
+  const int64_t hi =
+      last_content_token == kUnknown
+          ? band.last
+          : std::min(band.last, last_content_token - kFirstContentToken);
+  if (hi + kFirstContentToken >= tokens.count) return false;
+  const Eigen::Index start =
+      static_cast<Eigen::Index>((lo + kFirstContentToken) % kTokenRing);
   const Eigen::Index len = static_cast<Eigen::Index>(hi - lo + 1);
   auto window = token_ring.middleCols(start, len);
   absl::Status s = transfer.Transfer(
-      window, lo, m,
+      window, lo, source,
       transferred_ring.col(static_cast<Eigen::Index>(m % kStageRing)));
   if (!s.ok()) {
     Fail(absl::InternalError(absl::StrCat("stream session: transfer of token ",
@@ -711,20 +752,25 @@ bool StreamSession::State::Upsample2() {
   return true;
 }
 
-// Model output frame t: both decoders' last two layers, then the stylized
-// body decoded onto the content frame with its yaw (as motion::DecodeClip).
+// Model output frame t (content indices; frame t + kEdgePadding of the padded
+// stream, whose padding is never decoded): both decoders' last two layers,
+// then the stylized body decoded onto the content frame with its yaw (as
+// motion::DecodeClip).
 bool StreamSession::State::Decode() {
   const int64_t t = decoded.count;
+  const int64_t padded = t + kEdgePadding;
   const model::Decoder& upper = model->upper_decoder();
   const model::Decoder& lower = model->lower_decoder();
-  if (t >= decoded.final || !ConvReady(upper.layer(1), up2, t)) return false;
-  if (t < frames.count - content_capacity) {
+  if (t >= decoded.final || !ConvReady(upper.layer(1), up2, padded)) {
+    return false;
+  }
+  if (t < frames.count - kEdgePadding - content_capacity) {
     Fail(absl::InternalError(absl::StrCat("stream session: content frame ", t,
                                           " left the ring before decoding")));
     return false;
   }
-  ConvColumn(upper.layer(1), upper2_ring, up2, t, true, upper_h2.data());
-  ConvColumn(lower.layer(1), lower2_ring, up2, t, true, lower_h2.data());
+  ConvColumn(upper.layer(1), upper2_ring, up2, padded, true, upper_h2.data());
+  ConvColumn(lower.layer(1), lower2_ring, up2, padded, true, lower_h2.data());
   const Conv1d& upper_out_conv = upper.layer(2);
   const Conv1d& lower_out_conv = lower.layer(2);
   upper_out = upper_out_conv.bias();
@@ -924,11 +970,14 @@ absl::Status StreamSession::Finish() {
         inputs, st.options.input_fps, frames, model::kModelFps,
         model::kMinFrames));
   }
-  const int64_t enc1 = (frames + 1) / 2;
+  // The model's stages run over the edge-padded stream; the decoded and
+  // output frames are the content's.
+  const int64_t padded = frames + 2 * kEdgePadding;
+  const int64_t enc1 = (padded + 1) / 2;
   const int64_t latents = (enc1 + 1) / 2;
   const int64_t tokens = model::TokenCount(latents);
   st.in.final = inputs;
-  st.frames.final = frames;
+  st.frames.final = padded;
   st.enc1.final = enc1;
   st.latents.final = latents;
   st.tokens.final = tokens;
@@ -938,6 +987,7 @@ absl::Status StreamSession::Finish() {
   st.dec1.final = 2 * latents;
   st.up2.final = 4 * latents;
   st.decoded.final = frames;
+  st.last_content_token = LastContentToken(frames);
   st.resampled_final =
       st.resample ? FrameCount(frames, model::kModelFps, st.options.input_fps)
                   : frames;

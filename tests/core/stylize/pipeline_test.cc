@@ -10,6 +10,8 @@
 
 #include "gestyle/model/config.h"
 #include "gestyle/model/model.h"
+#include "gestyle/model/tokens.h"
+#include "gestyle/model/transformer.h"
 #include "gestyle/motion/bvh.h"
 #include "gestyle/motion/kinematics.h"
 #include "gestyle/motion/representation.h"
@@ -72,6 +74,47 @@ std::vector<double> LowestFeet(const motion::Motion& m) {
         absl::MakeConstSpan(positions.data() + f * n, n), binding->feet));
   }
   return out;
+}
+
+// `upper` (channels x T) with kEdgePaddingFrames copies of its first column
+// before it and of its last after it: what the pipeline feeds the model.
+model::Mat EdgePadded(const model::Mat& upper) {
+  constexpr int kPad = kEdgePaddingFrames;
+  model::Mat padded(upper.rows(), upper.cols() + 2 * kPad);
+  padded.leftCols(kPad).colwise() = upper.col(0);
+  padded.middleCols(kPad, upper.cols()) = upper;
+  padded.rightCols(kPad).colwise() = upper.col(upper.cols() - 1);
+  return padded;
+}
+
+// The model's upper and lower channels for the content representation
+// `upper` as the pipeline composes them from the model's parts: edge
+// padding, encoder, tokens, `transfer` of the content tokens (alone, from
+// position 0), each padding token a copy of the nearest content token's
+// transfer, merge, decoders, padding cropped.
+template <typename TransferFn>
+std::pair<model::Mat, model::Mat> PaddedModelOutput(const model::Model& m,
+                                                    const model::Mat& upper,
+                                                    TransferFn transfer) {
+  const int64_t frames = upper.cols();
+  const model::Mat padded = EdgePadded(upper);
+  const model::Mat latents = m.encoder().Forward(padded);
+  const model::Mat tokens = model::Tokenize(latents);
+  const int64_t last = LastContentToken(frames);
+  const model::Mat content_tokens =
+      tokens.middleCols(kFirstContentToken, last - kFirstContentToken + 1);
+  const model::Mat done = transfer(content_tokens);
+  model::Mat all(model::kTokenDim, tokens.cols());
+  for (Eigen::Index n = 0; n < tokens.cols(); ++n) {
+    all.col(n) = done.col(EdgeTokenSource(n, last) - kFirstContentToken);
+  }
+  const model::Mat merged = model::Merge(all, latents.cols());
+  return {m.upper_decoder()
+              .Decode(merged, padded.cols())
+              .middleCols(kEdgePaddingFrames, frames),
+          m.lower_decoder()
+              .Decode(merged, padded.cols())
+              .middleCols(kEdgePaddingFrames, frames)};
 }
 
 double WrappedDifference(double a, double b) {
@@ -207,8 +250,8 @@ TEST_F(PipelineTest, MethodsAndLookaheadsGiveDifferentResults) {
   }
 }
 
-// Strength 0 is the content's own latent: the auto-encoder reconstruction,
-// whatever the style and the method.
+// Strength 0 is the content's own latent: the auto-encoder reconstruction
+// of the edge-padded clip, cropped, whatever the style and the method.
 TEST_F(PipelineTest, StrengthZeroIsTheAutoencoderReconstruction) {
   absl::StatusOr<motion::Motion> at60 =
       motion::Resample(content(), model::kModelFps);
@@ -216,11 +259,8 @@ TEST_F(PipelineTest, StrengthZeroIsTheAutoencoderReconstruction) {
   absl::StatusOr<motion::ModelClip> clip =
       motion::EncodeClip(*at60, model().reference());
   ASSERT_TRUE(clip.ok());
-  const model::Mat latents = model().encoder().Forward(clip->upper);
-  const model::Mat upper =
-      model().upper_decoder().Decode(latents, clip->num_frames());
-  const model::Mat lower =
-      model().lower_decoder().Decode(latents, clip->num_frames());
+  const auto [upper, lower] = PaddedModelOutput(
+      model(), clip->upper, [](const model::Mat& tokens) { return tokens; });
   const motion::ProfileBinding binding =
       *motion::ProfileBinding::Bind(at60->skeleton);
   const motion::ReferencePose& ref = model().reference();
@@ -279,7 +319,8 @@ TEST_F(PipelineTest, StrengthOutsideZeroToOneIsRefused) {
 
 TEST_F(PipelineTest, AtTheModelRateMatchesModelTransfer) {
   // A 60 fps clip goes through without resampling, so the output's profile
-  // joints are exactly the decoded representation of Model::Transfer.
+  // joints are exactly the decoded representation of the model's parts
+  // composed as the pipeline composes them (PaddedModelOutput).
   absl::StatusOr<motion::Motion> at60 =
       motion::Resample(content(), model::kModelFps);
   ASSERT_TRUE(at60.ok());
@@ -292,17 +333,22 @@ TEST_F(PipelineTest, AtTheModelRateMatchesModelTransfer) {
   absl::StatusOr<motion::ModelClip> clip =
       motion::EncodeClip(*at60, model().reference());
   ASSERT_TRUE(clip.ok());
-  absl::StatusOr<model::TransferResult> expected =
-      model().Transfer(clip->upper, *style().bank,
-                       {.swap = model::Swap::kSoft, .future_limit = 6});
-  ASSERT_TRUE(expected.ok()) << expected.status();
+  absl::Status transfer_status;
+  const auto [expected_upper, expected_lower] =
+      PaddedModelOutput(model(), clip->upper, [&](const model::Mat& tokens) {
+        model::Mat out(model::kTokenDim, tokens.cols());
+        transfer_status = model().transformer().Transfer(
+            tokens, 0, 6, *style().bank, model::Swap::kSoft, out);
+        return out;
+      });
+  ASSERT_TRUE(transfer_status.ok()) << transfer_status;
   const motion::ProfileBinding binding =
       *motion::ProfileBinding::Bind(at60->skeleton);
   const motion::ReferencePose& ref = model().reference();
   for (int f = 0; f < at60->num_frames; ++f) {
     for (int i = 1; i < motion::kUpperJoints; ++i) {
       const Eigen::Vector3d r =
-          expected->upper.col(f).segment<3>(3 * i).cast<double>();
+          expected_upper.col(f).segment<3>(3 * i).cast<double>();
       const Eigen::Quaterniond q =
           ref.upper[i] * motion::RotationVectorToQuaternion(r);
       EXPECT_LT(motion::GeodesicAngle(q, out->rotation(f, binding.upper[i])),
@@ -311,7 +357,7 @@ TEST_F(PipelineTest, AtTheModelRateMatchesModelTransfer) {
     }
     for (int i = 0; i < motion::kLowerJoints; ++i) {
       const Eigen::Vector3d r =
-          expected->lower.col(f).segment<3>(3 * i).cast<double>();
+          expected_lower.col(f).segment<3>(3 * i).cast<double>();
       const Eigen::Quaterniond q =
           ref.lower[i] * motion::RotationVectorToQuaternion(r);
       EXPECT_LT(motion::GeodesicAngle(q, out->rotation(f, binding.lower[i])),

@@ -556,6 +556,151 @@ TEST_F(StreamSessionTest, ResetStartsAFreshStream) {
   }
 }
 
+// ----------------------------------------------------------------- edges
+
+// Steps between consecutive frames: d[j][t] = the geodesic angle between
+// joint j's local rotations in frames t and t + 1.
+using Steps = std::vector<std::vector<double>>;
+template <typename RotationAt>
+Steps FrameSteps(int frames, int joints, RotationAt rotation) {
+  Steps d(static_cast<size_t>(joints));
+  for (int j = 0; j < joints; ++j) {
+    for (int f = 0; f + 1 < frames; ++f) {
+      d[static_cast<size_t>(j)].push_back(
+          motion::GeodesicAngle(rotation(f, j), rotation(f + 1, j)));
+    }
+  }
+  return d;
+}
+Steps FrameSteps(const motion::Motion& m) {
+  return FrameSteps(m.num_frames, m.num_joints(),
+                    [&](int f, int j) { return m.rotation(f, j); });
+}
+Steps FrameSteps(const std::vector<Frame>& frames) {
+  return FrameSteps(
+      static_cast<int>(frames.size()),
+      static_cast<int>(frames.front().rotations.size()), [&](int f, int j) {
+        return frames[static_cast<size_t>(f)].rotations[static_cast<size_t>(j)];
+      });
+}
+
+// The largest step into, within or out of the first and the last
+// kEdgeFrames frames.
+constexpr int kEdgeFrames = 4;
+double EdgeStep(const std::vector<double>& d) {
+  double worst = 0;
+  for (size_t i = 0; i < d.size(); ++i) {
+    if (i < kEdgeFrames || i + kEdgeFrames >= d.size()) {
+      worst = std::max(worst, d[i]);
+    }
+  }
+  return worst;
+}
+
+// Over all joints: the largest edge step, and the 99th percentile of the
+// per-frame largest step over the clip (for the record).
+double EdgeStepOverJoints(const Steps& d) {
+  double worst = 0;
+  for (const std::vector<double>& joint : d) {
+    worst = std::max(worst, EdgeStep(joint));
+  }
+  return worst;
+}
+double Percentile99OverJoints(const Steps& d) {
+  std::vector<double> per_frame(d.front().size(), 0.0);
+  for (const std::vector<double>& joint : d) {
+    for (size_t t = 0; t < joint.size(); ++t) {
+      per_frame[t] = std::max(per_frame[t], joint[t]);
+    }
+  }
+  std::sort(per_frame.begin(), per_frame.end());
+  return per_frame[static_cast<size_t>(
+      0.99 * static_cast<double>(per_frame.size() - 1))];
+}
+
+double Degrees(double rad) { return rad * 180 / M_PI; }
+
+struct EdgeCase {
+  const char* content;
+  const char* style;
+};
+
+class EdgePopTest : public ::testing::TestWithParam<EdgeCase> {};
+
+// A clip must start and end as smoothly as the content moves: the model's
+// zero padding, strided convolutions and end tokens must not show as a jump
+// in the first or last frames (issue 12). Per joint, because a pop of a
+// joint that barely moves (15 degrees in one frame of an upper arm whose
+// content never moves a degree a frame) hides under the largest step of
+// the fastest joint. 1.5x that joint's largest content step plus 2.5
+// degrees: the stylized motion may move a still joint somewhat (up to 1.9
+// degrees a frame near the ends with the shipped model), a pop moves it
+// 4-20. With the shipped model, whose trained weights make the artefacts
+// what users see, offline and streaming, at strengths 0, 0.5 and 1.
+TEST_P(EdgePopTest, FirstAndLastFramesMoveNoMoreThanTheContent) {
+  const std::string path =
+      std::string(GESTYLE_SOURCE_DIR) + "/models/default.safetensors";
+  absl::StatusOr<model::Model> loaded = model::Model::Load(path);
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  auto model = std::make_shared<const model::Model>(*std::move(loaded));
+  const motion::Motion content = LoadClip(GetParam().content);
+  absl::StatusOr<std::shared_ptr<const Style>> style =
+      BuildStyle(*model, LoadClip(GetParam().style));
+  ASSERT_TRUE(style.ok()) << style.status();
+  const Steps content_steps = FrameSteps(content);
+  constexpr double kTolerance = 2.5 * M_PI / 180;
+  for (float strength : {0.f, 0.5f, 1.f}) {
+    StylizeOptions options;
+    options.strength = strength;
+    absl::StatusOr<motion::Motion> offline =
+        StylizeOffline(*model, **style, content, options);
+    ASSERT_TRUE(offline.ok()) << offline.status();
+    StreamOptions stream_options;
+    stream_options.strength = strength;
+    stream_options.input_fps = content.fps;
+    absl::StatusOr<StreamSession> session =
+        StreamSession::Create(model, *style, content.skeleton, stream_options);
+    ASSERT_TRUE(session.ok()) << session.status();
+    const StreamResult streamed = Stream(*session, content);
+    ASSERT_TRUE(streamed.finish.ok()) << streamed.finish;
+    ASSERT_EQ(streamed.frames.size(), static_cast<size_t>(content.num_frames));
+    const std::pair<const char*, Steps> outputs[] = {
+        {"offline", FrameSteps(*offline)},
+        {"stream", FrameSteps(streamed.frames)}};
+    for (const auto& [name, steps] : outputs) {
+      for (int j = 0; j < content.num_joints(); ++j) {
+        const std::vector<double>& c = content_steps[static_cast<size_t>(j)];
+        const double bound =
+            1.5 * *std::max_element(c.begin(), c.end()) + kTolerance;
+        EXPECT_LE(EdgeStep(steps[static_cast<size_t>(j)]), bound)
+            << name << ", strength " << strength << ", joint "
+            << content.skeleton.joint(j).name;
+      }
+      const std::string key = absl::StrFormat("%s_s%g", name, strength);
+      RecordProperty(
+          "edge_deg_" + key,
+          absl::StrFormat("%.2f", Degrees(EdgeStepOverJoints(steps))));
+      RecordProperty(
+          "p99_deg_" + key,
+          absl::StrFormat("%.2f", Degrees(Percentile99OverJoints(steps))));
+    }
+  }
+  RecordProperty(
+      "edge_deg_content",
+      absl::StrFormat("%.2f", Degrees(EdgeStepOverJoints(content_steps))));
+  RecordProperty(
+      "p99_deg_content",
+      absl::StrFormat("%.2f", Degrees(Percentile99OverJoints(content_steps))));
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    BundledPairs, EdgePopTest,
+    ::testing::Values(EdgeCase{"bye_normal_001", "bye_old_001"},
+                      EdgeCase{"guide_normal_001", "guide_tired_001"}),
+    [](const ::testing::TestParamInfo<EdgeCase>& info) {
+      return std::string(info.param.content);
+    });
+
 // --------------------------------------------------------------- refusals
 
 class StreamSessionRefusalTest : public StreamSessionTest {

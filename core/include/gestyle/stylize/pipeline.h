@@ -1,17 +1,20 @@
 // Offline stylization: a whole content clip through the model.
 //
 // Steps: resample to the model rate (unless IsModelRate(fps)); model
-// representation (Hips yaw kept aside); encoder; tokens; per-token transfer
-// by the chosen method with the band mask and future limit (transfer.h);
-// cross-fade merge; upper and lower decoders; back to a full skeleton
-// (motion::RepresentationDecoder onto the resampled content); resample to
-// the input rate, the last pose held where the model-rate clip ends before
-// the input's last frame. Then, per frame at the input rate, against the
-// input frame itself, the anchoring of anchor.h: every translation and
-// non-profile rotation from the content; the Hips turned about world up (in
-// its parent's frame) to the content's yaw, which also removes any twist the
-// decoded swing holds; the Hips height set so that the lowest profile foot
-// joint is exactly as high as the content's.
+// representation (Hips yaw kept aside); edge padding (kEdgePaddingFrames
+// copies of the first frame's representation before the clip, of the last's
+// after it); encoder; tokens; the transfer of the content tokens (pipeline's
+// kFirstContentToken); per-token transfer by the chosen method with the band
+// mask and future limit (transfer.h); cross-fade merge; upper and lower
+// decoders; the padding cropped; back to a full skeleton
+// (motion::RepresentationDecoder onto the resampled content); resample to the
+// input rate, the last pose held where the model-rate clip ends before the
+// input's last frame. Then, per frame at the input rate, against the input
+// frame itself, the anchoring of anchor.h: every translation and non-profile
+// rotation from the content; the Hips turned about world up (in its parent's
+// frame) to the content's yaw, which also removes any twist the decoded swing
+// holds; the Hips height set so that the lowest profile foot joint is exactly
+// as high as the content's.
 //
 // The output has the content's skeleton, frame count and fps.
 //
@@ -23,6 +26,9 @@
 #ifndef GESTYLE_STYLIZE_PIPELINE_H_
 #define GESTYLE_STYLIZE_PIPELINE_H_
 
+#include <algorithm>
+#include <cstdint>
+
 #include "absl/status/statusor.h"
 #include "gestyle/model/config.h"
 #include "gestyle/model/model.h"
@@ -31,6 +37,39 @@
 #include "gestyle/stylize/transfer.h"
 
 namespace gestyle::stylize {
+
+// Frames of edge padding at the model rate: the model runs on the clip
+// (or stream) extended by this many copies of its first model frame before
+// it and of its last after it, and the padding is cropped from the output.
+// The encoder's zero padding, its strided convolutions, the replicated end
+// token and the decoder's zero padding distort the frames within about
+// three latents (12 frames) of a sequence's ends, which showed as pops in
+// the first and last output frames; with the padding they fall in frames
+// that are dropped. A multiple of the token stride, so that token
+// boundaries stay on the same frames and the streaming latency does not
+// change.
+inline constexpr int kEdgePaddingFrames = 24;
+static_assert(kEdgePaddingFrames % model::kFramesPerTokenStride == 0);
+
+// The padding is for the convolutions only; the style transfer sees the
+// content tokens, [kFirstContentToken, LastContentToken] (those that start
+// on a content frame), as the whole sequence: their positions and bands
+// count from the first of them, as for an unpadded clip. Still-pose
+// padding tokens in the attention bands pulled the last tokens' transfer
+// away (more so the longer the padding), and a padding token's own transfer
+// is whatever style token fits a still pose. Each token outside the range
+// takes the transfer of the nearest content token instead, so the padding
+// extends the transferred clip as it extends the clip.
+inline constexpr int64_t kFirstContentToken =
+    kEdgePaddingFrames / model::kFramesPerTokenStride;
+// For a clip of `frames` model frames (>= 1).
+constexpr int64_t LastContentToken(int64_t frames) {
+  return (kEdgePaddingFrames + frames - 1) / model::kFramesPerTokenStride;
+}
+// The token whose transfer token n of the padded clip takes.
+constexpr int64_t EdgeTokenSource(int64_t n, int64_t last_content_token) {
+  return std::clamp(n, kFirstContentToken, last_content_token);
+}
 
 struct StylizeOptions {
   Method method = Method::kSoft;

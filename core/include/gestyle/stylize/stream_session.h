@@ -10,16 +10,20 @@
 //
 // The steps are StylizeOffline's, one item at a time: input frames resampled
 // to 60 fps with Resample's arithmetic; representation (one encoder per
-// stream, so hemisphere continuity runs across the whole stream); encoder
-// convolutions column by column (zero padding at the start, and at the end
-// on Finish, as the whole-clip convolution has); tokens; TokenTransfer of
+// stream, so hemisphere continuity runs across the whole stream); the edge
+// padding of pipeline.h (kEdgePaddingFrames copies of the first frame as
+// soon as it arrives, of the last on Finish), so that the start padding is
+// in the past and costs no latency; encoder convolutions column by column
+// (zero padding at the padded stream's start, and at its end on Finish, as
+// the whole-clip convolution has); tokens; TokenTransfer of
 // token n once tokens up to n + f exist; cross-fade merge; both decoders
 // column by column; DecodeFrame onto the content frame with its yaw;
 // resampling back to the input rate; then each output frame anchored to its
 // input frame by the pipeline's own step (anchor.h: translations and
 // non-profile rotations from it, Hips yaw turned to its yaw, Hips height so
-// that the lowest foot joint is as high as the input's). Token positions are
-// absolute from the start of the stream.
+// that the lowest foot joint is as high as the input's); the padding is
+// never decoded. The transfer sees the content tokens only (pipeline.h), and
+// their positions are absolute from the first of them, as offline.
 #ifndef GESTYLE_STYLIZE_STREAM_SESSION_H_
 #define GESTYLE_STYLIZE_STREAM_SESSION_H_
 
