@@ -46,10 +46,23 @@ ABSL_FLAG(int64_t, bank_cache_bytes, 256ll << 20,
           "memory for cached style banks (LRU)");
 ABSL_FLAG(absl::Duration, idle_timeout, absl::Seconds(60),
           "end a stream that sends nothing for this long");
+ABSL_FLAG(int64_t, max_unsent_bytes, 1 << 20,
+          "per stream: output waiting to be written beyond which the server "
+          "stops reading the stream's input until half of it has gone out");
+ABSL_FLAG(int, stream_window_bytes, 1 << 20,
+          "HTTP/2 receive window per stream (BDP probing off, so it bounds "
+          "the input buffered for a stream the server has stopped reading; "
+          "0 = gRPC's adaptive windows)");
 ABSL_FLAG(int, max_message_bytes, 16 << 20, "largest message received");
 ABSL_FLAG(int64_t, max_style_bytes, 64ll << 20,
           "largest style accepted: the bytes of all its clips");
 ABSL_FLAG(int, workers, 2, "threads for model work");
+ABSL_FLAG(int, clip_workers, 1,
+          "threads for StylizeClip (whole-clip work, kept off the streams' "
+          "--workers and run at a lower priority)");
+ABSL_FLAG(int, clip_queue, 4,
+          "StylizeClip calls that may wait for a --clip-workers thread; more "
+          "are refused with RESOURCE_EXHAUSTED");
 ABSL_FLAG(std::string, metrics_listen, "127.0.0.1:9464",
           "HTTP address for Prometheus /metrics ('' to disable; port 0 "
           "picks a free port)");
@@ -194,8 +207,32 @@ int main(int argc, char** argv) {
   gestyle::server::ServiceOptions options;
   options.max_streams = absl::GetFlag(FLAGS_max_streams);
   options.idle_timeout = absl::GetFlag(FLAGS_idle_timeout);
+  options.max_unsent_bytes = absl::GetFlag(FLAGS_max_unsent_bytes);
+  if (options.max_unsent_bytes < 1) {
+    std::fprintf(stderr,
+                 "gestyle-server: --max-unsent-bytes: %lld is not "
+                 "positive\n",
+                 static_cast<long long>(options.max_unsent_bytes));
+    return 1;
+  }
+  if (options.idle_timeout <= absl::ZeroDuration()) {
+    std::fprintf(stderr,
+                 "gestyle-server: --idle-timeout: %s is not "
+                 "positive\n",
+                 absl::FormatDuration(options.idle_timeout).c_str());
+    return 1;
+  }
   options.workers = std::max(1, absl::GetFlag(FLAGS_workers));
   options.echo = absl::GetFlag(FLAGS_echo);
+  options.clip_workers = absl::GetFlag(FLAGS_clip_workers);
+  options.clip_queue = absl::GetFlag(FLAGS_clip_queue);
+  if (options.clip_workers < 1 || options.clip_queue < 1) {
+    std::fprintf(stderr,
+                 "gestyle-server: --clip-workers (%d) and --clip-queue (%d) "
+                 "must be at least 1\n",
+                 options.clip_workers, options.clip_queue);
+    return 1;
+  }
   if (const std::string file = absl::GetFlag(FLAGS_auth_token_file);
       !file.empty()) {
     absl::StatusOr<std::string> token = ReadFile("auth-token-file", file);
@@ -227,6 +264,18 @@ int main(int argc, char** argv) {
   int port = 0;
   builder.AddListeningPort(absl::GetFlag(FLAGS_listen), *credentials, &port);
   builder.SetMaxReceiveMessageSize(absl::GetFlag(FLAGS_max_message_bytes));
+  if (const int window = absl::GetFlag(FLAGS_stream_window_bytes); window > 0) {
+    // Backpressure has to reach the client: with adaptive (BDP) windows
+    // the transport keeps accepting many MB for a stream that is not read.
+    builder.AddChannelArgument(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+    builder.AddChannelArgument(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, window);
+  } else if (window < 0) {
+    std::fprintf(stderr,
+                 "gestyle-server: --stream-window-bytes: %d is "
+                 "negative\n",
+                 window);
+    return 1;
+  }
   builder.RegisterService(&service);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (server == nullptr || port == 0) {

@@ -232,7 +232,8 @@ GestyleServiceImpl::GestyleServiceImpl(
       default_skeleton_(std::move(default_skeleton)),
       registry_(registry),
       options_(options),
-      pool_(options.workers) {
+      pool_(options.workers),
+      clip_pool_(options.clip_workers, options.clip_queue, options.clip_nice) {
   reaper_ = std::thread([this] { ReapIdleStreams(); });
 }
 
@@ -400,7 +401,13 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
     v1::StylizeClipResponse* response) {
   if (grpc::ServerUnaryReactor* r = RejectUnauthorized(context)) return r;
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
-  pool_.Submit([this, reactor, request, response] {
+  // Whole-clip work never runs on the streams' pool (see clip_pool_).
+  ++counters_.clips_in_progress;
+  const bool queued = clip_pool_.TrySubmit([this, reactor, request, response] {
+    struct Done {
+      std::atomic<int64_t>* in_progress;
+      ~Done() { --*in_progress; }
+    } done{&counters_.clips_in_progress};
     auto fail = [&](const absl::Status& s) {
       CountError(static_cast<grpc::StatusCode>(s.code()));
       reactor->Finish(ToGrpc(s));
@@ -475,6 +482,15 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
     response->set_fps(result->fps);
     reactor->Finish(grpc::Status::OK);
   });
+  if (!queued) {
+    --counters_.clips_in_progress;
+    CountError(grpc::StatusCode::RESOURCE_EXHAUSTED);
+    reactor->Finish(grpc::Status(
+        grpc::StatusCode::RESOURCE_EXHAUSTED,
+        absl::StrCat(
+            "StylizeClip: ", clip_pool_.max_queued(),
+            " calls are already waiting (--clip-queue); retry later")));
+  }
   return reactor;
 }
 

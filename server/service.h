@@ -27,7 +27,16 @@ struct ServiceOptions {
   int max_streams = 4096;
   absl::Duration idle_timeout = absl::Seconds(60);
   int max_frames_per_block = 4096;
+  // Output a stream may have waiting to be written before the server stops
+  // reading its input (backpressure); see StylizeReactor.
+  int64_t max_unsent_bytes = 1 << 20;
   int workers = 2;
+  // Whole-clip work (StylizeClip): its own threads, at most this many
+  // calls waiting for one (more are RESOURCE_EXHAUSTED), run at nice
+  // clip_nice so the streams keep their CPU.
+  int clip_workers = 1;
+  int clip_queue = 4;
+  int clip_nice = 10;
   // When non-empty, every RPC but health must carry the metadata
   // "authorization: Bearer <auth_token>" (UNAUTHENTICATED otherwise).
   std::string auth_token;
@@ -42,6 +51,8 @@ struct ServiceCounters {
   std::atomic<int64_t> streams_total{0};
   std::atomic<int64_t> frames_in{0};
   std::atomic<int64_t> frames_out{0};
+  // StylizeClip calls accepted and not yet answered (running or queued).
+  std::atomic<int64_t> clips_in_progress{0};
   std::atomic<int64_t> errors[17] = {};  // by grpc::StatusCode
   LatencyHistogram frame_latency;
 };
@@ -116,8 +127,9 @@ class GestyleServiceImpl final
   absl::flat_hash_set<StylizeReactor*> streams_ ABSL_GUARDED_BY(streams_mu_);
   bool stopping_ ABSL_GUARDED_BY(streams_mu_) = false;
   std::thread reaper_;
-  // Last member: destroyed (drained and joined) first.
+  // Last members: destroyed (drained and joined) first.
   WorkerPool pool_;
+  WorkerPool clip_pool_;
 };
 
 // The wire method (UNSPECIFIED = soft swap); InvalidArgument naming `field`

@@ -9,6 +9,7 @@
 #include "gestyle/model/config.h"
 #include "gestyle/motion/bvh.h"
 #include "gestyle/stylize/transfer.h"
+#include "grpc/grpc.h"
 #include "log.h"
 #include "service.h"
 #include "style_id.h"
@@ -64,6 +65,10 @@ void StylizeReactor::ReadNext() {
       finish = true;
       status = final_status_;
       sent_status_ = status;
+    } else if (unsent_bytes_ > service_->options().max_unsent_bytes) {
+      // Backpressure: OnWriteDone reads on once the output has drained.
+      read_paused_ = true;
+      return;
     }
   }
   if (finish) {
@@ -231,6 +236,12 @@ void StylizeReactor::Configure() {
   options.lookahead_tokens = static_cast<int>(config.lookahead_tokens());
   options.input_fps = fps;
   options.strength = strength;
+  if (config.start_frame() > static_cast<uint64_t>(stylize::kMaxStartFrame)) {
+    return fail(grpc::StatusCode::INVALID_ARGUMENT,
+                absl::StrCat("config.start_frame: ", config.start_frame(),
+                             " is outside 0..", stylize::kMaxStartFrame));
+  }
+  options.start_frame = static_cast<int64_t>(config.start_frame());
   absl::StatusOr<stylize::StreamSession> session =
       stylize::StreamSession::Create(service_->model(), *std::move(style),
                                      skeleton, options);
@@ -259,6 +270,8 @@ void StylizeReactor::Configure() {
        {"strength", static_cast<double>(strength)},
        {"latency_frames", static_cast<int64_t>(session_->latency_frames())}});
   frame_rotations_.assign(num_joints_, Eigen::Quaterniond::Identity());
+  next_input_frame_ = options.start_frame;
+  first_frame_ = options.start_frame;
   configured_ = true;
 
   v1::StylizeResponse response;
@@ -366,7 +379,9 @@ void StylizeReactor::DrainSession(v1::PoseBlock* out) {
   while (session_->Pop(&frame)) {
     service_->mutable_counters().frame_latency.Observe(
         absl::ToDoubleSeconds(absl::Now() - block_received_));
-    if (out->frame_count() == 0) out->set_first_frame(frame.index);
+    if (out->frame_count() == 0) {
+      out->set_first_frame(first_frame_ + frame.index);
+    }
     out->set_frame_count(out->frame_count() + 1);
     for (int i = 0; i < num_joints_; ++i) {
       const Eigen::Quaterniond& q = frame.rotations[wire_to_joint_[i]];
@@ -385,16 +400,19 @@ void StylizeReactor::Enqueue(v1::StylizeResponse response) {
   const v1::StylizeResponse* to_start = nullptr;
   {
     absl::MutexLock lock(&mu_);
-    if (finished_ || cancelled_) return;
+    if (finished_ || cancelled_ || stall_cancelled_) return;
     if (response.has_frames()) {
       service_->mutable_counters().frames_out +=
           response.frames().frame_count();
     }
     // Coalesce into the last queued (not yet started) frames message.
+    const int64_t bytes = static_cast<int64_t>(response.ByteSizeLong());
+    unsent_bytes_ += bytes;
     if (response.has_frames() && writes_.size() > 1 &&
         writes_.back().has_frames() &&
         static_cast<int>(writes_.back().frames().frame_count()) <
             kMaxCoalescedFrames) {
+      write_bytes_.back() += bytes;
       v1::PoseBlock* back = writes_.back().mutable_frames();
       const v1::PoseBlock& add = response.frames();
       back->set_frame_count(back->frame_count() + add.frame_count());
@@ -405,8 +423,10 @@ void StylizeReactor::Enqueue(v1::StylizeResponse response) {
       return;
     }
     writes_.push_back(std::move(response));
+    write_bytes_.push_back(bytes);
     if (write_in_flight_) return;
     write_in_flight_ = true;
+    last_write_progress_ = absl::Now();
     to_start = &writes_.front();
   }
   StartWrite(to_start);
@@ -415,13 +435,19 @@ void StylizeReactor::Enqueue(v1::StylizeResponse response) {
 void StylizeReactor::OnWriteDone(bool ok) {
   const v1::StylizeResponse* to_start = nullptr;
   bool finish = false;
+  bool resume_reading = false;
   grpc::Status status;
   {
     absl::MutexLock lock(&mu_);
     writes_.pop_front();
+    unsent_bytes_ -= write_bytes_.front();
+    write_bytes_.pop_front();
+    last_write_progress_ = absl::Now();
     if (!ok) {
       // The client went away; nothing more can be delivered.
       writes_.clear();
+      write_bytes_.clear();
+      unsent_bytes_ = 0;
       cancelled_ = true;
       if (!finish_pending_) {
         finish_pending_ = true;
@@ -440,9 +466,20 @@ void StylizeReactor::OnWriteDone(bool ok) {
         sent_status_ = status;
       }
     }
+    if (read_paused_ && !finish_pending_ && !finished_ &&
+        unsent_bytes_ <= service_->options().max_unsent_bytes / 2) {
+      read_paused_ = false;
+      resume_reading = true;
+      last_activity_ = absl::Now();
+    }
   }
   if (to_start != nullptr) StartWrite(to_start);
   if (finish) Finish(status);
+  if (resume_reading) {
+    // No read and no task is outstanding while paused: request_ is free.
+    MarkUnread(&request_);
+    StartRead(&request_);
+  }
 }
 
 void StylizeReactor::RequestFinish(const grpc::Status& status) {
@@ -467,12 +504,41 @@ void StylizeReactor::RequestFinish(const grpc::Status& status) {
 }
 
 void StylizeReactor::ExpireIfIdle(absl::Time now, absl::Duration timeout) {
+  std::string stalled;
   {
     absl::MutexLock lock(&mu_);
-    if (finished_ || finish_pending_ || task_running_ ||
-        now - last_activity_ < timeout) {
+    if (finished_ || stall_cancelled_) return;
+    if (write_in_flight_ && now - last_write_progress_ >= timeout) {
+      // The client stopped reading: its pending write never completes, so
+      // neither Finish nor any status it carries can reach it. Cancelling
+      // sends the status in trailers ahead of the stalled data and completes
+      // the write (OnWriteDone(false) then finishes and OnDone frees us).
+      stall_cancelled_ = true;
+      stalled =
+          absl::StrCat("client stopped reading: no write progress for ",
+                       absl::FormatDuration(timeout), " (--idle-timeout), ",
+                       unsent_bytes_, " bytes unsent (--max-unsent-bytes=",
+                       service_->options().max_unsent_bytes, ")");
+      finish_pending_ = true;
+      final_status_ =
+          grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, stalled);
+      service_->CountError(grpc::StatusCode::RESOURCE_EXHAUSTED);
+      // Free the queued output now; the front is the write in flight.
+      while (writes_.size() > 1) {
+        writes_.pop_back();
+        unsent_bytes_ -= write_bytes_.back();
+        write_bytes_.pop_back();
+      }
+    } else if (finish_pending_ || task_running_ || write_in_flight_ ||
+               now - last_activity_ < timeout) {
       return;
     }
+  }
+  if (!stalled.empty()) {
+    grpc_call_cancel_with_status(context_->c_call(),
+                                 GRPC_STATUS_RESOURCE_EXHAUSTED,
+                                 stalled.c_str(), nullptr);
+    return;
   }
   RequestFinish(grpc::Status(
       grpc::StatusCode::DEADLINE_EXCEEDED,

@@ -1,6 +1,13 @@
 // One bidirectional Stylize stream: read -> infer (on the worker pool) ->
 // write, with one write in flight, outputs coalesced while a write is
 // pending, Finish exactly once after the last write, deleted in OnDone.
+//
+// Backpressure: once more than ServiceOptions::max_unsent_bytes of output
+// wait to be written, the next message is not read until half of it has
+// gone out, so a client that stops reading stops the server reading (its
+// input then waits in the HTTP/2 window). A stream whose write makes no
+// progress for --idle-timeout is cancelled with RESOURCE_EXHAUSTED "client
+// stopped reading", which frees its slot and its queued output.
 #ifndef GESTYLE_SERVER_STYLIZE_REACTOR_H_
 #define GESTYLE_SERVER_STYLIZE_REACTOR_H_
 
@@ -30,8 +37,10 @@ class StylizeReactor final
   void Start();  // begins reading the config
   void Reject(
       const grpc::Status& why);  // finishes at once (e.g. too many streams)
-  // Finishes the stream with DEADLINE_EXCEEDED if it has been idle longer
-  // than `timeout` (called by the service's reaper).
+  // Called by the service's reaper. Finishes the stream with
+  // DEADLINE_EXCEEDED if it has received nothing for `timeout` with no
+  // output pending, and cancels it with RESOURCE_EXHAUSTED if a write has
+  // made no progress for `timeout` (the client stopped reading).
   void ExpireIfIdle(absl::Time now, absl::Duration timeout);
 
   void OnReadDone(bool ok) override;
@@ -66,12 +75,22 @@ class StylizeReactor final
   std::vector<int> wire_to_joint_;  // wire joint i -> skeleton joint
   std::vector<Eigen::Quaterniond> frame_rotations_;
   int num_joints_ = 0;
-  int64_t next_input_frame_ = 0;
-  absl::Time block_received_;  // of the message being processed
+  int64_t next_input_frame_ = 0;  // absolute (StreamConfig.start_frame)
+  int64_t first_frame_ = 0;       // StreamConfig.start_frame
+  absl::Time block_received_;     // of the message being processed
   bool configured_ = false;
 
   absl::Mutex mu_;
   std::deque<v1::StylizeResponse> writes_ ABSL_GUARDED_BY(mu_);
+  // Serialized size counted for each entry of writes_, and their sum.
+  std::deque<int64_t> write_bytes_ ABSL_GUARDED_BY(mu_);
+  int64_t unsent_bytes_ ABSL_GUARDED_BY(mu_) = 0;
+  // No read outstanding because unsent_bytes_ passed the bound; OnWriteDone
+  // resumes reading.
+  bool read_paused_ ABSL_GUARDED_BY(mu_) = false;
+  bool stall_cancelled_ ABSL_GUARDED_BY(mu_) = false;
+  // When the write in flight started, or the last one completed.
+  absl::Time last_write_progress_ ABSL_GUARDED_BY(mu_);
   bool write_in_flight_ ABSL_GUARDED_BY(mu_) = false;
   bool task_running_ ABSL_GUARDED_BY(mu_) = false;
   bool cancelled_ ABSL_GUARDED_BY(mu_) = false;

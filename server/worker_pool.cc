@@ -1,10 +1,15 @@
 #include "worker_pool.h"
 
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
 #include <utility>
 
 namespace gestyle::server {
 
-WorkerPool::WorkerPool(int threads) {
+WorkerPool::WorkerPool(int threads, int max_queued, int nice)
+    : max_queued_(max_queued), nice_(nice) {
   threads_.reserve(threads);
   for (int i = 0; i < threads; ++i) threads_.emplace_back([this] { Loop(); });
 }
@@ -22,7 +27,21 @@ void WorkerPool::Submit(absl::AnyInvocable<void() &&> task) {
   queue_.push_back(std::move(task));
 }
 
+bool WorkerPool::TrySubmit(absl::AnyInvocable<void() &&> task) {
+  absl::MutexLock lock(&mu_);
+  if (max_queued_ > 0 && static_cast<int>(queue_.size()) >= max_queued_) {
+    return false;
+  }
+  queue_.push_back(std::move(task));
+  return true;
+}
+
 void WorkerPool::Loop() {
+  if (nice_ > 0) {
+    // On Linux a thread's nice value is its own (PRIO_PROCESS with a tid).
+    // Best effort: a failure leaves the thread at normal priority.
+    setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), nice_);
+  }
   for (;;) {
     absl::AnyInvocable<void() &&> task;
     {

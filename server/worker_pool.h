@@ -1,6 +1,11 @@
 // A small fixed pool for model work, so that gRPC's two polling threads
 // only move bytes (see shared/notes/grpc-streaming.md: work done inline in
 // a reaction delays I/O for every stream).
+//
+// The service runs two: one for the streams' short per-message tasks, and
+// one for whole-clip batch work (StylizeClip) with few threads, a bounded
+// queue and a lower scheduling priority, so batch work can neither take the
+// streams' threads nor their CPU.
 #ifndef GESTYLE_SERVER_WORKER_POOL_H_
 #define GESTYLE_SERVER_WORKER_POOL_H_
 
@@ -16,16 +21,27 @@ namespace gestyle::server {
 
 class WorkerPool {
  public:
-  explicit WorkerPool(int threads);
+  // `max_queued` bounds the tasks waiting for a thread (0: unbounded);
+  // `nice` (0..19) lowers the threads' scheduling priority, as nice(1).
+  explicit WorkerPool(int threads, int max_queued = 0, int nice = 0);
   ~WorkerPool();  // runs what is queued, then joins
   WorkerPool(const WorkerPool&) = delete;
   WorkerPool& operator=(const WorkerPool&) = delete;
 
+  // Queues `task` (never refuses; for an unbounded pool).
   void Submit(absl::AnyInvocable<void() &&> task);
+  // Queues `task` unless max_queued tasks are already waiting; false (and
+  // `task` dropped unrun) when the queue is full.
+  bool TrySubmit(absl::AnyInvocable<void() &&> task);
+
+  int threads() const { return static_cast<int>(threads_.size()); }
+  int max_queued() const { return max_queued_; }
 
  private:
   void Loop();
 
+  const int max_queued_;
+  const int nice_;
   absl::Mutex mu_;
   std::deque<absl::AnyInvocable<void() &&>> queue_ ABSL_GUARDED_BY(mu_);
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;

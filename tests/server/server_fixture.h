@@ -74,7 +74,8 @@ class ServerFixture : public ::testing::Test {
     server_ = builder.BuildAndStart();
     ASSERT_NE(server_, nullptr);
     ASSERT_GT(port, 0);
-    channel_ = grpc::CreateChannel("127.0.0.1:" + std::to_string(port),
+    server_address_ = "127.0.0.1:" + std::to_string(port);
+    channel_ = grpc::CreateChannel(server_address_,
                                    grpc::InsecureChannelCredentials());
     stub_ = v1::GestyleService::NewStub(channel_);
   }
@@ -107,6 +108,7 @@ class ServerFixture : public ::testing::Test {
   std::unique_ptr<StyleRegistry> registry_;
   std::unique_ptr<GestyleServiceImpl> service_;
   std::unique_ptr<grpc::Server> server_;
+  std::string server_address_;
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::GestyleService::Stub> stub_;
 };

@@ -340,6 +340,8 @@ struct StreamSession::State {
   double step_out = 1.0;  // model frames per input frame
   int latency = 0;        // input frames
   int64_t max_pending = 0;
+  // Absolute position of content token 0 (StreamOptions::start_frame).
+  int64_t first_token_position = 0;
 
   TokenTransfer transfer;
   motion::RepresentationEncoder encoder;
@@ -462,6 +464,9 @@ void StreamSession::State::Allocate() {
   step_out = model::kModelFps / options.input_fps;
   latency = InputLatencyFrames(options.lookahead_tokens, options.input_fps);
   max_pending = latency + kPendingSlack;
+  first_token_position =
+      static_cast<int64_t>(std::floor(static_cast<double>(options.start_frame) *
+                                      step_out / model::kFramesPerTokenStride));
 
   const size_t nj = static_cast<size_t>(joints);
   // The oldest input frame still needed is that of the oldest output frame
@@ -680,9 +685,12 @@ bool StreamSession::State::Transfer() {
       static_cast<Eigen::Index>((lo + kFirstContentToken) % kTokenRing);
   const Eigen::Index len = static_cast<Eigen::Index>(hi - lo + 1);
   auto window = token_ring.middleCols(start, len);
+  // Positions are absolute (StreamOptions::start_frame); tokens before the
+  // first one pushed do not exist, so the band is clamped there.
+  const int64_t p = first_token_position;
   absl::Status s = transfer.Transfer(
-      window, lo, source,
-      transferred_ring.col(static_cast<Eigen::Index>(m % kStageRing)));
+      window, lo + p, source + p,
+      transferred_ring.col(static_cast<Eigen::Index>(m % kStageRing)), p);
   if (!s.ok()) {
     Fail(absl::InternalError(absl::StrCat("stream session: transfer of token ",
                                           m, ": ", s.message())));
@@ -866,6 +874,11 @@ absl::StatusOr<StreamSession> StreamSession::Create(
     return absl::InvalidArgumentError(
         absl::StrFormat("stream session: input fps %g is outside [%g, %g]",
                         options.input_fps, kMinFps, kMaxFps));
+  }
+  if (options.start_frame < 0 || options.start_frame > kMaxStartFrame) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("stream session: start frame ", options.start_frame,
+                     " is outside 0..", kMaxStartFrame));
   }
   if (absl::Status s = skeleton.Validate(); !s.ok()) {
     return absl::InvalidArgumentError(

@@ -233,7 +233,7 @@ float TokenTransfer::strength() const { return state_->strength; }
 
 absl::Status TokenTransfer::Transfer(const model::ConstMatRef& window,
                                      int64_t window_first, int64_t token,
-                                     model::VecRef out) {
+                                     model::VecRef out, int64_t first_token) {
   if (window.rows() != kTokenDim || window.cols() < 1 ||
       out.size() != kTokenDim) {
     return absl::InvalidArgumentError(
@@ -243,7 +243,7 @@ absl::Status TokenTransfer::Transfer(const model::ConstMatRef& window,
   }
   const int64_t window_last = window_first + window.cols() - 1;
   const model::TokenBand band = model::AttentionBand(token, state_->lookahead);
-  const int64_t lo = std::max<int64_t>(band.first, 0);
+  const int64_t lo = std::max<int64_t>(band.first, first_token);
   if (window_first < 0 || token < window_first || token > window_last ||
       window_first > lo) {
     return absl::InvalidArgumentError(absl::StrCat(

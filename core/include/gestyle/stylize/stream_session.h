@@ -47,7 +47,19 @@ struct StreamOptions {
   int lookahead_tokens = model::kMaxLookahead;
   float strength = kDefaultStrength;  // 0..1, transfer.h
   double input_fps = model::kModelFps;
+  // Absolute index of the first input frame (a stream resumed on another
+  // replica): token positions count from it, as if the stream had run from
+  // frame 0, so once the attention window and the receptive fields hold
+  // only resumed frames the output equals the uninterrupted stream's. Exact
+  // when start_frame falls on a token boundary (a multiple of 8 model
+  // frames, e.g. of 4 frames at 30 fps); otherwise positions count from the
+  // token it falls in. Output indices stay relative to the first frame
+  // pushed. 0..kMaxStartFrame.
+  int64_t start_frame = 0;
 };
+
+// Largest StreamOptions::start_frame (about 2 years at 1000 fps).
+inline constexpr int64_t kMaxStartFrame = int64_t{1} << 36;
 
 // Exact algorithmic latency in model frames for lookahead f (clamped to
 // 0..omega): model output frame t is complete once model input frame
@@ -71,7 +83,8 @@ class StreamSession {
   // `style` was built with another model; InvalidArgument for a null model
   // or style, an invalid skeleton or one whose foot joints do not descend
   // from the Hips (naming the foot), a lookahead outside 0..omega, or an
-  // input_fps that is not finite or outside [1, 1000].
+  // input_fps that is not finite or outside [1, 1000], or a start_frame
+  // outside 0..kMaxStartFrame.
   static absl::StatusOr<StreamSession> Create(
       std::shared_ptr<const model::Model> model,
       std::shared_ptr<const Style> style, const motion::Skeleton& skeleton,

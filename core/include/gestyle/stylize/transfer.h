@@ -49,7 +49,7 @@ absl::Status CheckTransferArguments(const model::Model* model,
 
 // The service's default strength, chosen by the ground-truth evaluation
 // (docs/RESULTS.md).
-inline constexpr float kDefaultStrength = 0.5f;
+inline constexpr float kDefaultStrength = 0.4f;
 
 // InvalidArgument "<who>: strength S is outside [0, 1]" for a value outside
 // [0, 1] or not finite.
@@ -67,11 +67,13 @@ class TokenTransfer {
       float strength = 1.0f);
 
   // window: raw content tokens, kTokenDim x K, column i = token
-  // window_first + i; it must hold the clamped band of `token` (and may hold
-  // more). out: kTokenDim, the transferred token. InvalidArgument when the
-  // window does not cover the band.
+  // window_first + i; it must hold the band of `token` clamped to the tokens
+  // from `first_token` on (a resumed stream's earlier tokens do not exist),
+  // and may hold more. out: kTokenDim, the transferred token.
+  // InvalidArgument when the window does not cover the band.
   absl::Status Transfer(const model::ConstMatRef& window, int64_t window_first,
-                        int64_t token, model::VecRef out);
+                        int64_t token, model::VecRef out,
+                        int64_t first_token = 0);
 
   Method method() const;
   int lookahead_tokens() const;

@@ -1,0 +1,580 @@
+// Abuse cases from the server-hardening review (issue 13), each followed by
+// a healthy stream on the same server: clients that stop reading, batch
+// work beside live streams, resumed streams, reflection without the token.
+#include <dirent.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/ascii.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_split.h"
+#include "gestyle/motion/bvh.h"
+#include "gmock/gmock.h"
+#include "grpcpp/grpcpp.h"
+#include "gtest/gtest.h"
+#include "server_fixture.h"
+#include "testing/data.h"
+#include "testing/process.h"
+
+namespace gestyle::server {
+namespace {
+
+using gestyle::testing::ServerProcess;
+using ::testing::HasSubstr;
+using testing::MakeBlock;
+using testing::ReadText;
+using testing::SkeletonOnly;
+
+constexpr char kContent[] = "bye_normal_001";
+constexpr char kStyle[] = "bye_happy_001";
+
+std::unique_ptr<ServerProcess> StartServerProcess(
+    std::vector<std::string> extra) {
+  std::vector<std::string> argv = {GESTYLE_SERVER_BIN, "--listen=127.0.0.1:0",
+                                   "--random-init=3",
+                                   "--styles-dir=", "--metrics-listen="};
+  argv.insert(argv.end(), extra.begin(), extra.end());
+  absl::StatusOr<std::unique_ptr<ServerProcess>> server =
+      ServerProcess::Start(argv, std::chrono::seconds(30));
+  EXPECT_TRUE(server.ok()) << server.status();
+  return server.ok() ? *std::move(server) : nullptr;
+}
+
+// The pid of this process's child gestyle-server (ServerProcess does not
+// expose it); 0 when there is none.
+pid_t ChildServerPid() {
+  DIR* proc = opendir("/proc");
+  if (proc == nullptr) return 0;
+  pid_t found = 0;
+  while (dirent* e = readdir(proc)) {
+    int pid = 0;
+    if (!absl::SimpleAtoi(e->d_name, &pid)) continue;
+    std::ifstream stat(std::string("/proc/") + e->d_name + "/stat");
+    std::string line;
+    std::getline(stat, line);
+    // pid (comm) state ppid ...
+    const size_t close = line.rfind(')');
+    const size_t open = line.find('(');
+    if (close == std::string::npos || open == std::string::npos) continue;
+    const std::string comm = line.substr(open + 1, close - open - 1);
+    std::vector<std::string> rest = absl::StrSplit(line.substr(close + 2), ' ');
+    int ppid = 0;
+    if (rest.size() > 1 && absl::SimpleAtoi(rest[1], &ppid) &&
+        ppid == getpid() && comm == "gestyle-server") {
+      found = pid;
+      break;
+    }
+  }
+  closedir(proc);
+  return found;
+}
+
+// Resident set size of `pid` in bytes (from /proc/<pid>/statm), -1 if it
+// cannot be read.
+int64_t ResidentBytes(pid_t pid) {
+  std::ifstream statm("/proc/" + std::to_string(pid) + "/statm");
+  int64_t pages = 0, resident = -1;
+  if (!(statm >> pages >> resident)) return -1;
+  return resident * sysconf(_SC_PAGESIZE);
+}
+
+// A channel of its own (its own TCP connection), as a separate client has.
+std::shared_ptr<grpc::Channel> OwnChannel(const std::string& address) {
+  grpc::ChannelArguments args;
+  args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(),
+                                   args);
+}
+
+class AbuseProcessTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    content_text_ = ReadText(gestyle::testing::BundledClip(kContent));
+    absl::StatusOr<motion::Motion> content =
+        motion::ParseBvh(content_text_, kContent);
+    ASSERT_TRUE(content.ok()) << content.status();
+    content_ = *std::move(content);
+    style_text_ = ReadText(gestyle::testing::BundledClip(kStyle));
+  }
+
+  // Registers the style clip on `server`; its id.
+  std::string RegisterStyle(const std::string& address) {
+    auto stub = v1::GestyleService::NewStub(
+        grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
+    grpc::ClientContext ctx;
+    v1::StyleInfo info;
+    auto writer = stub->RegisterStyle(&ctx, &info);
+    v1::RegisterStyleRequest req;
+    req.mutable_header()->set_name("happy");
+    req.set_bvh_chunk(style_text_);
+    writer->Write(req);
+    writer->WritesDone();
+    grpc::Status s = writer->Finish();
+    EXPECT_TRUE(s.ok()) << s.error_message();
+    return info.style_id();
+  }
+
+  v1::StreamConfig Config(const std::string& style_id) const {
+    v1::StreamConfig c;
+    c.set_style_id(style_id);
+    c.set_input_fps(content_.fps);
+    c.set_lookahead_tokens(0);
+    c.set_skeleton_bvh(SkeletonOnly(content_text_));
+    return c;
+  }
+
+  // One whole stream of the content clip, read to the end: its status, and
+  // the number of frames received in `frames`.
+  grpc::Status HealthyStream(v1::GestyleService::Stub* stub,
+                             const std::string& style_id, int* frames) {
+    *frames = 0;
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() +
+                     std::chrono::seconds(60));
+    auto stream = stub->Stylize(&ctx);
+    v1::StylizeRequest req;
+    *req.mutable_config() = Config(style_id);
+    stream->Write(req);
+    std::thread writer([&] {
+      for (int f = 0; f < content_.num_frames; f += 8) {
+        v1::StylizeRequest block;
+        *block.mutable_poses() =
+            MakeBlock(content_, f, std::min(8, content_.num_frames - f));
+        if (!stream->Write(block)) break;
+      }
+      stream->WritesDone();
+    });
+    v1::StylizeResponse resp;
+    while (stream->Read(&resp)) {
+      if (resp.has_frames()) *frames += resp.frames().frame_count();
+    }
+    writer.join();
+    return stream->Finish();
+  }
+
+  std::string content_text_;
+  motion::Motion content_;
+  std::string style_text_;
+};
+
+// Item 2: four clients that write but never read fill --max-streams 4.
+// The server stops reading them once their output is bounded, cancels each
+// with RESOURCE_EXHAUSTED once its write has made no progress for
+// --idle-timeout, and then serves a fifth client; the server's memory stays
+// bounded throughout.
+TEST_F(AbuseProcessTest, ClientsThatStopReadingAreCutAndFreeTheirSlots) {
+  constexpr int kStalled = 4;
+  std::unique_ptr<ServerProcess> server = StartServerProcess(
+      {"--max-streams=4", "--idle-timeout=2s", "--max-unsent-bytes=262144"});
+  ASSERT_NE(server, nullptr);
+  const pid_t pid = ChildServerPid();
+  ASSERT_GT(pid, 0);
+  const std::string style_id = RegisterStyle(server->address());
+  auto stub = v1::GestyleService::NewStub(OwnChannel(server->address()));
+  int frames = 0;
+  grpc::Status warm = HealthyStream(stub.get(), style_id, &frames);
+  ASSERT_TRUE(warm.ok()) << warm.error_message();
+  ASSERT_EQ(frames, content_.num_frames);
+  const int64_t rss_start = ResidentBytes(pid);
+  ASSERT_GT(rss_start, 0);
+
+  // Each stalled client: a writer thread that writes frames and never reads
+  // a reply, until the server gives up on the stream (or 1M frames, far
+  // beyond any bound). Once the fifth client has been served, each reads
+  // what it had been sent, so it can see the status the server ended it
+  // with.
+  struct Stalled {
+    std::unique_ptr<v1::GestyleService::Stub> stub;
+    grpc::ClientContext ctx;
+    std::unique_ptr<
+        grpc::ClientReaderWriter<v1::StylizeRequest, v1::StylizeResponse>>
+        stream;
+    std::thread writer;
+    int64_t frames_written = 0;
+  };
+  std::vector<std::unique_ptr<Stalled>> stalled;
+  for (int i = 0; i < kStalled; ++i) {
+    auto c = std::make_unique<Stalled>();
+    c->stub = v1::GestyleService::NewStub(OwnChannel(server->address()));
+    c->ctx.set_deadline(std::chrono::system_clock::now() +
+                        std::chrono::seconds(60));
+    c->stream = c->stub->Stylize(&c->ctx);
+    Stalled* raw = c.get();
+    c->writer = std::thread([this, raw, style_id] {
+      v1::StylizeRequest req;
+      *req.mutable_config() = Config(style_id);
+      if (!raw->stream->Write(req)) return;
+      int64_t f = 0;
+      while (f < (1 << 20)) {
+        const int at = static_cast<int>(f % (content_.num_frames - 8));
+        v1::StylizeRequest block;
+        *block.mutable_poses() = MakeBlock(content_, at, 8);
+        block.mutable_poses()->set_first_frame(f);
+        if (!raw->stream->Write(block)) break;
+        f += 8;
+      }
+      raw->frames_written = f;
+    });
+    stalled.push_back(std::move(c));
+  }
+
+  // A fifth client retries until it is served; the server's RSS is sampled
+  // meanwhile. The bound on the wait only catches a server that never frees
+  // the slots (before the fix they were held forever).
+  int64_t rss_peak = rss_start;
+  bool served = false;
+  const auto start = std::chrono::steady_clock::now();
+  const auto give_up = start + std::chrono::seconds(60);
+  // Let the stalled streams take their slots first.
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  while (!served && std::chrono::steady_clock::now() < give_up) {
+    rss_peak = std::max(rss_peak, ResidentBytes(pid));
+    grpc::Status s = HealthyStream(stub.get(), style_id, &frames);
+    if (s.ok()) {
+      served = true;
+      EXPECT_EQ(frames, content_.num_frames);
+    } else {
+      ASSERT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED)
+          << s.error_message();
+      ASSERT_THAT(s.error_message(), HasSubstr("max-streams"));
+      for (int k = 0; k < 5; ++k) {
+        rss_peak = std::max(rss_peak, ResidentBytes(pid));
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      }
+    }
+  }
+  const double served_after =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+          .count();
+  rss_peak = std::max(rss_peak, ResidentBytes(pid));
+  EXPECT_TRUE(served);
+  for (int i = 0; i < kStalled; ++i) {
+    SCOPED_TRACE(i);
+    Stalled& c = *stalled[i];
+    v1::StylizeResponse resp;
+    while (c.stream->Read(&resp)) {
+    }
+    c.writer.join();
+    const grpc::Status s = c.stream->Finish();
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED)
+        << s.error_message();
+    EXPECT_THAT(s.error_message(), HasSubstr("client stopped reading"));
+    // The server stopped reading: the client could not write without end.
+    EXPECT_LT(c.frames_written, 1 << 20);
+  }
+  const int64_t growth = rss_peak - rss_start;
+  std::printf(
+      "stalled clients: fifth served after %.2f s; server RSS %.1f MB at "
+      "start, peak growth %.2f MB; frames written per stalled client:",
+      served_after, rss_start / 1e6, growth / 1e6);
+  for (const auto& c : stalled) {
+    std::printf(" %lld", static_cast<long long>(c->frames_written));
+  }
+  std::printf("\n");
+  EXPECT_LE(growth, int64_t{16} << 20);
+  // And the server is healthy afterwards.
+  grpc::Status after = HealthyStream(stub.get(), style_id, &frames);
+  EXPECT_TRUE(after.ok()) << after.error_message();
+  EXPECT_EQ(frames, content_.num_frames);
+}
+
+// The clip `text` with its frames repeated `copies` times (a long clip
+// from a short one; the seams do not matter for load).
+std::string RepeatFrames(const std::string& text, int copies) {
+  const size_t time = text.find("Frame Time:");
+  const size_t frames_at = text.find("Frames:");
+  const size_t body = text.find('\n', time) + 1;
+  int frames = 0;
+  EXPECT_TRUE(absl::SimpleAtoi(absl::StripAsciiWhitespace(text.substr(
+                                   frames_at + 7, time - frames_at - 7)),
+                               &frames));
+  std::string out = text.substr(0, frames_at);
+  out += "Frames: " + std::to_string(frames * copies) + "\n";
+  out += text.substr(time, body - time);
+  std::string lines = text.substr(body);
+  if (!lines.empty() && lines.back() != '\n') lines += '\n';
+  for (int k = 0; k < copies; ++k) out += lines;
+  return out;
+}
+
+class AbuseTest : public testing::ServerFixture {
+ protected:
+  void SetUpServer(ServiceOptions options) {
+    StartServer(options);
+    content_text_ = ReadText(gestyle::testing::BundledClip(kContent));
+    absl::StatusOr<motion::Motion> content =
+        motion::ParseBvh(content_text_, kContent);
+    ASSERT_TRUE(content.ok()) << content.status();
+    content_ = *std::move(content);
+    v1::StyleInfo info;
+    grpc::Status s = Register(ReadText(gestyle::testing::BundledClip(kStyle)),
+                              "happy", &info);
+    ASSERT_TRUE(s.ok()) << s.error_message();
+    style_id_ = info.style_id();
+  }
+
+  v1::StreamConfig Config() const {
+    v1::StreamConfig c;
+    c.set_style_id(style_id_);
+    c.set_input_fps(content_.fps);
+    c.set_lookahead_tokens(0);
+    c.set_skeleton_bvh(SkeletonOnly(content_text_));
+    return c;
+  }
+
+  // A whole stream of the content clip, blocks of 8, read to the end: OK
+  // and every frame back in order, or the first thing that went wrong.
+  ::testing::AssertionResult HealthyStream() {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() +
+                     std::chrono::seconds(60));
+    auto stream = stub_->Stylize(&ctx);
+    v1::StylizeRequest req;
+    *req.mutable_config() = Config();
+    stream->Write(req);
+    std::thread writer([&] {
+      for (int f = 0; f < content_.num_frames; f += 8) {
+        v1::StylizeRequest block;
+        *block.mutable_poses() =
+            MakeBlock(content_, f, std::min(8, content_.num_frames - f));
+        if (!stream->Write(block)) break;
+      }
+      stream->WritesDone();
+    });
+    v1::StylizeResponse resp;
+    int64_t next = 0;
+    bool in_order = true;
+    while (stream->Read(&resp)) {
+      if (!resp.has_frames()) continue;
+      in_order =
+          in_order && static_cast<int64_t>(resp.frames().first_frame()) == next;
+      next += resp.frames().frame_count();
+    }
+    writer.join();
+    grpc::Status s = stream->Finish();
+    if (!s.ok()) {
+      return ::testing::AssertionFailure()
+             << "status " << s.error_code() << ": " << s.error_message();
+    }
+    if (!in_order || next != content_.num_frames) {
+      return ::testing::AssertionFailure()
+             << next << " frames of " << content_.num_frames
+             << (in_order ? "" : ", out of order");
+    }
+    return ::testing::AssertionSuccess();
+  }
+
+  std::string content_text_;
+  motion::Motion content_;
+  std::string style_id_;
+};
+
+// Item 4: whole-clip work has its own threads and a bounded queue, so two
+// large StylizeClip calls (one running, one waiting) leave the streams'
+// workers free: whole streams complete while both calls are still in
+// progress, a third call beyond the queue is refused, and both calls then
+// succeed. (Speed under load is for bench/, not for a test.)
+TEST_F(AbuseTest, StreamsKeepFlowingDuringTwoLargeStylizeClips) {
+  ServiceOptions options;
+  options.workers = 2;
+  options.clip_workers = 1;
+  options.clip_queue = 1;
+  SetUpServer(options);
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(-1);
+  args.SetMaxSendMessageSize(-1);
+  auto big_stub = v1::GestyleService::NewStub(grpc::CreateCustomChannel(
+      server_address_, grpc::InsecureChannelCredentials(), args));
+  const std::string big = RepeatFrames(content_text_, 60);
+  ASSERT_LT(big.size(), size_t{16} << 20);
+  std::atomic<int> clips_done{0};
+  grpc::Status clip_status[2];
+  std::vector<std::thread> clips;
+  for (int i = 0; i < 2; ++i) {
+    clips.emplace_back([&, i] {
+      grpc::ClientContext ctx;
+      v1::StylizeClipRequest req;
+      req.set_style_id(style_id_);
+      req.set_content_bvh(big);
+      v1::StylizeClipResponse resp;
+      clip_status[i] = big_stub->StylizeClip(&ctx, req, &resp);
+      if (clip_status[i].ok() &&
+          resp.frames() != static_cast<uint32_t>(content_.num_frames * 60)) {
+        clip_status[i] = grpc::Status(grpc::StatusCode::INTERNAL,
+                                      "wrong frame count in the result");
+      }
+      ++clips_done;
+    });
+  }
+  // Both calls accepted: one running on the clip thread, one queued.
+  while (service_->counters().clips_in_progress.load() < 2 &&
+         clips_done.load() == 0) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  ASSERT_EQ(clips_done.load(), 0) << clip_status[0].error_message() << " / "
+                                  << clip_status[1].error_message();
+  for (int k = 0; k < 3; ++k) {
+    SCOPED_TRACE(k);
+    EXPECT_TRUE(HealthyStream());
+  }
+  // Whole streams were served while neither batch call had finished.
+  EXPECT_EQ(clips_done.load(), 0);
+  EXPECT_EQ(service_->counters().clips_in_progress.load(), 2);
+  {
+    grpc::ClientContext ctx;
+    v1::StylizeClipRequest req;
+    req.set_style_id(style_id_);
+    req.set_content_bvh(content_text_);
+    v1::StylizeClipResponse resp;
+    grpc::Status s = stub_->StylizeClip(&ctx, req, &resp);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED)
+        << s.error_message();
+    EXPECT_THAT(s.error_message(), HasSubstr("--clip-queue"));
+  }
+  for (std::thread& t : clips) t.join();
+  for (const grpc::Status& s : clip_status) {
+    EXPECT_TRUE(s.ok()) << s.error_message();
+  }
+  EXPECT_TRUE(HealthyStream());
+}
+
+// Output of one stream fed absolute frames [first, end) of the content clip
+// repeated without end (frame f is content frame f % n), in blocks of 8,
+// numbered from `numbered_from` (the config's start_frame when
+// `set_start_frame`). Rotations by absolute frame in `rotations`.
+struct StreamOutput {
+  grpc::Status status;
+  int64_t first_index = -1;
+  int64_t frames = 0;
+  std::vector<float> rotations;
+};
+
+StreamOutput RunCycled(v1::GestyleService::Stub* stub, v1::StreamConfig config,
+                       const motion::Motion& content, int64_t first,
+                       int64_t end, bool set_start_frame) {
+  StreamOutput out;
+  if (set_start_frame) config.set_start_frame(first);
+  const int64_t numbered_from = set_start_frame ? first : 0;
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() +
+                   std::chrono::seconds(120));
+  auto stream = stub->Stylize(&ctx);
+  v1::StylizeRequest req;
+  *req.mutable_config() = config;
+  stream->Write(req);
+  std::thread writer([&] {
+    for (int64_t f = first; f < end; f += 8) {
+      v1::StylizeRequest block;
+      v1::PoseBlock* poses = block.mutable_poses();
+      const int64_t count = std::min<int64_t>(8, end - f);
+      for (int64_t k = 0; k < count; ++k) {
+        v1::PoseBlock one = MakeBlock(
+            content, static_cast<int>((f + k) % content.num_frames), 1);
+        poses->mutable_rotations()->Add(one.rotations().begin(),
+                                        one.rotations().end());
+        poses->mutable_hips_translations()->Add(one.hips_translations().begin(),
+                                                one.hips_translations().end());
+      }
+      poses->set_first_frame(numbered_from + (f - first));
+      poses->set_frame_count(count);
+      if (!stream->Write(block)) break;
+    }
+    stream->WritesDone();
+  });
+  v1::StylizeResponse resp;
+  while (stream->Read(&resp)) {
+    if (!resp.has_frames()) continue;
+    if (out.first_index < 0) out.first_index = resp.frames().first_frame();
+    out.frames += resp.frames().frame_count();
+    out.rotations.insert(out.rotations.end(), resp.frames().rotations().begin(),
+                         resp.frames().rotations().end());
+  }
+  writer.join();
+  out.status = stream->Finish();
+  return out;
+}
+
+// Item 8: a stream resumed at frame 10,000 with StreamConfig.start_frame
+// counts token positions from there, so once the resumed frames fill the
+// model's context its output equals the uninterrupted stream's; resumed
+// without it (positions from 0) it does not.
+TEST_F(AbuseTest, ResumeAtFrame10000EqualsTheUninterruptedTail) {
+  SetUpServer({});
+  constexpr int64_t kResume = 10000;
+  constexpr int64_t kEnd = kResume + 600;
+  constexpr int64_t kWarmUp = 300;  // > attention window + receptive fields
+  ASSERT_EQ(content_.fps, 30);      // 10,000 frames = 2,500 tokens exactly
+  const StreamOutput whole =
+      RunCycled(stub_.get(), Config(), content_, 0, kEnd, false);
+  ASSERT_TRUE(whole.status.ok()) << whole.status.error_message();
+  ASSERT_EQ(whole.first_index, 0);
+  ASSERT_EQ(whole.frames, kEnd);
+  const StreamOutput resumed =
+      RunCycled(stub_.get(), Config(), content_, kResume, kEnd, true);
+  ASSERT_TRUE(resumed.status.ok()) << resumed.status.error_message();
+  EXPECT_EQ(resumed.first_index, kResume);
+  ASSERT_EQ(resumed.frames, kEnd - kResume);
+  const StreamOutput unpositioned =
+      RunCycled(stub_.get(), Config(), content_, kResume, kEnd, false);
+  ASSERT_TRUE(unpositioned.status.ok()) << unpositioned.status.error_message();
+  ASSERT_EQ(unpositioned.frames, kEnd - kResume);
+
+  const size_t per_frame = static_cast<size_t>(content_.num_joints()) * 4;
+  double worst_resumed = 0, worst_unpositioned = 0;
+  for (int64_t f = kResume + kWarmUp; f < kEnd; ++f) {
+    for (size_t i = 0; i < per_frame; i += 4) {
+      auto angle = [&](const std::vector<float>& rot, int64_t local) {
+        const float* a = &whole.rotations[f * per_frame + i];
+        const float* b = &rot[local * per_frame + i];
+        // In double: a float dot product near 1 is off by ~1e-3 rad.
+        const Eigen::Quaterniond qa(a[0], a[1], a[2], a[3]);
+        const Eigen::Quaterniond qb(b[0], b[1], b[2], b[3]);
+        return qa.normalized().angularDistance(qb.normalized());
+      };
+      worst_resumed =
+          std::max(worst_resumed, angle(resumed.rotations, f - kResume));
+      worst_unpositioned = std::max(worst_unpositioned,
+                                    angle(unpositioned.rotations, f - kResume));
+    }
+  }
+  std::printf(
+      "resume at %lld: worst angle %.3g rad with start_frame, %.3g "
+      "without\n",
+      static_cast<long long>(kResume), worst_resumed, worst_unpositioned);
+  EXPECT_LE(worst_resumed, 1e-4);
+  // Positions matter (so the check above can fail): the random model's
+  // output moves by ~5e-4 rad without them, far above rounding.
+  EXPECT_GT(worst_unpositioned, 1e-5);
+  EXPECT_TRUE(HealthyStream());
+}
+
+// A start_frame beyond the session's range is refused naming the field.
+TEST_F(AbuseTest, StartFrameOutOfRangeIsRefused) {
+  SetUpServer({});
+  v1::StreamConfig config = Config();
+  config.set_start_frame(uint64_t{1} << 40);
+  grpc::ClientContext ctx;
+  auto stream = stub_->Stylize(&ctx);
+  v1::StylizeRequest req;
+  *req.mutable_config() = config;
+  stream->Write(req);
+  stream->WritesDone();
+  v1::StylizeResponse resp;
+  while (stream->Read(&resp)) {
+  }
+  grpc::Status s = stream->Finish();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("config.start_frame"));
+  EXPECT_TRUE(HealthyStream());
+}
+
+}  // namespace
+}  // namespace gestyle::server
