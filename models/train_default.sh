@@ -5,6 +5,13 @@
 # Settings, wall time and final losses are recorded in models/README.md.
 #
 #   models/train_default.sh [DATA_DIR]     (default ../shared/data/bandai-namco-1/data)
+#   RECIPE=paper models/train_default.sh   the paper's recipe (eq. 12 on random
+#                                          clip pairs): models/paper-recipe.safetensors
+#
+# The shipped model uses the content recipe (DESIGN.md "Beyond the paper"):
+# style libraries that never hold the content's gesture, a supervised term
+# toward the real performance of the content in the style (DTW-aligned),
+# no identity/cyclic terms (they reward copying), a cosine learning rate.
 #
 # Needs build/train/gestyle-train (configure with libtorch installed). Paths
 # are relative to the repository root so that the provenance string in the
@@ -23,14 +30,27 @@ mkdir -p "$WORK"
 # One libtorch thread: on this shared 2-core machine it ran 1.9x faster than
 # two (13.5 vs 7.1 steps/s with another job running), with the same losses
 # to 5 digits.
-time nice -n 10 "$TRAIN" autoencoder --data "$DATA" \
-  --out "$WORK/autoencoder.safetensors" --holdout-styles "$HOLDOUT" \
-  --steps 3000 --batch 32 --window 256 --lr 2e-3 --mirror --seed 1 \
-  --threads 1 --log "$WORK/autoencoder.jsonl" --log-every 100 \
-  --checkpoint "$WORK/autoencoder.ckpt"
-
-time nice -n 10 "$TRAIN" transformer --ae "$WORK/autoencoder.safetensors" \
-  --data "$DATA" --out models/default.safetensors --holdout-styles "$HOLDOUT" \
-  --steps 4000 --batch 8 --lr 5e-4 --seed 1 \
-  --threads 1 --log "$WORK/transformer.jsonl" --log-every 100 \
-  --checkpoint "$WORK/transformer.ckpt"
+if [ "${RECIPE:-content}" = paper ]; then
+  # The first shipped model, now models/paper-recipe.safetensors: the
+  # auto-encoder, then the paper's transformer recipe.
+  time nice -n 10 "$TRAIN" autoencoder --data "$DATA" \
+    --out "$WORK/autoencoder.safetensors" --holdout-styles "$HOLDOUT" \
+    --steps 3000 --batch 32 --window 256 --lr 2e-3 --mirror --seed 1 \
+    --threads 1 --log "$WORK/autoencoder.jsonl" --log-every 100 \
+    --checkpoint "$WORK/autoencoder.ckpt"
+  time nice -n 10 "$TRAIN" transformer --ae "$WORK/autoencoder.safetensors" \
+    --data "$DATA" --out models/paper-recipe.safetensors \
+    --holdout-styles "$HOLDOUT" --steps 4000 --batch 8 --lr 5e-4 --seed 1 \
+    --threads 1 --log "$WORK/transformer.jsonl" --log-every 100 \
+    --checkpoint "$WORK/transformer.ckpt"
+else
+  # The shipped model: the content recipe on the frozen auto-encoder of
+  # models/paper-recipe.safetensors (the same auto-encoder, so the two
+  # models differ only in the transformer's training). ~20 minutes here.
+  time nice -n 10 "$TRAIN" transformer --ae models/paper-recipe.safetensors \
+    --data "$DATA" --out models/default.safetensors --holdout-styles "$HOLDOUT" \
+    --recipe content --supervised-weight 4 --no-identity --no-cyclic \
+    --lr-schedule cosine --steps 24000 --batch 8 --lr 1e-3 --seed 1 \
+    --threads 1 --log "$WORK/content.jsonl" --log-every 500 \
+    --checkpoint "$WORK/content.ckpt" --checkpoint-every 1000
+fi

@@ -8,7 +8,11 @@
 # usage: scripts/ablation.sh [--ae AE.safetensors] [--data DIR] [--out DIR]
 #          [--steps N] [--ae-steps N] [--holdout-styles a,b,c]
 #          [--definition reference|paper-text] [--seed S] [--join]
+#          [--recipe paper|content]
 # Without --ae an auto-encoder is trained first (OUT/ae.safetensors).
+# --recipe content: the shipped model's recipe (models/train_default.sh)
+# with and without each of its terms, judged against the real performance
+# (leave-one-content-out libraries, soft swap at strengths 0.25, 0.5, 1).
 # Needs build/train/gestyle-train (configure with Torch) and build/cli/gestyle.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -25,7 +29,8 @@ JOIN=()
 TRAIN=${GESTYLE_TRAIN:-build/train/gestyle-train}
 GESTYLE=${GESTYLE:-build/cli/gestyle}
 
-usage() { sed -n '8,12p' "$0" | sed 's/^# \{0,1\}//'; exit 2; }
+RECIPE=paper
+usage() { sed -n '8,16p' "$0" | sed 's/^# \{0,1\}//'; exit 2; }
 while [ $# -gt 0 ]; do
   case "$1" in
     --ae) AE=$2; shift 2 ;;
@@ -37,6 +42,7 @@ while [ $# -gt 0 ]; do
     --definition) DEFINITION=$2; shift 2 ;;
     --seed) SEED=$2; shift 2 ;;
     --join) JOIN=(--join); shift ;;
+    --recipe) RECIPE=$2; shift 2 ;;
     -h|--help) usage ;;
     *) echo "ablation.sh: unknown argument $1" >&2; usage ;;
   esac
@@ -64,26 +70,75 @@ if [ -z "$AE" ]; then
   fi
 fi
 
-# name:flag (no flag = every loss)
-VARIANTS=("no-identity:--no-identity" "no-cyclic:--no-cyclic"
-          "no-structure:--no-structure" "no-appearance:--no-appearance"
-          "all:")
+if [ "$RECIPE" = content ]; then
+  CONTENT=(--recipe content --lr-schedule cosine --lr 1e-3 --batch 8 --threads 1)
+  # name:flags (the final recipe is "all")
+  VARIANTS=("all:--supervised-weight 4 --no-identity --no-cyclic"
+            "no-structure:--supervised-weight 4 --no-identity --no-cyclic --no-structure"
+            "no-appearance:--supervised-weight 4 --no-identity --no-cyclic --no-appearance"
+            "no-supervised:--supervised-weight 0 --no-identity --no-cyclic"
+            "with-identity-cyclic:--supervised-weight 4")
+elif [ "$RECIPE" = paper ]; then
+  CONTENT=()
+  # name:flag (no flag = every loss)
+  VARIANTS=("no-identity:--no-identity" "no-cyclic:--no-cyclic"
+            "no-structure:--no-structure" "no-appearance:--no-appearance"
+            "all:")
+else
+  echo "ablation.sh: --recipe must be paper or content" >&2; exit 2
+fi
 for v in "${VARIANTS[@]}"; do
   name=${v%%:*}
   flag=${v#*:}
   model=$OUT/$name.safetensors
   if [ ! -f "$model" ]; then
     echo "=== transformer $name ($STEPS steps) -> $model"
-    "$TRAIN" transformer --ae "$AE" --data "$DATA" --out "$model" \
+    # shellcheck disable=SC2086  # $flag holds several options
+    nice -n 10 "$TRAIN" transformer --ae "$AE" --data "$DATA" --out "$model" \
       --steps "$STEPS" --holdout-styles "$HOLDOUT" --seed "$SEED" \
-      --log "$OUT/$name.jsonl" $flag
+      --log "$OUT/$name.jsonl" --quiet "${CONTENT[@]}" $flag
   fi
   echo "=== evaluate $name"
-  "$GESTYLE" eval --model "$model" --data "$DATA" --protocol both \
-    --methods soft --styles "$HOLDOUT" --definition "$DEFINITION" \
-    "${JOIN[@]}" --json "$OUT/$name.json" --markdown "$OUT/$name.md" \
-    --quiet >/dev/null
+  if [ "$RECIPE" = content ]; then
+    "$GESTYLE" eval --model "$model" --data "$DATA" --protocol inter \
+      --style-library leave-one-content-out --strengths 0.25,0.5,1 \
+      --methods soft --styles "$HOLDOUT" --definition "$DEFINITION" \
+      --json "$OUT/$name.json" --markdown "$OUT/$name.md" --quiet >/dev/null
+  else
+    "$GESTYLE" eval --model "$model" --data "$DATA" --protocol both \
+      --methods soft --styles "$HOLDOUT" --definition "$DEFINITION" \
+      "${JOIN[@]}" --json "$OUT/$name.json" --markdown "$OUT/$name.md" \
+      --quiet >/dev/null
+  fi
 done
+
+TABLE=$OUT/table4.md
+if [ "$RECIPE" = content ]; then
+  # Table 4 against ground truth: the strength sweep row of each model.
+  {
+    echo "Table 4, content recipe (definition $DEFINITION; held-out styles" \
+         "$HOLDOUT; inter, leave-one-content-out libraries; soft swap;" \
+         "$STEPS steps each): reference error / style error vs real /" \
+         "pairs nearer the library"
+    echo
+    echo "| Loss conditions | s=0.25 | s=0.5 | s=1 |"
+    echo "|---|---|---|---|"
+    for v in "${VARIANTS[@]}"; do
+      name=${v%%:*}
+      row=$(awk '/^Strength sweep/{p=1} p && /^\| Soft swap/{print; exit}' \
+            "$OUT/$name.md")
+      if [ -z "$row" ]; then
+        echo "ablation.sh: no strength sweep row in $OUT/$name.md" >&2
+        exit 1
+      fi
+      echo "$row" | awk -F' \\| ' -v label="$name" \
+        '{ printf "| %s", label; for (i = 2; i <= 4; ++i) printf " | %s", $i; print " |" }'
+    done
+  } >"$TABLE"
+  cat "$TABLE"
+  echo "(per-model reports: $OUT/*.md, $OUT/*.json)"
+  exit 0
+fi
 
 # Table 4: the pooled soft-swap row of each model.
 TABLE=$OUT/table4.md
