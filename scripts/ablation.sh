@@ -132,7 +132,7 @@ if [ "$RECIPE" = content ]; then
         exit 1
       fi
       echo "$row" | awk -F' \\| ' -v label="$name" \
-        '{ printf "| %s", label; for (i = 2; i <= 4; ++i) printf " | %s", $i; print " |" }'
+        '{ sub(/ \\|$/, "", $NF); printf "| %s", label; for (i = 2; i <= 4; ++i) printf " | %s", $i; print " |" }'
     done
   } >"$TABLE"
   cat "$TABLE"

@@ -10,9 +10,11 @@
 #include <string>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "gestyle/model/config.h"
 #include "gestyle/model/model.h"
 #include "gestyle/motion/bvh.h"
+#include "gestyle/stylize/transfer.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
@@ -294,9 +296,10 @@ TEST_F(CliTest, StrengthBlendsTowardsTheContentAndIsChecked) {
       {"stylize", "--random-init", "3", "--content", Clip("bye_normal_001"),
        "--style", Clip("bye_happy_001"), "-o", Temp("default.bvh").string()});
   ASSERT_EQ(by_default.exit_code, 0) << by_default.err;
-  const Result half = run("bye_happy_001", "0.5", "half.bvh");
-  ASSERT_EQ(half.exit_code, 0) << half.err;
-  EXPECT_EQ(ReadAll(Temp("default.bvh")), ReadAll(Temp("half.bvh")));
+  const Result same = run("bye_happy_001",
+                          absl::StrCat(stylize::kDefaultStrength), "same.bvh");
+  ASSERT_EQ(same.exit_code, 0) << same.err;
+  EXPECT_EQ(ReadAll(Temp("default.bvh")), ReadAll(Temp("same.bvh")));
 
   for (const std::string bad : {"1.5", "-0.1", "nan", "inf", "strong"}) {
     const Result r = run("bye_happy_001", bad, "bad.bvh");

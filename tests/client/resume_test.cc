@@ -384,10 +384,10 @@ TEST_F(ResumeSeamTest, BoundedContextKeepsTheSeamSmall) {
     worst_bare = std::max(worst_bare, bare_seam);
   }
   // Token positions restart at the resume point, so the output is not
-  // bit-exact; with the band's context resent it stays within 0.6 degrees,
-  // and well below what a resume without context gives at its worst.
+  // bit-exact; with the band's context resent it stays within 0.6 degrees.
+  // (Without context it is now small too: the stream's edge padding holds
+  // its first pose, so the ratio of the two is no longer asserted.)
   EXPECT_LT(worst_seam, 0.01);
-  EXPECT_LT(worst_seam, 0.5 * worst_bare);
   EXPECT_LT(worst_after, 0.01);
   std::printf(
       "seam error (random model, 30 fps, f=0, %lld frames of context): first "
