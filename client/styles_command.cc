@@ -125,22 +125,40 @@ int Register(Common& c, const StyleLibrary& library) {
   return 0;
 }
 
+// A guard against a server whose next_page_token never ends.
+constexpr int kMaxListPages = 100000;
+
 int List(Common& c) {
   absl::StatusOr<v1::ListStylesResponse> listed =
       OnAnyAddress<v1::ListStylesResponse>(
           *c.endpoints, [&](int e) -> absl::StatusOr<v1::ListStylesResponse> {
-            grpc::ClientContext context;
-            SetTimeout(&context, c.timeout);
-            c.endpoints->Prepare(&context);
-            v1::ListStylesResponse response;
-            if (absl::Status s =
-                    FromGrpc("ListStyles",
-                             c.endpoints->stub(e).ListStyles(
-                                 &context, v1::ListStylesRequest(), &response));
-                !s.ok()) {
-              return s;
+            // Every page from the same replica; the pages make one list.
+            v1::ListStylesResponse all;
+            v1::ListStylesRequest request;
+            for (int pages = 0;; ++pages) {
+              grpc::ClientContext context;
+              SetTimeout(&context, c.timeout);
+              c.endpoints->Prepare(&context);
+              v1::ListStylesResponse page;
+              if (absl::Status s =
+                      FromGrpc("ListStyles", c.endpoints->stub(e).ListStyles(
+                                                 &context, request, &page));
+                  !s.ok()) {
+                return s;
+              }
+              for (v1::StyleInfo& info : *page.mutable_styles()) {
+                *all.add_styles() = std::move(info);
+              }
+              if (page.next_page_token().empty()) break;
+              if (page.next_page_token() == request.page_token() ||
+                  pages >= kMaxListPages) {
+                return absl::InternalError(absl::StrCat(
+                    "ListStyles: the server's pages do not end (page ",
+                    pages + 1, ")"));
+              }
+              request.set_page_token(page.next_page_token());
             }
-            return response;
+            return all;
           });
   if (!listed.ok()) return Failure(listed.status());
   const v1::ListStylesResponse& response = *listed;

@@ -41,6 +41,10 @@ ABSL_FLAG(std::string, styles_dir, GESTYLE_DEFAULT_STYLES,
 ABSL_FLAG(std::string, bank_dir, "",
           "directory persisting registered styles (shared by replicas; "
           "verified against their ids on every load)");
+ABSL_FLAG(int64_t, bank_dir_max_bytes, 0,
+          "quota for --bank-dir (0: none): over it, whole styles are "
+          "deleted from it, least recently used first (clients register "
+          "them again); the --styles-dir styles are kept");
 ABSL_FLAG(int, max_streams, 4096, "concurrent Stylize streams");
 ABSL_FLAG(int64_t, bank_cache_bytes, 256ll << 20,
           "memory for cached style banks (LRU)");
@@ -183,6 +187,20 @@ int main(int argc, char** argv) {
   registry_options.bank_dir = absl::GetFlag(FLAGS_bank_dir);
   registry_options.max_bytes = absl::GetFlag(FLAGS_bank_cache_bytes);
   registry_options.max_clip_bytes = absl::GetFlag(FLAGS_max_style_bytes);
+  if (const int64_t quota = absl::GetFlag(FLAGS_bank_dir_max_bytes);
+      quota != 0) {
+    if (quota < 0 || registry_options.bank_dir.empty() ||
+        static_cast<uint64_t>(quota) < registry_options.max_clip_bytes) {
+      std::fprintf(
+          stderr,
+          "gestyle-server: --bank-dir-max-bytes: %lld needs "
+          "--bank-dir and at least --max-style-bytes (%llu)\n",
+          static_cast<long long>(quota),
+          static_cast<unsigned long long>(registry_options.max_clip_bytes));
+      return 1;
+    }
+    registry_options.bank_dir_max_bytes = static_cast<uint64_t>(quota);
+  }
   gestyle::server::StyleRegistry registry(model, registry_options);
   {
     std::vector<std::string> skipped;
@@ -275,6 +293,16 @@ int main(int argc, char** argv) {
                  "negative\n",
                  window);
     return 1;
+  }
+  if (!options.auth_token.empty()) {
+    // Reflection (and anything else but health) needs the token too;
+    // GestyleService checks it itself.
+    std::vector<
+        std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>>
+        interceptors;
+    interceptors.push_back(
+        gestyle::server::RequireTokenInterceptorFactory(options.auth_token));
+    builder.experimental().SetInterceptorCreators(std::move(interceptors));
   }
   builder.RegisterService(&service);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();

@@ -129,6 +129,9 @@ class ServiceCollector : public prometheus::Collectable {
                          bank.bytes));
     out.push_back(Scalar("gestyle_styles", "Registered styles",
                          MetricType::Gauge, bank.styles));
+    out.push_back(Scalar("gestyle_bank_dir_evictions_total",
+                         "Styles deleted from --bank-dir for its quota",
+                         MetricType::Counter, bank.disk_evictions));
     return out;
   }
 

@@ -1,11 +1,15 @@
 #include "service.h"
 
+#include <algorithm>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
 
+#include "absl/strings/escaping.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/strip.h"
 #include "gestyle/model/config.h"
 #include "gestyle/motion/bvh.h"
 #include "gestyle/stylize/pipeline.h"
@@ -177,6 +181,37 @@ class RegisterStyleReactor final
   int messages_ = 0;
 };
 
+// ListStyles page tokens: the (name, id) of the page's last style, after a
+// version tag, in web-safe base64. Opaque to clients; checked like any
+// input when it comes back.
+constexpr absl::string_view kPageTokenTag = "L1";
+
+std::string EncodePageToken(const StyleRecord& last) {
+  return absl::WebSafeBase64Escape(
+      absl::StrCat(kPageTokenTag, last.id, last.name));
+}
+
+std::optional<StyleRegistry::ListCursor> DecodePageToken(
+    absl::string_view token) {
+  std::string raw;
+  if (token.size() > 4 * kMaxStyleNameBytes ||
+      !absl::WebSafeBase64Unescape(token, &raw)) {
+    return std::nullopt;
+  }
+  absl::string_view rest = raw;
+  if (!absl::ConsumePrefix(&rest, kPageTokenTag) ||
+      rest.size() < kStyleIdDigits) {
+    return std::nullopt;
+  }
+  StyleRegistry::ListCursor cursor;
+  cursor.id = std::string(rest.substr(0, kStyleIdDigits));
+  cursor.name = std::string(rest.substr(kStyleIdDigits));
+  if (!IsStyleId(cursor.id) || !CheckStyleName(cursor.name, "").ok()) {
+    return std::nullopt;
+  }
+  return cursor;
+}
+
 }  // namespace
 
 absl::StatusOr<stylize::Method> MethodFromWire(v1::Method method,
@@ -258,31 +293,110 @@ void GestyleServiceImpl::ReapIdleStreams() {
   }
 }
 
-grpc::Status GestyleServiceImpl::Authorize(
-    const grpc::CallbackServerContext* context) {
-  if (options_.auth_token.empty()) return grpc::Status::OK;
+bool HasBearerToken(
+    const std::multimap<grpc::string_ref, grpc::string_ref>& metadata,
+    const std::string& token) {
   // RFC 7235: the scheme is case-insensitive ("bearer", "BEARER"); the
   // token is compared exactly.
   constexpr absl::string_view kScheme = "bearer ";
-  const std::string& expected = options_.auth_token;
-  const auto [begin, end] =
-      context->client_metadata().equal_range("authorization");
+  const auto [begin, end] = metadata.equal_range("authorization");
   for (auto it = begin; it != end; ++it) {
     const absl::string_view got(it->second.data(), it->second.size());
-    if (got.size() != kScheme.size() + expected.size() ||
+    if (got.size() != kScheme.size() + token.size() ||
         !absl::EqualsIgnoreCase(got.substr(0, kScheme.size()), kScheme)) {
       continue;
     }
     // Constant time in the token's content.
     unsigned char diff = 0;
-    for (size_t i = 0; i < expected.size(); ++i) {
-      diff |= static_cast<unsigned char>(got[kScheme.size() + i] ^ expected[i]);
+    for (size_t i = 0; i < token.size(); ++i) {
+      diff |= static_cast<unsigned char>(got[kScheme.size() + i] ^ token[i]);
     }
-    if (diff == 0) return grpc::Status::OK;
+    if (diff == 0) return true;
+  }
+  return false;
+}
+
+namespace {
+
+constexpr char kUnauthenticatedMessage[] =
+    "missing or invalid bearer token (send metadata "
+    "'authorization: Bearer <token>')";
+
+// One per guarded call (see RequireTokenInterceptorFactory). Server
+// interceptors cannot end a call themselves, so a refused call runs, but
+// every message it sends is replaced by an empty one and its status by
+// UNAUTHENTICATED.
+class RequireTokenInterceptor final : public grpc::experimental::Interceptor {
+ public:
+  explicit RequireTokenInterceptor(const std::string* token) : token_(token) {}
+
+  void Intercept(
+      grpc::experimental::InterceptorBatchMethods* methods) override {
+    using grpc::experimental::InterceptionHookPoints;
+    if (methods->QueryInterceptionHookPoint(
+            InterceptionHookPoints::POST_RECV_INITIAL_METADATA)) {
+      refused_ = !HasBearerToken(*methods->GetRecvInitialMetadata(), *token_);
+    }
+    if (refused_) {
+      if (methods->QueryInterceptionHookPoint(
+              InterceptionHookPoints::PRE_SEND_MESSAGE)) {
+        if (grpc::ByteBuffer* out = methods->GetSerializedSendMessage()) {
+          const grpc::Slice nothing;
+          grpc::ByteBuffer empty(&nothing, 1);
+          out->Swap(&empty);
+        }
+      }
+      if (methods->QueryInterceptionHookPoint(
+              InterceptionHookPoints::PRE_SEND_STATUS)) {
+        methods->ModifySendStatus(grpc::Status(
+            grpc::StatusCode::UNAUTHENTICATED, kUnauthenticatedMessage));
+      }
+    }
+    methods->Proceed();
+  }
+
+ private:
+  const std::string* const token_;
+  bool refused_ = false;
+};
+
+class RequireTokenInterceptorFactoryImpl final
+    : public grpc::experimental::ServerInterceptorFactoryInterface {
+ public:
+  explicit RequireTokenInterceptorFactoryImpl(std::string token)
+      : token_(std::move(token)) {}
+
+  grpc::experimental::Interceptor* CreateServerInterceptor(
+      grpc::experimental::ServerRpcInfo* info) override {
+    const absl::string_view method =
+        info->method() == nullptr ? "" : info->method();
+    // GestyleService checks (and counts) its own calls; health stays open.
+    if (absl::StartsWith(method, "/gestyle.v1.GestyleService/") ||
+        absl::StartsWith(method, "/grpc.health.v1.Health/")) {
+      return nullptr;
+    }
+    return new RequireTokenInterceptor(&token_);
+  }
+
+ private:
+  const std::string token_;
+};
+
+}  // namespace
+
+std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>
+RequireTokenInterceptorFactory(std::string token) {
+  return std::make_unique<RequireTokenInterceptorFactoryImpl>(std::move(token));
+}
+
+grpc::Status GestyleServiceImpl::Authorize(
+    const grpc::CallbackServerContext* context) {
+  if (options_.auth_token.empty()) return grpc::Status::OK;
+  if (HasBearerToken(context->client_metadata(), options_.auth_token)) {
+    return grpc::Status::OK;
   }
   return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
-                      "missing or invalid bearer token (send metadata "
-                      "'authorization: Bearer <token>')");
+                      kUnauthenticatedMessage);
 }
 
 grpc::ServerUnaryReactor* GestyleServiceImpl::RejectUnauthorized(
@@ -321,14 +435,37 @@ GestyleServiceImpl::RegisterStyle(grpc::CallbackServerContext* context,
 }
 
 grpc::ServerUnaryReactor* GestyleServiceImpl::ListStyles(
-    grpc::CallbackServerContext* context,
-    const v1::ListStylesRequest* /*request*/,
+    grpc::CallbackServerContext* context, const v1::ListStylesRequest* request,
     v1::ListStylesResponse* response) {
   if (grpc::ServerUnaryReactor* r = RejectUnauthorized(context)) return r;
-  for (const StyleRecord& r : registry_->List()) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  std::optional<StyleRegistry::ListCursor> after;
+  if (!request->page_token().empty()) {
+    after = DecodePageToken(request->page_token());
+    if (!after) {
+      CountError(grpc::StatusCode::INVALID_ARGUMENT);
+      reactor->Finish(grpc::Status(
+          grpc::StatusCode::INVALID_ARGUMENT,
+          "page_token: not a next_page_token from ListStyles (send it back "
+          "unchanged, or empty for the first page)"));
+      return reactor;
+    }
+  }
+  const uint32_t asked = request->page_size();
+  const size_t page_size =
+      asked == 0
+          ? static_cast<size_t>(std::max(1, options_.list_page_size))
+          : std::min<size_t>(asked, static_cast<size_t>(std::max(
+                                        1, options_.max_list_page_size)));
+  bool more = false;
+  const std::vector<StyleRecord> page =
+      registry_->ListPage(after, page_size, &more);
+  for (const StyleRecord& r : page) {
     FillStyleInfo(r, model_->id(), response->add_styles());
   }
-  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  if (more && !page.empty()) {
+    response->set_next_page_token(EncodePageToken(page.back()));
+  }
   reactor->Finish(grpc::Status::OK);
   return reactor;
 }

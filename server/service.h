@@ -5,6 +5,7 @@
 
 #include <atomic>
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <string>
 
@@ -17,6 +18,7 @@
 #include "gestyle/motion/skeleton.h"
 #include "gestyle/stylize/style.h"
 #include "gestyle/v1/gestyle.grpc.pb.h"
+#include "grpcpp/support/server_interceptor.h"
 #include "metrics.h"
 #include "style_registry.h"
 #include "worker_pool.h"
@@ -37,6 +39,10 @@ struct ServiceOptions {
   int clip_workers = 1;
   int clip_queue = 4;
   int clip_nice = 10;
+  // ListStyles: styles per page when the request gives no page_size, and
+  // the most it may ask for.
+  int list_page_size = 100;
+  int max_list_page_size = 1000;
   // When non-empty, every RPC but health must carry the metadata
   // "authorization: Bearer <auth_token>" (UNAUTHENTICATED otherwise).
   std::string auth_token;
@@ -148,6 +154,20 @@ absl::Status CheckWireStrength(float strength, absl::string_view field);
 // marker included) from a clean end (the message is untouched).
 void MarkUnread(google::protobuf::Message* message);
 bool ReadFailedToParse(const google::protobuf::Message& message);
+
+// Whether `metadata` carries "authorization: Bearer <token>" (the scheme
+// case-insensitive, the token compared exactly and in constant time).
+bool HasBearerToken(
+    const std::multimap<grpc::string_ref, grpc::string_ref>& metadata,
+    const std::string& token);
+
+// For a server with a token: every call GestyleService does not check
+// itself (server reflection, and any other service but health checks, which
+// probes make without a token) must present it. A call without it ends
+// UNAUTHENTICATED, and whatever the service answered is sent as empty
+// messages, so nothing of the schema leaks.
+std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>
+RequireTokenInterceptorFactory(std::string token);
 
 // Maps a core status to the gRPC status of the same meaning.
 grpc::Status ToGrpc(const absl::Status& status);

@@ -8,6 +8,7 @@
 #include <fstream>
 #include <sstream>
 #include <system_error>
+#include <tuple>
 #include <utility>
 
 #include "absl/container/flat_hash_set.h"
@@ -290,11 +291,14 @@ absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
   for (const Candidate& c : candidates) digests.push_back(c.digest);
   const std::string id = StyleIdOf(model_->id(), digests);
   {
-    absl::MutexLock lock(&mu_);
+    absl::ReleasableMutexLock lock(&mu_);
     auto it = entries_.find(id);
     if (it != entries_.end() && it->second.style != nullptr) {
       ++stats_.hits;
-      return Registered{it->second.record, false};
+      Registered existing{it->second.record, false};
+      lock.Release();
+      TouchStored(id);
+      return existing;
     }
   }
   StyleRecord record;
@@ -339,7 +343,10 @@ absl::Status StyleRegistry::RegisterDirectory(const std::string& dir) {
     for (size_t k = 0; k < files.size(); ++k)
       clips.push_back({texts[k], sources[k]});
     absl::StatusOr<Registered> r = Register(name, clips);
-    return r.ok() ? absl::OkStatus() : r.status();
+    if (!r.ok()) return r.status();
+    absl::MutexLock lock(&disk_mu_);
+    pinned_.insert(r->record.id);
+    return absl::OkStatus();
   };
   for (const fs::directory_entry& e : *entries) {
     const fs::path& path = e.path();
@@ -418,10 +425,16 @@ int StyleRegistry::LoadBankDirectory(std::vector<std::string>* skipped) {
           absl::StrCat(file.string(), ": ", style.status().message()));
       continue;
     }
+    TrackStored(stem, stored->manifest_bytes, stored->record, stored->clips);
     absl::MutexLock lock(&mu_);
     Insert(std::move(stored->record), *std::move(style),
            std::move(stored->clips));
     ++loaded;
+  }
+  {
+    // A directory over a (lowered) quota is brought within it at start.
+    absl::MutexLock lock(&files_mu_);
+    EnforceQuota("");
   }
   return loaded;
 }
@@ -430,12 +443,15 @@ absl::StatusOr<std::shared_ptr<const stylize::Style>> StyleRegistry::Get(
     const std::string& id) {
   if (absl::Status s = CheckStyleId(id, "style_id"); !s.ok()) return s;
   {
-    absl::MutexLock lock(&mu_);
+    absl::ReleasableMutexLock lock(&mu_);
     auto it = entries_.find(id);
     if (it != entries_.end() && it->second.style != nullptr) {
       ++stats_.hits;
       lru_.splice(lru_.begin(), lru_, it->second.lru);
-      return it->second.style;
+      std::shared_ptr<const stylize::Style> style = it->second.style;
+      lock.Release();
+      TouchStored(id);
+      return style;
     }
     ++stats_.misses;
   }
@@ -492,6 +508,7 @@ absl::StatusOr<std::shared_ptr<const stylize::Style>> StyleRegistry::Rebuild(
                         absl::StrCat("stored style '", QuoteId(id),
                                      "': ", style.status().message()));
   }
+  TrackStored(id, stored->manifest_bytes, stored->record, stored->clips);
   *record = std::move(stored->record);
   *clips = std::move(stored->clips);
   return style;
@@ -547,28 +564,64 @@ std::vector<StyleRecord> StyleRegistry::List() {
   return out;
 }
 
+std::vector<StyleRecord> StyleRegistry::ListPage(
+    const std::optional<ListCursor>& after, size_t limit, bool* more) {
+  auto key = [](const StyleRecord& r) { return std::tie(r.name, r.id); };
+  absl::MutexLock lock(&mu_);
+  std::vector<const StyleRecord*> page;
+  for (const auto& [id, entry] : entries_) {
+    if (after && !(key(entry.record) > std::tie(after->name, after->id))) {
+      continue;
+    }
+    page.push_back(&entry.record);
+  }
+  auto less = [&key](const StyleRecord* a, const StyleRecord* b) {
+    return key(*a) < key(*b);
+  };
+  *more = page.size() > limit;
+  if (*more) {
+    std::partial_sort(page.begin(), page.begin() + limit, page.end(), less);
+    page.resize(limit);
+  } else {
+    std::sort(page.begin(), page.end(), less);
+  }
+  std::vector<StyleRecord> out;
+  out.reserve(page.size());
+  for (const StyleRecord* r : page) out.push_back(*r);
+  return out;
+}
+
 absl::StatusOr<bool> StyleRegistry::Delete(const std::string& id) {
   // The id becomes a file name below: nothing but a well-formed id may pass.
   if (absl::Status s = CheckStyleId(id, "style_id"); !s.ok()) return s;
   bool found = false;
   {
     absl::MutexLock lock(&mu_);
-    auto it = entries_.find(id);
-    if (it != entries_.end()) {
-      if (it->second.style != nullptr) {
-        stats_.bytes -= it->second.record.bank_bytes;
-        lru_.erase(it->second.lru);
-      }
-      entries_.erase(it);
-      found = true;
-    }
+    found = Forget(id);
   }
   if (options_.bank_dir.empty()) return found;
+  absl::MutexLock lock(&files_mu_);
+  found |= RemoveFiles(id);
+  UntrackStored(id);
+  return found;
+}
+
+bool StyleRegistry::Forget(const std::string& id) {
+  auto it = entries_.find(id);
+  if (it == entries_.end()) return false;
+  if (it->second.style != nullptr) {
+    stats_.bytes -= it->second.record.bank_bytes;
+    lru_.erase(it->second.lru);
+  }
+  entries_.erase(it);
+  return true;
+}
+
+bool StyleRegistry::RemoveFiles(const std::string& id) {
   // The style's clips go too, unless another stored style uses them. Within
   // this process files_mu_ orders this against Persist; replicas sharing the
   // directory are not coordinated, so one registering a style that shares
   // a clip while another deletes may need to register it again.
-  absl::MutexLock lock(&files_mu_);
   auto clip_lines = [](const std::string& manifest) {
     std::vector<std::string> digests;
     for (absl::string_view line : absl::StrSplit(manifest, '\n')) {
@@ -581,7 +634,7 @@ absl::StatusOr<bool> StyleRegistry::Delete(const std::string& id) {
   absl::StatusOr<std::string> manifest =
       ReadSmallFile(ManifestPath(id), kMaxManifestBytes);
   std::error_code ec;
-  found |= fs::remove(ManifestPath(id), ec);
+  const bool found = fs::remove(ManifestPath(id), ec);
   if (!manifest.ok()) return found;
   const std::vector<std::string> own = clip_lines(*manifest);
   if (own.empty()) return found;
@@ -600,6 +653,101 @@ absl::StatusOr<bool> StyleRegistry::Delete(const std::string& id) {
     if (!used.contains(d)) fs::remove(ClipPath(d), ec);
   }
   return found;
+}
+
+void StyleRegistry::TrackStored(const std::string& id, uint64_t manifest_bytes,
+                                const StyleRecord& record,
+                                const ClipTexts& clips) {
+  if (options_.bank_dir.empty()) return;
+  absl::MutexLock lock(&disk_mu_);
+  auto [it, inserted] = stored_.try_emplace(id);
+  StoredFiles& f = it->second;
+  if (!inserted) {
+    disk_lru_.splice(disk_lru_.begin(), disk_lru_, f.lru);
+    return;
+  }
+  f.manifest_bytes = manifest_bytes;
+  f.clip_digests = record.clip_digests;
+  disk_bytes_ += manifest_bytes;
+  for (size_t k = 0; k < f.clip_digests.size() && k < clips.size(); ++k) {
+    StoredClip& c = stored_clips_[f.clip_digests[k]];
+    if (c.styles++ == 0) {
+      c.bytes = clips[k]->size();
+      disk_bytes_ += c.bytes;
+    }
+  }
+  disk_lru_.push_front(id);
+  f.lru = disk_lru_.begin();
+}
+
+void StyleRegistry::TouchStored(const std::string& id) {
+  if (options_.bank_dir.empty()) return;
+  absl::MutexLock lock(&disk_mu_);
+  auto it = stored_.find(id);
+  if (it != stored_.end()) {
+    disk_lru_.splice(disk_lru_.begin(), disk_lru_, it->second.lru);
+  }
+}
+
+void StyleRegistry::UntrackStored(const std::string& id) {
+  absl::MutexLock lock(&disk_mu_);
+  auto it = stored_.find(id);
+  if (it == stored_.end()) return;
+  const StoredFiles& f = it->second;
+  disk_bytes_ -= f.manifest_bytes;
+  for (const std::string& d : f.clip_digests) {
+    auto c = stored_clips_.find(d);
+    if (c == stored_clips_.end()) continue;
+    if (--c->second.styles == 0) {
+      disk_bytes_ -= c->second.bytes;
+      stored_clips_.erase(c);
+    }
+  }
+  disk_lru_.erase(f.lru);
+  stored_.erase(it);
+  pinned_.erase(id);
+}
+
+void StyleRegistry::EnforceQuota(const std::string& keep) {
+  const uint64_t quota = options_.bank_dir_max_bytes;
+  if (quota == 0) return;
+  for (;;) {
+    std::string victim;
+    uint64_t bytes = 0;
+    {
+      absl::MutexLock lock(&disk_mu_);
+      if (disk_bytes_ <= quota) return;
+      for (auto it = disk_lru_.rbegin(); it != disk_lru_.rend(); ++it) {
+        if (*it != keep && !pinned_.contains(*it)) {
+          victim = *it;
+          break;
+        }
+      }
+      if (victim.empty()) {
+        LogEvent("bank_over_quota",
+                 {{"style", keep},
+                  {"bytes", static_cast<int64_t>(disk_bytes_)},
+                  {"quota", static_cast<int64_t>(quota)}});
+        return;
+      }
+      bytes = disk_bytes_;
+    }
+    {
+      absl::MutexLock lock(&mu_);
+      Forget(victim);
+      ++stats_.disk_evictions;
+    }
+    RemoveFiles(victim);
+    UntrackStored(victim);
+    LogEvent("bank_style_evicted", {{"style", victim},
+                                    {"bytes", static_cast<int64_t>(bytes)},
+                                    {"quota", static_cast<int64_t>(quota)}});
+  }
+}
+
+uint64_t StyleRegistry::bank_dir_bytes() {
+  absl::MutexLock lock(&disk_mu_);
+  return disk_bytes_;
 }
 
 RegistryStats StyleRegistry::stats() {
@@ -642,8 +790,10 @@ void StyleRegistry::Persist(const StyleRecord& record, const ClipTexts& clips) {
   }
   if (absl::Status s = WriteFileAtomically(ManifestPath(record.id), manifest);
       !s.ok()) {
-    failed(s);
+    return failed(s);
   }
+  TrackStored(record.id, manifest.size(), record, clips);
+  EnforceQuota(record.id);
 }
 
 absl::StatusOr<StyleRegistry::Stored> StyleRegistry::ReadStored(
@@ -665,6 +815,7 @@ absl::StatusOr<StyleRegistry::Stored> StyleRegistry::ReadStored(
   };
   Stored out;
   out.record.id = id;
+  out.manifest_bytes = manifest->size();
   std::vector<absl::string_view> lines = absl::StrSplit(*manifest, '\n');
   if (lines.empty() || lines[0] != kManifestMagic) {
     return corrupt(1, absl::StrCat("expected '", kManifestMagic, "'"));

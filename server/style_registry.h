@@ -9,11 +9,13 @@
 #include <cstdint>
 #include <list>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
 #include "absl/container/flat_hash_map.h"
+#include "absl/container/flat_hash_set.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
 #include "absl/synchronization/mutex.h"
@@ -54,6 +56,7 @@ struct RegistryStats {
   uint64_t hits = 0;
   uint64_t misses = 0;  // rebuilt from --bank-dir, or not found
   uint64_t evictions = 0;
+  uint64_t disk_evictions = 0;  // styles deleted for bank_dir_max_bytes
   uint64_t bytes = 0;
   uint64_t styles = 0;
 };
@@ -64,6 +67,14 @@ class StyleRegistry {
     std::string bank_dir;               // empty: no persistence
     uint64_t max_bytes = 256ull << 20;  // banks held in memory
     uint64_t max_clip_bytes = 64ull << 20;
+    // Quota for bank_dir: the bytes of the manifests and clips this server
+    // knows of (those loaded at start, written or rebuilt since); 0 for
+    // none. Over it, whole styles are deleted, least recently used
+    // (registered or fetched with Get) first, never the one just stored; a
+    // clip goes only with the last known style using it. An evicted style
+    // is gone as after Delete (open streams keep their copy). Styles from
+    // RegisterDirectory (the operator's --styles-dir) are never evicted.
+    uint64_t bank_dir_max_bytes = 0;
   };
 
   StyleRegistry(std::shared_ptr<const model::Model> model, Options options);
@@ -109,6 +120,15 @@ class StyleRegistry {
       const std::string& id);
   absl::StatusOr<StyleRecord> Describe(const std::string& id);
   std::vector<StyleRecord> List();
+  // Where a page of List ends: the last style returned.
+  struct ListCursor {
+    std::string name;
+    std::string id;
+  };
+  // At most `limit` (> 0) styles in List's (name, id) order, after `after`
+  // when given; *more says whether any follow the page.
+  std::vector<StyleRecord> ListPage(const std::optional<ListCursor>& after,
+                                    size_t limit, bool* more);
   // Removes the style from memory and the bank directory (its manifest, and
   // the clips no other stored style uses); false when it was not registered.
   // InvalidArgument for anything but a well-formed id (style_id.h), before any
@@ -116,6 +136,8 @@ class StyleRegistry {
   absl::StatusOr<bool> Delete(const std::string& id);
 
   RegistryStats stats();
+  // The bytes the bank-directory quota counts now.
+  uint64_t bank_dir_bytes();
   uint64_t max_clip_bytes() const { return options_.max_clip_bytes; }
 
  private:
@@ -134,6 +156,17 @@ class StyleRegistry {
   struct Stored {    // a style read back from the bank directory
     StyleRecord record;
     ClipTexts clips;
+    uint64_t manifest_bytes = 0;
+  };
+  // The bank directory as the quota counts it.
+  struct StoredFiles {
+    uint64_t manifest_bytes = 0;
+    std::vector<std::string> clip_digests;
+    std::list<std::string>::iterator lru;  // in disk_lru_
+  };
+  struct StoredClip {
+    uint64_t bytes = 0;
+    int styles = 0;  // known stored styles using it
   };
 
   // Parses `candidates` and builds their style into `record` (every field
@@ -146,6 +179,20 @@ class StyleRegistry {
   std::string ManifestPath(const std::string& id) const;
   std::string ClipPath(const std::string& digest) const;
   void Persist(const StyleRecord& record, const ClipTexts& clips);
+  // Removes `id`'s manifest, and its clips no other stored style uses
+  // (scanning every manifest, so replicas sharing the directory keep
+  // theirs); whether the manifest existed.
+  bool RemoveFiles(const std::string& id)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(files_mu_);
+  // Quota accounting: a stored style known (again), used, or gone.
+  void TrackStored(const std::string& id, uint64_t manifest_bytes,
+                   const StyleRecord& record, const ClipTexts& clips);
+  void TouchStored(const std::string& id);
+  void UntrackStored(const std::string& id);
+  // Deletes least recently used styles but `keep` until the directory is
+  // within bank_dir_max_bytes.
+  void EnforceQuota(const std::string& keep)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(files_mu_);
   // Reads `id`'s manifest and clips and checks them against the id.
   // NotFound when there is no manifest; other errors name paths and are
   // for the server's log only.
@@ -153,6 +200,9 @@ class StyleRegistry {
   // ReadStored and Build with errors fit for a client (paths logged).
   absl::StatusOr<std::shared_ptr<const stylize::Style>> Rebuild(
       const std::string& id, StyleRecord* record, ClipTexts* clips);
+  // Drops `id` from memory (open streams keep their copy); whether it was
+  // there.
+  bool Forget(const std::string& id) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void Insert(StyleRecord record, std::shared_ptr<const stylize::Style> style,
               ClipTexts clips) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void EvictOverBudget(const std::string& keep)
@@ -164,6 +214,18 @@ class StyleRegistry {
   // Serializes this process's writes and deletions in the bank directory
   // (a clip file may be shared by several styles); held without mu_.
   absl::Mutex files_mu_;
+
+  // The quota's view of the bank directory (short sections; taken after
+  // files_mu_, never together with mu_).
+  absl::Mutex disk_mu_;
+  absl::flat_hash_map<std::string, StoredFiles> stored_
+      ABSL_GUARDED_BY(disk_mu_);
+  absl::flat_hash_map<std::string, StoredClip> stored_clips_
+      ABSL_GUARDED_BY(disk_mu_);
+  std::list<std::string> disk_lru_ ABSL_GUARDED_BY(disk_mu_);  // front: newest
+  uint64_t disk_bytes_ ABSL_GUARDED_BY(disk_mu_) = 0;
+  // Registered by RegisterDirectory: kept whatever the quota.
+  absl::flat_hash_set<std::string> pinned_ ABSL_GUARDED_BY(disk_mu_);
 
   absl::Mutex mu_;
   absl::flat_hash_map<std::string, Entry> entries_ ABSL_GUARDED_BY(mu_);

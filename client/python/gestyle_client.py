@@ -477,9 +477,23 @@ class Client:
         return info
 
     def list_styles(self) -> List["pb.StyleInfo"]:
-        return list(self._on_any("ListStyles", lambda stub: stub.ListStyles(
-            pb.ListStylesRequest(), timeout=self.timeout,
-            metadata=self._metadata)).styles)
+        """Every registered style, in (name, id) order: all the pages of
+        ListStyles, from the first replica that answers."""
+        def all_pages(stub):
+            styles, token, pages = [], "", 0
+            while True:
+                page = stub.ListStyles(pb.ListStylesRequest(page_token=token),
+                                       timeout=self.timeout,
+                                       metadata=self._metadata)
+                styles.extend(page.styles)
+                if not page.next_page_token:
+                    return styles
+                pages += 1
+                if page.next_page_token == token or pages >= 100000:
+                    raise RuntimeError("ListStyles: the server's pages do "
+                                       f"not end (page {pages})")
+                token = page.next_page_token
+        return self._on_any("ListStyles", all_pages)
 
     def get_style(self, style_id: str) -> "pb.StyleInfo":
         return self._on_any("GetStyle", lambda stub: stub.GetStyle(

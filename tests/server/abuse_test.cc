@@ -1,23 +1,28 @@
 // Abuse cases from the server-hardening review (issue 13), each followed by
 // a healthy stream on the same server: clients that stop reading, batch
-// work beside live streams, resumed streams, reflection without the token.
+// work beside live streams, resumed streams, reflection without the token,
+// ListStyles paging and the bank-directory quota.
 #include <dirent.h>
 #include <unistd.h>
 
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <memory>
+#include <set>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "absl/strings/ascii.h"
+#include "absl/strings/escaping.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_split.h"
 #include "gestyle/motion/bvh.h"
 #include "gmock/gmock.h"
+#include "grpcpp/generic/generic_stub.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "server_fixture.h"
@@ -30,6 +35,7 @@ namespace {
 using gestyle::testing::ServerProcess;
 using ::testing::HasSubstr;
 using testing::MakeBlock;
+using ::testing::Not;
 using testing::ReadText;
 using testing::SkeletonOnly;
 
@@ -106,10 +112,12 @@ class AbuseProcessTest : public ::testing::Test {
   }
 
   // Registers the style clip on `server`; its id.
-  std::string RegisterStyle(const std::string& address) {
+  std::string RegisterStyle(const std::string& address,
+                            const std::string& token = "") {
     auto stub = v1::GestyleService::NewStub(
         grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
     grpc::ClientContext ctx;
+    if (!token.empty()) ctx.AddMetadata("authorization", "Bearer " + token);
     v1::StyleInfo info;
     auto writer = stub->RegisterStyle(&ctx, &info);
     v1::RegisterStyleRequest req;
@@ -134,9 +142,11 @@ class AbuseProcessTest : public ::testing::Test {
   // One whole stream of the content clip, read to the end: its status, and
   // the number of frames received in `frames`.
   grpc::Status HealthyStream(v1::GestyleService::Stub* stub,
-                             const std::string& style_id, int* frames) {
+                             const std::string& style_id, int* frames,
+                             const std::string& token = "") {
     *frames = 0;
     grpc::ClientContext ctx;
+    if (!token.empty()) ctx.AddMetadata("authorization", "Bearer " + token);
     ctx.set_deadline(std::chrono::system_clock::now() +
                      std::chrono::seconds(60));
     auto stream = stub->Stylize(&ctx);
@@ -286,6 +296,112 @@ TEST_F(AbuseProcessTest, ClientsThatStopReadingAreCutAndFreeTheirSlots) {
   EXPECT_EQ(frames, content_.num_frames);
 }
 
+// One call of `method` through a generic stub (no generated code: the
+// reflection and health protos are not installed): `request` (serialized)
+// sent once, then half-close; the status and the replies, concatenated.
+struct RawCall {
+  grpc::Status status;
+  std::string replies;
+  int messages = 0;
+};
+
+RawCall CallRaw(const std::string& address, const std::string& method,
+                const std::string& request, const std::string& token) {
+  RawCall out;
+  grpc::GenericStub stub(
+      grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
+  grpc::CompletionQueue cq;
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+  if (!token.empty()) ctx.AddMetadata("authorization", "Bearer " + token);
+  std::unique_ptr<grpc::GenericClientAsyncReaderWriter> call =
+      stub.PrepareCall(&ctx, method, &cq);
+  // One operation at a time: each waits for its own completion.
+  auto await = [&cq](intptr_t tag) {
+    void* got = nullptr;
+    bool ok = false;
+    EXPECT_TRUE(cq.Next(&got, &ok));
+    EXPECT_EQ(reinterpret_cast<intptr_t>(got), tag);
+    return ok;
+  };
+  call->StartCall(reinterpret_cast<void*>(1));
+  if (await(1)) {
+    const grpc::Slice slice(request);
+    const grpc::ByteBuffer buffer(&slice, 1);
+    call->Write(buffer, reinterpret_cast<void*>(2));
+    await(2);
+    call->WritesDone(reinterpret_cast<void*>(3));
+    await(3);
+    for (;;) {
+      grpc::ByteBuffer reply;
+      call->Read(&reply, reinterpret_cast<void*>(4));
+      if (!await(4)) break;
+      std::vector<grpc::Slice> slices;
+      EXPECT_TRUE(reply.Dump(&slices).ok());
+      for (const grpc::Slice& s : slices) {
+        out.replies.append(reinterpret_cast<const char*>(s.begin()), s.size());
+      }
+      ++out.messages;
+    }
+  }
+  call->Finish(&out.status, reinterpret_cast<void*>(5));
+  await(5);
+  cq.Shutdown();
+  void* tag;
+  bool ok;
+  while (cq.Next(&tag, &ok)) {
+  }
+  return out;
+}
+
+// Item 6: with --auth-token-file, server reflection needs the token like
+// every GestyleService call; health checks stay open for probes.
+TEST_F(AbuseProcessTest, ReflectionNeedsTheTokenAndHealthDoesNot) {
+  const std::string token = "s3cret-token";
+  const std::string token_file = ::testing::TempDir() + "/abuse_token";
+  {
+    std::ofstream out(token_file);
+    out << token << "\n";
+  }
+  std::unique_ptr<ServerProcess> server =
+      StartServerProcess({"--auth-token-file=" + token_file});
+  ASSERT_NE(server, nullptr);
+  constexpr char kReflection[] =
+      "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo";
+  // ServerReflectionRequest{list_services (field 7) = "*"}.
+  const std::string list_services("\x3a\x01*", 3);
+  const RawCall refused =
+      CallRaw(server->address(), kReflection, list_services, "");
+  EXPECT_EQ(refused.status.error_code(), grpc::StatusCode::UNAUTHENTICATED)
+      << refused.status.error_message();
+  EXPECT_THAT(refused.status.error_message(), HasSubstr("bearer token"));
+  EXPECT_THAT(refused.replies, Not(HasSubstr("gestyle")));
+  const RawCall wrong =
+      CallRaw(server->address(), kReflection, list_services, "not-it");
+  EXPECT_EQ(wrong.status.error_code(), grpc::StatusCode::UNAUTHENTICATED);
+  EXPECT_THAT(wrong.replies, Not(HasSubstr("gestyle")));
+  const RawCall allowed =
+      CallRaw(server->address(), kReflection, list_services, token);
+  EXPECT_TRUE(allowed.status.ok()) << allowed.status.error_message();
+  EXPECT_EQ(allowed.messages, 1);
+  EXPECT_THAT(allowed.replies, HasSubstr("gestyle.v1.GestyleService"));
+  // HealthCheckRequest{} -> HealthCheckResponse{status: SERVING (1)}.
+  const RawCall health =
+      CallRaw(server->address(), "/grpc.health.v1.Health/Check", "", "");
+  EXPECT_TRUE(health.status.ok()) << health.status.error_message();
+  EXPECT_EQ(health.replies, std::string("\x08\x01", 2));
+  // GestyleService itself still refuses a call without the token...
+  auto stub = v1::GestyleService::NewStub(OwnChannel(server->address()));
+  int frames = 0;
+  EXPECT_EQ(HealthyStream(stub.get(), "", &frames).error_code(),
+            grpc::StatusCode::UNAUTHENTICATED);
+  // ...and serves one with it.
+  const std::string style_id = RegisterStyle(server->address(), token);
+  grpc::Status s = HealthyStream(stub.get(), style_id, &frames, token);
+  EXPECT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(frames, content_.num_frames);
+}
+
 // The clip `text` with its frames repeated `copies` times (a long clip
 // from a short one; the seams do not matter for load).
 std::string RepeatFrames(const std::string& text, int copies) {
@@ -307,8 +423,9 @@ std::string RepeatFrames(const std::string& text, int copies) {
 
 class AbuseTest : public testing::ServerFixture {
  protected:
-  void SetUpServer(ServiceOptions options) {
-    StartServer(options);
+  void SetUpServer(ServiceOptions options,
+                   StyleRegistry::Options registry_options = {}) {
+    StartServer(options, registry_options);
     content_text_ = ReadText(gestyle::testing::BundledClip(kContent));
     absl::StatusOr<motion::Motion> content =
         motion::ParseBvh(content_text_, kContent);
@@ -574,6 +691,148 @@ TEST_F(AbuseTest, StartFrameOutOfRangeIsRefused) {
   EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(s.error_message(), HasSubstr("config.start_frame"));
   EXPECT_TRUE(HealthyStream());
+}
+
+// Variant `k` of a clip: the same motion (k spaces end its first frame's
+// line), so a distinct style with its own id and files.
+std::string ClipVariant(const std::string& text, int k) {
+  const size_t time = text.find("Frame Time:");
+  const size_t first_frame_end = text.find('\n', text.find('\n', time) + 1);
+  EXPECT_NE(first_frame_end, std::string::npos);
+  std::string out = text;
+  out.insert(first_frame_end, std::string(k, ' '));
+  return out;
+}
+
+// Item 5: many styles with the longest names. ListStyles answers a page at
+// a time (capped at the server's maximum whatever page_size asks), the
+// pages cover every style once, and a bad page_token (1 MB of it, or a
+// forged one) is INVALID_ARGUMENT without echoing it.
+TEST_F(AbuseTest, ListStylesIsPagedAndBadTokensAreRefused) {
+  ServiceOptions options;
+  options.list_page_size = 10;
+  options.max_list_page_size = 25;
+  SetUpServer(options);
+  const std::string tired =
+      ReadText(gestyle::testing::BundledClip("guide_tired_001"));
+  constexpr int kStyles = 120;
+  for (int k = 0; k < kStyles; ++k) {
+    v1::StyleInfo info;
+    std::string name = std::to_string(k);
+    name.resize(kMaxStyleNameBytes, 'n');
+    grpc::Status s = Register(ClipVariant(tired, k), name, &info);
+    ASSERT_TRUE(s.ok()) << k << ": " << s.error_message();
+  }
+  std::set<std::string> seen;
+  std::string token;
+  int pages = 0;
+  do {
+    grpc::ClientContext ctx;
+    v1::ListStylesRequest req;
+    req.set_page_size(UINT32_MAX);
+    req.set_page_token(token);
+    v1::ListStylesResponse page;
+    grpc::Status s = stub_->ListStyles(&ctx, req, &page);
+    ASSERT_TRUE(s.ok()) << s.error_message();
+    EXPECT_LE(page.styles_size(), 25);
+    for (const v1::StyleInfo& info : page.styles()) {
+      EXPECT_TRUE(seen.insert(info.style_id()).second) << info.style_id();
+    }
+    token = page.next_page_token();
+    ASSERT_LT(++pages, 100);
+  } while (!token.empty());
+  EXPECT_EQ(seen.size(), static_cast<size_t>(kStyles + 1));  // and "happy"
+  EXPECT_EQ(pages, (kStyles + 1 + 24) / 25);
+  {
+    grpc::ClientContext ctx;
+    v1::ListStylesResponse page;
+    ASSERT_TRUE(stub_->ListStyles(&ctx, {}, &page).ok());
+    EXPECT_EQ(page.styles_size(), 10) << "the default page size";
+  }
+  for (const std::string& bad :
+       {std::string(1 << 20, 'A'), std::string("not base64 at all!"),
+        absl::WebSafeBase64Escape(std::string("L1") + std::string(32, 'g') +
+                                  "name")}) {
+    grpc::ClientContext ctx;
+    v1::ListStylesRequest req;
+    req.set_page_token(bad);
+    v1::ListStylesResponse page;
+    grpc::Status s = stub_->ListStyles(&ctx, req, &page);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_THAT(s.error_message(), HasSubstr("page_token"));
+    EXPECT_LT(s.error_message().size(), 200u);
+    EXPECT_EQ(page.styles_size(), 0);
+  }
+  EXPECT_TRUE(HealthyStream());
+}
+
+// Item 5: 500 registrations of distinct styles against a 2 MB
+// --bank-dir-max-bytes. The directory never holds more than the quota,
+// the newest styles are served, the oldest were deleted whole (NOT_FOUND,
+// no orphaned clip), and the server is healthy afterwards.
+TEST_F(AbuseTest, FiveHundredRegistrationsStayWithinTheBankQuota) {
+  const std::filesystem::path dir =
+      std::filesystem::path(::testing::TempDir()) /
+      ("gestyle_abuse_quota_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  constexpr uint64_t kQuota = 2 << 20;
+  StyleRegistry::Options registry_options;
+  registry_options.bank_dir = dir.string();
+  registry_options.bank_dir_max_bytes = kQuota;
+  SetUpServer({}, registry_options);
+  auto dir_bytes = [&dir] {
+    uint64_t total = 0;
+    for (const auto& e : std::filesystem::recursive_directory_iterator(dir)) {
+      if (e.is_regular_file()) total += e.file_size();
+    }
+    return total;
+  };
+  const std::string tired =
+      ReadText(gestyle::testing::BundledClip("guide_tired_001"));
+  std::vector<std::string> ids;
+  uint64_t peak = 0;
+  for (int k = 0; k < 500; ++k) {
+    v1::StyleInfo info;
+    grpc::Status s = Register(ClipVariant(tired, k), "flood", &info);
+    ASSERT_TRUE(s.ok()) << k << ": " << s.error_message();
+    ids.push_back(info.style_id());
+    peak = std::max(peak, dir_bytes());
+  }
+  std::printf(
+      "500 registrations of %zu bytes: bank dir peak %.2f MB, "
+      "quota %.2f MB, %llu styles deleted\n",
+      tired.size(), peak / 1e6, kQuota / 1e6,
+      static_cast<unsigned long long>(registry_->stats().disk_evictions));
+  EXPECT_LE(peak, kQuota);
+  EXPECT_GT(registry_->stats().disk_evictions, 400u);
+  auto get = [this](const std::string& id) {
+    grpc::ClientContext ctx;
+    v1::GetStyleRequest req;
+    req.set_style_id(id);
+    v1::StyleInfo info;
+    return stub_->GetStyle(&ctx, req, &info).error_code();
+  };
+  EXPECT_EQ(get(ids.back()), grpc::StatusCode::OK);
+  EXPECT_EQ(get(ids.front()), grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(get(style_id_), grpc::StatusCode::NOT_FOUND) << "happy went too";
+  // Every clip left belongs to a manifest left.
+  size_t manifests = 0, clips = 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) {
+    manifests += e.path().extension() == ".style";
+  }
+  for (const auto& e : std::filesystem::directory_iterator(dir / "clips")) {
+    clips += e.path().extension() == ".bvh";
+  }
+  EXPECT_EQ(clips, manifests);
+  // Registered again, the evicted style streams.
+  v1::StyleInfo info;
+  ASSERT_TRUE(
+      Register(ReadText(gestyle::testing::BundledClip(kStyle)), "happy", &info)
+          .ok());
+  EXPECT_EQ(info.style_id(), style_id_);
+  EXPECT_TRUE(HealthyStream());
+  EXPECT_LE(dir_bytes(), kQuota);
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace

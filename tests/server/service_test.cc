@@ -9,6 +9,7 @@
 #include <thread>
 #include <vector>
 
+#include "absl/strings/escaping.h"
 #include "absl/strings/str_replace.h"
 #include "gestyle/motion/bvh.h"
 #include "gestyle/motion/rotation.h"
@@ -118,8 +119,12 @@ class StreamClient {
 
 class ServiceTest : public ServerFixture {
  protected:
+  // Fixtures with other server settings override this.
+  virtual void Start() { StartServer(); }
+
   void SetUp() override {
-    StartServer();
+    Start();
+    if (HasFatalFailure()) return;
     content_text_ = ReadText(gestyle::testing::BundledClip(kContent));
     absl::StatusOr<motion::Motion> content =
         motion::ParseBvh(content_text_, kContent);
@@ -991,6 +996,174 @@ TEST_F(LimitsTest, OversizeMessageIsRefusedAndOthersContinue) {
   grpc::ClientContext info_ctx;
   v1::ModelInfo model_info;
   EXPECT_TRUE(stub_->GetModelInfo(&info_ctx, {}, &model_info).ok());
+}
+
+}  // namespace
+}  // namespace gestyle::server
+
+namespace gestyle::server {
+namespace {
+
+// ListStyles pages: a small default and maximum page size.
+class ListPagingTest : public ServerFixture {
+ protected:
+  void SetUp() override {
+    ServiceOptions options;
+    options.list_page_size = 2;
+    options.max_list_page_size = 3;
+    StartServer(options);
+    const char* clips[] = {"bye_happy_001", "bye_old_001", "guide_tired_001",
+                           "bye_normal_001", "guide_normal_001"};
+    const char* names[] = {"b", "a", "b", "c", "a"};
+    for (int k = 0; k < 5; ++k) {
+      v1::StyleInfo info;
+      grpc::Status s = Register(
+          ReadText(gestyle::testing::BundledClip(clips[k])), names[k], &info);
+      ASSERT_TRUE(s.ok()) << clips[k] << ": " << s.error_message();
+    }
+  }
+
+  grpc::Status List(uint32_t page_size, const std::string& token,
+                    v1::ListStylesResponse* out) {
+    grpc::ClientContext ctx;
+    v1::ListStylesRequest req;
+    req.set_page_size(page_size);
+    req.set_page_token(token);
+    out->Clear();
+    return stub_->ListStyles(&ctx, req, out);
+  }
+};
+
+TEST_F(ListPagingTest, PagesCoverEveryStyleOnceInNameThenIdOrder) {
+  std::vector<std::string> ids;
+  std::string token;
+  int pages = 0;
+  do {
+    v1::ListStylesResponse page;
+    grpc::Status s = List(0, token, &page);
+    ASSERT_TRUE(s.ok()) << s.error_message();
+    EXPECT_LE(page.styles_size(), 2) << "the server's default page size";
+    for (const v1::StyleInfo& info : page.styles()) {
+      ids.push_back(info.style_id());
+    }
+    token = page.next_page_token();
+    ASSERT_LT(++pages, 10);
+  } while (!token.empty());
+  EXPECT_EQ(pages, 3);
+  std::vector<std::string> expected;
+  for (const StyleRecord& r : registry_->List()) expected.push_back(r.id);
+  EXPECT_EQ(ids, expected);
+
+  v1::ListStylesResponse big;
+  ASSERT_TRUE(List(1000, "", &big).ok());
+  EXPECT_EQ(big.styles_size(), 3) << "capped at the server's maximum";
+  EXPECT_FALSE(big.next_page_token().empty());
+  v1::ListStylesResponse one;
+  ASSERT_TRUE(List(1, "", &one).ok());
+  ASSERT_EQ(one.styles_size(), 1);
+  EXPECT_EQ(one.styles(0).style_id(), expected[0]);
+}
+
+TEST_F(ListPagingTest, AStyleDeletedBetweenPagesDoesNotBreakTheNext) {
+  v1::ListStylesResponse first;
+  ASSERT_TRUE(List(2, "", &first).ok());
+  ASSERT_EQ(first.styles_size(), 2);
+  {
+    grpc::ClientContext ctx;
+    v1::DeleteStyleRequest req;
+    req.set_style_id(first.styles(1).style_id());
+    v1::DeleteStyleResponse resp;
+    ASSERT_TRUE(stub_->DeleteStyle(&ctx, req, &resp).ok());
+  }
+  v1::ListStylesResponse rest;
+  ASSERT_TRUE(List(3, first.next_page_token(), &rest).ok());
+  EXPECT_EQ(rest.styles_size(), 3);
+  EXPECT_TRUE(rest.next_page_token().empty());
+  const std::vector<StyleRecord> all = registry_->List();
+  ASSERT_EQ(all.size(), 4u);
+  for (int k = 0; k < rest.styles_size(); ++k) {
+    EXPECT_EQ(rest.styles(k).style_id(), all[k + 1].id);
+  }
+}
+
+TEST_F(ListPagingTest, BadPageTokensAreInvalidArgument) {
+  v1::ListStylesResponse page;
+  ASSERT_TRUE(List(2, "", &page).ok());
+  const std::string good = page.next_page_token();
+  ASSERT_FALSE(good.empty());
+  std::string raw;
+  ASSERT_TRUE(absl::WebSafeBase64Unescape(good, &raw));
+  std::string not_an_id = raw;
+  not_an_id[2] = 'Z';  // inside the id
+  std::string wrong_tag = raw;
+  wrong_tag[0] = 'X';
+  const std::string long_name =
+      raw.substr(0, 2 + kStyleIdDigits) + std::string(300, 'n');
+  for (const std::string& token :
+       {std::string("%%%"), std::string("bm90IGEgdG9rZW4"),
+        absl::WebSafeBase64Escape(not_an_id),
+        absl::WebSafeBase64Escape(wrong_tag),
+        absl::WebSafeBase64Escape(raw.substr(0, 20)),
+        absl::WebSafeBase64Escape(long_name), std::string(100000, 'A')}) {
+    SCOPED_TRACE(token.substr(0, 40));
+    grpc::Status s = List(2, token, &page);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_THAT(s.error_message(), HasSubstr("page_token"));
+  }
+  EXPECT_TRUE(List(2, good, &page).ok());
+}
+
+// --bank-dir-max-bytes: room for one style's files. Registering a second
+// deletes the first from the bank, but a stream already using it finishes.
+class BankQuotaTest : public StreamHygieneTest {
+ protected:
+  void Start() override {
+    dir_ = std::filesystem::path(::testing::TempDir()) /
+           ("gestyle_quota_" + std::to_string(::getpid()));
+    std::filesystem::remove_all(dir_);
+    happy_ = ReadText(gestyle::testing::BundledClip(kStyle));
+    old_ = ReadText(gestyle::testing::BundledClip("bye_old_001"));
+    ASSERT_GT(old_.size(), 1024u);
+    StyleRegistry::Options registry_options;
+    registry_options.bank_dir = dir_.string();
+    registry_options.bank_dir_max_bytes = happy_.size() + 1024;
+    StartServer({}, registry_options);
+  }
+  void TearDown() override {
+    StreamHygieneTest::TearDown();
+    std::filesystem::remove_all(dir_);
+  }
+
+  std::filesystem::path dir_;
+  std::string happy_, old_;
+};
+
+TEST_F(BankQuotaTest, EvictedStyleStaysAliveForAnOpenStream) {
+  StreamClient client(stub_.get());
+  v1::StreamReady ready;
+  ASSERT_TRUE(client.Configure(Config(0), &ready));
+  ASSERT_TRUE(client.Send(MakeBlock(content_, 0, 30)));
+  v1::StyleInfo info;
+  grpc::Status registered = Register(old_, "old", &info);
+  ASSERT_TRUE(registered.ok()) << registered.error_message();
+  EXPECT_EQ(registry_->stats().disk_evictions, 1u);
+  EXPECT_LE(registry_->bank_dir_bytes(), happy_.size() + 1024);
+  {
+    grpc::ClientContext ctx;
+    v1::GetStyleRequest req;
+    req.set_style_id(style_id_);
+    v1::StyleInfo got;
+    EXPECT_EQ(stub_->GetStyle(&ctx, req, &got).error_code(),
+              grpc::StatusCode::NOT_FOUND);
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir_ / (style_id_ + ".style")));
+  ASSERT_TRUE(client.Send(MakeBlock(content_, 30, content_.num_frames - 30)));
+  grpc::Status s = client.Close();
+  EXPECT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(static_cast<int>(client.indices().size()), content_.num_frames);
+  // The newest style is served; the evicted one registers again.
+  style_id_ = info.style_id();
+  ExpectHealthyStream();
 }
 
 }  // namespace

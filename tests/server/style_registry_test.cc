@@ -3,6 +3,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <vector>
 
 #include "gmock/gmock.h"
@@ -445,6 +446,170 @@ TEST_F(StyleLibraryTest, DeleteKeepsClipsAnotherStyleUses) {
   EXPECT_EQ(restarted.Get(pair).status().code(), absl::StatusCode::kNotFound);
   EXPECT_TRUE(*restarted.Delete(h));
   EXPECT_TRUE(StoredClips().empty());
+}
+
+// Bytes of every file under the bank directory (manifests and clips).
+uint64_t DirBytes(const std::filesystem::path& dir) {
+  uint64_t total = 0;
+  for (const auto& e : std::filesystem::recursive_directory_iterator(dir)) {
+    if (e.is_regular_file()) total += e.file_size();
+  }
+  return total;
+}
+
+TEST_F(StyleLibraryTest, DiskQuotaDeletesTheLeastRecentlyUsedStyle) {
+  const std::string normal =
+      ReadText(gestyle::testing::BundledClip("bye_normal_001"));
+  // The four styles' files without a quota: what the quota counts.
+  uint64_t all_four = 0;
+  {
+    StyleRegistry registry(model_, Opts(true));
+    for (const std::string* clip :
+         std::vector<const std::string*>{&happy_, &old_, &tired_, &normal}) {
+      ASSERT_TRUE(registry.Register("s", *clip).ok());
+    }
+    all_four = DirBytes(dir_);
+    EXPECT_EQ(registry.bank_dir_bytes(), all_four);
+  }
+  std::filesystem::remove_all(dir_);
+  // One byte short: the fourth registration deletes one style, the least
+  // recently used (old: happy was used since).
+  StyleRegistry::Options options = Opts(true);
+  options.bank_dir_max_bytes = all_four - 1;
+  StyleRegistry registry(model_, options);
+  const std::string h = registry.Register("h", happy_)->record.id;
+  const std::string o = registry.Register("o", old_)->record.id;
+  const std::string t = registry.Register("t", tired_)->record.id;
+  EXPECT_EQ(registry.stats().disk_evictions, 0u);
+  ASSERT_TRUE(registry.Get(h).ok());
+  // A stream holding old's style keeps it whatever happens to the files.
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> held = registry.Get(o);
+  ASSERT_TRUE(held.ok());
+  ASSERT_TRUE(registry.Get(t).ok());
+  ASSERT_TRUE(registry.Get(h).ok());
+  const std::string n = registry.Register("n", normal)->record.id;
+  EXPECT_EQ(registry.stats().disk_evictions, 1u);
+  EXPECT_LE(DirBytes(dir_), options.bank_dir_max_bytes);
+  EXPECT_EQ(registry.bank_dir_bytes(), DirBytes(dir_));
+  EXPECT_FALSE(std::filesystem::exists(dir_ / (o + ".style")));
+  EXPECT_EQ(StoredClips().size(), 3u);
+  EXPECT_EQ(registry.Get(o).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_GT((*held)->num_tokens(), 0);
+  for (const std::string& id : {h, t, n}) {
+    EXPECT_TRUE(registry.Get(id).ok()) << id;
+    EXPECT_TRUE(std::filesystem::exists(dir_ / (id + ".style"))) << id;
+  }
+  // Registering it again brings it back, now deleting the least recently
+  // used of the others: happy (used before tired and normal above).
+  ASSERT_TRUE(registry.Register("o", old_).ok());
+  EXPECT_EQ(registry.stats().disk_evictions, 2u);
+  EXPECT_EQ(registry.Get(h).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_TRUE(registry.Get(o).ok());
+  EXPECT_TRUE(registry.Get(t).ok());
+  EXPECT_LE(DirBytes(dir_), options.bank_dir_max_bytes);
+}
+
+TEST_F(StyleLibraryTest, DiskQuotaKeepsClipsAnotherStyleUses) {
+  uint64_t all = 0;
+  std::string pair, h, t;
+  auto register_all = [&](StyleRegistry& registry) {
+    pair =
+        registry
+            .Register("pair", std::vector<ClipView>{{happy_, ""}, {old_, ""}})
+            ->record.id;
+    h = registry.Register("h", happy_)->record.id;
+    t = registry.Register("t", tired_)->record.id;
+  };
+  {
+    StyleRegistry registry(model_, Opts(true));
+    register_all(registry);
+    all = DirBytes(dir_);
+  }
+  std::filesystem::remove_all(dir_);
+  StyleRegistry::Options options = Opts(true);
+  options.bank_dir_max_bytes = all - 1;
+  StyleRegistry registry(model_, options);
+  register_all(registry);
+  // The pair went whole; happy's clip stays with h, old's went.
+  EXPECT_EQ(registry.stats().disk_evictions, 1u);
+  EXPECT_FALSE(std::filesystem::exists(dir_ / (pair + ".style")));
+  EXPECT_EQ(StoredClips().size(), 2u);
+  EXPECT_EQ(registry.bank_dir_bytes(), DirBytes(dir_));
+  StyleRegistry restarted(model_, Opts(true));
+  std::vector<std::string> skipped;
+  EXPECT_EQ(restarted.LoadBankDirectory(&skipped), 2);
+  EXPECT_TRUE(skipped.empty());
+  EXPECT_TRUE(restarted.Get(h).ok());
+  EXPECT_TRUE(restarted.Get(t).ok());
+}
+
+TEST_F(StyleLibraryTest, DiskQuotaLoweredBelowTheDirectoryAppliesAtStart) {
+  {
+    StyleRegistry registry(model_, Opts(true));
+    ASSERT_TRUE(registry.Register("h", happy_).ok());
+    ASSERT_TRUE(registry.Register("o", old_).ok());
+    ASSERT_TRUE(registry.Register("t", tired_).ok());
+  }
+  const uint64_t all = DirBytes(dir_);
+  StyleRegistry::Options options = Opts(true);
+  options.bank_dir_max_bytes = all - 1;
+  StyleRegistry registry(model_, options);
+  std::vector<std::string> skipped;
+  EXPECT_EQ(registry.LoadBankDirectory(&skipped), 3);
+  EXPECT_EQ(registry.stats().disk_evictions, 1u);
+  EXPECT_EQ(registry.List().size(), 2u);
+  EXPECT_LE(DirBytes(dir_), options.bank_dir_max_bytes);
+  EXPECT_EQ(registry.bank_dir_bytes(), DirBytes(dir_));
+}
+
+TEST_F(StyleLibraryTest, DiskQuotaNeverEvictsTheStylesDir) {
+  const std::filesystem::path styles = dir_.string() + "_styles";
+  std::filesystem::create_directories(styles);
+  { std::ofstream(styles / "happy.bvh") << happy_; }
+  StyleRegistry::Options options = Opts(true);
+  // Room for happy's files and a little more, not for another clip too.
+  options.bank_dir_max_bytes = happy_.size() + 1024;
+  StyleRegistry registry(model_, options);
+  ASSERT_TRUE(registry.RegisterDirectory(styles.string()).ok());
+  std::filesystem::remove_all(styles);
+  const std::string h = registry.List().at(0).id;
+  const std::string o = registry.Register("o", old_)->record.id;
+  const std::string t = registry.Register("t", tired_)->record.id;
+  // The newest style is kept and older ones go, never the operator's
+  // (over the quota with only those two left, the directory stays over it).
+  EXPECT_EQ(registry.stats().disk_evictions, 1u);
+  EXPECT_TRUE(registry.Get(h).ok());
+  EXPECT_TRUE(std::filesystem::exists(dir_ / (h + ".style")));
+  EXPECT_EQ(registry.Get(o).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_TRUE(registry.Get(t).ok());
+}
+
+TEST_F(StyleLibraryTest, ListPagesFollowNameThenIdWithoutGapsOrRepeats) {
+  StyleRegistry registry(model_, {});
+  // Two styles share a name: the id orders them.
+  ASSERT_TRUE(registry.Register("b", happy_).ok());
+  ASSERT_TRUE(registry.Register("a", old_).ok());
+  ASSERT_TRUE(registry.Register("b", tired_).ok());
+  const std::vector<StyleRecord> all = registry.List();
+  ASSERT_EQ(all.size(), 3u);
+  std::vector<StyleRecord> paged;
+  std::optional<StyleRegistry::ListCursor> after;
+  bool more = true;
+  int pages = 0;
+  while (more) {
+    std::vector<StyleRecord> page = registry.ListPage(after, 2, &more);
+    ASSERT_FALSE(page.empty());
+    ASSERT_LE(page.size(), 2u);
+    after = StyleRegistry::ListCursor{page.back().name, page.back().id};
+    paged.insert(paged.end(), page.begin(), page.end());
+    ASSERT_LT(++pages, 5);
+  }
+  EXPECT_EQ(pages, 2);
+  ASSERT_EQ(paged.size(), all.size());
+  for (size_t k = 0; k < all.size(); ++k) EXPECT_EQ(paged[k].id, all[k].id);
+  // A cursor past the end: an empty last page.
+  EXPECT_TRUE(registry.ListPage(after, 2, &more).empty());
+  EXPECT_FALSE(more);
 }
 
 TEST_F(StyleLibraryTest, StylesDirSubfolderIsOneLibrary) {
