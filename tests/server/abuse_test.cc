@@ -181,6 +181,12 @@ class AbuseProcessTest : public ::testing::Test {
 // --idle-timeout, and then serves a fifth client; the server's memory stays
 // bounded throughout.
 TEST_F(AbuseProcessTest, ClientsThatStopReadingAreCutAndFreeTheirSlots) {
+#if defined(__SANITIZE_ADDRESS__)
+  // The stall detection runs against wall-clock timeouts, which the
+  // sanitizers' 3-10x slowdown turns into a race; the release suite runs it.
+  GTEST_SKIP() << "timing-based stalled-client case: run in the release "
+                  "build, not under ASan";
+#endif
   constexpr int kStalled = 4;
   std::unique_ptr<ServerProcess> server = StartServerProcess(
       {"--max-streams=4", "--idle-timeout=2s", "--max-unsent-bytes=262144"});

@@ -1,5 +1,6 @@
 #include "gestyle/stylize/style.h"
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 #include <utility>
@@ -201,8 +202,11 @@ absl::StatusOr<std::shared_ptr<const Style>> BuildStyle(
     encoded.push_back(*std::move(e));
   }
   // A canonical order, so that the bank (and every float sum over it) is
-  // the same whatever order a client lists the clips in.
-  std::stable_sort(
+  // the same whatever order a client lists the clips in. Clips with equal
+  // keys have the same representation, so their relative order cannot
+  // change the bank. (std::sort, not std::stable_sort: GCC 12's temporary
+  // buffer for the latter trips ASan's alloc-dealloc check.)
+  std::sort(
       encoded.begin(), encoded.end(),
       [](const EncodedClip& a, const EncodedClip& b) { return a.key < b.key; });
 
