@@ -223,7 +223,8 @@ absl::StatusOr<std::shared_ptr<const stylize::Style>> StyleRegistry::Build(
 
 absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
     const std::string& name, const std::string& bvh_text) {
-  const ClipView clip{bvh_text, name.empty() ? "<request>" : name};
+  const ClipView clip{bvh_text, name.empty() ? absl::string_view("<request>")
+                                             : absl::string_view(name)};
   return Register(name, absl::MakeConstSpan(&clip, 1));
 }
 
