@@ -296,8 +296,8 @@ TEST_F(CliTest, StrengthBlendsTowardsTheContentAndIsChecked) {
       {"stylize", "--random-init", "3", "--content", Clip("bye_normal_001"),
        "--style", Clip("bye_happy_001"), "-o", Temp("default.bvh").string()});
   ASSERT_EQ(by_default.exit_code, 0) << by_default.err;
-  const Result same = run("bye_happy_001",
-                          absl::StrCat(stylize::kDefaultStrength), "same.bvh");
+  const Result same =
+      run("bye_happy_001", absl::StrCat(stylize::kDefaultStrength), "same.bvh");
   ASSERT_EQ(same.exit_code, 0) << same.err;
   EXPECT_EQ(ReadAll(Temp("default.bvh")), ReadAll(Temp("same.bvh")));
 
