@@ -3,7 +3,6 @@
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
-#include <filesystem>
 #include <iostream>
 #include <memory>
 #include <optional>
@@ -40,26 +39,13 @@ double Seconds(std::chrono::steady_clock::duration d) {
 absl::StatusOr<std::vector<std::string>> StylePaths(const Args& args) {
   std::vector<std::string> paths = args.GetAll("style");
   for (const std::string& dir : args.GetAll("style-dir")) {
-    std::error_code ec;
-    std::filesystem::directory_iterator it(dir, ec);
-    if (ec) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "option --style-dir: cannot list ", dir, ": ", ec.message()));
-    }
-    std::vector<std::string> found;
-    for (const std::filesystem::directory_entry& e : it) {
-      // Case-insensitive: exporters write both .bvh and .BVH.
-      if (absl::AsciiStrToLower(e.path().extension().string()) == ".bvh" &&
-          e.is_regular_file(ec)) {
-        found.push_back(e.path().string());
-      }
-    }
-    if (found.empty()) {
+    absl::StatusOr<std::vector<std::string>> found =
+        motion::ListBvhFilesIn(dir);
+    if (!found.ok()) {
       return absl::InvalidArgumentError(
-          absl::StrCat("option --style-dir: ", dir, " holds no .bvh file"));
+          absl::StrCat("option --style-dir: ", found.status().message()));
     }
-    std::sort(found.begin(), found.end());
-    paths.insert(paths.end(), found.begin(), found.end());
+    paths.insert(paths.end(), found->begin(), found->end());
   }
   return paths;
 }

@@ -8,6 +8,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "gestyle/motion/bvh.h"
 #include "rpc.h"
 #include "wire.h"
 
@@ -65,25 +66,11 @@ bool IsStyleFilePath(absl::string_view value) {
 }
 
 absl::StatusOr<std::vector<std::string>> ListStyleDir(const std::string& dir) {
-  std::error_code ec;
-  fs::directory_iterator it(dir, ec);
-  if (ec) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "option --style-dir: cannot list ", dir, ": ", ec.message()));
-  }
-  std::vector<std::string> found;
-  for (const fs::directory_entry& e : it) {
-    // Either case: exporters write both .bvh and .BVH.
-    if (absl::AsciiStrToLower(e.path().extension().string()) == ".bvh" &&
-        e.is_regular_file(ec)) {
-      found.push_back(e.path().string());
-    }
-  }
-  if (found.empty()) {
+  absl::StatusOr<std::vector<std::string>> found = motion::ListBvhFilesIn(dir);
+  if (!found.ok()) {
     return absl::InvalidArgumentError(
-        absl::StrCat("option --style-dir: ", dir, " holds no .bvh file"));
+        absl::StrCat("option --style-dir: ", found.status().message()));
   }
-  std::sort(found.begin(), found.end());
   return found;
 }
 

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <filesystem>
 #include <limits>
 #include <memory>
 #include <numbers>
@@ -1027,6 +1028,28 @@ absl::Status WriteBvhFile(const Motion& motion, const std::string& path,
     return absl::ErrnoToStatus(errno, absl::StrCat(path, ": write failed"));
   }
   return absl::OkStatus();
+}
+
+absl::StatusOr<std::vector<std::string>> ListBvhFilesIn(
+    const std::string& dir) {
+  std::error_code ec;
+  std::filesystem::directory_iterator it(dir, ec);
+  if (ec) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("cannot list ", dir, ": ", ec.message()));
+  }
+  std::vector<std::string> found;
+  for (const std::filesystem::directory_entry& e : it) {
+    if (absl::AsciiStrToLower(e.path().extension().string()) == ".bvh" &&
+        e.is_regular_file(ec)) {
+      found.push_back(e.path().string());
+    }
+  }
+  if (found.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(dir, " holds no .bvh file"));
+  }
+  std::sort(found.begin(), found.end());
+  return found;
 }
 
 }  // namespace gestyle::motion

@@ -14,6 +14,7 @@
 #include <cstdint>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -43,6 +44,12 @@ absl::StatusOr<Motion> ParseBvh(std::string_view text, std::string_view source,
 // exist, InvalidArgument when larger than limits.max_file_bytes).
 absl::StatusOr<Motion> ReadBvhFile(const std::string& path,
                                    const BvhLimits& limits = {});
+
+// The regular *.bvh files (either case: exporters write both) directly in
+// `dir`, sorted by path: the clips of a style folder. InvalidArgument
+// "cannot list DIR: ..." when it cannot be read and "DIR holds no .bvh
+// file" when it has none.
+absl::StatusOr<std::vector<std::string>> ListBvhFilesIn(const std::string& dir);
 
 // Which of the Euler triples that give a joint's rotation the writer emits.
 enum class BvhEulerRange {
