@@ -463,12 +463,10 @@ BENCHMARK(BM_DecodeClip)
 
 void BM_Encoder(benchmark::State& state) {
   const Workload& w = W();
-  model::EncoderWorkspace ws(kFrames);
-  Mat latents(model::kLatentDim, model::LatentLength(kFrames));
   Timer timer;
   for (auto _ : state) {
     timer.Start();
-    w.model.encoder().Forward(w.upper, latents, &ws);
+    Mat latents = w.model.encoder().Forward(w.upper);
     benchmark::DoNotOptimize(latents.data());
     timer.Stop();
   }
@@ -493,14 +491,14 @@ BENCHMARK(BM_Tokenize)->Unit(benchmark::kMicrosecond);
 void BM_Transformer(benchmark::State& state) {
   const Workload& w = W();
   const int f = static_cast<int>(state.range(0));
-  const model::Swap swap =
-      state.range(1) == 0 ? model::Swap::kSoft : model::Swap::kHard;
+  const stylize::Method method =
+      state.range(1) == 0 ? stylize::Method::kSoft : stylize::Method::kHard;
   Mat out(kTokenDim, w.tokens.cols());
   Timer timer;
   for (auto _ : state) {
     timer.Start();
-    absl::Status s = w.model.transformer().Transfer(w.tokens, 0, f,
-                                                    *w.style->bank, swap, out);
+    absl::Status s = stylize::SwapClipTokens(
+        w.model.transformer(), *w.style->bank, method, w.tokens, f, out);
     benchmark::DoNotOptimize(out.data());
     timer.Stop();
     if (!s.ok()) state.SkipWithError(std::string(s.message()).c_str());
@@ -572,12 +570,10 @@ BENCHMARK(BM_Merge)->Unit(benchmark::kMicrosecond);
 void DecoderBench(benchmark::State& state, const model::Decoder& decoder,
                   int h0, int h1) {
   const Workload& w = W();
-  model::DecoderWorkspace ws(decoder, w.latents.cols());
-  Mat out(decoder.out_channels(), kFrames);
   Timer timer;
   for (auto _ : state) {
     timer.Start();
-    decoder.Forward(w.latents, out, &ws);
+    Mat out = decoder.Decode(w.latents, kFrames);
     benchmark::DoNotOptimize(out.data());
     timer.Stop();
   }
@@ -754,8 +750,9 @@ BENCHMARK(BM_StyleDecoder)->Unit(benchmark::kMicrosecond);
 void BM_SwapTokens(benchmark::State& state) {
   const Workload& w = W();
   const model::StyleBank& bank = *w.style->bank;
-  const model::Swap swap =
-      state.range(0) == 0 ? model::Swap::kSoft : model::Swap::kHard;
+  const bool hard = state.range(0) != 0;
+  const auto swap = hard ? &model::StyleTransformer::HardSwap
+                         : &model::StyleTransformer::SoftSwap;
   const Mat encoded =
       w.model.transformer().encoder().Forward(w.tokens, 0, model::kOmega);
   Mat decoded(kTokenDim, w.tokens.cols()), out(kTokenDim, w.tokens.cols());
@@ -764,13 +761,12 @@ void BM_SwapTokens(benchmark::State& state) {
   Timer timer;
   for (auto _ : state) {
     timer.Start();
-    model::StyleTransformer::SwapTokens(decoded, bank, swap, out, nullptr);
+    swap(decoded, bank, out, nullptr);
     benchmark::DoNotOptimize(out.data());
     timer.Stop();
   }
   SetCounters(state, timer, kFrames,
-              w.tokens.cols() * bank.size() *
-                  (swap == model::Swap::kSoft ? 4.0 : 2.0) * kTokenDim);
+              w.tokens.cols() * bank.size() * (hard ? 2.0 : 4.0) * kTokenDim);
 }
 BENCHMARK(BM_SwapTokens)
     ->ArgName("hard")

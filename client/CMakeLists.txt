@@ -14,8 +14,8 @@ add_library(gestyle_client_lib
 )
 target_include_directories(gestyle_client_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(gestyle_client_lib PUBLIC
-  gestyle_core gestyle_proto absl::status absl::statusor absl::strings
-  absl::str_format absl::span absl::function_ref)
+  gestyle_core gestyle_proto gestyle_wire absl::status absl::statusor
+  absl::strings absl::str_format absl::span absl::function_ref)
 
 add_executable(gestyle-client
   load_command.cc

@@ -16,6 +16,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "gestyle/v1/gestyle.grpc.pb.h"
+#include "gestyle/wire/fields.h"
+#include "gestyle/wire/poses.h"
 #include "grpcpp/grpcpp.h"
 #include "rpc.h"
 
@@ -356,12 +358,15 @@ class LoadCall final
       if (latency_frames_ < 0) return Violation("frames before ready");
       const v1::PoseBlock& block = response_.frames();
       const int64_t count = block.frame_count();
-      if (count <= 0 ||
-          block.rotations_size() != count * run_->clip.num_joints * 4 ||
-          block.hips_translations_size() != count * 3) {
-        return Violation(absl::StrCat("output block of ", count,
-                                      " frames at frame ", block.first_frame(),
-                                      " is mis-sized"));
+      if (count <= 0) {
+        return Violation(
+            absl::StrCat("empty output block at frame ", block.first_frame()));
+      }
+      if (absl::Status s =
+              wire::CheckPoseBlockSizes(block, run_->clip.num_joints, "frames");
+          !s.ok()) {
+        return Violation(absl::StrCat("output block at frame ",
+                                      block.first_frame(), ": ", s.message()));
       }
       const Clock::time_point now = Clock::now();
       OutputSequencer::Accepted accepted;
@@ -735,10 +740,7 @@ absl::Status Validate(const LoadOptions& o, const WireClip& clip) {
         absl::StrCat("--duration: ", o.duration_seconds, " is outside (0, ",
                      kMaxLoadSeconds, "]"));
   }
-  if (!(o.fps >= 1) || o.fps > 1000) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("--fps: ", o.fps, " is outside 1..1000"));
-  }
+  if (absl::Status s = wire::CheckInputFps(o.fps, "--fps"); !s.ok()) return s;
   if (o.chunk < 1 || o.chunk > kMaxChunkFrames) {
     return absl::InvalidArgumentError(
         absl::StrCat("--chunk: ", o.chunk, " is outside 1..", kMaxChunkFrames));

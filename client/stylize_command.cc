@@ -19,6 +19,7 @@
 #include "endpoints.h"
 #include "flags.h"
 #include "gestyle/motion/bvh.h"
+#include "gestyle/wire/joints.h"
 #include "resume.h"
 #include "rpc.h"
 #include "style_library.h"
@@ -343,8 +344,8 @@ class ResumableStream {
   absl::Status OnReady(const v1::StreamReady& ready, int endpoint) {
     if (!collector_) {
       result_.ready = ready;
-      absl::StatusOr<std::vector<int>> map =
-          MapJoints(ready.joint_names(), content_.skeleton);
+      absl::StatusOr<std::vector<int>> map = wire::MapJoints(
+          ready.joint_names(), content_.skeleton, "ready.joint_names");
       if (!map.ok()) return map.status();
       wire_to_joint_ = *std::move(map);
       collector_.emplace(content_.num_joints(), content_.num_frames);

@@ -8,6 +8,8 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
+#include "gestyle/wire/joints.h"
+#include "gestyle/wire/poses.h"
 
 namespace gestyle::client {
 namespace {
@@ -88,60 +90,42 @@ absl::StatusOr<WireClip> ToWire(const motion::Motion& clip) {
   out.num_joints = clip.num_joints();
   out.num_frames = clip.num_frames;
   out.fps = clip.fps;
-  out.rotations.reserve(static_cast<size_t>(clip.num_frames) * out.num_joints *
-                        4);
-  out.hips_translations.reserve(static_cast<size_t>(clip.num_frames) * 3);
+  const size_t rotation_floats =
+      static_cast<size_t>(wire::kRotationFloats) * out.num_joints;
+  out.rotations.resize(rotation_floats * clip.num_frames);
+  out.hips_translations.resize(static_cast<size_t>(wire::kTranslationFloats) *
+                               clip.num_frames);
+  const std::vector<int> identity = wire::IdentityJointMap(out.num_joints);
+  std::vector<Eigen::Quaterniond> frame(out.num_joints);
   for (int f = 0; f < clip.num_frames; ++f) {
     for (int j = 0; j < out.num_joints; ++j) {
-      const Eigen::Quaterniond q = clip.rotation(f, j).normalized();
-      out.rotations.insert(
-          out.rotations.end(),
-          {static_cast<float>(q.w()), static_cast<float>(q.x()),
-           static_cast<float>(q.y()), static_cast<float>(q.z())});
+      frame[j] = clip.rotation(f, j).normalized();
     }
-    const Eigen::Vector3d& t = clip.translation(f, *hips);
-    out.hips_translations.insert(
-        out.hips_translations.end(),
-        {static_cast<float>(t.x()), static_cast<float>(t.y()),
-         static_cast<float>(t.z())});
+    wire::PackRotations(frame, identity,
+                        absl::MakeSpan(out.rotations)
+                            .subspan(f * rotation_floats, rotation_floats));
+    wire::PackTranslation(
+        clip.translation(f, *hips),
+        absl::MakeSpan(out.hips_translations)
+            .subspan(static_cast<size_t>(f) * wire::kTranslationFloats,
+                     wire::kTranslationFloats));
   }
   return out;
 }
 
 void AppendFrames(const WireClip& clip, int64_t first, int count,
                   v1::PoseBlock* block) {
-  const size_t per_frame = static_cast<size_t>(clip.num_joints) * 4;
+  const size_t per_frame =
+      static_cast<size_t>(clip.num_joints) * wire::kRotationFloats;
   for (int k = 0; k < count; ++k) {
     const size_t f = static_cast<size_t>((first + k) % clip.num_frames);
     const float* r = clip.rotations.data() + f * per_frame;
     block->mutable_rotations()->Add(r, r + per_frame);
-    const float* t = clip.hips_translations.data() + f * 3;
-    block->mutable_hips_translations()->Add(t, t + 3);
+    const float* t =
+        clip.hips_translations.data() + f * wire::kTranslationFloats;
+    block->mutable_hips_translations()->Add(t, t + wire::kTranslationFloats);
   }
   block->set_frame_count(block->frame_count() + count);
-}
-
-absl::StatusOr<std::vector<int>> MapJoints(
-    const google::protobuf::RepeatedPtrField<std::string>& names,
-    const motion::Skeleton& skeleton) {
-  if (names.size() != skeleton.num_joints()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("the server streams ", names.size(),
-                     " joints, the clip has ", skeleton.num_joints()));
-  }
-  std::vector<int> out(names.size());
-  std::vector<bool> seen(names.size(), false);
-  for (int i = 0; i < names.size(); ++i) {
-    const std::optional<int> j = skeleton.Find(names[i]);
-    if (!j || seen[*j]) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("the server's joint ", i, " '", names[i],
-                       j ? "' is repeated" : "' is not in the clip"));
-    }
-    seen[*j] = true;
-    out[i] = *j;
-  }
-  return out;
 }
 
 OutputCollector::OutputCollector(int num_joints, int64_t max_frames)
@@ -159,13 +143,10 @@ absl::Status OutputCollector::Add(const v1::PoseBlock& block) {
         absl::StrCat("output block of ", count, " frames at frame ", frames_,
                      " goes past the ", max_frames_, " frames expected"));
   }
-  if (block.rotations_size() != count * num_joints_ * 4 ||
-      block.hips_translations_size() != count * 3) {
+  if (absl::Status s = wire::CheckPoseBlockSizes(block, num_joints_, "frames");
+      !s.ok()) {
     return absl::InternalError(
-        absl::StrCat("output block at frame ", frames_, ": ",
-                     block.rotations_size(), " rotation and ",
-                     block.hips_translations_size(), " translation floats for ",
-                     count, " frames of ", num_joints_, " joints"));
+        absl::StrCat("output block at frame ", frames_, ": ", s.message()));
   }
   rotations_.insert(rotations_.end(), block.rotations().begin(),
                     block.rotations().end());
@@ -192,27 +173,33 @@ absl::StatusOr<motion::Motion> OutputCollector::Assemble(
   const std::optional<int> hips = content.skeleton.Find("Hips");
   if (!hips) return absl::InvalidArgumentError("the clip has no joint Hips");
   motion::Motion out = content;
+  const size_t rotation_floats =
+      static_cast<size_t>(wire::kRotationFloats) * num_joints_;
   for (int f = 0; f < content.num_frames; ++f) {
-    const float* r =
-        rotations_.data() + static_cast<size_t>(f) * num_joints_ * 4;
-    for (int i = 0; i < num_joints_; ++i) {
-      const Eigen::Quaterniond q(r[4 * i], r[4 * i + 1], r[4 * i + 2],
-                                 r[4 * i + 3]);
-      const double norm = q.norm();
+    const absl::Span<Eigen::Quaterniond> rotations =
+        absl::MakeSpan(out.rotations)
+            .subspan(static_cast<size_t>(f) * num_joints_, num_joints_);
+    wire::UnpackRotations(absl::MakeConstSpan(rotations_)
+                              .subspan(f * rotation_floats, rotation_floats),
+                          wire_to_joint, rotations);
+    for (int j = 0; j < num_joints_; ++j) {
+      const double norm = rotations[j].norm();
       if (!std::isfinite(norm) || norm < 1e-6) {
-        return absl::InternalError(
-            absl::StrCat("output frame ", f, " joint '",
-                         content.skeleton.joint(wire_to_joint[i]).name,
-                         "': rotation is not a finite non-zero quaternion"));
+        return absl::InternalError(absl::StrCat(
+            "output frame ", f, " joint '", content.skeleton.joint(j).name,
+            "': rotation is not a finite non-zero quaternion"));
       }
-      out.rotation(f, wire_to_joint[i]) = q.normalized();
+      rotations[j].normalize();
     }
-    const float* t = hips_translations_.data() + static_cast<size_t>(f) * 3;
-    if (!std::isfinite(t[0]) || !std::isfinite(t[1]) || !std::isfinite(t[2])) {
+    const Eigen::Vector3d t = wire::UnpackTranslation(
+        absl::MakeConstSpan(hips_translations_)
+            .subspan(static_cast<size_t>(f) * wire::kTranslationFloats,
+                     wire::kTranslationFloats));
+    if (!t.allFinite()) {
       return absl::InternalError(
           absl::StrCat("output frame ", f, ": Hips translation is not finite"));
     }
-    out.translation(f, *hips) = Eigen::Vector3d(t[0], t[1], t[2]);
+    out.translation(f, *hips) = t;
   }
   return out;
 }

@@ -30,8 +30,8 @@ absl::StatusOr<std::string> ReadFileText(const std::string& path,
 absl::StatusOr<std::string> SkeletonHeader(absl::string_view bvh_text,
                                            absl::string_view source);
 
-// A clip's poses in wire layout (see PoseBlock in gestyle.proto), in the
-// clip's joint order.
+// A clip's poses in wire layout (gestyle/wire/poses.h), in the clip's joint
+// order.
 struct WireClip {
   int num_joints = 0;
   int num_frames = 0;
@@ -49,13 +49,6 @@ absl::StatusOr<WireClip> ToWire(const motion::Motion& clip);
 void AppendFrames(const WireClip& clip, int64_t first, int count,
                   v1::PoseBlock* block);
 
-// For each joint the server names (StreamReady.joint_names, wire order) its
-// index in `skeleton`. InvalidArgument when the count differs, a name is
-// unknown or repeated.
-absl::StatusOr<std::vector<int>> MapJoints(
-    const google::protobuf::RepeatedPtrField<std::string>& names,
-    const motion::Skeleton& skeleton);
-
 // Collects one stream's output: blocks must follow each other from frame 0
 // without gap or overlap and hold `num_joints` rotations and one Hips
 // translation per frame. Never holds more than `max_frames` frames.
@@ -69,7 +62,8 @@ class OutputCollector {
   int64_t frames() const { return frames_; }
 
   // The stylized clip on the content's skeleton: output rotations for every
-  // joint (`wire_to_joint` from MapJoints), the Hips translation from the
+  // joint (`wire_to_joint` from wire::MapJoints of StreamReady.joint_names
+  // onto the content's skeleton), the Hips translation from the
   // output, every other joint's translation from the content. Internal
   // error when the output does not cover exactly the content's frames or
   // holds a rotation that is not a finite non-zero quaternion.

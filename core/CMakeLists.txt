@@ -1,6 +1,7 @@
 # core: pure C++ (Eigen + Abseil). No gRPC, protobuf or libtorch here.
 add_library(gestyle_core
   src/motion/bvh.cc
+  src/motion/dataset_names.cc
   src/motion/kinematics.cc
   src/motion/motion.cc
   src/motion/pose_distance.cc
@@ -10,9 +11,12 @@ add_library(gestyle_core
   src/motion/rotation.cc
   src/motion/skeleton.cc
   src/model/autoencoder.cc
+  src/model/kernels.cc
+  src/model/kernels_avx512.cc
   src/model/layers.cc
   src/model/model.cc
   src/model/safetensors.cc
+  src/model/streaming.cc
   src/model/tokens.cc
   src/model/transformer.cc
   src/stylize/anchor.cc
@@ -25,8 +29,12 @@ add_library(gestyle_core
   src/eval/protocol.cc
   src/eval/quality.cc
 )
+# The one file with AVX-512 code (kernels.h: chosen at run time, the build's
+# baseline stays GESTYLE_ARCH_FLAGS).
+set_source_files_properties(src/model/kernels_avx512.cc PROPERTIES
+  COMPILE_OPTIONS "-mavx512f;-mavx512vl;-mavx512bw;-mavx512dq")
 target_include_directories(gestyle_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(gestyle_core PUBLIC
   Eigen3::Eigen
-  absl::status absl::statusor absl::flat_hash_map absl::flat_hash_set absl::strings absl::str_format absl::span
+  absl::function_ref absl::status absl::statusor absl::flat_hash_map absl::flat_hash_set absl::strings absl::str_format absl::span
 )

@@ -26,3 +26,7 @@ target_include_directories(gestyle_proto SYSTEM PUBLIC ${GEN_DIR})
 target_link_libraries(gestyle_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 # Generated code is not ours to keep warning-free.
 target_compile_options(gestyle_proto PRIVATE -w)
+
+# Conversions between these messages and core types, shared by server and
+# client.
+add_subdirectory(wire)

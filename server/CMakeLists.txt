@@ -13,7 +13,7 @@ target_include_directories(gestyle_server_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}
 find_package(prometheus-cpp REQUIRED)
 find_package(OpenSSL REQUIRED)  # SHA-256 style ids
 target_link_libraries(gestyle_server_lib PUBLIC
-  gestyle_core gestyle_proto prometheus-cpp::pull OpenSSL::Crypto
+  gestyle_core gestyle_proto gestyle_wire prometheus-cpp::pull OpenSSL::Crypto
   absl::synchronization absl::time absl::any_invocable absl::flat_hash_set)
 
 add_executable(gestyle-server main.cc)

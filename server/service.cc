@@ -10,11 +10,10 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
-#include "gestyle/model/config.h"
 #include "gestyle/motion/bvh.h"
 #include "gestyle/stylize/pipeline.h"
 #include "gestyle/stylize/stream_session.h"
-#include "gestyle/stylize/transfer.h"
+#include "gestyle/wire/fields.h"
 #include "google/protobuf/unknown_field_set.h"
 #include "model_info.h"
 #include "style_id.h"
@@ -214,24 +213,6 @@ std::optional<StyleRegistry::ListCursor> DecodePageToken(
 
 }  // namespace
 
-absl::StatusOr<stylize::Method> MethodFromWire(v1::Method method,
-                                               absl::string_view field) {
-  switch (method) {
-    case v1::METHOD_UNSPECIFIED:
-    case v1::METHOD_SOFT_SWAP:
-      return stylize::Method::kSoft;
-    case v1::METHOD_HARD_SWAP:
-      return stylize::Method::kHard;
-    case v1::METHOD_AVATAR_NET:
-      return stylize::Method::kAvatarNet;
-    case v1::METHOD_ADAIN:
-      return stylize::Method::kAdaIN;
-    default:
-      return absl::InvalidArgumentError(absl::StrCat(
-          std::string(field), ": unknown value ", static_cast<int>(method)));
-  }
-}
-
 void MarkUnread(google::protobuf::Message* message) {
   message->Clear();
   message->GetReflection()->MutableUnknownFields(message)->AddVarint(
@@ -243,14 +224,6 @@ bool ReadFailedToParse(const google::protobuf::Message& message) {
       message.GetReflection()->GetUnknownFields(message);
   return !(unknown.field_count() == 1 &&
            unknown.field(0).number() == kUnreadMarkerField);
-}
-
-absl::Status CheckWireStrength(float strength, absl::string_view field) {
-  // One definition of the valid range (core's); the message names the
-  // request field.
-  if (stylize::CheckStrength(strength, field).ok()) return absl::OkStatus();
-  return absl::InvalidArgumentError(
-      absl::StrCat(field, ": ", strength, " is outside [0, 1]"));
 }
 
 grpc::Status ToGrpc(const absl::Status& status) {
@@ -584,20 +557,17 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
     if (!content.ok()) return fail(content.status());
     stylize::StylizeOptions options;
     absl::StatusOr<stylize::Method> method =
-        MethodFromWire(request->method(), "method");
+        wire::MethodFromWire(request->method(), "method");
     if (!method.ok()) return fail(method.status());
     options.method = *method;
     if (request->has_lookahead_tokens()) {
-      if (request->lookahead_tokens() >
-          static_cast<uint32_t>(model::kMaxLookahead)) {
-        return fail(absl::InvalidArgumentError(
-            absl::StrCat("lookahead_tokens: ", request->lookahead_tokens(),
-                         " is outside 0..", model::kMaxLookahead)));
-      }
-      options.lookahead_tokens = static_cast<int>(request->lookahead_tokens());
+      absl::StatusOr<int> lookahead = wire::LookaheadFromWire(
+          request->lookahead_tokens(), "lookahead_tokens");
+      if (!lookahead.ok()) return fail(lookahead.status());
+      options.lookahead_tokens = *lookahead;
     }
     if (request->has_strength()) {
-      if (absl::Status s = CheckWireStrength(request->strength(), "strength");
+      if (absl::Status s = wire::CheckStrength(request->strength(), "strength");
           !s.ok()) {
         return fail(s);
       }

@@ -138,15 +138,6 @@ class GestyleServiceImpl final
   WorkerPool clip_pool_;
 };
 
-// The wire method (UNSPECIFIED = soft swap); InvalidArgument naming `field`
-// for a value this server does not know.
-absl::StatusOr<stylize::Method> MethodFromWire(v1::Method method,
-                                               absl::string_view field);
-
-// OK for a strength in [0, 1]; else InvalidArgument "<field>: S is outside
-// [0, 1]" (NaN included).
-absl::Status CheckWireStrength(float strength, absl::string_view field);
-
 // gRPC's callback API reports a message that fails to parse exactly as the
 // end of the stream (OnReadDone(false)). A reactor calls MarkUnread on its
 // message before each StartRead; after OnReadDone(false),

@@ -1,14 +1,10 @@
 #include "stylize_reactor.h"
 
-#include <cmath>
 #include <string>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
-#include "absl/strings/str_join.h"
-#include "gestyle/model/config.h"
-#include "gestyle/motion/bvh.h"
-#include "gestyle/stylize/transfer.h"
+#include "gestyle/wire/poses.h"
 #include "grpc/grpc.h"
 #include "log.h"
 #include "service.h"
@@ -121,176 +117,87 @@ void StylizeReactor::OnReadDone(bool ok) {
 }
 
 void StylizeReactor::Configure() {
-  auto fail = [this](grpc::StatusCode code, std::string message) {
+  if (absl::Status s = ApplyConfig(); !s.ok()) {
     {
       absl::MutexLock lock(&mu_);
       task_running_ = false;
     }
-    RequestFinish(grpc::Status(code, message));
-  };
+    RequestFinish(ToGrpc(s));
+    return;
+  }
+  ReadNext();
+}
+
+absl::Status StylizeReactor::ApplyConfig() {
   if (request_.kind_case() != v1::StylizeRequest::kConfig) {
-    return fail(grpc::StatusCode::INVALID_ARGUMENT,
-                "the first message of a stream must be a config");
+    return absl::InvalidArgumentError(
+        "the first message of a stream must be a config");
   }
   const v1::StreamConfig& config = request_.config();
-  absl::StatusOr<stylize::Method> method =
-      MethodFromWire(config.method(), "config.method");
-  if (!method.ok()) {
-    return fail(grpc::StatusCode::INVALID_ARGUMENT,
-                std::string(method.status().message()));
-  }
-  if (config.lookahead_tokens() > static_cast<uint32_t>(model::kMaxLookahead)) {
-    return fail(
-        grpc::StatusCode::INVALID_ARGUMENT,
-        absl::StrCat("config.lookahead_tokens: ", config.lookahead_tokens(),
-                     " is outside 0..", model::kMaxLookahead));
-  }
-  const double fps =
-      config.input_fps() == 0 ? model::kModelFps : config.input_fps();
-  if (!std::isfinite(fps) || fps < 1 || fps > 1000) {
-    return fail(grpc::StatusCode::INVALID_ARGUMENT,
-                absl::StrCat("config.input_fps: ", fps, " is outside 1..1000"));
-  }
   if (config.style_id().empty()) {
-    return fail(grpc::StatusCode::INVALID_ARGUMENT, "config.style_id is empty");
+    return absl::InvalidArgumentError("config.style_id is empty");
   }
-  float strength = stylize::kDefaultStrength;
-  if (config.has_strength()) {
-    if (absl::Status s =
-            CheckWireStrength(config.strength(), "config.strength");
-        !s.ok()) {
-      return fail(grpc::StatusCode::INVALID_ARGUMENT, std::string(s.message()));
-    }
-    strength = config.strength();
-  }
-
-  motion::Skeleton skeleton = service_->default_skeleton();
-  if (!config.skeleton_bvh().empty()) {
-    absl::StatusOr<motion::Motion> parsed =
-        motion::ParseBvh(config.skeleton_bvh(), "config.skeleton_bvh");
-    if (!parsed.ok()) {
-      return fail(grpc::StatusCode::INVALID_ARGUMENT,
-                  std::string(parsed.status().message()));
-    }
-    skeleton = parsed->skeleton;
-  }
-  num_joints_ = skeleton.num_joints();
-  wire_to_joint_.resize(num_joints_);
-  if (config.joint_names_size() == 0) {
-    for (int j = 0; j < num_joints_; ++j) wire_to_joint_[j] = j;
-  } else {
-    if (config.joint_names_size() != num_joints_) {
-      std::vector<std::string> names;
-      for (const motion::Joint& j : skeleton.joints()) names.push_back(j.name);
-      return fail(
-          grpc::StatusCode::INVALID_ARGUMENT,
-          absl::StrCat("config.joint_names: ", config.joint_names_size(),
-                       " names given, the skeleton has ", num_joints_, ": ",
-                       absl::StrJoin(names, ",")));
-    }
-    std::vector<bool> seen(num_joints_, false);
-    for (int i = 0; i < num_joints_; ++i) {
-      std::optional<int> j = skeleton.Find(config.joint_names(i));
-      if (!j || seen[*j]) {
-        return fail(grpc::StatusCode::INVALID_ARGUMENT,
-                    absl::StrCat(
-                        "config.joint_names[", i, "]: '", config.joint_names(i),
-                        j ? "' is repeated" : "' is not in the skeleton"));
-      }
-      seen[*j] = true;
-      wire_to_joint_[i] = *j;
-    }
-  }
-
+  absl::StatusOr<wire::StreamSettings> settings =
+      wire::ParseStreamConfig(config, service_->default_skeleton());
+  if (!settings.ok()) return settings.status();
+  v1::StylizeResponse response;
   if (service_->options().echo) {
     // Transport-only mode for measuring the serving ceiling: poses come back
     // unchanged, with no model work and no latency.
-    configured_ = true;
     style_id_ = "(echo)";
-    v1::StylizeResponse response;
-    v1::StreamReady* ready = response.mutable_ready();
-    ready->set_model_id("echo");
-    for (int i = 0; i < num_joints_; ++i) {
-      ready->add_joint_names(skeleton.joint(wire_to_joint_[i]).name);
-    }
-    ready->set_model_fps(model::kModelFps);
-    ready->set_input_fps(fps);
-    ready->set_method(config.method());
-    ready->set_strength(strength);
-    Enqueue(std::move(response));
-    ReadNext();
-    return;
+    *response.mutable_ready() = wire::MakeStreamReady(*settings, "echo", 0);
+  } else {
+    if (absl::Status s = OpenSession(config, *settings); !s.ok()) return s;
+    *response.mutable_ready() = wire::MakeStreamReady(
+        *settings, service_->model()->id(), session_->latency_frames());
   }
+  num_joints_ = settings->skeleton.num_joints();
+  wire_to_joint_ = std::move(settings->wire_to_joint);
+  frame_rotations_.assign(num_joints_, Eigen::Quaterniond::Identity());
+  next_input_frame_ = settings->options.start_frame;
+  first_frame_ = settings->options.start_frame;
+  configured_ = true;
+  Enqueue(std::move(response));
+  return absl::OkStatus();
+}
+
+absl::Status StylizeReactor::OpenSession(const v1::StreamConfig& config,
+                                         const wire::StreamSettings& settings) {
   if (absl::Status s = CheckStyleId(config.style_id(), "config.style_id");
       !s.ok()) {
-    return fail(grpc::StatusCode::INVALID_ARGUMENT, std::string(s.message()));
+    return s;
   }
   absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
       service_->registry().Get(config.style_id());
-  if (!style.ok()) {
-    return fail(ToGrpc(style.status()).error_code(),
-                std::string(style.status().message()));
-  }
-  stylize::StreamOptions options;
-  options.method = *method;
-  options.lookahead_tokens = static_cast<int>(config.lookahead_tokens());
-  options.input_fps = fps;
-  options.strength = strength;
-  if (config.start_frame() > static_cast<uint64_t>(stylize::kMaxStartFrame)) {
-    return fail(grpc::StatusCode::INVALID_ARGUMENT,
-                absl::StrCat("config.start_frame: ", config.start_frame(),
-                             " is outside 0..", stylize::kMaxStartFrame));
-  }
-  options.start_frame = static_cast<int64_t>(config.start_frame());
+  if (!style.ok()) return style.status();
   absl::StatusOr<stylize::StreamSession> session =
       stylize::StreamSession::Create(service_->model(), *std::move(style),
-                                     skeleton, options);
+                                     settings.skeleton, settings.options);
   if (!session.ok()) {
     // The style was found above, so NotFound names a model joint the
     // client's skeleton lacks: the client's argument, not a missing entity.
-    const grpc::StatusCode code =
+    return absl::Status(
         session.status().code() == absl::StatusCode::kNotFound
-            ? grpc::StatusCode::INVALID_ARGUMENT
-            : ToGrpc(session.status()).error_code();
-    return fail(code, absl::StrCat(config.skeleton_bvh().empty()
-                                       ? "config: "
-                                       : "config.skeleton_bvh: ",
-                                   session.status().message()));
+            ? absl::StatusCode::kInvalidArgument
+            : session.status().code(),
+        absl::StrCat(config.skeleton_bvh().empty() ? "config: "
+                                                   : "config.skeleton_bvh: ",
+                     session.status().message()));
   }
   session_.emplace(*std::move(session));
   style_id_ = config.style_id();
+  const stylize::StreamOptions& options = settings.options;
   LogEvent(
       "stream_start",
       {{"stream", stream_id_},
        {"style", style_id_},
        {"peer", context_->peer()},
-       {"fps", fps},
-       {"method", std::string(stylize::MethodName(*method))},
+       {"fps", options.input_fps},
+       {"method", std::string(stylize::MethodName(options.method))},
        {"lookahead", static_cast<int64_t>(options.lookahead_tokens)},
-       {"strength", static_cast<double>(strength)},
+       {"strength", static_cast<double>(options.strength)},
        {"latency_frames", static_cast<int64_t>(session_->latency_frames())}});
-  frame_rotations_.assign(num_joints_, Eigen::Quaterniond::Identity());
-  next_input_frame_ = options.start_frame;
-  first_frame_ = options.start_frame;
-  configured_ = true;
-
-  v1::StylizeResponse response;
-  v1::StreamReady* ready = response.mutable_ready();
-  ready->set_model_id(service_->model()->id());
-  for (int i = 0; i < num_joints_; ++i) {
-    ready->add_joint_names(skeleton.joint(wire_to_joint_[i]).name);
-  }
-  ready->set_model_fps(model::kModelFps);
-  ready->set_input_fps(fps);
-  ready->set_latency_frames(session_->latency_frames());
-  ready->set_latency_seconds(session_->latency_frames() / fps);
-  ready->set_lookahead_tokens(options.lookahead_tokens);
-  ready->set_strength(options.strength);
-  ready->set_method(config.method() == v1::METHOD_UNSPECIFIED
-                        ? v1::METHOD_SOFT_SWAP
-                        : config.method());
-  Enqueue(std::move(response));
-  ReadNext();
+  return absl::OkStatus();
 }
 
 void StylizeReactor::ProcessBlock() {
@@ -315,15 +222,9 @@ void StylizeReactor::ProcessBlock() {
                              ", expected ", next_input_frame_,
                              " (blocks must be contiguous)"));
   }
-  if (block.rotations_size() != count * num_joints_ * 4) {
-    return fail(absl::StrCat("poses.rotations: ", block.rotations_size(),
-                             " floats for ", count, " frames of ", num_joints_,
-                             " joints, expected ", count * num_joints_ * 4));
-  }
-  if (block.hips_translations_size() != count * 3) {
-    return fail(absl::StrCat(
-        "poses.hips_translations: ", block.hips_translations_size(),
-        " floats for ", count, " frames, expected ", count * 3));
+  if (absl::Status s = wire::CheckPoseBlockSizes(block, num_joints_, "poses");
+      !s.ok()) {
+    return fail(std::string(s.message()));
   }
   v1::StylizeResponse response;
   v1::PoseBlock* out = response.mutable_frames();
@@ -337,14 +238,9 @@ void StylizeReactor::ProcessBlock() {
   }
   absl::Status status;
   for (int64_t k = 0; k < count && status.ok(); ++k) {
-    const float* r = block.rotations().data() + k * num_joints_ * 4;
-    for (int i = 0; i < num_joints_; ++i) {
-      frame_rotations_[wire_to_joint_[i]] = Eigen::Quaterniond(
-          r[4 * i], r[4 * i + 1], r[4 * i + 2], r[4 * i + 3]);
-    }
-    const float* t = block.hips_translations().data() + k * 3;
-    status =
-        session_->Push(frame_rotations_, Eigen::Vector3d(t[0], t[1], t[2]));
+    const Eigen::Vector3d hips = wire::ReadFrame(
+        block, k, wire_to_joint_, absl::MakeSpan(frame_rotations_));
+    status = session_->Push(frame_rotations_, hips);
     if (!status.ok()) {
       status = absl::InvalidArgumentError(absl::StrCat(
           "poses frame ", next_input_frame_, ": ", status.message()));
@@ -382,17 +278,8 @@ void StylizeReactor::DrainSession(v1::PoseBlock* out) {
     if (out->frame_count() == 0) {
       out->set_first_frame(first_frame_ + frame.index);
     }
-    out->set_frame_count(out->frame_count() + 1);
-    for (int i = 0; i < num_joints_; ++i) {
-      const Eigen::Quaterniond& q = frame.rotations[wire_to_joint_[i]];
-      out->add_rotations(static_cast<float>(q.w()));
-      out->add_rotations(static_cast<float>(q.x()));
-      out->add_rotations(static_cast<float>(q.y()));
-      out->add_rotations(static_cast<float>(q.z()));
-    }
-    for (int a = 0; a < 3; ++a) {
-      out->add_hips_translations(static_cast<float>(frame.hips_translation[a]));
-    }
+    wire::AppendFrame(frame.rotations, frame.hips_translation, wire_to_joint_,
+                      out);
   }
 }
 

@@ -19,10 +19,12 @@
 
 #include "Eigen/Geometry"
 #include "absl/base/thread_annotations.h"
+#include "absl/status/status.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "gestyle/stylize/stream_session.h"
 #include "gestyle/v1/gestyle.grpc.pb.h"
+#include "gestyle/wire/stream.h"
 
 namespace gestyle::server {
 
@@ -55,6 +57,13 @@ class StylizeReactor final
   void Configure();
   void ProcessBlock();
   void FlushTail();
+
+  // Configure's work: checks the config, opens the session (not in echo
+  // mode) and queues the ready message; an error is the status the stream
+  // finishes with. OpenSession resolves the style and creates the session.
+  absl::Status ApplyConfig();
+  absl::Status OpenSession(const v1::StreamConfig& config,
+                           const wire::StreamSettings& settings);
 
   // Appends output frames to the write queue; `block` must be contiguous
   // with anything already queued.

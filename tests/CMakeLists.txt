@@ -26,6 +26,7 @@ endfunction()
 
 gestyle_test(gestyle_motion_test
   core/motion/bvh_test.cc
+  core/motion/dataset_names_test.cc
   core/motion/kinematics_test.cc
   core/motion/pose_distance_test.cc
   core/motion/representation_test.cc
@@ -36,9 +37,11 @@ gestyle_test(gestyle_motion_test
 
 gestyle_test(gestyle_model_test
   core/model/autoencoder_test.cc
+  core/model/kernels_test.cc
   core/model/layers_test.cc
   core/model/model_test.cc
   core/model/safetensors_test.cc
+  core/model/streaming_test.cc
   core/model/tokens_test.cc
   core/model/transformer_test.cc
 )
@@ -108,6 +111,18 @@ target_link_libraries(gestyle_server_abuse_test PRIVATE gestyle_server_lib
 add_dependencies(gestyle_server_abuse_test gestyle-server)
 gtest_discover_tests(gestyle_server_abuse_test DISCOVERY_TIMEOUT 120
                      PROPERTIES LABELS integration TIMEOUT 120)
+
+# The wire conversions server and client share (proto/wire): no server.
+add_executable(gestyle_wire_test
+  proto/wire/fields_test.cc
+  proto/wire/joints_test.cc
+  proto/wire/poses_test.cc
+  proto/wire/stream_test.cc
+)
+target_link_libraries(gestyle_wire_test PRIVATE gestyle_wire
+                      GTest::gtest_main GTest::gmock)
+gtest_discover_tests(gestyle_wire_test DISCOVERY_TIMEOUT 120
+                     PROPERTIES LABELS wire)
 
 add_subdirectory(client)
 add_subdirectory(deploy)

@@ -1,15 +1,14 @@
 #include "train/data.h"
 
 #include <algorithm>
-#include <array>
 #include <cassert>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <system_error>
 #include <utility>
 
 #include "absl/strings/ascii.h"
-#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "gestyle/model/config.h"
@@ -21,19 +20,7 @@
 namespace gestyle::train {
 namespace {
 
-// Debian's Abseil keeps absl::string_view distinct from std::string_view.
-constexpr absl::string_view kPrefix = "dataset-1_";
 constexpr absl::string_view kSuffix = ".bvh";
-
-bool ValidPart(absl::string_view s) {
-  if (s.empty()) return false;
-  for (char c : s) {
-    if (!(absl::ascii_isalnum(static_cast<unsigned char>(c)) || c == '-')) {
-      return false;
-    }
-  }
-  return true;
-}
 
 absl::StatusOr<std::string> ReadText(const std::string& path) {
   std::error_code ec;
@@ -58,33 +45,6 @@ absl::StatusOr<std::string> ReadText(const std::string& path) {
 }
 
 }  // namespace
-
-std::optional<ClipName> ParseClipName(std::string_view file_name_std) {
-  absl::string_view file_name(file_name_std.data(), file_name_std.size());
-  if (!absl::StartsWith(file_name, kPrefix) ||
-      !absl::EndsWith(file_name, kSuffix)) {
-    return std::nullopt;
-  }
-  file_name.remove_prefix(kPrefix.size());
-  file_name.remove_suffix(kSuffix.size());
-  const std::vector<absl::string_view> parts = absl::StrSplit(file_name, '_');
-  if (parts.size() != 3 || !ValidPart(parts[0]) || !ValidPart(parts[1]) ||
-      parts[2].empty() ||
-      !std::all_of(parts[2].begin(), parts[2].end(), [](char c) {
-        return absl::ascii_isdigit(static_cast<unsigned char>(c));
-      })) {
-    return std::nullopt;
-  }
-  return ClipName{std::string(parts[0]), std::string(parts[1]),
-                  std::string(parts[2])};
-}
-
-bool IsGestureContent(std::string_view content) {
-  static constexpr std::array<std::string_view, 6> kGestures = {
-      "bow", "bye", "byebye", "call", "guide", "respond"};
-  return std::find(kGestures.begin(), kGestures.end(), content) !=
-         kGestures.end();
-}
 
 std::vector<std::string> ParseStyleList(std::string_view csv_std) {
   const absl::string_view csv(csv_std.data(), csv_std.size());
@@ -126,19 +86,20 @@ absl::StatusOr<DataSet> LoadDataSet(const std::vector<std::string>& files,
   struct Entry {
     std::string base;
     std::string path;
-    ClipName name;
+    motion::ClipName name;
   };
   DataSet out;
   std::vector<Entry> entries;
   for (const std::string& path : files) {
     const std::string base = std::filesystem::path(path).filename().string();
-    std::optional<ClipName> name = ParseClipName(base);
-    if (!name.has_value()) {
+    std::optional<motion::ClipName> name = motion::ParseClipName(base);
+    if (!name.has_value() || name->prefix != motion::kDatasetPrefix) {
       out.skipped.push_back({base, kSkipUnnamed});
     } else if (std::binary_search(filter.holdout_styles.begin(),
                                   filter.holdout_styles.end(), name->style)) {
       out.skipped.push_back({base, kSkipHeldOut});
-    } else if (filter.gestures_only && !IsGestureContent(name->content)) {
+    } else if (filter.gestures_only &&
+               !motion::IsGestureContent(name->content)) {
       out.skipped.push_back({base, kSkipNotGesture});
     } else {
       entries.push_back({base, path, *std::move(name)});

@@ -5,32 +5,15 @@
 #define GESTYLE_TRAIN_DATA_H_
 
 #include <cstdint>
-#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "gestyle/motion/dataset_names.h"
 #include "gestyle/motion/motion.h"
 
 namespace gestyle::train {
-
-inline constexpr std::string_view kNormalStyle = "normal";
-
-// Bandai Namco Research Motion Dataset 1 names its files
-// dataset-1_{content}_{style}_{id}.bvh; content and style may contain '-'
-// (walk-back, not-confident), never '_'; id is decimal digits.
-struct ClipName {
-  std::string content;
-  std::string style;
-  std::string id;
-};
-// nullopt for any other file name (directories are not part of the name).
-std::optional<ClipName> ParseClipName(std::string_view file_name);
-
-// The gesture contents of the dataset (DESIGN.md "Data and skeleton"): bow,
-// bye, byebye, call, guide, respond.
-bool IsGestureContent(std::string_view content);
 
 // "angry, old,,musical" -> {"angry", "musical", "old"}: trimmed, empty items
 // dropped, sorted, unique.
@@ -42,7 +25,7 @@ absl::StatusOr<std::vector<std::string>> ListBvhFiles(const std::string& dir);
 
 struct Clip {
   std::string path;
-  ClipName name;
+  motion::ClipName name;  // prefix motion::kDatasetPrefix
   motion::Motion motion;  // resampled to kModelFps
 };
 
@@ -66,10 +49,12 @@ struct DataSet {
 
 struct DataFilter {
   std::vector<std::string> holdout_styles;  // sorted (ParseStyleList)
-  bool gestures_only = false;
+  bool gestures_only = false;               // motion::IsGestureContent
 };
 
-// Reads, filters and resamples `files`; the used set is ordered by file name
+// Reads, filters and resamples `files`: a file whose name is not the
+// dataset's (motion::ParseClipName with prefix motion::kDatasetPrefix) is
+// skipped as kSkipUnnamed. The used set is ordered by file name
 // so that the result does not depend on directory order. InvalidArgument
 // naming the file when one cannot be parsed or lacks a profile joint;
 // FailedPrecondition when nothing is left.

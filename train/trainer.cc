@@ -655,7 +655,7 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
     if (!t.ok()) return t.status();
     uppers.push_back(t->upper);
     frames.push_back(clip.motion.num_frames);
-    (clip.name.style == kNormalStyle ? content_ids : style_ids)
+    (clip.name.style == motion::kNeutralStyle ? content_ids : style_ids)
         .push_back(static_cast<int>(i));
   }
   // Content recipe: clips by (content, style), the contents that have both a
@@ -663,9 +663,9 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
   std::map<std::pair<std::string, std::string>, std::vector<int>> by_pair;
   std::map<std::string, std::vector<int>> by_style;
   for (size_t i = 0; i < data->clips.size(); ++i) {
-    const ClipName& n = data->clips[i].name;
+    const motion::ClipName& n = data->clips[i].name;
     by_pair[{n.content, n.style}].push_back(static_cast<int>(i));
-    if (n.style != kNormalStyle) {
+    if (n.style != motion::kNeutralStyle) {
       by_style[n.style].push_back(static_cast<int>(i));
     }
   }
@@ -677,8 +677,8 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
   if (content_recipe) {
     content_ids.clear();
     for (size_t i = 0; i < data->clips.size(); ++i) {
-      const ClipName& n = data->clips[i].name;
-      if (n.style != kNormalStyle) continue;
+      const motion::ClipName& n = data->clips[i].name;
+      if (n.style != motion::kNeutralStyle) continue;
       ContentTask task{static_cast<int>(i), {}};
       for (const auto& [style, clips] : by_style) {
         const bool has_target = by_pair.contains({n.content, style});

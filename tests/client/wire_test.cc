@@ -117,30 +117,6 @@ TEST(AppendFramesTest, LoopsTheClip) {
   EXPECT_EQ(block.hips_translations(3), wire->hips_translations[0]);
 }
 
-TEST(MapJointsTest, MapsByNameAndRefusesMismatches) {
-  const motion::Motion clip = Bundled("bye_normal_001");
-  google::protobuf::RepeatedPtrField<std::string> names;
-  for (int j = clip.num_joints() - 1; j >= 0; --j) {
-    *names.Add() = clip.skeleton.joint(j).name;
-  }
-  absl::StatusOr<std::vector<int>> map = MapJoints(names, clip.skeleton);
-  ASSERT_TRUE(map.ok()) << map.status();
-  EXPECT_EQ(map->front(), clip.num_joints() - 1);
-  EXPECT_EQ(map->back(), 0);
-
-  auto repeated = names;
-  repeated[1] = repeated[0];
-  EXPECT_THAT(MapJoints(repeated, clip.skeleton).status().message(),
-              HasSubstr("repeated"));
-  auto unknown = names;
-  unknown[2] = "Tail";
-  EXPECT_THAT(MapJoints(unknown, clip.skeleton).status().message(),
-              HasSubstr("'Tail' is not in the clip"));
-  auto fewer = names;
-  fewer.RemoveLast();
-  EXPECT_FALSE(MapJoints(fewer, clip.skeleton).ok());
-}
-
 v1::PoseBlock Block(uint64_t first, int count, int joints, float fill) {
   v1::PoseBlock b;
   b.set_first_frame(first);

@@ -18,38 +18,7 @@ namespace {
 
 using ::testing::ElementsAre;
 using ::testing::HasSubstr;
-
-TEST(ClipNameTest, ParsesTheDatasetNaming) {
-  const auto a = ParseClipName("dataset-1_walk-back_not-confident_002.bvh");
-  ASSERT_TRUE(a.has_value());
-  EXPECT_EQ(a->content, "walk-back");
-  EXPECT_EQ(a->style, "not-confident");
-  EXPECT_EQ(a->id, "002");
-  const auto b = ParseClipName("dataset-1_bye_normal_001.bvh");
-  ASSERT_TRUE(b.has_value());
-  EXPECT_EQ(b->content, "bye");
-  EXPECT_EQ(b->style, "normal");
-}
-
-TEST(ClipNameTest, RefusesOtherNames) {
-  for (const char* name :
-       {"dataset-1_bye_normal_001.json", "dataset-2_bye_normal_001.bvh",
-        "dataset-1_bye_001.bvh", "dataset-1_bye_normal_x01.bvh",
-        "dataset-1_bye_normal_.bvh", "dataset-1__normal_001.bvh",
-        "dataset-1_bye_nor mal_001.bvh", "dataset-1_a_b_c_001.bvh",
-        "bye_normal_001.bvh"}) {
-    EXPECT_FALSE(ParseClipName(name).has_value()) << name;
-  }
-}
-
-TEST(ClipNameTest, GestureContents) {
-  for (const char* c : {"bow", "bye", "byebye", "call", "guide", "respond"}) {
-    EXPECT_TRUE(IsGestureContent(c)) << c;
-  }
-  for (const char* c : {"walk", "dash", "punch", "dance-short", "by"}) {
-    EXPECT_FALSE(IsGestureContent(c)) << c;
-  }
-}
+using ::testing::Pair;
 
 TEST(StyleListTest, TrimsSortsAndDeduplicates) {
   EXPECT_THAT(ParseStyleList(" old,angry,, musical ,angry"),
@@ -127,6 +96,38 @@ TEST_F(DataSetTest, GesturesOnlyAndEmptySetAndErrors) {
       LoadDataSet(*ListBvhFiles(dir_.string()), {});
   EXPECT_FALSE(broken.ok());
   EXPECT_THAT(broken.status().message(), HasSubstr("bye_broken_001.bvh"));
+}
+
+TEST_F(DataSetTest, TakesTheDatasetsNamesAndItsGestures) {
+  // Names as motion::ParseClipName reads them; only dataset-1's are used.
+  for (const char* name :
+       {"dataset-1_call_normal_001.bvh", "dataset-1_walk_normal_001.bvh",
+        "dataset-2_bye_normal_001.bvh", "bye_sad_001.bvh"}) {
+    std::filesystem::copy_file(gestyle::testing::BundledClip("bye_normal_001"),
+                               dir_ / name);
+  }
+  const std::vector<std::string> files = *ListBvhFiles(dir_.string());
+  absl::StatusOr<DataSet> gestures = LoadDataSet(files, {{}, true});
+  ASSERT_TRUE(gestures.ok()) << gestures.status();
+  std::vector<std::string> used;
+  for (const Clip& c : gestures->clips) {
+    EXPECT_EQ(c.name.prefix, motion::kDatasetPrefix);
+    used.push_back(c.name.content + "_" + c.name.style);
+  }
+  EXPECT_THAT(used,
+              ElementsAre("bye_happy", "bye_normal", "bye_old", "call_normal"));
+  std::map<std::string, std::string> skipped;
+  for (const SkippedFile& s : gestures->skipped) skipped[s.name] = s.reason;
+  EXPECT_THAT(
+      skipped,
+      ElementsAre(Pair("bye_sad_001.bvh", kSkipUnnamed),
+                  Pair("dataset-1_walk_normal_001.bvh", kSkipNotGesture),
+                  Pair("dataset-2_bye_normal_001.bvh", kSkipUnnamed),
+                  Pair("unnamed.bvh", kSkipUnnamed)));
+  // Without the filter the locomotion clip is used too.
+  absl::StatusOr<DataSet> all = LoadDataSet(files, {});
+  ASSERT_TRUE(all.ok()) << all.status();
+  EXPECT_EQ(all->clips.size(), 5u);
 }
 
 TEST(RngTest, SeededAndReproducibleFromItsState) {

@@ -3,6 +3,7 @@
 #include <cstdint>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <string>
 #include <utility>
 
@@ -33,6 +34,37 @@ void Report(const std::string& what, float diff) {
   std::cout << "[parity] " << what << ": max |torch - core| = " << diff
             << std::endl;
   ::testing::Test::RecordProperty("parity." + what, std::to_string(diff));
+}
+
+// The runtime's side of the whole-model parity: the core model's parts on
+// a clip (kUpperChannels x T), composed as Transfer (train/modules.h)
+// composes the torch modules: encode, tokenize, TE and TD against the style
+// clip's bank (positions from 0), the soft swap, merge, decode both bodies.
+struct CoreOutput {
+  Eigen::MatrixXf upper;
+  Eigen::MatrixXf lower;
+};
+absl::StatusOr<CoreOutput> CoreTransfer(const model::Model& m,
+                                        const Eigen::MatrixXf& content,
+                                        const Eigen::MatrixXf& style,
+                                        int future_limit) {
+  absl::StatusOr<std::shared_ptr<const model::StyleBank>> bank =
+      model::StyleBank::Build(
+          m.transformer(), model::Tokenize(m.encoder().Forward(style)), m.id());
+  if (!bank.ok()) return bank.status();
+  const model::Mat latents = m.encoder().Forward(content);
+  const model::Mat tokens = model::Tokenize(latents);
+  model::Mat decoded(model::kTokenDim, tokens.cols()),
+      swapped(model::kTokenDim, tokens.cols());
+  if (absl::Status s = m.transformer().EncodeDecode(tokens, 0, future_limit,
+                                                    **bank, decoded);
+      !s.ok()) {
+    return s;
+  }
+  model::StyleTransformer::SoftSwap(decoded, **bank, swapped);
+  const model::Mat merged = model::Merge(swapped, latents.cols());
+  return CoreOutput{m.upper_decoder().Decode(merged, content.cols()),
+                    m.lower_decoder().Decode(merged, content.cols())};
 }
 
 class ParityTest : public ::testing::Test {
@@ -245,11 +277,12 @@ TEST_F(ParityTest, StyleDecoderAndSoftSwap) {
   float worst = 0.f;
   for (const auto& [first, f] : std::vector<std::pair<int64_t, int>>{
            {0, model::kOmega}, {0, 2}, {999'999, model::kOmega}}) {
-    model::Mat swapped(model::kTokenDim, content.cols());
-    ASSERT_TRUE(
-        model_->transformer()
-            .Transfer(content, first, f, **bank, model::Swap::kSoft, swapped)
-            .ok());
+    model::Mat decoded(model::kTokenDim, content.cols()),
+        swapped(model::kTokenDim, content.cols());
+    ASSERT_TRUE(model_->transformer()
+                    .EncodeDecode(content, first, f, **bank, decoded)
+                    .ok());
+    model::StyleTransformer::SoftSwap(decoded, **bank, swapped);
     const StyleSide side =
         (*net_)->EncodeStyle(EigenToRows(style).unsqueeze(0));
     const torch::Tensor tokens = (*net_)->TransferTokens(
@@ -282,11 +315,12 @@ TEST_F(ParityTest, StyleLibraryAndSupervisedTerm) {
   EXPECT_LT(MaxAbsDiff(RowsToEigen(side.cls), (*bank)->cls()), kParity);
 
   const int64_t first = 12'345;
-  model::Mat swapped(model::kTokenDim, content.cols());
+  model::Mat decoded(model::kTokenDim, content.cols()),
+      swapped(model::kTokenDim, content.cols());
   ASSERT_TRUE(model_->transformer()
-                  .Transfer(content, first, model::kOmega, **bank,
-                            model::Swap::kSoft, swapped)
+                  .EncodeDecode(content, first, model::kOmega, **bank, decoded)
                   .ok());
+  model::StyleTransformer::SoftSwap(decoded, **bank, swapped);
   const torch::Tensor tokens = (*net_)->TransferTokens(
       EigenToRows(content).unsqueeze(0), first, model::kOmega, side);
   const float d = MaxAbsDiff(RowsToEigen(tokens[0]), swapped);
@@ -310,13 +344,10 @@ TEST_F(ParityTest, StyleLibraryAndSupervisedTerm) {
 }
 
 TEST_F(ParityTest, WholeModelTransfer) {
-  absl::StatusOr<std::shared_ptr<const model::StyleBank>> bank =
-      model_->BuildStyleBank(*style_);
-  ASSERT_TRUE(bank.ok()) << bank.status();
   float worst = 0.f;
   for (int f : {model::kOmega, 4}) {
-    absl::StatusOr<model::TransferResult> core =
-        model_->Transfer(*content_, **bank, {model::Swap::kSoft, f});
+    absl::StatusOr<CoreOutput> core =
+        CoreTransfer(*model_, *content_, *style_, f);
     ASSERT_TRUE(core.ok()) << core.status();
     const TransferOutput ours =
         Transfer(*net_, Batch(*content_), Batch(*style_), f);
@@ -348,13 +379,9 @@ TEST(ShippedModelParityTest, TransferMatchesTheRuntime) {
   const Eigen::MatrixXf style =
       motion::EncodeClip(testing::BundledMotion("bye_old_001"), m->reference())
           ->upper;
-  absl::StatusOr<std::shared_ptr<const model::StyleBank>> bank =
-      m->BuildStyleBank(style);
-  ASSERT_TRUE(bank.ok()) << bank.status();
   float worst = 0.f;
   for (int f : {model::kOmega, 3}) {
-    absl::StatusOr<model::TransferResult> core =
-        m->Transfer(content, **bank, {model::Swap::kSoft, f});
+    absl::StatusOr<CoreOutput> core = CoreTransfer(*m, content, style, f);
     ASSERT_TRUE(core.ok()) << core.status();
     const TransferOutput ours =
         Transfer(net, EigenToChannels(content).unsqueeze(0),

@@ -132,30 +132,6 @@ std::string PairName(const ClipGroup& content, const ClipGroup& style) {
 
 }  // namespace
 
-bool IsLocomotionContent(std::string_view content) {
-  return std::find(kLocomotionContents.begin(), kLocomotionContents.end(),
-                   content) != kLocomotionContents.end();
-}
-
-std::optional<ClipEntry> ParseClipName(std::string_view path) {
-  const size_t slash = path.find_last_of('/');
-  absl::string_view name(path.data(), path.size());
-  if (slash != std::string_view::npos) name.remove_prefix(slash + 1);
-  if (name.size() < 4 ||
-      !absl::EqualsIgnoreCase(name.substr(name.size() - 4), ".bvh")) {
-    return std::nullopt;
-  }
-  name.remove_suffix(4);
-  const std::vector<absl::string_view> parts = absl::StrSplit(name, '_');
-  if (parts.size() < 3) return std::nullopt;
-  const absl::string_view id = parts[parts.size() - 1];
-  const absl::string_view style = parts[parts.size() - 2];
-  const absl::string_view content = parts[parts.size() - 3];
-  if (!AllDigits(id) || style.empty() || content.empty()) return std::nullopt;
-  return ClipEntry{std::string(path), std::string(content), std::string(style),
-                   std::string(id)};
-}
-
 absl::StatusOr<DataSet> ScanDataDir(const std::string& dir) {
   std::error_code ec;
   if (!fs::is_directory(dir, ec)) {
@@ -182,8 +158,10 @@ absl::StatusOr<DataSet> ScanDataDir(const std::string& dir) {
   std::sort(files.begin(), files.end());
   DataSet out;
   for (std::string& f : files) {
-    if (std::optional<ClipEntry> e = ParseClipName(f)) {
-      out.clips.push_back(*std::move(e));
+    if (std::optional<motion::ClipName> name = motion::ParseClipName(f)) {
+      out.clips.push_back(ClipEntry{f, std::move(name->content),
+                                    std::move(name->style),
+                                    std::move(name->id)});
     } else {
       out.unrecognised.push_back(std::move(f));
     }
@@ -234,8 +212,9 @@ absl::StatusOr<std::vector<ClipEntry>> ParseManifest(
       path = fs::path(base_dir) / path;
     ClipEntry entry{path.string(), (*fields)[1], (*fields)[2],
                     absl::StrCat("line ", line_number)};
-    if (std::optional<ClipEntry> named = ParseClipName(entry.path)) {
-      entry.id = named->id;
+    if (std::optional<motion::ClipName> named =
+            motion::ParseClipName(entry.path)) {
+      entry.id = std::move(named->id);
     }
     out.push_back(std::move(entry));
   }
@@ -295,7 +274,10 @@ std::vector<ClipGroup> GroupClips(absl::Span<const ClipEntry> clips,
 std::vector<std::string> GestureContents(absl::Span<const ClipEntry> clips) {
   std::set<std::string> neutral, styled;
   for (const ClipEntry& c : clips) {
-    if (IsLocomotionContent(c.content)) continue;
+    if (motion::IsDatasetContent(c.content) &&
+        !motion::IsGestureContent(c.content)) {
+      continue;
+    }
     (c.style == kNeutralStyle ? neutral : styled).insert(c.content);
   }
   std::vector<std::string> out;
@@ -746,11 +728,9 @@ absl::StatusOr<SwapDiagnostics> DiagnoseCopying(const model::Model& model,
       model::Tokenize(model.encoder().Forward(encoded->upper));
   model::Mat out(model::kTokenDim, tokens.cols());
   model::Mat weights;
-  if (absl::Status s = model.transformer().Transfer(
-          tokens, 0, model::kMaxLookahead, *style.bank,
-          method == stylize::Method::kHard ? model::Swap::kHard
-                                           : model::Swap::kSoft,
-          out, &weights);
+  if (absl::Status s =
+          stylize::SwapClipTokens(model.transformer(), *style.bank, method,
+                                  tokens, model::kMaxLookahead, out, &weights);
       !s.ok()) {
     return s;
   }

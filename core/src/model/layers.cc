@@ -4,8 +4,12 @@
 #include <cassert>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
+#include <utility>
+#include <vector>
 
 #include "gestyle/model/config.h"
+#include "gestyle/model/kernels.h"
 
 namespace gestyle::model {
 namespace {
@@ -51,7 +55,18 @@ void GeluChunk(float* data) {
   v = 0.5f * v * (1.f + p / q);
 }
 
+constexpr internal::GeluCoefficients kGeluCoefficients = {
+    {kAlpha[0], kAlpha[1], kAlpha[2], kAlpha[3], kAlpha[4], kAlpha[5],
+     kAlpha[6]},
+    {kBeta[0], kBeta[1], kBeta[2], kBeta[3], kBeta[4]},
+    kInvSqrt2,
+    4.f};
+
 void GeluContiguous(float* data, std::ptrdiff_t n) {
+  if (ActiveKernelIsa() == KernelIsa::kAvx512) {
+    internal::GeluAvx512(data, n, kGeluCoefficients);
+    return;
+  }
   std::ptrdiff_t i = 0;
   for (; i + kGeluChunk <= n; i += kGeluChunk) GeluChunk(data + i);
   for (; i < n; ++i) data[i] = GeluImpl(data[i]);
@@ -91,7 +106,9 @@ Conv1d::Conv1d(int in_channels, int out_channels, int kernel, int stride,
       padding_(padding),
       weight_(Mat::Zero(out_channels,
                         static_cast<Eigen::Index>(kernel) * in_channels)),
-      bias_(Vec::Zero(out_channels)) {
+      bias_(Vec::Zero(out_channels)),
+      packed_(PackWeights(weight_.data(), weight_.rows(), weight_.rows(),
+                          weight_.cols())) {
   assert(in_channels > 0 && out_channels > 0 && kernel > 0 && stride > 0 &&
          padding >= 0 && "invalid Conv1d geometry");
 }
@@ -103,31 +120,13 @@ int64_t Conv1d::OutputLength(int64_t in_length) const {
 }
 
 void Conv1d::Forward(const ConstMatRef& in, MatRef out) const {
-  const int64_t t_in = in.cols();
-  const int64_t t_out = OutputLength(t_in);
   assert(in.rows() == in_channels_ && "Conv1d input channels");
-  assert(out.rows() == out_channels_ && out.cols() == t_out &&
+  assert(out.rows() == out_channels_ && out.cols() == OutputLength(in.cols()) &&
          "Conv1d output shape");
-  if (t_out == 0) return;
-  out.colwise() = bias_;
-  const Eigen::Index in_stride = in.outerStride();
-  for (int k = 0; k < kernel_; ++k) {
-    // Output t reads input i = t * stride + k - padding; keep 0 <= i < t_in.
-    const int64_t shift = static_cast<int64_t>(k) - padding_;
-    const int64_t lo = shift >= 0 ? 0 : (-shift + stride_ - 1) / stride_;
-    const int64_t last_num = t_in - 1 - shift;
-    if (last_num < 0) continue;
-    const int64_t hi = std::min<int64_t>(last_num / stride_, t_out - 1);
-    if (hi < lo) continue;
-    const int64_t n = hi - lo + 1;
-    const float* first = in.data() + (lo * stride_ + shift) * in_stride;
-    Eigen::Map<const Mat, 0, Eigen::OuterStride<>> taps(
-        first, in_channels_, n, Eigen::OuterStride<>(stride_ * in_stride));
-    out.middleCols(lo, n).noalias() +=
-        weight_.middleCols(static_cast<Eigen::Index>(k) * in_channels_,
-                           in_channels_) *
-        taps;
-  }
+  if (out.cols() == 0) return;
+  Mat padded = Mat::Zero(in_channels_, in.cols() + 2 * padding_);
+  padded.middleCols(padding_, in.cols()) = in;
+  ForwardPadded(padded, out, Activation::kNone);
 }
 
 void Conv1d::ForwardPadded(const ConstMatRef& padded, MatRef out,
@@ -137,25 +136,27 @@ void Conv1d::ForwardPadded(const ConstMatRef& padded, MatRef out,
          "Conv1d shapes");
   assert(n >= 1 && padded.cols() >= (n - 1) * stride_ + kernel_ &&
          "Conv1d padded input too short");
+  // Window t is kernel consecutive columns starting at column t * stride:
+  // kernel * in_channels contiguous floats, in the order of weight_'s taps
+  // (for kernel 1, one column of any stride).
+  GemmArgs gemm;
+  gemm.w = packed_.data();
+  gemm.ldw = PackedRows(out_channels_);
+  gemm.rows = out_channels_;
+  gemm.depth = weight_.cols();
+  gemm.bias = bias_.data();
+  gemm.x = padded.data();
   if (kernel_ == 1) {
-    Eigen::Map<const Mat, 0, Eigen::OuterStride<>> frames(
-        padded.data(), in_channels_, n,
-        Eigen::OuterStride<>(stride_ * padded.outerStride()));
-    out.colwise() = bias_;
-    out.noalias() += weight_ * frames;
+    gemm.ldx = stride_ * padded.outerStride();
   } else {
     assert(padded.outerStride() == in_channels_ &&
            "Conv1d padded input must have contiguous columns");
-    // Window t is kernel consecutive columns starting at column t * stride:
-    // kernel * in_channels contiguous floats, in the order of weight_'s taps.
-    Eigen::Map<const Mat, 0, Eigen::OuterStride<>> windows(
-        padded.data(), static_cast<Eigen::Index>(kernel_) * in_channels_, n,
-        Eigen::OuterStride<>(static_cast<Eigen::Index>(stride_) *
-                             in_channels_));
-    out.colwise() = bias_;
-    out.noalias() += weight_ * windows;
+    gemm.ldx = static_cast<int64_t>(stride_) * in_channels_;
   }
-  // Bias first, so that the GEMM accumulates instead of clearing `out`.
+  gemm.cols = n;
+  gemm.out = out.data();
+  gemm.ldo = out.outerStride();
+  Gemm(gemm);
   if (act == Activation::kGelu) GeluInPlace(out);
 }
 
@@ -170,6 +171,8 @@ void Conv1d::SetTorchWeight(absl::Span<const float> weight) {
       }
     }
   }
+  packed_ = PackWeights(weight_.data(), weight_.rows(), weight_.rows(),
+                        weight_.cols());
 }
 
 std::vector<float> Conv1d::TorchWeight() const {
@@ -187,37 +190,161 @@ std::vector<float> Conv1d::TorchWeight() const {
 
 // ------------------------------------------------------------- Upsample2x
 
+void Upsample2xPadded(const ConstMatRef& padded, int64_t first_output,
+                      MatRef out) {
+  const LayerShape shape = LayerShape::Upsample(static_cast<int>(out.rows()));
+  const int64_t base = shape.FirstPadded(first_output);
+  assert(padded.rows() == out.rows() && "Upsample2x channels");
+  for (Eigen::Index k = 0; k < out.cols(); ++k) {
+    const int64_t t = first_output + k;
+    const auto c = static_cast<Eigen::Index>(shape.FirstPadded(t) - base);
+    assert(c + 1 < padded.cols() && "Upsample2x window too short");
+    if (t % 2 == 0) {
+      out.col(k) = 0.25f * padded.col(c) + 0.75f * padded.col(c + 1);
+    } else {
+      out.col(k) = 0.75f * padded.col(c) + 0.25f * padded.col(c + 1);
+    }
+  }
+}
+
 void Upsample2x(const ConstMatRef& in, MatRef out) {
   const Eigen::Index n = in.cols();
   assert(n >= 1 && "Upsample2x needs at least one column");
   assert(out.rows() == in.rows() && out.cols() == 2 * n &&
          "Upsample2x output shape");
-  for (Eigen::Index j = 0; j < n; ++j) {
-    const Eigen::Index prev = j > 0 ? j - 1 : 0;
-    const Eigen::Index next = j + 1 < n ? j + 1 : n - 1;
-    out.col(2 * j) = 0.25f * in.col(prev) + 0.75f * in.col(j);
-    out.col(2 * j + 1) = 0.75f * in.col(j) + 0.25f * in.col(next);
+  const Layer layer{LayerShape::Upsample(static_cast<int>(in.rows()))};
+  Mat padded(in.rows(), n + 2);
+  padded.middleCols(1, n) = in;
+  layer.FillLead(padded);
+  layer.FillTrail(padded, n + 1);
+  Upsample2xPadded(padded, 0, out);
+}
+
+// ---------------------------------------------------------- layer stacks
+
+void Layer::Forward(const ConstMatRef& window, int64_t first_output,
+                    MatRef out) const {
+  if (shape.kind == LayerShape::Kind::kUpsample2x) {
+    Upsample2xPadded(window, first_output, out);
+  } else {
+    conv->ForwardPadded(window, out, shape.act);
   }
+}
+
+void Layer::FillLead(MatRef padded) const {
+  const int lead = shape.lead();
+  if (shape.kind == LayerShape::Kind::kUpsample2x) {
+    padded.leftCols(lead).colwise() = padded.col(lead);
+  } else {
+    padded.leftCols(lead).setZero();
+  }
+}
+
+void Layer::FillTrail(MatRef padded, int64_t end) const {
+  auto trail = padded.middleCols(end, shape.trail());
+  if (shape.kind == LayerShape::Kind::kUpsample2x) {
+    trail.colwise() = padded.col(end - 1);
+  } else {
+    trail.setZero();
+  }
+}
+
+int64_t StackOutputLength(absl::Span<const Layer> stack, int64_t t) {
+  for (const Layer& layer : stack) t = layer.shape.OutputLength(t);
+  return t;
+}
+
+int64_t StackLastInput(absl::Span<const LayerShape> stack, int64_t out) {
+  for (size_t i = stack.size(); i-- > 0;) out = stack[i].LastInput(out);
+  return out;
+}
+
+int64_t StackLastInput(absl::Span<const Layer> stack, int64_t out) {
+  for (size_t i = stack.size(); i-- > 0;) out = stack[i].shape.LastInput(out);
+  return out;
+}
+
+void ForwardStack(absl::Span<const Layer> stack, const ConstMatRef& in,
+                  MatRef out) {
+  const size_t n = stack.size();
+  assert(n >= 1 && in.cols() >= 1 && in.rows() == stack[0].shape.in_channels &&
+         out.rows() == stack.back().shape.out_channels && "stack shapes");
+  // full[i]: columns of layer i's input; need[i]: the ones the outputs asked
+  // for read (layer i's input is layer i - 1's output).
+  std::vector<int64_t> full(n + 1);
+  std::vector<int64_t> need(n + 1);
+  full[0] = in.cols();
+  for (size_t i = 0; i < n; ++i) {
+    full[i + 1] = stack[i].shape.OutputLength(full[i]);
+  }
+  assert(out.cols() >= 1 && out.cols() <= full[n] && "stack output length");
+  need[n] = out.cols();
+  for (size_t i = n; i-- > 0;) {
+    need[i] = std::min(full[i], stack[i].shape.LastInput(need[i + 1] - 1) + 1);
+  }
+  // Layer i's input with its padding; the trailing padding only when every
+  // column is computed (otherwise no output asked for reads past them).
+  auto padded_input = [&](size_t i) {
+    const LayerShape& s = stack[i].shape;
+    return Mat(s.in_channels, s.lead() + need[i] + s.trail());
+  };
+  auto fill_padding = [&](size_t i, Mat& padded) {
+    stack[i].FillLead(padded);
+    if (need[i] == full[i]) {
+      stack[i].FillTrail(padded, stack[i].shape.lead() + need[i]);
+    }
+  };
+  Mat buffer = padded_input(0);
+  buffer.middleCols(stack[0].shape.lead(), need[0]) = in.leftCols(need[0]);
+  fill_padding(0, buffer);
+  for (size_t i = 0; i + 1 < n; ++i) {
+    Mat next = padded_input(i + 1);
+    stack[i].Forward(buffer, 0,
+                     next.middleCols(stack[i + 1].shape.lead(), need[i + 1]));
+    fill_padding(i + 1, next);
+    buffer = std::move(next);
+  }
+  stack[n - 1].Forward(buffer, 0, out);
 }
 
 // ----------------------------------------------------------------- Linear
 
 Linear::Linear(int in_features, int out_features)
     : weight_(Mat::Zero(out_features, in_features)),
-      bias_(Vec::Zero(out_features)) {}
+      bias_(Vec::Zero(out_features)),
+      packed_(PackWeights(weight_.data(), weight_.rows(), weight_.rows(),
+                          weight_.cols())) {}
+
+namespace {
+
+GemmArgs LinearGemm(const std::vector<float>& packed, const Mat& weight,
+                    const Vec& bias, const ConstMatRef& in, MatRef out) {
+  assert(in.rows() == weight.cols() && out.rows() == weight.rows() &&
+         out.cols() == in.cols() && "Linear shapes");
+  GemmArgs gemm;
+  gemm.w = packed.data();
+  gemm.ldw = PackedRows(weight.rows());
+  gemm.rows = weight.rows();
+  gemm.depth = weight.cols();
+  gemm.bias = bias.data();
+  gemm.x = in.data();
+  gemm.ldx = in.outerStride();
+  gemm.cols = in.cols();
+  gemm.out = out.data();
+  gemm.ldo = out.outerStride();
+  return gemm;
+}
+
+}  // namespace
 
 void Linear::Forward(const ConstMatRef& in, MatRef out) const {
-  assert(in.rows() == weight_.cols() && out.rows() == weight_.rows() &&
-         out.cols() == in.cols() && "Linear shapes");
-  out.colwise() = bias_;
-  out.noalias() += weight_ * in;
+  Gemm(LinearGemm(packed_, weight_, bias_, in, out));
 }
 
 void Linear::ForwardAccumulate(const ConstMatRef& in, MatRef out) const {
-  assert(in.rows() == weight_.cols() && out.rows() == weight_.rows() &&
-         out.cols() == in.cols() && "Linear shapes");
-  out.noalias() += weight_ * in;
-  out.colwise() += bias_;
+  GemmArgs gemm = LinearGemm(packed_, weight_, bias_, in, out);
+  gemm.accumulate = true;
+  Gemm(gemm);
 }
 
 void Linear::SetTorchWeight(absl::Span<const float> weight) {
@@ -226,6 +353,8 @@ void Linear::SetTorchWeight(absl::Span<const float> weight) {
   weight_ = Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic,
                                            Eigen::Dynamic, Eigen::RowMajor>>(
       weight.data(), weight_.rows(), weight_.cols());
+  packed_ = PackWeights(weight_.data(), weight_.rows(), weight_.rows(),
+                        weight_.cols());
 }
 
 std::vector<float> Linear::TorchWeight() const {

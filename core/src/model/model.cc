@@ -11,7 +11,6 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/string_view.h"
-#include "gestyle/model/tokens.h"
 
 namespace gestyle::model {
 namespace {
@@ -344,28 +343,6 @@ std::string MetadataOr(const std::map<std::string, std::string>& metadata,
   return it == metadata.end() ? std::string() : it->second;
 }
 
-absl::Status CheckClip(const ConstMatRef& clip, absl::string_view what) {
-  if (clip.rows() != kUpperChannels) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(what, ": clip has ", clip.rows(), " channels, expected ",
-                     kUpperChannels));
-  }
-  if (clip.cols() < kMinFrames) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(what, ": clip has ", clip.cols(),
-                     " frames; the model needs at least ", kMinFrames));
-  }
-  // x - x is 0 for finite x and NaN otherwise; a vectorised sum finds any.
-  if ((clip.array() - clip.array()).sum() == 0.f) return absl::OkStatus();
-  for (Eigen::Index t = 0; t < clip.cols(); ++t) {
-    if (!clip.col(t).allFinite()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(what, ": frame ", t, " holds NaN or infinity"));
-    }
-  }
-  return absl::OkStatus();
-}
-
 }  // namespace
 
 // Builds Models from Parts; a friend of Model.
@@ -507,39 +484,6 @@ int64_t Model::AutoencoderParameterCount() const {
 
 int64_t Model::ParameterCount() const {
   return AutoencoderParameterCount() + transformer_->ParameterCount();
-}
-
-absl::StatusOr<std::shared_ptr<const StyleBank>> Model::BuildStyleBank(
-    const ConstMatRef& style_upper) const {
-  absl::Status s = CheckClip(style_upper, "style bank");
-  if (!s.ok()) return s;
-  const Mat latents = encoder_->Forward(style_upper);
-  const Mat tokens = Tokenize(latents);
-  return StyleBank::Build(*transformer_, tokens, id_);
-}
-
-absl::StatusOr<TransferResult> Model::Transfer(
-    const ConstMatRef& content_upper, const StyleBank& bank,
-    const TransferOptions& options) const {
-  absl::Status s = CheckClip(content_upper, "transfer");
-  if (!s.ok()) return s;
-  if (bank.model_id() != id_) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("transfer: the style bank was built with model '",
-                     bank.model_id(), "', this model is '", id_, "'"));
-  }
-  const int64_t frames = content_upper.cols();
-  const Mat latents = encoder_->Forward(content_upper);
-  const Mat tokens = Tokenize(latents);
-  Mat swapped(kTokenDim, tokens.cols());
-  TransferResult result;
-  s = transformer_->Transfer(tokens, 0, options.future_limit, bank,
-                             options.swap, swapped, &result.weights);
-  if (!s.ok()) return s;
-  const Mat merged = Merge(swapped, latents.cols());
-  result.upper = upper_->Decode(merged, frames);
-  result.lower = lower_->Decode(merged, frames);
-  return result;
 }
 
 }  // namespace gestyle::model

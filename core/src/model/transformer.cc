@@ -7,6 +7,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/string_view.h"
 
 namespace gestyle::model {
 namespace {
@@ -96,7 +97,6 @@ TokenWorkspace::TokenWorkspace(int64_t max_style_tokens)
       ctx_(kTokenDim),
       y_(kTokenDim),
       m_(kTokenDim),
-      decoded_(kTokenDim),
       scores_(kMaxBandTokens + 1),
       x_band_(kTokenDim, kMaxBandTokens),
       k_band_(kTokenDim, kMaxBandTokens),
@@ -350,88 +350,143 @@ void StyleDecoder::DecodeToken(const ConstVecRef& content_encoded,
 StyleTransformer::StyleTransformer(StyleEncoder encoder, StyleDecoder decoder)
     : encoder_(std::move(encoder)), decoder_(std::move(decoder)) {}
 
-void StyleTransformer::SwapTokens(const ConstMatRef& decoded,
-                                  const StyleBank& bank, Swap swap, MatRef out,
-                                  Mat* weights) {
+namespace {
+
+// Calls f(c0, scores) for consecutive batches of the columns of `decoded`,
+// scores = TE(gs)^T decoded.middleCols(c0, b) (M x b).
+template <typename F>
+void ForEachScoreBatch(const ConstMatRef& decoded, const StyleBank& bank,
+                       F&& f) {
   const Eigen::Index n = decoded.cols();
-  const Eigen::Index m = bank.size();
-  assert(decoded.rows() == kTokenDim && out.rows() == kTokenDim &&
-         out.cols() == n && "SwapTokens shapes");
-  if (weights != nullptr) weights->setZero(m, n);
   const Eigen::Index batch = std::min(n, kBatch);
-  Mat s(m, batch);
+  Mat s(bank.size(), batch);
   for (Eigen::Index c0 = 0; c0 < n; c0 += batch) {
     const Eigen::Index b = std::min(batch, n - c0);
     auto sb = s.leftCols(b);
     sb.noalias() = bank.encoded().transpose() * decoded.middleCols(c0, b);
-    if (swap == Swap::kSoft) {
-      SoftmaxColumnsInPlace(sb);
-      out.middleCols(c0, b).noalias() = bank.tokens() * sb;
-      if (weights != nullptr) weights->middleCols(c0, b) = sb;
-    } else {
-      for (Eigen::Index j = 0; j < b; ++j) {
-        const Eigen::Index best = ArgMax(sb.col(j));
-        out.col(c0 + j) = bank.tokens().col(best);
-        if (weights != nullptr) (*weights)(best, c0 + j) = 1.f;
-      }
-    }
+    f(c0, sb);
   }
 }
 
-absl::Status StyleTransformer::Transfer(const ConstMatRef& content_tokens,
-                                        int64_t first_index, int future_limit,
-                                        const StyleBank& bank, Swap swap,
-                                        MatRef out, Mat* weights) const {
-  const Eigen::Index n = content_tokens.cols();
-  if (content_tokens.rows() != kTokenDim || n < 1) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("Transfer: content tokens are ", content_tokens.rows(),
-                     " x ", n, "; need ", kTokenDim, " x N with N >= 1"));
-  }
-  if (out.rows() != kTokenDim || out.cols() != n) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("Transfer: output is ", out.rows(), " x ", out.cols(),
-                     "; need ", kTokenDim, " x ", n));
-  }
-  if (first_index < 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("Transfer: negative first token index ", first_index));
-  }
-  if (future_limit < 0 || future_limit > kOmega) {
+// The checks of the per-token TD and swaps.
+absl::Status CheckTokenArguments(const ConstVecRef& in, const VecRef& out,
+                                 const StyleBank& bank,
+                                 const TokenWorkspace& ws,
+                                 absl::string_view who) {
+  if (bank.size() > ws.max_style_tokens()) {
     return absl::InvalidArgumentError(absl::StrCat(
-        "Transfer: future limit ", future_limit, " outside [0, ", kOmega, "]"));
+        who, ": the style bank has ", bank.size(),
+        " tokens but the workspace was sized for ", ws.max_style_tokens()));
   }
-  Mat encoded(kTokenDim, n), decoded(kTokenDim, n);
-  encoder_.Forward(content_tokens, first_index, future_limit, encoded, nullptr);
-  decoder_.Forward(encoded, bank.keys(), bank.values(), decoded);
-  SwapTokens(decoded, bank, swap, out, weights);
+  if (in.size() != kTokenDim || out.size() != kTokenDim) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        who, ": token vectors must have ", kTokenDim, " elements"));
+  }
   return absl::OkStatus();
 }
 
-absl::Status StyleTransformer::TransferToken(const ConstVecRef& content_encoded,
-                                             const StyleBank& bank, Swap swap,
-                                             VecRef out,
-                                             TokenWorkspace* ws) const {
-  const Eigen::Index m = bank.size();
-  if (m > ws->max_style_tokens()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "TransferToken: the style bank has ", m,
-        " tokens but the workspace was sized for ", ws->max_style_tokens()));
+}  // namespace
+
+absl::Status StyleTransformer::EncodeDecode(const ConstMatRef& content_tokens,
+                                            int64_t first_index,
+                                            int future_limit,
+                                            const StyleBank& bank,
+                                            MatRef decoded) const {
+  const Eigen::Index n = content_tokens.cols();
+  if (content_tokens.rows() != kTokenDim || n < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("EncodeDecode: content tokens are ", content_tokens.rows(),
+                     " x ", n, "; need ", kTokenDim, " x N with N >= 1"));
   }
-  if (content_encoded.size() != kTokenDim || out.size() != kTokenDim) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "TransferToken: token vectors must have ", kTokenDim, " elements"));
+  if (decoded.rows() != kTokenDim || decoded.cols() != n) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("EncodeDecode: output is ", decoded.rows(), " x ",
+                     decoded.cols(), "; need ", kTokenDim, " x ", n));
   }
-  decoder_.DecodeToken(content_encoded, bank.keys(), bank.values(),
-                       ws->decoded_, ws);
-  auto sim = ws->similarity_.head(m);
-  sim.noalias() = bank.encoded().transpose() * ws->decoded_;
-  if (swap == Swap::kSoft) {
-    SoftmaxInPlace(sim);
-    out.noalias() = bank.tokens() * sim;
-  } else {
-    out = bank.tokens().col(ArgMax(sim));
+  if (first_index < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("EncodeDecode: negative first token index ", first_index));
   }
+  if (future_limit < 0 || future_limit > kOmega) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("EncodeDecode: future limit ", future_limit,
+                     " outside [0, ", kOmega, "]"));
+  }
+  Mat encoded(kTokenDim, n);
+  encoder_.Forward(content_tokens, first_index, future_limit, encoded, nullptr);
+  decoder_.Forward(encoded, bank.keys(), bank.values(), decoded);
+  return absl::OkStatus();
+}
+
+void StyleTransformer::SoftSwap(const ConstMatRef& decoded,
+                                const StyleBank& bank, MatRef out,
+                                Mat* weights) {
+  assert(decoded.rows() == kTokenDim && out.rows() == kTokenDim &&
+         out.cols() == decoded.cols() && "SoftSwap shapes");
+  if (weights != nullptr) weights->setZero(bank.size(), decoded.cols());
+  ForEachScoreBatch(decoded, bank, [&](Eigen::Index c0, auto& sb) {
+    const Eigen::Index b = sb.cols();
+    SoftmaxColumnsInPlace(sb);
+    out.middleCols(c0, b).noalias() = bank.tokens() * sb;
+    if (weights != nullptr) weights->middleCols(c0, b) = sb;
+  });
+}
+
+void StyleTransformer::HardSwap(const ConstMatRef& decoded,
+                                const StyleBank& bank, MatRef out,
+                                Mat* weights) {
+  assert(decoded.rows() == kTokenDim && out.rows() == kTokenDim &&
+         out.cols() == decoded.cols() && "HardSwap shapes");
+  if (weights != nullptr) weights->setZero(bank.size(), decoded.cols());
+  ForEachScoreBatch(decoded, bank, [&](Eigen::Index c0, auto& sb) {
+    for (Eigen::Index j = 0; j < sb.cols(); ++j) {
+      const Eigen::Index best = ArgMax(sb.col(j));
+      out.col(c0 + j) = bank.tokens().col(best);
+      if (weights != nullptr) (*weights)(best, c0 + j) = 1.f;
+    }
+  });
+}
+
+absl::Status StyleTransformer::DecodeToken(const ConstVecRef& content_encoded,
+                                           const StyleBank& bank,
+                                           VecRef decoded,
+                                           TokenWorkspace* ws) const {
+  if (absl::Status s = CheckTokenArguments(content_encoded, decoded, bank, *ws,
+                                           "DecodeToken");
+      !s.ok()) {
+    return s;
+  }
+  decoder_.DecodeToken(content_encoded, bank.keys(), bank.values(), decoded,
+                       ws);
+  return absl::OkStatus();
+}
+
+absl::Status StyleTransformer::SoftSwapToken(const ConstVecRef& decoded,
+                                             const StyleBank& bank, VecRef out,
+                                             TokenWorkspace* ws) {
+  if (absl::Status s =
+          CheckTokenArguments(decoded, out, bank, *ws, "SoftSwapToken");
+      !s.ok()) {
+    return s;
+  }
+  auto sim = ws->similarity_.head(bank.size());
+  sim.noalias() = bank.encoded().transpose() * decoded;
+  SoftmaxInPlace(sim);
+  out.noalias() = bank.tokens() * sim;
+  return absl::OkStatus();
+}
+
+absl::Status StyleTransformer::HardSwapToken(const ConstVecRef& decoded,
+                                             const StyleBank& bank, VecRef out,
+                                             TokenWorkspace* ws) {
+  if (absl::Status s =
+          CheckTokenArguments(decoded, out, bank, *ws, "HardSwapToken");
+      !s.ok()) {
+    return s;
+  }
+  auto sim = ws->similarity_.head(bank.size());
+  sim.noalias() = bank.encoded().transpose() * decoded;
+  out = bank.tokens().col(ArgMax(sim));
   return absl::OkStatus();
 }
 

@@ -69,11 +69,9 @@ absl::Status TransferTokens(const model::Model& model, const Style& style,
     return absl::OkStatus();
   }
   if (options.method == Method::kSoft || options.method == Method::kHard) {
-    absl::Status s = model.transformer().Transfer(
-        tokens, 0, options.lookahead_tokens, *style.bank,
-        options.method == Method::kHard ? model::Swap::kHard
-                                        : model::Swap::kSoft,
-        *out);
+    absl::Status s =
+        SwapClipTokens(model.transformer(), *style.bank, options.method, tokens,
+                       options.lookahead_tokens, *out);
     if (!s.ok() || options.strength == 1.f) return s;
     // The blend of TokenTransfer::Transfer, in the same float operations.
     for (Eigen::Index n = 0; n < tokens.cols(); ++n) {

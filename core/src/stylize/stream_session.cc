@@ -5,7 +5,6 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
-#include <numeric>
 #include <utility>
 #include <vector>
 
@@ -15,6 +14,7 @@
 #include "gestyle/model/autoencoder.h"
 #include "gestyle/model/config.h"
 #include "gestyle/model/layers.h"
+#include "gestyle/model/streaming.h"
 #include "gestyle/model/tokens.h"
 #include "gestyle/model/transformer.h"
 #include "gestyle/motion/representation.h"
@@ -43,10 +43,6 @@ constexpr double kMaxFps = 1000.0;
 // the latency (see Push in the header). Bounds the output queue.
 constexpr int64_t kPendingSlack = 128;
 
-// Columns kept per convolution / upsampling stage: every column reads at
-// most three consecutive columns of the stage before it, and the cascade
-// consumes each column before the next one is made.
-constexpr int kStageRing = 8;
 // Raw content tokens: one band (2 omega + 1) plus the token that enters.
 constexpr int kTokenRing = model::kMaxBandTokens + 1;
 
@@ -57,148 +53,39 @@ static_assert(kEdgePadding > 0 &&
 
 // ---------------------------------------------------------------- latency
 //
-// Receptive fields, as the last item of the previous stage that an item
-// needs (autoencoder.h, tokens.h, transformer.h):
-// - encoder latent l reads frames <= 4l + 3;
-// - raw token n reads latents <= 2n + 3;
-// - transferred token n reads raw tokens <= n + f;
-// - merged latent m reads transferred tokens <= floor(m / 2);
-// - decoded frame t reads merged latents <= floor((floor(t / 2) + 1) / 2) + 1
-//   (conv k3 after each upsampling: t -> h1 floor(t/2) + 1 -> latent).
-// These are frames of the edge-padded stream. The start padding shifts
-// output and input alike by kEdgePadding, a multiple of the token stride, so
-// the lag of every content frame is the unpadded one; the padding frames
-// themselves are copies of the first content frame, which arrives first.
-constexpr int64_t FrameForLatent(int64_t latent) { return 4 * latent + 3; }
-constexpr int64_t LatentForToken(int64_t token) { return 2 * token + 3; }
-constexpr int64_t TokenForTransfer(int64_t token, int f) { return token + f; }
-constexpr int64_t TransferForMerged(int64_t latent) { return latent / 2; }
-constexpr int64_t MergedForFrame(int64_t frame) {
-  return (frame / 2 + 1) / 2 + 1;
+// Last model input frame (of the edge-padded stream) that model output
+// frame t needs, composed from the receptive fields of the layers
+// (Encoder / Decoder::StackShapes; both decoders share their geometry) and
+// of the tokens (tokens.h): decoded frame t reads merged latents up to the
+// decoder stack's LastInput(t), merged latent m transferred tokens up to
+// LastTokenOfLatent(m), transferred token n raw tokens up to n + f, raw
+// token n latents up to LastLatentOfToken(n), latent l frames up to the
+// encoder stack's LastInput(l). The start padding shifts output and input
+// alike by kEdgePadding, a multiple of the token stride, so the lag of every
+// content frame is the unpadded one.
+int64_t ModelInputFor(int64_t t, int f) {
+  static constexpr auto kEncoder = model::Encoder::StackShapes();
+  static constexpr auto kDecoder = model::Decoder::UpperStackShapes();
+  const int64_t merged = model::StackLastInput(kDecoder, t);
+  const int64_t token = model::LastTokenOfLatent(merged) + f;
+  return model::StackLastInput(kEncoder, model::LastLatentOfToken(token));
 }
-// Last model input frame that model output frame t depends on.
-constexpr int64_t ModelInputFor(int64_t t, int f) {
-  return FrameForLatent(LatentForToken(
-      TokenForTransfer(TransferForMerged(MergedForFrame(t)), f)));
-}
-// ModelInputFor(t + 8) == ModelInputFor(t) + 8: the lag repeats every token
-// stride of frames.
-constexpr int64_t ModelLag(int64_t t, int f) {
+// The lag repeats every token stride of frames: ModelInputFor(t + 8) ==
+// ModelInputFor(t) + 8, as every receptive field above is periodic in it.
+int64_t ModelLag(int64_t t, int f) {
   const int64_t r = t % model::kFramesPerTokenStride;
   return ModelInputFor(r, f) - r;
 }
-static_assert(ModelInputFor(10, 3) == ModelInputFor(2, 3) + 8);
 
 int ClampLookahead(int f) { return std::clamp(f, 0, model::kMaxLookahead); }
 
-// Whether k * step is exact in double for every k below 2^31: step is an odd
-// integer below 2^21 times a power of two. Then the index arithmetic of
-// Resample equals exact rational arithmetic.
-bool ExactProducts(double step) {
-  int exponent = 0;
-  const double mantissa = std::frexp(step, &exponent);
-  auto m = static_cast<int64_t>(std::ldexp(mantissa, 53));
-  if (m == 0) return true;
-  while (m % 2 == 0) m /= 2;
-  return m < (int64_t{1} << 21);
-}
-
-// x = num / den with den <= max_den, to a relative 1e-14 (continued
-// fractions); false when no such fraction exists.
-bool SmallRational(double x, int64_t max_den, int64_t* num, int64_t* den) {
-  int64_t h0 = 0, h1 = 1, k0 = 1, k1 = 0;
-  double r = x;
-  for (int iter = 0; iter < 64; ++iter) {
-    const double a = std::floor(r);
-    if (!(a < 1e15)) return false;
-    // Past the first term, a term above max_den makes the denominator exceed
-    // it (and could overflow the products below).
-    if (k1 > 0 && a > static_cast<double>(max_den)) return false;
-    const auto ai = static_cast<int64_t>(a);
-    const int64_t h2 = ai * h1 + h0;
-    const int64_t k2 = ai * k1 + k0;
-    if (k2 > max_den) return false;
-    h0 = h1;
-    h1 = h2;
-    k0 = k1;
-    k1 = k2;
-    if (std::abs(x - static_cast<double>(h1) / static_cast<double>(k1)) <=
-        1e-14 * x) {
-      *num = h1;
-      *den = k1;
-      return true;
-    }
-    const double frac = r - a;
-    if (!(frac > 0)) return false;
-    r = 1.0 / frac;
-  }
-  return false;
-}
-
-int64_t FloorDiv(int64_t a, int64_t b) {
-  const int64_t q = a / b;
-  return (a % b != 0 && ((a < 0) != (b < 0))) ? q - 1 : q;
-}
-
-// Latency in input frames at `fps` for lookahead f: the supremum over output
-// frames n of (input frame needed by n) - n, where n samples model time
-// x = n a (a = 60 / fps model frames per input frame), needs model output
-// frame c = ceil(x), which needs model input frame c + lag(c), which needs
-// input frame ceil(b (c + lag(c))) with b = 1 / a. Need - n = ceil(b (c - x +
-// lag(c))): the worst phase maximises c - x for the c of largest lag.
-//
-// For a = P / Q (to 1e-14, Q <= 2^20) the phases x mod 8 that occur are the
-// multiples of gcd(P, 8) / Q, so the supremum is a maximum over 8 cases,
-// computed in integers. Where a resampling step is not exact in double
-// (29.97 fps, 24 fps on the way in), a sample that lands exactly on an input
-// frame may round just past it and need the next one; the bound counts the
-// later frame there, so it can exceed the need by one frame at such rates.
-// Rates that are no such fraction take the dense limit.
+// Latency in input frames at `fps` for lookahead f (motion::ResampledLatency
+// over the model's lag).
 int InputLatencyFrames(int f, double fps) {
-  const int model_latency = ModelLatencyFrames(f);
-  if (IsModelRate(fps)) return model_latency;
-  int64_t p = 0, q = 0;
-  if (!SmallRational(model::kModelFps / fps, int64_t{1} << 20, &p, &q)) {
-    const double y = fps / model::kModelFps * (model_latency + 1);
-    return static_cast<int>(std::floor(y + 1e-9)) + 1;
-  }
-  const bool out_exact = ExactProducts(model::kModelFps / fps);
-  const bool in_exact = ExactProducts(fps / model::kModelFps);
-  const int64_t g = std::gcd(p, int64_t{model::kFramesPerTokenStride});
-  // ceil(y_num / p), or floor + 1 at an exact hit the double product may
-  // overshoot.
-  auto need = [&](int64_t y_num) {
-    const int64_t fl = FloorDiv(y_num, p);
-    if (fl * p == y_num) return in_exact ? fl : fl + 1;
-    return fl + 1;
-  };
-  int64_t best = 0;
-  const int64_t period = model::kFramesPerTokenStride;
-  for (int64_t c0 = 1; c0 <= period; ++c0) {
-    // Smallest phase v = k g / Q in (c0 - 1, c0].
-    const int64_t k = FloorDiv((c0 - 1) * q, g) + 1;
-    if (k * g > c0 * q) continue;
-    const int64_t lag = ModelLag(c0, f);
-    if (k * g < c0 * q) {
-      best = std::max(best, need(q * (c0 + lag) - k * g));
-      continue;
-    }
-    best = std::max(best, need(q * lag));
-    if (!out_exact) best = std::max(best, need(q * (1 + ModelLag(c0 + 1, f))));
-  }
-  return static_cast<int>(best);
-}
-
-// Frames Resample produces, for streams of any length (ResampledFrameCount's
-// formula, evaluated identically where it applies).
-int64_t FrameCount(int64_t frames, double from_fps, double to_fps) {
-  if (frames <= std::numeric_limits<int>::max()) {
-    return motion::ResampledFrameCount(static_cast<int>(frames), from_fps,
-                                       to_fps);
-  }
-  return static_cast<int64_t>(std::floor(
-             static_cast<double>(frames - 1) * (to_fps / from_fps) + 1e-3)) +
-         1;
+  if (IsModelRate(fps)) return ModelLatencyFrames(f);
+  return motion::ResampledLatency([f](int64_t t) { return ModelLag(t, f); },
+                                  model::kFramesPerTokenStride,
+                                  model::kModelFps, fps);
 }
 
 // ------------------------------------------------------------------ stages
@@ -208,95 +95,7 @@ int64_t FrameCount(int64_t frames, double from_fps, double to_fps) {
 struct Stage {
   int64_t count = 0;
   int64_t final = kUnknown;
-  // Item i of this stage is still to come (it exists and is not made yet).
-  bool Pending(int64_t i) const { return i >= count && i < final; }
-  // Item i lies in the zero padding (before the start or past the end).
-  bool Padding(int64_t i) const { return i < 0 || i >= final; }
 };
-
-float* RingCol(Mat& ring, int64_t i) {
-  return ring.col(static_cast<Eigen::Index>(i % ring.cols())).data();
-}
-const float* RingCol(const Mat& ring, int64_t i) {
-  return ring.col(static_cast<Eigen::Index>(i % ring.cols())).data();
-}
-
-// Column i of `conv` over the stage `in` held in `ring`: ready when no tap is
-// pending.
-bool ConvReady(const Conv1d& conv, const Stage& in, int64_t i) {
-  for (int k = 0; k < conv.kernel(); ++k) {
-    if (in.Pending(i * conv.stride() + k - conv.padding())) return false;
-  }
-  return true;
-}
-
-// out = bias + sum_k W_k in[i * stride + k - padding] over the taps inside the
-// input (torch Conv1d with zero padding), then GeLU if asked.
-void ConvColumn(const Conv1d& conv, const Mat& ring, const Stage& in, int64_t i,
-                bool gelu, float* out) {
-  const int in_ch = conv.in_channels();
-  Eigen::Map<Vec> o(out, conv.out_channels());
-  o = conv.bias();
-  for (int k = 0; k < conv.kernel(); ++k) {
-    const int64_t idx = i * conv.stride() + k - conv.padding();
-    if (in.Padding(idx)) continue;
-    o.noalias() +=
-        conv.weight().middleCols(static_cast<Eigen::Index>(k) * in_ch, in_ch) *
-        Eigen::Map<const Vec>(RingCol(ring, idx), in_ch);
-  }
-  if (gelu) {
-    Eigen::Map<Mat> col(out, conv.out_channels(), 1);
-    model::GeluInPlace(col);
-  }
-}
-
-// The next column of `out` (ring `out_ring`): `conv` with GeLU over `in`
-// (ring `in_ring`), once its taps exist.
-bool ConvStage(const Conv1d& conv, const Stage& in, const Mat& in_ring,
-               Stage& out, Mat& out_ring) {
-  const int64_t i = out.count;
-  if (i >= out.final || !ConvReady(conv, in, i)) return false;
-  ConvColumn(conv, in_ring, in, i, true, RingCol(out_ring, i));
-  ++out.count;
-  return true;
-}
-
-// Column s of Upsample2x over the stage `in` held in `ring`.
-bool UpsampleReady(const Stage& in, int64_t s) {
-  const int64_t j = s / 2;
-  if (j >= in.count) return false;
-  return s % 2 == 0 || !in.Pending(j + 1);
-}
-
-// Runs model::Upsample2x on the one or two input columns that output column s
-// reads (the window's edges clamp exactly where the whole sequence's do), so
-// that the arithmetic is the layer's own. win_in: rows x 2, win_out: rows x 4.
-void UpsampleColumn(const Mat& ring, const Stage& in, int64_t s, Mat& win_in,
-                    Mat& win_out, float* out) {
-  const int64_t j = s / 2;
-  const Eigen::Index rows = ring.rows();
-  Eigen::Index take = 0;
-  Eigen::Index cols = 1;
-  if (s % 2 == 0) {
-    if (j == 0) {
-      win_in.col(0) = Eigen::Map<const Vec>(RingCol(ring, 0), rows);
-    } else {
-      win_in.col(0) = Eigen::Map<const Vec>(RingCol(ring, j - 1), rows);
-      win_in.col(1) = Eigen::Map<const Vec>(RingCol(ring, j), rows);
-      cols = 2;
-      take = 2;
-    }
-  } else {
-    win_in.col(0) = Eigen::Map<const Vec>(RingCol(ring, j), rows);
-    take = 1;
-    if (!in.Padding(j + 1)) {
-      win_in.col(1) = Eigen::Map<const Vec>(RingCol(ring, j + 1), rows);
-      cols = 2;
-    }
-  }
-  model::Upsample2x(win_in.leftCols(cols), win_out.leftCols(2 * cols));
-  Eigen::Map<Vec>(out, rows) = win_out.col(take);
-}
 
 }  // namespace
 
@@ -310,8 +109,24 @@ int ModelLatencyFrames(int lookahead_tokens) {
 }
 
 // --------------------------------------------------------------- the state
+//
+// The model runs a token's worth of frames at a time. Every model output
+// needs model input frames up to one that is 7 mod 8 (ModelInputFor: a raw
+// token completes with frame 8n + 15 of the padded stream), so the model
+// frames go to the encoder in batches that end on such a frame: no output
+// waits for the batching, and the latency bound stays exact. Each batch
+// then gives one raw token, one transferred token, two merged latents and
+// eight decoded frames, so every product has a useful width.
 
 struct StreamSession::State {
+  // Model frames pushed to the encoder at once: one token stride, or the
+  // start padding with the first token stride of content.
+  static constexpr int kEncoderPush =
+      kEdgePadding + model::kFramesPerTokenStride;
+  // Merged latents pushed to the decoders at once (Finish releases up to
+  // f + 3 tokens' worth).
+  static constexpr int kDecoderPush = 2 * model::kTokenStride;
+
   State(std::shared_ptr<const model::Model> model_in,
         std::shared_ptr<const Style> style_in, const motion::Skeleton& skel,
         const motion::ProfileBinding& bind, const StreamOptions& opts,
@@ -324,7 +139,11 @@ struct StreamSession::State {
         transfer(std::move(transfer_in)),
         encoder(skeleton, binding, model->reference()),
         decoder(skeleton, binding, model->reference()),
-        anchor(skeleton, binding, model->reference().upper[0]) {}
+        anchor(skeleton, binding, model->reference().upper[0]),
+        encoder_stack(model->encoder().stack(), kEncoderPush),
+        token_stepper(encoder_stack.max_step(), kTokenRing),
+        upper_stack(model->upper_decoder().stack(), kDecoderPush),
+        lower_stack(model->lower_decoder().stack(), kDecoderPush) {}
 
   // --- Configuration, fixed at Create.
   std::shared_ptr<const model::Model> model;
@@ -347,24 +166,26 @@ struct StreamSession::State {
   motion::RepresentationEncoder encoder;
   motion::RepresentationDecoder decoder;
   ContentAnchor anchor;
+  model::StackStepper encoder_stack;
+  model::TokenStepper token_stepper;
+  model::MergeStepper merge_stepper;
+  model::StackStepper upper_stack;
+  model::StackStepper lower_stack;
 
   // --- Stream position.
   bool finished = false;
   absl::Status error;
   Stage in;  // input frames
-  // From `frames` to `up2` the stages index the edge-padded stream (item 0
-  // is the first padding frame); `decoded` and `out` the content.
-  Stage frames;  // model frames (content at 60 fps, encoder layer 0)
-  Stage enc1;    // encoder layer 1
-  Stage latents;
-  Stage tokens;       // raw content tokens
-  Stage transferred;  // transferred tokens
-  Stage merged;       // merged latents
-  Stage up1;          // first upsampling (shared by both decoders)
-  Stage dec1;         // decoder conv 0, both decoders
-  Stage up2;          // second upsampling, both decoders
-  Stage decoded;      // model output frames
-  Stage out;          // output frames at the input rate
+  // From `frames` to `decoder_frames` the stages index the edge-padded
+  // stream (item 0 is the first padding frame); `decoded` and `out` the
+  // content.
+  Stage frames;          // model frames (content at 60 fps)
+  Stage latents;         // encoder outputs
+  Stage transferred;     // transferred tokens
+  Stage merged;          // merged latents
+  Stage decoder_frames;  // frames out of the decoder stacks
+  Stage decoded;         // model output frames
+  Stage out;             // output frames at the input rate
   // Last token of the padded stream that starts on a content frame
   // (EdgeTokenSource), known at Finish.
   int64_t last_content_token = kUnknown;
@@ -382,31 +203,16 @@ struct StreamSession::State {
   std::vector<Quaterniond> content_rotations;
   std::vector<double> content_yaw;
   int64_t content_capacity = 0;
-  Vec frame_upper = Vec::Zero(motion::kUpperChannels);
-  // Encoder activations, latents, tokens (mirrored: token i at columns
-  // i % kTokenRing and i % kTokenRing + kTokenRing, so that any band is one
-  // contiguous block), transferred tokens, merged latents.
-  Mat enc0_ring;
-  Mat enc1_ring;
-  Mat latent_ring;
-  Mat token_ring;
-  Mat transferred_ring;
-  Mat merged_ring;
-  Mat merge_in;
-  Mat merge_out;
-  // Decoders.
-  Mat up1_ring;
-  Mat upper1_ring, lower1_ring;
-  Mat upper2_ring, lower2_ring;
-  Mat up_in_latent, up_out_latent;
-  Mat up_in_upper, up_out_upper;
-  Mat up_in_lower, up_out_lower;
-  Vec upper_h2, lower_h2;
-  Vec upper_out = Vec::Zero(model::kUpperChannels);
-  Vec lower_out = Vec::Zero(model::kLowerChannels);
+  // Model frames for the encoder (representation, a column each).
+  Mat staged;
+  Eigen::Index staged_count = 0;
+  // The transferred token, and merged latents for the decoders.
+  Vec transferred_token = Vec::Zero(model::kTokenDim);
+  Mat merged_staged;
+  Eigen::Index merged_staged_count = 0;
   // Stylized model frames (ring) before resampling back.
   std::vector<Quaterniond> decoded_rotations;
-  int64_t decoded_capacity = kStageRing;
+  int64_t decoded_capacity = 0;
   // The last output frame before anchoring (the tail past the resampled
   // frames holds it, as the offline pipeline does).
   std::vector<Quaterniond> resampled;
@@ -436,17 +242,16 @@ struct StreamSession::State {
     return ready_rotations.data() + (i % ready_capacity) * joints;
   }
 
-  void Drain();
+  // The cascade, in order; each step runs the next as far as it can.
+  void Run();
   bool ModelFrame();
-  bool Encoder1();
-  bool Latent();
-  bool Token();
+  void FlushEncoder();
+  void AddLatents(const model::ConstMatRef& new_latents);
   bool Transfer();
-  bool Merge();
-  bool Upsample1();
-  bool Decoder1();
-  bool Upsample2();
-  bool Decode();
+  void AddMerged(const model::ConstMatRef& new_latents);
+  void FlushDecoders();
+  void AddDecoded(const model::ConstMatRef& upper,
+                  const model::ConstMatRef& lower);
   bool Emit();
   void Anchor(int64_t n);
   void Fail(absl::Status status) {
@@ -455,7 +260,6 @@ struct StreamSession::State {
 };
 
 void StreamSession::State::Allocate() {
-  const model::Model& m = *model;
   joints = skeleton.num_joints();
   hips = binding.hips;
 
@@ -482,33 +286,12 @@ void StreamSession::State::Allocate() {
                            Quaterniond::Identity());
   content_yaw.assign(static_cast<size_t>(content_capacity), 0.0);
 
-  enc0_ring = Mat::Zero(model::kEncoderChannels[0], kStageRing);
-  enc1_ring = Mat::Zero(model::kEncoderChannels[1], kStageRing);
-  latent_ring = Mat::Zero(model::kLatentDim, kStageRing);
-  token_ring = Mat::Zero(model::kTokenDim, 2 * kTokenRing);
-  transferred_ring = Mat::Zero(model::kTokenDim, kStageRing);
-  merged_ring = Mat::Zero(model::kLatentDim, kStageRing);
-  merge_in = Mat::Zero(model::kTokenDim, 2);
-  merge_out = Mat::Zero(model::kLatentDim, 5);
+  staged = Mat::Zero(motion::kUpperChannels, kEncoderPush);
+  merged_staged = Mat::Zero(model::kLatentDim, kDecoderPush);
 
-  const int upper0 = m.upper_decoder().layer(0).out_channels();
-  const int upper1 = m.upper_decoder().layer(1).out_channels();
-  const int lower0 = m.lower_decoder().layer(0).out_channels();
-  const int lower1 = m.lower_decoder().layer(1).out_channels();
-  up1_ring = Mat::Zero(model::kLatentDim, kStageRing);
-  upper1_ring = Mat::Zero(upper0, kStageRing);
-  lower1_ring = Mat::Zero(lower0, kStageRing);
-  upper2_ring = Mat::Zero(upper0, kStageRing);
-  lower2_ring = Mat::Zero(lower0, kStageRing);
-  up_in_latent = Mat::Zero(model::kLatentDim, 2);
-  up_out_latent = Mat::Zero(model::kLatentDim, 4);
-  up_in_upper = Mat::Zero(upper0, 2);
-  up_out_upper = Mat::Zero(upper0, 4);
-  up_in_lower = Mat::Zero(lower0, 2);
-  up_out_lower = Mat::Zero(lower0, 4);
-  upper_h2 = Vec::Zero(upper1);
-  lower_h2 = Vec::Zero(lower1);
-
+  // A decoder push adds at most max_step frames; the output frame being
+  // resampled reads the one before.
+  decoded_capacity = upper_stack.max_step() + 2;
   decoded_rotations.assign(static_cast<size_t>(decoded_capacity) * nj,
                            Quaterniond::Identity());
   resampled.assign(nj, Quaterniond::Identity());
@@ -528,14 +311,21 @@ void StreamSession::State::Allocate() {
 void StreamSession::State::Reset() {
   finished = false;
   error = absl::OkStatus();
-  for (Stage* s : {&in, &frames, &enc1, &latents, &tokens, &transferred,
-                   &merged, &up1, &dec1, &up2, &decoded, &out}) {
+  for (Stage* s : {&in, &frames, &latents, &transferred, &merged,
+                   &decoder_frames, &decoded, &out}) {
     *s = Stage();
   }
   last_content_token = kUnknown;
   resampled_final = kUnknown;
   popped = 0;
+  staged_count = 0;
+  merged_staged_count = 0;
   encoder.Reset();
+  encoder_stack.Reset();
+  token_stepper.Reset();
+  merge_stepper.Reset();
+  upper_stack.Reset();
+  lower_stack.Reset();
 }
 
 std::vector<int64_t> StreamSession::State::Capacities() const {
@@ -551,115 +341,94 @@ std::vector<int64_t> StreamSession::State::Capacities() const {
       static_cast<int64_t>(content_translations.capacity()),
       static_cast<int64_t>(ready_rotations.capacity()),
       static_cast<int64_t>(ready_hips.capacity()),
+      encoder_stack.buffer_size(),
+      token_stepper.buffer_size(),
+      merge_stepper.buffer_size(),
+      upper_stack.buffer_size(),
+      lower_stack.buffer_size(),
   };
-  for (const Mat* m :
-       {&enc0_ring, &enc1_ring, &latent_ring, &token_ring, &transferred_ring,
-        &merged_ring, &merge_in, &merge_out, &up1_ring, &upper1_ring,
-        &lower1_ring, &upper2_ring, &lower2_ring, &up_in_latent, &up_out_latent,
-        &up_in_upper, &up_out_upper, &up_in_lower, &up_out_lower}) {
-    c.push_back(m->size());
-  }
-  for (const Vec* v :
-       {&frame_upper, &upper_h2, &lower_h2, &upper_out, &lower_out}) {
-    c.push_back(v->size());
-  }
+  for (const Mat* m : {&staged, &merged_staged}) c.push_back(m->size());
+  c.push_back(transferred_token.size());
   return c;
 }
 
-// Makes every item whose inputs exist, most downstream first, so that each
-// new column is consumed before the stage above makes the next one (which is
-// what lets every ring hold only a few columns).
-void StreamSession::State::Drain() {
-  while (error.ok()) {
-    if (Emit() || Decode() || Upsample2() || Decoder1() || Upsample1() ||
-        Merge() || Transfer() || Token() || Latent() || Encoder1() ||
-        ModelFrame()) {
-      continue;
-    }
-    break;
+// Makes every model frame whose input frames exist (the encoder, the tokens
+// and the decoders follow from each batch), then every output frame.
+void StreamSession::State::Run() {
+  while (error.ok() && ModelFrame()) {
+  }
+  while (error.ok() && Emit()) {
   }
 }
 
 // Model frame k of the edge-padded stream (kEdgePaddingFrames copies of the
 // first content frame, the content, as many copies of the last): the
-// content resampled to 60 fps (Resample's arithmetic), its representation
-// and encoder layer 0. Encoder layer 0 is pointwise, so a copied frame is a
-// copied column. The first content frame is encoded for k = 0, as soon as
-// it arrives: the start padding costs no latency. The end padding follows
-// once Finish has fixed the content's length.
+// content resampled to 60 fps (Resample's arithmetic) and its
+// representation, staged for the encoder. The first content frame is made
+// for k = 0, as soon as it arrives: the start padding costs no latency. The
+// end padding follows once Finish has fixed the content's length.
 bool StreamSession::State::ModelFrame() {
   const int64_t k = frames.count;
   if (k >= frames.final) return false;
   const int64_t content_frames =
       frames.final == kUnknown ? kUnknown : frames.final - 2 * kEdgePadding;
+  auto column = staged.col(staged_count);
   if (k > 0 && (k <= kEdgePadding || k - kEdgePadding >= content_frames)) {
-    Eigen::Map<Vec>(RingCol(enc0_ring, k), enc0_ring.rows()) =
-        Eigen::Map<const Vec>(RingCol(enc0_ring, k - 1), enc0_ring.rows());
-    ++frames.count;
-    return true;
-  }
-  // Content frame r, in the content's own indices (as the content ring).
-  const int64_t r = k == 0 ? 0 : k - kEdgePadding;
-  motion::ResampleTap tap{r, 0.0};
-  if (resample) {
-    tap = motion::ResampleTapAt(r, step_in,
-                                in.final == kUnknown ? kUnknown : in.final - 1);
-  }
-  const int64_t need = tap.first + (tap.alpha > 0.0 ? 1 : 0);
-  if (need >= in.count) return false;
-  Quaterniond* content = ContentRotations(r);
-  const Quaterniond* a = InRotations(tap.first);
-  if (tap.alpha == 0.0) {
-    std::copy_n(a, joints, content);
+    // A copy of the frame before (still staged: a batch ends on a frame
+    // 7 mod 8, and the padding starts on one that is 0 mod 8 or with k = 1).
+    column = staged_count > 0 ? staged.col(staged_count - 1)
+                              : staged.col(kEncoderPush - 1);
   } else {
-    const Quaterniond* b = InRotations(tap.first + 1);
-    for (int j = 0; j < joints; ++j) {
-      content[j] = motion::ResampleSlerp(a[j], b[j], tap.alpha);
+    // Content frame r, in the content's own indices (as the content ring).
+    const int64_t r = k == 0 ? 0 : k - kEdgePadding;
+    motion::ResampleTap tap{r, 0.0};
+    if (resample) {
+      tap = motion::ResampleTapAt(
+          r, step_in, in.final == kUnknown ? kUnknown : in.final - 1);
     }
+    const int64_t need = tap.first + (tap.alpha > 0.0 ? 1 : 0);
+    if (need >= in.count) return false;
+    Quaterniond* content = ContentRotations(r);
+    const Quaterniond* a = InRotations(tap.first);
+    if (tap.alpha == 0.0) {
+      std::copy_n(a, joints, content);
+    } else {
+      const Quaterniond* b = InRotations(tap.first + 1);
+      for (int j = 0; j < joints; ++j) {
+        content[j] = motion::ResampleSlerp(a[j], b[j], tap.alpha);
+      }
+    }
+    content_yaw[static_cast<size_t>(r % content_capacity)] =
+        encoder.EncodeUpperFrame(
+            absl::MakeConstSpan(content, static_cast<size_t>(joints)),
+            absl::MakeSpan(column.data(), motion::kUpperChannels));
   }
-  content_yaw[static_cast<size_t>(r % content_capacity)] =
-      encoder.EncodeUpperFrame(
-          absl::MakeConstSpan(content, static_cast<size_t>(joints)),
-          absl::MakeSpan(frame_upper.data(), motion::kUpperChannels));
-  const Conv1d& conv = model->encoder().layer(0);
-  Eigen::Map<Vec> h0(RingCol(enc0_ring, k), conv.out_channels());
-  h0 = conv.bias();
-  h0.noalias() += conv.weight() * frame_upper;
-  Eigen::Map<Mat> h0m(h0.data(), conv.out_channels(), 1);
-  model::GeluInPlace(h0m);
+  ++staged_count;
   ++frames.count;
-  return true;
-}
-
-bool StreamSession::State::Encoder1() {
-  return ConvStage(model->encoder().layer(1), frames, enc0_ring, enc1,
-                   enc1_ring);
-}
-
-bool StreamSession::State::Latent() {
-  return ConvStage(model->encoder().layer(2), enc1, enc1_ring, latents,
-                   latent_ring);
-}
-
-// Raw token n: latents 2n .. 2n+3, the last latent repeated past the end
-// (model::Tokenize).
-bool StreamSession::State::Token() {
-  const int64_t n = tokens.count;
-  if (n >= tokens.final) return false;
-  const int64_t last = std::min<int64_t>(
-      n * model::kTokenStride + model::kTokenLatents - 1, latents.final - 1);
-  if (last >= latents.count) return false;
-  const Eigen::Index slot = static_cast<Eigen::Index>(n % kTokenRing);
-  auto token = token_ring.col(slot);
-  for (int j = 0; j < model::kTokenLatents; ++j) {
-    const int64_t idx =
-        std::min<int64_t>(n * model::kTokenStride + j, latents.final - 1);
-    token.segment(j * model::kLatentDim, model::kLatentDim) =
-        Eigen::Map<const Vec>(RingCol(latent_ring, idx), model::kLatentDim);
+  if (frames.count % model::kFramesPerTokenStride == 0 ||
+      staged_count == kEncoderPush || frames.count == frames.final) {
+    FlushEncoder();
   }
-  token_ring.col(slot + kTokenRing) = token_ring.col(slot);
-  ++tokens.count;
   return true;
+}
+
+void StreamSession::State::FlushEncoder() {
+  if (staged_count == 0) return;
+  const Eigen::Index n = staged_count;
+  staged_count = 0;
+  AddLatents(encoder_stack.Push(staged.leftCols(n)));
+  // The last staged frame stays in place for a padding frame to copy.
+  if (n != kEncoderPush) staged.col(kEncoderPush - 1) = staged.col(n - 1);
+}
+
+// New latents make new tokens, and each token (with the lookahead after
+// it) a transferred token.
+void StreamSession::State::AddLatents(const model::ConstMatRef& new_latents) {
+  latents.count += new_latents.cols();
+  if (new_latents.cols() > 0) token_stepper.Push(new_latents);
+  while (error.ok() && Transfer()) {
+  }
+  FlushDecoders();
 }
 
 // Transferred token m: the transfer of its source m' = EdgeTokenSource(m)
@@ -680,121 +449,68 @@ bool StreamSession::State::Transfer() {
       last_content_token == kUnknown
           ? band.last
           : std::min(band.last, last_content_token - kFirstContentToken);
-  if (hi + kFirstContentToken >= tokens.count) return false;
-  const Eigen::Index start =
-      static_cast<Eigen::Index>((lo + kFirstContentToken) % kTokenRing);
-  const Eigen::Index len = static_cast<Eigen::Index>(hi - lo + 1);
-  auto window = token_ring.middleCols(start, len);
+  if (hi + kFirstContentToken >= token_stepper.tokens()) return false;
+  const model::ConstMatRef window =
+      token_stepper.Tokens(lo + kFirstContentToken, hi - lo + 1);
   // Positions are absolute (StreamOptions::start_frame); tokens before the
   // first one pushed do not exist, so the band is clamped there.
   const int64_t p = first_token_position;
-  absl::Status s = transfer.Transfer(
-      window, lo + p, source + p,
-      transferred_ring.col(static_cast<Eigen::Index>(m % kStageRing)), p);
+  absl::Status s =
+      transfer.Transfer(window, lo + p, source + p, transferred_token, p);
   if (!s.ok()) {
     Fail(absl::InternalError(absl::StrCat("stream session: transfer of token ",
                                           m, ": ", s.message())));
     return false;
   }
   ++transferred.count;
+  AddMerged(merge_stepper.Push(transferred_token));
   return true;
 }
 
-// Merged latent k from the transferred tokens covering it, by model::Merge on
-// a window of those tokens (the same cross-fade, term for term).
-bool StreamSession::State::Merge() {
-  const int64_t k = merged.count;
-  if (k >= merged.final) return false;
-  const int64_t first =
-      k >= model::kTokenLatents - 1
-          ? (k - (model::kTokenLatents - 2)) / model::kTokenStride
-          : 0;
-  const int64_t last =
-      std::min<int64_t>(transferred.final - 1, k / model::kTokenStride);
-  if (last >= transferred.count) return false;
-  const Eigen::Index w = static_cast<Eigen::Index>(last - first + 1);
-  for (Eigen::Index i = 0; i < w; ++i) {
-    merge_in.col(i) = transferred_ring.col(
-        static_cast<Eigen::Index>((first + i) % kStageRing));
+// Merged latents, staged for the decoders.
+void StreamSession::State::AddMerged(const model::ConstMatRef& new_latents) {
+  for (Eigen::Index c = 0; c < new_latents.cols(); ++c) {
+    merged_staged.col(merged_staged_count++) = new_latents.col(c);
+    ++merged.count;
+    if (merged_staged_count == kDecoderPush) FlushDecoders();
   }
-  const Eigen::Index local =
-      static_cast<Eigen::Index>(k - first * model::kTokenStride);
-  const Eigen::Index length = local < model::kTokenStride * w
-                                  ? model::kTokenStride * w
-                                  : model::kTokenStride * w + 1;
-  model::Merge(merge_in.leftCols(w), merge_out.leftCols(length));
-  Eigen::Map<Vec>(RingCol(merged_ring, k), model::kLatentDim) =
-      merge_out.col(local);
-  ++merged.count;
-  return true;
 }
 
-bool StreamSession::State::Upsample1() {
-  const int64_t s = up1.count;
-  if (s >= up1.final || !UpsampleReady(merged, s)) return false;
-  UpsampleColumn(merged_ring, merged, s, up_in_latent, up_out_latent,
-                 RingCol(up1_ring, s));
-  ++up1.count;
-  return true;
+void StreamSession::State::FlushDecoders() {
+  if (merged_staged_count == 0 || !error.ok()) return;
+  const auto batch = merged_staged.leftCols(merged_staged_count);
+  merged_staged_count = 0;
+  const model::ConstMatRef upper = upper_stack.Push(batch);
+  AddDecoded(upper, lower_stack.Push(batch));
 }
 
-bool StreamSession::State::Decoder1() {
-  const int64_t i = dec1.count;
-  const Conv1d& upper = model->upper_decoder().layer(0);
-  const Conv1d& lower = model->lower_decoder().layer(0);
-  if (i >= dec1.final || !ConvReady(upper, up1, i)) return false;
-  ConvColumn(upper, up1_ring, up1, i, true, RingCol(upper1_ring, i));
-  ConvColumn(lower, up1_ring, up1, i, true, RingCol(lower1_ring, i));
-  ++dec1.count;
-  return true;
-}
-
-bool StreamSession::State::Upsample2() {
-  const int64_t s = up2.count;
-  if (s >= up2.final || !UpsampleReady(dec1, s)) return false;
-  UpsampleColumn(upper1_ring, dec1, s, up_in_upper, up_out_upper,
-                 RingCol(upper2_ring, s));
-  UpsampleColumn(lower1_ring, dec1, s, up_in_lower, up_out_lower,
-                 RingCol(lower2_ring, s));
-  ++up2.count;
-  return true;
-}
-
-// Model output frame t (content indices; frame t + kEdgePadding of the padded
-// stream, whose padding is never decoded): both decoders' last two layers,
-// then the stylized body decoded onto the content frame with its yaw (as
-// motion::DecodeClip).
-bool StreamSession::State::Decode() {
-  const int64_t t = decoded.count;
-  const int64_t padded = t + kEdgePadding;
-  const model::Decoder& upper = model->upper_decoder();
-  const model::Decoder& lower = model->lower_decoder();
-  if (t >= decoded.final || !ConvReady(upper.layer(1), up2, padded)) {
-    return false;
+// Frames out of both decoder stacks (the same geometry, so the same
+// frames): each content frame t (frame t + kEdgePadding of the padded
+// stream; the padding is dropped) decoded onto the content frame with its
+// yaw (as motion::DecodeClip), then every output frame they complete.
+void StreamSession::State::AddDecoded(const model::ConstMatRef& upper,
+                                      const model::ConstMatRef& lower) {
+  assert(upper.cols() == lower.cols() && "decoder stacks out of step");
+  for (Eigen::Index c = 0; c < upper.cols(); ++c) {
+    const int64_t t = decoder_frames.count++ - kEdgePadding;
+    if (t < 0 || t >= decoded.final) continue;
+    if (t < frames.count - kEdgePadding - content_capacity) {
+      Fail(absl::InternalError(absl::StrCat("stream session: content frame ", t,
+                                            " left the ring before decoding")));
+      return;
+    }
+    Quaterniond* pose = DecodedRotations(t);
+    std::copy_n(ContentRotations(t), joints, pose);
+    decoder.DecodeFrame(
+        absl::MakeConstSpan(upper.col(c).data(), motion::kUpperChannels),
+        absl::MakeConstSpan(lower.col(c).data(), motion::kLowerChannels),
+        content_yaw[static_cast<size_t>(t % content_capacity)],
+        absl::MakeSpan(pose, static_cast<size_t>(joints)));
+    ++decoded.count;
   }
-  if (t < frames.count - kEdgePadding - content_capacity) {
-    Fail(absl::InternalError(absl::StrCat("stream session: content frame ", t,
-                                          " left the ring before decoding")));
-    return false;
+  // Before the next batch overwrites the ring.
+  while (error.ok() && Emit()) {
   }
-  ConvColumn(upper.layer(1), upper2_ring, up2, padded, true, upper_h2.data());
-  ConvColumn(lower.layer(1), lower2_ring, up2, padded, true, lower_h2.data());
-  const Conv1d& upper_out_conv = upper.layer(2);
-  const Conv1d& lower_out_conv = lower.layer(2);
-  upper_out = upper_out_conv.bias();
-  upper_out.noalias() += upper_out_conv.weight() * upper_h2;
-  lower_out = lower_out_conv.bias();
-  lower_out.noalias() += lower_out_conv.weight() * lower_h2;
-
-  Quaterniond* pose = DecodedRotations(t);
-  std::copy_n(ContentRotations(t), joints, pose);
-  decoder.DecodeFrame(
-      absl::MakeConstSpan(upper_out.data(), motion::kUpperChannels),
-      absl::MakeConstSpan(lower_out.data(), motion::kLowerChannels),
-      content_yaw[static_cast<size_t>(t % content_capacity)],
-      absl::MakeSpan(pose, static_cast<size_t>(joints)));
-  ++decoded.count;
-  return true;
 }
 
 // Output frame n: the stylized frames resampled to the input rate
@@ -960,7 +676,7 @@ absl::Status StreamSession::Push(
   }
   st.in_hips[static_cast<size_t>(index % st.in_capacity)] = hips_translation;
   ++st.in.count;
-  st.Drain();
+  st.Run();
   return st.error;
 }
 
@@ -973,7 +689,8 @@ absl::Status StreamSession::Finish() {
   if (!st.error.ok()) return st.error;
   const int64_t inputs = st.in.count;
   const int64_t frames =
-      st.resample ? FrameCount(inputs, st.options.input_fps, model::kModelFps)
+      st.resample ? motion::ResampledFrameCount(inputs, st.options.input_fps,
+                                                model::kModelFps)
                   : inputs;
   if (frames < model::kMinFrames) {
     return absl::InvalidArgumentError(absl::StrFormat(
@@ -986,26 +703,39 @@ absl::Status StreamSession::Finish() {
   // The model's stages run over the edge-padded stream; the decoded and
   // output frames are the content's.
   const int64_t padded = frames + 2 * kEdgePadding;
-  const int64_t enc1 = (padded + 1) / 2;
-  const int64_t latents = (enc1 + 1) / 2;
+  const int64_t latents = model::LatentLength(padded);
   const int64_t tokens = model::TokenCount(latents);
   st.in.final = inputs;
   st.frames.final = padded;
-  st.enc1.final = enc1;
   st.latents.final = latents;
-  st.tokens.final = tokens;
   st.transferred.final = tokens;
   st.merged.final = latents;
-  st.up1.final = 2 * latents;
-  st.dec1.final = 2 * latents;
-  st.up2.final = 4 * latents;
   st.decoded.final = frames;
   st.last_content_token = LastContentToken(frames);
-  st.resampled_final =
-      st.resample ? FrameCount(frames, model::kModelFps, st.options.input_fps)
-                  : frames;
+  st.resampled_final = st.resample
+                           ? motion::ResampledFrameCount(
+                                 frames, model::kModelFps, st.options.input_fps)
+                           : frames;
   st.out.final = inputs;
-  st.Drain();
+  // The rest of the content and the end padding, then the trailing padding
+  // of every layer.
+  st.Run();
+  if (st.error.ok()) {
+    const model::ConstMatRef last_latents = st.encoder_stack.Finish();
+    if (last_latents.cols() > 0) st.token_stepper.Push(last_latents);
+    st.token_stepper.Finish();
+    st.AddLatents(last_latents.leftCols(0));
+  }
+  if (st.error.ok()) st.AddMerged(st.merge_stepper.Finish(latents));
+  if (st.error.ok() && st.merged.count != st.merged.final) {
+    st.Fail(absl::InternalError(
+        absl::StrCat("stream session: ", st.merged.count, " of ",
+                     st.merged.final, " latents merged at the end")));
+  }
+  if (st.error.ok()) {
+    const model::ConstMatRef upper = st.upper_stack.Finish();
+    st.AddDecoded(upper, st.lower_stack.Finish());
+  }
   return st.error;
 }
 

@@ -55,6 +55,7 @@ struct TokenTransfer::State {
   model::Mat keys{kTokenDim, kMaxBandTokens};
   model::Mat values{kTokenDim, kMaxBandTokens};
   model::Vec encoded{kTokenDim};
+  model::Vec decoded{kTokenDim};
 
   // Baselines: band statistics, fixed-size so that nothing allocates.
   LatentArrayD sum;
@@ -119,14 +120,22 @@ struct TokenTransfer::State {
       values.col(t - lo) = slot.value;
     }
     const CachedToken& query = cache[static_cast<size_t>(token % kCacheSlots)];
-    absl::Status s =
-        te.AttendToken(query.x, keys.leftCols(count), values.leftCols(count),
-                       model::AttendsCls(token), encoded, &ws);
-    if (!s.ok()) return s;
-    return model->transformer().TransferToken(
-        encoded, *style->bank,
-        method == Method::kHard ? model::Swap::kHard : model::Swap::kSoft, out,
-        &ws);
+    if (absl::Status s = te.AttendToken(query.x, keys.leftCols(count),
+                                        values.leftCols(count),
+                                        model::AttendsCls(token), encoded, &ws);
+        !s.ok()) {
+      return s;
+    }
+    const model::StyleBank& bank = *style->bank;
+    if (absl::Status s =
+            model->transformer().DecodeToken(encoded, bank, decoded, &ws);
+        !s.ok()) {
+      return s;
+    }
+    return method == Method::kHard
+               ? model::StyleTransformer::HardSwapToken(decoded, bank, out, &ws)
+               : model::StyleTransformer::SoftSwapToken(decoded, bank, out,
+                                                        &ws);
   }
 
   // sigma_s (z - mu_c) / sigma_c + mu_s per latent frame (eq. 17).
@@ -189,6 +198,35 @@ absl::Status CheckStrength(float strength, absl::string_view who) {
   }
   return absl::InvalidArgumentError(
       absl::StrCat(who, ": strength ", strength, " is outside [0, 1]"));
+}
+
+absl::Status SwapClipTokens(const model::StyleTransformer& transformer,
+                            const model::StyleBank& bank, Method method,
+                            const model::ConstMatRef& tokens,
+                            int lookahead_tokens, model::MatRef out,
+                            model::Mat* weights) {
+  if (method != Method::kSoft && method != Method::kHard) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("swap: method ", std::string(MethodName(method)),
+                     " has no swap (soft and hard only)"));
+  }
+  if (out.rows() != kTokenDim || out.cols() != tokens.cols()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("swap: output is ", out.rows(), " x ", out.cols(),
+                     "; need ", kTokenDim, " x ", tokens.cols()));
+  }
+  model::Mat decoded(kTokenDim, tokens.cols());
+  if (absl::Status s =
+          transformer.EncodeDecode(tokens, 0, lookahead_tokens, bank, decoded);
+      !s.ok()) {
+    return s;
+  }
+  if (method == Method::kHard) {
+    model::StyleTransformer::HardSwap(decoded, bank, out, weights);
+  } else {
+    model::StyleTransformer::SoftSwap(decoded, bank, out, weights);
+  }
+  return absl::OkStatus();
 }
 
 absl::StatusOr<TokenTransfer> TokenTransfer::Create(

@@ -45,37 +45,6 @@ ClipEntry Entry(const std::string& content, const std::string& style,
                    content, style, id};
 }
 
-TEST(ParseClipNameTest, RecognisesContentStyleAndId) {
-  struct Case {
-    const char* path;
-    const char* content;
-    const char* style;
-    const char* id;
-  };
-  const Case good[] = {
-      {"data/dataset-1_bye_happy_001.bvh", "bye", "happy", "001"},
-      {"/a/b/dataset-1_walk-back_not-confident_002.bvh", "walk-back",
-       "not-confident", "002"},
-      {"bow_normal_7.BVH", "bow", "normal", "7"},
-      {"my_take_guide_old_010.bvh", "guide", "old", "010"},
-  };
-  for (const Case& c : good) {
-    std::optional<ClipEntry> e = ParseClipName(c.path);
-    ASSERT_TRUE(e.has_value()) << c.path;
-    EXPECT_EQ(e->path, c.path);
-    EXPECT_EQ(e->content, c.content) << c.path;
-    EXPECT_EQ(e->style, c.style) << c.path;
-    EXPECT_EQ(e->id, c.id) << c.path;
-  }
-  for (const char* bad :
-       {"bye_happy.bvh", "dataset-1_bye_happy_01a.bvh",
-        "dataset-1_bye_happy_.bvh", "dataset-1__happy_001.bvh",
-        "dataset-1_bye_happy_001.json", "dataset-1_bye_happy_001",
-        "_bye_001.bvh", ".bvh"}) {
-    EXPECT_EQ(ParseClipName(bad), std::nullopt) << bad;
-  }
-}
-
 TEST(ScanDataDirTest, FindsTheBundledClipsRecursively) {
   absl::StatusOr<DataSet> data = ScanDataDir(testing::BundledDir().string());
   ASSERT_TRUE(data.ok()) << data.status();
@@ -156,17 +125,24 @@ TEST(GroupClipsTest, JoinsClipsOfOneContentAndStyleInOrder) {
   EXPECT_EQ(joined[1].Name(), "bye_happy_001");
 }
 
-TEST(GestureContentsTest, ContentsWithANeutralAndAnotherStyleButNoWalking) {
+TEST(GestureContentsTest, ContentsWithANeutralAndAnotherStyleThatAreGestures) {
   const std::vector<ClipEntry> clips = {
-      Entry("wave-both-hands", "normal"),
+      Entry("wave-both-hands", "normal"),  // another data set's: a gesture
       Entry("wave-both-hands", "happy"),
       Entry("bye", "happy"),       // no normal clip
       Entry("respond", "normal"),  // no other style
+      Entry("call", "normal", "001"),
+      Entry("call", "normal", "002"),  // no other style either
       Entry("walk", "normal"),
-      Entry("walk", "old"),  // locomotion
+      Entry("walk", "old"),  // dataset-1's locomotion
+      Entry("kick", "normal"),
+      Entry("kick", "angry"),  // dataset-1's fighting
+      Entry("guide", "normal"),
+      Entry("guide", "tired"),
       Entry("clap", "old"),
       Entry("clap", "normal")};
-  EXPECT_THAT(GestureContents(clips), ElementsAre("clap", "wave-both-hands"));
+  EXPECT_THAT(GestureContents(clips),
+              ElementsAre("clap", "guide", "wave-both-hands"));
   EXPECT_THAT(GestureContents({}), SizeIs(0));
 }
 

@@ -141,17 +141,6 @@ TEST(EncoderTest, MatchesNaiveForwardForManyLengths) {
   }
 }
 
-TEST(EncoderTest, WorkspaceLargerThanNeededGivesTheSameResult) {
-  const Encoder e = RandomEncoder(2);
-  EncoderWorkspace ws(500);
-  for (int t : {16, 37, 500}) {
-    const Mat frames = RandomMat(kInputChannels, t, t);
-    Mat latents(kLatentDim, LatentLength(t));
-    e.Forward(frames, latents, &ws);
-    EXPECT_EQ(latents, e.Forward(frames)) << t;
-  }
-}
-
 TEST(EncoderTest, LatentDependsOnlyOnItsReceptiveField) {
   const Encoder e = RandomEncoder(3);
   const int t = 64;
@@ -210,14 +199,20 @@ TEST(DecoderTest, MatchesNaiveForwardAndCrops) {
   }
 }
 
-TEST(DecoderTest, WorkspaceReuseGivesTheSameResult) {
+// Decode computes only what the frames asked for read (ForwardStack); the
+// result is the prefix of the whole decode.
+TEST(DecoderTest, FewerFramesAreThePrefixOfTheWholeDecode) {
   const Decoder d = RandomDecoder(Decoder::Upper(), 40);
-  DecoderWorkspace ws(d, 100);
-  for (int l : {4, 33, 100}) {
+  for (int l : {1, 4, 33, 100}) {
     const Mat latents = RandomMat(kLatentDim, l, l);
-    Mat out(kUpperChannels, 4 * l - 1);
-    d.Forward(latents, out, &ws);
-    EXPECT_EQ(out, d.Decode(latents, 4 * l - 1)) << l;
+    const Mat whole = d.Decode(latents, 4 * l);
+    for (int frames : {1, 2 * l, 4 * l - 1}) {
+      if (frames < 1) continue;
+      const Mat out = d.Decode(latents, frames);
+      ASSERT_EQ(out.cols(), frames);
+      EXPECT_LT((out - whole.leftCols(frames)).cwiseAbs().maxCoeff(), 1e-6f)
+          << "L=" << l << " frames=" << frames;
+    }
   }
 }
 

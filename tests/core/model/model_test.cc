@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <memory>
 #include <random>
 #include <string>
 
@@ -26,6 +27,46 @@ Mat RandomClip(Eigen::Index rows, Eigen::Index frames, uint32_t seed) {
   Mat m(rows, frames);
   for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = u(rng);
   return m;
+}
+
+// The parts of a model composed on a clip in the model representation
+// (kUpperChannels x T) as the offline pipeline composes them, without its
+// edge padding: encode, tokenize, TE and TD against the bank (positions from
+// 0), a swap, merge, decode both bodies cropped to T.
+using SwapFn = void (*)(const ConstMatRef&, const StyleBank&, MatRef, Mat*);
+constexpr struct {
+  const char* name;
+  SwapFn swap;
+} kSwaps[] = {{"soft", &StyleTransformer::SoftSwap},
+              {"hard", &StyleTransformer::HardSwap}};
+
+struct ModelOutput {
+  Mat upper;    // kUpperChannels x T
+  Mat lower;    // kLowerChannels x T
+  Mat weights;  // M x N swap weights
+};
+
+std::shared_ptr<const StyleBank> BankOf(const Model& m, const Mat& style) {
+  absl::StatusOr<std::shared_ptr<const StyleBank>> bank = StyleBank::Build(
+      m.transformer(), Tokenize(m.encoder().Forward(style)), m.id());
+  EXPECT_TRUE(bank.ok()) << bank.status();
+  return bank.ok() ? *std::move(bank) : nullptr;
+}
+
+ModelOutput RunModel(const Model& m, const Mat& content, const StyleBank& bank,
+                     SwapFn swap, int future_limit) {
+  const Mat latents = m.encoder().Forward(content);
+  const Mat tokens = Tokenize(latents);
+  Mat decoded(kTokenDim, tokens.cols()), swapped(kTokenDim, tokens.cols());
+  const absl::Status s =
+      m.transformer().EncodeDecode(tokens, 0, future_limit, bank, decoded);
+  EXPECT_TRUE(s.ok()) << s;
+  ModelOutput out;
+  swap(decoded, bank, swapped, &out.weights);
+  const Mat merged = Merge(swapped, latents.cols());
+  out.upper = m.upper_decoder().Decode(merged, content.cols());
+  out.lower = m.lower_decoder().Decode(merged, content.cols());
+  return out;
 }
 
 std::filesystem::path TempPath(const std::string& name) {
@@ -136,15 +177,14 @@ TEST(ModelTest, SaveLoadRoundTripGivesIdenticalOutputs) {
 
   const Mat style = RandomClip(kUpperChannels, 200, 1);
   const Mat content = RandomClip(kUpperChannels, 150, 2);
-  for (const Swap swap : {Swap::kSoft, Swap::kHard}) {
-    auto bank_a = m.BuildStyleBank(style);
-    auto bank_b = loaded->BuildStyleBank(style);
-    ASSERT_TRUE(bank_a.ok() && bank_b.ok());
-    auto out_a = m.Transfer(content, **bank_a, {swap, kOmega});
-    auto out_b = loaded->Transfer(content, **bank_b, {swap, kOmega});
-    ASSERT_TRUE(out_a.ok() && out_b.ok());
-    EXPECT_EQ(out_a->upper, out_b->upper);
-    EXPECT_EQ(out_a->lower, out_b->lower);
+  const std::shared_ptr<const StyleBank> bank_a = BankOf(m, style);
+  const std::shared_ptr<const StyleBank> bank_b = BankOf(*loaded, style);
+  ASSERT_TRUE(bank_a != nullptr && bank_b != nullptr);
+  for (const auto& [name, swap] : kSwaps) {
+    const ModelOutput out_a = RunModel(m, content, *bank_a, swap, kOmega);
+    const ModelOutput out_b = RunModel(*loaded, content, *bank_b, swap, kOmega);
+    EXPECT_EQ(out_a.upper, out_b.upper) << name;
+    EXPECT_EQ(out_a.lower, out_b.lower) << name;
   }
 }
 
@@ -276,72 +316,46 @@ class TransferTest : public ::testing::Test {
 
 TEST_F(TransferTest, OutputsCoverEveryContentFrame) {
   const Mat style = RandomClip(kUpperChannels, 120, 3);
-  auto bank = model_.BuildStyleBank(style);
-  ASSERT_TRUE(bank.ok()) << bank.status();
-  EXPECT_EQ((*bank)->size(), TokenCount(LatentLength(120)));
-  EXPECT_EQ((*bank)->model_id(), model_.id());
+  const std::shared_ptr<const StyleBank> bank = BankOf(model_, style);
+  ASSERT_NE(bank, nullptr);
+  EXPECT_EQ(bank->size(), TokenCount(LatentLength(120)));
+  EXPECT_EQ(bank->model_id(), model_.id());
   for (const int frames : {kMinFrames, 17, 31, 100, 257}) {
     const Mat content = RandomClip(kUpperChannels, frames, frames);
-    auto out = model_.Transfer(content, **bank);
-    ASSERT_TRUE(out.ok()) << out.status();
-    EXPECT_EQ(out->upper.rows(), kUpperChannels);
-    EXPECT_EQ(out->upper.cols(), frames);
-    EXPECT_EQ(out->lower.rows(), kLowerChannels);
-    EXPECT_EQ(out->lower.cols(), frames);
-    EXPECT_TRUE(out->upper.allFinite() && out->lower.allFinite());
-    EXPECT_EQ(out->weights.rows(), (*bank)->size());
-    EXPECT_EQ(out->weights.cols(), TokenCount(LatentLength(frames)));
+    for (const auto& [name, swap] : kSwaps) {
+      const ModelOutput out = RunModel(model_, content, *bank, swap, kOmega);
+      EXPECT_EQ(out.upper.rows(), kUpperChannels);
+      EXPECT_EQ(out.upper.cols(), frames) << name;
+      EXPECT_EQ(out.lower.rows(), kLowerChannels);
+      EXPECT_EQ(out.lower.cols(), frames) << name;
+      EXPECT_TRUE(out.upper.allFinite() && out.lower.allFinite());
+      EXPECT_EQ(out.weights.rows(), bank->size());
+      EXPECT_EQ(out.weights.cols(), TokenCount(LatentLength(frames))) << name;
+    }
   }
 }
 
 TEST_F(TransferTest, DecodesTheBlendOfStyleTokens) {
   const Mat style = RandomClip(kUpperChannels, 160, 4);
   const Mat content = RandomClip(kUpperChannels, 203, 5);
-  auto bank = model_.BuildStyleBank(style);
-  ASSERT_TRUE(bank.ok());
-  for (const Swap swap : {Swap::kSoft, Swap::kHard}) {
-    auto out = model_.Transfer(content, **bank, {swap, 3});
-    ASSERT_TRUE(out.ok());
+  const std::shared_ptr<const StyleBank> bank = BankOf(model_, style);
+  ASSERT_NE(bank, nullptr);
+  for (const auto& [name, swap] : kSwaps) {
+    const ModelOutput out = RunModel(model_, content, *bank, swap, 3);
     // The result is the decode of the merged blend its weights describe.
-    const Mat tokens = (*bank)->tokens() * out->weights;
+    const Mat tokens = bank->tokens() * out.weights;
     const Mat latents = Merge(tokens, LatentLength(203));
-    EXPECT_LT((out->upper - model_.upper_decoder().Decode(latents, 203))
+    EXPECT_LT((out.upper - model_.upper_decoder().Decode(latents, 203))
                   .cwiseAbs()
                   .maxCoeff(),
-              1e-5);
-    EXPECT_LT((out->lower - model_.lower_decoder().Decode(latents, 203))
+              1e-5)
+        << name;
+    EXPECT_LT((out.lower - model_.lower_decoder().Decode(latents, 203))
                   .cwiseAbs()
                   .maxCoeff(),
-              1e-5);
+              1e-5)
+        << name;
   }
-}
-
-TEST_F(TransferTest, RefusesBadInput) {
-  const Mat style = RandomClip(kUpperChannels, 64, 6);
-  auto bank = model_.BuildStyleBank(style);
-  ASSERT_TRUE(bank.ok());
-
-  auto short_clip =
-      model_.Transfer(RandomClip(kUpperChannels, kMinFrames - 1, 1), **bank);
-  EXPECT_EQ(short_clip.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_THAT(short_clip.status().message(), HasSubstr("frames"));
-
-  auto wide = model_.Transfer(RandomClip(kUpperChannels + 1, 64, 1), **bank);
-  EXPECT_THAT(wide.status().message(), HasSubstr("channels"));
-
-  Mat nan_clip = RandomClip(kUpperChannels, 64, 1);
-  nan_clip(3, 17) = std::numeric_limits<float>::quiet_NaN();
-  auto nan_out = model_.Transfer(nan_clip, **bank);
-  EXPECT_THAT(nan_out.status().message(), HasSubstr("frame 17"));
-  EXPECT_FALSE(model_.BuildStyleBank(nan_clip).ok());
-  EXPECT_FALSE(model_.BuildStyleBank(RandomClip(kUpperChannels, 8, 1)).ok());
-
-  auto bad_f = model_.Transfer(style, **bank, {Swap::kSoft, kOmega + 1});
-  EXPECT_EQ(bad_f.status().code(), absl::StatusCode::kInvalidArgument);
-
-  const Model other = Model::RandomInit(12);
-  auto foreign = other.Transfer(style, **bank);
-  EXPECT_EQ(foreign.status().code(), absl::StatusCode::kFailedPrecondition);
 }
 
 }  // namespace

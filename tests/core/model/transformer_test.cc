@@ -412,12 +412,12 @@ TEST_F(SwapTest, BankRefusesEmptyOrNonFiniteTokens) {
 
 TEST_F(SwapTest, SoftSwapIsAConvexBlendOfStyleTokens) {
   for (const int f : {kOmega, 2}) {
-    Mat out(kTokenDim, 25);
+    Mat decoded(kTokenDim, 25), out(kTokenDim, 25);
     Mat weights;
-    ASSERT_TRUE(transformer_
-                    ->Transfer(content_tokens_, 0, f, *bank_, Swap::kSoft, out,
-                               &weights)
-                    .ok());
+    ASSERT_TRUE(
+        transformer_->EncodeDecode(content_tokens_, 0, f, *bank_, decoded)
+            .ok());
+    StyleTransformer::SoftSwap(decoded, *bank_, out, &weights);
     ASSERT_EQ(weights.rows(), 30);
     ASSERT_EQ(weights.cols(), 25);
     EXPECT_TRUE((weights.array() >= 0).all());
@@ -440,12 +440,12 @@ TEST_F(SwapTest, SoftSwapIsAConvexBlendOfStyleTokens) {
 }
 
 TEST_F(SwapTest, HardSwapReturnsExactStyleTokens) {
-  Mat out(kTokenDim, 25);
+  Mat decoded(kTokenDim, 25), out(kTokenDim, 25);
   Mat weights;
-  ASSERT_TRUE(transformer_
-                  ->Transfer(content_tokens_, 0, kOmega, *bank_, Swap::kHard,
-                             out, &weights)
-                  .ok());
+  ASSERT_TRUE(
+      transformer_->EncodeDecode(content_tokens_, 0, kOmega, *bank_, decoded)
+          .ok());
+  StyleTransformer::HardSwap(decoded, *bank_, out, &weights);
   MatD naive_weights;
   const MatD content_encoded =
       NaiveEncoder(transformer_->encoder(), content_tokens_, 0, kOmega);
@@ -461,44 +461,83 @@ TEST_F(SwapTest, HardSwapReturnsExactStyleTokens) {
 }
 
 TEST_F(SwapTest, PerTokenTransferEqualsTheWholeSequence) {
+  using WholeSwap =
+      void (*)(const ConstMatRef&, const StyleBank&, MatRef, Mat*);
+  using TokenSwap = absl::Status (*)(const ConstVecRef&, const StyleBank&,
+                                     VecRef, TokenWorkspace*);
+  struct SwapCase {
+    const char* name;
+    WholeSwap whole;
+    TokenSwap token;
+    Mat full;
+  };
+  SwapCase swaps[] = {
+      {"soft", &StyleTransformer::SoftSwap, &StyleTransformer::SoftSwapToken,
+       Mat(kTokenDim, 25)},
+      {"hard", &StyleTransformer::HardSwap, &StyleTransformer::HardSwapToken,
+       Mat(kTokenDim, 25)},
+  };
+  Mat decoded(kTokenDim, 25);
+  ASSERT_TRUE(
+      transformer_->EncodeDecode(content_tokens_, 0, kOmega, *bank_, decoded)
+          .ok());
+  for (SwapCase& swap : swaps) swap.whole(decoded, *bank_, swap.full, nullptr);
+
   TokenWorkspace ws(bank_->size());
-  for (const Swap swap : {Swap::kSoft, Swap::kHard}) {
-    Mat full(kTokenDim, 25);
+  Vec encoded(kTokenDim), decoded_token(kTokenDim), out(kTokenDim);
+  for (int i = 0; i < 25; ++i) {
+    ASSERT_TRUE(transformer_->encoder()
+                    .EncodeToken(content_tokens_, 0, i, kOmega, encoded, &ws)
+                    .ok());
     ASSERT_TRUE(
-        transformer_->Transfer(content_tokens_, 0, kOmega, *bank_, swap, full)
-            .ok());
-    Vec encoded(kTokenDim), out(kTokenDim);
-    for (int i = 0; i < 25; ++i) {
-      ASSERT_TRUE(transformer_->encoder()
-                      .EncodeToken(content_tokens_, 0, i, kOmega, encoded, &ws)
-                      .ok());
-      ASSERT_TRUE(
-          transformer_->TransferToken(encoded, *bank_, swap, out, &ws).ok());
-      EXPECT_LE((out - full.col(i)).cwiseAbs().maxCoeff(), 1e-5) << i;
+        transformer_->DecodeToken(encoded, *bank_, decoded_token, &ws).ok());
+    EXPECT_LE((decoded_token - decoded.col(i)).cwiseAbs().maxCoeff(), 1e-5)
+        << i;
+    for (const SwapCase& swap : swaps) {
+      ASSERT_TRUE(swap.token(decoded_token, *bank_, out, &ws).ok());
+      EXPECT_LE((out - swap.full.col(i)).cwiseAbs().maxCoeff(), 1e-5)
+          << swap.name << " " << i;
     }
   }
 }
 
 TEST_F(SwapTest, RefusesBadArguments) {
   TokenWorkspace small(bank_->size() - 1);
+  TokenWorkspace ws(bank_->size());
   Vec encoded = Vec::Zero(kTokenDim), out(kTokenDim);
-  const absl::Status s =
-      transformer_->TransferToken(encoded, *bank_, Swap::kSoft, out, &small);
+  Vec short_out(kTokenDim - 1);
+  absl::Status s = transformer_->DecodeToken(encoded, *bank_, out, &small);
   EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(s.message(), HasSubstr("workspace"));
+  EXPECT_EQ(transformer_->DecodeToken(encoded, *bank_, short_out, &ws).code(),
+            absl::StatusCode::kInvalidArgument);
+  for (const auto token_swap :
+       {&StyleTransformer::SoftSwapToken, &StyleTransformer::HardSwapToken}) {
+    s = token_swap(encoded, *bank_, out, &small);
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(s.message(), HasSubstr("workspace"));
+    EXPECT_EQ(token_swap(encoded, *bank_, short_out, &ws).code(),
+              absl::StatusCode::kInvalidArgument);
+  }
   Mat full(kTokenDim, 25);
   EXPECT_FALSE(
-      transformer_
-          ->Transfer(content_tokens_, -1, kOmega, *bank_, Swap::kSoft, full)
+      transformer_->EncodeDecode(content_tokens_, -1, kOmega, *bank_, full)
           .ok());
-  EXPECT_FALSE(
-      transformer_
-          ->Transfer(content_tokens_, 0, kOmega + 1, *bank_, Swap::kSoft, full)
-          .ok());
+  s = transformer_->EncodeDecode(content_tokens_, 0, kOmega + 1, *bank_, full);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("future limit"));
   Mat wrong(kTokenDim, 24);
   EXPECT_FALSE(
+      transformer_->EncodeDecode(content_tokens_, 0, kOmega, *bank_, wrong)
+          .ok());
+  s = transformer_->EncodeDecode(content_tokens_.topRows(kTokenDim - 1), 0,
+                                 kOmega, *bank_, full);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("content tokens"));
+  Mat none(kTokenDim, 0);
+  EXPECT_FALSE(
       transformer_
-          ->Transfer(content_tokens_, 0, kOmega, *bank_, Swap::kSoft, wrong)
+          ->EncodeDecode(content_tokens_.leftCols(0), 0, kOmega, *bank_, none)
           .ok());
 }
 

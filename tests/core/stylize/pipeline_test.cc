@@ -337,8 +337,8 @@ TEST_F(PipelineTest, AtTheModelRateMatchesModelTransfer) {
   const auto [expected_upper, expected_lower] =
       PaddedModelOutput(model(), clip->upper, [&](const model::Mat& tokens) {
         model::Mat out(model::kTokenDim, tokens.cols());
-        transfer_status = model().transformer().Transfer(
-            tokens, 0, 6, *style().bank, model::Swap::kSoft, out);
+        transfer_status = SwapClipTokens(model().transformer(), *style().bank,
+                                         Method::kSoft, tokens, 6, out);
         return out;
       });
   ASSERT_TRUE(transfer_status.ok()) << transfer_status;

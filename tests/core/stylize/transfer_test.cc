@@ -239,12 +239,8 @@ TEST_F(TransferTest, SoftAndHardEqualTheWholeSequenceTransformer) {
   for (Method m : {Method::kSoft, Method::kHard}) {
     for (int f : {0, 3, kOmega}) {
       Mat batched(kTokenDim, tokens.cols());
-      ASSERT_TRUE(model()
-                      ->transformer()
-                      .Transfer(tokens, 0, f, *style()->bank,
-                                m == Method::kHard ? model::Swap::kHard
-                                                   : model::Swap::kSoft,
-                                batched)
+      ASSERT_TRUE(SwapClipTokens(model()->transformer(), *style()->bank, m,
+                                 tokens, f, batched)
                       .ok());
       TokenTransfer t = Make(m, f);
       const Mat out = TransferAll(t, tokens);
@@ -254,6 +250,43 @@ TEST_F(TransferTest, SoftAndHardEqualTheWholeSequenceTransformer) {
   }
 }
 
+TEST_F(TransferTest, SwapClipTokensRunsTheSwapOfTheMethod) {
+  const Mat tokens = RandomTokens(40, 8);
+  const model::StyleTransformer& tr = model()->transformer();
+  const model::StyleBank& bank = *style()->bank;
+  Mat decoded(kTokenDim, tokens.cols());
+  ASSERT_TRUE(tr.EncodeDecode(tokens, 0, 5, bank, decoded).ok());
+  using SwapFn = void (*)(const model::ConstMatRef&, const model::StyleBank&,
+                          model::MatRef, Mat*);
+  const std::pair<Method, SwapFn> cases[] = {
+      {Method::kSoft, &model::StyleTransformer::SoftSwap},
+      {Method::kHard, &model::StyleTransformer::HardSwap}};
+  for (const auto& [method, swap] : cases) {
+    Mat expected(kTokenDim, tokens.cols()), expected_weights;
+    swap(decoded, bank, expected, &expected_weights);
+    Mat out(kTokenDim, tokens.cols()), weights;
+    ASSERT_TRUE(
+        SwapClipTokens(tr, bank, method, tokens, 5, out, &weights).ok());
+    EXPECT_EQ(out, expected) << MethodName(method);
+    EXPECT_EQ(weights, expected_weights) << MethodName(method);
+    EXPECT_EQ(weights.rows(), bank.size());
+    EXPECT_EQ(weights.cols(), tokens.cols());
+  }
+  Mat out(kTokenDim, tokens.cols());
+  for (Method m : {Method::kAvatarNet, Method::kAdaIN}) {
+    const absl::Status s = SwapClipTokens(tr, bank, m, tokens, 5, out);
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(s.message(), HasSubstr(std::string(MethodName(m))));
+  }
+  Mat wrong(kTokenDim, tokens.cols() - 1);
+  EXPECT_EQ(SwapClipTokens(tr, bank, Method::kSoft, tokens, 5, wrong).code(),
+            absl::StatusCode::kInvalidArgument);
+  const absl::Status far =
+      SwapClipTokens(tr, bank, Method::kHard, tokens, kOmega + 1, out);
+  EXPECT_EQ(far.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(far.message(), HasSubstr("future limit"));
+}
+
 TEST_F(TransferTest, CachedProjectionsEqualEncodeToken) {
   // TokenTransfer keeps the TE state of recent tokens between calls; results
   // must not depend on the order of calls nor survive a change of a token.
@@ -261,10 +294,11 @@ TEST_F(TransferTest, CachedProjectionsEqualEncodeToken) {
   const model::StyleTransformer& tr = model()->transformer();
   model::TokenWorkspace ws(style()->bank->size());
   auto expected = [&](const Mat& toks, int64_t n, int f) {
-    Vec enc(kTokenDim), out(kTokenDim);
+    Vec enc(kTokenDim), dec(kTokenDim), out(kTokenDim);
     EXPECT_TRUE(tr.encoder().EncodeToken(toks, 0, n, f, enc, &ws).ok());
+    EXPECT_TRUE(tr.DecodeToken(enc, *style()->bank, dec, &ws).ok());
     EXPECT_TRUE(
-        tr.TransferToken(enc, *style()->bank, model::Swap::kSoft, out, &ws)
+        model::StyleTransformer::SoftSwapToken(dec, *style()->bank, out, &ws)
             .ok());
     return out;
   };

@@ -3,8 +3,8 @@
 // of the paper (Tables 1-3 and the reference errors) measured over them.
 //
 // Clips are recognised by their file names, `[prefix_]content_style_id.bvh`
-// (e.g. dataset-1_bye_happy_001.bvh: content "bye", style "happy", id
-// "001"; names may contain '-' but not '_'), or listed in a CSV manifest
+// as motion::ParseClipName reads them (e.g. dataset-1_bye_happy_001.bvh:
+// content "bye", style "happy", id "001"), or listed in a CSV manifest
 // (path,content,style). The gesture contents are read from the data (see
 // GestureContents) or given. Content clips are the `normal` clips of the
 // gesture contents; style clips are their other clips; the reference of a
@@ -21,7 +21,6 @@
 #ifndef GESTYLE_EVAL_PROTOCOL_H_
 #define GESTYLE_EVAL_PROTOCOL_H_
 
-#include <array>
 #include <cstdint>
 #include <functional>
 #include <optional>
@@ -35,18 +34,15 @@
 #include "gestyle/eval/quality.h"
 #include "gestyle/model/layers.h"
 #include "gestyle/model/model.h"
+#include "gestyle/motion/dataset_names.h"
 #include "gestyle/motion/motion.h"
 #include "gestyle/stylize/style.h"
 #include "gestyle/stylize/transfer.h"
 
 namespace gestyle::eval {
 
-inline constexpr std::string_view kNeutralStyle = "normal";
-// Dataset-1's locomotion contents: they carry the styles too, but are not
-// gestures, so GestureContents leaves them out.
-inline constexpr std::array<std::string_view, 6> kLocomotionContents = {
-    "walk", "walk-back", "walk-left", "walk-right", "run", "dash"};
-bool IsLocomotionContent(std::string_view content);
+// The style of every content clip (motion/dataset_names.h).
+using motion::kNeutralStyle;
 
 struct ClipEntry {
   std::string path;
@@ -57,14 +53,9 @@ struct ClipEntry {
   std::string id;
 };
 
-// The entry `path` names by its file name, or nullopt when the name is not
-// `[prefix_]content_style_id.bvh` with a non-empty content and style and an
-// id of digits.
-std::optional<ClipEntry> ParseClipName(std::string_view path);
-
 struct DataSet {
   std::vector<ClipEntry> clips;           // sorted by path
-  std::vector<std::string> unrecognised;  // .bvh files not named as above
+  std::vector<std::string> unrecognised;  // .bvh files ParseClipName refuses
 };
 // Every .bvh file under `dir`, recursively. NotFound when `dir` is not a
 // directory; InvalidArgument past kMaxClips files.
@@ -99,8 +90,10 @@ struct ClipGroup {
 std::vector<ClipGroup> GroupClips(absl::Span<const ClipEntry> clips, bool join);
 
 // The gesture contents of a data set, sorted: every content with a
-// kNeutralStyle clip and a clip in at least one other style, except the
-// kLocomotionContents.
+// kNeutralStyle clip and a clip in at least one other style that is a
+// gesture. Dataset-1's contents are gestures when motion::IsGestureContent
+// says so (its locomotion, fighting and dances are not); the contents of
+// other data sets, which no list knows, all are.
 std::vector<std::string> GestureContents(absl::Span<const ClipEntry> clips);
 
 enum class Protocol { kIntra, kInter };

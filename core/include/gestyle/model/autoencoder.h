@@ -28,34 +28,34 @@
 
 namespace gestyle::model {
 
-class Decoder;
-
-// Scratch buffers of Encoder::Forward for up to `max_frames` frames, so that
-// a caller that encodes many windows (a stream) does not allocate.
-class EncoderWorkspace {
- public:
-  explicit EncoderWorkspace(int64_t max_frames);
-  int64_t max_frames() const { return max_frames_; }
-
- private:
-  friend class Encoder;
-  int64_t max_frames_;
-  Mat h0_;  // 64 x (max_frames + 2): zero column, frames, zero column
-  Mat h1_;  // 32 x (ceil(max_frames / 2) + 2), likewise
-};
-
+// The encoder: conv k1 + GeLU, conv k3 s2 + GeLU, conv k3 s2 + GeLU.
 class Encoder {
  public:
+  static constexpr int kStackLayers = 3;
+
   Encoder();
 
-  // frames: kInputChannels x T, T >= 1. latents: kLatentDim x LatentLength(T).
-  // Precondition: T <= ws->max_frames().
-  void Forward(const ConstMatRef& frames, MatRef latents,
-               EncoderWorkspace* ws) const;
-  // Allocating convenience for whole clips.
+  // frames: kInputChannels x T, T >= 1. Returns kLatentDim x LatentLength(T).
   Mat Forward(const ConstMatRef& frames) const;
 
-  // Layers in module order: ae.encoder.{0,1,2}.
+  // The layers in order (all convolutions), for the offline and the
+  // streaming pass (layers.h, streaming.h). The views point into this
+  // encoder.
+  std::array<Layer, kStackLayers> stack() const;
+  // Their geometry alone (no weights needed: latency bounds).
+  static constexpr std::array<LayerShape, kStackLayers> StackShapes() {
+    std::array<LayerShape, kStackLayers> s{};
+    int in = kInputChannels;
+    for (int i = 0; i < kStackLayers; ++i) {
+      s[i] = LayerShape::Conv(in, kEncoderChannels[i], kEncoderKernels[i],
+                              kEncoderStrides[i], kEncoderPadding[i],
+                              Activation::kGelu);
+      in = kEncoderChannels[i];
+    }
+    return s;
+  }
+
+  // Convolutions in module order: ae.encoder.{0,1,2}.
   const Conv1d& layer(int i) const { return layers_[i]; }
   Conv1d& mutable_layer(int i) { return layers_[i]; }
 
@@ -65,25 +65,12 @@ class Encoder {
   std::array<Conv1d, 3> layers_;
 };
 
-// Scratch buffers of Decoder::Forward for up to `max_latents` latent frames.
-class DecoderWorkspace {
- public:
-  DecoderWorkspace(const Decoder& decoder, int64_t max_latents);
-  int64_t max_latents() const { return max_latents_; }
-
- private:
-  friend class Decoder;
-  int64_t max_latents_;
-  Mat u1_;  // kLatentDim x (2L + 2), zero-padded
-  Mat h1_;  // hidden0 x 2L
-  Mat u2_;  // hidden0 x (4L + 2), zero-padded
-  Mat h2_;  // hidden1 x 4L
-};
-
 // Upsample x2, conv k3 + GeLU, upsample x2, conv k3 + GeLU, conv k1:
 // kLatentDim -> hidden0 -> hidden1 -> out_channels.
 class Decoder {
  public:
+  static constexpr int kStackLayers = 5;
+
   // ae.upper: 16 -> 32 -> 64 -> 39.
   static Decoder Upper();
   // ae.lower: 16 -> 16 -> 32 -> 24.
@@ -93,16 +80,31 @@ class Decoder {
 
   int out_channels() const { return layers_[2].out_channels(); }
 
-  // latents: kLatentDim x L, L >= 1. out: out_channels() x frames with
-  // 1 <= frames <= 4L: the first `frames` of the 4L decoded frames.
-  // Precondition: L <= ws->max_latents() and ws was made for this decoder.
-  void Forward(const ConstMatRef& latents, MatRef out,
-               DecoderWorkspace* ws) const;
-  // Allocating convenience: the first `frames` decoded frames (frames <= 4L).
+  // latents: kLatentDim x L, L >= 1. Returns the first `frames` of the 4L
+  // decoded frames (1 <= frames <= 4L): out_channels() x frames.
   Mat Decode(const ConstMatRef& latents, int64_t frames) const;
 
-  // Layers in module order: ae.{upper,lower}.{0,1,2}; 0 follows the first
-  // upsample, 1 the second, 2 is the final k1 projection.
+  // The layers in order (upsample, conv, upsample, conv, conv), as
+  // Encoder::stack().
+  std::array<Layer, kStackLayers> stack() const;
+  static constexpr std::array<LayerShape, kStackLayers> StackShapes(
+      int hidden0, int hidden1, int out_channels) {
+    return {
+        LayerShape::Upsample(kLatentDim),
+        LayerShape::Conv(kLatentDim, hidden0, kDecoderKernel, 1,
+                         kDecoderPadding, Activation::kGelu),
+        LayerShape::Upsample(hidden0),
+        LayerShape::Conv(hidden0, hidden1, kDecoderKernel, 1, kDecoderPadding,
+                         Activation::kGelu),
+        LayerShape::Conv(hidden1, out_channels, 1, 1, 0, Activation::kNone)};
+  }
+  static constexpr std::array<LayerShape, kStackLayers> UpperStackShapes() {
+    return StackShapes(kUpperDecoderChannels[0], kUpperDecoderChannels[1],
+                       kUpperChannels);
+  }
+
+  // Convolutions in module order: ae.{upper,lower}.{0,1,2}; 0 follows the
+  // first upsample, 1 the second, 2 is the final k1 projection.
   const Conv1d& layer(int i) const { return layers_[i]; }
   Conv1d& mutable_layer(int i) { return layers_[i]; }
 

@@ -55,18 +55,21 @@ class Conv1d {
   // than the kernel allows).
   int64_t OutputLength(int64_t in_length) const;
 
-  // in: in_channels x T. out: out_channels x OutputLength(T).
-  void Forward(const ConstMatRef& in, MatRef out) const;
-
-  // The fast path of the auto-encoder: one GEMM over overlapping windows of
-  // columns, then bias and activation in one pass. `padded` holds the input
-  // with its zero padding materialised: column c is input frame c - padding
-  // (zero outside the input). Computes the first out.cols() outputs (any
-  // count up to OutputLength(T)), act(Forward(in)) to float rounding.
-  // Preconditions: padded.cols() >= (out.cols() - 1) * stride + kernel, and
-  // contiguous columns (padded.outerStride() == in_channels) when kernel > 1.
+  // The one convolution kernel (offline, streaming and tests all use it):
+  // one GEMM over overlapping windows of columns, then bias and activation
+  // in one pass. `padded` holds the input with its zero padding
+  // materialised: column c is input frame c - padding (zero outside the
+  // input). Computes the first out.cols() outputs (any count up to
+  // OutputLength(T)). Preconditions: padded.cols() >= (out.cols() - 1) *
+  // stride + kernel, and contiguous columns (padded.outerStride() ==
+  // in_channels) when kernel > 1.
   void ForwardPadded(const ConstMatRef& padded, MatRef out,
                      Activation act) const;
+
+  // Allocating convenience for tests: in (in_channels x T) is copied into a
+  // zero-padded buffer and ForwardPadded runs without activation. out:
+  // out_channels x OutputLength(T).
+  void Forward(const ConstMatRef& in, MatRef out) const;
 
   // PyTorch weight [out, in, kernel], row-major (state-dict order).
   static std::vector<int64_t> TorchWeightShape(int in_channels,
@@ -93,15 +96,111 @@ class Conv1d {
   int kernel_;
   int stride_;
   int padding_;
-  Mat weight_;  // out x (kernel * in)
-  Vec bias_;    // out
+  Mat weight_;                 // out x (kernel * in)
+  Vec bias_;                   // out
+  std::vector<float> packed_;  // weight_ for Gemm (kernels.h)
 };
 
 // torch.nn.Upsample(scale_factor=2, mode='linear', align_corners=False):
 // out[:, 2j]   = 0.75 in[:, j] + 0.25 in[:, max(j-1, 0)],
 // out[:, 2j+1] = 0.75 in[:, j] + 0.25 in[:, min(j+1, L-1)].
-// in: C x L (L >= 1). out: C x 2L.
+//
+// The one kernel works on the input with its clamped edges materialised:
+// `padded` column c is input column c - 1, columns 0 and L + 1 copies of the
+// first and last input. It computes outputs first_output .. first_output +
+// out.cols() - 1 from a window whose column 0 is padded column
+// (first_output + 1) / 2 (the first that output reads; LayerShape below).
+void Upsample2xPadded(const ConstMatRef& padded, int64_t first_output,
+                      MatRef out);
+// Allocating convenience for tests. in: C x L (L >= 1). out: C x 2L.
 void Upsample2x(const ConstMatRef& in, MatRef out);
+
+// ------------------------------------------------------- layer stacks
+//
+// The auto-encoder's encoder and decoders are stacks of two kinds of layer,
+// described once (Encoder::stack(), Decoder::stack()) and walked by both the
+// offline pass (ForwardStack) and the streaming pass (streaming.h), so the
+// two compute the same thing and the receptive fields come from one place.
+
+// Geometry of one layer. Every layer reads a window of consecutive columns
+// of its input with its edges materialised ("padded" columns: input column
+// c is padded column c + lead()); the padding is zeros for a convolution
+// (torch zero padding) and copies of the edge column for the upsampling
+// (its clamped reads).
+struct LayerShape {
+  enum class Kind { kConv, kUpsample2x };
+  Kind kind = Kind::kConv;
+  int in_channels = 0;
+  int out_channels = 0;
+  int kernel = 1;  // kConv only
+  int stride = 1;
+  int padding = 0;
+  Activation act = Activation::kNone;
+
+  static constexpr LayerShape Conv(int in, int out, int kernel, int stride,
+                                   int padding, Activation act) {
+    return {Kind::kConv, in, out, kernel, stride, padding, act};
+  }
+  static constexpr LayerShape Upsample(int channels) {
+    return {Kind::kUpsample2x, channels, channels, 2, 1, 1, Activation::kNone};
+  }
+
+  // Padded columns before the first input and after the last.
+  constexpr int lead() const { return padding; }
+  constexpr int trail() const { return padding; }
+  // Outputs for `in` input columns (0 for none).
+  constexpr int64_t OutputLength(int64_t in) const {
+    if (in <= 0) return 0;
+    if (kind == Kind::kUpsample2x) return 2 * in;
+    const int64_t span = in + 2 * int64_t{padding};
+    return span < kernel ? 0 : (span - kernel) / stride + 1;
+  }
+  // The receptive field of output `out`: padded columns FirstPadded(out) ..
+  // FirstPadded(out) + Window() - 1.
+  constexpr int64_t FirstPadded(int64_t out) const {
+    return kind == Kind::kUpsample2x ? (out + 1) / 2 : out * stride;
+  }
+  constexpr int Window() const { return kernel; }
+  // Last input column output `out` reads (before the trailing padding).
+  constexpr int64_t LastInput(int64_t out) const {
+    return FirstPadded(out) + Window() - 1 - lead();
+  }
+  // Input columns an output waits for beyond its own position (the input
+  // column at its time, out * in / out rate rounded down): 1 for a k3 p1
+  // or k3 s2 p1 convolution and for the upsampling, 0 for a k1 one.
+  constexpr int Delay() const {
+    return kind == Kind::kUpsample2x ? 1 : kernel - 1 - padding;
+  }
+};
+
+// A layer of a stack: its geometry and, for a convolution, its weights (a
+// view: the stack's owner outlives it).
+struct Layer {
+  LayerShape shape;
+  const Conv1d* conv = nullptr;  // kConv only
+
+  // Outputs first_output .. first_output + out.cols() - 1 from a window of
+  // padded columns starting at FirstPadded(first_output).
+  void Forward(const ConstMatRef& window, int64_t first_output,
+               MatRef out) const;
+  // Writes the padding of `padded`: the lead, columns [0, lead), before
+  // the first input at column lead; the trail, columns [end, end + trail),
+  // after the last input at column end - 1. Zeros, or copies of that input.
+  void FillLead(MatRef padded) const;
+  void FillTrail(MatRef padded, int64_t end) const;
+};
+
+// Runs a whole sequence through a stack: in (stack[0].in_channels x T,
+// T >= 1). out: stack.back().out_channels x n with n at most the stack's
+// output length; only the intermediate columns those outputs read are
+// computed. Allocates its buffers.
+void ForwardStack(absl::Span<const Layer> stack, const ConstMatRef& in,
+                  MatRef out);
+// Output columns of a stack for T input columns.
+int64_t StackOutputLength(absl::Span<const Layer> stack, int64_t t);
+// Last input column that output `out` of the stack reads.
+int64_t StackLastInput(absl::Span<const Layer> stack, int64_t out);
+int64_t StackLastInput(absl::Span<const LayerShape> stack, int64_t out);
 
 // torch.nn.Linear(in, out): y = W x + b on every column.
 class Linear {
@@ -132,6 +231,7 @@ class Linear {
  private:
   Mat weight_;  // out x in
   Vec bias_;
+  std::vector<float> packed_;  // weight_ for Gemm (kernels.h)
 };
 
 // torch.nn.LayerNorm(dim) over the channels of each column (biased variance,

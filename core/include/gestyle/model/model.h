@@ -61,18 +61,6 @@ struct ModelMetadata {
   std::string holdout_styles;  // comma-separated, may be empty
 };
 
-struct TransferOptions {
-  Swap swap = Swap::kSoft;
-  int future_limit = kOmega;  // lookahead tokens f in [0, kOmega]
-};
-
-// Output of Model::Transfer for a clip of T frames.
-struct TransferResult {
-  Mat upper;    // kUpperChannels x T
-  Mat lower;    // kLowerChannels x T
-  Mat weights;  // M x N blend weights (one-hot for kHard)
-};
-
 class Model {
  public:
   // Reads, validates and loads a model file; id() = ContentHash of its bytes.
@@ -105,21 +93,6 @@ class Model {
 
   int64_t AutoencoderParameterCount() const;
   int64_t ParameterCount() const;  // kModelParams
-
-  // Style bank of a style clip in the model representation (upper body,
-  // kUpperChannels x T at kModelFps). InvalidArgument when the clip has the
-  // wrong height, fewer than kMinFrames frames or non-finite values.
-  absl::StatusOr<std::shared_ptr<const StyleBank>> BuildStyleBank(
-      const ConstMatRef& style_upper) const;
-
-  // Offline style transfer of a whole content clip (kUpperChannels x T,
-  // T >= kMinFrames) against `bank`: encode, tokenize, TE (positions from 0,
-  // options.future_limit), TD, swap, merge, decode both bodies, crop to T.
-  // FailedPrecondition when the bank was built by another model;
-  // InvalidArgument on a bad clip or option.
-  absl::StatusOr<TransferResult> Transfer(
-      const ConstMatRef& content_upper, const StyleBank& bank,
-      const TransferOptions& options = {}) const;
 
  private:
   Model() = default;

@@ -20,6 +20,7 @@
 #define GESTYLE_MODEL_TOKENS_H_
 
 #include <array>
+#include <cstdint>
 
 #include "gestyle/model/config.h"
 #include "gestyle/model/layers.h"
@@ -31,6 +32,13 @@ inline constexpr std::array<float, kTokenLatents> kMergeWeights = {1.f, 2.f,
 
 // latents: kLatentDim x L with L >= kTokenStride. tokens: kTokenDim x
 // TokenCount(L).
+// The locality above as receptive fields: the last latent token n reads
+// and the last token merged latent k reads.
+constexpr int64_t LastLatentOfToken(int64_t n) {
+  return n * kTokenStride + kTokenLatents - 1;
+}
+constexpr int64_t LastTokenOfLatent(int64_t k) { return k / kTokenStride; }
+
 void Tokenize(const ConstMatRef& latents, MatRef tokens);
 Mat Tokenize(const ConstMatRef& latents);
 

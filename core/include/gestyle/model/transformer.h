@@ -23,9 +23,11 @@
 //
 // TD: queries from LN(c) for c = TE(content), keys and values from LN(TE(gs))
 // (same LN parameters), no mask, residual on c. CLS outputs never enter TD.
-// Swap: w = softmax(TD_out . TE(gs)^T) over the style tokens (raw dot
-// product), result = gs w (a blend of the raw auto-encoder style tokens);
-// hard swap takes the arg-max style token instead (ties: the lowest index).
+// Swaps, two operations on TD's output d: the soft swap (eq. 4) weighs the
+// style tokens by w = softmax(d . TE(gs)^T) (raw dot product) and returns
+// gs w, a blend of the raw auto-encoder style tokens; the hard swap (eq. 19)
+// returns the arg-max style token instead (ties: the lowest index). Which
+// one a request runs is the caller's choice (stylize::Method).
 #ifndef GESTYLE_MODEL_TRANSFORMER_H_
 #define GESTYLE_MODEL_TRANSFORMER_H_
 
@@ -43,11 +45,6 @@ namespace gestyle::model {
 
 using VecRef = Eigen::Ref<Vec>;
 using ConstVecRef = Eigen::Ref<const Vec>;
-
-enum class Swap {
-  kSoft,  // eq. 4: softmax-weighted blend of style tokens
-  kHard,  // eq. 19: the best-matching style token
-};
 
 // Sequence position of content token n (CLS is at position 0).
 constexpr int64_t TokenPosition(int64_t token_index) { return token_index + 1; }
@@ -90,8 +87,9 @@ struct BlockParams {
 class StyleBank;
 
 // Scratch of the per-token paths (EncodeToken, AttendToken, ProjectToken,
-// TransferToken), sized at construction so that they never allocate.
-// `max_style_tokens` bounds the banks TransferToken accepts with it.
+// DecodeToken, SoftSwapToken, HardSwapToken), sized at construction so that
+// they never allocate. `max_style_tokens` bounds the banks DecodeToken and
+// the token swaps accept with it.
 class TokenWorkspace {
  public:
   explicit TokenWorkspace(int64_t max_style_tokens = 0);
@@ -101,10 +99,10 @@ class TokenWorkspace {
   friend class StyleEncoder;
   friend class StyleDecoder;
   friend class StyleTransformer;
-  Vec h_, q_, ctx_, y_, m_, decoded_;  // kTokenDim each
-  Vec scores_;                         // kMaxBandTokens + 1 (CLS)
-  Mat x_band_, k_band_, v_band_;       // kTokenDim x kMaxBandTokens
-  Vec style_scores_, similarity_;      // max_style_tokens each
+  Vec h_, q_, ctx_, y_, m_;        // kTokenDim each
+  Vec scores_;                     // kMaxBandTokens + 1 (CLS)
+  Mat x_band_, k_band_, v_band_;   // kTokenDim x kMaxBandTokens
+  Vec style_scores_, similarity_;  // max_style_tokens each
 };
 
 // TE. Immutable; the CLS token's own projections are precomputed.
@@ -204,7 +202,7 @@ class StyleDecoder {
   BlockParams block_;
 };
 
-// TE + TD + swapper.
+// TE + TD + the two swappers.
 class StyleTransformer {
  public:
   StyleTransformer() = default;
@@ -216,27 +214,45 @@ class StyleTransformer {
     return encoder_.ParameterCount() + decoder_.ParameterCount();
   }
 
-  // Whole sequence: the swapped tokens of content tokens [first_index,
-  // first_index + N) (content_tokens: kTokenDim x N, raw auto-encoder
-  // tokens). out: kTokenDim x N. weights (optional): M x N, column n the
-  // blend weights of output token n (one-hot for kHard).
-  // InvalidArgument on shape mismatch, an empty input, first_index < 0 or
-  // future_limit outside [0, kOmega].
-  absl::Status Transfer(const ConstMatRef& content_tokens, int64_t first_index,
-                        int future_limit, const StyleBank& bank, Swap swap,
-                        MatRef out, Mat* weights = nullptr) const;
+  // --- Whole sequence (offline).
 
-  // Per token: the swapped token for one TE output (EncodeToken /
-  // AttendToken result). InvalidArgument when the bank holds more tokens
-  // than ws->max_style_tokens().
-  absl::Status TransferToken(const ConstVecRef& content_encoded,
-                             const StyleBank& bank, Swap swap, VecRef out,
-                             TokenWorkspace* ws) const;
+  // TD(TE(content), TE(gs)) of content tokens [first_index, first_index + N)
+  // (content_tokens: kTokenDim x N, raw auto-encoder tokens; TE with the
+  // band mask and `future_limit`): what a swap compares with the bank.
+  // decoded: kTokenDim x N. InvalidArgument on shape mismatch, an empty
+  // input, first_index < 0 or future_limit outside [0, kOmega].
+  absl::Status EncodeDecode(const ConstMatRef& content_tokens,
+                            int64_t first_index, int future_limit,
+                            const StyleBank& bank, MatRef decoded) const;
 
-  // Soft or hard swap of TD outputs against a bank (the last step of
-  // Transfer). decoded: kTokenDim x N. out: kTokenDim x N. weights optional.
-  static void SwapTokens(const ConstMatRef& decoded, const StyleBank& bank,
-                         Swap swap, MatRef out, Mat* weights);
+  // Swaps of EncodeDecode's output against the same bank. decoded, out:
+  // kTokenDim x N; out must not alias decoded. weights (optional): M x N,
+  // column n the weights of the style tokens in output token n (one-hot for
+  // the hard swap).
+  // Soft (eq. 4): out = gs softmax(TE(gs)^T decoded), column by column.
+  static void SoftSwap(const ConstMatRef& decoded, const StyleBank& bank,
+                       MatRef out, Mat* weights = nullptr);
+  // Hard (eq. 19): out column n = the style token of the largest score.
+  static void HardSwap(const ConstMatRef& decoded, const StyleBank& bank,
+                       MatRef out, Mat* weights = nullptr);
+
+  // --- Per token (streaming); none allocates.
+
+  // TD output for one TE output (EncodeToken / AttendToken result).
+  // InvalidArgument when the bank holds more tokens than
+  // ws->max_style_tokens() or a vector does not have kTokenDim elements.
+  absl::Status DecodeToken(const ConstVecRef& content_encoded,
+                           const StyleBank& bank, VecRef decoded,
+                           TokenWorkspace* ws) const;
+
+  // SoftSwap / HardSwap of one DecodeToken output (the whole-sequence swap
+  // to GEMM rounding). The errors of DecodeToken.
+  static absl::Status SoftSwapToken(const ConstVecRef& decoded,
+                                    const StyleBank& bank, VecRef out,
+                                    TokenWorkspace* ws);
+  static absl::Status HardSwapToken(const ConstVecRef& decoded,
+                                    const StyleBank& bank, VecRef out,
+                                    TokenWorkspace* ws);
 
  private:
   StyleEncoder encoder_;

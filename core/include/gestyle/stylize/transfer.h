@@ -55,6 +55,21 @@ inline constexpr float kDefaultStrength = 0.4f;
 // [0, 1] or not finite.
 absl::Status CheckStrength(float strength, absl::string_view who);
 
+// The whole-clip path of the soft and hard swaps: TE over content tokens
+// [0, N) with the band mask and `lookahead_tokens`, TD against `bank`, then
+// the swap `method` names (eq. 4 for kSoft, eq. 19 for kHard). Equals
+// TokenTransfer at strength 1 token by token, to GEMM rounding (<= ~1e-5).
+// tokens: kTokenDim x N raw auto-encoder tokens. out: kTokenDim x N.
+// weights (optional): M x N, column n the weights of the bank's tokens in
+// output token n (one-hot for kHard). InvalidArgument for the baselines
+// (they swap nothing: run TokenTransfer), an output of another shape, and
+// the transformer's errors (model::StyleTransformer::EncodeDecode).
+absl::Status SwapClipTokens(const model::StyleTransformer& transformer,
+                            const model::StyleBank& bank, Method method,
+                            const model::ConstMatRef& tokens,
+                            int lookahead_tokens, model::MatRef out,
+                            model::Mat* weights = nullptr);
+
 // Holds the scratch for one caller (one stream, or one offline run); never
 // allocates in Transfer. Not thread-safe; cheap to create.
 class TokenTransfer {

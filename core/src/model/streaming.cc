@@ -1,0 +1,264 @@
+#include "gestyle/model/streaming.h"
+
+#include <algorithm>
+#include <cassert>
+#include <cstdint>
+
+#include "gestyle/model/tokens.h"
+
+namespace gestyle::model {
+
+LayerStepper::LayerStepper(const Layer& layer, int64_t max_push)
+    : layer_(layer), max_push_(max_push) {
+  assert(max_push >= 1 && "LayerStepper max_push");
+  const LayerShape& s = layer.shape;
+  // After a Step, the columns kept are those of the first output not made,
+  // which is not ready: fewer than its window. A Push adds at most max_push
+  // and Finish the trail; the lead comes with the first Push.
+  const int64_t columns = s.lead() + s.Window() + max_push + s.trail();
+  buffer_ = Mat::Zero(s.in_channels, columns);
+  const int64_t outputs = s.kind == LayerShape::Kind::kUpsample2x
+                              ? 2 * columns
+                              : columns / s.stride + 1;
+  out_ = Mat::Zero(s.out_channels, outputs);
+}
+
+int64_t LayerStepper::Available() const {
+  if (inputs_ == 0) return 0;
+  return shape().lead() + inputs_ + (finished_ ? shape().trail() : 0);
+}
+
+int64_t LayerStepper::Total() const {
+  return finished_ ? shape().OutputLength(inputs_) : INT64_MAX;
+}
+
+bool LayerStepper::Makes(int64_t out) const {
+  return out < Total() &&
+         shape().FirstPadded(out) + shape().Window() <= Available();
+}
+
+void LayerStepper::Push(const ConstMatRef& columns) {
+  const int64_t n = columns.cols();
+  assert(!finished_ && stepped_ && n >= 1 && n <= max_push_ &&
+         columns.rows() == shape().in_channels && "LayerStepper::Push");
+  const int lead = shape().lead();
+  if (inputs_ == 0) {
+    first_ = 0;
+    size_ = lead;
+  }
+  assert(size_ + n + shape().trail() <= buffer_.cols() &&
+         "LayerStepper buffer");
+  buffer_.middleCols(size_, n) = columns;
+  if (inputs_ == 0) layer_.FillLead(buffer_);
+  size_ += n;
+  inputs_ += n;
+  stepped_ = false;
+}
+
+void LayerStepper::Finish() {
+  assert(!finished_ && "LayerStepper::Finish twice");
+  finished_ = true;
+  if (inputs_ == 0) return;
+  // The trail follows the last input, which is still buffered: the output
+  // that reads it is not made yet (its window reaches into the trail).
+  layer_.FillTrail(buffer_, size_);
+  size_ += shape().trail();
+}
+
+bool LayerStepper::Ready() const { return Makes(outputs_); }
+
+int64_t LayerStepper::Step() {
+  stepped_ = true;
+  made_ = 0;
+  while (Makes(outputs_ + made_)) ++made_;
+  if (made_ == 0) return 0;
+  assert(made_ <= out_.cols() && "LayerStepper output buffer");
+  const LayerShape& s = shape();
+  const int64_t from = s.FirstPadded(outputs_) - first_;
+  const int64_t to = s.FirstPadded(outputs_ + made_ - 1) + s.Window() - first_;
+  layer_.Forward(buffer_.middleCols(from, to - from), outputs_,
+                 out_.leftCols(made_));
+  outputs_ += made_;
+  // Drop the columns no output still to come reads (a few: the rest of the
+  // next output's window).
+  const int64_t drop = std::min(s.FirstPadded(outputs_) - first_, size_);
+  if (drop > 0) {
+    const int64_t keep = size_ - drop;
+    for (int64_t c = 0; c < keep; ++c) buffer_.col(c) = buffer_.col(drop + c);
+    first_ += drop;
+    size_ = keep;
+  }
+  return made_;
+}
+
+void LayerStepper::Reset() {
+  first_ = 0;
+  size_ = 0;
+  inputs_ = 0;
+  outputs_ = 0;
+  finished_ = false;
+  stepped_ = true;
+  made_ = 0;
+}
+
+TokenStepper::TokenStepper(int64_t max_push, int window)
+    : latents_(Mat::Zero(kLatentDim, max_push + kTokenLatents)),
+      ring_(Mat::Zero(kTokenDim, 2 * window)),
+      window_(window) {
+  assert(max_push >= 1 && window >= 1 && "TokenStepper sizes");
+}
+
+void TokenStepper::Push(const ConstMatRef& latents) {
+  assert(!finished_ && latents.rows() == kLatentDim &&
+         latents.cols() + kTokenLatents <= latents_.cols() &&
+         "TokenStepper::Push");
+  const Eigen::Index ring = latents_.cols();
+  for (Eigen::Index c = 0; c < latents.cols(); ++c) {
+    // The oldest latent still read is the next token's first.
+    assert(latents_in_ - tokens_ * kTokenStride < ring &&
+           "TokenStepper latent ring");
+    latents_.col(static_cast<Eigen::Index>(latents_in_++ % ring)) =
+        latents.col(c);
+  }
+  Make();
+}
+
+void TokenStepper::Finish() {
+  finished_ = true;
+  Make();
+}
+
+void TokenStepper::Make() {
+  const int64_t total = finished_ ? TokenCount(latents_in_) : INT64_MAX;
+  const Eigen::Index ring = latents_.cols();
+  while (tokens_ < total) {
+    const int64_t n = tokens_;
+    const int64_t last = finished_
+                             ? std::min(LastLatentOfToken(n), latents_in_ - 1)
+                             : LastLatentOfToken(n);
+    if (last >= latents_in_) return;
+    const auto slot = static_cast<Eigen::Index>(n % window_);
+    auto token = ring_.col(slot);
+    for (int j = 0; j < kTokenLatents; ++j) {
+      const int64_t idx = std::min(n * kTokenStride + j, last);
+      token.segment(j * kLatentDim, kLatentDim) =
+          latents_.col(static_cast<Eigen::Index>(idx % ring));
+    }
+    ring_.col(slot + window_) = token;
+    ++tokens_;
+  }
+}
+
+ConstMatRef TokenStepper::Tokens(int64_t first, int64_t n) const {
+  assert(n >= 1 && first >= 0 && first + n <= tokens_ &&
+         tokens_ - first <= window_ && "TokenStepper::Tokens");
+  return ring_.middleCols(static_cast<Eigen::Index>(first % window_),
+                          static_cast<Eigen::Index>(n));
+}
+
+void TokenStepper::Reset() {
+  latents_in_ = 0;
+  finished_ = false;
+  tokens_ = 0;
+}
+
+MergeStepper::MergeStepper()
+    : ring_(Mat::Zero(kTokenDim, kRing)),
+      window_(Mat::Zero(kTokenDim, 2)),
+      merged_(Mat::Zero(kLatentDim, 2 * kTokenStride + 1)),
+      out_(Mat::Zero(kLatentDim, kTokenStride)) {}
+
+ConstMatRef MergeStepper::Push(const ConstMatRef& token) {
+  assert(final_tokens_ < 0 && token.rows() == kTokenDim && token.cols() == 1 &&
+         "MergeStepper::Push");
+  ring_.col(static_cast<Eigen::Index>(tokens_ % kRing)) = token;
+  ++tokens_;
+  return Make(tokens_ * kTokenStride);
+}
+
+ConstMatRef MergeStepper::Finish(int64_t latents) {
+  assert(TokenCount(latents) == tokens_ && "MergeStepper::Finish");
+  final_tokens_ = tokens_;
+  return Make(latents);
+}
+
+ConstMatRef MergeStepper::Make(int64_t end) {
+  const int64_t first_made = made_;
+  for (; made_ < end; ++made_) {
+    const int64_t k = made_;
+    // Tokens covering latent k: ceil((k - 3) / 2) .. floor(k / 2), clamped
+    // to those that exist.
+    const int64_t first =
+        k >= kTokenLatents - 1 ? (k - (kTokenLatents - 2)) / kTokenStride : 0;
+    const int64_t last = std::min(tokens_ - 1, LastTokenOfLatent(k));
+    const auto w = static_cast<Eigen::Index>(last - first + 1);
+    for (Eigen::Index i = 0; i < w; ++i) {
+      window_.col(i) =
+          ring_.col(static_cast<Eigen::Index>((first + i) % kRing));
+    }
+    const auto local = static_cast<Eigen::Index>(k - first * kTokenStride);
+    const Eigen::Index length =
+        local < kTokenStride * w ? kTokenStride * w : kTokenStride * w + 1;
+    Merge(window_.leftCols(w), merged_.leftCols(length));
+    out_.col(static_cast<Eigen::Index>(k - first_made)) = merged_.col(local);
+  }
+  return out_.leftCols(static_cast<Eigen::Index>(made_ - first_made));
+}
+
+void MergeStepper::Reset() {
+  tokens_ = 0;
+  final_tokens_ = -1;
+  made_ = 0;
+}
+
+StackStepper::StackStepper(absl::Span<const Layer> stack, int64_t max_push) {
+  layers_.reserve(stack.size());
+  for (const Layer& layer : stack) {
+    layers_.emplace_back(layer, max_push);
+    max_push = layers_.back().max_step();
+  }
+}
+
+int64_t StackStepper::LastInput(int64_t out) const {
+  for (size_t i = layers_.size(); i-- > 0;) out = layers_[i].LastInput(out);
+  return out;
+}
+
+ConstMatRef StackStepper::Push(const ConstMatRef& columns) {
+  layers_[0].Push(columns);
+  layers_[0].Step();
+  for (size_t i = 1; i < layers_.size(); ++i) {
+    // A layer without new input makes nothing (Step already made all it
+    // could), but stepping it clears what it made last time.
+    if (layers_[i - 1].made().cols() > 0) {
+      layers_[i].Push(layers_[i - 1].made());
+    }
+    layers_[i].Step();
+  }
+  return layers_.back().made();
+}
+
+ConstMatRef StackStepper::Finish() {
+  layers_[0].Finish();
+  layers_[0].Step();
+  for (size_t i = 1; i < layers_.size(); ++i) {
+    if (layers_[i - 1].made().cols() > 0) {
+      layers_[i].Push(layers_[i - 1].made());
+    }
+    layers_[i].Finish();
+    layers_[i].Step();
+  }
+  return layers_.back().made();
+}
+
+void StackStepper::Reset() {
+  for (LayerStepper& l : layers_) l.Reset();
+}
+
+int64_t StackStepper::buffer_size() const {
+  int64_t n = 0;
+  for (const LayerStepper& l : layers_) n += l.buffer_size();
+  return n;
+}
+
+}  // namespace gestyle::model

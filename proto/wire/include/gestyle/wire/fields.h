@@ -1,0 +1,52 @@
+// The one definition of each scalar request field's range and of the method
+// enum's meaning, for the server (requests) and the client (the values it
+// is about to send). Every refusal is InvalidArgument and starts with
+// "<field>: ", `field` as the caller names it ("config.lookahead_tokens",
+// "lookahead_tokens", "--fps"), so a message says which value was wrong.
+#ifndef GESTYLE_WIRE_FIELDS_H_
+#define GESTYLE_WIRE_FIELDS_H_
+
+#include <cstdint>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "gestyle/stylize/style.h"
+#include "gestyle/v1/gestyle.pb.h"
+
+namespace gestyle::wire {
+
+// The input rates a stream accepts (StreamSession's; StreamConfig.input_fps).
+inline constexpr double kMinInputFps = 1;
+inline constexpr double kMaxInputFps = 1000;
+
+// METHOD_UNSPECIFIED is the soft swap. Refuses, "<field>: unknown value N",
+// a value this build does not know.
+absl::StatusOr<stylize::Method> MethodFromWire(v1::Method method,
+                                               absl::string_view field);
+// The wire value of `method` (never METHOD_UNSPECIFIED).
+v1::Method MethodToWire(stylize::Method method);
+
+// A lookahead in 0..model::kMaxLookahead tokens; else "<field>: F is outside
+// 0..20".
+absl::StatusOr<int> LookaheadFromWire(int64_t tokens, absl::string_view field);
+
+// OK for a finite rate in kMinInputFps..kMaxInputFps; else "<field>: R is
+// outside 1..1000" (NaN and infinities included).
+absl::Status CheckInputFps(double fps, absl::string_view field);
+// StreamConfig.input_fps: 0 is the model rate (model::kModelFps), any other
+// value as CheckInputFps accepts it.
+absl::StatusOr<double> InputFpsFromWire(double fps, absl::string_view field);
+
+// OK for a strength in [0, 1] (core's range, stylize::CheckStrength); else
+// "<field>: S is outside [0, 1]" (NaN included).
+absl::Status CheckStrength(float strength, absl::string_view field);
+
+// A start frame in 0..stylize::kMaxStartFrame; else "<field>: N is outside
+// 0..68719476736".
+absl::StatusOr<int64_t> StartFrameFromWire(uint64_t start_frame,
+                                           absl::string_view field);
+
+}  // namespace gestyle::wire
+
+#endif  // GESTYLE_WIRE_FIELDS_H_

@@ -1,0 +1,46 @@
+// A Stylize stream's first exchange: the StreamConfig a client opens it with,
+// checked and converted into the settings the stream runs with, and the
+// StreamReady the server answers with.
+#ifndef GESTYLE_WIRE_STREAM_H_
+#define GESTYLE_WIRE_STREAM_H_
+
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "gestyle/motion/skeleton.h"
+#include "gestyle/stylize/stream_session.h"
+#include "gestyle/v1/gestyle.pb.h"
+
+namespace gestyle::wire {
+
+struct StreamSettings {
+  // Method, lookahead, input rate, strength (stylize::kDefaultStrength when
+  // the config leaves it unset) and start frame.
+  stylize::StreamOptions options;
+  // config.skeleton_bvh's hierarchy, or the server's default skeleton.
+  motion::Skeleton skeleton;
+  // Wire joint i -> skeleton joint (joints.h); the identity when
+  // config.joint_names is empty.
+  std::vector<int> wire_to_joint;
+};
+
+// Every field of `config` but style_id, which is the server's to resolve.
+// InvalidArgument naming the field, in this order: config.method,
+// config.lookahead_tokens, config.input_fps, config.strength and
+// config.start_frame as fields.h refuses them; config.skeleton_bvh when it
+// is not BVH (with the line); config.joint_names as MapJoints refuses them.
+// The skeleton is not checked against the model here (StreamSession::Create
+// does that).
+absl::StatusOr<StreamSettings> ParseStreamConfig(
+    const v1::StreamConfig& config, const motion::Skeleton& default_skeleton);
+
+// The answer to a config: `model_id`, the joint names in wire order, the
+// model and input rates, the method, lookahead and strength in effect, and
+// the latency (`latency_frames` input frames; 0 where nothing is computed).
+v1::StreamReady MakeStreamReady(const StreamSettings& settings,
+                                absl::string_view model_id, int latency_frames);
+
+}  // namespace gestyle::wire
+
+#endif  // GESTYLE_WIRE_STREAM_H_

@@ -1,0 +1,84 @@
+#include "gestyle/wire/fields.h"
+
+#include <cassert>
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+#include "gestyle/model/config.h"
+#include "gestyle/stylize/stream_session.h"
+#include "gestyle/stylize/transfer.h"
+
+namespace gestyle::wire {
+
+absl::StatusOr<stylize::Method> MethodFromWire(v1::Method method,
+                                               absl::string_view field) {
+  switch (method) {
+    case v1::METHOD_UNSPECIFIED:
+    case v1::METHOD_SOFT_SWAP:
+      return stylize::Method::kSoft;
+    case v1::METHOD_HARD_SWAP:
+      return stylize::Method::kHard;
+    case v1::METHOD_AVATAR_NET:
+      return stylize::Method::kAvatarNet;
+    case v1::METHOD_ADAIN:
+      return stylize::Method::kAdaIN;
+    default:
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, ": unknown value ", static_cast<int>(method)));
+  }
+}
+
+v1::Method MethodToWire(stylize::Method method) {
+  switch (method) {
+    case stylize::Method::kSoft:
+      return v1::METHOD_SOFT_SWAP;
+    case stylize::Method::kHard:
+      return v1::METHOD_HARD_SWAP;
+    case stylize::Method::kAvatarNet:
+      return v1::METHOD_AVATAR_NET;
+    case stylize::Method::kAdaIN:
+      return v1::METHOD_ADAIN;
+  }
+  assert(false && "a stylize::Method without a wire value");
+  return v1::METHOD_SOFT_SWAP;
+}
+
+absl::StatusOr<int> LookaheadFromWire(int64_t tokens, absl::string_view field) {
+  if (tokens < 0 || tokens > model::kMaxLookahead) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        field, ": ", tokens, " is outside 0..", model::kMaxLookahead));
+  }
+  return static_cast<int>(tokens);
+}
+
+absl::Status CheckInputFps(double fps, absl::string_view field) {
+  if (!std::isfinite(fps) || fps < kMinInputFps || fps > kMaxInputFps) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        field, ": ", fps, " is outside ", kMinInputFps, "..", kMaxInputFps));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<double> InputFpsFromWire(double fps, absl::string_view field) {
+  if (fps == 0) return model::kModelFps;
+  if (absl::Status s = CheckInputFps(fps, field); !s.ok()) return s;
+  return fps;
+}
+
+absl::Status CheckStrength(float strength, absl::string_view field) {
+  // Core's range; the message names the request field.
+  if (stylize::CheckStrength(strength, field).ok()) return absl::OkStatus();
+  return absl::InvalidArgumentError(
+      absl::StrCat(field, ": ", strength, " is outside [0, 1]"));
+}
+
+absl::StatusOr<int64_t> StartFrameFromWire(uint64_t start_frame,
+                                           absl::string_view field) {
+  if (start_frame > static_cast<uint64_t>(stylize::kMaxStartFrame)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        field, ": ", start_frame, " is outside 0..", stylize::kMaxStartFrame));
+  }
+  return static_cast<int64_t>(start_frame);
+}
+
+}  // namespace gestyle::wire

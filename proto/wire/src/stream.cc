@@ -1,0 +1,79 @@
+#include "gestyle/wire/stream.h"
+
+#include <string>
+#include <utility>
+
+#include "gestyle/model/config.h"
+#include "gestyle/motion/bvh.h"
+#include "gestyle/wire/fields.h"
+#include "gestyle/wire/joints.h"
+
+namespace gestyle::wire {
+
+absl::StatusOr<StreamSettings> ParseStreamConfig(
+    const v1::StreamConfig& config, const motion::Skeleton& default_skeleton) {
+  StreamSettings settings;
+  stylize::StreamOptions& options = settings.options;
+  absl::StatusOr<stylize::Method> method =
+      MethodFromWire(config.method(), "config.method");
+  if (!method.ok()) return method.status();
+  options.method = *method;
+  absl::StatusOr<int> lookahead =
+      LookaheadFromWire(config.lookahead_tokens(), "config.lookahead_tokens");
+  if (!lookahead.ok()) return lookahead.status();
+  options.lookahead_tokens = *lookahead;
+  absl::StatusOr<double> fps =
+      InputFpsFromWire(config.input_fps(), "config.input_fps");
+  if (!fps.ok()) return fps.status();
+  options.input_fps = *fps;
+  options.strength = stylize::kDefaultStrength;
+  if (config.has_strength()) {
+    if (absl::Status s = CheckStrength(config.strength(), "config.strength");
+        !s.ok()) {
+      return s;
+    }
+    options.strength = config.strength();
+  }
+  absl::StatusOr<int64_t> start_frame =
+      StartFrameFromWire(config.start_frame(), "config.start_frame");
+  if (!start_frame.ok()) return start_frame.status();
+  options.start_frame = *start_frame;
+
+  if (config.skeleton_bvh().empty()) {
+    settings.skeleton = default_skeleton;
+  } else {
+    absl::StatusOr<motion::Motion> parsed =
+        motion::ParseBvh(config.skeleton_bvh(), "config.skeleton_bvh");
+    if (!parsed.ok()) return parsed.status();
+    settings.skeleton = std::move(parsed->skeleton);
+  }
+  if (config.joint_names().empty()) {
+    settings.wire_to_joint = IdentityJointMap(settings.skeleton.num_joints());
+  } else {
+    absl::StatusOr<std::vector<int>> map = MapJoints(
+        config.joint_names(), settings.skeleton, "config.joint_names");
+    if (!map.ok()) return map.status();
+    settings.wire_to_joint = *std::move(map);
+  }
+  return settings;
+}
+
+v1::StreamReady MakeStreamReady(const StreamSettings& settings,
+                                absl::string_view model_id,
+                                int latency_frames) {
+  const stylize::StreamOptions& options = settings.options;
+  v1::StreamReady ready;
+  ready.set_model_id(std::string(model_id));
+  AppendJointNames(settings.skeleton, settings.wire_to_joint,
+                   ready.mutable_joint_names());
+  ready.set_model_fps(model::kModelFps);
+  ready.set_input_fps(options.input_fps);
+  ready.set_latency_frames(latency_frames);
+  ready.set_latency_seconds(latency_frames / options.input_fps);
+  ready.set_lookahead_tokens(options.lookahead_tokens);
+  ready.set_method(MethodToWire(options.method));
+  ready.set_strength(options.strength);
+  return ready;
+}
+
+}  // namespace gestyle::wire

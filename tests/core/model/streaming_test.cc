@@ -1,0 +1,233 @@
+#include "gestyle/model/streaming.h"
+
+#include <algorithm>
+#include <cstdint>
+#include <random>
+#include <vector>
+
+#include "gestyle/model/autoencoder.h"
+#include "gestyle/model/config.h"
+#include "gestyle/model/layers.h"
+#include "gestyle/model/model.h"
+#include "gtest/gtest.h"
+
+namespace gestyle::model {
+namespace {
+
+Mat RandomMat(Eigen::Index rows, Eigen::Index cols, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(-1.f, 1.f);
+  Mat m(rows, cols);
+  for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = u(rng);
+  return m;
+}
+
+float MaxAbsDiff(const Mat& a, const Mat& b) {
+  return (a - b).cwiseAbs().maxCoeff();
+}
+
+// Every layer kind and geometry of the model, with random weights
+// (Model::RandomInit), plus a convolution of another geometry.
+class StepperTest : public ::testing::Test {
+ protected:
+  StepperTest()
+      : model_(Model::RandomInit(7)),
+        odd_conv_(5, 6, 5, 3, 2),
+        encoder_(model_.encoder().stack()),
+        upper_(model_.upper_decoder().stack()) {
+    Mat w = RandomMat(6, 25, 3);
+    odd_conv_.SetTorchWeight(
+        absl::MakeConstSpan(w.data(), static_cast<size_t>(w.size())));
+    odd_conv_.mutable_bias() = RandomMat(6, 1, 4);
+  }
+
+  std::vector<Layer> Layers() const {
+    std::vector<Layer> layers(encoder_.begin(), encoder_.end());
+    layers.insert(layers.end(), upper_.begin(), upper_.end());
+    layers.push_back(
+        Layer{LayerShape::Conv(5, 6, 5, 3, 2, Activation::kGelu), &odd_conv_});
+    return layers;
+  }
+
+  // Pushes `in` in batches of random sizes 1..max_push, collecting every
+  // output; Finish at the end.
+  static Mat Stepped(const Layer& layer, const Mat& in, int max_push,
+                     uint32_t seed) {
+    LayerStepper stepper(layer, max_push);
+    std::mt19937 rng(seed);
+    std::uniform_int_distribution<int> batch(1, max_push);
+    Mat out(layer.shape.out_channels, layer.shape.OutputLength(in.cols()));
+    int64_t made = 0;
+    auto take = [&] {
+      const ConstMatRef m = stepper.made();
+      out.middleCols(made, m.cols()) = m;
+      made += m.cols();
+    };
+    for (Eigen::Index c = 0; c < in.cols();) {
+      const Eigen::Index n = std::min<Eigen::Index>(batch(rng), in.cols() - c);
+      stepper.Push(in.middleCols(c, n));
+      stepper.Step();
+      take();
+      c += n;
+    }
+    stepper.Finish();
+    stepper.Step();
+    take();
+    EXPECT_EQ(made, out.cols());
+    return out;
+  }
+
+  Model model_;
+  Conv1d odd_conv_;
+  std::array<Layer, Encoder::kStackLayers> encoder_;
+  std::array<Layer, Decoder::kStackLayers> upper_;
+};
+
+TEST_F(StepperTest, ReceptiveFieldAndDelayOfEachLayerKind) {
+  // conv k1: output i reads input i.
+  const LayerShape k1 = encoder_[0].shape;
+  EXPECT_EQ(k1.Delay(), 0);
+  // conv k3 s2 p1: inputs 2i-1 .. 2i+1.
+  const LayerShape s2 = encoder_[1].shape;
+  EXPECT_EQ(s2.Delay(), 1);
+  // upsample: output 2j reads inputs j-1, j; 2j+1 reads j, j+1.
+  const LayerShape up = upper_[0].shape;
+  EXPECT_EQ(up.Delay(), 1);
+  // conv k3 s1 p1: inputs i-1 .. i+1.
+  const LayerShape k3 = upper_[1].shape;
+  EXPECT_EQ(k3.Delay(), 1);
+  for (int64_t i = 0; i < 20; ++i) {
+    EXPECT_EQ(k1.LastInput(i), i);
+    EXPECT_EQ(s2.LastInput(i), 2 * i + 1);
+    EXPECT_EQ(up.LastInput(i), (i + 1) / 2);
+    EXPECT_EQ(k3.LastInput(i), i + 1);
+  }
+  // The stacks compose them: latent l reads frames up to 4l + 3, decoded
+  // frame t latents up to floor((floor(t / 2) + 3) / 2).
+  for (int64_t i = 0; i < 40; ++i) {
+    EXPECT_EQ(StackLastInput(encoder_, i), 4 * i + 3);
+    EXPECT_EQ(StackLastInput(upper_, i), (i / 2 + 3) / 2);
+  }
+}
+
+// The receptive field is exact: output i changes with input LastInput(i)
+// and not with any later input.
+TEST_F(StepperTest, ReceptiveFieldIsTightOnRandomInput) {
+  for (const Layer& layer : Layers()) {
+    const LayerShape& s = layer.shape;
+    SCOPED_TRACE(::testing::Message() << s.in_channels << "->" << s.out_channels
+                                      << " k" << s.kernel);
+    const int64_t t = 24;
+    const Mat in = RandomMat(s.in_channels, t, 11);
+    Mat out(s.out_channels, s.OutputLength(t));
+    ForwardStack({layer}, in, out);
+    for (int64_t i = 0; i < out.cols(); ++i) {
+      const int64_t last = s.LastInput(i);
+      if (last >= t - 1) continue;  // its window reaches the trail
+      Mat later = in;
+      later.rightCols(t - last - 1).setRandom();
+      Mat out_later(s.out_channels, out.cols());
+      ForwardStack({layer}, later, out_later);
+      EXPECT_EQ(out_later.col(i), out.col(i)) << "output " << i;
+      Mat moved = in;
+      moved.col(last).array() += 0.5f;
+      Mat out_moved(s.out_channels, out.cols());
+      ForwardStack({layer}, moved, out_moved);
+      EXPECT_NE(out_moved.col(i), out.col(i)) << "output " << i;
+    }
+  }
+}
+
+TEST_F(StepperTest, SteppedEqualsOfflineInAnyBatching) {
+  for (const Layer& layer : Layers()) {
+    const LayerShape& s = layer.shape;
+    for (int64_t t : {1, 2, 3, 7, 8, 33, 100}) {
+      SCOPED_TRACE(::testing::Message()
+                   << s.in_channels << "->" << s.out_channels << " k"
+                   << s.kernel << " T=" << t);
+      const Mat in = RandomMat(s.in_channels, t, static_cast<uint32_t>(t));
+      const int64_t length = s.OutputLength(t);
+      if (length == 0) continue;
+      Mat offline(s.out_channels, length);
+      ForwardStack({layer}, in, offline);
+      for (int max_push : {1, 3, 8, 32}) {
+        EXPECT_LE(MaxAbsDiff(Stepped(layer, in, max_push, 5), offline), 1e-5f)
+            << "max_push " << max_push;
+      }
+    }
+  }
+}
+
+// Output i is made by the Push of input LastInput(i), not before.
+TEST_F(StepperTest, OutputIsMadeAsSoonAsItsInputsArrive) {
+  for (const Layer& layer : Layers()) {
+    const LayerShape& s = layer.shape;
+    LayerStepper stepper(layer, 1);
+    const Mat in = RandomMat(s.in_channels, 40, 2);
+    for (int64_t c = 0; c < in.cols(); ++c) {
+      stepper.Push(in.col(c));
+      EXPECT_TRUE(stepper.Ready() || s.LastInput(stepper.outputs()) > c);
+      stepper.Step();
+      EXPECT_FALSE(stepper.Ready());
+      // Made: every output whose last input is c or earlier.
+      if (stepper.outputs() > 0) {
+        EXPECT_LE(s.LastInput(stepper.outputs() - 1), c);
+      }
+      EXPECT_GT(s.LastInput(stepper.outputs()), c);
+    }
+    stepper.Finish();
+    // The outputs whose windows reach into the trailing padding remain.
+    EXPECT_EQ(stepper.Ready(), stepper.outputs() < s.OutputLength(in.cols()));
+    stepper.Step();
+    EXPECT_EQ(stepper.outputs(), s.OutputLength(in.cols()));
+    // Reset starts a new sequence from scratch.
+    stepper.Reset();
+    EXPECT_EQ(stepper.outputs(), 0);
+    EXPECT_EQ(stepper.inputs(), 0);
+  }
+}
+
+TEST_F(StepperTest, StacksSteppedEqualTheOfflineEncoderAndDecoders) {
+  const Mat frames = RandomMat(kInputChannels, 203, 9);
+  const Mat latents = model_.encoder().Forward(frames);
+  const Mat upper = model_.upper_decoder().Decode(latents, 4 * latents.cols());
+  const Mat lower = model_.lower_decoder().Decode(latents, 4 * latents.cols());
+  for (int batch : {1, 8, 13}) {
+    SCOPED_TRACE(::testing::Message() << "batch " << batch);
+    StackStepper enc(model_.encoder().stack(), batch);
+    Mat stepped_latents(kLatentDim, latents.cols());
+    int64_t made = 0;
+    auto take = [&](Mat& into, const ConstMatRef& m) {
+      into.middleCols(made, m.cols()) = m;
+      made += m.cols();
+    };
+    for (Eigen::Index c = 0; c < frames.cols(); c += batch) {
+      const Eigen::Index n = std::min<Eigen::Index>(batch, frames.cols() - c);
+      take(stepped_latents, enc.Push(frames.middleCols(c, n)));
+    }
+    take(stepped_latents, enc.Finish());
+    ASSERT_EQ(made, latents.cols());
+    EXPECT_LE(MaxAbsDiff(stepped_latents, latents), 1e-5f);
+
+    const std::array<Layer, Decoder::kStackLayers> lower_stack =
+        model_.lower_decoder().stack();
+    for (const Mat* expected : {&upper, &lower}) {
+      StackStepper dec(expected == &upper ? absl::MakeConstSpan(upper_)
+                                          : absl::MakeConstSpan(lower_stack),
+                       batch);
+      Mat stepped(expected->rows(), expected->cols());
+      made = 0;
+      for (Eigen::Index c = 0; c < latents.cols(); c += batch) {
+        const Eigen::Index n =
+            std::min<Eigen::Index>(batch, latents.cols() - c);
+        take(stepped, dec.Push(latents.middleCols(c, n)));
+      }
+      take(stepped, dec.Finish());
+      ASSERT_EQ(made, expected->cols());
+      EXPECT_LE(MaxAbsDiff(stepped, *expected), 1e-5f);
+    }
+  }
+}
+
+}  // namespace
+}  // namespace gestyle::model
