@@ -32,8 +32,10 @@
 #include <utility>
 #include <vector>
 
+#include "gestyle/memory.h"
 #include "gestyle/model/autoencoder.h"
 #include "gestyle/model/config.h"
+#include "gestyle/model/kernels.h"
 #include "gestyle/model/layers.h"
 #include "gestyle/model/model.h"
 #include "gestyle/model/tokens.h"
@@ -245,6 +247,30 @@ class Timer {
   double total_ = 0;
 };
 
+// Peak fp32 FLOP/s of one core for the active product kernel: two FMA
+// units of 16 (AVX-512) or 8 (AVX2) lanes, 2 FLOP each, per cycle. Two FMA
+// units is an assumption about the CPU (Xeon Gold and up, client cores);
+// with one, the fractions below are half the true ones.
+double PeakFlops() {
+  const double lanes =
+      model::ActiveKernelIsa() == model::KernelIsa::kAvx512 ? 16.0 : 8.0;
+  return benchmark::CPUInfo::Get().cycles_per_second * 2.0 * lanes * 2.0;
+}
+
+// FLOP/s, kFLOP per pose and the fraction of the FMA peak for `flops` per
+// iteration of `frames` poses, `micros` in all the iterations.
+void SetFlopCounters(benchmark::State& state, double flops, int64_t frames,
+                     double micros) {
+  using benchmark::Counter;
+  if (flops <= 0) return;
+  state.counters["FLOP"] = Counter(flops, Counter::kIsIterationInvariantRate);
+  state.counters["kFLOP_per_pose"] =
+      Counter(flops / static_cast<double>(frames) / 1e3);
+  const double per_second =
+      flops * static_cast<double>(state.iterations()) / (micros * 1e-6);
+  state.counters["FMA_peak_fraction"] = Counter(per_second / PeakFlops());
+}
+
 void SetCounters(benchmark::State& state, const Timer& timer, int64_t frames,
                  double flops) {
   using benchmark::Counter;
@@ -256,11 +282,7 @@ void SetCounters(benchmark::State& state, const Timer& timer, int64_t frames,
               Counter::kIsIterationInvariantRate);
   state.counters["us_per_pose"] =
       Counter(timer.micros() / (iterations * static_cast<double>(frames)));
-  if (flops > 0) {
-    state.counters["FLOP"] = Counter(flops, Counter::kIsIterationInvariantRate);
-    state.counters["kFLOP_per_pose"] =
-        Counter(flops / static_cast<double>(frames) / 1e3);
-  }
+  SetFlopCounters(state, flops, frames, timer.micros());
 }
 
 // Minimum over repetitions (an aggregate next to mean, median, stddev).
@@ -344,6 +366,7 @@ BENCHMARK(BM_PipelineLibrary)
 void RunStreamSession(benchmark::State& state,
                       std::shared_ptr<const stylize::Style> style, int f) {
   const Workload& w = W();
+  const int64_t style_tokens = style->num_tokens();
   auto model = std::shared_ptr<const model::Model>(
       std::shared_ptr<const void>(), &w.model);
   stylize::StreamOptions options;
@@ -390,7 +413,13 @@ void RunStreamSession(benchmark::State& state,
   state.counters["us_per_frame"] =
       Counter(timer.micros() / static_cast<double>(state.iterations()));
   state.counters["latency_frames"] = session->latency_frames();
-  state.SetLabel("soft");
+  // The work of a pose is the offline pipeline's (the same layers over the
+  // same columns, plus the start and end padding, which a long stream
+  // amortises).
+  SetFlopCounters(state, PipelineFlops(kFrames, style_tokens, f) / kFrames, 1,
+                  timer.micros());
+  state.SetLabel(std::string("soft ") +
+                 model::KernelIsaName(model::ActiveKernelIsa()));
 }
 void BM_StreamSession(benchmark::State& state) {
   RunStreamSession(state, W().style, static_cast<int>(state.range(0)));
@@ -736,8 +765,7 @@ void BM_StyleDecoder(benchmark::State& state) {
   Timer timer;
   for (auto _ : state) {
     timer.Start();
-    w.model.transformer().decoder().Forward(encoded, bank.keys(), bank.values(),
-                                            out);
+    w.model.transformer().decoder().Forward(encoded, bank, out);
     benchmark::DoNotOptimize(out.data());
     timer.Stop();
   }
@@ -756,8 +784,7 @@ void BM_SwapTokens(benchmark::State& state) {
   const Mat encoded =
       w.model.transformer().encoder().Forward(w.tokens, 0, model::kOmega);
   Mat decoded(kTokenDim, w.tokens.cols()), out(kTokenDim, w.tokens.cols());
-  w.model.transformer().decoder().Forward(encoded, bank.keys(), bank.values(),
-                                          decoded);
+  w.model.transformer().decoder().Forward(encoded, bank, decoded);
   Timer timer;
   for (auto _ : state) {
     timer.Start();
@@ -777,4 +804,13 @@ BENCHMARK(BM_SwapTokens)
 }  // namespace
 }  // namespace gestyle
 
-BENCHMARK_MAIN();
+// The figures measure the computation, not the kernel's page faults
+// (memory.h); the server runs with the same allocator settings.
+int main(int argc, char** argv) {
+  gestyle::KeepFreedMemory();
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

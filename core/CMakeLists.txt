@@ -1,5 +1,6 @@
 # core: pure C++ (Eigen + Abseil). No gRPC, protobuf or libtorch here.
 add_library(gestyle_core
+  src/memory.cc
   src/motion/bvh.cc
   src/motion/dataset_names.cc
   src/motion/kinematics.cc

@@ -18,6 +18,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
+#include "gestyle/memory.h"
 #include "gestyle/model/model.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/grpcpp.h"
@@ -145,6 +146,9 @@ int main(int argc, char** argv) {
   sigaddset(&stop_signals, SIGINT);
   sigaddset(&stop_signals, SIGTERM);
   pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
+  // Before any thread: freed memory stays for reuse (memory.h), so a
+  // StylizeClip does not fault its buffers in afresh.
+  gestyle::KeepFreedMemory();
 
   absl::SetProgramUsageMessage(
       "gestyle-server [--listen ADDR] [--model M | --random-init SEED] ...");

@@ -263,7 +263,7 @@ TEST_F(ParityTest, StyleDecoderAndSoftSwap) {
       values(model::kTokenDim, style.cols()),
       decoded(model::kTokenDim, content.cols());
   td.StyleKeysValues(style, keys, values);
-  td.Forward(content, keys, values, decoded);
+  td.Forward(content, model::PackedMatrix::OfTranspose(keys), values, decoded);
   const torch::Tensor ours = (*net_)->td(EigenToRows(content).unsqueeze(0),
                                          EigenToRows(style).unsqueeze(0));
   const float d = MaxAbsDiff(RowsToEigen(ours[0]), decoded);

@@ -27,7 +27,9 @@ void Block(const GemmArgs& a, int64_t row0, int64_t col0, __m256i tail) {
   __m256 acc[C][R];
   for (int r = 0; r < R; ++r) {
     const __m256i m = r == R - 1 ? tail : all;
-    const __m256 b = _mm256_maskload_ps(a.bias + row0 + kLanes * r, m);
+    const __m256 b = a.bias == nullptr
+                         ? _mm256_setzero_ps()
+                         : _mm256_maskload_ps(a.bias + row0 + kLanes * r, m);
     for (int c = 0; c < C; ++c) {
       const float* o = a.out + (col0 + c) * a.ldo + row0 + kLanes * r;
       acc[c][r] = a.accumulate ? _mm256_add_ps(_mm256_maskload_ps(o, m), b) : b;
@@ -134,17 +136,6 @@ void Gemm(const GemmArgs& args) { Gemm(ActiveKernelIsa(), args); }
 
 int64_t PackedRows(int64_t rows) {
   return (rows + kGemmRowAlign - 1) / kGemmRowAlign * kGemmRowAlign;
-}
-
-std::vector<float> PackWeights(const float* w, int64_t ld, int64_t rows,
-                               int64_t depth) {
-  const int64_t ldw = PackedRows(rows);
-  std::vector<float> packed(static_cast<size_t>(ldw * depth), 0.f);
-  for (int64_t k = 0; k < depth; ++k) {
-    std::memcpy(packed.data() + k * ldw, w + k * ld,
-                static_cast<size_t>(rows) * sizeof(float));
-  }
-  return packed;
 }
 
 }  // namespace gestyle::model

@@ -20,7 +20,9 @@ void Block(const GemmArgs& a, int64_t row0, int64_t col0, __mmask16 tail) {
   __m512 acc[C][R];
   for (int r = 0; r < R; ++r) {
     const __mmask16 m = r == R - 1 ? tail : static_cast<__mmask16>(0xFFFF);
-    const __m512 b = _mm512_maskz_loadu_ps(m, a.bias + row0 + kLanes * r);
+    const __m512 b = a.bias == nullptr
+                         ? _mm512_setzero_ps()
+                         : _mm512_maskz_loadu_ps(m, a.bias + row0 + kLanes * r);
     for (int c = 0; c < C; ++c) {
       float* o = a.out + (col0 + c) * a.ldo + row0 + kLanes * r;
       acc[c][r] =

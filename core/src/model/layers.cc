@@ -95,6 +95,55 @@ void SoftmaxColumnsInPlace(MatRef x) {
   }
 }
 
+// ----------------------------------------------------------- PackedMatrix
+
+PackedMatrix PackedMatrix::Of(const ConstMatRef& a) {
+  PackedMatrix p;
+  p.rows_ = a.rows();
+  p.cols_ = a.cols();
+  p.ld_ = PackedRows(a.rows());
+  p.data_.assign(static_cast<size_t>(p.ld_ * p.cols_), 0.f);
+  for (int64_t c = 0; c < p.cols_; ++c) {
+    Eigen::Map<Vec>(p.data_.data() + c * p.ld_, p.rows_) = a.col(c);
+  }
+  return p;
+}
+
+PackedMatrix PackedMatrix::OfTranspose(const ConstMatRef& a) {
+  return Of(a.transpose());
+}
+
+namespace {
+
+void Multiply(const float* a, int64_t ld, int64_t rows, int64_t depth,
+              const ConstMatRef& x, MatRef out) {
+  assert(x.rows() == depth && out.rows() == rows && out.cols() == x.cols() &&
+         "Multiply shapes");
+  GemmArgs gemm;
+  gemm.w = a;
+  gemm.ldw = ld;
+  gemm.rows = rows;
+  gemm.depth = depth;
+  gemm.x = x.data();
+  gemm.ldx = x.outerStride();
+  gemm.cols = x.cols();
+  gemm.out = out.data();
+  gemm.ldo = out.outerStride();
+  Gemm(gemm);
+}
+
+}  // namespace
+
+void MultiplyPacked(const PackedMatrix& a, const ConstMatRef& x, MatRef out) {
+  Multiply(a.data(), a.ld(), a.rows(), a.cols(), x, out);
+}
+
+void MultiplyAligned(const ConstMatRef& a, const ConstMatRef& x, MatRef out) {
+  assert(a.rows() % kGemmRowAlign == 0 && a.outerStride() == a.rows() &&
+         "MultiplyAligned: rows not aligned");
+  Multiply(a.data(), a.outerStride(), a.rows(), a.cols(), x, out);
+}
+
 // ---------------------------------------------------------------- Conv1d
 
 Conv1d::Conv1d(int in_channels, int out_channels, int kernel, int stride,
@@ -107,8 +156,7 @@ Conv1d::Conv1d(int in_channels, int out_channels, int kernel, int stride,
       weight_(Mat::Zero(out_channels,
                         static_cast<Eigen::Index>(kernel) * in_channels)),
       bias_(Vec::Zero(out_channels)),
-      packed_(PackWeights(weight_.data(), weight_.rows(), weight_.rows(),
-                          weight_.cols())) {
+      packed_(PackedMatrix::Of(weight_)) {
   assert(in_channels > 0 && out_channels > 0 && kernel > 0 && stride > 0 &&
          padding >= 0 && "invalid Conv1d geometry");
 }
@@ -141,7 +189,7 @@ void Conv1d::ForwardPadded(const ConstMatRef& padded, MatRef out,
   // (for kernel 1, one column of any stride).
   GemmArgs gemm;
   gemm.w = packed_.data();
-  gemm.ldw = PackedRows(out_channels_);
+  gemm.ldw = packed_.ld();
   gemm.rows = out_channels_;
   gemm.depth = weight_.cols();
   gemm.bias = bias_.data();
@@ -171,8 +219,7 @@ void Conv1d::SetTorchWeight(absl::Span<const float> weight) {
       }
     }
   }
-  packed_ = PackWeights(weight_.data(), weight_.rows(), weight_.rows(),
-                        weight_.cols());
+  packed_ = PackedMatrix::Of(weight_);
 }
 
 std::vector<float> Conv1d::TorchWeight() const {
@@ -312,18 +359,17 @@ void ForwardStack(absl::Span<const Layer> stack, const ConstMatRef& in,
 Linear::Linear(int in_features, int out_features)
     : weight_(Mat::Zero(out_features, in_features)),
       bias_(Vec::Zero(out_features)),
-      packed_(PackWeights(weight_.data(), weight_.rows(), weight_.rows(),
-                          weight_.cols())) {}
+      packed_(PackedMatrix::Of(weight_)) {}
 
 namespace {
 
-GemmArgs LinearGemm(const std::vector<float>& packed, const Mat& weight,
+GemmArgs LinearGemm(const PackedMatrix& packed, const Mat& weight,
                     const Vec& bias, const ConstMatRef& in, MatRef out) {
   assert(in.rows() == weight.cols() && out.rows() == weight.rows() &&
          out.cols() == in.cols() && "Linear shapes");
   GemmArgs gemm;
   gemm.w = packed.data();
-  gemm.ldw = PackedRows(weight.rows());
+  gemm.ldw = packed.ld();
   gemm.rows = weight.rows();
   gemm.depth = weight.cols();
   gemm.bias = bias.data();
@@ -353,8 +399,7 @@ void Linear::SetTorchWeight(absl::Span<const float> weight) {
   weight_ = Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic,
                                            Eigen::Dynamic, Eigen::RowMajor>>(
       weight.data(), weight_.rows(), weight_.cols());
-  packed_ = PackWeights(weight_.data(), weight_.rows(), weight_.rows(),
-                        weight_.cols());
+  packed_ = PackedMatrix::Of(weight_);
 }
 
 std::vector<float> Linear::TorchWeight() const {

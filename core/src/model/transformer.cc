@@ -48,14 +48,22 @@ bool AllFinite(const ConstMatRef& m) { return m.allFinite(); }
 
 namespace {
 
-void ComputePositionEncoding(int64_t position, VecRef out) {
+// sin and cos of position / 10000^(2i/64), interleaved.
+void ComputePositionEncodingDouble(int64_t position,
+                                   std::array<double, kTokenDim>& out) {
   const auto& div = PositionDivisors();
   const double p = static_cast<double>(position);
   for (int i = 0; i < kTokenDim / 2; ++i) {
     const double angle = p / div[i];
-    out[2 * i] = static_cast<float>(std::sin(angle));
-    out[2 * i + 1] = static_cast<float>(std::cos(angle));
+    out[2 * i] = std::sin(angle);
+    out[2 * i + 1] = std::cos(angle);
   }
+}
+
+void ComputePositionEncoding(int64_t position, VecRef out) {
+  std::array<double, kTokenDim> e;
+  ComputePositionEncodingDouble(position, e);
+  for (int i = 0; i < kTokenDim; ++i) out[i] = static_cast<float>(e[i]);
 }
 
 // The encodings of the first positions (about 9 minutes of motion at 60
@@ -76,12 +84,37 @@ const Mat& PositionTable() {
 
 }  // namespace
 
+// Past the table (a stream of more than 9 minutes), position p = a T + b
+// with b < T: sin and cos of the angle sums from those of a T / d, computed
+// once per thread for each a (every T positions), and the table's of b / d.
+// The result differs from the direct sin / cos by about a float rounding;
+// offline and streaming both come here, so they agree.
 void PositionEncoding(int64_t position, VecRef out) {
   assert(out.size() == kTokenDim && position >= 0 && "PositionEncoding");
+  const Mat& table = PositionTable();
   if (position < kTablePositions) {
-    out = PositionTable().col(position);
-  } else {
-    ComputePositionEncoding(position, out);
+    out = table.col(position);
+    return;
+  }
+  struct Block {
+    int64_t a = -1;
+    std::array<double, kTokenDim> sin_cos;  // sin, cos of a T / d_i
+  };
+  thread_local Block block;
+  const int64_t a = position / kTablePositions;
+  const int64_t b = position % kTablePositions;
+  if (block.a != a) {
+    ComputePositionEncodingDouble(a * kTablePositions, block.sin_cos);
+    block.a = a;
+  }
+  const auto tb = table.col(b);
+  for (int i = 0; i < kTokenDim / 2; ++i) {
+    const double sa = block.sin_cos[2 * i];
+    const double ca = block.sin_cos[2 * i + 1];
+    const double sb = tb[2 * i];
+    const double cb = tb[2 * i + 1];
+    out[2 * i] = static_cast<float>(sa * cb + ca * sb);
+    out[2 * i + 1] = static_cast<float>(ca * cb - sa * sb);
   }
 }
 
@@ -292,12 +325,17 @@ void StyleDecoder::StyleKeysValues(const ConstMatRef& style_encoded,
 }
 
 void StyleDecoder::Forward(const ConstMatRef& content_encoded,
-                           const ConstMatRef& keys, const ConstMatRef& values,
-                           MatRef out) const {
+                           const StyleBank& bank, MatRef out) const {
+  Forward(content_encoded, bank.keys_transposed(), bank.values(), out);
+}
+
+void StyleDecoder::Forward(const ConstMatRef& content_encoded,
+                           const PackedMatrix& keys_transposed,
+                           const ConstMatRef& values, MatRef out) const {
   const Eigen::Index n = content_encoded.cols();
-  const Eigen::Index m = keys.cols();
+  const Eigen::Index m = keys_transposed.rows();
   assert(content_encoded.rows() == kTokenDim && out.rows() == kTokenDim &&
-         out.cols() == n && keys.rows() == kTokenDim &&
+         out.cols() == n && keys_transposed.cols() == kTokenDim &&
          values.rows() == kTokenDim && values.cols() == m && m >= 1 &&
          "StyleDecoder shapes");
   const Eigen::Index batch = std::min(n, kBatch);
@@ -312,10 +350,10 @@ void StyleDecoder::Forward(const ConstMatRef& content_encoded,
     auto yb = out.middleCols(c0, b);
     block_.norm.Forward(c, hb);
     block_.q.Forward(hb, qb);
-    sb.noalias() = keys.transpose() * qb;
+    MultiplyPacked(keys_transposed, qb, sb);
     sb *= kAttentionScale;
     SoftmaxColumnsInPlace(sb);
-    ctx.leftCols(b).noalias() = values * sb;
+    MultiplyAligned(values, sb, ctx.leftCols(b));
     yb = c;
     block_.out.ForwardAccumulate(ctx.leftCols(b), yb);
     block_.norm.Forward(yb, hb);
@@ -326,17 +364,15 @@ void StyleDecoder::Forward(const ConstMatRef& content_encoded,
 }
 
 void StyleDecoder::DecodeToken(const ConstVecRef& content_encoded,
-                               const ConstMatRef& keys,
-                               const ConstMatRef& values, VecRef out,
+                               const StyleBank& bank, VecRef out,
                                TokenWorkspace* ws) const {
-  const Eigen::Index m = keys.cols();
-  auto s = ws->style_scores_.head(m);
+  auto s = ws->style_scores_.head(bank.size());
   block_.norm.Forward(content_encoded, ws->h_);
   block_.q.Forward(ws->h_, ws->q_);
-  s.noalias() = keys.transpose() * ws->q_;
+  MultiplyPacked(bank.keys_transposed(), ws->q_, s);
   s *= kAttentionScale;
   SoftmaxInPlace(s);
-  ws->ctx_.noalias() = values * s;
+  MultiplyAligned(bank.values(), s, ws->ctx_);
   out = content_encoded;
   block_.out.ForwardAccumulate(ws->ctx_, out);
   block_.norm.Forward(out, ws->h_);
@@ -363,7 +399,7 @@ void ForEachScoreBatch(const ConstMatRef& decoded, const StyleBank& bank,
   for (Eigen::Index c0 = 0; c0 < n; c0 += batch) {
     const Eigen::Index b = std::min(batch, n - c0);
     auto sb = s.leftCols(b);
-    sb.noalias() = bank.encoded().transpose() * decoded.middleCols(c0, b);
+    MultiplyPacked(bank.encoded_transposed(), decoded.middleCols(c0, b), sb);
     f(c0, sb);
   }
 }
@@ -414,7 +450,7 @@ absl::Status StyleTransformer::EncodeDecode(const ConstMatRef& content_tokens,
   }
   Mat encoded(kTokenDim, n);
   encoder_.Forward(content_tokens, first_index, future_limit, encoded, nullptr);
-  decoder_.Forward(encoded, bank.keys(), bank.values(), decoded);
+  decoder_.Forward(encoded, bank, decoded);
   return absl::OkStatus();
 }
 
@@ -427,7 +463,7 @@ void StyleTransformer::SoftSwap(const ConstMatRef& decoded,
   ForEachScoreBatch(decoded, bank, [&](Eigen::Index c0, auto& sb) {
     const Eigen::Index b = sb.cols();
     SoftmaxColumnsInPlace(sb);
-    out.middleCols(c0, b).noalias() = bank.tokens() * sb;
+    MultiplyAligned(bank.tokens(), sb, out.middleCols(c0, b));
     if (weights != nullptr) weights->middleCols(c0, b) = sb;
   });
 }
@@ -456,8 +492,7 @@ absl::Status StyleTransformer::DecodeToken(const ConstVecRef& content_encoded,
       !s.ok()) {
     return s;
   }
-  decoder_.DecodeToken(content_encoded, bank.keys(), bank.values(), decoded,
-                       ws);
+  decoder_.DecodeToken(content_encoded, bank, decoded, ws);
   return absl::OkStatus();
 }
 
@@ -470,9 +505,9 @@ absl::Status StyleTransformer::SoftSwapToken(const ConstVecRef& decoded,
     return s;
   }
   auto sim = ws->similarity_.head(bank.size());
-  sim.noalias() = bank.encoded().transpose() * decoded;
+  MultiplyPacked(bank.encoded_transposed(), decoded, sim);
   SoftmaxInPlace(sim);
-  out.noalias() = bank.tokens() * sim;
+  MultiplyAligned(bank.tokens(), sim, out);
   return absl::OkStatus();
 }
 
@@ -485,7 +520,7 @@ absl::Status StyleTransformer::HardSwapToken(const ConstVecRef& decoded,
     return s;
   }
   auto sim = ws->similarity_.head(bank.size());
-  sim.noalias() = bank.encoded().transpose() * decoded;
+  MultiplyPacked(bank.encoded_transposed(), decoded, sim);
   out = bank.tokens().col(ArgMax(sim));
   return absl::OkStatus();
 }
@@ -545,6 +580,8 @@ absl::StatusOr<std::shared_ptr<const StyleBank>> StyleBank::Build(
   bank->values_.resize(kTokenDim, m);
   transformer.decoder().StyleKeysValues(bank->encoded_, bank->keys_,
                                         bank->values_);
+  bank->keys_t_ = PackedMatrix::OfTranspose(bank->keys_);
+  bank->encoded_t_ = PackedMatrix::OfTranspose(bank->encoded_);
   return std::shared_ptr<const StyleBank>(std::move(bank));
 }
 

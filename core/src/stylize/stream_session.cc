@@ -34,6 +34,14 @@ using model::Vec;
 
 constexpr int64_t kUnknown = std::numeric_limits<int64_t>::max();
 
+// A span of quaternions as the columns of their coefficients (Quaterniond is
+// its four coefficients, contiguous).
+using QuaternionColumns =
+    Eigen::Map<const Eigen::Matrix<double, 4, Eigen::Dynamic>>;
+using QuaternionColumnsOut =
+    Eigen::Map<Eigen::Matrix<double, 4, Eigen::Dynamic>>;
+static_assert(sizeof(Quaterniond) == 4 * sizeof(double));
+
 // Validation of pushed frames and of the stream rate.
 constexpr double kUnitTolerance = 1e-3;
 constexpr double kMinFps = 1.0;
@@ -640,21 +648,28 @@ absl::Status StreamSession::Push(
         "%d joints",
         index, local_rotations.size(), st.joints));
   }
-  for (int j = 0; j < st.joints; ++j) {
-    const Quaterniond& q = local_rotations[static_cast<size_t>(j)];
-    if (!q.coeffs().allFinite()) {
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "stream session: input frame %d: joint '%s': quaternion is not "
-          "finite",
-          index, st.skeleton.joint(j).name));
-    }
-    const double norm = q.norm();
-    st.in_norms[static_cast<size_t>(j)] = norm;
-    if (!(std::abs(norm - 1.0) < kUnitTolerance)) {
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "stream session: input frame %d: joint '%s': quaternion norm %g is "
-          "not unit (|norm - 1| must be below %g)",
-          index, st.skeleton.joint(j).name, norm, kUnitTolerance));
+  // All joints at once (the coefficients of the span as one 4 x joints
+  // matrix), then, only for a refused frame, the joint to name.
+  const QuaternionColumns q(local_rotations.data()->coeffs().data(), 4,
+                            st.joints);
+  auto norms = Eigen::Map<Eigen::RowVectorXd>(st.in_norms.data(), st.joints);
+  const bool finite = q.allFinite();
+  if (finite) norms = q.colwise().norm();
+  if (!finite || !((norms.array() - 1.0).abs() < kUnitTolerance).all()) {
+    for (int j = 0; j < st.joints; ++j) {
+      if (!q.col(j).allFinite()) {
+        return absl::InvalidArgumentError(absl::StrFormat(
+            "stream session: input frame %d: joint '%s': quaternion is not "
+            "finite",
+            index, st.skeleton.joint(j).name));
+      }
+      const double norm = q.col(j).norm();
+      if (!(std::abs(norm - 1.0) < kUnitTolerance)) {
+        return absl::InvalidArgumentError(absl::StrFormat(
+            "stream session: input frame %d: joint '%s': quaternion norm %g "
+            "is not unit (|norm - 1| must be below %g)",
+            index, st.skeleton.joint(j).name, norm, kUnitTolerance));
+      }
     }
   }
   if (!hips_translation.allFinite()) {
@@ -668,12 +683,9 @@ absl::Status StreamSession::Push(
         "popped (at most %d); Pop before pushing more",
         index - st.popped, st.max_pending));
   }
-  // q / |q|, as Quaterniond::normalized() computes it, with the norm above.
-  Quaterniond* slot = st.InRotations(index);
-  for (int j = 0; j < st.joints; ++j) {
-    slot[j].coeffs() = local_rotations[static_cast<size_t>(j)].coeffs() /
-                       st.in_norms[static_cast<size_t>(j)];
-  }
+  // q / |q|, as Quaterniond::normalized() computes it, with the norms above.
+  QuaternionColumnsOut(st.InRotations(index)->coeffs().data(), 4, st.joints) =
+      q.array().rowwise() / norms.array();
   st.in_hips[static_cast<size_t>(index % st.in_capacity)] = hips_translation;
   ++st.in.count;
   st.Run();

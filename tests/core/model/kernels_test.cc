@@ -25,7 +25,14 @@ struct Problem {
   Problem(int64_t r, int64_t d, int64_t c, uint32_t seed)
       : rows(r), depth(d), cols(c), ldx(d + 3), ldo(r + 5) {
     w = Random(static_cast<size_t>(r * d), seed);
-    packed = PackWeights(w.data(), r, r, d);
+    // The packed layout: leading dimension PackedRows(r), zero rows below.
+    packed.assign(static_cast<size_t>(PackedRows(r) * d), 0.f);
+    for (int64_t k = 0; k < d; ++k) {
+      for (int64_t i = 0; i < r; ++i) {
+        packed[static_cast<size_t>(k * PackedRows(r) + i)] =
+            w[static_cast<size_t>(k * r + i)];
+      }
+    }
     bias = Random(static_cast<size_t>(r), seed + 1);
     x = Random(static_cast<size_t>(ldx * c), seed + 2);
     out = Random(static_cast<size_t>(ldo * c), seed + 3);

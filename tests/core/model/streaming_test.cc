@@ -9,6 +9,8 @@
 #include "gestyle/model/config.h"
 #include "gestyle/model/layers.h"
 #include "gestyle/model/model.h"
+#include "gestyle/model/tokens.h"
+#include "gestyle/model/transformer.h"
 #include "gtest/gtest.h"
 
 namespace gestyle::model {
@@ -225,6 +227,63 @@ TEST_F(StepperTest, StacksSteppedEqualTheOfflineEncoderAndDecoders) {
       take(stepped, dec.Finish());
       ASSERT_EQ(made, expected->cols());
       EXPECT_LE(MaxAbsDiff(stepped, *expected), 1e-5f);
+    }
+  }
+}
+
+TEST(TokenStepperTest, SteppedTokensAreTokenizeOfTheWholeSequence) {
+  for (int64_t l : {2, 3, 4, 37, 38}) {
+    SCOPED_TRACE(::testing::Message() << "L=" << l);
+    const Mat latents = RandomMat(kLatentDim, l, static_cast<uint32_t>(l));
+    const Mat expected = Tokenize(latents);
+    TokenStepper stepper(8, kMaxBandTokens + 1);
+    int64_t checked = 0;
+    for (Eigen::Index c = 0; c < l; c += 3) {
+      const Eigen::Index n = std::min<Eigen::Index>(3, l - c);
+      stepper.Push(latents.middleCols(c, n));
+      // Token n exists as soon as latent LastLatentOfToken(n) does.
+      const int64_t pushed = c + n;
+      EXPECT_EQ(stepper.tokens(),
+                pushed >= kTokenLatents
+                    ? (pushed - kTokenLatents) / kTokenStride + 1
+                    : 0);
+      // Each new token as Tokenize makes it (its latents are copies).
+      for (; checked < stepper.tokens(); ++checked) {
+        EXPECT_EQ(Mat(stepper.Tokens(checked, 1)), expected.col(checked))
+            << "token " << checked;
+      }
+    }
+    stepper.Finish();
+    ASSERT_EQ(stepper.tokens(), expected.cols());
+    // The window: any run of the newest tokens as one block.
+    const int64_t first = std::max<int64_t>(0, expected.cols() - 5);
+    const ConstMatRef window = stepper.Tokens(first, expected.cols() - first);
+    EXPECT_EQ(Mat(window), expected.rightCols(expected.cols() - first));
+    stepper.Reset();
+    EXPECT_EQ(stepper.tokens(), 0);
+  }
+}
+
+TEST(MergeStepperTest, SteppedLatentsAreMergeOfTheWholeSequence) {
+  for (int64_t n : {1, 2, 5, 30}) {
+    for (int64_t l : {2 * n, 2 * n + 1}) {
+      SCOPED_TRACE(::testing::Message() << "N=" << n << " L=" << l);
+      const Mat tokens = RandomMat(kTokenDim, n, static_cast<uint32_t>(l));
+      const Mat expected = Merge(tokens, l);
+      MergeStepper stepper;
+      Mat stepped(kLatentDim, l);
+      int64_t made = 0;
+      for (int64_t t = 0; t < n; ++t) {
+        const ConstMatRef m = stepper.Push(tokens.col(t));
+        // Each token completes the two latents it ends.
+        ASSERT_EQ(m.cols(), kTokenStride);
+        stepped.middleCols(made, m.cols()) = m;
+        made += m.cols();
+      }
+      const ConstMatRef rest = stepper.Finish(l);
+      ASSERT_EQ(made + rest.cols(), l);
+      stepped.rightCols(rest.cols()) = rest;
+      EXPECT_LE(MaxAbsDiff(stepped, expected), 1e-6f);
     }
   }
 }

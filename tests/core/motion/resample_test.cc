@@ -246,5 +246,22 @@ TEST(ResampleTest, AllFullClipsSurvive30To60To30) {
   Report("full", clips.size(), worst);
 }
 
+// The streaming latency behind a two-way resampling, against the formula
+// for rates whose samples fall on whole model frames or half frames.
+TEST(ResampledLatencyTest, ConstantLagAtHalfAndDoubleTheModelRate) {
+  for (int64_t lag : {0, 1, 5, 21}) {
+    const auto constant = [lag](int64_t) { return lag; };
+    // 30 fps input, 60 model: output n samples model frame 2n exactly and
+    // needs model input 2n + lag, input frame ceil((2n + lag) / 2).
+    EXPECT_EQ(ResampledLatency(constant, 8, 60, 30), (lag + 1) / 2) << lag;
+    // 120 fps: output n samples model time n / 2, needs model frame
+    // ceil(n / 2) + lag, input frame 2 (ceil(n / 2) + lag): n odd is worst.
+    EXPECT_EQ(ResampledLatency(constant, 8, 60, 120), 2 * lag + 1) << lag;
+  }
+  // A periodic lag: the worst phase counts.
+  const auto periodic = [](int64_t t) { return t % 8 == 2 ? int64_t{21} : 15; };
+  EXPECT_EQ(ResampledLatency(periodic, 8, 60, 30), 11);
+}
+
 }  // namespace
 }  // namespace gestyle::motion

@@ -192,7 +192,7 @@ TEST_F(TransferTest, HardSwapPicksTheBestDecodedMatch) {
   const model::StyleBank& bank = *style()->bank;
   const Mat encoded = tr.encoder().Forward(tokens, 0, kOmega);
   Mat decoded(kTokenDim, tokens.cols());
-  tr.decoder().Forward(encoded, bank.keys(), bank.values(), decoded);
+  tr.decoder().Forward(encoded, bank, decoded);
   const Mat scores = bank.encoded().transpose() * decoded;  // M x N
 
   TokenTransfer t = Make(Method::kHard, kOmega);
@@ -212,7 +212,7 @@ TEST_F(TransferTest, SoftIsAConvexBlendOfStyleTokens) {
   for (int f : {0, 9, kOmega}) {
     const Mat encoded = tr.encoder().Forward(tokens, 0, f);
     Mat decoded(kTokenDim, tokens.cols());
-    tr.decoder().Forward(encoded, bank.keys(), bank.values(), decoded);
+    tr.decoder().Forward(encoded, bank, decoded);
     TokenTransfer t = Make(Method::kSoft, f);
     const Mat out = TransferAll(t, tokens);
     for (Eigen::Index n = 0; n < tokens.cols(); ++n) {

@@ -19,7 +19,6 @@
 #define GESTYLE_MODEL_KERNELS_H_
 
 #include <cstdint>
-#include <vector>
 
 namespace gestyle::model {
 
@@ -34,7 +33,7 @@ struct GemmArgs {
   int64_t ldw = 0;
   int64_t rows = 0;
   int64_t depth = 0;
-  const float* bias = nullptr;  // rows floats
+  const float* bias = nullptr;  // rows floats, or null for none
   // X: depth x cols, column c at x + c * ldx.
   const float* x = nullptr;
   int64_t ldx = 0;
@@ -58,11 +57,8 @@ void Gemm(const GemmArgs& args);
 // KernelIsaSupported(isa).
 void Gemm(KernelIsa isa, const GemmArgs& args);
 
-// W (rows x depth, column-major, leading dimension ld) in packed layout:
-// leading dimension PackedRows(rows), zero rows below.
+// The leading dimension of a packed matrix of `rows` rows.
 int64_t PackedRows(int64_t rows);
-std::vector<float> PackWeights(const float* w, int64_t ld, int64_t rows,
-                               int64_t depth);
 
 namespace internal {
 // The AVX-512 kernels (kernels_avx512.cc); only called when supported.

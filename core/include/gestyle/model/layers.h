@@ -37,6 +37,35 @@ enum class Activation { kNone, kGelu };
 // any finite input is safe.
 void SoftmaxColumnsInPlace(MatRef x);
 
+// A matrix in the layout of the product kernel (kernels.h): column-major,
+// leading dimension a multiple of kGemmRowAlign, zero rows below. Weights
+// are packed once (at load) so that no product repacks them.
+class PackedMatrix {
+ public:
+  PackedMatrix() = default;
+  static PackedMatrix Of(const ConstMatRef& a);
+  static PackedMatrix OfTranspose(const ConstMatRef& a);
+
+  int64_t rows() const { return rows_; }
+  int64_t cols() const { return cols_; }
+  int64_t ld() const { return ld_; }
+  const float* data() const { return data_.data(); }
+  int64_t size() const { return static_cast<int64_t>(data_.size()); }
+
+ private:
+  std::vector<float> data_;
+  int64_t ld_ = 0;
+  int64_t rows_ = 0;
+  int64_t cols_ = 0;
+};
+
+// out = A x (rows x n) through the product kernel. x: A.cols() x n (any
+// outer stride), out: A.rows() x n, not aliasing x.
+void MultiplyPacked(const PackedMatrix& a, const ConstMatRef& x, MatRef out);
+// The same for a plain matrix whose row count is a multiple of
+// kGemmRowAlign (then it is already in the packed layout).
+void MultiplyAligned(const ConstMatRef& a, const ConstMatRef& x, MatRef out);
+
 // torch.nn.Conv1d(in, out, kernel, stride, padding) with zero padding:
 // out[:, t] = b + sum_k W_k in[:, t*stride + k - padding], taps outside the
 // input read zero. Output length floor((T + 2 padding - kernel) / stride) + 1.
@@ -96,9 +125,9 @@ class Conv1d {
   int kernel_;
   int stride_;
   int padding_;
-  Mat weight_;                 // out x (kernel * in)
-  Vec bias_;                   // out
-  std::vector<float> packed_;  // weight_ for Gemm (kernels.h)
+  Mat weight_;           // out x (kernel * in)
+  Vec bias_;             // out
+  PackedMatrix packed_;  // weight_ for the product kernel
 };
 
 // torch.nn.Upsample(scale_factor=2, mode='linear', align_corners=False):
@@ -231,7 +260,7 @@ class Linear {
  private:
   Mat weight_;  // out x in
   Vec bias_;
-  std::vector<float> packed_;  // weight_ for Gemm (kernels.h)
+  PackedMatrix packed_;  // weight_ for the product kernel
 };
 
 // torch.nn.LayerNorm(dim) over the channels of each column (biased variance,

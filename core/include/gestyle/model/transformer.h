@@ -187,17 +187,22 @@ class StyleDecoder {
   void StyleKeysValues(const ConstMatRef& style_encoded, MatRef keys,
                        MatRef values) const;
 
-  // content_encoded: kTokenDim x N (TE outputs, CLS excluded). keys, values:
-  // kTokenDim x M. out: kTokenDim x N; must not alias the inputs.
-  void Forward(const ConstMatRef& content_encoded, const ConstMatRef& keys,
-               const ConstMatRef& values, MatRef out) const;
+  // content_encoded: kTokenDim x N (TE outputs, CLS excluded), attending
+  // the bank's keys and values. out: kTokenDim x N; must not alias the
+  // inputs.
+  void Forward(const ConstMatRef& content_encoded, const StyleBank& bank,
+               MatRef out) const;
+  // The same against any keys and values (kTokenDim x M each), the keys
+  // given transposed (M x kTokenDim, PackedMatrix::OfTranspose).
+  void Forward(const ConstMatRef& content_encoded,
+               const PackedMatrix& keys_transposed, const ConstMatRef& values,
+               MatRef out) const;
 
  private:
   friend class StyleTransformer;
-  // One column; ws->style_scores_ must hold keys.cols() elements.
-  void DecodeToken(const ConstVecRef& content_encoded, const ConstMatRef& keys,
-                   const ConstMatRef& values, VecRef out,
-                   TokenWorkspace* ws) const;
+  // One column; ws->style_scores_ must hold bank.size() elements.
+  void DecodeToken(const ConstVecRef& content_encoded, const StyleBank& bank,
+                   VecRef out, TokenWorkspace* ws) const;
 
   BlockParams block_;
 };
@@ -286,6 +291,10 @@ class StyleBank {
   const Mat& keys() const { return keys_; }        // kTokenDim x M
   const Mat& values() const { return values_; }    // kTokenDim x M
   const Vec& cls() const { return cls_; }          // CLS output of TE
+  // keys()^T and encoded()^T (M x kTokenDim) for the product kernel: the
+  // attention scores and the swap similarities of TD.
+  const PackedMatrix& keys_transposed() const { return keys_t_; }
+  const PackedMatrix& encoded_transposed() const { return encoded_t_; }
 
   StyleBank(const StyleBank&) = delete;
   StyleBank& operator=(const StyleBank&) = delete;
@@ -294,6 +303,7 @@ class StyleBank {
   StyleBank() = default;
   std::string model_id_;
   Mat tokens_, encoded_, keys_, values_;
+  PackedMatrix keys_t_, encoded_t_;
   Vec cls_;
 };
 
