@@ -21,6 +21,7 @@
 // representation benchmarks also report the minimum over repetitions, the
 // figure least disturbed by other work on a shared machine.
 #include <benchmark/benchmark.h>
+#include <cpuid.h>
 #include <time.h>
 
 #include <algorithm>
@@ -248,12 +249,21 @@ class Timer {
 };
 
 // Peak fp32 FLOP/s of one core for the active product kernel: two FMA
-// units of 16 (AVX-512) or 8 (AVX2) lanes, 2 FLOP each, per cycle. Two FMA
-// units is an assumption about the CPU (Xeon Gold and up, client cores);
-// with one, the fractions below are half the true ones.
+// units, 2 FLOP per lane per cycle, at the nominal clock. The lanes per
+// unit are the kernel's (16 for AVX-512, 8 for AVX2), except on AMD cores
+// before Zen 5 (family 0x1A), which run 512-bit operations on 256-bit
+// units. Two units is an assumption about the CPU (true of Zen and of Xeon
+// Gold and up); turbo clocks can put the fraction above what the nominal
+// clock allows.
 double PeakFlops() {
-  const double lanes =
+  double lanes =
       model::ActiveKernelIsa() == model::KernelIsa::kAvx512 ? 16.0 : 8.0;
+  unsigned eax = 0, ebx = 0, ecx = 0, edx = 0;
+  if (__get_cpuid(0, &eax, &ebx, &ecx, &edx) && ebx == 0x68747541 /* Auth */ &&
+      __get_cpuid(1, &eax, &ebx, &ecx, &edx)) {
+    const unsigned family = ((eax >> 8) & 0xF) + ((eax >> 20) & 0xFF);
+    if (family < 0x1A) lanes = std::min(lanes, 8.0);
+  }
   return benchmark::CPUInfo::Get().cycles_per_second * 2.0 * lanes * 2.0;
 }
 

@@ -272,13 +272,16 @@ TEST_F(AbuseProcessTest, ClientsThatStopReadingAreCutAndFreeTheirSlots) {
           .count();
   rss_peak = std::max(rss_peak, ResidentBytes(pid));
   EXPECT_TRUE(served);
+  // Every writer first: a writer stops only when the server has ended its
+  // stream (or at the deadline). Reading a stream the server has not cut
+  // yet would unblock its output and let it run on.
+  for (const auto& c : stalled) c->writer.join();
   for (int i = 0; i < kStalled; ++i) {
     SCOPED_TRACE(i);
     Stalled& c = *stalled[i];
     v1::StylizeResponse resp;
     while (c.stream->Read(&resp)) {
     }
-    c.writer.join();
     const grpc::Status s = c.stream->Finish();
     EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED)
         << s.error_message();

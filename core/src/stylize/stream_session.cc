@@ -265,6 +265,28 @@ struct StreamSession::State {
   void Fail(absl::Status status) {
     if (error.ok()) error = std::move(status);
   }
+
+  // Sample k of a resampling by `step` (Resample's arithmetic: a copy or a
+  // per-joint slerp of the poses it reads) of the poses of `stage`, pose(i)
+  // holding pose i, into `out`; false while a pose it reads is still to
+  // come.
+  template <typename PoseAt>
+  bool Sample(int64_t k, double step, const Stage& stage, PoseAt pose,
+              Quaterniond* out) const {
+    const motion::ResampleTap tap = motion::ResampleTapAt(
+        k, step, stage.final == kUnknown ? kUnknown : stage.final - 1);
+    if (tap.first + (tap.alpha > 0.0 ? 1 : 0) >= stage.count) return false;
+    const Quaterniond* a = pose(tap.first);
+    if (tap.alpha == 0.0) {
+      std::copy_n(a, joints, out);
+      return true;
+    }
+    const Quaterniond* b = pose(tap.first + 1);
+    for (int j = 0; j < joints; ++j) {
+      out[j] = motion::ResampleSlerp(a[j], b[j], tap.alpha);
+    }
+    return true;
+  }
 };
 
 void StreamSession::State::Allocate() {
@@ -389,22 +411,11 @@ bool StreamSession::State::ModelFrame() {
   } else {
     // Content frame r, in the content's own indices (as the content ring).
     const int64_t r = k == 0 ? 0 : k - kEdgePadding;
-    motion::ResampleTap tap{r, 0.0};
-    if (resample) {
-      tap = motion::ResampleTapAt(
-          r, step_in, in.final == kUnknown ? kUnknown : in.final - 1);
-    }
-    const int64_t need = tap.first + (tap.alpha > 0.0 ? 1 : 0);
-    if (need >= in.count) return false;
     Quaterniond* content = ContentRotations(r);
-    const Quaterniond* a = InRotations(tap.first);
-    if (tap.alpha == 0.0) {
-      std::copy_n(a, joints, content);
-    } else {
-      const Quaterniond* b = InRotations(tap.first + 1);
-      for (int j = 0; j < joints; ++j) {
-        content[j] = motion::ResampleSlerp(a[j], b[j], tap.alpha);
-      }
+    if (!Sample(
+            r, resample ? step_in : 1.0, in,
+            [this](int64_t i) { return InRotations(i); }, content)) {
+      return false;
     }
     content_yaw[static_cast<size_t>(r % content_capacity)] =
         encoder.EncodeUpperFrame(
@@ -526,24 +537,13 @@ void StreamSession::State::AddDecoded(const model::ConstMatRef& upper,
 bool StreamSession::State::Emit() {
   const int64_t n = out.count;
   if (n >= out.final || n >= in.count) return false;
-  if (!resample) {
-    if (n >= decoded.count) return false;
-    std::copy_n(DecodedRotations(n), joints, resampled.data());
-  } else if (n < resampled_final) {
-    const motion::ResampleTap tap = motion::ResampleTapAt(
-        n, step_out, decoded.final == kUnknown ? kUnknown : decoded.final - 1);
-    const int64_t need = tap.first + (tap.alpha > 0.0 ? 1 : 0);
-    if (need >= decoded.count) return false;
-    const Quaterniond* a = DecodedRotations(tap.first);
-    if (tap.alpha == 0.0) {
-      std::copy_n(a, joints, resampled.data());
-    } else {
-      const Quaterniond* b = DecodedRotations(tap.first + 1);
-      for (int j = 0; j < joints; ++j) {
-        resampled[static_cast<size_t>(j)] =
-            motion::ResampleSlerp(a[j], b[j], tap.alpha);
-      }
-    }
+  // Past the resampled frames the last one holds (as offline).
+  if (n < resampled_final &&
+      !Sample(
+          n, resample ? step_out : 1.0, decoded,
+          [this](int64_t i) { return DecodedRotations(i); },
+          resampled.data())) {
+    return false;
   }
   if (n < in.count - in_capacity) {
     Fail(absl::InternalError(absl::StrCat("stream session: input frame ", n,

@@ -1,6 +1,7 @@
 #include "gestyle/model/kernels.h"
 
 #include <cstdint>
+#include <cstdlib>
 #include <random>
 #include <vector>
 
@@ -109,20 +110,19 @@ INSTANTIATE_TEST_SUITE_P(
     Isas, GemmTest, ::testing::Values(KernelIsa::kAvx2, KernelIsa::kAvx512),
     [](const auto& info) { return std::string(KernelIsaName(info.param)); });
 
-// The same accumulation order on both paths, and whatever the width: a
-// column's result does not depend on the kernel or on its neighbours.
-TEST(KernelIsaTest, BothKernelsAndEveryWidthGiveTheSameBits) {
+// The AVX-512 kernel's accumulation order does not depend on the width: a
+// column's result is the same computed alone (a stream) or among many (an
+// offline pass). The baseline agrees to rounding.
+TEST(KernelIsaTest, Avx512GivesTheSameBitsAtEveryWidth) {
   if (!KernelIsaSupported(KernelIsa::kAvx512)) {
-    GTEST_SKIP() << "this CPU has no AVX-512: one kernel only";
+    GTEST_SKIP() << "this CPU has no AVX-512: only the baseline runs";
   }
   for (const auto& s : {std::pair<int64_t, int64_t>{64, 192}, {39, 64}}) {
     Problem wide(s.first, s.second, 100, 3);
-    Problem narrow = wide;
-    Gemm(KernelIsa::kAvx512, wide.Args(false));
-    Gemm(KernelIsa::kAvx2, narrow.Args(false));
-    EXPECT_EQ(wide.out, narrow.out);
-    // One column at a time.
+    Problem baseline = wide;
     Problem single = wide;
+    Gemm(KernelIsa::kAvx512, wide.Args(false));
+    Gemm(KernelIsa::kAvx2, baseline.Args(false));
     for (int64_t c = 0; c < single.cols; ++c) {
       GemmArgs a = single.Args(false);
       a.x += c * a.ldx;
@@ -131,8 +131,13 @@ TEST(KernelIsaTest, BothKernelsAndEveryWidthGiveTheSameBits) {
       Gemm(KernelIsa::kAvx512, a);
     }
     EXPECT_EQ(single.out, wide.out);
+    for (size_t i = 0; i < wide.out.size(); ++i) {
+      ASSERT_NEAR(baseline.out[i], wide.out[i], 1e-4f) << i;
+    }
   }
-  EXPECT_EQ(ActiveKernelIsa(), KernelIsa::kAvx512);
+  if (std::getenv("GESTYLE_ISA") == nullptr) {
+    EXPECT_EQ(ActiveKernelIsa(), KernelIsa::kAvx512);
+  }
 }
 
 }  // namespace

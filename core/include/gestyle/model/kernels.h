@@ -2,19 +2,20 @@
 // Linear), out = bias + W X (or out += bias + W X), column-major float32,
 // and the exact GeLU.
 //
-// Every output element is accumulated in the same order on every path
-// (bias, then one fused multiply-add per k = 0 .. depth-1), so the AVX-512
-// and the AVX2 kernels give bit-identical results, whatever the width of
-// the product: a stream (a few columns at a time) and an offline pass
-// (thousands) compute the same floats. The kernel is chosen once per
-// process: AVX-512 when the CPU has it (the build's baseline stays
-// x86-64-v3), unless GESTYLE_ISA=avx2 is set in the environment. GeLU's
-// AVX-512 path performs the scalar Gelu's operations in the same order, so
-// it too gives the same bits.
+// The AVX-512 kernel accumulates every output element in one order (bias,
+// then one fused multiply-add per k = 0 .. depth-1) whatever the width of
+// the product, so a stream (a few columns at a time) and an offline pass
+// (thousands) compute the same floats. The baseline (AVX2) path is Eigen's
+// product, whose rounding depends on the width and differs from the AVX-512
+// kernel's in the last bits (streamed and offline results then agree to
+// rounding, as the stream tests require, not bit for bit). The kernel is chosen once per process: AVX-512 when the CPU
+// has it (the build's baseline stays x86-64-v3), unless GESTYLE_ISA=avx2 is
+// set in the environment. GeLU's AVX-512 path performs the scalar Gelu's
+// operations in the same order, so it gives the same bits as the baseline.
 //
-// No allocation, no Eigen in the interface: the AVX-512 kernels are
-// compiled on their own with wider ISA flags and must share no inline code
-// with the rest of the build.
+// No Eigen in the interface: the AVX-512 kernels are compiled on their own
+// with wider ISA flags and must share no inline code with the rest of the
+// build.
 #ifndef GESTYLE_MODEL_KERNELS_H_
 #define GESTYLE_MODEL_KERNELS_H_
 

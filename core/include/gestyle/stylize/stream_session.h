@@ -8,22 +8,25 @@
 // frame. With lookahead f the output equals StylizeOffline of the same clip
 // with the same method and f (to float rounding: <= 1e-4 rad).
 //
-// The steps are StylizeOffline's, one item at a time: input frames resampled
-// to 60 fps with Resample's arithmetic; representation (one encoder per
-// stream, so hemisphere continuity runs across the whole stream); the edge
-// padding of pipeline.h (kEdgePaddingFrames copies of the first frame as
-// soon as it arrives, of the last on Finish), so that the start padding is
-// in the past and costs no latency; encoder convolutions column by column
-// (zero padding at the padded stream's start, and at its end on Finish, as
-// the whole-clip convolution has); tokens; TokenTransfer of
-// token n once tokens up to n + f exist; cross-fade merge; both decoders
-// column by column; DecodeFrame onto the content frame with its yaw;
-// resampling back to the input rate; then each output frame anchored to its
-// input frame by the pipeline's own step (anchor.h: translations and
-// non-profile rotations from it, Hips yaw turned to its yaw, Hips height so
-// that the lowest foot joint is as high as the input's); the padding is
-// never decoded. The transfer sees the content tokens only (pipeline.h), and
-// their positions are absolute from the first of them, as offline.
+// The steps are StylizeOffline's, composed from the same parts: input frames
+// resampled to 60 fps with Resample's arithmetic; representation (one
+// encoder per stream, so hemisphere continuity runs across the whole
+// stream); the edge padding of pipeline.h (kEdgePaddingFrames copies of the
+// first frame as soon as it arrives, of the last on Finish), so that the
+// start padding is in the past and costs no latency; the encoder, tokens,
+// merge and both decoders as the steppers of model/streaming.h, which walk
+// the layers of Encoder::stack() and Decoder::stack() as the offline pass
+// does (zero padding at the padded stream's start, and at its end on
+// Finish); TokenTransfer of token n once tokens up to n + f exist;
+// DecodeFrame onto the content frame with its yaw; resampling back to the
+// input rate; then each output frame anchored to its input frame by the
+// pipeline's own step (anchor.h: translations and non-profile rotations
+// from it, Hips yaw turned to its yaw, Hips height so that the lowest foot
+// joint is as high as the input's); the padding is never decoded. The
+// transfer sees the content tokens only (pipeline.h), and their positions
+// are absolute from the first of them, as offline. The model runs a token
+// stride (8 model frames) at a time, the granularity at which its outputs
+// become computable, so the batching adds no latency.
 #ifndef GESTYLE_STYLIZE_STREAM_SESSION_H_
 #define GESTYLE_STYLIZE_STREAM_SESSION_H_
 
@@ -64,7 +67,8 @@ inline constexpr int64_t kMaxStartFrame = int64_t{1} << 36;
 // Exact algorithmic latency in model frames for lookahead f (clamped to
 // 0..omega): model output frame t is complete once model input frame
 // t + ModelLatencyFrames(f) has been seen, and for t = 2 mod 8 not before.
-// Equals 21 + 8 f (derived from the receptive fields in stream_session.cc).
+// Equals 21 + 8 f, composed from the layers' and the tokens' receptive
+// fields (LayerShape::LastInput, tokens.h).
 int ModelLatencyFrames(int lookahead_tokens);
 
 struct OutputFrame {
