@@ -9,7 +9,7 @@
 namespace gestyle::model {
 
 LayerStepper::LayerStepper(const Layer& layer, int64_t max_push)
-    : layer_(layer), max_push_(max_push) {
+    : layer_(layer) {
   assert(max_push >= 1 && "LayerStepper max_push");
   const LayerShape& s = layer.shape;
   // After a Step, the columns kept are those of the first output not made,
@@ -39,7 +39,7 @@ bool LayerStepper::Makes(int64_t out) const {
 
 void LayerStepper::Push(const ConstMatRef& columns) {
   const int64_t n = columns.cols();
-  assert(!finished_ && stepped_ && n >= 1 && n <= max_push_ &&
+  assert(!finished_ && stepped_ && n >= 1 &&
          columns.rows() == shape().in_channels && "LayerStepper::Push");
   const int lead = shape().lead();
   if (inputs_ == 0) {

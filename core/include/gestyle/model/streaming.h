@@ -66,7 +66,6 @@ class LayerStepper {
   bool Makes(int64_t out) const;
 
   Layer layer_;
-  int64_t max_push_;
   Mat buffer_;           // padded columns [first_, first_ + size_)
   int64_t first_ = 0;    // padded index of buffer_ column 0
   int64_t size_ = 0;     // columns of buffer_ in use
