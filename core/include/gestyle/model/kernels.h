@@ -8,10 +8,11 @@
 // (thousands) compute the same floats. The baseline (AVX2) path is Eigen's
 // product, whose rounding depends on the width and differs from the AVX-512
 // kernel's in the last bits (streamed and offline results then agree to
-// rounding, as the stream tests require, not bit for bit). The kernel is chosen once per process: AVX-512 when the CPU
-// has it (the build's baseline stays x86-64-v3), unless GESTYLE_ISA=avx2 is
-// set in the environment. GeLU's AVX-512 path performs the scalar Gelu's
-// operations in the same order, so it gives the same bits as the baseline.
+// rounding, as the stream tests require, not bit for bit). The kernel is chosen
+// once per process: AVX-512 when the CPU has it (the build's baseline stays
+// x86-64-v3), unless GESTYLE_ISA=avx2 is set in the environment. GeLU's AVX-512
+// path performs the scalar Gelu's operations in the same order, so it gives the
+// same bits as the baseline.
 //
 // No Eigen in the interface: the AVX-512 kernels are compiled on their own
 // with wider ISA flags and must share no inline code with the rest of the
