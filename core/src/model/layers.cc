@@ -115,33 +115,42 @@ PackedMatrix PackedMatrix::OfTranspose(const ConstMatRef& a) {
 
 namespace {
 
-void Multiply(const float* a, int64_t ld, int64_t rows, int64_t depth,
-              const ConstMatRef& x, MatRef out) {
-  assert(x.rows() == depth && out.rows() == rows && out.cols() == x.cols() &&
-         "Multiply shapes");
+// out = bias + A X, or out += bias + A X, through the product kernel
+// (kernels.h): A packed (leading dimension lda), X's columns ldx floats
+// apart (a convolution's windows overlap), bias null for none.
+void Product(const float* a, int64_t lda, int64_t rows, int64_t depth,
+             const float* bias, const float* x, int64_t ldx, int64_t cols,
+             MatRef out, bool accumulate) {
+  assert(out.rows() == rows && out.cols() == cols && "Product shapes");
   GemmArgs gemm;
   gemm.w = a;
-  gemm.ldw = ld;
+  gemm.ldw = lda;
   gemm.rows = rows;
   gemm.depth = depth;
-  gemm.x = x.data();
-  gemm.ldx = x.outerStride();
-  gemm.cols = x.cols();
+  gemm.bias = bias;
+  gemm.x = x;
+  gemm.ldx = ldx;
+  gemm.cols = cols;
   gemm.out = out.data();
   gemm.ldo = out.outerStride();
+  gemm.accumulate = accumulate;
   Gemm(gemm);
 }
 
 }  // namespace
 
 void MultiplyPacked(const PackedMatrix& a, const ConstMatRef& x, MatRef out) {
-  Multiply(a.data(), a.ld(), a.rows(), a.cols(), x, out);
+  assert(x.rows() == a.cols() && "MultiplyPacked shapes");
+  Product(a.data(), a.ld(), a.rows(), a.cols(), nullptr, x.data(),
+          x.outerStride(), x.cols(), out, false);
 }
 
 void MultiplyAligned(const ConstMatRef& a, const ConstMatRef& x, MatRef out) {
   assert(a.rows() % kGemmRowAlign == 0 && a.outerStride() == a.rows() &&
          "MultiplyAligned: rows not aligned");
-  Multiply(a.data(), a.outerStride(), a.rows(), a.cols(), x, out);
+  assert(x.rows() == a.cols() && "MultiplyAligned shapes");
+  Product(a.data(), a.outerStride(), a.rows(), a.cols(), nullptr, x.data(),
+          x.outerStride(), x.cols(), out, false);
 }
 
 // ---------------------------------------------------------------- Conv1d
@@ -187,24 +196,14 @@ void Conv1d::ForwardPadded(const ConstMatRef& padded, MatRef out,
   // Window t is kernel consecutive columns starting at column t * stride:
   // kernel * in_channels contiguous floats, in the order of weight_'s taps
   // (for kernel 1, one column of any stride).
-  GemmArgs gemm;
-  gemm.w = packed_.data();
-  gemm.ldw = packed_.ld();
-  gemm.rows = out_channels_;
-  gemm.depth = weight_.cols();
-  gemm.bias = bias_.data();
-  gemm.x = padded.data();
-  if (kernel_ == 1) {
-    gemm.ldx = stride_ * padded.outerStride();
-  } else {
+  int64_t ldx = stride_ * padded.outerStride();
+  if (kernel_ > 1) {
     assert(padded.outerStride() == in_channels_ &&
            "Conv1d padded input must have contiguous columns");
-    gemm.ldx = static_cast<int64_t>(stride_) * in_channels_;
+    ldx = static_cast<int64_t>(stride_) * in_channels_;
   }
-  gemm.cols = n;
-  gemm.out = out.data();
-  gemm.ldo = out.outerStride();
-  Gemm(gemm);
+  Product(packed_.data(), packed_.ld(), out_channels_, weight_.cols(),
+          bias_.data(), padded.data(), ldx, n, out, false);
   if (act == Activation::kGelu) GeluInPlace(out);
 }
 
@@ -361,36 +360,20 @@ Linear::Linear(int in_features, int out_features)
       bias_(Vec::Zero(out_features)),
       packed_(PackedMatrix::Of(weight_)) {}
 
-namespace {
-
-GemmArgs LinearGemm(const PackedMatrix& packed, const Mat& weight,
-                    const Vec& bias, const ConstMatRef& in, MatRef out) {
-  assert(in.rows() == weight.cols() && out.rows() == weight.rows() &&
-         out.cols() == in.cols() && "Linear shapes");
-  GemmArgs gemm;
-  gemm.w = packed.data();
-  gemm.ldw = packed.ld();
-  gemm.rows = weight.rows();
-  gemm.depth = weight.cols();
-  gemm.bias = bias.data();
-  gemm.x = in.data();
-  gemm.ldx = in.outerStride();
-  gemm.cols = in.cols();
-  gemm.out = out.data();
-  gemm.ldo = out.outerStride();
-  return gemm;
+void Linear::Apply(const ConstMatRef& in, MatRef out, bool accumulate) const {
+  assert(in.rows() == weight_.cols() && out.cols() == in.cols() &&
+         "Linear shapes");
+  Product(packed_.data(), packed_.ld(), weight_.rows(), weight_.cols(),
+          bias_.data(), in.data(), in.outerStride(), in.cols(), out,
+          accumulate);
 }
 
-}  // namespace
-
 void Linear::Forward(const ConstMatRef& in, MatRef out) const {
-  Gemm(LinearGemm(packed_, weight_, bias_, in, out));
+  Apply(in, out, false);
 }
 
 void Linear::ForwardAccumulate(const ConstMatRef& in, MatRef out) const {
-  GemmArgs gemm = LinearGemm(packed_, weight_, bias_, in, out);
-  gemm.accumulate = true;
-  Gemm(gemm);
+  Apply(in, out, true);
 }
 
 void Linear::SetTorchWeight(absl::Span<const float> weight) {

@@ -188,7 +188,6 @@ struct StreamSession::State {
   // stream (item 0 is the first padding frame); `decoded` and `out` the
   // content.
   Stage frames;          // model frames (content at 60 fps)
-  Stage latents;         // encoder outputs
   Stage transferred;     // transferred tokens
   Stage merged;          // merged latents
   Stage decoder_frames;  // frames out of the decoder stacks
@@ -254,7 +253,7 @@ struct StreamSession::State {
   void Run();
   bool ModelFrame();
   void FlushEncoder();
-  void AddLatents(const model::ConstMatRef& new_latents);
+  void AddLatents(const model::ConstMatRef& new_latents, bool last = false);
   bool Transfer();
   void AddMerged(const model::ConstMatRef& new_latents);
   void FlushDecoders();
@@ -341,8 +340,8 @@ void StreamSession::State::Allocate() {
 void StreamSession::State::Reset() {
   finished = false;
   error = absl::OkStatus();
-  for (Stage* s : {&in, &frames, &latents, &transferred, &merged,
-                   &decoder_frames, &decoded, &out}) {
+  for (Stage* s :
+       {&in, &frames, &transferred, &merged, &decoder_frames, &decoded, &out}) {
     *s = Stage();
   }
   last_content_token = kUnknown;
@@ -440,11 +439,12 @@ void StreamSession::State::FlushEncoder() {
   if (n != kEncoderPush) staged.col(kEncoderPush - 1) = staged.col(n - 1);
 }
 
-// New latents make new tokens, and each token (with the lookahead after
-// it) a transferred token.
-void StreamSession::State::AddLatents(const model::ConstMatRef& new_latents) {
-  latents.count += new_latents.cols();
+// New latents make new tokens (the last ones: the remaining tokens too), and
+// each token (with the lookahead after it) a transferred token.
+void StreamSession::State::AddLatents(const model::ConstMatRef& new_latents,
+                                      bool last) {
   if (new_latents.cols() > 0) token_stepper.Push(new_latents);
+  if (last) token_stepper.Finish();
   while (error.ok() && Transfer()) {
   }
   FlushDecoders();
@@ -719,7 +719,6 @@ absl::Status StreamSession::Finish() {
   const int64_t tokens = model::TokenCount(latents);
   st.in.final = inputs;
   st.frames.final = padded;
-  st.latents.final = latents;
   st.transferred.final = tokens;
   st.merged.final = latents;
   st.decoded.final = frames;
@@ -732,12 +731,7 @@ absl::Status StreamSession::Finish() {
   // The rest of the content and the end padding, then the trailing padding
   // of every layer.
   st.Run();
-  if (st.error.ok()) {
-    const model::ConstMatRef last_latents = st.encoder_stack.Finish();
-    if (last_latents.cols() > 0) st.token_stepper.Push(last_latents);
-    st.token_stepper.Finish();
-    st.AddLatents(last_latents.leftCols(0));
-  }
+  if (st.error.ok()) st.AddLatents(st.encoder_stack.Finish(), /*last=*/true);
   if (st.error.ok()) st.AddMerged(st.merge_stepper.Finish(latents));
   if (st.error.ok() && st.merged.count != st.merged.final) {
     st.Fail(absl::InternalError(

@@ -258,6 +258,9 @@ class Linear {
   int64_t ParameterCount() const { return weight_.size() + bias_.size(); }
 
  private:
+  // out = W in + b, or out += W in + b.
+  void Apply(const ConstMatRef& in, MatRef out, bool accumulate) const;
+
   Mat weight_;  // out x in
   Vec bias_;
   PackedMatrix packed_;  // weight_ for the product kernel
