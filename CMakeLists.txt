@@ -21,6 +21,8 @@ set(GESTYLE_ARCH_FLAGS "-march=x86-64-v3" CACHE STRING "Target ISA flags")
 
 get_filename_component(GESTYLE_DATA_DIR "${GESTYLE_DATA_DIR}" ABSOLUTE)
 set(GESTYLE_BUNDLED_DIR "${CMAKE_SOURCE_DIR}/data")
+# The model gestyle-server serves and `gestyle` uses when given no --model.
+set(GESTYLE_DEFAULT_MODEL "${CMAKE_SOURCE_DIR}/models/default.safetensors")
 
 add_compile_options(-Wall -Wextra -Wpedantic ${GESTYLE_ARCH_FLAGS})
 if(GESTYLE_WERROR)
@@ -50,6 +52,7 @@ find_package(Protobuf REQUIRED)
 find_package(gRPC REQUIRED)
 
 add_subdirectory(core)
+add_subdirectory(common)  # the option library of the four binaries
 add_subdirectory(proto)
 add_subdirectory(server)
 add_subdirectory(cli)

@@ -24,6 +24,8 @@
 #include <cpuid.h>
 #include <time.h>
 
+#include <malloc.h>
+
 #include <algorithm>
 #include <cstdint>
 #include <cstdio>
@@ -439,6 +441,48 @@ BENCHMARK(BM_StreamSession)
     ->Arg(model::kOmega)
     ->Arg(0)
     ->ComputeStatistics("min", Min)
+    ->Unit(benchmark::kMicrosecond);
+
+// Opening a stream: what the server's Configure task pays per new stream
+// (the session's state and buffers), at lookahead 0. Sessions are kept
+// alive in batches, as a server's are, so the allocator cannot hand the
+// same memory back each time.
+void BM_StreamSessionCreate(benchmark::State& state) {
+  const Workload& w = W();
+  auto model = std::shared_ptr<const model::Model>(
+      std::shared_ptr<const void>(), &w.model);
+  stylize::StreamOptions options;
+  options.method = stylize::Method::kSoft;
+  options.input_fps = model::kModelFps;
+  const size_t kBatch = static_cast<size_t>(state.range(0));
+  std::vector<stylize::StreamSession> alive;
+  alive.reserve(kBatch);
+  const size_t heap_before = mallinfo2().uordblks;
+  double bytes_per_session = 0;
+  for (auto _ : state) {
+    absl::StatusOr<stylize::StreamSession> session =
+        stylize::StreamSession::Create(model, W().style, w.content.skeleton,
+                                       options);
+    if (!session.ok()) {
+      state.SkipWithError(std::string(session.status().message()).c_str());
+      break;
+    }
+    alive.push_back(*std::move(session));
+    if (alive.size() == kBatch) {
+      state.PauseTiming();
+      bytes_per_session =
+          static_cast<double>(mallinfo2().uordblks - heap_before) / kBatch;
+      alive.clear();
+      state.ResumeTiming();
+    }
+  }
+  state.counters["bytes_per_session"] = bytes_per_session;
+}
+BENCHMARK(BM_StreamSessionCreate)
+    ->ArgName("batch")
+    ->Arg(256)
+    ->Arg(2000)
+    ->Iterations(2000)
     ->Unit(benchmark::kMicrosecond);
 
 // The same stream against a style library of range(0) clips.

@@ -2,7 +2,6 @@
 # client is client/gestyle-client).
 find_package(nlohmann_json 3 REQUIRED)
 add_executable(gestyle
-  args.cc
   common.cc
   eval_commands.cc
   main.cc
@@ -12,8 +11,10 @@ add_executable(gestyle
 )
 # Where `gestyle view` finds the built viewer page (viewer/CMakeLists.txt).
 target_compile_definitions(gestyle PRIVATE
+  GESTYLE_DEFAULT_MODEL="${GESTYLE_DEFAULT_MODEL}"
   GESTYLE_VIEWER_BUILD_DIR="${CMAKE_BINARY_DIR}/viewer"
   GESTYLE_VIEWER_INSTALL_DIR="${CMAKE_INSTALL_PREFIX}/share/gestyle/viewer")
-target_link_libraries(gestyle PRIVATE gestyle_core nlohmann_json::nlohmann_json
+target_link_libraries(gestyle PRIVATE gestyle_core gestyle_options
+                      nlohmann_json::nlohmann_json
                       absl::strings absl::str_format)
 install(TARGETS gestyle)

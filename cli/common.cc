@@ -2,7 +2,6 @@
 
 #include <cstdio>
 
-#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 
 namespace gestyle::cli {
@@ -12,40 +11,46 @@ int Fail(const absl::Status& status) {
   return 1;
 }
 
-int UsageError(const absl::Status& status, const std::string& usage) {
-  std::fprintf(stderr, "gestyle: %s\n%s", std::string(status.message()).c_str(),
-               usage.c_str());
-  return 2;
+int UsageError(const absl::Status& status, const options::Command& usage) {
+  return usage.UsageError(status.message());
 }
 
-const OptionSpec kModelOption = {"model", true, "model file (.safetensors)"};
-const OptionSpec kRandomInitOption = {
-    "random-init", true,
-    "use a model with pseudo-random weights from this seed instead"};
+const options::Option kModelOption = {
+    .name = "model",
+    .value_name = "M",
+    .help = "model file (.safetensors)",
+    .default_value = "the shipped " GESTYLE_DEFAULT_MODEL};
+const options::Option kRandomInitOption = {
+    .name = "random-init",
+    .value_name = "SEED",
+    .help = "use a model with pseudo-random weights from this seed instead"};
 
-absl::StatusOr<model::Model> LoadModel(const Args& args, bool* usage_error) {
+absl::StatusOr<model::Model> LoadModel(const options::Values& args,
+                                       bool* usage_error) {
   *usage_error = true;
-  if (args.Has("model") == args.Has("random-init")) {
+  if (args.Has("model") && args.Has("random-init")) {
     return absl::InvalidArgumentError(
-        "give exactly one of --model FILE and --random-init SEED");
+        "give one of --model FILE and --random-init SEED, not both");
   }
   if (args.Has("random-init")) {
-    const std::string seed = *args.Get("random-init");
-    uint64_t value = 0;
-    if (!absl::SimpleAtoi(seed, &value)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "option --random-init: '", seed, "' is not a non-negative integer"));
-    }
+    absl::StatusOr<uint64_t> seed = args.GetUint("random-init", 0);
+    if (!seed.ok()) return seed.status();
     *usage_error = false;
-    return model::Model::RandomInit(value);
+    return model::Model::RandomInit(*seed);
   }
   *usage_error = false;
-  return model::Model::Load(*args.Get("model"));
+  return model::Model::Load(args.GetOr("model", GESTYLE_DEFAULT_MODEL));
 }
 
-std::optional<std::string> OutputPath(const Args& args) {
-  std::optional<std::string> out = args.Get("o");
-  return out ? out : args.Get("out");
+std::string ModelSource(const options::Values& args) {
+  if (args.Has("random-init")) {
+    return absl::StrCat("random-init:", *args.Get("random-init"));
+  }
+  return args.GetOr("model", GESTYLE_DEFAULT_MODEL);
+}
+
+std::optional<std::string> OutputPath(const options::Values& args) {
+  return args.Get("out");
 }
 
 std::string XmlEscape(std::string_view s) {

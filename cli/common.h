@@ -9,27 +9,31 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "args.h"
 #include "gestyle/model/model.h"
+#include "gestyle/options/options.h"
 
 namespace gestyle::cli {
 
 // Prints "gestyle: <message>" and returns 1 (bad input).
 int Fail(const absl::Status& status);
-// Prints the message and the usage text and returns 2 (bad usage).
-int UsageError(const absl::Status& status, const std::string& usage);
+// Prints the message and the synopsis and returns 2 (bad usage).
+int UsageError(const absl::Status& status, const options::Command& usage);
 
 // --model FILE | --random-init SEED, for commands that need a model.
-extern const OptionSpec kModelOption;
-extern const OptionSpec kRandomInitOption;
+extern const options::Option kModelOption;
+extern const options::Option kRandomInitOption;
 
-// Exactly one of --model / --random-init. The status is a usage error when
-// the options are wrong and a load error (exit 1) otherwise; `usage_error`
-// tells which.
-absl::StatusOr<model::Model> LoadModel(const Args& args, bool* usage_error);
+// --random-init SEED, else --model FILE, else the shipped default model
+// (the one gestyle-server serves by default). The status is a usage error
+// when the options are wrong (both given, a bad seed) and a load error
+// (exit 1) otherwise; `usage_error` tells which.
+absl::StatusOr<model::Model> LoadModel(const options::Values& args,
+                                       bool* usage_error);
+// What LoadModel loads, for messages: the file, or "random-init:SEED".
+std::string ModelSource(const options::Values& args);
 
-// -o or --out.
-std::optional<std::string> OutputPath(const Args& args);
+// -o / --out.
+std::optional<std::string> OutputPath(const options::Values& args);
 
 // Text for SVG / HTML element content and attribute values.
 std::string XmlEscape(std::string_view s);

@@ -21,7 +21,6 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
-#include "args.h"
 #include "commands.h"
 #include "common.h"
 #include "gestyle/eval/metrics.h"
@@ -40,18 +39,24 @@ using nlohmann::json;
 
 std::string Str(std::string_view s) { return std::string(s); }
 
-const OptionSpec kDefinitionOption = {
-    "definition", true,
-    "metric definition: reference (default; the paper's tables) or "
-    "paper-text (eqs. 13-16 as written)"};
-const OptionSpec kTrimOption = {
-    "trim", true,
-    absl::StrCat("frames (at ", eval::kMetricFps,
-                 " fps) dropped at each end (default ", eval::kDefaultTrim,
-                 " for reference, 0 for paper-text)")};
+const options::Option kDefinitionOption = {
+    .name = "definition",
+    .value_name = "D",
+    .help =
+        "metric definition: reference (the paper's tables) or "
+        "paper-text (eqs. 13-16 as written)",
+    .default_value = "reference"};
+const options::Option kTrimOption = {
+    .name = "trim",
+    .value_name = "N",
+    .help = absl::StrCat("frames (at ", eval::kMetricFps,
+                         " fps) dropped at each end"),
+    .default_value =
+        absl::StrCat(eval::kDefaultTrim, " for reference, 0 for paper-text")};
 
 // --definition and --trim into metric options.
-absl::StatusOr<eval::MetricOptions> MetricOptionsFrom(const Args& args) {
+absl::StatusOr<eval::MetricOptions> MetricOptionsFrom(
+    const options::Values& args) {
   eval::MetricOptions options;
   absl::StatusOr<eval::Definition> definition =
       eval::ParseDefinition(args.GetOr("definition", "reference"));
@@ -61,13 +66,9 @@ absl::StatusOr<eval::MetricOptions> MetricOptionsFrom(const Args& args) {
   }
   options.definition = *definition;
   if (args.Has("trim")) {
-    absl::StatusOr<int> trim = args.GetInt("trim", 0);
+    absl::StatusOr<int64_t> trim = args.GetInt("trim", 0, 0, eval::kMaxTrim);
     if (!trim.ok()) return trim.status();
-    if (*trim < 0 || *trim > eval::kMaxTrim) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "option --trim: ", *trim, " is outside 0..", eval::kMaxTrim));
-    }
-    options.trim = *trim;
+    options.trim = static_cast<int>(*trim);
   }
   return options;
 }
@@ -105,32 +106,59 @@ std::string Figure(const std::optional<double>& v) {
 
 // ---------------------------------------------------------------- metrics
 
+// A figure and its unit ("0.123 m/s"), or "n/a".
+std::string Figure(const std::optional<double>& v, std::string_view unit) {
+  return v ? absl::StrCat(Figure(v), " ", std::string(unit)) : "n/a";
+}
+
 void PrintSummaryLine(const char* name, const eval::Summary& s,
-                      const std::string& counts) {
-  std::printf("  %-14s mean %-8s worst %-8s w25 %-8s (%s)\n", name,
-              Figure(s.mean).c_str(), Figure(s.worst).c_str(),
-              Figure(s.w25).c_str(), counts.c_str());
+                      std::string_view unit, const std::string& counts) {
+  std::printf("  %-14s mean %-12s worst %-12s w25 %-12s (%s)\n", name,
+              Figure(s.mean, unit).c_str(), Figure(s.worst, unit).c_str(),
+              Figure(s.w25, unit).c_str(), counts.c_str());
+}
+
+// Frames at the metric rate, with their duration: "221 frames (3.68 s)".
+std::string Frames(int frames) {
+  return absl::StrFormat("%d frames (%.2f s)", frames,
+                         static_cast<double>(frames) / eval::kMetricFps);
+}
+
+// Why a style error is missing and what would give one.
+void PrintNoStyleError(const eval::Metrics& m) {
+  const int need = eval::MinStyleFrames(m.definition);
+  std::printf(
+      "  no style error: the result and the style clip each need at least "
+      "%s at %d fps,\n"
+      "    %s for one style window plus the trim of %d frames at each end;\n"
+      "    the result has %s, the style clip %s;\n",
+      Frames(need + 2 * m.trim).c_str(), eval::kMetricFps, Frames(need).c_str(),
+      m.trim, Frames(m.result_clip_frames).c_str(),
+      Frames(m.style_clip_frames).c_str());
+  if (std::optional<int> trim = eval::LargestStyleTrim(m)) {
+    std::printf("    --trim %d or less gives one\n", *trim);
+  } else {
+    std::printf("    not even --trim 0 gives one: use longer clips\n");
+  }
 }
 
 }  // namespace
 
 int RunMetrics(int argc, char** argv) {
-  const std::vector<OptionSpec> specs = {
-      {"content", true, "content BVH (any frame rate)"},
-      {"style", true, "style BVH"},
-      {"result", true, "stylized result BVH"},
-      kDefinitionOption,
-      kTrimOption,
-      {"json", false, "print a JSON object instead of text"},
-      {"help", false, "show this help"},
-  };
-  const std::string usage = Usage(
+  const options::Command usage(
+      "gestyle metrics",
       "gestyle metrics --content C.bvh --style S.bvh --result R.bvh "
       "[--definition reference|paper-text] [--trim N] [--json]",
-      specs);
-  absl::StatusOr<Args> args = Args::Parse(argc, argv, 1, specs);
-  if (!args.ok()) return UsageError(args.status(), usage);
-  if (args->Has("help")) return std::printf("%s", usage.c_str()), 0;
+      {{.name = "content",
+        .value_name = "C.bvh",
+        .help = "content BVH (any frame rate)"},
+       {.name = "style", .value_name = "S.bvh", .help = "style BVH"},
+       {.name = "result", .value_name = "R.bvh", .help = "stylized result BVH"},
+       kDefinitionOption,
+       kTrimOption,
+       {.name = "json", .help = "print a JSON object instead of text"}});
+  const absl::StatusOr<options::Values> args = usage.ParseArgv(argc, argv);
+  if (std::optional<int> done = usage.ExitEarly(args)) return *done;
   if (!args->positional().empty() || !args->Has("content") ||
       !args->Has("style") || !args->Has("result")) {
     return UsageError(
@@ -153,6 +181,20 @@ int RunMetrics(int argc, char** argv) {
   absl::StatusOr<eval::Metrics> metrics =
       eval::ComputeMetrics(clips[0], clips[1], clips[2], *options);
   if (!metrics.ok()) return Fail(metrics.status());
+  // Clips too short for a style window at the default trim still get a
+  // style error, at the largest trim that gives one, reported as such.
+  std::optional<eval::Metrics> at_largest_trim;
+  if (!metrics->style.mean && !options->trim) {
+    if (std::optional<int> trim = eval::LargestStyleTrim(*metrics)) {
+      eval::MetricOptions retry = *options;
+      retry.trim = *trim;
+      absl::StatusOr<eval::Metrics> m =
+          eval::ComputeMetrics(clips[0], clips[1], clips[2], retry);
+      if (!m.ok()) return Fail(m.status());
+      at_largest_trim = *std::move(m);
+    }
+  }
+  const std::string_view style_unit = eval::StyleErrorUnit(metrics->definition);
 
   if (args->Has("json")) {
     json j;
@@ -162,6 +204,11 @@ int RunMetrics(int argc, char** argv) {
     j["files"] = {{"content", *args->Get("content")},
                   {"style", *args->Get("style")},
                   {"result", *args->Get("result")}};
+    j["units"] = {
+        {"content", Str(eval::kContentErrorUnit)},
+        {"style", Str(style_unit)},
+        {"trim", "frames"},
+        {"frames", absl::StrCat("frames at ", eval::kMetricFps, " fps")}};
     j["content"] = SummaryJson(metrics->content);
     j["content"]["frames"] = metrics->content_frames;
     j["style"] = SummaryJson(metrics->style);
@@ -169,25 +216,48 @@ int RunMetrics(int argc, char** argv) {
     j["style"]["style_windows"] = metrics->style_windows;
     j["style"]["result_frames"] = metrics->result_frames;
     j["style"]["style_frames"] = metrics->style_frames;
+    j["style"]["min_frames"] = eval::MinStyleFrames(metrics->definition);
+    const std::optional<int> largest = eval::LargestStyleTrim(*metrics);
+    j["style"]["largest_trim"] = largest ? json(*largest) : json(nullptr);
+    if (at_largest_trim) {
+      j["style"]["at_largest_trim"] = SummaryJson(at_largest_trim->style);
+      j["style"]["at_largest_trim"]["trim"] = at_largest_trim->trim;
+      j["style"]["at_largest_trim"]["result_windows"] =
+          at_largest_trim->result_windows;
+      j["style"]["at_largest_trim"]["style_windows"] =
+          at_largest_trim->style_windows;
+    }
     std::cout << j.dump(2) << "\n";
     return 0;
   }
-  std::printf("definition %s, trim %d frames at %d fps\n",
-              Str(eval::DefinitionName(metrics->definition)).c_str(),
-              metrics->trim, eval::kMetricFps);
-  PrintSummaryLine("content error", metrics->content,
-                   absl::StrCat(metrics->content.count, " aligned pairs over ",
-                                metrics->content_frames, " content frames"));
+  std::printf(
+      "definition %s, trim %d frames (%.2f s) at each end, clips at %d fps\n",
+      Str(eval::DefinitionName(metrics->definition)).c_str(), metrics->trim,
+      static_cast<double>(metrics->trim) / eval::kMetricFps, eval::kMetricFps);
+  std::printf(
+      "  content error: hand position distance (m); style error: %s (%s)\n",
+      metrics->definition == eval::Definition::kReference
+          ? "arm velocity statistics"
+          : "hand position statistics",
+      std::string(style_unit).c_str());
   PrintSummaryLine(
-      "style error", metrics->style,
+      "content error", metrics->content, eval::kContentErrorUnit,
+      absl::StrCat(metrics->content.count, " aligned pairs over ",
+                   Frames(metrics->content_frames), " of content"));
+  PrintSummaryLine(
+      "style error", metrics->style, style_unit,
       absl::StrCat(metrics->result_windows, " result windows against ",
                    metrics->style_windows, " style windows of ",
-                   eval::kStyleWindow, " frames"));
-  if (!metrics->style.mean) {
-    std::printf(
-        "  (no style error: each side needs more than %d frames after the "
-        "trims; result %d, style %d)\n",
-        eval::kStyleWindow, metrics->result_frames, metrics->style_frames);
+                   Frames(eval::kStyleWindow)));
+  if (!metrics->style.mean) PrintNoStyleError(*metrics);
+  if (at_largest_trim) {
+    PrintSummaryLine(
+        absl::StrCat("  at --trim ", at_largest_trim->trim).c_str(),
+        at_largest_trim->style, style_unit,
+        absl::StrCat(at_largest_trim->result_windows,
+                     " result windows against ", at_largest_trim->style_windows,
+                     " style windows; a smaller trim than the tables' ",
+                     metrics->trim, ", not comparable with them"));
   }
   return 0;
 }
@@ -997,59 +1067,79 @@ absl::Status WriteText(const std::string& path, const std::string& text) {
 }  // namespace
 
 int RunEval(int argc, char** argv) {
-  const std::vector<OptionSpec> specs = {
-      kModelOption,
-      kRandomInitOption,
-      {"data", true, "directory of clips named *_{content}_{style}_{id}.bvh"},
-      {"manifest", true,
-       "CSV (path,content,style) listing the clips instead; relative paths "
-       "are under --data"},
-      {"protocol", true, "intra, inter or both"},
-      {"methods", true,
-       "comma-separated: soft,hard,avatarnet,adain (default all)"},
-      {"styles", true, "comma-separated target styles (default all)"},
-      {"join", false, "concatenate the clips that share content and style"},
-      {"style-library", true,
-       "single (default: one style clip per pair, the paper's protocol) or "
-       "leave-one-content-out (the style is every clip of the target style "
-       "of another content; results are judged against the real "
-       "performance; --protocol inter)"},
-      {"contents", true,
-       "comma-separated gesture contents (default: every content with a "
-       "normal clip and a clip in another style, except dataset-1's "
-       "locomotion: walk, walk-back, walk-left, walk-right, run, dash)"},
-      {"strength", true,
-       absl::StrFormat("transfer strength in [0, 1] (default %g; 0 = the "
-                       "content's own latent, 1 = the paper's full swap)",
-                       stylize::kDefaultStrength)},
-      {"strengths", true,
-       "comma-separated strengths to sweep (leave-one-content-out only)"},
-      kDefinitionOption,
-      kTrimOption,
-      {"limit", true, "evaluate at most N pairs per protocol"},
-      {"json", true, "write the full report as JSON to this file"},
-      {"markdown", true, "write the tables as Markdown to this file"},
-      {"svg", true,
-       "write a bar chart of style error per style and method (single) or "
-       "the strength sweep plot (leave-one-content-out)"},
-      {"sweep-svg", true,
-       "write reference error against strength, with the unchanged content "
-       "(leave-one-content-out only)"},
-      {"quiet", false, "do not print progress"},
-      {"help", false, "show this help"},
-  };
-  const std::string usage = Usage(
-      "gestyle eval (--model M | --random-init SEED) --data DIR "
+  const options::Command usage(
+      "gestyle eval",
+      "gestyle eval [--model M | --random-init SEED] --data DIR "
       "[--manifest CSV] --protocol intra|inter|both "
       "[--methods soft,hard,avatarnet,adain] [--styles a,b,c] [--join] "
       "[--style-library single|leave-one-content-out] [--contents a,b] "
       "[--strength S | --strengths S1,S2,...] [--sweep-svg OUT.svg] "
       "[--definition reference|paper-text] [--trim N] [--limit N] "
       "[--json OUT.json] [--markdown OUT.md] [--svg OUT.svg]",
-      specs);
-  absl::StatusOr<Args> args = Args::Parse(argc, argv, 1, specs);
-  if (!args.ok()) return UsageError(args.status(), usage);
-  if (args->Has("help")) return std::printf("%s", usage.c_str()), 0;
+      {kModelOption,
+       kRandomInitOption,
+       {.name = "data",
+        .value_name = "DIR",
+        .help = "directory of clips named *_{content}_{style}_{id}.bvh"},
+       {.name = "manifest",
+        .value_name = "CSV",
+        .help = "CSV (path,content,style) listing the clips instead; "
+                "relative paths are under --data"},
+       {.name = "protocol", .value_name = "P", .help = "intra, inter or both"},
+       {.name = "methods",
+        .value_name = "LIST",
+        .help = "comma-separated: soft,hard,avatarnet,adain",
+        .default_value = "all"},
+       {.name = "styles",
+        .value_name = "LIST",
+        .help = "comma-separated target styles",
+        .default_value = "all"},
+       {.name = "join",
+        .help = "concatenate the clips that share content and style"},
+       {.name = "style-library",
+        .value_name = "L",
+        .help = "single (one style clip per pair, the paper's protocol) or "
+                "leave-one-content-out (the style is every clip of the "
+                "target style of another content; results are judged "
+                "against the real performance; --protocol inter)",
+        .default_value = "single"},
+       {.name = "contents",
+        .value_name = "LIST",
+        .help = "comma-separated gesture contents",
+        .default_value = "every content with a normal clip and a clip in "
+                         "another style, except dataset-1's locomotion: "
+                         "walk, walk-back, walk-left, walk-right, run, dash"},
+       {.name = "strength",
+        .value_name = "S",
+        .help = "transfer strength in [0, 1] (0 = the content's own latent, "
+                "1 = the paper's full swap)",
+        .default_value = absl::StrFormat("%g", stylize::kDefaultStrength)},
+       {.name = "strengths",
+        .value_name = "LIST",
+        .help = "comma-separated strengths to sweep "
+                "(leave-one-content-out only)"},
+       kDefinitionOption,
+       kTrimOption,
+       {.name = "limit",
+        .value_name = "N",
+        .help = "evaluate at most N pairs per protocol"},
+       {.name = "json",
+        .value_name = "OUT.json",
+        .help = "write the full report as JSON to this file"},
+       {.name = "markdown",
+        .value_name = "OUT.md",
+        .help = "write the tables as Markdown to this file"},
+       {.name = "svg",
+        .value_name = "OUT.svg",
+        .help = "write a bar chart of style error per style and method "
+                "(single) or the strength sweep plot (leave-one-content-out)"},
+       {.name = "sweep-svg",
+        .value_name = "OUT.svg",
+        .help = "write reference error against strength, with the unchanged "
+                "content (leave-one-content-out only)"},
+       {.name = "quiet", .help = "do not print progress"}});
+  const absl::StatusOr<options::Values> args = usage.ParseArgv(argc, argv);
+  if (std::optional<int> done = usage.ExitEarly(args)) return *done;
   if (!args->positional().empty() || !args->Has("data") ||
       !args->Has("protocol")) {
     return UsageError(absl::InvalidArgumentError(
@@ -1183,14 +1273,10 @@ int RunEval(int argc, char** argv) {
   absl::StatusOr<eval::MetricOptions> metric_options = MetricOptionsFrom(*args);
   if (!metric_options.ok()) return UsageError(metric_options.status(), usage);
   options.metrics = *metric_options;
-  absl::StatusOr<int> limit = args->GetInt("limit", 0);
+  absl::StatusOr<int64_t> limit =
+      args->GetInt("limit", 0, 0, std::numeric_limits<int>::max());
   if (!limit.ok()) return UsageError(limit.status(), usage);
-  if (*limit < 0) {
-    return UsageError(
-        absl::InvalidArgumentError("option --limit: must not be negative"),
-        usage);
-  }
-  options.limit = *limit;
+  options.limit = static_cast<int>(*limit);
 
   bool usage_error = false;
   absl::StatusOr<model::Model> model = LoadModel(*args, &usage_error);
@@ -1199,9 +1285,7 @@ int RunEval(int argc, char** argv) {
                        : Fail(model.status());
   }
   Source source;
-  source.model = args->Has("model")
-                     ? *args->Get("model")
-                     : absl::StrCat("random-init:", *args->Get("random-init"));
+  source.model = ModelSource(*args);
   source.data = *args->Get("data");
   std::vector<eval::ClipEntry> clips;
   if (args->Has("manifest")) {

@@ -1,11 +1,11 @@
 // `gestyle inspect` and `gestyle convert`.
 #include <cstdio>
 #include <iostream>
+#include <optional>
 #include <string>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "args.h"
 #include "commands.h"
 #include "common.h"
 #include "gestyle/motion/bvh.h"
@@ -44,14 +44,12 @@ std::string ChannelList(const motion::JointChannels& c) {
 }  // namespace
 
 int RunInspect(int argc, char** argv) {
-  const std::vector<OptionSpec> specs = {
-      {"json", false, "print a JSON object instead of text"},
-      {"help", false, "show this help"},
-  };
-  const std::string usage = Usage("gestyle inspect FILE.bvh [--json]", specs);
-  absl::StatusOr<Args> args = Args::Parse(argc, argv, 1, specs);
-  if (!args.ok()) return UsageError(args.status(), usage);
-  if (args->Has("help")) return std::printf("%s", usage.c_str()), 0;
+  const options::Command usage(
+      "gestyle inspect", "gestyle inspect FILE.bvh [--json]",
+      {{.name = "json", .help = "print a JSON object instead of text"}},
+      "FILE.bvh");
+  const absl::StatusOr<options::Values> args = usage.ParseArgv(argc, argv);
+  if (std::optional<int> done = usage.ExitEarly(args)) return *done;
   if (args->positional().size() != 1) {
     return UsageError(absl::InvalidArgumentError("expected one BVH file"),
                       usage);
@@ -109,17 +107,19 @@ int RunInspect(int argc, char** argv) {
 }
 
 int RunConvert(int argc, char** argv) {
-  const std::vector<OptionSpec> specs = {
-      {"o", true, "output BVH path (same as --out)"},
-      {"out", true, "output BVH path"},
-      {"fps", true, "resample to this frame rate"},
-      {"help", false, "show this help"},
-  };
-  const std::string usage =
-      Usage("gestyle convert IN.bvh -o OUT.bvh [--fps N]", specs);
-  absl::StatusOr<Args> args = Args::Parse(argc, argv, 1, specs);
-  if (!args.ok()) return UsageError(args.status(), usage);
-  if (args->Has("help")) return std::printf("%s", usage.c_str()), 0;
+  const options::Command usage("gestyle convert",
+                               "gestyle convert IN.bvh -o OUT.bvh [--fps N]",
+                               {{.name = "out",
+                                 .value_name = "OUT.bvh",
+                                 .help = "output BVH path",
+                                 .short_name = 'o'},
+                                {.name = "fps",
+                                 .value_name = "N",
+                                 .help = "resample to this frame rate",
+                                 .default_value = "the input's"}},
+                               "IN.bvh");
+  const absl::StatusOr<options::Values> args = usage.ParseArgv(argc, argv);
+  if (std::optional<int> done = usage.ExitEarly(args)) return *done;
   std::optional<std::string> out = OutputPath(*args);
   if (args->positional().size() != 1 || !out) {
     return UsageError(

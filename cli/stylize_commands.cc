@@ -14,7 +14,6 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/strip.h"
-#include "args.h"
 #include "commands.h"
 #include "common.h"
 #include "gestyle/model/config.h"
@@ -36,7 +35,8 @@ double Seconds(std::chrono::steady_clock::duration d) {
 // The style library's clips: every --style in order, then each --style-dir's
 // *.bvh files sorted by name. InvalidArgument naming the option and the
 // directory when a directory cannot be listed or holds no .bvh file.
-absl::StatusOr<std::vector<std::string>> StylePaths(const Args& args) {
+absl::StatusOr<std::vector<std::string>> StylePaths(
+    const options::Values& args) {
   std::vector<std::string> paths = args.GetAll("style");
   for (const std::string& dir : args.GetAll("style-dir")) {
     absl::StatusOr<std::vector<std::string>> found =
@@ -75,35 +75,46 @@ absl::Status NameStyleClip(const absl::Status& status,
 }  // namespace
 
 int RunStylize(int argc, char** argv) {
-  const std::vector<OptionSpec> specs = {
-      kModelOption,
-      kRandomInitOption,
-      {"content", true, "content BVH (any frame rate)"},
-      {"style", true,
-       "style BVH; repeat to build a style library of several clips"},
-      {"style-dir", true,
-       "add every .bvh file in this directory to the style library"},
-      {"o", true, "output BVH path (same as --out)"},
-      {"out", true, "output BVH path"},
-      {"method", true, "soft (default), hard, avatarnet or adain"},
-      {"lookahead", true,
-       absl::StrCat("lookahead tokens 0..", model::kMaxLookahead, " (default ",
-                    model::kMaxLookahead, "; ", model::kFramesPerTokenStride,
-                    " model frames each)")},
-      {"strength", true,
-       absl::StrCat("style strength 0..1: 0 keeps the content's motion, 1 is "
-                    "the full swap (default ",
-                    stylize::kDefaultStrength, ")")},
-      {"help", false, "show this help"},
-  };
-  const std::string usage = Usage(
-      "gestyle stylize (--model M | --random-init SEED) --content C.bvh "
+  const options::Command usage(
+      "gestyle stylize",
+      "gestyle stylize [--model M | --random-init SEED] --content C.bvh "
       "(--style S.bvh ... | --style-dir DIR ...) -o OUT.bvh "
       "[--method soft|hard|avatarnet|adain] [--lookahead F] [--strength S]",
-      specs);
-  absl::StatusOr<Args> args = Args::Parse(argc, argv, 1, specs);
-  if (!args.ok()) return UsageError(args.status(), usage);
-  if (args->Has("help")) return std::printf("%s", usage.c_str()), 0;
+      {kModelOption,
+       kRandomInitOption,
+       {.name = "content",
+        .value_name = "C.bvh",
+        .help = "content BVH (any frame rate)"},
+       {.name = "style",
+        .value_name = "S.bvh",
+        .help = "style BVH; repeat to build a style library of several clips",
+        .repeatable = true},
+       {.name = "style-dir",
+        .value_name = "DIR",
+        .help = "add every .bvh file in this directory to the style library",
+        .repeatable = true},
+       {.name = "out",
+        .value_name = "OUT.bvh",
+        .help = "output BVH path",
+        .short_name = 'o'},
+       {.name = "method",
+        .value_name = "M",
+        .help = "soft, hard, avatarnet or adain",
+        .default_value = "soft"},
+       {.name = "lookahead",
+        .value_name = "F",
+        .help = absl::StrCat("lookahead tokens 0..", model::kMaxLookahead, " (",
+                             model::kFramesPerTokenStride,
+                             " model frames each; ", model::kMaxLookahead,
+                             " gives the full offline result)"),
+        .default_value = absl::StrCat(stylize::kDefaultLookahead)},
+       {.name = "strength",
+        .value_name = "S",
+        .help = "style strength 0..1: 0 keeps the content's motion, 1 is the "
+                "full swap",
+        .default_value = absl::StrCat(stylize::kDefaultStrength)}});
+  const absl::StatusOr<options::Values> args = usage.ParseArgv(argc, argv);
+  if (std::optional<int> done = usage.ExitEarly(args)) return *done;
   std::optional<std::string> out = OutputPath(*args);
   if (!args->positional().empty() || !args->Has("content") ||
       !(args->Has("style") || args->Has("style-dir")) || !out) {
@@ -116,15 +127,9 @@ int RunStylize(int argc, char** argv) {
   absl::StatusOr<stylize::Method> method =
       stylize::ParseMethod(args->GetOr("method", "soft"));
   if (!method.ok()) return UsageError(method.status(), usage);
-  absl::StatusOr<int> lookahead =
-      args->GetInt("lookahead", model::kMaxLookahead);
+  const absl::StatusOr<int64_t> lookahead = args->GetInt(
+      "lookahead", stylize::kDefaultLookahead, 0, model::kMaxLookahead);
   if (!lookahead.ok()) return UsageError(lookahead.status(), usage);
-  if (*lookahead < 0 || *lookahead > model::kMaxLookahead) {
-    return UsageError(absl::InvalidArgumentError(absl::StrCat(
-                          "option --lookahead: ", *lookahead, " is outside 0..",
-                          model::kMaxLookahead)),
-                      usage);
-  }
   absl::StatusOr<double> strength =
       args->GetDouble("strength", stylize::kDefaultStrength);
   if (!strength.ok()) return UsageError(strength.status(), usage);
@@ -168,7 +173,7 @@ int RunStylize(int argc, char** argv) {
   absl::StatusOr<motion::Motion> result = stylize::StylizeOffline(
       *model, **style, *content,
       stylize::StylizeOptions{.method = *method,
-                              .lookahead_tokens = *lookahead,
+                              .lookahead_tokens = static_cast<int>(*lookahead),
                               .strength = static_cast<float>(*strength)});
   if (!result.ok()) {
     return Fail(absl::Status(
@@ -190,8 +195,9 @@ int RunStylize(int argc, char** argv) {
               result->num_frames, result->fps, result->duration_seconds());
   std::printf(
       "  method    %s, lookahead %d tokens (%d model frames), strength %g\n",
-      std::string(stylize::MethodName(*method)).c_str(), *lookahead,
-      *lookahead * model::kFramesPerTokenStride, *strength);
+      std::string(stylize::MethodName(*method)).c_str(),
+      static_cast<int>(*lookahead),
+      static_cast<int>(*lookahead) * model::kFramesPerTokenStride, *strength);
   std::printf("  style     %d clip%s, %d tokens, built in %.3f ms\n",
               (*style)->num_clips(), (*style)->num_clips() == 1 ? "" : "s",
               (*style)->num_tokens(), 1e3 * Seconds(t1 - t0));
@@ -205,17 +211,14 @@ int RunStylize(int argc, char** argv) {
 }
 
 int RunModelInfo(int argc, char** argv) {
-  const std::vector<OptionSpec> specs = {
-      kModelOption,
-      kRandomInitOption,
-      {"json", false, "print a JSON object instead of text"},
-      {"help", false, "show this help"},
-  };
-  const std::string usage = Usage(
-      "gestyle model-info (--model M | --random-init SEED) [--json]", specs);
-  absl::StatusOr<Args> args = Args::Parse(argc, argv, 1, specs);
-  if (!args.ok()) return UsageError(args.status(), usage);
-  if (args->Has("help")) return std::printf("%s", usage.c_str()), 0;
+  const options::Command usage(
+      "gestyle model-info",
+      "gestyle model-info [--model M | --random-init SEED] [--json]",
+      {kModelOption,
+       kRandomInitOption,
+       {.name = "json", .help = "print a JSON object instead of text"}});
+  const absl::StatusOr<options::Values> args = usage.ParseArgv(argc, argv);
+  if (std::optional<int> done = usage.ExitEarly(args)) return *done;
   if (!args->positional().empty()) {
     return UsageError(
         absl::InvalidArgumentError("model-info takes no positional arguments"),
@@ -231,10 +234,7 @@ int RunModelInfo(int argc, char** argv) {
   const model::ModelMetadata& meta = model->metadata();
   const int64_t te = model->transformer().encoder().ParameterCount();
   const int64_t td = model->transformer().decoder().ParameterCount();
-  const std::string source =
-      args->Has("model")
-          ? *args->Get("model")
-          : absl::StrCat("random-init:", *args->Get("random-init"));
+  const std::string source = ModelSource(*args);
 
   if (args->Has("json")) {
     nlohmann::json j;

@@ -26,10 +26,10 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
-#include "args.h"
 #include "commands.h"
 #include "common.h"
 #include "gestyle/motion/bvh.h"
+#include "gestyle/motion/dataset_names.h"
 #include "gestyle/motion/pose_distance.h"
 #include "nlohmann/json.hpp"
 
@@ -102,7 +102,8 @@ absl::Status WriteTextFile(const fs::path& path, std::string_view text) {
 // Where the built viewer may be: --viewer-dir or $GESTYLE_VIEWER_DIR alone
 // when given; otherwise this build's output, the configured install
 // location, and share/gestyle/viewer beside a relocated installation.
-std::vector<fs::path> BundleCandidates(const Args& args, std::string* origin) {
+std::vector<fs::path> BundleCandidates(const options::Values& args,
+                                       std::string* origin) {
   if (std::optional<std::string> dir = args.Get("viewer-dir")) {
     *origin = "--viewer-dir";
     return {fs::path(*dir) / kBundleName};
@@ -127,7 +128,8 @@ std::vector<fs::path> BundleCandidates(const Args& args, std::string* origin) {
   return out;
 }
 
-absl::StatusOr<std::string> LoadBundle(const Args& args, fs::path* found) {
+absl::StatusOr<std::string> LoadBundle(const options::Values& args,
+                                       fs::path* found) {
   std::string origin;
   const std::vector<fs::path> candidates = BundleCandidates(args, &origin);
   for (const fs::path& p : candidates) {
@@ -188,6 +190,59 @@ std::string JsonForScript(const nlohmann::json& value) {
     }
   }
   return out;
+}
+
+// What a motion is in the call: `gestyle view CONTENT [RESULT ...] --style
+// S ...` shows the content input, its stylized results and the style clips;
+// without --style the motions are just shown (kNone).
+enum class Role { kNone, kContent, kResult, kStyle };
+
+const char* RoleName(Role role) {
+  switch (role) {
+    case Role::kContent:
+      return "content";
+    case Role::kResult:
+      return "result";
+    case Role::kStyle:
+      return "style";
+    case Role::kNone:
+      break;
+  }
+  return "";
+}
+
+struct Shown {
+  std::string file;
+  Role role = Role::kNone;
+  std::string label;  // the motion's own name: "bye normal", "happy"
+  std::string style;  // a result's style clip label
+};
+
+// With a role, a short name for a file named as the data set's are
+// (dataset-1_bye_happy_001.bvh: "bye happy" as content, "happy" as a
+// style); else the file's stem.
+std::string DefaultLabel(const std::string& file, Role role) {
+  std::optional<motion::ClipName> n;
+  if (role != Role::kNone) n = motion::ParseClipName(file);
+  if (n) {
+    return role == Role::kStyle ? n->style
+                                : absl::StrCat(n->content, " ", n->style);
+  }
+  return fs::path(file).stem().string();
+}
+
+// The label with its role, as the plot and the summary line show it.
+std::string RoleLabel(const Shown& s) {
+  switch (s.role) {
+    case Role::kContent:
+      return absl::StrCat("content: ", s.label);
+    case Role::kStyle:
+      return absl::StrCat("style clip: ", s.label);
+    case Role::kResult:
+    case Role::kNone:
+      break;
+  }
+  return s.label;
 }
 
 // 1, 2 or 5 times a power of ten, at least `x` (x > 0).
@@ -335,40 +390,76 @@ std::string PlotSvg(const std::vector<Series>& series, bool rotation,
 }  // namespace
 
 int RunView(int argc, char** argv) {
-  const std::vector<OptionSpec> specs = {
-      {"o", true, "output HTML page (same as --out)"},
-      {"out", true, "output HTML page"},
-      {"labels", true,
-       "comma-separated label per motion (default: file names)"},
-      {"plot", true,
-       "also write an SVG plot of pose distance from the first pose"},
-      {"plot-metric", true,
-       "position (mean joint distance, the paper's Figure 1; default) or "
-       "rotation (mean joint angle)"},
-      {"viewer-dir", true,
-       "directory holding the built gestyle-viewer.html (default: this "
-       "build's, then the installed one)"},
-      {"help", false, "show this help"},
-  };
-  const std::string usage = Usage(
+  const options::Command usage(
+      "gestyle view",
       "gestyle view A.bvh B.bvh [C.bvh ...] -o view.html [--labels a,b,c] "
-      "[--plot plot.svg]",
-      specs);
-  absl::StatusOr<Args> args = Args::Parse(argc, argv, 1, specs);
-  if (!args.ok()) return UsageError(args.status(), usage);
-  if (args->Has("help")) return std::printf("%s", usage.c_str()), 0;
+      "[--plot plot.svg]\n"
+      "       gestyle view CONTENT.bvh [RESULT.bvh ...] --style S.bvh "
+      "[--style S2.bvh ...] -o view.html",
+      {{.name = "out",
+        .value_name = "view.html",
+        .help = "output HTML page",
+        .short_name = 'o'},
+       {.name = "labels",
+        .value_name = "a,b,c",
+        .help = "comma-separated label per positional motion; an empty one "
+                "keeps its default (the file name, or with --style: \"bye "
+                "normal\" for dataset-1_bye_normal_001.bvh, and \"CONTENT x "
+                "STYLE style\" for a result)"},
+       {.name = "style",
+        .value_name = "S.bvh",
+        .help = "a style clip to show too; then the first motion is the "
+                "content input and the others its stylized results: one per "
+                "--style in the same order, or all with the one --style",
+        .repeatable = true},
+       {.name = "style-labels",
+        .value_name = "a,b",
+        .help = "comma-separated label per --style",
+        .default_value = "the style of a dataset-1_CONTENT_STYLE_ID.bvh name, "
+                         "else the file name"},
+       {.name = "plot",
+        .value_name = "plot.svg",
+        .help = "also write an SVG plot of pose distance from the first pose"},
+       {.name = "plot-metric",
+        .value_name = "M",
+        .help = "position (mean joint distance, the paper's Figure 1) or "
+                "rotation (mean joint angle)",
+        .default_value = "position"},
+       {.name = "viewer-dir",
+        .value_name = "DIR",
+        .help = "directory holding the built gestyle-viewer.html",
+        .default_value = "this build's, then the installed one"}},
+      "BVH ...");
+  const absl::StatusOr<options::Values> args = usage.ParseArgv(argc, argv);
+  if (std::optional<int> done = usage.ExitEarly(args)) return *done;
   std::optional<std::string> out = OutputPath(*args);
   const std::optional<std::string> plot = args->Get("plot");
-  const std::vector<std::string>& files = args->positional();
-  if (files.empty()) {
-    return UsageError(absl::InvalidArgumentError("expected BVH files to show"),
-                      usage);
+  const std::vector<std::string>& positional = args->positional();
+  const std::vector<std::string> style_files = args->GetAll("style");
+  if (positional.empty()) {
+    return UsageError(
+        absl::InvalidArgumentError(
+            style_files.empty()
+                ? "expected BVH files to show"
+                : "expected the content BVH (and its stylized results) "
+                  "before or after --style"),
+        usage);
   }
-  if (static_cast<int>(files.size()) > kMaxMotions) {
-    return UsageError(absl::InvalidArgumentError(
-                          absl::StrCat(files.size(), " motions given; at most ",
-                                       kMaxMotions, " fit side by side")),
-                      usage);
+  const std::size_t results = style_files.empty() ? 0 : positional.size() - 1;
+  if (results > 0 && style_files.size() > 1 && results != style_files.size()) {
+    return UsageError(
+        absl::InvalidArgumentError(absl::StrCat(
+            results, " stylized results for ", style_files.size(),
+            " --style clips: give one result per --style, in the same order, "
+            "or a single --style for all of them")),
+        usage);
+  }
+  if (static_cast<int>(positional.size() + style_files.size()) > kMaxMotions) {
+    return UsageError(
+        absl::InvalidArgumentError(absl::StrCat(
+            positional.size() + style_files.size(), " motions given; at most ",
+            kMaxMotions, " fit side by side")),
+        usage);
   }
   if (!out && !plot) {
     return UsageError(absl::InvalidArgumentError(
@@ -382,20 +473,54 @@ int RunView(int argc, char** argv) {
                                        "' is neither position nor rotation")),
                       usage);
   }
-  std::vector<std::string> labels;
+  std::vector<std::string> labels, style_labels;
   if (std::optional<std::string> l = args->Get("labels")) {
     labels = absl::StrSplit(*l, ',');
-    if (labels.size() != files.size()) {
+    if (labels.size() != positional.size()) {
       return UsageError(absl::InvalidArgumentError(absl::StrCat(
                             "--labels has ", labels.size(), " labels for ",
-                            files.size(), " motions")),
+                            positional.size(), " motions")),
                         usage);
     }
   }
-  for (std::size_t i = 0; i < files.size(); ++i) {
-    if (labels.size() <= i) labels.emplace_back();
-    if (labels[i].empty()) labels[i] = fs::path(files[i]).stem().string();
+  if (std::optional<std::string> l = args->Get("style-labels")) {
+    style_labels = absl::StrSplit(*l, ',');
+    if (style_labels.size() != style_files.size()) {
+      return UsageError(absl::InvalidArgumentError(absl::StrCat(
+                            "--style-labels has ", style_labels.size(),
+                            " labels for ", style_files.size(), " --style")),
+                        usage);
+    }
   }
+  labels.resize(positional.size());
+  style_labels.resize(style_files.size());
+  for (std::size_t i = 0; i < style_files.size(); ++i) {
+    if (style_labels[i].empty()) {
+      style_labels[i] = DefaultLabel(style_files[i], Role::kStyle);
+    }
+  }
+  // Shown in this order: the positional motions, then the style clips.
+  std::vector<Shown> shown;
+  for (std::size_t i = 0; i < positional.size(); ++i) {
+    const Role role = style_files.empty() ? Role::kNone
+                      : i == 0            ? Role::kContent
+                                          : Role::kResult;
+    Shown s{positional[i], role, labels[i], ""};
+    if (role == Role::kResult) {
+      s.style = style_labels[style_files.size() == 1 ? 0 : i - 1];
+    }
+    if (s.label.empty()) {
+      s.label = role == Role::kResult ? absl::StrCat(shown[0].label, " \u00d7 ",
+                                                     s.style, " style")
+                                      : DefaultLabel(s.file, role);
+    }
+    shown.push_back(std::move(s));
+  }
+  for (std::size_t i = 0; i < style_files.size(); ++i) {
+    shown.push_back({style_files[i], Role::kStyle, style_labels[i], ""});
+  }
+  std::vector<std::string> files;
+  for (const Shown& s : shown) files.push_back(s.file);
 
   // Every motion must be one core reads before anything is written.
   std::vector<motion::Motion> motions;
@@ -432,9 +557,12 @@ int RunView(int argc, char** argv) {
                          " MiB of motion text at ", files[i],
                          "; view fewer or shorter clips")));
       }
-      list.push_back({{"name", labels[i]},
-                      {"file", fs::path(files[i]).filename().string()},
-                      {"bvh", std::move(text)}});
+      nlohmann::json entry = {{"name", shown[i].label},
+                              {"file", fs::path(files[i]).filename().string()},
+                              {"bvh", std::move(text)}};
+      if (shown[i].role != Role::kNone) entry["role"] = RoleName(shown[i].role);
+      if (shown[i].role == Role::kResult) entry["style"] = shown[i].style;
+      list.push_back(std::move(entry));
     }
     const nlohmann::json data = {{"generator", "gestyle view"},
                                  {"motions", std::move(list)}};
@@ -446,8 +574,12 @@ int RunView(int argc, char** argv) {
     if (absl::Status s = WriteTextFile(*out, page); !s.ok()) return Fail(s);
     std::printf("wrote %s: %zu motions (%s), %.1f MiB, viewer from %s\n",
                 out->c_str(), motions.size(),
-                absl::StrJoin(labels, ", ").c_str(), page.size() / 1048576.0,
-                bundle_path.string().c_str());
+                absl::StrJoin(shown, ", ",
+                              [](std::string* o, const Shown& s) {
+                                o->append(RoleLabel(s));
+                              })
+                    .c_str(),
+                page.size() / 1048576.0, bundle_path.string().c_str());
   }
 
   if (plot) {
@@ -466,7 +598,7 @@ int RunView(int argc, char** argv) {
       // Degrees for angles; metres for the data's centimetres.
       const double scale = rotation ? 180.0 / std::numbers::pi : 0.01;
       for (double& v : *d) v *= scale;
-      series.push_back({labels[i], motions[i].fps, *std::move(d)});
+      series.push_back({RoleLabel(shown[i]), motions[i].fps, *std::move(d)});
       jmin = std::min(jmin, motions[i].num_joints());
       jmax = std::max(jmax, motions[i].num_joints());
     }

@@ -44,29 +44,46 @@ bool IsTargetUri(absl::string_view spec) {
 
 }  // namespace
 
-const std::vector<FlagSpec>& ConnectionFlagSpecs() {
-  static const std::vector<FlagSpec>* const specs = new std::vector<FlagSpec>{
-      {"server", "ADDR",
-       "server address (default 127.0.0.1:50051); a,b,c for several "
-       "replicas, or a target such as dns:///svc:50051 (round_robin)"},
-      {"tls-ca", "PEM", "use TLS, verifying the server with these roots"},
-      {"tls-cert", "PEM", "client certificate for mTLS (with --tls-key)"},
-      {"tls-key", "PEM", "client private key for mTLS (with --tls-cert)"},
-      {"tls-server-name", "NAME",
-       "name to check in the server certificate (default: the host)"},
-      {"auth-token", "TOKEN", "bearer token sent as 'authorization' metadata"},
-      {"auth-token-file", "FILE", "read the bearer token from FILE"},
-  };
+const std::vector<options::Option>& ConnectionFlagSpecs() {
+  static const std::vector<options::Option>* const specs =
+      new std::vector<options::Option>{
+          {.name = "server",
+           .value_name = "ADDR",
+           .help = "server address; a,b,c for several replicas, or a target "
+                   "such as dns:///svc:50051 (round_robin)",
+           .default_value = "127.0.0.1:50051"},
+          {.name = "tls-ca",
+           .value_name = "PEM",
+           .help = "use TLS, verifying the server with these roots"},
+          {.name = "tls-cert",
+           .value_name = "PEM",
+           .help = "client certificate for mTLS (with --tls-key)"},
+          {.name = "tls-key",
+           .value_name = "PEM",
+           .help = "client private key for mTLS (with --tls-cert)"},
+          {.name = "tls-server-name",
+           .value_name = "NAME",
+           .help = "name to check in the server certificate",
+           .default_value = "the host"},
+          {.name = "auth-token",
+           .value_name = "TOKEN",
+           .help = "bearer token sent as 'authorization' metadata"},
+          {.name = "auth-token-file",
+           .value_name = "FILE",
+           .help = "read the bearer token from FILE"},
+      };
   return *specs;
 }
 
-std::vector<FlagSpec> WithConnectionFlags(std::vector<FlagSpec> own) {
-  const std::vector<FlagSpec>& common = ConnectionFlagSpecs();
+std::vector<options::Option> WithConnectionFlags(
+    std::vector<options::Option> own) {
+  const std::vector<options::Option>& common = ConnectionFlagSpecs();
   own.insert(own.begin(), common.begin(), common.end());
   return own;
 }
 
-absl::StatusOr<ConnectOptions> ConnectOptionsFromFlags(const Flags& flags) {
+absl::StatusOr<ConnectOptions> ConnectOptionsFromFlags(
+    const options::Values& flags) {
   ConnectOptions o;
   o.server = flags.GetOr("server", o.server);
   if (flags.Has("tls-cert") != flags.Has("tls-key")) {

@@ -12,7 +12,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
-#include "flags.h"
+#include "gestyle/options/options.h"
 #include "gestyle/v1/gestyle.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
 
@@ -37,16 +37,18 @@ struct ConnectOptions {
 
 // The connection options every subcommand accepts: --server, --tls-ca,
 // --tls-cert, --tls-key, --tls-server-name, --auth-token, --auth-token-file.
-const std::vector<FlagSpec>& ConnectionFlagSpecs();
+const std::vector<options::Option>& ConnectionFlagSpecs();
 
 // `own` followed by ConnectionFlagSpecs().
-std::vector<FlagSpec> WithConnectionFlags(std::vector<FlagSpec> own);
+std::vector<options::Option> WithConnectionFlags(
+    std::vector<options::Option> own);
 
 // Reads the connection options. InvalidArgument for --tls-cert without
 // --tls-key (or the reverse), TLS files without --tls-ca, both --auth-token
 // and --auth-token-file, or an empty token; NotFound naming the file when
 // one cannot be read.
-absl::StatusOr<ConnectOptions> ConnectOptionsFromFlags(const Flags& flags);
+absl::StatusOr<ConnectOptions> ConnectOptionsFromFlags(
+    const options::Values& flags);
 
 // The addresses of a --server value: a comma-separated list is split
 // (spaces trimmed, empty items refused); a target URI (it has a scheme such

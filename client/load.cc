@@ -1,5 +1,7 @@
 #include "load.h"
 
+#include <sys/resource.h>
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -792,12 +794,34 @@ void RegistrationLoop(RunState& run,
   }
 }
 
+double ProcessCpuSeconds() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  auto seconds = [](const timeval& t) { return t.tv_sec + t.tv_usec * 1e-6; };
+  return seconds(usage.ru_utime) + seconds(usage.ru_stime);
+}
+
+absl::StatusOr<MetricSamples> ScrapeServer(const std::string& address) {
+  absl::StatusOr<std::string> page = FetchMetricsPage(address);
+  if (!page.ok()) return page.status();
+  return ParseMetricsPage(*page);
+}
+
 }  // namespace
 
 absl::StatusOr<LoadReport> RunLoadTest(
     const LoadOptions& options, const WireClip& clip,
     const std::function<void(const LoadProgress&)>& progress) {
   if (absl::Status s = Validate(options, clip); !s.ok()) return s;
+  // The server's counters before the run; a metrics address that does not
+  // answer fails the run before any stream opens.
+  std::optional<MetricSamples> metrics_before;
+  if (!options.server_metrics.empty()) {
+    absl::StatusOr<MetricSamples> m = ScrapeServer(options.server_metrics);
+    if (!m.ok()) return m.status();
+    metrics_before = *std::move(m);
+  }
+  const double cpu_before = ProcessCpuSeconds();
   absl::StatusOr<std::unique_ptr<Endpoints>> endpoints =
       Endpoints::Create(options.connect, options.channels);
   if (!endpoints.ok()) return endpoints.status();
@@ -964,6 +988,15 @@ absl::StatusOr<LoadReport> RunLoadTest(
   report.reregistrations = run.reregistrations.load();
   report.peak_open_streams = run.peak_open.load();
   report.latency = run.latency.Snapshot();
+  report.client_cpu_seconds = ProcessCpuSeconds() - cpu_before;
+  if (metrics_before) {
+    // A server that stopped answering leaves the report without its view.
+    if (absl::StatusOr<MetricSamples> after =
+            ScrapeServer(options.server_metrics);
+        after.ok()) {
+      report.server = ServerViewSince(*metrics_before, *after);
+    }
+  }
   report.resume_latency = run.resume_latency.Snapshot();
   report.resume_stall = run.resume_stall.Snapshot();
   report.late_frames = run.late_frames.load();

@@ -24,6 +24,7 @@
 #include "gestyle/v1/gestyle.pb.h"
 #include "latency.h"
 #include "resume.h"
+#include "server_metrics.h"
 #include "style_library.h"
 #include "wire.h"
 
@@ -57,6 +58,9 @@ struct LoadOptions {
   int omega = 20;
   double model_fps = 60;
   int model_latency_frames = 21;  // ModelInfo.latency_frames_by_lookahead[f]
+  // The server's /metrics (HOST:PORT of its --metrics-listen), read just
+  // before the streams open and after they end; empty: not read.
+  std::string server_metrics;
 };
 
 // One stream's delivery, as the application would see it.
@@ -165,6 +169,11 @@ struct LoadReport {
   HistogramSnapshot resume_stall;
   ResumePolicy resume_policy;  // at the streams' rate
   std::vector<StreamReport> per_stream;
+  // CPU time this process used over the run (user + system), seconds.
+  double client_cpu_seconds = 0;
+  // From options.server_metrics: the server's stage latencies, queue
+  // depths and CPU over the run.
+  std::optional<ServerView> server;
 };
 
 // Runs the load test against options.connect with `clip` (looped). Calls

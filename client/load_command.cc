@@ -9,12 +9,13 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "commands.h"
-#include "flags.h"
 #include "gestyle/motion/bvh.h"
+#include "gestyle/stylize/transfer.h"
 #include "load.h"
 #include "nlohmann/json.hpp"
 #include "rpc.h"
 #include "style_library.h"
+#include "usage.h"
 #include "wire.h"
 
 namespace gestyle::client {
@@ -26,11 +27,11 @@ constexpr char kSynopsis[] =
     "--style-dir DIR ...] [--compose ID ...] [--strength S] [--lookahead F] "
     "[--json OUT.json] [--clip F.bvh]";
 
-const std::vector<FlagSpec>& Specs() {
-  static const std::vector<FlagSpec>* const specs = [] {
+const std::vector<options::Option>& Specs() {
+  static const std::vector<options::Option>* const specs = [] {
     // Without a style option the streams use the server's first style;
     // clips are registered first and again on a replica that lacks them.
-    std::vector<FlagSpec> own = StyleFlagSpecs();
+    std::vector<options::Option> own = StyleFlagSpecs();
     own.insert(
         own.end(),
         {
@@ -55,10 +56,13 @@ const std::vector<FlagSpec>& Specs() {
              "than this resume exactly (default 3600)"},
             {"json", "FILE",
              "also write every figure, and each stream's delivery, as JSON"},
+            {"server-metrics", "HOST:PORT",
+             "the server's --metrics-listen: report its per-stage latencies, "
+             "queue depths and CPU over the run"},
             {"quiet", "", "no progress line"},
-            {"help", "", "show this help"},
         });
-    return new std::vector<FlagSpec>(WithConnectionFlags(std::move(own)));
+    return new std::vector<options::Option>(
+        WithConnectionFlags(std::move(own)));
   }();
   return *specs;
 }
@@ -91,6 +95,34 @@ nlohmann::json StreamJson(int index, const StreamReport& s) {
           {"retries", s.retries},
           {"reregistrations", s.reregistrations},
           {"replicas", s.replicas}};
+}
+
+// The stage histograms have one label, stage="..."; the others none.
+std::string SeriesName(const HistogramDelta& d) {
+  const size_t q = d.label.find('"');
+  if (q == std::string::npos) return "all";
+  return d.label.substr(q + 1, d.label.rfind('"') - q - 1);
+}
+
+nlohmann::json HistogramsJson(const std::vector<HistogramDelta>& series,
+                              double scale) {
+  nlohmann::json out = nlohmann::json::object();
+  for (const HistogramDelta& d : series) {
+    out[SeriesName(d)] = {{"count", d.count},     {"mean", d.mean * scale},
+                          {"p50", d.p50 * scale}, {"p90", d.p90 * scale},
+                          {"p99", d.p99 * scale}, {"p999", d.p999 * scale}};
+  }
+  return out;
+}
+
+nlohmann::json ServerJson(const ServerView& v, double wall_seconds) {
+  return {{"stage_ms", HistogramsJson(v.stages, 1e3)},
+          {"worker_queue_depth", HistogramsJson(v.queue_depth, 1)},
+          {"writes_in_flight", HistogramsJson(v.writes_flight, 1)},
+          {"cpu_seconds", v.cpu_seconds},
+          {"cpu_cores", wall_seconds > 0 && v.cpu_seconds >= 0
+                            ? v.cpu_seconds / wall_seconds
+                            : 0.0}};
 }
 
 nlohmann::json ReportJson(const LoadReport& r) {
@@ -184,7 +216,32 @@ nlohmann::json ReportJson(const LoadReport& r) {
         {"out_of_order", r.out_of_order}}},
       {"per_stream", per_stream},
       {"wall_seconds", r.wall_seconds},
+      {"client_cpu_seconds", r.client_cpu_seconds},
+      {"server", r.server ? ServerJson(*r.server, r.wall_seconds)
+                          : nlohmann::json(nullptr)},
   };
+}
+
+void PrintServerView(const ServerView& v, double wall_seconds) {
+  for (const HistogramDelta& d : v.stages) {
+    std::printf(
+        "stage:     %-10s n %-9.0f mean %7.3f  p50 %7.3f  p99 %8.3f  p99.9 "
+        "%8.3f ms\n",
+        SeriesName(d).c_str(), d.count, d.mean * 1e3, d.p50 * 1e3, d.p99 * 1e3,
+        d.p999 * 1e3);
+  }
+  auto depth = [](const char* what, const std::vector<HistogramDelta>& s) {
+    for (const HistogramDelta& d : s) {
+      std::printf("%-10s mean %.1f, p50 %.0f, p99 %.0f, p99.9 %.0f\n", what,
+                  d.mean, d.p50, d.p99, d.p999);
+    }
+  };
+  depth("queue:", v.queue_depth);
+  depth("writing:", v.writes_flight);
+  if (v.cpu_seconds >= 0) {
+    std::printf("server cpu: %.1f s (%.2f cores)\n", v.cpu_seconds,
+                wall_seconds > 0 ? v.cpu_seconds / wall_seconds : 0.0);
+  }
 }
 
 void PrintReport(const LoadReport& r) {
@@ -248,6 +305,9 @@ void PrintReport(const LoadReport& r) {
       static_cast<long long>(r.streams_complete),
       static_cast<long long>(r.streams_started), static_cast<long long>(r.gaps),
       static_cast<long long>(r.out_of_order));
+  std::printf("client cpu: %.1f s (%.2f cores)\n", r.client_cpu_seconds,
+              r.wall_seconds > 0 ? r.client_cpu_seconds / r.wall_seconds : 0.0);
+  if (r.server) PrintServerView(*r.server, r.wall_seconds);
   if (r.resumes + r.retries + r.reregistrations > 0) {
     std::printf(
         "recovery:  %lld resumes, %lld retries, %lld re-registrations; "
@@ -356,8 +416,8 @@ absl::StatusOr<std::string> FirstStyle(const Endpoints& endpoints) {
 }  // namespace
 
 int RunLoad(absl::Span<char* const> args) {
-  const std::vector<FlagSpec>& specs = Specs();
-  std::optional<Flags> flags(std::in_place);
+  const std::vector<options::Option>& specs = Specs();
+  std::optional<options::Values> flags(std::in_place);
   if (std::optional<int> done =
           ParseOptionsOnly(args, specs, kSynopsis, &*flags)) {
     return *done;
@@ -379,7 +439,8 @@ int RunLoad(absl::Span<char* const> args) {
       flags->GetDouble("duration", 10, 1e-3, kMaxLoadSeconds);
   absl::StatusOr<double> fps = flags->GetDouble("fps", 60, 1, 1000);
   absl::StatusOr<int64_t> chunk = flags->GetInt("chunk", 1, 1, kMaxChunkFrames);
-  absl::StatusOr<int64_t> lookahead = flags->GetInt("lookahead", 0, 0, 1000);
+  absl::StatusOr<int64_t> lookahead =
+      flags->GetInt("lookahead", stylize::kDefaultLookahead, 0, 1000);
   absl::StatusOr<int64_t> channels = flags->GetInt("channels", 1, 1, 64);
   absl::StatusOr<double> grace = flags->GetDouble("grace", 10, 0, 600);
   absl::StatusOr<int64_t> window = flags->GetInt(
@@ -397,6 +458,7 @@ int RunLoad(absl::Span<char* const> args) {
   options.fps = *fps;
   options.chunk = static_cast<int>(*chunk);
   options.lookahead = static_cast<uint32_t>(*lookahead);
+  options.server_metrics = flags->GetOr("server-metrics", "");
   options.channels = static_cast<int>(std::min(*channels, *streams));
   options.grace_seconds = *grace;
   options.resume_window = *window;

@@ -39,20 +39,34 @@ uint64_t StyleLibrary::total_bytes() const {
   return total;
 }
 
-std::vector<FlagSpec> StyleFlagSpecs() {
+std::vector<options::Option> StyleFlagSpecs() {
   return {
-      {"style", "FILE|ID",
-       "a style clip (BVH) or a registered style id; repeat to build a "
-       "style library"},
-      {"style-bvh", "FILE", "a style clip (BVH); may be repeated"},
-      {"style-dir", "DIR",
-       "add every .bvh in DIR to the style library (sorted by name)"},
-      {"compose", "ID",
-       "a registered style whose clips join the library; may be repeated"},
-      {"name", "N", "label of a registered library (default: its files)"},
-      {"strength", "S",
-       "style strength 0..1: 0 keeps the content's motion, 1 the full swap "
-       "(default: the server's, ModelInfo.default_strength)"},
+      {.name = "style",
+       .value_name = "FILE|ID",
+       .help = "a style clip (BVH) or a registered style id; repeat to build "
+               "a style library",
+       .repeatable = true},
+      {.name = "style-bvh",
+       .value_name = "FILE",
+       .help = "a style clip (BVH)",
+       .repeatable = true},
+      {.name = "style-dir",
+       .value_name = "DIR",
+       .help = "add every .bvh in DIR to the style library (sorted by name)",
+       .repeatable = true},
+      {.name = "compose",
+       .value_name = "ID",
+       .help = "a registered style whose clips join the library",
+       .repeatable = true},
+      {.name = "name",
+       .value_name = "N",
+       .help = "label of a registered library",
+       .default_value = "its files"},
+      {.name = "strength",
+       .value_name = "S",
+       .help = "style strength 0..1: 0 keeps the content's motion, 1 the full "
+               "swap",
+       .default_value = "the server's, ModelInfo.default_strength"},
   };
 }
 
@@ -75,7 +89,7 @@ absl::StatusOr<std::vector<std::string>> ListStyleDir(const std::string& dir) {
 }
 
 absl::StatusOr<StyleSelection> StyleSelectionFromFlags(
-    const Flags& flags, const std::vector<std::string>& extra_files,
+    const options::Values& flags, const std::vector<std::string>& extra_files,
     bool required) {
   std::vector<std::string> files = extra_files;
   std::vector<std::string> ids;
@@ -142,7 +156,8 @@ absl::StatusOr<StyleSelection> StyleSelectionFromFlags(
   return out;
 }
 
-absl::StatusOr<std::optional<float>> StrengthFromFlags(const Flags& flags) {
+absl::StatusOr<std::optional<float>> StrengthFromFlags(
+    const options::Values& flags) {
   if (!flags.Has("strength")) return std::optional<float>();
   absl::StatusOr<double> s = flags.GetDouble("strength", 0, 0, 1);
   if (!s.ok()) return s.status();

@@ -22,7 +22,7 @@
 
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
-#include "flags.h"
+#include "gestyle/options/options.h"
 
 namespace gestyle::client {
 
@@ -45,8 +45,8 @@ struct StyleSelection {
   StyleLibrary library;
 };
 
-// The FlagSpecs of the options above (--name and --strength included).
-std::vector<FlagSpec> StyleFlagSpecs();
+// The option table of the options above (--name and --strength included).
+std::vector<options::Option> StyleFlagSpecs();
 
 // Whether a --style value names a file rather than a style id.
 bool IsStyleFilePath(absl::string_view value);
@@ -64,12 +64,13 @@ absl::StatusOr<std::vector<std::string>> ListStyleDir(const std::string& dir);
 // with '+'.
 inline constexpr int kMaxLibraryClips = 256;  // the server's limit
 absl::StatusOr<StyleSelection> StyleSelectionFromFlags(
-    const Flags& flags, const std::vector<std::string>& extra_files = {},
-    bool required = true);
+    const options::Values& flags,
+    const std::vector<std::string>& extra_files = {}, bool required = true);
 
 // --strength: unset, or a number in [0, 1]; InvalidArgument naming the
 // option otherwise.
-absl::StatusOr<std::optional<float>> StrengthFromFlags(const Flags& flags);
+absl::StatusOr<std::optional<float>> StrengthFromFlags(
+    const options::Values& flags);
 
 }  // namespace gestyle::client
 

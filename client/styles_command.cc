@@ -10,10 +10,10 @@
 #include "absl/strings/str_join.h"
 #include "commands.h"
 #include "endpoints.h"
-#include "flags.h"
 #include "google/protobuf/util/json_util.h"
 #include "rpc.h"
 #include "style_library.h"
+#include "usage.h"
 
 namespace gestyle::client {
 namespace {
@@ -25,29 +25,36 @@ constexpr char kStylesSynopsis[] =
 constexpr char kModelInfoSynopsis[] =
     "gestyle-client model-info --server ADDR [--json]";
 
-const std::vector<FlagSpec>& StylesSpecs() {
-  static const std::vector<FlagSpec>* const specs = [] {
+const std::vector<options::Option>& StylesSpecs() {
+  static const std::vector<options::Option>* const specs = [] {
     // register: every clip given makes one style library.
-    std::vector<FlagSpec> own;
-    for (FlagSpec& f : StyleFlagSpecs()) {
+    std::vector<options::Option> own;
+    for (options::Option& f : StyleFlagSpecs()) {
       if (f.name != "strength") own.push_back(std::move(f));
     }
     own.insert(own.end(),
                {
-                   {"json", "", "print the response as JSON (proto3 mapping)"},
-                   {"timeout", "SECONDS", "deadline of the call (default 60)"},
-                   {"help", "", "show this help"},
+                   {.name = "json",
+                    .help = "print the response as JSON (proto3 mapping)"},
+                   {.name = "timeout",
+                    .value_name = "SECONDS",
+                    .help = "deadline of the call",
+                    .default_value = "60"},
                });
-    return new std::vector<FlagSpec>(WithConnectionFlags(std::move(own)));
+    return new std::vector<options::Option>(
+        WithConnectionFlags(std::move(own)));
   }();
   return *specs;
 }
-const std::vector<FlagSpec>& ModelInfoSpecs() {
-  static const std::vector<FlagSpec>* const specs =
-      new std::vector<FlagSpec>(WithConnectionFlags({
-          {"json", "", "print the response as JSON (proto3 mapping)"},
-          {"timeout", "SECONDS", "deadline of the call (default 60)"},
-          {"help", "", "show this help"},
+const std::vector<options::Option>& ModelInfoSpecs() {
+  static const std::vector<options::Option>* const specs =
+      new std::vector<options::Option>(WithConnectionFlags({
+          {.name = "json",
+           .help = "print the response as JSON (proto3 mapping)"},
+          {.name = "timeout",
+           .value_name = "SECONDS",
+           .help = "deadline of the call",
+           .default_value = "60"},
       }));
   return *specs;
 }
@@ -81,7 +88,7 @@ struct Common {
   double timeout = 60;
 };
 
-absl::StatusOr<Common> Connect(const Flags& flags) {
+absl::StatusOr<Common> Connect(const options::Values& flags) {
   absl::StatusOr<double> timeout = flags.GetDouble("timeout", 60, 0.1, 1e6);
   if (!timeout.ok()) return timeout.status();
   absl::StatusOr<ConnectOptions> options = ConnectOptionsFromFlags(flags);
@@ -245,12 +252,13 @@ int Delete(Common& c, const std::string& id) {
 }  // namespace
 
 int RunStyles(absl::Span<char* const> args) {
-  const std::vector<FlagSpec>& styles_specs = StylesSpecs();
-  absl::StatusOr<Flags> flags = Flags::Parse(args, styles_specs);
-  if (!flags.ok()) {
-    return UsageError(flags.status().message(), kStylesSynopsis, styles_specs);
+  const std::vector<options::Option>& styles_specs = StylesSpecs();
+  std::optional<options::Values> flags(std::in_place);
+  if (std::optional<int> done =
+          ParseOptionsOnly(args, styles_specs, kStylesSynopsis, &*flags,
+                           "ACTION [OPERAND ...]")) {
+    return *done;
   }
-  if (flags->Has("help")) return PrintUsage(kStylesSynopsis, styles_specs);
   const std::vector<std::string>& words = flags->positional();
   if (words.empty()) {
     return UsageError("give an action: register, list, get or delete",
@@ -307,18 +315,11 @@ int RunStyles(absl::Span<char* const> args) {
 }
 
 int RunModelInfo(absl::Span<char* const> args) {
-  const std::vector<FlagSpec>& model_info_specs = ModelInfoSpecs();
-  absl::StatusOr<Flags> flags = Flags::Parse(args, model_info_specs);
-  if (!flags.ok()) {
-    return UsageError(flags.status().message(), kModelInfoSynopsis,
-                      model_info_specs);
-  }
-  if (flags->Has("help"))
-    return PrintUsage(kModelInfoSynopsis, model_info_specs);
-  if (!flags->positional().empty()) {
-    return UsageError(
-        absl::StrCat("unexpected argument '", flags->positional()[0], "'"),
-        kModelInfoSynopsis, model_info_specs);
+  const std::vector<options::Option>& model_info_specs = ModelInfoSpecs();
+  std::optional<options::Values> flags(std::in_place);
+  if (std::optional<int> done = ParseOptionsOnly(args, model_info_specs,
+                                                 kModelInfoSynopsis, &*flags)) {
+    return *done;
   }
   absl::StatusOr<Common> c = Connect(*flags);
   if (!c.ok()) {

@@ -17,12 +17,13 @@
 #include "absl/strings/str_format.h"
 #include "commands.h"
 #include "endpoints.h"
-#include "flags.h"
 #include "gestyle/motion/bvh.h"
+#include "gestyle/stylize/transfer.h"
 #include "gestyle/wire/joints.h"
 #include "resume.h"
 #include "rpc.h"
 #include "style_library.h"
+#include "usage.h"
 #include "wire.h"
 
 namespace gestyle::client {
@@ -36,31 +37,46 @@ constexpr char kSynopsis[] =
     "[--compose ID ...] -o OUT.bvh [--strength S] [--lookahead F] "
     "[--method soft|hard|avatarnet|adain] [--realtime] [--chunk K]";
 
-const std::vector<FlagSpec>& Specs() {
-  static const std::vector<FlagSpec>* const specs = [] {
-    std::vector<FlagSpec> own = {{"in", "FILE", "content clip (BVH)"}};
+const std::vector<options::Option>& Specs() {
+  static const std::vector<options::Option>* const specs = [] {
+    std::vector<options::Option> own = {{"in", "FILE", "content clip (BVH)"}};
     // Clips are registered first (idempotent) and again on a replica that
     // lacks the style.
-    for (FlagSpec& f : StyleFlagSpecs()) own.push_back(std::move(f));
+    for (options::Option& f : StyleFlagSpecs()) own.push_back(std::move(f));
     own.insert(
         own.end(),
         {
-            {"out", "FILE", "where to write the stylized clip (also -o)"},
-            {"lookahead", "F",
-             "lookahead tokens 0..20 (default 0: lowest latency; "
-             "20 gives the offline result)"},
-            {"method", "NAME", "soft (default), hard, avatarnet or adain"},
-            {"realtime", "",
-             "send frames at the clip's rate instead of at once"},
-            {"chunk", "K", "frames per message, 1..4096 (default 1)"},
-            {"resume-window", "FRAMES",
-             "input frames kept for a resume; a clip no longer than this "
-             "resumes exactly (default 3600)"},
-            {"timeout", "SECONDS",
-             "give up this long after the clip's duration (default 60)"},
-            {"help", "", "show this help"},
+            {.name = "out",
+             .value_name = "FILE",
+             .help = "where to write the stylized clip",
+             .short_name = 'o'},
+            {.name = "lookahead",
+             .value_name = "F",
+             .help = "lookahead tokens 0..20 (0: lowest latency; 20 gives "
+                     "the offline result)",
+             .default_value = absl::StrCat(stylize::kDefaultLookahead)},
+            {.name = "method",
+             .value_name = "NAME",
+             .help = "soft, hard, avatarnet or adain",
+             .default_value = "soft"},
+            {.name = "realtime",
+             .help = "send frames at the clip's rate instead of at once"},
+            {.name = "chunk",
+             .value_name = "K",
+             .help = "frames per message, 1..4096",
+             .default_value = "1"},
+            {.name = "resume-window",
+             .value_name = "FRAMES",
+             .help = "input frames kept for a resume; a clip no longer than "
+                     "this resumes exactly",
+             .default_value = absl::StrCat(kDefaultResumeWindowFrames)},
+            {.name = "timeout",
+             .value_name = "SECONDS",
+             .help = "give up this long after the clip's duration",
+             .default_value = "60"},
         });
-    return new std::vector<FlagSpec>(WithConnectionFlags(std::move(own)));
+    return new std::vector<options::Option>(
+        WithConnectionFlags(std::move(own)));
   }();
   return *specs;
 }
@@ -395,8 +411,8 @@ class ResumableStream {
 }  // namespace
 
 int RunStylize(absl::Span<char* const> args) {
-  const std::vector<FlagSpec>& specs = Specs();
-  std::optional<Flags> flags(std::in_place);
+  const std::vector<options::Option>& specs = Specs();
+  std::optional<options::Values> flags(std::in_place);
   if (std::optional<int> done =
           ParseOptionsOnly(args, specs, kSynopsis, &*flags)) {
     return *done;
@@ -424,7 +440,8 @@ int RunStylize(absl::Span<char* const> args) {
   }
   StreamPlan plan;
   plan.realtime = flags->Has("realtime");
-  absl::StatusOr<int64_t> lookahead = flags->GetInt("lookahead", 0, 0, 1000);
+  absl::StatusOr<int64_t> lookahead =
+      flags->GetInt("lookahead", stylize::kDefaultLookahead, 0, 1000);
   absl::StatusOr<int64_t> chunk = flags->GetInt("chunk", 1, 1, 4096);
   absl::StatusOr<double> timeout = flags->GetDouble("timeout", 60, 0.1, 1e6);
   absl::StatusOr<int64_t> window = flags->GetInt(

@@ -2,8 +2,11 @@
 # The README's main command: installs dependencies, builds, starts
 # gestyle-server on the shipped default model with the bundled styles,
 # streams a bundled "normal" gesture through gestyle-client in two styles,
-# writes the results (BVH, a side-by-side viewer page, a pose-distance plot)
-# under out/, prints where they are and the latencies, and stops the server.
+# scores each result (gestyle metrics), stylizes it again through the
+# Python client (pip-installed into out/.venv), writes the results (BVH, a
+# side-by-side viewer page of content, results and style clips, a
+# pose-distance plot) under out/, prints where they are and the latencies,
+# and stops the server.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$(pwd)
@@ -45,7 +48,7 @@ done
 echo "gestyle-server on 127.0.0.1:$PORT ($(head -1 "$OUT/server.out" | sed 's/.*(\(.*\))/\1/'))"
 
 RESULTS=()
-LABELS=normal
+STYLE_ARGS=()
 for entry in "${STYLES[@]}"; do
   name=${entry%%:*}
   clip=${entry#*:}
@@ -55,12 +58,49 @@ for entry in "${STYLES[@]}"; do
   build/client/gestyle-client stylize --server "127.0.0.1:$PORT" --in "$CONTENT" \
     --style-bvh "$clip" --lookahead "$LOOKAHEAD" -o "$result"
   RESULTS+=("$result")
-  LABELS=$LABELS,$name
+  STYLE_ARGS+=(--style "$clip")
+  echo "-- scores of the '$name' result (gestyle metrics)"
+  build/cli/gestyle metrics --content "$CONTENT" --style "$clip" --result "$result" ||
+    echo "(no scores: see the message above)"
 done
+
+# The Python client as a user installs it: the gestyle package from
+# client/python, pip-installed offline into a venv over Debian's grpcio,
+# protobuf and numpy (in out/.venv); it names a bundled style as the server
+# registered it.
+echo
+echo "== the Python client: pip install client/python into $OUT/.venv"
+VENV=$OUT/.venv
+[ -x "$VENV/bin/python" ] || /usr/bin/python3 -m venv --system-site-packages "$VENV"
+"$VENV/bin/python" -m pip install -q --disable-pip-version-check \
+  --no-build-isolation --no-index client/python
+"$VENV/bin/python" - "127.0.0.1:$PORT" "$CONTENT" "$LOOKAHEAD" "$OUT" <<'EOF'
+import sys
+import gestyle
+
+address, content, lookahead, out = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4]
+client = gestyle.Client(address)
+clip = gestyle.bvh.read(content)
+ready = []
+poses = list(client.stylize(clip.poses(), style="dataset-1_bye_old_001",
+                            skeleton=clip, lookahead=lookahead,
+                            on_ready=ready.append))
+with open(f"{out}/bye_normal_as_old_python.bvh", "w") as f:
+    f.write(clip.with_poses(poses).text())
+print(f"stylize: streamed {len(poses)} poses at {ready[0].input_fps:g} fps as "
+      f"'old', server latency {ready[0].latency_frames} frames (lookahead "
+      f"{lookahead}) -> {out}/bye_normal_as_old_python.bvh")
+with open(f"{out}/bye_normal_as_happy_python.bvh", "w") as f:
+    f.write(client.stylize_clip(content=clip, style="dataset-1_bye_happy_001"))
+print(f"stylize_clip: the whole clip as 'happy' in one call -> "
+      f"{out}/bye_normal_as_happy_python.bvh")
+EOF
 
 echo
 VIEW_ARGS=(--plot "$OUT/pose_distance.svg")
-if build/cli/gestyle view "$CONTENT" "${RESULTS[@]}" --labels "$LABELS" \
+# The content input, its results in the order of the style clips, and the
+# style clips themselves: the page labels each by its role.
+if build/cli/gestyle view "$CONTENT" "${RESULTS[@]}" "${STYLE_ARGS[@]}" \
      -o "$OUT/view.html" "${VIEW_ARGS[@]}"; then
   echo "viewer page: $OUT/view.html (open it in any browser)"
 else

@@ -10,8 +10,12 @@ PACKAGES=(
   libprotobuf-dev protobuf-compiler libgrpc++-dev protobuf-compiler-grpc
   libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev prometheus-cpp-dev
+  libcli11-dev  # command-line options of every binary (common/options)
   libtorch-dev
   python3 python3-grpcio python3-protobuf python3-yaml
+  # the Python client package (client/python): pip install into a venv
+  # made with --system-site-packages, stubs from protoc above
+  python3-numpy python3-venv python3-pip python3-setuptools python3-wheel
   openssl libssl-dev
   chromium  # headless browser test of the viewer (tests/viewer)
 )

@@ -18,8 +18,8 @@ target_link_libraries(gestyle_server_lib PUBLIC
 
 add_executable(gestyle-server main.cc)
 target_compile_definitions(gestyle-server PRIVATE
-  GESTYLE_DEFAULT_MODEL="${CMAKE_SOURCE_DIR}/models/default.safetensors"
+  GESTYLE_DEFAULT_MODEL="${GESTYLE_DEFAULT_MODEL}"
   GESTYLE_DEFAULT_STYLES="${GESTYLE_BUNDLED_DIR}/bandai-namco-1/styles")
 target_link_libraries(gestyle-server PRIVATE gestyle_server_lib
-  gRPC::grpc++_reflection absl::flags absl::flags_parse absl::flags_usage)
+  gRPC::grpc++_reflection gestyle_options)
 install(TARGETS gestyle-server)

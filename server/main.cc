@@ -6,20 +6,21 @@
 #include <csignal>
 #include <cstdio>
 #include <fstream>
+#include <limits>
 #include <memory>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
 
-#include "absl/flags/flag.h"
-#include "absl/flags/parse.h"
-#include "absl/flags/usage.h"
 #include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
 #include "gestyle/memory.h"
 #include "gestyle/model/model.h"
+#include "gestyle/options/options.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
@@ -29,65 +30,190 @@
 #include "service.h"
 #include "style_registry.h"
 
-ABSL_FLAG(std::string, listen, "127.0.0.1:50051", "address to listen on");
-ABSL_FLAG(std::string, model, GESTYLE_DEFAULT_MODEL,
-          "model file (safetensors); see also --random-init");
-ABSL_FLAG(int64_t, random_init, -1,
-          "serve a deterministic random model with this seed instead of "
-          "--model (tests and benchmarks)");
-ABSL_FLAG(std::string, styles_dir, GESTYLE_DEFAULT_STYLES,
-          "styles registered at start ('' for none): each *.bvh in it is a "
-          "style named by its stem, each subfolder one style library (named "
-          "by the folder) of the *.bvh in it");
-ABSL_FLAG(std::string, bank_dir, "",
-          "directory persisting registered styles (shared by replicas; "
-          "verified against their ids on every load)");
-ABSL_FLAG(int64_t, bank_dir_max_bytes, 0,
-          "quota for --bank-dir (0: none): over it, whole styles are "
-          "deleted from it, least recently used first (clients register "
-          "them again); the --styles-dir styles are kept");
-ABSL_FLAG(int, max_streams, 4096, "concurrent Stylize streams");
-ABSL_FLAG(int64_t, bank_cache_bytes, 256ll << 20,
-          "memory for cached style banks (LRU)");
-ABSL_FLAG(absl::Duration, idle_timeout, absl::Seconds(60),
-          "end a stream that sends nothing for this long");
-ABSL_FLAG(int64_t, max_unsent_bytes, 1 << 20,
-          "per stream: output waiting to be written beyond which the server "
-          "stops reading the stream's input until half of it has gone out");
-ABSL_FLAG(int, stream_window_bytes, 1 << 20,
-          "HTTP/2 receive window per stream (BDP probing off, so it bounds "
-          "the input buffered for a stream the server has stopped reading; "
-          "0 = gRPC's adaptive windows)");
-ABSL_FLAG(int, max_message_bytes, 16 << 20, "largest message received");
-ABSL_FLAG(int64_t, max_style_bytes, 64ll << 20,
-          "largest style accepted: the bytes of all its clips");
-ABSL_FLAG(int, workers, 2, "threads for model work");
-ABSL_FLAG(int, clip_workers, 1,
-          "threads for StylizeClip (whole-clip work, kept off the streams' "
-          "--workers and run at a lower priority)");
-ABSL_FLAG(int, clip_queue, 4,
-          "StylizeClip calls that may wait for a --clip-workers thread; more "
-          "are refused with RESOURCE_EXHAUSTED");
-ABSL_FLAG(std::string, metrics_listen, "127.0.0.1:9464",
-          "HTTP address for Prometheus /metrics ('' to disable; port 0 "
-          "picks a free port)");
-ABSL_FLAG(std::string, tls_cert, "", "PEM server certificate (enables TLS)");
-ABSL_FLAG(std::string, tls_key, "", "PEM private key of --tls-cert");
-ABSL_FLAG(std::string, tls_client_ca, "",
-          "PEM CA bundle: require and verify client certificates (mTLS)");
-ABSL_FLAG(std::string, auth_token_file, "",
-          "file holding a bearer token every RPC must present");
-ABSL_FLAG(std::string, health_listen, "",
-          "extra plaintext address serving only gRPC health checks (for "
-          "probes when --tls-cert is set)");
-ABSL_FLAG(bool, echo, false,
-          "benchmarking only: Stylize streams return their poses unchanged, "
-          "with no model work (the transport ceiling)");
-ABSL_FLAG(absl::Duration, drain_timeout, absl::Seconds(20),
-          "on SIGTERM, how long open streams may take to finish before "
-          "they are cancelled");
-
 namespace {
+
+using gestyle::options::Option;
+
+// Every flag is spelt with dashes; the underscored spelling absl flags took
+// (--styles_dir) is still accepted.
+Option Flag(std::string name, std::string value_name, std::string help,
+            std::string default_value = "") {
+  std::string underscored = name;
+  std::replace(underscored.begin(), underscored.end(), '-', '_');
+  std::vector<std::string> aliases;
+  if (underscored != name) aliases.push_back(underscored);
+  return Option{.name = std::move(name),
+                .value_name = std::move(value_name),
+                .help = std::move(help),
+                .default_value = std::move(default_value),
+                .aliases = std::move(aliases)};
+}
+
+constexpr int kMaxWorkers = 256;
+
+const gestyle::options::Command& ServerCommand() {
+  static const gestyle::options::Command* const command =
+      new gestyle::options::Command(
+          "gestyle-server",
+          "gestyle-server [--listen ADDR] [--model M | --random-init SEED] "
+          "[--styles-dir DIR] [options]",
+          {
+              Flag("listen", "ADDR", "address to listen on", "127.0.0.1:50051"),
+              Flag("model", "FILE",
+                   "model file (safetensors); see also --random-init",
+                   GESTYLE_DEFAULT_MODEL),
+              Flag("random-init", "SEED",
+                   "serve a deterministic random model with this seed "
+                   "instead of --model (tests and benchmarks)"),
+              Flag("styles-dir", "DIR",
+                   "styles registered at start ('' for none): each *.bvh in "
+                   "it is a style named by its stem, each subfolder one "
+                   "style library (named by the folder) of the *.bvh in it",
+                   GESTYLE_DEFAULT_STYLES),
+              Flag("bank-dir", "DIR",
+                   "directory persisting registered styles (shared by "
+                   "replicas; verified against their ids on every load)"),
+              Flag("bank-dir-max-bytes", "N",
+                   "quota for --bank-dir (0: none): over it, whole styles "
+                   "are deleted from it, least recently used first (clients "
+                   "register them again); the --styles-dir styles are kept",
+                   "0"),
+              Flag("max-streams", "N", "concurrent Stylize streams", "4096"),
+              Flag("bank-cache-bytes", "N",
+                   "memory for cached style banks (LRU)",
+                   absl::StrCat(256ll << 20)),
+              Flag("idle-timeout", "DURATION",
+                   "end a stream that sends nothing for this long", "60s"),
+              Flag("max-unsent-bytes", "N",
+                   "per stream: output waiting to be written beyond which "
+                   "the server stops reading the stream's input until half "
+                   "of it has gone out",
+                   absl::StrCat(1 << 20)),
+              Flag("stream-window-bytes", "N",
+                   "HTTP/2 receive window per stream (BDP probing off, so it "
+                   "bounds the input buffered for a stream the server has "
+                   "stopped reading; 0 = gRPC's adaptive windows)",
+                   absl::StrCat(1 << 20)),
+              Flag("max-message-bytes", "N", "largest message received",
+                   absl::StrCat(16 << 20)),
+              Flag("max-style-bytes", "N",
+                   "largest style accepted: the bytes of all its clips",
+                   absl::StrCat(64ll << 20)),
+              Flag("workers", "N",
+                   absl::StrCat("threads for model work, 1..", kMaxWorkers),
+                   "2"),
+              Flag("clip-workers", "N",
+                   absl::StrCat("threads for StylizeClip (whole-clip work, "
+                                "kept off the streams' --workers and run at "
+                                "a lower priority), 1..",
+                                kMaxWorkers),
+                   "1"),
+              Flag("clip-queue", "N",
+                   "StylizeClip calls that may wait for a --clip-workers "
+                   "thread; more are refused with RESOURCE_EXHAUSTED",
+                   "4"),
+              Flag("metrics-listen", "ADDR",
+                   "HTTP address for Prometheus /metrics ('' to disable; "
+                   "port 0 picks a free port)",
+                   "127.0.0.1:9464"),
+              Flag("tls-cert", "PEM", "server certificate (enables TLS)"),
+              Flag("tls-key", "PEM", "private key of --tls-cert"),
+              Flag("tls-client-ca", "PEM",
+                   "CA bundle: require and verify client certificates "
+                   "(mTLS)"),
+              Flag("auth-token-file", "FILE",
+                   "file holding a bearer token every RPC must present"),
+              Flag("health-listen", "ADDR",
+                   "extra plaintext address serving only gRPC health checks "
+                   "(for probes when --tls-cert is set)"),
+              Flag("echo", "",
+                   "benchmarking only: Stylize streams return their poses "
+                   "unchanged, with no model work (the transport ceiling)"),
+              Flag("drain-timeout", "DURATION",
+                   "on SIGTERM, how long open streams may take to finish "
+                   "before they are cancelled",
+                   "20s"),
+          },
+          "", "Serves a gestyle model over gRPC (gestyle.v1).");
+  return *command;
+}
+
+// The settings the flags give, each checked against its range.
+struct Settings {
+  std::string listen;
+  std::string model;
+  int64_t random_init = -1;  // < 0: --model
+  std::string styles_dir;
+  std::string bank_dir;
+  int64_t bank_dir_max_bytes = 0;
+  int64_t max_streams = 0;
+  int64_t bank_cache_bytes = 0;
+  absl::Duration idle_timeout;
+  int64_t max_unsent_bytes = 0;
+  int64_t stream_window_bytes = 0;
+  int64_t max_message_bytes = 0;
+  int64_t max_style_bytes = 0;
+  int64_t workers = 0;
+  int64_t clip_workers = 0;
+  int64_t clip_queue = 0;
+  std::string metrics_listen;
+  std::string tls_cert;
+  std::string tls_key;
+  std::string tls_client_ca;
+  std::string auth_token_file;
+  std::string health_listen;
+  bool echo = false;
+  absl::Duration drain_timeout;
+};
+
+// InvalidArgument naming the flag and its range for a bad value.
+absl::StatusOr<Settings> SettingsFrom(const gestyle::options::Values& v) {
+  constexpr int64_t kMaxInt = std::numeric_limits<int>::max();
+  constexpr int64_t kMaxInt64 = std::numeric_limits<int64_t>::max();
+  Settings s;
+  s.listen = v.GetOr("listen", "127.0.0.1:50051");
+  s.model = v.GetOr("model", GESTYLE_DEFAULT_MODEL);
+  s.styles_dir = v.GetOr("styles-dir", GESTYLE_DEFAULT_STYLES);
+  s.bank_dir = v.GetOr("bank-dir", "");
+  s.metrics_listen = v.GetOr("metrics-listen", "127.0.0.1:9464");
+  s.tls_cert = v.GetOr("tls-cert", "");
+  s.tls_key = v.GetOr("tls-key", "");
+  s.tls_client_ca = v.GetOr("tls-client-ca", "");
+  s.auth_token_file = v.GetOr("auth-token-file", "");
+  s.health_listen = v.GetOr("health-listen", "");
+  s.echo = v.Has("echo");
+  const struct {
+    const char* name;
+    int64_t* out;
+    int64_t fallback, min, max;
+  } ints[] = {
+      {"random-init", &s.random_init, -1, 0, kMaxInt64},
+      {"bank-dir-max-bytes", &s.bank_dir_max_bytes, 0, 0, kMaxInt64},
+      {"max-streams", &s.max_streams, 4096, 1, kMaxInt},
+      {"bank-cache-bytes", &s.bank_cache_bytes, 256ll << 20, 0, kMaxInt64},
+      {"max-unsent-bytes", &s.max_unsent_bytes, 1 << 20, 1, kMaxInt64},
+      {"stream-window-bytes", &s.stream_window_bytes, 1 << 20, 0, kMaxInt},
+      {"max-message-bytes", &s.max_message_bytes, 16 << 20, 1, kMaxInt},
+      {"max-style-bytes", &s.max_style_bytes, 64ll << 20, 1, kMaxInt64},
+      {"workers", &s.workers, 2, 1, kMaxWorkers},
+      {"clip-workers", &s.clip_workers, 1, 1, kMaxWorkers},
+      {"clip-queue", &s.clip_queue, 4, 1, kMaxInt},
+  };
+  for (const auto& i : ints) {
+    absl::StatusOr<int64_t> value = v.GetInt(i.name, i.fallback, i.min, i.max);
+    if (!value.ok()) return value.status();
+    *i.out = *value;
+  }
+  absl::StatusOr<absl::Duration> idle =
+      v.GetDuration("idle-timeout", absl::Seconds(60), absl::Nanoseconds(1));
+  if (!idle.ok()) return idle.status();
+  s.idle_timeout = *idle;
+  absl::StatusOr<absl::Duration> drain =
+      v.GetDuration("drain-timeout", absl::Seconds(20), absl::ZeroDuration());
+  if (!drain.ok()) return drain.status();
+  s.drain_timeout = *drain;
+  return s;
+}
 
 absl::StatusOr<std::string> ReadFile(const std::string& flag,
                                      const std::string& path) {
@@ -102,10 +228,11 @@ absl::StatusOr<std::string> ReadFile(const std::string& flag,
 
 // Insecure on loopback by default; TLS (and mTLS) when certificates are
 // given.
-absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> Credentials() {
-  const std::string cert = absl::GetFlag(FLAGS_tls_cert);
-  const std::string key = absl::GetFlag(FLAGS_tls_key);
-  const std::string ca = absl::GetFlag(FLAGS_tls_client_ca);
+absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> Credentials(
+    const Settings& settings) {
+  const std::string& cert = settings.tls_cert;
+  const std::string& key = settings.tls_key;
+  const std::string& ca = settings.tls_client_ca;
   if (cert.empty() != key.empty()) {
     return absl::InvalidArgumentError("--tls-cert and --tls-key go together");
   }
@@ -149,29 +276,29 @@ int main(int argc, char** argv) {
   // Before any thread: freed memory stays for reuse (memory.h), so a
   // StylizeClip does not fault its buffers in afresh.
   gestyle::KeepFreedMemory();
+#ifdef NDEBUG
+  // Debian builds Abseil without NDEBUG, which leaves absl::Mutex's deadlock
+  // detection on: every lock and unlock then updates one process-wide lock
+  // graph (GraphCycles, 1.2% of the server's CPU at 1000 streams), a lock
+  // shared by every stream. A release build of Abseil has it off.
+  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
+#endif
 
-  absl::SetProgramUsageMessage(
-      "gestyle-server [--listen ADDR] [--model M | --random-init SEED] ...");
-  // Flags are documented with dashes (--styles-dir); absl spells them with
-  // underscores. Accept both.
-  std::vector<std::string> args(argv, argv + argc);
-  std::vector<char*> arg_ptrs;
-  for (std::string& a : args) {
-    if (a.rfind("--", 0) == 0) {
-      const size_t end = std::min(a.find('='), a.size());
-      std::replace(a.begin() + 2, a.begin() + end, '-', '_');
-    }
-    arg_ptrs.push_back(a.data());
-  }
-  absl::ParseCommandLine(static_cast<int>(arg_ptrs.size()), arg_ptrs.data());
+  const gestyle::options::Command& command = ServerCommand();
+  const absl::StatusOr<gestyle::options::Values> values =
+      command.ParseArgv(argc, argv);
+  if (std::optional<int> done = command.ExitEarly(values)) return *done;
+  const absl::StatusOr<Settings> parsed = SettingsFrom(*values);
+  if (!parsed.ok()) return command.UsageError(parsed.status().message());
+  const Settings& settings = *parsed;
   using gestyle::model::Model;
 
   std::shared_ptr<const Model> model;
-  if (absl::GetFlag(FLAGS_random_init) >= 0) {
-    model = std::make_shared<const Model>(Model::RandomInit(
-        static_cast<uint64_t>(absl::GetFlag(FLAGS_random_init))));
+  if (settings.random_init >= 0) {
+    model = std::make_shared<const Model>(
+        Model::RandomInit(static_cast<uint64_t>(settings.random_init)));
   } else {
-    absl::StatusOr<Model> loaded = Model::Load(absl::GetFlag(FLAGS_model));
+    absl::StatusOr<Model> loaded = Model::Load(settings.model);
     if (!loaded.ok()) {
       std::fprintf(stderr, "gestyle-server: %s\n",
                    std::string(loaded.status().message()).c_str());
@@ -188,11 +315,10 @@ int main(int argc, char** argv) {
   }
 
   gestyle::server::StyleRegistry::Options registry_options;
-  registry_options.bank_dir = absl::GetFlag(FLAGS_bank_dir);
-  registry_options.max_bytes = absl::GetFlag(FLAGS_bank_cache_bytes);
-  registry_options.max_clip_bytes = absl::GetFlag(FLAGS_max_style_bytes);
-  if (const int64_t quota = absl::GetFlag(FLAGS_bank_dir_max_bytes);
-      quota != 0) {
+  registry_options.bank_dir = settings.bank_dir;
+  registry_options.max_bytes = settings.bank_cache_bytes;
+  registry_options.max_clip_bytes = settings.max_style_bytes;
+  if (const int64_t quota = settings.bank_dir_max_bytes; quota != 0) {
     if (quota < 0 || registry_options.bank_dir.empty() ||
         static_cast<uint64_t>(quota) < registry_options.max_clip_bytes) {
       std::fprintf(
@@ -218,7 +344,7 @@ int main(int argc, char** argv) {
                                  {"styles", static_cast<int64_t>(loaded)}});
     }
   }
-  if (const std::string dir = absl::GetFlag(FLAGS_styles_dir); !dir.empty()) {
+  if (const std::string& dir = settings.styles_dir; !dir.empty()) {
     if (absl::Status s = registry.RegisterDirectory(dir); !s.ok()) {
       std::fprintf(stderr, "gestyle-server: --styles-dir: %s\n",
                    std::string(s.message()).c_str());
@@ -227,36 +353,14 @@ int main(int argc, char** argv) {
   }
 
   gestyle::server::ServiceOptions options;
-  options.max_streams = absl::GetFlag(FLAGS_max_streams);
-  options.idle_timeout = absl::GetFlag(FLAGS_idle_timeout);
-  options.max_unsent_bytes = absl::GetFlag(FLAGS_max_unsent_bytes);
-  if (options.max_unsent_bytes < 1) {
-    std::fprintf(stderr,
-                 "gestyle-server: --max-unsent-bytes: %lld is not "
-                 "positive\n",
-                 static_cast<long long>(options.max_unsent_bytes));
-    return 1;
-  }
-  if (options.idle_timeout <= absl::ZeroDuration()) {
-    std::fprintf(stderr,
-                 "gestyle-server: --idle-timeout: %s is not "
-                 "positive\n",
-                 absl::FormatDuration(options.idle_timeout).c_str());
-    return 1;
-  }
-  options.workers = std::max(1, absl::GetFlag(FLAGS_workers));
-  options.echo = absl::GetFlag(FLAGS_echo);
-  options.clip_workers = absl::GetFlag(FLAGS_clip_workers);
-  options.clip_queue = absl::GetFlag(FLAGS_clip_queue);
-  if (options.clip_workers < 1 || options.clip_queue < 1) {
-    std::fprintf(stderr,
-                 "gestyle-server: --clip-workers (%d) and --clip-queue (%d) "
-                 "must be at least 1\n",
-                 options.clip_workers, options.clip_queue);
-    return 1;
-  }
-  if (const std::string file = absl::GetFlag(FLAGS_auth_token_file);
-      !file.empty()) {
+  options.max_streams = static_cast<int>(settings.max_streams);
+  options.idle_timeout = settings.idle_timeout;
+  options.max_unsent_bytes = settings.max_unsent_bytes;
+  options.workers = static_cast<int>(settings.workers);
+  options.echo = settings.echo;
+  options.clip_workers = static_cast<int>(settings.clip_workers);
+  options.clip_queue = static_cast<int>(settings.clip_queue);
+  if (const std::string& file = settings.auth_token_file; !file.empty()) {
     absl::StatusOr<std::string> token = ReadFile("auth-token-file", file);
     if (!token.ok()) {
       std::fprintf(stderr, "gestyle-server: %s\n",
@@ -271,7 +375,7 @@ int main(int argc, char** argv) {
     }
   }
   absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> credentials =
-      Credentials();
+      Credentials(settings);
   if (!credentials.ok()) {
     std::fprintf(stderr, "gestyle-server: %s\n",
                  std::string(credentials.status().message()).c_str());
@@ -284,19 +388,15 @@ int main(int argc, char** argv) {
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   int port = 0;
-  builder.AddListeningPort(absl::GetFlag(FLAGS_listen), *credentials, &port);
-  builder.SetMaxReceiveMessageSize(absl::GetFlag(FLAGS_max_message_bytes));
-  if (const int window = absl::GetFlag(FLAGS_stream_window_bytes); window > 0) {
+  builder.AddListeningPort(settings.listen, *credentials, &port);
+  builder.SetMaxReceiveMessageSize(
+      static_cast<int>(settings.max_message_bytes));
+  if (const int window = static_cast<int>(settings.stream_window_bytes);
+      window > 0) {
     // Backpressure has to reach the client: with adaptive (BDP) windows
     // the transport keeps accepting many MB for a stream that is not read.
     builder.AddChannelArgument(GRPC_ARG_HTTP2_BDP_PROBE, 0);
     builder.AddChannelArgument(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, window);
-  } else if (window < 0) {
-    std::fprintf(stderr,
-                 "gestyle-server: --stream-window-bytes: %d is "
-                 "negative\n",
-                 window);
-    return 1;
   }
   if (!options.auth_token.empty()) {
     // Reflection (and anything else but health) needs the token too;
@@ -312,14 +412,13 @@ int main(int argc, char** argv) {
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (server == nullptr || port == 0) {
     std::fprintf(stderr, "gestyle-server: cannot listen on %s\n",
-                 absl::GetFlag(FLAGS_listen).c_str());
+                 settings.listen.c_str());
     return 1;
   }
   // Probes cannot present client certificates: a second, plaintext server
   // answering only health checks (its own default health service).
   std::unique_ptr<grpc::Server> health_server;
-  if (const std::string addr = absl::GetFlag(FLAGS_health_listen);
-      !addr.empty()) {
+  if (const std::string& addr = settings.health_listen; !addr.empty()) {
     grpc::ServerBuilder health_builder;
     int health_port = 0;
     health_builder.AddListeningPort(addr, grpc::InsecureServerCredentials(),
@@ -334,8 +433,7 @@ int main(int argc, char** argv) {
     std::printf("gestyle-server health on port %d\n", health_port);
   }
   std::unique_ptr<gestyle::server::MetricsServer> metrics;
-  if (const std::string addr = absl::GetFlag(FLAGS_metrics_listen);
-      !addr.empty()) {
+  if (const std::string& addr = settings.metrics_listen; !addr.empty()) {
     absl::StatusOr<std::unique_ptr<gestyle::server::MetricsServer>> started =
         gestyle::server::MetricsServer::Start(addr, &service);
     if (!started.ok()) {
@@ -361,7 +459,7 @@ int main(int argc, char** argv) {
   server->GetHealthCheckService()->SetServingStatus(false);
   if (health_server)
     health_server->GetHealthCheckService()->SetServingStatus(false);
-  const absl::Time deadline = absl::Now() + absl::GetFlag(FLAGS_drain_timeout);
+  const absl::Time deadline = absl::Now() + settings.drain_timeout;
   gestyle::server::LogEvent(
       "draining",
       {{"active_streams", service.counters().active_streams.load()}});

@@ -1,7 +1,11 @@
 #include "metrics.h"
 
+#include <sys/resource.h>
+
 #include <cmath>
 #include <exception>
+#include <initializer_list>
+#include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
@@ -12,21 +16,24 @@
 
 namespace gestyle::server {
 
-void LatencyHistogram::Observe(double seconds) {
+Histogram::Histogram(std::span<const double> bounds)
+    : bounds_(bounds), counts_(bounds.size() + 1) {}
+
+void Histogram::Observe(double value, uint64_t n) {
   size_t i = 0;
-  while (i < kBounds.size() && seconds > kBounds[i]) ++i;
-  counts_[i].fetch_add(1, std::memory_order_relaxed);
-  sum_nanos_.fetch_add(static_cast<uint64_t>(std::max(0.0, seconds) * 1e9),
-                       std::memory_order_relaxed);
+  while (i < bounds_.size() && value > bounds_[i]) ++i;
+  counts_[i].fetch_add(n, std::memory_order_relaxed);
+  sum_.fetch_add(value * static_cast<double>(n), std::memory_order_relaxed);
 }
 
-LatencyHistogram::Snapshot LatencyHistogram::Read() const {
+Histogram::Snapshot Histogram::Read() const {
   Snapshot s;
-  for (size_t i = 0; i < counts_.size(); ++i) {
-    s.counts[i] = counts_[i].load(std::memory_order_relaxed);
-    s.count += s.counts[i];
+  s.counts.reserve(counts_.size());
+  for (const std::atomic<uint64_t>& c : counts_) {
+    s.counts.push_back(c.load(std::memory_order_relaxed));
+    s.count += s.counts.back();
   }
-  s.sum_seconds = sum_nanos_.load(std::memory_order_relaxed) * 1e-9;
+  s.sum = sum_.load(std::memory_order_relaxed);
   return s;
 }
 
@@ -64,6 +71,30 @@ prometheus::MetricFamily Scalar(const std::string& name,
   return f;
 }
 
+// One histogram family; each entry is a `stage` label value (empty: no
+// label) and its histogram.
+prometheus::MetricFamily HistogramFamily(
+    const std::string& name, const std::string& help,
+    std::initializer_list<std::pair<std::string, const Histogram*>> series) {
+  prometheus::MetricFamily f{name, help, prometheus::MetricType::Histogram, {}};
+  for (const auto& [stage, histogram] : series) {
+    const Histogram::Snapshot h = histogram->Read();
+    prometheus::ClientMetric m;
+    if (!stage.empty()) m.label.push_back({"stage", stage});
+    uint64_t cumulative = 0;
+    for (size_t i = 0; i < histogram->bounds().size(); ++i) {
+      cumulative += h.counts[i];
+      m.histogram.bucket.push_back({cumulative, histogram->bounds()[i]});
+    }
+    cumulative += h.counts.back();
+    m.histogram.bucket.push_back({cumulative, INFINITY});
+    m.histogram.sample_count = h.count;
+    m.histogram.sample_sum = h.sum;
+    f.metric.push_back(std::move(m));
+  }
+  return f;
+}
+
 class ServiceCollector : public prometheus::Collectable {
  public:
   explicit ServiceCollector(GestyleServiceImpl* service) : service_(service) {}
@@ -94,26 +125,44 @@ class ServiceCollector : public prometheus::Collectable {
     }
     out.push_back(std::move(errors));
 
-    const LatencyHistogram::Snapshot h = c.frame_latency.Read();
-    prometheus::MetricFamily latency{
+    out.push_back(HistogramFamily(
         "gestyle_frame_latency_seconds",
         "Server-added latency per output frame: from the arrival of the input "
         "block that completed it to its hand-over for writing",
-        MetricType::Histogram,
-        {}};
-    prometheus::ClientMetric hm;
-    uint64_t cumulative = 0;
-    for (size_t i = 0; i < LatencyHistogram::kBounds.size(); ++i) {
-      cumulative += h.counts[i];
-      hm.histogram.bucket.push_back({cumulative, LatencyHistogram::kBounds[i]});
-    }
-    cumulative += h.counts.back();
-    hm.histogram.bucket.push_back({cumulative, INFINITY});
-    hm.histogram.sample_count = h.count;
-    hm.histogram.sample_sum = h.sum_seconds;
-    latency.metric.push_back(std::move(hm));
-    out.push_back(std::move(latency));
-
+        {{{}, &c.frame_latency}}));
+    out.push_back(HistogramFamily(
+        "gestyle_stream_stage_seconds",
+        "Where a stream's server time goes. queued: input block read -> its "
+        "worker task starts; configure: the config's task (style, session); "
+        "model: a block's task (checks, model, hand-over); "
+        "write_wait: output handed over -> its write starts; write: write "
+        "started -> done; total: per output frame, read of the input block "
+        "that completed it -> its write done",
+        {{"queued", &c.stage_queued},
+         {"configure", &c.stage_configure},
+         {"model", &c.stage_model},
+         {"write_wait", &c.stage_write_wait},
+         {"write", &c.stage_write},
+         {"total", &c.stage_total}}));
+    out.push_back(HistogramFamily(
+        "gestyle_worker_queue_depth",
+        "Stream tasks already waiting for a worker, seen by each new task",
+        {{{}, &c.worker_queue}}));
+    out.push_back(HistogramFamily(
+        "gestyle_writes_in_flight",
+        "Streams with a write in flight, seen by each write as it starts",
+        {{{}, &c.writes_in_flight}}));
+    rusage usage{};
+    getrusage(RUSAGE_SELF, &usage);
+    out.push_back(
+        Scalar("gestyle_process_cpu_seconds_total",
+               "CPU time the server process has used (user + system)",
+               MetricType::Counter,
+               usage.ru_utime.tv_sec + usage.ru_stime.tv_sec +
+                   (usage.ru_utime.tv_usec + usage.ru_stime.tv_usec) * 1e-6));
+    out.push_back(Scalar("gestyle_writes_in_flight_now",
+                         "Streams with a write in flight", MetricType::Gauge,
+                         c.writes_in_flight_now.load()));
     out.push_back(Scalar("gestyle_bank_cache_hits_total",
                          "Style bank lookups served from memory",
                          MetricType::Counter, bank.hits));

@@ -7,7 +7,9 @@
 #include <atomic>
 #include <cstdint>
 #include <memory>
+#include <span>
 #include <string>
+#include <vector>
 
 #include "absl/status/statusor.h"
 
@@ -15,25 +17,46 @@ namespace gestyle::server {
 
 class GestyleServiceImpl;
 
-// Fixed-bucket latency histogram; Observe is wait-free.
-class LatencyHistogram {
+// Fixed-bucket histogram (Prometheus buckets: a value v falls in the first
+// bucket whose upper bound is >= v); Observe is wait-free.
+class Histogram {
  public:
-  static constexpr std::array<double, 14> kBounds = {
-      0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01,
-      0.02,   0.05,    0.1,    0.25,  0.5,    1.0,   2.5};
+  // Upper bounds in increasing order; a last +Inf bucket is implied.
+  explicit Histogram(std::span<const double> bounds);
 
-  void Observe(double seconds);
+  // Records `value` `n` times.
+  void Observe(double value, uint64_t n = 1);
 
   struct Snapshot {
-    std::array<uint64_t, kBounds.size() + 1> counts{};  // last = +Inf
+    std::vector<uint64_t> counts;  // per bucket, last = +Inf
     uint64_t count = 0;
-    double sum_seconds = 0;
+    double sum = 0;
   };
   Snapshot Read() const;
+  std::span<const double> bounds() const { return bounds_; }
 
  private:
-  std::array<std::atomic<uint64_t>, kBounds.size() + 1> counts_{};
-  std::atomic<uint64_t> sum_nanos_{0};
+  const std::span<const double> bounds_;
+  std::vector<std::atomic<uint64_t>> counts_;
+  std::atomic<double> sum_{0};
+};
+
+// Bounds of the service's latency histograms (seconds): fine below a
+// millisecond, where a healthy stream's stages are.
+inline constexpr std::array<double, 17> kLatencyBounds = {
+    0.00001, 0.000025, 0.00005, 0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005,
+    0.01,    0.02,     0.05,    0.1,    0.25,    0.5,    1.0,   2.5};
+// Bounds of the depth histograms (queued tasks, writes in flight).
+inline constexpr std::array<double, 13> kDepthBounds = {
+    0, 1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024, 2048};
+
+class LatencyHistogram : public Histogram {
+ public:
+  LatencyHistogram() : Histogram(kLatencyBounds) {}
+};
+class DepthHistogram : public Histogram {
+ public:
+  DepthHistogram() : Histogram(kDepthBounds) {}
 };
 
 // Serves /metrics over HTTP on `address` ("127.0.0.1:9464"); port 0 picks a

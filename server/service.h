@@ -47,7 +47,9 @@ struct ServiceOptions {
   // "authorization: Bearer <auth_token>" (UNAUTHENTICATED otherwise).
   std::string auth_token;
   // Streams echo their poses without model work (measures the transport
-  // ceiling beside a real run; see gestyle-client load).
+  // ceiling beside a real run; see gestyle-client load): the same reactor,
+  // worker hand-off, coalescing and, at the model rate, message sizes as a
+  // real stream, and a stated latency of one token stride less a frame.
   bool echo = false;
 };
 
@@ -61,6 +63,20 @@ struct ServiceCounters {
   std::atomic<int64_t> clips_in_progress{0};
   std::atomic<int64_t> errors[17] = {};  // by grpc::StatusCode
   LatencyHistogram frame_latency;
+  // Where a stream's time goes (gestyle_stream_stage_seconds): per input
+  // block, its wait for a worker and its task (the config's apart); per output
+  // message, its wait for the stream's previous write and its own write; per
+  // output frame, from the read of the block that completed it to its write
+  // done.
+  LatencyHistogram stage_queued;
+  LatencyHistogram stage_configure;
+  LatencyHistogram stage_model;
+  LatencyHistogram stage_write_wait;
+  LatencyHistogram stage_write;
+  LatencyHistogram stage_total;
+  DepthHistogram worker_queue;      // tasks ahead of each new stream task
+  DepthHistogram writes_in_flight;  // seen by each write as it starts
+  std::atomic<int64_t> writes_in_flight_now{0};
 };
 
 class StylizeReactor;

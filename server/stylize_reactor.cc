@@ -4,6 +4,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "gestyle/model/config.h"
 #include "gestyle/wire/poses.h"
 #include "grpc/grpc.h"
 #include "log.h"
@@ -106,14 +107,32 @@ void StylizeReactor::OnReadDone(bool ok) {
                                  "stream closed before a config message"));
       return;
     }
-    service_->pool().Submit([this] { FlushTail(); });
+    Submit(&StylizeReactor::FlushTail);
     return;
   }
-  if (!configured_) {
-    service_->pool().Submit([this] { Configure(); });
-  } else {
-    service_->pool().Submit([this] { ProcessBlock(); });
-  }
+  Submit(configured_ ? &StylizeReactor::ProcessBlock
+                     : &StylizeReactor::Configure);
+}
+
+void StylizeReactor::Submit(void (StylizeReactor::*task)()) {
+  ServiceCounters& counters = service_->mutable_counters();
+  // A stream's set-up (the style's bank, the session's buffers) is timed
+  // apart from its per-block work.
+  LatencyHistogram* const stage = task == &StylizeReactor::Configure
+                                      ? &counters.stage_configure
+                                      : &counters.stage_model;
+  auto run = [this, task, &counters, stage] {
+    const absl::Time start = absl::Now();
+    counters.stage_queued.Observe(
+        absl::ToDoubleSeconds(start - block_received_));
+    (this->*task)();
+    // `this` may be gone once the task has finished the stream.
+    stage->Observe(absl::ToDoubleSeconds(absl::Now() - start));
+  };
+  const int ahead = task == &StylizeReactor::Configure
+                        ? service_->pool().SubmitDeferred(std::move(run))
+                        : service_->pool().Submit(std::move(run));
+  counters.worker_queue.Observe(ahead);
 }
 
 void StylizeReactor::Configure() {
@@ -143,9 +162,10 @@ absl::Status StylizeReactor::ApplyConfig() {
   v1::StylizeResponse response;
   if (service_->options().echo) {
     // Transport-only mode for measuring the serving ceiling: poses come back
-    // unchanged, with no model work and no latency.
+    // unchanged, with no model work, in the real path's batches (EchoBlock).
     style_id_ = "(echo)";
-    *response.mutable_ready() = wire::MakeStreamReady(*settings, "echo", 0);
+    *response.mutable_ready() = wire::MakeStreamReady(
+        *settings, "echo", model::kFramesPerTokenStride - 1);
   } else {
     if (absl::Status s = OpenSession(config, *settings); !s.ok()) return s;
     *response.mutable_ready() = wire::MakeStreamReady(
@@ -229,10 +249,9 @@ void StylizeReactor::ProcessBlock() {
   v1::StylizeResponse response;
   v1::PoseBlock* out = response.mutable_frames();
   if (!session_) {  // echo mode
-    *out = block;
-    next_input_frame_ += count;
+    EchoBlock(block, out);
     service_->mutable_counters().frames_in += count;
-    Enqueue(std::move(response));
+    if (out->frame_count() > 0) Enqueue(std::move(response));
     ReadNext();
     return;
   }
@@ -255,12 +274,51 @@ void StylizeReactor::ProcessBlock() {
   ReadNext();
 }
 
+void StylizeReactor::EchoBlock(const v1::PoseBlock& block, v1::PoseBlock* out) {
+  const int64_t count = block.frame_count();
+  const int rotation_floats = 4 * num_joints_;
+  for (int64_t k = 0; k < count; ++k) {
+    if (echo_held_.frame_count() == 0) {
+      echo_held_.set_first_frame(next_input_frame_);
+    }
+    echo_held_.set_frame_count(echo_held_.frame_count() + 1);
+    const auto rotations = block.rotations().begin() + k * rotation_floats;
+    echo_held_.mutable_rotations()->Add(rotations, rotations + rotation_floats);
+    const auto hips = block.hips_translations().begin() + 3 * k;
+    echo_held_.mutable_hips_translations()->Add(hips, hips + 3);
+    ++next_input_frame_;
+    // A batch ends where the session's would: on the last frame of a token
+    // stride, counted from the stream's start.
+    if ((next_input_frame_ - first_frame_) % model::kFramesPerTokenStride ==
+        0) {
+      ReleaseEcho(out);
+    }
+  }
+}
+
+void StylizeReactor::ReleaseEcho(v1::PoseBlock* out) {
+  if (echo_held_.frame_count() == 0) return;
+  if (out->frame_count() == 0) {
+    out->Swap(&echo_held_);
+  } else {
+    out->set_frame_count(out->frame_count() + echo_held_.frame_count());
+    out->mutable_rotations()->Add(echo_held_.rotations().begin(),
+                                  echo_held_.rotations().end());
+    out->mutable_hips_translations()->Add(
+        echo_held_.hips_translations().begin(),
+        echo_held_.hips_translations().end());
+  }
+  echo_held_.Clear();
+}
+
 void StylizeReactor::FlushTail() {
   absl::Status status;
   v1::StylizeResponse response;
   if (session_) {
     status = session_->Finish();
     DrainSession(response.mutable_frames());
+  } else {
+    ReleaseEcho(response.mutable_frames());
   }
   if (response.frames().frame_count() > 0) Enqueue(std::move(response));
   {
@@ -285,6 +343,7 @@ void StylizeReactor::DrainSession(v1::PoseBlock* out) {
 
 void StylizeReactor::Enqueue(v1::StylizeResponse response) {
   const v1::StylizeResponse* to_start = nullptr;
+  const absl::Time now = absl::Now();
   {
     absl::MutexLock lock(&mu_);
     if (finished_ || cancelled_ || stall_cancelled_) return;
@@ -296,11 +355,11 @@ void StylizeReactor::Enqueue(v1::StylizeResponse response) {
     const int64_t bytes = static_cast<int64_t>(response.ByteSizeLong());
     unsent_bytes_ += bytes;
     if (response.has_frames() && writes_.size() > 1 &&
-        writes_.back().has_frames() &&
-        static_cast<int>(writes_.back().frames().frame_count()) <
+        writes_.back().response.has_frames() &&
+        static_cast<int>(writes_.back().response.frames().frame_count()) <
             kMaxCoalescedFrames) {
-      write_bytes_.back() += bytes;
-      v1::PoseBlock* back = writes_.back().mutable_frames();
+      writes_.back().bytes += bytes;
+      v1::PoseBlock* back = writes_.back().response.mutable_frames();
       const v1::PoseBlock& add = response.frames();
       back->set_frame_count(back->frame_count() + add.frame_count());
       back->mutable_rotations()->Add(add.rotations().begin(),
@@ -309,14 +368,24 @@ void StylizeReactor::Enqueue(v1::StylizeResponse response) {
                                              add.hips_translations().end());
       return;
     }
-    writes_.push_back(std::move(response));
-    write_bytes_.push_back(bytes);
+    writes_.push_back({std::move(response), bytes, now, block_received_});
     if (write_in_flight_) return;
     write_in_flight_ = true;
-    last_write_progress_ = absl::Now();
-    to_start = &writes_.front();
+    to_start = BeginWriteLocked();
   }
   StartWrite(to_start);
+}
+
+const v1::StylizeResponse* StylizeReactor::BeginWriteLocked() {
+  ServiceCounters& counters = service_->mutable_counters();
+  write_started_ = absl::Now();
+  last_write_progress_ = write_started_;
+  counters.stage_write_wait.Observe(
+      absl::ToDoubleSeconds(write_started_ - writes_.front().handed_over));
+  counters.writes_in_flight.Observe(
+      counters.writes_in_flight_now.fetch_add(1, std::memory_order_relaxed) +
+      1);
+  return &writes_.front().response;
 }
 
 void StylizeReactor::OnWriteDone(bool ok) {
@@ -326,14 +395,22 @@ void StylizeReactor::OnWriteDone(bool ok) {
   grpc::Status status;
   {
     absl::MutexLock lock(&mu_);
+    ServiceCounters& counters = service_->mutable_counters();
+    const absl::Time now = absl::Now();
+    counters.writes_in_flight_now.fetch_sub(1, std::memory_order_relaxed);
+    counters.stage_write.Observe(absl::ToDoubleSeconds(now - write_started_));
+    const PendingWrite& done = writes_.front();
+    if (ok && done.response.has_frames()) {
+      counters.stage_total.Observe(
+          absl::ToDoubleSeconds(now - done.first_received),
+          done.response.frames().frame_count());
+    }
+    unsent_bytes_ -= done.bytes;
     writes_.pop_front();
-    unsent_bytes_ -= write_bytes_.front();
-    write_bytes_.pop_front();
-    last_write_progress_ = absl::Now();
+    last_write_progress_ = now;
     if (!ok) {
       // The client went away; nothing more can be delivered.
       writes_.clear();
-      write_bytes_.clear();
       unsent_bytes_ = 0;
       cancelled_ = true;
       if (!finish_pending_) {
@@ -343,7 +420,7 @@ void StylizeReactor::OnWriteDone(bool ok) {
       }
     }
     if (!writes_.empty()) {
-      to_start = &writes_.front();
+      to_start = BeginWriteLocked();
     } else {
       write_in_flight_ = false;
       if (finish_pending_ && !finished_ && !task_running_) {
@@ -412,9 +489,8 @@ void StylizeReactor::ExpireIfIdle(absl::Time now, absl::Duration timeout) {
       service_->CountError(grpc::StatusCode::RESOURCE_EXHAUSTED);
       // Free the queued output now; the front is the write in flight.
       while (writes_.size() > 1) {
+        unsent_bytes_ -= writes_.back().bytes;
         writes_.pop_back();
-        unsent_bytes_ -= write_bytes_.back();
-        write_bytes_.pop_back();
       }
     } else if (finish_pending_ || task_running_ || write_in_flight_ ||
                now - last_activity_ < timeout) {

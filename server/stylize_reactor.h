@@ -70,8 +70,21 @@ class StylizeReactor final
   void Enqueue(v1::StylizeResponse response);
   void RequestFinish(const grpc::Status& status);
   void ReadNext();
+  // Queues `task` on the stream pool, recording the queue's depth.
+  void Submit(void (StylizeReactor::*task)());
+  // Starts the write of writes_.front(); under mu_, with the write then
+  // started by the caller once mu_ is released.
+  const v1::StylizeResponse* BeginWriteLocked()
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Copies every ready frame of the session into `out` (wire joint order).
   void DrainSession(v1::PoseBlock* out);
+  // Echo mode: holds the block's frames and moves each finished batch of
+  // model::kFramesPerTokenStride frames into `out`, so that echo writes the
+  // messages a real stream at the model rate would (one batch per token
+  // stride, its first frame held kFramesPerTokenStride - 1 frames: the
+  // latency echo states), only without the model work.
+  void EchoBlock(const v1::PoseBlock& block, v1::PoseBlock* out);
+  void ReleaseEcho(v1::PoseBlock* out);  // the frames held, at the end
 
   GestyleServiceImpl* const service_;
   grpc::CallbackServerContext* const context_;
@@ -83,17 +96,25 @@ class StylizeReactor final
   std::optional<stylize::StreamSession> session_;
   std::vector<int> wire_to_joint_;  // wire joint i -> skeleton joint
   std::vector<Eigen::Quaterniond> frame_rotations_;
+  v1::PoseBlock echo_held_;  // echo mode: frames of the batch not yet due
   int num_joints_ = 0;
   int64_t next_input_frame_ = 0;  // absolute (StreamConfig.start_frame)
   int64_t first_frame_ = 0;       // StreamConfig.start_frame
   absl::Time block_received_;     // of the message being processed
   bool configured_ = false;
 
+  // A message waiting to be written (the front one: being written).
+  struct PendingWrite {
+    v1::StylizeResponse response;
+    int64_t bytes = 0;          // serialized size counted in unsent_bytes_
+    absl::Time handed_over;     // first enqueued
+    absl::Time first_received;  // read of the oldest block it holds output of
+  };
+
   absl::Mutex mu_;
-  std::deque<v1::StylizeResponse> writes_ ABSL_GUARDED_BY(mu_);
-  // Serialized size counted for each entry of writes_, and their sum.
-  std::deque<int64_t> write_bytes_ ABSL_GUARDED_BY(mu_);
-  int64_t unsent_bytes_ ABSL_GUARDED_BY(mu_) = 0;
+  std::deque<PendingWrite> writes_ ABSL_GUARDED_BY(mu_);
+  int64_t unsent_bytes_ ABSL_GUARDED_BY(mu_) = 0;  // sum of writes_' bytes
+  absl::Time write_started_ ABSL_GUARDED_BY(mu_);  // of the front write
   // No read outstanding because unsent_bytes_ passed the bound; OnWriteDone
   // resumes reading.
   bool read_paused_ ABSL_GUARDED_BY(mu_) = false;

@@ -28,8 +28,13 @@ class WorkerPool {
   WorkerPool(const WorkerPool&) = delete;
   WorkerPool& operator=(const WorkerPool&) = delete;
 
-  // Queues `task` (never refuses; for an unbounded pool).
-  void Submit(absl::AnyInvocable<void() &&> task);
+  // Queues `task` (never refuses; for an unbounded pool). Returns how many
+  // tasks were already waiting.
+  int Submit(absl::AnyInvocable<void() &&> task);
+  // Queues `task` behind every task Submit queued, now or later: for work
+  // that may take milliseconds (opening a stream), which must not hold up
+  // the short per-message tasks of streams already running.
+  int SubmitDeferred(absl::AnyInvocable<void() &&> task);
   // Queues `task` unless max_queued tasks are already waiting; false (and
   // `task` dropped unrun) when the queue is full.
   bool TrySubmit(absl::AnyInvocable<void() &&> task);
@@ -44,6 +49,7 @@ class WorkerPool {
   const int nice_;
   absl::Mutex mu_;
   std::deque<absl::AnyInvocable<void() &&>> queue_ ABSL_GUARDED_BY(mu_);
+  std::deque<absl::AnyInvocable<void() &&>> deferred_ ABSL_GUARDED_BY(mu_);
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   std::vector<std::thread> threads_;
 };

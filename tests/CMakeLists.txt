@@ -59,11 +59,38 @@ find_package(nlohmann_json 3 REQUIRED)
 gestyle_test(gestyle_cli_test
   cli/cli_test.cc
   cli/eval_cli_test.cc
+  cli/view_cli_test.cc
 )
 target_link_libraries(gestyle_cli_test PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(gestyle_cli_test PRIVATE
   GESTYLE_CLI="$<TARGET_FILE:gestyle>")
 add_dependencies(gestyle_cli_test gestyle)
+
+# The option library every binary parses with (common/options), and the
+# command line of all four binaries run as a user would.
+gestyle_test(gestyle_options_test
+  common/options/options_test.cc
+  common/command_line_test.cc
+)
+target_link_libraries(gestyle_options_test PRIVATE gestyle_options
+                      gestyle_testing_process)
+if(TARGET gestyle-train)
+  set(gestyle_train_bin "$<TARGET_FILE:gestyle-train>")
+else()
+  set(gestyle_train_bin "")
+endif()
+target_compile_definitions(gestyle_options_test PRIVATE
+  GESTYLE_CLI="$<TARGET_FILE:gestyle>"
+  GESTYLE_CLIENT_BIN="$<TARGET_FILE:gestyle-client>"
+  GESTYLE_SERVER_BIN="$<TARGET_FILE:gestyle-server>"
+  GESTYLE_TRAIN_BIN="${gestyle_train_bin}"
+  GESTYLE_DEFAULT_MODEL="${GESTYLE_DEFAULT_MODEL}"
+  GESTYLE_EXPECTED_VERSION="${PROJECT_VERSION}"
+  GESTYLE_EXPECTED_BUILD_TYPE="${CMAKE_BUILD_TYPE}")
+add_dependencies(gestyle_options_test gestyle gestyle-client gestyle-server)
+if(TARGET gestyle-train)
+  add_dependencies(gestyle_options_test gestyle-train)
+endif()
 
 # Metrics, protocol and the `gestyle eval` / `gestyle metrics` commands.
 gestyle_test(gestyle_eval_test
@@ -83,7 +110,7 @@ add_executable(gestyle_server_test
   server/service_test.cc
   server/style_registry_test.cc
 )
-target_link_libraries(gestyle_server_test PRIVATE gestyle_server_lib
+target_link_libraries(gestyle_server_test PRIVATE gestyle_server_lib gestyle_client_lib
                       gestyle_testing GTest::gtest_main GTest::gmock)
 gtest_discover_tests(gestyle_server_test DISCOVERY_TIMEOUT 120
                      PROPERTIES LABELS server)

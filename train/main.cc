@@ -6,6 +6,7 @@
 #include <iostream>
 
 #include "absl/status/status.h"
+#include "gestyle/options/options.h"
 #include "train/options.h"
 #include "train/trainer.h"
 
@@ -23,12 +24,17 @@ int main(int argc, char** argv) {
   const absl::StatusOr<gestyle::train::ParsedCommandLine> parsed =
       gestyle::train::ParseCommandLine(argc, argv);
   if (!parsed.ok()) {
-    std::cerr << "gestyle-train: " << parsed.status().message() << "\n\n"
-              << gestyle::train::Usage();
+    std::cerr << "gestyle-train: " << parsed.status().message()
+              << "\n(gestyle-train --help lists the commands, gestyle-train "
+                 "COMMAND --help their options)\n";
     return 2;
   }
   if (parsed->command == Command::kHelp) {
-    std::cout << gestyle::train::Usage();
+    (argc < 2 ? std::cerr : std::cout) << parsed->help;
+    return argc < 2 ? 2 : 0;
+  }
+  if (parsed->command == Command::kVersion) {
+    std::cout << gestyle::options::VersionText("gestyle-train") << "\n";
     return 0;
   }
   gestyle::train::InstallInterruptHandler();

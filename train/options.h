@@ -80,20 +80,24 @@ inline constexpr int64_t kDefaultSteps = 2000;
 inline constexpr int kDefaultAutoencoderBatch = 32;
 inline constexpr int kDefaultTransformerBatch = 8;
 
-enum class Command { kHelp, kAutoencoder, kTransformer };
+enum class Command { kHelp, kVersion, kAutoencoder, kTransformer };
 
 struct ParsedCommandLine {
   Command command = Command::kHelp;
+  std::string help;  // kHelp: the help of the command asked about
   AutoencoderOptions autoencoder;
   TransformerOptions transformer;
 };
 
-// InvalidArgument naming the option on an unknown option, a missing or
-// malformed value, or a missing required option. "--help" / "-h" (or no
-// arguments) give Command::kHelp.
+// Parsed with gestyle_options, as in the other gestyle binaries.
+// InvalidArgument naming the option on an unknown option (with the closest
+// name), a missing, repeated or malformed value, or a missing required
+// option. "-h"/"--help" (or no arguments) give Command::kHelp, "--version"
+// Command::kVersion.
 absl::StatusOr<ParsedCommandLine> ParseCommandLine(int argc,
                                                    const char* const* argv);
 
+// The command list (`gestyle-train --help`).
 std::string Usage();
 
 // argv joined with spaces, arguments holding shell metacharacters quoted.

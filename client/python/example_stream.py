@@ -28,13 +28,12 @@ import os
 import sys
 import time
 
-import gestyle_bvh
-import gestyle_client as gc
+import gestyle
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--server", default=gc.DEFAULT_SERVER)
+    parser.add_argument("--server", default=gestyle.DEFAULT_SERVER)
     parser.add_argument("--in", dest="content", required=True, help="content BVH")
     parser.add_argument("--style", action="append", default=[],
                         help="a style clip (BVH) or a registered style id; "
@@ -51,10 +50,10 @@ def main() -> int:
     parser.add_argument("-o", "--out", required=True, help="output BVH")
     parser.add_argument("--lookahead", type=int, default=0,
                         help="lookahead tokens 0..20 (default 0)")
-    parser.add_argument("--method", default="soft", choices=sorted(gc.METHODS))
+    parser.add_argument("--method", default="soft", choices=sorted(gestyle.METHODS))
     parser.add_argument("--realtime", action="store_true",
                         help="hand frames over at the clip's rate")
-    parser.add_argument("--resume-window", type=int, default=gc.DEFAULT_RESUME_WINDOW,
+    parser.add_argument("--resume-window", type=int, default=gestyle.DEFAULT_RESUME_WINDOW,
                         help="input frames kept for a resume (default %(default)s)")
     parser.add_argument("--tls-ca", help="use TLS, verifying the server with these roots")
     parser.add_argument("--tls-cert", help="client certificate (mTLS)")
@@ -66,7 +65,7 @@ def main() -> int:
     args = parser.parse_args()
     if args.strength is not None:
         try:
-            gc.check_strength(args.strength)
+            gestyle.check_strength(args.strength)
         except ValueError as e:
             parser.error(f"--strength: {e}")
     files = list(args.style_bvh)
@@ -77,7 +76,7 @@ def main() -> int:
         (files if is_file else ids).append(value)
     for directory in args.style_dir:
         try:
-            files.extend(gc.style_dir_clips(directory))
+            files.extend(gestyle.style_dir_clips(directory))
         except ValueError as e:
             parser.error(f"--style-dir: {e}")
     if not files and not ids and not args.compose:
@@ -94,25 +93,25 @@ def main() -> int:
     if args.auth_token_file:
         auth_token = read(args.auth_token_file).decode().strip()
 
-    content = gestyle_bvh.read(args.content)
+    content = gestyle.bvh.read(args.content)
     resumes = []
-    with gc.Client(args.server, root_certificates=read(args.tls_ca),
-                   certificate_chain=read(args.tls_cert),
-                   private_key=read(args.tls_key),
-                   tls_server_name=args.tls_server_name, auth_token=auth_token,
-                   resume_window=args.resume_window) as client:
+    tls = None
+    if args.tls_ca:
+        tls = gestyle.TLS(root_certificates=read(args.tls_ca),
+                          certificate_chain=read(args.tls_cert),
+                          private_key=read(args.tls_key),
+                          server_name=args.tls_server_name)
+    elif args.tls_cert or args.tls_key or args.tls_server_name:
+        parser.error("--tls-cert, --tls-key and --tls-server-name need --tls-ca")
+    with gestyle.Client(args.server, token=auth_token, tls=tls,
+                        resume_window=args.resume_window) as client:
         if not files and not args.compose and len(ids) == 1:
             style_id = ids[0]
         else:
-            clips = []
-            for path in files:
-                # utf-8-sig: a byte-order mark is not part of the clip.
-                with open(path, encoding="utf-8-sig") as f:
-                    clips.append(f.read())
             name = args.name or "+".join(
                 os.path.splitext(os.path.basename(p))[0] for p in files[:3]) \
                 or "composed"
-            info = client.register_style(clips=clips, name=name,
+            info = client.register_style(files, name=name,
                                          compose=ids + args.compose)
             style_id = info.style_id
             clip_count = max(1, info.clips)
@@ -130,25 +129,24 @@ def main() -> int:
                     delay = start + f / content.fps - time.monotonic()
                     if delay > 0:
                         time.sleep(delay)
-                rotations, hips = content.pose(f)
+                pose = content.pose(f)
                 sent_at.append(time.monotonic())
-                yield gc.Frame(rotations, hips)
+                yield pose
 
         poses = []
         latencies = []
-        for out in client.stylize_stream(
-                live_poses(), style_id, input_fps=content.fps,
-                method=args.method, lookahead=args.lookahead,
-                strength=args.strength,
-                skeleton_bvh=content.skeleton_header(),
+        for out in client.stylize(
+                live_poses(), style_id, skeleton=content, method=args.method,
+                lookahead=args.lookahead, strength=args.strength,
                 on_ready=lambda r: ready.update(latency=r.latency_frames,
                                                 names=list(r.joint_names),
-                                                strength=r.strength),
+                                                strength=r.strength,
+                                                fps=r.input_fps),
                 on_resume=resumes.append):
             now = time.monotonic()
             trigger = min(out.index + ready["latency"], len(sent_at) - 1)
             latencies.append((now - sent_at[trigger]) * 1e3)
-            poses.append((out.rotations, out.hips_translation))
+            poses.append(out)
 
     if ready.get("names") != [j.name for j in content.joints]:
         print("example_stream: the server's joint order differs from the clip's",
@@ -166,7 +164,8 @@ def main() -> int:
               f"{r.resent_from}")
     latencies.sort()
     print(f"stylized {len(poses)} frames -> {args.out}; server latency "
-          f"{ready['latency']} frames, strength {ready['strength']:g}; "
+          f"{ready['latency']} frames at {ready['fps']:g} fps, strength "
+          f"{ready['strength']:g}; "
           f"measured p50 "
           f"{latencies[len(latencies) // 2]:.2f} ms, max {latencies[-1]:.2f} ms")
     return 0
@@ -175,6 +174,6 @@ def main() -> int:
 if __name__ == "__main__":
     try:
         sys.exit(main())
-    except gc.GestyleError as e:
+    except gestyle.GestyleError as e:
         print(f"example_stream: {e}", file=sys.stderr)
         sys.exit(1)

@@ -18,7 +18,7 @@ for c in bow bye byebye guide respond; do
       C=$DATA/dataset-1_${c}_normal_001.bvh
       S=$DATA/dataset-1_${s}_${st}_001.bvh
       for m in soft adain; do
-        $G stylize --model "$MODEL" --content "$C" --style "$S" -o "$TMP/r.bvh" --method $m >/dev/null
+        $G stylize --model "$MODEL" --content "$C" --style "$S" -o "$TMP/r.bvh" --method $m --lookahead 20 >/dev/null
         a=$($G metrics --content "$C" --style "$S" --result "$TMP/r.bvh" --trim 0 --json | mean)
         b=$($G metrics --content "$S" --style "$S" --result "$TMP/r.bvh" --trim 0 --json | mean)
         printf '%s_normal_001\t%s_%s_001\t%s\t%s\t%s\n' "$c" "$s" "$st" "$m" "$a" "$b"

@@ -19,11 +19,14 @@
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
 #include "testing/data.h"
+#include "testing/files.h"
 
 namespace gestyle {
 namespace {
 
 namespace fs = std::filesystem;
+using ::gestyle::testing::ReadAll;
+using ::gestyle::testing::ShellQuote;
 using ::testing::AllOf;
 using ::testing::HasSubstr;
 using ::testing::MatchesRegex;
@@ -34,27 +37,6 @@ struct Result {
   std::string out;
   std::string err;
 };
-
-std::string ReadAll(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
-// Single-quoted for the shell.
-std::string Quote(const std::string& s) {
-  std::string q(1, '\'');
-  for (char c : s) {
-    if (c == '\'') {
-      q.append("'\\''");
-    } else {
-      q.push_back(c);
-    }
-  }
-  q.push_back('\'');
-  return q;
-}
 
 class CliTest : public ::testing::Test {
  protected:
@@ -70,11 +52,11 @@ class CliTest : public ::testing::Test {
   fs::path Temp(const std::string& name) const { return dir_ / name; }
 
   Result Gestyle(const std::vector<std::string>& args) const {
-    std::string cmd = Quote(GESTYLE_CLI);
-    for (const std::string& a : args) cmd.append(" ").append(Quote(a));
+    std::string cmd = ShellQuote(GESTYLE_CLI);
+    for (const std::string& a : args) cmd.append(" ").append(ShellQuote(a));
     const fs::path out = Temp("stdout.txt"), err = Temp("stderr.txt");
-    cmd.append(" >").append(Quote(out.string()));
-    cmd.append(" 2>").append(Quote(err.string()));
+    cmd.append(" >").append(ShellQuote(out.string()));
+    cmd.append(" 2>").append(ShellQuote(err.string()));
     const int status = std::system(cmd.c_str());
     Result r;
     r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
@@ -148,8 +130,12 @@ TEST_F(CliTest, StylizeNamesABadInputFile) {
 TEST_F(CliTest, StylizeUsageErrors) {
   const std::string out = Temp("out.bvh").string();
   const std::vector<std::vector<std::string>> bad = {
-      {"stylize", "--content", Clip("bye_normal_001"), "--style",
-       Clip("bye_happy_001"), "-o", out},  // no model
+      // (no model is fine: the shipped one; tests/common/command_line_test)
+      {"stylize", "--random-init", "3", "--content", Clip("bye_normal_001"),
+       "--content", Clip("bye_old_001"), "--style", Clip("bye_happy_001"), "-o",
+       out},  // one content only
+      {"stylize", "--random-init", "3", "--content", Clip("bye_normal_001"),
+       "--stlye", Clip("bye_happy_001"), "-o", out},  // typo
       {"stylize", "--random-init", "3", "--model", "m.safetensors", "--content",
        Clip("bye_normal_001"), "--style", Clip("bye_happy_001"), "-o", out},
       {"stylize", "--random-init", "3", "--content", Clip("bye_normal_001"),

@@ -15,33 +15,16 @@
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
 #include "testing/data.h"
+#include "testing/files.h"
 
 namespace gestyle {
 namespace {
 
 namespace fs = std::filesystem;
+using ::gestyle::testing::ReadAll;
+using ::gestyle::testing::ShellQuote;
 using ::testing::HasSubstr;
 using ::testing::StartsWith;
-
-std::string ReadFile(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
-std::string ShellQuote(const std::string& s) {
-  std::string q(1, '\'');
-  for (char c : s) {
-    if (c == '\'') {
-      q.append("'\\''");
-    } else {
-      q.push_back(c);
-    }
-  }
-  q.push_back('\'');
-  return q;
-}
 
 class EvalLibraryCliTest : public ::testing::Test {
  protected:
@@ -71,7 +54,7 @@ class EvalLibraryCliTest : public ::testing::Test {
     cmd.append(" >").append(ShellQuote((dir_ / "out.txt").string()));
     cmd.append(" 2>").append(ShellQuote((dir_ / "err.txt").string()));
     const int status = std::system(cmd.c_str());
-    *err = ReadFile(dir_ / "err.txt");
+    *err = ReadAll(dir_ / "err.txt");
     return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   }
   std::vector<std::string> Base() const {
@@ -101,7 +84,7 @@ TEST_F(EvalLibraryCliTest, SweepWritesTheGroundTruthTables) {
                "--markdown", md.string(), "--sweep-svg", sweep.string()});
   std::string err;
   ASSERT_EQ(Gestyle(args, &err), 0) << err;
-  const nlohmann::json j = nlohmann::json::parse(ReadFile(json_path));
+  const nlohmann::json j = nlohmann::json::parse(ReadAll(json_path));
   EXPECT_EQ(j["style_library"], "leave-one-content-out");
   EXPECT_EQ(j["contents"], nlohmann::json::array({"point", "wave-both-hands"}));
   EXPECT_EQ(j["strengths"].size(), 3u);
@@ -128,7 +111,7 @@ TEST_F(EvalLibraryCliTest, SweepWritesTheGroundTruthTables) {
               content.substr(0, content.find('_')));
     EXPECT_EQ(p["references"].size(), 1u);
   }
-  const std::string text = ReadFile(md);
+  const std::string text = ReadAll(md);
   for (const char* heading :
        {"Ground truth, leave-one-content-out style library (2 pairs)",
         "| content (unchanged) |", "| auto-encoder reconstruction |",
@@ -136,7 +119,7 @@ TEST_F(EvalLibraryCliTest, SweepWritesTheGroundTruthTables) {
         "Strength sweep"}) {
     EXPECT_THAT(text, HasSubstr(heading));
   }
-  const std::string svg = ReadFile(sweep);
+  const std::string svg = ReadAll(sweep);
   EXPECT_THAT(svg, StartsWith("<svg xmlns=\"http://www.w3.org/2000/svg\""));
   EXPECT_THAT(svg, HasSubstr("<polyline"));
   EXPECT_THAT(svg, HasSubstr("content (unchanged)"));

@@ -5,9 +5,9 @@ find_package(nlohmann_json 3 REQUIRED)
 
 add_executable(gestyle_client_test
   endpoints_test.cc
-  flags_test.cc
   latency_test.cc
   resume_test.cc
+  server_metrics_test.cc
   style_library_test.cc
   wire_test.cc
 )
@@ -56,6 +56,34 @@ if(TARGET gestyle-server)
   endif()
   gtest_discover_tests(gestyle_replicas_test DISCOVERY_TIMEOUT 120
                        PROPERTIES LABELS integration TIMEOUT 60)
+
+  # The Python package as a user installs it: a fresh venv
+  # (--system-site-packages), pip install --no-build-isolation --no-index,
+  # then Client against a live gestyle-server. Fails (never skips) when the
+  # venv or the install fails.
+  set(gestyle_venv_python ${GESTYLE_PYTHON})
+  if(NOT gestyle_venv_python)
+    set(gestyle_venv_python /usr/bin/python3)
+  endif()
+  add_test(NAME gestyle_python_package_test
+    COMMAND ${gestyle_venv_python}
+            ${CMAKE_CURRENT_SOURCE_DIR}/python_package_test.py
+            --source-dir ${CMAKE_SOURCE_DIR}
+            --server-bin $<TARGET_FILE:gestyle-server>
+            --python ${gestyle_venv_python})
+  set_tests_properties(gestyle_python_package_test PROPERTIES
+    LABELS "integration;python" TIMEOUT 300)
 else()
   message(STATUS "Client integration tests skipped: no gestyle-server target")
+endif()
+
+# The Python package's tests that need no server (fps snapping, the BVH
+# reader), on the package as CMake lays it out.
+if(TARGET gestyle_python_client)
+  add_test(NAME gestyle_python_unit_test
+    COMMAND ${CMAKE_COMMAND} -E env PYTHONPATH=${GESTYLE_PYTHON_CLIENT_DIR}
+            ${GESTYLE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python_package_test.py
+            --unit-only --source-dir ${CMAKE_SOURCE_DIR})
+  set_tests_properties(gestyle_python_unit_test PROPERTIES
+    LABELS "client;python" TIMEOUT 60)
 endif()

@@ -97,6 +97,8 @@ TEST_F(ClientIntegrationTest, StylizeWritesContentSkeletonWithStreamedPoses) {
   EXPECT_THAT(r.out, HasSubstr("already registered"));  // from --styles-dir
   EXPECT_THAT(r.out, HasSubstr("stylized " +
                                std::to_string(content.num_frames) + " frames"));
+  // The default lookahead, the same as `gestyle stylize`'s.
+  EXPECT_THAT(r.out, HasSubstr("lookahead 0,"));
   EXPECT_THAT(r.out, HasSubstr("server latency:"));
   EXPECT_THAT(r.out, HasSubstr("p99"));
 

@@ -64,8 +64,9 @@ class ConnectFlagsTest : public ::testing::Test {
     words_.push_back(std::move(words));
     ptrs_.emplace_back();
     for (std::string& w : words_.back()) ptrs_.back().push_back(w.data());
-    absl::StatusOr<Flags> flags =
-        Flags::Parse(ptrs_.back(), ConnectionFlagSpecs());
+    absl::StatusOr<options::Values> flags =
+        options::Command("gestyle-client test", "", ConnectionFlagSpecs())
+            .Parse(ptrs_.back());
     if (!flags.ok()) return flags.status();
     return ConnectOptionsFromFlags(*flags);
   }
@@ -123,7 +124,7 @@ TEST_F(ConnectFlagsTest, RefusesInconsistentOptionsNamingThem) {
 }
 
 TEST(WithConnectionFlagsTest, PutsTheCommonOptionsFirst) {
-  const std::vector<FlagSpec> specs =
+  const std::vector<options::Option> specs =
       WithConnectionFlags({{"json", "", "as JSON"}});
   ASSERT_EQ(specs.size(), ConnectionFlagSpecs().size() + 1);
   EXPECT_EQ(specs.front().name, "server");

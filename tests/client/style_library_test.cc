@@ -21,20 +21,21 @@ using ::testing::ElementsAre;
 using ::testing::HasSubstr;
 using ::testing::IsEmpty;
 
-std::vector<FlagSpec> Specs() {
-  std::vector<FlagSpec> specs = StyleFlagSpecs();
+std::vector<options::Option> Specs() {
+  std::vector<options::Option> specs = StyleFlagSpecs();
   specs.push_back({"out", "FILE", ""});
   return specs;
 }
 
-absl::StatusOr<Flags> Parse(std::vector<std::string> words) {
+absl::StatusOr<options::Values> Parse(std::vector<std::string> words) {
   static std::vector<std::vector<std::string>> keep;
   static std::vector<std::vector<char*>> ptrs;
-  static const std::vector<FlagSpec> specs = Specs();
+  static const options::Command command("gestyle-client test", "", Specs(),
+                                        "FILE ...");
   keep.push_back(std::move(words));
   ptrs.emplace_back();
   for (std::string& w : keep.back()) ptrs.back().push_back(w.data());
-  return Flags::Parse(ptrs.back(), specs);
+  return command.Parse(ptrs.back());
 }
 
 class StyleLibraryTest : public ::testing::Test {
@@ -68,7 +69,7 @@ TEST_F(StyleLibraryTest, StyleValuesAreFilesOrIds) {
 }
 
 TEST_F(StyleLibraryTest, OneIdAloneIsUsedAsItIs) {
-  absl::StatusOr<Flags> f = Parse({"--style", "00ab"});
+  absl::StatusOr<options::Values> f = Parse({"--style", "00ab"});
   ASSERT_TRUE(f.ok());
   absl::StatusOr<StyleSelection> s = StyleSelectionFromFlags(*f);
   ASSERT_TRUE(s.ok()) << s.status();
@@ -81,7 +82,7 @@ TEST_F(StyleLibraryTest, FilesDirectoriesAndIdsMakeOneLibrary) {
   const std::string b = Write("lib/b.bvh", "clip b");
   const std::string c = Write("lib/C.BVH", "clip c");
   Write("lib/notes.txt", "not a clip");
-  absl::StatusOr<Flags> f =
+  absl::StatusOr<options::Values> f =
       Parse({"--style", a, "--style-dir", (dir_ / "lib").string(), "--style",
              "00ab", "--compose", "00cd"});
   ASSERT_TRUE(f.ok());
@@ -101,7 +102,7 @@ TEST_F(StyleLibraryTest, LibraryNames) {
   const std::string a = Write("happy.bvh", "x");
   Write("tired/one.bvh", "y");
   const auto name = [&](std::vector<std::string> words) {
-    absl::StatusOr<Flags> f = Parse(std::move(words));
+    absl::StatusOr<options::Values> f = Parse(std::move(words));
     EXPECT_TRUE(f.ok());
     absl::StatusOr<StyleSelection> s = StyleSelectionFromFlags(*f);
     EXPECT_TRUE(s.ok()) << s.status();
@@ -132,7 +133,7 @@ TEST_F(StyleLibraryTest, BadSourcesNameTheOptionAndPath) {
       {{"--out", "x"}, {"give a style"}},
   };
   for (const Case& c : cases) {
-    absl::StatusOr<Flags> f = Parse(c.words);
+    absl::StatusOr<options::Values> f = Parse(c.words);
     ASSERT_TRUE(f.ok());
     absl::StatusOr<StyleSelection> s = StyleSelectionFromFlags(*f);
     ASSERT_FALSE(s.ok()) << c.words[1];

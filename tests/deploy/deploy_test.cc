@@ -81,18 +81,20 @@ std::vector<std::string> Words(absl::string_view line) {
   return absl::StrSplit(line, ' ', absl::SkipWhitespace());
 }
 
-// Every ABSL_FLAG the server defines.
+std::string FlagName(absl::string_view arg);
+
+// Every flag `gestyle-server --help` lists, as FlagName spells it.
 std::set<std::string> ServerFlags() {
+  const ProcessResult r = RunProcess({GESTYLE_SERVER_BIN, "--help"}, 20s);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
   std::set<std::string> names;
-  const std::regex flag(R"(ABSL_FLAG\(\s*[^,]+,\s*(\w+)\s*,)");
-  for (const auto& e : fs::directory_iterator(Source("server"))) {
-    if (e.path().extension() != ".cc") continue;
-    const std::string text = ReadText(e.path());
-    for (std::sregex_iterator it(text.begin(), text.end(), flag), end;
-         it != end; ++it) {
-      names.insert((*it)[1]);
-    }
+  const std::regex flag(R"(^\s+(?:-\w, )?(--[a-z][a-z0-9-]*))");
+  for (absl::string_view line : absl::StrSplit(r.out, '\n')) {
+    const std::string text(line);
+    std::smatch m;
+    if (std::regex_search(text, m, flag)) names.insert(FlagName(m[1].str()));
   }
+  EXPECT_GT(names.size(), 20u) << r.out;
   return names;
 }
 
@@ -168,25 +170,28 @@ json YamlText(const std::string& text) {
   return docs;
 }
 
-// Starts the server with `args` followed by what a test machine needs
-// instead (free loopback ports, the random model, the bundled styles, a
-// temporary bank directory; later flags win), so every flag name and value
-// in `args` is parsed. Fails the test unless it starts and then drains
-// cleanly on SIGTERM.
+// Starts the server with `args`, those of them a test machine must replace
+// swapped for its own (free loopback ports, the random model, the bundled
+// styles, a temporary bank directory; the server refuses a flag given
+// twice), so every other flag name and value in `args` is parsed. Fails
+// the test unless it starts and then drains cleanly on SIGTERM.
 void ExpectServerStartsWith(const std::vector<std::string>& args) {
   const fs::path bank = fs::temp_directory_path() /
                         ("gestyle-deploy-bank-" + std::to_string(getpid()));
+  const std::vector<std::string> replacements = {
+      std::string("--listen=127.0.0.1:0"),
+      std::string("--metrics-listen=127.0.0.1:0"),
+      std::string("--health-listen=127.0.0.1:0"),
+      std::string("--random-init=7"),
+      "--styles-dir=" + (BundledDir() / "styles").string(),
+      "--bank-dir=" + bank.string()};
+  std::set<std::string> replaced = {"model"};  // --random-init instead
+  for (const std::string& o : replacements) replaced.insert(FlagName(o));
   std::vector<std::string> argv = {GESTYLE_SERVER_BIN};
-  argv.insert(argv.end(), args.begin(), args.end());
-  for (const std::string& o :
-       {std::string("--listen=127.0.0.1:0"),
-        std::string("--metrics-listen=127.0.0.1:0"),
-        std::string("--health-listen=127.0.0.1:0"),
-        std::string("--random-init=7"),
-        "--styles-dir=" + (BundledDir() / "styles").string(),
-        "--bank-dir=" + bank.string()}) {
-    argv.push_back(o);
+  for (const std::string& a : args) {
+    if (!replaced.count(FlagName(a))) argv.push_back(a);
   }
+  argv.insert(argv.end(), replacements.begin(), replacements.end());
   absl::StatusOr<std::unique_ptr<ServerProcess>> server =
       ServerProcess::Start(argv, 20s);
   ASSERT_TRUE(server.ok()) << server.status();
@@ -278,8 +283,9 @@ TEST(DockerfileTest, CopiesAndRunsOnlyWhatTheRepositoryHas) {
 
 TEST(DockerfileTest, ShipsTheModelTheServerDefaultsTo) {
   // The image copies the path the server's default --model names.
-  EXPECT_THAT(ReadText(Source("server/CMakeLists.txt")),
-              HasSubstr("${CMAKE_SOURCE_DIR}/models/default.safetensors"));
+  const ProcessResult help = RunProcess({GESTYLE_SERVER_BIN, "--help"}, 20s);
+  EXPECT_THAT(help.out,
+              HasSubstr(Source("models/default.safetensors").string() + ")"));
   if (!fs::exists(Source("models/default.safetensors"))) {
     GTEST_SKIP() << "models/default.safetensors is not in the tree yet: "
                     "deploy/Dockerfile cannot build the image until the "
@@ -742,7 +748,7 @@ TEST_F(ManifestTest, EnvoyHashesTheStyleHeaderOntoTheHeadlessService) {
   // The header both clients send.
   EXPECT_THAT(ReadText(Source("client/rpc.h")),
               HasSubstr("\"" + header + "\""));
-  EXPECT_THAT(ReadText(Source("client/python/gestyle_client.py")),
+  EXPECT_THAT(ReadText(Source("client/python/gestyle/client.py")),
               HasSubstr("\"" + header + "\""));
   const json& deployment = Get("Deployment", "gestyle-envoy");
   EXPECT_EQ(deployment.at("spec")
@@ -789,8 +795,9 @@ TEST_F(ManifestTest, KustomizeRendersBothDirectories) {
 // --------------------------------------------------------------- systemd
 
 struct Unit {
-  std::map<std::string, std::string> service;  // last value of each key
-  std::vector<std::string> exec_start;
+  std::map<std::string, std::string> service;      // last value of each key
+  std::map<std::string, std::string> environment;  // Environment=NAME=VALUE
+  std::vector<std::string> exec_start;  // ${NAME} expanded from environment
 };
 
 Unit ReadUnit() {
@@ -805,8 +812,25 @@ Unit ReadUnit() {
     const size_t eq = line.find('=');
     if (section != "[Service]" || eq == std::string::npos) continue;
     u.service[line.substr(0, eq)] = line.substr(eq + 1);
+    if (line.substr(0, eq) == "Environment") {
+      const std::string assignment = line.substr(eq + 1);
+      const size_t inner = assignment.find('=');
+      if (inner != std::string::npos) {
+        u.environment[assignment.substr(0, inner)] =
+            assignment.substr(inner + 1);
+      }
+    }
     if (line.substr(0, eq) == "ExecStart")
       u.exec_start = Words(line.substr(eq + 1));
+  }
+  const std::regex var(R"(\$\{(\w+)\})");
+  for (std::string& word : u.exec_start) {
+    std::smatch m;
+    while (std::regex_search(word, m, var)) {
+      EXPECT_TRUE(u.environment.count(m[1].str()))
+          << word << ": no Environment=" << m[1].str() << " in the unit";
+      word.replace(m.position(0), m.length(0), u.environment[m[1].str()]);
+    }
   }
   return u;
 }

@@ -1,19 +1,14 @@
 // Prometheus endpoint and bearer-token checks, on an in-process server.
-#include <arpa/inet.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
-#include <unistd.h>
-
 #include <map>
 #include <sstream>
 #include <string>
 
-#include "absl/strings/numbers.h"
-#include "absl/strings/str_split.h"
+#include "absl/strings/str_cat.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "metrics.h"
 #include "server_fixture.h"
+#include "server_metrics.h"
 
 namespace gestyle::server {
 namespace {
@@ -24,44 +19,18 @@ using testing::ReadText;
 using testing::ServerFixture;
 using testing::SkeletonOnly;
 
-// GET http://127.0.0.1:port/path with a plain socket; the body, or "" on
-// failure.
-std::string HttpGet(int port, const std::string& path) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(static_cast<uint16_t>(port));
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0) {
-    ::close(fd);
-    return "";
-  }
-  const std::string request =
-      "GET " + path + " HTTP/1.0\r\nHost: localhost\r\n\r\n";
-  if (::write(fd, request.data(), request.size()) !=
-      static_cast<ssize_t>(request.size())) {
-    ::close(fd);
-    return "";
-  }
-  std::string response;
-  char buf[4096];
-  for (ssize_t n; (n = ::read(fd, buf, sizeof(buf))) > 0;)
-    response.append(buf, n);
-  ::close(fd);
-  const size_t body = response.find("\r\n\r\n");
-  return body == std::string::npos ? "" : response.substr(body + 4);
-}
-
-// Prometheus text format: "name{labels} value" lines -> value.
-std::map<std::string, double> ParseMetrics(const std::string& text) {
+// The page's samples by series, "name" or "name{labels}" (labels sorted).
+std::map<std::string, double> ScrapeMetrics(int port) {
   std::map<std::string, double> out;
-  for (absl::string_view line : absl::StrSplit(text, '\n')) {
-    if (line.empty() || line[0] == '#') continue;
-    const size_t space = line.rfind(' ');
-    if (space == absl::string_view::npos) continue;
-    double value = 0;
-    if (absl::SimpleAtod(line.substr(space + 1), &value)) {
-      out[std::string(line.substr(0, space))] = value;
+  absl::StatusOr<std::string> page =
+      client::FetchMetricsPage(absl::StrCat("127.0.0.1:", port));
+  if (!page.ok()) return out;
+  absl::StatusOr<client::MetricSamples> samples =
+      client::ParseMetricsPage(*page);
+  if (!samples.ok()) return out;
+  for (const auto& [name, series] : *samples) {
+    for (const auto& [labels, value] : series) {
+      out[labels.empty() ? name : absl::StrCat(name, "{", labels, "}")] = value;
     }
   }
   return out;
@@ -104,7 +73,7 @@ TEST_F(ServerFixture, MetricsEndpointCountsStreamsFramesAndErrors) {
   }
   std::map<std::string, double> m;
   for (int attempt = 0; attempt < 50; ++attempt) {
-    m = ParseMetrics(HttpGet((*metrics)->port(), "/metrics"));
+    m = ScrapeMetrics((*metrics)->port());
     if (m["gestyle_active_streams"] == 0 && !m.empty()) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
@@ -113,6 +82,23 @@ TEST_F(ServerFixture, MetricsEndpointCountsStreamsFramesAndErrors) {
   EXPECT_EQ(m["gestyle_frames_in_total"], content.num_frames);
   EXPECT_EQ(m["gestyle_frames_out_total"], content.num_frames);
   EXPECT_EQ(m["gestyle_frame_latency_seconds_count"], content.num_frames);
+  // Three tasks (the config, the one block, the end of input), each queued
+  // then run, the config's timed apart; every output frame's whole server
+  // time; at least two writes (the ready message and the frames), each
+  // waited for and written.
+  EXPECT_EQ(m["gestyle_stream_stage_seconds_count{stage=\"queued\"}"], 3);
+  EXPECT_EQ(m["gestyle_stream_stage_seconds_count{stage=\"configure\"}"], 1);
+  EXPECT_EQ(m["gestyle_stream_stage_seconds_count{stage=\"model\"}"], 2);
+  EXPECT_EQ(m["gestyle_worker_queue_depth_count"], 3);
+  EXPECT_EQ(m["gestyle_stream_stage_seconds_count{stage=\"total\"}"],
+            content.num_frames);
+  EXPECT_GE(m["gestyle_stream_stage_seconds_count{stage=\"write\"}"], 2);
+  EXPECT_EQ(m["gestyle_stream_stage_seconds_count{stage=\"write\"}"],
+            m["gestyle_stream_stage_seconds_count{stage=\"write_wait\"}"]);
+  EXPECT_EQ(m["gestyle_writes_in_flight_count"],
+            m["gestyle_stream_stage_seconds_count{stage=\"write\"}"]);
+  EXPECT_EQ(m["gestyle_writes_in_flight_now"], 0);
+  EXPECT_GT(m["gestyle_process_cpu_seconds_total"], 0);
   EXPECT_EQ(m["gestyle_errors_total{code=\"NOT_FOUND\"}"], 1);
   EXPECT_EQ(m["gestyle_styles"], 1);
   EXPECT_GT(m["gestyle_bank_cache_bytes"], 0);

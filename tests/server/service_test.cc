@@ -799,31 +799,57 @@ TEST_F(LimitsTest, IdleStreamIsEnded) {
 namespace gestyle::server {
 namespace {
 
-TEST_F(LimitsTest, EchoModeReturnsPosesUnchanged) {
+// Echo mode: every pose back unchanged, in the messages a real stream at the
+// model rate writes: a batch of one token stride (8 frames) as its last
+// frame arrives, the rest at the end, with the batch's wait as the stated
+// latency. Sent one frame per message (chunk 1) and as one block.
+TEST_F(LimitsTest, EchoModeReturnsPosesUnchangedInTheRealPathsBatches) {
   ServiceOptions options;
   options.echo = true;
   StartServer(options);
   const std::string text = ReadText(gestyle::testing::BundledClip(kContent));
   motion::Motion clip = *motion::ParseBvh(text, "c");
-  grpc::ClientContext ctx;
-  auto stream = stub_->Stylize(&ctx);
-  v1::StylizeRequest req;
-  req.mutable_config()->set_style_id("any");
-  req.mutable_config()->set_input_fps(clip.fps);
-  req.mutable_config()->set_skeleton_bvh(SkeletonOnly(text));
-  ASSERT_TRUE(stream->Write(req));
   const v1::PoseBlock block = MakeBlock(clip, 0, 10);
-  *req.mutable_poses() = block;
-  ASSERT_TRUE(stream->Write(req));
-  stream->WritesDone();
-  v1::StylizeResponse resp;
-  ASSERT_TRUE(stream->Read(&resp));
-  EXPECT_EQ(resp.ready().latency_frames(), 0u);
-  ASSERT_TRUE(stream->Read(&resp));
-  EXPECT_EQ(resp.frames().SerializeAsString(), block.SerializeAsString());
-  while (stream->Read(&resp)) {
+  for (const int chunk : {1, 10}) {
+    SCOPED_TRACE(chunk);
+    grpc::ClientContext ctx;
+    auto stream = stub_->Stylize(&ctx);
+    v1::StylizeRequest req;
+    req.mutable_config()->set_style_id("any");
+    req.mutable_config()->set_input_fps(clip.fps);
+    req.mutable_config()->set_skeleton_bvh(SkeletonOnly(text));
+    ASSERT_TRUE(stream->Write(req));
+    for (int first = 0; first < 10; first += chunk) {
+      *req.mutable_poses() = MakeBlock(clip, first, chunk);
+      ASSERT_TRUE(stream->Write(req));
+    }
+    v1::StylizeResponse resp;
+    ASSERT_TRUE(stream->Read(&resp));
+    EXPECT_EQ(resp.ready().latency_frames(), 7u);
+    v1::PoseBlock all;
+    std::vector<int> sizes;
+    // The batch is read before the end of input, so the two frames held
+    // cannot be coalesced into its message.
+    bool ended = false;
+    while (stream->Read(&resp)) {
+      if (!ended) {
+        stream->WritesDone();
+        ended = true;
+      }
+      ASSERT_TRUE(resp.has_frames());
+      const v1::PoseBlock& got = resp.frames();
+      EXPECT_EQ(got.first_frame(), all.frame_count());
+      sizes.push_back(static_cast<int>(got.frame_count()));
+      all.set_frame_count(all.frame_count() + got.frame_count());
+      all.mutable_rotations()->Add(got.rotations().begin(),
+                                   got.rotations().end());
+      all.mutable_hips_translations()->Add(got.hips_translations().begin(),
+                                           got.hips_translations().end());
+    }
+    EXPECT_TRUE(stream->Finish().ok());
+    EXPECT_THAT(sizes, ::testing::ElementsAre(8, 2));
+    EXPECT_EQ(all.SerializeAsString(), block.SerializeAsString());
   }
-  EXPECT_TRUE(stream->Finish().ok());
 }
 
 }  // namespace

@@ -2,8 +2,10 @@
 // it from disk in headless Chromium (Debian's /usr/bin/chromium, driven by
 // playwright-core from viewer/node_modules) and checks what a user would
 // see: each skeleton with its BVH's joint and frame counts, playback that
-// advances, a rendered (not blank) picture, and nothing fetched from
-// anywhere but the file itself.
+// starts on its own and pauses, a rendered (not blank) picture, each motion
+// labelled by its role with the style clip shown beside the results, no
+// bone up to a root that only projects the body on the floor, hand trails
+// that stand out, and nothing fetched from anywhere but the file itself.
 //
 // Environment (set by tests/CMakeLists.txt):
 //   GESTYLE_CLI         the built `gestyle` tool
@@ -30,8 +32,12 @@ const CLIPS = [
   { label: 'bye normal', file: 'data/bandai-namco-1/content/dataset-1_bye_normal_001.bvh' },
   { label: 'bye happy', file: 'data/bandai-namco-1/styles/dataset-1_bye_happy_001.bvh' },
 ].map((c) => ({ ...c, file: path.join(SOURCE, c.file) }));
-// The viewer's first two colours (viewer/src/viewer.js PALETTE).
-const COLORS = [[0x4e, 0x79, 0xa7], [0xe1, 0x57, 0x59]];
+// The viewer's first three colours (viewer/src/viewer.js PALETTE).
+// Pixels the trails of the two clips must change on screen at frame 80:
+// about 2000 as drawn; 1-pixel trails, the whole clip's at 35% opacity,
+// changed 861.
+const TRAIL_PIXELS = 1500;
+const COLORS = [[0x4e, 0x79, 0xa7], [0xe1, 0x57, 0x59], [0x59, 0xa1, 0x4f]];
 
 const { chromium } = createRequire(path.join(SOURCE, 'viewer/package.json'))('playwright-core');
 
@@ -182,16 +188,21 @@ test('each skeleton has its BVH joint and frame count', async () => {
   assert.deepEqual(pageErrors, []);
 });
 
-test('playing advances the frame, pausing holds it, clips stay in sync', async () => {
-  const start = await page.evaluate(() => ({ f: gestyleViewer.frame, p: gestyleViewer.isPlaying }));
-  assert.deepEqual(start, { f: 0, p: false });
-  await page.evaluate(() => gestyleViewer.play());
+test('the page opens playing, the button pauses and resumes, clips stay in sync', async () => {
+  await openPage(viewHtml);
+  // Nothing calls play(): the page starts on its own.
+  assert.equal(await page.evaluate(() => gestyleViewer.isPlaying), true, 'plays on open');
   await page.waitForFunction(() => window.gestyleViewer.frame >= 10, null, { timeout: 15000 });
-  assert.equal(await page.evaluate(() => gestyleViewer.isPlaying), true);
-  await page.evaluate(() => gestyleViewer.pause());
+  assert.equal(await page.textContent('.gv-play'), 'Pause');
+  await page.click('.gv-play');
+  assert.equal(await page.evaluate(() => gestyleViewer.isPlaying), false);
+  assert.equal(await page.textContent('.gv-play'), 'Play');
   const held = await page.evaluate(() => gestyleViewer.frame);
   await page.waitForTimeout(300);
   assert.equal(await page.evaluate(() => gestyleViewer.frame), held);
+  await page.click('.gv-play');
+  await page.waitForFunction((f) => window.gestyleViewer.frame !== f, held, { timeout: 15000 });
+  await page.evaluate(() => gestyleViewer.pause());
   assert.equal(await page.evaluate(() => gestyleViewer.isPlaying), false);
 
   // Past the end of the shorter clip it holds its last frame while the
@@ -233,7 +244,7 @@ test('the rendered picture is not blank and shows both skeletons', async () => {
   const variance = sum2 / n - (sum / n) ** 2;
   assert.ok(variance > 20, `luminance variance ${variance.toFixed(1)}`);
   assert.ok(colors.size > 200, `${colors.size} distinct colours`);
-  near.forEach((count, k) => assert.ok(count > 300, `skeleton ${k}: ${count} pixels of its colour`));
+  near.slice(0, CLIPS.length).forEach((count, k) => assert.ok(count > 300, `skeleton ${k}: ${count} pixels of its colour`));
 
   // The WebGL canvas itself holds a drawn scene, not just the clear colour.
   const canvas = await page.evaluate(() => {
@@ -249,6 +260,193 @@ test('the rendered picture is not blank and shows both skeletons', async () => {
     return { distinct: seen.size };
   });
   assert.ok(canvas.distinct > 100, `${canvas.distinct} distinct colours on the canvas`);
+});
+
+// Colour-matching pixels of each motion in the 3-D view of a screenshot.
+async function colourCounts(shot, colors) {
+  await page.screenshot({ path: shot });
+  const { width, height, channels, px } = decodePng(fs.readFileSync(shot));
+  const near = colors.map(() => 0);
+  for (let y = 130; y < height - 60; ++y) {
+    for (let x = 0; x < width; ++x) {
+      const i = (y * width + x) * channels;
+      colors.forEach((c, k) => {
+        if (Math.abs(px[i] - c[0]) + Math.abs(px[i + 1] - c[1]) + Math.abs(px[i + 2] - c[2]) < 90) near[k] += 1;
+      });
+    }
+  }
+  return near;
+}
+
+test('each motion is labelled by its role and the style clip is shown', async () => {
+  // As demo.sh calls it: the content, its result, the style clip.
+  const style = CLIPS[1].file;
+  const result = path.join(OUT, 'bye_normal_as_happy.bvh');
+  fs.copyFileSync(path.join(SOURCE, 'data/bandai-namco-1/styles/dataset-1_bye_old_001.bvh'), result);
+  const file = path.join(OUT, 'view-roles.html');
+  const svg = path.join(OUT, 'pose-distance-roles.svg');
+  const r = gestyle([CLIPS[0].file, result, '--style', style, '-o', file, '--plot', svg]);
+  assert.equal(r.status, 0, r.stderr);
+  await openPage(file);
+  const motions = await page.evaluate(() => window.gestyleViewer.motions);
+  assert.deepEqual(motions.map((m) => [m.role, m.caption, m.name, m.style]), [
+    ['content', 'content input', 'bye normal', null],
+    ['result', 'stylized result', 'bye normal \u00d7 happy style', 'happy'],
+    ['style', 'style clip', 'happy', null],
+  ]);
+  // The style clip is the style BVH itself, not a stand-in.
+  const styleCounts = bvhCounts(fs.readFileSync(style, 'utf8'));
+  assert.deepEqual([motions[2].file, motions[2].joints, motions[2].frames],
+    [path.basename(style), styleCounts.joints, styleCounts.frames]);
+
+  // What the page shows: the role above each skeleton's name, and in the legend.
+  const tags = await page.$$eval('.gv-label', (els) => els.map((e) => [
+    e.querySelector('.gv-role')?.textContent, e.querySelector('.gv-name')?.textContent,
+  ]));
+  assert.deepEqual(tags, [
+    ['content input', 'bye normal'],
+    ['stylized result', 'bye normal \u00d7 happy style'],
+    ['style clip', 'happy'],
+  ]);
+  const legend = await page.$$eval('.gv-legend-row', (els) => els.map((e) => e.textContent));
+  assert.match(legend[1], /^stylized result:bye normal \u00d7 happy style/);
+  assert.match(legend[2], /^style clip:happy/);
+  assert.ok(legend[2].includes(path.basename(style)), legend[2]);
+  assert.match(await page.title(), /style clip: happy/);
+
+  // All three skeletons are on screen, the style clip's label inside the view.
+  await page.evaluate(() => { gestyleViewer.pause(); gestyleViewer.seek(30); });
+  await page.waitForTimeout(200);
+  const near = await colourCounts(path.join(OUT, 'viewer-roles.png'), COLORS);
+  near.forEach((count, k) => assert.ok(count > 300, `${motions[k].label}: ${count} pixels of its colour`));
+  const box = await page.locator('.gv-label').nth(2).boundingBox();
+  assert.ok(box && box.x >= 0 && box.x + box.width <= 1280 && box.y >= 0 && box.y < 720 - 52,
+    `style clip label at ${JSON.stringify(box)}`);
+
+  // The plot says the same, in the same colours and order.
+  const plot = fs.readFileSync(svg, 'utf8');
+  const legendTexts = [...plot.matchAll(/<text x="[^"]*" y="[^"]*">([^<]*)<\/text>\n/g)].map((m) => m[1]);
+  for (const t of ['content: bye normal', 'bye normal \u00d7 happy style', 'style clip: happy']) {
+    assert.ok(legendTexts.includes(t), `plot legend ${t}: ${legendTexts.join(' | ')}`);
+  }
+  assert.deepEqual(pageErrors, []);
+
+  // One result per --style, in order; or one --style for all.
+  const two = gestyle([CLIPS[0].file, result, result, '--style', style, '--style', style,
+    '-o', path.join(OUT, 'x2.html'), '--style-labels', 'happy,again']);
+  assert.equal(two.status, 0, two.stderr);
+  assert.match(two.stdout, /bye normal \u00d7 again style/);
+  const mismatch = gestyle([CLIPS[0].file, result, result, result, '--style', style, '--style', style,
+    '-o', path.join(OUT, 'x3.html')]);
+  assert.equal(mismatch.status, 2);
+  assert.match(mismatch.stderr, /3 stylized results for 2 --style clips/);
+});
+
+// A BVH of `joints` ({name, parent, offset}, parents first) with two still
+// frames.
+function bvhText(joints) {
+  const lines = ['HIERARCHY'];
+  const write = (j, depth) => {
+    const pad = '  '.repeat(depth);
+    const root = j.parent === null;
+    lines.push(`${pad}${root ? 'ROOT' : 'JOINT'} ${j.name}`, `${pad}{`,
+      `${pad}  OFFSET ${j.offset.join(' ')}`,
+      `${pad}  CHANNELS ${root ? '6 Xposition Yposition Zposition' : '3'} Zrotation Xrotation Yrotation`);
+    const kids = joints.filter((k) => k.parent === j.name);
+    if (kids.length === 0) {
+      lines.push(`${pad}  End Site`, `${pad}  {`, `${pad}    OFFSET 0 5 0`, `${pad}  }`);
+    }
+    for (const k of kids) write(k, depth + 1);
+    lines.push(`${pad}}`);
+  };
+  write(joints[0], 0);
+  lines.push('MOTION', 'Frames: 2', 'Frame Time: 0.0333333');
+  const values = [...joints[0].offset, ...new Array(3 + 3 * (joints.length - 1)).fill(0)];
+  for (let f = 0; f < 2; ++f) lines.push(values.join(' '));
+  return `${lines.join('\n')}\n`;
+}
+
+// A pelvis with a spine and two legs, under `root` at `rootOffset` (cm).
+function body(root, pelvis) {
+  return [
+    { name: root, parent: null, offset: pelvis ? [0, 90, 0] : [0, 0, 0] },
+    ...(pelvis ? [] : [{ name: 'Pelvis', parent: root, offset: [0, 90, 0] }]),
+    { name: 'Spine', parent: pelvis ? root : 'Pelvis', offset: [0, 20, 0] },
+    { name: 'Head', parent: 'Spine', offset: [0, 40, 0] },
+    { name: 'Leg_L', parent: pelvis ? root : 'Pelvis', offset: [10, -45, 0] },
+    { name: 'Foot_L', parent: 'Leg_L', offset: [0, -44, 0] },
+    { name: 'Leg_R', parent: pelvis ? root : 'Pelvis', offset: [-10, -45, 0] },
+    { name: 'Foot_R', parent: 'Leg_R', offset: [0, -44, 0] },
+  ];
+}
+
+test('no bone is drawn up to a root that only projects the body on the floor', async () => {
+  // The bundled clips: joint_Root on the floor, Hips above it.
+  await openPage(viewHtml);
+  for (const m of await page.evaluate(() => window.gestyleViewer.motions)) {
+    assert.equal(m.groundRoot, 'joint_Root', m.name);
+    assert.deepEqual(m.bones.filter(([parent]) => parent === 'joint_Root'), [], m.name);
+    assert.ok(m.bones.some(([p, c]) => p === 'Hips' && c === 'Spine'), m.name);
+    assert.ok(m.bones.some(([p, c]) => p === 'Hips' && c === 'UpperLeg_L'), m.name);
+  }
+  // Decided by the hierarchy, not the name: a floor root called anything
+  // loses its bone; a root called joint_Root that is the pelvis keeps its
+  // bones (spine and legs hang from it).
+  const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'gestyle-roots-'));
+  try {
+    const floor = path.join(dir, 'floor_root.bvh');
+    fs.writeFileSync(floor, bvhText(body('Trajectory', false)));
+    const pelvis = path.join(dir, 'pelvis_root.bvh');
+    fs.writeFileSync(pelvis, bvhText(body('joint_Root', true)));
+    const file = path.join(OUT, 'view-roots.html');
+    const r = gestyle([floor, pelvis, '-o', file]);
+    assert.equal(r.status, 0, r.stderr);
+    await openPage(file);
+    const [a, b] = await page.evaluate(() => window.gestyleViewer.motions);
+    assert.equal(a.groundRoot, 'Trajectory');
+    assert.deepEqual(a.bones.filter(([parent]) => parent === 'Trajectory'), []);
+    assert.ok(a.bones.some(([p, c]) => p === 'Pelvis' && c === 'Leg_L'));
+    assert.equal(b.groundRoot, null);
+    assert.deepEqual(b.bones.filter(([parent]) => parent === 'joint_Root').map(([, c]) => c).sort(),
+      ['Leg_L', 'Leg_R', 'Spine']);
+    assert.deepEqual(pageErrors, []);
+  } finally {
+    fs.rmSync(dir, { recursive: true, force: true });
+  }
+});
+
+test('hand trails are thick and opaque enough to see', async () => {
+  const file = path.join(OUT, 'view-trails.html');
+  const r = gestyle([...CLIPS.map((c) => c.file), '-o', file]);
+  assert.equal(r.status, 0, r.stderr);
+  await openPage(file);
+  // On screen: turning the trails off changes many pixels, strongly.
+  await page.evaluate(() => { gestyleViewer.pause(); gestyleViewer.seek(80); });
+  await page.waitForTimeout(200);
+  const on = decodePng(await page.screenshot());
+  const toggle = page.locator('label', { hasText: 'hand trails' }).locator('input');
+  await toggle.uncheck();
+  await page.waitForTimeout(200);
+  const off = decodePng(await page.screenshot());
+  await toggle.check();
+  let changed = 0;
+  for (let i = 0; i < on.px.length; i += on.channels) {
+    const d = Math.abs(on.px[i] - off.px[i]) + Math.abs(on.px[i + 1] - off.px[i + 1]) +
+      Math.abs(on.px[i + 2] - off.px[i + 2]);
+    if (d > 80) changed += 1;
+  }
+  assert.ok(changed > TRAIL_PIXELS, `${changed} pixels show the trails`);
+
+  const styles = await page.evaluate(() => window.gestyleViewer.trails());
+  assert.equal(styles.length, CLIPS.length);
+  for (const hands of styles) {
+    assert.equal(hands.length, 2);
+    for (const { recent, full } of hands) {
+      assert.ok(recent.width >= 3 && recent.opacity === 1, JSON.stringify(recent));
+      assert.ok(full.width >= 2 && full.opacity >= 0.5, JSON.stringify(full));
+    }
+  }
+  assert.deepEqual(pageErrors, []);
 });
 
 test('labels cannot break out of the page', async () => {

@@ -1,12 +1,15 @@
 // Entry point. A page written by `gestyle view` carries its motions in
 // <script type="application/json" id="gestyle-motions">
-//   {"motions": [{"name": "...", "bvh": "HIERARCHY..."}, ...]}
+//   {"motions": [{"name": "...", "bvh": "HIERARCHY...",
+//                 "role": "content" | "result" | "style" (optional),
+//                 "style": "..." (a result's style clip), "file": "..."},
+//                ...]}
 // </script>
 // Without that element the page offers a file picker for local BVH files.
 //
 // window.gestyleViewer is a read-only handle for scripts and tests.
 import { Motion } from './motion.js';
-import { Viewer } from './viewer.js';
+import { ROLES, Viewer } from './viewer.js';
 
 let viewer = null;
 let described = Object.freeze([]);
@@ -15,10 +18,21 @@ let status = { ready: false, error: null };
 function describe(m) {
   return Object.freeze({
     name: m.name,
+    role: m.role,
+    // The role as the page says it ("stylized result"), and the whole label.
+    caption: m.role ? ROLES[m.role] : null,
+    label: m.fullName,
+    style: m.style,
+    file: m.file,
     joints: m.joints.length,
     frames: m.frames,
     fps: m.fps,
     hands: Object.freeze(m.hands.map((b) => b.name)),
+    // A root that only projects the body onto the floor, drawn without a
+    // bone to its child; null when the root is part of the body.
+    groundRoot: m.groundRoot ? m.groundRoot.name : null,
+    // The bones drawn, as [parent, child] joint names (end sites ENDSITE).
+    bones: Object.freeze(m.links.map(([child, parent]) => Object.freeze([parent.name, child.name]))),
   });
 }
 
@@ -32,6 +46,8 @@ const api = {
   get fps() { return viewer ? viewer.fps : 0; },
   get time() { return viewer ? viewer.time : 0; },
   get isPlaying() { return viewer ? viewer.playing : false; },
+  // What each motion's hand trails are drawn with, read from their materials.
+  trails() { return viewer ? viewer.trailStyles() : []; },
   // Each motion's own frame index at the current time.
   motionFrames() { return viewer ? viewer.motions.map((m) => viewer.motionFrame(m)) : []; },
   play() { if (viewer) viewer.play(); },
@@ -54,10 +70,17 @@ function start(app, entries) {
   status = { ready: false, error: null };
   try {
     if (entries.length === 0) throw new Error('no motions to show');
-    const motions = entries.map((e) => new Motion(String(e.name), String(e.bvh)));
+    const motions = entries.map((e) => {
+      const m = new Motion(String(e.name), String(e.bvh));
+      m.role = Object.prototype.hasOwnProperty.call(ROLES, e.role) ? e.role : null;
+      m.style = m.role === 'result' && e.style != null ? String(e.style) : null;
+      m.file = e.file != null ? String(e.file) : null;
+      m.fullName = m.role ? `${ROLES[m.role]}: ${m.name}` : m.name;
+      return m;
+    });
     viewer = new Viewer(app, motions);
     described = Object.freeze(motions.map(describe));
-    document.title = `gestyle view: ${motions.map((m) => m.name).join(' | ')}`;
+    document.title = `gestyle view: ${motions.map((m) => m.fullName).join(' | ')}`;
     status = { ready: true, error: null };
   } catch (err) {
     const text = err && err.message ? err.message : String(err);

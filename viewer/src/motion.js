@@ -61,6 +61,33 @@ export function findPair(joints, part) {
   return pick.L && pick.R ? pick : null;
 }
 
+// Whether `root` only projects the body onto the floor (Bandai's joint_Root,
+// a "reference" or "trajectory" root) rather than being part of it, judged
+// from the skeleton as it stands at frame 0 (`bones` and their world
+// positions `pose`): the root has a single child joint; the root is at the
+// floor (within 5% of the skeleton's height of its lowest point), its child
+// at least a quarter of the height above it, and some other joint (a foot)
+// back down near the floor. A pelvis root has the legs as children; an
+// upper-body skeleton rooted at its pelvis has nothing back at the floor.
+export function isGroundProjection(root, bones, pose) {
+  const children = root.children.filter((c) => c.isBone && !isEndSite(c));
+  if (children.length !== 1) return false;
+  const child = children[0];
+  let floor = Infinity, top = -Infinity, rootY = NaN, childY = NaN;
+  bones.forEach((b, i) => {
+    const y = pose[i].y;
+    floor = Math.min(floor, y);
+    top = Math.max(top, y);
+    if (b === root) rootY = y;
+    if (b === child) childY = y;
+  });
+  const height = top - floor;
+  if (!(height > 0)) return false;
+  const feet = bones.some((b, i) => b !== root && b !== child &&
+    pose[i].y - floor <= 0.1 * height);
+  return rootY - floor <= 0.05 * height && childY - rootY >= 0.25 * height && feet;
+}
+
 export class Motion {
   // Throws an Error naming `name` when the text is not a BVH that BVHLoader
   // reads consistently.
@@ -172,5 +199,11 @@ export class Motion {
       ? [this.shoulders.L.getWorldPosition(new Vector3()),
          this.shoulders.R.getWorldPosition(new Vector3())]
       : null;
+    this.groundRoot = isGroundProjection(this.root, this.bones, this.pose0) ? this.root : null;
+    // The bones to draw, [child, parent]: every joint to its parent but the
+    // pelvis to a ground-projection root.
+    this.links = this.bones
+      .filter((b) => b.parent && b.parent.isBone && b.parent !== this.groundRoot)
+      .map((b) => [b, b.parent]);
   }
 }

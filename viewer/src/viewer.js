@@ -1,11 +1,14 @@
 // The scene: motions side by side on a floor grid, played on one clock.
 import {
   AmbientLight, BufferAttribute, BufferGeometry, Color, DirectionalLight,
-  Group, HemisphereLight, InstancedMesh, Line, LineBasicMaterial, Matrix4,
-  MeshStandardMaterial, PerspectiveCamera, Scene, SkeletonHelper,
+  Group, HemisphereLight, InstancedMesh, LineBasicMaterial, LineSegments, Matrix4,
+  MeshStandardMaterial, PerspectiveCamera, Scene,
   SphereGeometry, Vector3, WebGLRenderer, GridHelper,
 } from 'three';
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
+import { LineMaterial } from 'three/examples/jsm/lines/LineMaterial.js';
+import { LineSegments2 } from 'three/examples/jsm/lines/LineSegments2.js';
+import { LineSegmentsGeometry } from 'three/examples/jsm/lines/LineSegmentsGeometry.js';
 import { CSS2DObject, CSS2DRenderer } from 'three/examples/jsm/renderers/CSS2DRenderer.js';
 
 // Same order as the SVG plot of `gestyle view --plot`, so a clip has one
@@ -17,6 +20,38 @@ export const PALETTE = [
 
 // Trail length: the last second of each hand's path.
 const TRAIL_SECONDS = 1.0;
+// Hand trails, widths in CSS pixels: the last second bold and opaque, the
+// whole clip thinner and half transparent, so both read at a glance.
+const TRAIL_RECENT = { width: 5, opacity: 1 };
+const TRAIL_FULL = { width: 2, opacity: 0.7 };
+
+// What a motion is in the `gestyle view` call, as the page says it.
+export const ROLES = Object.freeze({
+  content: 'content input',
+  result: 'stylized result',
+  style: 'style clip',
+});
+
+// A polyline of points (x, y, z, ...) as line segments (p0 p1, p1 p2, ...).
+function segmentsOf(points) {
+  const n = Math.max(0, points.length / 3 - 1);
+  const out = new Float32Array(6 * n);
+  for (let k = 0; k < n; ++k) {
+    out.set(points.subarray(3 * k, 3 * k + 6), 6 * k);
+  }
+  return out;
+}
+
+function trailLine(segments, color, style) {
+  const geometry = new LineSegmentsGeometry().setPositions(segments);
+  const material = new LineMaterial({
+    color, linewidth: style.width, opacity: style.opacity,
+    transparent: style.opacity < 1,
+  });
+  const line = new LineSegments2(geometry, material);
+  line.frustumCulled = false;
+  return line;
+}
 
 function niceStep(x) {
   const p = Math.pow(10, Math.floor(Math.log10(x)));
@@ -74,6 +109,8 @@ export class Viewer {
     this.seekTime(0);
     this._last = performance.now();
     this.renderer.setAnimationLoop((now) => this._tick(now));
+    // Opens playing; the button, space or pause() stop it.
+    this.play();
   }
 
   _layout() {
@@ -123,26 +160,36 @@ export class Viewer {
       m.color = new Color(PALETTE[i % PALETTE.length]);
       m.outer.position.x = (i - (n - 1) / 2) * spacing;
       this.scene.add(m.outer);
-      m.helper = new SkeletonHelper(m.root);
-      m.helper.setColors(m.color, m.color);
-      this.scene.add(m.helper);
+      // Bones as SkeletonHelper draws them (world space, over the joints),
+      // but only those of m.links: none up to a ground-projection root.
+      const boneGeometry = new BufferGeometry();
+      boneGeometry.setAttribute('position',
+        new BufferAttribute(new Float32Array(6 * m.links.length), 3));
+      m.boneLines = new LineSegments(boneGeometry, new LineBasicMaterial({
+        color: m.color, depthTest: false, depthWrite: false, transparent: true,
+      }));
+      m.boneLines.frustumCulled = false;
+      this.scene.add(m.boneLines);
       m.spheres = new InstancedMesh(sphere,
         new MeshStandardMaterial({ color: m.color, roughness: 0.6 }), m.joints.length);
       m.spheres.frustumCulled = false;
       this.scene.add(m.spheres);
       m.trails = m.handPaths.map((path, k) => {
-        const geometry = new BufferGeometry();
-        geometry.setAttribute('position', new BufferAttribute(path, 3));
-        const shade = m.color.clone().offsetHSL(0, 0, k === 0 ? 0.18 : -0.12);
-        const full = new Line(geometry,
-          new LineBasicMaterial({ color: shade, transparent: true, opacity: 0.35 }));
-        const recent = new Line(geometry, new LineBasicMaterial({ color: shade }));
-        full.frustumCulled = false;
-        recent.frustumCulled = false;
+        const shade = m.color.clone().offsetHSL(0, 0, k === 0 ? 0.06 : -0.14);
+        const segments = segmentsOf(path);
+        const full = trailLine(segments, shade, TRAIL_FULL);
+        // The last second, copied out of `segments` at every frame.
+        const span = Math.max(1, Math.round(TRAIL_SECONDS * m.fps));
+        const recent = trailLine(new Float32Array(6 * span), shade, TRAIL_RECENT);
         m.inner.add(full, recent);
-        return { full, recent };
+        return { full, recent, segments, span };
       });
-      const tag = el('div', { className: 'gv-label', textContent: m.name });
+      const tag = el('div', {
+        className: m.role ? `gv-label gv-role-${m.role}` : 'gv-label',
+      }, m.role
+        ? [el('span', { className: 'gv-role', textContent: ROLES[m.role] }),
+           el('span', { className: 'gv-name', textContent: m.name })]
+        : [m.name]);
       tag.style.setProperty('--gv-color', PALETTE[i % PALETTE.length]);
       m.label = new CSS2DObject(tag);
       m.label.position.set(0, m.bounds.yMax + 0.08 * height, 0);
@@ -208,22 +255,38 @@ export class Viewer {
       const sw = el('span', { className: 'gv-swatch' });
       sw.style.background = PALETTE[i % PALETTE.length];
       legend.append(el('div', { className: 'gv-legend-row' }, [
-        sw, el('span', { textContent: m.name }),
+        sw,
+        ...(m.role ? [el('span', { className: 'gv-legend-role', textContent: `${ROLES[m.role]}:` })] : []),
+        el('span', { className: 'gv-legend-name', textContent: m.name }),
         el('span', {
           className: 'gv-legend-meta',
-          textContent: `${m.joints.length} joints, ${m.frames} frames at ${+m.fps.toFixed(3)} fps` +
+          textContent: (m.file ? `${m.file}, ` : '') +
+            `${m.joints.length} joints, ${m.frames} frames at ${+m.fps.toFixed(3)} fps` +
             (m.hands.length ? '' : ', no hand joints found'),
         }),
       ]));
     });
+    const grounded = [...new Set(this.motions.filter((m) => m.groundRoot).map((m) => m.groundRoot.name))];
     legend.append(el('div', {
       className: 'gv-legend-note',
-      textContent: `Trails: both hands over the last ${TRAIL_SECONDS} s (faint: whole clip). ` +
-        'Drag to orbit, wheel to zoom, space to play, arrows to step.',
+      textContent: `Hand trails: the last ${TRAIL_SECONDS} s (thin: whole clip). ` +
+        (grounded.length ? `${grounded.join(', ')}: ground projection, a dot without a bone. ` : '') +
+        'Drag to orbit, wheel to zoom, space to play/pause, arrows to step.',
     }));
     this.container.append(legend);
     this.legend = legend;
     this._updatePlayButton();
+  }
+
+  // Per motion, per hand: the width (CSS px) and opacity of the recent and
+  // the whole-clip trail, as their materials have them.
+  trailStyles() {
+    const style = (line) => ({
+      width: line.material.linewidth, opacity: line.material.opacity, visible: line.visible,
+    });
+    return this.motions.map((m) => m.trails.map((t) => ({
+      recent: style(t.recent), full: style(t.full),
+    })));
   }
 
   setTrailsVisible(on) {
@@ -291,9 +354,22 @@ export class Viewer {
         m.spheres.setMatrixAt(j, m4.makeTranslation(v.x, v.y, v.z));
       });
       m.spheres.instanceMatrix.needsUpdate = true;
+      const bones = m.boneLines.geometry.attributes.position;
+      m.links.forEach(([child, parent], k) => {
+        child.getWorldPosition(v);
+        v.toArray(bones.array, 6 * k);
+        parent.getWorldPosition(v);
+        v.toArray(bones.array, 6 * k + 3);
+      });
+      bones.needsUpdate = true;
       const end = Math.floor(f + 1e-6);
-      const start = Math.max(0, end - Math.round(TRAIL_SECONDS * m.fps));
-      for (const t of m.trails) t.recent.geometry.setDrawRange(start, end - start + 1);
+      for (const t of m.trails) {
+        const start = Math.max(0, end - t.span);
+        const buffer = t.recent.geometry.attributes.instanceStart.data;
+        buffer.array.set(t.segments.subarray(6 * start, 6 * end));
+        buffer.needsUpdate = true;
+        t.recent.geometry.instanceCount = end - start;
+      }
     }
     const frame = this.frame;
     if (Number(this.scrub.value) !== frame) this.scrub.value = String(frame);

@@ -347,6 +347,8 @@ absl::StatusOr<Metrics> ScoreSignals(const Signals& content,
   const int tc = content.frames(), ts = style.frames();
   const int tr = ResultFrames(content, result, options.definition);
   const int result_end = tr - trim;
+  m.result_clip_frames = tr;
+  m.style_clip_frames = ts;
   m.result_frames = std::max(0, result_end - trim);
   m.style_frames = std::max(0, ts - 2 * trim);
   m.content_frames = ContentSpan(tc, tr, trim, options.definition).second;
@@ -367,6 +369,21 @@ absl::StatusOr<Metrics> ScoreSignals(const Signals& content,
   m.content = Summarize(m.content_errors);
   m.style = Summarize(m.style_errors);
   return m;
+}
+
+std::string_view StyleErrorUnit(Definition definition) {
+  return definition == Definition::kReference ? "m/s" : "m";
+}
+
+int MinStyleFrames(Definition definition) {
+  return kStyleWindow + (definition == Definition::kReference ? 2 : 1);
+}
+
+std::optional<int> LargestStyleTrim(const Metrics& m) {
+  const int spare = std::min(m.result_clip_frames, m.style_clip_frames) -
+                    MinStyleFrames(m.definition);
+  if (spare < 0) return std::nullopt;
+  return std::min(spare / 2, kMaxTrim);
 }
 
 absl::StatusOr<Metrics> ComputeMetrics(const motion::Motion& content,

@@ -597,11 +597,7 @@ class Parser {
     }
     // Exporters print the frame time rounded (0.0333333 for 30 fps); take
     // the integer rate it stands for, or resampling drifts over long clips.
-    motion->fps = 1.0 / frame_time;
-    if (const double nearest = std::round(motion->fps);
-        nearest >= 1 && std::abs(motion->fps - nearest) <= 1e-5 * nearest) {
-      motion->fps = nearest;
-    }
+    motion->fps = SnapFps(1.0 / frame_time);
 
     // The claimed count must be backed by the text before it sizes storage:
     // each frame needs its own line and, per channel, a digit and a
@@ -804,6 +800,14 @@ bool IsToken(absl::string_view name) {
 }
 
 }  // namespace
+
+double SnapFps(double fps) {
+  const double nearest = std::round(fps);
+  if (nearest >= 1 && std::abs(fps - nearest) <= kFpsSnapTolerance * nearest) {
+    return nearest;
+  }
+  return fps;
+}
 
 absl::StatusOr<Motion> ParseBvh(std::string_view text, std::string_view source,
                                 const BvhLimits& limits) {

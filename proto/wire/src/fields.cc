@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "gestyle/model/config.h"
+#include "gestyle/motion/bvh.h"
 #include "gestyle/stylize/stream_session.h"
 #include "gestyle/stylize/transfer.h"
 
@@ -61,8 +62,11 @@ absl::Status CheckInputFps(double fps, absl::string_view field) {
 
 absl::StatusOr<double> InputFpsFromWire(double fps, absl::string_view field) {
   if (fps == 0) return model::kModelFps;
-  if (absl::Status s = CheckInputFps(fps, field); !s.ok()) return s;
-  return fps;
+  // Snapped before the range check: 1000.001 is 1000, as a clip read with
+  // a rounded Frame Time would be. A refusal names the value sent.
+  const double snapped = motion::SnapFps(fps);
+  if (!CheckInputFps(snapped, field).ok()) return CheckInputFps(fps, field);
+  return snapped;
 }
 
 absl::Status CheckStrength(float strength, absl::string_view field) {

@@ -267,6 +267,61 @@ TEST(ReferenceMetricsTest, ShortClipsHaveNoStyleError) {
   EXPECT_THAT(m.content.mean, Optional(DoubleNear(0.0, 1e-12)));
 }
 
+TEST(MetricsTest, MinStyleFramesIsTheShortestClipWithAStyleWindow) {
+  for (const Definition d : {Definition::kReference, Definition::kPaperText}) {
+    SCOPED_TRACE(DefinitionName(d));
+    const int n = MinStyleFrames(d);
+    const Metrics enough =
+        Score(Sweep(n), Sweep(n), Sweep(n), Options(d, /*trim=*/0));
+    EXPECT_EQ(enough.result_windows, 1);
+    EXPECT_EQ(enough.style_windows, 1);
+    EXPECT_THAT(enough.style.mean, Optional(DoubleNear(0.0, 1e-9)));
+    const Metrics short_result =
+        Score(Sweep(n), Sweep(n), Sweep(n - 1), Options(d, /*trim=*/0));
+    EXPECT_EQ(short_result.result_windows, 0);
+    EXPECT_EQ(short_result.style.mean, std::nullopt);
+    const Metrics short_style =
+        Score(Sweep(n), Sweep(n - 1), Sweep(n), Options(d, /*trim=*/0));
+    EXPECT_EQ(short_style.style_windows, 0);
+    EXPECT_EQ(short_style.style.mean, std::nullopt);
+  }
+  EXPECT_EQ(MinStyleFrames(Definition::kReference), kStyleWindow + 2);
+  EXPECT_EQ(MinStyleFrames(Definition::kPaperText), kStyleWindow + 1);
+}
+
+TEST(MetricsTest, LargestStyleTrimIsTheLastTrimThatScoresStyle) {
+  // 200 frames: none at the default trim 60, (200 - 130) / 2 = 35 at most.
+  const Metrics by_default = Score(Sweep(200), Sweep(400), Sweep(200));
+  EXPECT_EQ(by_default.result_clip_frames, 200);
+  EXPECT_EQ(by_default.style_clip_frames, 400);
+  EXPECT_EQ(by_default.style.mean, std::nullopt);
+  ASSERT_THAT(LargestStyleTrim(by_default), Optional(35));
+  const Metrics at_largest =
+      Score(Sweep(200), Sweep(400), Sweep(200),
+            Options(Definition::kReference, /*trim=*/35));
+  EXPECT_EQ(at_largest.result_windows, 1);
+  EXPECT_NE(at_largest.style.mean, std::nullopt);
+  const Metrics one_more = Score(Sweep(200), Sweep(400), Sweep(200),
+                                 Options(Definition::kReference, /*trim=*/36));
+  EXPECT_EQ(one_more.result_windows, 0);
+  // The shorter side decides; a result longer than its content is cut.
+  EXPECT_THAT(LargestStyleTrim(Score(Sweep(300), Sweep(140), Sweep(300))),
+              Optional(5));
+  EXPECT_THAT(LargestStyleTrim(Score(Sweep(150), Sweep(400), Sweep(300))),
+              Optional(10));
+  EXPECT_EQ(LargestStyleTrim(Score(Sweep(129), Sweep(400), Sweep(129))),
+            std::nullopt);
+  EXPECT_THAT(
+      LargestStyleTrim(Score(Sweep(129), Sweep(400), Sweep(129), PaperText())),
+      Optional(0));
+}
+
+TEST(MetricsTest, ErrorsHaveUnits) {
+  EXPECT_EQ(kContentErrorUnit, "m");
+  EXPECT_EQ(StyleErrorUnit(Definition::kReference), "m/s");
+  EXPECT_EQ(StyleErrorUnit(Definition::kPaperText), "m");
+}
+
 TEST(PaperTextMetricsTest, ContentErrorUsesEveryFrame) {
   const Metrics m =
       Score(Sweep(300), Still(300), RaisedSweep(300), PaperText());

@@ -9,6 +9,7 @@
 #include <fstream>
 #include <functional>
 #include <optional>
+#include <regex>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -26,11 +27,14 @@
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
 #include "testing/data.h"
+#include "testing/files.h"
 
 namespace gestyle::eval {
 namespace {
 
 namespace fs = std::filesystem;
+using ::gestyle::testing::ReadAll;
+using ::gestyle::testing::ShellQuote;
 using ::testing::AllOf;
 using ::testing::ElementsAre;
 using ::testing::Field;
@@ -766,26 +770,6 @@ TEST_F(RenamedDataTest, SwapRowsCarryCopyingDiagnostics) {
 
 // ---------------------------------------------------------- the CLI
 
-std::string ReadAll(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
-std::string Quote(const std::string& s) {
-  std::string q = "'";
-  for (char c : s) {
-    if (c == '\'') {
-      q.append("'\\''");
-    } else {
-      q.push_back(c);
-    }
-  }
-  q.push_back('\'');
-  return q;
-}
-
 class EvalCliTest : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -797,10 +781,10 @@ class EvalCliTest : public ::testing::Test {
   void TearDown() override { fs::remove_all(dir_); }
 
   int Gestyle(const std::vector<std::string>& args, std::string* err) {
-    std::string cmd = Quote(GESTYLE_CLI);
-    for (const std::string& a : args) absl::StrAppend(&cmd, " ", Quote(a));
-    absl::StrAppend(&cmd, " >", Quote((dir_ / "out.txt").string()), " 2>",
-                    Quote((dir_ / "err.txt").string()));
+    std::string cmd = ShellQuote(GESTYLE_CLI);
+    for (const std::string& a : args) absl::StrAppend(&cmd, " ", ShellQuote(a));
+    absl::StrAppend(&cmd, " >", ShellQuote((dir_ / "out.txt").string()), " 2>",
+                    ShellQuote((dir_ / "err.txt").string()));
     const int status = std::system(cmd.c_str());
     *err = ReadAll(dir_ / "err.txt");
     return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
@@ -913,6 +897,109 @@ TEST_F(EvalCliTest, MetricsPrintsTheSixFigures) {
   }
   EXPECT_EQ(j["content"]["mean"], 0.0);
   EXPECT_GT(j["style"]["result_windows"], 0);
+}
+
+// Every "mean X", "worst X" and "w25 X" of `text` with X "n/a" or a number
+// and its unit (m, m/s); the count of figures checked in *figures.
+void ExpectUnitsOnEveryFigure(const std::string& text, int* figures) {
+  static const std::regex kFigure(
+      R"((mean|worst|w25) (n/a|(-?[0-9.]+(e[-+][0-9]+)?) (\S+)))");
+  *figures = 0;
+  for (auto it = std::sregex_iterator(text.begin(), text.end(), kFigure);
+       it != std::sregex_iterator(); ++it) {
+    ++*figures;
+    const std::smatch& m = *it;
+    if (m[2] == "n/a") continue;
+    EXPECT_THAT(m[5].str(), ::testing::AnyOf("m", "m/s")) << m[0];
+  }
+}
+
+// The demo's case: a result as long as its content, bye_normal (111 frames
+// at 30 fps, 221 at 60), is too short for a style window after the
+// reference trims of 60 frames.
+TEST_F(EvalCliTest, MetricsOfAShortClipSayWhatLengthIsNeededAndStillScore) {
+  const std::string content = testing::BundledClip("bye_normal_001").string();
+  const std::string style = testing::BundledClip("bye_happy_001").string();
+  std::string err;
+  ASSERT_EQ(Gestyle({"metrics", "--content", content, "--style", style,
+                     "--result", content},
+                    &err),
+            0)
+      << err;
+  const std::string out = ReadAll(dir_ / "out.txt");
+  EXPECT_THAT(out, HasSubstr("trim 60 frames (1.00 s) at each end"));
+  EXPECT_THAT(out, ::testing::ContainsRegex(
+                       "content error +mean 0 m +worst 0 m +w25 0 m "));
+  EXPECT_THAT(out, ::testing::ContainsRegex(
+                       "style error +mean n/a +worst n/a +w25 n/a "));
+  EXPECT_THAT(out, HasSubstr("no style error: the result and the style clip "
+                             "each need at least 250 frames (4.17 s) at 60 "
+                             "fps,\n    130 frames (2.17 s) for one style "
+                             "window plus the trim of 60 frames at each end;"
+                             "\n    the result has 221 frames (3.68 s), the "
+                             "style clip 445 frames (7.42 s);\n    --trim 45 "
+                             "or less gives one\n"));
+  // ... and a style error at that trim, said to be one.
+  EXPECT_THAT(out, ::testing::ContainsRegex(
+                       "at --trim 45 mean [0-9.]+ m/s +worst [0-9.]+ m/s "
+                       "+w25 n/a +\\(1 result windows against 4 style "
+                       "windows; a smaller trim than the tables' 60"));
+  int figures = 0;
+  ExpectUnitsOnEveryFigure(out, &figures);
+  EXPECT_EQ(figures, 9) << out;
+
+  ASSERT_EQ(Gestyle({"metrics", "--content", content, "--style", style,
+                     "--result", content, "--json"},
+                    &err),
+            0)
+      << err;
+  const nlohmann::json j = nlohmann::json::parse(ReadAll(dir_ / "out.txt"));
+  EXPECT_EQ(j["units"]["content"], "m");
+  EXPECT_EQ(j["units"]["style"], "m/s");
+  EXPECT_EQ(j["units"]["trim"], "frames");
+  EXPECT_TRUE(j["style"]["mean"].is_null());
+  EXPECT_EQ(j["style"]["min_frames"], 130);
+  EXPECT_EQ(j["style"]["largest_trim"], 45);
+  EXPECT_EQ(j["style"]["at_largest_trim"]["trim"], 45);
+  EXPECT_TRUE(j["style"]["at_largest_trim"]["mean"].is_number());
+  EXPECT_EQ(j["style"]["at_largest_trim"]["result_windows"], 1);
+
+  // A trim the user chose is kept: the reason, and no other trim's value.
+  ASSERT_EQ(Gestyle({"metrics", "--content", content, "--style", style,
+                     "--result", content, "--trim", "60"},
+                    &err),
+            0)
+      << err;
+  const std::string chosen = ReadAll(dir_ / "out.txt");
+  EXPECT_THAT(chosen, HasSubstr("--trim 45 or less gives one"));
+  EXPECT_THAT(chosen, ::testing::Not(HasSubstr("at --trim")));
+}
+
+TEST_F(EvalCliTest, MetricsPrintUnitsOfTheDefinition) {
+  const std::string clip = testing::BundledClip("bye_happy_001").string();
+  const std::string other = testing::BundledClip("bye_old_001").string();
+  std::string err;
+  ASSERT_EQ(Gestyle({"metrics", "--content", clip, "--style", other, "--result",
+                     clip, "--definition", "paper-text"},
+                    &err),
+            0)
+      << err;
+  const std::string out = ReadAll(dir_ / "out.txt");
+  EXPECT_THAT(out, ::testing::ContainsRegex(
+                       "style error +mean [0-9.]+ m +worst [0-9.]+ m +w25 "));
+  EXPECT_THAT(out, ::testing::Not(HasSubstr("no style error")));
+  int figures = 0;
+  ExpectUnitsOnEveryFigure(out, &figures);
+  EXPECT_EQ(figures, 6) << out;
+  ASSERT_EQ(Gestyle({"metrics", "--content", clip, "--style", other, "--result",
+                     clip, "--definition", "paper-text", "--json"},
+                    &err),
+            0)
+      << err;
+  const nlohmann::json j = nlohmann::json::parse(ReadAll(dir_ / "out.txt"));
+  EXPECT_EQ(j["units"]["style"], "m");
+  EXPECT_TRUE(j["style"]["mean"].is_number());
+  EXPECT_FALSE(j["style"].contains("at_largest_trim"));
 }
 
 TEST_F(EvalCliTest, BadManifestAndOptionsFail) {

@@ -3,8 +3,11 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <string>
 
+#include "absl/strings/str_cat.h"
 #include "gestyle/model/config.h"
+#include "gestyle/motion/bvh.h"
 #include "gestyle/stylize/stream_session.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -116,6 +119,62 @@ TEST(InputFpsFromWireTest, RefusesOtherRatesOutsideNamingTheField) {
             absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(InputFpsFromWire(kNan, "config.input_fps").status().code(),
             absl::StatusCode::kInvalidArgument);
+}
+
+TEST(SnapFpsTest, TakesRatesWithinTheToleranceOfAWholeRateAsIt) {
+  const struct {
+    double fps;
+    double snapped;
+  } cases[] = {
+      // 30.0000003: a Frame Time printed rounded.
+      {1 / 0.0333333, 30},
+      {1 / 0.0166667, 60},
+      {1 / 0.04, 25},
+      {30, 30},
+      {1000.001, 1000},
+      {0.999995, 1},
+      // Kept: rates of their own (NTSC) and rates below 1.
+      {29.97, 29.97},
+      {30.001, 30.001},
+      {59.94, 59.94},
+      {0.5, 0.5},
+      {-3, -3},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.fps);
+    EXPECT_EQ(motion::SnapFps(c.fps), c.snapped);
+  }
+  EXPECT_TRUE(std::isnan(motion::SnapFps(kNan)));
+  EXPECT_EQ(motion::SnapFps(kInf), kInf);
+}
+
+// The server takes a config's rate as the BVH reader takes a clip's, so a
+// client that computes 1 / Frame Time itself gets the stream a clip sent
+// through StylizeClip would.
+TEST(SnapFpsTest, AgreesWithTheBvhReader) {
+  for (const char* frame_time :
+       {"0.0333333", "0.033333", "0.0333", "0.0166667", "0.016667",
+        "0.00833333", "0.04", "0.0333667", "0.0416667", "0.001", "1"}) {
+    SCOPED_TRACE(frame_time);
+    const std::string bvh = absl::StrCat(
+        "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 3 Zrotation "
+        "Xrotation Yrotation\n  End Site\n  {\n    OFFSET 0 1 0\n  }\n}\n"
+        "MOTION\nFrames: 1\nFrame Time: ",
+        frame_time, "\n0 0 0\n");
+    absl::StatusOr<motion::Motion> clip = motion::ParseBvh(bvh, "clip.bvh");
+    ASSERT_TRUE(clip.ok()) << clip.status();
+    EXPECT_EQ(motion::SnapFps(1 / std::stod(frame_time)), clip->fps);
+  }
+}
+
+TEST(InputFpsFromWireTest, SnapsARateNextToAWholeOne) {
+  EXPECT_EQ(*InputFpsFromWire(1 / 0.0333333, "config.input_fps"), 30);
+  EXPECT_EQ(*InputFpsFromWire(30.0000003, "config.input_fps"), 30);
+  EXPECT_EQ(*InputFpsFromWire(1000.001, "config.input_fps"), 1000);
+  EXPECT_EQ(*InputFpsFromWire(29.97, "config.input_fps"), 29.97);
+  // The refusal names the value sent, not its snapped neighbour.
+  EXPECT_EQ(InputFpsFromWire(0.5, "config.input_fps").status().message(),
+            "config.input_fps: 0.5 is outside 1..1000");
 }
 
 TEST(CheckStrengthTest, AcceptsZeroToOne) {

@@ -160,6 +160,25 @@ TEST(MakeStreamReadyTest, DescribesTheSettingsInWireOrder) {
   EXPECT_EQ(*map, s->wire_to_joint);
 }
 
+// 1 / 0.0333333, a clip's rounded Frame Time, is the 30 fps stream the C++
+// client (whose BVH reader snaps it) would open, and the ready says so.
+TEST(MakeStreamReadyTest, StatesTheSnappedInputRate) {
+  v1::StreamConfig config;
+  config.set_input_fps(1 / 0.0333333);
+  ASSERT_NE(config.input_fps(), 30);
+  absl::StatusOr<StreamSettings> s = ParseStreamConfig(config, ThreeJoints());
+  ASSERT_TRUE(s.ok()) << s.status();
+  EXPECT_EQ(s->options.input_fps, 30);
+  const v1::StreamReady ready = MakeStreamReady(*s, "model-7", 11);
+  EXPECT_EQ(ready.input_fps(), 30);
+  EXPECT_DOUBLE_EQ(ready.latency_seconds(), 11.0 / 30);
+
+  config.set_input_fps(29.97);  // a rate of its own: kept
+  s = ParseStreamConfig(config, ThreeJoints());
+  ASSERT_TRUE(s.ok()) << s.status();
+  EXPECT_EQ(MakeStreamReady(*s, "model-7", 11).input_fps(), 29.97);
+}
+
 TEST(MakeStreamReadyTest, NoLatencyWhereNothingIsComputed) {
   absl::StatusOr<StreamSettings> s =
       ParseStreamConfig(v1::StreamConfig(), ThreeJoints());

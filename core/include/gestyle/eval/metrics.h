@@ -57,6 +57,12 @@ inline constexpr int kStyleHop = 64;      // theta / 2
 inline constexpr int kDefaultDtwRadius = 1;
 inline constexpr int kArmJoints = 8;
 
+// Units of the errors: the content error is a distance between hand
+// positions; the style error compares arm velocities under kReference and
+// hand positions under kPaperText.
+inline constexpr std::string_view kContentErrorUnit = "m";
+std::string_view StyleErrorUnit(Definition definition);
+
 // Mean, worst (max) and w25 (mean of the largest floor(n / 4)) of `count`
 // errors. mean and worst are absent for no errors, w25 under four.
 struct Summary {
@@ -137,6 +143,10 @@ int EffectiveTrim(const MetricOptions& options);
 struct Metrics {
   Definition definition = Definition::kReference;
   int trim = 0;
+  // Frames (at kMetricFps) of the result (after its cut to the content
+  // under kReference) and of the style before the trims.
+  int result_clip_frames = 0;
+  int style_clip_frames = 0;
   // Frames (at kMetricFps) each error was computed from, after trims.
   int content_frames = 0;
   int result_frames = 0;
@@ -156,6 +166,16 @@ absl::StatusOr<Metrics> ScoreSignals(const Signals& content,
                                      const Signals& style,
                                      const Signals& result,
                                      const MetricOptions& options);
+
+// Frames (at kMetricFps, after the trims) the result and the style each
+// need for one style window: WindowStarts needs more than kStyleWindow rows,
+// and under kReference the rows are velocities, one fewer than the frames.
+int MinStyleFrames(Definition definition);
+
+// The largest trim at which the result and the style of `m` both still give
+// a style window (MinStyleFrames after dropping it at each end), or absent
+// when not even trim 0 does.
+std::optional<int> LargestStyleTrim(const Metrics& m);
 
 // ExtractSignals on each clip (any frame rate), then ScoreSignals. Errors
 // name the role ("content: ...", "style: ...", "result: ...").

@@ -34,6 +34,17 @@ struct BvhLimits {
   std::int64_t max_file_bytes = std::int64_t{256} << 20;
 };
 
+// How far (relative) a rate may lie from a whole number of frames per
+// second and still be taken as that number.
+inline constexpr double kFpsSnapTolerance = 1e-5;
+// The whole rate `fps` stands for when it lies within kFpsSnapTolerance
+// (relative) of one, else `fps` unchanged (29.97 stays 29.97). ParseBvh takes
+// 1 / Frame Time with this rule (1 / 0.0333333 = 30.0000003 is 30), and so
+// do the server for StreamConfig.input_fps and the Python client
+// (client/python/gestyle/bvh.py, snap_fps): the rate a client computes from
+// a clip's rounded Frame Time means the same stream everywhere.
+double SnapFps(double fps);
+
 // Parses BVH text. `source` names the input in error messages (a path, or
 // "<request>" for text received over the wire). Frame Time must lie in
 // [1e-6, 1e6] seconds; fps = 1 / Frame Time.

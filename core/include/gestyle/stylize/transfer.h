@@ -51,6 +51,11 @@ absl::Status CheckTransferArguments(const model::Model* model,
 // (docs/RESULTS.md).
 inline constexpr float kDefaultStrength = 0.4f;
 
+// The lookahead of a stream whose config leaves it out (proto3's 0), and so
+// the default of both tools (`gestyle stylize`, `gestyle-client`): the
+// lowest latency. model::kMaxLookahead gives the offline result.
+inline constexpr int kDefaultLookahead = 0;
+
 // InvalidArgument "<who>: strength S is outside [0, 1]" for a value outside
 // [0, 1] or not finite.
 absl::Status CheckStrength(float strength, absl::string_view who);

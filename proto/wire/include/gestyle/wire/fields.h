@@ -34,8 +34,11 @@ absl::StatusOr<int> LookaheadFromWire(int64_t tokens, absl::string_view field);
 // OK for a finite rate in kMinInputFps..kMaxInputFps; else "<field>: R is
 // outside 1..1000" (NaN and infinities included).
 absl::Status CheckInputFps(double fps, absl::string_view field);
-// StreamConfig.input_fps: 0 is the model rate (model::kModelFps), any other
-// value as CheckInputFps accepts it.
+
+// StreamConfig.input_fps: 0 is the model rate (model::kModelFps); any
+// other value is snapped (motion::SnapFps), so 30.0000003 is taken as 30 and
+// StreamReady.input_fps and the latency say so, then checked as
+// CheckInputFps does.
 absl::StatusOr<double> InputFpsFromWire(double fps, absl::string_view field);
 
 // OK for a strength in [0, 1] (core's range, stylize::CheckStrength); else

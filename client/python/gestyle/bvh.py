@@ -1,14 +1,46 @@
-"""A tiny BVH reader and writer for the Python client's examples.
+"""A small BVH reader and writer.
 
 Keeps the file's HIERARCHY text verbatim and its frames as channel values;
 converts each joint's rotation channels to and from local unit quaternions
 (w, x, y, z) the way the wire carries them: the rotation channels apply
 intrinsically in file order, R = R_a0 * R_a1 * R_a2 (degrees in the file).
+
+The frame rate is 1 / Frame Time, snapped to the whole rate it stands for
+the way the C++ reader (and the server, for StreamConfig.input_fps) does:
+exporters print the frame time rounded, and 1 / 0.0333333 is 30, not
+30.0000003 (see snap_fps).
+
+    clip = gestyle.bvh.read("content.bvh")
+    clip.fps                      # 30.0
+    for rotations, hips in clip.poses():
+        ...                       # numpy (J, 4) w, x, y, z and (3,)
+    clip.with_poses(stylized).text()
 """
 
 import math
 import re
-from typing import List, Optional, Sequence, Tuple
+from typing import Iterator, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+# How far (relative) 1 / Frame Time may lie from a whole rate and still be
+# taken as it: motion::kFpsSnapTolerance (core/include/gestyle/motion/bvh.h).
+FPS_SNAP_TOLERANCE = 1e-5
+
+
+def snap_fps(fps: float) -> float:
+    """The whole rate `fps` stands for when it lies within
+    FPS_SNAP_TOLERANCE (relative) of one, else `fps` unchanged:
+    snap_fps(1 / 0.0333333) == 30.0, snap_fps(29.97) == 29.97. The same
+    rule as the C++ BVH reader and the server (motion::SnapFps)."""
+    fps = float(fps)
+    if not math.isfinite(fps):
+        return fps
+    nearest = float(math.floor(fps + 0.5))  # std::round for fps >= 0.5
+    if nearest >= 1 and abs(fps - nearest) <= FPS_SNAP_TOLERANCE * nearest:
+        return nearest
+    return fps
+
 
 _AXES = {"X": 0, "Y": 1, "Z": 2}
 
@@ -46,7 +78,16 @@ class Clip:
 
     @property
     def fps(self) -> float:
-        return 1.0 / self.frame_time
+        """1 / Frame Time, snapped (snap_fps)."""
+        return snap_fps(1.0 / self.frame_time)
+
+    @property
+    def num_frames(self) -> int:
+        return len(self.frames)
+
+    @property
+    def joint_names(self) -> List[str]:
+        return [j.name for j in self.joints]
 
     @property
     def num_channels(self) -> int:
@@ -62,38 +103,49 @@ class Clip:
         """StreamConfig.skeleton_bvh: the hierarchy with no frames."""
         return f"{self.header}Frames: 0\n{self.frame_time_line}\n"
 
-    def pose(self, f: int) -> Tuple[List[float], List[float]]:
-        """Local rotations (w, x, y, z per joint) and the Hips translation
-        of frame f."""
+    def pose(self, f: int) -> Tuple[np.ndarray, np.ndarray]:
+        """Frame f as numpy float64 arrays: the local rotations, shape
+        (joints, 4), w, x, y, z per joint in the file's joint order, and
+        the Hips translation, shape (3,)."""
         values = self.frames[f]
-        rotations: List[float] = []
-        for j in self.joints:
+        rotations = np.empty((len(self.joints), 4))
+        for k, j in enumerate(self.joints):
             angles = [values[j.first_channel + i] for i in j.rotation_channels()]
-            rotations.extend(euler_to_quat(angles, j.rotation_order()))
+            rotations[k] = euler_to_quat(angles, j.rotation_order())
         hips = self.joints[self.joint_index("Hips")]
-        translation = list(hips.offset)
+        translation = np.array(hips.offset, dtype=np.float64)
         for i, axis in hips.position_channels():
             translation[axis] = values[hips.first_channel + i]
         return rotations, translation
 
-    def with_poses(self, poses: Sequence[Tuple[Sequence[float], Sequence[float]]]
-                   ) -> "Clip":
+    def poses(self) -> Iterator[Tuple[np.ndarray, np.ndarray]]:
+        """Every frame's pose in order (see pose), as Client.stylize takes
+        them."""
+        for f in range(len(self.frames)):
+            yield self.pose(f)
+
+    def with_poses(self, poses: Sequence) -> "Clip":
         """A copy whose frame f takes its rotations and Hips translation from
-        poses[f] and every other channel from this clip's frame f."""
+        poses[f] and every other channel from this clip's frame f. A pose
+        is a (rotations, hips_translation) pair, e.g. a Client.stylize
+        output (its index is ignored): rotations (joints, 4) or flat."""
         if len(poses) != len(self.frames):
             raise ValueError(f"{len(poses)} poses for {len(self.frames)} frames")
         hips_index = self.joint_index("Hips")
         frames = []
-        for f, (rotations, translation) in enumerate(poses):
+        for f, pose in enumerate(poses):
+            rotations, translation = _pose_arrays(pose)
+            if rotations.shape[0] != len(self.joints):
+                raise ValueError(f"pose {f}: {rotations.shape[0]} joints, the "
+                                 f"clip has {len(self.joints)}")
             values = list(self.frames[f])
             for k, j in enumerate(self.joints):
-                angles = quat_to_euler(rotations[4 * k:4 * k + 4],
-                                       j.rotation_order())
+                angles = quat_to_euler(rotations[k], j.rotation_order())
                 for i, a in zip(j.rotation_channels(), angles):
                     values[j.first_channel + i] = a
                 if k == hips_index:
                     for i, axis in j.position_channels():
-                        values[j.first_channel + i] = translation[axis]
+                        values[j.first_channel + i] = float(translation[axis])
             frames.append(values)
         return Clip(self.header, self.joints, self.frame_time_line,
                     self.frame_time, frames)
@@ -105,7 +157,23 @@ class Clip:
         return "\n".join(lines) + "\n"
 
 
+def _pose_arrays(pose) -> Tuple[np.ndarray, np.ndarray]:
+    """(rotations (J, 4), hips (3,)) from a pose: a (rotations, hips) pair
+    or anything with .rotations and .hips_translation."""
+    if hasattr(pose, "rotations") and hasattr(pose, "hips_translation"):
+        rotations, hips = pose.rotations, pose.hips_translation
+    else:
+        rotations, hips = pose[-2], pose[-1]  # (index, rot, hips) too
+    rotations = np.asarray(rotations, dtype=np.float64)
+    hips = np.asarray(hips, dtype=np.float64).reshape(-1)
+    if rotations.size % 4 or hips.size != 3:
+        raise ValueError(f"a pose has {rotations.size} rotation and "
+                         f"{hips.size} translation values")
+    return rotations.reshape(-1, 4), hips
+
+
 def parse(text: str, source: str = "<bvh>") -> Clip:
+    """A clip from BVH text; ValueError naming `source` when it is not."""
     motion = re.search(r"^[ \t]*MOTION[ \t]*\r?$", text, re.MULTILINE | re.IGNORECASE)
     if motion is None:
         raise ValueError(f"{source}: no MOTION line")
@@ -170,7 +238,8 @@ def parse(text: str, source: str = "<bvh>") -> Clip:
     return Clip(header, joints, lines[1], frame_time, frames)
 
 
-def read(path: str) -> Clip:
+def read(path) -> Clip:
+    """The clip in the BVH file at `path` (a byte-order mark is skipped)."""
     with open(path, encoding="utf-8-sig") as f:
         return parse(f.read(), path)
 

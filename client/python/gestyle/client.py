@@ -1,28 +1,24 @@
-"""Python client of the gestyle service (proto package gestyle.v1).
+"""The gestyle.v1 client: gestyle.Client and what its calls take and give.
 
-Register a style clip once, then stream poses through it and get stylized
-poses back, frame by frame:
+    import gestyle
+    client = gestyle.Client("127.0.0.1:50051")
+    bvh_text = client.stylize_clip(content="content.bvh", style="happy.bvh")
+    clip = gestyle.bvh.read("content.bvh")
+    for pose in client.stylize(clip.poses(), style="happy.bvh", skeleton=clip):
+        ...  # pose.index, pose.rotations (J, 4), pose.hips_translation (3,)
 
-    import gestyle_client as gc
-    with gc.Client("127.0.0.1:50051") as client:
-        style = client.register_style(open("happy.bvh").read(), name="happy")
-        for out in client.stylize_stream(frames, style.style_id, input_fps=30,
-                                         strength=0.8):
-            ...  # out.index, out.rotations, out.hips_translation
+A style is given as a BVH file (a path), BVH text, a gestyle.bvh.Clip, a
+list of those (a style library: the swap attends over all their tokens),
+or a registered style's id or name. `strength` in [0, 1] blends the result
+with the content's own motion (0: unchanged, 1: the full swap; None: the
+server's ModelInfo.default_strength).
 
-A style library is several clips registered as one style (the swap attends
-over all of their tokens), optionally composed with registered styles:
-`client.register_style(clips=[a_text, b_text], compose=[other_id])`.
-`strength` in [0, 1] blends the result with the content's own motion
-(0: unchanged, 1: the full swap; None: the server's
-ModelInfo.default_strength).
-
-A pose is `Frame(rotations, hips_translation)`: `rotations` holds 4 floats
-(w, x, y, z) per joint, local rotations as unit quaternions in the stream's
-joint order; `hips_translation` the Hips' local translation (centimetres).
-Output frame n arrives once input frame n + latency_frames has been sent
-(the server states latency_frames in its ready message), the tail after the
-input ends.
+A pose is a (rotations, hips_translation) pair: `rotations` 4 floats
+(w, x, y, z) per joint, shape (J, 4) or flat, local rotations as unit
+quaternions in the stream's joint order; `hips_translation` the Hips' local
+translation (centimetres). Output pose n arrives once input pose
+n + latency_frames has been sent (the server states latency_frames in its
+ready message), the tail after the input ends.
 
 Several replicas: `Client("a:50051,b:50051,c:50051")` keeps a channel per
 address and fails over between them; a gRPC target such as
@@ -34,42 +30,38 @@ caller sees every frame once and in order. Streams up to `resume_window`
 input frames resume exactly; longer ones resend a bounded context and may
 differ slightly right after the seam (deploy/README.md has the numbers). A
 replica that lacks the style (NOT_FOUND) gets it registered again from the
-clip this client registered.
+clips this client registered.
 
-TLS: `Client(server, root_certificates=pem, certificate_chain=..,
-private_key=..)` (bytes, as grpc.ssl_channel_credentials takes them);
-`auth_token` is sent as "authorization: Bearer <token>" on every call.
-
-The generated stubs (gestyle/v1/gestyle_pb2.py, gestyle_pb2_grpc.py) are
-built by the CMake target gestyle_python_client next to a copy of this
-module; elsewhere, point GESTYLE_PYTHON_STUBS at their directory.
+TLS: `Client(address, tls=True)` verifies the server with gRPC's default
+roots, `tls="ca.pem"` (a path or PEM bytes) with those, and
+`tls=gestyle.TLS(root_certificates=..., certificate_chain=...,
+private_key=..., server_name=...)` adds a client certificate (mTLS) or the
+name to check. `token` is sent as "authorization: Bearer <token>" on every
+call.
 """
 
-import array
 import collections
 import math
 import os
-import sys
 import threading
 import time
 from typing import (Callable, Dict, Iterable, Iterator, List, NamedTuple,
                     Optional, Sequence, Tuple)
 
 import grpc
+import numpy as np
+
+from . import bvh
 
 try:
-    from gestyle.v1 import gestyle_pb2 as pb
-    from gestyle.v1 import gestyle_pb2_grpc as pb_grpc
-except ImportError:  # stubs elsewhere: GESTYLE_PYTHON_STUBS
-    _stubs = os.environ.get("GESTYLE_PYTHON_STUBS")
-    if not _stubs:
-        raise ImportError(
-            "gestyle_client: generated stubs gestyle.v1.gestyle_pb2 not found; "
-            "build the CMake target gestyle_python_client and run from "
-            "<build>/client/python, or set GESTYLE_PYTHON_STUBS") from None
-    sys.path.insert(0, _stubs)
-    from gestyle.v1 import gestyle_pb2 as pb
-    from gestyle.v1 import gestyle_pb2_grpc as pb_grpc
+    from ._proto import gestyle_pb2 as pb
+    from ._proto import gestyle_pb2_grpc as pb_grpc
+except ImportError as e:
+    raise ImportError(
+        "gestyle: the generated gRPC stubs (gestyle._proto.gestyle_pb2) are "
+        "missing: install the package with pip (its build generates them) "
+        "or build the CMake target gestyle_python_client and use "
+        f"<build>/client/python ({e})") from None
 
 DEFAULT_SERVER = "127.0.0.1:50051"
 # Metadata naming a call's style, for a proxy hashing on it (ring_hash in
@@ -104,20 +96,21 @@ _IN_FLIGHT_FRAMES = 64
 
 
 class Frame(NamedTuple):
-    """One input pose."""
-    rotations: Sequence[float]         # 4 per joint: w, x, y, z
+    """One input pose. Client.stylize also takes a plain
+    (rotations, hips_translation) pair, e.g. from gestyle.bvh.Clip.poses()."""
+    rotations: Sequence[float]         # (J, 4) or 4 J: w, x, y, z per joint
     hips_translation: Sequence[float]  # x, y, z
 
 
-class OutputFrame(NamedTuple):
+class Pose(NamedTuple):
     """One stylized pose; `index` is the input frame it stands for."""
     index: int
-    rotations: List[float]
-    hips_translation: List[float]
+    rotations: np.ndarray         # float32, (joints, 4): w, x, y, z
+    hips_translation: np.ndarray  # float32, (3,)
 
 
 class Resumed(NamedTuple):
-    """Passed to stylize_stream's on_resume when a broken stream resumes."""
+    """Passed to stylize's on_resume when a broken stream resumes."""
     from_server: str
     to_server: str
     code: str              # status code of the broken call
@@ -262,6 +255,28 @@ def _retry_delay(failures: int) -> float:
     return min(1.0, 0.025 * (2 ** min(failures - 1, 6)))
 
 
+def _frame_arrays(frame, index: int) -> Tuple[np.ndarray, np.ndarray]:
+    """Flat float32 copies (compact: a resume window holds thousands) of a
+    frame's rotations and Hips translation; ValueError naming the frame."""
+    if hasattr(frame, "rotations") and hasattr(frame, "hips_translation"):
+        rotations, hips = frame.rotations, frame.hips_translation
+    else:
+        try:
+            rotations, hips = frame
+        except (TypeError, ValueError):
+            raise ValueError(f"frame {index}: not a (rotations, "
+                             "hips_translation) pair") from None
+    try:
+        rotations = np.array(rotations, dtype=np.float32).reshape(-1)
+        hips = np.array(hips, dtype=np.float32).reshape(-1)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"frame {index}: {e}") from None
+    if hips.size != 3 or rotations.size % 4 or not rotations.size:
+        raise ValueError(f"frame {index}: {rotations.size} rotation and "
+                         f"{hips.size} translation values")
+    return rotations, hips
+
+
 class _Source:
     """Pulls the caller's frames on a thread of its own into a bounded
     window, so that calls can come and go (a resumed call resends from the
@@ -302,21 +317,13 @@ class _Source:
                         self.done = True
                         self.cond.notify_all()
                     return
-                rotations = list(frame.rotations)
-                hips = list(frame.hips_translation)
-                if len(hips) != 3 or len(rotations) % 4 or not rotations:
-                    raise ValueError(
-                        f"frame {self.frames_in}: {len(rotations)} rotation and "
-                        f"{len(hips)} translation values")
-                # Compact copies: the window holds thousands of frames.
-                rotations = array.array("f", rotations)
-                hips = array.array("f", hips)
+                rotations, hips = _frame_arrays(frame, self.frames_in)
                 with self.cond:
                     if self.joints is None:
-                        self.joints = len(rotations) // 4
-                    elif len(rotations) != 4 * self.joints:
+                        self.joints = rotations.size // 4
+                    elif rotations.size != 4 * self.joints:
                         raise ValueError(
-                            f"frame {self.frames_in}: {len(rotations) // 4} joints, "
+                            f"frame {self.frames_in}: {rotations.size // 4} joints, "
                             f"earlier frames had {self.joints}")
                     self.buffer.append((rotations, hips))
                     self.frames_in += 1
@@ -347,47 +354,164 @@ class _CallState:
         self.lost: Optional[str] = None
 
 
-class Client:
-    """Channels to one or several servers and the calls of
-    gestyle.v1.GestyleService."""
 
-    def __init__(self, server: str = DEFAULT_SERVER, *, timeout: float = 60.0,
+class TLS(NamedTuple):
+    """TLS settings for Client(tls=...); PEM bytes, as
+    grpc.ssl_channel_credentials takes them."""
+    root_certificates: Optional[bytes] = None  # None: gRPC's default roots
+    certificate_chain: Optional[bytes] = None  # with private_key: mutual TLS
+    private_key: Optional[bytes] = None
+    server_name: Optional[str] = None          # to check in the certificate
+
+
+def _tls_settings(tls) -> Optional[TLS]:
+    """None (plaintext) or the TLS settings `tls` stands for: False/None,
+    True (default roots), a path or PEM bytes of the roots, or a TLS."""
+    if tls is None or tls is False:
+        return None
+    if tls is True:
+        return TLS()
+    if isinstance(tls, TLS):
+        settings = tls
+    elif isinstance(tls, (bytes, bytearray)):
+        settings = TLS(root_certificates=bytes(tls))
+    elif isinstance(tls, (str, os.PathLike)):
+        with open(tls, "rb") as f:
+            settings = TLS(root_certificates=f.read())
+    else:
+        raise TypeError("tls: True, a path or PEM bytes of the root "
+                        f"certificates, or a gestyle.TLS, not {type(tls).__name__}")
+    if (settings.certificate_chain is None) != (settings.private_key is None):
+        raise ValueError("tls: certificate_chain and private_key go together")
+    return settings
+
+
+def _strip_bom(data: bytes) -> bytes:
+    # A byte-order mark is not part of the clip (nor of its content id).
+    return data[3:] if data.startswith(b"\xef\xbb\xbf") else data
+
+
+def _is_bvh_text(value: str) -> bool:
+    return value.lstrip("\ufeff \t\r\n")[:9].upper() == "HIERARCHY"
+
+
+def _names_a_file(value: str) -> bool:
+    """Whether a style string is a file rather than an id or name, as
+    gestyle-client decides: it exists, ends in .bvh or has a directory
+    part."""
+    return (value.lower().endswith(".bvh") or "/" in value or os.sep in value
+            or os.path.isfile(value))
+
+
+def _clip_bytes(item, what: str) -> Tuple[bytes, str]:
+    """(BVH text, label) of one clip given as a path, BVH text (str or
+    bytes) or a gestyle.bvh.Clip; the label is a file's stem, else ""."""
+    if isinstance(item, bvh.Clip):
+        return item.text().encode(), ""
+    if isinstance(item, (bytes, bytearray, memoryview)):
+        return _strip_bom(bytes(item)), ""
+    if isinstance(item, str) and _is_bvh_text(item):
+        return _strip_bom(item.encode()), ""
+    if isinstance(item, (str, os.PathLike)):
+        path = os.fspath(item)
+        try:
+            with open(path, "rb") as f:
+                data = f.read()
+        except OSError as e:
+            raise ValueError(f"{what}: {path}: {e.strerror}") from None
+        if not data:
+            raise ValueError(f"{what}: {path} is empty")
+        return _strip_bom(data), os.path.splitext(os.path.basename(path))[0]
+    raise TypeError(f"{what}: a path, BVH text, or a gestyle.bvh.Clip, not "
+                    f"{type(item).__name__}")
+
+
+def _join_stems(stems: Sequence[str]) -> str:
+    """A library's default name, as gestyle-client gives it."""
+    shown = "+".join(stems[:3])
+    return shown + (f"+{len(stems) - 3} more" if len(stems) > 3 else "")
+
+
+class _StyleParts(NamedTuple):
+    clips: List[bytes]      # BVH text of each clip given
+    stems: List[str]        # labels of the clips given as files
+    refs: List[str]         # registered styles given by id or name
+
+
+def _style_parts(style, what: str = "style",
+                 allow_empty: bool = False) -> _StyleParts:
+    """Splits a style argument into clips and references to registered
+    styles: a list or tuple is a library of several."""
+    items = list(style) if isinstance(style, (list, tuple)) else [style]
+    if not items and not allow_empty:
+        raise ValueError(f"{what}: no clip or style given")
+    parts = _StyleParts([], [], [])
+    for item in items:
+        if (isinstance(item, str) and not _is_bvh_text(item) and
+                not _names_a_file(item)):
+            if not item.strip():
+                raise ValueError(f"{what}: an empty style id")
+            parts.refs.append(item)
+            continue
+        data, stem = _clip_bytes(item, what)
+        parts.clips.append(data)
+        if stem:
+            parts.stems.append(stem)
+    return parts
+
+
+def _skeleton_clip(skeleton) -> Optional[bvh.Clip]:
+    """The clip a stream's skeleton is given as: a Clip, BVH text or a BVH
+    path (None: the model's skeleton)."""
+    if skeleton is None or isinstance(skeleton, bvh.Clip):
+        return skeleton
+    data, _ = _clip_bytes(skeleton, "skeleton")
+    return bvh.parse(data.decode("utf-8"), "skeleton")
+
+
+class Client:
+    """Channels to one or several gestyle servers and the calls of
+    gestyle.v1.GestyleService.
+
+    `address`: "host:port", several as "a:1,b:2", or a gRPC target
+    ("dns:///..."). `token`: a bearer token (or None). `tls`: None/False for
+    plaintext, True for TLS with the default roots, a path or PEM bytes of
+    the roots, or a TLS for a client certificate or server name. `timeout`
+    bounds each unary call (seconds); streams have none. `channel` uses a
+    channel of the caller's instead (address is then only its label).
+    Usable as a context manager (closes its channels)."""
+
+    def __init__(self, address: str = DEFAULT_SERVER, token: Optional[str] = None,
+                 tls=None, *, timeout: float = 60.0,
                  channel: Optional[grpc.Channel] = None,
-                 root_certificates: Optional[bytes] = None,
-                 certificate_chain: Optional[bytes] = None,
-                 private_key: Optional[bytes] = None,
-                 tls_server_name: Optional[str] = None,
-                 auth_token: Optional[str] = None,
                  resume_window: int = DEFAULT_RESUME_WINDOW):
-        if (certificate_chain is None) != (private_key is None):
-            raise ValueError("certificate_chain and private_key go together")
-        if root_certificates is None and (certificate_chain or tls_server_name):
-            raise ValueError("client certificates and tls_server_name need "
-                             "root_certificates (TLS)")
+        settings = _tls_settings(tls)
         self.timeout = timeout
         self.resume_window = resume_window
         self._metadata: Tuple[Tuple[str, str], ...] = ()
-        if auth_token:
-            self._metadata = (("authorization", f"Bearer {auth_token.strip()}"),)
+        if token and token.strip():
+            self._metadata = (("authorization", f"Bearer {token.strip()}"),)
         self._own_channels = channel is None
         # style id -> (name, clips, composed ids), to register it again.
         self._clips: Dict[str, Tuple[str, List[bytes], Tuple[str, ...]]] = {}
         self._model: Optional["pb.ModelInfo"] = None
         if channel is not None:
-            self._addresses = [server]
+            self._addresses = [address]
             self._channels = [channel]
         else:
-            self._addresses = split_server_spec(server)
+            self._addresses = split_server_spec(address)
             options = [("grpc.max_receive_message_length", 64 << 20),
                        ("grpc.service_config", _SERVICE_CONFIG),
                        ("grpc.initial_reconnect_backoff_ms", 200),
                        ("grpc.max_reconnect_backoff_ms", 2000)]
-            if tls_server_name:
-                options.append(("grpc.ssl_target_name_override", tls_server_name))
-            if root_certificates is not None:
+            if settings is not None and settings.server_name:
+                options.append(("grpc.ssl_target_name_override",
+                                settings.server_name))
+            if settings is not None:
                 credentials = grpc.ssl_channel_credentials(
-                    root_certificates=root_certificates,
-                    private_key=private_key, certificate_chain=certificate_chain)
+                    root_certificates=settings.root_certificates,
+                    private_key=settings.private_key,
+                    certificate_chain=settings.certificate_chain)
                 self._channels = [grpc.secure_channel(a, credentials, options=options)
                                   for a in self._addresses]
             else:
@@ -448,35 +572,36 @@ class Client:
         return stub.RegisterStyle(requests(), timeout=self.timeout,
                                   metadata=metadata)
 
-    def register_style(self, bvh_text=None, name: str = "", *,
-                       clips: Optional[Iterable] = None,
+    def register_style(self, paths, name: Optional[str] = None, *,
                        compose: Sequence[str] = ()) -> "pb.StyleInfo":
-        """Registers a style on the first replica that answers: one clip
-        (`bvh_text`, str or bytes), or a style library of several (`clips`;
-        `bvh_text`, if also given, comes first) composed with the
-        registered styles in `compose`, all in one call. Idempotent: the id
-        is a hash of the model and the set of clips, whatever their order
-        (newly_created says whether it was new); StyleInfo.clips and
-        .tokens describe the bank. The client keeps the clips to register
-        them again on a replica that lacks the style. ValueError for no
-        clip and nothing to compose, or an empty clip."""
-        texts = [] if bvh_text is None else [bvh_text]
-        texts.extend(clips or ())
-        data = [t.encode() if isinstance(t, str) else bytes(t) for t in texts]
-        compose = tuple(compose)
-        if not data and not compose:
-            raise ValueError("register_style: give a clip, clips or styles "
-                             "to compose")
-        for k, d in enumerate(data):
-            if not d:
-                raise ValueError(f"register_style: clip {k} is empty")
+        """Registers a style on the first replica that answers and returns
+        its StyleInfo (.style_id, .name, .clips, .tokens, .newly_created).
+
+        `paths`: one clip or a list of clips forming one style library; a
+        clip is a BVH file's path, BVH text (str or bytes) or a
+        gestyle.bvh.Clip, and an id or name of a registered style in the
+        list joins its clips to the library (as `compose` does). `name`
+        labels it (None: the files' stems joined with "+", as
+        gestyle-client names it). Idempotent: the id is a hash of the model
+        and the set of clips, whatever their order. The client keeps the
+        clips to register them again on a replica that lacks the style.
+        ValueError for an empty or unreadable clip."""
+        parts = _style_parts(paths, "register_style", allow_empty=bool(compose))
+        refs = [self.resolve_style(r) for r in list(parts.refs) + list(compose)]
+        if name is None:
+            name = _join_stems(parts.stems) if parts.stems else (
+                "composed" if not parts.clips else "")
+        return self._register(name, parts.clips, tuple(refs))
+
+    def _register(self, name: str, clips: List[bytes],
+                  compose: Tuple[str, ...]) -> "pb.StyleInfo":
         info = self._on_any("RegisterStyle",
-                            lambda stub: self._register_on(stub, name, data,
+                            lambda stub: self._register_on(stub, name, clips,
                                                            compose))
-        self._clips[info.style_id] = (name, data, compose)
+        self._clips[info.style_id] = (name, clips, compose)
         return info
 
-    def list_styles(self) -> List["pb.StyleInfo"]:
+    def styles(self) -> List["pb.StyleInfo"]:
         """Every registered style, in (name, id) order: all the pages of
         ListStyles, from the first replica that answers."""
         def all_pages(stub):
@@ -500,6 +625,26 @@ class Client:
             pb.GetStyleRequest(style_id=style_id), timeout=self.timeout,
             metadata=self._metadata))
 
+    def resolve_style(self, style: str) -> str:
+        """The id of the registered style whose id or name is `style`.
+        GestyleError NOT_FOUND when none has it; ValueError when several
+        styles share the name."""
+        try:
+            return self.get_style(style).style_id
+        except GestyleError as e:
+            if e.code not in ("NOT_FOUND", "INVALID_ARGUMENT"):
+                raise
+        named = [s.style_id for s in self.styles() if s.name == style]
+        if len(named) == 1:
+            return named[0]
+        if not named:
+            raise GestyleError(
+                "GetStyle", "NOT_FOUND",
+                f"style '{style}' is neither a registered style's id or name "
+                "nor a BVH file")
+        raise ValueError(f"style name '{style}' is ambiguous: styles "
+                         f"{', '.join(named)} have it; give an id")
+
     def delete_style(self, style_id: str) -> bool:
         """Deletes on every replica; True when any had it."""
         deleted = False
@@ -522,70 +667,112 @@ class Client:
             pb.GetModelInfoRequest(), timeout=self.timeout,
             metadata=self._metadata))
 
-    def stylize_clip(self, content_bvh, style_id: str = "", *,
-                     style_clips: Iterable = (), method="soft",
+    def _style_id(self, style) -> str:
+        """A registered style's id for `style` (see stylize), registering
+        clips given as such."""
+        parts = _style_parts(style)
+        if not parts.clips and len(parts.refs) == 1:
+            return self.resolve_style(parts.refs[0])
+        return self.register_style(style).style_id
+
+    def stylize_clip(self, content, style, *, method="soft",
                      lookahead: Optional[int] = None,
-                     strength: Optional[float] = None) -> "pb.StylizeClipResponse":
-        """Stylizes a whole clip (StylizeClip): content BVH text in, the
-        stylized BVH text in .result_bvh out. The style is `style_id`, or
-        inline clips `style_clips` (one, or several forming a library,
-        registered on the fly). `lookahead` None means the offline result;
-        `strength` as in stylize_stream."""
-        texts = [t.encode() if isinstance(t, str) else bytes(t)
-                 for t in style_clips]
-        if bool(style_id) == bool(texts):
-            raise ValueError("stylize_clip: give exactly one of style_id and "
-                             "style_clips")
-        request = pb.StylizeClipRequest(
-            style_id=style_id,
-            content_bvh=(content_bvh.encode() if isinstance(content_bvh, str)
-                         else bytes(content_bvh)),
-            method=method_value(method), style_library_bvh=texts)
+                     strength: Optional[float] = None) -> str:
+        """Stylizes a whole clip in one call (StylizeClip) and returns the
+        result as BVH text, on the content's skeleton at its rate.
+
+        `content`: a BVH file's path, BVH text (str or bytes) or a
+        gestyle.bvh.Clip. `style`: as for stylize; clips given as files or
+        text go inline (the server registers them on the fly).
+        `lookahead` None is the offline result (20 tokens); `strength` None
+        the server's default."""
+        content_bvh, _ = _clip_bytes(content, "content")
+        parts = _style_parts(style)
+        request = pb.StylizeClipRequest(content_bvh=content_bvh,
+                                        method=method_value(method))
+        if parts.refs and parts.clips or len(parts.refs) > 1:
+            # A library mixing clips and registered styles: composed
+            # through a registration, then used by id.
+            request.style_id = self._style_id(style)
+        elif parts.refs:
+            request.style_id = self.resolve_style(parts.refs[0])
+        else:
+            request.style_library_bvh.extend(parts.clips)
         if lookahead is not None:
             request.lookahead_tokens = lookahead
         if strength is not None:
             request.strength = check_strength(strength)
         metadata = self._metadata
-        if style_id:
-            metadata = metadata + ((STYLE_ID_HEADER, style_id),)
-        return self._on_any("StylizeClip", lambda stub: stub.StylizeClip(
+        if request.style_id:
+            metadata = metadata + ((STYLE_ID_HEADER, request.style_id),)
+        response = self._on_any("StylizeClip", lambda stub: stub.StylizeClip(
             request, timeout=self.timeout, metadata=metadata))
+        return response.result_bvh.decode("utf-8")
 
-    def stylize_stream(self, frames: Iterable[Frame], style_id: str, *,
-                       input_fps: float = 60.0, method="soft", lookahead: int = 0,
-                       skeleton_bvh: str = "", joint_names: Sequence[str] = (),
-                       chunk: int = 1, strength: Optional[float] = None,
-                       on_ready: Optional[Callable[["pb.StreamReady"], None]] = None,
-                       on_resume: Optional[Callable[[Resumed], None]] = None,
-                       ) -> Iterator[OutputFrame]:
-        """Streams `frames` (any iterable, consumed lazily on a thread of the
-        client's, so a live producer can feed it) and yields the stylized
-        frames in order as they arrive, each exactly once even when the
-        stream resumes on another replica. `skeleton_bvh`: BVH text whose
-        HIERARCHY is the stream's skeleton (empty: the model's); `chunk`
-        frames go in one message. `strength` in [0, 1] blends the result
-        with the content's own motion (None: the server's default; the
-        ready message states the strength in effect). `on_ready` receives the server's
-        StreamReady (latency, joint order) before the first frame;
+    def stylize(self, frames: Iterable, style, *, fps: Optional[float] = None,
+                skeleton=None, joint_names: Sequence[str] = (),
+                method="soft", lookahead: int = 0,
+                strength: Optional[float] = None, chunk: int = 1,
+                on_ready: Optional[Callable[["pb.StreamReady"], None]] = None,
+                on_resume: Optional[Callable[[Resumed], None]] = None,
+                ) -> Iterator[Pose]:
+        """Streams poses through the server (Stylize) and yields the
+        stylized poses in order as they arrive, each a Pose(index,
+        rotations (J, 4) float32, hips_translation (3,) float32), exactly
+        once even when the stream resumes on another replica.
+
+        `frames`: any iterable of (rotations, hips_translation) pairs (numpy
+        arrays or sequences; rotations (J, 4) or flat, w x y z), or of
+        Frame, e.g. gestyle.bvh.Clip.poses(); it is consumed lazily on a
+        thread of the client's, so a live producer can feed it.
+        `style`: a BVH file's path, BVH text, a gestyle.bvh.Clip, a
+        registered style's id or name, or a list of these (one style
+        library); clips are registered first. `skeleton`: the poses'
+        skeleton as a Clip, BVH text or a BVH path (None: the model's, in
+        ModelInfo.joint_names order); `joint_names` the order the poses
+        come in, if not the skeleton's. `fps`: the input rate, snapped as
+        the BVH reader snaps it (None: the skeleton's clip's rate, else the
+        model's). `lookahead` future tokens the model may see (0: the
+        lowest latency; 20: the offline result); `chunk` frames go in one
+        message. `on_ready` receives the server's StreamReady (latency,
+        input rate, joint order, strength) before the first pose,
         `on_resume` a Resumed record whenever a broken call is resumed.
+
         Raises GestyleError when the call fails for good, ValueError for a
         malformed frame or bad arguments, RuntimeError when the server
         breaks the order."""
         if not 1 <= chunk <= MAX_FRAMES_PER_BLOCK:
             raise ValueError(f"chunk {chunk} is outside 1..{MAX_FRAMES_PER_BLOCK}")
-        if not input_fps > 0:
-            raise ValueError(f"input_fps {input_fps} must be > 0")
-        config = pb.StreamConfig(style_id=style_id, input_fps=input_fps,
-                                 method=method_value(method),
-                                 lookahead_tokens=lookahead,
-                                 joint_names=list(joint_names),
-                                 skeleton_bvh=skeleton_bvh)
+        skeleton = _skeleton_clip(skeleton)
+        if fps is None and skeleton is not None:
+            fps = skeleton.fps
+        if fps is not None:
+            fps = bvh.snap_fps(fps)
+            if not fps > 0:
+                raise ValueError(f"fps {fps} must be > 0")
         if strength is not None:
-            config.strength = check_strength(strength)
+            strength = check_strength(strength)
+        skeleton_bvh = "" if skeleton is None else skeleton.skeleton_header()
+        style_id = self._style_id(style)
+        return self._stylize_stream(frames, style_id, fps, skeleton_bvh,
+                                    list(joint_names), method_value(method),
+                                    lookahead, strength, chunk, on_ready,
+                                    on_resume)
+
+    def _stylize_stream(self, frames, style_id, fps, skeleton_bvh, joint_names,
+                        method, lookahead, strength, chunk, on_ready,
+                        on_resume) -> Iterator[Pose]:
         if self._model is None:
             self._model = self.model_info()
         model = self._model
         model_fps = model.model_fps or 60.0
+        input_fps = fps if fps is not None else model_fps
+        config = pb.StreamConfig(style_id=style_id, input_fps=input_fps,
+                                 method=method, lookahead_tokens=lookahead,
+                                 joint_names=joint_names,
+                                 skeleton_bvh=skeleton_bvh)
+        if strength is not None:
+            config.strength = strength
         by_f = list(model.latency_frames_by_lookahead)
         latency = by_f[min(lookahead, len(by_f) - 1)] if by_f else 21 + 8 * lookahead
         policy = resume_policy(input_fps, model_fps, model.omega, latency, chunk,
@@ -629,15 +816,15 @@ class Client:
                 base = source.oldest()
                 taken = [source.buffer[index - base + k] for k in range(count)]
             block = pb.PoseBlock(first_frame=index - state.offset, frame_count=count)
-            for rotations, hips in taken:
-                block.rotations.extend(rotations)
-                block.hips_translations.extend(hips)
+            block.rotations.extend(np.concatenate([r for r, _ in taken]).tolist())
+            block.hips_translations.extend(
+                np.concatenate([t for _, t in taken]).tolist())
             index += count
             written[0] = max(written[0], index)
             yield pb.StylizeRequest(poses=block)
 
     def _stream(self, source: _Source, config, policy: ResumePolicy, chunk: int,
-                on_ready, on_resume) -> Iterator[OutputFrame]:
+                on_ready, on_resume) -> Iterator[Pose]:
         endpoint = 0
         next_output = 0
         calls = 0
@@ -703,11 +890,16 @@ class Client:
                                 f"Stylize: output resumes at frame {first} but "
                                 f"frame {next_output} was never received")
                         local += block.frame_count
-                        for k in range(next_output - first, block.frame_count):
-                            yield OutputFrame(
-                                first + k,
-                                list(block.rotations[k * per:(k + 1) * per]),
-                                list(block.hips_translations[3 * k:3 * k + 3]))
+                        skip = next_output - first
+                        if skip < block.frame_count:
+                            rotations = np.array(
+                                block.rotations, dtype=np.float32).reshape(
+                                    block.frame_count, joints, 4)
+                            hips = np.array(
+                                block.hips_translations,
+                                dtype=np.float32).reshape(block.frame_count, 3)
+                        for k in range(skip, block.frame_count):
+                            yield Pose(first + k, rotations[k], hips[k])
                             next_output = first + k + 1
                             delivered = True
                         source.advance_output(next_output)
@@ -752,25 +944,3 @@ class Client:
                 state.dead = True
                 call.cancel()  # no-op once the call has ended
 
-
-def register_style(bvh_text=None, name: str = "", *,
-                   clips: Optional[Iterable] = None, compose: Sequence[str] = (),
-                   server: str = DEFAULT_SERVER, timeout: float = 60.0,
-                   **options) -> "pb.StyleInfo":
-    """Registers a style or style library on `server` (see
-    Client.register_style)."""
-    with Client(server, timeout=timeout, **options) as client:
-        return client.register_style(bvh_text, name, clips=clips,
-                                     compose=compose)
-
-
-def stylize_stream(frames: Iterable[Frame], style_id: str, *,
-                   server: str = DEFAULT_SERVER, **options) -> Iterator[OutputFrame]:
-    """Client.stylize_stream on channels of its own, closed when the
-    generator ends."""
-    client_options = {k: options.pop(k) for k in list(options)
-                      if k in ("timeout", "root_certificates", "certificate_chain",
-                               "private_key", "tls_server_name", "auth_token",
-                               "resume_window")}
-    with Client(server, **client_options) as client:
-        yield from client.stylize_stream(frames, style_id, **options)

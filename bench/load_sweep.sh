@@ -1,0 +1,194 @@
+#!/usr/bin/env bash
+# Load sweep (issue 15; not a CI test): the largest number of concurrent
+# streams one gestyle-server serves within the latency target, for the real
+# path and for --echo (the same reactor, read and write discipline,
+# coalescing and message sizes with no model work: the transport's
+# ceiling), at each chunk size. The bundled load client runs co-located.
+#
+#   bench/load_sweep.sh [--chunks "1 8"] [--modes "real echo"]
+#                       [--duration 20] [--p99-ms 20] [--start 200]
+#                       [--max 4000] [--resolution 50] [--warmup 1500]
+#                       [--build build] [--out DIR]
+#                       [-- extra gestyle-server flags]
+#
+# A point complies when the load client's p99 latency beyond the
+# algorithmic one is <= --p99-ms, no stream ended in error and >= 99.9% of
+# the frames sent came back. For each mode and chunk the count doubles from
+# --start until a point fails, then bisects to --resolution streams. Each
+# point is a fresh load run of --duration seconds on one server per mode
+# (the bundled default model and styles). Each server first serves one
+# unmeasured 5 s run of --warmup streams: a process's first touch of a
+# page costs ~8 us on this VM, so a cold server opens a stream in ~2 ms
+# instead of ~0.2 ms (BM_StreamSessionCreate); the sweep measures a server
+# that has run before, and the warm-up's own figures are kept in OUT.
+# Prints every point (p50, p99, p99.9, server and client CPU, the server's
+# own stage p99s) and a summary with the largest compliant counts and the
+# ratio real / echo. Exit status 0 when every search ran, 2 for usage.
+set -euo pipefail
+
+chunks="1 8"
+modes="real echo"
+duration=20
+p99_ms=20
+start=200
+max=4000
+resolution=50
+warmup=1500
+build=build
+out=""
+server_extra=()
+
+usage() { sed -n '2,26p' "$0" | sed 's/^# \{0,1\}//'; exit 2; }
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --chunks) chunks="$2"; shift 2 ;;
+    --modes) modes="$2"; shift 2 ;;
+    --duration) duration="$2"; shift 2 ;;
+    --p99-ms) p99_ms="$2"; shift 2 ;;
+    --start) start="$2"; shift 2 ;;
+    --max) max="$2"; shift 2 ;;
+    --resolution) resolution="$2"; shift 2 ;;
+    --warmup) warmup="$2"; shift 2 ;;
+    --build) build="$2"; shift 2 ;;
+    --out) out="$2"; shift 2 ;;
+    --) shift; server_extra=("$@"); break ;;
+    -h|--help) usage ;;
+    *) echo "load_sweep.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
+  esac
+done
+for v in duration p99_ms start max resolution warmup; do
+  if ! [[ "${!v}" =~ ^[0-9]+$ ]] || [[ "${!v}" -eq 0 ]]; then
+    echo "load_sweep.sh: --${v//_/-}: '${!v}' is not a positive whole number" >&2
+    exit 2
+  fi
+done
+for m in $modes; do
+  [[ "$m" == real || "$m" == echo ]] || {
+    echo "load_sweep.sh: --modes: '$m' is neither real nor echo" >&2; exit 2; }
+done
+for c in $chunks; do
+  [[ "$c" =~ ^[0-9]+$ && "$c" -ge 1 ]] || {
+    echo "load_sweep.sh: --chunks: '$c' is not a positive whole number" >&2
+    exit 2; }
+done
+
+root="$(cd "$(dirname "$0")/.." && pwd)"
+server_bin="$root/$build/server/gestyle-server"
+client_bin="$root/$build/client/gestyle-client"
+for f in "$server_bin" "$client_bin"; do
+  [[ -x "$f" ]] || { echo "load_sweep.sh: $f is missing (build first)" >&2; exit 2; }
+done
+[[ -n "$out" ]] || out="$(mktemp -d /tmp/gestyle-sweep.XXXXXX)"
+mkdir -p "$out"
+
+server_pid=""
+stop_server() {
+  if [[ -n "$server_pid" ]] && kill -0 "$server_pid" 2>/dev/null; then
+    kill -TERM "$server_pid" 2>/dev/null || true
+    wait "$server_pid" 2>/dev/null || true
+  fi
+  server_pid=""
+}
+trap stop_server EXIT
+
+# Starts a server for `mode`; sets port and metrics_port.
+start_server() {
+  local mode="$1" flags=()
+  [[ "$mode" == echo ]] && flags+=(--echo)
+  "$server_bin" --listen=127.0.0.1:0 --metrics-listen=127.0.0.1:0 \
+    --max-streams=$(( (max > warmup ? max : warmup) + 64 )) "${flags[@]}" "${server_extra[@]}" \
+    >"$out/server-$mode.out" 2>"$out/server-$mode.log" &
+  server_pid=$!
+  port=""; metrics_port=""
+  for _ in $(seq 1 600); do
+    port="$(sed -n 's/^gestyle-server listening on port \([0-9]*\).*/\1/p' \
+      "$out/server-$mode.out")"
+    metrics_port="$(sed -n 's/^gestyle-server metrics on port \([0-9]*\).*/\1/p' \
+      "$out/server-$mode.out")"
+    [[ -n "$port" && -n "$metrics_port" ]] && return 0
+    kill -0 "$server_pid" 2>/dev/null || {
+      echo "load_sweep.sh: the $mode server exited; see $out/server-$mode.log" >&2
+      exit 1; }
+    sleep 0.1
+  done
+  echo "load_sweep.sh: the $mode server did not start" >&2
+  exit 1
+}
+
+# Runs one point; prints its row and returns 0 when it complies.
+run_point() {
+  local mode="$1" chunk="$2" streams="$3"
+  local json="$out/$mode-chunk$chunk-$streams.json"
+  "$client_bin" load --server "127.0.0.1:$port" --streams "$streams" \
+    --duration "$duration" --chunk "$chunk" \
+    --server-metrics "127.0.0.1:$metrics_port" --json "$json" --quiet \
+    >"$out/$mode-chunk$chunk-$streams.txt" 2>&1 || true
+  python3 - "$json" "$mode" "$chunk" "$streams" "$p99_ms" <<'EOF'
+import json, os, sys
+path, mode, chunk, streams, target = sys.argv[1:]
+if not os.path.exists(path) or os.path.getsize(path) == 0:
+    print(f"{mode:5} {chunk:>5} {streams:>7}   (no report: see {path[:-5]}.txt)")
+    sys.exit(1)
+r = json.load(open(path))
+lat = r["latency_ms"]
+delivered = r["frames"]["delivered_ratio"]
+errors = sum(r["errors"].values()) if isinstance(r["errors"], dict) else 0
+errors += r["delivery"]["protocol_errors"] if "protocol_errors" in r.get("delivery", {}) else 0
+ok = lat["p99"] <= float(target) and errors == 0 and delivered >= 0.999
+server = r.get("server") or {}
+stages = server.get("stage_ms", {})
+stage = " ".join(f"{k}={stages[k]['p99']:.2f}" for k in
+                 ("queued", "model", "write_wait", "write", "total") if k in stages)
+print(f"{mode:5} {chunk:>5} {streams:>7} {100 * delivered:9.3f} {errors:6d} "
+      f"{lat['p50']:8.2f} {lat['p99']:8.2f} {lat['p999']:8.2f} "
+      f"{server.get('cpu_cores', 0):7.2f} "
+      f"{r['client_cpu_seconds'] / r['wall_seconds']:7.2f}  "
+      f"{'yes' if ok else 'no ':3}  {stage}")
+sys.exit(0 if ok else 1)
+EOF
+}
+
+declare -A best
+echo "load_sweep: ${duration}s per point, target p99 <= ${p99_ms} ms beyond" \
+     "the algorithmic latency, 0 errors, >= 99.9% delivered; output in $out"
+printf '%-5s %5s %7s %9s %6s %8s %8s %8s %7s %7s  %-3s  %s\n' mode chunk \
+  streams deliv% errors p50_ms p99_ms p999_ms srv_cpu cli_cpu ok \
+  "server stage p99 (ms)"
+for mode in $modes; do
+  start_server "$mode"
+  "$client_bin" load --server "127.0.0.1:$port" --streams "$warmup" \
+    --duration 5 --chunk 8 --json "$out/$mode-warmup.json" --quiet \
+    >"$out/$mode-warmup.txt" 2>&1 || true
+  for chunk in $chunks; do
+    good=0; bad=0; n="$start"
+    # Grow until a point fails (or --max complies).
+    while :; do
+      if run_point "$mode" "$chunk" "$n"; then
+        good="$n"
+        (( n >= max )) && break
+        n=$(( n * 2 > max ? max : n * 2 ))
+      else
+        bad="$n"; break
+      fi
+    done
+    # Bisect between the last good and the first bad count.
+    while (( bad > 0 && bad - good > resolution )); do
+      n=$(( (good + bad) / 2 ))
+      if run_point "$mode" "$chunk" "$n"; then good="$n"; else bad="$n"; fi
+    done
+    best["$mode,$chunk"]="$good"
+  done
+  stop_server
+done
+
+echo
+echo "largest compliant stream count (0: not even --start complied):"
+for chunk in $chunks; do
+  line="  chunk $chunk:"
+  for mode in $modes; do line+=" $mode ${best[$mode,$chunk]}"; done
+  if [[ -n "${best[real,$chunk]:-}" && -n "${best[echo,$chunk]:-}" &&
+        "${best[echo,$chunk]}" -gt 0 ]]; then
+    line+="$(python3 -c "print(f', real/echo {${best[real,$chunk]} / ${best[echo,$chunk]}:.0%}')")"
+  fi
+  echo "$line"
+done

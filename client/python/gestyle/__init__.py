@@ -1,0 +1,24 @@
+"""gestyle: the Python client of the gestyle gesture-style service.
+
+    import gestyle
+    client = gestyle.Client("127.0.0.1:50051")
+    bvh_text = client.stylize_clip(content="content.bvh", style="happy.bvh")
+
+gestyle.Client wraps every call of gestyle.v1.GestyleService (see
+gestyle.client); gestyle.bvh reads and writes BVH clips with the frame-rate
+snapping of the C++ reader (gestyle.snap_fps).
+"""
+
+from . import bvh
+from .bvh import snap_fps
+from .client import (DEFAULT_RESUME_WINDOW, DEFAULT_SERVER, METHODS, TLS,
+                     Client, Frame, GestyleError, Pose, Resumed,
+                     check_strength, method_value, style_dir_clips)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Client", "DEFAULT_RESUME_WINDOW", "DEFAULT_SERVER", "Frame",
+    "GestyleError", "METHODS", "Pose", "Resumed", "TLS", "bvh",
+    "check_strength", "method_value", "snap_fps", "style_dir_clips",
+]
