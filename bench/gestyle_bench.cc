@@ -453,6 +453,7 @@ void BM_StreamSessionCreate(benchmark::State& state) {
       std::shared_ptr<const void>(), &w.model);
   stylize::StreamOptions options;
   options.method = stylize::Method::kSoft;
+  options.lookahead_tokens = 0;
   options.input_fps = model::kModelFps;
   const size_t kBatch = static_cast<size_t>(state.range(0));
   std::vector<stylize::StreamSession> alive;
