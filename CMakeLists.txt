@@ -13,6 +13,9 @@ option(GESTYLE_WERROR "Treat warnings as errors (CI builds)" OFF)
 option(GESTYLE_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(GESTYLE_FUZZ "Build libFuzzer targets (needs clang)" OFF)
 option(GESTYLE_BUILD_TESTS "Build tests and benchmarks" ON)
+# The sanitizer build of CI skips the benchmarks: their timings mean
+# nothing under ASan, and building them there cost a minute and a half.
+option(GESTYLE_BENCH "Build the benchmarks (with GESTYLE_BUILD_TESTS)" ON)
 set(GESTYLE_DATA_DIR "${CMAKE_SOURCE_DIR}/../shared/data" CACHE PATH
     "Directory holding the full motion data sets (bandai-namco-1/...)")
 # x86-64-v3 (AVX2 + FMA) is the baseline of every machine we deploy on; the
@@ -72,5 +75,7 @@ if(GESTYLE_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
-  add_subdirectory(bench)
+  if(GESTYLE_BENCH)
+    add_subdirectory(bench)
+  endif()
 endif()

@@ -3,6 +3,7 @@
 #include <cstdio>
 
 #include "absl/strings/str_cat.h"
+#include "gestyle/progress/progress.h"
 
 namespace gestyle::cli {
 
@@ -13,6 +14,14 @@ int Fail(const absl::Status& status) {
 
 int UsageError(const absl::Status& status, const options::Command& usage) {
   return usage.UsageError(status.message());
+}
+
+std::vector<options::Option> WithProgressOptions(
+    std::vector<options::Option> options, std::string_view quiet_help) {
+  for (options::Option& o : progress::Options(quiet_help)) {
+    options.push_back(std::move(o));
+  }
+  return options;
 }
 
 const options::Option kModelOption = {

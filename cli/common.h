@@ -6,6 +6,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -31,6 +32,11 @@ absl::StatusOr<model::Model> LoadModel(const options::Values& args,
                                        bool* usage_error);
 // What LoadModel loads, for messages: the file, or "random-init:SEED".
 std::string ModelSource(const options::Values& args);
+
+// `options` with --progress and --quiet (gestyle/progress/progress.h)
+// appended; `quiet_help` says what --quiet silences.
+std::vector<options::Option> WithProgressOptions(
+    std::vector<options::Option> options, std::string_view quiet_help);
 
 // -o / --out.
 std::optional<std::string> OutputPath(const options::Values& args);

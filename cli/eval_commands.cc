@@ -28,6 +28,7 @@
 #include "gestyle/eval/quality.h"
 #include "gestyle/model/model.h"
 #include "gestyle/motion/bvh.h"
+#include "gestyle/progress/progress.h"
 #include "gestyle/stylize/style.h"
 #include "gestyle/stylize/transfer.h"
 #include "nlohmann/json.hpp"
@@ -1076,70 +1077,79 @@ int RunEval(int argc, char** argv) {
       "[--strength S | --strengths S1,S2,...] [--sweep-svg OUT.svg] "
       "[--definition reference|paper-text] [--trim N] [--limit N] "
       "[--json OUT.json] [--markdown OUT.md] [--svg OUT.svg]",
-      {kModelOption,
-       kRandomInitOption,
-       {.name = "data",
-        .value_name = "DIR",
-        .help = "directory of clips named *_{content}_{style}_{id}.bvh"},
-       {.name = "manifest",
-        .value_name = "CSV",
-        .help = "CSV (path,content,style) listing the clips instead; "
-                "relative paths are under --data"},
-       {.name = "protocol", .value_name = "P", .help = "intra, inter or both"},
-       {.name = "methods",
-        .value_name = "LIST",
-        .help = "comma-separated: soft,hard,avatarnet,adain",
-        .default_value = "all"},
-       {.name = "styles",
-        .value_name = "LIST",
-        .help = "comma-separated target styles",
-        .default_value = "all"},
-       {.name = "join",
-        .help = "concatenate the clips that share content and style"},
-       {.name = "style-library",
-        .value_name = "L",
-        .help = "single (one style clip per pair, the paper's protocol) or "
-                "leave-one-content-out (the style is every clip of the "
-                "target style of another content; results are judged "
-                "against the real performance; --protocol inter)",
-        .default_value = "single"},
-       {.name = "contents",
-        .value_name = "LIST",
-        .help = "comma-separated gesture contents",
-        .default_value = "every content with a normal clip and a clip in "
-                         "another style, except dataset-1's locomotion: "
-                         "walk, walk-back, walk-left, walk-right, run, dash"},
-       {.name = "strength",
-        .value_name = "S",
-        .help = "transfer strength in [0, 1] (0 = the content's own latent, "
+      WithProgressOptions(
+          {kModelOption,
+           kRandomInitOption,
+           {.name = "data",
+            .value_name = "DIR",
+            .help = "directory of clips named *_{content}_{style}_{id}.bvh"},
+           {.name = "manifest",
+            .value_name = "CSV",
+            .help = "CSV (path,content,style) listing the clips instead; "
+                    "relative paths are under --data"},
+           {.name = "protocol",
+            .value_name = "P",
+            .help = "intra, inter or both"},
+           {.name = "methods",
+            .value_name = "LIST",
+            .help = "comma-separated: soft,hard,avatarnet,adain",
+            .default_value = "all"},
+           {.name = "styles",
+            .value_name = "LIST",
+            .help = "comma-separated target styles",
+            .default_value = "all"},
+           {.name = "join",
+            .help = "concatenate the clips that share content and style"},
+           {.name = "style-library",
+            .value_name = "L",
+            .help = "single (one style clip per pair, the paper's protocol) or "
+                    "leave-one-content-out (the style is every clip of the "
+                    "target style of another content; results are judged "
+                    "against the real performance; --protocol inter)",
+            .default_value = "single"},
+           {.name = "contents",
+            .value_name = "LIST",
+            .help = "comma-separated gesture contents",
+            .default_value =
+                "every content with a normal clip and a clip in "
+                "another style, except dataset-1's locomotion: "
+                "walk, walk-back, walk-left, walk-right, run, dash"},
+           {.name = "strength",
+            .value_name = "S",
+            .help =
+                "transfer strength in [0, 1] (0 = the content's own latent, "
                 "1 = the paper's full swap)",
-        .default_value = absl::StrFormat("%g", stylize::kDefaultStrength)},
-       {.name = "strengths",
-        .value_name = "LIST",
-        .help = "comma-separated strengths to sweep "
-                "(leave-one-content-out only)"},
-       kDefinitionOption,
-       kTrimOption,
-       {.name = "limit",
-        .value_name = "N",
-        .help = "evaluate at most N pairs per protocol"},
-       {.name = "json",
-        .value_name = "OUT.json",
-        .help = "write the full report as JSON to this file"},
-       {.name = "markdown",
-        .value_name = "OUT.md",
-        .help = "write the tables as Markdown to this file"},
-       {.name = "svg",
-        .value_name = "OUT.svg",
-        .help = "write a bar chart of style error per style and method "
+            .default_value = absl::StrFormat("%g", stylize::kDefaultStrength)},
+           {.name = "strengths",
+            .value_name = "LIST",
+            .help = "comma-separated strengths to sweep "
+                    "(leave-one-content-out only)"},
+           kDefinitionOption,
+           kTrimOption,
+           {.name = "limit",
+            .value_name = "N",
+            .help = "evaluate at most N pairs per protocol"},
+           {.name = "json",
+            .value_name = "OUT.json",
+            .help = "write the full report as JSON to this file"},
+           {.name = "markdown",
+            .value_name = "OUT.md",
+            .help = "write the tables as Markdown to this file"},
+           {.name = "svg",
+            .value_name = "OUT.svg",
+            .help =
+                "write a bar chart of style error per style and method "
                 "(single) or the strength sweep plot (leave-one-content-out)"},
-       {.name = "sweep-svg",
-        .value_name = "OUT.svg",
-        .help = "write reference error against strength, with the unchanged "
-                "content (leave-one-content-out only)"},
-       {.name = "quiet", .help = "do not print progress"}});
+           {.name = "sweep-svg",
+            .value_name = "OUT.svg",
+            .help =
+                "write reference error against strength, with the unchanged "
+                "content (leave-one-content-out only)"}},
+          "no progress bar and no notes on stderr (warnings still print)"));
   const absl::StatusOr<options::Values> args = usage.ParseArgv(argc, argv);
   if (std::optional<int> done = usage.ExitEarly(args)) return *done;
+  const absl::StatusOr<progress::Show> show = progress::ShowFromValues(*args);
+  if (!show.ok()) return UsageError(show.status(), usage);
   if (!args->positional().empty() || !args->Has("data") ||
       !args->Has("protocol")) {
     return UsageError(absl::InvalidArgumentError(
@@ -1307,7 +1317,6 @@ int RunEval(int argc, char** argv) {
                    source.unrecognised.front().c_str());
     }
   }
-  const bool quiet = args->Has("quiet");
   for (const std::string& style : options.styles) {
     const bool found =
         std::any_of(clips.begin(), clips.end(),
@@ -1326,10 +1335,27 @@ int RunEval(int argc, char** argv) {
                    content.c_str());
     }
   }
+  // One bar per phase (a protocol, or the library pairs): pairs done of the
+  // phase's, elapsed and ETA, and the pair being scored.
+  std::optional<progress::ProgressBar> bar;
+  std::string phase;
   absl::StatusOr<eval::EvalReport> report = eval::RunEvaluation(
-      *model, clips, options, [quiet](std::string_view line) {
-        if (!quiet) std::fprintf(stderr, "  %s\n", Str(line).c_str());
+      *model, clips, options, [&](const eval::EvalProgress& p) {
+        if (!bar || phase != p.phase) {
+          phase = std::string(p.phase);
+          bar.emplace(progress::ProgressBar::Config{
+              .label = absl::StrCat("eval ", phase),
+              .total = static_cast<double>(p.total),
+              .unit = "pairs",
+              .show = *show});
+        }
+        if (p.done >= p.total) {
+          bar->Finish(static_cast<double>(p.done));
+        } else {
+          bar->Update(static_cast<double>(p.done), p.pair);
+        }
       });
+  bar.reset();
   if (!report.ok()) return Fail(report.status());
 
   const std::string markdown = ReportMarkdown(*report, source, options.methods);

@@ -3,15 +3,19 @@
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <memory>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/strip.h"
 #include "commands.h"
@@ -20,6 +24,7 @@
 #include "gestyle/model/model.h"
 #include "gestyle/motion/bvh.h"
 #include "gestyle/motion/resample.h"
+#include "gestyle/progress/progress.h"
 #include "gestyle/stylize/pipeline.h"
 #include "gestyle/stylize/style.h"
 #include "gestyle/stylize/transfer.h"
@@ -72,55 +77,261 @@ absl::Status NameStyleClip(const absl::Status& status,
                    status.message()));
 }
 
+// One file of a batch run, as the manifest records it.
+struct BatchEntry {
+  std::string input;
+  std::string output;  // empty when nothing was written
+  absl::Status status;
+  int frames = 0;
+  double fps = 0;
+  double seconds = 0;  // reading, stylizing and writing
+};
+
+nlohmann::json BatchManifest(const std::string& content_dir,
+                             const std::string& out_dir,
+                             const std::string& model_source,
+                             const model::Model& model,
+                             const std::vector<std::string>& style_paths,
+                             const stylize::Style& style,
+                             const stylize::StylizeOptions& options,
+                             const std::vector<BatchEntry>& files) {
+  nlohmann::json entries = nlohmann::json::array();
+  int64_t failed = 0;
+  for (const BatchEntry& e : files) {
+    failed += e.status.ok() ? 0 : 1;
+    entries.push_back({{"input", e.input},
+                       {"output", e.output.empty() ? nlohmann::json(nullptr)
+                                                   : nlohmann::json(e.output)},
+                       {"status", e.status.ok() ? "ok" : "failed"},
+                       {"error", e.status.ok() ? nlohmann::json(nullptr)
+                                               : nlohmann::json(std::string(
+                                                     e.status.message()))},
+                       {"frames", e.frames},
+                       {"fps", e.fps},
+                       {"seconds", e.seconds}});
+  }
+  return {
+      {"command", "gestyle stylize"},
+      {"version", options::VersionText("gestyle")},
+      {"content_dir", content_dir},
+      {"out_dir", out_dir},
+      {"naming",
+       "OUT_DIR/<input file name without extension>.bvh: the style clips "
+       "form one style library, so each input gives one output"},
+      {"model", {{"source", model_source}, {"id", model.id()}}},
+      {"style",
+       {{"clips", style_paths},
+        {"num_clips", style.num_clips()},
+        {"tokens", style.num_tokens()}}},
+      {"options",
+       {{"method", std::string(stylize::MethodName(options.method))},
+        {"lookahead_tokens", options.lookahead_tokens},
+        {"strength", options.strength}}},
+      {"files", entries},
+      {"succeeded", static_cast<int64_t>(files.size()) - failed},
+      {"failed", failed},
+  };
+}
+
+// `gestyle stylize --content-dir IN --out-dir OUT`: every *.bvh in IN,
+// sorted, through the one style; a file that fails is recorded and the
+// others still run. 0 when every file was written, else 1.
+int RunBatch(const options::Values& args, const options::Command& usage,
+             progress::Show show, const model::Model& model,
+             const std::vector<std::string>& style_paths,
+             const stylize::Style& style,
+             const stylize::StylizeOptions& options) {
+  namespace fs = std::filesystem;
+  const std::string content_dir = *args.Get("content-dir");
+  const std::string out_dir = *args.Get("out-dir");
+  absl::StatusOr<std::vector<std::string>> inputs =
+      motion::ListBvhFilesIn(content_dir);
+  if (!inputs.ok()) {
+    return Fail(absl::InvalidArgumentError(
+        absl::StrCat("option --content-dir: ", inputs.status().message())));
+  }
+  std::error_code ec;
+  fs::create_directories(out_dir, ec);
+  if (ec || !fs::is_directory(out_dir)) {
+    return Fail(absl::InvalidArgumentError(
+        absl::StrCat("option --out-dir: cannot create ", out_dir,
+                     ec ? absl::StrCat(": ", ec.message())
+                        : std::string(": not a directory"))));
+  }
+  if (fs::equivalent(content_dir, out_dir, ec)) {
+    return UsageError(absl::InvalidArgumentError(absl::StrCat(
+                          "--out-dir ", out_dir,
+                          " is the content directory: the outputs would "
+                          "overwrite their inputs")),
+                      usage);
+  }
+
+  std::vector<BatchEntry> files;
+  std::set<std::string> outputs;
+  progress::ProgressBar bar({.label = "stylize",
+                             .total = static_cast<double>(inputs->size()),
+                             .unit = "files",
+                             .show = show});
+  for (size_t k = 0; k < inputs->size(); ++k) {
+    const auto t0 = std::chrono::steady_clock::now();
+    BatchEntry e;
+    e.input = (*inputs)[k];
+    bar.Update(static_cast<double>(k), fs::path(e.input).filename().string());
+    const std::string output =
+        (fs::path(out_dir) / fs::path(e.input).stem()).string() + ".bvh";
+    if (!outputs.insert(output).second) {
+      e.status = absl::AlreadyExistsError(absl::StrCat(
+          "its output ", output,
+          " is already the output of another input with the same name"));
+    } else if (absl::StatusOr<motion::Motion> content =
+                   motion::ReadBvhFile(e.input);
+               !content.ok()) {
+      e.status = content.status();
+    } else {
+      e.frames = content->num_frames;
+      e.fps = content->fps;
+      absl::StatusOr<motion::Motion> result =
+          stylize::StylizeOffline(model, style, *content, options);
+      if (!result.ok()) {
+        e.status = result.status();
+      } else if (absl::Status s = motion::WriteBvhFile(*result, output);
+                 !s.ok()) {
+        e.status = s;
+      } else {
+        e.output = output;
+      }
+    }
+    e.seconds = Seconds(std::chrono::steady_clock::now() - t0);
+    if (!e.status.ok()) {
+      bar.Clear();
+      std::fprintf(stderr, "gestyle: %s: %s\n", e.input.c_str(),
+                   std::string(e.status.message()).c_str());
+    }
+    files.push_back(std::move(e));
+  }
+  const int64_t failed =
+      std::count_if(files.begin(), files.end(),
+                    [](const BatchEntry& f) { return !f.status.ok(); });
+  bar.Finish(static_cast<double>(files.size()),
+             failed > 0 ? absl::StrCat(failed, " failed") : "");
+
+  const std::string manifest_path =
+      (fs::path(out_dir) / "manifest.json").string();
+  {
+    std::ofstream manifest(manifest_path);
+    manifest << BatchManifest(content_dir, out_dir, ModelSource(args), model,
+                              style_paths, style, options, files)
+                    .dump(2)
+             << "\n";
+    manifest.close();
+    if (!manifest) {
+      return Fail(absl::PermissionDeniedError(
+          absl::StrCat(manifest_path, ": cannot write the manifest")));
+    }
+  }
+  std::printf("wrote %lld of %zu files to %s (manifest %s)\n",
+              static_cast<long long>(files.size() - failed), files.size(),
+              out_dir.c_str(), manifest_path.c_str());
+  std::printf(
+      "  method    %s, lookahead %d tokens, strength %g; style %d clip%s, %d "
+      "tokens\n",
+      std::string(stylize::MethodName(options.method)).c_str(),
+      options.lookahead_tokens, options.strength, style.num_clips(),
+      style.num_clips() == 1 ? "" : "s", style.num_tokens());
+  if (failed > 0) {
+    std::fprintf(stderr, "gestyle: %lld of %zu files failed (see %s)\n",
+                 static_cast<long long>(failed), files.size(),
+                 manifest_path.c_str());
+    return 1;
+  }
+  return 0;
+}
+
 }  // namespace
 
 int RunStylize(int argc, char** argv) {
   const options::Command usage(
       "gestyle stylize",
-      "gestyle stylize [--model M | --random-init SEED] --content C.bvh "
-      "(--style S.bvh ... | --style-dir DIR ...) -o OUT.bvh "
-      "[--method soft|hard|avatarnet|adain] [--lookahead F] [--strength S]",
-      {kModelOption,
-       kRandomInitOption,
-       {.name = "content",
-        .value_name = "C.bvh",
-        .help = "content BVH (any frame rate)"},
-       {.name = "style",
-        .value_name = "S.bvh",
-        .help = "style BVH; repeat to build a style library of several clips",
-        .repeatable = true},
-       {.name = "style-dir",
-        .value_name = "DIR",
-        .help = "add every .bvh file in this directory to the style library",
-        .repeatable = true},
-       {.name = "out",
-        .value_name = "OUT.bvh",
-        .help = "output BVH path",
-        .short_name = 'o'},
-       {.name = "method",
-        .value_name = "M",
-        .help = "soft, hard, avatarnet or adain",
-        .default_value = "soft"},
-       {.name = "lookahead",
-        .value_name = "F",
-        .help = absl::StrCat("lookahead tokens 0..", model::kMaxLookahead, " (",
-                             model::kFramesPerTokenStride,
-                             " model frames each; ", model::kMaxLookahead,
-                             " gives the full offline result)"),
-        .default_value = absl::StrCat(stylize::kDefaultLookahead)},
-       {.name = "strength",
-        .value_name = "S",
-        .help = "style strength 0..1: 0 keeps the content's motion, 1 is the "
+      "gestyle stylize [--model M | --random-init SEED] (--content C.bvh "
+      "-o OUT.bvh | --content-dir IN --out-dir OUT) "
+      "(--style S.bvh ... | --style-dir DIR ...) "
+      "[--method soft|hard|avatarnet|adain] [--lookahead F] [--strength S] "
+      "[--progress | --quiet]",
+      WithProgressOptions(
+          {kModelOption,
+           kRandomInitOption,
+           {.name = "content",
+            .value_name = "C.bvh",
+            .help = "content BVH (any frame rate)"},
+           {.name = "content-dir",
+            .value_name = "IN",
+            .help =
+                "batch mode: stylize every .bvh file in IN (sorted by name) "
+                "into --out-dir OUT as OUT/<name>.bvh (the style clips form "
+                "one library, so one output per input), and write "
+                "OUT/manifest.json: inputs, outputs, style, options and each "
+                "file's status and error. A file that fails is reported and "
+                "the others still run; exit 1 if any failed"},
+           {.name = "out-dir",
+            .value_name = "OUT",
+            .help = "batch mode: where the outputs and manifest.json go "
+                    "(created; not IN)"},
+           {.name = "style",
+            .value_name = "S.bvh",
+            .help =
+                "style BVH; repeat to build a style library of several clips",
+            .repeatable = true},
+           {.name = "style-dir",
+            .value_name = "DIR",
+            .help =
+                "add every .bvh file in this directory to the style library",
+            .repeatable = true},
+           {.name = "out",
+            .value_name = "OUT.bvh",
+            .help = "output BVH path",
+            .short_name = 'o'},
+           {.name = "method",
+            .value_name = "M",
+            .help = "soft, hard, avatarnet or adain",
+            .default_value = "soft"},
+           {.name = "lookahead",
+            .value_name = "F",
+            .help = absl::StrCat("lookahead tokens 0..", model::kMaxLookahead,
+                                 " (", model::kFramesPerTokenStride,
+                                 " model frames each; ", model::kMaxLookahead,
+                                 " gives the full offline result)"),
+            .default_value = absl::StrCat(stylize::kDefaultLookahead)},
+           {.name = "strength",
+            .value_name = "S",
+            .help =
+                "style strength 0..1: 0 keeps the content's motion, 1 is the "
                 "full swap",
-        .default_value = absl::StrCat(stylize::kDefaultStrength)}});
+            .default_value = absl::StrCat(stylize::kDefaultStrength)}},
+          "no progress bar in batch mode"));
   const absl::StatusOr<options::Values> args = usage.ParseArgv(argc, argv);
   if (std::optional<int> done = usage.ExitEarly(args)) return *done;
+  const absl::StatusOr<progress::Show> show = progress::ShowFromValues(*args);
+  if (!show.ok()) return UsageError(show.status(), usage);
   std::optional<std::string> out = OutputPath(*args);
-  if (!args->positional().empty() || !args->Has("content") ||
-      !(args->Has("style") || args->Has("style-dir")) || !out) {
+  const bool batch = args->Has("content-dir") || args->Has("out-dir");
+  if (batch && (args->Has("content") || out)) {
     return UsageError(
-        absl::InvalidArgumentError("expected --content, --style (or "
-                                   "--style-dir) and -o, and no positional "
+        absl::InvalidArgumentError("give --content and -o for one clip, or "
+                                   "--content-dir and --out-dir for a "
+                                   "batch, not both"),
+        usage);
+  }
+  if (batch && !(args->Has("content-dir") && args->Has("out-dir"))) {
+    return UsageError(absl::InvalidArgumentError(
+                          "batch mode needs both --content-dir and --out-dir"),
+                      usage);
+  }
+  if (!args->positional().empty() || !(batch || args->Has("content")) ||
+      !(args->Has("style") || args->Has("style-dir")) || !(batch || out)) {
+    return UsageError(
+        absl::InvalidArgumentError("expected --content and -o (or "
+                                   "--content-dir and --out-dir), --style (or "
+                                   "--style-dir), and no positional "
                                    "arguments"),
         usage);
   }
@@ -154,9 +365,6 @@ int RunStylize(int argc, char** argv) {
     return usage_error ? UsageError(model.status(), usage)
                        : Fail(model.status());
   }
-  absl::StatusOr<motion::Motion> content =
-      motion::ReadBvhFile(*args->Get("content"));
-  if (!content.ok()) return Fail(content.status());
   std::vector<motion::Motion> style_clips;
   style_clips.reserve(style_paths->size());
   for (const std::string& path : *style_paths) {
@@ -169,12 +377,21 @@ int RunStylize(int argc, char** argv) {
   absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
       stylize::BuildStyle(*model, style_clips);
   if (!style.ok()) return Fail(NameStyleClip(style.status(), *style_paths));
+  const double build_s = Seconds(std::chrono::steady_clock::now() - t0);
+  const stylize::StylizeOptions stylize_options{
+      .method = *method,
+      .lookahead_tokens = static_cast<int>(*lookahead),
+      .strength = static_cast<float>(*strength)};
+  if (batch) {
+    return RunBatch(*args, usage, *show, *model, *style_paths, **style,
+                    stylize_options);
+  }
+  absl::StatusOr<motion::Motion> content =
+      motion::ReadBvhFile(*args->Get("content"));
+  if (!content.ok()) return Fail(content.status());
   const auto t1 = std::chrono::steady_clock::now();
-  absl::StatusOr<motion::Motion> result = stylize::StylizeOffline(
-      *model, **style, *content,
-      stylize::StylizeOptions{.method = *method,
-                              .lookahead_tokens = static_cast<int>(*lookahead),
-                              .strength = static_cast<float>(*strength)});
+  absl::StatusOr<motion::Motion> result =
+      stylize::StylizeOffline(*model, **style, *content, stylize_options);
   if (!result.ok()) {
     return Fail(absl::Status(
         result.status().code(),
@@ -200,7 +417,7 @@ int RunStylize(int argc, char** argv) {
       static_cast<int>(*lookahead) * model::kFramesPerTokenStride, *strength);
   std::printf("  style     %d clip%s, %d tokens, built in %.3f ms\n",
               (*style)->num_clips(), (*style)->num_clips() == 1 ? "" : "s",
-              (*style)->num_tokens(), 1e3 * Seconds(t1 - t0));
+              (*style)->num_tokens(), 1e3 * build_s);
   std::printf(
       "  stylized  in %.3f ms: %.3f us/pose over %d model frames at %d fps "
       "(%.0fx real time)\n",

@@ -4,6 +4,7 @@ find_package(nlohmann_json 3 REQUIRED)
 
 add_library(gestyle_client_lib
   endpoints.cc
+  ghz_report.cc
   latency.cc
   load.cc
   server_metrics.cc
@@ -15,8 +16,9 @@ add_library(gestyle_client_lib
 )
 target_include_directories(gestyle_client_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(gestyle_client_lib PUBLIC
-  gestyle_core gestyle_options gestyle_proto gestyle_wire absl::status
-  absl::statusor absl::strings absl::str_format absl::span absl::function_ref)
+  gestyle_core gestyle_options gestyle_progress gestyle_proto gestyle_wire absl::status
+  absl::statusor absl::strings absl::str_format absl::span absl::function_ref
+  absl::time nlohmann_json::nlohmann_json)
 
 add_executable(gestyle-client
   load_command.cc

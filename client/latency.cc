@@ -76,6 +76,25 @@ int64_t HistogramSnapshot::Percentile(double q) const {
   return max_;
 }
 
+int64_t HistogramSnapshot::CountAtMost(int64_t micros) const {
+  int64_t n = 0;
+  for (size_t i = 0; i < counts_.size(); ++i) {
+    if (LatencyHistogram::BucketUpperBound(static_cast<int>(i)) > micros) break;
+    n += counts_[i];
+  }
+  return n;
+}
+
+int64_t HistogramSnapshot::min_micros() const {
+  for (size_t i = 0; i < counts_.size(); ++i) {
+    if (counts_[i] > 0) {
+      return std::min(LatencyHistogram::BucketUpperBound(static_cast<int>(i)),
+                      max_);
+    }
+  }
+  return 0;
+}
+
 HistogramSnapshot HistogramSnapshot::Since(
     const HistogramSnapshot& earlier) const {
   HistogramSnapshot d;

@@ -26,6 +26,12 @@ class HistogramSnapshot {
   // upper bound of the bucket holding rank ceil(q * count), capped at the
   // maximum. 0 when empty.
   int64_t Percentile(double q) const;
+  // Recordings at or below `micros`, at bucket resolution: the buckets
+  // whose upper bound is at most `micros`.
+  int64_t CountAtMost(int64_t micros) const;
+  // The smallest recording at bucket resolution (the upper bound of the
+  // lowest non-empty bucket, capped at the maximum); 0 when empty.
+  int64_t min_micros() const;
 
   // What was recorded after `earlier` (a snapshot of the same histogram).
   HistogramSnapshot Since(const HistogramSnapshot& earlier) const;

@@ -742,6 +742,10 @@ absl::Status Validate(const LoadOptions& o, const WireClip& clip) {
         absl::StrCat("--duration: ", o.duration_seconds, " is outside (0, ",
                      kMaxLoadSeconds, "]"));
   }
+  if (!(o.start_spread_seconds >= 0) || o.start_spread_seconds > 60) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--start-spread: ", o.start_spread_seconds, " is outside [0, 60]"));
+  }
   if (absl::Status s = wire::CheckInputFps(o.fps, "--fps"); !s.ok()) return s;
   if (o.chunk < 1 || o.chunk > kMaxChunkFrames) {
     return absl::InvalidArgumentError(
@@ -845,15 +849,21 @@ absl::StatusOr<LoadReport> RunLoadTest(
     streams[i]->OpenCall(i % num_endpoints);
   }
 
-  // Stream i starts i/N of a block period after stream 0, so sends spread
-  // evenly over each period instead of bunching in one tick.
+  // Stream i starts i/N of the spread after stream 0, so sends spread
+  // evenly over each block period instead of bunching in one tick. The
+  // spread defaults to a second: independent streams start at unrelated
+  // times, so whatever a server does every few frames (a model token every
+  // 8) falls at evenly spread times too, not on one frame of every stream.
   const double block_seconds = options.chunk / options.fps;
+  const double spread_seconds =
+      block_seconds *
+      std::max(1.0, std::ceil(options.start_spread_seconds / block_seconds));
   const Clock::time_point t0 = Clock::now() + std::chrono::milliseconds(5);
   using Entry = std::pair<Clock::time_point, int>;
   std::priority_queue<Entry, std::vector<Entry>, std::greater<>> schedule;
   for (int i = 0; i < options.streams; ++i) {
     const Clock::time_point start =
-        t0 + FromSeconds(block_seconds * i / options.streams);
+        t0 + FromSeconds(spread_seconds * i / options.streams);
     streams[i]->SetStart(start);
     const int64_t first_block =
         std::min<int64_t>(options.chunk, frames_per_stream);
@@ -904,7 +914,7 @@ absl::StatusOr<LoadReport> RunLoadTest(
   });
 
   const Clock::time_point last_due =
-      t0 + FromSeconds(block_seconds + (frames_per_stream - 1) / options.fps);
+      t0 + FromSeconds(spread_seconds + (frames_per_stream - 1) / options.fps);
   const Clock::time_point cancel_at =
       last_due + FromSeconds(options.grace_seconds);
   bool cancelled = false;

@@ -1,7 +1,10 @@
 // Load generator: N concurrent Stylize streams on the callback API, paced
 // by one thread with a 1 ms tick (no thread or timer per stream), each
 // looping a clip at a fixed frame rate for a fixed time, then half-closing
-// and draining. Reports per-frame latency beyond the algorithmic one.
+// and draining. Stream starts are spread evenly over a second by default (a
+// whole number of message periods), as independent streams' would be, so
+// neither their messages nor a server's per-token work bunch in time.
+// Reports per-frame latency beyond the algorithmic one.
 //
 // Streams spread over the endpoints (several replicas, or one round_robin
 // target). A stream whose call breaks (replica killed or drained) resumes
@@ -40,6 +43,9 @@ struct LoadOptions {
   double duration_seconds = 10;  // (0, kMaxLoadSeconds]
   double fps = 60;               // send rate and the streams' input_fps
   int chunk = 1;                 // frames per message
+  // Stream starts are spread evenly over this long, rounded up to whole
+  // message periods (at least one period).
+  double start_spread_seconds = 1.0;
   int channels = 1;  // TCP connections per address the streams spread on
   std::string style_id;
   // The style's clips (and composed styles), registered again on a replica

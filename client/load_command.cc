@@ -1,7 +1,5 @@
 // `gestyle-client load`: many concurrent paced streams, ghz-style report
 // per frame.
-#include <unistd.h>
-
 #include <cstdio>
 #include <fstream>
 #include <string>
@@ -10,7 +8,9 @@
 #include "absl/strings/str_format.h"
 #include "commands.h"
 #include "gestyle/motion/bvh.h"
+#include "gestyle/progress/progress.h"
 #include "gestyle/stylize/transfer.h"
+#include "ghz_report.h"
 #include "load.h"
 #include "nlohmann/json.hpp"
 #include "rpc.h"
@@ -25,7 +25,8 @@ constexpr char kSynopsis[] =
     "gestyle-client load --server ADDR[,ADDR...] --streams N --duration "
     "SECONDS [--fps 60] [--chunk K] [--style ID | --style F.bvh ... | "
     "--style-dir DIR ...] [--compose ID ...] [--strength S] [--lookahead F] "
-    "[--json OUT.json] [--clip F.bvh]";
+    "[--json OUT.json [--format gestyle|ghz]] [--clip F.bvh] "
+    "[--progress | --quiet]";
 
 const std::vector<options::Option>& Specs() {
   static const std::vector<options::Option>* const specs = [] {
@@ -41,6 +42,9 @@ const std::vector<options::Option>& Specs() {
             {"fps", "RATE",
              "frames per second per stream, also its input_fps (default 60)"},
             {"chunk", "K", "frames per message, 1..4096 (default 1)"},
+            {"start-spread", "SECONDS",
+             "stream starts spread evenly over this long, rounded up to "
+             "whole message periods, 0..60 (default 1; 0: one period)"},
             {"lookahead", "F", "lookahead tokens 0..20 (default 0)"},
             {"method", "NAME", "soft (default), hard, avatarnet or adain"},
             {"clip", "FILE",
@@ -56,11 +60,20 @@ const std::vector<options::Option>& Specs() {
              "than this resume exactly (default 3600)"},
             {"json", "FILE",
              "also write every figure, and each stream's delivery, as JSON"},
+            {"format", "NAME",
+             "what --json writes: gestyle (default: every figure, per "
+             "stream) or ghz (ghz's JSON report, for ghz tooling: one request "
+             "= one output frame, its latency = from input n+L due to output "
+             "n received, L the stated algorithmic latency, i.e. the time "
+             "beyond it; failed streams count as failed requests; durations "
+             "in ns)"},
             {"server-metrics", "HOST:PORT",
              "the server's --metrics-listen: report its per-stage latencies, "
              "queue depths and CPU over the run"},
-            {"quiet", "", "no progress line"},
         });
+    for (options::Option& o : progress::Options("no progress line")) {
+      own.push_back(std::move(o));
+    }
     return new std::vector<options::Option>(
         WithConnectionFlags(std::move(own)));
   }();
@@ -148,6 +161,7 @@ nlohmann::json ReportJson(const LoadReport& r) {
         {"duration_seconds", o.duration_seconds},
         {"fps", o.fps},
         {"chunk", o.chunk},
+        {"start_spread_seconds", o.start_spread_seconds},
         {"channels", o.channels},
         {"style_id", o.style_id},
         {"method", MethodName(o.method)},
@@ -248,10 +262,10 @@ void PrintReport(const LoadReport& r) {
   const LoadOptions& o = r.options;
   const HistogramSnapshot& h = r.latency;
   std::printf(
-      "load: %d streams x %g s at %g fps, chunk %d, style %s, method %s, "
-      "lookahead %u, strength %s, server %s\n",
-      o.streams, o.duration_seconds, o.fps, o.chunk, o.style_id.c_str(),
-      MethodName(o.method).c_str(), o.lookahead,
+      "load: %d streams x %g s at %g fps, chunk %d, starts over %g s, style "
+      "%s, method %s, lookahead %u, strength %s, server %s\n",
+      o.streams, o.duration_seconds, o.fps, o.chunk, o.start_spread_seconds,
+      o.style_id.c_str(), MethodName(o.method).c_str(), o.lookahead,
       o.strength ? absl::StrFormat("%g", *o.strength).c_str() : "default",
       o.connect.server.c_str());
   std::printf(
@@ -345,35 +359,37 @@ void PrintReport(const LoadReport& r) {
   }
 }
 
-// Once a second on stderr; the latency figures cover the last second.
+// Once a second on stderr (progress/progress.h: on a terminal, or with
+// --progress); the latency figures cover the last second.
 class ProgressLine {
  public:
-  ProgressLine(double duration, bool enabled)
-      : duration_(duration), enabled_(enabled), tty_(isatty(2) == 1) {}
-  // Ends the line on a terminal; nothing is printed afterwards.
+  ProgressLine(double duration, progress::Show show)
+      : bar_({.label = "load",
+              .total = duration,
+              .unit = "s",
+              .show = show,
+              .min_interval_seconds = 0,
+              .line_interval_seconds = 0}) {}
+  // Ends the line; nothing is printed afterwards.
   void End() {
-    if (enabled_ && tty_ && printed_) std::fputc('\n', stderr);
-    enabled_ = false;
+    if (!last_detail_.empty()) bar_.Finish(previous_elapsed_, last_detail_);
   }
 
   void operator()(const LoadProgress& p) {
-    if (!enabled_) return;
+    if (!bar_.enabled()) return;
     const HistogramSnapshot last = p.latency.Since(previous_latency_);
     const double dt = p.elapsed_seconds - previous_elapsed_;
     const double sent = dt > 0 ? (p.frames_sent - previous_sent_) / dt : 0;
     const double received =
         dt > 0 ? (p.frames_received - previous_received_) / dt : 0;
-    std::fprintf(stderr,
-                 "%s[%5.1f/%g s] open %lld, failed %lld | sent %.0f/s, "
-                 "received %.0f/s | last 1 s: p50 %.2f ms, p99 %.2f ms | "
-                 "stalls %lld%s",
-                 tty_ ? "\r" : "", p.elapsed_seconds, duration_,
-                 static_cast<long long>(p.open_streams),
-                 static_cast<long long>(p.failed_streams), sent, received,
-                 Ms(last.Percentile(0.5)), Ms(last.Percentile(0.99)),
-                 static_cast<long long>(p.stalls), tty_ ? "   " : "\n");
-    std::fflush(stderr);
-    printed_ = true;
+    last_detail_ = absl::StrFormat(
+        "open %lld, failed %lld | sent %.0f/s, received %.0f/s | last 1 s: "
+        "p50 %.2f ms, p99 %.2f ms beyond the algorithmic latency | stalls %lld",
+        static_cast<long long>(p.open_streams),
+        static_cast<long long>(p.failed_streams), sent, received,
+        Ms(last.Percentile(0.5)), Ms(last.Percentile(0.99)),
+        static_cast<long long>(p.stalls));
+    bar_.Update(p.elapsed_seconds, last_detail_);
     previous_latency_ = p.latency;
     previous_elapsed_ = p.elapsed_seconds;
     previous_sent_ = p.frames_sent;
@@ -381,10 +397,8 @@ class ProgressLine {
   }
 
  private:
-  const double duration_;
-  bool enabled_;
-  const bool tty_;
-  bool printed_ = false;
+  progress::ProgressBar bar_;
+  std::string last_detail_;
   HistogramSnapshot previous_latency_;
   double previous_elapsed_ = 0;
   int64_t previous_sent_ = 0;
@@ -443,6 +457,8 @@ int RunLoad(absl::Span<char* const> args) {
       flags->GetInt("lookahead", stylize::kDefaultLookahead, 0, 1000);
   absl::StatusOr<int64_t> channels = flags->GetInt("channels", 1, 1, 64);
   absl::StatusOr<double> grace = flags->GetDouble("grace", 10, 0, 600);
+  absl::StatusOr<double> start_spread =
+      flags->GetDouble("start-spread", 1, 0, 60);
   absl::StatusOr<int64_t> window = flags->GetInt(
       "resume-window", kDefaultResumeWindowFrames, 0, int64_t{1} << 40);
   absl::StatusOr<v1::Method> method =
@@ -450,19 +466,30 @@ int RunLoad(absl::Span<char* const> args) {
   for (const absl::Status& s :
        {streams.status(), duration.status(), fps.status(), chunk.status(),
         lookahead.status(), channels.status(), grace.status(), window.status(),
-        method.status()}) {
+        method.status(), start_spread.status()}) {
     if (!s.ok()) return UsageError(s.message(), kSynopsis, specs);
   }
   options.streams = static_cast<int>(*streams);
   options.duration_seconds = *duration;
   options.fps = *fps;
   options.chunk = static_cast<int>(*chunk);
+  options.start_spread_seconds = *start_spread;
   options.lookahead = static_cast<uint32_t>(*lookahead);
   options.server_metrics = flags->GetOr("server-metrics", "");
   options.channels = static_cast<int>(std::min(*channels, *streams));
   options.grace_seconds = *grace;
   options.resume_window = *window;
   options.method = *method;
+  const std::string format = flags->GetOr("format", "gestyle");
+  if (format != "gestyle" && format != "ghz") {
+    return UsageError(
+        absl::StrCat("option --format: '", format, "' is not gestyle or ghz"),
+        kSynopsis, specs);
+  }
+  if (flags->Has("format") && !flags->Has("json")) {
+    return UsageError("option --format needs --json FILE to write to",
+                      kSynopsis, specs);
+  }
 
   const std::string clip_path = flags->GetOr("clip", GESTYLE_DEFAULT_CLIP);
   absl::StatusOr<std::string> text =
@@ -516,7 +543,9 @@ int RunLoad(absl::Span<char* const> args) {
     options.style_id = *style_id;
   }
 
-  ProgressLine progress(options.duration_seconds, !flags->Has("quiet"));
+  absl::StatusOr<progress::Show> show = progress::ShowFromValues(*flags);
+  if (!show.ok()) return UsageError(show.status().message(), kSynopsis, specs);
+  ProgressLine progress(options.duration_seconds, *show);
   absl::StatusOr<LoadReport> report =
       RunLoadTest(options, *wire, [&](const LoadProgress& p) { progress(p); });
   progress.End();
@@ -526,7 +555,10 @@ int RunLoad(absl::Span<char* const> args) {
   PrintReport(*report);
   if (const std::optional<std::string> json_path = flags->Get("json")) {
     std::ofstream out(*json_path);
-    out << ReportJson(*report).dump(2) << "\n";
+    out << (format == "ghz" ? GhzReportJson(*report, absl::Now())
+                            : ReportJson(*report))
+               .dump(2)
+        << "\n";
     out.close();
     if (!out) {
       return Failure(absl::PermissionDeniedError(

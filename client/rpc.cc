@@ -114,6 +114,7 @@ void ForEachRegisterStyleRequest(
   v1::RegisterStyleRequest request;
   v1::RegisterStyleRequest::Header* header = request.mutable_header();
   header->set_name(library.name);
+  header->set_name_is_default(library.name_is_default);
   header->set_total_bytes(library.total_bytes());
   for (const std::string& id : library.compose_style_ids) {
     header->add_compose_style_ids(id);
@@ -173,9 +174,12 @@ absl::StatusOr<v1::StyleInfo> RegisterStyle(const Endpoints& endpoints,
 
 void PrintRegisteredStyle(const v1::StyleInfo& info) {
   const uint32_t clips = std::max<uint32_t>(1, info.clips());
+  const std::string how =
+      info.renamed() ? absl::StrCat("renamed from '", info.previous_name(), "'")
+      : info.newly_created() ? "registered"
+                             : "already registered";
   std::printf("style %s (%s, %s): %u clip%s, %u tokens\n",
-              info.style_id().c_str(), info.name().c_str(),
-              info.newly_created() ? "registered" : "already registered", clips,
+              info.style_id().c_str(), info.name().c_str(), how.c_str(), clips,
               clips == 1 ? "" : "s", info.tokens());
 }
 

@@ -138,6 +138,7 @@ absl::StatusOr<StyleSelection> StyleSelectionFromFlags(
     library.clips.push_back(*std::move(text));
     library.clip_paths.push_back(path);
   }
+  library.name_is_default = !flags.Has("name");
   if (const std::optional<std::string> name = flags.Get("name")) {
     library.name = *name;
   } else if (dirs.size() == 1 && extra_files.empty() &&

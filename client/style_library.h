@@ -4,7 +4,8 @@
 //
 // The options, shared by `stylize`, `styles register` and `load`:
 //   --style FILE|ID   repeatable; a BVH file (a path that exists, ends in
-//                     .bvh or has a directory part) or a registered style id
+//                     .bvh or has a directory part) or a registered style's
+//                     id or name (the server resolves names)
 //   --style-bvh FILE  repeatable; always a BVH file
 //   --style-dir DIR   repeatable; every *.bvh in DIR, sorted by name
 //   --compose ID      repeatable; a registered style whose clips join
@@ -33,6 +34,10 @@ struct StyleLibrary {
   std::vector<std::string> clips;
   std::vector<std::string> clip_paths;  // where each clip was read from
   std::vector<std::string> compose_style_ids;
+  // `name` is the default (no --name given): it neither renames a
+  // registered style nor collides with another style's name
+  // (RegisterStyleRequest.Header.name_is_default).
+  bool name_is_default = false;
 
   bool empty() const { return clips.empty() && compose_style_ids.empty(); }
   uint64_t total_bytes() const;

@@ -20,8 +20,9 @@ namespace {
 
 constexpr char kStylesSynopsis[] =
     "gestyle-client styles (register [FILE.bvh ...] [--style FILE|ID ...] "
-    "[--style-dir DIR ...] [--compose ID ...] [--name N] | list | get ID | "
-    "delete ID) --server ADDR [--json]";
+    "[--style-dir DIR ...] [--compose ID ...] [--name N] | list | get ID|NAME "
+    "| "
+    "delete ID|NAME) --server ADDR [--json]";
 constexpr char kModelInfoSynopsis[] =
     "gestyle-client model-info --server ADDR [--json]";
 
@@ -121,9 +122,15 @@ int Register(Common& c, const StyleLibrary& library) {
   if (c.json) {
     PrintJson(*first);
   } else {
-    std::printf("%s style %s\n",
-                first->newly_created() ? "registered" : "already registered:",
-                first->style_id().c_str());
+    if (first->renamed()) {
+      std::printf("renamed style %s from '%s' to '%s'\n",
+                  first->style_id().c_str(), first->previous_name().c_str(),
+                  first->name().c_str());
+    } else {
+      std::printf("%s style %s\n",
+                  first->newly_created() ? "registered" : "already registered:",
+                  first->style_id().c_str());
+    }
     PrintStyle(*first);
     if (c.endpoints->addresses() > 1) {
       std::printf("on %d replicas\n", c.endpoints->addresses());

@@ -18,6 +18,7 @@
 #include "commands.h"
 #include "endpoints.h"
 #include "gestyle/motion/bvh.h"
+#include "gestyle/progress/progress.h"
 #include "gestyle/stylize/transfer.h"
 #include "gestyle/wire/joints.h"
 #include "resume.h"
@@ -35,7 +36,8 @@ constexpr char kSynopsis[] =
     "gestyle-client stylize --server ADDR[,ADDR...] --in CONTENT.bvh "
     "(--style ID | --style STYLE.bvh ... | --style-dir DIR ...) "
     "[--compose ID ...] -o OUT.bvh [--strength S] [--lookahead F] "
-    "[--method soft|hard|avatarnet|adain] [--realtime] [--chunk K]";
+    "[--method soft|hard|avatarnet|adain] [--realtime] [--chunk K] "
+    "[--progress | --quiet]";
 
 const std::vector<options::Option>& Specs() {
   static const std::vector<options::Option>* const specs = [] {
@@ -75,6 +77,10 @@ const std::vector<options::Option>& Specs() {
              .help = "give up this long after the clip's duration",
              .default_value = "60"},
         });
+    for (options::Option& o : progress::Options(
+             "no progress line while streaming (the summary still prints)")) {
+      own.push_back(std::move(o));
+    }
     return new std::vector<options::Option>(
         WithConnectionFlags(std::move(own)));
   }();
@@ -101,12 +107,16 @@ struct StreamPlan {
   std::optional<float> strength;  // unset: the server's default
   uint32_t lookahead = 0;
   bool realtime = false;
+  progress::Show show = progress::Show::kAuto;
   int chunk = 1;
   double timeout_seconds = 60;
   int64_t resume_window = kDefaultResumeWindowFrames;
   int omega = 20;
   double model_fps = 60;
   int model_latency_frames = 21;
+  // One token of lookahead in model frames (0: unknown), from the model's
+  // latency table.
+  int token_model_frames = 0;
 };
 
 struct Resume {
@@ -120,7 +130,10 @@ struct Resume {
 struct StreamResult {
   motion::Motion output;
   v1::StreamReady ready;
-  std::vector<double> latency_ms;  // per output frame, in order
+  // Per output frame n, in order: from input n + latency sent (input end
+  // for the tail) to output n received, and from input n sent.
+  std::vector<double> latency_ms;
+  std::vector<double> end_to_end_ms;
   std::vector<Resume> resumes;
   int retries = 0;
   int reregistrations = 0;
@@ -149,7 +162,11 @@ class ResumableStream {
                                  plan.resume_window)),
         sequencer_(content.num_frames),
         first_sent_(content.num_frames),
-        received_(content.num_frames) {}
+        received_(content.num_frames),
+        bar_({.label = "stylize",
+              .total = static_cast<double>(content.num_frames),
+              .unit = "received",
+              .show = plan.show}) {}
 
   absl::StatusOr<StreamResult> Run() {
     const int num_frames = content_.num_frames;
@@ -238,16 +255,20 @@ class ResumableStream {
       return absl::Status(output.status().code(),
                           absl::StrCat("Stylize: ", output.status().message()));
     }
+    bar_.Finish(static_cast<double>(num_frames),
+                absl::StrFormat("sent %d", num_frames));
     result_.output = *std::move(output);
     // Output n is due once input n + latency has arrived, or once the
     // input ended for the tail.
     const int64_t latency = result_.ready.latency_frames();
     result_.latency_ms.reserve(num_frames);
+    result_.end_to_end_ms.reserve(num_frames);
     for (int n = 0; n < num_frames; ++n) {
       const int64_t trigger = n + latency;
       const Clock::time_point from =
           trigger < num_frames ? first_sent_[trigger] : input_ended_;
       result_.latency_ms.push_back(Millis(received_[n] - from));
+      result_.end_to_end_ms.push_back(Millis(received_[n] - first_sent_[n]));
     }
     return std::move(result_);
   }
@@ -348,6 +369,7 @@ class ResumableStream {
         out.delivered = true;
         std::fill(received_.begin() + a->first,
                   received_.begin() + a->first + a->count, now);
+        ShowProgress(a->first + a->count - 1, now);
       }
     }
     stop.store(true);
@@ -355,6 +377,30 @@ class ResumableStream {
     sender.join();
     out.status = stream->Finish();
     return out;
+  }
+
+  // Frames sent and received, and the latency of the newest output frame
+  // n: from input n + latency sent (the figure the summary reports) and
+  // from input n sent. The sender thread has written first_sent_ below
+  // written_ for good (a resumed call only writes the frames above it).
+  void ShowProgress(int64_t n, Clock::time_point now) {
+    if (!bar_.enabled()) return;
+    const int64_t sent = written_.load();
+    std::string detail = absl::StrFormat("sent %d", sent);
+    const int64_t trigger = n + result_.ready.latency_frames();
+    if (trigger < sent) {
+      absl::StrAppendFormat(&detail, " | frame %d: %+.1f ms after input n+%u",
+                            n, Millis(now - first_sent_[trigger]),
+                            result_.ready.latency_frames());
+    } else if (trigger < content_.num_frames) {
+      absl::StrAppendFormat(&detail, " | frame %d: before input %d was sent", n,
+                            trigger);
+    }
+    if (n < sent) {
+      absl::StrAppendFormat(&detail, ", %.1f ms after input n",
+                            Millis(now - first_sent_[n]));
+    }
+    bar_.Update(static_cast<double>(n + 1), detail);
   }
 
   absl::Status OnReady(const v1::StreamReady& ready, int endpoint) {
@@ -406,6 +452,7 @@ class ResumableStream {
   bool input_ended_set_ = false;
   std::vector<Clock::time_point> received_;
   Clock::time_point first_new_;
+  progress::ProgressBar bar_;
 };
 
 }  // namespace
@@ -440,6 +487,9 @@ int RunStylize(absl::Span<char* const> args) {
   }
   StreamPlan plan;
   plan.realtime = flags->Has("realtime");
+  absl::StatusOr<progress::Show> show = progress::ShowFromValues(*flags);
+  if (!show.ok()) return UsageError(show.status().message(), kSynopsis, specs);
+  plan.show = *show;
   absl::StatusOr<int64_t> lookahead =
       flags->GetInt("lookahead", stylize::kDefaultLookahead, 0, 1000);
   absl::StatusOr<int64_t> chunk = flags->GetInt("chunk", 1, 1, 4096);
@@ -491,6 +541,11 @@ int RunStylize(absl::Span<char* const> args) {
     plan.model_latency_frames =
         static_cast<int>(model->latency_frames_by_lookahead(plan.lookahead));
   }
+  if (model->latency_frames_by_lookahead_size() >= 2) {
+    plan.token_model_frames =
+        static_cast<int>(model->latency_frames_by_lookahead(1)) -
+        static_cast<int>(model->latency_frames_by_lookahead(0));
+  }
   // Read before anything is streamed: a bad style file is the user's error.
   absl::StatusOr<StyleSelection> selection = StyleSelectionFromFlags(*flags);
   if (!selection.ok()) return Failure(selection.status());
@@ -517,26 +572,49 @@ int RunStylize(absl::Span<char* const> args) {
 
   std::vector<double> sorted = result->latency_ms;
   std::sort(sorted.begin(), sorted.end());
+  std::vector<double> end_to_end = result->end_to_end_ms;
+  std::sort(end_to_end.begin(), end_to_end.end());
   const v1::StreamReady& ready = result->ready;
+  const unsigned latency = ready.latency_frames();
   std::printf(
       "stylized %d frames at %g fps (method %s, lookahead %u, strength %g) -> "
       "%s\n",
       result->output.num_frames, content->fps,
       MethodName(ready.method()).c_str(), ready.lookahead_tokens(),
       ready.strength(), out->c_str());
-  std::printf("server latency: %u frames (%.1f ms)\n", ready.latency_frames(),
-              ready.latency_seconds() * 1e3);
   std::printf(
-      "measured latency per frame (input n+%u sent -> output n received): "
-      "p50 %.2f ms, p99 %.2f ms, max %.2f ms%s\n",
-      ready.latency_frames(), Quantile(sorted, 0.5), Quantile(sorted, 0.99),
+      "algorithmic latency (stated by the server): %u frames (%.1f ms): "
+      "output frame n can need input frames up to n+%u, so it is due once "
+      "they have arrived\n",
+      latency, ready.latency_seconds() * 1e3, latency);
+  std::printf(
+      "measured per frame, beyond that (input n+%u sent -> output n "
+      "received; input end for the last %u): p50 %.2f ms, p99 %.2f ms, max "
+      "%.2f ms%s\n",
+      latency, latency, Quantile(sorted, 0.5), Quantile(sorted, 0.99),
       sorted.empty() ? 0.0 : sorted.back(),
-      plan.realtime ? "" : " (sent as fast as possible: includes queueing)");
+      plan.realtime ? ""
+                    : " (sent as fast as possible, not at the clip's rate: "
+                      "includes queueing; --realtime paces the input)");
+  std::printf(
+      "measured per frame, end to end (input n sent -> output n received): "
+      "p50 %.2f ms, p99 %.2f ms, max %.2f ms\n",
+      Quantile(end_to_end, 0.5), Quantile(end_to_end, 0.99),
+      end_to_end.empty() ? 0.0 : end_to_end.back());
   if (!sorted.empty() && sorted.front() < 0) {
+    const auto early = std::count_if(sorted.begin(), sorted.end(),
+                                     [](double ms) { return ms < 0; });
     std::printf(
-        "  (negative: output n arrived before input n+%u was sent; the "
-        "stated latency is an upper bound)\n",
-        ready.latency_frames());
+        "  negative (%lld of %zu frames): output n arrived before input n+%u "
+        "was sent. The stated latency is the worst case over a token: the "
+        "model completes its output a token (%s) at a time, so most frames "
+        "need fewer than %u later input frames and leave earlier; for them "
+        "the stated bound is conservative\n",
+        static_cast<long long>(early), sorted.size(), latency,
+        plan.token_model_frames > 0
+            ? absl::StrCat(plan.token_model_frames, " model frames").c_str()
+            : "several model frames",
+        latency);
   }
   for (const Resume& r : result->resumes) {
     std::printf(

@@ -1,6 +1,7 @@
 # Code the four binaries share that is not part of the core library (core
 # stays Eigen and Abseil only, and is what the server links for the model):
-# the command-line option library every binary parses its arguments with.
+# the command-line option library every binary parses its arguments with,
+# and the progress bar of long work.
 find_package(CLI11 2 CONFIG REQUIRED)
 
 # The version `--version` prints: project(VERSION), the git description of
@@ -26,3 +27,12 @@ target_include_directories(gestyle_options
 target_link_libraries(gestyle_options
   PUBLIC absl::status absl::statusor absl::strings absl::span absl::time
   PRIVATE CLI11::CLI11 absl::str_format)
+
+# Progress of long work (eval, training, batch stylize, streaming clients)
+# on stderr: a bar with an ETA on a terminal, the --progress/--quiet pair.
+add_library(gestyle_progress STATIC src/progress/progress.cc)
+target_include_directories(gestyle_progress
+  PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(gestyle_progress
+  PUBLIC gestyle_options absl::status absl::statusor absl::strings
+  PRIVATE absl::str_format)

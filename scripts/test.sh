@@ -28,7 +28,8 @@ done_stage "test suite"
 
 stage "ASan+UBSan build"
 cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DGESTYLE_SANITIZE=ON -DGESTYLE_WERROR=ON -DGESTYLE_TRAIN=OFF "${DATA_ARGS[@]}" >/dev/null
+  -DGESTYLE_SANITIZE=ON -DGESTYLE_WERROR=ON -DGESTYLE_TRAIN=OFF -DGESTYLE_BENCH=OFF \
+  "${DATA_ARGS[@]}" >/dev/null
 cmake --build build-asan -j "$JOBS"
 done_stage "ASan+UBSan build"
 

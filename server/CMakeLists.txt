@@ -10,6 +10,10 @@ add_library(gestyle_server_lib
   worker_pool.cc
 )
 target_include_directories(gestyle_server_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+# gestyle_build_info reports the version --version prints (common/).
+add_dependencies(gestyle_server_lib gestyle_version)
+target_include_directories(gestyle_server_lib PRIVATE
+  ${CMAKE_BINARY_DIR}/common/generated)
 find_package(prometheus-cpp REQUIRED)
 find_package(OpenSSL REQUIRED)  # SHA-256 style ids
 target_link_libraries(gestyle_server_lib PUBLIC

@@ -102,6 +102,11 @@ const gestyle::options::Command& ServerCommand() {
               Flag("workers", "N",
                    absl::StrCat("threads for model work, 1..", kMaxWorkers),
                    "2"),
+              Flag("inline-frames", "N",
+                   "pose blocks of at most N frames are processed on the "
+                   "gRPC thread that read them, not handed to a worker (0: "
+                   "all on workers)",
+                   "16"),
               Flag("clip-workers", "N",
                    absl::StrCat("threads for StylizeClip (whole-clip work, "
                                 "kept off the streams' --workers and run at "
@@ -155,6 +160,7 @@ struct Settings {
   int64_t max_style_bytes = 0;
   int64_t workers = 0;
   int64_t clip_workers = 0;
+  int64_t inline_frames = 0;
   int64_t clip_queue = 0;
   std::string metrics_listen;
   std::string tls_cert;
@@ -197,6 +203,7 @@ absl::StatusOr<Settings> SettingsFrom(const gestyle::options::Values& v) {
       {"max-style-bytes", &s.max_style_bytes, 64ll << 20, 1, kMaxInt64},
       {"workers", &s.workers, 2, 1, kMaxWorkers},
       {"clip-workers", &s.clip_workers, 1, 1, kMaxWorkers},
+      {"inline-frames", &s.inline_frames, 16, 0, 4096},
       {"clip-queue", &s.clip_queue, 4, 1, kMaxInt},
   };
   for (const auto& i : ints) {
@@ -357,6 +364,7 @@ int main(int argc, char** argv) {
   options.idle_timeout = settings.idle_timeout;
   options.max_unsent_bytes = settings.max_unsent_bytes;
   options.workers = static_cast<int>(settings.workers);
+  options.inline_max_frames = static_cast<int>(settings.inline_frames);
   options.echo = settings.echo;
   options.clip_workers = static_cast<int>(settings.clip_workers);
   options.clip_queue = static_cast<int>(settings.clip_queue);
@@ -398,14 +406,19 @@ int main(int argc, char** argv) {
     builder.AddChannelArgument(GRPC_ARG_HTTP2_BDP_PROBE, 0);
     builder.AddChannelArgument(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, window);
   }
-  if (!options.auth_token.empty()) {
-    // Reflection (and anything else but health) needs the token too;
-    // GestyleService checks it itself.
+  {
     std::vector<
         std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>>
         interceptors;
-    interceptors.push_back(
-        gestyle::server::RequireTokenInterceptorFactory(options.auth_token));
+    // grpc_server_handled_total.
+    interceptors.push_back(gestyle::server::HandledInterceptorFactory(
+        &service.mutable_counters()));
+    if (!options.auth_token.empty()) {
+      // Reflection (and anything else but health) needs the token too;
+      // GestyleService checks it itself.
+      interceptors.push_back(
+          gestyle::server::RequireTokenInterceptorFactory(options.auth_token));
+    }
     builder.experimental().SetInterceptorCreators(std::move(interceptors));
   }
   builder.RegisterService(&service);
@@ -415,6 +428,11 @@ int main(int argc, char** argv) {
                  settings.listen.c_str());
     return 1;
   }
+  // Health per service name too (grpc.health.v1: "" is the server, a
+  // service's full name that service); SetServingStatus(false) on drain
+  // turns every name NOT_SERVING.
+  server->GetHealthCheckService()->SetServingStatus(
+      gestyle::server::kServiceName, true);
   // Probes cannot present client certificates: a second, plaintext server
   // answering only health checks (its own default health service).
   std::unique_ptr<grpc::Server> health_server;
@@ -430,6 +448,8 @@ int main(int argc, char** argv) {
                    addr.c_str());
       return 1;
     }
+    health_server->GetHealthCheckService()->SetServingStatus(
+        gestyle::server::kServiceName, true);
     std::printf("gestyle-server health on port %d\n", health_port);
   }
   std::unique_ptr<gestyle::server::MetricsServer> metrics;

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "gestyle_version.inc"  // GESTYLE_VERSION, GESTYLE_GIT_DESCRIBE
 #include "prometheus/collectable.h"
 #include "prometheus/exposer.h"
 #include "prometheus/metric_family.h"
@@ -56,6 +57,11 @@ constexpr const char* kCodeNames[17] = {"OK",
                                         "UNAVAILABLE",
                                         "DATA_LOSS",
                                         "UNAUTHENTICATED"};
+
+// grpc_type of each of kHandledMethods (go-grpc-prometheus).
+constexpr const char* kHandledTypes[7] = {
+    "client_stream", "unary", "unary", "unary",
+    "bidi_stream",   "unary", "unary"};
 
 prometheus::MetricFamily Scalar(const std::string& name,
                                 const std::string& help,
@@ -124,6 +130,45 @@ class ServiceCollector : public prometheus::Collectable {
       errors.metric.push_back(std::move(m));
     }
     out.push_back(std::move(errors));
+
+    // The go-grpc-prometheus names and labels, so existing dashboards and
+    // alerts read them.
+    prometheus::MetricFamily handled{
+        "grpc_server_handled_total",
+        "RPCs completed on the server, regardless of success or failure",
+        MetricType::Counter,
+        {}};
+    for (int method = 0; method < 7; ++method) {
+      for (int code = 0; code < 17; ++code) {
+        const int64_t n = c.handled[method][code].load();
+        // Every method's OK series always; the others once they happen.
+        if (n == 0 && code != 0) continue;
+        prometheus::ClientMetric m;
+        m.label.push_back({"grpc_code", kCodeNames[code]});
+        m.label.push_back({"grpc_method", kHandledMethods[method]});
+        m.label.push_back({"grpc_service", kServiceName});
+        m.label.push_back({"grpc_type", kHandledTypes[method]});
+        m.counter.value = static_cast<double>(n);
+        handled.metric.push_back(std::move(m));
+      }
+    }
+    out.push_back(std::move(handled));
+
+    prometheus::MetricFamily build{
+        "gestyle_build_info",
+        "Always 1: the server's version (as --version prints it), the git "
+        "description of its source and the model it serves",
+        MetricType::Gauge,
+        {}};
+    {
+      prometheus::ClientMetric m;
+      m.label.push_back({"model_id", service_->model()->id()});
+      m.label.push_back({"revision", GESTYLE_GIT_DESCRIBE});
+      m.label.push_back({"version", GESTYLE_VERSION});
+      m.gauge.value = 1;
+      build.metric.push_back(std::move(m));
+    }
+    out.push_back(std::move(build));
 
     out.push_back(HistogramFamily(
         "gestyle_frame_latency_seconds",

@@ -6,15 +6,21 @@
 #include <utility>
 #include <vector>
 
+#include "absl/strings/ascii.h"
 #include "absl/strings/escaping.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
 #include "gestyle/motion/bvh.h"
 #include "gestyle/stylize/pipeline.h"
 #include "gestyle/stylize/stream_session.h"
 #include "gestyle/wire/fields.h"
+#include "google/protobuf/descriptor.h"
 #include "google/protobuf/unknown_field_set.h"
+#include "google/rpc/error_details.pb.h"
+#include "google/rpc/status.pb.h"
+#include "log.h"
 #include "model_info.h"
 #include "style_id.h"
 #include "stylize_reactor.h"
@@ -24,6 +30,17 @@ namespace {
 
 // The largest field number protobuf allows: no gestyle message uses it.
 constexpr int kUnreadMarkerField = 536870911;
+
+// One log line per StylizeClip call, with the client's request id.
+void LogClip(const v1::StylizeClipRequest& request, const std::string& style,
+             absl::Time started, const absl::Status& status) {
+  LogEvent("stylize_clip",
+           {{"request_id", request.request_id()},
+            {"style", style},
+            {"seconds", absl::ToDoubleSeconds(absl::Now() - started)},
+            {"code", static_cast<int64_t>(status.code())},
+            {"message", std::string(status.message())}});
+}
 
 void FillStyleInfo(const StyleRecord& r, const std::string& model_id,
                    v1::StyleInfo* out) {
@@ -78,6 +95,7 @@ class RegisterStyleReactor final
         return Fail(ToGrpc(s));
       }
       name_ = header.name();
+      name_is_default_ = header.name_is_default();
       if (header.total_bytes() > limit) {
         return Fail(grpc::Status(
             grpc::StatusCode::RESOURCE_EXHAUSTED,
@@ -91,13 +109,8 @@ class RegisterStyleReactor final
                 "header.compose_style_ids: ", header.compose_style_ids_size(),
                 " ids, at most ", stylize::kMaxStyleClips)));
       }
+      // Ids or names: resolved in Build (names_ is the registry's).
       for (int i = 0; i < header.compose_style_ids_size(); ++i) {
-        if (absl::Status s =
-                CheckStyleId(header.compose_style_ids(i),
-                             absl::StrCat("header.compose_style_ids[", i, "]"));
-            !s.ok()) {
-          return Fail(ToGrpc(s));
-        }
         compose_.push_back(header.compose_style_ids(i));
       }
     }
@@ -158,22 +171,31 @@ class RegisterStyleReactor final
     for (size_t k = 0; k < clips_.size(); ++k) {
       clips.push_back({clips_[k], sources[k]});
     }
+    for (size_t i = 0; i < compose_.size(); ++i) {
+      absl::StatusOr<std::string> id = service_->registry().Resolve(
+          compose_[i], absl::StrCat("header.compose_style_ids[", i, "]"));
+      if (!id.ok()) return Fail(ToGrpc(id.status()));
+      compose_[i] = *std::move(id);
+    }
     absl::StatusOr<StyleRegistry::Registered> r =
-        service_->registry().Register(name_, clips, compose_);
+        service_->registry().Register(name_, clips, compose_, name_is_default_);
     if (!r.ok()) return Fail(ToGrpc(r.status()));
     FillStyleInfo(r->record, service_->model()->id(), response_);
     response_->set_newly_created(r->newly_created);
+    response_->set_renamed(r->renamed);
+    response_->set_previous_name(r->previous_name);
     Finish(grpc::Status::OK);
   }
   void Fail(const grpc::Status& status) {
     service_->CountError(status.error_code());
-    Finish(status);
+    Finish(WithFieldViolation(status, *v1::RegisterStyleRequest::descriptor()));
   }
 
   GestyleServiceImpl* const service_;
   v1::StyleInfo* const response_;
   v1::RegisterStyleRequest request_;
   std::string name_;
+  bool name_is_default_ = false;
   std::vector<std::string> compose_;
   std::vector<std::string> clips_;
   uint64_t total_bytes_ = 0;
@@ -226,10 +248,65 @@ bool ReadFailedToParse(const google::protobuf::Message& message) {
            unknown.field(0).number() == kUnreadMarkerField);
 }
 
-grpc::Status ToGrpc(const absl::Status& status) {
+grpc::Status ToGrpc(const absl::Status& status,
+                    const google::protobuf::Descriptor* request) {
   // absl and gRPC share the canonical code numbering.
-  return grpc::Status(static_cast<grpc::StatusCode>(status.code()),
-                      std::string(status.message()));
+  grpc::Status out(static_cast<grpc::StatusCode>(status.code()),
+                   std::string(status.message()));
+  return request == nullptr ? out : WithFieldViolation(out, *request);
+}
+
+namespace {
+
+// Whether `path` ("config.input_fps", "header.compose_style_ids[2]") names
+// a field of `message`.
+bool IsFieldPath(absl::string_view path,
+                 const google::protobuf::Descriptor& message) {
+  const google::protobuf::Descriptor* at = &message;
+  for (absl::string_view part : absl::StrSplit(path, '.')) {
+    if (at == nullptr) return false;  // a path past a scalar field
+    bool indexed = false;
+    if (const size_t open = part.find('['); open != absl::string_view::npos) {
+      absl::string_view index = part.substr(open + 1);
+      if (!absl::ConsumeSuffix(&index, "]") || index.empty() ||
+          !std::all_of(index.begin(), index.end(), absl::ascii_isdigit)) {
+        return false;
+      }
+      part = part.substr(0, open);
+      indexed = true;
+    }
+    const google::protobuf::FieldDescriptor* field =
+        at->FindFieldByName(std::string(part));
+    if (field == nullptr || (indexed && !field->is_repeated())) return false;
+    at = field->message_type();
+  }
+  return true;
+}
+
+}  // namespace
+
+grpc::Status WithFieldViolation(const grpc::Status& status,
+                                const google::protobuf::Descriptor& request) {
+  if (status.error_code() != grpc::StatusCode::INVALID_ARGUMENT) return status;
+  const std::string& message = status.error_message();
+  const size_t colon = message.find(": ");
+  if (colon == std::string::npos || colon == 0) return status;
+  const absl::string_view field = absl::string_view(message).substr(0, colon);
+  if (field.find(' ') != absl::string_view::npos ||
+      !IsFieldPath(field, request)) {
+    return status;
+  }
+  google::rpc::BadRequest bad_request;
+  google::rpc::BadRequest::FieldViolation* violation =
+      bad_request.add_field_violations();
+  violation->set_field(std::string(field));
+  violation->set_description(message.substr(colon + 2));
+  google::rpc::Status details;
+  details.set_code(static_cast<int32_t>(status.error_code()));
+  details.set_message(message);
+  details.add_details()->PackFrom(bad_request);
+  return grpc::Status(status.error_code(), message,
+                      details.SerializeAsString());
 }
 
 GestyleServiceImpl::GestyleServiceImpl(
@@ -355,7 +432,63 @@ class RequireTokenInterceptorFactoryImpl final
   const std::string token_;
 };
 
+// One per GestyleService call: counts the status the call ends with.
+class HandledInterceptor final : public grpc::experimental::Interceptor {
+ public:
+  HandledInterceptor(ServiceCounters* counters, int method)
+      : counters_(counters), method_(method) {}
+
+  void Intercept(
+      grpc::experimental::InterceptorBatchMethods* methods) override {
+    if (methods->QueryInterceptionHookPoint(
+            grpc::experimental::InterceptionHookPoints::PRE_SEND_STATUS)) {
+      const int code = static_cast<int>(methods->GetSendStatus().error_code());
+      if (code >= 0 && code < 17) {
+        counters_->handled[method_][code].fetch_add(1,
+                                                    std::memory_order_relaxed);
+      }
+    }
+    methods->Proceed();
+  }
+
+ private:
+  ServiceCounters* const counters_;
+  const int method_;
+};
+
+class HandledInterceptorFactoryImpl final
+    : public grpc::experimental::ServerInterceptorFactoryInterface {
+ public:
+  explicit HandledInterceptorFactoryImpl(ServiceCounters* counters)
+      : counters_(counters) {}
+
+  grpc::experimental::Interceptor* CreateServerInterceptor(
+      grpc::experimental::ServerRpcInfo* info) override {
+    absl::string_view method = info->method() == nullptr ? "" : info->method();
+    if (!absl::ConsumePrefix(&method, "/") ||
+        !absl::ConsumePrefix(&method, kServiceName) ||
+        !absl::ConsumePrefix(&method, "/")) {
+      return nullptr;
+    }
+    for (int i = 0; i < 7; ++i) {
+      if (i == kStylizeHandledIndex) continue;  // counted by its reactor
+      if (method == kHandledMethods[i]) {
+        return new HandledInterceptor(counters_, i);
+      }
+    }
+    return nullptr;
+  }
+
+ private:
+  ServiceCounters* const counters_;
+};
+
 }  // namespace
+
+std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>
+HandledInterceptorFactory(ServiceCounters* counters) {
+  return std::make_unique<HandledInterceptorFactoryImpl>(counters);
+}
 
 std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>
 RequireTokenInterceptorFactory(std::string token) {
@@ -417,10 +550,12 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::ListStyles(
     after = DecodePageToken(request->page_token());
     if (!after) {
       CountError(grpc::StatusCode::INVALID_ARGUMENT);
-      reactor->Finish(grpc::Status(
-          grpc::StatusCode::INVALID_ARGUMENT,
-          "page_token: not a next_page_token from ListStyles (send it back "
-          "unchanged, or empty for the first page)"));
+      reactor->Finish(WithFieldViolation(
+          grpc::Status(
+              grpc::StatusCode::INVALID_ARGUMENT,
+              "page_token: not a next_page_token from ListStyles (send it "
+              "back unchanged, or empty for the first page)"),
+          *v1::ListStylesRequest::descriptor()));
       return reactor;
     }
   }
@@ -450,10 +585,16 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::GetStyle(
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   // Describe may rebuild an evicted bank: not on a polling thread.
   pool_.Submit([this, reactor, request, response] {
-    absl::StatusOr<StyleRecord> r = registry_->Describe(request->style_id());
+    absl::StatusOr<StyleRecord> r = [&]() -> absl::StatusOr<StyleRecord> {
+      absl::StatusOr<std::string> id =
+          registry_->Resolve(request->style_id(), "style_id");
+      if (!id.ok()) return id.status();
+      return registry_->Describe(*id);
+    }();
     if (!r.ok()) {
       CountError(static_cast<grpc::StatusCode>(r.status().code()));
-      return reactor->Finish(ToGrpc(r.status()));
+      return reactor->Finish(
+          ToGrpc(r.status(), v1::GetStyleRequest::descriptor()));
     }
     FillStyleInfo(*r, model_->id(), response);
     reactor->Finish(grpc::Status::OK);
@@ -466,10 +607,14 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::DeleteStyle(
     v1::DeleteStyleResponse* response) {
   if (grpc::ServerUnaryReactor* r = RejectUnauthorized(context)) return r;
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
-  const absl::StatusOr<bool> deleted = registry_->Delete(request->style_id());
+  const absl::StatusOr<std::string> id =
+      registry_->Resolve(request->style_id(), "style_id");
+  const absl::StatusOr<bool> deleted =
+      id.ok() ? registry_->Delete(*id) : absl::StatusOr<bool>(id.status());
   if (!deleted.ok()) {
     CountError(static_cast<grpc::StatusCode>(deleted.status().code()));
-    reactor->Finish(ToGrpc(deleted.status()));
+    reactor->Finish(
+        ToGrpc(deleted.status(), v1::DeleteStyleRequest::descriptor()));
     return reactor;
   }
   response->set_deleted(*deleted);
@@ -518,10 +663,17 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
       std::atomic<int64_t>* in_progress;
       ~Done() { --*in_progress; }
     } done{&counters_.clips_in_progress};
+    const absl::Time started = absl::Now();
     auto fail = [&](const absl::Status& s) {
       CountError(static_cast<grpc::StatusCode>(s.code()));
-      reactor->Finish(ToGrpc(s));
+      LogClip(*request, request->style_id(), started, s);
+      reactor->Finish(ToGrpc(s, v1::StylizeClipRequest::descriptor()));
     };
+    if (absl::Status s =
+            wire::CheckRequestId(request->request_id(), "request_id");
+        !s.ok()) {
+      return fail(s);
+    }
     std::string style_id = request->style_id();
     const bool inline_style =
         !request->style_bvh().empty() || request->style_library_bvh_size() > 0;
@@ -546,8 +698,10 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
           registry_->Register("", clips);
       if (!r.ok()) return fail(r.status());
       style_id = r->record.id;
-    } else if (absl::Status s = CheckStyleId(style_id, "style_id"); !s.ok()) {
-      return fail(s);
+    } else {
+      absl::StatusOr<std::string> id = registry_->Resolve(style_id, "style_id");
+      if (!id.ok()) return fail(id.status());
+      style_id = *std::move(id);
     }
     absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
         registry_->Get(style_id);
@@ -587,6 +741,8 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
     response->set_style_id(style_id);
     response->set_frames(result->num_frames);
     response->set_fps(result->fps);
+    response->set_request_id(request->request_id());
+    LogClip(*request, style_id, started, absl::OkStatus());
     reactor->Finish(grpc::Status::OK);
   });
   if (!queued) {

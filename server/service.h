@@ -8,6 +8,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <string_view>
 
 #include "absl/base/thread_annotations.h"
 #include "absl/container/flat_hash_set.h"
@@ -33,6 +34,9 @@ struct ServiceOptions {
   // reading its input (backpressure); see StylizeReactor.
   int64_t max_unsent_bytes = 1 << 20;
   int workers = 2;
+  // Pose blocks of at most this many frames are processed on the gRPC
+  // thread that read them instead of a worker (0: every block on a worker).
+  int inline_max_frames = 16;
   // Whole-clip work (StylizeClip): its own threads, at most this many
   // calls waiting for one (more are RESOURCE_EXHAUSTED), run at nice
   // clip_nice so the streams keep their CPU.
@@ -62,6 +66,10 @@ struct ServiceCounters {
   // StylizeClip calls accepted and not yet answered (running or queued).
   std::atomic<int64_t> clips_in_progress{0};
   std::atomic<int64_t> errors[17] = {};  // by grpc::StatusCode
+  // grpc_server_handled_total: every GestyleService call's final status, by
+  // method (kHandledMethods order) and grpc::StatusCode; counted by
+  // HandledInterceptorFactory, Stylize by its reactor's OnDone.
+  std::atomic<int64_t> handled[7][17] = {};
   LatencyHistogram frame_latency;
   // Where a stream's time goes (gestyle_stream_stage_seconds): per input
   // block, its wait for a worker and its task (the config's apart); per output
@@ -176,8 +184,40 @@ bool HasBearerToken(
 std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>
 RequireTokenInterceptorFactory(std::string token);
 
-// Maps a core status to the gRPC status of the same meaning.
-grpc::Status ToGrpc(const absl::Status& status);
+// The GestyleService methods as grpc_server_handled_total names them, in
+// ServiceCounters::handled order.
+inline constexpr const char* kHandledMethods[7] = {
+    "RegisterStyle", "ListStyles",  "GetStyle",    "DeleteStyle",
+    "Stylize",       "StylizeClip", "GetModelInfo"};
+inline constexpr char kServiceName[] = "gestyle.v1.GestyleService";
+// Stylize streams are counted by their reactor when they end, not by the
+// interceptor: an interceptor on a stream runs on every message's batch.
+inline constexpr int kStylizeHandledIndex = 4;
+static_assert(std::string_view(kHandledMethods[kStylizeHandledIndex]) ==
+              "Stylize");
+
+// Counts the final status of every GestyleService call into
+// counters->handled (the go-grpc-prometheus grpc_server_handled_total),
+// whatever ends it: a handler, the token check, or a cancellation.
+std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>
+HandledInterceptorFactory(ServiceCounters* counters);
+
+// Maps a core status to the gRPC status of the same meaning. With a
+// request message type, an INVALID_ARGUMENT whose message begins with a
+// path to a field of that message ("config.input_fps: ...") also carries a
+// google.rpc.BadRequest naming it (WithFieldViolation).
+grpc::Status ToGrpc(const absl::Status& status,
+                    const google::protobuf::Descriptor* request = nullptr);
+
+// `status` with, when it is INVALID_ARGUMENT and its message reads
+// "<field path>: <description>" with a path that exists in `request`
+// (fields joined by '.', a repeated one optionally indexed: "header.
+// compose_style_ids[1]"), the details of the rich error model: a
+// google.rpc.Status of the same code and message whose details hold a
+// google.rpc.BadRequest with that field violation (sent in the
+// grpc-status-details-bin trailer). Anything else comes back unchanged.
+grpc::Status WithFieldViolation(const grpc::Status& status,
+                                const google::protobuf::Descriptor& request);
 
 }  // namespace gestyle::server
 

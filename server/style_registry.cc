@@ -155,6 +155,12 @@ absl::Status CheckStyleName(absl::string_view name, absl::string_view field) {
   if (!IsValidUtf8(name)) {
     return absl::InvalidArgumentError(absl::StrCat(field, ": not valid UTF-8"));
   }
+  if (IsStyleId(name)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        field, ": '", name, "' looks like a style id (", kStyleIdDigits,
+        " lower-case hex digits), and a name is used wherever an id is; "
+        "choose another name"));
+  }
   return absl::OkStatus();
 }
 
@@ -229,8 +235,9 @@ absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
 }
 
 absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
-    const std::string& name, absl::Span<const ClipView> clips,
-    absl::Span<const std::string> compose_style_ids) {
+    const std::string& given_name, absl::Span<const ClipView> clips,
+    absl::Span<const std::string> compose_style_ids, bool name_is_default) {
+  std::string name = given_name;
   if (absl::Status s = CheckStyleName(name, "name"); !s.ok()) return s;
   if (clips.empty() && compose_style_ids.empty()) {
     return absl::InvalidArgumentError("a style needs at least one clip");
@@ -261,9 +268,10 @@ absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
                           std::move(digest), std::move(source)});
   }
   for (size_t i = 0; i < compose_style_ids.size(); ++i) {
-    const std::string& id = compose_style_ids[i];
     const std::string field = absl::StrCat("compose_style_ids[", i, "]");
-    if (absl::Status s = CheckStyleId(id, field); !s.ok()) return s;
+    absl::StatusOr<std::string> resolved = Resolve(compose_style_ids[i], field);
+    if (!resolved.ok()) return resolved.status();
+    const std::string& id = *resolved;
     absl::StatusOr<ClipTexts> texts = ClipsOf(id, field);
     if (!texts.ok()) return texts.status();
     for (size_t j = 0; j < texts->size(); ++j) {
@@ -291,30 +299,111 @@ absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
   std::vector<std::string> digests;
   for (const Candidate& c : candidates) digests.push_back(c.digest);
   const std::string id = StyleIdOf(model_->id(), digests);
+  std::string previous_name;  // of the entry, when there is one
   {
     absl::ReleasableMutexLock lock(&mu_);
+    if (name_is_default && !name.empty()) {
+      // Only for a new style, and only when free.
+      auto holder = names_.find(name);
+      if (entries_.contains(id) ||
+          (holder != names_.end() && holder->second != id)) {
+        name.clear();
+      }
+    }
+    if (!name.empty()) {
+      auto holder = names_.find(name);
+      if (holder != names_.end() && holder->second != id) {
+        return absl::AlreadyExistsError(absl::StrCat(
+            "name: '", name, "' is the name of style ", holder->second,
+            "; choose another name, or rename or delete that style"));
+      }
+    }
     auto it = entries_.find(id);
+    if (it != entries_.end()) previous_name = it->second.record.name;
     if (it != entries_.end() && it->second.style != nullptr) {
       ++stats_.hits;
-      Registered existing{it->second.record, false};
+      Registered existing{it->second.record, false, false, ""};
+      const bool renamed = !name.empty() && name != previous_name;
+      if (renamed) {
+        StyleRecord& record = it->second.record;
+        record.name = name;
+        IndexName(previous_name, &record);
+        // A style without a name is named, not renamed.
+        existing = {record, false, !previous_name.empty(), previous_name};
+      }
       lock.Release();
       TouchStored(id);
+      if (renamed) {
+        PersistName(id);
+        LogEvent("style_renamed",
+                 {{"style", id}, {"from", previous_name}, {"to", name}});
+      }
       return existing;
     }
+    // Reserved while the style builds (see names_).
+    if (!name.empty()) names_[name] = id;
   }
+  auto release_name = [this, &name, &id] {
+    if (name.empty()) return;
+    absl::MutexLock lock(&mu_);
+    auto it = entries_.find(id);
+    if (it == entries_.end() || it->second.record.name != name) {
+      UnindexName(name, id);
+    }
+  };
   StyleRecord record;
   absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
       Build(candidates, &record);
-  if (!style.ok()) return style.status();
+  if (!style.ok()) {
+    release_name();
+    return style.status();
+  }
   record.id = id;
-  record.name = name;
+  record.name = name.empty() ? previous_name : name;
   ClipTexts texts;
   for (Candidate& c : candidates) texts.push_back(std::move(c.text));
   Persist(record, texts);
-  absl::MutexLock lock(&mu_);
-  const bool existed = entries_.contains(id);
-  Insert(record, *std::move(style), std::move(texts));
-  return Registered{entries_.at(id).record, !existed};
+  Registered out;
+  {
+    absl::MutexLock lock(&mu_);
+    const bool existed = entries_.contains(id);
+    Insert(record, *std::move(style), std::move(texts));
+    out.record = entries_.at(id).record;
+    out.newly_created = !existed;
+  }
+  // Registered again (evicted, or concurrently) under another name.
+  if (!previous_name.empty() && out.record.name != previous_name) {
+    out.renamed = true;
+    out.previous_name = previous_name;
+    LogEvent("style_renamed",
+             {{"style", id}, {"from", previous_name}, {"to", out.record.name}});
+  }
+  if (out.record.name != record.name) PersistName(id);
+  return out;
+}
+
+absl::StatusOr<std::string> StyleRegistry::Resolve(absl::string_view id_or_name,
+                                                   absl::string_view field) {
+  if (IsStyleId(id_or_name)) return std::string(id_or_name);
+  if (id_or_name.empty()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, ": empty; give a style id or name"));
+  }
+  if (id_or_name.size() > kMaxStyleNameBytes || !IsValidUtf8(id_or_name)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        field, ": '", QuoteId(id_or_name), "' is neither a style id (",
+        kStyleIdDigits, " lower-case hex digits) nor a style name (",
+        kMaxStyleNameBytes, " bytes of UTF-8 at most)"));
+  }
+  {
+    absl::MutexLock lock(&mu_);
+    auto it = names_.find(id_or_name);
+    if (it != names_.end()) return it->second;
+  }
+  return absl::NotFoundError(
+      absl::StrCat(field, ": no style is named '", QuoteId(id_or_name),
+                   "' on this server (nor is it a style id: ", kStyleIdDigits,
+                   " lower-case hex digits)"));
 }
 
 absl::Status StyleRegistry::RegisterDirectory(const std::string& dir) {
@@ -344,6 +433,28 @@ absl::Status StyleRegistry::RegisterDirectory(const std::string& dir) {
     for (size_t k = 0; k < files.size(); ++k)
       clips.push_back({texts[k], sources[k]});
     absl::StatusOr<Registered> r = Register(name, clips);
+    if (absl::IsAlreadyExists(r.status())) {
+      // The operator's folder names its styles: a style from the bank
+      // directory holding the name gives it up.
+      std::string holder;
+      {
+        absl::MutexLock lock(&mu_);
+        auto it = names_.find(name);
+        if (it != names_.end()) {
+          holder = it->second;
+          auto entry = entries_.find(holder);
+          if (entry != entries_.end()) entry->second.record.name.clear();
+          names_.erase(it);
+        }
+      }
+      r = Register(name, clips);
+      if (!holder.empty()) {
+        PersistName(holder);
+        LogEvent("style_name_taken", {{"style", holder},
+                                      {"name", name},
+                                      {"by", r.ok() ? r->record.id : ""}});
+      }
+    }
     if (!r.ok()) return r.status();
     absl::MutexLock lock(&disk_mu_);
     pinned_.insert(r->record.id);
@@ -427,9 +538,15 @@ int StyleRegistry::LoadBankDirectory(std::vector<std::string>* skipped) {
       continue;
     }
     TrackStored(stem, stored->manifest_bytes, stored->record, stored->clips);
+    const std::string name = stored->record.name;
     absl::MutexLock lock(&mu_);
     Insert(std::move(stored->record), *std::move(style),
            std::move(stored->clips));
+    if (!name.empty() && entries_.at(stem).record.name != name) {
+      skipped->push_back(absl::StrCat(file.string(), ": its name '", name,
+                                      "' is style ", names_.at(name),
+                                      "'s; loaded without a name"));
+    }
     ++loaded;
   }
   {
@@ -614,6 +731,7 @@ bool StyleRegistry::Forget(const std::string& id) {
     stats_.bytes -= it->second.record.bank_bytes;
     lru_.erase(it->second.lru);
   }
+  UnindexName(it->second.record.name, id);
   entries_.erase(it);
   return true;
 }
@@ -886,11 +1004,17 @@ void StyleRegistry::Insert(StyleRecord record,
                            ClipTexts clips) {
   auto [it, inserted] = entries_.try_emplace(record.id);
   Entry& e = it->second;
+  const std::string old_name = inserted ? "" : e.record.name;
   if (e.style != nullptr) {  // built twice concurrently: keep the first
     lru_.splice(lru_.begin(), lru_, e.lru);
+    if (!record.name.empty() && record.name != old_name) {
+      e.record.name = record.name;  // and the later name
+      IndexName(old_name, &e.record);
+    }
     return;
   }
   if (!inserted && record.name.empty()) record.name = e.record.name;
+  IndexName(old_name, &record);
   e.record = std::move(record);
   e.style = std::move(style);
   e.clips = std::move(clips);
@@ -898,6 +1022,55 @@ void StyleRegistry::Insert(StyleRecord record,
   e.lru = lru_.begin();
   stats_.bytes += e.record.bank_bytes;
   EvictOverBudget(e.record.id);
+}
+
+void StyleRegistry::IndexName(const std::string& old_name,
+                              StyleRecord* record) {
+  if (old_name != record->name) UnindexName(old_name, record->id);
+  if (record->name.empty()) return;
+  auto [it, inserted] = names_.try_emplace(record->name, record->id);
+  if (!inserted && it->second != record->id) {
+    // Rebuilt from a manifest another replica wrote under a name taken
+    // here: the style stays usable by its id.
+    LogEvent("style_name_conflict", {{"style", record->id},
+                                     {"name", record->name},
+                                     {"holder", it->second}});
+    record->name.clear();
+  }
+}
+
+void StyleRegistry::UnindexName(const std::string& name,
+                                const std::string& id) {
+  if (name.empty()) return;
+  auto it = names_.find(name);
+  if (it != names_.end() && it->second == id) names_.erase(it);
+}
+
+void StyleRegistry::PersistName(const std::string& id) {
+  if (options_.bank_dir.empty()) return;
+  absl::MutexLock files_lock(&files_mu_);
+  absl::StatusOr<std::string> manifest =
+      ReadSmallFile(ManifestPath(id), kMaxManifestBytes);
+  if (!manifest.ok()) return;  // deleted meanwhile, or never written
+  std::string name;
+  {
+    absl::MutexLock lock(&mu_);
+    auto it = entries_.find(id);
+    if (it == entries_.end()) return;
+    name = it->second.record.name;
+  }
+  std::string out;
+  for (absl::string_view line : absl::StrSplit(*manifest, '\n')) {
+    if (line.empty()) continue;
+    if (absl::StartsWith(line, "name ")) {
+      absl::StrAppend(&out, "name ", absl::CEscape(name), "\n");
+    } else {
+      absl::StrAppend(&out, line, "\n");
+    }
+  }
+  if (absl::Status s = WriteFileAtomically(ManifestPath(id), out); !s.ok()) {
+    LogEvent("bank_write_failed", {{"reason", std::string(s.message())}});
+  }
 }
 
 void StyleRegistry::EvictOverBudget(const std::string& keep) {
@@ -913,7 +1086,10 @@ void StyleRegistry::EvictOverBudget(const std::string& keep) {
     e.style.reset();
     e.clips.clear();
     ++stats_.evictions;
-    if (options_.bank_dir.empty()) entries_.erase(victim);
+    if (options_.bank_dir.empty()) {
+      UnindexName(e.record.name, victim);
+      entries_.erase(victim);
+    }
   }
 }
 

@@ -49,7 +49,9 @@ struct ClipView {
 inline constexpr size_t kMaxStyleNameBytes = 256;
 
 // OK for a name of at most kMaxStyleNameBytes bytes of valid UTF-8 (names
-// go on the wire as proto strings); else InvalidArgument naming `field`.
+// go on the wire as proto strings) that is not a style id (IsStyleId: names
+// and ids share every field that names a style, so none may pass for the
+// other); else InvalidArgument naming `field`.
 absl::Status CheckStyleName(absl::string_view name, absl::string_view field);
 
 struct RegistryStats {
@@ -82,18 +84,29 @@ class StyleRegistry {
   struct Registered {
     StyleRecord record;
     bool newly_created = false;
+    // Registered already, under `previous_name`, and renamed by this call.
+    bool renamed = false;
+    std::string previous_name;
   };
   // Parses and builds a style library of `clips` plus the clips of the
   // registered styles `compose_style_ids` (outside the lock). The clips are
   // a set (a clip given twice counts once) and the id is StyleIdOf the model
   // id and their digests, so registration is idempotent whatever the order.
+  // Names are unique on the server: a non-empty `name` another style holds
+  // is AlreadyExists naming that style's id; when the style exists under
+  // another name, it is renamed to `name` (in memory and in its manifest);
+  // an empty name keeps the style's name. `compose_style_ids` may hold
+  // names (Resolve).
   // Errors: InvalidArgument for a bad clip (naming its source and line), a
   // bad name or id, no clips, or more than stylize::kMaxStyleClips;
   // ResourceExhausted when the clips exceed max_clip_bytes in all; NotFound
-  // naming a composed id that is not registered.
+  // naming a composed id or name that is not registered.
+  // With `name_is_default` the name applies only to a new style, and only
+  // when it is free (RegisterStyleRequest.Header.name_is_default).
   absl::StatusOr<Registered> Register(
       const std::string& name, absl::Span<const ClipView> clips,
-      absl::Span<const std::string> compose_style_ids = {});
+      absl::Span<const std::string> compose_style_ids = {},
+      bool name_is_default = false);
   // One clip, named `name` (or "<request>") in errors.
   absl::StatusOr<Registered> Register(const std::string& name,
                                       const std::string& bvh_text);
@@ -101,15 +114,28 @@ class StyleRegistry {
   // Registers every *.bvh directly in `dir` as a one-clip style named by
   // its stem, and every subfolder (but hidden ones) as one style library,
   // named by the folder, of all the *.bvh directly in it. Errors name the
-  // file (or the folder, for one without clips).
+  // file (or the folder, for one without clips). A style of the directory
+  // whose name a style from the bank directory holds takes the name (the
+  // other style keeps its id, without a name; logged).
   absl::Status RegisterDirectory(const std::string& dir);
 
   // Rebuilds every style persisted in the bank directory (a restart, or a
   // directory shared by replicas), verifying each against its id. A corrupt
   // or foreign file, or a style registered under another model, is skipped
   // and reported in `skipped` ("path: reason", for the server's log).
-  // Returns the number loaded.
+  // Returns the number loaded. Names come back with their styles; where two
+  // manifests give one name (written by replicas sharing the directory),
+  // the first by id keeps it and the other loads without one (reported in
+  // `skipped`).
   int LoadBankDirectory(std::vector<std::string>* skipped);
+
+  // The id of the style `id_or_name` names: a well-formed id as it is
+  // (whether registered or not: Get tells), else the style of that name.
+  // InvalidArgument naming `field` for an empty value or one that is
+  // neither an id nor a valid name; NotFound naming `field` when no style
+  // has the name.
+  absl::StatusOr<std::string> Resolve(absl::string_view id_or_name,
+                                      absl::string_view field);
 
   // The built style; rebuilt (and verified against its id) from the bank
   // directory after eviction or a restart. NotFound naming the id when this
@@ -207,6 +233,16 @@ class StyleRegistry {
               ClipTexts clips) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void EvictOverBudget(const std::string& keep)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Points names_ at `id` for `record->name` (dropping the entry's old name
+  // `old_name`); clears record->name when another style holds it.
+  void IndexName(const std::string& old_name, StyleRecord* record)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Drops `name` from names_ if it names `id`.
+  void UnindexName(const std::string& name, const std::string& id)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Rewrites `id`'s manifest with the name it has in memory now (after a
+  // rename), if the manifest is there.
+  void PersistName(const std::string& id);
 
   const std::shared_ptr<const model::Model> model_;
   const Options options_;
@@ -229,6 +265,9 @@ class StyleRegistry {
 
   absl::Mutex mu_;
   absl::flat_hash_map<std::string, Entry> entries_ ABSL_GUARDED_BY(mu_);
+  // Name -> id for every named entry, and for a name being registered
+  // (reserved while its style builds, so two registrations cannot take it).
+  absl::flat_hash_map<std::string, std::string> names_ ABSL_GUARDED_BY(mu_);
   std::list<std::string> lru_ ABSL_GUARDED_BY(mu_);  // front = most recent
   RegistryStats stats_ ABSL_GUARDED_BY(mu_);
 };

@@ -129,6 +129,18 @@ void StylizeReactor::Submit(void (StylizeReactor::*task)()) {
     // `this` may be gone once the task has finished the stream.
     stage->Observe(absl::ToDoubleSeconds(absl::Now() - start));
   };
+  // A short block is processed on the gRPC thread that read it: handing it
+  // to a worker costs two thread wake-ups, more than its model work (a
+  // frame is ~2 us; a token's batch of 8, ~30 us), and at 900 streams x 1
+  // frame per message took the server 11% more CPU and doubled the p99.
+  // Longer blocks, stream set-up and the end of a stream go to the pool.
+  if (task == &StylizeReactor::ProcessBlock &&
+      request_.kind_case() == v1::StylizeRequest::kPoses &&
+      request_.poses().frame_count() <=
+          static_cast<uint32_t>(service_->options().inline_max_frames)) {
+    run();
+    return;
+  }
   const int ahead = task == &StylizeReactor::Configure
                         ? service_->pool().SubmitDeferred(std::move(run))
                         : service_->pool().Submit(std::move(run));
@@ -154,11 +166,14 @@ absl::Status StylizeReactor::ApplyConfig() {
   }
   const v1::StreamConfig& config = request_.config();
   if (config.style_id().empty()) {
-    return absl::InvalidArgumentError("config.style_id is empty");
+    return absl::InvalidArgumentError(
+        "config.style_id: empty; give a style id or name");
   }
   absl::StatusOr<wire::StreamSettings> settings =
       wire::ParseStreamConfig(config, service_->default_skeleton());
   if (!settings.ok()) return settings.status();
+  request_id_ = settings->request_id;
+  input_fps_ = settings->options.input_fps;
   v1::StylizeResponse response;
   if (service_->options().echo) {
     // Transport-only mode for measuring the serving ceiling: poses come back
@@ -183,12 +198,12 @@ absl::Status StylizeReactor::ApplyConfig() {
 
 absl::Status StylizeReactor::OpenSession(const v1::StreamConfig& config,
                                          const wire::StreamSettings& settings) {
-  if (absl::Status s = CheckStyleId(config.style_id(), "config.style_id");
-      !s.ok()) {
-    return s;
-  }
+  // An id, or a style's name.
+  absl::StatusOr<std::string> style_id =
+      service_->registry().Resolve(config.style_id(), "config.style_id");
+  if (!style_id.ok()) return style_id.status();
   absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
-      service_->registry().Get(config.style_id());
+      service_->registry().Get(*style_id);
   if (!style.ok()) return style.status();
   absl::StatusOr<stylize::StreamSession> session =
       stylize::StreamSession::Create(service_->model(), *std::move(style),
@@ -205,11 +220,12 @@ absl::Status StylizeReactor::OpenSession(const v1::StreamConfig& config,
                      session.status().message()));
   }
   session_.emplace(*std::move(session));
-  style_id_ = config.style_id();
+  style_id_ = *std::move(style_id);
   const stylize::StreamOptions& options = settings.options;
   LogEvent(
       "stream_start",
       {{"stream", stream_id_},
+       {"request_id", request_id_},
        {"style", style_id_},
        {"peer", context_->peer()},
        {"fps", options.input_fps},
@@ -286,6 +302,8 @@ void StylizeReactor::EchoBlock(const v1::PoseBlock& block, v1::PoseBlock* out) {
     echo_held_.mutable_rotations()->Add(rotations, rotations + rotation_floats);
     const auto hips = block.hips_translations().begin() + 3 * k;
     echo_held_.mutable_hips_translations()->Add(hips, hips + 3);
+    echo_held_.add_time_codes(static_cast<double>(next_input_frame_) /
+                              input_fps_);
     ++next_input_frame_;
     // A batch ends where the session's would: on the last frame of a token
     // stride, counted from the stream's start.
@@ -307,6 +325,8 @@ void StylizeReactor::ReleaseEcho(v1::PoseBlock* out) {
     out->mutable_hips_translations()->Add(
         echo_held_.hips_translations().begin(),
         echo_held_.hips_translations().end());
+    out->mutable_time_codes()->Add(echo_held_.time_codes().begin(),
+                                   echo_held_.time_codes().end());
   }
   echo_held_.Clear();
 }
@@ -336,6 +356,8 @@ void StylizeReactor::DrainSession(v1::PoseBlock* out) {
     if (out->frame_count() == 0) {
       out->set_first_frame(first_frame_ + frame.index);
     }
+    out->add_time_codes(static_cast<double>(first_frame_ + frame.index) /
+                        input_fps_);
     wire::AppendFrame(frame.rotations, frame.hips_translation, wire_to_joint_,
                       out);
   }
@@ -446,7 +468,10 @@ void StylizeReactor::OnWriteDone(bool ok) {
   }
 }
 
-void StylizeReactor::RequestFinish(const grpc::Status& status) {
+void StylizeReactor::RequestFinish(const grpc::Status& given) {
+  // An INVALID_ARGUMENT naming a field carries it as a BadRequest too.
+  const grpc::Status status =
+      WithFieldViolation(given, *v1::StylizeRequest::descriptor());
   bool finish_now = false;
   grpc::Status final_status;
   {
@@ -523,8 +548,14 @@ void StylizeReactor::OnDone() {
     absl::MutexLock lock(&mu_);
     status = sent_status_;
   }
+  if (const int code = static_cast<int>(status.error_code());
+      code >= 0 && code < 17) {
+    service_->mutable_counters().handled[kStylizeHandledIndex][code].fetch_add(
+        1, std::memory_order_relaxed);
+  }
   LogEvent("stream_end",
            {{"stream", stream_id_},
+            {"request_id", request_id_},
             {"style", style_id_},
             {"peer", context_->peer()},
             {"frames_in", session_ ? session_->frames_in() : int64_t{0}},

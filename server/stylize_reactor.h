@@ -90,7 +90,9 @@ class StylizeReactor final
   grpc::CallbackServerContext* const context_;
   const int64_t stream_id_;
   const absl::Time started_;
-  std::string style_id_;  // set by Configure
+  std::string style_id_;    // set by Configure
+  std::string request_id_;  // StreamConfig.request_id, for the log lines
+  double input_fps_ = 0;    // the stream's rate, for the time codes
 
   v1::StylizeRequest request_;
   std::optional<stylize::StreamSession> session_;

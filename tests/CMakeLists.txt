@@ -92,6 +92,10 @@ if(TARGET gestyle-train)
   add_dependencies(gestyle_options_test gestyle-train)
 endif()
 
+# The progress bar every long command shows (common/progress).
+gestyle_test(gestyle_progress_test common/progress/progress_test.cc)
+target_link_libraries(gestyle_progress_test PRIVATE gestyle_progress)
+
 # Metrics, protocol and the `gestyle eval` / `gestyle metrics` commands.
 gestyle_test(gestyle_eval_test
   core/eval/dtw_test.cc
@@ -112,6 +116,8 @@ add_executable(gestyle_server_test
 )
 target_link_libraries(gestyle_server_test PRIVATE gestyle_server_lib gestyle_client_lib
                       gestyle_testing GTest::gtest_main GTest::gmock)
+target_compile_definitions(gestyle_server_test PRIVATE
+  GESTYLE_EXPECTED_VERSION="${PROJECT_VERSION}")
 gtest_discover_tests(gestyle_server_test DISCOVERY_TIMEOUT 120
                      PROPERTIES LABELS server)
 

@@ -129,7 +129,13 @@ void AddCommon(CommonOptions& c, int default_batch,
       IntOption<int64_t>("log-every", &c.log_every, 1, int64_t{1} << 40)));
   specs.push_back(Valued("threads", "N", "libtorch threads", "2",
                          IntOption<int>("threads", &c.threads, 1, 256)));
-  specs.push_back(Switch("quiet", "no progress lines", Flag(&c.quiet, true)));
+  specs.push_back(Switch("progress",
+                         "show the progress bar (steps, ETA) on stderr even "
+                         "when it is not a terminal (default: only on a "
+                         "terminal)",
+                         Flag(&c.progress, true)));
+  specs.push_back(Switch("quiet", "no progress lines and no progress bar",
+                         Flag(&c.quiet, true)));
 }
 
 options::Command CommandOf(absl::string_view name, absl::string_view synopsis,
@@ -176,6 +182,10 @@ absl::Status CheckCommon(const CommonOptions& c, absl::string_view command) {
   if (c.steps > 0 && c.epochs > 0) {
     return absl::InvalidArgumentError(
         absl::StrCat(command, ": give --steps or --epochs, not both"));
+  }
+  if (c.progress && c.quiet) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        command, ": options --progress and --quiet exclude each other"));
   }
   return absl::OkStatus();
 }

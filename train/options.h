@@ -36,7 +36,10 @@ struct CommonOptions {
   bool resume = false;
   int64_t log_every = 50;
   int threads = 2;
-  bool quiet = false;        // no terminal progress (tests)
+  bool quiet = false;  // no progress lines or bar (tests)
+  // The progress bar on stderr even when it is not a terminal (else only
+  // on one; gestyle/progress/progress.h).
+  bool progress = false;
   std::string command_line;  // recorded in the model's provenance
 };
 

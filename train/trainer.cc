@@ -25,6 +25,7 @@
 #include "gestyle/model/model.h"
 #include "gestyle/model/safetensors.h"
 #include "gestyle/motion/representation.h"
+#include "gestyle/progress/progress.h"
 #include "train/data.h"
 #include "train/export.h"
 #include "train/losses.h"
@@ -293,6 +294,15 @@ absl::Status RunLoop(const CommonOptions& c, const LoopSpec& spec,
   const size_t width = spec.loss_names.size();
   const int64_t start_step = state->step;
   const double start_elapsed = state->elapsed;
+  // Every step on stderr (a terminal, or --progress), beside the stdout
+  // lines every --log-every steps; the ETA counts from this run's start.
+  progress::ProgressBar bar({.label = absl::StrCat("train ", spec.stage),
+                             .total = static_cast<double>(spec.total_steps),
+                             .start = static_cast<double>(start_step),
+                             .unit = "steps",
+                             .show = c.quiet      ? progress::Show::kNever
+                                     : c.progress ? progress::Show::kAlways
+                                                  : progress::Show::kAuto});
   const auto t0 = std::chrono::steady_clock::now();
   auto last_report = t0;
   int64_t last_report_step = start_step;
@@ -326,6 +336,7 @@ absl::Status RunLoop(const CommonOptions& c, const LoopSpec& spec,
           std::max(1e-9, std::chrono::duration<double>(now - t0).count());
       const double epoch = state->step / spec.steps_per_epoch;
       if (!c.quiet) {
+        bar.Clear();
         std::cout << absl::StrFormat(
                          "[%s] step %d/%d epoch %.1f | %s | %.1f steps/s | "
                          "ETA %s",
@@ -353,7 +364,19 @@ absl::Status RunLoop(const CommonOptions& c, const LoopSpec& spec,
       last_report = now;
       last_report_step = state->step;
     }
+    if (bar.enabled()) {
+      const double run_seconds =
+          std::chrono::duration<double>(now - t0).count();
+      bar.Update(static_cast<double>(state->step),
+                 absl::StrFormat(
+                     "epoch %.1f | this step: %s | %.1f steps/s",
+                     state->step / spec.steps_per_epoch,
+                     LossText(spec.loss_names, state->history.back()),
+                     run_seconds > 0 ? (state->step - start_step) / run_seconds
+                                     : 0.0));
+    }
     if (interrupted) {
+      bar.Clear();
       if (absl::Status s = save(); !s.ok()) return s;
       if (!c.quiet) {
         std::cout << "[" << spec.stage << "] interrupted at step "
@@ -369,6 +392,7 @@ absl::Status RunLoop(const CommonOptions& c, const LoopSpec& spec,
       if (absl::Status s = save(); !s.ok()) return s;
     }
   }
+  bar.Finish(static_cast<double>(state->step));
   return save();
 }
 

@@ -155,6 +155,104 @@ TEST_F(CliTest, StylizeUsageErrors) {
   EXPECT_FALSE(fs::exists(out));
 }
 
+// `--content-dir IN --out-dir OUT`: every .bvh in IN, sorted, to
+// OUT/<name>.bvh; a bad file is reported (stderr and manifest) and the
+// others still run; a clip shorter than a token passes; exit 1 when any
+// failed.
+TEST_F(CliTest, BatchStylizesADirectoryAndWritesAManifest) {
+  const fs::path in = Temp("in"), out = Temp("out");
+  fs::create_directories(in);
+  fs::copy_file(Clip("bye_normal_001"), in / "b_bye.bvh");
+  fs::copy_file(Clip("guide_normal_001"), in / "a_guide.bvh");
+  {
+    std::ofstream bad(in / "c_broken.bvh");
+    bad << "HIERARCHY\nROOT Hips\n{\n";
+  }
+  absl::StatusOr<motion::Motion> m = motion::ReadBvhFile(Clip("bye_old_001"));
+  ASSERT_TRUE(m.ok()) << m.status();
+  m->num_frames = 3;  // shorter than one token: padded inside
+  m->rotations.resize(3 * m->num_joints());
+  m->translations.resize(3 * m->num_joints());
+  ASSERT_TRUE(motion::WriteBvhFile(*m, (in / "d_short.bvh").string()).ok());
+  {
+    std::ofstream ignored(in / "notes.txt");
+    ignored << "not a clip\n";
+  }
+
+  const Result r =
+      Gestyle({"stylize", "--random-init", "3", "--content-dir", in.string(),
+               "--out-dir", out.string(), "--style", Clip("bye_happy_001")});
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_THAT(r.err, HasSubstr((in / "c_broken.bvh").string()));
+  EXPECT_THAT(r.err, HasSubstr("1 of 4 files failed"));
+  EXPECT_THAT(r.err, Not(HasSubstr("elapsed")));  // no bar off a terminal
+  EXPECT_THAT(r.out, HasSubstr("wrote 3 of 4 files"));
+  for (const char* name : {"a_guide", "b_bye", "d_short"}) {
+    absl::StatusOr<motion::Motion> input =
+        motion::ReadBvhFile((in / (std::string(name) + ".bvh")).string());
+    absl::StatusOr<motion::Motion> output =
+        motion::ReadBvhFile((out / (std::string(name) + ".bvh")).string());
+    ASSERT_TRUE(input.ok() && output.ok()) << name;
+    EXPECT_EQ(output->num_frames, input->num_frames) << name;
+  }
+  EXPECT_FALSE(fs::exists(out / "c_broken.bvh"));
+
+  std::ifstream manifest_file(out / "manifest.json");
+  const nlohmann::json manifest = nlohmann::json::parse(manifest_file);
+  EXPECT_EQ(manifest.at("content_dir"), in.string());
+  EXPECT_EQ(manifest.at("succeeded"), 3);
+  EXPECT_EQ(manifest.at("failed"), 1);
+  EXPECT_EQ(manifest.at("style").at("clips"),
+            nlohmann::json::array({Clip("bye_happy_001")}));
+  EXPECT_EQ(manifest.at("options").at("method"), "soft");
+  EXPECT_EQ(manifest.at("options").at("lookahead_tokens"),
+            stylize::kDefaultLookahead);
+  EXPECT_EQ(manifest.at("model").at("source"), "random-init:3");
+  const nlohmann::json& files = manifest.at("files");
+  ASSERT_EQ(files.size(), 4u);
+  const std::vector<std::string> order = {"a_guide", "b_bye", "c_broken",
+                                          "d_short"};
+  for (size_t k = 0; k < order.size(); ++k) {
+    const nlohmann::json& f = files[k];
+    EXPECT_EQ(f.at("input"), (in / (order[k] + ".bvh")).string());
+    if (order[k] == "c_broken") {
+      EXPECT_EQ(f.at("status"), "failed");
+      EXPECT_TRUE(f.at("output").is_null());
+      EXPECT_FALSE(f.at("error").get<std::string>().empty());
+    } else {
+      EXPECT_EQ(f.at("status"), "ok") << f.at("error");
+      EXPECT_EQ(f.at("output"), (out / (order[k] + ".bvh")).string());
+      EXPECT_TRUE(f.at("error").is_null());
+    }
+  }
+  EXPECT_EQ(files[3].at("frames"), 3);
+
+  // All good: exit 0. --progress draws plain lines on stderr.
+  fs::remove(in / "c_broken.bvh");
+  const Result good = Gestyle({"stylize", "--random-init", "3", "--content-dir",
+                               in.string(), "--out-dir", out.string(),
+                               "--style", Clip("bye_happy_001"), "--progress"});
+  EXPECT_EQ(good.exit_code, 0) << good.err;
+  EXPECT_THAT(good.err, HasSubstr("stylize 3/3 files 100%"));
+
+  // Usage: both modes at once, a half of batch mode, OUT = IN.
+  for (const std::vector<std::string>& args :
+       std::vector<std::vector<std::string>>{
+           {"--content-dir", in.string(), "--out-dir", out.string(),
+            "--content", Clip("bye_normal_001")},
+           {"--content-dir", in.string()},
+           {"--content-dir", in.string(), "--out-dir", in.string()},
+           {"--content-dir", in.string(), "--out-dir", out.string(),
+            "--progress", "--quiet"}}) {
+    std::vector<std::string> full = {"stylize", "--random-init", "3", "--style",
+                                     Clip("bye_happy_001")};
+    full.insert(full.end(), args.begin(), args.end());
+    const Result u = Gestyle(full);
+    EXPECT_EQ(u.exit_code, 2) << u.err;
+    EXPECT_THAT(u.err, HasSubstr("usage: gestyle stylize"));
+  }
+}
+
 // The bank's token count from the "style  N clips, T tokens" line.
 int StyleTokens(const std::string& out) {
   const size_t at = out.find(" tokens, built");

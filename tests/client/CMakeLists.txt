@@ -5,6 +5,7 @@ find_package(nlohmann_json 3 REQUIRED)
 
 add_executable(gestyle_client_test
   endpoints_test.cc
+  ghz_report_test.cc
   latency_test.cc
   resume_test.cc
   server_metrics_test.cc

@@ -2,6 +2,7 @@
 // gestyle-server serving a random model with the bundled styles.
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -99,8 +100,10 @@ TEST_F(ClientIntegrationTest, StylizeWritesContentSkeletonWithStreamedPoses) {
                                std::to_string(content.num_frames) + " frames"));
   // The default lookahead, the same as `gestyle stylize`'s.
   EXPECT_THAT(r.out, HasSubstr("lookahead 0,"));
-  EXPECT_THAT(r.out, HasSubstr("server latency:"));
+  EXPECT_THAT(r.out, HasSubstr("algorithmic latency (stated by the server)"));
+  EXPECT_THAT(r.out, HasSubstr("end to end (input n sent -> output n"));
   EXPECT_THAT(r.out, HasSubstr("p99"));
+  EXPECT_EQ(r.err, "");  // no progress when stderr is not a terminal
 
   const motion::Motion out = ReadClip(Path("out.bvh"));
   EXPECT_EQ(out.num_frames, content.num_frames);
@@ -210,6 +213,48 @@ TEST_F(ClientIntegrationTest, StylesRegisterListGetDelete) {
   EXPECT_THAT(after.out, Not(HasSubstr(id)));
 }
 
+// A style's name works wherever its id does; --name on a registered clip
+// renames it, and a name another style holds is refused naming it.
+TEST_F(ClientIntegrationTest, StyleNamesWorkWhereIdsDo) {
+  const std::string happy =
+      (BundledDir() / "styles" / "dataset-1_bye_happy_001.bvh").string();
+  const ProcessResult renamed =
+      Client({"styles", "register", happy, "--name", "cheerful"});
+  ASSERT_EQ(renamed.exit_code, 0) << Describe(renamed);
+  EXPECT_THAT(renamed.out,
+              HasSubstr("from 'dataset-1_bye_happy_001' to 'cheerful'"));
+  const ProcessResult get = Client({"styles", "get", "cheerful", "--json"});
+  ASSERT_EQ(get.exit_code, 0) << Describe(get);
+  const std::string id = nlohmann::json::parse(get.out).at("style_id");
+  EXPECT_EQ(nlohmann::json::parse(get.out).at("name"), "cheerful");
+  // Without --name the default name neither renames nor collides.
+  const ProcessResult again = Client({"styles", "register", happy});
+  ASSERT_EQ(again.exit_code, 0) << Describe(again);
+  EXPECT_THAT(again.out, HasSubstr("already registered"));
+  EXPECT_EQ(Client({"styles", "get", "cheerful"}).exit_code, 0);
+
+  const std::string content = BundledClip("bye_normal_001").string();
+  const ProcessResult stylized = Client(
+      {"stylize", "--in", content, "--style", "cheerful", "-o", Path("o.bvh")});
+  ASSERT_EQ(stylized.exit_code, 0) << Describe(stylized);
+  EXPECT_EQ(ReadClip(Path("o.bvh")).num_frames, ReadClip(content).num_frames);
+
+  const ProcessResult taken =
+      Client({"styles", "register",
+              (BundledDir() / "styles" / "dataset-1_bye_old_001.bvh").string(),
+              "--name", "cheerful"});
+  EXPECT_EQ(taken.exit_code, 1) << Describe(taken);
+  EXPECT_THAT(taken.err, HasSubstr("ALREADY_EXISTS"));
+  EXPECT_THAT(taken.err, HasSubstr(id));
+
+  const ProcessResult unknown = Client({"styles", "get", "nobody"});
+  EXPECT_EQ(unknown.exit_code, 1) << Describe(unknown);
+  EXPECT_THAT(unknown.err, HasSubstr("no style is named 'nobody'"));
+  const ProcessResult del = Client({"styles", "delete", "cheerful"});
+  ASSERT_EQ(del.exit_code, 0) << Describe(del);
+  EXPECT_EQ(Client({"styles", "get", id}).exit_code, 1);
+}
+
 TEST_F(ClientIntegrationTest, ModelInfoDescribesLatencyPerLookahead) {
   const ProcessResult r = Client({"model-info", "--json"});
   ASSERT_EQ(r.exit_code, 0) << Describe(r);
@@ -245,6 +290,83 @@ TEST_F(ClientIntegrationTest, ShortLoadRunDeliversEveryFrameWithoutErrors) {
   EXPECT_LE(latency.at("p99").get<double>(), latency.at("max").get<double>());
   EXPECT_GE(report.at("server_latency").at("frames").get<int>(), 0);
   EXPECT_THAT(r.out, HasSubstr("p99.9"));
+}
+
+// Streams shorter than one token (16 model frames) come back whole: the
+// session pads them inside. --realtime with --progress shows the live line
+// (plain lines, stderr is not a terminal) and the summary says what the
+// figures measure.
+TEST_F(ClientIntegrationTest, ShortStreamsPassThroughWithLiveProgress) {
+  const motion::Motion clip = ReadClip(BundledClip("bye_normal_001").string());
+  ASSERT_GT(clip.num_frames, 15);
+  for (int frames : {1, 5, 15}) {
+    SCOPED_TRACE(::testing::Message() << frames << " frames");
+    motion::Motion shortened = clip;
+    shortened.Resize(frames);
+    std::copy_n(clip.rotations.begin(), shortened.rotations.size(),
+                shortened.rotations.begin());
+    std::copy_n(clip.translations.begin(), shortened.translations.size(),
+                shortened.translations.begin());
+    const std::string in = Path("short.bvh"), out = Path("short_out.bvh");
+    ASSERT_TRUE(motion::WriteBvhFile(shortened, in).ok());
+    const ProcessResult r = Client({"stylize", "--in", in, "--style-bvh",
+                                    BundledClip("bye_happy_001").string(), "-o",
+                                    out, "--realtime", "--progress"});
+    ASSERT_EQ(r.exit_code, 0) << Describe(r);
+    EXPECT_THAT(r.out,
+                HasSubstr("stylized " + std::to_string(frames) + " frames"));
+    EXPECT_THAT(r.out, HasSubstr("beyond that (input n+"));
+    EXPECT_THAT(r.err, HasSubstr("stylize " + std::to_string(frames) + "/" +
+                                 std::to_string(frames) + " received 100%"));
+    EXPECT_EQ(ReadClip(out).num_frames, frames);
+  }
+  const ProcessResult both =
+      Client({"stylize", "--in", BundledClip("bye_normal_001").string(),
+              "--style", "x", "-o", Path("x.bvh"), "--progress", "--quiet"});
+  EXPECT_EQ(both.exit_code, 2) << Describe(both);
+  EXPECT_THAT(both.err, HasSubstr("exclude each other"));
+}
+
+// `load --format ghz`: ghz's JSON report (durations in ns), one request per
+// output frame.
+TEST_F(ClientIntegrationTest, LoadWritesAGhzReport) {
+  const ProcessResult r =
+      Client({"load", "--streams", "2", "--duration", "1", "--quiet", "--json",
+              Path("ghz.json"), "--format", "ghz"});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  std::ifstream in(Path("ghz.json"));
+  const nlohmann::json g = nlohmann::json::parse(in);
+  for (const char* key :
+       {"date", "count", "total", "average", "fastest", "slowest", "rps",
+        "errorDistribution", "statusCodeDistribution", "latencyDistribution",
+        "histogram", "details", "options", "tags"}) {
+    EXPECT_TRUE(g.contains(key)) << key;
+  }
+  EXPECT_EQ(g.at("count"), 2 * 60);
+  EXPECT_EQ(g.at("statusCodeDistribution").at("OK"), 2 * 60);
+  EXPECT_TRUE(g.at("errorDistribution").empty());
+  EXPECT_TRUE(g.at("total").is_number_integer());
+  EXPECT_GE(g.at("total").get<int64_t>(), 900'000'000);  // ~1 s, in ns
+  EXPECT_LE(g.at("fastest").get<int64_t>(), g.at("average").get<int64_t>());
+  EXPECT_LE(g.at("average").get<int64_t>(), g.at("slowest").get<int64_t>());
+  EXPECT_NEAR(g.at("rps").get<double>(),
+              g.at("count").get<double>() / (g.at("total").get<double>() / 1e9),
+              1e-6);
+  ASSERT_EQ(g.at("latencyDistribution").size(), 7u);
+  EXPECT_EQ(g.at("latencyDistribution")[2].at("percentage"), 50);
+  EXPECT_TRUE(g.at("latencyDistribution")[2].at("latency").is_number_integer());
+  ASSERT_EQ(g.at("histogram").size(), 11u);
+  int64_t counted = 0;
+  for (const nlohmann::json& b : g.at("histogram")) {
+    EXPECT_TRUE(b.at("mark").is_number());
+    counted += b.at("count").get<int64_t>();
+  }
+  EXPECT_EQ(counted, 2 * 60);
+  EXPECT_THAT(g.at("date").get<std::string>(), ::testing::EndsWith("Z"));
+
+  const ProcessResult bad = Client({"load", "--format", "ghz", "--quiet"});
+  EXPECT_EQ(bad.exit_code, 2) << Describe(bad);
+  EXPECT_THAT(bad.err, HasSubstr("--format needs --json"));
 }
 
 TEST_F(ClientIntegrationTest, LoadWithChunksThatDoNotDivideTheRun) {

@@ -802,7 +802,8 @@ TEST_F(AbuseTest, FiveHundredRegistrationsStayWithinTheBankQuota) {
   uint64_t peak = 0;
   for (int k = 0; k < 500; ++k) {
     v1::StyleInfo info;
-    grpc::Status s = Register(ClipVariant(tired, k), "flood", &info);
+    // No name: names are unique, and the quota is about the clips.
+    grpc::Status s = Register(ClipVariant(tired, k), "", &info);
     ASSERT_TRUE(s.ok()) << k << ": " << s.error_message();
     ids.push_back(info.style_id());
     peak = std::max(peak, dir_bytes());

@@ -2,10 +2,13 @@
 #include <map>
 #include <sstream>
 #include <string>
+#include <thread>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "load.h"
 #include "metrics.h"
 #include "server_fixture.h"
 #include "server_metrics.h"
@@ -105,6 +108,56 @@ TEST_F(ServerFixture, MetricsEndpointCountsStreamsFramesAndErrors) {
   EXPECT_GE(m["gestyle_bank_cache_hits_total"], 1);
 }
 
+// The load client's view of the server (gestyle-client load
+// --server-metrics): the stage histograms read before and after a run give
+// that run's own figures, not the server's totals.
+TEST_F(ServerFixture, LoadReportsTheServersStagesOverItsRun) {
+  StartServer();
+  absl::StatusOr<std::unique_ptr<MetricsServer>> metrics =
+      MetricsServer::Start("127.0.0.1:0", service_.get());
+  ASSERT_TRUE(metrics.ok()) << metrics.status();
+  const std::string content_text =
+      ReadText(gestyle::testing::BundledClip("bye_normal_001"));
+  v1::StyleInfo info;
+  ASSERT_TRUE(Register(ReadText(gestyle::testing::BundledClip("bye_happy_001")),
+                       "h", &info)
+                  .ok());
+  absl::StatusOr<client::WireClip> clip =
+      client::ToWire(*motion::ParseBvh(content_text, "c"));
+  ASSERT_TRUE(clip.ok()) << clip.status();
+  client::LoadOptions options;
+  options.connect.server = server_address_;
+  options.streams = 2;
+  options.duration_seconds = 1;
+  options.fps = 60;
+  options.chunk = 8;
+  options.style_id = info.style_id();
+  options.skeleton_bvh = SkeletonOnly(content_text);
+  options.server_metrics = absl::StrCat("127.0.0.1:", (*metrics)->port());
+  for (int run = 0; run < 2; ++run) {
+    SCOPED_TRACE(run);
+    absl::StatusOr<client::LoadReport> report =
+        client::RunLoadTest(options, *clip, nullptr);
+    ASSERT_TRUE(report.ok()) << report.status();
+    ASSERT_EQ(report->frames_received, 2 * 60);
+    ASSERT_TRUE(report->server.has_value());
+    std::map<std::string, double> counts;
+    for (const client::HistogramDelta& d : report->server->stages) {
+      counts[d.label] = d.count;
+    }
+    // Per stream: one config, 8 blocks (60 frames in 8s), the end of input.
+    EXPECT_EQ(counts["stage=\"configure\""], 2);
+    EXPECT_EQ(counts["stage=\"model\""], 2 * (8 + 1));
+    EXPECT_EQ(counts["stage=\"total\""], 2 * 60);
+    EXPECT_GE(report->server->cpu_seconds, 0);
+  }
+  // A metrics address that does not answer fails the run before it starts.
+  options.server_metrics = "127.0.0.1:1";
+  absl::StatusOr<client::LoadReport> unreachable =
+      client::RunLoadTest(options, *clip, nullptr);
+  EXPECT_EQ(unreachable.status().code(), absl::StatusCode::kUnavailable);
+}
+
 TEST_F(ServerFixture, BearerTokenIsRequiredWhenConfigured) {
   ServiceOptions options;
   options.auth_token = "s3cret";
@@ -154,6 +207,86 @@ TEST_F(ServerFixture, BearerTokenIsRequiredWhenConfigured) {
     EXPECT_EQ(stub_->GetModelInfo(&ctx, {}, &info).error_code(),
               grpc::StatusCode::UNAUTHENTICATED);
   }
+}
+
+// grpc_server_handled_total (go-grpc-prometheus) counts every call by
+// method and final code; gestyle_build_info names version and model.
+TEST_F(ServerFixture, MetricsCountHandledCallsAndNameTheBuild) {
+  StartServer();
+  absl::StatusOr<std::unique_ptr<MetricsServer>> metrics =
+      MetricsServer::Start("127.0.0.1:0", service_.get());
+  ASSERT_TRUE(metrics.ok()) << metrics.status();
+  for (int i = 0; i < 2; ++i) {
+    grpc::ClientContext ctx;
+    v1::ModelInfo info;
+    ASSERT_TRUE(
+        stub_->GetModelInfo(&ctx, v1::GetModelInfoRequest(), &info).ok());
+  }
+  {
+    grpc::ClientContext ctx;
+    v1::GetStyleRequest req;
+    req.set_style_id("nobody");
+    v1::StyleInfo info;
+    EXPECT_EQ(stub_->GetStyle(&ctx, req, &info).error_code(),
+              grpc::StatusCode::NOT_FOUND);
+  }
+  {
+    // A stream refused for its config counts under Stylize.
+    grpc::ClientContext ctx;
+    auto stream = stub_->Stylize(&ctx);
+    v1::StylizeRequest req;
+    req.mutable_config()->set_style_id("nobody");
+    stream->Write(req);
+    stream->WritesDone();
+    v1::StylizeResponse resp;
+    while (stream->Read(&resp)) {
+    }
+    EXPECT_EQ(stream->Finish().error_code(), grpc::StatusCode::NOT_FOUND);
+  }
+  v1::StyleInfo style;
+  ASSERT_TRUE(Register(ReadText(gestyle::testing::BundledClip("bye_happy_001")),
+                       "h", &style)
+                  .ok());
+  std::map<std::string, double> m;
+  auto series = [](absl::string_view method, absl::string_view code,
+                   absl::string_view type) {
+    return absl::StrCat("grpc_server_handled_total{grpc_code=\"", code,
+                        "\",grpc_method=\"", method,
+                        "\",grpc_service=\"gestyle.v1.GestyleService\","
+                        "grpc_type=\"",
+                        type, "\"}");
+  };
+  // The status is counted as it is sent, a moment after the client sees it.
+  for (int attempt = 0; attempt < 100; ++attempt) {
+    m = ScrapeMetrics((*metrics)->port());
+    if (m[series("Stylize", "NOT_FOUND", "bidi_stream")] == 1 &&
+        m[series("RegisterStyle", "OK", "client_stream")] == 1) {
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_EQ(m[series("GetModelInfo", "OK", "unary")], 2);
+  EXPECT_EQ(m[series("GetStyle", "NOT_FOUND", "unary")], 1);
+  EXPECT_EQ(m[series("Stylize", "NOT_FOUND", "bidi_stream")], 1);
+  EXPECT_EQ(m[series("RegisterStyle", "OK", "client_stream")], 1);
+  // Every method shows its OK series from the start, at 0.
+  EXPECT_EQ(m.count(series("DeleteStyle", "OK", "unary")), 1u);
+  EXPECT_EQ(m[series("DeleteStyle", "OK", "unary")], 0);
+  EXPECT_EQ(m.count(series("GetStyle", "OK", "unary")), 1u);
+
+  // version as --version prints it (project(VERSION)); revision is the git
+  // description, whatever the tree's state.
+  int builds = 0;
+  for (const auto& [key, value] : m) {
+    if (!absl::StartsWith(key, "gestyle_build_info{")) continue;
+    ++builds;
+    EXPECT_THAT(key,
+                HasSubstr(absl::StrCat("model_id=\"", model_->id(), "\"")));
+    EXPECT_THAT(key, HasSubstr(absl::StrCat("version=\"",
+                                            GESTYLE_EXPECTED_VERSION, "\"")));
+    EXPECT_EQ(value, 1);
+  }
+  EXPECT_EQ(builds, 1);
 }
 
 }  // namespace

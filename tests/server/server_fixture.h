@@ -6,6 +6,7 @@
 #include <memory>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "gestyle/model/model.h"
 #include "gestyle/motion/bvh.h"
@@ -70,6 +71,13 @@ class ServerFixture : public ::testing::Test {
     builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(),
                              &port);
     builder.SetMaxReceiveMessageSize(max_message_bytes);
+    // As gestyle-server does: grpc_server_handled_total.
+    std::vector<
+        std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>>
+        interceptors;
+    interceptors.push_back(
+        HandledInterceptorFactory(&service_->mutable_counters()));
+    builder.experimental().SetInterceptorCreators(std::move(interceptors));
     builder.RegisterService(service_.get());
     server_ = builder.BuildAndStart();
     ASSERT_NE(server_, nullptr);

@@ -53,18 +53,29 @@ std::string RegisterClip(v1::GestyleService::Stub* stub,
 // grpc.health.v1.Health/Check with the empty service name, by hand (the
 // health proto is not shipped with Debian's gRPC): 1 SERVING, 2 NOT_SERVING,
 // -1 on an RPC error.
-int HealthStatus(const std::shared_ptr<grpc::Channel>& channel) {
+// `service` names the service asked about (HealthCheckRequest.service).
+int HealthStatus(const std::shared_ptr<grpc::Channel>& channel,
+                 const std::string& service = "") {
   grpc::GenericStub stub(channel);
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
-  grpc::Slice empty;
-  grpc::ByteBuffer request(&empty, 1);
+  // HealthCheckRequest { string service = 1; }: tag 0x0a, length, bytes.
+  std::string encoded;
+  if (!service.empty()) {
+    encoded.push_back(0x0a);
+    encoded.push_back(static_cast<char>(service.size()));
+    encoded += service;
+  }
+  grpc::Slice slice(encoded);
+  grpc::ByteBuffer request(&slice, 1);
   grpc::ByteBuffer response;
   std::promise<grpc::Status> done;
   stub.UnaryCall(&ctx, "/grpc.health.v1.Health/Check", grpc::StubOptions(),
                  &request, &response,
                  [&done](grpc::Status s) { done.set_value(std::move(s)); });
-  if (!done.get_future().get().ok()) return -1;
+  const grpc::Status status = done.get_future().get();
+  if (status.error_code() == grpc::StatusCode::NOT_FOUND) return -2;
+  if (!status.ok()) return -1;
   std::vector<grpc::Slice> slices;
   if (!response.Dump(&slices).ok()) return -1;
   std::string bytes;
@@ -87,6 +98,11 @@ TEST(ServerProcessTest, SigtermDrainsOpenStreamsAndRefusesNewOnes) {
   motion::Motion content = *motion::ParseBvh(content_text, "content");
   const std::string id = RegisterClip(
       stub.get(), ReadText(gestyle::testing::BundledClip("bye_happy_001")));
+  // Health answers for the server ("") and per service name; another name
+  // is NOT_FOUND (grpc.health.v1).
+  EXPECT_EQ(HealthStatus(channel), 1);
+  EXPECT_EQ(HealthStatus(channel, "gestyle.v1.GestyleService"), 1);
+  EXPECT_EQ(HealthStatus(channel, "no.such.Service"), -2);
 
   grpc::ClientContext ctx;
   auto stream = stub->Stylize(&ctx);
@@ -111,6 +127,7 @@ TEST(ServerProcessTest, SigtermDrainsOpenStreamsAndRefusesNewOnes) {
     if (health == 1) std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
   EXPECT_EQ(health, 2);
+  EXPECT_EQ(HealthStatus(channel, "gestyle.v1.GestyleService"), 2);
   {
     grpc::ClientContext c;
     auto refused = stub->Stylize(&c);

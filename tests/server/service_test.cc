@@ -17,6 +17,8 @@
 #include "gestyle/stylize/style.h"
 #include "gestyle/stylize/transfer.h"
 #include "gmock/gmock.h"
+#include "google/rpc/error_details.pb.h"
+#include "google/rpc/status.pb.h"
 #include "gtest/gtest.h"
 #include "server_fixture.h"
 #include "style_id.h"
@@ -284,8 +286,9 @@ TEST_F(ServiceTest, PathLikeStyleIdsAreRefusedEverywhere) {
       req.set_style_id(id);
       v1::DeleteStyleResponse resp;
       grpc::Status s = stub_->DeleteStyle(&ctx, req, &resp);
-      EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-      EXPECT_THAT(s.error_message(), HasSubstr("is not a style id"));
+      // Not an id, so a name: one no style has (names never touch a file).
+      EXPECT_EQ(s.error_code(), grpc::StatusCode::NOT_FOUND);
+      EXPECT_THAT(s.error_message(), HasSubstr("no style is named"));
     }
     {
       grpc::ClientContext ctx;
@@ -293,7 +296,7 @@ TEST_F(ServiceTest, PathLikeStyleIdsAreRefusedEverywhere) {
       req.set_style_id(id);
       v1::StyleInfo info;
       grpc::Status s = stub_->GetStyle(&ctx, req, &info);
-      EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+      EXPECT_EQ(s.error_code(), grpc::StatusCode::NOT_FOUND);
     }
     {
       grpc::ClientContext ctx;
@@ -302,7 +305,7 @@ TEST_F(ServiceTest, PathLikeStyleIdsAreRefusedEverywhere) {
       req.set_content_bvh(content_text_);
       v1::StylizeClipResponse resp;
       grpc::Status s = stub_->StylizeClip(&ctx, req, &resp);
-      EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+      EXPECT_EQ(s.error_code(), grpc::StatusCode::NOT_FOUND);
     }
   }
   EXPECT_TRUE(std::filesystem::exists("/etc/hostname"));
@@ -312,6 +315,244 @@ TEST_F(ServiceTest, PathLikeStyleIdsAreRefusedEverywhere) {
   req.set_style_id(style_id_);
   v1::StyleInfo info;
   EXPECT_TRUE(stub_->GetStyle(&ctx, req, &info).ok());
+}
+
+// A style's name works wherever its id does, registering its clip again
+// under another name renames it, and a name is unique (issue 17, point 5).
+TEST_F(ServiceTest, NamesWorkWhereverIdsDo) {
+  const std::string happy_text =
+      ReadText(gestyle::testing::BundledClip(kStyle));
+  {
+    grpc::ClientContext ctx;
+    v1::GetStyleRequest req;
+    req.set_style_id("happy");
+    v1::StyleInfo info;
+    grpc::Status s = stub_->GetStyle(&ctx, req, &info);
+    ASSERT_TRUE(s.ok()) << s.error_message();
+    EXPECT_EQ(info.style_id(), style_id_);
+  }
+  {
+    grpc::ClientContext ctx;
+    v1::StylizeClipRequest req;
+    req.set_style_id("happy");
+    req.set_content_bvh(content_text_);
+    v1::StylizeClipResponse resp;
+    grpc::Status s = stub_->StylizeClip(&ctx, req, &resp);
+    ASSERT_TRUE(s.ok()) << s.error_message();
+    EXPECT_EQ(resp.style_id(), style_id_);
+    EXPECT_EQ(static_cast<int>(resp.frames()), content_.num_frames);
+  }
+  {
+    StreamClient client(stub_.get());
+    v1::StreamConfig config = Config(0);
+    config.set_style_id("happy");
+    v1::StreamReady ready;
+    ASSERT_TRUE(client.Configure(config, &ready));
+    ASSERT_TRUE(client.Send(MakeBlock(content_, 0, content_.num_frames)));
+    grpc::Status s = client.Close();
+    EXPECT_TRUE(s.ok()) << s.error_message();
+    EXPECT_EQ(static_cast<int>(client.indices().size()), content_.num_frames);
+  }
+  {
+    v1::StyleInfo composed;
+    grpc::Status s =
+        RegisterClips({ReadText(gestyle::testing::BundledClip("bye_old_001"))},
+                      "with-happy", {"happy"}, &composed);
+    ASSERT_TRUE(s.ok()) << s.error_message();
+    EXPECT_EQ(composed.clips(), 2u);
+  }
+  // Renamed: the same clip under a new name.
+  {
+    v1::StyleInfo info;
+    grpc::Status s = Register(happy_text, "cheerful", &info);
+    ASSERT_TRUE(s.ok()) << s.error_message();
+    EXPECT_EQ(info.style_id(), style_id_);
+    EXPECT_EQ(info.name(), "cheerful");
+    EXPECT_FALSE(info.newly_created());
+    EXPECT_TRUE(info.renamed());
+    EXPECT_EQ(info.previous_name(), "happy");
+  }
+  {
+    grpc::ClientContext ctx;
+    v1::GetStyleRequest req;
+    req.set_style_id("happy");
+    v1::StyleInfo info;
+    grpc::Status s = stub_->GetStyle(&ctx, req, &info);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::NOT_FOUND);
+    EXPECT_THAT(s.error_message(), HasSubstr("no style is named 'happy'"));
+  }
+  // Taken: another style under the name is ALREADY_EXISTS naming the holder.
+  {
+    v1::StyleInfo info;
+    grpc::Status s =
+        Register(ReadText(gestyle::testing::BundledClip("bye_old_001")),
+                 "cheerful", &info);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::ALREADY_EXISTS);
+    EXPECT_THAT(s.error_message(), HasSubstr(style_id_));
+  }
+  // A name that looks like an id is refused, naming the field.
+  {
+    v1::StyleInfo info;
+    grpc::Status s = Register(happy_text, std::string(32, 'e'), &info);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_THAT(s.error_message(), HasSubstr("header.name: "));
+  }
+  {
+    grpc::ClientContext ctx;
+    v1::DeleteStyleRequest req;
+    req.set_style_id("cheerful");
+    v1::DeleteStyleResponse resp;
+    grpc::Status s = stub_->DeleteStyle(&ctx, req, &resp);
+    ASSERT_TRUE(s.ok()) << s.error_message();
+    EXPECT_TRUE(resp.deleted());
+  }
+  {
+    grpc::ClientContext ctx;
+    v1::GetStyleRequest req;
+    req.set_style_id(style_id_);
+    v1::StyleInfo info;
+    EXPECT_EQ(stub_->GetStyle(&ctx, req, &info).error_code(),
+              grpc::StatusCode::NOT_FOUND);
+  }
+}
+
+// The google.rpc.BadRequest of an INVALID_ARGUMENT `status`, decoded as a
+// client does from grpc-status-details-bin; nullopt when there is none.
+std::optional<google::rpc::BadRequest> BadRequestOf(
+    const grpc::Status& status) {
+  if (status.error_details().empty()) return std::nullopt;
+  google::rpc::Status details;
+  EXPECT_TRUE(details.ParseFromString(status.error_details()));
+  EXPECT_EQ(details.code(), static_cast<int>(status.error_code()));
+  EXPECT_EQ(details.message(), status.error_message());
+  for (const google::protobuf::Any& any : details.details()) {
+    google::rpc::BadRequest bad;
+    if (any.Is<google::rpc::BadRequest>() && any.UnpackTo(&bad)) return bad;
+  }
+  return std::nullopt;
+}
+
+TEST_F(ServiceTest, InvalidArgumentsCarryBadRequestFieldViolations) {
+  auto stream_status = [this](const v1::StreamConfig& config) {
+    grpc::ClientContext ctx;
+    auto stream = stub_->Stylize(&ctx);
+    v1::StylizeRequest req;
+    *req.mutable_config() = config;
+    stream->Write(req);
+    stream->WritesDone();
+    v1::StylizeResponse resp;
+    while (stream->Read(&resp)) {
+    }
+    return stream->Finish();
+  };
+  v1::StreamConfig config = Config(0);
+  config.set_input_fps(-3);
+  grpc::Status s = stream_status(config);
+  ASSERT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  std::optional<google::rpc::BadRequest> bad = BadRequestOf(s);
+  ASSERT_TRUE(bad.has_value()) << s.error_message();
+  ASSERT_EQ(bad->field_violations_size(), 1);
+  EXPECT_EQ(bad->field_violations(0).field(), "config.input_fps");
+  EXPECT_THAT(bad->field_violations(0).description(), HasSubstr("outside"));
+  EXPECT_THAT(s.error_message(), HasSubstr("config.input_fps: "));
+
+  config = Config(0);
+  config.set_request_id("tab\there");
+  s = stream_status(config);
+  bad = BadRequestOf(s);
+  ASSERT_TRUE(bad.has_value()) << s.error_message();
+  EXPECT_EQ(bad->field_violations(0).field(), "config.request_id");
+
+  // Unary calls too, and an indexed field of a nested message.
+  {
+    grpc::ClientContext ctx;
+    v1::StylizeClipRequest req;
+    req.set_style_id(style_id_);
+    req.set_content_bvh(content_text_);
+    req.set_lookahead_tokens(21);
+    v1::StylizeClipResponse resp;
+    s = stub_->StylizeClip(&ctx, req, &resp);
+    bad = BadRequestOf(s);
+    ASSERT_TRUE(bad.has_value()) << s.error_message();
+    EXPECT_EQ(bad->field_violations(0).field(), "lookahead_tokens");
+  }
+  {
+    v1::StyleInfo info;
+    s = RegisterClips({}, "c", {"", "happy"}, &info);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    bad = BadRequestOf(s);
+    ASSERT_TRUE(bad.has_value()) << s.error_message();
+    EXPECT_EQ(bad->field_violations(0).field(), "header.compose_style_ids[0]");
+  }
+  // No field, or not INVALID_ARGUMENT: no details.
+  {
+    grpc::ClientContext ctx;
+    auto stream = stub_->Stylize(&ctx);
+    v1::StylizeRequest req;
+    *req.mutable_poses() = MakeBlock(content_, 0, 1);
+    stream->Write(req);
+    stream->WritesDone();
+    v1::StylizeResponse resp;
+    while (stream->Read(&resp)) {
+    }
+    s = stream->Finish();
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_TRUE(s.error_details().empty()) << s.error_message();
+  }
+  config = Config(0);
+  config.set_style_id("nobody");
+  s = stream_status(config);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_TRUE(s.error_details().empty());
+}
+
+// StreamConfig.request_id comes back in StreamReady, and every output frame
+// n carries its time code n / input_fps (start_frame counted).
+TEST_F(ServiceTest, RequestIdIsEchoedAndFramesCarryTimeCodes) {
+  for (const int start : {0, 4}) {
+    SCOPED_TRACE(start);
+    grpc::ClientContext ctx;
+    auto stream = stub_->Stylize(&ctx);
+    v1::StylizeRequest req;
+    *req.mutable_config() = Config(0);
+    req.mutable_config()->set_request_id("utterance-42");
+    req.mutable_config()->set_start_frame(start);
+    ASSERT_TRUE(stream->Write(req));
+    for (int f = 0; f < content_.num_frames; f += 7) {
+      v1::PoseBlock block =
+          MakeBlock(content_, f, std::min(7, content_.num_frames - f));
+      block.set_first_frame(start + f);
+      *req.mutable_poses() = block;
+      ASSERT_TRUE(stream->Write(req));
+    }
+    stream->WritesDone();
+    v1::StylizeResponse resp;
+    ASSERT_TRUE(stream->Read(&resp));
+    ASSERT_TRUE(resp.has_ready());
+    EXPECT_EQ(resp.ready().request_id(), "utterance-42");
+    int64_t frames = 0;
+    while (stream->Read(&resp)) {
+      const v1::PoseBlock& out = resp.frames();
+      ASSERT_EQ(out.time_codes_size(), static_cast<int>(out.frame_count()));
+      for (uint32_t k = 0; k < out.frame_count(); ++k) {
+        const uint64_t n = out.first_frame() + k;
+        EXPECT_DOUBLE_EQ(out.time_codes(k), static_cast<double>(n) / 30.0);
+      }
+      frames += out.frame_count();
+    }
+    grpc::Status s = stream->Finish();
+    ASSERT_TRUE(s.ok()) << s.error_message();
+    EXPECT_EQ(frames, content_.num_frames);
+  }
+  grpc::ClientContext ctx;
+  v1::StylizeClipRequest req;
+  req.set_style_id(style_id_);
+  req.set_content_bvh(content_text_);
+  req.set_request_id("clip-7");
+  v1::StylizeClipResponse resp;
+  grpc::Status s = stub_->StylizeClip(&ctx, req, &resp);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(resp.request_id(), "clip-7");
 }
 
 TEST_F(ServiceTest, BadStyleClipNamesTheLine) {
@@ -414,9 +655,9 @@ TEST_F(ServiceTest, BadConfigsAreRefusedNamingTheField) {
          c->set_style_id("000000000000000000000000000000ff");
        },
        grpc::StatusCode::NOT_FOUND, "000000000000000000000000000000ff"},
-      {"path-like style",
+      {"path-like style (a name nobody has)",
        [](v1::StreamConfig* c) { c->set_style_id("../victim/v1"); },
-       grpc::StatusCode::INVALID_ARGUMENT, "is not a style id"},
+       grpc::StatusCode::NOT_FOUND, "no style is named"},
       {"empty style", [](v1::StreamConfig* c) { c->clear_style_id(); },
        grpc::StatusCode::INVALID_ARGUMENT, "style_id"},
       {"lookahead", [](v1::StreamConfig* c) { c->set_lookahead_tokens(21); },
@@ -443,9 +684,9 @@ TEST_F(ServiceTest, BadConfigsAreRefusedNamingTheField) {
       {"NaN strength",
        [](v1::StreamConfig* c) { c->set_strength(std::nanf("")); },
        grpc::StatusCode::INVALID_ARGUMENT, "config.strength"},
-      {"style id of 16 digits",
+      {"style id of 16 digits (a name nobody has)",
        [](v1::StreamConfig* c) { c->set_style_id("00000000000000ff"); },
-       grpc::StatusCode::INVALID_ARGUMENT, "config.style_id"},
+       grpc::StatusCode::NOT_FOUND, "config.style_id"},
   };
   for (const BadConfigCase& c : cases) {
     SCOPED_TRACE(c.name);
@@ -602,10 +843,16 @@ TEST_F(ServiceTest, BadLibraryRegistrationsNameTheField) {
        {style_id_, unknown},
        grpc::StatusCode::NOT_FOUND,
        "compose_style_ids[1]"},
-      {"malformed composed id",
+      {"path-like composed id (a name nobody has)",
        {happy},
        "c",
        {"../x"},
+       grpc::StatusCode::NOT_FOUND,
+       "header.compose_style_ids[0]"},
+      {"empty composed id",
+       {happy},
+       "c",
+       {""},
        grpc::StatusCode::INVALID_ARGUMENT,
        "header.compose_style_ids[0]"},
       {"long name",
@@ -1040,7 +1287,8 @@ class ListPagingTest : public ServerFixture {
     StartServer(options);
     const char* clips[] = {"bye_happy_001", "bye_old_001", "guide_tired_001",
                            "bye_normal_001", "guide_normal_001"};
-    const char* names[] = {"b", "a", "b", "c", "a"};
+    // Names are unique but for none: two unnamed styles share a name.
+    const char* names[] = {"b", "", "a", "c", ""};
     for (int k = 0; k < 5; ++k) {
       v1::StyleInfo info;
       grpc::Status s = Register(

@@ -223,7 +223,8 @@ TEST_F(StyleLibraryTest, IdIsTheSetOfClipsWhateverTheOrder) {
   ASSERT_TRUE(ba.ok()) << ba.status();
   EXPECT_EQ(ba->record.id, ab->record.id);
   EXPECT_FALSE(ba->newly_created);
-  EXPECT_EQ(ba->record.name, "lib") << "the first registration names it";
+  EXPECT_EQ(ba->record.name, "lib-again") << "registering again renames";
+  EXPECT_TRUE(ba->renamed);
 
   // A clip given twice is one clip of the set.
   absl::StatusOr<StyleRegistry::Registered> twice = registry.Register(
@@ -305,9 +306,10 @@ TEST_F(StyleLibraryTest, ComposedStyleEqualsItsClipsRegisteredTogether) {
   EXPECT_EQ(missing.status().code(), absl::StatusCode::kNotFound);
   EXPECT_THAT(std::string(missing.status().message()),
               HasSubstr("compose_style_ids[1]"));
+  // Not an id, so a name, which no style has.
   absl::StatusOr<StyleRegistry::Registered> malformed =
       registry.Register("x", {}, std::vector<std::string>{"../h"});
-  EXPECT_EQ(malformed.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(malformed.status().code(), absl::StatusCode::kNotFound);
 }
 
 TEST_F(StyleLibraryTest, LibrarySurvivesARestart) {
@@ -464,9 +466,11 @@ TEST_F(StyleLibraryTest, DiskQuotaDeletesTheLeastRecentlyUsedStyle) {
   uint64_t all_four = 0;
   {
     StyleRegistry registry(model_, Opts(true));
-    for (const std::string* clip :
-         std::vector<const std::string*>{&happy_, &old_, &tired_, &normal}) {
-      ASSERT_TRUE(registry.Register("s", *clip).ok());
+    // Names unique, and as long as the ones below (the manifests count).
+    const std::pair<const char*, const std::string*> styles[] = {
+        {"h", &happy_}, {"o", &old_}, {"t", &tired_}, {"n", &normal}};
+    for (const auto& [name, clip] : styles) {
+      ASSERT_TRUE(registry.Register(name, *clip).ok());
     }
     all_four = DirBytes(dir_);
     EXPECT_EQ(registry.bank_dir_bytes(), all_four);
@@ -586,10 +590,11 @@ TEST_F(StyleLibraryTest, DiskQuotaNeverEvictsTheStylesDir) {
 
 TEST_F(StyleLibraryTest, ListPagesFollowNameThenIdWithoutGapsOrRepeats) {
   StyleRegistry registry(model_, {});
-  // Two styles share a name: the id orders them.
-  ASSERT_TRUE(registry.Register("b", happy_).ok());
+  // Two styles share a name (names are unique, but for none): the id
+  // orders them.
+  ASSERT_TRUE(registry.Register("", happy_).ok());
   ASSERT_TRUE(registry.Register("a", old_).ok());
-  ASSERT_TRUE(registry.Register("b", tired_).ok());
+  ASSERT_TRUE(registry.Register("", tired_).ok());
   const std::vector<StyleRecord> all = registry.List();
   ASSERT_EQ(all.size(), 3u);
   std::vector<StyleRecord> paged;
@@ -644,6 +649,147 @@ TEST_F(StyleLibraryTest, StylesDirSubfolderIsOneLibrary) {
   EXPECT_EQ(empty.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(std::string(empty.message()),
               HasSubstr((styles / "empty").string()));
+}
+
+// Names (issue 17, point 5): unique, usable wherever an id is, renamed by
+// registering the same clips again, kept across a restart.
+TEST_F(StyleLibraryTest, RegisteringTheSameClipsUnderANewNameRenames) {
+  StyleRegistry registry(model_, Opts(true));
+  absl::StatusOr<StyleRegistry::Registered> first =
+      registry.Register("dataset-1_bye_happy_001", happy_);
+  ASSERT_TRUE(first.ok()) << first.status();
+  absl::StatusOr<StyleRegistry::Registered> again =
+      registry.Register("cheerful", happy_);
+  ASSERT_TRUE(again.ok()) << again.status();
+  EXPECT_EQ(again->record.id, first->record.id);
+  EXPECT_FALSE(again->newly_created);
+  EXPECT_TRUE(again->renamed);
+  EXPECT_EQ(again->previous_name, "dataset-1_bye_happy_001");
+  EXPECT_EQ(again->record.name, "cheerful");
+  EXPECT_EQ(registry.Describe(first->record.id)->name, "cheerful");
+  // The new name resolves, the old one no longer does.
+  EXPECT_EQ(*registry.Resolve("cheerful", "style_id"), first->record.id);
+  EXPECT_EQ(
+      registry.Resolve("dataset-1_bye_happy_001", "style_id").status().code(),
+      absl::StatusCode::kNotFound);
+  // The old name is free for another style now.
+  absl::StatusOr<StyleRegistry::Registered> other =
+      registry.Register("dataset-1_bye_happy_001", old_);
+  ASSERT_TRUE(other.ok()) << other.status();
+  // Again under the same name, or with none: no rename, the name stays.
+  absl::StatusOr<StyleRegistry::Registered> same =
+      registry.Register("cheerful", happy_);
+  ASSERT_TRUE(same.ok());
+  EXPECT_FALSE(same->renamed);
+  absl::StatusOr<StyleRegistry::Registered> unnamed =
+      registry.Register("", happy_);
+  ASSERT_TRUE(unnamed.ok());
+  EXPECT_FALSE(unnamed->renamed);
+  EXPECT_EQ(unnamed->record.name, "cheerful");
+
+  // The rename is in the manifest: a restart keeps it, and names resolve.
+  StyleRegistry restarted(model_, Opts(true));
+  std::vector<std::string> skipped;
+  EXPECT_EQ(restarted.LoadBankDirectory(&skipped), 2);
+  EXPECT_THAT(skipped, ::testing::IsEmpty());
+  absl::StatusOr<std::string> id = restarted.Resolve("cheerful", "style_id");
+  ASSERT_TRUE(id.ok()) << id.status();
+  EXPECT_EQ(*id, first->record.id);
+  EXPECT_EQ(*restarted.Resolve("dataset-1_bye_happy_001", "style_id"),
+            other->record.id);
+}
+
+TEST_F(StyleLibraryTest, ANameIsUniqueAndCollisionsNameTheHolder) {
+  StyleRegistry registry(model_, {});
+  absl::StatusOr<StyleRegistry::Registered> happy =
+      registry.Register("cheerful", happy_);
+  ASSERT_TRUE(happy.ok());
+  absl::StatusOr<StyleRegistry::Registered> old =
+      registry.Register("cheerful", old_);
+  EXPECT_EQ(old.status().code(), absl::StatusCode::kAlreadyExists);
+  EXPECT_THAT(std::string(old.status().message()), HasSubstr(happy->record.id));
+  EXPECT_THAT(std::string(old.status().message()), HasSubstr("'cheerful'"));
+  // Nothing was registered, and the name still names the first style; a
+  // failed registration leaves no reservation behind.
+  EXPECT_EQ(registry.List().size(), 1u);
+  EXPECT_EQ(*registry.Resolve("cheerful", "f"), happy->record.id);
+  EXPECT_FALSE(registry.Register("fresh", "HIERARCHY\nnot bvh").ok());
+  EXPECT_EQ(registry.Resolve("fresh", "f").status().code(),
+            absl::StatusCode::kNotFound);
+  EXPECT_TRUE(registry.Register("fresh", old_).ok());
+  // A rename onto a taken name is refused too, and changes nothing.
+  absl::StatusOr<StyleRegistry::Registered> clash =
+      registry.Register("fresh", happy_);
+  EXPECT_EQ(clash.status().code(), absl::StatusCode::kAlreadyExists);
+  EXPECT_EQ(registry.Describe(happy->record.id)->name, "cheerful");
+  // Composing by name.
+  const std::string names[] = {"cheerful", "fresh"};
+  absl::StatusOr<StyleRegistry::Registered> both =
+      registry.Register("both", {}, names);
+  ASSERT_TRUE(both.ok()) << both.status();
+  EXPECT_EQ(both->record.clips, 2);
+  const std::string missing[] = {"nobody"};
+  absl::StatusOr<StyleRegistry::Registered> none =
+      registry.Register("none", {}, missing);
+  EXPECT_EQ(none.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_THAT(std::string(none.status().message()),
+              HasSubstr("compose_style_ids[0]"));
+  // Deleting frees the name.
+  ASSERT_TRUE(*registry.Delete(happy->record.id));
+  EXPECT_EQ(registry.Resolve("cheerful", "f").status().code(),
+            absl::StatusCode::kNotFound);
+}
+
+TEST_F(StyleLibraryTest, NamesThatLookLikeIdsAreRefused) {
+  StyleRegistry registry(model_, {});
+  const std::string id_like(kStyleIdDigits, 'a');
+  absl::StatusOr<StyleRegistry::Registered> r =
+      registry.Register(id_like, happy_);
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(r.status().message()),
+              HasSubstr("looks like a style id"));
+  // Not an id: upper case, or another length.
+  EXPECT_TRUE(registry.Register(std::string(kStyleIdDigits, 'A'), happy_).ok());
+  EXPECT_TRUE(
+      registry.Register(std::string(kStyleIdDigits - 1, 'a'), old_).ok());
+  // Resolve: an id passes as it is; an empty or invalid value is refused
+  // naming the field.
+  EXPECT_EQ(*registry.Resolve(id_like, "f"), id_like);
+  absl::StatusOr<std::string> empty = registry.Resolve("", "config.style_id");
+  EXPECT_EQ(empty.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(empty.status().message()),
+              HasSubstr("config.style_id: "));
+  EXPECT_EQ(registry.Resolve("\xff", "f").status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+TEST_F(StyleLibraryTest, StylesDirNamesItsStylesAndTakesTheirNames) {
+  // A style persisted under "happy" by an earlier run, and a --styles-dir
+  // whose happy.bvh is another clip: the folder's style gets the name.
+  std::string persisted;
+  {
+    StyleRegistry first(model_, Opts(true));
+    absl::StatusOr<StyleRegistry::Registered> r = first.Register("happy", old_);
+    ASSERT_TRUE(r.ok());
+    persisted = r->record.id;
+  }
+  const std::filesystem::path styles = dir_ / "styles";
+  std::filesystem::create_directories(styles / "calm");
+  std::ofstream(styles / "happy.bvh") << happy_;
+  std::ofstream(styles / "calm" / "a.bvh") << tired_;
+  StyleRegistry registry(model_, Opts(true));
+  std::vector<std::string> skipped;
+  ASSERT_EQ(registry.LoadBankDirectory(&skipped), 1);
+  ASSERT_TRUE(registry.RegisterDirectory(styles.string()).ok());
+  absl::StatusOr<std::string> happy = registry.Resolve("happy", "f");
+  ASSERT_TRUE(happy.ok());
+  EXPECT_NE(*happy, persisted);
+  EXPECT_EQ(registry.Describe(*happy)->clips, 1);
+  EXPECT_TRUE(registry.Resolve("calm", "f").ok());
+  EXPECT_EQ(registry.Describe(persisted)->name, "");
+  // Registering the folder again (a restart) changes nothing.
+  ASSERT_TRUE(registry.RegisterDirectory(styles.string()).ok());
+  EXPECT_EQ(*registry.Resolve("happy", "f"), *happy);
 }
 
 TEST(StyleNameTest, AtMost256BytesOfUtf8) {

@@ -43,6 +43,9 @@ TEST(OptionsTest, ParsesBothCommands) {
               ::testing::ElementsAre("angry", "old"));
   EXPECT_THAT(ae->autoencoder.common.command_line,
               HasSubstr("autoencoder --data d --out=o.safetensors"));
+  EXPECT_FALSE(ae->autoencoder.common.progress);
+  EXPECT_TRUE(Parse({"autoencoder", "--data", "d", "--out", "o", "--progress"})
+                  ->autoencoder.common.progress);
 
   absl::StatusOr<ParsedCommandLine> tr =
       Parse({"transformer", "--ae", "a", "--data", "d", "--out", "m",
@@ -78,6 +81,7 @@ TEST(OptionsTest, RefusesBadCommandLines) {
       {"transformer", "--ae", "a", "--data", "d", "--out", "o", "--min-crop",
        "300", "--max-crop", "200"},
       {"train", "--data", "d"},
+      {"autoencoder", "--data", "d", "--out", "o", "--progress", "--quiet"},
   };
   for (const auto& args : bad) {
     EXPECT_EQ(Parse(args).status().code(), absl::StatusCode::kInvalidArgument)

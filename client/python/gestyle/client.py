@@ -103,10 +103,13 @@ class Frame(NamedTuple):
 
 
 class Pose(NamedTuple):
-    """One stylized pose; `index` is the input frame it stands for."""
+    """One stylized pose; `index` is the input frame it stands for and
+    `time_code` its time in seconds, index / input fps (the server's
+    PoseBlock.time_codes; NaN from a server that predates them)."""
     index: int
     rotations: np.ndarray         # float32, (joints, 4): w, x, y, z
     hips_translation: np.ndarray  # float32, (3,)
+    time_code: float = float("nan")
 
 
 class Resumed(NamedTuple):
@@ -549,11 +552,15 @@ class Client:
 
     def _register_on(self, stub, name: str, clips: Sequence[bytes],
                      compose: Sequence[str] = (),
-                     style_id: str = "") -> "pb.StyleInfo":
+                     style_id: str = "",
+                     name_is_default: bool = False) -> "pb.StyleInfo":
         def requests():
+            # A default name neither renames a registered style nor
+            # collides with another's (Header.name_is_default).
             header = pb.RegisterStyleRequest.Header(
                 name=name, total_bytes=sum(len(c) for c in clips),
-                compose_style_ids=list(compose))
+                compose_style_ids=list(compose),
+                name_is_default=name_is_default)
             first = True
             for k, data in enumerate(clips):
                 for offset in range(0, len(data), STYLE_CHUNK_BYTES):
@@ -588,16 +595,19 @@ class Client:
         ValueError for an empty or unreadable clip."""
         parts = _style_parts(paths, "register_style", allow_empty=bool(compose))
         refs = [self.resolve_style(r) for r in list(parts.refs) + list(compose)]
+        name_is_default = name is None
         if name is None:
             name = _join_stems(parts.stems) if parts.stems else (
                 "composed" if not parts.clips else "")
-        return self._register(name, parts.clips, tuple(refs))
+        return self._register(name, parts.clips, tuple(refs), name_is_default)
 
     def _register(self, name: str, clips: List[bytes],
-                  compose: Tuple[str, ...]) -> "pb.StyleInfo":
+                  compose: Tuple[str, ...],
+                  name_is_default: bool = False) -> "pb.StyleInfo":
         info = self._on_any("RegisterStyle",
-                            lambda stub: self._register_on(stub, name, clips,
-                                                           compose))
+                            lambda stub: self._register_on(
+                                stub, name, clips, compose,
+                                name_is_default=name_is_default))
         self._clips[info.style_id] = (name, clips, compose)
         return info
 
@@ -718,7 +728,8 @@ class Client:
                 ) -> Iterator[Pose]:
         """Streams poses through the server (Stylize) and yields the
         stylized poses in order as they arrive, each a Pose(index,
-        rotations (J, 4) float32, hips_translation (3,) float32), exactly
+        rotations (J, 4) float32, hips_translation (3,) float32, time_code
+        seconds), exactly
         once even when the stream resumes on another replica.
 
         `frames`: any iterable of (rotations, hips_translation) pairs (numpy
@@ -898,8 +909,12 @@ class Client:
                             hips = np.array(
                                 block.hips_translations,
                                 dtype=np.float32).reshape(block.frame_count, 3)
+                        codes = (block.time_codes
+                                 if len(block.time_codes) == block.frame_count
+                                 else None)
                         for k in range(skip, block.frame_count):
-                            yield Pose(first + k, rotations[k], hips[k])
+                            yield Pose(first + k, rotations[k], hips[k],
+                                       codes[k] if codes else float("nan"))
                             next_output = first + k + 1
                             delivered = True
                         source.advance_output(next_output)
@@ -932,7 +947,8 @@ class Client:
                     name, data, compose = self._clips[config.style_id]
                     try:
                         info = self._register_on(self._stubs[endpoint], name, data,
-                                                 compose, config.style_id)
+                                                 compose, config.style_id,
+                                                 name_is_default=True)
                         if info.style_id != config.style_id:
                             endpoint = (endpoint + 1) % len(self._stubs)
                     except grpc.RpcError:

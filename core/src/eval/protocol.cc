@@ -1199,14 +1199,21 @@ absl::StatusOr<EvalReport> RunEvaluation(const model::Model& model,
     LibraryReport library;
     for (size_t k = 0; k < pairs.size(); ++k) {
       if (progress) {
-        progress(absl::StrCat("library ", k + 1, "/", pairs.size(), ": ",
-                              groups[pairs[k].content].Name(), " in ",
-                              pairs[k].target_style));
+        const std::string name = absl::StrCat(groups[pairs[k].content].Name(),
+                                              " in ", pairs[k].target_style);
+        progress({"library", static_cast<int64_t>(k),
+                  static_cast<int64_t>(pairs.size()), name});
       }
       absl::StatusOr<LibraryPairReport> pair =
           EvaluateLibraryPair(model, groups, pairs[k], options, cache);
       if (!pair.ok()) return pair.status();
       library.pairs.push_back(*std::move(pair));
+    }
+    if (progress) {
+      progress({"library",
+                static_cast<int64_t>(pairs.size()),
+                static_cast<int64_t>(pairs.size()),
+                {}});
     }
     library.rows = AggregateRows(library.pairs);
     library.real = AggregateReferenceQuality(library.pairs);
@@ -1236,14 +1243,21 @@ absl::StatusOr<EvalReport> RunEvaluation(const model::Model& model,
     }
     for (size_t k = 0; k < pairs.size(); ++k) {
       if (progress) {
-        progress(absl::StrCat(
-            std::string(ProtocolName(protocol)), " ", k + 1, "/", pairs.size(),
-            ": ", PairName(groups[pairs[k].content], groups[pairs[k].style])));
+        const std::string name =
+            PairName(groups[pairs[k].content], groups[pairs[k].style]);
+        progress({ProtocolName(protocol), static_cast<int64_t>(k),
+                  static_cast<int64_t>(pairs.size()), name});
       }
       absl::StatusOr<PairReport> pair =
           EvaluatePair(model, groups, pairs[k], options, cache);
       if (!pair.ok()) return pair.status();
       pr.pairs.push_back(*std::move(pair));
+    }
+    if (progress) {
+      progress({ProtocolName(protocol),
+                static_cast<int64_t>(pairs.size()),
+                static_cast<int64_t>(pairs.size()),
+                {}});
     }
     pr.methods = AggregateMethods(pr.pairs, options.methods);
     pr.table1 = AggregateTable1(pr.pairs);

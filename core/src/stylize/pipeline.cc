@@ -144,16 +144,10 @@ absl::StatusOr<motion::Motion> StylizeOffline(const model::Model& model,
     }
   }
   const bool resample = !IsModelRate(content.fps);
-  const int model_frames =
-      resample ? motion::ResampledFrameCount(content.num_frames, content.fps,
-                                             model::kModelFps)
-               : content.num_frames;
-  if (model_frames < model::kMinFrames) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "content clip: ", content.num_frames, " frame(s) at ", content.fps,
-        " fps give ", model_frames, " at the model's ", model::kModelFps,
-        " fps; the model needs at least ", model::kMinFrames));
-  }
+  // The edge padding below gives the model more than model::kMinFrames
+  // even for a one-frame clip (which resamples to one frame), so a clip
+  // shorter than one token is stylized as any other.
+  static_assert(1 + 2 * kEdgePaddingFrames >= model::kMinFrames);
 
   motion::Motion content60;
   if (resample) {

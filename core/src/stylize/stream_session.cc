@@ -704,16 +704,16 @@ absl::Status StreamSession::Finish() {
       st.resample ? motion::ResampledFrameCount(inputs, st.options.input_fps,
                                                 model::kModelFps)
                   : inputs;
-  if (frames < model::kMinFrames) {
-    return absl::InvalidArgumentError(absl::StrFormat(
-        "stream session: the stream has %d input frame(s) at %g fps, %d at "
-        "the model's %d fps; the model needs at least %d, so nothing is "
-        "output",
-        inputs, st.options.input_fps, frames, model::kModelFps,
-        model::kMinFrames));
+  if (inputs == 0) {
+    return absl::InvalidArgumentError(
+        "stream session: the stream ended before its first frame, so "
+        "nothing is output");
   }
   // The model's stages run over the edge-padded stream; the decoded and
-  // output frames are the content's.
+  // output frames are the content's. The padding alone gives the model
+  // more than model::kMinFrames, so a stream shorter than one token (even
+  // one frame) is stylized too: its output is made here, at the end.
+  static_assert(1 + 2 * kEdgePadding >= model::kMinFrames);
   const int64_t padded = frames + 2 * kEdgePadding;
   const int64_t latents = model::LatentLength(padded);
   const int64_t tokens = model::TokenCount(latents);

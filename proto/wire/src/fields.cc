@@ -76,6 +76,22 @@ absl::Status CheckStrength(float strength, absl::string_view field) {
       absl::StrCat(field, ": ", strength, " is outside [0, 1]"));
 }
 
+absl::Status CheckRequestId(absl::string_view id, absl::string_view field) {
+  if (id.size() > kMaxRequestIdBytes) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, ": ", id.size(), " bytes exceeds the limit of ",
+                     kMaxRequestIdBytes));
+  }
+  for (size_t i = 0; i < id.size(); ++i) {
+    const auto c = static_cast<unsigned char>(id[i]);
+    if (c < 0x20 || c > 0x7e) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          field, ": byte ", i, " is not printable ASCII (0x20..0x7e)"));
+    }
+  }
+  return absl::OkStatus();
+}
+
 absl::StatusOr<int64_t> StartFrameFromWire(uint64_t start_frame,
                                            absl::string_view field) {
   if (start_frame > static_cast<uint64_t>(stylize::kMaxStartFrame)) {

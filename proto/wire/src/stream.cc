@@ -38,6 +38,11 @@ absl::StatusOr<StreamSettings> ParseStreamConfig(
       StartFrameFromWire(config.start_frame(), "config.start_frame");
   if (!start_frame.ok()) return start_frame.status();
   options.start_frame = *start_frame;
+  if (absl::Status s = CheckRequestId(config.request_id(), "config.request_id");
+      !s.ok()) {
+    return s;
+  }
+  settings.request_id = config.request_id();
 
   if (config.skeleton_bvh().empty()) {
     settings.skeleton = default_skeleton;
@@ -73,6 +78,7 @@ v1::StreamReady MakeStreamReady(const StreamSettings& settings,
   ready.set_lookahead_tokens(options.lookahead_tokens);
   ready.set_method(MethodToWire(options.method));
   ready.set_strength(options.strength);
+  ready.set_request_id(settings.request_id);
   return ready;
 }
 

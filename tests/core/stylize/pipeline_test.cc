@@ -411,22 +411,30 @@ TEST_F(PipelineTest, RefusesFeetThatDoNotHangFromTheHips) {
               AllOf(HasSubstr("\"Foot_R\""), HasSubstr("\"Hips\"")));
 }
 
-TEST_F(PipelineTest, RefusesContentShorterThanOneToken) {
-  for (int frames : {1, 8}) {
-    absl::StatusOr<motion::Motion> out =
-        StylizeOffline(model(), style(), FirstFrames(content(), frames), {});
-    ASSERT_FALSE(out.ok()) << frames;
-    EXPECT_EQ(out.status().code(), absl::StatusCode::kInvalidArgument);
-    EXPECT_THAT(out.status().message(),
-                AllOf(HasSubstr("content clip"), HasSubstr("at least 16")));
+TEST_F(PipelineTest, ContentShorterThanOneTokenPassesThrough) {
+  // 1, 5 and 15 frames at 30 fps (1, 9 and 29 at the model rate) and at 60
+  // fps: fewer than model::kMinFrames for all but 15 at 30 fps, each padded
+  // inside and given back with as many frames as it has.
+  const absl::StatusOr<motion::Motion> at60 =
+      motion::Resample(content(), model::kModelFps);
+  ASSERT_TRUE(at60.ok()) << at60.status();
+  for (const motion::Motion* clip : {&content(), &*at60}) {
+    for (int frames : {1, 5, 15}) {
+      SCOPED_TRACE(::testing::Message()
+                   << frames << " frames at " << clip->fps << " fps");
+      const motion::Motion in = FirstFrames(*clip, frames);
+      absl::StatusOr<motion::Motion> out =
+          StylizeOffline(model(), style(), in, {});
+      ASSERT_TRUE(out.ok()) << out.status();
+      EXPECT_EQ(out->num_frames, frames);
+      EXPECT_EQ(out->fps, in.fps);
+      ExpectAnchoredToContent(*out, in);
+    }
   }
-  EXPECT_FALSE(
-      StylizeOffline(model(), style(), FirstFrames(content(), 0), {}).ok());
-  // Nine frames at 30 fps are 17 at the model rate: enough for one token.
-  absl::StatusOr<motion::Motion> nine =
-      StylizeOffline(model(), style(), FirstFrames(content(), 9), {});
-  ASSERT_TRUE(nine.ok()) << nine.status();
-  ExpectAnchoredToContent(*nine, FirstFrames(content(), 9));
+  // An empty clip is still refused.
+  absl::StatusOr<motion::Motion> empty =
+      StylizeOffline(model(), style(), FirstFrames(content(), 0), {});
+  EXPECT_EQ(empty.status().code(), absl::StatusCode::kInvalidArgument);
 }
 
 TEST_F(PipelineTest, RefusesAStyleOfAnotherModel) {

@@ -462,6 +462,33 @@ TEST_F(StreamSessionTest, MatchesOfflineForLibrariesAndStrengths) {
                        0.75f);
 }
 
+// A stream shorter than one token (model::kMinFrames model frames), down to
+// one frame, comes back whole, all of it at Finish, equal to the offline
+// result of the same clip (itself padded inside, pipeline.h).
+TEST_F(StreamSessionTest, ShortStreamsPassThroughAndMatchOffline) {
+  const motion::Motion clip60 = AtRate(content(), 60.0);
+  for (const motion::Motion* clip : {&content(), &clip60}) {
+    for (int frames : {1, 5, 15}) {
+      SCOPED_TRACE(::testing::Message()
+                   << frames << " frames at " << clip->fps << " fps");
+      motion::Motion in = *clip;
+      in.Resize(frames);
+      std::copy_n(clip->rotations.begin(), in.rotations.size(),
+                  in.rotations.begin());
+      std::copy_n(clip->translations.begin(), in.translations.size(),
+                  in.translations.begin());
+      StreamSession s = MakeSession(Method::kSoft, 0, in.fps);
+      const StreamResult r = Stream(s, in);
+      ASSERT_TRUE(r.finish.ok()) << r.finish;
+      EXPECT_EQ(r.frames.size(), static_cast<size_t>(frames));
+      EXPECT_EQ(s.frames_out(), frames);
+      ExpectMatchesOffline(in, Method::kSoft, 0);
+      ExpectMatchesOffline(in, Method::kSoft, model::kMaxLookahead);
+      ExpectMatchesOffline(in, Method::kAdaIN, 0);
+    }
+  }
+}
+
 TEST_F(StreamSessionTest, ShortestStreamIsStylized) {
   const motion::Motion clip60 = AtRate(content(), 60.0);
   motion::Motion shortest = clip60;
@@ -791,26 +818,15 @@ TEST_F(StreamSessionRefusalTest, PushAfterFinishAndFinishTwice) {
   EXPECT_EQ(s.frames_in(), content().num_frames);
 }
 
-TEST_F(StreamSessionRefusalTest, TooShortStreamOutputsNothing) {
-  // 7 frames at 30 fps are 13 model frames, 8 at 30 fps are 15: both short.
-  for (int frames : {0, 1, 7, 8}) {
-    StreamSession s = MakeSession(Method::kSoft, 0, 30.0);
-    for (int f = 0; f < frames; ++f)
-      ASSERT_TRUE(s.Push(Pose(f), HipsAt(f)).ok());
-    absl::Status st = s.Finish();
-    EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << frames;
-    EXPECT_THAT(st.message(), HasSubstr("at least 16")) << frames;
-    OutputFrame out;
-    EXPECT_FALSE(s.Pop(&out)) << frames;
-    EXPECT_EQ(s.Push(Pose(), HipsAt()).code(),
-              absl::StatusCode::kFailedPrecondition);
-  }
-  // 15 frames at 60 fps: one short of the minimum.
-  StreamSession s = MakeSession(Method::kSoft, 0, 60.0);
-  for (int f = 0; f < model::kMinFrames - 1; ++f) {
-    ASSERT_TRUE(s.Push(Pose(f), HipsAt(f)).ok());
-  }
-  EXPECT_EQ(s.Finish().code(), absl::StatusCode::kInvalidArgument);
+TEST_F(StreamSessionRefusalTest, StreamWithoutFramesOutputsNothing) {
+  StreamSession s = MakeSession(Method::kSoft, 0, 30.0);
+  absl::Status st = s.Finish();
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(st.message(), HasSubstr("before its first frame"));
+  OutputFrame out;
+  EXPECT_FALSE(s.Pop(&out));
+  EXPECT_EQ(s.Push(Pose(), HipsAt()).code(),
+            absl::StatusCode::kFailedPrecondition);
 }
 
 TEST_F(StreamSessionRefusalTest, UnpoppedOutputIsBounded) {

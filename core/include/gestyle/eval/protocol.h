@@ -420,8 +420,17 @@ struct EvalReport {
   std::optional<LibraryReport> library;  // kLeaveOneContentOut only
 };
 
-// Called with a one-line description of each pair as it starts.
-using ProgressFn = std::function<void(std::string_view)>;
+// Where an evaluation is: `done` of `total` pairs of `phase` ("intra",
+// "inter" or "library") are scored, and `pair` names the one that starts
+// (empty once the phase is done).
+struct EvalProgress {
+  std::string_view phase;
+  int64_t done = 0;
+  int64_t total = 0;
+  std::string_view pair;
+};
+// Called as each pair starts, and once more when each phase is done.
+using ProgressFn = std::function<void(const EvalProgress&)>;
 
 // Loads each needed clip once (resampled to the model rate, joined when
 // options.join), builds each style (clip or library) once, stylizes every

@@ -64,8 +64,10 @@ inline constexpr int kFramesPerLatent = 4;
 inline constexpr int kFramesPerTokenStride = kFramesPerLatent * kTokenStride;
 inline constexpr int kFramesPerToken = kFramesPerLatent * kTokenLatents;  // 16
 static_assert(kFramesPerTokenStride == 8);
-// Shortest clip the model accepts: one token's worth of frames (L >= 4,
-// N >= 2). Shorter clips are refused, never padded.
+// Shortest sequence the model itself runs on: one token's worth of frames
+// (L >= 4, N >= 2). A style clip must hold that much; content clips and
+// streams of any length from one frame pass, since the pipelines edge-pad
+// them (stylize/pipeline.h).
 inline constexpr int kMinFrames = kFramesPerToken;
 
 // Parameter counts (paper §3: 23.7 K + 50.2 K, 296 KB as float32).

@@ -16,7 +16,9 @@
 // holds; the Hips height set so that the lowest profile foot joint is exactly
 // as high as the content's.
 //
-// The output has the content's skeleton, frame count and fps.
+// The output has the content's skeleton, frame count and fps. A clip
+// shorter than a token (model::kMinFrames), down to one frame, is stylized
+// like any other: the edge padding gives the model enough frames.
 //
 // Baselines use band-limited content statistics so that every method
 // streams exactly: for token n the content mean/std per latent channel are
@@ -78,8 +80,8 @@ struct StylizeOptions {
 };
 
 // Errors: InvalidArgument (messages start "content clip: ") when the content
-// skeleton lacks a model joint (naming it), the clip is empty, shorter than
-// model::kMinFrames at the model rate, has an invalid fps, frame arrays that
+// skeleton lacks a model joint (naming it), the clip is empty, has an
+// invalid fps, frame arrays that
 // do not match num_frames or a non-finite value (naming frame and joint);
 // FailedPrecondition when the style was built with another model;
 // InvalidArgument for a lookahead outside 0..omega or a style without a

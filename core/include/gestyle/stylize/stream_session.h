@@ -119,9 +119,11 @@ class StreamSession {
                     const Eigen::Vector3d& hips_translation);
 
   // Ends the input: the remaining frames become available (as many output
-  // frames as input frames in all). InvalidArgument, and no output at all,
-  // when the stream is shorter than model::kMinFrames at the model rate;
-  // FailedPrecondition on a second call.
+  // frames as input frames in all). A stream shorter than a token
+  // (model::kMinFrames at the model rate), down to one frame, is stylized
+  // like any other: the edge padding gives the model what it needs, and all
+  // of its output comes here. InvalidArgument, and no output, when no frame
+  // was pushed; FailedPrecondition on a second call.
   absl::Status Finish();
 
   // The next output frame, if one is ready. The spans stay valid until the

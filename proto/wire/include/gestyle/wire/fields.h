@@ -45,6 +45,15 @@ absl::StatusOr<double> InputFpsFromWire(double fps, absl::string_view field);
 // "<field>: S is outside [0, 1]" (NaN included).
 absl::Status CheckStrength(float strength, absl::string_view field);
 
+// The longest client request id (StreamConfig.request_id,
+// StylizeClipRequest.request_id), in bytes.
+inline constexpr size_t kMaxRequestIdBytes = 128;
+
+// OK for an id of at most kMaxRequestIdBytes printable ASCII characters
+// (0x20..0x7e; empty: none given); else "<field>: ..." saying which rule
+// it breaks. Ids go into the server's log lines as they are.
+absl::Status CheckRequestId(absl::string_view id, absl::string_view field);
+
 // A start frame in 0..stylize::kMaxStartFrame; else "<field>: N is outside
 // 0..68719476736".
 absl::StatusOr<int64_t> StartFrameFromWire(uint64_t start_frame,

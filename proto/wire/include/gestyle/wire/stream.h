@@ -4,6 +4,7 @@
 #ifndef GESTYLE_WIRE_STREAM_H_
 #define GESTYLE_WIRE_STREAM_H_
 
+#include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -23,12 +24,14 @@ struct StreamSettings {
   // Wire joint i -> skeleton joint (joints.h); the identity when
   // config.joint_names is empty.
   std::vector<int> wire_to_joint;
+  std::string request_id;  // config.request_id (CheckRequestId)
 };
 
 // Every field of `config` but style_id, which is the server's to resolve.
 // InvalidArgument naming the field, in this order: config.method,
 // config.lookahead_tokens, config.input_fps, config.strength and
-// config.start_frame as fields.h refuses them; config.skeleton_bvh when it
+// config.start_frame and config.request_id as fields.h refuses them;
+// config.skeleton_bvh when it
 // is not BVH (with the line); config.joint_names as MapJoints refuses them.
 // The skeleton is not checked against the model here (StreamSession::Create
 // does that).
@@ -36,8 +39,9 @@ absl::StatusOr<StreamSettings> ParseStreamConfig(
     const v1::StreamConfig& config, const motion::Skeleton& default_skeleton);
 
 // The answer to a config: `model_id`, the joint names in wire order, the
-// model and input rates, the method, lookahead and strength in effect, and
-// the latency (`latency_frames` input frames; 0 where nothing is computed).
+// model and input rates, the method, lookahead and strength in effect, the
+// client's request id, and the latency (`latency_frames` input frames; 0 where
+// nothing is computed).
 v1::StreamReady MakeStreamReady(const StreamSettings& settings,
                                 absl::string_view model_id, int latency_frames);
 
