@@ -22,9 +22,8 @@
 // figure least disturbed by other work on a shared machine.
 #include <benchmark/benchmark.h>
 #include <cpuid.h>
-#include <time.h>
-
 #include <malloc.h>
+#include <time.h>
 
 #include <algorithm>
 #include <cstdint>
@@ -441,6 +440,63 @@ BENCHMARK(BM_StreamSession)
     ->Arg(model::kOmega)
     ->Arg(0)
     ->ComputeStatistics("min", Min)
+    ->Unit(benchmark::kMicrosecond);
+
+// Many streams served in turn, as a server's workers do: range(0) sessions
+// at lookahead 0, each visited for one message of 8 frames (pushed, then
+// its output popped) in round-robin order. Against BM_StreamSession/f:0
+// this is the cost of a session's state not being in cache when its next
+// message comes.
+void BM_StreamSessionMany(benchmark::State& state) {
+  const Workload& w = W();
+  auto model = std::shared_ptr<const model::Model>(
+      std::shared_ptr<const void>(), &w.model);
+  stylize::StreamOptions options;
+  options.method = stylize::Method::kSoft;
+  options.lookahead_tokens = 0;
+  options.input_fps = model::kModelFps;
+  const int streams = static_cast<int>(state.range(0));
+  std::vector<stylize::StreamSession> sessions;
+  sessions.reserve(streams);
+  for (int i = 0; i < streams; ++i) {
+    absl::StatusOr<stylize::StreamSession> session =
+        stylize::StreamSession::Create(model, W().style, w.content.skeleton,
+                                       options);
+    if (!session.ok()) {
+      state.SkipWithError(std::string(session.status().message()).c_str());
+      return;
+    }
+    sessions.push_back(*std::move(session));
+  }
+  const int hips = *w.content.skeleton.Find("Hips");
+  constexpr int kChunk = 8;
+  std::vector<int64_t> next(streams, 0);
+  stylize::OutputFrame out;
+  int i = 0;
+  for (auto _ : state) {
+    stylize::StreamSession& session = sessions[i];
+    for (int k = 0; k < kChunk; ++k) {
+      const int frame = static_cast<int>(next[i]++ % kFrames);
+      absl::Status s = session.Push(motion::FrameRotations(w.content, frame),
+                                    w.content.translation(frame, hips));
+      if (!s.ok()) {
+        state.SkipWithError(std::string(s.message()).c_str());
+        return;
+      }
+      while (session.Pop(&out)) benchmark::DoNotOptimize(out.rotations.data());
+    }
+    i = (i + 1) % streams;
+  }
+  state.counters["us_per_frame"] = benchmark::Counter(
+      static_cast<double>(state.iterations()) * kChunk,
+      benchmark::Counter::kIsRate | benchmark::Counter::kInvert,
+      benchmark::Counter::kIs1000);
+}
+BENCHMARK(BM_StreamSessionMany)
+    ->ArgName("streams")
+    ->Arg(1)
+    ->Arg(100)
+    ->Arg(1000)
     ->Unit(benchmark::kMicrosecond);
 
 // Opening a stream: what the server's Configure task pays per new stream
