@@ -370,6 +370,21 @@ BENCHMARK(BM_PipelineLibrary)
     ->ComputeStatistics("min", Min)
     ->Unit(benchmark::kMillisecond);
 
+// The workload's model as the shared_ptr a session takes (not owning).
+std::shared_ptr<const model::Model> SharedModel() {
+  return std::shared_ptr<const model::Model>(std::shared_ptr<const void>(),
+                                             &W().model);
+}
+
+// A soft-swap stream at the model rate with lookahead `f`.
+stylize::StreamOptions SoftStreamAt60(int f) {
+  stylize::StreamOptions options;
+  options.method = stylize::Method::kSoft;
+  options.lookahead_tokens = f;
+  options.input_fps = model::kModelFps;
+  return options;
+}
+
 // A stream in steady state at 60 fps: per iteration one input frame pushed
 // and every ready output frame popped (one, past the latency), as a server
 // reactor does per message. The session is created and filled beyond its
@@ -378,12 +393,8 @@ void RunStreamSession(benchmark::State& state,
                       std::shared_ptr<const stylize::Style> style, int f) {
   const Workload& w = W();
   const int64_t style_tokens = style->num_tokens();
-  auto model = std::shared_ptr<const model::Model>(
-      std::shared_ptr<const void>(), &w.model);
-  stylize::StreamOptions options;
-  options.method = stylize::Method::kSoft;
-  options.lookahead_tokens = f;
-  options.input_fps = model::kModelFps;
+  const std::shared_ptr<const model::Model> model = SharedModel();
+  const stylize::StreamOptions options = SoftStreamAt60(f);
   absl::StatusOr<stylize::StreamSession> session =
       stylize::StreamSession::Create(model, std::move(style),
                                      w.content.skeleton, options);
@@ -449,12 +460,8 @@ BENCHMARK(BM_StreamSession)
 // message comes.
 void BM_StreamSessionMany(benchmark::State& state) {
   const Workload& w = W();
-  auto model = std::shared_ptr<const model::Model>(
-      std::shared_ptr<const void>(), &w.model);
-  stylize::StreamOptions options;
-  options.method = stylize::Method::kSoft;
-  options.lookahead_tokens = 0;
-  options.input_fps = model::kModelFps;
+  const std::shared_ptr<const model::Model> model = SharedModel();
+  const stylize::StreamOptions options = SoftStreamAt60(0);
   const int streams = static_cast<int>(state.range(0));
   std::vector<stylize::StreamSession> sessions;
   sessions.reserve(streams);
@@ -505,12 +512,8 @@ BENCHMARK(BM_StreamSessionMany)
 // same memory back each time.
 void BM_StreamSessionCreate(benchmark::State& state) {
   const Workload& w = W();
-  auto model = std::shared_ptr<const model::Model>(
-      std::shared_ptr<const void>(), &w.model);
-  stylize::StreamOptions options;
-  options.method = stylize::Method::kSoft;
-  options.lookahead_tokens = 0;
-  options.input_fps = model::kModelFps;
+  const std::shared_ptr<const model::Model> model = SharedModel();
+  const stylize::StreamOptions options = SoftStreamAt60(0);
   const size_t kBatch = static_cast<size_t>(state.range(0));
   std::vector<stylize::StreamSession> alive;
   alive.reserve(kBatch);
