@@ -77,7 +77,12 @@ TEST_F(ServerFixture, MetricsEndpointCountsStreamsFramesAndErrors) {
   std::map<std::string, double> m;
   for (int attempt = 0; attempt < 50; ++attempt) {
     m = ScrapeMetrics((*metrics)->port());
-    if (m["gestyle_active_streams"] == 0 && !m.empty()) break;
+    // A task's stage is recorded just after it runs, so the last one (the
+    // end of input, which finishes the stream) can land after OnDone.
+    if (m["gestyle_active_streams"] == 0 && !m.empty() &&
+        m["gestyle_stream_stage_seconds_count{stage=\"model\"}"] >= 2) {
+      break;
+    }
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   EXPECT_EQ(m["gestyle_active_streams"], 0);
