@@ -388,6 +388,8 @@ void StylizeReactor::Enqueue(v1::StylizeResponse response) {
                                      add.rotations().end());
       back->mutable_hips_translations()->Add(add.hips_translations().begin(),
                                              add.hips_translations().end());
+      back->mutable_time_codes()->Add(add.time_codes().begin(),
+                                      add.time_codes().end());
       return;
     }
     writes_.push_back({std::move(response), bytes, now, block_received_});
