@@ -1,8 +1,13 @@
 #include "common.h"
 
 #include <cstdio>
+#include <filesystem>
+#include <optional>
 
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
 #include "gestyle/progress/progress.h"
 
 namespace gestyle::cli {
@@ -56,6 +61,111 @@ std::string ModelSource(const options::Values& args) {
     return absl::StrCat("random-init:", *args.Get("random-init"));
   }
   return args.GetOr("model", GESTYLE_DEFAULT_MODEL);
+}
+
+std::vector<options::Option> RigOptionSpecs(absl::string_view whose) {
+  const std::string names =
+      absl::StrJoin(motion::BuiltinRigProfiles(), ", ",
+                    [](std::string* out, const motion::RigProfile& p) {
+                      out->append(p.name);
+                    });
+  return {
+      {.name = "rig",
+       .value_name = "auto|NAME|FILE.json",
+       .help = absl::StrCat(whose,
+                            " rig profile: detected from the hierarchy, a "
+                            "built-in one (",
+                            names, "), or a custom profile's JSON file"),
+       .default_value = "auto"},
+      {.name = "units",
+       .value_name = "auto|cm|m",
+       .help = absl::StrCat(whose,
+                            " length unit (auto: metres when the rest pose "
+                            "stands under 5 units tall)"),
+       .default_value = "auto"},
+      {.name = "up",
+       .value_name = "auto|y|z",
+       .help = absl::StrCat(whose,
+                            " up axis (auto: the one along which the rest "
+                            "pose's head is highest above its hips)"),
+       .default_value = "auto"},
+  };
+}
+
+std::vector<options::Option> WithRigOptions(
+    std::vector<options::Option> options, absl::string_view whose,
+    absl::string_view rig_note) {
+  for (options::Option& o : RigOptionSpecs(whose)) {
+    if (o.name == "rig") absl::StrAppend(&o.help, rig_note);
+    options.push_back(std::move(o));
+  }
+  return options;
+}
+
+absl::StatusOr<motion::RigOptions> RigOptionsFromArgs(
+    const options::Values& args, bool* usage_error) {
+  *usage_error = true;
+  motion::RigOptions out;
+  out.allow_profile_files = true;
+  if (std::optional<std::string> units = args.Get("units")) {
+    absl::StatusOr<motion::Units> parsed = motion::ParseUnits(*units);
+    if (!parsed.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("option --units: ", parsed.status().message()));
+    }
+    out.units = *parsed;
+  }
+  if (std::optional<std::string> up = args.Get("up")) {
+    absl::StatusOr<motion::UpAxis> parsed = motion::ParseUpAxis(*up);
+    if (!parsed.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("option --up: ", parsed.status().message()));
+    }
+    out.up = *parsed;
+  }
+  out.profile = args.GetOr("rig", "auto");
+  if (absl::StartsWith(absl::StripLeadingAsciiWhitespace(out.profile), "{")) {
+    // JSON text given as the option's value.
+    absl::StatusOr<motion::RigProfile> profile =
+        motion::ParseRigProfileJson(out.profile, "option --rig");
+    if (!profile.ok()) return profile.status();
+  } else if (absl::StatusOr<std::optional<motion::RigProfile>> profile =
+                 motion::ResolveRigProfile(out.profile,
+                                           out.allow_profile_files);
+             !profile.ok()) {
+    // A file that exists but is no profile is bad input, not bad usage.
+    std::error_code ec;
+    *usage_error = !std::filesystem::exists(out.profile, ec);
+    return absl::Status(profile.status().code(),
+                        absl::StrCat(*usage_error ? "option --rig: " : "",
+                                     profile.status().message()));
+  }
+  *usage_error = false;
+  return out;
+}
+
+bool HasRigOptions(const options::Values& args) {
+  return args.Has("rig") || args.Has("units") || args.Has("up");
+}
+
+bool RigProfileGiven(const motion::RigOptions& options) {
+  return !options.profile.empty() &&
+         !absl::EqualsIgnoreCase(options.profile, "auto");
+}
+
+absl::string_view RigSource(bool given, bool detected) {
+  return given ? "given" : detected ? "detected" : "the model's rig";
+}
+
+std::string RigSummary(const motion::RigInfo& info,
+                       const motion::RigOptions& options) {
+  return absl::StrCat(
+      info.binding.profile, " (",
+      RigProfileGiven(options) ? "given" : "detected", "), ",
+      std::string(motion::UnitsName(info.units)), " (",
+      RigSource(options.units != motion::Units::kAuto, info.units_detected),
+      "), ", std::string(motion::UpAxisName(info.up)), " up (",
+      RigSource(options.up != motion::UpAxis::kAuto, info.up_detected), ")");
 }
 
 std::optional<std::string> OutputPath(const options::Values& args) {

@@ -24,6 +24,7 @@
 #include "gestyle/model/model.h"
 #include "gestyle/motion/bvh.h"
 #include "gestyle/motion/resample.h"
+#include "gestyle/motion/rig.h"
 #include "gestyle/progress/progress.h"
 #include "gestyle/stylize/pipeline.h"
 #include "gestyle/stylize/style.h"
@@ -126,7 +127,11 @@ nlohmann::json BatchManifest(const std::string& content_dir,
       {"options",
        {{"method", std::string(stylize::MethodName(options.method))},
         {"lookahead_tokens", options.lookahead_tokens},
-        {"strength", options.strength}}},
+        {"strength", options.strength},
+        {"rig",
+         {{"profile", options.rig.profile},
+          {"units", std::string(motion::UnitsName(options.rig.units))},
+          {"up", std::string(motion::UpAxisName(options.rig.up))}}}}},
       {"files", entries},
       {"succeeded", static_cast<int64_t>(files.size()) - failed},
       {"failed", failed},
@@ -256,57 +261,61 @@ int RunStylize(int argc, char** argv) {
       "-o OUT.bvh | --content-dir IN --out-dir OUT) "
       "(--style S.bvh ... | --style-dir DIR ...) "
       "[--method soft|hard|avatarnet|adain] [--lookahead F] [--strength S] "
+      "[--rig auto|NAME|FILE.json] [--units auto|cm|m] [--up auto|y|z] "
       "[--progress | --quiet]",
       WithProgressOptions(
-          {kModelOption,
-           kRandomInitOption,
-           {.name = "content",
-            .value_name = "C.bvh",
-            .help = "content BVH (any frame rate)"},
-           {.name = "content-dir",
-            .value_name = "IN",
-            .help =
-                "batch mode: stylize every .bvh file in IN (sorted by name) "
-                "into --out-dir OUT as OUT/<name>.bvh (the style clips form "
-                "one library, so one output per input), and write "
-                "OUT/manifest.json: inputs, outputs, style, options and each "
-                "file's status and error. A file that fails is reported and "
-                "the others still run; exit 1 if any failed"},
-           {.name = "out-dir",
-            .value_name = "OUT",
-            .help = "batch mode: where the outputs and manifest.json go "
-                    "(created; not IN)"},
-           {.name = "style",
-            .value_name = "S.bvh",
-            .help =
-                "style BVH; repeat to build a style library of several clips",
-            .repeatable = true},
-           {.name = "style-dir",
-            .value_name = "DIR",
-            .help =
-                "add every .bvh file in this directory to the style library",
-            .repeatable = true},
-           {.name = "out",
-            .value_name = "OUT.bvh",
-            .help = "output BVH path",
-            .short_name = 'o'},
-           {.name = "method",
-            .value_name = "M",
-            .help = "soft, hard, avatarnet or adain",
-            .default_value = "soft"},
-           {.name = "lookahead",
-            .value_name = "F",
-            .help = absl::StrCat("lookahead tokens 0..", model::kMaxLookahead,
-                                 " (", model::kFramesPerTokenStride,
-                                 " model frames each; ", model::kMaxLookahead,
-                                 " gives the full offline result)"),
-            .default_value = absl::StrCat(stylize::kDefaultLookahead)},
-           {.name = "strength",
-            .value_name = "S",
-            .help =
-                "style strength 0..1: 0 keeps the content's motion, 1 is the "
-                "full swap",
-            .default_value = absl::StrCat(stylize::kDefaultStrength)}},
+          WithRigOptions(
+              {kModelOption,
+               kRandomInitOption,
+               {.name = "content",
+                .value_name = "C.bvh",
+                .help = "content BVH (any frame rate)"},
+               {.name = "content-dir",
+                .value_name = "IN",
+                .help = "batch mode: stylize every .bvh file in IN (sorted by "
+                        "name) into --out-dir OUT as OUT/<name>.bvh (the "
+                        "style clips form one library, so one output per "
+                        "input), and write OUT/manifest.json: inputs, "
+                        "outputs, style, options and each file's status and "
+                        "error. A file that fails is reported and the others "
+                        "still run; exit 1 if any failed"},
+               {.name = "out-dir",
+                .value_name = "OUT",
+                .help = "batch mode: where the outputs and manifest.json go "
+                        "(created; not IN)"},
+               {.name = "style",
+                .value_name = "S.bvh",
+                .help = "style BVH; repeat to build a style library of several "
+                        "clips",
+                .repeatable = true},
+               {.name = "style-dir",
+                .value_name = "DIR",
+                .help = "add every .bvh file in this directory to the style "
+                        "library",
+                .repeatable = true},
+               {.name = "out",
+                .value_name = "OUT.bvh",
+                .help = "output BVH path",
+                .short_name = 'o'},
+               {.name = "method",
+                .value_name = "M",
+                .help = "soft, hard, avatarnet or adain",
+                .default_value = "soft"},
+               {.name = "lookahead",
+                .value_name = "F",
+                .help = absl::StrCat(
+                    "lookahead tokens 0..", model::kMaxLookahead, " (",
+                    model::kFramesPerTokenStride, " model frames each; ",
+                    model::kMaxLookahead, " gives the full offline result)"),
+                .default_value = absl::StrCat(stylize::kDefaultLookahead)},
+               {.name = "strength",
+                .value_name = "S",
+                .help = "style strength 0..1: 0 keeps the content's motion, 1 "
+                        "is the full swap",
+                .default_value = absl::StrCat(stylize::kDefaultStrength)}},
+              "the content clip's",
+              "; the result is written on it. Style clips may be on any "
+              "rig: theirs is always detected"),
           "no progress bar in batch mode"));
   const absl::StatusOr<options::Values> args = usage.ParseArgv(argc, argv);
   if (std::optional<int> done = usage.ExitEarly(args)) return *done;
@@ -349,6 +358,13 @@ int RunStylize(int argc, char** argv) {
       !s.ok()) {
     return UsageError(s, usage);
   }
+  bool rig_usage_error = false;
+  absl::StatusOr<motion::RigOptions> rig =
+      RigOptionsFromArgs(*args, &rig_usage_error);
+  if (!rig.ok()) {
+    return rig_usage_error ? UsageError(rig.status(), usage)
+                           : Fail(rig.status());
+  }
   absl::StatusOr<std::vector<std::string>> style_paths = StylePaths(*args);
   if (!style_paths.ok()) return Fail(style_paths.status());
   if (style_paths->size() > static_cast<size_t>(stylize::kMaxStyleClips)) {
@@ -381,7 +397,8 @@ int RunStylize(int argc, char** argv) {
   const stylize::StylizeOptions stylize_options{
       .method = *method,
       .lookahead_tokens = static_cast<int>(*lookahead),
-      .strength = static_cast<float>(*strength)};
+      .strength = static_cast<float>(*strength),
+      .rig = *rig};
   if (batch) {
     return RunBatch(*args, usage, *show, *model, *style_paths, **style,
                     stylize_options);
@@ -401,6 +418,9 @@ int RunStylize(int argc, char** argv) {
   if (absl::Status s = motion::WriteBvhFile(*result, *out); !s.ok()) {
     return Fail(s);
   }
+  // StylizeOffline bound this rig already.
+  const absl::StatusOr<motion::RigInfo> content_rig =
+      motion::DescribeRig(content->skeleton, *rig);
 
   const int model_frames =
       stylize::IsModelRate(content->fps)
@@ -415,6 +435,9 @@ int RunStylize(int argc, char** argv) {
       std::string(stylize::MethodName(*method)).c_str(),
       static_cast<int>(*lookahead),
       static_cast<int>(*lookahead) * model::kFramesPerTokenStride, *strength);
+  if (content_rig.ok()) {
+    std::printf("  rig       %s\n", RigSummary(*content_rig, *rig).c_str());
+  }
   std::printf("  style     %d clip%s, %d tokens, built in %.3f ms\n",
               (*style)->num_clips(), (*style)->num_clips() == 1 ? "" : "s",
               (*style)->num_tokens(), 1e3 * build_s);

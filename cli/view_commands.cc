@@ -31,6 +31,7 @@
 #include "gestyle/motion/bvh.h"
 #include "gestyle/motion/dataset_names.h"
 #include "gestyle/motion/pose_distance.h"
+#include "gestyle/motion/rig.h"
 #include "nlohmann/json.hpp"
 
 #ifndef GESTYLE_VIEWER_BUILD_DIR
@@ -280,6 +281,37 @@ std::string LegendText(const Series& s) {
   return s.values.empty() ? absl::StrCat(text, " (no frames)") : text;
 }
 
+// `m` in the world the viewer and the plot take every motion in,
+// centimetres and Y up, from its rig's units and up axis: every offset and
+// translation scaled, and the root turned from Z up to Y up (the root's
+// global transform is the whole body's).
+void ToViewerWorld(const motion::RigInfo& rig, motion::Motion* m) {
+  const double scale = rig.units == motion::Units::kMetres ? 100.0 : 1.0;
+  const Eigen::Quaterniond turn =
+      rig.up == motion::UpAxis::kZ
+          ? Eigen::Quaterniond(Eigen::AngleAxisd(-std::numbers::pi / 2,
+                                                 Eigen::Vector3d::UnitX()))
+          : Eigen::Quaterniond::Identity();
+  if (scale == 1.0 && rig.up != motion::UpAxis::kZ) return;
+  std::vector<motion::Joint> joints = m->skeleton.joints();
+  for (motion::Joint& j : joints) {
+    j.offset *= scale;
+    if (j.end_site) *j.end_site *= scale;
+    if (j.parent < 0) j.offset = turn * j.offset;
+  }
+  m->skeleton = motion::Skeleton(std::move(joints));
+  for (int f = 0; f < m->num_frames; ++f) {
+    for (int j = 0; j < m->num_joints(); ++j) {
+      Eigen::Vector3d& t = m->translation(f, j);
+      t *= scale;
+      if (m->skeleton.parent(j) < 0) {
+        t = turn * t;
+        m->rotation(f, j) = turn * m->rotation(f, j);
+      }
+    }
+  }
+}
+
 std::string PlotSvg(const std::vector<Series>& series, bool rotation,
                     int joint_count_min, int joint_count_max) {
   constexpr double kW = 900, kH = 470, kLeft = 76, kRight = 220, kTop = 62,
@@ -309,7 +341,8 @@ std::string PlotSvg(const std::vector<Series>& series, bool rotation,
                          "rotations at t and at frame 0")
           : absl::StrCat("mean over the ", joints,
                          " BVH joints of |p(t) - p(0)|, global positions by "
-                         "forward kinematics, BVH cm / 100");
+                         "forward kinematics, in metres (from the clip's "
+                         "units)");
   std::ostringstream o;
   o << absl::StrFormat(
       "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"%g\" height=\"%g\" "
@@ -395,40 +428,49 @@ int RunView(int argc, char** argv) {
       "gestyle view A.bvh B.bvh [C.bvh ...] -o view.html [--labels a,b,c] "
       "[--plot plot.svg]\n"
       "       gestyle view CONTENT.bvh [RESULT.bvh ...] --style S.bvh "
-      "[--style S2.bvh ...] -o view.html",
-      {{.name = "out",
-        .value_name = "view.html",
-        .help = "output HTML page",
-        .short_name = 'o'},
-       {.name = "labels",
-        .value_name = "a,b,c",
-        .help = "comma-separated label per positional motion; an empty one "
+      "[--style S2.bvh ...] -o view.html\n"
+      "       [--rig auto|NAME|FILE.json] [--units auto|cm|m] [--up auto|y|z]",
+      // The rig options are the positional motions'; a style clip's rig is
+      // always detected.
+      WithRigOptions(
+          {{.name = "out",
+            .value_name = "view.html",
+            .help = "output HTML page",
+            .short_name = 'o'},
+           {.name = "labels",
+            .value_name = "a,b,c",
+            .help =
+                "comma-separated label per positional motion; an empty one "
                 "keeps its default (the file name, or with --style: \"bye "
                 "normal\" for dataset-1_bye_normal_001.bvh, and \"CONTENT x "
                 "STYLE style\" for a result)"},
-       {.name = "style",
-        .value_name = "S.bvh",
-        .help = "a style clip to show too; then the first motion is the "
+           {.name = "style",
+            .value_name = "S.bvh",
+            .help =
+                "a style clip to show too; then the first motion is the "
                 "content input and the others its stylized results: one per "
                 "--style in the same order, or all with the one --style",
-        .repeatable = true},
-       {.name = "style-labels",
-        .value_name = "a,b",
-        .help = "comma-separated label per --style",
-        .default_value = "the style of a dataset-1_CONTENT_STYLE_ID.bvh name, "
-                         "else the file name"},
-       {.name = "plot",
-        .value_name = "plot.svg",
-        .help = "also write an SVG plot of pose distance from the first pose"},
-       {.name = "plot-metric",
-        .value_name = "M",
-        .help = "position (mean joint distance, the paper's Figure 1) or "
-                "rotation (mean joint angle)",
-        .default_value = "position"},
-       {.name = "viewer-dir",
-        .value_name = "DIR",
-        .help = "directory holding the built gestyle-viewer.html",
-        .default_value = "this build's, then the installed one"}},
+            .repeatable = true},
+           {.name = "style-labels",
+            .value_name = "a,b",
+            .help = "comma-separated label per --style",
+            .default_value =
+                "the style of a dataset-1_CONTENT_STYLE_ID.bvh name, "
+                "else the file name"},
+           {.name = "plot",
+            .value_name = "plot.svg",
+            .help =
+                "also write an SVG plot of pose distance from the first pose"},
+           {.name = "plot-metric",
+            .value_name = "M",
+            .help = "position (mean joint distance, the paper's Figure 1) or "
+                    "rotation (mean joint angle)",
+            .default_value = "position"},
+           {.name = "viewer-dir",
+            .value_name = "DIR",
+            .help = "directory holding the built gestyle-viewer.html",
+            .default_value = "this build's, then the installed one"}},
+          "the positional motions' (content and results)"),
       "BVH ...");
   const absl::StatusOr<options::Values> args = usage.ParseArgv(argc, argv);
   if (std::optional<int> done = usage.ExitEarly(args)) return *done;
@@ -465,6 +507,13 @@ int RunView(int argc, char** argv) {
     return UsageError(absl::InvalidArgumentError(
                           "expected -o OUT.html and/or --plot OUT.svg"),
                       usage);
+  }
+  bool rig_usage_error = false;
+  const absl::StatusOr<motion::RigOptions> rig_options =
+      RigOptionsFromArgs(*args, &rig_usage_error);
+  if (!rig_options.ok()) {
+    return rig_usage_error ? UsageError(rig_options.status(), usage)
+                           : Fail(rig_options.status());
   }
   const std::string metric = args->GetOr("plot-metric", "position");
   if (metric != "position" && metric != "rotation") {
@@ -534,6 +583,25 @@ int RunView(int argc, char** argv) {
     }
     motions.push_back(*std::move(m));
   }
+  // Every motion shown in centimetres and Y up, as its rig says it is not.
+  // A rig asked for must fit; one that is only detected may not (the
+  // motion is then shown as it is).
+  std::vector<std::optional<motion::RigInfo>> rigs(motions.size());
+  for (std::size_t i = 0; i < motions.size(); ++i) {
+    const bool style = shown[i].role == Role::kStyle;
+    absl::StatusOr<motion::RigInfo> rig = motion::DescribeRig(
+        motions[i].skeleton, style ? motion::RigOptions() : *rig_options);
+    if (!rig.ok()) {
+      if (!style && HasRigOptions(*args)) {
+        return Fail(
+            absl::Status(rig.status().code(),
+                         absl::StrCat(files[i], ": ", rig.status().message())));
+      }
+      continue;
+    }
+    ToViewerWorld(*rig, &motions[i]);
+    rigs[i] = *std::move(rig);
+  }
 
   if (out) {
     fs::path bundle_path;
@@ -562,6 +630,13 @@ int RunView(int argc, char** argv) {
                               {"bvh", std::move(text)}};
       if (shown[i].role != Role::kNone) entry["role"] = RoleName(shown[i].role);
       if (shown[i].role == Role::kResult) entry["style"] = shown[i].style;
+      if (rigs[i]) {
+        // The file's own rig; the BVH above is in centimetres, Y up.
+        entry["rig"] = {
+            {"profile", rigs[i]->binding.profile},
+            {"units", std::string(motion::UnitsName(rigs[i]->units))},
+            {"up", std::string(motion::UpAxisName(rigs[i]->up))}};
+      }
       list.push_back(std::move(entry));
     }
     const nlohmann::json data = {{"generator", "gestyle view"},

@@ -9,6 +9,7 @@ add_library(gestyle_client_lib
   load.cc
   server_metrics.cc
   resume.cc
+  rig_flags.cc
   rpc.cc
   style_library.cc
   usage.cc

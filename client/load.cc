@@ -286,6 +286,8 @@ class LoadCall final
     config->set_lookahead_tokens(o.lookahead);
     if (o.strength) config->set_strength(*o.strength);
     config->set_skeleton_bvh(o.skeleton_bvh);
+    *config->mutable_rig() = o.rig;
+    config->set_quaternion_order(o.quaternion_order);
     AddHold();
     StartWrite(&request_);
     StartRead(&response_);

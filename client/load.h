@@ -58,6 +58,9 @@ struct LoadOptions {
   // whatever is still open is cancelled.
   double grace_seconds = 10;
   std::string skeleton_bvh;  // StreamConfig.skeleton_bvh of every stream
+  v1::RigOptions rig;        // StreamConfig.rig of every stream
+  // StreamConfig.quaternion_order: the clip's WireClip must be packed in it.
+  v1::QuaternionOrder quaternion_order = v1::QUATERNION_ORDER_WXYZ;
   // Resume window in input frames, and the served model's band half-width,
   // rate and latency at `lookahead`, which size the resent context.
   int64_t resume_window = kDefaultResumeWindowFrames;

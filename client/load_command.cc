@@ -13,6 +13,7 @@
 #include "ghz_report.h"
 #include "load.h"
 #include "nlohmann/json.hpp"
+#include "rig_flags.h"
 #include "rpc.h"
 #include "style_library.h"
 #include "usage.h"
@@ -26,7 +27,8 @@ constexpr char kSynopsis[] =
     "SECONDS [--fps 60] [--chunk K] [--style ID | --style F.bvh ... | "
     "--style-dir DIR ...] [--compose ID ...] [--strength S] [--lookahead F] "
     "[--json OUT.json [--format gestyle|ghz]] [--clip F.bvh] "
-    "[--progress | --quiet]";
+    "[--rig auto|NAME|FILE.json] [--units auto|cm|m] [--up auto|y|z] "
+    "[--quaternion-order wxyz|xyzw] [--progress | --quiet]";
 
 const std::vector<options::Option>& Specs() {
   static const std::vector<options::Option>* const specs = [] {
@@ -71,6 +73,7 @@ const std::vector<options::Option>& Specs() {
              "the server's --metrics-listen: report its per-stage latencies, "
              "queue depths and CPU over the run"},
         });
+    for (options::Option& o : RigFlagSpecs()) own.push_back(std::move(o));
     for (options::Option& o : progress::Options("no progress line")) {
       own.push_back(std::move(o));
     }
@@ -490,6 +493,15 @@ int RunLoad(absl::Span<char* const> args) {
     return UsageError("option --format needs --json FILE to write to",
                       kSynopsis, specs);
   }
+  bool rig_usage_error = false;
+  absl::StatusOr<StreamRig> rig = StreamRigFromFlags(*flags, &rig_usage_error);
+  if (!rig.ok()) {
+    return rig_usage_error
+               ? UsageError(rig.status().message(), kSynopsis, specs)
+               : Failure(rig.status());
+  }
+  options.rig = rig->wire;
+  options.quaternion_order = rig->quaternion_order;
 
   const std::string clip_path = flags->GetOr("clip", GESTYLE_DEFAULT_CLIP);
   absl::StatusOr<std::string> text =
@@ -499,7 +511,14 @@ int RunLoad(absl::Span<char* const> args) {
   if (!clip.ok()) return Failure(clip.status());
   absl::StatusOr<std::string> header = SkeletonHeader(*text, clip_path);
   if (!header.ok()) return Failure(header.status());
-  absl::StatusOr<WireClip> wire = ToWire(*clip);
+  absl::StatusOr<int> hips = StreamHipsJoint(clip->skeleton, rig->local);
+  if (!hips.ok()) {
+    return Failure(
+        absl::Status(hips.status().code(),
+                     absl::StrCat(clip_path, ": ", hips.status().message())));
+  }
+  absl::StatusOr<WireClip> wire =
+      ToWire(*clip, {.hips = *hips, .quaternion_order = rig->quaternion_order});
   if (!wire.ok()) {
     return Failure(absl::InvalidArgumentError(
         absl::StrCat(clip_path, ": ", wire.status().message())));

@@ -359,6 +359,10 @@ int RunModelInfo(absl::Span<char* const> args) {
     std::printf("held out    %s\n",
                 absl::StrJoin(info.holdout_styles(), ", ").c_str());
   }
+  if (info.rig_profiles_size() > 0) {
+    std::printf("rigs        %s (--rig NAME, or a profile FILE.json)\n",
+                absl::StrJoin(info.rig_profiles(), ", ").c_str());
+  }
   std::printf("latency by lookahead (model frames, ms):\n");
   for (int f = 0; f < info.latency_frames_by_lookahead_size(); ++f) {
     const uint32_t frames = info.latency_frames_by_lookahead(f);

@@ -22,6 +22,7 @@
 #include "gestyle/stylize/transfer.h"
 #include "gestyle/wire/joints.h"
 #include "resume.h"
+#include "rig_flags.h"
 #include "rpc.h"
 #include "style_library.h"
 #include "usage.h"
@@ -37,7 +38,8 @@ constexpr char kSynopsis[] =
     "(--style ID | --style STYLE.bvh ... | --style-dir DIR ...) "
     "[--compose ID ...] -o OUT.bvh [--strength S] [--lookahead F] "
     "[--method soft|hard|avatarnet|adain] [--realtime] [--chunk K] "
-    "[--progress | --quiet]";
+    "[--rig auto|NAME|FILE.json] [--units auto|cm|m] [--up auto|y|z] "
+    "[--quaternion-order wxyz|xyzw] [--progress | --quiet]";
 
 const std::vector<options::Option>& Specs() {
   static const std::vector<options::Option>* const specs = [] {
@@ -77,6 +79,7 @@ const std::vector<options::Option>& Specs() {
              .help = "give up this long after the clip's duration",
              .default_value = "60"},
         });
+    for (options::Option& o : RigFlagSpecs()) own.push_back(std::move(o));
     for (options::Option& o : progress::Options(
              "no progress line while streaming (the summary still prints)")) {
       own.push_back(std::move(o));
@@ -106,6 +109,9 @@ struct StreamPlan {
   v1::Method method = v1::METHOD_SOFT_SWAP;
   std::optional<float> strength;  // unset: the server's default
   uint32_t lookahead = 0;
+  v1::RigOptions rig;  // StreamConfig.rig
+  // The content's Hips joint and StreamConfig.quaternion_order.
+  WireLayout layout;
   bool realtime = false;
   progress::Show show = progress::Show::kAuto;
   int chunk = 1;
@@ -250,7 +256,7 @@ class ResumableStream {
     }
 
     absl::StatusOr<motion::Motion> output =
-        collector_->Assemble(content_, wire_to_joint_);
+        collector_->Assemble(content_, wire_to_joint_, plan_.layout);
     if (!output.ok()) {
       return absl::Status(output.status().code(),
                           absl::StrCat("Stylize: ", output.status().message()));
@@ -295,6 +301,8 @@ class ResumableStream {
       config->set_lookahead_tokens(plan_.lookahead);
       if (plan_.strength) config->set_strength(*plan_.strength);
       config->set_skeleton_bvh(header_);
+      *config->mutable_rig() = plan_.rig;
+      config->set_quaternion_order(plan_.layout.quaternion_order);
       bool open = stream->Write(request);
       for (int64_t first = offset; open && first < num_frames;
            first += plan_.chunk) {
@@ -404,6 +412,14 @@ class ResumableStream {
   }
 
   absl::Status OnReady(const v1::StreamReady& ready, int endpoint) {
+    if (ready.quaternion_order() != plan_.layout.quaternion_order) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "the server on ", endpoints_.address(endpoint),
+          " answered with quaternion order ",
+          v1::QuaternionOrder_Name(ready.quaternion_order()), ", not the ",
+          v1::QuaternionOrder_Name(plan_.layout.quaternion_order),
+          " asked for (a server that predates the option?)"));
+    }
     if (!collector_) {
       result_.ready = ready;
       absl::StatusOr<std::vector<int>> map = wire::MapJoints(
@@ -509,6 +525,15 @@ int RunStylize(absl::Span<char* const> args) {
   plan.resume_window = *window;
   plan.method = *method;
   plan.strength = *strength;
+  bool rig_usage_error = false;
+  absl::StatusOr<StreamRig> rig = StreamRigFromFlags(*flags, &rig_usage_error);
+  if (!rig.ok()) {
+    return rig_usage_error
+               ? UsageError(rig.status().message(), kSynopsis, specs)
+               : Failure(rig.status());
+  }
+  plan.rig = rig->wire;
+  plan.layout.quaternion_order = rig->quaternion_order;
 
   absl::StatusOr<std::string> text =
       ReadFileText(*in, motion::BvhLimits().max_file_bytes);
@@ -519,7 +544,14 @@ int RunStylize(absl::Span<char* const> args) {
   if (!header.ok()) return Failure(header.status());
   text->clear();
   text->shrink_to_fit();
-  absl::StatusOr<WireClip> wire = ToWire(*content);
+  absl::StatusOr<int> hips = StreamHipsJoint(content->skeleton, rig->local);
+  if (!hips.ok()) {
+    return Failure(
+        absl::Status(hips.status().code(),
+                     absl::StrCat(*in, ": ", hips.status().message())));
+  }
+  plan.layout.hips = *hips;
+  absl::StatusOr<WireClip> wire = ToWire(*content, plan.layout);
   if (!wire.ok()) {
     return Failure(absl::InvalidArgumentError(
         absl::StrCat(*in, ": ", wire.status().message())));
@@ -582,6 +614,10 @@ int RunStylize(absl::Span<char* const> args) {
       result->output.num_frames, content->fps,
       MethodName(ready.method()).c_str(), ready.lookahead_tokens(),
       ready.strength(), out->c_str());
+  if (!ready.rig().profile().empty()) {
+    std::printf("rig %s (%s, %s up)\n", ready.rig().profile().c_str(),
+                ready.rig().units().c_str(), ready.rig().up().c_str());
+  }
   std::printf(
       "algorithmic latency (stated by the server): %u frames (%.1f ms): "
       "output frame n can need input frames up to n+%u, so it is due once "

@@ -26,6 +26,14 @@ absl::string_view NextLine(absl::string_view text, size_t* pos) {
   return line;
 }
 
+// The layout's Hips joint in `skeleton`, or nullopt.
+std::optional<int> HipsOf(const motion::Skeleton& skeleton,
+                          const WireLayout& layout) {
+  if (layout.hips < 0) return skeleton.Find("Hips");
+  if (layout.hips >= skeleton.num_joints()) return std::nullopt;
+  return layout.hips;
+}
+
 }  // namespace
 
 absl::StatusOr<std::string> ReadFileText(const std::string& path,
@@ -78,10 +86,13 @@ absl::StatusOr<std::string> SkeletonHeader(absl::string_view bvh_text,
                               : "no MOTION line (not a BVH file?)"));
 }
 
-absl::StatusOr<WireClip> ToWire(const motion::Motion& clip) {
-  const std::optional<int> hips = clip.skeleton.Find("Hips");
+absl::StatusOr<WireClip> ToWire(const motion::Motion& clip,
+                                const WireLayout& layout) {
+  const std::optional<int> hips = HipsOf(clip.skeleton, layout);
   if (!hips) {
-    return absl::InvalidArgumentError("the clip has no joint named Hips");
+    return absl::InvalidArgumentError(
+        layout.hips < 0 ? std::string("the clip has no joint named Hips")
+                        : absl::StrCat("the clip has no joint ", layout.hips));
   }
   if (clip.num_frames <= 0) {
     return absl::InvalidArgumentError("the clip has no frames");
@@ -103,7 +114,8 @@ absl::StatusOr<WireClip> ToWire(const motion::Motion& clip) {
     }
     wire::PackRotations(frame, identity,
                         absl::MakeSpan(out.rotations)
-                            .subspan(f * rotation_floats, rotation_floats));
+                            .subspan(f * rotation_floats, rotation_floats),
+                        layout.quaternion_order);
     wire::PackTranslation(
         clip.translation(f, *hips),
         absl::MakeSpan(out.hips_translations)
@@ -158,7 +170,8 @@ absl::Status OutputCollector::Add(const v1::PoseBlock& block) {
 }
 
 absl::StatusOr<motion::Motion> OutputCollector::Assemble(
-    const motion::Motion& content, absl::Span<const int> wire_to_joint) const {
+    const motion::Motion& content, absl::Span<const int> wire_to_joint,
+    const WireLayout& layout) const {
   if (frames_ != content.num_frames) {
     return absl::InternalError(absl::StrCat("the stream returned ", frames_,
                                             " frames for ", content.num_frames,
@@ -170,8 +183,8 @@ absl::StatusOr<motion::Motion> OutputCollector::Assemble(
         "joint map of ", wire_to_joint.size(), " for ", num_joints_,
         " streamed and ", content.num_joints(), " clip joints"));
   }
-  const std::optional<int> hips = content.skeleton.Find("Hips");
-  if (!hips) return absl::InvalidArgumentError("the clip has no joint Hips");
+  const std::optional<int> hips = HipsOf(content.skeleton, layout);
+  if (!hips) return absl::InvalidArgumentError("the clip has no Hips joint");
   motion::Motion out = content;
   const size_t rotation_floats =
       static_cast<size_t>(wire::kRotationFloats) * num_joints_;
@@ -181,7 +194,7 @@ absl::StatusOr<motion::Motion> OutputCollector::Assemble(
             .subspan(static_cast<size_t>(f) * num_joints_, num_joints_);
     wire::UnpackRotations(absl::MakeConstSpan(rotations_)
                               .subspan(f * rotation_floats, rotation_floats),
-                          wire_to_joint, rotations);
+                          wire_to_joint, rotations, layout.quaternion_order);
     for (int j = 0; j < num_joints_; ++j) {
       const double norm = rotations[j].norm();
       if (!std::isfinite(norm) || norm < 1e-6) {

@@ -30,18 +30,27 @@ absl::StatusOr<std::string> ReadFileText(const std::string& path,
 absl::StatusOr<std::string> SkeletonHeader(absl::string_view bvh_text,
                                            absl::string_view source);
 
+// How a stream lays a clip out: which joint's translation is the Hips' and
+// the order of each rotation's floats.
+struct WireLayout {
+  int hips = -1;  // -1: the joint named "Hips"
+  v1::QuaternionOrder quaternion_order = v1::QUATERNION_ORDER_WXYZ;
+};
+
 // A clip's poses in wire layout (gestyle/wire/poses.h), in the clip's joint
 // order.
 struct WireClip {
   int num_joints = 0;
   int num_frames = 0;
   double fps = 0;
-  std::vector<float> rotations;          // w, x, y, z per joint per frame
+  std::vector<float> rotations;  // 4 floats per joint per frame, in order
   std::vector<float> hips_translations;  // x, y, z per frame
 };
 
-// InvalidArgument when the clip has no frames or no joint named "Hips".
-absl::StatusOr<WireClip> ToWire(const motion::Motion& clip);
+// InvalidArgument when the clip has no frames, or no joint named "Hips"
+// where the layout names none, or the layout's is not a joint.
+absl::StatusOr<WireClip> ToWire(const motion::Motion& clip,
+                                const WireLayout& layout = {});
 
 // Appends `count` frames to `block` (frame_count included; first_frame is
 // the caller's): stream frame n is clip frame n mod num_frames, so a stream
@@ -63,12 +72,13 @@ class OutputCollector {
 
   // The stylized clip on the content's skeleton: output rotations for every
   // joint (`wire_to_joint` from wire::MapJoints of StreamReady.joint_names
-  // onto the content's skeleton), the Hips translation from the
-  // output, every other joint's translation from the content. Internal
+  // onto the content's skeleton), the Hips translation (the layout's) from
+  // the output, every other joint's translation from the content. Internal
   // error when the output does not cover exactly the content's frames or
   // holds a rotation that is not a finite non-zero quaternion.
-  absl::StatusOr<motion::Motion> Assemble(
-      const motion::Motion& content, absl::Span<const int> wire_to_joint) const;
+  absl::StatusOr<motion::Motion> Assemble(const motion::Motion& content,
+                                          absl::Span<const int> wire_to_joint,
+                                          const WireLayout& layout = {}) const;
 
  private:
   int num_joints_;

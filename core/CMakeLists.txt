@@ -1,4 +1,6 @@
-# core: pure C++ (Eigen + Abseil). No gRPC, protobuf or libtorch here.
+# core: pure C++ (Eigen + Abseil; nlohmann_json, header-only, for custom rig
+# profiles). No gRPC, protobuf or libtorch here.
+find_package(nlohmann_json 3 REQUIRED)
 add_library(gestyle_core
   src/memory.cc
   src/motion/bvh.cc
@@ -9,6 +11,8 @@ add_library(gestyle_core
   src/motion/reference_skeleton.cc
   src/motion/representation.cc
   src/motion/resample.cc
+  src/motion/rig.cc
+  src/motion/rig_profiles.cc
   src/motion/rotation.cc
   src/motion/skeleton.cc
   src/model/autoencoder.cc
@@ -39,3 +43,4 @@ target_link_libraries(gestyle_core PUBLIC
   Eigen3::Eigen
   absl::function_ref absl::status absl::statusor absl::flat_hash_map absl::flat_hash_set absl::strings absl::str_format absl::span
 )
+target_link_libraries(gestyle_core PRIVATE nlohmann_json::nlohmann_json)

@@ -4,6 +4,7 @@
 #include "absl/strings/str_split.h"
 #include "gestyle/model/config.h"
 #include "gestyle/motion/reference_skeleton.h"
+#include "gestyle/motion/rig.h"
 #include "gestyle/stylize/stream_session.h"
 #include "gestyle/stylize/transfer.h"
 
@@ -40,6 +41,9 @@ void FillModelInfo(const model::Model& model, const motion::Skeleton& skeleton,
     out->add_latency_frames_by_lookahead(stylize::ModelLatencyFrames(f));
   }
   out->set_default_strength(stylize::kDefaultStrength);
+  for (const motion::RigProfile& p : motion::BuiltinRigProfiles()) {
+    out->add_rig_profiles(p.name);
+  }
 }
 
 }  // namespace gestyle::server

@@ -13,6 +13,7 @@
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
 #include "gestyle/motion/bvh.h"
+#include "gestyle/motion/rig.h"
 #include "gestyle/stylize/pipeline.h"
 #include "gestyle/stylize/stream_session.h"
 #include "gestyle/wire/fields.h"
@@ -726,6 +727,21 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
         return fail(s);
       }
       options.strength = request->strength();
+    }
+    absl::StatusOr<motion::RigOptions> rig =
+        wire::RigOptionsFromWire(request->rig(), "rig");
+    if (!rig.ok()) return fail(rig.status());
+    options.rig = *std::move(rig);
+    // The content's rig, checked here so that a skeleton no profile fits
+    // (or whose up axis cannot be told) is named as the content's.
+    if (absl::StatusOr<motion::RigInfo> info =
+            motion::DescribeRig(content->skeleton, options.rig);
+        !info.ok()) {
+      return fail(
+          absl::Status(info.status().code() == absl::StatusCode::kNotFound
+                           ? absl::StatusCode::kInvalidArgument
+                           : info.status().code(),
+                       absl::StrCat("content_bvh: ", info.status().message())));
     }
     absl::StatusOr<motion::Motion> result =
         stylize::StylizeOffline(*model_, **style, *content, options);

@@ -184,8 +184,10 @@ absl::Status StylizeReactor::ApplyConfig() {
   } else {
     if (absl::Status s = OpenSession(config, *settings); !s.ok()) return s;
     *response.mutable_ready() = wire::MakeStreamReady(
-        *settings, service_->model()->id(), session_->latency_frames());
+        *settings, service_->model()->id(), session_->latency_frames(),
+        rig_ ? &*rig_ : nullptr);
   }
+  quaternion_order_ = settings->quaternion_order;
   num_joints_ = settings->skeleton.num_joints();
   wire_to_joint_ = std::move(settings->wire_to_joint);
   frame_rotations_.assign(num_joints_, Eigen::Quaterniond::Identity());
@@ -221,6 +223,13 @@ absl::Status StylizeReactor::OpenSession(const v1::StreamConfig& config,
   }
   session_.emplace(*std::move(session));
   style_id_ = *std::move(style_id);
+  // The session bound the same rig already, so this cannot fail; it is
+  // resolved once per stream for the ready message.
+  if (absl::StatusOr<motion::RigInfo> rig =
+          motion::DescribeRig(settings.skeleton, settings.options.rig);
+      rig.ok()) {
+    rig_ = *std::move(rig);
+  }
   const stylize::StreamOptions& options = settings.options;
   LogEvent(
       "stream_start",
@@ -232,6 +241,7 @@ absl::Status StylizeReactor::OpenSession(const v1::StreamConfig& config,
        {"method", std::string(stylize::MethodName(options.method))},
        {"lookahead", static_cast<int64_t>(options.lookahead_tokens)},
        {"strength", static_cast<double>(options.strength)},
+       {"rig", rig_ ? rig_->binding.profile : std::string()},
        {"latency_frames", static_cast<int64_t>(session_->latency_frames())}});
   return absl::OkStatus();
 }
@@ -273,8 +283,9 @@ void StylizeReactor::ProcessBlock() {
   }
   absl::Status status;
   for (int64_t k = 0; k < count && status.ok(); ++k) {
-    const Eigen::Vector3d hips = wire::ReadFrame(
-        block, k, wire_to_joint_, absl::MakeSpan(frame_rotations_));
+    const Eigen::Vector3d hips =
+        wire::ReadFrame(block, k, wire_to_joint_,
+                        absl::MakeSpan(frame_rotations_), quaternion_order_);
     status = session_->Push(frame_rotations_, hips);
     if (!status.ok()) {
       status = absl::InvalidArgumentError(absl::StrCat(
@@ -359,7 +370,7 @@ void StylizeReactor::DrainSession(v1::PoseBlock* out) {
     out->add_time_codes(static_cast<double>(first_frame_ + frame.index) /
                         input_fps_);
     wire::AppendFrame(frame.rotations, frame.hips_translation, wire_to_joint_,
-                      out);
+                      out, quaternion_order_);
   }
 }
 

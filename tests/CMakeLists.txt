@@ -15,6 +15,10 @@ add_library(gestyle_testing_process STATIC testing/process.cc)
 target_link_libraries(gestyle_testing_process PUBLIC gestyle_testing
                       absl::status absl::statusor absl::strings)
 
+# Bundled clips re-expressed on other rigs (the retargeting tests).
+add_library(gestyle_testing_rig STATIC testing/rig_variants.cc)
+target_link_libraries(gestyle_testing_rig PUBLIC gestyle_testing gestyle_core)
+
 # One test binary per area keeps link time low on a 2-core machine.
 function(gestyle_test name)
   add_executable(${name} ${ARGN})
@@ -31,9 +35,12 @@ gestyle_test(gestyle_motion_test
   core/motion/pose_distance_test.cc
   core/motion/representation_test.cc
   core/motion/resample_test.cc
+  core/motion/rig_profiles_test.cc
+  core/motion/rig_test.cc
   core/motion/rotation_test.cc
   core/motion/skeleton_test.cc
 )
+target_link_libraries(gestyle_motion_test PRIVATE gestyle_testing_rig)
 
 gestyle_test(gestyle_model_test
   core/model/autoencoder_test.cc
@@ -49,10 +56,12 @@ gestyle_test(gestyle_model_test
 gestyle_test(gestyle_stylize_test
   core/stylize/anchor_test.cc
   core/stylize/pipeline_test.cc
+  core/stylize/rig_stylize_test.cc
   core/stylize/stream_session_test.cc
   core/stylize/style_test.cc
   core/stylize/transfer_test.cc
 )
+target_link_libraries(gestyle_stylize_test PRIVATE gestyle_testing_rig)
 
 # Runs the built `gestyle` tool as a user would.
 find_package(nlohmann_json 3 REQUIRED)
@@ -61,7 +70,8 @@ gestyle_test(gestyle_cli_test
   cli/eval_cli_test.cc
   cli/view_cli_test.cc
 )
-target_link_libraries(gestyle_cli_test PRIVATE nlohmann_json::nlohmann_json)
+target_link_libraries(gestyle_cli_test PRIVATE nlohmann_json::nlohmann_json
+                      gestyle_testing_rig)
 target_compile_definitions(gestyle_cli_test PRIVATE
   GESTYLE_CLI="$<TARGET_FILE:gestyle>")
 add_dependencies(gestyle_cli_test gestyle)
@@ -115,7 +125,8 @@ add_executable(gestyle_server_test
   server/style_registry_test.cc
 )
 target_link_libraries(gestyle_server_test PRIVATE gestyle_server_lib gestyle_client_lib
-                      gestyle_testing GTest::gtest_main GTest::gmock)
+                      gestyle_testing gestyle_testing_rig GTest::gtest_main
+                      GTest::gmock)
 target_compile_definitions(gestyle_server_test PRIVATE
   GESTYLE_EXPECTED_VERSION="${PROJECT_VERSION}")
 gtest_discover_tests(gestyle_server_test DISCOVERY_TIMEOUT 120

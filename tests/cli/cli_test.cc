@@ -14,12 +14,14 @@
 #include "gestyle/model/config.h"
 #include "gestyle/model/model.h"
 #include "gestyle/motion/bvh.h"
+#include "gestyle/motion/rig.h"
 #include "gestyle/stylize/transfer.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
 #include "testing/data.h"
 #include "testing/files.h"
+#include "testing/rig_variants.h"
 
 namespace gestyle {
 namespace {
@@ -67,6 +69,22 @@ class CliTest : public ::testing::Test {
 
   static std::string Clip(const std::string& name) {
     return testing::BundledClip(name).string();
+  }
+
+  // A bundled clip re-expressed on a Mixamo rig (testing/rig_variants.h),
+  // written to `file`; the variant in `*variant` if given.
+  std::string RigVariantFile(const std::string& file,
+                             const testing::RigVariantOptions& options,
+                             testing::RigVariant* variant = nullptr) const {
+    absl::StatusOr<motion::Motion> clip =
+        motion::ReadBvhFile(Clip("bye_normal_001"));
+    EXPECT_TRUE(clip.ok()) << clip.status();
+    const std::string path = Temp(file).string();
+    testing::RigVariant made = testing::MakeRigVariant(*clip, options);
+    const absl::Status s = motion::WriteBvhFile(made.motion, path);
+    EXPECT_TRUE(s.ok()) << s;
+    if (variant != nullptr) *variant = std::move(made);
+    return path;
   }
 
  private:
@@ -450,6 +468,193 @@ TEST_F(CliTest, InspectJsonDescribesABundledClip) {
   EXPECT_TRUE(j["model_profile"]["matches"].get<bool>());
   EXPECT_EQ(j["joints"][0]["name"].get<std::string>(), "joint_Root");
   EXPECT_EQ(j["joints"][1]["name"].get<std::string>(), "Hips");
+}
+
+// The model's own rig: nothing folded, joint_Root (above the Hips) passed
+// through, units and axes the model's.
+TEST_F(CliTest, InspectJsonShowsTheModelsOwnRig) {
+  const Result r = Gestyle({"inspect", Clip("bye_normal_001"), "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(r.out, nullptr, false);
+  ASSERT_FALSE(j.is_discarded()) << r.out;
+  const nlohmann::json& rig = j["rig"];
+  EXPECT_TRUE(rig["matches"].get<bool>());
+  EXPECT_EQ(rig["profile"], "bandai-namco-1");
+  EXPECT_EQ(rig["profile_source"], "detected");
+  EXPECT_TRUE(rig["is_model_rig"].get<bool>());
+  EXPECT_EQ(rig["units"], "cm");
+  EXPECT_EQ(rig["up"], "y");
+  ASSERT_EQ(rig["mapping"].size(), 21u);
+  EXPECT_EQ(rig["mapping"][0]["model_joint"], "Hips");
+  EXPECT_EQ(rig["mapping"][0]["rig_joint"], "Hips");
+  EXPECT_EQ(rig["passed_through"], nlohmann::json::array({"joint_Root"}));
+}
+
+TEST_F(CliTest, InspectShowsAForeignRigsProfileMappingUnitsAndUp) {
+  testing::RigVariant variant;
+  const std::string cm =
+      RigVariantFile("mixamo_cm.bvh", {.prefix = "mixamorig:"}, &variant);
+  const std::string passed = absl::StrCat(variant.fingers.size());
+  Result r = Gestyle({"inspect", cm});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out,
+              AllOf(HasSubstr("rig       mixamo (detected), cm (detected), "
+                              "y up (detected)"),
+                    HasSubstr("retargeted onto the model's skeleton"),
+                    HasSubstr("Spine          -> mixamorig:Spine  "
+                              "(folded: mixamorig:Spine1)"),
+                    HasSubstr("Chest          -> mixamorig:Spine2\n"),
+                    HasSubstr("(1 folded, " + passed + " passed through)")));
+
+  r = Gestyle({"inspect", cm, "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  nlohmann::json j = nlohmann::json::parse(r.out, nullptr, false);
+  ASSERT_FALSE(j.is_discarded()) << r.out;
+  EXPECT_FALSE(j["model_profile"]["matches"].get<bool>());
+  nlohmann::json rig = j["rig"];
+  EXPECT_EQ(rig["profile"], "mixamo");
+  EXPECT_FALSE(rig["is_model_rig"].get<bool>());
+  EXPECT_EQ(rig["units"], "cm");
+  EXPECT_EQ(rig["units_source"], "detected");
+  EXPECT_EQ(rig["up"], "y");
+  EXPECT_EQ(rig["up_source"], "detected");
+  EXPECT_GT(rig["rest_height"].get<double>(), 50);
+  EXPECT_EQ(rig["mapping"][0]["rig_joint"], "mixamorig:Hips");
+  EXPECT_EQ(rig["mapping"][1]["folded"],
+            nlohmann::json::array({"mixamorig:Spine1"}));
+  // The animated fingers keep their own motion.
+  EXPECT_EQ(rig["passed_through_count"].get<size_t>(), variant.fingers.size());
+  EXPECT_EQ(rig["passed_through"][0], "mixamorig:LeftHandIndex1");
+
+  // The same motion in metres and Z up.
+  const std::string m = RigVariantFile(
+      "mixamo_m.bvh", {.metres_z_up = true, .prefix = "mixamorig:"});
+  r = Gestyle({"inspect", m, "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  j = nlohmann::json::parse(r.out, nullptr, false);
+  ASSERT_FALSE(j.is_discarded()) << r.out;
+  EXPECT_EQ(j["rig"]["units"], "m");
+  EXPECT_EQ(j["rig"]["up"], "z");
+  EXPECT_LT(j["rig"]["rest_height"].get<double>(), 5);
+
+  // Overrides are shown as given.
+  r = Gestyle({"inspect", m, "--units", "cm", "--up", "z", "--rig", "mixamo"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("mixamo (given), cm (given), z up (given)"));
+}
+
+// Bandai's joints renamed as Mixamo's: its rest pose lies along X as the
+// model skeleton's does, so its frames are taken as the model's.
+TEST_F(CliTest, InspectOfARenamedDatasetRigTakesItsFramesAsTheModels) {
+  std::string text = ReadAll(Clip("bye_normal_001"));
+  for (const auto& [from, to] : ::gestyle::testing::MixamoNames()) {
+    const std::string joint = "JOINT " + from + "\n";
+    const std::string root = "ROOT " + from + "\n";
+    for (const std::string& key : {joint, root}) {
+      if (const size_t at = text.find(key); at != std::string::npos) {
+        text.replace(
+            at, key.size(),
+            key.substr(0, key.find(' ') + 1) + "mixamorig:" + to + "\n");
+      }
+    }
+  }
+  const fs::path renamed = Temp("renamed.bvh");
+  std::ofstream(renamed, std::ios::binary) << text;
+  Result r = Gestyle({"inspect", renamed.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out,
+              AllOf(HasSubstr("mixamo (detected), cm (the model's rig), y up "
+                              "(the model's rig)"),
+                    HasSubstr("laid out as the model skeleton's")));
+  r = Gestyle({"inspect", renamed.string(), "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("\"model_rest_pose\": true"));
+}
+
+TEST_F(CliTest, RigOptionsAreCheckedEverywhere) {
+  const std::string clip = Clip("bye_normal_001");
+  const std::string out = Temp("out.bvh").string();
+  const std::vector<std::vector<std::string>> commands = {
+      {"inspect", clip},
+      {"convert", clip, "-o", out},
+      {"stylize", "--random-init", "3", "--content", clip, "--style",
+       Clip("bye_happy_001"), "-o", out},
+      {"view", clip, "--plot", Temp("plot.svg").string()},
+  };
+  for (const std::vector<std::string>& command : commands) {
+    SCOPED_TRACE(command[0]);
+    std::vector<std::string> args = command;
+    args.insert(args.end(), {"--rig", "nosuch"});
+    Result r = Gestyle(args);
+    EXPECT_EQ(r.exit_code, 2) << r.out;
+    EXPECT_THAT(r.err, AllOf(HasSubstr("--rig"), HasSubstr("nosuch"),
+                             HasSubstr("mixamo")));
+    args = command;
+    args.insert(args.end(), {"--units", "km"});
+    r = Gestyle(args);
+    EXPECT_EQ(r.exit_code, 2) << r.out;
+    EXPECT_THAT(r.err, HasSubstr("--units: unknown units \"km\""));
+    // A profile the clip does not fit: bad input.
+    args = command;
+    args.insert(args.end(), {"--rig", "smpl"});
+    r = Gestyle(args);
+    EXPECT_EQ(r.exit_code, 1) << r.out;
+    EXPECT_THAT(r.err, HasSubstr("smpl"));
+  }
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_FALSE(fs::exists(Temp("plot.svg")));
+}
+
+TEST_F(CliTest, RigFromAProfileFile) {
+  const std::string clip = RigVariantFile("custom.bvh", {.prefix = "studio:"});
+  // The variant's Mixamo names, under a profile of our own.
+  const std::vector<std::string> rig_names = {
+      "Hips",        "Spine",         "Spine2",   "Neck",
+      "Head",        "LeftShoulder",  "LeftArm",  "LeftForeArm",
+      "LeftHand",    "RightShoulder", "RightArm", "RightForeArm",
+      "RightHand",   "LeftUpLeg",     "LeftLeg",  "LeftFoot",
+      "LeftToeBase", "RightUpLeg",    "RightLeg", "RightFoot",
+      "RightToeBase"};
+  nlohmann::json joints;
+  const auto model_names = motion::ModelJointNames();
+  for (size_t k = 0; k < model_names.size(); ++k) {
+    joints[std::string(model_names[k])] = rig_names[k];
+  }
+  const fs::path profile = Temp("studio.json");
+  std::ofstream(profile) << nlohmann::json{
+      {"name", "studio"},
+      {"joints", joints}}.dump();
+  Result r = Gestyle({"inspect", clip, "--rig", profile.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("rig       studio (given), cm (detected)"));
+
+  // A file that is not a profile is bad input, named.
+  const fs::path bad = Temp("bad.json");
+  std::ofstream(bad) << "{\"name\": \"x\"}";
+  r = Gestyle({"inspect", clip, "--rig", bad.string()});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr(bad.string()));
+}
+
+TEST_F(CliTest, StylizeAndConvertAForeignRigClip) {
+  const std::string clip = RigVariantFile(
+      "mixamo_m.bvh", {.metres_z_up = true, .prefix = "mixamorig:"});
+  const std::string out = Temp("out.bvh").string();
+  Result r = Gestyle({"stylize", "--random-init", "3", "--content", clip,
+                      "--style", Clip("bye_happy_001"), "-o", out});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out,
+              HasSubstr("rig       mixamo (detected), m (detected), z up "
+                        "(detected)"));
+  absl::StatusOr<motion::Motion> in = motion::ReadBvhFile(clip);
+  absl::StatusOr<motion::Motion> stylized = motion::ReadBvhFile(out);
+  ASSERT_TRUE(in.ok() && stylized.ok());
+  // Written back on the clip's own rig.
+  EXPECT_TRUE(stylized->skeleton.SameStructure(in->skeleton));
+
+  r = Gestyle({"convert", clip, "--fps", "60", "-o", Temp("60.bvh").string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("rig       mixamo (detected), m (detected)"));
 }
 
 TEST_F(CliTest, ConvertResamplesTo60Fps) {

@@ -13,11 +13,14 @@
 #include <string>
 #include <vector>
 
+#include "gestyle/motion/bvh.h"
+#include "gestyle/motion/kinematics.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
 #include "testing/data.h"
 #include "testing/files.h"
+#include "testing/rig_variants.h"
 
 namespace gestyle {
 namespace {
@@ -57,8 +60,8 @@ class ViewCliTest : public ::testing::Test {
     return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   }
 
-  // The motions the page embeds, without their BVH text.
-  nlohmann::json Motions(const fs::path& page) const {
+  // The motions the page embeds, without their BVH text unless `keep_bvh`.
+  nlohmann::json Motions(const fs::path& page, bool keep_bvh = false) const {
     const std::string html = ReadAll(page);
     const std::size_t begin = html.find(kOpen);
     EXPECT_NE(begin, std::string::npos) << html.substr(0, 200);
@@ -66,7 +69,9 @@ class ViewCliTest : public ::testing::Test {
     const std::size_t from = begin + std::strlen(kOpen);
     nlohmann::json data = nlohmann::json::parse(
         html.substr(from, html.find("</script>", from) - from));
-    for (nlohmann::json& m : data["motions"]) m.erase("bvh");
+    if (!keep_bvh) {
+      for (nlohmann::json& m : data["motions"]) m.erase("bvh");
+    }
     return data["motions"];
   }
 
@@ -176,6 +181,83 @@ TEST_F(ViewCliTest, StyleUsageErrors) {
             2);
   EXPECT_THAT(err, HasSubstr("--style-labels has 2 labels for 1 --style"));
   EXPECT_FALSE(fs::exists(page));
+}
+
+// The coordinates of the plot's polyline, x and y of each point.
+std::vector<double> PlotPoints(const std::string& svg) {
+  std::vector<double> out;
+  const std::string key = "points=\"";
+  const size_t from = svg.find(key);
+  if (from == std::string::npos) return out;
+  const size_t begin = from + key.size();
+  std::istringstream in(svg.substr(begin, svg.find('"', begin) - begin));
+  std::string point;
+  while (in >> point) {
+    const size_t comma = point.find(',');
+    out.push_back(std::stod(point.substr(0, comma)));
+    out.push_back(std::stod(point.substr(comma + 1)));
+  }
+  return out;
+}
+
+// The viewer and the plot take every motion in centimetres and Y up: a
+// clip in metres and Z up is turned into that world from its rig, so its
+// joints stand where the motion's do in centimetres, Y up.
+TEST_F(ViewCliTest, AMetresZUpRigIsShownInCentimetresYUp) {
+  absl::StatusOr<motion::Motion> clip =
+      motion::ReadBvhFile(Clip("bye_normal_001"));
+  ASSERT_TRUE(clip.ok()) << clip.status();
+  const testing::RigVariant mz = testing::MakeRigVariant(
+      *clip, {.metres_z_up = true, .prefix = "mixamorig:"});
+  const fs::path mz_file = dir_ / "mz.bvh";
+  ASSERT_TRUE(motion::WriteBvhFile(mz.motion, mz_file.string()).ok());
+
+  const fs::path page = dir_ / "view.html";
+  std::string out, err;
+  ASSERT_EQ(View({mz_file.string(), "-o", page.string()}, &out, &err), 0)
+      << err;
+  const nlohmann::json motions = Motions(page, /*keep_bvh=*/true);
+  ASSERT_EQ(motions.size(), 1u);
+  EXPECT_EQ(
+      motions[0]["rig"],
+      nlohmann::json({{"profile", "mixamo"}, {"units", "m"}, {"up", "z"}}));
+  absl::StatusOr<motion::Motion> shown =
+      motion::ParseBvh(motions[0]["bvh"].get<std::string>(), "page");
+  ASSERT_TRUE(shown.ok()) << shown.status();
+  const std::vector<Eigen::Vector3d> got = motion::GlobalPositions(*shown);
+  const std::vector<Eigen::Vector3d> want =
+      testing::PositionsInOriginalWorld(mz, mz.motion);
+  ASSERT_EQ(got.size(), want.size());
+  double worst = 0;
+  for (size_t i = 0; i < got.size(); ++i) {
+    worst = std::max(worst, (got[i] - want[i]).norm());
+  }
+  EXPECT_LT(worst, 1e-3) << "cm";
+  // The plot's distances are in metres either way: the clip's plot is that
+  // of the page's motion, which is in centimetres.
+  const fs::path shown_file = dir_ / "shown.bvh";
+  ASSERT_TRUE(motion::WriteBvhFile(*shown, shown_file.string()).ok());
+  const fs::path shown_plot = dir_ / "shown.svg", mz_plot = dir_ / "mz.svg";
+  for (const auto& [file, plot] :
+       {std::pair(shown_file, shown_plot), std::pair(mz_file, mz_plot)}) {
+    ASSERT_EQ(View({file.string(), "--labels", "clip", "--plot", plot.string()},
+                   &out, &err),
+              0)
+        << err;
+  }
+  const std::vector<double> want_points = PlotPoints(ReadAll(shown_plot));
+  const std::vector<double> got_points = PlotPoints(ReadAll(mz_plot));
+  ASSERT_EQ(got_points.size(), 2u * static_cast<size_t>(mz.motion.num_frames));
+  ASSERT_EQ(got_points.size(), want_points.size());
+  for (size_t i = 0; i < got_points.size(); ++i) {
+    EXPECT_NEAR(got_points[i], want_points[i], 0.011) << i;
+  }
+
+  // A rig asked for must fit.
+  EXPECT_EQ(View({mz_file.string(), "-o", page.string(), "--rig", "smpl"}, &out,
+                 &err),
+            1);
+  EXPECT_THAT(err, HasSubstr(mz_file.string()));
 }
 
 }  // namespace

@@ -8,12 +8,13 @@ add_executable(gestyle_client_test
   ghz_report_test.cc
   latency_test.cc
   resume_test.cc
+  rig_flags_test.cc
   server_metrics_test.cc
   style_library_test.cc
   wire_test.cc
 )
 target_link_libraries(gestyle_client_test PRIVATE gestyle_client_lib
-  gestyle_testing GTest::gtest_main GTest::gmock)
+  gestyle_testing nlohmann_json::nlohmann_json GTest::gtest_main GTest::gmock)
 gtest_discover_tests(gestyle_client_test DISCOVERY_TIMEOUT 120
                      PROPERTIES LABELS client)
 
@@ -29,8 +30,9 @@ if(TARGET gestyle-server)
     GESTYLE_PYTHON="${GESTYLE_PYTHON}"
     GESTYLE_PYTHON_CLIENT_DIR="${GESTYLE_PYTHON_CLIENT_DIR}")
   target_link_libraries(gestyle_client_integration_test PRIVATE gestyle_core
-    gestyle_testing gestyle_testing_process nlohmann_json::nlohmann_json absl::status absl::statusor
-    absl::strings GTest::gtest_main GTest::gmock)
+    gestyle_testing gestyle_testing_process gestyle_testing_rig
+    nlohmann_json::nlohmann_json absl::status absl::statusor absl::strings
+    GTest::gtest_main GTest::gmock)
   # The test runs these; building it builds them.
   add_dependencies(gestyle_client_integration_test gestyle-server gestyle-client)
   if(TARGET gestyle_python_client)

@@ -17,7 +17,9 @@
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
 #include "testing/data.h"
+#include "testing/files.h"
 #include "testing/process.h"
+#include "testing/rig_variants.h"
 
 namespace gestyle::testing {
 namespace {
@@ -138,6 +140,60 @@ TEST_F(ClientIntegrationTest, StylizeOutputDoesNotDependOnChunking) {
   const motion::Motion b = ReadClip(Path("many.bvh"));
   ASSERT_EQ(a.num_frames, b.num_frames);
   EXPECT_LT(MaxRotationDifference(a, b), 1e-4);
+}
+
+// --quaternion-order only changes the wire: the clip written is the same.
+TEST_F(ClientIntegrationTest, StylizeOutputDoesNotDependOnQuaternionOrder) {
+  const std::string content_path = BundledClip("bye_normal_001").string();
+  const std::string style = BundledClip("bye_old_001").string();
+  const ProcessResult wxyz =
+      Client({"stylize", "--in", content_path, "--style-bvh", style,
+              "--lookahead", "2", "-o", Path("wxyz.bvh")});
+  ASSERT_EQ(wxyz.exit_code, 0) << Describe(wxyz);
+  const ProcessResult xyzw = Client(
+      {"stylize", "--in", content_path, "--style-bvh", style, "--lookahead",
+       "2", "--quaternion-order", "xyzw", "-o", Path("xyzw.bvh")});
+  ASSERT_EQ(xyzw.exit_code, 0) << Describe(xyzw);
+  EXPECT_EQ(ReadAll(Path("xyzw.bvh")), ReadAll(Path("wxyz.bvh")));
+  EXPECT_THAT(xyzw.out, HasSubstr("rig bandai-namco-1 (cm, y up)"));
+}
+
+// A clip on a Mixamo rig in metres and Z up (testing/rig_variants.h)
+// streams on its own skeleton and comes back on it.
+TEST_F(ClientIntegrationTest, StylizeAForeignRigClip) {
+  const motion::Motion bandai =
+      ReadClip(BundledClip("bye_normal_001").string());
+  const RigVariant variant =
+      MakeRigVariant(bandai, {.metres_z_up = true, .prefix = "mixamorig:"});
+  const std::string in = Path("mixamo.bvh");
+  ASSERT_TRUE(motion::WriteBvhFile(variant.motion, in).ok());
+  const std::string style = BundledClip("bye_old_001").string();
+  ProcessResult r = Client({"stylize", "--in", in, "--style-bvh", style,
+                            "--lookahead", "20", "-o", Path("out.bvh")});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  EXPECT_THAT(r.out, HasSubstr("rig mixamo (m, z up)"));
+  const motion::Motion out = ReadClip(Path("out.bvh"));
+  const motion::Motion content = ReadClip(in);
+  EXPECT_TRUE(out.skeleton.SameStructure(content.skeleton));
+  // Joints outside the model keep the content's rotations.
+  for (int j : variant.fingers) {
+    for (int f = 0; f < out.num_frames; f += 10) {
+      ASSERT_LT(out.rotation(f, j).angularDistance(content.rotation(f, j)),
+                1e-5)
+          << content.skeleton.joint(j).name << " frame " << f;
+    }
+  }
+  EXPECT_GT(MaxRotationDifference(out, content), 1e-3);
+
+  // A profile the clip does not fit, and a bad value.
+  r = Client({"stylize", "--in", in, "--style-bvh", style, "--rig", "smpl",
+              "-o", Path("smpl.bvh")});
+  EXPECT_EQ(r.exit_code, 1) << Describe(r);
+  EXPECT_THAT(r.err, HasSubstr("smpl"));
+  r = Client({"stylize", "--in", in, "--style-bvh", style, "--up", "sideways",
+              "-o", Path("bad.bvh")});
+  EXPECT_EQ(r.exit_code, 2) << Describe(r);
+  EXPECT_THAT(r.err, HasSubstr("--up"));
 }
 
 TEST_F(ClientIntegrationTest, RealtimeStylizeIsPacedAtTheClipRate) {

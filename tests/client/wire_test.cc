@@ -100,6 +100,56 @@ TEST(ToWireTest, RefusesClipsWithoutHipsOrFrames) {
   EXPECT_THAT(ToWire(clip).status().message(), HasSubstr("Hips"));
 }
 
+// A stream in xyzw whose Hips is another joint than one named Hips: what
+// ToWire packs, Assemble puts back.
+TEST(ToWireTest, XyzwAndAnotherHipsJointRoundTripThroughAssemble) {
+  motion::Motion clip = Bundled("bye_normal_001");
+  std::vector<motion::Joint> joints = clip.skeleton.joints();
+  for (motion::Joint& j : joints) {
+    if (j.name == "Hips") j.name = "mixamorig:Hips";
+  }
+  clip.skeleton = motion::Skeleton(joints);
+  const int hips = *clip.skeleton.Find("mixamorig:Hips");
+  const WireLayout layout = {.hips = hips,
+                             .quaternion_order = v1::QUATERNION_ORDER_XYZW};
+  absl::StatusOr<WireClip> wire = ToWire(clip, layout);
+  ASSERT_TRUE(wire.ok()) << wire.status();
+  const int n = clip.num_joints();
+  const int f = clip.num_frames / 2;
+  const Eigen::Quaterniond q = clip.rotation(f, 5).normalized();
+  const float* r = &wire->rotations[(f * n + 5) * 4];
+  EXPECT_FLOAT_EQ(r[0], static_cast<float>(q.x()));
+  EXPECT_FLOAT_EQ(r[3], static_cast<float>(q.w()));
+  EXPECT_FLOAT_EQ(wire->hips_translations[f * 3 + 1],
+                  static_cast<float>(clip.translation(f, hips).y()));
+
+  // The output, sent back as it was packed.
+  v1::PoseBlock block;
+  AppendFrames(*wire, 0, clip.num_frames, &block);
+  OutputCollector c(n, clip.num_frames);
+  ASSERT_TRUE(c.Add(block).ok());
+  std::vector<int> identity(n);
+  for (int j = 0; j < n; ++j) identity[j] = j;
+  absl::StatusOr<motion::Motion> out = c.Assemble(clip, identity, layout);
+  ASSERT_TRUE(out.ok()) << out.status();
+  for (int g = 0; g < clip.num_frames; g += 11) {
+    for (int j = 0; j < n; ++j) {
+      ASSERT_LT(out->rotation(g, j).angularDistance(clip.rotation(g, j)), 1e-6)
+          << g << " " << j;
+    }
+    ASSERT_TRUE(
+        out->translation(g, hips).isApprox(clip.translation(g, hips), 1e-6));
+  }
+  // Read as wxyz, the same floats are other rotations.
+  absl::StatusOr<motion::Motion> misread =
+      c.Assemble(clip, identity, {.hips = hips});
+  ASSERT_TRUE(misread.ok()) << misread.status();
+  EXPECT_GT(misread->rotation(f, 5).angularDistance(clip.rotation(f, 5)), 1e-3);
+
+  EXPECT_THAT(ToWire(clip, {.hips = n}).status().message(),
+              HasSubstr("no joint"));
+}
+
 TEST(AppendFramesTest, LoopsTheClip) {
   const motion::Motion clip = Bundled("bye_normal_001");
   absl::StatusOr<WireClip> wire = ToWire(clip);

@@ -1,5 +1,6 @@
 #include "service.h"
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <condition_variable>
@@ -22,6 +23,7 @@
 #include "gtest/gtest.h"
 #include "server_fixture.h"
 #include "style_id.h"
+#include "testing/rig_variants.h"
 
 namespace gestyle::server {
 namespace {
@@ -684,6 +686,17 @@ TEST_F(ServiceTest, BadConfigsAreRefusedNamingTheField) {
       {"NaN strength",
        [](v1::StreamConfig* c) { c->set_strength(std::nanf("")); },
        grpc::StatusCode::INVALID_ARGUMENT, "config.strength"},
+      {"rig units",
+       [](v1::StreamConfig* c) { c->mutable_rig()->set_units("km"); },
+       grpc::StatusCode::INVALID_ARGUMENT, "config.rig.units: "},
+      {"rig profile the skeleton does not fit",
+       [](v1::StreamConfig* c) { c->mutable_rig()->set_profile("smpl"); },
+       grpc::StatusCode::INVALID_ARGUMENT, "config.skeleton_bvh: "},
+      {"quaternion order",
+       [](v1::StreamConfig* c) {
+         c->set_quaternion_order(static_cast<v1::QuaternionOrder>(9));
+       },
+       grpc::StatusCode::INVALID_ARGUMENT, "config.quaternion_order: "},
       {"style id of 16 digits (a name nobody has)",
        [](v1::StreamConfig* c) { c->set_style_id("00000000000000ff"); },
        grpc::StatusCode::NOT_FOUND, "config.style_id"},
@@ -741,6 +754,160 @@ TEST_F(ServiceTest, NonUnitQuaternionNamesFrameAndJoint) {
   EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(s.error_message(), HasSubstr("frame 2"));
   EXPECT_THAT(s.error_message(), HasSubstr("Hand_L"));
+}
+
+// `block` with each rotation's w moved after its x, y, z.
+v1::PoseBlock ToXyzw(v1::PoseBlock block) {
+  float* r = block.mutable_rotations()->mutable_data();
+  for (int i = 0; i < block.rotations_size(); i += 4) {
+    std::rotate(r + i, r + i + 1, r + i + 4);
+  }
+  return block;
+}
+
+// Output rotations of a whole stream of `content` (blocks of 5 frames,
+// reordered to xyzw when `config` asks for it); its ready in `*ready`.
+std::vector<float> StreamClip(v1::GestyleService::Stub* stub,
+                              const v1::StreamConfig& config,
+                              const motion::Motion& content,
+                              v1::StreamReady* ready) {
+  StreamClient client(stub);
+  EXPECT_TRUE(client.Configure(config, ready));
+  for (int f = 0; f < content.num_frames; f += 5) {
+    const v1::PoseBlock block =
+        MakeBlock(content, f, std::min(5, content.num_frames - f));
+    EXPECT_TRUE(client.Send(
+        config.quaternion_order() == v1::QUATERNION_ORDER_XYZW ? ToXyzw(block)
+                                                               : block));
+  }
+  const grpc::Status s = client.Close();
+  EXPECT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(static_cast<int>(client.indices().size()), content.num_frames);
+  return client.rotations();
+}
+
+// xyzw in, xyzw out: the same stream as wxyz, each rotation reordered.
+TEST_F(ServiceTest, QuaternionOrderXyzwStreamsTheSameRotationsReordered) {
+  v1::StreamReady wxyz_ready, xyzw_ready;
+  const std::vector<float> wxyz =
+      StreamClip(stub_.get(), Config(20), content_, &wxyz_ready);
+  v1::StreamConfig config = Config(20);
+  config.set_quaternion_order(v1::QUATERNION_ORDER_XYZW);
+  const std::vector<float> xyzw =
+      StreamClip(stub_.get(), config, content_, &xyzw_ready);
+  EXPECT_EQ(wxyz_ready.quaternion_order(), v1::QUATERNION_ORDER_WXYZ);
+  EXPECT_EQ(xyzw_ready.quaternion_order(), v1::QUATERNION_ORDER_XYZW);
+  ASSERT_EQ(xyzw.size(), wxyz.size());
+  ASSERT_EQ(wxyz.size(), static_cast<size_t>(content_.num_frames) *
+                             content_.num_joints() * 4);
+  for (size_t i = 0; i < wxyz.size(); i += 4) {
+    ASSERT_EQ(xyzw[i + 3], wxyz[i]) << "rotation " << i / 4;
+    for (int a = 0; a < 3; ++a) {
+      ASSERT_EQ(xyzw[i + a], wxyz[i + 1 + a]) << "rotation " << i / 4;
+    }
+  }
+  // The stylized motion, not the input echoed.
+  EXPECT_GT(WorstAngle(wxyz, content_), 1e-3);
+}
+
+TEST_F(ServiceTest, ReadyStatesTheRigInEffect) {
+  StreamClient client(stub_.get());
+  v1::StreamReady ready;
+  ASSERT_TRUE(client.Configure(Config(0), &ready));
+  EXPECT_EQ(ready.rig().profile(), "bandai-namco-1");
+  EXPECT_EQ(ready.rig().units(), "cm");
+  EXPECT_EQ(ready.rig().up(), "y");
+
+  grpc::ClientContext ctx;
+  v1::ModelInfo info;
+  ASSERT_TRUE(stub_->GetModelInfo(&ctx, {}, &info).ok());
+  EXPECT_THAT(info.rig_profiles(), ::testing::Contains("mixamo"));
+  EXPECT_EQ(info.rig_profiles(0), "bandai-namco-1");
+}
+
+// A StylizeClip's rig options are checked as the request's fields, and a
+// content skeleton the rig does not fit is the content's argument.
+TEST_F(ServiceTest, StylizeClipRigErrorsNameTheField) {
+  const struct {
+    const char* name;
+    void (*mutate)(v1::RigOptions*);
+    const char* field;
+    const char* message;
+  } cases[] = {
+      {"units", [](v1::RigOptions* r) { r->set_units("km"); }, "rig.units",
+       "rig.units: unknown units \"km\""},
+      {"up", [](v1::RigOptions* r) { r->set_up("w"); }, "rig.up",
+       "rig.up: unknown up axis \"w\""},
+      // Never read as a file.
+      {"path", [](v1::RigOptions* r) { r->set_profile("/etc/hostname"); },
+       "rig.profile", "rig.profile: unknown rig profile \"/etc/hostname\""},
+      {"json", [](v1::RigOptions* r) { r->set_profile("{\"joints\": 3}"); },
+       "rig.profile", "rig.profile: "},
+      {"profile the content does not fit",
+       [](v1::RigOptions* r) { r->set_profile("smpl"); }, "content_bvh",
+       "content_bvh: "},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.name);
+    grpc::ClientContext ctx;
+    v1::StylizeClipRequest req;
+    req.set_style_id(style_id_);
+    req.set_content_bvh(content_text_);
+    c.mutate(req.mutable_rig());
+    v1::StylizeClipResponse resp;
+    const grpc::Status s = stub_->StylizeClip(&ctx, req, &resp);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_THAT(s.error_message(), ::testing::StartsWith(c.message));
+    std::optional<google::rpc::BadRequest> bad = BadRequestOf(s);
+    ASSERT_TRUE(bad.has_value()) << s.error_message();
+    EXPECT_EQ(bad->field_violations(0).field(), c.field);
+  }
+}
+
+// A clip on a Mixamo rig (testing/rig_variants.h) streams, on its own
+// skeleton and in xyzw, as StylizeClip stylizes it.
+TEST_F(ServiceTest, AForeignRigStreamsAsStylizeClipStylizesIt) {
+  const std::string variant_text =
+      motion::WriteBvh(gestyle::testing::MakeRigVariant(content_).motion);
+  absl::StatusOr<motion::Motion> variant =
+      motion::ParseBvh(variant_text, "variant");
+  ASSERT_TRUE(variant.ok()) << variant.status();
+
+  grpc::ClientContext ctx;
+  v1::StylizeClipRequest req;
+  req.set_style_id(style_id_);
+  req.set_content_bvh(variant_text);
+  v1::StylizeClipResponse resp;
+  const grpc::Status s = stub_->StylizeClip(&ctx, req, &resp);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  absl::StatusOr<motion::Motion> offline =
+      motion::ParseBvh(resp.result_bvh(), "result");
+  ASSERT_TRUE(offline.ok()) << offline.status();
+  EXPECT_TRUE(offline->skeleton.SameStructure(variant->skeleton));
+
+  v1::StreamConfig config = Config(20);
+  config.set_skeleton_bvh(SkeletonOnly(variant_text));
+  config.set_quaternion_order(v1::QUATERNION_ORDER_XYZW);
+  v1::StreamReady ready;
+  const std::vector<float> streamed =
+      StreamClip(stub_.get(), config, *variant, &ready);
+  EXPECT_EQ(ready.rig().profile(), "mixamo");
+  EXPECT_EQ(ready.rig().units(), "cm");
+  ASSERT_EQ(streamed.size(), static_cast<size_t>(variant->num_frames) *
+                                 variant->num_joints() * 4);
+  double worst = 0;
+  const int J = variant->num_joints();
+  for (int f = 0; f < variant->num_frames; ++f) {
+    for (int j = 0; j < J; ++j) {
+      const float* q = &streamed[(static_cast<size_t>(f) * J + j) * 4];
+      const Eigen::Quaterniond got(q[3], q[0], q[1], q[2]);
+      worst = std::max(worst, motion::GeodesicAngle(got.normalized(),
+                                                    offline->rotation(f, j)));
+    }
+  }
+  // The BVH's Euler channels round to 1e-6 degrees; the stream equals the
+  // offline result to 1e-4 rad.
+  EXPECT_LE(worst, 1e-4);
 }
 
 TEST_F(ServiceTest, StylizeClipMatchesOffline) {
@@ -970,7 +1137,9 @@ TEST_F(ServiceTest, StylizeClipWithAnInlineLibrary) {
       {"id and library",
        [](v1::StylizeClipRequest* r, const std::string& id) {
          r->set_style_id(id);
-         r->add_style_library_bvh("x");
+         // (A std::string: GCC 12 warns falsely (-Wrestrict) on the literal
+         // once inlined here.)
+         r->add_style_library_bvh(std::string(1, 'x'));
        },
        "exactly one"},
       {"neither", [](v1::StylizeClipRequest*, const std::string&) {},

@@ -15,8 +15,10 @@
 #include "gestyle/model/tokens.h"
 #include "gestyle/model/transformer.h"
 #include "gestyle/motion/kinematics.h"
+#include "gestyle/motion/reference_skeleton.h"
 #include "gestyle/motion/representation.h"
 #include "gestyle/motion/resample.h"
+#include "gestyle/motion/rig.h"
 #include "gestyle/stylize/anchor.h"
 #include "gestyle/stylize/transfer.h"
 
@@ -94,17 +96,11 @@ absl::Status TransferTokens(const model::Model& model, const Style& style,
   return absl::OkStatus();
 }
 
-}  // namespace
-
-absl::StatusOr<motion::Motion> StylizeOffline(const model::Model& model,
-                                              const Style& style,
-                                              const motion::Motion& content,
-                                              const StylizeOptions& options) {
-  if (absl::Status s = CheckTransferArguments(
-          &model, &style, options.lookahead_tokens, "stylize");
-      !s.ok()) {
-    return s;
-  }
+// StylizeOffline for a clip on the model's own rig (the Bandai profile).
+absl::StatusOr<motion::Motion> StylizeModelRig(const model::Model& model,
+                                               const Style& style,
+                                               const motion::Motion& content,
+                                               const StylizeOptions& options) {
   if (absl::Status s = content.skeleton.Validate(); !s.ok()) {
     return ContentError(s);
   }
@@ -278,6 +274,35 @@ absl::StatusOr<motion::Motion> StylizeOffline(const model::Model& model,
                   translations);
   }
   return out;
+}
+
+}  // namespace
+
+absl::StatusOr<motion::Motion> StylizeOffline(const model::Model& model,
+                                              const Style& style,
+                                              const motion::Motion& content,
+                                              const StylizeOptions& options) {
+  if (absl::Status s = CheckTransferArguments(
+          &model, &style, options.lookahead_tokens, "stylize");
+      !s.ok()) {
+    return s;
+  }
+  absl::StatusOr<motion::RigInfo> rig =
+      motion::DescribeRig(content.skeleton, options.rig);
+  if (!rig.ok()) return ContentError(rig.status());
+  if (rig->is_model_rig) {
+    return StylizeModelRig(model, style, content, options);
+  }
+  absl::StatusOr<motion::Retargeter> retargeter = motion::Retargeter::Create(
+      content.skeleton, *rig, motion::BandaiReferenceSkeleton(),
+      model.reference());
+  if (!retargeter.ok()) return ContentError(retargeter.status());
+  absl::StatusOr<motion::Motion> on_model = retargeter->ToModel(content);
+  if (!on_model.ok()) return ContentError(on_model.status());
+  absl::StatusOr<motion::Motion> stylized =
+      StylizeModelRig(model, style, *on_model, options);
+  if (!stylized.ok()) return stylized.status();
+  return retargeter->FromModel(*stylized, content);
 }
 
 }  // namespace gestyle::stylize

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <memory>
 #include <utility>
 #include <vector>
 
@@ -17,8 +18,10 @@
 #include "gestyle/model/streaming.h"
 #include "gestyle/model/tokens.h"
 #include "gestyle/model/transformer.h"
+#include "gestyle/motion/reference_skeleton.h"
 #include "gestyle/motion/representation.h"
 #include "gestyle/motion/resample.h"
+#include "gestyle/motion/rig.h"
 #include "gestyle/stylize/anchor.h"
 #include "gestyle/stylize/pipeline.h"
 #include "gestyle/stylize/transfer.h"
@@ -126,6 +129,62 @@ int ModelLatencyFrames(int lookahead_tokens) {
 // then gives one raw token, one transferred token, two merged latents and
 // eight decoded frames, so every product has a useful width.
 
+// A stream on another rig than the model's: its frames are retargeted onto
+// the model skeleton (the proxy the State runs on) as they come in, and the
+// output back onto the rig as it is popped, against the input frame it was
+// made from (for the joints outside the model and the folded ones).
+struct RigStage {
+  explicit RigStage(motion::Retargeter r) : retargeter(std::move(r)) {}
+
+  motion::Retargeter retargeter;
+  int joints = 0;  // rig joints
+  int hips = 0;    // the rig's Hips joint
+  // Input frames not yet popped (ring): normalised rotations, Hips
+  // translation.
+  std::vector<Quaterniond> content;
+  std::vector<Vector3d> content_hips;
+  int64_t capacity = 0;
+  // The rig's offsets as translations (the Hips' set per frame), the
+  // proxy pose, and the output pose.
+  std::vector<Vector3d> translations;
+  std::vector<Quaterniond> model_rotations;
+  std::vector<Vector3d> model_translations;
+  std::vector<Quaterniond> out_rotations;
+  std::vector<Vector3d> out_translations;
+
+  void Allocate(int64_t max_pending) {
+    const motion::Skeleton& rig = retargeter.rig();
+    joints = rig.num_joints();
+    hips = retargeter.info().binding.joint[0];
+    capacity = max_pending + 1;
+    content.assign(static_cast<size_t>(capacity * joints),
+                   Quaterniond::Identity());
+    content_hips.assign(static_cast<size_t>(capacity), Vector3d::Zero());
+    translations.resize(joints);
+    for (int j = 0; j < joints; ++j) translations[j] = rig.joint(j).offset;
+    const int proxy_joints = retargeter.proxy().num_joints();
+    model_rotations.assign(proxy_joints, Quaterniond::Identity());
+    model_translations.resize(proxy_joints);
+    for (int j = 0; j < proxy_joints; ++j) {
+      model_translations[j] = retargeter.proxy().joint(j).offset;
+    }
+    out_rotations.assign(joints, Quaterniond::Identity());
+    out_translations = translations;
+  }
+  Quaterniond* Content(int64_t i) {
+    return content.data() + (i % capacity) * joints;
+  }
+  std::vector<int64_t> Capacities() const {
+    return {static_cast<int64_t>(content.capacity()),
+            static_cast<int64_t>(content_hips.capacity()),
+            static_cast<int64_t>(translations.capacity()),
+            static_cast<int64_t>(model_rotations.capacity()),
+            static_cast<int64_t>(model_translations.capacity()),
+            static_cast<int64_t>(out_rotations.capacity()),
+            static_cast<int64_t>(out_translations.capacity())};
+  }
+};
+
 struct StreamSession::State {
   // Model frames pushed to the encoder at once: one token stride, or the
   // start padding with the first token stride of content.
@@ -169,6 +228,10 @@ struct StreamSession::State {
   int64_t max_pending = 0;
   // Absolute position of content token 0 (StreamOptions::start_frame).
   int64_t first_token_position = 0;
+
+  // Set for a stream on another rig than the model's: `skeleton` is then
+  // its proxy.
+  std::unique_ptr<RigStage> rig;
 
   TokenTransfer transfer;
   motion::RepresentationEncoder encoder;
@@ -378,6 +441,9 @@ std::vector<int64_t> StreamSession::State::Capacities() const {
   };
   for (const Mat* m : {&staged, &merged_staged}) c.push_back(m->size());
   c.push_back(transferred_token.size());
+  if (rig != nullptr) {
+    for (int64_t r : rig->Capacities()) c.push_back(r);
+  }
   return c;
 }
 
@@ -608,14 +674,33 @@ absl::StatusOr<StreamSession> StreamSession::Create(
     return absl::InvalidArgumentError(
         absl::StrCat("stream session: skeleton: ", s.message()));
   }
+  absl::StatusOr<motion::RigInfo> rig =
+      motion::DescribeRig(skeleton, options.rig);
+  if (!rig.ok()) {
+    return absl::Status(
+        rig.status().code(),
+        absl::StrCat("stream session: skeleton: ", rig.status().message()));
+  }
+  std::unique_ptr<RigStage> rig_stage;
+  if (!rig->is_model_rig) {
+    absl::StatusOr<motion::Retargeter> retargeter = motion::Retargeter::Create(
+        skeleton, *rig, motion::BandaiReferenceSkeleton(), model->reference());
+    if (!retargeter.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "stream session: skeleton: ", retargeter.status().message()));
+    }
+    rig_stage = std::make_unique<RigStage>(*std::move(retargeter));
+  }
+  const motion::Skeleton& model_skeleton =
+      rig_stage != nullptr ? rig_stage->retargeter.proxy() : skeleton;
   absl::StatusOr<motion::ProfileBinding> binding =
-      motion::ProfileBinding::Bind(skeleton);
+      motion::ProfileBinding::Bind(model_skeleton);
   if (!binding.ok()) {
     return absl::Status(
         binding.status().code(),
         absl::StrCat("stream session: skeleton: ", binding.status().message()));
   }
-  if (absl::Status s = ContentAnchor::CheckSkeleton(skeleton, *binding);
+  if (absl::Status s = ContentAnchor::CheckSkeleton(model_skeleton, *binding);
       !s.ok()) {
     return absl::InvalidArgumentError(
         absl::StrCat("stream session: skeleton: ", s.message()));
@@ -623,10 +708,16 @@ absl::StatusOr<StreamSession> StreamSession::Create(
   absl::StatusOr<TokenTransfer> transfer = TokenTransfer::Create(
       model, style, options.method, options.lookahead_tokens, options.strength);
   if (!transfer.ok()) return transfer.status();
-  auto state =
-      std::make_unique<State>(std::move(model), std::move(style), skeleton,
-                              *binding, options, *std::move(transfer));
+  auto state = std::make_unique<State>(std::move(model), std::move(style),
+                                       model_skeleton, *binding, options,
+                                       *std::move(transfer));
   state->Allocate();
+  if (rig_stage != nullptr) {
+    rig_stage->Allocate(state->max_pending);
+    state->in_norms.assign(
+        std::max<size_t>(state->in_norms.size(), rig_stage->joints), 1.0);
+    state->rig = std::move(rig_stage);
+  }
   return StreamSession(std::move(state));
 }
 
@@ -642,33 +733,37 @@ absl::Status StreamSession::Push(
   }
   if (!st.error.ok()) return st.error;
   const int64_t index = st.in.count;
-  if (local_rotations.size() != static_cast<size_t>(st.joints)) {
+  // The stream's own skeleton: the rig's when it is retargeted.
+  const motion::Skeleton& input_skeleton =
+      st.rig != nullptr ? st.rig->retargeter.rig() : st.skeleton;
+  const int input_joints = input_skeleton.num_joints();
+  if (local_rotations.size() != static_cast<size_t>(input_joints)) {
     return absl::InvalidArgumentError(absl::StrFormat(
         "stream session: input frame %d has %d rotations, the skeleton has "
         "%d joints",
-        index, local_rotations.size(), st.joints));
+        index, local_rotations.size(), input_joints));
   }
   // All joints at once (the coefficients of the span as one 4 x joints
   // matrix), then, only for a refused frame, the joint to name.
   const QuaternionColumns q(local_rotations.data()->coeffs().data(), 4,
-                            st.joints);
-  auto norms = Eigen::Map<Eigen::RowVectorXd>(st.in_norms.data(), st.joints);
+                            input_joints);
+  auto norms = Eigen::Map<Eigen::RowVectorXd>(st.in_norms.data(), input_joints);
   const bool finite = q.allFinite();
   if (finite) norms = q.colwise().norm();
   if (!finite || !((norms.array() - 1.0).abs() < kUnitTolerance).all()) {
-    for (int j = 0; j < st.joints; ++j) {
+    for (int j = 0; j < input_joints; ++j) {
       if (!q.col(j).allFinite()) {
         return absl::InvalidArgumentError(absl::StrFormat(
             "stream session: input frame %d: joint '%s': quaternion is not "
             "finite",
-            index, st.skeleton.joint(j).name));
+            index, input_skeleton.joint(j).name));
       }
       const double norm = q.col(j).norm();
       if (!(std::abs(norm - 1.0) < kUnitTolerance)) {
         return absl::InvalidArgumentError(absl::StrFormat(
             "stream session: input frame %d: joint '%s': quaternion norm %g "
             "is not unit (|norm - 1| must be below %g)",
-            index, st.skeleton.joint(j).name, norm, kUnitTolerance));
+            index, input_skeleton.joint(j).name, norm, kUnitTolerance));
       }
     }
   }
@@ -684,9 +779,25 @@ absl::Status StreamSession::Push(
         index - st.popped, st.max_pending));
   }
   // q / |q|, as Quaterniond::normalized() computes it, with the norms above.
-  QuaternionColumnsOut(st.InRotations(index)->coeffs().data(), 4, st.joints) =
-      q.array().rowwise() / norms.array();
-  st.in_hips[static_cast<size_t>(index % st.in_capacity)] = hips_translation;
+  if (st.rig != nullptr) {
+    RigStage& r = *st.rig;
+    Quaterniond* content = r.Content(index);
+    QuaternionColumnsOut(content->coeffs().data(), 4, input_joints) =
+        q.array().rowwise() / norms.array();
+    r.content_hips[static_cast<size_t>(index % r.capacity)] = hips_translation;
+    r.translations[r.hips] = hips_translation;
+    r.retargeter.ToModel(absl::MakeConstSpan(content, input_joints),
+                         r.translations, absl::MakeSpan(r.model_rotations),
+                         absl::MakeSpan(r.model_translations));
+    std::copy(r.model_rotations.begin(), r.model_rotations.end(),
+              st.InRotations(index));
+    st.in_hips[static_cast<size_t>(index % st.in_capacity)] =
+        r.model_translations[r.retargeter.proxy_hips()];
+  } else {
+    QuaternionColumnsOut(st.InRotations(index)->coeffs().data(), 4, st.joints) =
+        q.array().rowwise() / norms.array();
+    st.in_hips[static_cast<size_t>(index % st.in_capacity)] = hips_translation;
+  }
   ++st.in.count;
   st.Run();
   return st.error;
@@ -754,6 +865,18 @@ bool StreamSession::Pop(OutputFrame* frame) {
       absl::MakeConstSpan(st.ReadyRotations(n), static_cast<size_t>(st.joints));
   frame->hips_translation =
       st.ready_hips[static_cast<size_t>(n % st.ready_capacity)];
+  if (st.rig != nullptr) {
+    RigStage& r = *st.rig;
+    r.model_translations[r.retargeter.proxy_hips()] = frame->hips_translation;
+    r.translations[r.hips] =
+        r.content_hips[static_cast<size_t>(n % r.capacity)];
+    r.retargeter.FromModel(frame->rotations, r.model_translations,
+                           absl::MakeConstSpan(r.Content(n), r.joints),
+                           r.translations, absl::MakeSpan(r.out_rotations),
+                           absl::MakeSpan(r.out_translations));
+    frame->rotations = r.out_rotations;
+    frame->hips_translation = r.out_translations[r.hips];
+  }
   ++st.popped;
   return true;
 }

@@ -11,8 +11,10 @@
 #include "gestyle/model/config.h"
 #include "gestyle/model/safetensors.h"
 #include "gestyle/model/tokens.h"
+#include "gestyle/motion/reference_skeleton.h"
 #include "gestyle/motion/representation.h"
 #include "gestyle/motion/resample.h"
+#include "gestyle/motion/rig.h"
 
 namespace gestyle::stylize {
 namespace {
@@ -97,7 +99,24 @@ struct EncodedClip {
 };
 
 absl::StatusOr<EncodedClip> EncodeStyleClip(const model::Model& model,
-                                            const motion::Motion& clip) {
+                                            const motion::Motion& input) {
+  // A style clip on another rig than the model's is retargeted onto the
+  // model skeleton first (its rig detected on its own, so that a style may
+  // come from another rig than the content).
+  absl::StatusOr<motion::RigInfo> rig =
+      motion::DescribeRig(input.skeleton, motion::RigOptions{});
+  if (!rig.ok()) return StyleError(rig.status());
+  motion::Motion retargeted;
+  if (!rig->is_model_rig) {
+    absl::StatusOr<motion::Retargeter> retargeter = motion::Retargeter::Create(
+        input.skeleton, *rig, motion::BandaiReferenceSkeleton(),
+        model.reference());
+    if (!retargeter.ok()) return StyleError(retargeter.status());
+    absl::StatusOr<motion::Motion> on_model = retargeter->ToModel(input);
+    if (!on_model.ok()) return StyleError(on_model.status());
+    retargeted = *std::move(on_model);
+  }
+  const motion::Motion& clip = rig->is_model_rig ? input : retargeted;
   if (absl::Status s = clip.skeleton.Validate(); !s.ok()) {
     return StyleError(s);
   }

@@ -2,7 +2,11 @@
 
 #include <cassert>
 #include <cmath>
+#include <optional>
+#include <string>
 
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "gestyle/model/config.h"
 #include "gestyle/motion/bvh.h"
@@ -99,6 +103,64 @@ absl::StatusOr<int64_t> StartFrameFromWire(uint64_t start_frame,
         field, ": ", start_frame, " is outside 0..", stylize::kMaxStartFrame));
   }
   return static_cast<int64_t>(start_frame);
+}
+
+absl::StatusOr<motion::RigOptions> RigOptionsFromWire(const v1::RigOptions& rig,
+                                                      absl::string_view field) {
+  motion::RigOptions out;
+  out.allow_profile_files = false;
+  if (rig.profile().size() > kMaxRigProfileBytes) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, ".profile: ", rig.profile().size(),
+                     " bytes, more than the limit of ", kMaxRigProfileBytes));
+  }
+  out.profile = rig.profile().empty() ? "auto" : rig.profile();
+  if (absl::StartsWith(absl::StripLeadingAsciiWhitespace(out.profile), "{")) {
+    // Its errors start with the source named here.
+    absl::StatusOr<motion::RigProfile> profile = motion::ParseRigProfileJson(
+        out.profile, absl::StrCat(field, ".profile"));
+    if (!profile.ok()) return profile.status();
+  } else if (absl::StatusOr<std::optional<motion::RigProfile>> profile =
+                 motion::ResolveRigProfile(out.profile,
+                                           out.allow_profile_files);
+             !profile.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, ".profile: ", profile.status().message()));
+  }
+  if (!rig.units().empty()) {
+    absl::StatusOr<motion::Units> units = motion::ParseUnits(rig.units());
+    if (!units.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, ".units: ", units.status().message()));
+    }
+    out.units = *units;
+  }
+  if (!rig.up().empty()) {
+    absl::StatusOr<motion::UpAxis> up = motion::ParseUpAxis(rig.up());
+    if (!up.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, ".up: ", up.status().message()));
+    }
+    out.up = *up;
+  }
+  return out;
+}
+
+v1::RigOptions RigInfoToWire(const motion::RigInfo& info) {
+  v1::RigOptions out;
+  out.set_profile(info.binding.profile);
+  out.set_units(std::string(motion::UnitsName(info.units)));
+  out.set_up(std::string(motion::UpAxisName(info.up)));
+  return out;
+}
+
+absl::StatusOr<v1::QuaternionOrder> QuaternionOrderFromWire(
+    v1::QuaternionOrder order, absl::string_view field) {
+  if (!v1::QuaternionOrder_IsValid(order)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, ": unknown value ", static_cast<int>(order)));
+  }
+  return order;
 }
 
 }  // namespace gestyle::wire

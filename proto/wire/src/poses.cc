@@ -26,27 +26,35 @@ absl::Status CheckPoseBlockSizes(const v1::PoseBlock& block, int num_joints,
 }
 
 void PackRotations(absl::Span<const Eigen::Quaterniond> rotations,
-                   absl::Span<const int> wire_to_joint, absl::Span<float> out) {
+                   absl::Span<const int> wire_to_joint, absl::Span<float> out,
+                   v1::QuaternionOrder order) {
   assert(out.size() == kRotationFloats * wire_to_joint.size() &&
          "four floats per wire joint");
+  // Where w goes, and where x, y, z start.
+  const int w_at = order == v1::QUATERNION_ORDER_XYZW ? 3 : 0;
+  const int xyz_at = order == v1::QUATERNION_ORDER_XYZW ? 0 : 1;
   for (size_t i = 0; i < wire_to_joint.size(); ++i) {
     const Eigen::Quaterniond& q = rotations[wire_to_joint[i]];
     float* r = out.data() + kRotationFloats * i;
-    r[0] = static_cast<float>(q.w());
-    r[1] = static_cast<float>(q.x());
-    r[2] = static_cast<float>(q.y());
-    r[3] = static_cast<float>(q.z());
+    r[w_at] = static_cast<float>(q.w());
+    r[xyz_at] = static_cast<float>(q.x());
+    r[xyz_at + 1] = static_cast<float>(q.y());
+    r[xyz_at + 2] = static_cast<float>(q.z());
   }
 }
 
 void UnpackRotations(absl::Span<const float> in,
                      absl::Span<const int> wire_to_joint,
-                     absl::Span<Eigen::Quaterniond> rotations) {
+                     absl::Span<Eigen::Quaterniond> rotations,
+                     v1::QuaternionOrder order) {
   assert(in.size() == kRotationFloats * wire_to_joint.size() &&
          "four floats per wire joint");
+  const int w_at = order == v1::QUATERNION_ORDER_XYZW ? 3 : 0;
+  const int xyz_at = order == v1::QUATERNION_ORDER_XYZW ? 0 : 1;
   for (size_t i = 0; i < wire_to_joint.size(); ++i) {
     const float* r = in.data() + kRotationFloats * i;
-    rotations[wire_to_joint[i]] = Eigen::Quaterniond(r[0], r[1], r[2], r[3]);
+    rotations[wire_to_joint[i]] =
+        Eigen::Quaterniond(r[w_at], r[xyz_at], r[xyz_at + 1], r[xyz_at + 2]);
   }
 }
 
@@ -65,13 +73,14 @@ Eigen::Vector3d UnpackTranslation(absl::Span<const float> in) {
 
 void AppendFrame(absl::Span<const Eigen::Quaterniond> rotations,
                  const Eigen::Vector3d& hips_translation,
-                 absl::Span<const int> wire_to_joint, v1::PoseBlock* block) {
+                 absl::Span<const int> wire_to_joint, v1::PoseBlock* block,
+                 v1::QuaternionOrder order) {
   google::protobuf::RepeatedField<float>* r = block->mutable_rotations();
   const int r_at = r->size();
   const int r_size = kRotationFloats * static_cast<int>(wire_to_joint.size());
   r->Resize(r_at + r_size, 0.0f);
   PackRotations(rotations, wire_to_joint,
-                absl::MakeSpan(r->mutable_data() + r_at, r_size));
+                absl::MakeSpan(r->mutable_data() + r_at, r_size), order);
   google::protobuf::RepeatedField<float>* t =
       block->mutable_hips_translations();
   const int t_at = t->size();
@@ -83,7 +92,8 @@ void AppendFrame(absl::Span<const Eigen::Quaterniond> rotations,
 
 Eigen::Vector3d ReadFrame(const v1::PoseBlock& block, int64_t frame,
                           absl::Span<const int> wire_to_joint,
-                          absl::Span<Eigen::Quaterniond> rotations) {
+                          absl::Span<Eigen::Quaterniond> rotations,
+                          v1::QuaternionOrder order) {
   const size_t per_frame = kRotationFloats * wire_to_joint.size();
   const size_t first = static_cast<size_t>(frame);
   assert((first + 1) * per_frame <=
@@ -93,7 +103,7 @@ Eigen::Vector3d ReadFrame(const v1::PoseBlock& block, int64_t frame,
          "ReadFrame of a block CheckPoseBlockSizes did not accept");
   UnpackRotations(absl::MakeConstSpan(
                       block.rotations().data() + first * per_frame, per_frame),
-                  wire_to_joint, rotations);
+                  wire_to_joint, rotations, order);
   return UnpackTranslation(absl::MakeConstSpan(
       block.hips_translations().data() + first * kTranslationFloats,
       kTranslationFloats));

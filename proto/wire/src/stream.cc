@@ -43,6 +43,14 @@ absl::StatusOr<StreamSettings> ParseStreamConfig(
     return s;
   }
   settings.request_id = config.request_id();
+  absl::StatusOr<v1::QuaternionOrder> order = QuaternionOrderFromWire(
+      config.quaternion_order(), "config.quaternion_order");
+  if (!order.ok()) return order.status();
+  settings.quaternion_order = *order;
+  absl::StatusOr<motion::RigOptions> rig =
+      RigOptionsFromWire(config.rig(), "config.rig");
+  if (!rig.ok()) return rig.status();
+  options.rig = *std::move(rig);
 
   if (config.skeleton_bvh().empty()) {
     settings.skeleton = default_skeleton;
@@ -64,8 +72,8 @@ absl::StatusOr<StreamSettings> ParseStreamConfig(
 }
 
 v1::StreamReady MakeStreamReady(const StreamSettings& settings,
-                                absl::string_view model_id,
-                                int latency_frames) {
+                                absl::string_view model_id, int latency_frames,
+                                const motion::RigInfo* rig) {
   const stylize::StreamOptions& options = settings.options;
   v1::StreamReady ready;
   ready.set_model_id(std::string(model_id));
@@ -79,6 +87,8 @@ v1::StreamReady MakeStreamReady(const StreamSettings& settings,
   ready.set_method(MethodToWire(options.method));
   ready.set_strength(options.strength);
   ready.set_request_id(settings.request_id);
+  ready.set_quaternion_order(settings.quaternion_order);
+  if (rig != nullptr) *ready.mutable_rig() = RigInfoToWire(*rig);
   return ready;
 }
 

@@ -391,7 +391,7 @@ TEST_F(PipelineTest, RefusesAContentSkeletonWithoutTheModelJoints) {
   ASSERT_FALSE(out.ok());
   EXPECT_EQ(out.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(out.status().message(),
-              AllOf(HasSubstr("content clip"), HasSubstr("\"UpperArm_L\"")));
+              AllOf(HasSubstr("content clip"), HasSubstr("UpperArm_L")));
 }
 
 TEST_F(PipelineTest, RefusesFeetThatDoNotHangFromTheHips) {
@@ -408,7 +408,7 @@ TEST_F(PipelineTest, RefusesFeetThatDoNotHangFromTheHips) {
   ASSERT_FALSE(out.ok());
   EXPECT_EQ(out.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(out.status().message(),
-              AllOf(HasSubstr("\"Foot_R\""), HasSubstr("\"Hips\"")));
+              AllOf(HasSubstr("UpperLeg_R"), HasSubstr("Hips")));
 }
 
 TEST_F(PipelineTest, ContentShorterThanOneTokenPassesThrough) {

@@ -871,7 +871,7 @@ TEST_F(StreamSessionRefusalTest, CreateRefusesBadArguments) {
   }
   s = StreamSession::Create(model(), style(), motion::Skeleton(joints), ok);
   EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_THAT(s.status().message(), HasSubstr("\"Foot_R\""));
+  EXPECT_THAT(s.status().message(), HasSubstr("UpperLeg_R"));
 
   // A style of another model.
   auto other =

@@ -241,7 +241,7 @@ TEST_F(StyleTest, RefusesASkeletonWithoutTheModelJoints) {
     EXPECT_EQ(style.status().code(), absl::StatusCode::kInvalidArgument);
     EXPECT_THAT(style.status().message(),
                 AllOf(HasSubstr("style clip"),
-                      HasSubstr(std::string("\"") + joint + "\"")));
+                      HasSubstr(joint)));
   }
 }
 

@@ -97,6 +97,57 @@ TEST(AppendFrameTest, ReadFrameRoundTripsEveryFrame) {
   }
 }
 
+TEST(PackRotationsTest, XyzwPutsWLast) {
+  const std::vector<Eigen::Quaterniond> rotations = {
+      Eigen::Quaterniond(0.5, 0.1, 0.2, 0.3),
+      Eigen::Quaterniond(0.6, 0.4, 0.5, 0.7)};
+  std::vector<float> out(8);
+  PackRotations(rotations, std::vector<int>{1, 0}, absl::MakeSpan(out),
+                v1::QUATERNION_ORDER_XYZW);
+  EXPECT_THAT(
+      out, Pointwise(FloatEq(), std::vector<float>{0.4f, 0.5f, 0.7f, 0.6f,  //
+                                                   0.1f, 0.2f, 0.3f, 0.5f}));
+  // Read back in the other order, the floats mean another rotation.
+  std::vector<Eigen::Quaterniond> misread(2);
+  UnpackRotations(out, std::vector<int>{1, 0}, absl::MakeSpan(misread),
+                  v1::QUATERNION_ORDER_WXYZ);
+  EXPECT_FLOAT_EQ(static_cast<float>(misread[1].w()), 0.4f);
+}
+
+TEST(AppendFrameTest, XyzwRoundTripsAndReordersTheWxyzBlock) {
+  const std::vector<int> wire_to_joint = {2, 0, 1};
+  const std::vector<std::vector<Eigen::Quaterniond>> frames = {
+      Rotations(3, 0.0), Rotations(3, 0.3)};
+  const std::vector<Eigen::Vector3d> hips = {Eigen::Vector3d(1, 2, 3),
+                                             Eigen::Vector3d(-4, 5.5, 0.25)};
+  v1::PoseBlock wxyz;
+  v1::PoseBlock xyzw;
+  for (size_t f = 0; f < frames.size(); ++f) {
+    AppendFrame(frames[f], hips[f], wire_to_joint, &wxyz);
+    AppendFrame(frames[f], hips[f], wire_to_joint, &xyzw,
+                v1::QUATERNION_ORDER_XYZW);
+  }
+  ASSERT_EQ(xyzw.rotations_size(), wxyz.rotations_size());
+  // The same floats, each group of four rotated left by one.
+  for (int i = 0; i < wxyz.rotations_size(); i += 4) {
+    EXPECT_EQ(xyzw.rotations(i + 3), wxyz.rotations(i)) << i;
+    for (int a = 0; a < 3; ++a) {
+      EXPECT_EQ(xyzw.rotations(i + a), wxyz.rotations(i + 1 + a)) << i;
+    }
+  }
+  EXPECT_THAT(xyzw.hips_translations(),
+              Pointwise(FloatEq(), wxyz.hips_translations()));
+  for (size_t f = 0; f < frames.size(); ++f) {
+    SCOPED_TRACE(f);
+    std::vector<Eigen::Quaterniond> rotations(3);
+    const Eigen::Vector3d t =
+        ReadFrame(xyzw, static_cast<int64_t>(f), wire_to_joint,
+                  absl::MakeSpan(rotations), v1::QUATERNION_ORDER_XYZW);
+    ExpectSameRotations(rotations, frames[f]);
+    EXPECT_TRUE(t.isApprox(hips[f], 1e-6));
+  }
+}
+
 TEST(CheckPoseBlockSizesTest, AcceptsMatchingSizesAndTheEmptyBlock) {
   v1::PoseBlock block;
   EXPECT_TRUE(CheckPoseBlockSizes(block, 3, "poses").ok());

@@ -1,10 +1,14 @@
 #include "gestyle/wire/stream.h"
 
 #include <string>
+#include <string_view>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "gestyle/model/config.h"
+#include "gestyle/motion/rig.h"
 #include "gestyle/stylize/transfer.h"
+#include "gestyle/wire/fields.h"
 #include "gestyle/wire/joints.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -45,6 +49,54 @@ TEST(ParseStreamConfigTest, AnEmptyConfigTakesEveryDefault) {
   EXPECT_EQ(s->options.start_frame, 0);
   EXPECT_TRUE(s->skeleton.SameStructure(ThreeJoints()));
   EXPECT_THAT(s->wire_to_joint, ElementsAre(0, 1, 2));
+  EXPECT_EQ(s->quaternion_order, v1::QUATERNION_ORDER_WXYZ);
+  // The rig is detected, and never from a file.
+  EXPECT_EQ(s->options.rig.profile, "auto");
+  EXPECT_EQ(s->options.rig.units, motion::Units::kAuto);
+  EXPECT_EQ(s->options.rig.up, motion::UpAxis::kAuto);
+  EXPECT_FALSE(s->options.rig.allow_profile_files);
+}
+
+TEST(ParseStreamConfigTest, TakesTheRigAndTheQuaternionOrder) {
+  v1::StreamConfig config;
+  config.mutable_rig()->set_profile("mixamo");
+  config.mutable_rig()->set_units("m");
+  config.mutable_rig()->set_up("Z");
+  config.set_quaternion_order(v1::QUATERNION_ORDER_XYZW);
+  absl::StatusOr<StreamSettings> s = ParseStreamConfig(config, ThreeJoints());
+  ASSERT_TRUE(s.ok()) << s.status();
+  EXPECT_EQ(s->options.rig.profile, "mixamo");
+  EXPECT_EQ(s->options.rig.units, motion::Units::kMetres);
+  EXPECT_EQ(s->options.rig.up, motion::UpAxis::kZ);
+  EXPECT_FALSE(s->options.rig.allow_profile_files);
+  EXPECT_EQ(s->quaternion_order, v1::QUATERNION_ORDER_XYZW);
+
+  // "auto" is as good as unset.
+  config.mutable_rig()->set_profile("auto");
+  config.mutable_rig()->set_units("auto");
+  config.mutable_rig()->set_up("auto");
+  s = ParseStreamConfig(config, ThreeJoints());
+  ASSERT_TRUE(s.ok()) << s.status();
+  EXPECT_EQ(s->options.rig.units, motion::Units::kAuto);
+  EXPECT_EQ(s->options.rig.up, motion::UpAxis::kAuto);
+}
+
+// A custom profile travels as its JSON text, passed on unchanged.
+TEST(ParseStreamConfigTest, TakesACustomProfilesText) {
+  std::string json = "{\"name\": \"my-rig\", \"joints\": {";
+  bool first = true;
+  for (std::string_view name : motion::ModelJointNames()) {
+    const std::string joint(name);
+    absl::StrAppend(&json, first ? "" : ", ", "\"", joint, "\": \"my_", joint,
+                    "\"");
+    first = false;
+  }
+  json += "}}";
+  v1::StreamConfig config;
+  config.mutable_rig()->set_profile(json);
+  absl::StatusOr<StreamSettings> s = ParseStreamConfig(config, ThreeJoints());
+  ASSERT_TRUE(s.ok()) << s.status();
+  EXPECT_EQ(s->options.rig.profile, json);
 }
 
 TEST(ParseStreamConfigTest, TakesEveryFieldGiven) {
@@ -114,6 +166,36 @@ TEST(ParseStreamConfigTest, RefusesEachBadFieldNamingIt) {
          for (const char* n : {"Head", "Spine", "Head"}) c->add_joint_names(n);
        },
        "config.joint_names[2]: 'Head' is repeated"},
+      {"quaternion order",
+       [](v1::StreamConfig* c) {
+         c->set_quaternion_order(static_cast<v1::QuaternionOrder>(7));
+       },
+       "config.quaternion_order: unknown value 7"},
+      {"rig units",
+       [](v1::StreamConfig* c) { c->mutable_rig()->set_units("km"); },
+       "config.rig.units: unknown units \"km\""},
+      {"rig up", [](v1::StreamConfig* c) { c->mutable_rig()->set_up("x"); },
+       "config.rig.up: unknown up axis \"x\""},
+      {"rig profile name",
+       [](v1::StreamConfig* c) { c->mutable_rig()->set_profile("nosuch"); },
+       "config.rig.profile: unknown rig profile \"nosuch\""},
+      // The server never opens a file a request names.
+      {"rig profile path",
+       [](v1::StreamConfig* c) {
+         c->mutable_rig()->set_profile("/etc/hostname");
+       },
+       "config.rig.profile: unknown rig profile \"/etc/hostname\""},
+      {"rig profile json",
+       [](v1::StreamConfig* c) {
+         c->mutable_rig()->set_profile("{\"name\": \"x\", \"joints\": {}}");
+       },
+       "config.rig.profile: "},
+      {"rig profile size",
+       [](v1::StreamConfig* c) {
+         c->mutable_rig()->set_profile(
+             std::string(kMaxRigProfileBytes + 1, ' '));
+       },
+       "config.rig.profile: 65537 bytes, more than the limit of 65536"},
       {"joint of the default skeleton with skeleton_bvh",
        [](v1::StreamConfig* c) {
          c->set_skeleton_bvh(kTwoJointBvh);
@@ -152,6 +234,8 @@ TEST(MakeStreamReadyTest, DescribesTheSettingsInWireOrder) {
   // UNSPECIFIED in the config: the method in effect is the soft swap.
   EXPECT_EQ(ready.method(), v1::METHOD_SOFT_SWAP);
   EXPECT_EQ(ready.strength(), 0.5f);
+  EXPECT_EQ(ready.quaternion_order(), v1::QUATERNION_ORDER_WXYZ);
+  EXPECT_FALSE(ready.has_rig());  // none resolved
 
   // The client maps the ready's names back onto the same joints.
   absl::StatusOr<std::vector<int>> map =
@@ -177,6 +261,22 @@ TEST(MakeStreamReadyTest, StatesTheSnappedInputRate) {
   s = ParseStreamConfig(config, ThreeJoints());
   ASSERT_TRUE(s.ok()) << s.status();
   EXPECT_EQ(MakeStreamReady(*s, "model-7", 11).input_fps(), 29.97);
+}
+
+TEST(MakeStreamReadyTest, EchoesTheQuaternionOrderAndStatesTheRig) {
+  v1::StreamConfig config;
+  config.set_quaternion_order(v1::QUATERNION_ORDER_XYZW);
+  absl::StatusOr<StreamSettings> s = ParseStreamConfig(config, ThreeJoints());
+  ASSERT_TRUE(s.ok()) << s.status();
+  motion::RigInfo rig;
+  rig.binding.profile = "mixamo";
+  rig.units = motion::Units::kMetres;
+  rig.up = motion::UpAxis::kZ;
+  const v1::StreamReady ready = MakeStreamReady(*s, "model-7", 21, &rig);
+  EXPECT_EQ(ready.quaternion_order(), v1::QUATERNION_ORDER_XYZW);
+  EXPECT_EQ(ready.rig().profile(), "mixamo");
+  EXPECT_EQ(ready.rig().units(), "m");
+  EXPECT_EQ(ready.rig().up(), "z");
 }
 
 TEST(MakeStreamReadyTest, NoLatencyWhereNothingIsComputed) {

@@ -35,6 +35,7 @@
 #include "gestyle/model/config.h"
 #include "gestyle/model/model.h"
 #include "gestyle/motion/motion.h"
+#include "gestyle/motion/rig.h"
 #include "gestyle/stylize/style.h"
 #include "gestyle/stylize/transfer.h"
 
@@ -77,10 +78,15 @@ struct StylizeOptions {
   Method method = Method::kSoft;
   int lookahead_tokens = model::kMaxLookahead;  // f in 0..omega
   float strength = kDefaultStrength;            // 0..1, transfer.h
+  // The content's rig (motion/rig.h): detected by default. A clip on
+  // another rig than the model's is retargeted onto the model skeleton and
+  // the result back onto its own rig, units and axes.
+  motion::RigOptions rig = {};
 };
 
 // Errors: InvalidArgument (messages start "content clip: ") when the content
-// skeleton lacks a model joint (naming it), the clip is empty, has an
+// skeleton fits no rig profile (DescribeRig: naming the missing joints) or
+// its rig options are invalid, the clip is empty, has an
 // invalid fps, frame arrays that
 // do not match num_frames or a non-finite value (naming frame and joint);
 // FailedPrecondition when the style was built with another model;

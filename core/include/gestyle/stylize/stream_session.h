@@ -39,6 +39,7 @@
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
 #include "gestyle/model/model.h"
+#include "gestyle/motion/rig.h"
 #include "gestyle/motion/skeleton.h"
 #include "gestyle/stylize/style.h"
 #include "gestyle/stylize/transfer.h"
@@ -59,6 +60,11 @@ struct StreamOptions {
   // token it falls in. Output indices stay relative to the first frame
   // pushed. 0..kMaxStartFrame.
   int64_t start_frame = 0;
+  // The stream skeleton's rig (motion/rig.h), detected by default: a rig
+  // other than the model's is retargeted frame by frame, and the output is
+  // in the stream's own rig, units and axes (joints outside the model keep
+  // the input's rotations).
+  motion::RigOptions rig = {};
 };
 
 // Largest StreamOptions::start_frame (about 2 years at 1000 fps).

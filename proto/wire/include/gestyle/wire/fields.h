@@ -11,6 +11,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
+#include "gestyle/motion/rig.h"
 #include "gestyle/stylize/style.h"
 #include "gestyle/v1/gestyle.pb.h"
 
@@ -58,6 +59,28 @@ absl::Status CheckRequestId(absl::string_view id, absl::string_view field);
 // 0..68719476736".
 absl::StatusOr<int64_t> StartFrameFromWire(uint64_t start_frame,
                                            absl::string_view field);
+
+// The longest RigOptions.profile (a custom profile's JSON text), in bytes.
+inline constexpr size_t kMaxRigProfileBytes = 64 * 1024;
+
+// A request's RigOptions as core takes them, with allow_profile_files off:
+// a request never makes the server read a file. "" is "auto" in each field;
+// the profile text is passed on as given once it is known to resolve.
+// InvalidArgument naming the field ("<field>.profile: ...", "<field>.units:
+// ...", "<field>.up: ...") for a profile longer than kMaxRigProfileBytes or
+// one motion::ResolveRigProfile refuses (not auto, a built-in name or
+// profile JSON), and for units or an up axis motion::ParseUnits or
+// motion::ParseUpAxis refuses.
+absl::StatusOr<motion::RigOptions> RigOptionsFromWire(const v1::RigOptions& rig,
+                                                      absl::string_view field);
+
+// A rig as resolved (motion::DescribeRig), as StreamReady.rig states it:
+// the profile's name, "cm" or "m", "y" or "z".
+v1::RigOptions RigInfoToWire(const motion::RigInfo& info);
+
+// QUATERNION_ORDER_WXYZ or _XYZW; "<field>: unknown value N" otherwise.
+absl::StatusOr<v1::QuaternionOrder> QuaternionOrderFromWire(
+    v1::QuaternionOrder order, absl::string_view field);
 
 }  // namespace gestyle::wire
 

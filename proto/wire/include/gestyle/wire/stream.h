@@ -9,6 +9,7 @@
 
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
+#include "gestyle/motion/rig.h"
 #include "gestyle/motion/skeleton.h"
 #include "gestyle/stylize/stream_session.h"
 #include "gestyle/v1/gestyle.pb.h"
@@ -17,7 +18,7 @@ namespace gestyle::wire {
 
 struct StreamSettings {
   // Method, lookahead, input rate, strength (stylize::kDefaultStrength when
-  // the config leaves it unset) and start frame.
+  // the config leaves it unset), start frame and rig (RigOptionsFromWire).
   stylize::StreamOptions options;
   // config.skeleton_bvh's hierarchy, or the server's default skeleton.
   motion::Skeleton skeleton;
@@ -25,25 +26,30 @@ struct StreamSettings {
   // config.joint_names is empty.
   std::vector<int> wire_to_joint;
   std::string request_id;  // config.request_id (CheckRequestId)
+  // The order of the 4 floats of every rotation, in and out.
+  v1::QuaternionOrder quaternion_order = v1::QUATERNION_ORDER_WXYZ;
 };
 
 // Every field of `config` but style_id, which is the server's to resolve.
 // InvalidArgument naming the field, in this order: config.method,
-// config.lookahead_tokens, config.input_fps, config.strength and
-// config.start_frame and config.request_id as fields.h refuses them;
-// config.skeleton_bvh when it
-// is not BVH (with the line); config.joint_names as MapJoints refuses them.
-// The skeleton is not checked against the model here (StreamSession::Create
-// does that).
+// config.lookahead_tokens, config.input_fps, config.strength,
+// config.start_frame, config.request_id, config.quaternion_order and
+// config.rig (.profile, .units, .up) as fields.h refuses them;
+// config.skeleton_bvh when it is not BVH (with the line);
+// config.joint_names as MapJoints refuses them. The skeleton is not checked
+// against the model or the rig profile here (StreamSession::Create does
+// that).
 absl::StatusOr<StreamSettings> ParseStreamConfig(
     const v1::StreamConfig& config, const motion::Skeleton& default_skeleton);
 
 // The answer to a config: `model_id`, the joint names in wire order, the
-// model and input rates, the method, lookahead and strength in effect, the
-// client's request id, and the latency (`latency_frames` input frames; 0 where
-// nothing is computed).
+// model and input rates, the method, lookahead, strength and quaternion
+// order in effect, the client's request id, the latency (`latency_frames`
+// input frames; 0 where nothing is computed) and, when `rig` is given, the
+// stream skeleton's rig as resolved (RigInfoToWire).
 v1::StreamReady MakeStreamReady(const StreamSettings& settings,
-                                absl::string_view model_id, int latency_frames);
+                                absl::string_view model_id, int latency_frames,
+                                const motion::RigInfo* rig = nullptr);
 
 }  // namespace gestyle::wire
 

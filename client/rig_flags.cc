@@ -1,0 +1,126 @@
+#include "rig_flags.h"
+
+#include <optional>
+#include <string>
+#include <utility>
+
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "gestyle/wire/fields.h"
+#include "wire.h"
+
+namespace gestyle::client {
+namespace {
+
+std::string BuiltinNames() {
+  return absl::StrJoin(motion::BuiltinRigProfiles(), ", ",
+                       [](std::string* out, const motion::RigProfile& p) {
+                         out->append(p.name);
+                       });
+}
+
+bool IsAuto(absl::string_view value) {
+  return value.empty() || absl::EqualsIgnoreCase(value, "auto");
+}
+
+}  // namespace
+
+std::vector<options::Option> RigFlagSpecs() {
+  return {
+      {.name = "rig",
+       .value_name = "auto|NAME|FILE.json",
+       .help = absl::StrCat(
+           "the clip's rig profile: detected, a built-in one (", BuiltinNames(),
+           "), or a custom profile's JSON file, whose text "
+           "is sent"),
+       .default_value = "auto"},
+      {.name = "units",
+       .value_name = "auto|cm|m",
+       .help = "the clip's length unit (auto: from its rest pose's height)",
+       .default_value = "auto"},
+      {.name = "up",
+       .value_name = "auto|y|z",
+       .help = "the clip's up axis (auto: from its rest pose)",
+       .default_value = "auto"},
+      {.name = "quaternion-order",
+       .value_name = "wxyz|xyzw",
+       .help = "the order of each rotation's 4 floats on the wire, both ways "
+               "(xyzw as glTF and three.js)",
+       .default_value = "wxyz"},
+  };
+}
+
+absl::StatusOr<StreamRig> StreamRigFromFlags(const options::Values& flags,
+                                             bool* usage_error) {
+  *usage_error = true;
+  StreamRig out;
+  out.local.allow_profile_files = false;
+  const std::string units = flags.GetOr("units", "auto");
+  if (!IsAuto(units)) {
+    absl::StatusOr<motion::Units> parsed = motion::ParseUnits(units);
+    if (!parsed.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("option --units: ", parsed.status().message()));
+    }
+    out.local.units = *parsed;
+    out.wire.set_units(std::string(motion::UnitsName(*parsed)));
+  }
+  const std::string up = flags.GetOr("up", "auto");
+  if (!IsAuto(up)) {
+    absl::StatusOr<motion::UpAxis> parsed = motion::ParseUpAxis(up);
+    if (!parsed.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("option --up: ", parsed.status().message()));
+    }
+    out.local.up = *parsed;
+    out.wire.set_up(std::string(motion::UpAxisName(*parsed)));
+  }
+  const std::string order =
+      absl::AsciiStrToLower(flags.GetOr("quaternion-order", "wxyz"));
+  if (order == "xyzw") {
+    out.quaternion_order = v1::QUATERNION_ORDER_XYZW;
+  } else if (order != "wxyz") {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "option --quaternion-order: '", order, "' is neither wxyz nor xyzw"));
+  }
+
+  const std::string spec = flags.GetOr("rig", "auto");
+  if (IsAuto(spec)) return out;
+  std::string text = spec;
+  std::string source = "option --rig";
+  if (motion::FindBuiltinRigProfile(spec) == nullptr &&
+      !absl::StartsWith(absl::StripLeadingAsciiWhitespace(spec), "{")) {
+    // A file: its text goes on the wire.
+    absl::StatusOr<std::string> read =
+        ReadFileText(spec, static_cast<int64_t>(wire::kMaxRigProfileBytes));
+    if (absl::IsNotFound(read.status())) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "option --rig: '", spec, "' is not auto, a built-in profile (",
+          BuiltinNames(), ") or a readable profile file"));
+    }
+    *usage_error = false;
+    if (!read.ok()) return read.status();
+    text = *std::move(read);
+    source = spec;
+  }
+  if (motion::FindBuiltinRigProfile(text) == nullptr) {
+    absl::StatusOr<motion::RigProfile> profile =
+        motion::ParseRigProfileJson(text, source);
+    if (!profile.ok()) return profile.status();
+  }
+  out.local.profile = text;
+  out.wire.set_profile(std::move(text));
+  return out;
+}
+
+absl::StatusOr<int> StreamHipsJoint(const motion::Skeleton& skeleton,
+                                    const motion::RigOptions& rig) {
+  absl::StatusOr<motion::RigInfo> info = motion::DescribeRig(skeleton, rig);
+  if (info.ok()) return info->binding.joint[0];
+  if (std::optional<int> hips = skeleton.Find("Hips")) return *hips;
+  return info.status();
+}
+
+}  // namespace gestyle::client

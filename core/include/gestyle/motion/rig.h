@@ -1,0 +1,232 @@
+// Any humanoid rig in, the same rig out (DESIGN.md, "Data and skeleton").
+//
+// The model runs on the Bandai-Namco skeleton (representation.h). A client
+// rig is mapped onto it by a RigProfile (which rig joint plays each of the
+// model's 21 joints), bound to the rig's hierarchy by RigBinding, and
+// converted frame by frame by a Retargeter:
+//
+//   model global G_m(k) = W G_rig(e(k)) A_k
+//
+// where W turns the rig's world (units, up axis) into the model's (cm,
+// Y up), e(k) is the deepest rig joint folded into model joint k (Spine1
+// and Spine2 between a Spine and a Chest, Neck1 between Neck and Head), and
+// A_k is a constant per-joint alignment computed once from the two rest
+// poses: the model skeleton posed in the rig's rest pose by bone directions
+// (every child bone of a joint with two or more mapped children, the one
+// child bone otherwise, starting from the model's reference pose so that
+// the twist about a lone bone is the reference pose's). The model skeleton
+// the Retargeter runs on ("proxy") has the model's joint names and frames
+// and the rig's bone lengths, so positions of mapped joints agree with the
+// rig's exactly where no joint was folded.
+//
+// Back from the model, rig joint e(k) gets W^-1 G_m(k) A_k^-1; the first
+// joint of a folded chain takes the change and the folded ones keep the
+// content's local rotations; joints outside the model (fingers, face,
+// twist bones, props, joints above the hips) keep the content's local
+// rotations and every translation but the hips' is the content's. With a
+// model that returned its input, a clip comes back unchanged to float
+// error.
+#ifndef GESTYLE_MOTION_RIG_H_
+#define GESTYLE_MOTION_RIG_H_
+
+#include <array>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "Eigen/Core"
+#include "Eigen/Geometry"
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+#include "gestyle/motion/motion.h"
+#include "gestyle/motion/representation.h"
+#include "gestyle/motion/skeleton.h"
+
+namespace gestyle::motion {
+
+// The model's joints in BandaiProfile order: upper[0..12], then lower.
+inline constexpr int kModelJoints = kUpperJoints + kLowerJoints;  // 21
+
+// The model joint names in that order (BandaiProfile's names): the keys of
+// a custom profile's JSON.
+std::array<std::string_view, kModelJoints> ModelJointNames();
+
+// Model joint i's parent among the model joints (-1 for the Hips).
+int ModelJointParent(int model_joint);
+
+// Model joints a rig may lack (the toes: Poser rigs have none). The model
+// holds such a joint at its reference rotation, and nothing is written back.
+bool ModelJointIsOptional(int model_joint);
+
+// Which rig joint plays each model joint.
+struct RigProfile {
+  std::string name;
+  // Per model joint (kModelJoints order), the rig joint names accepted for
+  // it, in preference order: the first the rig has is taken. Names compare
+  // case-insensitively and ignore a namespace prefix ending in ':' on the
+  // rig's side ("mixamorig:LeftArm" and "mixamorig1:leftarm" match
+  // "LeftArm"). An empty list only for an optional joint the rig family
+  // lacks.
+  std::array<std::vector<std::string>, kModelJoints> joints;
+};
+
+// The built-in profiles, in detection order: bandai-namco-1, mixamo,
+// humanik, smpl, poser, genea, beat.
+absl::Span<const RigProfile> BuiltinRigProfiles();
+
+// A built-in profile by name (case-insensitive), or nullptr.
+const RigProfile* FindBuiltinRigProfile(std::string_view name);
+
+// A custom profile from JSON text:
+//   {"name": "my-rig", "joints": {"Hips": "pelvis", "Spine": ["spine_01"],
+//    ...}}
+// with a key for every model joint (ModelJointNames; the toes may be
+// omitted) whose value is a rig joint name or a list of them. `source` names
+// the text in errors (a path, or a request field). InvalidArgument naming
+// the key for: text that is not JSON, a missing or unknown key, a value
+// that is not a name or a list of names, an empty name, or one rig name
+// given to two model joints.
+absl::StatusOr<RigProfile> ParseRigProfileJson(std::string_view text,
+                                               std::string_view source);
+
+// `spec` as --rig and the wire take it: "" or "auto" -> nullopt (detect);
+// a built-in profile's name; JSON text (starting with '{'); or, when
+// `allow_files`, the path of a JSON file. InvalidArgument naming the spec
+// and listing the built-in names otherwise.
+absl::StatusOr<std::optional<RigProfile>> ResolveRigProfile(
+    std::string_view spec, bool allow_files);
+
+// A profile located in a concrete skeleton.
+struct RigBinding {
+  std::string profile;  // the profile's name
+  // Rig joint playing each model joint (-1: an optional joint the rig
+  // lacks).
+  std::array<int, kModelJoints> joint{};
+  // The deepest rig joint folded into each model joint: the end of the run
+  // of rig joints from joint[k] that every mapped model child of k descends
+  // through (joint[k] itself when nothing is folded, and for leaves).
+  std::array<int, kModelJoints> chain_end{};
+  // Per rig joint: the model joint it plays or is folded into, else -1
+  // (passed through).
+  std::vector<int> model_joint_of;
+
+  // Every model joint found (names as the profile says) and each one below
+  // its model parent's rig joint. NotFound naming the profile and every
+  // missing joint; InvalidArgument when two model joints resolve to one rig
+  // joint, or when one lies outside its model parent's subtree ("Spine
+  // 'spine_01' is not below Hips 'pelvis'"), naming both.
+  static absl::StatusOr<RigBinding> Bind(const Skeleton& skeleton,
+                                         const RigProfile& profile);
+};
+
+// The first built-in profile that binds `skeleton`. When none does,
+// NotFound naming the profile that came closest and the joints it misses.
+absl::StatusOr<RigBinding> DetectRig(const Skeleton& skeleton);
+
+// The rig's world, read off its rest pose or given.
+enum class Units { kAuto, kCentimetres, kMetres };
+enum class UpAxis { kAuto, kY, kZ };
+
+struct RigOptions {
+  std::string profile = "auto";  // ResolveRigProfile's spec
+  Units units = Units::kAuto;
+  UpAxis up = UpAxis::kAuto;
+  bool allow_profile_files = true;  // false on the server
+};
+
+// "cm" / "m", "y" / "z" (and "auto") as the flags and the wire spell them.
+absl::StatusOr<Units> ParseUnits(std::string_view text);
+absl::StatusOr<UpAxis> ParseUpAxis(std::string_view text);
+std::string_view UnitsName(Units units);
+std::string_view UpAxisName(UpAxis up);
+
+// What a rig is and how it maps: what `gestyle inspect` prints.
+struct RigInfo {
+  RigBinding binding;
+  Units units = Units::kCentimetres;  // resolved, never kAuto
+  UpAxis up = UpAxis::kY;             // resolved, never kAuto
+  bool units_detected = false;        // read off the rest pose
+  bool up_detected = false;
+  double rest_height = 0;  // head top over the lowest foot, in rig units
+  // Whether the rig is the model's own (the Bandai profile): streams and
+  // clips then run on it unchanged, without retargeting.
+  bool is_model_rig = false;
+  // Whether the rig's rest pose is the model skeleton's (each bone within
+  // 5 degrees of the model's: the dataset's layout along X, not a standing
+  // pose), as when the dataset's joints are renamed: its joint frames are
+  // then taken as the model's (no alignment), Y up, and the units from the
+  // bone lengths.
+  bool model_rest_pose = false;
+};
+
+// Binds the profile (given or detected) and resolves units and up axis:
+// up is the axis (Y or Z) along which the rest pose's head lies highest
+// above its hips; units are metres when the rest pose stands under 5 units
+// tall, else centimetres (for a model_rest_pose rig: Y up, and metres when
+// its spine is under 1/20 of the model's). InvalidArgument when the rest pose's
+// head is not above its hips along Y or Z (a rest pose lying down: pass `up`).
+absl::StatusOr<RigInfo> DescribeRig(const Skeleton& skeleton,
+                                    const RigOptions& options);
+
+// Converts poses between a client rig and the model skeleton.
+class Retargeter {
+ public:
+  // `model_skeleton` is the model's own (BandaiReferenceSkeleton) and
+  // `reference` the model's reference pose (Model::reference()), which
+  // fixes the twist about lone bones. Errors as DescribeRig.
+  static absl::StatusOr<Retargeter> Create(const Skeleton& rig,
+                                           const RigInfo& info,
+                                           const Skeleton& model_skeleton,
+                                           const ReferencePose& reference);
+
+  const Skeleton& rig() const { return rig_; }
+  const RigInfo& info() const { return info_; }
+  // The model skeleton with the rig's bone lengths in cm (the proxy).
+  const Skeleton& proxy() const { return proxy_; }
+  // Hips joint index in the proxy (its parent is a fixed identity root).
+  int proxy_hips() const { return proxy_hips_; }
+
+  // One rig pose (local rotations and translations, rig joint count each)
+  // to a proxy pose (proxy joint count each). No allocation.
+  void ToModel(absl::Span<const Eigen::Quaterniond> rig_rotations,
+               absl::Span<const Eigen::Vector3d> rig_translations,
+               absl::Span<Eigen::Quaterniond> model_rotations,
+               absl::Span<Eigen::Vector3d> model_translations) const;
+
+  // A proxy pose back onto the rig: `content_*` is the rig pose the model
+  // pose was made from (for passed-through and folded joints); writes the
+  // rig pose to `out_*` (which may alias `content_*`). No allocation.
+  void FromModel(absl::Span<const Eigen::Quaterniond> model_rotations,
+                 absl::Span<const Eigen::Vector3d> model_translations,
+                 absl::Span<const Eigen::Quaterniond> content_rotations,
+                 absl::Span<const Eigen::Vector3d> content_translations,
+                 absl::Span<Eigen::Quaterniond> out_rotations,
+                 absl::Span<Eigen::Vector3d> out_translations) const;
+
+  // Whole clips: `motion` has rig()'s joints; `model_motion` proxy()'s, and
+  // the frame count of `content`. InvalidArgument when the frame arrays do
+  // not match (the joint count, num_frames).
+  absl::StatusOr<Motion> ToModel(const Motion& motion) const;
+  absl::StatusOr<Motion> FromModel(const Motion& model_motion,
+                                   const Motion& content) const;
+
+ private:
+  Retargeter() = default;
+
+  Skeleton rig_;
+  RigInfo info_;
+  Skeleton proxy_;
+  int proxy_hips_ = 1;
+  // Proxy joint index of each model joint.
+  std::array<int, kModelJoints> proxy_joint_{};
+  std::array<Eigen::Quaterniond, kModelJoints> align_;          // A_k
+  std::array<Eigen::Quaterniond, kModelJoints> align_inverse_;  // A_k^-1
+  std::array<Eigen::Quaterniond, kModelJoints> absent_rotation_;
+  Eigen::Quaterniond world_;  // W's rotation
+  double scale_ = 1;          // W's scale: rig units to cm
+};
+
+}  // namespace gestyle::motion
+
+#endif  // GESTYLE_MOTION_RIG_H_

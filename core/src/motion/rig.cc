@@ -1,0 +1,582 @@
+// DescribeRig and Retargeter (rig.h); the profiles and their binding are in
+// rig_profiles.cc.
+#include "gestyle/motion/rig.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <utility>
+
+#include "Eigen/SVD"
+#include "absl/container/inlined_vector.h"
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "gestyle/motion/kinematics.h"
+#include "gestyle/motion/reference_skeleton.h"
+#include "gestyle/motion/rotation.h"
+
+namespace gestyle::motion {
+namespace {
+
+using Quat = Eigen::Quaterniond;
+using Vec3 = Eigen::Vector3d;
+
+// Model joint indices (kModelJoints order) the detection reads.
+constexpr int kHips = 0;
+constexpr int kHead = 4;
+
+constexpr std::string_view kModelRigProfile = "bandai-namco-1";
+
+// Rest pose (identity rotations, offsets as translations) global positions,
+// and the End Sites' positions for the height.
+std::vector<Vec3> RestPositions(const Skeleton& skeleton) {
+  std::vector<Vec3> positions(skeleton.num_joints());
+  for (int j = 0; j < skeleton.num_joints(); ++j) {
+    const int p = skeleton.parent(j);
+    positions[j] =
+        (p < 0 ? Vec3::Zero() : positions[p]) + skeleton.joint(j).offset;
+  }
+  return positions;
+}
+
+// The rotation taking Y up to the rig's up axis back: Z up -> Y up is -90
+// degrees about X (+Z to +Y, +Y to -Z), which keeps the frame right-handed.
+Quat WorldRotation(UpAxis up) {
+  if (up == UpAxis::kZ)
+    return Quat(Eigen::AngleAxisd(-M_PI / 2, Vec3::UnitX()));
+  return Quat::Identity();
+}
+
+double UnitScale(Units units) { return units == Units::kMetres ? 100.0 : 1.0; }
+
+// The rotation R minimising sum |R u_i - d_i|^2 (Kabsch), or nullopt when
+// the directions do not fix it (all parallel).
+std::optional<Quat> BestRotation(absl::Span<const Vec3> from,
+                                 absl::Span<const Vec3> to) {
+  Eigen::Matrix3d b = Eigen::Matrix3d::Zero();
+  for (size_t i = 0; i < from.size(); ++i) b += to[i] * from[i].transpose();
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(
+      b, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const Vec3 s = svd.singularValues();
+  if (s(0) <= 0 || s(1) < 1e-3 * s(0)) return std::nullopt;
+  Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
+  d(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1.0
+                                                                          : 1.0;
+  return Quat(svd.matrixU() * d * svd.matrixV().transpose()).normalized();
+}
+
+// The rest direction (rig world) a leaf rig joint points along: its End
+// Site; else a child named like an end ("...End", "...Top", "..._end") or,
+// for a hand, the middle finger; else its only child; else the mean of its
+// children. Nullopt when it has none.
+std::optional<Vec3> LeafDirection(const Skeleton& rig, int joint,
+                                  const std::vector<Vec3>& rest) {
+  if (const auto& end = rig.joint(joint).end_site;
+      end.has_value() && end->norm() > 1e-9) {
+    return *end;
+  }
+  Vec3 sum = Vec3::Zero();
+  int children = 0;
+  std::optional<Vec3> named;
+  for (int c = joint + 1; c < rig.num_joints(); ++c) {
+    if (rig.parent(c) != joint) continue;
+    const Vec3 d = rest[c] - rest[joint];
+    sum += d.normalized();
+    ++children;
+    const std::string name = absl::AsciiStrToLower(rig.joint(c).name);
+    if (!named.has_value() &&
+        (absl::StrContains(name, "end") || absl::StrContains(name, "top") ||
+         absl::StrContains(name, "middle") || absl::StrContains(name, "mid"))) {
+      named = d;
+    }
+  }
+  if (named.has_value()) return named;
+  if (children == 0 || sum.norm() < 1e-9) return std::nullopt;
+  return sum;
+}
+
+// The upper arms and thighs: their child (elbow, knee) bends about one axis.
+bool IsAboveHinge(int model_joint) {
+  const std::string_view name = ModelJointNames()[model_joint];
+  return name == "UpperArm_L" || name == "UpperArm_R" || name == "UpperLeg_L" ||
+         name == "UpperLeg_R";
+}
+
+const Quat& ReferenceOf(const ReferencePose& reference, int model_joint) {
+  return model_joint < kUpperJoints
+             ? reference.upper[model_joint]
+             : reference.lower[model_joint - kUpperJoints];
+}
+
+}  // namespace
+
+absl::StatusOr<RigInfo> DescribeRig(const Skeleton& skeleton,
+                                    const RigOptions& options) {
+  if (absl::Status s = skeleton.Validate(); !s.ok()) return s;
+  absl::StatusOr<std::optional<RigProfile>> profile =
+      ResolveRigProfile(options.profile, options.allow_profile_files);
+  if (!profile.ok()) return profile.status();
+  absl::StatusOr<RigBinding> binding =
+      profile->has_value() ? RigBinding::Bind(skeleton, **profile)
+                           : DetectRig(skeleton);
+  if (!binding.ok()) return binding.status();
+
+  RigInfo info;
+  info.binding = *std::move(binding);
+  // The model's own rig, joint names exactly (the representation binds by
+  // them): it runs without retargeting.
+  if (info.binding.profile == kModelRigProfile) {
+    // The dataset's rig with a joint missing (the profile's toes are
+    // optional) or renamed: its rest pose lies along X, so it cannot be
+    // retargeted, and the representation's error names the joint.
+    absl::StatusOr<ProfileBinding> exact = ProfileBinding::Bind(skeleton);
+    if (!exact.ok()) return exact.status();
+    info.is_model_rig = true;
+  }
+
+  const std::vector<Vec3> rest = RestPositions(skeleton);
+  const Skeleton& model = BandaiReferenceSkeleton();
+  const std::vector<Vec3> model_rest = RestPositions(model);
+  if (!info.is_model_rig) {
+    info.model_rest_pose = true;
+    const std::array<std::string_view, kModelJoints> names = ModelJointNames();
+    for (int k = 1; k < kModelJoints && info.model_rest_pose; ++k) {
+      const int parent = ModelJointParent(k);
+      if (info.binding.joint[k] < 0) continue;
+      const Vec3 v =
+          rest[info.binding.joint[k]] - rest[info.binding.joint[parent]];
+      const Vec3 m = model_rest[*model.Find(names[k])] -
+                     model_rest[*model.Find(names[parent])];
+      info.model_rest_pose =
+          v.norm() > 0 && m.norm() > 0 &&
+          v.normalized().dot(m.normalized()) > std::cos(5.0 * M_PI / 180.0);
+    }
+  }
+  const Vec3 head_over_hips =
+      rest[info.binding.joint[kHead]] - rest[info.binding.joint[kHips]];
+  if (options.up != UpAxis::kAuto) {
+    info.up = options.up;
+  } else if (info.is_model_rig || info.model_rest_pose) {
+    // The dataset's rest pose lies along X (its frames carry the standing
+    // pose); its clips are Y up.
+    info.up = UpAxis::kY;
+  } else if (head_over_hips.y() > 0 &&
+             head_over_hips.y() >= std::abs(head_over_hips.z())) {
+    info.up = UpAxis::kY;
+    info.up_detected = true;
+  } else if (head_over_hips.z() > 0 &&
+             head_over_hips.z() > std::abs(head_over_hips.y())) {
+    info.up = UpAxis::kZ;
+    info.up_detected = true;
+  } else {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "cannot tell the rig's up axis: in its rest pose the head '%s' is not "
+        "above the hips '%s' along Y or Z (head - hips = %.3g %.3g %.3g); "
+        "pass the up axis (--up y|z)",
+        skeleton.joint(info.binding.joint[kHead]).name,
+        skeleton.joint(info.binding.joint[kHips]).name, head_over_hips.x(),
+        head_over_hips.y(), head_over_hips.z()));
+  }
+
+  const int axis = info.up == UpAxis::kZ ? 2 : 1;
+  double low = std::numeric_limits<double>::infinity();
+  double high = -low;
+  for (int j = 0; j < skeleton.num_joints(); ++j) {
+    low = std::min(low, rest[j](axis));
+    high = std::max(high, rest[j](axis));
+    if (const auto& end = skeleton.joint(j).end_site; end.has_value()) {
+      high = std::max(high, (rest[j] + *end)(axis));
+    }
+  }
+  info.rest_height = high - low;
+  if (options.units != Units::kAuto) {
+    info.units = options.units;
+  } else if (info.is_model_rig) {
+    info.units = Units::kCentimetres;
+  } else if (info.model_rest_pose) {
+    // The dataset's layout in other units: its spine, Hips to Head,
+    // against the model's (in cm).
+    const Vec3 rig_spine =
+        rest[info.binding.joint[kHead]] - rest[info.binding.joint[kHips]];
+    const Vec3 model_spine =
+        model_rest[*model.Find("Head")] - model_rest[*model.Find("Hips")];
+    info.units = rig_spine.norm() < model_spine.norm() / 20
+                     ? Units::kMetres
+                     : Units::kCentimetres;
+  } else {
+    // A person stands 1-2 m tall: under 5 units it is metres, and
+    // centimetres above (where it is 100-200).
+    info.units = info.rest_height < 5.0 ? Units::kMetres : Units::kCentimetres;
+    info.units_detected = true;
+  }
+  return info;
+}
+
+absl::StatusOr<Retargeter> Retargeter::Create(const Skeleton& rig,
+                                              const RigInfo& info,
+                                              const Skeleton& model_skeleton,
+                                              const ReferencePose& reference) {
+  const RigBinding& binding = info.binding;
+  if (static_cast<int>(binding.model_joint_of.size()) != rig.num_joints()) {
+    return absl::InvalidArgumentError(
+        "Retargeter: the rig binding was made for another skeleton");
+  }
+  Retargeter r;
+  r.rig_ = rig;
+  r.info_ = info;
+  r.world_ = WorldRotation(info.up);
+  r.scale_ = UnitScale(info.units);
+  const std::array<std::string_view, kModelJoints> names = ModelJointNames();
+  for (int k = 0; k < kModelJoints; ++k) {
+    std::optional<int> j = model_skeleton.Find(names[k]);
+    if (!j.has_value()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("Retargeter: the model skeleton lacks joint ",
+                       std::string(names[k])));
+    }
+    r.proxy_joint_[k] = *j;
+  }
+  r.proxy_hips_ = r.proxy_joint_[kHips];
+  for (int k = 1; k < kModelJoints; ++k) {
+    if (model_skeleton.parent(r.proxy_joint_[k]) !=
+        r.proxy_joint_[ModelJointParent(k)]) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "Retargeter: in the model skeleton ", std::string(names[k]),
+          " is not a child of ", std::string(names[ModelJointParent(k)])));
+    }
+  }
+
+  // The rig's rest pose in the model's world (cm, Y up).
+  const std::vector<Vec3> rig_rest = RestPositions(rig);
+  auto model_world = [&](int rig_joint) -> Vec3 {
+    return r.scale_ * (r.world_ * rig_rest[rig_joint]);
+  };
+
+  // Pose the model skeleton in the rig's rest pose, parents first. A joint
+  // with two or more child bones (the Hips, the Chest) is fixed by them.
+  // A joint with one bone (to its child, or a leaf's to its End Site)
+  // starts from its reference rotation under its posed parent and turns
+  // the bone onto the rig's; its twist about the bone is then the one that
+  // best lines up the next bones (the bend at the elbow, knee, wrist or
+  // ankle... see IsAboveHinge), unless both chains are too nearly straight
+  // to tell, when the reference's twist stays.
+  auto rig_leaf = [&](int model_joint) -> std::optional<Vec3> {
+    std::optional<Vec3> d =
+        LeafDirection(rig, binding.joint[model_joint], rig_rest);
+    if (!d.has_value()) return std::nullopt;
+    return Vec3(r.world_ * *d);
+  };
+  auto model_leaf = [&](int model_joint) -> std::optional<Vec3> {
+    const auto& end =
+        model_skeleton.joint(r.proxy_joint_[model_joint]).end_site;
+    if (!end.has_value() || end->norm() < 1e-9) return std::nullopt;
+    return *end;
+  };
+  // The bones out of model joint k: its direction in k's frame and the
+  // rig's in the model's world.
+  struct Bone {
+    Vec3 local;
+    Vec3 target;
+  };
+  auto bones_of = [&](int k) {
+    absl::InlinedVector<Bone, 3> bones;
+    bool has_child = false;
+    for (int c = k + 1; c < kModelJoints; ++c) {
+      if (ModelJointParent(c) != k || binding.joint[c] < 0) continue;
+      has_child = true;
+      const Vec3 u = model_skeleton.joint(r.proxy_joint_[c]).offset;
+      const Vec3 d =
+          model_world(binding.joint[c]) - model_world(binding.joint[k]);
+      if (u.norm() < 1e-9 || d.norm() < 1e-9) continue;
+      bones.push_back({u.normalized(), d.normalized()});
+    }
+    if (!has_child) {
+      const std::optional<Vec3> u = model_leaf(k);
+      const std::optional<Vec3> d = rig_leaf(k);
+      if (u.has_value() && d.has_value() && d->norm() > 1e-9) {
+        bones.push_back({u->normalized(), d->normalized()});
+      }
+    }
+    return bones;
+  };
+  std::array<Quat, kModelJoints> posed;
+  for (int k = 0; k < kModelJoints; ++k) {
+    const int parent = ModelJointParent(k);
+    const Quat start = (parent < 0 ? Quat::Identity() : posed[parent]) *
+                       ReferenceOf(reference, k);
+    posed[k] = start;
+    r.absent_rotation_[k] = ReferenceOf(reference, k);
+    if (binding.joint[k] < 0) continue;
+    const absl::InlinedVector<Bone, 3> bones = bones_of(k);
+    if (info.model_rest_pose) {
+      // The rig's joint frames are the model's: no alignment.
+      posed[k] = r.world_;
+      continue;
+    }
+    if (bones.size() >= 2) {
+      absl::InlinedVector<Vec3, 3> from;
+      absl::InlinedVector<Vec3, 3> to;
+      for (const Bone& b : bones) {
+        from.push_back(b.local);
+        to.push_back(b.target);
+      }
+      if (std::optional<Quat> best = BestRotation(from, to)) {
+        posed[k] = *best;
+        continue;
+      }
+    }
+    if (bones.empty()) continue;
+    const Vec3 axis = bones[0].target;
+    Quat turned = Quat::FromTwoVectors(start * bones[0].local, axis) * start;
+    // The next bones: from the one child (at its reference rotation, in
+    // k's frame) to its children or its End Site.
+    absl::InlinedVector<Bone, 3> next;
+    int child = -1;
+    for (int c = k + 1; c < kModelJoints; ++c) {
+      if (ModelJointParent(c) == k && binding.joint[c] >= 0) child = c;
+    }
+    // Only where the next joint is a hinge (the elbow, the knee) does its
+    // bend tell the twist: at a ball joint (shoulder, hip, wrist, ankle)
+    // the next bone may point anywhere.
+    if (child >= 0 && IsAboveHinge(k)) {
+      const Quat& q_child = ReferenceOf(reference, child);
+      for (const Bone& b : bones_of(child)) {
+        // bones_of(child) holds the child's bones in its own frame.
+        next.push_back({q_child * b.local, b.target});
+      }
+    }
+    double sin_sum = 0;
+    double cos_sum = 0;
+    for (const Bone& b : next) {
+      Vec3 m = turned * b.local;
+      Vec3 t = b.target;
+      m -= m.dot(axis) * axis;
+      t -= t.dot(axis) * axis;
+      sin_sum += axis.dot(m.cross(t));
+      cos_sum += m.dot(t);
+    }
+    // For unit bones the sum's length is the product of the two bends'
+    // sines: below 0.05 (bends of about 13 degrees) the twist is noise.
+    if (std::hypot(sin_sum, cos_sum) > 0.01) {
+      turned =
+          Quat(Eigen::AngleAxisd(std::atan2(sin_sum, cos_sum), axis)) * turned;
+    }
+    posed[k] = turned.normalized();
+  }
+  for (int k = 0; k < kModelJoints; ++k) {
+    // At rest every rig global rotation is the identity, so
+    // posed = W * I * A.
+    r.align_[k] = (r.world_.conjugate() * posed[k]).normalized();
+    r.align_inverse_[k] = r.align_[k].conjugate();
+  }
+
+  // The proxy: the model skeleton with the rig's bones, each expressed in
+  // its posed parent's frame, so that the rest pose (and any pose without
+  // folded joints) puts the mapped joints where the rig has them.
+  std::vector<Joint> joints = model_skeleton.joints();
+  const int lower_leg_left = kUpperJoints + 1;
+  const int foot_left = kUpperJoints + 2;
+  const double model_shin =
+      model_skeleton.joint(r.proxy_joint_[foot_left]).offset.norm();
+  const double rig_shin = (model_world(binding.joint[foot_left]) -
+                           model_world(binding.joint[lower_leg_left]))
+                              .norm();
+  const double size_ratio = model_shin > 0 ? rig_shin / model_shin : 1.0;
+  for (Joint& j : joints) {
+    if (j.end_site.has_value()) *j.end_site *= size_ratio;
+  }
+  for (int k = 0; k < kModelJoints; ++k) {
+    Joint& joint = joints[r.proxy_joint_[k]];
+    if (binding.joint[k] < 0) {
+      joint.offset *= size_ratio;
+    } else if (k == kHips) {
+      joint.offset = model_world(binding.joint[kHips]);
+    } else {
+      const int parent = ModelJointParent(k);
+      joint.offset =
+          posed[parent].conjugate() *
+          (model_world(binding.joint[k]) - model_world(binding.joint[parent]));
+    }
+  }
+  // Joints above the Hips (the dataset's floor root) stay at the origin.
+  for (int j = 0; j < static_cast<int>(joints.size()); ++j) {
+    if (j == r.proxy_hips_) break;
+    joints[j].offset.setZero();
+  }
+  r.proxy_ = Skeleton(std::move(joints));
+  return r;
+}
+
+void Retargeter::ToModel(absl::Span<const Quat> rig_rotations,
+                         absl::Span<const Vec3> rig_translations,
+                         absl::Span<Quat> model_rotations,
+                         absl::Span<Vec3> model_translations) const {
+  const int n = rig_.num_joints();
+  const int m = proxy_.num_joints();
+  if (static_cast<int>(rig_rotations.size()) != n ||
+      static_cast<int>(rig_translations.size()) != n ||
+      static_cast<int>(model_rotations.size()) != m ||
+      static_cast<int>(model_translations.size()) != m) {
+    return;
+  }
+  absl::InlinedVector<Quat, 128> global(n);
+  for (int j = 0; j < n; ++j) {
+    const int p = rig_.parent(j);
+    global[j] = p < 0 ? rig_rotations[j] : global[p] * rig_rotations[j];
+  }
+  const RigBinding& b = info_.binding;
+  std::array<Quat, kModelJoints> model_global;
+  for (int j = 0; j < m; ++j) {
+    model_rotations[j] = Quat::Identity();
+    model_translations[j] = proxy_.joint(j).offset;
+  }
+  for (int k = 0; k < kModelJoints; ++k) {
+    const int parent = ModelJointParent(k);
+    const Quat parent_global =
+        parent < 0 ? Quat::Identity() : model_global[parent];
+    if (b.joint[k] < 0) {
+      model_global[k] = parent_global * absent_rotation_[k];
+    } else {
+      model_global[k] = world_ * global[b.chain_end[k]] * align_[k];
+    }
+    model_rotations[proxy_joint_[k]] =
+        (parent_global.conjugate() * model_global[k]).normalized();
+  }
+  model_translations[proxy_hips_] =
+      scale_ * (world_ * GlobalPosition(rig_, rig_rotations, rig_translations,
+                                        b.joint[kHips]));
+}
+
+void Retargeter::FromModel(absl::Span<const Quat> model_rotations,
+                           absl::Span<const Vec3> model_translations,
+                           absl::Span<const Quat> content_rotations,
+                           absl::Span<const Vec3> content_translations,
+                           absl::Span<Quat> out_rotations,
+                           absl::Span<Vec3> out_translations) const {
+  const int n = rig_.num_joints();
+  const int m = proxy_.num_joints();
+  if (static_cast<int>(model_rotations.size()) != m ||
+      static_cast<int>(model_translations.size()) != m ||
+      static_cast<int>(content_rotations.size()) != n ||
+      static_cast<int>(content_translations.size()) != n ||
+      static_cast<int>(out_rotations.size()) != n ||
+      static_cast<int>(out_translations.size()) != n) {
+    return;
+  }
+  const RigBinding& b = info_.binding;
+  // The model's globals, then the rig globals they ask for at each chain's
+  // end.
+  std::array<Quat, kModelJoints> target;
+  {
+    std::array<Quat, kModelJoints> model_global;
+    for (int k = 0; k < kModelJoints; ++k) {
+      const int parent = ModelJointParent(k);
+      // Joints above the proxy's Hips are the identity root.
+      const Quat parent_global =
+          parent < 0 ? Quat::Identity() : model_global[parent];
+      model_global[k] = parent_global * model_rotations[proxy_joint_[k]];
+      target[k] = world_.conjugate() * model_global[k] * align_inverse_[k];
+    }
+  }
+  const Vec3 hips_world =
+      world_.conjugate() * model_translations[proxy_hips_] / scale_;
+
+  absl::InlinedVector<Quat, 128> global(n);
+  for (int j = 0; j < n; ++j) {
+    const int p = rig_.parent(j);
+    const Quat parent_global = p < 0 ? Quat::Identity() : global[p];
+    const int k = b.model_joint_of[j];
+    Quat local = content_rotations[j];
+    if (k >= 0 && b.joint[k] == j) {
+      // The first joint of the chain takes the change; the folded joints
+      // below it keep their content rotations.
+      Quat folded = Quat::Identity();
+      for (int c = b.chain_end[k]; c != j; c = rig_.parent(c)) {
+        folded = content_rotations[c] * folded;
+      }
+      local = NearestHemisphere(
+          (parent_global.conjugate() * target[k] * folded.conjugate())
+              .normalized(),
+          content_rotations[j]);
+    }
+    out_rotations[j] = local;
+    global[j] = parent_global * local;
+  }
+  const int hips = b.joint[kHips];
+  for (int j = 0; j < n; ++j) out_translations[j] = content_translations[j];
+  const int hips_parent = rig_.parent(hips);
+  if (hips_parent < 0) {
+    out_translations[hips] = hips_world;
+  } else {
+    // Joints above the hips are passed through, so their pose is final.
+    const Vec3 parent_position =
+        GlobalPosition(rig_, out_rotations, out_translations, hips_parent);
+    out_translations[hips] =
+        global[hips_parent].conjugate() * (hips_world - parent_position);
+  }
+}
+
+namespace {
+
+absl::Status CheckClip(const Motion& motion, const Skeleton& skeleton,
+                       std::string_view what) {
+  const size_t samples = static_cast<size_t>(std::max(motion.num_frames, 0)) *
+                         static_cast<size_t>(skeleton.num_joints());
+  if (motion.num_joints() != skeleton.num_joints() ||
+      motion.rotations.size() != samples ||
+      motion.translations.size() != samples) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        std::string(what), ": ", motion.rotations.size(), " rotations and ",
+        motion.translations.size(), " translations for ", motion.num_frames,
+        " frames of ", motion.num_joints(), " joints; the ", std::string(what),
+        " rig has ", skeleton.num_joints()));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<Motion> Retargeter::ToModel(const Motion& motion) const {
+  if (absl::Status s = CheckClip(motion, rig_, "clip"); !s.ok()) return s;
+  Motion out;
+  out.skeleton = proxy_;
+  out.fps = motion.fps;
+  out.Resize(motion.num_frames);
+  const int m = proxy_.num_joints();
+  for (int f = 0; f < motion.num_frames; ++f) {
+    ToModel(
+        FrameRotations(motion, f), FrameTranslations(motion, f),
+        absl::MakeSpan(out.rotations).subspan(static_cast<size_t>(f) * m, m),
+        absl::MakeSpan(out.translations)
+            .subspan(static_cast<size_t>(f) * m, m));
+  }
+  return out;
+}
+
+absl::StatusOr<Motion> Retargeter::FromModel(const Motion& model_motion,
+                                             const Motion& content) const {
+  if (absl::Status s = CheckClip(content, rig_, "content"); !s.ok()) return s;
+  if (absl::Status s = CheckClip(model_motion, proxy_, "model clip"); !s.ok()) {
+    return s;
+  }
+  if (model_motion.num_frames != content.num_frames) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("model clip has ", model_motion.num_frames,
+                     " frames, the content ", content.num_frames));
+  }
+  Motion out = content;
+  const int n = rig_.num_joints();
+  for (int f = 0; f < content.num_frames; ++f) {
+    FromModel(
+        FrameRotations(model_motion, f), FrameTranslations(model_motion, f),
+        FrameRotations(content, f), FrameTranslations(content, f),
+        absl::MakeSpan(out.rotations).subspan(static_cast<size_t>(f) * n, n),
+        absl::MakeSpan(out.translations)
+            .subspan(static_cast<size_t>(f) * n, n));
+  }
+  return out;
+}
+
+}  // namespace gestyle::motion
