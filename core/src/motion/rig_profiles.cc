@@ -138,6 +138,27 @@ std::vector<RigProfile> MakeBuiltinProfiles() {
     profiles.push_back(std::move(p));
   }
 
+  // The BEAT dataset rig (Liu et al., ECCV 2022, pantomatrix.github.io/BEAT;
+  // also the GENEA 2020 Trinity and ZEGGS rigs): Hips -> Spine -> Spine1 ->
+  // Spine2 -> Spine3 -> {Neck -> Neck1 -> Head -> HeadEnd, RightShoulder ->
+  // RightArm -> RightForeArm -> RightHand -> fingers}, Hips -> RightUpLeg ->
+  // RightLeg -> RightFoot -> RightForeFoot -> RightToeBase -> RightToeBaseEnd
+  // (names and hierarchy as public BEAT conversion code lists them; the
+  // dataset's code is github.com/PantoMatrix/PantoMatrix). The toes are the
+  // ToeBase as in Mixamo (the ForeFoot folds into the foot), else the
+  // ForeFoot. Its names are HumanIK's; it comes before Mixamo in detection
+  // because it asks for a Spine3, which Mixamo rigs lack.
+  {
+    auto beat_limbs = [](const std::string& side) {
+      Limbs l = HumanIkLimbs(side);
+      l.toes.push_back(side + "ForeFoot");
+      return l;
+    };
+    profiles.push_back(MakeProfile("beat", {"Hips"}, {"Spine"}, {"Spine3"},
+                                   {"Neck"}, {"Head"}, beat_limbs("Left"),
+                                   beat_limbs("Right")));
+  }
+
   // Adobe Mixamo's auto-rigger ("mixamorig:Hips", ...; the prefix is
   // dropped when matching). Its skeletons have exactly three spine joints,
   // Spine, Spine1 and Spine2, with the neck and the shoulders on Spine2; the
@@ -145,8 +166,7 @@ std::vector<RigProfile> MakeBuiltinProfiles() {
   // (github.com/DeepMotionEditing/deep-motion-editing,
   // retargeting/datasets/bvh_parser.py). Asking for Spine2 as the chest keeps
   // CMU-style rigs (Spine1 the deepest) for the HumanIK profile below; rigs
-  // with a Spine3 (HumanIK, BEAT) bind here too, Spine3 folded into the
-  // chest.
+  // with a Spine3 have been taken by BEAT's above.
   profiles.push_back(MakeProfile("mixamo", {"Hips"}, {"Spine"}, {"Spine2"},
                                  {"Neck"}, {"Head"}, HumanIkLimbs("Left"),
                                  HumanIkLimbs("Right")));
@@ -232,27 +252,6 @@ std::vector<RigProfile> MakeBuiltinProfiles() {
         {"b_neck0"}, {"b_head"}, genea_limbs("l"), genea_limbs("r")));
   }
 
-  // The BEAT dataset rig (Liu et al., ECCV 2022, pantomatrix.github.io/BEAT;
-  // also the GENEA 2020 Trinity and ZEGGS rigs): Hips -> Spine -> Spine1 ->
-  // Spine2 -> Spine3 -> {Neck -> Neck1 -> Head -> HeadEnd, RightShoulder ->
-  // RightArm -> RightForeArm -> RightHand -> fingers}, Hips -> RightUpLeg ->
-  // RightLeg -> RightFoot -> RightForeFoot -> RightToeBase -> RightToeBaseEnd
-  // (names and hierarchy as public BEAT conversion code lists them; the
-  // dataset's code is github.com/PantoMatrix/PantoMatrix). The toes are the
-  // ToeBase as in Mixamo (the ForeFoot folds into the foot), else the
-  // ForeFoot. Its names are HumanIK's, so detection, which takes the first
-  // profile that binds, finds Mixamo's lists first (with Spine2 as the
-  // chest); --rig beat puts the chest on Spine3.
-  {
-    auto beat_limbs = [](const std::string& side) {
-      Limbs l = HumanIkLimbs(side);
-      l.toes.push_back(side + "ForeFoot");
-      return l;
-    };
-    profiles.push_back(MakeProfile("beat", {"Hips"}, {"Spine"}, {"Spine3"},
-                                   {"Neck"}, {"Head"}, beat_limbs("Left"),
-                                   beat_limbs("Right")));
-  }
   return profiles;
 }
 

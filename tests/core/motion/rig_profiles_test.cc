@@ -328,8 +328,8 @@ TEST(RigProfileModelTest, OnlyTheToesAreOptional) {
 TEST(RigProfileBuiltinTest, ProfilesInDetectionOrder) {
   std::vector<std::string> names;
   for (const RigProfile& p : BuiltinRigProfiles()) names.push_back(p.name);
-  EXPECT_THAT(names, ElementsAre("bandai-namco-1", "mixamo", "humanik", "smpl",
-                                 "poser", "genea", "beat"));
+  EXPECT_THAT(names, ElementsAre("bandai-namco-1", "beat", "mixamo", "humanik",
+                                 "smpl", "poser", "genea"));
 }
 
 TEST(RigProfileBuiltinTest, FindsProfilesCaseInsensitively) {
@@ -465,12 +465,12 @@ TEST(RigProfileDetectTest, HumanIkFoldsSpinesAndRollBones) {
   EXPECT_EQ(ChainEnd(s, *b, "LowerArm_R"), "RightForeArmRoll");
   EXPECT_EQ(FoldedInto(s, *b, "RightForeArmRoll"), "LowerArm_R");
 
-  // Detection takes the first profile that binds: Mixamo's, whose chest
-  // (Spine2) then folds Spine3 in.
+  // Detection takes the first profile that binds: BEAT's, which asks for a
+  // Spine3 as the chest, as the HumanIK profile's first choice is.
   absl::StatusOr<RigBinding> detected = DetectRig(s);
   ASSERT_TRUE(detected.ok()) << detected.status();
-  EXPECT_EQ(detected->profile, "mixamo");
-  EXPECT_EQ(ChainEnd(s, *detected, "Chest"), "Spine3");
+  EXPECT_EQ(detected->profile, "beat");
+  EXPECT_THAT(Mapped(s, *detected), ElementsAreArray(Mapped(s, *b)));
 }
 
 TEST(RigProfileDetectTest, ChestMustBeAboveTheNeck) {
@@ -581,15 +581,12 @@ TEST(RigProfileDetectTest, BeatRigBindsItsProfileAndIsDetected) {
     EXPECT_EQ(FoldedInto(s, *b, passed), "-") << passed;
   }
 
-  // BEAT's names are HumanIK's: detection takes Mixamo's lists (first in
-  // order), with the same joints but the chest one joint lower.
+  // BEAT's names are HumanIK's, but its Spine3 sets it apart from Mixamo's:
+  // detection finds it, with the same mapping.
   absl::StatusOr<RigBinding> detected = DetectRig(s);
   ASSERT_TRUE(detected.ok()) << detected.status();
-  EXPECT_EQ(detected->profile, "mixamo");
-  std::vector<std::string> expected = Mapped(s, *b);
-  expected[ModelIndex("Chest")] = "Spine2";
-  EXPECT_THAT(Mapped(s, *detected), ElementsAreArray(expected));
-  EXPECT_EQ(ChainEnd(s, *detected, "Chest"), "Spine3");
+  EXPECT_EQ(detected->profile, "beat");
+  EXPECT_THAT(Mapped(s, *detected), ElementsAreArray(Mapped(s, *b)));
 }
 
 // ---- Skeletons that match no profile.
@@ -610,8 +607,8 @@ TEST(RigProfileDetectTest, NoMatchNamesTheClosestProfileAndItsMissingJoints) {
               HasSubstr("skeleton matches rig profile 'mixamo' except for "
                         "joints Spine (Spine), Head (Head)"));
   EXPECT_THAT(Message(b.status()),
-              HasSubstr("tried bandai-namco-1, mixamo, humanik, smpl, poser, "
-                        "genea, beat"));
+              HasSubstr("tried bandai-namco-1, beat, mixamo, humanik, smpl, "
+                        "poser, genea"));
 }
 
 TEST(RigProfileBindTest, MissingJointsAreAllNamedWithTheNamesTried) {
@@ -958,7 +955,7 @@ TEST_F(RigProfileResolveTest, MissingAndOversizedFiles) {
   ASSERT_FALSE(p.ok());
   EXPECT_EQ(p.status().code(), absl::StatusCode::kNotFound);
   EXPECT_THAT(Message(p.status()), HasSubstr(missing));
-  EXPECT_THAT(Message(p.status()), HasSubstr("bandai-namco-1, mixamo"));
+  EXPECT_THAT(Message(p.status()), HasSubstr("bandai-namco-1, beat, mixamo"));
 
   const std::string big = WriteFile(
       "rig_profiles_test_big.json",
@@ -976,8 +973,8 @@ TEST_F(RigProfileResolveTest, UnknownNamesAndRefusedFiles) {
   EXPECT_EQ(p.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(Message(p.status()),
               HasSubstr("unknown rig profile \"mixamoo\" (built in: "
-                        "bandai-namco-1, mixamo, humanik, smpl, poser, genea, "
-                        "beat; or JSON text)"));
+                        "bandai-namco-1, beat, mixamo, humanik, smpl, poser, "
+                        "genea; or JSON text)"));
 
   // The server takes no paths, even of files that exist.
   const std::string path = WriteFile("rig_profiles_test_refused.json",

@@ -71,8 +71,8 @@ struct RigProfile {
   std::array<std::vector<std::string>, kModelJoints> joints;
 };
 
-// The built-in profiles, in detection order: bandai-namco-1, mixamo,
-// humanik, smpl, poser, genea, beat.
+// The built-in profiles, in detection order: bandai-namco-1, beat, mixamo,
+// humanik, smpl, poser, genea.
 absl::Span<const RigProfile> BuiltinRigProfiles();
 
 // A built-in profile by name (case-insensitive), or nullptr.
