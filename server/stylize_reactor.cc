@@ -183,9 +183,9 @@ absl::Status StylizeReactor::ApplyConfig() {
         *settings, "echo", model::kFramesPerTokenStride - 1);
   } else {
     if (absl::Status s = OpenSession(config, *settings); !s.ok()) return s;
-    *response.mutable_ready() = wire::MakeStreamReady(
-        *settings, service_->model()->id(), session_->latency_frames(),
-        rig_ ? &*rig_ : nullptr);
+    *response.mutable_ready() =
+        wire::MakeStreamReady(*settings, service_->model()->id(),
+                              session_->latency_frames(), &session_->rig());
   }
   quaternion_order_ = settings->quaternion_order;
   num_joints_ = settings->skeleton.num_joints();
@@ -223,13 +223,6 @@ absl::Status StylizeReactor::OpenSession(const v1::StreamConfig& config,
   }
   session_.emplace(*std::move(session));
   style_id_ = *std::move(style_id);
-  // The session bound the same rig already, so this cannot fail; it is
-  // resolved once per stream for the ready message.
-  if (absl::StatusOr<motion::RigInfo> rig =
-          motion::DescribeRig(settings.skeleton, settings.options.rig);
-      rig.ok()) {
-    rig_ = *std::move(rig);
-  }
   const stylize::StreamOptions& options = settings.options;
   LogEvent(
       "stream_start",
@@ -241,7 +234,7 @@ absl::Status StylizeReactor::OpenSession(const v1::StreamConfig& config,
        {"method", std::string(stylize::MethodName(options.method))},
        {"lookahead", static_cast<int64_t>(options.lookahead_tokens)},
        {"strength", static_cast<double>(options.strength)},
-       {"rig", rig_ ? rig_->binding.profile : std::string()},
+       {"rig", session_->rig().binding.profile},
        {"latency_frames", static_cast<int64_t>(session_->latency_frames())}});
   return absl::OkStatus();
 }

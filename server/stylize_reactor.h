@@ -22,7 +22,6 @@
 #include "absl/status/status.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
-#include "gestyle/motion/rig.h"
 #include "gestyle/stylize/stream_session.h"
 #include "gestyle/v1/gestyle.grpc.pb.h"
 #include "gestyle/wire/stream.h"
@@ -100,9 +99,6 @@ class StylizeReactor final
   std::vector<int> wire_to_joint_;  // wire joint i -> skeleton joint
   // StreamConfig.quaternion_order, for every block in and out.
   v1::QuaternionOrder quaternion_order_ = v1::QUATERNION_ORDER_WXYZ;
-  // The stream skeleton's rig as the session resolved it (not in echo
-  // mode), for the ready message and the log.
-  std::optional<motion::RigInfo> rig_;
   std::vector<Eigen::Quaterniond> frame_rotations_;
   v1::PoseBlock echo_held_;  // echo mode: frames of the batch not yet due
   int num_joints_ = 0;

@@ -229,8 +229,9 @@ struct StreamSession::State {
   // Absolute position of content token 0 (StreamOptions::start_frame).
   int64_t first_token_position = 0;
 
-  // Set for a stream on another rig than the model's: `skeleton` is then
-  // its proxy.
+  // The stream skeleton's rig; `rig` is set for a rig other than the
+  // model's, and `skeleton` is then its proxy.
+  motion::RigInfo rig_info;
   std::unique_ptr<RigStage> rig;
 
   TokenTransfer transfer;
@@ -712,6 +713,7 @@ absl::StatusOr<StreamSession> StreamSession::Create(
                                        model_skeleton, *binding, options,
                                        *std::move(transfer));
   state->Allocate();
+  state->rig_info = *std::move(rig);
   if (rig_stage != nullptr) {
     rig_stage->Allocate(state->max_pending);
     state->in_norms.assign(
@@ -881,6 +883,7 @@ bool StreamSession::Pop(OutputFrame* frame) {
   return true;
 }
 
+const motion::RigInfo& StreamSession::rig() const { return state_->rig_info; }
 int64_t StreamSession::frames_in() const { return state_->in.count; }
 int64_t StreamSession::frames_out() const { return state_->popped; }
 

@@ -136,6 +136,8 @@ class StreamSession {
   // next call on the session.
   bool Pop(OutputFrame* frame);
 
+  // The stream skeleton's rig as Create resolved it (options.rig).
+  const motion::RigInfo& rig() const;
   int64_t frames_in() const;   // frames accepted by Push
   int64_t frames_out() const;  // frames returned by Pop
 
