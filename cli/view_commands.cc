@@ -3,6 +3,7 @@
 // and an SVG plot of each clip's pose distance from its first pose (the
 // paper's Figure 1).
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -636,6 +637,17 @@ int RunView(int argc, char** argv) {
             {"profile", rigs[i]->binding.profile},
             {"units", std::string(motion::UnitsName(rigs[i]->units))},
             {"up", std::string(motion::UpAxisName(rigs[i]->up))}};
+        // The joint playing each model joint, as an index into the BVH's
+        // joints in their order (ROOT and JOINT lines; -1 for an optional
+        // joint the rig lacks): the page finds the hands, arms and hips by
+        // these rather than by their names.
+        nlohmann::json joints = nlohmann::json::object();
+        const std::array<std::string_view, motion::kModelJoints> names =
+            motion::ModelJointNames();
+        for (int k = 0; k < motion::kModelJoints; ++k) {
+          joints[std::string(names[k])] = rigs[i]->binding.joint[k];
+        }
+        entry["joints"] = std::move(joints);
       }
       list.push_back(std::move(entry));
     }

@@ -7,7 +7,8 @@ stylized clip.
         --style happy.bvh [--style more.bvh ...] [--style-dir DIR] \\
         [--compose ID] [--strength S] -o out.bvh [--realtime] [--lookahead F] \\
         [--tls-ca ca.pem [--tls-cert c.pem --tls-key c.key]] \\
-        [--auth-token-file token]
+        [--auth-token-file token] [--rig auto|NAME|FILE.json] \\
+        [--units auto|cm|m] [--up auto|y|z]
 
 --server takes several addresses (a:1,b:2) or a target such as
 dns:///gestyle:50051; a stream that breaks resumes on another replica.
@@ -20,7 +21,9 @@ registered in one call. One --style ID alone is used as it is.
 The producer is a generator handing over one pose at a time (paced at the
 clip's rate with --realtime); stylized poses are consumed as they arrive.
 The output keeps the content's skeleton and every channel but the joint
-rotations and the Hips position, which come from the server.
+rotations and the hips position, which come from the server. The content
+may be on any humanoid rig the server knows (--rig, --units and --up as
+gestyle-client takes them; detected by default).
 """
 
 import argparse
@@ -59,6 +62,12 @@ def main() -> int:
     parser.add_argument("--tls-cert", help="client certificate (mTLS)")
     parser.add_argument("--tls-key", help="client private key (mTLS)")
     parser.add_argument("--tls-server-name", help="name to check in the certificate")
+    parser.add_argument("--rig", default="auto",
+                        help="the content's rig profile: auto, a built-in "
+                        f"one ({', '.join(gestyle.RIG_PROFILES)}) or a custom "
+                        "profile's JSON file")
+    parser.add_argument("--units", default="auto", help="auto, cm or m")
+    parser.add_argument("--up", default="auto", help="auto, y or z")
     token = parser.add_mutually_exclusive_group()
     token.add_argument("--auth-token", help="bearer token")
     token.add_argument("--auth-token-file", help="file holding the bearer token")
@@ -68,6 +77,11 @@ def main() -> int:
             gestyle.check_strength(args.strength)
         except ValueError as e:
             parser.error(f"--strength: {e}")
+    try:
+        gestyle.rig_options(args.rig, args.units, args.up)
+    except ValueError as e:
+        if not e.args[0].startswith("rig "):  # maybe a server's own profile
+            parser.error(f"--{e}")
     files = list(args.style_bvh)
     ids = []
     for value in args.style:
@@ -138,6 +152,7 @@ def main() -> int:
         for out in client.stylize(
                 live_poses(), style_id, skeleton=content, method=args.method,
                 lookahead=args.lookahead, strength=args.strength,
+                rig=args.rig, units=args.units, up=args.up,
                 on_ready=lambda r: ready.update(latency=r.latency_frames,
                                                 names=list(r.joint_names),
                                                 strength=r.strength,

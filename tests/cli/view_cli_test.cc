@@ -5,16 +5,20 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <array>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "gestyle/motion/bvh.h"
 #include "gestyle/motion/kinematics.h"
+#include "gestyle/motion/rig.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
@@ -258,6 +262,135 @@ TEST_F(ViewCliTest, AMetresZUpRigIsShownInCentimetresYUp) {
                  &err),
             1);
   EXPECT_THAT(err, HasSubstr(mz_file.string()));
+}
+
+// Per model joint, the name of the joint the page's "joints" maps it to
+// in the page's own BVH text ("-" for -1), so that an index is checked
+// against the joint list the viewer reads.
+std::map<std::string, std::string> MappedNames(const nlohmann::json& entry) {
+  std::map<std::string, std::string> out;
+  absl::StatusOr<motion::Motion> shown =
+      motion::ParseBvh(entry["bvh"].get<std::string>(), "page");
+  EXPECT_TRUE(shown.ok()) << shown.status();
+  if (!shown.ok()) return out;
+  for (const auto& [model, index] : entry["joints"].items()) {
+    const int j = index.get<int>();
+    out[model] = j < 0 ? "-"
+                 : j < shown->num_joints()
+                     ? shown->skeleton.joint(j).name
+                     : "out of range " + std::to_string(j);
+  }
+  return out;
+}
+
+// The page finds the hands, arms and hips of any rig by the rig's mapping:
+// each entry carries, per model joint, the index of the BVH joint playing
+// it; a motion whose rig cannot be described has none (the page then goes
+// by joint names).
+TEST_F(ViewCliTest, EveryDescribedRigCarriesItsModelJoints) {
+  absl::StatusOr<motion::Motion> clip =
+      motion::ReadBvhFile(Clip("bye_normal_001"));
+  ASSERT_TRUE(clip.ok()) << clip.status();
+  const testing::RigVariant mixamo =
+      testing::MakeRigVariant(*clip, {.prefix = "mixamorig:"});
+  const fs::path mixamo_file = dir_ / "mixamo.bvh";
+  ASSERT_TRUE(motion::WriteBvhFile(mixamo.motion, mixamo_file.string()).ok());
+  // Not a humanoid: two joints.
+  const fs::path stick = dir_ / "stick.bvh";
+  std::ofstream(stick) << "HIERARCHY\nROOT base\n{\n  OFFSET 0 0 0\n"
+                       << "  CHANNELS 6 Xposition Yposition Zposition "
+                       << "Zrotation Xrotation Yrotation\n  JOINT tip\n  {\n"
+                       << "    OFFSET 0 10 0\n    CHANNELS 3 Zrotation "
+                       << "Xrotation Yrotation\n    End Site\n    {\n"
+                       << "      OFFSET 0 5 0\n    }\n  }\n}\nMOTION\n"
+                       << "Frames: 2\nFrame Time: 0.0333333\n"
+                       << "0 0 0 0 0 0 0 0 0\n0 0 0 0 0 0 10 0 0\n";
+
+  const fs::path page = dir_ / "view.html";
+  std::string out, err;
+  ASSERT_EQ(View({Clip("bye_normal_001"), mixamo_file.string(), stick.string(),
+                  "-o", page.string()},
+                 &out, &err),
+            0)
+      << err;
+  const nlohmann::json motions = Motions(page, /*keep_bvh=*/true);
+  ASSERT_EQ(motions.size(), 3u);
+  const std::array<std::string_view, motion::kModelJoints> names =
+      motion::ModelJointNames();
+
+  // The model's own rig: every model joint is the joint of its name, below
+  // the floor root joint_Root.
+  ASSERT_TRUE(motions[0].contains("joints")) << motions[0]["rig"];
+  EXPECT_EQ(motions[0]["joints"].size(), 21u);
+  EXPECT_EQ(motions[0]["joints"]["Hips"], 1);
+  EXPECT_EQ(motions[0]["joints"]["Hand_L"], 9);
+  EXPECT_EQ(motions[0]["joints"]["Hand_R"], 13);
+  const std::map<std::string, std::string> bandai = MappedNames(motions[0]);
+  for (std::string_view name : names) {
+    EXPECT_EQ(bandai.at(std::string(name)), name);
+  }
+
+  // A Mixamo rig: the Hips at the root, a Spine1 and fingers in between.
+  EXPECT_EQ(motions[1]["rig"]["profile"], "mixamo");
+  ASSERT_TRUE(motions[1].contains("joints"));
+  const motion::Skeleton& rig = mixamo.motion.skeleton;
+  EXPECT_EQ(motions[1]["joints"]["Hips"], 0);
+  EXPECT_EQ(motions[1]["joints"]["Hand_L"],
+            rig.Find("mixamorig:LeftHand").value_or(-2));
+  EXPECT_EQ(motions[1]["joints"]["Hand_R"],
+            rig.Find("mixamorig:RightHand").value_or(-2));
+  const std::map<std::string, std::string> mixamo_names =
+      MappedNames(motions[1]);
+  EXPECT_EQ(mixamo_names.size(), 21u);
+  for (const auto& [model, name] : testing::MixamoNames()) {
+    EXPECT_EQ(mixamo_names.at(model), "mixamorig:" + name) << model;
+  }
+
+  // No rig, no mapping.
+  EXPECT_FALSE(motions[2].contains("rig"));
+  EXPECT_FALSE(motions[2].contains("joints"));
+
+  // Poser's hand names through a custom profile (--rig FILE.json) without
+  // toes: the hands are the renamed joints, the toes -1.
+  std::vector<motion::Joint> joints = clip->skeleton.joints();
+  for (motion::Joint& j : joints) {
+    if (j.name == "Hand_L") j.name = "lHand";
+    if (j.name == "Hand_R") j.name = "rHand";
+  }
+  motion::Motion poser = *clip;
+  poser.skeleton = motion::Skeleton(std::move(joints));
+  const fs::path poser_file = dir_ / "poser_hands.bvh";
+  ASSERT_TRUE(motion::WriteBvhFile(poser, poser_file.string()).ok());
+  nlohmann::json profile = {{"name", "poser-hands"},
+                            {"joints", nlohmann::json::object()}};
+  for (std::string_view name : names) {
+    if (name.starts_with("Toes")) continue;
+    profile["joints"][std::string(name)] = std::string(name);
+  }
+  profile["joints"]["Hand_L"] = "lHand";
+  profile["joints"]["Hand_R"] = "rHand";
+  const fs::path profile_file = dir_ / "poser_hands.json";
+  std::ofstream(profile_file) << profile.dump(2);
+  ASSERT_EQ(View({poser_file.string(), "--rig", profile_file.string(), "-o",
+                  page.string()},
+                 &out, &err),
+            0)
+      << err;
+  const nlohmann::json custom = Motions(page, /*keep_bvh=*/true);
+  ASSERT_EQ(custom.size(), 1u);
+  EXPECT_EQ(custom[0]["rig"]["profile"], "poser-hands");
+  ASSERT_TRUE(custom[0].contains("joints"));
+  EXPECT_EQ(custom[0]["joints"]["Hips"], 1);
+  EXPECT_EQ(custom[0]["joints"]["Hand_L"], 9);
+  EXPECT_EQ(custom[0]["joints"]["Hand_R"], 13);
+  EXPECT_EQ(custom[0]["joints"]["Toes_L"], -1);
+  EXPECT_EQ(custom[0]["joints"]["Toes_R"], -1);
+  const std::map<std::string, std::string> custom_names =
+      MappedNames(custom[0]);
+  EXPECT_EQ(custom_names.at("Hand_L"), "lHand");
+  EXPECT_EQ(custom_names.at("Hand_R"), "rHand");
+  EXPECT_EQ(custom_names.at("Head"), "Head");
+  EXPECT_EQ(custom_names.at("Toes_L"), "-");
 }
 
 }  // namespace

@@ -120,6 +120,58 @@ CONTENT = ("content", "dataset-1_bye_normal_001.bvh")
 HAPPY = ("styles", "dataset-1_bye_happy_001.bvh")
 OLD = ("styles", "dataset-1_bye_old_001.bvh")
 
+# The dataset's joints under Mixamo's names (joint_Root keeps its own): a
+# foreign rig the server detects as "mixamo" whose rest pose is still the
+# model's, so it streams exactly as the original does.
+MIXAMO_NAMES = {
+    "Hips": "Hips", "Spine": "Spine", "Chest": "Spine2", "Neck": "Neck",
+    "Head": "Head",
+    "Shoulder_L": "LeftShoulder", "UpperArm_L": "LeftArm",
+    "LowerArm_L": "LeftForeArm", "Hand_L": "LeftHand",
+    "Shoulder_R": "RightShoulder", "UpperArm_R": "RightArm",
+    "LowerArm_R": "RightForeArm", "Hand_R": "RightHand",
+    "UpperLeg_L": "LeftUpLeg", "LowerLeg_L": "LeftLeg",
+    "Foot_L": "LeftFoot", "Toes_L": "LeftToeBase",
+    "UpperLeg_R": "RightUpLeg", "LowerLeg_R": "RightLeg",
+    "Foot_R": "RightFoot", "Toes_R": "RightToeBase",
+}
+# The model joint names (a custom profile's keys) -> the Bandai names.
+MODEL_JOINTS = ["Hips", "Spine", "Chest", "Neck", "Head", "Shoulder_L",
+                "UpperArm_L", "LowerArm_L", "Hand_L", "Shoulder_R",
+                "UpperArm_R", "LowerArm_R", "Hand_R", "UpperLeg_L",
+                "LowerLeg_L", "Foot_L", "Toes_L", "UpperLeg_R", "LowerLeg_R",
+                "Foot_R", "Toes_R"]
+
+
+def mixamo_text() -> str:
+    """The bundled content clip with its joints renamed to mixamorig:*."""
+    with open(bundled(*CONTENT)) as f:
+        text = f.read()
+
+    def rename(m):
+        name = m.group(2)
+        if name == "joint_Root":
+            return m.group(0)
+        return f"{m.group(1)}mixamorig:{MIXAMO_NAMES[name]}"
+    renamed, count = re.subn(r"^(\s*(?:ROOT|JOINT)\s+)(\S+)", rename, text,
+                             flags=re.MULTILINE)
+    assert count == 1 + len(MIXAMO_NAMES), count
+    return renamed
+
+
+def xyzw_to_wxyz(rotations):
+    import numpy as np
+    return np.asarray(rotations)[..., [3, 0, 1, 2]]
+
+
+def same_hemisphere(rotations, reference):
+    """`rotations` (..., 4) with each quaternion negated where it lies
+    opposite its counterpart in `reference` (q and -q are one rotation)."""
+    import numpy as np
+    rotations = np.asarray(rotations, dtype=np.float64)
+    dots = np.sum(rotations * np.asarray(reference, dtype=np.float64), axis=-1)
+    return np.where(dots[..., None] < 0, -rotations, rotations)
+
 
 class SnapFpsTest(unittest.TestCase):
     """The rule of the C++ BVH reader and of the server (wire::SnapFps)."""
@@ -170,6 +222,101 @@ class BvhTest(unittest.TestCase):
         self.assertEqual(hips.shape, (3,))
         np.testing.assert_allclose(np.linalg.norm(rotations, axis=1), 1.0,
                                    atol=1e-9)
+
+    def test_the_hips_are_the_rigs_hips_joint(self):
+        import gestyle
+        clip = gestyle.bvh.read(bundled(*CONTENT))
+        self.assertEqual(clip.hips_index(), clip.joint_index("Hips"))
+        self.assertEqual(clip.hips_joint, "Hips")
+        mixamo = gestyle.bvh.parse(mixamo_text(), "mixamo")
+        self.assertEqual(mixamo.hips_joint, "mixamorig:Hips")
+        self.assertEqual(mixamo.hips_index(), clip.hips_index())
+        for f in (0, 60):
+            a, ha = clip.pose(f)
+            b, hb = mixamo.pose(f)
+            self.assertEqual(a.tolist(), b.tolist())
+            self.assertEqual(ha.tolist(), hb.tolist())
+
+        def skeleton(*names):
+            # A chain root -> names[0] -> names[1] ..., one frame.
+            text = "HIERARCHY\n"
+            for depth, name in enumerate(names):
+                kind = "ROOT" if depth == 0 else "JOINT"
+                text += (f"{kind} {name}\n{{\nOFFSET 0 {depth} 0\n"
+                         "CHANNELS 6 Xposition Yposition Zposition "
+                         "Zrotation Xrotation Yrotation\n")
+            text += "}\n" * len(names)
+            text += ("MOTION\nFrames: 1\nFrame Time: 0.0333333\n" +
+                     " ".join(str(v) for v in range(6 * len(names))) + "\n")
+            return gestyle.bvh.parse(text)
+        # Preference order hips, hip, pelvis, b_root, whatever the joint
+        # order; case and namespace prefixes do not matter; else the root.
+        self.assertEqual(skeleton("root", "pelvis", "HIP").hips_joint, "HIP")
+        self.assertEqual(skeleton("pelvis", "b_root").hips_joint, "pelvis")
+        self.assertEqual(skeleton("body_world", "b_root").hips_joint, "b_root")
+        self.assertEqual(skeleton("a:b:Hips", "hips").hips_joint, "a:b:Hips")
+        self.assertEqual(skeleton("Reference", "Torso").hips_joint, "Reference")
+        other = skeleton("root", "pelvis", "Hips")
+        self.assertEqual(other.pose(0)[1].tolist(), [12.0, 13.0, 14.0])
+        self.assertEqual(other.pose(0, hips="pelvis")[1].tolist(), [6.0, 7.0, 8.0])
+        self.assertEqual(other.pose(0, hips=0)[1].tolist(), [0.0, 1.0, 2.0])
+        with self.assertRaisesRegex(ValueError, "hips"):
+            other.pose(0, hips="Pelvis")
+        # with_poses writes the translation back on the same joint.
+        moved = other.with_poses([(other.pose(0)[0], [7.0, 8.0, 9.0])])
+        self.assertEqual(moved.frames[0][12:15], [7.0, 8.0, 9.0])
+        self.assertEqual(moved.frames[0][:3], [0.0, 1.0, 2.0])
+
+    def test_poses_in_xyzw_order(self):
+        import numpy as np
+        import gestyle
+        clip = gestyle.bvh.read(bundled(*CONTENT))
+        wxyz = list(clip.poses())
+        xyzw = list(clip.poses(quaternion_order="xyzw"))
+        for (a, ha), (b, hb) in zip(wxyz, xyzw):
+            np.testing.assert_array_equal(xyzw_to_wxyz(b), a)
+            np.testing.assert_array_equal(ha, hb)
+        again = clip.with_poses(xyzw, quaternion_order="XYZW")
+        self.assertEqual(again.text(), clip.with_poses(wxyz).text())
+        with self.assertRaisesRegex(ValueError, "quaternion_order"):
+            clip.pose(0, quaternion_order="zyxw")
+
+    def test_rig_options_validate_their_arguments(self):
+        import json
+        import gestyle
+        options = gestyle.rig_options("Mixamo", "CM", "auto")
+        self.assertEqual((options.profile, options.units, options.up),
+                         ("mixamo", "cm", ""))
+        options = gestyle.rig_options(None, None, "Z")
+        self.assertEqual((options.profile, options.units, options.up),
+                         ("", "", "z"))
+        self.assertEqual(gestyle.rig_options("auto").profile, "")
+        profile = {"name": "my-rig", "joints": {k: "x_" + k for k in MODEL_JOINTS}}
+        self.assertEqual(json.loads(gestyle.rig_options(profile).profile),
+                         profile)
+        text = json.dumps(profile, indent=1)
+        self.assertEqual(gestyle.rig_options(text).profile, text)
+        with tempfile.TemporaryDirectory() as tmp:
+            path = os.path.join(tmp, "my-rig.json")
+            with open(path, "w") as f:
+                f.write(text)
+            self.assertEqual(gestyle.rig_options(path).profile, text)
+            with open(path, "w") as f:
+                f.write("[1, 2]")
+            with self.assertRaisesRegex(ValueError, "rig: .*my-rig.json"):
+                gestyle.rig_options(path)
+        for kwargs, word in [({"units": "km"}, "units"), ({"up": "x"}, "up"),
+                             ({"units": 100}, "units"),
+                             ({"rig": "no-such-rig"}, "rig"),
+                             ({"rig": "{not json"}, "rig"),
+                             ({"rig": "missing/profile.json"}, "rig")]:
+            with self.subTest(**kwargs):
+                with self.assertRaisesRegex(ValueError, "^" + word):
+                    gestyle.rig_options(**kwargs)
+        self.assertEqual(gestyle.quaternion_order_value("XYZW"),
+                         gestyle.QUATERNION_ORDERS["xyzw"])
+        with self.assertRaisesRegex(ValueError, "quaternion_order"):
+            gestyle.quaternion_order_value("zwxy")
 
     def test_with_poses_round_trips_the_rotations(self):
         import numpy as np
@@ -365,6 +512,95 @@ class LiveServerTest(unittest.TestCase):
         self.assertLess(worst, 1e-4)
         written = gestyle.bvh.parse(content.with_poses(streamed).text())
         self.assertLess(self.max_angle(written, offline), 1e-4)
+
+    def test_a_mixamo_clip_streams_in_xyzw_as_the_original_in_wxyz(self):
+        import numpy as np
+        import gestyle
+        import gestyle._proto.gestyle_pb2 as pb
+        content = self.content()
+        mixamo = gestyle.bvh.parse(mixamo_text(), "mixamo")
+        ready = []
+        foreign = list(self.client.stylize(
+            mixamo.poses(quaternion_order="xyzw"), style=bundled(*HAPPY),
+            skeleton=mixamo, quaternion_order="xyzw", lookahead=2,
+            on_ready=ready.append))
+        original = list(self.client.stylize(
+            content.poses(), style=bundled(*HAPPY), skeleton=content,
+            lookahead=2))
+        self.assertEqual(len(ready), 1)
+        self.assertEqual(ready[0].quaternion_order, pb.QUATERNION_ORDER_XYZW)
+        self.assertEqual(ready[0].rig.profile, "mixamo")
+        self.assertEqual(list(ready[0].joint_names), mixamo.joint_names)
+        self.assertEqual(len(foreign), mixamo.num_frames)
+        self.assertEqual([p.index for p in foreign], list(range(mixamo.num_frames)))
+        rotations = np.stack([p.rotations for p in foreign])
+        np.testing.assert_allclose(np.linalg.norm(rotations, axis=2), 1.0,
+                                   atol=1e-4)
+        expected = np.stack([p.rotations for p in original])
+        # The same rotations; the retargeted path may give some as -q.
+        np.testing.assert_allclose(
+            same_hemisphere(xyzw_to_wxyz(rotations), expected), expected,
+            atol=1e-4)
+        np.testing.assert_allclose(
+            np.stack([p.hips_translation for p in foreign]),
+            np.stack([p.hips_translation for p in original]), atol=1e-4)
+        # Written back on the renamed clip: the original's stylized motion.
+        written = mixamo.with_poses(foreign, quaternion_order="xyzw")
+        self.assertLess(self.max_angle(
+            written, content.with_poses(original)), 1e-4)
+
+    def test_stylize_clip_of_a_mixamo_clip_keeps_its_joint_names(self):
+        import json
+        import gestyle
+        mixamo_bvh = mixamo_text()
+        mixamo = gestyle.bvh.parse(mixamo_bvh, "mixamo")
+        original = gestyle.bvh.parse(self.client.stylize_clip(
+            content=bundled(*CONTENT), style=bundled(*OLD)))
+        detected = gestyle.bvh.parse(self.client.stylize_clip(
+            content=mixamo_bvh, style=bundled(*OLD)), "result")
+        self.assertEqual(detected.joint_names, mixamo.joint_names)
+        self.assertTrue(all(n.startswith("mixamorig:")
+                            for n in detected.joint_names[1:]))
+        self.assertEqual(detected.num_frames, mixamo.num_frames)
+        self.assertLess(self.max_angle(detected, original), 1e-4)
+        # The same rig named: built in, and as a custom profile's file
+        # (read by the client), with the units and axis given.
+        profile = {"name": "renamed-bandai",
+                   "joints": {k: "mixamorig:" + MIXAMO_NAMES[k]
+                              for k in MODEL_JOINTS}}
+        with tempfile.TemporaryDirectory() as tmp:
+            path = os.path.join(tmp, "renamed-bandai.json")
+            with open(path, "w") as f:
+                json.dump(profile, f)
+            for rig in ("mixamo", path, profile):
+                with self.subTest(rig=rig if isinstance(rig, str) else "dict"):
+                    named = gestyle.bvh.parse(self.client.stylize_clip(
+                        content=mixamo, style=bundled(*OLD), rig=rig,
+                        units="cm", up="y"))
+                    self.assertEqual(named.joint_names, mixamo.joint_names)
+                    self.assertLess(self.max_angle(named, detected), 1e-4)
+        ready = []
+        streamed = list(self.client.stylize(
+            mixamo.poses(), style=bundled(*OLD), skeleton=mixamo,
+            rig=profile, on_ready=ready.append))
+        self.assertEqual(ready[0].rig.profile, "renamed-bandai")
+        self.assertEqual(ready[0].quaternion_order, 0)  # wxyz, the default
+        self.assertEqual(len(streamed), mixamo.num_frames)
+
+    def test_bad_rig_arguments_are_value_errors(self):
+        mixamo = mixamo_text()
+        for kwargs, word in [({"units": "km"}, "units"), ({"up": "x"}, "up"),
+                             ({"rig": "unreal"}, "rig")]:
+            with self.subTest(**kwargs):
+                with self.assertRaisesRegex(ValueError, "^" + word):
+                    self.client.stylize_clip(content=mixamo,
+                                             style=bundled(*OLD), **kwargs)
+                with self.assertRaisesRegex(ValueError, "^" + word):
+                    self.client.stylize(iter(()), style=bundled(*OLD),
+                                        skeleton=mixamo, **kwargs)
+        with self.assertRaisesRegex(ValueError, "^quaternion_order"):
+            self.client.stylize(iter(()), style=bundled(*OLD),
+                                quaternion_order="zyxw")
 
     def test_the_server_snaps_an_unsnapped_rate_itself(self):
         # An old client's rate, sent as is through the raw stubs.

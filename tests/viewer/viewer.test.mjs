@@ -182,6 +182,9 @@ test('each skeleton has its BVH joint and frame count', async () => {
     assert.equal(m.joints, counts[i].joints, `${m.name} joints`);
     assert.equal(m.frames, counts[i].frames, `${m.name} frames`);
     assert.deepEqual(m.hands, ['Hand_L', 'Hand_R']);
+    // Found by the rig's mapping, which the page carries.
+    assert.equal(m.modelJoints.Hips, 'Hips');
+    assert.equal(m.modelJoints.Hand_R, 'Hand_R');
   });
   // Nothing but the page itself is loaded.
   assert.deepEqual(requests.filter((u) => !u.startsWith('file:') && !u.startsWith('data:')), []);
@@ -415,6 +418,83 @@ test('no bone is drawn up to a root that only projects the body on the floor', a
   }
 });
 
+// An SMPL rig standing in a T-pose (cm, Y up): its hands are the wrists,
+// with SMPL's hand joints below them, so a name pattern ("hand") picks the
+// wrong joints.
+function smplBody() {
+  const side = (s, x) => [
+    { name: `${s}_hip`, parent: 'pelvis', offset: [9 * x, -8, 0] },
+    { name: `${s}_knee`, parent: `${s}_hip`, offset: [0, -40, 0] },
+    { name: `${s}_ankle`, parent: `${s}_knee`, offset: [0, -42, 0] },
+    { name: `${s}_foot`, parent: `${s}_ankle`, offset: [0, -5, 12] },
+    { name: `${s}_collar`, parent: 'spine3', offset: [7 * x, 12, 0] },
+    { name: `${s}_shoulder`, parent: `${s}_collar`, offset: [12 * x, 0, 0] },
+    { name: `${s}_elbow`, parent: `${s}_shoulder`, offset: [26 * x, 0, 0] },
+    { name: `${s}_wrist`, parent: `${s}_elbow`, offset: [25 * x, 0, 0] },
+    { name: `${s}_hand`, parent: `${s}_wrist`, offset: [8 * x, 0, 0] },
+  ];
+  return [
+    { name: 'pelvis', parent: null, offset: [0, 95, 0] },
+    { name: 'spine1', parent: 'pelvis', offset: [0, 10, 0] },
+    { name: 'spine2', parent: 'spine1', offset: [0, 13, 0] },
+    { name: 'spine3', parent: 'spine2', offset: [0, 5, 0] },
+    { name: 'neck', parent: 'spine3', offset: [0, 20, 0] },
+    { name: 'head', parent: 'neck', offset: [0, 10, 0] },
+    ...side('left', 1),
+    ...side('right', -1),
+  ];
+}
+
+test('hand trails follow the joints the rig maps, name patterns only without a mapping', async () => {
+  const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'gestyle-rigs-'));
+  try {
+    const smpl = path.join(dir, 'smpl.bvh');
+    fs.writeFileSync(smpl, bvhText(smplBody()));
+    // No legs: no rig gestyle can describe, so the page gets no mapping.
+    const upper = path.join(dir, 'upper.bvh');
+    fs.writeFileSync(upper, bvhText([
+      { name: 'Hips', parent: null, offset: [0, 100, 0] },
+      { name: 'Spine', parent: 'Hips', offset: [0, 30, 0] },
+      { name: 'Head', parent: 'Spine', offset: [0, 30, 0] },
+      { name: 'Arm_L', parent: 'Spine', offset: [20, 20, 0] },
+      { name: 'Hand_L', parent: 'Arm_L', offset: [30, 0, 0] },
+      { name: 'Arm_R', parent: 'Spine', offset: [-20, 20, 0] },
+      { name: 'Hand_R', parent: 'Arm_R', offset: [-30, 0, 0] },
+    ]));
+    const file = path.join(OUT, 'view-rigs.html');
+    const r = gestyle([smpl, upper, '-o', file]);
+    assert.equal(r.status, 0, r.stderr);
+    const entries = JSON.parse(/<script type="application\/json" id="gestyle-motions">([^<]*)<\/script>/
+      .exec(fs.readFileSync(file, 'utf8'))[1]).motions;
+    assert.equal(entries[0].rig.profile, 'smpl');
+    assert.equal(entries[1].joints, undefined);
+    await openPage(file);
+    const [a, b] = await page.evaluate(() => window.gestyleViewer.motions);
+    assert.deepEqual(a.hands, ['left_wrist', 'right_wrist']);
+    assert.equal(a.modelJoints.Hips, 'pelvis');
+    assert.equal(a.modelJoints.Hand_L, 'left_wrist');
+    assert.equal(a.modelJoints.UpperArm_R, 'right_shoulder');
+    assert.equal(a.modelJoints.Toes_L, 'left_foot');
+    assert.equal(Object.keys(a.modelJoints).length, 21);
+    assert.equal(b.modelJoints, null);
+    assert.deepEqual(b.hands, ['Hand_L', 'Hand_R']);
+    // A trail per mapped hand.
+    assert.deepEqual((await page.evaluate(() => window.gestyleViewer.trails())).map((t) => t.length), [2, 2]);
+    assert.deepEqual(pageErrors, []);
+
+    // The same SMPL file opened without gestyle: found by name, the hand
+    // joints below the wrists.
+    await page.goto(pathToFileURL(path.join(VIEWER_DIR, 'gestyle-viewer.html')).href);
+    await page.setInputFiles('input[type=file]', [smpl]);
+    await page.waitForFunction(() => window.gestyleViewer.ready, null, { timeout: 30000 });
+    const [picked] = await page.evaluate(() => window.gestyleViewer.motions);
+    assert.equal(picked.modelJoints, null);
+    assert.deepEqual(picked.hands, ['left_hand', 'right_hand']);
+  } finally {
+    fs.rmSync(dir, { recursive: true, force: true });
+  }
+});
+
 test('hand trails are thick and opaque enough to see', async () => {
   const file = path.join(OUT, 'view-trails.html');
   const r = gestyle([...CLIPS.map((c) => c.file), '-o', file]);
@@ -468,6 +548,11 @@ test('the built viewer alone opens local BVH files', async () => {
   const motions = await page.evaluate(() => window.gestyleViewer.motions);
   assert.deepEqual(motions.map((m) => [m.name, m.joints, m.frames]),
     CLIPS.map((c, i) => [path.basename(c.file, '.bvh'), counts[i].joints, counts[i].frames]));
+  // Without a page's mapping the hands are found by name.
+  for (const m of motions) {
+    assert.equal(m.modelJoints, null);
+    assert.deepEqual(m.hands, ['Hand_L', 'Hand_R']);
+  }
 });
 
 test('gestyle view explains what is missing or wrong', () => {

@@ -2,8 +2,15 @@
 // <script type="application/json" id="gestyle-motions">
 //   {"motions": [{"name": "...", "bvh": "HIERARCHY...",
 //                 "role": "content" | "result" | "style" (optional),
-//                 "style": "..." (a result's style clip), "file": "..."},
+//                 "style": "..." (a result's style clip), "file": "...",
+//                 "rig": {"profile": "...", "units": "cm" | "m", "up": "y" | "z"},
+//                 "joints": {"Hips": 1, "Hand_L": 9, ...}},
 //                ...]}
+// where "joints" gives, for each of the model's 21 joints, the index of the
+// BVH joint (ROOT/JOINT in file order) that plays it, -1 for one the rig
+// lacks. The hands and shoulders are found by it; an entry without it
+// (a rig gestyle could not describe, or a file opened with the picker)
+// has them found by name patterns.
 // </script>
 // Without that element the page offers a file picker for local BVH files.
 //
@@ -28,6 +35,11 @@ function describe(m) {
     frames: m.frames,
     fps: m.fps,
     hands: Object.freeze(m.hands.map((b) => b.name)),
+    // Model joint -> the joint name playing it, as the page's mapping says;
+    // null when the joints were found by name patterns.
+    modelJoints: m.model
+      ? Object.freeze(Object.fromEntries(Object.entries(m.model).map(([k, b]) => [k, b.name])))
+      : null,
     // A root that only projects the body onto the floor, drawn without a
     // bone to its child; null when the root is part of the body.
     groundRoot: m.groundRoot ? m.groundRoot.name : null,
@@ -71,7 +83,7 @@ function start(app, entries) {
   try {
     if (entries.length === 0) throw new Error('no motions to show');
     const motions = entries.map((e) => {
-      const m = new Motion(String(e.name), String(e.bvh));
+      const m = new Motion(String(e.name), String(e.bvh), e.joints);
       m.role = Object.prototype.hasOwnProperty.call(ROLES, e.role) ? e.role : null;
       m.style = m.role === 'result' && e.style != null ? String(e.style) : null;
       m.file = e.file != null ? String(e.file) : null;

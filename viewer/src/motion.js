@@ -61,6 +61,38 @@ export function findPair(joints, part) {
   return pick.L && pick.R ? pick : null;
 }
 
+// The model's 21 joints (gestyle's ModelJointNames, rig.h), which a rig's
+// joints are mapped onto.
+export const MODEL_JOINTS = Object.freeze([
+  'Hips', 'Spine', 'Chest', 'Neck', 'Head',
+  'Shoulder_L', 'UpperArm_L', 'LowerArm_L', 'Hand_L',
+  'Shoulder_R', 'UpperArm_R', 'LowerArm_R', 'Hand_R',
+  'UpperLeg_L', 'LowerLeg_L', 'Foot_L', 'Toes_L',
+  'UpperLeg_R', 'LowerLeg_R', 'Foot_R', 'Toes_R',
+]);
+
+// The model joints as bones, from a page entry's "joints" (model joint
+// name -> index into `joints`, the BVH's joints in their order; -1 for one
+// the rig lacks), as `gestyle view` maps the rig. A model joint without an
+// index of `joints` is left out; null without a mapping.
+export function modelJointsOf(joints, mapping) {
+  if (!mapping || typeof mapping !== 'object' || Array.isArray(mapping)) return null;
+  const model = {};
+  for (const name of MODEL_JOINTS) {
+    const index = Object.prototype.hasOwnProperty.call(mapping, name) ? mapping[name] : -1;
+    if (Number.isInteger(index) && index >= 0 && index < joints.length) {
+      model[name] = joints[index];
+    }
+  }
+  return model;
+}
+
+// The pair of mapped model joints `left` and `right`, or null unless both
+// are mapped.
+function mappedPair(model, left, right) {
+  return model && model[left] && model[right] ? { L: model[left], R: model[right] } : null;
+}
+
 // Whether `root` only projects the body onto the floor (Bandai's joint_Root,
 // a "reference" or "trajectory" root) rather than being part of it, judged
 // from the skeleton as it stands at frame 0 (`bones` and their world
@@ -90,8 +122,10 @@ export function isGroundProjection(root, bones, pose) {
 
 export class Motion {
   // Throws an Error naming `name` when the text is not a BVH that BVHLoader
-  // reads consistently.
-  constructor(name, text) {
+  // reads consistently. `mapping`: the rig's model joints as the page maps
+  // them (see modelJointsOf); without it the hands and shoulders are found
+  // by their names.
+  constructor(name, text, mapping = null) {
     this.name = name;
     const { result, errors } = parseQuietly(text);
     if (errors.length > 0) {
@@ -135,12 +169,19 @@ export class Motion {
     this.fps = 1 / this.frameTime;
     this.duration = this.frames * this.frameTime;
 
-    const hands = findPair(this.joints, 'hand') || findPair(this.joints, 'wrist');
+    // The model joints as the rig maps them; name patterns only where the
+    // page gave no mapping (or the mapping lacks the pair).
+    this.model = modelJointsOf(this.joints, mapping);
+    const hands = mappedPair(this.model, 'Hand_L', 'Hand_R') ||
+      findPair(this.joints, 'hand') || findPair(this.joints, 'wrist');
     this.hands = hands ? [hands.L, hands.R] : [];
-    this.shoulders = null;
-    for (const part of ['upperarm', 'shoulder', 'arm', 'upperleg', 'upleg', 'thigh']) {
-      this.shoulders = findPair(this.joints, part);
-      if (this.shoulders) break;
+    this.shoulders = mappedPair(this.model, 'UpperArm_L', 'UpperArm_R') ||
+      mappedPair(this.model, 'UpperLeg_L', 'UpperLeg_R');
+    if (!this.shoulders) {
+      for (const part of ['upperarm', 'shoulder', 'arm', 'upperleg', 'upleg', 'thigh']) {
+        this.shoulders = findPair(this.joints, part);
+        if (this.shoulders) break;
+      }
     }
     this._q0 = new Quaternion();
   }
@@ -199,7 +240,10 @@ export class Motion {
       ? [this.shoulders.L.getWorldPosition(new Vector3()),
          this.shoulders.R.getWorldPosition(new Vector3())]
       : null;
-    this.groundRoot = isGroundProjection(this.root, this.bones, this.pose0) ? this.root : null;
+    // A root the rig maps to the Hips is the body's, whatever it stands on.
+    const hips = this.model ? this.model.Hips : null;
+    this.groundRoot = this.root !== hips && isGroundProjection(this.root, this.bones, this.pose0)
+      ? this.root : null;
     // The bones to draw, [child, parent]: every joint to its parent but the
     // pelvis to a ground-projection root.
     this.links = this.bones

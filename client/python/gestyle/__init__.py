@@ -6,19 +6,25 @@
 
 gestyle.Client wraps every call of gestyle.v1.GestyleService (see
 gestyle.client); gestyle.bvh reads and writes BVH clips with the frame-rate
-snapping of the C++ reader (gestyle.snap_fps).
+snapping of the C++ reader (gestyle.snap_fps). Clips and streams may be on
+any humanoid rig the server has a profile for (gestyle.RIG_PROFILES, or a
+custom profile's JSON): see Client.stylize's rig, units, up and
+quaternion_order.
 """
 
 from . import bvh
 from .bvh import snap_fps
-from .client import (DEFAULT_RESUME_WINDOW, DEFAULT_SERVER, METHODS, TLS,
-                     Client, Frame, GestyleError, Pose, Resumed,
-                     check_strength, method_value, style_dir_clips)
+from .client import (DEFAULT_RESUME_WINDOW, DEFAULT_SERVER, METHODS,
+                     QUATERNION_ORDERS, RIG_PROFILES, TLS, Client, Frame,
+                     GestyleError, Pose, Resumed, check_strength,
+                     method_value, quaternion_order_value, rig_options,
+                     style_dir_clips)
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Client", "DEFAULT_RESUME_WINDOW", "DEFAULT_SERVER", "Frame",
-    "GestyleError", "METHODS", "Pose", "Resumed", "TLS", "bvh",
-    "check_strength", "method_value", "snap_fps", "style_dir_clips",
+    "GestyleError", "METHODS", "Pose", "QUATERNION_ORDERS", "RIG_PROFILES",
+    "Resumed", "TLS", "bvh", "check_strength", "method_value",
+    "quaternion_order_value", "rig_options", "snap_fps", "style_dir_clips",
 ]

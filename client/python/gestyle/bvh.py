@@ -15,6 +15,13 @@ exporters print the frame time rounded, and 1 / 0.0333333 is 30, not
     for rotations, hips in clip.poses():
         ...                       # numpy (J, 4) w, x, y, z and (3,)
     clip.with_poses(stylized).text()
+
+Any humanoid rig: the translation a pose carries is the local translation
+of the rig's hips joint (Clip.hips_index: the first joint named Hips, else
+hip, pelvis or b_root, compared case-insensitively and without a namespace
+prefix such as "mixamorig:", else the root), the joint the server's rig
+profiles map to the model's Hips. `hips=` names another joint (a custom
+profile's), and `quaternion_order="xyzw"` lays rotations out x, y, z, w.
 """
 
 import math
@@ -43,6 +50,30 @@ def snap_fps(fps: float) -> float:
 
 
 _AXES = {"X": 0, "Y": 1, "Z": 2}
+
+# The names the rig's hips joint goes by, in preference order (compared
+# lower-cased, with any namespace prefix up to the last ':' removed): the
+# Hips of the Bandai-Namco, BEAT, Mixamo and HumanIK rigs, Poser's hip,
+# SMPL's pelvis and GENEA's b_root.
+HIPS_NAMES = ("hips", "hip", "pelvis", "b_root")
+
+QUATERNION_ORDERS = ("wxyz", "xyzw")
+
+
+def bare_joint_name(name: str) -> str:
+    """A joint name as rig profiles compare it: lower-cased, without a
+    namespace prefix up to the last ':' ("mixamorig:Hips" -> "hips")."""
+    return name.rsplit(":", 1)[-1].lower()
+
+
+def check_quaternion_order(order) -> str:
+    """"wxyz" or "xyzw" (either case); ValueError naming quaternion_order
+    otherwise."""
+    value = order.lower() if isinstance(order, str) else order
+    if value not in QUATERNION_ORDERS:
+        raise ValueError(f"quaternion_order {order!r} is neither 'wxyz' "
+                         "nor 'xyzw'")
+    return value
 
 
 class Joint:
@@ -99,45 +130,94 @@ class Clip:
                 return i
         raise KeyError(f"no joint named {name}")
 
+    def hips_index(self, hips=None) -> int:
+        """The index of the joint whose local translation a pose carries:
+        `hips` (a joint name or index) when given, else the rig's hips, the
+        first joint whose bare name (bare_joint_name) is the first of
+        HIPS_NAMES any joint has ("Hips", "mixamorig:Hips", "hip",
+        "pelvis", "b_root"), else the root joint."""
+        if hips is not None:
+            if isinstance(hips, (int, np.integer)) and not isinstance(hips, bool):
+                hips = int(hips)
+                if not 0 <= hips < len(self.joints):
+                    raise ValueError(f"hips: joint {hips} is outside "
+                                     f"0..{len(self.joints) - 1}")
+                return hips
+            try:
+                return self.joint_index(hips)
+            except KeyError:
+                raise ValueError(f"hips: no joint named {hips!r}") from None
+        bare = [bare_joint_name(j.name) for j in self.joints]
+        for name in HIPS_NAMES:
+            if name in bare:
+                return bare.index(name)
+        for i, j in enumerate(self.joints):
+            if j.parent < 0:
+                return i
+        raise ValueError("the clip has no joint")
+
+    @property
+    def hips_joint(self) -> str:
+        """The name of the joint at hips_index()."""
+        return self.joints[self.hips_index()].name
+
     def skeleton_header(self) -> str:
         """StreamConfig.skeleton_bvh: the hierarchy with no frames."""
         return f"{self.header}Frames: 0\n{self.frame_time_line}\n"
 
-    def pose(self, f: int) -> Tuple[np.ndarray, np.ndarray]:
+    def pose(self, f: int, *, hips=None,
+             quaternion_order: str = "wxyz") -> Tuple[np.ndarray, np.ndarray]:
         """Frame f as numpy float64 arrays: the local rotations, shape
-        (joints, 4), w, x, y, z per joint in the file's joint order, and
-        the Hips translation, shape (3,)."""
+        (joints, 4), w, x, y, z per joint in the file's joint order (x, y,
+        z, w with quaternion_order="xyzw"), and the hips joint's local
+        translation, shape (3,) (hips_index: the rig's hips, or `hips`)."""
+        xyzw = check_quaternion_order(quaternion_order) == "xyzw"
+        return self._pose(f, self.hips_index(hips), xyzw)
+
+    def _pose(self, f: int, hips_index: int,
+              xyzw: bool) -> Tuple[np.ndarray, np.ndarray]:
         values = self.frames[f]
         rotations = np.empty((len(self.joints), 4))
         for k, j in enumerate(self.joints):
             angles = [values[j.first_channel + i] for i in j.rotation_channels()]
             rotations[k] = euler_to_quat(angles, j.rotation_order())
-        hips = self.joints[self.joint_index("Hips")]
+        if xyzw:
+            rotations = rotations[:, [1, 2, 3, 0]]
+        hips = self.joints[hips_index]
         translation = np.array(hips.offset, dtype=np.float64)
         for i, axis in hips.position_channels():
             translation[axis] = values[hips.first_channel + i]
         return rotations, translation
 
-    def poses(self) -> Iterator[Tuple[np.ndarray, np.ndarray]]:
+    def poses(self, *, hips=None, quaternion_order: str = "wxyz",
+              ) -> Iterator[Tuple[np.ndarray, np.ndarray]]:
         """Every frame's pose in order (see pose), as Client.stylize takes
-        them."""
+        them; give Client.stylize the same quaternion_order."""
+        xyzw = check_quaternion_order(quaternion_order) == "xyzw"
+        hips_index = self.hips_index(hips)
         for f in range(len(self.frames)):
-            yield self.pose(f)
+            yield self._pose(f, hips_index, xyzw)
 
-    def with_poses(self, poses: Sequence) -> "Clip":
-        """A copy whose frame f takes its rotations and Hips translation from
-        poses[f] and every other channel from this clip's frame f. A pose
-        is a (rotations, hips_translation) pair, e.g. a Client.stylize
-        output (its index is ignored): rotations (joints, 4) or flat."""
+    def with_poses(self, poses: Sequence, *, hips=None,
+                   quaternion_order: str = "wxyz") -> "Clip":
+        """A copy whose frame f takes its rotations and hips translation
+        (hips_index: the rig's hips, or `hips`) from poses[f] and every
+        other channel from this clip's frame f. A pose is a (rotations,
+        hips_translation) pair, e.g. a Client.stylize output (its index is
+        ignored): rotations (joints, 4) or flat, w, x, y, z (x, y, z, w
+        with quaternion_order="xyzw")."""
+        xyzw = check_quaternion_order(quaternion_order) == "xyzw"
         if len(poses) != len(self.frames):
             raise ValueError(f"{len(poses)} poses for {len(self.frames)} frames")
-        hips_index = self.joint_index("Hips")
+        hips_index = self.hips_index(hips)
         frames = []
         for f, pose in enumerate(poses):
             rotations, translation = _pose_arrays(pose)
             if rotations.shape[0] != len(self.joints):
                 raise ValueError(f"pose {f}: {rotations.shape[0]} joints, the "
                                  f"clip has {len(self.joints)}")
+            if xyzw:
+                rotations = rotations[:, [3, 0, 1, 2]]
             values = list(self.frames[f])
             for k, j in enumerate(self.joints):
                 angles = quat_to_euler(rotations[k], j.rotation_order())

@@ -14,11 +14,19 @@ with the content's own motion (0: unchanged, 1: the full swap; None: the
 server's ModelInfo.default_strength).
 
 A pose is a (rotations, hips_translation) pair: `rotations` 4 floats
-(w, x, y, z) per joint, shape (J, 4) or flat, local rotations as unit
-quaternions in the stream's joint order; `hips_translation` the Hips' local
-translation (centimetres). Output pose n arrives once input pose
+(w, x, y, z, or x, y, z, w with quaternion_order="xyzw") per joint, shape
+(J, 4) or flat, local rotations as unit quaternions in the stream's joint
+order; `hips_translation` the local translation of the rig's hips joint
+(Hips on the model's skeleton, in centimetres; mixamorig:Hips, pelvis, ...
+on another rig, in its units). Output pose n arrives once input pose
 n + latency_frames has been sent (the server states latency_frames in its
 ready message), the tail after the input ends.
+
+Any humanoid rig: content clips and stream skeletons may be on any rig the
+server has a profile for (Bandai-Namco, BEAT, Mixamo, HumanIK, SMPL, Poser,
+GENEA) or a custom profile; the result comes back on the same rig.
+`rig=`, `units=` and `up=` on stylize and stylize_clip override what the
+server detects (rig_options).
 
 Several replicas: `Client("a:50051,b:50051,c:50051")` keeps a channel per
 address and fails over between them; a gRPC target such as
@@ -41,6 +49,7 @@ call.
 """
 
 import collections
+import json
 import math
 import os
 import threading
@@ -99,7 +108,8 @@ class Frame(NamedTuple):
     """One input pose. Client.stylize also takes a plain
     (rotations, hips_translation) pair, e.g. from gestyle.bvh.Clip.poses()."""
     rotations: Sequence[float]         # (J, 4) or 4 J: w, x, y, z per joint
-    hips_translation: Sequence[float]  # x, y, z
+                                       # (x, y, z, w: quaternion_order="xyzw")
+    hips_translation: Sequence[float]  # x, y, z of the rig's hips joint
 
 
 class Pose(NamedTuple):
@@ -107,8 +117,9 @@ class Pose(NamedTuple):
     `time_code` its time in seconds, index / input fps (the server's
     PoseBlock.time_codes; NaN from a server that predates them)."""
     index: int
-    rotations: np.ndarray         # float32, (joints, 4): w, x, y, z
-    hips_translation: np.ndarray  # float32, (3,)
+    rotations: np.ndarray         # float32, (joints, 4): w, x, y, z (x, y,
+                                  # z, w with quaternion_order="xyzw")
+    hips_translation: np.ndarray  # float32, (3,): the rig's hips joint
     time_code: float = float("nan")
 
 
@@ -156,6 +167,134 @@ def check_strength(strength) -> float:
     if not 0.0 <= value <= 1.0:  # also refuses NaN
         raise ValueError(f"strength {strength!r} is outside [0, 1]")
     return value
+
+
+# The server's built-in rig profiles, in detection order (ModelInfo.
+# rig_profiles lists a server's own; a name it lists is accepted too).
+RIG_PROFILES = ("bandai-namco-1", "beat", "mixamo", "humanik", "smpl",
+                "poser", "genea")
+UNITS = ("cm", "m")
+UP_AXES = ("y", "z")
+QUATERNION_ORDERS = {
+    "wxyz": pb.QUATERNION_ORDER_WXYZ,
+    "xyzw": pb.QUATERNION_ORDER_XYZW,
+}
+# wire::kMaxRigProfileBytes: the longest RigOptions.profile a server takes.
+MAX_RIG_PROFILE_BYTES = 64 * 1024
+
+
+def _is_auto(value) -> bool:
+    return value is None or (isinstance(value, str) and
+                             value.strip().lower() in ("", "auto"))
+
+
+def _choice(value, what: str, allowed: Sequence[str]) -> str:
+    """"" for None/""/"auto", else `value` lower-cased when it is one of
+    `allowed`; ValueError naming `what` otherwise."""
+    if _is_auto(value):
+        return ""
+    if isinstance(value, str) and value.strip().lower() in allowed:
+        return value.strip().lower()
+    raise ValueError(f"{what} {value!r} is not one of auto, "
+                     f"{', '.join(allowed)}")
+
+
+def quaternion_order_value(order) -> int:
+    """'wxyz' | 'xyzw' (either case) or a QuaternionOrder enum value;
+    ValueError naming quaternion_order otherwise."""
+    if isinstance(order, int) and not isinstance(order, bool):
+        if order in QUATERNION_ORDERS.values():
+            return order
+    elif isinstance(order, str) and order.lower() in QUATERNION_ORDERS:
+        return QUATERNION_ORDERS[order.lower()]
+    raise ValueError(f"quaternion_order {order!r} is neither 'wxyz' nor 'xyzw'")
+
+
+def _order_name(order: int) -> str:
+    for name, value in QUATERNION_ORDERS.items():
+        if value == order:
+            return name
+    return str(order)
+
+
+def _profile_json(text: str, source: str) -> str:
+    """`text` when it is a JSON object of at most MAX_RIG_PROFILE_BYTES
+    (the server checks the rest); ValueError naming `source` otherwise."""
+    if len(text.encode("utf-8")) > MAX_RIG_PROFILE_BYTES:
+        raise ValueError(f"{source}: the rig profile is more than "
+                         f"{MAX_RIG_PROFILE_BYTES} bytes")
+    try:
+        doc = json.loads(text)
+    except ValueError as e:
+        raise ValueError(f"{source}: the rig profile is not JSON: {e}") from None
+    if not isinstance(doc, dict):
+        raise ValueError(f"{source}: the rig profile is not a JSON object")
+    return text
+
+
+def rig_options(rig=None, units=None, up=None,
+                server_profiles: Optional[Callable[[], Sequence[str]]] = None,
+                ) -> "pb.RigOptions":
+    """The RigOptions of a clip's or stream's rig (unset fields: detected
+    by the server).
+
+    `rig`: None or "auto" (detected from the hierarchy), a built-in
+    profile's name (RIG_PROFILES, any case, or one server_profiles() lists),
+    a custom profile as JSON text or a dict (json.dumps), or the path of
+    a custom profile's JSON file, which is read here and its text sent (the
+    server reads no file a request names). `units`: None/"auto", "cm" or
+    "m". `up`: None/"auto", "y" or "z". ValueError naming the argument for
+    anything else (TypeError for a `rig` of another type)."""
+    options = pb.RigOptions(units=_choice(units, "units", UNITS),
+                            up=_choice(up, "up", UP_AXES))
+    if _is_auto(rig):
+        return options
+    if isinstance(rig, dict):
+        try:
+            text = json.dumps(rig)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"rig: the profile dict is not JSON: {e}") from None
+        options.profile = _profile_json(text, "rig")
+        return options
+    if isinstance(rig, (bytes, bytearray)):
+        try:
+            rig = bytes(rig).decode("utf-8")
+        except UnicodeDecodeError:
+            raise ValueError("rig: the profile is not UTF-8 text") from None
+    if not isinstance(rig, (str, os.PathLike)):
+        raise TypeError("rig: a built-in profile's name, a profile's JSON "
+                        "text, a dict or a JSON file's path, not "
+                        f"{type(rig).__name__}")
+    if isinstance(rig, str):
+        spec = rig.strip()
+        if spec.lower() in RIG_PROFILES:
+            options.profile = spec.lower()
+            return options
+        if spec.startswith("{"):
+            options.profile = _profile_json(spec, "rig")
+            return options
+    path = os.fspath(rig)
+    if os.path.isfile(path):
+        try:
+            with open(path, "rb") as f:
+                data = f.read(MAX_RIG_PROFILE_BYTES + 4)
+        except OSError as e:
+            raise ValueError(f"rig: {path}: {e.strerror}") from None
+        try:
+            text = _strip_bom(data).decode("utf-8")
+        except UnicodeDecodeError:
+            raise ValueError(f"rig: {path} is not UTF-8 text") from None
+        options.profile = _profile_json(text, f"rig: {path}")
+        return options
+    if isinstance(rig, str) and server_profiles is not None:
+        # A profile the server has built in that this client predates.
+        names = {n.lower(): n for n in server_profiles()}
+        if spec.lower() in names:
+            options.profile = names[spec.lower()]
+            return options
+    raise ValueError(f"rig {path!r} is not auto, a built-in profile "
+                     f"({', '.join(RIG_PROFILES)}), a profile's JSON text "
+                     "or dict, or a readable profile file")
 
 
 def style_dir_clips(directory: str) -> List[str]:
@@ -685,21 +824,37 @@ class Client:
             return self.resolve_style(parts.refs[0])
         return self.register_style(style).style_id
 
+    def _rig_options(self, rig, units, up) -> "pb.RigOptions":
+        """rig_options, asking the server (ModelInfo.rig_profiles) about a
+        profile name this client does not know."""
+        def server_profiles():
+            if self._model is None:
+                self._model = self.model_info()
+            return list(self._model.rig_profiles)
+        return rig_options(rig, units, up, server_profiles)
+
     def stylize_clip(self, content, style, *, method="soft",
                      lookahead: Optional[int] = None,
-                     strength: Optional[float] = None) -> str:
+                     strength: Optional[float] = None,
+                     rig=None, units: Optional[str] = None,
+                     up: Optional[str] = None) -> str:
         """Stylizes a whole clip in one call (StylizeClip) and returns the
         result as BVH text, on the content's skeleton at its rate.
 
         `content`: a BVH file's path, BVH text (str or bytes) or a
-        gestyle.bvh.Clip. `style`: as for stylize; clips given as files or
-        text go inline (the server registers them on the fly).
+        gestyle.bvh.Clip, on any humanoid rig: the result comes back on
+        the content's rig, rest pose, units and axes. `style`: as for
+        stylize (style clips' rigs are always detected); clips given as
+        files or text go inline (the server registers them on the fly).
         `lookahead` None is the offline result (20 tokens); `strength` None
-        the server's default."""
+        the server's default. `rig`, `units`, `up`: the content's rig
+        (None: detected): see rig_options."""
+        rig_message = self._rig_options(rig, units, up)
         content_bvh, _ = _clip_bytes(content, "content")
         parts = _style_parts(style)
         request = pb.StylizeClipRequest(content_bvh=content_bvh,
-                                        method=method_value(method))
+                                        method=method_value(method),
+                                        rig=rig_message)
         if parts.refs and parts.clips or len(parts.refs) > 1:
             # A library mixing clips and registered styles: composed
             # through a registration, then used by id.
@@ -725,6 +880,8 @@ class Client:
                 strength: Optional[float] = None, chunk: int = 1,
                 on_ready: Optional[Callable[["pb.StreamReady"], None]] = None,
                 on_resume: Optional[Callable[[Resumed], None]] = None,
+                rig=None, units: Optional[str] = None,
+                up: Optional[str] = None, quaternion_order="wxyz",
                 ) -> Iterator[Pose]:
         """Streams poses through the server (Stylize) and yields the
         stylized poses in order as they arrive, each a Pose(index,
@@ -733,7 +890,8 @@ class Client:
         once even when the stream resumes on another replica.
 
         `frames`: any iterable of (rotations, hips_translation) pairs (numpy
-        arrays or sequences; rotations (J, 4) or flat, w x y z), or of
+        arrays or sequences; rotations (J, 4) or flat, w x y z unless
+        quaternion_order says otherwise), or of
         Frame, e.g. gestyle.bvh.Clip.poses(); it is consumed lazily on a
         thread of the client's, so a live producer can feed it.
         `style`: a BVH file's path, BVH text, a gestyle.bvh.Clip, a
@@ -746,8 +904,18 @@ class Client:
         model's). `lookahead` future tokens the model may see (0: the
         lowest latency; 20: the offline result); `chunk` frames go in one
         message. `on_ready` receives the server's StreamReady (latency,
-        input rate, joint order, strength) before the first pose,
+        input rate, joint order, strength, rig) before the first pose,
         `on_resume` a Resumed record whenever a broken call is resumed.
+
+        Any humanoid rig: `skeleton` may be on any rig the server knows
+        (its profile, units and up axis are detected; `rig`, `units` and
+        `up` set them, see rig_options); the poses' hips translation is
+        the local translation of the rig's hips joint (what
+        gestyle.bvh.Clip.poses() gives), and the output comes back on the
+        same rig. `quaternion_order` "xyzw" (as glTF and three.js): the
+        rotations sent and the Pose rotations yielded are x, y, z, w
+        (default "wxyz"); RuntimeError when the server does not confirm it
+        in StreamReady.quaternion_order.
 
         Raises GestyleError when the call fails for good, ValueError for a
         malformed frame or bad arguments, RuntimeError when the server
@@ -763,16 +931,20 @@ class Client:
                 raise ValueError(f"fps {fps} must be > 0")
         if strength is not None:
             strength = check_strength(strength)
+        order = quaternion_order_value(quaternion_order)
+        rig_message = self._rig_options(rig, units, up)
         skeleton_bvh = "" if skeleton is None else skeleton.skeleton_header()
         style_id = self._style_id(style)
         return self._stylize_stream(frames, style_id, fps, skeleton_bvh,
                                     list(joint_names), method_value(method),
                                     lookahead, strength, chunk, on_ready,
-                                    on_resume)
+                                    on_resume, rig_message, order)
 
     def _stylize_stream(self, frames, style_id, fps, skeleton_bvh, joint_names,
                         method, lookahead, strength, chunk, on_ready,
-                        on_resume) -> Iterator[Pose]:
+                        on_resume, rig_message=None,
+                        quaternion_order=pb.QUATERNION_ORDER_WXYZ,
+                        ) -> Iterator[Pose]:
         if self._model is None:
             self._model = self.model_info()
         model = self._model
@@ -781,7 +953,8 @@ class Client:
         config = pb.StreamConfig(style_id=style_id, input_fps=input_fps,
                                  method=method, lookahead_tokens=lookahead,
                                  joint_names=joint_names,
-                                 skeleton_bvh=skeleton_bvh)
+                                 skeleton_bvh=skeleton_bvh, rig=rig_message,
+                                 quaternion_order=quaternion_order)
         if strength is not None:
             config.strength = strength
         by_f = list(model.latency_frames_by_lookahead)
@@ -869,6 +1042,15 @@ class Client:
                             raise RuntimeError("Stylize: a second ready message")
                         had_ready = True
                         ready = response.ready
+                        if ready.quaternion_order != config.quaternion_order:
+                            # A server that predates the option reads the
+                            # poses as w, x, y, z whatever was asked.
+                            raise RuntimeError(
+                                "Stylize: the server on "
+                                f"{self._addresses[endpoint]} streams "
+                                f"quaternion order "
+                                f"{_order_name(ready.quaternion_order)}, not the "
+                                f"{_order_name(config.quaternion_order)} asked for")
                         joints = len(ready.joint_names)
                         if first_ready is None:
                             first_ready = ready
