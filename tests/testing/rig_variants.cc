@@ -100,6 +100,7 @@ RigVariant MakeRigVariant(const motion::Motion& bandai,
     const std::string& name = s.joint(j).name;
     auto it = MixamoNames().find(name);
     if (it == MixamoNames().end()) continue;  // joint_Root
+    if (options.drop_toes && (name == "Toes_L" || name == "Toes_R")) continue;
     motion::Joint joint;
     joint.name = options.prefix + it->second;
     const int p = s.parent(j);
@@ -110,6 +111,10 @@ RigVariant MakeRigVariant(const motion::Motion& bandai,
     if (s.joint(j).end_site.has_value()) {
       joint.end_site =
           v.world_scale * (w * (glob(0, j) * *s.joint(j).end_site));
+    }
+    if (options.drop_toes && (name == "Foot_L" || name == "Foot_R")) {
+      const int toes = *s.Find(name == "Foot_L" ? "Toes_L" : "Toes_R");
+      joint.end_site = v.world_scale * (w * (pos(0, toes) - pos(0, j)));
     }
     v.joint_of_original[j] = static_cast<int>(joints.size());
     joints.push_back(joint);

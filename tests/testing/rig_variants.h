@@ -21,7 +21,10 @@ struct RigVariantOptions {
   // Metres and Z up instead of centimetres and Y up.
   bool metres_z_up = false;
   // Put before every joint name ("mixamorig:" for a Mixamo export).
-  std::string prefix;
+  std::string prefix = {};
+  // Leave the toes out (as Poser rigs do): each foot gets an End Site where
+  // its toes were.
+  bool drop_toes = false;
 };
 
 struct RigVariant {

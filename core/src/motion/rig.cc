@@ -268,7 +268,14 @@ absl::StatusOr<Retargeter> Retargeter::Create(const Skeleton& rig,
     if (!d.has_value()) return std::nullopt;
     return Vec3(r.world_ * *d);
   };
+  // Where the model's bone out of a leaf of the rig points: its End Site,
+  // or the child the rig lacks (a Poser foot has no toes).
   auto model_leaf = [&](int model_joint) -> std::optional<Vec3> {
+    for (int c = model_joint + 1; c < kModelJoints; ++c) {
+      if (ModelJointParent(c) == model_joint && binding.joint[c] < 0) {
+        return model_skeleton.joint(r.proxy_joint_[c]).offset;
+      }
+    }
     const auto& end =
         model_skeleton.joint(r.proxy_joint_[model_joint]).end_site;
     if (!end.has_value() || end->norm() < 1e-9) return std::nullopt;

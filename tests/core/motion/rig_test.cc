@@ -192,6 +192,50 @@ TEST(RigTest, ARenamedDatasetRigMapsOntoTheModelAsItIs) {
   EXPECT_EQ(metres->units, Units::kMetres);
 }
 
+TEST(RigTest, ARigWithoutToesHoldsThemAtTheReference) {
+  const Motion bandai = BundledContent();
+  const testing::RigVariant v =
+      testing::MakeRigVariant(bandai, {.drop_toes = true});
+  absl::StatusOr<RigInfo> info = DescribeRig(v.motion.skeleton, {});
+  ASSERT_TRUE(info.ok()) << info.status();
+  const int toes_left = kUpperJoints + 3;
+  const int toes_right = kUpperJoints + 7;
+  EXPECT_EQ(info->binding.joint[toes_left], -1);
+  EXPECT_EQ(info->binding.joint[toes_right], -1);
+  const ReferencePose reference = SomeReference(bandai);
+  absl::StatusOr<Retargeter> r = Retargeter::Create(
+      v.motion.skeleton, *info, BandaiReferenceSkeleton(), reference);
+  ASSERT_TRUE(r.ok()) << r.status();
+  absl::StatusOr<Motion> model = r->ToModel(v.motion);
+  ASSERT_TRUE(model.ok()) << model.status();
+  // The toes are at the reference rotation; the feet point where the
+  // rig's End Sites (the toes' places) are.
+  const int proxy_toes = *model->skeleton.Find("Toes_L");
+  const std::vector<Eigen::Vector3d> got = GlobalPositions(*model);
+  const std::vector<Eigen::Vector3d> want = GlobalPositions(bandai);
+  const int original_toes = *bandai.skeleton.Find("Toes_L");
+  double worst_toes = 0;
+  for (int f = 0; f < model->num_frames; ++f) {
+    EXPECT_LT(GeodesicAngle(model->rotation(f, proxy_toes), reference.lower[3]),
+              1e-9);
+    worst_toes =
+        std::max(worst_toes, (got[f * model->num_joints() + proxy_toes] -
+                              want[f * bandai.num_joints() + original_toes])
+                                 .norm());
+  }
+  // The toes' base is where the rig's End Site puts it (the proxy's toes
+  // bone has the model's length, scaled by the shins' ratio).
+  EXPECT_LT(worst_toes, 1.0);
+  absl::StatusOr<Motion> back = r->FromModel(*model, v.motion);
+  ASSERT_TRUE(back.ok()) << back.status();
+  double worst = 0;
+  for (size_t i = 0; i < back->rotations.size(); ++i) {
+    worst = std::max(worst,
+                     GeodesicAngle(back->rotations[i], v.motion.rotations[i]));
+  }
+  EXPECT_LT(worst, 1e-6);
+}
+
 TEST(RigTest, TheModelsOwnRigIsTheModelRig) {
   absl::StatusOr<RigInfo> info = DescribeRig(BandaiReferenceSkeleton(), {});
   ASSERT_TRUE(info.ok()) << info.status();

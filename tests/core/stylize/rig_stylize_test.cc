@@ -191,10 +191,11 @@ INSTANTIATE_TEST_SUITE_P(
     Rigs, RigStylizeTest,
     ::testing::Values(testing::RigVariantOptions{},
                       testing::RigVariantOptions{.metres_z_up = true,
-                                                 .prefix = "mixamorig:"}),
+                                                 .prefix = "mixamorig:"},
+                      testing::RigVariantOptions{.drop_toes = true}),
     [](const ::testing::TestParamInfo<testing::RigVariantOptions>& info) {
-      return info.param.metres_z_up ? std::string("MetresZUp")
-                                    : std::string("CmYUp");
+      return std::string(info.param.metres_z_up ? "MetresZUp" : "CmYUp") +
+             (info.param.drop_toes ? "NoToes" : "");
     });
 
 TEST(RigStylizeTest, ARenamedDatasetClipStylizesAsTheClipItself) {
