@@ -59,6 +59,17 @@ const std::map<std::string, std::string>& MixamoNames() {
   return *names;
 }
 
+motion::Motion RenamedToMixamo(const motion::Motion& bandai) {
+  std::vector<motion::Joint> joints = bandai.skeleton.joints();
+  for (motion::Joint& j : joints) {
+    auto it = MixamoNames().find(j.name);
+    if (it != MixamoNames().end()) j.name = "mixamorig:" + it->second;
+  }
+  motion::Motion renamed = bandai;
+  renamed.skeleton = motion::Skeleton(std::move(joints));
+  return renamed;
+}
+
 RigVariant MakeRigVariant(const motion::Motion& bandai,
                           const RigVariantOptions& options) {
   const motion::Skeleton& s = bandai.skeleton;

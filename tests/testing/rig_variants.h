@@ -17,6 +17,10 @@ namespace gestyle::testing {
 // Spine2: a Mixamo spine has Spine1 between).
 const std::map<std::string, std::string>& MixamoNames();
 
+// `bandai` with its joints given MixamoNames() behind "mixamorig:"
+// (joint_Root kept): the dataset's rest pose under another profile's names.
+motion::Motion RenamedToMixamo(const motion::Motion& bandai);
+
 struct RigVariantOptions {
   // Metres and Z up instead of centimetres and Y up.
   bool metres_z_up = false;

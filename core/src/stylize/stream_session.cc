@@ -145,9 +145,8 @@ struct RigStage {
   std::vector<Vector3d> content_hips;
   int64_t capacity = 0;
   // The rig's offsets as translations (the Hips' set per frame), the
-  // proxy pose, and the output pose.
+  // proxy's (likewise), and the output pose.
   std::vector<Vector3d> translations;
-  std::vector<Quaterniond> model_rotations;
   std::vector<Vector3d> model_translations;
   std::vector<Quaterniond> out_rotations;
   std::vector<Vector3d> out_translations;
@@ -163,7 +162,6 @@ struct RigStage {
     translations.resize(joints);
     for (int j = 0; j < joints; ++j) translations[j] = rig.joint(j).offset;
     const int proxy_joints = retargeter.proxy().num_joints();
-    model_rotations.assign(proxy_joints, Quaterniond::Identity());
     model_translations.resize(proxy_joints);
     for (int j = 0; j < proxy_joints; ++j) {
       model_translations[j] = retargeter.proxy().joint(j).offset;
@@ -178,7 +176,6 @@ struct RigStage {
     return {static_cast<int64_t>(content.capacity()),
             static_cast<int64_t>(content_hips.capacity()),
             static_cast<int64_t>(translations.capacity()),
-            static_cast<int64_t>(model_rotations.capacity()),
             static_cast<int64_t>(model_translations.capacity()),
             static_cast<int64_t>(out_rotations.capacity()),
             static_cast<int64_t>(out_translations.capacity())};
@@ -788,11 +785,10 @@ absl::Status StreamSession::Push(
         q.array().rowwise() / norms.array();
     r.content_hips[static_cast<size_t>(index % r.capacity)] = hips_translation;
     r.translations[r.hips] = hips_translation;
-    r.retargeter.ToModel(absl::MakeConstSpan(content, input_joints),
-                         r.translations, absl::MakeSpan(r.model_rotations),
-                         absl::MakeSpan(r.model_translations));
-    std::copy(r.model_rotations.begin(), r.model_rotations.end(),
-              st.InRotations(index));
+    r.retargeter.ToModel(
+        absl::MakeConstSpan(content, input_joints), r.translations,
+        absl::MakeSpan(st.InRotations(index), static_cast<size_t>(st.joints)),
+        absl::MakeSpan(r.model_translations));
     st.in_hips[static_cast<size_t>(index % st.in_capacity)] =
         r.model_translations[r.retargeter.proxy_hips()];
   } else {

@@ -142,22 +142,9 @@ INSTANTIATE_TEST_SUITE_P(
                            UpAxis::kZ}),
     [](const ::testing::TestParamInfo<Case>& info) { return info.param.name; });
 
-// The dataset's skeleton with Mixamo's names: its rest pose lies along X
-// like the model skeleton's, so its joint frames are the model's.
-Motion RenamedDatasetClip(const Motion& bandai) {
-  std::vector<Joint> joints = bandai.skeleton.joints();
-  for (Joint& j : joints) {
-    auto it = testing::MixamoNames().find(j.name);
-    if (it != testing::MixamoNames().end()) j.name = "mixamorig:" + it->second;
-  }
-  Motion renamed = bandai;
-  renamed.skeleton = Skeleton(std::move(joints));
-  return renamed;
-}
-
 TEST(RigTest, ARenamedDatasetRigMapsOntoTheModelAsItIs) {
   const Motion bandai = BundledContent();
-  const Motion renamed = RenamedDatasetClip(bandai);
+  const Motion renamed = testing::RenamedToMixamo(bandai);
   absl::StatusOr<RigInfo> info = DescribeRig(renamed.skeleton, {});
   ASSERT_TRUE(info.ok()) << info.status();
   EXPECT_EQ(info->binding.profile, "mixamo");

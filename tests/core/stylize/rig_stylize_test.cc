@@ -200,13 +200,7 @@ INSTANTIATE_TEST_SUITE_P(
 
 TEST(RigStylizeTest, ARenamedDatasetClipStylizesAsTheClipItself) {
   const motion::Motion original = Clip("bye_normal_001");
-  motion::Motion renamed = original;
-  std::vector<motion::Joint> joints = original.skeleton.joints();
-  for (motion::Joint& j : joints) {
-    auto it = testing::MixamoNames().find(j.name);
-    if (it != testing::MixamoNames().end()) j.name = "mixamorig:" + it->second;
-  }
-  renamed.skeleton = motion::Skeleton(std::move(joints));
+  const motion::Motion renamed = testing::RenamedToMixamo(original);
   absl::StatusOr<motion::Motion> want =
       StylizeOffline(*ShippedModel(), *HappyStyle(), original, {});
   absl::StatusOr<motion::Motion> got =

@@ -240,8 +240,7 @@ TEST_F(StyleTest, RefusesASkeletonWithoutTheModelJoints) {
     ASSERT_FALSE(style.ok()) << joint;
     EXPECT_EQ(style.status().code(), absl::StatusCode::kInvalidArgument);
     EXPECT_THAT(style.status().message(),
-                AllOf(HasSubstr("style clip"),
-                      HasSubstr(joint)));
+                AllOf(HasSubstr("style clip"), HasSubstr(joint)));
   }
 }
 

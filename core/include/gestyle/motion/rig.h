@@ -188,7 +188,8 @@ class Retargeter {
   int proxy_hips() const { return proxy_hips_; }
 
   // One rig pose (local rotations and translations, rig joint count each)
-  // to a proxy pose (proxy joint count each). No allocation.
+  // to a proxy pose (proxy joint count each). Allocates only for rigs of
+  // more than 128 joints.
   void ToModel(absl::Span<const Eigen::Quaterniond> rig_rotations,
                absl::Span<const Eigen::Vector3d> rig_translations,
                absl::Span<Eigen::Quaterniond> model_rotations,
@@ -196,7 +197,8 @@ class Retargeter {
 
   // A proxy pose back onto the rig: `content_*` is the rig pose the model
   // pose was made from (for passed-through and folded joints); writes the
-  // rig pose to `out_*` (which may alias `content_*`). No allocation.
+  // rig pose to `out_*` (which may alias `content_*`). Allocates only for
+  // rigs of more than 128 joints.
   void FromModel(absl::Span<const Eigen::Quaterniond> model_rotations,
                  absl::Span<const Eigen::Vector3d> model_translations,
                  absl::Span<const Eigen::Quaterniond> content_rotations,
