@@ -8,7 +8,7 @@
 #   bench/load_sweep.sh [--chunks "1 8"] [--modes "real echo"]
 #                       [--duration 20] [--p99-ms 20] [--start 200]
 #                       [--max 4000] [--resolution 50] [--warmup 1500]
-#                       [--build build] [--out DIR]
+#                       [--build build] [--out DIR] [--echo-work-us US]
 #                       [-- extra gestyle-server flags]
 #
 # A point complies when the load client's p99 latency beyond the
@@ -23,7 +23,10 @@
 # that has run before, and the warm-up's own figures are kept in OUT.
 # Prints every point (p50, p99, p99.9, server and client CPU, the server's
 # own stage p99s) and a summary with the largest compliant counts and the
-# ratio real / echo. Exit status 0 when every search ran, 2 for usage.
+# ratio real / echo. With --echo-work-us the echo server also spends US
+# microseconds of CPU per frame where the model would run: the ceiling of a
+# model of that cost (say, the bench's per-frame figure).
+# Exit status 0 when every search ran, 2 for usage.
 set -euo pipefail
 
 chunks="1 8"
@@ -37,8 +40,9 @@ warmup=1500
 build=build
 out=""
 server_extra=()
+echo_work_us=0
 
-usage() { sed -n '2,26p' "$0" | sed 's/^# \{0,1\}//'; exit 2; }
+usage() { sed -n '2,29p' "$0" | sed 's/^# \{0,1\}//'; exit 2; }
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --chunks) chunks="$2"; shift 2 ;;
@@ -51,6 +55,7 @@ while [[ $# -gt 0 ]]; do
     --warmup) warmup="$2"; shift 2 ;;
     --build) build="$2"; shift 2 ;;
     --out) out="$2"; shift 2 ;;
+    --echo-work-us) echo_work_us="$2"; shift 2 ;;
     --) shift; server_extra=("$@"); break ;;
     -h|--help) usage ;;
     *) echo "load_sweep.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
@@ -62,6 +67,9 @@ for v in duration p99_ms start max resolution warmup; do
     exit 2
   fi
 done
+[[ "$echo_work_us" =~ ^[0-9]+(\.[0-9]+)?$ ]] || {
+  echo "load_sweep.sh: --echo-work-us: '$echo_work_us' is not a number of microseconds" >&2
+  exit 2; }
 for m in $modes; do
   [[ "$m" == real || "$m" == echo ]] || {
     echo "load_sweep.sh: --modes: '$m' is neither real nor echo" >&2; exit 2; }
@@ -94,7 +102,7 @@ trap stop_server EXIT
 # Starts a server for `mode`; sets port and metrics_port.
 start_server() {
   local mode="$1" flags=()
-  [[ "$mode" == echo ]] && flags+=(--echo)
+  [[ "$mode" == echo ]] && flags+=(--echo --echo-work-us="$echo_work_us")
   "$server_bin" --listen=127.0.0.1:0 --metrics-listen=127.0.0.1:0 \
     --max-streams=$(( (max > warmup ? max : warmup) + 64 )) "${flags[@]}" "${server_extra[@]}" \
     >"$out/server-$mode.out" 2>"$out/server-$mode.log" &
@@ -150,7 +158,8 @@ EOF
 
 declare -A best
 echo "load_sweep: ${duration}s per point, target p99 <= ${p99_ms} ms beyond" \
-     "the algorithmic latency, 0 errors, >= 99.9% delivered; output in $out"
+     "the algorithmic latency, 0 errors, >= 99.9% delivered; echo spends" \
+     "${echo_work_us} us per frame; output in $out"
 printf '%-5s %5s %7s %9s %6s %8s %8s %8s %7s %7s  %-3s  %s\n' mode chunk \
   streams deliv% errors p50_ms p99_ms p999_ms srv_cpu cli_cpu ok \
   "server stage p99 (ms)"

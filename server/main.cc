@@ -134,6 +134,11 @@ const gestyle::options::Command& ServerCommand() {
               Flag("echo", "",
                    "benchmarking only: Stylize streams return their poses "
                    "unchanged, with no model work (the transport ceiling)"),
+              Flag("echo-work-us", "US",
+                   "benchmarking only, with --echo: microseconds of CPU "
+                   "spent per echoed frame where the model would run (the "
+                   "ceiling for a model of that cost)",
+                   "0"),
               Flag("drain-timeout", "DURATION",
                    "on SIGTERM, how long open streams may take to finish "
                    "before they are cancelled",
@@ -169,6 +174,7 @@ struct Settings {
   std::string auth_token_file;
   std::string health_listen;
   bool echo = false;
+  double echo_work_us = 0;
   absl::Duration drain_timeout;
 };
 
@@ -210,6 +216,13 @@ absl::StatusOr<Settings> SettingsFrom(const gestyle::options::Values& v) {
     absl::StatusOr<int64_t> value = v.GetInt(i.name, i.fallback, i.min, i.max);
     if (!value.ok()) return value.status();
     *i.out = *value;
+  }
+  absl::StatusOr<double> work = v.GetDouble("echo-work-us", 0, 0, 1000);
+  if (!work.ok()) return work.status();
+  s.echo_work_us = *work;
+  if (s.echo_work_us > 0 && !s.echo) {
+    return absl::InvalidArgumentError(
+        "--echo-work-us: only with --echo (it replaces the model work)");
   }
   absl::StatusOr<absl::Duration> idle =
       v.GetDuration("idle-timeout", absl::Seconds(60), absl::Nanoseconds(1));
@@ -366,6 +379,7 @@ int main(int argc, char** argv) {
   options.workers = static_cast<int>(settings.workers);
   options.inline_max_frames = static_cast<int>(settings.inline_frames);
   options.echo = settings.echo;
+  options.echo_work_us = settings.echo_work_us;
   options.clip_workers = static_cast<int>(settings.clip_workers);
   options.clip_queue = static_cast<int>(settings.clip_queue);
   if (const std::string& file = settings.auth_token_file; !file.empty()) {

@@ -55,6 +55,10 @@ struct ServiceOptions {
   // worker hand-off, coalescing and, at the model rate, message sizes as a
   // real stream, and a stated latency of one token stride less a frame.
   bool echo = false;
+  // Echo only: CPU microseconds spent per echoed frame, in the batch's
+  // place of the model work (a busy loop on the thread that would run the
+  // model), so that the echo ceiling can be read for a model of any cost.
+  double echo_work_us = 0;
 };
 
 // Counters a metrics exporter or test can read.

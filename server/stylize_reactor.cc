@@ -1,5 +1,6 @@
 #include "stylize_reactor.h"
 
+#include <chrono>
 #include <string>
 #include <utility>
 
@@ -313,8 +314,20 @@ void StylizeReactor::EchoBlock(const v1::PoseBlock& block, v1::PoseBlock* out) {
     // stride, counted from the stream's start.
     if ((next_input_frame_ - first_frame_) % model::kFramesPerTokenStride ==
         0) {
+      SpendEchoWork(echo_held_.frame_count());
       ReleaseEcho(out);
     }
+  }
+}
+
+void StylizeReactor::SpendEchoWork(int64_t frames) const {
+  const double us = service_->options().echo_work_us;
+  if (us <= 0 || frames <= 0) return;
+  // A busy loop, like the model's work: the thread stays on the CPU.
+  const auto until = std::chrono::steady_clock::now() +
+                     std::chrono::nanoseconds(static_cast<int64_t>(
+                         us * 1000.0 * static_cast<double>(frames)));
+  while (std::chrono::steady_clock::now() < until) {
   }
 }
 
@@ -342,6 +355,7 @@ void StylizeReactor::FlushTail() {
     status = session_->Finish();
     DrainSession(response.mutable_frames());
   } else {
+    SpendEchoWork(echo_held_.frame_count());
     ReleaseEcho(response.mutable_frames());
   }
   if (response.frames().frame_count() > 0) Enqueue(std::move(response));

@@ -85,6 +85,8 @@ class StylizeReactor final
   // latency echo states), only without the model work.
   void EchoBlock(const v1::PoseBlock& block, v1::PoseBlock* out);
   void ReleaseEcho(v1::PoseBlock* out);  // the frames held, at the end
+  // Echo mode: ServiceOptions::echo_work_us of CPU for each of `frames`.
+  void SpendEchoWork(int64_t frames) const;
 
   GestyleServiceImpl* const service_;
   grpc::CallbackServerContext* const context_;

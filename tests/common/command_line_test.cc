@@ -171,6 +171,19 @@ TEST(CommandLineTest, ServerRefusesWorkersOutsideTheirRange) {
   }
 }
 
+// --echo-work-us stands in for the model's work, so it needs --echo and a
+// sane amount of it.
+TEST(CommandLineTest, ServerRefusesEchoWorkWithoutEchoOrOutOfRange) {
+  const ProcessResult alone =
+      RunBinary(GESTYLE_SERVER_BIN, {"--echo-work-us", "2"});
+  EXPECT_EQ(alone.exit_code, 2) << Describe(alone);
+  EXPECT_THAT(alone.err, HasSubstr("--echo-work-us: only with --echo"));
+  const ProcessResult big =
+      RunBinary(GESTYLE_SERVER_BIN, {"--echo", "--echo-work-us", "5000"});
+  EXPECT_EQ(big.exit_code, 2) << Describe(big);
+  EXPECT_THAT(big.err, HasSubstr("option --echo-work-us"));
+}
+
 class CliDefaultsTest : public ::testing::Test {
  protected:
   void SetUp() override {

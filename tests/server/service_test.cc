@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <condition_variable>
 #include <filesystem>
@@ -1266,6 +1267,47 @@ TEST_F(LimitsTest, EchoModeReturnsPosesUnchangedInTheRealPathsBatches) {
     EXPECT_THAT(sizes, ::testing::ElementsAre(8, 2));
     EXPECT_EQ(all.SerializeAsString(), block.SerializeAsString());
   }
+}
+
+// With echo_work_us the echo spends that much CPU per frame where the model
+// would run: ten frames of 5 ms each cannot all come back in under 50 ms,
+// and they still come back unchanged.
+TEST_F(LimitsTest, EchoWorkIsSpentPerFrame) {
+  ServiceOptions options;
+  options.echo = true;
+  options.echo_work_us = 5000;
+  StartServer(options);
+  const std::string text = ReadText(gestyle::testing::BundledClip(kContent));
+  motion::Motion clip = *motion::ParseBvh(text, "c");
+  const v1::PoseBlock block = MakeBlock(clip, 0, 10);
+  grpc::ClientContext ctx;
+  auto stream = stub_->Stylize(&ctx);
+  v1::StylizeRequest req;
+  req.mutable_config()->set_style_id("any");
+  req.mutable_config()->set_input_fps(clip.fps);
+  req.mutable_config()->set_skeleton_bvh(SkeletonOnly(text));
+  ASSERT_TRUE(stream->Write(req));
+  v1::StylizeResponse resp;
+  ASSERT_TRUE(stream->Read(&resp));
+  ASSERT_TRUE(resp.has_ready());
+  const auto start = std::chrono::steady_clock::now();
+  *req.mutable_poses() = block;
+  ASSERT_TRUE(stream->Write(req));
+  stream->WritesDone();
+  int64_t frames = 0;
+  v1::PoseBlock all;
+  while (stream->Read(&resp)) {
+    ASSERT_TRUE(resp.has_frames());
+    frames += resp.frames().frame_count();
+    all.mutable_rotations()->Add(resp.frames().rotations().begin(),
+                                 resp.frames().rotations().end());
+  }
+  const auto elapsed = std::chrono::steady_clock::now() - start;
+  EXPECT_TRUE(stream->Finish().ok());
+  EXPECT_EQ(frames, 10);
+  EXPECT_GE(elapsed, std::chrono::milliseconds(50));
+  EXPECT_TRUE(std::equal(all.rotations().begin(), all.rotations().end(),
+                         block.rotations().begin(), block.rotations().end()));
 }
 
 }  // namespace
