@@ -454,8 +454,8 @@ BENCHMARK(BM_StreamSession)
     ->Unit(benchmark::kMicrosecond);
 
 // Many streams served in turn, as a server's workers do: range(0) sessions
-// at lookahead 0, each visited for one message of 8 frames (pushed, then
-// its output popped) in round-robin order. Against BM_StreamSession/f:0
+// at lookahead 0, each visited for one message of range(1) frames (pushed,
+// then its output popped) in round-robin order. Against BM_StreamSession/f:0
 // this is the cost of a session's state not being in cache when its next
 // message comes.
 void BM_StreamSessionMany(benchmark::State& state) {
@@ -476,13 +476,13 @@ void BM_StreamSessionMany(benchmark::State& state) {
     sessions.push_back(*std::move(session));
   }
   const int hips = *w.content.skeleton.Find("Hips");
-  constexpr int kChunk = 8;
+  const int chunk = static_cast<int>(state.range(1));
   std::vector<int64_t> next(streams, 0);
   stylize::OutputFrame out;
   int i = 0;
   for (auto _ : state) {
     stylize::StreamSession& session = sessions[i];
-    for (int k = 0; k < kChunk; ++k) {
+    for (int k = 0; k < chunk; ++k) {
       const int frame = static_cast<int>(next[i]++ % kFrames);
       absl::Status s = session.Push(motion::FrameRotations(w.content, frame),
                                     w.content.translation(frame, hips));
@@ -495,15 +495,13 @@ void BM_StreamSessionMany(benchmark::State& state) {
     i = (i + 1) % streams;
   }
   state.counters["us_per_frame"] = benchmark::Counter(
-      static_cast<double>(state.iterations()) * kChunk,
+      static_cast<double>(state.iterations()) * chunk,
       benchmark::Counter::kIsRate | benchmark::Counter::kInvert,
       benchmark::Counter::kIs1000);
 }
 BENCHMARK(BM_StreamSessionMany)
-    ->ArgName("streams")
-    ->Arg(1)
-    ->Arg(100)
-    ->Arg(1000)
+    ->ArgNames({"streams", "chunk"})
+    ->ArgsProduct({{1, 100, 1000}, {1, 8}})
     ->Unit(benchmark::kMicrosecond);
 
 // Opening a stream: what the server's Configure task pays per new stream

@@ -368,9 +368,9 @@ void StylizeReactor::FlushTail() {
 
 void StylizeReactor::DrainSession(v1::PoseBlock* out) {
   stylize::OutputFrame frame;
+  uint64_t popped = 0;
   while (session_->Pop(&frame)) {
-    service_->mutable_counters().frame_latency.Observe(
-        absl::ToDoubleSeconds(absl::Now() - block_received_));
+    ++popped;
     if (out->frame_count() == 0) {
       out->set_first_frame(first_frame_ + frame.index);
     }
@@ -378,6 +378,12 @@ void StylizeReactor::DrainSession(v1::PoseBlock* out) {
                         input_fps_);
     wire::AppendFrame(frame.rotations, frame.hips_translation, wire_to_joint_,
                       out, quaternion_order_);
+  }
+  // One clock read and one histogram update per drain, not per frame: the
+  // frames of a drain became ready together, microseconds apart.
+  if (popped > 0) {
+    service_->mutable_counters().frame_latency.Observe(
+        absl::ToDoubleSeconds(absl::Now() - block_received_), popped);
   }
 }
 
