@@ -104,44 +104,17 @@ std::vector<options::Option> WithRigOptions(
 
 absl::StatusOr<motion::RigOptions> RigOptionsFromArgs(
     const options::Values& args, bool* usage_error) {
-  *usage_error = true;
-  motion::RigOptions out;
-  out.allow_profile_files = true;
-  if (std::optional<std::string> units = args.Get("units")) {
-    absl::StatusOr<motion::Units> parsed = motion::ParseUnits(*units);
-    if (!parsed.ok()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("option --units: ", parsed.status().message()));
-    }
-    out.units = *parsed;
-  }
-  if (std::optional<std::string> up = args.Get("up")) {
-    absl::StatusOr<motion::UpAxis> parsed = motion::ParseUpAxis(*up);
-    if (!parsed.ok()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("option --up: ", parsed.status().message()));
-    }
-    out.up = *parsed;
-  }
-  out.profile = args.GetOr("rig", "auto");
-  if (absl::StartsWith(absl::StripLeadingAsciiWhitespace(out.profile), "{")) {
-    // JSON text given as the option's value.
-    absl::StatusOr<motion::RigProfile> profile =
-        motion::ParseRigProfileJson(out.profile, "option --rig");
-    if (!profile.ok()) return profile.status();
-  } else if (absl::StatusOr<std::optional<motion::RigProfile>> profile =
-                 motion::ResolveRigProfile(out.profile,
-                                           out.allow_profile_files);
-             !profile.ok()) {
-    // A file that exists but is no profile is bad input, not bad usage.
-    std::error_code ec;
-    *usage_error = !std::filesystem::exists(out.profile, ec);
-    return absl::Status(profile.status().code(),
-                        absl::StrCat(*usage_error ? "option --rig: " : "",
-                                     profile.status().message()));
-  }
-  *usage_error = false;
-  return out;
+  absl::StatusOr<motion::RigOptions> rig = motion::ParseRigOptions(
+      args.GetOr("rig", "auto"), args.GetOr("units", ""), args.GetOr("up", ""),
+      /*allow_profile_files=*/true,
+      {.profile = "option --rig",
+       .units = "option --units",
+       .up = "option --up"});
+  // A profile file that exists but is no profile is bad input, not bad
+  // usage: its errors start with its path, not with the option.
+  *usage_error =
+      !rig.ok() && absl::StartsWith(rig.status().message(), "option --");
+  return rig;
 }
 
 bool HasRigOptions(const options::Values& args) {

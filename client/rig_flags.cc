@@ -56,27 +56,6 @@ absl::StatusOr<StreamRig> StreamRigFromFlags(const options::Values& flags,
                                              bool* usage_error) {
   *usage_error = true;
   StreamRig out;
-  out.local.allow_profile_files = false;
-  const std::string units = flags.GetOr("units", "auto");
-  if (!IsAuto(units)) {
-    absl::StatusOr<motion::Units> parsed = motion::ParseUnits(units);
-    if (!parsed.ok()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("option --units: ", parsed.status().message()));
-    }
-    out.local.units = *parsed;
-    out.wire.set_units(std::string(motion::UnitsName(*parsed)));
-  }
-  const std::string up = flags.GetOr("up", "auto");
-  if (!IsAuto(up)) {
-    absl::StatusOr<motion::UpAxis> parsed = motion::ParseUpAxis(up);
-    if (!parsed.ok()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("option --up: ", parsed.status().message()));
-    }
-    out.local.up = *parsed;
-    out.wire.set_up(std::string(motion::UpAxisName(*parsed)));
-  }
   const std::string order =
       absl::AsciiStrToLower(flags.GetOr("quaternion-order", "wxyz"));
   if (order == "xyzw") {
@@ -86,13 +65,12 @@ absl::StatusOr<StreamRig> StreamRigFromFlags(const options::Values& flags,
         "option --quaternion-order: '", order, "' is neither wxyz nor xyzw"));
   }
 
+  // The server reads no files: a profile file's text goes on the wire.
   const std::string spec = flags.GetOr("rig", "auto");
-  if (IsAuto(spec)) return out;
   std::string text = spec;
   std::string source = "option --rig";
-  if (motion::FindBuiltinRigProfile(spec) == nullptr &&
+  if (!IsAuto(spec) && motion::FindBuiltinRigProfile(spec) == nullptr &&
       !absl::StartsWith(absl::StripLeadingAsciiWhitespace(spec), "{")) {
-    // A file: its text goes on the wire.
     absl::StatusOr<std::string> read =
         ReadFileText(spec, static_cast<int64_t>(wire::kMaxRigProfileBytes));
     if (absl::IsNotFound(read.status())) {
@@ -100,18 +78,31 @@ absl::StatusOr<StreamRig> StreamRigFromFlags(const options::Values& flags,
           "option --rig: '", spec, "' is not auto, a built-in profile (",
           BuiltinNames(), ") or a readable profile file"));
     }
-    *usage_error = false;
-    if (!read.ok()) return read.status();
+    if (!read.ok()) {
+      *usage_error = false;
+      return read.status();
+    }
     text = *std::move(read);
     source = spec;
   }
-  if (motion::FindBuiltinRigProfile(text) == nullptr) {
-    absl::StatusOr<motion::RigProfile> profile =
-        motion::ParseRigProfileJson(text, source);
-    if (!profile.ok()) return profile.status();
+  absl::StatusOr<motion::RigOptions> local = motion::ParseRigOptions(
+      text, flags.GetOr("units", ""), flags.GetOr("up", ""),
+      /*allow_profile_files=*/false,
+      {.profile = source, .units = "option --units", .up = "option --up"});
+  if (!local.ok()) {
+    // A profile file's errors start with its path: bad input, not usage.
+    *usage_error = absl::StartsWith(local.status().message(), "option --");
+    return local.status();
   }
-  out.local.profile = text;
-  out.wire.set_profile(std::move(text));
+  out.local = *std::move(local);
+  if (out.local.units != motion::Units::kAuto) {
+    out.wire.set_units(std::string(motion::UnitsName(out.local.units)));
+  }
+  if (out.local.up != motion::UpAxis::kAuto) {
+    out.wire.set_up(std::string(motion::UpAxisName(out.local.up)));
+  }
+  if (!IsAuto(spec)) out.wire.set_profile(std::move(text));
+  *usage_error = false;
   return out;
 }
 

@@ -772,6 +772,48 @@ absl::StatusOr<UpAxis> ParseUpAxis(std::string_view text) {
                                                  "\" (expected auto, y or z)"));
 }
 
+absl::StatusOr<RigOptions> ParseRigOptions(std::string_view profile,
+                                           std::string_view units,
+                                           std::string_view up,
+                                           bool allow_profile_files,
+                                           const RigOptionLabels& labels) {
+  auto labelled = [](std::string_view label, const absl::Status& status) {
+    return absl::Status(status.code(),
+                        absl::StrCat(Av(label), ": ", status.message()));
+  };
+  RigOptions out;
+  out.allow_profile_files = allow_profile_files;
+  if (!units.empty()) {
+    absl::StatusOr<Units> parsed = ParseUnits(units);
+    if (!parsed.ok()) return labelled(labels.units, parsed.status());
+    out.units = *parsed;
+  }
+  if (!up.empty()) {
+    absl::StatusOr<UpAxis> parsed = ParseUpAxis(up);
+    if (!parsed.ok()) return labelled(labels.up, parsed.status());
+    out.up = *parsed;
+  }
+  const absl::string_view trimmed = absl::StripAsciiWhitespace(Av(profile));
+  out.profile = trimmed.empty() ? "auto" : std::string(profile);
+  if (absl::StartsWith(trimmed, "{")) {
+    // The label is the text's source: its errors start with it.
+    absl::StatusOr<RigProfile> parsed =
+        ParseRigProfileJson(profile, labels.profile);
+    if (!parsed.ok()) return parsed.status();
+    return out;
+  }
+  absl::StatusOr<std::optional<RigProfile>> resolved =
+      ResolveRigProfile(profile, allow_profile_files);
+  if (!resolved.ok()) {
+    std::error_code ec;
+    const bool file = allow_profile_files &&
+                      std::filesystem::exists(std::string(trimmed), ec);
+    return file ? resolved.status()
+                : labelled(labels.profile, resolved.status());
+  }
+  return out;
+}
+
 std::string_view UnitsName(Units units) {
   switch (units) {
     case Units::kAuto:

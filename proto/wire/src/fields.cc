@@ -107,43 +107,19 @@ absl::StatusOr<int64_t> StartFrameFromWire(uint64_t start_frame,
 
 absl::StatusOr<motion::RigOptions> RigOptionsFromWire(const v1::RigOptions& rig,
                                                       absl::string_view field) {
-  motion::RigOptions out;
-  out.allow_profile_files = false;
   if (rig.profile().size() > kMaxRigProfileBytes) {
     return absl::InvalidArgumentError(
         absl::StrCat(field, ".profile: ", rig.profile().size(),
                      " bytes, more than the limit of ", kMaxRigProfileBytes));
   }
-  out.profile = rig.profile().empty() ? "auto" : rig.profile();
-  if (absl::StartsWith(absl::StripLeadingAsciiWhitespace(out.profile), "{")) {
-    // Its errors start with the source named here.
-    absl::StatusOr<motion::RigProfile> profile = motion::ParseRigProfileJson(
-        out.profile, absl::StrCat(field, ".profile"));
-    if (!profile.ok()) return profile.status();
-  } else if (absl::StatusOr<std::optional<motion::RigProfile>> profile =
-                 motion::ResolveRigProfile(out.profile,
-                                           out.allow_profile_files);
-             !profile.ok()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(field, ".profile: ", profile.status().message()));
-  }
-  if (!rig.units().empty()) {
-    absl::StatusOr<motion::Units> units = motion::ParseUnits(rig.units());
-    if (!units.ok()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, ".units: ", units.status().message()));
-    }
-    out.units = *units;
-  }
-  if (!rig.up().empty()) {
-    absl::StatusOr<motion::UpAxis> up = motion::ParseUpAxis(rig.up());
-    if (!up.ok()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, ".up: ", up.status().message()));
-    }
-    out.up = *up;
-  }
-  return out;
+  const std::string profile = absl::StrCat(field, ".profile");
+  const std::string units = absl::StrCat(field, ".units");
+  const std::string up = absl::StrCat(field, ".up");
+  // The server never reads a file a request names.
+  return motion::ParseRigOptions(
+      rig.profile(), rig.units(), rig.up(),
+      /*allow_profile_files=*/false,
+      {.profile = profile, .units = units, .up = up});
 }
 
 v1::RigOptions RigInfoToWire(const motion::RigInfo& info) {

@@ -985,6 +985,68 @@ TEST_F(RigProfileResolveTest, UnknownNamesAndRefusedFiles) {
   EXPECT_THAT(Message(p.status()), HasSubstr("unknown rig profile"));
 }
 
+// The three places that take rig options as text (the CLI, gestyle-client
+// and the wire) share ParseRigOptions: each error starts with the label of
+// the value it is about, a profile file's with its path.
+TEST_F(RigProfileResolveTest, ParseRigOptionsLabelsEachError) {
+  const RigOptionLabels labels = {.profile = "config.rig.profile",
+                                  .units = "config.rig.units",
+                                  .up = "config.rig.up"};
+  absl::StatusOr<RigOptions> o = ParseRigOptions("", "M", "z", false, labels);
+  ASSERT_TRUE(o.ok()) << o.status();
+  EXPECT_EQ(o->profile, "auto");
+  EXPECT_EQ(o->units, Units::kMetres);
+  EXPECT_EQ(o->up, UpAxis::kZ);
+  EXPECT_FALSE(o->allow_profile_files);
+  o = ParseRigOptions("smpl", "", "auto", true, labels);
+  ASSERT_TRUE(o.ok()) << o.status();
+  EXPECT_EQ(o->profile, "smpl");
+  EXPECT_EQ(o->units, Units::kAuto);
+  EXPECT_EQ(o->up, UpAxis::kAuto);
+
+  o = ParseRigOptions("auto", "inch", "", false, labels);
+  ASSERT_FALSE(o.ok());
+  EXPECT_THAT(Message(o.status()),
+              HasSubstr("config.rig.units: unknown units \"inch\""));
+  o = ParseRigOptions("auto", "", "x", false, labels);
+  ASSERT_FALSE(o.ok());
+  EXPECT_THAT(Message(o.status()),
+              HasSubstr("config.rig.up: unknown up axis \"x\""));
+  o = ParseRigOptions("mixamoo", "", "", false, labels);
+  ASSERT_FALSE(o.ok());
+  EXPECT_EQ(o.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(Message(o.status()),
+              HasSubstr("config.rig.profile: unknown rig profile"));
+  o = ParseRigOptions(ProfileJson({{"Hips", R"("pelvis")"}}), "", "", false,
+                      labels);
+  ASSERT_FALSE(o.ok());
+  EXPECT_THAT(Message(o.status()),
+              HasSubstr("config.rig.profile: joints: missing keys"));
+
+  // A file: read only where files are allowed; its own errors name it, and
+  // one that does not exist is the option's error.
+  const std::string bad = WriteFile("rig_profiles_test_parse_bad.json",
+                                    ProfileJson({{"Hips", R"("pelvis")"}}));
+  o = ParseRigOptions(bad, "", "", true, labels);
+  ASSERT_FALSE(o.ok());
+  EXPECT_THAT(Message(o.status()), ::testing::StartsWith(bad + ": joints"));
+  o = ParseRigOptions(bad, "", "", false, labels);
+  ASSERT_FALSE(o.ok());
+  EXPECT_THAT(Message(o.status()),
+              ::testing::StartsWith("config.rig.profile: unknown rig profile"));
+  o = ParseRigOptions(bad + ".missing", "", "", true, labels);
+  ASSERT_FALSE(o.ok());
+  EXPECT_EQ(o.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_THAT(Message(o.status()),
+              ::testing::StartsWith("config.rig.profile: rig profile"));
+  const std::string good = WriteFile("rig_profiles_test_parse_good.json",
+                                     ProfileJson(MannequinJoints()));
+  o = ParseRigOptions(good, "cm", "y", true, labels);
+  ASSERT_TRUE(o.ok()) << o.status();
+  EXPECT_EQ(o->profile, good);
+  EXPECT_EQ(o->units, Units::kCentimetres);
+}
+
 // ---- --units and --up.
 
 TEST(RigProfileUnitsTest, ParsesSpellingsCaseInsensitively) {

@@ -141,6 +141,23 @@ absl::StatusOr<UpAxis> ParseUpAxis(std::string_view text);
 std::string_view UnitsName(Units units);
 std::string_view UpAxisName(UpAxis up);
 
+// RigOptions from their text forms, as the CLI's flags, gestyle-client's and
+// the wire give them: `profile` as ResolveRigProfile takes it (checked here,
+// so that a bad one is refused before any clip is read), `units` and `up` as
+// ParseUnits and ParseUpAxis take them ("" is auto too). Every error starts
+// with the label of the value it is about, except those of a profile file
+// that exists, which start with its path.
+struct RigOptionLabels {
+  std::string_view profile;  // "option --rig", "config.rig.profile"...
+  std::string_view units;
+  std::string_view up;
+};
+absl::StatusOr<RigOptions> ParseRigOptions(std::string_view profile,
+                                           std::string_view units,
+                                           std::string_view up,
+                                           bool allow_profile_files,
+                                           const RigOptionLabels& labels);
+
 // What a rig is and how it maps: what `gestyle inspect` prints.
 struct RigInfo {
   RigBinding binding;
