@@ -519,7 +519,11 @@ TEST_F(AbuseTest, StreamsKeepFlowingDuringTwoLargeStylizeClips) {
   args.SetMaxSendMessageSize(-1);
   auto big_stub = v1::GestyleService::NewStub(grpc::CreateCustomChannel(
       server_address_, grpc::InsecureChannelCredentials(), args));
-  const std::string big = RepeatFrames(content_text_, 60);
+  // As long as a message may be (16 MiB): the longer each call runs, the
+  // surer the streams below finish while both are still in progress, even
+  // on a loaded machine.
+  constexpr int kCopies = 110;
+  const std::string big = RepeatFrames(content_text_, kCopies);
   ASSERT_LT(big.size(), size_t{16} << 20);
   std::atomic<int> clips_done{0};
   grpc::Status clip_status[2];
@@ -533,7 +537,8 @@ TEST_F(AbuseTest, StreamsKeepFlowingDuringTwoLargeStylizeClips) {
       v1::StylizeClipResponse resp;
       clip_status[i] = big_stub->StylizeClip(&ctx, req, &resp);
       if (clip_status[i].ok() &&
-          resp.frames() != static_cast<uint32_t>(content_.num_frames * 60)) {
+          resp.frames() !=
+              static_cast<uint32_t>(content_.num_frames * kCopies)) {
         clip_status[i] = grpc::Status(grpc::StatusCode::INTERNAL,
                                       "wrong frame count in the result");
       }
