@@ -4,6 +4,8 @@
 #include <fstream>
 #include <string>
 
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "commands.h"
@@ -141,6 +143,22 @@ nlohmann::json ServerJson(const ServerView& v, double wall_seconds) {
                             : 0.0}};
 }
 
+// The rig options every stream was configured with, as given (a custom
+// profile by its size: its text can be long).
+nlohmann::json RigJson(const LoadOptions& o) {
+  const std::string& profile = o.rig.profile();
+  const bool json_text =
+      absl::StartsWith(absl::StripLeadingAsciiWhitespace(profile), "{");
+  return {{"profile", profile.empty() ? "auto"
+                      : json_text     ? absl::StrCat("custom JSON (",
+                                                     profile.size(), " bytes)")
+                                      : profile},
+          {"units", o.rig.units().empty() ? "auto" : o.rig.units()},
+          {"up", o.rig.up().empty() ? "auto" : o.rig.up()},
+          {"quaternion_order",
+           o.quaternion_order == v1::QUATERNION_ORDER_XYZW ? "xyzw" : "wxyz"}};
+}
+
 nlohmann::json ReportJson(const LoadReport& r) {
   const LoadOptions& o = r.options;
   nlohmann::json recovered = nlohmann::json::object();
@@ -171,7 +189,8 @@ nlohmann::json ReportJson(const LoadReport& r) {
         {"lookahead_tokens", o.lookahead},
         {"strength",
          o.strength ? nlohmann::json(*o.strength) : nlohmann::json(nullptr)},
-        {"grace_seconds", o.grace_seconds}}},
+        {"grace_seconds", o.grace_seconds},
+        {"rig", RigJson(o)}}},
       {"frames",
        {{"per_stream", r.frames_per_stream},
         {"offered_per_second", r.offered_frames_per_second},

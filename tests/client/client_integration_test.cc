@@ -598,17 +598,38 @@ TEST_F(ClientIntegrationTest, StylizeWithALibraryAndAStrength) {
 }
 
 TEST_F(ClientIntegrationTest, LoadStreamsALibraryAtAStrength) {
-  const ProcessResult r =
-      Client({"load", "--streams", "2", "--duration", "1", "--style",
-              BundledClip("bye_happy_001").string(), "--style",
-              BundledClip("bye_old_001").string(), "--strength", "0.25",
-              "--quiet", "--json", Path("load.json")});
+  const ProcessResult r = Client({"load",
+                                  "--streams",
+                                  "2",
+                                  "--duration",
+                                  "1",
+                                  "--style",
+                                  BundledClip("bye_happy_001").string(),
+                                  "--style",
+                                  BundledClip("bye_old_001").string(),
+                                  "--strength",
+                                  "0.25",
+                                  "--rig",
+                                  "bandai-namco-1",
+                                  "--up",
+                                  "y",
+                                  "--quaternion-order",
+                                  "xyzw",
+                                  "--quiet",
+                                  "--json",
+                                  Path("load.json")});
   ASSERT_EQ(r.exit_code, 0) << Describe(r);
   std::ifstream in(Path("load.json"));
   const nlohmann::json report = nlohmann::json::parse(in);
   EXPECT_EQ(report.at("streams").at("ok"), 2);
   EXPECT_EQ(report.at("frames").at("received"), 2 * 60);
   EXPECT_DOUBLE_EQ(report.at("config").at("strength").get<double>(), 0.25);
+  // The rig options are recorded as given.
+  EXPECT_EQ(report.at("config").at("rig"),
+            nlohmann::json({{"profile", "bandai-namco-1"},
+                            {"units", "auto"},
+                            {"up", "y"},
+                            {"quaternion_order", "xyzw"}}));
   const std::string id = report.at("config").at("style_id");
   const ProcessResult get = Client({"styles", "get", id, "--json"});
   ASSERT_EQ(get.exit_code, 0) << Describe(get);
