@@ -1280,34 +1280,23 @@ TEST_F(LimitsTest, EchoWorkIsSpentPerFrame) {
   const std::string text = ReadText(gestyle::testing::BundledClip(kContent));
   motion::Motion clip = *motion::ParseBvh(text, "c");
   const v1::PoseBlock block = MakeBlock(clip, 0, 10);
-  grpc::ClientContext ctx;
-  auto stream = stub_->Stylize(&ctx);
-  v1::StylizeRequest req;
-  req.mutable_config()->set_style_id("any");
-  req.mutable_config()->set_input_fps(clip.fps);
-  req.mutable_config()->set_skeleton_bvh(SkeletonOnly(text));
-  ASSERT_TRUE(stream->Write(req));
-  v1::StylizeResponse resp;
-  ASSERT_TRUE(stream->Read(&resp));
-  ASSERT_TRUE(resp.has_ready());
+  v1::StreamConfig config;
+  config.set_style_id("any");
+  config.set_input_fps(clip.fps);
+  config.set_skeleton_bvh(SkeletonOnly(text));
+  StreamClient client(stub_.get());
+  v1::StreamReady ready;
+  ASSERT_TRUE(client.Configure(config, &ready));
   const auto start = std::chrono::steady_clock::now();
-  *req.mutable_poses() = block;
-  ASSERT_TRUE(stream->Write(req));
-  stream->WritesDone();
-  int64_t frames = 0;
-  v1::PoseBlock all;
-  while (stream->Read(&resp)) {
-    ASSERT_TRUE(resp.has_frames());
-    frames += resp.frames().frame_count();
-    all.mutable_rotations()->Add(resp.frames().rotations().begin(),
-                                 resp.frames().rotations().end());
-  }
+  ASSERT_TRUE(client.Send(block));
+  const grpc::Status status = client.Close();
   const auto elapsed = std::chrono::steady_clock::now() - start;
-  EXPECT_TRUE(stream->Finish().ok());
-  EXPECT_EQ(frames, 10);
+  EXPECT_TRUE(status.ok()) << status.error_message();
+  EXPECT_EQ(client.indices().size(), 10u);
   EXPECT_GE(elapsed, std::chrono::milliseconds(50));
-  EXPECT_TRUE(std::equal(all.rotations().begin(), all.rotations().end(),
-                         block.rotations().begin(), block.rotations().end()));
+  EXPECT_THAT(client.rotations(),
+              ::testing::ElementsAreArray(block.rotations().begin(),
+                                          block.rotations().end()));
 }
 
 }  // namespace

@@ -34,6 +34,16 @@ ReferencePose SomeReference(const Motion& bandai) {
   return MeanReferencePose(motions, *b);
 }
 
+// The retargeter of `rig` as DescribeRig detects it, onto the model
+// skeleton with SomeReference(bandai).
+absl::StatusOr<Retargeter> DetectedRetargeter(const Skeleton& rig,
+                                              const Motion& bandai) {
+  absl::StatusOr<RigInfo> info = DescribeRig(rig, {});
+  if (!info.ok()) return info.status();
+  return Retargeter::Create(rig, *info, BandaiReferenceSkeleton(),
+                            SomeReference(bandai));
+}
+
 struct Case {
   const char* name;
   testing::RigVariantOptions options;
@@ -71,11 +81,7 @@ TEST_P(RigVariantTest, ModelPoseHasTheRigsJointPositions) {
   const Motion bandai = BundledContent();
   const testing::RigVariant v =
       testing::MakeRigVariant(bandai, GetParam().options);
-  absl::StatusOr<RigInfo> info = DescribeRig(v.motion.skeleton, {});
-  ASSERT_TRUE(info.ok()) << info.status();
-  absl::StatusOr<Retargeter> r =
-      Retargeter::Create(v.motion.skeleton, *info, BandaiReferenceSkeleton(),
-                         SomeReference(bandai));
+  absl::StatusOr<Retargeter> r = DetectedRetargeter(v.motion.skeleton, bandai);
   ASSERT_TRUE(r.ok()) << r.status();
   absl::StatusOr<Motion> to_model = r->ToModel(v.motion);
   ASSERT_TRUE(to_model.ok()) << to_model.status();
@@ -101,11 +107,7 @@ TEST_P(RigVariantTest, ComesBackUnchangedThroughTheModelSkeleton) {
   const Motion bandai = BundledContent();
   const testing::RigVariant v =
       testing::MakeRigVariant(bandai, GetParam().options);
-  absl::StatusOr<RigInfo> info = DescribeRig(v.motion.skeleton, {});
-  ASSERT_TRUE(info.ok()) << info.status();
-  absl::StatusOr<Retargeter> r =
-      Retargeter::Create(v.motion.skeleton, *info, BandaiReferenceSkeleton(),
-                         SomeReference(bandai));
+  absl::StatusOr<Retargeter> r = DetectedRetargeter(v.motion.skeleton, bandai);
   ASSERT_TRUE(r.ok()) << r.status();
   absl::StatusOr<Motion> to_model = r->ToModel(v.motion);
   ASSERT_TRUE(to_model.ok()) << to_model.status();
