@@ -1,6 +1,7 @@
 #include "stylize_reactor.h"
 
-#include <chrono>
+#include <time.h>
+
 #include <string>
 #include <utility>
 
@@ -18,6 +19,13 @@ namespace {
 // Output blocks grow by coalescing while a write is in flight; past this
 // many frames a new message is started so no single message gets large.
 constexpr int kMaxCoalescedFrames = 512;
+
+// CPU time the calling thread has used.
+int64_t ThreadCpuNanos() {
+  timespec now{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &now);
+  return static_cast<int64_t>(now.tv_sec) * 1000000000 + now.tv_nsec;
+}
 
 }  // namespace
 
@@ -323,11 +331,14 @@ void StylizeReactor::EchoBlock(const v1::PoseBlock& block, v1::PoseBlock* out) {
 void StylizeReactor::SpendEchoWork(int64_t frames) const {
   const double us = service_->options().echo_work_us;
   if (us <= 0 || frames <= 0) return;
-  // A busy loop, like the model's work: the thread stays on the CPU.
-  const auto until = std::chrono::steady_clock::now() +
-                     std::chrono::nanoseconds(static_cast<int64_t>(
-                         us * 1000.0 * static_cast<double>(frames)));
-  while (std::chrono::steady_clock::now() < until) {
+  // A busy loop, like the model's work: the thread stays on the CPU. It is
+  // timed in the thread's CPU time, not wall time: a model's work is not cut
+  // short when its thread is preempted, and on a loaded 2-core machine a
+  // wall-clock loop would spend well under what it was asked to.
+  const int64_t until =
+      ThreadCpuNanos() +
+      static_cast<int64_t>(us * 1000.0 * static_cast<double>(frames));
+  while (ThreadCpuNanos() < until) {
   }
 }
 

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
+#include <ctime>
 #include <filesystem>
 #include <mutex>
 #include <optional>
@@ -1270,8 +1271,10 @@ TEST_F(LimitsTest, EchoModeReturnsPosesUnchangedInTheRealPathsBatches) {
 }
 
 // With echo_work_us the echo spends that much CPU per frame where the model
-// would run: ten frames of 5 ms each cannot all come back in under 50 ms,
-// and they still come back unchanged.
+// would run: ten frames of 5 ms each cannot all come back in under 50 ms of
+// wall time, nor in under 50 ms of the process's CPU time (the server runs
+// in this process: a loop that slept or yielded would fail), and they still
+// come back unchanged.
 TEST_F(LimitsTest, EchoWorkIsSpentPerFrame) {
   ServiceOptions options;
   options.echo = true;
@@ -1288,12 +1291,16 @@ TEST_F(LimitsTest, EchoWorkIsSpentPerFrame) {
   v1::StreamReady ready;
   ASSERT_TRUE(client.Configure(config, &ready));
   const auto start = std::chrono::steady_clock::now();
+  const std::clock_t cpu_start = std::clock();
   ASSERT_TRUE(client.Send(block));
   const grpc::Status status = client.Close();
+  const double cpu_seconds =
+      static_cast<double>(std::clock() - cpu_start) / CLOCKS_PER_SEC;
   const auto elapsed = std::chrono::steady_clock::now() - start;
   EXPECT_TRUE(status.ok()) << status.error_message();
   EXPECT_EQ(client.indices().size(), 10u);
   EXPECT_GE(elapsed, std::chrono::milliseconds(50));
+  EXPECT_GE(cpu_seconds, 0.050);
   EXPECT_THAT(client.rotations(),
               ::testing::ElementsAreArray(block.rotations().begin(),
                                           block.rotations().end()));
