@@ -385,6 +385,14 @@ stylize::StreamOptions SoftStreamAt60(int f) {
   return options;
 }
 
+// A server stream's options (server/stylize_reactor.cc): lookahead 0, and
+// a token stride of unpopped frames, since the server pops after every push.
+stylize::StreamOptions ServerStreamAt60() {
+  stylize::StreamOptions options = SoftStreamAt60(0);
+  options.max_unpopped_frames = model::kFramesPerTokenStride;
+  return options;
+}
+
 // A stream in steady state at 60 fps: per iteration one input frame pushed
 // and every ready output frame popped (one, past the latency), as a server
 // reactor does per message. The session is created and filled beyond its
@@ -454,14 +462,14 @@ BENCHMARK(BM_StreamSession)
     ->Unit(benchmark::kMicrosecond);
 
 // Many streams served in turn, as a server's workers do: range(0) sessions
-// at lookahead 0, each visited for one message of range(1) frames (pushed,
-// then its output popped) in round-robin order. Against BM_StreamSession/f:0
-// this is the cost of a session's state not being in cache when its next
-// message comes.
+// with a server stream's options, each visited for one message of range(1)
+// frames (pushed, then its output popped) in round-robin order. Against
+// BM_StreamSession/f:0 this is the cost of a session's state not being in cache
+// when its next message comes.
 void BM_StreamSessionMany(benchmark::State& state) {
   const Workload& w = W();
   const std::shared_ptr<const model::Model> model = SharedModel();
-  const stylize::StreamOptions options = SoftStreamAt60(0);
+  const stylize::StreamOptions options = ServerStreamAt60();
   const int streams = static_cast<int>(state.range(0));
   std::vector<stylize::StreamSession> sessions;
   sessions.reserve(streams);
@@ -505,13 +513,13 @@ BENCHMARK(BM_StreamSessionMany)
     ->Unit(benchmark::kMicrosecond);
 
 // Opening a stream: what the server's Configure task pays per new stream
-// (the session's state and buffers), at lookahead 0. Sessions are kept
-// alive in batches, as a server's are, so the allocator cannot hand the
-// same memory back each time.
+// (the session's state and buffers), with a server stream's options. Sessions
+// are kept alive in batches, as a server's are, so the allocator cannot hand
+// the same memory back each time.
 void BM_StreamSessionCreate(benchmark::State& state) {
   const Workload& w = W();
   const std::shared_ptr<const model::Model> model = SharedModel();
-  const stylize::StreamOptions options = SoftStreamAt60(0);
+  const stylize::StreamOptions options = ServerStreamAt60();
   const size_t kBatch = static_cast<size_t>(state.range(0));
   std::vector<stylize::StreamSession> alive;
   alive.reserve(kBatch);

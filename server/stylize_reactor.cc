@@ -20,6 +20,9 @@ namespace {
 // many frames a new message is started so no single message gets large.
 constexpr int kMaxCoalescedFrames = 512;
 
+// StreamOptions::max_unpopped_frames of every stream's session (OpenSession).
+constexpr int kUnpoppedFrames = model::kFramesPerTokenStride;
+
 // CPU time the calling thread has used.
 int64_t ThreadCpuNanos() {
   timespec now{};
@@ -216,9 +219,16 @@ absl::Status StylizeReactor::OpenSession(const v1::StreamConfig& config,
   absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
       service_->registry().Get(*style_id);
   if (!style.ok()) return style.status();
+  // ProcessBlock pops after every frame it pushes, so the session's output
+  // ring needs no room for frames pushed ahead of popping: a token stride
+  // of slack instead of the default 128 frames takes ~85 KB off every
+  // session and off the memory it cycles through per token (~6% per frame
+  // at 1000 sessions, BM_StreamSessionMany).
+  stylize::StreamOptions options = settings.options;
+  options.max_unpopped_frames = kUnpoppedFrames;
   absl::StatusOr<stylize::StreamSession> session =
       stylize::StreamSession::Create(service_->model(), *std::move(style),
-                                     settings.skeleton, settings.options);
+                                     settings.skeleton, options);
   if (!session.ok()) {
     // The style was found above, so NotFound names a model joint the
     // client's skeleton lacks: the client's argument, not a missing entity.
@@ -232,7 +242,6 @@ absl::Status StylizeReactor::OpenSession(const v1::StreamConfig& config,
   }
   session_.emplace(*std::move(session));
   style_id_ = *std::move(style_id);
-  const stylize::StreamOptions& options = settings.options;
   LogEvent(
       "stream_start",
       {{"stream", stream_id_},

@@ -50,10 +50,6 @@ constexpr double kUnitTolerance = 1e-3;
 constexpr double kMinFps = 1.0;
 constexpr double kMaxFps = 1000.0;
 
-// Input frames a caller may push ahead of the frames it has popped, beyond
-// the latency (see Push in the header). Bounds the output queue.
-constexpr int64_t kPendingSlack = 128;
-
 // Raw content tokens: one band (2 omega + 1) plus the token that enters.
 constexpr int kTokenRing = model::kMaxBandTokens + 1;
 
@@ -357,7 +353,7 @@ void StreamSession::State::Allocate() {
   step_in = options.input_fps / model::kModelFps;
   step_out = model::kModelFps / options.input_fps;
   latency = InputLatencyFrames(options.lookahead_tokens, options.input_fps);
-  max_pending = latency + kPendingSlack;
+  max_pending = latency + options.max_unpopped_frames;
   first_token_position =
       static_cast<int64_t>(std::floor(static_cast<double>(options.start_frame) *
                                       step_out / model::kFramesPerTokenStride));
@@ -667,6 +663,12 @@ absl::StatusOr<StreamSession> StreamSession::Create(
     return absl::InvalidArgumentError(
         absl::StrCat("stream session: start frame ", options.start_frame,
                      " is outside 0..", kMaxStartFrame));
+  }
+  if (options.max_unpopped_frames < 1 ||
+      options.max_unpopped_frames > kMaxUnpoppedFrames) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "stream session: max unpopped frames ", options.max_unpopped_frames,
+        " is outside 1..", kMaxUnpoppedFrames));
   }
   if (absl::Status s = skeleton.Validate(); !s.ok()) {
     return absl::InvalidArgumentError(

@@ -829,25 +829,43 @@ TEST_F(StreamSessionRefusalTest, StreamWithoutFramesOutputsNothing) {
             absl::StatusCode::kFailedPrecondition);
 }
 
+// Push refuses the frame past latency + max_unpopped_frames unpopped ones,
+// at the default and at the server's small bound (whose output ring is
+// sized for it), and takes it once one frame is popped.
 TEST_F(StreamSessionRefusalTest, UnpoppedOutputIsBounded) {
-  StreamSession s = MakeSession(Method::kSoft, 0, 60.0);
-  const int limit = s.latency_frames() + 128;
-  const motion::Motion clip = Loop(content(), limit + 1);
-  const int hips = *clip.skeleton.Find("Hips");
-  for (int f = 0; f < limit; ++f) {
-    ASSERT_TRUE(
-        s.Push(motion::FrameRotations(clip, f), clip.translation(f, hips)).ok())
-        << f;
+  for (int unpopped : {kDefaultUnpoppedFrames, 8, 1}) {
+    StreamOptions options;
+    options.lookahead_tokens = 0;
+    options.max_unpopped_frames = unpopped;
+    absl::StatusOr<StreamSession> created =
+        StreamSession::Create(model(), style(), content().skeleton, options);
+    ASSERT_TRUE(created.ok()) << created.status();
+    StreamSession& s = *created;
+    const int limit = s.latency_frames() + unpopped;
+    const motion::Motion clip = Loop(content(), limit + 2);
+    const int hips = *clip.skeleton.Find("Hips");
+    for (int f = 0; f < limit; ++f) {
+      ASSERT_TRUE(
+          s.Push(motion::FrameRotations(clip, f), clip.translation(f, hips))
+              .ok())
+          << unpopped << " " << f;
+    }
+    absl::Status st = s.Push(motion::FrameRotations(clip, limit),
+                             clip.translation(limit, hips));
+    EXPECT_EQ(st.code(), absl::StatusCode::kResourceExhausted) << unpopped;
+    OutputFrame out;
+    ASSERT_TRUE(s.Pop(&out));
+    EXPECT_EQ(out.index, 0);
+    EXPECT_TRUE(s.Push(motion::FrameRotations(clip, limit),
+                       clip.translation(limit, hips))
+                    .ok())
+        << unpopped;
+    // Every frame comes back, in order, however small the ring.
+    ASSERT_TRUE(s.Finish().ok());
+    int64_t next = 1;
+    while (s.Pop(&out)) EXPECT_EQ(out.index, next++) << unpopped;
+    EXPECT_EQ(next, limit + 1) << unpopped;
   }
-  absl::Status st = s.Push(motion::FrameRotations(clip, limit),
-                           clip.translation(limit, hips));
-  EXPECT_EQ(st.code(), absl::StatusCode::kResourceExhausted);
-  OutputFrame out;
-  ASSERT_TRUE(s.Pop(&out));
-  EXPECT_EQ(out.index, 0);
-  EXPECT_TRUE(
-      s.Push(motion::FrameRotations(clip, limit), clip.translation(limit, hips))
-          .ok());
 }
 
 TEST_F(StreamSessionRefusalTest, CreateRefusesBadArguments) {
@@ -905,6 +923,15 @@ TEST_F(StreamSessionRefusalTest, CreateRefusesBadArguments) {
     EXPECT_TRUE(
         StreamSession::Create(model(), style(), content().skeleton, o).ok())
         << fps;
+  }
+  for (int unpopped : {0, -1, kMaxUnpoppedFrames + 1}) {
+    StreamOptions o = ok;
+    o.max_unpopped_frames = unpopped;
+    s = StreamSession::Create(model(), style(), content().skeleton, o);
+    EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument)
+        << unpopped;
+    EXPECT_THAT(s.status().message(), HasSubstr("max unpopped frames"))
+        << unpopped;
   }
 }
 

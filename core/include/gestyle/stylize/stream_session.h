@@ -46,6 +46,10 @@
 
 namespace gestyle::stylize {
 
+// StreamOptions::max_unpopped_frames: the default, and the largest.
+inline constexpr int kDefaultUnpoppedFrames = 128;
+inline constexpr int kMaxUnpoppedFrames = 4096;
+
 struct StreamOptions {
   Method method = Method::kSoft;
   int lookahead_tokens = model::kMaxLookahead;
@@ -60,6 +64,12 @@ struct StreamOptions {
   // token it falls in. Output indices stay relative to the first frame
   // pushed. 0..kMaxStartFrame.
   int64_t start_frame = 0;
+  // Input frames a caller may push beyond latency_frames() before it must
+  // pop (Push refuses the next with ResourceExhausted), 1..kMaxUnpoppedFrames.
+  // The output ring holds that many frames more than the latency, so a
+  // caller that pops after every push (the server) sets a small value and
+  // each session holds and cycles through less memory.
+  int max_unpopped_frames = kDefaultUnpoppedFrames;
   // The stream skeleton's rig (motion/rig.h), detected by default: a rig
   // other than the model's is retargeted frame by frame, and the output is
   // in the stream's own rig, units and axes (joints outside the model keep
@@ -94,7 +104,8 @@ class StreamSession {
   // or style, an invalid skeleton or one whose foot joints do not descend
   // from the Hips (naming the foot), a lookahead outside 0..omega, or an
   // input_fps that is not finite or outside [1, 1000], or a start_frame
-  // outside 0..kMaxStartFrame.
+  // outside 0..kMaxStartFrame, or a max_unpopped_frames outside
+  // 1..kMaxUnpoppedFrames.
   static absl::StatusOr<StreamSession> Create(
       std::shared_ptr<const model::Model> model,
       std::shared_ptr<const Style> style, const motion::Skeleton& skeleton,
@@ -119,8 +130,9 @@ class StreamSession {
   // skeleton's joint count, a non-finite translation, or naming the joint for
   // a non-finite quaternion or one with |norm - 1| >= 1e-3;
   // FailedPrecondition after Finish(); ResourceExhausted when
-  // latency_frames() + 128 input frames are already waiting for their output
-  // to be popped (pop after every push and this never happens).
+  // latency_frames() + options.max_unpopped_frames input frames are already
+  // waiting for their output to be popped (pop after every push and this
+  // never happens).
   absl::Status Push(absl::Span<const Eigen::Quaterniond> local_rotations,
                     const Eigen::Vector3d& hips_translation);
 
