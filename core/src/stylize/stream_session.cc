@@ -264,6 +264,9 @@ struct StreamSession::State {
   std::vector<double> in_norms;  // per joint, of the frame being pushed
   int64_t in_capacity = 0;
   // Content at the model rate (ring): rotations per joint and Hips yaw.
+  // At the model rate the content is the input itself, so its rotations are
+  // the input ring's (content_rotations stays empty; the two rings would
+  // hold the same frames, and the input ring holds them as long).
   std::vector<Quaterniond> content_rotations;
   std::vector<double> content_yaw;
   int64_t content_capacity = 0;
@@ -297,6 +300,7 @@ struct StreamSession::State {
     return in_rotations.data() + (i % in_capacity) * joints;
   }
   Quaterniond* ContentRotations(int64_t i) {
+    if (!resample) return InRotations(i);
     return content_rotations.data() + (i % content_capacity) * joints;
   }
   Quaterniond* DecodedRotations(int64_t i) {
@@ -368,8 +372,14 @@ void StreamSession::State::Allocate() {
   in_norms.assign(nj, 1.0);
   // A model frame is decoded at most ModelLatencyFrames after it came in.
   content_capacity = ModelLatencyFrames(options.lookahead_tokens) + 4;
-  content_rotations.assign(static_cast<size_t>(content_capacity) * nj,
-                           Quaterniond::Identity());
+  if (resample) {
+    content_rotations.assign(static_cast<size_t>(content_capacity) * nj,
+                             Quaterniond::Identity());
+  } else {
+    // The input ring's (ContentRotations), which is as long at this rate.
+    assert(content_capacity == in_capacity && "content ring is the input's");
+    content_rotations.clear();
+  }
   content_yaw.assign(static_cast<size_t>(content_capacity), 0.0);
 
   staged = Mat::Zero(motion::kUpperChannels, kEncoderPush);
@@ -471,9 +481,11 @@ bool StreamSession::State::ModelFrame() {
     // Content frame r, in the content's own indices (as the content ring).
     const int64_t r = k == 0 ? 0 : k - kEdgePadding;
     Quaterniond* content = ContentRotations(r);
-    if (!Sample(
-            r, resample ? step_in : 1.0, in,
-            [this](int64_t i) { return InRotations(i); }, content)) {
+    if (!resample) {
+      if (r >= in.count) return false;  // the input frame itself, to come
+    } else if (!Sample(
+                   r, step_in, in, [this](int64_t i) { return InRotations(i); },
+                   content)) {
       return false;
     }
     content_yaw[static_cast<size_t>(r % content_capacity)] =
