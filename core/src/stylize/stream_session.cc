@@ -277,7 +277,9 @@ struct StreamSession::State {
   Vec transferred_token = Vec::Zero(model::kTokenDim);
   Mat merged_staged;
   Eigen::Index merged_staged_count = 0;
-  // Stylized model frames (ring) before resampling back.
+  // Stylized model frames (ring) before resampling back. At the model rate
+  // decoded frame t is output frame t, so it is decoded straight into the
+  // output ring (decoded_rotations stays empty) and anchored there.
   std::vector<Quaterniond> decoded_rotations;
   int64_t decoded_capacity = 0;
   // The last output frame before anchoring (the tail past the resampled
@@ -304,6 +306,7 @@ struct StreamSession::State {
     return content_rotations.data() + (i % content_capacity) * joints;
   }
   Quaterniond* DecodedRotations(int64_t i) {
+    if (!resample) return ReadyRotations(i);
     return decoded_rotations.data() + (i % decoded_capacity) * joints;
   }
   Quaterniond* ReadyRotations(int64_t i) {
@@ -388,8 +391,15 @@ void StreamSession::State::Allocate() {
   // A decoder push adds at most max_step frames; the output frame being
   // resampled reads the one before.
   decoded_capacity = upper_stack.max_step() + 2;
-  decoded_rotations.assign(static_cast<size_t>(decoded_capacity) * nj,
-                           Quaterniond::Identity());
+  if (resample) {
+    decoded_rotations.assign(static_cast<size_t>(decoded_capacity) * nj,
+                             Quaterniond::Identity());
+  } else {
+    // The output ring's (DecodedRotations): a decoded frame never comes
+    // before its input frame, and at most max_pending input frames are
+    // ahead of the popped output, so it never overwrites an unpopped one.
+    decoded_rotations.clear();
+  }
   resampled.assign(nj, Quaterniond::Identity());
   content_translations.resize(nj);
   pose_translations.resize(nj);
@@ -609,12 +619,15 @@ void StreamSession::State::AddDecoded(const model::ConstMatRef& upper,
 bool StreamSession::State::Emit() {
   const int64_t n = out.count;
   if (n >= out.final || n >= in.count) return false;
-  // Past the resampled frames the last one holds (as offline).
-  if (n < resampled_final &&
-      !Sample(
-          n, resample ? step_out : 1.0, decoded,
-          [this](int64_t i) { return DecodedRotations(i); },
-          resampled.data())) {
+  if (!resample) {
+    // Decoded in place in the output ring (DecodedRotations).
+    if (n >= decoded.count) return false;
+  } else if (n < resampled_final &&
+             !Sample(
+                 n, step_out, decoded,
+                 [this](int64_t i) { return DecodedRotations(i); },
+                 resampled.data())) {
+    // Past the resampled frames the last one holds (as offline).
     return false;
   }
   if (n < in.count - in_capacity) {
@@ -625,6 +638,9 @@ bool StreamSession::State::Emit() {
   if (n - popped >= ready_capacity) {
     Fail(absl::InternalError("stream session: output queue overflow"));
     return false;
+  }
+  if (resample) {
+    std::copy(resampled.begin(), resampled.end(), ReadyRotations(n));
   }
   Anchor(n);
   ++out.count;
@@ -637,7 +653,6 @@ void StreamSession::State::Anchor(int64_t n) {
   const size_t nj = static_cast<size_t>(joints);
   const auto input = absl::MakeConstSpan(InRotations(n), nj);
   const auto pose = absl::MakeSpan(ReadyRotations(n), nj);
-  std::copy(resampled.begin(), resampled.end(), pose.begin());
   content_translations[static_cast<size_t>(hips)] =
       in_hips[static_cast<size_t>(n % in_capacity)];
   const auto translations = absl::MakeConstSpan(content_translations);
