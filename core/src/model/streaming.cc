@@ -38,17 +38,23 @@ bool LayerStepper::Makes(int64_t out) const {
 }
 
 void LayerStepper::Push(const ConstMatRef& columns) {
-  const int64_t n = columns.cols();
-  assert(!finished_ && stepped_ && n >= 1 &&
-         columns.rows() == shape().in_channels && "LayerStepper::Push");
-  const int lead = shape().lead();
+  assert(columns.rows() == shape().in_channels && "LayerStepper::Push");
+  PushSlot(columns.cols()) = columns;
+  Commit(columns.cols());
+}
+
+MatRef LayerStepper::PushSlot(int64_t n) {
+  assert(!finished_ && stepped_ && n >= 1 && "LayerStepper::PushSlot");
   if (inputs_ == 0) {
     first_ = 0;
-    size_ = lead;
+    size_ = shape().lead();
   }
   assert(size_ + n + shape().trail() <= buffer_.cols() &&
          "LayerStepper buffer");
-  buffer_.middleCols(size_, n) = columns;
+  return buffer_.middleCols(size_, n);
+}
+
+void LayerStepper::Commit(int64_t n) {
   if (inputs_ == 0) layer_.FillLead(buffer_);
   size_ += n;
   inputs_ += n;
@@ -67,7 +73,9 @@ void LayerStepper::Finish() {
 
 bool LayerStepper::Ready() const { return Makes(outputs_); }
 
-int64_t LayerStepper::Step() {
+int64_t LayerStepper::Step() { return StepInto(nullptr); }
+
+int64_t LayerStepper::StepInto(LayerStepper* next) {
   stepped_ = true;
   made_ = 0;
   while (Makes(outputs_ + made_)) ++made_;
@@ -76,8 +84,14 @@ int64_t LayerStepper::Step() {
   const LayerShape& s = shape();
   const int64_t from = s.FirstPadded(outputs_) - first_;
   const int64_t to = s.FirstPadded(outputs_ + made_ - 1) + s.Window() - first_;
-  layer_.Forward(buffer_.middleCols(from, to - from), outputs_,
-                 out_.leftCols(made_));
+  const auto window = buffer_.middleCols(from, to - from);
+  if (next != nullptr) {
+    assert(next->shape().in_channels == s.out_channels && "StepInto");
+    layer_.Forward(window, outputs_, next->PushSlot(made_));
+    next->Commit(made_);
+  } else {
+    layer_.Forward(window, outputs_, out_.leftCols(made_));
+  }
   outputs_ += made_;
   // Drop the columns no output still to come reads (a few: the rest of the
   // next output's window).
@@ -88,7 +102,9 @@ int64_t LayerStepper::Step() {
     first_ += drop;
     size_ = keep;
   }
-  return made_;
+  const int64_t made = made_;
+  if (next != nullptr) made_ = 0;  // they are next's input, not made()
+  return made;
 }
 
 void LayerStepper::Reset() {
@@ -224,29 +240,23 @@ int64_t StackStepper::LastInput(int64_t out) const {
   return out;
 }
 
+// Each layer writes its outputs straight into the next one's buffer
+// (StepInto): no copy between layers, and with many streams no buffer
+// between them to come in from memory at every token. A layer without new
+// input makes nothing (its Step already made all it could), but stepping it
+// clears what it made last time.
 ConstMatRef StackStepper::Push(const ConstMatRef& columns) {
   layers_[0].Push(columns);
-  layers_[0].Step();
-  for (size_t i = 1; i < layers_.size(); ++i) {
-    // A layer without new input makes nothing (Step already made all it
-    // could), but stepping it clears what it made last time.
-    if (layers_[i - 1].made().cols() > 0) {
-      layers_[i].Push(layers_[i - 1].made());
-    }
-    layers_[i].Step();
+  for (size_t i = 0; i < layers_.size(); ++i) {
+    layers_[i].StepInto(i + 1 < layers_.size() ? &layers_[i + 1] : nullptr);
   }
   return layers_.back().made();
 }
 
 ConstMatRef StackStepper::Finish() {
-  layers_[0].Finish();
-  layers_[0].Step();
-  for (size_t i = 1; i < layers_.size(); ++i) {
-    if (layers_[i - 1].made().cols() > 0) {
-      layers_[i].Push(layers_[i - 1].made());
-    }
+  for (size_t i = 0; i < layers_.size(); ++i) {
     layers_[i].Finish();
-    layers_[i].Step();
+    layers_[i].StepInto(i + 1 < layers_.size() ? &layers_[i + 1] : nullptr);
   }
   return layers_.back().made();
 }

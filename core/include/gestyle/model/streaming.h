@@ -38,6 +38,11 @@ class LayerStepper {
   // Preconditions (asserted): not finished; Step was called since the last
   // Push.
   void Push(const ConstMatRef& columns);
+  // Push in two steps, for a producer that writes the columns in place:
+  // where the next n input columns go (in_channels x n, same preconditions),
+  // then Commit(n) once they are written.
+  MatRef PushSlot(int64_t n);
+  void Commit(int64_t n);
   // The input ends: the trailing padding follows and every remaining output
   // becomes ready.
   void Finish();
@@ -45,6 +50,10 @@ class LayerStepper {
   bool Ready() const;
   // Makes every output that can be made (possibly none); returns how many.
   int64_t Step();
+  // Step, with the outputs written straight into `next` as its next input
+  // (PushSlot, Commit) instead of into made(), which is then empty; null:
+  // Step.
+  int64_t StepInto(LayerStepper* next);
   // The outputs the last Step made: out_channels x n, valid until the next
   // call on the stepper.
   ConstMatRef made() const { return out_.leftCols(made_); }
