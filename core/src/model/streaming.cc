@@ -8,7 +8,8 @@
 
 namespace gestyle::model {
 
-LayerStepper::LayerStepper(const Layer& layer, int64_t max_push)
+LayerStepper::LayerStepper(const Layer& layer, int64_t max_push,
+                           bool feeds_next)
     : layer_(layer) {
   assert(max_push >= 1 && "LayerStepper max_push");
   const LayerShape& s = layer.shape;
@@ -17,10 +18,9 @@ LayerStepper::LayerStepper(const Layer& layer, int64_t max_push)
   // and Finish the trail; the lead comes with the first Push.
   const int64_t columns = s.lead() + s.Window() + max_push + s.trail();
   buffer_ = Mat::Zero(s.in_channels, columns);
-  const int64_t outputs = s.kind == LayerShape::Kind::kUpsample2x
-                              ? 2 * columns
-                              : columns / s.stride + 1;
-  out_ = Mat::Zero(s.out_channels, outputs);
+  max_step_ = s.kind == LayerShape::Kind::kUpsample2x ? 2 * columns
+                                                      : columns / s.stride + 1;
+  out_ = Mat::Zero(s.out_channels, feeds_next ? 0 : max_step_);
 }
 
 int64_t LayerStepper::Available() const {
@@ -80,7 +80,8 @@ int64_t LayerStepper::StepInto(LayerStepper* next) {
   made_ = 0;
   while (Makes(outputs_ + made_)) ++made_;
   if (made_ == 0) return 0;
-  assert(made_ <= out_.cols() && "LayerStepper output buffer");
+  assert(made_ <= max_step_ && (next != nullptr || made_ <= out_.cols()) &&
+         "LayerStepper output buffer");
   const LayerShape& s = shape();
   const int64_t from = s.FirstPadded(outputs_) - first_;
   const int64_t to = s.FirstPadded(outputs_ + made_ - 1) + s.Window() - first_;
@@ -229,8 +230,10 @@ void MergeStepper::Reset() {
 
 StackStepper::StackStepper(absl::Span<const Layer> stack, int64_t max_push) {
   layers_.reserve(stack.size());
-  for (const Layer& layer : stack) {
-    layers_.emplace_back(layer, max_push);
+  for (size_t i = 0; i < stack.size(); ++i) {
+    // Every layer but the last writes into the next one's buffer (Push).
+    layers_.emplace_back(stack[i], max_push,
+                         /*feeds_next=*/i + 1 < stack.size());
     max_push = layers_.back().max_step();
   }
 }

@@ -24,15 +24,17 @@ namespace gestyle::model {
 
 class LayerStepper {
  public:
-  // `max_push`: the most columns one Push adds (>= 1).
-  LayerStepper(const Layer& layer, int64_t max_push);
+  // `max_push`: the most columns one Push adds (>= 1). `feeds_next`: its
+  // outputs only ever go to another stepper (StepInto), so it keeps no
+  // output buffer, and Step without a `next` may not be called.
+  LayerStepper(const Layer& layer, int64_t max_push, bool feeds_next = false);
 
   const LayerShape& shape() const { return layer_.shape; }
   // Receptive field and delay (LayerShape::LastInput, Delay).
   int64_t LastInput(int64_t out) const { return shape().LastInput(out); }
   int Delay() const { return shape().Delay(); }
   // Most outputs one Step makes.
-  int64_t max_step() const { return out_.cols(); }
+  int64_t max_step() const { return max_step_; }
 
   // Appends input columns: in_channels x n with 1 <= n <= max_push.
   // Preconditions (asserted): not finished; Step was called since the last
@@ -83,7 +85,8 @@ class LayerStepper {
   bool finished_ = false;
   bool stepped_ = true;
   int64_t made_ = 0;
-  Mat out_;
+  int64_t max_step_ = 0;
+  Mat out_;  // max_step_ columns, none when feeding the next stepper
 };
 
 // Tokenize (tokens.h) over latents that arrive in batches: token n is made
