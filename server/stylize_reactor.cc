@@ -387,6 +387,14 @@ void StylizeReactor::FlushTail() {
 }
 
 void StylizeReactor::DrainSession(v1::PoseBlock* out) {
+  const int64_t ready = session_->ready_frames();
+  if (ready == 0) return;
+  // Room for every frame at once, not one regrowth of each field per
+  // doubling as AppendFrame adds them.
+  const int frames = out->frame_count() + static_cast<int>(ready);
+  out->mutable_rotations()->Reserve(frames * 4 * num_joints_);
+  out->mutable_hips_translations()->Reserve(frames * 3);
+  out->mutable_time_codes()->Reserve(frames);
   stylize::OutputFrame frame;
   uint64_t popped = 0;
   while (session_->Pop(&frame)) {

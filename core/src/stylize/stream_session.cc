@@ -911,6 +911,9 @@ bool StreamSession::Pop(OutputFrame* frame) {
 const motion::RigInfo& StreamSession::rig() const { return state_->rig_info; }
 int64_t StreamSession::frames_in() const { return state_->in.count; }
 int64_t StreamSession::frames_out() const { return state_->popped; }
+int64_t StreamSession::ready_frames() const {
+  return state_->out.count - state_->popped;
+}
 
 void StreamSession::Reset() { state_->Reset(); }
 

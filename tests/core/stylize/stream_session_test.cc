@@ -860,11 +860,17 @@ TEST_F(StreamSessionRefusalTest, UnpoppedOutputIsBounded) {
                        clip.translation(limit, hips))
                     .ok())
         << unpopped;
-    // Every frame comes back, in order, however small the ring.
+    // Every frame comes back, in order, however small the ring, and
+    // ready_frames() counts the Pops that will succeed.
     ASSERT_TRUE(s.Finish().ok());
+    EXPECT_EQ(s.ready_frames(), limit) << unpopped;
     int64_t next = 1;
-    while (s.Pop(&out)) EXPECT_EQ(out.index, next++) << unpopped;
+    while (s.Pop(&out)) {
+      EXPECT_EQ(out.index, next++) << unpopped;
+      EXPECT_EQ(s.ready_frames(), limit + 1 - next) << unpopped;
+    }
     EXPECT_EQ(next, limit + 1) << unpopped;
+    EXPECT_EQ(s.ready_frames(), 0) << unpopped;
   }
 }
 

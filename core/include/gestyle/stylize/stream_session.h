@@ -152,6 +152,8 @@ class StreamSession {
   const motion::RigInfo& rig() const;
   int64_t frames_in() const;   // frames accepted by Push
   int64_t frames_out() const;  // frames returned by Pop
+  // Frames Pop would return now, one after another.
+  int64_t ready_frames() const;
 
   // Back to the state after Create (same model, style and options).
   void Reset();
