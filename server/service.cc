@@ -660,10 +660,15 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
   // Whole-clip work never runs on the streams' pool (see clip_pool_).
   ++counters_.clips_in_progress;
   const bool queued = clip_pool_.TrySubmit([this, reactor, request, response] {
+    ++counters_.clips_running;
     struct Done {
       std::atomic<int64_t>* in_progress;
-      ~Done() { --*in_progress; }
-    } done{&counters_.clips_in_progress};
+      std::atomic<int64_t>* running;
+      ~Done() {
+        --*running;
+        --*in_progress;
+      }
+    } done{&counters_.clips_in_progress, &counters_.clips_running};
     const absl::Time started = absl::Now();
     auto fail = [&](const absl::Status& s) {
       CountError(static_cast<grpc::StatusCode>(s.code()));

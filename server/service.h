@@ -67,8 +67,10 @@ struct ServiceCounters {
   std::atomic<int64_t> streams_total{0};
   std::atomic<int64_t> frames_in{0};
   std::atomic<int64_t> frames_out{0};
-  // StylizeClip calls accepted and not yet answered (running or queued).
+  // StylizeClip calls accepted and not yet answered (running or queued),
+  // and of those the ones a --clip-workers thread has taken.
   std::atomic<int64_t> clips_in_progress{0};
+  std::atomic<int64_t> clips_running{0};
   std::atomic<int64_t> errors[17] = {};  // by grpc::StatusCode
   // grpc_server_handled_total: every GestyleService call's final status, by
   // method (kHandledMethods order) and grpc::StatusCode; counted by

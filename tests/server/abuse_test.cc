@@ -528,7 +528,15 @@ TEST_F(AbuseTest, StreamsKeepFlowingDuringTwoLargeStylizeClips) {
   std::atomic<int> clips_done{0};
   grpc::Status clip_status[2];
   std::vector<std::thread> clips;
-  for (int i = 0; i < 2; ++i) {
+  // Waits until `done` or no clip call has finished; false if one has.
+  auto wait_for = [&](auto done) {
+    while (!done() && clips_done.load() == 0) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    return clips_done.load() == 0;
+  };
+  bool accepted = true;
+  for (int i = 0; i < 2 && accepted; ++i) {
     clips.emplace_back([&, i] {
       grpc::ClientContext ctx;
       v1::StylizeClipRequest req;
@@ -544,14 +552,21 @@ TEST_F(AbuseTest, StreamsKeepFlowingDuringTwoLargeStylizeClips) {
       }
       ++clips_done;
     });
+    // The first call running on the clip thread before the second comes, so
+    // the second is the one queued (with one clip thread and a queue of one,
+    // a second call that came while the first still waited for the thread
+    // would be refused).
+    accepted = wait_for([&, i] {
+      const ServiceCounters& c = service_->counters();
+      return i == 0 ? c.clips_running.load() == 1
+                    : c.clips_in_progress.load() == 2;
+    });
   }
-  // Both calls accepted: one running on the clip thread, one queued.
-  while (service_->counters().clips_in_progress.load() < 2 &&
-         clips_done.load() == 0) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  if (!accepted) {
+    for (std::thread& t : clips) t.join();
+    FAIL() << "a clip call finished early: " << clip_status[0].error_message()
+           << " / " << clip_status[1].error_message();
   }
-  ASSERT_EQ(clips_done.load(), 0) << clip_status[0].error_message() << " / "
-                                  << clip_status[1].error_message();
   for (int k = 0; k < 3; ++k) {
     SCOPED_TRACE(k);
     EXPECT_TRUE(HealthyStream());
@@ -559,6 +574,7 @@ TEST_F(AbuseTest, StreamsKeepFlowingDuringTwoLargeStylizeClips) {
   // Whole streams were served while neither batch call had finished.
   EXPECT_EQ(clips_done.load(), 0);
   EXPECT_EQ(service_->counters().clips_in_progress.load(), 2);
+  EXPECT_EQ(service_->counters().clips_running.load(), 1);
   {
     grpc::ClientContext ctx;
     v1::StylizeClipRequest req;
