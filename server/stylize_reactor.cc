@@ -391,10 +391,8 @@ void StylizeReactor::DrainSession(v1::PoseBlock* out) {
   if (ready == 0) return;
   // Room for every frame at once, not one regrowth of each field per
   // doubling as AppendFrame adds them.
-  const int frames = out->frame_count() + static_cast<int>(ready);
-  out->mutable_rotations()->Reserve(frames * 4 * num_joints_);
-  out->mutable_hips_translations()->Reserve(frames * 3);
-  out->mutable_time_codes()->Reserve(frames);
+  wire::ReserveFrames(static_cast<int>(ready),
+                      static_cast<int>(wire_to_joint_.size()), out);
   stylize::OutputFrame frame;
   uint64_t popped = 0;
   while (session_->Pop(&frame)) {

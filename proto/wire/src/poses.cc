@@ -90,6 +90,13 @@ void AppendFrame(absl::Span<const Eigen::Quaterniond> rotations,
   block->set_frame_count(block->frame_count() + 1);
 }
 
+void ReserveFrames(int frames, int num_joints, v1::PoseBlock* block) {
+  const int total = block->frame_count() + frames;
+  block->mutable_rotations()->Reserve(kRotationFloats * num_joints * total);
+  block->mutable_hips_translations()->Reserve(kTranslationFloats * total);
+  block->mutable_time_codes()->Reserve(total);
+}
+
 Eigen::Vector3d ReadFrame(const v1::PoseBlock& block, int64_t frame,
                           absl::Span<const int> wire_to_joint,
                           absl::Span<Eigen::Quaterniond> rotations,

@@ -97,6 +97,29 @@ TEST(AppendFrameTest, ReadFrameRoundTripsEveryFrame) {
   }
 }
 
+// After ReserveFrames, appending that many frames (and their time codes)
+// moves no field: nothing regrows.
+TEST(ReserveFramesTest, AppendingTheReservedFramesReallocatesNothing) {
+  const std::vector<int> wire_to_joint = {2, 0, 1};
+  v1::PoseBlock block;
+  AppendFrame(Rotations(3, 0.0), Eigen::Vector3d(1, 2, 3), wire_to_joint,
+              &block);
+  block.add_time_codes(0.0);
+  ReserveFrames(5, 3, &block);
+  const float* rotations = block.rotations().data();
+  const float* hips = block.hips_translations().data();
+  const double* time_codes = block.time_codes().data();
+  for (int f = 1; f <= 5; ++f) {
+    AppendFrame(Rotations(3, 0.1 * f), Eigen::Vector3d(f, 0, 0), wire_to_joint,
+                &block);
+    block.add_time_codes(f / 60.0);
+  }
+  EXPECT_EQ(block.frame_count(), 6u);
+  EXPECT_EQ(block.rotations().data(), rotations);
+  EXPECT_EQ(block.hips_translations().data(), hips);
+  EXPECT_EQ(block.time_codes().data(), time_codes);
+}
+
 TEST(PackRotationsTest, XyzwPutsWLast) {
   const std::vector<Eigen::Quaterniond> rotations = {
       Eigen::Quaterniond(0.5, 0.1, 0.2, 0.3),

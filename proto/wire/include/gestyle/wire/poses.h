@@ -4,7 +4,7 @@
 // local translation as three floats x, y, z. `wire_to_joint` (joints.h) takes
 // wire joint i to skeleton joint wire_to_joint[i]; rotations on the core side
 // are one per skeleton joint, in skeleton order. None of these allocates except
-// AppendFrame, which grows the block.
+// AppendFrame, which grows the block, and ReserveFrames.
 #ifndef GESTYLE_WIRE_POSES_H_
 #define GESTYLE_WIRE_POSES_H_
 
@@ -53,6 +53,10 @@ void AppendFrame(absl::Span<const Eigen::Quaterniond> rotations,
                  const Eigen::Vector3d& hips_translation,
                  absl::Span<const int> wire_to_joint, v1::PoseBlock* block,
                  v1::QuaternionOrder order = v1::QUATERNION_ORDER_WXYZ);
+
+// Room in `block` for `frames` more frames of `num_joints` rotations, their
+// Hips translations and time codes, so that appending them grows nothing.
+void ReserveFrames(int frames, int num_joints, v1::PoseBlock* block);
 
 // Frame `frame` of a block CheckPoseBlockSizes accepted for
 // wire_to_joint.size() joints: its rotations into `rotations` (as
