@@ -386,10 +386,10 @@ stylize::StreamOptions SoftStreamAt60(int f) {
 }
 
 // A server stream's options (server/stylize_reactor.cc): lookahead 0, and
-// a token stride of unpopped frames, since the server pops after every push.
+// the unpopped-frame bound of a caller that pops after every push.
 stylize::StreamOptions ServerStreamAt60() {
   stylize::StreamOptions options = SoftStreamAt60(0);
-  options.max_unpopped_frames = model::kFramesPerTokenStride;
+  options.max_unpopped_frames = stylize::kPopEachPushUnpoppedFrames;
   return options;
 }
 

@@ -20,9 +20,6 @@ namespace {
 // many frames a new message is started so no single message gets large.
 constexpr int kMaxCoalescedFrames = 512;
 
-// StreamOptions::max_unpopped_frames of every stream's session (OpenSession).
-constexpr int kUnpoppedFrames = model::kFramesPerTokenStride;
-
 // CPU time the calling thread has used.
 int64_t ThreadCpuNanos() {
   timespec now{};
@@ -225,7 +222,7 @@ absl::Status StylizeReactor::OpenSession(const v1::StreamConfig& config,
   // session and off the memory it cycles through per token (~6% per frame
   // at 1000 sessions, BM_StreamSessionMany).
   stylize::StreamOptions options = settings.options;
-  options.max_unpopped_frames = kUnpoppedFrames;
+  options.max_unpopped_frames = stylize::kPopEachPushUnpoppedFrames;
   absl::StatusOr<stylize::StreamSession> session =
       stylize::StreamSession::Create(service_->model(), *std::move(style),
                                      settings.skeleton, options);

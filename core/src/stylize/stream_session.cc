@@ -619,15 +619,16 @@ void StreamSession::State::AddDecoded(const model::ConstMatRef& upper,
 bool StreamSession::State::Emit() {
   const int64_t n = out.count;
   if (n >= out.final || n >= in.count) return false;
+  // At the model rate the frame was decoded in place in the output ring
+  // (DecodedRotations); else it is resampled, and past the resampled frames
+  // the last one holds (as offline).
   if (!resample) {
-    // Decoded in place in the output ring (DecodedRotations).
     if (n >= decoded.count) return false;
   } else if (n < resampled_final &&
              !Sample(
                  n, step_out, decoded,
                  [this](int64_t i) { return DecodedRotations(i); },
                  resampled.data())) {
-    // Past the resampled frames the last one holds (as offline).
     return false;
   }
   if (n < in.count - in_capacity) {

@@ -49,6 +49,9 @@ namespace gestyle::stylize {
 // StreamOptions::max_unpopped_frames: the default, and the largest.
 inline constexpr int kDefaultUnpoppedFrames = 128;
 inline constexpr int kMaxUnpoppedFrames = 4096;
+// What a caller that pops after every push (the server's reactor) sets: a
+// token stride, ample for it, with the output ring no larger than it needs.
+inline constexpr int kPopEachPushUnpoppedFrames = model::kFramesPerTokenStride;
 
 struct StreamOptions {
   Method method = Method::kSoft;
