@@ -9,23 +9,27 @@
 #                       [--duration 20] [--p99-ms 20] [--start 200]
 #                       [--max 4000] [--resolution 50] [--warmup 1500]
 #                       [--build build] [--out DIR] [--echo-work-us US]
-#                       [-- extra gestyle-server flags]
+#                       [--repeat 1] [-- extra gestyle-server flags]
 #
-# A point complies when the load client's p99 latency beyond the
+# A run complies when the load client's p99 latency beyond the
 # algorithmic one is <= --p99-ms, no stream ended in error and >= 99.9% of
-# the frames sent came back. For each mode and chunk the count doubles from
-# --start until a point fails, then bisects to --resolution streams. Each
-# point is a fresh load run of --duration seconds on one server per mode
-# (the bundled default model and styles). Each server first serves one
-# unmeasured 5 s run of --warmup streams: a process's first touch of a
-# page costs ~8 us on this VM, so a cold server opens a stream in ~2 ms
-# instead of ~0.2 ms (BM_StreamSessionCreate); the sweep measures a server
-# that has run before, and the warm-up's own figures are kept in OUT.
-# Prints every point (p50, p99, p99.9, server and client CPU, the server's
-# own stage p99s) and a summary with the largest compliant counts and the
-# ratio real / echo. With --echo-work-us the echo server also spends US
-# microseconds of CPU per frame where the model would run: the ceiling of a
-# model of that cost (say, the bench's per-frame figure).
+# the frames sent came back. A point is --repeat runs, and complies when
+# more than half of them do: near the edge one run's p99 varies several-fold
+# with the VM's scheduling, and the majority (for an odd count, the median
+# run) is what the searches below can trust. For each mode and chunk the
+# count doubles from --start until a point fails, then bisects to
+# --resolution streams. Each run is a fresh load run of --duration seconds
+# on one server per mode (the bundled default model and styles). Each
+# server first serves one unmeasured 5 s run of --warmup streams: a
+# process's first touch of a page costs ~8 us on this VM, so a cold server
+# opens a stream in ~2 ms instead of ~0.2 ms (BM_StreamSessionCreate); the
+# sweep measures a server that has run before, and the warm-up's own
+# figures are kept in OUT. Prints every run (p50, p99, p99.9, server and
+# client CPU, the server's own stage p99s) and a summary with the largest
+# compliant counts and the ratio real / echo. With --echo-work-us the echo
+# server also spends US microseconds of thread CPU time per frame where the
+# model would run: the ceiling of a model of that cost (say, the bench's
+# per-frame figure).
 # Exit status 0 when every search ran, 2 for usage.
 set -euo pipefail
 
@@ -41,8 +45,9 @@ build=build
 out=""
 server_extra=()
 echo_work_us=0
+repeat=1
 
-usage() { sed -n '2,29p' "$0" | sed 's/^# \{0,1\}//'; exit 2; }
+usage() { sed -n '2,33p' "$0" | sed 's/^# \{0,1\}//'; exit 2; }
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --chunks) chunks="$2"; shift 2 ;;
@@ -56,12 +61,13 @@ while [[ $# -gt 0 ]]; do
     --build) build="$2"; shift 2 ;;
     --out) out="$2"; shift 2 ;;
     --echo-work-us) echo_work_us="$2"; shift 2 ;;
+    --repeat) repeat="$2"; shift 2 ;;
     --) shift; server_extra=("$@"); break ;;
     -h|--help) usage ;;
     *) echo "load_sweep.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
-for v in duration p99_ms start max resolution warmup; do
+for v in duration p99_ms start max resolution warmup repeat; do
   if ! [[ "${!v}" =~ ^[0-9]+$ ]] || [[ "${!v}" -eq 0 ]]; then
     echo "load_sweep.sh: --${v//_/-}: '${!v}' is not a positive whole number" >&2
     exit 2
@@ -81,8 +87,9 @@ for c in $chunks; do
 done
 
 root="$(cd "$(dirname "$0")/.." && pwd)"
-server_bin="$root/$build/server/gestyle-server"
-client_bin="$root/$build/client/gestyle-client"
+[[ "$build" == /* ]] || build="$root/$build"  # relative to the source tree
+server_bin="$build/server/gestyle-server"
+client_bin="$build/client/gestyle-client"
 for f in "$server_bin" "$client_bin"; do
   [[ -x "$f" ]] || { echo "load_sweep.sh: $f is missing (build first)" >&2; exit 2; }
 done
@@ -123,14 +130,16 @@ start_server() {
   exit 1
 }
 
-# Runs one point; prints its row and returns 0 when it complies.
-run_point() {
-  local mode="$1" chunk="$2" streams="$3"
-  local json="$out/$mode-chunk$chunk-$streams.json"
+# Runs a point once; prints its row and returns 0 when the run complies.
+run_once() {
+  local mode="$1" chunk="$2" streams="$3" run="$4"
+  local name="$out/$mode-chunk$chunk-$streams"
+  (( repeat > 1 )) && name+="-run$run"
+  local json="$name.json"
   "$client_bin" load --server "127.0.0.1:$port" --streams "$streams" \
     --duration "$duration" --chunk "$chunk" \
     --server-metrics "127.0.0.1:$metrics_port" --json "$json" --quiet \
-    >"$out/$mode-chunk$chunk-$streams.txt" 2>&1 || true
+    >"$name.txt" 2>&1 || true
   python3 - "$json" "$mode" "$chunk" "$streams" "$p99_ms" <<'EOF'
 import json, os, sys
 path, mode, chunk, streams, target = sys.argv[1:]
@@ -156,8 +165,18 @@ sys.exit(0 if ok else 1)
 EOF
 }
 
+# Runs a point --repeat times; returns 0 when more than half complied.
+run_point() {
+  local passed=0 run
+  for (( run = 1; run <= repeat; ++run )); do
+    if run_once "$@" "$run"; then passed=$(( passed + 1 )); fi
+  done
+  (( repeat > 1 )) && echo "      -> $passed of $repeat runs complied"
+  (( passed * 2 > repeat ))
+}
+
 declare -A best
-echo "load_sweep: ${duration}s per point, target p99 <= ${p99_ms} ms beyond" \
+echo "load_sweep: ${repeat} x ${duration}s per point, target p99 <= ${p99_ms} ms beyond" \
      "the algorithmic latency, 0 errors, >= 99.9% delivered; echo spends" \
      "${echo_work_us} us per frame; output in $out"
 printf '%-5s %5s %7s %9s %6s %8s %8s %8s %7s %7s  %-3s  %s\n' mode chunk \

@@ -135,9 +135,9 @@ const gestyle::options::Command& ServerCommand() {
                    "benchmarking only: Stylize streams return their poses "
                    "unchanged, with no model work (the transport ceiling)"),
               Flag("echo-work-us", "US",
-                   "benchmarking only, with --echo: microseconds of CPU "
-                   "spent per echoed frame where the model would run (the "
-                   "ceiling for a model of that cost)",
+                   "benchmarking only, with --echo: microseconds of the "
+                   "thread's CPU time spent busy per echoed frame where the "
+                   "model would run (the ceiling for a model of that cost)",
                    "0"),
               Flag("drain-timeout", "DURATION",
                    "on SIGTERM, how long open streams may take to finish "

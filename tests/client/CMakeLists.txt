@@ -21,6 +21,7 @@ gtest_discover_tests(gestyle_client_test DISCOVERY_TIMEOUT 120
 if(TARGET gestyle-server)
   add_executable(gestyle_client_integration_test
     client_integration_test.cc
+    load_sweep_test.cc
   )
   target_include_directories(gestyle_client_integration_test PRIVATE
     ${CMAKE_CURRENT_SOURCE_DIR})

@@ -212,13 +212,21 @@ TEST_F(ReplicasTest, WithoutSharedBanksStreamsRegisterTheStyleWhereMissing) {
             report.at("recovery").at("retries"));
   const nlohmann::json& per_stream = report.at("per_stream");
   ASSERT_EQ(per_stream.size(), 6u);
+  // Streams i and i + 3 share replica i % 3. On replicas 1 and 2 at least
+  // one of the two met NOT_FOUND and registered the clip; the other may
+  // have opened after that registration finished and found the style.
+  int registered_by[3] = {0, 0, 0};
   for (int i = 0; i < 6; ++i) {
     SCOPED_TRACE(per_stream[i].dump());
     EXPECT_TRUE(per_stream[i].at("complete").get<bool>());
-    EXPECT_EQ(per_stream[i].at("reregistrations"), i % 3 == 0 ? 0 : 1);
+    const int reregistrations = per_stream[i].at("reregistrations").get<int>();
+    EXPECT_LE(reregistrations, i % 3 == 0 ? 0 : 1);
+    registered_by[i % 3] += reregistrations;
     // Registered where it was missing, then served there.
     EXPECT_EQ(per_stream[i].at("replicas").back(), servers_[i % 3]->address());
   }
+  EXPECT_GE(registered_by[1], 1);
+  EXPECT_GE(registered_by[2], 1);
   const std::string id = report.at("config").at("style_id");
   for (int i = 1; i < 3; ++i) {
     const ProcessResult get =
