@@ -26,6 +26,7 @@
 #include <time.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
@@ -510,6 +511,69 @@ void BM_StreamSessionMany(benchmark::State& state) {
 BENCHMARK(BM_StreamSessionMany)
     ->ArgNames({"streams", "chunk"})
     ->ArgsProduct({{1, 100, 1000}, {1, 8}})
+    ->Unit(benchmark::kMicrosecond);
+
+// One stream whose state, and the model's weights and style bank, are
+// pushed out of the core's own caches (L1, L2) between its messages, as a
+// server's transport work for other streams does: range(0) KB of other
+// memory (a 64 MB buffer walked in turn) are read and written before each
+// message of 8 frames. Only the session's own work is timed (wall time, the
+// manual time; us_per_frame is its mean). What it touches stays in L3, so
+// against kb:0 this is the cost of reloading it from there, and against
+// BM_StreamSessionMany/streams:1000 (1000 sessions' state does not fit in
+// L3) the part of that benchmark's cost that is the state coming from
+// memory instead.
+void BM_StreamSessionEvicted(benchmark::State& state) {
+  const Workload& w = W();
+  absl::StatusOr<stylize::StreamSession> session =
+      stylize::StreamSession::Create(SharedModel(), W().style,
+                                     w.content.skeleton, ServerStreamAt60());
+  if (!session.ok()) {
+    state.SkipWithError(std::string(session.status().message()).c_str());
+    return;
+  }
+  const int hips = *w.content.skeleton.Find("Hips");
+  constexpr int kChunk = model::kFramesPerTokenStride;
+  constexpr size_t kLine = 64 / sizeof(float);
+  const size_t evicted = static_cast<size_t>(state.range(0)) * 1024 / 4;
+  std::vector<float> other((size_t{64} << 20) / sizeof(float), 1.f);
+  size_t at = 0;
+  int64_t next = 0;
+  double session_seconds = 0;
+  stylize::OutputFrame out;
+  for (auto _ : state) {
+    for (size_t i = 0; i < evicted; i += kLine) {
+      other[at] += 1.f;
+      at = (at + kLine) % other.size();
+    }
+    const auto start = std::chrono::steady_clock::now();
+    for (int k = 0; k < kChunk; ++k) {
+      const int frame = static_cast<int>(next++ % kFrames);
+      absl::Status s = session->Push(motion::FrameRotations(w.content, frame),
+                                     w.content.translation(frame, hips));
+      if (!s.ok()) {
+        state.SkipWithError(std::string(s.message()).c_str());
+        return;
+      }
+      while (session->Pop(&out)) benchmark::DoNotOptimize(out.rotations.data());
+    }
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+            .count();
+    session_seconds += seconds;
+    state.SetIterationTime(seconds);
+  }
+  benchmark::DoNotOptimize(other.data());
+  state.counters["us_per_frame"] =
+      session_seconds * 1e6 /
+      (static_cast<double>(state.iterations()) * kChunk);
+}
+BENCHMARK(BM_StreamSessionEvicted)
+    ->ArgName("kb")
+    ->Arg(0)
+    ->Arg(256)
+    ->Arg(1024)
+    ->UseManualTime()
     ->Unit(benchmark::kMicrosecond);
 
 // Opening a stream: what the server's Configure task pays per new stream
