@@ -18,9 +18,11 @@
 # with the VM's scheduling, and the majority (for an odd count, the median
 # run) is what the searches below can trust. For each mode and chunk the
 # count doubles from --start until a point fails, then bisects to
-# --resolution streams. Each run is a fresh load run of --duration seconds
-# on one server per mode (the bundled default model and styles). Each
-# server first serves one unmeasured 5 s run of --warmup streams: a
+# --resolution streams; the modes' searches take turns, one point each, on
+# servers running side by side, so that both see the same minutes of the
+# VM, whose speed drifts. Each run is a fresh load run of --duration
+# seconds on one server per mode (the bundled default model and styles).
+# Each server first serves one unmeasured 5 s run of --warmup streams: a
 # process's first touch of a page costs ~8 us on this VM, so a cold server
 # opens a stream in ~2 ms instead of ~0.2 ms (BM_StreamSessionCreate); the
 # sweep measures a server that has run before, and the warm-up's own
@@ -96,32 +98,38 @@ done
 [[ -n "$out" ]] || out="$(mktemp -d /tmp/gestyle-sweep.XXXXXX)"
 mkdir -p "$out"
 
-server_pid=""
-stop_server() {
-  if [[ -n "$server_pid" ]] && kill -0 "$server_pid" 2>/dev/null; then
-    kill -TERM "$server_pid" 2>/dev/null || true
-    wait "$server_pid" 2>/dev/null || true
-  fi
-  server_pid=""
+declare -A server_pid port metrics_port
+stop_servers() {
+  local mode pid
+  for mode in "${!server_pid[@]}"; do
+    pid="${server_pid[$mode]}"
+    if kill -0 "$pid" 2>/dev/null; then
+      kill -TERM "$pid" 2>/dev/null || true
+      wait "$pid" 2>/dev/null || true
+    fi
+    unset "server_pid[$mode]"
+  done
 }
-trap stop_server EXIT
+trap stop_servers EXIT
 
-# Starts a server for `mode`; sets port and metrics_port.
+# Starts a server for `mode` and sets port[mode] and metrics_port[mode].
 start_server() {
-  local mode="$1" flags=()
+  local mode="$1" flags=() p="" m=""
   [[ "$mode" == echo ]] && flags+=(--echo --echo-work-us="$echo_work_us")
   "$server_bin" --listen=127.0.0.1:0 --metrics-listen=127.0.0.1:0 \
     --max-streams=$(( (max > warmup ? max : warmup) + 64 )) "${flags[@]}" "${server_extra[@]}" \
     >"$out/server-$mode.out" 2>"$out/server-$mode.log" &
-  server_pid=$!
-  port=""; metrics_port=""
+  server_pid[$mode]=$!
   for _ in $(seq 1 600); do
-    port="$(sed -n 's/^gestyle-server listening on port \([0-9]*\).*/\1/p' \
+    p="$(sed -n 's/^gestyle-server listening on port \([0-9]*\).*/\1/p' \
       "$out/server-$mode.out")"
-    metrics_port="$(sed -n 's/^gestyle-server metrics on port \([0-9]*\).*/\1/p' \
+    m="$(sed -n 's/^gestyle-server metrics on port \([0-9]*\).*/\1/p' \
       "$out/server-$mode.out")"
-    [[ -n "$port" && -n "$metrics_port" ]] && return 0
-    kill -0 "$server_pid" 2>/dev/null || {
+    if [[ -n "$p" && -n "$m" ]]; then
+      port[$mode]="$p"; metrics_port[$mode]="$m"
+      return 0
+    fi
+    kill -0 "${server_pid[$mode]}" 2>/dev/null || {
       echo "load_sweep.sh: the $mode server exited; see $out/server-$mode.log" >&2
       exit 1; }
     sleep 0.1
@@ -136,9 +144,9 @@ run_once() {
   local name="$out/$mode-chunk$chunk-$streams"
   (( repeat > 1 )) && name+="-run$run"
   local json="$name.json"
-  "$client_bin" load --server "127.0.0.1:$port" --streams "$streams" \
+  "$client_bin" load --server "127.0.0.1:${port[$mode]}" --streams "$streams" \
     --duration "$duration" --chunk "$chunk" \
-    --server-metrics "127.0.0.1:$metrics_port" --json "$json" --quiet \
+    --server-metrics "127.0.0.1:${metrics_port[$mode]}" --json "$json" --quiet \
     >"$name.txt" 2>&1 || true
   python3 - "$json" "$mode" "$chunk" "$streams" "$p99_ms" <<'EOF'
 import json, os, sys
@@ -182,32 +190,44 @@ echo "load_sweep: ${repeat} x ${duration}s per point, target p99 <= ${p99_ms} ms
 printf '%-5s %5s %7s %9s %6s %8s %8s %8s %7s %7s  %-3s  %s\n' mode chunk \
   streams deliv% errors p50_ms p99_ms p999_ms srv_cpu cli_cpu ok \
   "server stage p99 (ms)"
+# Both servers run side by side, and the modes' searches take turns, one
+# point each: this VM's speed drifts over minutes (a count that complies in
+# one quarter of an hour may miss by a factor of two in the next), and a
+# ratio of counts measured an hour apart would mostly measure that.
 for mode in $modes; do
   start_server "$mode"
-  "$client_bin" load --server "127.0.0.1:$port" --streams "$warmup" \
+  "$client_bin" load --server "127.0.0.1:${port[$mode]}" --streams "$warmup" \
     --duration 5 --chunk 8 --json "$out/$mode-warmup.json" --quiet \
     >"$out/$mode-warmup.txt" 2>&1 || true
-  for chunk in $chunks; do
-    good=0; bad=0; n="$start"
-    # Grow until a point fails (or --max complies).
-    while :; do
-      if run_point "$mode" "$chunk" "$n"; then
-        good="$n"
-        (( n >= max )) && break
-        n=$(( n * 2 > max ? max : n * 2 ))
-      else
-        bad="$n"; break
-      fi
-    done
-    # Bisect between the last good and the first bad count.
-    while (( bad > 0 && bad - good > resolution )); do
-      n=$(( (good + bad) / 2 ))
-      if run_point "$mode" "$chunk" "$n"; then good="$n"; else bad="$n"; fi
-    done
-    best["$mode,$chunk"]="$good"
-  done
-  stop_server
 done
+declare -A good bad next finished
+for chunk in $chunks; do
+  for mode in $modes; do
+    good[$mode]=0; bad[$mode]=0; next[$mode]="$start"; finished[$mode]=0
+  done
+  searching=1
+  while (( searching )); do
+    searching=0
+    for mode in $modes; do
+      (( finished[$mode] )) && continue
+      n="${next[$mode]}"
+      if run_point "$mode" "$chunk" "$n"; then good[$mode]="$n"; else bad[$mode]="$n"; fi
+      if (( bad[$mode] == 0 )); then
+        # Growing: double until a point fails (or --max complies).
+        if (( n >= max )); then finished[$mode]=1
+        else next[$mode]=$(( n * 2 > max ? max : n * 2 )); fi
+      elif (( bad[$mode] - good[$mode] > resolution )); then
+        # Bisecting between the last good and the first bad count.
+        next[$mode]=$(( (good[$mode] + bad[$mode]) / 2 ))
+      else
+        finished[$mode]=1
+      fi
+      (( finished[$mode] )) || searching=1
+    done
+  done
+  for mode in $modes; do best["$mode,$chunk"]="${good[$mode]}"; done
+done
+stop_servers
 
 echo
 echo "largest compliant stream count (0: not even --start complied):"

@@ -1,6 +1,7 @@
-// bench/load_sweep.sh on a tiny search: the script runs the server and the
-// load client it was built with, repeats each point, and reports the
-// largest compliant count; bad arguments are refused with exit status 2.
+// bench/load_sweep.sh on tiny searches: the script runs the server and the
+// load client it was built with, repeats each point, lets the modes'
+// searches take turns and reports the largest compliant counts; bad
+// arguments are refused with exit status 2.
 #include <chrono>
 #include <filesystem>
 #include <string>
@@ -52,6 +53,33 @@ TEST(LoadSweepTest, RepeatsEachPointAndReportsTheLargestCompliantCount) {
         out / ("echo-chunk8-2-run" + std::to_string(run) + ".json");
     EXPECT_TRUE(std::filesystem::exists(report)) << report;
   }
+}
+
+TEST(LoadSweepTest, TheModesTakeTurns) {
+  const std::filesystem::path out =
+      std::filesystem::path(::testing::TempDir()) / "load_sweep_turns";
+  std::filesystem::remove_all(out);
+  const ProcessResult r =
+      Sweep({"--modes", "real echo", "--chunks", "8", "--duration", "1",
+             "--start", "2", "--max", "4", "--warmup", "2", "--p99-ms", "2000",
+             "--out", out.string()});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  // Each search runs 2 then 4 streams; taking turns, echo's first point
+  // comes before real's second (one search after the other would run
+  // real 2, real 4, echo 2, echo 4).
+  // A run's row: mode, chunk and streams in the script's columns.
+  auto row = [&](const std::string& mode, int streams) {
+    return r.out.find("\n" + mode + "      8       " + std::to_string(streams) +
+                      " ");
+  };
+  ASSERT_NE(row("real", 2), std::string::npos) << r.out;
+  ASSERT_NE(row("echo", 2), std::string::npos) << r.out;
+  ASSERT_NE(row("real", 4), std::string::npos) << r.out;
+  ASSERT_NE(row("echo", 4), std::string::npos) << r.out;
+  EXPECT_LT(row("real", 2), row("echo", 2)) << r.out;
+  EXPECT_LT(row("echo", 2), row("real", 4)) << r.out;
+  EXPECT_LT(row("real", 4), row("echo", 4)) << r.out;
+  EXPECT_THAT(r.out, HasSubstr("chunk 8: real 4 echo 4, real/echo 100%"));
 }
 
 TEST(LoadSweepTest, RefusesARepeatCountThatIsNotPositive) {
