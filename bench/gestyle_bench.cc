@@ -394,6 +394,28 @@ stylize::StreamOptions ServerStreamAt60() {
   return options;
 }
 
+// One message of a server stream: `frames` frames of the workload's content
+// (from frame *next on, looping) pushed into `session`, each followed by
+// popping every ready output frame, as the reactor does. False, with the
+// benchmark skipped, when a push fails.
+bool PushMessage(benchmark::State& state, stylize::StreamSession& session,
+                 int frames, int64_t* next) {
+  const Workload& w = W();
+  static const int hips = *w.content.skeleton.Find("Hips");
+  stylize::OutputFrame out;
+  for (int k = 0; k < frames; ++k) {
+    const int frame = static_cast<int>((*next)++ % kFrames);
+    absl::Status s = session.Push(motion::FrameRotations(w.content, frame),
+                                  w.content.translation(frame, hips));
+    if (!s.ok()) {
+      state.SkipWithError(std::string(s.message()).c_str());
+      return false;
+    }
+    while (session.Pop(&out)) benchmark::DoNotOptimize(out.rotations.data());
+  }
+  return true;
+}
+
 // A stream in steady state at 60 fps: per iteration one input frame pushed
 // and every ready output frame popped (one, past the latency), as a server
 // reactor does per message. The session is created and filled beyond its
@@ -411,30 +433,14 @@ void RunStreamSession(benchmark::State& state,
     state.SkipWithError(std::string(session.status().message()).c_str());
     return;
   }
-  const int hips = *w.content.skeleton.Find("Hips");
   int64_t next = 0;
-  stylize::OutputFrame out;
-  auto push_pop = [&]() {
-    const int frame = static_cast<int>(next++ % kFrames);
-    absl::Status s = session->Push(motion::FrameRotations(w.content, frame),
-                                   w.content.translation(frame, hips));
-    while (session->Pop(&out)) benchmark::DoNotOptimize(out.rotations.data());
-    return s;
-  };
-  for (int i = 0; i < 2 * session->latency_frames(); ++i) {
-    if (!push_pop().ok()) {
-      state.SkipWithError("stream session: warm-up push failed");
-      return;
-    }
+  if (!PushMessage(state, *session, 2 * session->latency_frames(), &next)) {
+    return;
   }
   Timer timer;
   timer.Start();
   for (auto _ : state) {
-    absl::Status s = push_pop();
-    if (!s.ok()) {
-      state.SkipWithError(std::string(s.message()).c_str());
-      break;
-    }
+    if (!PushMessage(state, *session, 1, &next)) break;
   }
   timer.Stop();
   using benchmark::Counter;
@@ -484,23 +490,11 @@ void BM_StreamSessionMany(benchmark::State& state) {
     }
     sessions.push_back(*std::move(session));
   }
-  const int hips = *w.content.skeleton.Find("Hips");
   const int chunk = static_cast<int>(state.range(1));
   std::vector<int64_t> next(streams, 0);
-  stylize::OutputFrame out;
   int i = 0;
   for (auto _ : state) {
-    stylize::StreamSession& session = sessions[i];
-    for (int k = 0; k < chunk; ++k) {
-      const int frame = static_cast<int>(next[i]++ % kFrames);
-      absl::Status s = session.Push(motion::FrameRotations(w.content, frame),
-                                    w.content.translation(frame, hips));
-      if (!s.ok()) {
-        state.SkipWithError(std::string(s.message()).c_str());
-        return;
-      }
-      while (session.Pop(&out)) benchmark::DoNotOptimize(out.rotations.data());
-    }
+    if (!PushMessage(state, sessions[i], chunk, &next[i])) return;
     i = (i + 1) % streams;
   }
   state.counters["us_per_frame"] = benchmark::Counter(
@@ -532,7 +526,6 @@ void BM_StreamSessionEvicted(benchmark::State& state) {
     state.SkipWithError(std::string(session.status().message()).c_str());
     return;
   }
-  const int hips = *w.content.skeleton.Find("Hips");
   constexpr int kChunk = model::kFramesPerTokenStride;
   constexpr size_t kLine = 64 / sizeof(float);
   const size_t evicted = static_cast<size_t>(state.range(0)) * 1024 / 4;
@@ -540,23 +533,13 @@ void BM_StreamSessionEvicted(benchmark::State& state) {
   size_t at = 0;
   int64_t next = 0;
   double session_seconds = 0;
-  stylize::OutputFrame out;
   for (auto _ : state) {
     for (size_t i = 0; i < evicted; i += kLine) {
       other[at] += 1.f;
       at = (at + kLine) % other.size();
     }
     const auto start = std::chrono::steady_clock::now();
-    for (int k = 0; k < kChunk; ++k) {
-      const int frame = static_cast<int>(next++ % kFrames);
-      absl::Status s = session->Push(motion::FrameRotations(w.content, frame),
-                                     w.content.translation(frame, hips));
-      if (!s.ok()) {
-        state.SkipWithError(std::string(s.message()).c_str());
-        return;
-      }
-      while (session->Pop(&out)) benchmark::DoNotOptimize(out.rotations.data());
-    }
+    if (!PushMessage(state, *session, kChunk, &next)) return;
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
             .count();

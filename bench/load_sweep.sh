@@ -200,29 +200,28 @@ for mode in $modes; do
     --duration 5 --chunk 8 --json "$out/$mode-warmup.json" --quiet \
     >"$out/$mode-warmup.txt" 2>&1 || true
 done
-declare -A good bad next finished
+declare -A good bad next  # next[mode]: its search's next count, 0 once done
+searching() {
+  local mode
+  for mode in $modes; do (( next[$mode] > 0 )) && return 0; done
+  return 1
+}
 for chunk in $chunks; do
-  for mode in $modes; do
-    good[$mode]=0; bad[$mode]=0; next[$mode]="$start"; finished[$mode]=0
-  done
-  searching=1
-  while (( searching )); do
-    searching=0
+  for mode in $modes; do good[$mode]=0; bad[$mode]=0; next[$mode]="$start"; done
+  while searching; do
     for mode in $modes; do
-      (( finished[$mode] )) && continue
       n="${next[$mode]}"
+      (( n > 0 )) || continue
       if run_point "$mode" "$chunk" "$n"; then good[$mode]="$n"; else bad[$mode]="$n"; fi
       if (( bad[$mode] == 0 )); then
         # Growing: double until a point fails (or --max complies).
-        if (( n >= max )); then finished[$mode]=1
-        else next[$mode]=$(( n * 2 > max ? max : n * 2 )); fi
+        next[$mode]=$(( n >= max ? 0 : (n * 2 > max ? max : n * 2) ))
       elif (( bad[$mode] - good[$mode] > resolution )); then
         # Bisecting between the last good and the first bad count.
         next[$mode]=$(( (good[$mode] + bad[$mode]) / 2 ))
       else
-        finished[$mode]=1
+        next[$mode]=0
       fi
-      (( finished[$mode] )) || searching=1
     done
   done
   for mode in $modes; do best["$mode,$chunk"]="${good[$mode]}"; done

@@ -388,8 +388,7 @@ void StylizeReactor::DrainSession(v1::PoseBlock* out) {
   if (ready == 0) return;
   // Room for every frame at once, not one regrowth of each field per
   // doubling as AppendFrame adds them.
-  wire::ReserveFrames(static_cast<int>(ready),
-                      static_cast<int>(wire_to_joint_.size()), out);
+  wire::ReserveFrames(static_cast<int>(ready), num_joints_, out);
   stylize::OutputFrame frame;
   uint64_t popped = 0;
   while (session_->Pop(&frame)) {

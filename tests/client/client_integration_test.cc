@@ -67,12 +67,6 @@ class ClientIntegrationTest : public ::testing::Test {
   std::unique_ptr<ServerProcess> server_;
 };
 
-std::string Describe(const ProcessResult& r) {
-  return "exit " + std::to_string(r.exit_code) +
-         (r.timed_out ? " (timed out)" : "") + "\nstdout:\n" + r.out +
-         "\nstderr:\n" + r.err;
-}
-
 motion::Motion ReadClip(const std::string& path) {
   absl::StatusOr<motion::Motion> m = motion::ReadBvhFile(path);
   EXPECT_TRUE(m.ok()) << m.status();

@@ -18,12 +18,6 @@ namespace {
 using ::testing::HasSubstr;
 using namespace std::chrono_literals;
 
-std::string Describe(const ProcessResult& r) {
-  return "exit " + std::to_string(r.exit_code) +
-         (r.timed_out ? " (timed out)" : "") + "\nstdout:\n" + r.out +
-         "\nstderr:\n" + r.err;
-}
-
 ProcessResult Sweep(const std::vector<std::string>& flags) {
   // The build tree holding gestyle-server (BUILD/server/gestyle-server).
   const std::string build =

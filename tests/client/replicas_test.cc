@@ -33,12 +33,6 @@ using namespace std::chrono_literals;
 
 constexpr auto kCommandTimeout = 40s;
 
-std::string Describe(const ProcessResult& r) {
-  return "exit " + std::to_string(r.exit_code) +
-         (r.timed_out ? " (timed out)" : "") + "\nstdout:\n" + r.out +
-         "\nstderr:\n" + r.err;
-}
-
 motion::Motion ReadClip(const std::string& path) {
   absl::StatusOr<motion::Motion> m = motion::ReadBvhFile(path);
   EXPECT_TRUE(m.ok()) << m.status();

@@ -32,11 +32,6 @@ ProcessResult RunBinary(const std::string& binary,
   return RunProcess(args, std::chrono::seconds(60));
 }
 
-std::string Describe(const ProcessResult& r) {
-  return absl::StrCat("exit ", r.exit_code, "\nstdout:\n", r.out, "\nstderr:\n",
-                      r.err);
-}
-
 struct Binary {
   std::string name;
   std::string path;

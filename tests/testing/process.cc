@@ -60,6 +60,11 @@ bool WaitUntil(pid_t pid, Clock::time_point deadline, int* status) {
 
 }  // namespace
 
+std::string Describe(const ProcessResult& r) {
+  return absl::StrCat("exit ", r.exit_code, r.timed_out ? " (timed out)" : "",
+                      "\nstdout:\n", r.out, "\nstderr:\n", r.err);
+}
+
 ProcessResult RunProcess(const std::vector<std::string>& argv,
                          std::chrono::milliseconds timeout) {
   ProcessResult result;

@@ -29,6 +29,10 @@ struct ProcessResult {
 ProcessResult RunProcess(const std::vector<std::string>& argv,
                          std::chrono::milliseconds timeout);
 
+// A result for a failure message: exit code, whether it timed out, stdout
+// and stderr.
+std::string Describe(const ProcessResult& r);
+
 class ServerProcess {
  public:
   // Starts the server and waits (up to `timeout`) for its line
