@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cassert>
 #include <cstdint>
+#include <vector>
 
 #include "gestyle/model/tokens.h"
 
@@ -51,11 +52,11 @@ MatRef LayerStepper::PushSlot(int64_t n) {
   }
   assert(size_ + n + shape().trail() <= buffer_.cols() &&
          "LayerStepper buffer");
-  return buffer_.middleCols(size_, n);
+  return Buffer().middleCols(size_, n);
 }
 
 void LayerStepper::Commit(int64_t n) {
-  if (inputs_ == 0) layer_.FillLead(buffer_);
+  if (inputs_ == 0) layer_.FillLead(Buffer());
   size_ += n;
   inputs_ += n;
   stepped_ = false;
@@ -67,7 +68,7 @@ void LayerStepper::Finish() {
   if (inputs_ == 0) return;
   // The trail follows the last input, which is still buffered: the output
   // that reads it is not made yet (its window reaches into the trail).
-  layer_.FillTrail(buffer_, size_);
+  layer_.FillTrail(Buffer(), size_);
   size_ += shape().trail();
 }
 
@@ -85,7 +86,8 @@ int64_t LayerStepper::StepInto(LayerStepper* next) {
   const LayerShape& s = shape();
   const int64_t from = s.FirstPadded(outputs_) - first_;
   const int64_t to = s.FirstPadded(outputs_ + made_ - 1) + s.Window() - first_;
-  const auto window = buffer_.middleCols(from, to - from);
+  Eigen::Map<Mat> buffer = Buffer();
+  const auto window = buffer.middleCols(from, to - from);
   if (next != nullptr) {
     assert(next->shape().in_channels == s.out_channels && "StepInto");
     layer_.Forward(window, outputs_, next->PushSlot(made_));
@@ -99,13 +101,22 @@ int64_t LayerStepper::StepInto(LayerStepper* next) {
   const int64_t drop = std::min(s.FirstPadded(outputs_) - first_, size_);
   if (drop > 0) {
     const int64_t keep = size_ - drop;
-    for (int64_t c = 0; c < keep; ++c) buffer_.col(c) = buffer_.col(drop + c);
+    for (int64_t c = 0; c < keep; ++c) buffer.col(c) = buffer.col(drop + c);
     first_ += drop;
     size_ = keep;
   }
   const int64_t made = made_;
   if (next != nullptr) made_ = 0;  // they are next's input, not made()
   return made;
+}
+
+void LayerStepper::MoveBuffer(float* work) {
+  float* const from = Buffer().data();
+  float* const to = work != nullptr ? work : buffer_.data();
+  if (to == from) return;
+  // Columns [0, size_) are the kept ones, contiguous (column-major).
+  std::copy_n(from, size_ * buffer_.rows(), to);
+  work_ = work;
 }
 
 void LayerStepper::Reset() {
@@ -228,6 +239,40 @@ void MergeStepper::Reset() {
   made_ = 0;
 }
 
+namespace {
+
+// Work memory of the stack steppers on this thread, at least `floats`. It
+// only grows, so after a thread's first pushes it never allocates.
+float* ThreadWorkMemory(int64_t floats) {
+  thread_local std::vector<float> memory;
+  if (memory.size() < static_cast<size_t>(floats)) {
+    memory.resize(static_cast<size_t>(floats));
+  }
+  return memory.data();
+}
+
+}  // namespace
+
+class StackStepper::InWorkMemory {
+ public:
+  InWorkMemory(std::vector<LayerStepper>& layers, int64_t floats)
+      : layers_(layers) {
+    float* work = ThreadWorkMemory(floats);
+    for (LayerStepper& l : layers_) {
+      l.MoveBuffer(work);
+      work += l.work_size();
+    }
+  }
+  ~InWorkMemory() {
+    for (LayerStepper& l : layers_) l.MoveBuffer(nullptr);
+  }
+  InWorkMemory(const InWorkMemory&) = delete;
+  InWorkMemory& operator=(const InWorkMemory&) = delete;
+
+ private:
+  std::vector<LayerStepper>& layers_;
+};
+
 StackStepper::StackStepper(absl::Span<const Layer> stack, int64_t max_push) {
   layers_.reserve(stack.size());
   for (size_t i = 0; i < stack.size(); ++i) {
@@ -235,6 +280,7 @@ StackStepper::StackStepper(absl::Span<const Layer> stack, int64_t max_push) {
     layers_.emplace_back(stack[i], max_push,
                          /*feeds_next=*/i + 1 < stack.size());
     max_push = layers_.back().max_step();
+    work_size_ += layers_.back().work_size();
   }
 }
 
@@ -249,6 +295,7 @@ int64_t StackStepper::LastInput(int64_t out) const {
 // input makes nothing (its Step already made all it could), but stepping it
 // clears what it made last time.
 ConstMatRef StackStepper::Push(const ConstMatRef& columns) {
+  const InWorkMemory in_work_memory(layers_, work_size_);
   layers_[0].Push(columns);
   for (size_t i = 0; i < layers_.size(); ++i) {
     layers_[i].StepInto(i + 1 < layers_.size() ? &layers_[i + 1] : nullptr);
@@ -257,6 +304,7 @@ ConstMatRef StackStepper::Push(const ConstMatRef& columns) {
 }
 
 ConstMatRef StackStepper::Finish() {
+  const InWorkMemory in_work_memory(layers_, work_size_);
   for (size_t i = 0; i < layers_.size(); ++i) {
     layers_[i].Finish();
     layers_[i].StepInto(i + 1 < layers_.size() ? &layers_[i + 1] : nullptr);

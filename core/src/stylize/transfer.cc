@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <cstring>
+#include <memory>
 #include <string>
 #include <utility>
 
@@ -22,22 +23,50 @@ using model::kTokenLatents;
 // Per-token TE state (ProjectToken) of one content token, kept between calls:
 // consecutive tokens share all but one band member, so each token is
 // projected once instead of once per query that attends it.
-struct CachedToken {
+// Inline and line-aligned, in the order a query reads them: a slot is 17
+// cache lines of one block, not four vectors of the heap (each straddling
+// an extra line).
+using TokenVec = Eigen::Matrix<float, kTokenDim, 1>;
+struct alignas(64) CachedToken {
   int64_t index = -1;
-  model::Vec raw = model::Vec(kTokenDim);  // the token the state was made from
-  model::Vec x = model::Vec(kTokenDim);
-  model::Vec key = model::Vec(kTokenDim);
-  model::Vec value = model::Vec(kTokenDim);
+  TokenVec raw;  // the token the state was made from
+  TokenVec key;
+  TokenVec value;
+  TokenVec x;
 };
 
 // One slot per token of a band plus the token that enters next, so that a
 // stream moving forward one token at a time never evicts a band member.
 constexpr int kCacheSlots = kMaxBandTokens + 1;
 
+// The scratch of the soft and hard swaps. Nothing in it outlives a token's
+// transfer, so one per thread serves every TokenTransfer on it and stays in
+// cache whichever stream's token runs; a stream's own copy would come in
+// from memory at each of its tokens, when many streams take turns.
+struct SwapScratch {
+  explicit SwapScratch(int64_t style_tokens) : ws(style_tokens) {}
+  model::TokenWorkspace ws;
+  model::Mat keys{kTokenDim, kMaxBandTokens};
+  model::Mat values{kTokenDim, kMaxBandTokens};
+  model::Vec encoded{kTokenDim};
+  model::Vec decoded{kTokenDim};
+};
+
+// This thread's scratch, for banks of up to `style_tokens` tokens. A larger
+// bank replaces it by a larger one, so a thread allocates only until it has
+// served its largest bank.
+SwapScratch& ThreadSwapScratch(int64_t style_tokens) {
+  thread_local std::unique_ptr<SwapScratch> scratch;
+  if (scratch == nullptr || scratch->ws.max_style_tokens() < style_tokens) {
+    scratch = std::make_unique<SwapScratch>(style_tokens);
+  }
+  return *scratch;
+}
+
 using LatentArrayD = Eigen::Array<double, kLatentDim, 1>;
 using LatentArrayF = Eigen::Array<float, kLatentDim, 1>;
 
-bool SameBits(const model::ConstVecRef& a, const model::Vec& b) {
+bool SameBits(const model::ConstVecRef& a, const TokenVec& b) {
   return std::memcmp(a.data(), b.data(), kTokenDim * sizeof(float)) == 0;
 }
 
@@ -50,12 +79,7 @@ struct TokenTransfer::State {
   int lookahead = kOmega;
   float strength = 1.0f;
 
-  model::TokenWorkspace ws;
   std::array<CachedToken, kCacheSlots> cache;
-  model::Mat keys{kTokenDim, kMaxBandTokens};
-  model::Mat values{kTokenDim, kMaxBandTokens};
-  model::Vec encoded{kTokenDim};
-  model::Vec decoded{kTokenDim};
 
   // Baselines: band statistics, fixed-size so that nothing allocates.
   LatentArrayD sum;
@@ -66,8 +90,7 @@ struct TokenTransfer::State {
   model::Vec whitened{kTokenDim};
   model::Vec similarity;
 
-  explicit State(int64_t style_tokens)
-      : ws(style_tokens), similarity(style_tokens) {}
+  explicit State(int64_t style_tokens) : similarity(style_tokens) {}
 
   // Calls f(frame) for the latent frames the band statistics are taken over:
   // the first two frames of each token of `band` and the last two of its last
@@ -107,6 +130,9 @@ struct TokenTransfer::State {
                                 int64_t window_first, int64_t token, int64_t lo,
                                 int64_t hi, model::VecRef out) {
     const model::StyleEncoder& te = model->transformer().encoder();
+    const model::StyleBank& bank = *style->bank;
+    SwapScratch& scratch = ThreadSwapScratch(bank.size());
+    model::TokenWorkspace* ws = &scratch.ws;
     const Eigen::Index count = hi - lo + 1;
     for (int64_t t = lo; t <= hi; ++t) {
       CachedToken& slot = cache[static_cast<size_t>(t % kCacheSlots)];
@@ -114,28 +140,28 @@ struct TokenTransfer::State {
       if (slot.index != t || !SameBits(raw, slot.raw)) {
         slot.index = t;
         slot.raw = raw;
-        te.ProjectToken(raw, t, slot.x, slot.key, slot.value, &ws);
+        te.ProjectToken(raw, t, slot.x, slot.key, slot.value, ws);
       }
-      keys.col(t - lo) = slot.key;
-      values.col(t - lo) = slot.value;
+      scratch.keys.col(t - lo) = slot.key;
+      scratch.values.col(t - lo) = slot.value;
     }
     const CachedToken& query = cache[static_cast<size_t>(token % kCacheSlots)];
-    if (absl::Status s = te.AttendToken(query.x, keys.leftCols(count),
-                                        values.leftCols(count),
-                                        model::AttendsCls(token), encoded, &ws);
-        !s.ok()) {
-      return s;
-    }
-    const model::StyleBank& bank = *style->bank;
     if (absl::Status s =
-            model->transformer().DecodeToken(encoded, bank, decoded, &ws);
+            te.AttendToken(query.x, scratch.keys.leftCols(count),
+                           scratch.values.leftCols(count),
+                           model::AttendsCls(token), scratch.encoded, ws);
         !s.ok()) {
       return s;
     }
-    return method == Method::kHard
-               ? model::StyleTransformer::HardSwapToken(decoded, bank, out, &ws)
-               : model::StyleTransformer::SoftSwapToken(decoded, bank, out,
-                                                        &ws);
+    if (absl::Status s = model->transformer().DecodeToken(scratch.encoded, bank,
+                                                          scratch.decoded, ws);
+        !s.ok()) {
+      return s;
+    }
+    return method == Method::kHard ? model::StyleTransformer::HardSwapToken(
+                                         scratch.decoded, bank, out, ws)
+                                   : model::StyleTransformer::SoftSwapToken(
+                                         scratch.decoded, bank, out, ws);
   }
 
   // sigma_s (z - mu_c) / sigma_c + mu_s per latent frame (eq. 17).

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cstdint>
 #include <random>
+#include <thread>
 #include <vector>
 
 #include "gestyle/model/autoencoder.h"
@@ -229,6 +230,57 @@ TEST_F(StepperTest, StacksSteppedEqualTheOfflineEncoderAndDecoders) {
       EXPECT_LE(MaxAbsDiff(stepped, *expected), 1e-5f);
     }
   }
+}
+
+// Stacks work in memory shared per thread (StackStepper::Push) and keep only
+// their own columns between pushes: two stacks taking turns, each push on a
+// thread of its own (whose work memory is gone after it), give bit for bit
+// what each gives stepped alone on one thread.
+TEST_F(StepperTest, StacksTakingTurnsOnAnyThreadKeepTheirOwnState) {
+  const Mat a_frames = RandomMat(kInputChannels, 67, 21);
+  const Mat b_frames = RandomMat(kInputChannels, 67, 22);
+  constexpr int kBatch = 8;
+  auto alone = [&](const Mat& frames) {
+    StackStepper enc(model_.encoder().stack(), kBatch);
+    Mat out(kLatentDim, 0);
+    auto take = [&](const ConstMatRef& m) {
+      out.conservativeResize(Eigen::NoChange, out.cols() + m.cols());
+      out.rightCols(m.cols()) = m;
+    };
+    for (Eigen::Index c = 0; c < frames.cols(); c += kBatch) {
+      take(enc.Push(frames.middleCols(
+          c, std::min<Eigen::Index>(kBatch, frames.cols() - c))));
+    }
+    take(enc.Finish());
+    return out;
+  };
+  const Mat a_alone = alone(a_frames);
+  const Mat b_alone = alone(b_frames);
+
+  StackStepper a(model_.encoder().stack(), kBatch);
+  StackStepper b(model_.encoder().stack(), kBatch);
+  Mat a_turns(kLatentDim, 0), b_turns(kLatentDim, 0);
+  auto on_new_thread = [](StackStepper& stack, const Mat& frames,
+                          Eigen::Index c, Mat& out) {
+    std::thread([&] {
+      const ConstMatRef m =
+          c < frames.cols()
+              ? stack.Push(frames.middleCols(
+                    c, std::min<Eigen::Index>(kBatch, frames.cols() - c)))
+              : stack.Finish();
+      out.conservativeResize(Eigen::NoChange, out.cols() + m.cols());
+      out.rightCols(m.cols()) = m;
+    }).join();
+  };
+  for (Eigen::Index c = 0; c < a_frames.cols() + kBatch; c += kBatch) {
+    on_new_thread(a, a_frames, c, a_turns);
+    on_new_thread(b, b_frames, c, b_turns);
+  }
+  ASSERT_EQ(a_turns.cols(), a_alone.cols());
+  ASSERT_EQ(b_turns.cols(), b_alone.cols());
+  EXPECT_TRUE(a_turns == a_alone);
+  EXPECT_TRUE(b_turns == b_alone);
+  EXPECT_FALSE(a_alone == b_alone);  // the two streams differ
 }
 
 TEST(TokenStepperTest, SteppedTokensAreTokenizeOfTheWholeSequence) {

@@ -8,6 +8,7 @@
 #include <memory>
 #include <new>
 #include <string>
+#include <thread>
 #include <tuple>
 #include <utility>
 #include <vector>
@@ -580,6 +581,66 @@ TEST_F(StreamSessionTest, ResetStartsAFreshStream) {
   ASSERT_EQ(third.frames.size(), first.frames.size());
   for (size_t n = 0; n < first.frames.size(); ++n) {
     EXPECT_EQ(first.frames[n].hips, third.frames[n].hips) << n;
+  }
+}
+
+// A session keeps only its own state between calls: the layers' and the
+// transfer's scratch is the thread's (StackStepper::Push, TokenTransfer).
+// Two sessions taking turns a message of 8 frames at a time, each message
+// on a thread of its own (whose scratch is gone after it), give bit for bit
+// what each gives streamed alone.
+TEST_F(StreamSessionTest, SessionsTakingTurnsOnAnyThreadEqualEachAlone) {
+  const motion::Motion a = AtRate(content(), 60.0);
+  const motion::Motion b = AtRate(long_content(), 60.0);
+  StreamSession alone_a = MakeSession(Method::kSoft, 0, 60.0);
+  StreamSession alone_b = MakeSession(Method::kSoft, 0, 60.0);
+  const StreamResult expected_a = Stream(alone_a, a);
+  const StreamResult expected_b = Stream(alone_b, b);
+  ASSERT_TRUE(expected_a.finish.ok());
+  ASSERT_TRUE(expected_b.finish.ok());
+
+  StreamSession turns_a = MakeSession(Method::kSoft, 0, 60.0);
+  StreamSession turns_b = MakeSession(Method::kSoft, 0, 60.0);
+  std::vector<Frame> got_a, got_b;
+  int bad_pushes = 0;
+  // Frames [first, first + 8) of `clip`, or the end once they are past it.
+  auto message = [&bad_pushes](StreamSession& s, const motion::Motion& clip,
+                               int first, std::vector<Frame>* out) {
+    std::thread([&] {
+      const int hips = *clip.skeleton.Find("Hips");
+      if (first >= clip.num_frames) {
+        if (!s.Finish().ok()) ++bad_pushes;
+      }
+      for (int f = first; f < std::min(first + 8, clip.num_frames); ++f) {
+        if (!s.Push(motion::FrameRotations(clip, f), clip.translation(f, hips))
+                 .ok()) {
+          ++bad_pushes;
+        }
+      }
+      PopAll(s, out);
+    }).join();
+  };
+  for (int first = 0;; first += 8) {
+    const bool a_left = first < a.num_frames + 8;
+    const bool b_left = first < b.num_frames + 8;
+    if (!a_left && !b_left) break;
+    if (a_left) message(turns_a, a, std::min(first, a.num_frames), &got_a);
+    if (b_left) message(turns_b, b, std::min(first, b.num_frames), &got_b);
+  }
+  EXPECT_EQ(bad_pushes, 0);
+  for (const auto& [got, expected] :
+       {std::pair(&got_a, &expected_a), std::pair(&got_b, &expected_b)}) {
+    ASSERT_EQ(got->size(), expected->frames.size());
+    for (size_t n = 0; n < got->size(); ++n) {
+      const Frame& g = (*got)[n];
+      const Frame& e = expected->frames[n];
+      ASSERT_EQ(g.index, e.index);
+      EXPECT_EQ(g.hips, e.hips) << n;
+      for (size_t j = 0; j < g.rotations.size(); ++j) {
+        ASSERT_EQ(g.rotations[j].coeffs(), e.rotations[j].coeffs())
+            << "frame " << n << ", joint " << j;
+      }
+    }
   }
 }
 

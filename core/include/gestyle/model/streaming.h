@@ -9,7 +9,8 @@
 // computes what ForwardStack computes (the same kernels on the same
 // windows; a GEMM of another width may round the last bit differently), and
 // output i exists as soon as input LastInput(i) has been pushed (or the
-// input has ended), never later. Nothing allocates after construction.
+// input has ended), never later. Nothing allocates after construction but
+// a thread's work memory (StackStepper::Push), once per thread.
 #ifndef GESTYLE_MODEL_STREAMING_H_
 #define GESTYLE_MODEL_STREAMING_H_
 
@@ -68,7 +69,24 @@ class LayerStepper {
   // Sizes of the buffers (the bounded-memory test).
   int64_t buffer_size() const { return buffer_.size() + out_.size(); }
 
+  // Floats of the input buffer (MoveBuffer's work memory).
+  int64_t work_size() const { return buffer_.size(); }
+  // Moves the input buffer's contents (the columns kept between Steps) to
+  // `work`, work_size() floats, which the stepper then works in; null moves
+  // them back into its own buffer. A StackStepper works in memory shared by
+  // every stack on the thread, so that the columns a step writes and reads
+  // are in cache whichever stream's stack runs, and only the few it keeps
+  // are the stream's own (with many streams taking turns, a stream's own
+  // buffers come in from memory at each of its tokens).
+  void MoveBuffer(float* work);
+
  private:
+  // The buffer in use: its own, or the work memory MoveBuffer gave.
+  Eigen::Map<Mat> Buffer() {
+    return Eigen::Map<Mat>(work_ != nullptr ? work_ : buffer_.data(),
+                           buffer_.rows(), buffer_.cols());
+  }
+
   // Padded columns that exist (the lead once an input has arrived, the
   // inputs, the trail after Finish).
   int64_t Available() const;
@@ -77,11 +95,12 @@ class LayerStepper {
   bool Makes(int64_t out) const;
 
   Layer layer_;
-  Mat buffer_;           // padded columns [first_, first_ + size_)
-  int64_t first_ = 0;    // padded index of buffer_ column 0
-  int64_t size_ = 0;     // columns of buffer_ in use
-  int64_t inputs_ = 0;   // input columns pushed
-  int64_t outputs_ = 0;  // outputs made
+  Mat buffer_;             // padded columns [first_, first_ + size_)
+  float* work_ = nullptr;  // MoveBuffer; null: buffer_
+  int64_t first_ = 0;      // padded index of buffer_ column 0
+  int64_t size_ = 0;       // columns of buffer_ in use
+  int64_t inputs_ = 0;     // input columns pushed
+  int64_t outputs_ = 0;    // outputs made
   bool finished_ = false;
   bool stepped_ = true;
   int64_t made_ = 0;
@@ -167,7 +186,9 @@ class StackStepper {
 
   // Pushes columns (stack[0].in_channels x n, 1 <= n <= max_push) through
   // every layer; returns the stack outputs this made (possibly none), valid
-  // until the next call.
+  // until the next call. The layers work in this thread's work memory
+  // (LayerStepper::MoveBuffer), which the first call on a thread, or on a
+  // larger stack, allocates.
   ConstMatRef Push(const ConstMatRef& columns);
   // Ends the input; returns every remaining output.
   ConstMatRef Finish();
@@ -177,7 +198,12 @@ class StackStepper {
   int64_t buffer_size() const;
 
  private:
+  // Moves every layer's buffer into this thread's work memory for the
+  // scope, and back after it.
+  class InWorkMemory;
+
   std::vector<LayerStepper> layers_;
+  int64_t work_size_ = 0;  // floats of work memory the layers use
 };
 
 }  // namespace gestyle::model

@@ -75,8 +75,12 @@ absl::Status SwapClipTokens(const model::StyleTransformer& transformer,
                             int lookahead_tokens, model::MatRef out,
                             model::Mat* weights = nullptr);
 
-// Holds the scratch for one caller (one stream, or one offline run); never
-// allocates in Transfer. Not thread-safe; cheap to create.
+// Holds the state of one caller (one stream, or one offline run): the
+// transformer's projections of the band's tokens. The soft and hard swaps'
+// scratch is the thread's, shared by every TokenTransfer on it, so that it
+// is in cache for whichever stream runs; Transfer allocates only when its
+// thread has not yet served a style bank as large. Not thread-safe; cheap
+// to create.
 class TokenTransfer {
  public:
   // CheckTransferArguments' and CheckStrength's errors; InvalidArgument when
