@@ -22,10 +22,9 @@ using model::kTokenLatents;
 
 // Per-token TE state (ProjectToken) of one content token, kept between calls:
 // consecutive tokens share all but one band member, so each token is
-// projected once instead of once per query that attends it.
-// Inline and line-aligned, in the order a query reads them: a slot is 17
-// cache lines of one block, not four vectors of the heap (each straddling
-// an extra line).
+// projected once instead of once per query that attends it. Inline, in the
+// order a query reads them, in a line-aligned slot: 17 cache lines of one
+// block, not four vectors on the heap (each straddling an extra line).
 using TokenVec = Eigen::Matrix<float, kTokenDim, 1>;
 struct alignas(64) CachedToken {
   int64_t index = -1;
