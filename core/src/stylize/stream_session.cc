@@ -776,10 +776,14 @@ absl::Status StreamSession::Push(
   // matrix), then, only for a refused frame, the joint to name.
   const QuaternionColumns q(local_rotations.data()->coeffs().data(), 4,
                             input_joints);
+  // The square roots over the whole row at once (the same bits as
+  // colwise().norm(), whose roots are one at a time), and no separate
+  // finiteness pass: a non-finite coefficient makes its norm inf or NaN,
+  // which fails the tolerance.
   auto norms = Eigen::Map<Eigen::RowVectorXd>(st.in_norms.data(), input_joints);
-  const bool finite = q.allFinite();
-  if (finite) norms = q.colwise().norm();
-  if (!finite || !((norms.array() - 1.0).abs() < kUnitTolerance).all()) {
+  norms = q.colwise().squaredNorm();
+  norms = norms.array().sqrt();
+  if (!((norms.array() - 1.0).abs() < kUnitTolerance).all()) {
     for (int j = 0; j < input_joints; ++j) {
       if (!q.col(j).allFinite()) {
         return absl::InvalidArgumentError(absl::StrFormat(
