@@ -255,8 +255,9 @@ float* ThreadWorkMemory(int64_t floats) {
 
 class StackStepper::InWorkMemory {
  public:
-  InWorkMemory(std::vector<LayerStepper>& layers, int64_t floats)
-      : layers_(layers) {
+  explicit InWorkMemory(std::vector<LayerStepper>& layers) : layers_(layers) {
+    int64_t floats = 0;
+    for (const LayerStepper& l : layers_) floats += l.work_size();
     float* work = ThreadWorkMemory(floats);
     for (LayerStepper& l : layers_) {
       l.MoveBuffer(work);
@@ -280,7 +281,6 @@ StackStepper::StackStepper(absl::Span<const Layer> stack, int64_t max_push) {
     layers_.emplace_back(stack[i], max_push,
                          /*feeds_next=*/i + 1 < stack.size());
     max_push = layers_.back().max_step();
-    work_size_ += layers_.back().work_size();
   }
 }
 
@@ -295,7 +295,7 @@ int64_t StackStepper::LastInput(int64_t out) const {
 // input makes nothing (its Step already made all it could), but stepping it
 // clears what it made last time.
 ConstMatRef StackStepper::Push(const ConstMatRef& columns) {
-  const InWorkMemory in_work_memory(layers_, work_size_);
+  const InWorkMemory in_work_memory(layers_);
   layers_[0].Push(columns);
   for (size_t i = 0; i < layers_.size(); ++i) {
     layers_[i].StepInto(i + 1 < layers_.size() ? &layers_[i + 1] : nullptr);
@@ -304,7 +304,7 @@ ConstMatRef StackStepper::Push(const ConstMatRef& columns) {
 }
 
 ConstMatRef StackStepper::Finish() {
-  const InWorkMemory in_work_memory(layers_, work_size_);
+  const InWorkMemory in_work_memory(layers_);
   for (size_t i = 0; i < layers_.size(); ++i) {
     layers_[i].Finish();
     layers_[i].StepInto(i + 1 < layers_.size() ? &layers_[i + 1] : nullptr);

@@ -203,7 +203,6 @@ class StackStepper {
   class InWorkMemory;
 
   std::vector<LayerStepper> layers_;
-  int64_t work_size_ = 0;  // floats of work memory the layers use
 };
 
 }  // namespace gestyle::model
