@@ -2,9 +2,11 @@
 
 #include <atomic>
 #include <cstdio>
+#include <string_view>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/string_view.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
 
@@ -13,7 +15,7 @@ namespace {
 
 std::atomic<bool> g_enabled{true};
 
-void AppendJsonString(std::string* out, const std::string& s) {
+void AppendJsonString(std::string* out, std::string_view s) {
   out->push_back('"');
   for (unsigned char c : s) {
     switch (c) {
@@ -37,6 +39,21 @@ void AppendJsonString(std::string* out, const std::string& s) {
   out->push_back('"');
 }
 
+// A string field cut to kMaxLogFieldBytes at a UTF-8 character boundary,
+// with how much was left out, so that a client's oversized value (an 8 MiB
+// request id, issue 29 item 4) cannot make a log line of its size.
+void AppendField(std::string* out, const std::string& s) {
+  if (s.size() <= kMaxLogFieldBytes) {
+    AppendJsonString(out, s);
+    return;
+  }
+  size_t cut = kMaxLogFieldBytes;
+  // Back off continuation bytes (10xxxxxx) so a character is never split.
+  while (cut > 0 && (static_cast<unsigned char>(s[cut]) & 0xC0) == 0x80) --cut;
+  AppendJsonString(out, absl::StrCat(absl::string_view(s).substr(0, cut),
+                                     "...(", s.size(), " bytes)"));
+}
+
 }  // namespace
 
 void SetLogEnabled(bool enabled) { g_enabled = enabled; }
@@ -44,8 +61,16 @@ void SetLogEnabled(bool enabled) { g_enabled = enabled; }
 void LogEvent(const char* event,
               std::initializer_list<std::pair<const char*, LogValue>> fields) {
   if (!g_enabled) return;
+  const std::string line = FormatLogLine(absl::Now(), event, fields);
+  // One fwrite per line: lines from different threads never interleave.
+  std::fwrite(line.data(), 1, line.size(), stderr);
+}
+
+std::string FormatLogLine(
+    absl::Time when, const char* event,
+    std::initializer_list<std::pair<const char*, LogValue>> fields) {
   std::string line = "{\"ts\":";
-  AppendJsonString(&line, absl::FormatTime("%Y-%m-%dT%H:%M:%E3SZ", absl::Now(),
+  AppendJsonString(&line, absl::FormatTime("%Y-%m-%dT%H:%M:%E3SZ", when,
                                            absl::UTCTimeZone()));
   line += ",\"event\":";
   AppendJsonString(&line, event);
@@ -54,7 +79,7 @@ void LogEvent(const char* event,
     AppendJsonString(&line, key);
     line += ":";
     if (const auto* s = std::get_if<std::string>(&value)) {
-      AppendJsonString(&line, *s);
+      AppendField(&line, *s);
     } else if (const auto* i = std::get_if<int64_t>(&value)) {
       absl::StrAppend(&line, *i);
     } else if (const auto* d = std::get_if<double>(&value)) {
@@ -64,8 +89,7 @@ void LogEvent(const char* event,
     }
   }
   line += "}\n";
-  // One fwrite per line: lines from different threads never interleave.
-  std::fwrite(line.data(), 1, line.size(), stderr);
+  return line;
 }
 
 }  // namespace gestyle::server

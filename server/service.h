@@ -59,6 +59,11 @@ struct ServiceOptions {
   // place of the model work (a busy loop on the thread that would run the
   // model), so that the echo ceiling can be read for a model of any cost.
   double echo_work_us = 0;
+  // Tests only: a pause between a stream deciding to read its next message
+  // and starting the read. It widens the window in which a cancellation
+  // once finished the call and freed the reactor before the read started
+  // (StylizeReactor::StartReadGuarded), so that a test can hit it at will.
+  absl::Duration read_start_delay_for_testing = absl::ZeroDuration();
 };
 
 // Counters a metrics exporter or test can read.

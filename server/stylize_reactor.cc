@@ -6,6 +6,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
 #include "gestyle/model/config.h"
 #include "gestyle/wire/poses.h"
 #include "grpc/grpc.h"
@@ -75,14 +76,45 @@ void StylizeReactor::ReadNext() {
       // Backpressure: OnWriteDone reads on once the output has drained.
       read_paused_ = true;
       return;
+    } else {
+      ++reads_starting_;
     }
   }
   if (finish) {
     Finish(status);
     return;
   }
+  StartReadGuarded();
+}
+
+void StylizeReactor::StartReadGuarded() {
+  // The caller has counted itself in reads_starting_ under mu_: until the read
+  // is started no Finish may be issued (a cancellation arriving in between
+  // would otherwise finish the call, let OnDone delete this reactor, and the
+  // read would then be started on freed memory: issue 29 item 1).
   MarkUnread(&request_);
+  if (const absl::Duration pause =
+          service_->options().read_start_delay_for_testing;
+      pause > absl::ZeroDuration()) {
+    absl::SleepFor(pause);
+  }
   StartRead(&request_);
+  bool finish = false;
+  grpc::Status status;
+  {
+    absl::MutexLock lock(&mu_);
+    --reads_starting_;
+    // A finish requested while the read was being started: issue it now
+    // (the read outstanding then completes with ok = false).
+    if (finish_pending_ && !finished_ && !write_in_flight_ && !task_running_ &&
+        reads_starting_ == 0) {
+      finished_ = true;
+      finish = true;
+      status = final_status_;
+      sent_status_ = status;
+    }
+  }
+  if (finish) Finish(status);
 }
 
 void StylizeReactor::OnReadDone(bool ok) {
@@ -493,7 +525,8 @@ void StylizeReactor::OnWriteDone(bool ok) {
       to_start = BeginWriteLocked();
     } else {
       write_in_flight_ = false;
-      if (finish_pending_ && !finished_ && !task_running_) {
+      if (finish_pending_ && !finished_ && !task_running_ &&
+          reads_starting_ == 0) {
         finished_ = true;
         finish = true;
         status = final_status_;
@@ -504,16 +537,14 @@ void StylizeReactor::OnWriteDone(bool ok) {
         unsent_bytes_ <= service_->options().max_unsent_bytes / 2) {
       read_paused_ = false;
       resume_reading = true;
+      ++reads_starting_;
       last_activity_ = absl::Now();
     }
   }
   if (to_start != nullptr) StartWrite(to_start);
   if (finish) Finish(status);
-  if (resume_reading) {
-    // No read and no task is outstanding while paused: request_ is free.
-    MarkUnread(&request_);
-    StartRead(&request_);
-  }
+  // No read and no task is outstanding while paused: request_ is free.
+  if (resume_reading) StartReadGuarded();
 }
 
 void StylizeReactor::RequestFinish(const grpc::Status& given) {
@@ -530,7 +561,7 @@ void StylizeReactor::RequestFinish(const grpc::Status& given) {
       final_status_ = status;
       if (!status.ok()) service_->CountError(status.error_code());
     }
-    if (!write_in_flight_ && !task_running_) {
+    if (!write_in_flight_ && !task_running_ && reads_starting_ == 0) {
       finished_ = true;
       finish_now = true;
       final_status = final_status_;

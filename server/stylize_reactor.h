@@ -70,6 +70,10 @@ class StylizeReactor final
   void Enqueue(v1::StylizeResponse response);
   void RequestFinish(const grpc::Status& status);
   void ReadNext();
+  // Starts the read of the next message; the caller has counted itself in
+  // reads_starting_ under mu_, which holds off every Finish until the read
+  // has started.
+  void StartReadGuarded();
   // Queues `task` on the stream pool, recording the queue's depth.
   void Submit(void (StylizeReactor::*task)());
   // Starts the write of writes_.front(); under mu_, with the write then
@@ -129,6 +133,10 @@ class StylizeReactor final
   absl::Time last_write_progress_ ABSL_GUARDED_BY(mu_);
   bool write_in_flight_ ABSL_GUARDED_BY(mu_) = false;
   bool task_running_ ABSL_GUARDED_BY(mu_) = false;
+  // Threads between deciding to read and StartRead returning (a count: the
+  // read it starts may complete, and the next be started, before the first
+  // thread retakes mu_). No Finish while it is above 0.
+  int reads_starting_ ABSL_GUARDED_BY(mu_) = 0;
   bool cancelled_ ABSL_GUARDED_BY(mu_) = false;
   bool finish_pending_ ABSL_GUARDED_BY(mu_) = false;
   bool finished_ ABSL_GUARDED_BY(mu_) = false;

@@ -120,6 +120,7 @@ add_dependencies(gestyle_eval_test gestyle)
 
 # Service tests: an in-process server on a loopback port.
 add_executable(gestyle_server_test
+  server/log_test.cc
   server/metrics_auth_test.cc
   server/service_test.cc
   server/style_registry_test.cc
@@ -181,6 +182,14 @@ if(TARGET gestyle_viewer AND EXISTS /usr/bin/chromium)
   set_tests_properties(viewer_browser_test PROPERTIES
     LABELS viewer TIMEOUT 120
     ENVIRONMENT "GESTYLE_CLI=$<TARGET_FILE:gestyle>;GESTYLE_SOURCE_DIR=${CMAKE_SOURCE_DIR};GESTYLE_VIEWER_DIR=${CMAKE_BINARY_DIR}/viewer;GESTYLE_TEST_OUT=${CMAKE_CURRENT_BINARY_DIR}/viewer")
+  # The drawn joints against the clips' forward kinematics while playing,
+  # and the foot trails; fills the built page itself, no `gestyle` needed.
+  add_test(NAME viewer_motion_test
+           COMMAND ${GESTYLE_NODE} --test --test-reporter=spec
+                   ${CMAKE_CURRENT_SOURCE_DIR}/viewer/viewer_motion.test.mjs)
+  set_tests_properties(viewer_motion_test PROPERTIES
+    LABELS viewer TIMEOUT 120
+    ENVIRONMENT "GESTYLE_SOURCE_DIR=${CMAKE_SOURCE_DIR};GESTYLE_VIEWER_DIR=${CMAKE_BINARY_DIR}/viewer;GESTYLE_TEST_OUT=${CMAKE_CURRENT_BINARY_DIR}/viewer-motion")
 endif()
 
 # The libtorch trainer: parity with the runtime, losses, training runs.

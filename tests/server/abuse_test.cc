@@ -866,5 +866,61 @@ TEST_F(AbuseTest, FiveHundredRegistrationsStayWithinTheBankQuota) {
   std::filesystem::remove_all(dir);
 }
 
+// Issue 29 item 1: twelve streams at once, each with a config of ~1 MB (a
+// skeleton padded with whitespace, so that clearing the read message before
+// the next read takes a while) and each cancelled by its client as soon as
+// the ready message arrives. A cancellation landing between the decision to
+// read on and the read's start used to finish the call, let OnDone delete
+// the reactor, and then start the read on freed memory (SIGSEGV, double
+// free; "stream_end" logged twice). ServiceOptions'
+// read_start_delay_for_testing holds that window open, so that without the
+// guard every stream hits it (under ASan a use-after-free; in a release
+// build, a crash or a stream left counted). Now every stream ends once, the
+// server keeps serving, and no stream is left counted as active.
+TEST_F(AbuseTest, StreamsCancelledAtTheirReadyMessageEndOnce) {
+  ServiceOptions options;
+  options.workers = 2;
+  // The cancellation lands while the next read is being started.
+  options.read_start_delay_for_testing = absl::Milliseconds(20);
+  SetUpServer(options);
+  grpc::ChannelArguments args;
+  args.SetMaxSendMessageSize(-1);
+  v1::StreamConfig config = Config();
+  config.mutable_skeleton_bvh()->append(1 << 20, ' ');
+  constexpr int kStreams = 12;
+  constexpr int kRounds = 4;
+  std::atomic<int> readies{0};
+  for (int round = 0; round < kRounds; ++round) {
+    std::vector<std::thread> clients;
+    for (int i = 0; i < kStreams; ++i) {
+      clients.emplace_back([&] {
+        auto stub = v1::GestyleService::NewStub(grpc::CreateCustomChannel(
+            server_address_, grpc::InsecureChannelCredentials(), args));
+        grpc::ClientContext ctx;
+        ctx.set_deadline(std::chrono::system_clock::now() +
+                         std::chrono::seconds(60));
+        auto stream = stub->Stylize(&ctx);
+        v1::StylizeRequest req;
+        *req.mutable_config() = config;
+        stream->Write(req);
+        v1::StylizeResponse resp;
+        if (stream->Read(&resp) && resp.has_ready()) ++readies;
+        ctx.TryCancel();
+        stream->Finish();
+      });
+    }
+    for (std::thread& t : clients) t.join();
+  }
+  EXPECT_EQ(readies.load(), kStreams * kRounds);
+  // Every cancelled stream is gone (OnDone ran once for each), and the
+  // server still serves a whole stream.
+  for (int i = 0; i < 500 && service_->counters().active_streams.load() != 0;
+       ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_EQ(service_->counters().active_streams.load(), 0);
+  EXPECT_TRUE(HealthyStream());
+}
+
 }  // namespace
 }  // namespace gestyle::server

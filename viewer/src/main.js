@@ -62,6 +62,20 @@ const api = {
   trails() { return viewer ? viewer.trailStyles() : []; },
   // Each motion's own frame index at the current time.
   motionFrames() { return viewer ? viewer.motions.map((m) => viewer.motionFrame(m)) : []; },
+  // What is drawn now, with the clock it was drawn for: per motion, each
+  // joint's sphere as [name, [x, y, z]] in the BVH's joint order, each
+  // bone's ends ({parent, child, from, to}; end sites ENDSITE), all in world
+  // space, and `placement`, the column-major 4x4 that puts the motion's own
+  // coordinates in the scene.
+  jointWorldPositions() {
+    return viewer
+      ? { time: viewer.time, playing: viewer.playing, motions: viewer.drawnPose() }
+      : null;
+  },
+  // Per motion: the foot joints that get trails and contact marks, whether
+  // those are shown, each joint's contact (0/1) per frame, the end of each
+  // trail in world space (null while empty) and the joints marked now.
+  feet() { return viewer ? viewer.footState() : []; },
   play() { if (viewer) viewer.play(); },
   pause() { if (viewer) viewer.pause(); },
   seek(frame) { if (viewer) viewer.seekFrame(Number(frame)); },

@@ -120,11 +120,65 @@ export function isGroundProjection(root, bones, pose) {
   return rootY - floor <= 0.05 * height && childY - rootY >= 0.25 * height && feet;
 }
 
+// The foot joints, left then right per part: the ankle (or foot) and the
+// toes, from the page's mapping (Foot_*, Toes_*) or else by name. Where a
+// rig has ankles its "foot" joints are the toes (SMPL's left_ankle,
+// left_foot); a part found on neither side, or the same joint twice, is
+// left out.
+export function feetOf(model, joints) {
+  const pairs = [
+    mappedPair(model, 'Foot_L', 'Foot_R'),
+    mappedPair(model, 'Toes_L', 'Toes_R'),
+  ];
+  if (!pairs[0] && !pairs[1]) {
+    const ankle = findPair(joints, 'ankle');
+    pairs[0] = ankle || findPair(joints, 'foot');
+    pairs[1] = findPair(joints, 'toe') || (ankle ? findPair(joints, 'foot') : null);
+  }
+  const feet = [];
+  for (const pair of pairs) {
+    if (!pair) continue;
+    for (const bone of [pair.L, pair.R]) {
+      if (!feet.includes(bone)) feet.push(bone);
+    }
+  }
+  return feet;
+}
+
+// Foot contact, as fractions of the figure's height (3 cm and 25 cm/s for
+// a 1.7 m figure), so that clips in metres and in centimetres read alike.
+export const CONTACT_HEIGHT = 0.018;
+export const CONTACT_SPEED = 0.15;
+
+// Per frame, 1 where the joint whose world positions are `path` (x, y, z
+// per frame, Y up) touches the floor: no higher than its own 5th-percentile
+// height over the clip plus CONTACT_HEIGHT * `height`, and moving
+// horizontally (central difference; one-sided at the ends) slower than
+// CONTACT_SPEED * `height` per second.
+export function contactsOf(path, fps, height) {
+  const n = path.length / 3;
+  const out = new Uint8Array(n);
+  if (n === 0) return out;
+  const ys = new Float64Array(n);
+  for (let f = 0; f < n; ++f) ys[f] = path[3 * f + 1];
+  ys.sort();
+  const low = ys[Math.floor(0.05 * (n - 1))] + CONTACT_HEIGHT * height;
+  const slow = CONTACT_SPEED * height;
+  for (let f = 0; f < n; ++f) {
+    const a = Math.max(0, f - 1);
+    const b = Math.min(n - 1, f + 1);
+    const dt = b > a ? (b - a) / fps : Infinity;
+    const speed = Math.hypot(path[3 * b] - path[3 * a], path[3 * b + 2] - path[3 * a + 2]) / dt;
+    out[f] = path[3 * f + 1] <= low && speed < slow ? 1 : 0;
+  }
+  return out;
+}
+
 export class Motion {
   // Throws an Error naming `name` when the text is not a BVH that BVHLoader
   // reads consistently. `mapping`: the rig's model joints as the page maps
-  // them (see modelJointsOf); without it the hands and shoulders are found
-  // by their names.
+  // them (see modelJointsOf); without it the hands, shoulders and feet are
+  // found by their names.
   constructor(name, text, mapping = null) {
     this.name = name;
     const { result, errors } = parseQuietly(text);
@@ -183,7 +237,9 @@ export class Motion {
         if (this.shoulders) break;
       }
     }
-    this._q0 = new Quaternion();
+    this.feet = feetOf(this.model, this.joints);
+    // Quaternion.slerpFlat writes into array slots, not a Quaternion.
+    this._slerp = new Float64Array(4);
   }
 
   // Poses the bones at frame `f` (fractional frames interpolate: lerp for
@@ -205,8 +261,8 @@ export class Motion {
       if (a === 0) {
         bone.quaternion.fromArray(q, 4 * i0);
       } else {
-        Quaternion.slerpFlat(this._q0, 0, q, 4 * i0, q, 4 * i1, a);
-        bone.quaternion.copy(this._q0);
+        Quaternion.slerpFlat(this._slerp, 0, q, 4 * i0, q, 4 * i1, a);
+        bone.quaternion.fromArray(this._slerp);
       }
     }
   }
@@ -218,6 +274,7 @@ export class Motion {
     const v = new Vector3();
     const n = Math.max(this.frames, 1);
     this.handPaths = this.hands.map(() => new Float32Array(3 * n));
+    this.footPaths = this.feet.map(() => new Float32Array(3 * n));
     this.samples = [];  // every joint at every frame, for the layout
     const stride = Math.max(1, Math.floor(this.frames / 600));
     for (let f = 0; f < n; ++f) {
@@ -226,6 +283,10 @@ export class Motion {
       this.hands.forEach((bone, k) => {
         bone.getWorldPosition(v);
         v.toArray(this.handPaths[k], 3 * f);
+      });
+      this.feet.forEach((bone, k) => {
+        bone.getWorldPosition(v);
+        v.toArray(this.footPaths[k], 3 * f);
       });
       if (f % stride === 0 || f === n - 1) {
         for (const bone of this.bones) {

@@ -1,8 +1,8 @@
 // The scene: motions side by side on a floor grid, played on one clock.
 import {
-  AmbientLight, BufferAttribute, BufferGeometry, Color, DirectionalLight,
+  AmbientLight, BufferAttribute, BufferGeometry, Color, DirectionalLight, DoubleSide,
   Group, HemisphereLight, InstancedMesh, LineBasicMaterial, LineSegments, Matrix4,
-  MeshStandardMaterial, PerspectiveCamera, Scene,
+  MeshBasicMaterial, MeshStandardMaterial, PerspectiveCamera, RingGeometry, Scene,
   SphereGeometry, Vector3, WebGLRenderer, GridHelper,
 } from 'three';
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
@@ -10,6 +10,7 @@ import { LineMaterial } from 'three/examples/jsm/lines/LineMaterial.js';
 import { LineSegments2 } from 'three/examples/jsm/lines/LineSegments2.js';
 import { LineSegmentsGeometry } from 'three/examples/jsm/lines/LineSegmentsGeometry.js';
 import { CSS2DObject, CSS2DRenderer } from 'three/examples/jsm/renderers/CSS2DRenderer.js';
+import { contactsOf } from './motion.js';
 
 // Same order as the SVG plot of `gestyle view --plot`, so a clip has one
 // colour in both.
@@ -24,6 +25,13 @@ const TRAIL_SECONDS = 1.0;
 // whole clip thinner and half transparent, so both read at a glance.
 const TRAIL_RECENT = { width: 5, opacity: 1 };
 const TRAIL_FULL = { width: 2, opacity: 0.7 };
+// Foot and toe trails: only the recent path, thinner than the hands', so
+// steps read without hiding the legs. Contact marks are rings on the floor
+// under each foot joint that touches it (see contactsOf), sized as
+// fractions of the scene's height.
+const FOOT_TRAIL_SECONDS = 1.5;
+const FOOT_TRAIL = { width: 3, opacity: 0.85 };
+const MARK_RADII = [0.018, 0.032];
 
 // What a motion is in the `gestyle view` call, as the page says it.
 export const ROLES = Object.freeze({
@@ -156,6 +164,8 @@ export class Viewer {
     const n = this.motions.length;
     const radius = 0.012 * height;
     const sphere = new SphereGeometry(radius, 12, 8);
+    const ring = new RingGeometry(MARK_RADII[0] * height, MARK_RADII[1] * height, 24)
+      .rotateX(-Math.PI / 2);
     this.motions.forEach((m, i) => {
       m.color = new Color(PALETTE[i % PALETTE.length]);
       m.outer.position.x = (i - (n - 1) / 2) * spacing;
@@ -184,6 +194,22 @@ export class Viewer {
         m.inner.add(full, recent);
         return { full, recent, segments, span };
       });
+      // Judged against the figure's own height, not the tallest one's.
+      const own = m.bounds.yMax - m.bounds.yMin || height;
+      m.footTrails = m.footPaths.map((path, k) => {
+        const shade = m.color.clone().offsetHSL(0, -0.15, k % 2 === 0 ? 0.16 : -0.06);
+        const span = Math.max(1, Math.round(FOOT_TRAIL_SECONDS * m.fps));
+        const recent = trailLine(new Float32Array(6 * span), shade, FOOT_TRAIL);
+        m.inner.add(recent);
+        return { recent, segments: segmentsOf(path), span, contacts: contactsOf(path, m.fps, own) };
+      });
+      m.marks = new InstancedMesh(ring, new MeshBasicMaterial({
+        color: m.color, transparent: true, opacity: 0.9, side: DoubleSide, depthWrite: false,
+      }), Math.max(1, m.feet.length));
+      m.marks.count = 0;
+      m.marks.frustumCulled = false;
+      m.marked = [];  // the foot joints with a ring now
+      this.scene.add(m.marks);
       const tag = el('div', {
         className: m.role ? `gv-label gv-role-${m.role}` : 'gv-label',
       }, m.role
@@ -239,6 +265,8 @@ export class Viewer {
     loop.addEventListener('change', () => { this.loop = loop.checked; });
     const trails = el('input', { type: 'checkbox', checked: true });
     trails.addEventListener('change', () => this.setTrailsVisible(trails.checked));
+    const feet = el('input', { type: 'checkbox', checked: true });
+    feet.addEventListener('change', () => this.setFeetVisible(feet.checked));
     const reset = el('button', { type: 'button', textContent: 'Reset view' });
     reset.addEventListener('click', () => this.resetCamera());
     bar.append(
@@ -246,6 +274,7 @@ export class Viewer {
       el('label', {}, ['speed ', speed]),
       el('label', {}, [loop, ' loop']),
       el('label', {}, [trails, ' hand trails']),
+      el('label', {}, [feet, ' foot trails']),
       reset);
     this.container.append(bar);
     this.bar = bar;
@@ -270,6 +299,7 @@ export class Viewer {
     legend.append(el('div', {
       className: 'gv-legend-note',
       textContent: `Hand trails: the last ${TRAIL_SECONDS} s (thin: whole clip). ` +
+        `Foot trails: the last ${FOOT_TRAIL_SECONDS} s, rings where a foot is planted. ` +
         (grounded.length ? `${grounded.join(', ')}: ground projection, a dot without a bone. ` : '') +
         'Drag to orbit, wheel to zoom, space to play/pause, arrows to step.',
     }));
@@ -287,6 +317,53 @@ export class Viewer {
     return this.motions.map((m) => m.trails.map((t) => ({
       recent: style(t.recent), full: style(t.full),
     })));
+  }
+
+  // Per motion: its foot joints, whether their trails and marks are shown,
+  // each joint's contact per frame, and what is drawn now (the last point
+  // of each trail, in world space, and the joints with a mark).
+  footState() {
+    const v = new Vector3();
+    return this.motions.map((m) => ({
+      joints: m.feet.map((b) => b.name),
+      visible: m.marks.visible,
+      contacts: m.footTrails.map((t) => Array.from(t.contacts)),
+      trailEnds: m.footTrails.map((t) => {
+        const n = t.recent.geometry.instanceCount;
+        if (!(n > 0) || n === Infinity) return null;
+        const a = t.recent.geometry.attributes.instanceStart.data.array;
+        return v.fromArray(a, 6 * n - 3).applyMatrix4(m.inner.matrixWorld).toArray();
+      }),
+      marked: m.marked.map((b) => b.name),
+    }));
+  }
+
+  setFeetVisible(on) {
+    for (const m of this.motions) {
+      for (const t of m.footTrails) t.recent.visible = on;
+      m.marks.visible = on;
+    }
+  }
+
+  // Per motion, what is drawn now in world space: each joint's sphere (in
+  // the BVH's joint order) and each bone's ends, with the transform that
+  // places the motion's own coordinates in the scene. For tests.
+  drawnPose() {
+    const m4 = new Matrix4();
+    const v = new Vector3();
+    return this.motions.map((m) => {
+      const joints = m.joints.map((bone, j) => {
+        m.spheres.getMatrixAt(j, m4);
+        return [bone.name, v.setFromMatrixPosition(m4).toArray()];
+      });
+      const a = m.boneLines.geometry.attributes.position.array;
+      const bones = m.links.map(([child, parent], k) => ({
+        parent: parent.name, child: child.name,
+        from: Array.from(a.subarray(6 * k + 3, 6 * k + 6)),
+        to: Array.from(a.subarray(6 * k, 6 * k + 3)),
+      }));
+      return { joints, bones, placement: m.inner.matrixWorld.toArray() };
+    });
   }
 
   setTrailsVisible(on) {
@@ -363,13 +440,25 @@ export class Viewer {
       });
       bones.needsUpdate = true;
       const end = Math.floor(f + 1e-6);
-      for (const t of m.trails) {
-        const start = Math.max(0, end - t.span);
-        const buffer = t.recent.geometry.attributes.instanceStart.data;
-        buffer.array.set(t.segments.subarray(6 * start, 6 * end));
-        buffer.needsUpdate = true;
-        t.recent.geometry.instanceCount = end - start;
+      for (const trails of [m.trails, m.footTrails]) {
+        for (const t of trails) {
+          const start = Math.max(0, end - t.span);
+          const buffer = t.recent.geometry.attributes.instanceStart.data;
+          buffer.array.set(t.segments.subarray(6 * start, 6 * end));
+          buffer.needsUpdate = true;
+          t.recent.geometry.instanceCount = end - start;
+        }
       }
+      // A ring on the floor under each foot joint in contact at this frame.
+      m.marked.length = 0;
+      m.feet.forEach((bone, k) => {
+        if (!m.footTrails[k].contacts[end]) return;
+        bone.getWorldPosition(v);
+        m.marks.setMatrixAt(m.marked.length, m4.makeTranslation(v.x, this.floor + 0.001 * this.height, v.z));
+        m.marked.push(bone);
+      });
+      m.marks.count = m.marked.length;
+      m.marks.instanceMatrix.needsUpdate = true;
     }
     const frame = this.frame;
     if (Number(this.scrub.value) !== frame) this.scrub.value = String(frame);

@@ -1,0 +1,52 @@
+#include "log.h"
+
+#include <string>
+
+#include "absl/time/time.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "nlohmann/json.hpp"
+
+namespace gestyle::server {
+namespace {
+
+using ::testing::HasSubstr;
+
+// Issue 29 item 4: an 8 MiB request id was logged in full (one 8 MB line).
+// Every string field is cut; the line stays valid JSON and says how long
+// the value was.
+TEST(LogTest, OversizedFieldsAreCutAndTheLineStaysJson) {
+  const std::string huge(8 << 20, 'x');
+  const std::string line =
+      FormatLogLine(absl::UnixEpoch(), "stream_end",
+                    {{"request_id", huge}, {"frames_in", int64_t{3}}});
+  EXPECT_LT(line.size(), 2 * kMaxLogFieldBytes);
+  ASSERT_EQ(line.back(), '\n');
+  const nlohmann::json j = nlohmann::json::parse(line);
+  EXPECT_EQ(j["frames_in"], 3);
+  const std::string id = j["request_id"];
+  EXPECT_THAT(id, HasSubstr("(8388608 bytes)"));
+}
+
+TEST(LogTest, ACutNeverSplitsAUtf8Character) {
+  // 255 ASCII bytes then 2-byte characters: byte 256 is inside one.
+  std::string value(kMaxLogFieldBytes - 1, 'a');
+  for (int i = 0; i < 100; ++i) value += "\xC3\xA9";  // e acute
+  const std::string line =
+      FormatLogLine(absl::UnixEpoch(), "e", {{"name", value}});
+  const nlohmann::json j = nlohmann::json::parse(line);  // valid UTF-8
+  const std::string name = j["name"];
+  EXPECT_EQ(name.substr(0, kMaxLogFieldBytes - 1),
+            std::string(kMaxLogFieldBytes - 1, 'a'));
+  EXPECT_EQ(name[kMaxLogFieldBytes - 1], '.');
+}
+
+TEST(LogTest, ShortFieldsAndControlCharactersAreEscapedNotCut) {
+  const std::string line = FormatLogLine(
+      absl::UnixEpoch(), "e", {{"peer", std::string("a\x1b[2Jb\n")}});
+  EXPECT_THAT(line, HasSubstr("\"peer\":\"a\\u001b[2Jb\\n\""));
+  EXPECT_THAT(line, HasSubstr("\"ts\":\"1970-01-01T00:00:00.000Z\""));
+}
+
+}  // namespace
+}  // namespace gestyle::server
