@@ -1,7 +1,8 @@
 // `gestyle metrics` and `gestyle eval`: the paper's content and style errors
-// for one triple of clips, and the evaluation protocol over a data
-// directory (Tables 1-3 and the reference errors), as JSON, Markdown and an
-// SVG bar chart.
+// and the style judge's verdicts for one result, and the evaluation protocol
+// over a data directory (Tables 1-3, the reference errors and, under the
+// leave-one-content-out library, style recognition), as JSON, Markdown and
+// SVG.
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -26,8 +27,10 @@
 #include "gestyle/eval/metrics.h"
 #include "gestyle/eval/protocol.h"
 #include "gestyle/eval/quality.h"
+#include "gestyle/eval/style_judge.h"
 #include "gestyle/model/model.h"
 #include "gestyle/motion/bvh.h"
+#include "gestyle/motion/dataset_names.h"
 #include "gestyle/progress/progress.h"
 #include "gestyle/stylize/style.h"
 #include "gestyle/stylize/transfer.h"
@@ -143,13 +146,114 @@ void PrintNoStyleError(const eval::Metrics& m) {
   }
 }
 
+// The style judge's verdicts on one result (`gestyle metrics --data`).
+struct ResultJudgement {
+  std::string content;       // held out of the judge's training
+  std::string target_style;  // empty: none given
+  int training_takes = 0;
+  eval::StyleJudgement judgement;
+};
+
+absl::StatusOr<ResultJudgement> JudgeResult(const motion::Motion& result,
+                                            const std::string& data_dir,
+                                            const std::string& content,
+                                            const std::string& target_style) {
+  absl::StatusOr<eval::DataSet> data = eval::ScanDataDir(data_dir);
+  if (!data.ok()) return data.status();
+  absl::StatusOr<std::vector<eval::JudgeSample>> samples =
+      eval::LoadJudgeSamples(eval::GroupClips(data->clips, /*join=*/false));
+  if (!samples.ok()) return samples.status();
+  eval::StyleJudge judge(*std::move(samples));
+  absl::StatusOr<const eval::HeldOutClassifiers*> fitted =
+      judge.ForContent(content);
+  if (!fitted.ok()) {
+    return absl::Status(
+        fitted.status().code(),
+        absl::StrCat(data_dir, ": ", fitted.status().message()));
+  }
+  absl::StatusOr<Eigen::VectorXd> features = eval::ComputeStyleFeatures(result);
+  if (!features.ok()) return features.status();
+  absl::StatusOr<eval::StyleJudgement> judgement =
+      judge.Judge(content, *features);
+  if (!judgement.ok()) return judgement.status();
+  return ResultJudgement{content, target_style,
+                         (*fitted)->full.training_samples(),
+                         *std::move(judgement)};
+}
+
+json ResultJudgementJson(const ResultJudgement& r) {
+  json j;
+  j["definition"] =
+      "leave-one-content-out shrinkage LDA on upper-body joint rotations in "
+      "the body frame (core/include/gestyle/eval/style_judge.h)";
+  j["content"] = r.content;
+  j["target_style"] =
+      r.target_style.empty() ? json(nullptr) : json(r.target_style);
+  j["training_takes"] = r.training_takes;
+  j["classes"] = r.judgement.full.classes;
+  j["chance"] = 1.0 / static_cast<double>(r.judgement.full.classes.size());
+  for (eval::FeatureSet set :
+       {eval::FeatureSet::kFull, eval::FeatureSet::kDynamics}) {
+    const eval::JudgeVerdict& v = r.judgement.verdict(set);
+    json scores = json::object();
+    for (size_t k = 0; k < v.classes.size(); ++k) {
+      scores[v.classes[k]] = v.scores[k];
+    }
+    json one = {{"predicted", v.predicted_style()}, {"scores", scores}};
+    if (!r.target_style.empty()) {
+      one["recognised"] = v.Recognises(r.target_style);
+      one["target_score"] = Optional(v.ScoreOf(r.target_style));
+    }
+    j[Str(eval::FeatureSetName(set))] = one;
+  }
+  return j;
+}
+
+void PrintResultJudgement(const ResultJudgement& r) {
+  const eval::StyleJudgement& j = r.judgement;
+  std::printf(
+      "style judge: shrinkage LDA fitted on %d real takes of contents other "
+      "than '%s', %zu styles (chance %.0f %%)\n",
+      r.training_takes, r.content.c_str(), j.full.classes.size(),
+      100.0 / j.full.classes.size());
+  if (!r.target_style.empty() && !j.full.ScoreOf(r.target_style)) {
+    std::printf("  target style '%s' is not among them\n",
+                r.target_style.c_str());
+  }
+  for (eval::FeatureSet set :
+       {eval::FeatureSet::kFull, eval::FeatureSet::kDynamics}) {
+    const eval::JudgeVerdict& v = j.verdict(set);
+    std::string target;
+    if (!r.target_style.empty()) {
+      target = absl::StrFormat(
+          "; target %s %s (score %s)", r.target_style,
+          v.Recognises(r.target_style) ? "recognised" : "not recognised",
+          v.ScoreOf(r.target_style)
+              ? absl::StrFormat("%.3f", *v.ScoreOf(r.target_style))
+              : std::string("n/a"));
+    }
+    std::printf("  %-9s predicted %s (score %.3f)%s\n",
+                Str(eval::FeatureSetName(set)).c_str(),
+                v.predicted_style().c_str(), v.scores[v.predicted],
+                target.c_str());
+  }
+  std::printf("  scores (posterior)  %8s %8s\n", "full", "dynamics");
+  for (size_t k = 0; k < j.full.classes.size(); ++k) {
+    const std::string& style = j.full.classes[k];
+    std::printf("    %-16s  %8.3f %8.3f%s\n", style.c_str(), j.full.scores[k],
+                j.dynamics.ScoreOf(style).value_or(0.0),
+                style == r.target_style ? "  <- target" : "");
+  }
+}
+
 }  // namespace
 
 int RunMetrics(int argc, char** argv) {
   const options::Command usage(
       "gestyle metrics",
-      "gestyle metrics --content C.bvh --style S.bvh --result R.bvh "
-      "[--definition reference|paper-text] [--trim N] [--json]",
+      "gestyle metrics --result R.bvh [--content C.bvh --style S.bvh] "
+      "[--definition reference|paper-text] [--trim N] [--data DIR "
+      "[--content-name X] [--target-style S]] [--json]",
       {{.name = "content",
         .value_name = "C.bvh",
         .help = "content BVH (any frame rate)"},
@@ -157,28 +261,98 @@ int RunMetrics(int argc, char** argv) {
        {.name = "result", .value_name = "R.bvh", .help = "stylized result BVH"},
        kDefinitionOption,
        kTrimOption,
+       {.name = "data",
+        .value_name = "DIR",
+        .help = "real takes (*_{content}_{style}_{id}.bvh) for the style "
+                "judge: its prediction and per-style scores of the result"},
+       {.name = "content-name",
+        .value_name = "X",
+        .help = "the result's content, left out of the judge's training",
+        .default_value = "the content of --content's file name"},
+       {.name = "target-style",
+        .value_name = "S",
+        .help = "the style the result should show",
+        .default_value = "the style of --style's file name"},
        {.name = "json", .help = "print a JSON object instead of text"}});
   const absl::StatusOr<options::Values> args = usage.ParseArgv(argc, argv);
   if (std::optional<int> done = usage.ExitEarly(args)) return *done;
-  if (!args->positional().empty() || !args->Has("content") ||
-      !args->Has("style") || !args->Has("result")) {
+  const bool paper = args->Has("content") || args->Has("style");
+  const bool judged = args->Has("data");
+  if (!args->positional().empty() || !args->Has("result") ||
+      (paper && !(args->Has("content") && args->Has("style"))) ||
+      (!paper && !judged)) {
     return UsageError(
         absl::InvalidArgumentError(
-            "expected --content, --style and --result, and no positional "
+            "expected --result with --content and --style (the paper's "
+            "errors), --data (the style judge) or both, and no positional "
             "arguments"),
         usage);
   }
+  if (!judged && (args->Has("content-name") || args->Has("target-style"))) {
+    return UsageError(absl::InvalidArgumentError(
+                          "options --content-name and --target-style are for "
+                          "the style judge: give --data"),
+                      usage);
+  }
   absl::StatusOr<eval::MetricOptions> options = MetricOptionsFrom(*args);
   if (!options.ok()) return UsageError(options.status(), usage);
+  std::string content_name, target_style;
+  if (judged) {
+    auto named = [&](const char* role) -> std::optional<motion::ClipName> {
+      return args->Has(role) ? motion::ParseClipName(*args->Get(role))
+                             : std::nullopt;
+    };
+    if (args->Has("content-name")) {
+      content_name = *args->Get("content-name");
+    } else if (std::optional<motion::ClipName> c = named("content")) {
+      content_name = c->content;
+    } else {
+      return UsageError(
+          absl::InvalidArgumentError(
+              "option --data: the judge leaves the result's content out of "
+              "its training; give --content-name (or a --content file named "
+              "*_{content}_{style}_{id}.bvh)"),
+          usage);
+    }
+    if (args->Has("target-style")) {
+      target_style = *args->Get("target-style");
+    } else if (std::optional<motion::ClipName> st = named("style")) {
+      target_style = st->style;
+    }
+  }
+
+  absl::StatusOr<motion::Motion> result =
+      motion::ReadBvhFile(*args->Get("result"));
+  if (!result.ok()) return Fail(result.status());
+  std::optional<ResultJudgement> judgement;
+  if (judged) {
+    absl::StatusOr<ResultJudgement> j =
+        JudgeResult(*result, *args->Get("data"), content_name, target_style);
+    if (!j.ok()) return Fail(j.status());
+    judgement = *std::move(j);
+  }
+  if (!paper) {
+    if (args->Has("json")) {
+      json j;
+      j["files"] = {{"result", *args->Get("result")},
+                    {"data", *args->Get("data")}};
+      j["judge"] = ResultJudgementJson(*judgement);
+      std::cout << j.dump(2) << "\n";
+    } else {
+      PrintResultJudgement(*judgement);
+    }
+    return 0;
+  }
 
   motion::Motion clips[3];
-  const char* roles[] = {"content", "style", "result"};
-  for (int k = 0; k < 3; ++k) {
+  const char* roles[] = {"content", "style"};
+  for (int k = 0; k < 2; ++k) {
     absl::StatusOr<motion::Motion> m =
         motion::ReadBvhFile(*args->Get(roles[k]));
     if (!m.ok()) return Fail(m.status());
     clips[k] = *std::move(m);
   }
+  clips[2] = *std::move(result);
   absl::StatusOr<eval::Metrics> metrics =
       eval::ComputeMetrics(clips[0], clips[1], clips[2], *options);
   if (!metrics.ok()) return Fail(metrics.status());
@@ -205,6 +379,10 @@ int RunMetrics(int argc, char** argv) {
     j["files"] = {{"content", *args->Get("content")},
                   {"style", *args->Get("style")},
                   {"result", *args->Get("result")}};
+    if (judgement) {
+      j["files"]["data"] = *args->Get("data");
+      j["judge"] = ResultJudgementJson(*judgement);
+    }
     j["units"] = {
         {"content", Str(eval::kContentErrorUnit)},
         {"style", Str(style_unit)},
@@ -260,6 +438,7 @@ int RunMetrics(int argc, char** argv) {
                      " style windows; a smaller trim than the tables' ",
                      metrics->trim, ", not comparable with them"));
   }
+  if (judgement) PrintResultJudgement(*judgement);
   return 0;
 }
 
@@ -365,6 +544,7 @@ json ReportJson(const eval::EvalReport& report, const model::Model& model,
   j["style_library"] = Str(eval::StyleLibraryName(report.style_library));
   j["contents"] = report.contents;
   j["strengths"] = report.strengths;
+  j["lookahead"] = report.lookahead_tokens;
   j["model"] = {{"source", source.model},
                 {"id", report.model_id},
                 {"provenance", model.metadata().provenance},
@@ -535,6 +715,7 @@ std::string ReportMarkdown(const eval::EvalReport& report, const Source& source,
       report.clips, " clips",
       report.join ? ", joined per content and style" : "", "; contents ",
       absl::StrJoin(report.contents, ", "),
+      absl::StrFormat("; lookahead %d", report.lookahead_tokens),
       report.library
           ? ""
           : absl::StrFormat("; strength %g", report.strengths.front()),
@@ -768,6 +949,92 @@ json RowTableJson(const eval::RowTable& t) {
   return j;
 }
 
+json RecognitionJson(const eval::Recognition& r) {
+  return {{"recognised", r.recognised},
+          {"judged", r.judged},
+          {"fraction", Optional(r.Fraction())}};
+}
+
+json RecognitionTableJson(const eval::RecognitionTable& t) {
+  json by_style = json::object();
+  for (const auto& [style, r] : t.by_style)
+    by_style[style] = RecognitionJson(r);
+  json confusion = json::object();
+  for (const auto& [target, row] : t.confusion) {
+    json predicted = json::object();
+    for (const auto& [style, n] : row) predicted[style] = n;
+    confusion[target] = predicted;
+  }
+  return {{"overall", RecognitionJson(t.overall)},
+          {"seen", RecognitionJson(t.seen)},
+          {"held_out", RecognitionJson(t.held_out)},
+          {"by_style", by_style},
+          {"confusion", confusion},
+          {"top_prediction",
+           {{"style",
+             t.top_prediction.empty() ? json(nullptr) : json(t.top_prediction)},
+            {"count", t.top_prediction_count}}}};
+}
+
+json VerdictJson(const eval::JudgeVerdict& v, const std::string& target) {
+  return {{"predicted", v.predicted_style()},
+          {"predicted_score", v.scores[v.predicted]},
+          {"target_score", Optional(v.ScoreOf(target))},
+          {"recognised", v.Recognises(target)}};
+}
+
+json JudgementJson(const std::optional<eval::StyleJudgement>& j,
+                   const std::string& target) {
+  if (!j) return nullptr;
+  return {{"full", VerdictJson(j->full, target)},
+          {"dynamics", VerdictJson(j->dynamics, target)}};
+}
+
+json JudgeReportJson(const eval::JudgeReport& judge) {
+  json j;
+  j["definition"] =
+      "leave-one-content-out shrinkage LDA on upper-body joint rotations in "
+      "the body frame (core/include/gestyle/eval/style_judge.h)";
+  json joints = json::array();
+  for (std::string_view name : eval::JudgeJointNames()) {
+    joints.push_back(Str(name));
+  }
+  j["features"] = {{"joints", joints},
+                   {"posture", eval::kPostureFeatures},
+                   {"dynamics", eval::kDynamicsFeatures},
+                   {"fps", eval::kJudgeFps},
+                   {"step_frames", eval::kDynamicsStepFrames}};
+  j["classes"] = judge.styles;
+  j["chance"] = judge.styles.empty()
+                    ? json(nullptr)
+                    : json(1.0 / static_cast<double>(judge.styles.size()));
+  j["takes"] = judge.takes;
+  j["held_out_styles"] = judge.held_out_styles;
+  json contents = json::array();
+  for (const eval::JudgedContent& c : judge.contents) {
+    contents.push_back(
+        {{"content", c.content},
+         {"training_takes", c.training_takes},
+         {"classes", c.classes},
+         {"shrinkage",
+          {{"full", c.shrinkage_full}, {"dynamics", c.shrinkage_dynamics}}},
+         {"error", c.error.empty() ? json(nullptr) : json(c.error)}});
+  }
+  j["contents"] = contents;
+  json rows = json::array();
+  for (const eval::JudgeRowTable& t : judge.rows) {
+    json r =
+        t.row ? RowIdJson(*t.row) : json{{"name", t.name}, {"kind", "real"}};
+    r["motions"] = t.motions;
+    r["judged"] = t.judged;
+    r["full"] = RecognitionTableJson(t.full);
+    r["dynamics"] = RecognitionTableJson(t.dynamics);
+    rows.push_back(r);
+  }
+  j["rows"] = rows;
+  return j;
+}
+
 json LibraryJson(const eval::LibraryReport& library) {
   json j;
   j["pairs"] = library.pairs.size();
@@ -775,6 +1042,7 @@ json LibraryJson(const eval::LibraryReport& library) {
   for (const eval::RowTable& t : library.rows) rows.push_back(RowTableJson(t));
   j["rows"] = rows;
   j["copying"] = CopyingJson(library.copying);
+  j["style_judge"] = JudgeReportJson(library.judge);
   j["real"] = {
       {"clips", library.real.clips},
       {"rotation_step_p99_deg", Optional(library.real.rotation_step_p99_deg)},
@@ -797,6 +1065,12 @@ json LibraryJson(const eval::LibraryReport& library) {
       rq.push_back(QualityJson(q));
     }
     pj["reference_quality"] = rq;
+    json rj = json::array();
+    for (const std::optional<eval::StyleJudgement>& r :
+         p.reference_judgements) {
+      rj.push_back(JudgementJson(r, p.target_style));
+    }
+    pj["reference_judgements"] = rj;
     json scores = json::array();
     for (const eval::GroundTruthScore& s : p.rows) {
       json sj = RowIdJson(s.row);
@@ -815,6 +1089,7 @@ json LibraryJson(const eval::LibraryReport& library) {
       const std::optional<bool> nearer = eval::NearerLibrary(s);
       sj["nearer_library"] = nearer ? json(*nearer) : json(nullptr);
       sj["quality"] = QualityJson(s.quality);
+      sj["judge"] = JudgementJson(s.judgement, p.target_style);
       scores.push_back(sj);
     }
     pj["rows"] = scores;
@@ -822,6 +1097,117 @@ json LibraryJson(const eval::LibraryReport& library) {
   }
   j["pair_results"] = pairs;
   return j;
+}
+
+// "100 % (108/108)", or "n/a" when nothing was judged.
+std::string RecognitionCell(const eval::Recognition& r) {
+  if (r.judged == 0) return "n/a";
+  return absl::StrFormat("%.0f %% (%d/%d)", 100.0 * *r.Fraction(), r.recognised,
+                         r.judged);
+}
+
+// "4/4 · 3/4" (full · dynamics-only), or "n/a".
+std::string StyleCell(const eval::JudgeRowTable& t, const std::string& style) {
+  auto one = [&](const eval::RecognitionTable& table) {
+    auto it = table.by_style.find(style);
+    if (it == table.by_style.end() || it->second.judged == 0) {
+      return std::string("n/a");
+    }
+    return absl::StrCat(it->second.recognised, "/", it->second.judged);
+  };
+  return absl::StrCat(one(t.full), " · ", one(t.dynamics));
+}
+
+std::string TopPredictionCell(const eval::RecognitionTable& t, int judged) {
+  if (t.top_prediction.empty()) return "n/a";
+  return absl::StrCat(t.top_prediction, " ", t.top_prediction_count, "/",
+                      judged);
+}
+
+std::string JudgeMarkdown(const eval::JudgeReport& judge) {
+  std::string md;
+  const std::string chance =
+      judge.styles.empty()
+          ? std::string("n/a")
+          : absl::StrFormat("1/%d = %.0f %%", judge.styles.size(),
+                            100.0 / judge.styles.size());
+  std::vector<std::string> held_out, seen;
+  for (const std::string& style : judge.styles) {
+    (std::find(judge.held_out_styles.begin(), judge.held_out_styles.end(),
+               style) != judge.held_out_styles.end()
+         ? held_out
+         : seen)
+        .push_back(style);
+  }
+  absl::StrAppend(
+      &md,
+      "\n## Style recognition (leave-one-content-out judge)\n\n"
+      "A classifier fitted on real takes only recognises the style of each "
+      "motion: shrinkage LDA on features of the upper body's joint rotations "
+      "in the body frame (posture: mean and spread of each joint's axes; "
+      "dynamics: angular speed and acceleration), free of bone lengths "
+      "(core/include/gestyle/eval/style_judge.h). A motion of content X is "
+      "judged by the classifier fitted on the real takes of every other "
+      "content, in every style but normal (",
+      judge.takes,
+      " takes in all; classes: ", absl::StrJoin(judge.styles, ", "),
+      "; chance ", chance,
+      "). *Full*: posture and dynamics; *dynamics*: dynamics only, which a "
+      "constant posture offset cannot fool. *Seen* / *held out*: target "
+      "styles the model was trained on / held out of its training (",
+      held_out.empty() ? std::string("none of these styles")
+                       : absl::StrJoin(held_out, ", "),
+      "). The real takes (each counted once) are the ceiling, the unchanged "
+      "content the floor. *Most frequent prediction*: the style the full "
+      "judge gives most often over the row, whatever the target.\n\n"
+      "| Row | full | dynamics | full, seen | full, held out | dynamics, "
+      "seen | dynamics, held out | most frequent prediction |\n"
+      "|---|---|---|---|---|---|---|---|\n");
+  for (const eval::JudgeRowTable& t : judge.rows) {
+    absl::StrAppend(&md, "| ", t.name, " | ", RecognitionCell(t.full.overall),
+                    " | ", RecognitionCell(t.dynamics.overall), " | ",
+                    RecognitionCell(t.full.seen), " | ",
+                    RecognitionCell(t.full.held_out), " | ",
+                    RecognitionCell(t.dynamics.seen), " | ",
+                    RecognitionCell(t.dynamics.held_out), " | ",
+                    TopPredictionCell(t.full, t.judged), " |\n");
+  }
+  int unjudged = 0;
+  for (const eval::JudgeRowTable& t : judge.rows) {
+    unjudged += t.motions - t.judged;
+  }
+  if (unjudged > 0) {
+    absl::StrAppend(&md, "\n", unjudged,
+                    " motion(s) not judged: their content's classifier "
+                    "could not be fitted or lacks their target style.\n");
+  }
+  for (const eval::JudgedContent& c : judge.contents) {
+    if (!c.error.empty()) {
+      absl::StrAppend(&md, "\nContent ", c.content, ": ", c.error, "\n");
+    }
+  }
+  if (!judge.rows.empty() && !judge.styles.empty()) {
+    absl::StrAppend(&md,
+                    "\nRecognised per target style (full · dynamics; "
+                    "recognised/judged).\n\n| Style |");
+    for (const eval::JudgeRowTable& t : judge.rows) {
+      absl::StrAppend(&md, " ", t.name, " |");
+    }
+    absl::StrAppend(&md, "\n|---|");
+    for (size_t k = 0; k < judge.rows.size(); ++k) absl::StrAppend(&md, "---|");
+    absl::StrAppend(&md, "\n");
+    for (const std::vector<std::string>* group : {&seen, &held_out}) {
+      for (const std::string& style : *group) {
+        absl::StrAppend(&md, "| ", style,
+                        group == &held_out ? " (held out)" : "", " |");
+        for (const eval::JudgeRowTable& t : judge.rows) {
+          absl::StrAppend(&md, " ", StyleCell(t, style), " |");
+        }
+        absl::StrAppend(&md, "\n");
+      }
+    }
+  }
+  return md;
 }
 
 std::string LibraryMarkdown(const eval::LibraryReport& library,
@@ -858,6 +1244,7 @@ std::string LibraryMarkdown(const eval::LibraryReport& library,
                     SixFigures(t.reference, t.style), " | ",
                     Counts(t.reference), " | ", Counts(t.style), " |\n");
   }
+  absl::StrAppend(&md, JudgeMarkdown(library.judge));
   absl::StrAppend(
       &md,
       "\nLeak: the result's content error (m) against its content clip and "
@@ -1105,7 +1492,9 @@ int RunEval(int argc, char** argv) {
             .help = "single (one style clip per pair, the paper's protocol) or "
                     "leave-one-content-out (the style is every clip of the "
                     "target style of another content; results are judged "
-                    "against the real performance; --protocol inter)",
+                    "against the real performance and by the style judge, "
+                    "fitted on every styled take of the data's other "
+                    "contents; --protocol inter)",
             .default_value = "single"},
            {.name = "contents",
             .value_name = "LIST",
@@ -1126,6 +1515,11 @@ int RunEval(int argc, char** argv) {
                     "(leave-one-content-out only)"},
            kDefinitionOption,
            kTrimOption,
+           {.name = "lookahead",
+            .value_name = "F",
+            .help = "every stylization's future limit, 0..20 tokens (20: "
+                    "the offline result; 0: the streams' default)",
+            .default_value = "20"},
            {.name = "limit",
             .value_name = "N",
             .help = "evaluate at most N pairs per protocol"},
@@ -1287,6 +1681,10 @@ int RunEval(int argc, char** argv) {
       args->GetInt("limit", 0, 0, std::numeric_limits<int>::max());
   if (!limit.ok()) return UsageError(limit.status(), usage);
   options.limit = static_cast<int>(*limit);
+  absl::StatusOr<int64_t> lookahead =
+      args->GetInt("lookahead", model::kMaxLookahead, 0, model::kMaxLookahead);
+  if (!lookahead.ok()) return UsageError(lookahead.status(), usage);
+  options.lookahead_tokens = static_cast<int>(*lookahead);
 
   bool usage_error = false;
   absl::StatusOr<model::Model> model = LoadModel(*args, &usage_error);

@@ -20,6 +20,7 @@ add_library(gestyle_core
   src/model/kernels_avx512.cc
   src/model/layers.cc
   src/model/model.cc
+  src/model/style_code.cc
   src/model/safetensors.cc
   src/model/streaming.cc
   src/model/tokens.cc
@@ -33,6 +34,7 @@ add_library(gestyle_core
   src/eval/metrics.cc
   src/eval/protocol.cc
   src/eval/quality.cc
+  src/eval/style_judge.cc
 )
 # The one file with AVX-512 code (kernels.h: chosen at run time, the build's
 # baseline stays GESTYLE_ARCH_FLAGS).

@@ -626,6 +626,10 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::DeleteStyle(
                      absl::StrCat("style '", QuoteId(request->style_id()),
                                   "' is not registered")));
   } else {
+    // An audit line for every change to the style bank.
+    LogEvent("style_deleted", {{"style", *id},
+                               {"as", request->style_id()},
+                               {"peer", context->peer()}});
     reactor->Finish(grpc::Status::OK);
   }
   return reactor;

@@ -16,6 +16,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
 #include "gestyle/motion/bvh.h"
@@ -154,6 +155,32 @@ absl::Status CheckStyleName(absl::string_view name, absl::string_view field) {
   }
   if (!IsValidUtf8(name)) {
     return absl::InvalidArgumentError(absl::StrCat(field, ": not valid UTF-8"));
+  }
+  // Names are printed by clients and logged: control characters (C0, DEL,
+  // C1) and bidirectional overrides would reach a terminal raw (issue 29
+  // item 9: ESC, BEL, CR, NUL, bidi accepted and echoed by `styles list`).
+  for (size_t i = 0; i < name.size();) {
+    const unsigned char b = static_cast<unsigned char>(name[i]);
+    const int len = b < 0x80 ? 1 : b < 0xE0 ? 2 : b < 0xF0 ? 3 : 4;
+    uint32_t cp = len == 1   ? b
+                  : len == 2 ? b & 0x1Fu
+                  : len == 3 ? b & 0x0Fu
+                             : b & 0x07u;
+    for (int k = 1; k < len; ++k) {
+      cp = (cp << 6) | (static_cast<unsigned char>(name[i + k]) & 0x3Fu);
+    }
+    const bool control = cp < 0x20 || (cp >= 0x7F && cp <= 0x9F);
+    const bool bidi = cp == 0x061C || cp == 0x200E || cp == 0x200F ||
+                      (cp >= 0x202A && cp <= 0x202E) ||
+                      (cp >= 0x2066 && cp <= 0x2069);
+    if (control || bidi) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "%s: character U+%04X at byte %d is a %s; names are printable "
+          "text",
+          field, cp, i,
+          control ? "control character" : "bidirectional formatting mark"));
+    }
+    i += static_cast<size_t>(len);
   }
   if (IsStyleId(name)) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -300,6 +327,11 @@ absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
   for (const Candidate& c : candidates) digests.push_back(c.digest);
   const std::string id = StyleIdOf(model_->id(), digests);
   std::string previous_name;  // of the entry, when there is one
+  bool pinned = false;        // from --styles-dir: its name is fixed
+  {
+    absl::MutexLock lock(&disk_mu_);
+    pinned = pinned_.contains(id);
+  }
   {
     absl::ReleasableMutexLock lock(&mu_);
     if (name_is_default && !name.empty()) {
@@ -320,6 +352,16 @@ absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
     }
     auto it = entries_.find(id);
     if (it != entries_.end()) previous_name = it->second.record.name;
+    // Clients rely on the operator's names (issue 29 items 7 and 12: a
+    // registration renamed a preloaded style and the README's example
+    // stopped resolving).
+    if (pinned && !name.empty() && !previous_name.empty() &&
+        name != previous_name) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "name: style ", id, " is '", previous_name,
+          "' from the server's --styles-dir, whose names are fixed; "
+          "register other clips to make a style of your own"));
+    }
     if (it != entries_.end() && it->second.style != nullptr) {
       ++stats_.hits;
       Registered existing{it->second.record, false, false, ""};
@@ -712,6 +754,15 @@ std::vector<StyleRecord> StyleRegistry::ListPage(
 absl::StatusOr<bool> StyleRegistry::Delete(const std::string& id) {
   // The id becomes a file name below: nothing but a well-formed id may pass.
   if (absl::Status s = CheckStyleId(id, "style_id"); !s.ok()) return s;
+  {
+    absl::MutexLock lock(&disk_mu_);
+    if (pinned_.contains(id)) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "style_id: style ", id,
+          " comes from the server's --styles-dir and is read-only; the "
+          "operator removes it from that directory"));
+    }
+  }
   bool found = false;
   {
     absl::MutexLock lock(&mu_);

@@ -102,7 +102,8 @@ class StyleRegistry {
   // ResourceExhausted when the clips exceed max_clip_bytes in all; NotFound
   // naming a composed id or name that is not registered.
   // With `name_is_default` the name applies only to a new style, and only
-  // when it is free (RegisterStyleRequest.Header.name_is_default).
+  // when it is free (RegisterStyleRequest.Header.name_is_default). A style of
+  // RegisterDirectory keeps its name: another one is FailedPrecondition.
   absl::StatusOr<Registered> Register(
       const std::string& name, absl::Span<const ClipView> clips,
       absl::Span<const std::string> compose_style_ids = {},
@@ -158,7 +159,8 @@ class StyleRegistry {
   // Removes the style from memory and the bank directory (its manifest, and
   // the clips no other stored style uses); false when it was not registered.
   // InvalidArgument for anything but a well-formed id (style_id.h), before any
-  // file is touched.
+  // file is touched; FailedPrecondition for a style of RegisterDirectory (the
+  // operator's --styles-dir is read-only to clients).
   absl::StatusOr<bool> Delete(const std::string& id);
 
   RegistryStats stats();

@@ -49,6 +49,7 @@ gestyle_test(gestyle_model_test
   core/model/model_test.cc
   core/model/safetensors_test.cc
   core/model/streaming_test.cc
+  core/model/style_code_test.cc
   core/model/tokens_test.cc
   core/model/transformer_test.cc
 )
@@ -112,6 +113,7 @@ gestyle_test(gestyle_eval_test
   core/eval/metrics_test.cc
   core/eval/protocol_test.cc
   core/eval/quality_test.cc
+  core/eval/style_judge_test.cc
 )
 target_link_libraries(gestyle_eval_test PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(gestyle_eval_test PRIVATE

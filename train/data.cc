@@ -81,6 +81,11 @@ absl::StatusOr<std::vector<std::string>> ListBvhFiles(const std::string& dir) {
   return out;
 }
 
+std::string ContentKey(const motion::ClipName& name) {
+  if (name.prefix == motion::kDatasetPrefix) return name.content;
+  return absl::StrCat(name.prefix, ":", name.content);
+}
+
 absl::StatusOr<DataSet> LoadDataSet(const std::vector<std::string>& files,
                                     const DataFilter& filter) {
   struct Entry {
@@ -93,11 +98,19 @@ absl::StatusOr<DataSet> LoadDataSet(const std::vector<std::string>& files,
   for (const std::string& path : files) {
     const std::string base = std::filesystem::path(path).filename().string();
     std::optional<motion::ClipName> name = motion::ParseClipName(base);
-    if (!name.has_value() || name->prefix != motion::kDatasetPrefix) {
+    if (!name.has_value() || (name->prefix != motion::kDatasetPrefix &&
+                              name->prefix != kSecondDatasetPrefix)) {
       out.skipped.push_back({base, kSkipUnnamed});
     } else if (std::binary_search(filter.holdout_styles.begin(),
                                   filter.holdout_styles.end(), name->style)) {
       out.skipped.push_back({base, kSkipHeldOut});
+    } else if (std::binary_search(filter.holdout_contents.begin(),
+                                  filter.holdout_contents.end(),
+                                  name->content) ||
+               std::binary_search(filter.holdout_contents.begin(),
+                                  filter.holdout_contents.end(),
+                                  ContentKey(*name))) {
+      out.skipped.push_back({base, kSkipHeldOutContent});
     } else if (filter.gestures_only &&
                !motion::IsGestureContent(name->content)) {
       out.skipped.push_back({base, kSkipNotGesture});

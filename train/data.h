@@ -37,6 +37,7 @@ struct SkippedFile {
 inline constexpr char kSkipUnnamed[] =
     "not named dataset-1_{content}_{style}_{id}.bvh";
 inline constexpr char kSkipHeldOut[] = "held-out style";
+inline constexpr char kSkipHeldOutContent[] = "held-out content";
 inline constexpr char kSkipNotGesture[] = "not a gesture";
 inline constexpr char kSkipShort[] = "too short for the model";
 
@@ -50,7 +51,18 @@ struct DataSet {
 struct DataFilter {
   std::vector<std::string> holdout_styles;  // sorted (ParseStyleList)
   bool gestures_only = false;               // motion::IsGestureContent
+  // Sorted; "content" or "prefix:content" (ContentKey's form).
+  std::vector<std::string> holdout_contents;
 };
+
+// Data sets the trainer reads: dataset 1 and dataset 2 (the same skeleton
+// family and naming).
+inline constexpr std::string_view kSecondDatasetPrefix = "dataset-2";
+
+// A clip's content across data sets: its content for dataset 1's clips,
+// "prefix:content" for another data set's (dataset 2 has a `walk` of its own
+// actors), so that pairs are never formed across data sets.
+std::string ContentKey(const motion::ClipName& name);
 
 // Reads, filters and resamples `files`: a file whose name is not the
 // dataset's (motion::ParseClipName with prefix motion::kDatasetPrefix) is

@@ -120,8 +120,11 @@ absl::Status LoadParameters(const model::TensorFile& file,
     loaded.insert(name);
   }
   for (const auto& [name, tensor] : file.tensors) {
+    // The reference pose and the style code's neutral speeds are the
+    // model file's, not the network's.
     if (absl::StartsWith(name, prefix) &&
-        !absl::StartsWith(name, "reference.") && loaded.count(name) == 0) {
+        !absl::StartsWith(name, "reference.") &&
+        !absl::StartsWith(name, "style_code.") && loaded.count(name) == 0) {
       return absl::InvalidArgumentError(absl::StrCat(
           "model file has tensor '", name, "' that the network lacks"));
     }

@@ -4,6 +4,10 @@
 #include <utility>
 #include <vector>
 
+#include "gestyle/model/config.h"
+#include "gestyle/model/style_code.h"
+#include "gestyle/motion/representation.h"
+
 namespace gestyle::train {
 namespace {
 
@@ -187,6 +191,45 @@ TransformerLosses ComputeContentRecipeLosses(
   return LossesAgainst(net, content_tokens, library, nullptr, &target,
                        supervised_weight, content_first_index, future_limit,
                        switches);
+}
+
+torch::Tensor JointSpeeds(const torch::Tensor& frames, double fps) {
+  TORCH_CHECK(frames.dim() == 3 && frames.size(0) == 1 &&
+                  frames.size(1) == motion::kUpperChannels &&
+                  frames.size(2) >= 2,
+              "JointSpeeds: frames must be [1, 39, T >= 2]");
+  const int64_t t = frames.size(2);
+  const torch::Tensor step =
+      frames.narrow(2, 1, t - 1) - frames.narrow(2, 0, t - 1);
+  return torch::sqrt(
+             step.reshape({motion::kUpperJoints, 3, t - 1}).square().sum(1) +
+             1e-12)
+             .mean(1) *
+         fps;
+}
+
+TransformerLosses ComputeStyleRecipeLosses(
+    GestyleNet& net, const torch::Tensor& content_tokens, int64_t latent_length,
+    int64_t frames, const StyleSide& library, const StyleRecipeTarget& target,
+    int64_t content_first_index, int future_limit, double frame_weight,
+    double stats_weight) {
+  TransformerLosses out;
+  const torch::Tensor swapped = net->TransferTokens(
+      content_tokens, content_first_index, future_limit, library);
+  const torch::Tensor decoded =
+      net->ae->upper(Merge(swapped, latent_length), frames);
+  const torch::Tensor result = target.base + model::kSwapWeight * decoded;
+  out.frame = (result - target.aligned).square().mean();
+  const torch::Tensor r = result.squeeze(0);
+  const torch::Tensor mean = r.mean(1);
+  const torch::Tensor spread =
+      torch::sqrt((r - mean.unsqueeze(1)).square().mean(1) + 1e-12);
+  const torch::Tensor speed = JointSpeeds(result, model::kModelFps);
+  out.stats = (mean - target.mean).square().mean() +
+              (spread - target.std).square().mean() +
+              (0.1 * (speed - target.speed)).square().mean();
+  out.total = frame_weight * out.frame + stats_weight * out.stats;
+  return out;
 }
 
 }  // namespace gestyle::train

@@ -66,7 +66,8 @@ struct LossSwitches {
 // tensor and does not enter `total`.
 struct TransformerLosses {
   torch::Tensor identity, cyclic, structure, appearance;
-  torch::Tensor supervised;  // the content recipe only
+  torch::Tensor supervised;    // the content recipe only
+  torch::Tensor frame, stats;  // the style recipe only
   torch::Tensor total;
 };
 
@@ -103,6 +104,40 @@ TransformerLosses ComputeContentRecipeLosses(
     const StyleSide& library, const torch::Tensor& target,
     int64_t content_first_index, int future_limit, const LossSwitches& switches,
     double supervised_weight);
+
+// What the style recipe scores an output against, all without gradient.
+struct StyleRecipeTarget {
+  // The runtime's output at strength 1 is base + kSwapWeight d, d the
+  // decoded swap (model/style_code.h): base = c + posture + motion -
+  // kSwapWeight c, from the content c and the library's code. [1, 39, T].
+  torch::Tensor base;
+  // The real styled take's frames, frame t the one DTW aligns with content
+  // frame t. [1, 39, T].
+  torch::Tensor aligned;
+  // Over the whole real take: per channel mean and population std [39], per
+  // joint mean speed (rad/s at the model rate) [13].
+  torch::Tensor mean, std, speed;
+};
+
+// The per-joint speed of frames [1, 39, T] (T >= 2): the mean over
+// consecutive frames of each joint's |r(t+1) - r(t)| x fps, [13]; the
+// statistics model::PoolUpperStatistics takes.
+torch::Tensor JointSpeeds(const torch::Tensor& frames, double fps);
+
+// The style recipe (TransformerOptions::Recipe::kStyle): content tokens gc
+// [1, N, 64] of a clip of `frames` frames (`latent_length` latents) against
+// a library (as for the content recipe); d = the upper decoder of the
+// merged swap, out = target.base + kSwapWeight d, and
+//   frame = mean over frames and channels of (out - target.aligned)^2,
+//   stats = mean squared difference of out's per-channel mean and std and
+//           per-joint speed from the real take's (each term a mean over its
+//           entries; speeds in rad/s / 10 so the three are of one size),
+// weighted by `frame_weight` and `stats_weight` into `total`.
+TransformerLosses ComputeStyleRecipeLosses(
+    GestyleNet& net, const torch::Tensor& content_tokens, int64_t latent_length,
+    int64_t frames, const StyleSide& library, const StyleRecipeTarget& target,
+    int64_t content_first_index, int future_limit, double frame_weight,
+    double stats_weight);
 
 }  // namespace gestyle::train
 

@@ -41,6 +41,8 @@ int main(int argc, char** argv) {
   const absl::StatusOr<gestyle::train::TrainSummary> summary =
       parsed->command == Command::kAutoencoder
           ? gestyle::train::TrainAutoencoder(parsed->autoencoder)
+      : parsed->command == Command::kStyleCode
+          ? gestyle::train::AddStyleCode(parsed->style_code)
           : gestyle::train::TrainTransformer(parsed->transformer);
   if (!summary.ok()) {
     std::cerr << "gestyle-train: " << summary.status().message() << "\n";

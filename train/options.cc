@@ -114,6 +114,15 @@ void AddCommon(CommonOptions& c, int default_batch,
                                std::string_view(v.data(), v.size()));
                            return absl::OkStatus();
                          }));
+  specs.push_back(Valued(
+      "holdout-contents", "A,B",
+      "contents left out of training: content, or prefix:content for one "
+      "data set's (dataset-2:walk)",
+      "none", [&c](absl::string_view v) {
+        c.holdout_contents =
+            ParseStyleList(std::string_view(v.data(), v.size()));
+        return absl::OkStatus();
+      }));
   specs.push_back(Valued("log", "LOG.jsonl", "JSON-lines loss log", "",
                          StringOption(&c.log_path)));
   specs.push_back(Valued("checkpoint", "CK", "checkpoint path", "OUT.ckpt",
@@ -196,6 +205,9 @@ constexpr options::Subcommand kCommands[] = {
     {"transformer", nullptr,
      "train the style transformer on a trained auto-encoder: --ae "
      "AE.safetensors --data DIR --out MODEL.safetensors"},
+    {"style-code", nullptr,
+     "add the style code's neutral statistics to a trained model: --model "
+     "MODEL.safetensors --data DIR --out MODEL.safetensors"},
 };
 
 }  // namespace
@@ -267,17 +279,20 @@ absl::StatusOr<ParsedCommandLine> ParseCommandLine(int argc,
                            DoubleOption("zero-offset-probability",
                                         &o.zero_offset_probability, 0.0, 1.0)));
     specs.push_back(Valued(
-        "recipe", "paper|content",
+        "recipe", "paper|content|style",
         "paper: eq. 12 on random pairs; content: style libraries without the "
         "content's gesture plus a supervised term toward the real styled "
-        "performance",
+        "performance; style: the content recipe's samples scored on the "
+        "decoded output with the style code (aligned frames and statistics)",
         "paper", [&o](absl::string_view v) -> absl::Status {
           if (v == "paper") {
             o.recipe = TransformerOptions::Recipe::kPaper;
           } else if (v == "content") {
             o.recipe = TransformerOptions::Recipe::kContent;
+          } else if (v == "style") {
+            o.recipe = TransformerOptions::Recipe::kStyle;
           } else {
-            return Bad("recipe", v, "paper or content");
+            return Bad("recipe", v, "paper, content or style");
           }
           return absl::OkStatus();
         }));
@@ -285,9 +300,24 @@ absl::StatusOr<ParsedCommandLine> ParseCommandLine(int argc,
         "supervised-weight", "W",
         "weight of the supervised term (--recipe content)", "1",
         DoubleOption("supervised-weight", &o.supervised_weight, 0.0, 1e6)));
+    specs.push_back(
+        Valued("library-clips", "K",
+               "clips per style library (--recipe content or style)", "8",
+               IntOption<int>("library-clips", &o.library_clips, 1, 256)));
     specs.push_back(Valued(
-        "library-clips", "K", "clips per style library (--recipe content)", "8",
-        IntOption<int>("library-clips", &o.library_clips, 1, 256)));
+        "ae-unseen-styles", "A,B",
+        "styles the auto-encoder's data did not hold (another data set's)",
+        "none", [&o](absl::string_view v) {
+          o.ae_unseen_styles =
+              ParseStyleList(std::string_view(v.data(), v.size()));
+          return absl::OkStatus();
+        }));
+    specs.push_back(Valued(
+        "frame-weight", "W", "weight of the aligned frames (--recipe style)",
+        "1", DoubleOption("frame-weight", &o.frame_weight, 0.0, 1e6)));
+    specs.push_back(
+        Valued("stats-weight", "W", "weight of the statistics (--recipe style)",
+               "1", DoubleOption("stats-weight", &o.stats_weight, 0.0, 1e6)));
     specs.push_back(
         Valued("lr-schedule", "constant|cosine",
                "constant, or cosine decay to 5% after a 2% warm-up", "constant",
@@ -323,6 +353,28 @@ absl::StatusOr<ParsedCommandLine> ParseCommandLine(int argc,
     out.command = Command::kTransformer;
     return out;
   }
+  if (command == "style-code") {
+    StyleCodeOptions& o = out.style_code;
+    AddCommon(o.common, 1, "none", specs);
+    specs.push_back(Valued("model", "MODEL.safetensors",
+                           "the trained model (required)", "",
+                           StringOption(&o.model_path)));
+    const options::Command usage =
+        CommandOf(command,
+                  "gestyle-train style-code --model MODEL.safetensors --data "
+                  "DIR --out MODEL.safetensors",
+                  specs);
+    absl::StatusOr<bool> go_on = Parse(argc, argv, specs, usage, &out);
+    if (!go_on.ok()) return go_on.status();
+    if (!*go_on) return out;
+    if (absl::Status s = CheckCommon(o.common, command); !s.ok()) return s;
+    if (o.model_path.empty()) {
+      return absl::InvalidArgumentError("style-code: --model is required");
+    }
+    o.common.command_line = JoinCommandLine(argc, argv);
+    out.command = Command::kStyleCode;
+    return out;
+  }
   std::vector<std::string> names;
   for (const options::Subcommand& c : kCommands) names.emplace_back(c.name);
   std::string message = absl::StrCat("unknown command '", command, "'");
@@ -330,7 +382,7 @@ absl::StatusOr<ParsedCommandLine> ParseCommandLine(int argc,
       !near.empty()) {
     absl::StrAppend(&message, "; did you mean '", near, "'?");
   } else {
-    absl::StrAppend(&message, " (autoencoder, transformer, help)");
+    absl::StrAppend(&message, " (autoencoder, transformer, style-code, help)");
   }
   return absl::InvalidArgumentError(message);
 }

@@ -4,6 +4,8 @@
 //   gestyle-train autoencoder --data DIR --out AE.safetensors [options]
 //   gestyle-train transformer --ae AE.safetensors --data DIR
 //                             --out MODEL.safetensors [options]
+//   gestyle-train style-code --model MODEL.safetensors --data DIR
+//                            --out MODEL.safetensors
 #ifndef GESTYLE_TRAIN_OPTIONS_H_
 #define GESTYLE_TRAIN_OPTIONS_H_
 
@@ -18,7 +20,8 @@
 namespace gestyle::train {
 
 struct CommonOptions {
-  // Clips: `data_files` when given (tests), else every *.bvh under data_dir.
+  // Clips: `data_files` when given (tests), else every *.bvh under each of
+  // data_dir's comma-separated directories.
   std::string data_dir;
   std::vector<std::string> data_files;
   std::string out;
@@ -30,6 +33,9 @@ struct CommonOptions {
   // Styles excluded from training (sorted); nullopt = not given (the
   // transformer then inherits the auto-encoder's).
   std::optional<std::vector<std::string>> holdout_styles;
+  // Contents excluded from training (sorted), each "content" (every data
+  // set's) or "prefix:content" (one data set's, e.g. dataset-2:walk).
+  std::vector<std::string> holdout_contents;
   std::string log_path;         // JSON lines; empty = none
   std::string checkpoint_path;  // empty = out + ".ckpt"
   int64_t checkpoint_every = 500;
@@ -70,26 +76,45 @@ struct TransformerOptions {
   // supervised term pulls swap(content | library) toward the real
   // performance of the content in that style, aligned by DTW; the style's
   // own identity term (which rewards copying a clip) is dropped.
-  enum class Recipe { kPaper, kContent };
+  // kStyle (issue 28): the content recipe's samples, scored after decoding,
+  // in the model representation, on the output the runtime makes with the
+  // style code (model/style_code.h) at strength 1: the frames against the
+  // real styled take aligned by DTW, and the take's per-joint statistics
+  // (mean, spread, speed) that style recognition reads.
+  enum class Recipe { kPaper, kContent, kStyle };
   Recipe recipe = Recipe::kPaper;
   double supervised_weight = 1.0;  // kContent
-  int library_clips = 8;           // kContent: clips per style library
+  int library_clips = 8;           // kContent, kStyle: clips per library
+  // Styles the auto-encoder's training data did not hold (another data
+  // set's): held out of the model when held out here, as its own holdout
+  // styles are.
+  std::vector<std::string> ae_unseen_styles;
+  double frame_weight = 1.0;  // kStyle: the aligned frames' term
+  double stats_weight = 1.0;  // kStyle: the statistics' term
   // Learning rate: constant, or cosine decay from --lr to 5% of it over the
   // run (after a 2% linear warm-up).
   bool cosine_lr = false;
+};
+
+// The style code's neutral statistics (model/style_code.h): pooled over the
+// `normal` takes of the data, written into a copy of a trained model.
+struct StyleCodeOptions {
+  CommonOptions common;
+  std::string model_path;
 };
 
 inline constexpr int64_t kDefaultSteps = 2000;
 inline constexpr int kDefaultAutoencoderBatch = 32;
 inline constexpr int kDefaultTransformerBatch = 8;
 
-enum class Command { kHelp, kVersion, kAutoencoder, kTransformer };
+enum class Command { kHelp, kVersion, kAutoencoder, kTransformer, kStyleCode };
 
 struct ParsedCommandLine {
   Command command = Command::kHelp;
   std::string help;  // kHelp: the help of the command asked about
   AutoencoderOptions autoencoder;
   TransformerOptions transformer;
+  StyleCodeOptions style_code;
 };
 
 // Parsed with gestyle_options, as in the other gestyle binaries.

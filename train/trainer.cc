@@ -4,6 +4,7 @@
 #include <torch/torch.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -19,11 +20,15 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "absl/time/clock.h"
+#include "absl/time/time.h"
 #include "gestyle/eval/dtw.h"
 #include "gestyle/eval/metrics.h"
 #include "gestyle/model/config.h"
 #include "gestyle/model/model.h"
 #include "gestyle/model/safetensors.h"
+#include "gestyle/model/style_code.h"
 #include "gestyle/motion/representation.h"
 #include "gestyle/progress/progress.h"
 #include "train/data.h"
@@ -84,7 +89,14 @@ bool SameJoints(const motion::Skeleton& a, const motion::Skeleton& b) {
 
 absl::StatusOr<std::vector<std::string>> DataFiles(const CommonOptions& c) {
   if (!c.data_files.empty()) return c.data_files;
-  return ListBvhFiles(c.data_dir);
+  std::vector<std::string> out;
+  for (absl::string_view dir : absl::StrSplit(c.data_dir, ',')) {
+    absl::StatusOr<std::vector<std::string>> files =
+        ListBvhFiles(std::string(dir));
+    if (!files.ok()) return files.status();
+    out.insert(out.end(), files->begin(), files->end());
+  }
+  return out;
 }
 
 std::string FormatDuration(double seconds) {
@@ -444,7 +456,8 @@ absl::StatusOr<TrainSummary> RunAutoencoder(const AutoencoderOptions& o) {
       c.holdout_styles.value_or(std::vector<std::string>{});
   absl::StatusOr<std::vector<std::string>> files = DataFiles(c);
   if (!files.ok()) return files.status();
-  absl::StatusOr<DataSet> data = LoadDataSet(*files, {holdout, false});
+  absl::StatusOr<DataSet> data =
+      LoadDataSet(*files, {holdout, false, c.holdout_contents});
   if (!data.ok()) return data.status();
   PrintDataSummary(c, "autoencoder", *data);
 
@@ -650,8 +663,16 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
   const std::vector<std::string> holdout =
       c.holdout_styles.value_or(ae_holdout);
   // Held out of the model = seen by neither network.
+  // Styles the auto-encoder never saw: its own holdout list and those its
+  // data did not hold (--ae-unseen-styles).
+  std::vector<std::string> ae_unseen = ae_holdout;
+  ae_unseen.insert(ae_unseen.end(), o.ae_unseen_styles.begin(),
+                   o.ae_unseen_styles.end());
+  std::sort(ae_unseen.begin(), ae_unseen.end());
+  ae_unseen.erase(std::unique(ae_unseen.begin(), ae_unseen.end()),
+                  ae_unseen.end());
   const std::vector<std::string> model_holdout =
-      Intersection(holdout, ae_holdout);
+      Intersection(holdout, ae_unseen);
   if (model_holdout != holdout && !c.quiet) {
     std::cout << "[transformer] warning: the auto-encoder was trained on "
                  "styles held out here; the model records holdout_styles="
@@ -660,12 +681,18 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
 
   absl::StatusOr<std::vector<std::string>> files = DataFiles(c);
   if (!files.ok()) return files.status();
-  const bool content_recipe = o.recipe == TransformerOptions::Recipe::kContent;
+  const bool style_recipe = o.recipe == TransformerOptions::Recipe::kStyle;
+  // The style recipe samples as the content recipe does.
+  const bool content_recipe =
+      o.recipe == TransformerOptions::Recipe::kContent || style_recipe;
+  const char* const recipe_name = style_recipe     ? "style"
+                                  : content_recipe ? "content"
+                                                   : "paper";
   // The content recipe also reads the locomotion clips: they carry the same
   // styles in the upper body, so they widen the style libraries and the
   // parallel data (DESIGN.md "Beyond the paper").
   absl::StatusOr<DataSet> data =
-      LoadDataSet(*files, {holdout, !content_recipe});
+      LoadDataSet(*files, {holdout, !content_recipe, c.holdout_contents});
   if (!data.ok()) return data.status();
   PrintDataSummary(c, "transformer", *data);
 
@@ -688,7 +715,7 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
   std::map<std::string, std::vector<int>> by_style;
   for (size_t i = 0; i < data->clips.size(); ++i) {
     const motion::ClipName& n = data->clips[i].name;
-    by_pair[{n.content, n.style}].push_back(static_cast<int>(i));
+    by_pair[{ContentKey(n), n.style}].push_back(static_cast<int>(i));
     if (n.style != motion::kNeutralStyle) {
       by_style[n.style].push_back(static_cast<int>(i));
     }
@@ -704,11 +731,12 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
       const motion::ClipName& n = data->clips[i].name;
       if (n.style != motion::kNeutralStyle) continue;
       ContentTask task{static_cast<int>(i), {}};
+      const std::string key = ContentKey(n);
       for (const auto& [style, clips] : by_style) {
-        const bool has_target = by_pair.contains({n.content, style});
+        const bool has_target = by_pair.contains({key, style});
         const bool has_library = std::any_of(
             clips.begin(), clips.end(),
-            [&](int c) { return data->clips[c].name.content != n.content; });
+            [&](int c) { return ContentKey(data->clips[c].name) != key; });
         if (has_target && has_library) task.styles.push_back(style);
       }
       if (!task.styles.empty()) {
@@ -733,11 +761,16 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
   LoopSpec spec;
   spec.stage = "transformer";
   spec.loss_names = {"loss"};
-  if (o.identity) spec.loss_names.push_back("identity");
-  if (o.cyclic) spec.loss_names.push_back("cyclic");
-  if (o.structure) spec.loss_names.push_back("structure");
-  if (o.appearance) spec.loss_names.push_back("appearance");
-  if (content_recipe) spec.loss_names.push_back("supervised");
+  // The style recipe's terms replace eq. 12's (its switches do not apply).
+  if (o.identity && !style_recipe) spec.loss_names.push_back("identity");
+  if (o.cyclic && !style_recipe) spec.loss_names.push_back("cyclic");
+  if (o.structure && !style_recipe) spec.loss_names.push_back("structure");
+  if (o.appearance && !style_recipe) spec.loss_names.push_back("appearance");
+  if (content_recipe && !style_recipe) spec.loss_names.push_back("supervised");
+  if (style_recipe) {
+    spec.loss_names.push_back("frame");
+    spec.loss_names.push_back("stats");
+  }
   spec.steps_per_epoch =
       static_cast<double>(content_ids.size()) / static_cast<double>(batch);
   spec.total_steps =
@@ -758,6 +791,12 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
         &spec.fingerprint, " recipe=%s supervised=%.9g library=%d cosine=%d",
         content_recipe ? "content" : "paper", o.supervised_weight,
         o.library_clips, o.cosine_lr ? 1 : 0);
+  }
+  if (style_recipe || !c.holdout_contents.empty()) {
+    absl::StrAppendFormat(&spec.fingerprint,
+                          " style=%d frame=%.9g stats=%.9g contents=%s",
+                          style_recipe ? 1 : 0, o.frame_weight, o.stats_weight,
+                          JoinStyles(c.holdout_contents));
   }
 
   torch::manual_seed(c.seed);
@@ -803,6 +842,129 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
     return v[static_cast<size_t>(
         rng.UniformInt(0, static_cast<int64_t>(v.size()) - 1))];
   };
+
+  // The style recipe: every clip's representation (Eigen, for the code),
+  // the neutral speeds of the `normal` clips (written into the model), and
+  // per clip / pair what the losses compare with, each made once.
+  std::vector<Eigen::MatrixXf> eigen_uppers;
+  Eigen::VectorXf neutral_speed;
+  if (style_recipe) {
+    std::vector<const Eigen::MatrixXf*> normal;
+    for (const Clip& clip : data->clips) {
+      absl::StatusOr<motion::ModelClip> e =
+          motion::EncodeClip(clip.motion, reference);
+      if (!e.ok()) return e.status();
+      eigen_uppers.push_back(std::move(e->upper));
+    }
+    for (size_t i = 0; i < data->clips.size(); ++i) {
+      if (data->clips[i].name.style == motion::kNeutralStyle) {
+        normal.push_back(&eigen_uppers[i]);
+      }
+    }
+    absl::StatusOr<model::UpperStatistics> stats =
+        model::PoolUpperStatistics(normal, model::kModelFps);
+    if (!stats.ok()) return stats.status();
+    neutral_speed = stats->speed;
+  }
+  std::map<int, Eigen::MatrixXf> tracks;
+  std::map<std::pair<int, int>, torch::Tensor> aligned_frames;
+  std::map<int, std::array<torch::Tensor, 3>> take_stats;
+  auto StyleLosses =
+      [&](int content, int target, const std::vector<torch::Tensor>& library,
+          const std::vector<Eigen::MatrixXf>& library_frames,
+          int64_t first_index) -> absl::StatusOr<TransformerLosses> {
+    const Eigen::MatrixXf& c = eigen_uppers[content];
+    const int64_t frames = c.cols();
+    // The content's slow track, as the runtime's UpperBlend makes it.
+    auto track = tracks.find(content);
+    if (track == tracks.end()) {
+      Eigen::MatrixXf m(motion::kUpperChannels, frames);
+      for (int64_t t = 0; t < frames; ++t) {
+        if (t > 0) m.col(t) = m.col(t - 1);
+        model::StyleCode::Track(
+            absl::MakeConstSpan(c.col(t).data(), motion::kUpperChannels),
+            t == 0, absl::MakeSpan(m.col(t).data(), motion::kUpperChannels));
+      }
+      track = tracks.emplace(content, std::move(m)).first;
+    }
+    // Frame t of the real take that DTW aligns with content frame t (the
+    // hands' root-local positions, as the evaluation's reference error).
+    auto aligned = aligned_frames.find({content, target});
+    if (aligned == aligned_frames.end()) {
+      absl::StatusOr<eval::Signals> x = eval::ExtractSignals(
+          data->clips[content].motion, eval::Definition::kReference);
+      if (!x.ok()) return x.status();
+      absl::StatusOr<eval::Signals> y = eval::ExtractSignals(
+          data->clips[target].motion, eval::Definition::kReference);
+      if (!y.ok()) return y.status();
+      absl::StatusOr<eval::DtwResult> dtw = eval::Dtw(x->hands, y->hands);
+      if (!dtw.ok()) {
+        return absl::Status(dtw.status().code(),
+                            absl::StrCat(data->clips[content].path, " vs ",
+                                         data->clips[target].path, ": ",
+                                         dtw.status().message()));
+      }
+      std::vector<double> sum(static_cast<size_t>(frames), 0.0);
+      std::vector<int> count(static_cast<size_t>(frames), 0);
+      for (const auto& [i, j] : dtw->path) {
+        sum[static_cast<size_t>(i)] += j;
+        ++count[static_cast<size_t>(i)];
+      }
+      const Eigen::MatrixXf& y_upper = eigen_uppers[target];
+      Eigen::MatrixXf a(motion::kUpperChannels, frames);
+      for (int64_t t = 0; t < frames; ++t) {
+        const int64_t j = std::clamp<int64_t>(
+            std::lround(sum[static_cast<size_t>(t)] /
+                        std::max(1, count[static_cast<size_t>(t)])),
+            0, y_upper.cols() - 1);
+        a.col(t) = y_upper.col(j);
+      }
+      aligned = aligned_frames.emplace(std::pair{content, target}, FromEigen(a))
+                    .first;
+    }
+    auto stats = take_stats.find(target);
+    if (stats == take_stats.end()) {
+      const torch::Tensor y = uppers[target];
+      const torch::Tensor mean = y.mean(1);
+      const torch::Tensor spread =
+          torch::sqrt((y - mean.unsqueeze(1)).square().mean(1) + 1e-12);
+      stats = take_stats
+                  .emplace(target,
+                           std::array<torch::Tensor, 3>{
+                               mean, spread,
+                               JointSpeeds(y.unsqueeze(0), model::kModelFps)})
+                  .first;
+    }
+    // The library's code, and the output's part that does not depend on
+    // the swap: Apply with a zero decoded frame gives c + posture + motion
+    // - kSwapWeight c.
+    std::vector<const Eigen::MatrixXf*> lib;
+    for (const Eigen::MatrixXf& f : library_frames) lib.push_back(&f);
+    absl::StatusOr<model::UpperStatistics> lib_stats =
+        model::PoolUpperStatistics(lib, model::kModelFps);
+    if (!lib_stats.ok()) return lib_stats.status();
+    const model::StyleCode code(neutral_speed, *lib_stats);
+    Eigen::MatrixXf base =
+        Eigen::MatrixXf::Zero(motion::kUpperChannels, frames);
+    for (int64_t t = 0; t < frames; ++t) {
+      code.Apply(absl::MakeConstSpan(c.col(t).data(), motion::kUpperChannels),
+                 absl::MakeConstSpan(track->second.col(t).data(),
+                                     motion::kUpperChannels),
+                 1.0f,
+                 absl::MakeSpan(base.col(t).data(), motion::kUpperChannels));
+    }
+    StyleRecipeTarget goal;
+    goal.base = FromEigen(base).unsqueeze(0);
+    goal.aligned = aligned->second.unsqueeze(0);
+    goal.mean = stats->second[0];
+    goal.std = stats->second[1];
+    goal.speed = stats->second[2];
+    return ComputeStyleRecipeLosses(
+        net, clip_tokens[content], model::LatentLength(frames), frames,
+        net->EncodeLibrary(library), goal, first_index, o.lookahead,
+        o.frame_weight, o.stats_weight);
+  };
+
   LoopState state;
   absl::Status step_error;
 
@@ -826,11 +988,11 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
       if (content_recipe) {
         const ContentTask& task = pick(tasks);
         const std::string& style = pick(task.styles);
-        const std::string& content = data->clips[task.clip].name.content;
+        const std::string content = ContentKey(data->clips[task.clip].name);
         const int target = pick(by_pair.at({content, style}));
         std::vector<int> candidates;
         for (int clip : by_style.at(style)) {
-          if (data->clips[clip].name.content != content) {
+          if (ContentKey(data->clips[clip].name) != content) {
             candidates.push_back(clip);
           }
         }
@@ -844,6 +1006,7 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
           std::swap(candidates[i], candidates[j]);
         }
         std::vector<torch::Tensor> library;
+        std::vector<Eigen::MatrixXf> library_frames;  // the style recipe's
         const int64_t max_tokens =
             std::max<int64_t>(1, o.max_crop / model::kFramesPerTokenStride);
         for (int64_t i = 0; i < k; ++i) {
@@ -851,6 +1014,30 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
           const int64_t len = std::min<int64_t>(t.size(1), max_tokens);
           const int64_t start = rng.UniformInt(0, t.size(1) - len);
           library.push_back(t.narrow(1, start, len));
+          if (style_recipe) {
+            // The frames the crop's tokens cover.
+            const Eigen::MatrixXf& f = eigen_uppers[candidates[i]];
+            const int64_t first = start * model::kFramesPerTokenStride;
+            const int64_t end = std::min<int64_t>(
+                f.cols(), (start + len - 1) * model::kFramesPerTokenStride +
+                              model::kFramesPerToken);
+            library_frames.push_back(f.middleCols(first, end - first));
+          }
+        }
+        if (style_recipe) {
+          absl::StatusOr<TransformerLosses> sl = StyleLosses(
+              task.clip, target, library, library_frames, draw_offset());
+          if (!sl.ok()) {
+            step_error = sl.status();
+            return std::vector<double>(spec.loss_names.size(), NAN);
+          }
+          l = *std::move(sl);
+          (l.total / static_cast<double>(batch)).backward();
+          size_t n = 0;
+          sums[n++] += l.total.item<double>();
+          sums[n++] += l.frame.item<double>();
+          sums[n++] += l.stats.item<double>();
+          continue;
         }
         absl::StatusOr<const std::vector<int64_t>*> map =
             aligned(task.clip, target);
@@ -912,15 +1099,72 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
       "%.0f s | "
       "auto-encoder %s: %s",
       c.command_line, data->hash, content_ids.size(), style_ids.size(),
-      content_recipe ? "content" : "paper", summary.steps, batch, o.lookahead,
+      recipe_name, summary.steps, batch, o.lookahead,
       absl::StrJoin(finals, ", "), summary.wall_seconds, ae_model->id(),
       ae_model->metadata().provenance);
   absl::StatusOr<model::Model> written = ExportModel(
       net, reference, {summary.provenance, JoinStyles(model_holdout)}, c.out);
   if (!written.ok()) return written.status();
+  if (style_recipe) {
+    // The style code the losses were computed with goes with the model.
+    written = written->WithNeutralSpeed(neutral_speed, summary.provenance);
+    if (!written.ok()) return written.status();
+    if (absl::Status s = written->Save(c.out); !s.ok()) return s;
+  }
   if (!c.quiet) {
     std::cout << "[transformer] wrote " << c.out << " (model " << written->id()
               << "); final losses: " << absl::StrJoin(finals, " ") << std::endl;
+  }
+  return summary;
+}
+
+absl::StatusOr<TrainSummary> RunStyleCode(const StyleCodeOptions& o) {
+  const CommonOptions& c = o.common;
+  if (absl::Status s = CheckOutputDirectories(c); !s.ok()) return s;
+  const absl::Time start = absl::Now();
+  absl::StatusOr<model::Model> base = model::Model::Load(o.model_path);
+  if (!base.ok()) return base.status();
+  absl::StatusOr<std::vector<std::string>> files = DataFiles(c);
+  if (!files.ok()) return files.status();
+  absl::StatusOr<DataSet> data = LoadDataSet(
+      *files, {c.holdout_styles.value_or(std::vector<std::string>{}), false,
+               c.holdout_contents});
+  if (!data.ok()) return data.status();
+  PrintDataSummary(c, "style-code", *data);
+  std::vector<Eigen::MatrixXf> uppers;
+  for (const Clip& clip : data->clips) {
+    if (clip.name.style != motion::kNeutralStyle) continue;
+    absl::StatusOr<motion::ModelClip> encoded =
+        motion::EncodeClip(clip.motion, base->reference());
+    if (!encoded.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(clip.path, ": ", encoded.status().message()));
+    }
+    uppers.push_back(std::move(encoded->upper));
+  }
+  if (uppers.empty()) {
+    return absl::FailedPreconditionError(
+        "style-code: the data holds no clip of style 'normal'");
+  }
+  std::vector<const Eigen::MatrixXf*> clips;
+  for (const Eigen::MatrixXf& u : uppers) clips.push_back(&u);
+  absl::StatusOr<model::UpperStatistics> neutral =
+      model::PoolUpperStatistics(clips, model::kModelFps);
+  if (!neutral.ok()) return neutral.status();
+  TrainSummary summary;
+  summary.wall_seconds = absl::ToDoubleSeconds(absl::Now() - start);
+  summary.provenance = absl::StrFormat(
+      "gestyle-train style-code: `%s`; data %s (%d normal clips, %d frames) "
+      "| model %s: %s",
+      c.command_line, data->hash, uppers.size(), neutral->frames, base->id(),
+      base->metadata().provenance);
+  absl::StatusOr<model::Model> out =
+      base->WithNeutralSpeed(neutral->speed, summary.provenance);
+  if (!out.ok()) return out.status();
+  if (absl::Status s = out->Save(c.out); !s.ok()) return s;
+  if (!c.quiet) {
+    std::cout << "[style-code] wrote " << c.out << " (model " << out->id()
+              << ") from " << uppers.size() << " normal clips" << std::endl;
   }
   return summary;
 }
@@ -939,6 +1183,10 @@ absl::StatusOr<TrainSummary> Guarded(const Options& options, Run run) {
 absl::StatusOr<TrainSummary> TrainAutoencoder(
     const AutoencoderOptions& options) {
   return Guarded(options, RunAutoencoder);
+}
+
+absl::StatusOr<TrainSummary> AddStyleCode(const StyleCodeOptions& options) {
+  return Guarded(options, RunStyleCode);
 }
 
 absl::StatusOr<TrainSummary> TrainTransformer(

@@ -56,6 +56,9 @@ absl::StatusOr<TrainSummary> TrainAutoencoder(
     const AutoencoderOptions& options);
 absl::StatusOr<TrainSummary> TrainTransformer(
     const TransformerOptions& options);
+// No training steps: the statistics of the data's `normal` clips (held-out
+// styles play no part: they are not `normal`), written with the model.
+absl::StatusOr<TrainSummary> AddStyleCode(const StyleCodeOptions& options);
 
 // Makes the first SIGINT / SIGTERM request a stop at the end of the current
 // step (a second one terminates as usual).

@@ -125,6 +125,91 @@ TEST_F(EvalLibraryCliTest, SweepWritesTheGroundTruthTables) {
   EXPECT_THAT(svg, HasSubstr("content (unchanged)"));
 }
 
+TEST_F(EvalLibraryCliTest, StyleJudgeTablesInTheReports) {
+  const fs::path json_path = dir_ / "eval.json", md = dir_ / "eval.md";
+  std::vector<std::string> args = Base();
+  args.insert(args.end(), {"--strengths", "0.5", "--json", json_path.string(),
+                           "--markdown", md.string()});
+  std::string err;
+  // One style: no classifier can be fitted, and the reports say so.
+  ASSERT_EQ(Gestyle(args, &err), 0) << err;
+  nlohmann::json judge = nlohmann::json::parse(
+      ReadAll(json_path))["leave_one_content_out"]["style_judge"];
+  EXPECT_EQ(judge["classes"], nlohmann::json::array({"happy"}));
+  ASSERT_EQ(judge["contents"].size(), 2u);
+  EXPECT_THAT(judge["contents"][0]["error"].get<std::string>(),
+              HasSubstr("hold 1 style(s) [happy]"));
+  for (const nlohmann::json& row : judge["rows"]) {
+    EXPECT_EQ(row["judged"], 0);
+    EXPECT_EQ(row["motions"], 2);
+  }
+  EXPECT_THAT(ReadAll(md), HasSubstr("10 motion(s) not judged"));
+
+  // Two styles (walk lends its takes to the judge, not to the pairs).
+  for (const auto& [bundled, name] :
+       std::vector<std::pair<std::string, std::string>>{
+           {"bye_old_001", "wave-both-hands_old_001"},
+           {"bye_happy_001", "walk_happy_001"},
+           {"guide_tired_001", "walk_old_001"}}) {
+    fs::copy_file(testing::BundledClip(bundled),
+                  dir_ / "data" / ("x_" + name + ".bvh"));
+  }
+  ASSERT_EQ(Gestyle(args, &err), 0) << err;
+  const nlohmann::json j = nlohmann::json::parse(ReadAll(json_path));
+  judge = j["leave_one_content_out"]["style_judge"];
+  EXPECT_EQ(judge["classes"], nlohmann::json::array({"happy", "old"}));
+  EXPECT_EQ(judge["chance"], 0.5);
+  EXPECT_EQ(judge["takes"], 5);
+  EXPECT_EQ(judge["features"]["posture"], 216);
+  EXPECT_EQ(judge["features"]["dynamics"], 48);
+  EXPECT_EQ(judge["contents"][0]["content"], "point");
+  EXPECT_EQ(judge["contents"][0]["training_takes"], 4);
+  EXPECT_TRUE(judge["contents"][0]["error"].is_null());
+  // The real takes, content, reconstruction, soft and adain at 0.5.
+  ASSERT_EQ(judge["rows"].size(), 5u);
+  EXPECT_EQ(judge["rows"][0]["kind"], "real");
+  EXPECT_EQ(judge["rows"][3]["name"], "soft s=0.5");
+  for (const nlohmann::json& row : judge["rows"]) {
+    SCOPED_TRACE(row["name"].get<std::string>());
+    EXPECT_EQ(row["judged"], 2);
+    for (const char* set : {"full", "dynamics"}) {
+      const nlohmann::json& t = row[set];
+      EXPECT_EQ(t["overall"]["judged"], 2);
+      EXPECT_EQ(t["seen"]["judged"], 2);
+      EXPECT_EQ(t["held_out"]["judged"], 0);
+      EXPECT_TRUE(t["held_out"]["fraction"].is_null());
+      EXPECT_EQ(t["by_style"]["happy"]["judged"], 2);
+      int confused = 0;
+      for (const auto& [predicted, n] : t["confusion"]["happy"].items()) {
+        EXPECT_TRUE(predicted == "happy" || predicted == "old") << predicted;
+        confused += n.get<int>();
+      }
+      EXPECT_EQ(confused, 2);
+      EXPECT_GE(t["top_prediction"]["count"], 1);
+    }
+  }
+  for (const nlohmann::json& p : j["leave_one_content_out"]["pair_results"]) {
+    ASSERT_EQ(p["reference_judgements"].size(), 1u);
+    EXPECT_TRUE(p["reference_judgements"][0]["full"]["predicted"].is_string());
+    for (const nlohmann::json& row : p["rows"]) {
+      const nlohmann::json& v = row["judge"]["dynamics"];
+      EXPECT_EQ(v["recognised"], v["predicted"] == "happy");
+      EXPECT_TRUE(v["target_score"].is_number());
+    }
+  }
+  const std::string text = ReadAll(md);
+  for (const char* line :
+       {"## Style recognition (leave-one-content-out judge)",
+        "classes: happy, old; chance 1/2 = 50 %",
+        "held out of its training (none of these styles)",
+        "| real performance (held-out takes) |", "| happy |"}) {
+    EXPECT_THAT(text, HasSubstr(line));
+  }
+  EXPECT_THAT(text, ::testing::ContainsRegex(
+                        "\\| soft s=0.5 \\| [0-9]+ % \\([0-2]/2\\) \\|"));
+  EXPECT_THAT(text, ::testing::Not(HasSubstr("not judged")));
+}
+
 TEST_F(EvalLibraryCliTest, NoPairsFailsSayingWhy) {
   std::vector<std::string> args = Base();
   args.insert(args.end(), {"--styles", "sleepy"});

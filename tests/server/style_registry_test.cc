@@ -651,6 +651,40 @@ TEST_F(StyleLibraryTest, StylesDirSubfolderIsOneLibrary) {
               HasSubstr((styles / "empty").string()));
 }
 
+// Issue 29 items 7 and 12: the operator's --styles-dir styles are read-only
+// to clients: not deleted, not renamed, so their names keep resolving to
+// them; a client's own clips still register under a free name.
+TEST_F(StyleLibraryTest, StylesDirStylesAreReadOnly) {
+  const std::filesystem::path styles = dir_ / "styles";
+  std::filesystem::create_directories(styles);
+  std::ofstream(styles / "happy.bvh") << happy_;
+  StyleRegistry registry(model_, Opts(true));
+  ASSERT_TRUE(registry.RegisterDirectory(styles.string()).ok());
+  absl::StatusOr<std::string> id = registry.Resolve("happy", "style_id");
+  ASSERT_TRUE(id.ok()) << id.status();
+
+  const absl::StatusOr<bool> deleted = registry.Delete(*id);
+  EXPECT_EQ(deleted.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(std::string(deleted.status().message()),
+              HasSubstr("--styles-dir"));
+  const absl::StatusOr<StyleRegistry::Registered> renamed =
+      registry.Register("mine", happy_);
+  EXPECT_EQ(renamed.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(std::string(renamed.status().message()),
+              HasSubstr("names are fixed"));
+  // The same clips under their own name, or no name: the style as it is.
+  EXPECT_TRUE(registry.Register("happy", happy_).ok());
+  EXPECT_TRUE(registry.Register("", happy_).ok());
+  // Its name still resolves to it; other clips cannot take the name.
+  EXPECT_EQ(*registry.Resolve("happy", "style_id"), *id);
+  EXPECT_EQ(registry.Register("happy", old_).status().code(),
+            absl::StatusCode::kAlreadyExists);
+  absl::StatusOr<StyleRegistry::Registered> other =
+      registry.Register("calm", old_);
+  ASSERT_TRUE(other.ok()) << other.status();
+  EXPECT_TRUE(*registry.Delete(other->record.id));
+}
+
 // Names (issue 17, point 5): unique, usable wherever an id is, renamed by
 // registering the same clips again, kept across a restart.
 TEST_F(StyleLibraryTest, RegisteringTheSameClipsUnderANewNameRenames) {
@@ -812,6 +846,34 @@ TEST(StyleNameTest, AtMost256BytesOfUtf8) {
     EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
     EXPECT_THAT(std::string(s.message()), HasSubstr("header.name"));
   }
+}
+
+// Issue 29 item 9: names reach terminals (`gestyle-client styles list`) and
+// logs, so control characters and bidirectional marks are refused, naming
+// the character and its byte.
+TEST(StyleNameTest, ControlCharactersAndBidiMarksAreRefused) {
+  const std::pair<std::string, std::string> bad[] = {
+      {"a\x1b[2Jb", "U+001B at byte 1"},
+      {"bell\x07", "U+0007 at byte 4"},
+      {"cr\r", "U+000D at byte 2"},
+      {std::string("nul\0x", 5), "U+0000 at byte 3"},
+      {"del\x7f", "U+007F at byte 3"},
+      {"c1 \xc2\x9b", "U+009B at byte 3"},
+      {"rlo \xe2\x80\xae evil", "U+202E at byte 4"},
+      {"\xe2\x81\xa6isolate", "U+2066 at byte 0"},
+  };
+  for (const auto& [name, where] : bad) {
+    SCOPED_TRACE(where);
+    const absl::Status s = CheckStyleName(name, "header.name");
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(std::string(s.message()), HasSubstr("header.name"));
+    EXPECT_THAT(std::string(s.message()), HasSubstr(where));
+  }
+  // Printable text of any script stays accepted.
+  EXPECT_TRUE(
+      CheckStyleName("\xd9\x85\xd8\xb1\xd8\xad\xd8\xa8\xd8\xa7 happy", "n")
+          .ok());
+  EXPECT_TRUE(CheckStyleName("tab-free name (v2)", "n").ok());
 }
 
 TEST(StyleIdTest, IdsAre32HexDigitsOverTheSetOfDigests) {

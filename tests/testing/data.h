@@ -43,6 +43,14 @@ inline std::filesystem::path FullDataDir() {
   return std::filesystem::is_directory(p) ? p : std::filesystem::path();
 }
 
+// The dataset-2 locomotion subset
+// (GESTYLE_DATA_DIR/bandai-namco-2-locomotion/data); empty when absent.
+inline std::filesystem::path Dataset2LocomotionDir() {
+  std::filesystem::path p = std::filesystem::path(GESTYLE_DATA_DIR) /
+                            "bandai-namco-2-locomotion" / "data";
+  return std::filesystem::is_directory(p) ? p : std::filesystem::path();
+}
+
 // Every .bvh under FullDataDir(), sorted; empty when the set is absent.
 inline std::vector<std::filesystem::path> FullDataClips() {
   std::vector<std::filesystem::path> out;

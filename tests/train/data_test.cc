@@ -51,7 +51,7 @@ TEST_F(DataSetTest, ListsRecursivelyAndSkipsByNameAndHoldout) {
   absl::StatusOr<std::vector<std::string>> files = ListBvhFiles(dir_.string());
   ASSERT_TRUE(files.ok()) << files.status();
   EXPECT_EQ(files->size(), 4u);
-  absl::StatusOr<DataSet> data = LoadDataSet(*files, {{"old"}, false});
+  absl::StatusOr<DataSet> data = LoadDataSet(*files, {{"old"}, false, {}});
   ASSERT_TRUE(data.ok()) << data.status();
   ASSERT_EQ(data->clips.size(), 2u);
   EXPECT_EQ(data->clips[0].name.style, "happy");  // file-name order
@@ -69,7 +69,7 @@ TEST_F(DataSetTest, HashDependsOnTheUsedClipsNotOnTheirOrder) {
   const std::string all = LoadDataSet(files, {})->hash;
   std::reverse(files.begin(), files.end());
   EXPECT_EQ(LoadDataSet(files, {})->hash, all);
-  EXPECT_NE(LoadDataSet(files, {{"happy"}, false})->hash, all);
+  EXPECT_NE(LoadDataSet(files, {{"happy"}, false, {}})->hash, all);
   // A changed byte of a used clip changes the hash.
   const std::filesystem::path normal = dir_ / "dataset-1_bye_normal_001.bvh";
   std::string text;
@@ -87,7 +87,7 @@ TEST_F(DataSetTest, HashDependsOnTheUsedClipsNotOnTheirOrder) {
 TEST_F(DataSetTest, GesturesOnlyAndEmptySetAndErrors) {
   const std::vector<std::string> files = *ListBvhFiles(dir_.string());
   absl::StatusOr<DataSet> none =
-      LoadDataSet(files, {{"happy", "normal", "old"}, false});
+      LoadDataSet(files, {{"happy", "normal", "old"}, false, {}});
   EXPECT_EQ(none.status().code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_EQ(ListBvhFiles((dir_ / "missing").string()).status().code(),
             absl::StatusCode::kNotFound);
@@ -99,35 +99,47 @@ TEST_F(DataSetTest, GesturesOnlyAndEmptySetAndErrors) {
 }
 
 TEST_F(DataSetTest, TakesTheDatasetsNamesAndItsGestures) {
-  // Names as motion::ParseClipName reads them; only dataset-1's are used.
+  // Names as motion::ParseClipName reads them; dataset-1's and dataset-2's
+  // are used, other data sets' and unprefixed ones skipped.
   for (const char* name :
        {"dataset-1_call_normal_001.bvh", "dataset-1_walk_normal_001.bvh",
-        "dataset-2_bye_normal_001.bvh", "bye_sad_001.bvh"}) {
+        "dataset-2_bye_normal_001.bvh", "dataset-3_bye_normal_001.bvh",
+        "bye_sad_001.bvh"}) {
     std::filesystem::copy_file(gestyle::testing::BundledClip("bye_normal_001"),
                                dir_ / name);
   }
   const std::vector<std::string> files = *ListBvhFiles(dir_.string());
-  absl::StatusOr<DataSet> gestures = LoadDataSet(files, {{}, true});
+  absl::StatusOr<DataSet> gestures = LoadDataSet(files, {{}, true, {}});
   ASSERT_TRUE(gestures.ok()) << gestures.status();
   std::vector<std::string> used;
-  for (const Clip& c : gestures->clips) {
-    EXPECT_EQ(c.name.prefix, motion::kDatasetPrefix);
-    used.push_back(c.name.content + "_" + c.name.style);
-  }
-  EXPECT_THAT(used,
-              ElementsAre("bye_happy", "bye_normal", "bye_old", "call_normal"));
+  for (const Clip& c : gestures->clips) used.push_back(ContentKey(c.name));
+  EXPECT_THAT(used, ElementsAre("bye", "bye", "bye", "call", "dataset-2:bye"));
   std::map<std::string, std::string> skipped;
   for (const SkippedFile& s : gestures->skipped) skipped[s.name] = s.reason;
   EXPECT_THAT(
       skipped,
       ElementsAre(Pair("bye_sad_001.bvh", kSkipUnnamed),
                   Pair("dataset-1_walk_normal_001.bvh", kSkipNotGesture),
-                  Pair("dataset-2_bye_normal_001.bvh", kSkipUnnamed),
+                  Pair("dataset-3_bye_normal_001.bvh", kSkipUnnamed),
                   Pair("unnamed.bvh", kSkipUnnamed)));
   // Without the filter the locomotion clip is used too.
   absl::StatusOr<DataSet> all = LoadDataSet(files, {});
   ASSERT_TRUE(all.ok()) << all.status();
-  EXPECT_EQ(all->clips.size(), 5u);
+  EXPECT_EQ(all->clips.size(), 6u);
+  // Held-out contents: one data set's ("dataset-2:bye"), or every one's.
+  absl::StatusOr<DataSet> no_d2_bye =
+      LoadDataSet(files, {{}, false, {"dataset-2:bye"}});
+  ASSERT_TRUE(no_d2_bye.ok()) << no_d2_bye.status();
+  EXPECT_EQ(no_d2_bye->clips.size(), 5u);
+  absl::StatusOr<DataSet> no_bye = LoadDataSet(files, {{}, false, {"bye"}});
+  ASSERT_TRUE(no_bye.ok()) << no_bye.status();
+  ASSERT_EQ(no_bye->clips.size(), 2u);  // call and walk
+  for (const SkippedFile& s : no_bye->skipped) {
+    if (s.name.find("_bye_") != std::string::npos &&
+        s.name.rfind("dataset-", 0) == 0 && s.name[8] != '3') {
+      EXPECT_EQ(s.reason, kSkipHeldOutContent) << s.name;
+    }
+  }
 }
 
 TEST(RngTest, SeededAndReproducibleFromItsState) {

@@ -12,6 +12,7 @@
 #include "gestyle/model/model.h"
 #include "gestyle/model/safetensors.h"
 #include "gestyle/motion/representation.h"
+#include "gestyle/stylize/style.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "testing/data.h"
@@ -330,6 +331,68 @@ TEST_F(TrainingTest, TransformerResumesAndHonoursSwitchesAndLookahead) {
   split.common.resume = true;
   ASSERT_TRUE(TrainTransformer(split).ok());
   EXPECT_EQ(Tensors(split.common.out), Tensors(straight.common.out));
+}
+
+// The style recipe (issue 28): on clips of both data sets it trains the
+// transformer against the decoded output with the style code, lowers its
+// two terms, pairs contents only within a data set, holds out what it is
+// told, and writes the style code's neutral speeds with the model, so that
+// the runtime applies the code the losses were computed with.
+TEST_F(TrainingTest, StyleRecipeTrainsOnBothDataSetsAndShipsTheStyleCode) {
+  GESTYLE_REQUIRE_FULL_DATA();
+  const std::filesystem::path d2 = gestyle::testing::Dataset2LocomotionDir();
+  if (d2.empty()) GTEST_SKIP() << "dataset-2 locomotion subset not found";
+  ASSERT_TRUE(TrainAutoencoder(Autoencoder(2)).ok());
+  const std::filesystem::path d1 = gestyle::testing::FullDataDir();
+  auto files = [&](std::vector<std::string> d1_names,
+                   std::vector<std::string> d2_names) {
+    std::vector<std::string> out;
+    for (const std::string& n : d1_names) out.push_back((d1 / n).string());
+    for (const std::string& n : d2_names) out.push_back((d2 / n).string());
+    return out;
+  };
+  // One sample (bye in happy, a library of guide in happy), whole clips:
+  // both terms fall.
+  TransformerOptions tr = Transformer(40);
+  tr.common.data_files =
+      files({"dataset-1_bye_normal_001.bvh", "dataset-1_bye_happy_001.bvh",
+             "dataset-1_guide_happy_001.bvh"},
+            {});
+  tr.recipe = TransformerOptions::Recipe::kStyle;
+  tr.lookahead = 0;
+  tr.library_clips = 1;
+  absl::StatusOr<TrainSummary> s = TrainTransformer(tr);
+  ASSERT_TRUE(s.ok()) << s.status();
+  for (const char* term : {"frame", "stats"}) {
+    ASSERT_EQ(s->final_losses.count(term), 1u) << term;
+    EXPECT_LT(s->final_losses[term], s->first_losses[term]) << term;
+  }
+  EXPECT_EQ(s->final_losses.count("identity"), 0u);
+  EXPECT_THAT(s->provenance, HasSubstr("recipe style"));
+  absl::StatusOr<model::Model> m = model::Model::Load(tr.common.out);
+  ASSERT_TRUE(m.ok()) << m.status();
+  ASSERT_TRUE(m->neutral_speed().has_value());
+  EXPECT_GT(m->neutral_speed()->minCoeff(), 0.f);
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+      stylize::BuildStyle(*m, testing::BundledMotion("bye_happy_001"));
+  ASSERT_TRUE(style.ok()) << style.status();
+  EXPECT_TRUE((*style)->code.has_value());
+
+  // Both data sets: dataset 2's walk pairs with its own run, never with
+  // dataset 1's clips; a held-out content is left out.
+  TransformerOptions both = tr;
+  both.common.steps = 2;
+  both.common.out = Path("both.safetensors");
+  both.common.holdout_contents = {"bow"};
+  both.common.data_files =
+      files({"dataset-1_bye_normal_001.bvh", "dataset-1_bye_happy_001.bvh",
+             "dataset-1_guide_normal_001.bvh", "dataset-1_guide_happy_001.bvh",
+             "dataset-1_bow_normal_001.bvh", "dataset-1_bow_happy_001.bvh"},
+            {"dataset-2_walk_normal_001.bvh", "dataset-2_walk_active_001.bvh",
+             "dataset-2_run_normal_001.bvh", "dataset-2_run_active_001.bvh"});
+  s = TrainTransformer(both);
+  ASSERT_TRUE(s.ok()) << s.status();
+  EXPECT_THAT(s->provenance, HasSubstr("(4 content + 4 style clips)"));
 }
 
 TEST_F(TrainingTest, ReportsMissingDataAndBadAutoencoderFiles) {

@@ -469,6 +469,81 @@ QualityTable AggregateReferenceQuality(
   return t;
 }
 
+namespace {
+
+void CountVerdict(const JudgeVerdict& verdict, const std::string& target,
+                  bool held_out, RecognitionTable& table) {
+  const bool hit = verdict.Recognises(target);
+  for (Recognition* r :
+       {&table.overall, held_out ? &table.held_out : &table.seen,
+        &table.by_style[target]}) {
+    ++r->judged;
+    if (hit) ++r->recognised;
+  }
+  ++table.confusion[target][verdict.predicted_style()];
+}
+
+void FindTopPrediction(RecognitionTable& table) {
+  std::map<std::string, int> predicted;
+  for (const auto& [target, row] : table.confusion) {
+    for (const auto& [style, n] : row) predicted[style] += n;
+  }
+  for (const auto& [style, n] : predicted) {
+    if (n > table.top_prediction_count) {
+      table.top_prediction = style;
+      table.top_prediction_count = n;
+    }
+  }
+}
+
+}  // namespace
+
+std::vector<JudgeRowTable> AggregateJudgements(
+    absl::Span<const LibraryPairReport> pairs,
+    absl::Span<const std::string> held_out_styles) {
+  auto add = [&](JudgeRowTable& t, const std::optional<StyleJudgement>& j,
+                 const std::string& target) {
+    ++t.motions;
+    if (!j || !j->full.ScoreOf(target) || !j->dynamics.ScoreOf(target)) {
+      return;
+    }
+    ++t.judged;
+    const bool held_out = Contains(held_out_styles, target);
+    CountVerdict(j->full, target, held_out, t.full);
+    CountVerdict(j->dynamics, target, held_out, t.dynamics);
+  };
+  std::vector<JudgeRowTable> tables;
+  JudgeRowTable real;
+  real.name = std::string(kRealTakesRow);
+  std::set<int> seen_references;
+  for (const LibraryPairReport& p : pairs) {
+    for (size_t k = 0; k < p.pair.references.size(); ++k) {
+      if (!seen_references.insert(p.pair.references[k]).second) continue;
+      add(real,
+          k < p.reference_judgements.size() ? p.reference_judgements[k]
+                                            : std::nullopt,
+          p.target_style);
+    }
+  }
+  tables.push_back(std::move(real));
+  for (const RowTable& row : AggregateRows(pairs)) {
+    JudgeRowTable t;
+    t.name = RowName(row.row);
+    t.row = row.row;
+    for (const LibraryPairReport& p : pairs) {
+      for (const GroundTruthScore& r : p.rows) {
+        if (r.row == row.row) add(t, r.judgement, p.target_style);
+      }
+    }
+    tables.push_back(std::move(t));
+  }
+  for (JudgeRowTable& t : tables) {
+    FindTopPrediction(t.full);
+    FindTopPrediction(t.dynamics);
+  }
+  return tables;
+}
+
 absl::StatusOr<motion::Motion> JoinClips(absl::Span<const motion::Motion> clips,
                                          int transition_frames) {
   if (clips.empty()) return absl::InvalidArgumentError("join: no clips");
@@ -776,6 +851,7 @@ struct LoadedGroup {
   Signals signals;
   std::shared_ptr<const stylize::Style> style;
   std::optional<MotionQuality> quality;
+  std::optional<Eigen::VectorXd> features;  // the style judge's
 };
 
 absl::StatusOr<motion::Motion> LoadAtModelRate(const std::string& path) {
@@ -794,6 +870,20 @@ absl::Status Prefixed(const absl::Status& s, const std::string& prefix) {
   return absl::Status(s.code(), absl::StrCat(prefix, ": ", s.message()));
 }
 
+// A group's clips at the model rate, joined when there are several.
+absl::StatusOr<motion::Motion> LoadGroupMotion(const ClipGroup& group) {
+  std::vector<motion::Motion> motions;
+  for (const ClipEntry& c : group.clips) {
+    absl::StatusOr<motion::Motion> m = LoadAtModelRate(c.path);
+    if (!m.ok()) return m.status();
+    motions.push_back(*std::move(m));
+  }
+  if (motions.size() == 1) return std::move(motions.front());
+  absl::StatusOr<motion::Motion> joined = JoinClips(motions);
+  if (!joined.ok()) return Prefixed(joined.status(), group.Name());
+  return joined;
+}
+
 class GroupCache {
  public:
   GroupCache(const std::vector<ClipGroup>& groups, Definition definition)
@@ -802,20 +892,10 @@ class GroupCache {
   absl::StatusOr<LoadedGroup*> Get(int g) {
     if (auto it = loaded_.find(g); it != loaded_.end()) return it->second.get();
     const ClipGroup& group = groups_[g];
-    std::vector<motion::Motion> motions;
-    for (const ClipEntry& c : group.clips) {
-      absl::StatusOr<motion::Motion> m = LoadAtModelRate(c.path);
-      if (!m.ok()) return m.status();
-      motions.push_back(*std::move(m));
-    }
+    absl::StatusOr<motion::Motion> motion = LoadGroupMotion(group);
+    if (!motion.ok()) return motion.status();
     auto loaded = std::make_unique<LoadedGroup>();
-    if (motions.size() == 1) {
-      loaded->motion = std::move(motions.front());
-    } else {
-      absl::StatusOr<motion::Motion> joined = JoinClips(motions);
-      if (!joined.ok()) return Prefixed(joined.status(), group.Name());
-      loaded->motion = *std::move(joined);
-    }
+    loaded->motion = *std::move(motion);
     absl::StatusOr<Signals> signals =
         ExtractSignals(loaded->motion, definition_);
     if (!signals.ok()) {
@@ -863,6 +943,19 @@ class GroupCache {
     }
     libraries_.emplace(members, *style);
     return *style;
+  }
+
+  // The style judge's features of the group, computed once.
+  absl::StatusOr<Eigen::VectorXd> Features(int g) {
+    absl::StatusOr<LoadedGroup*> loaded = Get(g);
+    if (!loaded.ok()) return loaded.status();
+    if (!(*loaded)->features) {
+      absl::StatusOr<Eigen::VectorXd> f =
+          ComputeStyleFeatures((*loaded)->motion);
+      if (!f.ok()) return Prefixed(f.status(), groups_[g].Name());
+      (*loaded)->features = *std::move(f);
+    }
+    return *(*loaded)->features;
   }
 
   absl::StatusOr<MotionQuality> Quality(int g) {
@@ -915,7 +1008,7 @@ absl::StatusOr<PairReport> EvaluatePair(const model::Model& model,
     absl::StatusOr<motion::Motion> result = stylize::StylizeOffline(
         model, **style, (*content)->motion,
         stylize::StylizeOptions{.method = method,
-                                .lookahead_tokens = model::kMaxLookahead,
+                                .lookahead_tokens = options.lookahead_tokens,
                                 .strength = options.strengths.front()});
     if (!result.ok()) return fail(result.status());
     absl::StatusOr<Signals> signals =
@@ -1000,13 +1093,26 @@ absl::StatusOr<GroundTruthScore> ScoreAgainstTruth(
   return score;
 }
 
+// The judge's verdicts on features of a motion of `content`; absent when
+// the judge has no classifiers for it (JudgedContent::error).
+absl::StatusOr<std::optional<StyleJudgement>> JudgeFeatures(
+    StyleJudge& judge, const std::string& content,
+    const Eigen::VectorXd& features) {
+  if (!judge.ForContent(content).ok()) return std::nullopt;
+  absl::StatusOr<StyleJudgement> judgement = judge.Judge(content, features);
+  if (!judgement.ok()) return judgement.status();
+  return std::optional<StyleJudgement>(*std::move(judgement));
+}
+
 absl::StatusOr<LibraryPairReport> EvaluateLibraryPair(
     const model::Model& model, const std::vector<ClipGroup>& groups,
-    const LibraryPair& pair, const EvalOptions& options, GroupCache& cache) {
+    const LibraryPair& pair, const EvalOptions& options, GroupCache& cache,
+    StyleJudge& judge) {
   LibraryPairReport report;
   report.pair = pair;
   report.content = groups[pair.content].Name();
   report.target_style = pair.target_style;
+  const std::string& content_name = groups[pair.content].content;
   LibraryInputs inputs;
   absl::StatusOr<LoadedGroup*> content = cache.Get(pair.content);
   if (!content.ok()) return content.status();
@@ -1019,6 +1125,14 @@ absl::StatusOr<LibraryPairReport> EvaluateLibraryPair(
     absl::StatusOr<MotionQuality> quality = cache.Quality(r);
     if (!quality.ok()) return quality.status();
     report.reference_quality.push_back(*quality);
+    absl::StatusOr<Eigen::VectorXd> features = cache.Features(r);
+    if (!features.ok()) return features.status();
+    absl::StatusOr<std::optional<StyleJudgement>> judgement =
+        JudgeFeatures(judge, content_name, *features);
+    if (!judgement.ok()) {
+      return Prefixed(judgement.status(), groups[r].Name());
+    }
+    report.reference_judgements.push_back(*std::move(judgement));
   }
   for (int l : pair.library) {
     absl::StatusOr<LoadedGroup*> loaded = cache.Get(l);
@@ -1036,10 +1150,18 @@ absl::StatusOr<LibraryPairReport> EvaluateLibraryPair(
       absl::StrCat(report.content, " in ", pair.target_style);
   auto score = [&](const RowId& row,
                    const motion::Motion& motion) -> absl::Status {
+    const std::string where = absl::StrCat(name, ", ", RowName(row));
     absl::StatusOr<GroundTruthScore> s =
         ScoreAgainstTruth(row, motion, inputs, options.metrics);
-    if (!s.ok())
-      return Prefixed(s.status(), absl::StrCat(name, ", ", RowName(row)));
+    if (!s.ok()) return Prefixed(s.status(), where);
+    absl::StatusOr<Eigen::VectorXd> features =
+        row.kind == RowKind::kContent ? cache.Features(pair.content)
+                                      : ComputeStyleFeatures(motion);
+    if (!features.ok()) return Prefixed(features.status(), where);
+    absl::StatusOr<std::optional<StyleJudgement>> judgement =
+        JudgeFeatures(judge, content_name, *features);
+    if (!judgement.ok()) return Prefixed(judgement.status(), where);
+    s->judgement = *std::move(judgement);
     report.rows.push_back(*std::move(s));
     return absl::OkStatus();
   };
@@ -1048,7 +1170,7 @@ absl::StatusOr<LibraryPairReport> EvaluateLibraryPair(
     absl::StatusOr<motion::Motion> result = stylize::StylizeOffline(
         model, **style, inputs.content->motion,
         stylize::StylizeOptions{.method = method,
-                                .lookahead_tokens = model::kMaxLookahead,
+                                .lookahead_tokens = options.lookahead_tokens,
                                 .strength = strength});
     if (!result.ok()) return Prefixed(result.status(), name);
     return result;
@@ -1065,9 +1187,15 @@ absl::StatusOr<LibraryPairReport> EvaluateLibraryPair(
       !s.ok()) {
     return s;
   }
-  absl::StatusOr<motion::Motion> reconstruction =
-      stylize(stylize::Method::kSoft, 0.0f);
-  if (!reconstruction.ok()) return reconstruction.status();
+  // Strength 0 is the content itself; the reconstruction row shows what the
+  // auto-encoder alone makes of it (its loss of speed, its wobble).
+  absl::StatusOr<motion::Motion> reconstruction = stylize::StylizeOffline(
+      model, **style, inputs.content->motion,
+      stylize::StylizeOptions{.method = stylize::Method::kSoft,
+                              .lookahead_tokens = options.lookahead_tokens,
+                              .strength = 0.0f,
+                              .raw_decoder_output = true});
+  if (!reconstruction.ok()) return Prefixed(reconstruction.status(), name);
   if (absl::Status s = score({RowKind::kReconstruction}, *reconstruction);
       !s.ok()) {
     return s;
@@ -1127,6 +1255,12 @@ absl::Status CheckOptions(const EvalOptions& options) {
   if (options.protocols.empty()) {
     return absl::InvalidArgumentError("evaluation: no protocols");
   }
+  if (options.lookahead_tokens < 0 ||
+      options.lookahead_tokens > model::kMaxLookahead) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("evaluation: lookahead ", options.lookahead_tokens,
+                     " is outside 0..", model::kMaxLookahead));
+  }
   if (options.limit < 0) {
     return absl::InvalidArgumentError(
         absl::StrCat("evaluation: limit ", options.limit, " is negative"));
@@ -1162,6 +1296,24 @@ absl::Status CheckOptions(const EvalOptions& options) {
 
 }  // namespace
 
+absl::StatusOr<std::vector<JudgeSample>> LoadJudgeSamples(
+    absl::Span<const ClipGroup> groups) {
+  std::vector<JudgeSample> samples;
+  for (const ClipGroup& group : groups) {
+    if (group.style == kNeutralStyle) continue;
+    absl::StatusOr<motion::Motion> motion = LoadGroupMotion(group);
+    if (!motion.ok()) return Prefixed(motion.status(), "style judge");
+    absl::StatusOr<Eigen::VectorXd> features = ComputeStyleFeatures(*motion);
+    if (!features.ok()) {
+      return Prefixed(features.status(),
+                      absl::StrCat("style judge: ", group.Name()));
+    }
+    samples.push_back(JudgeSample{group.Name(), group.content, group.style,
+                                  *std::move(features)});
+  }
+  return samples;
+}
+
 absl::StatusOr<EvalReport> RunEvaluation(const model::Model& model,
                                          absl::Span<const ClipEntry> clips,
                                          const EvalOptions& options,
@@ -1170,6 +1322,7 @@ absl::StatusOr<EvalReport> RunEvaluation(const model::Model& model,
   EvalReport report;
   report.definition = options.metrics.definition;
   report.trim = EffectiveTrim(options.metrics);
+  report.lookahead_tokens = options.lookahead_tokens;
   report.dtw_radius = options.metrics.dtw_radius;
   report.join = options.join;
   report.style_library = options.style_library;
@@ -1196,7 +1349,36 @@ absl::StatusOr<EvalReport> RunEvaluation(const model::Model& model,
         pairs.size() > static_cast<size_t>(options.limit)) {
       pairs.resize(options.limit);
     }
+    absl::StatusOr<std::vector<JudgeSample>> samples = LoadJudgeSamples(groups);
+    if (!samples.ok()) return samples.status();
+    StyleJudge judge(*std::move(samples));
     LibraryReport library;
+    library.judge.styles = judge.styles();
+    library.judge.takes = judge.samples();
+    for (absl::string_view style : absl::StrSplit(
+             model.metadata().holdout_styles, ',', absl::SkipWhitespace())) {
+      library.judge.held_out_styles.emplace_back(
+          absl::StripAsciiWhitespace(style));
+    }
+    std::set<std::string> judged_contents;
+    for (const LibraryPair& p : pairs) {
+      judged_contents.insert(groups[p.content].content);
+    }
+    for (const std::string& content : judged_contents) {
+      JudgedContent jc;
+      jc.content = content;
+      absl::StatusOr<const HeldOutClassifiers*> fitted =
+          judge.ForContent(content);
+      if (fitted.ok()) {
+        jc.training_takes = (*fitted)->full.training_samples();
+        jc.classes = (*fitted)->full.classes();
+        jc.shrinkage_full = (*fitted)->full.shrinkage();
+        jc.shrinkage_dynamics = (*fitted)->dynamics.shrinkage();
+      } else {
+        jc.error = std::string(fitted.status().message());
+      }
+      library.judge.contents.push_back(std::move(jc));
+    }
     for (size_t k = 0; k < pairs.size(); ++k) {
       if (progress) {
         const std::string name = absl::StrCat(groups[pairs[k].content].Name(),
@@ -1205,7 +1387,7 @@ absl::StatusOr<EvalReport> RunEvaluation(const model::Model& model,
                   static_cast<int64_t>(pairs.size()), name});
       }
       absl::StatusOr<LibraryPairReport> pair =
-          EvaluateLibraryPair(model, groups, pairs[k], options, cache);
+          EvaluateLibraryPair(model, groups, pairs[k], options, cache, judge);
       if (!pair.ok()) return pair.status();
       library.pairs.push_back(*std::move(pair));
     }
@@ -1217,6 +1399,8 @@ absl::StatusOr<EvalReport> RunEvaluation(const model::Model& model,
     }
     library.rows = AggregateRows(library.pairs);
     library.real = AggregateReferenceQuality(library.pairs);
+    library.judge.rows =
+        AggregateJudgements(library.pairs, library.judge.held_out_styles);
     std::vector<MethodCopying> copying;
     for (const LibraryPairReport& p : library.pairs) {
       copying.insert(copying.end(), p.copying.begin(), p.copying.end());

@@ -27,32 +27,42 @@ std::optional<double> NearestRankPercentile(absl::Span<const double> values,
   return sorted[k];
 }
 
-absl::StatusOr<MotionQuality> MeasureQuality(const motion::Motion& clip) {
+absl::StatusOr<ClipAtRate> PrepareClip(const motion::Motion& clip, double fps,
+                                       absl::string_view who,
+                                       motion::Motion* resampled) {
   if (!std::isfinite(clip.fps) || clip.fps <= 0) {
     return absl::InvalidArgumentError(
-        absl::StrCat("quality: invalid frame rate ", clip.fps));
+        absl::StrCat(who, ": invalid frame rate ", clip.fps));
   }
   const size_t samples =
       static_cast<size_t>(std::max(clip.num_frames, 0)) * clip.num_joints();
   if (clip.num_frames <= 0 || clip.rotations.size() != samples ||
       clip.translations.size() != samples) {
     return absl::InvalidArgumentError(absl::StrCat(
-        "quality: clip of ", clip.num_frames, " frames holds ",
+        who, ": clip of ", clip.num_frames, " frames holds ",
         clip.rotations.size(), " rotations and ", clip.translations.size(),
         " translations for ", clip.num_joints(), " joints"));
   }
   absl::StatusOr<motion::ProfileBinding> binding =
       motion::ProfileBinding::Bind(clip.skeleton);
   if (!binding.ok()) return binding.status();
-
-  motion::Motion resampled;
-  const motion::Motion* m = &clip;
-  if (std::abs(clip.fps - kMetricFps) > 1e-5 * kMetricFps) {
-    absl::StatusOr<motion::Motion> r = motion::Resample(clip, kMetricFps);
+  ClipAtRate out{&clip, *std::move(binding)};
+  if (std::abs(clip.fps - fps) > 1e-5 * fps) {
+    absl::StatusOr<motion::Motion> r = motion::Resample(clip, fps);
     if (!r.ok()) return r.status();
-    resampled = *std::move(r);
-    m = &resampled;
+    *resampled = *std::move(r);
+    out.motion = resampled;
   }
+  return out;
+}
+
+absl::StatusOr<MotionQuality> MeasureQuality(const motion::Motion& clip) {
+  motion::Motion resampled;
+  absl::StatusOr<ClipAtRate> prepared =
+      PrepareClip(clip, kMetricFps, "quality", &resampled);
+  if (!prepared.ok()) return prepared.status();
+  const motion::Motion* m = prepared->motion;
+  const motion::ProfileBinding* binding = &prepared->binding;
   const double fps = m->fps;
 
   MotionQuality out;

@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <set>
 #include <system_error>
 #include <utility>
@@ -68,6 +69,8 @@ void VisitModules(EncoderT& encoder, DecoderT& upper, DecoderT& lower,
 
 constexpr char kReferenceUpper[] = "reference.upper";
 constexpr char kReferenceLower[] = "reference.lower";
+// Optional: the style code's neutral speeds (style_code.h).
+constexpr char kNeutralSpeed[] = "style_code.neutral_speed";
 
 std::vector<std::string> ProfileUpper() {
   const auto& p = motion::BandaiProfile();
@@ -122,6 +125,11 @@ class Loader {
       }
       out[j] = r.normalized();
     }
+  }
+
+  // Whether the file holds `name` (an optional tensor); Take it if so.
+  bool Has(const std::string& name) const {
+    return file_.tensors.contains(name);
   }
 
   // After every expected tensor was taken: refuse the rest.
@@ -373,6 +381,16 @@ struct ModelBuilder {
                  parts.td, loader);
     loader.Quaternions(kReferenceUpper, reference.upper);
     loader.Quaternions(kReferenceLower, reference.lower);
+    std::optional<Eigen::VectorXf> neutral;
+    if (loader.Has(kNeutralSpeed)) {
+      neutral = Eigen::VectorXf::Zero(motion::kUpperJoints);
+      loader.Vector(kNeutralSpeed, *neutral);
+      if (loader.status().ok() && (neutral->array() < 0).any()) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("model ", source, ": tensor '", kNeutralSpeed,
+                         "' holds a negative speed"));
+      }
+    }
     loader.RefuseUnexpected();
     if (!loader.status().ok()) return loader.status();
 
@@ -381,8 +399,10 @@ struct ModelBuilder {
     metadata.joints_lower = ProfileLower();
     metadata.provenance = MetadataOr(file.metadata, "provenance");
     metadata.holdout_styles = MetadataOr(file.metadata, "holdout_styles");
-    return Assemble(std::move(parts), reference, std::move(metadata),
-                    std::move(id));
+    Model m = Assemble(std::move(parts), reference, std::move(metadata),
+                       std::move(id));
+    m.neutral_ = std::move(neutral);
+    return m;
   }
 };
 
@@ -455,6 +475,7 @@ TensorFile Model::ToTensorFile() const {
   VisitModules(encoder, upper, lower, te.cls(), te.block(), td.block(), saver);
   saver.Quaternions(kReferenceUpper, reference_->upper);
   saver.Quaternions(kReferenceLower, reference_->lower);
+  if (neutral_.has_value()) saver.Vector(kNeutralSpeed, *neutral_);
   file.metadata = {
       {"format", kModelFormat},
       {"version", metadata_.version},
@@ -471,6 +492,16 @@ TensorFile Model::ToTensorFile() const {
       {"holdout_styles", metadata_.holdout_styles},
   };
   return file;
+}
+
+absl::StatusOr<Model> Model::WithNeutralSpeed(const Eigen::VectorXf& speed,
+                                              std::string provenance) const {
+  TensorFile file = ToTensorFile();
+  file.metadata["provenance"] = std::move(provenance);
+  Saver saver(&file);
+  saver.Vector(kNeutralSpeed, speed);
+  const std::string bytes = SerializeSafetensors(file);
+  return ModelBuilder::FromFile(file, ContentHash(bytes), "<with style code>");
 }
 
 absl::Status Model::Save(const std::string& path) const {

@@ -200,6 +200,13 @@ absl::StatusOr<motion::Motion> StylizeModelRig(const model::Model& model,
         model.upper_decoder().Decode(merged, padded).middleCols(kPad, frames);
     stylized_lower =
         model.lower_decoder().Decode(merged, padded).middleCols(kPad, frames);
+    UpperBlend blend(style, options.method, options.strength);
+    for (int f = 0; f < frames && !options.raw_decoder_output; ++f) {
+      blend.Frame(
+          absl::MakeConstSpan(upper.col(kPad + f).data(),
+                              motion::kUpperChannels),
+          absl::MakeSpan(stylized_upper.col(f).data(), motion::kUpperChannels));
+    }
   }
 
   const motion::RepresentationDecoder decoder(content.skeleton, *binding,

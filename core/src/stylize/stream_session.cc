@@ -1,6 +1,7 @@
 #include "gestyle/stylize/stream_session.h"
 
 #include <algorithm>
+#include <array>
 #include <cassert>
 #include <cmath>
 #include <cstdint>
@@ -45,8 +46,11 @@ using QuaternionColumnsOut =
     Eigen::Map<Eigen::Matrix<double, 4, Eigen::Dynamic>>;
 static_assert(sizeof(Quaterniond) == 4 * sizeof(double));
 
-// Validation of pushed frames and of the stream rate.
-constexpr double kUnitTolerance = 1e-3;
+// Validation of pushed frames and of the stream rate. A quaternion a little
+// off unit length (float rounding, half-precision or compressed transport:
+// 1.002 ended streams before, issue 29 item 14) is normalised; one further
+// off is not a rotation and refused.
+constexpr double kUnitTolerance = 0.1;
 constexpr double kMinFps = 1.0;
 constexpr double kMaxFps = 1000.0;
 
@@ -197,6 +201,7 @@ struct StreamSession::State {
         skeleton(skel),
         binding(bind),
         transfer(std::move(transfer_in)),
+        blend(*style, opts.method, opts.strength),
         encoder(skeleton, binding, model->reference()),
         decoder(skeleton, binding, model->reference()),
         anchor(skeleton, binding, model->reference().upper[0]),
@@ -228,6 +233,7 @@ struct StreamSession::State {
   std::unique_ptr<RigStage> rig;
 
   TokenTransfer transfer;
+  UpperBlend blend;  // fed each decoded content frame, in order
   motion::RepresentationEncoder encoder;
   motion::RepresentationDecoder decoder;
   ContentAnchor anchor;
@@ -269,6 +275,8 @@ struct StreamSession::State {
   // hold the same frames, and the input ring holds them as long).
   std::vector<Quaterniond> content_rotations;
   std::vector<double> content_yaw;
+  // Its upper body's representation (the encoder's input), for UpperBlend.
+  std::vector<float> content_upper;
   int64_t content_capacity = 0;
   // Model frames for the encoder (representation, a column each).
   Mat staged;
@@ -304,6 +312,10 @@ struct StreamSession::State {
   Quaterniond* ContentRotations(int64_t i) {
     if (!resample) return InRotations(i);
     return content_rotations.data() + (i % content_capacity) * joints;
+  }
+  float* ContentUpper(int64_t i) {
+    return content_upper.data() +
+           (i % content_capacity) * motion::kUpperChannels;
   }
   Quaterniond* DecodedRotations(int64_t i) {
     if (!resample) return ReadyRotations(i);
@@ -384,6 +396,8 @@ void StreamSession::State::Allocate() {
     content_rotations.clear();
   }
   content_yaw.assign(static_cast<size_t>(content_capacity), 0.0);
+  content_upper.assign(
+      static_cast<size_t>(content_capacity) * motion::kUpperChannels, 0.f);
 
   staged = Mat::Zero(motion::kUpperChannels, kEncoderPush);
   merged_staged = Mat::Zero(model::kLatentDim, kDecoderPush);
@@ -432,6 +446,7 @@ void StreamSession::State::Reset() {
   merge_stepper.Reset();
   upper_stack.Reset();
   lower_stack.Reset();
+  blend = UpperBlend(*style, options.method, options.strength);
 }
 
 std::vector<int64_t> StreamSession::State::Capacities() const {
@@ -441,6 +456,7 @@ std::vector<int64_t> StreamSession::State::Capacities() const {
       static_cast<int64_t>(in_norms.capacity()),
       static_cast<int64_t>(content_rotations.capacity()),
       static_cast<int64_t>(content_yaw.capacity()),
+      static_cast<int64_t>(content_upper.capacity()),
       static_cast<int64_t>(decoded_rotations.capacity()),
       static_cast<int64_t>(resampled.capacity()),
       static_cast<int64_t>(pose_translations.capacity()),
@@ -502,6 +518,7 @@ bool StreamSession::State::ModelFrame() {
         encoder.EncodeUpperFrame(
             absl::MakeConstSpan(content, static_cast<size_t>(joints)),
             absl::MakeSpan(column.data(), motion::kUpperChannels));
+    std::copy_n(column.data(), motion::kUpperChannels, ContentUpper(r));
   }
   ++staged_count;
   ++frames.count;
@@ -602,8 +619,12 @@ void StreamSession::State::AddDecoded(const model::ConstMatRef& upper,
     }
     Quaterniond* pose = DecodedRotations(t);
     std::copy_n(ContentRotations(t), joints, pose);
+    std::array<float, motion::kUpperChannels> stylized;
+    std::copy_n(upper.col(c).data(), motion::kUpperChannels, stylized.begin());
+    blend.Frame(absl::MakeConstSpan(ContentUpper(t), motion::kUpperChannels),
+                absl::MakeSpan(stylized));
     decoder.DecodeFrame(
-        absl::MakeConstSpan(upper.col(c).data(), motion::kUpperChannels),
+        absl::MakeConstSpan(stylized),
         absl::MakeConstSpan(lower.col(c).data(), motion::kLowerChannels),
         content_yaw[static_cast<size_t>(t % content_capacity)],
         absl::MakeSpan(pose, static_cast<size_t>(joints)));
@@ -795,7 +816,8 @@ absl::Status StreamSession::Push(
       if (!(std::abs(norm - 1.0) < kUnitTolerance)) {
         return absl::InvalidArgumentError(absl::StrFormat(
             "stream session: input frame %d: joint '%s': quaternion norm %g "
-            "is not unit (|norm - 1| must be below %g)",
+            "is not a rotation (|norm - 1| must be below %g; smaller drift "
+            "is normalised)",
             index, input_skeleton.joint(j).name, norm, kUnitTolerance));
       }
     }

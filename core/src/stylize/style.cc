@@ -77,6 +77,9 @@ size_t Style::bytes() const {
   size_t floats = static_cast<size_t>(latent_mean.size()) +
                   static_cast<size_t>(latent_std.size()) +
                   static_cast<size_t>(whitened_unit_tokens.size());
+  if (code.has_value()) {
+    floats += static_cast<size_t>(code->mean().size() + code->gain().size());
+  }
   size_t total = sizeof(Style) + model_id.capacity();
   if (bank != nullptr) {
     floats += static_cast<size_t>(bank->tokens().size() +
@@ -91,6 +94,7 @@ namespace {
 
 // One clip checked and encoded: its latents and tokens at the model rate.
 struct EncodedClip {
+  Eigen::MatrixXf upper;  // the representation, for the style code
   model::Mat latents;
   model::Mat tokens;
   std::string key;  // canonical order of a library
@@ -175,6 +179,9 @@ absl::StatusOr<EncodedClip> EncodeStyleClip(const model::Model& model,
   out.key = model::ContentHash(std::string_view(
       reinterpret_cast<const char*>(encoded->upper.data()),
       static_cast<size_t>(encoded->upper.size()) * sizeof(float)));
+  if (model.neutral_speed().has_value()) {
+    out.upper = std::move(encoded->upper);
+  }
   out.frames = clip.num_frames;
   out.fps = clip.fps;
   return out;
@@ -262,6 +269,15 @@ absl::StatusOr<std::shared_ptr<const Style>> BuildStyle(
     tf += e.tokens.cols();
   }
   LatentStats(latents, &style->latent_mean, &style->latent_std);
+
+  if (model.neutral_speed().has_value()) {
+    std::vector<const Eigen::MatrixXf*> uppers;
+    for (const EncodedClip& e : encoded) uppers.push_back(&e.upper);
+    absl::StatusOr<model::UpperStatistics> stats =
+        model::PoolUpperStatistics(uppers, model::kModelFps);
+    if (!stats.ok()) return StyleError(stats.status());
+    style->code.emplace(*model.neutral_speed(), *stats);
+  }
 
   style->whitened_unit_tokens.resize(model::kTokenDim, all_tokens.cols());
   const Eigen::ArrayXf inv_std = style->latent_std.array().inverse();

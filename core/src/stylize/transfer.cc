@@ -344,4 +344,22 @@ absl::Status TokenTransfer::Transfer(const model::ConstMatRef& window,
   return absl::OkStatus();
 }
 
+UpperBlend::UpperBlend(const Style& style, Method method, float strength)
+    : code_((method == Method::kSoft || method == Method::kHard) &&
+                    style.code.has_value()
+                ? &*style.code
+                : nullptr),
+      strength_(strength) {}
+
+void UpperBlend::Frame(absl::Span<const float> content,
+                       absl::Span<float> decoded) {
+  if (code_ == nullptr) {
+    model::StyleCode::Blend(content, strength_, decoded);
+    return;
+  }
+  model::StyleCode::Track(content, first_, absl::MakeSpan(track_));
+  first_ = false;
+  code_->Apply(content, track_, strength_, decoded);
+}
+
 }  // namespace gestyle::stylize

@@ -3,6 +3,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -17,6 +18,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "gestyle/eval/quality.h"
+#include "gestyle/eval/style_judge.h"
 #include "gestyle/model/model.h"
 #include "gestyle/motion/bvh.h"
 #include "gestyle/motion/kinematics.h"
@@ -523,20 +525,21 @@ TEST_F(RenamedDataTest, ContentAndReconstructionRowsAreWhatTheySay) {
     ASSERT_TRUE(quality.ok());
     EXPECT_EQ(p.rows[0].quality.rotation_step_p99_deg,
               quality->rotation_step_p99_deg);
-    // Every method at strength 0 is the reconstruction; at 1 it is not.
-    const GroundTruthScore& ae = p.rows[1];
+    // Every method at strength 0 is the content's upper body (the hands'
+    // errors are the unchanged content's to the representation's float
+    // round trip); at 1 it is not.
+    const GroundTruthScore& unchanged = p.rows[0];
     for (size_t k = 2; k < p.rows.size(); ++k) {
       const GroundTruthScore& row = p.rows[k];
       SCOPED_TRACE(RowName(row.row));
       ASSERT_EQ(row.row.kind, RowKind::kMethod);
+      ASSERT_TRUE(row.reference[0].mean.has_value());
+      ASSERT_TRUE(row.content.mean.has_value());
       if (row.row.strength == 0.0f) {
-        EXPECT_EQ(row.reference[0].mean, ae.reference[0].mean);
-        EXPECT_EQ(row.content.mean, ae.content.mean);
-        EXPECT_EQ(row.nearest_library, ae.nearest_library);
-        EXPECT_EQ(row.quality.foot_skate_cm_per_s,
-                  ae.quality.foot_skate_cm_per_s);
+        EXPECT_NEAR(*row.reference[0].mean, *unchanged.reference[0].mean, 1e-4);
+        EXPECT_NEAR(*row.content.mean, 0.0, 1e-4);
       } else {
-        EXPECT_NE(row.content.mean, ae.content.mean);
+        EXPECT_GT(*row.content.mean, 1e-3);
       }
     }
   }
@@ -554,6 +557,128 @@ TEST_F(RenamedDataTest, ContentAndReconstructionRowsAreWhatTheySay) {
   // The content is at distance 0 from itself, so never nearer the library.
   EXPECT_EQ(rows[0].nearer_library, 0);
   EXPECT_EQ(report->library->real.clips, 2);
+}
+
+TEST_F(RenamedDataTest, TheStyleJudgeJudgesTheRealTakesAndEveryRow) {
+  AddGestures();
+  const std::vector<ClipEntry> clips = Clips();
+  absl::StatusOr<EvalReport> report =
+      RunEvaluation(model_, clips, LibraryOptions());
+  ASSERT_TRUE(report.ok()) << report.status();
+  const JudgeReport& judge = report->library->judge;
+  // Learnt from every styled take, walk's too.
+  EXPECT_THAT(judge.styles, ElementsAre("happy", "old"));
+  EXPECT_EQ(judge.takes, 4);
+  ASSERT_THAT(judge.contents, SizeIs(2));
+  EXPECT_EQ(judge.contents[0].content, "point");
+  EXPECT_EQ(judge.contents[0].training_takes, 3);
+  EXPECT_EQ(judge.contents[1].content, "wave-both-hands");
+  EXPECT_EQ(judge.contents[1].training_takes, 2);
+  for (const JudgedContent& c : judge.contents) {
+    EXPECT_EQ(c.error, "");
+    EXPECT_THAT(c.classes, ElementsAre("happy", "old"));
+  }
+  // The same verdicts as a judge built by hand, on the content clips.
+  absl::StatusOr<std::vector<JudgeSample>> samples =
+      LoadJudgeSamples(GroupClips(clips, false));
+  ASSERT_TRUE(samples.ok()) << samples.status();
+  StyleJudge by_hand(*samples);
+  for (const LibraryPairReport& p : report->library->pairs) {
+    SCOPED_TRACE(p.content);
+    ASSERT_THAT(p.reference_judgements, SizeIs(1));
+    ASSERT_TRUE(p.reference_judgements[0].has_value());
+    for (const GroundTruthScore& r : p.rows) {
+      ASSERT_TRUE(r.judgement.has_value()) << RowName(r.row);
+    }
+    const std::string content = ContentOfGroupName(p.content);
+    absl::StatusOr<motion::Motion> clip =
+        motion::ReadBvhFile((dir_ / ("x_" + p.content + ".bvh")).string());
+    ASSERT_TRUE(clip.ok());
+    absl::StatusOr<StyleJudgement> direct =
+        by_hand.Judge(content, *ComputeStyleFeatures(*clip));
+    ASSERT_TRUE(direct.ok()) << direct.status();
+    EXPECT_EQ(p.rows[0].judgement->full.scores, direct->full.scores);
+    EXPECT_EQ(p.rows[0].judgement->dynamics.scores, direct->dynamics.scores);
+  }
+  // The real takes, then the library rows; two pairs, one take each.
+  ASSERT_THAT(judge.rows, SizeIs(7));
+  EXPECT_EQ(judge.rows[0].name, kRealTakesRow);
+  EXPECT_FALSE(judge.rows[0].row.has_value());
+  EXPECT_EQ(judge.rows[1].name, "content (unchanged)");
+  EXPECT_EQ(judge.rows[6].name, "adain s=1");
+  for (const JudgeRowTable& t : judge.rows) {
+    SCOPED_TRACE(t.name);
+    EXPECT_EQ(t.motions, 2);
+    EXPECT_EQ(t.judged, 2);
+    for (const RecognitionTable* v : {&t.full, &t.dynamics}) {
+      EXPECT_EQ(v->overall.judged, 2);
+      EXPECT_EQ(v->seen.judged, 2);  // the random model holds nothing out
+      EXPECT_EQ(v->held_out.judged, 0);
+      EXPECT_THAT(v->by_style, SizeIs(1));  // both pairs target happy
+      EXPECT_EQ(v->by_style.at("happy").judged, 2);
+      EXPECT_GE(v->top_prediction_count, 1);
+    }
+  }
+}
+
+TEST(AggregateJudgementsTest, CountsTakesOnceAndSplitsHeldOutStyles) {
+  auto judgement = [](const std::string& full, const std::string& dynamics) {
+    StyleJudgement j;
+    for (auto [verdict, predicted] :
+         {std::pair{&j.full, full}, std::pair{&j.dynamics, dynamics}}) {
+      verdict->classes = {"happy", "old", "sad"};
+      verdict->scores = {0.2, 0.3, 0.5};
+      verdict->predicted =
+          static_cast<int>(std::find(verdict->classes.begin(),
+                                     verdict->classes.end(), predicted) -
+                           verdict->classes.begin());
+    }
+    return j;
+  };
+  auto pair = [&](const std::string& target, std::vector<int> references,
+                  const std::string& predicted) {
+    LibraryPairReport p;
+    p.target_style = target;
+    p.pair.references = references;
+    for (size_t k = 0; k < references.size(); ++k) {
+      p.reference_judgements.push_back(judgement(target, "sad"));
+    }
+    GroundTruthScore content;
+    content.row = RowId{RowKind::kContent};
+    content.judgement = judgement(predicted, predicted);
+    p.rows.push_back(content);
+    return p;
+  };
+  // Two content clips share the references 7 and 8 (happy); the old pair
+  // has reference 9 and one content row without a verdict.
+  std::vector<LibraryPairReport> pairs = {pair("happy", {7, 8}, "sad"),
+                                          pair("happy", {7, 8}, "happy"),
+                                          pair("old", {9}, "sad")};
+  pairs[2].rows[0].judgement.reset();
+  const std::vector<std::string> held_out = {"old"};
+  const std::vector<JudgeRowTable> rows = AggregateJudgements(pairs, held_out);
+  ASSERT_THAT(rows, SizeIs(2));
+  const JudgeRowTable& real = rows[0];
+  EXPECT_EQ(real.motions, 3);  // 7, 8 and 9, each once
+  EXPECT_EQ(real.judged, 3);
+  EXPECT_EQ(real.full.overall.recognised, 3);
+  EXPECT_EQ(real.full.seen.judged, 2);
+  EXPECT_EQ(real.full.held_out.judged, 1);
+  EXPECT_EQ(real.dynamics.overall.recognised, 0);
+  EXPECT_EQ(real.dynamics.top_prediction, "sad");
+  EXPECT_EQ(real.dynamics.top_prediction_count, 3);
+  EXPECT_EQ(real.dynamics.confusion.at("happy").at("sad"), 2);
+  const JudgeRowTable& content = rows[1];
+  EXPECT_EQ(content.name, "content (unchanged)");
+  EXPECT_EQ(content.motions, 3);
+  EXPECT_EQ(content.judged, 2);
+  EXPECT_EQ(content.full.overall.recognised, 1);
+  EXPECT_THAT(content.full.overall.Fraction(), Optional(0.5));
+  EXPECT_EQ(content.full.held_out.judged, 0);
+  EXPECT_EQ(content.full.held_out.Fraction(), std::nullopt);
+  // A tie between happy and sad goes to the first by name.
+  EXPECT_EQ(content.full.top_prediction, "happy");
+  EXPECT_EQ(content.full.top_prediction_count, 1);
 }
 
 TEST_F(RenamedDataTest, RefusesBadLibraryOptions) {
@@ -1000,6 +1125,85 @@ TEST_F(EvalCliTest, MetricsPrintUnitsOfTheDefinition) {
   EXPECT_EQ(j["units"]["style"], "m");
   EXPECT_TRUE(j["style"]["mean"].is_number());
   EXPECT_FALSE(j["style"].contains("at_largest_trim"));
+}
+
+TEST_F(EvalCliTest, MetricsJudgeTheStyleOfAResult) {
+  const fs::path data = dir_ / "data";
+  fs::create_directories(data);
+  for (const auto& [bundled, name] :
+       std::vector<std::pair<std::string, std::string>>{
+           {"bye_happy_001", "wave_happy_001"},
+           {"bye_old_001", "wave_old_001"},
+           {"guide_normal_001", "point_normal_001"},
+           {"guide_tired_001", "point_old_001"}}) {
+    fs::copy_file(testing::BundledClip(bundled), data / ("x_" + name + ".bvh"));
+  }
+  const std::string result = (data / "x_wave_old_001.bvh").string();
+  std::string err;
+  // Judge only: point is left out, so wave's two takes are the classes.
+  ASSERT_EQ(
+      Gestyle({"metrics", "--result", result, "--data", data.string(),
+               "--content-name", "point", "--target-style", "old", "--json"},
+              &err),
+      0)
+      << err;
+  nlohmann::json j = nlohmann::json::parse(ReadAll(dir_ / "out.txt"));
+  EXPECT_FALSE(j.contains("content"));
+  EXPECT_EQ(j["judge"]["content"], "point");
+  EXPECT_EQ(j["judge"]["training_takes"], 2);
+  EXPECT_EQ(j["judge"]["classes"], nlohmann::json({"happy", "old"}));
+  EXPECT_EQ(j["judge"]["chance"], 0.5);
+  for (const char* set : {"full", "dynamics"}) {
+    SCOPED_TRACE(set);
+    EXPECT_EQ(j["judge"][set]["predicted"], "old");
+    EXPECT_EQ(j["judge"][set]["recognised"], true);
+    EXPECT_GT(j["judge"][set]["scores"]["old"].get<double>(), 0.5);
+  }
+  ASSERT_EQ(Gestyle({"metrics", "--result", result, "--data", data.string(),
+                     "--content-name", "point", "--target-style", "happy"},
+                    &err),
+            0)
+      << err;
+  const std::string text = ReadAll(dir_ / "out.txt");
+  EXPECT_THAT(text, HasSubstr("fitted on 2 real takes of contents other "
+                              "than 'point', 2 styles (chance 50 %)"));
+  EXPECT_THAT(text, ::testing::ContainsRegex(
+                        "full +predicted old \\(score [0-9.]+\\); target "
+                        "happy not recognised"));
+  EXPECT_THAT(text, HasSubstr("<- target"));
+
+  // With the paper's errors: the content and target from the file names.
+  ASSERT_EQ(
+      Gestyle({"metrics", "--content",
+               (data / "x_point_normal_001.bvh").string(), "--style", result,
+               "--result", result, "--data", data.string(), "--json"},
+              &err),
+      0)
+      << err;
+  j = nlohmann::json::parse(ReadAll(dir_ / "out.txt"));
+  EXPECT_TRUE(j["content"]["mean"].is_number());
+  EXPECT_EQ(j["judge"]["content"], "point");
+  EXPECT_EQ(j["judge"]["target_style"], "old");
+
+  // Usage: the judge needs the content; its options need --data.
+  EXPECT_EQ(
+      Gestyle({"metrics", "--result", result, "--data", data.string()}, &err),
+      2);
+  EXPECT_THAT(err, HasSubstr("--content-name"));
+  EXPECT_EQ(Gestyle({"metrics", "--content", result, "--style", result,
+                     "--result", result, "--target-style", "old"},
+                    &err),
+            2);
+  EXPECT_THAT(err, HasSubstr("give --data"));
+  EXPECT_EQ(Gestyle({"metrics", "--result", result}, &err), 2);
+  EXPECT_EQ(Gestyle({"metrics", "--content", result, "--result", result}, &err),
+            2);
+  // Held out, wave leaves one style: the judge cannot be fitted.
+  EXPECT_EQ(Gestyle({"metrics", "--result", result, "--data", data.string(),
+                     "--content-name", "wave"},
+                    &err),
+            1);
+  EXPECT_THAT(err, HasSubstr("hold 1 style(s) [old]"));
 }
 
 TEST_F(EvalCliTest, BadManifestAndOptionsFail) {

@@ -250,9 +250,11 @@ TEST_F(PipelineTest, MethodsAndLookaheadsGiveDifferentResults) {
   }
 }
 
-// Strength 0 is the content's own latent: the auto-encoder reconstruction
-// of the edge-padded clip, cropped, whatever the style and the method.
-TEST_F(PipelineTest, StrengthZeroIsTheAutoencoderReconstruction) {
+// Strength 0 is the content itself in the upper body (UpperBlend: not its
+// auto-encoder reconstruction, whose error showed as a torso wobble), and
+// the content's own latent decoded in the estimated legs, whatever the style
+// and the method.
+TEST_F(PipelineTest, StrengthZeroIsTheContentsUpperBody) {
   absl::StatusOr<motion::Motion> at60 =
       motion::Resample(content(), model::kModelFps);
   ASSERT_TRUE(at60.ok());
@@ -270,24 +272,26 @@ TEST_F(PipelineTest, StrengthZeroIsTheAutoencoderReconstruction) {
         model(), style(), *at60,
         {.method = method, .lookahead_tokens = 3, .strength = 0.f});
     ASSERT_TRUE(out.ok()) << out.status();
-    double worst = 0;
+    double worst_upper = 0, worst_lower = 0;
     for (int f = 0; f < at60->num_frames; ++f) {
       for (int i = 1; i < motion::kUpperJoints; ++i) {
-        const Eigen::Quaterniond q =
-            ref.upper[i] * motion::RotationVectorToQuaternion(
-                               upper.col(f).segment<3>(3 * i).cast<double>());
-        worst = std::max(worst, motion::GeodesicAngle(
-                                    q, out->rotation(f, binding.upper[i])));
+        const int j = binding.upper[i];
+        worst_upper = std::max(
+            worst_upper,
+            motion::GeodesicAngle(at60->rotation(f, j), out->rotation(f, j)));
       }
       for (int i = 0; i < motion::kLowerJoints; ++i) {
         const Eigen::Quaterniond q =
             ref.lower[i] * motion::RotationVectorToQuaternion(
                                lower.col(f).segment<3>(3 * i).cast<double>());
-        worst = std::max(worst, motion::GeodesicAngle(
-                                    q, out->rotation(f, binding.lower[i])));
+        worst_lower = std::max(
+            worst_lower,
+            motion::GeodesicAngle(q, out->rotation(f, binding.lower[i])));
       }
     }
-    EXPECT_LT(worst, 1e-6);
+    // The representation's round trip in float: ~1e-6 rad.
+    EXPECT_LT(worst_upper, 1e-4);
+    EXPECT_LT(worst_lower, 1e-6);
   }
   // Strength 1 is not the reconstruction: the blend really moves.
   absl::StatusOr<motion::Motion> full = StylizeOffline(

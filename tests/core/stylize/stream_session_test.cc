@@ -174,13 +174,29 @@ int64_t InputNeed(int64_t n, int f, double fps) {
 class StreamSessionTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
+    content_ = new motion::Motion(LoadClip("bye_normal_001"));
+    // A model with a style code (neutral speeds from the content clip),
+    // so that every comparison with the offline pipeline covers the code's
+    // causal track too (styles of the soft and hard swaps carry a code).
+    const model::Model random = model::Model::RandomInit(1);
+    absl::StatusOr<motion::ModelClip> neutral_clip =
+        motion::EncodeClip(*content_, random.reference());
+    ASSERT_TRUE(neutral_clip.ok()) << neutral_clip.status();
+    const std::vector<const Eigen::MatrixXf*> neutral_clips = {
+        &neutral_clip->upper};
+    absl::StatusOr<model::UpperStatistics> neutral =
+        model::PoolUpperStatistics(neutral_clips, content_->fps);
+    ASSERT_TRUE(neutral.ok()) << neutral.status();
+    absl::StatusOr<model::Model> with_code =
+        random.WithNeutralSpeed(neutral->speed, "stream session test");
+    ASSERT_TRUE(with_code.ok()) << with_code.status();
     model_ = new std::shared_ptr<const model::Model>(
-        std::make_shared<const model::Model>(model::Model::RandomInit(1)));
+        std::make_shared<const model::Model>(*std::move(with_code)));
     absl::StatusOr<std::shared_ptr<const Style>> style =
         BuildStyle(**model_, LoadClip("bye_happy_001"));
     ASSERT_TRUE(style.ok()) << style.status();
+    ASSERT_TRUE((*style)->code.has_value());
     style_ = new std::shared_ptr<const Style>(*std::move(style));
-    content_ = new motion::Motion(LoadClip("bye_normal_001"));
     // 2 x (111 + 150) frames at 30 fps: ~130 tokens, so that bands are
     // windows of the stream rather than the whole clip.
     const motion::Motion both = Concat(*content_, LoadClip("guide_normal_001"));
@@ -816,6 +832,39 @@ TEST_F(StreamSessionRefusalTest, WrongSpanSize) {
   EXPECT_EQ(s.frames_in(), 0);
 }
 
+// Issue 29 item 14: a quaternion of norm 1.002 (or 0.97) is a rotation a
+// transport rounded: it is normalised, and the stream's output equals the
+// output of the unit input.
+TEST_F(StreamSessionRefusalTest, SmallNormDriftIsNormalised) {
+  StreamSession unit = MakeSession(Method::kSoft, 0, 30.0);
+  StreamSession drift = MakeSession(Method::kSoft, 0, 30.0);
+  std::vector<Frame> a, b;
+  for (int f = 0; f < content().num_frames; ++f) {
+    std::vector<Eigen::Quaterniond> pose = Pose(f);
+    ASSERT_TRUE(unit.Push(pose, HipsAt(f)).ok());
+    for (size_t j = 0; j < pose.size(); ++j) {
+      pose[j].coeffs() *= j % 2 == 0 ? 1.002 : 0.97;
+    }
+    ASSERT_TRUE(drift.Push(pose, HipsAt(f)).ok()) << f;
+    PopAll(unit, &a);
+    PopAll(drift, &b);
+  }
+  ASSERT_TRUE(unit.Finish().ok());
+  ASSERT_TRUE(drift.Finish().ok());
+  PopAll(unit, &a);
+  PopAll(drift, &b);
+  ASSERT_EQ(a.size(), b.size());
+  ASSERT_EQ(a.size(), static_cast<size_t>(content().num_frames));
+  double worst = 0;
+  for (size_t n = 0; n < a.size(); ++n) {
+    for (size_t j = 0; j < a[n].rotations.size(); ++j) {
+      worst = std::max(
+          worst, motion::GeodesicAngle(a[n].rotations[j], b[n].rotations[j]));
+    }
+  }
+  EXPECT_LT(worst, 1e-6);
+}
+
 TEST_F(StreamSessionRefusalTest, NonUnitOrNonFiniteQuaternionNamesTheJoint) {
   StreamSession s = MakeSession(Method::kSoft, 20, 30.0);
   ASSERT_TRUE(s.Push(Pose(0), HipsAt(0)).ok());
@@ -824,8 +873,9 @@ TEST_F(StreamSessionRefusalTest, NonUnitOrNonFiniteQuaternionNamesTheJoint) {
   pose[static_cast<size_t>(hand)].coeffs() *= 0.5;
   absl::Status st = s.Push(pose, HipsAt(1));
   EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_THAT(st.message(),
-              HasSubstr("joint 'Hand_L': quaternion norm 0.5 is not unit"));
+  EXPECT_THAT(
+      st.message(),
+      HasSubstr("joint 'Hand_L': quaternion norm 0.5 is not a rotation"));
   EXPECT_THAT(st.message(), HasSubstr("input frame 1"));
 
   pose = Pose(1);

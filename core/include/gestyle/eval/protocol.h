@@ -17,12 +17,14 @@
 // paper": the judge is ground truth): every content clip x every target
 // style with a reference; the style is every clip of that style whose
 // content is another gesture content, and each result is judged against
-// the real performance of its content in the target style.
+// the real performance of its content in the target style, and by the style
+// judge (style_judge.h: is it recognised as the target style?).
 #ifndef GESTYLE_EVAL_PROTOCOL_H_
 #define GESTYLE_EVAL_PROTOCOL_H_
 
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -32,6 +34,7 @@
 #include "absl/types/span.h"
 #include "gestyle/eval/metrics.h"
 #include "gestyle/eval/quality.h"
+#include "gestyle/eval/style_judge.h"
 #include "gestyle/model/layers.h"
 #include "gestyle/model/model.h"
 #include "gestyle/motion/dataset_names.h"
@@ -330,6 +333,10 @@ struct GroundTruthScore {
   std::optional<double> nearest_library;
   std::string nearest_library_clip;
   MotionQuality quality;
+  // The style judge's verdicts (style_judge.h), by the classifiers fitted
+  // without the pair's content; absent when they could not be fitted
+  // (JudgedContent::error says why).
+  std::optional<StyleJudgement> judgement;
 };
 
 struct LibraryPairReport {
@@ -339,7 +346,10 @@ struct LibraryPairReport {
   std::vector<std::string> library;
   std::vector<std::string> references;
   std::vector<MotionQuality> reference_quality;  // per reference
-  int library_tokens = 0;                        // the library's bank size
+  // The style judge on each reference take (the ceiling), as
+  // GroundTruthScore::judgement.
+  std::vector<std::optional<StyleJudgement>> reference_judgements;
+  int library_tokens = 0;  // the library's bank size
   // Per soft / hard method in EvalOptions order; strength plays no part in
   // the weights, so once per method.
   std::vector<MethodCopying> copying;
@@ -378,11 +388,88 @@ struct QualityTable {
 QualityTable AggregateReferenceQuality(
     absl::Span<const LibraryPairReport> pairs);
 
+// ------------------------------------------------------------ style judge
+
+// Of `judged` motions, `recognised` were recognised as their target style.
+struct Recognition {
+  int recognised = 0;
+  int judged = 0;
+  std::optional<double> Fraction() const {
+    return judged > 0
+               ? std::optional<double>(static_cast<double>(recognised) / judged)
+               : std::nullopt;
+  }
+};
+
+// One feature set's verdicts over one row.
+struct RecognitionTable {
+  Recognition overall;
+  Recognition seen;      // target styles the model was trained on
+  Recognition held_out;  // target styles among the model's holdout_styles
+  std::map<std::string, Recognition> by_style;  // by target style
+  // Target style -> predicted style -> motions.
+  std::map<std::string, std::map<std::string, int>> confusion;
+  // The style predicted most often over the row's judged motions and how
+  // often (ties: the first by name); empty when none was judged.
+  std::string top_prediction;
+  int top_prediction_count = 0;
+};
+
+struct JudgeRowTable {
+  std::string name;          // kRealTakesRow or RowName(*row)
+  std::optional<RowId> row;  // absent for the real takes
+  // Motions of the row; of those, `judged` had a verdict whose classes hold
+  // the target style.
+  int motions = 0;
+  int judged = 0;
+  RecognitionTable full;
+  RecognitionTable dynamics;
+};
+inline constexpr std::string_view kRealTakesRow =
+    "real performance (held-out takes)";
+
+// Judge rows over the pairs: first the real takes (each reference take of
+// the pairs counted once, however many content clips share it), then every
+// row id in AggregateRows' order (one motion per pair). A motion is judged
+// when it has a judgement whose classes hold its target style. Targets in
+// `held_out_styles` count as held out, the others as seen.
+std::vector<JudgeRowTable> AggregateJudgements(
+    absl::Span<const LibraryPairReport> pairs,
+    absl::Span<const std::string> held_out_styles);
+
+// The style judge's samples of a data set: every group not in
+// kNeutralStyle (each take, or each joined group), at the model rate as
+// RunEvaluation loads them. Errors name the clip or group: one that does
+// not load, or ComputeStyleFeatures' errors.
+absl::StatusOr<std::vector<JudgeSample>> LoadJudgeSamples(
+    absl::Span<const ClipGroup> groups);
+
+// The classifiers that judged one content of the pairs.
+struct JudgedContent {
+  std::string content;
+  int training_takes = 0;            // real takes of the other contents
+  std::vector<std::string> classes;  // their styles
+  double shrinkage_full = 0;
+  double shrinkage_dynamics = 0;
+  std::string error;  // why there are none; empty when fitted
+};
+
+struct JudgeReport {
+  // Every style of the data's real takes but kNeutralStyle, sorted.
+  std::vector<std::string> styles;
+  // The model's holdout_styles (its metadata), as given.
+  std::vector<std::string> held_out_styles;
+  int takes = 0;  // real takes in those styles (clip groups)
+  std::vector<JudgedContent> contents;  // the pairs' contents, sorted
+  std::vector<JudgeRowTable> rows;      // AggregateJudgements
+};
+
 struct LibraryReport {
   std::vector<LibraryPairReport> pairs;
   std::vector<RowTable> rows;
   QualityTable real;
   std::vector<CopyingTable> copying;
+  JudgeReport judge;
 };
 
 struct EvalOptions {
@@ -393,6 +480,10 @@ struct EvalOptions {
   std::vector<stylize::Method> methods = {
       stylize::Method::kSoft, stylize::Method::kHard,
       stylize::Method::kAvatarNet, stylize::Method::kAdaIN};
+  // Every stylization's future limit f (0..omega): model::kMaxLookahead is
+  // the offline result, 0 the streams' default (what a stream returns at
+  // that lookahead, exactly).
+  int lookahead_tokens = model::kMaxLookahead;
   std::vector<std::string> styles;  // target styles; empty: all
   // Gesture contents; empty: GestureContents(clips).
   std::vector<std::string> contents;
@@ -412,6 +503,7 @@ struct EvalReport {
   StyleLibrary style_library = StyleLibrary::kSingle;
   std::vector<std::string> contents;  // the gesture contents evaluated
   std::vector<float> strengths;
+  int lookahead_tokens = model::kMaxLookahead;
   std::string model_id;
   int clips = 0;
   int groups = 0;
@@ -435,7 +527,11 @@ using ProgressFn = std::function<void(const EvalProgress&)>;
 // Loads each needed clip once (resampled to the model rate, joined when
 // options.join), builds each style (clip or library) once, stylizes every
 // pair's content with every method at every strength offline (full
-// lookahead) and scores it. Errors name the clip or pair: a clip that does
+// lookahead) and scores it. Under kLeaveOneContentOut the style judge
+// (style_judge.h) learns from every clip group of `clips` not in
+// kNeutralStyle (every content, not only the protocol's) and judges the
+// references and every row; a clip group it cannot read fails the
+// evaluation. Errors name the clip or pair: a clip that does
 // not load or is too short for the model; InvalidArgument for empty methods
 // or protocols, a negative limit, a bad trim, no strength or one outside
 // [0, 1], more than one strength or no protocol under kSingle, protocols

@@ -19,8 +19,10 @@
 #include <optional>
 
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "absl/types/span.h"
 #include "gestyle/motion/motion.h"
+#include "gestyle/motion/representation.h"
 
 namespace gestyle::eval {
 
@@ -43,9 +45,21 @@ struct MotionQuality {
 std::optional<double> NearestRankPercentile(absl::Span<const double> values,
                                             double p);
 
-// Errors: the skeleton lacks a profile joint (NotFound naming it); an
-// invalid fps, no frames or frame arrays that do not match num_frames
-// (InvalidArgument).
+// A clip as the per-clip measures (MeasureQuality, the style judge's
+// features) read it: bound to the model's profile, at `fps`.
+struct ClipAtRate {
+  const motion::Motion* motion = nullptr;  // the clip, or `resampled`
+  motion::ProfileBinding binding;
+};
+// The clip checked and bound, resampled into `*resampled` unless already at
+// `fps` (within 1e-5 relative). Errors, messages starting "<who>: ": the
+// skeleton lacks a profile joint (NotFound naming it); an invalid fps, no
+// frames or frame arrays that do not match num_frames (InvalidArgument).
+absl::StatusOr<ClipAtRate> PrepareClip(const motion::Motion& clip, double fps,
+                                       absl::string_view who,
+                                       motion::Motion* resampled);
+
+// Errors: PrepareClip's.
 absl::StatusOr<MotionQuality> MeasureQuality(const motion::Motion& clip);
 
 }  // namespace gestyle::eval

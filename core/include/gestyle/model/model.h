@@ -12,6 +12,8 @@
 //   te.mlp.{0,2}.{weight,bias}
 //   td.norm.*, td.attn.{q,k,v,out}.*, td.mlp.{0,2}.*
 //   reference.upper [13, 4], reference.lower [8, 4]   quaternions (w, x, y, z)
+//   style_code.neutral_speed [13]      optional: the style code's neutral
+//                                      speeds (style_code.h), >= 0
 // Metadata (__metadata__, all strings): format = "gestyle-model",
 // version = "1", skeleton = "bandai-namco-1", joints_upper / joints_lower
 // (comma-separated joint names in channel order), fps = "60", omega = "20",
@@ -32,6 +34,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -41,6 +44,7 @@
 #include "gestyle/model/config.h"
 #include "gestyle/model/layers.h"
 #include "gestyle/model/safetensors.h"
+#include "gestyle/model/style_code.h"
 #include "gestyle/model/transformer.h"
 #include "gestyle/motion/representation.h"
 
@@ -76,6 +80,11 @@ class Model {
   static Model RandomInit(uint64_t seed);
 
   TensorFile ToTensorFile() const;
+  // This model with `speed` (kUpperJoints) as its style code's neutral
+  // speeds (replacing any) and `provenance`; its id is the hash of the new
+  // file. The loader's errors for a bad `speed`.
+  absl::StatusOr<Model> WithNeutralSpeed(const Eigen::VectorXf& speed,
+                                         std::string provenance) const;
   absl::Status Save(const std::string& path) const;
 
   Model(Model&&) = default;
@@ -90,6 +99,11 @@ class Model {
   const Decoder& lower_decoder() const { return *lower_; }
   const StyleTransformer& transformer() const { return *transformer_; }
   const motion::ReferencePose& reference() const { return *reference_; }
+  // The style code's neutral speeds; absent: no style code (models trained
+  // before it, the paper's recipe).
+  const std::optional<Eigen::VectorXf>& neutral_speed() const {
+    return neutral_;
+  }
 
   int64_t AutoencoderParameterCount() const;
   int64_t ParameterCount() const;  // kModelParams
@@ -107,6 +121,7 @@ class Model {
   std::unique_ptr<Decoder> lower_;
   std::unique_ptr<StyleTransformer> transformer_;
   std::unique_ptr<motion::ReferencePose> reference_;
+  std::optional<Eigen::VectorXf> neutral_;
 };
 
 }  // namespace gestyle::model

@@ -82,6 +82,10 @@ struct StylizeOptions {
   // another rig than the model's is retargeted onto the model skeleton and
   // the result back onto its own rig, units and axes.
   motion::RigOptions rig = {};
+  // Diagnostics (the evaluation's reconstruction row): the upper decoder's
+  // frames as they are, without UpperBlend; at strength 0 that is the
+  // auto-encoder's reconstruction of the content.
+  bool raw_decoder_output = false;
 };
 
 // Errors: InvalidArgument (messages start "content clip: ") when the content

@@ -131,7 +131,8 @@ class StreamSession {
   // normalised here) and the Hips local translation. A refused frame leaves
   // the session unchanged. InvalidArgument for a span whose size is not the
   // skeleton's joint count, a non-finite translation, or naming the joint for
-  // a non-finite quaternion or one with |norm - 1| >= 1e-3;
+  // a non-finite quaternion or one with |norm - 1| >= 0.1 (closer ones are
+  // normalised);
   // FailedPrecondition after Finish(); ResourceExhausted when
   // latency_frames() + options.max_unpopped_frames input frames are already
   // waiting for their output to be popped (pop after every push and this

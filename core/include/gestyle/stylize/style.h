@@ -5,6 +5,7 @@
 
 #include <cstddef>
 #include <memory>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -14,6 +15,7 @@
 #include "absl/types/span.h"
 #include "gestyle/model/config.h"
 #include "gestyle/model/model.h"
+#include "gestyle/model/style_code.h"
 #include "gestyle/model/transformer.h"
 #include "gestyle/motion/motion.h"
 
@@ -61,6 +63,9 @@ struct Style {
   // Style tokens whitened per latent frame with the stats above, each
   // normalised to unit length (Avatar-net's cosine match, eq. 18).
   Eigen::MatrixXf whitened_unit_tokens;
+  // The style code pooled over every clip (model/style_code.h), when the
+  // model carries neutral statistics.
+  std::optional<model::StyleCode> code;
 
   int num_tokens() const;
   int num_clips() const { return static_cast<int>(clip_tokens.size()); }

@@ -18,22 +18,27 @@
 //     whitened unit tokens; the raw style token of the best match (eq. 18).
 // Strength s in [0, 1] blends the result with the content token itself:
 //   out = s * transferred + (1 - s) * content token n,
-// so s = 0 gives the content's own latent (the auto-encoder reconstruction
-// once decoded) and s = 1 the method as the paper defines it.
+// so s = 0 gives the content's own latent and s = 1 the method as the paper
+// defines it; UpperBlend then blends the decoded upper body with the
+// content's own, so that s = 0 is the content itself.
 // With f = omega and a clip of at most omega+1 tokens every band is the
 // whole clip, which is eq. 17 / 18 as the paper writes them (token 0's band
 // ends at token omega, so longer clips see band-limited statistics).
 #ifndef GESTYLE_STYLIZE_TRANSFER_H_
 #define GESTYLE_STYLIZE_TRANSFER_H_
 
+#include <array>
 #include <cstdint>
 #include <memory>
 
 #include "absl/status/status.h"
 #include "absl/strings/string_view.h"
+#include "absl/types/span.h"
 #include "gestyle/model/layers.h"
 #include "gestyle/model/model.h"
+#include "gestyle/model/style_code.h"
 #include "gestyle/model/transformer.h"
+#include "gestyle/motion/representation.h"
 #include "gestyle/stylize/style.h"
 
 namespace gestyle::stylize {
@@ -47,9 +52,12 @@ absl::Status CheckTransferArguments(const model::Model* model,
                                     const Style* style, int lookahead_tokens,
                                     absl::string_view who);
 
-// The service's default strength, chosen by the ground-truth evaluation
-// (docs/RESULTS.md).
-inline constexpr float kDefaultStrength = 0.4f;
+// The service's default strength, chosen by the style-recognition judge and
+// the error against the real styled takes (docs/RESULTS.md): with the style
+// code, 0.7 is where the dataset-2 locomotion outputs are recognised as
+// their target style (99 %) at 0.86x the unchanged content's error; 0.4 is
+// recognised half as often.
+inline constexpr float kDefaultStrength = 0.7f;
 
 // The lookahead of a stream whose config leaves it out (proto3's 0), and so
 // the default of both tools (`gestyle stylize`, `gestyle-client`): the
@@ -74,6 +82,30 @@ absl::Status SwapClipTokens(const model::StyleTransformer& transformer,
                             const model::ConstMatRef& tokens,
                             int lookahead_tokens, model::MatRef out,
                             model::Mat* weights = nullptr);
+
+// The last step of every method, per decoded frame in frame order: the
+// decoded upper body blended with the content's own at the strength, with
+// the style's code (model/style_code.h) for the soft and hard swaps when the
+// style has one:
+//   out = (1 - s) c + s (decoded [+ code(t)]),
+// so s = 0 returns the content's upper body unchanged, not its
+// reconstruction, and s runs smoothly to the full style. Holds the code's
+// slow track of the content: one per stream or offline run, fed every
+// content frame once, in order.
+class UpperBlend {
+ public:
+  UpperBlend(const Style& style, Method method, float strength);
+  // content: the content frame's representation; decoded: the decoder's
+  // frame, overwritten. Both motion::kUpperChannels long.
+  void Frame(absl::Span<const float> content, absl::Span<float> decoded);
+  bool has_code() const { return code_ != nullptr; }
+
+ private:
+  const model::StyleCode* code_;  // the style's, or null
+  float strength_;
+  bool first_ = true;
+  std::array<float, motion::kUpperChannels> track_{};
+};
 
 // Holds the state of one caller (one stream, or one offline run): the
 // transformer's projections of the band's tokens. The soft and hard swaps'
