@@ -68,4 +68,13 @@ done
     default="$R/d2-default.json" content-recipe="$R/d2-content-recipe.json" \
     paper-recipe="$R/d2-paper-recipe.json"
 } > "$R/summary.md"
-echo "results.sh: wrote $R/summary.md and the reports beside it"
+# docs/RESULTS.md quotes the summary between its markers.
+python3 - "$R/summary.md" docs/RESULTS.md <<'PY'
+import sys
+summary = open(sys.argv[1]).read()
+doc = open(sys.argv[2]).read()
+begin, end = "<!-- summary:begin -->\n", "<!-- summary:end -->"
+i, j = doc.index(begin) + len(begin), doc.index(end)
+open(sys.argv[2], "w").write(doc[:i] + summary + doc[j:])
+PY
+echo "results.sh: wrote $R/summary.md (quoted in docs/RESULTS.md) and the reports beside it"

@@ -263,16 +263,33 @@ TEST_F(ClientIntegrationTest, StylesRegisterListGetDelete) {
   EXPECT_THAT(after.out, Not(HasSubstr(id)));
 }
 
-// A style's name works wherever its id does; --name on a registered clip
-// renames it, and a name another style holds is refused naming it.
+// A style's name works wherever its id does; --name on a client's
+// registered clip renames it, and a name another style holds is refused
+// naming it. The --styles-dir styles are read-only: their names are fixed
+// and they are not deleted (issue 29 items 7 and 12).
 TEST_F(ClientIntegrationTest, StyleNamesWorkWhereIdsDo) {
-  const std::string happy =
+  const std::string preloaded =
       (BundledDir() / "styles" / "dataset-1_bye_happy_001.bvh").string();
+  const ProcessResult fixed =
+      Client({"styles", "register", preloaded, "--name", "cheerful"});
+  EXPECT_EQ(fixed.exit_code, 1) << Describe(fixed);
+  EXPECT_THAT(fixed.err, HasSubstr("FAILED_PRECONDITION"));
+  EXPECT_THAT(fixed.err, HasSubstr("names are fixed"));
+  const ProcessResult kept =
+      Client({"styles", "delete", "dataset-1_bye_happy_001"});
+  EXPECT_EQ(kept.exit_code, 1) << Describe(kept);
+  EXPECT_THAT(kept.err, HasSubstr("read-only"));
+  EXPECT_EQ(Client({"styles", "get", "dataset-1_bye_happy_001"}).exit_code, 0);
+
+  // A clip of the client's own (any BVH on the model's rig makes a style).
+  const std::string happy = BundledClip("guide_normal_001").string();
+  const ProcessResult first =
+      Client({"styles", "register", happy, "--name", "first"});
+  ASSERT_EQ(first.exit_code, 0) << Describe(first);
   const ProcessResult renamed =
       Client({"styles", "register", happy, "--name", "cheerful"});
   ASSERT_EQ(renamed.exit_code, 0) << Describe(renamed);
-  EXPECT_THAT(renamed.out,
-              HasSubstr("from 'dataset-1_bye_happy_001' to 'cheerful'"));
+  EXPECT_THAT(renamed.out, HasSubstr("from 'first' to 'cheerful'"));
   const ProcessResult get = Client({"styles", "get", "cheerful", "--json"});
   ASSERT_EQ(get.exit_code, 0) << Describe(get);
   const std::string id = nlohmann::json::parse(get.out).at("style_id");
