@@ -413,6 +413,10 @@ int main(int argc, char** argv) {
   builder.AddListeningPort(settings.listen, *credentials, &port);
   builder.SetMaxReceiveMessageSize(
       static_cast<int>(settings.max_message_bytes));
+  // gRPC binds with SO_REUSEPORT by default, so a second server on a port
+  // in use started silently and took half its connections (issue 29 item
+  // 14): refuse the port instead.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   if (const int window = static_cast<int>(settings.stream_window_bytes);
       window > 0) {
     // Backpressure has to reach the client: with adaptive (BDP) windows
@@ -438,7 +442,9 @@ int main(int argc, char** argv) {
   builder.RegisterService(&service);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (server == nullptr || port == 0) {
-    std::fprintf(stderr, "gestyle-server: cannot listen on %s\n",
+    std::fprintf(stderr,
+                 "gestyle-server: cannot listen on %s (is another server "
+                 "using the port?)\n",
                  settings.listen.c_str());
     return 1;
   }

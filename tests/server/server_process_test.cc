@@ -160,6 +160,20 @@ TEST(ServerProcessTest, SigtermDrainsOpenStreamsAndRefusesNewOnes) {
   EXPECT_EQ(*code, 0);
 }
 
+// Issue 29 item 14: a second server on a port in use used to start and share
+// it (SO_REUSEPORT); now it refuses to start and says why.
+TEST(ServerProcessTest, ASecondServerOnAPortInUseRefusesToStart) {
+  std::unique_ptr<ServerProcess> first = StartServer({});
+  ASSERT_NE(first, nullptr);
+  const gestyle::testing::ProcessResult second = gestyle::testing::RunProcess(
+      {GESTYLE_SERVER_BIN, "--listen=" + first->address(), "--random-init=3",
+       "--styles-dir=", "--metrics-listen="},
+      std::chrono::seconds(30));
+  EXPECT_EQ(second.exit_code, 1) << gestyle::testing::Describe(second);
+  EXPECT_THAT(second.err, HasSubstr("cannot listen on " + first->address()));
+  EXPECT_THAT(second.err, HasSubstr("another server"));
+}
+
 TEST(ServerProcessTest, BankDirSurvivesRestartAndSkipsCorruptFiles) {
   const std::filesystem::path dir =
       std::filesystem::temp_directory_path() /
