@@ -149,8 +149,26 @@ motion::Motion PingPong(const motion::Motion& m, int frames, int phase = 0) {
   return out;
 }
 
+// The random-weight model with the style code's neutral speeds (those of
+// the content clip), so that every stylizing benchmark runs the shipped
+// path: soft and hard swaps apply the code per frame.
+model::Model BenchModel() {
+  model::Model random = model::Model::RandomInit(1);
+  absl::StatusOr<motion::ModelClip> neutral = motion::EncodeClip(
+      LoadAt60("content/dataset-1_bye_normal_001.bvh"), random.reference());
+  if (!neutral.ok()) std::exit(1);
+  const std::vector<const Eigen::MatrixXf*> clips = {&neutral->upper};
+  absl::StatusOr<model::UpperStatistics> stats =
+      model::PoolUpperStatistics(clips, model::kModelFps);
+  if (!stats.ok()) std::exit(1);
+  absl::StatusOr<model::Model> with_code =
+      random.WithNeutralSpeed(stats->speed, "gestyle_bench");
+  if (!with_code.ok()) std::exit(1);
+  return *std::move(with_code);
+}
+
 struct Workload {
-  model::Model model = model::Model::RandomInit(1);
+  model::Model model = BenchModel();
   motion::Motion content =
       PingPong(LoadAt60("content/dataset-1_bye_normal_001.bvh"), kFrames);
   motion::Motion style_clip =

@@ -249,11 +249,22 @@ bool ReadFailedToParse(const google::protobuf::Message& message) {
            unknown.field(0).number() == kUnreadMarkerField);
 }
 
+std::string CapStatusMessage(absl::string_view message) {
+  if (message.size() <= kMaxStatusMessageBytes) return std::string(message);
+  size_t cut = kMaxStatusMessageBytes;
+  // Never split a UTF-8 character (continuation bytes are 10xxxxxx).
+  while (cut > 0 && (static_cast<unsigned char>(message[cut]) & 0xC0) == 0x80) {
+    --cut;
+  }
+  return absl::StrCat(message.substr(0, cut), "... (", message.size(),
+                      " bytes in all)");
+}
+
 grpc::Status ToGrpc(const absl::Status& status,
                     const google::protobuf::Descriptor* request) {
   // absl and gRPC share the canonical code numbering.
   grpc::Status out(static_cast<grpc::StatusCode>(status.code()),
-                   std::string(status.message()));
+                   CapStatusMessage(status.message()));
   return request == nullptr ? out : WithFieldViolation(out, *request);
 }
 

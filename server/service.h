@@ -213,7 +213,15 @@ static_assert(std::string_view(kHandledMethods[kStylizeHandledIndex]) ==
 std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>
 HandledInterceptorFactory(ServiceCounters* counters);
 
-// Maps a core status to the gRPC status of the same meaning. With a
+// Longest status message sent as it is. A client's oversized input echoed in
+// an error (an 11,000-character unknown key of a rig profile made a 41 KB
+// message, which a default Python client received as RESOURCE_EXHAUSTED;
+// issue 29 item 9) is cut, at a UTF-8 boundary, saying how long it was.
+inline constexpr size_t kMaxStatusMessageBytes = 1024;
+std::string CapStatusMessage(absl::string_view message);
+
+// Maps a core status to the gRPC status of the same meaning, its message
+// capped (CapStatusMessage). With a
 // request message type, an INVALID_ARGUMENT whose message begins with a
 // path to a field of that message ("config.input_fps: ...") also carries a
 // google.rpc.BadRequest naming it (WithFieldViolation).

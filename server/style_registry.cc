@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -534,8 +535,40 @@ absl::Status StyleRegistry::RegisterDirectory(const std::string& dir) {
   return absl::OkStatus();
 }
 
+namespace {
+
+// A write's temporary file ("<file>.tmp.<pid>.<n>") left by a server killed
+// mid-write (kill -9 during a registration left an 18.9 MB clip that no
+// quota counted; issue 29 item 9). Replicas may share the directory, so only
+// files older than any write in progress are removed.
+constexpr auto kStaleTemporaryAge = std::chrono::minutes(10);
+
+void RemoveStaleTemporaries(const fs::path& dir,
+                            std::vector<std::string>* removed) {
+  std::error_code ec;
+  const auto now = fs::file_time_type::clock::now();
+  for (auto it = fs::directory_iterator(dir, ec);
+       !ec && it != fs::directory_iterator(); it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (name.find(".tmp.") == std::string::npos) continue;
+    std::error_code file_ec;
+    if (!it->is_regular_file(file_ec)) continue;
+    const auto written = fs::last_write_time(it->path(), file_ec);
+    if (file_ec || now - written < kStaleTemporaryAge) continue;
+    const uintmax_t bytes = fs::file_size(it->path(), file_ec);
+    if (fs::remove(it->path(), file_ec)) {
+      removed->push_back(absl::StrCat(it->path().string(), ": removed, ", bytes,
+                                      " bytes left by an interrupted write"));
+    }
+  }
+}
+
+}  // namespace
+
 int StyleRegistry::LoadBankDirectory(std::vector<std::string>* skipped) {
   if (options_.bank_dir.empty()) return 0;
+  RemoveStaleTemporaries(options_.bank_dir, skipped);
+  RemoveStaleTemporaries(fs::path(options_.bank_dir) / kClipsDir, skipped);
   absl::StatusOr<std::vector<fs::directory_entry>> entries =
       ListDirectory(options_.bank_dir);
   if (!entries.ok()) {

@@ -2,10 +2,12 @@
 
 #include <string>
 
+#include "absl/strings/str_cat.h"
 #include "absl/time/time.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
+#include "service.h"
 
 namespace gestyle::server {
 namespace {
@@ -46,6 +48,25 @@ TEST(LogTest, ShortFieldsAndControlCharactersAreEscapedNotCut) {
       absl::UnixEpoch(), "e", {{"peer", std::string("a\x1b[2Jb\n")}});
   EXPECT_THAT(line, HasSubstr("\"peer\":\"a\\u001b[2Jb\\n\""));
   EXPECT_THAT(line, HasSubstr("\"ts\":\"1970-01-01T00:00:00.000Z\""));
+}
+
+// Issue 29 item 9: a status message echoing a client's 11,000-character key
+// was 41 KB; it is cut at 1 KB (at a character boundary) and says so, and
+// the code is kept.
+TEST(StatusMessageTest, LongMessagesAreCutAndShortOnesKept) {
+  EXPECT_EQ(CapStatusMessage("config.rig: bad"), "config.rig: bad");
+  const std::string key_prefix = "config.rig.profile: unknown key \"";
+  std::string long_key = key_prefix;
+  for (int i = 0; i < 5500; ++i) absl::StrAppend(&long_key, "\xc3\xa9");
+  const grpc::Status s = ToGrpc(absl::InvalidArgumentError(long_key));
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_LT(s.error_message().size(), kMaxStatusMessageBytes + 64);
+  EXPECT_THAT(s.error_message(),
+              HasSubstr(absl::StrCat("(", long_key.size(), " bytes in all)")));
+  // Whole characters only: an even number of bytes after the ASCII prefix.
+  const size_t head = s.error_message().find("...");
+  ASSERT_NE(head, std::string::npos);
+  EXPECT_EQ((head - key_prefix.size()) % 2, 0u);
 }
 
 }  // namespace

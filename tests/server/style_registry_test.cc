@@ -312,6 +312,32 @@ TEST_F(StyleLibraryTest, ComposedStyleEqualsItsClipsRegisteredTogether) {
   EXPECT_EQ(malformed.status().code(), absl::StatusCode::kNotFound);
 }
 
+// Issue 29 item 9: a write's temporary file left by a killed server is
+// removed at the next start once it is old enough not to be another
+// replica's write in progress; a fresh one stays.
+TEST_F(StyleLibraryTest, StaleTemporaryFilesAreRemovedAtStart) {
+  {
+    StyleRegistry first(model_, Opts(true));
+    ASSERT_TRUE(first.Register("happy", happy_).ok());
+  }
+  const std::filesystem::path clips = dir_ / "clips";
+  ASSERT_TRUE(std::filesystem::is_directory(clips));
+  const std::filesystem::path stale = clips / "abc.bvh.tmp.123.1";
+  const std::filesystem::path fresh = clips / "def.bvh.tmp.456.1";
+  std::ofstream(stale) << std::string(1000, 'x');
+  std::ofstream(fresh) << "y";
+  std::filesystem::last_write_time(
+      stale,
+      std::filesystem::file_time_type::clock::now() - std::chrono::hours(1));
+  StyleRegistry scanned(model_, Opts(true));
+  std::vector<std::string> skipped;
+  EXPECT_EQ(scanned.LoadBankDirectory(&skipped), 1);
+  EXPECT_FALSE(std::filesystem::exists(stale));
+  EXPECT_TRUE(std::filesystem::exists(fresh));
+  ASSERT_THAT(skipped, ::testing::SizeIs(1));
+  EXPECT_THAT(skipped[0], HasSubstr("1000 bytes left by an interrupted write"));
+}
+
 TEST_F(StyleLibraryTest, LibrarySurvivesARestart) {
   std::string id;
   {
