@@ -439,7 +439,7 @@ absl::StatusOr<Model> Model::Load(const std::string& path) {
   }
   absl::StatusOr<TensorFile> file = ParseSafetensors(bytes, path);
   if (!file.ok()) return file.status();
-  return ModelBuilder::FromFile(*file, ContentHash(bytes), path);
+  return ModelBuilder::FromFile(*file, ModelId(*file), path);
 }
 
 absl::StatusOr<Model> Model::FromTensorFile(const TensorFile& file,
@@ -460,7 +460,7 @@ Model Model::RandomInit(uint64_t seed) {
   Model m = ModelBuilder::Assemble(std::move(parts),
                                    motion::ReferencePose::Identity(),
                                    std::move(metadata), "");
-  m.id_ = ContentHash(SerializeSafetensors(m.ToTensorFile()));
+  m.id_ = ModelId(m.ToTensorFile());
   return m;
 }
 
@@ -500,8 +500,7 @@ absl::StatusOr<Model> Model::WithNeutralSpeed(const Eigen::VectorXf& speed,
   file.metadata["provenance"] = std::move(provenance);
   Saver saver(&file);
   saver.Vector(kNeutralSpeed, speed);
-  const std::string bytes = SerializeSafetensors(file);
-  return ModelBuilder::FromFile(file, ContentHash(bytes), "<with style code>");
+  return ModelBuilder::FromFile(file, ModelId(file), "<with style code>");
 }
 
 absl::Status Model::Save(const std::string& path) const {

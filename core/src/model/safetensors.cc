@@ -924,4 +924,10 @@ std::string ContentHash(std::string_view bytes) {
   return absl::StrFormat("%016x", h);
 }
 
+std::string ModelId(const TensorFile& file) {
+  TensorFile without = file;
+  without.metadata.erase("provenance");
+  return ContentHash(SerializeSafetensors(without));
+}
+
 }  // namespace gestyle::model

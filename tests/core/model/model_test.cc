@@ -141,7 +141,7 @@ TEST(ModelTest, RandomInitIsDeterministicAndSeedDependent) {
   const std::string bytes_a = SerializeSafetensors(a.ToTensorFile());
   EXPECT_EQ(bytes_a, SerializeSafetensors(b.ToTensorFile()));
   EXPECT_EQ(a.id(), b.id());
-  EXPECT_EQ(a.id(), ContentHash(bytes_a));
+  EXPECT_EQ(a.id(), ModelId(a.ToTensorFile()));
   EXPECT_NE(a.id(), c.id());
   EXPECT_NE(a.encoder().layer(0).weight(), c.encoder().layer(0).weight());
   EXPECT_NE(a.transformer().encoder().cls(), c.transformer().encoder().cls());
@@ -163,8 +163,20 @@ TEST(ModelTest, SaveLoadRoundTripGivesIdenticalOutputs) {
   std::ifstream in(path, std::ios::binary);
   const std::string bytes((std::istreambuf_iterator<char>(in)),
                           std::istreambuf_iterator<char>());
-  EXPECT_EQ(loaded->id(), ContentHash(bytes));
   EXPECT_EQ(loaded->id(), m.id());
+  EXPECT_FALSE(bytes.empty());
+  // Issue 28 item 7: the id covers what determines the output, not the
+  // provenance text: the same tensors with another provenance share it; a
+  // changed tensor or held-out style list does not.
+  TensorFile retold = m.ToTensorFile();
+  retold.metadata["provenance"] = "trained again, bit for bit";
+  EXPECT_EQ(ModelId(retold), m.id());
+  TensorFile changed = m.ToTensorFile();
+  changed.tensors.at("te.cls").data[0] += 1e-3f;
+  EXPECT_NE(ModelId(changed), m.id());
+  TensorFile other_holdout = m.ToTensorFile();
+  other_holdout.metadata["holdout_styles"] = "old";
+  EXPECT_NE(ModelId(other_holdout), m.id());
   EXPECT_EQ(loaded->metadata().provenance, "RandomInit(seed=7)");
   // The counts hold for the tensors as read back from disk.
   absl::StatusOr<TensorFile> read = ReadSafetensorsFile(path.string());

@@ -67,7 +67,8 @@ struct ModelMetadata {
 
 class Model {
  public:
-  // Reads, validates and loads a model file; id() = ContentHash of its bytes.
+  // Reads, validates and loads a model file; id() = ModelId of its tensors
+  // and metadata (safetensors.h: not of its provenance text).
   // NotFound when the file does not exist.
   static absl::StatusOr<Model> Load(const std::string& path);
   // Validates and loads a parsed model file; `id` becomes id().
@@ -76,7 +77,7 @@ class Model {
   // A model with deterministic pseudo-random weights (identical for a seed on
   // every platform and run; different seeds differ): PyTorch-style uniform
   // +-1/sqrt(fan_in) for weights and biases, LayerNorm 1 / 0, CLS uniform
-  // +-1, identity reference pose. id() = ContentHash of the serialized file.
+  // +-1, identity reference pose. id() = ModelId of its file.
   static Model RandomInit(uint64_t seed);
 
   TensorFile ToTensorFile() const;

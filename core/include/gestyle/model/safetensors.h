@@ -108,6 +108,13 @@ absl::Status WriteSafetensorsFile(const TensorFile& file,
 // not be.
 std::string ContentHash(std::string_view bytes);
 
+// The model id: ContentHash of `file` serialized without its `provenance`
+// metadata, so that the id covers what determines the output (every tensor,
+// the hyper-parameters, the skeleton, the held-out styles) and not the text
+// that says how it was made: two bit-identical trainings share an id
+// (issue 28 item 7).
+std::string ModelId(const TensorFile& file);
+
 }  // namespace gestyle::model
 
 #endif  // GESTYLE_MODEL_SAFETENSORS_H_
