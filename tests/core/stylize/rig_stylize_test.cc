@@ -109,10 +109,13 @@ TEST_P(RigStylizeTest, VariantStylizesToTheOriginalsPositions) {
   // here is the clip's first frame, so each lone bone's twist in that frame
   // (the hands' and the head's most) is not in the rig at all; the
   // Retargeter takes the reference pose's, and the model sees the twisted
-  // joints. What it reaches (2.7 cm mean, 7.9 cm max on this clip) is
-  // bounded here so that a regression shows.
+  // joints. What it reaches is bounded here so that a regression shows:
+  // 2.7 cm mean, 7.9 cm max with the content-recipe model at strength 0.4;
+  // 0.83 cm mean, 9.15 cm max (one joint of one frame) with the style-recipe
+  // model and its code at 0.7, whose upper body keeps 30 % of the content
+  // exactly.
   EXPECT_LE(d.mean, 3.0) << "max " << d.max;
-  EXPECT_LE(d.max, 9.0) << "mean " << d.mean;
+  EXPECT_LE(d.max, 10.0) << "mean " << d.mean;
   // The fingers are the input's, channel for channel.
   for (int f = 0; f < got->num_frames; ++f) {
     for (int finger : variant.fingers) {
