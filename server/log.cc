@@ -47,14 +47,20 @@ void AppendField(std::string* out, const std::string& s) {
     AppendJsonString(out, s);
     return;
   }
-  size_t cut = kMaxLogFieldBytes;
-  // Back off continuation bytes (10xxxxxx) so a character is never split.
-  while (cut > 0 && (static_cast<unsigned char>(s[cut]) & 0xC0) == 0x80) --cut;
+  const size_t cut = Utf8CutLength(s, kMaxLogFieldBytes);
   AppendJsonString(out, absl::StrCat(absl::string_view(s).substr(0, cut),
                                      "...(", s.size(), " bytes)"));
 }
 
 }  // namespace
+
+size_t Utf8CutLength(std::string_view s, size_t max_bytes) {
+  if (s.size() <= max_bytes) return s.size();
+  size_t cut = max_bytes;
+  // Back off continuation bytes (10xxxxxx) so a character is never split.
+  while (cut > 0 && (static_cast<unsigned char>(s[cut]) & 0xC0) == 0x80) --cut;
+  return cut;
+}
 
 void SetLogEnabled(bool enabled) { g_enabled = enabled; }
 

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <initializer_list>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <variant>
 
@@ -23,6 +24,11 @@ void LogEvent(const char* event,
 // Longest string field written as it is; longer ones are cut (at a UTF-8
 // character boundary) and say how long they were.
 inline constexpr size_t kMaxLogFieldBytes = 256;
+
+// The longest prefix of `s` of at most `max_bytes` that ends on a UTF-8
+// character boundary (never inside a multi-byte character): where the log's
+// fields and the status messages (CapStatusMessage) are cut.
+size_t Utf8CutLength(std::string_view s, size_t max_bytes);
 
 // The line LogEvent writes, newline included.
 std::string FormatLogLine(

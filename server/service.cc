@@ -251,11 +251,8 @@ bool ReadFailedToParse(const google::protobuf::Message& message) {
 
 std::string CapStatusMessage(absl::string_view message) {
   if (message.size() <= kMaxStatusMessageBytes) return std::string(message);
-  size_t cut = kMaxStatusMessageBytes;
-  // Never split a UTF-8 character (continuation bytes are 10xxxxxx).
-  while (cut > 0 && (static_cast<unsigned char>(message[cut]) & 0xC0) == 0x80) {
-    --cut;
-  }
+  const size_t cut = Utf8CutLength(
+      std::string_view(message.data(), message.size()), kMaxStatusMessageBytes);
   return absl::StrCat(message.substr(0, cut), "... (", message.size(),
                       " bytes in all)");
 }

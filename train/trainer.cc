@@ -598,6 +598,23 @@ std::vector<std::string> Intersection(const std::vector<std::string>& a,
   return out;
 }
 
+// For each of `rows` rows of a DTW's first sequence, the mean index of the
+// second sequence's rows on its part of the path, rounded.
+std::vector<int64_t> MeanAlignedIndices(const eval::DtwResult& dtw,
+                                        int64_t rows) {
+  std::vector<double> sum(static_cast<size_t>(rows), 0.0);
+  std::vector<int> count(static_cast<size_t>(rows), 0);
+  for (const auto& [i, j] : dtw.path) {
+    sum[static_cast<size_t>(i)] += j;
+    ++count[static_cast<size_t>(i)];
+  }
+  std::vector<int64_t> out(static_cast<size_t>(rows));
+  for (size_t n = 0; n < out.size(); ++n) {
+    out[n] = static_cast<int64_t>(std::lround(sum[n] / std::max(1, count[n])));
+  }
+  return out;
+}
+
 // For each token of `content`, the token of `target` that DTW aligns with
 // it: both clips' root-local hand positions at the tokens' centre frames,
 // exact DTW, and for each content token the mean of the target tokens on
@@ -626,17 +643,23 @@ absl::StatusOr<std::vector<int64_t>> AlignTokens(const motion::Motion& content,
   if (!y.ok()) return y.status();
   absl::StatusOr<eval::DtwResult> dtw = eval::Dtw(*x, *y);
   if (!dtw.ok()) return dtw.status();
-  std::vector<double> sum(content_tokens, 0.0);
-  std::vector<int> count(content_tokens, 0);
-  for (const auto& [i, j] : dtw->path) {
-    sum[i] += j;
-    ++count[i];
-  }
-  std::vector<int64_t> out(content_tokens);
-  for (int64_t n = 0; n < content_tokens; ++n) {
-    out[n] = static_cast<int64_t>(std::lround(sum[n] / std::max(1, count[n])));
-  }
-  return out;
+  return MeanAlignedIndices(*dtw, content_tokens);
+}
+
+// For each frame of `content`, the frame of `target` that DTW aligns with it
+// on both clips' root-local hand positions (as the evaluation's reference
+// error): the mean of the target frames on its part of the path, rounded.
+absl::StatusOr<std::vector<int64_t>> AlignFrames(const motion::Motion& content,
+                                                 const motion::Motion& target) {
+  absl::StatusOr<eval::Signals> x =
+      eval::ExtractSignals(content, eval::Definition::kReference);
+  if (!x.ok()) return x.status();
+  absl::StatusOr<eval::Signals> y =
+      eval::ExtractSignals(target, eval::Definition::kReference);
+  if (!y.ok()) return y.status();
+  absl::StatusOr<eval::DtwResult> dtw = eval::Dtw(x->hands, y->hands);
+  if (!dtw.ok()) return dtw.status();
+  return MeanAlignedIndices(*dtw, x->hands.rows());
 }
 
 // Cosine decay from `lr` to 5% of it after a 2% linear warm-up.
@@ -887,37 +910,22 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
       }
       track = tracks.emplace(content, std::move(m)).first;
     }
-    // Frame t of the real take that DTW aligns with content frame t (the
-    // hands' root-local positions, as the evaluation's reference error).
+    // Frame t of the real take that DTW aligns with content frame t.
     auto aligned = aligned_frames.find({content, target});
     if (aligned == aligned_frames.end()) {
-      absl::StatusOr<eval::Signals> x = eval::ExtractSignals(
-          data->clips[content].motion, eval::Definition::kReference);
-      if (!x.ok()) return x.status();
-      absl::StatusOr<eval::Signals> y = eval::ExtractSignals(
-          data->clips[target].motion, eval::Definition::kReference);
-      if (!y.ok()) return y.status();
-      absl::StatusOr<eval::DtwResult> dtw = eval::Dtw(x->hands, y->hands);
-      if (!dtw.ok()) {
-        return absl::Status(dtw.status().code(),
+      absl::StatusOr<std::vector<int64_t>> map =
+          AlignFrames(data->clips[content].motion, data->clips[target].motion);
+      if (!map.ok()) {
+        return absl::Status(map.status().code(),
                             absl::StrCat(data->clips[content].path, " vs ",
                                          data->clips[target].path, ": ",
-                                         dtw.status().message()));
-      }
-      std::vector<double> sum(static_cast<size_t>(frames), 0.0);
-      std::vector<int> count(static_cast<size_t>(frames), 0);
-      for (const auto& [i, j] : dtw->path) {
-        sum[static_cast<size_t>(i)] += j;
-        ++count[static_cast<size_t>(i)];
+                                         map.status().message()));
       }
       const Eigen::MatrixXf& y_upper = eigen_uppers[target];
       Eigen::MatrixXf a(motion::kUpperChannels, frames);
       for (int64_t t = 0; t < frames; ++t) {
-        const int64_t j = std::clamp<int64_t>(
-            std::lround(sum[static_cast<size_t>(t)] /
-                        std::max(1, count[static_cast<size_t>(t)])),
-            0, y_upper.cols() - 1);
-        a.col(t) = y_upper.col(j);
+        a.col(t) = y_upper.col(std::clamp<int64_t>(
+            (*map)[static_cast<size_t>(t)], 0, y_upper.cols() - 1));
       }
       aligned = aligned_frames.emplace(std::pair{content, target}, FromEigen(a))
                     .first;
