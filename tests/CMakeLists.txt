@@ -65,6 +65,7 @@ gestyle_test(gestyle_stylize_test
   core/stylize/stream_session_test.cc
   core/stylize/style_test.cc
   core/stylize/transfer_test.cc
+  core/stylize/upper_body_rig_test.cc
 )
 target_link_libraries(gestyle_stylize_test PRIVATE gestyle_testing_rig)
 

@@ -1,5 +1,6 @@
 #include "testing/rig_families.h"
 
+#include <algorithm>
 #include <cmath>
 #include <functional>
 #include <map>
@@ -638,6 +639,29 @@ RigFamily WithExtraArmJoints(RigFamily family) {
     joints.push_back(j);
   }
   family.joints = std::move(joints);
+  return family;
+}
+
+RigFamily WithoutLegs(RigFamily family) {
+  auto is_leg = [](const std::string& model) {
+    for (const char* leg : {"UpperLeg", "LowerLeg", "Foot", "Toes"}) {
+      if (model.rfind(leg, 0) == 0) return true;
+    }
+    return false;
+  };
+  std::vector<std::string> dropped;
+  std::vector<FamilyJoint> joints;
+  for (const FamilyJoint& j : family.joints) {  // parents first
+    const bool below_dropped =
+        std::find(dropped.begin(), dropped.end(), j.parent) != dropped.end();
+    if (is_leg(j.model) || is_leg(j.from) || below_dropped) {
+      dropped.push_back(j.name);
+      continue;
+    }
+    joints.push_back(j);
+  }
+  family.joints = std::move(joints);
+  family.name += "-legless";
   return family;
 }
 

@@ -72,6 +72,11 @@ RigFamily Anonymized(RigFamily family, const std::string& prefix = "joint");
 // and the forearm: an arm chain of five.
 RigFamily WithExtraArmJoints(RigFamily family);
 
+// `family` without legs (issue 30 item 2: an upper-body rig, as many
+// speech-gesture generators make): every joint playing a leg joint, and
+// every joint below one or placed from one, left out.
+RigFamily WithoutLegs(RigFamily family);
+
 // The family named so among RigFamilies() (the first family if none is).
 RigFamily FamilyNamed(const std::string& name);
 

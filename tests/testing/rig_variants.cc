@@ -1,5 +1,6 @@
 #include "testing/rig_variants.h"
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <string>
@@ -57,6 +58,35 @@ const std::map<std::string, std::string>& MixamoNames() {
       {"Toes_R", "RightToeBase"},
   };
   return *names;
+}
+
+motion::Motion WithoutSubtrees(const motion::Motion& m,
+                               const std::vector<std::string>& roots) {
+  const int n = m.num_joints();
+  std::vector<int> new_index(n, -1);
+  std::vector<motion::Joint> joints;
+  for (int j = 0; j < n; ++j) {
+    const motion::Joint& joint = m.skeleton.joint(j);
+    const bool root =
+        std::find(roots.begin(), roots.end(), joint.name) != roots.end();
+    if (root || (joint.parent >= 0 && new_index[joint.parent] < 0)) continue;
+    new_index[j] = static_cast<int>(joints.size());
+    motion::Joint kept = joint;
+    if (kept.parent >= 0) kept.parent = new_index[kept.parent];
+    joints.push_back(std::move(kept));
+  }
+  motion::Motion out;
+  out.skeleton = motion::Skeleton(std::move(joints));
+  out.fps = m.fps;
+  out.Resize(m.num_frames);
+  for (int f = 0; f < m.num_frames; ++f) {
+    for (int j = 0; j < n; ++j) {
+      if (new_index[j] < 0) continue;
+      out.rotation(f, new_index[j]) = m.rotation(f, j);
+      out.translation(f, new_index[j]) = m.translation(f, j);
+    }
+  }
+  return out;
 }
 
 motion::Motion RenamedToMixamo(const motion::Motion& bandai) {

@@ -21,6 +21,12 @@ const std::map<std::string, std::string>& MixamoNames();
 // (joint_Root kept): the dataset's rest pose under another profile's names.
 motion::Motion RenamedToMixamo(const motion::Motion& bandai);
 
+// `m` without the joints named in `roots` and everything below them (their
+// channels and frames dropped with them): e.g. a real Mixamo take with its
+// legs cut off.
+motion::Motion WithoutSubtrees(const motion::Motion& m,
+                               const std::vector<std::string>& roots);
+
 struct RigVariantOptions {
   // Metres and Z up instead of centimetres and Y up.
   bool metres_z_up = false;

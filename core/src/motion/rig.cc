@@ -109,7 +109,9 @@ absl::StatusOr<RigInfo> DescribeRig(const Skeleton& skeleton,
 
   RigInfo info;
   info.binding = *std::move(binding);
-  const bool bandai = info.binding.profile == kModelRigProfile;
+  // The model's own rig without legs is retargeted as any upper-body rig.
+  const bool bandai =
+      info.binding.profile == kModelRigProfile && !info.binding.legless();
   if (bandai) {
     // The dataset's rig with a joint missing (the profile's toes are
     // optional): the representation's error names the joint.
@@ -229,7 +231,8 @@ absl::StatusOr<RigInfo> DescribeRig(const Skeleton& skeleton,
 absl::StatusOr<Retargeter> Retargeter::Create(const Skeleton& rig,
                                               const RigInfo& info,
                                               const Skeleton& model_skeleton,
-                                              const ReferencePose& reference) {
+                                              const ReferencePose& reference,
+                                              bool add_missing_legs) {
   const RigBinding& binding = info.binding;
   if (static_cast<int>(binding.model_joint_of.size()) != rig.num_joints()) {
     return absl::InvalidArgumentError(
@@ -299,8 +302,45 @@ absl::StatusOr<Retargeter> Retargeter::Create(const Skeleton& rig,
     Vec3 local;
     Vec3 target;
   };
+  // The model's reference pose, Hips at the identity: where a legless rig's
+  // hips take their turn about the spine from (below).
+  std::array<Vec3, kModelJoints> reference_position;
+  {
+    std::array<Quat, kModelJoints> global;
+    for (int k = 0; k < kModelJoints; ++k) {
+      const int parent = ModelJointParent(k);
+      if (parent < 0) {
+        global[k] = Quat::Identity();
+        reference_position[k] = Vec3::Zero();
+        continue;
+      }
+      global[k] = global[parent] * ReferenceOf(reference, k);
+      reference_position[k] =
+          reference_position[parent] +
+          global[parent] * model_skeleton.joint(r.proxy_joint_[k]).offset;
+    }
+  }
   auto bones_of = [&](int k) {
     absl::InlinedVector<Bone, 3> bones;
+    if (k == kHips && binding.legless()) {
+      // No legs to fix the hips' turn about the spine: the line across the
+      // shoulders (upper arm to upper arm) does, as it lies in the
+      // reference pose.
+      const Vec3 u = model_skeleton.joint(r.proxy_joint_[kSpine]).offset;
+      const Vec3 d = model_world(binding.joint[kSpine]) -
+                     model_world(binding.joint[kHips]);
+      const Vec3 across =
+          reference_position[kUpperArmR] - reference_position[kUpperArmL];
+      const Vec3 rig_across = model_world(binding.joint[kUpperArmR]) -
+                              model_world(binding.joint[kUpperArmL]);
+      if (u.norm() > 1e-9 && d.norm() > 1e-9) {
+        bones.push_back({u.normalized(), d.normalized()});
+      }
+      if (across.norm() > 1e-9 && rig_across.norm() > 1e-9) {
+        bones.push_back({across.normalized(), rig_across.normalized()});
+      }
+      return bones;
+    }
     bool has_child = false;
     for (int c = k + 1; c < kModelJoints; ++c) {
       if (ModelJointParent(c) != k || binding.joint[c] < 0) continue;
@@ -397,14 +437,24 @@ absl::StatusOr<Retargeter> Retargeter::Create(const Skeleton& rig,
   // its posed parent's frame, so that the rest pose (and any pose without
   // folded joints) puts the mapped joints where the rig has them.
   std::vector<Joint> joints = model_skeleton.joints();
-  const int lower_leg_left = kUpperJoints + 1;
-  const int foot_left = kUpperJoints + 2;
-  const double model_shin =
-      model_skeleton.joint(r.proxy_joint_[foot_left]).offset.norm();
-  const double rig_shin = (model_world(binding.joint[foot_left]) -
-                           model_world(binding.joint[lower_leg_left]))
-                              .norm();
-  const double size_ratio = model_shin > 0 ? rig_shin / model_shin : 1.0;
+  // The rig's size against the model's: by the shin, or for a legless rig
+  // by the body from the hips up to the head.
+  double model_size = 0;
+  double rig_size = 0;
+  if (!binding.legless()) {
+    model_size = model_skeleton.joint(r.proxy_joint_[kFootL]).offset.norm();
+    rig_size = (model_world(binding.joint[kFootL]) -
+                model_world(binding.joint[kLowerLegL]))
+                   .norm();
+  } else {
+    for (int k : {kSpine, kChest, kNeck, kHead}) {
+      model_size += model_skeleton.joint(r.proxy_joint_[k]).offset.norm();
+      rig_size += (model_world(binding.joint[k]) -
+                   model_world(binding.joint[ModelJointParent(k)]))
+                      .norm();
+    }
+  }
+  const double size_ratio = model_size > 0 ? rig_size / model_size : 1.0;
   for (Joint& j : joints) {
     if (j.end_site.has_value()) *j.end_site *= size_ratio;
   }
@@ -427,6 +477,95 @@ absl::StatusOr<Retargeter> Retargeter::Create(const Skeleton& rig,
     joints[j].offset.setZero();
   }
   r.proxy_ = Skeleton(std::move(joints));
+
+  // The output rig: the rig, and for a legless one the model's legs added
+  // under the joint whose global rotation the Hips' target is.
+  const int n = rig.num_joints();
+  std::vector<Joint> out_joints;
+  r.output_joint_of_rig_.resize(n);
+  if (add_missing_legs && binding.legless()) {
+    const int under = binding.chain_end[kHips];
+    // The last joint of its subtree: depth-first, the subtree is the run
+    // of joints after it whose parents lie in it.
+    int last = under;
+    while (last + 1 < n && rig.parent(last + 1) >= under) ++last;
+    std::vector<int> added;  // model joints, in output order
+    for (int k = kUpperLegL; k < kModelJoints; ++k) {
+      // Toes the profile names none for (a Poser rig's) are left out.
+      if ((k == kToesL || k == kToesR) &&
+          !binding.absent_names[k - 1].empty() &&
+          binding.absent_names[k].empty()) {
+        continue;
+      }
+      added.push_back(k);
+    }
+    const int count = static_cast<int>(added.size());
+    for (int j = 0; j < n; ++j) {
+      r.output_joint_of_rig_[j] = j <= last ? j : j + count;
+    }
+    // In the rig's rest pose every global rotation is the identity, so an
+    // added joint's offset is its model bone turned by its posed parent's
+    // alignment, in rig units: A_parent u / scale.
+    std::array<int, kModelJoints> out_index;
+    out_index.fill(-1);
+    for (int i = 0; i < count; ++i) out_index[added[i]] = last + 1 + i;
+    JointChannels channels;
+    channels.rotation_order =
+        rig.joint(binding.joint[kHips]).channels.rotation_order;
+    const Vec3 under_offset =
+        r.world_.conjugate() *
+        (model_world(binding.joint[kHips]) - model_world(under)) / r.scale_;
+    std::vector<Joint> legs;
+    for (int i = 0; i < count; ++i) {
+      const int k = added[i];
+      const int parent = ModelJointParent(k);
+      Joint j;
+      j.name = binding.absent_names[k].empty() ? std::string(names[k])
+                                               : binding.absent_names[k];
+      while (rig.Find(j.name).has_value()) j.name += "_added";
+      j.parent =
+          parent == kHips ? r.output_joint_of_rig_[under] : out_index[parent];
+      j.offset = r.align_[parent] * r.proxy_.joint(r.proxy_joint_[k]).offset /
+                 r.scale_;
+      if (parent == kHips) j.offset += under_offset;
+      j.channels = channels;
+      const bool leaf = i + 1 == count || ModelJointParent(added[i + 1]) != k;
+      if (leaf) {
+        const Joint& model_joint = r.proxy_.joint(r.proxy_joint_[k]);
+        Vec3 end = model_joint.end_site.value_or(Vec3::Zero());
+        // A foot without toes points at where the model's toes are.
+        if (k == kFootL || k == kFootR) {
+          end = r.proxy_.joint(r.proxy_joint_[k + 1]).offset;
+        }
+        j.end_site = Vec3(r.align_[k] * end / r.scale_);
+      }
+      legs.push_back(std::move(j));
+    }
+    for (int j = 0; j < n; ++j) {
+      Joint joint = rig.joint(j);
+      if (joint.parent >= 0)
+        joint.parent = r.output_joint_of_rig_[joint.parent];
+      out_joints.push_back(std::move(joint));
+      if (j == last) {
+        for (Joint& leg : legs) out_joints.push_back(leg);
+      }
+    }
+    r.rig_joint_of_output_.assign(out_joints.size(), -1);
+    r.model_joint_of_output_.assign(out_joints.size(), -1);
+    for (int j = 0; j < n; ++j) {
+      r.rig_joint_of_output_[r.output_joint_of_rig_[j]] = j;
+    }
+    for (int i = 0; i < count; ++i) {
+      r.added_joints_.push_back(last + 1 + i);
+      r.model_joint_of_output_[last + 1 + i] = added[i];
+    }
+  } else {
+    out_joints = rig.joints();
+    for (int j = 0; j < n; ++j) r.output_joint_of_rig_[j] = j;
+    r.rig_joint_of_output_ = r.output_joint_of_rig_;
+    r.model_joint_of_output_.assign(n, -1);
+  }
+  r.output_rig_ = Skeleton(std::move(out_joints));
   return r;
 }
 
@@ -478,12 +617,13 @@ void Retargeter::FromModel(absl::Span<const Quat> model_rotations,
                            absl::Span<Vec3> out_translations) const {
   const int n = rig_.num_joints();
   const int m = proxy_.num_joints();
+  const int out_n = output_rig_.num_joints();
   if (static_cast<int>(model_rotations.size()) != m ||
       static_cast<int>(model_translations.size()) != m ||
       static_cast<int>(content_rotations.size()) != n ||
       static_cast<int>(content_translations.size()) != n ||
-      static_cast<int>(out_rotations.size()) != n ||
-      static_cast<int>(out_translations.size()) != n) {
+      static_cast<int>(out_rotations.size()) != out_n ||
+      static_cast<int>(out_translations.size()) != out_n) {
     return;
   }
   const RigBinding& b = info_.binding;
@@ -504,36 +644,48 @@ void Retargeter::FromModel(absl::Span<const Quat> model_rotations,
   const Vec3 hips_world =
       world_.conjugate() * model_translations[proxy_hips_] / scale_;
 
-  absl::InlinedVector<Quat, 128> global(n);
-  for (int j = 0; j < n; ++j) {
-    const int p = rig_.parent(j);
+  // Output joint o is rig joint rig_joint_of_output_[o] (the same index
+  // when no legs are added, so that `out_*` may alias `content_*`: joint o
+  // reads only content joints at o and below it, not yet written) or an
+  // added leg joint, which takes its model joint's target.
+  absl::InlinedVector<Quat, 128> global(out_n);
+  for (int o = 0; o < out_n; ++o) {
+    const int p = output_rig_.parent(o);
     const Quat parent_global = p < 0 ? Quat::Identity() : global[p];
-    const int k = b.model_joint_of[j];
-    Quat local = content_rotations[j];
-    if (k >= 0 && b.joint[k] == j) {
-      // The first joint of the chain takes the change; the folded joints
-      // below it keep their content rotations.
-      Quat folded = Quat::Identity();
-      for (int c = b.chain_end[k]; c != j; c = rig_.parent(c)) {
-        folded = content_rotations[c] * folded;
+    const int j = rig_joint_of_output_[o];
+    Quat local;
+    if (j < 0) {
+      local = (parent_global.conjugate() * target[model_joint_of_output_[o]])
+                  .normalized();
+      out_translations[o] = output_rig_.joint(o).offset;
+    } else {
+      const int k = b.model_joint_of[j];
+      local = content_rotations[j];
+      if (k >= 0 && b.joint[k] == j) {
+        // The first joint of the chain takes the change; the folded joints
+        // below it keep their content rotations.
+        Quat folded = Quat::Identity();
+        for (int c = b.chain_end[k]; c != j; c = rig_.parent(c)) {
+          folded = content_rotations[c] * folded;
+        }
+        local = NearestHemisphere(
+            (parent_global.conjugate() * target[k] * folded.conjugate())
+                .normalized(),
+            content_rotations[j]);
       }
-      local = NearestHemisphere(
-          (parent_global.conjugate() * target[k] * folded.conjugate())
-              .normalized(),
-          content_rotations[j]);
+      out_translations[o] = content_translations[j];
     }
-    out_rotations[j] = local;
-    global[j] = parent_global * local;
+    out_rotations[o] = local;
+    global[o] = parent_global * local;
   }
-  const int hips = b.joint[kHips];
-  for (int j = 0; j < n; ++j) out_translations[j] = content_translations[j];
-  const int hips_parent = rig_.parent(hips);
+  const int hips = output_joint_of_rig_[b.joint[kHips]];
+  const int hips_parent = output_rig_.parent(hips);
   if (hips_parent < 0) {
     out_translations[hips] = hips_world;
   } else {
     // Joints above the hips are passed through, so their pose is final.
-    const Vec3 parent_position =
-        GlobalPosition(rig_, out_rotations, out_translations, hips_parent);
+    const Vec3 parent_position = GlobalPosition(output_rig_, out_rotations,
+                                                out_translations, hips_parent);
     out_translations[hips] =
         global[hips_parent].conjugate() * (hips_world - parent_position);
   }
@@ -587,8 +739,11 @@ absl::StatusOr<Motion> Retargeter::FromModel(const Motion& model_motion,
         absl::StrCat("model clip has ", model_motion.num_frames,
                      " frames, the content ", content.num_frames));
   }
-  Motion out = content;
-  const int n = rig_.num_joints();
+  Motion out;
+  out.skeleton = output_rig_;
+  out.fps = content.fps;
+  out.Resize(content.num_frames);
+  const int n = output_rig_.num_joints();
   for (int f = 0; f < content.num_frames; ++f) {
     FromModel(
         FrameRotations(model_motion, f), FrameTranslations(model_motion, f),

@@ -284,6 +284,43 @@ absl::StatusOr<RigBinding> BindJoints(
     const Skeleton& skeleton, std::string_view profile,
     const std::array<int, kModelJoints>& joints);
 
+bool NoLegJoint(const std::array<int, kModelJoints>& joints) {
+  for (int k = 0; k < kModelJoints; ++k) {
+    if (ModelJointIsLeg(k) && joints[k] >= 0) return false;
+  }
+  return true;
+}
+
+// The most joints on one path down from `joint` (itself included).
+int SubtreeDepth(const Skeleton& skeleton, int joint) {
+  // Depth-first order: a joint's subtree is the run after it of joints
+  // below it, and each one's depth is its parent's plus one.
+  std::vector<int> depth(skeleton.num_joints(), 0);
+  depth[joint] = 1;
+  int deepest = 1;
+  for (int j = joint + 1;
+       j < skeleton.num_joints() && depth[skeleton.parent(j)] > 0; ++j) {
+    depth[j] = depth[skeleton.parent(j)] + 1;
+    deepest = std::max(deepest, depth[j]);
+  }
+  return deepest;
+}
+
+// Whether a rig whose profile finds no leg joint has no legs indeed:
+// beside the path to the spine, nothing under the hips is a chain of three
+// joints (thigh, shin, foot) that could be legs under other names.
+bool LooksLegless(const Skeleton& skeleton, int hips, int spine) {
+  if (hips < 0 || spine < 0 || !IsAncestor(skeleton, hips, spine)) {
+    return false;
+  }
+  const int to_spine = StepToward(skeleton, hips, spine);
+  for (int c = hips + 1; c < skeleton.num_joints(); ++c) {
+    if (skeleton.parent(c) != hips || c == to_spine) continue;
+    if (SubtreeDepth(skeleton, c) >= 3) return false;
+  }
+  return true;
+}
+
 // RigBinding::Bind, also saying how many model joints were missing (for
 // DetectRig's closest profile; 0 when they were all found).
 absl::StatusOr<RigBinding> BindProfile(const Skeleton& skeleton,
@@ -313,9 +350,12 @@ absl::StatusOr<RigBinding> BindProfile(const Skeleton& skeleton,
     }
   }
 
+  const bool legless = NoLegJoint(b.joint) &&
+                       LooksLegless(skeleton, b.joint[kHips], b.joint[kSpine]);
   std::vector<std::string> missing;
   for (int k = 0; k < kModelJoints; ++k) {
     if (b.joint[k] >= 0 || ModelJointIsOptional(k)) continue;
+    if (legless && ModelJointIsLeg(k)) continue;
     std::string tried = profile.joints[k].empty()
                             ? "no names given"
                             : absl::StrJoin(profile.joints[k], "|");
@@ -337,7 +377,21 @@ absl::StatusOr<RigBinding> BindProfile(const Skeleton& skeleton,
         missing.size() == 1 ? " " : "s ", absl::StrJoin(missing, ", ")));
   }
 
-  return BindJoints(skeleton, profile.name, b.joint);
+  absl::StatusOr<RigBinding> bound =
+      BindJoints(skeleton, profile.name, b.joint);
+  if (!bound.ok()) return bound;
+  // The names of the joints the rig lacks, spelt as its hips is: behind its
+  // namespace prefix unless the profile spells one out.
+  const std::string& hips_name = skeleton.joint(b.joint[kHips]).name;
+  const std::string_view prefix = std::string_view(hips_name).substr(
+      0, hips_name.size() - Unprefixed(hips_name).size());
+  for (int k = 0; k < kModelJoints; ++k) {
+    if (bound->joint[k] >= 0 || profile.joints[k].empty()) continue;
+    const std::string& name = profile.joints[k].front();
+    bound->absent_names[k] =
+        absl::StrContains(name, ':') ? name : absl::StrCat(Av(prefix), name);
+  }
+  return bound;
 }
 
 // Checks a mapping (every required joint found, no rig joint twice, each
@@ -355,7 +409,13 @@ absl::StatusOr<RigBinding> BindJoints(
           "rig profile '", Av(profile), "': ", names[k], " names joint ",
           b.joint[k], " of a skeleton of ", skeleton.num_joints()));
     }
-    if (b.joint[k] < 0 && !ModelJointIsOptional(k)) {
+  }
+  // An upper-body rig lacks every leg joint; one with some legs lacks none
+  // but the optional toes.
+  const bool legless = NoLegJoint(b.joint);
+  for (int k = 0; k < kModelJoints; ++k) {
+    if (b.joint[k] < 0 && !ModelJointIsOptional(k) &&
+        !(legless && ModelJointIsLeg(k))) {
       return absl::NotFoundError(absl::StrCat(
           "rig profile '", Av(profile), "': no rig joint for ", names[k]));
     }
@@ -616,6 +676,10 @@ bool ModelJointIsOptional(int model_joint) {
   return model_joint == kToesL || model_joint == kToesR;
 }
 
+bool ModelJointIsLeg(int model_joint) {
+  return model_joint >= kUpperLegL && model_joint < kModelJoints;
+}
+
 absl::Span<const RigProfile> BuiltinRigProfiles() { return Builtins(); }
 
 const RigProfile* FindBuiltinRigProfile(std::string_view name) {
@@ -766,7 +830,9 @@ absl::StatusOr<RigBinding> DetectRig(const Skeleton& skeleton) {
     // renamed is left to the automatic mapping.
     if (binding.ok() && profile.name == BandaiProfile().name) {
       for (int k = 0; k < kModelJoints; ++k) {
-        if (binding->joint[k] < 0) {
+        // Without legs at all it is retargeted as an upper-body rig.
+        if (binding->joint[k] < 0 &&
+            !(binding->legless() && ModelJointIsLeg(k))) {
           binding = absl::NotFoundError(
               absl::StrCat("skeleton matches rig profile '", profile.name,
                            "' except for joint ", ModelNames()[k]));

@@ -307,9 +307,10 @@ absl::StatusOr<motion::Motion> StylizeOffline(const model::Model& model,
   if (rig->is_model_rig) {
     return StylizeModelRig(model, style, content, options);
   }
+  // A legless rig gets the estimated legs added to its output.
   absl::StatusOr<motion::Retargeter> retargeter = motion::Retargeter::Create(
       content.skeleton, *rig, motion::BandaiReferenceSkeleton(),
-      model.reference());
+      model.reference(), options.lower_body == LowerBody::kEstimated);
   if (!retargeter.ok()) return ContentError(retargeter.status());
   absl::StatusOr<motion::Motion> on_model = retargeter->ToModel(content);
   if (!on_model.ok()) return ContentError(on_model.status());

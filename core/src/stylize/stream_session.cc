@@ -138,8 +138,10 @@ struct RigStage {
   explicit RigStage(motion::Retargeter r) : retargeter(std::move(r)) {}
 
   motion::Retargeter retargeter;
-  int joints = 0;  // rig joints
-  int hips = 0;    // the rig's Hips joint
+  int joints = 0;      // rig joints
+  int hips = 0;        // the rig's Hips joint
+  int out_joints = 0;  // output rig joints (the rig's, and any added legs)
+  int out_hips = 0;    // the Hips joint in the output rig
   // Input frames not yet popped (ring): normalised rotations, Hips
   // translation.
   std::vector<Quaterniond> content;
@@ -167,8 +169,14 @@ struct RigStage {
     for (int j = 0; j < proxy_joints; ++j) {
       model_translations[j] = retargeter.proxy().joint(j).offset;
     }
-    out_rotations.assign(joints, Quaterniond::Identity());
-    out_translations = translations;
+    const motion::Skeleton& out_rig = retargeter.output_rig();
+    out_joints = out_rig.num_joints();
+    out_hips = retargeter.output_joint_of_rig()[hips];
+    out_rotations.assign(out_joints, Quaterniond::Identity());
+    out_translations.resize(out_joints);
+    for (int j = 0; j < out_joints; ++j) {
+      out_translations[j] = out_rig.joint(j).offset;
+    }
   }
   Quaterniond* Content(int64_t i) {
     return content.data() + (i % capacity) * joints;
@@ -234,6 +242,8 @@ struct StreamSession::State {
   // model's, and `skeleton` is then its proxy.
   motion::RigInfo rig_info;
   std::unique_ptr<RigStage> rig;
+  // Output joint of each stream joint (the identity but for added legs).
+  std::vector<int> output_joint_of_input;
 
   TokenTransfer transfer;
   UpperBlend blend;  // fed each decoded content frame, in order
@@ -739,8 +749,10 @@ absl::StatusOr<StreamSession> StreamSession::Create(
   }
   std::unique_ptr<RigStage> rig_stage;
   if (!rig->is_model_rig) {
+    // A legless rig gets the estimated legs added to its output.
     absl::StatusOr<motion::Retargeter> retargeter = motion::Retargeter::Create(
-        skeleton, *rig, motion::BandaiReferenceSkeleton(), model->reference());
+        skeleton, *rig, motion::BandaiReferenceSkeleton(), model->reference(),
+        options.lower_body == LowerBody::kEstimated);
     if (!retargeter.ok()) {
       return absl::InvalidArgumentError(absl::StrCat(
           "stream session: skeleton: ", retargeter.status().message()));
@@ -774,6 +786,16 @@ absl::StatusOr<StreamSession> StreamSession::Create(
     state->in_norms.assign(
         std::max<size_t>(state->in_norms.size(), rig_stage->joints), 1.0);
     state->rig = std::move(rig_stage);
+  }
+  if (state->rig != nullptr) {
+    const absl::Span<const int> map =
+        state->rig->retargeter.output_joint_of_rig();
+    state->output_joint_of_input.assign(map.begin(), map.end());
+  } else {
+    state->output_joint_of_input.resize(skeleton.num_joints());
+    for (int j = 0; j < skeleton.num_joints(); ++j) {
+      state->output_joint_of_input[j] = j;
+    }
   }
   return StreamSession(std::move(state));
 }
@@ -936,13 +958,24 @@ bool StreamSession::Pop(OutputFrame* frame) {
                            r.translations, absl::MakeSpan(r.out_rotations),
                            absl::MakeSpan(r.out_translations));
     frame->rotations = r.out_rotations;
-    frame->hips_translation = r.out_translations[r.hips];
+    frame->hips_translation = r.out_translations[r.out_hips];
   }
   ++st.popped;
   return true;
 }
 
 const motion::RigInfo& StreamSession::rig() const { return state_->rig_info; }
+const motion::Skeleton& StreamSession::output_skeleton() const {
+  return state_->rig != nullptr ? state_->rig->retargeter.output_rig()
+                                : state_->skeleton;
+}
+absl::Span<const int> StreamSession::output_joint_of_input() const {
+  return state_->output_joint_of_input;
+}
+absl::Span<const int> StreamSession::added_joints() const {
+  return state_->rig != nullptr ? state_->rig->retargeter.added_joints()
+                                : absl::Span<const int>();
+}
 int64_t StreamSession::frames_in() const { return state_->in.count; }
 int64_t StreamSession::frames_out() const { return state_->popped; }
 int64_t StreamSession::ready_frames() const {

@@ -87,6 +87,13 @@ int ModelJointParent(int model_joint);
 // holds such a joint at its reference rotation, and nothing is written back.
 bool ModelJointIsOptional(int model_joint);
 
+// The leg joints (UpperLeg_L .. Toes_R). A rig may lack all of them at
+// once (an upper-body rig: many speech-gesture generators make no legs);
+// it then binds with every leg joint -1, the model reads its upper body as
+// any other's, and the Retargeter can add the model's estimated legs to the
+// output (Retargeter::Create's `add_missing_legs`).
+bool ModelJointIsLeg(int model_joint);
+
 // Which rig joint plays each model joint.
 struct RigProfile {
   std::string name;
@@ -135,6 +142,11 @@ struct RigBinding {
   // of rig joints from joint[k] that every mapped model child of k descends
   // through (joint[k] itself when nothing is folded, and for leaves).
   std::array<int, kModelJoints> chain_end{};
+  // For each model joint the rig lacks, the name the profile gives it (its
+  // first candidate; "" when it gives none), behind the namespace prefix
+  // of the rig's hips joint ("mixamorig:"): the names of the legs added to
+  // a legless rig's output.
+  std::array<std::string, kModelJoints> absent_names;
   // Per rig joint: the model joint it plays or is folded into, else -1
   // (passed through).
   std::vector<int> model_joint_of;
@@ -143,17 +155,25 @@ struct RigBinding {
   // joints', at least kMinRigMapConfidence.
   double confidence = 1.0;
 
+  // Whether the rig has no legs (every leg joint -1).
+  bool legless() const { return joint[kUpperLegL] < 0; }
+
   // Every model joint found (names as the profile says) and each one below
   // its model parent's rig joint. NotFound naming the profile and every
   // missing joint; InvalidArgument when two model joints resolve to one rig
   // joint, or when one lies outside its model parent's subtree ("Spine
-  // 'spine_01' is not below Hips 'pelvis'"), naming both.
+  // 'spine_01' is not below Hips 'pelvis'"), naming both. A rig with none
+  // of the leg joints binds legless when nothing below its hips but the
+  // spine could be a leg (no chain of three joints hangs from the hips
+  // beside the spine's): legs under other names are not taken for absent.
+  // Some legs but not all are NotFound as any missing joint.
   static absl::StatusOr<RigBinding> Bind(const Skeleton& skeleton,
                                          const RigProfile& profile);
 
   // The same checks and folding for rig joint indices given directly
-  // (-1 for an absent optional joint), under the name `profile`; NotFound
-  // naming a required joint given as -1.
+  // (-1 for an absent optional joint; all the leg joints -1 for a legless
+  // rig), under the name `profile`; NotFound naming a required joint given
+  // as -1.
   static absl::StatusOr<RigBinding> FromJoints(
       const Skeleton& skeleton, std::string_view profile,
       const std::array<int, kModelJoints>& joints);
@@ -211,10 +231,10 @@ struct RigInfo {
   bool units_detected = false;        // read off the rest pose
   bool up_detected = false;
   double rest_height = 0;  // head top over the lowest foot, in rig units
-  // Whether the rig is the model's own (the Bandai profile) in the model's
-  // units and axes (cm, Y up): streams and clips then run on it unchanged,
-  // without retargeting. The model's rig in metres or Z up is retargeted
-  // (model_rest_pose).
+  // Whether the rig is the model's own (the Bandai profile, legs and all) in
+  // the model's units and axes (cm, Y up): streams and clips then run on it
+  // unchanged, without retargeting. The model's rig in metres or Z up is
+  // retargeted (model_rest_pose).
   bool is_model_rig = false;
   // Whether the rig's rest pose is the model skeleton's up to units and
   // axes (each bone within 5 degrees of the model's once turned from the
@@ -242,12 +262,36 @@ class Retargeter {
   // `model_skeleton` is the model's own (BandaiReferenceSkeleton) and
   // `reference` the model's reference pose (Model::reference()), which
   // fixes the twist about lone bones. Errors as DescribeRig.
+  //
+  // `add_missing_legs` on a legless rig (RigBinding::legless): the output
+  // rig (output_rig) is the rig with the model's legs added under its hips
+  // (under the deepest joint folded into the Hips, usually the hips
+  // itself), right after that joint's last descendant so that the joints
+  // stay depth-first: UpperLeg_L, LowerLeg_L, Foot_L, Toes_L, then the
+  // right leg (no toes where the profile names none), named as the profile
+  // names them (RigBinding::absent_names, else the model's names), each
+  // with three rotation channels in the hips' rotation order, the last of
+  // each leg with an End Site. Their rest pose is the model's reference
+  // legs under the hips as posed in the rig's rest pose, at the rig's size
+  // and in its units and axes; FromModel writes the model's legs onto
+  // them. Otherwise the output rig is the rig.
   static absl::StatusOr<Retargeter> Create(const Skeleton& rig,
                                            const RigInfo& info,
                                            const Skeleton& model_skeleton,
-                                           const ReferencePose& reference);
+                                           const ReferencePose& reference,
+                                           bool add_missing_legs = false);
 
   const Skeleton& rig() const { return rig_; }
+  // The skeleton FromModel writes: rig() itself, or rig() with the legs
+  // added (see Create).
+  const Skeleton& output_rig() const { return output_rig_; }
+  // Output joint of each rig joint (the identity when no legs are added).
+  absl::Span<const int> output_joint_of_rig() const {
+    return output_joint_of_rig_;
+  }
+  // The output joints that are not the rig's (the added legs, in the order
+  // above); empty when none are added.
+  absl::Span<const int> added_joints() const { return added_joints_; }
   const RigInfo& info() const { return info_; }
   // The model skeleton with the rig's bone lengths in cm (the proxy).
   const Skeleton& proxy() const { return proxy_; }
@@ -263,9 +307,10 @@ class Retargeter {
                absl::Span<Eigen::Vector3d> model_translations) const;
 
   // A proxy pose back onto the rig: `content_*` is the rig pose the model
-  // pose was made from (for passed-through and folded joints); writes the
-  // rig pose to `out_*` (which may alias `content_*`). Allocates only for
-  // rigs of more than 128 joints.
+  // pose was made from (for passed-through and folded joints, rig joint
+  // count each); writes the output rig's pose to `out_*` (output_rig joint
+  // count each; they may alias `content_*` when no legs are added).
+  // Allocates only for rigs of more than 128 joints.
   void FromModel(absl::Span<const Eigen::Quaterniond> model_rotations,
                  absl::Span<const Eigen::Vector3d> model_translations,
                  absl::Span<const Eigen::Quaterniond> content_rotations,
@@ -273,9 +318,10 @@ class Retargeter {
                  absl::Span<Eigen::Quaterniond> out_rotations,
                  absl::Span<Eigen::Vector3d> out_translations) const;
 
-  // Whole clips: `motion` has rig()'s joints; `model_motion` proxy()'s, and
-  // the frame count of `content`. InvalidArgument when the frame arrays do
-  // not match (the joint count, num_frames).
+  // Whole clips: `motion` and `content` have rig()'s joints; `model_motion`
+  // proxy()'s, and the frame count of `content`; the result is on
+  // output_rig(). InvalidArgument when the frame arrays do not match (the
+  // joint count, num_frames).
   absl::StatusOr<Motion> ToModel(const Motion& motion) const;
   absl::StatusOr<Motion> FromModel(const Motion& model_motion,
                                    const Motion& content) const;
@@ -284,6 +330,13 @@ class Retargeter {
   Retargeter() = default;
 
   Skeleton rig_;
+  Skeleton output_rig_;
+  std::vector<int> output_joint_of_rig_;
+  std::vector<int> added_joints_;
+  // Per output joint: the rig joint it is (-1 for an added one) and the
+  // model joint an added one plays (-1 for the rig's).
+  std::vector<int> rig_joint_of_output_;
+  std::vector<int> model_joint_of_output_;
   RigInfo info_;
   Skeleton proxy_;
   int proxy_hips_ = 1;

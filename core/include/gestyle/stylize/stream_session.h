@@ -159,6 +159,13 @@ class StreamSession {
 
   // The stream skeleton's rig as Create resolved it (options.rig).
   const motion::RigInfo& rig() const;
+  // The skeleton the output frames are on: the stream's, or a legless
+  // rig's with the model's estimated legs added under its hips (lower_body
+  // estimated; motion::Retargeter::output_rig). Output joint of each stream
+  // joint, and the added joints (empty when none are).
+  const motion::Skeleton& output_skeleton() const;
+  absl::Span<const int> output_joint_of_input() const;
+  absl::Span<const int> added_joints() const;
   int64_t frames_in() const;   // frames accepted by Push
   int64_t frames_out() const;  // frames returned by Pop
   // Frames Pop would return now, one after another.
