@@ -38,7 +38,8 @@ void FillModelInfo(const model::Model& model, const motion::Skeleton& skeleton,
     out->add_holdout_styles(std::string(s));
   }
   for (int f = 0; f <= model::kMaxLookahead; ++f) {
-    out->add_latency_frames_by_lookahead(stylize::ModelLatencyFrames(f));
+    out->add_latency_frames_by_lookahead(
+        stylize::ModelLatencyFrames(f, model.geometry()));
   }
   out->set_default_strength(stylize::kDefaultStrength);
   for (const motion::RigProfile& p : motion::BuiltinRigProfiles()) {

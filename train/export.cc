@@ -72,6 +72,10 @@ model::TensorFile ToTensorFile(GestyleNet& net,
       {"provenance", info.provenance},
       {"holdout_styles", info.holdout_styles},
   };
+  // As model::Model::ToTensorFile: only when not the paper's.
+  if (net->geometry() != model::Geometry::kCentered) {
+    file.metadata["geometry"] = model::GeometryName(net->geometry());
+  }
   return file;
 }
 

@@ -217,7 +217,7 @@ TransformerLosses ComputeStyleRecipeLosses(
   const torch::Tensor swapped = net->TransferTokens(
       content_tokens, content_first_index, future_limit, library);
   const torch::Tensor decoded =
-      net->ae->upper(Merge(swapped, latent_length), frames);
+      net->ae->upper(Merge(swapped, latent_length, net->geometry()), frames);
   const torch::Tensor result = target.base + model::kSwapWeight * decoded;
   out.frame = (result - target.aligned).square().mean();
   const torch::Tensor r = result.squeeze(0);

@@ -99,6 +99,21 @@ torch::Tensor Upsample2x(const torch::Tensor& x) {
                                .align_corners(false));
 }
 
+// LayerShape::kUpsample2xCausal: out[2j] = (x[j-1] + x[j]) / 2, out[2j+1] =
+// x[j], x[-1] = x[0].
+torch::Tensor Upsample2xCausal(const torch::Tensor& x) {
+  const int64_t length = x.size(2);
+  const torch::Tensor before =
+      torch::cat({x.narrow(2, 0, 1), x.narrow(2, 0, length - 1)}, 2);
+  const torch::Tensor even = 0.5 * (before + x);
+  return torch::stack({even, x}, 3).reshape({x.size(0), x.size(1), 2 * length});
+}
+
+// The causal geometry's padding of a k3 convolution: kernel - 1 zeros before.
+torch::Tensor PadBefore(const torch::Tensor& x, int kernel) {
+  return F::pad(x, F::PadFuncOptions({kernel - 1, 0}));
+}
+
 torch::nn::Linear MakeLinear() {
   return torch::nn::Linear(torch::nn::LinearOptions(kTokenDim, kTokenDim));
 }
@@ -143,23 +158,24 @@ torch::Tensor ApplyLinear(torch::nn::Linear& linear, const torch::Tensor& x) {
 
 // ------------------------------------------------------------ Auto-encoder
 
-EncoderImpl::EncoderImpl() {
+EncoderImpl::EncoderImpl(model::Geometry geometry) : geometry_(geometry) {
   using model::kEncoderChannels;
   using model::kEncoderKernels;
-  using model::kEncoderPadding;
   using model::kEncoderStrides;
-  conv0_ =
-      register_module("0", MakeConv(model::kInputChannels, kEncoderChannels[0],
-                                    kEncoderKernels[0], kEncoderStrides[0],
-                                    kEncoderPadding[0]));
-  conv1_ =
-      register_module("1", MakeConv(kEncoderChannels[0], kEncoderChannels[1],
-                                    kEncoderKernels[1], kEncoderStrides[1],
-                                    kEncoderPadding[1]));
-  conv2_ =
-      register_module("2", MakeConv(kEncoderChannels[1], kEncoderChannels[2],
-                                    kEncoderKernels[2], kEncoderStrides[2],
-                                    kEncoderPadding[2]));
+  // The causal geometry pads in forward().
+  const bool causal = geometry == model::Geometry::kCausal;
+  auto padding = [causal](int i) {
+    return causal ? 0 : model::kEncoderPadding[i];
+  };
+  conv0_ = register_module(
+      "0", MakeConv(model::kInputChannels, kEncoderChannels[0],
+                    kEncoderKernels[0], kEncoderStrides[0], padding(0)));
+  conv1_ = register_module(
+      "1", MakeConv(kEncoderChannels[0], kEncoderChannels[1],
+                    kEncoderKernels[1], kEncoderStrides[1], padding(1)));
+  conv2_ = register_module(
+      "2", MakeConv(kEncoderChannels[1], kEncoderChannels[2],
+                    kEncoderKernels[2], kEncoderStrides[2], padding(2)));
 }
 
 torch::Tensor EncoderImpl::forward(const torch::Tensor& frames) {
@@ -167,17 +183,23 @@ torch::Tensor EncoderImpl::forward(const torch::Tensor& frames) {
                   frames.size(2) >= 1,
               "Encoder: frames must be [B, ", model::kInputChannels, ", T]");
   torch::Tensor h = torch::gelu(conv0_(frames));
+  if (geometry_ == model::Geometry::kCausal) {
+    h = torch::gelu(conv1_(PadBefore(h, model::kEncoderKernels[1])));
+    return torch::gelu(conv2_(PadBefore(h, model::kEncoderKernels[2])));
+  }
   h = torch::gelu(conv1_(h));
   return torch::gelu(conv2_(h));
 }
 
-DecoderImpl::DecoderImpl(int hidden0, int hidden1, int out_channels) {
-  conv0_ = register_module(
-      "0", MakeConv(model::kLatentDim, hidden0, model::kDecoderKernel, 1,
-                    model::kDecoderPadding));
-  conv1_ =
-      register_module("1", MakeConv(hidden0, hidden1, model::kDecoderKernel, 1,
-                                    model::kDecoderPadding));
+DecoderImpl::DecoderImpl(int hidden0, int hidden1, int out_channels,
+                         model::Geometry geometry)
+    : geometry_(geometry) {
+  const int padding =
+      geometry == model::Geometry::kCausal ? 0 : model::kDecoderPadding;
+  conv0_ = register_module("0", MakeConv(model::kLatentDim, hidden0,
+                                         model::kDecoderKernel, 1, padding));
+  conv1_ = register_module(
+      "1", MakeConv(hidden0, hidden1, model::kDecoderKernel, 1, padding));
   conv2_ = register_module("2", MakeConv(hidden1, out_channels, 1, 1, 0));
 }
 
@@ -188,19 +210,27 @@ torch::Tensor DecoderImpl::forward(const torch::Tensor& latents,
               "Decoder: latents must be [B, ", model::kLatentDim, ", L]");
   TORCH_CHECK(frames >= 1 && frames <= 4 * latents.size(2), "Decoder: ", frames,
               " frames from ", latents.size(2), " latents");
+  if (geometry_ == model::Geometry::kCausal) {
+    constexpr int k = model::kDecoderKernel;
+    torch::Tensor h =
+        torch::gelu(conv0_(PadBefore(Upsample2xCausal(latents), k)));
+    h = torch::gelu(conv1_(PadBefore(Upsample2xCausal(h), k)));
+    return conv2_(h.narrow(2, 0, frames));
+  }
   torch::Tensor h = torch::gelu(conv0_(Upsample2x(latents)));
   h = torch::gelu(conv1_(Upsample2x(h)));
   return conv2_(h.narrow(2, 0, frames));
 }
 
-AutoencoderImpl::AutoencoderImpl() {
-  encoder = register_module("encoder", Encoder());
-  upper = register_module(
-      "upper", Decoder(model::kUpperDecoderChannels[0],
-                       model::kUpperDecoderChannels[1], model::kUpperChannels));
-  lower = register_module(
-      "lower", Decoder(model::kLowerDecoderChannels[0],
-                       model::kLowerDecoderChannels[1], model::kLowerChannels));
+AutoencoderImpl::AutoencoderImpl(model::Geometry geometry)
+    : geometry_(geometry) {
+  encoder = register_module("encoder", Encoder(geometry));
+  upper = register_module("upper", Decoder(model::kUpperDecoderChannels[0],
+                                           model::kUpperDecoderChannels[1],
+                                           model::kUpperChannels, geometry));
+  lower = register_module("lower", Decoder(model::kLowerDecoderChannels[0],
+                                           model::kLowerDecoderChannels[1],
+                                           model::kLowerChannels, geometry));
 }
 
 // ------------------------------------------------------------------ Tokens
@@ -224,7 +254,8 @@ torch::Tensor Tokenize(const torch::Tensor& latents) {
       {latents.size(0), tokens, kTokenDim});
 }
 
-torch::Tensor Merge(const torch::Tensor& tokens, int64_t latent_length) {
+torch::Tensor Merge(const torch::Tensor& tokens, int64_t latent_length,
+                    model::Geometry geometry) {
   TORCH_CHECK(tokens.dim() == 3 && tokens.size(2) == kTokenDim &&
                   tokens.size(1) >= 1 &&
                   model::TokenCount(latent_length) == tokens.size(1),
@@ -232,21 +263,29 @@ torch::Tensor Merge(const torch::Tensor& tokens, int64_t latent_length) {
               " latents");
   const int64_t n_tokens = tokens.size(1);
   // weights[k, 4n + j]: share of token n's slot j in latent k = 2n + j.
-  std::vector<float> total(latent_length, 0.f);
-  for (int64_t n = 0; n < n_tokens; ++n) {
-    for (int j = 0; j < model::kTokenLatents; ++j) {
-      const int64_t k = n * model::kTokenStride + j;
-      if (k < latent_length) total[k] += model::kMergeWeights[j];
-    }
-  }
   torch::Tensor weights =
       torch::zeros({latent_length, n_tokens * model::kTokenLatents});
   auto w = weights.accessor<float, 2>();
-  for (int64_t n = 0; n < n_tokens; ++n) {
-    for (int j = 0; j < model::kTokenLatents; ++j) {
-      const int64_t k = n * model::kTokenStride + j;
-      if (k < latent_length) {
-        w[k][n * model::kTokenLatents + j] = model::kMergeWeights[j] / total[k];
+  if (geometry == model::Geometry::kCausal) {
+    for (int64_t k = 0; k < latent_length; ++k) {
+      const int64_t n = model::FirstTokenOfLatent(k);
+      w[k][n * model::kTokenLatents + (k - n * model::kTokenStride)] = 1.f;
+    }
+  } else {
+    std::vector<float> total(latent_length, 0.f);
+    for (int64_t n = 0; n < n_tokens; ++n) {
+      for (int j = 0; j < model::kTokenLatents; ++j) {
+        const int64_t k = n * model::kTokenStride + j;
+        if (k < latent_length) total[k] += model::kMergeWeights[j];
+      }
+    }
+    for (int64_t n = 0; n < n_tokens; ++n) {
+      for (int j = 0; j < model::kTokenLatents; ++j) {
+        const int64_t k = n * model::kTokenStride + j;
+        if (k < latent_length) {
+          w[k][n * model::kTokenLatents + j] =
+              model::kMergeWeights[j] / total[k];
+        }
       }
     }
   }
@@ -378,8 +417,8 @@ torch::Tensor SoftSwap(const torch::Tensor& decoded,
   return MatMul(weights, style_tokens);
 }
 
-GestyleNetImpl::GestyleNetImpl() {
-  ae = register_module("ae", Autoencoder());
+GestyleNetImpl::GestyleNetImpl(model::Geometry geometry) {
+  ae = register_module("ae", Autoencoder(geometry));
   te = register_module("te", StyleEncoder());
   td = register_module("td", StyleDecoder());
 }
@@ -426,7 +465,7 @@ TransferOutput Transfer(GestyleNet& net, const torch::Tensor& content_upper,
   const StyleSide style = net->EncodeStyle(net->EncodeTokens(style_upper));
   const torch::Tensor swapped =
       net->TransferTokens(Tokenize(latents), 0, future_limit, style);
-  const torch::Tensor merged = Merge(swapped, latents.size(2));
+  const torch::Tensor merged = Merge(swapped, latents.size(2), net->geometry());
   return {net->ae->upper(merged, frames), net->ae->lower(merged, frames)};
 }
 

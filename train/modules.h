@@ -21,6 +21,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "gestyle/model/config.h"
+
 namespace gestyle::train {
 
 // a @ b (transpose_b: a @ b^T) for float32 tensors of rank 2 ([n, k] x
@@ -36,12 +38,15 @@ torch::Tensor ApplyLinear(torch::nn::Linear& linear, const torch::Tensor& x);
 
 // ae.encoder: conv(39->64,k1) GeLU, conv(64->32,k3,s2,p1) GeLU,
 // conv(32->16,k3,s2,p1) GeLU. [B, 39, T] -> [B, 16, LatentLength(T)].
+// The causal geometry (model/config.h) pads each k3 convolution before its
+// input only.
 class EncoderImpl : public torch::nn::Module {
  public:
-  EncoderImpl();
+  explicit EncoderImpl(model::Geometry geometry = model::Geometry::kCentered);
   torch::Tensor forward(const torch::Tensor& frames);
 
  private:
+  model::Geometry geometry_;
   torch::nn::Conv1d conv0_{nullptr}, conv1_{nullptr}, conv2_{nullptr};
 };
 TORCH_MODULE(Encoder);
@@ -49,22 +54,31 @@ TORCH_MODULE(Encoder);
 // ae.upper / ae.lower: upsample x2 (linear, align_corners=false), conv k3 p1
 // GeLU, upsample x2, conv k3 p1 GeLU, conv k1. [B, 16, L] -> [B, out, frames]
 // (the first `frames` <= 4L of the 4L decoded frames).
+// The causal geometry: the causal upsampling (model/layers.h
+// LayerShape::kUpsample2xCausal) and the convolutions padded before.
 class DecoderImpl : public torch::nn::Module {
  public:
-  DecoderImpl(int hidden0, int hidden1, int out_channels);
+  DecoderImpl(int hidden0, int hidden1, int out_channels,
+              model::Geometry geometry = model::Geometry::kCentered);
   torch::Tensor forward(const torch::Tensor& latents, int64_t frames);
 
  private:
+  model::Geometry geometry_;
   torch::nn::Conv1d conv0_{nullptr}, conv1_{nullptr}, conv2_{nullptr};
 };
 TORCH_MODULE(Decoder);
 
 class AutoencoderImpl : public torch::nn::Module {
  public:
-  AutoencoderImpl();
+  explicit AutoencoderImpl(
+      model::Geometry geometry = model::Geometry::kCentered);
+  model::Geometry geometry() const { return geometry_; }
   Encoder encoder{nullptr};
   Decoder upper{nullptr};
   Decoder lower{nullptr};
+
+ private:
+  model::Geometry geometry_;
 };
 TORCH_MODULE(Autoencoder);
 
@@ -74,8 +88,10 @@ TORCH_MODULE(Autoencoder);
 // concatenated, frames past the end replicating latent L-1 (model/tokens.h).
 torch::Tensor Tokenize(const torch::Tensor& latents);
 // Inverse cross-fade with kMergeWeights: [B, N, 64] -> [B, 16, L],
-// TokenCount(L) == N.
-torch::Tensor Merge(const torch::Tensor& tokens, int64_t latent_length);
+// TokenCount(L) == N; the causal geometry takes the oldest covering token's
+// slot (model/tokens.h).
+torch::Tensor Merge(const torch::Tensor& tokens, int64_t latent_length,
+                    model::Geometry geometry = model::Geometry::kCentered);
 
 // ------------------------------------------------------------- Transformer
 
@@ -157,7 +173,10 @@ struct StyleSide {
 // The whole model: ae, te, td.
 class GestyleNetImpl : public torch::nn::Module {
  public:
-  GestyleNetImpl();
+  explicit GestyleNetImpl(
+      model::Geometry geometry = model::Geometry::kCentered);
+
+  model::Geometry geometry() const { return ae->geometry(); }
 
   // Upper-body frames [B, 39, T] -> tokens [B, N, 64].
   torch::Tensor EncodeTokens(const torch::Tensor& frames);

@@ -234,6 +234,20 @@ absl::StatusOr<ParsedCommandLine> ParseCommandLine(int argc,
         IntOption<int64_t>("window", &o.window, model::kMinFrames, 1 << 20)));
     specs.push_back(Switch("mirror", "left/right mirror augmentation",
                            Flag(&o.mirror, true)));
+    specs.push_back(Valued(
+        "geometry", "centered|causal",
+        "centered: the paper's convolutions and tokens; causal: the real-time "
+        "model's, which read no later frame (latency 4 model frames)",
+        "centered", [&o](absl::string_view v) -> absl::Status {
+          if (v == "centered") {
+            o.geometry = model::Geometry::kCentered;
+          } else if (v == "causal") {
+            o.geometry = model::Geometry::kCausal;
+          } else {
+            return Bad("geometry", v, "centered or causal");
+          }
+          return absl::OkStatus();
+        }));
     const options::Command usage = CommandOf(
         command,
         "gestyle-train autoencoder --data DIR --out AE.safetensors [options]",

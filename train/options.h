@@ -53,6 +53,9 @@ struct AutoencoderOptions {
   CommonOptions common;
   int64_t window = 256;  // frames at the model rate
   bool mirror = false;
+  // kCausal: the real-time model's auto-encoder (model/config.h); the
+  // transformer stage takes the geometry of its --ae file.
+  model::Geometry geometry = model::Geometry::kCentered;
 };
 
 struct TransformerOptions {

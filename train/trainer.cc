@@ -516,9 +516,14 @@ absl::StatusOr<TrainSummary> RunAutoencoder(const AutoencoderOptions& o) {
       "holdout=%s",
       data->hash, batch, o.window, o.mirror ? 1 : 0, c.lr, c.seed,
       JoinStyles(holdout));
+  // Only when not the paper's, so that checkpoints from before still resume.
+  if (o.geometry != model::Geometry::kCentered) {
+    absl::StrAppend(&spec.fingerprint,
+                    " geometry=", model::GeometryName(o.geometry));
+  }
 
   torch::manual_seed(c.seed);
-  GestyleNet net;
+  GestyleNet net(o.geometry);
   torch::optim::Adam optimizer(net->ae->parameters(),
                                torch::optim::AdamOptions(c.lr));
   Rng rng(c.seed);
@@ -823,7 +828,7 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
   }
 
   torch::manual_seed(c.seed);
-  GestyleNet net;
+  GestyleNet net(ae_model->geometry());
   if (absl::Status s = LoadParameters(*ae_file, "ae.", net); !s.ok()) {
     return absl::InvalidArgumentError(
         absl::StrCat(o.ae_path, ": ", s.message()));

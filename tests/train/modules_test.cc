@@ -62,7 +62,7 @@ absl::StatusOr<CoreOutput> CoreTransfer(const model::Model& m,
     return s;
   }
   model::StyleTransformer::SoftSwap(decoded, **bank, swapped);
-  const model::Mat merged = model::Merge(swapped, latents.cols());
+  const model::Mat merged = model::Merge(swapped, latents.cols(), m.geometry());
   return CoreOutput{m.upper_decoder().Decode(merged, content.cols()),
                     m.lower_decoder().Decode(merged, content.cols())};
 }
@@ -358,6 +358,73 @@ TEST_F(ParityTest, WholeModelTransfer) {
   }
   Report("model.transfer", worst);
   EXPECT_LT(worst, kParity);
+}
+
+// The real-time model's geometry (model/config.h): causal padding, the
+// causal upsampling and merge, in torch as in the runtime; the exported
+// file says so and the runtime loads it as causal.
+TEST(CausalParityTest, AutoencoderMergeAndWholeTransfer) {
+  torch::set_num_threads(1);
+  torch::manual_seed(11);
+  GestyleNet net(model::Geometry::kCausal);
+  EXPECT_EQ(net->geometry(), model::Geometry::kCausal);
+  const motion::Motion content = testing::BundledMotion("bye_normal_001");
+  const motion::Motion style = testing::BundledMotion("bye_happy_001");
+  const motion::Motion* motions[] = {&content, &style};
+  const motion::ReferencePose reference = motion::MeanReferencePose(
+      motions, *motion::ProfileBinding::Bind(content.skeleton));
+  const Eigen::MatrixXf c = motion::EncodeClip(content, reference)->upper;
+  const Eigen::MatrixXf st = motion::EncodeClip(style, reference)->upper;
+  const model::TensorFile file = ToTensorFile(net, reference, {"parity", ""});
+  ASSERT_EQ(file.metadata.at("geometry"), "causal");
+  absl::StatusOr<model::Model> m =
+      model::Model::FromTensorFile(file, "causal parity");
+  ASSERT_TRUE(m.ok()) << m.status();
+  ASSERT_EQ(m->geometry(), model::Geometry::kCausal);
+
+  const torch::Tensor frames = EigenToChannels(c).unsqueeze(0);
+  const model::Mat core_latents = m->encoder().Forward(c);
+  const float enc =
+      MaxAbsDiff(ChannelsToEigen(net->ae->encoder(frames)[0]), core_latents);
+  const torch::Tensor z = EigenToChannels(core_latents).unsqueeze(0);
+  const float upper =
+      MaxAbsDiff(ChannelsToEigen(net->ae->upper(z, c.cols())[0]),
+                 m->upper_decoder().Decode(core_latents, c.cols()));
+  Report("causal.ae.encoder", enc);
+  Report("causal.ae.upper", upper);
+  EXPECT_LT(enc, kParity);
+  EXPECT_LT(upper, kParity);
+  // The torch encoder reads no later frame either: changing the frames
+  // after 4l leaves latent l as it was.
+  {
+    torch::NoGradGuard no_grad;
+    const torch::Tensor before = net->ae->encoder(frames);
+    torch::Tensor later = frames.clone();
+    later.narrow(2, 41, later.size(2) - 41).uniform_(-1.0, 1.0);
+    const torch::Tensor after = net->ae->encoder(later);
+    EXPECT_EQ(MaxAbsDiff(ChannelsToEigen(before[0].narrow(1, 0, 11)),
+                         ChannelsToEigen(after[0].narrow(1, 0, 11))),
+              0.f);
+  }
+  for (int64_t length : {2, 3, 9, 10, 57}) {
+    const torch::Tensor tokens =
+        torch::randn({1, model::TokenCount(length), model::kTokenDim});
+    EXPECT_EQ(MaxAbsDiff(ChannelsToEigen(Merge(tokens, length,
+                                               model::Geometry::kCausal)[0]),
+                         model::Merge(RowsToEigen(tokens[0]), length,
+                                      model::Geometry::kCausal)),
+              0.f)
+        << length;
+  }
+  absl::StatusOr<CoreOutput> core = CoreTransfer(*m, c, st, 0);
+  ASSERT_TRUE(core.ok()) << core.status();
+  const TransferOutput ours = Transfer(net, EigenToChannels(c).unsqueeze(0),
+                                       EigenToChannels(st).unsqueeze(0), 0);
+  const float whole =
+      std::max(MaxAbsDiff(ChannelsToEigen(ours.upper[0]), core->upper),
+               MaxAbsDiff(ChannelsToEigen(ours.lower[0]), core->lower));
+  Report("causal.model.transfer", whole);
+  EXPECT_LT(whole, kParity);
 }
 
 // The shipped, trained model: sharper attention than random weights, and

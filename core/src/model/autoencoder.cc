@@ -4,8 +4,9 @@
 
 namespace gestyle::model {
 
-Encoder::Encoder()
-    : layers_{
+Encoder::Encoder(Geometry geometry)
+    : geometry_(geometry),
+      layers_{
           Conv1d(kInputChannels, kEncoderChannels[0], kEncoderKernels[0],
                  kEncoderStrides[0], kEncoderPadding[0]),
           Conv1d(kEncoderChannels[0], kEncoderChannels[1], kEncoderKernels[1],
@@ -16,7 +17,7 @@ Encoder::Encoder()
 }
 
 std::array<Layer, Encoder::kStackLayers> Encoder::stack() const {
-  constexpr std::array<LayerShape, kStackLayers> shapes = StackShapes();
+  const std::array<LayerShape, kStackLayers> shapes = StackShapes(geometry_);
   return {Layer{shapes[0], &layers_[0]}, Layer{shapes[1], &layers_[1]},
           Layer{shapes[2], &layers_[2]}};
 }
@@ -36,25 +37,28 @@ int64_t Encoder::ParameterCount() const {
   return n;
 }
 
-Decoder Decoder::Upper() {
+Decoder Decoder::Upper(Geometry geometry) {
   return Decoder(kUpperDecoderChannels[0], kUpperDecoderChannels[1],
-                 kUpperChannels);
+                 kUpperChannels, geometry);
 }
 
-Decoder Decoder::Lower() {
+Decoder Decoder::Lower(Geometry geometry) {
   return Decoder(kLowerDecoderChannels[0], kLowerDecoderChannels[1],
-                 kLowerChannels);
+                 kLowerChannels, geometry);
 }
 
-Decoder::Decoder(int hidden0, int hidden1, int out_channels)
-    : layers_{Conv1d(kLatentDim, hidden0, kDecoderKernel, 1, kDecoderPadding),
+// The Conv1d paddings are torch's (Conv1d::Forward, the weights' tests); the
+// stack's shapes carry the geometry's.
+Decoder::Decoder(int hidden0, int hidden1, int out_channels, Geometry geometry)
+    : geometry_(geometry),
+      layers_{Conv1d(kLatentDim, hidden0, kDecoderKernel, 1, kDecoderPadding),
               Conv1d(hidden0, hidden1, kDecoderKernel, 1, kDecoderPadding),
               Conv1d(hidden1, out_channels, 1, 1, 0)} {}
 
 std::array<Layer, Decoder::kStackLayers> Decoder::stack() const {
   const std::array<LayerShape, kStackLayers> shapes =
       StackShapes(layers_[0].out_channels(), layers_[1].out_channels(),
-                  layers_[2].out_channels());
+                  layers_[2].out_channels(), geometry_);
   return {Layer{shapes[0]}, Layer{shapes[1], &layers_[0]}, Layer{shapes[2]},
           Layer{shapes[3], &layers_[1]}, Layer{shapes[4], &layers_[2]}};
 }

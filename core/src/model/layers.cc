@@ -253,6 +253,24 @@ void Upsample2xPadded(const ConstMatRef& padded, int64_t first_output,
   }
 }
 
+void Upsample2xCausalPadded(const ConstMatRef& padded, int64_t first_output,
+                            MatRef out) {
+  const LayerShape shape =
+      LayerShape::CausalUpsample(static_cast<int>(out.rows()));
+  const int64_t base = shape.FirstPadded(first_output);
+  assert(padded.rows() == out.rows() && "Upsample2xCausal channels");
+  for (Eigen::Index k = 0; k < out.cols(); ++k) {
+    const int64_t t = first_output + k;
+    const auto c = static_cast<Eigen::Index>(shape.FirstPadded(t) - base);
+    assert(c + 1 < padded.cols() && "Upsample2xCausal window too short");
+    if (t % 2 == 0) {
+      out.col(k) = 0.5f * (padded.col(c) + padded.col(c + 1));
+    } else {
+      out.col(k) = padded.col(c + 1);
+    }
+  }
+}
+
 void Upsample2x(const ConstMatRef& in, MatRef out) {
   const Eigen::Index n = in.cols();
   assert(n >= 1 && "Upsample2x needs at least one column");
@@ -272,6 +290,8 @@ void Layer::Forward(const ConstMatRef& window, int64_t first_output,
                     MatRef out) const {
   if (shape.kind == LayerShape::Kind::kUpsample2x) {
     Upsample2xPadded(window, first_output, out);
+  } else if (shape.kind == LayerShape::Kind::kUpsample2xCausal) {
+    Upsample2xCausalPadded(window, first_output, out);
   } else {
     conv->ForwardPadded(window, out, shape.act);
   }
@@ -279,7 +299,7 @@ void Layer::Forward(const ConstMatRef& window, int64_t first_output,
 
 void Layer::FillLead(MatRef padded) const {
   const int lead = shape.lead();
-  if (shape.kind == LayerShape::Kind::kUpsample2x) {
+  if (shape.upsample()) {
     padded.leftCols(lead).colwise() = padded.col(lead);
   } else {
     padded.leftCols(lead).setZero();
@@ -288,7 +308,7 @@ void Layer::FillLead(MatRef padded) const {
 
 void Layer::FillTrail(MatRef padded, int64_t end) const {
   auto trail = padded.middleCols(end, shape.trail());
-  if (shape.kind == LayerShape::Kind::kUpsample2x) {
+  if (shape.upsample()) {
     trail.colwise() = padded.col(end - 1);
   } else {
     trail.setZero();

@@ -22,9 +22,11 @@ std::string ShapeString(const std::vector<int64_t>& shape) {
 
 // Mutable pieces of a model while it is being built.
 struct Parts {
+  explicit Parts(Geometry g)
+      : encoder(g), upper(Decoder::Upper(g)), lower(Decoder::Lower(g)) {}
   Encoder encoder;
-  Decoder upper = Decoder::Upper();
-  Decoder lower = Decoder::Lower();
+  Decoder upper;
+  Decoder lower;
   Vec cls = Vec::Zero(kTokenDim);
   BlockParams te;
   BlockParams td;
@@ -351,7 +353,26 @@ std::string MetadataOr(const std::map<std::string, std::string>& metadata,
   return it == metadata.end() ? std::string() : it->second;
 }
 
+// The optional "geometry" key: absent (every file before the causal
+// geometry) is the paper's.
+absl::StatusOr<Geometry> GeometryOf(
+    const std::map<std::string, std::string>& metadata,
+    absl::string_view source) {
+  const std::string value = MetadataOr(metadata, "geometry");
+  if (value.empty() || value == GeometryName(Geometry::kCentered)) {
+    return Geometry::kCentered;
+  }
+  if (value == GeometryName(Geometry::kCausal)) return Geometry::kCausal;
+  return absl::InvalidArgumentError(
+      absl::StrCat("model ", source, ": metadata 'geometry' is \"", value,
+                   "\", expected \"centered\" or \"causal\""));
+}
+
 }  // namespace
+
+const char* GeometryName(Geometry geometry) {
+  return geometry == Geometry::kCausal ? "causal" : "centered";
+}
 
 // Builds Models from Parts; a friend of Model.
 struct ModelBuilder {
@@ -374,7 +395,9 @@ struct ModelBuilder {
                                         absl::string_view source) {
     absl::Status s = CheckMetadata(file.metadata, source);
     if (!s.ok()) return s;
-    Parts parts;
+    absl::StatusOr<Geometry> geometry = GeometryOf(file.metadata, source);
+    if (!geometry.ok()) return geometry.status();
+    Parts parts(*geometry);
     motion::ReferencePose reference = motion::ReferencePose::Identity();
     Loader loader(file, source);
     VisitModules(parts.encoder, parts.upper, parts.lower, parts.cls, parts.te,
@@ -399,6 +422,7 @@ struct ModelBuilder {
     metadata.joints_lower = ProfileLower();
     metadata.provenance = MetadataOr(file.metadata, "provenance");
     metadata.holdout_styles = MetadataOr(file.metadata, "holdout_styles");
+    metadata.geometry = *geometry;
     Model m = Assemble(std::move(parts), reference, std::move(metadata),
                        std::move(id));
     m.neutral_ = std::move(neutral);
@@ -448,8 +472,8 @@ absl::StatusOr<Model> Model::FromTensorFile(const TensorFile& file,
   return ModelBuilder::FromFile(file, std::move(id), source);
 }
 
-Model Model::RandomInit(uint64_t seed) {
-  Parts parts;
+Model Model::RandomInit(uint64_t seed, Geometry geometry) {
+  Parts parts(geometry);
   Randomizer randomizer(seed);
   VisitModules(parts.encoder, parts.upper, parts.lower, parts.cls, parts.te,
                parts.td, randomizer);
@@ -457,6 +481,7 @@ Model Model::RandomInit(uint64_t seed) {
   metadata.joints_upper = ProfileUpper();
   metadata.joints_lower = ProfileLower();
   metadata.provenance = absl::StrCat("RandomInit(seed=", seed, ")");
+  metadata.geometry = geometry;
   Model m = ModelBuilder::Assemble(std::move(parts),
                                    motion::ReferencePose::Identity(),
                                    std::move(metadata), "");
@@ -491,6 +516,10 @@ TensorFile Model::ToTensorFile() const {
       {"provenance", metadata_.provenance},
       {"holdout_styles", metadata_.holdout_styles},
   };
+  // Only when not the paper's: files (and ids) from before it are unchanged.
+  if (metadata_.geometry != Geometry::kCentered) {
+    file.metadata["geometry"] = GeometryName(metadata_.geometry);
+  }
   return file;
 }
 

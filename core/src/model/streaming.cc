@@ -19,8 +19,7 @@ LayerStepper::LayerStepper(const Layer& layer, int64_t max_push,
   // and Finish the trail; the lead comes with the first Push.
   const int64_t columns = s.lead() + s.Window() + max_push + s.trail();
   buffer_ = Mat::Zero(s.in_channels, columns);
-  max_step_ = s.kind == LayerShape::Kind::kUpsample2x ? 2 * columns
-                                                      : columns / s.stride + 1;
+  max_step_ = s.upsample() ? 2 * columns : columns / s.stride + 1;
   out_ = Mat::Zero(s.out_channels, feeds_next ? 0 : max_step_);
 }
 
@@ -190,18 +189,23 @@ void TokenStepper::Reset() {
   tokens_ = 0;
 }
 
-MergeStepper::MergeStepper()
-    : ring_(Mat::Zero(kTokenDim, kRing)),
+MergeStepper::MergeStepper(Geometry geometry)
+    : geometry_(geometry),
+      ring_(Mat::Zero(kTokenDim, kRing)),
       window_(Mat::Zero(kTokenDim, 2)),
       merged_(Mat::Zero(kLatentDim, 2 * kTokenStride + 1)),
-      out_(Mat::Zero(kLatentDim, kTokenStride)) {}
+      out_(Mat::Zero(kLatentDim, kTokenLatents)) {}
 
-ConstMatRef MergeStepper::Push(const ConstMatRef& token) {
+ConstMatRef MergeStepper::Push(const ConstMatRef& token, int64_t latents) {
   assert(final_tokens_ < 0 && token.rows() == kTokenDim && token.cols() == 1 &&
          "MergeStepper::Push");
   ring_.col(static_cast<Eigen::Index>(tokens_ % kRing)) = token;
   ++tokens_;
-  return Make(tokens_ * kTokenStride);
+  // Latents whose last token (LastTokenOfLatent) this one is.
+  const int64_t end = geometry_ == Geometry::kCausal
+                          ? tokens_ * kTokenStride + kTokenStride
+                          : tokens_ * kTokenStride;
+  return Make(std::min(end, latents));
 }
 
 ConstMatRef MergeStepper::Finish(int64_t latents) {
@@ -215,9 +219,16 @@ ConstMatRef MergeStepper::Make(int64_t end) {
   for (; made_ < end; ++made_) {
     const int64_t k = made_;
     // Tokens covering latent k: ceil((k - 3) / 2) .. floor(k / 2), clamped
-    // to those that exist.
-    const int64_t first =
-        k >= kTokenLatents - 1 ? (k - (kTokenLatents - 2)) / kTokenStride : 0;
+    // to those that exist (the causal geometry reads the first alone).
+    const int64_t first = FirstTokenOfLatent(k);
+    const auto slot = static_cast<Eigen::Index>(first % kRing);
+    if (geometry_ == Geometry::kCausal) {
+      // Merge's causal latent: the oldest covering token's slot, as is.
+      const auto j = static_cast<Eigen::Index>(k - first * kTokenStride);
+      out_.col(static_cast<Eigen::Index>(k - first_made)) =
+          ring_.col(slot).segment(j * kLatentDim, kLatentDim);
+      continue;
+    }
     const int64_t last = std::min(tokens_ - 1, LastTokenOfLatent(k));
     const auto w = static_cast<Eigen::Index>(last - first + 1);
     for (Eigen::Index i = 0; i < w; ++i) {
@@ -227,7 +238,7 @@ ConstMatRef MergeStepper::Make(int64_t end) {
     const auto local = static_cast<Eigen::Index>(k - first * kTokenStride);
     const Eigen::Index length =
         local < kTokenStride * w ? kTokenStride * w : kTokenStride * w + 1;
-    Merge(window_.leftCols(w), merged_.leftCols(length));
+    Merge(window_.leftCols(w), merged_.leftCols(length), geometry_);
     out_.col(static_cast<Eigen::Index>(k - first_made)) = merged_.col(local);
   }
   return out_.leftCols(static_cast<Eigen::Index>(made_ - first_made));

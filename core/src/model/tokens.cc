@@ -27,18 +27,17 @@ Mat Tokenize(const ConstMatRef& latents) {
   return tokens;
 }
 
-void Merge(const ConstMatRef& tokens, MatRef latents) {
+void Merge(const ConstMatRef& tokens, MatRef latents, Geometry geometry) {
   const Eigen::Index n_tokens = tokens.cols();
   const Eigen::Index l = latents.cols();
   assert(tokens.rows() == kTokenDim && n_tokens >= 1 && "Merge input shape");
   assert(latents.rows() == kLatentDim && TokenCount(l) == n_tokens &&
          "Merge output shape");
   for (Eigen::Index k = 0; k < l; ++k) {
-    // Tokens n with 2n <= k <= 2n + 3.
-    const Eigen::Index first =
-        std::max<Eigen::Index>(0, (k - (kTokenLatents - 1) + 1) / kTokenStride);
+    // Tokens n with 2n <= k <= 2n + 3 (the causal geometry: the first).
+    const Eigen::Index first = FirstTokenOfLatent(k);
     const Eigen::Index last =
-        std::min<Eigen::Index>(n_tokens - 1, k / kTokenStride);
+        std::min<Eigen::Index>(n_tokens - 1, LastTokenOfLatent(k, geometry));
     float total = 0.f;
     for (Eigen::Index n = first; n <= last; ++n) {
       total += kMergeWeights[k - n * kTokenStride];
@@ -57,9 +56,9 @@ void Merge(const ConstMatRef& tokens, MatRef latents) {
   }
 }
 
-Mat Merge(const ConstMatRef& tokens, int64_t latent_length) {
+Mat Merge(const ConstMatRef& tokens, int64_t latent_length, Geometry geometry) {
   Mat latents(kLatentDim, latent_length);
-  Merge(tokens, latents);
+  Merge(tokens, latents, geometry);
   return latents;
 }
 

@@ -182,9 +182,10 @@ absl::StatusOr<motion::Motion> StylizeModelRig(const model::Model& model,
     upper.rightCols(kPad).colwise() = upper.col(kPad + frames - 1);
     const model::Mat latents = model.encoder().Forward(upper);
     const model::Mat tokens = model::Tokenize(latents);
+    const int64_t first = FirstContentToken(model.geometry());
     const int64_t last = LastContentToken(frames);
     const model::Mat content_tokens =
-        tokens.middleCols(kFirstContentToken, last - kFirstContentToken + 1);
+        tokens.middleCols(first, last - first + 1);
     model::Mat content_transferred;
     if (absl::Status s = TransferTokens(model, style, content_tokens, options,
                                         &content_transferred);
@@ -194,9 +195,10 @@ absl::StatusOr<motion::Motion> StylizeModelRig(const model::Model& model,
     model::Mat transferred(model::kTokenDim, tokens.cols());
     for (Eigen::Index n = 0; n < tokens.cols(); ++n) {
       transferred.col(n) = content_transferred.col(static_cast<Eigen::Index>(
-          EdgeTokenSource(n, last) - kFirstContentToken));
+          EdgeTokenSource(n, last, model.geometry()) - first));
     }
-    const model::Mat merged = model::Merge(transferred, latents.cols());
+    const model::Mat merged =
+        model::Merge(transferred, latents.cols(), model.geometry());
     stylized_upper =
         model.upper_decoder().Decode(merged, padded).middleCols(kPad, frames);
     stylized_lower =

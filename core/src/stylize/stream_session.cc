@@ -72,32 +72,34 @@ static_assert(kEdgePadding > 0 &&
 // decoder stack's LastInput(t), merged latent m transferred tokens up to
 // LastTokenOfLatent(m), transferred token n raw tokens up to n + f, raw
 // token n latents up to LastLatentOfToken(n), latent l frames up to the
-// encoder stack's LastInput(l). The start padding shifts output and input
-// alike by kEdgePadding, a multiple of the token stride, so the lag of every
-// content frame is the unpadded one.
-int64_t ModelInputFor(int64_t t, int f) {
-  static constexpr auto kEncoder = model::Encoder::StackShapes();
-  static constexpr auto kDecoder = model::Decoder::UpperStackShapes();
-  const int64_t merged = model::StackLastInput(kDecoder, t);
-  const int64_t token = model::LastTokenOfLatent(merged) + f;
-  return model::StackLastInput(kEncoder, model::LastLatentOfToken(token));
+// encoder stack's LastInput(l), all in frames of the edge-padded stream.
+int64_t ModelInputFor(int64_t t, int f, model::Geometry g) {
+  const auto encoder = model::Encoder::StackShapes(g);
+  const auto decoder = model::Decoder::UpperStackShapes(g);
+  const int64_t merged = model::StackLastInput(decoder, t);
+  const int64_t token = model::LastTokenOfLatent(merged, g) + f;
+  return model::StackLastInput(encoder, model::LastLatentOfToken(token));
 }
 // The lag repeats every token stride of frames: ModelInputFor(t + 8) ==
-// ModelInputFor(t) + 8, as every receptive field above is periodic in it.
-int64_t ModelLag(int64_t t, int f) {
-  const int64_t r = t % model::kFramesPerTokenStride;
-  return ModelInputFor(r, f) - r;
+// ModelInputFor(t) + 8, as every receptive field above is periodic in it,
+// from the first token stride on (in the causal geometry the first token
+// makes the first four latents, so frames 0..7 of the padded stream wait
+// longer): content frame t is padded frame t + kEdgePadding, past it.
+int64_t ModelLag(int64_t t, int f, model::Geometry g) {
+  const int64_t padded = t % model::kFramesPerTokenStride + kEdgePadding;
+  return ModelInputFor(padded, f, g) - padded;
 }
 
 int ClampLookahead(int f) { return std::clamp(f, 0, model::kMaxLookahead); }
 
-// Latency in input frames at `fps` for lookahead f (motion::ResampledLatency
-// over the model's lag).
-int InputLatencyFrames(int f, double fps) {
-  if (IsModelRate(fps)) return ModelLatencyFrames(f);
-  return motion::ResampledLatency([f](int64_t t) { return ModelLag(t, f); },
-                                  model::kFramesPerTokenStride,
-                                  model::kModelFps, fps);
+// Model frames (of the padded stream) after which a raw token completes,
+// modulo the token stride: 0 for the centered geometry (token n with frame
+// 8n + 15), 5 for the causal one (with frame 8n + 12). The encoder's batches
+// end there, so no output waits for the batching.
+int64_t TokenPhase(model::Geometry g) {
+  const auto encoder = model::Encoder::StackShapes(g);
+  return (model::StackLastInput(encoder, model::LastLatentOfToken(0)) + 1) %
+         model::kFramesPerTokenStride;
 }
 
 // ------------------------------------------------------------------ stages
@@ -111,21 +113,32 @@ struct Stage {
 
 }  // namespace
 
-int ModelLatencyFrames(int lookahead_tokens) {
+int ModelLatencyFrames(int lookahead_tokens, model::Geometry geometry) {
   const int f = ClampLookahead(lookahead_tokens);
   int64_t worst = 0;
   for (int64_t t = 0; t < model::kFramesPerTokenStride; ++t) {
-    worst = std::max(worst, ModelLag(t, f));
+    worst = std::max(worst, ModelLag(t, f, geometry));
   }
   return static_cast<int>(worst);
+}
+
+// Latency in input frames at `fps` for lookahead f (motion::ResampledLatency
+// over the model's lag).
+int InputLatencyFrames(int lookahead_tokens, double fps, model::Geometry g) {
+  const int f = ClampLookahead(lookahead_tokens);
+  if (IsModelRate(fps)) return ModelLatencyFrames(f, g);
+  return motion::ResampledLatency(
+      [f, g](int64_t t) { return ModelLag(t, f, g); },
+      model::kFramesPerTokenStride, model::kModelFps, fps);
 }
 
 // --------------------------------------------------------------- the state
 //
 // The model runs a token's worth of frames at a time. Every model output
-// needs model input frames up to one that is 7 mod 8 (ModelInputFor: a raw
-// token completes with frame 8n + 15 of the padded stream), so the model
-// frames go to the encoder in batches that end on such a frame: no output
+// needs model input frames up to one where a raw token completes
+// (ModelInputFor, TokenPhase: frame 8n + 15 of the padded stream, 8n + 12 in
+// the causal geometry), so the model frames go to the encoder in batches
+// that end on such a frame: no output
 // waits for the batching, and the latency bound stays exact. Each batch
 // then gives one raw token, one transferred token, two merged latents and
 // eight decoded frames, so every product has a useful width.
@@ -216,8 +229,12 @@ struct StreamSession::State {
         anchor(skeleton, binding, model->reference().upper[0], opts.lower_body),
         foot_lock(skeleton, binding, opts.input_fps),
         lock_feet(opts.foot_lock && opts.lower_body == LowerBody::kEstimated),
+        geometry(model->geometry()),
+        token_phase(TokenPhase(geometry)),
+        first_content_token(FirstContentToken(geometry)),
         encoder_stack(model->encoder().stack(), kEncoderPush),
         token_stepper(encoder_stack.max_step(), kTokenRing),
+        merge_stepper(geometry),
         upper_stack(model->upper_decoder().stack(), kDecoderPush),
         lower_stack(model->lower_decoder().stack(), kDecoderPush) {}
 
@@ -252,6 +269,9 @@ struct StreamSession::State {
   ContentAnchor anchor;
   FootLock foot_lock;  // fed each anchored output frame, in order
   bool lock_feet;
+  model::Geometry geometry;
+  int64_t token_phase;          // TokenPhase(geometry)
+  int64_t first_content_token;  // FirstContentToken(geometry)
   model::StackStepper encoder_stack;
   model::TokenStepper token_stepper;
   model::MergeStepper merge_stepper;
@@ -300,6 +320,15 @@ struct StreamSession::State {
   Vec transferred_token = Vec::Zero(model::kTokenDim);
   Mat merged_staged;
   Eigen::Index merged_staged_count = 0;
+  // Decoder outputs (rings, a column per content frame) not yet decoded
+  // onto their content frame: in the causal geometry the decoders make a
+  // frame up to 3 frames before that content frame comes in (the stated
+  // latency is the worse of the two).
+  Mat pending_upper;
+  Mat pending_lower;
+  int64_t pending_capacity = 0;
+  int64_t pending_end = 0;     // content frames the decoders have made
+  int64_t content_staged = 0;  // content frames in the content rings
   // Stylized model frames (ring) before resampling back. At the model rate
   // decoded frame t is output frame t, so it is decoded straight into the
   // output ring (decoded_rotations stays empty) and anchored there.
@@ -350,6 +379,7 @@ struct StreamSession::State {
   void FlushDecoders();
   void AddDecoded(const model::ConstMatRef& upper,
                   const model::ConstMatRef& lower);
+  void DecodePending();
   bool Emit();
   void Anchor(int64_t n);
   void Fail(absl::Status status) {
@@ -386,7 +416,8 @@ void StreamSession::State::Allocate() {
   resample = !IsModelRate(options.input_fps);
   step_in = options.input_fps / model::kModelFps;
   step_out = model::kModelFps / options.input_fps;
-  latency = InputLatencyFrames(options.lookahead_tokens, options.input_fps);
+  latency =
+      InputLatencyFrames(options.lookahead_tokens, options.input_fps, geometry);
   max_pending = latency + options.max_unpopped_frames;
   first_token_position =
       static_cast<int64_t>(std::floor(static_cast<double>(options.start_frame) *
@@ -401,7 +432,7 @@ void StreamSession::State::Allocate() {
   in_hips.assign(static_cast<size_t>(in_capacity), Vector3d::Zero());
   in_norms.assign(nj, 1.0);
   // A model frame is decoded at most ModelLatencyFrames after it came in.
-  content_capacity = ModelLatencyFrames(options.lookahead_tokens) + 4;
+  content_capacity = ModelLatencyFrames(options.lookahead_tokens, geometry) + 4;
   if (resample) {
     content_rotations.assign(static_cast<size_t>(content_capacity) * nj,
                              Quaterniond::Identity());
@@ -420,6 +451,11 @@ void StreamSession::State::Allocate() {
   // A decoder push adds at most max_step frames; the output frame being
   // resampled reads the one before.
   decoded_capacity = upper_stack.max_step() + 2;
+  // A decoder push adds at most max_step frames, which wait for at most a
+  // token stride of content frames.
+  pending_capacity = upper_stack.max_step() + model::kFramesPerTokenStride;
+  pending_upper = Mat::Zero(motion::kUpperChannels, pending_capacity);
+  pending_lower = Mat::Zero(motion::kLowerChannels, pending_capacity);
   if (resample) {
     decoded_rotations.assign(static_cast<size_t>(decoded_capacity) * nj,
                              Quaterniond::Identity());
@@ -455,6 +491,8 @@ void StreamSession::State::Reset() {
   popped = 0;
   staged_count = 0;
   merged_staged_count = 0;
+  pending_end = 0;
+  content_staged = 0;
   encoder.Reset();
   encoder_stack.Reset();
   token_stepper.Reset();
@@ -474,6 +512,7 @@ std::vector<int64_t> StreamSession::State::Capacities() const {
       static_cast<int64_t>(content_yaw.capacity()),
       static_cast<int64_t>(content_upper.capacity()),
       static_cast<int64_t>(decoded_rotations.capacity()),
+      static_cast<int64_t>(pending_upper.size() + pending_lower.size()),
       static_cast<int64_t>(resampled.capacity()),
       static_cast<int64_t>(pose_translations.capacity()),
       static_cast<int64_t>(content_translations.capacity()),
@@ -515,8 +554,8 @@ bool StreamSession::State::ModelFrame() {
       frames.final == kUnknown ? kUnknown : frames.final - 2 * kEdgePadding;
   auto column = staged.col(staged_count);
   if (k > 0 && (k <= kEdgePadding || k - kEdgePadding >= content_frames)) {
-    // A copy of the frame before (still staged: a batch ends on a frame
-    // 7 mod 8, and the padding starts on one that is 0 mod 8 or with k = 1).
+    // A copy of the frame before (staged, or kept in the last column by
+    // FlushEncoder).
     column = staged_count > 0 ? staged.col(staged_count - 1)
                               : staged.col(kEncoderPush - 1);
   } else {
@@ -535,10 +574,12 @@ bool StreamSession::State::ModelFrame() {
             absl::MakeConstSpan(content, static_cast<size_t>(joints)),
             absl::MakeSpan(column.data(), motion::kUpperChannels));
     std::copy_n(column.data(), motion::kUpperChannels, ContentUpper(r));
+    content_staged = r + 1;
+    if (pending_end > decoded.count) DecodePending();
   }
   ++staged_count;
   ++frames.count;
-  if (frames.count % model::kFramesPerTokenStride == 0 ||
+  if (frames.count % model::kFramesPerTokenStride == token_phase ||
       staged_count == kEncoderPush || frames.count == frames.final) {
     FlushEncoder();
   }
@@ -575,17 +616,17 @@ bool StreamSession::State::Transfer() {
   const int64_t m = transferred.count;
   if (m >= transferred.final) return false;
   const int64_t source =
-      EdgeTokenSource(m, last_content_token) - kFirstContentToken;
+      EdgeTokenSource(m, last_content_token, geometry) - first_content_token;
   const model::TokenBand band =
       model::AttentionBand(source, options.lookahead_tokens);
   const int64_t lo = std::max<int64_t>(band.first, 0);
   const int64_t hi =
       last_content_token == kUnknown
           ? band.last
-          : std::min(band.last, last_content_token - kFirstContentToken);
-  if (hi + kFirstContentToken >= token_stepper.tokens()) return false;
+          : std::min(band.last, last_content_token - first_content_token);
+  if (hi + first_content_token >= token_stepper.tokens()) return false;
   const model::ConstMatRef window =
-      token_stepper.Tokens(lo + kFirstContentToken, hi - lo + 1);
+      token_stepper.Tokens(lo + first_content_token, hi - lo + 1);
   // Positions are absolute (StreamOptions::start_frame); tokens before the
   // first one pushed do not exist, so the band is clamped there.
   const int64_t p = first_token_position;
@@ -597,7 +638,7 @@ bool StreamSession::State::Transfer() {
     return false;
   }
   ++transferred.count;
-  AddMerged(merge_stepper.Push(transferred_token));
+  AddMerged(merge_stepper.Push(transferred_token, token_stepper.latents()));
   return true;
 }
 
@@ -619,32 +660,54 @@ void StreamSession::State::FlushDecoders() {
 }
 
 // Frames out of both decoder stacks (the same geometry, so the same
-// frames): each content frame t (frame t + kEdgePadding of the padded
-// stream; the padding is dropped) decoded onto the content frame with its
-// yaw (as motion::DecodeClip), then every output frame they complete.
+// frames), kept until their content frame is in (DecodePending). The
+// padding is dropped: content frame t is frame t + kEdgePadding of the
+// padded stream.
 void StreamSession::State::AddDecoded(const model::ConstMatRef& upper,
                                       const model::ConstMatRef& lower) {
   assert(upper.cols() == lower.cols() && "decoder stacks out of step");
   for (Eigen::Index c = 0; c < upper.cols(); ++c) {
     const int64_t t = decoder_frames.count++ - kEdgePadding;
     if (t < 0 || t >= decoded.final) continue;
+    if (t - decoded.count >= pending_capacity) {
+      Fail(absl::InternalError(absl::StrCat("stream session: decoded frame ", t,
+                                            " waits beyond its ring")));
+      return;
+    }
+    const auto slot = static_cast<Eigen::Index>(t % pending_capacity);
+    pending_upper.col(slot) = upper.col(c);
+    pending_lower.col(slot) = lower.col(c);
+    pending_end = t + 1;
+  }
+  DecodePending();
+}
+
+// Each decoded content frame t whose content frame is in, decoded onto it
+// with its yaw (as motion::DecodeClip), then every output frame they
+// complete.
+void StreamSession::State::DecodePending() {
+  for (; error.ok() && decoded.count < pending_end &&
+         decoded.count < content_staged;
+       ++decoded.count) {
+    const int64_t t = decoded.count;
     if (t < frames.count - kEdgePadding - content_capacity) {
       Fail(absl::InternalError(absl::StrCat("stream session: content frame ", t,
                                             " left the ring before decoding")));
       return;
     }
+    const auto slot = static_cast<Eigen::Index>(t % pending_capacity);
     Quaterniond* pose = DecodedRotations(t);
     std::copy_n(ContentRotations(t), joints, pose);
     std::array<float, motion::kUpperChannels> stylized;
-    std::copy_n(upper.col(c).data(), motion::kUpperChannels, stylized.begin());
+    std::copy_n(pending_upper.col(slot).data(), motion::kUpperChannels,
+                stylized.begin());
     blend.Frame(absl::MakeConstSpan(ContentUpper(t), motion::kUpperChannels),
                 absl::MakeSpan(stylized));
-    decoder.DecodeFrame(
-        absl::MakeConstSpan(stylized),
-        absl::MakeConstSpan(lower.col(c).data(), motion::kLowerChannels),
-        content_yaw[static_cast<size_t>(t % content_capacity)],
-        absl::MakeSpan(pose, static_cast<size_t>(joints)));
-    ++decoded.count;
+    decoder.DecodeFrame(absl::MakeConstSpan(stylized),
+                        absl::MakeConstSpan(pending_lower.col(slot).data(),
+                                            motion::kLowerChannels),
+                        content_yaw[static_cast<size_t>(t % content_capacity)],
+                        absl::MakeSpan(pose, static_cast<size_t>(joints)));
   }
   // Before the next batch overwrites the ring.
   while (error.ok() && Emit()) {

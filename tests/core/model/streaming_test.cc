@@ -35,9 +35,12 @@ class StepperTest : public ::testing::Test {
  protected:
   StepperTest()
       : model_(Model::RandomInit(7)),
+        causal_model_(Model::RandomInit(8, Geometry::kCausal)),
         odd_conv_(5, 6, 5, 3, 2),
         encoder_(model_.encoder().stack()),
-        upper_(model_.upper_decoder().stack()) {
+        upper_(model_.upper_decoder().stack()),
+        causal_encoder_(causal_model_.encoder().stack()),
+        causal_upper_(causal_model_.upper_decoder().stack()) {
     Mat w = RandomMat(6, 25, 3);
     odd_conv_.SetTorchWeight(
         absl::MakeConstSpan(w.data(), static_cast<size_t>(w.size())));
@@ -47,6 +50,8 @@ class StepperTest : public ::testing::Test {
   std::vector<Layer> Layers() const {
     std::vector<Layer> layers(encoder_.begin(), encoder_.end());
     layers.insert(layers.end(), upper_.begin(), upper_.end());
+    layers.insert(layers.end(), causal_encoder_.begin(), causal_encoder_.end());
+    layers.insert(layers.end(), causal_upper_.begin(), causal_upper_.end());
     layers.push_back(
         Layer{LayerShape::Conv(5, 6, 5, 3, 2, Activation::kGelu), &odd_conv_});
     return layers;
@@ -81,9 +86,12 @@ class StepperTest : public ::testing::Test {
   }
 
   Model model_;
+  Model causal_model_;  // the real-time model's geometry
   Conv1d odd_conv_;
   std::array<Layer, Encoder::kStackLayers> encoder_;
   std::array<Layer, Decoder::kStackLayers> upper_;
+  std::array<Layer, Encoder::kStackLayers> causal_encoder_;
+  std::array<Layer, Decoder::kStackLayers> causal_upper_;
 };
 
 TEST_F(StepperTest, ReceptiveFieldAndDelayOfEachLayerKind) {
@@ -110,6 +118,34 @@ TEST_F(StepperTest, ReceptiveFieldAndDelayOfEachLayerKind) {
   for (int64_t i = 0; i < 40; ++i) {
     EXPECT_EQ(StackLastInput(encoder_, i), 4 * i + 3);
     EXPECT_EQ(StackLastInput(upper_, i), (i / 2 + 3) / 2);
+  }
+}
+
+// The causal geometry reads no later input: each layer waits for nothing
+// beyond its own position, latent l for frames up to 4l, decoded frame t for
+// latents up to floor(t / 4).
+TEST_F(StepperTest, CausalLayersReadNoLaterInput) {
+  for (const Layer& layer : causal_encoder_) EXPECT_EQ(layer.shape.Delay(), 0);
+  for (const Layer& layer : causal_upper_) EXPECT_EQ(layer.shape.Delay(), 0);
+  const LayerShape up = causal_upper_[0].shape;
+  const LayerShape k3 = causal_upper_[1].shape;
+  const LayerShape s2 = causal_encoder_[1].shape;
+  for (int64_t i = 0; i < 20; ++i) {
+    EXPECT_EQ(up.LastInput(i), i / 2);
+    EXPECT_EQ(k3.LastInput(i), i);
+    EXPECT_EQ(s2.LastInput(i), 2 * i);
+  }
+  for (int64_t i = 0; i < 40; ++i) {
+    EXPECT_EQ(StackLastInput(causal_encoder_, i), 4 * i);
+    EXPECT_EQ(StackLastInput(causal_upper_, i), i / 4);
+  }
+  // Same output lengths as the paper's geometry: the shapes of the tensors
+  // and of every buffer are the same.
+  for (int64_t t : {1, 2, 3, 7, 8, 33}) {
+    EXPECT_EQ(StackOutputLength(causal_encoder_, t),
+              StackOutputLength(encoder_, t));
+    EXPECT_EQ(StackOutputLength(causal_upper_, t),
+              StackOutputLength(upper_, t));
   }
 }
 
@@ -191,43 +227,50 @@ TEST_F(StepperTest, OutputIsMadeAsSoonAsItsInputsArrive) {
 }
 
 TEST_F(StepperTest, StacksSteppedEqualTheOfflineEncoderAndDecoders) {
-  const Mat frames = RandomMat(kInputChannels, 203, 9);
-  const Mat latents = model_.encoder().Forward(frames);
-  const Mat upper = model_.upper_decoder().Decode(latents, 4 * latents.cols());
-  const Mat lower = model_.lower_decoder().Decode(latents, 4 * latents.cols());
-  for (int batch : {1, 8, 13}) {
-    SCOPED_TRACE(::testing::Message() << "batch " << batch);
-    StackStepper enc(model_.encoder().stack(), batch);
-    Mat stepped_latents(kLatentDim, latents.cols());
-    int64_t made = 0;
-    auto take = [&](Mat& into, const ConstMatRef& m) {
-      into.middleCols(made, m.cols()) = m;
-      made += m.cols();
-    };
-    for (Eigen::Index c = 0; c < frames.cols(); c += batch) {
-      const Eigen::Index n = std::min<Eigen::Index>(batch, frames.cols() - c);
-      take(stepped_latents, enc.Push(frames.middleCols(c, n)));
-    }
-    take(stepped_latents, enc.Finish());
-    ASSERT_EQ(made, latents.cols());
-    EXPECT_LE(MaxAbsDiff(stepped_latents, latents), 1e-5f);
-
-    const std::array<Layer, Decoder::kStackLayers> lower_stack =
-        model_.lower_decoder().stack();
-    for (const Mat* expected : {&upper, &lower}) {
-      StackStepper dec(expected == &upper ? absl::MakeConstSpan(upper_)
-                                          : absl::MakeConstSpan(lower_stack),
-                       batch);
-      Mat stepped(expected->rows(), expected->cols());
-      made = 0;
-      for (Eigen::Index c = 0; c < latents.cols(); c += batch) {
-        const Eigen::Index n =
-            std::min<Eigen::Index>(batch, latents.cols() - c);
-        take(stepped, dec.Push(latents.middleCols(c, n)));
+  for (const Model* model : {&model_, &causal_model_}) {
+    SCOPED_TRACE(GeometryName(model->geometry()));
+    const Mat frames = RandomMat(kInputChannels, 203, 9);
+    const Mat latents = model->encoder().Forward(frames);
+    const Mat upper =
+        model->upper_decoder().Decode(latents, 4 * latents.cols());
+    const Mat lower =
+        model->lower_decoder().Decode(latents, 4 * latents.cols());
+    const std::array<Layer, Decoder::kStackLayers> upper_stack =
+        model->upper_decoder().stack();
+    for (int batch : {1, 8, 13}) {
+      SCOPED_TRACE(::testing::Message() << "batch " << batch);
+      StackStepper enc(model->encoder().stack(), batch);
+      Mat stepped_latents(kLatentDim, latents.cols());
+      int64_t made = 0;
+      auto take = [&](Mat& into, const ConstMatRef& m) {
+        into.middleCols(made, m.cols()) = m;
+        made += m.cols();
+      };
+      for (Eigen::Index c = 0; c < frames.cols(); c += batch) {
+        const Eigen::Index n = std::min<Eigen::Index>(batch, frames.cols() - c);
+        take(stepped_latents, enc.Push(frames.middleCols(c, n)));
       }
-      take(stepped, dec.Finish());
-      ASSERT_EQ(made, expected->cols());
-      EXPECT_LE(MaxAbsDiff(stepped, *expected), 1e-5f);
+      take(stepped_latents, enc.Finish());
+      ASSERT_EQ(made, latents.cols());
+      EXPECT_LE(MaxAbsDiff(stepped_latents, latents), 1e-5f);
+
+      const std::array<Layer, Decoder::kStackLayers> lower_stack =
+          model->lower_decoder().stack();
+      for (const Mat* expected : {&upper, &lower}) {
+        StackStepper dec(expected == &upper ? absl::MakeConstSpan(upper_stack)
+                                            : absl::MakeConstSpan(lower_stack),
+                         batch);
+        Mat stepped(expected->rows(), expected->cols());
+        made = 0;
+        for (Eigen::Index c = 0; c < latents.cols(); c += batch) {
+          const Eigen::Index n =
+              std::min<Eigen::Index>(batch, latents.cols() - c);
+          take(stepped, dec.Push(latents.middleCols(c, n)));
+        }
+        take(stepped, dec.Finish());
+        ASSERT_EQ(made, expected->cols());
+        EXPECT_LE(MaxAbsDiff(stepped, *expected), 1e-5f);
+      }
     }
   }
 }
@@ -317,25 +360,36 @@ TEST(TokenStepperTest, SteppedTokensAreTokenizeOfTheWholeSequence) {
 }
 
 TEST(MergeStepperTest, SteppedLatentsAreMergeOfTheWholeSequence) {
-  for (int64_t n : {1, 2, 5, 30}) {
-    for (int64_t l : {2 * n, 2 * n + 1}) {
-      SCOPED_TRACE(::testing::Message() << "N=" << n << " L=" << l);
-      const Mat tokens = RandomMat(kTokenDim, n, static_cast<uint32_t>(l));
-      const Mat expected = Merge(tokens, l);
-      MergeStepper stepper;
-      Mat stepped(kLatentDim, l);
-      int64_t made = 0;
-      for (int64_t t = 0; t < n; ++t) {
-        const ConstMatRef m = stepper.Push(tokens.col(t));
-        // Each token completes the two latents it ends.
-        ASSERT_EQ(m.cols(), kTokenStride);
-        stepped.middleCols(made, m.cols()) = m;
-        made += m.cols();
+  for (Geometry g : {Geometry::kCentered, Geometry::kCausal}) {
+    for (int64_t n : {1, 2, 5, 30}) {
+      for (int64_t l : {2 * n, 2 * n + 1}) {
+        SCOPED_TRACE(::testing::Message()
+                     << GeometryName(g) << " N=" << n << " L=" << l);
+        const Mat tokens = RandomMat(kTokenDim, n, static_cast<uint32_t>(l));
+        const Mat expected = Merge(tokens, l, g);
+        MergeStepper stepper(g);
+        Mat stepped(kLatentDim, l);
+        int64_t made = 0;
+        for (int64_t t = 0; t < n; ++t) {
+          // While streaming, token t is made once latents up to 2t + 3
+          // exist (the last tokens, at the end, with fewer).
+          const ConstMatRef m =
+              stepper.Push(tokens.col(t), std::min(l, 2 * t + 4));
+          // Each token completes the two latents it ends (the causal
+          // geometry: the two after its own first two; token 0 four).
+          if (g == Geometry::kCentered) {
+            ASSERT_EQ(m.cols(), kTokenStride);
+          } else if (2 * t + 4 <= l) {
+            ASSERT_EQ(m.cols(), t == 0 ? 4 : kTokenStride);
+          }
+          stepped.middleCols(made, m.cols()) = m;
+          made += m.cols();
+        }
+        const ConstMatRef rest = stepper.Finish(l);
+        ASSERT_EQ(made + rest.cols(), l);
+        stepped.rightCols(rest.cols()) = rest;
+        EXPECT_LE(MaxAbsDiff(stepped, expected), 1e-6f);
       }
-      const ConstMatRef rest = stepper.Finish(l);
-      ASSERT_EQ(made + rest.cols(), l);
-      stepped.rightCols(rest.cols()) = rest;
-      EXPECT_LE(MaxAbsDiff(stepped, expected), 1e-6f);
     }
   }
 }

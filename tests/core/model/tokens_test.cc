@@ -49,6 +49,26 @@ TEST(TokensTest, MergeOfTokenizeIsIdentity) {
   }
 }
 
+// The causal geometry: Merge(Tokenize(z)) is z too, and latent k is the
+// oldest covering token's slot alone, so no latent reads a token whose last
+// latent is past k + 1.
+TEST(TokensTest, CausalMergeTakesTheOldestCoveringToken) {
+  for (int l = 2; l <= 41; ++l) {
+    const Mat z = RandomMat(kLatentDim, l, 300 + l);
+    EXPECT_EQ(Merge(Tokenize(z), l, Geometry::kCausal), z) << "L=" << l;
+    const Mat g = RandomMat(kTokenDim, TokenCount(l), 400 + l);
+    const Mat merged = Merge(g, l, Geometry::kCausal);
+    for (int k = 0; k < l; ++k) {
+      const int64_t n = FirstTokenOfLatent(k);
+      EXPECT_EQ(LastTokenOfLatent(k, Geometry::kCausal), n);
+      EXPECT_LE(LastLatentOfToken(n), std::max(k + 1, 3)) << "k=" << k;
+      EXPECT_EQ(merged.col(k),
+                g.col(n).segment((k - 2 * n) * kLatentDim, kLatentDim))
+          << "L=" << l << " k=" << k;
+    }
+  }
+}
+
 TEST(TokensTest, MergeIsTheWeightedAverageOfCoveringTokens) {
   const float weights[4] = {1, 2, 2, 1};
   for (int l : {4, 5, 10, 11}) {

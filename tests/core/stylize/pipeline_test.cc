@@ -101,15 +101,15 @@ std::pair<model::Mat, model::Mat> PaddedModelOutput(const model::Model& m,
   const model::Mat padded = EdgePadded(upper);
   const model::Mat latents = m.encoder().Forward(padded);
   const model::Mat tokens = model::Tokenize(latents);
+  const int64_t first = FirstContentToken(m.geometry());
   const int64_t last = LastContentToken(frames);
-  const model::Mat content_tokens =
-      tokens.middleCols(kFirstContentToken, last - kFirstContentToken + 1);
+  const model::Mat content_tokens = tokens.middleCols(first, last - first + 1);
   const model::Mat done = transfer(content_tokens);
   model::Mat all(model::kTokenDim, tokens.cols());
   for (Eigen::Index n = 0; n < tokens.cols(); ++n) {
-    all.col(n) = done.col(EdgeTokenSource(n, last) - kFirstContentToken);
+    all.col(n) = done.col(EdgeTokenSource(n, last, m.geometry()) - first);
   }
-  const model::Mat merged = model::Merge(all, latents.cols());
+  const model::Mat merged = model::Merge(all, latents.cols(), m.geometry());
   return {m.upper_decoder()
               .Decode(merged, padded.cols())
               .middleCols(kEdgePaddingFrames, frames),

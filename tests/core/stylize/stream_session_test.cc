@@ -173,12 +173,13 @@ int64_t InputNeed(int64_t n, int f, double fps) {
 
 class StreamSessionTest : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
+  static void SetUpTestSuite() { SetUpWith(model::Geometry::kCentered); }
+  static void SetUpWith(model::Geometry geometry) {
     content_ = new motion::Motion(LoadClip("bye_normal_001"));
     // A model with a style code (neutral speeds from the content clip),
     // so that every comparison with the offline pipeline covers the code's
     // causal track too (styles of the soft and hard swaps carry a code).
-    const model::Model random = model::Model::RandomInit(1);
+    const model::Model random = model::Model::RandomInit(1, geometry);
     absl::StatusOr<motion::ModelClip> neutral_clip =
         motion::EncodeClip(*content_, random.reference());
     ASSERT_TRUE(neutral_clip.ok()) << neutral_clip.status();
@@ -292,7 +293,116 @@ std::shared_ptr<const Style>* StreamSessionTest::style_ = nullptr;
 motion::Motion* StreamSessionTest::content_ = nullptr;
 motion::Motion* StreamSessionTest::long_content_ = nullptr;
 
+// The real-time model's geometry (model/config.h Geometry): the same
+// fixture on a causal model.
+class CausalStreamSessionTest : public StreamSessionTest {
+ protected:
+  static void SetUpTestSuite() { SetUpWith(model::Geometry::kCausal); }
+};
+
+// Last model input frame causal model output frame t needs, from the
+// receptive fields, independently of the library's composition: in the
+// padded stream (p = t + 24), decoded frame p reads latent floor(p / 4),
+// merged latent k the oldest token covering it, floor((k - 2) / 2),
+// transfer of token n tokens up to n + f, token n latents up to 2n + 3,
+// latent l frames up to 4l. (Less than t for some frames: the output frame
+// also waits for its own input frame.)
+int64_t CausalModelNeed(int64_t t, int f) {
+  const int64_t p = t + kEdgePaddingFrames;
+  const int64_t token = (p / 4 - 2) / 2 + f;
+  return 4 * (2 * token + 3) - kEdgePaddingFrames;
+}
+
 // ---------------------------------------------------------------- latency
+
+TEST(ModelLatencyTest, CausalGeometryFourFramesPlusEightPerLookaheadToken) {
+  for (int f = 0; f <= model::kMaxLookahead; ++f) {
+    EXPECT_EQ(ModelLatencyFrames(f, model::Geometry::kCausal), 4 + 8 * f)
+        << "f = " << f;
+    int64_t worst = 0;
+    for (int64_t t = 0; t < 64; ++t) {
+      worst = std::max(worst, CausalModelNeed(t, f) - t);
+    }
+    EXPECT_EQ(ModelLatencyFrames(f, model::Geometry::kCausal), worst);
+  }
+  // The real-time target (issue 32): at most 100 ms at lookahead 0, at 60
+  // and at 30 fps input (6 and 3 frames).
+  EXPECT_LE(InputLatencyFrames(0, 60.0, model::Geometry::kCausal), 6);
+  EXPECT_LE(InputLatencyFrames(0, 30.0, model::Geometry::kCausal), 3);
+}
+
+// Every frame of a causal stream as soon as its last input exists (from the
+// first frame on: the first content token starts before the content), the
+// stream equal to the offline result.
+TEST_F(CausalStreamSessionTest, LatencyAt60IsExactAndTight) {
+  const motion::Motion clip = Loop(AtRate(content(), 60.0), 500);
+  for (int f : {0, 3}) {
+    StreamSession s = MakeSession(Method::kSoft, f, 60.0);
+    EXPECT_EQ(s.latency_frames(), 4 + 8 * f);
+    const StreamResult r = Stream(s, clip);
+    ASSERT_TRUE(r.finish.ok()) << r.finish;
+    ASSERT_EQ(r.frames.size(), static_cast<size_t>(clip.num_frames));
+    const int64_t pushed = clip.num_frames;
+    for (int64_t p = 0; p < pushed; ++p) {
+      int64_t expected = 0;
+      // An output frame also needs its own input frame (the anchoring).
+      while (expected < pushed &&
+             std::max(CausalModelNeed(expected, f), expected) <= p) {
+        ++expected;
+      }
+      EXPECT_EQ(r.available[static_cast<size_t>(p)], expected)
+          << "f = " << f << ", after input " << p;
+    }
+  }
+}
+
+TEST_F(CausalStreamSessionTest, LatencyAt30FpsIsAtMostThreeFrames) {
+  motion::Motion exact30 = Loop(content(), 300);
+  exact30.fps = 30.0;
+  StreamSession s = MakeSession(Method::kSoft, 0, 30.0);
+  const int latency = s.latency_frames();
+  EXPECT_LE(latency, 3);
+  const StreamResult r = Stream(s, exact30);
+  ASSERT_TRUE(r.finish.ok()) << r.finish;
+  for (int64_t n = 0; n + latency < exact30.num_frames; ++n) {
+    EXPECT_GT(r.available[static_cast<size_t>(n + latency)], n)
+        << "frame " << n;
+  }
+}
+
+TEST_F(CausalStreamSessionTest, MatchesOffline) {
+  for (int f : {0, 3, 20}) {
+    SCOPED_TRACE(::testing::Message() << "f = " << f);
+    ExpectMatchesOffline(long_content(), Method::kSoft, f);
+    ExpectMatchesOffline(AtRate(long_content(), 60.0), Method::kSoft, f);
+  }
+  ExpectMatchesOffline(content(), Method::kHard, 0);
+  ExpectMatchesOffline(AtRate(content(), 24.0), Method::kAdaIN, 0);
+}
+
+TEST_F(CausalStreamSessionTest, MatchesOfflineForStrengthsAndLowerBodies) {
+  for (float strength : {0.f, 1.f}) {
+    for (LowerBody lower : {LowerBody::kContent, LowerBody::kEstimated}) {
+      SCOPED_TRACE(::testing::Message()
+                   << "strength " << strength << ", " << LowerBodyName(lower));
+      ExpectMatchesOffline(AtRate(content(), 60.0), Method::kSoft, 0, nullptr,
+                           strength, lower);
+    }
+  }
+}
+
+TEST_F(CausalStreamSessionTest, ShortStreamsMatchOffline) {
+  for (int frames : {1, 2, 5, 9, 17}) {
+    SCOPED_TRACE(::testing::Message() << frames << " frames");
+    motion::Motion in = content();
+    in.Resize(frames);
+    std::copy_n(content().rotations.begin(), in.rotations.size(),
+                in.rotations.begin());
+    std::copy_n(content().translations.begin(), in.translations.size(),
+                in.translations.begin());
+    ExpectMatchesOffline(in, Method::kSoft, 0);
+  }
+}
 
 TEST(ModelLatencyTest, TwentyOneFramesPlusEightPerLookaheadToken) {
   for (int f = 0; f <= model::kMaxLookahead; ++f) {

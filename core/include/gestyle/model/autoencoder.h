@@ -15,6 +15,9 @@
 //   window of latents [a, b) of a clip gives frames [4a, 4b), of which the
 //   frames of latents a+2 .. b-3 are exactly the clip's (from a when a = 0, up
 //   to b-1 when b = L): the window's edge effects reach two latents in.
+// The causal geometry (config.h) reads no later frame: latent k depends on
+// frames [4k-6, 4k], decoded frames [4j, 4j+3] on latents [j-3, j] (the
+// windowing above holds with the margins of these fields).
 // "Exactly" means the same arithmetic; results can still differ in the last
 // float bit when a GEMM of a different width is blocked differently.
 #ifndef GESTYLE_MODEL_AUTOENCODER_H_
@@ -33,7 +36,9 @@ class Encoder {
  public:
   static constexpr int kStackLayers = 3;
 
-  Encoder();
+  explicit Encoder(Geometry geometry = Geometry::kCentered);
+
+  Geometry geometry() const { return geometry_; }
 
   // frames: kInputChannels x T, T >= 1. Returns kLatentDim x LatentLength(T).
   Mat Forward(const ConstMatRef& frames) const;
@@ -43,13 +48,18 @@ class Encoder {
   // encoder.
   std::array<Layer, kStackLayers> stack() const;
   // Their geometry alone (no weights needed: latency bounds).
-  static constexpr std::array<LayerShape, kStackLayers> StackShapes() {
+  static constexpr std::array<LayerShape, kStackLayers> StackShapes(
+      Geometry geometry) {
     std::array<LayerShape, kStackLayers> s{};
     int in = kInputChannels;
     for (int i = 0; i < kStackLayers; ++i) {
-      s[i] = LayerShape::Conv(in, kEncoderChannels[i], kEncoderKernels[i],
-                              kEncoderStrides[i], kEncoderPadding[i],
-                              Activation::kGelu);
+      s[i] = geometry == Geometry::kCausal
+                 ? LayerShape::CausalConv(in, kEncoderChannels[i],
+                                          kEncoderKernels[i],
+                                          kEncoderStrides[i], Activation::kGelu)
+                 : LayerShape::Conv(in, kEncoderChannels[i], kEncoderKernels[i],
+                                    kEncoderStrides[i], kEncoderPadding[i],
+                                    Activation::kGelu);
       in = kEncoderChannels[i];
     }
     return s;
@@ -62,6 +72,7 @@ class Encoder {
   int64_t ParameterCount() const;
 
  private:
+  Geometry geometry_;
   std::array<Conv1d, 3> layers_;
 };
 
@@ -72,11 +83,14 @@ class Decoder {
   static constexpr int kStackLayers = 5;
 
   // ae.upper: 16 -> 32 -> 64 -> 39.
-  static Decoder Upper();
+  static Decoder Upper(Geometry geometry = Geometry::kCentered);
   // ae.lower: 16 -> 16 -> 32 -> 24.
-  static Decoder Lower();
+  static Decoder Lower(Geometry geometry = Geometry::kCentered);
 
-  Decoder(int hidden0, int hidden1, int out_channels);
+  Decoder(int hidden0, int hidden1, int out_channels,
+          Geometry geometry = Geometry::kCentered);
+
+  Geometry geometry() const { return geometry_; }
 
   int out_channels() const { return layers_[2].out_channels(); }
 
@@ -88,7 +102,17 @@ class Decoder {
   // Encoder::stack().
   std::array<Layer, kStackLayers> stack() const;
   static constexpr std::array<LayerShape, kStackLayers> StackShapes(
-      int hidden0, int hidden1, int out_channels) {
+      int hidden0, int hidden1, int out_channels, Geometry geometry) {
+    if (geometry == Geometry::kCausal) {
+      return {
+          LayerShape::CausalUpsample(kLatentDim),
+          LayerShape::CausalConv(kLatentDim, hidden0, kDecoderKernel, 1,
+                                 Activation::kGelu),
+          LayerShape::CausalUpsample(hidden0),
+          LayerShape::CausalConv(hidden0, hidden1, kDecoderKernel, 1,
+                                 Activation::kGelu),
+          LayerShape::Conv(hidden1, out_channels, 1, 1, 0, Activation::kNone)};
+    }
     return {
         LayerShape::Upsample(kLatentDim),
         LayerShape::Conv(kLatentDim, hidden0, kDecoderKernel, 1,
@@ -98,9 +122,10 @@ class Decoder {
                          Activation::kGelu),
         LayerShape::Conv(hidden1, out_channels, 1, 1, 0, Activation::kNone)};
   }
-  static constexpr std::array<LayerShape, kStackLayers> UpperStackShapes() {
+  static constexpr std::array<LayerShape, kStackLayers> UpperStackShapes(
+      Geometry geometry) {
     return StackShapes(kUpperDecoderChannels[0], kUpperDecoderChannels[1],
-                       kUpperChannels);
+                       kUpperChannels, geometry);
   }
 
   // Convolutions in module order: ae.{upper,lower}.{0,1,2}; 0 follows the
@@ -111,6 +136,7 @@ class Decoder {
   int64_t ParameterCount() const;
 
  private:
+  Geometry geometry_;
   std::array<Conv1d, 3> layers_;
 };
 

@@ -28,6 +28,15 @@
 
 namespace gestyle::model {
 
+// The time geometry of the convolutions and tokens. kCentered is the
+// paper's (symmetric padding, linear upsampling, the tokens cross-faded):
+// an output frame waits for 21 model frames at lookahead 0. kCausal (the
+// real-time model) pads every convolution before its input only, upsamples
+// from past latents only and takes each latent from the oldest token that
+// holds it (tokens.h): an output frame waits for at most 4 model frames.
+// The parameter shapes are the same; the model file says which (model.h).
+enum class Geometry { kCentered, kCausal };
+
 // Motion channels: 13 upper joints (Hips first) and 8 leg joints, 3 each.
 inline constexpr int kInputChannels = 39;
 inline constexpr int kUpperChannels = kInputChannels;

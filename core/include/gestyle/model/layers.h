@@ -141,6 +141,11 @@ class Conv1d {
 // (first_output + 1) / 2 (the first that output reads; LayerShape below).
 void Upsample2xPadded(const ConstMatRef& padded, int64_t first_output,
                       MatRef out);
+// The causal upsampling (LayerShape::kUpsample2xCausal) on its padded input:
+// column c is input column c - 1, column 0 a copy of the first input (no
+// trailing column); the window starts at padded column first_output / 2.
+void Upsample2xCausalPadded(const ConstMatRef& padded, int64_t first_output,
+                            MatRef out);
 // Allocating convenience for tests. in: C x L (L >= 1). out: C x 2L.
 void Upsample2x(const ConstMatRef& in, MatRef out);
 
@@ -157,37 +162,62 @@ void Upsample2x(const ConstMatRef& in, MatRef out);
 // (torch zero padding) and copies of the edge column for the upsampling
 // (its clamped reads).
 struct LayerShape {
-  enum class Kind { kConv, kUpsample2x };
+  // kUpsample2xCausal: the causal geometry's upsampling (config.h
+  // Geometry), which reads no later input: out[2j] = (in[j-1] + in[j]) / 2,
+  // out[2j+1] = in[j] (in[-1] clamped to in[0]).
+  enum class Kind { kConv, kUpsample2x, kUpsample2xCausal };
   Kind kind = Kind::kConv;
   int in_channels = 0;
   int out_channels = 0;
   int kernel = 1;  // kConv only
   int stride = 1;
-  int padding = 0;
+  int lead_columns = 0;   // padded columns before the first input
+  int trail_columns = 0;  // and after the last
   Activation act = Activation::kNone;
 
+  // torch's symmetric padding.
   static constexpr LayerShape Conv(int in, int out, int kernel, int stride,
                                    int padding, Activation act) {
-    return {Kind::kConv, in, out, kernel, stride, padding, act};
+    return {Kind::kConv, in, out, kernel, stride, padding, padding, act};
+  }
+  // All the padding before the input: output t reads inputs up to t *
+  // stride, none later.
+  static constexpr LayerShape CausalConv(int in, int out, int kernel,
+                                         int stride, Activation act) {
+    return {Kind::kConv, in, out, kernel, stride, kernel - 1, 0, act};
   }
   static constexpr LayerShape Upsample(int channels) {
-    return {Kind::kUpsample2x, channels, channels, 2, 1, 1, Activation::kNone};
+    return {Kind::kUpsample2x, channels, channels, 2, 1, 1, 1,
+            Activation::kNone};
+  }
+  static constexpr LayerShape CausalUpsample(int channels) {
+    return {Kind::kUpsample2xCausal, channels, channels, 2, 1, 1, 0,
+            Activation::kNone};
   }
 
+  constexpr bool upsample() const { return kind != Kind::kConv; }
   // Padded columns before the first input and after the last.
-  constexpr int lead() const { return padding; }
-  constexpr int trail() const { return padding; }
+  constexpr int lead() const { return lead_columns; }
+  constexpr int trail() const { return trail_columns; }
   // Outputs for `in` input columns (0 for none).
   constexpr int64_t OutputLength(int64_t in) const {
     if (in <= 0) return 0;
-    if (kind == Kind::kUpsample2x) return 2 * in;
-    const int64_t span = in + 2 * int64_t{padding};
+    if (upsample()) return 2 * in;
+    const int64_t span = in + lead() + trail();
     return span < kernel ? 0 : (span - kernel) / stride + 1;
   }
   // The receptive field of output `out`: padded columns FirstPadded(out) ..
   // FirstPadded(out) + Window() - 1.
   constexpr int64_t FirstPadded(int64_t out) const {
-    return kind == Kind::kUpsample2x ? (out + 1) / 2 : out * stride;
+    switch (kind) {
+      case Kind::kUpsample2x:
+        return (out + 1) / 2;
+      case Kind::kUpsample2xCausal:
+        return out / 2;
+      case Kind::kConv:
+        break;
+    }
+    return out * stride;
   }
   constexpr int Window() const { return kernel; }
   // Last input column output `out` reads (before the trailing padding).
@@ -196,9 +226,18 @@ struct LayerShape {
   }
   // Input columns an output waits for beyond its own position (the input
   // column at its time, out * in / out rate rounded down): 1 for a k3 p1
-  // or k3 s2 p1 convolution and for the upsampling, 0 for a k1 one.
+  // or k3 s2 p1 convolution and for the upsampling, 0 for a k1 one and for
+  // the causal layers.
   constexpr int Delay() const {
-    return kind == Kind::kUpsample2x ? 1 : kernel - 1 - padding;
+    switch (kind) {
+      case Kind::kUpsample2x:
+        return 1;
+      case Kind::kUpsample2xCausal:
+        return 0;
+      case Kind::kConv:
+        break;
+    }
+    return kernel - 1 - lead();
   }
 };
 

@@ -19,7 +19,8 @@
 // (comma-separated joint names in channel order), fps = "60", omega = "20",
 // dz = "16", w = "4", h = "2", dg = "64", provenance (free text, e.g. the
 // training run), holdout_styles (comma-separated styles held out of
-// training; may be empty).
+// training; may be empty), geometry = "centered" or "causal" (optional,
+// absent: centered; config.h Geometry: the real-time model is causal).
 //
 // The loader refuses, with InvalidArgument naming the tensor or key: a
 // missing or unexpected tensor, a shape other than the expected one (both
@@ -63,7 +64,11 @@ struct ModelMetadata {
   int omega = kOmega;
   std::string provenance;
   std::string holdout_styles;  // comma-separated, may be empty
+  Geometry geometry = Geometry::kCentered;
 };
+
+// "centered", "causal" (the metadata value).
+const char* GeometryName(Geometry geometry);
 
 class Model {
  public:
@@ -78,7 +83,8 @@ class Model {
   // every platform and run; different seeds differ): PyTorch-style uniform
   // +-1/sqrt(fan_in) for weights and biases, LayerNorm 1 / 0, CLS uniform
   // +-1, identity reference pose. id() = ModelId of its file.
-  static Model RandomInit(uint64_t seed);
+  static Model RandomInit(uint64_t seed,
+                          Geometry geometry = Geometry::kCentered);
 
   TensorFile ToTensorFile() const;
   // This model with `speed` (kUpperJoints) as its style code's neutral
@@ -95,6 +101,7 @@ class Model {
 
   const std::string& id() const { return id_; }
   const ModelMetadata& metadata() const { return metadata_; }
+  Geometry geometry() const { return metadata_.geometry; }
   const Encoder& encoder() const { return *encoder_; }
   const Decoder& upper_decoder() const { return *upper_; }
   const Decoder& lower_decoder() const { return *lower_; }

@@ -126,6 +126,7 @@ class TokenStepper {
   void Reset();
 
   int64_t tokens() const { return tokens_; }
+  int64_t latents() const { return latents_in_; }
   // Tokens [first, first + n) as kTokenDim x n, valid until the next Push.
   // Precondition: all among the newest `window` made.
   ConstMatRef Tokens(int64_t first, int64_t n) const;
@@ -144,15 +145,19 @@ class TokenStepper {
 
 // Merge (tokens.h) over tokens that arrive one at a time: merged latent k is
 // made once tokens up to LastTokenOfLatent(k) exist (each token completes
-// two), by model::Merge on a window of the tokens covering it, the same
-// cross-fade term for term as a whole-sequence Merge.
+// two; in the causal geometry the first completes four), by model::Merge on
+// a window of the tokens covering it, the same cross-fade term for term as a
+// whole-sequence Merge.
 class MergeStepper {
  public:
-  MergeStepper();
+  explicit MergeStepper(Geometry geometry = Geometry::kCentered);
 
   // Appends the next token; returns the latents it completes (kLatentDim x
-  // 2), valid until the next call.
-  ConstMatRef Push(const ConstMatRef& token);
+  // up to 4), valid until the next call. `latents`: how many latents the
+  // sequence is known to have so far (the encoder's), which bounds them: in
+  // the causal geometry a token completes latents past its own last one,
+  // and the sequence's last token may hold none that exist.
+  ConstMatRef Push(const ConstMatRef& token, int64_t latents);
   // The tokens end, with `latents` latents in all (2N or 2N + 1 for N
   // tokens); returns the remaining one, if any.
   ConstMatRef Finish(int64_t latents);
@@ -167,6 +172,7 @@ class MergeStepper {
   ConstMatRef Make(int64_t end);
 
   static constexpr int kRing = 4;
+  Geometry geometry_;
   Mat ring_;  // the newest tokens, token i at column i % kRing
   int64_t tokens_ = 0;
   int64_t final_tokens_ = -1;  // known at Finish

@@ -11,6 +11,11 @@
 // token n — a linear cross-fade over the overlap. Replicated frames past the
 // end are dropped. Merge(Tokenize(z)) == z.
 //
+// The causal geometry (config.h) merges without the cross-fade: latent k is
+// the oldest covering token's slot, token max(0, floor((k - 2) / 2)), which
+// holds it at position 2 or 3 (0 or 1 for latents 0 and 1), so it never
+// waits for a token that reads a later latent than k + 1.
+//
 // Locality (the streaming engine relies on it): token n reads latents
 // [2n, 2n+3]; merged latent k reads tokens [ceil((k-3)/2), floor(k/2)].
 // Merging a window of tokens [n0, n1) (as if it were a whole sequence of
@@ -37,15 +42,25 @@ inline constexpr std::array<float, kTokenLatents> kMergeWeights = {1.f, 2.f,
 constexpr int64_t LastLatentOfToken(int64_t n) {
   return n * kTokenStride + kTokenLatents - 1;
 }
-constexpr int64_t LastTokenOfLatent(int64_t k) { return k / kTokenStride; }
+// The oldest token covering latent k.
+constexpr int64_t FirstTokenOfLatent(int64_t k) {
+  return k < kTokenLatents - 1 ? 0 : (k - (kTokenLatents - 2)) / kTokenStride;
+}
+constexpr int64_t LastTokenOfLatent(int64_t k,
+                                    Geometry geometry = Geometry::kCentered) {
+  return geometry == Geometry::kCausal ? FirstTokenOfLatent(k)
+                                       : k / kTokenStride;
+}
 
 void Tokenize(const ConstMatRef& latents, MatRef tokens);
 Mat Tokenize(const ConstMatRef& latents);
 
 // tokens: kTokenDim x N with N >= 1. latents: kLatentDim x L with
 // TokenCount(L) == N (L = 2N or 2N+1); `latents` must not alias `tokens`.
-void Merge(const ConstMatRef& tokens, MatRef latents);
-Mat Merge(const ConstMatRef& tokens, int64_t latent_length);
+void Merge(const ConstMatRef& tokens, MatRef latents,
+           Geometry geometry = Geometry::kCentered);
+Mat Merge(const ConstMatRef& tokens, int64_t latent_length,
+          Geometry geometry = Geometry::kCentered);
 
 }  // namespace gestyle::model
 

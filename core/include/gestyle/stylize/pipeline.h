@@ -66,15 +66,26 @@ static_assert(kEdgePaddingFrames % model::kFramesPerTokenStride == 0);
 // is whatever style token fits a still pose. Each token outside the range
 // takes the transfer of the nearest content token instead, so the padding
 // extends the transferred clip as it extends the clip.
+//
+// In the causal geometry the first content frame's latent is merged from
+// the token before (tokens.h: the oldest covering one), so that token, which
+// ends on content frames, is a content token too: otherwise it would take
+// the first content token's transfer and make the stream's first frames
+// wait for frame 12 + 8 f.
 inline constexpr int64_t kFirstContentToken =
     kEdgePaddingFrames / model::kFramesPerTokenStride;
+constexpr int64_t FirstContentToken(model::Geometry geometry) {
+  return geometry == model::Geometry::kCausal ? kFirstContentToken - 1
+                                              : kFirstContentToken;
+}
 // For a clip of `frames` model frames (>= 1).
 constexpr int64_t LastContentToken(int64_t frames) {
   return (kEdgePaddingFrames + frames - 1) / model::kFramesPerTokenStride;
 }
 // The token whose transfer token n of the padded clip takes.
-constexpr int64_t EdgeTokenSource(int64_t n, int64_t last_content_token) {
-  return std::clamp(n, kFirstContentToken, last_content_token);
+constexpr int64_t EdgeTokenSource(int64_t n, int64_t last_content_token,
+                                  model::Geometry geometry) {
+  return std::clamp(n, FirstContentToken(geometry), last_content_token);
 }
 
 struct StylizeOptions {

@@ -90,10 +90,16 @@ inline constexpr int64_t kMaxStartFrame = int64_t{1} << 36;
 
 // Exact algorithmic latency in model frames for lookahead f (clamped to
 // 0..omega): model output frame t is complete once model input frame
-// t + ModelLatencyFrames(f) has been seen, and for t = 2 mod 8 not before.
-// Equals 21 + 8 f, composed from the layers' and the tokens' receptive
-// fields (LayerShape::LastInput, tokens.h).
-int ModelLatencyFrames(int lookahead_tokens);
+// t + ModelLatencyFrames(f) has been seen, and for the worst t mod 8 not
+// before. Equals 21 + 8 f for the paper's geometry and 4 + 8 f for the
+// causal one (the real-time model), composed from the layers' and the
+// tokens' receptive fields (LayerShape::LastInput, tokens.h).
+int ModelLatencyFrames(int lookahead_tokens,
+                       model::Geometry geometry = model::Geometry::kCentered);
+// The same in input frames at `fps` (the resampling's own delay included);
+// StreamSession::latency_frames() of a session with that model.
+int InputLatencyFrames(int lookahead_tokens, double fps,
+                       model::Geometry geometry = model::Geometry::kCentered);
 
 struct OutputFrame {
   int64_t index = 0;  // input frame index
