@@ -458,6 +458,27 @@ int RunStylize(int argc, char** argv) {
       static_cast<int>(*lookahead) * model::kFramesPerTokenStride, *strength);
   if (content_rig.ok()) {
     std::printf("  rig       %s\n", RigSummary(*content_rig, *rig).c_str());
+    if (content_rig->binding.legless()) {
+      // An upper-body rig: say what became of the legs it lacks.
+      std::vector<std::string> added;
+      for (const motion::Joint& j : result->skeleton.joints()) {
+        if (!content->skeleton.Find(j.name).has_value())
+          added.push_back(j.name);
+      }
+      const std::string& hips =
+          content->skeleton.joint(content_rig->binding.joint[motion::kHips])
+              .name;
+      if (added.empty()) {
+        std::printf(
+            "  legs      none in the rig, none in the result "
+            "(--lower-body content)\n");
+      } else {
+        std::printf(
+            "  legs      none in the rig: the model's estimated legs added "
+            "under %s: %s (--lower-body content leaves them out)\n",
+            hips.c_str(), absl::StrJoin(added, ", ").c_str());
+      }
+    }
   }
   std::printf("  style     %d clip%s, %d tokens, built in %.3f ms\n",
               (*style)->num_clips(), (*style)->num_clips() == 1 ? "" : "s",

@@ -13,8 +13,11 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
 #include "commands.h"
 #include "endpoints.h"
 #include "gestyle/motion/bvh.h"
@@ -38,6 +41,7 @@ constexpr char kSynopsis[] =
     "(--style ID | --style STYLE.bvh ... | --style-dir DIR ...) "
     "[--compose ID ...] -o OUT.bvh [--strength S] [--lookahead F] "
     "[--method soft|hard|avatarnet|adain] [--realtime] [--chunk K] "
+    "[--flush-every N] [--flush-at F[,F...]] "
     "[--rig auto|NAME|FILE.json] [--units auto|cm|m] [--up auto|y|z] "
     "[--quaternion-order wxyz|xyzw] [--progress | --quiet]";
 
@@ -69,6 +73,16 @@ const std::vector<options::Option>& Specs() {
              .value_name = "K",
              .help = "frames per message, 1..4096",
              .default_value = "1"},
+            {.name = "flush-every",
+             .value_name = "N",
+             .help = "end an utterance every N input frames: a Flush after "
+                     "frames N, 2N, ... (each N-frame stretch stylized as a "
+                     "stream of its own, its last frames out at once)"},
+            {.name = "flush-at",
+             .value_name = "F[,F...]",
+             .help = "end an utterance before input frame F (a Flush once "
+                     "frames 0..F-1 are sent), e.g. at the gaps of a "
+                     "dialogue; with --flush-every, both"},
             {.name = "resume-window",
              .value_name = "FRAMES",
              .help = "input frames kept for a resume; a clip no longer than "
@@ -124,7 +138,44 @@ struct StreamPlan {
   // One token of lookahead in model frames (0: unknown), from the model's
   // latency table.
   int token_model_frames = 0;
+  // Input frames a Flush is sent before (sorted, each in 1..frames-1).
+  std::vector<int64_t> flushes;
 };
+
+// The last flush point at or before `frame` (0 when none): a segment
+// starts there.
+int64_t SegmentStart(const std::vector<int64_t>& flushes, int64_t frame) {
+  const auto it = std::upper_bound(flushes.begin(), flushes.end(), frame);
+  return it == flushes.begin() ? 0 : *std::prev(it);
+}
+
+// --flush-every and --flush-at as flush points for a clip of `frames`
+// frames; InvalidArgument naming the flag for a value that is not a frame
+// index or count.
+absl::StatusOr<std::vector<int64_t>> FlushPoints(const options::Values& flags,
+                                                 int64_t frames) {
+  std::vector<int64_t> points;
+  if (flags.Has("flush-every")) {
+    absl::StatusOr<int64_t> every =
+        flags.GetInt("flush-every", 0, 1, int64_t{1} << 40);
+    if (!every.ok()) return every.status();
+    for (int64_t f = *every; f < frames; f += *every) points.push_back(f);
+  }
+  if (const std::optional<std::string> at = flags.Get("flush-at")) {
+    for (absl::string_view part : absl::StrSplit(*at, ',')) {
+      int64_t f = 0;
+      if (!absl::SimpleAtoi(part, &f) || f < 1 || f >= frames) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "option --flush-at: \"", part, "\" is not an input frame in 1..",
+            frames - 1, " (the clip has ", frames, " frames)"));
+      }
+      points.push_back(f);
+    }
+  }
+  std::sort(points.begin(), points.end());
+  points.erase(std::unique(points.begin(), points.end()), points.end());
+  return points;
+}
 
 struct Resume {
   std::string from;  // address of the broken call
@@ -153,6 +204,33 @@ struct CallOutcome {
   bool had_ready = false;
   bool delivered = false;
 };
+
+// `content` on the output skeleton a server sent (its joints found by
+// name, the added ones at their rest pose), for the output to be written
+// on. InvalidArgument when the text is not BVH or lacks a content joint.
+absl::StatusOr<motion::Motion> ContentOnOutputSkeleton(
+    const motion::Motion& content, const std::string& bvh) {
+  absl::StatusOr<motion::Motion> parsed =
+      motion::ParseBvh(bvh, "ready.output_skeleton_bvh");
+  if (!parsed.ok()) return parsed.status();
+  motion::Motion out;
+  out.skeleton = parsed->skeleton;
+  out.fps = content.fps;
+  out.Resize(content.num_frames);
+  for (int j = 0; j < content.num_joints(); ++j) {
+    const std::string& name = content.skeleton.joint(j).name;
+    const std::optional<int> o = out.skeleton.Find(name);
+    if (!o.has_value()) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "ready.output_skeleton_bvh: no joint '", name, "' of the content"));
+    }
+    for (int f = 0; f < content.num_frames; ++f) {
+      out.rotation(f, *o) = content.rotation(f, j);
+      out.translation(f, *o) = content.translation(f, j);
+    }
+  }
+  return out;
+}
 
 class ResumableStream {
  public:
@@ -191,6 +269,11 @@ class ResumableStream {
       absl::StatusOr<int64_t> offset =
           ResumeStart(policy_, sequencer_.next_output(), written_.load());
       if (!offset.ok()) return offset.status();
+      // Frames before the segment the next output is in are not its
+      // context: the server stylized its segment afresh from its start, so
+      // a resume from there is exact.
+      *offset = std::max(*offset,
+                         SegmentStart(plan_.flushes, sequencer_.next_output()));
       if (resuming) {
         result_.resumes.back().to = endpoints_.address(endpoint);
         result_.resumes.back().resent_from = *offset;
@@ -256,8 +339,9 @@ class ResumableStream {
       }
     }
 
-    absl::StatusOr<motion::Motion> output =
-        collector_->Assemble(content_, wire_to_joint_, plan_.layout);
+    absl::StatusOr<motion::Motion> output = collector_->Assemble(
+        output_content_.has_value() ? *output_content_ : content_,
+        wire_to_joint_, plan_.layout);
     if (!output.ok()) {
       return absl::Status(output.status().code(),
                           absl::StrCat("Stylize: ", output.status().message()));
@@ -306,10 +390,14 @@ class ResumableStream {
       config->set_lower_body(plan_.lower_body);
       config->set_quaternion_order(plan_.layout.quaternion_order);
       bool open = stream->Write(request);
-      for (int64_t first = offset; open && first < num_frames;
-           first += plan_.chunk) {
+      for (int64_t first = offset; open && first < num_frames;) {
+        // A block never crosses a flush point: the Flush goes between.
+        const auto next_flush =
+            std::upper_bound(plan_.flushes.begin(), plan_.flushes.end(), first);
+        const int64_t segment_end =
+            next_flush == plan_.flushes.end() ? num_frames : *next_flush;
         const int count = static_cast<int>(
-            std::min<int64_t>(plan_.chunk, num_frames - first));
+            std::min<int64_t>(plan_.chunk, segment_end - first));
         if (plan_.realtime) {
           // A live source has frame k at start + k / fps; a block leaves
           // once its last frame exists (resent frames exist already).
@@ -331,6 +419,12 @@ class ResumableStream {
         open = stream->Write(request);
         if (open && first + count > written_.load()) {
           written_.store(first + count);
+        }
+        first += count;
+        if (open && first == segment_end && first < num_frames) {
+          request.Clear();
+          request.mutable_flush();
+          open = stream->Write(request);
         }
       }
       if (open && !stop.load()) {
@@ -371,8 +465,9 @@ class ResumableStream {
             a->first == static_cast<int64_t>(block.first_frame())) {
           out.protocol = collector_->Add(block);
         } else {
-          out.protocol = collector_->Add(SliceBlock(
-              block, a->skip, a->count, a->first, content_.num_joints()));
+          out.protocol =
+              collector_->Add(SliceBlock(block, a->skip, a->count, a->first,
+                                         result_.ready.joint_names_size()));
         }
         if (!out.had_ready || !out.protocol.ok()) break;
         if (!out.delivered) first_new_ = now;
@@ -424,11 +519,21 @@ class ResumableStream {
     }
     if (!collector_) {
       result_.ready = ready;
+      if (!ready.output_skeleton_bvh().empty()) {
+        // An upper-body rig gets the estimated legs added: the result is
+        // written on the server's output skeleton.
+        absl::StatusOr<motion::Motion> on_output =
+            ContentOnOutputSkeleton(content_, ready.output_skeleton_bvh());
+        if (!on_output.ok()) return on_output.status();
+        output_content_ = *std::move(on_output);
+      }
+      const motion::Motion& target =
+          output_content_.has_value() ? *output_content_ : content_;
       absl::StatusOr<std::vector<int>> map = wire::MapJoints(
-          ready.joint_names(), content_.skeleton, "ready.joint_names");
+          ready.joint_names(), target.skeleton, "ready.joint_names");
       if (!map.ok()) return map.status();
       wire_to_joint_ = *std::move(map);
-      collector_.emplace(content_.num_joints(), content_.num_frames);
+      collector_.emplace(target.num_joints(), content_.num_frames);
       return absl::OkStatus();
     }
     // A resumed call must continue the same computation.
@@ -460,6 +565,9 @@ class ResumableStream {
   std::chrono::system_clock::time_point deadline_;
   OutputSequencer sequencer_;
   std::optional<OutputCollector> collector_;
+  // The content on StreamReady.output_skeleton_bvh when the server adds
+  // joints (the added ones at rest), else unset.
+  std::optional<motion::Motion> output_content_;
   std::vector<int> wire_to_joint_;
   StreamResult result_;
   // Written by the sender thread of the current call, read after it is
@@ -554,6 +662,12 @@ int RunStylize(absl::Span<char* const> args) {
                      absl::StrCat(*in, ": ", hips.status().message())));
   }
   plan.layout.hips = *hips;
+  absl::StatusOr<std::vector<int64_t>> flushes =
+      FlushPoints(*flags, content->num_frames);
+  if (!flushes.ok()) {
+    return UsageError(flushes.status().message(), kSynopsis, specs);
+  }
+  plan.flushes = *std::move(flushes);
   absl::StatusOr<WireClip> wire = ToWire(*content, plan.layout);
   if (!wire.ok()) {
     return Failure(absl::InvalidArgumentError(
@@ -620,6 +734,13 @@ int RunStylize(absl::Span<char* const> args) {
   if (!ready.rig().profile().empty()) {
     std::printf("rig %s (%s, %s up)\n", ready.rig().profile().c_str(),
                 ready.rig().units().c_str(), ready.rig().up().c_str());
+  }
+  if (ready.added_joint_names_size() > 0) {
+    std::printf(
+        "legs: the rig has none; the model's estimated legs were added "
+        "under %s: %s (--lower-body content returns the rig without them)\n",
+        ready.hips_joint().c_str(),
+        absl::StrJoin(ready.added_joint_names(), ", ").c_str());
   }
   std::printf(
       "algorithmic latency (stated by the server): %u frames (%.1f ms): "

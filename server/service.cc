@@ -1016,6 +1016,12 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
       return fail(result.status());
     }
     response->set_result_bvh(motion::WriteBvh(*result));
+    // The estimated legs added to an upper-body rig (StylizeOffline).
+    for (const motion::Joint& j : result->skeleton.joints()) {
+      if (!content->skeleton.Find(j.name).has_value()) {
+        response->add_added_joint_names(j.name);
+      }
+    }
     response->set_style_id(style_id);
     response->set_frames(result->num_frames);
     response->set_fps(result->fps);

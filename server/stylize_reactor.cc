@@ -261,10 +261,13 @@ absl::Status StylizeReactor::ApplyConfig() {
     *response.mutable_ready() =
         wire::MakeStreamReady(*settings, service_->model()->id(),
                               session_->latency_frames(), &session_->rig());
+    out_wire_to_joint_ =
+        wire::SetOutputLayout(*settings, *session_, response.mutable_ready());
   }
   quaternion_order_ = settings->quaternion_order;
   num_joints_ = settings->skeleton.num_joints();
   wire_to_joint_ = std::move(settings->wire_to_joint);
+  if (!session_) out_wire_to_joint_ = wire_to_joint_;  // echo mode
   frame_rotations_.assign(num_joints_, Eigen::Quaterniond::Identity());
   next_input_frame_ = settings->options.start_frame;
   first_frame_ = settings->options.start_frame;
@@ -492,7 +495,8 @@ void StylizeReactor::DrainSession(v1::PoseBlock* out) {
   if (ready == 0) return;
   // Room for every frame at once, not one regrowth of each field per
   // doubling as AppendFrame adds them.
-  wire::ReserveFrames(static_cast<int>(ready), num_joints_, out);
+  wire::ReserveFrames(static_cast<int>(ready),
+                      static_cast<int>(out_wire_to_joint_.size()), out);
   stylize::OutputFrame frame;
   uint64_t popped = 0;
   while (session_->Pop(&frame)) {
@@ -516,8 +520,8 @@ void StylizeReactor::DrainSession(v1::PoseBlock* out) {
     }
     out->add_time_codes(static_cast<double>(segment_first_ + frame.index) /
                         input_fps_);
-    wire::AppendFrame(frame.rotations, frame.hips_translation, wire_to_joint_,
-                      out, quaternion_order_);
+    wire::AppendFrame(frame.rotations, frame.hips_translation,
+                      out_wire_to_joint_, out, quaternion_order_);
   }
   // One clock read and one histogram update per drain, not per frame: the
   // frames of a drain became ready together, microseconds apart.
@@ -668,6 +672,9 @@ void StylizeReactor::RequestFinish(const grpc::Status& given) {
 
 void StylizeReactor::ExpireIfIdle(absl::Time now, absl::Duration timeout) {
   std::string stalled;
+  const std::string idle = absl::StrCat(
+      "no message for ", absl::FormatDuration(timeout), " (--idle-timeout)");
+  bool flush_held = false;
   {
     absl::MutexLock lock(&mu_);
     if (finished_ || stall_cancelled_) return;
@@ -694,7 +701,21 @@ void StylizeReactor::ExpireIfIdle(absl::Time now, absl::Duration timeout) {
     } else if (finish_pending_ || task_running_ || write_in_flight_ ||
                now - last_activity_ < timeout) {
       return;
+    } else if (configured_) {
+      // Ending here: no new task may start (OnReadDone sees the pending
+      // finish) and none runs, so FlushIdle has the session to itself, and
+      // the call is not finished before it is done (task_running_).
+      finish_pending_ = true;
+      task_running_ = true;
+      final_status_ = grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, idle);
+      service_->CountError(grpc::StatusCode::DEADLINE_EXCEEDED);
+      flush_held = true;
     }
+  }
+  if (flush_held) {
+    // Model work (the held frames' tail), on a worker as any block's.
+    service_->pool().Submit([this, idle] { FlushIdle(idle); });
+    return;
   }
   if (!stalled.empty()) {
     grpc_call_cancel_with_status(context_->c_call(),
@@ -702,10 +723,56 @@ void StylizeReactor::ExpireIfIdle(absl::Time now, absl::Duration timeout) {
                                  stalled.c_str(), nullptr);
     return;
   }
-  RequestFinish(grpc::Status(
-      grpc::StatusCode::DEADLINE_EXCEEDED,
-      absl::StrCat("no message for ", absl::FormatDuration(timeout),
-                   " (--idle-timeout)")));
+  RequestFinish(grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, idle));
+}
+
+void StylizeReactor::FlushIdle(std::string idle_message) {
+  v1::StylizeResponse response;
+  absl::Status made;
+  int64_t held = 0;
+  if (session_) {
+    // The input frames of this segment whose output was not sent yet.
+    held = next_input_frame_ - segment_first_ - session_->frames_out();
+    if (held > 0) {
+      made = session_->Finish();
+      if (made.ok()) DrainSession(response.mutable_frames());
+    }
+  } else {
+    held = echo_held_.frame_count();
+    SpendEchoWork(held);
+    ReleaseEcho(response.mutable_frames());
+  }
+  const int64_t sent = response.frames().frame_count();
+  if (sent > 0) Enqueue(std::move(response));
+  if (held == 0) {
+    absl::StrAppend(&idle_message, "; no frames were held");
+  } else if (sent == held) {
+    absl::StrAppend(&idle_message, "; the ", held,
+                    " held frames were sent first (edge-padded, as at a "
+                    "Flush)");
+  } else {
+    absl::StrAppend(&idle_message, "; ", held - sent, " of the ", held,
+                    " held frames were dropped",
+                    made.ok() ? "" : absl::StrCat(": ", made.message()));
+  }
+  bool finish = false;
+  grpc::Status status;
+  {
+    absl::MutexLock lock(&mu_);
+    // A cancellation meanwhile keeps its own status.
+    if (final_status_.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED) {
+      final_status_ =
+          grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, idle_message);
+    }
+    task_running_ = false;
+    if (!finished_ && !write_in_flight_ && reads_starting_ == 0) {
+      finished_ = true;
+      finish = true;
+      status = final_status_;
+      sent_status_ = status;
+    }
+  }
+  if (finish) Finish(status);
 }
 
 void StylizeReactor::OnCancel() {

@@ -66,6 +66,11 @@ class StylizeReactor final
   void ProcessBlock();
   void FlushSegment();
   void FlushTail();
+  // The end of a stream that went idle (ExpireIfIdle, which has claimed the
+  // task slot): the frames the session holds go out first, edge-padded as
+  // at a flush, and the DEADLINE_EXCEEDED status says how many (or how many
+  // were dropped, and why, when they could not be made).
+  void FlushIdle(std::string idle_message);
 
   // Configure's work: checks the config, opens the session (not in echo
   // mode) and queues the ready message; an error is the status the stream
@@ -113,6 +118,9 @@ class StylizeReactor final
   v1::StylizeRequest request_;
   std::optional<stylize::StreamSession> session_;
   std::vector<int> wire_to_joint_;  // wire joint i -> skeleton joint
+  // Output wire joint i -> output skeleton joint: the input's, then any
+  // joints the session adds (wire::SetOutputLayout).
+  std::vector<int> out_wire_to_joint_;
   // StreamConfig.quaternion_order, for every block in and out.
   v1::QuaternionOrder quaternion_order_ = v1::QUATERNION_ORDER_WXYZ;
   std::vector<Eigen::Quaterniond> frame_rotations_;

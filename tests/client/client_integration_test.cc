@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -188,6 +189,95 @@ TEST_F(ClientIntegrationTest, StylizeAForeignRigClip) {
               "-o", Path("bad.bvh")});
   EXPECT_EQ(r.exit_code, 2) << Describe(r);
   EXPECT_THAT(r.err, HasSubstr("--up"));
+}
+
+// An upper-body rig (the Mixamo variant with its legs cut off) comes back
+// with the model's legs added under its hips, as the server's ready message
+// says, and the client says so too; --lower-body content keeps it legless.
+TEST_F(ClientIntegrationTest, StylizeALeglessRigAddsTheEstimatedLegs) {
+  const motion::Motion bandai =
+      ReadClip(BundledClip("bye_normal_001").string());
+  const RigVariant variant = MakeRigVariant(bandai, {.prefix = "mixamorig:"});
+  const motion::Motion legless = WithoutSubtrees(
+      variant.motion, {"mixamorig:LeftUpLeg", "mixamorig:RightUpLeg"});
+  ASSERT_EQ(legless.num_joints() + 8, variant.motion.num_joints());
+  const std::string in = Path("legless.bvh");
+  ASSERT_TRUE(motion::WriteBvhFile(legless, in).ok());
+  const std::string style = BundledClip("bye_old_001").string();
+  ProcessResult r = Client({"stylize", "--in", in, "--style-bvh", style,
+                            "--chunk", "5", "-o", Path("out.bvh")});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  EXPECT_THAT(r.out, HasSubstr("legs: the rig has none; the model's estimated "
+                               "legs were added under mixamorig:Hips: "
+                               "mixamorig:LeftUpLeg, mixamorig:LeftLeg"));
+  const motion::Motion out = ReadClip(Path("out.bvh"));
+  ASSERT_EQ(out.num_joints(), legless.num_joints() + 8);
+  ASSERT_EQ(out.num_frames, legless.num_frames);
+  const std::optional<int> knee = out.skeleton.Find("mixamorig:LeftLeg");
+  ASSERT_TRUE(knee.has_value());
+  EXPECT_EQ(out.skeleton.joint(out.skeleton.parent(*knee)).name,
+            "mixamorig:LeftUpLeg");
+  // The legs move with the model's estimate (little: a random model).
+  double bend = 0;
+  for (int f = 0; f < out.num_frames; ++f) {
+    bend = std::max(
+        bend, out.rotation(f, *knee).angularDistance(out.rotation(0, *knee)));
+  }
+  EXPECT_GT(bend, 1e-5);
+
+  r = Client({"stylize", "--in", in, "--style-bvh", style, "--lower-body",
+              "content", "-o", Path("own.bvh")});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  EXPECT_THAT(r.out, Not(HasSubstr("legs:")));
+  EXPECT_TRUE(
+      ReadClip(Path("own.bvh")).skeleton.SameStructure(legless.skeleton));
+}
+
+// --flush-every N ends an utterance every N frames: each stretch comes back
+// as a stream of its frames alone would give it.
+TEST_F(ClientIntegrationTest, StylizeFlushEveryStylizesEachStretchAlone) {
+  const std::string content_path = BundledClip("bye_normal_001").string();
+  const motion::Motion content = ReadClip(content_path);
+  const int every = 40;
+  ASSERT_GT(content.num_frames, every + 20);
+  const std::string style = BundledClip("bye_old_001").string();
+  ProcessResult r =
+      Client({"stylize", "--in", content_path, "--style-bvh", style,
+              "--lookahead", "1", "--chunk", "7", "--flush-every",
+              std::to_string(every), "-o", Path("flushed.bvh")});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  const motion::Motion flushed = ReadClip(Path("flushed.bvh"));
+  ASSERT_EQ(flushed.num_frames, content.num_frames);
+  const size_t n = static_cast<size_t>(content.num_joints());
+  for (int from = 0; from < content.num_frames; from += every) {
+    const int to = std::min(from + every, content.num_frames);
+    SCOPED_TRACE(::testing::Message() << "frames " << from << ".." << to);
+    motion::Motion part = content;
+    part.num_frames = to - from;
+    part.rotations.assign(content.rotations.begin() + from * n,
+                          content.rotations.begin() + to * n);
+    part.translations.assign(content.translations.begin() + from * n,
+                             content.translations.begin() + to * n);
+    const std::string path = Path("part" + std::to_string(from) + ".bvh");
+    ASSERT_TRUE(motion::WriteBvhFile(part, path).ok());
+    r = Client({"stylize", "--in", path, "--style-bvh", style, "--lookahead",
+                "1", "-o", Path("alone.bvh")});
+    ASSERT_EQ(r.exit_code, 0) << Describe(r);
+    const motion::Motion alone = ReadClip(Path("alone.bvh"));
+    double worst = 0;
+    for (int f = from; f < to; ++f) {
+      for (size_t j = 0; j < n; ++j) {
+        worst = std::max(worst, flushed.rotation(f, j).angularDistance(
+                                    alone.rotation(f - from, j)));
+      }
+    }
+    EXPECT_LT(worst, 1e-4);
+  }
+  // A flush point that is not a frame of the clip is the user's error.
+  r = Client({"stylize", "--in", content_path, "--style-bvh", style,
+              "--flush-at", "0", "-o", Path("bad.bvh")});
+  EXPECT_EQ(r.exit_code, 2) << Describe(r);
+  EXPECT_THAT(r.err, HasSubstr("--flush-at"));
 }
 
 TEST_F(ClientIntegrationTest, RealtimeStylizeIsPacedAtTheClipRate) {

@@ -159,6 +159,74 @@ def mixamo_text() -> str:
     return renamed
 
 
+# The dataset's joints under VRoid's (VRM) names: no name the client's
+# guess knows (Clip.hips_index falls back to the root, joint_Root, which
+# stands still), so only the server can say which joint is the hips.
+VROID_NAMES = {
+    "Hips": "J_Bip_C_Hips", "Spine": "J_Bip_C_Spine",
+    "Chest": "J_Bip_C_Chest", "Neck": "J_Bip_C_Neck", "Head": "J_Bip_C_Head",
+}
+for _side, _s in (("L", "L"), ("R", "R")):
+    VROID_NAMES.update({
+        f"Shoulder_{_side}": f"J_Bip_{_s}_Shoulder",
+        f"UpperArm_{_side}": f"J_Bip_{_s}_UpperArm",
+        f"LowerArm_{_side}": f"J_Bip_{_s}_LowerArm",
+        f"Hand_{_side}": f"J_Bip_{_s}_Hand",
+        f"UpperLeg_{_side}": f"J_Bip_{_s}_UpperLeg",
+        f"LowerLeg_{_side}": f"J_Bip_{_s}_LowerLeg",
+        f"Foot_{_side}": f"J_Bip_{_s}_Foot",
+        f"Toes_{_side}": f"J_Bip_{_s}_ToeBase",
+    })
+
+
+def vroid_text() -> str:
+    """The bundled content clip with its joints renamed as VRoid's."""
+    with open(bundled(*CONTENT)) as f:
+        text = f.read()
+
+    def rename(m):
+        name = m.group(2)
+        return m.group(0) if name == "joint_Root" else m.group(1) + VROID_NAMES[name]
+    renamed, count = re.subn(r"^(\s*(?:ROOT|JOINT)\s+)(\S+)", rename, text,
+                             flags=re.MULTILINE)
+    assert count == 1 + len(VROID_NAMES), count
+    return renamed
+
+
+def without_joints(text: str, roots) -> str:
+    """BVH text with the JOINT blocks named in `roots` (and all below them)
+    cut out of the hierarchy and their channels out of every frame: e.g. a
+    rig with its legs cut off."""
+    import gestyle
+    clip = gestyle.bvh.parse(text, "uncut")
+    lines = text.split("\n")
+    kept, dropped_joints, depth, skipping = [], set(), 0, None
+    for line in lines:
+        token = line.split()
+        if skipping is None and len(token) >= 2 and token[0] == "JOINT" and \
+                token[1] in roots:
+            skipping, depth = True, 0
+        if skipping:
+            if token and token[0] in ("JOINT", "ROOT"):
+                dropped_joints.add(token[1])
+            depth += line.count("{") - line.count("}")
+            if depth == 0 and "}" in line:
+                skipping = None
+            continue
+        kept.append(line)
+        if token and token[0] == "MOTION":
+            break
+    header = "\n".join(kept)
+    drop = set()
+    for j in clip.joints:
+        if j.name in dropped_joints:
+            drop.update(range(j.first_channel, j.first_channel + len(j.channels)))
+    frames = [" ".join(f"{v:.6f}" for i, v in enumerate(values) if i not in drop)
+              for values in clip.frames]
+    return "\n".join([header, f"Frames: {len(frames)}", clip.frame_time_line]
+                     + frames) + "\n"
+
+
 def xyzw_to_wxyz(rotations):
     import numpy as np
     return np.asarray(rotations)[..., [3, 0, 1, 2]]
@@ -623,6 +691,88 @@ class LiveServerTest(unittest.TestCase):
         with self.assertRaisesRegex(ValueError, "lower_body"):
             self.client.stylize_clip(content=mixamo, style=bundled(*OLD),
                                      lower_body="legs")
+
+    def test_the_server_names_the_hips_of_a_rig_the_client_cannot_guess(self):
+        import numpy as np
+        import gestyle
+        content = self.content()
+        vroid = gestyle.bvh.parse(vroid_text(), "vroid")
+        # What the client's own guess takes: the root, which stands still.
+        self.assertEqual(vroid.hips_joint, "joint_Root")
+        ready = []
+        streamed = list(self.client.stylize(
+            vroid, style=bundled(*HAPPY), lookahead=2, on_ready=ready.append))
+        original = list(self.client.stylize(
+            content.poses(), style=bundled(*HAPPY), skeleton=content,
+            lookahead=2))
+        self.assertEqual(ready[0].hips_joint, "J_Bip_C_Hips")
+        self.assertEqual(list(ready[0].added_joint_names), [])
+        self.assertEqual(len(streamed), vroid.num_frames)
+        got = np.stack([p.rotations for p in streamed])
+        want = np.stack([p.rotations for p in original])
+        np.testing.assert_allclose(same_hemisphere(got, want), want, atol=1e-4)
+        np.testing.assert_allclose(
+            np.stack([p.hips_translation for p in streamed]),
+            np.stack([p.hips_translation for p in original]), atol=1e-3)
+        # Written back with the hips the server named: the original's
+        # stylized motion, the Hips translation on J_Bip_C_Hips.
+        written = vroid.stylized(streamed, ready[0])
+        self.assertEqual(written.joint_names, vroid.joint_names)
+        self.assertLess(self.max_angle(written, content.with_poses(original)),
+                        1e-4)
+        hips = written.joint_index("J_Bip_C_Hips")
+        np.testing.assert_allclose(
+            written.pose(vroid.num_frames // 2, hips=hips)[1],
+            original[vroid.num_frames // 2].hips_translation, atol=1e-3)
+
+    def test_a_rig_without_legs_gets_the_estimated_legs_named_in_ready(self):
+        import numpy as np
+        import gestyle
+        legs = ["mixamorig:LeftUpLeg", "mixamorig:LeftLeg",
+                "mixamorig:LeftFoot", "mixamorig:LeftToeBase",
+                "mixamorig:RightUpLeg", "mixamorig:RightLeg",
+                "mixamorig:RightFoot", "mixamorig:RightToeBase"]
+        legless = gestyle.bvh.parse(without_joints(
+            mixamo_text(), {"mixamorig:LeftUpLeg", "mixamorig:RightUpLeg"}),
+            "legless")
+        self.assertFalse(set(legs) & set(legless.joint_names))
+        ready = []
+        streamed = list(self.client.stylize(
+            legless, style=bundled(*HAPPY), on_ready=ready.append))
+        self.assertEqual(ready[0].hips_joint, "mixamorig:Hips")
+        self.assertEqual(list(ready[0].added_joint_names), legs)
+        self.assertEqual(list(ready[0].joint_names),
+                         legless.joint_names + legs)
+        self.assertEqual(len(streamed), legless.num_frames)
+        self.assertEqual(streamed[0].rotations.shape,
+                         (len(legless.joint_names) + 8, 4))
+        written = legless.stylized(streamed, ready[0])
+        self.assertEqual(set(written.joint_names),
+                         set(legless.joint_names + legs))
+        hips = written.joint_index("mixamorig:Hips")
+        for name in ("mixamorig:LeftUpLeg", "mixamorig:RightUpLeg"):
+            self.assertEqual(written.joints[written.joint_index(name)].parent,
+                             hips)
+        again = gestyle.bvh.parse(written.text(), "written")
+        self.assertEqual(again.joint_names, written.joint_names)
+        # The legs move: the model's estimate, not a rest pose.
+        knee = written.joint_index("mixamorig:LeftLeg")
+        angles = [quat_angle(written.pose(f)[0][knee], written.pose(0)[0][knee])
+                  for f in range(written.num_frames)]
+        self.assertGreater(max(angles), 1e-3)
+        # StylizeClip adds the same legs; lower_body content adds none.
+        clip = gestyle.bvh.parse(self.client.stylize_clip(
+            content=legless, style=bundled(*HAPPY)), "clip")
+        self.assertEqual(set(clip.joint_names), set(written.joint_names))
+        ready = []
+        own = list(self.client.stylize(
+            legless, style=bundled(*HAPPY), lower_body="content",
+            on_ready=ready.append))
+        self.assertEqual(list(ready[0].added_joint_names), [])
+        self.assertEqual(ready[0].output_skeleton_bvh, "")
+        self.assertEqual(own[0].rotations.shape, (len(legless.joint_names), 4))
+        self.assertEqual(legless.stylized(own, ready[0]).joint_names,
+                         legless.joint_names)
 
     def test_a_flush_ends_an_utterance_without_ending_the_stream(self):
         import threading

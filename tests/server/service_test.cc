@@ -699,6 +699,144 @@ TEST_F(ServiceTest, AFlushEmitsEveryHeldFrameAndTheNextSegmentStartsAfresh) {
   EXPECT_THAT(refused.error_message(), HasSubstr("must be a config"));
 }
 
+// An upper-body rig (issue 30 item 2): the ready message names the rig's
+// hips joint and the legs the server adds (last in joint_names and in
+// every output frame) with the output skeleton's hierarchy; the stream
+// equals StylizeOffline, which writes the legs in the same place.
+TEST_F(ServiceTest, ALeglessRigStreamsWithTheEstimatedLegsNamedInReady) {
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+      registry_->Get(style_id_);
+  ASSERT_TRUE(style.ok());
+  const motion::Motion legless = gestyle::testing::WithoutSubtrees(
+      gestyle::testing::MakeRigVariant(content_, {.prefix = "mixamorig:"})
+          .motion,
+      {"mixamorig:LeftUpLeg", "mixamorig:RightUpLeg"});
+  v1::StreamConfig config = Config(1);
+  config.set_skeleton_bvh(SkeletonOnly(motion::WriteBvh(legless)));
+  StreamClient client(stub_.get());
+  v1::StreamReady ready;
+  ASSERT_TRUE(client.Configure(config, &ready));
+  EXPECT_EQ(ready.hips_joint(), "mixamorig:Hips");
+  const std::vector<std::string> legs = {
+      "mixamorig:LeftUpLeg",   "mixamorig:LeftLeg",     "mixamorig:LeftFoot",
+      "mixamorig:LeftToeBase", "mixamorig:RightUpLeg",  "mixamorig:RightLeg",
+      "mixamorig:RightFoot",   "mixamorig:RightToeBase"};
+  EXPECT_THAT(ready.added_joint_names(), ::testing::ElementsAreArray(legs));
+  const int J = legless.num_joints();
+  ASSERT_EQ(ready.joint_names_size(), J + 8);
+  for (int j = 0; j < J; ++j) {
+    EXPECT_EQ(ready.joint_names(j), legless.skeleton.joint(j).name);
+  }
+  absl::StatusOr<motion::Motion> hierarchy =
+      motion::ParseBvh(ready.output_skeleton_bvh(), "output_skeleton_bvh");
+  ASSERT_TRUE(hierarchy.ok()) << hierarchy.status();
+  ASSERT_EQ(hierarchy->num_joints(), J + 8);
+
+  const int hips = *legless.skeleton.Find("mixamorig:Hips");
+  for (int f = 0; f < legless.num_frames; ++f) {
+    v1::PoseBlock block;
+    block.set_first_frame(f);
+    block.set_frame_count(1);
+    for (int j = 0; j < J; ++j) {
+      const Eigen::Quaterniond& q = legless.rotation(f, j);
+      for (double c : {q.w(), q.x(), q.y(), q.z()}) block.add_rotations(c);
+    }
+    for (int a = 0; a < 3; ++a) {
+      block.add_hips_translations(legless.translation(f, hips)[a]);
+    }
+    ASSERT_TRUE(client.Send(block));
+  }
+  ASSERT_TRUE(client.Close().ok());
+  stylize::StylizeOptions options;
+  options.lookahead_tokens = 1;
+  absl::StatusOr<motion::Motion> offline =
+      stylize::StylizeOffline(*model_, **style, legless, options);
+  ASSERT_TRUE(offline.ok()) << offline.status();
+  ASSERT_EQ(offline->num_joints(), J + 8);
+  for (int j = 0; j < J + 8; ++j) {
+    EXPECT_EQ(offline->skeleton.joint(j).name, ready.joint_names(j));
+  }
+  const std::vector<float> rotations = client.rotations();
+  ASSERT_EQ(rotations.size(),
+            static_cast<size_t>(legless.num_frames) * (J + 8) * 4);
+  double worst = 0;
+  for (size_t i = 0; i < offline->rotations.size(); ++i) {
+    const Eigen::Quaterniond q(rotations[4 * i], rotations[4 * i + 1],
+                               rotations[4 * i + 2], rotations[4 * i + 3]);
+    worst = std::max(
+        worst, motion::GeodesicAngle(q.normalized(), offline->rotations[i]));
+  }
+  EXPECT_LT(worst, 1e-4);
+  // The model's own skeleton names its Hips and adds nothing.
+  StreamClient plain(stub_.get());
+  ASSERT_TRUE(plain.Configure(Config(1), &ready));
+  EXPECT_EQ(ready.hips_joint(), "Hips");
+  EXPECT_EQ(ready.added_joint_names_size(), 0);
+  EXPECT_EQ(ready.output_skeleton_bvh(), "");
+}
+
+// A stream that goes idle (issue 32 item 4): before it ends with
+// DEADLINE_EXCEEDED, the frames it holds come out, edge-padded as at a
+// flush (equal to the offline result of the frames sent), and the status
+// says so. Before, they were dropped (frames_out 0 in the log).
+class IdleStreamTest : public ServiceTest {
+ protected:
+  void Start() override {
+    ServiceOptions options;
+    options.idle_timeout = absl::Milliseconds(400);
+    StartServer(options);
+  }
+};
+
+TEST_F(IdleStreamTest, AnIdleStreamSendsItsHeldFramesBeforeEnding) {
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+      registry_->Get(style_id_);
+  ASSERT_TRUE(style.ok());
+  const int sent = 40;
+  ASSERT_GT(content_.num_frames, sent);
+  StreamClient client(stub_.get());
+  v1::StreamReady ready;
+  ASSERT_TRUE(client.Configure(Config(1), &ready));
+  ASSERT_GT(static_cast<int>(ready.latency_frames()), 0);
+  for (int f = 0; f < sent; ++f) {
+    ASSERT_TRUE(client.Send(MakeBlock(content_, f, 1)));
+  }
+  // Nothing more: the idle timeout ends the stream, its held frames first.
+  EXPECT_TRUE(client.WaitFor(sent - 1, std::chrono::seconds(10)))
+      << "the held frames did not come out when the stream went idle";
+  const grpc::Status s = client.Close();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+  EXPECT_THAT(s.error_message(), HasSubstr("--idle-timeout"));
+  EXPECT_THAT(s.error_message(), HasSubstr(" held frames were sent first"));
+  const std::vector<int64_t> indices = client.indices();
+  ASSERT_EQ(static_cast<int>(indices.size()), sent);
+  for (int f = 0; f < sent; ++f) EXPECT_EQ(indices[f], f);
+  motion::Motion part = content_;
+  part.num_frames = sent;
+  const size_t n = static_cast<size_t>(content_.num_joints());
+  part.rotations.resize(sent * n);
+  part.translations.resize(sent * n);
+  stylize::StylizeOptions options;
+  options.lookahead_tokens = 1;
+  absl::StatusOr<motion::Motion> offline =
+      stylize::StylizeOffline(*model_, **style, part, options);
+  ASSERT_TRUE(offline.ok()) << offline.status();
+  EXPECT_LE(WorstAngle(client.rotations(), *offline), 1e-4);
+}
+
+TEST_F(IdleStreamTest, AnIdleStreamWithNothingHeldSaysSo) {
+  StreamClient client(stub_.get());
+  v1::StreamReady ready;
+  ASSERT_TRUE(client.Configure(Config(1), &ready));
+  const grpc::Status s = [&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    EXPECT_FALSE(client.WaitFor(0, std::chrono::seconds(3)));
+    return client.Close();
+  }();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+  EXPECT_THAT(s.error_message(), HasSubstr("no frames were held"));
+}
+
 TEST_F(ServiceTest, FirstMessageMustBeConfig) {
   grpc::ClientContext ctx;
   auto stream = stub_->Stylize(&ctx);

@@ -230,6 +230,40 @@ class Clip:
         return Clip(self.header, self.joints, self.frame_time_line,
                     self.frame_time, frames)
 
+    def stylized(self, poses: Sequence, ready, *,
+                 quaternion_order: str = "wxyz") -> "Clip":
+        """The stylized clip a stream of this clip gave: `poses` in the
+        order of `ready` (the stream's StreamReady: its joint_names, its
+        hips_joint), one per frame, e.g. list(Client.stylize(clip, ...)).
+        On the server's output skeleton when it added joints
+        (ready.output_skeleton_bvh: the estimated legs of a rig without
+        legs, their channels starting at rest), else on this clip's;
+        every channel the poses do not set is this clip's."""
+        base = self
+        if ready.output_skeleton_bvh:
+            out = parse(ready.output_skeleton_bvh, "ready.output_skeleton_bvh")
+            mine = {j.name: j for j in self.joints}
+            frames = []
+            for values in self.frames:
+                row = [0.0] * out.num_channels
+                for j in out.joints:
+                    src = mine.get(j.name)
+                    if src is None:
+                        continue
+                    for i in range(len(j.channels)):
+                        row[j.first_channel + i] = values[src.first_channel + i]
+                frames.append(row)
+            base = Clip(out.header, out.joints, self.frame_time_line,
+                        self.frame_time, frames)
+        names = list(ready.joint_names)
+        if names != base.joint_names:
+            order = [names.index(n) for n in base.joint_names]
+            poses = [(np.asarray(_pose_arrays(p)[0])[order], _pose_arrays(p)[1])
+                     for p in poses]
+        hips = ready.hips_joint or None
+        return base.with_poses(poses, hips=hips,
+                               quaternion_order=quaternion_order)
+
     def text(self) -> str:
         lines = [self.header.rstrip("\n"), f"Frames: {len(self.frames)}",
                  self.frame_time_line]

@@ -642,6 +642,44 @@ def _style_parts(style, what: str = "style",
     return parts
 
 
+class _ClipPoses:
+    """A clip's poses for Client.stylize(clip, ...), made once the server
+    has named the rig's hips joint (StreamReady.hips_joint): the pose's
+    translation is that joint's, whatever the rig calls it (J_Bip_C_Hips,
+    CC_Base_Hip, ...). A server that names none leaves the clip's own guess
+    (Clip.hips_index)."""
+
+    def __init__(self, clip: bvh.Clip, xyzw: bool):
+        self._clip = clip
+        self._xyzw = xyzw
+        self._cond = threading.Condition()
+        self._hips: Optional[int] = None
+        self._cancelled = False
+
+    def ready(self, ready) -> None:
+        name = ready.hips_joint
+        hips = (self._clip.joint_index(name) if name in self._clip.joint_names
+                else self._clip.hips_index())
+        with self._cond:
+            self._hips = hips
+            self._cond.notify_all()
+
+    def cancel(self) -> None:
+        with self._cond:
+            self._cancelled = True
+            self._cond.notify_all()
+
+    def __iter__(self):
+        with self._cond:
+            while self._hips is None and not self._cancelled:
+                self._cond.wait()
+            if self._cancelled:
+                return
+            hips = self._hips
+        for f in range(self._clip.num_frames):
+            yield self._clip._pose(f, hips, self._xyzw)
+
+
 def _skeleton_clip(skeleton) -> Optional[bvh.Clip]:
     """The clip a stream's skeleton is given as: a Clip, BVH text or a BVH
     path (None: the model's skeleton)."""
@@ -933,7 +971,11 @@ class Client:
         seconds), exactly
         once even when the stream resumes on another replica.
 
-        `frames`: any iterable of (rotations, hips_translation) pairs (numpy
+        `frames`: a gestyle.bvh.Clip (its poses are sent, each with the
+        translation of the joint the server names as the rig's hips in
+        StreamReady.hips_joint, and the clip is the skeleton unless
+        `skeleton` says otherwise), or any iterable of (rotations,
+        hips_translation) pairs (numpy
         arrays or sequences; rotations (J, 4) or flat, w x y z unless
         quaternion_order says otherwise), or of
         Frame, e.g. gestyle.bvh.Clip.poses(); it is consumed lazily on a
@@ -957,9 +999,13 @@ class Client:
         Any humanoid rig: `skeleton` may be on any rig the server knows
         (its profile, units and up axis are detected; `rig`, `units` and
         `up` set them, see rig_options); the poses' hips translation is
-        the local translation of the rig's hips joint (what
-        gestyle.bvh.Clip.poses() gives), and the output comes back on the
-        same rig. `quaternion_order` "xyzw" (as glTF and three.js): the
+        the local translation of the rig's hips joint, the one
+        StreamReady.hips_joint names (Clip.poses() guesses it by name; pass
+        the Clip itself to have the server's), and the output comes back on
+        the same rig. A rig without legs (an upper-body rig) comes back
+        with the model's estimated legs added (StreamReady.
+        added_joint_names, last in each pose), unless lower_body is
+        "content"; Clip.stylized(poses, ready) writes either as a clip. `quaternion_order` "xyzw" (as glTF and three.js): the
         rotations sent and the Pose rotations yielded are x, y, z, w
         (default "wxyz"); RuntimeError when the server does not confirm it
         in StreamReady.quaternion_order. `lower_body` "content" returns the
@@ -973,6 +1019,19 @@ class Client:
         breaks the order."""
         if not 1 <= chunk <= MAX_FRAMES_PER_BLOCK:
             raise ValueError(f"chunk {chunk} is outside 1..{MAX_FRAMES_PER_BLOCK}")
+        clip_poses = None
+        if isinstance(frames, bvh.Clip):
+            if skeleton is None:
+                skeleton = frames
+            clip_poses = _ClipPoses(
+                frames, bvh.check_quaternion_order(quaternion_order) == "xyzw")
+            frames = clip_poses
+            user_on_ready = on_ready
+
+            def on_ready(ready, user_on_ready=user_on_ready):
+                clip_poses.ready(ready)
+                if user_on_ready is not None:
+                    user_on_ready(ready)
         skeleton = _skeleton_clip(skeleton)
         if fps is None and skeleton is not None:
             fps = skeleton.fps
@@ -987,10 +1046,21 @@ class Client:
         rig_message = self._rig_options(rig, units, up)
         skeleton_bvh = "" if skeleton is None else skeleton.skeleton_header()
         style_id = self._style_id(style)
-        return self._stylize_stream(frames, style_id, fps, skeleton_bvh,
-                                    list(joint_names), method_value(method),
-                                    lookahead, strength, chunk, on_ready,
-                                    on_resume, rig_message, order, lower)
+        stream = self._stylize_stream(frames, style_id, fps, skeleton_bvh,
+                                      list(joint_names), method_value(method),
+                                      lookahead, strength, chunk, on_ready,
+                                      on_resume, rig_message, order, lower)
+        if clip_poses is None:
+            return stream
+
+        def released():
+            # The poses wait for the ready message; a stream that ends
+            # without one must not leave them waiting.
+            try:
+                yield from stream
+            finally:
+                clip_poses.cancel()
+        return released()
 
     def _stylize_stream(self, frames, style_id, fps, skeleton_bvh, joint_names,
                         method, lookahead, strength, chunk, on_ready,

@@ -97,4 +97,32 @@ v1::StreamReady MakeStreamReady(const StreamSettings& settings,
   return ready;
 }
 
+std::vector<int> SetOutputLayout(const StreamSettings& settings,
+                                 const stylize::StreamSession& session,
+                                 v1::StreamReady* ready) {
+  const motion::Skeleton& out = session.output_skeleton();
+  const absl::Span<const int> moved = session.output_joint_of_input();
+  std::vector<int> out_wire_to_joint;
+  out_wire_to_joint.reserve(settings.wire_to_joint.size() +
+                            session.added_joints().size());
+  for (int j : settings.wire_to_joint) out_wire_to_joint.push_back(moved[j]);
+  ready->clear_added_joint_names();
+  for (int j : session.added_joints()) {
+    out_wire_to_joint.push_back(j);
+    ready->add_added_joint_names(out.joint(j).name);
+  }
+  ready->clear_joint_names();
+  AppendJointNames(out, out_wire_to_joint, ready->mutable_joint_names());
+  ready->set_hips_joint(
+      settings.skeleton.joint(session.rig().binding.joint[motion::kHips]).name);
+  ready->clear_output_skeleton_bvh();
+  if (!session.added_joints().empty()) {
+    motion::Motion hierarchy;
+    hierarchy.skeleton = out;
+    hierarchy.fps = settings.options.input_fps;
+    ready->set_output_skeleton_bvh(motion::WriteBvh(hierarchy));
+  }
+  return out_wire_to_joint;
+}
+
 }  // namespace gestyle::wire

@@ -51,6 +51,16 @@ v1::StreamReady MakeStreamReady(const StreamSettings& settings,
                                 absl::string_view model_id, int latency_frames,
                                 const motion::RigInfo* rig = nullptr);
 
+// The output's layout once the session is open: output wire joint i is
+// joint [i] of session.output_skeleton(): the stream's wire joints
+// (settings.wire_to_joint, on the output skeleton), then the joints the
+// session adds (the estimated legs of an upper-body rig). Sets `ready`'s
+// joint_names to that order, its hips_joint, added_joint_names and, when
+// joints are added, output_skeleton_bvh.
+std::vector<int> SetOutputLayout(const StreamSettings& settings,
+                                 const stylize::StreamSession& session,
+                                 v1::StreamReady* ready);
+
 }  // namespace gestyle::wire
 
 #endif  // GESTYLE_WIRE_STREAM_H_
