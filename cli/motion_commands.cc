@@ -443,6 +443,25 @@ int PrintRigInspectText(const std::string& path, const motion::Skeleton& s,
   }
   std::printf("  mapping     model joint -> file joint  confidence  why\n");
   for (int k = 0; k < motion::kModelJoints; ++k) {
+    if (b.joint[k] < 0 && b.legless() && b.absent_names[k].empty() &&
+        !b.absent_names[k - 1].empty()) {
+      std::printf(
+          "    %-14s -> (none)  the rig has no legs and its profile no toes: "
+          "the added legs end at the feet\n",
+          std::string(names[k]).c_str());
+      continue;
+    }
+    if (b.joint[k] < 0 && b.legless()) {
+      // An upper-body rig: the legs are the model's (rig.h).
+      std::printf(
+          "    %-14s -> (none)  the rig has no legs: with --lower-body "
+          "estimated (the default) the model's leg is added to the result as "
+          "%s, with --lower-body content the result has none\n",
+          std::string(names[k]).c_str(),
+          b.absent_names[k].empty() ? std::string(names[k]).c_str()
+                                    : b.absent_names[k].c_str());
+      continue;
+    }
     if (b.joint[k] < 0) {
       std::printf(
           "    %-14s -> (none)  the rig has no toe: the model holds it at its "

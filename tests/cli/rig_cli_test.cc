@@ -182,6 +182,44 @@ TEST_F(RigCliTest, AnAmbiguousRigIsNotMappedAndAProfileIsOffered) {
                                "inspect says why"));
 }
 
+// An upper-body rig (issue 30 item 2): inspect says what becomes of the
+// legs, and stylize adds them and says so, or leaves them out with
+// --lower-body content.
+TEST_F(RigCliTest, ALeglessRigIsInspectedAndStylizedWithItsLegsNamed) {
+  const std::string file =
+      FamilyFile(testing::WithoutLegs(testing::FamilyNamed("mixamo")));
+  Result r = Gestyle({"rig", "inspect", file});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out,
+              AllOf(HasSubstr("mixamo (detected: a built-in profile's names)"),
+                    HasSubstr("UpperLeg_L     -> (none)  the rig has no legs: "
+                              "with --lower-body estimated (the default) the "
+                              "model's leg is added to the result as "
+                              "mixamorig:LeftUpLeg")));
+  const std::string style = testing::BundledClip("bye_happy_001").string();
+  r = Gestyle({"stylize", "--random-init", "3", "--content", file, "--style",
+               style, "-o", Temp("out.bvh").string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("legs      none in the rig: the model's "
+                               "estimated legs added under mixamorig:Hips: "
+                               "mixamorig:LeftUpLeg, mixamorig:LeftLeg"));
+  absl::StatusOr<motion::Motion> in = motion::ReadBvhFile(file);
+  absl::StatusOr<motion::Motion> out =
+      motion::ReadBvhFile(Temp("out.bvh").string());
+  ASSERT_TRUE(in.ok() && out.ok());
+  EXPECT_EQ(out->num_joints(), in->num_joints() + 8);
+  r = Gestyle({"stylize", "--random-init", "3", "--content", file, "--style",
+               style, "--lower-body", "content", "-o",
+               Temp("own.bvh").string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out,
+              HasSubstr("legs      none in the rig, none in the result"));
+  absl::StatusOr<motion::Motion> own =
+      motion::ReadBvhFile(Temp("own.bvh").string());
+  ASSERT_TRUE(own.ok());
+  EXPECT_EQ(own->num_joints(), in->num_joints());
+}
+
 TEST_F(RigCliTest, TheRealMixamoFileAndUsage) {
   const fs::path real =
       fs::path(GESTYLE_DATA_DIR) / "foreign-rigs" / "mixamo_test_freebvh.bvh";

@@ -274,7 +274,10 @@ class Mapper {
     return j < 0 ? "?" : absl::StrCat("'", s_.joint(j).name, "'");
   }
   void FindPairs();
-  std::optional<Body> Assemble(const Pair& arms, const Pair& legs) const;
+  // `legs` null: an upper-body rig, its hips the bottom of the spine
+  // (LeglessHips).
+  std::optional<Body> Assemble(const Pair& arms, const Pair* legs) const;
+  int LeglessHips(int chest) const;
   RigAutoMap Guess(std::string why) const;
 
   const Skeleton& s_;
@@ -318,27 +321,56 @@ void Mapper::FindPairs() {
   }
 }
 
-std::optional<Body> Mapper::Assemble(const Pair& arms, const Pair& legs) const {
-  const int chest = arms.branch;
-  // The legs must not hold the chest, nor the arms the legs.
-  for (int start : legs.start) {
-    if (IsAncestorOrSelf(s_, start, chest)) return std::nullopt;
-  }
-  for (int start : arms.start) {
-    if (IsAncestorOrSelf(s_, start, legs.start[0]) ||
-        IsAncestorOrSelf(s_, start, legs.start[1])) {
-      return std::nullopt;
+// The hips of a rig with no legs: on the body path up to the chest, the
+// first joint named as hips (pelvis, hip...), else the lowest body joint;
+// -1 when that leaves no spine joint between it and the chest, or when
+// something hangs from it beside the spine that could be legs under names
+// not read as such (RigHipsLookLegless).
+int Mapper::LeglessHips(int chest) const {
+  std::vector<int> path;  // root first, the chest last
+  for (int j = chest; j >= 0; j = tree_.parent[j]) path.push_back(j);
+  std::reverse(path.begin(), path.end());
+  if (path.size() < 3) return -1;
+  int hips = path[0];
+  for (size_t i = 0; i + 2 < path.size(); ++i) {
+    if (names_[path[i]].role[kRHips] >= 0.5) {
+      hips = path[i];
+      break;
     }
   }
-  const int hips = BodyLca(tree_, legs.branch, chest);
+  const std::vector<int> spine = BodyPath(tree_, hips, chest);
+  if (spine.size() < 2 || !RigHipsLookLegless(s_, hips, spine[0])) return -1;
+  return hips;
+}
+
+std::optional<Body> Mapper::Assemble(const Pair& arms, const Pair* legs) const {
+  const int chest = arms.branch;
+  int hips = -1;
+  if (legs != nullptr) {
+    // The legs must not hold the chest, nor the arms the legs.
+    for (int start : legs->start) {
+      if (IsAncestorOrSelf(s_, start, chest)) return std::nullopt;
+    }
+    for (int start : arms.start) {
+      if (IsAncestorOrSelf(s_, start, legs->start[0]) ||
+          IsAncestorOrSelf(s_, start, legs->start[1])) {
+        return std::nullopt;
+      }
+    }
+    hips = BodyLca(tree_, legs->branch, chest);
+  } else {
+    hips = LeglessHips(chest);
+  }
   if (hips < 0 || hips == chest) return std::nullopt;
 
   Body body;
   body.arms = &arms;
-  body.legs = &legs;
+  body.legs = legs;
   double score = 0;
   for (const LimbFit& f : arms.fit) score += f.score;
-  for (const LimbFit& f : legs.fit) score += f.score;
+  if (legs != nullptr) {
+    for (const LimbFit& f : legs->fit) score += f.score;
+  }
 
   // The neck: the chest's other body chain most like a neck and head.
   int neck_chain_start = -1;
@@ -443,7 +475,8 @@ std::optional<Body> Mapper::Assemble(const Pair& arms, const Pair& legs) const {
   score += TorsoScore(names_[hips]) + TorsoScore(names_[chest_joint]);
   // A standing rest pose: the feet below the hips, the head above.
   if (up.norm() > 0) {
-    for (const LimbFit& f : legs.fit) {
+    for (int side = 0; legs != nullptr && side < 2; ++side) {
+      const LimbFit& f = legs->fit[side];
       if ((rest_[f.joint[2]] - rest_[hips]).dot(up) < 0) score += 0.25;
     }
     if (head >= 0 && (rest_[head] - rest_[hips]).dot(up) > 0) score += 0.25;
@@ -458,9 +491,12 @@ std::optional<Body> Mapper::Assemble(const Pair& arms, const Pair& legs) const {
   };
   const double hips_c = TorsoScore(names_[hips]);
   put(kHips, hips,
-      names_[hips].role[kRHips] >= 0.95 ? 1.0 : std::min(hips_c, 0.8),
-      names_[hips].role[kRHips] >= 0.95
-          ? "name"
+      names_[hips].role[kRHips] >= 0.95 ? 1.0
+      : legs == nullptr                 ? std::min(hips_c, 0.6)
+                                        : std::min(hips_c, 0.8),
+      names_[hips].role[kRHips] >= 0.95 ? "name"
+      : legs == nullptr
+          ? "structure: the bottom of the spine (the rig has no legs)"
           : "structure: where the legs and the spine meet");
   if (spine_path.size() >= 2) {
     const int spine = spine_path[0];
@@ -494,7 +530,15 @@ std::optional<Body> Mapper::Assemble(const Pair& arms, const Pair& legs) const {
       head >= 0 ? head_evidence
                 : absl::StrCat("no head above the neck ", Name(neck)));
   for (int limb = 0; limb < 2; ++limb) {
-    const Pair& p = limb == 0 ? arms : legs;
+    if (limb == 1 && legs == nullptr) {
+      for (int k = kUpperLegL; k < kModelJoints; ++k) {
+        put(k, -1, 0,
+            "none: the rig has no legs (the model's estimated legs are added "
+            "to the result unless --lower-body content)");
+      }
+      continue;
+    }
+    const Pair& p = limb == 0 ? arms : *legs;
     for (int side = 0; side < 2; ++side) {
       const int base = limb == 0 ? (side == 0 ? kShoulderL : kShoulderR)
                                  : (side == 0 ? kUpperLegL : kUpperLegR);
@@ -559,7 +603,16 @@ RigAutoMap Mapper::Run() {
   std::vector<Body> bodies;
   for (const Pair& arms : arm_pairs_) {
     for (const Pair& legs : leg_pairs_) {
-      if (std::optional<Body> b = Assemble(arms, legs)) {
+      if (std::optional<Body> b = Assemble(arms, &legs)) {
+        bodies.push_back(*std::move(b));
+      }
+    }
+  }
+  // No body with legs: an upper-body rig, if its hips have nothing that
+  // could be legs (the arm chains themselves may look like a leg pair).
+  if (bodies.empty()) {
+    for (const Pair& arms : arm_pairs_) {
+      if (std::optional<Body> b = Assemble(arms, nullptr)) {
         bodies.push_back(*std::move(b));
       }
     }
@@ -598,7 +651,8 @@ RigAutoMap Mapper::Run() {
   up = up.norm() > 0 ? up.normalized() : Vec3::UnitY();
   Vec3 forward = Vec3::Zero();
   double foot_length = 0;
-  for (const LimbFit& f : body.legs->fit) {
+  for (int side = 0; body.legs != nullptr && side < 2; ++side) {
+    const LimbFit& f = body.legs->fit[side];
     const int foot = f.joint[2];
     std::optional<Vec3> d;
     if (f.joint[3] >= 0) {
@@ -633,6 +687,7 @@ RigAutoMap Mapper::Run() {
   bool all_named = true;
   double side_cap = 1.0;
   for (int limb = 0; limb < 2; ++limb) {
+    if (limb == 1 && body.legs == nullptr) continue;
     const Pair& p = limb == 0 ? *body.arms : *body.legs;
     const int a = p.fit[0].name_side;
     const int b = p.fit[1].name_side;
@@ -717,7 +772,8 @@ RigAutoMap Mapper::Run() {
   double least = 1.0;
   for (int k = 0; k < kModelJoints; ++k) {
     if (out.joint[k] < 0) {
-      if (!ModelJointIsOptional(k)) {
+      if (!ModelJointIsOptional(k) &&
+          !(body.legs == nullptr && ModelJointIsLeg(k))) {
         least = 0;
         out.problems.push_back(
             absl::StrCat(Av(model[k]), ": ", out.evidence[k]));
@@ -736,6 +792,29 @@ RigAutoMap Mapper::Run() {
 }
 
 }  // namespace
+
+bool RigHipsLookLegless(const Skeleton& skeleton, int hips, int toward_spine) {
+  if (hips < 0 || toward_spine < 0) return false;
+  int spine_child = toward_spine;
+  while (spine_child >= 0 && skeleton.parent(spine_child) != hips) {
+    spine_child = skeleton.parent(spine_child);
+  }
+  if (spine_child < 0) return false;
+  // Depth-first order: a joint's subtree is the run after it of joints
+  // whose parents lie in it, each one a step below its parent.
+  std::vector<int> depth(skeleton.num_joints(), 0);
+  for (int c = hips + 1; c < skeleton.num_joints(); ++c) {
+    const int p = skeleton.parent(c);
+    if (p < hips) break;  // past the hips' subtree
+    if (p == hips) {
+      depth[c] = c == spine_child ? 0 : 1;
+    } else if (depth[p] > 0) {
+      depth[c] = depth[p] + 1;
+    }
+    if (depth[c] >= 3) return false;
+  }
+  return true;
+}
 
 RigAutoMap AutoMapRig(const Skeleton& skeleton) {
   if (skeleton.num_joints() == 0 || !skeleton.Validate().ok()) {

@@ -291,36 +291,6 @@ bool NoLegJoint(const std::array<int, kModelJoints>& joints) {
   return true;
 }
 
-// The most joints on one path down from `joint` (itself included).
-int SubtreeDepth(const Skeleton& skeleton, int joint) {
-  // Depth-first order: a joint's subtree is the run after it of joints
-  // below it, and each one's depth is its parent's plus one.
-  std::vector<int> depth(skeleton.num_joints(), 0);
-  depth[joint] = 1;
-  int deepest = 1;
-  for (int j = joint + 1;
-       j < skeleton.num_joints() && depth[skeleton.parent(j)] > 0; ++j) {
-    depth[j] = depth[skeleton.parent(j)] + 1;
-    deepest = std::max(deepest, depth[j]);
-  }
-  return deepest;
-}
-
-// Whether a rig whose profile finds no leg joint has no legs indeed:
-// beside the path to the spine, nothing under the hips is a chain of three
-// joints (thigh, shin, foot) that could be legs under other names.
-bool LooksLegless(const Skeleton& skeleton, int hips, int spine) {
-  if (hips < 0 || spine < 0 || !IsAncestor(skeleton, hips, spine)) {
-    return false;
-  }
-  const int to_spine = StepToward(skeleton, hips, spine);
-  for (int c = hips + 1; c < skeleton.num_joints(); ++c) {
-    if (skeleton.parent(c) != hips || c == to_spine) continue;
-    if (SubtreeDepth(skeleton, c) >= 3) return false;
-  }
-  return true;
-}
-
 // RigBinding::Bind, also saying how many model joints were missing (for
 // DetectRig's closest profile; 0 when they were all found).
 absl::StatusOr<RigBinding> BindProfile(const Skeleton& skeleton,
@@ -350,8 +320,10 @@ absl::StatusOr<RigBinding> BindProfile(const Skeleton& skeleton,
     }
   }
 
-  const bool legless = NoLegJoint(b.joint) &&
-                       LooksLegless(skeleton, b.joint[kHips], b.joint[kSpine]);
+  const bool legless =
+      NoLegJoint(b.joint) && b.joint[kHips] >= 0 && b.joint[kSpine] >= 0 &&
+      IsAncestor(skeleton, b.joint[kHips], b.joint[kSpine]) &&
+      RigHipsLookLegless(skeleton, b.joint[kHips], b.joint[kSpine]);
   std::vector<std::string> missing;
   for (int k = 0; k < kModelJoints; ++k) {
     if (b.joint[k] >= 0 || ModelJointIsOptional(k)) continue;

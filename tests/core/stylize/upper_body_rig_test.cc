@@ -5,6 +5,7 @@
 // Offline and streaming alike, on a synthetic legless Mixamo family rig
 // (testing/rig_families.h) and on the real Mixamo take with its legs cut.
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <filesystem>
 #include <limits>
@@ -295,6 +296,43 @@ TEST(UpperBodyRigTest, ContentLowerBodyReturnsTheRigLegless) {
   }
   EXPECT_GT(moved, 0.05);
 }
+
+// Every family's rig without its legs is found, by its profile or the
+// automatic mapping: the upper body as the family's own mapping has it, no
+// legs, and a stylized result with the model's legs added.
+class UpperBodyFamilyTest
+    : public ::testing::TestWithParam<testing::RigFamily> {};
+
+TEST_P(UpperBodyFamilyTest, TheLeglessRigMapsAndStylizes) {
+  const testing::RigFamily family = testing::WithoutLegs(GetParam());
+  const testing::RigVariant legless =
+      testing::MakeFamilyRig(Clip("bye_normal_001"), family);
+  const motion::Skeleton& s = legless.motion.skeleton;
+  absl::StatusOr<motion::RigInfo> info = motion::DescribeRig(s, {});
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_TRUE(info->binding.legless()) << info->binding.profile;
+  const std::vector<std::string> want = testing::ExpectedMapping(GetParam());
+  for (int k = 0; k < motion::kUpperLegL; ++k) {
+    ASSERT_GE(info->binding.joint[k], 0) << motion::ModelJointNames()[k];
+    EXPECT_EQ(s.joint(info->binding.joint[k]).name, want[k])
+        << motion::ModelJointNames()[k] << " (" << info->binding.profile << ")";
+  }
+  absl::StatusOr<motion::Motion> got = StylizeOffline(
+      *ShippedModel(), *HappyStyle(), legless.motion, StylizeOptions());
+  ASSERT_TRUE(got.ok()) << got.status();
+  EXPECT_GE(got->num_joints(), s.num_joints() + 6);  // toes where named
+  EXPECT_TRUE(got->skeleton.Validate().ok());
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Families, UpperBodyFamilyTest, ::testing::ValuesIn(testing::RigFamilies()),
+    [](const ::testing::TestParamInfo<testing::RigFamily>& info) {
+      std::string name = info.param.name;
+      for (char& c : name) {
+        if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+      }
+      return name;
+    });
 
 class UpperBodyStreamTest : public ::testing::TestWithParam<LowerBody> {};
 

@@ -83,6 +83,13 @@ struct RigAutoMap {
 // its best guess in `joint`.
 RigAutoMap AutoMapRig(const Skeleton& skeleton);
 
+// Whether `hips` (a joint of a valid skeleton) looks like an upper-body
+// rig's: beside the child on the way to `toward_spine` (the spine joint, or
+// a joint below it), no chain of three joints (thigh, shin, foot) hangs
+// from it that could be legs under names not read as such. The profiles'
+// binding and the automatic mapping take a rig as legless only then.
+bool RigHipsLookLegless(const Skeleton& skeleton, int hips, int toward_spine);
+
 // A ready-to-edit custom profile (ParseRigProfileJson's format) mapping
 // each model joint to `joint`'s rig joint: "?" where there is none (an
 // absent toe: []). Keys in ModelJointNames order; `pretty` puts one key a
