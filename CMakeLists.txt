@@ -26,6 +26,8 @@ get_filename_component(GESTYLE_DATA_DIR "${GESTYLE_DATA_DIR}" ABSOLUTE)
 set(GESTYLE_BUNDLED_DIR "${CMAKE_SOURCE_DIR}/data")
 # The model gestyle-server serves and `gestyle` uses when given no --model.
 set(GESTYLE_DEFAULT_MODEL "${CMAKE_SOURCE_DIR}/models/default.safetensors")
+set(GESTYLE_DEFAULT_REALTIME_MODEL
+    "${CMAKE_SOURCE_DIR}/models/realtime.safetensors")
 
 add_compile_options(-Wall -Wextra -Wpedantic ${GESTYLE_ARCH_FLAGS})
 if(GESTYLE_WERROR)

@@ -2,12 +2,17 @@
 # Trains the shipped models. Settings, wall times and final losses are in
 # models/README.md; each model file's provenance records its exact command.
 #
-#   models/train_default.sh [--out FILE] [--recipe style|content|paper]
+#   models/train_default.sh [--out FILE]
+#                           [--recipe style|realtime|content|paper]
 #                           [--data-root DIR]
 #
 #   --recipe style    (default) models/default.safetensors: the style recipe
 #                     (issue 28) on dataset 1 and the dataset-2 locomotion
 #                     subset, with the style code's neutral speeds
+#   --recipe realtime models/realtime.safetensors (issue 32): the style
+#                     recipe on a causal auto-encoder (gestyle-train
+#                     autoencoder --geometry causal, on dataset 1 as the
+#                     default model's), 4 model frames of latency
 #   --recipe content  models/content-recipe.safetensors: the previous round's
 #                     content recipe on dataset 1
 #   --recipe paper    models/paper-recipe.safetensors: the paper's recipe
@@ -86,6 +91,27 @@ case "$RECIPE" in
       --checkpoint "$WORK/style.ckpt" --checkpoint-every 1000 \
       $(resume "$WORK/style.ckpt")
     ;;
-  *) echo "train_default.sh: --recipe is style, content or paper" >&2; exit 2 ;;
+  realtime)
+    # The causal auto-encoder, as the paper recipe's but with --geometry
+    # causal and twice the steps (it cannot look ahead, and its loss was
+    # still falling at 3000), then the style recipe on it, as for style.
+    time nice -n 10 "$TRAIN" autoencoder --data "$D1" --geometry causal \
+      --out "$WORK/realtime-autoencoder.safetensors" \
+      --holdout-styles angry,old,musical --steps 6000 --batch 32 --window 256 \
+      --lr 2e-3 --mirror --seed 1 --threads 1 \
+      --log "$WORK/realtime-autoencoder.jsonl" --log-every 100 \
+      --checkpoint "$WORK/realtime-autoencoder.ckpt" \
+      $(resume "$WORK/realtime-autoencoder.ckpt")
+    time nice -n 10 "$TRAIN" transformer \
+      --ae "$WORK/realtime-autoencoder.safetensors" \
+      --data "$D1,$D2" --out "$OUT" \
+      --holdout-styles angry,old,musical,elderly --ae-unseen-styles elderly \
+      --holdout-contents guide,dataset-2:walk --recipe style --lookahead 0 \
+      --lr-schedule cosine --steps ${REALTIME_STEPS:-50000} --batch 8 --lr 1e-3 \
+      --seed 1 --threads 1 --log "$WORK/realtime.jsonl" --log-every 1000 \
+      --checkpoint "$WORK/realtime.ckpt" --checkpoint-every 1000 \
+      $(resume "$WORK/realtime.ckpt")
+    ;;
+  *) echo "train_default.sh: --recipe is style, realtime, content or paper" >&2; exit 2 ;;
 esac
 echo "train_default.sh: wrote $OUT"

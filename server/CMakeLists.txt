@@ -23,6 +23,7 @@ target_link_libraries(gestyle_server_lib PUBLIC
 add_executable(gestyle-server main.cc)
 target_compile_definitions(gestyle-server PRIVATE
   GESTYLE_DEFAULT_MODEL="${GESTYLE_DEFAULT_MODEL}"
+  GESTYLE_DEFAULT_REALTIME_MODEL="${GESTYLE_DEFAULT_REALTIME_MODEL}"
   GESTYLE_DEFAULT_STYLES="${GESTYLE_BUNDLED_DIR}/bandai-namco-1/styles")
 target_link_libraries(gestyle-server PRIVATE gestyle_server_lib
   gRPC::grpc++_reflection gestyle_options)

@@ -5,12 +5,14 @@
 #include <algorithm>
 #include <csignal>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <limits>
 #include <memory>
 #include <optional>
 #include <sstream>
 #include <string>
+#include <system_error>
 #include <vector>
 
 #include "absl/strings/ascii.h"
@@ -63,6 +65,11 @@ const gestyle::options::Command& ServerCommand() {
               Flag("model", "FILE",
                    "model file (safetensors); see also --random-init",
                    GESTYLE_DEFAULT_MODEL),
+              Flag("realtime-model", "FILE",
+                   "the low-latency model served beside --model as "
+                   "StreamConfig.model \"realtime\" ('' for none; with "
+                   "--random-init, a causal random model of that seed)",
+                   GESTYLE_DEFAULT_REALTIME_MODEL),
               Flag("random-init", "SEED",
                    "serve a deterministic random model with this seed "
                    "instead of --model (tests and benchmarks)"),
@@ -189,7 +196,9 @@ const gestyle::options::Command& ServerCommand() {
 struct Settings {
   std::string listen;
   std::string model;
-  int64_t random_init = -1;  // < 0: --model
+  std::string realtime_model;         // empty: none
+  bool realtime_model_given = false;  // else a missing default file is none
+  int64_t random_init = -1;           // < 0: --model
   std::string styles_dir;
   std::string bank_dir;
   int64_t bank_dir_max_bytes = 0;
@@ -229,6 +238,8 @@ absl::StatusOr<Settings> SettingsFrom(const gestyle::options::Values& v) {
   Settings s;
   s.listen = v.GetOr("listen", "127.0.0.1:50051");
   s.model = v.GetOr("model", GESTYLE_DEFAULT_MODEL);
+  s.realtime_model = v.GetOr("realtime-model", GESTYLE_DEFAULT_REALTIME_MODEL);
+  s.realtime_model_given = v.Has("realtime-model");
   s.styles_dir = v.GetOr("styles-dir", GESTYLE_DEFAULT_STYLES);
   s.bank_dir = v.GetOr("bank-dir", "");
   s.metrics_listen = v.GetOr("metrics-listen", "127.0.0.1:9464");
@@ -395,6 +406,33 @@ int main(int argc, char** argv) {
   absl::StatusOr<gestyle::motion::Skeleton> skeleton =
       gestyle::server::ModelSkeleton(*model);
   if (!skeleton.ok()) return StartupFailed(skeleton.status().message());
+  // The real-time model (issue 32), on the same skeleton and styles.
+  std::shared_ptr<const Model> realtime;
+  std::error_code missing;
+  if (!settings.realtime_model.empty() && !settings.realtime_model_given &&
+      settings.random_init < 0 &&
+      !std::filesystem::exists(settings.realtime_model, missing)) {
+    gestyle::server::LogEvent("no_realtime_model",
+                              {{"path", settings.realtime_model}});
+  } else if (!settings.realtime_model.empty()) {
+    if (settings.random_init >= 0) {
+      realtime = std::make_shared<const Model>(
+          Model::RandomInit(static_cast<uint64_t>(settings.random_init),
+                            gestyle::model::Geometry::kCausal));
+    } else {
+      absl::StatusOr<Model> loaded = Model::Load(settings.realtime_model);
+      if (!loaded.ok()) {
+        return StartupFailed(
+            absl::StrCat("--realtime-model: ", loaded.status().message()));
+      }
+      realtime = std::make_shared<const Model>(*std::move(loaded));
+    }
+    if (realtime->metadata().skeleton != model->metadata().skeleton) {
+      return StartupFailed(absl::StrCat(
+          "--realtime-model: skeleton '", realtime->metadata().skeleton,
+          "' is not --model's '", model->metadata().skeleton, "'"));
+    }
+  }
 
   gestyle::server::StyleRegistry::Options registry_options;
   registry_options.bank_dir = settings.bank_dir;
@@ -469,6 +507,8 @@ int main(int argc, char** argv) {
   absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> credentials =
       Credentials(settings);
   if (!credentials.ok()) return StartupFailed(credentials.status().message());
+  if (realtime != nullptr)
+    options.other_models.push_back({"realtime", realtime});
   gestyle::server::GestyleServiceImpl service(model, *skeleton, &registry,
                                               options);
 
@@ -516,6 +556,11 @@ int main(int argc, char** argv) {
   // turns every name NOT_SERVING.
   server->GetHealthCheckService()->SetServingStatus(
       gestyle::server::kServiceName, true);
+  // And per model: "gestyle.v1.GestyleService/realtime".
+  for (const gestyle::server::NamedModel& m : service.models()) {
+    server->GetHealthCheckService()->SetServingStatus(
+        absl::StrCat(gestyle::server::kServiceName, "/", m.name), true);
+  }
   // Probes cannot present client certificates: a second, plaintext server
   // answering only health checks (its own default health service).
   std::unique_ptr<grpc::Server> health_server;
@@ -553,13 +598,15 @@ int main(int argc, char** argv) {
     std::printf("gestyle-server metrics on port %d\n", metrics->port());
   }
   gestyle::server::LogEvent(
-      "listening", {{"address", settings.listen},
-                    {"port", static_cast<int64_t>(port)},
-                    {"model", model->id()},
-                    {"styles", static_cast<int64_t>(registry.List().size())},
-                    {"tls", !settings.tls_cert.empty()},
-                    {"client_certificates", !settings.tls_client_ca.empty()},
-                    {"token", !options.auth_token.empty()}});
+      "listening",
+      {{"address", settings.listen},
+       {"port", static_cast<int64_t>(port)},
+       {"model", model->id()},
+       {"realtime_model", realtime != nullptr ? realtime->id() : ""},
+       {"styles", static_cast<int64_t>(registry.List().size())},
+       {"tls", !settings.tls_cert.empty()},
+       {"client_certificates", !settings.tls_client_ca.empty()},
+       {"token", !options.auth_token.empty()}});
   // Tests and scripts parse this line to learn the bound port (":0" binds
   // any free port).
   std::printf("gestyle-server listening on port %d (model %s, %zu styles)\n",

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "gestyle/stylize/stream_session.h"
 #include "gestyle_version.inc"  // GESTYLE_VERSION, GESTYLE_GIT_DESCRIBE
 #include "log.h"
 #include "prometheus/collectable.h"
@@ -208,6 +209,38 @@ class ServiceCollector : public prometheus::Collectable {
       build.metric.push_back(std::move(m));
     }
     out.push_back(std::move(build));
+
+    // Each model served (issue 32: the default and the real-time one), with
+    // its stated latency and the streams that chose it.
+    prometheus::MetricFamily models{
+        "gestyle_model_info",
+        "Always 1 per model served: its name (StreamConfig.model), id, "
+        "geometry and algorithmic latency at 60 fps and lookahead 0",
+        MetricType::Gauge,
+        {}};
+    prometheus::MetricFamily model_streams{"gestyle_model_streams_total",
+                                           "Stylize streams started, by model",
+                                           MetricType::Counter,
+                                           {}};
+    const std::vector<NamedModel>& served = service_->models();
+    for (size_t i = 0; i < served.size(); ++i) {
+      const model::Model& m = *served[i].model;
+      prometheus::ClientMetric info;
+      info.label.push_back({"geometry", model::GeometryName(m.geometry())});
+      info.label.push_back(
+          {"latency_frames",
+           std::to_string(stylize::ModelLatencyFrames(0, m.geometry()))});
+      info.label.push_back({"model", served[i].name});
+      info.label.push_back({"model_id", m.id()});
+      info.gauge.value = 1;
+      models.metric.push_back(std::move(info));
+      prometheus::ClientMetric streams;
+      streams.label.push_back({"model", served[i].name});
+      streams.counter.value = static_cast<double>(c.streams_by_model[i].load());
+      model_streams.metric.push_back(std::move(streams));
+    }
+    out.push_back(std::move(models));
+    out.push_back(std::move(model_streams));
 
     out.push_back(HistogramFamily(
         "gestyle_frame_latency_seconds",

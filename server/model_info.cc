@@ -40,7 +40,10 @@ void FillModelInfo(const model::Model& model, const motion::Skeleton& skeleton,
   for (int f = 0; f <= model::kMaxLookahead; ++f) {
     out->add_latency_frames_by_lookahead(
         stylize::ModelLatencyFrames(f, model.geometry()));
+    out->add_latency_frames_at_30fps_by_lookahead(
+        stylize::InputLatencyFrames(f, 30.0, model.geometry()));
   }
+  out->set_geometry(model::GeometryName(model.geometry()));
   out->set_default_strength(stylize::kDefaultStrength);
   for (const motion::RigProfile& p : motion::BuiltinRigProfiles()) {
     out->add_rig_profiles(p.name);

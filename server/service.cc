@@ -10,6 +10,7 @@
 #include "absl/strings/escaping.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
 #include "gestyle/motion/bvh.h"
@@ -493,6 +494,7 @@ GestyleServiceImpl::GestyleServiceImpl(
     motion::Skeleton default_skeleton, StyleRegistry* registry,
     ServiceOptions options)
     : model_(std::move(model)),
+      models_({NamedModel{"default", model_}}),
       default_skeleton_(std::move(default_skeleton)),
       registry_(registry),
       options_(options),
@@ -501,6 +503,7 @@ GestyleServiceImpl::GestyleServiceImpl(
       setup_pool_(options.setup_workers),
       register_pool_(options.register_workers, options.register_queue,
                      options.register_nice) {
+  for (const NamedModel& m : options_.other_models) models_.push_back(m);
   reaper_ = std::thread([this] { ReapIdleStreams(); });
 }
 
@@ -962,8 +965,12 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
       if (!id.ok()) return fail(id.status());
       style_id = *std::move(id);
     }
+    absl::StatusOr<const NamedModel*> chosen =
+        ModelNamed(request->model(), "model");
+    if (!chosen.ok()) return fail(chosen.status());
+    const model::Model& model = *(*chosen)->model;
     absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
-        registry_->Get(style_id);
+        registry_->GetFor(style_id, model);
     if (!style.ok()) return fail(style.status());
     absl::StatusOr<motion::Motion> content =
         motion::ParseBvh(request->content_bvh(), "content_bvh");
@@ -1006,7 +1013,7 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
                        absl::StrCat("content_bvh: ", info.status().message())));
     }
     absl::StatusOr<motion::Motion> result =
-        stylize::StylizeOffline(*model_, **style, *content, options);
+        stylize::StylizeOffline(model, **style, *content, options);
     if (!result.ok()) {
       // The style was found above: a missing joint is the content's.
       if (result.status().code() == absl::StatusCode::kNotFound) {
@@ -1041,12 +1048,37 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
   return reactor;
 }
 
+absl::StatusOr<const NamedModel*> GestyleServiceImpl::ModelNamed(
+    absl::string_view name, absl::string_view field) const {
+  if (name.empty()) return &models_.front();
+  for (const NamedModel& m : models_) {
+    if (m.name == name || m.model->id() == name) return &m;
+  }
+  std::vector<std::string> names;
+  for (const NamedModel& m : models_) names.push_back(m.name);
+  return absl::InvalidArgumentError(absl::StrCat(
+      field, ": no model '",
+      name.substr(
+          0, Utf8CutLength(std::string_view(name.data(), name.size()), 64)),
+      "' on this server (", absl::StrJoin(names, ", "), ", or a model id)"));
+}
+
 grpc::ServerUnaryReactor* GestyleServiceImpl::GetModelInfo(
     grpc::CallbackServerContext* context,
-    const v1::GetModelInfoRequest* /*request*/, v1::ModelInfo* response) {
+    const v1::GetModelInfoRequest* request, v1::ModelInfo* response) {
   if (grpc::ServerUnaryReactor* r = RejectUnauthorized(context)) return r;
-  FillModelInfo(*model_, default_skeleton_, response);
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  absl::StatusOr<const NamedModel*> chosen =
+      ModelNamed(request->model(), "model");
+  if (!chosen.ok()) {
+    CountError(grpc::StatusCode::INVALID_ARGUMENT);
+    reactor->Finish(
+        ToGrpc(chosen.status(), v1::GetModelInfoRequest::descriptor()));
+    return reactor;
+  }
+  FillModelInfo(*(*chosen)->model, default_skeleton_, response);
+  response->set_name((*chosen)->name);
+  for (const NamedModel& m : models_) response->add_models(m.name);
   reactor->Finish(grpc::Status::OK);
   return reactor;
 }

@@ -9,9 +9,11 @@
 #include <memory>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "absl/base/thread_annotations.h"
 #include "absl/container/flat_hash_set.h"
+#include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
@@ -25,6 +27,13 @@
 #include "worker_pool.h"
 
 namespace gestyle::server {
+
+// A model the server serves beside its default one (issue 32: the
+// real-time model), under the name StreamConfig.model chooses it by.
+struct NamedModel {
+  std::string name;
+  std::shared_ptr<const model::Model> model;
+};
 
 struct ServiceOptions {
   int max_streams = 4096;
@@ -81,6 +90,9 @@ struct ServiceOptions {
   // worker hand-off, coalescing and, at the model rate, message sizes as a
   // real stream, and a stated latency of one token stride less a frame.
   bool echo = false;
+  // Models served beside the default one ("default"); names unique, not
+  // "default" or empty. Styles serve every model (StyleRegistry::GetFor).
+  std::vector<NamedModel> other_models;
   // Echo only: CPU microseconds spent per echoed frame, in the batch's
   // place of the model work (a busy loop on the thread that would run the
   // model), so that the echo ceiling can be read for a model of any cost.
@@ -107,6 +119,9 @@ struct ServiceCounters {
   std::atomic<int64_t> uploads_open{0};
   std::atomic<int64_t> upload_bytes{0};
   std::atomic<int64_t> errors[17] = {};  // by grpc::StatusCode
+  // Streams started, by model (GestyleServiceImpl::models() order).
+  static constexpr int kMaxModels = 8;
+  std::atomic<int64_t> streams_by_model[kMaxModels] = {};
   // grpc_server_handled_total: every GestyleService call's final status, by
   // method (kHandledMethods order) and grpc::StatusCode; counted by
   // HandledInterceptorFactory, Stylize by its reactor's OnDone.
@@ -169,6 +184,15 @@ class GestyleServiceImpl final
 
   // Shared with the reactors.
   const std::shared_ptr<const model::Model>& model() const { return model_; }
+  // Every model served, the default first ("default", then
+  // ServiceOptions::other_models).
+  const std::vector<NamedModel>& models() const { return models_; }
+  // The model `name` chooses (StreamConfig.model, StylizeClipRequest.model,
+  // GetModelInfoRequest.model): "" or "default" the default one, else a
+  // served model's name or id; InvalidArgument naming `field` and the
+  // served names otherwise.
+  absl::StatusOr<const NamedModel*> ModelNamed(absl::string_view name,
+                                               absl::string_view field) const;
   const motion::Skeleton& default_skeleton() const { return default_skeleton_; }
   const ServiceOptions& options() const { return options_; }
   WorkerPool& pool() { return pool_; }
@@ -207,6 +231,7 @@ class GestyleServiceImpl final
   void ReapIdleStreams();
 
   const std::shared_ptr<const model::Model> model_;
+  std::vector<NamedModel> models_;
   const motion::Skeleton default_skeleton_;
   StyleRegistry* const registry_;
   const ServiceOptions options_;

@@ -1257,4 +1257,55 @@ void StyleRegistry::EvictOverBudget(const std::string& keep) {
   }
 }
 
+absl::StatusOr<std::shared_ptr<const stylize::Style>> StyleRegistry::GetFor(
+    const std::string& id, const model::Model& model) {
+  if (model.id() == model_->id()) return Get(id);
+  if (absl::Status s = CheckStyleId(id, "style_id"); !s.ok()) return s;
+  bool known = false;
+  {
+    absl::MutexLock lock(&mu_);
+    known = entries_.contains(id);
+  }
+  if (!known) {
+    // Deleted, or never seen here: Get says which (and rebuilds a style
+    // another replica stored).
+    if (absl::StatusOr<std::shared_ptr<const stylize::Style>> own = Get(id);
+        !own.ok()) {
+      return own.status();
+    }
+  }
+  const std::string key = absl::StrCat(model.id(), "/", id);
+  {
+    absl::MutexLock lock(&other_mu_);
+    if (auto it = other_.find(key); it != other_.end()) {
+      other_lru_.splice(other_lru_.begin(), other_lru_, it->second.lru);
+      return it->second.style;
+    }
+  }
+  absl::StatusOr<ClipTexts> texts = ClipsOf(id, "style_id");
+  if (!texts.ok()) return texts.status();
+  std::vector<motion::Motion> clips;
+  clips.reserve(texts->size());
+  for (size_t k = 0; k < texts->size(); ++k) {
+    absl::StatusOr<motion::Motion> clip =
+        motion::ParseBvh(*(*texts)[k], absl::StrCat("clip ", k + 1));
+    if (!clip.ok()) return clip.status();
+    clips.push_back(*std::move(clip));
+  }
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+      stylize::BuildStyle(model, absl::MakeConstSpan(clips));
+  if (!style.ok()) return style.status();
+  absl::MutexLock lock(&other_mu_);
+  auto [it, inserted] = other_.try_emplace(key);
+  if (inserted) {
+    other_lru_.push_front(key);
+    it->second = {*style, other_lru_.begin()};
+    while (other_.size() > kOtherModelStyles) {
+      other_.erase(other_lru_.back());
+      other_lru_.pop_back();
+    }
+  }
+  return it->second.style;
+}
+
 }  // namespace gestyle::server

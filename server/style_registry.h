@@ -152,6 +152,14 @@ class StyleRegistry {
   // details, with paths, go to the server's log, never to the caller).
   absl::StatusOr<std::shared_ptr<const stylize::Style>> Get(
       const std::string& id);
+  // The style `id` built with `model`, another model this server serves
+  // (the real-time one, issue 32): the registry's own model's is Get(id);
+  // another's is built from the style's clips on first use and kept,
+  // kOtherModelStyles styles per server, least recently used out (a style
+  // deleted since is NotFound, as for Get). Errors as Get's.
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> GetFor(
+      const std::string& id, const model::Model& model);
+  static constexpr size_t kOtherModelStyles = 256;
   absl::StatusOr<StyleRecord> Describe(const std::string& id);
   std::vector<StyleRecord> List();
   // Where a page of List ends: the last style returned.
@@ -282,6 +290,18 @@ class StyleRegistry {
   absl::flat_hash_map<std::string, std::string> names_ ABSL_GUARDED_BY(mu_);
   std::list<std::string> lru_ ABSL_GUARDED_BY(mu_);  // front = most recent
   RegistryStats stats_ ABSL_GUARDED_BY(mu_);
+
+  // GetFor's styles of other models, keyed by model id + style id (taken
+  // without mu_).
+  struct OtherStyle {
+    std::shared_ptr<const stylize::Style> style;
+    std::list<std::string>::iterator lru;
+  };
+  absl::Mutex other_mu_;
+  absl::flat_hash_map<std::string, OtherStyle> other_
+      ABSL_GUARDED_BY(other_mu_);
+  std::list<std::string> other_lru_
+      ABSL_GUARDED_BY(other_mu_);  // front: newest
 };
 
 }  // namespace gestyle::server

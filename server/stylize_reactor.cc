@@ -259,7 +259,7 @@ absl::Status StylizeReactor::ApplyConfig() {
   } else {
     if (absl::Status s = OpenSession(config, *settings); !s.ok()) return s;
     *response.mutable_ready() =
-        wire::MakeStreamReady(*settings, service_->model()->id(),
+        wire::MakeStreamReady(*settings, model_->model->id(),
                               session_->latency_frames(), &session_->rig());
     out_wire_to_joint_ =
         wire::SetOutputLayout(*settings, *session_, response.mutable_ready());
@@ -279,12 +279,18 @@ absl::Status StylizeReactor::ApplyConfig() {
 
 absl::Status StylizeReactor::OpenSession(const v1::StreamConfig& config,
                                          const wire::StreamSettings& settings) {
+  absl::StatusOr<const NamedModel*> chosen =
+      service_->ModelNamed(config.model(), "config.model");
+  if (!chosen.ok()) return chosen.status();
+  model_ = *chosen;
+  ++service_->mutable_counters()
+        .streams_by_model[model_ - service_->models().data()];
   // An id, or a style's name.
   absl::StatusOr<std::string> style_id =
       service_->registry().Resolve(config.style_id(), "config.style_id");
   if (!style_id.ok()) return style_id.status();
   absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
-      service_->registry().Get(*style_id);
+      service_->registry().GetFor(*style_id, *model_->model);
   if (!style.ok()) return style.status();
   // ProcessBlock pops after every frame it pushes, so the session's output
   // ring needs no room for frames pushed ahead of popping: a token stride
@@ -294,7 +300,7 @@ absl::Status StylizeReactor::OpenSession(const v1::StreamConfig& config,
   stylize::StreamOptions options = settings.options;
   options.max_unpopped_frames = stylize::kPopEachPushUnpoppedFrames;
   absl::StatusOr<stylize::StreamSession> session =
-      stylize::StreamSession::Create(service_->model(), *std::move(style),
+      stylize::StreamSession::Create(model_->model, *std::move(style),
                                      settings.skeleton, options);
   if (!session.ok()) {
     // The style was found above, so NotFound names a model joint the
@@ -314,6 +320,7 @@ absl::Status StylizeReactor::OpenSession(const v1::StreamConfig& config,
       {{"stream", stream_id_},
        {"request_id", request_id_},
        {"style", style_id_},
+       {"model", model_->name},
        {"peer", peer_},
        {"fps", options.input_fps},
        {"method", std::string(stylize::MethodName(options.method))},

@@ -34,6 +34,7 @@
 namespace gestyle::server {
 
 class GestyleServiceImpl;
+struct NamedModel;
 
 // Runs of output frames whose input arrived together: (arrival, frames).
 using FrameArrivals = absl::InlinedVector<std::pair<absl::Time, int64_t>, 2>;
@@ -111,7 +112,9 @@ class StylizeReactor final
   const std::string peer_;  // for the log lines
   const int64_t stream_id_;
   const absl::Time started_;
-  std::string style_id_;    // set by Configure
+  std::string style_id_;  // set by Configure
+  // The model the stream runs (StreamConfig.model), set by OpenSession.
+  const NamedModel* model_ = nullptr;
   std::string request_id_;  // StreamConfig.request_id, for the log lines
   double input_fps_ = 0;    // the stream's rate, for the time codes
 

@@ -17,6 +17,7 @@
 #include "gestyle/motion/bvh.h"
 #include "gestyle/motion/rotation.h"
 #include "gestyle/stylize/pipeline.h"
+#include "gestyle/stylize/stream_session.h"
 #include "gestyle/stylize/style.h"
 #include "gestyle/stylize/transfer.h"
 #include "gmock/gmock.h"
@@ -1904,6 +1905,115 @@ TEST_F(BankQuotaTest, EvictedStyleStaysAliveForAnOpenStream) {
   // The newest style is served; the evicted one registers again.
   style_id_ = info.style_id();
   ExpectHealthyStream();
+}
+
+// One server, both models (issue 32 item 3): the real-time model beside the
+// default one, chosen per stream and per call; styles registered once serve
+// both.
+class RealtimeModelTest : public ServiceTest {
+ protected:
+  void Start() override {
+    ServiceOptions options;
+    realtime_ = std::make_shared<const model::Model>(
+        model::Model::RandomInit(12, model::Geometry::kCausal));
+    options.other_models.push_back({"realtime", realtime_});
+    StartServer(options);
+  }
+
+  // Streams the whole content at lookahead 0 on `model` ("" the default).
+  std::vector<float> StreamOn(const std::string& model,
+                              v1::StreamReady* ready) {
+    StreamClient client(stub_.get());
+    v1::StreamConfig config = Config(0);
+    config.set_model(model);
+    EXPECT_TRUE(client.Configure(config, ready));
+    for (int f = 0; f < content_.num_frames; f += 5) {
+      EXPECT_TRUE(client.Send(
+          MakeBlock(content_, f, std::min(5, content_.num_frames - f))));
+    }
+    grpc::Status s = client.Close();
+    EXPECT_TRUE(s.ok()) << s.error_message();
+    EXPECT_EQ(static_cast<int>(client.indices().size()), content_.num_frames);
+    return client.rotations();
+  }
+
+  std::shared_ptr<const model::Model> realtime_;
+};
+
+TEST_F(RealtimeModelTest, AStreamChoosesTheRealtimeModelAndItsLatency) {
+  v1::StreamReady standard, realtime, by_id;
+  const std::vector<float> a = StreamOn("", &standard);
+  const std::vector<float> b = StreamOn("realtime", &realtime);
+  EXPECT_EQ(standard.model_id(), model_->id());
+  EXPECT_EQ(realtime.model_id(), realtime_->id());
+  EXPECT_EQ(
+      static_cast<int>(realtime.latency_frames()),
+      stylize::InputLatencyFrames(0, content_.fps, model::Geometry::kCausal));
+  // At ~30 fps: at most 100 ms, against 11 frames for the default model.
+  EXPECT_LE(realtime.latency_seconds(), 0.1);
+  EXPECT_GT(standard.latency_frames(), realtime.latency_frames());
+  EXPECT_NE(a, b);
+  // By its id too, with the same result.
+  EXPECT_EQ(StreamOn(realtime_->id(), &by_id), b);
+  EXPECT_EQ(service_->counters().streams_by_model[0].load(), 1);
+  EXPECT_EQ(service_->counters().streams_by_model[1].load(), 2);
+}
+
+TEST_F(RealtimeModelTest, AnUnknownModelIsRefusedNamingTheModelsServed) {
+  grpc::ClientContext ctx;
+  auto stream = stub_->Stylize(&ctx);
+  v1::StylizeRequest req;
+  *req.mutable_config() = Config(0);
+  req.mutable_config()->set_model("turbo");
+  stream->Write(req);
+  stream->WritesDone();
+  v1::StylizeResponse resp;
+  EXPECT_FALSE(stream->Read(&resp));
+  const grpc::Status s = stream->Finish();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("config.model: no model 'turbo'"));
+  EXPECT_THAT(s.error_message(), HasSubstr("default, realtime"));
+}
+
+TEST_F(RealtimeModelTest, ModelInfoAndStylizeClipCoverEachModel) {
+  for (const std::string name : {"", "realtime"}) {
+    grpc::ClientContext ctx;
+    v1::GetModelInfoRequest req;
+    req.set_model(name);
+    v1::ModelInfo info;
+    ASSERT_TRUE(stub_->GetModelInfo(&ctx, req, &info).ok());
+    EXPECT_EQ(info.name(), name.empty() ? "default" : name);
+    EXPECT_THAT(info.models(), ::testing::ElementsAre("default", "realtime"));
+    const bool causal = name == "realtime";
+    EXPECT_EQ(info.model_id(), causal ? realtime_->id() : model_->id());
+    EXPECT_EQ(info.geometry(), causal ? "causal" : "centered");
+    ASSERT_EQ(info.latency_frames_by_lookahead_size(),
+              model::kMaxLookahead + 1);
+    EXPECT_EQ(info.latency_frames_by_lookahead(0), causal ? 4u : 21u);
+    EXPECT_EQ(info.latency_frames_at_30fps_by_lookahead(0), causal ? 2u : 11u);
+  }
+  {
+    grpc::ClientContext ctx;
+    v1::GetModelInfoRequest req;
+    req.set_model("nope");
+    v1::ModelInfo info;
+    EXPECT_EQ(stub_->GetModelInfo(&ctx, req, &info).error_code(),
+              grpc::StatusCode::INVALID_ARGUMENT);
+  }
+  std::string results[2];
+  for (int i = 0; i < 2; ++i) {
+    grpc::ClientContext ctx;
+    v1::StylizeClipRequest req;
+    req.set_style_id("happy");
+    req.set_content_bvh(content_text_);
+    req.set_model(i == 0 ? "default" : "realtime");
+    v1::StylizeClipResponse resp;
+    grpc::Status s = stub_->StylizeClip(&ctx, req, &resp);
+    ASSERT_TRUE(s.ok()) << s.error_message();
+    EXPECT_EQ(static_cast<int>(resp.frames()), content_.num_frames);
+    results[i] = resp.result_bvh();
+  }
+  EXPECT_NE(results[0], results[1]);
 }
 
 }  // namespace
