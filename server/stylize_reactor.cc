@@ -530,6 +530,7 @@ void StylizeReactor::DrainSession(v1::PoseBlock* out) {
     wire::AppendFrame(frame.rotations, frame.hips_translation,
                       out_wire_to_joint_, out, quaternion_order_);
   }
+  frames_sent_ += static_cast<int64_t>(popped);
   // One clock read and one histogram update per drain, not per frame: the
   // frames of a drain became ready together, microseconds apart.
   if (popped > 0) {
@@ -816,16 +817,19 @@ void StylizeReactor::OnDone() {
     service_->mutable_counters().handled[kStylizeHandledIndex][code].fetch_add(
         1, std::memory_order_relaxed);
   }
-  LogEvent(status.ok() ? LogLevel::kInfo : LogLevel::kWarning, "stream_end",
-           {{"stream", stream_id_},
-            {"request_id", request_id_},
-            {"style", style_id_},
-            {"peer", peer_},
-            {"frames_in", session_ ? session_->frames_in() : int64_t{0}},
-            {"frames_out", session_ ? session_->frames_out() : int64_t{0}},
-            {"seconds", absl::ToDoubleSeconds(absl::Now() - started_)},
-            {"code", StatusCodeName(static_cast<int>(status.error_code()))},
-            {"message", status.error_message()}});
+  LogEvent(
+      status.ok() ? LogLevel::kInfo : LogLevel::kWarning, "stream_end",
+      {{"stream", stream_id_},
+       {"request_id", request_id_},
+       {"style", style_id_},
+       {"peer", peer_},
+       // The whole stream's, across its segments (a session's own
+       // counts restart at each Flush).
+       {"frames_in", session_ ? next_input_frame_ - first_frame_ : int64_t{0}},
+       {"frames_out", frames_sent_},
+       {"seconds", absl::ToDoubleSeconds(absl::Now() - started_)},
+       {"code", StatusCodeName(static_cast<int>(status.error_code()))},
+       {"message", status.error_message()}});
   service_->Untrack(this);
   delete this;
 }

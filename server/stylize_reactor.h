@@ -131,6 +131,7 @@ class StylizeReactor final
   int num_joints_ = 0;
   int64_t next_input_frame_ = 0;  // absolute (StreamConfig.start_frame)
   int64_t first_frame_ = 0;       // StreamConfig.start_frame
+  int64_t frames_sent_ = 0;       // output frames drained, for the log
   // Absolute index of the current segment's first frame: first_frame_, then
   // the frame after each Flush (the session restarts there).
   int64_t segment_first_ = 0;

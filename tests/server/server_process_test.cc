@@ -315,6 +315,57 @@ TEST(ServerProcessTest, TheLogSaysWhatClientsSawInJsonLines) {
   EXPECT_THAT(std::string(audit[0]["peer"]), HasSubstr("127.0.0.1:"));
 }
 
+// Issue 32 item 4: a stream that goes idle after a Flush and more frames
+// sends its held frames before the idle timeout ends it, and its log line
+// counts the whole stream's frames (it said frames_out 0).
+TEST(ServerProcessTest, AnIdleStreamsHeldFramesAreSentAndLogged) {
+  const std::filesystem::path log_path = LogPath("idle_end");
+  std::vector<std::string> argv = {
+      GESTYLE_SERVER_BIN, "--listen=127.0.0.1:0", "--random-init=3",
+      "--styles-dir=",    "--metrics-listen=",    "--idle-timeout=1s"};
+  absl::StatusOr<std::unique_ptr<ServerProcess>> started =
+      ServerProcess::Start(argv, std::chrono::seconds(30), log_path.string());
+  ASSERT_TRUE(started.ok()) << started.status();
+  std::unique_ptr<ServerProcess> server = *std::move(started);
+  auto stub = v1::GestyleService::NewStub(grpc::CreateChannel(
+      server->address(), grpc::InsecureChannelCredentials()));
+  const std::string content_text =
+      ReadText(gestyle::testing::BundledClip("bye_normal_001"));
+  motion::Motion content = *motion::ParseBvh(content_text, "content");
+  const std::string id = RegisterClip(
+      stub.get(), ReadText(gestyle::testing::BundledClip("bye_happy_001")));
+  grpc::ClientContext ctx;
+  auto stream = stub->Stylize(&ctx);
+  v1::StylizeRequest req = StreamConfigRequest(id, content.fps, content_text);
+  ASSERT_TRUE(stream->Write(req));
+  v1::StylizeResponse resp;
+  ASSERT_TRUE(stream->Read(&resp));
+  ASSERT_TRUE(resp.has_ready());
+  constexpr int kSegment = 20;
+  *req.mutable_poses() = MakeBlock(content, 0, kSegment);
+  ASSERT_TRUE(stream->Write(req));
+  req.mutable_flush();
+  ASSERT_TRUE(stream->Write(req));
+  *req.mutable_poses() = MakeBlock(content, kSegment, kSegment);
+  ASSERT_TRUE(stream->Write(req));
+  int64_t frames = 0;
+  while (stream->Read(&resp)) frames += resp.frames().frame_count();
+  const grpc::Status ended = stream->Finish();
+  EXPECT_EQ(ended.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+  EXPECT_THAT(ended.error_message(), HasSubstr("held frames were sent first"));
+  EXPECT_EQ(frames, 2 * kSegment);
+  server->Signal(SIGTERM);
+  absl::StatusOr<int> code = server->WaitExit(std::chrono::seconds(15));
+  ASSERT_TRUE(code.ok()) << code.status();
+  const std::vector<nlohmann::json> log = ReadLog(log_path);
+  std::filesystem::remove(log_path);
+  const std::vector<nlohmann::json> ends = Events(log, "stream_end");
+  ASSERT_EQ(ends.size(), 1u);
+  EXPECT_EQ(ends[0]["code"], "DEADLINE_EXCEEDED");
+  EXPECT_EQ(ends[0]["frames_in"], 2 * kSegment);
+  EXPECT_EQ(ends[0]["frames_out"], 2 * kSegment);
+}
+
 // Issue 29 item 14: a token accepted over plaintext gets a warning at start.
 TEST(ServerProcessTest, ATokenWithoutTlsIsWarnedAbout) {
   const std::filesystem::path token =
