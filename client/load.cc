@@ -289,6 +289,7 @@ class LoadCall final
     config->set_skeleton_bvh(o.skeleton_bvh);
     *config->mutable_rig() = o.rig;
     config->set_lower_body(o.lower_body);
+    config->set_model(o.model);
     config->set_quaternion_order(o.quaternion_order);
     AddHold();
     StartWrite(&request_);

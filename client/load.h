@@ -60,6 +60,7 @@ struct LoadOptions {
   std::string skeleton_bvh;  // StreamConfig.skeleton_bvh of every stream
   v1::RigOptions rig;        // StreamConfig.rig of every stream
   v1::LowerBody lower_body = v1::LOWER_BODY_ESTIMATED;  // and its lower_body
+  std::string model;  // and its model (StreamConfig.model)
   // StreamConfig.quaternion_order: the clip's WireClip must be packed in it.
   v1::QuaternionOrder quaternion_order = v1::QUATERNION_ORDER_WXYZ;
   // Resume window in input frames, and the served model's band half-width,

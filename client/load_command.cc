@@ -529,6 +529,7 @@ int RunLoad(absl::Span<char* const> args) {
   }
   options.rig = rig->wire;
   options.lower_body = rig->lower_body;
+  options.model = rig->model;
   options.quaternion_order = rig->quaternion_order;
 
   const std::string clip_path = flags->GetOr("clip", GESTYLE_DEFAULT_CLIP);
@@ -560,7 +561,8 @@ int RunLoad(absl::Span<char* const> args) {
       return UsageError(endpoints.status().message(), kSynopsis, specs);
     }
     // The model's band and rate size what a resumed stream resends.
-    absl::StatusOr<v1::ModelInfo> model = FetchModelInfo(**endpoints, 30);
+    absl::StatusOr<v1::ModelInfo> model =
+        FetchModelInfo(**endpoints, 30, options.model);
     if (!model.ok()) return Failure(model.status());
     options.omega = static_cast<int>(model->omega());
     if (model->model_fps() > 0) options.model_fps = model->model_fps();

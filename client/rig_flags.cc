@@ -49,6 +49,12 @@ std::vector<options::Option> RigFlagSpecs() {
        .help = "the order of each rotation's 4 floats on the wire, both ways "
                "(xyzw as glTF and three.js)",
        .default_value = "wxyz"},
+      {.name = "model",
+       .value_name = "NAME",
+       .help = "which of the server's models stylizes the stream "
+               "(StreamConfig.model: default, realtime, or a model id; "
+               "`gestyle-client model-info` lists them)",
+       .default_value = "default"},
       {.name = "lower-body",
        .value_name = "estimated|content",
        .help = "the Hips and legs: the model's estimate, feet held on the "
@@ -78,6 +84,7 @@ absl::StatusOr<StreamRig> StreamRigFromFlags(const options::Values& flags,
         absl::StrCat("option --lower-body: ", lower_body.status().message()));
   }
   out.lower_body = wire::LowerBodyToWire(*lower_body);
+  out.model = flags.GetOr("model", "");
 
   // The server reads no files: a profile file's text goes on the wire.
   const std::string spec = flags.GetOr("rig", "auto");

@@ -9,9 +9,11 @@
 //   --up auto|y|z              its up axis (auto: from its rest pose)
 //   --quaternion-order wxyz|xyzw  the order of each rotation's 4 floats on
 //                              the wire, both ways
+//   --model NAME               which served model (StreamConfig.model)
 #ifndef GESTYLE_CLIENT_RIG_FLAGS_H_
 #define GESTYLE_CLIENT_RIG_FLAGS_H_
 
+#include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -31,6 +33,7 @@ struct StreamRig {
   motion::RigOptions local;
   v1::QuaternionOrder quaternion_order = v1::QUATERNION_ORDER_WXYZ;
   v1::LowerBody lower_body = v1::LOWER_BODY_ESTIMATED;  // --lower-body
+  std::string model;  // --model: StreamConfig.model ("" the default)
 };
 
 // Reads the options. `*usage_error` tells a usage error (exit 2: a value

@@ -195,17 +195,19 @@ absl::StatusOr<StyleClip> ReadStyleClip(const std::string& path,
 }
 
 absl::StatusOr<v1::ModelInfo> FetchModelInfo(const Endpoints& endpoints,
-                                             double timeout_seconds) {
+                                             double timeout_seconds,
+                                             const std::string& model) {
+  v1::GetModelInfoRequest request;
+  request.set_model(model);
   return OnAnyAddress<v1::ModelInfo>(
       endpoints, [&](int e) -> absl::StatusOr<v1::ModelInfo> {
         grpc::ClientContext context;
         SetTimeout(&context, timeout_seconds);
         endpoints.Prepare(&context);
         v1::ModelInfo info;
-        if (absl::Status s =
-                FromGrpc("GetModelInfo",
-                         endpoints.stub(e).GetModelInfo(
-                             &context, v1::GetModelInfoRequest(), &info));
+        if (absl::Status s = FromGrpc(
+                "GetModelInfo",
+                endpoints.stub(e).GetModelInfo(&context, request, &info));
             !s.ok()) {
           return s;
         }

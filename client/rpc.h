@@ -99,9 +99,11 @@ absl::StatusOr<T> OnAnyAddress(const Endpoints& endpoints, Call call) {
   return result;
 }
 
-// GetModelInfo from any address (see OnAnyAddress).
+// GetModelInfo from any address (see OnAnyAddress), of the served model
+// `model` names (GetModelInfoRequest.model: "" the default one).
 absl::StatusOr<v1::ModelInfo> FetchModelInfo(const Endpoints& endpoints,
-                                             double timeout_seconds);
+                                             double timeout_seconds,
+                                             const std::string& model = "");
 
 }  // namespace gestyle::client
 

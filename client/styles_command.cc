@@ -24,7 +24,7 @@ constexpr char kStylesSynopsis[] =
     "| "
     "delete ID|NAME) --server ADDR [--json]";
 constexpr char kModelInfoSynopsis[] =
-    "gestyle-client model-info --server ADDR [--json]";
+    "gestyle-client model-info --server ADDR [--model NAME] [--json]";
 
 const std::vector<options::Option>& StylesSpecs() {
   static const std::vector<options::Option>* const specs = [] {
@@ -52,6 +52,11 @@ const std::vector<options::Option>& ModelInfoSpecs() {
       new std::vector<options::Option>(WithConnectionFlags({
           {.name = "json",
            .help = "print the response as JSON (proto3 mapping)"},
+          {.name = "model",
+           .value_name = "NAME",
+           .help = "the served model to describe (default, realtime, or an "
+                   "id)",
+           .default_value = "default"},
           {.name = "timeout",
            .value_name = "SECONDS",
            .help = "deadline of the call",
@@ -334,15 +339,17 @@ int RunModelInfo(absl::Span<char* const> args) {
                       model_info_specs);
   }
   absl::StatusOr<v1::ModelInfo> fetched =
-      FetchModelInfo(*c->endpoints, c->timeout);
+      FetchModelInfo(*c->endpoints, c->timeout, flags->GetOr("model", ""));
   if (!fetched.ok()) return Failure(fetched.status());
   const v1::ModelInfo& info = *fetched;
   if (c->json) {
     PrintJson(info);
     return 0;
   }
-  std::printf("model       %s (version %s)\n", info.model_id().c_str(),
-              info.version().c_str());
+  std::printf("model       %s (version %s), \"%s\" of %s\n",
+              info.model_id().c_str(), info.version().c_str(),
+              info.name().c_str(), absl::StrJoin(info.models(), ", ").c_str());
+  std::printf("geometry    %s\n", info.geometry().c_str());
   std::printf("skeleton    %s, %d joints: %s\n", info.skeleton().c_str(),
               info.joint_names_size(),
               absl::StrJoin(info.joint_names(), " ").c_str());
@@ -363,11 +370,18 @@ int RunModelInfo(absl::Span<char* const> args) {
     std::printf("rigs        %s (--rig NAME, or a profile FILE.json)\n",
                 absl::StrJoin(info.rig_profiles(), ", ").c_str());
   }
-  std::printf("latency by lookahead (model frames, ms):\n");
+  std::printf(
+      "latency by lookahead (model frames, ms; at 30 fps input frames, "
+      "ms):\n");
   for (int f = 0; f < info.latency_frames_by_lookahead_size(); ++f) {
     const uint32_t frames = info.latency_frames_by_lookahead(f);
-    std::printf("  f=%-2d %4u frames %8.1f ms\n", f, frames,
+    std::printf("  f=%-2d %4u frames %8.1f ms", f, frames,
                 info.model_fps() > 0 ? frames * 1e3 / info.model_fps() : 0.0);
+    if (f < info.latency_frames_at_30fps_by_lookahead_size()) {
+      const uint32_t at30 = info.latency_frames_at_30fps_by_lookahead(f);
+      std::printf("  %4u frames %8.1f ms", at30, at30 * 1e3 / 30.0);
+    }
+    std::printf("\n");
   }
   return 0;
 }

@@ -125,6 +125,7 @@ struct StreamPlan {
   uint32_t lookahead = 0;
   v1::RigOptions rig;  // StreamConfig.rig
   v1::LowerBody lower_body = v1::LOWER_BODY_ESTIMATED;
+  std::string model;  // StreamConfig.model
   // The content's Hips joint and StreamConfig.quaternion_order.
   WireLayout layout;
   bool realtime = false;
@@ -388,6 +389,7 @@ class ResumableStream {
       config->set_skeleton_bvh(header_);
       *config->mutable_rig() = plan_.rig;
       config->set_lower_body(plan_.lower_body);
+      config->set_model(plan_.model);
       config->set_quaternion_order(plan_.layout.quaternion_order);
       bool open = stream->Write(request);
       for (int64_t first = offset; open && first < num_frames;) {
@@ -644,6 +646,7 @@ int RunStylize(absl::Span<char* const> args) {
   }
   plan.rig = rig->wire;
   plan.lower_body = rig->lower_body;
+  plan.model = rig->model;
   plan.layout.quaternion_order = rig->quaternion_order;
 
   absl::StatusOr<std::string> text =

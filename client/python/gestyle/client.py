@@ -715,6 +715,8 @@ class Client:
         # style id -> (name, clips, composed ids), to register it again.
         self._clips: Dict[str, Tuple[str, List[bytes], Tuple[str, ...]]] = {}
         self._model: Optional["pb.ModelInfo"] = None
+        # model_info of the other served models, by name (_model_info_for).
+        self._model_infos: Dict[str, "pb.ModelInfo"] = {}
         if channel is not None:
             self._addresses = [address]
             self._channels = [channel]
@@ -889,10 +891,23 @@ class Client:
         self._clips.pop(style_id, None)
         return deleted
 
-    def model_info(self) -> "pb.ModelInfo":
+    def model_info(self, model: str = "") -> "pb.ModelInfo":
+        """The served model `model` names ("" or "default" the default one,
+        "realtime" the low-latency one, or a model id): ModelInfo.models
+        lists the names this server accepts."""
         return self._on_any("GetModelInfo", lambda stub: stub.GetModelInfo(
-            pb.GetModelInfoRequest(), timeout=self.timeout,
+            pb.GetModelInfoRequest(model=model), timeout=self.timeout,
             metadata=self._metadata))
+
+    def _model_info_for(self, model: str) -> "pb.ModelInfo":
+        """model_info(model), fetched once per model."""
+        if model in ("", "default"):
+            if self._model is None:
+                self._model = self.model_info()
+            return self._model
+        if model not in self._model_infos:
+            self._model_infos[model] = self.model_info(model)
+        return self._model_infos[model]
 
     def _style_id(self, style) -> str:
         """A registered style's id for `style` (see stylize), registering
@@ -916,7 +931,7 @@ class Client:
                      strength: Optional[float] = None,
                      rig=None, units: Optional[str] = None,
                      up: Optional[str] = None,
-                     lower_body="estimated") -> str:
+                     lower_body="estimated", model: str = "") -> str:
         """Stylizes a whole clip in one call (StylizeClip) and returns the
         result as BVH text, on the content's skeleton at its rate.
 
@@ -929,14 +944,16 @@ class Client:
         the server's default. `rig`, `units`, `up`: the content's rig
         (None: detected): see rig_options. `lower_body` "content" keeps the
         content's own Hips and legs (only the body above the Hips is
-        stylized); "estimated" (default) gives the model's legs."""
+        stylized); "estimated" (default) gives the model's legs. `model`:
+        which served model ("" the default; see model_info)."""
         rig_message = self._rig_options(rig, units, up)
         lower = lower_body_value(lower_body)
         content_bvh, _ = _clip_bytes(content, "content")
         parts = _style_parts(style)
         request = pb.StylizeClipRequest(content_bvh=content_bvh,
                                         method=method_value(method),
-                                        rig=rig_message, lower_body=lower)
+                                        rig=rig_message, lower_body=lower,
+                                        model=model)
         if parts.refs and parts.clips or len(parts.refs) > 1:
             # A library mixing clips and registered styles: composed
             # through a registration, then used by id.
@@ -964,7 +981,7 @@ class Client:
                 on_resume: Optional[Callable[[Resumed], None]] = None,
                 rig=None, units: Optional[str] = None,
                 up: Optional[str] = None, quaternion_order="wxyz",
-                lower_body="estimated") -> Iterator[Pose]:
+                lower_body="estimated", model: str = "") -> Iterator[Pose]:
         """Streams poses through the server (Stylize) and yields the
         stylized poses in order as they arrive, each a Pose(index,
         rotations (J, 4) float32, hips_translation (3,) float32, time_code
@@ -1012,7 +1029,9 @@ class Client:
         input's own Hips translation and rotation and legs unchanged and
         stylizes only the body above the Hips (for a client that drives its
         own legs, or a walk); "estimated" (default) the model's legs, with
-        the feet held on the floor.
+        the feet held on the floor. `model`: which served model stylizes
+        the stream ("" the default, "realtime" the low-latency one, or a
+        model id; see model_info).
 
         Raises GestyleError when the call fails for good, ValueError for a
         malformed frame or bad arguments, RuntimeError when the server
@@ -1049,7 +1068,8 @@ class Client:
         stream = self._stylize_stream(frames, style_id, fps, skeleton_bvh,
                                       list(joint_names), method_value(method),
                                       lookahead, strength, chunk, on_ready,
-                                      on_resume, rig_message, order, lower)
+                                      on_resume, rig_message, order, lower,
+                                      model)
         if clip_poses is None:
             return stream
 
@@ -1066,11 +1086,10 @@ class Client:
                         method, lookahead, strength, chunk, on_ready,
                         on_resume, rig_message=None,
                         quaternion_order=pb.QUATERNION_ORDER_WXYZ,
-                        lower_body=pb.LOWER_BODY_ESTIMATED,
+                        lower_body=pb.LOWER_BODY_ESTIMATED, model_name="",
                         ) -> Iterator[Pose]:
-        if self._model is None:
-            self._model = self.model_info()
-        model = self._model
+        # The chosen model's latency and band size what a resume resends.
+        model = self._model_info_for(model_name)
         model_fps = model.model_fps or 60.0
         input_fps = fps if fps is not None else model_fps
         config = pb.StreamConfig(style_id=style_id, input_fps=input_fps,
@@ -1078,7 +1097,7 @@ class Client:
                                  joint_names=joint_names,
                                  skeleton_bvh=skeleton_bvh, rig=rig_message,
                                  quaternion_order=quaternion_order,
-                                 lower_body=lower_body)
+                                 lower_body=lower_body, model=model_name)
         if strength is not None:
             config.strength = strength
         by_f = list(model.latency_frames_by_lookahead)
