@@ -153,8 +153,8 @@ motion::Motion PingPong(const motion::Motion& m, int frames, int phase = 0) {
 // The random-weight model with the style code's neutral speeds (those of
 // the content clip), so that every stylizing benchmark runs the shipped
 // path: soft and hard swaps apply the code per frame.
-model::Model BenchModel() {
-  model::Model random = model::Model::RandomInit(1);
+model::Model BenchModel(model::Geometry geometry = model::Geometry::kCentered) {
+  model::Model random = model::Model::RandomInit(1, geometry);
   absl::StatusOr<motion::ModelClip> neutral = motion::EncodeClip(
       LoadAt60("content/dataset-1_bye_normal_001.bvh"), random.reference());
   if (!neutral.ok()) std::exit(1);
@@ -439,11 +439,11 @@ bool PushMessage(benchmark::State& state, stylize::StreamSession& session,
 // and every ready output frame popped (one, past the latency), as a server
 // reactor does per message. The session is created and filled beyond its
 // latency first; the content loops, so the stream never ends.
-void RunStreamSession(benchmark::State& state,
-                      std::shared_ptr<const stylize::Style> style, int f) {
+void RunStreamSession(
+    benchmark::State& state, std::shared_ptr<const stylize::Style> style, int f,
+    std::shared_ptr<const model::Model> model = SharedModel()) {
   const Workload& w = W();
   const int64_t style_tokens = style->num_tokens();
-  const std::shared_ptr<const model::Model> model = SharedModel();
   const stylize::StreamOptions options = SoftStreamAt60(f);
   absl::StatusOr<stylize::StreamSession> session =
       stylize::StreamSession::Create(model, std::move(style),
@@ -483,6 +483,34 @@ void BM_StreamSession(benchmark::State& state) {
 BENCHMARK(BM_StreamSession)
     ->ArgName("f")
     ->Arg(model::kOmega)
+    ->Arg(0)
+    ->ComputeStatistics("min", Min)
+    ->Unit(benchmark::kMicrosecond);
+
+// The real-time model's geometry (causal: 4 model frames of latency at
+// f = 0), the same parameters and work per frame.
+struct RealtimeWorkload {
+  std::shared_ptr<const model::Model> model =
+      std::make_shared<const model::Model>(
+          BenchModel(model::Geometry::kCausal));
+  std::shared_ptr<const stylize::Style> style;
+  RealtimeWorkload() {
+    absl::StatusOr<std::shared_ptr<const stylize::Style>> s =
+        stylize::BuildStyle(*model, W().style_clip);
+    if (!s.ok()) std::exit(1);
+    style = *std::move(s);
+  }
+};
+const RealtimeWorkload& Realtime() {
+  static const RealtimeWorkload* w = new RealtimeWorkload();
+  return *w;
+}
+void BM_StreamSessionRealtime(benchmark::State& state) {
+  RunStreamSession(state, Realtime().style, static_cast<int>(state.range(0)),
+                   Realtime().model);
+}
+BENCHMARK(BM_StreamSessionRealtime)
+    ->ArgName("f")
     ->Arg(0)
     ->ComputeStatistics("min", Min)
     ->Unit(benchmark::kMicrosecond);
