@@ -334,6 +334,10 @@ class LoadCall final
       if (latency_frames_ >= 0) return Violation("a second ready message");
       const v1::StreamReady& ready = response_.ready();
       latency_frames_ = ready.latency_frames();
+      // The output's joints: the clip's, and the legs the server adds to
+      // an upper-body rig (StreamReady.added_joint_names).
+      out_joints_ = ready.joint_names_size() > 0 ? ready.joint_names_size()
+                                                 : run_->clip.num_joints;
       bool first_ready = false;
       std::string model_mismatch;
       {
@@ -370,7 +374,7 @@ class LoadCall final
             absl::StrCat("empty output block at frame ", block.first_frame()));
       }
       if (absl::Status s =
-              wire::CheckPoseBlockSizes(block, run_->clip.num_joints, "frames");
+              wire::CheckPoseBlockSizes(block, out_joints_, "frames");
           !s.ok()) {
         return Violation(absl::StrCat("output block at frame ",
                                       block.first_frame(), ": ", s.message()));
@@ -506,6 +510,7 @@ class LoadCall final
   // by OnDone, which follows them.
   v1::StylizeResponse response_;
   int64_t latency_frames_ = -1;
+  int out_joints_ = 0;      // joints per output frame, from the ready message
   bool delivered_ = false;  // some new output frame came through this call
   bool protocol_error_ = false;
   std::string error_;

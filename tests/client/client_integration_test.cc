@@ -225,6 +225,19 @@ TEST_F(ClientIntegrationTest, StylizeALeglessRigAddsTheEstimatedLegs) {
   }
   EXPECT_GT(bend, 1e-5);
 
+  // The load client takes the longer output frames too.
+  r = Client({"load", "--clip", in, "--streams", "2", "--duration", "1",
+              "--json", Path("load.json")});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  {
+    std::ifstream report_file(Path("load.json"));
+    const nlohmann::json report = nlohmann::json::parse(report_file);
+    EXPECT_EQ(report.at("protocol_errors"), 0)
+        << report.at("first_protocol_error");
+    EXPECT_EQ(report.at("frames").at("received"),
+              report.at("frames").at("sent"));
+  }
+
   r = Client({"stylize", "--in", in, "--style-bvh", style, "--lower-body",
               "content", "-o", Path("own.bvh")});
   ASSERT_EQ(r.exit_code, 0) << Describe(r);
