@@ -29,6 +29,7 @@ gestyle-client takes them; detected by default).
 import argparse
 import os
 import sys
+import threading
 import time
 
 import gestyle
@@ -135,15 +136,26 @@ def main() -> int:
 
         sent_at = []
         ready = {}
+        named = threading.Event()
+
+        def on_ready(r):
+            ready.update(latency=r.latency_frames, names=list(r.joint_names),
+                         strength=r.strength, fps=r.input_fps, message=r)
+            named.set()
 
         def live_poses():
+            # Each pose carries the translation of the joint the server
+            # names as the rig's hips (StreamReady.hips_joint): right for
+            # any rig, where a guess by name is not (VRoid's J_Bip_C_Hips).
+            named.wait()
+            hips = ready["message"].hips_joint or None
             start = time.monotonic()
             for f in range(len(content.frames)):
                 if args.realtime:
                     delay = start + f / content.fps - time.monotonic()
                     if delay > 0:
                         time.sleep(delay)
-                pose = content.pose(f)
+                pose = content.pose(f, hips=hips)
                 sent_at.append(time.monotonic())
                 yield pose
 
@@ -153,17 +165,17 @@ def main() -> int:
                 live_poses(), style_id, skeleton=content, method=args.method,
                 lookahead=args.lookahead, strength=args.strength,
                 rig=args.rig, units=args.units, up=args.up,
-                on_ready=lambda r: ready.update(latency=r.latency_frames,
-                                                names=list(r.joint_names),
-                                                strength=r.strength,
-                                                fps=r.input_fps),
+                on_ready=on_ready,
                 on_resume=resumes.append):
             now = time.monotonic()
             trigger = min(out.index + ready["latency"], len(sent_at) - 1)
             latencies.append((now - sent_at[trigger]) * 1e3)
             poses.append(out)
 
-    if ready.get("names") != [j.name for j in content.joints]:
+    # The clip's joints, then any the server added (the estimated legs of a
+    # rig without legs: StreamReady.added_joint_names).
+    names = [j.name for j in content.joints]
+    if ready.get("names", [])[:len(names)] != names:
         print("example_stream: the server's joint order differs from the clip's",
               file=sys.stderr)
         return 1
@@ -172,7 +184,7 @@ def main() -> int:
               f"{len(content.frames)} sent", file=sys.stderr)
         return 1
     with open(args.out, "w") as f:
-        f.write(content.with_poses(poses).text())
+        f.write(content.stylized(poses, ready["message"]).text())
     for r in resumes:
         print(f"resumed: {r.from_server} broke ({r.code}) before output frame "
               f"{r.next_output}; {r.to_server} resent from input frame "
