@@ -77,7 +77,7 @@ if(GESTYLE_PYTHON)
     COMMENT "Generating Python stubs from gestyle/v1/gestyle.proto")
   set(py_copies)
   foreach(f example_stream.py gestyle/__init__.py gestyle/bvh.py
-            gestyle/client.py gestyle/_proto/__init__.py)
+            gestyle/client.py gestyle/playout.py gestyle/_proto/__init__.py)
     add_custom_command(
       OUTPUT ${py_out}/${f}
       COMMAND ${CMAKE_COMMAND} -E copy ${py_src}/${f} ${py_out}/${f}

@@ -9,7 +9,9 @@ gestyle.client); gestyle.bvh reads and writes BVH clips with the frame-rate
 snapping of the C++ reader (gestyle.snap_fps). Clips and streams may be on
 any humanoid rig the server has a profile for (gestyle.RIG_PROFILES, or a
 custom profile's JSON): see Client.stylize's rig, units, up and
-quaternion_order.
+quaternion_order. gestyle.Playout (gestyle.playout) yields a stream's
+poses on their time codes at a steady rate, for a live avatar
+(Client.stylize(..., playout=True)).
 """
 
 from . import bvh
@@ -19,13 +21,15 @@ from .client import (DEFAULT_RESUME_WINDOW, DEFAULT_SERVER, FLUSH, METHODS,
                      GestyleError, Pose, Resumed, check_strength, lower_body_value,
                      method_value, quaternion_order_value, rig_options,
                      style_dir_clips)
+from .playout import PLAYOUT_MARGIN, Playout, burst_frames, playout_delay
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Client", "DEFAULT_RESUME_WINDOW", "DEFAULT_SERVER", "FLUSH", "Frame",
-    "GestyleError", "METHODS", "Pose", "QUATERNION_ORDERS", "RIG_PROFILES",
-    "Resumed", "TLS", "bvh", "check_strength", "lower_body_value",
-    "method_value",
-    "quaternion_order_value", "rig_options", "snap_fps", "style_dir_clips",
+    "GestyleError", "METHODS", "PLAYOUT_MARGIN", "Playout", "Pose",
+    "QUATERNION_ORDERS", "RIG_PROFILES", "Resumed", "TLS", "burst_frames",
+    "bvh", "check_strength", "lower_body_value", "method_value",
+    "playout_delay", "quaternion_order_value", "rig_options", "snap_fps",
+    "style_dir_clips",
 ]

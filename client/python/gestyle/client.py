@@ -981,7 +981,8 @@ class Client:
                 on_resume: Optional[Callable[[Resumed], None]] = None,
                 rig=None, units: Optional[str] = None,
                 up: Optional[str] = None, quaternion_order="wxyz",
-                lower_body="estimated", model: str = "") -> Iterator[Pose]:
+                lower_body="estimated", model: str = "",
+                playout: bool = False) -> Iterator[Pose]:
         """Streams poses through the server (Stylize) and yields the
         stylized poses in order as they arrive, each a Pose(index,
         rotations (J, 4) float32, hips_translation (3,) float32, time_code
@@ -1031,13 +1032,24 @@ class Client:
         own legs, or a walk); "estimated" (default) the model's legs, with
         the feet held on the floor. `model`: which served model stylizes
         the stream ("" the default, "realtime" the low-latency one, or a
-        model id; see model_info).
+        model id; see model_info). `playout=True` yields each pose at its
+        time code, latency_seconds + 10 ms after its input was taken, one
+        per frame period whatever the server's bursts: a gestyle.Playout
+        (its `underruns` counts poses that came late; see
+        gestyle.playout for the delay and for a wrapper with other settings).
 
         Raises GestyleError when the call fails for good, ValueError for a
         malformed frame or bad arguments, RuntimeError when the server
         breaks the order."""
         if not 1 <= chunk <= MAX_FRAMES_PER_BLOCK:
             raise ValueError(f"chunk {chunk} is outside 1..{MAX_FRAMES_PER_BLOCK}")
+        player = None
+        if playout:
+            # gestyle.playout imports this module, so not at its top. The
+            # player needs the ready message's rates before the first pose.
+            from .playout import Playout
+            player = Playout(on_ready=on_ready)
+            on_ready = player.on_ready
         clip_poses = None
         if isinstance(frames, bvh.Clip):
             if skeleton is None:
@@ -1051,6 +1063,8 @@ class Client:
                 clip_poses.ready(ready)
                 if user_on_ready is not None:
                     user_on_ready(ready)
+        if player is not None:
+            frames = player.stamp(frames)
         skeleton = _skeleton_clip(skeleton)
         if fps is None and skeleton is not None:
             fps = skeleton.fps
@@ -1071,7 +1085,7 @@ class Client:
                                       on_resume, rig_message, order, lower,
                                       model)
         if clip_poses is None:
-            return stream
+            return stream if player is None else player.play(stream)
 
         def released():
             # The poses wait for the ready message; a stream that ends
@@ -1080,7 +1094,7 @@ class Client:
                 yield from stream
             finally:
                 clip_poses.cancel()
-        return released()
+        return released() if player is None else player.play(released())
 
     def _stylize_stream(self, frames, style_id, fps, skeleton_bvh, joint_names,
                         method, lookahead, strength, chunk, on_ready,
