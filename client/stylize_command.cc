@@ -520,6 +520,17 @@ class ResumableStream {
           " asked for (a server that predates the option?)"));
     }
     if (!collector_) {
+      // Both sides bind the rig with the same code; a server of another
+      // version may not, and the output's Hips would then be another
+      // joint's.
+      if (const std::string& local =
+              content_.skeleton.joint(plan_.layout.hips).name;
+          !ready.hips_joint().empty() && ready.hips_joint() != local) {
+        return absl::FailedPreconditionError(absl::StrCat(
+            "the server on ", endpoints_.address(endpoint), " takes '",
+            ready.hips_joint(), "' as the rig's hips, this client '", local,
+            "': name the rig with --rig (a profile both read alike)"));
+      }
       result_.ready = ready;
       if (!ready.output_skeleton_bvh().empty()) {
         // An upper-body rig gets the estimated legs added: the result is
