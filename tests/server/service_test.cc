@@ -1477,6 +1477,31 @@ TEST_F(LimitsTest, IdleStreamIsEnded) {
 namespace gestyle::server {
 namespace {
 
+// Echo mode holds the frames of a batch not yet due; an idle end sends them
+// too, and says so, as a real stream does.
+TEST_F(LimitsTest, AnIdleEchoStreamSendsItsHeldFrames) {
+  ServiceOptions options;
+  options.echo = true;
+  options.idle_timeout = absl::Milliseconds(300);
+  StartServer(options);
+  const std::string text = ReadText(gestyle::testing::BundledClip(kContent));
+  motion::Motion clip = *motion::ParseBvh(text, "c");
+  v1::StreamConfig config;
+  config.set_style_id("any");
+  config.set_input_fps(clip.fps);
+  config.set_skeleton_bvh(SkeletonOnly(text));
+  StreamClient client(stub_.get());
+  v1::StreamReady ready;
+  ASSERT_TRUE(client.Configure(config, &ready));
+  ASSERT_TRUE(client.Send(MakeBlock(clip, 0, 5)));  // under a batch of 8
+  EXPECT_TRUE(client.WaitFor(4, std::chrono::seconds(5)));
+  const grpc::Status s = client.Close();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+  EXPECT_THAT(s.error_message(),
+              HasSubstr("the 5 held frames were sent first"));
+  EXPECT_EQ(client.indices().size(), 5u);
+}
+
 // Echo mode: every pose back unchanged, in the messages a real stream at the
 // model rate writes: a batch of one token stride (8 frames) as its last
 // frame arrives, the rest at the end, with the batch's wait as the stated
