@@ -317,11 +317,61 @@ TEST_P(UpperBodyFamilyTest, TheLeglessRigMapsAndStylizes) {
     EXPECT_EQ(s.joint(info->binding.joint[k]).name, want[k])
         << motion::ModelJointNames()[k] << " (" << info->binding.profile << ")";
   }
-  absl::StatusOr<motion::Motion> got = StylizeOffline(
-      *ShippedModel(), *HappyStyle(), legless.motion, StylizeOptions());
+  StylizeOptions options;
+  options.lookahead_tokens = 2;
+  absl::StatusOr<motion::Motion> got =
+      StylizeOffline(*ShippedModel(), *HappyStyle(), legless.motion, options);
   ASSERT_TRUE(got.ok()) << got.status();
-  EXPECT_GE(got->num_joints(), s.num_joints() + 6);  // toes where named
-  EXPECT_TRUE(got->skeleton.Validate().ok());
+  const motion::Skeleton& out = got->skeleton;
+  EXPECT_GE(out.num_joints(), s.num_joints() + 6);  // toes where named
+  EXPECT_TRUE(out.Validate().ok());
+
+  // The added legs stand in the rig's units and axes: in the rest pose the
+  // left foot hangs below the hips, about as far as the family's own.
+  const testing::RigVariant whole =
+      testing::MakeFamilyRig(Clip("bye_normal_001"), GetParam());
+  absl::StatusOr<motion::RigInfo> whole_info =
+      motion::DescribeRig(whole.motion.skeleton, {});
+  ASSERT_TRUE(whole_info.ok()) << whole_info.status();
+  const std::vector<Eigen::Vector3d> whole_rest =
+      motion::RestPositions(whole.motion.skeleton);
+  const std::vector<Eigen::Vector3d> rest = motion::RestPositions(out);
+  const int added_foot = motion::kFootL;
+  const int out_hips =
+      *out.Find(s.joint(info->binding.joint[motion::kHips]).name);
+  // The added left foot: the third added joint (UpperLeg_L, LowerLeg_L,
+  // Foot_L come first), found through the stream's layout below.
+  absl::StatusOr<StreamSession> session =
+      StreamSession::Create(ShippedModel(), HappyStyle(), s, [&] {
+        StreamOptions o;
+        o.lookahead_tokens = 2;
+        o.input_fps = legless.motion.fps;
+        return o;
+      }());
+  ASSERT_TRUE(session.ok()) << session.status();
+  ASSERT_GE(session->added_joints().size(), 6u);
+  const int foot = session->added_joints()[2];
+  const Eigen::Vector3d up =
+      GetParam().z_up ? Eigen::Vector3d::UnitZ() : Eigen::Vector3d::UnitY();
+  const double family_leg =
+      (whole_rest[whole_info->binding.joint[added_foot]] -
+       whole_rest[whole_info->binding.joint[motion::kHips]])
+          .norm();
+  const Eigen::Vector3d leg = rest[foot] - rest[out_hips];
+  EXPECT_NEAR(leg.norm(), family_leg, 0.2 * family_leg);
+  EXPECT_LT(leg.dot(up), -0.7 * family_leg);
+
+  // Streaming equals offline on this layout too.
+  const motion::Motion streamed = Streamed(legless.motion, [&] {
+    StreamOptions o;
+    o.lookahead_tokens = 2;
+    o.input_fps = legless.motion.fps;
+    return o;
+  }());
+  ASSERT_TRUE(streamed.skeleton.SameStructure(out, 0.0));
+  const Difference d = Compare(streamed, *got, out_hips);
+  EXPECT_LT(d.angle, 1e-3);
+  EXPECT_LT(d.hips, 1e-3 * (GetParam().metres ? 0.01 : 1.0));
 }
 
 INSTANTIATE_TEST_SUITE_P(
