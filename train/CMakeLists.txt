@@ -4,10 +4,12 @@
 add_library(gestyle_train_lib STATIC
   data.cc
   export.cc
+  loop.cc
   losses.cc
   mirror.cc
   modules.cc
   options.cc
+  recipes.cc
   trainer.cc
 )
 target_include_directories(gestyle_train_lib PUBLIC ${CMAKE_SOURCE_DIR})
