@@ -90,4 +90,19 @@ if(TARGET gestyle_python_client)
             --unit-only --source-dir ${CMAKE_SOURCE_DIR})
   set_tests_properties(gestyle_python_unit_test PROPERTIES
     LABELS "client;python" TIMEOUT 60)
+  # The playout buffer (gestyle.Playout): on a fake clock, and against a
+  # live gestyle-server that every pose comes through once and in order.
+  add_test(NAME gestyle_python_playout_test
+    COMMAND ${CMAKE_COMMAND} -E env PYTHONPATH=${GESTYLE_PYTHON_CLIENT_DIR}
+            ${GESTYLE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/playout_test.py)
+  set_tests_properties(gestyle_python_playout_test PROPERTIES
+    LABELS "client;python" TIMEOUT 60)
+  if(TARGET gestyle-server)
+    add_test(NAME gestyle_python_playout_live_test
+      COMMAND ${CMAKE_COMMAND} -E env PYTHONPATH=${GESTYLE_PYTHON_CLIENT_DIR}
+              ${GESTYLE_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/playout_test.py
+              --server-bin $<TARGET_FILE:gestyle-server> LiveServerTest)
+    set_tests_properties(gestyle_python_playout_live_test PROPERTIES
+      LABELS "integration;python" TIMEOUT 120)
+  endif()
 endif()
