@@ -49,11 +49,12 @@ iterator waits for it, so the avatar holds the last pose it was given
 (Playout yields nothing in between: it never invents or repeats a pose);
 `underruns` counts these events, `late_seconds` sums how late they were,
 and on_underrun(pose, late_seconds) is called. The schedule then starts
-again from that pose as from a first pose (output anchor: shown
-playout_delay after it arrived), so the poses after it are steady again;
-an utterance after a pause (gestyle.FLUSH) starts so, at the delay of the
-stream's start. A consumer that is itself late (it asks for a pose after
-the pose was due) gets the due poses at once and the schedule stays.
+again from that pose as from a first pose, so the poses after it are
+steady again: on its input when it is the first of an utterance (after a
+gestyle.FLUSH and a pause, with stamped input: latency_seconds + margin
+after its input again), else on its arrival (playout_delay after it). A
+consumer that is itself late (it asks for a pose after the pose was due)
+gets the due poses at once and the schedule stays.
 
 Time is time.monotonic (never the wall clock, which may step);
 `clock` and `sleep` replace it in tests.
