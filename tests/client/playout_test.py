@@ -239,6 +239,23 @@ class SteadyTest(unittest.TestCase):
         self.assertAlmostEqual(shown[9][1], times[0] + player.delay + 9 / 30.0,
                                places=9)
 
+    def test_a_first_pose_a_little_late_for_the_input_anchor_keeps_it(self):
+        fps, latency = 30.0, 2
+        clock = FakeClock()
+        player = gestyle.Playout(ready=ready(latency, fps),
+                                 clock=clock.monotonic, sleep=clock.sleep)
+        t0 = clock.now
+        list(player.stamp([0]))
+        anchor = t0 + latency / fps + MARGIN
+        times = [anchor + 0.2 / fps] + [t0 + (n + latency) / fps
+                                        for n in range(1, 10)]
+        player.play(arriving(clock, times, fps))
+        shown = [(p.index, clock.now) for p in player]
+        self.assertEqual(player.underruns, 0)
+        self.assertAlmostEqual(shown[0][1], times[0], places=9)
+        for i, t in shown[1:]:
+            self.assertAlmostEqual(t, anchor + i / fps, places=9)
+
     def test_nan_time_codes_play_on_the_index(self):
         clock = FakeClock()
         source = (pose(n, 30.0, float("nan")) for n in range(5))

@@ -207,7 +207,7 @@ class Playout:
         if self._anchor is None:
             self._anchor = self._anchor_at(pose.index, t, arrived)
         due = self._anchor + t
-        if arrived - max(asked, due) > 0.25 / self._ready.input_fps:
+        if arrived - max(asked, due) > self._tolerance():
             # The source kept the pose past its time: start again from it.
             late = arrived - due
             self.underruns += 1
@@ -231,9 +231,14 @@ class Playout:
         if taken is not None:
             latency = self._ready.latency_frames / self._ready.input_fps
             anchor = taken + latency + self._margin - t
-            if anchor + t >= arrived:
+            if anchor + t + self._tolerance() >= arrived:
                 return anchor
         return arrived + self.delay - t
+
+    def _tolerance(self) -> float:
+        """How late a pose may come and still count as on time: a quarter
+        of a frame period, too little to see."""
+        return 0.25 / self._ready.input_fps
 
     def close(self) -> None:
         """Stops the poses' source (ends a Client.stylize stream)."""
