@@ -268,6 +268,52 @@ TEST(UpperBodyRigTest, EstimatedLegsComeBackUnderTheHipsWithTheProfilesNames) {
   EXPECT_LT(worst_foot, 8.0);
 }
 
+// The dataset's own rig without its legs is retargeted with no alignment
+// (its rest pose is the model's): the body above the hips comes back as the
+// whole rig's does, exactly with lower_body content, and the added legs
+// carry the model's names.
+TEST(UpperBodyRigTest, TheModelsOwnRigWithoutLegsGivesTheWholeRigsUpperBody) {
+  const motion::Motion whole = Clip("bye_normal_001");
+  const motion::Motion legless =
+      testing::WithoutSubtrees(whole, {"UpperLeg_L", "UpperLeg_R"});
+  absl::StatusOr<motion::RigInfo> info =
+      motion::DescribeRig(legless.skeleton, {});
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_FALSE(info->is_model_rig);
+  EXPECT_TRUE(info->model_rest_pose);
+  for (const LowerBody lower : {LowerBody::kContent, LowerBody::kEstimated}) {
+    SCOPED_TRACE(lower == LowerBody::kContent ? "content" : "estimated");
+    StylizeOptions options;
+    options.lower_body = lower;
+    absl::StatusOr<motion::Motion> want =
+        StylizeOffline(*ShippedModel(), *HappyStyle(), whole, options);
+    absl::StatusOr<motion::Motion> got =
+        StylizeOffline(*ShippedModel(), *HappyStyle(), legless, options);
+    ASSERT_TRUE(want.ok() && got.ok());
+    double worst = 0;
+    for (int j = 0; j < legless.num_joints(); ++j) {
+      const std::string& name = legless.skeleton.joint(j).name;
+      if (name == "joint_Root" || name == "Hips") continue;
+      const int w = *whole.skeleton.Find(name);
+      const int g = *got->skeleton.Find(name);
+      for (int f = 0; f < legless.num_frames; ++f) {
+        worst = std::max(worst, motion::GeodesicAngle(got->rotation(f, g),
+                                                      want->rotation(f, w)));
+      }
+    }
+    EXPECT_LT(worst, 1e-6);
+    if (lower == LowerBody::kEstimated) {
+      EXPECT_EQ(got->num_joints(), whole.num_joints());
+      for (const char* leg : {"UpperLeg_L", "LowerLeg_L", "Foot_L", "Toes_L",
+                              "UpperLeg_R", "LowerLeg_R", "Foot_R", "Toes_R"}) {
+        EXPECT_TRUE(got->skeleton.Find(leg).has_value()) << leg;
+      }
+    } else {
+      EXPECT_EQ(got->num_joints(), legless.num_joints());
+    }
+  }
+}
+
 TEST(UpperBodyRigTest, ContentLowerBodyReturnsTheRigLegless) {
   const testing::RigVariant legless = testing::MakeFamilyRig(
       Clip("bye_normal_001"),
