@@ -76,7 +76,7 @@ if(GESTYLE_PYTHON)
     DEPENDS ${py_proto} ${py_src}/gestyle_stubs.py
     COMMENT "Generating Python stubs from gestyle/v1/gestyle.proto")
   set(py_copies)
-  foreach(f example_stream.py gestyle/__init__.py gestyle/bvh.py
+  foreach(f example_stream.py example_playout.py gestyle/__init__.py gestyle/bvh.py
             gestyle/client.py gestyle/playout.py gestyle/_proto/__init__.py)
     add_custom_command(
       OUTPUT ${py_out}/${f}

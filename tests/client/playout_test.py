@@ -526,6 +526,20 @@ class LiveServerTest(unittest.TestCase):
                                        gestyle.playout_delay(readies[0]))
                 self.assertGreaterEqual(player.underruns, 0)
 
+    def test_example_playout_runs_and_reports(self):
+        example = os.path.join(os.path.dirname(gestyle.__file__), os.pardir,
+                               "example_playout.py")
+        result = subprocess.run(
+            [sys.executable, example, "--server", self.server.address,
+             "--in", os.path.join(self.bundled, "content",
+                                  "dataset-1_bye_normal_001.bvh"),
+             "--style", self.style, "--model", "realtime"],
+            capture_output=True, text=True, timeout=60)
+        self.assertEqual(result.returncode, 0, result.stderr)
+        self.assertIn("latency 2 frames", result.stdout)
+        self.assertIn("playout (input anchor): delay 76.7 ms", result.stdout)
+        self.assertRegex(result.stdout, r"\d+ underruns")
+
     def test_the_wrapper_over_a_stream_with_a_flush(self):
         poses = list(self.clip.poses())
         frames = poses[:40] + [gestyle.FLUSH] + poses[40:]

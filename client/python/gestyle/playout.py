@@ -111,8 +111,8 @@ class Playout:
 
     `delay` replaces the computed delay (seconds after the first pose's
     arrival); `on_ready` is also called with the ready message.
-    Attributes: `underruns`, `late_seconds`, `delay` (once ready is
-    known)."""
+    Attributes: `underruns`, `late_seconds`, `delay` and `ready` (once
+    the ready message is known)."""
 
     def __init__(self, poses: Optional[Iterable[Pose]] = None, ready=None, *,
                  margin: float = PLAYOUT_MARGIN, delay: Optional[float] = None,
@@ -153,6 +153,11 @@ class Playout:
         self._ready = ready
         if self._then_on_ready is not None:
             self._then_on_ready(ready)
+
+    @property
+    def ready(self):
+        """The stream's StreamReady, once known (None before)."""
+        return self._ready
 
     def play(self, poses: Iterable[Pose]) -> "Playout":
         """Sets the poses to play (when not given to the constructor)."""
