@@ -15,7 +15,6 @@ CMake-built one in ctest).
 
 import argparse
 import inspect
-import math
 import os
 import random
 import re
@@ -156,6 +155,8 @@ class DelayTest(unittest.TestCase):
                     gestyle.Playout(ready=r)
         with self.assertRaisesRegex(ValueError, "margin"):
             gestyle.Playout(margin=-0.01)
+        with self.assertRaisesRegex(ValueError, "margin"):
+            gestyle.Playout(margin="10 ms")
         with self.assertRaisesRegex(ValueError, "delay"):
             gestyle.Playout(delay=float("inf"))
 

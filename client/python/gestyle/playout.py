@@ -93,9 +93,14 @@ def _check_rate(value: float, name: str) -> None:
                          f"finite rate > 0")
 
 
-def _check_margin(margin: float) -> None:
-    if not (math.isfinite(margin) and margin >= 0):
-        raise ValueError(f"playout: margin {margin!r} must be >= 0 seconds")
+def _check_seconds(value, name: str) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and
+            value >= 0):
+        raise ValueError(f"playout: {name} {value!r} must be >= 0 seconds")
+
+
+def _check_margin(margin) -> None:
+    _check_seconds(margin, "margin")
 
 
 class Playout:
@@ -121,8 +126,8 @@ class Playout:
                  clock: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], None] = time.sleep):
         _check_margin(margin)
-        if delay is not None and not (math.isfinite(delay) and delay >= 0):
-            raise ValueError(f"playout: delay {delay!r} must be >= 0 seconds")
+        if delay is not None:
+            _check_seconds(delay, "delay")
         self._poses = poses
         self._iterator: Optional[Iterator[Pose]] = None
         self._margin = margin
