@@ -158,6 +158,13 @@ std::string CheckpointPath(const CommonOptions& c) {
   return c.checkpoint_path.empty() ? c.out + ".ckpt" : c.checkpoint_path;
 }
 
+int64_t TotalSteps(const CommonOptions& c, double steps_per_epoch) {
+  return c.steps > 0    ? c.steps
+         : c.epochs > 0 ? std::max<int64_t>(1, static_cast<int64_t>(std::ceil(
+                                                   c.epochs * steps_per_epoch)))
+                        : kDefaultSteps;
+}
+
 absl::Status CheckOutputDirectories(const CommonOptions& c) {
   for (const std::string& path : {c.out, CheckpointPath(c), c.log_path}) {
     if (path.empty()) continue;
@@ -171,6 +178,138 @@ absl::Status CheckOutputDirectories(const CommonOptions& c) {
   return absl::OkStatus();
 }
 
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point from, Clock::time_point to) {
+  return std::chrono::duration<double>(to - from).count();
+}
+
+// --resume: the state, network, optimiser and sampler of `checkpoint`.
+absl::Status Resume(const CommonOptions& c, const LoopSpec& spec,
+                    const std::string& checkpoint, GestyleNet& net,
+                    torch::optim::Adam& optimizer, Rng& rng, LoopState* state) {
+  if (absl::Status s = LoadCheckpoint(checkpoint, spec, state, net, optimizer);
+      !s.ok()) {
+    return s;
+  }
+  rng.set_state(state->rng);
+  if (!c.quiet) {
+    std::cout << "[" << spec.stage << "] resumed from " << checkpoint
+              << " at step " << state->step
+              << (state->step >= spec.total_steps
+                      ? absl::StrCat(", at or past --steps ", spec.total_steps,
+                                     ": nothing to train")
+                      : std::string())
+              << std::endl;
+  }
+  return absl::OkStatus();
+}
+
+// What a run reports as it goes: every step on stderr (a terminal, or
+// --progress), beside the lines on stdout and the records of the JSON-lines
+// log every --log-every steps (and at the first, the last and an
+// interrupted step), each with the mean losses since the report before.
+// Rates and the ETA count from this run's start, `t0`.
+class LoopReports {
+ public:
+  LoopReports(const CommonOptions& c, const LoopSpec& spec,
+              const LoopState& state, std::ofstream log, Clock::time_point t0)
+      : c_(c),
+        spec_(spec),
+        log_(std::move(log)),
+        bar_({.label = absl::StrCat("train ", spec.stage),
+              .total = static_cast<double>(spec.total_steps),
+              .start = static_cast<double>(state.step),
+              .unit = "steps",
+              .show = c.quiet      ? progress::Show::kNever
+                      : c.progress ? progress::Show::kAlways
+                                   : progress::Show::kAuto}),
+        t0_(t0),
+        last_report_(t0),
+        start_step_(state.step),
+        last_report_step_(state.step) {}
+
+  // After step state.step, done at `now`.
+  void AfterStep(const LoopState& state, Clock::time_point now,
+                 bool interrupted) {
+    if (state.step % c_.log_every == 0 || state.step == spec_.total_steps ||
+        state.step == start_step_ + 1 || interrupted) {
+      Report(state, now);
+    }
+    if (bar_.enabled()) {
+      const double run_seconds = Seconds(t0_, now);
+      bar_.Update(static_cast<double>(state.step),
+                  absl::StrFormat(
+                      "epoch %.1f | this step: %s | %.1f steps/s",
+                      state.step / spec_.steps_per_epoch,
+                      LossText(spec_.loss_names, state.history.back()),
+                      run_seconds > 0 ? (state.step - start_step_) / run_seconds
+                                      : 0.0));
+    }
+  }
+
+  void Clear() { bar_.Clear(); }
+  void Finish(const LoopState& state) {
+    bar_.Finish(static_cast<double>(state.step));
+  }
+
+ private:
+  // The line and the log record of the steps since the last report.
+  void Report(const LoopState& state, Clock::time_point now) {
+    const size_t width = spec_.loss_names.size();
+    const std::vector<double> mean =
+        MeanRows(state.history, static_cast<size_t>(last_report_step_),
+                 state.history.size(), width);
+    const double interval = Seconds(last_report_, now);
+    const double rate =
+        interval > 0 ? (state.step - last_report_step_) / interval : 0.0;
+    const double overall =
+        (state.step - start_step_) / std::max(1e-9, Seconds(t0_, now));
+    const double epoch = state.step / spec_.steps_per_epoch;
+    if (!c_.quiet) {
+      bar_.Clear();
+      std::cout << absl::StrFormat(
+                       "[%s] step %d/%d epoch %.1f | %s | %.1f steps/s | "
+                       "ETA %s",
+                       spec_.stage, state.step, spec_.total_steps, epoch,
+                       LossText(spec_.loss_names, mean), rate,
+                       FormatDuration((spec_.total_steps - state.step) /
+                                      overall))
+                << std::endl;
+    }
+    if (log_.is_open()) {
+      std::string line =
+          absl::StrFormat("{\"stage\":\"%s\",\"step\":%d,\"epoch\":%.4f",
+                          spec_.stage, state.step, epoch);
+      for (size_t k = 0; k < width; ++k) {
+        absl::StrAppendFormat(&line, ",\"%s\":%.8g", spec_.loss_names[k],
+                              mean[k]);
+      }
+      absl::StrAppendFormat(&line,
+                            ",\"steps\":%d,\"steps_per_s\":%.3f,"
+                            "\"elapsed_s\":%.3f}",
+                            state.step - last_report_step_, rate,
+                            state.elapsed);
+      log_ << line << "\n" << std::flush;
+    }
+    last_report_ = now;
+    last_report_step_ = state.step;
+  }
+
+  const CommonOptions& c_;
+  const LoopSpec& spec_;
+  std::ofstream log_;
+  progress::ProgressBar bar_;
+  const Clock::time_point t0_;
+  Clock::time_point last_report_;
+  const int64_t start_step_;
+  int64_t last_report_step_;
+};
+
+}  // namespace
+
 absl::Status RunLoop(const CommonOptions& c, const LoopSpec& spec,
                      GestyleNet& net, torch::optim::Adam& optimizer, Rng& rng,
                      const std::function<std::vector<double>()>& step,
@@ -178,19 +317,9 @@ absl::Status RunLoop(const CommonOptions& c, const LoopSpec& spec,
   const std::string checkpoint = CheckpointPath(c);
   if (c.resume) {
     if (absl::Status s =
-            LoadCheckpoint(checkpoint, spec, state, net, optimizer);
+            Resume(c, spec, checkpoint, net, optimizer, rng, state);
         !s.ok()) {
       return s;
-    }
-    rng.set_state(state->rng);
-    if (!c.quiet) {
-      std::cout << "[" << spec.stage << "] resumed from " << checkpoint
-                << " at step " << state->step
-                << (state->step >= spec.total_steps
-                        ? absl::StrCat(", at or past --steps ",
-                                       spec.total_steps, ": nothing to train")
-                        : std::string())
-                << std::endl;
     }
   }
   std::ofstream log;
@@ -206,21 +335,9 @@ absl::Status RunLoop(const CommonOptions& c, const LoopSpec& spec,
     return SaveCheckpoint(checkpoint, spec, *state, net, optimizer);
   };
 
-  const size_t width = spec.loss_names.size();
-  const int64_t start_step = state->step;
   const double start_elapsed = state->elapsed;
-  // Every step on stderr (a terminal, or --progress), beside the stdout
-  // lines every --log-every steps; the ETA counts from this run's start.
-  progress::ProgressBar bar({.label = absl::StrCat("train ", spec.stage),
-                             .total = static_cast<double>(spec.total_steps),
-                             .start = static_cast<double>(start_step),
-                             .unit = "steps",
-                             .show = c.quiet      ? progress::Show::kNever
-                                     : c.progress ? progress::Show::kAlways
-                                                  : progress::Show::kAuto});
-  const auto t0 = std::chrono::steady_clock::now();
-  auto last_report = t0;
-  int64_t last_report_step = start_step;
+  const auto t0 = Clock::now();
+  LoopReports reports(c, spec, *state, std::move(log), t0);
   while (state->step < spec.total_steps) {
     std::vector<double> losses = step();
     for (double x : losses) {
@@ -232,66 +349,13 @@ absl::Status RunLoop(const CommonOptions& c, const LoopSpec& spec,
     }
     state->history.push_back(std::move(losses));
     ++state->step;
-    const auto now = std::chrono::steady_clock::now();
-    state->elapsed =
-        start_elapsed + std::chrono::duration<double>(now - t0).count();
+    const auto now = Clock::now();
+    state->elapsed = start_elapsed + Seconds(t0, now);
 
     const bool interrupted = g_interrupt.load();
-    if (state->step % c.log_every == 0 || state->step == spec.total_steps ||
-        state->step == start_step + 1 || interrupted) {
-      const std::vector<double> mean =
-          MeanRows(state->history, static_cast<size_t>(last_report_step),
-                   state->history.size(), width);
-      const double interval =
-          std::chrono::duration<double>(now - last_report).count();
-      const double rate =
-          interval > 0 ? (state->step - last_report_step) / interval : 0.0;
-      const double overall =
-          (state->step - start_step) /
-          std::max(1e-9, std::chrono::duration<double>(now - t0).count());
-      const double epoch = state->step / spec.steps_per_epoch;
-      if (!c.quiet) {
-        bar.Clear();
-        std::cout << absl::StrFormat(
-                         "[%s] step %d/%d epoch %.1f | %s | %.1f steps/s | "
-                         "ETA %s",
-                         spec.stage, state->step, spec.total_steps, epoch,
-                         LossText(spec.loss_names, mean), rate,
-                         FormatDuration((spec.total_steps - state->step) /
-                                        overall))
-                  << std::endl;
-      }
-      if (log.is_open()) {
-        std::string line =
-            absl::StrFormat("{\"stage\":\"%s\",\"step\":%d,\"epoch\":%.4f",
-                            spec.stage, state->step, epoch);
-        for (size_t k = 0; k < width; ++k) {
-          absl::StrAppendFormat(&line, ",\"%s\":%.8g", spec.loss_names[k],
-                                mean[k]);
-        }
-        absl::StrAppendFormat(&line,
-                              ",\"steps\":%d,\"steps_per_s\":%.3f,"
-                              "\"elapsed_s\":%.3f}",
-                              state->step - last_report_step, rate,
-                              state->elapsed);
-        log << line << "\n" << std::flush;
-      }
-      last_report = now;
-      last_report_step = state->step;
-    }
-    if (bar.enabled()) {
-      const double run_seconds =
-          std::chrono::duration<double>(now - t0).count();
-      bar.Update(static_cast<double>(state->step),
-                 absl::StrFormat(
-                     "epoch %.1f | this step: %s | %.1f steps/s",
-                     state->step / spec.steps_per_epoch,
-                     LossText(spec.loss_names, state->history.back()),
-                     run_seconds > 0 ? (state->step - start_step) / run_seconds
-                                     : 0.0));
-    }
+    reports.AfterStep(*state, now, interrupted);
     if (interrupted) {
-      bar.Clear();
+      reports.Clear();
       if (absl::Status s = save(); !s.ok()) return s;
       if (!c.quiet) {
         std::cout << "[" << spec.stage << "] interrupted at step "
@@ -307,7 +371,7 @@ absl::Status RunLoop(const CommonOptions& c, const LoopSpec& spec,
       if (absl::Status s = save(); !s.ok()) return s;
     }
   }
-  bar.Finish(static_cast<double>(state->step));
+  reports.Finish(*state);
   return save();
 }
 

@@ -42,6 +42,10 @@ struct LoopSpec {
 // --checkpoint, or OUT.ckpt.
 std::string CheckpointPath(const CommonOptions& c);
 
+// The run's length: --steps, else --epochs passes of `steps_per_epoch` steps
+// (at least 1), else kDefaultSteps.
+int64_t TotalSteps(const CommonOptions& c, double steps_per_epoch);
+
 // Refuses before any work is done when an output cannot be written where
 // asked (a training run should not fail at its end).
 absl::Status CheckOutputDirectories(const CommonOptions& c);

@@ -7,6 +7,7 @@
 #include <exception>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <optional>
 #include <utility>
 #include <vector>
@@ -85,6 +86,82 @@ void PrintDataSummary(const CommonOptions& c, const std::string& stage,
 
 // ---------------------------------------------------------- Auto-encoder
 
+// What the auto-encoder run trains on: every clip, and with --mirror its
+// mirror image, in the representation against the clips' mean reference
+// pose. InvalidArgument naming the clip whose skeleton differs from the
+// first's or that cannot be encoded.
+struct AutoencoderData {
+  motion::ReferencePose reference;
+  std::vector<ClipTensors> clips, mirrored;
+  std::vector<int64_t> frames;
+};
+absl::StatusOr<AutoencoderData> EncodeAutoencoderData(const DataSet& data,
+                                                      bool mirror_clips) {
+  const motion::Skeleton& skeleton = data.clips[0].motion.skeleton;
+  std::vector<const motion::Motion*> motions;
+  for (const Clip& clip : data.clips) {
+    if (!SameJoints(clip.motion.skeleton, skeleton)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          clip.path, ": skeleton differs from that of ", data.clips[0].path));
+    }
+    motions.push_back(&clip.motion);
+  }
+  absl::StatusOr<motion::ProfileBinding> binding =
+      motion::ProfileBinding::Bind(skeleton);
+  if (!binding.ok()) return binding.status();
+  const motion::ReferencePose reference =
+      motion::MeanReferencePose(motions, *binding);
+
+  std::vector<ClipTensors> clips, mirrored;
+  std::vector<int64_t> frames;
+  for (const Clip& clip : data.clips) {
+    absl::StatusOr<ClipTensors> t =
+        EncodeTensors(clip.motion, reference, clip.path);
+    if (!t.ok()) return t.status();
+    clips.push_back(*std::move(t));
+    frames.push_back(clip.motion.num_frames);
+  }
+  if (mirror_clips) {
+    absl::StatusOr<Mirror> mirror =
+        Mirror::Build(skeleton, MeanLocalRotations(motions));
+    if (!mirror.ok()) return mirror.status();
+    for (const Clip& clip : data.clips) {
+      absl::StatusOr<ClipTensors> t =
+          EncodeTensors(mirror->Apply(clip.motion), reference, clip.path);
+      if (!t.ok()) return t.status();
+      mirrored.push_back(*std::move(t));
+    }
+  }
+  return AutoencoderData{reference, std::move(clips), std::move(mirrored),
+                         std::move(frames)};
+}
+
+// The auto-encoder run's stage, losses, length and what a checkpoint must
+// match to continue it.
+LoopSpec AutoencoderSpec(const AutoencoderOptions& o,
+                         const std::string& data_hash, int64_t total_frames,
+                         int batch, const std::vector<std::string>& holdout) {
+  const CommonOptions& c = o.common;
+  LoopSpec spec;
+  spec.stage = "autoencoder";
+  spec.loss_names = {"loss", "upper", "lower"};
+  spec.steps_per_epoch =
+      std::max(1e-9, static_cast<double>(total_frames) /
+                         (static_cast<double>(batch) * o.window));
+  spec.total_steps = TotalSteps(c, spec.steps_per_epoch);
+  spec.fingerprint = absl::StrFormat(
+      "autoencoder data=%s batch=%d window=%d mirror=%d lr=%.9g seed=%d "
+      "holdout=%s",
+      data_hash, batch, o.window, o.mirror ? 1 : 0, c.lr, c.seed,
+      JoinStyles(holdout));
+  // Only when not the paper's, so that checkpoints from before still resume.
+  if (o.geometry != model::Geometry::kCentered) {
+    absl::StrAppend(&spec.fingerprint,
+                    " geometry=", model::GeometryName(o.geometry));
+  }
+  return spec;
+}
+
 absl::StatusOr<TrainSummary> RunAutoencoder(const AutoencoderOptions& o) {
   const CommonOptions& c = o.common;
   if (absl::Status s = CheckOutputDirectories(c); !s.ok()) return s;
@@ -98,66 +175,15 @@ absl::StatusOr<TrainSummary> RunAutoencoder(const AutoencoderOptions& o) {
   if (!data.ok()) return data.status();
   PrintDataSummary(c, "autoencoder", *data);
 
-  const motion::Skeleton& skeleton = data->clips[0].motion.skeleton;
-  std::vector<const motion::Motion*> motions;
-  for (const Clip& clip : data->clips) {
-    if (!SameJoints(clip.motion.skeleton, skeleton)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          clip.path, ": skeleton differs from that of ", data->clips[0].path));
-    }
-    motions.push_back(&clip.motion);
-  }
-  absl::StatusOr<motion::ProfileBinding> binding =
-      motion::ProfileBinding::Bind(skeleton);
-  if (!binding.ok()) return binding.status();
-  const motion::ReferencePose reference =
-      motion::MeanReferencePose(motions, *binding);
-
-  std::vector<ClipTensors> clips, mirrored;
-  std::vector<int64_t> frames;
-  for (const Clip& clip : data->clips) {
-    absl::StatusOr<ClipTensors> t =
-        EncodeTensors(clip.motion, reference, clip.path);
-    if (!t.ok()) return t.status();
-    clips.push_back(*std::move(t));
-    frames.push_back(clip.motion.num_frames);
-  }
-  if (o.mirror) {
-    absl::StatusOr<Mirror> mirror =
-        Mirror::Build(skeleton, MeanLocalRotations(motions));
-    if (!mirror.ok()) return mirror.status();
-    for (const Clip& clip : data->clips) {
-      absl::StatusOr<ClipTensors> t =
-          EncodeTensors(mirror->Apply(clip.motion), reference, clip.path);
-      if (!t.ok()) return t.status();
-      mirrored.push_back(*std::move(t));
-    }
-  }
-  const WindowSampler sampler(frames, o.window);
+  absl::StatusOr<AutoencoderData> clips =
+      EncodeAutoencoderData(*data, o.mirror);
+  if (!clips.ok()) return clips.status();
+  const motion::ReferencePose& reference = clips->reference;
+  const WindowSampler sampler(clips->frames, o.window);
   const int batch = c.batch > 0 ? c.batch : kDefaultAutoencoderBatch;
 
-  LoopSpec spec;
-  spec.stage = "autoencoder";
-  spec.loss_names = {"loss", "upper", "lower"};
-  spec.steps_per_epoch =
-      std::max(1e-9, static_cast<double>(sampler.total_frames()) /
-                         (static_cast<double>(batch) * o.window));
-  spec.total_steps =
-      c.steps > 0 ? c.steps
-      : c.epochs > 0
-          ? std::max<int64_t>(1, static_cast<int64_t>(std::ceil(
-                                     c.epochs * spec.steps_per_epoch)))
-          : kDefaultSteps;
-  spec.fingerprint = absl::StrFormat(
-      "autoencoder data=%s batch=%d window=%d mirror=%d lr=%.9g seed=%d "
-      "holdout=%s",
-      data->hash, batch, o.window, o.mirror ? 1 : 0, c.lr, c.seed,
-      JoinStyles(holdout));
-  // Only when not the paper's, so that checkpoints from before still resume.
-  if (o.geometry != model::Geometry::kCentered) {
-    absl::StrAppend(&spec.fingerprint,
-                    " geometry=", model::GeometryName(o.geometry));
-  }
+  const LoopSpec spec =
+      AutoencoderSpec(o, data->hash, sampler.total_frames(), batch, holdout);
 
   torch::manual_seed(c.seed);
   GestyleNet net(o.geometry);
@@ -183,7 +209,8 @@ absl::StatusOr<TrainSummary> RunAutoencoder(const AutoencoderOptions& o) {
       std::vector<torch::Tensor> upper, lower;
       for (int b : members) {
         const Window& w = windows[b];
-        const ClipTensors& t = flip[b] ? mirrored[w.clip] : clips[w.clip];
+        const ClipTensors& t =
+            flip[b] ? clips->mirrored[w.clip] : clips->clips[w.clip];
         upper.push_back(t.upper.narrow(1, w.start, length));
         lower.push_back(t.lower.narrow(1, w.start, length));
       }
@@ -249,46 +276,45 @@ double CosineRate(double lr, int64_t step, int64_t total) {
   return lr * (kFloor + (1.0 - kFloor) * 0.5 * (1.0 + std::cos(kPi * u)));
 }
 
-absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
-  const CommonOptions& c = o.common;
-  if (absl::Status s = CheckOutputDirectories(c); !s.ok()) return s;
-  torch::set_num_threads(c.threads);
-  absl::StatusOr<model::Model> ae_model = model::Model::Load(o.ae_path);
-  if (!ae_model.ok()) return ae_model.status();
-  absl::StatusOr<model::TensorFile> ae_file =
-      model::ReadSafetensorsFile(o.ae_path);
-  if (!ae_file.ok()) return ae_file.status();
-  const motion::ReferencePose reference = ae_model->reference();
-  const std::vector<std::string> ae_holdout =
-      ParseStyleList(ae_model->metadata().holdout_styles);
-  const std::vector<std::string> holdout =
-      c.holdout_styles.value_or(ae_holdout);
-  // Held out of the model = seen by neither network.
-  // Styles the auto-encoder never saw: its own holdout list and those its
-  // data did not hold (--ae-unseen-styles).
+// The styles held out of the model: held out here and unseen by the
+// auto-encoder (its own holdout list, and the styles its data did not hold:
+// --ae-unseen-styles). Warns when the two runs' lists differ.
+std::vector<std::string> ModelHoldout(
+    const TransformerOptions& o, const std::vector<std::string>& ae_holdout,
+    const std::vector<std::string>& holdout) {
   std::vector<std::string> ae_unseen = ae_holdout;
   ae_unseen.insert(ae_unseen.end(), o.ae_unseen_styles.begin(),
                    o.ae_unseen_styles.end());
   std::sort(ae_unseen.begin(), ae_unseen.end());
   ae_unseen.erase(std::unique(ae_unseen.begin(), ae_unseen.end()),
                   ae_unseen.end());
-  const std::vector<std::string> model_holdout =
-      Intersection(holdout, ae_unseen);
-  if (model_holdout != holdout && !c.quiet) {
+  std::vector<std::string> model_holdout = Intersection(holdout, ae_unseen);
+  if (model_holdout != holdout && !o.common.quiet) {
     std::cout << "[transformer] warning: the auto-encoder was trained on "
                  "styles held out here; the model records holdout_styles="
               << JoinStyles(model_holdout) << std::endl;
   }
+  return model_holdout;
+}
 
+// What the transformer run trains on: every clip's upper body against the
+// auto-encoder's reference pose, which clips are contents (the `normal`
+// ones; for the content and style recipes those with a task) and which
+// styles, and the content recipes' tasks.
+struct TransformerData {
+  DataSet data;
+  std::vector<torch::Tensor> uppers;
+  std::vector<int64_t> frames;
+  std::vector<int> content_ids, style_ids;
+  ContentTasks tasks;  // the content and style recipes'
+};
+
+// FailedPrecondition when the data holds no content or no style clip.
+absl::StatusOr<TransformerData> LoadTransformerData(
+    const CommonOptions& c, const std::vector<std::string>& holdout,
+    bool content_recipe, const motion::ReferencePose& reference) {
   absl::StatusOr<std::vector<std::string>> files = DataFiles(c);
   if (!files.ok()) return files.status();
-  const bool style_recipe = o.recipe == TransformerOptions::Recipe::kStyle;
-  // The style recipe samples as the content recipe does.
-  const bool content_recipe =
-      o.recipe == TransformerOptions::Recipe::kContent || style_recipe;
-  const char* const recipe_name = style_recipe     ? "style"
-                                  : content_recipe ? "content"
-                                                   : "paper";
   // The content recipe also reads the locomotion clips: they carry the same
   // styles in the upper body, so they widen the style libraries and the
   // parallel data (DESIGN.md "Beyond the paper").
@@ -297,41 +323,49 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
   if (!data.ok()) return data.status();
   PrintDataSummary(c, "transformer", *data);
 
-  std::vector<torch::Tensor> uppers;
-  std::vector<int64_t> frames;
-  std::vector<int> content_ids, style_ids;
+  TransformerData out;
   for (size_t i = 0; i < data->clips.size(); ++i) {
     const Clip& clip = data->clips[i];
     absl::StatusOr<ClipTensors> t =
         EncodeTensors(clip.motion, reference, clip.path);
     if (!t.ok()) return t.status();
-    uppers.push_back(t->upper);
-    frames.push_back(clip.motion.num_frames);
-    (clip.name.style == motion::kNeutralStyle ? content_ids : style_ids)
+    out.uppers.push_back(t->upper);
+    out.frames.push_back(clip.motion.num_frames);
+    (clip.name.style == motion::kNeutralStyle ? out.content_ids : out.style_ids)
         .push_back(static_cast<int>(i));
   }
   // Content recipe: the normal clips that have, in some style, both a real
   // performance of their content and clips of other contents.
-  ContentTasks tasks;
   if (content_recipe) {
-    tasks = FindContentTasks(*data);
-    content_ids.clear();
-    for (const ContentTask& task : tasks.tasks)
-      content_ids.push_back(task.clip);
+    out.tasks = FindContentTasks(*data);
+    out.content_ids.clear();
+    for (const ContentTask& task : out.tasks.tasks) {
+      out.content_ids.push_back(task.clip);
+    }
   }
-  if (content_ids.empty() || style_ids.empty()) {
+  if (out.content_ids.empty() || out.style_ids.empty()) {
     return absl::FailedPreconditionError(absl::StrCat(
         "transformer: need gesture clips of style 'normal' (content) and of "
         "other styles; found ",
-        content_ids.size(), " and ", style_ids.size()));
+        out.content_ids.size(), " and ", out.style_ids.size()));
   }
   if (!c.quiet) {
-    std::cout << "[transformer] " << content_ids.size() << " content and "
-              << style_ids.size() << " style clips" << std::endl;
+    std::cout << "[transformer] " << out.content_ids.size() << " content and "
+              << out.style_ids.size() << " style clips" << std::endl;
   }
-  const int batch = c.batch > 0 ? c.batch : kDefaultTransformerBatch;
-  const LossSwitches switches{o.identity, o.cyclic, o.structure, o.appearance};
+  out.data = *std::move(data);
+  return out;
+}
 
+// The transformer run's stage, losses (those of its recipe and switches),
+// length and what a checkpoint must match to continue it.
+LoopSpec TransformerSpec(const TransformerOptions& o, const TransformerData& d,
+                         const model::Model& ae, int batch,
+                         const std::vector<std::string>& holdout) {
+  const CommonOptions& c = o.common;
+  const bool style_recipe = o.recipe == TransformerOptions::Recipe::kStyle;
+  const bool content_recipe =
+      o.recipe == TransformerOptions::Recipe::kContent || style_recipe;
   LoopSpec spec;
   spec.stage = "transformer";
   spec.loss_names = {"loss"};
@@ -346,17 +380,12 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
     spec.loss_names.push_back("stats");
   }
   spec.steps_per_epoch =
-      static_cast<double>(content_ids.size()) / static_cast<double>(batch);
-  spec.total_steps =
-      c.steps > 0 ? c.steps
-      : c.epochs > 0
-          ? std::max<int64_t>(1, static_cast<int64_t>(std::ceil(
-                                     c.epochs * spec.steps_per_epoch)))
-          : kDefaultSteps;
+      static_cast<double>(d.content_ids.size()) / static_cast<double>(batch);
+  spec.total_steps = TotalSteps(c, spec.steps_per_epoch);
   spec.fingerprint = absl::StrFormat(
       "transformer data=%s ae=%s batch=%d lr=%.9g seed=%d lookahead=%d "
       "losses=%d%d%d%d crop=%d-%d offset=%d p0=%.9g holdout=%s",
-      data->hash, ae_model->id(), batch, c.lr, c.seed, o.lookahead,
+      d.data.hash, ae.id(), batch, c.lr, c.seed, o.lookahead,
       o.identity ? 1 : 0, o.cyclic ? 1 : 0, o.structure ? 1 : 0,
       o.appearance ? 1 : 0, o.min_crop, o.max_crop, o.max_offset,
       o.zero_offset_probability, JoinStyles(holdout));
@@ -372,6 +401,137 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
                           style_recipe ? 1 : 0, o.frame_weight, o.stats_weight,
                           JoinStyles(c.holdout_contents));
   }
+  return spec;
+}
+
+// The samples of the transformer run's recipe, one at a time, with their
+// losses: paper, random content and style crops; content, a task's
+// library and its real performance's aligned tokens; style, the same
+// samples scored by StyleRecipe. Every draw from `rng` in the order the
+// recipes have always drawn in.
+class RecipeSamples {
+ public:
+  // The frozen auto-encoder's tokens of every clip are made once here (the
+  // content and style recipes), and the style recipe's targets.
+  static absl::StatusOr<std::unique_ptr<RecipeSamples>> Create(
+      const TransformerOptions& o, const TransformerData& d,
+      const motion::ReferencePose& reference, GestyleNet& net, Rng& rng) {
+    auto samples =
+        std::unique_ptr<RecipeSamples>(new RecipeSamples(o, d, net, rng));
+    if (o.recipe != TransformerOptions::Recipe::kPaper) {
+      torch::NoGradGuard no_grad;
+      for (const torch::Tensor& u : d.uppers) {
+        samples->clip_tokens_.push_back(net->EncodeTokens(u.unsqueeze(0)));
+      }
+    }
+    if (o.recipe == TransformerOptions::Recipe::kStyle) {
+      absl::StatusOr<StyleRecipe> style =
+          StyleRecipe::Create(d.data, reference, d.uppers);
+      if (!style.ok()) return style.status();
+      samples->style_.emplace(*std::move(style));
+    }
+    return samples;
+  }
+
+  // The style recipe's (written into the model); null for the others.
+  const StyleRecipe* style() const { return style_ ? &*style_ : nullptr; }
+
+  // The next sample's losses; the alignments' errors naming both clips.
+  absl::StatusOr<TransformerLosses> Next() {
+    if (o_.recipe == TransformerOptions::Recipe::kPaper) return NextPaper();
+    const ContentSample sample =
+        DrawContentSample(d_.tasks, d_.data, clip_tokens_,
+                          style_ ? &style_->clip_frames() : nullptr,
+                          o_.library_clips, o_.max_crop, rng_);
+    if (style_) {
+      return style_->Losses(net_, clip_tokens_[sample.content], sample,
+                            DrawOffset(), o_.lookahead, o_.frame_weight,
+                            o_.stats_weight);
+    }
+    absl::StatusOr<const std::vector<int64_t>*> map =
+        alignments_.Get(sample.content, sample.target);
+    if (!map.ok()) return map.status();
+    const torch::Tensor index = torch::tensor(**map, torch::kInt64);
+    const torch::Tensor target_tokens =
+        clip_tokens_[sample.target].index_select(1, index);
+    const StyleSide lib = net_->EncodeLibrary(sample.library);
+    return ComputeContentRecipeLosses(net_, clip_tokens_[sample.content], lib,
+                                      target_tokens, DrawOffset(), o_.lookahead,
+                                      switches_, o_.supervised_weight);
+  }
+
+ private:
+  RecipeSamples(const TransformerOptions& o, const TransformerData& d,
+                GestyleNet& net, Rng& rng)
+      : o_(o),
+        d_(d),
+        net_(net),
+        rng_(rng),
+        switches_{o.identity, o.cyclic, o.structure, o.appearance},
+        alignments_(d.data, clip_tokens_) {}
+
+  TransformerLosses NextPaper() {
+    const Window cw =
+        SampleCrop(d_.frames, d_.content_ids, o_.min_crop, o_.max_crop, rng_);
+    const Window sw =
+        SampleCrop(d_.frames, d_.style_ids, o_.min_crop, o_.max_crop, rng_);
+    torch::Tensor gc, gs;
+    {
+      torch::NoGradGuard no_grad;
+      gc = net_->EncodeTokens(
+          d_.uppers[cw.clip].narrow(1, cw.start, cw.length).unsqueeze(0));
+      gs = net_->EncodeTokens(
+          d_.uppers[sw.clip].narrow(1, sw.start, sw.length).unsqueeze(0));
+    }
+    // Drawn after the crops, as the paper recipe always did, so that a
+    // seed still reproduces the shipped paper-recipe runs.
+    return ComputeTransformerLosses(net_, gc, gs, DrawOffset(), o_.lookahead,
+                                    switches_);
+  }
+
+  // Content positions start at 0 (offline clips) or hours into a stream.
+  int64_t DrawOffset() {
+    return rng_.Uniform() < o_.zero_offset_probability
+               ? 0
+               : rng_.UniformInt(0, o_.max_offset);
+  }
+
+  const TransformerOptions& o_;
+  const TransformerData& d_;
+  GestyleNet& net_;
+  Rng& rng_;
+  const LossSwitches switches_;
+  std::vector<torch::Tensor> clip_tokens_;
+  TokenAlignments alignments_;  // on clip_tokens_
+  std::optional<StyleRecipe> style_;
+};
+
+absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
+  const CommonOptions& c = o.common;
+  if (absl::Status s = CheckOutputDirectories(c); !s.ok()) return s;
+  torch::set_num_threads(c.threads);
+  absl::StatusOr<model::Model> ae_model = model::Model::Load(o.ae_path);
+  if (!ae_model.ok()) return ae_model.status();
+  absl::StatusOr<model::TensorFile> ae_file =
+      model::ReadSafetensorsFile(o.ae_path);
+  if (!ae_file.ok()) return ae_file.status();
+  const motion::ReferencePose reference = ae_model->reference();
+  const std::vector<std::string> ae_holdout =
+      ParseStyleList(ae_model->metadata().holdout_styles);
+  const std::vector<std::string> holdout =
+      c.holdout_styles.value_or(ae_holdout);
+  // Held out of the model = seen by neither network.
+  const std::vector<std::string> model_holdout =
+      ModelHoldout(o, ae_holdout, holdout);
+  const char* const recipe_name =
+      o.recipe == TransformerOptions::Recipe::kStyle     ? "style"
+      : o.recipe == TransformerOptions::Recipe::kContent ? "content"
+                                                         : "paper";
+  absl::StatusOr<TransformerData> d = LoadTransformerData(
+      c, holdout, o.recipe != TransformerOptions::Recipe::kPaper, reference);
+  if (!d.ok()) return d.status();
+  const int batch = c.batch > 0 ? c.batch : kDefaultTransformerBatch;
+  const LoopSpec spec = TransformerSpec(o, *d, *ae_model, batch, holdout);
 
   torch::manual_seed(c.seed);
   GestyleNet net(ae_model->geometry());
@@ -384,31 +544,12 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
   for (const torch::Tensor& p : net->td->parameters()) params.push_back(p);
   torch::optim::Adam optimizer(params, torch::optim::AdamOptions(c.lr));
   Rng rng(c.seed);
-
-  // The frozen auto-encoder's tokens of every clip, once (content recipe).
-  std::vector<torch::Tensor> clip_tokens;
-  if (content_recipe) {
-    torch::NoGradGuard no_grad;
-    for (const torch::Tensor& u : uppers) {
-      clip_tokens.push_back(net->EncodeTokens(u.unsqueeze(0)));
-    }
-  }
-  TokenAlignments alignments(*data, clip_tokens);
-
-  // The style recipe: every clip's representation (Eigen, for the code),
-  // the neutral speeds of the `normal` clips (written into the model), and
-  // per clip / pair what the losses compare with, each made once.
-  std::optional<StyleRecipe> style;
-  if (style_recipe) {
-    absl::StatusOr<StyleRecipe> made =
-        StyleRecipe::Create(*data, reference, uppers);
-    if (!made.ok()) return made.status();
-    style.emplace(*std::move(made));
-  }
+  absl::StatusOr<std::unique_ptr<RecipeSamples>> samples =
+      RecipeSamples::Create(o, *d, reference, net, rng);
+  if (!samples.ok()) return samples.status();
 
   LoopState state;
   absl::Status step_error;
-
   auto step = [&]() -> std::vector<double> {
     if (o.cosine_lr) {
       const double lr = CosineRate(c.lr, state.step, spec.total_steps);
@@ -418,70 +559,19 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
     }
     optimizer.zero_grad();
     std::vector<double> sums(spec.loss_names.size(), 0.0);
-    // Content positions start at 0 (offline clips) or hours into a stream.
-    auto draw_offset = [&]() -> int64_t {
-      return rng.Uniform() < o.zero_offset_probability
-                 ? 0
-                 : rng.UniformInt(0, o.max_offset);
-    };
     for (int b = 0; b < batch; ++b) {
-      TransformerLosses l;
-      if (content_recipe) {
-        const ContentSample sample = DrawContentSample(
-            tasks, *data, clip_tokens, style ? &style->clip_frames() : nullptr,
-            o.library_clips, o.max_crop, rng);
-        if (style_recipe) {
-          absl::StatusOr<TransformerLosses> sl = style->Losses(
-              net, clip_tokens[sample.content], sample, draw_offset(),
-              o.lookahead, o.frame_weight, o.stats_weight);
-          if (!sl.ok()) {
-            step_error = sl.status();
-            return std::vector<double>(spec.loss_names.size(), NAN);
-          }
-          l = *std::move(sl);
-          (l.total / static_cast<double>(batch)).backward();
-          size_t n = 0;
-          sums[n++] += l.total.item<double>();
-          sums[n++] += l.frame.item<double>();
-          sums[n++] += l.stats.item<double>();
-          continue;
-        }
-        absl::StatusOr<const std::vector<int64_t>*> map =
-            alignments.Get(sample.content, sample.target);
-        if (!map.ok()) {
-          step_error = map.status();
-          return std::vector<double>(spec.loss_names.size(), NAN);
-        }
-        const torch::Tensor index = torch::tensor(**map, torch::kInt64);
-        const torch::Tensor target_tokens =
-            clip_tokens[sample.target].index_select(1, index);
-        const StyleSide lib = net->EncodeLibrary(sample.library);
-        l = ComputeContentRecipeLosses(
-            net, clip_tokens[sample.content], lib, target_tokens, draw_offset(),
-            o.lookahead, switches, o.supervised_weight);
-      } else {
-        const Window cw =
-            SampleCrop(frames, content_ids, o.min_crop, o.max_crop, rng);
-        const Window sw =
-            SampleCrop(frames, style_ids, o.min_crop, o.max_crop, rng);
-        torch::Tensor gc, gs;
-        {
-          torch::NoGradGuard no_grad;
-          gc = net->EncodeTokens(
-              uppers[cw.clip].narrow(1, cw.start, cw.length).unsqueeze(0));
-          gs = net->EncodeTokens(
-              uppers[sw.clip].narrow(1, sw.start, sw.length).unsqueeze(0));
-        }
-        // Drawn after the crops, as the paper recipe always did, so that a
-        // seed still reproduces the shipped paper-recipe runs.
-        l = ComputeTransformerLosses(net, gc, gs, draw_offset(), o.lookahead,
-                                     switches);
+      absl::StatusOr<TransformerLosses> l = (*samples)->Next();
+      if (!l.ok()) {
+        step_error = l.status();
+        return std::vector<double>(spec.loss_names.size(), NAN);
       }
-      (l.total / static_cast<double>(batch)).backward();
+      (l->total / static_cast<double>(batch)).backward();
       size_t k = 0;
-      sums[k++] += l.total.item<double>();
-      for (const torch::Tensor* t : {&l.identity, &l.cyclic, &l.structure,
-                                     &l.appearance, &l.supervised}) {
+      sums[k++] += l->total.item<double>();
+      // The terms in spec.loss_names' order; a recipe's others are undefined.
+      for (const torch::Tensor* t :
+           {&l->identity, &l->cyclic, &l->structure, &l->appearance,
+            &l->supervised, &l->frame, &l->stats}) {
         if (t->defined()) sums[k++] += t->item<double>();
       }
     }
@@ -505,14 +595,14 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
       "clips); recipe %s; %d steps of %d pairs, lookahead %d; final %s; "
       "%.0f s | "
       "auto-encoder %s: %s",
-      c.command_line, data->hash, content_ids.size(), style_ids.size(),
+      c.command_line, d->data.hash, d->content_ids.size(), d->style_ids.size(),
       recipe_name, summary.steps, batch, o.lookahead,
       absl::StrJoin(finals, ", "), summary.wall_seconds, ae_model->id(),
       ae_model->metadata().provenance);
   absl::StatusOr<model::Model> written = ExportModel(
       net, reference, {summary.provenance, JoinStyles(model_holdout)}, c.out);
   if (!written.ok()) return written.status();
-  if (style_recipe) {
+  if (const StyleRecipe* style = (*samples)->style(); style != nullptr) {
     // The style code the losses were computed with goes with the model.
     written =
         written->WithNeutralSpeed(style->neutral_speed(), summary.provenance);
