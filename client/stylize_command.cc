@@ -783,12 +783,16 @@ int RunStylize(absl::Span<char* const> args) {
         "was sent. The stated latency is the worst case over a token: the "
         "model completes its output a token (%s) at a time, so most frames "
         "need fewer than %u later input frames and leave earlier; for them "
-        "the stated bound is conservative\n",
+        "the stated bound is conservative%s\n",
         static_cast<long long>(early), sorted.size(), latency,
         plan.token_model_frames > 0
             ? absl::StrCat(plan.token_model_frames, " model frames").c_str()
             : "several model frames",
-        latency);
+        latency,
+        plan.flushes.empty()
+            ? ""
+            : "; and a Flush sends the frames before it at once, without "
+              "the input after them");
   }
   for (const Resume& r : result->resumes) {
     std::printf(
