@@ -149,11 +149,6 @@ Workload::Workload() {
   tokens = model::Tokenize(latents);
 }
 
-const Workload& W() {
-  static const Workload* w = new Workload();
-  return *w;
-}
-
 std::shared_ptr<const stylize::Style> Library(int clips) {
   static auto* cache =
       new std::vector<std::pair<int, std::shared_ptr<const stylize::Style>>>();

@@ -97,8 +97,12 @@ struct Workload {
   Workload();
 };
 
-// The one workload, made on first use.
-const Workload& W();
+// The one workload, made on first use. Inline: the stream benchmarks call
+// it per message, as they did when it was in their file.
+inline const Workload& W() {
+  static const Workload* w = new Workload();
+  return *w;
+}
 
 // A style library of `clips` clips (see the top of the file), built once
 // per size and kept, as a server's bank cache does.
