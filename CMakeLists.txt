@@ -11,6 +11,9 @@ endif()
 
 option(GESTYLE_WERROR "Treat warnings as errors (CI builds)" OFF)
 option(GESTYLE_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+# ThreadSanitizer for the server's concurrency tests (ctest -L concurrency);
+# it cannot be combined with GESTYLE_SANITIZE (ASan), so CI builds it apart.
+option(GESTYLE_TSAN "Build with ThreadSanitizer" OFF)
 option(GESTYLE_FUZZ "Build libFuzzer targets (needs clang)" OFF)
 option(GESTYLE_BUILD_TESTS "Build tests and benchmarks" ON)
 # The sanitizer build of CI skips the benchmarks: their timings mean
@@ -42,6 +45,13 @@ if(GESTYLE_FUZZ)
   # Coverage instrumentation everywhere; the fuzz targets add the driver.
   add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -g)
   add_link_options(-fsanitize=address,undefined)
+elseif(GESTYLE_SANITIZE AND GESTYLE_TSAN)
+  message(FATAL_ERROR "GESTYLE_SANITIZE (ASan) and GESTYLE_TSAN exclude each other: configure a build dir for each")
+elseif(GESTYLE_TSAN)
+  # Same warning relaxation as the ASan build: the instrumentation makes
+  # GCC's -Wmaybe-uninitialized misfire.
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer -Wno-maybe-uninitialized)
+  add_link_options(-fsanitize=thread)
 elseif(GESTYLE_SANITIZE)
   # GCC's -Wmaybe-uninitialized misfires under the sanitizers' instrumentation
   # (in std::function, c10); the release build keeps the warning.

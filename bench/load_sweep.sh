@@ -123,9 +123,9 @@ start_server() {
     >"$out/server-$mode.out" 2>"$out/server-$mode.log" &
   server_pid[$mode]=$!
   for _ in $(seq 1 600); do
-    p="$(sed -n 's/^gestyle-server listening on port \([0-9]*\).*/\1/p' \
+    p="$(sed -n 's/.*"event":"listening".*"port":\([0-9]*\).*/\1/p' \
       "$out/server-$mode.out")"
-    m="$(sed -n 's/^gestyle-server metrics on port \([0-9]*\).*/\1/p' \
+    m="$(sed -n 's/.*"event":"metrics_listening".*"port":\([0-9]*\).*/\1/p' \
       "$out/server-$mode.out")"
     if [[ -n "$p" && -n "$m" ]]; then
       port[$mode]="$p"; metrics_port[$mode]="$m"

@@ -81,7 +81,7 @@ trap cleanup EXIT
 
 port=""
 for _ in $(seq 1 300); do
-  port="$(sed -n 's/^gestyle-server listening on port \([0-9]*\).*/\1/p' \
+  port="$(sed -n 's/.*"event":"listening".*"port":\([0-9]*\).*/\1/p' \
     "$out/server.out")"
   [[ -n "$port" ]] && break
   kill -0 "$server_pid" 2>/dev/null || {

@@ -39,13 +39,13 @@ trap stop_server EXIT
 
 PORT=""
 for _ in $(seq 1 300); do
-  PORT=$(sed -n 's/^gestyle-server listening on port \([0-9]*\).*/\1/p' "$OUT/server.out")
+  PORT=$(sed -n 's/.*"event":"listening".*"port":\([0-9]*\).*/\1/p' "$OUT/server.out")
   [ -n "$PORT" ] && break
   kill -0 "$SERVER" 2>/dev/null || { cat "$LOG"; echo "gestyle-server failed to start"; exit 1; }
   sleep 0.1
 done
 [ -n "$PORT" ] || { echo "gestyle-server did not report its port"; exit 1; }
-echo "gestyle-server on 127.0.0.1:$PORT ($(head -1 "$OUT/server.out" | sed 's/.*(\(.*\))/\1/'))"
+echo "gestyle-server on 127.0.0.1:$PORT (model $(sed -n 's/.*"event":"listening".*"model":"\([^"]*\)".*"styles":\([0-9]*\).*/\1, \2 styles/p' "$OUT/server.out"))"
 
 RESULTS=()
 STYLE_ARGS=()

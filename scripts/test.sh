@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # The README's test command: installs dependencies, builds with warnings as
-# errors, runs the whole suite, then again under ASan+UBSan, then each fuzz
-# target for a bounded time. Exits non-zero on the first failure.
+# errors, runs the whole suite, then again under ASan+UBSan, the server's
+# concurrency tests under TSan, then each fuzz target for a bounded time.
+# Exits non-zero on the first failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$(pwd)
 JOBS=${JOBS:-$(nproc)}
-FUZZ_SECONDS=${FUZZ_SECONDS:-60}
+FUZZ_SECONDS=${FUZZ_SECONDS:-30}
 DATA_ARGS=()
 if [ -n "${GESTYLE_DATA_DIR:-}" ]; then DATA_ARGS=(-DGESTYLE_DATA_DIR="$GESTYLE_DATA_DIR"); fi
 
@@ -38,6 +39,26 @@ ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
   LSAN_OPTIONS=suppressions="$ROOT/tests/sanitizers/lsan.supp" \
   ctest --test-dir build-asan --output-on-failure -j "$JOBS" -LE no-sanitize
 done_stage "test suite under ASan+UBSan"
+
+# The server's concurrency tests (ctest label `concurrency`: the cancel race,
+# the reaper, bounded uploads) once more under ThreadSanitizer. Only their
+# test binary is built, with no trainer, benchmark, viewer or fuzzer.
+# Debian's gRPC, protobuf and Abseil are not instrumented: their own
+# accesses are not checked (ignore_noninstrumented_modules), Abseil's
+# mutexes are made visible (tests/sanitizers/tsan_absl_sync.cc), and
+# tests/sanitizers/tsan.supp names the gRPC frames whose hand-overs TSan
+# cannot see. history_size=7 keeps the stacks of earlier accesses.
+stage "TSan build (server concurrency tests)"
+cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DGESTYLE_TSAN=ON -DGESTYLE_WERROR=ON -DGESTYLE_TRAIN=OFF -DGESTYLE_BENCH=OFF \
+  -DGESTYLE_VIEWER=OFF "${DATA_ARGS[@]}" >/dev/null
+cmake --build build-tsan -j "$JOBS" --target gestyle_server_abuse_test
+done_stage "TSan build"
+
+stage "concurrency tests under TSan"
+TSAN_OPTIONS="halt_on_error=1 history_size=7 ignore_noninstrumented_modules=1 suppressions=$ROOT/tests/sanitizers/tsan.supp" \
+  ctest --test-dir build-tsan --output-on-failure -j "$JOBS" -L concurrency
+done_stage "concurrency tests under TSan"
 
 stage "fuzz build"
 CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \

@@ -128,6 +128,14 @@ void LogEvent(LogLevel level, const char* event, LogFields fields) {
   std::fwrite(line.data(), 1, line.size(), stderr);
 }
 
+void AnnounceEvent(const char* event, LogFields fields) {
+  const std::string line =
+      FormatLogLine(absl::Now(), LogLevel::kInfo, event, fields);
+  if (g_enabled) std::fwrite(line.data(), 1, line.size(), stderr);
+  std::fwrite(line.data(), 1, line.size(), stdout);
+  std::fflush(stdout);
+}
+
 void RouteGrpcLogsToLog() {
   gpr_set_log_function(GrpcLogToLog);
   // Reads GRPC_VERBOSITY (default ERROR) now rather than at grpc_init:

@@ -29,6 +29,13 @@ const char* LogLevelName(LogLevel level);
 void LogEvent(const char* event, LogFields fields);
 void LogEvent(LogLevel level, const char* event, LogFields fields);
 
+// A line of the log that is also the server's hand-over to whoever started
+// it: written to stderr as LogEvent does (when the log is enabled) and, the
+// same JSON line, to stdout, flushed. stdout carries only these lines
+// (listening, metrics_listening, health_listening), which scripts and tests
+// read the bound ports from (":0" binds any free port).
+void AnnounceEvent(const char* event, LogFields fields);
+
 // A gRPC status code as logs and metrics spell it ("UNAVAILABLE"; gRPC and
 // absl share the numbering).
 std::string StatusCodeName(int code);

@@ -79,8 +79,14 @@ const gestyle::options::Command& ServerCommand() {
                    "style library (named by the folder) of the *.bvh in it",
                    GESTYLE_DEFAULT_STYLES),
               Flag("bank-dir", "DIR",
-                   "directory persisting registered styles (shared by "
-                   "replicas; verified against their ids on every load)"),
+                   "directory persisting registered styles (verified "
+                   "against their ids on every load), locked by this "
+                   "server (replicas sharing one: --bank-dir-shared)"),
+              Flag("bank-dir-shared", "",
+                   "with --bank-dir: servers that share the directory on "
+                   "purpose (replicas on one volume) each give this; "
+                   "without it a server takes the directory alone and "
+                   "refuses to start while another server uses it"),
               Flag("bank-dir-max-bytes", "N",
                    "quota for --bank-dir (0: none): over it, whole styles "
                    "are deleted from it, least recently used first (clients "
@@ -171,7 +177,9 @@ const gestyle::options::Command& ServerCommand() {
                    "CA bundle: require and verify client certificates "
                    "(mTLS)"),
               Flag("auth-token-file", "FILE",
-                   "file holding a bearer token every RPC must present"),
+                   "bearer tokens, one a line: 'admin TOKEN', 'read TOKEN' "
+                   "or a lone TOKEN (admin); every RPC must present one, "
+                   "and a read token may not delete or rename styles"),
               Flag("health-listen", "ADDR",
                    "extra plaintext address serving only gRPC health checks "
                    "(for probes when --tls-cert is set)"),
@@ -201,6 +209,7 @@ struct Settings {
   int64_t random_init = -1;           // < 0: --model
   std::string styles_dir;
   std::string bank_dir;
+  bool bank_dir_shared = false;
   int64_t bank_dir_max_bytes = 0;
   int64_t max_streams = 0;
   int64_t bank_cache_bytes = 0;
@@ -249,6 +258,10 @@ absl::StatusOr<Settings> SettingsFrom(const gestyle::options::Values& v) {
   s.auth_token_file = v.GetOr("auth-token-file", "");
   s.health_listen = v.GetOr("health-listen", "");
   s.echo = v.Has("echo");
+  s.bank_dir_shared = v.Has("bank-dir-shared");
+  if (s.bank_dir_shared && s.bank_dir.empty()) {
+    return absl::InvalidArgumentError("--bank-dir-shared needs --bank-dir");
+  }
   const struct {
     const char* name;
     int64_t* out;
@@ -436,6 +449,7 @@ int main(int argc, char** argv) {
 
   gestyle::server::StyleRegistry::Options registry_options;
   registry_options.bank_dir = settings.bank_dir;
+  registry_options.bank_dir_shared = settings.bank_dir_shared;
   registry_options.max_bytes = settings.bank_cache_bytes;
   registry_options.max_clip_bytes = settings.max_style_bytes;
   if (const int64_t quota = settings.bank_dir_max_bytes; quota != 0) {
@@ -449,6 +463,10 @@ int main(int argc, char** argv) {
     registry_options.bank_dir_max_bytes = static_cast<uint64_t>(quota);
   }
   gestyle::server::StyleRegistry registry(model, registry_options);
+  // Before anything in the directory is read or written.
+  if (absl::Status s = registry.LockBankDirectory(); !s.ok()) {
+    return StartupFailed(s.message());
+  }
   {
     std::vector<std::string> skipped;
     const int loaded = registry.LoadBankDirectory(&skipped);
@@ -485,13 +503,15 @@ int main(int argc, char** argv) {
   options.clip_workers = static_cast<int>(settings.clip_workers);
   options.clip_queue = static_cast<int>(settings.clip_queue);
   if (const std::string& file = settings.auth_token_file; !file.empty()) {
-    absl::StatusOr<std::string> token = ReadFile("auth-token-file", file);
-    if (!token.ok()) return StartupFailed(token.status().message());
-    options.auth_token = std::string(absl::StripAsciiWhitespace(*token));
-    if (options.auth_token.empty()) {
-      return StartupFailed(
-          absl::StrCat("--auth-token-file: ", file, " is empty"));
+    absl::StatusOr<std::string> text = ReadFile("auth-token-file", file);
+    if (!text.ok()) return StartupFailed(text.status().message());
+    absl::StatusOr<std::vector<gestyle::server::AuthToken>> tokens =
+        gestyle::server::ParseAuthTokens(*text);
+    if (!tokens.ok()) {
+      return StartupFailed(absl::StrCat("--auth-token-file: ", file, ": ",
+                                        tokens.status().message()));
     }
+    options.auth_tokens = *std::move(tokens);
     if (settings.tls_cert.empty()) {
       // Accepted (loopback, or TLS ended by a proxy in front), but said.
       gestyle::server::LogEvent(
@@ -537,11 +557,11 @@ int main(int argc, char** argv) {
     // grpc_server_handled_total.
     interceptors.push_back(gestyle::server::HandledInterceptorFactory(
         &service.mutable_counters()));
-    if (!options.auth_token.empty()) {
-      // Reflection (and anything else but health) needs the token too;
+    if (!options.auth_tokens.empty()) {
+      // Reflection (and anything else but health) needs a token too;
       // GestyleService checks it itself.
       interceptors.push_back(
-          gestyle::server::RequireTokenInterceptorFactory(options.auth_token));
+          gestyle::server::RequireTokenInterceptorFactory(options.auth_tokens));
     }
     builder.experimental().SetInterceptorCreators(std::move(interceptors));
   }
@@ -576,12 +596,10 @@ int main(int argc, char** argv) {
     }
     health_server->GetHealthCheckService()->SetServingStatus(
         gestyle::server::kServiceName, true);
-    gestyle::server::LogEvent(
+    // On stdout too: the port hand-over for scripts and tests.
+    gestyle::server::AnnounceEvent(
         "health_listening",
         {{"address", addr}, {"port", static_cast<int64_t>(health_port)}});
-    // The stdout lines are the port hand-over for scripts and tests (":0"
-    // binds any free port), not the log.
-    std::printf("gestyle-server health on port %d\n", health_port);
   }
   std::unique_ptr<gestyle::server::MetricsServer> metrics;
   if (const std::string& addr = settings.metrics_listen; !addr.empty()) {
@@ -592,12 +610,14 @@ int main(int argc, char** argv) {
           absl::StrCat("--metrics-listen: ", started.status().message()));
     }
     metrics = *std::move(started);
-    gestyle::server::LogEvent(
+    gestyle::server::AnnounceEvent(
         "metrics_listening",
         {{"address", addr}, {"port", static_cast<int64_t>(metrics->port())}});
-    std::printf("gestyle-server metrics on port %d\n", metrics->port());
   }
-  gestyle::server::LogEvent(
+  // Last of the start-up lines, on stdout too: tests and scripts read the
+  // bound port from it (":0" binds any free port), and that the server is
+  // ready (issue 29 item 11: every line JSON, stdout's too).
+  gestyle::server::AnnounceEvent(
       "listening",
       {{"address", settings.listen},
        {"port", static_cast<int64_t>(port)},
@@ -606,12 +626,7 @@ int main(int argc, char** argv) {
        {"styles", static_cast<int64_t>(registry.List().size())},
        {"tls", !settings.tls_cert.empty()},
        {"client_certificates", !settings.tls_client_ca.empty()},
-       {"token", !options.auth_token.empty()}});
-  // Tests and scripts parse this line to learn the bound port (":0" binds
-  // any free port).
-  std::printf("gestyle-server listening on port %d (model %s, %zu styles)\n",
-              port, model->id().c_str(), registry.List().size());
-  std::fflush(stdout);
+       {"token", !options.auth_tokens.empty()}});
 
   int signal_number = 0;
   sigwait(&stop_signals, &signal_number);

@@ -1,5 +1,9 @@
 #include "service.h"
 
+#if defined(__SANITIZE_THREAD__)
+#include <sanitizer/tsan_interface.h>
+#endif
+
 #include <algorithm>
 #include <optional>
 #include <string>
@@ -13,6 +17,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
+#include "absl/time/clock.h"
 #include "gestyle/motion/bvh.h"
 #include "gestyle/motion/rig.h"
 #include "gestyle/stylize/pipeline.h"
@@ -73,7 +78,8 @@ class RegisterStyleReactor final
       : service_(service),
         context_(context),
         response_(response),
-        started_(absl::Now()) {
+        started_(absl::Now()),
+        may_rename_(service->ScopeOf(context) == TokenScope::kAdmin) {
     if (!authorized.ok()) {
       Fail(authorized);
       return;
@@ -207,7 +213,15 @@ class RegisterStyleReactor final
     Read();
   }
 
-  void OnDone() override { delete this; }
+  void OnDone() override {
+    {
+      // OnCancel may have run just before, on another thread: gRPC orders it
+      // before OnDone, and taking mu_ makes that visible to ThreadSanitizer
+      // too (gRPC's own ordering is in uninstrumented code).
+      absl::MutexLock lock(&mu_);
+    }
+    delete this;
+  }
   void OnCancel() override {
     absl::MutexLock lock(&mu_);
     if (!stop_status_) {
@@ -218,20 +232,14 @@ class RegisterStyleReactor final
     }
   }
 
-  // A call to cancel with DEADLINE_EXCEEDED and `why`, holding a reference
-  // to the call (grpc_call_unref when done).
-  struct Expired {
-    grpc_call* call;
-    std::string why;
-  };
   // Called by the service's reaper, under its lock: when the upload has not
   // half-closed within upload_timeout or has sent nothing for idle_timeout,
-  // marks it stopped and adds its call to `expired`. The reaper cancels the
-  // calls after releasing its lock (a cancellation may run this reactor's
-  // reactions, down to OnDone, on the calling thread); the read outstanding
+  // marks it stopped and adds its call to `expired`, to be cancelled with
+  // DEADLINE_EXCEEDED. The reaper cancels the calls after releasing its lock
+  // (ExpiredCall says why); the read outstanding
   // then completes, OnReadDone finishes with the status and the clips are
   // freed unused.
-  void ExpireIfOverdue(absl::Time now, std::vector<Expired>* expired) {
+  void ExpireIfOverdue(absl::Time now, std::vector<ExpiredCall>* expired) {
     const ServiceOptions& options = service_->options();
     std::string why;
     {
@@ -254,7 +262,7 @@ class RegisterStyleReactor final
     }
     grpc_call* call = context_->c_call();
     grpc_call_ref(call);
-    expired->push_back({call, std::move(why)});
+    expired->push_back({call, GRPC_STATUS_DEADLINE_EXCEEDED, std::move(why)});
   }
 
  private:
@@ -311,8 +319,9 @@ class RegisterStyleReactor final
       if (!id.ok()) return Fail(ToGrpc(id.status()));
       compose_[i] = *std::move(id);
     }
-    absl::StatusOr<StyleRegistry::Registered> r =
-        service_->registry().Register(name_, clips, compose_, name_is_default_);
+    absl::StatusOr<StyleRegistry::Registered> r = service_->registry().Register(
+        name_, clips, compose_, name_is_default_,
+        StyleRegistry::Persistence::kRequired, may_rename_);
     if (!r.ok()) return Fail(ToGrpc(r.status()));
     FillStyleInfo(r->record, service_->model()->id(), response_);
     response_->set_newly_created(r->newly_created);
@@ -327,7 +336,7 @@ class RegisterStyleReactor final
               {"previous_name", r->previous_name},
               {"clips", static_cast<int64_t>(clips_.size())},
               {"peer", context_->peer()},
-              {"token", service_->TokenId()}});
+              {"token", service_->TokenId(context_)}});
     {
       absl::MutexLock lock(&mu_);
       finished_ = true;
@@ -347,7 +356,8 @@ class RegisterStyleReactor final
   grpc::CallbackServerContext* const context_;  // peer() for audit lines
   v1::StyleInfo* const response_;
   const absl::Time started_;
-  bool open_ = false;  // counted by OpenUpload
+  const bool may_rename_;  // an admin token's call (TokenScope)
+  bool open_ = false;      // counted by OpenUpload
   v1::RegisterStyleRequest request_;
   std::string name_;
   bool name_is_default_ = false;
@@ -411,9 +421,19 @@ void MarkUnread(google::protobuf::Message* message) {
   message->Clear();
   message->GetReflection()->MutableUnknownFields(message)->AddVarint(
       kUnreadMarkerField, 1);
+#if defined(__SANITIZE_THREAD__)
+  // The read that follows completes on another thread, ordered after this
+  // by gRPC in code TSan does not see: tests/sanitizers/tsan_absl_sync.cc
+  // acquires the message where gRPC parses into it.
+  __tsan_release(message);
+#endif
 }
 
 bool ReadFailedToParse(const google::protobuf::Message& message) {
+#if defined(__SANITIZE_THREAD__)
+  // A read that ended the stream parsed nothing (see MarkUnread).
+  __tsan_acquire(const_cast<google::protobuf::Message*>(&message));
+#endif
   const google::protobuf::UnknownFieldSet& unknown =
       message.GetReflection()->GetUnknownFields(message);
   return !(unknown.field_count() == 1 &&
@@ -524,18 +544,21 @@ void GestyleServiceImpl::ReapIdleStreams() {
     streams_mu_.AwaitWithTimeout(absl::Condition(&stopping_), period);
     if (stopping_) break;
     const absl::Time now = absl::Now();
-    for (StylizeReactor* r : streams_)
-      r->ExpireIfIdle(now, options_.idle_timeout);
-    std::vector<RegisterStyleReactor::Expired> expired;
+    // Expiring is decided under the lock (it keeps the reactors alive); no
+    // call is ended under it (ExpiredCall: a handler gRPC runs inline would
+    // wait for this lock on this very thread).
+    std::vector<ExpiredCall> expired;
+    for (StylizeReactor* r : streams_) {
+      r->ExpireIfIdle(now, options_.idle_timeout, &expired);
+    }
     for (RegisterStyleReactor* r : uploads_) r->ExpireIfOverdue(now, &expired);
     if (expired.empty()) continue;
-    // Outside the lock: a cancellation may end the call, and its reactor's
-    // OnDone (CloseUpload) takes streams_mu_, on this thread. The reference
-    // keeps the call valid whatever has become of its reactor.
     streams_mu_.Unlock();
-    for (RegisterStyleReactor::Expired& e : expired) {
-      grpc_call_cancel_with_status(e.call, GRPC_STATUS_DEADLINE_EXCEEDED,
-                                   e.why.c_str(), nullptr);
+    for (ExpiredCall& e : expired) {
+      if (options_.before_reaper_cancels_for_testing) {
+        options_.before_reaper_cancels_for_testing();
+      }
+      grpc_call_cancel_with_status(e.call, e.code, e.why.c_str(), nullptr);
       grpc_call_unref(e.call);
     }
     streams_mu_.Lock();
@@ -565,6 +588,61 @@ bool HasBearerToken(
   return false;
 }
 
+const AuthToken* PresentedToken(
+    const std::multimap<grpc::string_ref, grpc::string_ref>& metadata,
+    const std::vector<AuthToken>& tokens) {
+  for (const AuthToken& t : tokens) {
+    if (HasBearerToken(metadata, t.token)) return &t;
+  }
+  return nullptr;
+}
+
+const char* TokenScopeName(TokenScope scope) {
+  return scope == TokenScope::kAdmin ? "admin" : "read";
+}
+
+absl::StatusOr<std::vector<AuthToken>> ParseAuthTokens(absl::string_view text) {
+  std::vector<AuthToken> tokens;
+  int line_number = 0;
+  for (absl::string_view line : absl::StrSplit(text, '\n')) {
+    ++line_number;
+    line = absl::StripAsciiWhitespace(line);
+    if (line.empty() || line[0] == '#') continue;
+    const std::vector<absl::string_view> fields =
+        absl::StrSplit(line, absl::ByAnyChar(" \t"), absl::SkipEmpty());
+    AuthToken token;
+    if (fields.size() == 1) {
+      token.token = std::string(fields[0]);  // a bare token: admin
+    } else if (fields.size() == 2 &&
+               (fields[0] == "admin" || fields[0] == "read")) {
+      token.scope =
+          fields[0] == "admin" ? TokenScope::kAdmin : TokenScope::kRead;
+      token.token = std::string(fields[1]);
+    } else {
+      // Never the line itself: it holds a token.
+      return absl::InvalidArgumentError(
+          absl::StrCat("line ", line_number,
+                       ": expected 'admin TOKEN', 'read TOKEN' or a "
+                       "lone TOKEN (admin), found ",
+                       fields.size(), " fields",
+                       fields.size() == 2 ? " with an unknown scope" : ""));
+    }
+    for (const AuthToken& seen : tokens) {
+      if (seen.token == token.token) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("line ", line_number,
+                         ": a token given before (every token once, "
+                         "with one scope)"));
+      }
+    }
+    tokens.push_back(std::move(token));
+  }
+  if (tokens.empty()) {
+    return absl::InvalidArgumentError("no token (every line blank or '#')");
+  }
+  return tokens;
+}
+
 namespace {
 
 constexpr char kUnauthenticatedMessage[] =
@@ -577,14 +655,16 @@ constexpr char kUnauthenticatedMessage[] =
 // UNAUTHENTICATED.
 class RequireTokenInterceptor final : public grpc::experimental::Interceptor {
  public:
-  explicit RequireTokenInterceptor(const std::string* token) : token_(token) {}
+  explicit RequireTokenInterceptor(const std::vector<AuthToken>* tokens)
+      : tokens_(tokens) {}
 
   void Intercept(
       grpc::experimental::InterceptorBatchMethods* methods) override {
     using grpc::experimental::InterceptionHookPoints;
     if (methods->QueryInterceptionHookPoint(
             InterceptionHookPoints::POST_RECV_INITIAL_METADATA)) {
-      refused_ = !HasBearerToken(*methods->GetRecvInitialMetadata(), *token_);
+      refused_ = PresentedToken(*methods->GetRecvInitialMetadata(), *tokens_) ==
+                 nullptr;
     }
     if (refused_) {
       if (methods->QueryInterceptionHookPoint(
@@ -605,15 +685,15 @@ class RequireTokenInterceptor final : public grpc::experimental::Interceptor {
   }
 
  private:
-  const std::string* const token_;
+  const std::vector<AuthToken>* const tokens_;
   bool refused_ = false;
 };
 
 class RequireTokenInterceptorFactoryImpl final
     : public grpc::experimental::ServerInterceptorFactoryInterface {
  public:
-  explicit RequireTokenInterceptorFactoryImpl(std::string token)
-      : token_(std::move(token)) {}
+  explicit RequireTokenInterceptorFactoryImpl(std::vector<AuthToken> tokens)
+      : tokens_(std::move(tokens)) {}
 
   grpc::experimental::Interceptor* CreateServerInterceptor(
       grpc::experimental::ServerRpcInfo* info) override {
@@ -624,11 +704,11 @@ class RequireTokenInterceptorFactoryImpl final
         absl::StartsWith(method, "/grpc.health.v1.Health/")) {
       return nullptr;
     }
-    return new RequireTokenInterceptor(&token_);
+    return new RequireTokenInterceptor(&tokens_);
   }
 
  private:
-  const std::string token_;
+  const std::vector<AuthToken> tokens_;
 };
 
 // One per GestyleService call but Stylize: counts the status the call ends
@@ -704,20 +784,34 @@ HandledInterceptorFactory(ServiceCounters* counters) {
 }
 
 std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>
-RequireTokenInterceptorFactory(std::string token) {
-  return std::make_unique<RequireTokenInterceptorFactoryImpl>(std::move(token));
+RequireTokenInterceptorFactory(std::vector<AuthToken> tokens) {
+  return std::make_unique<RequireTokenInterceptorFactoryImpl>(
+      std::move(tokens));
 }
 
-std::string GestyleServiceImpl::TokenId() const {
-  if (options_.auth_token.empty()) return "";
+std::string GestyleServiceImpl::TokenId(
+    const grpc::CallbackServerContext* context) const {
+  if (options_.auth_tokens.empty()) return "";
+  const AuthToken* token =
+      PresentedToken(context->client_metadata(), options_.auth_tokens);
+  if (token == nullptr) return "none";
   // Names the token in audit lines without revealing it.
-  return absl::StrCat("sha256:", ClipDigest(options_.auth_token).substr(0, 12));
+  return absl::StrCat("sha256:", ClipDigest(token->token).substr(0, 12));
+}
+
+TokenScope GestyleServiceImpl::ScopeOf(
+    const grpc::CallbackServerContext* context) const {
+  if (options_.auth_tokens.empty()) return TokenScope::kAdmin;
+  const AuthToken* token =
+      PresentedToken(context->client_metadata(), options_.auth_tokens);
+  return token == nullptr ? TokenScope::kRead : token->scope;
 }
 
 grpc::Status GestyleServiceImpl::Authorize(
     const grpc::CallbackServerContext* context) {
-  if (options_.auth_token.empty()) return grpc::Status::OK;
-  if (HasBearerToken(context->client_metadata(), options_.auth_token)) {
+  if (options_.auth_tokens.empty()) return grpc::Status::OK;
+  if (PresentedToken(context->client_metadata(), options_.auth_tokens) !=
+      nullptr) {
     return grpc::Status::OK;
   }
   return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
@@ -732,6 +826,17 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::RejectUnauthorized(
   grpc::ServerUnaryReactor* rejected = context->DefaultReactor();
   rejected->Finish(auth);
   return rejected;
+}
+
+bool GestyleServiceImpl::ReaperLockFreeForTesting() {
+  for (int i = 0; i < 10; ++i) {
+    if (streams_mu_.TryLock()) {
+      streams_mu_.Unlock();
+      return true;
+    }
+    absl::SleepFor(absl::Milliseconds(1));
+  }
+  return false;
 }
 
 void GestyleServiceImpl::CountError(grpc::StatusCode code) {
@@ -857,6 +962,16 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::DeleteStyle(
     v1::DeleteStyleResponse* response) {
   if (grpc::ServerUnaryReactor* r = RejectUnauthorized(context)) return r;
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  // Other clients may rely on the style: only an admin deletes (issue 29
+  // item 7).
+  if (ScopeOf(context) != TokenScope::kAdmin) {
+    CountError(grpc::StatusCode::PERMISSION_DENIED);
+    reactor->Finish(grpc::Status(
+        grpc::StatusCode::PERMISSION_DENIED,
+        "DeleteStyle needs a token of scope admin (--auth-token-file); this "
+        "one is read"));
+    return reactor;
+  }
   const absl::StatusOr<std::string> id =
       registry_->Resolve(request->style_id(), "style_id");
   const absl::StatusOr<bool> deleted =
@@ -879,7 +994,7 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::DeleteStyle(
     LogEvent("style_deleted", {{"style", *id},
                                {"as", request->style_id()},
                                {"peer", context->peer()},
-                               {"token", TokenId()}});
+                               {"token", TokenId(context)}});
     reactor->Finish(grpc::Status::OK);
   }
   return reactor;

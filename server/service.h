@@ -5,6 +5,7 @@
 
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <string>
@@ -34,6 +35,31 @@ struct NamedModel {
   std::string name;
   std::shared_ptr<const model::Model> model;
 };
+
+// What a bearer token may do (--auth-token-file, issue 29 item 7). An admin
+// token may do everything; a read token everything a client of the styles
+// needs (streams, StylizeClip, listing and describing styles, model info,
+// and registering a style: content-addressed, so adding one changes no
+// other), but not change what other clients rely on: DeleteStyle, and a
+// RegisterStyle that would rename a registered style, are
+// PERMISSION_DENIED.
+enum class TokenScope { kRead, kAdmin };
+
+struct AuthToken {
+  std::string token;
+  TokenScope scope = TokenScope::kAdmin;
+};
+
+// The tokens of an --auth-token-file: one a line, "admin TOKEN" or "read
+// TOKEN", or a line of just the token, which is admin (the file of one
+// token of earlier releases still means what it did). Blank lines and lines
+// starting with '#' are skipped. InvalidArgument naming the line (never the
+// token) for an unknown scope, more than two fields, a token given twice,
+// or no token at all.
+absl::StatusOr<std::vector<AuthToken>> ParseAuthTokens(absl::string_view text);
+
+// "read" or "admin".
+const char* TokenScopeName(TokenScope scope);
 
 struct ServiceOptions {
   int max_streams = 4096;
@@ -83,8 +109,9 @@ struct ServiceOptions {
   int list_page_size = 100;
   int max_list_page_size = 1000;
   // When non-empty, every RPC but health must carry the metadata
-  // "authorization: Bearer <auth_token>" (UNAUTHENTICATED otherwise).
-  std::string auth_token;
+  // "authorization: Bearer <token>" with one of these tokens
+  // (UNAUTHENTICATED otherwise), and what it may do is the token's scope.
+  std::vector<AuthToken> auth_tokens;
   // Streams echo their poses without model work (measures the transport
   // ceiling beside a real run; see gestyle-client load): the same reactor,
   // worker hand-off, coalescing and, at the model rate, message sizes as a
@@ -102,6 +129,23 @@ struct ServiceOptions {
   // once finished the call and freed the reactor before the read started
   // (StylizeReactor::StartReadGuarded), so that a test can hit it at will.
   absl::Duration read_start_delay_for_testing = absl::ZeroDuration();
+  // Tests only: run by the reaper on its own thread just before it cancels
+  // a call it expired (see ExpiredCall).
+  std::function<void()> before_reaper_cancels_for_testing;
+};
+
+// A call the service's reaper cancels once it has released its lock, and
+// the status it cancels it with. Ending a call runs gRPC's pending work on
+// the calling thread, which can include a new call's handler (a call that
+// arrived meanwhile on the same connection: gRPC runs its handler inline),
+// and the handlers of Stylize and RegisterStyle take the reaper's lock
+// (Track, OpenUpload): under that lock it would wait for itself. The
+// reference keeps the call valid whatever has become of its reactor
+// (grpc_call_unref when done).
+struct ExpiredCall {
+  grpc_call* call;
+  grpc_status_code code;
+  std::string why;
 };
 
 // Counters a metrics exporter or test can read.
@@ -200,9 +244,13 @@ class GestyleServiceImpl final
   void CountError(grpc::StatusCode code);
   // OK, or UNAUTHENTICATED when a token is required and not presented.
   grpc::Status Authorize(const grpc::CallbackServerContext* context);
-  // The bearer token's id in audit lines ("sha256:" and 12 hex digits of
-  // its hash), "" when no token is set.
-  std::string TokenId() const;
+  // The scope of the token the call presented: admin when the server
+  // requires none; read for a call without a valid one (Authorize refuses
+  // it anyway).
+  TokenScope ScopeOf(const grpc::CallbackServerContext* context) const;
+  // The presented token's id in audit lines ("sha256:" and 12 hex digits of
+  // its hash), "" when the server requires no token.
+  std::string TokenId(const grpc::CallbackServerContext* context) const;
   // For unary RPCs: a reactor already finished with UNAUTHENTICATED, or
   // null when the call may proceed.
   grpc::ServerUnaryReactor* RejectUnauthorized(
@@ -226,6 +274,11 @@ class GestyleServiceImpl final
   void ReleaseUploadBytes(int64_t bytes);
   WorkerPool& setup_pool() { return setup_pool_; }
   WorkerPool& register_pool() { return register_pool_; }
+  // Tests only: whether the lock the reaper and the handlers share
+  // (Track, OpenUpload) can be taken now, tried a few times over ~10 ms so
+  // that another thread's short hold does not count; false when the
+  // calling thread holds it.
+  bool ReaperLockFreeForTesting();
 
  private:
   void ReapIdleStreams();
@@ -266,6 +319,10 @@ bool ReadFailedToParse(const google::protobuf::Message& message);
 bool HasBearerToken(
     const std::multimap<grpc::string_ref, grpc::string_ref>& metadata,
     const std::string& token);
+// The first of `tokens` that `metadata` carries, or null.
+const AuthToken* PresentedToken(
+    const std::multimap<grpc::string_ref, grpc::string_ref>& metadata,
+    const std::vector<AuthToken>& tokens);
 
 // For a server with a token: every call GestyleService does not check
 // itself (server reflection, and any other service but health checks, which
@@ -273,7 +330,7 @@ bool HasBearerToken(
 // UNAUTHENTICATED, and whatever the service answered is sent as empty
 // messages, so nothing of the schema leaks.
 std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>
-RequireTokenInterceptorFactory(std::string token);
+RequireTokenInterceptorFactory(std::vector<AuthToken> tokens);
 
 // The GestyleService methods as grpc_server_handled_total names them, in
 // ServiceCounters::handled order.

@@ -1,6 +1,7 @@
 #include "style_registry.h"
 
 #include <fcntl.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -16,6 +17,7 @@
 #include <utility>
 
 #include "absl/container/flat_hash_set.h"
+#include "absl/strings/ascii.h"
 #include "absl/strings/escaping.h"
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
@@ -228,6 +230,71 @@ StyleRegistry::StyleRegistry(std::shared_ptr<const model::Model> model,
   }
 }
 
+StyleRegistry::~StyleRegistry() {
+  if (lock_fd_ >= 0) ::close(lock_fd_);  // releases the flock
+}
+
+absl::Status StyleRegistry::LockBankDirectory() {
+  if (options_.bank_dir.empty() || lock_fd_ >= 0) return absl::OkStatus();
+  const std::string path = (fs::path(options_.bank_dir) / kLockFile).string();
+  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd < 0) {
+    return absl::UnavailableError(
+        absl::StrCat("--bank-dir: cannot open its lock file ", path, ": ",
+                     std::strerror(errno)));
+  }
+  const bool shared = options_.bank_dir_shared;
+  if (::flock(fd, (shared ? LOCK_SH : LOCK_EX) | LOCK_NB) != 0) {
+    const int err = errno;
+    // The holder wrote "<pid> exclusive|shared" when it took the lock.
+    char buffer[64] = {};
+    const ssize_t n = ::pread(fd, buffer, sizeof(buffer) - 1, 0);
+    ::close(fd);
+    if (err != EWOULDBLOCK) {
+      return absl::UnavailableError(absl::StrCat(
+          "--bank-dir: cannot lock ", path, ": ", std::strerror(err)));
+    }
+    std::vector<std::string> holder =
+        absl::StrSplit(absl::StripAsciiWhitespace(absl::string_view(
+                           buffer, n > 0 ? static_cast<size_t>(n) : size_t{0})),
+                       ' ', absl::SkipEmpty());
+    int64_t pid = 0;
+    if (holder.empty() || !absl::SimpleAtoi(holder[0], &pid)) pid = 0;
+    const std::string who =
+        pid > 0 ? absl::StrCat("pid ", pid) : std::string("pid unknown");
+    const bool holder_shared = holder.size() > 1 && holder[1] == "shared";
+    const std::string why =
+        "two servers writing one bank directory unawares give one name to "
+        "different styles, and one loses it at restart";
+    if (shared) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "--bank-dir ", options_.bank_dir,
+          " is in use by another gestyle-server (", who,
+          ") that holds it alone (started without --bank-dir-shared); ", why,
+          ": give this server its own --bank-dir, or start every server "
+          "that shares it with --bank-dir-shared"));
+    }
+    return absl::FailedPreconditionError(absl::StrCat(
+        "--bank-dir ", options_.bank_dir,
+        " is in use by another gestyle-server (", who,
+        holder_shared ? ", one of the servers sharing it with --bank-dir-shared"
+                      : "",
+        "); ", why,
+        ": give each server its own --bank-dir (or, for replicas meant to "
+        "share one volume, start every one of them with --bank-dir-shared)"));
+  }
+  // Names this process for a server that is refused: the last to lock it.
+  const std::string me =
+      absl::StrCat(::getpid(), shared ? " shared\n" : " exclusive\n");
+  if (::ftruncate(fd, 0) != 0 || ::pwrite(fd, me.data(), me.size(), 0) !=
+                                     static_cast<ssize_t>(me.size())) {
+    LogEvent(LogLevel::kWarning, "bank_lock_pid_not_written",
+             {{"path", path}, {"reason", std::string(std::strerror(errno))}});
+  }
+  lock_fd_ = fd;
+  return absl::OkStatus();
+}
+
 absl::StatusOr<std::shared_ptr<const stylize::Style>> StyleRegistry::Build(
     const std::vector<Candidate>& candidates, StyleRecord* record) const {
   std::vector<motion::Motion> clips;
@@ -306,7 +373,7 @@ absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
 absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
     const std::string& given_name, absl::Span<const ClipView> clips,
     absl::Span<const std::string> compose_style_ids, bool name_is_default,
-    Persistence persistence) {
+    Persistence persistence, bool may_rename) {
   std::string name = given_name;
   if (absl::Status s = CheckStyleName(name, "name"); !s.ok()) return s;
   if (clips.empty() && compose_style_ids.empty()) {
@@ -404,6 +471,16 @@ absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
           "name: style ", id, " is '", previous_name,
           "' from the server's --styles-dir, whose names are fixed; "
           "register other clips to make a style of your own"));
+    }
+    // Other clients may rely on a style's name: only an admin renames
+    // (issue 29 item 7).
+    if (!may_rename && !name.empty() && !previous_name.empty() &&
+        name != previous_name) {
+      return absl::PermissionDeniedError(absl::StrCat(
+          "name: style ", id, " is '", previous_name, "'; renaming it to '",
+          name,
+          "' needs a token of scope admin (other clients may rely on its "
+          "name); register it without a name, or under its own"));
     }
     if (it != entries_.end() && it->second.style != nullptr) {
       ++stats_.hits;

@@ -77,9 +77,29 @@ class StyleRegistry {
     // is gone as after Delete (open streams keep their copy). Styles from
     // RegisterDirectory (the operator's --styles-dir) are never evicted.
     uint64_t bank_dir_max_bytes = 0;
+    // Servers that share bank_dir on purpose (replicas on one ReadWriteMany
+    // volume, deploy/README.md) say so: they take its lock shared
+    // (LockBankDirectory), so that they exclude, and are excluded by, a
+    // server that takes it alone.
+    bool bank_dir_shared = false;
   };
 
   StyleRegistry(std::shared_ptr<const model::Model> model, Options options);
+  ~StyleRegistry();
+  StyleRegistry(const StyleRegistry&) = delete;
+  StyleRegistry& operator=(const StyleRegistry&) = delete;
+
+  // Takes the bank directory's lock (flock on its kLockFile, which then
+  // names this process): exclusive, or shared with Options::bank_dir_shared,
+  // held until the registry is destroyed (or the process ends, however it
+  // ends). Two servers writing one bank directory unawares both accepted
+  // one name for different styles, and one lost it at restart (issue 29
+  // item 8). FailedPrecondition naming the directory and the holder's pid
+  // when another server holds it in a way that excludes this one;
+  // Unavailable when the lock file cannot be opened or locked; OK without a
+  // bank directory.
+  absl::Status LockBankDirectory();
+  static constexpr char kLockFile[] = ".lock";
 
   struct Registered {
     StyleRecord record;
@@ -109,12 +129,15 @@ class StyleRegistry {
   // the disk is full, else Unavailable, with the system's reason (the path
   // goes to the log); with kBestEffort it is kept in memory and the failure
   // only logged (bank_write_failed).
+  // Without `may_rename` (a caller whose token is not admin), a name that
+  // would rename the registered style is PermissionDenied; naming a style
+  // that has no name is not a rename.
   enum class Persistence { kRequired, kBestEffort };
   absl::StatusOr<Registered> Register(
       const std::string& name, absl::Span<const ClipView> clips,
       absl::Span<const std::string> compose_style_ids = {},
       bool name_is_default = false,
-      Persistence persistence = Persistence::kRequired);
+      Persistence persistence = Persistence::kRequired, bool may_rename = true);
   // One clip, named `name` (or "<request>") in errors.
   absl::StatusOr<Registered> Register(const std::string& name,
                                       const std::string& bvh_text);
@@ -266,6 +289,7 @@ class StyleRegistry {
 
   const std::shared_ptr<const model::Model> model_;
   const Options options_;
+  int lock_fd_ = -1;  // the bank directory's lock file, once locked
 
   // Serializes this process's writes and deletions in the bank directory
   // (a clip file may be shared by several styles); held without mu_.

@@ -678,11 +678,13 @@ void StylizeReactor::RequestFinish(const grpc::Status& given) {
   if (finish_now) Finish(final_status);
 }
 
-void StylizeReactor::ExpireIfIdle(absl::Time now, absl::Duration timeout) {
+void StylizeReactor::ExpireIfIdle(absl::Time now, absl::Duration timeout,
+                                  std::vector<ExpiredCall>* cancels) {
   std::string stalled;
   const std::string idle = absl::StrCat(
       "no message for ", absl::FormatDuration(timeout), " (--idle-timeout)");
   bool flush_held = false;
+  bool finish_idle = false;
   {
     absl::MutexLock lock(&mu_);
     if (finished_ || stall_cancelled_) return;
@@ -718,6 +720,12 @@ void StylizeReactor::ExpireIfIdle(absl::Time now, absl::Duration timeout) {
       final_status_ = grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, idle);
       service_->CountError(grpc::StatusCode::DEADLINE_EXCEEDED);
       flush_held = true;
+    } else {
+      // No config yet: nothing to flush. Finished on a worker too, not on
+      // the reaper's thread under its lock (ExpiredCall); task_running_
+      // keeps the call from finishing, and this reactor alive, till then.
+      task_running_ = true;
+      finish_idle = true;
     }
   }
   if (flush_held) {
@@ -725,13 +733,23 @@ void StylizeReactor::ExpireIfIdle(absl::Time now, absl::Duration timeout) {
     service_->pool().Submit([this, idle] { FlushIdle(idle); });
     return;
   }
-  if (!stalled.empty()) {
-    grpc_call_cancel_with_status(context_->c_call(),
-                                 GRPC_STATUS_RESOURCE_EXHAUSTED,
-                                 stalled.c_str(), nullptr);
+  if (finish_idle) {
+    service_->pool().Submit([this, idle] {
+      {
+        absl::MutexLock lock(&mu_);
+        task_running_ = false;
+      }
+      RequestFinish(grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, idle));
+    });
     return;
   }
-  RequestFinish(grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, idle));
+  if (!stalled.empty()) {
+    // Cancelled by the reaper once it has released its lock.
+    grpc_call* call = context_->c_call();
+    grpc_call_ref(call);
+    cancels->push_back(
+        {call, GRPC_STATUS_RESOURCE_EXHAUSTED, std::move(stalled)});
+  }
 }
 
 void StylizeReactor::FlushIdle(std::string idle_message) {

@@ -34,6 +34,7 @@
 namespace gestyle::server {
 
 class GestyleServiceImpl;
+struct ExpiredCall;  // service.h
 struct NamedModel;
 
 // Runs of output frames whose input arrived together: (arrival, frames).
@@ -48,11 +49,15 @@ class StylizeReactor final
   void Start();  // begins reading the config
   void Reject(
       const grpc::Status& why);  // finishes at once (e.g. too many streams)
-  // Called by the service's reaper. Finishes the stream with
-  // DEADLINE_EXCEEDED if it has received nothing for `timeout` with no
-  // output pending, and cancels it with RESOURCE_EXHAUSTED if a write has
-  // made no progress for `timeout` (the client stopped reading).
-  void ExpireIfIdle(absl::Time now, absl::Duration timeout);
+  // Called by the service's reaper, under its lock. Finishes the stream
+  // with DEADLINE_EXCEEDED if it has received nothing for `timeout` with no
+  // output pending (on a worker), and has it cancelled with
+  // RESOURCE_EXHAUSTED if a write has made no progress for `timeout` (the
+  // client stopped reading): that call goes to `cancels`, which the reaper
+  // cancels once it has released its lock (ExpiredCall, service.h). No call
+  // is ended on the reaper's thread here.
+  void ExpireIfIdle(absl::Time now, absl::Duration timeout,
+                    std::vector<ExpiredCall>* cancels);
 
   void OnReadDone(bool ok) override;
   void OnWriteDone(bool ok) override;

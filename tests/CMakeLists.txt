@@ -20,11 +20,27 @@ add_library(gestyle_testing_rig STATIC testing/rig_variants.cc
             testing/rig_families.cc)
 target_link_libraries(gestyle_testing_rig PUBLIC gestyle_testing gestyle_core)
 
+# ThreadSanitizer builds (GESTYLE_TSAN): Debian's Abseil is not
+# instrumented, so every test executable carries the shim that tells TSan
+# about absl::Mutex, CondVar and Notification (sanitizers/tsan_absl_sync.cc).
+if(GESTYLE_TSAN)
+  add_library(gestyle_tsan_sync OBJECT sanitizers/tsan_absl_sync.cc)
+  target_link_libraries(gestyle_tsan_sync PUBLIC absl::synchronization
+                        absl::time protobuf::libprotobuf gRPC::grpc
+                        ${CMAKE_DL_LIBS})
+endif()
+function(gestyle_tsan_sync target)
+  if(GESTYLE_TSAN)
+    target_link_libraries(${target} PRIVATE gestyle_tsan_sync)
+  endif()
+endfunction()
+
 # One test binary per area keeps link time low on a 2-core machine.
 function(gestyle_test name)
   add_executable(${name} ${ARGN})
   target_link_libraries(${name} PRIVATE gestyle_core gestyle_testing
                         GTest::gtest_main GTest::gmock)
+  gestyle_tsan_sync(${name})
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120
                        PROPERTIES LABELS core)
 endfunction()
@@ -138,6 +154,7 @@ target_link_libraries(gestyle_server_test PRIVATE gestyle_server_lib gestyle_cli
                       GTest::gmock)
 target_compile_definitions(gestyle_server_test PRIVATE
   GESTYLE_EXPECTED_VERSION="${PROJECT_VERSION}")
+gestyle_tsan_sync(gestyle_server_test)
 gtest_discover_tests(gestyle_server_test DISCOVERY_TIMEOUT 120
                      PROPERTIES LABELS server)
 
@@ -150,6 +167,7 @@ target_compile_definitions(gestyle_server_process_test PRIVATE
   GESTYLE_SERVER_BIN="$<TARGET_FILE:gestyle-server>")
 target_link_libraries(gestyle_server_process_test PRIVATE gestyle_server_lib
   gestyle_testing_process GTest::gtest_main GTest::gmock)
+gestyle_tsan_sync(gestyle_server_process_test)
 add_dependencies(gestyle_server_process_test gestyle-server)
 gtest_discover_tests(gestyle_server_process_test DISCOVERY_TIMEOUT 120
                      PROPERTIES LABELS integration TIMEOUT 60)
@@ -164,8 +182,21 @@ target_compile_definitions(gestyle_server_abuse_test PRIVATE
   GESTYLE_SERVER_BIN="$<TARGET_FILE:gestyle-server>")
 target_link_libraries(gestyle_server_abuse_test PRIVATE gestyle_server_lib
   gestyle_testing_process GTest::gtest_main GTest::gmock)
+gestyle_tsan_sync(gestyle_server_abuse_test)
 add_dependencies(gestyle_server_abuse_test gestyle-server)
+# The in-process tests of races between a call's reactions, cancellations
+# and the reaper (issue 29 items 1-3) are labelled `concurrency` instead of
+# `integration`: CI runs them once more under ThreadSanitizer (ctest -L
+# concurrency in the GESTYLE_TSAN build; scripts/test.sh). Two discoveries
+# with complementary gtest filters, so that each test is listed once (one
+# label each: gtest_discover_tests cannot pass a list of labels).
+set(gestyle_concurrency_tests
+  "AbuseTest.StreamsCancelledAtTheirReadyMessageEndOnce:ResourceBoundsTest.*:ReaperTest.*")
 gtest_discover_tests(gestyle_server_abuse_test DISCOVERY_TIMEOUT 120
+                     TEST_FILTER "${gestyle_concurrency_tests}"
+                     PROPERTIES LABELS concurrency TIMEOUT 300)
+gtest_discover_tests(gestyle_server_abuse_test DISCOVERY_TIMEOUT 120
+                     TEST_FILTER "-${gestyle_concurrency_tests}"
                      PROPERTIES LABELS integration TIMEOUT 120)
 
 # The wire conversions server and client share (proto/wire): no server.

@@ -122,6 +122,8 @@ class ReplicasTest : public ::testing::Test {
         "--styles-dir=" + (BundledDir() / "styles").string(),
         "--bank-dir=" + bank_dir,
         "--metrics-listen=127.0.0.1:0"};
+    // The replicas share the directory on purpose (deploy/README.md).
+    if (!bank_dir.empty()) argv.push_back("--bank-dir-shared");
     argv.insert(argv.end(), extra.begin(), extra.end());
     absl::StatusOr<std::unique_ptr<ServerProcess>> server =
         ServerProcess::Start(argv, 15s);

@@ -884,7 +884,14 @@ TEST_F(AbuseTest, StreamsCancelledAtTheirReadyMessageEndOnce) {
   grpc::ChannelArguments args;
   args.SetMaxSendMessageSize(-1);
   v1::StreamConfig config = Config();
+#if defined(__SANITIZE_THREAD__)
+  // Under TSan a smaller pad (the delay above holds the window open):
+  // parsing 1 MB per stream overflows the set-up thread's access history,
+  // and TSan could then not show where an access it reports came from.
+  config.mutable_skeleton_bvh()->append(64 << 10, ' ');
+#else
   config.mutable_skeleton_bvh()->append(1 << 20, ' ');
+#endif
   constexpr int kStreams = 12;
   constexpr int kRounds = 4;
   std::atomic<int> readies{0};
@@ -912,6 +919,103 @@ TEST_F(AbuseTest, StreamsCancelledAtTheirReadyMessageEndOnce) {
   EXPECT_EQ(readies.load(), kStreams * kRounds);
   // Every cancelled stream is gone (OnDone ran once for each), and the
   // server still serves a whole stream.
+  for (int i = 0; i < 500 && service_->counters().active_streams.load() != 0;
+       ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_EQ(service_->counters().active_streams.load(), 0);
+  EXPECT_TRUE(HealthyStream());
+}
+
+// Issue 29, ExpireIfIdle: the reaper used to end expired streams (cancel a
+// stalled one, finish one that never sent a config) while holding the lock
+// that Stylize and RegisterStyle's handlers take (Track, OpenUpload).
+// Ending a call runs gRPC's pending work on the calling thread, a new
+// call's handler included, which would then wait for that lock on the very
+// thread holding it: the server would hang. Now the reaper decides under
+// its lock and cancels after releasing it, and a stream without a config
+// is finished on a worker: at every cancellation the reaper's lock is free.
+class ReaperTest : public AbuseTest {
+ protected:
+  void SetUpReaper(ServiceOptions options) {
+    options.before_reaper_cancels_for_testing = [this] {
+      ++cancels_;
+      if (!service_->ReaperLockFreeForTesting()) ++under_lock_;
+    };
+    SetUpServer(options);
+  }
+  std::atomic<int> cancels_{0};
+  std::atomic<int> under_lock_{0};
+};
+
+TEST_F(ReaperTest, ExpiredCallsAreEndedOutsideTheReapersLock) {
+  ServiceOptions options;
+  options.idle_timeout = absl::Milliseconds(500);
+  options.max_unsent_bytes = 64 << 10;
+  SetUpReaper(options);
+  // A client that sends a long clip and never reads: with a fixed 64 KiB
+  // receive window, the server's write stalls, and the reaper has it
+  // cancelled (RESOURCE_EXHAUSTED).
+  grpc::ChannelArguments args;
+  args.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+  args.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, 64 << 10);
+  args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+  auto stub = v1::GestyleService::NewStub(grpc::CreateCustomChannel(
+      server_address_, grpc::InsecureChannelCredentials(), args));
+  grpc::ClientContext stalled_ctx;
+  stalled_ctx.set_deadline(std::chrono::system_clock::now() +
+                           std::chrono::seconds(60));
+  auto stalled = stub->Stylize(&stalled_ctx);
+  std::thread writer([&] {
+    v1::StylizeRequest req;
+    *req.mutable_config() = Config();
+    if (!stalled->Write(req)) return;
+    const int64_t per_round = content_.num_frames / 30 * 30;
+    for (int round = 0; round < 100; ++round) {
+      for (int f = 0; f + 30 <= content_.num_frames; f += 30) {
+        *req.mutable_poses() = MakeBlock(content_, f, 30);
+        req.mutable_poses()->set_first_frame(round * per_round + f);
+        if (!stalled->Write(req)) return;
+      }
+    }
+  });
+  // The server ends the stream (its client, blocked writing, is cancelled
+  // below).
+  const auto give_up =
+      std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (service_->counters().errors[grpc::StatusCode::RESOURCE_EXHAUSTED] ==
+             0 &&
+         std::chrono::steady_clock::now() < give_up) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_EQ(service_->counters().errors[grpc::StatusCode::RESOURCE_EXHAUSTED],
+            1);
+  stalled_ctx.TryCancel();
+  writer.join();
+  stalled->Finish();
+
+  // A stream that never sends its config: DEADLINE_EXCEEDED, finished on a
+  // worker.
+  grpc::ClientContext idle_ctx;
+  auto idle = stub_->Stylize(&idle_ctx);
+  v1::StylizeResponse resp;
+  EXPECT_FALSE(idle->Read(&resp));
+  const grpc::Status ended = idle->Finish();
+  EXPECT_EQ(ended.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+  EXPECT_THAT(ended.error_message(), HasSubstr("idle-timeout"));
+
+  // An upload that never half-closes: cancelled (DEADLINE_EXCEEDED).
+  grpc::ClientContext upload_ctx;
+  v1::StyleInfo info;
+  auto upload = stub_->RegisterStyle(&upload_ctx, &info);
+  v1::RegisterStyleRequest header;
+  header.mutable_header()->set_name("never");
+  ASSERT_TRUE(upload->Write(header));
+  const grpc::Status expired = upload->Finish();
+  EXPECT_EQ(expired.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+
+  EXPECT_GE(cancels_.load(), 2);  // the stalled stream's and the upload's
+  EXPECT_EQ(under_lock_.load(), 0);
   for (int i = 0; i < 500 && service_->counters().active_streams.load() != 0;
        ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(10));

@@ -25,6 +25,7 @@ namespace {
 
 using ::testing::HasSubstr;
 using testing::MakeBlock;
+using ::testing::Not;
 using testing::ReadText;
 using testing::ServerFixture;
 using testing::SkeletonOnly;
@@ -172,7 +173,7 @@ TEST_F(ServerFixture, LoadReportsTheServersStagesOverItsRun) {
 
 TEST_F(ServerFixture, BearerTokenIsRequiredWhenConfigured) {
   ServiceOptions options;
-  options.auth_token = "s3cret";
+  options.auth_tokens = {{"s3cret", TokenScope::kAdmin}};
   StartServer(options);
   {
     grpc::ClientContext ctx;
@@ -219,6 +220,97 @@ TEST_F(ServerFixture, BearerTokenIsRequiredWhenConfigured) {
     EXPECT_EQ(stub_->GetModelInfo(&ctx, {}, &info).error_code(),
               grpc::StatusCode::UNAUTHENTICATED);
   }
+}
+
+// Issue 29 item 7: any client could delete a style or take its name for
+// another clip. With scoped tokens, a read token streams, lists and
+// registers (a new style, or one under its own name), but deleting or
+// renaming is PERMISSION_DENIED; the admin token does both. The audit
+// line names the token that did it.
+TEST_F(ServerFixture, AReadTokenMayNotDeleteOrRenameAStyle) {
+  ServiceOptions options;
+  options.auth_tokens = {{"r3ad", TokenScope::kRead},
+                         {"adm1n", TokenScope::kAdmin}};
+  StartServer(options);
+  auto call = [](const char* token) {
+    auto ctx = std::make_unique<grpc::ClientContext>();
+    ctx->AddMetadata("authorization", std::string("Bearer ") + token);
+    return ctx;
+  };
+  auto register_as = [&](const char* token, const std::string& name,
+                         v1::StyleInfo* info) {
+    auto ctx = call(token);
+    auto writer = stub_->RegisterStyle(ctx.get(), info);
+    v1::RegisterStyleRequest req;
+    req.mutable_header()->set_name(name);
+    req.set_bvh_chunk(ReadText(gestyle::testing::BundledClip("bye_happy_001")));
+    writer->Write(req);
+    writer->WritesDone();
+    return writer->Finish();
+  };
+  v1::StyleInfo info;
+  grpc::Status s = register_as("r3ad", "mine", &info);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  const std::string id = info.style_id();
+  // Again under its own name: no rename, allowed.
+  s = register_as("r3ad", "mine", &info);
+  EXPECT_TRUE(s.ok()) << s.error_message();
+  s = register_as("r3ad", "theirs", &info);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  EXPECT_THAT(s.error_message(), HasSubstr("scope admin"));
+  {
+    auto ctx = call("r3ad");
+    v1::ListStylesResponse list;
+    ASSERT_TRUE(stub_->ListStyles(ctx.get(), {}, &list).ok());
+    ASSERT_EQ(list.styles_size(), 1);
+    EXPECT_EQ(list.styles(0).name(), "mine");
+  }
+  v1::DeleteStyleRequest del;
+  del.set_style_id(id);
+  {
+    auto ctx = call("r3ad");
+    v1::DeleteStyleResponse resp;
+    s = stub_->DeleteStyle(ctx.get(), del, &resp);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::PERMISSION_DENIED);
+    EXPECT_THAT(s.error_message(), HasSubstr("scope admin"));
+    EXPECT_TRUE(registry_->Describe(id).ok());
+  }
+  s = register_as("adm1n", "theirs", &info);
+  EXPECT_TRUE(s.ok()) << s.error_message();
+  EXPECT_TRUE(info.renamed());
+  {
+    auto ctx = call("adm1n");
+    v1::DeleteStyleResponse resp;
+    s = stub_->DeleteStyle(ctx.get(), del, &resp);
+    EXPECT_TRUE(s.ok()) << s.error_message();
+    EXPECT_TRUE(resp.deleted());
+  }
+}
+
+TEST(AuthTokensTest, AFileGivesTokensWithScopesAndErrorsNameTheLine) {
+  absl::StatusOr<std::vector<AuthToken>> one = ParseAuthTokens("s3cret\n");
+  ASSERT_TRUE(one.ok()) << one.status();
+  ASSERT_EQ(one->size(), 1u);
+  EXPECT_EQ((*one)[0].token, "s3cret");
+  EXPECT_EQ((*one)[0].scope, TokenScope::kAdmin);  // as one token always was
+  absl::StatusOr<std::vector<AuthToken>> two =
+      ParseAuthTokens("# operators\nadmin a1\n\n  read  r1  \nread\tr2\n");
+  ASSERT_TRUE(two.ok()) << two.status();
+  ASSERT_EQ(two->size(), 3u);
+  EXPECT_EQ((*two)[0].scope, TokenScope::kAdmin);
+  EXPECT_EQ((*two)[1].token, "r1");
+  EXPECT_EQ((*two)[1].scope, TokenScope::kRead);
+  EXPECT_EQ((*two)[2].token, "r2");
+  for (const char* bad : {"admin a1\nwrite s3cret\n", "admin a1\nread a b\n",
+                          "read a\nadmin a\n", "\n# none\n"}) {
+    SCOPED_TRACE(bad);
+    absl::StatusOr<std::vector<AuthToken>> parsed = ParseAuthTokens(bad);
+    EXPECT_EQ(parsed.status().code(), absl::StatusCode::kInvalidArgument);
+    // Never the token itself.
+    EXPECT_THAT(parsed.status().message(), Not(HasSubstr("s3cret")));
+  }
+  EXPECT_THAT(ParseAuthTokens("admin a1\nwrite s3cret\n").status().message(),
+              HasSubstr("line 2"));
 }
 
 // grpc_server_handled_total (go-grpc-prometheus) counts every call by

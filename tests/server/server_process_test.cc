@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
 #include "gestyle/motion/bvh.h"
 #include "gmock/gmock.h"
 #include "grpcpp/generic/generic_stub.h"
@@ -203,6 +204,63 @@ TEST(ServerProcessTest, ASecondServerOnAPortInUseRefusesToStart) {
   EXPECT_EQ(second.exit_code, 1) << gestyle::testing::Describe(second);
   EXPECT_THAT(second.err, HasSubstr("cannot listen on " + first->address()));
   EXPECT_THAT(second.err, HasSubstr("another server"));
+}
+
+// Issue 29 item 11: stdout's start-up lines were plain text; now they are
+// lines of the log, JSON with a level and an event, each with its port.
+TEST(ServerProcessTest, StdoutHandsOverThePortsInJsonLines) {
+  absl::StatusOr<std::unique_ptr<ServerProcess>> started = ServerProcess::Start(
+      {GESTYLE_SERVER_BIN, "--listen=127.0.0.1:0", "--random-init=3",
+       "--styles-dir=", "--metrics-listen=127.0.0.1:0",
+       "--health-listen=127.0.0.1:0"},
+      std::chrono::seconds(30));
+  ASSERT_TRUE(started.ok()) << started.status();
+  const std::unique_ptr<ServerProcess>& server = *started;
+  std::vector<std::string> events;
+  for (absl::string_view line :
+       absl::StrSplit(server->startup_stdout(), '\n', absl::SkipEmpty())) {
+    const nlohmann::json j = nlohmann::json::parse(line, nullptr, false);
+    ASSERT_TRUE(j.is_object() && j.contains("level") && j.contains("ts"))
+        << "not a JSON log line on stdout: " << line;
+    events.push_back(j.value("event", ""));
+    EXPECT_GT(j.value("port", 0), 0) << line;
+    if (events.back() == "listening") {
+      EXPECT_EQ(j.value("port", 0), server->port());
+      EXPECT_EQ(j.value("level", ""), "info");
+    }
+  }
+  EXPECT_THAT(events, ::testing::ElementsAre("health_listening",
+                                             "metrics_listening", "listening"));
+}
+
+// Issue 29 item 8: a second server on a bank directory in use refuses to
+// start, naming the server that holds it; with --bank-dir-shared on both,
+// replicas share it.
+TEST(ServerProcessTest, ASecondServerOnABankDirInUseRefusesToStart) {
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() /
+      ("gestyle_bankdir_lock_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  const std::string bank_flag = "--bank-dir=" + dir.string();
+  {
+    std::unique_ptr<ServerProcess> first = StartServer({bank_flag});
+    ASSERT_NE(first, nullptr);
+    const gestyle::testing::ProcessResult second = gestyle::testing::RunProcess(
+        {GESTYLE_SERVER_BIN, "--listen=127.0.0.1:0", "--random-init=3",
+         "--styles-dir=", "--metrics-listen=", bank_flag},
+        std::chrono::seconds(30));
+    EXPECT_EQ(second.exit_code, 1) << gestyle::testing::Describe(second);
+    EXPECT_THAT(second.err, HasSubstr("startup_failed"));
+    EXPECT_THAT(second.err, HasSubstr("in use by another gestyle-server (pid " +
+                                      std::to_string(first->pid())));
+  }
+  std::unique_ptr<ServerProcess> a =
+      StartServer({bank_flag, "--bank-dir-shared"});
+  std::unique_ptr<ServerProcess> b =
+      StartServer({bank_flag, "--bank-dir-shared"});
+  EXPECT_NE(a, nullptr);
+  EXPECT_NE(b, nullptr);
+  std::filesystem::remove_all(dir);
 }
 
 TEST(ServerProcessTest, BankDirSurvivesRestartAndSkipsCorruptFiles) {

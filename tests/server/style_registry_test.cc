@@ -47,6 +47,49 @@ class StyleRegistryTest : public ::testing::Test {
   std::string happy_, old_;
 };
 
+// Issue 29 item 8: two servers on one bank directory both accepted the
+// name "shared" for different clips, and after a restart one style had
+// silently lost it. A second registry on a locked directory is refused
+// naming the holder's pid (flock locks of two open files conflict within
+// one process too); once the first is gone the directory can be taken.
+// Servers that share a directory on purpose lock it shared, and exclude
+// (and are excluded by) one that holds it alone.
+TEST_F(StyleRegistryTest, ASecondServerOnALockedBankDirIsRefusedNamingThePid) {
+  const std::string pid = "pid " + std::to_string(::getpid());
+  {
+    StyleRegistry first(model_, Opts(true));
+    ASSERT_TRUE(first.LockBankDirectory().ok());
+    ASSERT_TRUE(first.Register("shared", happy_).ok());
+    StyleRegistry second(model_, Opts(true));
+    const absl::Status refused = second.LockBankDirectory();
+    EXPECT_EQ(refused.code(), absl::StatusCode::kFailedPrecondition);
+    EXPECT_THAT(refused.message(), HasSubstr(dir_.string()));
+    EXPECT_THAT(refused.message(), HasSubstr(pid));
+    EXPECT_THAT(refused.message(), HasSubstr("its own --bank-dir"));
+    StyleRegistry::Options shared_options = Opts(true);
+    shared_options.bank_dir_shared = true;
+    StyleRegistry shared(model_, shared_options);
+    const absl::Status alone = shared.LockBankDirectory();
+    EXPECT_EQ(alone.code(), absl::StatusCode::kFailedPrecondition);
+    EXPECT_THAT(alone.message(), HasSubstr("holds it alone"));
+  }
+  StyleRegistry::Options shared_options = Opts(true);
+  shared_options.bank_dir_shared = true;
+  StyleRegistry replica_a(model_, shared_options);
+  StyleRegistry replica_b(model_, shared_options);
+  EXPECT_TRUE(replica_a.LockBankDirectory().ok());
+  EXPECT_TRUE(replica_b.LockBankDirectory().ok());
+  StyleRegistry alone(model_, Opts(true));
+  const absl::Status refused = alone.LockBankDirectory();
+  EXPECT_EQ(refused.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(refused.message(), HasSubstr("--bank-dir-shared"));
+  EXPECT_THAT(refused.message(), HasSubstr(pid));
+  // The lock file is no style: a restart loads the one registered.
+  std::vector<std::string> skipped;
+  EXPECT_EQ(replica_a.LoadBankDirectory(&skipped), 1);
+  EXPECT_THAT(skipped, ::testing::IsEmpty());
+}
+
 TEST_F(StyleRegistryTest, IdDependsOnModelAndClip) {
   StyleRegistry a(model_, {});
   auto other_model =

@@ -147,18 +147,26 @@ absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::Start(
   std::unique_ptr<ServerProcess> server(new ServerProcess(pid, fds[0], 0));
   const Clock::time_point deadline = Clock::now() + timeout;
   std::string seen;
-  constexpr char kMarker[] = "listening on port ";
+  // stdout carries JSON lines; the one of event "listening" (the last of the
+  // start-up) has the bound port.
+  constexpr char kListening[] = "\"event\":\"listening\"";
+  constexpr char kPort[] = "\"port\":";
   for (;;) {
-    const size_t at = seen.find(kMarker);
-    if (at != std::string::npos) {
-      const size_t begin = at + sizeof(kMarker) - 1;
+    const size_t at = seen.find(kListening);
+    const size_t line_end = at == std::string::npos ? at : seen.find('\n', at);
+    const size_t port_at = line_end == std::string::npos
+                               ? line_end
+                               : seen.find(kPort, seen.rfind('\n', at) + 1);
+    if (port_at != std::string::npos && port_at < line_end) {
+      const size_t begin = port_at + sizeof(kPort) - 1;
       size_t end = begin;
-      while (end < seen.size() &&
+      while (end < line_end &&
              std::isdigit(static_cast<unsigned char>(seen[end])))
         ++end;
-      if (end < seen.size() && end > begin &&
+      if (end > begin &&
           absl::SimpleAtoi(seen.substr(begin, end - begin), &server->port_) &&
           server->port_ > 0) {
+        server->startup_stdout_ = seen.substr(0, line_end + 1);
         return server;
       }
     }

@@ -35,8 +35,9 @@ std::string Describe(const ProcessResult& r);
 
 class ServerProcess {
  public:
-  // Starts the server and waits (up to `timeout`) for its line
-  // "gestyle-server listening on port N"; its stderr goes to the test's, or
+  // Starts the server and waits (up to `timeout`) for the JSON line of
+  // event "listening" on its stdout, which gives the bound port; its
+  // stderr goes to the test's, or
   // to the file `stderr_path` (created or truncated) when one is given.
   static absl::StatusOr<std::unique_ptr<ServerProcess>> Start(
       const std::vector<std::string>& argv, std::chrono::milliseconds timeout,
@@ -48,6 +49,9 @@ class ServerProcess {
   ServerProcess& operator=(const ServerProcess&) = delete;
 
   int port() const { return port_; }
+  pid_t pid() const { return pid_; }
+  // What the server wrote to stdout up to its "listening" line.
+  const std::string& startup_stdout() const { return startup_stdout_; }
   std::string address() const;
   // Whether the process is still running.
   bool Alive();
@@ -61,6 +65,7 @@ class ServerProcess {
       : pid_(pid), stdout_fd_(stdout_fd), port_(port) {}
   pid_t pid_;
   int stdout_fd_;
+  std::string startup_stdout_;
   int port_;
   bool reaped_ = false;
 };
