@@ -7,6 +7,7 @@ add_library(gestyle_client_lib
   ghz_report.cc
   latency.cc
   load.cc
+  load_stream.cc
   server_metrics.cc
   resume.cc
   rig_flags.cc
