@@ -27,6 +27,7 @@
 #include "gestyle/motion/rig.h"
 #include "gestyle/progress/progress.h"
 #include "gestyle/stylize/pipeline.h"
+#include "gestyle/stylize/stream_session.h"
 #include "gestyle/stylize/style.h"
 #include "gestyle/stylize/transfer.h"
 #include "nlohmann/json.hpp"
@@ -525,6 +526,9 @@ int RunModelInfo(int argc, char** argv) {
     j["fps"] = meta.fps;
     j["omega"] = meta.omega;
     j["skeleton"] = meta.skeleton;
+    j["geometry"] = model::GeometryName(model->geometry());
+    j["latency_frames_at_lookahead_0"] =
+        stylize::ModelLatencyFrames(0, model->geometry());
     j["joints"] = {{"upper", meta.joints_upper}, {"lower", meta.joints_lower}};
     j["parameters"] = {
         {"autoencoder", model->AutoencoderParameterCount()},
@@ -548,6 +552,9 @@ int RunModelInfo(int argc, char** argv) {
   std::printf("  id          %s\n", model->id().c_str());
   std::printf("  skeleton    %s at %d fps, omega %d tokens\n",
               meta.skeleton.c_str(), meta.fps, meta.omega);
+  std::printf("  geometry    %s: %d model frames of latency at lookahead 0\n",
+              model::GeometryName(model->geometry()),
+              stylize::ModelLatencyFrames(0, model->geometry()));
   std::printf("  upper       %s\n",
               absl::StrJoin(meta.joints_upper, " ").c_str());
   std::printf("  lower       %s\n",

@@ -657,6 +657,27 @@ class LiveServerTest(unittest.TestCase):
         self.assertEqual(ready[0].quaternion_order, 0)  # wxyz, the default
         self.assertEqual(len(streamed), mixamo.num_frames)
 
+    def test_the_realtime_model_streams_within_100_ms(self):
+        import gestyle
+        info = self.client.model_info("realtime")
+        self.assertEqual(info.name, "realtime")
+        self.assertEqual(list(info.models), ["default", "realtime"])
+        self.assertEqual(info.geometry, "causal")
+        self.assertLessEqual(info.latency_frames_at_30fps_by_lookahead[0], 3)
+        self.assertNotEqual(info.model_id, self.client.model_info().model_id)
+        clip = gestyle.bvh.read(bundled(*CONTENT))
+        ready = []
+        poses = list(self.client.stylize(
+            clip, style=bundled(*HAPPY), model="realtime",
+            on_ready=ready.append))
+        self.assertEqual(ready[0].model_id, info.model_id)
+        self.assertLessEqual(ready[0].latency_seconds, 0.1)
+        self.assertEqual(len(poses), clip.num_frames)
+        with self.assertRaises(gestyle.GestyleError) as refused:
+            list(self.client.stylize(clip, style=bundled(*HAPPY),
+                                     model="turbo"))
+        self.assertIn("no model 'turbo'", str(refused.exception))
+
     def test_lower_body_content_returns_the_clips_own_hips_and_legs(self):
         import numpy as np
         import gestyle

@@ -203,6 +203,11 @@ absl::StatusOr<motion::Motion> StylizeModelRig(const model::Model& model,
         model.upper_decoder().Decode(merged, padded).middleCols(kPad, frames);
     stylized_lower =
         model.lower_decoder().Decode(merged, padded).middleCols(kPad, frames);
+    LowerSmoothing smoothing(model.geometry());
+    for (int f = 0; f < frames; ++f) {
+      smoothing.Frame(
+          absl::MakeSpan(stylized_lower.col(f).data(), motion::kLowerChannels));
+    }
     UpperBlend blend(style, options.method, options.strength);
     for (int f = 0; f < frames && !options.raw_decoder_output; ++f) {
       blend.Frame(

@@ -224,6 +224,7 @@ struct StreamSession::State {
         binding(bind),
         transfer(std::move(transfer_in)),
         blend(*style, opts.method, opts.strength),
+        lower_smoothing(model->geometry()),
         encoder(skeleton, binding, model->reference()),
         decoder(skeleton, binding, model->reference()),
         anchor(skeleton, binding, model->reference().upper[0], opts.lower_body),
@@ -263,7 +264,8 @@ struct StreamSession::State {
   std::vector<int> output_joint_of_input;
 
   TokenTransfer transfer;
-  UpperBlend blend;  // fed each decoded content frame, in order
+  UpperBlend blend;                // fed each decoded content frame, in order
+  LowerSmoothing lower_smoothing;  // likewise
   motion::RepresentationEncoder encoder;
   motion::RepresentationDecoder decoder;
   ContentAnchor anchor;
@@ -501,6 +503,7 @@ void StreamSession::State::Reset() {
   lower_stack.Reset();
   foot_lock.Reset();
   blend = UpperBlend(*style, options.method, options.strength);
+  lower_smoothing.Reset();
 }
 
 std::vector<int64_t> StreamSession::State::Capacities() const {
@@ -703,9 +706,12 @@ void StreamSession::State::DecodePending() {
                 stylized.begin());
     blend.Frame(absl::MakeConstSpan(ContentUpper(t), motion::kUpperChannels),
                 absl::MakeSpan(stylized));
+    std::array<float, motion::kLowerChannels> lower;
+    std::copy_n(pending_lower.col(slot).data(), motion::kLowerChannels,
+                lower.begin());
+    lower_smoothing.Frame(absl::MakeSpan(lower));
     decoder.DecodeFrame(absl::MakeConstSpan(stylized),
-                        absl::MakeConstSpan(pending_lower.col(slot).data(),
-                                            motion::kLowerChannels),
+                        absl::MakeConstSpan(lower),
                         content_yaw[static_cast<size_t>(t % content_capacity)],
                         absl::MakeSpan(pose, static_cast<size_t>(joints)));
   }

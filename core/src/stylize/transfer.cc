@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cassert>
 #include <cmath>
 #include <cstring>
 #include <memory>
@@ -342,6 +343,27 @@ absl::Status TokenTransfer::Transfer(const model::ConstMatRef& window,
     out = st.strength * out + (1.f - st.strength) * content;
   }
   return absl::OkStatus();
+}
+
+LowerSmoothing::LowerSmoothing(model::Geometry geometry) {
+  if (geometry == model::Geometry::kCausal) {
+    rate_ = static_cast<float>(
+        1.0 - std::exp(-1.0 / (model::kModelFps * kLowerSmoothingSeconds)));
+  }
+}
+
+void LowerSmoothing::Frame(absl::Span<float> lower) {
+  assert(lower.size() == state_.size() && "LowerSmoothing::Frame size");
+  if (rate_ >= 1.f) return;
+  if (first_) {
+    std::copy(lower.begin(), lower.end(), state_.begin());
+    first_ = false;
+    return;
+  }
+  for (size_t c = 0; c < state_.size(); ++c) {
+    state_[c] += rate_ * (lower[c] - state_[c]);
+    lower[c] = state_[c];
+  }
 }
 
 UpperBlend::UpperBlend(const Style& style, Method method, float strength)

@@ -607,47 +607,61 @@ TEST_F(StreamSessionTest, MatchesOfflineForEitherLowerBody) {
 // With the shipped model the estimated feet touch the floor, so the foot lock
 // holds and releases them (on the bundled guide clip it steps): streaming
 // still equals offline.
+// Both shipped models: the default one and the real-time one (causal).
 TEST_F(StreamSessionTest, MatchesOfflineWithTheShippedModelsFootLock) {
-  absl::StatusOr<model::Model> loaded = model::Model::Load(
-      std::string(GESTYLE_SOURCE_DIR) + "/models/default.safetensors");
-  ASSERT_TRUE(loaded.ok()) << loaded.status();
-  auto shipped = std::make_shared<const model::Model>(*std::move(loaded));
-  const motion::Motion clip = LoadClip("guide_normal_001");
-  absl::StatusOr<std::shared_ptr<const Style>> st =
-      BuildStyle(*shipped, LoadClip("bye_happy_001"));
-  ASSERT_TRUE(st.ok()) << st.status();
-  StylizeOptions options;
-  options.lookahead_tokens = 0;
-  absl::StatusOr<motion::Motion> offline =
-      StylizeOffline(*shipped, **st, clip, options);
-  ASSERT_TRUE(offline.ok()) << offline.status();
-  options.foot_lock = false;
-  absl::StatusOr<motion::Motion> unlocked =
-      StylizeOffline(*shipped, **st, clip, options);
-  ASSERT_TRUE(unlocked.ok()) << unlocked.status();
-  StreamOptions stream_options;
-  stream_options.lookahead_tokens = 0;
-  stream_options.input_fps = clip.fps;
-  absl::StatusOr<StreamSession> session =
-      StreamSession::Create(shipped, *st, clip.skeleton, stream_options);
-  ASSERT_TRUE(session.ok()) << session.status();
-  const StreamResult r = Stream(*session, clip);
-  ASSERT_TRUE(r.finish.ok()) << r.finish;
-  ASSERT_EQ(r.frames.size(), static_cast<size_t>(clip.num_frames));
-  double worst = 0, locked = 0;
-  for (int n = 0; n < clip.num_frames; ++n) {
-    for (int j = 0; j < clip.num_joints(); ++j) {
-      worst = std::max(
-          worst, motion::GeodesicAngle(r.frames[static_cast<size_t>(n)]
-                                           .rotations[static_cast<size_t>(j)],
-                                       offline->rotation(n, j)));
-      locked =
-          std::max(locked, motion::GeodesicAngle(offline->rotation(n, j),
-                                                 unlocked->rotation(n, j)));
+  for (const char* file : {"default", "realtime"}) {
+    SCOPED_TRACE(file);
+    absl::StatusOr<model::Model> loaded = model::Model::Load(
+        absl::StrCat(GESTYLE_SOURCE_DIR, "/models/", file, ".safetensors"));
+    ASSERT_TRUE(loaded.ok()) << loaded.status();
+    const bool realtime = std::string(file) == "realtime";
+    EXPECT_EQ(loaded->geometry(),
+              realtime ? model::Geometry::kCausal : model::Geometry::kCentered);
+    auto shipped = std::make_shared<const model::Model>(*std::move(loaded));
+    const motion::Motion clip = LoadClip("guide_normal_001");
+    absl::StatusOr<std::shared_ptr<const Style>> st =
+        BuildStyle(*shipped, LoadClip("bye_happy_001"));
+    ASSERT_TRUE(st.ok()) << st.status();
+    StylizeOptions options;
+    options.lookahead_tokens = 0;
+    absl::StatusOr<motion::Motion> offline =
+        StylizeOffline(*shipped, **st, clip, options);
+    ASSERT_TRUE(offline.ok()) << offline.status();
+    options.foot_lock = false;
+    absl::StatusOr<motion::Motion> unlocked =
+        StylizeOffline(*shipped, **st, clip, options);
+    ASSERT_TRUE(unlocked.ok()) << unlocked.status();
+    StreamOptions stream_options;
+    stream_options.lookahead_tokens = 0;
+    stream_options.input_fps = clip.fps;
+    absl::StatusOr<StreamSession> session =
+        StreamSession::Create(shipped, *st, clip.skeleton, stream_options);
+    ASSERT_TRUE(session.ok()) << session.status();
+    // At the bundled clips' ~30 fps: 11 frames (367 ms), and at most 100 ms
+    // for the real-time model.
+    if (realtime) {
+      EXPECT_LE(session->latency_frames() / clip.fps, 0.1);
+    } else {
+      EXPECT_EQ(session->latency_frames(), 11);
     }
+    const StreamResult r = Stream(*session, clip);
+    ASSERT_TRUE(r.finish.ok()) << r.finish;
+    ASSERT_EQ(r.frames.size(), static_cast<size_t>(clip.num_frames));
+    double worst = 0, locked = 0;
+    for (int n = 0; n < clip.num_frames; ++n) {
+      for (int j = 0; j < clip.num_joints(); ++j) {
+        worst = std::max(
+            worst, motion::GeodesicAngle(r.frames[static_cast<size_t>(n)]
+                                             .rotations[static_cast<size_t>(j)],
+                                         offline->rotation(n, j)));
+        locked =
+            std::max(locked, motion::GeodesicAngle(offline->rotation(n, j),
+                                                   unlocked->rotation(n, j)));
+      }
+    }
+    EXPECT_GT(locked, 0.01) << "the premise: the lock changed the legs";
+    EXPECT_LE(worst, kMaxAngle);
   }
-  EXPECT_GT(locked, 0.01) << "the premise: the lock changed the legs";
-  EXPECT_LE(worst, kMaxAngle);
 }
 
 // A stream shorter than one token (model::kMinFrames model frames), down to

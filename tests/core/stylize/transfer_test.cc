@@ -1,5 +1,6 @@
 #include "gestyle/stylize/transfer.h"
 
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <memory>
@@ -472,6 +473,34 @@ TEST_F(TransferTest, BaselinesOfALongClipUseBandStatistics) {
   EXPECT_EQ(a2, a);  // token 0's band ends at token 20
   ASSERT_TRUE(t.Transfer(tokens, 0, 60, b2).ok());
   EXPECT_NE(b2, b);
+}
+
+// The causal model's legs are smoothed by a one-pole low-pass (the paper's
+// geometry is left alone): a step in a leg channel rises as 1 - (1 - a)^n,
+// a = 1 - exp(-1 / (60 kLowerSmoothingSeconds)), never reading ahead.
+TEST(LowerSmoothingTest, OnePoleForTheCausalGeometryIdentityOtherwise) {
+  std::array<float, motion::kLowerChannels> frame{};
+  LowerSmoothing centered(model::Geometry::kCentered);
+  LowerSmoothing causal(model::Geometry::kCausal);
+  const float a = static_cast<float>(
+      1.0 - std::exp(-1.0 / (model::kModelFps * kLowerSmoothingSeconds)));
+  float expected = 0.f;
+  for (int t = 0; t < 40; ++t) {
+    const float input = t == 0 ? 0.f : 1.f;
+    frame.fill(input);
+    centered.Frame(absl::MakeSpan(frame));
+    EXPECT_EQ(frame[3], input);
+    frame.fill(input);
+    causal.Frame(absl::MakeSpan(frame));
+    if (t > 0) expected += a * (1.f - expected);
+    EXPECT_NEAR(frame[3], expected, 1e-6f) << "frame " << t;
+  }
+  EXPECT_GT(expected, 0.9f);
+  // Reset starts from the next frame as it is.
+  causal.Reset();
+  frame.fill(-2.f);
+  causal.Frame(absl::MakeSpan(frame));
+  EXPECT_EQ(frame[0], -2.f);
 }
 
 }  // namespace

@@ -107,6 +107,29 @@ class UpperBlend {
   std::array<float, motion::kUpperChannels> track_{};
 };
 
+// The legs of a causal (real-time) model, per decoded frame in frame order:
+// its lower decoder reads no later latent and its latents switch token
+// every two (tokens.h), so the legs it estimates jitter at the token rate
+// (measured: foot skate 8 cm/s after the foot lock, against 0.3 for the
+// paper's geometry, whose symmetric layers smooth them). A one-pole causal
+// low-pass of the leg channels at the model rate, time constant
+// kLowerSmoothingSeconds, reads no later frame either, so the stated latency
+// holds; identity for the paper's geometry. One per stream or offline run.
+inline constexpr double kLowerSmoothingSeconds = 0.2;
+class LowerSmoothing {
+ public:
+  explicit LowerSmoothing(model::Geometry geometry);
+  // lower: the lower decoder's frame (motion::kLowerChannels), smoothed in
+  // place.
+  void Frame(absl::Span<float> lower);
+  void Reset() { first_ = true; }
+
+ private:
+  float rate_ = 1.f;  // 1: identity
+  bool first_ = true;
+  std::array<float, motion::kLowerChannels> state_{};
+};
+
 // Holds the state of one caller (one stream, or one offline run): the
 // transformer's projections of the band's tokens. The soft and hard swaps'
 // scratch is the thread's, shared by every TokenTransfer on it, so that it
