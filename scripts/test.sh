@@ -7,6 +7,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$(pwd)
 JOBS=${JOBS:-$(nproc)}
+# 30 s per fuzz target (60 before the TSan stage: its ~4 minutes had to fit
+# CI's 50; 30 s ran 138k bvh and 2.6M safetensors inputs in the last check).
 FUZZ_SECONDS=${FUZZ_SECONDS:-30}
 DATA_ARGS=()
 if [ -n "${GESTYLE_DATA_DIR:-}" ]; then DATA_ARGS=(-DGESTYLE_DATA_DIR="$GESTYLE_DATA_DIR"); fi
