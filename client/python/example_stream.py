@@ -69,6 +69,8 @@ def main() -> int:
                         "profile's JSON file")
     parser.add_argument("--units", default="auto", help="auto, cm or m")
     parser.add_argument("--up", default="auto", help="auto, y or z")
+    parser.add_argument("--model", default="",
+                        help="which served model: default, realtime or an id")
     token = parser.add_mutually_exclusive_group()
     token.add_argument("--auth-token", help="bearer token")
     token.add_argument("--auth-token-file", help="file holding the bearer token")
@@ -160,16 +162,18 @@ def main() -> int:
                 yield pose
 
         poses = []
-        latencies = []
+        latencies = []  # beyond the stated latency
+        end_to_end = []
         for out in client.stylize(
                 live_poses(), style_id, skeleton=content, method=args.method,
                 lookahead=args.lookahead, strength=args.strength,
                 rig=args.rig, units=args.units, up=args.up,
-                on_ready=on_ready,
+                model=args.model, on_ready=on_ready,
                 on_resume=resumes.append):
             now = time.monotonic()
             trigger = min(out.index + ready["latency"], len(sent_at) - 1)
             latencies.append((now - sent_at[trigger]) * 1e3)
+            end_to_end.append((now - sent_at[out.index]) * 1e3)
             poses.append(out)
 
     # The clip's joints, then any the server added (the estimated legs of a
@@ -189,12 +193,24 @@ def main() -> int:
         print(f"resumed: {r.from_server} broke ({r.code}) before output frame "
               f"{r.next_output}; {r.to_server} resent from input frame "
               f"{r.resent_from}")
+    # The same two figures, with the same labels, as gestyle-client stylize.
     latencies.sort()
-    print(f"stylized {len(poses)} frames -> {args.out}; server latency "
-          f"{ready['latency']} frames at {ready['fps']:g} fps, strength "
-          f"{ready['strength']:g}; "
-          f"measured p50 "
-          f"{latencies[len(latencies) // 2]:.2f} ms, max {latencies[-1]:.2f} ms")
+    end_to_end.sort()
+
+    def quantiles(values):
+        return (f"p50 {values[len(values) // 2]:.2f} ms, p99 "
+                f"{values[min(len(values) - 1, int(0.99 * len(values)))]:.2f} "
+                f"ms, max {values[-1]:.2f} ms")
+    latency = ready["latency"]
+    print(f"stylized {len(poses)} frames -> {args.out}; strength "
+          f"{ready['strength']:g}")
+    print(f"algorithmic latency (stated by the server): {latency} frames "
+          f"({latency * 1e3 / ready['fps']:.1f} ms at {ready['fps']:g} fps)")
+    print(f"measured per frame, beyond that (input n+{latency} sent -> "
+          f"output n received; input end for the last {latency}): "
+          f"{quantiles(latencies)}")
+    print(f"measured per frame, end to end (input n sent -> output n "
+          f"received): {quantiles(end_to_end)}")
     return 0
 
 

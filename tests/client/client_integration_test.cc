@@ -788,6 +788,16 @@ TEST_F(ClientIntegrationTest, PythonExampleMatchesTheCppClient) {
       Client({"stylize", "--in", content_path, "--style-bvh", style,
               "--lookahead", "1", "-o", Path("cpp.bvh")});
   ASSERT_EQ(cpp.exit_code, 0) << Describe(cpp);
+  // Both report latency the same way, with the same labels (issue 32 item
+  // 5): the stated latency, the measured one beyond it, and end to end.
+  for (const char* label :
+       {"algorithmic latency (stated by the server): ",
+        "measured per frame, beyond that (input n+",
+        "measured per frame, end to end (input n sent -> output n received): "
+        "p50 "}) {
+    EXPECT_THAT(py.out, HasSubstr(label));
+    EXPECT_THAT(cpp.out, HasSubstr(label));
+  }
 
   const motion::Motion content = ReadClip(content_path);
   const motion::Motion a = ReadClip(Path("py.bvh"));
