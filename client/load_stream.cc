@@ -92,109 +92,121 @@ class LoadCall final
       return;
     }
     if (response_.has_ready()) {
-      if (latency_frames_ >= 0) return Violation("a second ready message");
-      const v1::StreamReady& ready = response_.ready();
-      latency_frames_ = ready.latency_frames();
-      // The output's joints: the clip's, and the legs the server adds to
-      // an upper-body rig (StreamReady.added_joint_names).
-      out_joints_ = ready.joint_names_size() > 0 ? ready.joint_names_size()
-                                                 : run_->clip.num_joints;
-      bool first_ready = false;
-      std::string model_mismatch;
-      {
-        std::lock_guard<std::mutex> lock(run_->mu);
-        if (run_->model_id.empty()) run_->model_id = ready.model_id();
-        if (ready.model_id() != run_->model_id) {
-          model_mismatch = absl::StrCat(
-              "replica ", run_->endpoints->address(endpoint_), " serves model ",
-              ready.model_id(), ", the run started on ", run_->model_id);
-        }
-      }
-      if (!model_mismatch.empty()) return Violation(model_mismatch);
-      {
-        std::lock_guard<std::mutex> lock(stream_->mu_);
-        had_ready_ = true;
-        first_ready = !stream_->had_ready_;
-        stream_->had_ready_ = true;
-      }
-      if (first_ready) {
-        run_->streams_ready.fetch_add(1, std::memory_order_relaxed);
-      }
-      int64_t unset = -1;
-      if (run_->latency_frames.compare_exchange_strong(unset,
-                                                       latency_frames_)) {
-        std::lock_guard<std::mutex> lock(run_->mu);
-        run_->latency_seconds = ready.latency_seconds();
-      }
+      if (!TakeReady(response_.ready())) return;
     } else if (response_.has_frames()) {
-      if (latency_frames_ < 0) return Violation("frames before ready");
-      const v1::PoseBlock& block = response_.frames();
-      const int64_t count = block.frame_count();
-      if (count <= 0) {
-        return Violation(
-            absl::StrCat("empty output block at frame ", block.first_frame()));
-      }
-      if (absl::Status s =
-              wire::CheckPoseBlockSizes(block, out_joints_, "frames");
-          !s.ok()) {
-        return Violation(absl::StrCat("output block at frame ",
-                                      block.first_frame(), ": ", s.message()));
-      }
-      const Clock::time_point now = Clock::now();
-      OutputSequencer::Accepted accepted;
-      std::optional<Clock::time_point> broken_at, last_output_at;
-      {
-        std::lock_guard<std::mutex> lock(stream_->mu_);
-        absl::StatusOr<OutputSequencer::Accepted> a =
-            stream_->sequencer_.Add(block.first_frame(), count);
-        if (!a.ok()) {
-          error_ = std::string(a.status().message());
-        } else {
-          accepted = *a;
-          if (accepted.count > 0) {
-            delivered_ = true;
-            if (stream_->awaiting_resume_) {
-              stream_->awaiting_resume_ = false;
-              broken_at = stream_->broken_at_;
-              last_output_at = stream_->last_output_at_;
-            }
-            stream_->last_output_at_ = now;
-          }
-        }
-      }
-      if (!error_.empty()) return Violation(error_);
-      if (broken_at) {
-        run_->resume_latency.Record(Micros(now - *broken_at));
-        run_->resume_stall.Record(Micros(now - *last_output_at));
-      }
-      const int64_t last = run_->frames_per_stream - 1;
-      for (int64_t n = accepted.first; n < accepted.first + accepted.count;
-           ++n) {
-        const Clock::time_point due =
-            stream_->DueTime(std::min(n + latency_frames_, last));
-        const int64_t us = Micros(now - due);
-        if (us < 0) {
-          run_->early_frames.fetch_add(1, std::memory_order_relaxed);
-          StoreMax(run_->most_early_us, -us);
-        }
-        if (us > run_->late_threshold_us) {
-          run_->late_frames.fetch_add(1, std::memory_order_relaxed);
-        }
-        run_->latency.Record(us);
-        // From input frame n's send time to output frame n's arrival: what
-        // an avatar waits, the stated latency included.
-        run_->end_to_end.Record(Micros(now - stream_->DueTime(n)));
-      }
-      if (accepted.count > 0) {
-        run_->frames_received.fetch_add(accepted.count,
-                                        std::memory_order_relaxed);
-        StoreMax(run_->last_receive, now.time_since_epoch().count());
-      }
-      if (block.frame_count() > kMaxKeptResponseFrames) {
+      if (!TakeFrames(response_.frames())) return;
+      if (response_.frames().frame_count() > kMaxKeptResponseFrames) {
         response_ = v1::StylizeResponse();
       }
     }
     StartRead(&response_);
+  }
+
+  // The ready message: the latency and the output's joints; the run's
+  // model (every replica must serve the same) and its stated latency, from
+  // the first. False, the call cancelled, when it breaks the protocol.
+  bool TakeReady(const v1::StreamReady& ready) {
+    if (latency_frames_ >= 0) return Fail("a second ready message");
+    latency_frames_ = ready.latency_frames();
+    // The output's joints: the clip's, and the legs the server adds to
+    // an upper-body rig (StreamReady.added_joint_names).
+    out_joints_ = ready.joint_names_size() > 0 ? ready.joint_names_size()
+                                               : run_->clip.num_joints;
+    bool first_ready = false;
+    std::string model_mismatch;
+    {
+      std::lock_guard<std::mutex> lock(run_->mu);
+      if (run_->model_id.empty()) run_->model_id = ready.model_id();
+      if (ready.model_id() != run_->model_id) {
+        model_mismatch = absl::StrCat(
+            "replica ", run_->endpoints->address(endpoint_), " serves model ",
+            ready.model_id(), ", the run started on ", run_->model_id);
+      }
+    }
+    if (!model_mismatch.empty()) return Fail(model_mismatch);
+    {
+      std::lock_guard<std::mutex> lock(stream_->mu_);
+      had_ready_ = true;
+      first_ready = !stream_->had_ready_;
+      stream_->had_ready_ = true;
+    }
+    if (first_ready) {
+      run_->streams_ready.fetch_add(1, std::memory_order_relaxed);
+    }
+    int64_t unset = -1;
+    if (run_->latency_frames.compare_exchange_strong(unset, latency_frames_)) {
+      std::lock_guard<std::mutex> lock(run_->mu);
+      run_->latency_seconds = ready.latency_seconds();
+    }
+    return true;
+  }
+
+  // An output block: checked, sequenced (duplicates of a resumed call
+  // dropped), and each new frame's latency recorded. False, the call
+  // cancelled, when it breaks the protocol.
+  bool TakeFrames(const v1::PoseBlock& block) {
+    if (latency_frames_ < 0) return Fail("frames before ready");
+    const int64_t count = block.frame_count();
+    if (count <= 0) {
+      return Fail(
+          absl::StrCat("empty output block at frame ", block.first_frame()));
+    }
+    if (absl::Status s =
+            wire::CheckPoseBlockSizes(block, out_joints_, "frames");
+        !s.ok()) {
+      return Fail(absl::StrCat("output block at frame ", block.first_frame(),
+                               ": ", s.message()));
+    }
+    const Clock::time_point now = Clock::now();
+    OutputSequencer::Accepted accepted;
+    std::optional<Clock::time_point> broken_at, last_output_at;
+    {
+      std::lock_guard<std::mutex> lock(stream_->mu_);
+      absl::StatusOr<OutputSequencer::Accepted> a =
+          stream_->sequencer_.Add(block.first_frame(), count);
+      if (!a.ok()) {
+        error_ = std::string(a.status().message());
+      } else {
+        accepted = *a;
+        if (accepted.count > 0) {
+          delivered_ = true;
+          if (stream_->awaiting_resume_) {
+            stream_->awaiting_resume_ = false;
+            broken_at = stream_->broken_at_;
+            last_output_at = stream_->last_output_at_;
+          }
+          stream_->last_output_at_ = now;
+        }
+      }
+    }
+    if (!error_.empty()) return Fail(error_);
+    if (broken_at) {
+      run_->resume_latency.Record(Micros(now - *broken_at));
+      run_->resume_stall.Record(Micros(now - *last_output_at));
+    }
+    const int64_t last = run_->frames_per_stream - 1;
+    for (int64_t n = accepted.first; n < accepted.first + accepted.count; ++n) {
+      const Clock::time_point due =
+          stream_->DueTime(std::min(n + latency_frames_, last));
+      const int64_t us = Micros(now - due);
+      if (us < 0) {
+        run_->early_frames.fetch_add(1, std::memory_order_relaxed);
+        StoreMax(run_->most_early_us, -us);
+      }
+      if (us > run_->late_threshold_us) {
+        run_->late_frames.fetch_add(1, std::memory_order_relaxed);
+      }
+      run_->latency.Record(us);
+      // From input frame n's send time to output frame n's arrival: what
+      // an avatar waits, the stated latency included.
+      run_->end_to_end.Record(Micros(now - stream_->DueTime(n)));
+    }
+    if (accepted.count > 0) {
+      run_->frames_received.fetch_add(accepted.count,
+                                      std::memory_order_relaxed);
+      StoreMax(run_->last_receive, now.time_since_epoch().count());
+    }
+    return true;
   }
 
   void OnDone(const grpc::Status& status) override {
@@ -248,6 +260,10 @@ class LoadCall final
     error_ = what;
     context_.TryCancel();
     StopWriting();
+  }
+  bool Fail(const std::string& what) {
+    Violation(what);
+    return false;
   }
 
   LoadStream* const stream_;
