@@ -333,6 +333,14 @@ absl::Status StylizeReactor::OpenSession(const v1::StreamConfig& config,
 
 void StylizeReactor::ProcessBlock() {
   auto fail = [this](std::string message) {
+    // Never silently (issue 32 item 4): the frames this stream accepted
+    // whose output it held are lost with it; say which.
+    const int64_t accepted = next_input_frame_ - first_frame_;
+    if (session_ && accepted > frames_sent_) {
+      absl::StrAppend(&message, " (the stream ends: the output of frames ",
+                      first_frame_ + frames_sent_, "..", next_input_frame_ - 1,
+                      ", which were accepted and held, is not sent)");
+    }
     {
       absl::MutexLock lock(&mu_);
       task_running_ = false;

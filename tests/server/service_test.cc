@@ -966,6 +966,11 @@ TEST_F(ServiceTest, NonUnitQuaternionNamesFrameAndJoint) {
   EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(s.error_message(), HasSubstr("frame 2"));
   EXPECT_THAT(s.error_message(), HasSubstr("Hand_L"));
+  // Frames 0 and 1 were accepted and held (within the latency): said, not
+  // dropped silently.
+  EXPECT_THAT(s.error_message(),
+              HasSubstr("the output of frames 0..1, which were accepted and "
+                        "held, is not sent"));
 }
 
 // `block` with each rotation's w moved after its x, y, z.
