@@ -109,15 +109,14 @@ absl::StatusOr<RigInfo> DescribeRig(const Skeleton& skeleton,
 
   RigInfo info;
   info.binding = *std::move(binding);
-  // The model's own rig without legs is retargeted as any upper-body rig.
-  const bool bandai =
-      info.binding.profile == kModelRigProfile && !info.binding.legless();
-  if (bandai) {
-    // The dataset's rig with a joint missing (the profile's toes are
-    // optional): the representation's error names the joint.
-    absl::StatusOr<ProfileBinding> exact = ProfileBinding::Bind(skeleton);
-    if (!exact.ok()) return exact.status();
-  }
+  // The model's own rig without legs is retargeted as any upper-body rig;
+  // so is the model's rig under other spellings of its names (the profile
+  // matches them ignoring case and a namespace prefix, "hips",
+  // "mixamorig:Hips"; issue 29 item 9) or with a toe missing, since the
+  // representation binds the model's rig by its exact names.
+  const bool bandai = info.binding.profile == kModelRigProfile &&
+                      !info.binding.legless() &&
+                      ProfileBinding::Bind(skeleton).ok();
 
   const std::vector<Vec3> rest = RestPositions(skeleton);
   const Skeleton& model = BandaiReferenceSkeleton();

@@ -4,6 +4,7 @@
 // axis) must stylize to the same joint positions as the clip itself, and
 // the stream must give the offline result.
 #include <algorithm>
+#include <cctype>
 #include <memory>
 #include <string>
 #include <vector>
@@ -218,6 +219,50 @@ TEST(RigStylizeTest, ARenamedDatasetClipStylizesAsTheClipItself) {
     worst = std::max(worst, (pw[i] - pg[i]).norm());
   }
   EXPECT_LT(worst, 1e-3);  // cm
+}
+
+// The dataset's own rig under other spellings of its names, lower case or
+// behind a namespace prefix (the profile matches both, as the README says;
+// issue 29 item 9): detected or named with --rig bandai-namco-1, it
+// stylizes as the clip itself instead of being refused.
+TEST(RigStylizeTest, TheDatasetRigSpelledOtherwiseStylizesAsTheClipItself) {
+  const motion::Motion original = Clip("bye_normal_001");
+  absl::StatusOr<motion::Motion> want =
+      StylizeOffline(*ShippedModel(), *HappyStyle(), original, {});
+  ASSERT_TRUE(want.ok()) << want.status();
+  const std::vector<Eigen::Vector3d> pw = motion::GlobalPositions(*want);
+  for (const bool prefixed : {false, true}) {
+    std::vector<motion::Joint> joints = original.skeleton.joints();
+    for (motion::Joint& j : joints) {
+      if (prefixed) {
+        j.name = "mixamorig:" + j.name;
+      } else {
+        std::transform(j.name.begin(), j.name.end(), j.name.begin(),
+                       [](char c) {
+                         return static_cast<char>(
+                             std::tolower(static_cast<unsigned char>(c)));
+                       });
+      }
+    }
+    motion::Motion spelled = original;
+    spelled.skeleton = motion::Skeleton(std::move(joints));
+    for (const bool named : {false, true}) {
+      SCOPED_TRACE(::testing::Message() << (prefixed ? "prefixed" : "lower")
+                                        << (named ? ", --rig" : ", detected"));
+      StylizeOptions options;
+      if (named) options.rig.profile = "bandai-namco-1";
+      absl::StatusOr<motion::Motion> got =
+          StylizeOffline(*ShippedModel(), *HappyStyle(), spelled, options);
+      ASSERT_TRUE(got.ok()) << got.status();
+      const std::vector<Eigen::Vector3d> pg = motion::GlobalPositions(*got);
+      ASSERT_EQ(pw.size(), pg.size());
+      double worst = 0;
+      for (size_t i = 0; i < pw.size(); ++i) {
+        worst = std::max(worst, (pw[i] - pg[i]).norm());
+      }
+      EXPECT_LT(worst, 1e-3);  // cm
+    }
+  }
 }
 
 TEST(RigStylizeTest, StyleClipsMayUseAnotherRigThanTheContent) {
