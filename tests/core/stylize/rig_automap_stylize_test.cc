@@ -18,36 +18,17 @@
 #include "testing/data.h"
 #include "testing/rig_families.h"
 #include "testing/rig_variants.h"
+#include "testing/shipped.h"
 
 namespace gestyle::stylize {
 namespace {
 
 motion::Motion Clip(const std::string& name) {
-  absl::StatusOr<motion::Motion> m =
-      motion::ReadBvhFile(testing::BundledClip(name).string());
-  EXPECT_TRUE(m.ok()) << m.status();
-  return *std::move(m);
+  return testing::ShippedClip(name);
 }
-
-std::shared_ptr<const model::Model> ShippedModel() {
-  static const auto* model = [] {
-    absl::StatusOr<model::Model> loaded = model::Model::Load(
-        std::string(GESTYLE_SOURCE_DIR) + "/models/default.safetensors");
-    EXPECT_TRUE(loaded.ok()) << loaded.status();
-    return new std::shared_ptr<const model::Model>(
-        std::make_shared<const model::Model>(*std::move(loaded)));
-  }();
-  return *model;
-}
-
+using testing::ShippedModel;
 std::shared_ptr<const Style> HappyStyle() {
-  static const auto* style = [] {
-    absl::StatusOr<std::shared_ptr<const Style>> s =
-        BuildStyle(*ShippedModel(), Clip("bye_happy_001"));
-    EXPECT_TRUE(s.ok()) << s.status();
-    return new std::shared_ptr<const Style>(*s);
-  }();
-  return *style;
+  return testing::ShippedHappyStyle();
 }
 
 // `m` in metres and Z up: every rotation conjugated by the turn, every

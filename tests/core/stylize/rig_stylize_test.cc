@@ -5,6 +5,7 @@
 // the stream must give the offline result.
 #include <algorithm>
 #include <cctype>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -20,6 +21,7 @@
 #include "gtest/gtest.h"
 #include "testing/data.h"
 #include "testing/rig_variants.h"
+#include "testing/shipped.h"
 
 namespace gestyle::stylize {
 namespace {
@@ -27,28 +29,25 @@ namespace {
 using ::testing::HasSubstr;
 
 motion::Motion Clip(const std::string& name) {
-  absl::StatusOr<motion::Motion> m =
-      motion::ReadBvhFile(testing::BundledClip(name).string());
-  EXPECT_TRUE(m.ok()) << m.status();
-  return *std::move(m);
+  return testing::ShippedClip(name);
 }
-
-std::shared_ptr<const model::Model> ShippedModel() {
-  static const auto* model = [] {
-    absl::StatusOr<model::Model> loaded = model::Model::Load(
-        std::string(GESTYLE_SOURCE_DIR) + "/models/default.safetensors");
-    EXPECT_TRUE(loaded.ok()) << loaded.status();
-    return new std::shared_ptr<const model::Model>(
-        std::make_shared<const model::Model>(*std::move(loaded)));
-  }();
-  return *model;
-}
-
+using testing::ShippedModel;
 std::shared_ptr<const Style> HappyStyle() {
-  absl::StatusOr<std::shared_ptr<const Style>> style =
-      BuildStyle(*ShippedModel(), Clip("bye_happy_001"));
-  EXPECT_TRUE(style.ok()) << style.status();
-  return *style;
+  return testing::ShippedHappyStyle();
+}
+
+// The largest distance between a joint of `a` and the same joint of `b` at
+// the same frame (world positions; the clips' units), or infinity when
+// their sizes differ.
+double WorstJointDistance(const motion::Motion& a, const motion::Motion& b) {
+  const std::vector<Eigen::Vector3d> pa = motion::GlobalPositions(a);
+  const std::vector<Eigen::Vector3d> pb = motion::GlobalPositions(b);
+  if (pa.size() != pb.size()) return std::numeric_limits<double>::infinity();
+  double worst = 0;
+  for (size_t i = 0; i < pa.size(); ++i) {
+    worst = std::max(worst, (pa[i] - pb[i]).norm());
+  }
+  return worst;
 }
 
 struct Distance {
@@ -211,14 +210,7 @@ TEST(RigStylizeTest, ARenamedDatasetClipStylizesAsTheClipItself) {
       StylizeOffline(*ShippedModel(), *HappyStyle(), renamed, {});
   ASSERT_TRUE(want.ok()) << want.status();
   ASSERT_TRUE(got.ok()) << got.status();
-  const std::vector<Eigen::Vector3d> pw = motion::GlobalPositions(*want);
-  const std::vector<Eigen::Vector3d> pg = motion::GlobalPositions(*got);
-  ASSERT_EQ(pw.size(), pg.size());
-  double worst = 0;
-  for (size_t i = 0; i < pw.size(); ++i) {
-    worst = std::max(worst, (pw[i] - pg[i]).norm());
-  }
-  EXPECT_LT(worst, 1e-3);  // cm
+  EXPECT_LT(WorstJointDistance(*want, *got), 1e-3);  // cm
 }
 
 // The dataset's own rig under other spellings of its names, lower case or
@@ -230,7 +222,6 @@ TEST(RigStylizeTest, TheDatasetRigSpelledOtherwiseStylizesAsTheClipItself) {
   absl::StatusOr<motion::Motion> want =
       StylizeOffline(*ShippedModel(), *HappyStyle(), original, {});
   ASSERT_TRUE(want.ok()) << want.status();
-  const std::vector<Eigen::Vector3d> pw = motion::GlobalPositions(*want);
   for (const bool prefixed : {false, true}) {
     std::vector<motion::Joint> joints = original.skeleton.joints();
     for (motion::Joint& j : joints) {
@@ -254,13 +245,7 @@ TEST(RigStylizeTest, TheDatasetRigSpelledOtherwiseStylizesAsTheClipItself) {
       absl::StatusOr<motion::Motion> got =
           StylizeOffline(*ShippedModel(), *HappyStyle(), spelled, options);
       ASSERT_TRUE(got.ok()) << got.status();
-      const std::vector<Eigen::Vector3d> pg = motion::GlobalPositions(*got);
-      ASSERT_EQ(pw.size(), pg.size());
-      double worst = 0;
-      for (size_t i = 0; i < pw.size(); ++i) {
-        worst = std::max(worst, (pw[i] - pg[i]).norm());
-      }
-      EXPECT_LT(worst, 1e-3);  // cm
+      EXPECT_LT(WorstJointDistance(*want, *got), 1e-3);  // cm
     }
   }
 }
