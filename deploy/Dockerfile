@@ -43,6 +43,8 @@ RUN groupadd --system --gid 10001 gestyle \
  && chown -R gestyle:gestyle /var/lib/gestyle
 COPY --from=build /src/build/server/gestyle-server /usr/local/bin/gestyle-server
 COPY models/default.safetensors /opt/gestyle/models/default.safetensors
+# The real-time model, served beside it (StreamConfig.model "realtime").
+COPY models/realtime.safetensors /opt/gestyle/models/realtime.safetensors
 COPY data/bandai-namco-1/styles/ /opt/gestyle/styles/
 # The bundled clips are CC BY-NC 4.0 (Bandai Namco Research Motion Dataset).
 COPY data/bandai-namco-1/LICENSE /opt/gestyle/LICENSE.data
@@ -58,6 +60,7 @@ EXPOSE 50051 9464 8081
 ENTRYPOINT ["/usr/local/bin/gestyle-server"]
 CMD ["--listen=0.0.0.0:50051", \
      "--model=/opt/gestyle/models/default.safetensors", \
+     "--realtime-model=/opt/gestyle/models/realtime.safetensors", \
      "--styles-dir=/opt/gestyle/styles", \
      "--bank-dir=/var/lib/gestyle/banks", \
      "--metrics-listen=0.0.0.0:9464", \

@@ -14,6 +14,8 @@ data:
   # TLS is on (probes cannot present client certificates).
   GESTYLE_HEALTH_LISTEN: "0.0.0.0:8081"
   GESTYLE_MODEL: "/opt/gestyle/models/default.safetensors"
+  # Served beside it as StreamConfig.model "realtime" ("" for none).
+  GESTYLE_REALTIME_MODEL: "/opt/gestyle/models/realtime.safetensors"
   GESTYLE_STYLES_DIR: "/opt/gestyle/styles"
   # Registered clips persist here. The default volume is per pod (emptyDir):
   # a replica lacking a style answers NOT_FOUND and clients register it

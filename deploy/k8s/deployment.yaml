@@ -54,6 +54,7 @@ spec:
             - --metrics-listen=$(GESTYLE_METRICS_LISTEN)
             - --health-listen=$(GESTYLE_HEALTH_LISTEN)
             - --model=$(GESTYLE_MODEL)
+            - --realtime-model=$(GESTYLE_REALTIME_MODEL)
             - --styles-dir=$(GESTYLE_STYLES_DIR)
             - --bank-dir=$(GESTYLE_BANK_DIR)
             - --max-streams=$(GESTYLE_MAX_STREAMS)
