@@ -5,6 +5,7 @@
 #endif
 
 #include <algorithm>
+#include <cassert>
 #include <optional>
 #include <string>
 #include <utility>
@@ -524,6 +525,9 @@ GestyleServiceImpl::GestyleServiceImpl(
       register_pool_(options.register_workers, options.register_queue,
                      options.register_nice) {
   for (const NamedModel& m : options_.other_models) models_.push_back(m);
+  // ServiceCounters::streams_by_model has a slot per served model.
+  assert(models_.size() <= ServiceCounters::kMaxModels &&
+         "more served models than ServiceCounters::kMaxModels");
   reaper_ = std::thread([this] { ReapIdleStreams(); });
 }
 

@@ -296,7 +296,8 @@ absl::Status StyleRegistry::LockBankDirectory() {
 }
 
 absl::StatusOr<std::shared_ptr<const stylize::Style>> StyleRegistry::Build(
-    const std::vector<Candidate>& candidates, StyleRecord* record) const {
+    const model::Model& model, const std::vector<Candidate>& candidates,
+    StyleRecord* record) const {
   std::vector<motion::Motion> clips;
   clips.reserve(candidates.size());
   uint64_t text_bytes = 0;
@@ -307,7 +308,7 @@ absl::StatusOr<std::shared_ptr<const stylize::Style>> StyleRegistry::Build(
     text_bytes += c.text->size();
   }
   absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
-      stylize::BuildStyle(*model_, absl::MakeConstSpan(clips));
+      stylize::BuildStyle(model, absl::MakeConstSpan(clips));
   if (!style.ok()) {
     // Name the clip as the caller knows it: core numbers the clips of a
     // library by their index in the span ("style clip K: ").
@@ -1361,16 +1362,16 @@ absl::StatusOr<std::shared_ptr<const stylize::Style>> StyleRegistry::GetFor(
   }
   absl::StatusOr<ClipTexts> texts = ClipsOf(id, "style_id");
   if (!texts.ok()) return texts.status();
-  std::vector<motion::Motion> clips;
-  clips.reserve(texts->size());
+  // The registry's own build, with the other model (the record it fills is
+  // the style's already).
+  std::vector<Candidate> candidates;
+  candidates.reserve(texts->size());
   for (size_t k = 0; k < texts->size(); ++k) {
-    absl::StatusOr<motion::Motion> clip =
-        motion::ParseBvh(*(*texts)[k], absl::StrCat("clip ", k + 1));
-    if (!clip.ok()) return clip.status();
-    clips.push_back(*std::move(clip));
+    candidates.push_back({(*texts)[k], "", absl::StrCat("clip ", k + 1)});
   }
+  StyleRecord scratch;
   absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
-      stylize::BuildStyle(model, absl::MakeConstSpan(clips));
+      Build(model, candidates, &scratch);
   if (!style.ok()) return style.status();
   absl::MutexLock lock(&other_mu_);
   auto [it, inserted] = other_.try_emplace(key);

@@ -236,9 +236,15 @@ class StyleRegistry {
   };
 
   // Parses `candidates` and builds their style into `record` (every field
-  // but id and name).
+  // but id and name), with the registry's model or another served one
+  // (GetFor).
   absl::StatusOr<std::shared_ptr<const stylize::Style>> Build(
-      const std::vector<Candidate>& candidates, StyleRecord* record) const;
+      const std::vector<Candidate>& candidates, StyleRecord* record) const {
+    return Build(*model_, candidates, record);
+  }
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> Build(
+      const model::Model& model, const std::vector<Candidate>& candidates,
+      StyleRecord* record) const;
   // The clips of a registered style: from memory, else the bank directory.
   absl::StatusOr<ClipTexts> ClipsOf(const std::string& id,
                                     const std::string& field);
