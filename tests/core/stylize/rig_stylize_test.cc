@@ -28,13 +28,10 @@ namespace {
 
 using ::testing::HasSubstr;
 
-motion::Motion Clip(const std::string& name) {
-  return testing::ShippedClip(name);
-}
+// The shared ones (testing/shipped.h) under this file's short names.
+inline constexpr auto Clip = &testing::ShippedClip;
+inline constexpr auto HappyStyle = &testing::ShippedHappyStyle;
 using testing::ShippedModel;
-std::shared_ptr<const Style> HappyStyle() {
-  return testing::ShippedHappyStyle();
-}
 
 // The largest distance between a joint of `a` and the same joint of `b` at
 // the same frame (world positions; the clips' units), or infinity when

@@ -31,13 +31,10 @@
 namespace gestyle::stylize {
 namespace {
 
-motion::Motion Clip(const std::string& name) {
-  return testing::ShippedClip(name);
-}
+// The shared ones (testing/shipped.h) under this file's short names.
+inline constexpr auto Clip = &testing::ShippedClip;
+inline constexpr auto HappyStyle = &testing::ShippedHappyStyle;
 using testing::ShippedModel;
-std::shared_ptr<const Style> HappyStyle() {
-  return testing::ShippedHappyStyle();
-}
 
 constexpr const char* kMixamoLegs[] = {
     "mixamorig:LeftUpLeg",   "mixamorig:LeftLeg",     "mixamorig:LeftFoot",
