@@ -14,6 +14,7 @@ add_library(gestyle_core
   src/motion/rig.cc
   src/motion/rig_automap.cc
   src/motion/rig_names.cc
+  src/motion/rig_options.cc
   src/motion/rig_profiles.cc
   src/motion/rotation.cc
   src/motion/skeleton.cc
