@@ -2,6 +2,7 @@
 # profiles). No gRPC, protobuf or libtorch here.
 find_package(nlohmann_json 3 REQUIRED)
 add_library(gestyle_core
+  src/atomic_file.cc
   src/memory.cc
   src/motion/bvh.cc
   src/motion/dataset_names.cc

@@ -61,6 +61,7 @@ gestyle_test(gestyle_motion_test
 target_link_libraries(gestyle_motion_test PRIVATE gestyle_testing_rig)
 
 gestyle_test(gestyle_model_test
+  core/atomic_file_test.cc
   core/model/autoencoder_test.cc
   core/model/kernels_test.cc
   core/model/layers_test.cc

@@ -1,10 +1,6 @@
 #include "gestyle/model/safetensors.h"
 
-#include <fcntl.h>
-#include <unistd.h>
-
 #include <algorithm>
-#include <atomic>
 #include <bit>
 #include <cerrno>
 #include <cstdio>
@@ -18,6 +14,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/string_view.h"
+#include "gestyle/atomic_file.h"
 
 namespace gestyle::model {
 namespace {
@@ -725,18 +722,6 @@ absl::StatusOr<std::string> ReadWholeFile(const std::string& path) {
   return bytes;
 }
 
-absl::Status WriteAll(int fd, absl::string_view bytes) {
-  while (!bytes.empty()) {
-    const ssize_t n = ::write(fd, bytes.data(), bytes.size());
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      return absl::ErrnoToStatus(errno, "write failed");
-    }
-    bytes.remove_prefix(static_cast<size_t>(n));
-  }
-  return absl::OkStatus();
-}
-
 }  // namespace
 
 int64_t Tensor::numel() const {
@@ -881,38 +866,7 @@ absl::Status WriteSafetensorsFile(const TensorFile& file,
   if (absl::Status s = CheckSerializable(file); !s.ok()) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", s.message()));
   }
-  const std::string bytes = SerializeSafetensors(file);
-
-  // A unique name per process and call; O_EXCL guards against anything else
-  // that happens to use it.
-  static std::atomic<uint64_t> counter{0};
-  std::string tmp;
-  int fd = -1;
-  for (int attempt = 0; attempt < 16 && fd < 0; ++attempt) {
-    tmp = absl::StrCat(path, ".tmp.", ::getpid(), ".", counter++);
-    fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
-    if (fd < 0 && errno != EEXIST) break;
-  }
-  if (fd < 0) {
-    return absl::ErrnoToStatus(
-        errno, absl::StrCat(path, ": cannot create temporary file ", tmp));
-  }
-  absl::Status status = WriteAll(fd, bytes);
-  if (status.ok() && ::fsync(fd) != 0) {
-    status = absl::ErrnoToStatus(errno, "fsync failed");
-  }
-  if (::close(fd) != 0 && status.ok()) {
-    status = absl::ErrnoToStatus(errno, "close failed");
-  }
-  if (status.ok() && std::rename(tmp.c_str(), path.c_str()) != 0) {
-    status = absl::ErrnoToStatus(errno, absl::StrCat("rename from ", tmp));
-  }
-  if (!status.ok()) {
-    ::unlink(tmp.c_str());
-    return absl::Status(status.code(),
-                        absl::StrCat(path, ": ", status.message()));
-  }
-  return absl::OkStatus();
+  return WriteFileAtomically(path, SerializeSafetensors(file));
 }
 
 std::string ContentHash(std::string_view bytes) {
