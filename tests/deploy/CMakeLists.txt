@@ -28,5 +28,9 @@ target_link_libraries(gestyle_deploy_test PRIVATE gestyle_testing
   gestyle_testing_process nlohmann_json::nlohmann_json absl::status
   absl::statusor absl::strings GTest::gtest_main GTest::gmock)
 add_dependencies(gestyle_deploy_test gestyle-server)
+# One LABELS pair per label: gtest_discover_tests (CMake 3.25) flattens
+# PROPERTIES into one list, so LABELS "deploy;integration" came out as
+# LABELS deploy, integration TIMEOUT, 60: no `integration` label and no
+# timeout. ctest adds a repeated LABELS to the test's labels.
 gtest_discover_tests(gestyle_deploy_test DISCOVERY_TIMEOUT 120
-                     PROPERTIES LABELS "deploy;integration" TIMEOUT 60)
+                     PROPERTIES LABELS deploy LABELS integration TIMEOUT 60)
