@@ -189,8 +189,9 @@ add_dependencies(gestyle_server_abuse_test gestyle-server)
 # and the reaper (issue 29 items 1-3) are labelled `concurrency` instead of
 # `integration`: CI runs them once more under ThreadSanitizer (ctest -L
 # concurrency in the GESTYLE_TSAN build; scripts/test.sh). Two discoveries
-# with complementary gtest filters, so that each test is listed once (one
-# label each: gtest_discover_tests cannot pass a list of labels).
+# with complementary gtest filters, so that each test is listed once with
+# its own label and timeout. (A test with two labels needs one LABELS pair
+# per label: gtest_discover_tests splits a list value; tests/deploy.)
 set(gestyle_concurrency_tests
   "AbuseTest.StreamsCancelledAtTheirReadyMessageEndOnce:ResourceBoundsTest.*:ReaperTest.*")
 gtest_discover_tests(gestyle_server_abuse_test DISCOVERY_TIMEOUT 120
