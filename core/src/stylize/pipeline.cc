@@ -76,10 +76,9 @@ absl::Status TransferTokens(const model::Model& model, const Style& style,
         SwapClipTokens(model.transformer(), *style.bank, options.method, tokens,
                        options.lookahead_tokens, *out);
     if (!s.ok() || options.strength == 1.f) return s;
-    // The blend of TokenTransfer::Transfer, in the same float operations.
+    // TokenTransfer::Transfer's blend, so that a stream rounds as this does.
     for (Eigen::Index n = 0; n < tokens.cols(); ++n) {
-      out->col(n) = options.strength * out->col(n) +
-                    (1.f - options.strength) * tokens.col(n);
+      BlendTokenStrength(options.strength, tokens.col(n), out->col(n));
     }
     return absl::OkStatus();
   }

@@ -52,8 +52,6 @@ static_assert(sizeof(Quaterniond) == 4 * sizeof(double));
 // 1.002 ended streams before, issue 29 item 14) is normalised; one further
 // off is not a rotation and refused.
 constexpr double kUnitTolerance = 0.1;
-constexpr double kMinFps = 1.0;
-constexpr double kMaxFps = 1000.0;
 
 // Raw content tokens: one band (2 omega + 1) plus the token that enters.
 constexpr int kTokenRing = model::kMaxBandTokens + 1;
@@ -90,6 +88,10 @@ int64_t ModelLag(int64_t t, int f, model::Geometry g) {
   return ModelInputFor(padded, f, g) - padded;
 }
 
+// The latency functions below are pure arithmetic that the server and the CLI
+// also call to state a latency (and have no error to return), so a lookahead
+// outside 0..kMaxLookahead is taken as the nearest one. A session never has
+// one: Create refuses it (CheckTransferArguments, i.e. CheckLookahead).
 int ClampLookahead(int f) { return std::clamp(f, 0, model::kMaxLookahead); }
 
 // Model frames (of the padded stream) after which a raw token completes,
@@ -788,11 +790,9 @@ absl::StatusOr<StreamSession> StreamSession::Create(
       !s.ok()) {
     return s;
   }
-  if (!std::isfinite(options.input_fps) || options.input_fps < kMinFps ||
-      options.input_fps > kMaxFps) {
-    return absl::InvalidArgumentError(
-        absl::StrFormat("stream session: input fps %g is outside [%g, %g]",
-                        options.input_fps, kMinFps, kMaxFps));
+  if (absl::Status s = CheckInputFps(options.input_fps, "stream session");
+      !s.ok()) {
+    return s;
   }
   if (options.start_frame < 0 || options.start_frame > kMaxStartFrame) {
     return absl::InvalidArgumentError(

@@ -10,6 +10,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "gestyle/model/config.h"
 
 namespace gestyle::stylize {
@@ -210,12 +211,33 @@ absl::Status CheckTransferArguments(const model::Model* model,
         absl::StrCat(who, ": the style was built with model '", style->model_id,
                      "', this model is '", model->id(), "'"));
   }
-  if (lookahead_tokens < 0 || lookahead_tokens > model::kMaxLookahead) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(who, ": lookahead ", lookahead_tokens,
-                     " tokens outside [0, ", model::kMaxLookahead, "]"));
+  return CheckLookahead(lookahead_tokens, who);
+}
+
+absl::Status CheckLookahead(int64_t lookahead_tokens, absl::string_view who) {
+  if (lookahead_tokens >= 0 && lookahead_tokens <= model::kMaxLookahead) {
+    return absl::OkStatus();
   }
-  return absl::OkStatus();
+  return absl::InvalidArgumentError(
+      absl::StrCat(who, ": lookahead ", lookahead_tokens,
+                   " tokens outside [0, ", model::kMaxLookahead, "]"));
+}
+
+absl::Status CheckInputFps(double fps, absl::string_view who) {
+  if (std::isfinite(fps) && fps >= kMinInputFps && fps <= kMaxInputFps) {
+    return absl::OkStatus();
+  }
+  return absl::InvalidArgumentError(
+      absl::StrFormat("%s: input fps %g is outside [%g, %g]", who, fps,
+                      kMinInputFps, kMaxInputFps));
+}
+
+void BlendTokenStrength(float strength, const model::ConstVecRef& content,
+                        model::VecRef out) {
+  assert(content.size() == kTokenDim && out.size() == kTokenDim &&
+         "BlendTokenStrength sizes");
+  if (strength == 1.f) return;
+  out = strength * out + (1.f - strength) * content;
 }
 
 absl::Status CheckStrength(float strength, absl::string_view who) {
@@ -339,9 +361,7 @@ absl::Status TokenTransfer::Transfer(const model::ConstMatRef& window,
       st.AvatarNetToken(content, out);
       break;
   }
-  if (st.strength != 1.f) {
-    out = st.strength * out + (1.f - st.strength) * content;
-  }
+  BlendTokenStrength(st.strength, content, out);
   return absl::OkStatus();
 }
 

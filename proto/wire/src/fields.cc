@@ -66,8 +66,9 @@ v1::LowerBody LowerBodyToWire(stylize::LowerBody lower_body) {
                                                     : v1::LOWER_BODY_ESTIMATED;
 }
 
+// The ranges are core's (stylize/transfer.h); the messages name the field.
 absl::StatusOr<int> LookaheadFromWire(int64_t tokens, absl::string_view field) {
-  if (tokens < 0 || tokens > model::kMaxLookahead) {
+  if (!stylize::CheckLookahead(tokens, field).ok()) {
     return absl::InvalidArgumentError(absl::StrCat(
         field, ": ", tokens, " is outside 0..", model::kMaxLookahead));
   }
@@ -75,7 +76,7 @@ absl::StatusOr<int> LookaheadFromWire(int64_t tokens, absl::string_view field) {
 }
 
 absl::Status CheckInputFps(double fps, absl::string_view field) {
-  if (!std::isfinite(fps) || fps < kMinInputFps || fps > kMaxInputFps) {
+  if (!stylize::CheckInputFps(fps, field).ok()) {
     return absl::InvalidArgumentError(absl::StrCat(
         field, ": ", fps, " is outside ", kMinInputFps, "..", kMaxInputFps));
   }

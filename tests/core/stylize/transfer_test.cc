@@ -503,5 +503,49 @@ TEST(LowerSmoothingTest, OnePoleForTheCausalGeometryIdentityOtherwise) {
   EXPECT_EQ(frame[0], -2.f);
 }
 
+TEST(SettingRangesTest, LookaheadIsZeroToOmega) {
+  for (int64_t f : {int64_t{0}, int64_t{1}, int64_t{model::kMaxLookahead}}) {
+    EXPECT_TRUE(CheckLookahead(f, "test").ok()) << f;
+  }
+  for (int64_t f :
+       {int64_t{-1}, int64_t{model::kMaxLookahead} + 1, int64_t{1} << 32}) {
+    const absl::Status s = CheckLookahead(f, "test");
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << f;
+  }
+  EXPECT_EQ(CheckLookahead(21, "who").message(),
+            "who: lookahead 21 tokens outside [0, 20]");
+}
+
+TEST(SettingRangesTest, InputFpsIsOneToAThousandAndFinite) {
+  for (double fps : {kMinInputFps, 29.97, 60.0, kMaxInputFps}) {
+    EXPECT_TRUE(CheckInputFps(fps, "test").ok()) << fps;
+  }
+  for (double fps : {0.0, 0.999, -3.0, 1000.001, std::nan(""), HUGE_VAL}) {
+    EXPECT_EQ(CheckInputFps(fps, "test").code(),
+              absl::StatusCode::kInvalidArgument)
+        << fps;
+  }
+  EXPECT_EQ(CheckInputFps(0.5, "stream session").message(),
+            "stream session: input fps 0.5 is outside [1, 1000]");
+}
+
+TEST(BlendTokenStrengthTest, BlendsTowardsTheContent) {
+  const Mat tokens = RandomTokens(2, 7);
+  const Vec content = tokens.col(0);
+  const Vec styled = tokens.col(1);
+  Vec out = styled;
+  BlendTokenStrength(1.f, content, out);
+  EXPECT_EQ(out, styled);  // strength 1: the method exactly
+  out = styled;
+  BlendTokenStrength(0.f, content, out);
+  EXPECT_EQ(out, content);
+  out = styled;
+  BlendTokenStrength(0.25f, content, out);
+  // To rounding: the compiler may fuse a multiply and the add.
+  for (int i = 0; i < kTokenDim; ++i) {
+    EXPECT_FLOAT_EQ(out[i], 0.25f * styled[i] + 0.75f * content[i]) << i;
+  }
+}
+
 }  // namespace
 }  // namespace gestyle::stylize

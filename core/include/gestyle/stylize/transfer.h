@@ -43,11 +43,28 @@
 
 namespace gestyle::stylize {
 
+// The ranges of a stylization's settings, each checked in one place: the
+// stylizers here call these, and gestyle_wire calls them for the request
+// fields (putting the field's name in its own message). Messages start
+// with "<who>: ".
+
+// InvalidArgument "<who>: lookahead F tokens outside [0, kMaxLookahead]"
+// for a lookahead outside 0..model::kMaxLookahead (omega). 64-bit, so that
+// a wire value is checked before it is narrowed.
+absl::Status CheckLookahead(int64_t lookahead_tokens, absl::string_view who);
+
+// The input rates a stream accepts, frames per second (StreamOptions's
+// input_fps; StreamConfig.input_fps on the wire).
+inline constexpr double kMinInputFps = 1;
+inline constexpr double kMaxInputFps = 1000;
+// InvalidArgument "<who>: input fps R is outside [1, 1000]" for a rate that
+// is not finite or outside kMinInputFps..kMaxInputFps.
+absl::Status CheckInputFps(double fps, absl::string_view who);
+
 // The checks every stylizer (TokenTransfer, StylizeOffline, StreamSession)
 // makes of its model, style and lookahead, in this order: InvalidArgument
 // for a null model, a null style or one without a bank; FailedPrecondition
-// when the style was built with another model (naming both); InvalidArgument
-// for a lookahead outside 0..omega. Messages start with "<who>: ".
+// when the style was built with another model (naming both); CheckLookahead.
 absl::Status CheckTransferArguments(const model::Model* model,
                                     const Style* style, int lookahead_tokens,
                                     absl::string_view who);
@@ -67,6 +84,16 @@ inline constexpr int kDefaultLookahead = 0;
 // InvalidArgument "<who>: strength S is outside [0, 1]" for a value outside
 // [0, 1] or not finite.
 absl::Status CheckStrength(float strength, absl::string_view who);
+
+// The strength blend of a transferred token with the content's own token,
+// the one definition for every method and both paths (TokenTransfer per
+// token, the whole-clip swaps of StylizeOffline per column), so that a
+// stream and the offline run round alike:
+//   out = s * out + (1 - s) * content.
+// s = 1 leaves `out` untouched (the method exactly); at s = 0 the callers
+// run no method at all and take the content token. content, out: kTokenDim.
+void BlendTokenStrength(float strength, const model::ConstVecRef& content,
+                        model::VecRef out);
 
 // The whole-clip path of the soft and hard swaps: TE over content tokens
 // [0, N) with the band mask and `lookahead_tokens`, TD against `bank`, then

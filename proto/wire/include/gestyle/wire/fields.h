@@ -14,13 +14,15 @@
 #include "gestyle/motion/rig.h"
 #include "gestyle/stylize/anchor.h"
 #include "gestyle/stylize/style.h"
+#include "gestyle/stylize/transfer.h"
 #include "gestyle/v1/gestyle.pb.h"
 
 namespace gestyle::wire {
 
-// The input rates a stream accepts (StreamSession's; StreamConfig.input_fps).
-inline constexpr double kMinInputFps = 1;
-inline constexpr double kMaxInputFps = 1000;
+// The input rates a stream accepts: core's (stylize/transfer.h), named here
+// for the wire's callers.
+inline constexpr double kMinInputFps = stylize::kMinInputFps;
+inline constexpr double kMaxInputFps = stylize::kMaxInputFps;
 
 // METHOD_UNSPECIFIED is the soft swap. Refuses, "<field>: unknown value N",
 // a value this build does not know.
@@ -34,12 +36,13 @@ absl::StatusOr<stylize::LowerBody> LowerBodyFromWire(v1::LowerBody lower_body,
                                                      absl::string_view field);
 v1::LowerBody LowerBodyToWire(stylize::LowerBody lower_body);
 
-// A lookahead in 0..model::kMaxLookahead tokens; else "<field>: F is outside
-// 0..20".
+// A lookahead in 0..model::kMaxLookahead tokens (core's CheckLookahead);
+// else "<field>: F is outside 0..20".
 absl::StatusOr<int> LookaheadFromWire(int64_t tokens, absl::string_view field);
 
-// OK for a finite rate in kMinInputFps..kMaxInputFps; else "<field>: R is
-// outside 1..1000" (NaN and infinities included).
+// OK for a finite rate in kMinInputFps..kMaxInputFps (core's
+// CheckInputFps); else "<field>: R is outside 1..1000" (NaN and infinities
+// included).
 absl::Status CheckInputFps(double fps, absl::string_view field);
 
 // StreamConfig.input_fps: 0 is the model rate (model::kModelFps); any
