@@ -1,9 +1,12 @@
 # gRPC adapter over core: service, style-bank cache, stream reactors, main.
 add_library(gestyle_server_lib
+  auth.cc
+  bank_store.cc
   log.cc
   metrics.cc
   model_info.cc
   service.cc
+  status.cc
   style_id.cc
   style_registry.cc
   stylize_reactor.cc

@@ -23,6 +23,8 @@
 #include "gestyle/motion/rig.h"
 #include "gestyle/stylize/pipeline.h"
 #include "gestyle/stylize/stream_session.h"
+#include "gestyle/wire/clip.h"
+#include "gestyle/wire/field_error.h"
 #include "gestyle/wire/fields.h"
 #include "google/protobuf/descriptor.h"
 #include "google/protobuf/unknown_field_set.h"
@@ -143,13 +145,12 @@ class RegisterStyleReactor final
     if (request_.has_header()) {
       if (messages_ > 0) {
         return Fail(
-            grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                         "header: only the first message may carry it"));
+            wire::FieldError("header", "only the first message may carry it"));
       }
       const v1::RegisterStyleRequest::Header& header = request_.header();
       if (absl::Status s = CheckStyleName(header.name(), "header.name");
           !s.ok()) {
-        return Fail(ToGrpc(s));
+        return Fail(s);
       }
       name_ = header.name();
       name_is_default_ = header.name_is_default();
@@ -160,11 +161,10 @@ class RegisterStyleReactor final
                          " exceeds the limit of ", limit)));
       }
       if (header.compose_style_ids_size() > stylize::kMaxStyleClips) {
-        return Fail(grpc::Status(
-            grpc::StatusCode::INVALID_ARGUMENT,
-            absl::StrCat(
-                "header.compose_style_ids: ", header.compose_style_ids_size(),
-                " ids, at most ", stylize::kMaxStyleClips)));
+        return Fail(wire::FieldError(
+            "header.compose_style_ids",
+            absl::StrCat(header.compose_style_ids_size(), " ids, at most ",
+                         stylize::kMaxStyleClips)));
       }
       // Ids or names: resolved in Build (names_ is the registry's).
       for (int i = 0; i < header.compose_style_ids_size(); ++i) {
@@ -179,10 +179,9 @@ class RegisterStyleReactor final
                        : request_.clip_start() && clips_.back().bytes > 0;
     if (starts_clip) {
       if (clips_.size() >= static_cast<size_t>(stylize::kMaxStyleClips)) {
-        return Fail(grpc::Status(
-            grpc::StatusCode::INVALID_ARGUMENT,
-            absl::StrCat("clip_start: a style library holds at most ",
-                         stylize::kMaxStyleClips, " clips")));
+        return Fail(wire::FieldError(
+            "clip_start", absl::StrCat("a style library holds at most ",
+                                       stylize::kMaxStyleClips, " clips")));
       }
       clips_.emplace_back();
     }
@@ -284,8 +283,7 @@ class RegisterStyleReactor final
     if (stopped) return Fail(*stopped);
     if (clips_.size() == 1 && clips_[0].bytes == 0) clips_.clear();
     if (clips_.empty() && compose_.empty()) {
-      return Fail(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                               "bvh_chunk: no clip data received"));
+      return Fail(wire::FieldError("bvh_chunk", "no clip data received"));
     }
     std::vector<std::string> sources;
     for (size_t k = 0; k < clips_.size(); ++k) {
@@ -317,13 +315,13 @@ class RegisterStyleReactor final
     for (size_t i = 0; i < compose_.size(); ++i) {
       absl::StatusOr<std::string> id = service_->registry().Resolve(
           compose_[i], absl::StrCat("header.compose_style_ids[", i, "]"));
-      if (!id.ok()) return Fail(ToGrpc(id.status()));
+      if (!id.ok()) return Fail(id.status());
       compose_[i] = *std::move(id);
     }
     absl::StatusOr<StyleRegistry::Registered> r = service_->registry().Register(
         name_, clips, compose_, name_is_default_,
         StyleRegistry::Persistence::kRequired, may_rename_);
-    if (!r.ok()) return Fail(ToGrpc(r.status()));
+    if (!r.ok()) return Fail(r.status());
     FillStyleInfo(r->record, service_->model()->id(), response_);
     response_->set_newly_created(r->newly_created);
     response_->set_renamed(r->renamed);
@@ -344,13 +342,17 @@ class RegisterStyleReactor final
     }
     Finish(grpc::Status::OK);
   }
+  // A refusal of core's, wire's or the registry's (ToGrpc names its field).
+  void Fail(const absl::Status& status) {
+    Fail(ToGrpc(status, v1::RegisterStyleRequest::descriptor()));
+  }
   void Fail(const grpc::Status& status) {
     {
       absl::MutexLock lock(&mu_);
       finished_ = true;
     }
     service_->CountError(status.error_code());
-    Finish(WithFieldViolation(status, *v1::RegisterStyleRequest::descriptor()));
+    Finish(status);
   }
 
   GestyleServiceImpl* const service_;
@@ -441,75 +443,6 @@ bool ReadFailedToParse(const google::protobuf::Message& message) {
            unknown.field(0).number() == kUnreadMarkerField);
 }
 
-std::string CapStatusMessage(absl::string_view message) {
-  if (message.size() <= kMaxStatusMessageBytes) return std::string(message);
-  const size_t cut = Utf8CutLength(
-      std::string_view(message.data(), message.size()), kMaxStatusMessageBytes);
-  return absl::StrCat(message.substr(0, cut), "... (", message.size(),
-                      " bytes in all)");
-}
-
-grpc::Status ToGrpc(const absl::Status& status,
-                    const google::protobuf::Descriptor* request) {
-  // absl and gRPC share the canonical code numbering.
-  grpc::Status out(static_cast<grpc::StatusCode>(status.code()),
-                   CapStatusMessage(status.message()));
-  return request == nullptr ? out : WithFieldViolation(out, *request);
-}
-
-namespace {
-
-// Whether `path` ("config.input_fps", "header.compose_style_ids[2]") names
-// a field of `message`.
-bool IsFieldPath(absl::string_view path,
-                 const google::protobuf::Descriptor& message) {
-  const google::protobuf::Descriptor* at = &message;
-  for (absl::string_view part : absl::StrSplit(path, '.')) {
-    if (at == nullptr) return false;  // a path past a scalar field
-    bool indexed = false;
-    if (const size_t open = part.find('['); open != absl::string_view::npos) {
-      absl::string_view index = part.substr(open + 1);
-      if (!absl::ConsumeSuffix(&index, "]") || index.empty() ||
-          !std::all_of(index.begin(), index.end(), absl::ascii_isdigit)) {
-        return false;
-      }
-      part = part.substr(0, open);
-      indexed = true;
-    }
-    const google::protobuf::FieldDescriptor* field =
-        at->FindFieldByName(std::string(part));
-    if (field == nullptr || (indexed && !field->is_repeated())) return false;
-    at = field->message_type();
-  }
-  return true;
-}
-
-}  // namespace
-
-grpc::Status WithFieldViolation(const grpc::Status& status,
-                                const google::protobuf::Descriptor& request) {
-  if (status.error_code() != grpc::StatusCode::INVALID_ARGUMENT) return status;
-  const std::string& message = status.error_message();
-  const size_t colon = message.find(": ");
-  if (colon == std::string::npos || colon == 0) return status;
-  const absl::string_view field = absl::string_view(message).substr(0, colon);
-  if (field.find(' ') != absl::string_view::npos ||
-      !IsFieldPath(field, request)) {
-    return status;
-  }
-  google::rpc::BadRequest bad_request;
-  google::rpc::BadRequest::FieldViolation* violation =
-      bad_request.add_field_violations();
-  violation->set_field(std::string(field));
-  violation->set_description(message.substr(colon + 2));
-  google::rpc::Status details;
-  details.set_code(static_cast<int32_t>(status.error_code()));
-  details.set_message(message);
-  details.add_details()->PackFrom(bad_request);
-  return grpc::Status(status.error_code(), message,
-                      details.SerializeAsString());
-}
-
 GestyleServiceImpl::GestyleServiceImpl(
     std::shared_ptr<const model::Model> model,
     motion::Skeleton default_skeleton, StyleRegistry* registry,
@@ -569,151 +502,7 @@ void GestyleServiceImpl::ReapIdleStreams() {
   }
 }
 
-bool HasBearerToken(
-    const std::multimap<grpc::string_ref, grpc::string_ref>& metadata,
-    const std::string& token) {
-  // RFC 7235: the scheme is case-insensitive ("bearer", "BEARER"); the
-  // token is compared exactly.
-  constexpr absl::string_view kScheme = "bearer ";
-  const auto [begin, end] = metadata.equal_range("authorization");
-  for (auto it = begin; it != end; ++it) {
-    const absl::string_view got(it->second.data(), it->second.size());
-    if (got.size() != kScheme.size() + token.size() ||
-        !absl::EqualsIgnoreCase(got.substr(0, kScheme.size()), kScheme)) {
-      continue;
-    }
-    // Constant time in the token's content.
-    unsigned char diff = 0;
-    for (size_t i = 0; i < token.size(); ++i) {
-      diff |= static_cast<unsigned char>(got[kScheme.size() + i] ^ token[i]);
-    }
-    if (diff == 0) return true;
-  }
-  return false;
-}
-
-const AuthToken* PresentedToken(
-    const std::multimap<grpc::string_ref, grpc::string_ref>& metadata,
-    const std::vector<AuthToken>& tokens) {
-  for (const AuthToken& t : tokens) {
-    if (HasBearerToken(metadata, t.token)) return &t;
-  }
-  return nullptr;
-}
-
-const char* TokenScopeName(TokenScope scope) {
-  return scope == TokenScope::kAdmin ? "admin" : "read";
-}
-
-absl::StatusOr<std::vector<AuthToken>> ParseAuthTokens(absl::string_view text) {
-  std::vector<AuthToken> tokens;
-  int line_number = 0;
-  for (absl::string_view line : absl::StrSplit(text, '\n')) {
-    ++line_number;
-    line = absl::StripAsciiWhitespace(line);
-    if (line.empty() || line[0] == '#') continue;
-    const std::vector<absl::string_view> fields =
-        absl::StrSplit(line, absl::ByAnyChar(" \t"), absl::SkipEmpty());
-    AuthToken token;
-    if (fields.size() == 1) {
-      token.token = std::string(fields[0]);  // a bare token: admin
-    } else if (fields.size() == 2 &&
-               (fields[0] == "admin" || fields[0] == "read")) {
-      token.scope =
-          fields[0] == "admin" ? TokenScope::kAdmin : TokenScope::kRead;
-      token.token = std::string(fields[1]);
-    } else {
-      // Never the line itself: it holds a token.
-      return absl::InvalidArgumentError(
-          absl::StrCat("line ", line_number,
-                       ": expected 'admin TOKEN', 'read TOKEN' or a "
-                       "lone TOKEN (admin), found ",
-                       fields.size(), " fields",
-                       fields.size() == 2 ? " with an unknown scope" : ""));
-    }
-    for (const AuthToken& seen : tokens) {
-      if (seen.token == token.token) {
-        return absl::InvalidArgumentError(
-            absl::StrCat("line ", line_number,
-                         ": a token given before (every token once, "
-                         "with one scope)"));
-      }
-    }
-    tokens.push_back(std::move(token));
-  }
-  if (tokens.empty()) {
-    return absl::InvalidArgumentError("no token (every line blank or '#')");
-  }
-  return tokens;
-}
-
 namespace {
-
-constexpr char kUnauthenticatedMessage[] =
-    "missing or invalid bearer token (send metadata "
-    "'authorization: Bearer <token>')";
-
-// One per guarded call (see RequireTokenInterceptorFactory). Server
-// interceptors cannot end a call themselves, so a refused call runs, but
-// every message it sends is replaced by an empty one and its status by
-// UNAUTHENTICATED.
-class RequireTokenInterceptor final : public grpc::experimental::Interceptor {
- public:
-  explicit RequireTokenInterceptor(const std::vector<AuthToken>* tokens)
-      : tokens_(tokens) {}
-
-  void Intercept(
-      grpc::experimental::InterceptorBatchMethods* methods) override {
-    using grpc::experimental::InterceptionHookPoints;
-    if (methods->QueryInterceptionHookPoint(
-            InterceptionHookPoints::POST_RECV_INITIAL_METADATA)) {
-      refused_ = PresentedToken(*methods->GetRecvInitialMetadata(), *tokens_) ==
-                 nullptr;
-    }
-    if (refused_) {
-      if (methods->QueryInterceptionHookPoint(
-              InterceptionHookPoints::PRE_SEND_MESSAGE)) {
-        if (grpc::ByteBuffer* out = methods->GetSerializedSendMessage()) {
-          const grpc::Slice nothing;
-          grpc::ByteBuffer empty(&nothing, 1);
-          out->Swap(&empty);
-        }
-      }
-      if (methods->QueryInterceptionHookPoint(
-              InterceptionHookPoints::PRE_SEND_STATUS)) {
-        methods->ModifySendStatus(grpc::Status(
-            grpc::StatusCode::UNAUTHENTICATED, kUnauthenticatedMessage));
-      }
-    }
-    methods->Proceed();
-  }
-
- private:
-  const std::vector<AuthToken>* const tokens_;
-  bool refused_ = false;
-};
-
-class RequireTokenInterceptorFactoryImpl final
-    : public grpc::experimental::ServerInterceptorFactoryInterface {
- public:
-  explicit RequireTokenInterceptorFactoryImpl(std::vector<AuthToken> tokens)
-      : tokens_(std::move(tokens)) {}
-
-  grpc::experimental::Interceptor* CreateServerInterceptor(
-      grpc::experimental::ServerRpcInfo* info) override {
-    const absl::string_view method =
-        info->method() == nullptr ? "" : info->method();
-    // GestyleService checks (and counts) its own calls; health stays open.
-    if (absl::StartsWith(method, "/gestyle.v1.GestyleService/") ||
-        absl::StartsWith(method, "/grpc.health.v1.Health/")) {
-      return nullptr;
-    }
-    return new RequireTokenInterceptor(&tokens_);
-  }
-
- private:
-  const std::vector<AuthToken> tokens_;
-};
 
 // One per GestyleService call but Stylize: counts the status the call ends
 // with and logs the call's end (Stylize's reactor logs its own stream_end).
@@ -785,51 +574,6 @@ class HandledInterceptorFactoryImpl final
 std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>
 HandledInterceptorFactory(ServiceCounters* counters) {
   return std::make_unique<HandledInterceptorFactoryImpl>(counters);
-}
-
-std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>
-RequireTokenInterceptorFactory(std::vector<AuthToken> tokens) {
-  return std::make_unique<RequireTokenInterceptorFactoryImpl>(
-      std::move(tokens));
-}
-
-std::string GestyleServiceImpl::TokenId(
-    const grpc::CallbackServerContext* context) const {
-  if (options_.auth_tokens.empty()) return "";
-  const AuthToken* token =
-      PresentedToken(context->client_metadata(), options_.auth_tokens);
-  if (token == nullptr) return "none";
-  // Names the token in audit lines without revealing it.
-  return absl::StrCat("sha256:", ClipDigest(token->token).substr(0, 12));
-}
-
-TokenScope GestyleServiceImpl::ScopeOf(
-    const grpc::CallbackServerContext* context) const {
-  if (options_.auth_tokens.empty()) return TokenScope::kAdmin;
-  const AuthToken* token =
-      PresentedToken(context->client_metadata(), options_.auth_tokens);
-  return token == nullptr ? TokenScope::kRead : token->scope;
-}
-
-grpc::Status GestyleServiceImpl::Authorize(
-    const grpc::CallbackServerContext* context) {
-  if (options_.auth_tokens.empty()) return grpc::Status::OK;
-  if (PresentedToken(context->client_metadata(), options_.auth_tokens) !=
-      nullptr) {
-    return grpc::Status::OK;
-  }
-  return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
-                      kUnauthenticatedMessage);
-}
-
-grpc::ServerUnaryReactor* GestyleServiceImpl::RejectUnauthorized(
-    grpc::CallbackServerContext* context) {
-  grpc::Status auth = Authorize(context);
-  if (auth.ok()) return nullptr;
-  CountError(auth.error_code());
-  grpc::ServerUnaryReactor* rejected = context->DefaultReactor();
-  rejected->Finish(auth);
-  return rejected;
 }
 
 bool GestyleServiceImpl::ReaperLockFreeForTesting() {
@@ -908,12 +652,11 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::ListStyles(
     after = DecodePageToken(request->page_token());
     if (!after) {
       CountError(grpc::StatusCode::INVALID_ARGUMENT);
-      reactor->Finish(WithFieldViolation(
-          grpc::Status(
-              grpc::StatusCode::INVALID_ARGUMENT,
-              "page_token: not a next_page_token from ListStyles (send it "
-              "back unchanged, or empty for the first page)"),
-          *v1::ListStylesRequest::descriptor()));
+      reactor->Finish(ToGrpc(
+          wire::FieldError("page_token",
+                           "not a next_page_token from ListStyles (send it "
+                           "back unchanged, or empty for the first page)"),
+          v1::ListStylesRequest::descriptor()));
       return reactor;
     }
   }
@@ -1048,36 +791,27 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
       LogClip(*request, request->style_id(), started, s);
       reactor->Finish(ToGrpc(s, v1::StylizeClipRequest::descriptor()));
     };
-    if (absl::Status s =
-            wire::CheckRequestId(request->request_id(), "request_id");
-        !s.ok()) {
-      return fail(s);
-    }
-    std::string style_id = request->style_id();
-    const bool inline_style =
-        !request->style_bvh().empty() || request->style_library_bvh_size() > 0;
-    if (style_id.empty() == !inline_style) {
-      return fail(absl::InvalidArgumentError(
-          "give exactly one of style_id and inline style clips (style_bvh "
-          "and/or style_library_bvh)"));
-    }
-    if (inline_style) {
-      std::vector<std::string> sources;
+    absl::StatusOr<wire::ClipSettings> settings =
+        wire::ParseClipRequest(*request);
+    if (!settings.ok()) return fail(settings.status());
+    std::string style_id = settings->style_id;
+    if (!settings->inline_style.empty()) {
       std::vector<ClipView> clips;
-      if (!request->style_bvh().empty()) {
-        clips.push_back({request->style_bvh(), "style_bvh"});
-      }
-      for (int i = 0; i < request->style_library_bvh_size(); ++i) {
-        sources.push_back(absl::StrCat("style_library_bvh[", i, "]"));
-      }
-      for (int i = 0; i < request->style_library_bvh_size(); ++i) {
-        clips.push_back({request->style_library_bvh(i), sources[i]});
+      for (const wire::InlineStyleClip& c : settings->inline_style) {
+        clips.push_back({c.text, c.source});
       }
       // An inline style is a cache of this call's: kept in memory when the
       // bank directory cannot take it (a full disk fails no StylizeClip).
       absl::StatusOr<StyleRegistry::Registered> r = registry_->Register(
           "", clips, {}, false, StyleRegistry::Persistence::kBestEffort);
-      if (!r.ok()) return fail(r.status());
+      if (!r.ok()) {
+        // A clip's refusal names it by its field (style_library_bvh[2]).
+        absl::Status s = r.status();
+        for (const wire::InlineStyleClip& c : settings->inline_style) {
+          s = wire::TagField(std::move(s), c.source);
+        }
+        return fail(s);
+      }
       style_id = r->record.id;
     } else {
       absl::StatusOr<std::string> id = registry_->Resolve(style_id, "style_id");
@@ -1085,66 +819,26 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
       style_id = *std::move(id);
     }
     absl::StatusOr<const NamedModel*> chosen =
-        ModelNamed(request->model(), "model");
+        ModelNamed(settings->model, "model");
     if (!chosen.ok()) return fail(chosen.status());
     const model::Model& model = *(*chosen)->model;
     absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
         registry_->GetFor(style_id, model);
     if (!style.ok()) return fail(style.status());
-    absl::StatusOr<motion::Motion> content =
-        motion::ParseBvh(request->content_bvh(), "content_bvh");
-    if (!content.ok()) return fail(content.status());
-    stylize::StylizeOptions options;
-    absl::StatusOr<stylize::Method> method =
-        wire::MethodFromWire(request->method(), "method");
-    if (!method.ok()) return fail(method.status());
-    options.method = *method;
-    if (request->has_lookahead_tokens()) {
-      absl::StatusOr<int> lookahead = wire::LookaheadFromWire(
-          request->lookahead_tokens(), "lookahead_tokens");
-      if (!lookahead.ok()) return fail(lookahead.status());
-      options.lookahead_tokens = *lookahead;
-    }
-    if (request->has_strength()) {
-      if (absl::Status s = wire::CheckStrength(request->strength(), "strength");
-          !s.ok()) {
-        return fail(s);
-      }
-      options.strength = request->strength();
-    }
-    absl::StatusOr<motion::RigOptions> rig =
-        wire::RigOptionsFromWire(request->rig(), "rig");
-    if (!rig.ok()) return fail(rig.status());
-    options.rig = *std::move(rig);
-    absl::StatusOr<stylize::LowerBody> lower_body =
-        wire::LowerBodyFromWire(request->lower_body(), "lower_body");
-    if (!lower_body.ok()) return fail(lower_body.status());
-    options.lower_body = *lower_body;
-    // The content's rig, checked here so that a skeleton no profile fits
-    // (or whose up axis cannot be told) is named as the content's.
-    if (absl::StatusOr<motion::RigInfo> info =
-            motion::DescribeRig(content->skeleton, options.rig);
-        !info.ok()) {
-      return fail(
-          absl::Status(info.status().code() == absl::StatusCode::kNotFound
-                           ? absl::StatusCode::kInvalidArgument
-                           : info.status().code(),
-                       absl::StrCat("content_bvh: ", info.status().message())));
-    }
+    const motion::Motion& content = settings->content;
     absl::StatusOr<motion::Motion> result =
-        stylize::StylizeOffline(model, **style, *content, options);
+        stylize::StylizeOffline(model, **style, content, settings->options);
     if (!result.ok()) {
       // The style was found above: a missing joint is the content's.
       if (result.status().code() == absl::StatusCode::kNotFound) {
-        return fail(absl::InvalidArgumentError(
-            absl::StrCat("content_bvh: ", result.status().message())));
+        return fail(wire::ClientArgument(result.status(), "content_bvh"));
       }
       return fail(result.status());
     }
     response->set_result_bvh(motion::WriteBvh(*result));
     // The estimated legs added to an upper-body rig (StylizeOffline).
     for (const motion::Joint& j : result->skeleton.joints()) {
-      if (!content->skeleton.Find(j.name).has_value()) {
+      if (!content.skeleton.Find(j.name).has_value()) {
         response->add_added_joint_names(j.name);
       }
     }
@@ -1175,11 +869,14 @@ absl::StatusOr<const NamedModel*> GestyleServiceImpl::ModelNamed(
   }
   std::vector<std::string> names;
   for (const NamedModel& m : models_) names.push_back(m.name);
-  return absl::InvalidArgumentError(absl::StrCat(
-      field, ": no model '",
-      name.substr(
-          0, Utf8CutLength(std::string_view(name.data(), name.size()), 64)),
-      "' on this server (", absl::StrJoin(names, ", "), ", or a model id)"));
+  return wire::FieldError(
+      field,
+      absl::StrCat(
+          "no model '",
+          name.substr(
+              0, Utf8CutLength(std::string_view(name.data(), name.size()), 64)),
+          "' on this server (", absl::StrJoin(names, ", "),
+          ", or a model id)"));
 }
 
 grpc::ServerUnaryReactor* GestyleServiceImpl::GetModelInfo(

@@ -18,12 +18,14 @@
 #include "absl/strings/string_view.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
+#include "auth.h"
 #include "gestyle/model/model.h"
 #include "gestyle/motion/skeleton.h"
 #include "gestyle/stylize/style.h"
 #include "gestyle/v1/gestyle.grpc.pb.h"
 #include "grpcpp/support/server_interceptor.h"
 #include "metrics.h"
+#include "status.h"
 #include "style_registry.h"
 #include "worker_pool.h"
 
@@ -35,31 +37,6 @@ struct NamedModel {
   std::string name;
   std::shared_ptr<const model::Model> model;
 };
-
-// What a bearer token may do (--auth-token-file, issue 29 item 7). An admin
-// token may do everything; a read token everything a client of the styles
-// needs (streams, StylizeClip, listing and describing styles, model info,
-// and registering a style: content-addressed, so adding one changes no
-// other), but not change what other clients rely on: DeleteStyle, and a
-// RegisterStyle that would rename a registered style, are
-// PERMISSION_DENIED.
-enum class TokenScope { kRead, kAdmin };
-
-struct AuthToken {
-  std::string token;
-  TokenScope scope = TokenScope::kAdmin;
-};
-
-// The tokens of an --auth-token-file: one a line, "admin TOKEN" or "read
-// TOKEN", or a line of just the token, which is admin (the file of one
-// token of earlier releases still means what it did). Blank lines and lines
-// starting with '#' are skipped. InvalidArgument naming the line (never the
-// token) for an unknown scope, more than two fields, a token given twice,
-// or no token at all.
-absl::StatusOr<std::vector<AuthToken>> ParseAuthTokens(absl::string_view text);
-
-// "read" or "admin".
-const char* TokenScopeName(TokenScope scope);
 
 struct ServiceOptions {
   int max_streams = 4096;
@@ -314,24 +291,6 @@ class GestyleServiceImpl final
 void MarkUnread(google::protobuf::Message* message);
 bool ReadFailedToParse(const google::protobuf::Message& message);
 
-// Whether `metadata` carries "authorization: Bearer <token>" (the scheme
-// case-insensitive, the token compared exactly and in constant time).
-bool HasBearerToken(
-    const std::multimap<grpc::string_ref, grpc::string_ref>& metadata,
-    const std::string& token);
-// The first of `tokens` that `metadata` carries, or null.
-const AuthToken* PresentedToken(
-    const std::multimap<grpc::string_ref, grpc::string_ref>& metadata,
-    const std::vector<AuthToken>& tokens);
-
-// For a server with a token: every call GestyleService does not check
-// itself (server reflection, and any other service but health checks, which
-// probes make without a token) must present it. A call without it ends
-// UNAUTHENTICATED, and whatever the service answered is sent as empty
-// messages, so nothing of the schema leaks.
-std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>
-RequireTokenInterceptorFactory(std::vector<AuthToken> tokens);
-
 // The GestyleService methods as grpc_server_handled_total names them, in
 // ServiceCounters::handled order.
 inline constexpr const char* kHandledMethods[7] = {
@@ -349,31 +308,6 @@ static_assert(std::string_view(kHandledMethods[kStylizeHandledIndex]) ==
 // whatever ends it: a handler, the token check, or a cancellation.
 std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>
 HandledInterceptorFactory(ServiceCounters* counters);
-
-// Longest status message sent as it is. A client's oversized input echoed in
-// an error (an 11,000-character unknown key of a rig profile made a 41 KB
-// message, which a default Python client received as RESOURCE_EXHAUSTED;
-// issue 29 item 9) is cut, at a UTF-8 boundary, saying how long it was.
-inline constexpr size_t kMaxStatusMessageBytes = 1024;
-std::string CapStatusMessage(absl::string_view message);
-
-// Maps a core status to the gRPC status of the same meaning, its message
-// capped (CapStatusMessage). With a
-// request message type, an INVALID_ARGUMENT whose message begins with a
-// path to a field of that message ("config.input_fps: ...") also carries a
-// google.rpc.BadRequest naming it (WithFieldViolation).
-grpc::Status ToGrpc(const absl::Status& status,
-                    const google::protobuf::Descriptor* request = nullptr);
-
-// `status` with, when it is INVALID_ARGUMENT and its message reads
-// "<field path>: <description>" with a path that exists in `request`
-// (fields joined by '.', a repeated one optionally indexed: "header.
-// compose_style_ids[1]"), the details of the rich error model: a
-// google.rpc.Status of the same code and message whose details hold a
-// google.rpc.BadRequest with that field violation (sent in the
-// grpc-status-details-bin trailer). Anything else comes back unchanged.
-grpc::Status WithFieldViolation(const grpc::Status& status,
-                                const google::protobuf::Descriptor& request);
 
 }  // namespace gestyle::server
 

@@ -203,12 +203,13 @@ gtest_discover_tests(gestyle_server_abuse_test DISCOVERY_TIMEOUT 120
 
 # The wire conversions server and client share (proto/wire): no server.
 add_executable(gestyle_wire_test
+  proto/wire/clip_test.cc
   proto/wire/fields_test.cc
   proto/wire/joints_test.cc
   proto/wire/poses_test.cc
   proto/wire/stream_test.cc
 )
-target_link_libraries(gestyle_wire_test PRIVATE gestyle_wire
+target_link_libraries(gestyle_wire_test PRIVATE gestyle_wire gestyle_testing
                       GTest::gtest_main GTest::gmock)
 gtest_discover_tests(gestyle_wire_test DISCOVERY_TIMEOUT 120
                      PROPERTIES LABELS wire)

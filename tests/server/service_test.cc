@@ -512,6 +512,67 @@ TEST_F(ServiceTest, InvalidArgumentsCarryBadRequestFieldViolations) {
   EXPECT_TRUE(s.error_details().empty());
 }
 
+// The field a refusal names is carried with it (wire/field_error.h) from
+// wherever it is checked: the clip parser, the registry's name lookup, a
+// handler's own check, and an inline style clip the registry refuses.
+TEST_F(ServiceTest, FieldViolationsNameTheFieldWhereverItIsChecked) {
+  const auto clip = [this](void (*mutate)(v1::StylizeClipRequest*)) {
+    grpc::ClientContext ctx;
+    v1::StylizeClipRequest req;
+    req.set_style_id(style_id_);
+    req.set_content_bvh(content_text_);
+    mutate(&req);
+    v1::StylizeClipResponse resp;
+    return stub_->StylizeClip(&ctx, req, &resp);
+  };
+  const struct {
+    const char* name;
+    void (*mutate)(v1::StylizeClipRequest*);
+    const char* field;
+  } cases[] = {
+      {"strength", [](auto* r) { r->set_strength(2); }, "strength"},
+      {"model", [](auto* r) { r->set_model("nonesuch"); }, "model"},
+      {"empty style",
+       [](auto* r) {
+         r->set_style_id("");
+         r->set_style_bvh("x");
+         r->set_content_bvh("HIERARCHY\n");
+       },
+       "content_bvh"},
+      {"style name", [](auto* r) { r->set_style_id(std::string(300, 'n')); },
+       "style_id"},
+      {"inline clip",
+       [](auto* r) {
+         r->clear_style_id();
+         r->add_style_library_bvh("HIERARCHY\n");
+       },
+       "style_library_bvh[0]"},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.name);
+    const grpc::Status s = clip(c.mutate);
+    ASSERT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT)
+        << s.error_message();
+    std::optional<google::rpc::BadRequest> bad = BadRequestOf(s);
+    ASSERT_TRUE(bad.has_value()) << s.error_message();
+    ASSERT_EQ(bad->field_violations_size(), 1);
+    EXPECT_EQ(bad->field_violations(0).field(), c.field);
+    EXPECT_THAT(s.error_message(), ::testing::StartsWith(c.field));
+  }
+  {
+    grpc::ClientContext ctx;
+    v1::ListStylesRequest req;
+    req.set_page_token("not-a-token");
+    v1::ListStylesResponse resp;
+    const grpc::Status s = stub_->ListStyles(&ctx, req, &resp);
+    std::optional<google::rpc::BadRequest> bad = BadRequestOf(s);
+    ASSERT_TRUE(bad.has_value()) << s.error_message();
+    EXPECT_EQ(bad->field_violations(0).field(), "page_token");
+    EXPECT_THAT(bad->field_violations(0).description(),
+                HasSubstr("not a next_page_token"));
+  }
+}
+
 // StreamConfig.request_id comes back in StreamReady, and every output frame
 // n carries its time code n / input_fps (start_frame counted).
 TEST_F(ServiceTest, RequestIdIsEchoedAndFramesCarryTimeCodes) {

@@ -5,6 +5,7 @@
 
 #include "gestyle/model/config.h"
 #include "gestyle/motion/bvh.h"
+#include "gestyle/wire/field_error.h"
 #include "gestyle/wire/fields.h"
 #include "gestyle/wire/joints.h"
 
@@ -16,44 +17,47 @@ absl::StatusOr<StreamSettings> ParseStreamConfig(
   stylize::StreamOptions& options = settings.options;
   absl::StatusOr<stylize::Method> method =
       MethodFromWire(config.method(), "config.method");
-  if (!method.ok()) return method.status();
+  if (!method.ok()) return TagField(method.status(), "config.method");
   options.method = *method;
   absl::StatusOr<int> lookahead =
       LookaheadFromWire(config.lookahead_tokens(), "config.lookahead_tokens");
-  if (!lookahead.ok()) return lookahead.status();
+  if (!lookahead.ok())
+    return TagField(lookahead.status(), "config.lookahead_tokens");
   options.lookahead_tokens = *lookahead;
   absl::StatusOr<double> fps =
       InputFpsFromWire(config.input_fps(), "config.input_fps");
-  if (!fps.ok()) return fps.status();
+  if (!fps.ok()) return TagField(fps.status(), "config.input_fps");
   options.input_fps = *fps;
   options.strength = stylize::kDefaultStrength;
   if (config.has_strength()) {
     if (absl::Status s = CheckStrength(config.strength(), "config.strength");
         !s.ok()) {
-      return s;
+      return TagField(s, "config.strength");
     }
     options.strength = config.strength();
   }
   absl::StatusOr<int64_t> start_frame =
       StartFrameFromWire(config.start_frame(), "config.start_frame");
-  if (!start_frame.ok()) return start_frame.status();
+  if (!start_frame.ok())
+    return TagField(start_frame.status(), "config.start_frame");
   options.start_frame = *start_frame;
   if (absl::Status s = CheckRequestId(config.request_id(), "config.request_id");
       !s.ok()) {
-    return s;
+    return TagField(s, "config.request_id");
   }
   settings.request_id = config.request_id();
   absl::StatusOr<v1::QuaternionOrder> order = QuaternionOrderFromWire(
       config.quaternion_order(), "config.quaternion_order");
-  if (!order.ok()) return order.status();
+  if (!order.ok()) return TagField(order.status(), "config.quaternion_order");
   settings.quaternion_order = *order;
   absl::StatusOr<motion::RigOptions> rig =
       RigOptionsFromWire(config.rig(), "config.rig");
-  if (!rig.ok()) return rig.status();
+  if (!rig.ok()) return TagField(rig.status(), "config.rig");
   options.rig = *std::move(rig);
   absl::StatusOr<stylize::LowerBody> lower_body =
       LowerBodyFromWire(config.lower_body(), "config.lower_body");
-  if (!lower_body.ok()) return lower_body.status();
+  if (!lower_body.ok())
+    return TagField(lower_body.status(), "config.lower_body");
   options.lower_body = *lower_body;
 
   if (config.skeleton_bvh().empty()) {
@@ -61,7 +65,7 @@ absl::StatusOr<StreamSettings> ParseStreamConfig(
   } else {
     absl::StatusOr<motion::Motion> parsed =
         motion::ParseBvh(config.skeleton_bvh(), "config.skeleton_bvh");
-    if (!parsed.ok()) return parsed.status();
+    if (!parsed.ok()) return TagField(parsed.status(), "config.skeleton_bvh");
     settings.skeleton = std::move(parsed->skeleton);
   }
   if (config.joint_names().empty()) {
@@ -69,7 +73,7 @@ absl::StatusOr<StreamSettings> ParseStreamConfig(
   } else {
     absl::StatusOr<std::vector<int>> map = MapJoints(
         config.joint_names(), settings.skeleton, "config.joint_names");
-    if (!map.ok()) return map.status();
+    if (!map.ok()) return TagField(map.status(), "config.joint_names");
     settings.wire_to_joint = *std::move(map);
   }
   return settings;

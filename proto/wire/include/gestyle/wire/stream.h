@@ -31,7 +31,8 @@ struct StreamSettings {
 };
 
 // Every field of `config` but style_id, which is the server's to resolve.
-// InvalidArgument naming the field, in this order: config.method,
+// InvalidArgument naming the field (as data too: wire/field_error.h), in
+// this order: config.method,
 // config.lookahead_tokens, config.input_fps, config.strength,
 // config.start_frame, config.request_id, config.quaternion_order and
 // config.rig (.profile, .units, .up) as fields.h refuses them;
