@@ -29,6 +29,7 @@
 #include "absl/strings/str_split.h"
 #include "commands.h"
 #include "common.h"
+#include "gestyle/atomic_file.h"
 #include "gestyle/motion/bvh.h"
 #include "gestyle/motion/dataset_names.h"
 #include "gestyle/motion/pose_distance.h"
@@ -80,25 +81,11 @@ absl::StatusOr<std::string> ReadTextFile(const fs::path& path,
   return text;
 }
 
-// Writes beside `path` and renames, so a reader never sees half a file.
+// A browser or a watcher reloading the page never sees half a file.
 absl::Status WriteTextFile(const fs::path& path, std::string_view text) {
-  const fs::path tmp = fs::path(path.string() + ".tmp");
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out ||
-        !out.write(text.data(), static_cast<std::streamsize>(text.size()))) {
-      return absl::PermissionDeniedError(
-          absl::StrCat("cannot write ", tmp.string()));
-    }
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) {
-    fs::remove(tmp, ec);
-    return absl::PermissionDeniedError(
-        absl::StrCat("cannot write ", path.string()));
-  }
-  return absl::OkStatus();
+  const absl::Status s = WriteFileAtomically(path, text);
+  if (s.ok()) return s;
+  return absl::Status(s.code(), absl::StrCat("cannot write ", s.message()));
 }
 
 // Where the built viewer may be: --viewer-dir or $GESTYLE_VIEWER_DIR alone

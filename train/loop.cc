@@ -11,11 +11,13 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <string_view>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "gestyle/atomic_file.h"
 #include "gestyle/progress/progress.h"
 
 namespace gestyle::train {
@@ -80,13 +82,26 @@ absl::Status SaveCheckpoint(const std::string& path, const LoopSpec& spec,
     torch::serialize::OutputArchive optimizer_archive;
     optimizer.save(optimizer_archive);
     archive.write("optimizer", optimizer_archive);
-    const std::string tmp = path + ".tmp";
-    archive.save_to(tmp);
-    std::error_code ec;
-    std::filesystem::rename(tmp, path, ec);
-    if (ec) {
-      return absl::InternalError(absl::StrCat("cannot move checkpoint to '",
-                                              path, "': ", ec.message()));
+    // Streamed into the file: a checkpoint (the net and the optimizer's
+    // moments) need not be held in memory a second time.
+    const absl::Status written =
+        WriteFileAtomically(path, [&archive](AtomicFileSink& sink) {
+          absl::Status sink_status;
+          try {
+            archive.save_to([&](const void* data, size_t n) -> size_t {
+              sink_status = sink.Write(
+                  std::string_view(static_cast<const char*>(data), n));
+              return sink_status.ok() ? n : 0;  // 0: torch throws
+            });
+          } catch (const std::exception& e) {
+            if (sink_status.ok()) sink_status = absl::InternalError(e.what());
+          }
+          return sink_status;
+        });
+    if (!written.ok()) {
+      return absl::Status(
+          written.code(),
+          absl::StrCat("cannot write checkpoint ", written.message()));
     }
   } catch (const std::exception& e) {
     return absl::InternalError(
