@@ -5,6 +5,7 @@ add_library(gestyle_server_lib
   log.cc
   metrics.cc
   model_info.cc
+  register_reactor.cc
   service.cc
   status.cc
   style_id.cc
