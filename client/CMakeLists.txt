@@ -78,7 +78,9 @@ if(GESTYLE_PYTHON)
     COMMENT "Generating Python stubs from gestyle/v1/gestyle.proto")
   set(py_copies)
   foreach(f example_stream.py example_playout.py gestyle/__init__.py gestyle/bvh.py
-            gestyle/client.py gestyle/playout.py gestyle/_proto/__init__.py)
+            gestyle/client.py gestyle/playout.py gestyle/resume.py
+            gestyle/resume_constants.def gestyle/rpc.py gestyle/stream.py
+            gestyle/_proto/__init__.py)
     add_custom_command(
       OUTPUT ${py_out}/${f}
       COMMAND ${CMAKE_COMMAND} -E copy ${py_src}/${f} ${py_out}/${f}

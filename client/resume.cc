@@ -4,24 +4,11 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
+#include "gestyle/model/config.h"
 
 namespace gestyle::client {
-namespace {
-
-constexpr int kFramesPerToken = 8;  // model frames per token stride
-// Receptive field of an output frame beyond the tokens of its band: the
-// encoder (two k3 s2 convolutions), the token window (4 latents) and the
-// decoders (two x2 upsamplings with k3 convolutions), in model frames,
-// rounded up.
-constexpr int kReceptiveMarginFrames = 32;
-// Grids longer than this (rates that are no simple fraction of the model
-// rate) are not worth aligning to.
-constexpr int64_t kMaxGridFrames = 100'000;
-// Input frames that may be written but not yet answered beyond the latency
-// and two messages.
-constexpr int64_t kInFlightFrames = 64;
-
-}  // namespace
+// The resume grid keeps whole tokens of the model the servers run.
+static_assert(kTokenStrideFrames == model::kFramesPerTokenStride);
 
 ResumePolicy MakeResumePolicy(double input_fps, double model_fps, int omega,
                               int model_latency_frames, int chunk,
@@ -34,14 +21,14 @@ ResumePolicy MakeResumePolicy(double input_fps, double model_fps, int omega,
   }
   const double ratio = model_fps / input_fps;  // model frames per input frame
   for (int64_t l = 1; l <= kMaxGridFrames; ++l) {
-    const double tokens = l * ratio / kFramesPerToken;
+    const double tokens = l * ratio / kTokenStrideFrames;
     if (std::abs(tokens - std::round(tokens)) < 1e-6 && tokens >= 0.5) {
       p.grid_frames = l;
       break;
     }
   }
   const double model_context =
-      kFramesPerToken * std::max(0, omega) + kReceptiveMarginFrames;
+      kTokenStrideFrames * std::max(0, omega) + kReceptiveMarginFrames;
   const int64_t frames =
       static_cast<int64_t>(std::ceil(model_context / ratio - 1e-6));
   p.context_frames =
@@ -92,9 +79,9 @@ Recovery Classify(grpc::StatusCode code, bool had_ready,
 
 std::chrono::milliseconds RetryDelay(int failures) {
   if (failures <= 0) return std::chrono::milliseconds(0);
-  const int shift = std::min(failures - 1, 6);
-  return std::min(std::chrono::milliseconds(25 << shift),
-                  std::chrono::milliseconds(1000));
+  const int shift = std::min(failures - 1, kRetryMaxDoublings);
+  return std::min(std::chrono::milliseconds(kRetryFirstDelayMs << shift),
+                  std::chrono::milliseconds(kRetryMaxDelayMs));
 }
 
 OutputSequencer::OutputSequencer(int64_t expected_frames)

@@ -26,12 +26,14 @@
 
 namespace gestyle::client {
 
-// One minute at 60 fps: streams up to this many input frames resume exactly.
-inline constexpr int64_t kDefaultResumeWindowFrames = 3600;
-// Calls one stream may make in all (first call, retries and resumes), and
-// calls in a row that may fail without delivering a new output frame.
-inline constexpr int kMaxStreamAttempts = 16;
-inline constexpr int kMaxFailuresWithoutProgress = 8;
+// The resume constants (kDefaultResumeWindowFrames, kMaxStreamAttempts,
+// kMaxFailuresWithoutProgress, the token grid, the receptive margin, the
+// retry delays) have one home shared with the Python client, which ships
+// and parses the same file: python/gestyle/resume_constants.def.
+#define GESTYLE_RESUME_CONSTANT(type, name, value) \
+  inline constexpr type name = value;
+#include "python/gestyle/resume_constants.def"
+#undef GESTYLE_RESUME_CONSTANT
 
 struct ResumePolicy {
   // Input frames resent before the first missing output frame (the band's

@@ -64,9 +64,9 @@ def main() -> int:
     parser.add_argument("--tls-key", help="client private key (mTLS)")
     parser.add_argument("--tls-server-name", help="name to check in the certificate")
     parser.add_argument("--rig", default="auto",
-                        help="the content's rig profile: auto, a built-in "
-                        f"one ({', '.join(gestyle.RIG_PROFILES)}) or a custom "
-                        "profile's JSON file")
+                        help="the content's rig profile: auto, one the server "
+                        "has built in (gestyle-client model-info lists them) "
+                        "or a custom profile's JSON file")
     parser.add_argument("--units", default="auto", help="auto, cm or m")
     parser.add_argument("--up", default="auto", help="auto, y or z")
     parser.add_argument("--model", default="",
@@ -81,10 +81,10 @@ def main() -> int:
         except ValueError as e:
             parser.error(f"--strength: {e}")
     try:
+        # A profile's name is the server's to check (it goes as it is).
         gestyle.rig_options(args.rig, args.units, args.up)
     except ValueError as e:
-        if not e.args[0].startswith("rig "):  # maybe a server's own profile
-            parser.error(f"--{e}")
+        parser.error(f"--{e}")
     files = list(args.style_bvh)
     ids = []
     for value in args.style:

@@ -376,12 +376,26 @@ class BvhTest(unittest.TestCase):
                 gestyle.rig_options(path)
         for kwargs, word in [({"units": "km"}, "units"), ({"up": "x"}, "up"),
                              ({"units": 100}, "units"),
-                             ({"rig": "no-such-rig"}, "rig"),
                              ({"rig": "{not json"}, "rig"),
                              ({"rig": "missing/profile.json"}, "rig")]:
             with self.subTest(**kwargs):
                 with self.assertRaisesRegex(ValueError, "^" + word):
                     gestyle.rig_options(**kwargs)
+        # The server owns the profile names: without its list any name
+        # goes (the server refuses one it lacks); with it, one it lacks is
+        # refused here, naming the server's profiles, and the rest take the
+        # server's spelling.
+        self.assertEqual(gestyle.rig_options("No-Such-Rig").profile,
+                         "no-such-rig")
+        server = lambda: ["bandai-namco-1", "Mixamo"]  # noqa: E731
+        self.assertEqual(gestyle.rig_options("MIXAMO", server_profiles=server)
+                         .profile, "Mixamo")
+        with self.assertRaisesRegex(ValueError,
+                                    r"^rig 'no-such-rig' .*bandai-namco-1, Mixamo"):
+            gestyle.rig_options("no-such-rig", server_profiles=server)
+        self.assertEqual(gestyle.rig_options("beat", server_profiles=list)
+                         .profile, "beat")  # a server that lists none
+        self.assertFalse(hasattr(gestyle, "RIG_PROFILES"))
         self.assertEqual(gestyle.quaternion_order_value("XYZW"),
                          gestyle.QUATERNION_ORDERS["xyzw"])
         with self.assertRaisesRegex(ValueError, "quaternion_order"):
@@ -400,6 +414,48 @@ class BvhTest(unittest.TestCase):
             worst = max(quat_angle(a[j], b[j]) for j in range(len(a)))
             self.assertLess(worst, 1e-5, f"frame {f}")
             np.testing.assert_allclose(ha, hb, atol=1e-5)
+
+
+class ResumeConstantsTest(unittest.TestCase):
+    """The resume constants have one home, client/python/gestyle/
+    resume_constants.def, which the C++ client includes and the package
+    ships and reads."""
+
+    def test_the_package_reads_the_file_it_ships(self):
+        import gestyle
+        from gestyle import resume
+        package = os.path.dirname(os.path.abspath(gestyle.__file__))
+        self.assertEqual(os.path.dirname(resume.CONSTANTS_PATH), package)
+        shipped = resume.read_constants()
+        self.assertEqual(resume.DEFAULT_RESUME_WINDOW,
+                         shipped["kDefaultResumeWindowFrames"])
+        self.assertEqual(resume.MAX_STREAM_ATTEMPTS,
+                         shipped["kMaxStreamAttempts"])
+        self.assertEqual(resume.MAX_FAILURES_WITHOUT_PROGRESS,
+                         shipped["kMaxFailuresWithoutProgress"])
+        self.assertEqual(resume.retry_delay(100),
+                         shipped["kRetryMaxDelayMs"] / 1000.0)
+        source = os.path.join(ARGS.source_dir, "client", "python", "gestyle",
+                              "resume_constants.def")
+        self.assertEqual(resume.read_constants(source), shipped)
+        with open(os.path.join(ARGS.source_dir, "client", "resume.h")) as f:
+            self.assertIn('#include "python/gestyle/resume_constants.def"',
+                          f.read())
+
+    def test_a_malformed_constants_file_is_refused_naming_its_line(self):
+        from gestyle import resume
+        with tempfile.TemporaryDirectory() as tmp:
+            path = os.path.join(tmp, "resume_constants.def")
+            with open(path, "w") as f:
+                f.write("// comment\nGESTYLE_RESUME_CONSTANT(int, kX, 1)\n"
+                        "kY = 2\n")
+            with self.assertRaisesRegex(RuntimeError,
+                                        re.escape(path) + ":3: not a"):
+                resume.read_constants(path)
+            with open(path, "w") as f:
+                f.write("GESTYLE_RESUME_CONSTANT(int, kMaxStreamAttempts, 16)\n")
+            with self.assertRaisesRegex(RuntimeError, "lacks kDefaultResume"):
+                resume.read_constants(path)
 
 
 class ServerProcess:
@@ -835,6 +891,31 @@ class LiveServerTest(unittest.TestCase):
                         for j in range(len(alone[k].rotations)))
             self.assertLess(worst, 1e-4, f"segment {lo}..{hi}")
 
+    def test_the_rig_profiles_are_the_servers(self):
+        profiles = self.client.rig_profiles()
+        self.assertEqual(profiles[0], "bandai-namco-1")
+        self.assertIn("mixamo", profiles)
+        with self.assertRaisesRegex(ValueError, "^rig 'unreal' .*mixamo"):
+            self.client.stylize_clip(content=mixamo_text(),
+                                     style=bundled(*OLD), rig="unreal")
+        # Made before connecting (no list), the name goes as it is and the
+        # server refuses it with its own message.
+        import grpc
+        import gestyle
+        import gestyle._proto.gestyle_pb2 as pb
+        import gestyle._proto.gestyle_pb2_grpc as pb_grpc
+        request = pb.StylizeClipRequest(
+            content_bvh=mixamo_text().encode(),
+            style_id=self.client.resolve_style("dataset-1_bye_happy_001"),
+            rig=gestyle.rig_options("unreal"))
+        with grpc.insecure_channel(self.server.address) as channel:
+            with self.assertRaises(grpc.RpcError) as caught:
+                pb_grpc.GestyleServiceStub(channel).StylizeClip(request,
+                                                                timeout=30)
+        self.assertEqual(caught.exception.code(),
+                         grpc.StatusCode.INVALID_ARGUMENT)
+        self.assertIn("unreal", caught.exception.details())
+
     def test_bad_rig_arguments_are_value_errors(self):
         mixamo = mixamo_text()
         for kwargs, word in [({"units": "km"}, "units"), ({"up": "x"}, "up"),
@@ -903,9 +984,10 @@ def main(argv) -> int:
         here = os.path.dirname(os.path.abspath(__file__))
         ARGS.source_dir = ARGS.source_dir or os.path.join(here, os.pardir,
                                                           os.pardir)
-        classes = [SnapFpsTest, BvhTest]
+        classes = [SnapFpsTest, BvhTest, ResumeConstantsTest]
     else:
-        classes = [SnapFpsTest, BvhTest, InstalledPackageTest, LiveServerTest]
+        classes = [SnapFpsTest, BvhTest, ResumeConstantsTest,
+                   InstalledPackageTest, LiveServerTest]
     loader = unittest.TestLoader()
     suite = unittest.TestSuite(loader.loadTestsFromTestCase(c) for c in classes)
     if ARGS.unittest_args:

@@ -791,7 +791,7 @@ TEST_F(ManifestTest, EnvoyHashesTheStyleHeaderOntoTheHeadlessService) {
   // The header both clients send.
   EXPECT_THAT(ReadText(Source("client/rpc.h")),
               HasSubstr("\"" + header + "\""));
-  EXPECT_THAT(ReadText(Source("client/python/gestyle/client.py")),
+  EXPECT_THAT(ReadText(Source("client/python/gestyle/rpc.py")),
               HasSubstr("\"" + header + "\""));
   const json& deployment = Get("Deployment", "gestyle-envoy");
   EXPECT_EQ(deployment.at("spec")

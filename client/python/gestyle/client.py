@@ -23,8 +23,9 @@ n + latency_frames has been sent (the server states latency_frames in its
 ready message), the tail after the input ends.
 
 Any humanoid rig: content clips and stream skeletons may be on any rig the
-server has a profile for (Bandai-Namco, BEAT, Mixamo, HumanIK, SMPL, Poser,
-GENEA) or a custom profile; the result comes back on the same rig.
+server has a profile for (Client.rig_profiles() lists them: Bandai-Namco,
+BEAT, Mixamo, ...) or a custom profile; the result comes back on the same
+rig.
 `rig=`, `units=` and `up=` on stylize and stylize_clip override what the
 server detects (rig_options).
 
@@ -48,42 +49,28 @@ name to check. `token` is sent as "authorization: Bearer <token>" on every
 call.
 """
 
-import collections
 import json
-import math
 import os
-import threading
-import time
+import re
 from typing import (Callable, Dict, Iterable, Iterator, List, NamedTuple,
                     Optional, Sequence, Tuple)
 
 import grpc
-import numpy as np
 
 from . import bvh
-
-try:
-    from ._proto import gestyle_pb2 as pb
-    from ._proto import gestyle_pb2_grpc as pb_grpc
-except ImportError as e:
-    raise ImportError(
-        "gestyle: the generated gRPC stubs (gestyle._proto.gestyle_pb2) are "
-        "missing: install the package with pip (its build generates them) "
-        "or build the CMake target gestyle_python_client and use "
-        f"<build>/client/python ({e})") from None
+from .playout import Playout
+# The stream and resume machinery lives in gestyle.stream and
+# gestyle.resume; its public names stay importable from here too.
+from .resume import (DEFAULT_RESUME_WINDOW,  # noqa: F401
+                     MAX_FAILURES_WITHOUT_PROGRESS, MAX_STREAM_ATTEMPTS,
+                     ResumePolicy, Resumed, resume_policy, resume_start)
+from .rpc import STYLE_ID_HEADER, GestyleError, _error, pb, pb_grpc
+from .stream import (FLUSH, MAX_FRAMES_PER_BLOCK,  # noqa: F401
+                     QUATERNION_ORDERS, Frame, Pose, _ClipPoses,
+                     quaternion_order_value, stylize_stream)
 
 DEFAULT_SERVER = "127.0.0.1:50051"
-# Metadata naming a call's style, for a proxy hashing on it (ring_hash in
-# deploy/k8s/envoy) so a style's calls meet the replica holding its bank.
-STYLE_ID_HEADER = "x-gestyle-style-id"
 STYLE_CHUNK_BYTES = 64 * 1024
-MAX_FRAMES_PER_BLOCK = 4096
-# Streams up to this many input frames resume exactly (one minute at 60 fps).
-DEFAULT_RESUME_WINDOW = 3600
-# Calls one stream may make in all, and calls in a row that may fail without
-# delivering a new output frame.
-MAX_STREAM_ATTEMPTS = 16
-MAX_FAILURES_WITHOUT_PROGRESS = 8
 
 METHODS = {
     "soft": pb.METHOD_SOFT_SWAP,
@@ -99,53 +86,6 @@ _TARGET_SCHEMES = ("dns:", "ipv4:", "ipv6:", "unix:", "unix-abstract:",
 # draining.
 _SERVICE_CONFIG = ('{"loadBalancingConfig":[{"round_robin":{}}],'
                    '"healthCheckConfig":{"serviceName":""}}')
-_FRAMES_PER_TOKEN = 8          # model frames per token stride
-_RECEPTIVE_MARGIN_FRAMES = 32  # encoder, token window and decoders
-_IN_FLIGHT_FRAMES = 64
-
-
-class Frame(NamedTuple):
-    """One input pose. Client.stylize also takes a plain
-    (rotations, hips_translation) pair, e.g. from gestyle.bvh.Clip.poses()."""
-    rotations: Sequence[float]         # (J, 4) or 4 J: w, x, y, z per joint
-                                       # (x, y, z, w: quaternion_order="xyzw")
-    hips_translation: Sequence[float]  # x, y, z of the rig's hips joint
-
-
-class Pose(NamedTuple):
-    """One stylized pose; `index` is the input frame it stands for and
-    `time_code` its time in seconds, index / input fps (the server's
-    PoseBlock.time_codes; NaN from a server that predates them)."""
-    index: int
-    rotations: np.ndarray         # float32, (joints, 4): w, x, y, z (x, y,
-                                  # z, w with quaternion_order="xyzw")
-    hips_translation: np.ndarray  # float32, (3,): the rig's hips joint
-    time_code: float = float("nan")
-
-
-class Resumed(NamedTuple):
-    """Passed to stylize's on_resume when a broken stream resumes."""
-    from_server: str
-    to_server: str
-    code: str              # status code of the broken call
-    next_output: int       # first output frame the new call must give
-    resent_from: int       # input frame the new call starts at
-
-
-class GestyleError(Exception):
-    """A failed call: `code` is the gRPC status code name (e.g. NOT_FOUND)."""
-
-    def __init__(self, rpc: str, code: str, message: str):
-        super().__init__(f"{rpc}: {code}: {message}")
-        self.rpc = rpc
-        self.code = code
-        self.message = message
-
-
-def _error(rpc: str, e: grpc.RpcError) -> GestyleError:
-    code = e.code().name if hasattr(e, "code") and e.code() else "UNKNOWN"
-    details = e.details() if hasattr(e, "details") else str(e)
-    return GestyleError(rpc, code, details or "")
 
 
 def method_value(method) -> int:
@@ -185,16 +125,8 @@ def check_strength(strength) -> float:
     return value
 
 
-# The server's built-in rig profiles, in detection order (ModelInfo.
-# rig_profiles lists a server's own; a name it lists is accepted too).
-RIG_PROFILES = ("bandai-namco-1", "beat", "mixamo", "humanik", "smpl",
-                "poser", "genea")
 UNITS = ("cm", "m")
 UP_AXES = ("y", "z")
-QUATERNION_ORDERS = {
-    "wxyz": pb.QUATERNION_ORDER_WXYZ,
-    "xyzw": pb.QUATERNION_ORDER_XYZW,
-}
 # wire::kMaxRigProfileBytes: the longest RigOptions.profile a server takes.
 MAX_RIG_PROFILE_BYTES = 64 * 1024
 
@@ -215,24 +147,6 @@ def _choice(value, what: str, allowed: Sequence[str]) -> str:
                      f"{', '.join(allowed)}")
 
 
-def quaternion_order_value(order) -> int:
-    """'wxyz' | 'xyzw' (either case) or a QuaternionOrder enum value;
-    ValueError naming quaternion_order otherwise."""
-    if isinstance(order, int) and not isinstance(order, bool):
-        if order in QUATERNION_ORDERS.values():
-            return order
-    elif isinstance(order, str) and order.lower() in QUATERNION_ORDERS:
-        return QUATERNION_ORDERS[order.lower()]
-    raise ValueError(f"quaternion_order {order!r} is neither 'wxyz' nor 'xyzw'")
-
-
-def _order_name(order: int) -> str:
-    for name, value in QUATERNION_ORDERS.items():
-        if value == order:
-            return name
-    return str(order)
-
-
 def _profile_json(text: str, source: str) -> str:
     """`text` when it is a JSON object of at most MAX_RIG_PROFILE_BYTES
     (the server checks the rest); ValueError naming `source` otherwise."""
@@ -248,19 +162,32 @@ def _profile_json(text: str, source: str) -> str:
     return text
 
 
+# A rig profile's name as the server's profiles spell theirs: not a path.
+_PROFILE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
+
+
+def _is_profile_name(spec: str) -> bool:
+    return (_PROFILE_NAME.match(spec) is not None and
+            not spec.lower().endswith(".json"))
+
+
 def rig_options(rig=None, units=None, up=None,
                 server_profiles: Optional[Callable[[], Sequence[str]]] = None,
                 ) -> "pb.RigOptions":
     """The RigOptions of a clip's or stream's rig (unset fields: detected
     by the server).
 
-    `rig`: None or "auto" (detected from the hierarchy), a built-in
-    profile's name (RIG_PROFILES, any case, or one server_profiles() lists),
-    a custom profile as JSON text or a dict (json.dumps), or the path of
-    a custom profile's JSON file, which is read here and its text sent (the
-    server reads no file a request names). `units`: None/"auto", "cm" or
-    "m". `up`: None/"auto", "y" or "z". ValueError naming the argument for
-    anything else (TypeError for a `rig` of another type)."""
+    `rig`: None or "auto" (detected from the hierarchy), the name of a
+    profile the server has built in (any case: ModelInfo.rig_profiles, or
+    Client.rig_profiles(), lists them), a custom profile as JSON text or a
+    dict (json.dumps), or the path of a custom profile's JSON file, which
+    is read here and its text sent (the server reads no file a request
+    names). The server owns the list of names: `server_profiles()`, when
+    given, returns it and a name it lacks is a ValueError here; without it
+    any name goes, lower-cased, and the server refuses one it lacks with
+    its own message. `units`: None/"auto", "cm" or "m". `up`: None/"auto",
+    "y" or "z". ValueError naming the argument for anything else (TypeError
+    for a `rig` of another type)."""
     options = pb.RigOptions(units=_choice(units, "units", UNITS),
                             up=_choice(up, "up", UP_AXES))
     if _is_auto(rig):
@@ -281,13 +208,16 @@ def rig_options(rig=None, units=None, up=None,
         raise TypeError("rig: a built-in profile's name, a profile's JSON "
                         "text, a dict or a JSON file's path, not "
                         f"{type(rig).__name__}")
-    if isinstance(rig, str):
-        spec = rig.strip()
-        if spec.lower() in RIG_PROFILES:
-            options.profile = spec.lower()
-            return options
-        if spec.startswith("{"):
-            options.profile = _profile_json(spec, "rig")
+    spec = rig.strip() if isinstance(rig, str) else ""
+    if spec.startswith("{"):
+        options.profile = _profile_json(spec, "rig")
+        return options
+    names = None
+    if _is_profile_name(spec) and server_profiles is not None:
+        # An empty list: a server that predates ModelInfo.rig_profiles.
+        names = {n.lower(): n for n in server_profiles()} or None
+        if names is not None and spec.lower() in names:
+            options.profile = names[spec.lower()]
             return options
     path = os.fspath(rig)
     if os.path.isfile(path):
@@ -302,15 +232,13 @@ def rig_options(rig=None, units=None, up=None,
             raise ValueError(f"rig: {path} is not UTF-8 text") from None
         options.profile = _profile_json(text, f"rig: {path}")
         return options
-    if isinstance(rig, str) and server_profiles is not None:
-        # A profile the server has built in that this client predates.
-        names = {n.lower(): n for n in server_profiles()}
-        if spec.lower() in names:
-            options.profile = names[spec.lower()]
-            return options
-    raise ValueError(f"rig {path!r} is not auto, a built-in profile "
-                     f"({', '.join(RIG_PROFILES)}), a profile's JSON text "
-                     "or dict, or a readable profile file")
+    if _is_profile_name(spec) and names is None:
+        options.profile = spec.lower()  # the server's to accept or refuse
+        return options
+    built_in = (f"one the server has built in ({', '.join(names.values())})"
+                if names is not None else "a built-in profile's name")
+    raise ValueError(f"rig {path!r} is not auto, {built_in}, a profile's "
+                     "JSON text or dict, or a readable profile file")
 
 
 def style_dir_clips(directory: str) -> List[str]:
@@ -340,200 +268,6 @@ def split_server_spec(spec: str) -> List[str]:
     if any(not s for s in items):
         raise ValueError(f"server: empty address in '{spec}'")
     return items
-
-
-class ResumePolicy(NamedTuple):
-    context_frames: int  # input frames resent before the first missing output
-    grid_frames: int     # resume points are multiples of this (whole tokens)
-    window_frames: int   # most recent input frames kept for a resume
-
-
-def resume_policy(input_fps: float, model_fps: float, omega: int,
-                  model_latency_frames: int, chunk: int,
-                  window_frames: int) -> ResumePolicy:
-    """The same policy as the C++ client (client/resume.h): the window is
-    at least the context plus what a stream holds ahead of its output."""
-    ratio = model_fps / input_fps
-    grid = 1
-    for l in range(1, 100001):
-        tokens = l * ratio / _FRAMES_PER_TOKEN
-        if abs(tokens - round(tokens)) < 1e-6 and tokens >= 0.5:
-            grid = l
-            break
-    context = math.ceil((_FRAMES_PER_TOKEN * max(0, omega) +
-                         _RECEPTIVE_MARGIN_FRAMES) / ratio - 1e-6)
-    context = -(-context // grid) * grid
-    window = max(window_frames, context + _frames_ahead(
-        input_fps, model_fps, model_latency_frames, chunk))
-    return ResumePolicy(context, grid, window)
-
-
-def _frames_ahead(input_fps: float, model_fps: float, model_latency_frames: int,
-                  chunk: int) -> int:
-    """Input a stream holds ahead of its output: the latency, two messages
-    and frames in flight."""
-    return (math.ceil(max(0, model_latency_frames) * input_fps / model_fps) +
-            2 * max(1, chunk) + _IN_FLIGHT_FRAMES)
-
-
-def resume_start(policy: ResumePolicy, next_output: int, frames_sent: int) -> int:
-    """Input frame a new call resumes from: 0 while the whole stream so far
-    fits the window (exact), else the band's left context before
-    next_output on the grid, no earlier than the oldest frame kept."""
-    if frames_sent <= policy.window_frames:
-        return 0
-    oldest = frames_sent - policy.window_frames
-    if next_output < oldest:
-        raise RuntimeError(
-            f"cannot resume: output frame {next_output} is missing but the "
-            f"resume window ({policy.window_frames} frames) starts at input "
-            f"frame {oldest}")
-    start = max(0, next_output - policy.context_frames)
-    start -= start % policy.grid_frames
-    if start < oldest:
-        aligned = -(-oldest // policy.grid_frames) * policy.grid_frames
-        start = aligned if aligned <= next_output else oldest
-    return start
-
-
-def _recovery(code: grpc.StatusCode, had_ready: bool) -> str:
-    """'retry', 'register' or 'fail' (see client/resume.h Classify)."""
-    if code in (grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.CANCELLED):
-        return "retry"
-    if code == grpc.StatusCode.RESOURCE_EXHAUSTED and not had_ready:
-        return "retry"
-    if code == grpc.StatusCode.NOT_FOUND and not had_ready:
-        return "register"
-    return "fail"
-
-
-def _retry_delay(failures: int) -> float:
-    if failures <= 0:
-        return 0.0
-    return min(1.0, 0.025 * (2 ** min(failures - 1, 6)))
-
-
-def _frame_arrays(frame, index: int) -> Tuple[np.ndarray, np.ndarray]:
-    """Flat float32 copies (compact: a resume window holds thousands) of a
-    frame's rotations and Hips translation; ValueError naming the frame."""
-    if hasattr(frame, "rotations") and hasattr(frame, "hips_translation"):
-        rotations, hips = frame.rotations, frame.hips_translation
-    else:
-        try:
-            rotations, hips = frame
-        except (TypeError, ValueError):
-            raise ValueError(f"frame {index}: not a (rotations, "
-                             "hips_translation) pair") from None
-    try:
-        rotations = np.array(rotations, dtype=np.float32).reshape(-1)
-        hips = np.array(hips, dtype=np.float32).reshape(-1)
-    except (TypeError, ValueError) as e:
-        raise ValueError(f"frame {index}: {e}") from None
-    if hips.size != 3 or rotations.size % 4 or not rotations.size:
-        raise ValueError(f"frame {index}: {rotations.size} rotation and "
-                         f"{hips.size} translation values")
-    return rotations, hips
-
-
-class _Flush:
-    """The type of FLUSH."""
-    def __repr__(self) -> str:
-        return "gestyle.FLUSH"
-
-
-# Yielded among the frames given to Client.stylize, at the end of an
-# utterance: the server emits every frame it holds at once (the last ones
-# edge-padded, as at the end of a clip) and the stream stays open; the
-# frames after it start a new segment, stylized as a fresh stream would
-# stylize them. Their indices keep counting.
-FLUSH = _Flush()
-
-
-class _Source:
-    """Pulls the caller's frames on a thread of its own into a bounded
-    window, so that calls can come and go (a resumed call resends from the
-    window) while the iterable is consumed exactly once. Never runs more
-    than `max_ahead` frames ahead of the output."""
-
-    def __init__(self, frames: Iterable[Frame], window: int, max_ahead: int):
-        self._frames = iter(frames)
-        self.window = window
-        self.max_ahead = max_ahead
-        self.cond = threading.Condition()
-        self.buffer: collections.deque = collections.deque()
-        self.frames_in = 0      # frames pulled from the iterable
-        self.done = False       # the iterable is exhausted
-        self.error: Optional[Exception] = None
-        self.next_output = 0    # the consumer's progress (backpressure)
-        self.closed = False
-        self.joints: Optional[int] = None
-        # Where the caller flushed: the frame counts FLUSH came after.
-        self.flushes: List[int] = []
-        self._thread = threading.Thread(target=self._pump, daemon=True)
-        self._thread.start()
-
-    def oldest(self) -> int:
-        return self.frames_in - len(self.buffer)
-
-    def _pump(self) -> None:
-        try:
-            while True:
-                with self.cond:
-                    while (not self.closed and
-                           self.frames_in - self.next_output >= self.max_ahead):
-                        self.cond.wait()
-                    if self.closed:
-                        return
-                try:
-                    frame = next(self._frames)
-                except StopIteration:
-                    with self.cond:
-                        self.done = True
-                        self.cond.notify_all()
-                    return
-                if frame is FLUSH:
-                    with self.cond:
-                        if self.frames_in > 0 and (
-                                not self.flushes or
-                                self.flushes[-1] < self.frames_in):
-                            self.flushes.append(self.frames_in)
-                            self.cond.notify_all()
-                    continue
-                rotations, hips = _frame_arrays(frame, self.frames_in)
-                with self.cond:
-                    if self.joints is None:
-                        self.joints = rotations.size // 4
-                    elif rotations.size != 4 * self.joints:
-                        raise ValueError(
-                            f"frame {self.frames_in}: {rotations.size // 4} joints, "
-                            f"earlier frames had {self.joints}")
-                    self.buffer.append((rotations, hips))
-                    self.frames_in += 1
-                    while len(self.buffer) > self.window:
-                        self.buffer.popleft()
-                    self.cond.notify_all()
-        except Exception as e:  # reported by the consuming side
-            with self.cond:
-                self.error = e
-                self.cond.notify_all()
-
-    def advance_output(self, next_output: int) -> None:
-        with self.cond:
-            self.next_output = next_output
-            self.cond.notify_all()
-
-    def close(self) -> None:
-        with self.cond:
-            self.closed = True
-            self.cond.notify_all()
-
-
-class _CallState:
-    def __init__(self, offset: int):
-        self.offset = offset
-        self.dead = False
-        self.call = None
-        self.lost: Optional[str] = None
 
 
 
@@ -640,44 +374,6 @@ def _style_parts(style, what: str = "style",
         if stem:
             parts.stems.append(stem)
     return parts
-
-
-class _ClipPoses:
-    """A clip's poses for Client.stylize(clip, ...), made once the server
-    has named the rig's hips joint (StreamReady.hips_joint): the pose's
-    translation is that joint's, whatever the rig calls it (J_Bip_C_Hips,
-    CC_Base_Hip, ...). A server that names none leaves the clip's own guess
-    (Clip.hips_index)."""
-
-    def __init__(self, clip: bvh.Clip, xyzw: bool):
-        self._clip = clip
-        self._xyzw = xyzw
-        self._cond = threading.Condition()
-        self._hips: Optional[int] = None
-        self._cancelled = False
-
-    def ready(self, ready) -> None:
-        name = ready.hips_joint
-        hips = (self._clip.joint_index(name) if name in self._clip.joint_names
-                else self._clip.hips_index())
-        with self._cond:
-            self._hips = hips
-            self._cond.notify_all()
-
-    def cancel(self) -> None:
-        with self._cond:
-            self._cancelled = True
-            self._cond.notify_all()
-
-    def __iter__(self):
-        with self._cond:
-            while self._hips is None and not self._cancelled:
-                self._cond.wait()
-            if self._cancelled:
-                return
-            hips = self._hips
-        for f in range(self._clip.num_frames):
-            yield self._clip._pose(f, hips, self._xyzw)
 
 
 def _skeleton_clip(skeleton) -> Optional[bvh.Clip]:
@@ -917,14 +613,15 @@ class Client:
             return self.resolve_style(parts.refs[0])
         return self.register_style(style).style_id
 
+    def rig_profiles(self) -> List[str]:
+        """The names of the rig profiles the server has built in, in its
+        detection order (ModelInfo.rig_profiles; fetched once)."""
+        return list(self._model_info_for("").rig_profiles)
+
     def _rig_options(self, rig, units, up) -> "pb.RigOptions":
-        """rig_options, asking the server (ModelInfo.rig_profiles) about a
-        profile name this client does not know."""
-        def server_profiles():
-            if self._model is None:
-                self._model = self.model_info()
-            return list(self._model.rig_profiles)
-        return rig_options(rig, units, up, server_profiles)
+        """rig_options, with a profile's name checked against the server's
+        own list (rig_profiles)."""
+        return rig_options(rig, units, up, self.rig_profiles)
 
     def stylize_clip(self, content, style, *, method="soft",
                      lookahead: Optional[int] = None,
@@ -1045,9 +742,8 @@ class Client:
             raise ValueError(f"chunk {chunk} is outside 1..{MAX_FRAMES_PER_BLOCK}")
         player = None
         if playout:
-            # gestyle.playout imports this module, so not at its top. The
-            # player needs the ready message's rates before the first pose.
-            from .playout import Playout
+            # The player needs the ready message's rates before the first
+            # pose.
             player = Playout(on_ready=on_ready)
             on_ready = player.on_ready
         clip_poses = None
@@ -1079,11 +775,10 @@ class Client:
         rig_message = self._rig_options(rig, units, up)
         skeleton_bvh = "" if skeleton is None else skeleton.skeleton_header()
         style_id = self._style_id(style)
-        stream = self._stylize_stream(frames, style_id, fps, skeleton_bvh,
-                                      list(joint_names), method_value(method),
-                                      lookahead, strength, chunk, on_ready,
-                                      on_resume, rig_message, order, lower,
-                                      model)
+        stream = stylize_stream(self, frames, style_id, fps, skeleton_bvh,
+                                list(joint_names), method_value(method),
+                                lookahead, strength, chunk, on_ready,
+                                on_resume, rig_message, order, lower, model)
         if clip_poses is None:
             return stream if player is None else player.play(stream)
 
@@ -1095,230 +790,3 @@ class Client:
             finally:
                 clip_poses.cancel()
         return released() if player is None else player.play(released())
-
-    def _stylize_stream(self, frames, style_id, fps, skeleton_bvh, joint_names,
-                        method, lookahead, strength, chunk, on_ready,
-                        on_resume, rig_message=None,
-                        quaternion_order=pb.QUATERNION_ORDER_WXYZ,
-                        lower_body=pb.LOWER_BODY_ESTIMATED, model_name="",
-                        ) -> Iterator[Pose]:
-        # The chosen model's latency and band size what a resume resends.
-        model = self._model_info_for(model_name)
-        model_fps = model.model_fps or 60.0
-        input_fps = fps if fps is not None else model_fps
-        config = pb.StreamConfig(style_id=style_id, input_fps=input_fps,
-                                 method=method, lookahead_tokens=lookahead,
-                                 joint_names=joint_names,
-                                 skeleton_bvh=skeleton_bvh, rig=rig_message,
-                                 quaternion_order=quaternion_order,
-                                 lower_body=lower_body, model=model_name)
-        if strength is not None:
-            config.strength = strength
-        by_f = list(model.latency_frames_by_lookahead)
-        latency = by_f[min(lookahead, len(by_f) - 1)] if by_f else 21 + 8 * lookahead
-        policy = resume_policy(input_fps, model_fps, model.omega, latency, chunk,
-                               self.resume_window)
-        # Enough input ahead of the output for the server to emit the next
-        # frame; never more, so the window always holds what a resume needs.
-        source = _Source(frames, policy.window_frames,
-                         _frames_ahead(input_fps, model_fps, latency, chunk))
-        try:
-            yield from self._stream(source, config, policy, chunk, on_ready,
-                                    on_resume)
-        finally:
-            source.close()
-
-    def _requests(self, source: _Source, config, state: _CallState,
-                  chunk: int, written: List[int]):
-        yield pb.StylizeRequest(config=config)
-        index = state.offset
-        flushed = index  # flushes at or before it are not this call's to send
-
-        def next_flush() -> Optional[int]:
-            return next((f for f in source.flushes if f > flushed), None)
-
-        while True:
-            with source.cond:
-                # A block is due at `chunk` frames, or at a flush point with
-                # fewer; the flush itself once every frame before it is sent.
-                def due() -> bool:
-                    f = next_flush()
-                    return (source.frames_in - index >= chunk or
-                            (f is not None and f <= source.frames_in))
-                while (not state.dead and source.error is None and
-                       not source.done and not due()):
-                    source.cond.wait(0.1)
-                if state.dead:
-                    return
-                if source.error is not None:
-                    if state.call is not None:
-                        state.call.cancel()
-                    return
-                flush_at = next_flush()
-                if flush_at is not None and flush_at == index:
-                    flushed = flush_at
-                    flush_now = True
-                else:
-                    flush_now = False
-            if flush_now:
-                yield pb.StylizeRequest(flush=pb.Flush())
-                continue
-            with source.cond:
-                available = source.frames_in - index
-                if flush_at is not None and flush_at > index:
-                    available = min(available, flush_at - index)
-                if available <= 0:
-                    return  # the input ended: half-close flushes the tail
-                if index < source.oldest():
-                    state.lost = (f"input frame {index} is no longer in the "
-                                  f"resume window")
-                    if state.call is not None:
-                        state.call.cancel()
-                    return
-                catching_up = index < written[0]
-                count = min(available, max(chunk, 256) if catching_up else chunk)
-                base = source.oldest()
-                taken = [source.buffer[index - base + k] for k in range(count)]
-            block = pb.PoseBlock(first_frame=index - state.offset, frame_count=count)
-            block.rotations.extend(np.concatenate([r for r, _ in taken]).tolist())
-            block.hips_translations.extend(
-                np.concatenate([t for _, t in taken]).tolist())
-            index += count
-            written[0] = max(written[0], index)
-            yield pb.StylizeRequest(poses=block)
-
-    def _stream(self, source: _Source, config, policy: ResumePolicy, chunk: int,
-                on_ready, on_resume) -> Iterator[Pose]:
-        endpoint = 0
-        next_output = 0
-        calls = 0
-        failures = 0
-        written = [0]
-        first_ready = None
-        broken: Optional[Tuple[str, str]] = None  # (address, code) to report
-        while True:
-            with source.cond:
-                frames_in = source.frames_in
-            offset = resume_start(policy, next_output, frames_in)
-            if broken is not None and on_resume is not None:
-                on_resume(Resumed(broken[0], self._addresses[endpoint], broken[1],
-                                  next_output, offset))
-            broken = None
-            state = _CallState(offset)
-            calls += 1
-            call = self._stubs[endpoint].Stylize(
-                self._requests(source, config, state, chunk, written),
-                metadata=self._metadata + ((STYLE_ID_HEADER, config.style_id),))
-            state.call = call
-            had_ready = False
-            delivered = False
-            local = 0
-            joints = None
-            try:
-                for response in call:
-                    kind = response.WhichOneof("kind")
-                    if kind == "ready":
-                        if had_ready:
-                            raise RuntimeError("Stylize: a second ready message")
-                        had_ready = True
-                        ready = response.ready
-                        if ready.quaternion_order != config.quaternion_order:
-                            # A server that predates the option reads the
-                            # poses as w, x, y, z whatever was asked.
-                            raise RuntimeError(
-                                "Stylize: the server on "
-                                f"{self._addresses[endpoint]} streams "
-                                f"quaternion order "
-                                f"{_order_name(ready.quaternion_order)}, not the "
-                                f"{_order_name(config.quaternion_order)} asked for")
-                        joints = len(ready.joint_names)
-                        if first_ready is None:
-                            first_ready = ready
-                            if on_ready is not None:
-                                on_ready(ready)
-                        elif (ready.model_id != first_ready.model_id or
-                              ready.latency_frames != first_ready.latency_frames or
-                              ready.strength != first_ready.strength or
-                              list(ready.joint_names) != list(first_ready.joint_names)):
-                            raise RuntimeError(
-                                f"Stylize: cannot resume on {self._addresses[endpoint]}: "
-                                f"it serves model {ready.model_id}, the stream "
-                                f"started on {first_ready.model_id}")
-                    elif kind == "frames":
-                        block = response.frames
-                        if joints is None:
-                            raise RuntimeError("Stylize: frames before ready")
-                        if block.first_frame != local:
-                            raise RuntimeError(
-                                f"Stylize: output block at {block.first_frame} of "
-                                f"this call, expected {local}")
-                        per = joints * 4
-                        if (len(block.rotations) != block.frame_count * per or
-                                len(block.hips_translations) != block.frame_count * 3):
-                            raise RuntimeError(
-                                f"Stylize: output block at {local} is mis-sized")
-                        first = offset + local
-                        if first > next_output:
-                            raise RuntimeError(
-                                f"Stylize: output resumes at frame {first} but "
-                                f"frame {next_output} was never received")
-                        local += block.frame_count
-                        skip = next_output - first
-                        if skip < block.frame_count:
-                            rotations = np.array(
-                                block.rotations, dtype=np.float32).reshape(
-                                    block.frame_count, joints, 4)
-                            hips = np.array(
-                                block.hips_translations,
-                                dtype=np.float32).reshape(block.frame_count, 3)
-                        codes = (block.time_codes
-                                 if len(block.time_codes) == block.frame_count
-                                 else None)
-                        for k in range(skip, block.frame_count):
-                            yield Pose(first + k, rotations[k], hips[k],
-                                       codes[k] if codes else float("nan"))
-                            next_output = first + k + 1
-                            delivered = True
-                        source.advance_output(next_output)
-                if source.error is not None:
-                    raise source.error
-                with source.cond:
-                    expected = source.frames_in
-                if next_output != expected:
-                    raise RuntimeError(f"Stylize: the stream ended after "
-                                       f"{next_output} of {expected} output frames")
-                return
-            except grpc.RpcError as e:
-                state.dead = True
-                with source.cond:
-                    source.cond.notify_all()
-                if source.error is not None:
-                    raise source.error from None
-                if state.lost is not None:
-                    raise RuntimeError(f"Stylize: {state.lost}") from None
-                failures = 0 if delivered else failures + 1
-                action = _recovery(e.code(), had_ready)
-                if (action == "fail" or calls >= MAX_STREAM_ATTEMPTS or
-                        failures > MAX_FAILURES_WITHOUT_PROGRESS or
-                        (action == "register" and config.style_id not in self._clips)):
-                    raise _error("Stylize", e) from None
-                if had_ready:
-                    broken = (self._addresses[endpoint], e.code().name)
-                if action == "register":
-                    # Every clip of a library goes again.
-                    name, data, compose = self._clips[config.style_id]
-                    try:
-                        info = self._register_on(self._stubs[endpoint], name, data,
-                                                 compose, config.style_id,
-                                                 name_is_default=True)
-                        if info.style_id != config.style_id:
-                            endpoint = (endpoint + 1) % len(self._stubs)
-                    except grpc.RpcError:
-                        endpoint = (endpoint + 1) % len(self._stubs)
-                else:
-                    endpoint = (endpoint + 1) % len(self._stubs)
-                    time.sleep(_retry_delay(failures))
-            finally:
-                state.dead = True
-                call.cancel()  # no-op once the call has ended
-

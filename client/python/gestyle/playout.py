@@ -64,7 +64,8 @@ import math
 import time
 from typing import Callable, Dict, Iterable, Iterator, Optional
 
-from .client import _FRAMES_PER_TOKEN, FLUSH, Pose
+from .resume import _FRAMES_PER_TOKEN
+from .stream import FLUSH, Pose
 
 PLAYOUT_MARGIN = 0.010  # seconds beyond the delay the server states
 
