@@ -22,6 +22,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
+#include "gestyle/atomic_file.h"
 #include "log.h"
 #include "style_id.h"
 #include "style_registry.h"
@@ -53,53 +54,6 @@ absl::StatusOr<std::string> ReadSmallFile(const fs::path& path,
   return std::move(text).str();
 }
 
-// Writes through a temporary name unique to this process and call, then
-// renames: a replica sharing the directory never reads a half-written
-// file, and two writers of the same content-addressed file do not clash.
-// The data is on disk (fsync) before the rename, so a registration that
-// was acknowledged survives a crash. ResourceExhausted when the disk, the
-// quota or the file-size limit is full, Unavailable for another failure;
-// both name the path and the system's reason.
-absl::Status WriteFileAtomically(const fs::path& path, absl::string_view data) {
-  static std::atomic<uint64_t> counter{0};
-  const fs::path tmp =
-      path.string() + absl::StrCat(".tmp.", ::getpid(), ".", ++counter);
-  auto failed = [&tmp](const fs::path& where, int err) {
-    std::error_code ignored;
-    fs::remove(tmp, ignored);
-    const std::string why =
-        absl::StrCat(where.string(), ": ", std::strerror(err));
-    // A full disk, a full quota, or the process's file-size limit.
-    return err == ENOSPC || err == EDQUOT || err == EFBIG
-               ? absl::ResourceExhaustedError(why)
-               : absl::UnavailableError(why);
-  };
-  const int fd =
-      ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) return failed(tmp, errno);
-  size_t done = 0;
-  while (done < data.size()) {
-    const ssize_t n = ::write(fd, data.data() + done, data.size() - done);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      const int err = n < 0 ? errno : EIO;
-      ::close(fd);
-      return failed(tmp, err);
-    }
-    done += static_cast<size_t>(n);
-  }
-  if (::fsync(fd) != 0) {
-    const int err = errno;
-    ::close(fd);
-    return failed(tmp, err);
-  }
-  if (::close(fd) != 0) return failed(tmp, errno);
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) return failed(path, ec.value());
-  return absl::OkStatus();
-}
-
 // The entries of `dir`, sorted; errors name the directory.
 absl::StatusOr<std::vector<fs::directory_entry>> ListDirectory(
     const fs::path& dir) {
@@ -122,7 +76,7 @@ bool IsRegularFile(const fs::directory_entry& e) {
 
 // A bank write's failure as a client sees it: its code (ResourceExhausted
 // for a full disk, else Unavailable) and the system's reason, without the
-// path (WriteFileAtomically's message ends ": <reason>").
+// path (gestyle::WriteFileAtomically's message ends ": <reason>").
 absl::Status NotStored(const absl::Status& write, absl::string_view what) {
   const absl::string_view message = write.message();
   const size_t colon = message.rfind(": ");
@@ -169,7 +123,6 @@ using bank::kManifestMagic;
 using bank::kMaxManifestBytes;
 using bank::ListDirectory;
 using bank::ReadSmallFile;
-using bank::WriteFileAtomically;
 
 absl::Status StyleRegistry::LockBankDirectory() {
   if (options_.bank_dir.empty() || lock_fd_ >= 0) return absl::OkStatus();

@@ -1,5 +1,8 @@
-// The bank directory's files (--bank-dir): their layout, reads and atomic
-// writes, and the leftovers of interrupted writes. StyleRegistry's members
+// The bank directory's files (--bank-dir): their layout, reads, and the
+// leftovers of interrupted writes. Every file is written through
+// gestyle::WriteFileAtomically (core's atomic_file.h: temp file, fsync,
+// rename, fsync of the directory), whose temporaries
+// RemoveStaleTemporaries recognises. StyleRegistry's members
 // for the directory (its lock, quota, manifests and clips) are defined in
 // bank_store.cc beside these; the cache and the names in style_registry.cc.
 #ifndef GESTYLE_SERVER_BANK_STORE_H_
@@ -31,13 +34,6 @@ inline constexpr uint64_t kMaxManifestBytes = 64 << 10;
 // past `max_bytes`, Unavailable when the read fails; each names the path.
 absl::StatusOr<std::string> ReadSmallFile(const std::filesystem::path& path,
                                           uint64_t max_bytes);
-
-// Writes `data` to `path` so that no reader ever sees it half-written (see
-// bank_store.cc). ResourceExhausted when the disk, the quota or the
-// file-size limit is full, Unavailable for another failure; both name the
-// path and end ": <the system's reason>".
-absl::Status WriteFileAtomically(const std::filesystem::path& path,
-                                 absl::string_view data);
 
 // The entries of `dir`, sorted; NotFound naming the directory.
 absl::StatusOr<std::vector<std::filesystem::directory_entry>> ListDirectory(
