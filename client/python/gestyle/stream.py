@@ -323,9 +323,75 @@ def _requests(source: _Source, config, state: _CallState, chunk: int,
         yield pb.StylizeRequest(poses=block)
 
 
+def _check_ready(ready, first_ready, config, address: str) -> None:
+    """RuntimeError unless a call's StreamReady confirms the quaternion
+    order asked for and, on a resumed call (first_ready: the stream's first
+    call's), the same model, latency, strength and joints."""
+    if ready.quaternion_order != config.quaternion_order:
+        # A server that predates the option reads the poses as w, x, y, z
+        # whatever was asked.
+        raise RuntimeError(
+            f"Stylize: the server on {address} streams quaternion order "
+            f"{_order_name(ready.quaternion_order)}, not the "
+            f"{_order_name(config.quaternion_order)} asked for")
+    if first_ready is not None and (
+            ready.model_id != first_ready.model_id or
+            ready.latency_frames != first_ready.latency_frames or
+            ready.strength != first_ready.strength or
+            list(ready.joint_names) != list(first_ready.joint_names)):
+        raise RuntimeError(
+            f"Stylize: cannot resume on {address}: it serves model "
+            f"{ready.model_id}, the stream started on {first_ready.model_id}")
+
+
+def _new_poses(block, joints: int, local: int, offset: int,
+               next_output: int) -> List[Pose]:
+    """The poses of output block `block` (a call's frames from `local` on,
+    the stream's from offset + local) from stream frame `next_output` on:
+    those before it were given already. RuntimeError when the block does
+    not continue the call's output, is mis-sized or leaves a hole."""
+    if block.first_frame != local:
+        raise RuntimeError(f"Stylize: output block at {block.first_frame} of "
+                           f"this call, expected {local}")
+    count = block.frame_count
+    if (len(block.rotations) != count * joints * 4 or
+            len(block.hips_translations) != count * 3):
+        raise RuntimeError(f"Stylize: output block at {local} is mis-sized")
+    first = offset + local
+    if first > next_output:
+        raise RuntimeError(f"Stylize: output resumes at frame {first} but "
+                           f"frame {next_output} was never received")
+    skip = next_output - first
+    if skip >= count:
+        return []
+    rotations = np.array(block.rotations, dtype=np.float32).reshape(
+        count, joints, 4)
+    hips = np.array(block.hips_translations, dtype=np.float32).reshape(count, 3)
+    codes = block.time_codes if len(block.time_codes) == count else None
+    return [Pose(first + k, rotations[k], hips[k],
+                 codes[k] if codes else float("nan"))
+            for k in range(skip, count)]
+
+
+def _endpoint_after(client, endpoint: int, action: str, style_id: str) -> int:
+    """Where the call after a failed one goes: the same replica once it has
+    the style again (action "register": every clip of a library goes
+    again), else the next one."""
+    if action == "register":
+        name, data, compose = client._clips[style_id]
+        try:
+            info = client._register_on(client._stubs[endpoint], name, data,
+                                       compose, style_id, name_is_default=True)
+            if info.style_id == style_id:
+                return endpoint
+        except grpc.RpcError:
+            pass
+    return (endpoint + 1) % len(client._stubs)
+
+
 def _calls(client, source: _Source, config, policy: ResumePolicy, chunk: int,
            on_ready, on_resume) -> Iterator[Pose]:
-    """The calls of one logical stream, each poses once and in order."""
+    """The calls of one logical stream, each pose once and in order."""
     endpoint = 0
     next_output = 0
     calls = 0
@@ -359,62 +425,22 @@ def _calls(client, source: _Source, config, policy: ResumePolicy, chunk: int,
                         raise RuntimeError("Stylize: a second ready message")
                     had_ready = True
                     ready = response.ready
-                    if ready.quaternion_order != config.quaternion_order:
-                        # A server that predates the option reads the
-                        # poses as w, x, y, z whatever was asked.
-                        raise RuntimeError(
-                            "Stylize: the server on "
-                            f"{client._addresses[endpoint]} streams "
-                            f"quaternion order "
-                            f"{_order_name(ready.quaternion_order)}, not the "
-                            f"{_order_name(config.quaternion_order)} asked for")
+                    _check_ready(ready, first_ready, config,
+                                 client._addresses[endpoint])
                     joints = len(ready.joint_names)
                     if first_ready is None:
                         first_ready = ready
                         if on_ready is not None:
                             on_ready(ready)
-                    elif (ready.model_id != first_ready.model_id or
-                          ready.latency_frames != first_ready.latency_frames or
-                          ready.strength != first_ready.strength or
-                          list(ready.joint_names) != list(first_ready.joint_names)):
-                        raise RuntimeError(
-                            f"Stylize: cannot resume on {client._addresses[endpoint]}: "
-                            f"it serves model {ready.model_id}, the stream "
-                            f"started on {first_ready.model_id}")
                 elif kind == "frames":
-                    block = response.frames
                     if joints is None:
                         raise RuntimeError("Stylize: frames before ready")
-                    if block.first_frame != local:
-                        raise RuntimeError(
-                            f"Stylize: output block at {block.first_frame} of "
-                            f"this call, expected {local}")
-                    per = joints * 4
-                    if (len(block.rotations) != block.frame_count * per or
-                            len(block.hips_translations) != block.frame_count * 3):
-                        raise RuntimeError(
-                            f"Stylize: output block at {local} is mis-sized")
-                    first = offset + local
-                    if first > next_output:
-                        raise RuntimeError(
-                            f"Stylize: output resumes at frame {first} but "
-                            f"frame {next_output} was never received")
-                    local += block.frame_count
-                    skip = next_output - first
-                    if skip < block.frame_count:
-                        rotations = np.array(
-                            block.rotations, dtype=np.float32).reshape(
-                                block.frame_count, joints, 4)
-                        hips = np.array(
-                            block.hips_translations,
-                            dtype=np.float32).reshape(block.frame_count, 3)
-                    codes = (block.time_codes
-                             if len(block.time_codes) == block.frame_count
-                             else None)
-                    for k in range(skip, block.frame_count):
-                        yield Pose(first + k, rotations[k], hips[k],
-                                   codes[k] if codes else float("nan"))
-                        next_output = first + k + 1
+                    poses = _new_poses(response.frames, joints, local, offset,
+                                       next_output)
+                    local += response.frames.frame_count
+                    for pose in poses:
+                        yield pose
+                        next_output = pose.index + 1
                         delivered = True
                     source.advance_output(next_output)
             if source.error is not None:
@@ -441,22 +467,10 @@ def _calls(client, source: _Source, config, policy: ResumePolicy, chunk: int,
                 raise _error("Stylize", e) from None
             if had_ready:
                 broken = (client._addresses[endpoint], e.code().name)
-            if action == "register":
-                # Every clip of a library goes again.
-                name, data, compose = client._clips[config.style_id]
-                try:
-                    info = client._register_on(
-                        client._stubs[endpoint], name, data, compose,
-                        config.style_id, name_is_default=True)
-                    if info.style_id != config.style_id:
-                        endpoint = (endpoint + 1) % len(client._stubs)
-                except grpc.RpcError:
-                    endpoint = (endpoint + 1) % len(client._stubs)
-            else:
-                endpoint = (endpoint + 1) % len(client._stubs)
+            endpoint = _endpoint_after(client, endpoint, action,
+                                       config.style_id)
+            if action != "register":
                 time.sleep(retry_delay(failures))
         finally:
             state.dead = True
             call.cancel()  # no-op once the call has ended
-
-
