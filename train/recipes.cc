@@ -217,18 +217,6 @@ absl::StatusOr<TransformerLosses> StyleRecipe::Losses(
   const int target = sample.target;
   const Eigen::MatrixXf& c = frames_[content];
   const int64_t frames = c.cols();
-  // The content's slow track, as the runtime's UpperBlend makes it.
-  auto track = tracks_.find(content);
-  if (track == tracks_.end()) {
-    Eigen::MatrixXf m(motion::kUpperChannels, frames);
-    for (int64_t t = 0; t < frames; ++t) {
-      if (t > 0) m.col(t) = m.col(t - 1);
-      model::StyleCode::Track(
-          absl::MakeConstSpan(c.col(t).data(), motion::kUpperChannels), t == 0,
-          absl::MakeSpan(m.col(t).data(), motion::kUpperChannels));
-    }
-    track = tracks_.emplace(content, std::move(m)).first;
-  }
   // Frame t of the real take that DTW aligns with content frame t.
   auto aligned = aligned_frames_.find({content, target});
   if (aligned == aligned_frames_.end()) {
@@ -266,12 +254,13 @@ absl::StatusOr<TransformerLosses> StyleRecipe::Losses(
       model::PoolUpperStatistics(lib, model::kModelFps);
   if (!lib_stats.ok()) return lib_stats.status();
   const model::StyleCode code(neutral_speed_, *lib_stats);
+  // Frame by frame from the content's first, as the runtime's UpperBlend
+  // runs it.
   Eigen::MatrixXf base = Eigen::MatrixXf::Zero(motion::kUpperChannels, frames);
+  model::StyleCode::State state;
   for (int64_t t = 0; t < frames; ++t) {
     code.Apply(absl::MakeConstSpan(c.col(t).data(), motion::kUpperChannels),
-               absl::MakeConstSpan(track->second.col(t).data(),
-                                   motion::kUpperChannels),
-               1.0f,
+               1.0f, state,
                absl::MakeSpan(base.col(t).data(), motion::kUpperChannels));
   }
   StyleRecipeTarget goal;

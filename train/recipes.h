@@ -149,7 +149,6 @@ class StyleRecipe {
   const std::vector<torch::Tensor>* uppers_;
   std::vector<Eigen::MatrixXf> frames_;
   Eigen::VectorXf neutral_speed_;
-  std::map<int, Eigen::MatrixXf> tracks_;
   std::map<std::pair<int, int>, torch::Tensor> aligned_frames_;
   std::map<int, std::array<torch::Tensor, 3>> take_stats_;
 };

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 
@@ -14,6 +16,7 @@ absl::StatusOr<UpperStatistics> PoolUpperStatistics(
         absl::StrCat("upper statistics: fps ", fps, " is not positive"));
   }
   UpperStatistics out;
+  std::vector<Eigen::VectorXf> segments;
   Eigen::VectorXd mean = Eigen::VectorXd::Zero(motion::kUpperChannels);
   Eigen::VectorXd speed = Eigen::VectorXd::Zero(motion::kUpperJoints);
   for (size_t k = 0; k < clips.size(); ++k) {
@@ -29,6 +32,14 @@ absl::StatusOr<UpperStatistics> PoolUpperStatistics(
     }
     mean += clip.cast<double>().rowwise().sum();
     out.frames += clip.cols();
+    if (clip.cols() > 0 && clip.cols() <= kPostureSegmentFrames) {
+      segments.push_back(clip.rowwise().mean());
+    }
+    for (Eigen::Index a = 0; a + kPostureSegmentFrames <= clip.cols();
+         a += kPostureSegmentFrames / 2) {
+      segments.push_back(
+          clip.middleCols(a, kPostureSegmentFrames).rowwise().mean());
+    }
     for (Eigen::Index t = 1; t < clip.cols(); ++t) {
       for (int j = 0; j < motion::kUpperJoints; ++j) {
         speed[j] +=
@@ -43,6 +54,15 @@ absl::StatusOr<UpperStatistics> PoolUpperStatistics(
     return absl::InvalidArgumentError("upper statistics: no frames");
   }
   out.mean = (mean / static_cast<double>(out.frames)).cast<float>();
+  // Evenly thinned to the cap, so that a long library costs a stream no
+  // more than kMaxPostureSegments comparisons a refresh.
+  const size_t kept =
+      std::min(segments.size(), static_cast<size_t>(kMaxPostureSegments));
+  out.segments.resize(motion::kUpperChannels, static_cast<Eigen::Index>(kept));
+  for (size_t i = 0; i < kept; ++i) {
+    out.segments.col(static_cast<Eigen::Index>(i)) =
+        segments[i * segments.size() / kept];
+  }
   if (out.transitions > 0) {
     out.speed =
         (speed * (fps / static_cast<double>(out.transitions))).cast<float>();
@@ -53,19 +73,18 @@ absl::StatusOr<UpperStatistics> PoolUpperStatistics(
 StyleCode::StyleCode(const Eigen::VectorXf& neutral_speed,
                      const UpperStatistics& style)
     : mean_(style.mean), gain_(Eigen::VectorXf::Ones(motion::kUpperJoints)) {
+  // A library always has a frame, so at least one segment; statistics made
+  // by hand without any fall back to the mean posture.
+  const Eigen::MatrixXf segments =
+      style.segments.cols() > 0 ? style.segments : Eigen::MatrixXf(style.mean);
+  for (int j = 0; j < motion::kUpperJoints; ++j) {
+    segments_[j] = segments.middleRows<3>(3 * j).transpose();
+  }
   for (int j = 0; j < motion::kUpperJoints; ++j) {
     if (neutral_speed[j] > 1e-4f) {
       gain_[j] =
           std::clamp(style.speed[j] / neutral_speed[j], kMinGain, kMaxGain);
     }
-  }
-}
-
-void StyleCode::Track(absl::Span<const float> content, bool first,
-                      absl::Span<float> track) {
-  for (int c = 0; c < motion::kUpperChannels; ++c) {
-    track[c] =
-        first ? content[c] : track[c] + kTrackRate * (content[c] - track[c]);
   }
 }
 
@@ -77,14 +96,54 @@ void StyleCode::Blend(absl::Span<const float> content, float strength,
   }
 }
 
-void StyleCode::Apply(absl::Span<const float> content,
-                      absl::Span<const float> track, float strength,
-                      absl::Span<float> decoded) const {
+void StyleCode::NearestPosture(
+    const std::array<float, motion::kUpperChannels>& track,
+    std::array<float, motion::kUpperChannels>& posture) const {
+  // On the stack (at most kMaxPostureSegments), vectorised over segments:
+  // this runs in a stream's per-frame path.
+  using PerSegment = Eigen::Array<float, Eigen::Dynamic, 1, Eigen::ColMajor,
+                                  kMaxPostureSegments, 1>;
+  for (int j = 0; j < motion::kUpperJoints; ++j) {
+    const Eigen::Matrix<float, Eigen::Dynamic, 3>& q = segments_[j];
+    PerSegment d = (q.col(0).array() - track[3 * j]).square() +
+                   (q.col(1).array() - track[3 * j + 1]).square() +
+                   (q.col(2).array() - track[3 * j + 2]).square();
+    // Weights relative to the nearest, so the nearest weighs 1 and the sum
+    // never underflows.
+    const PerSegment w =
+        ((d.minCoeff() - d) * (1.0f / kPostureTemperature)).exp();
+    const float total = w.sum();
+    for (int k = 0; k < 3; ++k) {
+      posture[3 * j + k] = (q.col(k).array() * w).sum() / total;
+    }
+  }
+}
+
+void StyleCode::Apply(absl::Span<const float> content, float strength,
+                      State& state, absl::Span<float> decoded) const {
+  std::array<float, motion::kUpperChannels>& track = state.track;
+  for (int c = 0; c < motion::kUpperChannels; ++c) {
+    track[c] = state.frames == 0
+                   ? content[c]
+                   : track[c] + kTrackRate * (content[c] - track[c]);
+  }
+  if (state.frames % kPostureRefreshFrames == 0) {
+    NearestPosture(track, state.nearest);
+  }
+  // Followed over about a refresh, so that a refresh is no step.
+  constexpr float kFollow = 1.0f / kPostureRefreshFrames;
+  for (int c = 0; c < motion::kUpperChannels; ++c) {
+    state.posture[c] =
+        state.frames == 0 ? state.nearest[c]
+                          : state.posture[c] +
+                                kFollow * (state.nearest[c] - state.posture[c]);
+  }
+  ++state.frames;
   for (int j = 0; j < motion::kUpperJoints; ++j) {
     const int c0 = 3 * j;
-    Eigen::Vector3f posture(mean_[c0] - track[c0],
-                            mean_[c0 + 1] - track[c0 + 1],
-                            mean_[c0 + 2] - track[c0 + 2]);
+    Eigen::Vector3f posture(state.posture[c0] - track[c0],
+                            state.posture[c0 + 1] - track[c0 + 1],
+                            state.posture[c0 + 2] - track[c0 + 2]);
     const float norm = posture.norm();
     if (norm > kMaxPostureRadians) posture *= kMaxPostureRadians / norm;
     const float g = gain_[j] - 1.0f;

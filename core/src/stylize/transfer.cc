@@ -399,9 +399,7 @@ void UpperBlend::Frame(absl::Span<const float> content,
     model::StyleCode::Blend(content, strength_, decoded);
     return;
   }
-  model::StyleCode::Track(content, first_, absl::MakeSpan(track_));
-  first_ = false;
-  code_->Apply(content, track_, strength_, decoded);
+  code_->Apply(content, strength_, state_, decoded);
 }
 
 }  // namespace gestyle::stylize

@@ -50,7 +50,7 @@ TEST(StyleCodeTest, BadClipsAreRefused) {
   EXPECT_FALSE(PoolUpperStatistics(clips, 0).ok());
 }
 
-// The code moves the content's posture to the library's mean and scales its
+// The code moves the content's posture to the library's and scales its
 // motion about its own slow track by the speed ratio; strength 0 returns the
 // content bit for bit, whatever the decoder's frame.
 TEST(StyleCodeTest, PostureAndGainFollowTheLibraryAndStrengthZeroIsTheContent) {
@@ -70,16 +70,15 @@ TEST(StyleCodeTest, PostureAndGainFollowTheLibraryAndStrengthZeroIsTheContent) {
   // back the content, the output's mean over its second half approaches
   // the library's posture and its swing doubles.
   const Eigen::MatrixXf content = Wave(0.f, 0.1f, 1200);
-  std::vector<float> track(kChannels);
+  StyleCode::State at_zero, at_one;
   Eigen::MatrixXf out(kChannels, content.cols());
   for (int t = 0; t < content.cols(); ++t) {
     const auto c = absl::MakeConstSpan(content.col(t).data(), kChannels);
-    StyleCode::Track(c, t == 0, absl::MakeSpan(track));
     std::vector<float> decoded(kChannels, 0.5f);  // anything finite
-    code.Apply(c, track, 0.f, absl::MakeSpan(decoded));
+    code.Apply(c, 0.f, at_zero, absl::MakeSpan(decoded));
     for (int k = 0; k < kChannels; ++k) ASSERT_EQ(decoded[k], c[k]);
     std::copy(c.begin(), c.end(), out.col(t).data());
-    code.Apply(c, track, 1.f, absl::MakeSpan(out.col(t).data(), kChannels));
+    code.Apply(c, 1.f, at_one, absl::MakeSpan(out.col(t).data(), kChannels));
   }
   const Eigen::MatrixXf late = out.rightCols(600);
   const Eigen::MatrixXf late_content = content.rightCols(600);
@@ -101,10 +100,54 @@ TEST(StyleCodeTest, PostureIsClampedPerJoint) {
   // the clamped posture alone.
   const std::vector<float> still(kChannels, 0.f);
   std::vector<float> out(kChannels, 0.f);
-  code.Apply(still, still, 1.f, absl::MakeSpan(out));
+  StyleCode::State state;
+  code.Apply(still, 1.f, state, absl::MakeSpan(out));
   for (int j = 0; j < motion::kUpperJoints; ++j) {
     const Eigen::Map<const Eigen::Vector3f> v(out.data() + 3 * j);
     EXPECT_NEAR(v.norm(), kMaxPostureRadians, 1e-5) << j;
+  }
+}
+
+// The library's segments: one-second windows at half-window hops, a clip
+// shorter than a window one segment of its own, thinned evenly to the cap.
+TEST(StyleCodeTest, SegmentsAreTheLibrarysWindowsUpToTheCap) {
+  const Eigen::MatrixXf shorter = Eigen::MatrixXf::Constant(kChannels, 20, 1.f);
+  const Eigen::MatrixXf longer = Wave(0.f, 0.1f, 150);
+  const std::vector<const Eigen::MatrixXf*> clips = {&shorter, &longer};
+  const UpperStatistics s = *PoolUpperStatistics(clips, 60);
+  // 20 frames: one; 150 frames: windows at 0, 30, 60, 90.
+  ASSERT_EQ(s.segments.cols(), 5);
+  EXPECT_FLOAT_EQ(s.segments(3, 0), 1.f);
+  EXPECT_NEAR(s.segments(3, 2), longer.row(3).segment(30, 60).mean(), 1e-6);
+
+  const Eigen::MatrixXf hour = Wave(0.f, 0.1f, 60 * (kMaxPostureSegments + 50));
+  const std::vector<const Eigen::MatrixXf*> long_library = {&hour};
+  EXPECT_EQ(PoolUpperStatistics(long_library, 60)->segments.cols(),
+            kMaxPostureSegments);
+}
+
+// Each joint moves to the posture the library holds nearest the content's,
+// not to the library's mean: a library with the arms now raised (+0.4) and
+// now lowered (-0.4) takes a content held at -0.3 to -0.4, where the mean
+// (0) would have moved it the other way.
+TEST(StyleCodeTest, EachJointMovesToTheLibrarysNearestPosture) {
+  const Eigen::MatrixXf raised = Eigen::MatrixXf::Constant(kChannels, 120, .4f);
+  const Eigen::MatrixXf lowered =
+      Eigen::MatrixXf::Constant(kChannels, 120, -.4f);
+  const std::vector<const Eigen::MatrixXf*> library = {&raised, &lowered};
+  const UpperStatistics style = *PoolUpperStatistics(library, 60);
+  EXPECT_NEAR(style.mean[0], 0.f, 1e-6);
+  const StyleCode code(Eigen::VectorXf::Ones(motion::kUpperJoints), style);
+  const std::vector<float> held(kChannels, -.3f);
+  StyleCode::State state;
+  for (int t = 0; t < 3 * kPostureRefreshFrames; ++t) {
+    std::vector<float> out = held;  // the decoder gives the content back
+    code.Apply(held, 1.f, state, absl::MakeSpan(out));
+    for (int c = 0; c < kChannels; ++c) {
+      // posture -0.1 on each channel; the swap's residual and the motion
+      // about the still track are zero.
+      ASSERT_NEAR(out[c], -.4f, 1e-4) << "frame " << t << ", channel " << c;
+    }
   }
 }
 

@@ -15,18 +15,30 @@
 //
 // Statistics of upper-body frames (model representation, kUpperChannels
 // rows, one column per frame at the model rate):
-//   mean[c]  the mean of channel c over the frames;
-//   speed[j] the mean over consecutive frames of |r_j(t+1) - r_j(t)| x fps,
-//            joint j's three channels (radians per second).
+//   mean[c]     the mean of channel c over the frames;
+//   speed[j]    the mean over consecutive frames of |r_j(t+1) - r_j(t)| x fps,
+//               joint j's three channels (radians per second);
+//   segments    the means of the library's one-second windows
+//               (kPostureSegmentFrames, hop half a window, a shorter clip one
+//               window of its own), at most kMaxPostureSegments of them
+//               (evenly thinned beyond): the postures the library holds.
 // From the library's statistics S and the neutral speeds N:
 //   gain[j] = S.speed[j] / N.speed[j], clamped to [kMinGain, kMaxGain].
 // Per content frame t, in frame order (causal, so a stream computes exactly
 // what the offline pipeline does):
 //   m(0) = c(0); m(t) = m(t-1) + kTrackRate (c(t) - m(t-1)), the content's
 //   slow track (about a second at 60 fps), its posture of the moment;
-//   posture(t) = S.mean - m(t), each joint's 3-vector clamped to
+//   p_j(t)     the library's posture for joint j nearest the content's: a
+//              softmax over the segments' joint-j means q_ij, weights
+//              exp(-|q_ij - m_j(t)|^2 / kPostureTemperature), taken every
+//              kPostureRefreshFrames frames (the track moves little in
+//              between; it keeps the cost per frame low) and followed by a
+//              one-pole at rate 1 / kPostureRefreshFrames, so that a new
+//              nearest posture is no step (a held one doubled the
+//              per-frame rotation change, pops, on dataset 1);
+//   posture(t) = p(t) - m(t), each joint's 3-vector clamped to
 //                kMaxPostureRadians: the content's posture moved to the
-//                library's;
+//                library's nearest posture;
 //   motion(t)  = (gain - 1) (c(t) - m(t)): its motion about its own track
 //                scaled to the library's speed;
 //   out(t) = c(t) + s (posture(t) + motion(t) + kSwapWeight (d(t) - c(t)))
@@ -34,16 +46,25 @@
 // the content bit for bit, s = 1 the library's posture and speed with the
 // swap's residual at kSwapWeight.
 //
-// The choices (the library's posture against the content's own track rather
-// than against a neutral mean posture, the swap's weight, the track's rate)
-// were made by the style-recognition judge of `gestyle eval` on dataset 1
-// and the dataset-2 locomotion subset (docs/RESULTS.md): measured against
-// the neutral mean of the training actor, the posture offset carried that
-// actor's own posture to other performers and moved the output away from
-// the real styled takes.
+// The choices were made by the style-recognition judge of `gestyle eval` and
+// the error against the real styled take, on dataset 1 and the dataset-2
+// locomotion subset (docs/RESULTS.md):
+// - the library's posture against the content's own track rather than
+//   against a neutral mean posture: measured against the neutral mean of the
+//   training actor, the posture offset carried that actor's own posture to
+//   other performers and moved the output away from the real styled takes;
+// - the nearest posture per joint rather than the library's one mean
+//   posture: a library holds other gestures than the content's, and their
+//   mean carried those gestures' arms into the content (dataset 1 at
+//   strength 0.7: error 1.09x the unchanged content's with the mean, 1.00x
+//   with the nearest posture; dataset 2: 0.83x and 0.78x, the same share
+//   recognised). Given the real styled take's own mean posture instead of
+//   the library's (an oracle no service has), dataset 1 comes to 0.66x: the
+//   posture is the lever, and the library's estimate of it the limit.
 #ifndef GESTYLE_MODEL_STYLE_CODE_H_
 #define GESTYLE_MODEL_STYLE_CODE_H_
 
+#include <array>
 #include <cstdint>
 
 #include "Eigen/Core"
@@ -56,8 +77,9 @@ namespace gestyle::model {
 struct UpperStatistics {
   Eigen::VectorXf mean = Eigen::VectorXf::Zero(motion::kUpperChannels);
   Eigen::VectorXf speed = Eigen::VectorXf::Zero(motion::kUpperJoints);
-  int64_t frames = 0;       // frames pooled into `mean`
-  int64_t transitions = 0;  // consecutive pairs pooled into `speed`
+  int64_t frames = 0;        // frames pooled into `mean`
+  int64_t transitions = 0;   // consecutive pairs pooled into `speed`
+  Eigen::MatrixXf segments;  // kUpperChannels x (1..kMaxPostureSegments)
 };
 
 // The statistics pooled over `clips` (each kUpperChannels x T at `fps`):
@@ -68,7 +90,11 @@ absl::StatusOr<UpperStatistics> PoolUpperStatistics(
     absl::Span<const Eigen::MatrixXf* const> clips, double fps);
 
 inline constexpr float kTrackRate = 1.0f / 60.0f;
-inline constexpr float kMaxPostureRadians = 0.6f;
+inline constexpr float kMaxPostureRadians = 1.0f;
+inline constexpr int kPostureSegmentFrames = 60;
+inline constexpr int kMaxPostureSegments = 128;
+inline constexpr float kPostureTemperature = 0.03f;  // rad^2
+inline constexpr int kPostureRefreshFrames = 8;
 inline constexpr float kMinGain = 0.25f;
 inline constexpr float kMaxGain = 4.0f;
 inline constexpr float kSwapWeight = 0.5f;
@@ -83,16 +109,21 @@ class StyleCode {
   const Eigen::VectorXf& mean() const { return mean_; }  // S.mean per channel
   const Eigen::VectorXf& gain() const { return gain_; }  // per joint
 
-  // The content's slow track, one frame at a time. `track` holds m(t-1)
-  // (anything for t = 0, `first` true) and becomes m(t).
-  static void Track(absl::Span<const float> content, bool first,
-                    absl::Span<float> track);
+  // What a stream or offline run carries from frame to frame: the
+  // content's slow track m(t), the library's posture nearest it at the last
+  // refresh, p(t) following it, and the frames seen.
+  struct State {
+    std::array<float, motion::kUpperChannels> track{};
+    std::array<float, motion::kUpperChannels> nearest{};
+    std::array<float, motion::kUpperChannels> posture{};
+    int64_t frames = 0;
+  };
 
-  // out(t) above. content, track: this frame's c(t) and m(t); decoded: the
-  // decoder's frame d(t), overwritten with the result. All kUpperChannels
-  // long.
-  void Apply(absl::Span<const float> content, absl::Span<const float> track,
-             float strength, absl::Span<float> decoded) const;
+  // out(t) above for the next content frame: content is c(t), decoded the
+  // decoder's frame d(t), overwritten with the result (both kUpperChannels
+  // long); `state` advances by the frame.
+  void Apply(absl::Span<const float> content, float strength, State& state,
+             absl::Span<float> decoded) const;
   // Without a code (the baselines, models without neutral speeds):
   //   out = (1 - s) c + s decoded,
   // so that s = 0 is the content there too.
@@ -100,8 +131,16 @@ class StyleCode {
                     absl::Span<float> decoded);
 
  private:
+  // p(t) for the track m(t).
+  void NearestPosture(const std::array<float, motion::kUpperChannels>& track,
+                      std::array<float, motion::kUpperChannels>& posture) const;
+
   Eigen::VectorXf mean_;
   Eigen::VectorXf gain_;
+  // Per joint, its three channels of every segment: S x 3, a column per
+  // channel so that the comparisons run over segments in SIMD.
+  std::array<Eigen::Matrix<float, Eigen::Dynamic, 3>, motion::kUpperJoints>
+      segments_;
 };
 
 }  // namespace gestyle::model

@@ -130,8 +130,7 @@ class UpperBlend {
  private:
   const model::StyleCode* code_;  // the style's, or null
   float strength_;
-  bool first_ = true;
-  std::array<float, motion::kUpperChannels> track_{};
+  model::StyleCode::State state_;
 };
 
 // The legs of a causal (real-time) model, per decoded frame in frame order:
