@@ -2,9 +2,12 @@
 add_library(gestyle_server_lib
   auth.cc
   bank_store.cc
+  echo_session.cc
   log.cc
   metrics.cc
   model_info.cc
+  output_queue.cc
+  reactor_session.cc
   register_reactor.cc
   service.cc
   status.cc

@@ -1,13 +1,12 @@
 #include "stylize_reactor.h"
 
-#include <time.h>
-
 #include <string>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
-#include "gestyle/model/config.h"
+#include "echo_session.h"
+#include "gestyle/wire/field_error.h"
 #include "gestyle/wire/poses.h"
 #include "grpc/grpc.h"
 #include "log.h"
@@ -15,20 +14,6 @@
 #include "style_id.h"
 
 namespace gestyle::server {
-namespace {
-
-// Output blocks grow by coalescing while a write is in flight; past this
-// many frames a new message is started so no single message gets large.
-constexpr int kMaxCoalescedFrames = 512;
-
-// CPU time the calling thread has used.
-int64_t ThreadCpuNanos() {
-  timespec now{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &now);
-  return static_cast<int64_t>(now.tv_sec) * 1000000000 + now.tv_nsec;
-}
-
-}  // namespace
 
 StylizeReactor::StylizeReactor(GestyleServiceImpl* service,
                                grpc::CallbackServerContext* context)
@@ -38,7 +23,8 @@ StylizeReactor::StylizeReactor(GestyleServiceImpl* service,
       // peer is gone ("unknown").
       peer_(context->peer()),
       stream_id_(service->NextStreamId()),
-      started_(absl::Now()) {
+      started_(absl::Now()),
+      queue_(service->options().max_unsent_bytes) {
   absl::MutexLock lock(&mu_);
   last_activity_ = absl::Now();
 }
@@ -53,52 +39,91 @@ void StylizeReactor::Reject(const grpc::Status& why) {
   service_->CountError(why.error_code());
   {
     absl::MutexLock lock(&mu_);
-    finished_ = true;
+    phase_ = Phase::kFinished;
     sent_status_ = why;
   }
   Finish(why);
 }
 
-void StylizeReactor::ReadNext() {
-  // The message just handled is freed now, not at the next read: a stream
-  // whose reads pause for backpressure would otherwise hold its last input
-  // block too. The caller's task still owns request_.
+StylizeReactor::Next StylizeReactor::Advance() {
+  Next next;
+  if (phase_ == Phase::kFinished) return next;
+  if (const PendingWrite* front = queue_.StartNext(); front != nullptr) {
+    ServiceCounters& counters = service_->mutable_counters();
+    write_started_ = absl::Now();
+    last_write_progress_ = write_started_;
+    counters.stage_write_wait.Observe(
+        absl::ToDoubleSeconds(write_started_ - front->handed_over));
+    counters.writes_in_flight.Observe(
+        counters.writes_in_flight_now.fetch_add(1, std::memory_order_relaxed) +
+        1);
+    next.write = &front->response;
+  }
+  if (ending()) {
+    // Finish exactly once, after the last write, with no task running (it
+    // still owns the session) and no read being started (StartRead on a
+    // call OnDone has freed: issue 29 item 1). A read outstanding is fine:
+    // it completes with ok = false.
+    if (phase_ != Phase::kWorking && !queue_.write_in_flight() &&
+        reads_starting_ == 0) {
+      phase_ = Phase::kFinished;
+      sent_status_ = *final_status_;
+      next.finish = sent_status_;
+    }
+    return next;
+  }
+  if (phase_ == Phase::kReady ||
+      (phase_ == Phase::kPaused && queue_.drained())) {
+    // No read and no task is outstanding: request_ is free.
+    phase_ = Phase::kReading;
+    ++reads_starting_;
+    last_activity_ = absl::Now();
+    next.read = true;
+  }
+  return next;
+}
+
+void StylizeReactor::Act(const Next& next) {
+  if (next.write != nullptr) StartWrite(next.write);
+  if (next.read) StartReadGuarded();
+  if (next.finish.has_value()) Finish(*next.finish);
+}
+
+void StylizeReactor::RequestEndLocked(const grpc::Status& status) {
+  if (ending()) return;
+  final_status_ = status;
+  if (!status.ok()) service_->CountError(status.error_code());
+}
+
+void StylizeReactor::Continue() {
   MarkUnread(&request_);
-  bool finish = false;
-  grpc::Status status;
+  EndTask(std::nullopt);
+}
+
+void StylizeReactor::EndTask(std::optional<grpc::Status> finish) {
+  // An INVALID_ARGUMENT naming a field carries it as a BadRequest too.
+  if (finish.has_value()) {
+    finish = WithFieldViolation(*finish, *v1::StylizeRequest::descriptor());
+  }
+  Next next;
   {
     absl::MutexLock lock(&mu_);
-    task_running_ = false;
     last_activity_ = absl::Now();
-    if (finished_) return;
-    if (finish_pending_) {
-      // Cancelled or expired while the task ran: finish now unless a write
-      // is still in flight (OnWriteDone finishes then).
-      if (write_in_flight_) return;
-      finished_ = true;
-      finish = true;
-      status = final_status_;
-      sent_status_ = status;
-    } else if (unsent_bytes_ > service_->options().max_unsent_bytes) {
-      // Backpressure: OnWriteDone reads on once the output has drained.
-      read_paused_ = true;
-      return;
-    } else {
-      ++reads_starting_;
-    }
+    if (finish.has_value()) RequestEndLocked(*finish);
+    // Backpressure: past the bound, OnWriteDone reads on once the output
+    // has drained.
+    phase_ = queue_.over_limit() ? Phase::kPaused : Phase::kReady;
+    next = Advance();
   }
-  if (finish) {
-    Finish(status);
-    return;
-  }
-  StartReadGuarded();
+  Act(next);
 }
 
 void StylizeReactor::StartReadGuarded() {
-  // The caller has counted itself in reads_starting_ under mu_: until the read
-  // is started no Finish may be issued (a cancellation arriving in between
-  // would otherwise finish the call, let OnDone delete this reactor, and the
-  // read would then be started on freed memory: issue 29 item 1).
+  // Advance has counted this read in reads_starting_ under mu_: until the
+  // read is started no Finish may be issued (a cancellation arriving in
+  // between would otherwise finish the call, let OnDone delete this
+  // reactor, and the read would then be started on freed memory: issue 29
+  // item 1).
   MarkUnread(&request_);
   if (const absl::Duration pause =
           service_->options().read_start_delay_for_testing;
@@ -106,59 +131,43 @@ void StylizeReactor::StartReadGuarded() {
     absl::SleepFor(pause);
   }
   StartRead(&request_);
-  bool finish = false;
-  grpc::Status status;
+  Next next;
   {
     absl::MutexLock lock(&mu_);
     --reads_starting_;
-    // A finish requested while the read was being started: issue it now
+    // A finish requested while the read was being started is issued now
     // (the read outstanding then completes with ok = false).
-    if (finish_pending_ && !finished_ && !write_in_flight_ && !task_running_ &&
-        reads_starting_ == 0) {
-      finished_ = true;
-      finish = true;
-      status = final_status_;
-      sent_status_ = status;
-    }
+    next = Advance();
   }
-  if (finish) Finish(status);
+  Act(next);
 }
 
 void StylizeReactor::OnReadDone(bool ok) {
   block_received_ = absl::Now();
   {
     absl::MutexLock lock(&mu_);
-    if (finish_pending_ || finished_) return;
+    if (ending() || phase_ == Phase::kFinished) return;
     last_activity_ = absl::Now();
-    task_running_ = true;
+    phase_ = Phase::kWorking;
   }
   if (!ok) {
     if (ReadFailedToParse(request_)) {
-      {
-        absl::MutexLock lock(&mu_);
-        task_running_ = false;
-      }
-      RequestFinish(
-          grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                       absl::StrCat(configured_ ? "message after the config"
-                                                : "the first message",
-                                    ": not a valid StylizeRequest")));
+      EndTask(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                           absl::StrCat(session_ ? "message after the config"
+                                                 : "the first message",
+                                        ": not a valid StylizeRequest")));
       return;
     }
     // Half-close (or cancellation, which OnCancel reports separately).
-    if (!configured_) {
-      {
-        absl::MutexLock lock(&mu_);
-        task_running_ = false;
-      }
-      RequestFinish(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                                 "stream closed before a config message"));
+    if (!session_) {
+      EndTask(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                           "stream closed before a config message"));
       return;
     }
     Submit(&StylizeReactor::FlushTail);
     return;
   }
-  if (configured_ && request_.kind_case() == v1::StylizeRequest::kPoses) {
+  if (session_ && request_.kind_case() == v1::StylizeRequest::kPoses) {
     // What the block holds while it is worked on: itself and its output
     // (as many frames and floats, plus a time code per frame). Refused
     // before any work, so a client cannot make the stream hold more than
@@ -168,11 +177,7 @@ void StylizeReactor::OnReadDone(bool ok) {
     const int64_t held = 2 * in_bytes + 8 * int64_t{block.frame_count()};
     if (const int64_t limit = service_->options().max_stream_bytes;
         held > limit) {
-      {
-        absl::MutexLock lock(&mu_);
-        task_running_ = false;
-      }
-      RequestFinish(grpc::Status(
+      EndTask(grpc::Status(
           grpc::StatusCode::RESOURCE_EXHAUSTED,
           absl::StrCat("poses: a block of ", block.frame_count(), " frames (",
                        in_bytes, " bytes) and its output would hold ", held,
@@ -181,8 +186,7 @@ void StylizeReactor::OnReadDone(bool ok) {
       return;
     }
   }
-  Submit(configured_ ? &StylizeReactor::ProcessBlock
-                     : &StylizeReactor::Configure);
+  Submit(session_ ? &StylizeReactor::ProcessBlock : &StylizeReactor::Configure);
 }
 
 void StylizeReactor::Submit(void (StylizeReactor::*task)()) {
@@ -224,14 +228,10 @@ void StylizeReactor::Submit(void (StylizeReactor::*task)()) {
 
 void StylizeReactor::Configure() {
   if (absl::Status s = ApplyConfig(); !s.ok()) {
-    {
-      absl::MutexLock lock(&mu_);
-      task_running_ = false;
-    }
-    RequestFinish(ToGrpc(s));
+    EndTask(ToGrpc(s));
     return;
   }
-  ReadNext();
+  Continue();
 }
 
 absl::Status StylizeReactor::ApplyConfig() {
@@ -248,37 +248,38 @@ absl::Status StylizeReactor::ApplyConfig() {
       wire::ParseStreamConfig(config, service_->default_skeleton());
   if (!settings.ok()) return settings.status();
   request_id_ = settings->request_id;
-  input_fps_ = settings->options.input_fps;
+  num_joints_ = settings->skeleton.num_joints();
+  const int64_t start_frame = settings->options.start_frame;
+  const double input_fps = settings->options.input_fps;
   v1::StylizeResponse response;
   if (service_->options().echo) {
-    // Transport-only mode for measuring the serving ceiling: poses come back
-    // unchanged, with no model work, in the real path's batches (EchoBlock).
+    // Transport-only mode for measuring the serving ceiling (EchoSession).
     style_id_ = "(echo)";
-    *response.mutable_ready() = wire::MakeStreamReady(
-        *settings, "echo", model::kFramesPerTokenStride - 1);
+    *response.mutable_ready() =
+        wire::MakeStreamReady(*settings, "echo", EchoSession::LatencyFrames());
+    session_ = std::make_unique<EchoSession>(
+        start_frame, input_fps, num_joints_, service_->options().echo_work_us);
   } else {
-    if (absl::Status s = OpenSession(config, *settings); !s.ok()) return s;
+    absl::StatusOr<stylize::StreamSession> opened =
+        OpenModelSession(config, *settings);
+    if (!opened.ok()) return opened.status();
     *response.mutable_ready() =
         wire::MakeStreamReady(*settings, model_->model->id(),
-                              session_->latency_frames(), &session_->rig());
-    out_wire_to_joint_ =
-        wire::SetOutputLayout(*settings, *session_, response.mutable_ready());
+                              opened->latency_frames(), &opened->rig());
+    std::vector<int> out_wire_to_joint =
+        wire::SetOutputLayout(*settings, *opened, response.mutable_ready());
+    session_ = std::make_unique<ModelSession>(
+        *std::move(opened), start_frame, input_fps, num_joints_,
+        std::move(settings->wire_to_joint), std::move(out_wire_to_joint),
+        settings->quaternion_order,
+        &service_->mutable_counters().frame_latency);
   }
-  quaternion_order_ = settings->quaternion_order;
-  num_joints_ = settings->skeleton.num_joints();
-  wire_to_joint_ = std::move(settings->wire_to_joint);
-  if (!session_) out_wire_to_joint_ = wire_to_joint_;  // echo mode
-  frame_rotations_.assign(num_joints_, Eigen::Quaterniond::Identity());
-  next_input_frame_ = settings->options.start_frame;
-  first_frame_ = settings->options.start_frame;
-  segment_first_ = first_frame_;
-  configured_ = true;
   Enqueue(std::move(response));
   return absl::OkStatus();
 }
 
-absl::Status StylizeReactor::OpenSession(const v1::StreamConfig& config,
-                                         const wire::StreamSettings& settings) {
+absl::StatusOr<stylize::StreamSession> StylizeReactor::OpenModelSession(
+    const v1::StreamConfig& config, const wire::StreamSettings& settings) {
   absl::StatusOr<const NamedModel*> chosen =
       service_->ModelNamed(config.model(), "config.model");
   if (!chosen.ok()) return chosen.status();
@@ -292,7 +293,7 @@ absl::Status StylizeReactor::OpenSession(const v1::StreamConfig& config,
   absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
       service_->registry().GetFor(*style_id, *model_->model);
   if (!style.ok()) return style.status();
-  // ProcessBlock pops after every frame it pushes, so the session's output
+  // ModelSession pops after every frame it pushes, so the session's output
   // ring needs no room for frames pushed ahead of popping: a token stride
   // of slack instead of the default 128 frames takes ~85 KB off every
   // session and off the memory it cycles through per token (~6% per frame
@@ -305,15 +306,10 @@ absl::Status StylizeReactor::OpenSession(const v1::StreamConfig& config,
   if (!session.ok()) {
     // The style was found above, so NotFound names a model joint the
     // client's skeleton lacks: the client's argument, not a missing entity.
-    return absl::Status(
-        session.status().code() == absl::StatusCode::kNotFound
-            ? absl::StatusCode::kInvalidArgument
-            : session.status().code(),
-        absl::StrCat(config.skeleton_bvh().empty() ? "config: "
-                                                   : "config.skeleton_bvh: ",
-                     session.status().message()));
+    return wire::ClientArgument(session.status(), config.skeleton_bvh().empty()
+                                                      ? "config"
+                                                      : "config.skeleton_bvh");
   }
-  session_.emplace(*std::move(session));
   style_id_ = *std::move(style_id);
   LogEvent(
       "stream_start",
@@ -326,26 +322,17 @@ absl::Status StylizeReactor::OpenSession(const v1::StreamConfig& config,
        {"method", std::string(stylize::MethodName(options.method))},
        {"lookahead", static_cast<int64_t>(options.lookahead_tokens)},
        {"strength", static_cast<double>(options.strength)},
-       {"rig", session_->rig().binding.profile},
-       {"latency_frames", static_cast<int64_t>(session_->latency_frames())}});
-  return absl::OkStatus();
+       {"rig", session->rig().binding.profile},
+       {"latency_frames", static_cast<int64_t>(session->latency_frames())}});
+  return session;
 }
 
 void StylizeReactor::ProcessBlock() {
   auto fail = [this](std::string message) {
     // Never silently (issue 32 item 4): the frames this stream accepted
-    // whose output it held are lost with it; say which.
-    const int64_t accepted = next_input_frame_ - first_frame_;
-    if (session_ && accepted > frames_sent_) {
-      absl::StrAppend(&message, " (the stream ends: the output of frames ",
-                      first_frame_ + frames_sent_, "..", next_input_frame_ - 1,
-                      ", which were accepted and held, is not sent)");
-    }
-    {
-      absl::MutexLock lock(&mu_);
-      task_running_ = false;
-    }
-    RequestFinish(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, message));
+    // whose output it held are lost with it; the session says which.
+    session_->DescribeLoss(&message);
+    EndTask(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, message));
   };
   if (request_.kind_case() == v1::StylizeRequest::kFlush) {
     FlushSegment();
@@ -360,9 +347,9 @@ void StylizeReactor::ProcessBlock() {
     return fail(absl::StrCat("poses.frame_count: ", count, " is outside 1..",
                              service_->options().max_frames_per_block));
   }
-  if (static_cast<int64_t>(block.first_frame()) != next_input_frame_) {
+  if (static_cast<int64_t>(block.first_frame()) != session_->next_frame()) {
     return fail(absl::StrCat("poses.first_frame: ", block.first_frame(),
-                             ", expected ", next_input_frame_,
+                             ", expected ", session_->next_frame(),
                              " (blocks must be contiguous)"));
   }
   if (absl::Status s = wire::CheckPoseBlockSizes(block, num_joints_, "poses");
@@ -371,248 +358,63 @@ void StylizeReactor::ProcessBlock() {
   }
   v1::StylizeResponse response;
   v1::PoseBlock* out = response.mutable_frames();
-  if (!session_) {  // echo mode
-    EchoBlock(block, out);
-    service_->mutable_counters().frames_in += count;
-    if (out->frame_count() > 0) Enqueue(std::move(response));
-    ReadNext();
-    return;
-  }
-  arrivals_.emplace_back(next_input_frame_ + count, block_received_);
-  absl::Status status;
-  for (int64_t k = 0; k < count && status.ok(); ++k) {
-    const Eigen::Vector3d hips =
-        wire::ReadFrame(block, k, wire_to_joint_,
-                        absl::MakeSpan(frame_rotations_), quaternion_order_);
-    status = session_->Push(frame_rotations_, hips);
-    if (!status.ok()) {
-      status = absl::InvalidArgumentError(absl::StrCat(
-          "poses frame ", next_input_frame_, ": ", status.message()));
-      break;
-    }
-    ++next_input_frame_;
-    DrainSession(out);
-  }
+  const absl::Status status = session_->PushBlock(block, block_received_, out);
   service_->mutable_counters().frames_in += count;
   if (out->frame_count() > 0) Enqueue(std::move(response));
   if (!status.ok()) return fail(std::string(status.message()));
-  ReadNext();
-}
-
-void StylizeReactor::EchoBlock(const v1::PoseBlock& block, v1::PoseBlock* out) {
-  const int64_t count = block.frame_count();
-  const int rotation_floats = 4 * num_joints_;
-  for (int64_t k = 0; k < count; ++k) {
-    if (echo_held_.frame_count() == 0) {
-      echo_held_.set_first_frame(next_input_frame_);
-    }
-    echo_held_.set_frame_count(echo_held_.frame_count() + 1);
-    const auto rotations = block.rotations().begin() + k * rotation_floats;
-    echo_held_.mutable_rotations()->Add(rotations, rotations + rotation_floats);
-    const auto hips = block.hips_translations().begin() + 3 * k;
-    echo_held_.mutable_hips_translations()->Add(hips, hips + 3);
-    echo_held_.add_time_codes(static_cast<double>(next_input_frame_) /
-                              input_fps_);
-    ++next_input_frame_;
-    // A batch ends where the session's would: on the last frame of a token
-    // stride, counted from the stream's start.
-    if ((next_input_frame_ - segment_first_) % model::kFramesPerTokenStride ==
-        0) {
-      SpendEchoWork(echo_held_.frame_count());
-      ReleaseEcho(out);
-    }
-  }
-}
-
-void StylizeReactor::SpendEchoWork(int64_t frames) const {
-  const double us = service_->options().echo_work_us;
-  if (us <= 0 || frames <= 0) return;
-  // A busy loop, like the model's work: the thread stays on the CPU. It is
-  // timed in the thread's CPU time, not wall time: a model's work is not cut
-  // short when its thread is preempted, and on a loaded 2-core machine a
-  // wall-clock loop would spend well under what it was asked to.
-  const int64_t until =
-      ThreadCpuNanos() +
-      static_cast<int64_t>(us * 1000.0 * static_cast<double>(frames));
-  while (ThreadCpuNanos() < until) {
-  }
-}
-
-void StylizeReactor::ReleaseEcho(v1::PoseBlock* out) {
-  if (echo_held_.frame_count() == 0) return;
-  if (out->frame_count() == 0) {
-    out->Swap(&echo_held_);
-  } else {
-    out->set_frame_count(out->frame_count() + echo_held_.frame_count());
-    out->mutable_rotations()->Add(echo_held_.rotations().begin(),
-                                  echo_held_.rotations().end());
-    out->mutable_hips_translations()->Add(
-        echo_held_.hips_translations().begin(),
-        echo_held_.hips_translations().end());
-    out->mutable_time_codes()->Add(echo_held_.time_codes().begin(),
-                                   echo_held_.time_codes().end());
-  }
-  echo_held_.Clear();
+  Continue();
 }
 
 // A Flush: every held frame out now, as at the end of a clip, and the
 // session restarted for the next segment (the stream stays open).
 void StylizeReactor::FlushSegment() {
-  absl::Status status;
   v1::StylizeResponse response;
-  if (session_) {
-    if (next_input_frame_ > segment_first_) {  // else nothing is held
-      status = session_->Finish();
-      DrainSession(response.mutable_frames());
-      session_->Reset();
-    }
-  } else {
-    SpendEchoWork(echo_held_.frame_count());
-    ReleaseEcho(response.mutable_frames());
-  }
-  segment_first_ = next_input_frame_;
+  const absl::Status status =
+      session_->EndSegment(block_received_, response.mutable_frames());
   if (response.frames().frame_count() > 0) Enqueue(std::move(response));
   if (!status.ok()) {
-    {
-      absl::MutexLock lock(&mu_);
-      task_running_ = false;
-    }
-    RequestFinish(ToGrpc(status));
+    EndTask(ToGrpc(status));
     return;
   }
-  ReadNext();
+  Continue();
 }
 
 void StylizeReactor::FlushTail() {
-  absl::Status status;
   v1::StylizeResponse response;
-  // A stream that ends right after a Flush has nothing left to finish (a
-  // stream with no frames at all is still refused by Finish).
-  if (session_) {
-    if (next_input_frame_ > segment_first_ || segment_first_ == first_frame_) {
-      status = session_->Finish();
-      DrainSession(response.mutable_frames());
-    }
-  } else {
-    SpendEchoWork(echo_held_.frame_count());
-    ReleaseEcho(response.mutable_frames());
-  }
+  const absl::Status status =
+      session_->EndStream(block_received_, response.mutable_frames());
   if (response.frames().frame_count() > 0) Enqueue(std::move(response));
-  {
-    absl::MutexLock lock(&mu_);
-    task_running_ = false;
-  }
-  RequestFinish(status.ok() ? grpc::Status::OK : ToGrpc(status));
-}
-
-void StylizeReactor::DrainSession(v1::PoseBlock* out) {
-  const int64_t ready = session_->ready_frames();
-  if (ready == 0) return;
-  // Room for every frame at once, not one regrowth of each field per
-  // doubling as AppendFrame adds them.
-  wire::ReserveFrames(static_cast<int>(ready),
-                      static_cast<int>(out_wire_to_joint_.size()), out);
-  stylize::OutputFrame frame;
-  uint64_t popped = 0;
-  while (session_->Pop(&frame)) {
-    ++popped;
-    if (out->frame_count() == 0) {
-      out->set_first_frame(segment_first_ + frame.index);
-    }
-    // The arrival of this frame's input, for its residence time.
-    const int64_t input = segment_first_ + frame.index;
-    while (arrivals_.size() > 1 && arrivals_.front().first <= input) {
-      arrivals_.pop_front();
-    }
-    if (!arrivals_.empty()) {
-      const absl::Time arrived = arrivals_.front().second;
-      if (!drained_arrivals_.empty() &&
-          drained_arrivals_.back().first == arrived) {
-        ++drained_arrivals_.back().second;
-      } else {
-        drained_arrivals_.emplace_back(arrived, 1);
-      }
-    }
-    out->add_time_codes(static_cast<double>(segment_first_ + frame.index) /
-                        input_fps_);
-    wire::AppendFrame(frame.rotations, frame.hips_translation,
-                      out_wire_to_joint_, out, quaternion_order_);
-  }
-  frames_sent_ += static_cast<int64_t>(popped);
-  // One clock read and one histogram update per drain, not per frame: the
-  // frames of a drain became ready together, microseconds apart.
-  if (popped > 0) {
-    service_->mutable_counters().frame_latency.Observe(
-        absl::ToDoubleSeconds(absl::Now() - block_received_), popped);
-  }
+  EndTask(status.ok() ? grpc::Status::OK : ToGrpc(status));
 }
 
 void StylizeReactor::Enqueue(v1::StylizeResponse response) {
-  const v1::StylizeResponse* to_start = nullptr;
-  const absl::Time now = absl::Now();
-  FrameArrivals arrivals = std::move(drained_arrivals_);
-  drained_arrivals_.clear();
+  FrameArrivals arrivals =
+      session_ ? session_->TakeArrivals() : FrameArrivals();
+  const int frames =
+      response.has_frames() ? response.frames().frame_count() : 0;
+  Next next;
   {
     absl::MutexLock lock(&mu_);
-    if (finished_ || cancelled_ || stall_cancelled_) return;
-    if (response.has_frames()) {
-      service_->mutable_counters().frames_out +=
-          response.frames().frame_count();
+    if (phase_ == Phase::kFinished ||
+        !queue_.Push(std::move(response), absl::Now(), block_received_,
+                     std::move(arrivals))) {
+      return;  // the client is gone, or stopped reading
     }
-    // Coalesce into the last queued (not yet started) frames message.
-    const int64_t bytes = static_cast<int64_t>(response.ByteSizeLong());
-    unsent_bytes_ += bytes;
-    if (response.has_frames() && writes_.size() > 1 &&
-        writes_.back().response.has_frames() &&
-        static_cast<int>(writes_.back().response.frames().frame_count()) <
-            kMaxCoalescedFrames) {
-      writes_.back().bytes += bytes;
-      v1::PoseBlock* back = writes_.back().response.mutable_frames();
-      const v1::PoseBlock& add = response.frames();
-      back->set_frame_count(back->frame_count() + add.frame_count());
-      back->mutable_rotations()->Add(add.rotations().begin(),
-                                     add.rotations().end());
-      back->mutable_hips_translations()->Add(add.hips_translations().begin(),
-                                             add.hips_translations().end());
-      back->mutable_time_codes()->Add(add.time_codes().begin(),
-                                      add.time_codes().end());
-      writes_.back().arrivals.insert(writes_.back().arrivals.end(),
-                                     arrivals.begin(), arrivals.end());
-      return;
-    }
-    writes_.push_back({std::move(response), bytes, now, block_received_,
-                       std::move(arrivals)});
-    if (write_in_flight_) return;
-    write_in_flight_ = true;
-    to_start = BeginWriteLocked();
+    service_->mutable_counters().frames_out += frames;
+    next = Advance();
   }
-  StartWrite(to_start);
-}
-
-const v1::StylizeResponse* StylizeReactor::BeginWriteLocked() {
-  ServiceCounters& counters = service_->mutable_counters();
-  write_started_ = absl::Now();
-  last_write_progress_ = write_started_;
-  counters.stage_write_wait.Observe(
-      absl::ToDoubleSeconds(write_started_ - writes_.front().handed_over));
-  counters.writes_in_flight.Observe(
-      counters.writes_in_flight_now.fetch_add(1, std::memory_order_relaxed) +
-      1);
-  return &writes_.front().response;
+  Act(next);
 }
 
 void StylizeReactor::OnWriteDone(bool ok) {
-  const v1::StylizeResponse* to_start = nullptr;
-  bool finish = false;
-  bool resume_reading = false;
-  grpc::Status status;
+  Next next;
   {
     absl::MutexLock lock(&mu_);
     ServiceCounters& counters = service_->mutable_counters();
     const absl::Time now = absl::Now();
     counters.writes_in_flight_now.fetch_sub(1, std::memory_order_relaxed);
     counters.stage_write.Observe(absl::ToDoubleSeconds(now - write_started_));
-    const PendingWrite& done = writes_.front();
+    const PendingWrite done = queue_.CompleteWrite();
     if (ok && done.response.has_frames()) {
       counters.stage_total.Observe(
           absl::ToDoubleSeconds(now - done.first_received),
@@ -622,68 +424,19 @@ void StylizeReactor::OnWriteDone(bool ok) {
                                          static_cast<uint64_t>(frames));
       }
     }
-    unsent_bytes_ -= done.bytes;
-    writes_.pop_front();
     last_write_progress_ = now;
     if (!ok) {
       // The client went away; nothing more can be delivered.
-      writes_.clear();
-      unsent_bytes_ = 0;
-      cancelled_ = true;
-      if (!finish_pending_) {
-        finish_pending_ = true;
+      queue_.Close();
+      queue_.DropWaiting();
+      if (!ending()) {
         final_status_ = grpc::Status(grpc::StatusCode::CANCELLED,
                                      "the client stopped receiving");
       }
     }
-    if (!writes_.empty()) {
-      to_start = BeginWriteLocked();
-    } else {
-      write_in_flight_ = false;
-      if (finish_pending_ && !finished_ && !task_running_ &&
-          reads_starting_ == 0) {
-        finished_ = true;
-        finish = true;
-        status = final_status_;
-        sent_status_ = status;
-      }
-    }
-    if (read_paused_ && !finish_pending_ && !finished_ &&
-        unsent_bytes_ <= service_->options().max_unsent_bytes / 2) {
-      read_paused_ = false;
-      resume_reading = true;
-      ++reads_starting_;
-      last_activity_ = absl::Now();
-    }
+    next = Advance();
   }
-  if (to_start != nullptr) StartWrite(to_start);
-  if (finish) Finish(status);
-  // No read and no task is outstanding while paused: request_ is free.
-  if (resume_reading) StartReadGuarded();
-}
-
-void StylizeReactor::RequestFinish(const grpc::Status& given) {
-  // An INVALID_ARGUMENT naming a field carries it as a BadRequest too.
-  const grpc::Status status =
-      WithFieldViolation(given, *v1::StylizeRequest::descriptor());
-  bool finish_now = false;
-  grpc::Status final_status;
-  {
-    absl::MutexLock lock(&mu_);
-    if (finished_) return;
-    if (!finish_pending_) {
-      finish_pending_ = true;
-      final_status_ = status;
-      if (!status.ok()) service_->CountError(status.error_code());
-    }
-    if (!write_in_flight_ && !task_running_ && reads_starting_ == 0) {
-      finished_ = true;
-      finish_now = true;
-      final_status = final_status_;
-      sent_status_ = final_status;
-    }
-  }
-  if (finish_now) Finish(final_status);
+  Act(next);
 }
 
 void StylizeReactor::ExpireIfIdle(absl::Time now, absl::Duration timeout,
@@ -692,64 +445,38 @@ void StylizeReactor::ExpireIfIdle(absl::Time now, absl::Duration timeout,
   const std::string idle = absl::StrCat(
       "no message for ", absl::FormatDuration(timeout), " (--idle-timeout)");
   bool flush_held = false;
-  bool finish_idle = false;
   {
     absl::MutexLock lock(&mu_);
-    if (finished_ || stall_cancelled_) return;
-    if (write_in_flight_ && now - last_write_progress_ >= timeout) {
+    if (phase_ == Phase::kFinished || stall_cancelled_) return;
+    if (queue_.write_in_flight() && now - last_write_progress_ >= timeout) {
       // The client stopped reading: its pending write never completes, so
       // neither Finish nor any status it carries can reach it. Cancelling
       // sends the status in trailers ahead of the stalled data and completes
       // the write (OnWriteDone(false) then finishes and OnDone frees us).
       stall_cancelled_ = true;
-      stalled =
-          absl::StrCat("client stopped reading: no write progress for ",
-                       absl::FormatDuration(timeout), " (--idle-timeout), ",
-                       unsent_bytes_, " bytes unsent (--max-unsent-bytes=",
-                       service_->options().max_unsent_bytes, ")");
-      finish_pending_ = true;
+      stalled = absl::StrCat(
+          "client stopped reading: no write progress for ",
+          absl::FormatDuration(timeout), " (--idle-timeout), ",
+          queue_.unsent_bytes(),
+          " bytes unsent (--max-unsent-bytes=", queue_.max_unsent_bytes(), ")");
       final_status_ =
           grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, stalled);
       service_->CountError(grpc::StatusCode::RESOURCE_EXHAUSTED);
       // Free the queued output now; the front is the write in flight.
-      while (writes_.size() > 1) {
-        unsent_bytes_ -= writes_.back().bytes;
-        writes_.pop_back();
-      }
-    } else if (finish_pending_ || task_running_ || write_in_flight_ ||
-               now - last_activity_ < timeout) {
+      queue_.Close();
+      queue_.DropWaiting();
+    } else if (ending() || phase_ == Phase::kWorking ||
+               queue_.write_in_flight() || now - last_activity_ < timeout) {
       return;
-    } else if (configured_) {
-      // Ending here: no new task may start (OnReadDone sees the pending
-      // finish) and none runs, so FlushIdle has the session to itself, and
-      // the call is not finished before it is done (task_running_).
-      finish_pending_ = true;
-      task_running_ = true;
-      final_status_ = grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, idle);
-      service_->CountError(grpc::StatusCode::DEADLINE_EXCEEDED);
-      flush_held = true;
     } else {
-      // No config yet: nothing to flush. Finished on a worker too, not on
-      // the reaper's thread under its lock (ExpiredCall); task_running_
-      // keeps the call from finishing, and this reactor alive, till then.
-      task_running_ = true;
-      finish_idle = true;
+      // Ending here, on a worker (not on the reaper's thread under its
+      // lock: ExpiredCall): no new task may start (OnReadDone sees the
+      // end requested) and none runs, so the idle task has the session to
+      // itself, and the call is not finished before it is done (kWorking).
+      RequestEndLocked(grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, idle));
+      phase_ = Phase::kWorking;
+      flush_held = session_ != nullptr;
     }
-  }
-  if (flush_held) {
-    // Model work (the held frames' tail), on a worker as any block's.
-    service_->pool().Submit([this, idle] { FlushIdle(idle); });
-    return;
-  }
-  if (finish_idle) {
-    service_->pool().Submit([this, idle] {
-      {
-        absl::MutexLock lock(&mu_);
-        task_running_ = false;
-      }
-      RequestFinish(grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, idle));
-    });
-    return;
   }
   if (!stalled.empty()) {
     // Cancelled by the reaper once it has released its lock.
@@ -757,25 +484,22 @@ void StylizeReactor::ExpireIfIdle(absl::Time now, absl::Duration timeout,
     grpc_call_ref(call);
     cancels->push_back(
         {call, GRPC_STATUS_RESOURCE_EXHAUSTED, std::move(stalled)});
+    return;
   }
+  if (flush_held) {
+    // Model work (the held frames' tail), on a worker as any block's.
+    service_->pool().Submit([this, idle] { FlushIdle(idle); });
+    return;
+  }
+  // No config yet: nothing to flush.
+  service_->pool().Submit([this] { EndTask(std::nullopt); });
 }
 
 void StylizeReactor::FlushIdle(std::string idle_message) {
   v1::StylizeResponse response;
-  absl::Status made;
   int64_t held = 0;
-  if (session_) {
-    // The input frames of this segment whose output was not sent yet.
-    held = next_input_frame_ - segment_first_ - session_->frames_out();
-    if (held > 0) {
-      made = session_->Finish();
-      if (made.ok()) DrainSession(response.mutable_frames());
-    }
-  } else {
-    held = echo_held_.frame_count();
-    SpendEchoWork(held);
-    ReleaseEcho(response.mutable_frames());
-  }
+  const absl::Status made =
+      session_->EndIdle(block_received_, response.mutable_frames(), &held);
   const int64_t sent = response.frames().frame_count();
   if (sent > 0) Enqueue(std::move(response));
   if (held == 0) {
@@ -789,32 +513,26 @@ void StylizeReactor::FlushIdle(std::string idle_message) {
                     " held frames were dropped",
                     made.ok() ? "" : absl::StrCat(": ", made.message()));
   }
-  bool finish = false;
-  grpc::Status status;
   {
     absl::MutexLock lock(&mu_);
     // A cancellation meanwhile keeps its own status.
-    if (final_status_.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED) {
+    if (final_status_->error_code() == grpc::StatusCode::DEADLINE_EXCEEDED) {
       final_status_ =
           grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, idle_message);
     }
-    task_running_ = false;
-    if (!finished_ && !write_in_flight_ && reads_starting_ == 0) {
-      finished_ = true;
-      finish = true;
-      status = final_status_;
-      sent_status_ = status;
-    }
   }
-  if (finish) Finish(status);
+  EndTask(std::nullopt);
 }
 
 void StylizeReactor::OnCancel() {
+  Next next;
   {
     absl::MutexLock lock(&mu_);
-    cancelled_ = true;
+    queue_.Close();  // what is queued still goes out; nothing more is taken
+    RequestEndLocked(grpc::Status::CANCELLED);
+    next = Advance();
   }
-  RequestFinish(grpc::Status::CANCELLED);
+  Act(next);
 }
 
 void StylizeReactor::OnDone() {
@@ -843,19 +561,18 @@ void StylizeReactor::OnDone() {
     service_->mutable_counters().handled[kStylizeHandledIndex][code].fetch_add(
         1, std::memory_order_relaxed);
   }
-  LogEvent(
-      status.ok() ? LogLevel::kInfo : LogLevel::kWarning, "stream_end",
-      {{"stream", stream_id_},
-       {"request_id", request_id_},
-       {"style", style_id_},
-       {"peer", peer_},
-       // The whole stream's, across its segments (a session's own
-       // counts restart at each Flush).
-       {"frames_in", session_ ? next_input_frame_ - first_frame_ : int64_t{0}},
-       {"frames_out", frames_sent_},
-       {"seconds", absl::ToDoubleSeconds(absl::Now() - started_)},
-       {"code", StatusCodeName(static_cast<int>(status.error_code()))},
-       {"message", status.error_message()}});
+  LogEvent(status.ok() ? LogLevel::kInfo : LogLevel::kWarning, "stream_end",
+           {{"stream", stream_id_},
+            {"request_id", request_id_},
+            {"style", style_id_},
+            {"peer", peer_},
+            // The whole stream's, across its segments (a session's own
+            // counts restart at each Flush).
+            {"frames_in", session_ ? session_->frames_in() : int64_t{0}},
+            {"frames_out", session_ ? session_->frames_out() : int64_t{0}},
+            {"seconds", absl::ToDoubleSeconds(absl::Now() - started_)},
+            {"code", StatusCodeName(static_cast<int>(status.error_code()))},
+            {"message", status.error_message()}});
   service_->Untrack(this);
   delete this;
 }

@@ -159,6 +159,13 @@ gestyle_tsan_sync(gestyle_server_test)
 gtest_discover_tests(gestyle_server_test DISCOVERY_TIMEOUT 120
                      PROPERTIES LABELS server)
 
+# The stream's output queue on its own: no gRPC, no server.
+add_executable(gestyle_output_queue_test server/output_queue_test.cc)
+target_link_libraries(gestyle_output_queue_test PRIVATE gestyle_server_lib
+                      GTest::gtest_main GTest::gmock)
+gtest_discover_tests(gestyle_output_queue_test DISCOVERY_TIMEOUT 120
+                     PROPERTIES LABELS server)
+
 # The server binary as a process: signals, restarts.
 add_executable(gestyle_server_process_test
   server/server_process_test.cc
