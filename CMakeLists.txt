@@ -67,6 +67,7 @@ find_package(Protobuf REQUIRED)
 find_package(gRPC REQUIRED)
 
 add_subdirectory(core)
+add_subdirectory(eval)  # offline evaluation, on core; the tools link it
 add_subdirectory(common)  # the option library of the four binaries
 add_subdirectory(proto)
 add_subdirectory(server)

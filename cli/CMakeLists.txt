@@ -19,7 +19,7 @@ target_compile_definitions(gestyle PRIVATE
   GESTYLE_DEFAULT_MODEL="${GESTYLE_DEFAULT_MODEL}"
   GESTYLE_VIEWER_BUILD_DIR="${CMAKE_BINARY_DIR}/viewer"
   GESTYLE_VIEWER_INSTALL_DIR="${CMAKE_INSTALL_PREFIX}/share/gestyle/viewer")
-target_link_libraries(gestyle PRIVATE gestyle_core gestyle_options gestyle_progress
+target_link_libraries(gestyle PRIVATE gestyle_core gestyle_eval gestyle_options gestyle_progress
                       nlohmann_json::nlohmann_json
                       absl::strings absl::str_format)
 install(TARGETS gestyle)

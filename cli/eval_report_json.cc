@@ -168,7 +168,7 @@ json JudgeReportJson(const eval::JudgeReport& judge) {
   json j;
   j["definition"] =
       "leave-one-content-out shrinkage LDA on upper-body joint rotations in "
-      "the body frame (core/include/gestyle/eval/style_judge.h)";
+      "the body frame (eval/include/gestyle/eval/style_judge.h)";
   json joints = json::array();
   for (std::string_view name : eval::JudgeJointNames()) {
     joints.push_back(Str(name));

@@ -164,7 +164,7 @@ std::string JudgeMarkdown(const eval::JudgeReport& judge) {
       "motion: shrinkage LDA on features of the upper body's joint rotations "
       "in the body frame (posture: mean and spread of each joint's axes; "
       "dynamics: angular speed and acceleration), free of bone lengths "
-      "(core/include/gestyle/eval/style_judge.h). A motion of content X is "
+      "(eval/include/gestyle/eval/style_judge.h). A motion of content X is "
       "judged by the classifier fitted on the real takes of every other "
       "content, in every style but normal (",
       judge.takes,

@@ -119,7 +119,7 @@ json ResultJudgementJson(const ResultJudgement& r) {
   json j;
   j["definition"] =
       "leave-one-content-out shrinkage LDA on upper-body joint rotations in "
-      "the body frame (core/include/gestyle/eval/style_judge.h)";
+      "the body frame (eval/include/gestyle/eval/style_judge.h)";
   j["content"] = r.content;
   j["target_style"] =
       r.target_style.empty() ? json(nullptr) : json(r.target_style);

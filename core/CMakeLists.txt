@@ -35,14 +35,6 @@ add_library(gestyle_core
   src/stylize/stream_session.cc
   src/stylize/style.cc
   src/stylize/transfer.cc
-  src/eval/copying.cc
-  src/eval/dataset.cc
-  src/eval/dtw.cc
-  src/eval/metrics.cc
-  src/eval/protocol.cc
-  src/eval/quality.cc
-  src/eval/style_judge.cc
-  src/eval/tables.cc
 )
 # The one file with AVX-512 code (kernels.h: chosen at run time, the build's
 # baseline stays GESTYLE_ARCH_FLAGS).

@@ -132,13 +132,14 @@ target_link_libraries(gestyle_progress_test PRIVATE gestyle_progress)
 
 # Metrics, protocol and the `gestyle eval` / `gestyle metrics` commands.
 gestyle_test(gestyle_eval_test
-  core/eval/dtw_test.cc
-  core/eval/metrics_test.cc
-  core/eval/protocol_test.cc
-  core/eval/quality_test.cc
-  core/eval/style_judge_test.cc
+  eval/dtw_test.cc
+  eval/metrics_test.cc
+  eval/protocol_test.cc
+  eval/quality_test.cc
+  eval/style_judge_test.cc
 )
-target_link_libraries(gestyle_eval_test PRIVATE nlohmann_json::nlohmann_json)
+target_link_libraries(gestyle_eval_test PRIVATE gestyle_eval
+                      nlohmann_json::nlohmann_json)
 target_compile_definitions(gestyle_eval_test PRIVATE
   GESTYLE_CLI="$<TARGET_FILE:gestyle>")
 add_dependencies(gestyle_eval_test gestyle)

@@ -13,7 +13,7 @@ add_library(gestyle_train_lib STATIC
   trainer.cc
 )
 target_include_directories(gestyle_train_lib PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(gestyle_train_lib PUBLIC gestyle_core gestyle_options gestyle_progress torch)
+target_link_libraries(gestyle_train_lib PUBLIC gestyle_core gestyle_eval gestyle_options gestyle_progress torch)
 
 add_executable(gestyle-train main.cc)
 target_link_libraries(gestyle-train PRIVATE gestyle_train_lib)
