@@ -34,6 +34,7 @@
 #include "gestyle/motion/dataset_names.h"
 #include "gestyle/motion/pose_distance.h"
 #include "gestyle/motion/rig.h"
+#include "gestyle/text.h"
 #include "nlohmann/json.hpp"
 
 #ifndef GESTYLE_VIEWER_BUILD_DIR
@@ -259,12 +260,9 @@ std::string LegendText(const Series& s) {
   constexpr std::size_t kMaxBytes = 26;
   std::string text = s.label;
   if (text.size() > kMaxBytes) {
-    std::size_t cut = kMaxBytes - 3;
     // Never split a UTF-8 sequence.
-    while (cut > 0 && (static_cast<unsigned char>(text[cut]) & 0xC0) == 0x80) {
-      --cut;
-    }
-    text = absl::StrCat(text.substr(0, cut), "...");
+    text =
+        absl::StrCat(text.substr(0, Utf8CutLength(text, kMaxBytes - 3)), "...");
   }
   return s.values.empty() ? absl::StrCat(text, " (no frames)") : text;
 }

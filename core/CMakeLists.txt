@@ -35,6 +35,7 @@ add_library(gestyle_core
   src/stylize/stream_session.cc
   src/stylize/style.cc
   src/stylize/transfer.cc
+  src/text.cc
 )
 # The one file with AVX-512 code (kernels.h: chosen at run time, the build's
 # baseline stays GESTYLE_ARCH_FLAGS).

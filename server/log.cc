@@ -18,41 +18,18 @@ namespace {
 
 std::atomic<bool> g_enabled{true};
 
-void AppendJsonString(std::string* out, std::string_view s) {
-  out->push_back('"');
-  for (unsigned char c : s) {
-    switch (c) {
-      case '"':
-        out->append("\\\"");
-        break;
-      case '\\':
-        out->append("\\\\");
-        break;
-      case '\n':
-        out->append("\\n");
-        break;
-      default:
-        if (c < 0x20) {
-          absl::StrAppendFormat(out, "\\u%04x", c);
-        } else {
-          out->push_back(static_cast<char>(c));
-        }
-    }
-  }
-  out->push_back('"');
-}
-
 // A string field cut to kMaxLogFieldBytes at a UTF-8 character boundary,
 // with how much was left out, so that a client's oversized value (an 8 MiB
 // request id, issue 29 item 4) cannot make a log line of its size.
 void AppendField(std::string* out, const std::string& s) {
   if (s.size() <= kMaxLogFieldBytes) {
-    AppendJsonString(out, s);
+    AppendJsonString(s, out);
     return;
   }
   const size_t cut = Utf8CutLength(s, kMaxLogFieldBytes);
-  AppendJsonString(out, absl::StrCat(absl::string_view(s).substr(0, cut),
-                                     "...(", s.size(), " bytes)"));
+  AppendJsonString(absl::StrCat(absl::string_view(s).substr(0, cut), "...(",
+                                s.size(), " bytes)"),
+                   out);
 }
 
 // OpenSSL's reason when the first bytes of a TLS connection are not a TLS
@@ -107,14 +84,6 @@ std::string StatusCodeName(int code) {
   return name.empty() ? absl::StrCat("CODE_", code) : name;
 }
 
-size_t Utf8CutLength(std::string_view s, size_t max_bytes) {
-  if (s.size() <= max_bytes) return s.size();
-  size_t cut = max_bytes;
-  // Back off continuation bytes (10xxxxxx) so a character is never split.
-  while (cut > 0 && (static_cast<unsigned char>(s[cut]) & 0xC0) == 0x80) --cut;
-  return cut;
-}
-
 void SetLogEnabled(bool enabled) { g_enabled = enabled; }
 
 void LogEvent(const char* event, LogFields fields) {
@@ -146,15 +115,16 @@ void RouteGrpcLogsToLog() {
 std::string FormatLogLine(absl::Time when, LogLevel level, const char* event,
                           LogFields fields) {
   std::string line = "{\"ts\":";
-  AppendJsonString(&line, absl::FormatTime("%Y-%m-%dT%H:%M:%E3SZ", when,
-                                           absl::UTCTimeZone()));
+  AppendJsonString(
+      absl::FormatTime("%Y-%m-%dT%H:%M:%E3SZ", when, absl::UTCTimeZone()),
+      &line);
   line += ",\"level\":";
-  AppendJsonString(&line, LogLevelName(level));
+  AppendJsonString(LogLevelName(level), &line);
   line += ",\"event\":";
-  AppendJsonString(&line, event);
+  AppendJsonString(event, &line);
   for (const auto& [key, value] : fields) {
     line += ",";
-    AppendJsonString(&line, key);
+    AppendJsonString(key, &line);
     line += ":";
     if (const auto* s = std::get_if<std::string>(&value)) {
       AppendField(&line, *s);

@@ -14,6 +14,7 @@
 #include <variant>
 
 #include "absl/time/time.h"
+#include "gestyle/text.h"
 
 namespace gestyle::server {
 
@@ -44,10 +45,9 @@ std::string StatusCodeName(int code);
 // character boundary) and say how long they were.
 inline constexpr size_t kMaxLogFieldBytes = 256;
 
-// The longest prefix of `s` of at most `max_bytes` that ends on a UTF-8
-// character boundary (never inside a multi-byte character): where the log's
-// fields and the status messages (CapStatusMessage) are cut.
-size_t Utf8CutLength(std::string_view s, size_t max_bytes);
+// Where the log's fields and the status messages (CapStatusMessage) are
+// cut: core's gestyle::Utf8CutLength (gestyle/text.h).
+using ::gestyle::Utf8CutLength;
 
 // The line LogEvent writes, newline included.
 std::string FormatLogLine(absl::Time when, LogLevel level, const char* event,

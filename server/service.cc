@@ -542,13 +542,9 @@ absl::StatusOr<const NamedModel*> GestyleServiceImpl::ModelNamed(
   std::vector<std::string> names;
   for (const NamedModel& m : models_) names.push_back(m.name);
   return wire::FieldError(
-      field,
-      absl::StrCat(
-          "no model '",
-          name.substr(
-              0, Utf8CutLength(std::string_view(name.data(), name.size()), 64)),
-          "' on this server (", absl::StrJoin(names, ", "),
-          ", or a model id)"));
+      field, absl::StrCat("no model '", name.substr(0, Utf8CutLength(name, 64)),
+                          "' on this server (", absl::StrJoin(names, ", "),
+                          ", or a model id)"));
 }
 
 grpc::ServerUnaryReactor* GestyleServiceImpl::GetModelInfo(

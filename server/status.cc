@@ -68,8 +68,7 @@ grpc::Status WithViolation(const grpc::Status& status,
 
 std::string CapStatusMessage(absl::string_view message) {
   if (message.size() <= kMaxStatusMessageBytes) return std::string(message);
-  const size_t cut = Utf8CutLength(
-      std::string_view(message.data(), message.size()), kMaxStatusMessageBytes);
+  const size_t cut = Utf8CutLength(message, kMaxStatusMessageBytes);
   return absl::StrCat(message.substr(0, cut), "... (", message.size(),
                       " bytes in all)");
 }

@@ -27,6 +27,7 @@
 #include "absl/strings/strip.h"
 #include "bank_store.h"
 #include "gestyle/motion/bvh.h"
+#include "gestyle/text.h"
 #include "gestyle/wire/field_error.h"
 #include "log.h"
 #include "style_id.h"
@@ -40,47 +41,7 @@ using bank::NotStored;
 using bank::ReadSmallFile;
 using bank::RemoveStaleTemporaries;
 
-namespace {
-
-bool IsValidUtf8(absl::string_view s) {
-  size_t i = 0;
-  while (i < s.size()) {
-    const auto c = static_cast<unsigned char>(s[i]);
-    int more;
-    uint32_t cp;
-    if (c < 0x80) {
-      ++i;
-      continue;
-    } else if ((c & 0xe0) == 0xc0) {
-      more = 1;
-      cp = c & 0x1f;
-    } else if ((c & 0xf0) == 0xe0) {
-      more = 2;
-      cp = c & 0x0f;
-    } else if ((c & 0xf8) == 0xf0) {
-      more = 3;
-      cp = c & 0x07;
-    } else {
-      return false;
-    }
-    if (i + more >= s.size()) return false;  // truncated sequence
-    for (int k = 1; k <= more; ++k) {
-      const auto b = static_cast<unsigned char>(s[i + k]);
-      if ((b & 0xc0) != 0x80) return false;
-      cp = (cp << 6) | (b & 0x3f);
-    }
-    // Overlong forms, UTF-16 surrogates and values past U+10FFFF are not
-    // UTF-8 (RFC 3629).
-    static constexpr uint32_t kMin[] = {0, 0x80, 0x800, 0x10000};
-    if (cp < kMin[more] || (cp >= 0xd800 && cp <= 0xdfff) || cp > 0x10ffff) {
-      return false;
-    }
-    i += more + 1;
-  }
-  return true;
-}
-
-}  // namespace
+namespace {}  // namespace
 
 namespace {
 

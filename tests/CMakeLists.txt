@@ -71,6 +71,7 @@ gestyle_test(gestyle_model_test
   core/model/style_code_test.cc
   core/model/tokens_test.cc
   core/model/transformer_test.cc
+  core/text_test.cc
 )
 
 gestyle_test(gestyle_stylize_test
