@@ -13,6 +13,11 @@ FUZZ_SECONDS=${FUZZ_SECONDS:-30}
 DATA_ARGS=()
 if [ -n "${GESTYLE_DATA_DIR:-}" ]; then DATA_ARGS=(-DGESTYLE_DATA_DIR="$GESTYLE_DATA_DIR"); fi
 
+# The sanitizer builds' optimisation: RelWithDebInfo's, but with -g1 (line
+# tables and function names, all a sanitizer report prints) instead of -g:
+# measured on one test file under ASan, 12 % less compile time and half the
+# object size, so the links and the disk traffic shrink too.
+SANITIZER_OPT_FLAGS="-O2 -g1 -DNDEBUG"
 stage() { echo; echo "=== $1 ($(date +%T))"; STAGE_START=$(date +%s); }
 done_stage() { echo "=== $1 took $(( $(date +%s) - STAGE_START ))s"; }
 
@@ -31,7 +36,7 @@ done_stage "test suite"
 
 stage "ASan+UBSan build"
 cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DGESTYLE_SANITIZE=ON -DGESTYLE_WERROR=ON -DGESTYLE_TRAIN=OFF -DGESTYLE_BENCH=OFF \
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="$SANITIZER_OPT_FLAGS" -DGESTYLE_SANITIZE=ON -DGESTYLE_WERROR=ON -DGESTYLE_TRAIN=OFF -DGESTYLE_BENCH=OFF \
   "${DATA_ARGS[@]}" >/dev/null
 cmake --build build-asan -j "$JOBS"
 done_stage "ASan+UBSan build"
@@ -52,7 +57,7 @@ done_stage "test suite under ASan+UBSan"
 # cannot see. history_size=7 keeps the stacks of earlier accesses.
 stage "TSan build (server concurrency tests)"
 cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DGESTYLE_TSAN=ON -DGESTYLE_WERROR=ON -DGESTYLE_TRAIN=OFF -DGESTYLE_BENCH=OFF \
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="$SANITIZER_OPT_FLAGS" -DGESTYLE_TSAN=ON -DGESTYLE_WERROR=ON -DGESTYLE_TRAIN=OFF -DGESTYLE_BENCH=OFF \
   -DGESTYLE_VIEWER=OFF "${DATA_ARGS[@]}" >/dev/null
 cmake --build build-tsan -j "$JOBS" --target gestyle_server_abuse_test
 done_stage "TSan build"
