@@ -8,6 +8,7 @@
 #include "gestyle/model/config.h"
 #include "gestyle/motion/rig.h"
 #include "gestyle/stylize/transfer.h"
+#include "gestyle/wire/field_error.h"
 #include "gestyle/wire/fields.h"
 #include "gestyle/wire/joints.h"
 #include "gmock/gmock.h"
@@ -217,6 +218,10 @@ TEST(ParseStreamConfigTest, RefusesEachBadFieldNamingIt) {
         ParseStreamConfig(config, ThreeJoints());
     EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument);
     EXPECT_THAT(std::string(s.status().message()), StartsWith(c.message));
+    // The field is carried as data too (field_error.h): the path the
+    // message starts with.
+    const std::string message = c.message;
+    EXPECT_EQ(FieldOf(s.status()), message.substr(0, message.find(':')));
   }
 }
 
