@@ -5,6 +5,7 @@ add_library(gestyle_core
   src/atomic_file.cc
   src/memory.cc
   src/motion/bvh.cc
+  src/motion/bvh_writer.cc
   src/motion/dataset_names.cc
   src/motion/kinematics.cc
   src/motion/motion.cc
