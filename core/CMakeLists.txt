@@ -15,6 +15,7 @@ add_library(gestyle_core
   src/motion/resample.cc
   src/motion/rig.cc
   src/motion/rig_automap.cc
+  src/motion/rig_automap_score.cc
   src/motion/rig_names.cc
   src/motion/rig_options.cc
   src/motion/rig_profiles.cc
@@ -32,7 +33,9 @@ add_library(gestyle_core
   src/model/transformer.cc
   src/stylize/anchor.cc
   src/stylize/foot_lock.cc
+  src/stylize/latency.cc
   src/stylize/pipeline.cc
+  src/stylize/rig_stage.cc
   src/stylize/stream_session.cc
   src/stylize/style.cc
   src/stylize/transfer.cc
