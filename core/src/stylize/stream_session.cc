@@ -27,6 +27,7 @@
 #include "gestyle/stylize/foot_lock.h"
 #include "gestyle/stylize/pipeline.h"
 #include "gestyle/stylize/transfer.h"
+#include "rig_stage.h"
 
 namespace gestyle::stylize {
 namespace {
@@ -39,20 +40,6 @@ using model::Vec;
 
 constexpr int64_t kUnknown = std::numeric_limits<int64_t>::max();
 
-// A span of quaternions as the columns of their coefficients (Quaterniond is
-// its four coefficients, contiguous).
-using QuaternionColumns =
-    Eigen::Map<const Eigen::Matrix<double, 4, Eigen::Dynamic>>;
-using QuaternionColumnsOut =
-    Eigen::Map<Eigen::Matrix<double, 4, Eigen::Dynamic>>;
-static_assert(sizeof(Quaterniond) == 4 * sizeof(double));
-
-// Validation of pushed frames and of the stream rate. A quaternion a little
-// off unit length (float rounding, half-precision or compressed transport:
-// 1.002 ended streams before, issue 29 item 14) is normalised; one further
-// off is not a rotation and refused.
-constexpr double kUnitTolerance = 0.1;
-
 // Raw content tokens: one band (2 omega + 1) plus the token that enters.
 constexpr int kTokenRing = model::kMaxBandTokens + 1;
 
@@ -63,36 +50,7 @@ static_assert(kEdgePadding > 0 &&
 
 // ---------------------------------------------------------------- latency
 //
-// Last model input frame (of the edge-padded stream) that model output
-// frame t needs, composed from the receptive fields of the layers
-// (Encoder / Decoder::StackShapes; both decoders share their geometry) and
-// of the tokens (tokens.h): decoded frame t reads merged latents up to the
-// decoder stack's LastInput(t), merged latent m transferred tokens up to
-// LastTokenOfLatent(m), transferred token n raw tokens up to n + f, raw
-// token n latents up to LastLatentOfToken(n), latent l frames up to the
-// encoder stack's LastInput(l), all in frames of the edge-padded stream.
-int64_t ModelInputFor(int64_t t, int f, model::Geometry g) {
-  const auto encoder = model::Encoder::StackShapes(g);
-  const auto decoder = model::Decoder::UpperStackShapes(g);
-  const int64_t merged = model::StackLastInput(decoder, t);
-  const int64_t token = model::LastTokenOfLatent(merged, g) + f;
-  return model::StackLastInput(encoder, model::LastLatentOfToken(token));
-}
-// The lag repeats every token stride of frames: ModelInputFor(t + 8) ==
-// ModelInputFor(t) + 8, as every receptive field above is periodic in it,
-// from the first token stride on (in the causal geometry the first token
-// makes the first four latents, so frames 0..7 of the padded stream wait
-// longer): content frame t is padded frame t + kEdgePadding, past it.
-int64_t ModelLag(int64_t t, int f, model::Geometry g) {
-  const int64_t padded = t % model::kFramesPerTokenStride + kEdgePadding;
-  return ModelInputFor(padded, f, g) - padded;
-}
-
-// The latency functions below are pure arithmetic that the server and the CLI
-// also call to state a latency (and have no error to return), so a lookahead
-// outside 0..kMaxLookahead is taken as the nearest one. A session never has
-// one: Create refuses it (CheckTransferArguments, i.e. CheckLookahead).
-int ClampLookahead(int f) { return std::clamp(f, 0, model::kMaxLookahead); }
+// ModelInputFor, ModelLag and the latency they make are in latency.cc.
 
 // Model frames (of the padded stream) after which a raw token completes,
 // modulo the token stride: 0 for the centered geometry (token n with frame
@@ -115,25 +73,6 @@ struct Stage {
 
 }  // namespace
 
-int ModelLatencyFrames(int lookahead_tokens, model::Geometry geometry) {
-  const int f = ClampLookahead(lookahead_tokens);
-  int64_t worst = 0;
-  for (int64_t t = 0; t < model::kFramesPerTokenStride; ++t) {
-    worst = std::max(worst, ModelLag(t, f, geometry));
-  }
-  return static_cast<int>(worst);
-}
-
-// Latency in input frames at `fps` for lookahead f (motion::ResampledLatency
-// over the model's lag).
-int InputLatencyFrames(int lookahead_tokens, double fps, model::Geometry g) {
-  const int f = ClampLookahead(lookahead_tokens);
-  if (IsModelRate(fps)) return ModelLatencyFrames(f, g);
-  return motion::ResampledLatency(
-      [f, g](int64_t t) { return ModelLag(t, f, g); },
-      model::kFramesPerTokenStride, model::kModelFps, fps);
-}
-
 // --------------------------------------------------------------- the state
 //
 // The model runs a token's worth of frames at a time. Every model output
@@ -145,66 +84,7 @@ int InputLatencyFrames(int lookahead_tokens, double fps, model::Geometry g) {
 // then gives one raw token, one transferred token, two merged latents and
 // eight decoded frames, so every product has a useful width.
 
-// A stream on another rig than the model's: its frames are retargeted onto
-// the model skeleton (the proxy the State runs on) as they come in, and the
-// output back onto the rig as it is popped, against the input frame it was
-// made from (for the joints outside the model and the folded ones).
-struct RigStage {
-  explicit RigStage(motion::Retargeter r) : retargeter(std::move(r)) {}
-
-  motion::Retargeter retargeter;
-  int joints = 0;      // rig joints
-  int hips = 0;        // the rig's Hips joint
-  int out_joints = 0;  // output rig joints (the rig's, and any added legs)
-  int out_hips = 0;    // the Hips joint in the output rig
-  // Input frames not yet popped (ring): normalised rotations, Hips
-  // translation.
-  std::vector<Quaterniond> content;
-  std::vector<Vector3d> content_hips;
-  int64_t capacity = 0;
-  // The rig's offsets as translations (the Hips' set per frame), the
-  // proxy's (likewise), and the output pose.
-  std::vector<Vector3d> translations;
-  std::vector<Vector3d> model_translations;
-  std::vector<Quaterniond> out_rotations;
-  std::vector<Vector3d> out_translations;
-
-  void Allocate(int64_t max_pending) {
-    const motion::Skeleton& rig = retargeter.rig();
-    joints = rig.num_joints();
-    hips = retargeter.info().binding.joint[0];
-    capacity = max_pending + 1;
-    content.assign(static_cast<size_t>(capacity * joints),
-                   Quaterniond::Identity());
-    content_hips.assign(static_cast<size_t>(capacity), Vector3d::Zero());
-    translations.resize(joints);
-    for (int j = 0; j < joints; ++j) translations[j] = rig.joint(j).offset;
-    const int proxy_joints = retargeter.proxy().num_joints();
-    model_translations.resize(proxy_joints);
-    for (int j = 0; j < proxy_joints; ++j) {
-      model_translations[j] = retargeter.proxy().joint(j).offset;
-    }
-    const motion::Skeleton& out_rig = retargeter.output_rig();
-    out_joints = out_rig.num_joints();
-    out_hips = retargeter.output_joint_of_rig()[hips];
-    out_rotations.assign(out_joints, Quaterniond::Identity());
-    out_translations.resize(out_joints);
-    for (int j = 0; j < out_joints; ++j) {
-      out_translations[j] = out_rig.joint(j).offset;
-    }
-  }
-  Quaterniond* Content(int64_t i) {
-    return content.data() + (i % capacity) * joints;
-  }
-  std::vector<int64_t> Capacities() const {
-    return {static_cast<int64_t>(content.capacity()),
-            static_cast<int64_t>(content_hips.capacity()),
-            static_cast<int64_t>(translations.capacity()),
-            static_cast<int64_t>(model_translations.capacity()),
-            static_cast<int64_t>(out_rotations.capacity()),
-            static_cast<int64_t>(out_translations.capacity())};
-  }
-};
+// The rig stage (a stream on another rig than the model's) is rig_stage.h.
 
 struct StreamSession::State {
   // Model frames pushed to the encoder at once: one token stride, or the
@@ -884,46 +764,11 @@ absl::Status StreamSession::Push(
   // The stream's own skeleton: the rig's when it is retargeted.
   const motion::Skeleton& input_skeleton =
       st.rig != nullptr ? st.rig->retargeter.rig() : st.skeleton;
-  const int input_joints = input_skeleton.num_joints();
-  if (local_rotations.size() != static_cast<size_t>(input_joints)) {
-    return absl::InvalidArgumentError(absl::StrFormat(
-        "stream session: input frame %d has %d rotations, the skeleton has "
-        "%d joints",
-        index, local_rotations.size(), input_joints));
-  }
-  // All joints at once (the coefficients of the span as one 4 x joints
-  // matrix), then, only for a refused frame, the joint to name.
-  const QuaternionColumns q(local_rotations.data()->coeffs().data(), 4,
-                            input_joints);
-  // The square roots over the whole row at once (the same bits as
-  // colwise().norm(), whose roots are one at a time), and no separate
-  // finiteness pass: a non-finite coefficient makes its norm inf or NaN,
-  // which fails the tolerance.
-  auto norms = Eigen::Map<Eigen::RowVectorXd>(st.in_norms.data(), input_joints);
-  norms = q.colwise().squaredNorm();
-  norms = norms.array().sqrt();
-  if (!((norms.array() - 1.0).abs() < kUnitTolerance).all()) {
-    for (int j = 0; j < input_joints; ++j) {
-      if (!q.col(j).allFinite()) {
-        return absl::InvalidArgumentError(absl::StrFormat(
-            "stream session: input frame %d: joint '%s': quaternion is not "
-            "finite",
-            index, input_skeleton.joint(j).name));
-      }
-      const double norm = q.col(j).norm();
-      if (!(std::abs(norm - 1.0) < kUnitTolerance)) {
-        return absl::InvalidArgumentError(absl::StrFormat(
-            "stream session: input frame %d: joint '%s': quaternion norm %g "
-            "is not a rotation (|norm - 1| must be below %g; smaller drift "
-            "is normalised)",
-            index, input_skeleton.joint(j).name, norm, kUnitTolerance));
-      }
-    }
-  }
-  if (!hips_translation.allFinite()) {
-    return absl::InvalidArgumentError(absl::StrFormat(
-        "stream session: input frame %d: Hips translation is not finite",
-        index));
+  if (absl::Status s =
+          CheckInputFrame(input_skeleton, index, local_rotations,
+                          hips_translation, absl::MakeSpan(st.in_norms));
+      !s.ok()) {
+    return s;
   }
   if (index - st.popped >= st.max_pending) {
     return absl::ResourceExhaustedError(absl::StrFormat(
@@ -931,24 +776,17 @@ absl::Status StreamSession::Push(
         "popped (at most %d); Pop before pushing more",
         index - st.popped, st.max_pending));
   }
-  // q / |q|, as Quaterniond::normalized() computes it, with the norms above.
+  const auto norms = absl::MakeConstSpan(st.in_norms);
+  Quaterniond* model_rotations = st.InRotations(index);
+  Vector3d& model_hips =
+      st.in_hips[static_cast<size_t>(index % st.in_capacity)];
   if (st.rig != nullptr) {
-    RigStage& r = *st.rig;
-    Quaterniond* content = r.Content(index);
-    QuaternionColumnsOut(content->coeffs().data(), 4, input_joints) =
-        q.array().rowwise() / norms.array();
-    r.content_hips[static_cast<size_t>(index % r.capacity)] = hips_translation;
-    r.translations[r.hips] = hips_translation;
-    r.retargeter.ToModel(
-        absl::MakeConstSpan(content, input_joints), r.translations,
-        absl::MakeSpan(st.InRotations(index), static_cast<size_t>(st.joints)),
-        absl::MakeSpan(r.model_translations));
-    st.in_hips[static_cast<size_t>(index % st.in_capacity)] =
-        r.model_translations[r.retargeter.proxy_hips()];
+    model_hips = st.rig->ToModel(
+        index, local_rotations, norms, hips_translation,
+        absl::MakeSpan(model_rotations, static_cast<size_t>(st.joints)));
   } else {
-    QuaternionColumnsOut(st.InRotations(index)->coeffs().data(), 4, st.joints) =
-        q.array().rowwise() / norms.array();
-    st.in_hips[static_cast<size_t>(index % st.in_capacity)] = hips_translation;
+    NormalizeInputFrame(local_rotations, norms, model_rotations);
+    model_hips = hips_translation;
   }
   ++st.in.count;
   st.Run();
@@ -1017,18 +855,7 @@ bool StreamSession::Pop(OutputFrame* frame) {
       absl::MakeConstSpan(st.ReadyRotations(n), static_cast<size_t>(st.joints));
   frame->hips_translation =
       st.ready_hips[static_cast<size_t>(n % st.ready_capacity)];
-  if (st.rig != nullptr) {
-    RigStage& r = *st.rig;
-    r.model_translations[r.retargeter.proxy_hips()] = frame->hips_translation;
-    r.translations[r.hips] =
-        r.content_hips[static_cast<size_t>(n % r.capacity)];
-    r.retargeter.FromModel(frame->rotations, r.model_translations,
-                           absl::MakeConstSpan(r.Content(n), r.joints),
-                           r.translations, absl::MakeSpan(r.out_rotations),
-                           absl::MakeSpan(r.out_translations));
-    frame->rotations = r.out_rotations;
-    frame->hips_translation = r.out_translations[r.out_hips];
-  }
+  if (st.rig != nullptr) st.rig->FromModel(frame);
   ++st.popped;
   return true;
 }
