@@ -406,10 +406,9 @@ std::string PlotSvg(const std::vector<Series>& series, bool rotation,
   return o.str();
 }
 
-}  // namespace
-
-int RunView(int argc, char** argv) {
-  const options::Command usage(
+// The command line `gestyle view` reads.
+options::Command ViewCommand() {
+  return options::Command(
       "gestyle view",
       "gestyle view A.bvh B.bvh [C.bvh ...] -o view.html [--labels a,b,c] "
       "[--plot plot.svg]\n"
@@ -458,73 +457,59 @@ int RunView(int argc, char** argv) {
             .default_value = "this build's, then the installed one"}},
           "the positional motions' (content and results)"),
       "BVH ...");
-  const absl::StatusOr<options::Values> args = usage.ParseArgv(argc, argv);
-  if (std::optional<int> done = usage.ExitEarly(args)) return *done;
-  std::optional<std::string> out = OutputPath(*args);
-  const std::optional<std::string> plot = args->Get("plot");
-  const std::vector<std::string>& positional = args->positional();
-  const std::vector<std::string> style_files = args->GetAll("style");
+}
+
+// The argument counts checked before anything is read: the motions, one
+// result per --style, what fits side by side, and an output.
+absl::Status CheckViewArguments(const options::Values& args) {
+  const std::vector<std::string>& positional = args.positional();
+  const std::vector<std::string> style_files = args.GetAll("style");
   if (positional.empty()) {
-    return UsageError(
-        absl::InvalidArgumentError(
-            style_files.empty()
-                ? "expected BVH files to show"
-                : "expected the content BVH (and its stylized results) "
-                  "before or after --style"),
-        usage);
+    return absl::InvalidArgumentError(
+        style_files.empty() ? "expected BVH files to show"
+                            : "expected the content BVH (and its stylized "
+                              "results) before or after --style");
   }
   const std::size_t results = style_files.empty() ? 0 : positional.size() - 1;
   if (results > 0 && style_files.size() > 1 && results != style_files.size()) {
-    return UsageError(
-        absl::InvalidArgumentError(absl::StrCat(
-            results, " stylized results for ", style_files.size(),
-            " --style clips: give one result per --style, in the same order, "
-            "or a single --style for all of them")),
-        usage);
+    return absl::InvalidArgumentError(absl::StrCat(
+        results, " stylized results for ", style_files.size(),
+        " --style clips: give one result per --style, in the same order, "
+        "or a single --style for all of them"));
   }
   if (static_cast<int>(positional.size() + style_files.size()) > kMaxMotions) {
-    return UsageError(
-        absl::InvalidArgumentError(absl::StrCat(
-            positional.size() + style_files.size(), " motions given; at most ",
-            kMaxMotions, " fit side by side")),
-        usage);
+    return absl::InvalidArgumentError(absl::StrCat(
+        positional.size() + style_files.size(), " motions given; at most ",
+        kMaxMotions, " fit side by side"));
   }
-  if (!out && !plot) {
-    return UsageError(absl::InvalidArgumentError(
-                          "expected -o OUT.html and/or --plot OUT.svg"),
-                      usage);
+  if (!OutputPath(args) && !args.Get("plot")) {
+    return absl::InvalidArgumentError(
+        "expected -o OUT.html and/or --plot OUT.svg");
   }
-  bool rig_usage_error = false;
-  const absl::StatusOr<motion::RigOptions> rig_options =
-      RigOptionsFromArgs(*args, &rig_usage_error);
-  if (!rig_options.ok()) {
-    return rig_usage_error ? UsageError(rig_options.status(), usage)
-                           : Fail(rig_options.status());
-  }
-  const std::string metric = args->GetOr("plot-metric", "position");
-  if (metric != "position" && metric != "rotation") {
-    return UsageError(absl::InvalidArgumentError(
-                          absl::StrCat("option --plot-metric: '", metric,
-                                       "' is neither position nor rotation")),
-                      usage);
-  }
+  return absl::OkStatus();
+}
+
+// The motions to show with their roles and labels, in this order: the
+// positional motions, then the style clips. A usage error when --labels or
+// --style-labels has the wrong count.
+absl::StatusOr<std::vector<Shown>> ShownMotions(const options::Values& args) {
+  const std::vector<std::string>& positional = args.positional();
+  const std::vector<std::string> style_files = args.GetAll("style");
   std::vector<std::string> labels, style_labels;
-  if (std::optional<std::string> l = args->Get("labels")) {
+  if (std::optional<std::string> l = args.Get("labels")) {
     labels = absl::StrSplit(*l, ',');
     if (labels.size() != positional.size()) {
-      return UsageError(absl::InvalidArgumentError(absl::StrCat(
-                            "--labels has ", labels.size(), " labels for ",
-                            positional.size(), " motions")),
-                        usage);
+      return absl::InvalidArgumentError(
+          absl::StrCat("--labels has ", labels.size(), " labels for ",
+                       positional.size(), " motions"));
     }
   }
-  if (std::optional<std::string> l = args->Get("style-labels")) {
+  if (std::optional<std::string> l = args.Get("style-labels")) {
     style_labels = absl::StrSplit(*l, ',');
     if (style_labels.size() != style_files.size()) {
-      return UsageError(absl::InvalidArgumentError(absl::StrCat(
-                            "--style-labels has ", style_labels.size(),
-                            " labels for ", style_files.size(), " --style")),
-                        usage);
+      return absl::InvalidArgumentError(
+          absl::StrCat("--style-labels has ", style_labels.size(),
+                       " labels for ", style_files.size(), " --style"));
     }
   }
   labels.resize(positional.size());
@@ -534,7 +519,6 @@ int RunView(int argc, char** argv) {
       style_labels[i] = DefaultLabel(style_files[i], Role::kStyle);
     }
   }
-  // Shown in this order: the positional motions, then the style clips.
   std::vector<Shown> shown;
   for (std::size_t i = 0; i < positional.size(); ++i) {
     const Role role = style_files.empty() ? Role::kNone
@@ -554,137 +538,200 @@ int RunView(int argc, char** argv) {
   for (std::size_t i = 0; i < style_files.size(); ++i) {
     shown.push_back({style_files[i], Role::kStyle, style_labels[i], ""});
   }
-  std::vector<std::string> files;
-  for (const Shown& s : shown) files.push_back(s.file);
+  return shown;
+}
 
-  // Every motion must be one core reads before anything is written.
-  std::vector<motion::Motion> motions;
-  for (const std::string& file : files) {
+// Every motion shown, read (each one core reads, before anything is
+// written), and in centimetres and Y up as its rig says it is not. A rig
+// asked for must fit; one that is only detected may not (the motion is then
+// shown as it is, and its rig is empty).
+absl::Status ReadShown(const options::Values& args,
+                       const motion::RigOptions& rig_options,
+                       const std::vector<Shown>& shown,
+                       std::vector<motion::Motion>* motions,
+                       std::vector<std::optional<motion::RigInfo>>* rigs) {
+  for (const Shown& s : shown) {
+    const std::string& file = s.file;
     absl::StatusOr<motion::Motion> m = motion::ReadBvhFile(file);
     if (!m.ok()) {
       const std::string msg(m.status().message());
-      return Fail(absl::Status(
+      return absl::Status(
           m.status().code(),
-          absl::StrContains(msg, file) ? msg : absl::StrCat(file, ": ", msg)));
+          absl::StrContains(msg, file) ? msg : absl::StrCat(file, ": ", msg));
     }
-    motions.push_back(*std::move(m));
+    motions->push_back(*std::move(m));
   }
-  // Every motion shown in centimetres and Y up, as its rig says it is not.
-  // A rig asked for must fit; one that is only detected may not (the
-  // motion is then shown as it is).
-  std::vector<std::optional<motion::RigInfo>> rigs(motions.size());
-  for (std::size_t i = 0; i < motions.size(); ++i) {
+  rigs->resize(motions->size());
+  for (std::size_t i = 0; i < motions->size(); ++i) {
     const bool style = shown[i].role == Role::kStyle;
     absl::StatusOr<motion::RigInfo> rig = motion::DescribeRig(
-        motions[i].skeleton, style ? motion::RigOptions() : *rig_options);
+        (*motions)[i].skeleton, style ? motion::RigOptions() : rig_options);
     if (!rig.ok()) {
-      if (!style && HasRigOptions(*args)) {
-        return Fail(
-            absl::Status(rig.status().code(),
-                         absl::StrCat(files[i], ": ", rig.status().message())));
+      if (!style && HasRigOptions(args)) {
+        return absl::Status(
+            rig.status().code(),
+            absl::StrCat(shown[i].file, ": ", rig.status().message()));
       }
       continue;
     }
-    ToViewerWorld(*rig, &motions[i]);
-    rigs[i] = *std::move(rig);
+    ToViewerWorld(*rig, &(*motions)[i]);
+    (*rigs)[i] = *std::move(rig);
   }
+  return absl::OkStatus();
+}
 
+// The viewer page with the motions in it, written to `out`.
+absl::Status WritePage(
+    const options::Values& args, const std::string& out,
+    const std::vector<Shown>& shown, const std::vector<motion::Motion>& motions,
+    const std::vector<std::optional<motion::RigInfo>>& rigs) {
+  fs::path bundle_path;
+  absl::StatusOr<std::string> bundle = LoadBundle(args, &bundle_path);
+  if (!bundle.ok()) return bundle.status();
+  // The page carries the motions as core wrote them back from what it
+  // read: canonical text (upper-case keywords, one frame per line) that
+  // three.js's BVHLoader reads the same way core did.
+  nlohmann::json list = nlohmann::json::array();
+  std::size_t total = bundle->size();
+  for (std::size_t i = 0; i < motions.size(); ++i) {
+    if (absl::Status s = motion::CheckWritable(motions[i]); !s.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(shown[i].file, ": cannot be shown: ", s.message()));
+    }
+    std::string text = motion::WriteBvh(motions[i]);
+    total += text.size();
+    if (total > kMaxPageBytes) {
+      return absl::ResourceExhaustedError(
+          absl::StrCat("the page would exceed ", kMaxPageBytes >> 20,
+                       " MiB of motion text at ", shown[i].file,
+                       "; view fewer or shorter clips"));
+    }
+    nlohmann::json entry = {
+        {"name", shown[i].label},
+        {"file", fs::path(shown[i].file).filename().string()},
+        {"bvh", std::move(text)}};
+    if (shown[i].role != Role::kNone) entry["role"] = RoleName(shown[i].role);
+    if (shown[i].role == Role::kResult) entry["style"] = shown[i].style;
+    if (rigs[i]) {
+      // The file's own rig; the BVH above is in centimetres, Y up.
+      entry["rig"] = {{"profile", rigs[i]->binding.profile},
+                      {"units", std::string(motion::UnitsName(rigs[i]->units))},
+                      {"up", std::string(motion::UpAxisName(rigs[i]->up))}};
+      // The joint playing each model joint, as an index into the BVH's
+      // joints in their order (ROOT and JOINT lines; -1 for an optional
+      // joint the rig lacks): the page finds the hands, arms and hips by
+      // these rather than by their names.
+      nlohmann::json joints = nlohmann::json::object();
+      const std::array<std::string_view, motion::kModelJoints> names =
+          motion::ModelJointNames();
+      for (int k = 0; k < motion::kModelJoints; ++k) {
+        joints[std::string(names[k])] = rigs[i]->binding.joint[k];
+      }
+      entry["joints"] = std::move(joints);
+    }
+    list.push_back(std::move(entry));
+  }
+  const nlohmann::json data = {{"generator", "gestyle view"},
+                               {"motions", std::move(list)}};
+  std::string page = *std::move(bundle);
+  page.replace(page.find(kMarker), std::strlen(kMarker),
+               absl::StrCat("<script type=\"application/json\" "
+                            "id=\"gestyle-motions\">",
+                            JsonForScript(data), "</script>"));
+  if (absl::Status s = WriteTextFile(out, page); !s.ok()) return s;
+  std::printf("wrote %s: %zu motions (%s), %.1f MiB, viewer from %s\n",
+              out.c_str(), motions.size(),
+              absl::StrJoin(shown, ", ",
+                            [](std::string* o, const Shown& s) {
+                              o->append(RoleLabel(s));
+                            })
+                  .c_str(),
+              page.size() / 1048576.0, bundle_path.string().c_str());
+  return absl::OkStatus();
+}
+
+// The SVG plot of each motion's pose distance from its first pose, written
+// to `plot`.
+absl::Status WritePlot(const std::string& plot, bool rotation,
+                       const std::vector<Shown>& shown,
+                       const std::vector<motion::Motion>& motions) {
+  std::vector<Series> series;
+  int jmin = motions[0].num_joints(), jmax = jmin;
+  for (std::size_t i = 0; i < motions.size(); ++i) {
+    absl::StatusOr<std::vector<double>> d = motion::DistanceFromFirstPose(
+        motions[i], rotation ? motion::PoseDistanceKind::kJointRotation
+                             : motion::PoseDistanceKind::kJointPosition);
+    if (!d.ok()) {
+      return absl::Status(
+          d.status().code(),
+          absl::StrCat(shown[i].file, ": ", d.status().message()));
+    }
+    // Degrees for angles; metres for the data's centimetres.
+    const double scale = rotation ? 180.0 / std::numbers::pi : 0.01;
+    for (double& v : *d) v *= scale;
+    series.push_back({RoleLabel(shown[i]), motions[i].fps, *std::move(d)});
+    jmin = std::min(jmin, motions[i].num_joints());
+    jmax = std::max(jmax, motions[i].num_joints());
+  }
+  if (absl::Status s =
+          WriteTextFile(plot, PlotSvg(series, rotation, jmin, jmax));
+      !s.ok()) {
+    return s;
+  }
+  std::printf(
+      "wrote %s: pose distance from the first pose (%s) of %zu "
+      "clips\n",
+      plot.c_str(),
+      rotation ? "mean joint angle" : "mean joint position distance",
+      series.size());
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int RunView(int argc, char** argv) {
+  const options::Command usage = ViewCommand();
+  const absl::StatusOr<options::Values> args = usage.ParseArgv(argc, argv);
+  if (std::optional<int> done = usage.ExitEarly(args)) return *done;
+  if (absl::Status s = CheckViewArguments(*args); !s.ok()) {
+    return UsageError(s, usage);
+  }
+  std::optional<std::string> out = OutputPath(*args);
+  const std::optional<std::string> plot = args->Get("plot");
+  bool rig_usage_error = false;
+  const absl::StatusOr<motion::RigOptions> rig_options =
+      RigOptionsFromArgs(*args, &rig_usage_error);
+  if (!rig_options.ok()) {
+    return rig_usage_error ? UsageError(rig_options.status(), usage)
+                           : Fail(rig_options.status());
+  }
+  const std::string metric = args->GetOr("plot-metric", "position");
+  if (metric != "position" && metric != "rotation") {
+    return UsageError(absl::InvalidArgumentError(
+                          absl::StrCat("option --plot-metric: '", metric,
+                                       "' is neither position nor rotation")),
+                      usage);
+  }
+  absl::StatusOr<std::vector<Shown>> shown = ShownMotions(*args);
+  if (!shown.ok()) return UsageError(shown.status(), usage);
+  std::vector<motion::Motion> motions;
+  std::vector<std::optional<motion::RigInfo>> rigs;
+  if (absl::Status s = ReadShown(*args, *rig_options, *shown, &motions, &rigs);
+      !s.ok()) {
+    return Fail(s);
+  }
   if (out) {
-    fs::path bundle_path;
-    absl::StatusOr<std::string> bundle = LoadBundle(*args, &bundle_path);
-    if (!bundle.ok()) return Fail(bundle.status());
-    // The page carries the motions as core wrote them back from what it
-    // read: canonical text (upper-case keywords, one frame per line) that
-    // three.js's BVHLoader reads the same way core did.
-    nlohmann::json list = nlohmann::json::array();
-    std::size_t total = bundle->size();
-    for (std::size_t i = 0; i < motions.size(); ++i) {
-      if (absl::Status s = motion::CheckWritable(motions[i]); !s.ok()) {
-        return Fail(absl::InvalidArgumentError(
-            absl::StrCat(files[i], ": cannot be shown: ", s.message())));
-      }
-      std::string text = motion::WriteBvh(motions[i]);
-      total += text.size();
-      if (total > kMaxPageBytes) {
-        return Fail(absl::ResourceExhaustedError(
-            absl::StrCat("the page would exceed ", kMaxPageBytes >> 20,
-                         " MiB of motion text at ", files[i],
-                         "; view fewer or shorter clips")));
-      }
-      nlohmann::json entry = {{"name", shown[i].label},
-                              {"file", fs::path(files[i]).filename().string()},
-                              {"bvh", std::move(text)}};
-      if (shown[i].role != Role::kNone) entry["role"] = RoleName(shown[i].role);
-      if (shown[i].role == Role::kResult) entry["style"] = shown[i].style;
-      if (rigs[i]) {
-        // The file's own rig; the BVH above is in centimetres, Y up.
-        entry["rig"] = {
-            {"profile", rigs[i]->binding.profile},
-            {"units", std::string(motion::UnitsName(rigs[i]->units))},
-            {"up", std::string(motion::UpAxisName(rigs[i]->up))}};
-        // The joint playing each model joint, as an index into the BVH's
-        // joints in their order (ROOT and JOINT lines; -1 for an optional
-        // joint the rig lacks): the page finds the hands, arms and hips by
-        // these rather than by their names.
-        nlohmann::json joints = nlohmann::json::object();
-        const std::array<std::string_view, motion::kModelJoints> names =
-            motion::ModelJointNames();
-        for (int k = 0; k < motion::kModelJoints; ++k) {
-          joints[std::string(names[k])] = rigs[i]->binding.joint[k];
-        }
-        entry["joints"] = std::move(joints);
-      }
-      list.push_back(std::move(entry));
-    }
-    const nlohmann::json data = {{"generator", "gestyle view"},
-                                 {"motions", std::move(list)}};
-    std::string page = *std::move(bundle);
-    page.replace(page.find(kMarker), std::strlen(kMarker),
-                 absl::StrCat("<script type=\"application/json\" "
-                              "id=\"gestyle-motions\">",
-                              JsonForScript(data), "</script>"));
-    if (absl::Status s = WriteTextFile(*out, page); !s.ok()) return Fail(s);
-    std::printf("wrote %s: %zu motions (%s), %.1f MiB, viewer from %s\n",
-                out->c_str(), motions.size(),
-                absl::StrJoin(shown, ", ",
-                              [](std::string* o, const Shown& s) {
-                                o->append(RoleLabel(s));
-                              })
-                    .c_str(),
-                page.size() / 1048576.0, bundle_path.string().c_str());
-  }
-
-  if (plot) {
-    const bool rotation = metric == "rotation";
-    std::vector<Series> series;
-    int jmin = motions[0].num_joints(), jmax = jmin;
-    for (std::size_t i = 0; i < motions.size(); ++i) {
-      absl::StatusOr<std::vector<double>> d = motion::DistanceFromFirstPose(
-          motions[i], rotation ? motion::PoseDistanceKind::kJointRotation
-                               : motion::PoseDistanceKind::kJointPosition);
-      if (!d.ok()) {
-        return Fail(
-            absl::Status(d.status().code(),
-                         absl::StrCat(files[i], ": ", d.status().message())));
-      }
-      // Degrees for angles; metres for the data's centimetres.
-      const double scale = rotation ? 180.0 / std::numbers::pi : 0.01;
-      for (double& v : *d) v *= scale;
-      series.push_back({RoleLabel(shown[i]), motions[i].fps, *std::move(d)});
-      jmin = std::min(jmin, motions[i].num_joints());
-      jmax = std::max(jmax, motions[i].num_joints());
-    }
-    if (absl::Status s =
-            WriteTextFile(*plot, PlotSvg(series, rotation, jmin, jmax));
+    if (absl::Status s = WritePage(*args, *out, *shown, motions, rigs);
         !s.ok()) {
       return Fail(s);
     }
-    std::printf(
-        "wrote %s: pose distance from the first pose (%s) of %zu "
-        "clips\n",
-        plot->c_str(),
-        rotation ? "mean joint angle" : "mean joint position distance",
-        series.size());
+  }
+  if (plot) {
+    if (absl::Status s =
+            WritePlot(*plot, metric == "rotation", *shown, motions);
+        !s.ok()) {
+      return Fail(s);
+    }
   }
   return 0;
 }
