@@ -227,22 +227,14 @@ absl::StatusOr<RigInfo> DescribeRig(const Skeleton& skeleton,
   return info;
 }
 
-absl::StatusOr<Retargeter> Retargeter::Create(const Skeleton& rig,
-                                              const RigInfo& info,
-                                              const Skeleton& model_skeleton,
-                                              const ReferencePose& reference,
-                                              bool add_missing_legs) {
-  const RigBinding& binding = info.binding;
-  if (static_cast<int>(binding.model_joint_of.size()) != rig.num_joints()) {
-    return absl::InvalidArgumentError(
-        "Retargeter: the rig binding was made for another skeleton");
-  }
-  Retargeter r;
-  r.rig_ = rig;
-  r.info_ = info;
-  r.world_ = WorldRotation(info.up);
-  r.scale_ = UnitScale(info.units);
+namespace {
+
+// The index in the model skeleton of each model joint, each checked to lie
+// under its model parent's.
+absl::StatusOr<std::array<int, kModelJoints>> FindModelJoints(
+    const Skeleton& model_skeleton) {
   const std::array<std::string_view, kModelJoints> names = ModelJointNames();
+  std::array<int, kModelJoints> proxy_joint{};
   for (int k = 0; k < kModelJoints; ++k) {
     std::optional<int> j = model_skeleton.Find(names[k]);
     if (!j.has_value()) {
@@ -250,131 +242,203 @@ absl::StatusOr<Retargeter> Retargeter::Create(const Skeleton& rig,
           absl::StrCat("Retargeter: the model skeleton lacks joint ",
                        std::string(names[k])));
     }
-    r.proxy_joint_[k] = *j;
+    proxy_joint[k] = *j;
   }
-  r.proxy_hips_ = r.proxy_joint_[kHips];
   for (int k = 1; k < kModelJoints; ++k) {
-    if (model_skeleton.parent(r.proxy_joint_[k]) !=
-        r.proxy_joint_[ModelJointParent(k)]) {
+    if (model_skeleton.parent(proxy_joint[k]) !=
+        proxy_joint[ModelJointParent(k)]) {
       return absl::InvalidArgumentError(absl::StrCat(
           "Retargeter: in the model skeleton ", std::string(names[k]),
           " is not a child of ", std::string(names[ModelJointParent(k)])));
     }
   }
+  return proxy_joint;
+}
+
+// The model's reference pose, Hips at the identity: each model joint's
+// position.
+std::array<Vec3, kModelJoints> ReferencePositions(
+    const Skeleton& model_skeleton, const ReferencePose& reference,
+    const std::array<int, kModelJoints>& proxy_joint) {
+  std::array<Vec3, kModelJoints> position;
+  std::array<Quat, kModelJoints> global;
+  for (int k = 0; k < kModelJoints; ++k) {
+    const int parent = ModelJointParent(k);
+    if (parent < 0) {
+      global[k] = Quat::Identity();
+      position[k] = Vec3::Zero();
+      continue;
+    }
+    global[k] = global[parent] * ReferenceOf(reference, k);
+    position[k] = position[parent] +
+                  global[parent] * model_skeleton.joint(proxy_joint[k]).offset;
+  }
+  return position;
+}
+
+// What fitting the model skeleton to the rig's rest pose reads.
+struct RestFit {
+  const Skeleton& rig;
+  const RigBinding& binding;
+  const Skeleton& model;  // the model skeleton
+  const ReferencePose& reference;
+  std::array<int, kModelJoints> proxy_joint;  // as Retargeter's
+  Quat world;                                 // W's rotation
+  double scale;                               // W's scale: rig units to cm
+  std::vector<Vec3> rig_rest;                 // the rig's rest positions
+  // Where a legless rig's hips take their turn about the spine from
+  // (BonesOf): ReferencePositions.
+  std::array<Vec3, kModelJoints> reference_position;
 
   // The rig's rest pose in the model's world (cm, Y up).
-  const std::vector<Vec3> rig_rest = RestPositions(rig);
-  auto model_world = [&](int rig_joint) -> Vec3 {
-    return r.scale_ * (r.world_ * rig_rest[rig_joint]);
-  };
+  Vec3 ModelWorld(int rig_joint) const {
+    return scale * (world * rig_rest[rig_joint]);
+  }
+  // Model joint k's offset in the model skeleton.
+  Vec3 ModelOffset(int k) const { return model.joint(proxy_joint[k]).offset; }
+};
 
-  // Pose the model skeleton in the rig's rest pose, parents first. A joint
-  // with two or more child bones (the Hips, the Chest) is fixed by them.
-  // A joint with one bone (to its child, or a leaf's to its End Site)
-  // starts from its reference rotation under its posed parent and turns
-  // the bone onto the rig's; its twist about the bone is then the one that
-  // best lines up the next bones (the bend at the elbow, knee, wrist or
-  // ankle... see IsAboveHinge), unless both chains are too nearly straight
-  // to tell, when the reference's twist stays.
-  auto rig_leaf = [&](int model_joint) -> std::optional<Vec3> {
-    std::optional<Vec3> d =
-        LeafDirection(rig, binding.joint[model_joint], rig_rest);
-    if (!d.has_value()) return std::nullopt;
-    return Vec3(r.world_ * *d);
-  };
-  // Where the model's bone out of a leaf of the rig points: its End Site,
-  // or the child the rig lacks (a Poser foot has no toes).
-  auto model_leaf = [&](int model_joint) -> std::optional<Vec3> {
-    for (int c = model_joint + 1; c < kModelJoints; ++c) {
-      if (ModelJointParent(c) == model_joint && binding.joint[c] < 0) {
-        return model_skeleton.joint(r.proxy_joint_[c]).offset;
-      }
-    }
-    const auto& end =
-        model_skeleton.joint(r.proxy_joint_[model_joint]).end_site;
-    if (!end.has_value() || end->norm() < 1e-9) return std::nullopt;
-    return *end;
-  };
-  // The bones out of model joint k: its direction in k's frame and the
-  // rig's in the model's world.
-  struct Bone {
-    Vec3 local;
-    Vec3 target;
-  };
-  // The model's reference pose, Hips at the identity: where a legless rig's
-  // hips take their turn about the spine from (below).
-  std::array<Vec3, kModelJoints> reference_position;
-  {
-    std::array<Quat, kModelJoints> global;
-    for (int k = 0; k < kModelJoints; ++k) {
-      const int parent = ModelJointParent(k);
-      if (parent < 0) {
-        global[k] = Quat::Identity();
-        reference_position[k] = Vec3::Zero();
-        continue;
-      }
-      global[k] = global[parent] * ReferenceOf(reference, k);
-      reference_position[k] =
-          reference_position[parent] +
-          global[parent] * model_skeleton.joint(r.proxy_joint_[k]).offset;
+// A bone out of a model joint: its direction in the joint's frame and the
+// rig's in the model's world.
+struct Bone {
+  Vec3 local;
+  Vec3 target;
+};
+using Bones = absl::InlinedVector<Bone, 3>;
+
+// Where the rig's bone out of the leaf playing `model_joint` points, in the
+// model's world (LeafDirection).
+std::optional<Vec3> RigLeaf(const RestFit& fit, int model_joint) {
+  std::optional<Vec3> d =
+      LeafDirection(fit.rig, fit.binding.joint[model_joint], fit.rig_rest);
+  if (!d.has_value()) return std::nullopt;
+  return Vec3(fit.world * *d);
+}
+
+// Where the model's bone out of a leaf of the rig points: its End Site,
+// or the child the rig lacks (a Poser foot has no toes).
+std::optional<Vec3> ModelLeaf(const RestFit& fit, int model_joint) {
+  for (int c = model_joint + 1; c < kModelJoints; ++c) {
+    if (ModelJointParent(c) == model_joint && fit.binding.joint[c] < 0) {
+      return fit.ModelOffset(c);
     }
   }
-  auto bones_of = [&](int k) {
-    absl::InlinedVector<Bone, 3> bones;
-    if (k == kHips && binding.legless()) {
-      // No legs to fix the hips' turn about the spine: the line across the
-      // shoulders (upper arm to upper arm) does, as it lies in the
-      // reference pose.
-      const Vec3 u = model_skeleton.joint(r.proxy_joint_[kSpine]).offset;
-      const Vec3 d = model_world(binding.joint[kSpine]) -
-                     model_world(binding.joint[kHips]);
-      const Vec3 across =
-          reference_position[kUpperArmR] - reference_position[kUpperArmL];
-      const Vec3 rig_across = model_world(binding.joint[kUpperArmR]) -
-                              model_world(binding.joint[kUpperArmL]);
-      if (u.norm() > 1e-9 && d.norm() > 1e-9) {
-        bones.push_back({u.normalized(), d.normalized()});
-      }
-      if (across.norm() > 1e-9 && rig_across.norm() > 1e-9) {
-        bones.push_back({across.normalized(), rig_across.normalized()});
-      }
-      return bones;
-    }
-    bool has_child = false;
-    for (int c = k + 1; c < kModelJoints; ++c) {
-      if (ModelJointParent(c) != k || binding.joint[c] < 0) continue;
-      has_child = true;
-      const Vec3 u = model_skeleton.joint(r.proxy_joint_[c]).offset;
-      const Vec3 d =
-          model_world(binding.joint[c]) - model_world(binding.joint[k]);
-      if (u.norm() < 1e-9 || d.norm() < 1e-9) continue;
+  const auto& end = fit.model.joint(fit.proxy_joint[model_joint]).end_site;
+  if (!end.has_value() || end->norm() < 1e-9) return std::nullopt;
+  return *end;
+}
+
+// The bones out of model joint k.
+Bones BonesOf(const RestFit& fit, int k) {
+  const RigBinding& binding = fit.binding;
+  Bones bones;
+  if (k == kHips && binding.legless()) {
+    // No legs to fix the hips' turn about the spine: the line across the
+    // shoulders (upper arm to upper arm) does, as it lies in the
+    // reference pose.
+    const Vec3 u = fit.ModelOffset(kSpine);
+    const Vec3 d = fit.ModelWorld(binding.joint[kSpine]) -
+                   fit.ModelWorld(binding.joint[kHips]);
+    const Vec3 across =
+        fit.reference_position[kUpperArmR] - fit.reference_position[kUpperArmL];
+    const Vec3 rig_across = fit.ModelWorld(binding.joint[kUpperArmR]) -
+                            fit.ModelWorld(binding.joint[kUpperArmL]);
+    if (u.norm() > 1e-9 && d.norm() > 1e-9) {
       bones.push_back({u.normalized(), d.normalized()});
     }
-    if (!has_child) {
-      const std::optional<Vec3> u = model_leaf(k);
-      const std::optional<Vec3> d = rig_leaf(k);
-      if (u.has_value() && d.has_value() && d->norm() > 1e-9) {
-        bones.push_back({u->normalized(), d->normalized()});
-      }
+    if (across.norm() > 1e-9 && rig_across.norm() > 1e-9) {
+      bones.push_back({across.normalized(), rig_across.normalized()});
     }
     return bones;
-  };
+  }
+  bool has_child = false;
+  for (int c = k + 1; c < kModelJoints; ++c) {
+    if (ModelJointParent(c) != k || binding.joint[c] < 0) continue;
+    has_child = true;
+    const Vec3 u = fit.ModelOffset(c);
+    const Vec3 d =
+        fit.ModelWorld(binding.joint[c]) - fit.ModelWorld(binding.joint[k]);
+    if (u.norm() < 1e-9 || d.norm() < 1e-9) continue;
+    bones.push_back({u.normalized(), d.normalized()});
+  }
+  if (!has_child) {
+    const std::optional<Vec3> u = ModelLeaf(fit, k);
+    const std::optional<Vec3> d = RigLeaf(fit, k);
+    if (u.has_value() && d.has_value() && d->norm() > 1e-9) {
+      bones.push_back({u->normalized(), d->normalized()});
+    }
+  }
+  return bones;
+}
+
+// Model joint k with one bone: from `start` (its reference rotation under
+// its posed parent) turned to lay the bone onto the rig's, then twisted
+// about it to line up the next bones.
+Quat TurnOntoBone(const RestFit& fit, int k, const Quat& start,
+                  const Bones& bones) {
+  const Vec3 axis = bones[0].target;
+  Quat turned = Quat::FromTwoVectors(start * bones[0].local, axis) * start;
+  // The next bones: from the one child (at its reference rotation, in
+  // k's frame) to its children or its End Site.
+  Bones next;
+  int child = -1;
+  for (int c = k + 1; c < kModelJoints; ++c) {
+    if (ModelJointParent(c) == k && fit.binding.joint[c] >= 0) child = c;
+  }
+  // Only where the next joint is a hinge (the elbow, the knee) does its
+  // bend tell the twist: at a ball joint (shoulder, hip, wrist, ankle)
+  // the next bone may point anywhere.
+  if (child >= 0 && IsAboveHinge(k)) {
+    const Quat& q_child = ReferenceOf(fit.reference, child);
+    for (const Bone& b : BonesOf(fit, child)) {
+      // BonesOf(child) holds the child's bones in its own frame.
+      next.push_back({q_child * b.local, b.target});
+    }
+  }
+  double sin_sum = 0;
+  double cos_sum = 0;
+  for (const Bone& b : next) {
+    Vec3 m = turned * b.local;
+    Vec3 t = b.target;
+    m -= m.dot(axis) * axis;
+    t -= t.dot(axis) * axis;
+    sin_sum += axis.dot(m.cross(t));
+    cos_sum += m.dot(t);
+  }
+  // For unit bones the sum's length is the product of the two bends'
+  // sines: below 0.05 (bends of about 13 degrees) the twist is noise.
+  if (std::hypot(sin_sum, cos_sum) > 0.01) {
+    turned =
+        Quat(Eigen::AngleAxisd(std::atan2(sin_sum, cos_sum), axis)) * turned;
+  }
+  return turned.normalized();
+}
+
+// The model skeleton posed in the rig's rest pose (global rotations),
+// parents first. A joint with two or more child bones (the Hips, the Chest)
+// is fixed by them. A joint with one bone (to its child, or a leaf's to its
+// End Site) starts from its reference rotation under its posed parent and
+// turns the bone onto the rig's; its twist about the bone is then the one
+// that best lines up the next bones (the bend at the elbow, knee, wrist or
+// ankle... see IsAboveHinge), unless both chains are too nearly straight
+// to tell, when the reference's twist stays.
+std::array<Quat, kModelJoints> PoseAtRest(const RestFit& fit,
+                                          bool model_rest_pose) {
   std::array<Quat, kModelJoints> posed;
   for (int k = 0; k < kModelJoints; ++k) {
     const int parent = ModelJointParent(k);
     const Quat start = (parent < 0 ? Quat::Identity() : posed[parent]) *
-                       ReferenceOf(reference, k);
+                       ReferenceOf(fit.reference, k);
     posed[k] = start;
-    r.absent_rotation_[k] = ReferenceOf(reference, k);
-    if (binding.joint[k] < 0) continue;
-    const absl::InlinedVector<Bone, 3> bones = bones_of(k);
-    if (info.model_rest_pose) {
+    if (fit.binding.joint[k] < 0) continue;
+    if (model_rest_pose) {
       // The rig's rest pose is the model's zero pose (turned into the rig's
       // world): every joint's global rotation in it is the identity, and
       // A = W^-1 takes the rig's joint frames to the model's.
       posed[k] = Quat::Identity();
       continue;
     }
+    const Bones bones = BonesOf(fit, k);
     if (bones.size() >= 2) {
       absl::InlinedVector<Vec3, 3> from;
       absl::InlinedVector<Vec3, 3> to;
@@ -388,183 +452,249 @@ absl::StatusOr<Retargeter> Retargeter::Create(const Skeleton& rig,
       }
     }
     if (bones.empty()) continue;
-    const Vec3 axis = bones[0].target;
-    Quat turned = Quat::FromTwoVectors(start * bones[0].local, axis) * start;
-    // The next bones: from the one child (at its reference rotation, in
-    // k's frame) to its children or its End Site.
-    absl::InlinedVector<Bone, 3> next;
-    int child = -1;
-    for (int c = k + 1; c < kModelJoints; ++c) {
-      if (ModelJointParent(c) == k && binding.joint[c] >= 0) child = c;
-    }
-    // Only where the next joint is a hinge (the elbow, the knee) does its
-    // bend tell the twist: at a ball joint (shoulder, hip, wrist, ankle)
-    // the next bone may point anywhere.
-    if (child >= 0 && IsAboveHinge(k)) {
-      const Quat& q_child = ReferenceOf(reference, child);
-      for (const Bone& b : bones_of(child)) {
-        // bones_of(child) holds the child's bones in its own frame.
-        next.push_back({q_child * b.local, b.target});
-      }
-    }
-    double sin_sum = 0;
-    double cos_sum = 0;
-    for (const Bone& b : next) {
-      Vec3 m = turned * b.local;
-      Vec3 t = b.target;
-      m -= m.dot(axis) * axis;
-      t -= t.dot(axis) * axis;
-      sin_sum += axis.dot(m.cross(t));
-      cos_sum += m.dot(t);
-    }
-    // For unit bones the sum's length is the product of the two bends'
-    // sines: below 0.05 (bends of about 13 degrees) the twist is noise.
-    if (std::hypot(sin_sum, cos_sum) > 0.01) {
-      turned =
-          Quat(Eigen::AngleAxisd(std::atan2(sin_sum, cos_sum), axis)) * turned;
-    }
-    posed[k] = turned.normalized();
+    posed[k] = TurnOntoBone(fit, k, start, bones);
   }
+  return posed;
+}
+
+// The rig's size against the model's: by the shin, or for a legless rig
+// by the body from the hips up to the head.
+double SizeRatio(const RestFit& fit) {
+  const RigBinding& binding = fit.binding;
+  double model_size = 0;
+  double rig_size = 0;
+  if (!binding.legless()) {
+    model_size = fit.ModelOffset(kFootL).norm();
+    rig_size = (fit.ModelWorld(binding.joint[kFootL]) -
+                fit.ModelWorld(binding.joint[kLowerLegL]))
+                   .norm();
+  } else {
+    for (int k : {kSpine, kChest, kNeck, kHead}) {
+      model_size += fit.ModelOffset(k).norm();
+      rig_size += (fit.ModelWorld(binding.joint[k]) -
+                   fit.ModelWorld(binding.joint[ModelJointParent(k)]))
+                      .norm();
+    }
+  }
+  return model_size > 0 ? rig_size / model_size : 1.0;
+}
+
+// The proxy's joints: the model skeleton with the rig's bones, each
+// expressed in its posed parent's frame, so that the rest pose (and any
+// pose without folded joints) puts the mapped joints where the rig has
+// them.
+std::vector<Joint> ProxyJoints(const RestFit& fit,
+                               const std::array<Quat, kModelJoints>& posed,
+                               int proxy_hips) {
+  const RigBinding& binding = fit.binding;
+  std::vector<Joint> joints = fit.model.joints();
+  const double size_ratio = SizeRatio(fit);
+  for (Joint& j : joints) {
+    if (j.end_site.has_value()) *j.end_site *= size_ratio;
+  }
+  for (int k = 0; k < kModelJoints; ++k) {
+    Joint& joint = joints[fit.proxy_joint[k]];
+    if (binding.joint[k] < 0) {
+      joint.offset *= size_ratio;
+    } else if (k == kHips) {
+      joint.offset = fit.ModelWorld(binding.joint[kHips]);
+    } else {
+      const int parent = ModelJointParent(k);
+      joint.offset =
+          posed[parent].conjugate() * (fit.ModelWorld(binding.joint[k]) -
+                                       fit.ModelWorld(binding.joint[parent]));
+    }
+  }
+  // Joints above the Hips (the dataset's floor root) stay at the origin.
+  for (int j = 0; j < static_cast<int>(joints.size()); ++j) {
+    if (j == proxy_hips) break;
+    joints[j].offset.setZero();
+  }
+  return joints;
+}
+
+// The output rig and its index maps (Retargeter's members of those names).
+struct OutputRig {
+  std::vector<Joint> joints;
+  std::vector<int> output_joint_of_rig;
+  std::vector<int> rig_joint_of_output;
+  std::vector<int> model_joint_of_output;
+  std::vector<int> added_joints;
+};
+
+// The output rig as the rig itself.
+OutputRig OutputAsRig(const Skeleton& rig) {
+  const int n = rig.num_joints();
+  OutputRig out;
+  out.joints = rig.joints();
+  out.output_joint_of_rig.resize(n);
+  for (int j = 0; j < n; ++j) out.output_joint_of_rig[j] = j;
+  out.rig_joint_of_output = out.output_joint_of_rig;
+  out.model_joint_of_output.assign(n, -1);
+  return out;
+}
+
+// The model joints added to a legless rig's output, in output order.
+std::vector<int> LegsToAdd(const RigBinding& binding) {
+  std::vector<int> added;
+  for (int k = kUpperLegL; k < kModelJoints; ++k) {
+    // Toes the profile names none for (a Poser rig's) are left out.
+    if ((k == kToesL || k == kToesR) && !binding.absent_names[k - 1].empty() &&
+        binding.absent_names[k].empty()) {
+      continue;
+    }
+    added.push_back(k);
+  }
+  return added;
+}
+
+// The joints of the legs `added` (model joints) under rig joint `under`,
+// output joint `under_output`, to follow output joint `last`.
+std::vector<Joint> AddedLegs(const RestFit& fit,
+                             const std::array<Quat, kModelJoints>& align,
+                             const Skeleton& proxy, int under, int under_output,
+                             int last, const std::vector<int>& added) {
+  const RigBinding& binding = fit.binding;
+  const std::array<std::string_view, kModelJoints> names = ModelJointNames();
+  const int count = static_cast<int>(added.size());
+  // In the rig's rest pose every global rotation is the identity, so an
+  // added joint's offset is its model bone turned by its posed parent's
+  // alignment, in rig units: A_parent u / scale.
+  std::array<int, kModelJoints> out_index;
+  out_index.fill(-1);
+  for (int i = 0; i < count; ++i) out_index[added[i]] = last + 1 + i;
+  JointChannels channels;
+  channels.rotation_order =
+      fit.rig.joint(binding.joint[kHips]).channels.rotation_order;
+  const Vec3 under_offset =
+      fit.world.conjugate() *
+      (fit.ModelWorld(binding.joint[kHips]) - fit.ModelWorld(under)) /
+      fit.scale;
+  std::vector<Joint> legs;
+  for (int i = 0; i < count; ++i) {
+    const int k = added[i];
+    const int parent = ModelJointParent(k);
+    Joint j;
+    j.name = binding.absent_names[k].empty() ? std::string(names[k])
+                                             : binding.absent_names[k];
+    while (fit.rig.Find(j.name).has_value()) j.name += "_added";
+    j.parent = parent == kHips ? under_output : out_index[parent];
+    j.offset =
+        align[parent] * proxy.joint(fit.proxy_joint[k]).offset / fit.scale;
+    if (parent == kHips) j.offset += under_offset;
+    j.channels = channels;
+    const bool leaf = i + 1 == count || ModelJointParent(added[i + 1]) != k;
+    if (leaf) {
+      const Joint& model_joint = proxy.joint(fit.proxy_joint[k]);
+      Vec3 end = model_joint.end_site.value_or(Vec3::Zero());
+      // A foot without toes points at where the model's toes are.
+      if (k == kFootL || k == kFootR) {
+        end = proxy.joint(fit.proxy_joint[k + 1]).offset;
+      }
+      j.end_site = Vec3(align[k] * end / fit.scale);
+    }
+    legs.push_back(std::move(j));
+  }
+  return legs;
+}
+
+// The output rig of a legless rig: the rig with the model's legs added
+// under the joint whose global rotation the Hips' target is.
+OutputRig OutputWithLegs(const RestFit& fit,
+                         const std::array<Quat, kModelJoints>& align,
+                         const Skeleton& proxy) {
+  const Skeleton& rig = fit.rig;
+  const int n = rig.num_joints();
+  const int under = fit.binding.chain_end[kHips];
+  // The last joint of its subtree: depth-first, the subtree is the run
+  // of joints after it whose parents lie in it.
+  int last = under;
+  while (last + 1 < n && rig.parent(last + 1) >= under) ++last;
+  const std::vector<int> added = LegsToAdd(fit.binding);
+  const int count = static_cast<int>(added.size());
+  OutputRig out;
+  out.output_joint_of_rig.resize(n);
+  for (int j = 0; j < n; ++j) {
+    out.output_joint_of_rig[j] = j <= last ? j : j + count;
+  }
+  std::vector<Joint> legs = AddedLegs(
+      fit, align, proxy, under, out.output_joint_of_rig[under], last, added);
+  for (int j = 0; j < n; ++j) {
+    Joint joint = rig.joint(j);
+    if (joint.parent >= 0) joint.parent = out.output_joint_of_rig[joint.parent];
+    out.joints.push_back(std::move(joint));
+    if (j == last) {
+      for (Joint& leg : legs) out.joints.push_back(leg);
+    }
+  }
+  out.rig_joint_of_output.assign(out.joints.size(), -1);
+  out.model_joint_of_output.assign(out.joints.size(), -1);
+  for (int j = 0; j < n; ++j) {
+    out.rig_joint_of_output[out.output_joint_of_rig[j]] = j;
+  }
+  for (int i = 0; i < count; ++i) {
+    out.added_joints.push_back(last + 1 + i);
+    out.model_joint_of_output[last + 1 + i] = added[i];
+  }
+  return out;
+}
+
+}  // namespace
+
+absl::StatusOr<Retargeter> Retargeter::Create(const Skeleton& rig,
+                                              const RigInfo& info,
+                                              const Skeleton& model_skeleton,
+                                              const ReferencePose& reference,
+                                              bool add_missing_legs) {
+  const RigBinding& binding = info.binding;
+  if (static_cast<int>(binding.model_joint_of.size()) != rig.num_joints()) {
+    return absl::InvalidArgumentError(
+        "Retargeter: the rig binding was made for another skeleton");
+  }
+  absl::StatusOr<std::array<int, kModelJoints>> proxy_joint =
+      FindModelJoints(model_skeleton);
+  if (!proxy_joint.ok()) return proxy_joint.status();
+  Retargeter r;
+  r.rig_ = rig;
+  r.info_ = info;
+  r.world_ = WorldRotation(info.up);
+  r.scale_ = UnitScale(info.units);
+  r.proxy_joint_ = *proxy_joint;
+  r.proxy_hips_ = r.proxy_joint_[kHips];
+  for (int k = 0; k < kModelJoints; ++k) {
+    r.absent_rotation_[k] = ReferenceOf(reference, k);
+  }
+
+  const RestFit fit{
+      .rig = rig,
+      .binding = binding,
+      .model = model_skeleton,
+      .reference = reference,
+      .proxy_joint = r.proxy_joint_,
+      .world = r.world_,
+      .scale = r.scale_,
+      .rig_rest = RestPositions(rig),
+      .reference_position =
+          ReferencePositions(model_skeleton, reference, r.proxy_joint_),
+  };
+  const std::array<Quat, kModelJoints> posed =
+      PoseAtRest(fit, info.model_rest_pose);
   for (int k = 0; k < kModelJoints; ++k) {
     // At rest every rig global rotation is the identity, so
     // posed = W * I * A.
     r.align_[k] = (r.world_.conjugate() * posed[k]).normalized();
     r.align_inverse_[k] = r.align_[k].conjugate();
   }
+  r.proxy_ = Skeleton(ProxyJoints(fit, posed, r.proxy_hips_));
 
-  // The proxy: the model skeleton with the rig's bones, each expressed in
-  // its posed parent's frame, so that the rest pose (and any pose without
-  // folded joints) puts the mapped joints where the rig has them.
-  std::vector<Joint> joints = model_skeleton.joints();
-  // The rig's size against the model's: by the shin, or for a legless rig
-  // by the body from the hips up to the head.
-  double model_size = 0;
-  double rig_size = 0;
-  if (!binding.legless()) {
-    model_size = model_skeleton.joint(r.proxy_joint_[kFootL]).offset.norm();
-    rig_size = (model_world(binding.joint[kFootL]) -
-                model_world(binding.joint[kLowerLegL]))
-                   .norm();
-  } else {
-    for (int k : {kSpine, kChest, kNeck, kHead}) {
-      model_size += model_skeleton.joint(r.proxy_joint_[k]).offset.norm();
-      rig_size += (model_world(binding.joint[k]) -
-                   model_world(binding.joint[ModelJointParent(k)]))
-                      .norm();
-    }
-  }
-  const double size_ratio = model_size > 0 ? rig_size / model_size : 1.0;
-  for (Joint& j : joints) {
-    if (j.end_site.has_value()) *j.end_site *= size_ratio;
-  }
-  for (int k = 0; k < kModelJoints; ++k) {
-    Joint& joint = joints[r.proxy_joint_[k]];
-    if (binding.joint[k] < 0) {
-      joint.offset *= size_ratio;
-    } else if (k == kHips) {
-      joint.offset = model_world(binding.joint[kHips]);
-    } else {
-      const int parent = ModelJointParent(k);
-      joint.offset =
-          posed[parent].conjugate() *
-          (model_world(binding.joint[k]) - model_world(binding.joint[parent]));
-    }
-  }
-  // Joints above the Hips (the dataset's floor root) stay at the origin.
-  for (int j = 0; j < static_cast<int>(joints.size()); ++j) {
-    if (j == r.proxy_hips_) break;
-    joints[j].offset.setZero();
-  }
-  r.proxy_ = Skeleton(std::move(joints));
-
-  // The output rig: the rig, and for a legless one the model's legs added
-  // under the joint whose global rotation the Hips' target is.
-  const int n = rig.num_joints();
-  std::vector<Joint> out_joints;
-  r.output_joint_of_rig_.resize(n);
-  if (add_missing_legs && binding.legless()) {
-    const int under = binding.chain_end[kHips];
-    // The last joint of its subtree: depth-first, the subtree is the run
-    // of joints after it whose parents lie in it.
-    int last = under;
-    while (last + 1 < n && rig.parent(last + 1) >= under) ++last;
-    std::vector<int> added;  // model joints, in output order
-    for (int k = kUpperLegL; k < kModelJoints; ++k) {
-      // Toes the profile names none for (a Poser rig's) are left out.
-      if ((k == kToesL || k == kToesR) &&
-          !binding.absent_names[k - 1].empty() &&
-          binding.absent_names[k].empty()) {
-        continue;
-      }
-      added.push_back(k);
-    }
-    const int count = static_cast<int>(added.size());
-    for (int j = 0; j < n; ++j) {
-      r.output_joint_of_rig_[j] = j <= last ? j : j + count;
-    }
-    // In the rig's rest pose every global rotation is the identity, so an
-    // added joint's offset is its model bone turned by its posed parent's
-    // alignment, in rig units: A_parent u / scale.
-    std::array<int, kModelJoints> out_index;
-    out_index.fill(-1);
-    for (int i = 0; i < count; ++i) out_index[added[i]] = last + 1 + i;
-    JointChannels channels;
-    channels.rotation_order =
-        rig.joint(binding.joint[kHips]).channels.rotation_order;
-    const Vec3 under_offset =
-        r.world_.conjugate() *
-        (model_world(binding.joint[kHips]) - model_world(under)) / r.scale_;
-    std::vector<Joint> legs;
-    for (int i = 0; i < count; ++i) {
-      const int k = added[i];
-      const int parent = ModelJointParent(k);
-      Joint j;
-      j.name = binding.absent_names[k].empty() ? std::string(names[k])
-                                               : binding.absent_names[k];
-      while (rig.Find(j.name).has_value()) j.name += "_added";
-      j.parent =
-          parent == kHips ? r.output_joint_of_rig_[under] : out_index[parent];
-      j.offset = r.align_[parent] * r.proxy_.joint(r.proxy_joint_[k]).offset /
-                 r.scale_;
-      if (parent == kHips) j.offset += under_offset;
-      j.channels = channels;
-      const bool leaf = i + 1 == count || ModelJointParent(added[i + 1]) != k;
-      if (leaf) {
-        const Joint& model_joint = r.proxy_.joint(r.proxy_joint_[k]);
-        Vec3 end = model_joint.end_site.value_or(Vec3::Zero());
-        // A foot without toes points at where the model's toes are.
-        if (k == kFootL || k == kFootR) {
-          end = r.proxy_.joint(r.proxy_joint_[k + 1]).offset;
-        }
-        j.end_site = Vec3(r.align_[k] * end / r.scale_);
-      }
-      legs.push_back(std::move(j));
-    }
-    for (int j = 0; j < n; ++j) {
-      Joint joint = rig.joint(j);
-      if (joint.parent >= 0)
-        joint.parent = r.output_joint_of_rig_[joint.parent];
-      out_joints.push_back(std::move(joint));
-      if (j == last) {
-        for (Joint& leg : legs) out_joints.push_back(leg);
-      }
-    }
-    r.rig_joint_of_output_.assign(out_joints.size(), -1);
-    r.model_joint_of_output_.assign(out_joints.size(), -1);
-    for (int j = 0; j < n; ++j) {
-      r.rig_joint_of_output_[r.output_joint_of_rig_[j]] = j;
-    }
-    for (int i = 0; i < count; ++i) {
-      r.added_joints_.push_back(last + 1 + i);
-      r.model_joint_of_output_[last + 1 + i] = added[i];
-    }
-  } else {
-    out_joints = rig.joints();
-    for (int j = 0; j < n; ++j) r.output_joint_of_rig_[j] = j;
-    r.rig_joint_of_output_ = r.output_joint_of_rig_;
-    r.model_joint_of_output_.assign(n, -1);
-  }
-  r.output_rig_ = Skeleton(std::move(out_joints));
+  OutputRig out = add_missing_legs && binding.legless()
+                      ? OutputWithLegs(fit, r.align_, r.proxy_)
+                      : OutputAsRig(rig);
+  r.output_rig_ = Skeleton(std::move(out.joints));
+  r.output_joint_of_rig_ = std::move(out.output_joint_of_rig);
+  r.rig_joint_of_output_ = std::move(out.rig_joint_of_output);
+  r.model_joint_of_output_ = std::move(out.model_joint_of_output);
+  r.added_joints_ = std::move(out.added_joints);
   return r;
 }
 
