@@ -255,10 +255,9 @@ int RunBatch(const options::Values& args, const options::Command& usage,
   return 0;
 }
 
-}  // namespace
-
-int RunStylize(int argc, char** argv) {
-  const options::Command usage(
+// The command line `gestyle stylize` reads.
+options::Command StylizeCommand() {
+  return options::Command(
       "gestyle stylize",
       "gestyle stylize [--model M | --random-init SEED] (--content C.bvh "
       "-o OUT.bvh | --content-dir IN --out-dir OUT) "
@@ -329,33 +328,128 @@ int RunStylize(int argc, char** argv) {
               "; the result is written on it. Style clips may be on any "
               "rig: theirs is always detected"),
           "no progress bar in batch mode"));
+}
+
+// The usage errors of the mode: one clip (--content and -o) or a batch
+// (--content-dir and --out-dir), and the style clips.
+absl::Status CheckStylizeMode(const options::Values& args) {
+  const bool batch = args.Has("content-dir") || args.Has("out-dir");
+  const bool out = OutputPath(args).has_value();
+  if (batch && (args.Has("content") || out)) {
+    return absl::InvalidArgumentError(
+        "give --content and -o for one clip, or --content-dir and --out-dir "
+        "for a batch, not both");
+  }
+  if (batch && !(args.Has("content-dir") && args.Has("out-dir"))) {
+    return absl::InvalidArgumentError(
+        "batch mode needs both --content-dir and --out-dir");
+  }
+  if (!args.positional().empty() || !(batch || args.Has("content")) ||
+      !(args.Has("style") || args.Has("style-dir")) || !(batch || out)) {
+    return absl::InvalidArgumentError(
+        "expected --content and -o (or --content-dir and --out-dir), --style "
+        "(or --style-dir), and no positional arguments");
+  }
+  return absl::OkStatus();
+}
+
+// What a one-clip run prints after writing `out`: the result, the options,
+// the content's rig (and what became of the legs an upper-body rig lacks),
+// the style and the times. `strength` as parsed, printed as given.
+void PrintStylizeReport(const std::string& out, const motion::Motion& content,
+                        const motion::Motion& result,
+                        const stylize::Style& style,
+                        const stylize::StylizeOptions& options, double strength,
+                        double build_s, double stylize_s) {
+  // StylizeOffline bound this rig already.
+  const absl::StatusOr<motion::RigInfo> content_rig =
+      motion::DescribeRig(content.skeleton, options.rig);
+
+  const int model_frames =
+      stylize::IsModelRate(content.fps)
+          ? content.num_frames
+          : motion::ResampledFrameCount(content.num_frames, content.fps,
+                                        model::kModelFps);
+  std::printf("wrote %s: %d frames at %.6g fps (%.3f s)\n", out.c_str(),
+              result.num_frames, result.fps, result.duration_seconds());
+  std::printf(
+      "  method    %s, lookahead %d tokens (%d model frames), strength %g\n",
+      std::string(stylize::MethodName(options.method)).c_str(),
+      options.lookahead_tokens,
+      options.lookahead_tokens * model::kFramesPerTokenStride, strength);
+  if (content_rig.ok()) {
+    std::printf("  rig       %s\n",
+                RigSummary(*content_rig, options.rig).c_str());
+    if (content_rig->binding.legless()) {
+      // An upper-body rig: say what became of the legs it lacks.
+      std::vector<std::string> added;
+      for (const motion::Joint& j : result.skeleton.joints()) {
+        if (!content.skeleton.Find(j.name).has_value()) added.push_back(j.name);
+      }
+      const std::string& hips =
+          content.skeleton.joint(content_rig->binding.joint[motion::kHips])
+              .name;
+      if (added.empty()) {
+        std::printf(
+            "  legs      none in the rig, none in the result "
+            "(--lower-body content)\n");
+      } else {
+        std::printf(
+            "  legs      none in the rig: the model's estimated legs added "
+            "under %s: %s (--lower-body content leaves them out)\n",
+            hips.c_str(), absl::StrJoin(added, ", ").c_str());
+      }
+    }
+  }
+  std::printf("  style     %d clip%s, %d tokens, built in %.3f ms\n",
+              style.num_clips(), style.num_clips() == 1 ? "" : "s",
+              style.num_tokens(), 1e3 * build_s);
+  std::printf(
+      "  stylized  in %.3f ms: %.3f us/pose over %d model frames at %d fps "
+      "(%.0fx real time)\n",
+      1e3 * stylize_s, 1e6 * stylize_s / model_frames, model_frames,
+      model::kModelFps,
+      stylize_s > 0 ? content.duration_seconds() / stylize_s : 0.0);
+}
+
+// `gestyle stylize --content C.bvh -o OUT.bvh`: the one clip stylized,
+// written and reported. 0 when it was written, else 1.
+int RunOne(const options::Values& args, const model::Model& model,
+           const stylize::Style& style, const stylize::StylizeOptions& options,
+           double strength, double build_s) {
+  const std::string out = *OutputPath(args);
+  absl::StatusOr<motion::Motion> content =
+      motion::ReadBvhFile(*args.Get("content"));
+  if (!content.ok()) return Fail(content.status());
+  const auto t1 = std::chrono::steady_clock::now();
+  absl::StatusOr<motion::Motion> result =
+      stylize::StylizeOffline(model, style, *content, options);
+  if (!result.ok()) {
+    return Fail(absl::Status(
+        result.status().code(),
+        absl::StrCat(*args.Get("content"), ": ", result.status().message())));
+  }
+  const auto t2 = std::chrono::steady_clock::now();
+  if (absl::Status s = motion::WriteBvhFile(*result, out); !s.ok()) {
+    return Fail(s);
+  }
+  PrintStylizeReport(out, *content, *result, style, options, strength, build_s,
+                     Seconds(t2 - t1));
+  return 0;
+}
+
+}  // namespace
+
+int RunStylize(int argc, char** argv) {
+  const options::Command usage = StylizeCommand();
   const absl::StatusOr<options::Values> args = usage.ParseArgv(argc, argv);
   if (std::optional<int> done = usage.ExitEarly(args)) return *done;
   const absl::StatusOr<progress::Show> show = progress::ShowFromValues(*args);
   if (!show.ok()) return UsageError(show.status(), usage);
-  std::optional<std::string> out = OutputPath(*args);
+  if (absl::Status s = CheckStylizeMode(*args); !s.ok()) {
+    return UsageError(s, usage);
+  }
   const bool batch = args->Has("content-dir") || args->Has("out-dir");
-  if (batch && (args->Has("content") || out)) {
-    return UsageError(
-        absl::InvalidArgumentError("give --content and -o for one clip, or "
-                                   "--content-dir and --out-dir for a "
-                                   "batch, not both"),
-        usage);
-  }
-  if (batch && !(args->Has("content-dir") && args->Has("out-dir"))) {
-    return UsageError(absl::InvalidArgumentError(
-                          "batch mode needs both --content-dir and --out-dir"),
-                      usage);
-  }
-  if (!args->positional().empty() || !(batch || args->Has("content")) ||
-      !(args->Has("style") || args->Has("style-dir")) || !(batch || out)) {
-    return UsageError(
-        absl::InvalidArgumentError("expected --content and -o (or "
-                                   "--content-dir and --out-dir), --style (or "
-                                   "--style-dir), and no positional "
-                                   "arguments"),
-        usage);
-  }
   absl::StatusOr<stylize::Method> method =
       stylize::ParseMethod(args->GetOr("method", "soft"));
   if (!method.ok()) return UsageError(method.status(), usage);
@@ -425,72 +519,7 @@ int RunStylize(int argc, char** argv) {
     return RunBatch(*args, usage, *show, *model, *style_paths, **style,
                     stylize_options);
   }
-  absl::StatusOr<motion::Motion> content =
-      motion::ReadBvhFile(*args->Get("content"));
-  if (!content.ok()) return Fail(content.status());
-  const auto t1 = std::chrono::steady_clock::now();
-  absl::StatusOr<motion::Motion> result =
-      stylize::StylizeOffline(*model, **style, *content, stylize_options);
-  if (!result.ok()) {
-    return Fail(absl::Status(
-        result.status().code(),
-        absl::StrCat(*args->Get("content"), ": ", result.status().message())));
-  }
-  const auto t2 = std::chrono::steady_clock::now();
-  if (absl::Status s = motion::WriteBvhFile(*result, *out); !s.ok()) {
-    return Fail(s);
-  }
-  // StylizeOffline bound this rig already.
-  const absl::StatusOr<motion::RigInfo> content_rig =
-      motion::DescribeRig(content->skeleton, *rig);
-
-  const int model_frames =
-      stylize::IsModelRate(content->fps)
-          ? content->num_frames
-          : motion::ResampledFrameCount(content->num_frames, content->fps,
-                                        model::kModelFps);
-  const double stylize_s = Seconds(t2 - t1);
-  std::printf("wrote %s: %d frames at %.6g fps (%.3f s)\n", out->c_str(),
-              result->num_frames, result->fps, result->duration_seconds());
-  std::printf(
-      "  method    %s, lookahead %d tokens (%d model frames), strength %g\n",
-      std::string(stylize::MethodName(*method)).c_str(),
-      static_cast<int>(*lookahead),
-      static_cast<int>(*lookahead) * model::kFramesPerTokenStride, *strength);
-  if (content_rig.ok()) {
-    std::printf("  rig       %s\n", RigSummary(*content_rig, *rig).c_str());
-    if (content_rig->binding.legless()) {
-      // An upper-body rig: say what became of the legs it lacks.
-      std::vector<std::string> added;
-      for (const motion::Joint& j : result->skeleton.joints()) {
-        if (!content->skeleton.Find(j.name).has_value())
-          added.push_back(j.name);
-      }
-      const std::string& hips =
-          content->skeleton.joint(content_rig->binding.joint[motion::kHips])
-              .name;
-      if (added.empty()) {
-        std::printf(
-            "  legs      none in the rig, none in the result "
-            "(--lower-body content)\n");
-      } else {
-        std::printf(
-            "  legs      none in the rig: the model's estimated legs added "
-            "under %s: %s (--lower-body content leaves them out)\n",
-            hips.c_str(), absl::StrJoin(added, ", ").c_str());
-      }
-    }
-  }
-  std::printf("  style     %d clip%s, %d tokens, built in %.3f ms\n",
-              (*style)->num_clips(), (*style)->num_clips() == 1 ? "" : "s",
-              (*style)->num_tokens(), 1e3 * build_s);
-  std::printf(
-      "  stylized  in %.3f ms: %.3f us/pose over %d model frames at %d fps "
-      "(%.0fx real time)\n",
-      1e3 * stylize_s, 1e6 * stylize_s / model_frames, model_frames,
-      model::kModelFps,
-      stylize_s > 0 ? content->duration_seconds() / stylize_s : 0.0);
-  return 0;
+  return RunOne(*args, *model, **style, stylize_options, *strength, build_s);
 }
 
 int RunModelInfo(int argc, char** argv) {
