@@ -37,6 +37,7 @@ add_library(gestyle_core
   src/stylize/pipeline.cc
   src/stylize/rig_stage.cc
   src/stylize/stream_session.cc
+  src/stylize/stream_state.cc
   src/stylize/style.cc
   src/stylize/transfer.cc
   src/text.cc
