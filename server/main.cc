@@ -372,6 +372,280 @@ int StartupFailed(absl::string_view message) {
   return 1;
 }
 
+// --model, or the random model of --random-init.
+absl::StatusOr<std::shared_ptr<const gestyle::model::Model>> LoadModel(
+    const Settings& settings) {
+  using gestyle::model::Model;
+  if (settings.random_init >= 0) {
+    return std::make_shared<const Model>(
+        Model::RandomInit(static_cast<uint64_t>(settings.random_init)));
+  }
+  absl::StatusOr<Model> loaded = Model::Load(settings.model);
+  if (!loaded.ok()) return loaded.status();
+  return std::make_shared<const Model>(*std::move(loaded));
+}
+
+// The real-time model (issue 32), on the same skeleton and styles as
+// `model`; null when there is none (a default file that is absent is only
+// logged).
+absl::StatusOr<std::shared_ptr<const gestyle::model::Model>> LoadRealtimeModel(
+    const Settings& settings, const gestyle::model::Model& model) {
+  using gestyle::model::Model;
+  std::shared_ptr<const Model> realtime;
+  std::error_code missing;
+  if (!settings.realtime_model.empty() && !settings.realtime_model_given &&
+      settings.random_init < 0 &&
+      !std::filesystem::exists(settings.realtime_model, missing)) {
+    gestyle::server::LogEvent("no_realtime_model",
+                              {{"path", settings.realtime_model}});
+  } else if (!settings.realtime_model.empty()) {
+    if (settings.random_init >= 0) {
+      realtime = std::make_shared<const Model>(
+          Model::RandomInit(static_cast<uint64_t>(settings.random_init),
+                            gestyle::model::Geometry::kCausal));
+    } else {
+      absl::StatusOr<Model> loaded = Model::Load(settings.realtime_model);
+      if (!loaded.ok()) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("--realtime-model: ", loaded.status().message()));
+      }
+      realtime = std::make_shared<const Model>(*std::move(loaded));
+    }
+    if (realtime->metadata().skeleton != model.metadata().skeleton) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "--realtime-model: skeleton '", realtime->metadata().skeleton,
+          "' is not --model's '", model.metadata().skeleton, "'"));
+    }
+  }
+  return realtime;
+}
+
+// The style registry's options from the flags; the bank directory quota
+// must leave room for at least one clip.
+absl::StatusOr<gestyle::server::StyleRegistry::Options> RegistryOptions(
+    const Settings& settings) {
+  gestyle::server::StyleRegistry::Options registry_options;
+  registry_options.bank_dir = settings.bank_dir;
+  registry_options.bank_dir_shared = settings.bank_dir_shared;
+  registry_options.max_bytes = settings.bank_cache_bytes;
+  registry_options.max_clip_bytes = settings.max_style_bytes;
+  if (const int64_t quota = settings.bank_dir_max_bytes; quota != 0) {
+    if (quota < 0 || registry_options.bank_dir.empty() ||
+        static_cast<uint64_t>(quota) < registry_options.max_clip_bytes) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--bank-dir-max-bytes: ", quota,
+                       " needs --bank-dir and at least --max-style-bytes (",
+                       registry_options.max_clip_bytes, ")"));
+    }
+    registry_options.bank_dir_max_bytes = static_cast<uint64_t>(quota);
+  }
+  return registry_options;
+}
+
+// The styles served from the start: the bank directory's (locked before
+// anything in it is read or written) and --styles-dir's.
+absl::Status LoadStyles(const Settings& settings,
+                        gestyle::server::StyleRegistry* registry) {
+  if (absl::Status s = registry->LockBankDirectory(); !s.ok()) return s;
+  std::vector<std::string> skipped;
+  const int loaded = registry->LoadBankDirectory(&skipped);
+  for (const std::string& why : skipped) {
+    gestyle::server::LogEvent("bank_skipped", {{"reason", why}});
+  }
+  if (loaded > 0) {
+    gestyle::server::LogEvent(
+        "banks_loaded",
+        {{"dir", settings.bank_dir}, {"styles", static_cast<int64_t>(loaded)}});
+  }
+  if (const std::string& dir = settings.styles_dir; !dir.empty()) {
+    if (absl::Status s = registry->RegisterDirectory(dir); !s.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--styles-dir: ", s.message()));
+    }
+  }
+  return absl::OkStatus();
+}
+
+// The service's options from the flags, with the bearer tokens of
+// --auth-token-file (warned about without TLS).
+absl::StatusOr<gestyle::server::ServiceOptions> ServiceOptionsFrom(
+    const Settings& settings) {
+  gestyle::server::ServiceOptions options;
+  options.max_streams = static_cast<int>(settings.max_streams);
+  options.idle_timeout = settings.idle_timeout;
+  options.max_unsent_bytes = settings.max_unsent_bytes;
+  options.max_stream_bytes = settings.max_stream_bytes;
+  options.setup_workers = static_cast<int>(settings.setup_workers);
+  options.register_workers = static_cast<int>(settings.register_workers);
+  options.register_queue = static_cast<int>(settings.register_queue);
+  options.max_uploads = static_cast<int>(settings.max_uploads);
+  options.max_upload_bytes = settings.max_upload_bytes;
+  options.upload_timeout = settings.upload_timeout;
+  options.workers = static_cast<int>(settings.workers);
+  options.inline_max_frames = static_cast<int>(settings.inline_frames);
+  options.echo = settings.echo;
+  options.echo_work_us = settings.echo_work_us;
+  options.clip_workers = static_cast<int>(settings.clip_workers);
+  options.clip_queue = static_cast<int>(settings.clip_queue);
+  if (const std::string& file = settings.auth_token_file; !file.empty()) {
+    absl::StatusOr<std::string> text = ReadFile("auth-token-file", file);
+    if (!text.ok()) return text.status();
+    absl::StatusOr<std::vector<gestyle::server::AuthToken>> tokens =
+        gestyle::server::ParseAuthTokens(*text);
+    if (!tokens.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "--auth-token-file: ", file, ": ", tokens.status().message()));
+    }
+    options.auth_tokens = *std::move(tokens);
+    if (settings.tls_cert.empty()) {
+      // Accepted (loopback, or TLS ended by a proxy in front), but said.
+      gestyle::server::LogEvent(
+          gestyle::server::LogLevel::kWarning, "token_over_plaintext",
+          {{"message",
+            std::string("--auth-token-file without --tls-cert: clients send "
+                        "the bearer token in plaintext, readable and "
+                        "replayable by anyone on the path; set --tls-cert "
+                        "and --tls-key unless TLS ends in front of the "
+                        "server")}});
+    }
+  }
+  return options;
+}
+
+// The gRPC server of `service` on --listen, started; null when it cannot
+// listen. `*port` is the port bound.
+std::unique_ptr<grpc::Server> StartServer(
+    const Settings& settings,
+    const std::shared_ptr<grpc::ServerCredentials>& credentials,
+    const gestyle::server::ServiceOptions& options,
+    gestyle::server::GestyleServiceImpl* service, int* port) {
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(settings.listen, credentials, port);
+  builder.SetMaxReceiveMessageSize(
+      static_cast<int>(settings.max_message_bytes));
+  // gRPC binds with SO_REUSEPORT by default, so a second server on a port
+  // in use started silently and took half its connections (issue 29 item
+  // 14): refuse the port instead.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+  if (const int window = static_cast<int>(settings.stream_window_bytes);
+      window > 0) {
+    // Backpressure has to reach the client: with adaptive (BDP) windows
+    // the transport keeps accepting many MB for a stream that is not read.
+    builder.AddChannelArgument(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+    builder.AddChannelArgument(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, window);
+  }
+  {
+    std::vector<
+        std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>>
+        interceptors;
+    // grpc_server_handled_total.
+    interceptors.push_back(gestyle::server::HandledInterceptorFactory(
+        &service->mutable_counters()));
+    if (!options.auth_tokens.empty()) {
+      // Reflection (and anything else but health) needs a token too;
+      // GestyleService checks it itself.
+      interceptors.push_back(
+          gestyle::server::RequireTokenInterceptorFactory(options.auth_tokens));
+    }
+    builder.experimental().SetInterceptorCreators(std::move(interceptors));
+  }
+  builder.RegisterService(service);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (server == nullptr || *port == 0) return nullptr;
+  // Health per service name too (grpc.health.v1: "" is the server, a
+  // service's full name that service); SetServingStatus(false) on drain
+  // turns every name NOT_SERVING.
+  server->GetHealthCheckService()->SetServingStatus(
+      gestyle::server::kServiceName, true);
+  // And per model: "gestyle.v1.GestyleService/realtime".
+  for (const gestyle::server::NamedModel& m : service->models()) {
+    server->GetHealthCheckService()->SetServingStatus(
+        absl::StrCat(gestyle::server::kServiceName, "/", m.name), true);
+  }
+  return server;
+}
+
+// Probes cannot present client certificates: a second, plaintext server
+// answering only health checks (its own default health service) on
+// --health-listen, started and announced; null without --health-listen.
+absl::StatusOr<std::unique_ptr<grpc::Server>> StartHealthServer(
+    const Settings& settings) {
+  std::unique_ptr<grpc::Server> health_server;
+  if (const std::string& addr = settings.health_listen; !addr.empty()) {
+    grpc::ServerBuilder health_builder;
+    int health_port = 0;
+    health_builder.AddListeningPort(addr, grpc::InsecureServerCredentials(),
+                                    &health_port);
+    health_server = health_builder.BuildAndStart();
+    if (health_server == nullptr || health_port == 0) {
+      return absl::UnavailableError(
+          absl::StrCat("cannot listen on --health-listen ", addr));
+    }
+    health_server->GetHealthCheckService()->SetServingStatus(
+        gestyle::server::kServiceName, true);
+    // On stdout too: the port hand-over for scripts and tests.
+    gestyle::server::AnnounceEvent(
+        "health_listening",
+        {{"address", addr}, {"port", static_cast<int64_t>(health_port)}});
+  }
+  return health_server;
+}
+
+// The Prometheus endpoint on --metrics-listen, started and announced; null
+// without --metrics-listen.
+absl::StatusOr<std::unique_ptr<gestyle::server::MetricsServer>> StartMetrics(
+    const Settings& settings, gestyle::server::GestyleServiceImpl* service) {
+  std::unique_ptr<gestyle::server::MetricsServer> metrics;
+  if (const std::string& addr = settings.metrics_listen; !addr.empty()) {
+    absl::StatusOr<std::unique_ptr<gestyle::server::MetricsServer>> started =
+        gestyle::server::MetricsServer::Start(addr, service);
+    if (!started.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--metrics-listen: ", started.status().message()));
+    }
+    metrics = *std::move(started);
+    gestyle::server::AnnounceEvent(
+        "metrics_listening",
+        {{"address", addr}, {"port", static_cast<int64_t>(metrics->port())}});
+  }
+  return metrics;
+}
+
+// Drain: new streams are refused with UNAVAILABLE (clients retry
+// elsewhere) and readiness fails so load balancers stop sending; open
+// streams finish until the deadline, then whatever is left is cancelled.
+void DrainAndStop(const Settings& settings,
+                  gestyle::server::GestyleServiceImpl* service,
+                  grpc::Server* server, grpc::Server* health_server) {
+  service->BeginDrain();
+  server->GetHealthCheckService()->SetServingStatus(false);
+  if (health_server)
+    health_server->GetHealthCheckService()->SetServingStatus(false);
+  const absl::Time deadline = absl::Now() + settings.drain_timeout;
+  gestyle::server::LogEvent(
+      "draining",
+      {{"active_streams", service->counters().active_streams.load()}});
+  while (service->counters().active_streams.load() > 0 &&
+         absl::Now() < deadline) {
+    absl::SleepFor(absl::Milliseconds(20));
+  }
+  const int64_t cancelled = service->counters().active_streams.load();
+  if (cancelled > 0) {
+    service->DrainDeadlinePassed();
+    gestyle::server::LogEvent(
+        gestyle::server::LogLevel::kWarning, "drain_deadline",
+        {{"open_streams", cancelled},
+         {"message", std::string("--drain-timeout passed: the open streams "
+                                 "are cut (their clients see UNAVAILABLE)")}});
+  }
+  server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));
+  server->Wait();
+  if (health_server) health_server->Shutdown();
+  gestyle::server::LogEvent("stopped", {{"cancelled_streams", cancelled}});
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -402,218 +676,53 @@ int main(int argc, char** argv) {
   const absl::StatusOr<Settings> parsed = SettingsFrom(*values);
   if (!parsed.ok()) return command.UsageError(parsed.status().message());
   const Settings& settings = *parsed;
-  using gestyle::model::Model;
   // gRPC's own lines ("E1224 ... Handshake failed") as lines of the JSON
   // log, before the first gRPC call can log.
   gestyle::server::RouteGrpcLogsToLog();
 
-  std::shared_ptr<const Model> model;
-  if (settings.random_init >= 0) {
-    model = std::make_shared<const Model>(
-        Model::RandomInit(static_cast<uint64_t>(settings.random_init)));
-  } else {
-    absl::StatusOr<Model> loaded = Model::Load(settings.model);
-    if (!loaded.ok()) return StartupFailed(loaded.status().message());
-    model = std::make_shared<const Model>(*std::move(loaded));
-  }
+  const absl::StatusOr<std::shared_ptr<const gestyle::model::Model>> model =
+      LoadModel(settings);
+  if (!model.ok()) return StartupFailed(model.status().message());
   absl::StatusOr<gestyle::motion::Skeleton> skeleton =
-      gestyle::server::ModelSkeleton(*model);
+      gestyle::server::ModelSkeleton(**model);
   if (!skeleton.ok()) return StartupFailed(skeleton.status().message());
-  // The real-time model (issue 32), on the same skeleton and styles.
-  std::shared_ptr<const Model> realtime;
-  std::error_code missing;
-  if (!settings.realtime_model.empty() && !settings.realtime_model_given &&
-      settings.random_init < 0 &&
-      !std::filesystem::exists(settings.realtime_model, missing)) {
-    gestyle::server::LogEvent("no_realtime_model",
-                              {{"path", settings.realtime_model}});
-  } else if (!settings.realtime_model.empty()) {
-    if (settings.random_init >= 0) {
-      realtime = std::make_shared<const Model>(
-          Model::RandomInit(static_cast<uint64_t>(settings.random_init),
-                            gestyle::model::Geometry::kCausal));
-    } else {
-      absl::StatusOr<Model> loaded = Model::Load(settings.realtime_model);
-      if (!loaded.ok()) {
-        return StartupFailed(
-            absl::StrCat("--realtime-model: ", loaded.status().message()));
-      }
-      realtime = std::make_shared<const Model>(*std::move(loaded));
-    }
-    if (realtime->metadata().skeleton != model->metadata().skeleton) {
-      return StartupFailed(absl::StrCat(
-          "--realtime-model: skeleton '", realtime->metadata().skeleton,
-          "' is not --model's '", model->metadata().skeleton, "'"));
-    }
+  const absl::StatusOr<std::shared_ptr<const gestyle::model::Model>> realtime =
+      LoadRealtimeModel(settings, **model);
+  if (!realtime.ok()) return StartupFailed(realtime.status().message());
+  const absl::StatusOr<gestyle::server::StyleRegistry::Options>
+      registry_options = RegistryOptions(settings);
+  if (!registry_options.ok()) {
+    return StartupFailed(registry_options.status().message());
   }
-
-  gestyle::server::StyleRegistry::Options registry_options;
-  registry_options.bank_dir = settings.bank_dir;
-  registry_options.bank_dir_shared = settings.bank_dir_shared;
-  registry_options.max_bytes = settings.bank_cache_bytes;
-  registry_options.max_clip_bytes = settings.max_style_bytes;
-  if (const int64_t quota = settings.bank_dir_max_bytes; quota != 0) {
-    if (quota < 0 || registry_options.bank_dir.empty() ||
-        static_cast<uint64_t>(quota) < registry_options.max_clip_bytes) {
-      return StartupFailed(
-          absl::StrCat("--bank-dir-max-bytes: ", quota,
-                       " needs --bank-dir and at least --max-style-bytes (",
-                       registry_options.max_clip_bytes, ")"));
-    }
-    registry_options.bank_dir_max_bytes = static_cast<uint64_t>(quota);
-  }
-  gestyle::server::StyleRegistry registry(model, registry_options);
-  // Before anything in the directory is read or written.
-  if (absl::Status s = registry.LockBankDirectory(); !s.ok()) {
+  gestyle::server::StyleRegistry registry(*model, *registry_options);
+  if (absl::Status s = LoadStyles(settings, &registry); !s.ok()) {
     return StartupFailed(s.message());
   }
-  {
-    std::vector<std::string> skipped;
-    const int loaded = registry.LoadBankDirectory(&skipped);
-    for (const std::string& why : skipped) {
-      gestyle::server::LogEvent("bank_skipped", {{"reason", why}});
-    }
-    if (loaded > 0) {
-      gestyle::server::LogEvent("banks_loaded",
-                                {{"dir", registry_options.bank_dir},
-                                 {"styles", static_cast<int64_t>(loaded)}});
-    }
-  }
-  if (const std::string& dir = settings.styles_dir; !dir.empty()) {
-    if (absl::Status s = registry.RegisterDirectory(dir); !s.ok()) {
-      return StartupFailed(absl::StrCat("--styles-dir: ", s.message()));
-    }
-  }
-
-  gestyle::server::ServiceOptions options;
-  options.max_streams = static_cast<int>(settings.max_streams);
-  options.idle_timeout = settings.idle_timeout;
-  options.max_unsent_bytes = settings.max_unsent_bytes;
-  options.max_stream_bytes = settings.max_stream_bytes;
-  options.setup_workers = static_cast<int>(settings.setup_workers);
-  options.register_workers = static_cast<int>(settings.register_workers);
-  options.register_queue = static_cast<int>(settings.register_queue);
-  options.max_uploads = static_cast<int>(settings.max_uploads);
-  options.max_upload_bytes = settings.max_upload_bytes;
-  options.upload_timeout = settings.upload_timeout;
-  options.workers = static_cast<int>(settings.workers);
-  options.inline_max_frames = static_cast<int>(settings.inline_frames);
-  options.echo = settings.echo;
-  options.echo_work_us = settings.echo_work_us;
-  options.clip_workers = static_cast<int>(settings.clip_workers);
-  options.clip_queue = static_cast<int>(settings.clip_queue);
-  if (const std::string& file = settings.auth_token_file; !file.empty()) {
-    absl::StatusOr<std::string> text = ReadFile("auth-token-file", file);
-    if (!text.ok()) return StartupFailed(text.status().message());
-    absl::StatusOr<std::vector<gestyle::server::AuthToken>> tokens =
-        gestyle::server::ParseAuthTokens(*text);
-    if (!tokens.ok()) {
-      return StartupFailed(absl::StrCat("--auth-token-file: ", file, ": ",
-                                        tokens.status().message()));
-    }
-    options.auth_tokens = *std::move(tokens);
-    if (settings.tls_cert.empty()) {
-      // Accepted (loopback, or TLS ended by a proxy in front), but said.
-      gestyle::server::LogEvent(
-          gestyle::server::LogLevel::kWarning, "token_over_plaintext",
-          {{"message",
-            std::string("--auth-token-file without --tls-cert: clients send "
-                        "the bearer token in plaintext, readable and "
-                        "replayable by anyone on the path; set --tls-cert "
-                        "and --tls-key unless TLS ends in front of the "
-                        "server")}});
-    }
-  }
+  absl::StatusOr<gestyle::server::ServiceOptions> options =
+      ServiceOptionsFrom(settings);
+  if (!options.ok()) return StartupFailed(options.status().message());
   absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> credentials =
       Credentials(settings);
   if (!credentials.ok()) return StartupFailed(credentials.status().message());
-  if (realtime != nullptr)
-    options.other_models.push_back({"realtime", realtime});
-  gestyle::server::GestyleServiceImpl service(model, *skeleton, &registry,
-                                              options);
-
-  grpc::EnableDefaultHealthCheckService(true);
-  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
-  grpc::ServerBuilder builder;
+  if (*realtime != nullptr)
+    options->other_models.push_back({"realtime", *realtime});
+  gestyle::server::GestyleServiceImpl service(*model, *skeleton, &registry,
+                                              *options);
   int port = 0;
-  builder.AddListeningPort(settings.listen, *credentials, &port);
-  builder.SetMaxReceiveMessageSize(
-      static_cast<int>(settings.max_message_bytes));
-  // gRPC binds with SO_REUSEPORT by default, so a second server on a port
-  // in use started silently and took half its connections (issue 29 item
-  // 14): refuse the port instead.
-  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
-  if (const int window = static_cast<int>(settings.stream_window_bytes);
-      window > 0) {
-    // Backpressure has to reach the client: with adaptive (BDP) windows
-    // the transport keeps accepting many MB for a stream that is not read.
-    builder.AddChannelArgument(GRPC_ARG_HTTP2_BDP_PROBE, 0);
-    builder.AddChannelArgument(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, window);
-  }
-  {
-    std::vector<
-        std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>>
-        interceptors;
-    // grpc_server_handled_total.
-    interceptors.push_back(gestyle::server::HandledInterceptorFactory(
-        &service.mutable_counters()));
-    if (!options.auth_tokens.empty()) {
-      // Reflection (and anything else but health) needs a token too;
-      // GestyleService checks it itself.
-      interceptors.push_back(
-          gestyle::server::RequireTokenInterceptorFactory(options.auth_tokens));
-    }
-    builder.experimental().SetInterceptorCreators(std::move(interceptors));
-  }
-  builder.RegisterService(&service);
-  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
-  if (server == nullptr || port == 0) {
+  std::unique_ptr<grpc::Server> server =
+      StartServer(settings, *credentials, *options, &service, &port);
+  if (server == nullptr) {
     return StartupFailed(absl::StrCat("cannot listen on ", settings.listen,
                                       " (is another server using the port?)"));
   }
-  // Health per service name too (grpc.health.v1: "" is the server, a
-  // service's full name that service); SetServingStatus(false) on drain
-  // turns every name NOT_SERVING.
-  server->GetHealthCheckService()->SetServingStatus(
-      gestyle::server::kServiceName, true);
-  // And per model: "gestyle.v1.GestyleService/realtime".
-  for (const gestyle::server::NamedModel& m : service.models()) {
-    server->GetHealthCheckService()->SetServingStatus(
-        absl::StrCat(gestyle::server::kServiceName, "/", m.name), true);
+  absl::StatusOr<std::unique_ptr<grpc::Server>> health_server =
+      StartHealthServer(settings);
+  if (!health_server.ok()) {
+    return StartupFailed(health_server.status().message());
   }
-  // Probes cannot present client certificates: a second, plaintext server
-  // answering only health checks (its own default health service).
-  std::unique_ptr<grpc::Server> health_server;
-  if (const std::string& addr = settings.health_listen; !addr.empty()) {
-    grpc::ServerBuilder health_builder;
-    int health_port = 0;
-    health_builder.AddListeningPort(addr, grpc::InsecureServerCredentials(),
-                                    &health_port);
-    health_server = health_builder.BuildAndStart();
-    if (health_server == nullptr || health_port == 0) {
-      return StartupFailed(
-          absl::StrCat("cannot listen on --health-listen ", addr));
-    }
-    health_server->GetHealthCheckService()->SetServingStatus(
-        gestyle::server::kServiceName, true);
-    // On stdout too: the port hand-over for scripts and tests.
-    gestyle::server::AnnounceEvent(
-        "health_listening",
-        {{"address", addr}, {"port", static_cast<int64_t>(health_port)}});
-  }
-  std::unique_ptr<gestyle::server::MetricsServer> metrics;
-  if (const std::string& addr = settings.metrics_listen; !addr.empty()) {
-    absl::StatusOr<std::unique_ptr<gestyle::server::MetricsServer>> started =
-        gestyle::server::MetricsServer::Start(addr, &service);
-    if (!started.ok()) {
-      return StartupFailed(
-          absl::StrCat("--metrics-listen: ", started.status().message()));
-    }
-    metrics = *std::move(started);
-    gestyle::server::AnnounceEvent(
-        "metrics_listening",
-        {{"address", addr}, {"port", static_cast<int64_t>(metrics->port())}});
-  }
+  absl::StatusOr<std::unique_ptr<gestyle::server::MetricsServer>> metrics =
+      StartMetrics(settings, &service);
+  if (!metrics.ok()) return StartupFailed(metrics.status().message());
   // Last of the start-up lines, on stdout too: tests and scripts read the
   // bound port from it (":0" binds any free port), and that the server is
   // ready (issue 29 item 11: every line JSON, stdout's too).
@@ -621,42 +730,15 @@ int main(int argc, char** argv) {
       "listening",
       {{"address", settings.listen},
        {"port", static_cast<int64_t>(port)},
-       {"model", model->id()},
-       {"realtime_model", realtime != nullptr ? realtime->id() : ""},
+       {"model", (*model)->id()},
+       {"realtime_model", *realtime != nullptr ? (*realtime)->id() : ""},
        {"styles", static_cast<int64_t>(registry.List().size())},
        {"tls", !settings.tls_cert.empty()},
        {"client_certificates", !settings.tls_client_ca.empty()},
-       {"token", !options.auth_tokens.empty()}});
+       {"token", !options->auth_tokens.empty()}});
 
   int signal_number = 0;
   sigwait(&stop_signals, &signal_number);
-  // Drain: new streams are refused with UNAVAILABLE (clients retry
-  // elsewhere) and readiness fails so load balancers stop sending; open
-  // streams finish until the deadline, then whatever is left is cancelled.
-  service.BeginDrain();
-  server->GetHealthCheckService()->SetServingStatus(false);
-  if (health_server)
-    health_server->GetHealthCheckService()->SetServingStatus(false);
-  const absl::Time deadline = absl::Now() + settings.drain_timeout;
-  gestyle::server::LogEvent(
-      "draining",
-      {{"active_streams", service.counters().active_streams.load()}});
-  while (service.counters().active_streams.load() > 0 &&
-         absl::Now() < deadline) {
-    absl::SleepFor(absl::Milliseconds(20));
-  }
-  const int64_t cancelled = service.counters().active_streams.load();
-  if (cancelled > 0) {
-    service.DrainDeadlinePassed();
-    gestyle::server::LogEvent(
-        gestyle::server::LogLevel::kWarning, "drain_deadline",
-        {{"open_streams", cancelled},
-         {"message", std::string("--drain-timeout passed: the open streams "
-                                 "are cut (their clients see UNAVAILABLE)")}});
-  }
-  server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));
-  server->Wait();
-  if (health_server) health_server->Shutdown();
-  gestyle::server::LogEvent("stopped", {{"cancelled_streams", cancelled}});
+  DrainAndStop(settings, &service, server.get(), health_server->get());
   return 0;
 }
