@@ -170,6 +170,47 @@ struct ChannelLayout {
   std::array<Axis, 3> position_order;
 };
 
+// Where each joint's values sit in a frame line of `skeleton`.
+std::vector<ChannelLayout> LayoutOf(const Skeleton& skeleton) {
+  std::vector<ChannelLayout> layout;
+  layout.reserve(skeleton.num_joints());
+  for (int j = 0; j < skeleton.num_joints(); ++j) {
+    const JointChannels& ch = skeleton.joint(j).channels;
+    const int base = skeleton.channel_offset(j);
+    ChannelLayout l;
+    l.rotation_order = ch.rotation_order;
+    l.position_order = ch.position_order;
+    if (ch.has_position) {
+      l.position_base = ch.position_first ? base : base + 3;
+      l.rotation_base = ch.position_first ? base + 3 : base;
+    } else {
+      l.position_base = -1;
+      l.rotation_base = base;
+    }
+    layout.push_back(l);
+  }
+  return layout;
+}
+
+// Frame `f` of `motion` from the values of its line (degrees for angles).
+void SetFrame(const std::vector<ChannelLayout>& layout,
+              const std::vector<double>& values, int f, Motion* motion) {
+  for (int j = 0; j < static_cast<int>(layout.size()); ++j) {
+    const ChannelLayout& l = layout[j];
+    if (l.position_base >= 0) {
+      Eigen::Vector3d& t = motion->translation(f, j);
+      for (int k = 0; k < 3; ++k) {
+        t[static_cast<int>(l.position_order[k])] = values[l.position_base + k];
+      }
+    }
+    const Eigen::Vector3d angles(values[l.rotation_base],
+                                 values[l.rotation_base + 1],
+                                 values[l.rotation_base + 2]);
+    motion->rotation(f, j) =
+        EulerToQuaternion(angles * kDegToRad, l.rotation_order);
+  }
+}
+
 class Parser {
  public:
   Parser(absl::string_view text, absl::string_view source,
@@ -211,7 +252,8 @@ class Parser {
                         open.line, ")");
   }
 
-  absl::Status ParseHierarchy(std::vector<Joint>* joints) {
+  // Reads "HIERARCHY ROOT" and returns the ROOT token.
+  absl::StatusOr<Token> ParseRootKeyword() {
     const Token head = lexer_.Next();
     if (head.text.empty()) {
       return Error(head.line, "empty input, expected HIERARCHY");
@@ -228,9 +270,15 @@ class Parser {
       return Error(root.line,
                    absl::StrCat("expected ROOT, found ", Quote(root.text)));
     }
+    return root;
+  }
+
+  absl::Status ParseHierarchy(std::vector<Joint>* joints) {
+    absl::StatusOr<Token> root = ParseRootKeyword();
+    if (!root.ok()) return root.status();
     absl::flat_hash_map<std::string, std::int64_t> line_of_name;
     std::vector<Open> open;
-    if (absl::Status s = OpenJoint(root, -1, joints, &line_of_name, &open);
+    if (absl::Status s = OpenJoint(*root, -1, joints, &line_of_name, &open);
         !s.ok()) {
       return s;
     }
@@ -242,70 +290,25 @@ class Parser {
                      absl::StrCat("file ends inside ", Describe(*joints, top),
                                   ": missing '}'"));
       }
+      absl::Status s;
       if (absl::EqualsIgnoreCase(t.text, "OFFSET")) {
-        if (top.has_offset) {
-          return Error(t.line, absl::StrCat("second OFFSET in ",
-                                            Describe(*joints, top)));
-        }
-        if (top.has_children) {
-          return Error(t.line, absl::StrCat("OFFSET after the children of ",
-                                            Describe(*joints, top)));
-        }
-        absl::StatusOr<Eigen::Vector3d> v = ParseVector3("OFFSET");
-        if (!v.ok()) return v.status();
-        Joint& j = (*joints)[top.joint];
-        if (top.end_site) {
-          j.end_site = *v;
-        } else {
-          j.offset = *v;
-        }
-        top.has_offset = true;
+        s = ParseOffset(t, joints, &top);
       } else if (top.end_site) {
-        if (t.text == "}") {
-          if (!top.has_offset) {
-            return Error(
-                t.line, absl::StrCat(Describe(*joints, top), " has no OFFSET"));
-          }
-          open.pop_back();
-        } else {
+        if (t.text != "}") {
           return Error(t.line, absl::StrCat("unexpected ", Quote(t.text),
                                             " in ", Describe(*joints, top),
                                             ": an End Site holds only OFFSET"));
         }
+        if (!top.has_offset) {
+          return Error(t.line,
+                       absl::StrCat(Describe(*joints, top), " has no OFFSET"));
+        }
+        open.pop_back();
       } else if (absl::EqualsIgnoreCase(t.text, "CHANNELS")) {
-        if (top.has_channels) {
-          return Error(t.line, absl::StrCat("second CHANNELS in ",
-                                            Describe(*joints, top)));
-        }
-        if (top.has_children) {
-          return Error(t.line, absl::StrCat("CHANNELS after the children of ",
-                                            Describe(*joints, top)));
-        }
-        if (absl::Status s = ParseChannels(&(*joints)[top.joint].channels);
-            !s.ok()) {
-          return s;
-        }
-        top.has_channels = true;
+        s = ParseJointChannels(t, joints, &top);
       } else if (absl::EqualsIgnoreCase(t.text, "JOINT") ||
                  absl::EqualsIgnoreCase(t.text, "End")) {
-        const bool end_site = absl::EqualsIgnoreCase(t.text, "End");
-        if (!top.has_offset || !top.has_channels) {
-          return Error(
-              t.line, absl::StrCat(Describe(*joints, top),
-                                   " needs OFFSET and CHANNELS before ",
-                                   end_site ? "its End Site" : "child joints"));
-        }
-        top.has_children = true;
-        const int parent = top.joint;
-        if (end_site) {
-          if (absl::Status s = OpenEndSite(t, parent, joints, &open); !s.ok()) {
-            return s;
-          }
-        } else if (absl::Status s =
-                       OpenJoint(t, parent, joints, &line_of_name, &open);
-                   !s.ok()) {
-          return s;
-        }
+        s = OpenChild(t, joints, &line_of_name, &open);
       } else if (t.text == "}") {
         if (!top.has_offset) {
           return Error(t.line,
@@ -327,8 +330,72 @@ class Parser {
         return Error(t.line, absl::StrCat("unknown keyword ", Quote(t.text),
                                           " in ", Describe(*joints, top)));
       }
+      if (!s.ok()) return s;
     }
     return absl::OkStatus();
+  }
+
+  // OFFSET (`t`) in the open joint or End Site `top`.
+  absl::Status ParseOffset(const Token& t, std::vector<Joint>* joints,
+                           Open* top) {
+    if (top->has_offset) {
+      return Error(t.line,
+                   absl::StrCat("second OFFSET in ", Describe(*joints, *top)));
+    }
+    if (top->has_children) {
+      return Error(t.line, absl::StrCat("OFFSET after the children of ",
+                                        Describe(*joints, *top)));
+    }
+    absl::StatusOr<Eigen::Vector3d> v = ParseVector3("OFFSET");
+    if (!v.ok()) return v.status();
+    Joint& j = (*joints)[top->joint];
+    if (top->end_site) {
+      j.end_site = *v;
+    } else {
+      j.offset = *v;
+    }
+    top->has_offset = true;
+    return absl::OkStatus();
+  }
+
+  // CHANNELS (`t`) in the open joint `top`.
+  absl::Status ParseJointChannels(const Token& t, std::vector<Joint>* joints,
+                                  Open* top) {
+    if (top->has_channels) {
+      return Error(
+          t.line, absl::StrCat("second CHANNELS in ", Describe(*joints, *top)));
+    }
+    if (top->has_children) {
+      return Error(t.line, absl::StrCat("CHANNELS after the children of ",
+                                        Describe(*joints, *top)));
+    }
+    if (absl::Status s = ParseChannels(&(*joints)[top->joint].channels);
+        !s.ok()) {
+      return s;
+    }
+    top->has_channels = true;
+    return absl::OkStatus();
+  }
+
+  // JOINT or End (`t`) in the open joint open->back(): opens the child
+  // joint or End Site.
+  absl::Status OpenChild(
+      const Token& t, std::vector<Joint>* joints,
+      absl::flat_hash_map<std::string, std::int64_t>* line_of_name,
+      std::vector<Open>* open) {
+    Open& top = open->back();
+    const bool end_site = absl::EqualsIgnoreCase(t.text, "End");
+    if (!top.has_offset || !top.has_channels) {
+      return Error(t.line,
+                   absl::StrCat(Describe(*joints, top),
+                                " needs OFFSET and CHANNELS before ",
+                                end_site ? "its End Site" : "child joints"));
+    }
+    top.has_children = true;
+    // `top` dangles once the child is pushed.
+    const int parent = top.joint;
+    if (end_site) return OpenEndSite(t, parent, joints, open);
+    return OpenJoint(t, parent, joints, line_of_name, open);
   }
 
   // Reads "<name> {" after ROOT or JOINT (`keyword`) and opens the joint.
@@ -517,22 +584,13 @@ class Parser {
     return Error(lexer_.line(), "empty label");
   }
 
-  absl::Status ParseMotion(Motion* motion) {
-    const Token t = lexer_.Next();
-    if (t.text.empty()) return Error(t.line, "missing MOTION section");
-    if (t.text == "}") {
-      return Error(t.line, "unbalanced '}' after the hierarchy");
-    }
-    if (absl::EqualsIgnoreCase(t.text, "ROOT")) {
-      return Error(t.line,
-                   "second ROOT: only one skeleton per file is supported");
-    }
-    if (!absl::EqualsIgnoreCase(t.text, "MOTION")) {
-      return Error(t.line, absl::StrCat("expected MOTION after the hierarchy, "
-                                        "found ",
-                                        Quote(t.text)));
-    }
+  // The count after "Frames:" and the line it is on.
+  struct FrameCount {
+    long long frames;
+    std::int64_t line;
+  };
 
+  absl::StatusOr<FrameCount> ParseFrameCount() {
     absl::StatusOr<Token> frames_token = ParseLabel({"Frames"}, "Frames:");
     if (!frames_token.ok()) return frames_token.status();
     const absl::string_view ft = frames_token->text;
@@ -552,7 +610,11 @@ class Parser {
                                 "found ",
                                 Quote(ft)));
     }
+    return FrameCount{frames, frames_token->line};
+  }
 
+  // The value of "Frame Time:", the rest of its line blank.
+  absl::StatusOr<double> ParseFrameTime() {
     absl::StatusOr<Token> time_token =
         ParseLabel({"Frame", "Time"}, "Frame Time:");
     if (!time_token.ok()) return time_token.status();
@@ -578,49 +640,61 @@ class Parser {
       return Error(extra->line, absl::StrCat("unexpected ", Quote(extra->text),
                                              " after Frame Time"));
     }
+    return frame_time;
+  }
+
+  absl::Status ParseMotion(Motion* motion) {
+    const Token t = lexer_.Next();
+    if (t.text.empty()) return Error(t.line, "missing MOTION section");
+    if (t.text == "}") {
+      return Error(t.line, "unbalanced '}' after the hierarchy");
+    }
+    if (absl::EqualsIgnoreCase(t.text, "ROOT")) {
+      return Error(t.line,
+                   "second ROOT: only one skeleton per file is supported");
+    }
+    if (!absl::EqualsIgnoreCase(t.text, "MOTION")) {
+      return Error(t.line, absl::StrCat("expected MOTION after the hierarchy, "
+                                        "found ",
+                                        Quote(t.text)));
+    }
+    absl::StatusOr<FrameCount> count = ParseFrameCount();
+    if (!count.ok()) return count.status();
+    absl::StatusOr<double> frame_time = ParseFrameTime();
+    if (!frame_time.ok()) return frame_time.status();
     // Exporters print the frame time rounded (0.0333333 for 30 fps); take
     // the integer rate it stands for, or resampling drifts over long clips.
-    motion->fps = SnapFps(1.0 / frame_time);
+    motion->fps = SnapFps(1.0 / *frame_time);
 
     // The claimed count must be backed by the text before it sizes storage:
     // each frame needs its own line and, per channel, a digit and a
     // separator.
+    const long long frames = count->frames;
     const absl::string_view rest = lexer_.text().substr(lexer_.pos());
     const long long lines = std::count(rest.begin(), rest.end(), '\n') +
                             (!rest.empty() && rest.back() != '\n' ? 1 : 0);
     if (frames > lines) {
-      return Error(frames_token->line,
+      return Error(count->line,
                    absl::StrFormat("Frames: %d but only %d lines follow",
                                    frames, lines));
     }
-    const Skeleton& skeleton = motion->skeleton;
-    const int channels = skeleton.num_channels();
+    const int channels = motion->skeleton.num_channels();
     const long long min_bytes = frames * 2LL * channels - 1;
     if (frames > 0 && min_bytes > static_cast<long long>(rest.size())) {
-      return Error(frames_token->line,
+      return Error(count->line,
                    absl::StrFormat("Frames: %d at %d channels needs at least "
                                    "%d bytes but only %d follow",
                                    frames, channels, min_bytes, rest.size()));
     }
+    return ParseFrames(frames, rest, motion);
+  }
 
-    std::vector<ChannelLayout> layout;
-    layout.reserve(skeleton.num_joints());
-    for (int j = 0; j < skeleton.num_joints(); ++j) {
-      const JointChannels& ch = skeleton.joint(j).channels;
-      const int base = skeleton.channel_offset(j);
-      ChannelLayout l;
-      l.rotation_order = ch.rotation_order;
-      l.position_order = ch.position_order;
-      if (ch.has_position) {
-        l.position_base = ch.position_first ? base : base + 3;
-        l.rotation_base = ch.position_first ? base + 3 : base;
-      } else {
-        l.position_base = -1;
-        l.rotation_base = base;
-      }
-      layout.push_back(l);
-    }
-
+  // The `frames` frame lines in `rest` (what follows the Frame Time line)
+  // into `motion`, and nothing but blanks after them.
+  absl::Status ParseFrames(long long frames, absl::string_view rest,
+                           Motion* motion) {
+    const std::vector<ChannelLayout> layout = LayoutOf(motion->skeleton);
+    const int channels = motion->skeleton.num_channels();
     motion->Resize(static_cast<int>(frames));
     std::vector<double> values(channels);
     const char* p = rest.data();
@@ -664,21 +738,7 @@ class Parser {
                      absl::StrFormat("frame %d has %d values, expected %d", f,
                                      count, channels));
       }
-      for (int j = 0; j < skeleton.num_joints(); ++j) {
-        const ChannelLayout& l = layout[j];
-        if (l.position_base >= 0) {
-          Eigen::Vector3d& t = motion->translation(f, j);
-          for (int k = 0; k < 3; ++k) {
-            t[static_cast<int>(l.position_order[k])] =
-                values[l.position_base + k];
-          }
-        }
-        const Eigen::Vector3d angles(values[l.rotation_base],
-                                     values[l.rotation_base + 1],
-                                     values[l.rotation_base + 2]);
-        motion->rotation(f, j) =
-            EulerToQuaternion(angles * kDegToRad, l.rotation_order);
-      }
+      SetFrame(layout, values, f, motion);
       if (p != end) {
         ++p;
         ++line;
