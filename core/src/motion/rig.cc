@@ -94,6 +94,55 @@ const Quat& ReferenceOf(const ReferencePose& reference, int model_joint) {
              : reference.lower[model_joint - kUpperJoints];
 }
 
+// The world in which a rig's rest pose `rest` is the model skeleton's
+// layout (each bone within 5 degrees of the model's): the given up axis,
+// else Y (the model's own) before Z; nullopt in none.
+std::optional<UpAxis> ModelLayoutUp(const std::vector<Vec3>& rest,
+                                    const RigBinding& binding,
+                                    UpAxis given_up) {
+  const Skeleton& model = BandaiReferenceSkeleton();
+  const std::vector<Vec3> model_rest = RestPositions(model);
+  const std::array<std::string_view, kModelJoints> names = ModelJointNames();
+  auto model_layout_in = [&](UpAxis up) {
+    const Quat w = WorldRotation(up);
+    for (int k = 1; k < kModelJoints; ++k) {
+      const int parent = ModelJointParent(k);
+      if (binding.joint[k] < 0) continue;
+      const Vec3 v = w * (rest[binding.joint[k]] - rest[binding.joint[parent]]);
+      const Vec3 m = model_rest[*model.Find(names[k])] -
+                     model_rest[*model.Find(names[parent])];
+      if (v.norm() <= 0 || m.norm() <= 0 ||
+          v.normalized().dot(m.normalized()) <= std::cos(5.0 * M_PI / 180.0)) {
+        return false;
+      }
+    }
+    return true;
+  };
+  if (given_up != UpAxis::kAuto) {
+    if (model_layout_in(given_up)) return given_up;
+    return std::nullopt;
+  }
+  if (model_layout_in(UpAxis::kY)) return UpAxis::kY;
+  if (model_layout_in(UpAxis::kZ)) return UpAxis::kZ;
+  return std::nullopt;
+}
+
+// The rest pose's extent along the up axis, End Sites included.
+double RestHeight(const Skeleton& skeleton, const std::vector<Vec3>& rest,
+                  UpAxis up) {
+  const int axis = up == UpAxis::kZ ? 2 : 1;
+  double low = std::numeric_limits<double>::infinity();
+  double high = -low;
+  for (int j = 0; j < skeleton.num_joints(); ++j) {
+    low = std::min(low, rest[j](axis));
+    high = std::max(high, rest[j](axis));
+    if (const auto& end = skeleton.joint(j).end_site; end.has_value()) {
+      high = std::max(high, (rest[j] + *end)(axis));
+    }
+  }
+  return high - low;
+}
+
 }  // namespace
 
 absl::StatusOr<RigInfo> DescribeRig(const Skeleton& skeleton,
@@ -119,37 +168,10 @@ absl::StatusOr<RigInfo> DescribeRig(const Skeleton& skeleton,
                       ProfileBinding::Bind(skeleton).ok();
 
   const std::vector<Vec3> rest = RestPositions(skeleton);
+  const std::optional<UpAxis> layout_up =
+      ModelLayoutUp(rest, info.binding, options.up);
   const Skeleton& model = BandaiReferenceSkeleton();
   const std::vector<Vec3> model_rest = RestPositions(model);
-  const std::array<std::string_view, kModelJoints> names = ModelJointNames();
-  // Whether the rest pose is the model skeleton's (each bone within 5
-  // degrees of the model's) once turned from the rig's world with `up`.
-  auto model_layout_in = [&](UpAxis up) {
-    const Quat w = WorldRotation(up);
-    for (int k = 1; k < kModelJoints; ++k) {
-      const int parent = ModelJointParent(k);
-      if (info.binding.joint[k] < 0) continue;
-      const Vec3 v =
-          w * (rest[info.binding.joint[k]] - rest[info.binding.joint[parent]]);
-      const Vec3 m = model_rest[*model.Find(names[k])] -
-                     model_rest[*model.Find(names[parent])];
-      if (v.norm() <= 0 || m.norm() <= 0 ||
-          v.normalized().dot(m.normalized()) <= std::cos(5.0 * M_PI / 180.0)) {
-        return false;
-      }
-    }
-    return true;
-  };
-  // The model's layout, in which world: the given up axis, else Y (the
-  // model's own) before Z.
-  std::optional<UpAxis> layout_up;
-  if (options.up != UpAxis::kAuto) {
-    if (model_layout_in(options.up)) layout_up = options.up;
-  } else if (model_layout_in(UpAxis::kY)) {
-    layout_up = UpAxis::kY;
-  } else if (model_layout_in(UpAxis::kZ)) {
-    layout_up = UpAxis::kZ;
-  }
   // The model's layout in other units: its spine, Hips to Head, against
   // the model's (in cm).
   const Vec3 head_over_hips =
@@ -200,17 +222,7 @@ absl::StatusOr<RigInfo> DescribeRig(const Skeleton& skeleton,
         head_over_hips.y(), head_over_hips.z()));
   }
 
-  const int axis = info.up == UpAxis::kZ ? 2 : 1;
-  double low = std::numeric_limits<double>::infinity();
-  double high = -low;
-  for (int j = 0; j < skeleton.num_joints(); ++j) {
-    low = std::min(low, rest[j](axis));
-    high = std::max(high, rest[j](axis));
-    if (const auto& end = skeleton.joint(j).end_site; end.has_value()) {
-      high = std::max(high, (rest[j] + *end)(axis));
-    }
-  }
-  info.rest_height = high - low;
+  info.rest_height = RestHeight(skeleton, rest, info.up);
   if (options.units != Units::kAuto) {
     info.units = options.units;
   } else if (info.is_model_rig) {
