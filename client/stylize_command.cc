@@ -594,157 +594,102 @@ class ResumableStream {
   progress::ProgressBar bar_;
 };
 
-}  // namespace
-
-int RunStylize(absl::Span<char* const> args) {
-  const std::vector<options::Option>& specs = Specs();
-  std::optional<options::Values> flags(std::in_place);
-  if (std::optional<int> done =
-          ParseOptionsOnly(args, specs, kSynopsis, &*flags)) {
-    return *done;
-  }
-  const std::optional<std::string> in = flags->Get("in");
-  const std::optional<std::string> out = flags->Get("out");
-  if (!in || !out) {
-    return UsageError(in ? "--out is required" : "--in is required", kSynopsis,
-                      specs);
-  }
-  absl::StatusOr<std::optional<float>> strength = StrengthFromFlags(*flags);
-  if (!strength.ok()) {
-    return UsageError(strength.status().message(), kSynopsis, specs);
-  }
-  if (!flags->Has("style") && !flags->Has("style-bvh") &&
-      !flags->Has("style-dir") && !flags->Has("compose")) {
-    return UsageError(
-        "give a style: --style FILE|ID, --style-bvh FILE, --style-dir DIR or "
-        "--compose ID",
-        kSynopsis, specs);
-  }
-  absl::StatusOr<ConnectOptions> connect = ConnectOptionsFromFlags(*flags);
-  if (!connect.ok()) {
-    return UsageError(connect.status().message(), kSynopsis, specs);
-  }
+// The stream's settings from the flags (all but what the content, the
+// server and the style decide), and the rig they name in `*rig`.
+// `*usage_error` says whether an error is in the command line.
+absl::StatusOr<StreamPlan> PlanFromFlags(const options::Values& flags,
+                                         std::optional<float> strength,
+                                         StreamRig* rig, bool* usage_error) {
+  *usage_error = true;
   StreamPlan plan;
-  plan.realtime = flags->Has("realtime");
-  absl::StatusOr<progress::Show> show = progress::ShowFromValues(*flags);
-  if (!show.ok()) return UsageError(show.status().message(), kSynopsis, specs);
+  plan.realtime = flags.Has("realtime");
+  absl::StatusOr<progress::Show> show = progress::ShowFromValues(flags);
+  if (!show.ok()) return show.status();
   plan.show = *show;
   absl::StatusOr<int64_t> lookahead =
-      flags->GetInt("lookahead", stylize::kDefaultLookahead, 0, 1000);
-  absl::StatusOr<int64_t> chunk = flags->GetInt("chunk", 1, 1, 4096);
-  absl::StatusOr<double> timeout = flags->GetDouble("timeout", 60, 0.1, 1e6);
-  absl::StatusOr<int64_t> window = flags->GetInt(
+      flags.GetInt("lookahead", stylize::kDefaultLookahead, 0, 1000);
+  absl::StatusOr<int64_t> chunk = flags.GetInt("chunk", 1, 1, 4096);
+  absl::StatusOr<double> timeout = flags.GetDouble("timeout", 60, 0.1, 1e6);
+  absl::StatusOr<int64_t> window = flags.GetInt(
       "resume-window", kDefaultResumeWindowFrames, 0, int64_t{1} << 40);
   absl::StatusOr<v1::Method> method =
-      ParseMethod(flags->GetOr("method", "soft"));
+      ParseMethod(flags.GetOr("method", "soft"));
   for (const absl::Status& s :
        {lookahead.status(), chunk.status(), timeout.status(), window.status(),
         method.status()}) {
-    if (!s.ok()) return UsageError(s.message(), kSynopsis, specs);
+    if (!s.ok()) return s;
   }
   plan.lookahead = static_cast<uint32_t>(*lookahead);
   plan.chunk = static_cast<int>(*chunk);
   plan.timeout_seconds = *timeout;
   plan.resume_window = *window;
   plan.method = *method;
-  plan.strength = *strength;
-  bool rig_usage_error = false;
-  absl::StatusOr<StreamRig> rig = StreamRigFromFlags(*flags, &rig_usage_error);
-  if (!rig.ok()) {
-    return rig_usage_error
-               ? UsageError(rig.status().message(), kSynopsis, specs)
-               : Failure(rig.status());
-  }
+  plan.strength = strength;
+  absl::StatusOr<StreamRig> stream_rig = StreamRigFromFlags(flags, usage_error);
+  if (!stream_rig.ok()) return stream_rig.status();
+  *rig = *std::move(stream_rig);
   plan.rig = rig->wire;
   plan.lower_body = rig->lower_body;
   plan.model = rig->model;
   plan.layout.quaternion_order = rig->quaternion_order;
+  return plan;
+}
 
-  absl::StatusOr<std::string> text =
-      ReadFileText(*in, motion::BvhLimits().max_file_bytes);
-  if (!text.ok()) return Failure(text.status());
-  absl::StatusOr<motion::Motion> content = motion::ParseBvh(*text, *in);
-  if (!content.ok()) return Failure(content.status());
-  absl::StatusOr<std::string> header = SkeletonHeader(*text, *in);
-  if (!header.ok()) return Failure(header.status());
-  text->clear();
-  text->shrink_to_fit();
-  absl::StatusOr<int> hips = StreamHipsJoint(content->skeleton, rig->local);
-  if (!hips.ok()) {
-    return Failure(
-        absl::Status(hips.status().code(),
-                     absl::StrCat(*in, ": ", hips.status().message())));
+// What the model's info decides of the stream: its band and rate size what
+// a resumed stream resends.
+void ApplyModelInfo(const v1::ModelInfo& model, StreamPlan* plan) {
+  plan->omega = static_cast<int>(model.omega());
+  if (model.model_fps() > 0) plan->model_fps = model.model_fps();
+  if (plan->lookahead <
+      static_cast<uint32_t>(model.latency_frames_by_lookahead_size())) {
+    plan->model_latency_frames =
+        static_cast<int>(model.latency_frames_by_lookahead(plan->lookahead));
   }
-  plan.layout.hips = *hips;
-  absl::StatusOr<std::vector<int64_t>> flushes =
-      FlushPoints(*flags, content->num_frames);
-  if (!flushes.ok()) {
-    return UsageError(flushes.status().message(), kSynopsis, specs);
+  if (model.latency_frames_by_lookahead_size() >= 2) {
+    plan->token_model_frames =
+        static_cast<int>(model.latency_frames_by_lookahead(1)) -
+        static_cast<int>(model.latency_frames_by_lookahead(0));
   }
-  plan.flushes = *std::move(flushes);
-  absl::StatusOr<WireClip> wire = ToWire(*content, plan.layout);
-  if (!wire.ok()) {
-    return Failure(absl::InvalidArgumentError(
-        absl::StrCat(*in, ": ", wire.status().message())));
-  }
+}
 
-  absl::StatusOr<std::unique_ptr<Endpoints>> endpoints =
-      Endpoints::Create(*connect);
-  if (!endpoints.ok()) {
-    return UsageError(endpoints.status().message(), kSynopsis, specs);
-  }
-  // The model's band and rate size what a resumed stream resends.
-  absl::StatusOr<v1::ModelInfo> model =
-      FetchModelInfo(**endpoints, plan.timeout_seconds);
-  if (!model.ok()) return Failure(model.status());
-  plan.omega = static_cast<int>(model->omega());
-  if (model->model_fps() > 0) plan.model_fps = model->model_fps();
-  if (plan.lookahead <
-      static_cast<uint32_t>(model->latency_frames_by_lookahead_size())) {
-    plan.model_latency_frames =
-        static_cast<int>(model->latency_frames_by_lookahead(plan.lookahead));
-  }
-  if (model->latency_frames_by_lookahead_size() >= 2) {
-    plan.token_model_frames =
-        static_cast<int>(model->latency_frames_by_lookahead(1)) -
-        static_cast<int>(model->latency_frames_by_lookahead(0));
-  }
-  // Read before anything is streamed: a bad style file is the user's error.
-  absl::StatusOr<StyleSelection> selection = StyleSelectionFromFlags(*flags);
-  if (!selection.ok()) return Failure(selection.status());
+// The style of the stream in `plan`: a style id, or the library of the
+// style flags registered (and printed). Read before anything is streamed: a
+// bad style file is the user's error.
+absl::Status SelectStyle(const options::Values& flags,
+                         const Endpoints& endpoints, StreamPlan* plan) {
+  absl::StatusOr<StyleSelection> selection = StyleSelectionFromFlags(flags);
+  if (!selection.ok()) return selection.status();
   if (!selection->library.empty()) {
     absl::StatusOr<v1::StyleInfo> info =
-        OnAnyAddress<v1::StyleInfo>(**endpoints, [&](int e) {
-          return RegisterStyle(**endpoints, e, selection->library,
-                               plan.timeout_seconds);
+        OnAnyAddress<v1::StyleInfo>(endpoints, [&](int e) {
+          return RegisterStyle(endpoints, e, selection->library,
+                               plan->timeout_seconds);
         });
-    if (!info.ok()) return Failure(info.status());
-    plan.style_id = info->style_id();
-    plan.library = std::move(selection->library);
+    if (!info.ok()) return info.status();
+    plan->style_id = info->style_id();
+    plan->library = std::move(selection->library);
     PrintRegisteredStyle(*info);
   } else {
-    plan.style_id = selection->style_id;
+    plan->style_id = selection->style_id;
   }
+  return absl::OkStatus();
+}
 
-  ResumableStream stream(**endpoints, plan, *content, *wire, *header);
-  absl::StatusOr<StreamResult> result = stream.Run();
-  if (!result.ok()) return Failure(result.status());
-  if (absl::Status s = motion::WriteBvhFile(result->output, *out); !s.ok()) {
-    return Failure(s);
-  }
-
-  std::vector<double> sorted = result->latency_ms;
+// What a finished stream prints: the result, the rig and added legs, the
+// stated and measured latencies, and any resumes and retries.
+void PrintStreamReport(const StreamResult& result, const StreamPlan& plan,
+                       double content_fps, const std::string& out) {
+  std::vector<double> sorted = result.latency_ms;
   std::sort(sorted.begin(), sorted.end());
-  std::vector<double> end_to_end = result->end_to_end_ms;
+  std::vector<double> end_to_end = result.end_to_end_ms;
   std::sort(end_to_end.begin(), end_to_end.end());
-  const v1::StreamReady& ready = result->ready;
+  const v1::StreamReady& ready = result.ready;
   const unsigned latency = ready.latency_frames();
   std::printf(
       "stylized %d frames at %g fps (method %s, lookahead %u, strength %g) -> "
       "%s\n",
-      result->output.num_frames, content->fps,
-      MethodName(ready.method()).c_str(), ready.lookahead_tokens(),
-      ready.strength(), out->c_str());
+      result.output.num_frames, content_fps, MethodName(ready.method()).c_str(),
+      ready.lookahead_tokens(), ready.strength(), out.c_str());
   if (!ready.rig().profile().empty()) {
     std::printf("rig %s (%s, %s up)\n", ready.rig().profile().c_str(),
                 ready.rig().units().c_str(), ready.rig().up().c_str());
@@ -794,17 +739,108 @@ int RunStylize(absl::Span<char* const> args) {
             : "; and a Flush sends the frames before it at once, without "
               "the input after them");
   }
-  for (const Resume& r : result->resumes) {
+  for (const Resume& r : result.resumes) {
     std::printf(
         "resumed: %s broke before output frame %lld; %s resent from input "
         "frame %lld; next new frame %.1f ms after the break\n",
         r.from.c_str(), static_cast<long long>(r.at_output), r.to.c_str(),
         static_cast<long long>(r.resent_from), r.ms);
   }
-  if (result->retries > 0 || result->reregistrations > 0) {
+  if (result.retries > 0 || result.reregistrations > 0) {
     std::printf("retries: %d (%d after registering the style again)\n",
-                result->retries, result->reregistrations);
+                result.retries, result.reregistrations);
   }
+}
+
+}  // namespace
+
+int RunStylize(absl::Span<char* const> args) {
+  const std::vector<options::Option>& specs = Specs();
+  std::optional<options::Values> flags(std::in_place);
+  if (std::optional<int> done =
+          ParseOptionsOnly(args, specs, kSynopsis, &*flags)) {
+    return *done;
+  }
+  const std::optional<std::string> in = flags->Get("in");
+  const std::optional<std::string> out = flags->Get("out");
+  if (!in || !out) {
+    return UsageError(in ? "--out is required" : "--in is required", kSynopsis,
+                      specs);
+  }
+  absl::StatusOr<std::optional<float>> strength = StrengthFromFlags(*flags);
+  if (!strength.ok()) {
+    return UsageError(strength.status().message(), kSynopsis, specs);
+  }
+  if (!flags->Has("style") && !flags->Has("style-bvh") &&
+      !flags->Has("style-dir") && !flags->Has("compose")) {
+    return UsageError(
+        "give a style: --style FILE|ID, --style-bvh FILE, --style-dir DIR or "
+        "--compose ID",
+        kSynopsis, specs);
+  }
+  absl::StatusOr<ConnectOptions> connect = ConnectOptionsFromFlags(*flags);
+  if (!connect.ok()) {
+    return UsageError(connect.status().message(), kSynopsis, specs);
+  }
+  bool usage_error = false;
+  StreamRig rig;
+  absl::StatusOr<StreamPlan> planned =
+      PlanFromFlags(*flags, *strength, &rig, &usage_error);
+  if (!planned.ok()) {
+    return usage_error
+               ? UsageError(planned.status().message(), kSynopsis, specs)
+               : Failure(planned.status());
+  }
+  StreamPlan& plan = *planned;
+
+  absl::StatusOr<std::string> text =
+      ReadFileText(*in, motion::BvhLimits().max_file_bytes);
+  if (!text.ok()) return Failure(text.status());
+  absl::StatusOr<motion::Motion> content = motion::ParseBvh(*text, *in);
+  if (!content.ok()) return Failure(content.status());
+  absl::StatusOr<std::string> header = SkeletonHeader(*text, *in);
+  if (!header.ok()) return Failure(header.status());
+  text->clear();
+  text->shrink_to_fit();
+  absl::StatusOr<int> hips = StreamHipsJoint(content->skeleton, rig.local);
+  if (!hips.ok()) {
+    return Failure(
+        absl::Status(hips.status().code(),
+                     absl::StrCat(*in, ": ", hips.status().message())));
+  }
+  plan.layout.hips = *hips;
+  absl::StatusOr<std::vector<int64_t>> flushes =
+      FlushPoints(*flags, content->num_frames);
+  if (!flushes.ok()) {
+    return UsageError(flushes.status().message(), kSynopsis, specs);
+  }
+  plan.flushes = *std::move(flushes);
+  absl::StatusOr<WireClip> wire = ToWire(*content, plan.layout);
+  if (!wire.ok()) {
+    return Failure(absl::InvalidArgumentError(
+        absl::StrCat(*in, ": ", wire.status().message())));
+  }
+
+  absl::StatusOr<std::unique_ptr<Endpoints>> endpoints =
+      Endpoints::Create(*connect);
+  if (!endpoints.ok()) {
+    return UsageError(endpoints.status().message(), kSynopsis, specs);
+  }
+  absl::StatusOr<v1::ModelInfo> model =
+      FetchModelInfo(**endpoints, plan.timeout_seconds);
+  if (!model.ok()) return Failure(model.status());
+  ApplyModelInfo(*model, &plan);
+  if (absl::Status s = SelectStyle(*flags, **endpoints, &plan); !s.ok()) {
+    return Failure(s);
+  }
+
+  ResumableStream stream(**endpoints, plan, *content, *wire, *header);
+  absl::StatusOr<StreamResult> result = stream.Run();
+  if (!result.ok()) return Failure(result.status());
+  if (absl::Status s = motion::WriteBvhFile(result->output, *out); !s.ok()) {
+    return Failure(s);
+  }
+  PrintStreamReport(*result, plan, content->fps, *out);
   return 0;
 }
 
