@@ -12,28 +12,111 @@ namespace {
 using Eigen::Quaterniond;
 using Eigen::Vector3d;
 
-// sqrt, not std::hypot: no overflow to guard against here, and hypot costs
-// as much as the rest of a frame's contact test.
-double Horizontal(const Vector3d& v) {
-  return std::sqrt(v.x() * v.x() + v.z() * v.z());
+// Squared, so that the per-frame tests compare with squared thresholds
+// and need no sqrt (nor std::hypot, which costs as much as the rest of a
+// frame's contact test).
+[[gnu::always_inline]] inline double Horizontal2(const Vector3d& v) {
+  return v.x() * v.x() + v.z() * v.z();
 }
 
 constexpr double kPi = 3.14159265358979323846;
 
 double SmoothStep(double u) { return u * u * (3.0 - 2.0 * u); }
 
-// The rotation R with G' = R G for joint j expressed as j's new local
-// rotation: q' = G_parent^-1 R G.
-Quaterniond LocalAfter(const Quaterniond& g_parent, const Quaterniond& r,
-                       const Quaterniond& g) {
-  return (g_parent.conjugate() * (r * g)).normalized();
+// Quaternion arithmetic written out in scalars. Eigen's vectorized product
+// builds its result in two 128-bit halves that the next 256-bit read (a
+// norm, the next product) cannot take from the store buffer: a stall on
+// every step of a chain that is nothing but such steps.
+[[gnu::always_inline]] inline double Norm2(const Quaterniond& q) {
+  return q.w() * q.w() + q.x() * q.x() + q.y() * q.y() + q.z() * q.z();
+}
+
+[[gnu::always_inline]] inline Quaterniond Scaled(const Quaterniond& q,
+                                                 double s) {
+  return Quaterniond(s * q.w(), s * q.x(), s * q.y(), s * q.z());
+}
+
+// a b (Hamilton product).
+[[gnu::always_inline]] inline Quaterniond Mul(const Quaterniond& a,
+                                              const Quaterniond& b) {
+  return Quaterniond(
+      a.w() * b.w() - a.x() * b.x() - a.y() * b.y() - a.z() * b.z(),
+      a.w() * b.x() + a.x() * b.w() + a.y() * b.z() - a.z() * b.y(),
+      a.w() * b.y() - a.x() * b.z() + a.y() * b.w() + a.z() * b.x(),
+      a.w() * b.z() + a.x() * b.y() - a.y() * b.x() + a.z() * b.w());
+}
+
+// a* b: the conjugate's product without forming it.
+[[gnu::always_inline]] inline Quaterniond ConjMul(const Quaterniond& a,
+                                                  const Quaterniond& b) {
+  return Quaterniond(
+      a.w() * b.w() + a.x() * b.x() + a.y() * b.y() + a.z() * b.z(),
+      a.w() * b.x() - a.x() * b.w() - a.y() * b.z() + a.z() * b.y(),
+      a.w() * b.y() + a.x() * b.z() - a.y() * b.w() - a.z() * b.x(),
+      a.w() * b.z() - a.x() * b.y() + a.y() * b.x() - a.z() * b.w());
+}
+
+// u x v, and q v for a unit q (Eigen's formula), the same way: Eigen's
+// versions pass their parts through memory at mixed widths too. (All of
+// these always inline: a call returns its vector through memory, the
+// same stall.)
+[[gnu::always_inline]] inline Vector3d Cross(const Vector3d& u,
+                                             const Vector3d& v) {
+  return Vector3d(u.y() * v.z() - u.z() * v.y(), u.z() * v.x() - u.x() * v.z(),
+                  u.x() * v.y() - u.y() * v.x());
+}
+
+[[gnu::always_inline]] inline Vector3d Rotate(const Quaterniond& q,
+                                              const Vector3d& v) {
+  const Vector3d t = 2.0 * Cross(q.vec(), v);
+  return v + q.w() * t + Cross(q.vec(), t);
+}
+
+// `q` at unit length. A product of unit rotations is off only by rounding,
+// and one Newton step (no sqrt, no division) brings it as close to 1 as
+// normalized() would; anything further off gets normalized().
+[[gnu::always_inline]] inline Quaterniond Unit(Quaterniond q) {
+  const double n2 = Norm2(q);
+  if (std::abs(n2 - 1.0) < 1e-8) return Scaled(q, 1.5 - 0.5 * n2);
+  return q.normalized();
+}
+
+// Eigen's FromTwoVectors out of line: its way for opposite vectors (an
+// SVD) would otherwise crowd the solve's registers on every frame.
+[[gnu::noinline, gnu::cold]] Quaterniond EigenTurn(const Vector3d& u,
+                                                   const Vector3d& v) {
+  return Quaterniond::FromTwoVectors(u, v);
+}
+
+// The smallest rotation taking u's direction onto v's, as Eigen's
+// FromTwoVectors, but not normalized (each product of it is, once, at the
+// end) and given n = |u||v|: (n + u.v, u x v). No sqrt or division on the
+// way. Near-opposite directions (Eigen's own test) take Eigen's way.
+Quaterniond Turn(const Vector3d& u, const Vector3d& v, double n) {
+  const double w = n + u.dot(v);
+  if (!(w > Eigen::NumTraits<double>::dummy_precision() * n)) [[unlikely]] {
+    return EigenTurn(u, v);
+  }
+  const Vector3d axis = Cross(u, v);
+  return Quaterniond(w, axis.x(), axis.y(), axis.z());
+}
+
+// q v q* for any q: v turned by q's rotation and scaled by |q|^2 (Eigen's
+// q * v takes |q| = 1).
+[[gnu::always_inline]] inline Vector3d TurnScaled(const Quaterniond& q,
+                                                  const Vector3d& v) {
+  const Vector3d uv = Cross(q.vec(), v);
+  return Norm2(q) * v + 2.0 * (q.w() * uv + Cross(q.vec(), uv));
 }
 
 }  // namespace
 
 FootLock::FootLock(const motion::Skeleton& skeleton,
                    const motion::ProfileBinding& binding, double fps)
-    : skeleton_(&skeleton), hips_(binding.hips), fps_(fps) {
+    : skeleton_(&skeleton),
+      hips_(binding.hips),
+      hips_parent_chain_(ChainOf(skeleton.parent(binding.hips))),
+      fps_(fps) {
   static_assert(motion::kLowerJoints == 8);
   double length = 0;
   int solvable = 0;
@@ -47,6 +130,7 @@ FootLock::FootLock(const motion::Skeleton& skeleton,
                    skeleton.parent(leg.ankle) == leg.knee &&
                    skeleton.parent(leg.toe) == leg.ankle;
     if (!leg.solvable) continue;
+    leg.parent_chain = ChainOf(skeleton.parent(leg.hip));
     length += skeleton.joint(leg.knee).offset.norm() +
               skeleton.joint(leg.ankle).offset.norm();
     ++solvable;
@@ -63,6 +147,14 @@ FootLock::FootLock(const motion::Skeleton& skeleton,
       std::max(1, static_cast<int>(std::lround(kBlendSeconds * rate)));
   step_frames_ =
       std::max(1, static_cast<int>(std::lround(kStepSeconds * rate)));
+  contact_height_ = kContactHeight * leg_length_;
+  release_height_ = kReleaseHeight * leg_length_;
+  contact_speed2_ = kContactSpeed * kContactSpeed;
+  release_speed2_ = kReleaseSpeed * kReleaseSpeed;
+  const double radius = kReleaseRadius * leg_length_;
+  release_radius2_ = radius * radius;
+  const double scale = leg_length_ > 0 ? rate / leg_length_ : 0.0;
+  speed_scale2_ = scale * scale;
 }
 
 void FootLock::Reset() {
@@ -77,54 +169,90 @@ bool FootLock::held(int side) const {
   return legs_[static_cast<size_t>(side & 1)].phase != Phase::kFree;
 }
 
-void FootLock::ParentFrame(int joint, absl::Span<const Quaterniond> rotations,
-                           absl::Span<const Vector3d> translations,
-                           Quaterniond* g, Vector3d* p) const {
-  *g = Quaterniond::Identity();
-  *p = Vector3d::Zero();
-  if (joint < 0) return;
-  // The chain root-down in one walk (depth is small; a deeper one walks
-  // twice).
-  std::array<int, 64> chain;
-  size_t depth = 0;
+FootLock::Chain FootLock::ChainOf(int joint) const {
+  Chain chain;
+  chain.joint = joint;
   for (int k = joint; k >= 0; k = skeleton_->parent(k)) {
-    if (depth == chain.size()) {
-      *g = motion::GlobalRotation(*skeleton_, rotations, joint);
-      *p = motion::GlobalPosition(*skeleton_, rotations, translations, joint);
-      return;
+    if (chain.length == static_cast<int>(chain.joints.size())) {
+      chain.length = -1;
+      return chain;
     }
-    chain[depth++] = k;
+    chain.joints[static_cast<size_t>(chain.length++)] = k;
   }
-  while (depth > 0) {
-    const size_t k = static_cast<size_t>(chain[--depth]);
-    *p += *g * translations[k];
-    *g = *g * rotations[k];
+  std::reverse(chain.joints.begin(), chain.joints.begin() + chain.length);
+  return chain;
+}
+
+// These (and Track) inline into Apply, their only caller (a call would pass the
+// poses through memory).
+[[gnu::always_inline]] inline void FootLock::ParentFrame(
+    const Chain& chain, absl::Span<const Quaterniond> rotations,
+    absl::Span<const Vector3d> translations, Quaterniond* g,
+    Vector3d* p) const {
+  if (chain.length < 0) {  // too deep to keep: kinematics.h's walk
+    *g = motion::GlobalRotation(*skeleton_, rotations, chain.joint);
+    *p = motion::GlobalPosition(*skeleton_, rotations, translations,
+                                chain.joint);
+    return;
+  }
+  if (chain.length == 0) {
+    *g = Quaterniond::Identity();
+    *p = Vector3d::Zero();
+    return;
+  }
+  // The root's frame is its own local one (what the identity times it is).
+  const size_t root = static_cast<size_t>(chain.joints[0]);
+  *p = translations[root];
+  *g = rotations[root];
+  for (int i = 1; i < chain.length; ++i) {
+    const size_t k = static_cast<size_t>(chain.joints[static_cast<size_t>(i)]);
+    *p += Rotate(*g, translations[k]);
+    *g = Mul(*g, rotations[k]);
   }
 }
 
-FootLock::LegPose FootLock::Pose(const Leg& leg,
-                                 absl::Span<const Quaterniond> rotations,
-                                 absl::Span<const Vector3d> translations,
-                                 const Quaterniond& g_parent,
-                                 const Vector3d& p_parent) const {
-  LegPose p;
-  p.g_parent = g_parent;
+[[gnu::always_inline]] inline void FootLock::UpdateLengths(
+    Leg& leg, absl::Span<const Vector3d> translations) {
+  const Vector3d& thigh = translations[static_cast<size_t>(leg.knee)];
+  if (thigh != leg.thigh_offset) {
+    leg.thigh_offset = thigh;
+    leg.thigh = thigh.norm();
+  }
+  const Vector3d& shin = translations[static_cast<size_t>(leg.ankle)];
+  if (shin != leg.shin_offset) {
+    leg.shin_offset = shin;
+    leg.shin = shin.norm();
+  }
+}
+
+[[gnu::always_inline]] inline void FootLock::Pose(
+    const Leg& leg, absl::Span<const Quaterniond> rotations,
+    absl::Span<const Vector3d> translations, const Quaterniond& g_parent,
+    const Vector3d& p_parent, LegPose& p) const {
   const auto at = [&](int j) { return static_cast<size_t>(j); };
-  p.p_hip = p_parent + p.g_parent * translations[at(leg.hip)];
-  p.g_hip = p.g_parent * rotations[at(leg.hip)];
-  p.p_knee = p.p_hip + p.g_hip * translations[at(leg.knee)];
-  p.g_knee = p.g_hip * rotations[at(leg.knee)];
-  p.p_ankle = p.p_knee + p.g_knee * translations[at(leg.ankle)];
-  p.g_ankle = p.g_knee * rotations[at(leg.ankle)];
-  p.p_toe = p.p_ankle + p.g_ankle * translations[at(leg.toe)];
-  p.g_toe = p.g_ankle * rotations[at(leg.toe)];
-  return p;
+  const Vector3d p_hip = p_parent + Rotate(g_parent, translations[at(leg.hip)]);
+  const Quaterniond g_hip = Mul(g_parent, rotations[at(leg.hip)]);
+  const Vector3d p_knee = p_hip + Rotate(g_hip, translations[at(leg.knee)]);
+  const Quaterniond g_knee = Mul(g_hip, rotations[at(leg.knee)]);
+  const Vector3d p_ankle = p_knee + Rotate(g_knee, translations[at(leg.ankle)]);
+  const Quaterniond g_ankle = Mul(g_knee, rotations[at(leg.ankle)]);
+  p.g_parent = g_parent;
+  p.g_hip = g_hip;
+  p.g_knee = g_knee;
+  p.g_ankle = g_ankle;
+  p.g_toe = Mul(g_ankle, rotations[at(leg.toe)]);
+  p.p_hip = p_hip;
+  p.p_knee = p_knee;
+  p.p_ankle = p_ankle;
+  p.p_toe = p_ankle + Rotate(g_ankle, translations[at(leg.toe)]);
 }
 
-void FootLock::Measure(Leg& leg, const LegPose& pose, double floor) const {
+[[gnu::always_inline]] inline void FootLock::Measure(Leg& leg,
+                                                     const LegPose& pose,
+                                                     double floor) const {
   const double ankle_height = pose.p_ankle.y() - floor;
   const double toe_height = pose.p_toe.y() - floor;
-  leg.speed = 0;
+  leg.speed2 = 0;
   if (!leg.has_last) {
     leg.ankle_base = ankle_height;
     leg.toe_base = toe_height;
@@ -132,46 +260,48 @@ void FootLock::Measure(Leg& leg, const LegPose& pose, double floor) const {
   } else {
     leg.ankle_base = std::min(leg.ankle_base, ankle_height);
     leg.toe_base = std::min(leg.toe_base, toe_height);
-    leg.speed = Horizontal(pose.p_ankle - leg.last_ankle) * fps_ / leg_length_;
+    leg.speed2 = Horizontal2(pose.p_ankle - leg.last_ankle) * speed_scale2_;
   }
   leg.last_ankle = pose.p_ankle;
 }
 
-void FootLock::Track(Leg& leg, const LegPose& pose, double floor,
-                     double ankle_base, double toe_base, Vector3d* target,
-                     Quaterniond* foot, Quaterniond* toe) {
-  const double speed = leg.speed;
+[[gnu::always_inline]] inline void FootLock::Track(
+    Leg& leg, const LegPose& pose, double floor, double ankle_base,
+    double toe_base, Vector3d* target, Quaterniond* foot, Quaterniond* toe) {
+  // Both in the skeleton's units (height) or squared (speed), as the
+  // thresholds are.
+  const double speed2 = leg.speed2;
   const double height = std::min(pose.p_ankle.y() - floor - ankle_base,
-                                 pose.p_toe.y() - floor - toe_base) /
-                        leg_length_;
+                                 pose.p_toe.y() - floor - toe_base);
 
   *target = pose.p_ankle;
   *foot = pose.g_ankle;
   *toe = pose.g_toe;
   if (leg.phase == Phase::kLocked) {
     ++leg.frames_in_phase;
-    const double drift =
-        Horizontal(pose.p_ankle - leg.lock_position) / leg_length_;
+    const bool drifted =
+        Horizontal2(pose.p_ankle - leg.lock_position) > release_radius2_;
     const bool contact_ended =
         leg.frames_in_phase >= min_contact_frames_ &&
-        (height > kReleaseHeight || speed > kReleaseSpeed);
-    if (drift > kReleaseRadius || contact_ended) {
+        (height > release_height_ || speed2 > release_speed2_);
+    if (drifted || contact_ended) {
       // The way back takes kBlendSeconds, longer for a long way (at most
       // kStepSpeed), so that no joint turns faster than a step does.
       const double way =
           (pose.p_ankle - leg.lock_position).norm() / leg_length_;
       leg.phase = Phase::kReleasing;
       leg.frames_in_phase = 0;
-      const bool step = drift > kReleaseRadius;
+      const bool step = drifted;
       leg.release_frames =
           std::max(step ? step_frames_ : blend_frames_,
                    static_cast<int>(std::ceil(way / kStepSpeed * fps_)));
       leg.lift = step ? kStepLift : 0.0;
     } else {
       // Held across the floor; its height is the decoded one, which the
-      // anchoring set on the content's floor.
-      *target = leg.lock_position;
-      target->y() = pose.p_ankle.y();
+      // anchoring set on the content's floor. (Made whole: a height set
+      // on its own would stall the solve's read of the target.)
+      *target = Vector3d(leg.lock_position.x(), pose.p_ankle.y(),
+                         leg.lock_position.z());
       *foot = leg.lock_foot;
       *toe = leg.lock_toe;
       return;
@@ -197,7 +327,7 @@ void FootLock::Track(Leg& leg, const LegPose& pose, double floor,
   }
   // Free: a contact starts where the decoded foot is now, so locking moves
   // nothing on its first frame.
-  if (height < kContactHeight && speed < kContactSpeed) {
+  if (height < contact_height_ && speed2 < contact_speed2_) {
     leg.phase = Phase::kLocked;
     leg.frames_in_phase = 0;
     leg.lock_position = pose.p_ankle;
@@ -211,46 +341,88 @@ void FootLock::Solve(const Leg& leg, const Vector3d& target,
                      absl::Span<Quaterniond> rotations,
                      absl::Span<const Vector3d> translations,
                      LegPose& pose) const {
-  const double l1 = (pose.p_knee - pose.p_hip).norm();
-  const double l2 = (pose.p_ankle - pose.p_knee).norm();
+  // A sqrt or a division costs as much as a dozen multiply-adds and the
+  // solve is one chain of steps each waiting for the last, so the chain has
+  // as few as the geometry allows: lengths come from the leg, the knee's
+  // place is found as fractions of the hip-target line without its length,
+  // the turns are not normalized until the rotations they make.
+  const double l1 = leg.thigh;
+  const double l2 = leg.shin;
+  if (!(l1 > 0) || !(l2 > 0)) return;
   const Vector3d to = target - pose.p_hip;
-  if (l1 <= 0 || l2 <= 0 || to.norm() <= 1e-9 * (l1 + l2)) return;
-  const Vector3d along = to.normalized();
-  const double d = std::clamp(to.norm(), std::abs(l1 - l2) + 1e-6 * (l1 + l2),
-                              (1.0 - 1e-6) * (l1 + l2));
+  const double to2 = to.squaredNorm();
+  const double sum = l1 + l2;
+  if (to2 <= 1e-18 * sum * sum) return;
+  // The solved ankle at d along `to` (its length, clamped to what the leg
+  // can make): d / |to| and d^2.
+  const double shortest = std::abs(l1 - l2) + 1e-6 * sum;
+  const double longest = (1.0 - 1e-6) * sum;
+  double scale = 1.0;
+  double d2 = to2;
+  bool clamped = false;
+  if (to2 < shortest * shortest || to2 > longest * longest) {
+    const double distance = std::sqrt(to2);
+    const double d = distance < shortest  ? shortest
+                     : longest < distance ? longest
+                                          : distance;
+    scale = d / distance;
+    d2 = d * d;
+    clamped = true;
+  }
   // The knee's direction: where the decoded knee points off its hip-ankle
   // line, and the foot's direction, which alone decides for a straight
-  // leg (the two add up so that the choice is continuous).
-  const Vector3d raw_line = (pose.p_ankle - pose.p_hip).normalized();
+  // leg (the two add up so that the choice is continuous); off `to`.
+  const Vector3d raw_line = pose.p_ankle - pose.p_hip;
   const Vector3d raw_knee = pose.p_knee - pose.p_hip;
-  Vector3d foot_ahead = pose.p_toe - pose.p_ankle;
-  foot_ahead.y() = 0;
-  if (foot_ahead.norm() > 0) foot_ahead.normalize();
-  Vector3d pole = raw_knee - raw_knee.dot(raw_line) * raw_line +
-                  kStraightLegPole * l1 * foot_ahead;
-  pole -= pole.dot(along) * along;
-  if (pole.norm() <= 1e-9 * l1) return;  // no direction to bend in
-  pole.normalize();
+  const Vector3d raw_shin = pose.p_ankle - pose.p_knee;
+  const double line2 = raw_line.squaredNorm();
+  const double off_line = line2 > 0 ? raw_knee.dot(raw_line) / line2 : 0.0;
+  // The foot's level direction in scalars: a vector with a component set
+  // on its own goes through memory, and the read after it stalls.
+  const double ahead_x = pose.p_toe.x() - pose.p_ankle.x();
+  const double ahead_z = pose.p_toe.z() - pose.p_ankle.z();
+  const double ahead2 = ahead_x * ahead_x + ahead_z * ahead_z;
+  const double ahead =
+      ahead2 > 0 ? kStraightLegPole * l1 / std::sqrt(ahead2) : 0.0;
+  const Vector3d bent = raw_knee - off_line * raw_line;
+  Vector3d pole(bent.x() + ahead * ahead_x, bent.y(),
+                bent.z() + ahead * ahead_z);
+  // One division for both uses of 1 / |to|^2 (an unclamped d^2 is |to|^2).
+  const double inverse_to2 = 1.0 / to2;
+  pole -= (pole.dot(to) * inverse_to2) * to;
+  const double pole2 = pole.squaredNorm();
+  if (pole2 <= 1e-18 * l1 * l1) return;  // no direction to bend in
   // The knee on the circle of points l1 from the hip and l2 from the
-  // target (law of cosines), on the pole's side.
-  const double a = (l1 * l1 - l2 * l2 + d * d) / (2.0 * d);
-  const double r = std::sqrt(std::max(0.0, l1 * l1 - a * a));
-  const Vector3d knee = pose.p_hip + a * along + r * pole;
-  const Vector3d ankle = pose.p_hip + d * along;
-  // Thigh, then shin, each by the smallest rotation onto its new line.
+  // ankle (law of cosines: a along the line, r off it on the pole's side).
+  const double a_scale = clamped ? (l1 * l1 - l2 * l2 + d2) / (2.0 * d2) * scale
+                                 : 0.5 * (l1 * l1 - l2 * l2 + d2) * inverse_to2;
+  const double r2 = l1 * l1 - a_scale * a_scale * to2;
+  const Vector3d thigh =
+      a_scale * to + std::sqrt(std::max(0.0, r2) / pole2) * pole;
+  const Vector3d shin = scale * to - thigh;
+  // Thigh, then shin, each by the smallest rotation onto its new line
+  // (the new lines are l1 and l2 long).
   const Quaterniond thigh_turn =
-      Quaterniond::FromTwoVectors(pose.p_knee - pose.p_hip, knee - pose.p_hip);
-  const Quaterniond shin_turn = Quaterniond::FromTwoVectors(
-      thigh_turn * (pose.p_ankle - pose.p_knee), ankle - knee);
+      Turn(raw_knee, thigh, std::sqrt(raw_knee.squaredNorm()) * l1);
+  const Quaterniond shin_turn =
+      Turn(TurnScaled(thigh_turn, raw_shin), shin,
+           Norm2(thigh_turn) * std::sqrt(raw_shin.squaredNorm()) * l2);
   const auto at = [](int j) { return static_cast<size_t>(j); };
-  const Quaterniond g_hip = thigh_turn * pose.g_hip;
-  const Quaterniond g_knee = shin_turn * thigh_turn * pose.g_knee;
-  rotations[at(leg.hip)] = LocalAfter(pose.g_parent, thigh_turn, pose.g_hip);
-  rotations[at(leg.knee)] = (g_hip.conjugate() * g_knee).normalized();
-  rotations[at(leg.ankle)] = (g_knee.conjugate() * foot).normalized();
-  rotations[at(leg.toe)] = (foot.conjugate() * toe).normalized();
+  const Quaterniond g_hip = Mul(thigh_turn, pose.g_hip);
+  const Quaterniond g_knee = Mul(shin_turn, Mul(thigh_turn, pose.g_knee));
+  // As each joint's new local rotation: q' = G_parent^-1 G', normalized
+  // (the turns' lengths drop out).
+  const Quaterniond hip = ConjMul(pose.g_parent, g_hip);
+  const Quaterniond knee = ConjMul(g_hip, g_knee);
+  const Quaterniond ankle_turn = ConjMul(g_knee, foot);
+  rotations[at(leg.hip)] = Scaled(hip, 1.0 / std::sqrt(Norm2(hip)));
+  rotations[at(leg.knee)] = Scaled(knee, 1.0 / std::sqrt(Norm2(knee)));
+  rotations[at(leg.ankle)] =
+      Scaled(ankle_turn, 1.0 / std::sqrt(Norm2(ankle_turn)));
+  rotations[at(leg.toe)] = Unit(ConjMul(foot, toe));
+  const Vector3d ankle = pose.p_hip + scale * to;
   pose.p_ankle = ankle;
-  pose.p_toe = ankle + foot * translations[at(leg.toe)];
+  pose.p_toe = ankle + Rotate(foot, translations[at(leg.toe)]);
 }
 
 void FootLock::Apply(absl::Span<Quaterniond> rotations,
@@ -259,17 +431,18 @@ void FootLock::Apply(absl::Span<Quaterniond> rotations,
   if (rotations.size() != n || translations.size() != n) return;
   std::array<LegPose, 2> poses;
   double floor = std::numeric_limits<double>::infinity();
-  int parent_of = -2;  // the joint whose frame is in g_parent / p_parent
+  const Chain* parent_of = nullptr;  // the chain whose frame is in g_parent
   Quaterniond g_parent;
   Vector3d p_parent;
   for (size_t i = 0; i < 2; ++i) {
     if (!legs_[i].solvable) continue;
-    const int parent = skeleton_->parent(legs_[i].hip);
-    if (parent != parent_of) {  // both legs hang from the Hips, as a rule
+    const Chain& parent = legs_[i].parent_chain;
+    // Both legs hang from the Hips, as a rule: one walk serves both.
+    if (parent_of == nullptr || parent.joint != parent_of->joint) {
       ParentFrame(parent, rotations, translations, &g_parent, &p_parent);
-      parent_of = parent;
+      parent_of = &parent;
     }
-    poses[i] = Pose(legs_[i], rotations, translations, g_parent, p_parent);
+    Pose(legs_[i], rotations, translations, g_parent, p_parent, poses[i]);
     floor = std::min({floor, poses[i].p_ankle.y(), poses[i].p_toe.y()});
   }
   // Both feet's lowest heights so far stand for either: the two feet are
@@ -293,14 +466,14 @@ void FootLock::Apply(absl::Span<Quaterniond> rotations,
           &toe[i]);
     if (leg.phase == Phase::kFree) continue;
     // How far the Hips must come down for the ankle to be within reach.
-    const LegPose& p = poses[i];
-    const double reach =
-        0.999 * ((p.p_knee - p.p_hip).norm() + (p.p_ankle - p.p_knee).norm());
-    const Vector3d to = target[i] - p.p_hip;
-    if (to.norm() <= reach) continue;
-    const double h = Horizontal(to);
-    if (h < reach) {
-      drop = std::max(drop, -std::sqrt(reach * reach - h * h) - to.y());
+    UpdateLengths(leg, translations);
+    const double reach = 0.999 * (leg.thigh + leg.shin);
+    const double reach2 = reach * reach;
+    const Vector3d to = target[i] - poses[i].p_hip;
+    if (to.squaredNorm() <= reach2) continue;
+    const double h2 = Horizontal2(to);
+    if (h2 < reach2) {
+      drop = std::max(drop, -std::sqrt(reach2 - h2) - to.y());
     }
   }
   // Never so far that a free foot goes through the floor.
@@ -309,8 +482,15 @@ void FootLock::Apply(absl::Span<Quaterniond> rotations,
     drop = std::min(drop,
                     std::min(poses[i].p_ankle.y(), poses[i].p_toe.y()) - floor);
   }
+  // The Hips move vertically in world space, through their parent's
+  // rotation, which the solve leaves alone: one serves both moves.
+  Vector3d& hips = translations[static_cast<size_t>(hips_)];
+  Vector3d hips_up = Vector3d::Zero();
+  bool has_hips_up = false;
   if (drop > 0) {
-    ShiftHips(-drop, rotations, translations);
+    hips_up = HipsUp(rotations);
+    has_hips_up = true;
+    hips -= drop * hips_up;
     for (LegPose& p : poses) {
       p.p_hip.y() -= drop;
       p.p_knee.y() -= drop;
@@ -342,18 +522,24 @@ void FootLock::Apply(absl::Span<Quaterniond> rotations,
   }
   double up = std::isfinite(lowest_held) ? floor - lowest_held : 0.0;
   up = std::max(up, floor - lowest);
-  if (up != 0) ShiftHips(up, rotations, translations);
+  if (up != 0) hips += up * (has_hips_up ? hips_up : HipsUp(rotations));
 }
 
-void FootLock::ShiftHips(double up, absl::Span<const Quaterniond> rotations,
-                         absl::Span<Vector3d> translations) const {
-  const Vector3d shift(0.0, up, 0.0);
-  const int parent = skeleton_->parent(hips_);
-  translations[static_cast<size_t>(hips_)] +=
-      parent < 0
-          ? shift
-          : motion::GlobalRotation(*skeleton_, rotations, parent).conjugate() *
-                shift;
+Vector3d FootLock::HipsUp(absl::Span<const Quaterniond> rotations) const {
+  const Chain& chain = hips_parent_chain_;
+  if (chain.length == 0) return Vector3d::UnitY();
+  Quaterniond g;
+  if (chain.length < 0) {
+    g = motion::GlobalRotation(*skeleton_, rotations, chain.joint);
+  } else {
+    g = rotations[static_cast<size_t>(chain.joints[0])];
+    for (int i = 1; i < chain.length; ++i) {
+      g = Mul(
+          g,
+          rotations[static_cast<size_t>(chain.joints[static_cast<size_t>(i)])]);
+    }
+  }
+  return Rotate(g.conjugate(), Vector3d::UnitY());
 }
 
 }  // namespace gestyle::stylize

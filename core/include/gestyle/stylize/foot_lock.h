@@ -39,6 +39,7 @@
 #define GESTYLE_STYLIZE_FOOT_LOCK_H_
 
 #include <array>
+#include <limits>
 
 #include "Eigen/Core"
 #include "Eigen/Geometry"
@@ -88,10 +89,19 @@ class FootLock {
 
  private:
   enum class Phase { kFree, kLocked, kReleasing };
+  // A joint's ancestors and the joint, root first, found once: the per-frame
+  // walk then reads no parent links. length -1: deeper than `joints` holds
+  // (kinematics.h's walk serves).
+  struct Chain {
+    int joint = -1;
+    std::array<int, 64> joints{};
+    int length = 0;
+  };
   struct Leg {
     // Joints: UpperLeg (hip), LowerLeg (knee), Foot (ankle), Toes.
     int hip = -1, knee = -1, ankle = -1, toe = -1;
     bool solvable = false;
+    Chain parent_chain;  // of the hip's parent
     Phase phase = Phase::kFree;
     int frames_in_phase = 0;
     int release_frames = 1;  // the length of the current release
@@ -102,25 +112,42 @@ class FootLock {
     Eigen::Quaterniond lock_toe = Eigen::Quaterniond::Identity();
     Eigen::Vector3d last_ankle = Eigen::Vector3d::Zero();
     bool has_last = false;
-    double speed = 0;  // the decoded ankle's, leg lengths per second
+    // The decoded ankle's horizontal speed squared, in (leg lengths per
+    // second)^2: compared with squared thresholds, no sqrt.
+    double speed2 = 0;
     // Lowest height above the frame's lowest foot joint each of the ankle
     // and the toe has had so far.
     double ankle_base = 0, toe_base = 0;
+    // The thigh's and shin's lengths (of the knee's and ankle's local
+    // translations), kept while those translations stay the same: the
+    // solve and the reach test need them every held frame.
+    Eigen::Vector3d thigh_offset =
+        Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
+    Eigen::Vector3d shin_offset = thigh_offset;
+    double thigh = 0, shin = 0;
   };
   struct LegPose {  // world frames of one leg in one pose
     Eigen::Quaterniond g_parent, g_hip, g_knee, g_ankle, g_toe;
     Eigen::Vector3d p_hip, p_knee, p_ankle, p_toe;
   };
 
-  // World rotation and position of `joint` (identity and zero for -1).
-  void ParentFrame(int joint, absl::Span<const Eigen::Quaterniond> rotations,
+  // `joint`'s chain (empty for -1).
+  Chain ChainOf(int joint) const;
+  // World rotation and position of the chain's last joint (identity and zero
+  // for an empty chain).
+  void ParentFrame(const Chain& chain,
+                   absl::Span<const Eigen::Quaterniond> rotations,
                    absl::Span<const Eigen::Vector3d> translations,
                    Eigen::Quaterniond* g, Eigen::Vector3d* p) const;
-  // The leg's world frames, from its hip's parent's.
-  LegPose Pose(const Leg& leg, absl::Span<const Eigen::Quaterniond> rotations,
-               absl::Span<const Eigen::Vector3d> translations,
-               const Eigen::Quaterniond& g_parent,
-               const Eigen::Vector3d& p_parent) const;
+  // The leg's thigh and shin lengths brought up to date with `translations`.
+  static void UpdateLengths(Leg& leg,
+                            absl::Span<const Eigen::Vector3d> translations);
+  // The leg's world frames, from its hip's parent's, into `p` (in place: a
+  // returned pose's copy would read back halves of what was just stored).
+  void Pose(const Leg& leg, absl::Span<const Eigen::Quaterniond> rotations,
+            absl::Span<const Eigen::Vector3d> translations,
+            const Eigen::Quaterniond& g_parent, const Eigen::Vector3d& p_parent,
+            LegPose& p) const;
   // The leg's speed and lowest heights updated with this frame's pose;
   // `floor` is the frame's lowest foot joint height.
   void Measure(Leg& leg, const LegPose& pose, double floor) const;
@@ -130,21 +157,28 @@ class FootLock {
              double toe_base, Eigen::Vector3d* target, Eigen::Quaterniond* foot,
              Eigen::Quaterniond* toe);
   // The leg's rotations solved onto the target, and `pose`'s ankle and toe
-  // moved to where they now are.
+  // moved to where they now are. The leg's lengths must be up to date.
   void Solve(const Leg& leg, const Eigen::Vector3d& target,
              const Eigen::Quaterniond& foot, const Eigen::Quaterniond& toe,
              absl::Span<Eigen::Quaterniond> rotations,
              absl::Span<const Eigen::Vector3d> translations,
              LegPose& pose) const;
 
-  // Moves the Hips `up` in world space (through their parent's rotation).
-  void ShiftHips(double up, absl::Span<const Eigen::Quaterniond> rotations,
-                 absl::Span<Eigen::Vector3d> translations) const;
+  // The world's up in the Hips' parent's frame: a Hips translation along
+  // it moves them vertically.
+  Eigen::Vector3d HipsUp(absl::Span<const Eigen::Quaterniond> rotations) const;
 
   const motion::Skeleton* skeleton_;
   int hips_;
+  Chain hips_parent_chain_;
   double fps_;
   double leg_length_ = 0;
+  // The thresholds in the skeleton's units (squared where the measure is):
+  // the per-frame tests then need no sqrt or division.
+  double contact_height_ = 0, release_height_ = 0;
+  double contact_speed2_ = 0, release_speed2_ = 0;
+  double release_radius2_ = 0;
+  double speed_scale2_ = 0;  // (fps / leg length)^2
   int min_contact_frames_ = 1;
   int blend_frames_ = 1;
   int step_frames_ = 1;
