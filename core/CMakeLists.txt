@@ -16,6 +16,7 @@ add_library(gestyle_core
   src/motion/rig.cc
   src/motion/rig_automap.cc
   src/motion/rig_automap_score.cc
+  src/motion/rig_fit.cc
   src/motion/rig_names.cc
   src/motion/rig_options.cc
   src/motion/rig_profiles.cc
