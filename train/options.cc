@@ -210,6 +210,202 @@ constexpr options::Subcommand kCommands[] = {
      "MODEL.safetensors --data DIR --out MODEL.safetensors"},
 };
 
+// gestyle-train autoencoder's options (argv[1] is the command) into `out`.
+absl::Status ParseAutoencoder(int argc, const char* const* argv,
+                              ParsedCommandLine* out) {
+  const absl::string_view command = argv[1];
+  AutoencoderOptions& o = out->autoencoder;
+  std::vector<Spec> specs;
+  AddCommon(o.common, kDefaultAutoencoderBatch, "none", specs);
+  specs.push_back(Valued(
+      "window", "N", "window frames at 60 fps", "256",
+      IntOption<int64_t>("window", &o.window, model::kMinFrames, 1 << 20)));
+  specs.push_back(Switch("mirror", "left/right mirror augmentation",
+                         Flag(&o.mirror, true)));
+  specs.push_back(Valued(
+      "geometry", "centered|causal",
+      "centered: the paper's convolutions and tokens; causal: the real-time "
+      "model's, which read no later frame (latency 4 model frames)",
+      "centered", [&o](absl::string_view v) -> absl::Status {
+        if (v == "centered") {
+          o.geometry = model::Geometry::kCentered;
+        } else if (v == "causal") {
+          o.geometry = model::Geometry::kCausal;
+        } else {
+          return Bad("geometry", v, "centered or causal");
+        }
+        return absl::OkStatus();
+      }));
+  const options::Command usage = CommandOf(
+      command,
+      "gestyle-train autoencoder --data DIR --out AE.safetensors [options]",
+      specs);
+  absl::StatusOr<bool> go_on = Parse(argc, argv, specs, usage, out);
+  if (!go_on.ok()) return go_on.status();
+  if (!*go_on) return absl::OkStatus();
+  if (absl::Status s = CheckCommon(o.common, command); !s.ok()) return s;
+  o.common.command_line = JoinCommandLine(argc, argv);
+  out->command = Command::kAutoencoder;
+  return absl::OkStatus();
+}
+
+// The options of gestyle-train transformer, written into `o` as parsed.
+void AddTransformerSpecs(TransformerOptions& o, std::vector<Spec>& specs) {
+  AddCommon(o.common, kDefaultTransformerBatch, "the auto-encoder's", specs);
+  specs.push_back(Valued("ae", "AE.safetensors",
+                         "the trained auto-encoder (required)", "",
+                         StringOption(&o.ae_path)));
+  specs.push_back(Valued(
+      "lookahead", "F",
+      absl::StrCat("future limit of the content encoder, 0..", model::kOmega),
+      absl::StrCat(model::kOmega),
+      IntOption<int>("lookahead", &o.lookahead, 0, model::kOmega)));
+  specs.push_back(Switch("no-identity", "switch the identity loss off",
+                         Flag(&o.identity, false)));
+  specs.push_back(Switch("no-cyclic", "switch the cyclic loss off",
+                         Flag(&o.cyclic, false)));
+  specs.push_back(Switch("no-structure", "switch the structure loss off",
+                         Flag(&o.structure, false)));
+  specs.push_back(Switch("no-appearance", "switch the appearance loss off",
+                         Flag(&o.appearance, false)));
+  specs.push_back(Valued(
+      "min-crop", "N", "shortest crop in frames", "64",
+      IntOption<int64_t>("min-crop", &o.min_crop, model::kMinFrames, 1 << 20)));
+  specs.push_back(Valued(
+      "max-crop", "N", "longest crop in frames", "1280",
+      IntOption<int64_t>("max-crop", &o.max_crop, model::kMinFrames, 1 << 20)));
+  specs.push_back(Valued(
+      "max-offset", "N", "largest random token offset", "1000000",
+      IntOption<int64_t>("max-offset", &o.max_offset, 0, int64_t{1} << 40)));
+  specs.push_back(Valued("zero-offset-probability", "P",
+                         "share of samples at offset 0", "0.25",
+                         DoubleOption("zero-offset-probability",
+                                      &o.zero_offset_probability, 0.0, 1.0)));
+  specs.push_back(Valued(
+      "recipe", "paper|content|style",
+      "paper: eq. 12 on random pairs; content: style libraries without the "
+      "content's gesture plus a supervised term toward the real styled "
+      "performance; style: the content recipe's samples scored on the "
+      "decoded output with the style code (aligned frames and statistics)",
+      "paper", [&o](absl::string_view v) -> absl::Status {
+        if (v == "paper") {
+          o.recipe = TransformerOptions::Recipe::kPaper;
+        } else if (v == "content") {
+          o.recipe = TransformerOptions::Recipe::kContent;
+        } else if (v == "style") {
+          o.recipe = TransformerOptions::Recipe::kStyle;
+        } else {
+          return Bad("recipe", v, "paper, content or style");
+        }
+        return absl::OkStatus();
+      }));
+  specs.push_back(Valued(
+      "supervised-weight", "W",
+      "weight of the supervised term (--recipe content)", "1",
+      DoubleOption("supervised-weight", &o.supervised_weight, 0.0, 1e6)));
+  specs.push_back(
+      Valued("library-clips", "K",
+             "clips per style library (--recipe content or style)", "8",
+             IntOption<int>("library-clips", &o.library_clips, 1, 256)));
+  specs.push_back(
+      Valued("ae-unseen-styles", "A,B",
+             "styles the auto-encoder's data did not hold (another data set's)",
+             "none", [&o](absl::string_view v) {
+               o.ae_unseen_styles =
+                   ParseStyleList(std::string_view(v.data(), v.size()));
+               return absl::OkStatus();
+             }));
+  specs.push_back(Valued(
+      "frame-weight", "W", "weight of the aligned frames (--recipe style)", "1",
+      DoubleOption("frame-weight", &o.frame_weight, 0.0, 1e6)));
+  specs.push_back(
+      Valued("stats-weight", "W", "weight of the statistics (--recipe style)",
+             "1", DoubleOption("stats-weight", &o.stats_weight, 0.0, 1e6)));
+  specs.push_back(Valued("lr-schedule", "constant|cosine",
+                         "constant, or cosine decay to 5% after a 2% warm-up",
+                         "constant", [&o](absl::string_view v) -> absl::Status {
+                           if (v != "constant" && v != "cosine") {
+                             return Bad("lr-schedule", v, "constant or cosine");
+                           }
+                           o.cosine_lr = v == "cosine";
+                           return absl::OkStatus();
+                         }));
+}
+
+// gestyle-train transformer's options (argv[1] is the command) into `out`.
+absl::Status ParseTransformer(int argc, const char* const* argv,
+                              ParsedCommandLine* out) {
+  const absl::string_view command = argv[1];
+  TransformerOptions& o = out->transformer;
+  std::vector<Spec> specs;
+  AddTransformerSpecs(o, specs);
+  const options::Command usage =
+      CommandOf(command,
+                "gestyle-train transformer --ae AE.safetensors --data DIR "
+                "--out MODEL.safetensors [options]",
+                specs);
+  absl::StatusOr<bool> go_on = Parse(argc, argv, specs, usage, out);
+  if (!go_on.ok()) return go_on.status();
+  if (!*go_on) return absl::OkStatus();
+  if (absl::Status s = CheckCommon(o.common, command); !s.ok()) return s;
+  if (o.ae_path.empty()) {
+    return absl::InvalidArgumentError("transformer: --ae is required");
+  }
+  if (o.max_crop < o.min_crop) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("transformer: --max-crop ", o.max_crop,
+                     " is below --min-crop ", o.min_crop));
+  }
+  if (!o.identity && !o.cyclic && !o.structure && !o.appearance) {
+    return absl::InvalidArgumentError(
+        "transformer: every loss is switched off");
+  }
+  o.common.command_line = JoinCommandLine(argc, argv);
+  out->command = Command::kTransformer;
+  return absl::OkStatus();
+}
+
+// gestyle-train style-code's options (argv[1] is the command) into `out`.
+absl::Status ParseStyleCode(int argc, const char* const* argv,
+                            ParsedCommandLine* out) {
+  const absl::string_view command = argv[1];
+  StyleCodeOptions& o = out->style_code;
+  std::vector<Spec> specs;
+  AddCommon(o.common, 1, "none", specs);
+  specs.push_back(Valued("model", "MODEL.safetensors",
+                         "the trained model (required)", "",
+                         StringOption(&o.model_path)));
+  const options::Command usage =
+      CommandOf(command,
+                "gestyle-train style-code --model MODEL.safetensors --data "
+                "DIR --out MODEL.safetensors",
+                specs);
+  absl::StatusOr<bool> go_on = Parse(argc, argv, specs, usage, out);
+  if (!go_on.ok()) return go_on.status();
+  if (!*go_on) return absl::OkStatus();
+  if (absl::Status s = CheckCommon(o.common, command); !s.ok()) return s;
+  if (o.model_path.empty()) {
+    return absl::InvalidArgumentError("style-code: --model is required");
+  }
+  o.common.command_line = JoinCommandLine(argc, argv);
+  out->command = Command::kStyleCode;
+  return absl::OkStatus();
+}
+
+// The refusal of a command that is none of kCommands, with the nearest.
+absl::Status UnknownCommand(absl::string_view command) {
+  std::vector<std::string> names;
+  for (const options::Subcommand& c : kCommands) names.emplace_back(c.name);
+  std::string message = absl::StrCat("unknown command '", command, "'");
+  if (const std::string near = options::ClosestMatch(command, names);
+      !near.empty()) {
+    absl::StrAppend(&message, "; did you mean '", near, "'?");
+  } else {
+    absl::StrAppend(&message, " (autoencoder, transformer, style-code, help)");
+  }
+  return absl::InvalidArgumentError(message);
+}
+
 }  // namespace
 
 absl::StatusOr<ParsedCommandLine> ParseCommandLine(int argc,
@@ -225,180 +421,18 @@ absl::StatusOr<ParsedCommandLine> ParseCommandLine(int argc,
     out.command = Command::kVersion;
     return out;
   }
-  std::vector<Spec> specs;
+  absl::Status parsed;
   if (command == "autoencoder") {
-    AutoencoderOptions& o = out.autoencoder;
-    AddCommon(o.common, kDefaultAutoencoderBatch, "none", specs);
-    specs.push_back(Valued(
-        "window", "N", "window frames at 60 fps", "256",
-        IntOption<int64_t>("window", &o.window, model::kMinFrames, 1 << 20)));
-    specs.push_back(Switch("mirror", "left/right mirror augmentation",
-                           Flag(&o.mirror, true)));
-    specs.push_back(Valued(
-        "geometry", "centered|causal",
-        "centered: the paper's convolutions and tokens; causal: the real-time "
-        "model's, which read no later frame (latency 4 model frames)",
-        "centered", [&o](absl::string_view v) -> absl::Status {
-          if (v == "centered") {
-            o.geometry = model::Geometry::kCentered;
-          } else if (v == "causal") {
-            o.geometry = model::Geometry::kCausal;
-          } else {
-            return Bad("geometry", v, "centered or causal");
-          }
-          return absl::OkStatus();
-        }));
-    const options::Command usage = CommandOf(
-        command,
-        "gestyle-train autoencoder --data DIR --out AE.safetensors [options]",
-        specs);
-    absl::StatusOr<bool> go_on = Parse(argc, argv, specs, usage, &out);
-    if (!go_on.ok()) return go_on.status();
-    if (!*go_on) return out;
-    if (absl::Status s = CheckCommon(o.common, command); !s.ok()) return s;
-    o.common.command_line = JoinCommandLine(argc, argv);
-    out.command = Command::kAutoencoder;
-    return out;
-  }
-  if (command == "transformer") {
-    TransformerOptions& o = out.transformer;
-    AddCommon(o.common, kDefaultTransformerBatch, "the auto-encoder's", specs);
-    specs.push_back(Valued("ae", "AE.safetensors",
-                           "the trained auto-encoder (required)", "",
-                           StringOption(&o.ae_path)));
-    specs.push_back(Valued(
-        "lookahead", "F",
-        absl::StrCat("future limit of the content encoder, 0..", model::kOmega),
-        absl::StrCat(model::kOmega),
-        IntOption<int>("lookahead", &o.lookahead, 0, model::kOmega)));
-    specs.push_back(Switch("no-identity", "switch the identity loss off",
-                           Flag(&o.identity, false)));
-    specs.push_back(Switch("no-cyclic", "switch the cyclic loss off",
-                           Flag(&o.cyclic, false)));
-    specs.push_back(Switch("no-structure", "switch the structure loss off",
-                           Flag(&o.structure, false)));
-    specs.push_back(Switch("no-appearance", "switch the appearance loss off",
-                           Flag(&o.appearance, false)));
-    specs.push_back(Valued("min-crop", "N", "shortest crop in frames", "64",
-                           IntOption<int64_t>("min-crop", &o.min_crop,
-                                              model::kMinFrames, 1 << 20)));
-    specs.push_back(Valued("max-crop", "N", "longest crop in frames", "1280",
-                           IntOption<int64_t>("max-crop", &o.max_crop,
-                                              model::kMinFrames, 1 << 20)));
-    specs.push_back(Valued(
-        "max-offset", "N", "largest random token offset", "1000000",
-        IntOption<int64_t>("max-offset", &o.max_offset, 0, int64_t{1} << 40)));
-    specs.push_back(Valued("zero-offset-probability", "P",
-                           "share of samples at offset 0", "0.25",
-                           DoubleOption("zero-offset-probability",
-                                        &o.zero_offset_probability, 0.0, 1.0)));
-    specs.push_back(Valued(
-        "recipe", "paper|content|style",
-        "paper: eq. 12 on random pairs; content: style libraries without the "
-        "content's gesture plus a supervised term toward the real styled "
-        "performance; style: the content recipe's samples scored on the "
-        "decoded output with the style code (aligned frames and statistics)",
-        "paper", [&o](absl::string_view v) -> absl::Status {
-          if (v == "paper") {
-            o.recipe = TransformerOptions::Recipe::kPaper;
-          } else if (v == "content") {
-            o.recipe = TransformerOptions::Recipe::kContent;
-          } else if (v == "style") {
-            o.recipe = TransformerOptions::Recipe::kStyle;
-          } else {
-            return Bad("recipe", v, "paper, content or style");
-          }
-          return absl::OkStatus();
-        }));
-    specs.push_back(Valued(
-        "supervised-weight", "W",
-        "weight of the supervised term (--recipe content)", "1",
-        DoubleOption("supervised-weight", &o.supervised_weight, 0.0, 1e6)));
-    specs.push_back(
-        Valued("library-clips", "K",
-               "clips per style library (--recipe content or style)", "8",
-               IntOption<int>("library-clips", &o.library_clips, 1, 256)));
-    specs.push_back(Valued(
-        "ae-unseen-styles", "A,B",
-        "styles the auto-encoder's data did not hold (another data set's)",
-        "none", [&o](absl::string_view v) {
-          o.ae_unseen_styles =
-              ParseStyleList(std::string_view(v.data(), v.size()));
-          return absl::OkStatus();
-        }));
-    specs.push_back(Valued(
-        "frame-weight", "W", "weight of the aligned frames (--recipe style)",
-        "1", DoubleOption("frame-weight", &o.frame_weight, 0.0, 1e6)));
-    specs.push_back(
-        Valued("stats-weight", "W", "weight of the statistics (--recipe style)",
-               "1", DoubleOption("stats-weight", &o.stats_weight, 0.0, 1e6)));
-    specs.push_back(
-        Valued("lr-schedule", "constant|cosine",
-               "constant, or cosine decay to 5% after a 2% warm-up", "constant",
-               [&o](absl::string_view v) -> absl::Status {
-                 if (v != "constant" && v != "cosine") {
-                   return Bad("lr-schedule", v, "constant or cosine");
-                 }
-                 o.cosine_lr = v == "cosine";
-                 return absl::OkStatus();
-               }));
-    const options::Command usage =
-        CommandOf(command,
-                  "gestyle-train transformer --ae AE.safetensors --data DIR "
-                  "--out MODEL.safetensors [options]",
-                  specs);
-    absl::StatusOr<bool> go_on = Parse(argc, argv, specs, usage, &out);
-    if (!go_on.ok()) return go_on.status();
-    if (!*go_on) return out;
-    if (absl::Status s = CheckCommon(o.common, command); !s.ok()) return s;
-    if (o.ae_path.empty()) {
-      return absl::InvalidArgumentError("transformer: --ae is required");
-    }
-    if (o.max_crop < o.min_crop) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("transformer: --max-crop ", o.max_crop,
-                       " is below --min-crop ", o.min_crop));
-    }
-    if (!o.identity && !o.cyclic && !o.structure && !o.appearance) {
-      return absl::InvalidArgumentError(
-          "transformer: every loss is switched off");
-    }
-    o.common.command_line = JoinCommandLine(argc, argv);
-    out.command = Command::kTransformer;
-    return out;
-  }
-  if (command == "style-code") {
-    StyleCodeOptions& o = out.style_code;
-    AddCommon(o.common, 1, "none", specs);
-    specs.push_back(Valued("model", "MODEL.safetensors",
-                           "the trained model (required)", "",
-                           StringOption(&o.model_path)));
-    const options::Command usage =
-        CommandOf(command,
-                  "gestyle-train style-code --model MODEL.safetensors --data "
-                  "DIR --out MODEL.safetensors",
-                  specs);
-    absl::StatusOr<bool> go_on = Parse(argc, argv, specs, usage, &out);
-    if (!go_on.ok()) return go_on.status();
-    if (!*go_on) return out;
-    if (absl::Status s = CheckCommon(o.common, command); !s.ok()) return s;
-    if (o.model_path.empty()) {
-      return absl::InvalidArgumentError("style-code: --model is required");
-    }
-    o.common.command_line = JoinCommandLine(argc, argv);
-    out.command = Command::kStyleCode;
-    return out;
-  }
-  std::vector<std::string> names;
-  for (const options::Subcommand& c : kCommands) names.emplace_back(c.name);
-  std::string message = absl::StrCat("unknown command '", command, "'");
-  if (const std::string near = options::ClosestMatch(command, names);
-      !near.empty()) {
-    absl::StrAppend(&message, "; did you mean '", near, "'?");
+    parsed = ParseAutoencoder(argc, argv, &out);
+  } else if (command == "transformer") {
+    parsed = ParseTransformer(argc, argv, &out);
+  } else if (command == "style-code") {
+    parsed = ParseStyleCode(argc, argv, &out);
   } else {
-    absl::StrAppend(&message, " (autoencoder, transformer, style-code, help)");
+    return UnknownCommand(command);
   }
-  return absl::InvalidArgumentError(message);
+  if (!parsed.ok()) return parsed;
+  return out;
 }
 
 std::string Usage() {
