@@ -457,6 +457,99 @@ absl::StatusOr<std::string> FirstStyle(const Endpoints& endpoints) {
       });
 }
 
+// The numbers and the method of the load run from the flags: usage errors.
+absl::Status LoadSettingsFromFlags(const options::Values& flags,
+                                   LoadOptions* options) {
+  absl::StatusOr<int64_t> streams =
+      flags.GetInt("streams", 1, 1, kMaxLoadStreams);
+  absl::StatusOr<double> duration =
+      flags.GetDouble("duration", 10, 1e-3, kMaxLoadSeconds);
+  absl::StatusOr<double> fps = flags.GetDouble("fps", 60, 1, 1000);
+  absl::StatusOr<int64_t> chunk = flags.GetInt("chunk", 1, 1, kMaxChunkFrames);
+  absl::StatusOr<int64_t> lookahead =
+      flags.GetInt("lookahead", stylize::kDefaultLookahead, 0, 1000);
+  absl::StatusOr<int64_t> channels = flags.GetInt("channels", 1, 1, 64);
+  absl::StatusOr<double> grace = flags.GetDouble("grace", 10, 0, 600);
+  absl::StatusOr<double> start_spread =
+      flags.GetDouble("start-spread", 1, 0, 60);
+  absl::StatusOr<int64_t> window = flags.GetInt(
+      "resume-window", kDefaultResumeWindowFrames, 0, int64_t{1} << 40);
+  absl::StatusOr<v1::Method> method =
+      ParseMethod(flags.GetOr("method", "soft"));
+  for (const absl::Status& s :
+       {streams.status(), duration.status(), fps.status(), chunk.status(),
+        lookahead.status(), channels.status(), grace.status(), window.status(),
+        method.status(), start_spread.status()}) {
+    if (!s.ok()) return s;
+  }
+  options->streams = static_cast<int>(*streams);
+  options->duration_seconds = *duration;
+  options->fps = *fps;
+  options->chunk = static_cast<int>(*chunk);
+  options->start_spread_seconds = *start_spread;
+  options->lookahead = static_cast<uint32_t>(*lookahead);
+  options->server_metrics = flags.GetOr("server-metrics", "");
+  options->channels = static_cast<int>(std::min(*channels, *streams));
+  options->grace_seconds = *grace;
+  options->resume_window = *window;
+  options->method = *method;
+  return absl::OkStatus();
+}
+
+// What the server decides of the load run: the model's band and rate (they
+// size what a resumed stream resends) and the style streamed, registered
+// from the style flags or else the server's first.
+absl::Status ServerSettings(const options::Values& flags,
+                            const Endpoints& endpoints, LoadOptions* options) {
+  absl::StatusOr<v1::ModelInfo> model =
+      FetchModelInfo(endpoints, 30, options->model);
+  if (!model.ok()) return model.status();
+  options->omega = static_cast<int>(model->omega());
+  if (model->model_fps() > 0) options->model_fps = model->model_fps();
+  if (options->lookahead <
+      static_cast<uint32_t>(model->latency_frames_by_lookahead_size())) {
+    options->model_latency_frames = static_cast<int>(
+        model->latency_frames_by_lookahead(options->lookahead));
+  }
+  absl::StatusOr<StyleSelection> selection =
+      StyleSelectionFromFlags(flags, {}, /*required=*/false);
+  if (!selection.ok()) return selection.status();
+  absl::StatusOr<std::string> style_id;
+  if (!selection->library.empty()) {
+    absl::StatusOr<v1::StyleInfo> info =
+        OnAnyAddress<v1::StyleInfo>(endpoints, [&](int e) {
+          return RegisterStyle(endpoints, e, selection->library, 60);
+        });
+    style_id = info.ok() ? absl::StatusOr<std::string>(info->style_id())
+                         : info.status();
+    options->style_library = std::move(selection->library);
+  } else if (!selection->style_id.empty()) {
+    style_id = selection->style_id;
+  } else {
+    style_id = FirstStyle(endpoints);
+  }
+  if (!style_id.ok()) return style_id.status();
+  options->style_id = *style_id;
+  return absl::OkStatus();
+}
+
+// The report as JSON (`format` gestyle or ghz) in `json_path`.
+absl::Status WriteJsonReport(const LoadReport& report,
+                             const std::string& format,
+                             const std::string& json_path) {
+  std::ofstream out(json_path);
+  out << (format == "ghz" ? GhzReportJson(report, absl::Now())
+                          : ReportJson(report))
+             .dump(2)
+      << "\n";
+  out.close();
+  if (!out) {
+    return absl::PermissionDeniedError(
+        absl::StrCat(json_path, ": cannot write the report"));
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 int RunLoad(absl::Span<char* const> args) {
@@ -477,39 +570,9 @@ int RunLoad(absl::Span<char* const> args) {
     return UsageError(connect.status().message(), kSynopsis, specs);
   }
   options.connect = *std::move(connect);
-  absl::StatusOr<int64_t> streams =
-      flags->GetInt("streams", 1, 1, kMaxLoadStreams);
-  absl::StatusOr<double> duration =
-      flags->GetDouble("duration", 10, 1e-3, kMaxLoadSeconds);
-  absl::StatusOr<double> fps = flags->GetDouble("fps", 60, 1, 1000);
-  absl::StatusOr<int64_t> chunk = flags->GetInt("chunk", 1, 1, kMaxChunkFrames);
-  absl::StatusOr<int64_t> lookahead =
-      flags->GetInt("lookahead", stylize::kDefaultLookahead, 0, 1000);
-  absl::StatusOr<int64_t> channels = flags->GetInt("channels", 1, 1, 64);
-  absl::StatusOr<double> grace = flags->GetDouble("grace", 10, 0, 600);
-  absl::StatusOr<double> start_spread =
-      flags->GetDouble("start-spread", 1, 0, 60);
-  absl::StatusOr<int64_t> window = flags->GetInt(
-      "resume-window", kDefaultResumeWindowFrames, 0, int64_t{1} << 40);
-  absl::StatusOr<v1::Method> method =
-      ParseMethod(flags->GetOr("method", "soft"));
-  for (const absl::Status& s :
-       {streams.status(), duration.status(), fps.status(), chunk.status(),
-        lookahead.status(), channels.status(), grace.status(), window.status(),
-        method.status(), start_spread.status()}) {
-    if (!s.ok()) return UsageError(s.message(), kSynopsis, specs);
+  if (absl::Status s = LoadSettingsFromFlags(*flags, &options); !s.ok()) {
+    return UsageError(s.message(), kSynopsis, specs);
   }
-  options.streams = static_cast<int>(*streams);
-  options.duration_seconds = *duration;
-  options.fps = *fps;
-  options.chunk = static_cast<int>(*chunk);
-  options.start_spread_seconds = *start_spread;
-  options.lookahead = static_cast<uint32_t>(*lookahead);
-  options.server_metrics = flags->GetOr("server-metrics", "");
-  options.channels = static_cast<int>(std::min(*channels, *streams));
-  options.grace_seconds = *grace;
-  options.resume_window = *window;
-  options.method = *method;
   const std::string format = flags->GetOr("format", "gestyle");
   if (format != "gestyle" && format != "ghz") {
     return UsageError(
@@ -560,36 +623,10 @@ int RunLoad(absl::Span<char* const> args) {
     if (!endpoints.ok()) {
       return UsageError(endpoints.status().message(), kSynopsis, specs);
     }
-    // The model's band and rate size what a resumed stream resends.
-    absl::StatusOr<v1::ModelInfo> model =
-        FetchModelInfo(**endpoints, 30, options.model);
-    if (!model.ok()) return Failure(model.status());
-    options.omega = static_cast<int>(model->omega());
-    if (model->model_fps() > 0) options.model_fps = model->model_fps();
-    if (options.lookahead <
-        static_cast<uint32_t>(model->latency_frames_by_lookahead_size())) {
-      options.model_latency_frames = static_cast<int>(
-          model->latency_frames_by_lookahead(options.lookahead));
+    if (absl::Status s = ServerSettings(*flags, **endpoints, &options);
+        !s.ok()) {
+      return Failure(s);
     }
-    absl::StatusOr<StyleSelection> selection =
-        StyleSelectionFromFlags(*flags, {}, /*required=*/false);
-    if (!selection.ok()) return Failure(selection.status());
-    absl::StatusOr<std::string> style_id;
-    if (!selection->library.empty()) {
-      absl::StatusOr<v1::StyleInfo> info =
-          OnAnyAddress<v1::StyleInfo>(**endpoints, [&](int e) {
-            return RegisterStyle(**endpoints, e, selection->library, 60);
-          });
-      style_id = info.ok() ? absl::StatusOr<std::string>(info->style_id())
-                           : info.status();
-      options.style_library = std::move(selection->library);
-    } else if (!selection->style_id.empty()) {
-      style_id = selection->style_id;
-    } else {
-      style_id = FirstStyle(**endpoints);
-    }
-    if (!style_id.ok()) return Failure(style_id.status());
-    options.style_id = *style_id;
   }
 
   absl::StatusOr<progress::Show> show = progress::ShowFromValues(*flags);
@@ -603,15 +640,9 @@ int RunLoad(absl::Span<char* const> args) {
   }
   PrintReport(*report);
   if (const std::optional<std::string> json_path = flags->Get("json")) {
-    std::ofstream out(*json_path);
-    out << (format == "ghz" ? GhzReportJson(*report, absl::Now())
-                            : ReportJson(*report))
-               .dump(2)
-        << "\n";
-    out.close();
-    if (!out) {
-      return Failure(absl::PermissionDeniedError(
-          absl::StrCat(*json_path, ": cannot write the report")));
+    if (absl::Status s = WriteJsonReport(*report, format, *json_path);
+        !s.ok()) {
+      return Failure(s);
     }
   }
   const bool failed = !report->errors.empty() || report->protocol_errors > 0 ||
