@@ -169,16 +169,9 @@ bool In(std::string_view word, std::initializer_list<std::string_view> set) {
   return std::find(set.begin(), set.end(), word) != set.end();
 }
 
-}  // namespace
-
-const char* RoleWord(int role) {
-  static constexpr const char* kWords[kRoles] = {
-      "hips",    "spine", "neck",  "head", "collar", "upper arm",
-      "forearm", "hand",  "thigh", "shin", "foot",   "toe"};
-  return role >= 0 && role < kRoles ? kWords[role] : "?";
-}
-
-NameInfo ReadName(std::string_view name) {
+// The words of a joint name without the prefixes and suffixes rigs add
+// around the name proper.
+std::vector<std::string> NameWords(std::string_view name) {
   std::vector<std::string> words = Words(name);
   // Prefixes: Rigify's DEF-, GENEA's b_ and p_, VRoid's J_Bip_C_, 3ds Max's
   // Bip01, Character Creator's CC_Base_, a Mixamo prefix that lost its ':'.
@@ -196,8 +189,14 @@ NameInfo ReadName(std::string_view name) {
   while (!words.empty() && In(words.back(), {"jnt", "jt", "bn", "bind"})) {
     words.pop_back();
   }
+  return words;
+}
 
-  NameInfo info;
+// The side of `words` into `info` (and the stem, of the words without it
+// that are not numbers); the words without the side words, glued side
+// words cut off.
+std::vector<std::string> ReadSide(const std::vector<std::string>& words,
+                                  NameInfo* info) {
   // The side: a word of its own, else glued to the first or last word.
   std::vector<std::string> rest;
   for (const std::string& w : words) {
@@ -205,43 +204,48 @@ NameInfo ReadName(std::string_view name) {
                      : In(w, {"r", "right", "rt", "rgt"}) ? -1
                                                           : 0;
     if (side != 0) {
-      if (info.side == 0) info.side = side;
+      if (info->side == 0) info->side = side;
       continue;
     }
     rest.push_back(w);
   }
-  if (info.side == 0 && !rest.empty()) {
+  if (info->side == 0 && !rest.empty()) {
     std::string& front = rest.front();
     std::string& back = rest.back();
     for (const auto& [word, side] :
          {std::pair<std::string_view, int>{"left", 1}, {"right", -1}}) {
-      if (info.side != 0) break;
+      if (info->side != 0) break;
       if (front.size() > word.size() &&
           front.compare(0, word.size(), word) == 0) {
         front = front.substr(word.size());
-        info.side = side;
+        info->side = side;
       } else if (back.size() > word.size() &&
                  back.compare(back.size() - word.size(), word.size(), word) ==
                      0) {
         back = back.substr(0, back.size() - word.size());
-        info.side = side;
+        info->side = side;
       }
     }
-    if (info.side == 0 && front.size() >= 3 &&
+    if (info->side == 0 && front.size() >= 3 &&
         (front[0] == 'l' || front[0] == 'r') && KnownStem(front.substr(1))) {
-      info.side = front[0] == 'l' ? 1 : -1;
+      info->side = front[0] == 'l' ? 1 : -1;
       front = front.substr(1);
     }
   }
   for (const std::string& w : rest) {
-    if (!IsDigit(w[0])) info.stem += w;
+    if (!IsDigit(w[0])) info->stem += w;
   }
+  return rest;
+}
 
+// What kind of joint `rest` (the name's words without the side) names: the
+// body, an end, a twist, a helper, a finger, the face or other.
+void ReadKind(const std::vector<std::string>& rest, NameInfo* info) {
   // The kind, by any word.
   auto set_kind = [&](NameKind kind, const std::string& word) {
-    if (info.kind == NameKind::kBody) {
-      info.kind = kind;
-      info.kind_word = word;
+    if (info->kind == NameKind::kBody) {
+      info->kind = kind;
+      info->kind_word = word;
     }
   };
   bool toe_word = false;
@@ -276,7 +280,7 @@ NameInfo ReadName(std::string_view name) {
     }
   }
   // "headend", "toe_baseend": an end glued on (not Daz's "...Bend").
-  if (info.kind == NameKind::kBody && !rest.empty()) {
+  if (info->kind == NameKind::kBody && !rest.empty()) {
     const std::string& last = rest.back();
     auto ends_with = [&](std::string_view tail) {
       return last.size() >= tail.size() &&
@@ -287,38 +291,57 @@ NameInfo ReadName(std::string_view name) {
     }
   }
   // Character Creator's NeckTwist01 and 02 are its neck.
-  if (info.kind == NameKind::kTwist && info.stem.rfind("neck", 0) == 0) {
-    info.kind = NameKind::kBody;
-    info.kind_word.clear();
+  if (info->kind == NameKind::kTwist && info->stem.rfind("neck", 0) == 0) {
+    info->kind = NameKind::kBody;
+    info->kind_word.clear();
   }
+}
 
+// The roles `info`'s stem can play with their scores, and the best of them.
+void ReadRoles(NameInfo* info) {
   // What the stem says.
   for (const StemRole& s : kStems) {
-    if (s.stem != info.stem) continue;
-    if (info.stem == "pelvis") continue;  // below: only without a side
-    info.role[s.role] = std::max(info.role[s.role], s.score);
+    if (s.stem != info->stem) continue;
+    if (info->stem == "pelvis") continue;  // below: only without a side
+    info->role[s.role] = std::max(info->role[s.role], s.score);
   }
-  if (info.stem == "hip") {
-    info.role[info.side == 0 ? kRHips : kRThigh] = info.side == 0 ? 1 : 0.8;
-  } else if (info.stem == "pelvis" && info.side == 0) {
-    info.role[kRHips] = 1;
+  if (info->stem == "hip") {
+    info->role[info->side == 0 ? kRHips : kRThigh] = info->side == 0 ? 1 : 0.8;
+  } else if (info->stem == "pelvis" && info->side == 0) {
+    info->role[kRHips] = 1;
   }
   bool any = false;
-  for (double r : info.role) any |= r > 0;
-  if (!any && info.stem.size() > 3) {
+  for (double r : info->role) any |= r > 0;
+  if (!any && info->stem.size() > 3) {
     for (const StemRole& s : kKeywords) {
-      if (info.stem.find(s.stem) != std::string::npos) {
-        info.role[s.role] = s.score;
+      if (info->stem.find(s.stem) != std::string::npos) {
+        info->role[s.role] = s.score;
         break;
       }
     }
   }
   for (int r = 0; r < kRoles; ++r) {
-    if (info.role[r] > info.best) {
-      info.best = info.role[r];
-      info.best_role = r;
+    if (info->role[r] > info->best) {
+      info->best = info->role[r];
+      info->best_role = r;
     }
   }
+}
+
+}  // namespace
+
+const char* RoleWord(int role) {
+  static constexpr const char* kWords[kRoles] = {
+      "hips",    "spine", "neck",  "head", "collar", "upper arm",
+      "forearm", "hand",  "thigh", "shin", "foot",   "toe"};
+  return role >= 0 && role < kRoles ? kWords[role] : "?";
+}
+
+NameInfo ReadName(std::string_view name) {
+  NameInfo info;
+  const std::vector<std::string> rest = ReadSide(NameWords(name), &info);
+  ReadKind(rest, &info);
+  ReadRoles(&info);
   return info;
 }
 
