@@ -170,15 +170,10 @@ absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
   return Register(name, absl::MakeConstSpan(&clip, 1));
 }
 
-absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
-    const std::string& given_name, absl::Span<const ClipView> clips,
-    absl::Span<const std::string> compose_style_ids, bool name_is_default,
-    Persistence persistence, bool may_rename) {
-  std::string name = given_name;
-  if (absl::Status s = CheckStyleName(name, "name"); !s.ok()) return s;
-  if (clips.empty() && compose_style_ids.empty()) {
-    return absl::InvalidArgumentError("a style needs at least one clip");
-  }
+absl::StatusOr<std::vector<StyleRegistry::Candidate>>
+StyleRegistry::CandidatesOf(const std::string& name,
+                            absl::Span<const ClipView> clips,
+                            absl::Span<const std::string> compose_style_ids) {
   const uint64_t limit = options_.max_clip_bytes;
   uint64_t total = 0;
   for (const ClipView& c : clips) total += c.text.size();
@@ -233,8 +228,23 @@ absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
             [](const Candidate& a, const Candidate& b) {
               return a.digest < b.digest;
             });
+  return candidates;
+}
+
+absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
+    const std::string& given_name, absl::Span<const ClipView> clips,
+    absl::Span<const std::string> compose_style_ids, bool name_is_default,
+    Persistence persistence, bool may_rename) {
+  std::string name = given_name;
+  if (absl::Status s = CheckStyleName(name, "name"); !s.ok()) return s;
+  if (clips.empty() && compose_style_ids.empty()) {
+    return absl::InvalidArgumentError("a style needs at least one clip");
+  }
+  absl::StatusOr<std::vector<Candidate>> candidates =
+      CandidatesOf(name, clips, compose_style_ids);
+  if (!candidates.ok()) return candidates.status();
   std::vector<std::string> digests;
-  for (const Candidate& c : candidates) digests.push_back(c.digest);
+  for (const Candidate& c : *candidates) digests.push_back(c.digest);
   const std::string id = StyleIdOf(model_->id(), digests);
   std::string previous_name;  // of the entry, when there is one
   bool pinned = false;        // from --styles-dir: its name is fixed
@@ -315,6 +325,13 @@ absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
     // Reserved while the style builds (see names_).
     if (!name.empty()) names_[name] = id;
   }
+  return BuildAndInsert(id, name, previous_name, &*candidates, persistence);
+}
+
+absl::StatusOr<StyleRegistry::Registered> StyleRegistry::BuildAndInsert(
+    const std::string& id, const std::string& name,
+    const std::string& previous_name, std::vector<Candidate>* candidates,
+    Persistence persistence) {
   auto release_name = [this, &name, &id] {
     if (name.empty()) return;
     absl::MutexLock lock(&mu_);
@@ -325,7 +342,7 @@ absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
   };
   StyleRecord record;
   absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
-      Build(candidates, &record);
+      Build(*candidates, &record);
   if (!style.ok()) {
     release_name();
     return style.status();
@@ -333,7 +350,7 @@ absl::StatusOr<StyleRegistry::Registered> StyleRegistry::Register(
   record.id = id;
   record.name = name.empty() ? previous_name : name;
   ClipTexts texts;
-  for (Candidate& c : candidates) texts.push_back(std::move(c.text));
+  for (Candidate& c : *candidates) texts.push_back(std::move(c.text));
   if (absl::Status s = Persist(record, texts);
       !s.ok() && persistence == Persistence::kRequired) {
     // Never acknowledged unless stored (issue 29 item 6: on a full disk

@@ -245,6 +245,20 @@ class StyleRegistry {
   absl::StatusOr<std::shared_ptr<const stylize::Style>> Build(
       const model::Model& model, const std::vector<Candidate>& candidates,
       StyleRecord* record) const;
+  // Register's clips: `clips` and those of the styles `compose_style_ids`,
+  // each once (the style is the set of its clips, as its id is), sorted by
+  // digest; refused over the size and clip limits.
+  absl::StatusOr<std::vector<Candidate>> CandidatesOf(
+      const std::string& name, absl::Span<const ClipView> clips,
+      absl::Span<const std::string> compose_style_ids);
+  // Register's end for a style `id` not in memory, `name` reserved for it
+  // (released on failure): built from `candidates` (their texts moved out),
+  // stored as `persistence` asks, and inserted.
+  absl::StatusOr<Registered> BuildAndInsert(const std::string& id,
+                                            const std::string& name,
+                                            const std::string& previous_name,
+                                            std::vector<Candidate>* candidates,
+                                            Persistence persistence);
   // The clips of a registered style: from memory, else the bank directory.
   absl::StatusOr<ClipTexts> ClipsOf(const std::string& id,
                                     const std::string& field);
