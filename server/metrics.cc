@@ -141,6 +141,162 @@ void AppendProcessMetrics(std::vector<prometheus::MetricFamily>* out) {
   }
 }
 
+// The RPCs ended with an error by status code, and gRPC's handled RPCs.
+void AppendRpcFamilies(const ServiceCounters& c,
+                       std::vector<prometheus::MetricFamily>* out) {
+  using prometheus::MetricType;
+  prometheus::MetricFamily errors{"gestyle_errors_total",
+                                  "RPCs ended with an error, by status code",
+                                  MetricType::Counter,
+                                  {}};
+  for (int code = 1; code < 17; ++code) {
+    prometheus::ClientMetric m;
+    m.label.push_back({"code", StatusCodeName(code)});
+    m.counter.value = static_cast<double>(c.errors[code].load());
+    errors.metric.push_back(std::move(m));
+  }
+  out->push_back(std::move(errors));
+
+  // The go-grpc-prometheus names and labels, so existing dashboards and
+  // alerts read them.
+  prometheus::MetricFamily handled{
+      "grpc_server_handled_total",
+      "RPCs completed on the server, regardless of success or failure",
+      MetricType::Counter,
+      {}};
+  for (int method = 0; method < 7; ++method) {
+    for (int code = 0; code < 17; ++code) {
+      const int64_t n = c.handled[method][code].load();
+      // Every method's OK series always; the others once they happen.
+      if (n == 0 && code != 0) continue;
+      prometheus::ClientMetric m;
+      m.label.push_back({"grpc_code", StatusCodeName(code)});
+      m.label.push_back({"grpc_method", kHandledMethods[method]});
+      m.label.push_back({"grpc_service", kServiceName});
+      m.label.push_back({"grpc_type", kHandledTypes[method]});
+      m.counter.value = static_cast<double>(n);
+      handled.metric.push_back(std::move(m));
+    }
+  }
+  out->push_back(std::move(handled));
+}
+
+// The build and each model served.
+void AppendModelFamilies(GestyleServiceImpl* service, const ServiceCounters& c,
+                         std::vector<prometheus::MetricFamily>* out) {
+  using prometheus::MetricType;
+  prometheus::MetricFamily build{
+      "gestyle_build_info",
+      "Always 1: the server's version (as --version prints it), the git "
+      "description of its source and the model it serves",
+      MetricType::Gauge,
+      {}};
+  {
+    prometheus::ClientMetric m;
+    m.label.push_back({"model_id", service->model()->id()});
+    m.label.push_back({"revision", GESTYLE_GIT_DESCRIBE});
+    m.label.push_back({"version", GESTYLE_VERSION});
+    m.gauge.value = 1;
+    build.metric.push_back(std::move(m));
+  }
+  out->push_back(std::move(build));
+
+  // Each model served (issue 32: the default and the real-time one), with
+  // its stated latency and the streams that chose it.
+  prometheus::MetricFamily models{
+      "gestyle_model_info",
+      "Always 1 per model served: its name (StreamConfig.model), id, "
+      "geometry and algorithmic latency at 60 fps and lookahead 0",
+      MetricType::Gauge,
+      {}};
+  prometheus::MetricFamily model_streams{"gestyle_model_streams_total",
+                                         "Stylize streams started, by model",
+                                         MetricType::Counter,
+                                         {}};
+  const std::vector<NamedModel>& served = service->models();
+  for (size_t i = 0; i < served.size(); ++i) {
+    const model::Model& m = *served[i].model;
+    prometheus::ClientMetric info;
+    info.label.push_back({"geometry", model::GeometryName(m.geometry())});
+    info.label.push_back(
+        {"latency_frames",
+         std::to_string(stylize::ModelLatencyFrames(0, m.geometry()))});
+    info.label.push_back({"model", served[i].name});
+    info.label.push_back({"model_id", m.id()});
+    info.gauge.value = 1;
+    models.metric.push_back(std::move(info));
+    prometheus::ClientMetric streams;
+    streams.label.push_back({"model", served[i].name});
+    streams.counter.value = static_cast<double>(c.streams_by_model[i].load());
+    model_streams.metric.push_back(std::move(streams));
+  }
+  out->push_back(std::move(models));
+  out->push_back(std::move(model_streams));
+}
+
+// The latency and stage histograms.
+void AppendLatencyHistograms(const ServiceCounters& c,
+                             std::vector<prometheus::MetricFamily>* out) {
+  out->push_back(HistogramFamily(
+      "gestyle_frame_latency_seconds",
+      "Server-added latency per output frame: from the arrival of the input "
+      "block that completed it to its hand-over for writing",
+      {{{}, &c.frame_latency}}));
+  out->push_back(HistogramFamily(
+      "gestyle_frame_residence_seconds",
+      "Per output frame: from the arrival of the input block holding that "
+      "frame to the write of its output done. Beside the server's work "
+      "(gestyle_frame_latency_seconds) it holds the model's algorithmic "
+      "latency (the frames it waits for), the queues and the write",
+      {{{}, &c.frame_residence}}));
+  out->push_back(HistogramFamily(
+      "gestyle_stream_stage_seconds",
+      "Where a stream's server time goes. queued: input block read -> its "
+      "worker task starts; configure: the config's task (style, session); "
+      "model: a block's task (checks, model, hand-over); "
+      "write_wait: output handed over -> its write starts; write: write "
+      "started -> done; total: per output frame, read of the input block "
+      "that completed it -> its write done",
+      {{"queued", &c.stage_queued},
+       {"configure", &c.stage_configure},
+       {"model", &c.stage_model},
+       {"write_wait", &c.stage_write_wait},
+       {"write", &c.stage_write},
+       {"total", &c.stage_total}}));
+  out->push_back(HistogramFamily(
+      "gestyle_worker_queue_depth",
+      "Stream tasks already waiting for a worker, seen by each new task",
+      {{{}, &c.worker_queue}}));
+  out->push_back(HistogramFamily(
+      "gestyle_writes_in_flight",
+      "Streams with a write in flight, seen by each write as it starts",
+      {{{}, &c.writes_in_flight}}));
+}
+
+// The style bank's cache and directory.
+void AppendBankMetrics(const RegistryStats& bank,
+                       std::vector<prometheus::MetricFamily>* out) {
+  using prometheus::MetricType;
+  out->push_back(Scalar("gestyle_bank_cache_hits_total",
+                        "Style bank lookups served from memory",
+                        MetricType::Counter, bank.hits));
+  out->push_back(
+      Scalar("gestyle_bank_cache_misses_total",
+             "Style bank lookups not in memory (rebuilt or not found)",
+             MetricType::Counter, bank.misses));
+  out->push_back(Scalar("gestyle_bank_cache_evictions_total",
+                        "Style banks evicted", MetricType::Counter,
+                        bank.evictions));
+  out->push_back(Scalar("gestyle_bank_cache_bytes",
+                        "Memory held by cached style banks", MetricType::Gauge,
+                        bank.bytes));
+  out->push_back(Scalar("gestyle_styles", "Registered styles",
+                        MetricType::Gauge, bank.styles));
+  out->push_back(Scalar("gestyle_bank_dir_evictions_total",
+                        "Styles deleted from --bank-dir for its quota",
+                        MetricType::Counter, bank.disk_evictions));
+}
+
 class ServiceCollector : public prometheus::Collectable {
  public:
   explicit ServiceCollector(GestyleServiceImpl* service) : service_(service) {}
@@ -158,146 +314,14 @@ class ServiceCollector : public prometheus::Collectable {
                          MetricType::Counter, c.frames_in.load()));
     out.push_back(Scalar("gestyle_frames_out_total", "Stylized frames sent",
                          MetricType::Counter, c.frames_out.load()));
-
-    prometheus::MetricFamily errors{"gestyle_errors_total",
-                                    "RPCs ended with an error, by status code",
-                                    MetricType::Counter,
-                                    {}};
-    for (int code = 1; code < 17; ++code) {
-      prometheus::ClientMetric m;
-      m.label.push_back({"code", StatusCodeName(code)});
-      m.counter.value = static_cast<double>(c.errors[code].load());
-      errors.metric.push_back(std::move(m));
-    }
-    out.push_back(std::move(errors));
-
-    // The go-grpc-prometheus names and labels, so existing dashboards and
-    // alerts read them.
-    prometheus::MetricFamily handled{
-        "grpc_server_handled_total",
-        "RPCs completed on the server, regardless of success or failure",
-        MetricType::Counter,
-        {}};
-    for (int method = 0; method < 7; ++method) {
-      for (int code = 0; code < 17; ++code) {
-        const int64_t n = c.handled[method][code].load();
-        // Every method's OK series always; the others once they happen.
-        if (n == 0 && code != 0) continue;
-        prometheus::ClientMetric m;
-        m.label.push_back({"grpc_code", StatusCodeName(code)});
-        m.label.push_back({"grpc_method", kHandledMethods[method]});
-        m.label.push_back({"grpc_service", kServiceName});
-        m.label.push_back({"grpc_type", kHandledTypes[method]});
-        m.counter.value = static_cast<double>(n);
-        handled.metric.push_back(std::move(m));
-      }
-    }
-    out.push_back(std::move(handled));
-
-    prometheus::MetricFamily build{
-        "gestyle_build_info",
-        "Always 1: the server's version (as --version prints it), the git "
-        "description of its source and the model it serves",
-        MetricType::Gauge,
-        {}};
-    {
-      prometheus::ClientMetric m;
-      m.label.push_back({"model_id", service_->model()->id()});
-      m.label.push_back({"revision", GESTYLE_GIT_DESCRIBE});
-      m.label.push_back({"version", GESTYLE_VERSION});
-      m.gauge.value = 1;
-      build.metric.push_back(std::move(m));
-    }
-    out.push_back(std::move(build));
-
-    // Each model served (issue 32: the default and the real-time one), with
-    // its stated latency and the streams that chose it.
-    prometheus::MetricFamily models{
-        "gestyle_model_info",
-        "Always 1 per model served: its name (StreamConfig.model), id, "
-        "geometry and algorithmic latency at 60 fps and lookahead 0",
-        MetricType::Gauge,
-        {}};
-    prometheus::MetricFamily model_streams{"gestyle_model_streams_total",
-                                           "Stylize streams started, by model",
-                                           MetricType::Counter,
-                                           {}};
-    const std::vector<NamedModel>& served = service_->models();
-    for (size_t i = 0; i < served.size(); ++i) {
-      const model::Model& m = *served[i].model;
-      prometheus::ClientMetric info;
-      info.label.push_back({"geometry", model::GeometryName(m.geometry())});
-      info.label.push_back(
-          {"latency_frames",
-           std::to_string(stylize::ModelLatencyFrames(0, m.geometry()))});
-      info.label.push_back({"model", served[i].name});
-      info.label.push_back({"model_id", m.id()});
-      info.gauge.value = 1;
-      models.metric.push_back(std::move(info));
-      prometheus::ClientMetric streams;
-      streams.label.push_back({"model", served[i].name});
-      streams.counter.value = static_cast<double>(c.streams_by_model[i].load());
-      model_streams.metric.push_back(std::move(streams));
-    }
-    out.push_back(std::move(models));
-    out.push_back(std::move(model_streams));
-
-    out.push_back(HistogramFamily(
-        "gestyle_frame_latency_seconds",
-        "Server-added latency per output frame: from the arrival of the input "
-        "block that completed it to its hand-over for writing",
-        {{{}, &c.frame_latency}}));
-    out.push_back(HistogramFamily(
-        "gestyle_frame_residence_seconds",
-        "Per output frame: from the arrival of the input block holding that "
-        "frame to the write of its output done. Beside the server's work "
-        "(gestyle_frame_latency_seconds) it holds the model's algorithmic "
-        "latency (the frames it waits for), the queues and the write",
-        {{{}, &c.frame_residence}}));
-    out.push_back(HistogramFamily(
-        "gestyle_stream_stage_seconds",
-        "Where a stream's server time goes. queued: input block read -> its "
-        "worker task starts; configure: the config's task (style, session); "
-        "model: a block's task (checks, model, hand-over); "
-        "write_wait: output handed over -> its write starts; write: write "
-        "started -> done; total: per output frame, read of the input block "
-        "that completed it -> its write done",
-        {{"queued", &c.stage_queued},
-         {"configure", &c.stage_configure},
-         {"model", &c.stage_model},
-         {"write_wait", &c.stage_write_wait},
-         {"write", &c.stage_write},
-         {"total", &c.stage_total}}));
-    out.push_back(HistogramFamily(
-        "gestyle_worker_queue_depth",
-        "Stream tasks already waiting for a worker, seen by each new task",
-        {{{}, &c.worker_queue}}));
-    out.push_back(HistogramFamily(
-        "gestyle_writes_in_flight",
-        "Streams with a write in flight, seen by each write as it starts",
-        {{{}, &c.writes_in_flight}}));
+    AppendRpcFamilies(c, &out);
+    AppendModelFamilies(service_, c, &out);
+    AppendLatencyHistograms(c, &out);
     AppendProcessMetrics(&out);
     out.push_back(Scalar("gestyle_writes_in_flight_now",
                          "Streams with a write in flight", MetricType::Gauge,
                          c.writes_in_flight_now.load()));
-    out.push_back(Scalar("gestyle_bank_cache_hits_total",
-                         "Style bank lookups served from memory",
-                         MetricType::Counter, bank.hits));
-    out.push_back(
-        Scalar("gestyle_bank_cache_misses_total",
-               "Style bank lookups not in memory (rebuilt or not found)",
-               MetricType::Counter, bank.misses));
-    out.push_back(Scalar("gestyle_bank_cache_evictions_total",
-                         "Style banks evicted", MetricType::Counter,
-                         bank.evictions));
-    out.push_back(Scalar("gestyle_bank_cache_bytes",
-                         "Memory held by cached style banks", MetricType::Gauge,
-                         bank.bytes));
-    out.push_back(Scalar("gestyle_styles", "Registered styles",
-                         MetricType::Gauge, bank.styles));
-    out.push_back(Scalar("gestyle_bank_dir_evictions_total",
-                         "Styles deleted from --bank-dir for its quota",
-                         MetricType::Counter, bank.disk_evictions));
+    AppendBankMetrics(bank, &out);
     return out;
   }
 
