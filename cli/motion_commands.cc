@@ -382,65 +382,45 @@ std::string ProfileWhy(const motion::RigInfo& info,
   return "detected: a built-in profile's names";
 }
 
-int PrintRigInspectText(const std::string& path, const motion::Skeleton& s,
-                        const RigReport& report,
-                        const motion::RigOptions& options) {
-  const std::array<std::string_view, motion::kModelJoints> names =
-      motion::ModelJointNames();
-  std::printf("%s\n", path.c_str());
-  std::printf("  joints      %d\n", s.num_joints());
-  const motion::RigAutoMap* a =
-      report.automatic.has_value() ? &*report.automatic : nullptr;
-  if (!report.info.ok()) {
-    std::printf("  rig         not mapped\n");
-    if (a == nullptr) {
-      std::printf("    %s\n",
-                  std::string(report.info.status().message()).c_str());
-      return 1;
-    }
-    std::printf(
-        "              no built-in profile's names fit, and the automatic "
-        "mapping is not sure enough\n");
-    std::printf("              (confidence %.2f, at least %.2f needed)\n",
-                a->confidence_overall, motion::kMinRigMapConfidence);
-    std::printf("  problems\n");
-    for (const std::string& p : a->problems) std::printf("    %s\n", p.c_str());
-    std::printf("  best guess  model joint -> file joint\n");
-    for (int k = 0; k < motion::kModelJoints; ++k) {
-      std::printf("    %-14s -> %-24s %.2f  %s\n",
-                  std::string(names[k]).c_str(),
-                  a->joint[k] < 0 ? "?" : s.joint(a->joint[k]).name.c_str(),
-                  a->confidence[k], a->evidence[k].c_str());
-    }
-    std::printf(
-        "  profile     save this, fix the joints named above and pass it as "
-        "--rig FILE.json:\n%s\n",
-        motion::RigProfileJson(s, a->joint, "my-rig", true).c_str());
+// `gestyle rig inspect`'s text for a rig that is not mapped: why, and the
+// automatic mapping `a`'s best guess when there is one. 1, the command's
+// exit.
+int PrintNotMapped(
+    const motion::Skeleton& s, const RigReport& report,
+    const motion::RigAutoMap* a,
+    const std::array<std::string_view, motion::kModelJoints>& names) {
+  std::printf("  rig         not mapped\n");
+  if (a == nullptr) {
+    std::printf("    %s\n",
+                std::string(report.info.status().message()).c_str());
     return 1;
   }
-  const motion::RigInfo& info = *report.info;
-  const motion::RigBinding& b = info.binding;
-  std::printf("  rig         %s (%s)\n", b.profile.c_str(),
-              ProfileWhy(info, options).c_str());
-  std::printf("  confidence  %.2f%s\n", b.confidence,
-              a == nullptr ? " (a profile's names)" : "");
-  if (a != nullptr) std::printf("  sides       %s\n", a->sides.c_str());
-  std::printf("  units       %s (%s)\n",
-              std::string(motion::UnitsName(info.units)).c_str(),
-              UnitsWhy(info, options).c_str());
-  std::printf("  up          %s (%s)\n",
-              std::string(motion::UpAxisName(info.up)).c_str(),
-              UpWhy(info, options).c_str());
-  if (info.is_model_rig) {
-    std::printf("  model       the model's own rig: stylized as it is\n");
-  } else if (info.model_rest_pose) {
-    std::printf(
-        "  model       rest pose laid out as the model skeleton's: its joint "
-        "frames are taken as the model's\n");
-  } else {
-    std::printf(
-        "  model       retargeted onto the model's skeleton and back\n");
+  std::printf(
+      "              no built-in profile's names fit, and the automatic "
+      "mapping is not sure enough\n");
+  std::printf("              (confidence %.2f, at least %.2f needed)\n",
+              a->confidence_overall, motion::kMinRigMapConfidence);
+  std::printf("  problems\n");
+  for (const std::string& p : a->problems) std::printf("    %s\n", p.c_str());
+  std::printf("  best guess  model joint -> file joint\n");
+  for (int k = 0; k < motion::kModelJoints; ++k) {
+    std::printf("    %-14s -> %-24s %.2f  %s\n", std::string(names[k]).c_str(),
+                a->joint[k] < 0 ? "?" : s.joint(a->joint[k]).name.c_str(),
+                a->confidence[k], a->evidence[k].c_str());
   }
+  std::printf(
+      "  profile     save this, fix the joints named above and pass it as "
+      "--rig FILE.json:\n%s\n",
+      motion::RigProfileJson(s, a->joint, "my-rig", true).c_str());
+  return 1;
+}
+
+// The model joint -> file joint table of a mapped rig; `a` the automatic
+// mapping's confidence and evidence, or null for a profile's names.
+void PrintMapping(
+    const motion::Skeleton& s, const motion::RigBinding& b,
+    const motion::RigAutoMap* a,
+    const std::array<std::string_view, motion::kModelJoints>& names) {
   std::printf("  mapping     model joint -> file joint  confidence  why\n");
   for (int k = 0; k < motion::kModelJoints; ++k) {
     if (b.joint[k] < 0 && b.legless() && b.absent_names[k].empty() &&
@@ -480,9 +460,12 @@ int PrintRigInspectText(const std::string& path, const motion::Skeleton& s,
         a != nullptr ? a->evidence[k].c_str() : "name",
         folded.empty() ? "" : absl::StrCat("  (folded: ", folded, ")").c_str());
   }
-  // Every joint that plays no model joint: folded into the one above it
-  // (its rotation kept, the chain's change on the first joint) or passed
-  // through (its own motion kept).
+}
+
+// Every joint that plays no model joint: folded into the one above it
+// (its rotation kept, the chain's change on the first joint) or passed
+// through (its own motion kept).
+void PrintSkipped(const motion::Skeleton& s, const motion::RigBinding& b) {
   int folded_count = 0;
   std::vector<int> skipped;
   for (int j = 0; j < s.num_joints(); ++j) {
@@ -499,6 +482,45 @@ int PrintRigInspectText(const std::string& path, const motion::Skeleton& s,
     std::printf("    %-28s %s\n", s.joint(j).name.c_str(),
                 motion::UnmappedJointReason(s, b, j).c_str());
   }
+}
+
+int PrintRigInspectText(const std::string& path, const motion::Skeleton& s,
+                        const RigReport& report,
+                        const motion::RigOptions& options) {
+  const std::array<std::string_view, motion::kModelJoints> names =
+      motion::ModelJointNames();
+  std::printf("%s\n", path.c_str());
+  std::printf("  joints      %d\n", s.num_joints());
+  const motion::RigAutoMap* a =
+      report.automatic.has_value() ? &*report.automatic : nullptr;
+  if (!report.info.ok()) {
+    return PrintNotMapped(s, report, a, names);
+  }
+  const motion::RigInfo& info = *report.info;
+  const motion::RigBinding& b = info.binding;
+  std::printf("  rig         %s (%s)\n", b.profile.c_str(),
+              ProfileWhy(info, options).c_str());
+  std::printf("  confidence  %.2f%s\n", b.confidence,
+              a == nullptr ? " (a profile's names)" : "");
+  if (a != nullptr) std::printf("  sides       %s\n", a->sides.c_str());
+  std::printf("  units       %s (%s)\n",
+              std::string(motion::UnitsName(info.units)).c_str(),
+              UnitsWhy(info, options).c_str());
+  std::printf("  up          %s (%s)\n",
+              std::string(motion::UpAxisName(info.up)).c_str(),
+              UpWhy(info, options).c_str());
+  if (info.is_model_rig) {
+    std::printf("  model       the model's own rig: stylized as it is\n");
+  } else if (info.model_rest_pose) {
+    std::printf(
+        "  model       rest pose laid out as the model skeleton's: its joint "
+        "frames are taken as the model's\n");
+  } else {
+    std::printf(
+        "  model       retargeted onto the model's skeleton and back\n");
+  }
+  PrintMapping(s, b, a, names);
+  PrintSkipped(s, b);
   std::printf("  profile     the mapping as a --rig FILE.json to edit:\n%s\n",
               motion::RigProfileJson(s, b.joint, "my-rig", true).c_str());
   return 0;
