@@ -141,6 +141,40 @@ nlohmann::json BatchManifest(const std::string& content_dir,
   };
 }
 
+// One file of a batch into `e` (its input set): read, stylized and written
+// to OUT/<name>.bvh, or the error why not; an output name already taken by
+// another input (in `outputs`) is refused.
+void StylizeBatchFile(const model::Model& model, const stylize::Style& style,
+                      const stylize::StylizeOptions& options,
+                      const std::string& out_dir,
+                      std::set<std::string>* outputs, BatchEntry* e) {
+  namespace fs = std::filesystem;
+  const std::string output =
+      (fs::path(out_dir) / fs::path(e->input).stem()).string() + ".bvh";
+  if (!outputs->insert(output).second) {
+    e->status = absl::AlreadyExistsError(absl::StrCat(
+        "its output ", output,
+        " is already the output of another input with the same name"));
+  } else if (absl::StatusOr<motion::Motion> content =
+                 motion::ReadBvhFile(e->input);
+             !content.ok()) {
+    e->status = content.status();
+  } else {
+    e->frames = content->num_frames;
+    e->fps = content->fps;
+    absl::StatusOr<motion::Motion> result =
+        stylize::StylizeOffline(model, style, *content, options);
+    if (!result.ok()) {
+      e->status = result.status();
+    } else if (absl::Status s = motion::WriteBvhFile(*result, output);
+               !s.ok()) {
+      e->status = s;
+    } else {
+      e->output = output;
+    }
+  }
+}
+
 // `gestyle stylize --content-dir IN --out-dir OUT`: every *.bvh in IN,
 // sorted, through the one style; a file that fails is recorded and the
 // others still run. 0 when every file was written, else 1.
@@ -185,30 +219,7 @@ int RunBatch(const options::Values& args, const options::Command& usage,
     BatchEntry e;
     e.input = (*inputs)[k];
     bar.Update(static_cast<double>(k), fs::path(e.input).filename().string());
-    const std::string output =
-        (fs::path(out_dir) / fs::path(e.input).stem()).string() + ".bvh";
-    if (!outputs.insert(output).second) {
-      e.status = absl::AlreadyExistsError(absl::StrCat(
-          "its output ", output,
-          " is already the output of another input with the same name"));
-    } else if (absl::StatusOr<motion::Motion> content =
-                   motion::ReadBvhFile(e.input);
-               !content.ok()) {
-      e.status = content.status();
-    } else {
-      e.frames = content->num_frames;
-      e.fps = content->fps;
-      absl::StatusOr<motion::Motion> result =
-          stylize::StylizeOffline(model, style, *content, options);
-      if (!result.ok()) {
-        e.status = result.status();
-      } else if (absl::Status s = motion::WriteBvhFile(*result, output);
-                 !s.ok()) {
-        e.status = s;
-      } else {
-        e.output = output;
-      }
-    }
+    StylizeBatchFile(model, style, options, out_dir, &outputs, &e);
     e.seconds = Seconds(std::chrono::steady_clock::now() - t0);
     if (!e.status.ok()) {
       bar.Clear();
