@@ -76,6 +76,87 @@ std::vector<Eigen::Quaterniond> MeanLocalRotations(
   return out;
 }
 
+namespace {
+
+// Each joint's counterpart on the other side (itself without a side),
+// refused unless every counterpart's parent is the parent's counterpart.
+absl::StatusOr<std::vector<int>> Counterparts(
+    const motion::Skeleton& skeleton) {
+  const int n = skeleton.num_joints();
+  std::vector<int> counterpart;
+  counterpart.resize(n);
+  for (int j = 0; j < n; ++j) {
+    const std::string& name = skeleton.joint(j).name;
+    const std::optional<std::string> other = SwappedSide(name);
+    if (!other.has_value()) {
+      counterpart[j] = j;
+      continue;
+    }
+    const std::optional<int> k = skeleton.Find(*other);
+    if (!k.has_value()) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("mirror: joint ", name, " has no counterpart ", *other));
+    }
+    counterpart[j] = *k;
+  }
+  for (int j = 0; j < n; ++j) {
+    const int c = counterpart[j];
+    const int p = skeleton.parent(j);
+    const int pc = skeleton.parent(c);
+    if ((p < 0) != (pc < 0) || (p >= 0 && counterpart[p] != pc)) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "mirror: the parent of ", skeleton.joint(c).name,
+          " is not the counterpart of the parent of ", skeleton.joint(j).name));
+    }
+  }
+  return counterpart;
+}
+
+// Global rotations and positions of `pose` (offsets as translations).
+void PoseGlobals(const motion::Skeleton& skeleton,
+                 absl::Span<const Eigen::Quaterniond> pose,
+                 std::vector<Eigen::Matrix3d>* global,
+                 std::vector<Eigen::Vector3d>* position) {
+  const int n = skeleton.num_joints();
+  global->resize(n);
+  position->resize(n);
+  for (int j = 0; j < n; ++j) {
+    const int p = skeleton.parent(j);
+    const Eigen::Matrix3d local = pose[j].normalized().toRotationMatrix();
+    if (p < 0) {
+      (*global)[j] = local;
+      (*position)[j] = skeleton.joint(j).offset;
+    } else {
+      (*global)[j] = (*global)[p] * local;
+      (*position)[j] = (*position)[p] + (*global)[p] * skeleton.joint(j).offset;
+    }
+  }
+}
+
+// The world reflection across the pose's left/right plane: its lateral
+// direction from the _L joints to their counterparts, world up +y.
+absl::StatusOr<Eigen::Matrix3d> WorldMirror(
+    const motion::Skeleton& skeleton, const std::vector<int>& counterpart,
+    const std::vector<Eigen::Vector3d>& position) {
+  const int n = skeleton.num_joints();
+  Eigen::Vector3d lateral = Eigen::Vector3d::Zero();
+  for (int j = 0; j < n; ++j) {
+    if (absl::EndsWith(skeleton.joint(j).name, "_L")) {
+      lateral += position[j] - position[counterpart[j]];
+    }
+  }
+  lateral.y() = 0.0;  // world up is +y
+  if (lateral.norm() < 1e-6) {
+    return absl::FailedPreconditionError(
+        "mirror: the pose has no lateral direction (no _L/_R joints apart)");
+  }
+  lateral.normalize();
+  return Eigen::Matrix3d(Eigen::Matrix3d::Identity() -
+                         2.0 * lateral * lateral.transpose());
+}
+
+}  // namespace
+
 absl::StatusOr<Mirror> Mirror::Build(
     const motion::Skeleton& skeleton,
     absl::Span<const Eigen::Quaterniond> pose) {
@@ -85,60 +166,17 @@ absl::StatusOr<Mirror> Mirror::Build(
         "mirror: pose has ", pose.size(), " rotations for ", n, " joints"));
   }
   Mirror out;
-  out.counterpart_.resize(n);
-  for (int j = 0; j < n; ++j) {
-    const std::string& name = skeleton.joint(j).name;
-    const std::optional<std::string> other = SwappedSide(name);
-    if (!other.has_value()) {
-      out.counterpart_[j] = j;
-      continue;
-    }
-    const std::optional<int> k = skeleton.Find(*other);
-    if (!k.has_value()) {
-      return absl::FailedPreconditionError(
-          absl::StrCat("mirror: joint ", name, " has no counterpart ", *other));
-    }
-    out.counterpart_[j] = *k;
-  }
-  for (int j = 0; j < n; ++j) {
-    const int c = out.counterpart_[j];
-    const int p = skeleton.parent(j);
-    const int pc = skeleton.parent(c);
-    if ((p < 0) != (pc < 0) || (p >= 0 && out.counterpart_[p] != pc)) {
-      return absl::FailedPreconditionError(absl::StrCat(
-          "mirror: the parent of ", skeleton.joint(c).name,
-          " is not the counterpart of the parent of ", skeleton.joint(j).name));
-    }
-  }
+  absl::StatusOr<std::vector<int>> counterpart = Counterparts(skeleton);
+  if (!counterpart.ok()) return counterpart.status();
+  out.counterpart_ = *std::move(counterpart);
 
-  // Global rotations and positions of the pose (offsets as translations).
-  std::vector<Eigen::Matrix3d> global(n);
-  std::vector<Eigen::Vector3d> position(n);
-  for (int j = 0; j < n; ++j) {
-    const int p = skeleton.parent(j);
-    const Eigen::Matrix3d local = pose[j].normalized().toRotationMatrix();
-    if (p < 0) {
-      global[j] = local;
-      position[j] = skeleton.joint(j).offset;
-    } else {
-      global[j] = global[p] * local;
-      position[j] = position[p] + global[p] * skeleton.joint(j).offset;
-    }
-  }
-  Eigen::Vector3d lateral = Eigen::Vector3d::Zero();
-  for (int j = 0; j < n; ++j) {
-    if (absl::EndsWith(skeleton.joint(j).name, "_L")) {
-      lateral += position[j] - position[out.counterpart_[j]];
-    }
-  }
-  lateral.y() = 0.0;  // world up is +y
-  if (lateral.norm() < 1e-6) {
-    return absl::FailedPreconditionError(
-        "mirror: the pose has no lateral direction (no _L/_R joints apart)");
-  }
-  lateral.normalize();
-  out.world_ =
-      Eigen::Matrix3d::Identity() - 2.0 * lateral * lateral.transpose();
+  std::vector<Eigen::Matrix3d> global;
+  std::vector<Eigen::Vector3d> position;
+  PoseGlobals(skeleton, pose, &global, &position);
+  absl::StatusOr<Eigen::Matrix3d> world =
+      WorldMirror(skeleton, out.counterpart_, position);
+  if (!world.ok()) return world.status();
+  out.world_ = *world;
 
   // S_j: among the axis reflections that carry j's child offsets (and End
   // Site) onto its counterpart's, the parent's when it qualifies (a rig
