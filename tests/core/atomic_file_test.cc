@@ -15,11 +15,13 @@
 #include "absl/strings/str_cat.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "testing/files.h"
 
 namespace gestyle {
 namespace {
 
 namespace fs = std::filesystem;
+using ::gestyle::testing::FileSizeLimit;
 using ::testing::AllOf;
 using ::testing::ElementsAre;
 using ::testing::HasSubstr;
@@ -41,28 +43,6 @@ std::vector<std::string> Names(const fs::path& dir) {
   std::sort(names.begin(), names.end());
   return names;
 }
-
-// While alive, the process may write files of at most `bytes` bytes: a
-// longer write fails with EFBIG midway, as one on a full disk fails with
-// ENOSPC.
-class FileSizeLimit {
- public:
-  explicit FileSizeLimit(rlim_t bytes) {
-    previous_signal_ = std::signal(SIGXFSZ, SIG_IGN);
-    getrlimit(RLIMIT_FSIZE, &previous_);
-    rlimit limit = previous_;
-    limit.rlim_cur = bytes;
-    setrlimit(RLIMIT_FSIZE, &limit);
-  }
-  ~FileSizeLimit() {
-    setrlimit(RLIMIT_FSIZE, &previous_);
-    std::signal(SIGXFSZ, previous_signal_);
-  }
-
- private:
-  rlimit previous_{};
-  void (*previous_signal_)(int) = nullptr;
-};
 
 class AtomicFileTest : public ::testing::Test {
  protected:

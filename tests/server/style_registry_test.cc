@@ -13,9 +13,12 @@
 #include "gtest/gtest.h"
 #include "server_fixture.h"
 #include "style_id.h"
+#include "testing/files.h"
 
 namespace gestyle::server {
 namespace {
+
+using ::gestyle::testing::FileSizeLimit;
 
 using ::testing::HasSubstr;
 using testing::ReadText;
@@ -176,27 +179,6 @@ TEST_F(StyleRegistryTest, DeleteRemovesFromMemoryAndDisk) {
   StyleRegistry restarted(model_, Opts(true));
   EXPECT_EQ(restarted.Get(id).status().code(), absl::StatusCode::kNotFound);
 }
-
-// While alive, the process may write files of at most `bytes` bytes (a
-// longer write fails with EFBIG, as one on a full disk fails with ENOSPC).
-class FileSizeLimit {
- public:
-  explicit FileSizeLimit(rlim_t bytes) {
-    previous_signal_ = std::signal(SIGXFSZ, SIG_IGN);
-    getrlimit(RLIMIT_FSIZE, &previous_);
-    rlimit limit = previous_;
-    limit.rlim_cur = bytes;
-    setrlimit(RLIMIT_FSIZE, &limit);
-  }
-  ~FileSizeLimit() {
-    setrlimit(RLIMIT_FSIZE, &previous_);
-    std::signal(SIGXFSZ, previous_signal_);
-  }
-
- private:
-  rlimit previous_{};
-  void (*previous_signal_)(int) = nullptr;
-};
 
 size_t FilesUnder(const std::filesystem::path& dir) {
   size_t n = 0;

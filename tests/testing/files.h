@@ -2,6 +2,9 @@
 #ifndef GESTYLE_TESTS_TESTING_FILES_H_
 #define GESTYLE_TESTS_TESTING_FILES_H_
 
+#include <sys/resource.h>
+
+#include <csignal>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -30,6 +33,30 @@ inline std::string ShellQuote(const std::string& s) {
   q.push_back('\'');
   return q;
 }
+
+// While alive, the process may write files of at most `bytes` bytes: a
+// longer write fails with EFBIG midway, as one on a full disk fails with
+// ENOSPC.
+class FileSizeLimit {
+ public:
+  explicit FileSizeLimit(rlim_t bytes) {
+    previous_signal_ = std::signal(SIGXFSZ, SIG_IGN);
+    getrlimit(RLIMIT_FSIZE, &previous_);
+    rlimit limit = previous_;
+    limit.rlim_cur = bytes;
+    setrlimit(RLIMIT_FSIZE, &limit);
+  }
+  ~FileSizeLimit() {
+    setrlimit(RLIMIT_FSIZE, &previous_);
+    std::signal(SIGXFSZ, previous_signal_);
+  }
+  FileSizeLimit(const FileSizeLimit&) = delete;
+  FileSizeLimit& operator=(const FileSizeLimit&) = delete;
+
+ private:
+  rlimit previous_{};
+  void (*previous_signal_)(int) = nullptr;
+};
 
 }  // namespace gestyle::testing
 
