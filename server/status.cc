@@ -87,21 +87,4 @@ grpc::Status ToGrpc(const absl::Status& status,
   return WithViolation(out, *field);
 }
 
-grpc::Status WithFieldViolation(const grpc::Status& status,
-                                const google::protobuf::Descriptor& request) {
-  if (status.error_code() != grpc::StatusCode::INVALID_ARGUMENT ||
-      !status.error_details().empty()) {
-    return status;
-  }
-  const std::string& message = status.error_message();
-  const size_t colon = message.find(": ");
-  if (colon == std::string::npos || colon == 0) return status;
-  const absl::string_view field = absl::string_view(message).substr(0, colon);
-  if (field.find(' ') != absl::string_view::npos ||
-      !IsFieldPath(field, request)) {
-    return status;
-  }
-  return WithViolation(status, field);
-}
-
 }  // namespace gestyle::server

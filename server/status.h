@@ -34,15 +34,6 @@ std::string CapStatusMessage(absl::string_view message);
 grpc::Status ToGrpc(const absl::Status& status,
                     const google::protobuf::Descriptor* request = nullptr);
 
-// For a status built as a grpc::Status by its message alone (the stream
-// reactor's): `status` unchanged when it already carries details or is not
-// INVALID_ARGUMENT; else, when its message reads "<field path>: ..." with a
-// path that exists in `request`, with that field violation as ToGrpc adds
-// it. Statuses from core and wire go through ToGrpc, which takes the field
-// from the status itself instead of from its text.
-grpc::Status WithFieldViolation(const grpc::Status& status,
-                                const google::protobuf::Descriptor& request);
-
 }  // namespace gestyle::server
 
 #endif  // GESTYLE_SERVER_STATUS_H_

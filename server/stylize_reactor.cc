@@ -100,16 +100,18 @@ void StylizeReactor::Continue() {
   EndTask(std::nullopt);
 }
 
-void StylizeReactor::EndTask(std::optional<grpc::Status> finish) {
-  // An INVALID_ARGUMENT naming a field carries it as a BadRequest too.
+void StylizeReactor::EndTask(std::optional<absl::Status> finish) {
+  // The one mapping to what the client sees: an INVALID_ARGUMENT naming a
+  // field (as data, wire::FieldOf) carries it as a BadRequest too.
+  std::optional<grpc::Status> status;
   if (finish.has_value()) {
-    finish = WithFieldViolation(*finish, *v1::StylizeRequest::descriptor());
+    status = ToGrpc(*finish, v1::StylizeRequest::descriptor());
   }
   Next next;
   {
     absl::MutexLock lock(&mu_);
     last_activity_ = absl::Now();
-    if (finish.has_value()) RequestEndLocked(*finish);
+    if (status.has_value()) RequestEndLocked(*status);
     // Backpressure: past the bound, OnWriteDone reads on once the output
     // has drained.
     phase_ = queue_.over_limit() ? Phase::kPaused : Phase::kReady;
@@ -152,16 +154,15 @@ void StylizeReactor::OnReadDone(bool ok) {
   }
   if (!ok) {
     if (ReadFailedToParse(request_)) {
-      EndTask(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                           absl::StrCat(session_ ? "message after the config"
-                                                 : "the first message",
-                                        ": not a valid StylizeRequest")));
+      EndTask(absl::InvalidArgumentError(absl::StrCat(
+          session_ ? "message after the config" : "the first message",
+          ": not a valid StylizeRequest")));
       return;
     }
     // Half-close (or cancellation, which OnCancel reports separately).
     if (!session_) {
-      EndTask(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                           "stream closed before a config message"));
+      EndTask(
+          absl::InvalidArgumentError("stream closed before a config message"));
       return;
     }
     Submit(&StylizeReactor::FlushTail);
@@ -177,8 +178,7 @@ void StylizeReactor::OnReadDone(bool ok) {
     const int64_t held = 2 * in_bytes + 8 * int64_t{block.frame_count()};
     if (const int64_t limit = service_->options().max_stream_bytes;
         held > limit) {
-      EndTask(grpc::Status(
-          grpc::StatusCode::RESOURCE_EXHAUSTED,
+      EndTask(absl::ResourceExhaustedError(
           absl::StrCat("poses: a block of ", block.frame_count(), " frames (",
                        in_bytes, " bytes) and its output would hold ", held,
                        " bytes, over --max-stream-bytes=", limit,
@@ -228,7 +228,7 @@ void StylizeReactor::Submit(void (StylizeReactor::*task)()) {
 
 void StylizeReactor::Configure() {
   if (absl::Status s = ApplyConfig(); !s.ok()) {
-    EndTask(ToGrpc(s));
+    EndTask(s);
     return;
   }
   Continue();
@@ -241,8 +241,8 @@ absl::Status StylizeReactor::ApplyConfig() {
   }
   const v1::StreamConfig& config = request_.config();
   if (config.style_id().empty()) {
-    return absl::InvalidArgumentError(
-        "config.style_id: empty; give a style id or name");
+    return wire::FieldError("config.style_id",
+                            "empty; give a style id or name");
   }
   absl::StatusOr<wire::StreamSettings> settings =
       wire::ParseStreamConfig(config, service_->default_skeleton());
@@ -328,40 +328,48 @@ absl::StatusOr<stylize::StreamSession> StylizeReactor::OpenModelSession(
 }
 
 void StylizeReactor::ProcessBlock() {
-  auto fail = [this](std::string message) {
+  // Every refusal of a block is INVALID_ARGUMENT, still naming the field
+  // `why` names (as data: wire::FieldOf).
+  auto fail = [this](const absl::Status& why) {
     // Never silently (issue 32 item 4): the frames this stream accepted
     // whose output it held are lost with it; the session says which.
+    std::string message(why.message());
     session_->DescribeLoss(&message);
-    EndTask(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, message));
+    EndTask(wire::TagField(absl::InvalidArgumentError(message),
+                           wire::FieldOf(why).value_or("")));
   };
   if (request_.kind_case() == v1::StylizeRequest::kFlush) {
     FlushSegment();
     return;
   }
   if (request_.kind_case() != v1::StylizeRequest::kPoses) {
-    return fail("only the first message of a stream may be a config");
+    return fail(absl::InvalidArgumentError(
+        "only the first message of a stream may be a config"));
   }
   const v1::PoseBlock& block = request_.poses();
   const int64_t count = block.frame_count();
   if (count == 0 || count > service_->options().max_frames_per_block) {
-    return fail(absl::StrCat("poses.frame_count: ", count, " is outside 1..",
-                             service_->options().max_frames_per_block));
+    return fail(wire::FieldError(
+        "poses.frame_count",
+        absl::StrCat(count, " is outside 1..",
+                     service_->options().max_frames_per_block)));
   }
   if (static_cast<int64_t>(block.first_frame()) != session_->next_frame()) {
-    return fail(absl::StrCat("poses.first_frame: ", block.first_frame(),
-                             ", expected ", session_->next_frame(),
-                             " (blocks must be contiguous)"));
+    return fail(wire::FieldError(
+        "poses.first_frame",
+        absl::StrCat(block.first_frame(), ", expected ", session_->next_frame(),
+                     " (blocks must be contiguous)")));
   }
   if (absl::Status s = wire::CheckPoseBlockSizes(block, num_joints_, "poses");
       !s.ok()) {
-    return fail(std::string(s.message()));
+    return fail(wire::TagField(s, "poses"));
   }
   v1::StylizeResponse response;
   v1::PoseBlock* out = response.mutable_frames();
   const absl::Status status = session_->PushBlock(block, block_received_, out);
   service_->mutable_counters().frames_in += count;
   if (out->frame_count() > 0) Enqueue(std::move(response));
-  if (!status.ok()) return fail(std::string(status.message()));
+  if (!status.ok()) return fail(status);
   Continue();
 }
 
@@ -373,7 +381,7 @@ void StylizeReactor::FlushSegment() {
       session_->EndSegment(block_received_, response.mutable_frames());
   if (response.frames().frame_count() > 0) Enqueue(std::move(response));
   if (!status.ok()) {
-    EndTask(ToGrpc(status));
+    EndTask(status);
     return;
   }
   Continue();
@@ -384,7 +392,7 @@ void StylizeReactor::FlushTail() {
   const absl::Status status =
       session_->EndStream(block_received_, response.mutable_frames());
   if (response.frames().frame_count() > 0) Enqueue(std::move(response));
-  EndTask(status.ok() ? grpc::Status::OK : ToGrpc(status));
+  EndTask(status);
 }
 
 void StylizeReactor::Enqueue(v1::StylizeResponse response) {

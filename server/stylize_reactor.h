@@ -108,8 +108,8 @@ class StylizeReactor final
   // input block too); the stream reads on.
   void Continue();
   // The task is done; with `finish`, the stream ends with it (unless an end
-  // was requested before).
-  void EndTask(std::optional<grpc::Status> finish);
+  // was requested before), as ToGrpc maps it.
+  void EndTask(std::optional<absl::Status> finish);
   // Records the end `status` (the first one requested wins).
   void RequestEndLocked(const grpc::Status& status)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);

@@ -573,6 +573,71 @@ TEST_F(ServiceTest, FieldViolationsNameTheFieldWhereverItIsChecked) {
   }
 }
 
+// The stream reactor's own refusals (an empty style id, a block out of
+// place or of the wrong size) carry their field as data through the one
+// status mapping too, the description the message after "<field>: ".
+TEST_F(ServiceTest, StreamRefusalsOfTheReactorNameTheirField) {
+  {
+    grpc::ClientContext ctx;
+    auto stream = stub_->Stylize(&ctx);
+    v1::StylizeRequest req;
+    *req.mutable_config() = Config(0);
+    req.mutable_config()->clear_style_id();
+    stream->Write(req);
+    stream->WritesDone();
+    v1::StylizeResponse resp;
+    while (stream->Read(&resp)) {
+    }
+    const grpc::Status s = stream->Finish();
+    ASSERT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    std::optional<google::rpc::BadRequest> bad = BadRequestOf(s);
+    ASSERT_TRUE(bad.has_value()) << s.error_message();
+    ASSERT_EQ(bad->field_violations_size(), 1);
+    EXPECT_EQ(bad->field_violations(0).field(), "config.style_id");
+    EXPECT_EQ(bad->field_violations(0).description(),
+              "empty; give a style id or name");
+  }
+  const struct {
+    const char* name;
+    v1::PoseBlock (*block)(const motion::Motion&);
+    const char* field;
+  } cases[] = {
+      {"no frames",
+       [](const motion::Motion& m) {
+         v1::PoseBlock b = MakeBlock(m, 0, 1);
+         b.set_frame_count(0);
+         return b;
+       },
+       "poses.frame_count"},
+      {"a gap", [](const motion::Motion& m) { return MakeBlock(m, 3, 1); },
+       "poses.first_frame"},
+      {"short rotations",
+       [](const motion::Motion& m) {
+         v1::PoseBlock b = MakeBlock(m, 0, 2);
+         b.mutable_rotations()->RemoveLast();
+         return b;
+       },
+       "poses.rotations"},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.name);
+    StreamClient client(stub_.get());
+    v1::StreamReady ready;
+    ASSERT_TRUE(client.Configure(Config(0), &ready));
+    client.Send(c.block(content_));
+    const grpc::Status s = client.Close();
+    ASSERT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT)
+        << s.error_message();
+    EXPECT_THAT(s.error_message(), ::testing::StartsWith(c.field));
+    std::optional<google::rpc::BadRequest> bad = BadRequestOf(s);
+    ASSERT_TRUE(bad.has_value()) << s.error_message();
+    ASSERT_EQ(bad->field_violations_size(), 1);
+    EXPECT_EQ(bad->field_violations(0).field(), c.field);
+    EXPECT_EQ(bad->field_violations(0).description(),
+              s.error_message().substr(std::string(c.field).size() + 2));
+  }
+}
+
 // StreamConfig.request_id comes back in StreamReady, and every output frame
 // n carries its time code n / input_fps (start_frame counted).
 TEST_F(ServiceTest, RequestIdIsEchoedAndFramesCarryTimeCodes) {
