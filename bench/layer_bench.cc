@@ -167,11 +167,12 @@ void BM_TokenTransfer(benchmark::State& state) {
     return;
   }
   model::Vec out(kTokenDim);
+  stylize::TransferWorkspace work(w.style->bank->size());
   Timer timer;
   for (auto _ : state) {
     timer.Start();
     for (Eigen::Index n = 0; n < w.tokens.cols(); ++n) {
-      absl::Status s = t->Transfer(w.tokens, 0, n, out);
+      absl::Status s = t->Transfer(w.tokens, 0, n, work, out);
       benchmark::DoNotOptimize(s);
       benchmark::DoNotOptimize(out.data());
     }

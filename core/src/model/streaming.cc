@@ -250,26 +250,13 @@ void MergeStepper::Reset() {
   made_ = 0;
 }
 
-namespace {
-
-// Work memory of the stack steppers on this thread, at least `floats`. It
-// only grows, so after a thread's first pushes it never allocates.
-float* ThreadWorkMemory(int64_t floats) {
-  thread_local std::vector<float> memory;
-  if (memory.size() < static_cast<size_t>(floats)) {
-    memory.resize(static_cast<size_t>(floats));
-  }
-  return memory.data();
-}
-
-}  // namespace
-
 class StackStepper::InWorkMemory {
  public:
-  explicit InWorkMemory(std::vector<LayerStepper>& layers) : layers_(layers) {
-    int64_t floats = 0;
-    for (const LayerStepper& l : layers_) floats += l.work_size();
-    float* work = ThreadWorkMemory(floats);
+  InWorkMemory(std::vector<LayerStepper>& layers, int64_t floats,
+               StackWorkspace& memory)
+      : layers_(layers) {
+    memory.Reserve(floats);
+    float* work = memory.data();
     for (LayerStepper& l : layers_) {
       l.MoveBuffer(work);
       work += l.work_size();
@@ -305,8 +292,9 @@ int64_t StackStepper::LastInput(int64_t out) const {
 // between them to come in from memory at every token. A layer without new
 // input makes nothing (its Step already made all it could), but stepping it
 // clears what it made last time.
-ConstMatRef StackStepper::Push(const ConstMatRef& columns) {
-  const InWorkMemory in_work_memory(layers_);
+ConstMatRef StackStepper::Push(const ConstMatRef& columns,
+                               StackWorkspace& work) {
+  const InWorkMemory in_work_memory(layers_, work_size(), work);
   layers_[0].Push(columns);
   for (size_t i = 0; i < layers_.size(); ++i) {
     layers_[i].StepInto(i + 1 < layers_.size() ? &layers_[i + 1] : nullptr);
@@ -314,8 +302,8 @@ ConstMatRef StackStepper::Push(const ConstMatRef& columns) {
   return layers_.back().made();
 }
 
-ConstMatRef StackStepper::Finish() {
-  const InWorkMemory in_work_memory(layers_);
+ConstMatRef StackStepper::Finish(StackWorkspace& work) {
+  const InWorkMemory in_work_memory(layers_, work_size(), work);
   for (size_t i = 0; i < layers_.size(); ++i) {
     layers_[i].Finish();
     layers_[i].StepInto(i + 1 < layers_.size() ? &layers_[i + 1] : nullptr);
@@ -325,6 +313,12 @@ ConstMatRef StackStepper::Finish() {
 
 void StackStepper::Reset() {
   for (LayerStepper& l : layers_) l.Reset();
+}
+
+int64_t StackStepper::work_size() const {
+  int64_t n = 0;
+  for (const LayerStepper& l : layers_) n += l.work_size();
+  return n;
 }
 
 int64_t StackStepper::buffer_size() const {

@@ -69,7 +69,7 @@ void ComputePositionEncoding(int64_t position, VecRef out) {
 // The encodings of the first positions (about 9 minutes of motion at 60
 // fps), computed once per process: 64 double sin/cos per token would
 // otherwise cost about as much as the token's attention.
-constexpr int64_t kTablePositions = 4096;
+constexpr int64_t kTablePositions = kPositionTablePositions;
 
 const Mat& PositionTable() {
   static const Mat table = [] {
@@ -86,21 +86,16 @@ const Mat& PositionTable() {
 
 // Past the table (a stream of more than 9 minutes), position p = a T + b
 // with b < T: sin and cos of the angle sums from those of a T / d, computed
-// once per thread for each a (every T positions), and the table's of b / d.
-// The result differs from the direct sin / cos by about a float rounding;
-// offline and streaming both come here, so they agree.
-void PositionEncoding(int64_t position, VecRef out) {
+// once per block of T positions into the caller's `block`, and the table's
+// of b / d. The result differs from the direct sin / cos by about a float
+// rounding; offline and streaming both come here, so they agree.
+void PositionEncoding(int64_t position, PositionBlock& block, VecRef out) {
   assert(out.size() == kTokenDim && position >= 0 && "PositionEncoding");
   const Mat& table = PositionTable();
   if (position < kTablePositions) {
     out = table.col(position);
     return;
   }
-  struct Block {
-    int64_t a = -1;
-    std::array<double, kTokenDim> sin_cos;  // sin, cos of a T / d_i
-  };
-  thread_local Block block;
   const int64_t a = position / kTablePositions;
   const int64_t b = position % kTablePositions;
   if (block.a != a) {
@@ -116,6 +111,11 @@ void PositionEncoding(int64_t position, VecRef out) {
     out[2 * i] = static_cast<float>(sa * cb + ca * sb);
     out[2 * i + 1] = static_cast<float>(ca * cb - sa * sb);
   }
+}
+
+void PositionEncoding(int64_t position, VecRef out) {
+  PositionBlock block;
+  PositionEncoding(position, block, out);
 }
 
 int64_t BlockParams::ParameterCount() const {
@@ -184,8 +184,9 @@ void StyleEncoder::Forward(const ConstMatRef& tokens, int64_t first_index,
          "StyleEncoder positions");
   Mat x(kTokenDim, n), h(kTokenDim, n), q(kTokenDim, n), k(kTokenDim, n),
       v(kTokenDim, n), ctx(kTokenDim, n);
+  PositionBlock position_block;  // consecutive positions: one block at a time
   for (Eigen::Index i = 0; i < n; ++i) {
-    PositionEncoding(TokenPosition(first_index + i), x.col(i));
+    PositionEncoding(TokenPosition(first_index + i), position_block, x.col(i));
   }
   x += tokens;
   block_.norm.Forward(x, h);
@@ -240,7 +241,7 @@ void StyleEncoder::ProjectToken(const ConstVecRef& token, int64_t token_index,
   assert(token.size() == kTokenDim && x.size() == kTokenDim &&
          key.size() == kTokenDim && value.size() == kTokenDim &&
          "ProjectToken sizes");
-  PositionEncoding(TokenPosition(token_index), x);
+  PositionEncoding(TokenPosition(token_index), ws->position_, x);
   x += token;
   block_.norm.Forward(x, ws->h_);
   block_.k.Forward(ws->h_, key);

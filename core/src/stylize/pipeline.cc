@@ -89,8 +89,9 @@ absl::Status TransferTokens(const model::Model& model, const Style& style,
       std::shared_ptr<const Style>(std::shared_ptr<const void>(), &style),
       options.method, options.lookahead_tokens, options.strength);
   if (!transfer.ok()) return transfer.status();
+  TransferWorkspace work(style.bank->size());
   for (Eigen::Index n = 0; n < tokens.cols(); ++n) {
-    absl::Status s = transfer->Transfer(tokens, 0, n, out->col(n));
+    absl::Status s = transfer->Transfer(tokens, 0, n, work, out->col(n));
     if (!s.ok()) return s;
   }
   return absl::OkStatus();

@@ -205,7 +205,9 @@ absl::Status StreamSession::Finish() {
   // The rest of the content and the end padding, then the trailing padding
   // of every layer.
   st.Run();
-  if (st.error.ok()) st.AddLatents(st.encoder_stack.Finish(), /*last=*/true);
+  if (st.error.ok()) {
+    st.AddLatents(st.encoder_stack.Finish(st.stack_work), /*last=*/true);
+  }
   if (st.error.ok()) st.AddMerged(st.merge_stepper.Finish(latents));
   if (st.error.ok() && st.merged.count != st.merged.final) {
     st.Fail(absl::InternalError(
@@ -213,8 +215,8 @@ absl::Status StreamSession::Finish() {
                      st.merged.final, " latents merged at the end")));
   }
   if (st.error.ok()) {
-    const model::ConstMatRef upper = st.upper_stack.Finish();
-    st.AddDecoded(upper, st.lower_stack.Finish());
+    const model::ConstMatRef upper = st.upper_stack.Finish(st.stack_work);
+    st.AddDecoded(upper, st.lower_stack.Finish(st.stack_work));
   }
   return st.error;
 }

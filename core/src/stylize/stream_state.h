@@ -104,7 +104,10 @@ struct StreamSession::State {
         token_stepper(encoder_stack.max_step(), kTokenRing),
         merge_stepper(geometry),
         upper_stack(model->upper_decoder().stack(), kDecoderPush),
-        lower_stack(model->lower_decoder().stack(), kDecoderPush) {}
+        lower_stack(model->lower_decoder().stack(), kDecoderPush),
+        stack_work(std::max({encoder_stack.work_size(), upper_stack.work_size(),
+                             lower_stack.work_size()})),
+        transfer_work(style->bank->size()) {}
 
   // --- Configuration, fixed at Create.
   std::shared_ptr<const model::Model> model;
@@ -146,6 +149,11 @@ struct StreamSession::State {
   model::MergeStepper merge_stepper;
   model::StackStepper upper_stack;
   model::StackStepper lower_stack;
+  // The work memory of the three stacks (which run one at a time) and of
+  // the transfer: the session's own, so that no two threads ever share it,
+  // sized here so that no Push allocates.
+  model::StackWorkspace stack_work;
+  TransferWorkspace transfer_work;
 
   // --- Stream position.
   bool finished = false;

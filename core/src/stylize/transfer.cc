@@ -40,30 +40,6 @@ struct alignas(64) CachedToken {
 // stream moving forward one token at a time never evicts a band member.
 constexpr int kCacheSlots = kMaxBandTokens + 1;
 
-// The scratch of the soft and hard swaps. Nothing in it outlives a token's
-// transfer, so one per thread serves every TokenTransfer on it and stays in
-// cache whichever stream's token runs; a stream's own copy would come in
-// from memory at each of its tokens, when many streams take turns.
-struct SwapScratch {
-  explicit SwapScratch(int64_t style_tokens) : ws(style_tokens) {}
-  model::TokenWorkspace ws;
-  model::Mat keys{kTokenDim, kMaxBandTokens};
-  model::Mat values{kTokenDim, kMaxBandTokens};
-  model::Vec encoded{kTokenDim};
-  model::Vec decoded{kTokenDim};
-};
-
-// This thread's scratch, for banks of up to `style_tokens` tokens. A larger
-// bank replaces it by a larger one, so a thread allocates only until it has
-// served its largest bank.
-SwapScratch& ThreadSwapScratch(int64_t style_tokens) {
-  thread_local std::unique_ptr<SwapScratch> scratch;
-  if (scratch == nullptr || scratch->ws.max_style_tokens() < style_tokens) {
-    scratch = std::make_unique<SwapScratch>(style_tokens);
-  }
-  return *scratch;
-}
-
 using LatentArrayD = Eigen::Array<double, kLatentDim, 1>;
 using LatentArrayF = Eigen::Array<float, kLatentDim, 1>;
 
@@ -72,6 +48,13 @@ bool SameBits(const model::ConstVecRef& a, const TokenVec& b) {
 }
 
 }  // namespace
+
+TransferWorkspace::TransferWorkspace(int64_t max_style_tokens)
+    : ws(max_style_tokens),
+      keys(kTokenDim, kMaxBandTokens),
+      values(kTokenDim, kMaxBandTokens),
+      encoded(kTokenDim),
+      decoded(kTokenDim) {}
 
 struct TokenTransfer::State {
   std::shared_ptr<const model::Model> model;
@@ -129,10 +112,10 @@ struct TokenTransfer::State {
 
   absl::Status TransformerToken(const model::ConstMatRef& window,
                                 int64_t window_first, int64_t token, int64_t lo,
-                                int64_t hi, model::VecRef out) {
+                                int64_t hi, TransferWorkspace& scratch,
+                                model::VecRef out) {
     const model::StyleEncoder& te = model->transformer().encoder();
     const model::StyleBank& bank = *style->bank;
-    SwapScratch& scratch = ThreadSwapScratch(bank.size());
     model::TokenWorkspace* ws = &scratch.ws;
     const Eigen::Index count = hi - lo + 1;
     for (int64_t t = lo; t <= hi; ++t) {
@@ -319,7 +302,8 @@ float TokenTransfer::strength() const { return state_->strength; }
 
 absl::Status TokenTransfer::Transfer(const model::ConstMatRef& window,
                                      int64_t window_first, int64_t token,
-                                     model::VecRef out, int64_t first_token) {
+                                     TransferWorkspace& work, model::VecRef out,
+                                     int64_t first_token) {
   if (window.rows() != kTokenDim || window.cols() < 1 ||
       out.size() != kTokenDim) {
     return absl::InvalidArgumentError(
@@ -346,8 +330,8 @@ absl::Status TokenTransfer::Transfer(const model::ConstMatRef& window,
   switch (st.method) {
     case Method::kSoft:
     case Method::kHard:
-      if (absl::Status s =
-              st.TransformerToken(window, window_first, token, lo, hi, out);
+      if (absl::Status s = st.TransformerToken(window, window_first, token, lo,
+                                               hi, work, out);
           !s.ok()) {
         return s;
       }

@@ -240,6 +240,7 @@ TEST_F(StepperTest, StacksSteppedEqualTheOfflineEncoderAndDecoders) {
     for (int batch : {1, 8, 13}) {
       SCOPED_TRACE(::testing::Message() << "batch " << batch);
       StackStepper enc(model->encoder().stack(), batch);
+      StackWorkspace work;
       Mat stepped_latents(kLatentDim, latents.cols());
       int64_t made = 0;
       auto take = [&](Mat& into, const ConstMatRef& m) {
@@ -248,9 +249,9 @@ TEST_F(StepperTest, StacksSteppedEqualTheOfflineEncoderAndDecoders) {
       };
       for (Eigen::Index c = 0; c < frames.cols(); c += batch) {
         const Eigen::Index n = std::min<Eigen::Index>(batch, frames.cols() - c);
-        take(stepped_latents, enc.Push(frames.middleCols(c, n)));
+        take(stepped_latents, enc.Push(frames.middleCols(c, n), work));
       }
-      take(stepped_latents, enc.Finish());
+      take(stepped_latents, enc.Finish(work));
       ASSERT_EQ(made, latents.cols());
       EXPECT_LE(MaxAbsDiff(stepped_latents, latents), 1e-5f);
 
@@ -265,9 +266,9 @@ TEST_F(StepperTest, StacksSteppedEqualTheOfflineEncoderAndDecoders) {
         for (Eigen::Index c = 0; c < latents.cols(); c += batch) {
           const Eigen::Index n =
               std::min<Eigen::Index>(batch, latents.cols() - c);
-          take(stepped, dec.Push(latents.middleCols(c, n)));
+          take(stepped, dec.Push(latents.middleCols(c, n), work));
         }
-        take(stepped, dec.Finish());
+        take(stepped, dec.Finish(work));
         ASSERT_EQ(made, expected->cols());
         EXPECT_LE(MaxAbsDiff(stepped, *expected), 1e-5f);
       }
@@ -275,16 +276,17 @@ TEST_F(StepperTest, StacksSteppedEqualTheOfflineEncoderAndDecoders) {
   }
 }
 
-// Stacks work in memory shared per thread (StackStepper::Push) and keep only
-// their own columns between pushes: two stacks taking turns, each push on a
-// thread of its own (whose work memory is gone after it), give bit for bit
-// what each gives stepped alone on one thread.
+// Stacks work in their owner's workspace (StackStepper::Push) and keep only
+// their own columns between pushes: two stacks taking turns in one
+// workspace (each finding the other's columns in it), each push on a thread
+// of its own, give bit for bit what each gives stepped alone.
 TEST_F(StepperTest, StacksTakingTurnsOnAnyThreadKeepTheirOwnState) {
   const Mat a_frames = RandomMat(kInputChannels, 67, 21);
   const Mat b_frames = RandomMat(kInputChannels, 67, 22);
   constexpr int kBatch = 8;
   auto alone = [&](const Mat& frames) {
     StackStepper enc(model_.encoder().stack(), kBatch);
+    StackWorkspace work(enc.work_size());
     Mat out(kLatentDim, 0);
     auto take = [&](const ConstMatRef& m) {
       out.conservativeResize(Eigen::NoChange, out.cols() + m.cols());
@@ -292,9 +294,10 @@ TEST_F(StepperTest, StacksTakingTurnsOnAnyThreadKeepTheirOwnState) {
     };
     for (Eigen::Index c = 0; c < frames.cols(); c += kBatch) {
       take(enc.Push(frames.middleCols(
-          c, std::min<Eigen::Index>(kBatch, frames.cols() - c))));
+                        c, std::min<Eigen::Index>(kBatch, frames.cols() - c)),
+                    work));
     }
-    take(enc.Finish());
+    take(enc.Finish(work));
     return out;
   };
   const Mat a_alone = alone(a_frames);
@@ -302,15 +305,17 @@ TEST_F(StepperTest, StacksTakingTurnsOnAnyThreadKeepTheirOwnState) {
 
   StackStepper a(model_.encoder().stack(), kBatch);
   StackStepper b(model_.encoder().stack(), kBatch);
+  StackWorkspace shared;
   Mat a_turns(kLatentDim, 0), b_turns(kLatentDim, 0);
-  auto on_new_thread = [](StackStepper& stack, const Mat& frames,
-                          Eigen::Index c, Mat& out) {
+  auto on_new_thread = [&shared](StackStepper& stack, const Mat& frames,
+                                 Eigen::Index c, Mat& out) {
     std::thread([&] {
       const ConstMatRef m =
           c < frames.cols()
-              ? stack.Push(frames.middleCols(
-                    c, std::min<Eigen::Index>(kBatch, frames.cols() - c)))
-              : stack.Finish();
+              ? stack.Push(frames.middleCols(c, std::min<Eigen::Index>(
+                                                    kBatch, frames.cols() - c)),
+                           shared)
+              : stack.Finish(shared);
       out.conservativeResize(Eigen::NoChange, out.cols() + m.cols());
       out.rightCols(m.cols()) = m;
     }).join();

@@ -212,6 +212,23 @@ TEST(PositionEncodingTest, IsTheVaswaniSinusoid) {
   }
 }
 
+// Past the table PositionEncoding keeps its block start in the caller's
+// PositionBlock: one block walked across block boundaries, forwards and
+// back, gives the bits of a fresh block at every position.
+TEST(PositionEncodingTest, AReusedBlockGivesTheBitsOfAFreshOne) {
+  PositionBlock block;
+  Vec reused(kTokenDim), fresh(kTokenDim);
+  for (int64_t p :
+       {int64_t{10}, kPositionTablePositions, kPositionTablePositions + 1,
+        2 * kPositionTablePositions - 1, 2 * kPositionTablePositions,
+        kPositionTablePositions + 7, int64_t{5000000}, int64_t{3}}) {
+    PositionEncoding(p, block, reused);
+    PositionBlock own;
+    PositionEncoding(p, own, fresh);
+    EXPECT_EQ(reused, fresh) << p;
+  }
+}
+
 struct EncoderCase {
   int n;
   int64_t first;

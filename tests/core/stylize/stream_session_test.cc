@@ -785,11 +785,10 @@ TEST_F(StreamSessionTest, ResetStartsAFreshStream) {
   }
 }
 
-// A session keeps only its own state between calls: the layers' and the
-// transfer's scratch is the thread's (StackStepper::Push, TokenTransfer).
-// Two sessions taking turns a message of 8 frames at a time, each message
-// on a thread of its own (whose scratch is gone after it), give bit for bit
-// what each gives streamed alone.
+// A session keeps all its state, its layers' and transfer's work memory
+// included, to itself (StackWorkspace, TransferWorkspace): two sessions
+// taking turns a message of 8 frames at a time, each message on a thread of
+// its own, give bit for bit what each gives streamed alone.
 TEST_F(StreamSessionTest, SessionsTakingTurnsOnAnyThreadEqualEachAlone) {
   const motion::Motion a = AtRate(content(), 60.0);
   const motion::Motion b = AtRate(long_content(), 60.0);

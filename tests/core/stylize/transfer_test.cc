@@ -80,14 +80,18 @@ class TransferTest : public ::testing::Test {
         BuildStyle(**model_, LoadClip("bye_happy_001"));
     ASSERT_TRUE(style.ok()) << style.status();
     style_ = new std::shared_ptr<const Style>(*std::move(style));
+    work_ = new TransferWorkspace((*style_)->bank->size());
   }
   static void TearDownTestSuite() {
     delete model_;
     delete style_;
+    delete work_;
   }
 
   static const std::shared_ptr<const model::Model>& model() { return *model_; }
   static const std::shared_ptr<const Style>& style() { return *style_; }
+  // The callers' work memory (TokenTransfer::Transfer), one for the suite.
+  static TransferWorkspace& work() { return *work_; }
 
   static TokenTransfer Make(Method method, int lookahead) {
     absl::StatusOr<TokenTransfer> t =
@@ -101,7 +105,7 @@ class TransferTest : public ::testing::Test {
     Mat out(kTokenDim, tokens.cols());
     for (Eigen::Index n = 0; n < tokens.cols(); ++n) {
       Vec v(kTokenDim);
-      absl::Status s = t.Transfer(tokens, 0, n, v);
+      absl::Status s = t.Transfer(tokens, 0, n, work(), v);
       EXPECT_TRUE(s.ok()) << s;
       out.col(n) = v;
     }
@@ -111,9 +115,11 @@ class TransferTest : public ::testing::Test {
  private:
   static std::shared_ptr<const model::Model>* model_;
   static std::shared_ptr<const Style>* style_;
+  static TransferWorkspace* work_;
 };
 std::shared_ptr<const model::Model>* TransferTest::model_ = nullptr;
 std::shared_ptr<const Style>* TransferTest::style_ = nullptr;
+TransferWorkspace* TransferTest::work_ = nullptr;
 
 TEST_F(TransferTest, CreateChecksModelAndLookahead) {
   for (Method m : kAllMethods) {
@@ -155,18 +161,33 @@ TEST_F(TransferTest, RefusesAWindowThatMissesTheBand) {
   TokenTransfer t = Make(Method::kSoft, kOmega);
   Vec out(kTokenDim);
   // Token 30's band starts at token 10.
-  EXPECT_TRUE(t.Transfer(tokens.middleCols(10, 41), 10, 30, out).ok());
-  absl::Status s = t.Transfer(tokens.middleCols(11, 40), 11, 30, out);
+  EXPECT_TRUE(t.Transfer(tokens.middleCols(10, 41), 10, 30, work(), out).ok());
+  absl::Status s = t.Transfer(tokens.middleCols(11, 40), 11, 30, work(), out);
   EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(s.message(), HasSubstr("band from 10"));
   // Token 5's band starts at token 0, which every window must hold.
-  EXPECT_FALSE(t.Transfer(tokens.middleCols(1, 30), 1, 5, out).ok());
+  EXPECT_FALSE(t.Transfer(tokens.middleCols(1, 30), 1, 5, work(), out).ok());
   // The token itself outside the window.
-  EXPECT_FALSE(t.Transfer(tokens.leftCols(20), 0, 20, out).ok());
-  EXPECT_FALSE(t.Transfer(tokens, -1, 3, out).ok());
+  EXPECT_FALSE(t.Transfer(tokens.leftCols(20), 0, 20, work(), out).ok());
+  EXPECT_FALSE(t.Transfer(tokens, -1, 3, work(), out).ok());
   Vec short_out(kTokenDim - 1);
-  EXPECT_FALSE(t.Transfer(tokens, 0, 3, short_out).ok());
-  EXPECT_FALSE(t.Transfer(tokens.topRows(kTokenDim - 1), 0, 3, out).ok());
+  EXPECT_FALSE(t.Transfer(tokens, 0, 3, work(), short_out).ok());
+  EXPECT_FALSE(
+      t.Transfer(tokens.topRows(kTokenDim - 1), 0, 3, work(), out).ok());
+}
+
+// The swaps work in the caller's workspace; one sized for a smaller bank is
+// refused with the sizes, not overrun.
+TEST_F(TransferTest, RefusesAWorkspaceSizedForASmallerBank) {
+  const Mat tokens = RandomTokens(30, 5);
+  TransferWorkspace small(style()->bank->size() - 1);
+  Vec out(kTokenDim);
+  for (Method m : {Method::kSoft, Method::kHard}) {
+    TokenTransfer t = Make(m, kOmega);
+    const absl::Status s = t.Transfer(tokens, 0, 3, small, out);
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << MethodName(m);
+    EXPECT_THAT(s.message(), HasSubstr("workspace was sized for"));
+  }
 }
 
 TEST_F(TransferTest, HardAndAvatarNetReturnExactStyleTokens) {
@@ -306,12 +327,12 @@ TEST_F(TransferTest, CachedProjectionsEqualEncodeToken) {
   TokenTransfer t = Make(Method::kSoft, 4);
   Vec out(kTokenDim);
   for (int64_t n : {0, 1, 2, 30, 31, 29, 59, 10, 58}) {
-    ASSERT_TRUE(t.Transfer(tokens, 0, n, out).ok());
+    ASSERT_TRUE(t.Transfer(tokens, 0, n, work(), out).ok());
     EXPECT_EQ(out, expected(tokens, n, 4)) << "token " << n;
   }
   tokens(5, 31) += 0.25f;
   for (int64_t n : {30, 31, 29}) {
-    ASSERT_TRUE(t.Transfer(tokens, 0, n, out).ok());
+    ASSERT_TRUE(t.Transfer(tokens, 0, n, work(), out).ok());
     EXPECT_EQ(out, expected(tokens, n, 4)) << "token " << n;
   }
 }
@@ -325,22 +346,22 @@ TEST_F(TransferTest, OutputDependsOnTheBandOnly) {
       const int64_t last = kToken + f;
       Vec reference(kTokenDim), out(kTokenDim);
       TokenTransfer t = Make(m, f);
-      ASSERT_TRUE(t.Transfer(tokens, 0, kToken, reference).ok());
+      ASSERT_TRUE(t.Transfer(tokens, 0, kToken, work(), reference).ok());
 
       for (int64_t outside : {first - 1, last + 1, int64_t{0}, int64_t{63}}) {
         Mat changed = tokens;
         changed.col(outside).array() += 0.5f;
-        ASSERT_TRUE(t.Transfer(changed, 0, kToken, out).ok());
+        ASSERT_TRUE(t.Transfer(changed, 0, kToken, work(), out).ok());
         EXPECT_EQ(out, reference)
             << MethodName(m) << " f " << f << " changed " << outside;
         // A fresh transfer with the changed tokens agrees, too.
         TokenTransfer fresh = Make(m, f);
-        ASSERT_TRUE(fresh.Transfer(changed, 0, kToken, out).ok());
+        ASSERT_TRUE(fresh.Transfer(changed, 0, kToken, work(), out).ok());
         EXPECT_EQ(out, reference);
       }
       // A window holding just the band gives the same token.
       ASSERT_TRUE(t.Transfer(tokens.middleCols(first, last - first + 1), first,
-                             kToken, out)
+                             kToken, work(), out)
                       .ok());
       EXPECT_EQ(out, reference) << MethodName(m) << " f " << f;
 
@@ -350,7 +371,7 @@ TEST_F(TransferTest, OutputDependsOnTheBandOnly) {
         Mat changed = tokens;
         changed.col(inside).array() *= -3.f;
         changed.col(inside).array() += 2.f;
-        ASSERT_TRUE(t.Transfer(changed, 0, kToken, out).ok());
+        ASSERT_TRUE(t.Transfer(changed, 0, kToken, work(), out).ok());
         if (m == Method::kSoft || m == Method::kAdaIN) {
           EXPECT_NE(out, reference)
               << MethodName(m) << " f " << f << " changed " << inside;
@@ -465,13 +486,13 @@ TEST_F(TransferTest, BaselinesOfALongClipUseBandStatistics) {
   Mat tokens = RandomTokens(80, 8);
   TokenTransfer t = Make(Method::kAdaIN, kOmega);
   Vec a(kTokenDim), b(kTokenDim);
-  ASSERT_TRUE(t.Transfer(tokens, 0, 0, a).ok());
-  ASSERT_TRUE(t.Transfer(tokens, 0, 60, b).ok());
+  ASSERT_TRUE(t.Transfer(tokens, 0, 0, work(), a).ok());
+  ASSERT_TRUE(t.Transfer(tokens, 0, 60, work(), b).ok());
   tokens.rightCols(30).array() += 1.f;  // tokens 50..79
   Vec a2(kTokenDim), b2(kTokenDim);
-  ASSERT_TRUE(t.Transfer(tokens, 0, 0, a2).ok());
+  ASSERT_TRUE(t.Transfer(tokens, 0, 0, work(), a2).ok());
   EXPECT_EQ(a2, a);  // token 0's band ends at token 20
-  ASSERT_TRUE(t.Transfer(tokens, 0, 60, b2).ok());
+  ASSERT_TRUE(t.Transfer(tokens, 0, 60, work(), b2).ok());
   EXPECT_NE(b2, b);
 }
 

@@ -9,8 +9,8 @@
 // computes what ForwardStack computes (the same kernels on the same
 // windows; a GEMM of another width may round the last bit differently), and
 // output i exists as soon as input LastInput(i) has been pushed (or the
-// input has ended), never later. Nothing allocates after construction but
-// a thread's work memory (StackStepper::Push), once per thread.
+// input has ended), never later. Nothing allocates after construction; a
+// stack works in its owner's StackWorkspace, sized once by the owner.
 #ifndef GESTYLE_MODEL_STREAMING_H_
 #define GESTYLE_MODEL_STREAMING_H_
 
@@ -73,11 +73,10 @@ class LayerStepper {
   int64_t work_size() const { return buffer_.size(); }
   // Moves the input buffer's contents (the columns kept between Steps) to
   // `work`, work_size() floats, which the stepper then works in; null moves
-  // them back into its own buffer. A StackStepper works in memory shared by
-  // every stack on the thread, so that the columns a step writes and reads
-  // are in cache whichever stream's stack runs, and only the few it keeps
-  // are the stream's own (with many streams taking turns, a stream's own
-  // buffers come in from memory at each of its tokens).
+  // them back into its own buffer. A StackStepper works in a StackWorkspace
+  // that every stack of its owner shares (a stream's encoder and decoders),
+  // so that the columns a step writes and reads are the same few lines
+  // whichever stack runs, and only the few it keeps are the stack's own.
   void MoveBuffer(float* work);
 
  private:
@@ -180,6 +179,29 @@ class MergeStepper {
   Mat window_, merged_, out_;
 };
 
+// The work memory of StackSteppers (LayerStepper::MoveBuffer): the layers'
+// buffers while a Push or Finish runs. Owned by the caller, one per stream
+// (or offline run), shared by that caller's stacks, which run one at a time,
+// and never by two threads at once; its contents between calls do not
+// matter. Reserve it at creation for every stack it serves
+// (StackStepper::work_size()) and no Push allocates.
+class StackWorkspace {
+ public:
+  StackWorkspace() = default;
+  explicit StackWorkspace(int64_t floats) { Reserve(floats); }
+  // Grows to at least `floats` floats; never shrinks.
+  void Reserve(int64_t floats) {
+    if (memory_.size() < static_cast<size_t>(floats)) {
+      memory_.resize(static_cast<size_t>(floats));
+    }
+  }
+  int64_t size() const { return static_cast<int64_t>(memory_.size()); }
+  float* data() { return memory_.data(); }
+
+ private:
+  std::vector<float> memory_;
+};
+
 // A stack of LayerSteppers, each feeding the next.
 class StackStepper {
  public:
@@ -192,20 +214,22 @@ class StackStepper {
 
   // Pushes columns (stack[0].in_channels x n, 1 <= n <= max_push) through
   // every layer; returns the stack outputs this made (possibly none), valid
-  // until the next call. The layers work in this thread's work memory
-  // (LayerStepper::MoveBuffer), which the first call on a thread, or on a
-  // larger stack, allocates.
-  ConstMatRef Push(const ConstMatRef& columns);
+  // until the next call. The layers work in `work` (LayerStepper::
+  // MoveBuffer), which this grows to work_size() if it is smaller (the only
+  // allocation; none once the owner has reserved it).
+  ConstMatRef Push(const ConstMatRef& columns, StackWorkspace& work);
   // Ends the input; returns every remaining output.
-  ConstMatRef Finish();
+  ConstMatRef Finish(StackWorkspace& work);
   void Reset();
 
   int64_t outputs() const { return layers_.back().outputs(); }
   int64_t buffer_size() const;
+  // Floats of work memory a Push or Finish works in.
+  int64_t work_size() const;
 
  private:
-  // Moves every layer's buffer into this thread's work memory for the
-  // scope, and back after it.
+  // Moves every layer's buffer into the work memory for the scope, and back
+  // after it.
   class InWorkMemory;
 
   std::vector<LayerStepper> layers_;

@@ -31,6 +31,7 @@
 #ifndef GESTYLE_MODEL_TRANSFORMER_H_
 #define GESTYLE_MODEL_TRANSFORMER_H_
 
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -66,8 +67,24 @@ constexpr TokenBand AttentionBand(int64_t token_index, int future_limit) {
 }
 inline constexpr int kMaxBandTokens = 2 * kOmega + 1;
 
+// The sin and cos of a T / d_i for one block of kPositionTablePositions
+// positions (a = position / T): PositionEncoding past its table builds them
+// once per block and then reads them at every position of the block. The
+// caller owns one per sequence it walks (a stream's TokenWorkspace, one
+// Forward's local), so no state is shared between callers or threads.
+inline constexpr int64_t kPositionTablePositions = 4096;
+struct PositionBlock {
+  int64_t a = -1;                           // none yet
+  std::array<double, kTokenDim> sin_cos{};  // sin, cos of a T / d_i
+};
+
 // Writes the kTokenDim-element sinusoidal encoding of sequence position
-// `position` (>= 0) to `out`.
+// `position` (>= 0) to `out`. Past the first kPositionTablePositions
+// positions (about 9 minutes at 60 fps) it works in `block`, which keeps
+// the encoding of the block's start for the positions after it; the result
+// does not depend on what `block` held. Never allocates.
+void PositionEncoding(int64_t position, PositionBlock& block, VecRef out);
+// The same with a block of its own (one-off positions).
 void PositionEncoding(int64_t position, VecRef out);
 
 // Parameters of one transformer block; module paths <prefix>.norm,
@@ -89,7 +106,8 @@ class StyleBank;
 // Scratch of the per-token paths (EncodeToken, AttendToken, ProjectToken,
 // DecodeToken, SoftSwapToken, HardSwapToken), sized at construction so that
 // they never allocate. `max_style_tokens` bounds the banks DecodeToken and
-// the token swaps accept with it.
+// the token swaps accept with it. Owned by the caller, one per stream (it
+// also keeps ProjectToken's PositionBlock), never shared between threads.
 class TokenWorkspace {
  public:
   explicit TokenWorkspace(int64_t max_style_tokens = 0);
@@ -103,6 +121,7 @@ class TokenWorkspace {
   Vec scores_;                     // kMaxBandTokens + 1 (CLS)
   Mat x_band_, k_band_, v_band_;   // kTokenDim x kMaxBandTokens
   Vec style_scores_, similarity_;  // max_style_tokens each
+  PositionBlock position_;         // ProjectToken's PositionEncoding
 };
 
 // TE. Immutable; the CLS token's own projections are precomputed.

@@ -156,12 +156,22 @@ class LowerSmoothing {
   std::array<float, motion::kLowerChannels> state_{};
 };
 
+// The scratch of TokenTransfer's soft and hard swaps (the baselines need
+// none): the transformer's per-token workspace, the band's keys and values,
+// the encoded and decoded token. Nothing in it outlives a token's transfer.
+// Owned by the caller, one per stream or offline run, and never used by two
+// threads at once; sized at construction for style banks of up to
+// `max_style_tokens` tokens, so that Transfer never allocates.
+struct TransferWorkspace {
+  explicit TransferWorkspace(int64_t max_style_tokens);
+  model::TokenWorkspace ws;
+  model::Mat keys, values;      // kTokenDim x kMaxBandTokens
+  model::Vec encoded, decoded;  // kTokenDim
+};
+
 // Holds the state of one caller (one stream, or one offline run): the
-// transformer's projections of the band's tokens. The soft and hard swaps'
-// scratch is the thread's, shared by every TokenTransfer on it, so that it
-// is in cache for whichever stream runs; Transfer allocates only when its
-// thread has not yet served a style bank as large. Not thread-safe; cheap
-// to create.
+// transformer's projections of the band's tokens. The soft and hard swaps
+// work in the caller's TransferWorkspace. Not thread-safe; cheap to create.
 class TokenTransfer {
  public:
   // CheckTransferArguments' and CheckStrength's errors; InvalidArgument when
@@ -174,11 +184,13 @@ class TokenTransfer {
   // window: raw content tokens, kTokenDim x K, column i = token
   // window_first + i; it must hold the band of `token` clamped to the tokens
   // from `first_token` on (a resumed stream's earlier tokens do not exist),
-  // and may hold more. out: kTokenDim, the transferred token.
-  // InvalidArgument when the window does not cover the band.
+  // and may hold more. work: the caller's, for a bank as large as the
+  // style's. out: kTokenDim, the transferred token. InvalidArgument when the
+  // window does not cover the band, or (soft and hard) when `work` was sized
+  // for a smaller bank.
   absl::Status Transfer(const model::ConstMatRef& window, int64_t window_first,
-                        int64_t token, model::VecRef out,
-                        int64_t first_token = 0);
+                        int64_t token, TransferWorkspace& work,
+                        model::VecRef out, int64_t first_token = 0);
 
   Method method() const;
   int lookahead_tokens() const;
