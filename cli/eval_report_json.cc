@@ -36,28 +36,31 @@ json ScoresJson(const eval::Scores& s) {
   return j;
 }
 
+// The copying figures a pair's diagnostics and a method's table share
+// (eval::SwapDiagnostics, eval::CopyingTable).
+template <typename Copying>
+json BankUseJson(const Copying& c) {
+  return {{"bank_tokens", c.bank_tokens},
+          {"same_position_mass", c.same_position_mass},
+          {"same_position_chance", c.same_position_chance},
+          {"effective_bank_size", c.effective_bank_size},
+          {"top_clip_share", c.top_clip_share},
+          {"top_clip_chance", c.top_clip_chance}};
+}
+
 json DiagnosticsJson(const eval::SwapDiagnostics& d) {
-  return {{"bank_tokens", d.bank_tokens},
-          {"content_tokens", d.content_tokens},
-          {"same_position_mass", d.same_position_mass},
-          {"same_position_chance", d.same_position_chance},
-          {"effective_bank_size", d.effective_bank_size},
-          {"top_clip", d.top_clip},
-          {"top_clip_share", d.top_clip_share},
-          {"top_clip_chance", d.top_clip_chance}};
+  json j = BankUseJson(d);
+  j["content_tokens"] = d.content_tokens;
+  j["top_clip"] = d.top_clip;
+  return j;
 }
 
 json CopyingJson(const std::vector<eval::CopyingTable>& tables) {
   json j = json::object();
   for (const eval::CopyingTable& t : tables) {
-    j[Str(MethodName(t.method))] = {
-        {"pairs", t.pairs},
-        {"bank_tokens", t.bank_tokens},
-        {"same_position_mass", t.same_position_mass},
-        {"same_position_chance", t.same_position_chance},
-        {"effective_bank_size", t.effective_bank_size},
-        {"top_clip_share", t.top_clip_share},
-        {"top_clip_chance", t.top_clip_chance}};
+    json& method = j[Str(MethodName(t.method))];
+    method = BankUseJson(t);
+    method["pairs"] = t.pairs;
   }
   return j;
 }
@@ -275,6 +278,67 @@ json LibraryJson(const eval::LibraryReport& library) {
   return j;
 }
 
+// One pair of a protocol: its inputs, each method's scores and Table 1's.
+json PairJson(const eval::PairReport& pair) {
+  json one;
+  one["content"] = pair.content;
+  one["style"] = pair.style;
+  one["target_style"] = pair.target_style;
+  one["style_tokens"] = pair.style_tokens;
+  one["reference"] =
+      pair.reference.empty() ? json(nullptr) : json(pair.reference);
+  json per_method = json::object();
+  for (const eval::MethodPairScore& m : pair.methods) {
+    json s = ScoresJson(m.scores);
+    s["reference"] = m.reference ? SummaryJson(*m.reference) : json(nullptr);
+    if (m.copying) s["copying"] = DiagnosticsJson(*m.copying);
+    s["quality"] = QualityJson(m.quality, m.against_content);
+    per_method[Str(MethodName(m.method))] = s;
+  }
+  one["methods"] = per_method;
+  if (pair.table1_content && pair.table1_style) {
+    one["table1"] = {{"content", ScoresJson(*pair.table1_content)},
+                     {"style", ScoresJson(*pair.table1_style)}};
+  } else {
+    one["table1"] = nullptr;
+  }
+  return one;
+}
+
+// One protocol's tables (by method, by target style, Table 1) and pairs.
+json ProtocolJson(const eval::ProtocolReport& p,
+                  const std::vector<stylize::Method>& methods) {
+  json pj;
+  pj["pairs"] = p.pairs.size();
+  pj["methods"] = MethodsJson(p.methods);
+  pj["copying"] = CopyingJson(p.copying);
+  pj["table1"] = {
+      {"pairs", p.table1.pairs},
+      {"content",
+       {{"content", AggregateJson(p.table1.content.content)},
+        {"style", AggregateJson(p.table1.content.style)}}},
+      {"style",
+       {{"content", AggregateJson(p.table1.style.content)},
+        {"style", AggregateJson(p.table1.style.style)}}},
+  };
+  json by_style = json::object();
+  for (const std::string& style : TargetStyles(p)) {
+    const std::vector<eval::PairReport> pairs = PairsOfStyle(p, style);
+    json sj = json::object();
+    for (const eval::MethodTable& t : eval::AggregateMethods(pairs, methods)) {
+      sj[Str(MethodName(t.method))] = {{"pairs", t.pairs},
+                                       {"content", AggregateJson(t.content)},
+                                       {"style", AggregateJson(t.style)}};
+    }
+    by_style[style] = sj;
+  }
+  pj["by_style"] = by_style;
+  json pairs = json::array();
+  for (const eval::PairReport& pair : p.pairs) pairs.push_back(PairJson(pair));
+  pj["pair_results"] = pairs;
+  return pj;
+}
+
 }  // namespace
 
 json ReportJson(const eval::EvalReport& report, const model::Model& model,
@@ -309,61 +373,7 @@ json ReportJson(const eval::EvalReport& report, const model::Model& model,
   j["styles"] = styles;
   json protocols = json::object();
   for (const eval::ProtocolReport& p : report.protocols) {
-    json pj;
-    pj["pairs"] = p.pairs.size();
-    pj["methods"] = MethodsJson(p.methods);
-    pj["copying"] = CopyingJson(p.copying);
-    pj["table1"] = {
-        {"pairs", p.table1.pairs},
-        {"content",
-         {{"content", AggregateJson(p.table1.content.content)},
-          {"style", AggregateJson(p.table1.content.style)}}},
-        {"style",
-         {{"content", AggregateJson(p.table1.style.content)},
-          {"style", AggregateJson(p.table1.style.style)}}},
-    };
-    json by_style = json::object();
-    for (const std::string& style : TargetStyles(p)) {
-      const std::vector<eval::PairReport> pairs = PairsOfStyle(p, style);
-      json sj = json::object();
-      for (const eval::MethodTable& t :
-           eval::AggregateMethods(pairs, methods)) {
-        sj[Str(MethodName(t.method))] = {{"pairs", t.pairs},
-                                         {"content", AggregateJson(t.content)},
-                                         {"style", AggregateJson(t.style)}};
-      }
-      by_style[style] = sj;
-    }
-    pj["by_style"] = by_style;
-    json pairs = json::array();
-    for (const eval::PairReport& pair : p.pairs) {
-      json one;
-      one["content"] = pair.content;
-      one["style"] = pair.style;
-      one["target_style"] = pair.target_style;
-      one["style_tokens"] = pair.style_tokens;
-      one["reference"] =
-          pair.reference.empty() ? json(nullptr) : json(pair.reference);
-      json per_method = json::object();
-      for (const eval::MethodPairScore& m : pair.methods) {
-        json s = ScoresJson(m.scores);
-        s["reference"] =
-            m.reference ? SummaryJson(*m.reference) : json(nullptr);
-        if (m.copying) s["copying"] = DiagnosticsJson(*m.copying);
-        s["quality"] = QualityJson(m.quality, m.against_content);
-        per_method[Str(MethodName(m.method))] = s;
-      }
-      one["methods"] = per_method;
-      if (pair.table1_content && pair.table1_style) {
-        one["table1"] = {{"content", ScoresJson(*pair.table1_content)},
-                         {"style", ScoresJson(*pair.table1_style)}};
-      } else {
-        one["table1"] = nullptr;
-      }
-      pairs.push_back(one);
-    }
-    pj["pair_results"] = pairs;
-    protocols[Str(eval::ProtocolName(p.protocol))] = pj;
+    protocols[Str(eval::ProtocolName(p.protocol))] = ProtocolJson(p, methods);
   }
   j["protocols"] = protocols;
   if (report.library) j["leave_one_content_out"] = LibraryJson(*report.library);

@@ -298,109 +298,142 @@ void ToViewerWorld(const motion::RigInfo& rig, motion::Motion* m) {
   }
 }
 
-std::string PlotSvg(const std::vector<Series>& series, bool rotation,
-                    int joint_count_min, int joint_count_max) {
-  constexpr double kW = 900, kH = 470, kLeft = 76, kRight = 220, kTop = 62,
-                   kBottom = 56;
-  const double pw = kW - kLeft - kRight, ph = kH - kTop - kBottom;
+// The plot's geometry (PlotSvg).
+constexpr double kPlotW = 900, kPlotH = 470, kPlotLeft = 76, kPlotRight = 220,
+                 kPlotTop = 62, kPlotBottom = 56;
+
+// The plot's axes: time [0, xend] across in steps of xstep, distance
+// [0, yend] up in steps of ystep.
+struct PlotAxes {
+  double xstep, xend, ystep, yend;
+  double X(double t) const {
+    return kPlotLeft + (kPlotW - kPlotLeft - kPlotRight) * t / xend;
+  }
+  double Y(double v) const {
+    return kPlotTop + (kPlotH - kPlotTop - kPlotBottom) * (1.0 - v / yend);
+  }
+};
+
+// Axes on round steps that hold every series whole.
+PlotAxes FitPlotAxes(const std::vector<Series>& series) {
   double tmax = 0, vmax = 0;
   for (const Series& s : series) {
     if (s.values.empty()) continue;
     tmax = std::max(tmax, (s.values.size() - 1) / s.fps);
     for (double v : s.values) vmax = std::max(vmax, v);
   }
-  const double xstep = NiceStep(tmax > 0 ? tmax / 8 : 0.125);
-  const double xend = std::max(xstep, std::ceil(tmax / xstep - 1e-9) * xstep);
-  const double ystep = NiceStep(vmax > 0 ? vmax / 5 : 0.2);
-  const double yend = std::max(ystep, std::ceil(vmax / ystep - 1e-9) * ystep);
-  auto X = [&](double t) { return kLeft + pw * t / xend; };
-  auto Y = [&](double v) { return kTop + ph * (1.0 - v / yend); };
+  PlotAxes axes;
+  axes.xstep = NiceStep(tmax > 0 ? tmax / 8 : 0.125);
+  axes.xend =
+      std::max(axes.xstep, std::ceil(tmax / axes.xstep - 1e-9) * axes.xstep);
+  axes.ystep = NiceStep(vmax > 0 ? vmax / 5 : 0.2);
+  axes.yend =
+      std::max(axes.ystep, std::ceil(vmax / axes.ystep - 1e-9) * axes.ystep);
+  return axes;
+}
 
+// What the plotted distance is, for the subtitle.
+std::string PlotDefinition(bool rotation, int joint_count_min,
+                           int joint_count_max) {
   const std::string joints =
       joint_count_min == joint_count_max
           ? absl::StrCat(joint_count_min)
           : absl::StrCat(joint_count_min, "-", joint_count_max);
-  const std::string definition =
-      rotation
-          ? absl::StrCat("mean over the ", joints,
-                         " BVH joints of the geodesic angle between the local "
-                         "rotations at t and at frame 0")
-          : absl::StrCat("mean over the ", joints,
-                         " BVH joints of |p(t) - p(0)|, global positions by "
-                         "forward kinematics, in metres (from the clip's "
-                         "units)");
-  std::ostringstream o;
-  o << absl::StrFormat(
-      "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"%g\" height=\"%g\" "
-      "viewBox=\"0 0 %g %g\" font-family=\"sans-serif\" font-size=\"12\">\n",
-      kW, kH, kW, kH);
-  o << "<title>Pose distance from the first pose</title>\n";
-  o << "<rect width=\"100%\" height=\"100%\" fill=\"#ffffff\"/>\n";
-  o << absl::StrFormat(
-      "<text x=\"%g\" y=\"24\" font-size=\"16\" font-weight=\"bold\">Pose "
-      "distance from the first pose</text>\n",
-      kLeft);
-  o << absl::StrFormat("<text x=\"%g\" y=\"44\" fill=\"#555555\">%s</text>\n",
-                       kLeft, XmlEscape(definition));
-  // Grid and ticks.
+  return rotation
+             ? absl::StrCat("mean over the ", joints,
+                            " BVH joints of the geodesic angle between the "
+                            "local rotations at t and at frame 0")
+             : absl::StrCat("mean over the ", joints,
+                            " BVH joints of |p(t) - p(0)|, global positions by "
+                            "forward kinematics, in metres (from the clip's "
+                            "units)");
+}
+
+// The grid, the ticks' labels, the axes and their titles.
+void WritePlotAxes(const PlotAxes& a, bool rotation, std::ostringstream& o) {
   o << "<g stroke=\"#e3e6ea\" stroke-width=\"1\">\n";
-  for (double t = 0; t <= xend + 1e-9 * xend; t += xstep) {
+  for (double t = 0; t <= a.xend + 1e-9 * a.xend; t += a.xstep) {
     o << absl::StrFormat(
-        "<line x1=\"%.2f\" y1=\"%.2f\" x2=\"%.2f\" y2=\"%.2f\"/>\n", X(t), Y(0),
-        X(t), Y(yend));
+        "<line x1=\"%.2f\" y1=\"%.2f\" x2=\"%.2f\" y2=\"%.2f\"/>\n", a.X(t),
+        a.Y(0), a.X(t), a.Y(a.yend));
   }
-  for (double v = 0; v <= yend + 1e-9 * yend; v += ystep) {
+  for (double v = 0; v <= a.yend + 1e-9 * a.yend; v += a.ystep) {
     o << absl::StrFormat(
-        "<line x1=\"%.2f\" y1=\"%.2f\" x2=\"%.2f\" y2=\"%.2f\"/>\n", X(0), Y(v),
-        X(xend), Y(v));
+        "<line x1=\"%.2f\" y1=\"%.2f\" x2=\"%.2f\" y2=\"%.2f\"/>\n", a.X(0),
+        a.Y(v), a.X(a.xend), a.Y(v));
   }
   o << "</g>\n<g fill=\"#333333\">\n";
-  for (double t = 0; t <= xend + 1e-9 * xend; t += xstep) {
+  for (double t = 0; t <= a.xend + 1e-9 * a.xend; t += a.xstep) {
     o << absl::StrFormat(
-        "<text x=\"%.2f\" y=\"%.2f\" text-anchor=\"middle\">%s</text>\n", X(t),
-        Y(0) + 18, Number(t));
+        "<text x=\"%.2f\" y=\"%.2f\" text-anchor=\"middle\">%s</text>\n",
+        a.X(t), a.Y(0) + 18, Number(t));
   }
-  for (double v = 0; v <= yend + 1e-9 * yend; v += ystep) {
+  for (double v = 0; v <= a.yend + 1e-9 * a.yend; v += a.ystep) {
     o << absl::StrFormat(
-        "<text x=\"%.2f\" y=\"%.2f\" text-anchor=\"end\">%s</text>\n", X(0) - 8,
-        Y(v) + 4, Number(v));
+        "<text x=\"%.2f\" y=\"%.2f\" text-anchor=\"end\">%s</text>\n",
+        a.X(0) - 8, a.Y(v) + 4, Number(v));
   }
   o << "</g>\n";
   o << absl::StrFormat(
       "<g stroke=\"#333333\" stroke-width=\"1\"><line x1=\"%.2f\" y1=\"%.2f\" "
       "x2=\"%.2f\" y2=\"%.2f\"/><line x1=\"%.2f\" y1=\"%.2f\" x2=\"%.2f\" "
       "y2=\"%.2f\"/></g>\n",
-      X(0), Y(0), X(xend), Y(0), X(0), Y(0), X(0), Y(yend));
+      a.X(0), a.Y(0), a.X(a.xend), a.Y(0), a.X(0), a.Y(0), a.X(0), a.Y(a.yend));
   o << absl::StrFormat(
       "<text x=\"%.2f\" y=\"%.2f\" text-anchor=\"middle\">time (s)</text>\n",
-      kLeft + pw / 2, kH - 14);
+      kPlotLeft + (kPlotW - kPlotLeft - kPlotRight) / 2, kPlotH - 14);
   o << absl::StrFormat(
       "<text transform=\"translate(18 %.2f) rotate(-90)\" "
       "text-anchor=\"middle\">%s</text>\n",
-      kTop + ph / 2,
+      kPlotTop + (kPlotH - kPlotTop - kPlotBottom) / 2,
       rotation ? "mean joint angle (degrees)" : "mean joint distance (m)");
+}
+
+// Series `i`'s polyline and its legend entry.
+void WritePlotSeries(const Series& s, std::size_t i, const PlotAxes& a,
+                     std::ostringstream& o) {
+  const char* color = kPalette[i % std::size(kPalette)];
+  if (!s.values.empty()) {
+    std::string points;
+    for (std::size_t f = 0; f < s.values.size(); ++f) {
+      absl::StrAppendFormat(&points, "%s%.2f,%.2f", f == 0 ? "" : " ",
+                            a.X(f / s.fps), a.Y(s.values[f]));
+    }
+    o << absl::StrFormat(
+        "<polyline fill=\"none\" stroke=\"%s\" stroke-width=\"2\" "
+        "stroke-linejoin=\"round\" points=\"%s\"><title>%s</title>"
+        "</polyline>\n",
+        color, points, XmlEscape(s.label));
+  }
+  const double ly = kPlotTop + 8 + 22.0 * i;
+  const double lx = kPlotW - kPlotRight + 20;
+  o << absl::StrFormat(
+      "<line x1=\"%.2f\" y1=\"%.2f\" x2=\"%.2f\" y2=\"%.2f\" stroke=\"%s\" "
+      "stroke-width=\"3\"/>\n<text x=\"%.2f\" y=\"%.2f\">%s</text>\n",
+      lx, ly, lx + 24, ly, color, lx + 32, ly + 4, XmlEscape(LegendText(s)));
+}
+
+std::string PlotSvg(const std::vector<Series>& series, bool rotation,
+                    int joint_count_min, int joint_count_max) {
+  const PlotAxes axes = FitPlotAxes(series);
+  std::ostringstream o;
+  o << absl::StrFormat(
+      "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"%g\" height=\"%g\" "
+      "viewBox=\"0 0 %g %g\" font-family=\"sans-serif\" font-size=\"12\">\n",
+      kPlotW, kPlotH, kPlotW, kPlotH);
+  o << "<title>Pose distance from the first pose</title>\n";
+  o << "<rect width=\"100%\" height=\"100%\" fill=\"#ffffff\"/>\n";
+  o << absl::StrFormat(
+      "<text x=\"%g\" y=\"24\" font-size=\"16\" font-weight=\"bold\">Pose "
+      "distance from the first pose</text>\n",
+      kPlotLeft);
+  o << absl::StrFormat(
+      "<text x=\"%g\" y=\"44\" fill=\"#555555\">%s</text>\n", kPlotLeft,
+      XmlEscape(PlotDefinition(rotation, joint_count_min, joint_count_max)));
+  WritePlotAxes(axes, rotation, o);
   // One polyline per clip.
   for (std::size_t i = 0; i < series.size(); ++i) {
-    const Series& s = series[i];
-    const char* color = kPalette[i % std::size(kPalette)];
-    if (!s.values.empty()) {
-      std::string points;
-      for (std::size_t f = 0; f < s.values.size(); ++f) {
-        absl::StrAppendFormat(&points, "%s%.2f,%.2f", f == 0 ? "" : " ",
-                              X(f / s.fps), Y(s.values[f]));
-      }
-      o << absl::StrFormat(
-          "<polyline fill=\"none\" stroke=\"%s\" stroke-width=\"2\" "
-          "stroke-linejoin=\"round\" points=\"%s\"><title>%s</title>"
-          "</polyline>\n",
-          color, points, XmlEscape(s.label));
-    }
-    const double ly = kTop + 8 + 22.0 * i;
-    const double lx = kW - kRight + 20;
-    o << absl::StrFormat(
-        "<line x1=\"%.2f\" y1=\"%.2f\" x2=\"%.2f\" y2=\"%.2f\" stroke=\"%s\" "
-        "stroke-width=\"3\"/>\n<text x=\"%.2f\" y=\"%.2f\">%s</text>\n",
-        lx, ly, lx + 24, ly, color, lx + 32, ly + 4, XmlEscape(LegendText(s)));
+    WritePlotSeries(series[i], i, axes, o);
   }
   o << "</svg>\n";
   return o.str();
