@@ -108,6 +108,41 @@ std::vector<int> BodyPath(const BodyTree& t, int top, int bottom) {
   return path;
 }
 
+// The chest's other body chain most like a neck and head, its score and the
+// runner-up's: a close runner-up leaves the neck and the head ambiguous.
+struct NeckChain {
+  int start = -1;
+  double best = -std::numeric_limits<double>::infinity();
+  double second = -std::numeric_limits<double>::infinity();
+  std::vector<int> chain;
+};
+
+// Where the neck, the head and the chest joint fall on the neck chain, and
+// the evidence for each.
+struct NeckHead {
+  int chest_joint = -1;
+  int neck = -1;
+  int head = -1;
+  std::string neck_evidence;
+  std::string head_evidence;
+  double neck_confidence = 0;
+  double head_confidence = 0;
+};
+
+void Put(Body& body, int k, int j, double confidence, std::string evidence) {
+  body.joint[k] = j;
+  body.confidence[k] = j < 0 ? 0 : confidence;
+  body.evidence[k] = std::move(evidence);
+}
+
+// The character's up, forward and left in its rest pose, and whether the
+// feet gave forward (else a convention is assumed).
+struct Facing {
+  Vec3 up = Vec3::UnitY();
+  Vec3 left = Vec3::Zero();
+  bool from_feet = false;
+};
+
 class Mapper {
  public:
   explicit Mapper(const Skeleton& s) : s_(s), rest_(RestPositions(s)) {
@@ -128,6 +163,24 @@ class Mapper {
   // (LeglessHips).
   std::optional<Body> Assemble(const Pair& arms, const Pair* legs) const;
   int LeglessHips(int chest) const;
+  // Assemble's steps.
+  int HipsFor(const Pair& arms, const Pair* legs) const;
+  NeckChain FindNeckChain(const Pair& arms, const Vec3& up) const;
+  NeckHead PlaceNeckAndHead(const NeckChain& nc, int chest,
+                            std::vector<int>& spine_path) const;
+  double ScoreBody(const Pair& arms, const Pair* legs, int hips,
+                   const NeckChain& nc, const NeckHead& nh,
+                   const std::vector<int>& spine_path, const Vec3& up) const;
+  void PutTorso(Body& body, int hips, int chest,
+                const std::vector<int>& spine_path, const NeckHead& nh,
+                const std::vector<int>& neck_chain) const;
+  void PutLimbs(Body& body) const;
+  // Run's steps.
+  std::vector<Body> AssembleBodies() const;
+  Facing FacingOf(const Body& body) const;
+  std::string SettleSides(Body& body, const Facing& facing) const;
+  void MarkRivals(const std::vector<Body>& bodies, RigAutoMap& out) const;
+  void ListProblems(bool has_legs, RigAutoMap& out) const;
   RigAutoMap Guess(std::string why) const;
 
   const Skeleton& s_;
@@ -193,41 +246,30 @@ int Mapper::LeglessHips(int chest) const {
   return hips;
 }
 
-std::optional<Body> Mapper::Assemble(const Pair& arms, const Pair* legs) const {
+// The hips for these arms and legs: where the legs and the spine meet, or for
+// an upper-body rig the bottom of its spine; -1 when the limbs overlap (the
+// legs must not hold the chest, nor the arms the legs) or none is found. Its
+// own step: every candidate body is refused here before any scoring.
+int Mapper::HipsFor(const Pair& arms, const Pair* legs) const {
   const int chest = arms.branch;
-  int hips = -1;
-  if (legs != nullptr) {
-    // The legs must not hold the chest, nor the arms the legs.
-    for (int start : legs->start) {
-      if (IsAncestorOrSelf(s_, start, chest)) return std::nullopt;
-    }
-    for (int start : arms.start) {
-      if (IsAncestorOrSelf(s_, start, legs->start[0]) ||
-          IsAncestorOrSelf(s_, start, legs->start[1])) {
-        return std::nullopt;
-      }
-    }
-    hips = BodyLca(tree_, legs->branch, chest);
-  } else {
-    hips = LeglessHips(chest);
+  if (legs == nullptr) return LeglessHips(chest);
+  for (int start : legs->start) {
+    if (IsAncestorOrSelf(s_, start, chest)) return -1;
   }
-  if (hips < 0 || hips == chest) return std::nullopt;
-
-  Body body;
-  body.arms = &arms;
-  body.legs = legs;
-  double score = 0;
-  for (const LimbFit& f : arms.fit) score += f.score;
-  if (legs != nullptr) {
-    for (const LimbFit& f : legs->fit) score += f.score;
+  for (int start : arms.start) {
+    if (IsAncestorOrSelf(s_, start, legs->start[0]) ||
+        IsAncestorOrSelf(s_, start, legs->start[1])) {
+      return -1;
+    }
   }
+  return BodyLca(tree_, legs->branch, chest);
+}
 
-  // The neck: the chest's other body chain most like a neck and head.
-  int neck_chain_start = -1;
-  double neck_best = -std::numeric_limits<double>::infinity();
-  double neck_second = neck_best;
-  std::vector<int> neck_chain;
-  const Vec3 up = rest_[chest] - rest_[hips];
+// Its own step: every other chain from the chest competes, and the runner-up
+// is kept to judge the winner's margin.
+NeckChain Mapper::FindNeckChain(const Pair& arms, const Vec3& up) const {
+  const int chest = arms.branch;
+  NeckChain out;
   for (int c : tree_.children[chest]) {
     if (c == arms.start[0] || c == arms.start[1]) continue;
     const std::vector<int> chain = ChainFrom(tree_, c);
@@ -244,156 +286,180 @@ std::optional<Body> Mapper::Assemble(const Pair& arms, const Pair* legs) const {
     if (up.norm() > 0 && (rest_[chain.back()] - rest_[chest]).dot(up) > 0) {
       v += 0.1;
     }
-    if (v > neck_best) {
-      neck_second = neck_best;
-      neck_best = v;
-      neck_chain_start = c;
-      neck_chain = chain;
-    } else if (v > neck_second) {
-      neck_second = v;
+    if (v > out.best) {
+      out.second = out.best;
+      out.best = v;
+      out.start = c;
+      out.chain = chain;
+    } else if (v > out.second) {
+      out.second = v;
     }
   }
+  return out;
+}
 
-  // The spine, from the hips up to the chest.
-  std::vector<int> spine_path = BodyPath(tree_, hips, chest);
-  int chest_joint = chest;
-  int neck = -1;
-  int head = -1;
-  std::string neck_evidence, head_evidence;
-  double neck_confidence = 0, head_confidence = 0;
-  if (neck_chain_start >= 0) {
-    for (int j : neck_chain) {
-      if (names_[j].role[kRNeck] >= 0.5) {
-        neck = j;
-        break;
-      }
+// Its own step: the names decide first, the place on the chain second, and a
+// neck-named chest (3ds Max's Biped) moves the chest down the spine, so
+// `spine_path` (hips excluded, the chest last) may lose its top.
+NeckHead Mapper::PlaceNeckAndHead(const NeckChain& nc, int chest,
+                                  std::vector<int>& spine_path) const {
+  NeckHead out;
+  out.chest_joint = chest;
+  if (nc.start < 0) return out;
+  const std::vector<int>& neck_chain = nc.chain;
+  int& neck = out.neck;
+  int& head = out.head;
+  for (int j : neck_chain) {
+    if (names_[j].role[kRNeck] >= 0.5) {
+      neck = j;
+      break;
     }
-    const bool neck_named = neck >= 0;
-    if (!neck_named && neck_chain.size() >= 2) neck = neck_chain[0];
-    bool past_neck = neck < 0;
-    for (int j : neck_chain) {
-      if (past_neck && j != neck && names_[j].role[kRHead] >= 0.5) {
-        head = j;
-        break;
-      }
-      if (j == neck) past_neck = true;
-    }
-    const bool head_named = head >= 0;
-    if (!head_named && neck_chain.back() != neck) head = neck_chain.back();
-    // 3ds Max's Biped: the clavicles and the head hang from the neck.
-    if (neck < 0 && names_[chest].role[kRNeck] >= 0.5 &&
-        spine_path.size() >= 3) {
-      neck = chest;
-      chest_joint = spine_path[spine_path.size() - 2];
-      spine_path.pop_back();
-      neck_evidence = "name (the arms hang from it)";
-      neck_confidence = 0.9;
-    } else if (neck_named) {
-      neck_evidence = "name";
-      neck_confidence = names_[neck].role[kRNeck] >= 0.95 ? 1.0 : 0.9;
-    } else if (neck >= 0) {
-      const bool against =
-          names_[neck].best >= 0.8 && names_[neck].best_role != kRTorso;
-      neck_confidence = against ? 0.3 : 0.7;
-      neck_evidence = against ? "its place, against its name"
-                              : "its place: the first joint above the chest";
-    }
-    if (head_named) {
-      head_evidence = "name";
-      head_confidence = names_[head].role[kRHead] >= 0.95 ? 1.0 : 0.9;
-    } else if (head >= 0) {
-      const bool against =
-          names_[head].best >= 0.8 && names_[head].best_role != kRTorso;
-      const size_t len = neck_chain.size();
-      head_confidence = against ? 0.3 : len <= 2 ? 0.7 : len == 3 ? 0.6 : 0.4;
-      head_evidence = absl::StrCat("its place: the last of ", len,
-                                   " joints above the chest");
-    }
-    if (neck_best - neck_second < 0.05 && !neck_named && !head_named) {
-      neck_confidence = std::min(neck_confidence, 0.4);
-      head_confidence = std::min(head_confidence, 0.4);
-      neck_evidence += " (another chain from the chest fits as well)";
-      head_evidence += " (another chain from the chest fits as well)";
-    }
-    score += std::max(neck_best, 0.0);
   }
-  score -= neck < 0 || head < 0 ? 2 : 0;
+  const bool neck_named = neck >= 0;
+  if (!neck_named && neck_chain.size() >= 2) neck = neck_chain[0];
+  bool past_neck = neck < 0;
+  for (int j : neck_chain) {
+    if (past_neck && j != neck && names_[j].role[kRHead] >= 0.5) {
+      head = j;
+      break;
+    }
+    if (j == neck) past_neck = true;
+  }
+  const bool head_named = head >= 0;
+  if (!head_named && neck_chain.back() != neck) head = neck_chain.back();
+  // 3ds Max's Biped: the clavicles and the head hang from the neck.
+  if (neck < 0 && names_[chest].role[kRNeck] >= 0.5 && spine_path.size() >= 3) {
+    neck = chest;
+    out.chest_joint = spine_path[spine_path.size() - 2];
+    spine_path.pop_back();
+    out.neck_evidence = "name (the arms hang from it)";
+    out.neck_confidence = 0.9;
+  } else if (neck_named) {
+    out.neck_evidence = "name";
+    out.neck_confidence = names_[neck].role[kRNeck] >= 0.95 ? 1.0 : 0.9;
+  } else if (neck >= 0) {
+    const bool against =
+        names_[neck].best >= 0.8 && names_[neck].best_role != kRTorso;
+    out.neck_confidence = against ? 0.3 : 0.7;
+    out.neck_evidence = against ? "its place, against its name"
+                                : "its place: the first joint above the chest";
+  }
+  if (head_named) {
+    out.head_evidence = "name";
+    out.head_confidence = names_[head].role[kRHead] >= 0.95 ? 1.0 : 0.9;
+  } else if (head >= 0) {
+    const bool against =
+        names_[head].best >= 0.8 && names_[head].best_role != kRTorso;
+    const size_t len = neck_chain.size();
+    out.head_confidence = against ? 0.3 : len <= 2 ? 0.7 : len == 3 ? 0.6 : 0.4;
+    out.head_evidence =
+        absl::StrCat("its place: the last of ", len, " joints above the chest");
+  }
+  if (nc.best - nc.second < 0.05 && !neck_named && !head_named) {
+    out.neck_confidence = std::min(out.neck_confidence, 0.4);
+    out.head_confidence = std::min(out.head_confidence, 0.4);
+    out.neck_evidence += " (another chain from the chest fits as well)";
+    out.head_evidence += " (another chain from the chest fits as well)";
+  }
+  return out;
+}
+
+// Its own step: the one number the candidate bodies are ranked by; the terms
+// are added in this order so that ties stay as they were.
+double Mapper::ScoreBody(const Pair& arms, const Pair* legs, int hips,
+                         const NeckChain& nc, const NeckHead& nh,
+                         const std::vector<int>& spine_path,
+                         const Vec3& up) const {
+  double score = 0;
+  for (const LimbFit& f : arms.fit) score += f.score;
+  if (legs != nullptr) {
+    for (const LimbFit& f : legs->fit) score += f.score;
+  }
+  if (nc.start >= 0) score += std::max(nc.best, 0.0);
+  score -= nh.neck < 0 || nh.head < 0 ? 2 : 0;
   // The spine's joints carry no limb names.
   for (int j : spine_path) {
     if (names_[j].best >= 0.8 && names_[j].best_role >= kRNeck) score -= 1;
   }
-  score += TorsoScore(names_[hips]) + TorsoScore(names_[chest_joint]);
+  score += TorsoScore(names_[hips]) + TorsoScore(names_[nh.chest_joint]);
   // A standing rest pose: the feet below the hips, the head above.
   if (up.norm() > 0) {
     for (int side = 0; legs != nullptr && side < 2; ++side) {
       const LimbFit& f = legs->fit[side];
       if ((rest_[f.joint[2]] - rest_[hips]).dot(up) < 0) score += 0.25;
     }
-    if (head >= 0 && (rest_[head] - rest_[hips]).dot(up) > 0) score += 0.25;
+    if (nh.head >= 0 && (rest_[nh.head] - rest_[hips]).dot(up) > 0) {
+      score += 0.25;
+    }
   }
-  body.score = score;
+  return score;
+}
 
-  // The joints.
-  auto put = [&](int k, int j, double confidence, std::string evidence) {
-    body.joint[k] = j;
-    body.confidence[k] = j < 0 ? 0 : confidence;
-    body.evidence[k] = std::move(evidence);
-  };
+// The hips, spine, chest, neck and head with their evidence. Its own step:
+// the torso's joints are placed by structure, the limbs' by their fits.
+void Mapper::PutTorso(Body& body, int hips, int chest,
+                      const std::vector<int>& spine_path, const NeckHead& nh,
+                      const std::vector<int>& neck_chain) const {
+  const int chest_joint = nh.chest_joint;
   const double hips_c = TorsoScore(names_[hips]);
-  put(kHips, hips,
+  Put(body, kHips, hips,
       names_[hips].role[kRHips] >= 0.95 ? 1.0
-      : legs == nullptr                 ? std::min(hips_c, 0.6)
+      : body.legs == nullptr            ? std::min(hips_c, 0.6)
                                         : std::min(hips_c, 0.8),
       names_[hips].role[kRHips] >= 0.95 ? "name"
-      : legs == nullptr
+      : body.legs == nullptr
           ? "structure: the bottom of the spine (the rig has no legs)"
           : "structure: where the legs and the spine meet");
   if (spine_path.size() >= 2) {
     const int spine = spine_path[0];
     const NameInfo& n = names_[spine];
-    put(kSpine, spine,
+    Put(body, kSpine, spine,
         n.role[kRTorso] >= 0.95 ? 1.0 : std::min(TorsoScore(n), 0.8),
         n.role[kRTorso] >= 0.95 ? "name"
                                 : "structure: the first joint above the hips");
   } else {
-    put(kSpine, -1, 0,
+    Put(body, kSpine, -1, 0,
         absl::StrCat("no joint between the hips ", Name(hips),
                      " and the chest ", Name(chest_joint)));
   }
   {
     const NameInfo& n = names_[chest_joint];
-    put(kChest, chest_joint,
+    Put(body, kChest, chest_joint,
         n.role[kRTorso] >= 0.95 ? 1.0 : std::min(TorsoScore(n), 0.8),
         absl::StrCat(n.role[kRTorso] >= 0.95 ? "name; " : "",
                      chest_joint == chest
                          ? "structure: where the arms and the neck meet"
                          : "structure: below the neck the arms hang from"));
   }
-  put(kNeck, neck, neck_confidence,
-      neck >= 0 ? neck_evidence
-                : absl::StrCat(
-                      "no neck above the chest ", Name(chest_joint),
-                      neck_chain.empty()
-                          ? ""
-                          : absl::StrCat(" (only ", Name(neck_chain[0]), ")")));
-  put(kHead, head, head_confidence,
-      head >= 0 ? head_evidence
-                : absl::StrCat("no head above the neck ", Name(neck)));
+  Put(body, kNeck, nh.neck, nh.neck_confidence,
+      nh.neck >= 0
+          ? nh.neck_evidence
+          : absl::StrCat(
+                "no neck above the chest ", Name(chest_joint),
+                neck_chain.empty()
+                    ? ""
+                    : absl::StrCat(" (only ", Name(neck_chain[0]), ")")));
+  Put(body, kHead, nh.head, nh.head_confidence,
+      nh.head >= 0 ? nh.head_evidence
+                   : absl::StrCat("no head above the neck ", Name(nh.neck)));
+}
+
+// The arms' and the legs' joints from their fits, chain 0 taken as the left
+// (Run settles the sides once the whole body is known, hence its own step).
+void Mapper::PutLimbs(Body& body) const {
   for (int limb = 0; limb < 2; ++limb) {
-    if (limb == 1 && legs == nullptr) {
+    if (limb == 1 && body.legs == nullptr) {
       for (int k = kUpperLegL; k < kModelJoints; ++k) {
-        put(k, -1, 0,
+        Put(body, k, -1, 0,
             "none: the rig has no legs (the model's estimated legs are added "
             "to the result unless --lower-body content)");
       }
       continue;
     }
-    const Pair& p = limb == 0 ? arms : *legs;
+    const Pair& p = limb == 0 ? *body.arms : *body.legs;
     for (int side = 0; side < 2; ++side) {
       const int base = limb == 0 ? (side == 0 ? kShoulderL : kShoulderR)
                                  : (side == 0 ? kUpperLegL : kUpperLegR);
-      // Which of the pair is this side: set by Run once sides are known;
-      // here chain 0 is taken as the left.
       const LimbFit& f = p.fit[side];
       for (int s = 0; s < 4; ++s) {
         std::string evidence = f.evidence[s];
@@ -405,10 +471,27 @@ std::optional<Body> Mapper::Assemble(const Pair& arms, const Pair* legs) const {
               "none: the rig has no toe (held at the model's reference "
               "pose, nothing written back)";
         }
-        put(base + s, f.joint[s], f.confidence[s], std::move(evidence));
+        Put(body, base + s, f.joint[s], f.confidence[s], std::move(evidence));
       }
     }
   }
+}
+
+std::optional<Body> Mapper::Assemble(const Pair& arms, const Pair* legs) const {
+  const int chest = arms.branch;
+  const int hips = HipsFor(arms, legs);
+  if (hips < 0 || hips == chest) return std::nullopt;
+  const Vec3 up = rest_[chest] - rest_[hips];
+  const NeckChain neck_chain = FindNeckChain(arms, up);
+  // The spine, from the hips up to the chest.
+  std::vector<int> spine_path = BodyPath(tree_, hips, chest);
+  const NeckHead nh = PlaceNeckAndHead(neck_chain, chest, spine_path);
+  Body body;
+  body.arms = &arms;
+  body.legs = legs;
+  body.score = ScoreBody(arms, legs, hips, neck_chain, nh, spine_path, up);
+  PutTorso(body, hips, chest, spine_path, nh, neck_chain.chain);
+  PutLimbs(body);
   return body;
 }
 
@@ -448,8 +531,9 @@ RigAutoMap Mapper::Guess(std::string why) const {
   return out;
 }
 
-RigAutoMap Mapper::Run() {
-  FindPairs();
+// Every pair of arms with every pair of legs; with none, the arms alone as an
+// upper-body rig. Its own step: the candidates, before any ranking.
+std::vector<Body> Mapper::AssembleBodies() const {
   std::vector<Body> bodies;
   for (const Pair& arms : arm_pairs_) {
     for (const Pair& legs : leg_pairs_) {
@@ -467,37 +551,35 @@ RigAutoMap Mapper::Run() {
       }
     }
   }
-  if (bodies.empty()) {
-    return Guess(absl::StrCat(
-        "found no humanoid: no joint where two leg chains (thigh, shin, "
-        "foot) and a spine meet, the spine leading up to a joint where two "
-        "arm chains (collar, upper arm, forearm, hand) and a neck meet (",
-        arm_pairs_.size(), " pairs of chains looked like arms, ",
-        leg_pairs_.size(), " like legs)"));
-  }
-  // Best first, ties in the order found. (std::sort on the positions, not
-  // std::stable_sort: GCC 12's temporary buffer for it is freed with the
-  // wrong deallocator under AddressSanitizer, as style.cc notes.)
-  {
-    std::vector<size_t> order(bodies.size());
-    for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-    std::sort(order.begin(), order.end(), [&](size_t a, size_t b) {
-      if (bodies[a].score != bodies[b].score) {
-        return bodies[a].score > bodies[b].score;
-      }
-      return a < b;
-    });
-    std::vector<Body> sorted;
-    sorted.reserve(bodies.size());
-    for (size_t i : order) sorted.push_back(std::move(bodies[i]));
-    bodies = std::move(sorted);
-  }
-  Body& body = bodies[0];
+  return bodies;
+}
 
-  // Left and right: by the names, else by the rest pose.
+// Best first, ties in the order found. (std::sort on the positions, not
+// std::stable_sort: GCC 12's temporary buffer for it is freed with the
+// wrong deallocator under AddressSanitizer, as style.cc notes.)
+void RankBodies(std::vector<Body>& bodies) {
+  std::vector<size_t> order(bodies.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+    if (bodies[a].score != bodies[b].score) {
+      return bodies[a].score > bodies[b].score;
+    }
+    return a < b;
+  });
+  std::vector<Body> sorted;
+  sorted.reserve(bodies.size());
+  for (size_t i : order) sorted.push_back(std::move(bodies[i]));
+  bodies = std::move(sorted);
+}
+
+// The character's up and forward in its rest pose. Its own step: the sides
+// are read off it when the names do not give them.
+Facing Mapper::FacingOf(const Body& body) const {
   const int hips = body.joint[kHips];
   const int chest = body.joint[kChest];
-  Vec3 up = rest_[chest] - rest_[hips];
+  Facing out;
+  Vec3& up = out.up;
+  up = rest_[chest] - rest_[hips];
   up = up.norm() > 0 ? up.normalized() : Vec3::UnitY();
   Vec3 forward = Vec3::Zero();
   double foot_length = 0;
@@ -521,9 +603,8 @@ RigAutoMap Mapper::Run() {
     foot_length += d->norm();
     forward += *d - d->dot(up) * up;
   }
-  bool forward_from_feet =
-      foot_length > 0 && forward.norm() > 0.3 * foot_length;
-  if (forward_from_feet) {
+  out.from_feet = foot_length > 0 && forward.norm() > 0.3 * foot_length;
+  if (out.from_feet) {
     forward.normalize();
   } else {
     // BVH's convention: facing +Z with Y up; Blender's: -Y with Z up.
@@ -532,7 +613,14 @@ RigAutoMap Mapper::Run() {
     forward = (forward - forward.dot(up) * up);
     forward = forward.norm() > 1e-9 ? forward.normalized() : Vec3::UnitX();
   }
-  const Vec3 left = up.cross(forward);
+  out.left = up.cross(forward);
+  return out;
+}
+
+// Left and right: by the names, else by the rest pose; the two sides' joints
+// swapped where chain 0 is the right one. Returns how the sides were told
+// (RigAutoMap::sides). Its own step: it rewrites the winner's limbs only.
+std::string Mapper::SettleSides(Body& body, const Facing& facing) const {
   std::vector<std::string> side_notes;
   bool all_named = true;
   double side_cap = 1.0;
@@ -551,17 +639,17 @@ RigAutoMap Mapper::Run() {
         if (p.fit[0].joint[s] >= 0) ma += rest_[p.fit[0].joint[s]];
         if (p.fit[1].joint[s] >= 0) mb += rest_[p.fit[1].joint[s]];
       }
-      const double d = (ma - mb).dot(left);
+      const double d = (ma - mb).dot(facing.left);
       first_is_left = d >= 0 ? 1 : -1;
       const double cap = std::abs(d) < 1e-9 * (1 + ma.norm()) ? 0.4
-                         : forward_from_feet                  ? 0.9
+                         : facing.from_feet                   ? 0.9
                                                               : 0.6;
       side_cap = std::min(side_cap, cap);
       side_notes.push_back(absl::StrCat(
           limb == 0 ? "arms" : "legs",
           " by geometry (the character's left "
           "is up x forward, forward ",
-          forward_from_feet ? "read off the feet" : "assumed", ")"));
+          facing.from_feet ? "read off the feet" : "assumed", ")"));
     }
     if (first_is_left < 0) {
       // Swap the two sides' joints.
@@ -585,16 +673,14 @@ RigAutoMap Mapper::Run() {
       }
     }
   }
+  return all_named ? "names" : absl::StrJoin(side_notes, "; ");
+}
 
-  RigAutoMap out;
-  out.joint = body.joint;
-  out.confidence = body.confidence;
-  out.evidence = body.evidence;
-  out.sides = all_named ? "names" : absl::StrJoin(side_notes, "; ");
-
-  // Another body as good: the joints where it differs are ambiguous (for
-  // a limb, the two sides' joints together: the other bodies' sides are
-  // not settled).
+// Another body as good: the joints where it differs are ambiguous (for
+// a limb, the two sides' joints together: the other bodies' sides are
+// not settled). Its own step: it compares the ranked bodies, not one body.
+void Mapper::MarkRivals(const std::vector<Body>& bodies,
+                        RigAutoMap& out) const {
   auto mirror = [](int k) {
     if (k >= kShoulderL && k <= kHandL) return k + 4;
     if (k >= kShoulderR && k <= kHandR) return k - 4;
@@ -617,13 +703,17 @@ RigAutoMap Mapper::Run() {
                       " as likely (another chain fits as well)");
     }
   }
+}
 
+// The problems a user must fix (a required joint missing, or one below the
+// confidence the binding accepts) and the overall confidence, the least of
+// the joints'. Its own step: it reads the finished mapping only.
+void Mapper::ListProblems(bool has_legs, RigAutoMap& out) const {
   const std::array<std::string_view, kModelJoints> model = ModelJointNames();
   double least = 1.0;
   for (int k = 0; k < kModelJoints; ++k) {
     if (out.joint[k] < 0) {
-      if (!ModelJointIsOptional(k) &&
-          !(body.legs == nullptr && ModelJointIsLeg(k))) {
+      if (!ModelJointIsOptional(k) && !(!has_legs && ModelJointIsLeg(k))) {
         least = 0;
         out.problems.push_back(
             absl::StrCat(Av(model[k]), ": ", out.evidence[k]));
@@ -638,6 +728,28 @@ RigAutoMap Mapper::Run() {
     }
   }
   out.confidence_overall = least;
+}
+
+RigAutoMap Mapper::Run() {
+  FindPairs();
+  std::vector<Body> bodies = AssembleBodies();
+  if (bodies.empty()) {
+    return Guess(absl::StrCat(
+        "found no humanoid: no joint where two leg chains (thigh, shin, "
+        "foot) and a spine meet, the spine leading up to a joint where two "
+        "arm chains (collar, upper arm, forearm, hand) and a neck meet (",
+        arm_pairs_.size(), " pairs of chains looked like arms, ",
+        leg_pairs_.size(), " like legs)"));
+  }
+  RankBodies(bodies);
+  Body& body = bodies[0];
+  RigAutoMap out;
+  out.sides = SettleSides(body, FacingOf(body));
+  out.joint = body.joint;
+  out.confidence = body.confidence;
+  out.evidence = body.evidence;
+  MarkRivals(bodies, out);
+  ListProblems(body.legs != nullptr, out);
   return out;
 }
 
