@@ -98,135 +98,144 @@ Limbs HumanIkLimbs(const std::string& side) {
           {side + "Foot"},     {side + "ToeBase"}};
 }
 
+// One function per built-in profile: each carries the sources of its names,
+// and MakeBuiltinProfiles reads as the detection order alone.
+
+// The model's own rig: BandaiProfile's names (Bandai Namco Research Motion
+// Dataset 1, github.com/BandaiNamcoResearchInc/Bandai-Namco-Research-
+// Motiondataset).
+RigProfile ModelRigProfile() {
+  RigProfile p;
+  p.name = std::string(BandaiProfile().name);
+  const std::array<std::string_view, kModelJoints> names = ModelJointNames();
+  for (int k = 0; k < kModelJoints; ++k) p.joints[k] = {std::string(names[k])};
+  return p;
+}
+
+// The BEAT dataset rig (Liu et al., ECCV 2022, pantomatrix.github.io/BEAT;
+// also the GENEA 2020 Trinity and ZEGGS rigs): Hips -> Spine -> Spine1 ->
+// Spine2 -> Spine3 -> {Neck -> Neck1 -> Head -> HeadEnd, RightShoulder ->
+// RightArm -> RightForeArm -> RightHand -> fingers}, Hips -> RightUpLeg ->
+// RightLeg -> RightFoot -> RightForeFoot -> RightToeBase -> RightToeBaseEnd
+// (names and hierarchy as public BEAT conversion code lists them; the
+// dataset's code is github.com/PantoMatrix/PantoMatrix). The toes are the
+// ToeBase as in Mixamo (the ForeFoot folds into the foot), else the
+// ForeFoot. Its names are HumanIK's; it comes before Mixamo in detection
+// because it asks for a Spine3, which Mixamo rigs lack.
+RigProfile BeatProfile() {
+  auto beat_limbs = [](const std::string& side) {
+    Limbs l = HumanIkLimbs(side);
+    l.toes.push_back(side + "ForeFoot");
+    return l;
+  };
+  return MakeProfile("beat", {"Hips"}, {"Spine"}, {"Spine3"}, {"Neck"},
+                     {"Head"}, beat_limbs("Left"), beat_limbs("Right"));
+}
+
+// Adobe Mixamo's auto-rigger ("mixamorig:Hips", ...; the prefix is
+// dropped when matching). Its skeletons have exactly three spine joints,
+// Spine, Spine1 and Spine2, with the neck and the shoulders on Spine2; the
+// names as in the Mixamo skeleton lists of deep-motion-editing
+// (github.com/DeepMotionEditing/deep-motion-editing,
+// retargeting/datasets/bvh_parser.py). Asking for Spine2 as the chest keeps
+// CMU-style rigs (Spine1 the deepest) for the HumanIK profile below; rigs
+// with a Spine3 have been taken by BEAT's above.
+RigProfile MixamoProfile() {
+  return MakeProfile("mixamo", {"Hips"}, {"Spine"}, {"Spine2"}, {"Neck"},
+                     {"Head"}, HumanIkLimbs("Left"), HumanIkLimbs("Right"));
+}
+
+// Autodesk MotionBuilder / HumanIK names (Spine ... Spine9, Neck ...
+// Neck9, roll bones between the limb joints) and the CMU BVH conversions
+// that use them (B. Hahne's "MotionBuilder-friendly" release:
+// Hips, LHipJoint, LeftUpLeg, ..., LowerBack, Spine, Spine1, Neck, Neck1,
+// Head, as listed in deep-motion-editing's bvh_parser.py, corps_name_cmu).
+// CMU's LowerBack is the first spine joint above the hips; LHipJoint and
+// RHipJoint sit between the Hips and the legs and are passed through.
+RigProfile HumanIkProfile() {
+  Names chest;
+  for (int i = 9; i >= 1; --i) chest.push_back(absl::StrCat("Spine", i));
+  return MakeProfile("humanik", {"Hips"}, {"LowerBack", "Spine"},
+                     std::move(chest), {"Neck"}, {"Head"}, HumanIkLimbs("Left"),
+                     HumanIkLimbs("Right"));
+}
+
+// SMPL / SMPL-H / SMPL-X body joints: the lower-case names of the smplx
+// package (github.com/vchoutas/smplx, smplx/joint_names.py), then the
+// capitalised ones SMPL code often uses (Pelvis, L_Hip, ...; names compare
+// case-insensitively). SMPL's "foot" joint is the ball of the foot (the
+// model's toes), its "ankle" the model's foot; the collar is the shoulder
+// and SMPL's "shoulder" the upper arm. SMPL-X's jaw, eyes and fingers are
+// passed through.
+RigProfile SmplProfile() {
+  auto smpl_limbs = [](const std::string& side, const std::string& s) {
+    return Limbs{{side + "_collar", s + "_Collar"},
+                 {side + "_shoulder", s + "_Shoulder"},
+                 {side + "_elbow", s + "_Elbow"},
+                 {side + "_wrist", s + "_Wrist"},
+                 {side + "_hip", s + "_Hip"},
+                 {side + "_knee", s + "_Knee"},
+                 {side + "_ankle", s + "_Ankle"},
+                 {side + "_foot", s + "_Foot"}};
+  };
+  return MakeProfile("smpl", {"pelvis"}, {"spine1"}, {"spine3", "spine2"},
+                     {"neck"}, {"head"}, smpl_limbs("left", "L"),
+                     smpl_limbs("right", "R"));
+}
+
+// Poser / DAZ names: the CMU "Daz-friendly" BVH release and the Poser
+// skeleton Second Life and QAvimator animate (hip, abdomen, chest, neck,
+// head, lCollar, lShldr, lForeArm, lHand, lThigh, lShin, lFoot; e.g. the
+// joint map in the Second Life viewer's llmodel.cpp), and DAZ Genesis 3/8
+// (abdomenLower, chestUpper, neckLower, lShldrBend, lForearmBend,
+// lThighBend, lToe). CMU's rigs have no toes. Between the hip and the
+// thighs sit lButtock (CMU) or pelvis (Genesis): both are passed through.
+RigProfile PoserProfile() {
+  auto poser_limbs = [](const std::string& s) {
+    return Limbs{{s + "Collar"},
+                 {s + "ShldrBend", s + "Shldr"},
+                 {s + "ForearmBend", s + "ForeArm"},
+                 {s + "Hand"},
+                 {s + "ThighBend", s + "Thigh"},
+                 {s + "Shin"},
+                 {s + "Foot"},
+                 {s + "Toe"}};
+  };
+  return MakeProfile("poser", {"hip"}, {"abdomenLower", "abdomen"},
+                     {"chestUpper", "chest"}, {"neckLower", "neck"}, {"head"},
+                     poser_limbs("l"), poser_limbs("r"));
+}
+
+// The GENEA 2022/2023 challenge rig (the Talking With Hands 16.2M
+// skeleton): body_world -> b_root -> b_spine0 ... b_spine3 -> b_neck0 ->
+// b_head, b_spine3 -> b_l_shoulder -> (p_l_scap) -> b_l_arm ->
+// b_l_arm_twist -> b_l_forearm -> b_l_wrist_twist -> b_l_wrist, b_root ->
+// b_l_upleg -> b_l_leg -> b_l_foot_twist -> b_l_foot, as listed by the
+// GENEA-trained retargeting code of UnifiedGesture
+// (github.com/YoungSeng/UnifiedGesture, retargeting/datasets/
+// bvh_parser.py, corps_name_GENEA_2022). It has no toes.
+RigProfile GeneaProfile() {
+  auto genea_limbs = [](const std::string& s) {
+    return Limbs{{"b_" + s + "_shoulder"}, {"b_" + s + "_arm"},
+                 {"b_" + s + "_forearm"},  {"b_" + s + "_wrist"},
+                 {"b_" + s + "_upleg"},    {"b_" + s + "_leg"},
+                 {"b_" + s + "_foot"},     {}};
+  };
+  return MakeProfile("genea", {"b_root"}, {"b_spine0"},
+                     {"b_spine3", "b_spine2"}, {"b_neck0"}, {"b_head"},
+                     genea_limbs("l"), genea_limbs("r"));
+}
+
+// In detection order (BuiltinRigProfiles, rig.h).
 std::vector<RigProfile> MakeBuiltinProfiles() {
   std::vector<RigProfile> profiles;
-
-  // The model's own rig: BandaiProfile's names (Bandai Namco Research Motion
-  // Dataset 1, github.com/BandaiNamcoResearchInc/Bandai-Namco-Research-
-  // Motiondataset).
-  {
-    RigProfile p;
-    p.name = std::string(BandaiProfile().name);
-    const std::array<std::string_view, kModelJoints> names = ModelJointNames();
-    for (int k = 0; k < kModelJoints; ++k)
-      p.joints[k] = {std::string(names[k])};
-    profiles.push_back(std::move(p));
-  }
-
-  // The BEAT dataset rig (Liu et al., ECCV 2022, pantomatrix.github.io/BEAT;
-  // also the GENEA 2020 Trinity and ZEGGS rigs): Hips -> Spine -> Spine1 ->
-  // Spine2 -> Spine3 -> {Neck -> Neck1 -> Head -> HeadEnd, RightShoulder ->
-  // RightArm -> RightForeArm -> RightHand -> fingers}, Hips -> RightUpLeg ->
-  // RightLeg -> RightFoot -> RightForeFoot -> RightToeBase -> RightToeBaseEnd
-  // (names and hierarchy as public BEAT conversion code lists them; the
-  // dataset's code is github.com/PantoMatrix/PantoMatrix). The toes are the
-  // ToeBase as in Mixamo (the ForeFoot folds into the foot), else the
-  // ForeFoot. Its names are HumanIK's; it comes before Mixamo in detection
-  // because it asks for a Spine3, which Mixamo rigs lack.
-  {
-    auto beat_limbs = [](const std::string& side) {
-      Limbs l = HumanIkLimbs(side);
-      l.toes.push_back(side + "ForeFoot");
-      return l;
-    };
-    profiles.push_back(MakeProfile("beat", {"Hips"}, {"Spine"}, {"Spine3"},
-                                   {"Neck"}, {"Head"}, beat_limbs("Left"),
-                                   beat_limbs("Right")));
-  }
-
-  // Adobe Mixamo's auto-rigger ("mixamorig:Hips", ...; the prefix is
-  // dropped when matching). Its skeletons have exactly three spine joints,
-  // Spine, Spine1 and Spine2, with the neck and the shoulders on Spine2; the
-  // names as in the Mixamo skeleton lists of deep-motion-editing
-  // (github.com/DeepMotionEditing/deep-motion-editing,
-  // retargeting/datasets/bvh_parser.py). Asking for Spine2 as the chest keeps
-  // CMU-style rigs (Spine1 the deepest) for the HumanIK profile below; rigs
-  // with a Spine3 have been taken by BEAT's above.
-  profiles.push_back(MakeProfile("mixamo", {"Hips"}, {"Spine"}, {"Spine2"},
-                                 {"Neck"}, {"Head"}, HumanIkLimbs("Left"),
-                                 HumanIkLimbs("Right")));
-
-  // Autodesk MotionBuilder / HumanIK names (Spine ... Spine9, Neck ...
-  // Neck9, roll bones between the limb joints) and the CMU BVH conversions
-  // that use them (B. Hahne's "MotionBuilder-friendly" release:
-  // Hips, LHipJoint, LeftUpLeg, ..., LowerBack, Spine, Spine1, Neck, Neck1,
-  // Head, as listed in deep-motion-editing's bvh_parser.py, corps_name_cmu).
-  // CMU's LowerBack is the first spine joint above the hips; LHipJoint and
-  // RHipJoint sit between the Hips and the legs and are passed through.
-  {
-    Names chest;
-    for (int i = 9; i >= 1; --i) chest.push_back(absl::StrCat("Spine", i));
-    profiles.push_back(MakeProfile(
-        "humanik", {"Hips"}, {"LowerBack", "Spine"}, std::move(chest), {"Neck"},
-        {"Head"}, HumanIkLimbs("Left"), HumanIkLimbs("Right")));
-  }
-
-  // SMPL / SMPL-H / SMPL-X body joints: the lower-case names of the smplx
-  // package (github.com/vchoutas/smplx, smplx/joint_names.py), then the
-  // capitalised ones SMPL code often uses (Pelvis, L_Hip, ...; names compare
-  // case-insensitively). SMPL's "foot" joint is the ball of the foot (the
-  // model's toes), its "ankle" the model's foot; the collar is the shoulder
-  // and SMPL's "shoulder" the upper arm. SMPL-X's jaw, eyes and fingers are
-  // passed through.
-  {
-    auto smpl_limbs = [](const std::string& side, const std::string& s) {
-      return Limbs{{side + "_collar", s + "_Collar"},
-                   {side + "_shoulder", s + "_Shoulder"},
-                   {side + "_elbow", s + "_Elbow"},
-                   {side + "_wrist", s + "_Wrist"},
-                   {side + "_hip", s + "_Hip"},
-                   {side + "_knee", s + "_Knee"},
-                   {side + "_ankle", s + "_Ankle"},
-                   {side + "_foot", s + "_Foot"}};
-    };
-    profiles.push_back(MakeProfile(
-        "smpl", {"pelvis"}, {"spine1"}, {"spine3", "spine2"}, {"neck"},
-        {"head"}, smpl_limbs("left", "L"), smpl_limbs("right", "R")));
-  }
-
-  // Poser / DAZ names: the CMU "Daz-friendly" BVH release and the Poser
-  // skeleton Second Life and QAvimator animate (hip, abdomen, chest, neck,
-  // head, lCollar, lShldr, lForeArm, lHand, lThigh, lShin, lFoot; e.g. the
-  // joint map in the Second Life viewer's llmodel.cpp), and DAZ Genesis 3/8
-  // (abdomenLower, chestUpper, neckLower, lShldrBend, lForearmBend,
-  // lThighBend, lToe). CMU's rigs have no toes. Between the hip and the
-  // thighs sit lButtock (CMU) or pelvis (Genesis): both are passed through.
-  {
-    auto poser_limbs = [](const std::string& s) {
-      return Limbs{{s + "Collar"},
-                   {s + "ShldrBend", s + "Shldr"},
-                   {s + "ForearmBend", s + "ForeArm"},
-                   {s + "Hand"},
-                   {s + "ThighBend", s + "Thigh"},
-                   {s + "Shin"},
-                   {s + "Foot"},
-                   {s + "Toe"}};
-    };
-    profiles.push_back(MakeProfile(
-        "poser", {"hip"}, {"abdomenLower", "abdomen"}, {"chestUpper", "chest"},
-        {"neckLower", "neck"}, {"head"}, poser_limbs("l"), poser_limbs("r")));
-  }
-
-  // The GENEA 2022/2023 challenge rig (the Talking With Hands 16.2M
-  // skeleton): body_world -> b_root -> b_spine0 ... b_spine3 -> b_neck0 ->
-  // b_head, b_spine3 -> b_l_shoulder -> (p_l_scap) -> b_l_arm ->
-  // b_l_arm_twist -> b_l_forearm -> b_l_wrist_twist -> b_l_wrist, b_root ->
-  // b_l_upleg -> b_l_leg -> b_l_foot_twist -> b_l_foot, as listed by the
-  // GENEA-trained retargeting code of UnifiedGesture
-  // (github.com/YoungSeng/UnifiedGesture, retargeting/datasets/
-  // bvh_parser.py, corps_name_GENEA_2022). It has no toes.
-  {
-    auto genea_limbs = [](const std::string& s) {
-      return Limbs{{"b_" + s + "_shoulder"}, {"b_" + s + "_arm"},
-                   {"b_" + s + "_forearm"},  {"b_" + s + "_wrist"},
-                   {"b_" + s + "_upleg"},    {"b_" + s + "_leg"},
-                   {"b_" + s + "_foot"},     {}};
-    };
-    profiles.push_back(MakeProfile(
-        "genea", {"b_root"}, {"b_spine0"}, {"b_spine3", "b_spine2"},
-        {"b_neck0"}, {"b_head"}, genea_limbs("l"), genea_limbs("r")));
-  }
-
+  profiles.push_back(ModelRigProfile());
+  profiles.push_back(BeatProfile());
+  profiles.push_back(MixamoProfile());
+  profiles.push_back(HumanIkProfile());
+  profiles.push_back(SmplProfile());
+  profiles.push_back(PoserProfile());
+  profiles.push_back(GeneaProfile());
   return profiles;
 }
 
