@@ -506,6 +506,105 @@ class RecipeSamples {
   std::optional<StyleRecipe> style_;
 };
 
+// The auto-encoder's weights into the transformer's network, frozen: only
+// the transformer's encoder and decoder train. Its own step: a file that does
+// not fit is refused, naming it, before any optimizer is made.
+absl::Status LoadFrozenAutoencoder(const model::TensorFile& ae_file,
+                                   const std::string& ae_path,
+                                   GestyleNet& net) {
+  if (absl::Status s = LoadParameters(ae_file, "ae.", net); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat(ae_path, ": ", s.message()));
+  }
+  for (torch::Tensor& p : net->ae->parameters()) p.set_requires_grad(false);
+  return absl::OkStatus();
+}
+
+// One optimizer step over `batch` pairs: the mean losses, in
+// spec.loss_names' order. Its own unit: RunLoop calls it, and a sample's
+// error is kept here (the loop sees NaN) for RunTransformer to return.
+struct TransformerStep {
+  const TransformerOptions& o;
+  const LoopSpec& spec;
+  const LoopState& state;
+  int batch;
+  torch::optim::Adam& optimizer;
+  RecipeSamples& samples;
+  absl::Status error;
+
+  std::vector<double> operator()() {
+    const CommonOptions& c = o.common;
+    if (o.cosine_lr) {
+      const double lr = CosineRate(c.lr, state.step, spec.total_steps);
+      for (auto& group : optimizer.param_groups()) {
+        static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
+      }
+    }
+    optimizer.zero_grad();
+    std::vector<double> sums(spec.loss_names.size(), 0.0);
+    for (int b = 0; b < batch; ++b) {
+      absl::StatusOr<TransformerLosses> l = samples.Next();
+      if (!l.ok()) {
+        error = l.status();
+        return std::vector<double>(spec.loss_names.size(), NAN);
+      }
+      (l->total / static_cast<double>(batch)).backward();
+      size_t k = 0;
+      sums[k++] += l->total.item<double>();
+      // The terms in spec.loss_names' order; a recipe's others are undefined.
+      for (const torch::Tensor* t :
+           {&l->identity, &l->cyclic, &l->structure, &l->appearance,
+            &l->supervised, &l->frame, &l->stats}) {
+        if (t->defined()) sums[k++] += t->item<double>();
+      }
+    }
+    optimizer.step();
+    for (double& s : sums) s /= batch;
+    return sums;
+  }
+};
+
+// The model's provenance line. Its own step: the one sentence a model file
+// carries about how it was trained.
+std::string TransformerProvenance(const TransformerOptions& o,
+                                  const TransformerData& d,
+                                  const model::Model& ae_model,
+                                  const TrainSummary& summary, int batch,
+                                  const std::vector<std::string>& finals) {
+  const CommonOptions& c = o.common;
+  const char* const recipe_name =
+      o.recipe == TransformerOptions::Recipe::kStyle     ? "style"
+      : o.recipe == TransformerOptions::Recipe::kContent ? "content"
+                                                         : "paper";
+  return absl::StrFormat(
+      "gestyle-train transformer: `%s`; data %s (%d content + %d style "
+      "clips); recipe %s; %d steps of %d pairs, lookahead %d; final %s; "
+      "%.0f s | "
+      "auto-encoder %s: %s",
+      c.command_line, d.data.hash, d.content_ids.size(), d.style_ids.size(),
+      recipe_name, summary.steps, batch, o.lookahead,
+      absl::StrJoin(finals, ", "), summary.wall_seconds, ae_model.id(),
+      ae_model.metadata().provenance);
+}
+
+// The trained model written to `out`; with the style recipe, the style code
+// its losses were computed with goes with it. Its own step: what is written,
+// apart from the training.
+absl::StatusOr<model::Model> WriteTransformer(
+    GestyleNet& net, const motion::ReferencePose& reference,
+    const std::vector<std::string>& model_holdout,
+    const std::string& provenance, const RecipeSamples& samples,
+    const std::string& out) {
+  absl::StatusOr<model::Model> written =
+      ExportModel(net, reference, {provenance, JoinStyles(model_holdout)}, out);
+  if (!written.ok()) return written.status();
+  if (const StyleRecipe* style = samples.style(); style != nullptr) {
+    written = written->WithNeutralSpeed(style->neutral_speed(), provenance);
+    if (!written.ok()) return written.status();
+    if (absl::Status s = written->Save(out); !s.ok()) return s;
+  }
+  return written;
+}
+
 absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
   const CommonOptions& c = o.common;
   if (absl::Status s = CheckOutputDirectories(c); !s.ok()) return s;
@@ -523,10 +622,6 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
   // Held out of the model = seen by neither network.
   const std::vector<std::string> model_holdout =
       ModelHoldout(o, ae_holdout, holdout);
-  const char* const recipe_name =
-      o.recipe == TransformerOptions::Recipe::kStyle     ? "style"
-      : o.recipe == TransformerOptions::Recipe::kContent ? "content"
-                                                         : "paper";
   absl::StatusOr<TransformerData> d = LoadTransformerData(
       c, holdout, o.recipe != TransformerOptions::Recipe::kPaper, reference);
   if (!d.ok()) return d.status();
@@ -535,11 +630,10 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
 
   torch::manual_seed(c.seed);
   GestyleNet net(ae_model->geometry());
-  if (absl::Status s = LoadParameters(*ae_file, "ae.", net); !s.ok()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(o.ae_path, ": ", s.message()));
+  if (absl::Status s = LoadFrozenAutoencoder(*ae_file, o.ae_path, net);
+      !s.ok()) {
+    return s;
   }
-  for (torch::Tensor& p : net->ae->parameters()) p.set_requires_grad(false);
   std::vector<torch::Tensor> params = net->te->parameters();
   for (const torch::Tensor& p : net->td->parameters()) params.push_back(p);
   torch::optim::Adam optimizer(params, torch::optim::AdamOptions(c.lr));
@@ -549,40 +643,11 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
   if (!samples.ok()) return samples.status();
 
   LoopState state;
-  absl::Status step_error;
-  auto step = [&]() -> std::vector<double> {
-    if (o.cosine_lr) {
-      const double lr = CosineRate(c.lr, state.step, spec.total_steps);
-      for (auto& group : optimizer.param_groups()) {
-        static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
-      }
-    }
-    optimizer.zero_grad();
-    std::vector<double> sums(spec.loss_names.size(), 0.0);
-    for (int b = 0; b < batch; ++b) {
-      absl::StatusOr<TransformerLosses> l = (*samples)->Next();
-      if (!l.ok()) {
-        step_error = l.status();
-        return std::vector<double>(spec.loss_names.size(), NAN);
-      }
-      (l->total / static_cast<double>(batch)).backward();
-      size_t k = 0;
-      sums[k++] += l->total.item<double>();
-      // The terms in spec.loss_names' order; a recipe's others are undefined.
-      for (const torch::Tensor* t :
-           {&l->identity, &l->cyclic, &l->structure, &l->appearance,
-            &l->supervised, &l->frame, &l->stats}) {
-        if (t->defined()) sums[k++] += t->item<double>();
-      }
-    }
-    optimizer.step();
-    for (double& s : sums) s /= batch;
-    return sums;
-  };
-
-  if (absl::Status s = RunLoop(c, spec, net, optimizer, rng, step, &state);
+  TransformerStep step{o, spec, state, batch, optimizer, **samples, {}};
+  if (absl::Status s = RunLoop(
+          c, spec, net, optimizer, rng, [&] { return step(); }, &state);
       !s.ok()) {
-    return step_error.ok() ? s : step_error;
+    return step.error.ok() ? s : step.error;
   }
   TrainSummary summary = Summarise(spec, state);
   std::vector<std::string> finals;
@@ -590,25 +655,11 @@ absl::StatusOr<TrainSummary> RunTransformer(const TransformerOptions& o) {
     finals.push_back(
         absl::StrFormat("%s %.5g", name, summary.final_losses[name]));
   }
-  summary.provenance = absl::StrFormat(
-      "gestyle-train transformer: `%s`; data %s (%d content + %d style "
-      "clips); recipe %s; %d steps of %d pairs, lookahead %d; final %s; "
-      "%.0f s | "
-      "auto-encoder %s: %s",
-      c.command_line, d->data.hash, d->content_ids.size(), d->style_ids.size(),
-      recipe_name, summary.steps, batch, o.lookahead,
-      absl::StrJoin(finals, ", "), summary.wall_seconds, ae_model->id(),
-      ae_model->metadata().provenance);
-  absl::StatusOr<model::Model> written = ExportModel(
-      net, reference, {summary.provenance, JoinStyles(model_holdout)}, c.out);
+  summary.provenance =
+      TransformerProvenance(o, *d, *ae_model, summary, batch, finals);
+  absl::StatusOr<model::Model> written = WriteTransformer(
+      net, reference, model_holdout, summary.provenance, **samples, c.out);
   if (!written.ok()) return written.status();
-  if (const StyleRecipe* style = (*samples)->style(); style != nullptr) {
-    // The style code the losses were computed with goes with the model.
-    written =
-        written->WithNeutralSpeed(style->neutral_speed(), summary.provenance);
-    if (!written.ok()) return written.status();
-    if (absl::Status s = written->Save(c.out); !s.ok()) return s;
-  }
   if (!c.quiet) {
     std::cout << "[transformer] wrote " << c.out << " (model " << written->id()
               << "); final losses: " << absl::StrJoin(finals, " ") << std::endl;
