@@ -8,6 +8,7 @@ add_library(gestyle_eval
   src/dataset.cc
   src/dtw.cc
   src/metrics.cc
+  src/pairs.cc
   src/protocol.cc
   src/quality.cc
   src/style_judge.cc

@@ -57,100 +57,11 @@ std::pair<double, Eigen::Vector3d> HipsPlacement(const motion::Motion& m, int f,
   return {yaw, motion::GlobalPosition(m.skeleton, r, t, hips)};
 }
 
-bool Contains(absl::Span<const std::string> list, std::string_view name) {
-  return std::find(list.begin(), list.end(), name) != list.end();
-}
-
 std::string PairName(const ClipGroup& content, const ClipGroup& style) {
   return absl::StrCat(content.Name(), " x ", style.Name());
 }
 
 }  // namespace
-
-absl::StatusOr<Protocol> ParseProtocol(std::string_view name) {
-  if (name == "intra") return Protocol::kIntra;
-  if (name == "inter") return Protocol::kInter;
-  return absl::InvalidArgumentError(absl::StrCat(
-      "unknown protocol '", std::string(name), "' (intra, inter)"));
-}
-
-std::string_view ProtocolName(Protocol protocol) {
-  return protocol == Protocol::kIntra ? "intra" : "inter";
-}
-
-std::vector<EvalPair> BuildPairs(absl::Span<const ClipGroup> groups,
-                                 Protocol protocol,
-                                 absl::Span<const std::string> gestures,
-                                 absl::Span<const std::string> styles) {
-  std::vector<int> contents, style_groups;
-  for (int g = 0; g < static_cast<int>(groups.size()); ++g) {
-    const ClipGroup& group = groups[g];
-    if (!Contains(gestures, group.content)) continue;
-    if (group.style == kNeutralStyle) {
-      contents.push_back(g);
-    } else if (styles.empty() || Contains(styles, group.style)) {
-      style_groups.push_back(g);
-    }
-  }
-  std::vector<EvalPair> pairs;
-  for (int c : contents) {
-    for (int s : style_groups) {
-      const bool same = groups[s].content == groups[c].content;
-      if (same != (protocol == Protocol::kIntra)) continue;
-      EvalPair pair{c, s, -1};
-      for (int r = 0; r < static_cast<int>(groups.size()); ++r) {
-        if (groups[r].content == groups[c].content &&
-            groups[r].style == groups[s].style) {
-          pair.reference = r;
-          break;
-        }
-      }
-      pairs.push_back(pair);
-    }
-  }
-  return pairs;
-}
-
-absl::StatusOr<StyleLibrary> ParseStyleLibrary(std::string_view name) {
-  if (name == "single") return StyleLibrary::kSingle;
-  if (name == "leave-one-content-out") return StyleLibrary::kLeaveOneContentOut;
-  return absl::InvalidArgumentError(
-      absl::StrCat("unknown style library '", std::string(name),
-                   "' (single, leave-one-content-out)"));
-}
-
-std::string_view StyleLibraryName(StyleLibrary library) {
-  return library == StyleLibrary::kSingle ? "single" : "leave-one-content-out";
-}
-
-std::vector<LibraryPair> BuildLibraryPairs(
-    absl::Span<const ClipGroup> groups, absl::Span<const std::string> contents,
-    absl::Span<const std::string> styles) {
-  std::set<std::string> targets;
-  for (const ClipGroup& g : groups) {
-    if (g.style == kNeutralStyle || !Contains(contents, g.content)) continue;
-    if (styles.empty() || Contains(styles, g.style)) targets.insert(g.style);
-  }
-  std::vector<LibraryPair> pairs;
-  for (int c = 0; c < static_cast<int>(groups.size()); ++c) {
-    const ClipGroup& content = groups[c];
-    if (content.style != kNeutralStyle || !Contains(contents, content.content))
-      continue;
-    for (const std::string& style : targets) {
-      LibraryPair pair{c, style, {}, {}};
-      for (int g = 0; g < static_cast<int>(groups.size()); ++g) {
-        if (groups[g].style != style || !Contains(contents, groups[g].content))
-          continue;
-        (groups[g].content == content.content ? pair.references : pair.library)
-            .push_back(g);
-      }
-      if (!pair.references.empty() && !pair.library.empty()) {
-        pairs.push_back(std::move(pair));
-      }
-    }
-  }
-  return pairs;
-}
 
 absl::StatusOr<motion::Motion> JoinClips(absl::Span<const motion::Motion> clips,
                                          int transition_frames) {
@@ -498,16 +409,15 @@ absl::StatusOr<std::optional<StyleJudgement>> JudgeFeatures(
   return std::optional<StyleJudgement>(*std::move(judgement));
 }
 
-absl::StatusOr<LibraryPairReport> EvaluateLibraryPair(
-    const model::Model& model, const std::vector<ClipGroup>& groups,
-    const LibraryPair& pair, const EvalOptions& options, GroupCache& cache,
-    StyleJudge& judge) {
-  LibraryPairReport report;
-  report.pair = pair;
-  report.content = groups[pair.content].Name();
-  report.target_style = pair.target_style;
-  const std::string& content_name = groups[pair.content].content;
-  LibraryInputs inputs;
+// The groups a library pair reads, loaded, with the report's names and the
+// references' quality and verdicts. Its own step: every load and its error
+// come before any stylizing.
+absl::Status LoadLibraryInputs(const std::vector<ClipGroup>& groups,
+                               const LibraryPair& pair,
+                               const std::string& content_name,
+                               GroupCache& cache, StyleJudge& judge,
+                               LibraryInputs& inputs,
+                               LibraryPairReport& report) {
   absl::StatusOr<LoadedGroup*> content = cache.Get(pair.content);
   if (!content.ok()) return content.status();
   inputs.content = *content;
@@ -538,21 +448,31 @@ absl::StatusOr<LibraryPairReport> EvaluateLibraryPair(
     inputs.library_names.push_back(groups[l].Name());
   }
   report.library = inputs.library_names;
-  absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
-      cache.Library(model, pair.library);
-  if (!style.ok()) return style.status();
-  report.library_tokens = (*style)->num_tokens();
+  return absl::OkStatus();
+}
 
-  const std::string name =
-      absl::StrCat(report.content, " in ", pair.target_style);
-  auto score = [&](const RowId& row,
-                   const motion::Motion& motion) -> absl::Status {
+// One library pair's rows: each motion scored against the truth and judged,
+// appended to the report. Its own unit: the content, the reconstruction and
+// every method's rows go through the same scoring.
+struct PairRows {
+  const model::Model& model;
+  const stylize::Style& style;
+  const LibraryInputs& inputs;
+  const EvalOptions& options;
+  GroupCache& cache;
+  StyleJudge& judge;
+  int content_group;
+  const std::string& content_name;
+  std::string name;  // for messages: "<content> in <style>"
+  LibraryPairReport& report;
+
+  absl::Status Score(const RowId& row, const motion::Motion& motion) {
     const std::string where = absl::StrCat(name, ", ", RowName(row));
     absl::StatusOr<GroundTruthScore> s =
         ScoreAgainstTruth(row, motion, inputs, options.metrics);
     if (!s.ok()) return Prefixed(s.status(), where);
     absl::StatusOr<Eigen::VectorXd> features =
-        row.kind == RowKind::kContent ? cache.Features(pair.content)
+        row.kind == RowKind::kContent ? cache.Features(content_group)
                                       : ComputeStyleFeatures(motion);
     if (!features.ok()) return Prefixed(features.status(), where);
     absl::StatusOr<std::optional<StyleJudgement>> judgement =
@@ -561,90 +481,94 @@ absl::StatusOr<LibraryPairReport> EvaluateLibraryPair(
     s->judgement = *std::move(judgement);
     report.rows.push_back(*std::move(s));
     return absl::OkStatus();
-  };
-  auto stylize = [&](stylize::Method method,
-                     float strength) -> absl::StatusOr<motion::Motion> {
+  }
+
+  absl::StatusOr<motion::Motion> Stylize(stylize::Method method,
+                                         float strength) const {
     absl::StatusOr<motion::Motion> result = stylize::StylizeOffline(
-        model, **style, inputs.content->motion,
+        model, style, inputs.content->motion,
         stylize::StylizeOptions{.method = method,
                                 .lookahead_tokens = options.lookahead_tokens,
                                 .strength = strength,
                                 .foot_lock = options.foot_lock});
     if (!result.ok()) return Prefixed(result.status(), name);
     return result;
-  };
+  }
 
-  for (stylize::Method method : options.methods) {
-    if (!HasSwapWeights(method)) continue;
-    absl::StatusOr<SwapDiagnostics> copying =
-        DiagnoseCopying(model, **style, inputs.content->motion, method);
-    if (!copying.ok()) return Prefixed(copying.status(), name);
-    report.copying.push_back(MethodCopying{method, *copying});
-  }
-  if (absl::Status s = score({RowKind::kContent}, inputs.content->motion);
-      !s.ok()) {
-    return s;
-  }
-  // Strength 0 is the content itself; the reconstruction row shows what the
-  // auto-encoder alone makes of it (its loss of speed, its wobble).
-  absl::StatusOr<motion::Motion> reconstruction = stylize::StylizeOffline(
-      model, **style, inputs.content->motion,
-      stylize::StylizeOptions{.method = stylize::Method::kSoft,
-                              .lookahead_tokens = options.lookahead_tokens,
-                              .strength = 0.0f,
-                              .foot_lock = options.foot_lock,
-                              .raw_decoder_output = true});
-  if (!reconstruction.ok()) return Prefixed(reconstruction.status(), name);
-  if (absl::Status s = score({RowKind::kReconstruction}, *reconstruction);
-      !s.ok()) {
-    return s;
-  }
-  for (stylize::Method method : options.methods) {
-    for (float strength : options.strengths) {
-      absl::StatusOr<motion::Motion> result = stylize(method, strength);
-      if (!result.ok()) return result.status();
-      if (absl::Status s = score({RowKind::kMethod, method, strength}, *result);
-          !s.ok()) {
-        return s;
+  // The copying diagnostics, then the rows in the report's order: the
+  // content, the reconstruction, each method at each strength.
+  absl::Status Run() {
+    for (stylize::Method method : options.methods) {
+      if (!HasSwapWeights(method)) continue;
+      absl::StatusOr<SwapDiagnostics> copying =
+          DiagnoseCopying(model, style, inputs.content->motion, method);
+      if (!copying.ok()) return Prefixed(copying.status(), name);
+      report.copying.push_back(MethodCopying{method, *copying});
+    }
+    if (absl::Status s = Score({RowKind::kContent}, inputs.content->motion);
+        !s.ok()) {
+      return s;
+    }
+    // Strength 0 is the content itself; the reconstruction row shows what
+    // the auto-encoder alone makes of it (its loss of speed, its wobble).
+    absl::StatusOr<motion::Motion> reconstruction = stylize::StylizeOffline(
+        model, style, inputs.content->motion,
+        stylize::StylizeOptions{.method = stylize::Method::kSoft,
+                                .lookahead_tokens = options.lookahead_tokens,
+                                .strength = 0.0f,
+                                .foot_lock = options.foot_lock,
+                                .raw_decoder_output = true});
+    if (!reconstruction.ok()) return Prefixed(reconstruction.status(), name);
+    if (absl::Status s = Score({RowKind::kReconstruction}, *reconstruction);
+        !s.ok()) {
+      return s;
+    }
+    for (stylize::Method method : options.methods) {
+      for (float strength : options.strengths) {
+        absl::StatusOr<motion::Motion> result = Stylize(method, strength);
+        if (!result.ok()) return result.status();
+        if (absl::Status s =
+                Score({RowKind::kMethod, method, strength}, *result);
+            !s.ok()) {
+          return s;
+        }
       }
     }
+    return absl::OkStatus();
   }
-  return report;
-}
+};
 
-// Why a protocol found no pairs, from what the data offered.
-std::string NoPairsReason(const std::vector<ClipGroup>& groups,
-                          absl::Span<const std::string> contents,
-                          absl::Span<const std::string> styles) {
-  if (contents.empty()) {
-    std::set<std::string> all;
-    for (const ClipGroup& g : groups) all.insert(g.content);
-    return absl::StrCat(
-        "no gesture content: none of the ", groups.size(),
-        " clip groups' contents (", absl::StrJoin(all, ", "), ") has a '",
-        std::string(kNeutralStyle),
-        "' clip and a clip in another style (locomotion contents are left "
-        "out unless named with --contents)");
+absl::StatusOr<LibraryPairReport> EvaluateLibraryPair(
+    const model::Model& model, const std::vector<ClipGroup>& groups,
+    const LibraryPair& pair, const EvalOptions& options, GroupCache& cache,
+    StyleJudge& judge) {
+  LibraryPairReport report;
+  report.pair = pair;
+  report.content = groups[pair.content].Name();
+  report.target_style = pair.target_style;
+  const std::string& content_name = groups[pair.content].content;
+  LibraryInputs inputs;
+  if (absl::Status s = LoadLibraryInputs(groups, pair, content_name, cache,
+                                         judge, inputs, report);
+      !s.ok()) {
+    return s;
   }
-  int neutral = 0, styled = 0;
-  std::set<std::string> offered;
-  for (const ClipGroup& g : groups) {
-    if (!Contains(contents, g.content)) continue;
-    if (g.style == kNeutralStyle) {
-      ++neutral;
-    } else {
-      offered.insert(g.style);
-      if (styles.empty() || Contains(styles, g.style)) ++styled;
-    }
-  }
-  return absl::StrCat(
-      "contents [", absl::StrJoin(contents, ", "), "] have ", neutral, " '",
-      std::string(kNeutralStyle), "' clip groups and ", styled,
-      " clip groups in ",
-      styles.empty()
-          ? std::string("any other style")
-          : absl::StrCat("the styles [", absl::StrJoin(styles, ", "), "]"),
-      " (styles offered: ", absl::StrJoin(offered, ", "), ")");
+  absl::StatusOr<std::shared_ptr<const stylize::Style>> style =
+      cache.Library(model, pair.library);
+  if (!style.ok()) return style.status();
+  report.library_tokens = (*style)->num_tokens();
+  PairRows rows{model,
+                **style,
+                inputs,
+                options,
+                cache,
+                judge,
+                pair.content,
+                content_name,
+                absl::StrCat(report.content, " in ", pair.target_style),
+                report};
+  if (absl::Status s = rows.Run(); !s.ok()) return s;
+  return report;
 }
 
 absl::Status CheckOptions(const EvalOptions& options) {

@@ -88,6 +88,11 @@ struct LibraryPair {
 std::vector<LibraryPair> BuildLibraryPairs(
     absl::Span<const ClipGroup> groups, absl::Span<const std::string> contents,
     absl::Span<const std::string> styles = {});
+// Why BuildPairs or BuildLibraryPairs formed no pairs from `groups` for
+// these `contents` and `styles`: what the data offered, for the error.
+std::string NoPairsReason(absl::Span<const ClipGroup> groups,
+                          absl::Span<const std::string> contents,
+                          absl::Span<const std::string> styles);
 
 // Frames of the slerp between two joined clips, at the clips' rate.
 inline constexpr int kJoinTransitionFrames = 12;
