@@ -48,8 +48,9 @@ ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
 done_stage "test suite under ASan+UBSan"
 
 # The server's concurrency tests (ctest label `concurrency`: the cancel race,
-# the reaper, bounded uploads) once more under ThreadSanitizer. Only their
-# test binary is built, with no trainer, benchmark, viewer or fuzzer.
+# the reaper, bounded uploads, a server process with stalled clients) once
+# more under ThreadSanitizer. Only their test binary and the server it
+# starts are built, with no trainer, benchmark, viewer or fuzzer.
 # Debian's gRPC, protobuf and Abseil are not instrumented: their own
 # accesses are not checked (ignore_noninstrumented_modules), Abseil's
 # mutexes are made visible (tests/sanitizers/tsan_absl_sync.cc), and

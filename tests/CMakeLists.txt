@@ -34,6 +34,11 @@ function(gestyle_tsan_sync target)
     target_link_libraries(${target} PRIVATE gestyle_tsan_sync)
   endif()
 endfunction()
+# The process tests start the server executable of the same build, so in a
+# TSan build it carries the shim too: without it, every absl::Mutex hand-over
+# inside the spawned server is reported as a race and the server exits
+# before it serves.
+gestyle_tsan_sync(gestyle-server)
 
 # One test binary per area keeps link time low on a 2-core machine.
 function(gestyle_test name)
@@ -168,6 +173,18 @@ target_link_libraries(gestyle_output_queue_test PRIVATE gestyle_server_lib
 gtest_discover_tests(gestyle_output_queue_test DISCOVERY_TIMEOUT 120
                      PROPERTIES LABELS server)
 
+# The periodic malloc_trim (issue 29 item 10): in-process, and the flag
+# through the server binary.
+add_executable(gestyle_memory_trim_test server/memory_trim_test.cc)
+target_compile_definitions(gestyle_memory_trim_test PRIVATE
+  GESTYLE_SERVER_BIN="$<TARGET_FILE:gestyle-server>")
+target_link_libraries(gestyle_memory_trim_test PRIVATE gestyle_server_lib
+  gestyle_testing_process nlohmann_json::nlohmann_json GTest::gtest_main
+  GTest::gmock)
+add_dependencies(gestyle_memory_trim_test gestyle-server)
+gtest_discover_tests(gestyle_memory_trim_test DISCOVERY_TIMEOUT 120
+                     PROPERTIES LABELS integration TIMEOUT 60)
+
 # The server binary as a process: signals, restarts.
 add_executable(gestyle_server_process_test
   server/server_process_test.cc
@@ -195,19 +212,27 @@ target_link_libraries(gestyle_server_abuse_test PRIVATE gestyle_server_lib
 gestyle_tsan_sync(gestyle_server_abuse_test)
 add_dependencies(gestyle_server_abuse_test gestyle-server)
 # The in-process tests of races between a call's reactions, cancellations
-# and the reaper (issue 29 items 1-3) are labelled `concurrency` instead of
-# `integration`: CI runs them once more under ThreadSanitizer (ctest -L
-# concurrency in the GESTYLE_TSAN build; scripts/test.sh). Two discoveries
-# with complementary gtest filters, so that each test is listed once with
-# its own label and timeout. (A test with two labels needs one LABELS pair
-# per label: gtest_discover_tests splits a list value; tests/deploy.)
+# and the reaper (issue 29 items 1-3), and the tests that drive a whole
+# server process with stalled and unauthenticated clients, are labelled
+# `concurrency` instead of `integration`: CI runs them once more under
+# ThreadSanitizer (ctest -L concurrency in the GESTYLE_TSAN build;
+# scripts/test.sh). Three discoveries with complementary gtest filters, so
+# that each test is listed once with its own label and timeout. (A test
+# with two labels needs one LABELS pair per label: gtest_discover_tests
+# splits a list value; tests/deploy.) The process tests run alone
+# (RUN_SERIAL): beside them, on a loaded machine under TSan, the reaper
+# test's stalled stream came out as an idle timeout.
 set(gestyle_concurrency_tests
   "AbuseTest.StreamsCancelledAtTheirReadyMessageEndOnce:ResourceBoundsTest.*:ReaperTest.*")
+set(gestyle_process_tests "AbuseProcessTest.*")
 gtest_discover_tests(gestyle_server_abuse_test DISCOVERY_TIMEOUT 120
                      TEST_FILTER "${gestyle_concurrency_tests}"
                      PROPERTIES LABELS concurrency TIMEOUT 300)
 gtest_discover_tests(gestyle_server_abuse_test DISCOVERY_TIMEOUT 120
-                     TEST_FILTER "-${gestyle_concurrency_tests}"
+                     TEST_FILTER "${gestyle_process_tests}"
+                     PROPERTIES LABELS concurrency TIMEOUT 300 RUN_SERIAL TRUE)
+gtest_discover_tests(gestyle_server_abuse_test DISCOVERY_TIMEOUT 120
+                     TEST_FILTER "-${gestyle_concurrency_tests}:${gestyle_process_tests}"
                      PROPERTIES LABELS integration TIMEOUT 120)
 
 # The wire conversions server and client share (proto/wire): no server.

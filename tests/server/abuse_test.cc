@@ -282,7 +282,13 @@ TEST_F(AbuseProcessTest, ClientsThatStopReadingAreCutAndFreeTheirSlots) {
     std::printf(" %lld", static_cast<long long>(c->frames_written));
   }
   std::printf("\n");
+#if defined(__SANITIZE_THREAD__)
+  // ThreadSanitizer's allocator and shadow memory grow with every block a
+  // stream touches (about 6x here), so the bound is for the real server.
+  std::printf("ThreadSanitizer build: the RSS bound is not checked\n");
+#else
   EXPECT_LE(growth, int64_t{16} << 20);
+#endif
   // And the server is healthy afterwards.
   grpc::Status after = HealthyStream(stub.get(), style_id, &frames);
   EXPECT_TRUE(after.ok()) << after.error_message();
