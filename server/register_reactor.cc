@@ -85,94 +85,17 @@ class RegisterStyleReactor final
       // Expired or cancelled: the clips are dropped, never registered.
       return Fail(*stopped);
     }
-    if (!ok) {
-      if (ReadFailedToParse(request_)) {
-        return Fail(
-            grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                         absl::StrCat("message ", messages_,
-                                      ": not a valid RegisterStyleRequest")));
-      }
-      // Parsing a library takes up to a second: on the registration pool,
-      // never the streams' (issue 29 item 5).
-      if (!service_->register_pool().TrySubmit([this] { Build(); })) {
-        return Fail(grpc::Status(
-            grpc::StatusCode::RESOURCE_EXHAUSTED,
-            absl::StrCat(
-                "RegisterStyle: ", service_->register_pool().max_queued(),
-                " registrations are already waiting "
-                "(--register-queue); retry later")));
-      }
-      return;
-    }
+    if (!ok) return EndOfUpload();
     const uint64_t limit = service_->registry().max_clip_bytes();
     if (request_.has_header()) {
-      if (messages_ > 0) {
-        return Fail(
-            wire::FieldError("header", "only the first message may carry it"));
-      }
-      const v1::RegisterStyleRequest::Header& header = request_.header();
-      if (absl::Status s = CheckStyleName(header.name(), "header.name");
-          !s.ok()) {
-        return Fail(s);
-      }
-      name_ = header.name();
-      name_is_default_ = header.name_is_default();
-      if (header.total_bytes() > limit) {
-        return Fail(grpc::Status(
-            grpc::StatusCode::RESOURCE_EXHAUSTED,
-            absl::StrCat("header.total_bytes: ", header.total_bytes(),
-                         " exceeds the limit of ", limit)));
-      }
-      if (header.compose_style_ids_size() > stylize::kMaxStyleClips) {
-        return Fail(wire::FieldError(
-            "header.compose_style_ids",
-            absl::StrCat(header.compose_style_ids_size(), " ids, at most ",
-                         stylize::kMaxStyleClips)));
-      }
-      // Ids or names: resolved in Build (names_ is the registry's).
-      for (int i = 0; i < header.compose_style_ids_size(); ++i) {
-        compose_.push_back(header.compose_style_ids(i));
+      if (std::optional<grpc::Status> refused = TakeHeader(limit)) {
+        return Fail(*refused);
       }
     }
     ++messages_;
-    // clip_start begins a new clip unless the current one is still empty
-    // (so marking the first clip, or marking twice, adds no empty clip).
-    const bool starts_clip =
-        clips_.empty() ? request_.clip_start() || !request_.bvh_chunk().empty()
-                       : request_.clip_start() && clips_.back().bytes > 0;
-    if (starts_clip) {
-      if (clips_.size() >= static_cast<size_t>(stylize::kMaxStyleClips)) {
-        return Fail(wire::FieldError(
-            "clip_start", absl::StrCat("a style library holds at most ",
-                                       stylize::kMaxStyleClips, " clips")));
-      }
-      clips_.emplace_back();
+    if (std::optional<grpc::Status> refused = TakeChunk(limit)) {
+      return Fail(*refused);
     }
-    const uint64_t chunk = request_.bvh_chunk().size();
-    if (total_bytes_ + chunk > limit) {
-      return Fail(grpc::Status(
-          grpc::StatusCode::RESOURCE_EXHAUSTED,
-          absl::StrCat("style clips exceed the limit of ", limit, " bytes")));
-    }
-    if (chunk > 0) {
-      if (!service_->ReserveUploadBytes(static_cast<int64_t>(chunk))) {
-        return Fail(grpc::Status(
-            grpc::StatusCode::RESOURCE_EXHAUSTED,
-            absl::StrCat("RegisterStyle uploads in progress already hold ",
-                         service_->counters().upload_bytes.load(),
-                         " bytes, and this one's next ", chunk,
-                         " would pass --max-upload-bytes=",
-                         service_->options().max_upload_bytes,
-                         "; retry later")));
-      }
-      reserved_bytes_ += static_cast<int64_t>(chunk);
-      // Kept as received, not appended to one growing string: a doubling
-      // buffer held up to twice the bytes counted, and more while copying.
-      clips_.back().chunks.push_back(std::move(*request_.mutable_bvh_chunk()));
-      clips_.back().bytes += chunk;
-    }
-    total_bytes_ += chunk;
-    received_bytes_ = total_bytes_;
     Read();
   }
 
@@ -232,6 +155,109 @@ class RegisterStyleReactor final
   void Read() {
     MarkUnread(&request_);
     StartRead(&request_);
+  }
+
+  // The end of the upload (the client half-closed): the style is built on
+  // the registration pool, or the call refused.
+  void EndOfUpload() {
+    if (ReadFailedToParse(request_)) {
+      return Fail(
+          grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                       absl::StrCat("message ", messages_,
+                                    ": not a valid RegisterStyleRequest")));
+    }
+    // Parsing a library takes up to a second: on the registration pool,
+    // never the streams' (issue 29 item 5).
+    if (!service_->register_pool().TrySubmit([this] { Build(); })) {
+      return Fail(grpc::Status(
+          grpc::StatusCode::RESOURCE_EXHAUSTED,
+          absl::StrCat(
+              "RegisterStyle: ", service_->register_pool().max_queued(),
+              " registrations are already waiting "
+              "(--register-queue); retry later")));
+    }
+  }
+
+  // The first message's header: the style's name and the styles it
+  // composes. The refusal, if any.
+  std::optional<grpc::Status> TakeHeader(uint64_t limit) {
+    if (messages_ > 0) {
+      return Refusal(
+          wire::FieldError("header", "only the first message may carry it"));
+    }
+    const v1::RegisterStyleRequest::Header& header = request_.header();
+    if (absl::Status s = CheckStyleName(header.name(), "header.name");
+        !s.ok()) {
+      return Refusal(s);
+    }
+    name_ = header.name();
+    name_is_default_ = header.name_is_default();
+    if (header.total_bytes() > limit) {
+      return grpc::Status(
+          grpc::StatusCode::RESOURCE_EXHAUSTED,
+          absl::StrCat("header.total_bytes: ", header.total_bytes(),
+                       " exceeds the limit of ", limit));
+    }
+    if (header.compose_style_ids_size() > stylize::kMaxStyleClips) {
+      return Refusal(wire::FieldError(
+          "header.compose_style_ids",
+          absl::StrCat(header.compose_style_ids_size(), " ids, at most ",
+                       stylize::kMaxStyleClips)));
+    }
+    // Ids or names: resolved in Build (names_ is the registry's).
+    for (int i = 0; i < header.compose_style_ids_size(); ++i) {
+      compose_.push_back(header.compose_style_ids(i));
+    }
+    return std::nullopt;
+  }
+
+  // A message's clip_start and bvh_chunk, counted against the style's limit
+  // and the uploads' byte budget. The refusal, if any.
+  std::optional<grpc::Status> TakeChunk(uint64_t limit) {
+    // clip_start begins a new clip unless the current one is still empty
+    // (so marking the first clip, or marking twice, adds no empty clip).
+    const bool starts_clip =
+        clips_.empty() ? request_.clip_start() || !request_.bvh_chunk().empty()
+                       : request_.clip_start() && clips_.back().bytes > 0;
+    if (starts_clip) {
+      if (clips_.size() >= static_cast<size_t>(stylize::kMaxStyleClips)) {
+        return Refusal(wire::FieldError(
+            "clip_start", absl::StrCat("a style library holds at most ",
+                                       stylize::kMaxStyleClips, " clips")));
+      }
+      clips_.emplace_back();
+    }
+    const uint64_t chunk = request_.bvh_chunk().size();
+    if (total_bytes_ + chunk > limit) {
+      return grpc::Status(
+          grpc::StatusCode::RESOURCE_EXHAUSTED,
+          absl::StrCat("style clips exceed the limit of ", limit, " bytes"));
+    }
+    if (chunk > 0) {
+      if (!service_->ReserveUploadBytes(static_cast<int64_t>(chunk))) {
+        return grpc::Status(
+            grpc::StatusCode::RESOURCE_EXHAUSTED,
+            absl::StrCat("RegisterStyle uploads in progress already hold ",
+                         service_->counters().upload_bytes.load(),
+                         " bytes, and this one's next ", chunk,
+                         " would pass --max-upload-bytes=",
+                         service_->options().max_upload_bytes,
+                         "; retry later"));
+      }
+      reserved_bytes_ += static_cast<int64_t>(chunk);
+      // Kept as received, not appended to one growing string: a doubling
+      // buffer held up to twice the bytes counted, and more while copying.
+      clips_.back().chunks.push_back(std::move(*request_.mutable_bvh_chunk()));
+      clips_.back().bytes += chunk;
+    }
+    total_bytes_ += chunk;
+    received_bytes_ = total_bytes_;
+    return std::nullopt;
+  }
+
+  // A refusal of core's, wire's or the registry's (ToGrpc names its field).
+  static grpc::Status Refusal(const absl::Status& status) {
+    return ToGrpc(status, v1::RegisterStyleRequest::descriptor());
   }
 
   void Build() {
@@ -305,10 +331,7 @@ class RegisterStyleReactor final
     }
     Finish(grpc::Status::OK);
   }
-  // A refusal of core's, wire's or the registry's (ToGrpc names its field).
-  void Fail(const absl::Status& status) {
-    Fail(ToGrpc(status, v1::RegisterStyleRequest::descriptor()));
-  }
+  void Fail(const absl::Status& status) { Fail(Refusal(status)); }
   void Fail(const grpc::Status& status) {
     {
       absl::MutexLock lock(&mu_);
