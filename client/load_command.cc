@@ -281,9 +281,10 @@ void PrintServerView(const ServerView& v, double wall_seconds) {
   }
 }
 
-void PrintReport(const LoadReport& r) {
+// The run: what was offered, sent and received, and how many streams got how
+// far.
+void PrintTraffic(const LoadReport& r) {
   const LoadOptions& o = r.options;
-  const HistogramSnapshot& h = r.latency;
   std::printf(
       "load: %d streams x %g s at %g fps, chunk %d, starts over %g s, style "
       "%s, method %s, lookahead %u, strength %s, server %s\n",
@@ -312,6 +313,13 @@ void PrintReport(const LoadReport& r) {
                 static_cast<long long>(r.latency_frames),
                 r.latency_seconds * 1e3);
   }
+}
+
+// Each frame's latency beyond the algorithmic one, end to end, and the frames
+// late, early or queued.
+void PrintLatencies(const LoadReport& r) {
+  const LoadOptions& o = r.options;
+  const HistogramSnapshot& h = r.latency;
   std::printf(
       "latency per frame beyond the algorithmic one (%lld frames): p50 %.2f, "
       "p90 %.2f, p99 %.2f, p99.9 %.2f, max %.2f ms\n",
@@ -343,6 +351,11 @@ void PrintReport(const LoadReport& r) {
         "(flow control)\n",
         static_cast<long long>(r.frames_queued_behind_write));
   }
+}
+
+// Whether every stream got every frame once and in order, the client's cost,
+// the server's view, recovery and pacing.
+void PrintDelivery(const LoadReport& r) {
   std::printf(
       "delivery:  %lld of %lld streams got every frame once and in order "
       "(%lld gaps, %lld out of order)\n",
@@ -368,6 +381,10 @@ void PrintReport(const LoadReport& r) {
       "pacing:    %lld ticks, %lld stalls (> 20 ms late), worst %.1f ms\n",
       static_cast<long long>(r.ticks), static_cast<long long>(r.stalls),
       r.max_tick_lateness_ms);
+}
+
+// The errors by code, the protocol's, and streams that never finished.
+void PrintErrors(const LoadReport& r) {
   if (r.errors.empty() && r.protocol_errors == 0) {
     std::printf("errors:    none%s\n",
                 r.streams_cancelled_after_grace > 0
@@ -387,6 +404,13 @@ void PrintReport(const LoadReport& r) {
   if (r.leaked_streams) {
     std::printf("warning:   some streams never finished after cancellation\n");
   }
+}
+
+void PrintReport(const LoadReport& r) {
+  PrintTraffic(r);
+  PrintLatencies(r);
+  PrintDelivery(r);
+  PrintErrors(r);
 }
 
 // Once a second on stderr (progress/progress.h: on a terminal, or with

@@ -307,13 +307,7 @@ class ResumableStream {
           failures_without_progress <= kMaxFailuresWithoutProgress;
       if (recovery == Recovery::kFail || !budget ||
           (recovery == Recovery::kRegisterAndRetry && plan_.library.empty())) {
-        absl::Status failed = FromGrpc("Stylize", out.status);
-        if (endpoints_.size() > 1) {
-          failed = absl::Status(
-              failed.code(), absl::StrCat(failed.message(), " (replica ",
-                                          endpoints_.address(endpoint), ")"));
-        }
-        return failed;
+        return CallFailed(out.status, endpoint);
       }
       if (out.had_ready) {
         if (!resuming) {
@@ -326,20 +320,50 @@ class ResumableStream {
       } else {
         ++result_.retries;
       }
-      if (recovery == Recovery::kRegisterAndRetry) {
-        ++result_.reregistrations;
-        absl::StatusOr<v1::StyleInfo> info =
-            RegisterStyle(endpoints_, endpoint, plan_.library,
-                          plan_.timeout_seconds, plan_.style_id);
-        if (!info.ok() || info->style_id() != plan_.style_id) {
-          endpoint = endpoints_.After(endpoint);
-        }
-      } else {
-        endpoint = endpoints_.After(endpoint);
-        std::this_thread::sleep_for(RetryDelay(failures_without_progress));
-      }
+      endpoint = Recover(recovery, endpoint, failures_without_progress);
     }
+    return Result();
+  }
 
+ private:
+  using Stream =
+      grpc::ClientReaderWriter<v1::StylizeRequest, v1::StylizeResponse>;
+
+  // The error a call that is not retried ends the stream with, naming the
+  // replica when there are several.
+  absl::Status CallFailed(const grpc::Status& status, int endpoint) const {
+    absl::Status failed = FromGrpc("Stylize", status);
+    if (endpoints_.size() > 1) {
+      failed = absl::Status(failed.code(),
+                            absl::StrCat(failed.message(), " (replica ",
+                                         endpoints_.address(endpoint), ")"));
+    }
+    return failed;
+  }
+
+  // Before the next call after a failed one: the style registered again
+  // (staying on `endpoint` when that worked), or a pause and the next
+  // replica. The endpoint the next call goes to.
+  int Recover(Recovery recovery, int endpoint, int failures_without_progress) {
+    if (recovery == Recovery::kRegisterAndRetry) {
+      ++result_.reregistrations;
+      absl::StatusOr<v1::StyleInfo> info =
+          RegisterStyle(endpoints_, endpoint, plan_.library,
+                        plan_.timeout_seconds, plan_.style_id);
+      if (!info.ok() || info->style_id() != plan_.style_id) {
+        return endpoints_.After(endpoint);
+      }
+      return endpoint;
+    }
+    const int next = endpoints_.After(endpoint);
+    std::this_thread::sleep_for(RetryDelay(failures_without_progress));
+    return next;
+  }
+
+  // Once every output frame has arrived: the output motion and each
+  // frame's latencies.
+  absl::StatusOr<StreamResult> Result() {
+    const int num_frames = content_.num_frames;
     absl::StatusOr<motion::Motion> output = collector_->Assemble(
         output_content_.has_value() ? *output_content_ : content_,
         wire_to_joint_, plan_.layout);
@@ -365,79 +389,100 @@ class ResumableStream {
     return std::move(result_);
   }
 
- private:
+  // One call resending from stream frame `offset`.
   CallOutcome Call(int endpoint, int64_t offset) {
-    const int num_frames = content_.num_frames;
     CallOutcome out;
     grpc::ClientContext context;
     context.set_deadline(deadline_);
     endpoints_.Prepare(&context);
     context.AddMetadata(kStyleIdHeader, plan_.style_id);
-    std::unique_ptr<
-        grpc::ClientReaderWriter<v1::StylizeRequest, v1::StylizeResponse>>
-        stream = endpoints_.stub(endpoint).Stylize(&context);
+    std::unique_ptr<Stream> stream =
+        endpoints_.stub(endpoint).Stylize(&context);
 
     std::atomic<bool> stop{false};
-    std::thread sender([&] {
-      v1::StylizeRequest request;
-      v1::StreamConfig* config = request.mutable_config();
-      config->set_style_id(plan_.style_id);
-      config->set_input_fps(content_.fps);
-      config->set_method(plan_.method);
-      config->set_lookahead_tokens(plan_.lookahead);
-      if (plan_.strength) config->set_strength(*plan_.strength);
-      config->set_skeleton_bvh(header_);
-      *config->mutable_rig() = plan_.rig;
-      config->set_lower_body(plan_.lower_body);
-      config->set_model(plan_.model);
-      config->set_quaternion_order(plan_.layout.quaternion_order);
-      bool open = stream->Write(request);
-      for (int64_t first = offset; open && first < num_frames;) {
-        // A block never crosses a flush point: the Flush goes between.
-        const auto next_flush =
-            std::upper_bound(plan_.flushes.begin(), plan_.flushes.end(), first);
-        const int64_t segment_end =
-            next_flush == plan_.flushes.end() ? num_frames : *next_flush;
-        const int count = static_cast<int>(
-            std::min<int64_t>(plan_.chunk, segment_end - first));
-        if (plan_.realtime) {
-          // A live source has frame k at start + k / fps; a block leaves
-          // once its last frame exists (resent frames exist already).
-          std::this_thread::sleep_until(
-              start_ + std::chrono::duration_cast<Clock::duration>(
-                           std::chrono::duration<double>((first + count - 1) /
-                                                         content_.fps)));
-        }
-        if (stop.load()) break;
-        request.Clear();
-        v1::PoseBlock* block = request.mutable_poses();
-        block->set_first_frame(static_cast<uint64_t>(first - offset));
-        AppendFrames(wire_, first, count, block);
-        const Clock::time_point now = Clock::now();
-        for (int64_t f = first; f < first + count; ++f) {
-          if (f >= written_.load()) first_sent_[f] = now;
-        }
-        // A failed write means the call is over; Finish says why.
-        open = stream->Write(request);
-        if (open && first + count > written_.load()) {
-          written_.store(first + count);
-        }
-        first += count;
-        if (open && first == segment_end && first < num_frames) {
-          request.Clear();
-          request.mutable_flush();
-          open = stream->Write(request);
-        }
-      }
-      if (open && !stop.load()) {
-        if (!input_ended_set_) {
-          input_ended_ = Clock::now();
-          input_ended_set_ = true;
-        }
-        stream->WritesDone();
-      }
-    });
+    std::thread sender([&] { SendCall(stream.get(), offset, stop); });
+    ReadCall(stream.get(), endpoint, &out);
+    stop.store(true);
+    if (!out.protocol.ok()) context.TryCancel();
+    sender.join();
+    out.status = stream->Finish();
+    return out;
+  }
 
+  // A call's first message: the stream's config.
+  v1::StylizeRequest ConfigRequest() const {
+    v1::StylizeRequest request;
+    v1::StreamConfig* config = request.mutable_config();
+    config->set_style_id(plan_.style_id);
+    config->set_input_fps(content_.fps);
+    config->set_method(plan_.method);
+    config->set_lookahead_tokens(plan_.lookahead);
+    if (plan_.strength) config->set_strength(*plan_.strength);
+    config->set_skeleton_bvh(header_);
+    *config->mutable_rig() = plan_.rig;
+    config->set_lower_body(plan_.lower_body);
+    config->set_model(plan_.model);
+    config->set_quaternion_order(plan_.layout.quaternion_order);
+    return request;
+  }
+
+  // The sender thread of a call: the config, then the frames from
+  // `offset` on in blocks (a Flush at each flush point), until `stop` or
+  // a write fails.
+  void SendCall(Stream* stream, int64_t offset, const std::atomic<bool>& stop) {
+    const int num_frames = content_.num_frames;
+    v1::StylizeRequest request = ConfigRequest();
+    bool open = stream->Write(request);
+    for (int64_t first = offset; open && first < num_frames;) {
+      // A block never crosses a flush point: the Flush goes between.
+      const auto next_flush =
+          std::upper_bound(plan_.flushes.begin(), plan_.flushes.end(), first);
+      const int64_t segment_end =
+          next_flush == plan_.flushes.end() ? num_frames : *next_flush;
+      const int count =
+          static_cast<int>(std::min<int64_t>(plan_.chunk, segment_end - first));
+      if (plan_.realtime) {
+        // A live source has frame k at start + k / fps; a block leaves
+        // once its last frame exists (resent frames exist already).
+        std::this_thread::sleep_until(
+            start_ + std::chrono::duration_cast<Clock::duration>(
+                         std::chrono::duration<double>((first + count - 1) /
+                                                       content_.fps)));
+      }
+      if (stop.load()) break;
+      request.Clear();
+      v1::PoseBlock* block = request.mutable_poses();
+      block->set_first_frame(static_cast<uint64_t>(first - offset));
+      AppendFrames(wire_, first, count, block);
+      const Clock::time_point now = Clock::now();
+      for (int64_t f = first; f < first + count; ++f) {
+        if (f >= written_.load()) first_sent_[f] = now;
+      }
+      // A failed write means the call is over; Finish says why.
+      open = stream->Write(request);
+      if (open && first + count > written_.load()) {
+        written_.store(first + count);
+      }
+      first += count;
+      if (open && first == segment_end && first < num_frames) {
+        request.Clear();
+        request.mutable_flush();
+        open = stream->Write(request);
+      }
+    }
+    if (open && !stop.load()) {
+      if (!input_ended_set_) {
+        input_ended_ = Clock::now();
+        input_ended_set_ = true;
+      }
+      stream->WritesDone();
+    }
+  }
+
+  // The reading side of a call: the ready message, then the output frames
+  // delivered as they come, until the stream ends or breaks the protocol.
+  void ReadCall(Stream* stream, int endpoint, CallOutcome* call) {
+    CallOutcome& out = *call;
     v1::StylizeResponse response;
     while (out.protocol.ok() && stream->Read(&response)) {
       const Clock::time_point now = Clock::now();
@@ -479,11 +524,6 @@ class ResumableStream {
         ShowProgress(a->first + a->count - 1, now);
       }
     }
-    stop.store(true);
-    if (!out.protocol.ok()) context.TryCancel();
-    sender.join();
-    out.status = stream->Finish();
-    return out;
   }
 
   // Frames sent and received, and the latency of the newest output frame
