@@ -3,6 +3,7 @@
 #include <cmath>
 #include <functional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/strings/numbers.h"
@@ -50,6 +51,25 @@ Apply DoubleOption(std::string name, double* out, double lo, double hi) {
     }
     *out = x;
     return absl::OkStatus();
+  };
+}
+
+// One word of a fixed list, each naming a value of *out; `what` lists the
+// words for the error ("centered or causal"). One home for every option that
+// picks among named values.
+template <typename T>
+Apply ChoiceOption(std::string name,
+                   std::vector<std::pair<std::string, T>> choices,
+                   std::string what, T* out) {
+  return [name = std::move(name), choices = std::move(choices),
+          what = std::move(what), out](absl::string_view v) -> absl::Status {
+    for (const auto& [word, value] : choices) {
+      if (v == word) {
+        *out = value;
+        return absl::OkStatus();
+      }
+    }
+    return Bad(name, v, what);
   };
 }
 
@@ -226,16 +246,11 @@ absl::Status ParseAutoencoder(int argc, const char* const* argv,
       "geometry", "centered|causal",
       "centered: the paper's convolutions and tokens; causal: the real-time "
       "model's, which read no later frame (latency 4 model frames)",
-      "centered", [&o](absl::string_view v) -> absl::Status {
-        if (v == "centered") {
-          o.geometry = model::Geometry::kCentered;
-        } else if (v == "causal") {
-          o.geometry = model::Geometry::kCausal;
-        } else {
-          return Bad("geometry", v, "centered or causal");
-        }
-        return absl::OkStatus();
-      }));
+      "centered",
+      ChoiceOption<model::Geometry>("geometry",
+                                    {{"centered", model::Geometry::kCentered},
+                                     {"causal", model::Geometry::kCausal}},
+                                    "centered or causal", &o.geometry)));
   const options::Command usage = CommandOf(
       command,
       "gestyle-train autoencoder --data DIR --out AE.safetensors [options]",
@@ -287,18 +302,13 @@ void AddTransformerSpecs(TransformerOptions& o, std::vector<Spec>& specs) {
       "content's gesture plus a supervised term toward the real styled "
       "performance; style: the content recipe's samples scored on the "
       "decoded output with the style code (aligned frames and statistics)",
-      "paper", [&o](absl::string_view v) -> absl::Status {
-        if (v == "paper") {
-          o.recipe = TransformerOptions::Recipe::kPaper;
-        } else if (v == "content") {
-          o.recipe = TransformerOptions::Recipe::kContent;
-        } else if (v == "style") {
-          o.recipe = TransformerOptions::Recipe::kStyle;
-        } else {
-          return Bad("recipe", v, "paper, content or style");
-        }
-        return absl::OkStatus();
-      }));
+      "paper",
+      ChoiceOption<TransformerOptions::Recipe>(
+          "recipe",
+          {{"paper", TransformerOptions::Recipe::kPaper},
+           {"content", TransformerOptions::Recipe::kContent},
+           {"style", TransformerOptions::Recipe::kStyle}},
+          "paper, content or style", &o.recipe)));
   specs.push_back(Valued(
       "supervised-weight", "W",
       "weight of the supervised term (--recipe content)", "1",
@@ -321,15 +331,11 @@ void AddTransformerSpecs(TransformerOptions& o, std::vector<Spec>& specs) {
   specs.push_back(
       Valued("stats-weight", "W", "weight of the statistics (--recipe style)",
              "1", DoubleOption("stats-weight", &o.stats_weight, 0.0, 1e6)));
-  specs.push_back(Valued("lr-schedule", "constant|cosine",
-                         "constant, or cosine decay to 5% after a 2% warm-up",
-                         "constant", [&o](absl::string_view v) -> absl::Status {
-                           if (v != "constant" && v != "cosine") {
-                             return Bad("lr-schedule", v, "constant or cosine");
-                           }
-                           o.cosine_lr = v == "cosine";
-                           return absl::OkStatus();
-                         }));
+  specs.push_back(Valued(
+      "lr-schedule", "constant|cosine",
+      "constant, or cosine decay to 5% after a 2% warm-up", "constant",
+      ChoiceOption<bool>("lr-schedule", {{"constant", false}, {"cosine", true}},
+                         "constant or cosine", &o.cosine_lr)));
 }
 
 // gestyle-train transformer's options (argv[1] is the command) into `out`.
