@@ -410,15 +410,32 @@ absl::StatusOr<Metrics> ComputeMetrics(const motion::Motion& content,
   return ScoreSignals(signals[0], signals[1], signals[2], options);
 }
 
+namespace {
+
+// The trim of a per-frame error between two hand signals (`a`, `b`), once
+// the trim and both signals' columns are checked; `what` names the errors in
+// the message. One check for ContentErrors and ReferenceErrors.
+absl::StatusOr<int> ErrorsTrim(const Signals& a, const Signals& b,
+                               const MetricOptions& options,
+                               std::string_view what) {
+  const int trim = EffectiveTrim(options);
+  if (absl::Status s = CheckTrim(trim); !s.ok()) return s;
+  if (a.hands.cols() != kHandDims || b.hands.cols() != kHandDims) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(std::string(what), ": hand signals must have 6 columns"));
+  }
+  return trim;
+}
+
+}  // namespace
+
 absl::StatusOr<std::vector<double>> ContentErrors(
     const Signals& content, const Signals& result,
     const MetricOptions& options) {
-  const int trim = EffectiveTrim(options);
-  if (absl::Status s = CheckTrim(trim); !s.ok()) return s;
-  if (content.hands.cols() != kHandDims || result.hands.cols() != kHandDims) {
-    return absl::InvalidArgumentError(
-        "content errors: hand signals must have 6 columns");
-  }
+  const absl::StatusOr<int> checked =
+      ErrorsTrim(content, result, options, "content errors");
+  if (!checked.ok()) return checked.status();
+  const int trim = *checked;
   const int tr = ResultFrames(content, result, options.definition);
   const auto [first, count] =
       ContentSpan(content.frames(), tr, trim, options.definition);
@@ -434,12 +451,10 @@ absl::StatusOr<std::vector<double>> ContentErrors(
 absl::StatusOr<std::vector<double>> ReferenceErrors(
     const Signals& result, const Signals& reference,
     const MetricOptions& options) {
-  const int trim = EffectiveTrim(options);
-  if (absl::Status s = CheckTrim(trim); !s.ok()) return s;
-  if (result.hands.cols() != kHandDims || reference.hands.cols() != kHandDims) {
-    return absl::InvalidArgumentError(
-        "reference errors: hand signals must have 6 columns");
-  }
+  const absl::StatusOr<int> checked =
+      ErrorsTrim(result, reference, options, "reference errors");
+  if (!checked.ok()) return checked.status();
+  const int trim = *checked;
   return AlignedErrors(Rows(result.hands, trim, result.frames() - trim),
                        Rows(reference.hands, trim, reference.frames() - trim),
                        options.dtw_radius);
