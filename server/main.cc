@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <limits>
 #include <memory>
 #include <optional>
@@ -54,149 +55,192 @@ Option Flag(std::string name, std::string value_name, std::string help,
 
 constexpr int kMaxWorkers = 256;
 
+// Where the server listens and which models it serves.
+std::vector<Option> ServedFlags() {
+  return {
+      Flag("listen", "ADDR", "address to listen on", "127.0.0.1:50051"),
+      Flag("model", "FILE", "model file (safetensors); see also --random-init",
+           GESTYLE_DEFAULT_MODEL),
+      Flag("realtime-model", "FILE",
+           "the low-latency model served beside --model as "
+           "StreamConfig.model \"realtime\" ('' for none; with "
+           "--random-init, a causal random model of that seed)",
+           GESTYLE_DEFAULT_REALTIME_MODEL),
+      Flag("random-init", "SEED",
+           "serve a deterministic random model with this seed "
+           "instead of --model (tests and benchmarks)"),
+  };
+}
+
+// The styles registered at start and the directory that persists them.
+std::vector<Option> StyleStoreFlags() {
+  return {
+      Flag("styles-dir", "DIR",
+           "styles registered at start ('' for none): each *.bvh in "
+           "it is a style named by its stem, each subfolder one "
+           "style library (named by the folder) of the *.bvh in it",
+           GESTYLE_DEFAULT_STYLES),
+      Flag("bank-dir", "DIR",
+           "directory persisting registered styles (verified "
+           "against their ids on every load), locked by this "
+           "server (replicas sharing one: --bank-dir-shared)"),
+      Flag("bank-dir-shared", "",
+           "with --bank-dir: servers that share the directory on "
+           "purpose (replicas on one volume) each give this; "
+           "without it a server takes the directory alone and "
+           "refuses to start while another server uses it"),
+      Flag("bank-dir-max-bytes", "N",
+           "quota for --bank-dir (0: none): over it, whole styles "
+           "are deleted from it, least recently used first (clients "
+           "register them again); the --styles-dir styles are kept",
+           "0"),
+  };
+}
+
+// What one stream, message or style may hold, and how many streams run.
+std::vector<Option> StreamLimitFlags() {
+  return {
+      Flag("max-streams", "N", "concurrent Stylize streams", "4096"),
+      Flag("bank-cache-bytes", "N", "memory for cached style banks (LRU)",
+           absl::StrCat(256ll << 20)),
+      Flag("idle-timeout", "DURATION",
+           "end a stream that sends nothing for this long", "60s"),
+      Flag("max-unsent-bytes", "N",
+           "per stream: output waiting to be written beyond which "
+           "the server stops reading the stream's input until half "
+           "of it has gone out",
+           absl::StrCat(1 << 20)),
+      Flag("max-stream-bytes", "N",
+           "per stream: the most a pose block and its output may "
+           "hold; a larger block is refused with RESOURCE_EXHAUSTED "
+           "(a stream holds at most about this plus "
+           "--max-unsent-bytes)",
+           absl::StrCat(4 << 20)),
+      Flag("stream-window-bytes", "N",
+           "HTTP/2 receive window per stream (BDP probing off, so it "
+           "bounds the input buffered for a stream the server has "
+           "stopped reading; 0 = gRPC's adaptive windows)",
+           absl::StrCat(1 << 20)),
+      Flag("max-message-bytes", "N", "largest message received",
+           absl::StrCat(16 << 20)),
+      Flag("max-style-bytes", "N",
+           "largest style accepted: the bytes of all its clips",
+           absl::StrCat(64ll << 20)),
+  };
+}
+
+// The thread pools, their queues, and the bounds on open uploads.
+std::vector<Option> WorkerFlags() {
+  return {
+      Flag("workers", "N",
+           absl::StrCat("threads for model work, 1..", kMaxWorkers), "2"),
+      Flag("inline-frames", "N",
+           "pose blocks of at most N frames are processed on the "
+           "gRPC thread that read them, not handed to a worker (0: "
+           "all on workers)",
+           "16"),
+      Flag("clip-workers", "N",
+           absl::StrCat("threads for StylizeClip (whole-clip work, "
+                        "kept off the streams' --workers and run at "
+                        "a lower priority), 1..",
+                        kMaxWorkers),
+           "1"),
+      Flag("clip-queue", "N",
+           "StylizeClip calls that may wait for a --clip-workers "
+           "thread; more are refused with RESOURCE_EXHAUSTED",
+           "4"),
+      Flag("setup-workers", "N",
+           absl::StrCat("threads for stream set-up (a config's "
+                        "skeleton_bvh, a style's bank) and GetStyle, "
+                        "kept off the streams' --workers, 1..",
+                        kMaxWorkers),
+           "1"),
+      Flag("register-workers", "N",
+           absl::StrCat("threads for RegisterStyle's parse and build "
+                        "(kept off --workers, run at a lower "
+                        "priority), 1..",
+                        kMaxWorkers),
+           "1"),
+      Flag("register-queue", "N",
+           "uploaded styles that may wait for a --register-workers "
+           "thread; more are refused with RESOURCE_EXHAUSTED",
+           "8"),
+      Flag("max-uploads", "N",
+           "RegisterStyle calls open at once; more are refused with "
+           "RESOURCE_EXHAUSTED",
+           "16"),
+      Flag("max-upload-bytes", "N",
+           "clip bytes all open RegisterStyle calls may hold between "
+           "them (at least --max-style-bytes); a chunk past it is "
+           "refused with RESOURCE_EXHAUSTED",
+           absl::StrCat(256ll << 20)),
+      Flag("upload-timeout", "DURATION",
+           "a RegisterStyle that has not half-closed this long after "
+           "it began (or sent nothing for --idle-timeout) is "
+           "cancelled with DEADLINE_EXCEEDED and not registered",
+           "120s"),
+  };
+}
+
+// Metrics and health endpoints, TLS and bearer tokens.
+std::vector<Option> AccessFlags() {
+  return {
+      Flag("metrics-listen", "ADDR",
+           "HTTP address for Prometheus /metrics ('' to disable; "
+           "port 0 picks a free port)",
+           "127.0.0.1:9464"),
+      Flag("tls-cert", "PEM", "server certificate (enables TLS)"),
+      Flag("tls-key", "PEM", "private key of --tls-cert"),
+      Flag("tls-client-ca", "PEM",
+           "CA bundle: require and verify client certificates "
+           "(mTLS)"),
+      Flag("auth-token-file", "FILE",
+           "bearer tokens, one a line: 'admin TOKEN', 'read TOKEN' "
+           "or a lone TOKEN (admin); every RPC must present one, "
+           "and a read token may not delete or rename styles"),
+      Flag("health-listen", "ADDR",
+           "extra plaintext address serving only gRPC health checks "
+           "(for probes when --tls-cert is set)"),
+  };
+}
+
+// Benchmarking only: the transport ceiling without model work.
+std::vector<Option> BenchmarkFlags() {
+  return {
+      Flag("echo", "",
+           "benchmarking only: Stylize streams return their poses "
+           "unchanged, with no model work (the transport ceiling)"),
+      Flag("echo-work-us", "US",
+           "benchmarking only, with --echo: microseconds of the "
+           "thread's CPU time spent busy per echoed frame where the "
+           "model would run (the ceiling for a model of that cost)",
+           "0"),
+  };
+}
+
+// Every flag, in the order --help lists them.
+std::vector<Option> ServerFlags() {
+  std::vector<Option> all;
+  for (std::vector<Option> group :
+       {ServedFlags(), StyleStoreFlags(), StreamLimitFlags(), WorkerFlags(),
+        AccessFlags(), BenchmarkFlags()}) {
+    all.insert(all.end(), std::make_move_iterator(group.begin()),
+               std::make_move_iterator(group.end()));
+  }
+  all.push_back(Flag("drain-timeout", "DURATION",
+                     "on SIGTERM, how long open streams may take to finish "
+                     "before they are cancelled",
+                     "20s"));
+  return all;
+}
+
 const gestyle::options::Command& ServerCommand() {
   static const gestyle::options::Command* const command =
       new gestyle::options::Command(
           "gestyle-server",
           "gestyle-server [--listen ADDR] [--model M | --random-init SEED] "
           "[--styles-dir DIR] [options]",
-          {
-              Flag("listen", "ADDR", "address to listen on", "127.0.0.1:50051"),
-              Flag("model", "FILE",
-                   "model file (safetensors); see also --random-init",
-                   GESTYLE_DEFAULT_MODEL),
-              Flag("realtime-model", "FILE",
-                   "the low-latency model served beside --model as "
-                   "StreamConfig.model \"realtime\" ('' for none; with "
-                   "--random-init, a causal random model of that seed)",
-                   GESTYLE_DEFAULT_REALTIME_MODEL),
-              Flag("random-init", "SEED",
-                   "serve a deterministic random model with this seed "
-                   "instead of --model (tests and benchmarks)"),
-              Flag("styles-dir", "DIR",
-                   "styles registered at start ('' for none): each *.bvh in "
-                   "it is a style named by its stem, each subfolder one "
-                   "style library (named by the folder) of the *.bvh in it",
-                   GESTYLE_DEFAULT_STYLES),
-              Flag("bank-dir", "DIR",
-                   "directory persisting registered styles (verified "
-                   "against their ids on every load), locked by this "
-                   "server (replicas sharing one: --bank-dir-shared)"),
-              Flag("bank-dir-shared", "",
-                   "with --bank-dir: servers that share the directory on "
-                   "purpose (replicas on one volume) each give this; "
-                   "without it a server takes the directory alone and "
-                   "refuses to start while another server uses it"),
-              Flag("bank-dir-max-bytes", "N",
-                   "quota for --bank-dir (0: none): over it, whole styles "
-                   "are deleted from it, least recently used first (clients "
-                   "register them again); the --styles-dir styles are kept",
-                   "0"),
-              Flag("max-streams", "N", "concurrent Stylize streams", "4096"),
-              Flag("bank-cache-bytes", "N",
-                   "memory for cached style banks (LRU)",
-                   absl::StrCat(256ll << 20)),
-              Flag("idle-timeout", "DURATION",
-                   "end a stream that sends nothing for this long", "60s"),
-              Flag("max-unsent-bytes", "N",
-                   "per stream: output waiting to be written beyond which "
-                   "the server stops reading the stream's input until half "
-                   "of it has gone out",
-                   absl::StrCat(1 << 20)),
-              Flag("max-stream-bytes", "N",
-                   "per stream: the most a pose block and its output may "
-                   "hold; a larger block is refused with RESOURCE_EXHAUSTED "
-                   "(a stream holds at most about this plus "
-                   "--max-unsent-bytes)",
-                   absl::StrCat(4 << 20)),
-              Flag("stream-window-bytes", "N",
-                   "HTTP/2 receive window per stream (BDP probing off, so it "
-                   "bounds the input buffered for a stream the server has "
-                   "stopped reading; 0 = gRPC's adaptive windows)",
-                   absl::StrCat(1 << 20)),
-              Flag("max-message-bytes", "N", "largest message received",
-                   absl::StrCat(16 << 20)),
-              Flag("max-style-bytes", "N",
-                   "largest style accepted: the bytes of all its clips",
-                   absl::StrCat(64ll << 20)),
-              Flag("workers", "N",
-                   absl::StrCat("threads for model work, 1..", kMaxWorkers),
-                   "2"),
-              Flag("inline-frames", "N",
-                   "pose blocks of at most N frames are processed on the "
-                   "gRPC thread that read them, not handed to a worker (0: "
-                   "all on workers)",
-                   "16"),
-              Flag("clip-workers", "N",
-                   absl::StrCat("threads for StylizeClip (whole-clip work, "
-                                "kept off the streams' --workers and run at "
-                                "a lower priority), 1..",
-                                kMaxWorkers),
-                   "1"),
-              Flag("clip-queue", "N",
-                   "StylizeClip calls that may wait for a --clip-workers "
-                   "thread; more are refused with RESOURCE_EXHAUSTED",
-                   "4"),
-              Flag("setup-workers", "N",
-                   absl::StrCat("threads for stream set-up (a config's "
-                                "skeleton_bvh, a style's bank) and GetStyle, "
-                                "kept off the streams' --workers, 1..",
-                                kMaxWorkers),
-                   "1"),
-              Flag("register-workers", "N",
-                   absl::StrCat("threads for RegisterStyle's parse and build "
-                                "(kept off --workers, run at a lower "
-                                "priority), 1..",
-                                kMaxWorkers),
-                   "1"),
-              Flag("register-queue", "N",
-                   "uploaded styles that may wait for a --register-workers "
-                   "thread; more are refused with RESOURCE_EXHAUSTED",
-                   "8"),
-              Flag("max-uploads", "N",
-                   "RegisterStyle calls open at once; more are refused with "
-                   "RESOURCE_EXHAUSTED",
-                   "16"),
-              Flag("max-upload-bytes", "N",
-                   "clip bytes all open RegisterStyle calls may hold between "
-                   "them (at least --max-style-bytes); a chunk past it is "
-                   "refused with RESOURCE_EXHAUSTED",
-                   absl::StrCat(256ll << 20)),
-              Flag("upload-timeout", "DURATION",
-                   "a RegisterStyle that has not half-closed this long after "
-                   "it began (or sent nothing for --idle-timeout) is "
-                   "cancelled with DEADLINE_EXCEEDED and not registered",
-                   "120s"),
-              Flag("metrics-listen", "ADDR",
-                   "HTTP address for Prometheus /metrics ('' to disable; "
-                   "port 0 picks a free port)",
-                   "127.0.0.1:9464"),
-              Flag("tls-cert", "PEM", "server certificate (enables TLS)"),
-              Flag("tls-key", "PEM", "private key of --tls-cert"),
-              Flag("tls-client-ca", "PEM",
-                   "CA bundle: require and verify client certificates "
-                   "(mTLS)"),
-              Flag("auth-token-file", "FILE",
-                   "bearer tokens, one a line: 'admin TOKEN', 'read TOKEN' "
-                   "or a lone TOKEN (admin); every RPC must present one, "
-                   "and a read token may not delete or rename styles"),
-              Flag("health-listen", "ADDR",
-                   "extra plaintext address serving only gRPC health checks "
-                   "(for probes when --tls-cert is set)"),
-              Flag("echo", "",
-                   "benchmarking only: Stylize streams return their poses "
-                   "unchanged, with no model work (the transport ceiling)"),
-              Flag("echo-work-us", "US",
-                   "benchmarking only, with --echo: microseconds of the "
-                   "thread's CPU time spent busy per echoed frame where the "
-                   "model would run (the ceiling for a model of that cost)",
-                   "0"),
-              Flag("drain-timeout", "DURATION",
-                   "on SIGTERM, how long open streams may take to finish "
-                   "before they are cancelled",
-                   "20s"),
-          },
-          "", "Serves a gestyle model over gRPC (gestyle.v1).");
+          ServerFlags(), "", "Serves a gestyle model over gRPC (gestyle.v1).");
   return *command;
 }
 
