@@ -171,10 +171,22 @@ struct InspectInput {
   motion::Motion motion;
 };
 
-// Fills `in`, or gives the exit code to return (help, a usage error, a file
+// Parses the arguments `program` ("gestyle inspect", "gestyle rig inspect")
+// takes, a BVH file's rig options named for `whose` ("the clip's"), and
+// fills `in`, or gives the exit code to return (help, a usage error, a file
 // that does not read).
-std::optional<int> ParseInspectInput(const options::Command& usage, int argc,
+std::optional<int> ParseInspectInput(absl::string_view program,
+                                     absl::string_view whose, int argc,
                                      char** argv, InspectInput* in) {
+  const options::Command usage(
+      std::string(program),
+      absl::StrCat(std::string(program),
+                   " FILE.bvh [--json] [--rig auto|NAME|FILE.json] "
+                   "[--units auto|cm|m] [--up auto|y|z]"),
+      WithRigOptions(
+          {{.name = "json", .help = "print a JSON object instead of text"}},
+          std::string(whose)),
+      "FILE.bvh");
   absl::StatusOr<options::Values> args = usage.ParseArgv(argc, argv);
   if (std::optional<int> done = usage.ExitEarly(args)) return done;
   if (args->positional().size() != 1) {
@@ -199,16 +211,9 @@ std::optional<int> ParseInspectInput(const options::Command& usage, int argc,
 }  // namespace
 
 int RunInspect(int argc, char** argv) {
-  const options::Command usage(
-      "gestyle inspect",
-      "gestyle inspect FILE.bvh [--json] [--rig auto|NAME|FILE.json] "
-      "[--units auto|cm|m] [--up auto|y|z]",
-      WithRigOptions(
-          {{.name = "json", .help = "print a JSON object instead of text"}},
-          "the clip's"),
-      "FILE.bvh");
   InspectInput in;
-  if (std::optional<int> done = ParseInspectInput(usage, argc, argv, &in)) {
+  if (std::optional<int> done =
+          ParseInspectInput("gestyle inspect", "the clip's", argc, argv, &in)) {
     return *done;
   }
   const options::Values* args = &in.args;
@@ -607,16 +612,9 @@ nlohmann::json RigInspectJson(const std::string& path,
 }
 
 int RunRigInspect(int argc, char** argv) {
-  const options::Command usage(
-      "gestyle rig inspect",
-      "gestyle rig inspect FILE.bvh [--json] [--rig auto|NAME|FILE.json] "
-      "[--units auto|cm|m] [--up auto|y|z]",
-      WithRigOptions(
-          {{.name = "json", .help = "print a JSON object instead of text"}},
-          "the file's"),
-      "FILE.bvh");
   InspectInput in;
-  if (std::optional<int> done = ParseInspectInput(usage, argc, argv, &in)) {
+  if (std::optional<int> done = ParseInspectInput(
+          "gestyle rig inspect", "the file's", argc, argv, &in)) {
     return *done;
   }
   const options::Values* args = &in.args;
