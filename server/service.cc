@@ -264,6 +264,12 @@ void GestyleServiceImpl::CountError(grpc::StatusCode code) {
   if (i >= 0 && i < 17) ++counters_.errors[i];
 }
 
+void GestyleServiceImpl::FinishRefused(grpc::ServerUnaryReactor* reactor,
+                                       const grpc::Status& status) {
+  CountError(status.error_code());
+  reactor->Finish(status);
+}
+
 void GestyleServiceImpl::Track(StylizeReactor* reactor) {
   absl::MutexLock lock(&streams_mu_);
   streams_.insert(reactor);
@@ -323,12 +329,12 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::ListStyles(
   if (!request->page_token().empty()) {
     after = DecodePageToken(request->page_token());
     if (!after) {
-      CountError(grpc::StatusCode::INVALID_ARGUMENT);
-      reactor->Finish(ToGrpc(
-          wire::FieldError("page_token",
-                           "not a next_page_token from ListStyles (send it "
-                           "back unchanged, or empty for the first page)"),
-          v1::ListStylesRequest::descriptor()));
+      FinishRefused(reactor,
+                    ToGrpc(wire::FieldError(
+                               "page_token",
+                               "not a next_page_token from ListStyles (send it "
+                               "back unchanged, or empty for the first page)"),
+                           v1::ListStylesRequest::descriptor()));
       return reactor;
     }
   }
@@ -366,9 +372,8 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::GetStyle(
       return registry_->Describe(*id);
     }();
     if (!r.ok()) {
-      CountError(static_cast<grpc::StatusCode>(r.status().code()));
-      return reactor->Finish(
-          ToGrpc(r.status(), v1::GetStyleRequest::descriptor()));
+      return FinishRefused(
+          reactor, ToGrpc(r.status(), v1::GetStyleRequest::descriptor()));
     }
     FillStyleInfo(*r, model_->id(), response);
     reactor->Finish(grpc::Status::OK);
@@ -384,11 +389,10 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::DeleteStyle(
   // Other clients may rely on the style: only an admin deletes (issue 29
   // item 7).
   if (ScopeOf(context) != TokenScope::kAdmin) {
-    CountError(grpc::StatusCode::PERMISSION_DENIED);
-    reactor->Finish(grpc::Status(
-        grpc::StatusCode::PERMISSION_DENIED,
-        "DeleteStyle needs a token of scope admin (--auth-token-file); this "
-        "one is read"));
+    FinishRefused(reactor, grpc::Status(grpc::StatusCode::PERMISSION_DENIED,
+                                        "DeleteStyle needs a token of scope "
+                                        "admin (--auth-token-file); this "
+                                        "one is read"));
     return reactor;
   }
   const absl::StatusOr<std::string> id =
@@ -396,15 +400,14 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::DeleteStyle(
   const absl::StatusOr<bool> deleted =
       id.ok() ? registry_->Delete(*id) : absl::StatusOr<bool>(id.status());
   if (!deleted.ok()) {
-    CountError(static_cast<grpc::StatusCode>(deleted.status().code()));
-    reactor->Finish(
-        ToGrpc(deleted.status(), v1::DeleteStyleRequest::descriptor()));
+    FinishRefused(reactor, ToGrpc(deleted.status(),
+                                  v1::DeleteStyleRequest::descriptor()));
     return reactor;
   }
   response->set_deleted(*deleted);
   if (!*deleted) {
-    CountError(grpc::StatusCode::NOT_FOUND);
-    reactor->Finish(
+    FinishRefused(
+        reactor,
         grpc::Status(grpc::StatusCode::NOT_FOUND,
                      absl::StrCat("style '", QuoteId(request->style_id()),
                                   "' is not registered")));
@@ -459,9 +462,8 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
     } done{&counters_.clips_in_progress, &counters_.clips_running};
     const absl::Time started = absl::Now();
     auto fail = [&](const absl::Status& s) {
-      CountError(static_cast<grpc::StatusCode>(s.code()));
       LogClip(*request, request->style_id(), started, s);
-      reactor->Finish(ToGrpc(s, v1::StylizeClipRequest::descriptor()));
+      FinishRefused(reactor, ToGrpc(s, v1::StylizeClipRequest::descriptor()));
     };
     absl::StatusOr<wire::ClipSettings> settings =
         wire::ParseClipRequest(*request);
@@ -523,12 +525,13 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::StylizeClip(
   });
   if (!queued) {
     --counters_.clips_in_progress;
-    CountError(grpc::StatusCode::RESOURCE_EXHAUSTED);
-    reactor->Finish(grpc::Status(
-        grpc::StatusCode::RESOURCE_EXHAUSTED,
-        absl::StrCat(
-            "StylizeClip: ", clip_pool_.max_queued(),
-            " calls are already waiting (--clip-queue); retry later")));
+    FinishRefused(
+        reactor,
+        grpc::Status(
+            grpc::StatusCode::RESOURCE_EXHAUSTED,
+            absl::StrCat(
+                "StylizeClip: ", clip_pool_.max_queued(),
+                " calls are already waiting (--clip-queue); retry later")));
   }
   return reactor;
 }
@@ -555,9 +558,8 @@ grpc::ServerUnaryReactor* GestyleServiceImpl::GetModelInfo(
   absl::StatusOr<const NamedModel*> chosen =
       ModelNamed(request->model(), "model");
   if (!chosen.ok()) {
-    CountError(grpc::StatusCode::INVALID_ARGUMENT);
-    reactor->Finish(
-        ToGrpc(chosen.status(), v1::GetModelInfoRequest::descriptor()));
+    FinishRefused(reactor, ToGrpc(chosen.status(),
+                                  v1::GetModelInfoRequest::descriptor()));
     return reactor;
   }
   FillModelInfo(*(*chosen)->model, default_skeleton_, response);

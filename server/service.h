@@ -219,6 +219,10 @@ class GestyleServiceImpl final
   WorkerPool& pool() { return pool_; }
   ServiceCounters& mutable_counters() { return counters_; }
   void CountError(grpc::StatusCode code);
+  // A unary call's error: counted (CountError), then the call finished
+  // with it.
+  void FinishRefused(grpc::ServerUnaryReactor* reactor,
+                     const grpc::Status& status);
   // OK, or UNAUTHENTICATED when a token is required and not presented.
   grpc::Status Authorize(const grpc::CallbackServerContext* context);
   // The scope of the token the call presented: admin when the server
