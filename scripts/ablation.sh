@@ -112,6 +112,18 @@ for v in "${VARIANTS[@]}"; do
   fi
 done
 
+# The first "| Soft swap" row at or after the line matching $1 in report $2,
+# or a message naming it as the $3 row and status 1.
+soft_swap_row() {
+  local row
+  row=$(awk -v from="$1" '$0 ~ from {p=1} p && /^\| Soft swap/{print; exit}' "$2")
+  if [ -z "$row" ]; then
+    echo "ablation.sh: no $3 row in $2" >&2
+    return 1
+  fi
+  echo "$row"
+}
+
 TABLE=$OUT/table4.md
 if [ "$RECIPE" = content ]; then
   # Table 4 against ground truth: the strength sweep row of each model.
@@ -125,12 +137,8 @@ if [ "$RECIPE" = content ]; then
     echo "|---|---|---|---|"
     for v in "${VARIANTS[@]}"; do
       name=${v%%:*}
-      row=$(awk '/^Strength sweep/{p=1} p && /^\| Soft swap/{print; exit}' \
-            "$OUT/$name.md")
-      if [ -z "$row" ]; then
-        echo "ablation.sh: no strength sweep row in $OUT/$name.md" >&2
+      row=$(soft_swap_row '^Strength sweep' "$OUT/$name.md" "strength sweep") ||
         exit 1
-      fi
       echo "$row" | awk -F' \\| ' -v label="$name" \
         '{ sub(/ \\|$/, "", $NF); printf "| %s", label; for (i = 2; i <= 4; ++i) printf " | %s", $i; print " |" }'
     done
@@ -153,12 +161,8 @@ TABLE=$OUT/table4.md
     label="w/o L_${name#no-}"
     [ "$name" = all ] && label="L (all losses)"
     # The pooled section's soft-swap row, without its label and windows.
-    row=$(awk '/^## All protocols pooled/{p=1} p && /^\| Soft swap/{print; exit}' \
-          "$OUT/$name.md")
-    if [ -z "$row" ]; then
-      echo "ablation.sh: no pooled soft-swap row in $OUT/$name.md" >&2
-      exit 1
-    fi
+    row=$(soft_swap_row '^## All protocols pooled' "$OUT/$name.md" \
+          "pooled soft-swap") || exit 1
     echo "$row" | awk -F' \\| ' -v label="$label" \
       '{ printf "| %s", label; for (i = 2; i <= 10; ++i) printf " | %s", $i; print " |" }'
   done
