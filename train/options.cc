@@ -230,10 +230,33 @@ constexpr options::Subcommand kCommands[] = {
      "MODEL.safetensors --data DIR --out MODEL.safetensors"},
 };
 
+// A command's parse after its specs: argv against them into `out`, the
+// common checks, then the command's own (`check`, may be empty); on success
+// the command line and `command` are recorded. Its own step: the one order
+// every command keeps (--help and --version stop before any check).
+absl::Status ParseCommand(int argc, const char* const* argv,
+                          const std::vector<Spec>& specs,
+                          absl::string_view synopsis, Command command,
+                          CommonOptions& common,
+                          const std::function<absl::Status()>& check,
+                          ParsedCommandLine* out) {
+  const absl::string_view name = argv[1];
+  const options::Command usage = CommandOf(name, synopsis, specs);
+  absl::StatusOr<bool> go_on = Parse(argc, argv, specs, usage, out);
+  if (!go_on.ok()) return go_on.status();
+  if (!*go_on) return absl::OkStatus();
+  if (absl::Status s = CheckCommon(common, name); !s.ok()) return s;
+  if (check) {
+    if (absl::Status s = check(); !s.ok()) return s;
+  }
+  common.command_line = JoinCommandLine(argc, argv);
+  out->command = command;
+  return absl::OkStatus();
+}
+
 // gestyle-train autoencoder's options (argv[1] is the command) into `out`.
 absl::Status ParseAutoencoder(int argc, const char* const* argv,
                               ParsedCommandLine* out) {
-  const absl::string_view command = argv[1];
   AutoencoderOptions& o = out->autoencoder;
   std::vector<Spec> specs;
   AddCommon(o.common, kDefaultAutoencoderBatch, "none", specs);
@@ -251,17 +274,10 @@ absl::Status ParseAutoencoder(int argc, const char* const* argv,
                                     {{"centered", model::Geometry::kCentered},
                                      {"causal", model::Geometry::kCausal}},
                                     "centered or causal", &o.geometry)));
-  const options::Command usage = CommandOf(
-      command,
+  return ParseCommand(
+      argc, argv, specs,
       "gestyle-train autoencoder --data DIR --out AE.safetensors [options]",
-      specs);
-  absl::StatusOr<bool> go_on = Parse(argc, argv, specs, usage, out);
-  if (!go_on.ok()) return go_on.status();
-  if (!*go_on) return absl::OkStatus();
-  if (absl::Status s = CheckCommon(o.common, command); !s.ok()) return s;
-  o.common.command_line = JoinCommandLine(argc, argv);
-  out->command = Command::kAutoencoder;
-  return absl::OkStatus();
+      Command::kAutoencoder, o.common, nullptr, out);
 }
 
 // The options of gestyle-train transformer, written into `o` as parsed.
@@ -341,61 +357,49 @@ void AddTransformerSpecs(TransformerOptions& o, std::vector<Spec>& specs) {
 // gestyle-train transformer's options (argv[1] is the command) into `out`.
 absl::Status ParseTransformer(int argc, const char* const* argv,
                               ParsedCommandLine* out) {
-  const absl::string_view command = argv[1];
   TransformerOptions& o = out->transformer;
   std::vector<Spec> specs;
   AddTransformerSpecs(o, specs);
-  const options::Command usage =
-      CommandOf(command,
-                "gestyle-train transformer --ae AE.safetensors --data DIR "
-                "--out MODEL.safetensors [options]",
-                specs);
-  absl::StatusOr<bool> go_on = Parse(argc, argv, specs, usage, out);
-  if (!go_on.ok()) return go_on.status();
-  if (!*go_on) return absl::OkStatus();
-  if (absl::Status s = CheckCommon(o.common, command); !s.ok()) return s;
-  if (o.ae_path.empty()) {
-    return absl::InvalidArgumentError("transformer: --ae is required");
-  }
-  if (o.max_crop < o.min_crop) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("transformer: --max-crop ", o.max_crop,
-                     " is below --min-crop ", o.min_crop));
-  }
-  if (!o.identity && !o.cyclic && !o.structure && !o.appearance) {
-    return absl::InvalidArgumentError(
-        "transformer: every loss is switched off");
-  }
-  o.common.command_line = JoinCommandLine(argc, argv);
-  out->command = Command::kTransformer;
-  return absl::OkStatus();
+  auto check = [&o]() -> absl::Status {
+    if (o.ae_path.empty()) {
+      return absl::InvalidArgumentError("transformer: --ae is required");
+    }
+    if (o.max_crop < o.min_crop) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("transformer: --max-crop ", o.max_crop,
+                       " is below --min-crop ", o.min_crop));
+    }
+    if (!o.identity && !o.cyclic && !o.structure && !o.appearance) {
+      return absl::InvalidArgumentError(
+          "transformer: every loss is switched off");
+    }
+    return absl::OkStatus();
+  };
+  return ParseCommand(argc, argv, specs,
+                      "gestyle-train transformer --ae AE.safetensors --data "
+                      "DIR --out MODEL.safetensors [options]",
+                      Command::kTransformer, o.common, check, out);
 }
 
 // gestyle-train style-code's options (argv[1] is the command) into `out`.
 absl::Status ParseStyleCode(int argc, const char* const* argv,
                             ParsedCommandLine* out) {
-  const absl::string_view command = argv[1];
   StyleCodeOptions& o = out->style_code;
   std::vector<Spec> specs;
   AddCommon(o.common, 1, "none", specs);
   specs.push_back(Valued("model", "MODEL.safetensors",
                          "the trained model (required)", "",
                          StringOption(&o.model_path)));
-  const options::Command usage =
-      CommandOf(command,
-                "gestyle-train style-code --model MODEL.safetensors --data "
-                "DIR --out MODEL.safetensors",
-                specs);
-  absl::StatusOr<bool> go_on = Parse(argc, argv, specs, usage, out);
-  if (!go_on.ok()) return go_on.status();
-  if (!*go_on) return absl::OkStatus();
-  if (absl::Status s = CheckCommon(o.common, command); !s.ok()) return s;
-  if (o.model_path.empty()) {
-    return absl::InvalidArgumentError("style-code: --model is required");
-  }
-  o.common.command_line = JoinCommandLine(argc, argv);
-  out->command = Command::kStyleCode;
-  return absl::OkStatus();
+  auto check = [&o]() -> absl::Status {
+    if (o.model_path.empty()) {
+      return absl::InvalidArgumentError("style-code: --model is required");
+    }
+    return absl::OkStatus();
+  };
+  return ParseCommand(argc, argv, specs,
+                      "gestyle-train style-code --model MODEL.safetensors "
+                      "--data DIR --out MODEL.safetensors",
+                      Command::kStyleCode, o.common, check, out);
 }
 
 // The refusal of a command that is none of kCommands, with the nearest.
