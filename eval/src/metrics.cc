@@ -15,6 +15,7 @@
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "gestyle/enum_names.h"
 #include "gestyle/eval/dtw.h"
 #include "gestyle/motion/kinematics.h"
 #include "gestyle/motion/representation.h"
@@ -120,22 +121,19 @@ std::pair<int, int> ContentSpan(int content_frames, int result_frames, int trim,
 
 }  // namespace
 
+constexpr EnumName<Definition> kDefinitionNames[] = {
+    {Definition::kReference, "reference"},
+    {Definition::kPaperText, "paper-text"}};
+
 absl::StatusOr<Definition> ParseDefinition(std::string_view name) {
-  if (name == "reference") return Definition::kReference;
-  if (name == "paper-text") return Definition::kPaperText;
+  if (std::optional<Definition> v = ValueOf(kDefinitionNames, name)) return *v;
   return absl::InvalidArgumentError(absl::StrCat("unknown metric definition '",
                                                  std::string(name),
                                                  "' (reference, paper-text)"));
 }
 
 std::string_view DefinitionName(Definition definition) {
-  switch (definition) {
-    case Definition::kReference:
-      return "reference";
-    case Definition::kPaperText:
-      return "paper-text";
-  }
-  return "?";
+  return NameOf(kDefinitionNames, definition, "?");
 }
 
 Summary Summarize(absl::Span<const double> errors) {

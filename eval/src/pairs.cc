@@ -1,6 +1,7 @@
 // The pairs each protocol forms over the clip groups (protocol.h), and why
 // it formed none: which clips meet which, apart from how a pair is scored.
 #include <algorithm>
+#include <optional>
 #include <set>
 #include <string>
 #include <string_view>
@@ -10,6 +11,7 @@
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "gestyle/enum_names.h"
 #include "gestyle/eval/protocol.h"
 
 namespace gestyle::eval {
@@ -21,15 +23,20 @@ bool Contains(absl::Span<const std::string> list, std::string_view name) {
 
 }  // namespace
 
+constexpr EnumName<Protocol> kProtocolNames[] = {{Protocol::kIntra, "intra"},
+                                                 {Protocol::kInter, "inter"}};
+constexpr EnumName<StyleLibrary> kStyleLibraryNames[] = {
+    {StyleLibrary::kSingle, "single"},
+    {StyleLibrary::kLeaveOneContentOut, "leave-one-content-out"}};
+
 absl::StatusOr<Protocol> ParseProtocol(std::string_view name) {
-  if (name == "intra") return Protocol::kIntra;
-  if (name == "inter") return Protocol::kInter;
+  if (std::optional<Protocol> v = ValueOf(kProtocolNames, name)) return *v;
   return absl::InvalidArgumentError(absl::StrCat(
       "unknown protocol '", std::string(name), "' (intra, inter)"));
 }
 
 std::string_view ProtocolName(Protocol protocol) {
-  return protocol == Protocol::kIntra ? "intra" : "inter";
+  return NameOf(kProtocolNames, protocol, "inter");
 }
 
 std::vector<EvalPair> BuildPairs(absl::Span<const ClipGroup> groups,
@@ -66,15 +73,16 @@ std::vector<EvalPair> BuildPairs(absl::Span<const ClipGroup> groups,
 }
 
 absl::StatusOr<StyleLibrary> ParseStyleLibrary(std::string_view name) {
-  if (name == "single") return StyleLibrary::kSingle;
-  if (name == "leave-one-content-out") return StyleLibrary::kLeaveOneContentOut;
+  if (std::optional<StyleLibrary> v = ValueOf(kStyleLibraryNames, name)) {
+    return *v;
+  }
   return absl::InvalidArgumentError(
       absl::StrCat("unknown style library '", std::string(name),
                    "' (single, leave-one-content-out)"));
 }
 
 std::string_view StyleLibraryName(StyleLibrary library) {
-  return library == StyleLibrary::kSingle ? "single" : "leave-one-content-out";
+  return NameOf(kStyleLibraryNames, library, "leave-one-content-out");
 }
 
 std::vector<LibraryPair> BuildLibraryPairs(

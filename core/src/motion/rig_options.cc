@@ -13,6 +13,7 @@
 #include "absl/strings/escaping.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "gestyle/enum_names.h"
 #include "gestyle/motion/rig.h"
 
 namespace gestyle::motion {
@@ -22,19 +23,20 @@ absl::string_view Av(std::string_view s) { return {s.data(), s.size()}; }
 
 }  // namespace
 
+constexpr EnumName<Units> kUnitsNames[] = {
+    {Units::kAuto, "auto"}, {Units::kCentimetres, "cm"}, {Units::kMetres, "m"}};
+constexpr EnumName<UpAxis> kUpAxisNames[] = {
+    {UpAxis::kAuto, "auto"}, {UpAxis::kY, "y"}, {UpAxis::kZ, "z"}};
+
 absl::StatusOr<Units> ParseUnits(std::string_view text) {
-  if (absl::EqualsIgnoreCase(Av(text), "auto")) return Units::kAuto;
-  if (absl::EqualsIgnoreCase(Av(text), "cm")) return Units::kCentimetres;
-  if (absl::EqualsIgnoreCase(Av(text), "m")) return Units::kMetres;
+  if (std::optional<Units> v = ValueOf(kUnitsNames, text, true)) return *v;
   return absl::InvalidArgumentError(
       absl::StrCat("unknown units \"", absl::CHexEscape(Av(text)),
                    "\" (expected auto, cm or m)"));
 }
 
 absl::StatusOr<UpAxis> ParseUpAxis(std::string_view text) {
-  if (absl::EqualsIgnoreCase(Av(text), "auto")) return UpAxis::kAuto;
-  if (absl::EqualsIgnoreCase(Av(text), "y")) return UpAxis::kY;
-  if (absl::EqualsIgnoreCase(Av(text), "z")) return UpAxis::kZ;
+  if (std::optional<UpAxis> v = ValueOf(kUpAxisNames, text, true)) return *v;
   return absl::InvalidArgumentError(absl::StrCat("unknown up axis \"",
                                                  absl::CHexEscape(Av(text)),
                                                  "\" (expected auto, y or z)"));
@@ -83,27 +85,11 @@ absl::StatusOr<RigOptions> ParseRigOptions(std::string_view profile,
 }
 
 std::string_view UnitsName(Units units) {
-  switch (units) {
-    case Units::kAuto:
-      return "auto";
-    case Units::kCentimetres:
-      return "cm";
-    case Units::kMetres:
-      return "m";
-  }
-  return "auto";
+  return NameOf(kUnitsNames, units, "auto");
 }
 
 std::string_view UpAxisName(UpAxis up) {
-  switch (up) {
-    case UpAxis::kAuto:
-      return "auto";
-    case UpAxis::kY:
-      return "y";
-    case UpAxis::kZ:
-      return "z";
-  }
-  return "auto";
+  return NameOf(kUpAxisNames, up, "auto");
 }
 
 }  // namespace gestyle::motion

@@ -4,9 +4,11 @@
 #include <cassert>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <string>
 
 #include "absl/strings/str_cat.h"
+#include "gestyle/enum_names.h"
 
 namespace gestyle::stylize {
 namespace {
@@ -37,16 +39,18 @@ inline double RotatedHeight(const Quaterniond& g, const Vector3d& t) {
 
 }  // namespace
 
+constexpr EnumName<LowerBody> kLowerBodyNames[] = {
+    {LowerBody::kEstimated, "estimated"}, {LowerBody::kContent, "content"}};
+
 absl::StatusOr<LowerBody> ParseLowerBody(std::string_view name) {
-  if (name == "estimated") return LowerBody::kEstimated;
-  if (name == "content") return LowerBody::kContent;
+  if (std::optional<LowerBody> v = ValueOf(kLowerBodyNames, name)) return *v;
   return absl::InvalidArgumentError(
       absl::StrCat("unknown lower body '", std::string(name),
                    "'; expected estimated or content"));
 }
 
 std::string_view LowerBodyName(LowerBody lower_body) {
-  return lower_body == LowerBody::kContent ? "content" : "estimated";
+  return NameOf(kLowerBodyNames, lower_body, "estimated");
 }
 
 absl::Status ContentAnchor::CheckSkeleton(

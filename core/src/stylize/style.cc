@@ -2,12 +2,14 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
+#include "gestyle/enum_names.h"
 #include "gestyle/model/config.h"
 #include "gestyle/model/safetensors.h"
 #include "gestyle/model/tokens.h"
@@ -40,28 +42,20 @@ void LatentStats(const model::ConstMatRef& latents, Eigen::VectorXf* mean,
 
 }  // namespace
 
+constexpr EnumName<Method> kMethodNames[] = {{Method::kSoft, "soft"},
+                                             {Method::kHard, "hard"},
+                                             {Method::kAvatarNet, "avatarnet"},
+                                             {Method::kAdaIN, "adain"}};
+
 absl::StatusOr<Method> ParseMethod(std::string_view name) {
-  if (name == "soft") return Method::kSoft;
-  if (name == "hard") return Method::kHard;
-  if (name == "avatarnet") return Method::kAvatarNet;
-  if (name == "adain") return Method::kAdaIN;
+  if (std::optional<Method> v = ValueOf(kMethodNames, name)) return *v;
   return absl::InvalidArgumentError(
       absl::StrCat("unknown method '", std::string(name),
                    "'; expected soft, hard, avatarnet or adain"));
 }
 
 std::string_view MethodName(Method method) {
-  switch (method) {
-    case Method::kSoft:
-      return "soft";
-    case Method::kHard:
-      return "hard";
-    case Method::kAvatarNet:
-      return "avatarnet";
-    case Method::kAdaIN:
-      return "adain";
-  }
-  return "unknown";
+  return NameOf(kMethodNames, method, "unknown");
 }
 
 bool IsModelRate(double fps) {
