@@ -73,13 +73,10 @@ BENCHMARK(BM_FootLock)
 
 void BM_EncodeClip(benchmark::State& state) {
   const Workload& w = W();
-  Timer timer;
-  for (auto _ : state) {
-    timer.Start();
+  const Timer timer = TimeIterations(state, [&] {
     auto clip = motion::EncodeClip(w.content, w.model.reference());
     benchmark::DoNotOptimize(clip);
-    timer.Stop();
-  }
+  });
   SetCounters(state, timer, kFrames, 0.0);
 }
 BENCHMARK(BM_EncodeClip)
@@ -88,13 +85,10 @@ BENCHMARK(BM_EncodeClip)
 
 void BM_DecodeClip(benchmark::State& state) {
   const Workload& w = W();
-  Timer timer;
-  for (auto _ : state) {
-    timer.Start();
+  const Timer timer = TimeIterations(state, [&] {
     auto out = motion::DecodeClip(w.clip, w.content, w.model.reference());
     benchmark::DoNotOptimize(out);
-    timer.Stop();
-  }
+  });
   SetCounters(state, timer, kFrames, 0.0);
 }
 BENCHMARK(BM_DecodeClip)
@@ -103,13 +97,10 @@ BENCHMARK(BM_DecodeClip)
 
 void BM_Encoder(benchmark::State& state) {
   const Workload& w = W();
-  Timer timer;
-  for (auto _ : state) {
-    timer.Start();
+  const Timer timer = TimeIterations(state, [&] {
     Mat latents = w.model.encoder().Forward(w.upper);
     benchmark::DoNotOptimize(latents.data());
-    timer.Stop();
-  }
+  });
   SetCounters(state, timer, kFrames, EncoderFlops(kFrames));
 }
 BENCHMARK(BM_Encoder)->Unit(benchmark::kMicrosecond);
@@ -117,13 +108,10 @@ BENCHMARK(BM_Encoder)->Unit(benchmark::kMicrosecond);
 void BM_Tokenize(benchmark::State& state) {
   const Workload& w = W();
   Mat tokens(kTokenDim, w.tokens.cols());
-  Timer timer;
-  for (auto _ : state) {
-    timer.Start();
+  const Timer timer = TimeIterations(state, [&] {
     model::Tokenize(w.latents, tokens);
     benchmark::DoNotOptimize(tokens.data());
-    timer.Stop();
-  }
+  });
   SetCounters(state, timer, kFrames, 0.0);
 }
 BENCHMARK(BM_Tokenize)->Unit(benchmark::kMicrosecond);
@@ -168,16 +156,13 @@ void BM_TokenTransfer(benchmark::State& state) {
   }
   model::Vec out(kTokenDim);
   stylize::TransferWorkspace work(w.style->bank->size());
-  Timer timer;
-  for (auto _ : state) {
-    timer.Start();
+  const Timer timer = TimeIterations(state, [&] {
     for (Eigen::Index n = 0; n < w.tokens.cols(); ++n) {
       absl::Status s = t->Transfer(w.tokens, 0, n, work, out);
       benchmark::DoNotOptimize(s);
       benchmark::DoNotOptimize(out.data());
     }
-    timer.Stop();
-  }
+  });
   const bool transformer =
       method == stylize::Method::kSoft || method == stylize::Method::kHard;
   SetCounters(state, timer, kFrames,
@@ -197,13 +182,10 @@ BENCHMARK(BM_TokenTransfer)
 void BM_Merge(benchmark::State& state) {
   const Workload& w = W();
   Mat latents(model::kLatentDim, w.latents.cols());
-  Timer timer;
-  for (auto _ : state) {
-    timer.Start();
+  const Timer timer = TimeIterations(state, [&] {
     model::Merge(w.tokens, latents);
     benchmark::DoNotOptimize(latents.data());
-    timer.Stop();
-  }
+  });
   SetCounters(state, timer, kFrames, 0.0);
 }
 BENCHMARK(BM_Merge)->Unit(benchmark::kMicrosecond);
@@ -211,13 +193,10 @@ BENCHMARK(BM_Merge)->Unit(benchmark::kMicrosecond);
 void DecoderBench(benchmark::State& state, const model::Decoder& decoder,
                   int h0, int h1) {
   const Workload& w = W();
-  Timer timer;
-  for (auto _ : state) {
-    timer.Start();
+  const Timer timer = TimeIterations(state, [&] {
     Mat out = decoder.Decode(w.latents, kFrames);
     benchmark::DoNotOptimize(out.data());
-    timer.Stop();
-  }
+  });
   SetCounters(state, timer, kFrames,
               DecoderFlops(h0, h1, decoder.out_channels(), kFrames));
 }
@@ -254,13 +233,10 @@ void BM_Conv1d(benchmark::State& state) {
   const int64_t in_len = part == 0 ? enc_in[layer] : dec_in[layer];
   Mat in = Mat::Random(conv.in_channels(), in_len);
   Mat out(conv.out_channels(), conv.OutputLength(in_len));
-  Timer timer;
-  for (auto _ : state) {
-    timer.Start();
+  const Timer timer = TimeIterations(state, [&] {
     conv.Forward(in, out);
     benchmark::DoNotOptimize(out.data());
-    timer.Stop();
-  }
+  });
   SetCounters(state, timer, kFrames,
               ConvFlops(conv.in_channels(), conv.out_channels(), conv.kernel(),
                         out.cols()));
@@ -279,13 +255,10 @@ void BM_Upsample2x(benchmark::State& state) {
   const int64_t l = state.range(1);
   Mat in = Mat::Random(channels, l);
   Mat out(channels, 2 * l);
-  Timer timer;
-  for (auto _ : state) {
-    timer.Start();
+  const Timer timer = TimeIterations(state, [&] {
     model::Upsample2x(in, out);
     benchmark::DoNotOptimize(out.data());
-    timer.Stop();
-  }
+  });
   SetCounters(state, timer, kFrames, 0.0);
 }
 BENCHMARK(BM_Upsample2x)
@@ -316,13 +289,10 @@ void BM_Linear64(benchmark::State& state) {
   const Workload& w = W();
   const model::Linear& lin = w.model.transformer().encoder().block().q;
   Mat out(kTokenDim, w.tokens.cols());
-  Timer timer;
-  for (auto _ : state) {
-    timer.Start();
+  const Timer timer = TimeIterations(state, [&] {
     lin.Forward(w.tokens, out);
     benchmark::DoNotOptimize(out.data());
-    timer.Stop();
-  }
+  });
   SetCounters(state, timer, kFrames,
               2.0 * kTokenDim * kTokenDim * w.tokens.cols());
 }
@@ -332,13 +302,10 @@ void BM_LayerNorm(benchmark::State& state) {
   const Workload& w = W();
   const model::LayerNorm& ln = w.model.transformer().encoder().block().norm;
   Mat out(kTokenDim, w.tokens.cols());
-  Timer timer;
-  for (auto _ : state) {
-    timer.Start();
+  const Timer timer = TimeIterations(state, [&] {
     ln.Forward(w.tokens, out);
     benchmark::DoNotOptimize(out.data());
-    timer.Stop();
-  }
+  });
   SetCounters(state, timer, kFrames, 0.0);
 }
 BENCHMARK(BM_LayerNorm)->Unit(benchmark::kMicrosecond);
@@ -347,13 +314,10 @@ void BM_StyleEncoder(benchmark::State& state) {
   const Workload& w = W();
   const int f = static_cast<int>(state.range(0));
   Mat out(kTokenDim, w.tokens.cols());
-  Timer timer;
-  for (auto _ : state) {
-    timer.Start();
+  const Timer timer = TimeIterations(state, [&] {
     w.model.transformer().encoder().Forward(w.tokens, 0, f, out, nullptr);
     benchmark::DoNotOptimize(out.data());
-    timer.Stop();
-  }
+  });
   double attended = 0;
   for (int64_t n = 0; n < w.tokens.cols(); ++n) {
     attended += BandSize(n, w.tokens.cols(), f);
@@ -374,13 +338,10 @@ void BM_StyleDecoder(benchmark::State& state) {
   const Mat encoded =
       w.model.transformer().encoder().Forward(w.tokens, 0, model::kOmega);
   Mat out(kTokenDim, w.tokens.cols());
-  Timer timer;
-  for (auto _ : state) {
-    timer.Start();
+  const Timer timer = TimeIterations(state, [&] {
     w.model.transformer().decoder().Forward(encoded, bank, out);
     benchmark::DoNotOptimize(out.data());
-    timer.Stop();
-  }
+  });
   SetCounters(state, timer, kFrames,
               w.tokens.cols() * (4 * 2.0 * kTokenDim * kTokenDim +
                                  bank.size() * 4.0 * kTokenDim));
@@ -397,13 +358,10 @@ void BM_SwapTokens(benchmark::State& state) {
       w.model.transformer().encoder().Forward(w.tokens, 0, model::kOmega);
   Mat decoded(kTokenDim, w.tokens.cols()), out(kTokenDim, w.tokens.cols());
   w.model.transformer().decoder().Forward(encoded, bank, decoded);
-  Timer timer;
-  for (auto _ : state) {
-    timer.Start();
+  const Timer timer = TimeIterations(state, [&] {
     swap(decoded, bank, out, nullptr);
     benchmark::DoNotOptimize(out.data());
-    timer.Stop();
-  }
+  });
   SetCounters(state, timer, kFrames,
               w.tokens.cols() * bank.size() * (hard ? 2.0 : 4.0) * kTokenDim);
 }

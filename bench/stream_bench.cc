@@ -28,17 +28,17 @@ namespace {
 
 // ---- End to end.
 
-void BM_Pipeline(benchmark::State& state) {
+// The thread CPU time of the workload's content stylized offline with
+// `style`, once per iteration (the benchmark skipped with the error if it
+// fails).
+Timer TimeStylizeOffline(benchmark::State& state, const stylize::Style& style,
+                         const stylize::StylizeOptions& options) {
   const Workload& w = W();
-  const auto method = static_cast<stylize::Method>(state.range(0));
-  const int f = static_cast<int>(state.range(1));
-  const stylize::StylizeOptions options{.method = method,
-                                        .lookahead_tokens = f};
   Timer timer;
   for (auto _ : state) {
     timer.Start();
     absl::StatusOr<motion::Motion> out =
-        stylize::StylizeOffline(w.model, *w.style, w.content, options);
+        stylize::StylizeOffline(w.model, style, w.content, options);
     benchmark::DoNotOptimize(out);
     timer.Stop();
     if (!out.ok()) {
@@ -46,6 +46,16 @@ void BM_Pipeline(benchmark::State& state) {
       break;
     }
   }
+  return timer;
+}
+
+void BM_Pipeline(benchmark::State& state) {
+  const Workload& w = W();
+  const auto method = static_cast<stylize::Method>(state.range(0));
+  const int f = static_cast<int>(state.range(1));
+  const stylize::StylizeOptions options{.method = method,
+                                        .lookahead_tokens = f};
+  const Timer timer = TimeStylizeOffline(state, *w.style, options);
   const bool transformer =
       method == stylize::Method::kSoft || method == stylize::Method::kHard;
   SetCounters(
@@ -65,23 +75,11 @@ BENCHMARK(BM_Pipeline)
 
 // The paper's soft swap, offline, against a style library of range(0) clips.
 void BM_PipelineLibrary(benchmark::State& state) {
-  const Workload& w = W();
   const std::shared_ptr<const stylize::Style> style =
       Library(static_cast<int>(state.range(0)));
   const stylize::StylizeOptions options{.method = stylize::Method::kSoft,
                                         .lookahead_tokens = model::kOmega};
-  Timer timer;
-  for (auto _ : state) {
-    timer.Start();
-    absl::StatusOr<motion::Motion> out =
-        stylize::StylizeOffline(w.model, *style, w.content, options);
-    benchmark::DoNotOptimize(out);
-    timer.Stop();
-    if (!out.ok()) {
-      state.SkipWithError(std::string(out.status().message()).c_str());
-      break;
-    }
-  }
+  const Timer timer = TimeStylizeOffline(state, *style, options);
   SetCounters(state, timer, kFrames,
               PipelineFlops(kFrames, style->num_tokens(), model::kOmega));
   SetBankCounters(state, *style);
@@ -366,13 +364,10 @@ BENCHMARK(BM_StreamSessionLibrary)
 
 void BM_BuildStyle(benchmark::State& state) {
   const Workload& w = W();
-  Timer timer;
-  for (auto _ : state) {
-    timer.Start();
+  const Timer timer = TimeIterations(state, [&] {
     auto style = stylize::BuildStyle(w.model, w.style_clip);
     benchmark::DoNotOptimize(style);
-    timer.Stop();
-  }
+  });
   SetCounters(state, timer, kFrames, 0.0);
 }
 BENCHMARK(BM_BuildStyle)->Unit(benchmark::kMillisecond);

@@ -132,6 +132,19 @@ class Timer {
   double total_ = 0;
 };
 
+// `work` run once per iteration of `state`, its thread CPU time summed:
+// the loop every timed benchmark runs.
+template <typename Work>
+Timer TimeIterations(benchmark::State& state, Work&& work) {
+  Timer timer;
+  for (auto _ : state) {
+    timer.Start();
+    work();
+    timer.Stop();
+  }
+  return timer;
+}
+
 // FLOP/s, kFLOP per pose and the fraction of the FMA peak for `flops` per
 // iteration of `frames` poses, `micros` in all the iterations.
 void SetFlopCounters(benchmark::State& state, double flops, int64_t frames,
