@@ -26,6 +26,18 @@ constexpr char kStylesSynopsis[] =
 constexpr char kModelInfoSynopsis[] =
     "gestyle-client model-info --server ADDR [--model NAME] [--json]";
 
+// The flags every unary command here takes: --json and --timeout.
+options::Option JsonFlag() {
+  return {.name = "json",
+          .help = "print the response as JSON (proto3 mapping)"};
+}
+options::Option TimeoutFlag() {
+  return {.name = "timeout",
+          .value_name = "SECONDS",
+          .help = "deadline of the call",
+          .default_value = "60"};
+}
+
 const std::vector<options::Option>& StylesSpecs() {
   static const std::vector<options::Option>* const specs = [] {
     // register: every clip given makes one style library.
@@ -33,15 +45,8 @@ const std::vector<options::Option>& StylesSpecs() {
     for (options::Option& f : StyleFlagSpecs()) {
       if (f.name != "strength") own.push_back(std::move(f));
     }
-    own.insert(own.end(),
-               {
-                   {.name = "json",
-                    .help = "print the response as JSON (proto3 mapping)"},
-                   {.name = "timeout",
-                    .value_name = "SECONDS",
-                    .help = "deadline of the call",
-                    .default_value = "60"},
-               });
+    own.push_back(JsonFlag());
+    own.push_back(TimeoutFlag());
     return new std::vector<options::Option>(
         WithConnectionFlags(std::move(own)));
   }();
@@ -50,17 +55,13 @@ const std::vector<options::Option>& StylesSpecs() {
 const std::vector<options::Option>& ModelInfoSpecs() {
   static const std::vector<options::Option>* const specs =
       new std::vector<options::Option>(WithConnectionFlags({
-          {.name = "json",
-           .help = "print the response as JSON (proto3 mapping)"},
+          JsonFlag(),
           {.name = "model",
            .value_name = "NAME",
            .help = "the served model to describe (default, realtime, or an "
                    "id)",
            .default_value = "default"},
-          {.name = "timeout",
-           .value_name = "SECONDS",
-           .help = "deadline of the call",
-           .default_value = "60"},
+          TimeoutFlag(),
       }));
   return *specs;
 }
