@@ -4,9 +4,14 @@
 # per interval (each run opens --streams streams for the interval, then
 # closes them), so every interval is a fresh set of streams on the same
 # server process. Reports the server's RSS (VmRSS of /proc/PID/status) at
-# the start, after the first interval (the warm baseline) and at the end,
-# the growth from the baseline in % (goal: under 2%), and each interval's
-# latency p99 as the load client measured it.
+# the start and, per interval, its peak while the streams ran (sampled every
+# second: the footprint under load) and its value once they had ended; the
+# growth of the peak from the first interval (the warm baseline) to the
+# last in % (goal: under 2%), and each interval's latency p99 as the load
+# client measured it. The peak, not the value after an interval, is the
+# measure: the server gives free pages back once its streams have ended
+# (--malloc-trim-interval), so the value after an interval is either the
+# load's or the idle one, by a second's race.
 #
 #   bench/soak.sh [--streams 1000] [--duration 600] [--interval 60]
 #                 [--chunk 1] [--fps 60] [--build build] [--out DIR]
@@ -29,7 +34,7 @@ out=""
 model_args=(--random-init=7)
 server_extra=()
 
-usage() { sed -n '2,22p' "$0" | sed 's/^# \{0,1\}//'; exit 2; }
+usage() { sed -n '2,24p' "$0" | sed 's/^# \{0,1\}//'; exit 2; }
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --streams) streams="$2"; shift 2 ;;
@@ -96,12 +101,23 @@ rss_start="$(rss_kb)"
 runs=$((duration / interval))
 echo "soak: server pid $server_pid on port $port, $streams streams," \
      "$runs x ${interval}s, chunk $chunk, $fps fps; output in $out"
-printf '%-8s %10s %10s %10s %12s %10s %8s\n' interval p50_ms p99_ms max_ms \
-  delivered ok_streams rss_MB
-rss_base=""
+printf '%-8s %10s %10s %10s %12s %10s %8s %8s\n' interval p50_ms p99_ms \
+  max_ms delivered ok_streams peak_MB end_MB
+peak_base=""
+peak=""
 failed=0
 for ((k = 1; k <= runs; ++k)); do
   json="$out/interval_$k.json"
+  # The interval's peak RSS, sampled every second while the client runs.
+  (
+    high=0
+    while kill -0 "$server_pid" 2>/dev/null; do
+      now="$(rss_kb)" || break
+      if (( now > high )); then high=$now; echo "$high" >"$out/peak_$k"; fi
+      sleep 1
+    done
+  ) &
+  sampler=$!
   if ! "$client_bin" load --server "127.0.0.1:$port" --streams "$streams" \
       --duration "$interval" --fps "$fps" --chunk "$chunk" --style "$style" \
       --json "$json" --quiet >"$out/interval_$k.txt" 2>&1; then
@@ -112,7 +128,11 @@ for ((k = 1; k <= runs; ++k)); do
   kill -0 "$server_pid" 2>/dev/null || {
     echo "soak.sh: the server died in interval $k" >&2; exit 1; }
   rss="$(rss_kb)"
-  [[ -n "$rss_base" ]] || rss_base="$rss"
+  kill "$sampler" 2>/dev/null || true
+  wait "$sampler" 2>/dev/null || true
+  peak="$(cat "$out/peak_$k" 2>/dev/null || echo "$rss")"
+  (( rss > peak )) && peak=$rss
+  [[ -n "$peak_base" ]] || peak_base="$peak"
   if [[ -s "$json" ]]; then
     read -r p50 p99 max delivered ok < <(python3 - "$json" <<'EOF'
 import json, sys
@@ -122,25 +142,26 @@ print(l["p50"], l["p99"], l["max"], r["frames"]["delivered_ratio"],
       r["streams"]["ok"])
 EOF
 )
-    printf '%-8s %10.2f %10.2f %10.2f %11.4f%% %10s %8.1f\n' "$k" "$p50" \
-      "$p99" "$max" "$(python3 -c "print(100*$delivered)")" "$ok" \
-      "$(python3 -c "print($rss/1024)")"
+    printf '%-8s %10.2f %10.2f %10.2f %11.4f%% %10s %8.1f %8.1f\n' "$k" \
+      "$p50" "$p99" "$max" "$(python3 -c "print(100*$delivered)")" "$ok" \
+      "$(python3 -c "print($peak/1024)")" "$(python3 -c "print($rss/1024)")"
     [[ "$ok" -eq "$streams" ]] || failed=1
   else
-    printf '%-8s %10s %10s %10s %12s %10s %8.1f\n' "$k" - - - - - \
-      "$(python3 -c "print($rss/1024)")"
+    printf '%-8s %10s %10s %10s %12s %10s %8.1f %8.1f\n' "$k" - - - - - \
+      "$(python3 -c "print($peak/1024)")" "$(python3 -c "print($rss/1024)")"
     failed=1
   fi
 done
 rss_end="$(rss_kb)"
-if python3 - "$rss_start" "$rss_base" "$rss_end" <<'EOF'
+if python3 - "$rss_start" "$peak_base" "$peak" "$rss_end" <<'EOF'
 import sys
-start, base, end = (int(v) for v in sys.argv[1:])
-growth = 100.0 * (end - base) / base
-print(f"rss: {start / 1024:.1f} MB at start (idle), {base / 1024:.1f} MB "
-      f"after the first interval, {end / 1024:.1f} MB at the end")
-print(f"rss growth after the first interval: {growth:+.2f}% (goal under 2%); "
-      f"from the idle start: {100.0 * (end - start) / start:+.2f}%")
+start, base, last, end = (int(v) for v in sys.argv[1:])
+growth = 100.0 * (last - base) / base
+print(f"rss: {start / 1024:.1f} MB at start (idle); peak under load "
+      f"{base / 1024:.1f} MB in the first interval, {last / 1024:.1f} MB in "
+      f"the last; {end / 1024:.1f} MB at the end")
+print(f"peak rss growth after the first interval: {growth:+.2f}% (goal under "
+      f"2%)")
 sys.exit(0 if growth < 2.0 else 1)
 EOF
 then

@@ -4,6 +4,7 @@ add_library(gestyle_server_lib
   bank_store.cc
   echo_session.cc
   log.cc
+  memory_trim.cc
   metrics.cc
   model_info.cc
   output_queue.cc

@@ -29,6 +29,7 @@
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
 #include "log.h"
+#include "memory_trim.h"
 #include "metrics.h"
 #include "model_info.h"
 #include "service.h"
@@ -231,6 +232,13 @@ std::vector<Option> ServerFlags() {
                      "on SIGTERM, how long open streams may take to finish "
                      "before they are cancelled",
                      "20s"));
+  all.push_back(Flag("malloc-trim-interval", "DURATION",
+                     "how often the server looks whether all its streams have "
+                     "ended, to give the heap's free pages back to the kernel "
+                     "then (malloc_trim; 0: never); freed memory is otherwise "
+                     "kept for reuse, and the resident size keeps the "
+                     "high-water marks of every load before",
+                     "1s"));
   return all;
 }
 
@@ -282,6 +290,7 @@ struct Settings {
   bool echo = false;
   double echo_work_us = 0;
   absl::Duration drain_timeout;
+  absl::Duration malloc_trim_interval;  // zero: never
 };
 
 // InvalidArgument naming the flag and its range for a bad value.
@@ -350,6 +359,10 @@ absl::StatusOr<Settings> SettingsFrom(const gestyle::options::Values& v) {
       v.GetDuration("drain-timeout", absl::Seconds(20), absl::ZeroDuration());
   if (!drain.ok()) return drain.status();
   s.drain_timeout = *drain;
+  absl::StatusOr<absl::Duration> trim = v.GetDuration(
+      "malloc-trim-interval", absl::Seconds(1), absl::ZeroDuration());
+  if (!trim.ok()) return trim.status();
+  s.malloc_trim_interval = *trim;
   absl::StatusOr<absl::Duration> upload =
       v.GetDuration("upload-timeout", absl::Seconds(120), absl::Nanoseconds(1));
   if (!upload.ok()) return upload.status();
@@ -780,6 +793,16 @@ int main(int argc, char** argv) {
        {"tls", !settings.tls_cert.empty()},
        {"client_certificates", !settings.tls_client_ca.empty()},
        {"token", !options->auth_tokens.empty()}});
+
+  // Freed memory is kept for reuse (KeepFreedMemory above); this gives its
+  // pages back whenever the streams have all ended (issue 29 item 10: RSS
+  // +13.5% in a 10-minute soak, memory_trim.h).
+  std::optional<gestyle::server::MemoryTrimmer> trimmer;
+  if (settings.malloc_trim_interval > absl::ZeroDuration()) {
+    trimmer.emplace(settings.malloc_trim_interval, [&service] {
+      return service.counters().active_streams.load();
+    });
+  }
 
   int signal_number = 0;
   sigwait(&stop_signals, &signal_number);

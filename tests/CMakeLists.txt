@@ -173,8 +173,8 @@ target_link_libraries(gestyle_output_queue_test PRIVATE gestyle_server_lib
 gtest_discover_tests(gestyle_output_queue_test DISCOVERY_TIMEOUT 120
                      PROPERTIES LABELS server)
 
-# The periodic malloc_trim (issue 29 item 10): in-process, and the flag
-# through the server binary.
+# The malloc_trim once the streams have ended (issue 29 item 10):
+# in-process, and the flag through the server binary.
 add_executable(gestyle_memory_trim_test server/memory_trim_test.cc)
 target_compile_definitions(gestyle_memory_trim_test PRIVATE
   GESTYLE_SERVER_BIN="$<TARGET_FILE:gestyle-server>")
