@@ -122,11 +122,25 @@ absl::StatusOr<StreamSession> StreamSession::Create(
   return StreamSession(std::move(state));
 }
 
+void StreamWorkspace::Reserve(int64_t stack_floats, int64_t style_tokens) {
+  stack_.Reserve(stack_floats);
+  // A TransferWorkspace is sized once, for banks of up to its size.
+  if (transfer_.ws.max_style_tokens() < style_tokens) {
+    transfer_ = TransferWorkspace(style_tokens);
+  }
+}
+
 int StreamSession::latency_frames() const { return state_->latency; }
 
 absl::Status StreamSession::Push(
     absl::Span<const Eigen::Quaterniond> local_rotations,
     const Eigen::Vector3d& hips_translation) {
+  return Push(local_rotations, hips_translation, state_->OwnWorkspace());
+}
+
+absl::Status StreamSession::Push(
+    absl::Span<const Eigen::Quaterniond> local_rotations,
+    const Eigen::Vector3d& hips_translation, StreamWorkspace& work) {
   State& st = *state_;
   if (st.finished) {
     return absl::FailedPreconditionError(
@@ -162,11 +176,15 @@ absl::Status StreamSession::Push(
     model_hips = hips_translation;
   }
   ++st.in.count;
+  st.Use(work);
   st.Run();
+  st.Release();
   return st.error;
 }
 
-absl::Status StreamSession::Finish() {
+absl::Status StreamSession::Finish() { return Finish(state_->OwnWorkspace()); }
+
+absl::Status StreamSession::Finish(StreamWorkspace& work) {
   State& st = *state_;
   if (st.finished) {
     return absl::FailedPreconditionError("stream session: Finish called twice");
@@ -204,9 +222,10 @@ absl::Status StreamSession::Finish() {
   st.out.final = inputs;
   // The rest of the content and the end padding, then the trailing padding
   // of every layer.
+  st.Use(work);
   st.Run();
   if (st.error.ok()) {
-    st.AddLatents(st.encoder_stack.Finish(st.stack_work), /*last=*/true);
+    st.AddLatents(st.encoder_stack.Finish(work.stack()), /*last=*/true);
   }
   if (st.error.ok()) st.AddMerged(st.merge_stepper.Finish(latents));
   if (st.error.ok() && st.merged.count != st.merged.final) {
@@ -215,9 +234,10 @@ absl::Status StreamSession::Finish() {
                      st.merged.final, " latents merged at the end")));
   }
   if (st.error.ok()) {
-    const model::ConstMatRef upper = st.upper_stack.Finish(st.stack_work);
-    st.AddDecoded(upper, st.lower_stack.Finish(st.stack_work));
+    const model::ConstMatRef upper = st.upper_stack.Finish(work.stack());
+    st.AddDecoded(upper, st.lower_stack.Finish(work.stack()));
   }
+  st.Release();
   return st.error;
 }
 

@@ -143,7 +143,6 @@ std::vector<int64_t> StreamSession::State::Capacities() const {
       merge_stepper.buffer_size(),
       upper_stack.buffer_size(),
       lower_stack.buffer_size(),
-      stack_work.size(),
   };
   for (const Mat* m : {&staged, &merged_staged}) c.push_back(m->size());
   c.push_back(transferred_token.size());
@@ -211,7 +210,7 @@ void StreamSession::State::FlushEncoder() {
   if (staged_count == 0) return;
   const Eigen::Index n = staged_count;
   staged_count = 0;
-  AddLatents(encoder_stack.Push(staged.leftCols(n), stack_work));
+  AddLatents(encoder_stack.Push(staged.leftCols(n), work->stack()));
   // The last staged frame stays in place for a padding frame to copy.
   if (n != kEncoderPush) staged.col(kEncoderPush - 1) = staged.col(n - 1);
 }
@@ -251,8 +250,8 @@ bool StreamSession::State::Transfer() {
   // Positions are absolute (StreamOptions::start_frame); tokens before the
   // first one pushed do not exist, so the band is clamped there.
   const int64_t p = first_token_position;
-  absl::Status s = transfer.Transfer(window, lo + p, source + p, transfer_work,
-                                     transferred_token, p);
+  absl::Status s = transfer.Transfer(window, lo + p, source + p,
+                                     work->transfer(), transferred_token, p);
   if (!s.ok()) {
     Fail(absl::InternalError(absl::StrCat("stream session: transfer of token ",
                                           m, ": ", s.message())));
@@ -276,8 +275,8 @@ void StreamSession::State::FlushDecoders() {
   if (merged_staged_count == 0 || !error.ok()) return;
   const auto batch = merged_staged.leftCols(merged_staged_count);
   merged_staged_count = 0;
-  const model::ConstMatRef upper = upper_stack.Push(batch, stack_work);
-  AddDecoded(upper, lower_stack.Push(batch, stack_work));
+  const model::ConstMatRef upper = upper_stack.Push(batch, work->stack());
+  AddDecoded(upper, lower_stack.Push(batch, work->stack()));
 }
 
 // Frames out of both decoder stacks (the same geometry, so the same

@@ -105,9 +105,9 @@ struct StreamSession::State {
         merge_stepper(geometry),
         upper_stack(model->upper_decoder().stack(), kDecoderPush),
         lower_stack(model->lower_decoder().stack(), kDecoderPush),
-        stack_work(std::max({encoder_stack.work_size(), upper_stack.work_size(),
-                             lower_stack.work_size()})),
-        transfer_work(style->bank->size()) {}
+        stack_work_size(
+            std::max({encoder_stack.work_size(), upper_stack.work_size(),
+                      lower_stack.work_size()})) {}
 
   // --- Configuration, fixed at Create.
   std::shared_ptr<const model::Model> model;
@@ -149,11 +149,13 @@ struct StreamSession::State {
   model::MergeStepper merge_stepper;
   model::StackStepper upper_stack;
   model::StackStepper lower_stack;
-  // The work memory of the three stacks (which run one at a time) and of
-  // the transfer: the session's own, so that no two threads ever share it,
-  // sized here so that no Push allocates.
-  model::StackWorkspace stack_work;
-  TransferWorkspace transfer_work;
+  // Floats of work memory the three stacks (which run one at a time) need.
+  int64_t stack_work_size;
+  // The caller's StreamWorkspace while a Push or Finish runs (InWorkspace),
+  // null otherwise: the cascade's stacks and transfer work in it.
+  StreamWorkspace* work = nullptr;
+  // The workspace of the Push and Finish without one, made on the first.
+  std::unique_ptr<StreamWorkspace> own_work;
 
   // --- Stream position.
   bool finished = false;
@@ -222,6 +224,18 @@ struct StreamSession::State {
   std::vector<Quaterniond> ready_rotations;
   std::vector<Vector3d> ready_hips;
   int64_t ready_capacity = 0;
+
+  // Grows `w` to what this session needs and makes it the work memory of
+  // the cascade's steps that follow, until Release.
+  void Use(StreamWorkspace& w) {
+    w.Reserve(stack_work_size, style->bank->size());
+    work = &w;
+  }
+  void Release() { work = nullptr; }
+  StreamWorkspace& OwnWorkspace() {
+    if (own_work == nullptr) own_work = std::make_unique<StreamWorkspace>();
+    return *own_work;
+  }
 
   void Allocate();
   void Reset();

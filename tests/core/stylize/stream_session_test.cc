@@ -746,6 +746,94 @@ TEST_F(StreamSessionTest, LongStreamKeepsItsBuffersAndDoesNotAllocate) {
   EXPECT_EQ(StreamSessionTestPeer::Capacities(s), before);
 }
 
+// Sessions taking turns on one StreamWorkspace, as a server worker drives
+// its streams: pure scratch, so each gives the bits it gives alone, also
+// when a later session's larger style bank makes the workspace grow.
+TEST_F(StreamSessionTest, SessionsTakingTurnsOnOneWorkspaceGiveTheirOwnBits) {
+  absl::StatusOr<std::shared_ptr<const Style>> larger =
+      BuildStyle(*model(), long_content());
+  ASSERT_TRUE(larger.ok()) << larger.status();
+  ASSERT_GT((*larger)->bank->size(), style()->bank->size());
+  const motion::Motion& clip = content();
+  const int hips = *clip.skeleton.Find("Hips");
+  std::vector<StreamSession> sessions;
+  sessions.push_back(MakeSession(Method::kSoft, 20, clip.fps));
+  sessions.push_back(MakeSession(Method::kHard, 0, clip.fps));
+  sessions.push_back(MakeSession(Method::kSoft, 5, clip.fps, *larger));
+  std::vector<StreamResult> alone;
+  alone.push_back(Stream(sessions[0], clip));
+  alone.push_back(Stream(sessions[1], clip));
+  alone.push_back(Stream(sessions[2], clip));
+  StreamWorkspace work;
+  std::vector<std::vector<Frame>> shared(sessions.size());
+  for (StreamSession& s : sessions) s.Reset();
+  // The third session starts late, on a workspace the others warmed.
+  const std::vector<int> start = {0, 0, clip.num_frames / 2};
+  for (int t = 0; t < start[2] + clip.num_frames; ++t) {
+    for (size_t i = 0; i < sessions.size(); ++i) {
+      const int f = t - start[i];
+      if (f < 0 || f >= clip.num_frames) continue;
+      ASSERT_TRUE(sessions[i]
+                      .Push(motion::FrameRotations(clip, f),
+                            clip.translation(f, hips), work)
+                      .ok());
+      PopAll(sessions[i], &shared[i]);
+    }
+  }
+  for (size_t i = 0; i < sessions.size(); ++i) {
+    ASSERT_TRUE(sessions[i].Finish(work).ok());
+    PopAll(sessions[i], &shared[i]);
+    ASSERT_EQ(shared[i].size(), alone[i].frames.size()) << i;
+    for (size_t n = 0; n < shared[i].size(); ++n) {
+      EXPECT_EQ(shared[i][n].hips, alone[i].frames[n].hips) << i << ", " << n;
+      for (size_t j = 0; j < shared[i][n].rotations.size(); ++j) {
+        ASSERT_EQ(shared[i][n].rotations[j].coeffs(),
+                  alone[i].frames[n].rotations[j].coeffs())
+            << i << ", " << n << ", " << j;
+      }
+    }
+  }
+}
+
+// A server worker's workspace, warmed by one stream, serves the next
+// stream of the same model and bank without allocating: its Push, Pop and
+// Finish allocate nothing from its first frame on.
+TEST_F(StreamSessionTest, ASessionOnAWarmedWorkspaceDoesNotAllocate) {
+  const motion::Motion& clip = content();
+  const int hips = *clip.skeleton.Find("Hips");
+  StreamWorkspace work;
+  StreamSession warm = MakeSession(Method::kSoft, 20, clip.fps);
+  for (int f = 0; f < clip.num_frames; ++f) {
+    ASSERT_TRUE(warm.Push(motion::FrameRotations(clip, f),
+                          clip.translation(f, hips), work)
+                    .ok());
+    OutputFrame out;
+    while (warm.Pop(&out)) {
+    }
+  }
+  ASSERT_TRUE(warm.Finish(work).ok());
+  StreamSession s = MakeSession(Method::kSoft, 20, clip.fps);
+  OutputFrame out;
+  int64_t popped = 0, bad_status = 0;
+  g_allocations = 0;
+  g_count_allocations = true;
+  for (int f = 0; f < clip.num_frames; ++f) {
+    if (!s.Push(motion::FrameRotations(clip, f), clip.translation(f, hips),
+                work)
+             .ok()) {
+      ++bad_status;
+    }
+    while (s.Pop(&out)) ++popped;
+  }
+  if (!s.Finish(work).ok()) ++bad_status;
+  while (s.Pop(&out)) ++popped;
+  g_count_allocations = false;
+  EXPECT_EQ(bad_status, 0);
+  EXPECT_EQ(g_allocations, 0)
+      << "Push / Pop / Finish allocated on a warmed workspace";
+  EXPECT_EQ(popped, clip.num_frames);
+}
+
 TEST_F(StreamSessionTest, ResetStartsAFreshStream) {
   StreamSession s = MakeSession(Method::kSoft, 5, content().fps);
   const std::vector<int64_t> before = StreamSessionTestPeer::Capacities(s);

@@ -40,6 +40,7 @@
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
 #include "gestyle/model/model.h"
+#include "gestyle/model/streaming.h"
 #include "gestyle/motion/rig.h"
 #include "gestyle/motion/skeleton.h"
 #include "gestyle/stylize/anchor.h"
@@ -108,6 +109,32 @@ struct OutputFrame {
   Eigen::Vector3d hips_translation;
 };
 
+// The scratch a StreamSession's Push and Finish work in: the work memory
+// of the model's stacks (model::StackWorkspace) and of the token transfer
+// (TransferWorkspace). Nothing in it is carried from one call to the next,
+// so one workspace serves any number of sessions, one call at a time: whoever
+// drives the sessions owns it (a server worker thread, one for all the
+// streams it runs), and with many streams taking turns the scratch is the
+// same warm memory whichever stream runs. Never used by two threads at once.
+// A call grows it to what its session needs (the session's model stacks and
+// style bank) and it never shrinks, so once it has served a session of a
+// model and bank size, Push and Finish with it allocate nothing.
+class StreamWorkspace {
+ public:
+  StreamWorkspace() = default;
+
+  // Grows to serve stacks of `stack_floats` floats of work memory and style
+  // banks of `style_tokens` tokens.
+  void Reserve(int64_t stack_floats, int64_t style_tokens);
+
+  model::StackWorkspace& stack() { return stack_; }
+  TransferWorkspace& transfer() { return transfer_; }
+
+ private:
+  model::StackWorkspace stack_;
+  TransferWorkspace transfer_{0};
+};
+
 class StreamSession {
  public:
   // `skeleton` is the stream's skeleton (it must contain the model joints);
@@ -148,6 +175,13 @@ class StreamSession {
   // latency_frames() + options.max_unpopped_frames input frames are already
   // waiting for their output to be popped (pop after every push and this
   // never happens).
+  //
+  // It works in `work` (StreamWorkspace), which it grows if this session
+  // needs more; the overload without one uses a workspace of the session's
+  // own, made on its first such call (tools and tests).
+  absl::Status Push(absl::Span<const Eigen::Quaterniond> local_rotations,
+                    const Eigen::Vector3d& hips_translation,
+                    StreamWorkspace& work);
   absl::Status Push(absl::Span<const Eigen::Quaterniond> local_rotations,
                     const Eigen::Vector3d& hips_translation);
 
@@ -156,7 +190,8 @@ class StreamSession {
   // (model::kMinFrames at the model rate), down to one frame, is stylized
   // like any other: the edge padding gives the model what it needs, and all
   // of its output comes here. InvalidArgument, and no output, when no frame
-  // was pushed; FailedPrecondition on a second call.
+  // was pushed; FailedPrecondition on a second call. `work` as for Push.
+  absl::Status Finish(StreamWorkspace& work);
   absl::Status Finish();
 
   // The next output frame, if one is ready. The spans stay valid until the
