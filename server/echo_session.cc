@@ -28,6 +28,7 @@ int EchoSession::LatencyFrames() { return model::kFramesPerTokenStride - 1; }
 
 absl::Status EchoSession::PushBlock(const v1::PoseBlock& block,
                                     absl::Time /*received*/,
+                                    stylize::StreamWorkspace& /*work*/,
                                     v1::PoseBlock* out) {
   const int64_t count = block.frame_count();
   const int rotation_floats = 4 * num_joints_;
@@ -50,19 +51,22 @@ absl::Status EchoSession::PushBlock(const v1::PoseBlock& block,
 }
 
 absl::Status EchoSession::FlushSegment(absl::Time /*received*/,
+                                       stylize::StreamWorkspace& /*work*/,
                                        v1::PoseBlock* out) {
   Release(out);
   return absl::OkStatus();
 }
 
 absl::Status EchoSession::EndStream(absl::Time /*received*/,
+                                    stylize::StreamWorkspace& /*work*/,
                                     v1::PoseBlock* out) {
   Release(out);
   return absl::OkStatus();
 }
 
-absl::Status EchoSession::EndIdle(absl::Time /*received*/, v1::PoseBlock* out,
-                                  int64_t* held) {
+absl::Status EchoSession::EndIdle(absl::Time /*received*/,
+                                  stylize::StreamWorkspace& /*work*/,
+                                  v1::PoseBlock* out, int64_t* held) {
   *held = held_.frame_count();
   Release(out);
   return absl::OkStatus();

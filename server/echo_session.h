@@ -23,13 +23,16 @@ class EchoSession final : public ReactorSession {
   static int LatencyFrames();
 
   absl::Status PushBlock(const v1::PoseBlock& block, absl::Time received,
+                         stylize::StreamWorkspace& work,
                          v1::PoseBlock* out) override;
-  absl::Status EndStream(absl::Time received, v1::PoseBlock* out) override;
-  absl::Status EndIdle(absl::Time received, v1::PoseBlock* out,
-                       int64_t* held) override;
+  absl::Status EndStream(absl::Time received, stylize::StreamWorkspace& work,
+                         v1::PoseBlock* out) override;
+  absl::Status EndIdle(absl::Time received, stylize::StreamWorkspace& work,
+                       v1::PoseBlock* out, int64_t* held) override;
 
  private:
-  absl::Status FlushSegment(absl::Time received, v1::PoseBlock* out) override;
+  absl::Status FlushSegment(absl::Time received, stylize::StreamWorkspace& work,
+                            v1::PoseBlock* out) override;
   // The frames held out, after their work.
   void Release(v1::PoseBlock* out);
   // work_us_ of CPU for each of `frames`.

@@ -10,8 +10,9 @@
 namespace gestyle::server {
 
 absl::Status ReactorSession::EndSegment(absl::Time received,
+                                        stylize::StreamWorkspace& work,
                                         v1::PoseBlock* out) {
-  absl::Status status = FlushSegment(received, out);
+  absl::Status status = FlushSegment(received, work, out);
   segment_first_ = next_frame_;
   return status;
 }
@@ -31,13 +32,15 @@ ModelSession::ModelSession(stylize::StreamSession session, int64_t start_frame,
       frame_rotations_(num_joints, Eigen::Quaterniond::Identity()) {}
 
 absl::Status ModelSession::PushBlock(const v1::PoseBlock& block,
-                                     absl::Time received, v1::PoseBlock* out) {
+                                     absl::Time received,
+                                     stylize::StreamWorkspace& work,
+                                     v1::PoseBlock* out) {
   const int64_t count = block.frame_count();
   arrivals_.emplace_back(next_frame_ + count, received);
   for (int64_t k = 0; k < count; ++k) {
     const Eigen::Vector3d hips = wire::ReadFrame(
         block, k, wire_to_joint_, absl::MakeSpan(frame_rotations_), order_);
-    if (absl::Status status = session_.Push(frame_rotations_, hips);
+    if (absl::Status status = session_.Push(frame_rotations_, hips, work);
         !status.ok()) {
       return absl::InvalidArgumentError(
           absl::StrCat("poses frame ", next_frame_, ": ", status.message()));
@@ -49,31 +52,35 @@ absl::Status ModelSession::PushBlock(const v1::PoseBlock& block,
 }
 
 absl::Status ModelSession::FlushSegment(absl::Time received,
+                                        stylize::StreamWorkspace& work,
                                         v1::PoseBlock* out) {
   if (next_frame_ == segment_first_) return absl::OkStatus();  // none held
-  absl::Status status = session_.Finish();
+  absl::Status status = session_.Finish(work);
   Drain(received, out);
   session_.Reset();
   return status;
 }
 
-absl::Status ModelSession::EndStream(absl::Time received, v1::PoseBlock* out) {
+absl::Status ModelSession::EndStream(absl::Time received,
+                                     stylize::StreamWorkspace& work,
+                                     v1::PoseBlock* out) {
   // A stream that ends right after a Flush has nothing left to finish (a
   // stream with no frames at all is still refused by Finish).
   if (next_frame_ == segment_first_ && segment_first_ != first_frame_) {
     return absl::OkStatus();
   }
-  absl::Status status = session_.Finish();
+  absl::Status status = session_.Finish(work);
   Drain(received, out);
   return status;
 }
 
-absl::Status ModelSession::EndIdle(absl::Time received, v1::PoseBlock* out,
-                                   int64_t* held) {
+absl::Status ModelSession::EndIdle(absl::Time received,
+                                   stylize::StreamWorkspace& work,
+                                   v1::PoseBlock* out, int64_t* held) {
   // The input frames of this segment whose output was not sent yet.
   *held = next_frame_ - segment_first_ - session_.frames_out();
   if (*held <= 0) return absl::OkStatus();
-  absl::Status made = session_.Finish();
+  absl::Status made = session_.Finish(work);
   if (made.ok()) Drain(received, out);
   return made;
 }

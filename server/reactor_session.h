@@ -41,18 +41,25 @@ class ReactorSession {
   // A block the reactor has checked (it starts at next_frame() and holds
   // whole frames of the stream's joints), read at `received`: its output
   // frames that are ready go to the end of `out`. An error names the frame;
-  // the frames before it were taken.
+  // the frames before it were taken. Every call that makes frames works in
+  // `work`, the scratch of the thread running it (server::WorkerContext).
   virtual absl::Status PushBlock(const v1::PoseBlock& block,
-                                 absl::Time received, v1::PoseBlock* out) = 0;
+                                 absl::Time received,
+                                 stylize::StreamWorkspace& work,
+                                 v1::PoseBlock* out) = 0;
   // A Flush message: every held frame out (edge-padded, as at the end of a
   // clip), and the next frame starts a new segment.
-  absl::Status EndSegment(absl::Time received, v1::PoseBlock* out);
+  absl::Status EndSegment(absl::Time received, stylize::StreamWorkspace& work,
+                          v1::PoseBlock* out);
   // Half-close: every held frame out.
-  virtual absl::Status EndStream(absl::Time received, v1::PoseBlock* out) = 0;
+  virtual absl::Status EndStream(absl::Time received,
+                                 stylize::StreamWorkspace& work,
+                                 v1::PoseBlock* out) = 0;
   // The stream went idle: the held frames out as at a Flush, if they can be
   // made; `*held` says how many there were.
-  virtual absl::Status EndIdle(absl::Time received, v1::PoseBlock* out,
-                               int64_t* held) = 0;
+  virtual absl::Status EndIdle(absl::Time received,
+                               stylize::StreamWorkspace& work,
+                               v1::PoseBlock* out, int64_t* held) = 0;
 
   // For gestyle_frame_residence_seconds: the input arrivals of the frames
   // output since the last call.
@@ -68,6 +75,7 @@ class ReactorSession {
  protected:
   // EndSegment's work before the segment restarts.
   virtual absl::Status FlushSegment(absl::Time received,
+                                    stylize::StreamWorkspace& work,
                                     v1::PoseBlock* out) = 0;
   double TimeCode(int64_t frame) const {
     return static_cast<double>(frame) / input_fps_;
@@ -95,15 +103,18 @@ class ModelSession final : public ReactorSession {
                LatencyHistogram* frame_latency);
 
   absl::Status PushBlock(const v1::PoseBlock& block, absl::Time received,
+                         stylize::StreamWorkspace& work,
                          v1::PoseBlock* out) override;
-  absl::Status EndStream(absl::Time received, v1::PoseBlock* out) override;
-  absl::Status EndIdle(absl::Time received, v1::PoseBlock* out,
-                       int64_t* held) override;
+  absl::Status EndStream(absl::Time received, stylize::StreamWorkspace& work,
+                         v1::PoseBlock* out) override;
+  absl::Status EndIdle(absl::Time received, stylize::StreamWorkspace& work,
+                       v1::PoseBlock* out, int64_t* held) override;
   FrameArrivals TakeArrivals() override;
   void DescribeLoss(std::string* message) const override;
 
  private:
-  absl::Status FlushSegment(absl::Time received, v1::PoseBlock* out) override;
+  absl::Status FlushSegment(absl::Time received, stylize::StreamWorkspace& work,
+                            v1::PoseBlock* out) override;
   // Copies every ready frame of the session into `out` (wire joint order).
   void Drain(absl::Time received, v1::PoseBlock* out);
 

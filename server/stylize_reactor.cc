@@ -189,18 +189,18 @@ void StylizeReactor::OnReadDone(bool ok) {
   Submit(session_ ? &StylizeReactor::ProcessBlock : &StylizeReactor::Configure);
 }
 
-void StylizeReactor::Submit(void (StylizeReactor::*task)()) {
+void StylizeReactor::Submit(void (StylizeReactor::*task)(WorkerContext&)) {
   ServiceCounters& counters = service_->mutable_counters();
   // A stream's set-up (the style's bank, the session's buffers) is timed
   // apart from its per-block work.
   LatencyHistogram* const stage = task == &StylizeReactor::Configure
                                       ? &counters.stage_configure
                                       : &counters.stage_model;
-  auto run = [this, task, &counters, stage] {
+  auto run = [this, task, &counters, stage](WorkerContext& context) {
     const absl::Time start = absl::Now();
     counters.stage_queued.Observe(
         absl::ToDoubleSeconds(start - block_received_));
-    (this->*task)();
+    (this->*task)(context);
     // `this` may be gone once the task has finished the stream.
     stage->Observe(absl::ToDoubleSeconds(absl::Now() - start));
   };
@@ -213,7 +213,7 @@ void StylizeReactor::Submit(void (StylizeReactor::*task)()) {
       request_.kind_case() == v1::StylizeRequest::kPoses &&
       request_.poses().frame_count() <=
           static_cast<uint32_t>(service_->options().inline_max_frames)) {
-    run();
+    service_->pool().RunHere(run);
     return;
   }
   // Set-up may take a second (a 15 MB skeleton_bvh, a bank rebuilt from
@@ -226,7 +226,7 @@ void StylizeReactor::Submit(void (StylizeReactor::*task)()) {
   counters.worker_queue.Observe(service_->pool().Submit(std::move(run)));
 }
 
-void StylizeReactor::Configure() {
+void StylizeReactor::Configure(WorkerContext& /*context*/) {
   if (absl::Status s = ApplyConfig(); !s.ok()) {
     EndTask(s);
     return;
@@ -327,7 +327,7 @@ absl::StatusOr<stylize::StreamSession> StylizeReactor::OpenModelSession(
   return session;
 }
 
-void StylizeReactor::ProcessBlock() {
+void StylizeReactor::ProcessBlock(WorkerContext& context) {
   // Every refusal of a block is INVALID_ARGUMENT, still naming the field
   // `why` names (as data: wire::FieldOf).
   auto fail = [this](const absl::Status& why) {
@@ -339,7 +339,7 @@ void StylizeReactor::ProcessBlock() {
                            wire::FieldOf(why).value_or("")));
   };
   if (request_.kind_case() == v1::StylizeRequest::kFlush) {
-    FlushSegment();
+    FlushSegment(context);
     return;
   }
   if (request_.kind_case() != v1::StylizeRequest::kPoses) {
@@ -366,7 +366,8 @@ void StylizeReactor::ProcessBlock() {
   }
   v1::StylizeResponse response;
   v1::PoseBlock* out = response.mutable_frames();
-  const absl::Status status = session_->PushBlock(block, block_received_, out);
+  const absl::Status status =
+      session_->PushBlock(block, block_received_, context.stream_work, out);
   service_->mutable_counters().frames_in += count;
   if (out->frame_count() > 0) Enqueue(std::move(response));
   if (!status.ok()) return fail(status);
@@ -375,10 +376,10 @@ void StylizeReactor::ProcessBlock() {
 
 // A Flush: every held frame out now, as at the end of a clip, and the
 // session restarted for the next segment (the stream stays open).
-void StylizeReactor::FlushSegment() {
+void StylizeReactor::FlushSegment(WorkerContext& context) {
   v1::StylizeResponse response;
-  const absl::Status status =
-      session_->EndSegment(block_received_, response.mutable_frames());
+  const absl::Status status = session_->EndSegment(
+      block_received_, context.stream_work, response.mutable_frames());
   if (response.frames().frame_count() > 0) Enqueue(std::move(response));
   if (!status.ok()) {
     EndTask(status);
@@ -387,10 +388,10 @@ void StylizeReactor::FlushSegment() {
   Continue();
 }
 
-void StylizeReactor::FlushTail() {
+void StylizeReactor::FlushTail(WorkerContext& context) {
   v1::StylizeResponse response;
-  const absl::Status status =
-      session_->EndStream(block_received_, response.mutable_frames());
+  const absl::Status status = session_->EndStream(
+      block_received_, context.stream_work, response.mutable_frames());
   if (response.frames().frame_count() > 0) Enqueue(std::move(response));
   EndTask(status);
 }
@@ -496,18 +497,20 @@ void StylizeReactor::ExpireIfIdle(absl::Time now, absl::Duration timeout,
   }
   if (flush_held) {
     // Model work (the held frames' tail), on a worker as any block's.
-    service_->pool().Submit([this, idle] { FlushIdle(idle); });
+    service_->pool().Submit(
+        [this, idle](WorkerContext& context) { FlushIdle(context, idle); });
     return;
   }
   // No config yet: nothing to flush.
   service_->pool().Submit([this] { EndTask(std::nullopt); });
 }
 
-void StylizeReactor::FlushIdle(std::string idle_message) {
+void StylizeReactor::FlushIdle(WorkerContext& context,
+                               std::string idle_message) {
   v1::StylizeResponse response;
   int64_t held = 0;
-  const absl::Status made =
-      session_->EndIdle(block_received_, response.mutable_frames(), &held);
+  const absl::Status made = session_->EndIdle(
+      block_received_, context.stream_work, response.mutable_frames(), &held);
   const int64_t sent = response.frames().frame_count();
   if (sent > 0) Enqueue(std::move(response));
   if (held == 0) {

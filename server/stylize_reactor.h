@@ -34,6 +34,7 @@
 #include "gestyle/wire/stream.h"
 #include "output_queue.h"
 #include "reactor_session.h"
+#include "worker_pool.h"
 
 namespace gestyle::server {
 
@@ -91,17 +92,19 @@ class StylizeReactor final
   // its caller does.
   void Act(const Next& next) ABSL_LOCKS_EXCLUDED(mu_);
 
-  // Tasks, run on the worker pool (or inline for a short block); each ends
-  // with Continue (read on) or EndTask.
-  void Configure();
-  void ProcessBlock();
-  void FlushSegment();
-  void FlushTail();
+  // Tasks, run on the worker pool (or inline for a short block, with a
+  // context the pool lends: WorkerPool::RunHere); each ends with Continue
+  // (read on) or EndTask. The session's frames are made in the context's
+  // StreamWorkspace.
+  void Configure(WorkerContext& context);
+  void ProcessBlock(WorkerContext& context);
+  void FlushSegment(WorkerContext& context);
+  void FlushTail(WorkerContext& context);
   // The end of a stream that went idle (ExpireIfIdle has set the phase to
   // kWorking): the frames the session holds go out first, edge-padded as at
   // a flush, and the DEADLINE_EXCEEDED status says how many (or how many
   // were dropped, and why, when they could not be made).
-  void FlushIdle(std::string idle_message);
+  void FlushIdle(WorkerContext& context, std::string idle_message);
 
   // The task is done with request_ (freed now, not at the next read: a
   // stream whose reads pause for backpressure would otherwise hold its last
@@ -131,7 +134,7 @@ class StylizeReactor final
   // started.
   void StartReadGuarded();
   // Queues `task` on the stream pool, recording the queue's depth.
-  void Submit(void (StylizeReactor::*task)());
+  void Submit(void (StylizeReactor::*task)(WorkerContext&));
 
   GestyleServiceImpl* const service_;
   grpc::CallbackServerContext* const context_;

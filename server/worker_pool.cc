@@ -22,13 +22,42 @@ WorkerPool::~WorkerPool() {
   for (std::thread& t : threads_) t.join();
 }
 
-int WorkerPool::Submit(absl::AnyInvocable<void() &&> task) {
+int WorkerPool::Submit(Task task) {
   absl::MutexLock lock(&mu_);
   queue_.push_back(std::move(task));
   return static_cast<int>(queue_.size()) - 1;
 }
 
+// A task without a context, as one that ignores it.
+static WorkerPool::Task IgnoringContext(absl::AnyInvocable<void() &&> task) {
+  return
+      [task = std::move(task)](WorkerContext&) mutable { std::move(task)(); };
+}
+
+int WorkerPool::Submit(absl::AnyInvocable<void() &&> task) {
+  return Submit(IgnoringContext(std::move(task)));
+}
+
 bool WorkerPool::TrySubmit(absl::AnyInvocable<void() &&> task) {
+  return TrySubmit(IgnoringContext(std::move(task)));
+}
+
+void WorkerPool::RunHere(absl::FunctionRef<void(WorkerContext&)> task) {
+  std::unique_ptr<WorkerContext> context;
+  {
+    absl::MutexLock lock(&spare_mu_);
+    if (!spare_.empty()) {
+      context = std::move(spare_.back());
+      spare_.pop_back();
+    }
+  }
+  if (context == nullptr) context = std::make_unique<WorkerContext>();
+  task(*context);
+  absl::MutexLock lock(&spare_mu_);
+  spare_.push_back(std::move(context));
+}
+
+bool WorkerPool::TrySubmit(Task task) {
   absl::MutexLock lock(&mu_);
   if (max_queued_ > 0 && static_cast<int>(queue_.size()) >= max_queued_) {
     return false;
@@ -43,8 +72,10 @@ void WorkerPool::Loop() {
     // Best effort: a failure leaves the thread at normal priority.
     setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), nice_);
   }
+  // This thread's, lent to every task it runs.
+  WorkerContext context;
   for (;;) {
-    absl::AnyInvocable<void() &&> task;
+    Task task;
     {
       absl::MutexLock lock(&mu_);
       auto ready = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
@@ -55,7 +86,7 @@ void WorkerPool::Loop() {
       task = std::move(queue_.front());
       queue_.pop_front();
     }
-    std::move(task)();
+    std::move(task)(context);
   }
 }
 

@@ -156,6 +156,7 @@ add_executable(gestyle_server_test
   server/metrics_auth_test.cc
   server/service_test.cc
   server/style_registry_test.cc
+  server/worker_pool_test.cc
 )
 target_link_libraries(gestyle_server_test PRIVATE gestyle_server_lib gestyle_client_lib
                       gestyle_testing gestyle_testing_rig GTest::gtest_main
