@@ -21,6 +21,13 @@ using Eigen::Vector3d;
 
 constexpr double kPi = 3.14159265358979323846;
 
+// A decoded leg standing straighter than kWalkReach is out of reach only
+// 6 % beyond its own length (squared).
+constexpr double kStraightMargin2 = 1.06 * 1.06;
+// A swing's plant is at most this share of the walking reach across the
+// floor from the hip.
+constexpr double kPlantReach = 0.97;
+
 double SmoothStep(double u) { return u * u * (3.0 - 2.0 * u); }
 
 // Quaternion arithmetic written out in scalars. Eigen's vectorized product
@@ -155,6 +162,12 @@ FootLock::FootLock(const motion::Skeleton& skeleton,
   release_radius2_ = radius * radius;
   const double scale = leg_length_ > 0 ? rate / leg_length_ : 0.0;
   speed_scale2_ = scale * scale;
+  swing_frames_ =
+      std::max(1, static_cast<int>(std::lround(kSwingSeconds * rate)));
+  hips_alpha_ = 1.0 - std::exp(-1.0 / (kHipsSmoothingSeconds * rate));
+  weight_step_ = 1.0 / std::max(1.0, kSoftRampSeconds * rate);
+  walk_speed2_ = kWalkSpeed * kWalkSpeed * leg_length_ * leg_length_;
+  stand_speed2_ = kStandSpeed * kStandSpeed * leg_length_ * leg_length_;
 }
 
 void FootLock::Reset() {
@@ -162,7 +175,12 @@ void FootLock::Reset() {
     leg.phase = Phase::kFree;
     leg.frames_in_phase = 0;
     leg.has_last = false;
+    leg.swing = false;
   }
+  has_hips_ = false;
+  walking_ = false;
+  hips_velocity_ = Vector3d::Zero();
+  walk_weight_ = 0;
 }
 
 bool FootLock::held(int side) const {
@@ -265,9 +283,37 @@ FootLock::Chain FootLock::ChainOf(int joint) const {
   leg.last_ankle = pose.p_ankle;
 }
 
+void FootLock::MeasureHips(const Vector3d& hips) {
+  if (has_hips_) {
+    const Vector3d step = (hips - last_hips_) * fps_;
+    hips_velocity_ +=
+        hips_alpha_ * (Vector3d(step.x(), 0.0, step.z()) - hips_velocity_);
+  }
+  last_hips_ = hips;
+  has_hips_ = true;
+  const double speed2 = Horizontal2(hips_velocity_);
+  walking_ = speed2 > (walking_ ? stand_speed2_ : walk_speed2_);
+  walk_weight_ = walking_ ? std::min(1.0, walk_weight_ + weight_step_)
+                          : std::max(0.0, walk_weight_ - weight_step_);
+  if (!walking_) return;
+  const double speed = std::sqrt(speed2);
+  // A plant kReleaseRadius ahead: the foot is held from that far ahead of
+  // its place to that far behind it.
+  lead_seconds_ = kReleaseRadius * leg_length_ / speed;
+  hips_direction_ = hips_velocity_ / speed;
+}
+
+[[gnu::always_inline]] inline double FootLock::WalkReach2(
+    const LegPose& pose) const {
+  const double reach = kWalkReach * leg_length_;
+  return std::max(reach * reach,
+                  kStraightMargin2 * (pose.p_ankle - pose.p_hip).squaredNorm());
+}
+
 [[gnu::always_inline]] inline void FootLock::Track(
     Leg& leg, const LegPose& pose, double floor, double ankle_base,
-    double toe_base, Vector3d* target, Quaterniond* foot, Quaterniond* toe) {
+    double toe_base, bool other_swinging, Vector3d* target, Quaterniond* foot,
+    Quaterniond* toe) {
   // Both in the skeleton's units (height) or squared (speed), as the
   // thresholds are.
   const double speed2 = leg.speed2;
@@ -277,25 +323,66 @@ FootLock::Chain FootLock::ChainOf(int joint) const {
   *target = pose.p_ankle;
   *foot = pose.g_ankle;
   *toe = pose.g_toe;
+  // Walking, where the foot belongs is beside its hip, not where the
+  // decoded foot shuffles: the decoded ankle without its offset along the
+  // Hips' travel.
+  Vector3d neutral = pose.p_ankle;
+  if (walking_) {
+    const Vector3d rel = pose.p_ankle - pose.p_hip;
+    const double along = kNeutralShare * (rel.x() * hips_direction_.x() +
+                                          rel.z() * hips_direction_.z());
+    neutral.x() -= along * hips_direction_.x();
+    neutral.z() -= along * hips_direction_.z();
+  }
   if (leg.phase == Phase::kLocked) {
     ++leg.frames_in_phase;
-    const bool drifted =
-        Horizontal2(pose.p_ankle - leg.lock_position) > release_radius2_;
-    const bool contact_ended =
-        leg.frames_in_phase >= min_contact_frames_ &&
-        (height > release_height_ || speed2 > release_speed2_);
+    const double drift2 = Horizontal2(neutral - leg.lock_position);
+    bool drifted, contact_ended;
+    if (walking_) {
+      // A foot the leg can no longer reach steps whatever the other does
+      // (a run has both feet up at times); otherwise one foot at a time.
+      // (Out of reach: beyond kWalkReach of the leg, or of a decoded leg
+      // standing straighter than that.)
+      const Vector3d to(leg.lock_position.x() - pose.p_hip.x(),
+                        pose.p_ankle.y() - pose.p_hip.y(),
+                        leg.lock_position.z() - pose.p_hip.z());
+      drifted = to.squaredNorm() > WalkReach2(pose) ||
+                (drift2 > release_radius2_ &&
+                 (!other_swinging ||
+                  drift2 > kWaitRadius * kWaitRadius * release_radius2_));
+      contact_ended = leg.frames_in_phase >= min_contact_frames_ &&
+                      height > release_height_;
+    } else {
+      drifted = drift2 > release_radius2_;
+      contact_ended = leg.frames_in_phase >= min_contact_frames_ &&
+                      (height > release_height_ || speed2 > release_speed2_);
+    }
     if (drifted || contact_ended) {
       // The way back takes kBlendSeconds, longer for a long way (at most
-      // kStepSpeed), so that no joint turns faster than a step does.
+      // kStepSpeed), so that no joint turns faster than a step does; a
+      // walking swing kSwingSeconds, longer at most kSwingSpeed.
       const double way =
           (pose.p_ankle - leg.lock_position).norm() / leg_length_;
       leg.phase = Phase::kReleasing;
       leg.frames_in_phase = 0;
-      const bool step = drifted;
-      leg.release_frames =
-          std::max(step ? step_frames_ : blend_frames_,
-                   static_cast<int>(std::ceil(way / kStepSpeed * fps_)));
-      leg.lift = step ? kStepLift : 0.0;
+      leg.swing = walking_ && drifted;
+      if (leg.swing) {
+        // The way to the plant: the drift, the lead, and the body's travel
+        // while the foot is up.
+        const double speed = std::sqrt(Horizontal2(hips_velocity_));
+        const double travel =
+            way + speed * (lead_seconds_ + kSwingSeconds) / leg_length_;
+        leg.release_frames =
+            std::max(swing_frames_,
+                     static_cast<int>(std::ceil(travel / kSwingSpeed * fps_)));
+        leg.lift = kSwingLift;
+      } else {
+        const bool step = drifted;
+        leg.release_frames =
+            std::max(step ? step_frames_ : blend_frames_,
+                     static_cast<int>(std::ceil(way / kStepSpeed * fps_)));
+        leg.lift = step ? kStepLift : 0.0;
+      }
     } else {
       // Held across the floor; its height is the decoded one, which the
       // anchoring set on the content's floor. (Made whole: a height set
@@ -311,6 +398,43 @@ FootLock::Chain FootLock::ChainOf(int joint) const {
     ++leg.frames_in_phase;
     const double u =
         static_cast<double>(leg.frames_in_phase) / leg.release_frames;
+    if (leg.swing) {
+      // Planted kReleaseRadius ahead of the foot's place where it will be
+      // when the foot lands, at the Hips' velocity: the swing's end moves
+      // with the body.
+      const double remaining =
+          (1.0 - std::min(u, 1.0)) * leg.release_frames / fps_ + lead_seconds_;
+      Vector3d plant = neutral + remaining * hips_velocity_;
+      // Not beyond kPlantReach of what the leg reaches across the floor
+      // (else the foot would be out of reach, and step again, as it lands):
+      // pulled towards the hip.
+      const double dy = pose.p_ankle.y() - pose.p_hip.y();
+      const double allowed2 =
+          kPlantReach * kPlantReach * (WalkReach2(pose) - dy * dy);
+      const Vector3d out(plant.x() - pose.p_hip.x(), 0.0,
+                         plant.z() - pose.p_hip.z());
+      const double out2 = Horizontal2(out);
+      if (out2 > allowed2 && allowed2 > 0) {
+        plant = pose.p_hip + std::sqrt(allowed2 / out2) * out;
+      }
+      const double s = SmoothStep(std::min(u, 1.0));
+      Vector3d at = leg.lock_position + s * (plant - leg.lock_position);
+      if (u >= 1.0) {
+        leg.swing = false;
+        leg.phase = Phase::kLocked;
+        leg.frames_in_phase = 0;
+        leg.lock_position = at;
+        leg.lock_foot = pose.g_ankle;
+        leg.lock_toe = pose.g_toe;
+        *target = Vector3d(at.x(), pose.p_ankle.y(), at.z());
+        return;
+      }
+      at.y() = pose.p_ankle.y() + leg.lift * leg_length_ * std::sin(kPi * u);
+      *target = at;
+      *foot = pose.g_ankle.slerp(1.0 - s, leg.lock_foot);
+      *toe = pose.g_toe.slerp(1.0 - s, leg.lock_toe);
+      return;
+    }
     if (u < 1.0) {
       // A step rises and comes down as one smooth arch while it moves
       // across.
@@ -327,7 +451,7 @@ FootLock::Chain FootLock::ChainOf(int joint) const {
   }
   // Free: a contact starts where the decoded foot is now, so locking moves
   // nothing on its first frame.
-  if (height < contact_height_ && speed2 < contact_speed2_) {
+  if (height < contact_height_ && (walking_ || speed2 < contact_speed2_)) {
     leg.phase = Phase::kLocked;
     leg.frames_in_phase = 0;
     leg.lock_position = pose.p_ankle;
@@ -349,8 +473,8 @@ void FootLock::Solve(const Leg& leg, const Vector3d& target,
   const double l1 = leg.thigh;
   const double l2 = leg.shin;
   if (!(l1 > 0) || !(l2 > 0)) return;
-  const Vector3d to = target - pose.p_hip;
-  const double to2 = to.squaredNorm();
+  Vector3d to = target - pose.p_hip;
+  double to2 = to.squaredNorm();
   const double sum = l1 + l2;
   if (to2 <= 1e-18 * sum * sum) return;
   // The solved ankle at d along `to` (its length, clamped to what the leg
@@ -360,14 +484,32 @@ void FootLock::Solve(const Leg& leg, const Vector3d& target,
   double scale = 1.0;
   double d2 = to2;
   bool clamped = false;
-  if (to2 < shortest * shortest || to2 > longest * longest) {
+  // While walking the leg straightens softly: near full length the knee's
+  // angle changes without bound for a steady change of the hip-ankle
+  // distance (a knee that snaps straight and back as the body passes over
+  // the foot), so the last `soft` of the way is eased (Nicholas' soft IK),
+  // the ankle a little short of the target: straight up where it can, as
+  // a heel rises, so that a held foot keeps its place across the floor.
+  const double soft = walk_weight_ * kSoftReach * sum;
+  const double soft_from = longest - soft;
+  if (to2 < shortest * shortest || to2 > soft_from * soft_from) {
     const double distance = std::sqrt(to2);
-    const double d = distance < shortest  ? shortest
-                     : longest < distance ? longest
-                                          : distance;
-    scale = d / distance;
-    d2 = d * d;
-    clamped = true;
+    double d = distance < shortest  ? shortest
+               : longest < distance ? longest
+                                    : distance;
+    if (soft > 0 && distance > soft_from) {
+      d = soft_from + soft * (1.0 - std::exp(-(distance - soft_from) / soft));
+    }
+    const double level2 = Horizontal2(to);
+    if (soft > 0 && distance > soft_from && d * d > level2) {
+      to.y() = (to.y() < 0 ? -1.0 : 1.0) * std::sqrt(d * d - level2);
+      to2 = d * d;
+      d2 = to2;
+    } else {
+      scale = d / distance;
+      d2 = d * d;
+      clamped = true;
+    }
   }
   // The knee's direction: where the decoded knee points off its hip-ankle
   // line, and the foot's direction, which alone decides for a straight
@@ -445,6 +587,7 @@ void FootLock::Apply(absl::Span<Quaterniond> rotations,
     Pose(legs_[i], rotations, translations, g_parent, p_parent, poses[i]);
     floor = std::min({floor, poses[i].p_ankle.y(), poses[i].p_toe.y()});
   }
+  if (parent_of != nullptr) MeasureHips(p_parent);
   // Both feet's lowest heights so far stand for either: the two feet are
   // alike, and a foot raised from the first frame on is not taken for one
   // standing.
@@ -462,11 +605,16 @@ void FootLock::Apply(absl::Span<Quaterniond> rotations,
   for (size_t i = 0; i < 2; ++i) {
     Leg& leg = legs_[i];
     if (!leg.solvable) continue;
-    Track(leg, poses[i], floor, ankle_base, toe_base, &target[i], &foot[i],
+    const Leg& other = legs_[1 - i];
+    Track(leg, poses[i], floor, ankle_base, toe_base,
+          other.phase == Phase::kReleasing && other.swing, &target[i], &foot[i],
           &toe[i]);
     if (leg.phase == Phase::kFree) continue;
-    // How far the Hips must come down for the ankle to be within reach.
     UpdateLengths(leg, translations);
+    // Walking, a foot out of reach steps (Track) instead of pulling the body
+    // down to it.
+    if (walking_) continue;
+    // How far the Hips must come down for the ankle to be within reach.
     const double reach = 0.999 * (leg.thigh + leg.shin);
     const double reach2 = reach * reach;
     const Vector3d to = target[i] - poses[i].p_hip;
@@ -520,7 +668,10 @@ void FootLock::Apply(absl::Span<Quaterniond> rotations,
     if (legs_[i].phase == Phase::kLocked)
       lowest_held = std::min(lowest_held, low);
   }
-  double up = std::isfinite(lowest_held) ? floor - lowest_held : 0.0;
+  // (Walking, a held foot short of its target by the soft reach stays
+  // so: lowering the body onto it would bob the Hips every step.)
+  double up =
+      std::isfinite(lowest_held) && !walking_ ? floor - lowest_held : 0.0;
   up = std::max(up, floor - lowest);
   if (up != 0) hips += up * (has_hips_up ? hips_up : HipsUp(rotations));
 }

@@ -126,9 +126,64 @@ TEST_F(FootLockTest, ABodyThatMovesOnMakesTheFeetStepNotSlide) {
     EXPECT_GT(held[59][k].z() - held[0][k].z(), 50.0) << "the foot followed";
     EXPECT_GT(highest - floor, 0.5 * kStepLift * leg_) << "it was lifted";
     EXPECT_GT(still, 20) << "it was held between steps";
-    // No faster than a step's speed limit plus the body's own motion
-    // (smoothstep peaks at 1.5 times its mean).
-    EXPECT_LT(fastest, 1.5 * (kStepSpeed * leg_ + 50.0) + 1.0);
+    // The body walks (50 cm/s is above kWalkSpeed): no faster than a
+    // walking swing's speed limit plus the body's own motion (smoothstep
+    // peaks at 1.5 times its mean).
+    ASSERT_GT(50.0, kWalkSpeed * leg_) << "the premise: the body walks";
+    EXPECT_LT(fastest, 1.5 * (kSwingSpeed * leg_ + 50.0) + 1.0);
+  }
+}
+
+// A walk as a game engine places the feet: each step lands ahead of where
+// the foot stands under the body, so that the body then passes over it
+// (a lock that puts the foot back under the body makes the walk a
+// shuffle), and the walking legs straighten without a knee snapping.
+TEST_F(FootLockTest, WalkingFeetLandAheadOfTheBody) {
+  const double speed = 1.0 * leg_;  // per second, twice kWalkSpeed
+  const auto walk = [speed](int f) {
+    return Vector3d(0.0, 0.0, speed * f / kFps);
+  };
+  constexpr int kFrames = 120;
+  std::vector<Vector3d> hips;
+  const auto raw = Run(kFrames, walk, false);
+  const auto held = Run(kFrames, walk, true, &hips);
+  const size_t h = static_cast<size_t>(binding_.hips);
+  int landings = 0;
+  for (int side = 0; side < 2; ++side) {
+    const size_t k = static_cast<size_t>(ankle(side));
+    // Where the foot stands under the body: its place in the pose as given.
+    const double under = raw[0][k].z() - raw[0][h].z();
+    for (int f = 2; f < kFrames; ++f) {
+      const Vector3d before = held[f - 1][k] - held[f - 2][k];
+      const Vector3d now = held[f][k] - held[f - 1][k];
+      const bool moved = std::hypot(before.x(), before.z()) > 1e-6;
+      const bool still = std::hypot(now.x(), now.z()) < 1e-6;
+      if (!moved || !still || f < kFps / 2) continue;
+      ++landings;
+      const double ahead = held[f][k].z() - held[f][h].z() - under;
+      EXPECT_GT(ahead, 0.5 * kReleaseRadius * leg_)
+          << "side " << side << " frame " << f;
+    }
+  }
+  EXPECT_GE(landings, 4) << "the feet stepped";
+  // The knees: no turn of more than 20 degrees from one frame to the next
+  // (at 30 fps), though the straight standing legs are stretched at
+  // every plant.
+  for (int f = 1; f < kFrames; ++f) {
+    for (int side = 0; side < 2; ++side) {
+      const size_t hip = static_cast<size_t>(binding_.lower[4 * side]);
+      const size_t knee = static_cast<size_t>(binding_.lower[4 * side + 1]);
+      const size_t ank = static_cast<size_t>(ankle(side));
+      const auto bend = [&](int g) {
+        const Vector3d a = held[g][knee] - held[g][hip];
+        const Vector3d b = held[g][ank] - held[g][knee];
+        return std::acos(
+                   std::clamp(a.dot(b) / (a.norm() * b.norm()), -1.0, 1.0)) *
+               180.0 / std::numbers::pi;
+      };
+      EXPECT_LT(std::abs(bend(f) - bend(f - 1)), 20.0)
+          << "side " << side << " frame " << f;
+    }
   }
 }
 

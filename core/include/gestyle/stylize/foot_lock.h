@@ -34,6 +34,23 @@
 //   vertically so that a held foot's lowest joint is on the floor the
 //   anchoring set (its toe turns with the held foot), and no foot joint
 //   below it.
+// - walking (the Hips' smoothed horizontal speed above kWalkSpeed, until
+//   below kStandSpeed): the decoded legs shuffle, so the lock makes the
+//   steps, as a game engine's locomotion foot placement does. A foot's
+//   place is beside its hip: the decoded ankle with only kNeutralShare of
+//   its offset along the travel. Contact starts and ends by height alone.
+//   A held foot is released when its place is more than kReleaseRadius
+//   past it and the other foot is not in the air (unless kWaitRadius
+//   release radii past), or at once when the leg cannot reach it
+//   (kWalkReach); it then swings in kSwingSeconds (longer at most
+//   kSwingSpeed), rising kSwingLift in one arch, to a plant kReleaseRadius
+//   ahead of where its place will be when it lands (predicted from the
+//   Hips' velocity), and is held there. The legs straighten softly (the
+//   last kSoftReach of their length eased, the ankle short of the target
+//   straight up, eased in and out over kSoftRampSeconds): near full
+//   length a knee's angle changes without bound for a steady change of the
+//   hip-ankle distance. The Hips are neither lowered for reach nor onto a
+//   held foot while walking; they still never let a foot below the floor.
 // Lengths are fractions of the leg (thigh + shin), so any unit works.
 #ifndef GESTYLE_STYLIZE_FOOT_LOCK_H_
 #define GESTYLE_STYLIZE_FOOT_LOCK_H_
@@ -60,6 +77,23 @@ inline constexpr double kBlendSeconds = 0.1;
 inline constexpr double kStepSeconds = 0.4;
 inline constexpr double kStepSpeed = 1.0;  // leg lengths per second
 inline constexpr double kStepLift = 0.06;
+// Walking: the Hips travel faster than kWalkSpeed (until slower than
+// kStandSpeed), their horizontal velocity smoothed over
+// kHipsSmoothingSeconds. See the class comment.
+inline constexpr double kWalkSpeed = 0.5;   // leg lengths per second
+inline constexpr double kStandSpeed = 0.3;  // leg lengths per second
+inline constexpr double kHipsSmoothingSeconds = 0.1;
+inline constexpr double kSwingSeconds = 0.3;
+inline constexpr double kSwingSpeed = 6.0;  // leg lengths per second
+inline constexpr double kSwingLift = 0.1;
+// A foot waits for the other to land unless it is this many release radii
+// from its place.
+inline constexpr double kWaitRadius = 1.5;
+inline constexpr double kWalkReach = 0.96;
+inline constexpr double kSoftReach = 0.2;
+inline constexpr double kSoftRampSeconds = 0.3;
+// How much of the decoded ankle's offset along the travel its place keeps.
+inline constexpr double kNeutralShare = 0.5;
 // How much the foot's direction weighs in the knee's (in thigh lengths of
 // the decoded knee's offset from its hip-ankle line).
 inline constexpr double kStraightLegPole = 0.1;
@@ -106,6 +140,8 @@ class FootLock {
     int frames_in_phase = 0;
     int release_frames = 1;  // the length of the current release
     double lift = 0;         // how high it lifts the foot, in leg lengths
+    // A walking swing: from `lock_position` to a plant ahead, then locked.
+    bool swing = false;
     // The held ankle position and foot / toe world rotations.
     Eigen::Vector3d lock_position = Eigen::Vector3d::Zero();
     Eigen::Quaterniond lock_foot = Eigen::Quaterniond::Identity();
@@ -154,8 +190,14 @@ class FootLock {
   // Where the leg's ankle and foot should be this frame, and its phase
   // advanced; the bases are both feet's lowest heights so far.
   void Track(Leg& leg, const LegPose& pose, double floor, double ankle_base,
-             double toe_base, Eigen::Vector3d* target, Eigen::Quaterniond* foot,
-             Eigen::Quaterniond* toe);
+             double toe_base, bool other_swinging, Eigen::Vector3d* target,
+             Eigen::Quaterniond* foot, Eigen::Quaterniond* toe);
+  // How far (squared) a walking leg reaches: kWalkReach of the leg, or 6 %
+  // beyond the decoded leg's hip-ankle distance where that is longer.
+  double WalkReach2(const LegPose& pose) const;
+  // The Hips' smoothed velocity, whether the body walks, and the swing's
+  // lead, from this frame's Hips position.
+  void MeasureHips(const Eigen::Vector3d& hips);
   // The leg's rotations solved onto the target, and `pose`'s ankle and toe
   // moved to where they now are. The leg's lengths must be up to date.
   void Solve(const Leg& leg, const Eigen::Vector3d& target,
@@ -182,6 +224,22 @@ class FootLock {
   int min_contact_frames_ = 1;
   int blend_frames_ = 1;
   int step_frames_ = 1;
+  int swing_frames_ = 1;
+  double hips_alpha_ = 1;  // the velocity's smoothing weight per frame
+  double walk_speed2_ = 0, stand_speed2_ = 0;  // (skeleton units / s)^2
+  // The Hips' last position and smoothed horizontal velocity (units / s).
+  Eigen::Vector3d last_hips_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d hips_velocity_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d hips_direction_ = Eigen::Vector3d::Zero();  // unit, walking
+  bool has_hips_ = false;
+  bool walking_ = false;
+  // How much of kSoftReach the legs use (0 standing, 1 walking), eased in
+  // and out over kSoftRampSeconds so that the knees do not jump.
+  double walk_weight_ = 0;
+  double weight_step_ = 1;
+  // While walking: how long ahead of the foot's place, at the Hips'
+  // velocity, a swing plants it.
+  double lead_seconds_ = 0;
   std::array<Leg, 2> legs_;
 };
 
