@@ -118,17 +118,23 @@ stylize::StreamOptions ServerStreamAt60() {
 
 // One message of a server stream: `frames` frames of the workload's content
 // (from frame *next on, looping) pushed into `session`, each followed by
-// popping every ready output frame, as the reactor does. False, with the
-// benchmark skipped, when a push fails.
+// popping every ready output frame, as the reactor does; in `work` (a
+// server worker's) when given, else in the session's own workspace. False,
+// with the benchmark skipped, when a push fails.
 bool PushMessage(benchmark::State& state, stylize::StreamSession& session,
-                 int frames, int64_t* next) {
+                 int frames, int64_t* next,
+                 stylize::StreamWorkspace* work = nullptr) {
   const Workload& w = W();
   static const int hips = *w.content.skeleton.Find("Hips");
   stylize::OutputFrame out;
   for (int k = 0; k < frames; ++k) {
     const int frame = static_cast<int>((*next)++ % kFrames);
-    absl::Status s = session.Push(motion::FrameRotations(w.content, frame),
-                                  w.content.translation(frame, hips));
+    const auto rotations = motion::FrameRotations(w.content, frame);
+    const Eigen::Vector3d& hips_translation =
+        w.content.translation(frame, hips);
+    absl::Status s = work != nullptr
+                         ? session.Push(rotations, hips_translation, *work)
+                         : session.Push(rotations, hips_translation);
     if (!s.ok()) {
       state.SkipWithError(std::string(s.message()).c_str());
       return false;
@@ -220,7 +226,8 @@ BENCHMARK(BM_StreamSessionRealtime)
 
 // Many streams served in turn, as a server's workers do: range(0) sessions
 // with a server stream's options, each visited for one message of range(1)
-// frames (pushed, then its output popped) in round-robin order. Against
+// frames (pushed, then its output popped) in round-robin order, all in one
+// StreamWorkspace, as one server worker's streams are. Against
 // BM_StreamSession/f:0 this is the cost of a session's state not being in cache
 // when its next message comes.
 void BM_StreamSessionMany(benchmark::State& state) {
@@ -242,9 +249,10 @@ void BM_StreamSessionMany(benchmark::State& state) {
   }
   const int chunk = static_cast<int>(state.range(1));
   std::vector<int64_t> next(streams, 0);
+  stylize::StreamWorkspace work;
   int i = 0;
   for (auto _ : state) {
-    if (!PushMessage(state, sessions[i], chunk, &next[i])) return;
+    if (!PushMessage(state, sessions[i], chunk, &next[i], &work)) return;
     i = (i + 1) % streams;
   }
   state.counters["us_per_frame"] = benchmark::Counter(
