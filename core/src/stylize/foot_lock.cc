@@ -297,9 +297,9 @@ void FootLock::MeasureHips(const Vector3d& hips) {
                           : std::max(0.0, walk_weight_ - weight_step_);
   if (!walking_) return;
   const double speed = std::sqrt(speed2);
-  // A plant kReleaseRadius ahead: the foot is held from that far ahead of
-  // its place to that far behind it.
-  lead_seconds_ = kReleaseRadius * leg_length_ / speed;
+  // A plant kPlantLead release radii ahead: the foot is held from that far
+  // ahead of its place to kReleaseRadius behind it.
+  lead_seconds_ = kPlantLead * kReleaseRadius * leg_length_ / speed;
   hips_direction_ = hips_velocity_ / speed;
 }
 
@@ -399,9 +399,9 @@ void FootLock::MeasureHips(const Vector3d& hips) {
     const double u =
         static_cast<double>(leg.frames_in_phase) / leg.release_frames;
     if (leg.swing) {
-      // Planted kReleaseRadius ahead of the foot's place where it will be
-      // when the foot lands, at the Hips' velocity: the swing's end moves
-      // with the body.
+      // Planted kPlantLead release radii ahead of the foot's place where it
+      // will be when the foot lands, at the Hips' velocity: the swing's end
+      // moves with the body.
       const double remaining =
           (1.0 - std::min(u, 1.0)) * leg.release_frames / fps_ + lead_seconds_;
       Vector3d plant = neutral + remaining * hips_velocity_;

@@ -161,7 +161,7 @@ TEST_F(FootLockTest, WalkingFeetLandAheadOfTheBody) {
       if (!moved || !still || f < kFps / 2) continue;
       ++landings;
       const double ahead = held[f][k].z() - held[f][h].z() - under;
-      EXPECT_GT(ahead, 0.5 * kReleaseRadius * leg_)
+      EXPECT_GT(ahead, 0.5 * kPlantLead * kReleaseRadius * leg_)
           << "side " << side << " frame " << f;
     }
   }

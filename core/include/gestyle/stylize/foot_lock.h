@@ -43,9 +43,10 @@
 //   past it and the other foot is not in the air (unless kWaitRadius
 //   release radii past), or at once when the leg cannot reach it
 //   (kWalkReach); it then swings in kSwingSeconds (longer at most
-//   kSwingSpeed), rising kSwingLift in one arch, to a plant kReleaseRadius
-//   ahead of where its place will be when it lands (predicted from the
-//   Hips' velocity), and is held there. The legs straighten softly (the
+//   kSwingSpeed), rising kSwingLift in one arch, to a plant kPlantLead
+//   release radii ahead of where its place will be when it lands
+//   (predicted from the Hips' velocity, within the leg's reach), and is
+//   held there. The legs straighten softly (the
 //   last kSoftReach of their length eased, the ankle short of the target
 //   straight up, eased in and out over kSoftRampSeconds): near full
 //   length a knee's angle changes without bound for a steady change of the
@@ -83,9 +84,11 @@ inline constexpr double kStepLift = 0.06;
 inline constexpr double kWalkSpeed = 0.5;   // leg lengths per second
 inline constexpr double kStandSpeed = 0.3;  // leg lengths per second
 inline constexpr double kHipsSmoothingSeconds = 0.1;
-inline constexpr double kSwingSeconds = 0.3;
+inline constexpr double kSwingSeconds = 0.4;
 inline constexpr double kSwingSpeed = 6.0;  // leg lengths per second
 inline constexpr double kSwingLift = 0.1;
+// How far ahead of its place a swing plants the foot, in release radii.
+inline constexpr double kPlantLead = 0.5;
 // A foot waits for the other to land unless it is this many release radii
 // from its place.
 inline constexpr double kWaitRadius = 1.5;
