@@ -26,11 +26,13 @@ constexpr uint32_t kMaxKeptResponseFrames = 64;
 class LoadCall final
     : public grpc::ClientBidiReactor<v1::StylizeRequest, v1::StylizeResponse> {
  public:
-  LoadCall(LoadStream* stream, int endpoint, int64_t offset)
+  LoadCall(LoadStream* stream, int endpoint, int64_t offset,
+           int64_t start_frame)
       : stream_(stream),
         run_(stream->run_),
         endpoint_(endpoint),
-        offset_(offset) {
+        offset_(offset),
+        start_frame_(start_frame) {
     sent_ = offset;
   }
 
@@ -52,6 +54,7 @@ class LoadCall final
     config->set_lower_body(o.lower_body);
     config->set_model(o.model);
     config->set_quaternion_order(o.quaternion_order);
+    config->set_start_frame(static_cast<uint64_t>(start_frame_));
     AddHold();
     StartWrite(&request_);
     StartRead(&response_);
@@ -64,7 +67,8 @@ class LoadCall final
     {
       std::lock_guard<std::mutex> lock(stream_->mu_);
       if (ok && request_.has_poses()) {
-        const int64_t first = offset_ + request_.poses().first_frame();
+        const int64_t first =
+            offset_ + request_.poses().first_frame() - start_frame_;
         const int64_t end = first + request_.poses().frame_count();
         const int64_t fresh =
             std::max<int64_t>(0, end - std::max(first, stream_->written_));
@@ -269,7 +273,10 @@ class LoadCall final
   LoadStream* const stream_;
   RunState* const run_;
   const int endpoint_;
-  const int64_t offset_;  // the stream frame this call's frame 0 stands for
+  const int64_t offset_;  // the stream frame this call's first frame is
+  // The call's number of that frame (StreamConfig.start_frame): its blocks,
+  // and the server's output, count from it.
+  const int64_t start_frame_;
   grpc::ClientContext context_;
 
   // Write side, guarded by the stream's mu_.
@@ -312,8 +319,11 @@ void LoadStream::OpenCall(int endpoint) {
       if (!offset.ok()) {
         lost = std::string(offset.status().message());
       } else {
-        sequencer_.BeginCall(*offset);
-        calls_.push_back(std::make_unique<LoadCall>(this, endpoint, *offset));
+        // The load client sends no Flush: one segment from frame 0.
+        const int64_t start_frame = CallStartFrame(*offset, 0);
+        sequencer_.BeginCall(*offset, start_frame);
+        calls_.push_back(
+            std::make_unique<LoadCall>(this, endpoint, *offset, start_frame));
         call = calls_.back().get();
         current_ = call;
         report_.replicas.push_back(run_->endpoints->address(endpoint));
@@ -374,7 +384,8 @@ LoadStream::Action LoadStream::NextWriteLocked(LoadCall* call, bool* release) {
         static_cast<int>(std::min<int64_t>(produced_ - call->sent_, cap));
     v1::PoseBlock* block = call->request_.mutable_poses();
     block->Clear();
-    block->set_first_frame(static_cast<uint64_t>(call->sent_ - call->offset_));
+    block->set_first_frame(static_cast<uint64_t>(call->sent_ - call->offset_ +
+                                                 call->start_frame_));
     AppendFrames(run_->clip, call->sent_, count, block);
     call->sent_ += count;
     call->write_in_flight_ = true;

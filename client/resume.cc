@@ -61,6 +61,10 @@ absl::StatusOr<int64_t> ResumeStart(const ResumePolicy& policy,
   return start;
 }
 
+int64_t CallStartFrame(int64_t offset, int64_t segment_start) {
+  return std::max<int64_t>(0, offset - segment_start);
+}
+
 Recovery Classify(grpc::StatusCode code, bool had_ready,
                   bool cancelled_by_client) {
   if (cancelled_by_client) return Recovery::kFail;
@@ -87,9 +91,9 @@ std::chrono::milliseconds RetryDelay(int failures) {
 OutputSequencer::OutputSequencer(int64_t expected_frames)
     : expected_(expected_frames) {}
 
-void OutputSequencer::BeginCall(int64_t offset) {
-  offset_ = offset;
-  next_local_ = 0;
+void OutputSequencer::BeginCall(int64_t offset, int64_t start_frame) {
+  offset_ = offset - start_frame;
+  next_local_ = start_frame;
   ++calls_;
 }
 

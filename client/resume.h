@@ -4,16 +4,18 @@
 // needs input frames from about n - (8 omega + 32) model frames on (the
 // band's left context) to n + latency. So when a call breaks, the client
 // opens a new one, resends input from shortly before the first output frame
-// it still misses, maps the new call's frame indices (which restart at 0)
-// back by the offset, and drops the outputs it already has.
+// it still misses, maps the new call's frame indices (which count from its
+// start_frame) back to the stream's, and drops the outputs it already has.
 //
-// Exactness: token positions are absolute from the start of a call, so a
-// call that starts at input frame S > 0 sees positions shifted by S's
-// tokens and its output differs slightly from the uninterrupted stream's
-// (measured and documented in deploy/README.md). A call that starts at 0
-// gives exactly the same output; the client does that as long as the whole
-// stream so far fits its resume window, and falls back to the band's left
-// context beyond (a bounded window, whatever the stream's length).
+// Exactness: a call that starts at 0 gives exactly the same output; the
+// client does that as long as the whole stream so far fits its resume
+// window, and falls back to the band's left context beyond (a bounded
+// window, whatever the stream's length). A call that starts at input frame
+// S > 0 says so in StreamConfig.start_frame (CallStartFrame), so its token
+// positions continue the uninterrupted stream's instead of restarting at 0
+// (issue 29 item 10), and numbers its blocks from it; the resume points lie
+// on the token grid, where that is exact once the resent context fills
+// the band.
 #ifndef GESTYLE_CLIENT_RESUME_H_
 #define GESTYLE_CLIENT_RESUME_H_
 
@@ -66,6 +68,13 @@ ResumePolicy MakeResumePolicy(double input_fps, double model_fps, int omega,
 absl::StatusOr<int64_t> ResumeStart(const ResumePolicy& policy,
                                     int64_t next_output, int64_t frames_sent);
 
+// StreamConfig.start_frame of a call that resends from stream frame
+// `offset` in the segment that began at stream frame `segment_start` (the
+// last Flush at or before `offset`; 0 without flushes): the frame's index
+// in its segment, since a Flush restarts positions as a fresh stream would.
+// The call numbers its input blocks, and the server its output, from it.
+int64_t CallStartFrame(int64_t offset, int64_t segment_start);
+
 // What to do when a call of a stream ends with `code` (not OK).
 enum class Recovery {
   kFail,             // report the error
@@ -86,18 +95,19 @@ Recovery Classify(grpc::StatusCode code, bool had_ready,
 std::chrono::milliseconds RetryDelay(int failures);
 
 // Puts the output of one logical stream's successive calls back in order:
-// call k resends from input frame offset_k, so its block with first_frame j
-// stands for frame offset_k + j. Frames already delivered are dropped; a
-// block that would leave a hole or goes backwards within its call is
-// refused.
+// call k resends from input frame offset_k, numbered from its start_frame
+// s_k, so its block with first_frame j stands for frame offset_k + j - s_k.
+// Frames already delivered are dropped; a block that would leave a hole or
+// goes backwards within its call is refused.
 class OutputSequencer {
  public:
   // `expected_frames`: the stream's length, or -1 when not known.
   explicit OutputSequencer(int64_t expected_frames);
 
-  // A new call whose input frame 0 is the stream's frame `offset`
+  // A new call whose first frame, numbered `start_frame` in the call (its
+  // StreamConfig.start_frame), is the stream's frame `offset`
   // (offset <= next_output()).
-  void BeginCall(int64_t offset);
+  void BeginCall(int64_t offset, int64_t start_frame = 0);
 
   // The part of a block that is new: block frames [skip, skip + count)
   // are stream frames [first, first + count); count may be 0.
@@ -120,7 +130,7 @@ class OutputSequencer {
 
  private:
   int64_t expected_;
-  int64_t offset_ = 0;
+  int64_t offset_ = 0;  // the stream frame the call's index 0 stands for
   int64_t next_local_ = 0;
   int64_t next_output_ = 0;
   int calls_ = 0;

@@ -279,9 +279,11 @@ class ResumableStream {
         result_.resumes.back().to = endpoints_.address(endpoint);
         result_.resumes.back().resent_from = *offset;
       }
-      sequencer_.BeginCall(*offset);
+      const int64_t start_frame =
+          CallStartFrame(*offset, SegmentStart(plan_.flushes, *offset));
+      sequencer_.BeginCall(*offset, start_frame);
       const int64_t before = sequencer_.next_output();
-      const CallOutcome out = Call(endpoint, *offset);
+      const CallOutcome out = Call(endpoint, *offset, start_frame);
       if (resuming && sequencer_.next_output() > before) {
         result_.resumes[pending_resume].ms = Millis(first_new_ - broken_at);
         resuming = false;
@@ -389,8 +391,9 @@ class ResumableStream {
     return std::move(result_);
   }
 
-  // One call resending from stream frame `offset`.
-  CallOutcome Call(int endpoint, int64_t offset) {
+  // One call resending from stream frame `offset`, which it numbers
+  // `start_frame` (StreamConfig.start_frame).
+  CallOutcome Call(int endpoint, int64_t offset, int64_t start_frame) {
     CallOutcome out;
     grpc::ClientContext context;
     context.set_deadline(deadline_);
@@ -400,7 +403,8 @@ class ResumableStream {
         endpoints_.stub(endpoint).Stylize(&context);
 
     std::atomic<bool> stop{false};
-    std::thread sender([&] { SendCall(stream.get(), offset, stop); });
+    std::thread sender(
+        [&] { SendCall(stream.get(), offset, start_frame, stop); });
     ReadCall(stream.get(), endpoint, &out);
     stop.store(true);
     if (!out.protocol.ok()) context.TryCancel();
@@ -409,8 +413,9 @@ class ResumableStream {
     return out;
   }
 
-  // A call's first message: the stream's config.
-  v1::StylizeRequest ConfigRequest() const {
+  // A call's first message: the stream's config, its frames numbered from
+  // `start_frame`.
+  v1::StylizeRequest ConfigRequest(int64_t start_frame) const {
     v1::StylizeRequest request;
     v1::StreamConfig* config = request.mutable_config();
     config->set_style_id(plan_.style_id);
@@ -423,15 +428,17 @@ class ResumableStream {
     config->set_lower_body(plan_.lower_body);
     config->set_model(plan_.model);
     config->set_quaternion_order(plan_.layout.quaternion_order);
+    config->set_start_frame(static_cast<uint64_t>(start_frame));
     return request;
   }
 
   // The sender thread of a call: the config, then the frames from
   // `offset` on in blocks (a Flush at each flush point), until `stop` or
   // a write fails.
-  void SendCall(Stream* stream, int64_t offset, const std::atomic<bool>& stop) {
+  void SendCall(Stream* stream, int64_t offset, int64_t start_frame,
+                const std::atomic<bool>& stop) {
     const int num_frames = content_.num_frames;
-    v1::StylizeRequest request = ConfigRequest();
+    v1::StylizeRequest request = ConfigRequest(start_frame);
     bool open = stream->Write(request);
     for (int64_t first = offset; open && first < num_frames;) {
       // A block never crosses a flush point: the Flush goes between.
@@ -452,7 +459,8 @@ class ResumableStream {
       if (stop.load()) break;
       request.Clear();
       v1::PoseBlock* block = request.mutable_poses();
-      block->set_first_frame(static_cast<uint64_t>(first - offset));
+      block->set_first_frame(
+          static_cast<uint64_t>(first - offset + start_frame));
       AppendFrames(wire_, first, count, block);
       const Clock::time_point now = Clock::now();
       for (int64_t f = first; f < first + count; ++f) {

@@ -458,6 +458,57 @@ class ResumeConstantsTest(unittest.TestCase):
                 resume.read_constants(path)
 
 
+class ResumeStartFrameTest(unittest.TestCase):
+    """A resumed call says where it starts (StreamConfig.start_frame, issue
+    29 item 10), so its token positions continue the uninterrupted
+    stream's: its config, its blocks and the mapping of its output."""
+
+    def test_the_start_frame_is_the_frames_place_in_its_segment(self):
+        from gestyle import resume
+        self.assertEqual(resume.call_start_frame(0, 0), 0)
+        self.assertEqual(resume.call_start_frame(480, 0), 480)
+        self.assertEqual(resume.call_start_frame(480, 400), 80)
+        self.assertEqual(resume.call_start_frame(400, 400), 0)
+
+    def test_a_resumed_call_numbers_its_input_and_output_from_it(self):
+        import numpy as np
+        from gestyle import stream
+        from gestyle.rpc import pb
+        joints = 3
+        frames = [(np.tile(np.float32([1, 0, 0, 0]), joints),
+                   np.float32([0, 0, f])) for f in range(40)]
+        source = stream._Source(frames, window=64, max_ahead=64)
+        try:
+            with source.cond:
+                while not source.done:
+                    source.cond.wait(1.0)
+            # Resent from stream frame 16, no flush: the call numbers it 16.
+            state = stream._CallState(16, 16)
+            requests = stream._requests(source, pb.StreamConfig(style_id="s"),
+                                        state, 8, [16])
+            config = next(requests).config
+            self.assertEqual(config.start_frame, 16)
+            self.assertEqual(config.style_id, "s")
+            block = next(requests).poses
+            self.assertEqual(block.first_frame, 16)
+            self.assertEqual(block.frame_count, 8)
+            self.assertEqual(list(block.hips_translations[:3]), [0, 0, 16])
+            state.dead = True
+        finally:
+            source.close()
+        # Its output block at 16 is stream frame 16; frames before
+        # next_output (18) were given already.
+        out = pb.PoseBlock(first_frame=16, frame_count=4,
+                           rotations=[1, 0, 0, 0] * joints * 4,
+                           hips_translations=[0] * 12)
+        poses = stream._new_poses(out, joints, 16, 16 - 16, 18)
+        self.assertEqual([p.index for p in poses], [18, 19])
+        # A server that ignored start_frame (output from 0) is refused.
+        out.first_frame = 0
+        with self.assertRaisesRegex(RuntimeError, "expected 16"):
+            stream._new_poses(out, joints, 16, 0, 18)
+
+
 class ServerProcess:
     """gestyle-server on a free port, stopped by stop()."""
 
@@ -984,10 +1035,11 @@ def main(argv) -> int:
         here = os.path.dirname(os.path.abspath(__file__))
         ARGS.source_dir = ARGS.source_dir or os.path.join(here, os.pardir,
                                                           os.pardir)
-        classes = [SnapFpsTest, BvhTest, ResumeConstantsTest]
+        classes = [SnapFpsTest, BvhTest, ResumeConstantsTest,
+                   ResumeStartFrameTest]
     else:
         classes = [SnapFpsTest, BvhTest, ResumeConstantsTest,
-                   InstalledPackageTest, LiveServerTest]
+                   ResumeStartFrameTest, InstalledPackageTest, LiveServerTest]
     loader = unittest.TestLoader()
     suite = unittest.TestSuite(loader.loadTestsFromTestCase(c) for c in classes)
     if ARGS.unittest_args:

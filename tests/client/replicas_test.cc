@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <regex>
 #include <string>
 #include <thread>
 #include <vector>
@@ -33,6 +34,9 @@ using ::testing::Not;
 using namespace std::chrono_literals;
 
 constexpr auto kCommandTimeout = 40s;
+// A resumed call's body rotations against the uninterrupted stream's
+// (radians): rounding, far below the ~1e-3 of positions restarted at 0.
+constexpr double kResumedBodyBound = 1e-4;
 
 motion::Motion ReadClip(const std::string& path) {
   absl::StatusOr<motion::Motion> m = motion::ReadBvhFile(path);
@@ -49,11 +53,13 @@ double MaxRotationDifference(const motion::Motion& a, const motion::Motion& b) {
   return worst;
 }
 
-// The same, over the joints above the Hips and over the legs apart: a
-// resumed stream's foot lock starts afresh on the new replica (the held
-// feet are re-planted at the seam), while the model's output converges.
+// The same, over the joints above the Hips and over the legs apart, from
+// frame `from` on: a resumed stream's foot lock starts afresh on the new
+// replica (the held feet are re-planted at the seam), while the model's
+// output converges.
 std::pair<double, double> MaxDifferenceBodyAndLegs(const motion::Motion& a,
-                                                   const motion::Motion& b) {
+                                                   const motion::Motion& b,
+                                                   int64_t from = 0) {
   absl::StatusOr<motion::ProfileBinding> binding =
       motion::ProfileBinding::Bind(a.skeleton);
   EXPECT_TRUE(binding.ok()) << binding.status();
@@ -63,7 +69,8 @@ std::pair<double, double> MaxDifferenceBodyAndLegs(const motion::Motion& a,
   }
   double body = 0, legs = 0;
   const size_t n = static_cast<size_t>(a.num_joints());
-  for (size_t i = 0; i < a.rotations.size() && i < b.rotations.size(); ++i) {
+  for (size_t i = static_cast<size_t>(from) * n;
+       i < a.rotations.size() && i < b.rotations.size(); ++i) {
     double& worst = leg[i % n] ? legs : body;
     worst = std::max(worst, a.rotations[i].angularDistance(b.rotations[i]));
   }
@@ -466,11 +473,28 @@ TEST_F(ReplicasTest, BothClientsResumeLongStreamsFromTheBandsContext) {
     const auto [difference, legs] = MaxDifferenceBodyAndLegs(out, reference);
     EXPECT_LT(difference, 0.02);
     EXPECT_LT(legs, 0.5);
+    // The resumed call says where it starts (StreamConfig.start_frame), so
+    // its token positions continue the uninterrupted stream's: from the
+    // first frame it made, the body is the reference's to rounding (with
+    // positions restarted at 0 the random model is off by ~1e-3 rad).
+    const std::smatch seam = [&] {
+      std::smatch m;
+      static const std::regex kSeam("broke .*before output frame ([0-9]+)");
+      std::regex_search(r.out, m, kSeam);
+      return m;
+    }();
+    ASSERT_FALSE(seam.empty()) << r.out;
+    const int64_t first_resumed = std::stoll(seam[1].str());
+    const double after_seam =
+        MaxDifferenceBodyAndLegs(out, reference, first_resumed).first;
+    EXPECT_LT(after_seam, kResumedBodyBound);
     std::printf(
         "%s: resumed from the band's context, max rotation "
-        "difference to the uninterrupted stream %.2e rad above the Hips, "
-        "%.2e in the legs\n%s",
-        file.c_str(), difference, legs, r.out.c_str());
+        "difference to the uninterrupted stream %.2e rad above the Hips "
+        "(%.2e from output frame %lld, the resumed call's), %.2e in the "
+        "legs\n%s",
+        file.c_str(), difference, after_seam,
+        static_cast<long long>(first_resumed), legs, r.out.c_str());
   }
 }
 

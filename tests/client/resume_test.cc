@@ -179,6 +179,45 @@ TEST(OutputSequencerTest, MapsResumedCallsBackAndDropsRepeats) {
   EXPECT_EQ(s.out_of_order(), 0);
 }
 
+// A resumed call numbered from its StreamConfig.start_frame (issue 29 item
+// 10): its blocks map back through the start frame, and one that restarts
+// at 0 regardless is a protocol error, not silently shifted output.
+TEST(OutputSequencerTest, MapsACallNumberedFromItsStartFrame) {
+  OutputSequencer s(100);
+  s.BeginCall(0, 0);
+  ASSERT_TRUE(s.Add(0, 30).ok());
+  // Resent from stream frame 16, in a segment that began at frame 4: the
+  // call numbers that frame 12.
+  const int64_t start = CallStartFrame(16, 4);
+  EXPECT_EQ(start, 12);
+  s.BeginCall(16, start);
+  absl::StatusOr<OutputSequencer::Accepted> a = s.Add(12, 20);
+  ASSERT_TRUE(a.ok()) << a.status();
+  EXPECT_EQ(a->skip, 14);  // stream frames 16..29 are repeats
+  EXPECT_EQ(a->count, 6);
+  EXPECT_EQ(a->first, 30);
+  a = s.Add(32, 64);
+  ASSERT_TRUE(a.ok()) << a.status();
+  EXPECT_EQ(a->first, 36);
+  EXPECT_TRUE(s.complete());
+  EXPECT_EQ(s.duplicates(), 14);
+
+  OutputSequencer restarted(100);
+  restarted.BeginCall(0, 0);
+  ASSERT_TRUE(restarted.Add(0, 30).ok());
+  restarted.BeginCall(16, CallStartFrame(16, 0));
+  EXPECT_FALSE(restarted.Add(0, 8).ok());
+  EXPECT_EQ(restarted.out_of_order(), 1);
+  EXPECT_EQ(restarted.next_output(), 30);
+}
+
+TEST(CallStartFrameTest, IsTheFramesPlaceInItsSegment) {
+  EXPECT_EQ(CallStartFrame(0, 0), 0);      // a fresh stream
+  EXPECT_EQ(CallStartFrame(480, 0), 480);  // no flush: the stream's index
+  EXPECT_EQ(CallStartFrame(480, 400), 80);
+  EXPECT_EQ(CallStartFrame(400, 400), 0);  // a segment's start is fresh
+}
+
 TEST(OutputSequencerTest, RefusesHolesBackwardsBlocksAndOverruns) {
   {
     OutputSequencer s(100);

@@ -5,8 +5,9 @@ clients share (resume_constants.def, shipped in this package).
 A stream's output frame n needs input from about n - (8 omega + 32) model
 frames to n + latency, so a new call resends from shortly before the first
 missing output (or from 0, which is exact, while the whole stream fits the
-resume window), maps its frame indices back by that offset and drops what
-the caller already has.
+resume window), numbers its frames from that offset's place in its segment
+(StreamConfig.start_frame, so token positions continue the uninterrupted
+stream's), maps them back and drops what the caller already has.
 """
 
 import math
@@ -128,6 +129,16 @@ def resume_start(policy: ResumePolicy, next_output: int, frames_sent: int) -> in
         aligned = -(-oldest // policy.grid_frames) * policy.grid_frames
         start = aligned if aligned <= next_output else oldest
     return start
+
+
+def call_start_frame(offset: int, segment_start: int) -> int:
+    """StreamConfig.start_frame of a call that resends from stream frame
+    `offset` in the segment that began at `segment_start` (the last flush at
+    or before it, 0 without one): the frame's index in its segment, so the
+    call's token positions continue the uninterrupted stream's (a flush
+    restarts them as a fresh stream would). The call numbers its blocks,
+    and the server its output, from it (client/resume.h CallStartFrame)."""
+    return max(0, offset - segment_start)
 
 
 def recovery(code: grpc.StatusCode, had_ready: bool) -> str:

@@ -14,8 +14,8 @@ import numpy as np
 
 from . import bvh
 from .resume import (MAX_FAILURES_WITHOUT_PROGRESS, MAX_STREAM_ATTEMPTS,
-                     ResumePolicy, Resumed, frames_ahead, recovery,
-                     resume_policy, resume_start, retry_delay)
+                     ResumePolicy, Resumed, call_start_frame, frames_ahead,
+                     recovery, resume_policy, resume_start, retry_delay)
 from .rpc import STYLE_ID_HEADER, _error, pb
 
 MAX_FRAMES_PER_BLOCK = 4096  # frames one PoseBlock may hold
@@ -178,8 +178,12 @@ class _Source:
 
 
 class _CallState:
-    def __init__(self, offset: int):
+    """One call: it resends from stream frame `offset`, which it numbers
+    `start_frame` (its StreamConfig.start_frame)."""
+
+    def __init__(self, offset: int, start_frame: int):
         self.offset = offset
+        self.start_frame = start_frame
         self.dead = False
         self.call = None
         self.lost: Optional[str] = None
@@ -265,7 +269,10 @@ def _requests(source: _Source, config, state: _CallState, chunk: int,
               written: List[int]):
     """One call's requests: its config, then the input from state.offset
     (from the resume window) and the flushes past it."""
-    yield pb.StylizeRequest(config=config)
+    call_config = pb.StreamConfig()
+    call_config.CopyFrom(config)
+    call_config.start_frame = state.start_frame
+    yield pb.StylizeRequest(config=call_config)
     index = state.offset
     flushed = index  # flushes at or before it are not this call's to send
 
@@ -314,7 +321,9 @@ def _requests(source: _Source, config, state: _CallState, chunk: int,
             count = min(available, max(chunk, 256) if catching_up else chunk)
             base = source.oldest()
             taken = [source.buffer[index - base + k] for k in range(count)]
-        block = pb.PoseBlock(first_frame=index - state.offset, frame_count=count)
+        block = pb.PoseBlock(
+            first_frame=index - state.offset + state.start_frame,
+            frame_count=count)
         block.rotations.extend(np.concatenate([r for r, _ in taken]).tolist())
         block.hips_translations.extend(
             np.concatenate([t for _, t in taken]).tolist())
@@ -347,7 +356,8 @@ def _check_ready(ready, first_ready, config, address: str) -> None:
 def _new_poses(block, joints: int, local: int, offset: int,
                next_output: int) -> List[Pose]:
     """The poses of output block `block` (a call's frames from `local` on,
-    the stream's from offset + local) from stream frame `next_output` on:
+    the stream's from offset + local, `offset` the stream frame of the
+    call's index 0) from stream frame `next_output` on:
     those before it were given already. RuntimeError when the block does
     not continue the call's output, is mis-sized or leaves a hole."""
     if block.first_frame != local:
@@ -407,7 +417,10 @@ def _calls(client, source: _Source, config, policy: ResumePolicy, chunk: int,
             on_resume(Resumed(broken[0], client._addresses[endpoint], broken[1],
                               next_output, offset))
         broken = None
-        state = _CallState(offset)
+        with source.cond:
+            segment_start = max((f for f in source.flushes if f <= offset),
+                                default=0)
+        state = _CallState(offset, call_start_frame(offset, segment_start))
         calls += 1
         call = client._stubs[endpoint].Stylize(
             _requests(source, config, state, chunk, written),
@@ -415,7 +428,7 @@ def _calls(client, source: _Source, config, policy: ResumePolicy, chunk: int,
         state.call = call
         had_ready = False
         delivered = False
-        local = 0
+        local = state.start_frame
         joints = None
         try:
             for response in call:
@@ -435,8 +448,8 @@ def _calls(client, source: _Source, config, policy: ResumePolicy, chunk: int,
                 elif kind == "frames":
                     if joints is None:
                         raise RuntimeError("Stylize: frames before ready")
-                    poses = _new_poses(response.frames, joints, local, offset,
-                                       next_output)
+                    poses = _new_poses(response.frames, joints, local,
+                                       offset - state.start_frame, next_output)
                     local += response.frames.frame_count
                     for pose in poses:
                         yield pose
