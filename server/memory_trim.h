@@ -11,9 +11,9 @@
 // landing on pages the previous runs left scattered through glibc's
 // arenas. Fewer arenas (MALLOC_ARENA_MAX=2) grew as much. A malloc_trim
 // while streams run gave little back and held the arenas' locks up to
-// 58 ms; one each time the server has gone idle costs no stream anything,
-// and the next load then starts from a compact heap (+1.3% over four
-// 300-stream runs, against +9% untrimmed).
+// 58 ms; one each time the server has gone idle costs no running stream
+// anything, and the next load then starts from a compact heap (peak RSS
+// -0.03% over six 400-stream runs of bench/soak.sh, +4.5% untrimmed).
 #ifndef GESTYLE_SERVER_MEMORY_TRIM_H_
 #define GESTYLE_SERVER_MEMORY_TRIM_H_
 
