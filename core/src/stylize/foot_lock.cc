@@ -310,6 +310,127 @@ void FootLock::MeasureHips(const Vector3d& hips) {
                   kStraightMargin2 * (pose.p_ankle - pose.p_hip).squaredNorm());
 }
 
+// Where the foot belongs this frame. Its own step: the hold's release test
+// and the swing's plant both start from it, standing or walking. Walking,
+// that is beside its hip, not where the decoded foot shuffles: the decoded
+// ankle without its offset along the Hips' travel.
+[[gnu::always_inline]] inline Vector3d FootLock::Neutral(
+    const LegPose& pose) const {
+  Vector3d neutral = pose.p_ankle;
+  if (walking_) {
+    const Vector3d rel = pose.p_ankle - pose.p_hip;
+    const double along = kNeutralShare * (rel.x() * hips_direction_.x() +
+                                          rel.z() * hips_direction_.z());
+    neutral.x() -= along * hips_direction_.x();
+    neutral.z() -= along * hips_direction_.z();
+  }
+  return neutral;
+}
+
+// Whether a held foot lets go this frame (`drifted`: because its place has
+// moved on, or the leg cannot reach it). Its own step: the one decision
+// whose rules differ walking and standing.
+[[gnu::always_inline]] inline bool FootLock::Releases(
+    const Leg& leg, const LegPose& pose, double height, double speed2,
+    const Vector3d& neutral, bool other_swinging, bool* drifted) const {
+  const double drift2 = Horizontal2(neutral - leg.lock_position);
+  bool contact_ended;
+  if (walking_) {
+    // A foot the leg can no longer reach steps whatever the other does
+    // (a run has both feet up at times); otherwise one foot at a time.
+    // (Out of reach: beyond kWalkReach of the leg, or of a decoded leg
+    // standing straighter than that.)
+    const Vector3d to(leg.lock_position.x() - pose.p_hip.x(),
+                      pose.p_ankle.y() - pose.p_hip.y(),
+                      leg.lock_position.z() - pose.p_hip.z());
+    *drifted = to.squaredNorm() > WalkReach2(pose) ||
+               (drift2 > release_radius2_ &&
+                (!other_swinging ||
+                 drift2 > kWaitRadius * kWaitRadius * release_radius2_));
+    contact_ended =
+        leg.frames_in_phase >= min_contact_frames_ && height > release_height_;
+  } else {
+    *drifted = drift2 > release_radius2_;
+    contact_ended = leg.frames_in_phase >= min_contact_frames_ &&
+                    (height > release_height_ || speed2 > release_speed2_);
+  }
+  return *drifted || contact_ended;
+}
+
+// A held foot's release begun: a walking swing, a step or a blend back,
+// and how long it takes. Its own step: the one place the way's length
+// sets a release's.
+[[gnu::always_inline]] inline void FootLock::StartRelease(Leg& leg,
+                                                          const LegPose& pose,
+                                                          bool drifted) {
+  // The way back takes kBlendSeconds, longer for a long way (at most
+  // kStepSpeed), so that no joint turns faster than a step does; a
+  // walking swing kSwingSeconds, longer at most kSwingSpeed.
+  const double way = (pose.p_ankle - leg.lock_position).norm() / leg_length_;
+  leg.phase = Phase::kReleasing;
+  leg.frames_in_phase = 0;
+  leg.swing = walking_ && drifted;
+  if (leg.swing) {
+    // The way to the plant: the drift, the lead, and the body's travel
+    // while the foot is up.
+    const double speed = std::sqrt(Horizontal2(hips_velocity_));
+    const double travel =
+        way + speed * (lead_seconds_ + kSwingSeconds) / leg_length_;
+    leg.release_frames =
+        std::max(swing_frames_,
+                 static_cast<int>(std::ceil(travel / kSwingSpeed * fps_)));
+    leg.lift = kSwingLift;
+  } else {
+    const bool step = drifted;
+    leg.release_frames =
+        std::max(step ? step_frames_ : blend_frames_,
+                 static_cast<int>(std::ceil(way / kStepSpeed * fps_)));
+    leg.lift = step ? kStepLift : 0.0;
+  }
+}
+
+// A walking swing's frame at `u` of its way (and at its end the foot held
+// where it landed). Its own step: its plant is found anew each frame, as
+// it moves with the body. `foot` and `toe` stay as they are on landing.
+[[gnu::always_inline]] inline void FootLock::Swing(
+    Leg& leg, const LegPose& pose, const Vector3d& neutral, double u,
+    Vector3d* target, Quaterniond* foot, Quaterniond* toe) const {
+  // Planted kPlantLead release radii ahead of the foot's place where it
+  // will be when the foot lands, at the Hips' velocity: the swing's end
+  // moves with the body.
+  const double remaining =
+      (1.0 - std::min(u, 1.0)) * leg.release_frames / fps_ + lead_seconds_;
+  Vector3d plant = neutral + remaining * hips_velocity_;
+  // Not beyond kPlantReach of what the leg reaches across the floor
+  // (else the foot would be out of reach, and step again, as it lands):
+  // pulled towards the hip.
+  const double dy = pose.p_ankle.y() - pose.p_hip.y();
+  const double allowed2 =
+      kPlantReach * kPlantReach * (WalkReach2(pose) - dy * dy);
+  const Vector3d out(plant.x() - pose.p_hip.x(), 0.0,
+                     plant.z() - pose.p_hip.z());
+  const double out2 = Horizontal2(out);
+  if (out2 > allowed2 && allowed2 > 0) {
+    plant = pose.p_hip + std::sqrt(allowed2 / out2) * out;
+  }
+  const double s = SmoothStep(std::min(u, 1.0));
+  Vector3d at = leg.lock_position + s * (plant - leg.lock_position);
+  if (u >= 1.0) {
+    leg.swing = false;
+    leg.phase = Phase::kLocked;
+    leg.frames_in_phase = 0;
+    leg.lock_position = at;
+    leg.lock_foot = pose.g_ankle;
+    leg.lock_toe = pose.g_toe;
+    *target = Vector3d(at.x(), pose.p_ankle.y(), at.z());
+    return;
+  }
+  at.y() = pose.p_ankle.y() + leg.lift * leg_length_ * std::sin(kPi * u);
+  *target = at;
+  *foot = pose.g_ankle.slerp(1.0 - s, leg.lock_foot);
+  *toe = pose.g_toe.slerp(1.0 - s, leg.lock_toe);
+}
+
 [[gnu::always_inline]] inline void FootLock::Track(
     Leg& leg, const LegPose& pose, double floor, double ankle_base,
     double toe_base, bool other_swinging, Vector3d* target, Quaterniond* foot,
@@ -323,66 +444,13 @@ void FootLock::MeasureHips(const Vector3d& hips) {
   *target = pose.p_ankle;
   *foot = pose.g_ankle;
   *toe = pose.g_toe;
-  // Walking, where the foot belongs is beside its hip, not where the
-  // decoded foot shuffles: the decoded ankle without its offset along the
-  // Hips' travel.
-  Vector3d neutral = pose.p_ankle;
-  if (walking_) {
-    const Vector3d rel = pose.p_ankle - pose.p_hip;
-    const double along = kNeutralShare * (rel.x() * hips_direction_.x() +
-                                          rel.z() * hips_direction_.z());
-    neutral.x() -= along * hips_direction_.x();
-    neutral.z() -= along * hips_direction_.z();
-  }
+  const Vector3d neutral = Neutral(pose);
   if (leg.phase == Phase::kLocked) {
     ++leg.frames_in_phase;
-    const double drift2 = Horizontal2(neutral - leg.lock_position);
-    bool drifted, contact_ended;
-    if (walking_) {
-      // A foot the leg can no longer reach steps whatever the other does
-      // (a run has both feet up at times); otherwise one foot at a time.
-      // (Out of reach: beyond kWalkReach of the leg, or of a decoded leg
-      // standing straighter than that.)
-      const Vector3d to(leg.lock_position.x() - pose.p_hip.x(),
-                        pose.p_ankle.y() - pose.p_hip.y(),
-                        leg.lock_position.z() - pose.p_hip.z());
-      drifted = to.squaredNorm() > WalkReach2(pose) ||
-                (drift2 > release_radius2_ &&
-                 (!other_swinging ||
-                  drift2 > kWaitRadius * kWaitRadius * release_radius2_));
-      contact_ended = leg.frames_in_phase >= min_contact_frames_ &&
-                      height > release_height_;
-    } else {
-      drifted = drift2 > release_radius2_;
-      contact_ended = leg.frames_in_phase >= min_contact_frames_ &&
-                      (height > release_height_ || speed2 > release_speed2_);
-    }
-    if (drifted || contact_ended) {
-      // The way back takes kBlendSeconds, longer for a long way (at most
-      // kStepSpeed), so that no joint turns faster than a step does; a
-      // walking swing kSwingSeconds, longer at most kSwingSpeed.
-      const double way =
-          (pose.p_ankle - leg.lock_position).norm() / leg_length_;
-      leg.phase = Phase::kReleasing;
-      leg.frames_in_phase = 0;
-      leg.swing = walking_ && drifted;
-      if (leg.swing) {
-        // The way to the plant: the drift, the lead, and the body's travel
-        // while the foot is up.
-        const double speed = std::sqrt(Horizontal2(hips_velocity_));
-        const double travel =
-            way + speed * (lead_seconds_ + kSwingSeconds) / leg_length_;
-        leg.release_frames =
-            std::max(swing_frames_,
-                     static_cast<int>(std::ceil(travel / kSwingSpeed * fps_)));
-        leg.lift = kSwingLift;
-      } else {
-        const bool step = drifted;
-        leg.release_frames =
-            std::max(step ? step_frames_ : blend_frames_,
-                     static_cast<int>(std::ceil(way / kStepSpeed * fps_)));
-        leg.lift = step ? kStepLift : 0.0;
-      }
+    bool drifted;
+    if (Releases(leg, pose, height, speed2, neutral, other_swinging,
+                 &drifted)) {
+      StartRelease(leg, pose, drifted);
     } else {
       // Held across the floor; its height is the decoded one, which the
       // anchoring set on the content's floor. (Made whole: a height set
@@ -399,40 +467,7 @@ void FootLock::MeasureHips(const Vector3d& hips) {
     const double u =
         static_cast<double>(leg.frames_in_phase) / leg.release_frames;
     if (leg.swing) {
-      // Planted kPlantLead release radii ahead of the foot's place where it
-      // will be when the foot lands, at the Hips' velocity: the swing's end
-      // moves with the body.
-      const double remaining =
-          (1.0 - std::min(u, 1.0)) * leg.release_frames / fps_ + lead_seconds_;
-      Vector3d plant = neutral + remaining * hips_velocity_;
-      // Not beyond kPlantReach of what the leg reaches across the floor
-      // (else the foot would be out of reach, and step again, as it lands):
-      // pulled towards the hip.
-      const double dy = pose.p_ankle.y() - pose.p_hip.y();
-      const double allowed2 =
-          kPlantReach * kPlantReach * (WalkReach2(pose) - dy * dy);
-      const Vector3d out(plant.x() - pose.p_hip.x(), 0.0,
-                         plant.z() - pose.p_hip.z());
-      const double out2 = Horizontal2(out);
-      if (out2 > allowed2 && allowed2 > 0) {
-        plant = pose.p_hip + std::sqrt(allowed2 / out2) * out;
-      }
-      const double s = SmoothStep(std::min(u, 1.0));
-      Vector3d at = leg.lock_position + s * (plant - leg.lock_position);
-      if (u >= 1.0) {
-        leg.swing = false;
-        leg.phase = Phase::kLocked;
-        leg.frames_in_phase = 0;
-        leg.lock_position = at;
-        leg.lock_foot = pose.g_ankle;
-        leg.lock_toe = pose.g_toe;
-        *target = Vector3d(at.x(), pose.p_ankle.y(), at.z());
-        return;
-      }
-      at.y() = pose.p_ankle.y() + leg.lift * leg_length_ * std::sin(kPi * u);
-      *target = at;
-      *foot = pose.g_ankle.slerp(1.0 - s, leg.lock_foot);
-      *toe = pose.g_toe.slerp(1.0 - s, leg.lock_toe);
+      Swing(leg, pose, neutral, u, target, foot, toe);
       return;
     }
     if (u < 1.0) {
@@ -460,30 +495,21 @@ void FootLock::MeasureHips(const Vector3d& hips) {
   }
 }
 
-void FootLock::Solve(const Leg& leg, const Vector3d& target,
-                     const Quaterniond& foot, const Quaterniond& toe,
-                     absl::Span<Quaterniond> rotations,
-                     absl::Span<const Vector3d> translations,
-                     LegPose& pose) const {
-  // A sqrt or a division costs as much as a dozen multiply-adds and the
-  // solve is one chain of steps each waiting for the last, so the chain has
-  // as few as the geometry allows: lengths come from the leg, the knee's
-  // place is found as fractions of the hip-target line without its length,
-  // the turns are not normalized until the rotations they make.
-  const double l1 = leg.thigh;
-  const double l2 = leg.shin;
-  if (!(l1 > 0) || !(l2 > 0)) return;
-  Vector3d to = target - pose.p_hip;
-  double to2 = to.squaredNorm();
+// The solved ankle's distance along `to` (clamped to what the leg can make,
+// eased near full length while walking): `scale` = d / |to| and `d2` = d^2,
+// or `to` itself shortened (then `to2` too). Its own step: the only one of
+// the solve with a branch on the target, and the only one that may change
+// `to`. The lengths are positive, `to2` not near zero.
+[[gnu::always_inline]] inline void FootLock::Reach(double l1, double l2,
+                                                   Vector3d* to, double* to2,
+                                                   double* scale, double* d2,
+                                                   bool* clamped) const {
   const double sum = l1 + l2;
-  if (to2 <= 1e-18 * sum * sum) return;
-  // The solved ankle at d along `to` (its length, clamped to what the leg
-  // can make): d / |to| and d^2.
   const double shortest = std::abs(l1 - l2) + 1e-6 * sum;
   const double longest = (1.0 - 1e-6) * sum;
-  double scale = 1.0;
-  double d2 = to2;
-  bool clamped = false;
+  *scale = 1.0;
+  *d2 = *to2;
+  *clamped = false;
   // While walking the leg straightens softly: near full length the knee's
   // angle changes without bound for a steady change of the hip-ankle
   // distance (a knee that snaps straight and back as the body passes over
@@ -492,31 +518,36 @@ void FootLock::Solve(const Leg& leg, const Vector3d& target,
   // a heel rises, so that a held foot keeps its place across the floor.
   const double soft = walk_weight_ * kSoftReach * sum;
   const double soft_from = longest - soft;
-  if (to2 < shortest * shortest || to2 > soft_from * soft_from) {
-    const double distance = std::sqrt(to2);
+  if (*to2 < shortest * shortest || *to2 > soft_from * soft_from) {
+    const double distance = std::sqrt(*to2);
     double d = distance < shortest  ? shortest
                : longest < distance ? longest
                                     : distance;
     if (soft > 0 && distance > soft_from) {
       d = soft_from + soft * (1.0 - std::exp(-(distance - soft_from) / soft));
     }
-    const double level2 = Horizontal2(to);
+    const double level2 = Horizontal2(*to);
     if (soft > 0 && distance > soft_from && d * d > level2) {
-      to.y() = (to.y() < 0 ? -1.0 : 1.0) * std::sqrt(d * d - level2);
-      to2 = d * d;
-      d2 = to2;
+      to->y() = (to->y() < 0 ? -1.0 : 1.0) * std::sqrt(d * d - level2);
+      *to2 = d * d;
+      *d2 = *to2;
     } else {
-      scale = d / distance;
-      d2 = d * d;
-      clamped = true;
+      *scale = d / distance;
+      *d2 = d * d;
+      *clamped = true;
     }
   }
-  // The knee's direction: where the decoded knee points off its hip-ankle
-  // line, and the foot's direction, which alone decides for a straight
-  // leg (the two add up so that the choice is continuous); off `to`.
+}
+
+// The way the knee bends, square to `to` (zero: no way). Its own step: it
+// reads only the decoded pose, none of the reach's clamping. The knee's
+// direction: where the decoded knee points off its hip-ankle line, and the
+// foot's direction, which alone decides for a straight leg (the two add up
+// so that the choice is continuous); off `to`.
+[[gnu::always_inline]] inline Vector3d FootLock::KneePole(
+    const LegPose& pose, const Vector3d& raw_knee, double l1,
+    const Vector3d& to, double inverse_to2) {
   const Vector3d raw_line = pose.p_ankle - pose.p_hip;
-  const Vector3d raw_knee = pose.p_knee - pose.p_hip;
-  const Vector3d raw_shin = pose.p_ankle - pose.p_knee;
   const double line2 = raw_line.squaredNorm();
   const double off_line = line2 > 0 ? raw_knee.dot(raw_line) / line2 : 0.0;
   // The foot's level direction in scalars: a vector with a component set
@@ -529,19 +560,20 @@ void FootLock::Solve(const Leg& leg, const Vector3d& target,
   const Vector3d bent = raw_knee - off_line * raw_line;
   Vector3d pole(bent.x() + ahead * ahead_x, bent.y(),
                 bent.z() + ahead * ahead_z);
-  // One division for both uses of 1 / |to|^2 (an unclamped d^2 is |to|^2).
-  const double inverse_to2 = 1.0 / to2;
   pole -= (pole.dot(to) * inverse_to2) * to;
-  const double pole2 = pole.squaredNorm();
-  if (pole2 <= 1e-18 * l1 * l1) return;  // no direction to bend in
-  // The knee on the circle of points l1 from the hip and l2 from the
-  // ankle (law of cosines: a along the line, r off it on the pole's side).
-  const double a_scale = clamped ? (l1 * l1 - l2 * l2 + d2) / (2.0 * d2) * scale
-                                 : 0.5 * (l1 * l1 - l2 * l2 + d2) * inverse_to2;
-  const double r2 = l1 * l1 - a_scale * a_scale * to2;
-  const Vector3d thigh =
-      a_scale * to + std::sqrt(std::max(0.0, r2) / pole2) * pole;
-  const Vector3d shin = scale * to - thigh;
+  return pole;
+}
+
+// The leg's joints' local rotations written for the solved thigh and shin
+// (each l1 and l2 long), the foot and the toe. Its own step: the only one
+// that writes the pose, and where the turns become unit rotations.
+[[gnu::always_inline]] inline void FootLock::SetRotations(
+    const Leg& leg, const LegPose& pose, const Vector3d& raw_knee,
+    const Vector3d& raw_shin, const Vector3d& thigh, const Vector3d& shin,
+    const Quaterniond& foot, const Quaterniond& toe,
+    absl::Span<Quaterniond> rotations) {
+  const double l1 = leg.thigh;
+  const double l2 = leg.shin;
   // Thigh, then shin, each by the smallest rotation onto its new line
   // (the new lines are l1 and l2 long).
   const Quaterniond thigh_turn =
@@ -562,9 +594,51 @@ void FootLock::Solve(const Leg& leg, const Vector3d& target,
   rotations[at(leg.ankle)] =
       Scaled(ankle_turn, 1.0 / std::sqrt(Norm2(ankle_turn)));
   rotations[at(leg.toe)] = Unit(ConjMul(foot, toe));
+}
+
+void FootLock::Solve(const Leg& leg, const Vector3d& target,
+                     const Quaterniond& foot, const Quaterniond& toe,
+                     absl::Span<Quaterniond> rotations,
+                     absl::Span<const Vector3d> translations,
+                     LegPose& pose) const {
+  // A sqrt or a division costs as much as a dozen multiply-adds and the
+  // solve is one chain of steps each waiting for the last, so the chain has
+  // as few as the geometry allows: lengths come from the leg, the knee's
+  // place is found as fractions of the hip-target line without its length,
+  // the turns are not normalized until the rotations they make. (The steps
+  // inline: a call would pass their vectors through memory.)
+  const double l1 = leg.thigh;
+  const double l2 = leg.shin;
+  if (!(l1 > 0) || !(l2 > 0)) return;
+  Vector3d to = target - pose.p_hip;
+  double to2 = to.squaredNorm();
+  const double sum = l1 + l2;
+  if (to2 <= 1e-18 * sum * sum) return;
+  // The solved ankle at d along `to` (its length, clamped to what the leg
+  // can make): d / |to| and d^2.
+  double scale, d2;
+  bool clamped;
+  Reach(l1, l2, &to, &to2, &scale, &d2, &clamped);
+  const Vector3d raw_knee = pose.p_knee - pose.p_hip;
+  const Vector3d raw_shin = pose.p_ankle - pose.p_knee;
+  // One division for both uses of 1 / |to|^2 (an unclamped d^2 is |to|^2).
+  const double inverse_to2 = 1.0 / to2;
+  const Vector3d pole = KneePole(pose, raw_knee, l1, to, inverse_to2);
+  const double pole2 = pole.squaredNorm();
+  if (pole2 <= 1e-18 * l1 * l1) return;  // no direction to bend in
+  // The knee on the circle of points l1 from the hip and l2 from the
+  // ankle (law of cosines: a along the line, r off it on the pole's side).
+  const double a_scale = clamped ? (l1 * l1 - l2 * l2 + d2) / (2.0 * d2) * scale
+                                 : 0.5 * (l1 * l1 - l2 * l2 + d2) * inverse_to2;
+  const double r2 = l1 * l1 - a_scale * a_scale * to2;
+  const Vector3d thigh =
+      a_scale * to + std::sqrt(std::max(0.0, r2) / pole2) * pole;
+  const Vector3d shin = scale * to - thigh;
+  SetRotations(leg, pose, raw_knee, raw_shin, thigh, shin, foot, toe,
+               rotations);
   const Vector3d ankle = pose.p_hip + scale * to;
   pose.p_ankle = ankle;
-  pose.p_toe = ankle + Rotate(foot, translations[at(leg.toe)]);
+  pose.p_toe = ankle + Rotate(foot, translations[static_cast<size_t>(leg.toe)]);
 }
 
 void FootLock::Apply(absl::Span<Quaterniond> rotations,

@@ -195,6 +195,17 @@ class FootLock {
   void Track(Leg& leg, const LegPose& pose, double floor, double ankle_base,
              double toe_base, bool other_swinging, Eigen::Vector3d* target,
              Eigen::Quaterniond* foot, Eigen::Quaterniond* toe);
+  // Track's steps: where the foot belongs; whether a held foot lets go
+  // (`drifted`: its place moved on or out of reach); its release begun; a
+  // walking swing's frame at `u` of its way.
+  Eigen::Vector3d Neutral(const LegPose& pose) const;
+  bool Releases(const Leg& leg, const LegPose& pose, double height,
+                double speed2, const Eigen::Vector3d& neutral,
+                bool other_swinging, bool* drifted) const;
+  void StartRelease(Leg& leg, const LegPose& pose, bool drifted);
+  void Swing(Leg& leg, const LegPose& pose, const Eigen::Vector3d& neutral,
+             double u, Eigen::Vector3d* target, Eigen::Quaterniond* foot,
+             Eigen::Quaterniond* toe) const;
   // How far (squared) a walking leg reaches: kWalkReach of the leg, or 6 %
   // beyond the decoded leg's hip-ankle distance where that is longer.
   double WalkReach2(const LegPose& pose) const;
@@ -208,6 +219,20 @@ class FootLock {
              absl::Span<Eigen::Quaterniond> rotations,
              absl::Span<const Eigen::Vector3d> translations,
              LegPose& pose) const;
+
+  // Solve's steps: the solved ankle's distance along `to`; the way the knee
+  // bends; the leg's local rotations written.
+  void Reach(double l1, double l2, Eigen::Vector3d* to, double* to2,
+             double* scale, double* d2, bool* clamped) const;
+  static Eigen::Vector3d KneePole(const LegPose& pose,
+                                  const Eigen::Vector3d& raw_knee, double l1,
+                                  const Eigen::Vector3d& to,
+                                  double inverse_to2);
+  static void SetRotations(
+      const Leg& leg, const LegPose& pose, const Eigen::Vector3d& raw_knee,
+      const Eigen::Vector3d& raw_shin, const Eigen::Vector3d& thigh,
+      const Eigen::Vector3d& shin, const Eigen::Quaterniond& foot,
+      const Eigen::Quaterniond& toe, absl::Span<Eigen::Quaterniond> rotations);
 
   // The world's up in the Hips' parent's frame: a Hips translation along
   // it moves them vertically.
