@@ -88,8 +88,14 @@ TEST(MemoryTrimmerTest, GivesFreedPagesBackOnceTheStreamsHaveEnded) {
   std::free(blocks.back());
   std::printf("resident: %.1f MB with 64 MB freed and kept, %.1f MB trimmed\n",
               kept / 1048576.0, trimmed / 1048576.0);
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  // A sanitizer's allocator replaces glibc's: malloc_trim has nothing of it
+  // to give back, so only the trimmer's decisions above are checked here.
+  std::printf("sanitizer build: the resident-memory drop is not checked\n");
+#else
   // Most of the 64 MiB went back (not all need be whole pages).
   EXPECT_LT(trimmed, kept - (48 << 20));
+#endif
 }
 
 // The log lines of a server's stderr, parsed.
