@@ -7,6 +7,8 @@
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
+#include "gestyle/stylize/style.h"
+#include "gestyle/wire/fields.h"
 #include "wire.h"
 
 namespace gestyle::client {
@@ -69,31 +71,27 @@ void SetTimeout(grpc::ClientContext* context, double seconds) {
 }
 
 absl::StatusOr<v1::Method> ParseMethod(absl::string_view name) {
-  const std::string n = absl::AsciiStrToLower(name);
-  if (n == "soft" || n == "method_soft_swap") return v1::METHOD_SOFT_SWAP;
-  if (n == "hard" || n == "method_hard_swap") return v1::METHOD_HARD_SWAP;
-  if (n == "avatarnet" || n == "method_avatar_net")
-    return v1::METHOD_AVATAR_NET;
-  if (n == "adain" || n == "method_adain") return v1::METHOD_ADAIN;
-  return absl::InvalidArgumentError(absl::StrCat(
-      "--method: '", name, "' is not one of soft, hard, avatarnet, adain"));
+  // The proto's own names too ("METHOD_SOFT_SWAP"), in any case.
+  v1::Method method;
+  if (v1::Method_Parse(absl::AsciiStrToUpper(name), &method) &&
+      method != v1::METHOD_UNSPECIFIED) {
+    return method;
+  }
+  // The words are core's (stylize::ParseMethod), the mapping the wire's.
+  absl::StatusOr<stylize::Method> parsed =
+      stylize::ParseMethod(absl::AsciiStrToLower(name));
+  if (!parsed.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--method: '", name, "' is not one of soft, hard, avatarnet, adain"));
+  }
+  return wire::MethodToWire(*parsed);
 }
 
 std::string MethodName(v1::Method method) {
-  switch (method) {
-    case v1::METHOD_SOFT_SWAP:
-      return "soft";
-    case v1::METHOD_HARD_SWAP:
-      return "hard";
-    case v1::METHOD_AVATAR_NET:
-      return "avatarnet";
-    case v1::METHOD_ADAIN:
-      return "adain";
-    case v1::METHOD_UNSPECIFIED:
-      return "default";
-    default:
-      return absl::StrCat("method ", static_cast<int>(method));
-  }
+  if (method == v1::METHOD_UNSPECIFIED) return "default";
+  absl::StatusOr<stylize::Method> m = wire::MethodFromWire(method, "method");
+  if (!m.ok()) return absl::StrCat("method ", static_cast<int>(method));
+  return std::string(stylize::MethodName(*m));
 }
 
 absl::StatusOr<v1::StyleInfo> RegisterStyle(const Endpoints& endpoints,
